@@ -1,0 +1,36 @@
+# elastic-mocap: every target installs what it needs through `install`.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
+
+.PHONY: install test lint bench demo samples figures retime clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+test: install
+	$(BIN)/python -m pytest -q
+
+lint: install
+	$(BIN)/ruff check pipeline tests bench
+
+bench: install
+	$(BIN)/pip install --quiet -e '.[dev,bench]'
+	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+demo: install
+	mkdir -p out
+	$(BIN)/elastic-mocap inspect sample_bvh/*.bvh
+
+samples: install
+	$(BIN)/python -m pipeline.synth_samples sample_bvh
+
+clean:
+	rm -rf $(VENV) out .pytest_cache .ruff_cache .numba_cache

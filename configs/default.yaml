@@ -1,0 +1,58 @@
+# elastic-mocap default configuration: every key, with its default and what it does.
+# Sections run in order: parse -> unroll -> landmarks -> match -> blend -> export.
+# Unknown or misspelt keys are errors (file, line and key are named).
+
+parse:
+  strict_frames: false        # true: 'Frames:' disagreeing with the MOTION rows is an error, not a warning
+
+unroll:
+  rotation: euler             # euler (Euler-filtered radians, as in the paper) | expmap (log of R_mean^T R, per joint)
+  channels: body              # body (no fingers, thumbs, hand/toe end joints) | all | lower_body (legs and pelvis)
+  weights: {}                 # joint name -> weight of its channels in the curve, e.g. {LeftLeg: 2.0}
+  tpose: auto                 # auto (drop a leading T-pose frame, with a warning) | keep | drop
+  smooth_hz: null             # zero-phase low-pass cut-off (Hz) of the matching curve only; null = off
+  locomotion_joint: null      # joint carrying the travel; null = first joint with moving horizontal position
+  moving_tolerance_deg: 1.0e-6  # a channel moving less than this in both clips is not part of the curve
+
+landmarks:
+  source: knees               # knees (knee-crossing detection) | manual (manual_file) | none
+  manual_file: null           # YAML/JSON with per-clip landmark frames or seconds (source: manual)
+  select: first:3             # first:K (the paper uses K = 3) | all (counts must agree) | common-prefix
+  up_axis: Y                  # X | Y | Z
+  heading: facing             # facing (up x hip vector) | travel (direction of the locomotion joint)
+  left_knee: null             # knee joint names; null = found by name patterns (LeftKnee, LeftLeg, LowerLeg_L ...)
+  right_knee: null
+  min_speed_leg_per_s: 0.1    # events count only while the locomotion joint moves faster (leg lengths per s)
+  hysteresis_leg: 0.02        # |knee distance| must exceed this (leg lengths) on both sides of an event
+
+match:
+  grid: common                # common (both curves resampled to N uniform nodes) | native (only if rates are close)
+  max_nodes: 2000             # cap on N for the common grid
+  landmark_weight: null       # scale-free landmark weight; null = the elastic core's default
+  exact_landmarks: false      # true: landmarks are hard constraints (DP per landmark interval)
+  symmetric: false            # true: the symmetric energy (inverse landmark term as well)
+  dp:
+    stencil: 6                # M: moves (a, b) coprime, 1 <= a, b <= M (6: 23 moves, 7: 35, 10: 63)
+    band: auto                # auto (banded coarse-to-fine above 4e6 cells) | full | an integer band half-width
+  refine:
+    enabled: true             # gradient refinement of the DP warp on the sqrt(phi') sphere
+    max_iter: 200
+    min_slope: 0.05           # phi' never drops below this
+    memory: 30                # L-BFGS memory
+
+blend:
+  method: elastic-landmarks   # linear | elastic | elastic-reparam | elastic-landmarks
+  tau: 0.5                    # 0 = first clip (A), 1 = second clip (B)
+  timing: interpolated        # interpolated (through gamma_tau) | reference (keep A's timing)
+  anchoring: true             # anchor the geodesic at matched landmarks so drift cannot accumulate
+
+export:
+  precision: 6                # decimals written to BVH
+  usd: false                  # also write OUT.usda next to each BVH
+  meters_per_unit: null       # null = guessed from the skeleton height
+
+job:                          # used by `elastic-mocap run CONFIG`
+  kind: retime                # retime | blend | compare
+  reference: null             # clip A (the reference)
+  clip: null                  # clip B
+  output: null                # output BVH (or folder, for compare)

@@ -1,0 +1,194 @@
+"""Pydantic models of every stage's config section, and YAML loading with errors that name file and line.
+
+One YAML file holds one section per stage (``parse``, ``unroll``, ``landmarks``, ``match`` with ``dp`` and
+``refine``, ``blend``, ``export``) plus an optional ``job`` section for ``elastic-mocap run``. Every model forbids
+extra keys, so a misspelt key is an error naming the key, the file and its line. ``configs/default.yaml`` documents
+every key; :func:`default_config` gives the same values without a file.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+
+class ConfigError(ValueError):
+    """A config file that cannot be used: ``file:line: key: message``."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class ParseConfig(_Section):
+    strict_frames: bool = Field(False, description="error (not a warning) when 'Frames:' disagrees with the rows")
+
+
+class UnrollConfig(_Section):
+    rotation: Literal["euler", "expmap"] = "euler"
+    channels: Literal["body", "all", "lower_body"] = "body"
+    weights: dict[str, float] = Field(default_factory=dict, description="joint name -> channel weight")
+    tpose: Literal["auto", "keep", "drop"] = "auto"
+    smooth_hz: float | None = Field(None, gt=0)
+    locomotion_joint: str | None = None
+    moving_tolerance_deg: float = Field(1e-6, ge=0)
+
+
+class LandmarksConfig(_Section):
+    source: Literal["knees", "manual", "none"] = "knees"
+    manual_file: Path | None = None
+    select: str = "first:3"
+    up_axis: Literal["X", "Y", "Z"] = "Y"
+    heading: Literal["facing", "travel"] = "facing"
+    left_knee: str | None = None
+    right_knee: str | None = None
+    min_speed_leg_per_s: float = Field(0.1, ge=0)
+    hysteresis_leg: float = Field(0.02, ge=0)
+
+    @field_validator("select")
+    @classmethod
+    def _check_select(cls, v: str) -> str:
+        if v in ("all", "common-prefix"):
+            return v
+        if v.startswith("first:") and v[6:].isdigit() and int(v[6:]) >= 1:
+            return v
+        raise ValueError("expected 'first:K' (K >= 1), 'all' or 'common-prefix'")
+
+
+class DPConfig(_Section):
+    stencil: int = Field(6, ge=1, le=12, description="stencil order M: moves (a, b) coprime, 1 <= a, b <= M")
+    band: Literal["auto", "full"] | int = "auto"
+
+
+class RefineConfig(_Section):
+    enabled: bool = True
+    max_iter: int = Field(200, ge=0)
+    min_slope: float = Field(0.05, gt=0)
+    memory: int = Field(30, ge=1)
+
+
+class MatchConfig(_Section):
+    grid: Literal["common", "native"] = "common"
+    max_nodes: int = Field(2000, ge=8)
+    landmark_weight: float | None = Field(None, ge=0, description="None: the elastic core's default")
+    exact_landmarks: bool = False
+    symmetric: bool = False
+    dp: DPConfig = Field(default_factory=DPConfig)
+    refine: RefineConfig = Field(default_factory=RefineConfig)
+
+
+class BlendConfig(_Section):
+    method: Literal["linear", "elastic", "elastic-reparam", "elastic-landmarks"] = "elastic-landmarks"
+    tau: float = Field(0.5, ge=0, le=1)
+    timing: Literal["interpolated", "reference"] = "interpolated"
+    anchoring: bool = True
+
+
+class ExportConfig(_Section):
+    precision: int = Field(6, ge=1, le=12)
+    usd: bool = False
+    meters_per_unit: float | None = Field(None, gt=0)
+
+
+class JobConfig(_Section):
+    kind: Literal["retime", "blend", "compare"] = "retime"
+    reference: Path | None = None
+    clip: Path | None = None
+    output: Path | None = None
+
+
+class Config(_Section):
+    parse: ParseConfig = Field(default_factory=ParseConfig)
+    unroll: UnrollConfig = Field(default_factory=UnrollConfig)
+    landmarks: LandmarksConfig = Field(default_factory=LandmarksConfig)
+    match: MatchConfig = Field(default_factory=MatchConfig)
+    blend: BlendConfig = Field(default_factory=BlendConfig)
+    export: ExportConfig = Field(default_factory=ExportConfig)
+    job: JobConfig = Field(default_factory=JobConfig)
+
+
+def default_config() -> Config:
+    return Config()
+
+
+def _node_line(node: yaml.Node | None, loc: tuple[Any, ...]) -> int | None:
+    """1-based line of the YAML node at ``loc`` (or of its deepest existing ancestor)."""
+    line = node.start_mark.line + 1 if node is not None else None
+    for key in loc:
+        if not isinstance(node, yaml.MappingNode):
+            break
+        for k, v in node.value:
+            if k.value == str(key):
+                # The key's own line is what a user looks for when the key is wrong or misspelt.
+                line = k.start_mark.line + 1
+                node = v
+                break
+        else:
+            break
+    return line
+
+
+def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> Config:
+    """Read and validate a YAML config; ``None`` gives the defaults. ``overrides`` are nested dicts on top.
+
+    Raises
+    ------
+    ConfigError
+        For a missing file, invalid YAML, an unknown key, a wrong type or an out-of-range value, with the file,
+        the line and the dotted key.
+    """
+    data: dict[str, Any] = {}
+    root: yaml.Node | None = None
+    where = "<defaults>"
+    if path is not None:
+        where = str(path)
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ConfigError(f"{where}: config file not found") from None
+        except OSError as exc:
+            raise ConfigError(f"{where}: cannot read config: {exc.strerror}") from None
+        try:
+            root = yaml.compose(text, Loader=yaml.SafeLoader)
+            loaded = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            line = f":{mark.line + 1}" if mark is not None else ""
+            problem = getattr(exc, "problem", None) or str(exc)
+            raise ConfigError(f"{where}{line}: invalid YAML: {problem}") from None
+        if loaded is None:
+            loaded = {}
+        if not isinstance(loaded, dict):
+            raise ConfigError(f"{where}:1: expected a mapping of sections (parse, unroll, ...)")
+        data = loaded
+    if overrides:
+        data = _merge(data, overrides)
+    try:
+        return Config.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = tuple(err["loc"])
+        key = ".".join(str(p) for p in loc) or "<root>"
+        line = _node_line(root, loc)
+        at = f"{where}:{line}" if line is not None else where
+        if err["type"] == "extra_forbidden":
+            msg = f"{at}: unknown key '{key}'"
+        else:
+            msg = f"{at}: {key}: {err['msg']} (got {err.get('input')!r})"
+        more = len(exc.errors()) - 1
+        if more:
+            msg += f" (and {more} more problem{'s' if more > 1 else ''})"
+        raise ConfigError(msg) from None
+
+
+def _merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in top.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out

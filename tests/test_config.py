@@ -22,7 +22,7 @@ def test_default_yaml_lists_every_key():
     data = yaml.safe_load(text)
 
     def keys(model, prefix=""):
-        for name, field in type(model).model_fields.items():
+        for name in type(model).model_fields:
             value = getattr(model, name)
             if isinstance(value, BaseModel):
                 yield from keys(value, f"{prefix}{name}.")

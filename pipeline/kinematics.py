@@ -1,0 +1,364 @@
+"""Euler channels <-> rotation matrices and quaternions, and forward kinematics (DESIGN.md section 3).
+
+Conventions (DESIGN.md section 3, "Rotation of a joint"): the rotation of a joint is the product of its per-axis
+rotations **in the order the channels are listed**, ``R = R_c1(a1) R_c2(a2) R_c3(a3)``, acting on column vectors.
+This equals ``scipy.spatial.transform.Rotation.from_euler(order.upper(), angles, degrees=True)`` (intrinsic axes).
+A joint's world transform is ``R_w = R_w(parent) R_local`` and ``p_w = p_w(parent) + R_w(parent) t_local``, where
+``t_local`` is the OFFSET with any position channels replacing the matching components.
+
+Every function is vectorised over frames (and any further leading axes); loops run over joints only. Inputs are
+never modified.
+
+Quaternions come in two clearly named layouts: scalar-first ``wxyz`` and scalar-last ``xyzw`` (scipy's). Both are
+returned in a canonical sign: ``w >= 0`` and, where ``w == 0``, the first non-zero vector component positive, so
+equal rotations give equal quaternions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.motion import POSITION_CHANNELS, ROTATION_CHANNELS, Motion
+
+__all__ = [
+    "EULER_ORDERS",
+    "Pose",
+    "axis_rotation",
+    "end_site_positions",
+    "euler_to_matrix",
+    "forward_kinematics",
+    "local_rotations",
+    "local_translations",
+    "matrix_from_quat_wxyz",
+    "matrix_from_quat_xyzw",
+    "matrix_to_euler",
+    "quat_wxyz_from_matrix",
+    "quat_xyzw_from_matrix",
+    "rotation_angle_between",
+    "skeleton_height",
+    "slerp_wxyz",
+]
+
+#: The six Tait-Bryan orders (three distinct axes) that ``matrix_to_euler`` inverts.
+EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+
+_AXIS = {"X": 0, "Y": 1, "Z": 2}
+_UP = {"X": 0, "Y": 1, "Z": 2}
+
+
+def axis_rotation(axis: str, angles_deg: np.ndarray) -> np.ndarray:
+    """Rotation matrices about one coordinate axis, ``(..., 3, 3)`` for angles ``(...)`` in degrees.
+
+    Right-handed: a positive angle turns the next axis towards the one after (X: y -> z, Y: z -> x, Z: x -> y).
+    """
+    a = np.deg2rad(np.asarray(angles_deg, dtype=np.float64))
+    c, s = np.cos(a), np.sin(a)
+    i = _AXIS[axis.upper()]
+    j, k = (i + 1) % 3, (i + 2) % 3
+    out = np.zeros(a.shape + (3, 3))
+    out[..., i, i] = 1.0
+    out[..., j, j] = c
+    out[..., k, k] = c
+    out[..., j, k] = -s
+    out[..., k, j] = s
+    return out
+
+
+def euler_to_matrix(angles_deg: np.ndarray, order: str = "ZXY") -> np.ndarray:
+    """Rotation matrices ``R = R_c1(a1) R_c2(a2) ... `` from Euler angles in the listed order (DESIGN.md s. 3).
+
+    Parameters
+    ----------
+    angles_deg : array, shape (..., k)
+        Angles in degrees, column ``i`` about axis ``order[i]``.
+    order : str of length k, 0 <= k <= 3
+        Axis letters as the channels are listed, e.g. ``"ZXY"``; fewer than three axes (``""``, ``"Z"``,
+        ``"XY"``) are allowed, and so are repeated axes.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        For three distinct axes this equals ``Rotation.from_euler(order.upper(), angles_deg, degrees=True)``.
+    """
+    order = order.upper()
+    a = np.asarray(angles_deg, dtype=np.float64)
+    if a.shape[-1:] != (len(order),):
+        raise ValueError(f"angles_deg has shape {a.shape}, expected (..., {len(order)}) for order {order!r}")
+    bad = [c for c in order if c not in _AXIS]
+    if bad:
+        raise ValueError(f"order {order!r}: unknown axis letter(s) {bad}")
+    lead = a.shape[:-1]
+    R = np.broadcast_to(np.eye(3), lead + (3, 3)).copy()
+    for n, axis in enumerate(order):
+        R = R @ axis_rotation(axis, a[..., n])
+    return R
+
+
+def matrix_to_euler(R: np.ndarray, order: str = "ZXY") -> np.ndarray:
+    """Euler angles (degrees) of rotation matrices for a three-distinct-axis ``order`` (principal branch).
+
+    Inverts :func:`euler_to_matrix`: ``R = R_i(a) R_j(b) R_k(c)`` with axes ``(i, j, k) = order``. With
+    ``e = +1`` for the cyclic orders (XYZ, YZX, ZXY) and ``-1`` otherwise, ``R[i, k] = e sin b``, so
+    ``b = asin(e R[i, k])`` in [-90, 90], ``a = atan2(-e R[j, k], R[k, k])`` and ``c = atan2(-e R[i, j], R[i, i])``
+    in (-180, 180]. At gimbal lock (``cos b`` below 1e-12) the split of the remaining rotation between ``a`` and
+    ``c`` is arbitrary: ``c = 0`` and ``a = atan2(e R[k, j], R[j, j])``.
+
+    Parameters
+    ----------
+    R : array, shape (..., 3, 3)
+    order : one of :data:`EULER_ORDERS`
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+    """
+    order = order.upper()
+    if order not in EULER_ORDERS:
+        raise ValueError(f"matrix_to_euler needs one of {EULER_ORDERS}, got {order!r}")
+    R = np.asarray(R, dtype=np.float64)
+    i, j, k = (_AXIS[c] for c in order)
+    e = 1.0 if (j - i) % 3 == 1 else -1.0
+    sb = np.clip(e * R[..., i, k], -1.0, 1.0)
+    # cos b from the two other entries of row i: accurate near the lock, where asin loses digits.
+    cb = np.hypot(R[..., i, i], R[..., i, j])
+    b = np.arctan2(sb, cb)
+    locked = cb < 1e-12
+    a = np.where(locked, np.arctan2(e * R[..., k, j], R[..., j, j]), np.arctan2(-e * R[..., j, k], R[..., k, k]))
+    c = np.where(locked, 0.0, np.arctan2(-e * R[..., i, j], R[..., i, i]))
+    out = np.rad2deg(np.stack([a, b, c], axis=-1))
+    # atan2 may return -180 (from a -0.0); the principal branch is (-180, 180].
+    out[..., 0] = np.where(out[..., 0] <= -180.0, out[..., 0] + 360.0, out[..., 0])
+    out[..., 2] = np.where(out[..., 2] <= -180.0, out[..., 2] + 360.0, out[..., 2])
+    return out
+
+
+def local_rotations(motion: Motion) -> np.ndarray:
+    """Local rotation of every joint in every frame, ``(F, J, 3, 3)``, from its rotation channels in file order.
+
+    A joint without rotation channels gets the identity; one with one or two gets the product of those.
+    """
+    sk = motion.skeleton
+    F = motion.n_frames
+    out = np.empty((F, len(sk), 3, 3))
+    for jn, joint in enumerate(sk.joints):
+        cols = [sk.channel_index(jn, ch) for ch in joint.channels if ch in ROTATION_CHANNELS]
+        out[:, jn] = euler_to_matrix(motion.values[:, cols], joint.rotation_order)
+    return out
+
+
+def local_translations(motion: Motion) -> np.ndarray:
+    """Local translation of every joint in every frame, ``(F, J, 3)``, in file units.
+
+    The OFFSET, with each listed position channel replacing its component (DESIGN.md section 3: position channels
+    replace OFFSET, they do not add to it).
+    """
+    sk = motion.skeleton
+    F = motion.n_frames
+    out = np.empty((F, len(sk), 3))
+    for jn, joint in enumerate(sk.joints):
+        out[:, jn] = np.asarray(joint.offset, dtype=np.float64)
+        for ch in joint.position_channels:
+            out[:, jn, POSITION_CHANNELS.index(ch)] = motion.values[:, sk.channel_index(jn, ch)]
+    return out
+
+
+@dataclass(frozen=True)
+class Pose:
+    """World pose of every joint in every frame.
+
+    Attributes
+    ----------
+    positions : ndarray, shape (F, J, 3)
+        Joint origins in world coordinates, file units.
+    rotations : ndarray, shape (F, J, 3, 3)
+        World orientation of each joint's frame (column vectors: ``world = R @ local``).
+    """
+
+    positions: np.ndarray
+    rotations: np.ndarray
+
+
+def forward_kinematics(motion: Motion) -> Pose:
+    """World positions and rotations of all joints (DESIGN.md section 3).
+
+    ``R_w[j] = R_w[parent] R_local[j]`` and ``p_w[j] = p_w[parent] + R_w[parent] t_local[j]``; roots use the
+    identity and the origin as parent. Joints are in depth-first order, so parents are done first.
+    """
+    sk = motion.skeleton
+    R_loc = local_rotations(motion)
+    t_loc = local_translations(motion)
+    R_w = np.empty_like(R_loc)
+    p_w = np.empty_like(t_loc)
+    for jn, joint in enumerate(sk.joints):
+        p = joint.parent
+        if p < 0:
+            R_w[:, jn] = R_loc[:, jn]
+            p_w[:, jn] = t_loc[:, jn]
+        else:
+            R_w[:, jn] = R_w[:, p] @ R_loc[:, jn]
+            p_w[:, jn] = p_w[:, p] + np.einsum("fab,fb->fa", R_w[:, p], t_loc[:, jn])
+    return Pose(positions=p_w, rotations=R_w)
+
+
+def end_site_positions(motion: Motion, pose: Pose | None = None) -> np.ndarray:
+    """World positions of all End Sites, ``(F, n_end_sites, 3)``, in skeleton order (joint order, then file order).
+
+    An End Site is ``p_w[j] + R_w[j] offset`` of its joint ``j``. ``pose`` defaults to ``forward_kinematics``.
+    """
+    if pose is None:
+        pose = forward_kinematics(motion)
+    F = pose.positions.shape[0]
+    cols = []
+    for jn, joint in enumerate(motion.skeleton.joints):
+        for site in joint.end_sites:
+            off = np.asarray(site.offset, dtype=np.float64)
+            cols.append(pose.positions[:, jn] + pose.rotations[:, jn] @ off)
+    if not cols:
+        return np.zeros((F, 0, 3))
+    return np.stack(cols, axis=1)
+
+
+def skeleton_height(motion: Motion, up_axis: str = "Y", pose: str = "first") -> float:
+    """Vertical extent (file units) of a clip's pose, joints and End Sites included.
+
+    Parameters
+    ----------
+    motion : Motion
+    up_axis : "X", "Y" or "Z"
+        World up axis (BVH convention: Y).
+    pose : "first" or "rest"
+        ``"first"`` (default) measures frame 0 as the channels give it; ``"rest"`` measures the OFFSET pose
+        (every channel zero, so position channels give a zero translation - not what most roots want; use it
+        for skeletons whose rest pose is upright). The first frame is the default because some exporters'
+        zero-rotation pose is not upright (Bandai-Namco's bones point along X in the OFFSETs). A clip with no
+        frames falls back to the rest pose.
+
+    Returns
+    -------
+    float
+        ``max - min`` of the up coordinate over all joints and End Sites.
+    """
+    ax = _UP[up_axis.upper()]
+    if pose not in ("first", "rest"):
+        raise ValueError(f"pose must be 'first' or 'rest', got {pose!r}")
+    if pose == "first" and motion.n_frames > 0:
+        m = motion.with_values(motion.values[:1])
+    else:
+        m = motion.with_values(np.zeros((1, motion.skeleton.n_channels)))
+    p = forward_kinematics(m)
+    pts = np.concatenate([p.positions[0], end_site_positions(m, p)[0]], axis=0)
+    return float(pts[:, ax].max() - pts[:, ax].min())
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Quaternions
+
+def _canonical_sign(q_wxyz: np.ndarray) -> np.ndarray:
+    """Flip quaternions (wxyz) so that w >= 0; where w == 0, the first non-zero of x, y, z is positive."""
+    q = np.array(q_wxyz, dtype=np.float64, copy=True)
+    key = q[..., 0].copy()
+    for n in (1, 2, 3):
+        key = np.where(key == 0.0, q[..., n], key)
+    q[key < 0] *= -1.0
+    return q
+
+
+def quat_wxyz_from_matrix(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(..., 4)`` scalar-first ``(w, x, y, z)`` of rotation matrices ``(..., 3, 3)``.
+
+    Shepperd's method: compute from whichever of ``w, x, y, z`` is largest (the best-conditioned of the four
+    formulae), then normalise and put in canonical sign (``w >= 0``).
+    """
+    R = np.asarray(R, dtype=np.float64)
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    tr = m00 + m11 + m22
+    # 4 w^2, 4 x^2, 4 y^2, 4 z^2 (up to rounding) - pick the largest per matrix.
+    cand = np.stack([1.0 + tr, 1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22], axis=-1)
+    best = np.argmax(cand, axis=-1)
+    s = np.sqrt(np.maximum(np.take_along_axis(cand, best[..., None], axis=-1)[..., 0], 1e-300))  # = 2|q_best|
+    d21 = R[..., 2, 1] - R[..., 1, 2]
+    d02 = R[..., 0, 2] - R[..., 2, 0]
+    d10 = R[..., 1, 0] - R[..., 0, 1]
+    s01 = R[..., 0, 1] + R[..., 1, 0]
+    s02 = R[..., 0, 2] + R[..., 2, 0]
+    s12 = R[..., 1, 2] + R[..., 2, 1]
+    rows = [
+        (s, d21 / s, d02 / s, d10 / s),
+        (d21 / s, s, s01 / s, s02 / s),
+        (d02 / s, s01 / s, s, s12 / s),
+        (d10 / s, s02 / s, s12 / s, s),
+    ]
+    q = np.select([best[..., None] == b for b in range(4)], [np.stack(r, axis=-1) for r in rows])
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return _canonical_sign(q)
+
+
+def matrix_from_quat_wxyz(q_wxyz: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` of quaternions ``(..., 4)`` scalar-first ``(w, x, y, z)``, normalised."""
+    q = np.asarray(q_wxyz, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    R = np.empty(q.shape[:-1] + (3, 3))
+    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    R[..., 0, 1] = 2 * (x * y - w * z)
+    R[..., 0, 2] = 2 * (x * z + w * y)
+    R[..., 1, 0] = 2 * (x * y + w * z)
+    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    R[..., 1, 2] = 2 * (y * z - w * x)
+    R[..., 2, 0] = 2 * (x * z - w * y)
+    R[..., 2, 1] = 2 * (y * z + w * x)
+    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+def quat_xyzw_from_matrix(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(..., 4)`` scalar-last ``(x, y, z, w)`` (scipy's layout), canonical sign ``w >= 0``."""
+    return np.roll(quat_wxyz_from_matrix(R), -1, axis=-1)
+
+
+def matrix_from_quat_xyzw(q_xyzw: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` of quaternions ``(..., 4)`` scalar-last ``(x, y, z, w)``."""
+    return matrix_from_quat_wxyz(np.roll(np.asarray(q_xyzw, dtype=np.float64), 1, axis=-1))
+
+
+def slerp_wxyz(q0: np.ndarray, q1: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+    """Spherical linear interpolation of scalar-first quaternions along the shortest path.
+
+    ``q(t) = sin((1-t) w) / sin(w) q0 + sin(t w) / sin(w) q1'`` with ``q1' = sign(<q0, q1>) q1`` (so the arc is at
+    most 90 degrees on the 3-sphere, i.e. 180 degrees of rotation) and ``cos w = |<q0, q1>|``; where ``w`` is
+    below 1e-8 the normalised linear blend is used (same limit, no 0/0). Broadcasts ``q0 (..., 4)``,
+    ``q1 (..., 4)`` and ``t (...)``; the result is normalised and in canonical sign.
+    """
+    q0 = np.asarray(q0, dtype=np.float64)
+    q1 = np.asarray(q1, dtype=np.float64)
+    q0 = q0 / np.linalg.norm(q0, axis=-1, keepdims=True)
+    q1 = q1 / np.linalg.norm(q1, axis=-1, keepdims=True)
+    t = np.asarray(t, dtype=np.float64)[..., None]
+    dot = np.sum(q0 * q1, axis=-1, keepdims=True)
+    q1 = np.where(dot < 0, -q1, q1)
+    dot = np.clip(np.abs(dot), -1.0, 1.0)
+    omega = np.arccos(dot)
+    small = omega < 1e-8
+    so = np.where(small, 1.0, np.sin(omega))
+    w0 = np.where(small, 1.0 - t, np.sin((1.0 - t) * omega) / so)
+    w1 = np.where(small, t, np.sin(t * omega) / so)
+    q = w0 * q0 + w1 * q1
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return _canonical_sign(q)
+
+
+def rotation_angle_between(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    """Geodesic angle (radians, in [0, pi]) between rotations ``Ra`` and ``Rb``, broadcast over ``(..., 3, 3)``.
+
+    The angle of ``M = Ra^T Rb``: ``atan2(sin, cos)`` with ``cos = (tr M - 1) / 2`` and ``sin`` the norm of the
+    axial vector of the skew part of ``M``; unlike ``arccos`` alone this keeps full precision for tiny angles.
+    """
+    Ra = np.asarray(Ra, dtype=np.float64)
+    Rb = np.asarray(Rb, dtype=np.float64)
+    M = np.swapaxes(Ra, -1, -2) @ Rb
+    cos = (M[..., 0, 0] + M[..., 1, 1] + M[..., 2, 2] - 1.0) / 2.0
+    ax = np.stack([M[..., 2, 1] - M[..., 1, 2], M[..., 0, 2] - M[..., 2, 0], M[..., 1, 0] - M[..., 0, 1]], axis=-1)
+    sin = 0.5 * np.linalg.norm(ax, axis=-1)
+    return np.arctan2(sin, cos)

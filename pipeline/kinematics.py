@@ -16,11 +16,11 @@ equal rotations give equal quaternions.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pipeline.motion import POSITION_CHANNELS, ROTATION_CHANNELS, Motion
+from pipeline.motion import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton
 
 __all__ = [
     "EULER_ORDERS",
@@ -230,10 +230,10 @@ def skeleton_height(motion: Motion, up_axis: str = "Y", pose: str = "first") -> 
         World up axis (BVH convention: Y).
     pose : "first" or "rest"
         ``"first"`` (default) measures frame 0 as the channels give it; ``"rest"`` measures the OFFSET pose
-        (every channel zero, so position channels give a zero translation - not what most roots want; use it
-        for skeletons whose rest pose is upright). The first frame is the default because some exporters'
-        zero-rotation pose is not upright (Bandai-Namco's bones point along X in the OFFSETs). A clip with no
-        frames falls back to the rest pose.
+        (channels ignored: every joint at its OFFSET, no rotation). The first frame is the default because
+        some exporters' OFFSET pose is not upright (Bandai-Namco's spine OFFSETs point along X, and its
+        6-channel joints get their real translations only from the channels). A clip with no frames falls back
+        to the rest pose.
 
     Returns
     -------
@@ -246,7 +246,9 @@ def skeleton_height(motion: Motion, up_axis: str = "Y", pose: str = "first") -> 
     if pose == "first" and motion.n_frames > 0:
         m = motion.with_values(motion.values[:1])
     else:
-        m = motion.with_values(np.zeros((1, motion.skeleton.n_channels)))
+        # The OFFSET pose: drop every channel, so each joint sits at its OFFSET with no rotation.
+        bare = Skeleton(tuple(replace(j, channels=()) for j in motion.skeleton.joints))
+        m = Motion(bare, np.zeros((1, 0)), motion.frame_time_s)
     p = forward_kinematics(m)
     pts = np.concatenate([p.positions[0], end_site_positions(m, p)[0]], axis=0)
     return float(pts[:, ax].max() - pts[:, ax].min())

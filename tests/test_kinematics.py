@@ -219,11 +219,11 @@ def test_fk_does_not_modify_motion() -> None:
 
 
 def test_skeleton_height_of_chain() -> None:
-    # frame 0: Y of joints and tip are 2, 2, 2, 2 -> height 0; rest pose (channels zero): Y 0, 0, 0, 2 -> 2;
-    # with up Z, frame 0 spans 3..12.
+    # frame 0: Y of joints and tip are 2, 2, 2, 2 -> height 0; rest pose (OFFSETs only): Y 100, 110, 110, 112
+    # -> 12; with up Z, frame 0 spans 3..12.
     m = _chain()
     assert skeleton_height(m) == pytest.approx(0.0, abs=1e-12)
-    assert skeleton_height(m, pose="rest") == pytest.approx(2.0)
+    assert skeleton_height(m, pose="rest") == pytest.approx(12.0)
     assert skeleton_height(m, up_axis="Z") == pytest.approx(9.0)
 
 

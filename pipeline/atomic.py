@@ -16,6 +16,7 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
+        os.fchmod(fd, 0o644)  # mkstemp's 0600 would make outputs unreadable to the rest of a studio
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()

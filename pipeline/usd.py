@@ -1,0 +1,330 @@
+"""Export a :class:`~pipeline.motion.Motion` to UsdSkel (``.usda`` / ``.usdc`` / ``.usd``) with usd-core.
+
+``pxr`` is imported lazily inside the functions, so importing this module (and the CLI) stays cheap and works
+without usd-core until an export is actually asked for.
+
+Layout of the written stage (DESIGN.md section 2: I/O knows nothing about the elastic maths)::
+
+    #usda 1.0  (upAxis = "Y", metersPerUnit = unit of the clip, timeCodesPerSecond = framesPerSecond = fps,
+                startTimeCode = 0, endTimeCode = frames - 1, defaultPrim = "Motion",
+                customLayerData = {elasticMocap = {...run metadata...}})
+    def SkelRoot "Motion"
+        def Skeleton "Skeleton"            (one per BVH ROOT; "Skeleton_<root>" when the file has several)
+            uniform token[] joints          hierarchical joint paths "Hips", "Hips/LeftUpLeg", ...
+            uniform token[] jointNames      the Motion's joint names (the file's spelling, unique)
+            uniform matrix4d[] restTransforms   local, from the OFFSETs (BVH rest pose, no rotation)
+            uniform matrix4d[] bindTransforms   world (skeleton space) of that rest pose
+            rel skel:animationSource = <../Animation>
+        def SkelAnimation "Animation"       ("Animation_<root>" with several roots)
+            float3[] translations.timeSamples   local translation per frame (position channels replace OFFSET)
+            quatf[] rotations.timeSamples       local rotation per frame
+            half3[] scales = ones               constant: BVH has no scale channels
+
+Design choices (and why)
+------------------------
+* **Joint paths.** UsdSkel's ``joints`` must be SdfPath tokens, so each joint name is sanitised to an ASCII
+  identifier (``[A-Za-z_][A-Za-z0-9_]*``; every other character becomes ``_``; a leading digit gets a ``_``
+  prefix; ``mixamorig:Hips`` -> ``mixamorig_Hips``, ``Bip01 L Thigh`` -> ``Bip01_L_Thigh``) and made unique over
+  the whole skeleton with ``_2``, ``_3`` suffixes (unique leaf names also help DCCs that name bones by the leaf).
+* **Original names.** The schema's own optional ``jointNames`` attribute (any token, one per joint, unique)
+  holds the Motion's joint names, i.e. the file's spelling (with the parser's ``~2`` suffix only for duplicate
+  names); the exact original spellings, duplicates included, are also kept in the Skeleton prim's
+  ``customData["elasticMocap"]["originalJointNames"]``.
+* **Rest and bind.** ``restTransforms`` are the BVH rest pose (OFFSET translation, identity rotation) in local
+  space, not the first frame: that is the pose the file defines, independent of which frames were exported,
+  and it is what Blender's BVH importer uses as the armature's rest. ``bindTransforms`` are the same pose in
+  skeleton (world) space.
+* **Several ROOTs.** One Skeleton + SkelAnimation pair per root under the one SkelRoot, rather than a synthetic
+  common root joint: every exported joint is a real BVH joint, and each Skeleton is an ordinary single-root
+  hierarchy that every DCC importer understands. A single-root clip gets the plain names above.
+* **Units.** Lengths are written in the clip's own units and ``metersPerUnit`` says what they are (the USD way
+  of carrying a unit); it defaults to :func:`pipeline.metrics.guess_unit` (which lives in ``metrics.py``
+  because the metrics need it too).
+* **Quaternion signs** are chosen continuous over time (``q_k . q_{k-1} >= 0``) so that a player interpolating
+  between samples does not take the long way round.
+* **Reproducible bytes.** Nothing time- or machine-dependent is written; the same inputs give byte-identical
+  ``.usda`` text. ``customLayerData`` is a dictionary (sorted by key by USD itself).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.atomic import write_bytes_atomic
+from pipeline.motion import Motion
+
+__all__ = ["export_usd", "usd_bytes", "joint_paths", "sanitize_identifier", "USD_FORMATS"]
+
+#: File extensions we write, and the Sdf file format each one means (``.usd`` is binary crate by default).
+USD_FORMATS = {".usda": "usda", ".usdc": "usdc", ".usd": "usdc"}
+
+#: Name of the SkelRoot prim (also the stage's defaultPrim).
+ROOT_PRIM = "Motion"
+
+_INVALID = re.compile(r"[^A-Za-z0-9_]")
+
+
+def sanitize_identifier(name: str) -> str:
+    """A valid ASCII USD identifier made from ``name`` (invalid characters -> ``_``; never empty)."""
+    ident = _INVALID.sub("_", name.strip())
+    if not ident:
+        ident = "joint"
+    if ident[0].isdigit():
+        ident = "_" + ident
+    return ident
+
+
+def _unique_identifiers(names: list[str]) -> list[str]:
+    """Sanitised identifiers, unique over the list (``_2``, ``_3`` ... appended in order of appearance)."""
+    taken: set[str] = set()
+    out: list[str] = []
+    for name in names:
+        base = sanitize_identifier(name)
+        ident, k = base, 2
+        while ident in taken:
+            ident, k = f"{base}_{k}", k + 1
+        taken.add(ident)
+        out.append(ident)
+    return out
+
+
+def joint_paths(motion: Motion) -> list[str]:
+    """Hierarchical UsdSkel joint path of every joint, in skeleton order (``"Hips/LeftUpLeg/LeftLeg"``).
+
+    Paths are relative to the joint's own root (each root starts a Skeleton of its own).
+    """
+    joints = motion.skeleton.joints
+    idents = _unique_identifiers([j.name for j in joints])
+    paths: list[str] = []
+    for i, j in enumerate(joints):
+        paths.append(idents[i] if j.parent < 0 else f"{paths[j.parent]}/{idents[i]}")
+    return paths
+
+
+def _root_groups(motion: Motion) -> list[list[int]]:
+    """Joint indices of each root's subtree, in skeleton (depth-first) order, one list per root."""
+    parents = motion.skeleton.parents
+    root_of = np.empty(len(parents), dtype=np.int64)
+    for i, p in enumerate(parents):
+        root_of[i] = i if p < 0 else root_of[p]
+    return [[int(i) for i in np.flatnonzero(root_of == r)] for r in motion.skeleton.roots]
+
+
+def _continuous_quats_xyzw(quats: np.ndarray) -> np.ndarray:
+    """Flip quaternion signs (F, J, 4) so that consecutive frames of a joint have a non-negative dot product."""
+    q = np.array(quats, dtype=np.float64)
+    if len(q) == 0:
+        return q
+    # Frame 0: a fixed hemisphere (w >= 0) so that the output does not depend on the converter's sign choice.
+    q[0] *= np.where(q[0, :, 3:4] < 0.0, -1.0, 1.0)
+    for k in range(1, len(q)):
+        dots = np.einsum("jc,jc->j", q[k], q[k - 1])
+        q[k] *= np.where(dots < 0.0, -1.0, 1.0)[:, None]
+    return q
+
+
+def _to_vt_value(value: Any) -> Any:
+    """A value USD can store in a dictionary (customLayerData); JSON text for anything it cannot."""
+    from pxr import Vt
+
+    if isinstance(value, bool | str):
+        return value
+    if isinstance(value, int | np.integer):
+        v = int(value)
+        return v if -(2**63) <= v < 2**63 else str(v)
+    if isinstance(value, float | np.floating):
+        return float(value)
+    if isinstance(value, Mapping):
+        return {str(k): _to_vt_value(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
+    if isinstance(value, list | tuple | np.ndarray):
+        items = list(np.asarray(value).tolist()) if isinstance(value, np.ndarray) else list(value)
+        if items and all(isinstance(x, str) for x in items):
+            return Vt.StringArray(items)
+        if items and all(isinstance(x, int | float) and not isinstance(x, bool) for x in items):
+            return Vt.DoubleArray([float(x) for x in items])
+    if isinstance(value, Path):
+        return str(value)
+    return json.dumps(value, sort_keys=True, default=str)
+
+
+def _build_stage(motion: Motion, meters_per_unit: float | None, metadata: Mapping[str, Any] | None):
+    """The UsdSkel stage of ``motion`` on an anonymous in-memory layer (nothing is written to disk)."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
+
+    from pipeline import __version__
+    from pipeline.kinematics import local_rotations, local_translations, quat_xyzw_from_matrix
+    from pipeline.metrics import guess_unit
+
+    if meters_per_unit is None:
+        unit_name, meters_per_unit = guess_unit(motion)
+    else:
+        unit_name = "given"
+    meters_per_unit = float(meters_per_unit)
+    if not (math.isfinite(meters_per_unit) and meters_per_unit > 0):
+        raise ValueError(f"meters_per_unit must be positive and finite, got {meters_per_unit}")
+
+    skel = motion.skeleton
+    n_frames, n_joints = motion.n_frames, len(skel)
+    fps = float(motion.fps)
+    paths = joint_paths(motion)
+    offsets = np.array([j.offset for j in skel.joints], dtype=np.float64).reshape(n_joints, 3)
+
+    layer = Sdf.Layer.CreateAnonymous(".usda")
+    stage = Usd.Stage.Open(layer)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
+    stage.SetTimeCodesPerSecond(fps)
+    stage.SetFramesPerSecond(fps)
+    stage.SetStartTimeCode(0.0)
+    stage.SetEndTimeCode(float(max(n_frames - 1, 0)))
+
+    info = {
+        "generator": f"elastic-mocap {__version__}",
+        "unit": unit_name,
+        "metersPerUnit": meters_per_unit,
+        "frames": n_frames,
+        "framesPerSecond": fps,
+        "frameTimeSeconds": float(motion.frame_time_s),
+    }
+    if motion.frame_time_literal is not None:
+        info["frameTimeLiteral"] = motion.frame_time_literal
+    if metadata:
+        info["run"] = dict(metadata)
+    layer.customLayerData = {"elasticMocap": _to_vt_value(info)}
+
+    root = UsdSkel.Root.Define(stage, f"/{ROOT_PRIM}")
+    stage.SetDefaultPrim(root.GetPrim())
+
+    if n_frames:
+        rot = local_rotations(motion)  # (F, J, 3, 3), column vectors
+        trans = local_translations(motion)  # (F, J, 3)
+        quats = np.asarray(quat_xyzw_from_matrix(rot.reshape(-1, 3, 3)), dtype=np.float64)
+        quats = _continuous_quats_xyzw(quats.reshape(n_frames, n_joints, 4))
+
+    groups = _root_groups(motion)
+    several = len(groups) > 1
+    for group in groups:
+        suffix = f"_{paths[group[0]]}" if several else ""
+        skel_prim = UsdSkel.Skeleton.Define(stage, f"/{ROOT_PRIM}/Skeleton{suffix}")
+        anim = UsdSkel.Animation.Define(stage, f"/{ROOT_PRIM}/Animation{suffix}")
+        joint_tokens = Vt.TokenArray([paths[i] for i in group])
+        skel_prim.CreateJointsAttr(joint_tokens)
+        skel_prim.CreateJointNamesAttr(Vt.TokenArray([skel.joints[i].name for i in group]))
+        skel_prim.GetPrim().SetCustomDataByKey(
+            "elasticMocap:originalJointNames", Vt.StringArray([skel.joints[i].original_name for i in group])
+        )
+
+        # Rest pose of the file: identity rotations, OFFSET translations (Gf matrices are row-vector:
+        # the translation is the last row). World = sum of the offsets along the chain.
+        local_index = {g: k for k, g in enumerate(group)}
+        world = np.zeros((len(group), 3))
+        rest = np.tile(np.eye(4), (len(group), 1, 1))
+        bind = np.tile(np.eye(4), (len(group), 1, 1))
+        for k, g in enumerate(group):
+            parent = skel.joints[g].parent
+            world[k] = offsets[g] + (world[local_index[parent]] if parent >= 0 else 0.0)
+            rest[k, 3, :3] = offsets[g]
+            bind[k, 3, :3] = world[k]
+        skel_prim.CreateRestTransformsAttr(Vt.Matrix4dArray.FromNumpy(rest))
+        skel_prim.CreateBindTransformsAttr(Vt.Matrix4dArray.FromNumpy(bind))
+
+        anim.CreateJointsAttr(joint_tokens)
+        t_attr = anim.CreateTranslationsAttr()
+        r_attr = anim.CreateRotationsAttr()
+        anim.CreateScalesAttr(Vt.Vec3hArray(len(group), Gf.Vec3h(1.0, 1.0, 1.0)))
+        if n_frames:
+            t_g = np.ascontiguousarray(trans[:, group], dtype=np.float32)
+            q_g = np.ascontiguousarray(quats[:, group], dtype=np.float32)  # Gf.Quatf memory order: x, y, z, w
+            for k in range(n_frames):
+                t_attr.Set(Vt.Vec3fArray.FromNumpy(t_g[k]), Usd.TimeCode(k))
+                r_attr.Set(Vt.QuatfArray.FromNumpy(q_g[k]), Usd.TimeCode(k))
+        else:
+            # No frames: the animation holds the rest pose as its default value.
+            t_attr.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(offsets[group], dtype=np.float32)))
+            r_attr.Set(Vt.QuatfArray(len(group), Gf.Quatf(1.0, 0.0, 0.0, 0.0)))
+
+        binding = UsdSkel.BindingAPI.Apply(skel_prim.GetPrim())
+        binding.CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+    return stage
+
+
+def _format_of(path: str | os.PathLike[str], fmt: str | None) -> str:
+    if fmt is not None:
+        if fmt not in ("usda", "usdc"):
+            raise ValueError(f"unknown USD format {fmt!r}; expected 'usda' or 'usdc'")
+        return fmt
+    ext = Path(path).suffix.lower()
+    if ext not in USD_FORMATS:
+        raise ValueError(f"{os.fspath(path)}: unknown USD extension {ext!r}; expected one of {sorted(USD_FORMATS)}")
+    return USD_FORMATS[ext]
+
+
+def _crate_bytes(layer) -> bytes:
+    """Binary (usdc) bytes of ``layer``: Sdf can write crate files only to a path, so go through a temp file."""
+    fd, tmp = tempfile.mkstemp(suffix=".usdc", prefix="elastic-mocap-")
+    os.close(fd)
+    try:
+        if not layer.Export(tmp):
+            raise OSError(f"usd-core could not write {tmp}")
+        return Path(tmp).read_bytes()
+    finally:
+        os.unlink(tmp)
+
+
+def usd_bytes(
+    motion: Motion,
+    *,
+    fmt: str = "usda",
+    meters_per_unit: float | None = None,
+    metadata: Mapping[str, Any] | None = None,
+) -> bytes:
+    """The bytes of the UsdSkel export of ``motion`` (what :func:`export_usd` would write), without a file.
+
+    Parameters
+    ----------
+    motion : Motion
+    fmt : {"usda", "usdc"}
+        Text (via ``SdfLayer.ExportToString``) or binary crate (via a temporary file).
+    meters_per_unit : float, optional
+        Length of one file unit in metres; default :func:`pipeline.metrics.guess_unit`.
+    metadata : dict, optional
+        Run metadata, stored under ``customLayerData["elasticMocap"]["run"]`` (JSON-like values; anything USD
+        cannot hold natively is stored as JSON text).
+
+    Returns
+    -------
+    bytes
+        Identical for identical inputs (``usda``).
+    """
+    fmt = _format_of("x." + fmt, fmt)
+    stage = _build_stage(motion, meters_per_unit, metadata)
+    layer = stage.GetRootLayer()
+    if fmt == "usda":
+        return layer.ExportToString().encode("utf-8")
+    return _crate_bytes(layer)
+
+
+def export_usd(
+    motion: Motion,
+    path: str | os.PathLike[str],
+    *,
+    meters_per_unit: float | None = None,
+    metadata: Mapping[str, Any] | None = None,
+) -> None:
+    """Write ``motion`` as a UsdSkel stage to ``path`` (format from the extension: .usda, .usdc, .usd).
+
+    The write is atomic (:func:`pipeline.atomic.write_bytes_atomic`: a temporary file in the target folder,
+    then renamed over ``path``), so a failure never leaves a partial file. The module docstring describes the
+    stage.
+    """
+    data = usd_bytes(motion, fmt=_format_of(path, None), meters_per_unit=meters_per_unit, metadata=metadata)
+    write_bytes_atomic(path, data)

@@ -1,0 +1,257 @@
+"""UsdSkel export: re-opened with real usd-core, compared with our forward kinematics, validated by usd-core."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.kinematics import forward_kinematics, skeleton_height
+from pipeline.motion import EndSite, Joint, Motion, Skeleton
+from pipeline.usd import export_usd, joint_paths, usd_bytes
+
+pxr = pytest.importorskip("pxr", reason="usd-core is a runtime dependency; it must be installed")
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation  # noqa: E402
+
+DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "bvh"
+REAL_CLIPS = sorted(DATA.glob("*/*.bvh")) if DATA.is_dir() else []
+
+ROT = ("Zrotation", "Xrotation", "Yrotation")
+POS = ("Xposition", "Yposition", "Zposition")
+
+
+def _hand_motion(n_frames: int = 12, seed: int = 0) -> Motion:
+    """Two roots, names that are not USD identifiers (colon, spaces, leading digit, a clash after
+    sanitising), mixed rotation orders, a 6-channel non-root joint, End Sites; random large angles."""
+    joints = (
+        Joint("Hips", -1, (0.0, 90.0, 0.0), POS + ROT),
+        Joint("mixamorig:Spine", 0, (0.0, 10.0, 0.0), ("Zrotation", "Xrotation", "Yrotation")),
+        Joint("Bip01 L Thigh", 0, (10.0, 0.0, 0.0), ("Xrotation", "Yrotation", "Zrotation")),
+        Joint("Left Knee", 2, (0.0, -40.0, 0.0), ("Yrotation", "Zrotation", "Xrotation")),
+        Joint("Left:Knee", 3, (0.0, -40.0, 0.0), POS + ("Zrotation", "Yrotation", "Xrotation"),
+              end_sites=(EndSite((0.0, 0.0, 5.0)),)),
+        Joint("Prop", -1, (50.0, 90.0, 0.0), POS + ROT),
+        Joint("2nd", 5, (0.0, 20.0, 0.0), ROT, end_sites=(EndSite((0.0, 3.0, 0.0), "Tip"),)),
+    )
+    sk = Skeleton(joints)
+    rng = np.random.default_rng(seed)
+    values = rng.uniform(-175.0, 175.0, size=(n_frames, sk.n_channels))
+    # Position channels: near the offsets plus a walk along +Z, so the clip travels like a real one.
+    for jn, j in enumerate(sk.joints):
+        for axis, ch in enumerate(POS):
+            if ch in j.channels:
+                col = sk.channel_index(jn, ch)
+                values[:, col] = j.offset[axis] + rng.normal(0.0, 3.0, n_frames) + (axis == 2) * np.arange(n_frames)
+    return Motion(sk, values, 1.0 / 30.0, "0.0333333", source="hand-made")
+
+
+def _open(data: bytes, fmt: str = "usda") -> Usd.Stage:
+    layer = Sdf.Layer.CreateAnonymous("." + fmt)
+    assert layer.ImportFromString(data.decode("utf-8"))
+    return Usd.Stage.Open(layer)
+
+
+def _skeletons(stage: Usd.Stage) -> list[UsdSkel.Skeleton]:
+    return [UsdSkel.Skeleton(p) for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton)]
+
+
+def _usd_positions(stage: Usd.Stage, motion: Motion, frames) -> np.ndarray:
+    """Joint positions (len(frames), J, 3) in our joint order, computed by UsdSkel from the stage alone.
+
+    Joints are matched through the ``jointNames`` attribute; skeleton space equals world space here because
+    neither the SkelRoot nor the Skeletons carry a transform (asserted).
+    """
+    cache = UsdSkel.Cache()
+    root = UsdSkel.Root(stage.GetDefaultPrim())
+    assert root and cache.Populate(root, Usd.PrimDefaultPredicate)
+    xf = UsdGeom.XformCache()
+    out = np.full((len(frames), len(motion.skeleton), 3), np.nan)
+    for skel in _skeletons(stage):
+        query = cache.GetSkelQuery(skel)
+        assert query, f"no skeleton query for {skel.GetPath()}"
+        assert np.allclose(np.array(xf.GetLocalToWorldTransform(skel.GetPrim())), np.eye(4))
+        cols = [motion.skeleton.index(n) for n in skel.GetJointNamesAttr().Get()]
+        for k, f in enumerate(frames):
+            mats = np.array(query.ComputeJointSkelTransforms(Usd.TimeCode(f)))
+            out[k, cols] = mats[:, 3, :3]  # Gf matrices are row-vector: translation is the last row
+    assert not np.isnan(out).any(), "some joints are missing from the exported skeletons"
+    return out
+
+
+def _validation_errors(stage: Usd.Stage) -> list[str]:
+    """Every validator usd-core's registry lists, run through one ValidationContext on the whole stage."""
+    registry = UsdValidation.ValidationRegistry()
+    validators = registry.GetOrLoadAllValidators()
+    assert len(validators) >= 20, "usd-core's validator registry looks empty"
+    errors = UsdValidation.ValidationContext(validators).Validate(stage)
+    return [e.GetErrorAsString() for e in errors]
+
+
+def _check_fk(stage: Usd.Stage, motion: Motion, frames) -> float:
+    want = forward_kinematics(motion).positions[list(frames)]
+    got = _usd_positions(stage, motion, frames)
+    err = float(np.abs(got - want).max())
+    height = skeleton_height(motion)
+    assert err <= 1e-4 * height, f"UsdSkel positions differ from forward kinematics by {err} (height {height})"
+    return err
+
+
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def test_hand_made_clip_positions_match_forward_kinematics():
+    m = _hand_motion()
+    stage = _open(usd_bytes(m, meters_per_unit=0.01))
+    _check_fk(stage, m, range(m.n_frames))
+
+
+def test_hand_made_clip_passes_every_usd_validator():
+    stage = _open(usd_bytes(_hand_motion(), meters_per_unit=0.01, metadata={"method": "linear", "tau": 0.5}))
+    errors = _validation_errors(stage)
+    assert errors == [], "\n".join(errors)
+
+
+def test_stage_metadata_and_layout():
+    m = _hand_motion(n_frames=7).with_values(_hand_motion(n_frames=7).values, frame_time_s=1.0 / 120.0)
+    meta = {"method": "elastic-landmarks", "tau": 0.25, "landmarks": [3.5, 10.0], "clips": ["a.bvh", "b.bvh"],
+            "options": {"M": 7, "refine": True}}
+    stage = _open(usd_bytes(m, meters_per_unit=0.0254, metadata=meta))
+    assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y
+    assert UsdGeom.GetStageMetersPerUnit(stage) == pytest.approx(0.0254)
+    assert stage.GetTimeCodesPerSecond() == pytest.approx(120.0)
+    assert stage.GetFramesPerSecond() == pytest.approx(120.0)
+    assert stage.GetStartTimeCode() == 0.0 and stage.GetEndTimeCode() == 6.0
+    assert stage.GetDefaultPrim().IsA(UsdSkel.Root)
+
+    run = stage.GetRootLayer().customLayerData["elasticMocap"]["run"]
+    assert run["method"] == "elastic-landmarks" and run["tau"] == 0.25
+    assert list(run["landmarks"]) == [3.5, 10.0] and list(run["clips"]) == ["a.bvh", "b.bvh"]
+    assert run["options"]["M"] == 7 and run["options"]["refine"] is True
+
+    # Two roots -> two Skeletons, each bound to its own animation with time samples on every frame.
+    skels = _skeletons(stage)
+    assert len(skels) == 2
+    all_paths, all_names = [], []
+    for skel in skels:
+        anim_path = UsdSkel.BindingAPI(skel.GetPrim()).GetAnimationSourceRel().GetTargets()
+        assert len(anim_path) == 1
+        anim = UsdSkel.Animation(stage.GetPrimAtPath(anim_path[0]))
+        assert anim and list(anim.GetJointsAttr().Get()) == list(skel.GetJointsAttr().Get())
+        assert anim.GetTranslationsAttr().GetTimeSamples() == [float(k) for k in range(7)]
+        assert anim.GetRotationsAttr().GetTimeSamples() == [float(k) for k in range(7)]
+        assert anim.GetTranslationsAttr().GetTypeName() == Sdf.ValueTypeNames.Float3Array
+        assert anim.GetRotationsAttr().GetTypeName() == Sdf.ValueTypeNames.QuatfArray
+        assert anim.GetScalesAttr().GetTypeName() == Sdf.ValueTypeNames.Half3Array
+        assert np.array(anim.GetScalesAttr().Get(3.0)).tolist() == [[1.0, 1.0, 1.0]] * len(skel.GetJointsAttr().Get())
+        all_paths += list(skel.GetJointsAttr().Get())
+        all_names += list(skel.GetJointNamesAttr().Get())
+        originals = skel.GetPrim().GetCustomDataByKey("elasticMocap:originalJointNames")
+        assert list(originals) == [m.skeleton.joints[m.skeleton.index(n)].original_name
+                                   for n in skel.GetJointNamesAttr().Get()]
+
+    assert sorted(all_names) == sorted(m.skeleton.names)
+    assert len(set(all_paths)) == len(all_paths)
+    for p in all_paths:
+        for element in p.split("/"):
+            assert Sdf.Path.IsValidIdentifier(element), p
+    assert "Hips/Bip01_L_Thigh/Left_Knee/Left_Knee_2" in all_paths  # hierarchical, clash resolved
+    assert "Prop/_2nd" in all_paths  # leading digit
+
+
+def test_rest_and_bind_transforms_are_the_offset_pose():
+    m = _hand_motion(n_frames=3)
+    stage = _open(usd_bytes(m, meters_per_unit=0.01))
+    rest_pose = m.with_values(np.zeros((1, m.skeleton.n_channels)))
+    # Position channels at zero would move the joints: the rest pose is the OFFSETs, so write those instead.
+    vals = np.zeros((1, m.skeleton.n_channels))
+    for jn, j in enumerate(m.skeleton.joints):
+        for axis, ch in enumerate(POS):
+            if ch in j.channels:
+                vals[0, m.skeleton.channel_index(jn, ch)] = j.offset[axis]
+    world = forward_kinematics(rest_pose.with_values(vals)).positions[0]
+    for skel in _skeletons(stage):
+        cols = [m.skeleton.index(n) for n in skel.GetJointNamesAttr().Get()]
+        rest = np.array(skel.GetRestTransformsAttr().Get())
+        bind = np.array(skel.GetBindTransformsAttr().Get())
+        np.testing.assert_allclose(rest[:, :3, :3], np.tile(np.eye(3), (len(cols), 1, 1)))
+        np.testing.assert_allclose(rest[:, 3, :3], [m.skeleton.joints[c].offset for c in cols])
+        np.testing.assert_allclose(bind[:, 3, :3], world[cols], atol=1e-12)
+
+
+def test_same_input_gives_identical_bytes_and_inputs_are_untouched():
+    m = _hand_motion()
+    before = m.values.copy()
+    meta = {"b": 1, "a": [1, 2], "z": {"y": "x"}}
+    a = usd_bytes(m, metadata=meta)
+    b = usd_bytes(_hand_motion(), metadata=dict(reversed(list(meta.items()))))
+    assert a == b
+    np.testing.assert_array_equal(m.values, before)
+    assert meta == {"b": 1, "a": [1, 2], "z": {"y": "x"}}
+
+
+def test_quaternions_are_sign_continuous():
+    m = _hand_motion(n_frames=30, seed=3)
+    stage = _open(usd_bytes(m, meters_per_unit=0.01))
+    for skel in _skeletons(stage):
+        anim = UsdSkel.Animation(stage.GetPrimAtPath(
+            UsdSkel.BindingAPI(skel.GetPrim()).GetAnimationSourceRel().GetTargets()[0]))
+        attr = anim.GetRotationsAttr()
+        q = np.array([[[*r.GetImaginary(), r.GetReal()] for r in attr.Get(float(k))] for k in range(30)])
+        assert (np.einsum("fjc,fjc->fj", q[1:], q[:-1]) >= 0).all()
+
+
+def test_export_files_usda_usdc_atomic(tmp_path):
+    m = _hand_motion()
+    export_usd(m, tmp_path / "out.usda", meters_per_unit=0.01)
+    assert (tmp_path / "out.usda").read_bytes() == usd_bytes(m, meters_per_unit=0.01)
+    for name in ("out.usdc", "out.usd"):
+        export_usd(m, tmp_path / name, meters_per_unit=0.01)
+        assert (tmp_path / name).read_bytes()[:8] == b"PXR-USDC"  # binary crate, also for .usd
+        stage = Usd.Stage.Open(str(tmp_path / name))
+        _check_fk(stage, m, [0, 5, 11])
+    assert usd_bytes(m, fmt="usdc", meters_per_unit=0.01)[:8] == b"PXR-USDC"
+    # Failures leave neither the target nor a temp file behind.
+    with pytest.raises(ValueError, match="meters_per_unit"):
+        export_usd(m, tmp_path / "bad.usda", meters_per_unit=-1.0)
+    with pytest.raises(ValueError, match="extension"):
+        export_usd(m, tmp_path / "bad.fbx")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.usd", "out.usda", "out.usdc"]
+
+
+def test_zero_and_one_frame_clips_export_and_validate():
+    m = _hand_motion(n_frames=1)
+    for clip in (m, m.with_values(np.zeros((0, m.skeleton.n_channels)))):
+        stage = _open(usd_bytes(clip, meters_per_unit=0.01))
+        assert stage.GetEndTimeCode() == 0.0
+        errors = _validation_errors(stage)
+        assert errors == [], "\n".join(errors)
+    _check_fk(_open(usd_bytes(m, meters_per_unit=0.01)), m, [0])
+
+
+def test_joint_paths_are_hierarchical():
+    m = _hand_motion(n_frames=1)
+    paths = joint_paths(m)
+    for j, p in zip(m.skeleton.joints, paths, strict=True):
+        if j.parent >= 0:
+            assert p.rsplit("/", 1)[0] == paths[j.parent]
+        else:
+            assert "/" not in p
+
+
+@pytest.mark.skipif(not REAL_CLIPS, reason=f"shared real clips not found at {DATA}")
+@pytest.mark.parametrize("path", REAL_CLIPS, ids=lambda p: p.stem)
+def test_real_clip_exports_match_forward_kinematics_and_validate(path):
+    from pipeline.bvh import read_bvh
+    from pipeline.metrics import guess_unit
+
+    m = read_bvh(path)
+    stage = _open(usd_bytes(m, metadata={"source": path.name}))
+    unit, mpu = guess_unit(m)
+    assert UsdGeom.GetStageMetersPerUnit(stage) == pytest.approx(mpu)
+    assert stage.GetTimeCodesPerSecond() == pytest.approx(m.fps)
+    assert stage.GetEndTimeCode() == m.n_frames - 1
+    frames = sorted({0, 1, m.n_frames // 3, m.n_frames // 2, m.n_frames - 1})
+    _check_fk(stage, m, frames)
+    errors = _validation_errors(stage)
+    assert errors == [], "\n".join(errors)

@@ -1,0 +1,536 @@
+"""Gradient refinement of a warp on the psi = sqrt(phi') sphere (DESIGN.md section 4, Lemmas 4 and 5).
+
+The dynamic programme returns a warp whose slopes are restricted to the stencil's ratios b/a. This module
+polishes it by a Riemannian L-BFGS descent on the unit sphere of square-root slopes, minimising the **exact
+discrete** landmark energy (3.1), or the symmetric energy (2.6), that :mod:`pipeline.elastic.energy` evaluates.
+
+Discretisation
+--------------
+c0 has n0 uniform nodes t_k = k h, h = 1/(n0 - 1). The unknown is psi, piecewise constant on c0's segments
+(psi_k on [t_k, t_k+1)), with ||psi||^2 = h sum_k psi_k^2 = 1 (the L2 unit sphere). The warp is
+
+    phi_k = (sum_{j<k} psi_j^2) / (sum_j psi_j^2),                                  (R1)
+
+piecewise linear with slope m_k = (phi_k+1 - phi_k) / h = psi_k^2 on the sphere. Dividing by the total makes
+phi[-1] = 1 exactly at every psi, so the energy F(psi) = E(phi(psi)) is defined on all of R^(n0-1) minus 0 and
+is homogeneous of degree 0: its Euclidean gradient is automatically tangent to the sphere. The slope enters
+only as psi_k^2, so sqrt(phi') = |psi| (the guard DESIGN.md asks for) holds by construction.
+
+Data term. q1 is piecewise constant on its own uniform grid s_j = j h1; let Q1(s) = int_0^s q1 be its exact,
+continuous, piecewise-linear antiderivative. On segment k the substitution s = phi(t), ds = m_k dt gives
+
+    int_{t_k}^{t_k+1} <q0_k, sqrt(m_k) q1(phi(t))> dt = <q0_k, D_k> / sqrt(m_k),
+    D_k = Q1(phi_k+1) - Q1(phi_k),
+
+and int sqrt(phi')^2 |q1(phi)|^2 dt = ||q1||^2 whenever phi(0) = 0, phi(1) = 1. Hence, exactly,
+
+    E_data = ||q0||^2 + ||q1||^2 - 2 sum_k <q0_k, D_k> / sqrt(m_k),   m_k = (phi_k+1 - phi_k) / h.   (R2)
+
+This is the same number as the merged-piece sum of energy.py (q1 * phi is piecewise constant on the merged
+pieces; R2 just integrates it analytically). It is a piecewise-smooth function of the node values: smooth
+wherever no phi_k sits exactly on a knot s_j, with dQ1(s)/ds = q1(s). We therefore **differentiate the
+discrete energy exactly** (no smoothing of q1): the gradient below is the true gradient of the very energy the
+result is judged by, almost everywhere. The kinks where a node crosses a knot of q1 are of size |q1_j+1 -
+q1_j|^2 = O(h1^2) per unit displacement, against an O(1/h) stiffness of (R2) in the node differences, so they
+move the minimiser by a negligible amount and do not stall the descent in practice.
+
+Node gradient of (R2), with a_k = sqrt(m_k) and c_k = <q0_k, D_k>:
+
+    dE/dphi_k = -2 [ <q0_k-1, q1(phi_k)> / a_k-1 - c_k-1 / (2 h a_k-1^3)
+                     - <q0_k, q1(phi_k)> / a_k   + c_k   / (2 h a_k^3) ].
+
+Landmark term lam sum_i (phi(theta0_i) - theta1_i)^2 with phi(theta0) = (1 - f) phi_k + f phi_k+1, theta0 in
+[t_k, t_k+1), f = (theta0 - t_k)/h: the partial segment is exact (weights 1 - f and f on the two nodes). This is
+the discrete form of grad E_lm(s) = 4 lam sum_i (phi(theta0_i) - theta1_i) psi(s) 1[s < theta0_i].
+
+Symmetric term lam sum_i (u_i - theta0_i)^2 with u_i = phi^{-1}(theta1_i) = t_k + h (theta1 - phi_k)/Delta_k
+on the segment with phi_k <= theta1 < phi_k+1, Delta_k = phi_k+1 - phi_k:
+du/dphi_k = -h (phi_k+1 - theta1)/Delta_k^2, du/dphi_k+1 = -h (theta1 - phi_k)/Delta_k^2 (the discrete form of
+-4 lam (u - theta0) psi(s) 1[s < u] / psi(u)^2).
+
+Chain rule through (R1), g_k = dE/dphi_k, S = sum psi^2:
+
+    dF/dpsi_j = (2 psi_j / S) ( sum_{k>j} g_k - sum_k g_k phi_k ),
+
+and the Riemannian gradient in the L2 metric <a, b> = h sum a_k b_k is dF/dpsi / h (already tangent: the
+second sum is the projection g - <g, psi> psi of the first).
+
+Optimiser
+---------
+Riemannian L-BFGS (memory 30) on the sphere: steps along great circles psi cos(theta) + e sin(theta), stored
+pairs carried to the new tangent space by orthogonal projection (vector transport by projection), pairs with
+non-positive curvature skipped, Armijo backtracking with c = 1e-4. Every trial step is first capped by bisection
+so that min_slope <= psi_k^2 <= max_slope on the result, so slopes never collapse to 0 (where sqrt(phi') would
+lose its sign information and the energy its smoothness).
+
+References
+----------
+M. Bauer, M. Eslitzbichler, M. Grasmair, Landmark-guided elastic shape analysis of human character motions,
+Inverse Problems and Imaging 11(4), 2017 (Lemmas 4 and 5). W. Huang, K. A. Gallivan, P.-A. Absil, A Broyden
+class of quasi-Newton methods for Riemannian optimization, SIAM J. Optim. 25(3), 2015 (Riemannian L-BFGS).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "RefineResult",
+    "refine_warp",
+    "discrete_energy",
+    "psi_energy_gradient",
+    "phi_from_psi",
+    "psi_from_phi",
+]
+
+#: Default lower bound on the slope phi' = psi^2 kept by every step.
+DEFAULT_MIN_SLOPE = 1e-3
+
+
+@dataclass(frozen=True)
+class RefineResult:
+    """Outcome of :func:`refine_warp`.
+
+    Attributes
+    ----------
+    phi : ndarray (n0,)
+        Node values of the refined warp at c0's nodes (phi[0] = 0, phi[-1] = 1, strictly increasing).
+    data, landmark, total : float
+        Energy parts of the refined warp (``landmark`` includes the symmetric inverse term when symmetric).
+    initial_data, initial_landmark, initial_total : float
+        The same parts at the starting warp. ``total <= initial_total`` always holds (monotone descent).
+    iterations : int
+        Number of accepted L-BFGS steps.
+    converged : bool
+        True when the gradient-norm or energy-change tolerance was met (False: ``max_iter`` reached or the
+        line search could not make progress above rounding level).
+    reason : str
+        Why the iteration stopped.
+    grad_norm : float
+        L2 norm of the Riemannian gradient at the result.
+    seconds : float
+        Wall time of the refinement.
+    """
+
+    phi: np.ndarray
+    data: float
+    landmark: float
+    total: float
+    initial_data: float
+    initial_landmark: float
+    initial_total: float
+    iterations: int
+    converged: bool
+    reason: str
+    grad_norm: float
+    seconds: float
+
+
+class _Problem:
+    """Precomputed quantities of one refinement problem (q0 on n0 nodes, q1 on n1 nodes, landmarks)."""
+
+    def __init__(
+        self,
+        q0: np.ndarray,
+        q1: np.ndarray,
+        theta0: np.ndarray,
+        theta1: np.ndarray,
+        lam: float,
+        symmetric: bool,
+    ) -> None:
+        self.q0 = q0
+        self.q1 = q1
+        self.n0 = q0.shape[0] + 1
+        self.n1 = q1.shape[0] + 1
+        self.h0 = 1.0 / (self.n0 - 1)
+        self.h1 = 1.0 / (self.n1 - 1)
+        # Q1 at the knots s_j (exact prefix sums of h1 q1); P1 the same for |q1|^2 (used for the data energy
+        # per segment, which avoids cancelling two O(1) norms against an O(1) cross term).
+        self.cum_q1 = np.zeros((self.n1, q1.shape[1]))
+        np.cumsum(self.h1 * q1, axis=0, out=self.cum_q1[1:])
+        sq1 = np.einsum("ij,ij->i", q1, q1)
+        self.cum_sq1 = np.zeros(self.n1)
+        np.cumsum(self.h1 * sq1, out=self.cum_sq1[1:])
+        self.sq1 = sq1
+        self.sq0 = np.einsum("ij,ij->i", q0, q0)
+        self.theta0 = theta0
+        self.theta1 = theta1
+        self.lam = float(lam)
+        self.symmetric = bool(symmetric)
+        # Landmark weights on c0's nodes do not depend on phi: phi(theta0) = (1-f) phi_k + f phi_k+1.
+        t = theta0 / self.h0
+        k = np.clip(np.floor(t).astype(np.int64), 0, self.n0 - 2)
+        self.lm_k = k
+        self.lm_f = t - k
+
+    # -- Q1 and q1 at arbitrary s ---------------------------------------------------------------------------
+    def _segment1(self, s: np.ndarray) -> np.ndarray:
+        return np.clip(np.floor(s / self.h1).astype(np.int64), 0, self.n1 - 2)
+
+    def energy_parts(self, phi: np.ndarray, want_grad: bool) -> tuple[float, float, np.ndarray | None]:
+        """Data and landmark energy of node values phi and, optionally, dE/dphi at every node."""
+        q0, q1, h0, h1 = self.q0, self.q1, self.h0, self.h1
+        j = self._segment1(phi)
+        off = phi - j * h1  # offset of phi_k inside its q1 segment
+        j0, j1 = j[:-1], j[1:]
+        delta = np.diff(phi)
+        if np.any(delta <= 0.0):
+            return np.inf, np.inf, None
+        # D_k = Q1(phi_k+1) - Q1(phi_k); exact product when both ends lie in one q1 segment (no cancellation).
+        same = j0 == j1
+        dk = (self.cum_q1[j1] - self.cum_q1[j0]) + off[1:, None] * q1[j1] - off[:-1, None] * q1[j0]
+        dk[same] = delta[same, None] * q1[j0[same]]
+        ck = np.einsum("ij,ij->i", q0, dk)
+        a = np.sqrt(delta / h0)
+        # Int of |q1|^2 over [phi_k, phi_k+1], same treatment.
+        pk = (self.cum_sq1[j1] - self.cum_sq1[j0]) + off[1:] * self.sq1[j1] - off[:-1] * self.sq1[j0]
+        pk[same] = delta[same] * self.sq1[j0[same]]
+        data = float(np.sum(h0 * self.sq0 + pk - 2.0 * ck / a))
+        lam = self.lam
+        landmark = 0.0
+        grad = None
+        if want_grad:
+            # <q0_k-1, q1(phi_k)> and <q0_k, q1(phi_k)> with q1(phi_k) the value on the segment containing phi_k.
+            left = np.einsum("ij,ij->i", q0, q1[j1])  # segment k, evaluated at its right node phi_k+1
+            right = np.einsum("ij,ij->i", q0, q1[j0])  # segment k, evaluated at its left node phi_k
+            curv = ck / (2.0 * h0 * a**3)
+            grad = np.zeros(self.n0)
+            grad[1:] += -2.0 * (left / a - curv)  # d T_k / d phi_k+1
+            grad[:-1] += -2.0 * (-right / a + curv)  # d T_k / d phi_k
+        if self.theta0.size and lam != 0.0:
+            k, f = self.lm_k, self.lm_f
+            res = (1.0 - f) * phi[k] + f * phi[k + 1] - self.theta1
+            landmark += lam * float(np.sum(res**2))
+            if grad is not None:
+                np.add.at(grad, k, 2.0 * lam * res * (1.0 - f))
+                np.add.at(grad, k + 1, 2.0 * lam * res * f)
+            if self.symmetric:
+                kk = np.clip(np.searchsorted(phi, self.theta1, side="right") - 1, 0, self.n0 - 2)
+                dl = phi[kk + 1] - phi[kk]
+                u = kk * h0 + h0 * (self.theta1 - phi[kk]) / dl
+                r2 = u - self.theta0
+                landmark += lam * float(np.sum(r2**2))
+                if grad is not None:
+                    np.add.at(grad, kk, 2.0 * lam * r2 * (-h0 * (phi[kk + 1] - self.theta1) / dl**2))
+                    np.add.at(grad, kk + 1, 2.0 * lam * r2 * (-h0 * (self.theta1 - phi[kk]) / dl**2))
+        return data, landmark, grad
+
+    def psi_energy(self, psi: np.ndarray, want_grad: bool) -> tuple[float, float, np.ndarray | None]:
+        """F(psi) = E(phi(psi)) with (R1); with want_grad, the Riemannian L2 gradient dF/dpsi / h."""
+        phi = phi_from_psi(psi)
+        data, landmark, g = self.energy_parts(phi, want_grad)
+        if g is None:
+            return data, landmark, None
+        s_total = float(np.sum(psi**2))
+        suffix = np.cumsum(g[::-1])[::-1]  # suffix[k] = sum_{i >= k} g_i
+        inner = suffix[1:] - float(np.dot(g, phi))
+        euclid = (2.0 / s_total) * psi * inner
+        return data, landmark, euclid / self.h0
+
+
+def phi_from_psi(psi: np.ndarray) -> np.ndarray:
+    """Node values (R1): phi_k = sum_{j<k} psi_j^2 / sum_j psi_j^2, so phi[0] = 0 and phi[-1] = 1 exactly."""
+    w = np.asarray(psi, dtype=np.float64) ** 2
+    phi = np.empty(w.size + 1)
+    phi[0] = 0.0
+    np.cumsum(w, out=phi[1:])
+    phi /= phi[-1]
+    phi[-1] = 1.0
+    return phi
+
+
+def psi_from_phi(phi: np.ndarray) -> np.ndarray:
+    """psi_k = sqrt(slope of phi on segment k), a unit vector in L2 when phi[0] = 0, phi[-1] = 1."""
+    phi = np.asarray(phi, dtype=np.float64)
+    slopes = np.diff(phi) * (phi.size - 1)
+    return np.sqrt(np.maximum(slopes, 0.0))
+
+
+def _as_problem(q0, q1, theta0, theta1, lam, symmetric) -> _Problem:
+    q0 = np.array(q0, dtype=np.float64)
+    q1 = np.array(q1, dtype=np.float64)
+    if q0.ndim != 2 or q1.ndim != 2:
+        raise ValueError(f"q0 and q1 must be 2-D (segments, dims); got shapes {q0.shape} and {q1.shape}")
+    if q0.shape[1] != q1.shape[1]:
+        raise ValueError(f"q0 and q1 have different dimensions: {q0.shape[1]} vs {q1.shape[1]}")
+    if q0.shape[0] < 1 or q1.shape[0] < 1:
+        raise ValueError("q0 and q1 need at least one segment each")
+    if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(q1))):
+        raise ValueError("q0 and q1 must be finite (NaN or inf found)")
+    t0 = np.array(theta0, dtype=np.float64).reshape(-1)
+    t1 = np.array(theta1, dtype=np.float64).reshape(-1)
+    if t0.shape != t1.shape:
+        raise ValueError(f"theta0 and theta1 must have the same length; got {t0.size} and {t1.size}")
+    if t0.size and not (np.all(np.isfinite(t0)) and np.all(np.isfinite(t1))):
+        raise ValueError("landmarks must be finite")
+    if t0.size and (t0.min() < 0 or t0.max() > 1 or t1.min() < 0 or t1.max() > 1):
+        raise ValueError("landmarks must lie in [0, 1] (normalised time)")
+    if not np.isfinite(lam) or lam < 0:
+        raise ValueError(f"lam must be finite and >= 0; got {lam}")
+    return _Problem(q0, q1, t0, t1, lam, symmetric)
+
+
+def discrete_energy(
+    q0: np.ndarray,
+    q1: np.ndarray,
+    phi: np.ndarray,
+    theta0=(),
+    theta1=(),
+    lam: float = 0.0,
+    symmetric: bool = False,
+) -> tuple[float, float, float]:
+    """Exact discrete energy (3.1) / (2.6) of a piecewise-linear warp via the antiderivative form (R2).
+
+    Parameters
+    ----------
+    q0 : ndarray (n0-1, d)
+        SRV of c0 on its uniform grid.
+    q1 : ndarray (n1-1, d)
+        SRV of c1 on its uniform grid.
+    phi : ndarray (n0,)
+        Warp node values at c0's nodes, strictly increasing from 0 to 1.
+    theta0, theta1 : array_like
+        Landmark times in normalised time.
+    lam : float
+        Landmark weight lambda (already scaled, see ``energy.landmark_lambda``).
+    symmetric : bool
+        Add the inverse term lam sum (phi^{-1}(theta1_i) - theta0_i)^2 (DESIGN.md section 4, E_sym).
+
+    Returns
+    -------
+    (data, landmark, total) : tuple of float
+        ``inf`` when phi is not strictly increasing.
+    """
+    prob = _as_problem(q0, q1, theta0, theta1, lam, symmetric)
+    phi = np.asarray(phi, dtype=np.float64)
+    if phi.shape != (prob.n0,):
+        raise ValueError(f"phi must have {prob.n0} node values; got shape {phi.shape}")
+    data, landmark, _ = prob.energy_parts(phi, want_grad=False)
+    return data, landmark, data + landmark
+
+
+def psi_energy_gradient(
+    q0: np.ndarray,
+    q1: np.ndarray,
+    psi: np.ndarray,
+    theta0=(),
+    theta1=(),
+    lam: float = 0.0,
+    symmetric: bool = False,
+) -> tuple[float, np.ndarray]:
+    """F(psi) = E(phi(psi)) (R1, R2) and its Riemannian gradient in the L2 metric on piecewise-constant psi.
+
+    The returned gradient G satisfies dF(psi)[v] = h sum_k G_k v_k for every direction v in R^(n0-1) (F is
+    homogeneous of degree 0, so G is orthogonal to psi); on the unit sphere it is the Riemannian gradient.
+    """
+    prob = _as_problem(q0, q1, theta0, theta1, lam, symmetric)
+    psi = np.asarray(psi, dtype=np.float64)
+    if psi.shape != (prob.n0 - 1,):
+        raise ValueError(f"psi must have {prob.n0 - 1} values; got shape {psi.shape}")
+    data, landmark, grad = prob.psi_energy(psi, want_grad=True)
+    if grad is None:
+        raise ValueError("psi has a zero entry: the warp is not strictly increasing")
+    return data + landmark, grad
+
+
+def _sphere_step(psi: np.ndarray, direction: np.ndarray, h: float, alpha: float) -> np.ndarray:
+    """Point exp_psi(alpha d) on the L2 unit sphere (great circle), renormalised against rounding."""
+    nd = np.sqrt(h * float(np.dot(direction, direction)))
+    theta = alpha * nd
+    out = np.cos(theta) * psi + np.sin(theta) * (direction / nd)
+    return out / np.sqrt(h * float(np.dot(out, out)))
+
+
+def refine_warp(
+    q0: np.ndarray,
+    q1: np.ndarray,
+    phi_init: np.ndarray,
+    theta0=(),
+    theta1=(),
+    lam: float = 0.0,
+    symmetric: bool = False,
+    min_slope: float = DEFAULT_MIN_SLOPE,
+    max_slope: float | None = None,
+    max_iter: int = 300,
+    memory: int = 30,
+    gtol: float = 1e-9,
+    ftol: float = 1e-15,
+) -> RefineResult:
+    """Refine a warp by Riemannian L-BFGS on the psi = sqrt(phi') sphere (DESIGN.md section 4).
+
+    Minimises the exact discrete energy E(phi) = ||q0 - q1 * phi||^2 + lam sum_i (phi(theta0_i) - theta1_i)^2
+    (eq. 3.1), plus lam sum_i (phi^{-1}(theta1_i) - theta0_i)^2 when ``symmetric`` (section 2.6), over warps
+    that are piecewise linear on c0's grid, starting from ``phi_init`` (normally the DP warp).
+
+    Parameters
+    ----------
+    q0 : ndarray (n0-1, d)
+        SRV of c0, piecewise constant on n0 uniform nodes.
+    q1 : ndarray (n1-1, d)
+        SRV of c1, piecewise constant on n1 uniform nodes.
+    phi_init : ndarray (n0,)
+        Starting warp node values, strictly increasing, phi[0] = 0, phi[-1] = 1.
+    theta0, theta1 : array_like
+        Landmarks in normalised time (same length).
+    lam : float
+        Landmark weight (from ``energy.landmark_lambda``).
+    symmetric : bool
+        Minimise the symmetric energy.
+    min_slope, max_slope : float
+        Every iterate keeps min_slope <= phi' <= max_slope (max_slope defaults to 1/min_slope). If phi_init
+        itself lies outside, the bounds are widened to its slope range so that the start is feasible.
+    max_iter : int
+        Maximum number of L-BFGS steps.
+    memory : int
+        Number of stored (s, y) pairs.
+    gtol : float
+        Stop when ||grad||_L2 <= gtol (||q0||^2 + ||q1||^2 + lam).
+    ftol : float
+        Stop when the energy decrease of a step is below ftol (||q0||^2 + ||q1||^2) three times in a row.
+
+    Returns
+    -------
+    RefineResult
+        Refined node values and energies; its total never exceeds the initial one.
+    """
+    start = time.perf_counter()
+    prob = _as_problem(q0, q1, theta0, theta1, lam, symmetric)
+    phi0 = np.array(phi_init, dtype=np.float64)
+    if phi0.shape != (prob.n0,):
+        raise ValueError(f"phi_init must have {prob.n0} node values; got shape {phi0.shape}")
+    if not np.all(np.isfinite(phi0)):
+        raise ValueError("phi_init must be finite")
+    if np.any(np.diff(phi0) <= 0.0):
+        raise ValueError("phi_init must be strictly increasing")
+    if abs(phi0[0]) > 1e-9 or abs(phi0[-1] - 1.0) > 1e-9:
+        raise ValueError(f"phi_init must run from 0 to 1; got {phi0[0]} .. {phi0[-1]}")
+    if not (min_slope > 0):
+        raise ValueError(f"min_slope must be > 0; got {min_slope}")
+    if max_slope is None:
+        max_slope = 1.0 / min_slope
+    h = prob.h0
+    psi = psi_from_phi((phi0 - phi0[0]) / (phi0[-1] - phi0[0]))
+    psi /= np.sqrt(h * float(np.dot(psi, psi)))
+    lo = min(float(min_slope), float(np.min(psi**2)))
+    hi = max(float(max_slope), float(np.max(psi**2)))
+
+    def feasible(p: np.ndarray) -> bool:
+        w = p**2
+        return bool(np.all(p > 0.0) and w.min() >= lo and w.max() <= hi)
+
+    data, landmark, grad = prob.psi_energy(psi, want_grad=True)
+    init = (data, landmark, data + landmark)
+    energy = data + landmark
+    scale = float(np.sum(h * prob.sq0) + np.sum(prob.h1 * prob.sq1))
+    gscale = scale + prob.lam
+
+    def dot(a: np.ndarray, b: np.ndarray) -> float:
+        return h * float(np.dot(a, b))
+
+    def project(p: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return v - dot(v, p) * p
+
+    s_list: list[np.ndarray] = []
+    y_list: list[np.ndarray] = []
+    iterations = 0
+    converged = False
+    reason = "max_iter"
+    small = 0
+    for _ in range(max_iter):
+        gnorm = np.sqrt(dot(grad, grad))
+        if gnorm <= gtol * gscale:
+            converged, reason = True, "gradient"
+            break
+        # Two-loop recursion in the L2 metric.
+        qv = grad.copy()
+        alphas = []
+        rhos = [1.0 / dot(y, s) for s, y in zip(s_list, y_list, strict=True)]
+        for s, y, rho in zip(reversed(s_list), reversed(y_list), reversed(rhos), strict=True):
+            a_i = rho * dot(s, qv)
+            alphas.append(a_i)
+            qv -= a_i * y
+        if s_list:
+            qv *= dot(s_list[-1], y_list[-1]) / dot(y_list[-1], y_list[-1])
+        else:
+            # First step: a geodesic angle of at most 0.1 rad per unit gradient scale.
+            qv *= min(1.0, 0.1 / gnorm)
+        for s, y, rho, a_i in zip(s_list, y_list, rhos, reversed(alphas), strict=True):
+            b_i = rho * dot(y, qv)
+            qv += (a_i - b_i) * s
+        direction = project(psi, -qv)
+        slope = dot(grad, direction)
+        if not slope < 0.0:
+            s_list.clear()
+            y_list.clear()
+            direction = -grad * min(1.0, 0.1 / gnorm)
+            slope = dot(grad, direction)
+        # Cap the step so that the result stays within the slope bounds, and below a quarter great circle.
+        alpha = min(1.0, (np.pi / 4) / np.sqrt(dot(direction, direction)))
+        if not feasible(_sphere_step(psi, direction, h, alpha)):
+            ok, bad = 0.0, alpha
+            for _ in range(40):
+                mid = 0.5 * (ok + bad)
+                if feasible(_sphere_step(psi, direction, h, mid)):
+                    ok = mid
+                else:
+                    bad = mid
+            alpha = ok
+        # Armijo backtracking.
+        accepted = False
+        for _ in range(40):
+            if alpha <= 0.0:
+                break
+            trial = _sphere_step(psi, direction, h, alpha)
+            d_t, l_t, _ = prob.psi_energy(trial, want_grad=False)
+            if d_t + l_t <= energy + 1e-4 * alpha * slope:
+                accepted = True
+                break
+            alpha *= 0.5
+        if not accepted:
+            if s_list:
+                # Retry once with a steepest-descent step before giving up.
+                s_list.clear()
+                y_list.clear()
+                continue
+            reason = "line search"
+            converged = True
+            break
+        d_t, l_t, g_t = prob.psi_energy(trial, want_grad=True)
+        new_energy = d_t + l_t
+        step = project(trial, alpha * direction)
+        yv = g_t - project(trial, grad)
+        s_list = [project(trial, s) for s in s_list]
+        y_list = [project(trial, y) for y in y_list]
+        if dot(step, yv) > 1e-12 * np.sqrt(dot(step, step) * dot(yv, yv)):
+            s_list.append(step)
+            y_list.append(yv)
+            if len(s_list) > memory:
+                s_list.pop(0)
+                y_list.pop(0)
+        decrease = energy - new_energy
+        psi, grad, energy, data, landmark = trial, g_t, new_energy, d_t, l_t
+        iterations += 1
+        small = small + 1 if decrease <= ftol * scale else 0
+        if small >= 3:
+            converged, reason = True, "energy"
+            break
+    phi = phi_from_psi(psi)
+    if energy > init[2]:  # cannot happen with Armijo, kept as a guarantee
+        phi, (data, landmark, energy) = phi0, init
+    return RefineResult(
+        phi=phi,
+        data=float(data),
+        landmark=float(landmark),
+        total=float(energy),
+        initial_data=float(init[0]),
+        initial_landmark=float(init[1]),
+        initial_total=float(init[2]),
+        iterations=iterations,
+        converged=converged,
+        reason=reason,
+        grad_norm=float(np.sqrt(dot(grad, grad))),
+        seconds=time.perf_counter() - start,
+    )

@@ -1,0 +1,153 @@
+"""Stage 5a: retime clip B onto clip A through a matched warp (DESIGN.md section 6, "Retime B onto A").
+
+B∘phi is sampled at A's frame times: rotations by quaternion slerp between B's neighbouring frames, converted back
+to each joint's channel order and put on the Euler branch nearest the previous output frame; position channels
+(translation tracks) are warped the same way, linearly. The output keeps B's skeleton and B's world placement and
+plays at A's frame rate.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.kinematics import (
+    EULER_ORDERS,
+    euler_to_matrix,
+    matrix_from_quat_wxyz,
+    matrix_to_euler,
+    quat_wxyz_from_matrix,
+    slerp_wxyz,
+)
+from pipeline.motion import Motion
+
+
+def nearest_euler_branch(angles_deg: np.ndarray, reference_deg: np.ndarray) -> np.ndarray:
+    """The Euler triple equivalent to ``angles_deg`` that is nearest ``reference_deg`` (both ``(..., 3)``).
+
+    For any Tait-Bryan order, ``R_i(a) R_j(b) R_k(c) = R_i(a + 180) R_j(180 - b) R_k(c + 180)``, and each angle
+    may move by multiples of 360; the candidate with the smaller squared distance to the reference wins (the rule
+    of Blender's ``to_euler(order, compat)`` and Maya's Euler filter).
+    """
+    x = np.asarray(angles_deg, dtype=np.float64)
+    ref = np.asarray(reference_deg, dtype=np.float64)
+    flipped = np.stack([x[..., 0] + 180.0, 180.0 - x[..., 1], x[..., 2] + 180.0], axis=-1)
+    best = None
+    best_d = None
+    for cand in (x, flipped):
+        near = cand + 360.0 * np.round((ref - cand) / 360.0)
+        d = np.sum((near - ref) ** 2, axis=-1)
+        if best is None:
+            best, best_d = near, d
+        else:
+            take = d < best_d
+            best = np.where(take[..., None], near, best)
+            best_d = np.where(take, d, best_d)
+    return best
+
+
+def euler_filter(angles_deg: np.ndarray, first_reference_deg: np.ndarray | None = None) -> np.ndarray:
+    """Make a sequence of Euler triples ``(frames, ..., 3)`` continuous: each frame on the branch nearest the last.
+
+    The first frame is put nearest ``first_reference_deg`` when given, else kept as it is.
+    """
+    a = np.asarray(angles_deg, dtype=np.float64)
+    out = np.empty_like(a)
+    prev = a[0] if first_reference_deg is None else nearest_euler_branch(a[0], first_reference_deg)
+    out[0] = prev
+    for f in range(1, a.shape[0]):
+        prev = nearest_euler_branch(a[f], prev)
+        out[f] = prev
+    return out
+
+
+def sample_motion(motion: Motion, frames: np.ndarray) -> np.ndarray:
+    """Channel values of ``motion`` at fractional ``frames`` ``(m,)``: slerp for rotations, linear otherwise.
+
+    Returns ``(m, channels)``; at integer frames rotations reproduce the stored angles up to rounding, on the
+    stored branch.
+    """
+    s = np.clip(np.asarray(frames, dtype=np.float64), 0.0, motion.n_frames - 1)
+    lo = np.minimum(np.floor(s).astype(np.int64), max(motion.n_frames - 2, 0))
+    hi = np.minimum(lo + 1, motion.n_frames - 1)
+    w = s - lo
+    vals = motion.values
+    out = vals[lo] * (1.0 - w)[:, None] + vals[hi] * w[:, None]
+    nearest = np.round(s).astype(np.int64)
+    sk = motion.skeleton
+    # Rotations of 3-axis joints are slerped: the linear blend of Euler angles is not the rotation in between.
+    # Columns of all such joints of one order are handled together, a loop over frames only for the branch choice.
+    groups: dict[str, list[list[int]]] = {}
+    for ji, joint in enumerate(sk.joints):
+        order = joint.rotation_order
+        if order not in EULER_ORDERS:
+            continue
+        cols = [sk.channel_index(ji, f"{ax}rotation") for ax in order]
+        groups.setdefault(order, []).append(cols)
+    for order, col_lists in groups.items():
+        cols = np.array(col_lists)  # (joints, 3)
+        ang = vals[:, cols]  # (frames, joints, 3)
+        quats = quat_wxyz_from_matrix(euler_to_matrix(ang, order))
+        q = slerp_wxyz(quats[lo], quats[hi], np.broadcast_to(w[:, None], quats[lo].shape[:-1]))
+        eul = matrix_to_euler(matrix_from_quat_wxyz(q), order)
+        out[:, cols] = euler_filter(eul, first_reference_deg=ang[nearest[0]])
+    return out
+
+
+def retime(motion_b: Motion, warp_frames: np.ndarray, frame_time_s: float) -> Motion:
+    """B shown at A's frames: ``warp_frames[k]`` is B's fractional frame at A's frame ``k``.
+
+    Parameters
+    ----------
+    motion_b : Motion
+        The clip to retime (its skeleton and world placement are kept).
+    warp_frames : ndarray (n_a,)
+        Non-decreasing B frames, from :meth:`pipeline.match.MatchResult.warp_frames`.
+    frame_time_s : float
+        A's frame time: the output plays at A's rate.
+    """
+    s = np.asarray(warp_frames, dtype=np.float64)
+    if s.ndim != 1 or s.size < 1:
+        raise ValueError("warp_frames must be a non-empty 1-D array")
+    if np.any(np.diff(s) < -1e-9):
+        raise ValueError("warp_frames must be non-decreasing")
+    values = sample_motion(motion_b, s)
+    out = motion_b.with_values(values, frame_time_s=frame_time_s)
+    return out
+
+
+def crop_frames(n_frames: int, frame_time_s: float, start_s: float | None, end_s: float | None) -> np.ndarray:
+    """Indices of the frames in [start_s, end_s] (seconds on that clip's timeline), with a clear error if none."""
+    t = np.arange(n_frames) * frame_time_s
+    lo = -np.inf if start_s is None else start_s
+    hi = np.inf if end_s is None else end_s
+    keep = np.flatnonzero((t >= lo - 1e-9) & (t <= hi + 1e-9))
+    if keep.size < 2:
+        raise ValueError(
+            f"--start/--end keep {keep.size} frame(s) of a {t[-1] if n_frames else 0:.3f} s clip; need at least 2"
+        )
+    return keep
+
+
+def warp_table(warp_frames: np.ndarray, frame_time_a_s: float, frame_time_b_s: float) -> dict:
+    """The A-frame -> B-frame map as a JSON-friendly dict (frames and seconds)."""
+    s = np.asarray(warp_frames, dtype=np.float64)
+    return {
+        "a_frame": list(range(s.size)),
+        "a_time_s": [round(k * frame_time_a_s, 9) for k in range(s.size)],
+        "b_frame": [round(float(x), 9) for x in s],
+        "b_time_s": [round(float(x) * frame_time_b_s, 9) for x in s],
+    }
+
+
+def warp_table_bytes(table: dict, path: Path) -> bytes:
+    """The warp table encoded for ``path``: CSV when it ends in ``.csv``, JSON otherwise."""
+    if Path(path).suffix.lower() == ".csv":
+        rows = ["a_frame,a_time_s,b_frame,b_time_s"]
+        for row in zip(table["a_frame"], table["a_time_s"], table["b_frame"], table["b_time_s"], strict=True):
+            rows.append(",".join(repr(v) if isinstance(v, float) else str(v) for v in row))
+        return ("\n".join(rows) + "\n").encode()
+    return (json.dumps(table, indent=1) + "\n").encode()
+

@@ -1,0 +1,683 @@
+"""Exact dynamic programme for the landmark energy on the grid of a coprime stencil (DESIGN.md section 4).
+
+The DP (eqs. 5.1-5.3) minimises, over piecewise-linear warps phi whose pieces join grid nodes
+(t_i, s_j) = (i / (n0 - 1), j / (n1 - 1)) by moves (a, b) of the coprime stencil 1 <= a, b <= M,
+
+    E(phi) = ||q0 - q1 * phi||^2 + lam sum_i (phi(theta0_i) - theta1_i)^2
+             [+ lam sum_i (phi^-1(theta1_i) - theta0_i)^2   (E_sym, ``symmetric=True``)]
+
+exactly: every edge cost is the exact integral over the merged pieces of the two piecewise-constant SRVs.
+
+Edge cost in index units. For the move (a, b) from node (k, l) to (i, j) = (k + a, l + b), the breakpoints of
+q0 lie at the edge fractions p / a and those of q1 at r / b; in units of 1 / (a b) they are the integers p b and
+r a, so the merged pieces (a + b - 1 of them, a and b being coprime) form a fixed list of
+(q0 offset du, q1 offset dv, edge fraction w) independent of (k, l). With m = (b / N1) / (a / N0) the slope
+(N0 = n0 - 1, N1 = n1 - 1 segments) and t-length w a / N0 of a piece,
+
+    -2 sqrt(m) sum_p l_p <q0_u, q1_v> = -2 sqrt(a b / (N0 N1)) sum_p w_p G[k + du_p, l + dv_p],   G = q0 q1^T.
+
+The terms int |q0|^2 + int |q1|^2 add up to ||q0||^2 + ||q1||^2 on every full path, so the sweep drops them and
+the reported energy adds them back. The reported energy is recomputed along the optimal path (directly from
+q0 and q1, not from the DP table), so it is the energy of the returned phi.
+
+Kernel layout. All cells are stored row by row in a compressed layout: row i holds the nodes
+j in [jlo[i], jhi[i]] at H[hoff[i] + j]. The full grid uses the reachable cone of slopes [1/M, M] (cells outside
+it cannot lie on any path); the banded mode uses a band around an upsampled coarse path; the exact-landmark mode
+uses the cones between consecutive landmark nodes. Because every move has a >= 1, row i depends only on
+earlier rows, so each (row, move) is evaluated as straight loops over j that the compiler vectorises.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+__all__ = ["DPResult", "coprime_stencil", "dp_warp", "AUTO_BAND_CELLS", "DEFAULT_BAND_WIDTH", "COARSE_MAX_NODES"]
+
+_LOG = logging.getLogger(__name__)
+
+#: Above this many grid cells (n0 * n1), ``band="auto"`` switches to the coarse-to-fine banded mode.
+AUTO_BAND_CELLS = 4_000_000
+#: Half-width (cells) of the band around the upsampled coarse path.
+DEFAULT_BAND_WIDTH = 8
+#: The coarse-to-fine recursion halves both grids until both have at most this many nodes.
+COARSE_MAX_NODES = 128
+
+
+@dataclass(frozen=True)
+class DPResult:
+    """Result of :func:`dp_warp`.
+
+    Attributes
+    ----------
+    phi : (n0,) warp node values at c0's nodes t_i (phi[0] = 0, phi[-1] = 1), the piecewise-linear
+        interpolation of the path (nodes the path skips are interpolated along the edge).
+    energy : reported energy = data + landmark, energy of ``phi`` (eq. 3.1, or E_sym).
+    data : ||q0 - q1 * phi||^2 (includes the constant prefix terms ||q0||^2 + ||q1||^2).
+    landmark : the lambda-weighted landmark terms (0.0 in exact mode, where lambda = infinity and the
+        residuals are reported in ``residuals`` instead).
+    path : (P, 2) int64 grid nodes (i, j) of the optimal path, from (0, 0) to (n0 - 1, n1 - 1).
+    banded : whether the coarse-to-fine banded mode produced the result.
+    cells : number of DP cells evaluated (all levels and retries in banded mode).
+    seconds : wall time of the call.
+    residuals : (K,) phi(theta0_i) - theta1_i in normalised time.
+    residuals_inverse : (K,) phi^-1(theta1_i) - theta0_i in normalised time.
+    band_width : final band half-width at the finest level (None on the full grid).
+    """
+
+    phi: np.ndarray
+    energy: float
+    data: float
+    landmark: float
+    path: np.ndarray
+    banded: bool
+    cells: int
+    seconds: float
+    residuals: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    residuals_inverse: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    band_width: int | None = None
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Stencil and piece tables
+# --------------------------------------------------------------------------------------------------------------
+
+
+def coprime_stencil(M: int) -> np.ndarray:
+    """Moves (a, b) with 1 <= a, b <= M and gcd(a, b) = 1, as a (K, 2) int64 array sorted by (a, b).
+
+    M = 6 gives 23 moves, M = 7 gives 35, M = 10 gives 63 (DESIGN.md section 4, "Dynamic programming").
+    """
+    if isinstance(M, bool) or not isinstance(M, int | np.integer) or M < 1:
+        raise ValueError(f"M must be a positive integer, got {M!r}")
+    moves = [(a, b) for a in range(1, M + 1) for b in range(1, M + 1) if math.gcd(a, b) == 1]
+    return np.array(moves, dtype=np.int64).reshape(-1, 2)
+
+
+@functools.lru_cache(maxsize=32)
+def _piece_tables(M: int) -> tuple[np.ndarray, ...]:
+    """Per move: the merged pieces (du, dv, w) in index units, in CSR form (pstart, pdu, pdv, pw).
+
+    Breakpoints of the edge (a, b) in units of 1 / (a b): q0's at multiples of b, q1's at multiples of a. A piece
+    [x0, x1] uses q0 offset floor(xm / b) and q1 offset floor(xm / a) at its midpoint xm; its weight is the
+    fraction (x1 - x0) / (a b) of the edge.
+    """
+    st = coprime_stencil(M)
+    pstart = [0]
+    pdu: list[int] = []
+    pdv: list[int] = []
+    pw: list[float] = []
+    for a, b in st.tolist():
+        xs = sorted(set(range(0, a * b + 1, b)) | set(range(0, a * b + 1, a)))
+        for x0, x1 in zip(xs[:-1], xs[1:], strict=True):
+            xm2 = x0 + x1  # twice the midpoint, kept integer
+            pdu.append(xm2 // (2 * b))
+            pdv.append(xm2 // (2 * a))
+            pw.append((x1 - x0) / (a * b))
+        pstart.append(len(pdu))
+    out = (
+        np.ascontiguousarray(st[:, 0]),
+        np.ascontiguousarray(st[:, 1]),
+        np.array(pstart, dtype=np.int64),
+        np.array(pdu, dtype=np.int64),
+        np.array(pdv, dtype=np.int64),
+        np.array(pw, dtype=np.float64),
+    )
+    for arr in out:
+        arr.setflags(write=False)
+    return out
+
+
+# --------------------------------------------------------------------------------------------------------------
+# numba kernels (one signature each: all arrays are C-contiguous int64 / float64 / int8, scalars int64/float64)
+# --------------------------------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True, nogil=True)
+def _dp_sweep(
+    N0, N1, ma, mb, pstart, pdu, pdv, pw,
+    gdata, goff, jlo, jhi, hoff, barrier,
+    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
+    H, arg,
+):  # fmt: skip
+    """Fill H (DP values without the constant prefix terms) and arg (move index, -1 = none) row by row.
+
+    G[r, c] = gdata[goff[r] + c]; H/arg of node (i, j) at hoff[i] + j for j in [jlo[i], jhi[i]].
+    Moves from row k = i - a are allowed only if k >= barrier[i] (exact landmark nodes cannot be skipped).
+    t-landmarks (sorted by theta0) in the edge's t-interval (t_k, t_i] are lt[lt_P[k]:lt_P[i]], with
+    lt_x = theta0 * N0 and lt_y = theta1; s-landmarks: segment ls_seg, ls_x = theta1 * N1, ls_y = theta0.
+    """
+    K = ma.shape[0]
+    inv_n0n1 = 1.0 / (float(N0) * float(N1))
+    n1 = N1 + 1
+    tmp = np.empty(n1, dtype=np.float64)
+    best = np.empty(n1, dtype=np.float64)
+    barg = np.empty(n1, dtype=np.int8)
+    inf = np.inf
+    for c in range(jhi[0] - jlo[0] + 1):
+        H[hoff[0] + jlo[0] + c] = inf
+        arg[hoff[0] + jlo[0] + c] = -1
+    H[hoff[0]] = 0.0  # start node (0, 0)
+    n_s = ls_seg.shape[0]
+    for i in range(1, N0 + 1):
+        lo_i = jlo[i]
+        hi_i = jhi[i]
+        for j in range(lo_i, hi_i + 1):
+            best[j] = inf
+            barg[j] = -1
+        for m in range(K):
+            a = ma[m]
+            b = mb[m]
+            k = i - a
+            if k < barrier[i]:
+                continue
+            js = max(lo_i, jlo[k] + b)
+            je = min(hi_i, jhi[k] + b)
+            if js > je:
+                continue
+            # data term: sum over the move's fixed pieces of w * G[k + du, j - b + dv], vectorised over j
+            p0 = pstart[m]
+            r = k + pdu[p0]
+            off = goff[r] - b + pdv[p0]
+            w = pw[p0]
+            for j in range(js, je + 1):
+                tmp[j] = w * gdata[off + j]
+            for p in range(p0 + 1, pstart[m + 1]):
+                r = k + pdu[p]
+                off = goff[r] - b + pdv[p]
+                w = pw[p]
+                for j in range(js, je + 1):
+                    tmp[j] += w * gdata[off + j]
+            coef = -2.0 * math.sqrt(a * b * inv_n0n1)
+            for j in range(js, je + 1):
+                tmp[j] *= coef
+            # landmark terms on edges whose t-interval (t_k, t_i] contains theta0
+            for q in range(lt_P[k], lt_P[i]):
+                frac = (lt_x[q] - k) / a
+                for j in range(js, je + 1):
+                    e = ((j - b) + b * frac) / N1 - lt_y[q]
+                    tmp[j] += lam * e * e
+            # inverse terms of E_sym on edges whose s-interval (s_l, s_j] contains theta1
+            if symmetric:
+                for q in range(n_s):
+                    g = ls_seg[q]
+                    j0 = max(js, g + 1)
+                    j1 = min(je, g + b)
+                    for j in range(j0, j1 + 1):
+                        e = (k + a * (ls_x[q] - (j - b)) / b) / N0 - ls_y[q]
+                        tmp[j] += lam * e * e
+            src = hoff[k] - b
+            for j in range(js, je + 1):
+                v = H[src + j] + tmp[j]
+                better = v < best[j]
+                best[j] = v if better else best[j]
+                barg[j] = m if better else barg[j]
+        base = hoff[i]
+        for j in range(lo_i, hi_i + 1):
+            H[base + j] = best[j]
+            arg[base + j] = barg[j]
+
+
+@numba.njit(cache=True, nogil=True)
+def _traceback(arg, hoff, ma, mb, N0, N1):
+    """Path (P, 2) of nodes from (0, 0) to (N0, N1) following the stored moves; empty if unreachable."""
+    out = np.empty((N0 + 2, 2), dtype=np.int64)
+    i = N0
+    j = N1
+    n = 0
+    while True:
+        out[n, 0] = i
+        out[n, 1] = j
+        n += 1
+        if i == 0:
+            break
+        m = arg[hoff[i] + j]
+        if m < 0:
+            return np.empty((0, 2), dtype=np.int64)
+        i -= ma[m]
+        j -= mb[m]
+        if i < 0 or j < 0:
+            return np.empty((0, 2), dtype=np.int64)
+    if j != 0:
+        return np.empty((0, 2), dtype=np.int64)
+    res = np.empty((n, 2), dtype=np.int64)
+    for p in range(n):
+        res[p, 0] = out[n - 1 - p, 0]
+        res[p, 1] = out[n - 1 - p, 1]
+    return res
+
+
+@numba.njit(cache=True, nogil=True)
+def _path_cross(q0, q1, path, N0, N1):
+    """<q0, q1 * phi> for the path's piecewise-linear phi, by merging the breakpoints of every edge exactly.
+
+    Independent of the DP tables: pieces are rebuilt per edge from integer breakpoints, dot products from q0, q1.
+    """
+    d = q0.shape[1]
+    total = 0.0
+    for e in range(path.shape[0] - 1):
+        k = path[e, 0]
+        l = path[e, 1]
+        a = path[e + 1, 0] - k
+        b = path[e + 1, 1] - l
+        ab = a * b
+        s = 0.0
+        x0 = 0
+        pa = 1  # next q0 breakpoint index (at pa * b)
+        pb = 1  # next q1 breakpoint index (at pb * a)
+        while x0 < ab:
+            x1 = min(pa * b, pb * a)
+            xm2 = x0 + x1
+            u = k + xm2 // (2 * b)
+            v = l + xm2 // (2 * a)
+            dot = 0.0
+            for c in range(d):
+                dot += q0[u, c] * q1[v, c]
+            s += (x1 - x0) * dot
+            if pa * b == x1:
+                pa += 1
+            if pb * a == x1:
+                pb += 1
+            x0 = x1
+        total += math.sqrt(ab / (float(N0) * float(N1))) * s / ab
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def _band_gram(q0, q1, glo, ghi, goff, gdata):
+    """G[r, c] = <q0[r], q1[c]> for c in [glo[r], ghi[r]], stored at gdata[goff[r] + c]."""
+    d = q0.shape[1]
+    for r in range(q0.shape[0]):
+        base = goff[r]
+        for c in range(glo[r], ghi[r] + 1):
+            s = 0.0
+            for t in range(d):
+                s += q0[r, t] * q1[c, t]
+            gdata[base + c] = s
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Grid geometry: cones, waypoints, bands
+# --------------------------------------------------------------------------------------------------------------
+
+
+def _ceil_div(x: np.ndarray | int, M: int) -> np.ndarray | int:
+    return -((-x) // M)
+
+
+def _cone(N0: int, N1: int, M: int, wps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row i: the reachable j range [lo, hi] between consecutive waypoints, and the barrier row.
+
+    A node (i, j) between waypoints (ia, ja) and (ib, jb) lies on a stencil path through both iff
+    ceil((i - ia) / M) <= j - ja <= M (i - ia) and ceil((ib - i) / M) <= jb - j <= M (ib - i): every such
+    offset is a sum of moves (1, b) or (a, 1) with 1 <= a, b <= M, all coprime, so the cone is exactly the set
+    of usable cells.
+    """
+    lo = np.empty(N0 + 1, dtype=np.int64)
+    hi = np.empty(N0 + 1, dtype=np.int64)
+    barrier = np.zeros(N0 + 1, dtype=np.int64)
+    lo[0] = hi[0] = 0
+    for (ia, ja), (ib, jb) in zip(wps[:-1].tolist(), wps[1:].tolist(), strict=True):
+        i = np.arange(ia + 1, ib + 1, dtype=np.int64)
+        d1 = i - ia
+        d2 = ib - i
+        lo[ia + 1 : ib + 1] = np.maximum(ja + _ceil_div(d1, M), jb - M * d2)
+        hi[ia + 1 : ib + 1] = np.minimum(ja + M * d1, jb - _ceil_div(d2, M))
+        barrier[ia + 1 : ib + 1] = ia
+    return lo, hi, barrier
+
+
+def _check_waypoints(wps: np.ndarray, M: int, n0: int, n1: int) -> None:
+    """Raise ValueError if some consecutive pair of path nodes needs an index slope outside [1/M, M]."""
+    for (ia, ja), (ib, jb) in zip(wps[:-1].tolist(), wps[1:].tolist(), strict=True):
+        di, dj = ib - ia, jb - ja
+        if di < 1 or dj < 1 or dj > M * di or di > M * dj:
+            if (ia, ja) == (0, 0) and (ib, jb) == (n0 - 1, n1 - 1):
+                what = f"c0 has {n0} samples and c1 has {n1} samples ({n0 - 1} and {n1 - 1} segments)"
+            else:
+                what = (
+                    f"between path nodes ({ia}, {ja}) and ({ib}, {jb}) of the grids of c0 ({n0} samples) "
+                    f"and c1 ({n1} samples) there are {di} and {dj} segments"
+                )
+            raise ValueError(
+                f"DP slope range infeasible: {what}, but the stencil M={M} only allows index slopes in "
+                f"[1/{M}, {M}]; resample both curves to a common grid (DESIGN.md section 4, 'Working grid') "
+                f"or use a larger M"
+            )
+
+
+def _waypoints(N0: int, N1: int, theta0: np.ndarray, theta1: np.ndarray, exact: bool) -> np.ndarray:
+    """Path nodes the path must visit: (0, 0), the snapped exact landmarks, (N0, N1)."""
+    pts = [(0, 0)]
+    if exact:
+        order = np.argsort(theta0, kind="stable")
+        for p in order.tolist():
+            pts.append((int(np.rint(theta0[p] * N0)), int(np.rint(theta1[p] * N1))))
+    pts.append((N0, N1))
+    out: list[tuple[int, int]] = []
+    for p in pts:
+        if not out or out[-1] != p:  # duplicates (e.g. a landmark snapped onto an end node) are one node
+            out.append(p)
+    return np.array(out, dtype=np.int64).reshape(-1, 2)
+
+
+@dataclass
+class _Problem:
+    """One DP level: curves, grid sizes, landmarks and stencil tables."""
+
+    q0: np.ndarray
+    q1: np.ndarray
+    theta0: np.ndarray
+    theta1: np.ndarray
+    lam: float
+    M: int
+    symmetric: bool
+    exact: bool
+
+    @property
+    def N0(self) -> int:
+        return self.q0.shape[0]
+
+    @property
+    def N1(self) -> int:
+        return self.q1.shape[0]
+
+
+def _landmark_arrays(pr: _Problem) -> tuple[np.ndarray, ...]:
+    """Kernel landmark arrays (see :func:`_dp_sweep`); empty in exact mode (there lambda = infinity)."""
+    N0, N1 = pr.N0, pr.N1
+    if pr.exact or pr.theta0.size == 0 or pr.lam == 0.0:
+        e_i = np.zeros(0, dtype=np.int64)
+        e_f = np.zeros(0, dtype=np.float64)
+        return np.zeros(N0 + 1, dtype=np.int64), e_f, e_f, e_i, e_f, e_f
+    th0, th1 = pr.theta0, pr.theta1
+    # t-landmarks with theta0 > 0, by the segment g whose interval (t_g, t_{g+1}] contains theta0
+    mask = th0 > 0.0
+    order = np.argsort(th0, kind="stable")
+    order = order[mask[order]]
+    seg = np.clip(np.ceil(th0[order] * N0).astype(np.int64) - 1, 0, N0 - 1)
+    lt_P = np.searchsorted(seg, np.arange(N0 + 1), side="left").astype(np.int64)
+    lt_x = np.ascontiguousarray(th0[order] * N0)
+    lt_y = np.ascontiguousarray(th1[order])
+    if pr.symmetric:
+        mask1 = th1 > 0.0
+        ls_seg = np.clip(np.ceil(th1[mask1] * N1).astype(np.int64) - 1, 0, N1 - 1)
+        ls_x = np.ascontiguousarray(th1[mask1] * N1)
+        ls_y = np.ascontiguousarray(th0[mask1])
+    else:
+        ls_seg = np.zeros(0, dtype=np.int64)
+        ls_x = ls_y = np.zeros(0, dtype=np.float64)
+    return lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y
+
+
+def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band: bool) -> tuple[np.ndarray, int]:
+    """One sweep over the rows' j ranges [lo, hi]; returns (path, cells). G is dense (BLAS) unless ``band``."""
+    N0, N1 = pr.N0, pr.N1
+    ma, mb, pstart, pdu, pdv, pw = _piece_tables(pr.M)
+    width = hi - lo + 1
+    hoff = np.empty(N0 + 1, dtype=np.int64)
+    starts = np.concatenate(([0], np.cumsum(width)[:-1]))
+    hoff[:] = starts - lo
+    cells = int(width.sum())
+    if band:
+        # G only where edges into band cells read it: rows r = k + du of edges into rows r+1 .. r+M
+        rows = np.arange(N0, dtype=np.int64)
+        glo = np.maximum(lo[rows + 1] - pr.M, 0)
+        ghi = np.minimum(hi[np.minimum(rows + pr.M, N0)] - 1, N1 - 1)
+        ghi = np.maximum(ghi, glo - 1)
+        gw = ghi - glo + 1
+        goff = np.concatenate(([0], np.cumsum(gw)[:-1])).astype(np.int64) - glo
+        gdata = np.empty(int(gw.sum()), dtype=np.float64)
+        _band_gram(pr.q0, pr.q1, glo, ghi, goff, gdata)
+    else:
+        gdata = (pr.q0 @ pr.q1.T).ravel()
+        goff = np.arange(N0, dtype=np.int64) * N1
+    H = np.empty(cells, dtype=np.float64)
+    arg = np.empty(cells, dtype=np.int8)
+    lm = _landmark_arrays(pr)
+    _dp_sweep(
+        N0, N1, ma, mb, pstart, pdu, pdv, pw, gdata, goff, lo, hi, hoff, barrier,
+        *lm, float(pr.lam if not pr.exact else 0.0), bool(pr.symmetric), H, arg,
+    )  # fmt: skip
+    path = _traceback(arg, hoff, ma, mb, N0, N1)
+    return path, cells
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Coarse-to-fine
+# --------------------------------------------------------------------------------------------------------------
+
+
+def _resample_srv(q: np.ndarray, n_seg: int) -> np.ndarray:
+    """SRV of the curve of q (integrated exactly, c_{k+1} = c_k + h |q_k| q_k) resampled to n_seg segments."""
+    N = q.shape[0]
+    speed = np.sqrt(np.einsum("ij,ij->i", q, q))
+    c = np.zeros((N + 1, q.shape[1]))
+    np.cumsum(q * speed[:, None] / N, axis=0, out=c[1:])
+    x = np.linspace(0.0, float(N), n_seg + 1)
+    idx = np.minimum(x.astype(np.int64), N - 1)
+    f = (x - idx)[:, None]
+    cc = c[idx] * (1.0 - f) + c[idx + 1] * f
+    v = np.diff(cc, axis=0) * n_seg
+    nv = np.sqrt(np.einsum("ij,ij->i", v, v))
+    out = np.zeros_like(v)
+    nz = nv > 0
+    out[nz] = v[nz] / np.sqrt(nv[nz])[:, None]
+    return out
+
+
+def _band_rows(centre: np.ndarray, w: int, clo: np.ndarray, chi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row ranges of a band of +-w cells around the monotone curve j = centre(i), inside the cone."""
+    N0 = centre.shape[0] - 1
+    prev = centre[np.maximum(np.arange(N0 + 1) - 1, 0)]
+    nxt = centre[np.minimum(np.arange(N0 + 1) + 1, N0)]
+    lo = np.floor(prev).astype(np.int64) - w
+    hi = np.ceil(nxt).astype(np.int64) + w
+    lo = np.minimum(np.maximum(lo, clo), chi)
+    hi = np.maximum(np.minimum(hi, chi), clo)
+    hi = np.maximum(hi, lo)
+    return lo, hi
+
+
+def _solve_banded(
+    pr: _Problem, w0: int, log: Callable[[str], None] | None
+) -> tuple[np.ndarray, int, int]:
+    """Coarse-to-fine: halve until both grids have <= COARSE_MAX_NODES nodes, solve fully, refine in bands."""
+    levels = [pr]
+    while max(levels[-1].N0, levels[-1].N1) + 1 > COARSE_MAX_NODES:
+        cur = levels[-1]
+        n0c, n1c = (cur.N0 + 1) // 2, (cur.N1 + 1) // 2
+        if n0c < 1 or n1c < 1:
+            break
+        try:
+            _check_waypoints(_waypoints(n0c, n1c, pr.theta0, pr.theta1, pr.exact), pr.M, n0c + 1, n1c + 1)
+        except ValueError:
+            break  # the coarse grid cannot express the path (e.g. close exact landmarks): solve fully here
+        levels.append(
+            _Problem(_resample_srv(cur.q0, n0c), _resample_srv(cur.q1, n1c), pr.theta0, pr.theta1, pr.lam,
+                     pr.M, pr.symmetric, pr.exact)
+        )  # fmt: skip
+    top = levels[-1]
+    wps = _waypoints(top.N0, top.N1, pr.theta0, pr.theta1, pr.exact)
+    lo, hi, barrier = _cone(top.N0, top.N1, pr.M, wps)
+    path, cells = _run(top, lo, hi, barrier, band=False)
+    w = w0
+    for lev in reversed(levels[:-1]):
+        prev_N0, prev_N1 = path[-1, 0], path[-1, 1]
+        t_prev = path[:, 0] / prev_N0
+        s_prev = path[:, 1] / prev_N1
+        centre = np.interp(np.arange(lev.N0 + 1) / lev.N0, t_prev, s_prev) * lev.N1
+        wps = _waypoints(lev.N0, lev.N1, pr.theta0, pr.theta1, pr.exact)
+        clo, chi, barrier = _cone(lev.N0, lev.N1, pr.M, wps)
+        w = w0
+        while True:
+            lo, hi = _band_rows(centre, w, clo, chi)
+            new_path, c = _run(lev, lo, hi, barrier, band=True)
+            cells += c
+            full = bool(np.all(lo == clo) and np.all(hi == chi))
+            if new_path.shape[0] > 0:
+                pi, pj = new_path[:, 0], new_path[:, 1]
+                touch = np.any(((pj == lo[pi]) & (lo[pi] > clo[pi])) | ((pj == hi[pi]) & (hi[pi] < chi[pi])))
+                if not touch or full:
+                    break
+                why = "the path touches the band's edge"
+            else:
+                if full:
+                    raise RuntimeError("no stencil path inside the full cone; this is a bug")
+                why = "no path inside the band"
+            if log is not None:
+                log(f"banded DP at {lev.N0 + 1}x{lev.N1 + 1}: {why} (w={w}); widening to {2 * w}")
+            w *= 2
+        path = new_path
+    return path, cells, w
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Public API
+# --------------------------------------------------------------------------------------------------------------
+
+
+def _as_srv(q: np.ndarray, name: str) -> np.ndarray:
+    arr = np.array(q, dtype=np.float64, copy=True)
+    if arr.ndim != 2:
+        raise ValueError(f"{name} must be a 2-D array (segments, dims), got shape {arr.shape}")
+    if arr.shape[0] < 1 or arr.shape[1] < 1:
+        raise ValueError(f"{name} is empty: shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    return np.ascontiguousarray(arr)
+
+
+def _as_landmarks(theta: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
+    arr = np.array(theta, dtype=np.float64, copy=True).reshape(-1) if np.size(theta) else np.zeros(0)
+    if np.ndim(theta) > 1:
+        raise ValueError(f"{name} must be 1-D, got shape {np.shape(theta)}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    if np.any((arr < 0.0) | (arr > 1.0)):
+        raise ValueError(f"{name} must lie in [0, 1] (normalised time), got {arr}")
+    return arr
+
+
+def dp_warp(
+    q0: np.ndarray,
+    q1: np.ndarray,
+    theta0: Sequence[float] | np.ndarray = (),
+    theta1: Sequence[float] | np.ndarray = (),
+    lam: float = 0.0,
+    M: int = 6,
+    symmetric: bool = False,
+    exact: bool = False,
+    band: str | int | None = "auto",
+    log: Callable[[str], None] | None = None,
+) -> DPResult:
+    """Globally optimal stencil warp of the landmark energy (eq. 3.1) or E_sym (section 2.6) by DP (eqs. 5.1-5.3).
+
+    Parameters
+    ----------
+    q0 : (n0 - 1, d) SRV of c0, piecewise constant on the uniform grid t_i = i / (n0 - 1).
+    q1 : (n1 - 1, d) SRV of c1 on s_j = j / (n1 - 1).
+    theta0, theta1 : (K,) landmark times in [0, 1] (subframe allowed) on c0 and c1.
+    lam : landmark weight lambda >= 0 (see ``energy.landmark_lambda``); ignored when ``exact``.
+    M : stencil size, moves (a, b) coprime with 1 <= a, b <= M (at most 127 moves).
+    symmetric : minimise E_sym (adds lam (phi^-1(theta1_i) - theta0_i)^2).
+    exact : lambda = infinity. Rule: landmark i is snapped to the grid node
+        (round(theta0_i (n0 - 1)), round(theta1_i (n1 - 1))) and the path is constrained to pass through
+        every snapped node (the DP runs on each landmark interval, in one sweep with barriers);
+        the snapping residuals phi(theta0_i) - theta1_i (at most half a frame on each side) are reported in
+        ``residuals``. The landmark part of the energy is reported as 0.
+    band : "auto" (banded when n0 * n1 > AUTO_BAND_CELLS, reported via ``log``/logging and ``banded``),
+        an int band half-width w (force banded), or None (force the full grid).
+    log : optional callback for messages (automatic banding, band widening).
+
+    Returns
+    -------
+    DPResult. The energy is recomputed along the optimal path exactly (not read from the DP table).
+
+    Raises
+    ------
+    ValueError : bad shapes, NaN, landmarks outside [0, 1], or a slope range the stencil cannot express
+        (the message names both sample counts).
+    """
+    t_start = time.perf_counter()
+    q0 = _as_srv(q0, "q0")
+    q1 = _as_srv(q1, "q1")
+    if q0.shape[1] != q1.shape[1]:
+        raise ValueError(f"q0 and q1 must have the same dimension, got {q0.shape[1]} and {q1.shape[1]}")
+    th0 = _as_landmarks(theta0, "theta0")
+    th1 = _as_landmarks(theta1, "theta1")
+    if th0.shape != th1.shape:
+        raise ValueError(f"theta0 and theta1 must have the same length, got {th0.size} and {th1.size}")
+    st = coprime_stencil(M)
+    if st.shape[0] > 127:
+        raise ValueError(f"M={M} gives {st.shape[0]} moves; the int8 move index holds at most 127 (M <= 13)")
+    lam = float(lam)
+    if not exact and (not math.isfinite(lam) or lam < 0.0):
+        raise ValueError(f"lam must be finite and >= 0 (use exact=True for lambda = infinity), got {lam}")
+    n0, n1 = q0.shape[0] + 1, q1.shape[0] + 1
+    N0, N1 = n0 - 1, n1 - 1
+    _check_waypoints(np.array([[0, 0], [N0, N1]], dtype=np.int64), M, n0, n1)
+    wps = _waypoints(N0, N1, th0, th1, exact)
+    if exact:
+        _check_waypoints(wps, M, n0, n1)
+    if band == "auto":
+        banded = n0 * n1 > AUTO_BAND_CELLS
+        w0 = DEFAULT_BAND_WIDTH
+        if banded:
+            msg = (f"dp_warp: {n0}x{n1} = {n0 * n1} cells > {AUTO_BAND_CELLS}: using the coarse-to-fine banded DP "
+                   f"(w={w0}); pass band=None for the full grid")  # fmt: skip
+            _LOG.info(msg)
+            if log is not None:
+                log(msg)
+    elif band is None:
+        banded, w0 = False, 0
+    elif isinstance(band, int | np.integer) and not isinstance(band, bool) and band >= 1:
+        banded, w0 = True, int(band)
+    else:
+        raise ValueError(f"band must be 'auto', None or a positive int, got {band!r}")
+
+    pr = _Problem(q0, q1, th0, th1, lam, int(M), bool(symmetric), bool(exact))
+    if banded:
+        path, cells, w_final = _solve_banded(pr, w0, log)
+    else:
+        lo, hi, barrier = _cone(N0, N1, M, wps)
+        path, cells = _run(pr, lo, hi, barrier, band=False)
+        w_final = None
+    if path.shape[0] == 0:
+        raise RuntimeError("DP found no path although the slope range is feasible; this is a bug")
+
+    # energy of the returned warp, recomputed from q0, q1 and phi
+    t_nodes = path[:, 0] / N0
+    s_nodes = path[:, 1] / N1
+    phi = np.interp(np.arange(n0) / N0, t_nodes, s_nodes)
+    phi[0], phi[-1] = 0.0, 1.0
+    norms = float(np.einsum("ij,ij->", q0, q0) / N0 + np.einsum("ij,ij->", q1, q1) / N1)
+    data = norms - 2.0 * float(_path_cross(q0, q1, path, N0, N1))
+    res = np.interp(th0, t_nodes, s_nodes) - th1
+    res_inv = np.interp(th1, s_nodes, t_nodes) - th0
+    if exact:
+        landmark = 0.0
+    else:
+        landmark = lam * float(np.sum(res * res))
+        if symmetric:
+            landmark += lam * float(np.sum(res_inv * res_inv))
+    return DPResult(
+        phi=phi,
+        energy=data + landmark,
+        data=data,
+        landmark=landmark,
+        path=path,
+        banded=banded,
+        cells=cells,
+        seconds=time.perf_counter() - t_start,
+        residuals=res,
+        residuals_inverse=res_inv,
+        band_width=w_final,
+    )

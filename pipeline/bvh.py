@@ -111,6 +111,7 @@ class _Tok:
 class _JointRec:
     name: str
     parent: int
+    index: int
     tok: _Tok
     offset: tuple[float, float, float] | None = None
     channels: tuple[str, ...] | None = None
@@ -310,11 +311,11 @@ class _Parser:
                     where = f"joint {top.name!r} (opened at line {top.tok.line})"
                     raise self.unexpected(f"OFFSET, CHANNELS, JOINT, End Site or '}}' in {where}", tok)
                 top.has_children = True
-                parent = _index_of(joints, top)
+                parent = top.index
             assert tok is not None
             name = self.name(tok)
             self.expect_keyword("{", f"'{{' after {tok.text} {name}")
-            rec = _JointRec(name, parent, tok)
+            rec = _JointRec(name, parent, len(joints), tok)
             joints.append(rec)
             stack.append(rec)
 
@@ -421,14 +422,6 @@ class _Parser:
 
 def _after(tok: _Tok) -> _Tok:
     return _Tok("", tok.line, tok.end + 1, tok.end)
-
-
-def _index_of(joints: list[_JointRec], rec: _JointRec) -> int:
-    # identity, not equality: two records may compare equal
-    for i, r in enumerate(joints):
-        if r is rec:
-            return i
-    raise AssertionError("joint not found")  # pragma: no cover
 
 
 def _unique_names(names: list[str]) -> list[str]:

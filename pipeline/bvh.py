@@ -40,6 +40,8 @@ _TOKEN = re.compile(r"\S+")
 # Strict decimal number (ASCII digits only, no '_' separators, no nan/inf): what a BVH number may look like.
 _NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _INTEGER = re.compile(r"[0-9]+")
+# Control characters other than tab may not appear in names: a lone CR would not survive other readers.
+_CONTROL = re.compile(r"[\x00-\x08\x0a-\x1f\x7f]")
 _CANONICAL_CHANNEL = {c.lower(): c for c in CHANNEL_NAMES}
 _UTF8_BOM = b"\xef\xbb\xbf"
 _MAX_PRECISION = 17
@@ -217,13 +219,26 @@ class _Parser:
         )
 
     # -- hierarchy --------------------------------------------------------------------------------------
-    def name(self, keyword: _Tok) -> str:
+    def name(self, keyword: _Tok, what: str = "a joint name", required: bool = True) -> str:
+        start = self.last
         name = self.rest_of_line()
         if not name:
-            raise self.error(
-                f"expected a joint name after {keyword.text}", None if self.last is None else _after(self.last),
-                "a joint name",
-            )
+            if not required:
+                return ""
+            assert start is not None
+            raise self.error(f"expected {what} after {keyword.text}", _after(start), what)
+        brace = next((m for m in _TOKEN.finditer(name) if m.group() in ("{", "}")), None)
+        if brace is not None:
+            assert start is not None
+            col = self.lines[start.line - 1].index(name, start.end) + brace.start() + 1
+            raise BVHError(f"unexpected {brace.group()!r} in {what} {name!r} (one '{{' may end the line)",
+                           path=self.source, line=start.line, column=col, expected=what)
+        bad = _CONTROL.search(name)
+        if bad:
+            assert start is not None
+            col = self.lines[start.line - 1].index(name, start.end) + bad.start() + 1
+            raise BVHError(f"{what} contains the control character U+{ord(bad.group()):04X}",
+                           path=self.source, line=start.line, column=col, expected=what)
         return name
 
     def channels(self, rec: _JointRec, tok: _Tok) -> tuple[str, ...]:
@@ -236,7 +251,10 @@ class _Parser:
         count_tok = self.next()
         if count_tok is None or not _INTEGER.fullmatch(count_tok.text):
             raise self.unexpected("a channel count after CHANNELS", count_tok)
-        count = int(count_tok.text)
+        count = int(count_tok.text) if len(count_tok.text) <= 3 else 1000
+        if count > len(CHANNEL_NAMES):  # more can never be valid: the six names may each appear once
+            raise self.error(f"CHANNELS {count_tok.text}: a joint has at most {len(CHANNEL_NAMES)} channels",
+                             count_tok, "a channel count from 0 to 6")
         names: list[str] = []
         for _ in range(count):
             ch = self.next()
@@ -258,8 +276,8 @@ class _Parser:
         return tuple(names)
 
     def end_site(self, rec: _JointRec) -> EndSite:
-        self.expect_keyword("Site", "'Site' after 'End'")
-        name = self.rest_of_line() or None
+        site = self.expect_keyword("Site", "'Site' after 'End'")
+        name = self.name(site, "an End Site name", required=False) or None
         self.expect_keyword("{", "'{' after End Site")
         self.expect_keyword("OFFSET", "OFFSET in End Site")
         offset = self.offset()
@@ -325,6 +343,9 @@ class _Parser:
         frames_tok = self.next()
         if frames_tok is None or not _INTEGER.fullmatch(frames_tok.text):
             raise self.unexpected("a frame count after 'Frames:'", frames_tok)
+        if len(frames_tok.text) > 12:  # also keeps int() clear of Python's digit limit
+            raise self.error(f"frame count {frames_tok.text[:20]}... is too large", frames_tok,
+                             "a frame count below 10**12")
         frames_declared = int(frames_tok.text)
         self.expect_keyword("Frame", "'Frame Time:'")
         self.expect_labelled("Time")
@@ -520,9 +541,9 @@ def _rounded(values: np.ndarray, precision: int) -> np.ndarray:
 
 def _check_name(name: str, what: str) -> None:
     toks = name.split()
-    if not toks or name != name.strip() or "\n" in name or "\r" in name or toks[-1] == "{":
-        raise ValueError(f"{what} name {name!r} cannot be written to BVH (empty, line break, edge spaces or "
-                         f"a trailing '{{')")
+    if not toks or name != name.strip() or _CONTROL.search(name) or "{" in toks or "}" in toks:
+        raise ValueError(f"{what} name {name!r} cannot be written to BVH (empty, control character, edge "
+                         "spaces or a lone brace)")
 
 
 def format_bvh(motion: Motion, precision: int = 6) -> str:

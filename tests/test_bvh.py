@@ -332,7 +332,7 @@ def test_write_replaces_existing_and_keeps_mode(tmp_path):
 
 
 def test_unwritable_names_rejected():
-    for name in ("", " padded", "two\nlines", "ends with {"):
+    for name in ("", " padded", "two\nlines", "ends with {", "a } b", "tab\tok\x01"):
         m = _motion(np.zeros((1, 7)), names=("Root", name or "x"))
         if not name:
             m.skeleton.joints[1].__dict__["original_name"] = ""  # frozen dataclass: bypass for the test

@@ -209,3 +209,83 @@ def test_exp_rejects_open_base_point() -> None:
     q = _open_srv(_open_curve(32, 2, seed=14))
     with pytest.raises(ValueError, match="not closed"):
         C.exp_closed(q, np.zeros_like(q))
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Matching (energy 3.2)
+# ----------------------------------------------------------------------------------------------------------
+
+
+def _smooth_closed(t: np.ndarray, d: int, seed: int) -> np.ndarray:
+    """A smooth closed curve in R^d at parameters t (period 1): an ellipse-like loop plus random harmonics."""
+    rng = np.random.default_rng(seed)
+    u = 2 * np.pi * np.asarray(t)[:, None]
+    base = np.zeros((1, d))
+    c = np.cos(u) * np.eye(d)[0] + np.sin(u) * (0.7 * np.eye(d)[1]) + base
+    for m in (2, 3):
+        c = c + 0.12 / m * (np.cos(m * u) * rng.normal(size=d) + np.sin(m * u) * rng.normal(size=d))
+    return c
+
+
+def _warp(u: np.ndarray) -> np.ndarray:
+    """An increasing map of [0, 1] onto itself with slopes from 0.6 to 1.4."""
+    return u + 0.4 * np.sin(2 * np.pi * u) / (2 * np.pi)
+
+
+def _warp_inverse(t: np.ndarray) -> np.ndarray:
+    u = np.array(t, dtype=float)
+    for _ in range(60):  # Newton on _warp(u) = t
+        u -= (_warp(u) - t) / (1 + 0.4 * np.cos(2 * np.pi * u))
+    return u
+
+
+@pytest.mark.parametrize("d", DIMS)
+def test_matching_a_reparametrised_shifted_copy_gives_zero_distance(d: int) -> None:
+    n = 256
+    t = np.arange(n) / n
+    shift = 0.3141
+    c0 = _smooth_closed(t, d, seed=d)
+    c1 = _smooth_closed(_warp(t) + shift, d, seed=d)  # c1(u) = c0(gamma(u) + shift): same shape
+    q0 = C.closed_srv(c0)
+    plain = C.closed_distance(q0, C.closed_srv(c1))
+    assert plain > 0.1 * C.l2_norm(q0)  # without matching the two are far apart
+    m = C.match_closed(c0, c1)
+    assert m.distance <= 1e-3 * C.l2_norm(q0)
+    # The start point found is c1's time of c0(0): gamma(sigma) + shift = 0 mod 1.
+    expected_start = np.mod(_warp_inverse(np.mod(-shift, 1.0)), 1.0)
+    assert abs(C._wrap(m.start - expected_start)) < 2e-3
+    # and the warp is the inverse reparametrisation at every node.
+    expected = _warp_inverse(np.mod(t - shift, 1.0))
+    assert np.max(np.abs(C._wrap(m.phi[:-1] - expected))) < 2e-3
+    assert np.all(np.diff(m.phi) > 0) and m.phi[-1] == pytest.approx(m.phi[0] + 1.0)
+
+
+def test_matching_with_landmarks_meets_them_and_reports_energy_32() -> None:
+    n = 128
+    t = np.arange(n) / n
+    c0 = _smooth_closed(t, 2, seed=5)
+    c1 = _smooth_closed(t, 2, seed=6)  # a different shape
+    theta0 = np.array([0.1, 0.45, 0.8])
+    theta1 = np.array([0.95, 0.2, 0.5])  # same cyclic order, unrolled past the start point
+    m = C.match_closed(c0, c1, theta0, theta1)
+    assert m.residuals.shape == (3,)
+    assert np.max(np.abs(m.residuals)) < 1e-2
+    # residuals recomputed independently from the node values of phi
+    direct = np.mod(np.interp(theta0, np.arange(n + 1) / n, m.phi) - theta1 + 0.5, 1.0) - 0.5
+    np.testing.assert_allclose(m.residuals, direct, atol=1e-12)
+    # (3.2): the data part is the squared closed distance (not ||q0 - q1 o phi||^2), and the landmark part
+    # is lam times the squared circular residuals
+    dist = C.closed_distance(m.q0, m.q1_matched)
+    assert m.data == pytest.approx(dist**2, rel=1e-6)
+    assert m.data > C.l2_norm(m.q0 - m.q1_matched) ** 2
+    assert m.landmark == pytest.approx(m.lam * np.sum(direct**2), rel=1e-9)
+    assert m.energy == pytest.approx(m.data + m.landmark)
+    # the matched SRV is the closed SRV of c1 sampled at phi (cubic interpolation is exact at the nodes)
+    np.testing.assert_allclose(C.reparametrize_closed(c1, np.arange(n + 1) / n), c1, atol=1e-12)
+
+
+def test_matching_rejects_landmarks_in_different_cyclic_orders() -> None:
+    t = np.arange(64) / 64
+    c0 = _smooth_closed(t, 2, seed=1)
+    with pytest.raises(ValueError, match="cyclic order"):
+        C.match_closed(c0, c0, [0.1, 0.4, 0.7], [0.4, 0.1, 0.7])

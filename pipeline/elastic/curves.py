@@ -12,7 +12,7 @@ uniform_knots(m) -> (m+1,)                     ``k / m``, correctly rounded (the
 merged_knots(*knots) -> (P+1,)                 sorted union of the grids
 pieces(*knots) -> (merged, lengths, [idx...])  merged knots, piece lengths, and per grid the index of the
                                                grid's piece that contains each merged piece
-inner(q0, k0=None, q1=None, k1=None) -> float  L2 inner product over merged pieces
+inner(q0, k0, q1, k1=None) -> float           L2 inner product over merged pieces (None = uniform)
 norm_sq(q, k=None) -> float                    ``sum_k h_k |q_k|^2``
 distance_sq(q0, k0, q1, k1) -> float           ``||q0 - q1||^2`` over merged pieces (no cancellation)
 open_distance(c0, c1, knots0=None, knots1=None) -> float     ``||q0 - q1||`` (Satz 1)
@@ -176,12 +176,8 @@ def _pc(q: np.ndarray, k: np.ndarray | None, name: str) -> tuple[np.ndarray, np.
 # ---------------------------------------------------------------------------------------------------------------
 
 
-def inner(
-    q0: np.ndarray, k0: np.ndarray | None = None, q1: np.ndarray | None = None, k1: np.ndarray | None = None
-) -> float:
-    """``<q0, q1> = sum_p l_p <q0_p, q1_p>`` over the merged pieces (knots default to uniform)."""
-    if q1 is None:
-        raise ValueError("inner needs q1")
+def inner(q0: np.ndarray, k0: np.ndarray | None, q1: np.ndarray, k1: np.ndarray | None = None) -> float:
+    """``<q0, q1> = sum_p l_p <q0_p, q1_p>`` over the merged pieces (``None`` knots mean uniform)."""
     a, ka = _pc(q0, k0, "q0")
     b, kb = _pc(q1, k1, "q1")
     if a.shape[1] != b.shape[1]:

@@ -21,7 +21,9 @@ with inverse ``c' = |p|^2 u / (4 b^2)`` (``u`` the direction of the first ``d`` 
     dist^2(p0, p1) = |p0|^2 + |p1|^2 - 2 |p0| |p1| cos(min(pi, kappa alpha)),
 
 ``alpha`` the angle between the directions of the first ``d`` components; :func:`rab_distance` integrates it
-over the merged pieces and returns the square root (an L2 metric of a pointwise metric, hence a metric).
+over the merged pieces and returns the square root (an L2 metric of a pointwise metric, hence a metric). The
+pointwise formula is the Euclidean-cone metric over the sphere with angles scaled by ``kappa``; since ``alpha``
+is at most pi and ``kappa <= 1`` on the valid range, the ``min(pi, .)`` never binds there (kept as in DESIGN).
 
 Exact relation to the SRV (tested): for ``a = 2 b`` the last component is exactly 0 and
 
@@ -244,7 +246,7 @@ def rab_inverse(
     -------
     c : (m+1, d) array with ``c[0] = start``.
     """
-    a_f, b_f = _check_ab(a, b)
+    _, b_f = _check_ab(a, b)  # a does not enter the inverse: |p|^2 = 4 b^2 |c'| carries the speed
     pp = _as_values(p, name="p")
     if pp.shape[1] < 2:
         raise ValueError(f"p must have d+1 >= 2 columns; got shape {pp.shape}")
@@ -260,7 +262,6 @@ def rab_inverse(
     out = np.empty((pp.shape[0] + 1, d))
     out[0] = c0
     out[1:] = c0 + np.cumsum(np.diff(t)[:, None] * vel, axis=0)
-    del a_f  # a does not enter the inverse (the norm alone carries |c'|); validated for symmetry with rab()
     return out
 
 

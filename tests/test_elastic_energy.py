@@ -217,3 +217,17 @@ def test_inputs_not_modified() -> None:
     data_energy(q0, q1, phi)
     for x, y in zip((q0, q1, phi, th0, th1), copies, strict=True):
         assert np.array_equal(x, y)
+
+
+def test_data_term_bound_behind_the_default_weight() -> None:
+    # the residual bound sum eps^2 <= 4/w documented at DEFAULT_LANDMARK_WEIGHT rests on
+    # 0 <= ||q0 - q1 * phi||^2 <= (||q0|| + ||q1||)^2 <= 2 (||q0||^2 + ||q1||^2) for every warp
+    rng = np.random.default_rng(10)
+    q0, q1, _, _, _, _, _ = _case(10, n0=12, n1=15, d=3)
+    n0_sq, n1_sq = np.sum(q0 * q0) / len(q0), np.sum(q1 * q1) / len(q1)
+    for _ in range(20):
+        e = data_energy(q0, q1, _warp(rng, 12, strength=2.0))
+        assert 0.0 <= e <= (np.sqrt(n0_sq) + np.sqrt(n1_sq)) ** 2 + 1e-12
+    # the extreme is reached for q1 = -q0 under the identity
+    ident = np.arange(12) / 11
+    assert np.isclose(data_energy(q0, -q0, ident), 4 * n0_sq, rtol=1e-13)

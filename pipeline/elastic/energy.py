@@ -54,13 +54,15 @@ __all__ = [
 #: A landmark residual eps (normalised time) costs ``w * eps^2 * Lbar`` with Lbar the mean curve length
 #: ``(||q0||^2 + ||q1||^2)/2``. With w = 1e5 a one-frame miss at n = 1000 (eps = 1e-3) costs 0.1 Lbar, and the
 #: data term can never change by more than ``(||q0|| + ||q1||)^2 <= 4 Lbar`` (``||q1 * phi|| = ||q1||``), so at
-#: the global minimum ``sum_i eps_i^2 <= 4 / w`` whenever a warp through all landmarks exists: for w = 1e5
-#: every residual is below 2/sqrt(w) = 6.3e-3 (6.3 frames at n = 1000) even in the worst case, and in practice
-#: the residual is the data term's local "pull" F divided by 2 lambda, F/(2 w Lbar): below one frame at
-#: n = 1000 as long as the local pull F stays under 200 Lbar (F/Lbar is of order 1-10 on gait curves, where it
-#: is the local |q|^2 density relative to the mean). Larger weights (1e6) buy little and make the refinement's
-#: problem stiffer (L-BFGS conditioning grows with lambda); smaller ones (1e4) let strong features pull the
-#: landmarks by a frame or more. The exact mode (lambda = infinity) is the DP's business, not this constant's.
+#: the global minimum ``sum_i eps_i^2 <= 4 / w`` whenever an admissible warp through all landmarks exists (the
+#: same bound holds for the symmetric energy with both residual sums): for w = 1e5 every residual is below
+#: 2/sqrt(w) = 6.3e-3 (6.3 frames at n = 1000) even in the worst case. Typically the residual is much smaller:
+#: it is the data term's local pull F (the derivative of the data term with respect to phi(theta0)) divided by
+#: 2 lambda, eps ~ F / (2 w Lbar), i.e. below one frame at n = 1000 while F stays under 200 Lbar. (That F/Lbar
+#: is modest on gait curves is an estimate, not measured here; the landmark-weight sweep in the benchmark is
+#: the place to confirm it.) Larger weights (1e6) tighten the worst case to 2 frames but make the refinement's
+#: problem stiffer (L-BFGS conditioning grows with lambda); smaller ones (1e4, worst case 20 frames) let strong
+#: features pull landmarks visibly. The exact mode (lambda = infinity) is the DP's business, not this constant's.
 DEFAULT_LANDMARK_WEIGHT: float = 1e5
 
 _END_ATOL = 1e-12  # phi[0] and phi[-1] within this of 0 and 1 are accepted (and snapped on a copy)

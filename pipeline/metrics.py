@@ -1,14 +1,64 @@
 """Motion-quality metrics (DESIGN.md section 6), in SI units via the clip's unit.
 
-Also home of :func:`guess_unit`, which the USD export uses for ``metersPerUnit``.
+What is measured (every figure JSON-serialisable; lengths in metres, times in seconds or frames, angles in
+degrees):
+
+* **Ground and contact.** A foot is a toe joint and/or an ankle joint found by name (:func:`find_leg_joints`).
+  The ground level is the 5th percentile, over frames and both feet, of each foot's lowest point (the lower of
+  its toe and ankle heights). A foot is in contact in a frame when its toe *or* its ankle is less than 3% of
+  the leg length above the ground; there is no speed criterion (DESIGN.md section 6). The leg length is the
+  mean over both legs of |hip - knee| + |knee - ankle| (median over frames).
+* **Foot sliding** (m/s): the mean horizontal speed of the foot joints while in contact, taken over the frame
+  intervals ``k -> k+1`` at whose both ends that joint (toe or ankle) is in contact, so that a toe pivoting in
+  place during heel-off counts as still and the swing never leaks in through a finite difference.
+* **Hop**: frames in which neither foot is in contact.
+* **Lean**: tilt of the torso (pelvis -> neck) from vertical, per frame; max and mean.
+* **Steps**: knee-crossing events (given as input, e.g. from ``landmarks.py``) whose swing amplitude exceeds 30%
+  of the clip's median amplitude. The amplitude of an event is the smaller of the knee signal's excursions on
+  either side of it (its trough since the previous event, its peak before the next one), where the knee signal
+  is f(t) = <p_leftknee - p_rightknee, forward>, forward = horizontal (right-to-left hip vector) x up, so a
+  jitter through zero (an extra small step) has a small amplitude even when a full swing follows it.
+* **Drift** (:func:`end_pose_drift`): the output's last pose against the blend (1 - tau) A + tau B of the inputs'
+  last poses, per rotation channel, degrees, with B lifted by multiples of 360 to the nearest of A.
+* **Landmark residuals** (:func:`landmark_residuals`): phi(theta0_i) - theta1_i in B's frames and in ms.
+
+Units: :func:`guess_unit` (also used by ``usd.py`` for ``metersPerUnit``) guesses the file unit from the
+skeleton height; every function accepts an explicit ``meters_per_unit``.
 """
 
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
 
-from pipeline.kinematics import skeleton_height
-from pipeline.motion import Motion
+import numpy as np
+
+from pipeline.kinematics import forward_kinematics, skeleton_height
+from pipeline.motion import ROTATION_CHANNELS, Motion, same_layout
+
+__all__ = [
+    "CONTACT_FRACTION",
+    "GROUND_PERCENTILE",
+    "KNOWN_UNITS",
+    "STEP_AMPLITUDE_FRACTION",
+    "TYPICAL_HEIGHT_M",
+    "LegJoints",
+    "clip_metrics",
+    "compare_metrics",
+    "contact_mask",
+    "end_pose_drift",
+    "find_leg_joints",
+    "foot_sliding",
+    "guess_unit",
+    "intervals",
+    "knee_signal",
+    "landmark_residuals",
+    "step_amplitudes",
+    "torso_lean_deg",
+]
 
 #: Units a BVH file is commonly written in: name -> metres per unit. "cmu" is the CMU database's unit
 #: (CMU mocap FAQ: multiply by (1/0.45) * 2.54 / 100 = 0.056444 to get metres).
@@ -22,6 +72,14 @@ KNOWN_UNITS: dict[str, float] = {
 
 #: Assumed standing height of a captured human, metres: the anchor of :func:`guess_unit`.
 TYPICAL_HEIGHT_M = 1.7
+#: Ground level = this percentile of the feet's lowest points (DESIGN.md section 6).
+GROUND_PERCENTILE = 5.0
+#: Contact when toe or ankle is below this fraction of the leg length above the ground (DESIGN.md section 6).
+CONTACT_FRACTION = 0.03
+#: A knee crossing is a step when its amplitude exceeds this fraction of the clip's median (DESIGN.md section 6).
+STEP_AMPLITUDE_FRACTION = 0.3
+
+_UP = {"X": 0, "Y": 1, "Z": 2}
 
 
 def guess_unit(motion: Motion) -> tuple[str, float]:
@@ -30,7 +88,7 @@ def guess_unit(motion: Motion) -> tuple[str, float]:
     The unit chosen is the one of :data:`KNOWN_UNITS` whose implied height ``h * meters_per_unit`` is nearest to
     :data:`TYPICAL_HEIGHT_M` on a log scale, where ``h`` is :func:`pipeline.kinematics.skeleton_height` (first
     frame). The resulting bands, in file units: ``h < 7.2`` metres; ``7.2 - 44.9`` CMU units (the CMU skeletons
-    are 30-35 units tall); ``44.9 - 106.7`` inches (a 1.5-2 m person is 59-79 in); ``106.7 - 537.6``
+    are 25-35 units tall); ``44.9 - 106.7`` inches (a 1.5-2 m person is 59-79 in); ``106.7 - 537.6``
     centimetres (150-200 cm); above that millimetres. Give the unit explicitly where a clip is not a human.
 
     Raises
@@ -47,4 +105,439 @@ def guess_unit(motion: Motion) -> tuple[str, float]:
     return best[0], best[1]
 
 
-__all__ = ["KNOWN_UNITS", "TYPICAL_HEIGHT_M", "guess_unit"]
+# ---------------------------------------------------------------------------------------------------------------
+# Joints by name
+
+#: Body-part spellings (normalised: lower case, letters and digits only), in order of preference.
+_PARTS = {
+    "hip": ("upleg", "upperleg", "thigh", "hip", "femur"),
+    "knee": ("leg", "lowerleg", "knee", "calf", "shin", "tibia"),
+    "ankle": ("foot", "ankle"),
+    "toe": ("toebase", "toe", "toes", "toe0", "ball"),
+}
+_SIDES = {"left": ("left", "l"), "right": ("right", "r")}
+
+
+def _normalise(name: str) -> str:
+    # "mixamorig:LeftFoot" -> "leftfoot", "Foot_L" -> "footl", "Bip01 L Foot" -> "bip01lfoot"
+    return re.sub(r"[^a-z0-9]", "", name.rsplit(":", 1)[-1].lower())
+
+
+def _side_part(name: str, side: str, part: str) -> bool:
+    n = _normalise(name)
+    n = re.sub(r"^bip0*1", "", n)  # 3ds Max biped prefix
+    return any(n in (f"{s}{part}", f"{part}{s}") for s in _SIDES[side])
+
+
+@dataclass(frozen=True)
+class LegJoints:
+    """Joint indices used by the metrics: per side (``"left"``, ``"right"``) hip, knee, ankle, toe (toe or
+    ankle may be ``None`` but not both), and the torso's top joint (neck, else head, else the highest spine)."""
+
+    hip: dict[str, int]
+    knee: dict[str, int]
+    ankle: dict[str, int | None]
+    toe: dict[str, int | None]
+    neck: int
+
+    def foot(self, side: str) -> list[int]:
+        return [j for j in (self.toe[side], self.ankle[side]) if j is not None]
+
+    def names(self, motion: Motion) -> dict[str, Any]:
+        names = motion.skeleton.names
+
+        def nm(j):
+            return None if j is None else names[j]
+
+        out: dict[str, Any] = {role: {s: nm(getattr(self, role)[s]) for s in _SIDES}
+                               for role in ("hip", "knee", "ankle", "toe")}
+        out["neck"] = names[self.neck]
+        return out
+
+
+def find_leg_joints(motion: Motion, overrides: Mapping[str, str] | None = None) -> LegJoints:
+    """Find hips, knees, ankles, toes and the neck by name patterns.
+
+    Recognised spellings include ``LeftUpLeg/LeftLeg/LeftFoot/LeftToeBase`` (Mixamo, any ``prefix:``),
+    ``LeftHip/LeftKnee/LeftAnkle/LeftToe`` (CMU, mocapbank), ``UpperLeg_L/LowerLeg_L/Foot_L/Toes_L`` (Bandai),
+    ``Bip01 L Thigh/Calf/Foot/Toe0``. ``overrides`` maps ``"left_knee"``-style keys (sides ``left``/``right``,
+    roles ``hip``/``knee``/``ankle``/``toe``) or ``"neck"`` to joint names.
+
+    Raises
+    ------
+    ValueError
+        Naming what could not be found (the message suggests ``overrides``).
+    """
+    sk = motion.skeleton
+    overrides = dict(overrides or {})
+    found: dict[str, dict[str, int | None]] = {role: {} for role in _PARTS}
+    for role, parts in _PARTS.items():
+        for side in _SIDES:
+            key = f"{side}_{role}"
+            if key in overrides:
+                found[role][side] = sk.index(overrides.pop(key))
+                continue
+            hit = None
+            for part in parts:
+                for i, j in enumerate(sk.joints):
+                    if _side_part(j.name, side, part):
+                        hit = i
+                        break
+                if hit is not None:
+                    break
+            found[role][side] = hit
+    if "neck" in overrides:
+        neck = sk.index(overrides.pop("neck"))
+    else:
+        neck = _find_neck(motion)
+    if overrides:
+        raise ValueError(f"unknown joint override keys {sorted(overrides)}")
+    missing = [f"{s}_{r}" for r in ("hip", "knee") for s in _SIDES if found[r][s] is None]
+    missing += [f"{s}_ankle/toe" for s in _SIDES if found["ankle"][s] is None and found["toe"][s] is None]
+    if missing:
+        raise ValueError(
+            f"{motion.source or 'clip'}: could not find joints {missing} by name; pass them as overrides"
+        )
+    return LegJoints(hip=found["hip"], knee=found["knee"], ankle=found["ankle"], toe=found["toe"],  # type: ignore[arg-type]
+                     neck=neck)
+
+
+def _find_neck(motion: Motion) -> int:
+    names = [_normalise(n) for n in motion.skeleton.names]
+    for want in ("neck", "neck1", "lowerneck", "head"):
+        if want in names:
+            return names.index(want)
+    spine = [i for i, n in enumerate(names) if n.startswith(("spine", "chest"))]
+    if spine:
+        return spine[-1]
+    raise ValueError(f"{motion.source or 'clip'}: no neck, head, spine or chest joint found; pass 'neck'")
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Pure functions over arrays
+
+
+def intervals(mask: np.ndarray) -> list[list[int]]:
+    """Runs of True in a boolean (F,) array as ``[[start, end], ...]`` (inclusive frame indices)."""
+    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
+    d = np.flatnonzero(np.diff(m.astype(np.int8)))
+    return [[int(a), int(b) - 1] for a, b in zip(d[::2], d[1::2], strict=True)]
+
+
+def contact_mask(heights_m: np.ndarray, ground_m: float, threshold_m: float) -> np.ndarray:
+    """Contact of each joint in each frame: ``height - ground < threshold`` (same shape as ``heights_m``)."""
+    return (np.asarray(heights_m) - ground_m) < threshold_m
+
+
+def foot_sliding(horizontal_m: np.ndarray, in_contact: np.ndarray, frame_time_s: float) -> tuple[float, int]:
+    """Mean horizontal speed (m/s) over intervals ``k -> k+1`` with contact at both ends.
+
+    Parameters
+    ----------
+    horizontal_m : (F, K, 2)
+        Horizontal coordinates of K joints, metres.
+    in_contact : (F, K) bool
+    frame_time_s : float
+
+    Returns
+    -------
+    (speed_m_s, n_intervals)
+        ``nan`` speed when no interval qualifies.
+    """
+    p = np.asarray(horizontal_m, dtype=np.float64)
+    c = np.asarray(in_contact, dtype=bool)
+    if len(p) < 2:
+        return float("nan"), 0
+    both = c[1:] & c[:-1]
+    step = np.linalg.norm(np.diff(p, axis=0), axis=-1)
+    n = int(both.sum())
+    if n == 0:
+        return float("nan"), 0
+    return float(step[both].sum() / (n * frame_time_s)), n
+
+
+def torso_lean_deg(pelvis: np.ndarray, neck: np.ndarray, up_axis: str = "Y") -> np.ndarray:
+    """Angle (degrees, per frame) between the pelvis -> neck vector and the up axis."""
+    v = np.asarray(neck, dtype=np.float64) - np.asarray(pelvis, dtype=np.float64)
+    up = v[:, _UP[up_axis.upper()]]
+    norm = np.linalg.norm(v, axis=-1)
+    cos = np.clip(up / np.where(norm > 0, norm, 1.0), -1.0, 1.0)
+    return np.degrees(np.arccos(cos))
+
+
+def knee_signal(pose_positions: np.ndarray, legs: LegJoints, up_axis: str = "Y",
+                smooth_frames: int = 1) -> np.ndarray:
+    """f(t) = <p_leftknee - p_rightknee, forward> (file units), forward = horizontal (right->left hips) x up.
+
+    For a figure facing +Z with Y up and its left at +X, ``(+X) x (+Y) = +Z``: forward. ``smooth_frames`` > 1
+    averages the hip vector over a centred window first.
+    """
+    ax = _UP[up_axis.upper()]
+    p = np.asarray(pose_positions, dtype=np.float64)
+    lateral = p[:, legs.hip["left"]] - p[:, legs.hip["right"]]
+    lateral[:, ax] = 0.0
+    if smooth_frames > 1 and len(lateral) > 1:
+        kernel = np.ones(smooth_frames) / smooth_frames
+        pad = smooth_frames // 2
+        padded = np.pad(lateral, ((pad, smooth_frames - 1 - pad), (0, 0)), mode="edge")
+        lateral = np.stack([np.convolve(padded[:, c], kernel, mode="valid") for c in range(3)], axis=1)
+    up = np.zeros(3)
+    up[ax] = 1.0
+    fwd = np.cross(lateral, up)
+    fwd /= np.maximum(np.linalg.norm(fwd, axis=-1, keepdims=True), 1e-12)
+    d = p[:, legs.knee["left"]] - p[:, legs.knee["right"]]
+    return np.einsum("fc,fc->f", d, fwd)
+
+
+def step_amplitudes(signal: np.ndarray, events: Sequence[float]) -> np.ndarray:
+    """Swing amplitude of each knee-crossing event (``events`` in frames, subframe allowed, increasing).
+
+    The amplitude is ``min(peak after, -trough before)``: the highest ``f`` between the event and the next one
+    (or the clip's end) and the lowest ``f`` between the previous event (or the clip's start) and this one.
+    Where a side is cut by the clip's start or end it is ignored (the other side alone counts); a lone event with
+    both sides cut uses the larger side.
+    """
+    f = np.asarray(signal, dtype=np.float64)
+    ev = np.asarray(events, dtype=np.float64)
+    n = len(f)
+    out = np.empty(len(ev))
+    for i, t in enumerate(ev):
+        lo = 0 if i == 0 else int(math.ceil(ev[i - 1]))
+        hi = n - 1 if i == len(ev) - 1 else int(math.floor(ev[i + 1]))
+        k = int(math.floor(t))
+        before = f[lo:k + 1]
+        after = f[min(k + 1, n - 1):hi + 1]
+        trough = max(0.0, -float(before.min())) if len(before) else 0.0
+        peak = max(0.0, float(after.max())) if len(after) else 0.0
+        sides = []
+        if i > 0:
+            sides.append(trough)
+        if i < len(ev) - 1:
+            sides.append(peak)
+        out[i] = min(sides) if sides else max(trough, peak)
+    return out
+
+
+def landmark_residuals(phi: np.ndarray, theta0: Sequence[float], theta1: Sequence[float], n_frames_b: int,
+                       frame_time_b_s: float) -> dict[str, Any]:
+    """Residuals ``phi(theta0_i) - theta1_i`` of a warp at its landmarks, in B's frames and milliseconds.
+
+    ``phi`` holds node values at ``t_k = k / (len(phi) - 1)`` (piecewise linear, DESIGN.md section 4);
+    ``theta0``, ``theta1`` are normalised times; one unit of normalised time on B is ``n_frames_b - 1`` frames.
+    """
+    phi = np.asarray(phi, dtype=np.float64)
+    t = np.linspace(0.0, 1.0, len(phi))
+    r = np.interp(np.asarray(theta0, dtype=np.float64), t, phi) - np.asarray(theta1, dtype=np.float64)
+    frames = r * (n_frames_b - 1)
+    ms = frames * frame_time_b_s * 1000.0
+    return {
+        "frames": frames.tolist(),
+        "ms": ms.tolist(),
+        "max_abs_frames": float(np.abs(frames).max()) if len(frames) else 0.0,
+        "max_abs_ms": float(np.abs(ms).max()) if len(ms) else 0.0,
+    }
+
+
+def end_pose_drift(out: Motion, a: Motion, b: Motion, tau: float) -> dict[str, Any]:
+    """Difference (degrees) of ``out``'s last pose from ``(1 - tau) A_last + tau B_last``, per rotation channel.
+
+    B's last angles are first lifted by multiples of 360 degrees to the nearest of A's (the torus lift of
+    DESIGN.md section 5), and the difference is wrapped to (-180, 180]. Position channels are left out: the
+    root's end position is integrated root motion, not a blend of end positions.
+    """
+    for name, other in (("b", b), ("out", out)):
+        diff = same_layout(a.skeleton, other.skeleton)
+        if diff is not None:
+            raise ValueError(f"drift: clip {name} does not have A's layout: {diff}")
+    if min(out.n_frames, a.n_frames, b.n_frames) == 0:
+        raise ValueError("drift needs at least one frame in every clip")
+    labels = a.skeleton.channel_labels()
+    rot = [i for i, lab in enumerate(labels) if lab.rsplit(".", 1)[1] in ROTATION_CHANNELS]
+    la, lb, lo = a.values[-1, rot], b.values[-1, rot], out.values[-1, rot]
+    lb = lb - 360.0 * np.round((lb - la) / 360.0)
+    target = (1.0 - tau) * la + tau * lb
+    d = lo - target
+    d = d - 360.0 * np.ceil((d - 180.0) / 360.0)  # wrap to (-180, 180]
+    per = {labels[i]: float(v) for i, v in zip(rot, d, strict=True)}
+    absd = np.abs(d)
+    return {
+        "per_channel_deg": per,
+        "max_abs_deg": float(absd.max()) if len(absd) else 0.0,
+        "mean_abs_deg": float(absd.mean()) if len(absd) else 0.0,
+        "worst_channel": labels[rot[int(absd.argmax())]] if len(absd) else None,
+    }
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Clip-level metrics
+
+
+def _finite(x: float) -> float | None:
+    """JSON has no NaN: report a missing figure as null."""
+    return None if not math.isfinite(x) else float(x)
+
+
+def clip_metrics(
+    motion: Motion,
+    *,
+    meters_per_unit: float | None = None,
+    events: Sequence[float] | None = None,
+    up_axis: str = "Y",
+    joints: Mapping[str, str] | None = None,
+) -> dict[str, Any]:
+    """All single-clip metrics of DESIGN.md section 6 as a JSON-serialisable dict.
+
+    Parameters
+    ----------
+    motion : Motion
+    meters_per_unit : float, optional
+        Default :func:`guess_unit`.
+    events : sequence of float, optional
+        Knee-crossing frames (subframe allowed); without them the ``steps`` entry is ``None``.
+    up_axis : str
+    joints : mapping, optional
+        Name overrides for :func:`find_leg_joints`.
+
+    Returns
+    -------
+    dict
+        ``unit``, ``meters_per_unit``, ``frames``, ``fps``, ``joints`` (names used), ``leg_length_m``,
+        ``ground_m``, ``contact_threshold_m``, ``contact`` (per foot: intervals, fraction), ``foot_sliding_m_s``
+        (and per foot), ``hop`` (frames, fraction, intervals), ``lean_deg`` (max, mean, per-frame list),
+        ``steps`` (events, amplitudes, median, threshold, count, sub-threshold events).
+    """
+    if meters_per_unit is None:
+        unit, mpu = guess_unit(motion)
+    else:
+        unit, mpu = "given", float(meters_per_unit)
+    ax = _UP[up_axis.upper()]
+    horiz = [c for c in range(3) if c != ax]
+    legs = find_leg_joints(motion, joints)
+    pos = forward_kinematics(motion).positions * mpu  # metres
+    n = motion.n_frames
+    if n == 0:
+        raise ValueError(f"{motion.source or 'clip'}: no frames to measure")
+
+    leg_len = float(np.mean([
+        np.median(np.linalg.norm(pos[:, legs.hip[s]] - pos[:, legs.knee[s]], axis=-1)
+                  + np.linalg.norm(pos[:, legs.knee[s]] - pos[:, legs.foot(s)[-1]], axis=-1))
+        for s in _SIDES
+    ]))
+    lowest = np.stack([pos[:, legs.foot(s), ax].min(axis=1) for s in _SIDES], axis=1)  # (F, 2)
+    ground = float(np.percentile(lowest, GROUND_PERCENTILE))
+    threshold = CONTACT_FRACTION * leg_len
+
+    contact: dict[str, Any] = {}
+    sliding_num, sliding_den = 0.0, 0
+    foot_in_contact = {}
+    per_foot_sliding = {}
+    for s in _SIDES:
+        fj = legs.foot(s)
+        c = contact_mask(pos[:, fj, ax], ground, threshold)  # (F, k)
+        foot_in_contact[s] = c.any(axis=1)
+        speed, k = foot_sliding(pos[:, fj][:, :, horiz], c, motion.frame_time_s)
+        per_foot_sliding[s] = _finite(speed)
+        if k:
+            sliding_num += speed * k
+            sliding_den += k
+        contact[s] = {"intervals": intervals(foot_in_contact[s]),
+                      "fraction": float(foot_in_contact[s].mean())}
+    hop = ~(foot_in_contact["left"] | foot_in_contact["right"])
+
+    pelvis = 0.5 * (pos[:, legs.hip["left"]] + pos[:, legs.hip["right"]])
+    lean = torso_lean_deg(pelvis, pos[:, legs.neck], up_axis)
+
+    steps = None
+    if events is not None:
+        ev = sorted(float(e) for e in events)
+        f = knee_signal(pos, legs, up_axis, smooth_frames=max(1, int(round(0.25 * motion.fps))))
+        amp = step_amplitudes(f, ev)
+        med = float(np.median(amp)) if len(amp) else float("nan")
+        thr = STEP_AMPLITUDE_FRACTION * med
+        keep = amp > thr
+        steps = {
+            "events": ev,
+            "amplitudes_m": amp.tolist(),
+            "median_amplitude_m": _finite(med),
+            "threshold_m": _finite(thr),
+            "count": int(keep.sum()),
+            "sub_threshold_events": [e for e, k in zip(ev, keep, strict=True) if not k],
+        }
+
+    return {
+        "source": motion.source,
+        "unit": unit,
+        "meters_per_unit": mpu,
+        "frames": n,
+        "fps": float(motion.fps),
+        "joints": legs.names(motion),
+        "leg_length_m": leg_len,
+        "ground_m": ground,
+        "contact_threshold_m": threshold,
+        "contact": contact,
+        "foot_sliding_m_s": _finite(sliding_num / sliding_den) if sliding_den else None,
+        "foot_sliding_per_foot_m_s": per_foot_sliding,
+        "hop": {"frames": int(hop.sum()), "fraction": float(hop.mean()), "intervals": intervals(hop)},
+        "lean_deg": {"max": float(lean.max()), "mean": float(lean.mean()), "per_frame": lean.tolist()},
+        "steps": steps,
+    }
+
+
+def compare_metrics(
+    out: Motion,
+    a: Motion,
+    b: Motion,
+    tau: float,
+    *,
+    meters_per_unit: float | None = None,
+    events: Mapping[str, Sequence[float]] | None = None,
+    phi: np.ndarray | None = None,
+    theta0: Sequence[float] = (),
+    theta1: Sequence[float] = (),
+    up_axis: str = "Y",
+    joints: Mapping[str, str] | None = None,
+) -> dict[str, Any]:
+    """Metrics of a blend ``out`` of ``a`` and ``b`` at ``tau``, reported against the inputs.
+
+    ``events`` maps ``"out"``, ``"a"``, ``"b"`` to knee-crossing frames. ``phi`` (warp node values) with
+    ``theta0``/``theta1`` adds landmark residuals (in B's frames and ms). Returns ``{"out", "a", "b"}``
+    (:func:`clip_metrics` of each), ``lean`` (out's max against the inputs' range, and the excess above it),
+    ``foot_sliding`` and ``hop`` (out against the inputs' tau-blend), ``drift`` (:func:`end_pose_drift`) and
+    ``landmarks``.
+    """
+    events = dict(events or {})
+    per = {
+        name: clip_metrics(m, meters_per_unit=meters_per_unit, events=events.get(name), up_axis=up_axis,
+                           joints=joints)
+        for name, m in (("out", out), ("a", a), ("b", b))
+    }
+    lean_in = [per["a"]["lean_deg"]["max"], per["b"]["lean_deg"]["max"]]
+    lean_out = per["out"]["lean_deg"]["max"]
+    lo, hi = min(lean_in), max(lean_in)
+
+    def blend(x: float | None, y: float | None) -> float | None:
+        return None if x is None or y is None else (1.0 - tau) * x + tau * y
+
+    sl = {k: per[k]["foot_sliding_m_s"] for k in per}
+    hops = {k: per[k]["hop"]["frames"] for k in per}
+    result: dict[str, Any] = {
+        "tau": float(tau),
+        **per,
+        "lean": {
+            "out_max_deg": lean_out,
+            "inputs_range_deg": [lo, hi],
+            "excess_deg": max(0.0, lean_out - hi, lo - lean_out),
+        },
+        "foot_sliding": {"out_m_s": sl["out"], "a_m_s": sl["a"], "b_m_s": sl["b"],
+                         "inputs_blend_m_s": blend(sl["a"], sl["b"])},
+        "hop": {"out_frames": hops["out"], "a_frames": hops["a"], "b_frames": hops["b"],
+                "out_fraction": per["out"]["hop"]["fraction"]},
+        "drift": end_pose_drift(out, a, b, tau),
+        "landmarks": None,
+    }
+    steps = {k: (per[k]["steps"] or {}).get("count") for k in per}
+    result["steps"] = {"out": steps["out"], "a": steps["a"], "b": steps["b"],
+                       "out_sub_threshold": (per["out"]["steps"] or {}).get("sub_threshold_events")}
+    if phi is not None:
+        result["landmarks"] = landmark_residuals(phi, theta0, theta1, b.n_frames, b.frame_time_s)
+    return result

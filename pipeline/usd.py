@@ -138,6 +138,8 @@ def _to_vt_value(value: Any) -> Any:
 
     if isinstance(value, bool | str):
         return value
+    if isinstance(value, np.bool_):
+        return bool(value)
     if isinstance(value, int | np.integer):
         v = int(value)
         return v if -(2**63) <= v < 2**63 else str(v)
@@ -162,13 +164,13 @@ def _build_stage(motion: Motion, meters_per_unit: float | None, metadata: Mappin
 
     from pipeline import __version__
     from pipeline.kinematics import local_rotations, local_translations, quat_xyzw_from_matrix
-    from pipeline.metrics import guess_unit
+    from pipeline.metrics import KNOWN_UNITS, guess_unit
 
     if meters_per_unit is None:
         unit_name, meters_per_unit = guess_unit(motion)
     else:
-        unit_name = "given"
-    meters_per_unit = float(meters_per_unit)
+        meters_per_unit = float(meters_per_unit)
+        unit_name = next((k for k, v in KNOWN_UNITS.items() if v == meters_per_unit), "given")
     if not (math.isfinite(meters_per_unit) and meters_per_unit > 0):
         raise ValueError(f"meters_per_unit must be positive and finite, got {meters_per_unit}")
 

@@ -255,3 +255,13 @@ def test_real_clip_exports_match_forward_kinematics_and_validate(path):
     _check_fk(stage, m, frames)
     errors = _validation_errors(stage)
     assert errors == [], "\n".join(errors)
+
+
+def test_importing_the_module_does_not_import_pxr():
+    import subprocess
+    import sys
+
+    code = "import sys, pipeline.usd; assert 'pxr' not in sys.modules, 'pxr imported at module import'"
+    done = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[1],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr

@@ -124,7 +124,8 @@ class _JointRec:
 class _Parser:
     """Recursive-descent parser over whitespace-separated tokens, with an explicit stack (no recursion limit)."""
 
-    def __init__(self, text: str, source: str) -> None:
+    def __init__(self, text: str, source: str, stacklevel: int = 4) -> None:
+        self.stacklevel = stacklevel  # for warnings: point at the caller of parse_bvh/read_bvh
         self.text = text
         self.source = source
         self.lines = text.split("\n")
@@ -398,7 +399,7 @@ class _Parser:
                     f"{self.source}:{frames_tok.line}: 'Frames: {frames_declared}' but the file holds {rows} "
                     f"complete rows of {n_channels} values; using {rows}"
                 ),
-                stacklevel=4,
+                stacklevel=self.stacklevel,
             )
         return values.reshape(rows, n_channels), frame_time_s, ft_tok.text
 
@@ -486,9 +487,13 @@ def parse_bvh(text: str, source: str = "<string>") -> Motion:
     BVHError
         On any malformed input, with the line and column of the offending token.
     """
+    return _parse(text, source, stacklevel=4)
+
+
+def _parse(text: str, source: str, stacklevel: int) -> Motion:
     if text.startswith("\ufeff"):
         text = text[1:]
-    p = _Parser(text, source)
+    p = _Parser(text, source, stacklevel)
     recs = p.hierarchy()
     names = _unique_names([r.name for r in recs])
     joints = []
@@ -523,7 +528,7 @@ def read_bvh(path: str | os.PathLike) -> Motion:
             f"byte 0x{data[exc.start]:02x} is not valid UTF-8 (is this a BVH text file?)",
             path=str(path), line=line, column=column, expected="UTF-8 text",
         ) from None
-    return parse_bvh(text, str(path))
+    return _parse(text, str(path), stacklevel=4)
 
 
 # ----------------------------------------------------------------------------------------------------------

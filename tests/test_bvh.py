@@ -230,6 +230,16 @@ def test_frames_mismatch_trusts_rows_and_warns():
     assert m.n_frames == 2
 
 
+def test_frames_warning_points_at_the_caller(tmp_path):
+    p = tmp_path / "w.bvh"
+    p.write_text(SMALL.replace("Frames: 2", "Frames: 3"))
+    with pytest.warns(BVHWarning) as record:
+        parse_bvh(p.read_text())
+    with pytest.warns(BVHWarning) as record2:
+        read_bvh(p)
+    assert record[0].filename == __file__ and record2[0].filename == __file__
+
+
 def test_no_warning_when_frames_agree():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -355,3 +365,17 @@ def test_error_attributes_and_pickle():
     assert str(err) == "walk.bvh:9:3: expected 3 numbers after OFFSET, got 'CHANNELS'"
     again = pickle.loads(pickle.dumps(err))
     assert str(again) == str(err) and again.line == 9 and again.column == 3
+
+
+def test_parse_benchmark_quick_runs():
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, str(root / "bench" / "parse.py"), "--quick"], capture_output=True,
+                          text=True, timeout=120, cwd=root)
+    assert proc.returncode == 0, proc.stderr
+    assert re.search(r"^parse \(read_bvh.*\): \d+\.\d ms", proc.stdout, re.M), proc.stdout
+    assert re.search(r"^write \(write_bvh.*\): \d+\.\d ms", proc.stdout, re.M), proc.stdout

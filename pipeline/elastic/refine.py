@@ -28,16 +28,32 @@ and int sqrt(phi')^2 |q1(phi)|^2 dt = ||q1||^2 whenever phi(0) = 0, phi(1) = 1. 
 
 This is the same number as the merged-piece sum of energy.py (q1 * phi is piecewise constant on the merged
 pieces; R2 just integrates it analytically). It is a piecewise-smooth function of the node values: smooth
-wherever no phi_k sits exactly on a knot s_j, with dQ1(s)/ds = q1(s). We therefore **differentiate the
-discrete energy exactly** (no smoothing of q1): the gradient below is the true gradient of the very energy the
-result is judged by, almost everywhere. The kinks where a node crosses a knot of q1 are of size |q1_j+1 -
-q1_j|^2 = O(h1^2) per unit displacement, against an O(1/h) stiffness of (R2) in the node differences, so they
-move the minimiser by a negligible amount and do not stall the descent in practice.
+wherever no phi_k sits exactly on a knot s_j, with dQ1(s)/ds = q1(s); its gradient jumps where a node crosses
+a knot of q1 (and a DP warp has its path nodes exactly on knots).
 
-Node gradient of (R2), with a_k = sqrt(m_k) and c_k = <q0_k, D_k>:
+Choice: descend on a smoothed q1, judge on the exact energy. DESIGN.md allows either exact differentiation
+or a smoothed q1. Both are implemented (``model="exact"`` and ``model="smoothed"``); smoothed is the default
+because measurements on c1 = c0 o gamma (bench/refine.py) show that
+
+* the exact discrete energy's minimiser is biased by about 0.1 h from gamma^-1 (at n = 1000: 7e-5 to 1e-4 on
+  the strong warp, 1.4e-5 on the smooth one) and has a *lower* exact energy than gamma^-1 itself: with a
+  piecewise-constant q1 the energy rewards lining up the jumps of q1 * phi with those of q0 (aliasing), and
+  its gradient jumps at every knot, so L-BFGS needs hundreds to thousands of steps;
+* the smoothed model recovers gamma^-1 to 2e-6 .. 7e-6 at n = 1000 (1e-4 at n = 200) in 20-90 steps.
+
+Smoothed model: Q1s is the cubic Hermite interpolant of the exact knot values Q1(s_j) with knot slopes v_j =
+(q1_j-1 + q1_j)/2 (v_0 = q1_0, v_end = q1_last). So q1s = Q1s' is continuous, piecewise quadratic, with
+exactly the segment means q1_j (Q1s(s_j) = Q1(s_j)); (R2) with Q1s in place of Q1 is C^1 in phi, and its
+gradient is the same formula with q1s(phi_k) in place of q1(phi_k). The refinement returns the warp of lowest
+**exact** energy among the start and its stages' results (so never worse than the DP warp in the energy
+energy.py reports), and ``align`` compares that exact energy with the DP's.
+
+Node gradient of (R2) (either model), with a_k = sqrt(m_k) and c_k = <q0_k, D_k>:
 
     dE/dphi_k = -2 [ <q0_k-1, q1(phi_k)> / a_k-1 - c_k-1 / (2 h a_k-1^3)
-                     - <q0_k, q1(phi_k)> / a_k   + c_k   / (2 h a_k^3) ].
+                     - <q0_k, q1(phi_k)> / a_k   + c_k   / (2 h a_k^3) ]
+
+(the chain rule through D_k and through a_k = sqrt((phi_k+1 - phi_k)/h)).
 
 Landmark term lam sum_i (phi(theta0_i) - theta1_i)^2 with phi(theta0) = (1 - f) phi_k + f phi_k+1, theta0 in
 [t_k, t_k+1), f = (theta0 - t_k)/h: the partial segment is exact (weights 1 - f and f on the two nodes). This is
@@ -156,6 +172,13 @@ class _Problem:
         np.cumsum(self.h1 * sq1, out=self.cum_sq1[1:])
         self.sq1 = sq1
         self.sq0 = np.einsum("ij,ij->i", q0, q0)
+        # Smoothed model: Q1s is the cubic Hermite interpolant of the exact knot values Q1(s_j) with knot
+        # slopes v_j = mean of the neighbouring q1 values (one-sided at the ends), so q1s = Q1s' is continuous
+        # and has exactly the segment means q1_j.
+        v1 = np.empty((self.n1, q1.shape[1]))
+        v1[0], v1[-1] = q1[0], q1[-1]
+        v1[1:-1] = 0.5 * (q1[:-1] + q1[1:])
+        self.v1 = v1
         self.theta0 = theta0
         self.theta1 = theta1
         self.lam = float(lam)
@@ -170,8 +193,24 @@ class _Problem:
     def _segment1(self, s: np.ndarray) -> np.ndarray:
         return np.clip(np.floor(s / self.h1).astype(np.int64), 0, self.n1 - 2)
 
-    def energy_parts(self, phi: np.ndarray, want_grad: bool) -> tuple[float, float, np.ndarray | None]:
-        """Data and landmark energy of node values phi and, optionally, dE/dphi at every node."""
+    def _hermite(self, j: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Smoothed model: (Q1s(s) - Q1(s_j)) / h1 and q1s(s) at s = s_j + u h1 (cubic Hermite, see module doc)."""
+        qj, vj, vk = self.q1[j], self.v1[j], self.v1[j + 1]
+        u = u[:, None]
+        u2 = u * u
+        u3 = u2 * u
+        val = qj * (3.0 * u2 - 2.0 * u3) + vj * (u3 - 2.0 * u2 + u) + vk * (u3 - u2)
+        der = qj * (6.0 * u - 6.0 * u2) + vj * (3.0 * u2 - 4.0 * u + 1.0) + vk * (3.0 * u2 - 2.0 * u)
+        return val, der
+
+    def energy_parts(
+        self, phi: np.ndarray, want_grad: bool, smooth: bool = False
+    ) -> tuple[float, float, np.ndarray | None]:
+        """Data and landmark energy of node values phi and, optionally, dE/dphi at every node.
+
+        With ``smooth`` the data term uses the C^1 model q1s of q1 (an optimisation aid only; its ``data`` is
+        ||q0||^2 + ||q1||^2 - 2 sum_k <q0_k, D_k>/a_k with the smoothed D_k, not the exact energy).
+        """
         q0, q1, h0, h1 = self.q0, self.q1, self.h0, self.h1
         j = self._segment1(phi)
         off = phi - j * h1  # offset of phi_k inside its q1 segment
@@ -179,23 +218,34 @@ class _Problem:
         delta = np.diff(phi)
         if np.any(delta <= 0.0):
             return np.inf, np.inf, None
-        # D_k = Q1(phi_k+1) - Q1(phi_k); exact product when both ends lie in one q1 segment (no cancellation).
         same = j0 == j1
-        dk = (self.cum_q1[j1] - self.cum_q1[j0]) + off[1:, None] * q1[j1] - off[:-1, None] * q1[j0]
-        dk[same] = delta[same, None] * q1[j0[same]]
+        if smooth:
+            val, q1_at = self._hermite(j, off / h1)
+            dk = (self.cum_q1[j1] - self.cum_q1[j0]) + h1 * (val[1:] - val[:-1])
+            q1_right, q1_left = q1_at[1:], q1_at[:-1]
+        else:
+            # D_k = Q1(phi_k+1) - Q1(phi_k); exact product when both ends lie in one q1 segment (no
+            # cancellation).
+            dk = (self.cum_q1[j1] - self.cum_q1[j0]) + off[1:, None] * q1[j1] - off[:-1, None] * q1[j0]
+            dk[same] = delta[same, None] * q1[j0[same]]
+            q1_right, q1_left = q1[j1], q1[j0]
         ck = np.einsum("ij,ij->i", q0, dk)
         a = np.sqrt(delta / h0)
-        # Int of |q1|^2 over [phi_k, phi_k+1], same treatment.
-        pk = (self.cum_sq1[j1] - self.cum_sq1[j0]) + off[1:] * self.sq1[j1] - off[:-1] * self.sq1[j0]
-        pk[same] = delta[same] * self.sq1[j0[same]]
-        data = float(np.sum(h0 * self.sq0 + pk - 2.0 * ck / a))
+        if smooth:
+            data = float(np.sum(h0 * self.sq0) + np.sum(h1 * self.sq1) - 2.0 * np.sum(ck / a))
+        else:
+            # Int of |q1|^2 over [phi_k, phi_k+1], same treatment: the sum is exactly ||q1||^2, but summing
+            # per segment keeps the O(h) terms together instead of cancelling O(1) totals.
+            pk = (self.cum_sq1[j1] - self.cum_sq1[j0]) + off[1:] * self.sq1[j1] - off[:-1] * self.sq1[j0]
+            pk[same] = delta[same] * self.sq1[j0[same]]
+            data = float(np.sum(h0 * self.sq0 + pk - 2.0 * ck / a))
         lam = self.lam
         landmark = 0.0
         grad = None
         if want_grad:
             # <q0_k-1, q1(phi_k)> and <q0_k, q1(phi_k)> with q1(phi_k) the value on the segment containing phi_k.
-            left = np.einsum("ij,ij->i", q0, q1[j1])  # segment k, evaluated at its right node phi_k+1
-            right = np.einsum("ij,ij->i", q0, q1[j0])  # segment k, evaluated at its left node phi_k
+            left = np.einsum("ij,ij->i", q0, q1_right)  # segment k, evaluated at its right node phi_k+1
+            right = np.einsum("ij,ij->i", q0, q1_left)  # segment k, evaluated at its left node phi_k
             curv = ck / (2.0 * h0 * a**3)
             grad = np.zeros(self.n0)
             grad[1:] += -2.0 * (left / a - curv)  # d T_k / d phi_k+1
@@ -218,10 +268,12 @@ class _Problem:
                     np.add.at(grad, kk + 1, 2.0 * lam * r2 * (-h0 * (self.theta1 - phi[kk]) / dl**2))
         return data, landmark, grad
 
-    def psi_energy(self, psi: np.ndarray, want_grad: bool) -> tuple[float, float, np.ndarray | None]:
+    def psi_energy(
+        self, psi: np.ndarray, want_grad: bool, smooth: bool = False
+    ) -> tuple[float, float, np.ndarray | None]:
         """F(psi) = E(phi(psi)) with (R1); with want_grad, the Riemannian L2 gradient dF/dpsi / h."""
         phi = phi_from_psi(psi)
-        data, landmark, g = self.energy_parts(phi, want_grad)
+        data, landmark, g = self.energy_parts(phi, want_grad, smooth)
         if g is None:
             return data, landmark, None
         s_total = float(np.sum(psi**2))
@@ -320,8 +372,11 @@ def psi_energy_gradient(
     theta1=(),
     lam: float = 0.0,
     symmetric: bool = False,
+    smoothed: bool = False,
 ) -> tuple[float, np.ndarray]:
     """F(psi) = E(phi(psi)) (R1, R2) and its Riemannian gradient in the L2 metric on piecewise-constant psi.
+
+    With ``smoothed`` the data term is the smoothed model's (q1 replaced by q1s, see the module docstring).
 
     The returned gradient G satisfies dF(psi)[v] = h sum_k G_k v_k for every direction v in R^(n0-1) (F is
     homogeneous of degree 0, so G is orthogonal to psi); on the unit sphere it is the Riemannian gradient.
@@ -330,7 +385,7 @@ def psi_energy_gradient(
     psi = np.asarray(psi, dtype=np.float64)
     if psi.shape != (prob.n0 - 1,):
         raise ValueError(f"psi must have {prob.n0 - 1} values; got shape {psi.shape}")
-    data, landmark, grad = prob.psi_energy(psi, want_grad=True)
+    data, landmark, grad = prob.psi_energy(psi, True, smoothed)
     if grad is None:
         raise ValueError("psi has a zero entry: the warp is not strictly increasing")
     return data + landmark, grad
@@ -342,6 +397,125 @@ def _sphere_step(psi: np.ndarray, direction: np.ndarray, h: float, alpha: float)
     theta = alpha * nd
     out = np.cos(theta) * psi + np.sin(theta) * (direction / nd)
     return out / np.sqrt(h * float(np.dot(out, out)))
+
+
+@dataclass
+class _Run:
+    psi: np.ndarray
+    data: float
+    landmark: float
+    grad: np.ndarray
+    iterations: int
+    converged: bool
+    reason: str
+
+
+def _lbfgs(
+    prob: _Problem,
+    psi: np.ndarray,
+    smooth: bool,
+    lo: float,
+    hi: float,
+    max_iter: int,
+    memory: int,
+    gtol: float,
+    ftol: float,
+) -> _Run:
+    """Riemannian L-BFGS on the L2 unit sphere from psi (monotone: every accepted step passes Armijo)."""
+    h = prob.h0
+    scale = float(np.sum(h * prob.sq0) + np.sum(prob.h1 * prob.sq1))
+    gscale = scale + prob.lam
+
+    def dot(a: np.ndarray, b: np.ndarray) -> float:
+        return h * float(np.dot(a, b))
+
+    def project(p: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return v - dot(v, p) * p
+
+    def feasible(p: np.ndarray) -> bool:
+        w = p**2
+        return bool(np.all(p > 0.0) and w.min() >= lo and w.max() <= hi)
+
+    data, landmark, grad = prob.psi_energy(psi, True, smooth)
+    assert grad is not None  # the start is strictly increasing (checked by the caller)
+    energy = data + landmark
+    s_list: list[np.ndarray] = []
+    y_list: list[np.ndarray] = []
+    iterations, converged, reason, small = 0, False, "max_iter", 0
+    while iterations < max_iter:
+        gnorm = np.sqrt(dot(grad, grad))
+        if gnorm <= gtol * gscale:
+            converged, reason = True, "gradient"
+            break
+        # Two-loop recursion in the L2 metric; the stored pairs live in the current tangent space.
+        qv = grad.copy()
+        rhos = [1.0 / dot(y, s) for s, y in zip(s_list, y_list, strict=True)]
+        alphas = []
+        for s, y, rho in zip(reversed(s_list), reversed(y_list), reversed(rhos), strict=True):
+            a_i = rho * dot(s, qv)
+            alphas.append(a_i)
+            qv -= a_i * y
+        if s_list:
+            qv *= dot(s_list[-1], y_list[-1]) / dot(y_list[-1], y_list[-1])
+        else:
+            qv *= min(1.0, 0.1 / gnorm)  # first step: a geodesic angle of at most 0.1 rad
+        for s, y, rho, a_i in zip(s_list, y_list, rhos, reversed(alphas), strict=True):
+            qv += (a_i - rho * dot(y, qv)) * s
+        direction = project(psi, -qv)
+        slope = dot(grad, direction)
+        if not slope < 0.0:
+            s_list.clear()
+            y_list.clear()
+            direction = -grad * min(1.0, 0.1 / gnorm)
+            slope = dot(grad, direction)
+        # Cap the step below a quarter great circle and, by bisection, to the slope bounds.
+        alpha = min(1.0, (np.pi / 4) / np.sqrt(dot(direction, direction)))
+        if not feasible(_sphere_step(psi, direction, h, alpha)):
+            ok, bad = 0.0, alpha
+            for _ in range(40):
+                mid = 0.5 * (ok + bad)
+                if feasible(_sphere_step(psi, direction, h, mid)):
+                    ok = mid
+                else:
+                    bad = mid
+            alpha = ok
+        accepted = False
+        for _ in range(40):  # Armijo backtracking, c = 1e-4
+            if alpha <= 0.0:
+                break
+            trial = _sphere_step(psi, direction, h, alpha)
+            # The gradient costs little more than the energy and the first trial is usually accepted.
+            d_t, l_t, g_t = prob.psi_energy(trial, True, smooth)
+            if g_t is not None and d_t + l_t <= energy + 1e-4 * alpha * slope:
+                accepted = True
+                break
+            alpha *= 0.5
+        if not accepted:
+            if s_list:  # retry from a steepest-descent step before giving up
+                s_list.clear()
+                y_list.clear()
+                continue
+            converged, reason = True, "line search"
+            break
+        new_energy = d_t + l_t
+        step = project(trial, alpha * direction)  # vector transport by projection
+        yv = g_t - project(trial, grad)
+        s_list = [project(trial, s) for s in s_list]
+        y_list = [project(trial, y) for y in y_list]
+        if dot(step, yv) > 1e-12 * np.sqrt(dot(step, step) * dot(yv, yv)):
+            s_list.append(step)
+            y_list.append(yv)
+            if len(s_list) > memory:
+                s_list.pop(0)
+                y_list.pop(0)
+        decrease = energy - new_energy
+        psi, grad, energy, data, landmark = trial, g_t, new_energy, d_t, l_t
+        iterations += 1
+        small = small + 1 if decrease <= ftol * scale else 0
+        if small >= 3:
+            converged, reason = True, "energy"
+            break
+    return _Run(psi, data, landmark, grad, iterations, converged, reason)
 
 
 def refine_warp(
@@ -358,12 +532,17 @@ def refine_warp(
     memory: int = 30,
     gtol: float = 1e-9,
     ftol: float = 1e-15,
+    model: str = "smoothed",
 ) -> RefineResult:
     """Refine a warp by Riemannian L-BFGS on the psi = sqrt(phi') sphere (DESIGN.md section 4).
 
     Minimises the exact discrete energy E(phi) = ||q0 - q1 * phi||^2 + lam sum_i (phi(theta0_i) - theta1_i)^2
     (eq. 3.1), plus lam sum_i (phi^{-1}(theta1_i) - theta0_i)^2 when ``symmetric`` (section 2.6), over warps
-    that are piecewise linear on c0's grid, starting from ``phi_init`` (normally the DP warp).
+    that are piecewise linear on c0's grid, starting from ``phi_init`` (normally the DP warp). The descent runs
+    on the smoothed model (``model="smoothed"``, default), on the exact discrete energy (``"exact"``), or on
+    the first and then the second (``"smoothed+exact"``); see the module docstring for why smoothed is the
+    default. Whatever the model, the result is the warp of lowest **exact** energy among the start and the
+    stages' results, so it never exceeds the start's.
 
     Parameters
     ----------
@@ -383,20 +562,24 @@ def refine_warp(
         Every iterate keeps min_slope <= phi' <= max_slope (max_slope defaults to 1/min_slope). If phi_init
         itself lies outside, the bounds are widened to its slope range so that the start is feasible.
     max_iter : int
-        Maximum number of L-BFGS steps.
+        Maximum number of L-BFGS steps per stage.
     memory : int
         Number of stored (s, y) pairs.
     gtol : float
-        Stop when ||grad||_L2 <= gtol (||q0||^2 + ||q1||^2 + lam).
+        Stop a stage when ||grad||_L2 <= gtol (||q0||^2 + ||q1||^2 + lam).
     ftol : float
-        Stop when the energy decrease of a step is below ftol (||q0||^2 + ||q1||^2) three times in a row.
+        Stop a stage when the energy decrease of a step is below ftol (||q0||^2 + ||q1||^2) three times in a row.
+    model : {"smoothed", "exact", "smoothed+exact"}
+        Energy the descent minimises (the reported energies are always exact).
 
     Returns
     -------
     RefineResult
-        Refined node values and energies; its total never exceeds the initial one.
+        Refined node values and exact energies; its total never exceeds the initial one.
     """
     start = time.perf_counter()
+    if model not in ("smoothed", "exact", "smoothed+exact"):
+        raise ValueError(f"model must be 'smoothed', 'exact' or 'smoothed+exact'; got {model!r}")
     prob = _as_problem(q0, q1, theta0, theta1, lam, symmetric)
     phi0 = np.array(phi_init, dtype=np.float64)
     if phi0.shape != (prob.n0,):
@@ -412,125 +595,37 @@ def refine_warp(
     if max_slope is None:
         max_slope = 1.0 / min_slope
     h = prob.h0
-    psi = psi_from_phi((phi0 - phi0[0]) / (phi0[-1] - phi0[0]))
+    phi0[0], phi0[-1] = 0.0, 1.0
+    psi = psi_from_phi(phi0)
     psi /= np.sqrt(h * float(np.dot(psi, psi)))
     lo = min(float(min_slope), float(np.min(psi**2)))
     hi = max(float(max_slope), float(np.max(psi**2)))
-
-    def feasible(p: np.ndarray) -> bool:
-        w = p**2
-        return bool(np.all(p > 0.0) and w.min() >= lo and w.max() <= hi)
-
-    data, landmark, grad = prob.psi_energy(psi, want_grad=True)
-    init = (data, landmark, data + landmark)
-    energy = data + landmark
-    scale = float(np.sum(h * prob.sq0) + np.sum(prob.h1 * prob.sq1))
-    gscale = scale + prob.lam
-
-    def dot(a: np.ndarray, b: np.ndarray) -> float:
-        return h * float(np.dot(a, b))
-
-    def project(p: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return v - dot(v, p) * p
-
-    s_list: list[np.ndarray] = []
-    y_list: list[np.ndarray] = []
+    d0, l0, _ = prob.energy_parts(phi0, want_grad=False)
+    best_phi, best = phi0, (d0, l0)
     iterations = 0
-    converged = False
-    reason = "max_iter"
-    small = 0
-    for _ in range(max_iter):
-        gnorm = np.sqrt(dot(grad, grad))
-        if gnorm <= gtol * gscale:
-            converged, reason = True, "gradient"
-            break
-        # Two-loop recursion in the L2 metric.
-        qv = grad.copy()
-        alphas = []
-        rhos = [1.0 / dot(y, s) for s, y in zip(s_list, y_list, strict=True)]
-        for s, y, rho in zip(reversed(s_list), reversed(y_list), reversed(rhos), strict=True):
-            a_i = rho * dot(s, qv)
-            alphas.append(a_i)
-            qv -= a_i * y
-        if s_list:
-            qv *= dot(s_list[-1], y_list[-1]) / dot(y_list[-1], y_list[-1])
-        else:
-            # First step: a geodesic angle of at most 0.1 rad per unit gradient scale.
-            qv *= min(1.0, 0.1 / gnorm)
-        for s, y, rho, a_i in zip(s_list, y_list, rhos, reversed(alphas), strict=True):
-            b_i = rho * dot(y, qv)
-            qv += (a_i - b_i) * s
-        direction = project(psi, -qv)
-        slope = dot(grad, direction)
-        if not slope < 0.0:
-            s_list.clear()
-            y_list.clear()
-            direction = -grad * min(1.0, 0.1 / gnorm)
-            slope = dot(grad, direction)
-        # Cap the step so that the result stays within the slope bounds, and below a quarter great circle.
-        alpha = min(1.0, (np.pi / 4) / np.sqrt(dot(direction, direction)))
-        if not feasible(_sphere_step(psi, direction, h, alpha)):
-            ok, bad = 0.0, alpha
-            for _ in range(40):
-                mid = 0.5 * (ok + bad)
-                if feasible(_sphere_step(psi, direction, h, mid)):
-                    ok = mid
-                else:
-                    bad = mid
-            alpha = ok
-        # Armijo backtracking.
-        accepted = False
-        for _ in range(40):
-            if alpha <= 0.0:
-                break
-            trial = _sphere_step(psi, direction, h, alpha)
-            d_t, l_t, _ = prob.psi_energy(trial, want_grad=False)
-            if d_t + l_t <= energy + 1e-4 * alpha * slope:
-                accepted = True
-                break
-            alpha *= 0.5
-        if not accepted:
-            if s_list:
-                # Retry once with a steepest-descent step before giving up.
-                s_list.clear()
-                y_list.clear()
-                continue
-            reason = "line search"
-            converged = True
-            break
-        d_t, l_t, g_t = prob.psi_energy(trial, want_grad=True)
-        new_energy = d_t + l_t
-        step = project(trial, alpha * direction)
-        yv = g_t - project(trial, grad)
-        s_list = [project(trial, s) for s in s_list]
-        y_list = [project(trial, y) for y in y_list]
-        if dot(step, yv) > 1e-12 * np.sqrt(dot(step, step) * dot(yv, yv)):
-            s_list.append(step)
-            y_list.append(yv)
-            if len(s_list) > memory:
-                s_list.pop(0)
-                y_list.pop(0)
-        decrease = energy - new_energy
-        psi, grad, energy, data, landmark = trial, g_t, new_energy, d_t, l_t
-        iterations += 1
-        small = small + 1 if decrease <= ftol * scale else 0
-        if small >= 3:
-            converged, reason = True, "energy"
-            break
-    phi = phi_from_psi(psi)
-    if energy > init[2]:  # cannot happen with Armijo, kept as a guarantee
-        phi, (data, landmark, energy) = phi0, init
+    runs = []
+    for stage in model.split("+"):
+        run = _lbfgs(prob, psi, stage == "smoothed", lo, hi, max_iter, memory, gtol, ftol)
+        iterations += run.iterations
+        runs.append(run)
+        psi = run.psi
+    for r in runs:
+        phi = phi_from_psi(r.psi)
+        d, lm, _ = prob.energy_parts(phi, want_grad=False)
+        if d + lm <= best[0] + best[1]:
+            best_phi, best = phi, (d, lm)
+    last = runs[-1]
     return RefineResult(
-        phi=phi,
-        data=float(data),
-        landmark=float(landmark),
-        total=float(energy),
-        initial_data=float(init[0]),
-        initial_landmark=float(init[1]),
-        initial_total=float(init[2]),
+        phi=best_phi,
+        data=float(best[0]),
+        landmark=float(best[1]),
+        total=float(best[0] + best[1]),
+        initial_data=float(d0),
+        initial_landmark=float(l0),
+        initial_total=float(d0 + l0),
         iterations=iterations,
-        converged=converged,
-        reason=reason,
-        grad_norm=float(np.sqrt(dot(grad, grad))),
+        converged=last.converged,
+        reason=last.reason,
+        grad_norm=float(np.sqrt(h * np.dot(last.grad, last.grad))),
         seconds=time.perf_counter() - start,
     )

@@ -384,6 +384,7 @@ def clip_metrics(
     events: Sequence[float] | None = None,
     up_axis: str = "Y",
     joints: Mapping[str, str] | None = None,
+    per_frame: bool = False,
 ) -> dict[str, Any]:
     """All single-clip metrics of DESIGN.md section 6 as a JSON-serialisable dict.
 
@@ -397,13 +398,15 @@ def clip_metrics(
     up_axis : str
     joints : mapping, optional
         Name overrides for :func:`find_leg_joints`.
+    per_frame : bool
+        Also return the per-frame lean (``lean_deg["per_frame"]``); off by default to keep reports small.
 
     Returns
     -------
     dict
         ``unit``, ``meters_per_unit``, ``frames``, ``fps``, ``joints`` (names used), ``leg_length_m``,
         ``ground_m``, ``contact_threshold_m``, ``contact`` (per foot: intervals, fraction), ``foot_sliding_m_s``
-        (and per foot), ``hop`` (frames, fraction, intervals), ``lean_deg`` (max, mean, per-frame list),
+        (and per foot), ``hop`` (frames, fraction, intervals), ``lean_deg`` (max, mean, optionally per frame),
         ``steps`` (events, amplitudes, median, threshold, count, sub-threshold events).
     """
     if meters_per_unit is None:
@@ -478,7 +481,8 @@ def clip_metrics(
         "foot_sliding_m_s": _finite(sliding_num / sliding_den) if sliding_den else None,
         "foot_sliding_per_foot_m_s": per_foot_sliding,
         "hop": {"frames": int(hop.sum()), "fraction": float(hop.mean()), "intervals": intervals(hop)},
-        "lean_deg": {"max": float(lean.max()), "mean": float(lean.mean()), "per_frame": lean.tolist()},
+        "lean_deg": {"max": float(lean.max()), "mean": float(lean.mean()),
+                     **({"per_frame": lean.tolist()} if per_frame else {})},
         "steps": steps,
     }
 

@@ -121,7 +121,7 @@ def test_lean_equals_a_known_torso_tilt():
     _set(m, "Hips", "Xrotation", slice(None), x)
     R = Rotation.from_euler("ZXY", np.stack([z, x, np.zeros(20)], axis=1), degrees=True).as_matrix()
     expected = np.degrees(np.arccos(R[:, 1, 1]))
-    r = clip_metrics(m, meters_per_unit=0.01)
+    r = clip_metrics(m, meters_per_unit=0.01, per_frame=True)
     np.testing.assert_allclose(r["lean_deg"]["per_frame"], expected, atol=1e-9)
     assert r["lean_deg"]["max"] == pytest.approx(expected.max(), abs=1e-9)
 

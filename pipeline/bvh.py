@@ -27,6 +27,7 @@ import os
 import re
 import tempfile
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -367,8 +368,10 @@ class _Parser:
         n = len(tokens)
         if n_channels == 0:
             if n:
-                raise self._data_error(start_line, ft_tok.end, 0, "expected no MOTION values (the skeleton "
-                                       "has no channels), got {tok!r}", "end of file")
+                raise self._data_error(
+                    start_line, ft_tok.end, 0,
+                    lambda t: f"expected no MOTION values (the skeleton has no channels), got {t!r}", "end of file",
+                )
             return np.zeros((frames_declared, 0)), frame_time_s, ft_tok.text
         values = None
         # float() would also take '1_0', non-ASCII digits and nan/inf; the checks below keep the grammar
@@ -379,17 +382,18 @@ class _Parser:
             except ValueError:
                 values = None
         if values is None:
-            bad = next(i for i, t in enumerate(tokens) if not _NUMBER.fullmatch(t))
-            raise self._data_error(start_line, ft_tok.end, bad, "expected a number, got {tok!r}", "a number")
+            bad = next((i for i, t in enumerate(tokens) if not _NUMBER.fullmatch(t)), None)
+            if bad is not None:
+                raise self._data_error(start_line, ft_tok.end, bad, lambda t: f"expected a number, got {t!r}",
+                                       "a number")
+            values = np.array(tokens, dtype=np.float64)  # strict numbers, separated by non-ASCII whitespace
         finite = np.isfinite(values)
         if not finite.all():
             bad = int(np.argmin(finite))
             frame, ch = divmod(bad, n_channels)
-            raise self._data_error(
-                start_line, ft_tok.end, bad,
-                f"frame {frame + 1}, channel {labels[ch]}: expected a finite number, got {{tok!r}}",
-                "a finite number",
-            )
+            where = f"frame {frame + 1}, channel {labels[ch]}"
+            raise self._data_error(start_line, ft_tok.end, bad,
+                                   lambda t: f"{where}: expected a finite number, got {t!r}", "a finite number")
         rows, extra = divmod(n, n_channels)
         if extra:
             raise self._short_row(start_line, ft_tok.end, n_channels, rows, extra)
@@ -412,11 +416,11 @@ class _Parser:
                 yield k, li + 1, m.start() + 1, m.group()
                 k += 1
 
-    def _data_error(self, start_line: int, start_col: int, index: int, message: str, expected: str):
+    def _data_error(self, start_line: int, start_col: int, index: int, message: Callable[[str], str],
+                    expected: str) -> BVHError:
         for k, line, col, text in self._data_positions(start_line, start_col):
             if k == index:
-                return BVHError(message.format(tok=text), path=self.source, line=line, column=col,
-                                expected=expected)
+                return BVHError(message(text), path=self.source, line=line, column=col, expected=expected)
         raise AssertionError("token index out of range")  # pragma: no cover
 
     def _short_row(self, start_line: int, start_col: int, n_channels: int, rows: int, extra: int) -> BVHError:

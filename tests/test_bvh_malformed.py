@@ -110,6 +110,8 @@ CASES = [
     ("inf-value", edit({20: "4 5 6 40 50 60 -4 -inf -6"}), 20, 19,
      r"frame 2, channel Leg.Yrotation: expected a finite number, got '-inf'"),
     ("overflow-value", edit({20: "4 5 6 40 50 60 -4 -5 1e400"}), 20, 22, r"expected a finite number, got '1e400'"),
+    ("nan-value-brace-name", edit({6: "\tJOINT Le{g}", 20: "4 5 6 40 50 60 -4 -5 nan"}), 20, 22,
+     r"frame 2, channel Le\{g\}.Xrotation: expected a finite number, got 'nan'"),
     ("underscore-number", edit({19: "1 2 3 1_0 20 30 -1 -2 -3"}), 19, 7, r"expected a number, got '1_0'"),
     ("non-ascii-digit", edit({19: "1 2 3 10 \u0662\u0660 30 -1 -2 -3"}), 19, 10, r"expected a number, got"),
     ("nul-in-row", edit({19: "1 2 3 10 20\x00 30 -1 -2 -3"}), 19, 10, r"expected a number, got '20\\x00'"),
@@ -142,6 +144,11 @@ def test_channels_with_no_channel_skeleton_but_values():
     assert (info.value.line, info.value.column) == (10, 3)
     ok = parse_bvh(text.replace("  5\n", ""))
     assert ok.values.shape == (1, 0)
+
+
+def test_non_ascii_whitespace_between_numbers_is_accepted():
+    m = parse_bvh(BASE.replace("1 2 3 10", "1\u00a02\u20033 10"))
+    assert m.values[0, :4].tolist() == [1, 2, 3, 10]
 
 
 def test_garbage_bytes_file(tmp_path):

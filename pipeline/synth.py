@@ -1,0 +1,567 @@
+"""Procedural gait generator with analytic ground truth (knee crossings, foot contacts).
+
+The figure is a CMU-like skeleton with MotionBuilder names (21 joints), **Y up, centimetres**, facing **+Z** at
+heading 0 (its left is +X). Every non-root joint has ``Zrotation Xrotation Yrotation`` channels (order ZXY); the
+root ``Hips`` has ``Xposition Yposition Zposition Zrotation Xrotation Yrotation``.
+
+The model
+---------
+Everything is a closed-form function of the time ``tau`` (seconds since the first animated frame):
+
+* **Phase.** The gait phase ``p`` counts steps: step ``k`` (left foot for even ``k``) swings over
+  ``p in [k, k + 1 - DS]`` and both feet are down over ``[k + 1 - DS, k + 1]`` (``DS`` = 0.2 step). Time over
+  the walk is ``t(p) = T (p + (alpha / pi)(1 - cos(pi p)))`` with ``T = 60 / cadence``; ``alpha = 0.3 limp``
+  (sign by ``limp_side``) makes the steps of one leg longer than the other's: an asymmetric stance/swing. ``p`` is
+  held at 0 while standing before the walk and at ``n_steps`` after it.
+* **Root path.** The hips advance ``X(p) = step_length * integral of a smooth 0 -> 1 -> 0 speed ramp`` along the
+  heading ``h = heading + turn_rate * X / step_length`` (closed-form arc), at a height limited by the legs' reach
+  (an inverted-pendulum bob), with a small pelvic list (roll about the body's forward axis only).
+* **Feet.** Each foot is planted (held fixed in world coordinates) between a landing and its next toe-off and
+  moves on a minimum-jerk path with a ``sin^2`` lift during its swing; a foot lands where the hips will be at its
+  mid-stance. The heel rises (ankle only, not horizontally) over the last 30% of a stance.
+* **Legs.** Analytic 2-link inverse kinematics in the pelvis frame: the thigh's ``Zrotation`` takes the leg
+  plane, its ``Xrotation = -phi`` pitches it, the knee (``LeftLeg``) bends by ``Xrotation = kappa``, the ankle
+  keeps the foot level and pointing along its landing heading. Because the pelvis never yaws relative to the
+  heading or pitches, and the thigh's twist is zero, a knee's forward coordinate relative to its hip joint is
+  exactly ``L_thigh sin(phi)``, and the hips are side by side; so the facing-direction knee difference is
+  ``f = L_thigh (sin(phi_L) - sin(phi_R))``.
+
+Ground truth is computed from this model, not by forward kinematics of the written file: the knee crossings
+(DESIGN.md section 6: ``f`` changes sign from - to +) are the roots of the closed-form ``sin(phi_L) -
+sin(phi_R)``, bracketed on a grid of 16 samples per frame and refined with Brent's method to 1e-12 s; contacts are
+the stance intervals of the phase schedule. Frame ``i`` is at ``t = i * frame_time_s``, frame 0 being the first
+frame written (the T-pose frame if there is one).
+
+Units: centimetres (times ``scale``) and degrees; ``GaitParams.stride_length`` is one gait cycle (two steps).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import brentq
+
+from pipeline.kinematics import axis_rotation, matrix_to_euler
+from pipeline.motion import EndSite, Joint, Motion, Skeleton
+
+__all__ = ["GaitParams", "build_skeleton", "format_truth", "generate", "write_clip", "LEG_JOINTS"]
+
+#: Fraction of a step with both feet on the ground.
+DS = 0.2
+#: Heel rise begins at this fraction of a stance.
+HEEL_RISE_FROM = 0.7
+_ZXY = ("Zrotation", "Xrotation", "Yrotation")
+_ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition") + _ZXY
+
+# Skeleton geometry at scale 1, centimetres.
+_HIP_HALF_WIDTH = 9.0
+_HIP_DROP = 3.0
+_THIGH = 44.0
+_SHANK = 42.0
+_ANKLE_H = 7.0
+_TOE_FWD = 13.0
+_TOE_TIP = 5.0
+
+#: Joints whose rotation channels drive the knees and feet; they carry no jitter and cannot be the gimbal joint.
+LEG_JOINTS = tuple(f"{s}{n}" for s in ("Left", "Right") for n in ("UpLeg", "Leg", "Foot", "ToeBase"))
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    """Parameters of a synthetic walk (lengths in centimetres before ``scale``; angles in degrees).
+
+    Attributes
+    ----------
+    n_steps : int
+        Number of steps (foot swings, >= 2), alternating, the left foot first.
+    cadence : float
+        Steps per minute.
+    stride_length : float
+        Length of one gait cycle (two steps), cm (multiplied by ``scale``).
+    arm_swing : float
+        Peak forward/backward arm swing, degrees.
+    limp : float
+        0..1: asymmetric timing (the ``limp_side`` leg has the shorter stance) and a hip dip on that side.
+    limp_side : "left" or "right"
+    obstacle_step : int or None
+        Index of a step with a high knee lift (foot lifted ``obstacle_lift`` instead of ``swing_lift``).
+    turn_rate_deg_per_step : float
+        Change of heading per step of travel (positive turns left, towards +X at heading 0).
+    start_frames, stop_frames : int
+        Standing frames before and after the walk.
+    heading_deg : float
+        Initial world heading: the figure faces ``(sin h, 0, cos h)``.
+    scale : float
+        Skeleton and stride scale.
+    tpose_frame : bool
+        Write a leading T-pose frame (all rotations zero except the heading) before the animation.
+    jitter_deg : float
+        Standard deviation of seeded Gaussian noise added to upper-body rotation channels.
+    gimbal_joint : str or None
+        An upper-body joint whose ``Xrotation`` (the middle ZXY angle) is held in 88..89.9 degrees.
+    fps : float
+    seed : int
+    swing_lift, obstacle_lift : float
+        Peak foot (ankle) lift of a normal and of the obstacle step, cm.
+    """
+
+    n_steps: int = 4
+    cadence: float = 110.0
+    stride_length: float = 130.0
+    arm_swing: float = 20.0
+    limp: float = 0.0
+    limp_side: str = "left"
+    obstacle_step: int | None = None
+    turn_rate_deg_per_step: float = 0.0
+    start_frames: int = 30
+    stop_frames: int = 30
+    heading_deg: float = 0.0
+    scale: float = 1.0
+    tpose_frame: bool = False
+    jitter_deg: float = 0.0
+    gimbal_joint: str | None = None
+    fps: float = 120.0
+    seed: int = 0
+    swing_lift: float = 8.0
+    obstacle_lift: float = 35.0
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first unusable parameter."""
+        if int(self.n_steps) != self.n_steps or self.n_steps < 2:
+            raise ValueError(f"n_steps must be an integer >= 2, got {self.n_steps}")
+        for name in ("cadence", "stride_length", "scale", "fps"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be positive, got {v}")
+        if not 0.0 <= self.limp <= 1.0:
+            raise ValueError(f"limp must be in [0, 1], got {self.limp}")
+        if self.limp_side not in ("left", "right"):
+            raise ValueError(f"limp_side must be 'left' or 'right', got {self.limp_side!r}")
+        if self.obstacle_step is not None and not 0 <= self.obstacle_step < self.n_steps:
+            raise ValueError(f"obstacle_step must be in [0, {self.n_steps - 1}] or None, got {self.obstacle_step}")
+        if self.start_frames < 0 or self.stop_frames < 0:
+            raise ValueError("start_frames and stop_frames must be >= 0")
+        if self.jitter_deg < 0:
+            raise ValueError(f"jitter_deg must be >= 0, got {self.jitter_deg}")
+        if abs(self.turn_rate_deg_per_step) > 45:
+            raise ValueError(f"turn_rate_deg_per_step must be within +-45, got {self.turn_rate_deg_per_step}")
+        if self.stride_length / 2 > 0.95 * (_THIGH + _SHANK):
+            raise ValueError(f"stride_length {self.stride_length} cm is too long for the legs (max about 160)")
+        if self.gimbal_joint is not None:
+            names = {j.name for j in build_skeleton(1.0).joints}
+            if self.gimbal_joint not in names or self.gimbal_joint in LEG_JOINTS or self.gimbal_joint == "Hips":
+                raise ValueError(f"gimbal_joint must be an upper-body joint name, got {self.gimbal_joint!r}")
+
+
+def build_skeleton(scale: float = 1.0) -> Skeleton:
+    """The 21-joint CMU/MotionBuilder-style skeleton, Y up, facing +Z, left = +X, centimetres times ``scale``."""
+    s = float(scale)
+
+    def off(x: float, y: float, z: float) -> tuple[float, float, float]:
+        return (x * s, y * s, z * s)
+
+    joints: list[Joint] = [Joint("Hips", -1, (0.0, 0.0, 0.0), _ROOT_CHANNELS)]
+
+    def add(name: str, parent: str, offset, end: tuple[float, float, float] | None = None) -> None:
+        pidx = [j.name for j in joints].index(parent)
+        ends = (EndSite(off(*end)),) if end is not None else ()
+        joints.append(Joint(name, pidx, off(*offset), _ZXY, end_sites=ends))
+
+    for side, sx in (("Left", 1.0), ("Right", -1.0)):
+        add(f"{side}UpLeg", "Hips", (sx * _HIP_HALF_WIDTH, -_HIP_DROP, 0.0))
+        add(f"{side}Leg", f"{side}UpLeg", (0.0, -_THIGH, 0.0))
+        add(f"{side}Foot", f"{side}Leg", (0.0, -_SHANK, 0.0))
+        add(f"{side}ToeBase", f"{side}Foot", (0.0, -_ANKLE_H, _TOE_FWD), end=(0.0, 0.0, _TOE_TIP))
+    add("Spine", "Hips", (0.0, 8.0, 0.0))
+    add("Spine1", "Spine", (0.0, 18.0, 0.0))
+    add("Neck", "Spine1", (0.0, 22.0, 0.0))
+    add("Head", "Neck", (0.0, 10.0, 0.0), end=(0.0, 18.0, 0.0))
+    for side, sx in (("Left", 1.0), ("Right", -1.0)):
+        add(f"{side}Shoulder", "Spine1", (sx * 4.0, 17.0, 0.0))
+        add(f"{side}Arm", f"{side}Shoulder", (sx * 14.0, 0.0, 0.0))
+        add(f"{side}ForeArm", f"{side}Arm", (sx * 28.0, 0.0, 0.0))
+        add(f"{side}Hand", f"{side}ForeArm", (sx * 25.0, 0.0, 0.0), end=(sx * 15.0, 0.0, 0.0))
+    return Skeleton(tuple(joints))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The closed-form model
+
+
+def _smoothstep(u: np.ndarray) -> np.ndarray:
+    """Minimum-jerk 0 -> 1 on [0, 1] (clamped outside): 10u^3 - 15u^4 + 6u^5."""
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+
+
+def _ramp_integral(p: np.ndarray, n: float) -> np.ndarray:
+    """Integral over [0, p] of the speed profile: smoothstep up over [0, 1], 1, smoothstep down over [n-1, n]."""
+
+    def S(u):  # integral of the smoothstep from 0 to min(u, 1)
+        uc = np.clip(u, 0.0, 1.0)
+        return uc ** 4 * (2.5 + uc * (-3.0 + uc))
+
+    p = np.clip(p, 0.0, n)
+    # full speed after the up-ramp, minus what the down-ramp over [n-1, n] falls short of full speed
+    up = S(p) + np.maximum(p - 1.0, 0.0)
+    down_deficit = np.maximum(p - (n - 1.0), 0.0) - (S(1.0) - S(np.minimum(n - p, 1.0)))
+    return up - down_deficit
+
+
+class _Model:
+    """The generator's closed-form gait as functions of animation time ``tau`` (s)."""
+
+    def __init__(self, prm: GaitParams) -> None:
+        self.prm = prm
+        s = prm.scale
+        self.n = int(prm.n_steps)
+        self.T = 60.0 / prm.cadence
+        sign = 1.0 if prm.limp_side == "left" else -1.0
+        # alpha > 0 lengthens even steps (left swings), i.e. shortens the left leg's single stance.
+        self.alpha = 0.3 * prm.limp * sign
+        self.step = prm.stride_length / 2.0 * s
+        self.L1, self.L2 = _THIGH * s, _SHANK * s
+        self.w, self.drop, self.ankle_h = _HIP_HALF_WIDTH * s, _HIP_DROP * s, _ANKLE_H * s
+        self.stagger = 0.15 * self.step  # standing feet staggered: the first swing foot starts behind
+        self.h0 = math.radians(prm.heading_deg)
+        self.c = math.radians(prm.turn_rate_deg_per_step) / self.step  # heading change per unit of travel
+        self.t_start = prm.start_frames / prm.fps
+        self.t_walk = self._t_of_p(float(self.n))
+        self.X_end = float(self.step * _ramp_integral(np.array(float(self.n)), self.n))
+        self._plan_feet()
+
+    # phase <-> time -----------------------------------------------------------------------------------------
+    def _t_of_p(self, p):
+        return self.T * (p + (self.alpha / math.pi) * (1.0 - np.cos(math.pi * p)))
+
+    def phase(self, tau: np.ndarray) -> np.ndarray:
+        """Gait phase at animation time ``tau`` (Newton on the monotone ``t(p)``, exact to 1e-13)."""
+        tw = np.clip(np.asarray(tau, dtype=np.float64) - self.t_start, 0.0, self.t_walk)
+        p = tw / self.T
+        for _ in range(60):
+            g = self._t_of_p(p) - tw
+            p = p - g / (self.T * (1.0 + self.alpha * np.sin(math.pi * p)))
+            if np.max(np.abs(g)) < 1e-14:
+                break
+        return np.clip(p, 0.0, float(self.n))
+
+    def tau_of_phase(self, p: float) -> float:
+        return float(self.t_start + self._t_of_p(p))
+
+    # root path -----------------------------------------------------------------------------------------------
+    def travel(self, p):
+        return self.step * _ramp_integral(p, self.n)
+
+    def heading(self, X):
+        return self.h0 + self.c * X
+
+    def path(self, X):
+        """World (x, z) of the path point at travel ``X`` (closed-form arc of constant curvature ``c``)."""
+        X = np.asarray(X, dtype=np.float64)
+        if abs(self.c) < 1e-15:
+            return X * math.sin(self.h0), X * math.cos(self.h0)
+        h = self.h0 + self.c * X
+        return (math.cos(self.h0) - np.cos(h)) / self.c, (np.sin(h) - math.sin(self.h0)) / self.c
+
+    # feet ----------------------------------------------------------------------------------------------------
+    def _plan_feet(self) -> None:
+        """Plants (travel of the foot, heading) per foot and the swing schedule in phase."""
+        n = self.n
+        plants = {0: [(-self.stagger / 2)], 1: [(self.stagger / 2)]}  # 0 = left, 1 = right
+        swings = {0: [], 1: []}  # (k, p_lift, p_land)
+        for k in range(n):
+            foot = k % 2
+            if k >= n - 2:  # last two landings: side by side, the last swing foot a stagger ahead
+                X = self.X_end + (self.stagger / 2 if k == n - 1 else -self.stagger / 2)
+            else:
+                X = float(self.travel(np.array(k + 1.5 - DS / 2)))  # under the hips at mid-stance
+            plants[foot].append(X)
+            swings[foot].append((k, float(k), float(k + 1 - DS)))
+        self.plants = plants
+        self.swings = swings
+
+    def _foot_world(self, foot: int, X_plant: float, side: float):
+        x, z = self.path(np.array(X_plant))
+        h = float(self.heading(X_plant))
+        return np.array([float(x) + side * self.w * math.cos(h), float(z) - side * self.w * math.sin(h)]), h
+
+    def foot(self, foot: int, p: np.ndarray):
+        """World ankle (x, y, z) and foot heading of one foot at phases ``p``."""
+        side = 1.0 if foot == 0 else -1.0
+        pl = [self._foot_world(foot, X, side) for X in self.plants[foot]]
+        xz = np.broadcast_to(pl[0][0], p.shape + (2,)).copy()
+        hf = np.full(p.shape, pl[0][1])
+        y = np.full(p.shape, self.ankle_h)
+        prev_land = None
+        for i, (k, p0, p1) in enumerate(self.swings[foot]):
+            u = (p - p0) / (p1 - p0)
+            a = _smoothstep(u)[..., None]
+            (xa, ha), (xb, hb) = pl[i], pl[i + 1]
+            moving = p > p0
+            xz = np.where(moving[..., None], xa + a * (xb - xa), xz)
+            hf = np.where(moving, ha + a[..., 0] * (hb - ha), hf)
+            lift = self.prm.obstacle_lift if k == self.prm.obstacle_step else self.prm.swing_lift
+            in_swing = (u > 0) & (u < 1)
+            y = np.where(in_swing, self.ankle_h + lift * self.prm.scale * np.sin(math.pi * u) ** 2, y)
+            # heel rise over the end of the stance that precedes this swing
+            st0 = -np.inf if prev_land is None else prev_land
+            if prev_land is not None:
+                v = (p - (st0 + HEEL_RISE_FROM * (p0 - st0))) / ((1.0 - HEEL_RISE_FROM) * (p0 - st0))
+                rise = 8.0 * self.prm.scale * np.clip(v, 0.0, 1.0) ** 2
+                y = np.where((p > st0) & (p <= p0), self.ankle_h + rise, y)
+            prev_land = p1
+        return np.stack([xz[..., 0], y, xz[..., 1]], axis=-1), hf
+
+    def contacts_phase(self, foot: int) -> list[tuple[float, float]]:
+        """Stance intervals of one foot in phase units (-inf / +inf for the standing ends)."""
+        out, start = [], -math.inf
+        for _, p0, p1 in self.swings[foot]:
+            out.append((start, p0))
+            start = p1
+        out.append((start, math.inf))
+        return out
+
+    # whole body ----------------------------------------------------------------------------------------------
+    def evaluate(self, tau: np.ndarray) -> dict[str, np.ndarray]:
+        tau = np.atleast_1d(np.asarray(tau, dtype=np.float64))
+        p = self.phase(tau)
+        X = self.travel(p)
+        h = self.heading(X)
+        px, pz = self.path(X)
+        walking = np.clip(np.minimum(p, self.n - p), 0.0, 1.0)  # 0 standing, 1 in full stride
+        roll = np.deg2rad(3.0) * np.sin(math.pi * p) * walking  # pelvic list: drops to the swing side
+        feet = [self.foot(0, p), self.foot(1, p)]
+        # Hip height: the highest the legs allow (98.5% reach) capped at the standing height.
+        reach = 0.995 * (self.L1 + self.L2)
+        hip_y = np.full(p.shape, self.ankle_h + self.drop + reach)
+        for f, (ank, _) in enumerate(feet):
+            side = 1.0 if f == 0 else -1.0
+            jx = px + side * self.w * np.cos(h)
+            jz = pz - side * self.w * np.sin(h)
+            dh2 = (ank[..., 0] - jx) ** 2 + (ank[..., 2] - jz) ** 2
+            hip_y = np.minimum(hip_y, ank[..., 1] + self.drop + np.sqrt(np.maximum(reach ** 2 - dh2, 0.0)))
+        if self.prm.limp > 0:
+            lf = 0 if self.prm.limp_side == "left" else 1
+            dip = np.zeros(p.shape)
+            for a, b in self.contacts_phase(lf):
+                a, b = max(a, 0.0), min(b, float(self.n))
+                if b > a:
+                    u = np.clip((p - a) / (b - a), 0.0, 1.0)
+                    dip += np.sin(math.pi * u) ** 2 * ((p > a) & (p < b))
+            hip_y = hip_y - 2.5 * self.prm.scale * self.prm.limp * dip * walking
+        return dict(tau=tau, p=p, X=X, h=h, px=px, pz=pz, hip_y=hip_y, roll=roll, walking=walking,
+                    ankles=[feet[0][0], feet[1][0]], foot_h=[feet[0][1], feet[1][1]])
+
+    def root_rotation(self, ev) -> np.ndarray:
+        """``R_root = R_y(h) R_z(roll)``: heading, then list about the body's own forward axis."""
+        return axis_rotation("Y", np.rad2deg(ev["h"])) @ axis_rotation("Z", np.rad2deg(ev["roll"]))
+
+    def leg_ik(self, ev, foot: int):
+        """Pelvis-frame 2-link IK: (abduction, phi, kappa, psi) in radians per sample."""
+        side = 1.0 if foot == 0 else -1.0
+        R = self.root_rotation(ev)
+        root = np.stack([ev["px"], ev["hip_y"], ev["pz"]], axis=-1)
+        joint = root + R @ np.array([side * self.w, -self.drop, 0.0])
+        rel = np.einsum("fba,fb->fa", R, ev["ankles"][foot] - joint)  # R^T (ankle - hip joint)
+        ab = np.arctan2(rel[:, 0], -rel[:, 1])
+        r = np.hypot(rel[:, 0], rel[:, 1])
+        z = rel[:, 2]
+        D = np.minimum(np.hypot(r, z), 0.9999 * (self.L1 + self.L2))
+        L1, L2 = self.L1, self.L2
+        phi = np.arctan2(z, r) + np.arccos(np.clip((L1 * L1 + D * D - L2 * L2) / (2 * L1 * D), -1.0, 1.0))
+        kappa = math.pi - np.arccos(np.clip((L1 * L1 + L2 * L2 - D * D) / (2 * L1 * L2), -1.0, 1.0))
+        return ab, phi, kappa, phi - kappa
+
+    def knee_difference(self, tau) -> np.ndarray:
+        """``sin(phi_L) - sin(phi_R)``: the facing-direction knee difference divided by the thigh length."""
+        ev = self.evaluate(tau)
+        return np.sin(self.leg_ik(ev, 0)[1]) - np.sin(self.leg_ik(ev, 1)[1])
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Channels
+
+
+def _euler_unwrapped(R: np.ndarray) -> np.ndarray:
+    """ZXY angles (degrees) of ``R (F,3,3)``, each channel unwrapped over frames (adding 360 keeps R)."""
+    return np.unwrap(matrix_to_euler(R, "ZXY"), period=360.0, axis=0)
+
+
+def generate(params: GaitParams) -> tuple[Motion, dict]:
+    """Generate a synthetic walk and its ground truth.
+
+    Parameters
+    ----------
+    params : GaitParams
+
+    Returns
+    -------
+    motion : Motion
+        Channels in centimetres (times ``scale``) and degrees at ``params.fps``.
+    truth : dict
+        JSON-ready: ``knee_crossings_s`` / ``knee_crossings_frame`` (subframe, ``t = frame * frame_time_s``,
+        frame 0 the first written), ``knee_crossings_phase``, ``foot_contacts`` ({"left", "right"}: lists of
+        ``[start_frame, end_frame]``, subframe, clipped to the animated frames), ``walk_start_frame``,
+        ``walk_end_frame``, ``frame_time_s``, ``n_frames``, ``tpose_frame``, ``units``, ``up_axis``,
+        ``facing_at_heading_0``, ``params``. See the module docstring for how they are computed.
+    """
+    params.validate()
+    m = _Model(params)
+    dt = 1.0 / params.fps
+    n_anim = params.start_frames + int(math.ceil(m.t_walk / dt - 1e-9)) + params.stop_frames + 1
+    tau = np.arange(n_anim) * dt
+    ev = m.evaluate(tau)
+    sk = build_skeleton(params.scale)
+    F = n_anim
+    vals = np.zeros((F, sk.n_channels))
+
+    def put(name: str, zxy: np.ndarray) -> None:
+        j = sk.index(name)
+        sl = sk.channel_slice(j)
+        vals[:, sl.stop - 3:sl.stop] = zxy
+
+    R_root = m.root_rotation(ev)
+    vals[:, 0] = ev["px"]
+    vals[:, 1] = ev["hip_y"]
+    vals[:, 2] = ev["pz"]
+    vals[:, 3:6] = _euler_unwrapped(R_root)
+    phis = []
+    for foot, side in ((0, "Left"), (1, "Right")):
+        ab, phi, kappa, psi = m.leg_ik(ev, foot)
+        phis.append(phi)
+        put(f"{side}UpLeg", np.stack([np.rad2deg(ab), -np.rad2deg(phi), np.zeros(F)], axis=1))
+        put(f"{side}Leg", np.stack([np.zeros(F), np.rad2deg(kappa), np.zeros(F)], axis=1))
+        # Ankle: undo the shank's world orientation, then face the foot's own heading (level foot).
+        R_shank = R_root @ axis_rotation("Z", np.rad2deg(ab)) @ axis_rotation("X", -np.rad2deg(psi))
+        R_ankle = np.swapaxes(R_shank, 1, 2) @ axis_rotation("Y", np.rad2deg(ev["foot_h"][foot]))
+        put(f"{side}Foot", _euler_unwrapped(R_ankle))
+
+    # Upper body: counter-swing of the arms, a little lean and twist (no effect on legs or feet).
+    swing = (np.sin(phis[1]) - np.sin(phis[0])) / (2.0 * math.sin(math.radians(25.0)))  # ~ +-1 in full stride
+    put("Spine", np.stack([np.zeros(F), 3.0 * ev["walking"], 4.0 * swing], axis=1))
+    put("Spine1", np.stack([np.zeros(F), 1.0 * ev["walking"], 2.0 * swing], axis=1))
+    put("Neck", np.stack([np.zeros(F), -2.0 * ev["walking"], -3.0 * swing], axis=1))
+    put("Head", np.stack([np.zeros(F), -2.0 * ev["walking"], -3.0 * swing], axis=1))
+    for side, sx, sgn in (("Left", 1.0, 1.0), ("Right", -1.0, -1.0)):
+        arm_fwd = params.arm_swing * swing * sgn  # left arm forward when the right leg is forward
+        R_arm = axis_rotation("X", -arm_fwd) @ axis_rotation("Z", np.full(F, -80.0 * sx))
+        put(f"{side}Arm", _euler_unwrapped(R_arm))
+        elbow = 15.0 + 10.0 * np.clip(arm_fwd / max(params.arm_swing, 1e-9), 0.0, 1.0)
+        put(f"{side}ForeArm", np.stack([np.zeros(F), np.zeros(F), -sx * elbow], axis=1))
+
+    if params.gimbal_joint is not None:
+        t = tau
+        put(params.gimbal_joint, np.stack([25.0 * np.sin(2 * math.pi * t / 1.7),
+                                           89.0 + 0.9 * np.sin(2 * math.pi * t / 1.1),
+                                           25.0 * np.cos(2 * math.pi * t / 1.3)], axis=1))
+    if params.jitter_deg > 0:
+        rng = np.random.default_rng(params.seed)
+        noise = rng.normal(0.0, params.jitter_deg, size=(F, sk.n_channels))
+        for jn, joint in enumerate(sk.joints):
+            if jn == 0 or joint.name in LEG_JOINTS:
+                continue
+            sl = sk.channel_slice(jn)
+            vals[:, sl] += noise[:, sl]
+
+    offset = 0
+    if params.tpose_frame:
+        # Rotations zero except the heading; legs straight, so the feet stand on the ground at the start.
+        tp = np.zeros((1, sk.n_channels))
+        tp[0, 0], tp[0, 2] = vals[0, 0], vals[0, 2]
+        tp[0, 1] = m.ankle_h + m.drop + m.L1 + m.L2
+        tp[0, 3:6] = matrix_to_euler(axis_rotation("Y", np.rad2deg(m.h0))[None], "ZXY")[0]
+        vals = np.concatenate([tp, vals], axis=0)
+        offset = 1
+
+    motion = Motion(sk, vals, dt, None, source="pipeline.synth", metadata={"synth": dataclasses.asdict(params)})
+    truth = _truth(m, params, offset, n_anim)
+    return motion, truth
+
+
+def _truth(m: _Model, params: GaitParams, offset: int, n_anim: int) -> dict:
+    """Ground truth from the closed-form model (no forward kinematics of the written channels)."""
+    dt = 1.0 / params.fps
+    t0, t1 = m.t_start, m.t_start + m.t_walk
+    grid = np.linspace(t0, t1, int(math.ceil((t1 - t0) / dt)) * 16 + 1)
+    f = m.knee_difference(grid)
+    cross_tau = []
+    for i in np.nonzero((f[:-1] < 0) & (f[1:] >= 0))[0]:
+        a, b = grid[i], grid[i + 1]
+        if f[i + 1] == 0.0:  # a root exactly on the grid: accept it only if f is positive just after it
+            if i + 2 >= len(f) or f[i + 2] <= 0:
+                continue
+            cross_tau.append(float(b))
+            continue
+        cross_tau.append(brentq(lambda x: float(m.knee_difference(np.array([x]))[0]), a, b, xtol=1e-12,
+                                rtol=4 * np.finfo(float).eps))
+    cross_frame = [offset + t / dt for t in cross_tau]
+    last = float(offset + n_anim - 1)
+    contacts = {}
+    for foot, name in ((0, "left"), (1, "right")):
+        ivs = []
+        for a, b in m.contacts_phase(foot):
+            fa = float(offset) if a == -math.inf else offset + m.tau_of_phase(a) / dt
+            fb = last if b == math.inf else offset + m.tau_of_phase(b) / dt
+            ivs.append([fa, fb])
+        contacts[name] = ivs
+    return {
+        "generator": "pipeline.synth",
+        "units": "cm",
+        "up_axis": "Y",
+        "facing_at_heading_0": "+Z",
+        "left_axis_at_heading_0": "+X",
+        "frame_time_s": dt,
+        "fps": float(params.fps),
+        "n_frames": int(n_anim + offset),
+        "tpose_frame": bool(params.tpose_frame),
+        "walk_start_frame": offset + t0 / dt,
+        "walk_end_frame": offset + t1 / dt,
+        "knee_crossings_s": [fr * dt for fr in cross_frame],
+        "knee_crossings_frame": cross_frame,
+        "knee_crossings_phase": [float(m.phase(np.array([t]))[0]) for t in cross_tau],
+        "foot_contacts": contacts,
+        "params": dataclasses.asdict(params),
+    }
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Output
+
+
+def _stable(obj, digits: int):
+    """Round every float to ``digits`` decimals (so that reruns and platforms print the same text)."""
+    if isinstance(obj, float):
+        r = round(obj, digits)
+        return 0.0 if r == 0 else r
+    if isinstance(obj, dict):
+        return {k: _stable(v, digits) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_stable(v, digits) for v in obj]
+    return obj
+
+
+def format_truth(truth: dict, digits: int = 12) -> str:
+    """The JSON text of a truth dict: sorted keys, indent 2, floats rounded to ``digits`` decimals."""
+    return json.dumps(_stable(truth, digits), sort_keys=True, indent=2, allow_nan=False) + "\n"
+
+
+def write_clip(path_bvh: str | os.PathLike, motion: Motion, truth: dict, precision: int = 4) -> tuple[Path, Path]:
+    """Write ``motion`` as BVH (``bvh.write_bvh``, atomic) and ``truth`` as the sidecar ``<path_bvh>.json``.
+
+    Returns the two paths. Both files are deterministic: rerunning gives byte-identical output.
+    """
+    from pipeline.atomic import write_text_atomic
+    from pipeline.bvh import write_bvh
+
+    path_bvh = Path(path_bvh)
+    path_bvh.parent.mkdir(parents=True, exist_ok=True)
+    write_bvh(motion, path_bvh, precision=precision)
+    side = path_bvh.with_name(path_bvh.name + ".json")
+    write_text_atomic(side, format_truth(truth))
+    return path_bvh, side

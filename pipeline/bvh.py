@@ -593,10 +593,10 @@ def format_bvh(motion: Motion, precision: int = 6) -> str:
             children[j.parent].append(i)
 
     out = ["HIERARCHY\n"]
+    written: list[int] = []  # joint indices in the order they are written
 
     def emit(i: int, depth: int) -> None:
-        # Explicit stack would avoid recursion, but depth is bounded by Python's limit only for absurd
-        # skeletons (~1000 nested joints); an iterative walk keeps even those writable.
+        # Depth-first with an explicit stack, not recursion: a skeleton of any depth can be written.
         stack: list[tuple[int, int, bool]] = [(i, depth, False)]
         while stack:
             k, d, closing = stack.pop()
@@ -611,6 +611,7 @@ def format_bvh(motion: Motion, precision: int = 6) -> str:
                 out.append(f"{ind}}}\n")
                 continue
             _check_name(j.original_name, "joint")
+            written.append(k)
             kw = "ROOT" if j.parent < 0 else "JOINT"
             out.append(f"{ind}{kw} {j.original_name}\n{ind}{{\n{ind}\tOFFSET {fmt3(j.offset)}\n")
             out.append(f"{ind}\tCHANNELS {len(j.channels)}{''.join(' ' + c for c in j.channels)}\n")
@@ -620,6 +621,11 @@ def format_bvh(motion: Motion, precision: int = 6) -> str:
 
     for r in skel.roots:
         emit(r, 0)
+
+    # BVH lists MOTION columns in hierarchy (depth-first) order. A Skeleton only promises parents before
+    # children, so the columns follow the order in which the joints were just written.
+    if written != list(range(len(skel.joints))):
+        values = values[:, np.concatenate([np.arange(skel.n_channels)[skel.channel_slice(k)] for k in written])]
 
     literal = motion.frame_time_literal
     ft_text = repr(float(motion.frame_time_s))

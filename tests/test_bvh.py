@@ -285,6 +285,22 @@ def test_negative_zero_normalised_and_precision():
     assert format_bvh(m, precision=0).strip().split("\n")[-1] == "0 0 0 0 1 -2 0"
 
 
+def test_non_depth_first_skeleton_written_in_hierarchy_order():
+    # parents precede children, but joint 2 (child of 0) comes before joint 3 (child of 1): BVH order is 0 1 3 2
+    joints = (
+        Joint("R", -1, (0.0, 0.0, 0.0), ("Xrotation",)),
+        Joint("A", 0, (1.0, 0.0, 0.0), ("Yrotation",)),
+        Joint("B", 0, (2.0, 0.0, 0.0), ("Zrotation",)),
+        Joint("A1", 1, (3.0, 0.0, 0.0), ("Xrotation", "Yrotation")),
+    )
+    m = Motion(Skeleton(joints), np.array([[1.0, 2.0, 3.0, 4.0, 5.0]]), 0.1)
+    back = parse_bvh(format_bvh(m))
+    assert back.skeleton.names == ["R", "A", "A1", "B"]
+    for name in ("R", "A", "B", "A1"):
+        np.testing.assert_array_equal(back.joint_values(back.skeleton.index(name)),
+                                      m.joint_values(m.skeleton.index(name)))
+
+
 def test_frame_time_repr_when_no_literal():
     m = _motion(np.zeros((1, 7)))
     assert f"Frame Time: {1 / 120!r}\n" in format_bvh(m)

@@ -1,0 +1,225 @@
+"""Tests of the synthetic gait generator against an independent scipy-only forward kinematics of the files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from pipeline.bvh import read_bvh
+from pipeline.synth import GaitParams, generate, write_clip
+from pipeline.synth_samples import SAMPLES, write_samples
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLE_DIR = REPO / "sample_bvh"
+
+
+def scipy_fk(motion) -> dict[str, np.ndarray]:
+    """World joint positions by name, composing scipy rotations along the parent chain (no pipeline maths)."""
+    sk = motion.skeleton
+    F = motion.n_frames
+    world_R: list[Rotation] = []
+    world_p: list[np.ndarray] = []
+    out = {}
+    for jn, joint in enumerate(sk.joints):
+        cols = sk.channel_slice(jn)
+        vals = motion.values[:, cols]
+        t = np.tile(np.asarray(joint.offset, dtype=float), (F, 1))
+        rot_axes, rot_cols = "", []
+        for c, ch in enumerate(joint.channels):
+            if ch.endswith("position"):
+                t[:, "XYZ".index(ch[0])] = vals[:, c]
+            else:
+                rot_axes += ch[0]
+                rot_cols.append(c)
+        local = (Rotation.from_euler(rot_axes, vals[:, rot_cols], degrees=True) if rot_axes
+                 else Rotation.identity(F))
+        if joint.parent < 0:
+            R, p = local, t
+        else:
+            R = world_R[joint.parent] * local
+            p = world_p[joint.parent] + world_R[joint.parent].apply(t)
+        world_R.append(R)
+        world_p.append(p)
+        out[joint.name] = p
+    return out
+
+
+def upward_crossings(f: np.ndarray, eps: float) -> list[float]:
+    """Subframe positions where f goes from < -eps to > +eps, by linear interpolation at the sign change."""
+    out = []
+    sign = np.where(f > eps, 1, np.where(f < -eps, -1, 0))
+    last_sign, last_i = 0, None
+    for i, s in enumerate(sign):
+        if s == 0:
+            continue
+        if last_sign == -1 and s == 1:
+            # locate the zero between the last negative and this positive sample
+            seg = f[last_i:i + 1]
+            k = int(np.nonzero(seg[:-1] * seg[1:] <= 0)[0][0]) + last_i
+            out.append(k + f[k] / (f[k] - f[k + 1]))
+        last_sign, last_i = s, i
+    return out
+
+
+def knee_difference(motion) -> np.ndarray:
+    """f(t) = <p_lknee - p_rknee, forward>, forward = (right->left hip vector) x up, horizontal, per frame."""
+    P = scipy_fk(motion)
+    lr = P["LeftUpLeg"] - P["RightUpLeg"]
+    fwd = np.cross(lr, [0.0, 1.0, 0.0])
+    fwd[:, 1] = 0.0
+    fwd /= np.linalg.norm(fwd, axis=1, keepdims=True)
+    return np.einsum("fa,fa->f", P["LeftLeg"] - P["RightLeg"], fwd)
+
+
+def _truth(name: str) -> dict:
+    return json.loads((SAMPLE_DIR / f"{name}.bvh.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def samples() -> dict:
+    return {name: (read_bvh(SAMPLE_DIR / f"{name}.bvh"), _truth(name)) for name in SAMPLES}
+
+
+def test_samples_parse_and_are_small(samples) -> None:
+    for name, (m, truth) in samples.items():
+        assert (SAMPLE_DIR / f"{name}.bvh").stat().st_size < 150_000, name
+        assert m.n_frames == truth["n_frames"]
+        assert m.frame_time_s == pytest.approx(truth["frame_time_s"], rel=1e-9)
+        assert 20 <= len(m.skeleton) <= 30
+        assert m.skeleton.joints[0].name == "Hips"
+        assert m.skeleton.joints[0].channels == ("Xposition", "Yposition", "Zposition",
+                                                 "Zrotation", "Xrotation", "Yrotation")
+        assert all(j.rotation_order == "ZXY" for j in m.skeleton.joints)
+
+
+def test_regeneration_is_byte_identical(tmp_path: Path) -> None:
+    written = write_samples(tmp_path)
+    assert len(written) == 2 * len(SAMPLES)
+    for p in written:
+        assert p.read_bytes() == (SAMPLE_DIR / p.name).read_bytes(), f"{p.name} differs from sample_bvh/"
+
+
+@pytest.mark.parametrize("name", list(SAMPLES))
+def test_knee_crossings_match_independent_fk(samples, name: str) -> None:
+    m, truth = samples[name]
+    f = knee_difference(m)
+    leg = 86.0 * truth["params"]["scale"]
+    found = upward_crossings(f, eps=1e-4 * leg)
+    expected = truth["knee_crossings_frame"]
+    n_steps = truth["params"]["n_steps"]
+    assert len(expected) == (n_steps + 1) // 2  # one per left swing
+    assert len(found) == len(expected), (found, expected)
+    np.testing.assert_allclose(found, expected, atol=0.1)
+    np.testing.assert_allclose(truth["knee_crossings_s"], np.array(expected) * truth["frame_time_s"], rtol=1e-9)
+
+
+@pytest.mark.parametrize("name", list(SAMPLES))
+def test_no_crossings_while_standing(samples, name: str) -> None:
+    m, truth = samples[name]
+    f = knee_difference(m)
+    first = 1 if truth["tpose_frame"] else 0
+    a, b = truth["walk_start_frame"], truth["walk_end_frame"]
+    before = f[first:int(np.floor(a)) + 1]
+    after = f[int(np.ceil(b)):]
+    for seg in (before, after):
+        assert len(seg) > 3
+        assert np.all(np.sign(seg) == np.sign(seg[0])) and abs(seg[0]) > 0.01 * 86.0
+        assert np.ptp(seg) < 1e-3
+    assert all(a < c < b for c in truth["knee_crossings_frame"])
+
+
+@pytest.mark.parametrize("name", list(SAMPLES))
+def test_feet_static_in_declared_contacts(samples, name: str) -> None:
+    m, truth = samples[name]
+    P = scipy_fk(m)
+    fps = 1.0 / truth["frame_time_s"]
+    for foot, key in (("LeftFoot", "left"), ("RightFoot", "right")):
+        xz = P[foot][:, [0, 2]]
+        speed = np.linalg.norm(np.diff(xz, axis=0), axis=1) * fps  # cm/s between consecutive frames
+        moving = speed.max()
+        assert moving > 200.0  # the swing really moves
+        for s, e in truth["foot_contacts"][key]:
+            i0, i1 = int(np.ceil(s)), int(np.floor(e))
+            if i1 > i0:
+                assert speed[i0:i1].max() < 0.5, (key, s, e, speed[i0:i1].max())
+        # and the foot moves between contacts (the intervals are not just everything)
+        ivs = truth["foot_contacts"][key]
+        for (_, e0), (s1, _) in zip(ivs[:-1], ivs[1:], strict=True):
+            mid = int(round((e0 + s1) / 2))
+            assert speed[mid] > 50.0
+
+
+def test_tpose_frame_is_a_tpose(samples) -> None:
+    m, truth = samples["walk_30fps"]
+    assert truth["tpose_frame"]
+    sk = m.skeleton
+    rot_cols = [sk.channel_index(j, c) for j, jt in enumerate(sk.joints) for c in jt.channels
+                if c.endswith("rotation") and j > 0]
+    assert np.all(m.values[0, rot_cols] == 0.0)
+    assert np.any(m.values[1, rot_cols] != 0.0)
+    P = scipy_fk(m)
+    # arms horizontal and straight out sideways; legs straight down
+    for side in ("Left", "Right"):
+        arm = P[f"{side}Hand"][0] - P[f"{side}Arm"][0]
+        assert abs(arm[1]) < 1e-6 * np.linalg.norm(arm)
+        leg = P[f"{side}Foot"][0] - P[f"{side}UpLeg"][0]
+        assert leg[1] < 0 and np.hypot(leg[0], leg[2]) < 1e-6 * abs(leg[1])
+    # the first animated frame has arms down
+    arm1 = P["LeftHand"][1] - P["LeftArm"][1]
+    assert arm1[1] < -0.8 * np.linalg.norm(arm1)
+
+
+def test_same_seed_same_clip_other_seed_other_jitter(tmp_path: Path) -> None:
+    base = dict(n_steps=2, fps=30.0, start_frames=3, stop_frames=3, jitter_deg=0.5)
+    a, ta = generate(GaitParams(seed=11, **base))
+    b, tb = generate(GaitParams(seed=11, **base))
+    c, tc = generate(GaitParams(seed=12, **base))
+    np.testing.assert_array_equal(a.values, b.values)
+    assert ta == tb
+    assert not np.array_equal(a.values, c.values)
+    # the jitter touches neither the legs nor the truth
+    sk = a.skeleton
+    leg_cols = [i for j, jt in enumerate(sk.joints) if "Leg" in jt.name or "Foot" in jt.name or j == 0
+                for i in range(sk.channel_slice(j).start, sk.channel_slice(j).stop)]
+    np.testing.assert_array_equal(a.values[:, leg_cols], c.values[:, leg_cols])
+    assert ta["knee_crossings_frame"] == tc["knee_crossings_frame"]
+    diff = (a.values - c.values)[:, [i for i in range(sk.n_channels) if i not in leg_cols]]
+    assert 0.3 < diff.std() < 1.2  # two independent N(0, 0.5^2): std of the difference about 0.71
+    p1, j1 = write_clip(tmp_path / "x" / "a.bvh", a, ta)
+    p2, j2 = write_clip(tmp_path / "y" / "a.bvh", b, tb)
+    assert p1.read_bytes() == p2.read_bytes() and j1.read_bytes() == j2.read_bytes()
+    assert j1.name == "a.bvh.json"
+
+
+def test_limp_is_asymmetric_and_turning_turns(samples) -> None:
+    _, t = samples["walk_limp_left"]
+    c = t["foot_contacts"]
+    left = [e - s for s, e in c["left"][1:-1]]
+    right = [e - s for s, e in c["right"][1:-1]]
+    assert np.mean(left) < 0.9 * np.mean(right)  # the painful leg carries the body for less time
+    m, t = samples["walk_turning"]
+    P = scipy_fk(m)["Hips"]
+    d0 = P[40] - P[30]
+    d1 = P[-30] - P[-40]
+    ang = np.degrees(np.arctan2(d1[0], d1[2]) - np.arctan2(d0[0], d0[2]))
+    assert ang > 40.0  # 6 steps at 15 degrees per step turn left (towards +X)
+
+
+def test_obstacle_step_lifts_knee_higher(samples) -> None:
+    m, t = samples["walk_obstacle"]
+    P = scipy_fk(m)
+    normal, _ = samples["walk_6steps"]
+    Pn = scipy_fk(normal)
+    # step 2 is a left swing: the left knee rises far higher than in the plain walk
+    assert P["LeftLeg"][:, 1].max() > Pn["LeftLeg"][:, 1].max() + 10.0
+
+
+@pytest.mark.parametrize("bad", [dict(n_steps=1), dict(limp=1.5), dict(limp_side="up"),
+                                 dict(obstacle_step=9), dict(gimbal_joint="LeftLeg"), dict(fps=0.0)])
+def test_bad_params_raise(bad) -> None:
+    with pytest.raises(ValueError):
+        generate(GaitParams(**bad))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -250,3 +251,39 @@ def test_real_clips_units_joints_and_plausible_walks(rel):
         assert 0.45 < r["contact"]["left"]["fraction"] < 0.8 and r["hop"]["fraction"] < 0.02
         assert r["foot_sliding_m_s"] < 0.5
         assert r["lean_deg"]["max"] < 15.0
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Synthetic gait with analytic truth (pipeline.synth)
+
+
+def _frame_mask(n: int, ivs) -> np.ndarray:
+    mask = np.zeros(n, bool)
+    for a, b in ivs:
+        mask[int(math.ceil(a)):int(math.floor(b)) + 1] = True
+    return mask
+
+
+@pytest.mark.parametrize("kw", [{}, {"n_steps": 6}, {"limp": 0.5}, {"obstacle_step": 2}, {"fps": 30.0},
+                                {"turn_rate_deg_per_step": 15.0, "scale": 0.01}],
+                         ids=["walk", "6steps", "limp", "obstacle", "30fps", "turn_metres"])
+def test_synthetic_contacts_overlap_truth_and_steps_match(kw):
+    from pipeline.synth import GaitParams, generate
+
+    m, truth = generate(GaitParams(**kw))
+    r = clip_metrics(m, events=truth["knee_crossings_frame"])
+    assert r["unit"] == ("m" if kw.get("scale") == 0.01 else "cm")
+    for side in ("left", "right"):
+        want = _frame_mask(m.n_frames, truth["foot_contacts"][side])
+        got = _frame_mask(m.n_frames, r["contact"][side]["intervals"])
+        precision = (got & want).sum() / got.sum()
+        recall = (got & want).sum() / want.sum()
+        print(kw, side, f"precision {precision:.3f} recall {recall:.3f}")
+        # Height-only contact (no speed criterion, DESIGN.md section 6) also flags the first and last few
+        # frames of a swing, when the foot is still low: precision below 1 is the definition, not a bug.
+        assert precision > 0.75 and recall > 0.9
+    print(kw, "sliding", r["foot_sliding_m_s"], "hop", r["hop"]["frames"], "lean", r["lean_deg"]["max"])
+    assert r["hop"]["frames"] == 0  # a walk always has a foot down
+    assert r["steps"]["count"] == len(truth["knee_crossings_frame"]) and r["steps"]["sub_threshold_events"] == []
+    # Planted feet: the sliding that remains is the low start and end of each swing (about 0.03-0.11 m/s).
+    assert r["foot_sliding_m_s"] < 0.15

@@ -265,3 +265,16 @@ def test_importing_the_module_does_not_import_pxr():
     done = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[1],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
+
+
+@pytest.mark.parametrize("kw", [{}, {"fps": 30.0, "turn_rate_deg_per_step": 20.0, "tpose_frame": True}])
+def test_synthetic_gait_clip_matches_forward_kinematics_and_validates(kw):
+    from pipeline.synth import GaitParams, generate
+
+    m, _ = generate(GaitParams(**kw))
+    stage = _open(usd_bytes(m))
+    assert UsdGeom.GetStageMetersPerUnit(stage) == pytest.approx(0.01)  # synth writes centimetres
+    assert stage.GetTimeCodesPerSecond() == pytest.approx(kw.get("fps", 120.0))
+    _check_fk(stage, m, sorted({0, 1, m.n_frames // 4, m.n_frames // 2, m.n_frames - 1}))
+    errors = _validation_errors(stage)
+    assert errors == [], "\n".join(errors)

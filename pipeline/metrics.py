@@ -10,14 +10,18 @@ degrees):
   mean over both legs of |hip - knee| + |knee - ankle| (median over frames).
 * **Foot sliding** (m/s): the mean horizontal speed of the foot joints while in contact, taken over the frame
   intervals ``k -> k+1`` at whose both ends that joint (toe or ankle) is in contact, so that a toe pivoting in
-  place during heel-off counts as still and the swing never leaks in through a finite difference.
+  place during heel-off counts as still and the swing never leaks in through a finite difference. Because
+  contact has no speed criterion, the low first and last frames of every swing count as contact: perfectly
+  planted synthetic walks (``pipeline.synth``) measure about 0.09 m/s at 120 fps and 0.03 m/s at 30 fps. Compare
+  sliding between clips at the same frame rate (as ``compare`` does: every output is at A's rate).
 * **Hop**: frames in which neither foot is in contact.
 * **Lean**: tilt of the torso (pelvis -> neck) from vertical, per frame; max and mean.
 * **Steps**: knee-crossing events (given as input, e.g. from ``landmarks.py``) whose swing amplitude exceeds 30%
   of the clip's median amplitude. The amplitude of an event is the smaller of the knee signal's excursions on
   either side of it (its trough since the previous event, its peak before the next one), where the knee signal
-  is f(t) = <p_leftknee - p_rightknee, forward>, forward = horizontal (right-to-left hip vector) x up, so a
-  jitter through zero (an extra small step) has a small amplitude even when a full swing follows it.
+  is f(t) = <p_leftknee - p_rightknee, forward>, forward = (smoothed right-to-left hip vector) x up as in
+  ``unroll.facing_directions``, so a jitter through zero (an extra small step) has a small amplitude even when a
+  full swing follows it.
 * **Drift** (:func:`end_pose_drift`): the output's last pose against the blend (1 - tau) A + tau B of the inputs'
   last poses, per rotation channel, degrees, with B lifted by multiples of 360 to the nearest of A.
 * **Landmark residuals** (:func:`landmark_residuals`): phi(theta0_i) - theta1_i in B's frames and in ms.
@@ -265,26 +269,17 @@ def torso_lean_deg(pelvis: np.ndarray, neck: np.ndarray, up_axis: str = "Y") -> 
     return np.degrees(np.arccos(cos))
 
 
-def knee_signal(pose_positions: np.ndarray, legs: LegJoints, up_axis: str = "Y",
-                smooth_frames: int = 1) -> np.ndarray:
-    """f(t) = <p_leftknee - p_rightknee, forward> (file units), forward = horizontal (right->left hips) x up.
+def knee_signal(pose_positions: np.ndarray, legs: LegJoints, frame_time_s: float, up_axis: str = "Y",
+                smooth_s: float = 0.5) -> np.ndarray:
+    """f(t) = <p_leftknee - p_rightknee, forward> (file units) of DESIGN.md section 6.
 
-    For a figure facing +Z with Y up and its left at +X, ``(+X) x (+Y) = +Z``: forward. ``smooth_frames`` > 1
-    averages the hip vector over a centred window first.
+    ``forward`` is :func:`pipeline.unroll.facing_directions` (the landmark stage's facing direction: the
+    smoothed right-to-left hip vector x up, which for a figure facing +Z with Y up and its left at +X is +Z).
     """
-    ax = _UP[up_axis.upper()]
+    from pipeline.unroll import facing_directions
+
     p = np.asarray(pose_positions, dtype=np.float64)
-    lateral = p[:, legs.hip["left"]] - p[:, legs.hip["right"]]
-    lateral[:, ax] = 0.0
-    if smooth_frames > 1 and len(lateral) > 1:
-        kernel = np.ones(smooth_frames) / smooth_frames
-        pad = smooth_frames // 2
-        padded = np.pad(lateral, ((pad, smooth_frames - 1 - pad), (0, 0)), mode="edge")
-        lateral = np.stack([np.convolve(padded[:, c], kernel, mode="valid") for c in range(3)], axis=1)
-    up = np.zeros(3)
-    up[ax] = 1.0
-    fwd = np.cross(lateral, up)
-    fwd /= np.maximum(np.linalg.norm(fwd, axis=-1, keepdims=True), 1e-12)
+    fwd = facing_directions(p, legs.hip["left"], legs.hip["right"], frame_time_s, up_axis, smooth_s)
     d = p[:, legs.knee["left"]] - p[:, legs.knee["right"]]
     return np.einsum("fc,fc->f", d, fwd)
 
@@ -453,7 +448,7 @@ def clip_metrics(
     steps = None
     if events is not None:
         ev = sorted(float(e) for e in events)
-        f = knee_signal(pos, legs, up_axis, smooth_frames=max(1, int(round(0.25 * motion.fps))))
+        f = knee_signal(pos, legs, motion.frame_time_s, up_axis)
         amp = step_amplitudes(f, ev)
         med = float(np.median(amp)) if len(amp) else float("nan")
         thr = STEP_AMPLITUDE_FRACTION * med

@@ -19,8 +19,8 @@ degrees):
 * **Steps**: knee-crossing events (given as input, e.g. from ``landmarks.py``) whose swing amplitude exceeds 30%
   of the clip's median amplitude. The amplitude of an event is the smaller of the knee signal's excursions on
   either side of it (its trough since the previous event, its peak before the next one), where the knee signal
-  is f(t) = <p_leftknee - p_rightknee, forward>, forward = (smoothed right-to-left hip vector) x up as in
-  ``unroll.facing_directions``, so a jitter through zero (an extra small step) has a small amplitude even when a
+  is f(t) = <p_leftknee - p_rightknee, forward>, forward = (smoothed right-to-left hip vector) x up (as the
+  unroll stage's facing direction), so a jitter through zero (an extra small step) has a small amplitude even when a
   full swing follows it.
 * **Drift** (:func:`end_pose_drift`): the output's last pose against the blend (1 - tau) A + tau B of the inputs'
   last poses, per rotation channel, degrees, with B lifted by multiples of 360 to the nearest of A.
@@ -273,13 +273,22 @@ def knee_signal(pose_positions: np.ndarray, legs: LegJoints, frame_time_s: float
                 smooth_s: float = 0.5) -> np.ndarray:
     """f(t) = <p_leftknee - p_rightknee, forward> (file units) of DESIGN.md section 6.
 
-    ``forward`` is :func:`pipeline.unroll.facing_directions` (the landmark stage's facing direction: the
-    smoothed right-to-left hip vector x up, which for a figure facing +Z with Y up and its left at +X is +Z).
+    ``forward = (p_lefthip - p_righthip) x up`` of the hip vector smoothed by a zero-phase Gaussian of
+    ``smooth_s`` seconds, up component removed: for a figure facing +Z with Y up and its left at +X, +Z. (DESIGN.md
+    writes ``up x (left - right)``, the opposite direction; the sign does not change step amplitudes.)
     """
-    from pipeline.unroll import facing_directions
+    from scipy.ndimage import gaussian_filter1d
 
+    ax = _UP[up_axis.upper()]
     p = np.asarray(pose_positions, dtype=np.float64)
-    fwd = facing_directions(p, legs.hip["left"], legs.hip["right"], frame_time_s, up_axis, smooth_s)
+    hip = p[:, legs.hip["left"]] - p[:, legs.hip["right"]]
+    if smooth_s > 0 and len(hip) > 1:
+        hip = gaussian_filter1d(hip, smooth_s / frame_time_s, axis=0, mode="nearest")
+    up = np.zeros(3)
+    up[ax] = 1.0
+    fwd = np.cross(hip, up)
+    fwd[:, ax] = 0.0
+    fwd /= np.maximum(np.linalg.norm(fwd, axis=-1, keepdims=True), 1e-300)
     d = p[:, legs.knee["left"]] - p[:, legs.knee["right"]]
     return np.einsum("fc,fc->f", d, fwd)
 

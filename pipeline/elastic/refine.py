@@ -424,7 +424,7 @@ def _lbfgs(
     """Riemannian L-BFGS on the L2 unit sphere from psi (monotone: every accepted step passes Armijo)."""
     h = prob.h0
     scale = float(np.sum(h * prob.sq0) + np.sum(prob.h1 * prob.sq1))
-    gscale = scale + prob.lam
+    gscale = scale  # not + lam: with a huge lambda that would stop before the data term is resolved
 
     def dot(a: np.ndarray, b: np.ndarray) -> float:
         return h * float(np.dot(a, b))
@@ -566,7 +566,7 @@ def refine_warp(
     memory : int
         Number of stored (s, y) pairs.
     gtol : float
-        Stop a stage when ||grad||_L2 <= gtol (||q0||^2 + ||q1||^2 + lam).
+        Stop a stage when ||grad||_L2 <= gtol (||q0||^2 + ||q1||^2).
     ftol : float
         Stop a stage when the energy decrease of a step is below ftol (||q0||^2 + ||q1||^2) three times in a row.
     model : {"smoothed", "exact", "smoothed+exact"}

@@ -1,0 +1,260 @@
+"""One entry point for matching two open curves: DP, then refinement, keep the better (DESIGN.md section 4).
+
+``align(q0, q1, theta0, theta1, landmark_weight, options)`` runs the exact stencil DP (:func:`dp.dp_warp`,
+eqs. 5.1-5.3) on the landmark energy (3.1) or the symmetric energy (2.6), refines its warp on the
+psi = sqrt(phi') sphere (:func:`refine.refine_warp`, Lemmas 4 and 5), recomputes both warps' energies with
+:mod:`energy` (the independent merged-piece evaluation) and returns the warp of lower energy, recording which
+one won. The landmark weight is scale free: ``lambda = landmark_weight (||q0||^2 + ||q1||^2) / 2``
+(:func:`energy.landmark_lambda`).
+
+Exact landmarks (``AlignOptions.exact_landmarks``, lambda = infinity): the DP passes through the landmark
+nodes snapped to the grids (``dp_warp(exact=True)``, residuals up to half a frame). The refinement cannot
+impose hard constraints on the sphere, so it minimises the penalty form with the very large weight
+``EXACT_REFINE_WEIGHT`` instead, which pulls the residuals from the snapping error down to ~1e-9 (sub-frame
+landmarks are then hit, not just their nearest nodes); both warps are compared in that penalised energy, and
+the reported ``lam`` is that weight's lambda.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .dp import dp_warp
+from .energy import (
+    DEFAULT_LANDMARK_WEIGHT,
+    EnergyParts,
+    inverse_landmark_residuals,
+    landmark_energy,
+    landmark_lambda,
+    landmark_residuals,
+    symmetric_energy,
+)
+from .refine import DEFAULT_MIN_SLOPE, refine_warp
+
+__all__ = ["AlignOptions", "Alignment", "align", "EXACT_REFINE_WEIGHT"]
+
+#: Landmark weight of the refinement's penalty in exact-landmark mode (lambda = infinity in the DP).
+EXACT_REFINE_WEIGHT = 1e10
+
+
+@dataclass(frozen=True)
+class AlignOptions:
+    """Settings of :func:`align`.
+
+    Attributes
+    ----------
+    M : int
+        DP stencil order (coprime moves 1 <= a, b <= M; 6 gives 23 moves).
+    band : "auto" | int | None
+        DP banding: "auto" (banded above 4e6 cells), a half-width (force banded) or None (full grid).
+    refine : bool
+        Run the gradient refinement after the DP.
+    symmetric : bool
+        Minimise the symmetric energy E_sym (section 2.6) instead of (3.1).
+    exact_landmarks : bool
+        lambda = infinity: the DP passes through the (snapped) landmarks; see the module docstring.
+    min_slope, max_slope : float
+        Slope bounds of the refinement's iterates (max_slope None: 1 / min_slope).
+    max_iter : int
+        Refinement steps per stage.
+    memory : int
+        L-BFGS memory.
+    refine_model : str
+        "smoothed" (default), "exact" or "smoothed+exact": the energy the refinement descends on (see
+        :mod:`refine`); the comparison with the DP always uses the exact energy.
+    """
+
+    M: int = 6
+    band: str | int | None = "auto"
+    refine: bool = True
+    symmetric: bool = False
+    exact_landmarks: bool = False
+    min_slope: float = DEFAULT_MIN_SLOPE
+    max_slope: float | None = None
+    max_iter: int = 300
+    memory: int = 30
+    refine_model: str = "smoothed"
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """Result of :func:`align`.
+
+    Attributes
+    ----------
+    phi : ndarray (n0,)
+        The returned warp's node values at c0's nodes (c0's time -> c1's time).
+    energy : EnergyParts
+        Energy of ``phi`` (data, landmark, total), recomputed with :mod:`energy`.
+    dp_energy : EnergyParts
+        Energy of the DP warp, recomputed the same way.
+    refined_energy : EnergyParts or None
+        Energy of the refined warp (None when ``options.refine`` is False).
+    winner : str
+        "dp" or "refined": which warp has the lower total energy (ties go to the DP).
+    residuals : ndarray (K,)
+        phi(theta0_i) - theta1_i, c1's normalised time (times n1 - 1: frames of c1).
+    residuals_inverse : ndarray (K,)
+        phi^{-1}(theta1_i) - theta0_i, c0's normalised time.
+    lam : float
+        The lambda used (energy.landmark_lambda of the weight; EXACT_REFINE_WEIGHT's in exact mode).
+    dp_phi : ndarray (n0,)
+        The DP warp (also when the refined one won).
+    iterations : int
+        Refinement steps (0 without refinement).
+    refine_converged : bool or None
+        Whether the refinement met its tolerance (None without refinement).
+    banded : bool
+        Whether the DP ran in banded mode.
+    dp_seconds, refine_seconds, seconds : float
+        Wall times of the DP, the refinement and the whole call.
+    """
+
+    phi: np.ndarray
+    energy: EnergyParts
+    dp_energy: EnergyParts
+    refined_energy: EnergyParts | None
+    winner: str
+    residuals: np.ndarray
+    residuals_inverse: np.ndarray
+    lam: float
+    dp_phi: np.ndarray
+    iterations: int
+    refine_converged: bool | None
+    banded: bool
+    dp_seconds: float
+    refine_seconds: float
+    seconds: float
+
+
+def _srv_array(q, name: str) -> np.ndarray:
+    a = np.array(q, dtype=np.float64)
+    if a.ndim != 2 or a.shape[0] < 1 or a.shape[1] < 1:
+        raise ValueError(f"{name} must be a 2-D (segments, dims) array with at least one segment; got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return a
+
+
+def _landmarks(th, name: str) -> np.ndarray:
+    a = np.array(th, dtype=np.float64).reshape(-1)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} contains NaN or inf")
+    if a.size and (a.min() < 0.0 or a.max() > 1.0):
+        raise ValueError(f"{name} must lie in [0, 1] (normalised time); got {a.min()!r} .. {a.max()!r}")
+    return a
+
+
+def align(
+    q0: np.ndarray,
+    q1: np.ndarray,
+    theta0=(),
+    theta1=(),
+    landmark_weight: float = DEFAULT_LANDMARK_WEIGHT,
+    options: AlignOptions | None = None,
+) -> Alignment:
+    """Optimal warp phi of c1 onto c0 for the landmark energy (3.1) or E_sym (2.6): DP, refinement, best of both.
+
+    Parameters
+    ----------
+    q0 : ndarray (n0-1, d)
+        SRV of c0 on its uniform grid t_k = k / (n0 - 1).
+    q1 : ndarray (n1-1, d)
+        SRV of c1 on its uniform grid.
+    theta0, theta1 : array_like (K,)
+        Matching landmarks in c0's and c1's normalised time (subframe allowed); K may be 0.
+    landmark_weight : float
+        Scale-free weight w, lambda = w (||q0||^2 + ||q1||^2) / 2 (ignored by the DP in exact mode).
+    options : AlignOptions
+        DP and refinement settings.
+
+    Returns
+    -------
+    Alignment
+
+    Raises
+    ------
+    ValueError
+        NaN/inf, shapes or dimensions that do not match, landmark counts that differ or lie outside [0, 1], a
+        negative weight, or a slope range the DP stencil cannot express.
+    """
+    t_start = time.perf_counter()
+    opt = options if options is not None else AlignOptions()
+    a = _srv_array(q0, "q0")
+    b = _srv_array(q1, "q1")
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"q0 and q1 have different dimensions: {a.shape[1]} and {b.shape[1]}")
+    th0 = _landmarks(theta0, "theta0")
+    th1 = _landmarks(theta1, "theta1")
+    if th0.size != th1.size:
+        raise ValueError(f"theta0 and theta1 must have equal counts; got {th0.size} and {th1.size}")
+    w = float(landmark_weight)
+    if not np.isfinite(w) or w < 0.0:
+        raise ValueError(f"landmark_weight must be finite and >= 0; got {landmark_weight!r}")
+    if th0.size == 0:
+        lam = 0.0
+    elif opt.exact_landmarks:
+        lam = landmark_lambda(a, b, EXACT_REFINE_WEIGHT)
+    else:
+        lam = landmark_lambda(a, b, w)
+
+    def energy_of(phi: np.ndarray) -> EnergyParts:
+        fn = symmetric_energy if opt.symmetric else landmark_energy
+        return fn(a, b, phi, th0, th1, lam)
+
+    dp = dp_warp(
+        a,
+        b,
+        th0,
+        th1,
+        lam=0.0 if opt.exact_landmarks else lam,
+        M=opt.M,
+        symmetric=opt.symmetric,
+        exact=opt.exact_landmarks and th0.size > 0,
+        band=opt.band,
+    )
+    dp_phi = np.array(dp.phi, dtype=np.float64)
+    dp_e = energy_of(dp_phi)
+    phi, winner, energy = dp_phi, "dp", dp_e
+    refined_e: EnergyParts | None = None
+    iterations, converged, refine_seconds = 0, None, 0.0
+    if opt.refine:
+        res = refine_warp(
+            a,
+            b,
+            dp_phi,
+            th0,
+            th1,
+            lam,
+            symmetric=opt.symmetric,
+            min_slope=opt.min_slope,
+            max_slope=opt.max_slope,
+            max_iter=opt.max_iter,
+            memory=opt.memory,
+            model=opt.refine_model,
+        )
+        refine_seconds = res.seconds
+        iterations, converged = res.iterations, res.converged
+        refined_e = energy_of(res.phi)
+        if refined_e.total < dp_e.total:
+            phi, winner, energy = res.phi, "refined", refined_e
+    return Alignment(
+        phi=phi,
+        energy=energy,
+        dp_energy=dp_e,
+        refined_energy=refined_e,
+        winner=winner,
+        residuals=landmark_residuals(phi, th0, th1),
+        residuals_inverse=inverse_landmark_residuals(phi, th0, th1),
+        lam=lam,
+        dp_phi=dp_phi,
+        iterations=iterations,
+        refine_converged=converged,
+        banded=bool(dp.banded),
+        dp_seconds=float(dp.seconds),
+        refine_seconds=refine_seconds,
+        seconds=time.perf_counter() - t_start,
+    )

@@ -40,6 +40,8 @@ Design choices (and why)
 * **Units.** Lengths are written in the clip's own units and ``metersPerUnit`` says what they are (the USD way
   of carrying a unit); it defaults to :func:`pipeline.metrics.guess_unit` (which lives in ``metrics.py``
   because the metrics need it too).
+* **Frame rate.** ``timeCodesPerSecond = framesPerSecond = fps``, with truncated frame times snapped to an
+  integer rate (:func:`stage_fps`: ``.0083333`` -> 120); time code k is frame k.
 * **Quaternion signs** are chosen continuous over time (``q_k . q_{k-1} >= 0``) so that a player interpolating
   between samples does not take the long way round.
 * **Reproducible bytes.** Nothing time- or machine-dependent is written; the same inputs give byte-identical
@@ -62,7 +64,7 @@ import numpy as np
 from pipeline.atomic import write_bytes_atomic
 from pipeline.motion import Motion
 
-__all__ = ["export_usd", "usd_bytes", "joint_paths", "sanitize_identifier", "USD_FORMATS"]
+__all__ = ["export_usd", "usd_bytes", "joint_paths", "sanitize_identifier", "stage_fps", "USD_FORMATS"]
 
 #: File extensions we write, and the Sdf file format each one means (``.usd`` is binary crate by default).
 USD_FORMATS = {".usda": "usda", ".usdc": "usdc", ".usd": "usdc"}
@@ -108,6 +110,17 @@ def joint_paths(motion: Motion) -> list[str]:
     for i, j in enumerate(joints):
         paths.append(idents[i] if j.parent < 0 else f"{paths[j.parent]}/{idents[i]}")
     return paths
+
+
+def stage_fps(frame_time_s: float) -> float:
+    """``timeCodesPerSecond`` for a clip: ``1 / frame_time_s``, snapped to the nearest integer within 1e-4.
+
+    BVH frame times are often truncated decimals (CMU's ``.0083333`` is 120.0005 fps); a DCC shows and plays 120
+    and the difference is 0.4 ms per 1000 s. The exact frame time stays in ``customLayerData``.
+    """
+    fps = 1.0 / float(frame_time_s)
+    nearest = round(fps)
+    return float(nearest) if nearest >= 1 and abs(fps - nearest) <= 1e-4 * fps else fps
 
 
 def _root_groups(motion: Motion) -> list[list[int]]:
@@ -176,7 +189,7 @@ def _build_stage(motion: Motion, meters_per_unit: float | None, metadata: Mappin
 
     skel = motion.skeleton
     n_frames, n_joints = motion.n_frames, len(skel)
-    fps = float(motion.fps)
+    fps = stage_fps(motion.frame_time_s)
     paths = joint_paths(motion)
     offsets = np.array([j.offset for j in skel.joints], dtype=np.float64).reshape(n_joints, 3)
 

@@ -9,7 +9,7 @@ import pytest
 
 from pipeline.kinematics import forward_kinematics, skeleton_height
 from pipeline.motion import EndSite, Joint, Motion, Skeleton
-from pipeline.usd import export_usd, joint_paths, usd_bytes
+from pipeline.usd import export_usd, joint_paths, stage_fps, usd_bytes
 
 pxr = pytest.importorskip("pxr", reason="usd-core is a runtime dependency; it must be installed")
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation  # noqa: E402
@@ -249,7 +249,10 @@ def test_real_clip_exports_match_forward_kinematics_and_validate(path):
     stage = _open(usd_bytes(m, metadata={"source": path.name}))
     unit, mpu = guess_unit(m)
     assert UsdGeom.GetStageMetersPerUnit(stage) == pytest.approx(mpu)
-    assert stage.GetTimeCodesPerSecond() == pytest.approx(m.fps)
+    assert stage.GetTimeCodesPerSecond() == pytest.approx(m.fps, rel=1e-4)
+    assert stage.GetFramesPerSecond() == stage.GetTimeCodesPerSecond()
+    if path.parent.name == "cmu":  # Frame Time .0083333 plays at 120 fps
+        assert stage.GetTimeCodesPerSecond() == 120.0
     assert stage.GetEndTimeCode() == m.n_frames - 1
     frames = sorted({0, 1, m.n_frames // 3, m.n_frames // 2, m.n_frames - 1})
     _check_fk(stage, m, frames)
@@ -278,3 +281,9 @@ def test_synthetic_gait_clip_matches_forward_kinematics_and_validates(kw):
     _check_fk(stage, m, sorted({0, 1, m.n_frames // 4, m.n_frames // 2, m.n_frames - 1}))
     errors = _validation_errors(stage)
     assert errors == [], "\n".join(errors)
+
+
+def test_stage_fps_snaps_only_truncated_integer_rates():
+    assert stage_fps(0.0083333) == 120.0 and stage_fps(1 / 30) == 30.0 and stage_fps(0.033333) == 30.0
+    assert stage_fps(1 / 29.97) == pytest.approx(29.97) and stage_fps(0.0125) == 80.0
+    assert stage_fps(1 / 23.976) == pytest.approx(23.976) and stage_fps(0.3) == pytest.approx(1 / 0.3)

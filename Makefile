@@ -32,5 +32,8 @@ demo: install
 samples: install
 	$(BIN)/python -m pipeline.synth_samples sample_bvh
 
+figures: install
+	$(BIN)/elastic-mocap curves -o out/figures --resolution full
+
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache .numba_cache

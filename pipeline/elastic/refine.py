@@ -36,10 +36,12 @@ or a smoothed q1. Both are implemented (``model="exact"`` and ``model="smoothed"
 because measurements on c1 = c0 o gamma (bench/refine.py) show that
 
 * the exact discrete energy's minimiser is biased by about 0.1 h from gamma^-1 (at n = 1000: 7e-5 to 1e-4 on
-  the strong warp, 1.4e-5 on the smooth one) and has a *lower* exact energy than gamma^-1 itself: with a
-  piecewise-constant q1 the energy rewards lining up the jumps of q1 * phi with those of q0 (aliasing), and
-  its gradient jumps at every knot, so L-BFGS needs hundreds to thousands of steps;
-* the smoothed model recovers gamma^-1 to 2e-6 .. 7e-6 at n = 1000 (1e-4 at n = 200) in 20-90 steps.
+  the strong warp, 1.4e-5 on the smooth one; 2.5e-4 .. 1.3e-5 at n = 250 .. 2000) and has a *lower* exact
+  energy than gamma^-1 itself: with a piecewise-constant q1 the energy rewards lining up the jumps of q1 * phi
+  with those of q0 (aliasing), and its gradient jumps at every knot, so L-BFGS needs hundreds to thousands of
+  steps;
+* the smoothed model recovers gamma^-1 to 3e-7 .. 7e-6 at n = 1000 (1e-4 at n = 200) in 20-90 steps, and
+  its error falls as h^2 (strong warp, d = 60: 2.5e-5, 9.5e-6, 2.4e-6, 5.9e-7 at n = 250, 500, 1000, 2000).
 
 Smoothed model: Q1s is the cubic Hermite interpolant of the exact knot values Q1(s_j) with knot slopes v_j =
 (q1_j-1 + q1_j)/2 (v_0 = q1_0, v_end = q1_last). So q1s = Q1s' is continuous, piecewise quadratic, with
@@ -77,7 +79,15 @@ Riemannian L-BFGS (memory 30) on the sphere: steps along great circles psi cos(t
 pairs carried to the new tangent space by orthogonal projection (vector transport by projection), pairs with
 non-positive curvature skipped, Armijo backtracking with c = 1e-4. Every trial step is first capped by bisection
 so that min_slope <= psi_k^2 <= max_slope on the result, so slopes never collapse to 0 (where sqrt(phi') would
-lose its sign information and the energy its smoothness).
+lose its sign information and the energy its smoothness). With landmarks the initial inverse Hessian of the
+two-loop recursion is not a multiple of the identity but the inverse of I / gamma + 2 lam sum_i J_i J_i^T
+(Woodbury, a K x K solve), J_i the tangent gradients of the landmark residuals: the known Gauss-Newton
+curvature of the stiff landmark terms (lam is ~1e5 times the data scale). On the strong warp at n = 1000 with
+three landmarks this cut the steps from 640-1010 to 100-130 (w = 1e5).
+
+The exact model started from a DP warp usually stops at once ("line search"): the DP's path nodes lie exactly
+on q1's knots, where the exact energy has kinks, so neither one-sided gradient gives descent. Use
+``"smoothed+exact"`` to minimise the exact energy.
 
 References
 ----------
@@ -282,6 +292,33 @@ class _Problem:
         euclid = (2.0 / s_total) * psi * inner
         return data, landmark, euclid / self.h0
 
+    def residual_gradients(self, psi: np.ndarray) -> np.ndarray:
+        """Riemannian L2 gradients (R, n0-1) of the landmark residuals (forward, then inverse when symmetric).
+
+        Used by the L-BFGS preconditioner: the landmark terms' Gauss-Newton Hessian 2 lam sum_i J_i J_i^T is
+        the stiff part of the problem (lam ~ 1e5 times the data scale), known in closed form.
+        """
+        phi = phi_from_psi(psi)
+        h0 = self.h0
+        rows = []
+        k, f = self.lm_k, self.lm_f
+        g = np.zeros((k.size, self.n0))
+        idx = np.arange(k.size)
+        g[idx, k] += 1.0 - f
+        g[idx, k + 1] += f
+        rows.append(g)
+        if self.symmetric:
+            kk = np.clip(np.searchsorted(phi, self.theta1, side="right") - 1, 0, self.n0 - 2)
+            dl = phi[kk + 1] - phi[kk]
+            g = np.zeros((kk.size, self.n0))
+            g[idx, kk] += -h0 * (phi[kk + 1] - self.theta1) / dl**2
+            g[idx, kk + 1] += -h0 * (self.theta1 - phi[kk]) / dl**2
+            rows.append(g)
+        g = np.vstack(rows)
+        suffix = np.cumsum(g[:, ::-1], axis=1)[:, ::-1]
+        inner = suffix[:, 1:] - (g @ phi)[:, None]
+        return (2.0 / float(np.sum(psi**2))) * psi[None, :] * inner / h0
+
 
 def phi_from_psi(psi: np.ndarray) -> np.ndarray:
     """Node values (R1): phi_k = sum_{j<k} psi_j^2 / sum_j psi_j^2, so phi[0] = 0 and phi[-1] = 1 exactly."""
@@ -438,6 +475,7 @@ def _lbfgs(
 
     data, landmark, grad = prob.psi_energy(psi, True, smooth)
     assert grad is not None  # the start is strictly increasing (checked by the caller)
+    precondition = prob.lam > 0.0 and prob.theta0.size > 0
     energy = data + landmark
     s_list: list[np.ndarray] = []
     y_list: list[np.ndarray] = []
@@ -456,9 +494,24 @@ def _lbfgs(
             alphas.append(a_i)
             qv -= a_i * y
         if s_list:
-            qv *= dot(s_list[-1], y_list[-1]) / dot(y_list[-1], y_list[-1])
+            gamma = dot(s_list[-1], y_list[-1]) / dot(y_list[-1], y_list[-1])
         else:
-            qv *= min(1.0, 0.1 / gnorm)  # first step: a geodesic angle of at most 0.1 rad
+            gamma = min(1.0, 0.1 / gnorm)  # first step: a geodesic angle of at most 0.1 rad
+        if precondition:
+            # B0 = I / gamma0 + 2 lam J J^T (Woodbury), gamma0 from the pairs with the known landmark
+            # curvature removed: the data term's scale, not the landmarks'.
+            jac = np.array([project(psi, j) for j in prob.residual_gradients(psi)])
+            if s_list:
+                s_, y_ = s_list[-1], y_list[-1]
+                y_data = y_ - 2.0 * prob.lam * (jac.T @ (h * (jac @ s_)))
+                sy = dot(s_, y_data)
+                gamma = sy / dot(y_data, y_data) if sy > 0 else gamma
+            gram = h * (jac @ jac.T)
+            small_mat = np.eye(jac.shape[0]) / (2.0 * prob.lam) + gamma * gram
+            coef = np.linalg.solve(small_mat, h * (jac @ qv))
+            qv = gamma * qv - gamma**2 * (jac.T @ coef)
+        else:
+            qv *= gamma
         for s, y, rho, a_i in zip(s_list, y_list, rhos, reversed(alphas), strict=True):
             qv += (a_i - rho * dot(y, qv)) * s
         direction = project(psi, -qv)

@@ -135,6 +135,9 @@ def _piece_tables(M: int) -> tuple[np.ndarray, ...]:
     return out
 
 
+#: Column chunk of the row sweep (G rows i-M .. i-1 of one chunk stay in L1 while every move reads them).
+_CHUNK = 512
+
 # --------------------------------------------------------------------------------------------------------------
 # numba kernels (one signature each: all arrays are C-contiguous int64 / float64 / int8, scalars int64/float64)
 # --------------------------------------------------------------------------------------------------------------
@@ -157,9 +160,14 @@ def _dp_sweep(
     K = ma.shape[0]
     inv_n0n1 = 1.0 / (float(N0) * float(N1))
     n1 = N1 + 1
-    tmp = np.empty(n1, dtype=np.float64)
+    tv = np.empty(_CHUNK, dtype=np.float64)
     best = np.empty(n1, dtype=np.float64)
-    barg = np.empty(n1, dtype=np.int8)
+    barg = np.empty(n1, dtype=np.int64)  # same lane width as best, so the select vectorises
+    jsm = np.empty(K, dtype=np.int64)
+    jem = np.empty(K, dtype=np.int64)
+    coefs = np.empty(K, dtype=np.float64)
+    for m in range(K):
+        coefs[m] = -2.0 * math.sqrt(ma[m] * mb[m] * inv_n0n1)
     inf = np.inf
     for c in range(jhi[0] - jlo[0] + 1):
         H[hoff[0] + jlo[0] + c] = inf
@@ -173,56 +181,95 @@ def _dp_sweep(
             best[j] = inf
             barg[j] = -1
         for m in range(K):
-            a = ma[m]
-            b = mb[m]
-            k = i - a
+            k = i - ma[m]
             if k < barrier[i]:
-                continue
-            js = max(lo_i, jlo[k] + b)
-            je = min(hi_i, jhi[k] + b)
-            if js > je:
-                continue
-            # data term: sum over the move's fixed pieces of w * G[k + du, j - b + dv], vectorised over j
-            p0 = pstart[m]
-            r = k + pdu[p0]
-            off = goff[r] - b + pdv[p0]
-            w = pw[p0]
-            for j in range(js, je + 1):
-                tmp[j] = w * gdata[off + j]
-            for p in range(p0 + 1, pstart[m + 1]):
-                r = k + pdu[p]
-                off = goff[r] - b + pdv[p]
-                w = pw[p]
-                for j in range(js, je + 1):
-                    tmp[j] += w * gdata[off + j]
-            coef = -2.0 * math.sqrt(a * b * inv_n0n1)
-            for j in range(js, je + 1):
-                tmp[j] *= coef
-            # landmark terms on edges whose t-interval (t_k, t_i] contains theta0
-            for q in range(lt_P[k], lt_P[i]):
-                frac = (lt_x[q] - k) / a
-                for j in range(js, je + 1):
-                    e = ((j - b) + b * frac) / N1 - lt_y[q]
-                    tmp[j] += lam * e * e
-            # inverse terms of E_sym on edges whose s-interval (s_l, s_j] contains theta1
-            if symmetric:
-                for q in range(n_s):
-                    g = ls_seg[q]
-                    j0 = max(js, g + 1)
-                    j1 = min(je, g + b)
-                    for j in range(j0, j1 + 1):
-                        e = (k + a * (ls_x[q] - (j - b)) / b) / N0 - ls_y[q]
-                        tmp[j] += lam * e * e
-            src = hoff[k] - b
-            for j in range(js, je + 1):
-                v = H[src + j] + tmp[j]
-                better = v < best[j]
-                best[j] = v if better else best[j]
-                barg[j] = m if better else barg[j]
+                jsm[m] = 1
+                jem[m] = 0
+            else:
+                # source node (k, j - b) must lie in row k's range
+                jsm[m] = max(lo_i, jlo[k] + mb[m])
+                jem[m] = min(hi_i, jhi[k] + mb[m])
+        # Column chunks keep the G rows i-M .. i-1 of the chunk in L1 while all moves read them.
+        for c0 in range(lo_i, hi_i + 1, _CHUNK):
+            c1 = min(c0 + _CHUNK - 1, hi_i)
+            for m in range(K):
+                js = max(jsm[m], c0)
+                je = min(jem[m], c1)
+                if js > je:
+                    continue
+                a = ma[m]
+                b = mb[m]
+                k = i - a
+                coef = coefs[m]
+                L = je - js + 1
+                # tv = H(k, j - b) + coef * sum over the move's fixed pieces of w * G[k + du, j - b + dv].
+                # Slices starting at index 0 let the compiler drop negative-index checks and vectorise over j;
+                # pieces go four at a time to cut the passes over tv.
+                o = hoff[k] - b + js
+                hv = H[o : o + L]
+                for x in range(L):
+                    tv[x] = hv[x]
+                p = pstart[m]
+                p1 = pstart[m + 1]
+                while p + 3 < p1:
+                    o = goff[k + pdu[p]] - b + pdv[p] + js
+                    g0 = gdata[o : o + L]
+                    o = goff[k + pdu[p + 1]] - b + pdv[p + 1] + js
+                    g1 = gdata[o : o + L]
+                    o = goff[k + pdu[p + 2]] - b + pdv[p + 2] + js
+                    g2 = gdata[o : o + L]
+                    o = goff[k + pdu[p + 3]] - b + pdv[p + 3] + js
+                    g3 = gdata[o : o + L]
+                    w0 = coef * pw[p]
+                    w1 = coef * pw[p + 1]
+                    w2 = coef * pw[p + 2]
+                    w3 = coef * pw[p + 3]
+                    for x in range(L):
+                        tv[x] += (w0 * g0[x] + w1 * g1[x]) + (w2 * g2[x] + w3 * g3[x])
+                    p += 4
+                if p + 1 < p1:
+                    o = goff[k + pdu[p]] - b + pdv[p] + js
+                    g0 = gdata[o : o + L]
+                    o = goff[k + pdu[p + 1]] - b + pdv[p + 1] + js
+                    g1 = gdata[o : o + L]
+                    w0 = coef * pw[p]
+                    w1 = coef * pw[p + 1]
+                    for x in range(L):
+                        tv[x] += w0 * g0[x] + w1 * g1[x]
+                    p += 2
+                if p < p1:
+                    o = goff[k + pdu[p]] - b + pdv[p] + js
+                    g0 = gdata[o : o + L]
+                    w0 = coef * pw[p]
+                    for x in range(L):
+                        tv[x] += w0 * g0[x]
+                # landmark terms on edges whose t-interval (t_k, t_i] contains theta0
+                for q in range(lt_P[k], lt_P[i]):
+                    frac = (lt_x[q] - k) / a
+                    for x in range(L):
+                        e = ((js + x - b) + b * frac) / N1 - lt_y[q]
+                        tv[x] += lam * e * e
+                # inverse terms of E_sym on edges whose s-interval (s_l, s_j] contains theta1
+                if symmetric:
+                    for q in range(n_s):
+                        g = ls_seg[q]
+                        j0 = max(js, g + 1)
+                        j1 = min(je, g + b)
+                        for j in range(j0, j1 + 1):
+                            e = (k + a * (ls_x[q] - (j - b)) / b) / N0 - ls_y[q]
+                            tv[j - js] += lam * e * e
+                bv = best[js : je + 1]
+                av = barg[js : je + 1]
+                mm = np.int64(m)
+                for x in range(L):
+                    v = tv[x]
+                    better = v < bv[x]
+                    bv[x] = v if better else bv[x]
+                    av[x] = mm if better else av[x]
         base = hoff[i]
         for j in range(lo_i, hi_i + 1):
             H[base + j] = best[j]
-            arg[base + j] = barg[j]
+            arg[base + j] = np.int8(barg[j])
 
 
 @numba.njit(cache=True, nogil=True)
@@ -291,16 +338,66 @@ def _path_cross(q0, q1, path, N0, N1):
 
 
 @numba.njit(cache=True, nogil=True)
-def _band_gram(q0, q1, glo, ghi, goff, gdata):
-    """G[r, c] = <q0[r], q1[c]> for c in [glo[r], ghi[r]], stored at gdata[goff[r] + c]."""
+def _band_gram(q0, q1t, glo, ghi, goff, gdata):
+    """G[r, c] = <q0[r], q1[c]> for c in [glo[r], ghi[r]], stored at gdata[goff[r] + c].
+
+    q1t = q1^T (d, N1) so the loop runs over columns c (vectorised, no reassociation: each entry is summed in
+    the dimension order, like a plain dot product).
+    """
     d = q0.shape[1]
     for r in range(q0.shape[0]):
-        base = goff[r]
-        for c in range(glo[r], ghi[r] + 1):
-            s = 0.0
+        c0 = glo[r]
+        L = ghi[r] - c0 + 1
+        if L <= 0:
+            continue
+        o = goff[r] + c0
+        out = gdata[o : o + L]
+        x0 = q0[r, 0]
+        row = q1t[0, c0 : c0 + L]
+        for c in range(L):
+            out[c] = x0 * row[c]
+        for t in range(1, d):
+            x = q0[r, t]
+            row = q1t[t, c0 : c0 + L]
+            for c in range(L):
+                out[c] += x * row[c]
+
+
+@numba.njit(cache=True, nogil=True)
+def _coarsen_srv(q, n_seg):
+    """SRV of the curve of q (integrated exactly, c_{k+1} = c_k + |q_k| q_k / N) resampled piecewise-linearly
+    at n_seg + 1 uniform nodes (the coarse levels of the banded mode)."""
+    N, d = q.shape
+    c = np.zeros((N + 1, d))
+    for k in range(N):
+        sp = 0.0
+        for t in range(d):
+            sp += q[k, t] * q[k, t]
+        sp = math.sqrt(sp) / N
+        for t in range(d):
+            c[k + 1, t] = c[k, t] + sp * q[k, t]
+    out = np.zeros((n_seg, d))
+    prev = c[0].copy()
+    cur = np.empty(d)
+    v = np.empty(d)
+    for m in range(1, n_seg + 1):
+        x = m * N / n_seg
+        idx = min(int(x), N - 1)
+        f = x - idx
+        for t in range(d):
+            cur[t] = c[idx, t] * (1.0 - f) + c[idx + 1, t] * f
+        nv = 0.0
+        for t in range(d):
+            v[t] = (cur[t] - prev[t]) * n_seg
+            nv += v[t] * v[t]
+        nv = math.sqrt(nv)
+        if nv > 0.0:
+            sc = 1.0 / math.sqrt(nv)
             for t in range(d):
-                s += q0[r, t] * q1[c, t]
-            gdata[base + c] = s
+                out[m - 1, t] = v[t] * sc
+        for t in range(d):
+            prev[t] = cur[t]
+    return out
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -435,7 +532,7 @@ def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band
         gw = ghi - glo + 1
         goff = np.concatenate(([0], np.cumsum(gw)[:-1])).astype(np.int64) - glo
         gdata = np.empty(int(gw.sum()), dtype=np.float64)
-        _band_gram(pr.q0, pr.q1, glo, ghi, goff, gdata)
+        _band_gram(pr.q0, np.ascontiguousarray(pr.q1.T), glo, ghi, goff, gdata)
     else:
         gdata = (pr.q0 @ pr.q1.T).ravel()
         goff = np.arange(N0, dtype=np.int64) * N1
@@ -453,24 +550,6 @@ def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band
 # --------------------------------------------------------------------------------------------------------------
 # Coarse-to-fine
 # --------------------------------------------------------------------------------------------------------------
-
-
-def _resample_srv(q: np.ndarray, n_seg: int) -> np.ndarray:
-    """SRV of the curve of q (integrated exactly, c_{k+1} = c_k + h |q_k| q_k) resampled to n_seg segments."""
-    N = q.shape[0]
-    speed = np.sqrt(np.einsum("ij,ij->i", q, q))
-    c = np.zeros((N + 1, q.shape[1]))
-    np.cumsum(q * speed[:, None] / N, axis=0, out=c[1:])
-    x = np.linspace(0.0, float(N), n_seg + 1)
-    idx = np.minimum(x.astype(np.int64), N - 1)
-    f = (x - idx)[:, None]
-    cc = c[idx] * (1.0 - f) + c[idx + 1] * f
-    v = np.diff(cc, axis=0) * n_seg
-    nv = np.sqrt(np.einsum("ij,ij->i", v, v))
-    out = np.zeros_like(v)
-    nz = nv > 0
-    out[nz] = v[nz] / np.sqrt(nv[nz])[:, None]
-    return out
 
 
 def _band_rows(centre: np.ndarray, w: int, clo: np.ndarray, chi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -501,7 +580,7 @@ def _solve_banded(
         except ValueError:
             break  # the coarse grid cannot express the path (e.g. close exact landmarks): solve fully here
         levels.append(
-            _Problem(_resample_srv(cur.q0, n0c), _resample_srv(cur.q1, n1c), pr.theta0, pr.theta1, pr.lam,
+            _Problem(_coarsen_srv(cur.q0, n0c), _coarsen_srv(cur.q1, n1c), pr.theta0, pr.theta1, pr.lam,
                      pr.M, pr.symmetric, pr.exact)
         )  # fmt: skip
     top = levels[-1]

@@ -409,7 +409,7 @@ def plot_stick_strip(
     the travel, measured from the clip's start, so a row shows the motion moving forward; heights are measured
     from the clip's lowest drawn point. Where consecutive poses would overlap (a clip in place, or many poses),
     each pose is pushed forward by an extra constant step and the row's label says by how much. All rows share
-    one scale (equal aspect, same limits). Left limbs are blue, right limbs vermilion (:func:`limb_side`).
+    one scale (equal aspect, same box, same data range). Left limbs are blue, right limbs vermilion (:func:`limb_side`).
 
     Parameters
     ----------
@@ -466,10 +466,12 @@ def plot_stick_strip(
     n_rows = len(placed)
     if figsize_in is None:
         # Equal aspect: a row is as tall as its data's height/length ratio makes it at ~11 inches of plot width.
-        row_in = 11.0 * (ymax + pad + 0.22 * body) / (xmax - xmin + 2 * pad)
+        row_in = 11.0 * (ymax + pad + 0.14 * body) / (xmax - xmin + 2 * pad)
         figsize_in = (12.0, 1.0 + n_rows * (0.3 + min(max(row_in, 1.0), 4.0)))
     fig = _new_figure(figsize_in, dpi)
-    axes = fig.subplots(n_rows, 1, sharex=True, sharey=True, squeeze=False)[:, 0]
+    # Not shared axes but equal limits and equal aspect with adjustable="datalim": every row has the same box
+    # and the same data range, so the same scale, and a row fills the width it is given instead of shrinking.
+    axes = fig.subplots(n_rows, 1, squeeze=False)[:, 0]
     for ax, (name, m, frames, x, y, extra, segs) in zip(axes, placed, strict=True):
         nj = len(m.skeleton)
         # Dots only on joints that belong to a drawn bone (a static floor-level root would float alone).
@@ -485,10 +487,14 @@ def plot_stick_strip(
         note = "" if extra == 0 else f"   (poses spread apart by an extra {extra:.2f} {unit} each, to avoid overlap)"
         ax.set_title(f"{name}: {m.n_frames} frames, {m.duration_s:.2f} s{note}", loc="left", fontsize=9)
         ax.set_ylabel(f"height ({unit})", fontsize=8)
-        ax.set_aspect("equal", adjustable="box")
+        # The common range as data limits (not fixed limits, which "datalim" would override with a warning).
+        ax.update_datalim([(xmin - pad, -0.14 * body), (xmax + pad, ymax + pad)])
+        ax.margins(0.0)
+        ax.autoscale_view()
+        ax.set_aspect("equal", adjustable="datalim")
         ax.tick_params(labelsize=8)
-    axes[0].set_xlim(xmin - pad, xmax + pad)
-    axes[0].set_ylim(-0.22 * body, ymax + pad)
+        if ax is not axes[-1]:
+            ax.tick_params(labelbottom=False)
     axes[-1].set_xlabel(f"distance along each clip's travel direction from its start ({unit})")
     axes[0].plot([], [], color=SIDE_COLOURS["left"], label="left limbs")
     axes[0].plot([], [], color=SIDE_COLOURS["right"], label="right limbs")
@@ -573,28 +579,31 @@ def plot_foot_trajectories(
         ah, at = axes[r]
         for s in ("left", "right"):
             hh, f, l_ = data[s]
-            lab = f"{s} ({jnames[s]})"
-            ah.plot(t, hh, color=SIDE_COLOURS[s], lw=1.3, label=lab)
-            at.plot(f, l_, color=SIDE_COLOURS[s], lw=1.0, label=lab)
+            ah.plot(t, hh, color=SIDE_COLOURS[s], lw=1.3, label=f"{s} foot")
+            at.plot(f, l_, color=SIDE_COLOURS[s], lw=1.0)
             if contact_threshold is not None:
                 c = hh < contact_threshold
-                at.plot(f[c], l_[c], "o", color=SIDE_COLOURS[s], ms=2.5, alpha=0.6)
+                at.plot(f[c], l_[c], "o", color=SIDE_COLOURS[s], ms=2.5, alpha=0.6,
+                        label=f"{s} foot in contact" if r == 0 else None)
         if contact_threshold is not None:
             ah.axhline(contact_threshold, color="0.3", ls="--", lw=0.9,
-                       label=f"contact threshold {contact_threshold:.3g} {unit}")
+                       label=f"contact threshold {contact_threshold:.3g} {unit}" if r == 0 else None)
         ah.axhline(0.0, color="0.75", lw=0.8, zorder=0)
-        ah.set_ylabel(f"{name}\nfoot height ({unit})", fontsize=9)
+        feet = f"{jnames['left']} / {jnames['right']}"
+        ah.set_title(f"{name}: foot height above ground ({feet})", loc="left", fontsize=9)
+        at.set_title(f"{name}: foot path seen from above", loc="left", fontsize=9)
+        ah.set_ylabel(f"height ({unit})", fontsize=9)
         at.set_ylabel(f"lateral ({unit}), + = left", fontsize=9)
         ah.grid(True, color="0.92", lw=0.6)
         at.grid(True, color="0.92", lw=0.6)
-        ah.legend(loc="upper right", fontsize=7, framealpha=0.85)
-        if r == 0:
-            ah.set_title("foot height above ground over time", fontsize=10)
-            at.set_title("foot path seen from above" + (" (dots: in contact)" if contact_threshold else ""),
-                         fontsize=10)
         if r == n_rows - 1:
             ah.set_xlabel("time (s)")
             at.set_xlabel(f"forward, along the travel ({unit})")
+    # One legend for the figure, below the panels: the colours mean the same in every row.
+    h0, l0 = axes[0, 0].get_legend_handles_labels()
+    h1, l1 = axes[0, 1].get_legend_handles_labels()
+    fig.legend(h0 + h1, l0 + l1, loc="outside lower center", ncols=min(len(l0 + l1), 5), fontsize=8,
+               frameon=False)
     fig.suptitle(title or "Foot trajectories")
     return _save(fig, path, dpi)
 
@@ -613,6 +622,15 @@ def _metric_unit(name: str) -> str:
     return ""
 
 
+def _metric_title(name: str) -> str:
+    """``"foot_sliding_m_s"`` -> ``"foot sliding"``: the name without its unit suffix, words spaced."""
+    for suffix in ("_m_s", "_deg", "_frames", "_ms", "_m", "_s", "_fraction"):
+        if name.endswith(suffix) and len(name) > len(suffix):
+            name = name[: -len(suffix)]
+            break
+    return name.replace("_", " ")
+
+
 def plot_comparison_grid(
     path: str | Path,
     metrics: Mapping[str, Mapping[float, Mapping[str, float | None]]],
@@ -628,7 +646,8 @@ def plot_comparison_grid(
 
     For the ``compare`` command (DESIGN.md section 6: the four methods at tau in {0.25, 0.5, 0.75}, plus 0 and 1
     as checks). A missing value (``None`` or NaN) leaves a gap marked "n/a". Units are read off the metric name's
-    suffix (``_m_s`` -> m/s, ``_deg``, ``_frames``, ``_ms``, ``_m``, ``_s``) unless ``labels`` gives the title.
+    suffix (``_m_s`` -> m/s, ``_deg``, ``_frames``, ``_ms``, ``_m``, ``_s``); a panel's title is the name
+    without it (``foot_sliding_m_s`` -> "foot sliding") unless ``labels`` gives one.
 
     Parameters
     ----------
@@ -692,7 +711,7 @@ def plot_comparison_grid(
         ax.set_xlabel("blend weight $\\tau$")
         unit = _metric_unit(name)
         ax.set_ylabel(unit or "value")
-        ax.set_title((labels or {}).get(name, name), fontsize=10)
+        ax.set_title((labels or {}).get(name, _metric_title(name)), fontsize=10)
         ax.axhline(0.0, color="0.5", lw=0.7)
         ax.grid(True, axis="y", color="0.92", lw=0.6)
         ax.set_axisbelow(True)

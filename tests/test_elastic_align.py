@@ -207,3 +207,20 @@ def test_bench_refine_quick_runs():
     )
     assert out.returncode == 0, out.stderr
     assert "after refinement" in out.stdout and "strong" in out.stdout and "smooth" in out.stdout
+
+
+def test_package_reexports_without_shadowing_submodules():
+    import importlib
+    import types
+
+    pkg = importlib.import_module("pipeline.elastic")
+    from pipeline.elastic import AlignOptions as Reexported
+    from pipeline.elastic import dp_warp, landmark_energy, refine_warp  # noqa: F401
+
+    assert Reexported is AlignOptions
+    import pipeline.elastic.align as align_module
+    import pipeline.elastic.srv as srv_module
+
+    assert isinstance(align_module, types.ModuleType) and isinstance(srv_module, types.ModuleType)
+    assert align_module.align is align
+    assert set(pkg.__all__) >= {"AlignOptions", "Alignment", "dp_warp", "refine_warp", "landmark_energy"}

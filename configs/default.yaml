@@ -36,8 +36,8 @@ match:
     band: auto                # auto (banded coarse-to-fine above 4e6 cells) | full | an integer band half-width
   refine:
     enabled: true             # gradient refinement of the DP warp on the sqrt(phi') sphere
-    max_iter: 200
-    min_slope: 0.05           # phi' never drops below this
+    max_iter: 300               # refinement steps per stage
+    min_slope: 1.0e-3           # phi' never drops below this during refinement
     memory: 30                # L-BFGS memory
 
 blend:

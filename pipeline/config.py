@@ -65,8 +65,8 @@ class DPConfig(_Section):
 
 class RefineConfig(_Section):
     enabled: bool = True
-    max_iter: int = Field(200, ge=0)
-    min_slope: float = Field(0.05, gt=0)
+    max_iter: int = Field(300, ge=0)
+    min_slope: float = Field(1e-3, gt=0)
     memory: int = Field(30, ge=1)
 
 

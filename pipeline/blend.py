@@ -1,0 +1,224 @@
+"""Stage 5b: blend two clips at weight tau with one of the paper's four methods (DESIGN.md section 6).
+
+The pair is unrolled on a common channel set with B lifted onto A's branches (:func:`pipeline.unroll.unroll_pair`),
+so all four methods see the same curves; they differ only in the warp and the curve blend:
+
+==================  =====================  ================================================
+method              warp                   curve blend
+==================  =====================  ================================================
+linear              id                     (1 - tau) c_a + tau c_b on the common grid
+elastic             id                     SRV geodesic
+elastic-reparam     DP + refinement        SRV geodesic of c_a and c_b∘phi (lambda = 0)
+elastic-landmarks   DP + refinement        SRV geodesic of c_a and c_b∘phi (landmark energy)
+==================  =====================  ================================================
+
+Timing (through gamma_tau), root motion, lift and output skeleton (A's) are the same for all four.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from pipeline.blend_curves import METHODS, blend_curve, blend_root_motion, blended_timing
+from pipeline.config import BlendConfig, MatchConfig
+from pipeline.elastic.curves import resample
+from pipeline.kinematics import forward_kinematics
+from pipeline.match import MatchResult, match_curves
+from pipeline.motion import Motion
+from pipeline.unroll import JointCurve, UnrollOptions, joint_energy_shares, roll, unroll_pair
+
+WARPED = ("elastic-reparam", "elastic-landmarks")
+
+
+@dataclass
+class BlendResult:
+    """The blended motion and what it took."""
+
+    motion: Motion
+    method: str
+    tau: float
+    match: MatchResult | None
+    anchor_corrections: np.ndarray
+    zero_crossings: int
+    output_times_a: np.ndarray  # A's normalised time shown at each output frame
+    landmarks_out_frames: np.ndarray
+    notes: list[str] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        out = {
+            "method": self.method,
+            "tau": self.tau,
+            "frames": self.motion.n_frames,
+            "anchor_corrections_max": float(self.anchor_corrections.max()) if self.anchor_corrections.size else 0.0,
+            "zero_crossings": self.zero_crossings,
+            "landmarks_out_frames": [float(x) for x in self.landmarks_out_frames],
+            "notes": list(self.notes),
+        }
+        if self.match is not None:
+            out["match"] = self.match.summary()
+        return out
+
+
+def _sample_rows(x: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """Rows of ``x`` (frames, k) linearly interpolated at fractional ``frames``."""
+    idx = np.arange(x.shape[0], dtype=np.float64)
+    return np.stack([np.interp(frames, idx, x[:, c]) for c in range(x.shape[1])], axis=1)
+
+
+def _horizontal(up_axis: str) -> list[int]:
+    # Cyclic order after the up axis, so that a positive heading turns the first horizontal axis to the second
+    # exactly as a right-handed rotation about the up axis does (Y up: Z -> X).
+    u = "XYZ".index(up_axis)
+    return [(u + 1) % 3, (u + 2) % 3]
+
+
+def _hip_height(curve: JointCurve) -> float:
+    u = "XYZ".index(curve.up_axis)
+    return float(np.median(curve.locomotion_positions[:, u]))
+
+
+def blend_pair(
+    motion_a: Motion,
+    motion_b: Motion,
+    tau: float,
+    method: str,
+    landmarks_a_frames: Sequence[float],
+    landmarks_b_frames: Sequence[float],
+    *,
+    unroll_options: UnrollOptions | None = None,
+    match_config: MatchConfig | None = None,
+    blend_config: BlendConfig | None = None,
+    curves: tuple[JointCurve, JointCurve] | None = None,
+    match: MatchResult | None = None,
+) -> BlendResult:
+    """Blend A and B at ``tau`` (0 gives A, 1 gives B) with ``method``; the output uses A's skeleton and rate.
+
+    Parameters
+    ----------
+    landmarks_a_frames, landmarks_b_frames : sequence of float
+        Matched landmarks in each clip's curve frames (after any dropped T-pose frame).
+    curves : (JointCurve, JointCurve), optional
+        The pair as :func:`pipeline.unroll.unroll_pair` returns it, to reuse across methods and tau.
+    match : MatchResult, optional
+        A match of this pair for this method, to reuse across tau.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown blend method {method!r}; expected one of {', '.join(METHODS)}")
+    blend_config = blend_config or BlendConfig()
+    match_config = match_config or MatchConfig()
+    ca, cb = curves if curves is not None else unroll_pair(motion_a, motion_b, unroll_options)
+    notes: list[str] = []
+    la = np.asarray(landmarks_a_frames, dtype=np.float64)
+    lb = np.asarray(landmarks_b_frames, dtype=np.float64)
+
+    if method in WARPED:
+        if match is None:
+            match = match_curves(
+                ca.matching_values, cb.matching_values, la, lb, match_config,
+                frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s,
+                joint_shares=joint_energy_shares(ca), use_landmarks=method == "elastic-landmarks",
+            )
+        grid, phi = match.grid, match.phi
+    else:
+        match = None
+        n = min(max(ca.n_frames, cb.n_frames), match_config.max_nodes)
+        grid = np.linspace(0.0, 1.0, n)
+        phi = grid.copy()
+    b_frames = phi * (cb.n_frames - 1)  # B's frame shown at each grid node
+
+    c_a = resample(ca.values, grid.size)
+    c_b = _sample_rows(cb.values, b_frames)
+    anchors = la / max(ca.n_frames - 1, 1) if la.size else np.empty(0)
+    cblend = blend_curve(method, tau, c_a, c_b, anchors, blend_config.anchoring)
+
+    dur_a = (ca.n_frames - 1) * ca.frame_time_s
+    dur_b = (cb.n_frames - 1) * cb.frame_time_s
+    shown = blended_timing(grid, phi, tau, dur_a, dur_b, ca.frame_time_s, blend_config.timing)
+    values = np.stack([np.interp(shown, grid, cblend.values[:, c]) for c in range(ca.d)], axis=1)
+
+    # Root motion on the grid, then at the output frames.
+    a_frames_grid = grid * (ca.n_frames - 1)
+    horiz = _horizontal(ca.up_axis)
+    up = "XYZ".index(ca.up_axis)
+    pa = _sample_rows(ca.locomotion_positions, a_frames_grid)
+    pb = _sample_rows(cb.locomotion_positions, b_frames)
+    ha = np.interp(a_frames_grid, np.arange(ca.n_frames), ca.heading_rad)
+    hb = np.interp(b_frames, np.arange(cb.n_frames), cb.heading_rad)
+    hip_b = _hip_height(cb)
+    scale_b = _hip_height(ca) / hip_b if hip_b > 0 else 1.0
+    heading, hpos, height = blend_root_motion(tau, ha, pa[:, horiz], pa[:, up], hb, pb[:, horiz], pb[:, up], scale_b)
+    out_heading = np.interp(shown, grid, heading)
+    loco_world = np.zeros((shown.size, 3))
+    loco_world[:, horiz[0]] = np.interp(shown, grid, hpos[:, 0])
+    loco_world[:, horiz[1]] = np.interp(shown, grid, hpos[:, 1])
+    loco_world[:, up] = np.interp(shown, grid, height)
+
+    # Translation tracks other than the locomotion joint's: blended linearly through the warp.
+    tr_a = _sample_rows(ca.translations, a_frames_grid) if ca.translations.size else ca.translations
+    tr_b = _sample_rows(cb.translations, b_frames) if cb.translations.size else cb.translations
+    if ca.translations.size:
+        tr = (1.0 - tau) * tr_a + tau * tr_b
+        translations = np.stack([np.interp(shown, grid, tr[:, c]) for c in range(tr.shape[1])], axis=1)
+    else:
+        translations = np.zeros((shown.size, 0))
+
+    # Channels outside the curve (constant, or outside the preset): (1 - tau) a + tau b through the warp, B's
+    # angles first moved by whole turns to lie nearest A's.
+    src_a = _sample_rows(ca.source_values, shown * (ca.n_frames - 1))
+    b_at = np.interp(shown, grid, b_frames)
+    src_b = _sample_rows(cb.source_values, b_at)
+    rot_cols = _rotation_column_mask(motion_a)
+    turns = np.round((src_a[0] - src_b[0]) / 360.0) * rot_cols
+    src = (1.0 - tau) * src_a + tau * (src_b + 360.0 * turns)
+
+    blended = replace(
+        ca, values=values, heading_rad=out_heading if ca.heading_joint >= 0 else ca.heading_rad[:1].repeat(shown.size),
+        translations=translations, source_values=src, matching_values=values,
+        locomotion_positions=loco_world,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        out = roll(blended, motion_a)
+    out = _place_locomotion(out, ca, loco_world)
+    lm_out = _landmarks_out(la, ca.n_frames, shown)
+    return BlendResult(out, method, float(tau), match, cblend.corrections, cblend.zero_crossings, shown, lm_out, notes)
+
+
+def _rotation_column_mask(motion: Motion) -> np.ndarray:
+    return np.array([lab.endswith("rotation") for lab in motion.skeleton.channel_labels()], dtype=np.float64)
+
+
+def _landmarks_out(la: np.ndarray, n_a: int, shown: np.ndarray) -> np.ndarray:
+    """Output frames where A's landmarks are shown."""
+    if la.size == 0:
+        return la
+    t = la / max(n_a - 1, 1)
+    return np.interp(t, shown, np.arange(shown.size, dtype=np.float64))
+
+
+def _place_locomotion(out: Motion, curve: JointCurve, world: np.ndarray) -> Motion:
+    """Set the locomotion joint's position channels so that its world position is ``world`` (F, 3)."""
+    j = curve.locomotion_joint
+    if j < 0:
+        return out
+    sk = out.skeleton
+    joint = sk.joints[j]
+    pos_cols = {c: sk.channel_index(j, c) for c in joint.position_channels}
+    if not pos_cols:
+        return out
+    values = out.values.copy()
+    parent = joint.parent
+    if parent < 0:
+        local = world
+    else:
+        pose = forward_kinematics(out)
+        Rp = pose.rotations[:, parent]
+        local = np.einsum("fji,fj->fi", Rp, world - pose.positions[:, parent])
+    for axis, name in enumerate(("Xposition", "Yposition", "Zposition")):
+        if name in pos_cols:
+            values[:, pos_cols[name]] = local[:, axis]
+    return out.with_values(values)

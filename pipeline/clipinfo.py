@@ -1,0 +1,91 @@
+"""What ``elastic-mocap inspect`` reports about a clip, as a JSON-friendly dict, and its text rendering."""
+
+from __future__ import annotations
+
+import warnings
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.bvh import read_bvh
+from pipeline.config import Config
+from pipeline.kinematics import forward_kinematics, skeleton_height
+from pipeline.metrics import guess_unit
+from pipeline.unroll import UnrollOptions, joint_energy_shares, locomotion_joint, near_gimbal_lock, unroll
+
+
+def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
+    """Parse one clip and describe it: skeleton, timing, unit guess, travel, curve make-up and warnings."""
+    cfg = cfg or Config()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        motion = read_bvh(path)
+        sk = motion.skeleton
+        pose = forward_kinematics(motion)
+        up = "XYZ".index(cfg.landmarks.up_axis)
+        horiz = [i for i in range(3) if i != up]
+        loco = locomotion_joint(motion, cfg.unroll.locomotion_joint)
+        track = pose.positions[:, loco][:, horiz]
+        travel = float(np.linalg.norm(track[-1] - track[0])) if motion.n_frames else 0.0
+        unit, mpu = guess_unit(motion)
+        shares: dict[str, float] = {}
+        if motion.n_frames >= 3:
+            curve = unroll(motion, _unroll_options(cfg))
+            shares = joint_energy_shares(curve)
+        locked = near_gimbal_lock(motion)
+    orders = Counter(j.rotation_order or "-" for j in sk.joints)
+    top = sorted(shares.items(), key=lambda kv: -kv[1])[:5]
+    return {
+        "file": str(path),
+        "frames": motion.n_frames,
+        "fps": round(motion.fps, 6),
+        "frame_time_s": motion.frame_time_s,
+        "duration_s": round(motion.duration_s, 6),
+        "joints": len(sk),
+        "roots": [sk.joints[i].name for i in sk.roots],
+        "channels": sk.n_channels,
+        "rotation_orders": dict(sorted(orders.items())),
+        "joint_orders": {j.original_name: j.rotation_order for j in sk.joints},
+        "unit_guess": unit,
+        "meters_per_unit": mpu,
+        "skeleton_height": round(skeleton_height(motion), 6),
+        "locomotion_joint": sk.joints[loco].name,
+        "travel": round(travel, 6),
+        "travel_m": round(travel * mpu, 6),
+        "energy_shares_top": {k: round(v, 4) for k, v in top},
+        "near_gimbal_lock": list(locked),
+        "warnings": [str(w.message) for w in caught],
+    }
+
+
+def _unroll_options(cfg: Config) -> UnrollOptions:
+    u = cfg.unroll
+    return UnrollOptions(
+        rotation=u.rotation, channels=u.channels, tpose=u.tpose, smooth_hz=u.smooth_hz,
+        locomotion_joint=u.locomotion_joint, weights=dict(u.weights),
+    )
+
+
+def format_clip_info(info: dict[str, Any]) -> str:
+    """A short human-readable block for one clip."""
+    orders = ", ".join(f"{k} x{v}" for k, v in info["rotation_orders"].items())
+    lines = [
+        f"{info['file']}",
+        f"  frames {info['frames']} at {info['fps']:.3f} fps, duration {info['duration_s']:.3f} s",
+        f"  joints {info['joints']} (roots: {', '.join(info['roots'])}), channels {info['channels']}",
+        f"  rotation orders: {orders}",
+        f"  unit guess: {info['unit_guess']} ({info['meters_per_unit']} m/unit), "
+        f"height {info['skeleton_height']:.3f} units",
+        f"  locomotion joint {info['locomotion_joint']}: travel {info['travel']:.2f} units "
+        f"({info['travel_m']:.2f} m)",
+    ]
+    if info["energy_shares_top"]:
+        top = ", ".join(f"{k} {100 * v:.1f}%" for k, v in info["energy_shares_top"].items())
+        lines.append(f"  largest shares of ||q||^2: {top}")
+    if info["near_gimbal_lock"]:
+        lines.append(f"  near gimbal lock: {', '.join(info['near_gimbal_lock'])}")
+    for w in info["warnings"]:
+        lines.append(f"  warning: {w}")
+    return "\n".join(lines)

@@ -1,0 +1,187 @@
+"""Stage 4: match two joint-space curves with their landmarks through the elastic core.
+
+The two curves are brought to a working grid (DESIGN.md section 4, "Working grid"): by default both are resampled,
+piecewise-linearly in normalised time, to a common number of uniform nodes N = min(max(n_a, n_b), max_nodes); the
+native grids are used only on request and only when 0.8 <= (n_b - 1)/(n_a - 1) <= 1.25, because the stencil's index
+slopes become warp slopes scaled by that ratio. The warp phi maps A's normalised time to B's (phi(0) = 0,
+phi(1) = 1) and minimises the landmark energy (3.1) (or the symmetric energy of section 2.6).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.config import MatchConfig
+from pipeline.elastic.align import Alignment, AlignOptions, align
+from pipeline.elastic.curves import resample
+from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT
+from pipeline.elastic.srv import srv
+
+
+@dataclass
+class MatchResult:
+    """A matched pair: the warp phi on the working grid and what it cost.
+
+    Attributes
+    ----------
+    grid : ndarray (N,)
+        Normalised times of the working grid's nodes (A's time).
+    phi : ndarray (N,)
+        phi at those nodes: B's normalised time shown at A's normalised time.
+    theta_a, theta_b : ndarray (K,)
+        The matched landmarks in normalised time (A's and B's).
+    residual_frames, residual_ms : ndarray (K,)
+        phi(theta_a) - theta_b in B's frames and milliseconds.
+    energy : dict
+        ``data``, ``landmark`` and ``total`` of the winning warp, and the same after the DP alone.
+    joint_shares : dict
+        Each joint's share of ||q_a||^2 (the channels that dominate the match).
+    winner : str
+        ``"dp"`` or ``"refined"``.
+    timings_s : dict
+    """
+
+    grid: np.ndarray
+    phi: np.ndarray
+    theta_a: np.ndarray
+    theta_b: np.ndarray
+    residual_frames: np.ndarray
+    residual_ms: np.ndarray
+    energy: dict
+    joint_shares: dict
+    winner: str
+    n_frames_a: int
+    n_frames_b: int
+    frame_time_a_s: float
+    frame_time_b_s: float
+    timings_s: dict = field(default_factory=dict)
+    alignment: Alignment | None = None
+
+    def warp_frames(self, frames_a: np.ndarray) -> np.ndarray:
+        """B's (fractional) frame shown at each of A's (fractional) frames."""
+        t = np.asarray(frames_a, dtype=np.float64) / max(self.n_frames_a - 1, 1)
+        return np.interp(t, self.grid, self.phi) * (self.n_frames_b - 1)
+
+    def summary(self) -> dict:
+        """JSON-friendly record of the match (no timings, so that run metadata stays reproducible)."""
+        return {
+            "landmarks_a_frames": [float(x) for x in self.theta_a * (self.n_frames_a - 1)],
+            "landmarks_b_frames": [float(x) for x in self.theta_b * (self.n_frames_b - 1)],
+            "residual_frames": [float(x) for x in self.residual_frames],
+            "residual_ms": [float(x) for x in self.residual_ms],
+            "energy": {k: float(v) for k, v in self.energy.items()},
+            "winner": self.winner,
+            "grid_nodes": int(self.grid.size),
+        }
+
+
+def working_grid_size(n_a: int, n_b: int, cfg: MatchConfig) -> tuple[int, int]:
+    """Node counts of the working grids of A and B (DESIGN.md section 4, "Working grid")."""
+    if cfg.grid == "native":
+        ratio = (n_b - 1) / max(n_a - 1, 1)
+        if not 0.8 <= ratio <= 1.25:
+            raise ValueError(
+                f"native grids need 0.8 <= (n_b-1)/(n_a-1) <= 1.25, got {n_b} vs {n_a} frames "
+                f"(ratio {ratio:.3f}); use match.grid: common"
+            )
+        return n_a, n_b
+    n = min(max(n_a, n_b), cfg.max_nodes)
+    return n, n
+
+
+def match_curves(
+    values_a: np.ndarray,
+    values_b: np.ndarray,
+    landmarks_a_frames: Sequence[float],
+    landmarks_b_frames: Sequence[float],
+    cfg: MatchConfig,
+    *,
+    frame_time_a_s: float,
+    frame_time_b_s: float,
+    joint_shares: dict[str, float] | None = None,
+    use_landmarks: bool = True,
+    log=None,
+) -> MatchResult:
+    """Match curve B onto curve A: the warp minimising the landmark energy (3.1) on the working grid.
+
+    Parameters
+    ----------
+    values_a, values_b : ndarray (n_a, d), (n_b, d)
+        The two joint-space curves, one row per frame, same columns.
+    landmarks_a_frames, landmarks_b_frames : sequence of float
+        Matched landmarks in (fractional) frames of each clip; equal lengths.
+    cfg : MatchConfig
+    use_landmarks : bool
+        False matches without landmarks (``elastic-reparam``: lambda = 0), with the same settings otherwise.
+    """
+    a = np.asarray(values_a, dtype=np.float64)
+    b = np.asarray(values_b, dtype=np.float64)
+    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1]:
+        raise ValueError(f"curves must be (frames, d) with the same d, got {a.shape} and {b.shape}")
+    n_a, n_b = a.shape[0], b.shape[0]
+    if n_a < 3 or n_b < 3:
+        raise ValueError(f"clips need at least 3 frames to be matched, got {n_a} and {n_b}")
+    la = np.asarray(landmarks_a_frames, dtype=np.float64).reshape(-1)
+    lb = np.asarray(landmarks_b_frames, dtype=np.float64).reshape(-1)
+    if la.size != lb.size:
+        raise ValueError(f"landmark counts differ: {la.size} in A, {lb.size} in B")
+    theta_a = la / (n_a - 1)
+    theta_b = lb / (n_b - 1)
+
+    t0 = time.perf_counter()
+    na_w, nb_w = working_grid_size(n_a, n_b, cfg)
+    ca = resample(a, na_w) if na_w != n_a else a
+    cb = resample(b, nb_w) if nb_w != n_b else b
+    q_a, q_b = srv(ca), srv(cb)
+    t1 = time.perf_counter()
+
+    weight = DEFAULT_LANDMARK_WEIGHT if cfg.landmark_weight is None else cfg.landmark_weight
+    band = None if cfg.dp.band == "full" else cfg.dp.band
+    options = AlignOptions(
+        M=cfg.dp.stencil,
+        band=band,
+        refine=cfg.refine.enabled,
+        symmetric=cfg.symmetric,
+        exact_landmarks=cfg.exact_landmarks and use_landmarks,
+        min_slope=cfg.refine.min_slope,
+        max_iter=cfg.refine.max_iter,
+        memory=cfg.refine.memory,
+    )
+    th_a, th_b = (theta_a, theta_b) if use_landmarks else (np.empty(0), np.empty(0))
+    try:
+        al = align(q_a, q_b, th_a, th_b, landmark_weight=weight if use_landmarks else 0.0, options=options)
+    except ValueError as exc:
+        raise ValueError(f"cannot match {n_b} frames onto {n_a} frames: {exc}") from None
+    t2 = time.perf_counter()
+
+    grid = np.linspace(0.0, 1.0, na_w)
+    phi = np.asarray(al.phi, dtype=np.float64)
+    residual_norm = np.interp(theta_a, grid, phi) - theta_b
+    residual_frames = residual_norm * (n_b - 1)
+    return MatchResult(
+        grid=grid,
+        phi=phi,
+        theta_a=theta_a,
+        theta_b=theta_b,
+        residual_frames=residual_frames,
+        residual_ms=residual_frames * frame_time_b_s * 1000.0,
+        energy=_energies(al),
+        joint_shares=dict(joint_shares or {}),
+        winner=al.winner,
+        n_frames_a=n_a,
+        n_frames_b=n_b,
+        frame_time_a_s=frame_time_a_s,
+        frame_time_b_s=frame_time_b_s,
+        timings_s={"resample_srv": t1 - t0, "align": t2 - t1, "dp": al.dp_seconds, "refine": al.refine_seconds},
+        alignment=al,
+    )
+
+
+def _energies(al: Alignment) -> dict:
+    out = {k: float(getattr(al.energy, k)) for k in ("data", "landmark", "total")}
+    out.update({f"dp_{k}": float(getattr(al.dp_energy, k)) for k in ("data", "landmark", "total")})
+    return out

@@ -1,0 +1,302 @@
+"""Run the stages in order for one job: parse -> unroll -> landmarks -> match -> retime/blend -> export.
+
+Every job returns its outputs as bytes (:class:`JobOutput`) and leaves writing to the caller: the CLI writes them
+next to each other, the batch runner's client writes what its workers return (a cluster needs no shared disk).
+Writes are atomic (:mod:`pipeline.atomic`). Run metadata (method, options, landmarks, energies; never timings,
+so that outputs are reproducible) goes to the ``OUT.bvh.json`` sidecar and to the USD's customLayerData.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import __version__
+from pipeline.atomic import write_bytes_atomic
+from pipeline.blend import BlendResult, blend_pair
+from pipeline.bvh import BVHWarning, format_bvh, read_bvh
+from pipeline.config import Config
+from pipeline.landmarks import LandmarkOptions, landmarks_for, load_manual_landmarks, select_landmarks
+from pipeline.match import MatchResult, match_curves
+from pipeline.metrics import guess_unit
+from pipeline.motion import Motion
+from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
+from pipeline.unroll import JointCurve, UnrollOptions, joint_energy_shares, unroll_pair
+
+Progress = Callable[[str], None]
+
+
+@dataclass
+class JobOutput:
+    """What one job produced: file contents keyed by role, and a JSON-friendly record of what was done."""
+
+    files: dict[str, bytes]
+    record: dict
+    motion: Motion | None = None
+    match: MatchResult | None = None
+    timings_s: dict = field(default_factory=dict)
+
+
+def unroll_options(cfg: Config) -> UnrollOptions:
+    """The unroll stage's options from its config section (and the landmark section's axes and knees)."""
+    u, lm = cfg.unroll, cfg.landmarks
+    return UnrollOptions(
+        rotation=u.rotation, channels=u.channels, weights=dict(u.weights), tpose=u.tpose, smooth_hz=u.smooth_hz,
+        locomotion_joint=u.locomotion_joint, moving_tolerance_deg=u.moving_tolerance_deg, heading=lm.heading,
+        up_axis=lm.up_axis, left_knee=lm.left_knee, right_knee=lm.right_knee,
+    )
+
+
+def load_clip(path: str | Path, cfg: Config) -> Motion:
+    """Parse one clip (stage 1); with ``parse.strict_frames`` a frame-count mismatch is an error."""
+    with warnings.catch_warnings():
+        if cfg.parse.strict_frames:
+            warnings.simplefilter("error", BVHWarning)
+        try:
+            return read_bvh(path)
+        except BVHWarning as w:
+            raise ValueError(f"{path}: {w} (parse.strict_frames is on)") from None
+
+
+def trimmed(motion: Motion, curve: JointCurve) -> Motion:
+    """The motion as its curve sees it: without the frames unroll dropped (a leading T-pose)."""
+    if curve.first_frame == 0:
+        return motion
+    return motion.with_values(motion.values[curve.first_frame:])
+
+
+def pair_landmarks(
+    a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, cfg: Config
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Matched landmarks of a pair in curve frames (stage 3), and a record of what was found and chosen.
+
+    Detection runs on the whole clips (it handles a leading T-pose itself); the events are then expressed in the
+    frames of the curves, which may have dropped that frame.
+    """
+    lm = cfg.landmarks
+    if lm.source == "none":
+        return np.empty(0), np.empty(0), {"source": "none"}
+    if lm.source == "manual" and lm.manual_file is None:
+        raise ValueError("landmarks.source is 'manual' but landmarks.manual_file is not set")
+    options = LandmarkOptions.from_config(lm, cfg.unroll)
+    manual = load_manual_landmarks(lm.manual_file) if lm.source == "manual" else None
+    found = []
+    for motion, curve in ((a, ca), (b, cb)):
+        res = landmarks_for(motion, options, manual)
+        frames = res.curve_frames(curve.first_frame, curve.n_frames)
+        found.append(replace(res, events_frame=frames, events_s=(frames + curve.first_frame) * res.frame_time_s))
+    sel = select_landmarks(found[0], found[1], lm.select)
+    record = {
+        "source": lm.source, "select": lm.select,
+        "found": [int(found[0].n_events), int(found[1].n_events)],
+        "a_frames": [float(x) for x in sel.frames_a], "b_frames": [float(x) for x in sel.frames_b],
+        "rejected": [len(found[0].rejected), len(found[1].rejected)],
+    }
+    return sel.frames_a, sel.frames_b, record
+
+
+def _check_units(a: Motion, b: Motion, cfg: Config) -> float:
+    unit_a, mpu_a = guess_unit(a)
+    unit_b, mpu_b = guess_unit(b)
+    if cfg.export.meters_per_unit is not None:
+        return cfg.export.meters_per_unit
+    if unit_a != unit_b:
+        raise ValueError(
+            f"unit guesses differ: {a.source or 'A'} looks like {unit_a}, {b.source or 'B'} like {unit_b}; "
+            "give export.meters_per_unit to say which unit both are in"
+        )
+    return mpu_a
+
+
+def _sidecar(kind: str, cfg: Config, record: dict) -> bytes:
+    meta = {"elastic_mocap": __version__, "kind": kind, "config": cfg.model_dump(mode="json"), **record}
+    return (json.dumps(meta, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()
+
+
+def _usd(motion: Motion, mpu: float, record: dict) -> bytes:
+    from pipeline.usd import usd_bytes
+
+    return usd_bytes(motion, fmt="usda", meters_per_unit=mpu, metadata=record)
+
+
+def retime_job(
+    reference: str | Path | Motion,
+    clip: str | Path | Motion,
+    cfg: Config | None = None,
+    *,
+    usd: bool | None = None,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    progress: Progress | None = None,
+) -> JobOutput:
+    """Retime ``clip`` (B) onto ``reference`` (A): B's steps land where A's do, at A's frame rate.
+
+    Returns the files ``bvh``, ``sidecar``, ``warp`` (JSON) and, with ``usd`` (default ``export.usd``), ``usd``.
+    ``start_s``/``end_s`` crop the output to that part of A's timeline.
+    """
+    cfg = cfg or Config()
+    say = progress or (lambda _msg: None)
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    a = reference if isinstance(reference, Motion) else load_clip(reference, cfg)
+    b = clip if isinstance(clip, Motion) else load_clip(clip, cfg)
+    times["parse"] = time.perf_counter() - t0
+    mpu = _check_units(a, b, cfg)
+    say("unroll")
+    t = time.perf_counter()
+    ca, cb = unroll_pair(a, b, unroll_options(cfg))
+    times["unroll"] = time.perf_counter() - t
+    say("landmarks")
+    t = time.perf_counter()
+    la, lb, lm_record = pair_landmarks(a, b, ca, cb, cfg)
+    times["landmarks"] = time.perf_counter() - t
+    say("match")
+    t = time.perf_counter()
+    m = match_curves(
+        ca.matching_values, cb.matching_values, la, lb, cfg.match,
+        frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s, joint_shares=joint_energy_shares(ca),
+        use_landmarks=cfg.landmarks.source != "none",
+    )
+    times["match"] = time.perf_counter() - t
+    say("retime")
+    t = time.perf_counter()
+    warp = m.warp_frames(np.arange(ca.n_frames, dtype=np.float64))
+    keep = crop_frames(ca.n_frames, ca.frame_time_s, start_s, end_s) if (start_s, end_s) != (None, None) else None
+    if keep is not None:
+        warp = warp[keep]
+    out = retime(trimmed(b, cb), warp, ca.frame_time_s)
+    times["retime"] = time.perf_counter() - t
+    record = {
+        "reference": str(a.source), "clip": str(b.source),
+        "frames_in": b.n_frames, "frames_out": out.n_frames, "fps_out": 1.0 / ca.frame_time_s,
+        "landmarks": lm_record, "match": m.summary(),
+        "joint_shares_top": dict(sorted(m.joint_shares.items(), key=lambda kv: -kv[1])[:5]),
+        "crop_s": [start_s, end_s],
+    }
+    say("export")
+    t = time.perf_counter()
+    files = {
+        "bvh": format_bvh(out, cfg.export.precision).encode(),
+        "sidecar": _sidecar("retime", cfg, record),
+        "warp": warp_table_bytes(warp_table(warp, ca.frame_time_s, cb.frame_time_s), Path("w.json")),
+    }
+    if cfg.export.usd if usd is None else usd:
+        files["usd"] = _usd(out, mpu, record)
+    times["export"] = time.perf_counter() - t
+    times["total"] = time.perf_counter() - t0
+    return JobOutput(files, record, out, m, times)
+
+
+def blend_job(
+    clip_a: str | Path | Motion,
+    clip_b: str | Path | Motion,
+    cfg: Config | None = None,
+    *,
+    tau: float | None = None,
+    method: str | None = None,
+    usd: bool | None = None,
+    progress: Progress | None = None,
+    _pair: tuple[Motion, Motion, JointCurve, JointCurve, np.ndarray, np.ndarray, dict] | None = None,
+    _matches: dict[str, MatchResult] | None = None,
+) -> JobOutput:
+    """Blend A and B at ``tau`` (default ``blend.tau``) with ``method`` (default ``blend.method``)."""
+    cfg = cfg or Config()
+    say = progress or (lambda _msg: None)
+    tau = cfg.blend.tau if tau is None else float(tau)
+    method = method or cfg.blend.method
+    t0 = time.perf_counter()
+    if _pair is None:
+        _pair = prepare_pair(clip_a, clip_b, cfg, say)
+    a, b, ca, cb, la, lb, lm_record = _pair
+    mpu = _check_units(a, b, cfg)
+    say(f"blend {method} tau={tau:g}")
+    cached = (_matches or {}).get(method)
+    res: BlendResult = blend_pair(
+        trimmed(a, ca), trimmed(b, cb), tau, method, la, lb, match_config=cfg.match, blend_config=cfg.blend,
+        curves=(ca, cb), match=cached,
+    )
+    if _matches is not None and res.match is not None:
+        _matches[method] = res.match
+    record = {
+        "clip_a": str(a.source), "clip_b": str(b.source), "landmarks": lm_record, **res.summary(),
+    }
+    files = {
+        "bvh": format_bvh(res.motion, cfg.export.precision).encode(),
+        "sidecar": _sidecar("blend", cfg, record),
+    }
+    if cfg.export.usd if usd is None else usd:
+        files["usd"] = _usd(res.motion, mpu, record)
+    return JobOutput(files, record, res.motion, res.match, {"total": time.perf_counter() - t0})
+
+
+def prepare_pair(clip_a, clip_b, cfg: Config, say: Progress | None = None):
+    """Parse, unroll and find landmarks of a pair once (shared by every method and tau of ``compare``)."""
+    say = say or (lambda _msg: None)
+    a = clip_a if isinstance(clip_a, Motion) else load_clip(clip_a, cfg)
+    b = clip_b if isinstance(clip_b, Motion) else load_clip(clip_b, cfg)
+    say("unroll")
+    ca, cb = unroll_pair(a, b, unroll_options(cfg))
+    say("landmarks")
+    la, lb, lm_record = pair_landmarks(a, b, ca, cb, cfg)
+    return a, b, ca, cb, la, lb, lm_record
+
+
+def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Path | None = None,
+                  warp_path: str | Path | None = None) -> list[Path]:
+    """Write a job's files atomically: the BVH, its ``.json`` sidecar, and the USD / warp table if asked for."""
+    bvh_path = Path(bvh_path)
+    written = [write_bytes_atomic(bvh_path, output.files["bvh"])]
+    written.append(write_bytes_atomic(bvh_path.with_name(bvh_path.name + ".json"), output.files["sidecar"]))
+    if usd_path is not None:
+        if "usd" not in output.files:
+            raise ValueError("no USD was produced for this job")
+        data = output.files["usd"]
+        if Path(usd_path).suffix.lower() in (".usdc", ".usd"):
+            from pipeline.usd import usd_bytes
+
+            data = usd_bytes(output.motion, fmt="usdc", metadata=output.record)
+        written.append(write_bytes_atomic(usd_path, data))
+    if warp_path is not None and "warp" in output.files:
+        data = output.files["warp"]
+        if Path(warp_path).suffix.lower() == ".csv":
+            data = warp_table_bytes(json.loads(data), Path(warp_path))
+        written.append(write_bytes_atomic(warp_path, data))
+    return written
+
+
+def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]:
+    """``elastic-mocap run CONFIG``: the job its ``job`` section describes, with that config."""
+    from pipeline.config import load_config
+
+    cfg = load_config(path)
+    job = cfg.job
+    base = Path(path).resolve().parent
+    missing = [k for k in ("reference", "clip", "output") if getattr(job, k) is None]
+    if missing:
+        raise ValueError(f"{path}: job.{missing[0]} is required for `run`")
+
+    def resolve(p: Path) -> Path:
+        return p if p.is_absolute() else (base / p)
+
+    ref, clip, out = resolve(job.reference), resolve(job.clip), resolve(job.output)
+    if job.kind == "retime":
+        res = retime_job(ref, clip, cfg, progress=progress)
+        usd_path = out.with_suffix(".usda") if "usd" in res.files else None
+        return write_outputs(res, out, usd_path=usd_path, warp_path=out.with_suffix(".warp.json"))
+    if job.kind == "blend":
+        res = blend_job(ref, clip, cfg, progress=progress)
+        usd_path = out.with_suffix(".usda") if "usd" in res.files else None
+        return write_outputs(res, out, usd_path=usd_path)
+    from pipeline.compare import compare_job
+
+    return compare_job(ref, clip, out, cfg, progress=progress)
+
+
+__all__ = ["JobOutput", "blend_job", "prepare_pair", "retime_job", "run_config", "unroll_options", "write_outputs"]
+

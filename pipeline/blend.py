@@ -25,13 +25,13 @@ import numpy as np
 
 from pipeline.blend_curves import METHODS, blend_curve, blend_root_motion, blended_timing
 from pipeline.config import BlendConfig, MatchConfig
-from pipeline.elastic.curves import resample
 from pipeline.kinematics import forward_kinematics
 from pipeline.match import MatchResult, match_curves
 from pipeline.motion import Motion
 from pipeline.unroll import JointCurve, UnrollOptions, joint_energy_shares, roll, unroll_pair
 
 WARPED = ("elastic-reparam", "elastic-landmarks")
+
 
 
 @dataclass
@@ -122,26 +122,26 @@ def blend_pair(
                 frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s,
                 joint_shares=joint_energy_shares(ca), use_landmarks=method == "elastic-landmarks",
             )
-        grid, phi = match.grid, match.phi
+        w_grid, w_phi = match.grid, match.phi
     else:
         match = None
-        n = min(max(ca.n_frames, cb.n_frames), match_config.max_nodes)
-        grid = np.linspace(0.0, 1.0, n)
-        phi = grid.copy()
-    b_frames = phi * (cb.n_frames - 1)  # B's frame shown at each grid node
-
-    c_a = resample(ca.values, grid.size)
-    c_b = _sample_rows(cb.values, b_frames)
+        w_grid = w_phi = np.array([0.0, 1.0])
     anchors = la / max(ca.n_frames - 1, 1) if la.size else np.empty(0)
-    cblend = blend_curve(method, tau, c_a, c_b, anchors, blend_config.anchoring)
+    grid = blend_knots(ca.n_frames, cb.n_frames, w_grid, w_phi, anchors)
+    phi = np.interp(grid, w_grid, w_phi)
+    a_frames_grid = grid * (ca.n_frames - 1)
+    b_frames = phi * (cb.n_frames - 1)  # B's frame shown at each knot
+
+    c_a = _sample_rows(ca.values, a_frames_grid)
+    c_b = _sample_rows(cb.values, b_frames)
+    cblend = blend_curve(method, tau, c_a, c_b, anchors, blend_config.anchoring, knots=grid)
 
     dur_a = (ca.n_frames - 1) * ca.frame_time_s
     dur_b = (cb.n_frames - 1) * cb.frame_time_s
     shown = blended_timing(grid, phi, tau, dur_a, dur_b, ca.frame_time_s, blend_config.timing)
     values = np.stack([np.interp(shown, grid, cblend.values[:, c]) for c in range(ca.d)], axis=1)
 
-    # Root motion on the grid, then at the output frames.
-    a_frames_grid = grid * (ca.n_frames - 1)
+    # Root motion on the knots, then at the output frames.
     horiz = _horizontal(ca.up_axis)
     up = "XYZ".index(ca.up_axis)
     pa = _sample_rows(ca.locomotion_positions, a_frames_grid)
@@ -186,6 +186,22 @@ def blend_pair(
     out = _place_locomotion(out, ca, loco_world)
     lm_out = _landmarks_out(la, ca.n_frames, shown)
     return BlendResult(out, method, float(tau), match, cblend.corrections, cblend.zero_crossings, shown, lm_out, notes)
+
+
+def blend_knots(n_a: int, n_b: int, w_grid: np.ndarray, w_phi: np.ndarray, anchors: np.ndarray) -> np.ndarray:
+    """A's normalised times where both curves and the warp are linear in between (exact sampling).
+
+    The union of A's frames, the warp's nodes, the preimages phi^{-1} of B's frames and the landmark anchors:
+    on every piece between two of them, c_a, phi and so c_b∘phi are affine, so the SRV geodesic computed on these
+    knots is exact, and tau = 0 and tau = 1 give back A's and B's frames.
+    """
+    b_in_a = np.interp(np.linspace(0.0, 1.0, n_b), w_phi, w_grid)
+    t = np.unique(np.concatenate([np.linspace(0.0, 1.0, n_a), w_grid, b_in_a, anchors]))
+    # Merge knots closer than rounding, which would make zero-length segments.
+    keep = np.concatenate([[True], np.diff(t) > 1e-12])
+    t = t[keep]
+    t[0], t[-1] = 0.0, 1.0
+    return t
 
 
 def _rotation_column_mask(motion: Motion) -> np.ndarray:

@@ -38,19 +38,21 @@ class CurveBlend:
     zero_crossings: int
 
 
-def geodesic_values(c_a: np.ndarray, c_b: np.ndarray, tau: float, start: np.ndarray) -> tuple[np.ndarray, int]:
-    """Points of the open SRV geodesic (Satz 1) between two curves on the same uniform grid, from ``start``.
+def geodesic_values(c_a: np.ndarray, c_b: np.ndarray, tau: float, start: np.ndarray,
+                    knots: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+    """Points of the open SRV geodesic (Satz 1) between two curves sampled at the same ``knots``, from ``start``.
 
-    q(tau) = (1 - tau) q_a + tau q_b on every segment, and c(tau)_{k+1} = c(tau)_k + h |q_k| q_k. Returns the
-    curve and the number of segments where q(tau) vanishes while q_a or q_b does not.
+    q(tau) = (1 - tau) q_a + tau q_b on every segment, and c(tau)_{k+1} = c(tau)_k + h_k |q_k| q_k (exact for
+    piecewise-linear curves). ``knots`` default to a uniform grid on [0, 1]. Returns the curve and the number of
+    segments where q(tau) vanishes while q_a or q_b does not.
     """
     n = c_a.shape[0]
-    h = 1.0 / (n - 1)
-    q_a, q_b = srv(c_a), srv(c_b)
+    h = np.diff(knots) if knots is not None else np.full(n - 1, 1.0 / (n - 1))
+    q_a, q_b = srv(c_a, knots), srv(c_b, knots)
     q = (1.0 - tau) * q_a + tau * q_b
     qn = np.linalg.norm(q, axis=1)
     crossings = int(np.sum((qn == 0) & ((np.linalg.norm(q_a, axis=1) > 0) | (np.linalg.norm(q_b, axis=1) > 0))))
-    steps = h * qn[:, None] * q
+    steps = (h * qn)[:, None] * q
     out = np.empty_like(c_a)
     out[0] = start
     np.cumsum(steps, axis=0, out=out[1:])
@@ -65,14 +67,16 @@ def blend_curve(
     c_b_phi: np.ndarray,
     anchor_times: Sequence[float] = (),
     anchoring: bool = True,
+    knots: np.ndarray | None = None,
 ) -> CurveBlend:
-    """Blend two curves sampled on the same uniform grid at weight ``tau`` (DESIGN.md section 6).
+    """Blend two curves sampled at the same ``knots`` (default: uniform on [0, 1]) at weight ``tau``.
 
-    ``linear`` is (1 - tau) c_a + tau c_b_phi. The elastic methods follow the SRV geodesic between c_a and c_b_phi.
-    With ``anchoring`` the geodesic is taken per segment between consecutive anchors (0, the given times, 1), each
-    started from the linearly blended pose at its first anchor and corrected by the linear-in-time term that makes
-    it end at the linearly blended pose at the next anchor, so that drift cannot accumulate over gait cycles.
-    Without anchoring the single geodesic starts from the blended start pose.
+    ``linear`` is (1 - tau) c_a + tau c_b_phi (DESIGN.md section 6). The elastic methods follow the SRV geodesic
+    between c_a and c_b_phi. With ``anchoring`` the geodesic is taken per segment between consecutive anchors
+    (0, the knots nearest the given times, 1), each started from the linearly blended pose at its first anchor
+    and corrected by the linear-in-time term that makes it end at the linearly blended pose at the next anchor, so
+    that drift cannot accumulate over gait cycles. Without anchoring the single geodesic starts from the blended
+    start pose.
     """
     if method not in METHODS:
         raise ValueError(f"unknown blend method {method!r}; expected one of {', '.join(METHODS)}")
@@ -83,28 +87,33 @@ def blend_curve(
     if c_a.shape != c_b.shape or c_a.ndim != 2 or c_a.shape[0] < 2:
         raise ValueError(f"curves must share one grid (N >= 2, d), got {c_a.shape} and {c_b.shape}")
     n = c_a.shape[0]
+    t = np.linspace(0.0, 1.0, n) if knots is None else np.asarray(knots, dtype=np.float64)
+    if t.shape != (n,) or np.any(np.diff(t) <= 0):
+        raise ValueError("knots must be strictly increasing, one per curve sample")
     linear = (1.0 - tau) * c_a + tau * c_b
     if method == "linear":
-        return CurveBlend(linear, np.array([0.0, 1.0]), np.zeros(1), 0)
+        return CurveBlend(linear, t[[0, -1]], np.zeros(1), 0)
     nodes = [0]
     if anchoring:
-        inner = np.round(np.asarray(anchor_times, dtype=np.float64) * (n - 1)).astype(np.int64)
+        times = np.asarray(anchor_times, dtype=np.float64)
+        inner = np.clip(np.searchsorted(t, times), 1, n - 1)
+        inner = np.where(np.abs(t[inner - 1] - times) < np.abs(t[inner] - times), inner - 1, inner)
         nodes += sorted({int(k) for k in inner if 0 < k < n - 1})
     nodes.append(n - 1)
     out = np.empty_like(c_a)
     corrections = []
     zero = 0
     for k0, k1 in zip(nodes[:-1], nodes[1:], strict=True):
-        seg, z = geodesic_values(c_a[k0 : k1 + 1], c_b[k0 : k1 + 1], tau, linear[k0])
+        seg_t = t[k0 : k1 + 1]
+        seg, z = geodesic_values(c_a[k0 : k1 + 1], c_b[k0 : k1 + 1], tau, linear[k0], seg_t)
         zero += z
         if anchoring:
             gap = linear[k1] - seg[-1]
-            ramp = np.linspace(0.0, 1.0, k1 - k0 + 1)[:, None]
+            ramp = ((seg_t - seg_t[0]) / (seg_t[-1] - seg_t[0]))[:, None]
             seg = seg + ramp * gap
             corrections.append(float(np.linalg.norm(gap)))
         out[k0 : k1 + 1] = seg
-    grid_anchor = np.array(nodes, dtype=np.float64) / (n - 1)
-    return CurveBlend(out, grid_anchor, np.array(corrections), zero)
+    return CurveBlend(out, t[nodes], np.array(corrections), zero)
 
 
 def blended_timing(grid: np.ndarray, phi: np.ndarray, tau: float, duration_a_s: float, duration_b_s: float,

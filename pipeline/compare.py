@@ -1,0 +1,173 @@
+"""``elastic-mocap compare``: the paper's four methods at tau in {0.25, 0.5, 0.75}, with metrics and figures.
+
+For each method and tau it writes ``<method>_tau<tau>.bvh``, its ``.bvh.json`` sidecar and ``.usda``; then
+``metrics.json`` (DESIGN.md section 6 metrics of every output against the inputs, plus the tau = 0 and tau = 1
+checks), ``table.txt`` (the printed table) and figures in the spirit of the paper's Figs. 6.8-6.11: the warps
+with the landmarks, stick-figure strips and foot trajectories per method, and a comparison grid of the metrics.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.atomic import write_bytes_atomic
+from pipeline.blend_curves import METHODS
+from pipeline.config import Config
+from pipeline.kinematics import forward_kinematics, skeleton_height
+from pipeline.landmarks import LandmarkError, LandmarkOptions, detect_knee_crossings
+from pipeline.metrics import compare_metrics
+from pipeline.motion import Motion
+from pipeline.retime import retime
+from pipeline.run import Progress, blend_job, prepare_pair, trimmed, write_outputs
+
+TAUS = (0.25, 0.5, 0.75)
+TABLE_METRICS = ("foot_sliding_m_s", "steps", "sub_threshold_steps", "hop_frames", "lean_excess_deg", "drift_max_deg")
+
+
+def tau_label(tau: float) -> str:
+    return f"{tau:g}"
+
+
+def _events(motion: Motion, options: LandmarkOptions) -> list[float] | None:
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return [float(x) for x in detect_knee_crossings(motion, options).events_frame]
+    except LandmarkError:
+        return None
+
+
+def _local_positions(m: Motion) -> np.ndarray:
+    """Joint positions relative to the first root, so that checks ignore where a clip is placed in the world."""
+    p = forward_kinematics(m).positions
+    return p - p[:, :1]
+
+
+def _check(out: Motion, ref: Motion) -> float | None:
+    """Max joint-position difference (fraction of the skeleton height) of two clips of equal frame count."""
+    if out.n_frames != ref.n_frames:
+        return None
+    return float(np.max(np.abs(_local_positions(out) - _local_positions(ref))) / skeleton_height(ref))
+
+
+def flat_metrics(m: dict) -> dict[str, float | None]:
+    """The headline figures of :func:`pipeline.metrics.compare_metrics` for the table and the grid."""
+    out = m["out"]
+    steps = out.get("steps") or {}
+    drift = m.get("drift") or {}
+    return {
+        "foot_sliding_m_s": out.get("foot_sliding_m_s"),
+        "steps": steps.get("count"),
+        "sub_threshold_steps": len(steps.get("sub_threshold_events") or []) if steps else None,
+        "hop_frames": (out.get("hop") or {}).get("frames"),
+        "lean_excess_deg": (m.get("lean") or {}).get("excess_deg"),
+        "drift_max_deg": drift.get("max_abs_deg") if isinstance(drift, dict) else None,
+    }
+
+
+def format_table(rows: dict[str, dict[float, dict[str, float | None]]]) -> str:
+    head = f"{'method':<18} {'tau':>5} " + " ".join(f"{k:>19}" for k in TABLE_METRICS)
+    lines = [head, "-" * len(head)]
+    for method, per_tau in rows.items():
+        for tau, vals in per_tau.items():
+            cells = []
+            for k in TABLE_METRICS:
+                v = vals.get(k)
+                cells.append(f"{'n/a':>19}" if v is None else f"{v:>19.4g}")
+            lines.append(f"{method:<18} {tau_label(tau):>5} " + " ".join(cells))
+    return "\n".join(lines)
+
+
+def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, *,
+                progress: Progress | None = None, taus: tuple[float, ...] = TAUS,
+                methods: tuple[str, ...] = METHODS, figures: bool = True) -> list[Path]:
+    """Run the four methods at each tau on one pair and write outputs, metrics and figures into ``out_dir``."""
+    cfg = cfg or Config()
+    say = progress or (lambda _msg: None)
+    out_dir = Path(out_dir)
+    pair = prepare_pair(clip_a, clip_b, cfg, say)
+    a, b, ca, cb, la, lb, lm_record = pair
+    a_t, b_t = trimmed(a, ca), trimmed(b, cb)
+    lm_opts = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll, tpose="keep")
+    ev_a, ev_b = _events(a_t, lm_opts), _events(b_t, lm_opts)
+    matches: dict = {}
+    written: list[Path] = []
+    all_metrics: dict = {"landmarks": lm_record, "methods": {}, "checks": {}}
+    rows: dict[str, dict[float, dict]] = {}
+    mid: dict[str, Motion] = {}
+    mpu = cfg.export.meters_per_unit
+    for method in methods:
+        rows[method] = {}
+        all_metrics["methods"][method] = {}
+        for tau in (0.0, *taus, 1.0):
+            say(f"{method} tau={tau_label(tau)}")
+            check = tau in (0.0, 1.0)
+            res = blend_job(a, b, cfg, tau=tau, method=method, usd=not check, _pair=pair, _matches=matches)
+            if check:
+                # tau = 0 must give A; tau = 1 must give B (at A's frame rate, on A's skeleton).
+                ref = a_t if tau == 0.0 else retime(b_t, np.linspace(0, b_t.n_frames - 1, res.motion.n_frames),
+                                                    a_t.frame_time_s)
+                all_metrics["checks"].setdefault(method, {})[tau_label(tau)] = {
+                    "frames": res.motion.n_frames,
+                    "max_joint_deviation_of_height": _check(res.motion, ref),
+                }
+                continue
+            stem = f"{method}_tau{tau_label(tau)}"
+            written += write_outputs(res, out_dir / f"{stem}.bvh", usd_path=out_dir / f"{stem}.usda")
+            m = res.match
+            metrics = compare_metrics(
+                res.motion, a_t, b_t, tau, meters_per_unit=mpu,
+                events={"out": _events(res.motion, lm_opts), "a": ev_a, "b": ev_b},
+                phi=m.phi if m is not None else None,
+                theta0=m.theta_a if m is not None else (), theta1=m.theta_b if m is not None else (),
+                up_axis=cfg.landmarks.up_axis,
+            )
+            all_metrics["methods"][method][tau_label(tau)] = metrics
+            rows[method][tau] = flat_metrics(metrics)
+            if tau == 0.5:
+                mid[method] = res.motion
+    table = format_table(rows)
+    say("\n" + table)
+    written.append(write_bytes_atomic(out_dir / "table.txt", (table + "\n").encode()))
+    written.append(write_bytes_atomic(
+        out_dir / "metrics.json", (json.dumps(all_metrics, indent=1, sort_keys=True, default=_json) + "\n").encode()))
+    if figures:
+        say("figures")
+        written += _figures(out_dir, a_t, b_t, mid, matches, rows, cfg)
+    return written
+
+
+def _json(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(type(x).__name__)
+
+
+def _figures(out_dir: Path, a: Motion, b: Motion, mid: dict[str, Motion], matches: dict, rows: dict,
+             cfg: Config) -> list[Path]:
+    from pipeline import viz
+
+    up = cfg.landmarks.up_axis
+    paths = []
+    lm = matches.get("elastic-landmarks")
+    if lm is not None:
+        others = {k: (v.grid, v.phi) for k, v in matches.items() if k != "elastic-landmarks"}
+        paths.append(viz.plot_warp(
+            out_dir / "warp.png", lm.grid, lm.phi, lm.theta_a, lm.theta_b, n_frames_a=lm.n_frames_a,
+            n_frames_b=lm.n_frames_b, frame_time_a_s=lm.frame_time_a_s, frame_time_b_s=lm.frame_time_b_s,
+            title="warp phi: B's time shown at A's time", other_warps=others,
+        ))
+    motions = {"A": a, **{f"{k} (tau 0.5)": v for k, v in mid.items()}, "B": b}
+    paths.append(viz.plot_stick_strip(out_dir / "stick_strips.png", motions, up_axis=up,
+                                      title="stick figures: A, the four methods at tau = 0.5, B"))
+    paths.append(viz.plot_foot_trajectories(out_dir / "feet.png", motions, up_axis=up,
+                                            title="foot trajectories"))
+    paths.append(viz.plot_comparison_grid(out_dir / "metrics.png", rows, list(TABLE_METRICS),
+                                          title="metrics per method and tau"))
+    return paths

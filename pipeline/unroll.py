@@ -69,6 +69,7 @@ __all__ = [
     "preset_joints",
     "roll",
     "smooth_angle",
+    "travel_directions",
     "unroll",
     "unroll_pair",
 ]
@@ -574,8 +575,8 @@ def _horizontal_axes(up_axis: str) -> list[int]:
     return [a for a in range(3) if a != u]
 
 
-def locomotion_joint(motion: Motion, up_axis: str = "Y", tolerance: float = 1e-6,
-                     override: str | None = None) -> int:
+def locomotion_joint(motion: Motion, override: str | None = None, up_axis: str = "Y",
+                     tolerance: float = 1e-6) -> int:
     """The joint that carries the travel (DESIGN.md section 5), -1 if no joint moves horizontally.
 
     The first joint, depth first, with non-constant horizontal position channels (range above ``tolerance``, file
@@ -679,7 +680,7 @@ def smooth_angle(h: np.ndarray, sigma_frames: float) -> np.ndarray:
     return sol[:, 0]
 
 
-def _travel_directions(loc: np.ndarray, frame_time_s: float, up_axis: str, smooth_s: float) -> np.ndarray:
+def travel_directions(loc: np.ndarray, frame_time_s: float, up_axis: str, smooth_s: float) -> np.ndarray:
     """Unit horizontal direction of travel ``(F, 3)``; where the joint (almost) stands, the nearest valid one."""
     F = loc.shape[0]
     v = np.gradient(loc, axis=0) if F > 1 else np.zeros_like(loc)
@@ -772,7 +773,7 @@ def _prepare(motion: Motion, options: UnrollOptions, means: dict[int, np.ndarray
     up = options.up_axis
     tol = options.moving_tolerance_deg
 
-    loc = locomotion_joint(m, up, tol, options.locomotion_joint)
+    loc = locomotion_joint(m, options.locomotion_joint, up, tol)
     pose = forward_kinematics(m)
     loc_positions = pose.positions[:, loc].copy() if loc >= 0 else np.zeros((F, 3))
 
@@ -812,7 +813,7 @@ def _prepare(motion: Motion, options: UnrollOptions, means: dict[int, np.ndarray
                 if loc < 0:
                     reason = "no locomotion joint for heading: travel"
                 else:
-                    forward = _travel_directions(loc_positions, m.frame_time_s, up, options.facing_smooth_s)
+                    forward = travel_directions(loc_positions, m.frame_time_s, up, options.facing_smooth_s)
         if reason is not None:
             warnings.warn(f"{src or 'clip'}: no root heading split: {reason}", UnrollWarning, stacklevel=3)
         else:

@@ -43,8 +43,8 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             if os.environ.get("ELASTIC_MOCAP_DEBUG"):
                 raise
             msg = str(exc) if not isinstance(exc, KeyError) else str(exc.args[0])
-            if isinstance(exc, OSError) and exc.filename and str(exc.filename) not in msg:
-                msg = f"{exc.filename}: {exc.strerror or msg}"
+            if isinstance(exc, OSError) and exc.filename and exc.strerror:
+                msg = f"{exc.filename}: {exc.strerror}"
             raise UserFacingError(msg.splitlines()[0] if msg else type(exc).__name__) from None
 
     return wrapper
@@ -180,6 +180,179 @@ def curves(out_dir: Path, resolution: str) -> None:
 
     for p in make_figures(out_dir, resolution=resolution):
         click.echo(str(p))
+
+
+def _progress(quiet: bool):
+    if quiet:
+        return None
+    return lambda msg: click.echo(f"[elastic-mocap] {msg}", err=True)
+
+
+def _usd_path(value: Path | None) -> Path | None:
+    if value is not None and value.suffix.lower() not in (".usda", ".usdc", ".usd"):
+        raise click.BadParameter("must end in .usda, .usdc or .usd", param_hint="--usd")
+    return value
+
+
+@main.command(context_settings=CONTEXT)
+@click.option("--reference", "-r", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="Clip A: the timing to follow.")
+@click.argument("clip", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="Output BVH (a sidecar OUT.bvh.json with the run's metadata is written next to it).")
+@click.option("--usd", "usd_out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write USD (UsdSkel) here (.usda text, .usdc/.usd binary).")
+@click.option("--warp-out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write the A-frame -> B-frame map here (.json or .csv) for audio, props or a DCC time warp.")
+@click.option("--start", "start_s", type=float, default=None, help="Crop the output: start, seconds on A's timeline.")
+@click.option("--end", "end_s", type=float, default=None, help="Crop the output: end, seconds on A's timeline.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
+@_config_option
+@user_errors
+def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp_out: Path | None,
+           start_s: float | None, end_s: float | None, quiet: bool, config_path: Path | None) -> None:
+    """Retime CLIP (B) so that its steps land where the reference's (A) steps land, at A's frame rate.
+
+    The output keeps B's skeleton and world placement. Landmarks are the knee crossings (see `landmarks`);
+    the warp minimises the landmark-guided elastic energy (DP, then gradient refinement).
+
+    \b
+    Examples:
+      elastic-mocap retime --reference walk_a.bvh walk_b.bvh -o b_on_a.bvh
+      elastic-mocap retime -r a.bvh b.bvh -o out.bvh --usd out.usda --warp-out warp.csv
+      elastic-mocap retime -r a.bvh b.bvh -o out.bvh --start 1.0 --end 4.5 --config configs/retime.yaml
+    """
+    from pipeline.run import retime_job, write_outputs
+
+    cfg = _load(config_path)
+    usd_out = _usd_path(usd_out)
+    res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
+                     progress=_progress(quiet))
+    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
+    for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out):
+        click.echo(str(p))
+    m = res.record["match"]
+    if m["residual_frames"]:
+        worst = max(abs(x) for x in m["residual_ms"])
+        click.echo(f"{len(m['residual_frames'])} landmarks matched, worst residual {worst:.2f} ms", err=True)
+
+
+@main.command(context_settings=CONTEXT)
+@click.argument("clip_a", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("clip_b", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--tau", type=click.FloatRange(0, 1), default=None,
+              help="Blend weight: 0 gives A, 1 gives B (default: blend.tau of the config, 0.5).")
+@click.option("--method", type=click.Choice(["linear", "elastic", "elastic-reparam", "elastic-landmarks"]),
+              default=None, help="Blend method (default: blend.method of the config, elastic-landmarks).")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Output BVH.")
+@click.option("--usd", "usd_out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write USD here.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
+@_config_option
+@user_errors
+def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, output: Path, usd_out: Path | None,
+          quiet: bool, config_path: Path | None) -> None:
+    """Blend two clips into a new motion at weight TAU along the elastic geodesic (A's skeleton and rate).
+
+    \b
+    Examples:
+      elastic-mocap blend walk.bvh tired_walk.bvh --tau 0.5 -o half_tired.bvh
+      elastic-mocap blend a.bvh b.bvh --tau 0.3 --method elastic -o out.bvh --usd out.usda
+    """
+    from pipeline.run import blend_job, write_outputs
+
+    cfg = _load(config_path)
+    usd_out = _usd_path(usd_out)
+    res = blend_job(clip_a, clip_b, cfg, tau=tau, method=method, usd=usd_out is not None or None,
+                    progress=_progress(quiet))
+    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
+    for p in write_outputs(res, output, usd_path=usd_path):
+        click.echo(str(p))
+
+
+@main.command(context_settings=CONTEXT)
+@click.argument("clip_a", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("clip_b", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for the outputs, metrics.json, table.txt and figures.")
+@click.option("--no-figures", is_flag=True, help="Skip the figures.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
+@_config_option
+@user_errors
+def compare(clip_a: Path, clip_b: Path, out_dir: Path, no_figures: bool, quiet: bool,
+            config_path: Path | None) -> None:
+    """Run the paper's four methods (linear, elastic, elastic-reparam, elastic-landmarks) at tau 0.25/0.5/0.75.
+
+    Writes <method>_tau<tau>.bvh/.usda/.bvh.json, metrics.json (foot sliding, steps, hop, lean, drift,
+    landmark residuals), table.txt and figures (warp, stick-figure strips, foot trajectories, metrics).
+
+    \b
+    Examples:
+      elastic-mocap compare sample_bvh/walk_6steps.bvh sample_bvh/walk_limp_left.bvh -o out/compare
+    """
+    from pipeline.compare import compare_job, format_table  # noqa: F401
+
+    cfg = _load(config_path)
+    paths = compare_job(clip_a, clip_b, out_dir, cfg, progress=_progress(quiet), figures=not no_figures)
+    click.echo((out_dir / "table.txt").read_text().rstrip())
+    click.echo(f"{len(paths)} files in {out_dir}")
+
+
+@main.command("run", context_settings=CONTEXT)
+@click.argument("config_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
+@user_errors
+def run_cmd(config_file: Path, quiet: bool) -> None:
+    """Run the job a config file describes (its `job` section: kind, reference, clip, output).
+
+    Relative paths in the `job` section are relative to the config file.
+
+    \b
+    Examples:
+      elastic-mocap run configs/retime.yaml
+      elastic-mocap run configs/blend.yaml
+    """
+    from pipeline.run import run_config
+
+    for p in run_config(config_file, progress=_progress(quiet)):
+        click.echo(str(p))
+
+
+@main.command(context_settings=CONTEXT)
+@click.argument("clip", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print the result (events, rejected events) as JSON.")
+@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write a PNG of the knee signal, the speed gate and the events.")
+@click.option("--manual", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Read landmarks from this YAML/JSON file instead of detecting knee crossings.")
+@_config_option
+@user_errors
+def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None, config_path: Path | None) -> None:
+    """Find the knee crossings of CLIP (left knee passing the right going forward): the paper's landmarks.
+
+    \b
+    Examples:
+      elastic-mocap landmarks walk.bvh
+      elastic-mocap landmarks walk.bvh --json --plot walk_landmarks.png
+    """
+    from pipeline.landmarks import LandmarkOptions, landmarks_for, plot_landmarks
+    from pipeline.run import load_clip
+
+    cfg = _load(config_path)
+    motion = load_clip(clip, cfg)
+    res = landmarks_for(motion, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll), manual)
+    if plot is not None:
+        plot_landmarks(res, plot)
+    if as_json:
+        click.echo(json.dumps(res.to_dict(), sort_keys=True))
+        return
+    click.echo(f"{clip}: {res.n_events} landmark(s) ({res.method}), knees {', '.join(res.knees) or '-'}")
+    for fr, ts in zip(res.events_frame, res.events_s, strict=True):
+        click.echo(f"  frame {fr:9.3f}   {ts:8.3f} s")
+    for r in res.rejected:
+        click.echo(f"  rejected at frame {r.frame:.2f} ({r.time_s:.3f} s): {r.reason}")
+    if plot is not None:
+        click.echo(f"plot: {plot}")
 
 
 def run_cli() -> None:  # pragma: no cover - console entry for `python -m pipeline.cli`

@@ -55,7 +55,10 @@ def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
         "travel": round(travel, 6),
         "travel_m": round(travel * mpu, 6),
         "energy_shares_top": {k: round(v, 4) for k, v in top},
-        "near_gimbal_lock": list(locked),
+        "near_gimbal_lock": [
+            {"joint": g.joint, "order": g.order, "min_margin_deg": round(g.min_margin_deg, 3), "frames": g.frames}
+            for g in locked
+        ],
         "warnings": [str(w.message) for w in caught],
     }
 
@@ -85,7 +88,9 @@ def format_clip_info(info: dict[str, Any]) -> str:
         top = ", ".join(f"{k} {100 * v:.1f}%" for k, v in info["energy_shares_top"].items())
         lines.append(f"  largest shares of ||q||^2: {top}")
     if info["near_gimbal_lock"]:
-        lines.append(f"  near gimbal lock: {', '.join(info['near_gimbal_lock'])}")
+        locks = ", ".join(f"{g['joint']} ({g['order']}, {g['min_margin_deg']:.1f} deg from lock, {g['frames']} frames)"
+                          for g in info["near_gimbal_lock"])
+        lines.append(f"  near gimbal lock: {locks}")
     for w in info["warnings"]:
         lines.append(f"  warning: {w}")
     return "\n".join(lines)

@@ -379,35 +379,38 @@ def euler_filter(
     flip[..., 2] += 180.0
     flip[..., 1] = np.where(proper[None, :], -a[..., 1], 180.0 - a[..., 1])
     flip[:, ~flippable] = a[:, ~flippable]
-    out = np.empty_like(a)
     k = np.zeros(a.shape, dtype=np.int64)
     branch = np.zeros((F, J), dtype=np.int8)
     if F == 0:
-        return out, k, branch
+        return a.copy(), k, branch
 
-    def pick(x, y, prev):
-        kx = np.round((prev - x) / 360.0)
-        ky = np.round((prev - y) / 360.0)
-        nx = x + 360.0 * kx
-        ny = y + 360.0 * ky
-        dx = np.sum((nx - prev) ** 2, axis=-1)
-        dy = np.sum((ny - prev) ** 2, axis=-1)
-        take = (dy < dx) & flippable
-        return (np.where(take[:, None], ny, nx), np.where(take[:, None], ky, kx), take)
+    def wrapped_sq(d: np.ndarray) -> np.ndarray:
+        # Squared distance after the best whole-turn shift of every angle: the shift that brings a candidate
+        # nearest the previous frame only depends on the angles modulo 360.
+        return np.sum((d - 360.0 * np.round(d / 360.0)) ** 2, axis=-1)
 
-    if reference_deg is None:
-        out[0] = a[0]
-    else:
-        out[0], kk, tk = pick(a[0], flip[0], np.asarray(reference_deg, dtype=np.float64))
-        k[0] = kk
-        branch[0] = tk
-    prev = out[0]
+    cands = np.stack([a, flip], axis=0)  # (2, F, J, 3)
+    # dist[p, q, f - 1, j]: candidate q at frame f against candidate p at frame f - 1.
+    dist = np.stack([np.stack([wrapped_sq(cands[q, 1:] - cands[p, :-1]) for q in (0, 1)]) for p in (0, 1)])
+    if reference_deg is not None:
+        ref = np.asarray(reference_deg, dtype=np.float64)
+        d0 = np.stack([wrapped_sq(cands[q, 0] - ref) for q in (0, 1)])
+        branch[0] = (d0[1] < d0[0]) & flippable
+    # The branch is a two-state recurrence over frames (ties keep the input branch); the loop is per frame over
+    # all joints at once.
     for f in range(1, F):
-        prev, kk, tk = pick(a[f], flip[f], prev)
-        out[f] = prev
-        k[f] = kk
-        branch[f] = tk
-    return out, k, branch
+        prev = branch[f - 1].astype(bool)
+        d_keep = np.where(prev, dist[1, 0, f - 1], dist[0, 0, f - 1])
+        d_flip = np.where(prev, dist[1, 1, f - 1], dist[0, 1, f - 1])
+        branch[f] = (d_flip < d_keep) & flippable
+    chosen = np.where(branch[..., None] == 1, flip, a)
+    # Whole turns: frame 0 is kept (or put nearest the reference), then each frame takes the multiple of 360 per
+    # angle nearest the previous filtered frame, k_f = k_{f-1} + round((c_{f-1} - c_f) / 360).
+    k0 = np.zeros((J, 3)) if reference_deg is None else np.round((ref - chosen[0]) / 360.0)
+    steps = np.round((chosen[:-1] - chosen[1:]) / 360.0)
+    kf = np.concatenate([k0[None], k0[None] + np.cumsum(steps, axis=0)], axis=0)
+    k = kf.astype(np.int64)
+    return chosen + 360.0 * kf, k, branch
 
 
 def _unwrap_deg(x: np.ndarray, reference: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -468,26 +471,29 @@ def _mean_rotation(R: np.ndarray) -> np.ndarray:
     return U @ D @ Vt
 
 
-def _continuous_rotvec(v: np.ndarray, reference: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Make rotation vectors ``(F, 3)`` continuous across the pi boundary: ``v + 2 pi n v_hat``, nearest previous."""
+def _continuous_rotvec(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Make rotation vectors ``(F, J, 3)`` continuous across the pi boundary, per joint.
+
+    Each frame takes, of ``v + 2 pi n v_hat`` (n in {0, -1, 1}: the same rotation), the one nearest the previous
+    frame's choice; frame 0 keeps ``n = 0``. Returns the vectors and ``n`` ``(F, J)``.
+    """
     F = v.shape[0]
+    th = np.linalg.norm(v, axis=-1, keepdims=True)
+    u = np.where(th > 1e-12, v / np.where(th > 1e-12, th, 1.0), 0.0)
+    cands = np.stack([v, v - 2 * np.pi * u, v + 2 * np.pi * u], axis=0)  # (3, F, J, 3)
+    n_of = np.array([0, -1, 1])
     out = np.empty_like(v)
-    n_out = np.zeros(F, dtype=np.int64)
-    prev = reference
-    for f in range(F):
-        th = np.linalg.norm(v[f])
-        if th < 1e-12:
-            cands = [(0, v[f])]
-        else:
-            u = v[f] / th
-            cands = [(n, v[f] + 2.0 * np.pi * n * u) for n in (0, -1, 1)]
-        if prev is None:
-            n, best = cands[0]
-        else:
-            n, best = min(cands, key=lambda c: float(np.sum((c[1] - prev) ** 2)))
-        out[f] = best
-        n_out[f] = n
-        prev = best
+    n_out = np.zeros(v.shape[:2], dtype=np.int64)
+    if F == 0:
+        return out, n_out
+    out[0] = v[0]
+    prev = v[0]
+    for f in range(1, F):
+        d = np.sum((cands[:, f] - prev[None]) ** 2, axis=-1)  # (3, J)
+        best = np.argmin(d, axis=0)
+        prev = np.take_along_axis(cands[:, f], best[None, :, None], axis=0)[0]
+        out[f] = prev
+        n_out[f] = n_of[best]
     return out, n_out
 
 
@@ -713,9 +719,12 @@ def detect_tpose(motion: Motion, ratio: float = 10.0) -> tuple[bool, float]:
     (branch-free). Frame 0 is a T-pose when its step to frame 1 exceeds ``ratio`` times the median step of the
     other frames and one degree.
     """
-    if motion.n_frames < 3:
+    return _tpose_from_rotations(local_rotations(motion), ratio)
+
+
+def _tpose_from_rotations(R: np.ndarray, ratio: float) -> tuple[bool, float]:
+    if R.shape[0] < 3:
         return False, 0.0
-    R = local_rotations(motion)
     steps = np.rad2deg(rotation_angle_between(R[:-1], R[1:]).sum(axis=1))
     med = float(np.median(steps[1:]))
     r = float(steps[0] / med) if med > 0 else (np.inf if steps[0] > 0 else 0.0)
@@ -754,10 +763,11 @@ def _prepare(motion: Motion, options: UnrollOptions, means: dict[int, np.ndarray
     if motion.n_frames < 1:
         raise ValueError(f"{src or 'clip'}: no frames to unroll")
     first = 0
+    R_all = local_rotations(motion)
     if options.tpose == "drop":
         first = 1
     elif options.tpose == "auto":
-        is_t, r = detect_tpose(motion, options.tpose_ratio)
+        is_t, r = _tpose_from_rotations(R_all, options.tpose_ratio)
         if is_t:
             first = 1
             warnings.warn(
@@ -779,7 +789,7 @@ def _prepare(motion: Motion, options: UnrollOptions, means: dict[int, np.ndarray
 
     # Heading split on the locomotion joint (else the first root) if it has a Tait-Bryan triple and static
     # ancestors, so that R_up(h) about the world up axis is a rotation about a fixed axis of its parent frame.
-    R_loc = local_rotations(m)
+    R_loc = R_all[first:]
     heading = np.zeros(F)
     h_joint = -1
     h_axis = np.zeros(3)
@@ -883,15 +893,19 @@ def _prepare(motion: Motion, options: UnrollOptions, means: dict[int, np.ndarray
             values[j] = np.deg2rad(deg)
             wraps[j] = kk
             moving[j] = bool(np.any(np.ptp(deg, axis=0) > tol))
-        elif kind[j] == "expmap":
-            R = local_for(j)
-            M = means[j] if means is not None and j in means else _mean_rotation(R)
-            means_out[j] = M
-            v, n = _continuous_rotvec(_log_so3(np.swapaxes(M, -1, -2) @ R))
-            values[j] = v
-            wraps[j] = np.repeat(n[:, None], 3, axis=1)
-            # Moving: the rotation itself varies by more than the tolerance (as a geodesic angle).
-            moving[j] = bool(np.rad2deg(np.max(rotation_angle_between(R[:1], R))) > tol)
+    ex = [j for j in range(J) if kind[j] == "expmap"]
+    if ex:
+        Rs = np.stack([local_for(j) for j in ex], axis=1)  # (F, E, 3, 3)
+        for i, j in enumerate(ex):
+            means_out[j] = means[j] if means is not None and j in means else _mean_rotation(Rs[:, i])
+        M = np.stack([means_out[j] for j in ex], axis=0)  # (E, 3, 3)
+        v, n = _continuous_rotvec(_log_so3(np.swapaxes(M, -1, -2)[None] @ Rs))
+        # Moving: the rotation itself varies by more than the tolerance (as a geodesic angle).
+        spread = np.rad2deg(np.max(rotation_angle_between(Rs[:1], Rs), axis=0))
+        for i, j in enumerate(ex):
+            values[j] = v[:, i]
+            wraps[j] = np.repeat(n[:, i, None], 3, axis=1)
+            moving[j] = bool(spread[i] > tol)
 
     pos_cols = [sk.channel_index(j, c) for j, jt in enumerate(sk.joints) for c in jt.channels
                 if c in POSITION_CHANNELS]

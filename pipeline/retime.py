@@ -22,45 +22,7 @@ from pipeline.kinematics import (
     slerp_wxyz,
 )
 from pipeline.motion import Motion
-
-
-def nearest_euler_branch(angles_deg: np.ndarray, reference_deg: np.ndarray) -> np.ndarray:
-    """The Euler triple equivalent to ``angles_deg`` that is nearest ``reference_deg`` (both ``(..., 3)``).
-
-    For any Tait-Bryan order, ``R_i(a) R_j(b) R_k(c) = R_i(a + 180) R_j(180 - b) R_k(c + 180)``, and each angle
-    may move by multiples of 360; the candidate with the smaller squared distance to the reference wins (the rule
-    of Blender's ``to_euler(order, compat)`` and Maya's Euler filter).
-    """
-    x = np.asarray(angles_deg, dtype=np.float64)
-    ref = np.asarray(reference_deg, dtype=np.float64)
-    flipped = np.stack([x[..., 0] + 180.0, 180.0 - x[..., 1], x[..., 2] + 180.0], axis=-1)
-    best = None
-    best_d = None
-    for cand in (x, flipped):
-        near = cand + 360.0 * np.round((ref - cand) / 360.0)
-        d = np.sum((near - ref) ** 2, axis=-1)
-        if best is None:
-            best, best_d = near, d
-        else:
-            take = d < best_d
-            best = np.where(take[..., None], near, best)
-            best_d = np.where(take, d, best_d)
-    return best
-
-
-def euler_filter(angles_deg: np.ndarray, first_reference_deg: np.ndarray | None = None) -> np.ndarray:
-    """Make a sequence of Euler triples ``(frames, ..., 3)`` continuous: each frame on the branch nearest the last.
-
-    The first frame is put nearest ``first_reference_deg`` when given, else kept as it is.
-    """
-    a = np.asarray(angles_deg, dtype=np.float64)
-    out = np.empty_like(a)
-    prev = a[0] if first_reference_deg is None else nearest_euler_branch(a[0], first_reference_deg)
-    out[0] = prev
-    for f in range(1, a.shape[0]):
-        prev = nearest_euler_branch(a[f], prev)
-        out[f] = prev
-    return out
+from pipeline.unroll import euler_filter
 
 
 def sample_motion(motion: Motion, frames: np.ndarray) -> np.ndarray:
@@ -92,7 +54,7 @@ def sample_motion(motion: Motion, frames: np.ndarray) -> np.ndarray:
         quats = quat_wxyz_from_matrix(euler_to_matrix(ang, order))
         q = slerp_wxyz(quats[lo], quats[hi], np.broadcast_to(w[:, None], quats[lo].shape[:-1]))
         eul = matrix_to_euler(matrix_from_quat_wxyz(q), order)
-        out[:, cols] = euler_filter(eul, first_reference_deg=ang[nearest[0]])
+        out[:, cols], _, _ = euler_filter(eul, [order] * len(col_lists), reference_deg=ang[nearest[0]])
     return out
 
 

@@ -9,15 +9,11 @@ from scipy.spatial.transform import Rotation, Slerp
 from pipeline.motion import Joint, Motion, Skeleton
 from pipeline.retime import (
     crop_frames,
-    euler_filter,
-    nearest_euler_branch,
     retime,
     sample_motion,
     warp_table,
     warp_table_bytes,
 )
-
-ORDERS = ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"]
 
 
 def _motion(order="ZXY", frames=40, seed=1):
@@ -34,28 +30,6 @@ def _motion(order="ZXY", frames=40, seed=1):
     ang2 = 60 * np.sin(4 * np.pi * t + rng.uniform(0, 6, 3))
     bend = 40 * t
     return Motion(sk, np.hstack([pos, ang, ang2, bend]), 1 / 30)
-
-
-@pytest.mark.parametrize("order", ORDERS)
-def test_nearest_branch_is_same_rotation_and_nearest(order):
-    rng = np.random.default_rng(3)
-    ang = rng.uniform(-180, 180, (200, 3))
-    ref = rng.uniform(-500, 500, (200, 3))
-    got = nearest_euler_branch(ang, ref)
-    r0 = Rotation.from_euler(order, ang, degrees=True)
-    r1 = Rotation.from_euler(order, got, degrees=True)
-    assert np.max((r0.inv() * r1).magnitude()) < 1e-9
-    # Nearer than (or as near as) both plain candidates shifted by 360s.
-    flipped = np.stack([ang[:, 0] + 180, 180 - ang[:, 1], ang[:, 2] + 180], axis=1)
-    for cand in (ang, flipped):
-        near = cand + 360 * np.round((ref - cand) / 360)
-        assert np.all(np.sum((got - ref) ** 2, 1) <= np.sum((near - ref) ** 2, 1) + 1e-9)
-
-
-def test_euler_filter_continuous():
-    ang = np.array([[170.0, 10, 0], [-175.0, 10, 0], [-160.0, 10, 0]])
-    out = euler_filter(ang)
-    np.testing.assert_allclose(out[:, 0], [170, 185, 200])
 
 
 @pytest.mark.parametrize("order", ["ZXY", "XYZ", "ZYX"])

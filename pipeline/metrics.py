@@ -273,22 +273,13 @@ def knee_signal(pose_positions: np.ndarray, legs: LegJoints, frame_time_s: float
                 smooth_s: float = 0.5) -> np.ndarray:
     """f(t) = <p_leftknee - p_rightknee, forward> (file units) of DESIGN.md section 6.
 
-    ``forward = (p_lefthip - p_righthip) x up`` of the hip vector smoothed by a zero-phase Gaussian of
-    ``smooth_s`` seconds, up component removed: for a figure facing +Z with Y up and its left at +X, +Z. (DESIGN.md
-    writes ``up x (left - right)``, the opposite direction; the sign does not change step amplitudes.)
+    ``forward`` is the landmark stage's facing direction (:func:`pipeline.unroll.facing_directions`, heading
+    smoothed over ``smooth_s`` seconds), so steps are counted on the same signal the landmarks come from.
     """
-    from scipy.ndimage import gaussian_filter1d
+    from pipeline.unroll import facing_directions
 
-    ax = _UP[up_axis.upper()]
     p = np.asarray(pose_positions, dtype=np.float64)
-    hip = p[:, legs.hip["left"]] - p[:, legs.hip["right"]]
-    if smooth_s > 0 and len(hip) > 1:
-        hip = gaussian_filter1d(hip, smooth_s / frame_time_s, axis=0, mode="nearest")
-    up = np.zeros(3)
-    up[ax] = 1.0
-    fwd = np.cross(hip, up)
-    fwd[:, ax] = 0.0
-    fwd /= np.maximum(np.linalg.norm(fwd, axis=-1, keepdims=True), 1e-300)
+    fwd = facing_directions(p, legs.hip["left"], legs.hip["right"], frame_time_s, up_axis, smooth_s)
     d = p[:, legs.knee["left"]] - p[:, legs.knee["right"]]
     return np.einsum("fc,fc->f", d, fwd)
 

@@ -478,6 +478,10 @@ def detect_knee_crossings(motion: Motion, options: LandmarkOptions | None = None
             speed = gaussian_filter1d(speed, opts.speed_smooth_s / dt, mode="nearest")
     else:
         speed = np.zeros(n_used)
+        if opts.min_speed_leg_per_s > 0:
+            warnings.warn(f"{src}: no joint moves horizontally (an in-place clip?): the speed gate rejects every "
+                          "knee crossing; set min_speed_leg_per_s: 0 to detect them anyway",
+                          LandmarkWarning, stacklevel=2)
     if opts.heading == "facing":
         lh, rh = sk.joints[lk].parent, sk.joints[rk].parent
         if lh < 0 or rh < 0 or lh == rh:

@@ -1097,6 +1097,9 @@ def roll(curve: JointCurve, template: Motion) -> Motion:
                                 f"{template.source or 'the template'}: {diff}")
     sk = curve.skeleton
     F = curve.n_frames
+    for what, arr in (("heading_rad", curve.heading_rad), ("translations", curve.translations)):
+        if arr.shape[0] != F:
+            raise ValueError(f"cannot roll a curve of {F} frames whose {what} has {arr.shape[0]} rows")
     same_len = curve.source_values.shape[0] == F
     out = _resample_rows(curve.source_values, F)
     heading_same = _same(curve.heading_rad, curve._unrolled_heading)

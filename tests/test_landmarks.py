@@ -161,7 +161,8 @@ def test_standing_clip_has_no_event():
     motion, truth = generate(GaitParams(fps=30.0, n_steps=4, start_frames=60, stop_frames=60))
     stand = motion.with_values(motion.values[: int(truth["walk_start_frame"])])
     assert stand.n_frames >= 50
-    r = detect_knee_crossings(stand)
+    with pytest.warns(LandmarkWarning, match="no joint moves horizontally"):  # standing: the hips never move
+        r = detect_knee_crossings(stand)
     assert r.n_events == 0
 
 
@@ -185,6 +186,19 @@ def test_another_up_axis_gives_the_same_events():
     # With the wrong up axis the facing direction is meaningless: the events do not survive.
     wrong = detect_knee_crossings(xup, LandmarkOptions(up_axis="Y"))
     assert wrong.n_events != ry.n_events or not np.allclose(wrong.events_frame, ry.events_frame, atol=0.5)
+
+
+def test_in_place_clip_warns_about_the_gate():
+    motion, truth = generate(GaitParams(fps=30.0, n_steps=6))
+    v = motion.values.copy()
+    v[:, [0, 2]] = v[:1, [0, 2]]  # the hips stay put (a treadmill walk)
+    still = motion.with_values(v)
+    with pytest.warns(LandmarkWarning, match="no joint moves horizontally"):
+        r = detect_knee_crossings(still)
+    assert r.n_events == 0 and r.rejected
+    r = detect_knee_crossings(still, LandmarkOptions(min_speed_leg_per_s=0.0))
+    tr = np.asarray(truth["knee_crossings_frame"])
+    assert r.n_events == tr.size and np.abs(r.events_frame - tr).max() < 0.5
 
 
 def test_travel_heading_on_a_straight_walk():

@@ -149,7 +149,7 @@ def test_unmodified_roll_is_exact_on_real_clips(path):
 def test_unmodified_roll_is_exact_on_synthetic_clips():
     for name, m in _synthetic_clips():
         with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", "frame 0 looks like a T-pose", UnrollWarning)  # walk_30fps has one
+            warnings.filterwarnings("ignore", ".*frame 0 looks like a T-pose", UnrollWarning)  # walk_30fps has one
             c = unroll(m, UnrollOptions(channels="all"))
         assert np.array_equal(roll(c, m).values, m.values[c.first_frame:]), name
 

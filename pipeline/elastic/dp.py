@@ -30,11 +30,17 @@ earlier rows, so each (row, move) is evaluated as straight loops over j that the
 from __future__ import annotations
 
 import functools
+import hashlib
+import importlib.util
 import logging
 import math
+import os
+import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -135,163 +141,182 @@ def _piece_tables(M: int) -> tuple[np.ndarray, ...]:
     return out
 
 
-#: Column chunk of the row sweep (G rows i-M .. i-1 of one chunk stay in L1 while every move reads them).
-_CHUNK = 512
-
 # --------------------------------------------------------------------------------------------------------------
-# numba kernels (one signature each: all arrays are C-contiguous int64 / float64 / int8, scalars int64/float64)
+# numba kernels (one signature each: C-contiguous int64 / float64 / int8 arrays, int64 / float64 scalars)
+#
+# Storage. Row i of H (i = -M .. N0; the M rows above 0 are padding filled with +inf) lives at
+# Hbuf[hbase[i + M] + j] for the stored columns of that row; G row r (r = -M .. N0 - 1, padding rows = 0) at
+# Gbuf[gbase[r + M] + c]. Every row stores the columns that the M rows below it read (and at least M columns
+# of padding to the left), so the fast kernel needs no bounds logic: unreachable / unstored cells are +inf in
+# H and 0 in G. The DP computes row i only on [lo[i], hi[i]] (the cone, the band, or the cone between exact
+# landmark nodes). The move index is not stored: the traceback re-evaluates the moves at each path node.
 # --------------------------------------------------------------------------------------------------------------
 
 
 @numba.njit(cache=True, nogil=True)
-def _dp_sweep(
-    N0, N1, ma, mb, pstart, pdu, pdv, pw,
-    gdata, goff, jlo, jhi, hoff, barrier,
-    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
-    H, arg,
+def _row_generic(
+    i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
+    Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
+    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best,
 ):  # fmt: skip
-    """Fill H (DP values without the constant prefix terms) and arg (move index, -1 = none) row by row.
+    """H row i with every term: per move, straight loops over j (vectorised), pieces four at a time.
 
-    G[r, c] = gdata[goff[r] + c]; H/arg of node (i, j) at hoff[i] + j for j in [jlo[i], jhi[i]].
-    Moves from row k = i - a are allowed only if k >= barrier[i] (exact landmark nodes cannot be skipped).
-    t-landmarks (sorted by theta0) in the edge's t-interval (t_k, t_i] are lt[lt_P[k]:lt_P[i]], with
-    lt_x = theta0 * N0 and lt_y = theta1; s-landmarks: segment ls_seg, ls_x = theta1 * N1, ls_y = theta0.
+    Used for rows next to an exact landmark node (moves from rows < barrier[i] are excluded) and for rows whose
+    edges can contain a theta0 (landmark term lam (s_l + m (theta0 - t_k) - theta1)^2 on edges with theta0 in
+    (t_k, t_i]; t-landmarks sorted, those in segments k .. i-1 are lt[lt_P[k]:lt_P[i]], lt_x = theta0 N0,
+    lt_y = theta1). In E_sym the inverse term lam (t_k + (theta1 - s_l) / m - theta0)^2 is added on edges whose
+    s-interval (s_l, s_j] contains theta1 (segment ls_seg, ls_x = theta1 N1, ls_y = theta0).
     """
     K = ma.shape[0]
-    inv_n0n1 = 1.0 / (float(N0) * float(N1))
-    n1 = N1 + 1
-    tv = np.empty(_CHUNK, dtype=np.float64)
-    best = np.empty(n1, dtype=np.float64)
-    barg = np.empty(n1, dtype=np.int64)  # same lane width as best, so the select vectorises
-    jsm = np.empty(K, dtype=np.int64)
-    jem = np.empty(K, dtype=np.int64)
-    coefs = np.empty(K, dtype=np.float64)
-    for m in range(K):
-        coefs[m] = -2.0 * math.sqrt(ma[m] * mb[m] * inv_n0n1)
-    inf = np.inf
-    for c in range(jhi[0] - jlo[0] + 1):
-        H[hoff[0] + jlo[0] + c] = inf
-        arg[hoff[0] + jlo[0] + c] = -1
-    H[hoff[0]] = 0.0  # start node (0, 0)
+    lo_i = lo[i]
+    hi_i = hi[i]
     n_s = ls_seg.shape[0]
-    for i in range(1, N0 + 1):
-        lo_i = jlo[i]
-        hi_i = jhi[i]
-        for j in range(lo_i, hi_i + 1):
-            best[j] = inf
-            barg[j] = -1
-        for m in range(K):
-            k = i - ma[m]
-            if k < barrier[i]:
-                jsm[m] = 1
-                jem[m] = 0
-            else:
-                # source node (k, j - b) must lie in row k's range
-                jsm[m] = max(lo_i, jlo[k] + mb[m])
-                jem[m] = min(hi_i, jhi[k] + mb[m])
-        # Column chunks keep the G rows i-M .. i-1 of the chunk in L1 while all moves read them.
-        for c0 in range(lo_i, hi_i + 1, _CHUNK):
-            c1 = min(c0 + _CHUNK - 1, hi_i)
-            for m in range(K):
-                js = max(jsm[m], c0)
-                je = min(jem[m], c1)
-                if js > je:
-                    continue
-                a = ma[m]
-                b = mb[m]
-                k = i - a
-                coef = coefs[m]
-                L = je - js + 1
-                # tv = H(k, j - b) + coef * sum over the move's fixed pieces of w * G[k + du, j - b + dv].
-                # Slices starting at index 0 let the compiler drop negative-index checks and vectorise over j;
-                # pieces go four at a time to cut the passes over tv.
-                o = hoff[k] - b + js
-                hv = H[o : o + L]
-                for x in range(L):
-                    tv[x] = hv[x]
-                p = pstart[m]
-                p1 = pstart[m + 1]
-                while p + 3 < p1:
-                    o = goff[k + pdu[p]] - b + pdv[p] + js
-                    g0 = gdata[o : o + L]
-                    o = goff[k + pdu[p + 1]] - b + pdv[p + 1] + js
-                    g1 = gdata[o : o + L]
-                    o = goff[k + pdu[p + 2]] - b + pdv[p + 2] + js
-                    g2 = gdata[o : o + L]
-                    o = goff[k + pdu[p + 3]] - b + pdv[p + 3] + js
-                    g3 = gdata[o : o + L]
-                    w0 = coef * pw[p]
-                    w1 = coef * pw[p + 1]
-                    w2 = coef * pw[p + 2]
-                    w3 = coef * pw[p + 3]
-                    for x in range(L):
-                        tv[x] += (w0 * g0[x] + w1 * g1[x]) + (w2 * g2[x] + w3 * g3[x])
-                    p += 4
-                if p + 1 < p1:
-                    o = goff[k + pdu[p]] - b + pdv[p] + js
-                    g0 = gdata[o : o + L]
-                    o = goff[k + pdu[p + 1]] - b + pdv[p + 1] + js
-                    g1 = gdata[o : o + L]
-                    w0 = coef * pw[p]
-                    w1 = coef * pw[p + 1]
-                    for x in range(L):
-                        tv[x] += w0 * g0[x] + w1 * g1[x]
-                    p += 2
-                if p < p1:
-                    o = goff[k + pdu[p]] - b + pdv[p] + js
-                    g0 = gdata[o : o + L]
-                    w0 = coef * pw[p]
-                    for x in range(L):
-                        tv[x] += w0 * g0[x]
-                # landmark terms on edges whose t-interval (t_k, t_i] contains theta0
-                for q in range(lt_P[k], lt_P[i]):
-                    frac = (lt_x[q] - k) / a
-                    for x in range(L):
-                        e = ((js + x - b) + b * frac) / N1 - lt_y[q]
-                        tv[x] += lam * e * e
-                # inverse terms of E_sym on edges whose s-interval (s_l, s_j] contains theta1
-                if symmetric:
-                    for q in range(n_s):
-                        g = ls_seg[q]
-                        j0 = max(js, g + 1)
-                        j1 = min(je, g + b)
-                        for j in range(j0, j1 + 1):
-                            e = (k + a * (ls_x[q] - (j - b)) / b) / N0 - ls_y[q]
-                            tv[j - js] += lam * e * e
-                bv = best[js : je + 1]
-                av = barg[js : je + 1]
-                mm = np.int64(m)
-                for x in range(L):
-                    v = tv[x]
-                    better = v < bv[x]
-                    bv[x] = v if better else bv[x]
-                    av[x] = mm if better else av[x]
-        base = hoff[i]
-        for j in range(lo_i, hi_i + 1):
-            H[base + j] = best[j]
-            arg[base + j] = np.int8(barg[j])
+    Lrow = hi_i - lo_i + 1
+    for x in range(Lrow):
+        best[x] = np.inf
+    for m in range(K):
+        a = ma[m]
+        b = mb[m]
+        k = i - a
+        if k < barrier[i] or k < 0:
+            continue
+        js = max(lo_i, lo[k] + b)  # the source (k, j - b) must be a computed cell of row k
+        je = min(hi_i, hi[k] + b)
+        if js > je:
+            continue
+        L = je - js + 1
+        coef = coefs[m]
+        o = hbase[k + M] - b + js
+        hv = Hbuf[o : o + L]
+        for x in range(L):
+            tv[x] = hv[x]
+        p = pstart[m]
+        p1 = pstart[m + 1]
+        while p + 3 < p1:
+            o = gbase[k + pdu[p] + M] - b + pdv[p] + js
+            g0 = Gbuf[o : o + L]
+            o = gbase[k + pdu[p + 1] + M] - b + pdv[p + 1] + js
+            g1 = Gbuf[o : o + L]
+            o = gbase[k + pdu[p + 2] + M] - b + pdv[p + 2] + js
+            g2 = Gbuf[o : o + L]
+            o = gbase[k + pdu[p + 3] + M] - b + pdv[p + 3] + js
+            g3 = Gbuf[o : o + L]
+            w0 = coef * pw[p]
+            w1 = coef * pw[p + 1]
+            w2 = coef * pw[p + 2]
+            w3 = coef * pw[p + 3]
+            for x in range(L):
+                tv[x] += (w0 * g0[x] + w1 * g1[x]) + (w2 * g2[x] + w3 * g3[x])
+            p += 4
+        while p < p1:
+            o = gbase[k + pdu[p] + M] - b + pdv[p] + js
+            g0 = Gbuf[o : o + L]
+            w0 = coef * pw[p]
+            for x in range(L):
+                tv[x] += w0 * g0[x]
+            p += 1
+        for q in range(lt_P[k], lt_P[i]):
+            frac = (lt_x[q] - k) / a
+            for x in range(L):
+                e = ((js + x - b) + b * frac) / N1 - lt_y[q]
+                tv[x] += lam * e * e
+        if symmetric:
+            for q in range(n_s):
+                g = ls_seg[q]
+                j0 = max(js, g + 1)
+                j1 = min(je, g + b)
+                for j in range(j0, j1 + 1):
+                    e = (k + a * (ls_x[q] - (j - b)) / b) / N0 - ls_y[q]
+                    tv[j - js] += lam * e * e
+        bv = best[js - lo_i : je - lo_i + 1]
+        for x in range(L):
+            v = tv[x]
+            bv[x] = v if v < bv[x] else bv[x]
+    o = hbase[i + M] + lo_i
+    out = Hbuf[o : o + Lrow]
+    for x in range(Lrow):
+        out[x] = best[x]
 
 
 @numba.njit(cache=True, nogil=True)
-def _traceback(arg, hoff, ma, mb, N0, N1):
-    """Path (P, 2) of nodes from (0, 0) to (N0, N1) following the stored moves; empty if unreachable."""
+def _cell_best(
+    i, j, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
+    Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
+    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
+):  # fmt: skip
+    """(min value, argmin move) over the moves into node (i, j), every term included (scalar)."""
+    K = ma.shape[0]
+    bestv = np.inf
+    bestm = -1
+    for m in range(K):
+        a = ma[m]
+        b = mb[m]
+        k = i - a
+        l = j - b
+        if k < barrier[i] or k < 0 or l < lo[k] or l > hi[k]:
+            continue
+        s = 0.0
+        for p in range(pstart[m], pstart[m + 1]):
+            s += pw[p] * Gbuf[gbase[k + pdu[p] + M] + l + pdv[p]]
+        v = Hbuf[hbase[k + M] + l] + coefs[m] * s
+        for q in range(lt_P[k], lt_P[i]):
+            e = (l + b * (lt_x[q] - k) / a) / N1 - lt_y[q]
+            v += lam * e * e
+        if symmetric:
+            for q in range(ls_seg.shape[0]):
+                if l <= ls_seg[q] < j:
+                    e = (k + a * (ls_x[q] - l) / b) / N0 - ls_y[q]
+                    v += lam * e * e
+        if v < bestv:
+            bestv = v
+            bestm = m
+    return bestv, bestm
+
+
+@numba.njit(cache=True, nogil=True)
+def _fix_cells(
+    i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
+    Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
+    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
+):  # fmt: skip
+    """E_sym: recompute the cells of row i that some edge reaches across a theta1 (j in seg + 1 .. seg + M)."""
+    for q in range(ls_seg.shape[0]):
+        g = ls_seg[q]
+        for j in range(max(lo[i], g + 1), min(hi[i], g + M) + 1):
+            v, _m = _cell_best(
+                i, j, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
+                lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
+            )  # fmt: skip
+            Hbuf[hbase[i + M] + j] = v
+
+
+@numba.njit(cache=True, nogil=True)
+def _traceback(
+    N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
+    Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
+    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
+):  # fmt: skip
+    """Optimal path (P, 2) from (0, 0) to (N0, N1): at each node, the move that attains the minimum."""
     out = np.empty((N0 + 2, 2), dtype=np.int64)
     i = N0
     j = N1
     n = 0
+    if not Hbuf[hbase[N0 + M] + N1] < np.inf:
+        return np.empty((0, 2), dtype=np.int64)
     while True:
         out[n, 0] = i
         out[n, 1] = j
         n += 1
         if i == 0:
             break
-        m = arg[hoff[i] + j]
+        _v, m = _cell_best(
+            i, j, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
+            lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
+        )  # fmt: skip
         if m < 0:
             return np.empty((0, 2), dtype=np.int64)
         i -= ma[m]
         j -= mb[m]
-        if i < 0 or j < 0:
-            return np.empty((0, 2), dtype=np.int64)
     if j != 0:
         return np.empty((0, 2), dtype=np.int64)
     res = np.empty((n, 2), dtype=np.int64)
@@ -299,6 +324,145 @@ def _traceback(arg, hoff, ma, mb, N0, N1):
         res[p, 0] = out[n - 1 - p, 0]
         res[p, 1] = out[n - 1 - p, 1]
     return res
+
+
+# --------------------------------------------------------------------------------------------------------------
+# The fast row kernel: generated per M (all moves of a pass in one loop body over j)
+# --------------------------------------------------------------------------------------------------------------
+
+#: A pass of the generated kernel evaluates moves (sorted by slope) that together read at most this many
+#: distinct G cells per j, so that the loaded values stay in registers and are shared between moves.
+_PASS_G_LIMIT = 36
+
+
+def _kernel_source(M: int) -> str:
+    """Source of ``sweep`` for stencil M: rows with landmarks or barriers go to :func:`_row_generic`.
+
+    For a plain row i, node j (x = j - lo[i]) reads the G cells (i - r, j - c), 1 <= r, c <= M, and the sources
+    H(i - a, j - b). Each move's cost is written as H + sum over weight classes of const * (sum of G cells);
+    identical sub-expressions (the same G cell) are loaded once per pass. Plain float64 arithmetic, no fastmath.
+    """
+    st = coprime_stencil(M).tolist()
+    consts: list[str] = []
+    exprs: list[str] = []
+    cells: list[set[tuple[int, int]]] = []
+    for m, (a, b) in enumerate(st):
+        xs = sorted(set(range(0, a * b + 1, b)) | set(range(0, a * b + 1, a)))
+        groups: dict[int, list[tuple[int, int]]] = {}
+        for x0, x1 in zip(xs[:-1], xs[1:], strict=True):
+            xm2 = x0 + x1
+            groups.setdefault(x1 - x0, []).append((a - xm2 // (2 * b), b - xm2 // (2 * a)))  # (r, c) back from (i, j)
+        terms = []
+        for length, offs in sorted(groups.items()):
+            name = f"k{m}_{length}"
+            consts.append(f"    {name} = coefs[{m}] * ({length}.0 / {a * b}.0)")
+            terms.append(f"{name} * ({' + '.join(f'g{r}_{c}' for r, c in sorted(offs))})")
+        exprs.append(f"h{a}[x + {M - b}] + ({' + '.join(terms)})")
+        cells.append({rc for offs in groups.values() for rc in offs})
+    passes: list[list[int]] = []
+    cur: list[int] = []
+    cur_cells: set[tuple[int, int]] = set()
+    for m in sorted(range(len(st)), key=lambda m: (st[m][1] / st[m][0], m)):
+        need = cur_cells | cells[m]
+        if cur and len(need) > _PASS_G_LIMIT:
+            passes.append(cur)
+            cur, need = [], set(cells[m])
+        cur.append(m)
+        cur_cells = need
+    passes.append(cur)
+    args = ("N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier, "
+            "lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric")  # fmt: skip
+    L: list[str] = [
+        f'"""Generated by pipeline.elastic.dp._kernel_source({M}); do not edit."""',
+        "import numba",
+        "import numpy as np",
+        "",
+        "from pipeline.elastic.dp import _fix_cells, _row_generic",
+        "",
+        "",
+        "@numba.njit(cache=True, nogil=True)",
+        f"def sweep({args}, special, W):",
+        "    tv = np.empty(N1 + 2, dtype=np.float64)",
+        "    best = np.empty(N1 + 2, dtype=np.float64)",
+        *consts,
+        "    for i in range(1, N0 + 1):",
+        "        # stored cells of row i outside [lo, hi] are unreachable: +inf",
+        f"        o = (i + {M}) * W",
+        "        for c in range(o, hbase[i + M] + lo[i]):",
+        "            Hbuf[c] = np.inf",
+        "        for c in range(hbase[i + M] + hi[i] + 1, o + W):",
+        "            Hbuf[c] = np.inf",
+        "        if special[i]:",
+        f"            _row_generic(i, {args}, tv, best)",
+        "        else:",
+        "            L = hi[i] - lo[i] + 1",
+        f"            c0 = lo[i] - {M}",
+    ]
+    for r in range(1, M + 1):
+        L.append(f"            o = gbase[i - {r} + {M}] + c0")
+        L.append(f"            gr{r} = Gbuf[o : o + L + {M}]")
+        L.append(f"            o = hbase[i - {r} + {M}] + c0")
+        L.append(f"            h{r} = Hbuf[o : o + L + {M}]")
+    L.append(f"            o = hbase[i + {M}] + lo[i]")
+    L.append("            out = Hbuf[o : o + L]")
+    for n_pass, grp in enumerate(passes):
+        L.append("            for x in range(L):")
+        for r, c in sorted(set().union(*[cells[m] for m in grp])):
+            L.append(f"                g{r}_{c} = gr{r}[x + {M - c}]")
+        for t, m in enumerate(grp):
+            if t == 0:
+                L.append(f"                best_x = {exprs[m]}")
+            else:
+                L.append(f"                v = {exprs[m]}")
+                L.append("                best_x = v if v < best_x else best_x")
+        if n_pass == 0:
+            L.append("                out[x] = best_x")
+        else:
+            L.append("                out[x] = best_x if best_x < out[x] else out[x]")
+    L.append("        if symmetric:")
+    L.append(f"            _fix_cells(i, {args})")
+    return "\n".join(L) + "\n"
+
+
+def _kernel_dir() -> Path:
+    """Directory for the generated kernel modules (next to the numba cache when NUMBA_CACHE_DIR is set)."""
+    cands = []
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        cands.append(Path(os.environ["NUMBA_CACHE_DIR"]) / "elastic_dp_kernels")
+    cands.append(Path.home() / ".cache" / "elastic-mocap" / "dp_kernels")
+    cands.append(Path(tempfile.gettempdir()) / f"elastic-mocap-dp-kernels-{os.getuid()}")
+    for d in cands:
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            if os.access(d, os.W_OK):
+                return d
+        except OSError:
+            continue
+    raise RuntimeError(f"no writable directory for the generated DP kernels among {cands}")
+
+
+@functools.lru_cache(maxsize=16)
+def _fast_sweep(M: int) -> Callable[..., None]:
+    """The generated ``sweep`` for stencil M, written once as a module file so numba can cache it on disk.
+
+    The module name carries a hash of the generated source and of this file, so a change of either compiles
+    afresh instead of loading a stale cache.
+    """
+    src = _kernel_source(M)
+    tag = hashlib.sha1((src + Path(__file__).read_text()).encode()).hexdigest()[:16]
+    name = f"elastic_dp_kernel_M{M}_{tag}"
+    path = _kernel_dir() / f"{name}.py"
+    if not path.exists() or path.read_text() != src:
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(src)
+        os.replace(tmp, path)  # atomic: concurrent processes write identical content
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, path)
+        assert spec is not None and spec.loader is not None
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod  # numba's cache rebuilds the function's environment by importing the module
+        spec.loader.exec_module(mod)
+    return sys.modules[name].sweep
 
 
 @numba.njit(cache=True, nogil=True)
@@ -337,30 +501,32 @@ def _path_cross(q0, q1, path, N0, N1):
     return total
 
 
-@numba.njit(cache=True, nogil=True)
-def _band_gram(q0, q1t, glo, ghi, goff, gdata):
-    """G[r, c] = <q0[r], q1[c]> for c in [glo[r], ghi[r]], stored at gdata[goff[r] + c].
+#: Row block of the banded Gram computation (one small BLAS product per block).
+_GRAM_BLOCK = 16
 
-    q1t = q1^T (d, N1) so the loop runs over columns c (vectorised, no reassociation: each entry is summed in
-    the dimension order, like a plain dot product).
+
+@numba.njit(cache=True, nogil=True)
+def _band_gram(q0, q1, c_lo, c_hi, gbase, Gbuf):
+    """G[r, c] = <q0[r], q1[c]> for c in [c_lo[r], c_hi[r]], stored at Gbuf[gbase[r] + c].
+
+    Blocks of rows share one BLAS product over the union of their column ranges (a few per cent of the grid
+    on a band, at BLAS speed).
     """
-    d = q0.shape[1]
-    for r in range(q0.shape[0]):
-        c0 = glo[r]
-        L = ghi[r] - c0 + 1
-        if L <= 0:
+    N0 = q0.shape[0]
+    for r0 in range(0, N0, _GRAM_BLOCK):
+        r1 = min(r0 + _GRAM_BLOCK, N0)
+        cmin = c_lo[r0]
+        cmax = c_hi[r0]
+        for r in range(r0, r1):
+            cmin = min(cmin, c_lo[r])
+            cmax = max(cmax, c_hi[r])
+        if cmax < cmin:
             continue
-        o = goff[r] + c0
-        out = gdata[o : o + L]
-        x0 = q0[r, 0]
-        row = q1t[0, c0 : c0 + L]
-        for c in range(L):
-            out[c] = x0 * row[c]
-        for t in range(1, d):
-            x = q0[r, t]
-            row = q1t[t, c0 : c0 + L]
-            for c in range(L):
-                out[c] += x * row[c]
+        blk = np.dot(q0[r0:r1], q1[cmin : cmax + 1].T)
+        for r in range(r0, r1):
+            o = gbase[r]
+            for c in range(c_lo[r], c_hi[r] + 1):
+                Gbuf[o + c] = blk[r - r0, c - cmin]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -514,36 +680,60 @@ def _landmark_arrays(pr: _Problem) -> tuple[np.ndarray, ...]:
     return lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y
 
 
+def _storage(lo: np.ndarray, hi: np.ndarray, M: int, extra: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Stored column range of every padded row -M .. N0 (+ ``extra`` - 1 rows): [S_lo, S_hi] covers the columns
+    [lo[i'] - M, hi[i']] that its reader rows i' = i+1 .. i+M (fast kernel views) and the row itself use."""
+    N0 = lo.shape[0] - 1
+    i = np.arange(-M, N0 + extra, dtype=np.int64)
+    s_lo = lo[np.clip(i + 1, 1, N0)] - M
+    s_hi = hi[np.clip(i + M, 0, N0)]
+    own = (i >= 0) & (i <= N0)
+    s_lo[own] = np.minimum(s_lo[own], lo[i[own]])
+    s_hi[own] = np.maximum(s_hi[own], hi[i[own]])
+    return s_lo, s_hi, int(np.max(s_hi - s_lo + 1))
+
+
 def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band: bool) -> tuple[np.ndarray, int]:
-    """One sweep over the rows' j ranges [lo, hi]; returns (path, cells). G is dense (BLAS) unless ``band``."""
-    N0, N1 = pr.N0, pr.N1
-    ma, mb, pstart, pdu, pdv, pw = _piece_tables(pr.M)
-    width = hi - lo + 1
-    hoff = np.empty(N0 + 1, dtype=np.int64)
-    starts = np.concatenate(([0], np.cumsum(width)[:-1]))
-    hoff[:] = starts - lo
-    cells = int(width.sum())
+    """One DP over the rows' j ranges [lo, hi]; returns (path, cells). G is dense (BLAS) unless ``band``."""
+    N0, N1, M = pr.N0, pr.N1, pr.M
+    ma, mb, pstart, pdu, pdv, pw = _piece_tables(M)
+    coefs = -2.0 * np.sqrt((ma * mb).astype(np.float64) / (float(N0) * float(N1)))
+    cells = int(np.sum(hi - lo + 1))
     if band:
-        # G only where edges into band cells read it: rows r = k + du of edges into rows r+1 .. r+M
-        rows = np.arange(N0, dtype=np.int64)
-        glo = np.maximum(lo[rows + 1] - pr.M, 0)
-        ghi = np.minimum(hi[np.minimum(rows + pr.M, N0)] - 1, N1 - 1)
-        ghi = np.maximum(ghi, glo - 1)
-        gw = ghi - glo + 1
-        goff = np.concatenate(([0], np.cumsum(gw)[:-1])).astype(np.int64) - glo
-        gdata = np.empty(int(gw.sum()), dtype=np.float64)
-        _band_gram(pr.q0, np.ascontiguousarray(pr.q1.T), glo, ghi, goff, gdata)
+        s_lo, s_hi, W = _storage(lo, hi, M, extra=1)
+        g_lo, g_hi, WG = _storage(lo, hi, M, extra=0)
+        gbase = np.arange(N0 + M, dtype=np.int64) * WG - g_lo
+        Gbuf = np.zeros((N0 + M) * WG, dtype=np.float64)
+        gb = np.ascontiguousarray(gbase[M:])
+        c_lo = np.maximum(g_lo[M:], 0)
+        c_hi = np.minimum(g_hi[M:], N1 - 1)
+        _band_gram(pr.q0, pr.q1, c_lo, c_hi, gb, Gbuf)
     else:
-        gdata = (pr.q0 @ pr.q1.T).ravel()
-        goff = np.arange(N0, dtype=np.int64) * N1
-    H = np.empty(cells, dtype=np.float64)
-    arg = np.empty(cells, dtype=np.int8)
+        # full grid: every row stores columns -M .. N1; G from one BLAS call into the padded buffer
+        s_lo = np.full(N0 + M + 1, -M, dtype=np.int64)
+        W = N1 + M + 1
+        WG = N1 + M + 1
+        Gp = np.empty((N0 + M, WG), dtype=np.float64)
+        Gp[:M] = 0.0
+        Gp[:, :M] = 0.0
+        Gp[:, M + N1 :] = 0.0
+        np.matmul(pr.q0, pr.q1.T, out=Gp[M:, M : M + N1])
+        Gbuf = Gp.reshape(-1)
+        gbase = np.arange(N0 + M, dtype=np.int64) * WG + M
+    hbase = np.arange(N0 + M + 1, dtype=np.int64) * W - s_lo
+    Hbuf = np.empty((N0 + M + 1) * W, dtype=np.float64)
+    Hbuf[: (M + 1) * W] = np.inf  # padding rows and row 0; the sweep fills each later row's margins
+    Hbuf[hbase[M]] = 0.0  # start node (0, 0)
     lm = _landmark_arrays(pr)
-    _dp_sweep(
-        N0, N1, ma, mb, pstart, pdu, pdv, pw, gdata, goff, lo, hi, hoff, barrier,
-        *lm, float(pr.lam if not pr.exact else 0.0), bool(pr.symmetric), H, arg,
-    )  # fmt: skip
-    path = _traceback(arg, hoff, ma, mb, N0, N1)
+    lt_P = lm[0]
+    rows = np.arange(N0 + 1)
+    special = (barrier > 0) & (barrier > rows - M)
+    special |= (lt_P - lt_P[np.maximum(rows - M, 0)]) > 0
+    lam = float(pr.lam if not pr.exact else 0.0)
+    args = (N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
+            *lm, lam, bool(pr.symmetric))  # fmt: skip
+    _fast_sweep(M)(*args, special.astype(np.int8), W)
+    path = _traceback(*args)
     return path, cells
 
 

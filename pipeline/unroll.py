@@ -37,7 +37,6 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from pipeline.kinematics import (
-    EULER_ORDERS,
     euler_to_matrix,
     forward_kinematics,
     local_rotations,
@@ -1357,7 +1356,3 @@ def near_gimbal_lock(clip: Motion | JointCurve, margin_deg: float = 15.0) -> lis
         if marg.size and marg.min() < margin_deg:
             out.append(GimbalLock(joint.name, order, float(marg.min()), int(np.sum(marg < margin_deg))))
     return out
-
-
-#: Every Tait-Bryan order, re-exported for tests and callers that iterate over orders.
-TAIT_BRYAN_ORDERS = EULER_ORDERS

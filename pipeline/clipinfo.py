@@ -13,7 +13,8 @@ from pipeline.bvh import read_bvh
 from pipeline.config import Config
 from pipeline.kinematics import forward_kinematics, skeleton_height
 from pipeline.metrics import guess_unit
-from pipeline.unroll import UnrollOptions, joint_energy_shares, locomotion_joint, near_gimbal_lock, unroll
+from pipeline.run import unroll_options
+from pipeline.unroll import joint_energy_shares, locomotion_joint, near_gimbal_lock, unroll
 
 
 def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
@@ -26,13 +27,15 @@ def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
         pose = forward_kinematics(motion)
         up = "XYZ".index(cfg.landmarks.up_axis)
         horiz = [i for i in range(3) if i != up]
-        loco = locomotion_joint(motion, cfg.unroll.locomotion_joint)
-        track = pose.positions[:, loco][:, horiz]
-        travel = float(np.linalg.norm(track[-1] - track[0])) if motion.n_frames else 0.0
+        loco = locomotion_joint(motion, cfg.unroll.locomotion_joint, up_axis=cfg.landmarks.up_axis)
+        travel = 0.0
+        if loco >= 0 and motion.n_frames:
+            track = pose.positions[:, loco][:, horiz]
+            travel = float(np.linalg.norm(track[-1] - track[0]))
         unit, mpu = guess_unit(motion)
         shares: dict[str, float] = {}
         if motion.n_frames >= 3:
-            curve = unroll(motion, _unroll_options(cfg))
+            curve = unroll(motion, unroll_options(cfg))
             shares = joint_energy_shares(curve)
         locked = near_gimbal_lock(motion)
     orders = Counter(j.rotation_order or "-" for j in sk.joints)
@@ -51,7 +54,7 @@ def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
         "unit_guess": unit,
         "meters_per_unit": mpu,
         "skeleton_height": round(skeleton_height(motion), 6),
-        "locomotion_joint": sk.joints[loco].name,
+        "locomotion_joint": sk.joints[loco].name if loco >= 0 else None,
         "travel": round(travel, 6),
         "travel_m": round(travel * mpu, 6),
         "energy_shares_top": {k: round(v, 4) for k, v in top},
@@ -61,14 +64,6 @@ def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
         ],
         "warnings": [str(w.message) for w in caught],
     }
-
-
-def _unroll_options(cfg: Config) -> UnrollOptions:
-    u = cfg.unroll
-    return UnrollOptions(
-        rotation=u.rotation, channels=u.channels, tpose=u.tpose, smooth_hz=u.smooth_hz,
-        locomotion_joint=u.locomotion_joint, weights=dict(u.weights),
-    )
 
 
 def format_clip_info(info: dict[str, Any]) -> str:
@@ -81,8 +76,8 @@ def format_clip_info(info: dict[str, Any]) -> str:
         f"  rotation orders: {orders}",
         f"  unit guess: {info['unit_guess']} ({info['meters_per_unit']} m/unit), "
         f"height {info['skeleton_height']:.3f} units",
-        f"  locomotion joint {info['locomotion_joint']}: travel {info['travel']:.2f} units "
-        f"({info['travel_m']:.2f} m)",
+        f"  locomotion joint {info['locomotion_joint'] or '- (no joint travels)'}: travel {info['travel']:.2f} "
+        f"units ({info['travel_m']:.2f} m)",
     ]
     if info["energy_shares_top"]:
         top = ", ".join(f"{k} {100 * v:.1f}%" for k, v in info["energy_shares_top"].items())

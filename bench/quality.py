@@ -1,0 +1,263 @@
+"""Quality benchmark on real Bandai-Namco pairs (DESIGN.md section 7, "Real pairs"), printed as tables in one run.
+
+    python bench/quality.py            all five pairs, four methods, the landmark-weight sweep, unroll variants
+    python bench/quality.py --quick    one pair, fewer settings (used by the test suite)
+
+Pairs (clip B retimed onto reference A, same dataset): B = ``walk_normal_001`` onto A = dataset-1 ``walk_tired_001``,
+``walk_old_001``; dataset-2 ``walk_elderly_001``, ``walk_exhausted_001``, ``walk_youthful_001``.
+
+Measure. Knee crossings of A and B are detected by :mod:`pipeline.landmarks` and expressed in curve frames as
+:func:`pipeline.run.pair_landmarks` does (select ``common-prefix``: the first min(nA, nB) of each). The first K = 3
+drive the elastic-landmarks match; crossings 4 onwards are **held out**. A warp phi maps A's time to B's; a held-out
+B crossing theta_b_i shows in the retimed output at A-time phi^{-1}(theta_b_i), and its error is
+phi^{-1}(theta_b_i) - theta_a_i in milliseconds of A's timeline. Methods: ``uniform`` (phi = id in normalised
+time), ``dtw`` (:func:`pipeline.dtw.dtw_warp` on joint-angle velocities of the same curves), ``elastic-reparam``
+(:func:`pipeline.match.match_curves` with ``use_landmarks=False``) and ``elastic-landmarks`` (K = 3).
+
+Licence: Bandai-Namco motion may not be redistributed; nothing derived from it is written by this script (all in
+memory).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+os.environ.setdefault("NUMBA_CACHE_DIR", str(REPO / ".numba_cache"))
+sys.path.insert(0, str(REPO))
+
+import numpy as np  # noqa: E402
+from threadpoolctl import threadpool_limits  # noqa: E402
+
+from pipeline.config import Config, load_config  # noqa: E402
+from pipeline.dtw import dtw_warp  # noqa: E402
+from pipeline.elastic.curves import invert_warp  # noqa: E402
+from pipeline.landmarks import LandmarkWarning  # noqa: E402
+from pipeline.match import match_curves  # noqa: E402
+from pipeline.run import load_clip, pair_landmarks, unroll_options  # noqa: E402
+from pipeline.unroll import joint_energy_shares, unroll_pair  # noqa: E402
+
+DATA = REPO.parent / "shared" / "data" / "bvh" / "bandai-namco"
+#: (dataset, reference A style); clip B is always that dataset's walk_normal_001.
+PAIRS = (
+    ("dataset-1", "tired"), ("dataset-1", "old"),
+    ("dataset-2", "elderly"), ("dataset-2", "exhausted"), ("dataset-2", "youthful"),
+)
+K = 3
+METHODS = ("uniform", "dtw", "elastic-reparam", "elastic-landmarks")
+SWEEP = (1e3, 1e4, 1e5, 1e6, 1e7)
+#: Unroll variants tried when elastic-landmarks is not closest everywhere (Bandai's Spine sits near gimbal lock).
+VARIANTS = (
+    ("euler/body (default)", {}),
+    ("expmap/body", {"unroll": {"rotation": "expmap"}}),
+    ("euler/lower_body", {"unroll": {"channels": "lower_body"}}),
+    ("expmap/lower_body", {"unroll": {"rotation": "expmap", "channels": "lower_body"}}),
+)
+#: "whole": the clips as they are (phi pinned at both ends although the clips hold different numbers of cycles);
+#: "cropped": both cut to the common cycles (:func:`crop_to_common_cycles`; the cut uses the last common crossing,
+#: i.e. the extent of the held-out ones, the same for every method).
+SPANS = ("whole", "cropped")
+
+
+@dataclass
+class PairData:
+    """One pair prepared once per unroll variant: curves and all common landmarks (curve frames)."""
+
+    name: str
+    values_a: np.ndarray
+    values_b: np.ndarray
+    frame_time_a_s: float
+    frame_time_b_s: float
+    la: np.ndarray  # all common crossings of A, curve frames
+    lb: np.ndarray
+    found: tuple[int, int]
+    shares: dict
+
+    @property
+    def n_a(self) -> int:
+        return self.values_a.shape[0]
+
+    @property
+    def n_b(self) -> int:
+        return self.values_b.shape[0]
+
+
+def pair_paths(dataset: str, style: str) -> tuple[Path, Path]:
+    """(reference A, clip B) of one pair."""
+    return DATA / f"{dataset}_walk_{style}_001.bvh", DATA / f"{dataset}_walk_normal_001.bvh"
+
+
+def prepare(dataset: str, style: str, cfg: Config, clips: dict) -> PairData:
+    path_a, path_b = pair_paths(dataset, style)
+    a = clips.setdefault(path_a, load_clip(path_a, cfg))
+    b = clips.setdefault(path_b, load_clip(path_b, cfg))
+    ca, cb = unroll_pair(a, b, unroll_options(cfg))
+    c2 = cfg.model_copy(update={"landmarks": cfg.landmarks.model_copy(update={"select": "common-prefix"})})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LandmarkWarning)
+        la, lb, rec = pair_landmarks(a, b, ca, cb, c2)
+    return PairData(f"{dataset} normal->{style}", ca.matching_values, cb.matching_values, ca.frame_time_s,
+                    cb.frame_time_s, la, lb, tuple(rec["found"]), joint_energy_shares(ca))
+
+
+def crop_to_common_cycles(p: PairData) -> PairData:
+    """Both clips cut to the same gait content: half a cycle before the first common crossing to half a cycle after
+    the last (clipped to the clip), so neither has whole cycles the other lacks (what a batch
+    ``--crop-to-landmarks`` would do). Landmarks are shifted into the cropped frames."""
+
+    def span(la: np.ndarray, n: int) -> tuple[int, int]:
+        half = 0.5 * float(np.median(np.diff(la)))
+        return max(0, int(np.floor(la[0] - half))), min(n - 1, int(np.ceil(la[-1] + half)))
+
+    sa, ea = span(p.la, p.n_a)
+    sb, eb = span(p.lb, p.n_b)
+    return PairData(p.name, p.values_a[sa:ea + 1], p.values_b[sb:eb + 1], p.frame_time_a_s, p.frame_time_b_s,
+                    p.la - sa, p.lb - sb, p.found, p.shares)
+
+
+def inverse_uniform(p: PairData, frames_b: np.ndarray) -> np.ndarray:
+    """phi = id in normalised time: B frame f shows at A frame f (n_a - 1)/(n_b - 1)."""
+    return frames_b * (p.n_a - 1) / (p.n_b - 1)
+
+
+def inverse_match(p: PairData, m) -> callable:
+    def inv(frames_b: np.ndarray) -> np.ndarray:
+        return invert_warp(m.grid, m.phi, frames_b / (p.n_b - 1)) * (p.n_a - 1)
+
+    return inv
+
+
+def elastic(p: PairData, cfg: Config, use_landmarks: bool, weight: float | None = None):
+    mc = cfg.match if weight is None else cfg.match.model_copy(update={"landmark_weight": weight})
+    return match_curves(p.values_a, p.values_b, p.la[:K], p.lb[:K], mc, frame_time_a_s=p.frame_time_a_s,
+                        frame_time_b_s=p.frame_time_b_s, use_landmarks=use_landmarks)
+
+
+def held_out_errors_ms(p: PairData, inverse) -> np.ndarray:
+    """phi^{-1}(theta_b_i) - theta_a_i for the held-out crossings i >= K, ms of A's timeline."""
+    return (inverse(p.lb[K:]) - p.la[K:]) * p.frame_time_a_s * 1000.0
+
+
+def evaluate(p: PairData, cfg: Config) -> dict[str, dict]:
+    """Errors and timings of the four methods on one pair."""
+    out = {}
+    t = time.perf_counter()
+    out["uniform"] = {"err": held_out_errors_ms(p, lambda fb: inverse_uniform(p, fb)), "s": time.perf_counter() - t}
+    t = time.perf_counter()
+    d = dtw_warp(p.values_a, p.values_b, p.frame_time_a_s, p.frame_time_b_s)
+    out["dtw"] = {"err": held_out_errors_ms(p, d.inverse), "s": time.perf_counter() - t}
+    for name, use in (("elastic-reparam", False), ("elastic-landmarks", True)):
+        t = time.perf_counter()
+        m = elastic(p, cfg, use)
+        out[name] = {"err": held_out_errors_ms(p, inverse_match(p, m)), "s": time.perf_counter() - t, "match": m}
+    return out
+
+
+def fmt_row(cells, widths) -> str:
+    pairs = enumerate(zip(cells, widths, strict=True))
+    return "  ".join(str(c).rjust(w) if i else str(c).ljust(w) for i, (c, w) in pairs)
+
+
+def print_method_table(rows: list[tuple[PairData, dict]], title: str) -> dict[str, bool]:
+    """Mean and max |error| per pair and method; returns pair -> elastic-landmarks closest (by mean |error|)."""
+    print(f"\n{title}")
+    print("held-out knee crossings (4th onwards of the common count), |phi^-1(theta_b) - theta_a| in ms of A's "
+          "timeline: mean / max")
+    widths = [30, 7, 17, 17, 17, 17, 9, 8]
+    print(fmt_row(["pair (B onto A)", "held", *METHODS, "EL best", "EL/next"], widths))
+    verdict = {}
+    for p, res in rows:
+        means = {k: float(np.mean(np.abs(res[k]["err"]))) for k in METHODS}
+        maxes = {k: float(np.max(np.abs(res[k]["err"]))) for k in METHODS}
+        others = min(means[k] for k in METHODS if k != "elastic-landmarks")
+        best = means["elastic-landmarks"] < others
+        verdict[p.name] = best
+        ratio = means["elastic-landmarks"] / others if others > 0 else float("inf")
+        cells = [p.name, str(p.la.size - K)] + [f"{means[k]:7.1f} / {maxes[k]:6.1f}" for k in METHODS]
+        print(fmt_row(cells + ["yes" if best else "NO", f"{ratio:.2f}x"], widths))
+    n_ok = sum(verdict.values())
+    print(f"elastic-landmarks closest (lowest mean |error|) on {n_ok}/{len(verdict)} pairs; "
+          f"EL/next = its mean over the best other method's mean")
+    return verdict
+
+
+def print_details(rows: list[tuple[PairData, dict]]) -> None:
+    print("\nper-pair detail: crossings found (A, B), common count, frames, signed held-out errors (ms) of "
+          "elastic-landmarks, its residuals at the K used landmarks (B frames) and match time")
+    for p, res in rows:
+        m = res["elastic-landmarks"]["match"]
+        print(f"  {p.name:30s} found A={p.found[0]} B={p.found[1]} common={p.la.size} frames A={p.n_a} B={p.n_b}"
+              f" | EL err {np.array2string(res['elastic-landmarks']['err'], precision=0, separator=' ')}"
+              f" | resid {np.array2string(m.residual_frames, precision=2, separator=' ')}"
+              f" | {res['elastic-landmarks']['s'] * 1e3:.0f} ms, dtw {res['dtw']['s'] * 1e3:.0f} ms")
+        top = sorted(p.shares.items(), key=lambda kv: -kv[1])[:3]
+        print(f"  {'':30s} top energy shares of A's curve: " + ", ".join(f"{k} {v:.0%}" for k, v in top))
+
+
+def sweep(p: PairData, cfg: Config, weights) -> None:
+    print(f"\nlandmark_weight sweep, elastic-landmarks on {p.name} (K = {K}; residual = phi(theta_a) - theta_b at the"
+          " used landmarks, B frames; held-out error in ms of A's timeline)")
+    widths = [10, 28, 12, 22, 10, 9]
+    print(fmt_row(["weight", "residuals at K (frames)", "max |res|", "held-out mean / max", "winner", "time"],
+                  widths))
+    for w in weights:
+        t = time.perf_counter()
+        m = elastic(p, cfg, True, w)
+        s = time.perf_counter() - t
+        err = np.abs(held_out_errors_ms(p, inverse_match(p, m)))
+        res = " ".join(f"{x:+.3f}" for x in m.residual_frames)
+        print(fmt_row([f"{w:.0e}", res, f"{np.max(np.abs(m.residual_frames)):.3f}",
+                       f"{err.mean():7.1f} / {err.max():6.1f}", m.winner, f"{s * 1e3:.0f} ms"], widths))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="one pair, fewer settings (for the test suite)")
+    args = ap.parse_args(argv)
+    if not DATA.is_dir():
+        print(f"SKIP: {DATA} is absent (the shared Bandai-Namco clips)")
+        return 0
+    pairs = PAIRS[:1] if args.quick else PAIRS
+    variants = VARIANTS[:1] if args.quick else VARIANTS
+    weights = (1e4, 1e6) if args.quick else SWEEP
+    print(f"bench/quality.py{' --quick' if args.quick else ''}: B = walk_normal_001 retimed onto A, same dataset; "
+          f"K = {K} landmarks (select first:{K}); one BLAS thread; NUMBA_CACHE_DIR={os.environ['NUMBA_CACHE_DIR']}")
+    print("pairs: " + "; ".join(f"{ds}_walk_normal_001 onto {ds}_walk_{st}_001" for ds, st in pairs))
+    clips: dict = {}
+    summary = {}
+    t_all = time.perf_counter()
+    with threadpool_limits(1):
+        for span in SPANS:
+            for label, over in variants:
+                cfg = load_config(None, {"landmarks": {"select": f"first:{K}"}, **over})
+                rows = []
+                for ds, st in pairs:
+                    p = prepare(ds, st, cfg, clips)
+                    if span == "cropped":
+                        p = crop_to_common_cycles(p)
+                    rows.append((p, evaluate(p, cfg)))
+                key = f"{span}, {label}"
+                summary[key] = print_method_table(rows, f"== {span} clips, unroll {label} ==")
+                print_details(rows)
+                if label == variants[0][0]:
+                    sweep(rows[0][0], cfg, weights)
+    print("\nsummary: elastic-landmarks closest on every pair?")
+    for label, verdict in summary.items():
+        bad = [k for k, v in verdict.items() if not v]
+        print(f"  {label:34s} {'YES' if not bad else 'no (' + ', '.join(bad) + ')'}")
+    print(f"total {time.perf_counter() - t_all:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -157,9 +157,10 @@ def _piece_tables(M: int) -> tuple[np.ndarray, ...]:
 def _row_generic(
     i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
     Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best,
+    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to,
 ):  # fmt: skip
-    """H row i with every term: per move, straight loops over j (vectorised), pieces four at a time.
+    """H(i, j) for j in [c_from, c_to] with every term: per move, straight loops over j (vectorised), pieces
+    four at a time.
 
     Used for rows next to an exact landmark node (moves from rows < barrier[i] are excluded) and for rows whose
     edges can contain a theta0 (landmark term lam (s_l + m (theta0 - t_k) - theta1)^2 on edges with theta0 in
@@ -168,8 +169,8 @@ def _row_generic(
     s-interval (s_l, s_j] contains theta1 (segment ls_seg, ls_x = theta1 N1, ls_y = theta0).
     """
     K = ma.shape[0]
-    lo_i = lo[i]
-    hi_i = hi[i]
+    lo_i = c_from
+    hi_i = c_to
     n_s = ls_seg.shape[0]
     Lrow = hi_i - lo_i + 1
     for x in range(Lrow):
@@ -277,17 +278,18 @@ def _cell_best(
 def _fix_cells(
     i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
     Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
+    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best,
 ):  # fmt: skip
     """E_sym: recompute the cells of row i that some edge reaches across a theta1 (j in seg + 1 .. seg + M)."""
     for q in range(ls_seg.shape[0]):
         g = ls_seg[q]
-        for j in range(max(lo[i], g + 1), min(hi[i], g + M) + 1):
-            v, _m = _cell_best(
-                i, j, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-                lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
+        c_from = max(lo[i], g + 1)
+        c_to = min(hi[i], g + M)
+        if c_from <= c_to:
+            _row_generic(
+                i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
+                lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to,
             )  # fmt: skip
-            Hbuf[hbase[i + M] + j] = v
 
 
 @numba.njit(cache=True, nogil=True)
@@ -393,7 +395,7 @@ def _kernel_source(M: int) -> str:
         "        for c in range(hbase[i + M] + hi[i] + 1, o + W):",
         "            Hbuf[c] = np.inf",
         "        if special[i]:",
-        f"            _row_generic(i, {args}, tv, best)",
+        f"            _row_generic(i, {args}, tv, best, lo[i], hi[i])",
         "        else:",
         "            L = hi[i] - lo[i] + 1",
         f"            c0 = lo[i] - {M}",
@@ -420,7 +422,7 @@ def _kernel_source(M: int) -> str:
         else:
             L.append("                out[x] = best_x if best_x < out[x] else out[x]")
     L.append("        if symmetric:")
-    L.append(f"            _fix_cells(i, {args})")
+    L.append(f"            _fix_cells(i, {args}, tv, best)")
     return "\n".join(L) + "\n"
 
 

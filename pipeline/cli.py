@@ -355,6 +355,74 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
         click.echo(f"plot: {plot}")
 
 
+@main.command(context_settings=CONTEXT)
+@click.option("--reference", "-r", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="Clip A: every clip is retimed onto its timing (left out of IN_DIR's jobs if inside).")
+@click.argument("in_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--manifest", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="CSV or YAML of jobs (clip, optional output and reference) instead of every *.bvh in IN_DIR.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Local worker processes (default: the number of cores).")
+@click.option("--serial", is_flag=True, help="Run the clips one by one in this process.")
+@click.option("--scheduler", default=None, help="Address of a running Dask scheduler (tcp://host:8786).")
+@click.option("--dask-local", type=click.IntRange(min=1), default=None,
+              help="Start a Dask LocalCluster with this many single-threaded worker processes.")
+@click.option("--force", is_flag=True, help="Redo every clip, even those unchanged since the last run.")
+@click.option("--partial", is_flag=True,
+              help="Clips whose knee-crossing count differs: retime up to the last common landmark (free end).")
+@click.option("--crop-to-landmarks", is_flag=True,
+              help="Clips whose knee-crossing count differs: crop both to their first..last common landmark.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress lines and no table.")
+@_config_option
+@user_errors
+def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, workers: int | None, serial: bool,
+          scheduler: str | None, dask_local: int | None, force: bool, partial: bool, crop_to_landmarks: bool,
+          quiet: bool, config_path: Path | None) -> None:
+    """Retime every clip of IN_DIR (recursive *.bvh) onto the reference, mirroring the tree into OUT_DIR.
+
+    Each clip gives OUT_DIR/<rel>.bvh and .bvh.json (and .usda with export.usd). Clips whose knee-crossing count
+    differs from the reference's are skipped unless --partial or --crop-to-landmarks. A rerun skips unchanged
+    clips (state in OUT_DIR/.elastic-mocap-batch.json); OUT_DIR/summary.json and summary.csv list every clip.
+    Exit code 1 if any clip failed, 130 if interrupted (finished clips are kept; rerun to complete).
+
+    \b
+    Examples:
+      elastic-mocap batch --reference ref.bvh clips/ out/retimed
+      elastic-mocap batch -r ref.bvh clips/ out/retimed --workers 2 --partial
+      elastic-mocap batch -r ref.bvh clips/ out/retimed --dask-local 4
+      elastic-mocap batch -r ref.bvh clips/ out/retimed --scheduler tcp://10.0.0.5:8786 --config studio.yaml
+      elastic-mocap batch -r ref.bvh clips/ out/retimed --manifest jobs.csv --force
+    """
+    from pipeline.batch import BatchInterrupted, format_table, run_batch
+
+    if sum([serial, workers is not None, scheduler is not None, dask_local is not None]) > 1:
+        raise click.UsageError("give at most one of --serial, --workers, --scheduler and --dask-local")
+    if partial and crop_to_landmarks:
+        raise click.UsageError("give at most one of --partial and --crop-to-landmarks")
+    executor = "serial" if serial else ("dask" if scheduler or dask_local else "pool")
+    mode = "partial" if partial else ("crop" if crop_to_landmarks else "skip")
+    cfg = _load(config_path)
+
+    def progress(i: int, n: int, row: dict[str, Any]) -> None:
+        sec = f" {row['seconds']:.2f} s" if row.get("seconds") else ""
+        why = f" ({row['reason']})" if row["status"] in ("skipped", "failed") and row.get("reason") else ""
+        click.echo(f"[{i}/{n}] {row['clip']} {row['status']}{sec}{why}", err=True)
+
+    try:
+        res = run_batch(reference, in_dir, out_dir, cfg, manifest=manifest, executor=executor, workers=workers,
+                        scheduler=scheduler, dask_local=dask_local, force=force, mode=mode,
+                        progress=None if quiet else progress)
+    except BatchInterrupted as exc:
+        click.echo(f"interrupted: {exc.result.counts()}; state saved in {out_dir}, rerun to finish", err=True)
+        sys.exit(130)
+    if not quiet:
+        click.echo(format_table(res))
+    click.echo(f"summary: {out_dir / 'summary.csv'}")
+    if res.failed:
+        raise UserFacingError(f"{res.counts().get('failed', 0)} clip(s) failed (see {out_dir / 'summary.csv'})")
+
+
 def run_cli() -> None:  # pragma: no cover - console entry for `python -m pipeline.cli`
     sys.exit(main())
 

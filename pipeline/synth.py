@@ -56,6 +56,10 @@ __all__ = ["GaitParams", "build_skeleton", "format_truth", "generate", "write_cl
 DS = 0.2
 #: Heel rise begins at this fraction of a stance.
 HEEL_RISE_FROM = 0.7
+#: Ankle height gained by the heel rise at toe-off, cm at scale 1.
+_HEEL_RISE_CM = 8.0
+#: Fraction of a swing over which the ankle height blends from the heel rise into the swing lift.
+SWING_BLEND = 0.25
 _ZXY = ("Zrotation", "Xrotation", "Yrotation")
 _ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition") + _ZXY
 
@@ -308,13 +312,24 @@ class _Model:
             hf = np.where(moving, ha + a[..., 0] * (hb - ha), hf)
             lift = self.prm.obstacle_lift if k == self.prm.obstacle_step else self.prm.swing_lift
             in_swing = (u > 0) & (u < 1)
-            y = np.where(in_swing, self.ankle_h + lift * self.prm.scale * np.sin(math.pi * u) ** 2, y)
-            # heel rise over the end of the stance that precedes this swing
-            st0 = -np.inf if prev_land is None else prev_land
+            y_swing = lift * self.prm.scale * np.sin(math.pi * u) ** 2
             if prev_land is not None:
-                v = (p - (st0 + HEEL_RISE_FROM * (p0 - st0))) / ((1.0 - HEEL_RISE_FROM) * (p0 - st0))
-                rise = 8.0 * self.prm.scale * np.clip(v, 0.0, 1.0) ** 2
-                y = np.where((p > st0) & (p <= p0), self.ankle_h + rise, y)
+                # Heel rise over the end of the stance that precedes this swing: rise = H v^2, v: 0 -> 1 at toe-off.
+                st0 = prev_land
+                heel = _HEEL_RISE_CM * self.prm.scale
+                rise_len = (1.0 - HEEL_RISE_FROM) * (p0 - st0)
+                v = (p - (st0 + HEEL_RISE_FROM * (p0 - st0))) / rise_len
+                y = np.where((p > st0) & (p <= p0), self.ankle_h + heel * np.clip(v, 0.0, 1.0) ** 2, y)
+                # The swing's sin^2 lift starts on the ground, but at toe-off the ankle is ``heel`` up and still
+                # rising: blend from the heel rise's tangent line at toe-off (value H, slope 2H / rise_len per
+                # phase) into the lift over the first SWING_BLEND of the swing, with a smoothstep weight (zero
+                # slope at both ends), so the ankle height, and with it every leg angle, is C1 at toe-off. The
+                # blend ends before the earliest knee crossing (about 0.34 of a swing), so the crossings, which
+                # depend only on the thigh angles there, are unchanged.
+                slope_u = 2.0 * heel / rise_len * (p1 - p0)  # d(rise)/du at toe-off
+                w = _smoothstep(u / SWING_BLEND)
+                y_swing = (1.0 - w) * (heel + slope_u * u) + w * y_swing
+            y = np.where(in_swing, self.ankle_h + y_swing, y)
             prev_land = p1
         return np.stack([xz[..., 0], y, xz[..., 1]], axis=-1), hf
 
@@ -337,15 +352,26 @@ class _Model:
         walking = np.clip(np.minimum(p, self.n - p), 0.0, 1.0)  # 0 standing, 1 in full stride
         roll = np.deg2rad(3.0) * np.sin(math.pi * p) * walking  # pelvic list: drops to the swing side
         feet = [self.foot(0, p), self.foot(1, p)]
-        # Hip height: the highest the legs allow (98.5% reach) capped at the standing height.
+        # Hip height: the highest the legs allow (99.5% reach) capped at the standing height.
         reach = 0.995 * (self.L1 + self.L2)
-        hip_y = np.full(p.shape, self.ankle_h + self.drop + reach)
+        R_root = axis_rotation("Y", np.rad2deg(h)) @ axis_rotation("Z", np.rad2deg(roll))
+        limits = []
         for f, (ank, _) in enumerate(feet):
             side = 1.0 if f == 0 else -1.0
             jx = px + side * self.w * np.cos(h)
             jz = pz - side * self.w * np.sin(h)
             dh2 = (ank[..., 0] - jx) ** 2 + (ank[..., 2] - jz) ** 2
-            hip_y = np.minimum(hip_y, ank[..., 1] + self.drop + np.sqrt(np.maximum(reach ** 2 - dh2, 0.0)))
+            lim = ank[..., 1] + self.drop + np.sqrt(np.maximum(reach ** 2 - dh2, 0.0))
+            # The same reach limit with the hip joint where the pelvic list really puts it: the list raises the
+            # swing-side joint by up to w sin(3 deg) ~ 0.47 cm, more than the 0.5% reach margin, so late in a
+            # swing the leg would otherwise be stretched to the IK clamp and its knee would snap straight in one
+            # frame. This term binds only then; the no-list term still binds at the knee crossings.
+            off = R_root @ np.array([side * self.w, -self.drop, 0.0])  # hip joint minus root, world
+            dh2 = (ank[..., 0] - px - off[..., 0]) ** 2 + (ank[..., 2] - pz - off[..., 2]) ** 2
+            limits.append(np.minimum(lim, ank[..., 1] - off[..., 1] + np.sqrt(np.maximum(reach ** 2 - dh2, 0.0))))
+        # A hard min (C0 with a kink where the binding leg changes); a smooth minimum would also move the knee
+        # crossings, which are kept exactly as they were.
+        hip_y = np.minimum(self.ankle_h + self.drop + reach, np.minimum(limits[0], limits[1]))
         if self.prm.limp > 0:
             lf = 0 if self.prm.limp_side == "left" else 1
             dip = np.zeros(p.shape)

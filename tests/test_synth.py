@@ -223,3 +223,43 @@ def test_obstacle_step_lifts_knee_higher(samples) -> None:
 def test_bad_params_raise(bad) -> None:
     with pytest.raises(ValueError):
         generate(GaitParams(**bad))
+
+
+def _jump_cases(samples) -> list[tuple[str, object, GaitParams]]:
+    cases = [(name, m, SAMPLES[name]) for name, (m, _) in samples.items()]
+    for kw in (dict(limp=0.8, limp_side="right"), dict(obstacle_step=1), dict(turn_rate_deg_per_step=-20.0),
+               dict(fps=30.0)):
+        prm = GaitParams(**kw)
+        cases.append((str(kw), generate(prm)[0], prm))
+    return cases
+
+
+def test_no_one_frame_jumps(samples) -> None:
+    """Rotation channels and toe heights change by bounded amounts per frame (no phase-change discontinuity).
+
+    Rotations: a smooth channel's largest per-frame change is a small multiple of its typical (90th-percentile)
+    change; 5x allows the kinks of the model (hip height is a min of the two legs' limits) but not a jump, which
+    adds the whole discontinuity (the old toe-off jump was 30+ deg on the knee, 7x the p90 in walk_4steps).
+    A floor of 360 deg/s keeps near-static channels (jitter only) from failing on noise.
+    Toe height: the foot is kept level, so the toe moves vertically with the ankle, whose fastest planned
+    vertical motions are the sin^2 swing lift (peak pi * lift / T_swing) and the end of the heel rise
+    (2 * 8 cm / (0.3 * stance)); twice the larger, per frame, is the bound (the old jump was the full 8 cm).
+    """
+    for name, m, prm in _jump_cases(samples):
+        v = m.values[1:] if prm.tpose_frame else m.values  # the T-pose frame is a deliberate jump
+        dt = m.frame_time_s
+        sk = m.skeleton
+        rot = [sk.channel_index(j, c) for j, jt in enumerate(sk.joints) for c in jt.channels if c.endswith("rotation")]
+        d = np.abs(np.diff(v[:, rot], axis=0))
+        bound = np.maximum(5.0 * np.percentile(d, 90, axis=0), 360.0 * dt)
+        bad = [(sk.channel_labels()[rot[i]], float(d[:, i].max()), float(bound[i]))
+               for i in np.nonzero(d.max(axis=0) > bound)[0]]
+        assert not bad, (name, bad)
+        # toe height
+        T = 60.0 / prm.cadence * (1.0 - 0.3 * prm.limp)  # shortest step
+        lift = max(prm.swing_lift, prm.obstacle_lift if prm.obstacle_step is not None else 0.0) * prm.scale
+        v_ref = max(np.pi * lift / (0.8 * T), 2.0 * 8.0 * prm.scale / (0.3 * 1.2 * T))  # cm/s
+        P = scipy_fk(m)
+        for toe in ("LeftToeBase", "RightToeBase"):
+            y = P[toe][1:, 1] if prm.tpose_frame else P[toe][:, 1]
+            assert np.abs(np.diff(y)).max() < 2.0 * v_ref * dt, (name, toe, np.abs(np.diff(y)).max(), 2 * v_ref * dt)

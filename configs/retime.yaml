@@ -1,0 +1,19 @@
+# elastic-mocap run configs/retime.yaml: retime the limping walk onto the 6-step walk (sample clips).
+# Every key not given here keeps its default (configs/default.yaml documents them all).
+# Paths in `job` are relative to this file.
+
+landmarks:
+  select: first:3             # the paper's K = 3 landmarks (knee crossings)
+
+match:
+  refine:
+    enabled: true             # DP, then gradient refinement; the lower energy wins
+
+export:
+  usd: true                   # also write ../out/retime/limp_on_6steps.usda
+
+job:
+  kind: retime
+  reference: ../sample_bvh/walk_6steps.bvh      # A: the timing to follow
+  clip: ../sample_bvh/walk_limp_left.bvh        # B: the clip to retime
+  output: ../out/retime/limp_on_6steps.bvh      # plus .bvh.json sidecar, .usda, .warp.json

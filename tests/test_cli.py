@@ -1,0 +1,275 @@
+"""The ``elastic-mocap`` command line (issue 5): help with examples, every command on the sample clips, config
+errors as one clear line, exit codes 0 / 1 / 2, and no partial output after a failure.
+
+Most tests run the click commands in-process (``CliRunner``, stdout and stderr kept apart); one runs the real
+console script in a subprocess to see what a user sees (no traceback).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from pipeline.bvh import read_bvh
+from pipeline.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLES = REPO / "sample_bvh"
+A = SAMPLES / "walk_6steps.bvh"
+B = SAMPLES / "walk_limp_left.bvh"
+OBSTACLE = SAMPLES / "walk_obstacle.bvh"
+BANDAI = REPO / ".." / "shared" / "data" / "bvh" / "bandai-namco"
+PNG = b"\x89PNG\r\n\x1a\n"
+METHODS = ("linear", "elastic", "elastic-reparam", "elastic-landmarks")
+
+
+def cli(*args: str, ok: bool = True):
+    result = CliRunner().invoke(main, [str(a) for a in args])
+    # A crash inside a command shows up as result.exception (not SystemExit): never acceptable.
+    assert result.exception is None or isinstance(result.exception, SystemExit), (
+        f"{args}: uncaught {type(result.exception).__name__}: {result.exception}\n{result.output}"
+    )
+    if ok:
+        assert result.exit_code == 0, f"{args}: exit {result.exit_code}\n{result.output}"
+    return result
+
+
+def files_in(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.rglob("*") if p.is_file()) if folder.exists() else []
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# help
+
+
+@pytest.mark.parametrize("command", sorted(main.commands))
+def test_help_of_every_command_shows_examples(command):
+    out = cli(command, "--help").stdout
+    assert "Examples" in out
+    assert f"elastic-mocap {command}" in out, "the examples should show the command itself"
+
+
+def test_group_help_lists_the_commands():
+    out = cli("--help").stdout
+    for command in ("inspect", "synth", "curves", "retime", "blend", "compare", "run", "landmarks"):
+        assert command in out
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# commands on the samples
+
+
+def test_inspect_json_matches_the_file():
+    out = cli("inspect", "--json", A, B).stdout.strip().splitlines()
+    assert len(out) == 2, "one JSON object per clip"
+    for line, path in zip(out, (A, B), strict=True):
+        info = json.loads(line)
+        # Independent: the header of the file itself.
+        text = path.read_text().splitlines()
+        frames = int(next(s for s in text if s.startswith("Frames:")).split()[1])
+        frame_time = float(next(s for s in text if s.startswith("Frame Time:")).split()[2])
+        rows = len(text) - text.index(next(s for s in text if s.startswith("Frame Time:"))) - 1
+        assert info["frames"] == frames == rows
+        assert info["fps"] == pytest.approx(1.0 / frame_time, rel=1e-6)
+
+
+def test_synth_writes_a_clip_and_its_sidecar(tmp_path):
+    out = tmp_path / "walk.bvh"
+    cli("synth", out, "--steps", "4", "--fps", "30", "--start-frames", "5", "--stop-frames", "5")
+    m = read_bvh(out)
+    truth = json.loads((tmp_path / "walk.bvh.json").read_text())
+    assert m.fps == pytest.approx(30.0, rel=1e-4)
+    assert truth["n_frames"] == m.n_frames
+    assert len(truth["knee_crossings_frame"]) == 2  # 4 steps, one left-over-right crossing per cycle
+    assert all(0 < f < m.n_frames - 1 for f in truth["knee_crossings_frame"])
+
+
+def test_landmarks_json_and_plot(tmp_path):
+    png = tmp_path / "lm.png"
+    res = json.loads(cli("landmarks", "--json", "--plot", png, A).stdout)
+    truth = json.loads((SAMPLES / "walk_6steps.bvh.json").read_text())["knee_crossings_frame"]
+    assert len(res["events_frame"]) == len(truth)
+    assert max(abs(x - y) for x, y in zip(res["events_frame"], truth, strict=True)) < 0.5
+    data = png.read_bytes()
+    assert data.startswith(PNG) and len(data) > 5000
+
+
+def test_retime_writes_bvh_usd_sidecar_and_csv_warp(tmp_path):
+    pytest.importorskip("pxr")
+    out, usd, warp = tmp_path / "r.bvh", tmp_path / "r.usda", tmp_path / "x.csv"
+    cli("retime", "--reference", A, B, "-o", out, "--usd", usd, "--warp-out", warp, "-q")
+    a, b, m = read_bvh(A), read_bvh(B), read_bvh(out)
+    assert m.n_frames == a.n_frames and m.fps == pytest.approx(a.fps)
+    assert usd.read_text().startswith("#usda 1.0")
+    side = json.loads((tmp_path / "r.bvh.json").read_text())
+    assert side["kind"] == "retime" and "timings" not in json.dumps(side)
+    rows = list(csv.DictReader(warp.read_text().splitlines()))
+    assert len(rows) == a.n_frames
+    bf = [float(r["b_frame"]) for r in rows]
+    assert bf[0] == pytest.approx(0.0, abs=1e-9) and bf[-1] == pytest.approx(b.n_frames - 1, abs=1e-6)
+    assert all(y >= x - 1e-9 for x, y in zip(bf, bf[1:], strict=False))
+    assert float(rows[-1]["a_time_s"]) == pytest.approx((a.n_frames - 1) / a.fps, abs=1e-6)
+
+
+def test_blend_writes_a_bvh_on_a_skeleton(tmp_path):
+    out = tmp_path / "mid.bvh"
+    cli("blend", A, OBSTACLE, "--tau", "0.5", "--method", "elastic-landmarks", "-o", out, "-q")
+    m, a, b = read_bvh(out), read_bvh(A), read_bvh(OBSTACLE)
+    assert m.skeleton.names == a.skeleton.names
+    dur = 0.5 * (a.n_frames - 1) / a.fps + 0.5 * (b.n_frames - 1) / b.fps
+    assert m.n_frames == round(dur * a.fps) + 1
+    assert json.loads((tmp_path / "mid.bvh.json").read_text())["method"] == "elastic-landmarks"
+
+
+def test_compare_writes_twelve_bvh_and_metrics(tmp_path):
+    out = tmp_path / "cmp"
+    cli("compare", A, B, "-o", out, "--no-figures", "-q")
+    want = {f"{m}_tau{t}.bvh" for m in METHODS for t in ("0.25", "0.5", "0.75")}
+    assert {p.name for p in out.glob("*.bvh")} == want
+    assert not list(out.glob("*.png")), "--no-figures"
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics["methods"]) == set(METHODS)
+    for m in METHODS:
+        assert set(metrics["methods"][m]) == {"0.25", "0.5", "0.75"}
+        assert metrics["methods"][m]["0.5"]["out"]["foot_sliding_m_s"] >= 0
+        for tau in ("0", "1"):
+            assert metrics["checks"][m][tau]["max_joint_deviation_of_height"] < 1e-3
+    for name in want:
+        read_bvh(out / name)
+
+
+def test_curves_low_resolution_writes_figures(tmp_path):
+    out = cli("curves", "--resolution", "low", "-o", tmp_path).stdout.split()
+    assert len(out) >= 4
+    for p in out:
+        assert Path(p).read_bytes().startswith(PNG)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# run CONFIG
+
+
+def _copy_project(tmp_path: Path, config: str) -> Path:
+    """The shipped config and the sample clips in a scratch tree, so that ../out/ lands in tmp."""
+    (tmp_path / "configs").mkdir()
+    shutil.copytree(SAMPLES, tmp_path / "sample_bvh")
+    return Path(shutil.copy(REPO / "configs" / config, tmp_path / "configs" / config))
+
+
+def test_run_shipped_retime_config(tmp_path):
+    cfg = _copy_project(tmp_path, "retime.yaml")
+    cli("run", cfg, "-q")
+    out = tmp_path / "out" / "retime"
+    assert {"limp_on_6steps.bvh", "limp_on_6steps.bvh.json"} <= set(files_in(out))
+    m = read_bvh(out / "limp_on_6steps.bvh")
+    assert m.n_frames == read_bvh(tmp_path / "sample_bvh" / "walk_6steps.bvh").n_frames
+    assert m.skeleton.names == read_bvh(tmp_path / "sample_bvh" / "walk_limp_left.bvh").skeleton.names
+
+
+def test_run_shipped_blend_config(tmp_path):
+    cfg = _copy_project(tmp_path, "blend.yaml")
+    cli("run", cfg, "-q")
+    out = tmp_path / "out" / "blend"
+    assert "obstacle_half.bvh" in files_in(out)
+    side = json.loads((out / "obstacle_half.bvh.json").read_text())
+    assert side["method"] == "elastic-landmarks" and side["tau"] == 0.5
+
+
+def test_run_default_config_extended_with_a_job(tmp_path):
+    text = (REPO / "configs" / "default.yaml").read_text()
+    head = text[: text.index("\njob:")]  # every documented default, then our own job section
+    cfg = tmp_path / "job.yaml"
+    cfg.write_text(head + f"\njob:\n  kind: retime\n  reference: {A}\n  clip: {B}\n  output: out/r.bvh\n")
+    printed = cli("run", cfg, "-q").stdout.split()
+    assert str(tmp_path / "out" / "r.bvh") in printed
+    assert read_bvh(tmp_path / "out" / "r.bvh").n_frames == read_bvh(A).n_frames
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# errors: one line, exit codes, no partial output
+
+
+def _one_clear_line(result, *needles: str) -> str:
+    assert result.exit_code == 1, result.output
+    lines = [s for s in result.stderr.splitlines() if s.strip() and not s.startswith("warning:")]
+    assert len(lines) == 1, f"expected one line on stderr, got:\n{result.stderr}"
+    assert "Traceback" not in result.output
+    for n in needles:
+        assert n in lines[0], f"{n!r} not in {lines[0]!r}"
+    return lines[0]
+
+
+def test_misspelt_config_key_is_one_line_naming_key_file_and_line(tmp_path):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("blend:\n  tau: 0.5\n  anchorng: true\n")
+    res = cli("blend", A, B, "-o", tmp_path / "x.bvh", "--config", cfg, ok=False)
+    _one_clear_line(res, "anchorng", str(cfg), ":3")
+    assert files_in(tmp_path) == ["bad.yaml"]
+
+
+def test_wrong_config_type_is_one_line(tmp_path):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("match:\n  dp:\n    stencil: many\n")
+    res = cli("retime", "-r", A, B, "-o", tmp_path / "x.bvh", "--config", cfg, ok=False)
+    _one_clear_line(res, "match.dp.stencil", str(cfg), ":3")
+
+
+def test_missing_config_file_is_one_line(tmp_path):
+    missing = tmp_path / "nope.yaml"
+    _one_clear_line(cli("run", missing, ok=False), str(missing))
+    _one_clear_line(cli("inspect", A, "--config", missing, ok=False), str(missing))
+
+
+def test_user_errors_exit_1_without_partial_output(tmp_path):
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    garbage = tmp_path / "garbage.bvh"
+    garbage.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n")
+    cases = {
+        "missing input": ["retime", "-r", A, tmp_path / "missing.bvh", "-o", out_dir / "r.bvh"],
+        "bad BVH": ["retime", "-r", A, garbage, "-o", out_dir / "r.bvh"],
+        "bad BVH in blend": ["blend", garbage, A, "-o", out_dir / "b.bvh"],
+        "bad BVH in compare": ["compare", A, garbage, "-o", out_dir / "cmp"],
+    }
+    for name, args in cases.items():
+        res = cli(*args, ok=False)
+        _one_clear_line(res)
+        assert files_in(out_dir) == [], f"{name}: partial output {files_in(out_dir)}"
+
+
+@pytest.mark.skipif(not BANDAI.is_dir(), reason=f"shared Bandai clips not found at {BANDAI}")
+def test_mismatched_skeletons_exit_1_without_output(tmp_path):
+    res = cli("retime", "-r", A, BANDAI / "dataset-1_walk_normal_001.bvh", "-o", tmp_path / "o" / "r.bvh", "-q",
+              ok=False)
+    _one_clear_line(res)
+    assert files_in(tmp_path) == []
+
+
+def test_usage_errors_exit_2(tmp_path):
+    assert cli("retime", "--no-such-option", ok=False).exit_code == 2
+    assert cli("retime", "-r", A, B, ok=False).exit_code == 2  # missing -o
+    assert cli("blend", A, ok=False).exit_code == 2  # missing CLIP_B
+    assert cli("blend", A, B, "-o", tmp_path / "x.bvh", "--tau", "2", ok=False).exit_code == 2
+    assert cli("no-such-command", ok=False).exit_code == 2
+    assert files_in(tmp_path) == []
+
+
+def test_console_script_config_error_has_no_traceback(tmp_path):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("landmarks:\n  selcet: all\n")
+    exe = Path(sys.executable).with_name("elastic-mocap")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "pipeline.cli"]
+    done = subprocess.run([*cmd, "inspect", str(A), "--config", str(cfg)], capture_output=True, text=True,
+                          timeout=120, cwd=tmp_path)
+    assert done.returncode == 1
+    assert "Traceback" not in done.stderr
+    assert done.stderr.strip().count("\n") == 0 and "selcet" in done.stderr, done.stderr
+    ok = subprocess.run([*cmd, "inspect", str(A)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert ok.returncode == 0 and "walk_6steps" in ok.stdout

@@ -359,8 +359,9 @@ def process_clip(task: dict[str, Any], reference_data: bytes | None = None) -> d
     scattered Dask future). Returns ``{"status", "reason", "files": {role: bytes}, "row", "seconds"}``; never
     raises for a problem of the clip (it is the result), and writes nothing."""
     t0 = time.perf_counter()
-    out: dict[str, Any] = {"name": task["name"], "output": task["output"], "files": {}, "row": {},
-                           "blas_threads": blas_threads()}
+    # blas_threads goes to the summary (not the sidecar): it shows the pin held in every executor.
+    out: dict[str, Any] = {"name": task["name"], "output": task["output"], "files": {},
+                           "row": {"blas_threads": blas_threads()}}
     try:
         import warnings
 

@@ -20,11 +20,29 @@ The terms int |q0|^2 + int |q1|^2 add up to ||q0||^2 + ||q1||^2 on every full pa
 the reported energy adds them back. The reported energy is recomputed along the optimal path (directly from
 q0 and q1, not from the DP table), so it is the energy of the returned phi.
 
-Kernel layout. All cells are stored row by row in a compressed layout: row i holds the nodes
-j in [jlo[i], jhi[i]] at H[hoff[i] + j]. The full grid uses the reachable cone of slopes [1/M, M] (cells outside
-it cannot lie on any path); the banded mode uses a band around an upsampled coarse path; the exact-landmark mode
-uses the cones between consecutive landmark nodes. Because every move has a >= 1, row i depends only on
-earlier rows, so each (row, move) is evaluated as straight loops over j that the compiler vectorises.
+Sweep. Row i of H depends only on earlier rows (every move has a >= 1), so a row is one loop over j that the
+compiler vectorises. Row i is computed on [lo[i], hi[i]]: the cone of slopes [1/M, M] from (0, 0) and to the end
+(full grid; no path leaves it, and every node in it is on some path), a band (banded mode), or the cones between
+consecutive exact landmark nodes. The fast kernel is generated per M (:func:`_kernel_source`): each loop body
+evaluates a group of moves at once, so a G cell that several moves read is loaded once, and equal-weight pieces
+are summed before scaling. Rows whose edges can contain a theta0, and rows next to an exact landmark node, go
+through :func:`_row_generic` (per-move loops with every term); in E_sym the columns next to a theta1 are
+recomputed the same way. Plain float64, no fastmath, one thread: bitwise reproducible. The generated module is
+written once to a cache directory (next to NUMBA_CACHE_DIR) so that numba caches its machine code on disk.
+
+Exact landmarks (lambda = infinity). Landmark i is snapped to the grid node
+(round(theta0_i (n0 - 1)), round(theta1_i (n1 - 1))) and the path must pass through every snapped node: the DP
+runs on each landmark interval (one sweep, moves may not jump over a landmark row). The residuals
+phi(theta0_i) - theta1_i that the snapping leaves (at most half a frame of c1 plus half a frame of c0 times the
+local slope) are reported in ``DPResult.residuals``; consecutive snapped nodes must be joinable with slopes in
+[1/M, M], else ValueError.
+
+Banded mode (coarse-to-fine). Both SRVs are integrated to curves, resampled piecewise-linearly to half the
+segments and transformed back, recursively, until both have at most COARSE_MAX_NODES nodes; that level is solved
+on the full grid. At each finer level the DP runs in a band of +-w cells (default 8) around the upsampled path,
+with G computed only inside the band; where the optimal path touches the band's edge (or no path fits) w is
+doubled and the level redone. A heuristic: on smooth problems the result equals the full-grid optimum; on curves
+without shared structure it can miss it by a few per cent (``band=None`` forces the full grid).
 """
 
 from __future__ import annotations
@@ -240,38 +258,31 @@ def _row_generic(
 
 
 @numba.njit(cache=True, nogil=True)
-def _cell_best(
-    i, j, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
+def _move_value(
+    i, j, m, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
     Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
     lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
 ):  # fmt: skip
-    """(min value, argmin move) over the moves into node (i, j), every term included (scalar)."""
-    K = ma.shape[0]
-    bestv = np.inf
-    bestm = -1
-    for m in range(K):
-        a = ma[m]
-        b = mb[m]
-        k = i - a
-        l = j - b
-        if k < barrier[i] or k < 0 or l < lo[k] or l > hi[k]:
-            continue
-        s = 0.0
-        for p in range(pstart[m], pstart[m + 1]):
-            s += pw[p] * Gbuf[gbase[k + pdu[p] + M] + l + pdv[p]]
-        v = Hbuf[hbase[k + M] + l] + coefs[m] * s
-        for q in range(lt_P[k], lt_P[i]):
-            e = (l + b * (lt_x[q] - k) / a) / N1 - lt_y[q]
-            v += lam * e * e
-        if symmetric:
-            for q in range(ls_seg.shape[0]):
-                if l <= ls_seg[q] < j:
-                    e = (k + a * (ls_x[q] - l) / b) / N0 - ls_y[q]
-                    v += lam * e * e
-        if v < bestv:
-            bestv = v
-            bestm = m
-    return bestv, bestm
+    """H(source) + edge cost (every term) of move m into node (i, j); +inf if the move is not allowed."""
+    a = ma[m]
+    b = mb[m]
+    k = i - a
+    l = j - b
+    if k < barrier[i] or k < 0 or l < lo[k] or l > hi[k]:
+        return np.inf
+    s = 0.0
+    for p in range(pstart[m], pstart[m + 1]):
+        s += pw[p] * Gbuf[gbase[k + pdu[p] + M] + l + pdv[p]]
+    v = Hbuf[hbase[k + M] + l] + coefs[m] * s
+    for q in range(lt_P[k], lt_P[i]):
+        e = (l + b * (lt_x[q] - k) / a) / N1 - lt_y[q]
+        v += lam * e * e
+    if symmetric:
+        for q in range(ls_seg.shape[0]):
+            if l <= ls_seg[q] < j:
+                e = (k + a * (ls_x[q] - l) / b) / N0 - ls_y[q]
+                v += lam * e * e
+    return v
 
 
 @numba.njit(cache=True, nogil=True)
@@ -305,18 +316,43 @@ def _traceback(
     n = 0
     if not Hbuf[hbase[N0 + M] + N1] < np.inf:
         return np.empty((0, 2), dtype=np.int64)
+    K = ma.shape[0]
+    prev = -1
     while True:
         out[n, 0] = i
         out[n, 1] = j
         n += 1
         if i == 0:
             break
-        _v, m = _cell_best(
-            i, j, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-            lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
-        )  # fmt: skip
+        # The move that attains H(i, j): re-evaluated in scalar arithmetic, which can differ from the kernel's
+        # summation order in the last bits, hence the tolerance. Paths are smooth, so the previous move is tried
+        # first; without a move within the tolerance, the smallest value wins.
+        target = Hbuf[hbase[i + M] + j]
+        tol = 1e-12 * (1.0 + abs(target))
+        m = -1
+        if prev >= 0:
+            v = _move_value(
+                i, j, prev, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi,
+                barrier, lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
+            )  # fmt: skip
+            if v <= target + tol:
+                m = prev
+        if m < 0:
+            bestv = np.inf
+            for mm in range(K):
+                v = _move_value(
+                    i, j, mm, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi,
+                    barrier, lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
+                )  # fmt: skip
+                if v <= target + tol:
+                    m = mm
+                    break
+                if v < bestv:
+                    bestv = v
+                    m = mm
         if m < 0:
             return np.empty((0, 2), dtype=np.int64)
+        prev = m
         i -= ma[m]
         j -= mb[m]
     if j != 0:
@@ -383,8 +419,9 @@ def _kernel_source(M: int) -> str:
         "",
         "",
         "@numba.njit(cache=True, nogil=True)",
-        f"def sweep({args}, special, W):",
+        f"def sweep({args}, special, W, pad):",
         "    tv = np.empty(N1 + 2, dtype=np.float64)",
+        "    rowbuf = np.empty(N1 + 2 + pad, dtype=np.float64)",
         "    best = np.empty(N1 + 2, dtype=np.float64)",
         *consts,
         "    for i in range(1, N0 + 1):",
@@ -398,17 +435,19 @@ def _kernel_source(M: int) -> str:
         f"            _row_generic(i, {args}, tv, best, lo[i], hi[i])",
         "        else:",
         "            L = hi[i] - lo[i] + 1",
+        "            # short (band) rows: round the trip count up so the vector loop does all the work; the extra",
+        "            # lanes read slack / neighbouring storage and are discarded",
+        "            Lp = ((L + pad - 1) // pad) * pad",
         f"            c0 = lo[i] - {M}",
     ]
     for r in range(1, M + 1):
         L.append(f"            o = gbase[i - {r} + {M}] + c0")
-        L.append(f"            gr{r} = Gbuf[o : o + L + {M}]")
+        L.append(f"            gr{r} = Gbuf[o : o + Lp + {M}]")
         L.append(f"            o = hbase[i - {r} + {M}] + c0")
-        L.append(f"            h{r} = Hbuf[o : o + L + {M}]")
-    L.append(f"            o = hbase[i + {M}] + lo[i]")
-    L.append("            out = Hbuf[o : o + L]")
+        L.append(f"            h{r} = Hbuf[o : o + Lp + {M}]")
+    L.append("            out = rowbuf[:Lp]")
     for n_pass, grp in enumerate(passes):
-        L.append("            for x in range(L):")
+        L.append("            for x in range(Lp):")
         for r, c in sorted(set().union(*[cells[m] for m in grp])):
             L.append(f"                g{r}_{c} = gr{r}[x + {M - c}]")
         for t, m in enumerate(grp):
@@ -421,6 +460,9 @@ def _kernel_source(M: int) -> str:
             L.append("                out[x] = best_x")
         else:
             L.append("                out[x] = best_x if best_x < out[x] else out[x]")
+    L.append(f"            o = hbase[i + {M}] + lo[i]")
+    L.append("            for x in range(L):")
+    L.append("                Hbuf[o + x] = out[x]")
     L.append("        if symmetric:")
     L.append(f"            _fix_cells(i, {args}, tv, best)")
     return "\n".join(L) + "\n"
@@ -503,6 +545,9 @@ def _path_cross(q0, q1, path, N0, N1):
     return total
 
 
+#: Trip-count padding of the fast kernel on band rows (a multiple of the compiler's vector width x unroll).
+_ROW_PAD = 16
+
 #: Row block of the banded Gram computation (one small BLAS product per block).
 _GRAM_BLOCK = 16
 
@@ -532,16 +577,29 @@ def _band_gram(q0, q1, c_lo, c_hi, gbase, Gbuf):
 
 
 @numba.njit(cache=True, nogil=True)
+def _sumsq(x):
+    """Sum of squares with four interleaved partial sums (a fixed order, so deterministic; not latency-bound)."""
+    n = x.shape[0]
+    s0 = s1 = s2 = s3 = 0.0
+    n4 = n - n % 4
+    for t in range(0, n4, 4):
+        s0 += x[t] * x[t]
+        s1 += x[t + 1] * x[t + 1]
+        s2 += x[t + 2] * x[t + 2]
+        s3 += x[t + 3] * x[t + 3]
+    for t in range(n4, n):
+        s0 += x[t] * x[t]
+    return (s0 + s1) + (s2 + s3)
+
+
+@numba.njit(cache=True, nogil=True)
 def _coarsen_srv(q, n_seg):
     """SRV of the curve of q (integrated exactly, c_{k+1} = c_k + |q_k| q_k / N) resampled piecewise-linearly
     at n_seg + 1 uniform nodes (the coarse levels of the banded mode)."""
     N, d = q.shape
     c = np.zeros((N + 1, d))
     for k in range(N):
-        sp = 0.0
-        for t in range(d):
-            sp += q[k, t] * q[k, t]
-        sp = math.sqrt(sp) / N
+        sp = math.sqrt(_sumsq(q[k])) / N
         for t in range(d):
             c[k + 1, t] = c[k, t] + sp * q[k, t]
     out = np.zeros((n_seg, d))
@@ -554,11 +612,9 @@ def _coarsen_srv(q, n_seg):
         f = x - idx
         for t in range(d):
             cur[t] = c[idx, t] * (1.0 - f) + c[idx + 1, t] * f
-        nv = 0.0
         for t in range(d):
             v[t] = (cur[t] - prev[t]) * n_seg
-            nv += v[t] * v[t]
-        nv = math.sqrt(nv)
+        nv = math.sqrt(_sumsq(v))
         if nv > 0.0:
             sc = 1.0 / math.sqrt(nv)
             for t in range(d):
@@ -705,7 +761,7 @@ def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band
         s_lo, s_hi, W = _storage(lo, hi, M, extra=1)
         g_lo, g_hi, WG = _storage(lo, hi, M, extra=0)
         gbase = np.arange(N0 + M, dtype=np.int64) * WG - g_lo
-        Gbuf = np.zeros((N0 + M) * WG, dtype=np.float64)
+        Gbuf = np.zeros((N0 + M) * WG + _ROW_PAD + WG, dtype=np.float64)  # slack for the padded trip counts
         gb = np.ascontiguousarray(gbase[M:])
         c_lo = np.maximum(g_lo[M:], 0)
         c_hi = np.minimum(g_hi[M:], N1 - 1)
@@ -719,12 +775,18 @@ def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band
         Gp[:M] = 0.0
         Gp[:, :M] = 0.0
         Gp[:, M + N1 :] = 0.0
-        np.matmul(pr.q0, pr.q1.T, out=Gp[M:, M : M + N1])
+        np.matmul(pr.q0, pr.q1.T, out=Gp[M:, M : M + N1])  # BLAS writes straight into the padded buffer
         Gbuf = Gp.reshape(-1)
         gbase = np.arange(N0 + M, dtype=np.int64) * WG + M
     hbase = np.arange(N0 + M + 1, dtype=np.int64) * W - s_lo
-    Hbuf = np.empty((N0 + M + 1) * W, dtype=np.float64)
-    Hbuf[: (M + 1) * W] = np.inf  # padding rows and row 0; the sweep fills each later row's margins
+    if band:
+        # band rows are short: trip counts are padded to _ROW_PAD lanes, whose reads must see defined values
+        Hbuf = np.full((N0 + M + 1) * W + _ROW_PAD + W, np.inf)
+        pad = _ROW_PAD
+    else:
+        Hbuf = np.empty((N0 + M + 1) * W, dtype=np.float64)
+        Hbuf[: (M + 1) * W] = np.inf  # padding rows and row 0; the sweep fills each later row's margins
+        pad = 1
     Hbuf[hbase[M]] = 0.0  # start node (0, 0)
     lm = _landmark_arrays(pr)
     lt_P = lm[0]
@@ -734,7 +796,7 @@ def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band
     lam = float(pr.lam if not pr.exact else 0.0)
     args = (N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
             *lm, lam, bool(pr.symmetric))  # fmt: skip
-    _fast_sweep(M)(*args, special.astype(np.int8), W)
+    _fast_sweep(M)(*args, special.astype(np.int8), W, pad)
     path = _traceback(*args)
     return path, cells
 
@@ -816,7 +878,7 @@ def _solve_banded(
 
 
 def _as_srv(q: np.ndarray, name: str) -> np.ndarray:
-    arr = np.array(q, dtype=np.float64, copy=True)
+    arr = np.asarray(q, dtype=np.float64)  # read only, never written: no copy needed
     if arr.ndim != 2:
         raise ValueError(f"{name} must be a 2-D array (segments, dims), got shape {arr.shape}")
     if arr.shape[0] < 1 or arr.shape[1] < 1:

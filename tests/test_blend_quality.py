@@ -71,14 +71,19 @@ def test_twelve_cycle_blend_has_no_end_pose_drift_with_anchoring(long_pair, sele
 # ---------------------------------------------------------------------------------------------------------------
 # Four methods on synthetic pairs: steps and foot sliding
 
-#: Same step counts in A and B; cadence, stride, limp and an obstacle step differ.
+#: Same step counts in A and B; cadence, stride, limp, an obstacle step and the standing time before and after the
+#: walk differ, so that under the identity warp (linear, elastic) the steps of A and B are out of phase: the case the
+#: landmark-guided warp is for.
 PAIRS = {
-    "4steps": (dict(n_steps=4, cadence=100.0, stride_length=120.0),
-               dict(n_steps=4, cadence=130.0, stride_length=150.0, limp=0.4, seed=2)),
-    "6steps": (dict(n_steps=6, cadence=105.0, stride_length=125.0),
-               dict(n_steps=6, cadence=125.0, stride_length=145.0, limp=0.5, seed=2)),
-    "obstacle": (dict(n_steps=6, cadence=110.0),
-                 dict(n_steps=6, cadence=120.0, stride_length=140.0, obstacle_step=2, seed=2)),
+    "4steps": (dict(n_steps=4, cadence=100.0, stride_length=120.0, start_frames=10, stop_frames=50),
+               dict(n_steps=4, cadence=130.0, stride_length=150.0, limp=0.4, start_frames=60, stop_frames=10,
+                    seed=2)),
+    "6steps": (dict(n_steps=6, cadence=105.0, stride_length=125.0, start_frames=10, stop_frames=50),
+               dict(n_steps=6, cadence=125.0, stride_length=145.0, limp=0.5, start_frames=60, stop_frames=10,
+                    seed=2)),
+    "obstacle": (dict(n_steps=6, cadence=110.0, start_frames=10, stop_frames=50),
+                 dict(n_steps=6, cadence=120.0, stride_length=140.0, obstacle_step=2, start_frames=60,
+                      stop_frames=10, seed=2)),
 }
 
 

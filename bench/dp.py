@@ -67,13 +67,20 @@ def lam_for(q0: np.ndarray, q1: np.ndarray) -> float:
     return LANDMARK_WEIGHT * 0.5 * (np.sum(q0 * q0) / q0.shape[0] + np.sum(q1 * q1) / q1.shape[0])
 
 
+CPU_S: dict[int, float] = {}
+
+
 def best_time(fn, repeats: int) -> tuple[float, object]:
+    """Minimum wall time over ``repeats`` warm calls; the matching minimum CPU time goes to CPU_S[id(result)]."""
     out = fn()  # warm (compiled, caches)
-    ts = []
+    ts, cs = [], []
     for _ in range(repeats):
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         out = fn()
         ts.append(time.perf_counter() - t0)
+        cs.append(time.thread_time() - c0)
+    CPU_S[id(out)] = min(cs)
     return min(ts), out
 
 
@@ -130,7 +137,9 @@ def main() -> int:
     reps = 2 if quick else 7
 
     print(f"elastic DP benchmark: d={D}, landmarks K={THETA0.size}, one thread, Gram matrix inside the timing")
-    print(f"{'n':>6} {'M':>3} {'mode':>7} {'ms':>10} {'cells':>10} {'energy':>14}")
+    print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} CPUs; "
+          "wall ms = min over repeats, cpu ms = min thread CPU time)")  # fmt: skip
+    print(f"{'n':>6} {'M':>3} {'mode':>7} {'wall ms':>10} {'cpu ms':>8} {'cells':>10} {'energy':>14}")
     full_t: dict[tuple[int, int], float] = {}
     full_e: dict[tuple[int, int], float] = {}
     pairs = {}
@@ -148,7 +157,8 @@ def main() -> int:
             t, r = best_time(run, 2 if n > 1000 else reps)
             full_t[(n, M)] = t
             full_e[(n, M)] = r.energy
-            print(f"{n:>6} {M:>3} {'full':>7} {t * 1e3:>10.2f} {r.cells:>10} {r.energy:>14.8f}")
+            print(f"{n:>6} {M:>3} {'full':>7} {t * 1e3:>10.2f} {CPU_S[id(r)] * 1e3:>8.2f} {r.cells:>10} "
+                  f"{r.energy:>14.8f}")  # fmt: skip
 
     band_t: dict[tuple[int, int], float] = {}
     peak_mb: dict[tuple[int, int], float] = {}
@@ -169,7 +179,8 @@ def main() -> int:
             if (n, M) in full_e:
                 rel = abs(r.energy - full_e[(n, M)]) / abs(full_e[(n, M)])
                 extra = f"  |E_band - E_full|/E_full = {rel:.1e}"
-            print(f"{n:>6} {M:>3} {'banded':>7} {t * 1e3:>10.2f} {r.cells:>10} {r.energy:>14.8f}  "
+            print(f"{n:>6} {M:>3} {'banded':>7} {t * 1e3:>10.2f} {CPU_S[id(r)] * 1e3:>8.2f} {r.cells:>10} "
+                  f"{r.energy:>14.8f}  "
                   f"peak {peak_mb[(n, M)]:.1f} MB (tracemalloc){extra}")  # fmt: skip
 
     print()
@@ -200,6 +211,7 @@ def main() -> int:
         print(f"  first call in a fresh process: empty NUMBA_CACHE_DIR {cold:.2f} s (target < 10 s), "
               f"warm cache {warm:.2f} s")  # fmt: skip
 
+    print(f"load average now: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print()
     funcs = None if args.no_fdasrsf else fdasrsf_funcs()
     if funcs is None:

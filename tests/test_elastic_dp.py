@@ -412,6 +412,7 @@ def test_infeasible_slope_names_counts():
         dict(band="wide"),
         dict(band=0),
         dict(M=0),
+        dict(M=13),
     ],
 )
 def test_invalid_inputs(bad):

@@ -63,7 +63,15 @@ from pathlib import Path
 import numba
 import numpy as np
 
-__all__ = ["DPResult", "coprime_stencil", "dp_warp", "AUTO_BAND_CELLS", "DEFAULT_BAND_WIDTH", "COARSE_MAX_NODES"]
+__all__ = [
+    "AUTO_BAND_CELLS",
+    "COARSE_MAX_NODES",
+    "DEFAULT_BAND_WIDTH",
+    "MAX_M",
+    "DPResult",
+    "coprime_stencil",
+    "dp_warp",
+]
 
 _LOG = logging.getLogger(__name__)
 
@@ -73,6 +81,8 @@ AUTO_BAND_CELLS = 4_000_000
 DEFAULT_BAND_WIDTH = 8
 #: The coarse-to-fine recursion halves both grids until both have at most this many nodes.
 COARSE_MAX_NODES = 128
+#: Largest stencil size accepted (M = 12: 91 moves).
+MAX_M = 12
 
 
 @dataclass(frozen=True)
@@ -919,7 +929,8 @@ def dp_warp(
     q1 : (n1 - 1, d) SRV of c1 on s_j = j / (n1 - 1).
     theta0, theta1 : (K,) landmark times in [0, 1] (subframe allowed) on c0 and c1.
     lam : landmark weight lambda >= 0 (see ``energy.landmark_lambda``); ignored when ``exact``.
-    M : stencil size, moves (a, b) coprime with 1 <= a, b <= M (at most 127 moves).
+    M : stencil size, moves (a, b) coprime with 1 <= a, b <= M (1 <= M <= MAX_M; each M compiles its own
+        generated kernel once, a few seconds, cached on disk).
     symmetric : minimise E_sym (adds lam (phi^-1(theta1_i) - theta0_i)^2).
     exact : lambda = infinity. Rule: landmark i is snapped to the grid node
         (round(theta0_i (n0 - 1)), round(theta1_i (n1 - 1))) and the path is constrained to pass through
@@ -948,9 +959,9 @@ def dp_warp(
     th1 = _as_landmarks(theta1, "theta1")
     if th0.shape != th1.shape:
         raise ValueError(f"theta0 and theta1 must have the same length, got {th0.size} and {th1.size}")
-    st = coprime_stencil(M)
-    if st.shape[0] > 127:
-        raise ValueError(f"M={M} gives {st.shape[0]} moves; the int8 move index holds at most 127 (M <= 13)")
+    coprime_stencil(M)  # validates M
+    if M > MAX_M:
+        raise ValueError(f"M={M} is above MAX_M={MAX_M} (the generated kernel's size and compile time grow as M^3)")
     lam = float(lam)
     if not exact and (not math.isfinite(lam) or lam < 0.0):
         raise ValueError(f"lam must be finite and >= 0 (use exact=True for lambda = infinity), got {lam}")

@@ -357,6 +357,23 @@ def _finite(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def gaussian_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
+    """Zero-phase Gaussian smoothing of a 1-D signal (standard deviation ``sigma`` samples, edges held).
+
+    The kernel is truncated at ``round(4 sigma)`` samples, as scipy.ndimage's ``gaussian_filter1d`` with
+    ``mode="nearest"`` does; numpy alone, because importing scipy.ndimage costs a retime process a fifth of a second.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    radius = int(4.0 * sigma + 0.5)
+    if sigma <= 0 or radius == 0 or x.size == 0:
+        return x.copy()
+    k = np.arange(-radius, radius + 1, dtype=np.float64)
+    w = np.exp(-0.5 * (k / sigma) ** 2)
+    w /= w.sum()
+    padded = np.pad(x, radius, mode="edge")
+    return np.convolve(padded, w, mode="valid")
+
+
 def _crossings(f: np.ndarray) -> np.ndarray:
     """Subframe positions of the - to + sign changes of ``f`` (NaN frames never take part)."""
     a, b = f[:-1], f[1:]
@@ -473,9 +490,7 @@ def detect_knee_crossings(motion: Motion, options: LandmarkOptions | None = None
         v = np.gradient(p, dt, axis=0)
         speed = np.linalg.norm(v, axis=1)
         if opts.speed_smooth_s > 0:
-            from scipy.ndimage import gaussian_filter1d
-
-            speed = gaussian_filter1d(speed, opts.speed_smooth_s / dt, mode="nearest")
+            speed = gaussian_smooth(speed, opts.speed_smooth_s / dt)
     else:
         speed = np.zeros(n_used)
         if opts.min_speed_leg_per_s > 0:

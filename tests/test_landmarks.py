@@ -436,3 +436,14 @@ def test_plot_and_json(tmp_path):
     assert d["events_frame"] == [float(x) for x in r.events_frame]
     assert d["knees"] == ["LeftLeg", "RightLeg"] and d["locomotion_joint"] == "Hips"
     assert len(d["f"]) == motion.n_frames and d["rejected"][-1]["reason"] == "example"
+
+
+def test_gaussian_smooth_matches_scipy():
+    from scipy.ndimage import gaussian_filter1d
+
+    from pipeline.landmarks import gaussian_smooth
+
+    x = np.random.default_rng(4).normal(size=300).cumsum()
+    for sigma in (0.3, 1.0, 3.0, 12.5):
+        np.testing.assert_allclose(gaussian_smooth(x, sigma), gaussian_filter1d(x, sigma, mode="nearest"),
+                                   rtol=0, atol=1e-12 * np.abs(x).max())

@@ -33,7 +33,7 @@ def make_clips(folder: Path, n: int, quick: bool) -> tuple[Path, list[int]]:
     """The reference and ``n`` clips (seeded cadence, jitter); returns the reference and the frame counts."""
     base = {"fps": 30.0, "n_steps": 4, "start_frames": 10, "stop_frames": 10} if quick else \
         {"fps": 120.0, "n_steps": 10, "start_frames": 30, "stop_frames": 30}
-    cad0 = 110.0 if quick else 75.0
+    cad0 = 110.0 if quick else 70.0
     ref, _ = generate(GaitParams(cadence=cad0, **base))
     ref_path = folder / "reference.bvh"
     ref_path.write_text(format_bvh(ref, 4))
@@ -101,7 +101,14 @@ def main() -> int:
             print(f"{kind:5s} speed-up 2 vs 1 workers: {ratio:.2f}x ({flag})")
             ok &= ratio >= SPEEDUP_TARGET
         ref_out = outputs(tmp / "out_pool1")
-        same = all(outputs(tmp / f"out_{k}{w}") == ref_out for k in kinds for w in (1, 2))
+        same = True
+        for k in kinds:
+            for w in (1, 2):
+                other = outputs(tmp / f"out_{k}{w}")
+                diff = sorted(f for f in set(ref_out) | set(other) if ref_out.get(f) != other.get(f))
+                if diff:
+                    same = False
+                    print(f"{k}x{w} differs from poolx1 in {len(diff)} file(s), e.g. {diff[:3]}")
         runs = " ".join(f"{k}x{w}" for k in kinds for w in (1, 2))
         print(f"byte-identical: {'yes' if same else 'NO'} ({len(ref_out)} files, {runs})")
         if not args.quick and not ok:

@@ -484,7 +484,7 @@ class PoolExecutor(_Executor):
         self._cf = cf
         self._pool = cf.ProcessPoolExecutor(self.workers, mp_context=mp.get_context(context),
                                             initializer=init_worker)
-        self._futures: set = set()
+        self._futures: dict[Any, str] = {}
 
     def start(self) -> None:
         # Start every worker now (and wait for their warm-up) so that timings are warm.
@@ -492,7 +492,7 @@ class PoolExecutor(_Executor):
 
     def submit(self, task: dict) -> Any:
         fut = self._pool.submit(process_clip, task)
-        self._futures.add(fut)
+        self._futures[fut] = task["output"]
         return fut
 
     def next_result(self) -> tuple[Any, dict]:
@@ -500,8 +500,7 @@ class PoolExecutor(_Executor):
             done, _ = self._cf.wait(self._futures, timeout=0.25, return_when=self._cf.FIRST_COMPLETED)
             if done:
                 fut = next(iter(done))
-                self._futures.discard(fut)
-                return fut, fut.result()
+                return fut, _result_or_failure(fut, self._futures.pop(fut))
 
     def pending(self) -> int:
         return len(self._futures)
@@ -510,6 +509,16 @@ class PoolExecutor(_Executor):
         # Running clips finish (a few seconds at most) and are discarded; queued ones are cancelled.
         self._pool.shutdown(wait=True, cancel_futures=cancel)
         self._futures.clear()
+
+
+def _result_or_failure(fut: Any, output: str) -> dict[str, Any]:
+    """A future's result; a worker that died (or a task the scheduler lost) is that clip's failure only."""
+    try:
+        return fut.result()
+    except Exception as exc:  # noqa: BLE001 - BrokenProcessPool, KilledWorker, CancelledError, ...
+        msg = str(exc).splitlines()[0] if str(exc) else ""
+        return {"name": output, "output": output, "files": {}, "row": {}, "status": "failed",
+                "reason": f"worker error: {type(exc).__name__}: {msg}", "seconds": None}
 
 
 def _noop(_x: int) -> int:
@@ -554,7 +563,7 @@ class DaskExecutor(_Executor):
         self._client.register_plugin(_dask_setup_plugin_class()(), name="elastic-mocap-setup")
         self.workers = max(1, sum(self._client.nthreads().values()))
         self._ac = as_completed()
-        self._futures: set = set()
+        self._futures: dict[Any, str] = {}
         self._ref: dict[str, Any] = {}
 
     def start(self) -> None:
@@ -570,13 +579,12 @@ class DaskExecutor(_Executor):
         # pure=False: an identical resubmission (a retry) must run again, not reuse a cached result.
         fut = self._client.submit(process_clip, task, ref, pure=False)
         self._ac.add(fut)
-        self._futures.add(fut)
+        self._futures[fut] = task["output"]
         return fut
 
     def next_result(self) -> tuple[Any, dict]:
         fut = next(self._ac)
-        self._futures.discard(fut)
-        res = fut.result()
+        res = _result_or_failure(fut, self._futures.pop(fut))
         fut.release()
         return fut, res
 
@@ -978,9 +986,17 @@ def _record(res: dict[str, Any], row: dict[str, Any], info: dict[str, Any], out_
         return
     names = _output_names(res["output"], "usd" in res["files"])
     written = {}
-    for role, data in res["files"].items():
-        write_bytes_atomic(output_target(out_root, names[role]), data)
-        written[names[role]] = _sha(data)
+    try:
+        for role, data in res["files"].items():
+            write_bytes_atomic(output_target(out_root, names[role]), data)
+            written[names[role]] = _sha(data)
+    except (OSError, BatchError) as exc:
+        row.update(status="failed", reason=f"writing outputs: {exc}")
+        for rel in written:
+            with suppress(OSError):
+                output_target(out_root, rel).unlink()
+        state["clips"].pop(res["output"], None)
+        return
     stored_row = {k: v for k, v in row.items() if k not in ("status", "reason", "hash")}
     state["clips"][res["output"]] = {"hash": info["hash"], "status": "done", "files": written, "row": stored_row}
     save_state(out_root, state)

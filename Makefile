@@ -37,6 +37,10 @@ demo: install
 samples: install
 	$(BIN)/python -m pipeline.synth_samples sample_bvh
 
+retime: install
+	@test -n "$(REF)" -a -n "$(DIR)" || { echo "usage: make retime REF=ref.bvh DIR=clips/ [OUT=out/retimed] [ARGS='--workers 2']"; exit 2; }
+	$(BIN)/elastic-mocap batch --reference $(REF) $(DIR) $(or $(OUT),out/retimed) $(ARGS)
+
 figures: install
 	$(BIN)/elastic-mocap curves -o out/figures --resolution full
 

@@ -84,13 +84,14 @@ def best_time(fn, repeats: int) -> tuple[float, object]:
     return min(ts), out
 
 
-def cold_compile_seconds() -> tuple[float, float]:
-    """First call (import + compile/load + tiny DP) in a fresh process with an empty cache dir, then warm."""
+def cold_compile_seconds(M: int) -> tuple[float, float]:
+    """First call (import + compile/load + a full-grid and a banded DP) in a fresh process with an empty cache
+    dir, then the same in a second process with that (now warm) cache."""
     code = (
         "import time; t=time.perf_counter(); import numpy as np; from pipeline.elastic.dp import dp_warp; "
-        "r=np.random.default_rng(0); q0=r.normal(size=(40,3)); q1=r.normal(size=(40,3)); "
-        "dp_warp(q0,q1,[0.5],[0.5],lam=1.0,M=7,band=None); "
-        "dp_warp(q0,q1,[0.5],[0.5],lam=1.0,M=7,band=4,symmetric=True); "
+        "r=np.random.default_rng(0); q0=r.normal(size=(300,3)); q1=r.normal(size=(300,3)); "
+        f"dp_warp(q0,q1,[0.5],[0.5],lam=1.0,M={M},band=None); "
+        f"dp_warp(q0,q1,[0.5],[0.5],lam=1.0,M={M},band=4,symmetric=True); "
         "print(time.perf_counter()-t)"
     )
     out = []
@@ -207,9 +208,10 @@ def main() -> int:
     if quick:
         print("  cold compile: skipped in --quick")
     else:
-        cold, warm = cold_compile_seconds()
-        print(f"  first call in a fresh process: empty NUMBA_CACHE_DIR {cold:.2f} s (target < 10 s), "
-              f"warm cache {warm:.2f} s")  # fmt: skip
+        for M in (6, 7, 10):
+            cold, warm = cold_compile_seconds(M)
+            print(f"  first call (full + banded, M={M}) in a fresh process: empty NUMBA_CACHE_DIR {cold:.2f} s "
+                  f"(target < 10 s), warm cache {warm:.2f} s")  # fmt: skip
 
     print(f"load average now: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print()

@@ -11,12 +11,18 @@ from pathlib import Path
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (parent folders are created); returns the path."""
+    """Write ``data`` to ``path`` atomically (parent folders are created, the mode of a replaced file is kept)."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
-        os.fchmod(fd, 0o644)  # mkstemp's 0600 would make outputs unreadable to the rest of a studio
+        # mkstemp makes 0600, which would hide outputs from the rest of a studio: keep the mode of the file being
+        # replaced, else an ordinary 0644.
+        try:
+            mode = os.stat(target).st_mode & 0o777
+        except FileNotFoundError:
+            mode = 0o644
+        os.fchmod(fd, mode)
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.atomic import write_bytes_atomic
 from pipeline.motion import CHANNEL_NAMES, EndSite, Joint, Motion, Skeleton
 
 __all__ = ["BVHError", "BVHWarning", "format_bvh", "parse_bvh", "read_bvh", "write_bvh"]
@@ -646,24 +646,4 @@ def write_bvh(motion: Motion, path: str | os.PathLike, precision: int = 6) -> No
     The text is formatted first, written to a temporary file in the target's directory and moved over the
     target with ``os.replace``, so a reader never sees a partial file and an error leaves no file behind.
     """
-    data = format_bvh(motion, precision).encode("utf-8")
-    target = Path(path)
-    directory = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        try:
-            mode = os.stat(target).st_mode & 0o777
-        except FileNotFoundError:
-            mode = 0o644  # mkstemp makes 0600; a BVH is an ordinary shareable file
-        os.chmod(tmp, mode)
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    write_bytes_atomic(path, format_bvh(motion, precision).encode("utf-8"))

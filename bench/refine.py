@@ -19,55 +19,18 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.special import erf
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline.elastic.align import AlignOptions, align  # noqa: E402
 from pipeline.elastic.energy import data_energy  # noqa: E402
-from pipeline.elastic.srv import srv  # noqa: E402
+from pipeline.elastic.warp_cases import smooth_gamma, strong_gamma, warped_pair  # noqa: E402
 
 TARGET = 1e-4  # DESIGN.md section 7, at n = 1000 after refinement
 
 
-def smooth_function(t: np.ndarray, d: int, seed: int) -> np.ndarray:
-    """A smooth seeded curve: a drift plus four sinusoids per coordinate."""
-    rng = np.random.default_rng(seed)
-    out = np.outer(t, rng.normal(size=d) + 1.0)
-    for f in range(1, 5):
-        a = rng.normal(size=d) / f**1.5
-        ph = rng.uniform(0.0, 2.0 * np.pi, size=d)
-        out += a * np.sin(np.pi * f * t[:, None] + ph)
-    return out
-
-
-def smooth_gamma(s: np.ndarray) -> np.ndarray:
-    return s + 0.3 * np.sin(2.0 * np.pi * s) / (2.0 * np.pi)
-
-
-def strong_gamma(s: np.ndarray) -> np.ndarray:
-    mu, w = 0.55, 0.0873
-    z = w * np.sqrt(2.0)
-
-    def g(x):
-        return 0.3 * x + 3.2 * w * np.sqrt(np.pi / 2.0) * (erf((x - mu) / z) - erf(-mu / z))
-
-    return g(s) / g(1.0)
-
-
-def inverse(g, t: np.ndarray) -> np.ndarray:
-    lo, hi = np.zeros_like(t), np.ones_like(t)
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        below = g(mid) < t
-        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
-    return 0.5 * (lo + hi)
-
-
 def pair(n: int, d: int, gamma, seed: int = 3):
-    c0 = smooth_function(np.linspace(0.0, 1.0, n), d, seed)
-    c1 = smooth_function(gamma(np.linspace(0.0, 1.0, n)), d, seed)
-    return srv(c0), srv(c1), inverse(gamma, np.linspace(0.0, 1.0, n))
+    return warped_pair(n, n, d, gamma, seed)
 
 
 def main(argv: list[str] | None = None) -> int:

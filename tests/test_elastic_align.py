@@ -9,57 +9,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.special import erf
 
 from pipeline.elastic.align import Alignment, AlignOptions, align
 from pipeline.elastic.energy import landmark_energy, landmark_lambda, symmetric_energy
-from pipeline.elastic.srv import srv
+from pipeline.elastic.warp_cases import WARPS, smooth_gamma, strong_gamma, warped_pair
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 200  # test size; bench/refine.py measures n = 1000
 
 
-def _smooth_function(t: np.ndarray, d: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    out = np.outer(t, rng.normal(size=d) + 1.0)  # a drift keeps |c'| away from 0
-    for f in range(1, 5):
-        a = rng.normal(size=d) / f**1.5
-        ph = rng.uniform(0.0, 2.0 * np.pi, size=d)
-        out += a * np.sin(np.pi * f * t[:, None] + ph)
-    return out
-
-
-def _smooth_gamma(s: np.ndarray) -> np.ndarray:
-    return s + 0.3 * np.sin(2.0 * np.pi * s) / (2.0 * np.pi)  # slopes 0.7 .. 1.3
-
-
-def _strong_gamma(s: np.ndarray) -> np.ndarray:
-    # gamma' = 0.3 + 3.2 exp(-(s - mu)^2 / (2 w^2)) before normalisation: slopes 0.3 .. 3.5.
-    mu, w = 0.55, 0.0873
-    z = w * np.sqrt(2.0)
-
-    def g(x):
-        return 0.3 * x + 3.2 * w * np.sqrt(np.pi / 2.0) * (erf((x - mu) / z) - erf(-mu / z))
-
-    return g(s) / g(1.0)
-
-
-def _inverse(g, t: np.ndarray) -> np.ndarray:
-    lo, hi = np.zeros_like(t), np.ones_like(t)
-    for _ in range(60):  # bisection: independent of the code under test
-        mid = 0.5 * (lo + hi)
-        below = g(mid) < t
-        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
-    return 0.5 * (lo + hi)
-
-
 def _pair(n: int, d: int, gamma, seed: int = 3):
-    c0 = _smooth_function(np.linspace(0.0, 1.0, n), d, seed)
-    c1 = _smooth_function(gamma(np.linspace(0.0, 1.0, n)), d, seed)
-    return srv(c0), srv(c1), _inverse(gamma, np.linspace(0.0, 1.0, n))
-
-
-WARPS = {"smooth": _smooth_gamma, "strong": _strong_gamma}
+    return warped_pair(n, n, d, gamma, seed)
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +98,7 @@ def test_large_landmark_weights_drive_residuals_to_zero(warp):
 
 
 def test_exact_landmark_mode_hits_subframe_landmarks():
-    q0, q1, truth = _pair(N, 3, _strong_gamma)
+    q0, q1, truth = _pair(N, 3, strong_gamma)
     th0, th1 = _landmarks(truth)
     al = align(q0, q1, th0, th1, options=AlignOptions(exact_landmarks=True))
     dp_frames = np.max(np.abs(np.interp(th0, np.linspace(0, 1, N), al.dp_phi) - th1)) * (N - 1)
@@ -148,7 +108,7 @@ def test_exact_landmark_mode_hits_subframe_landmarks():
 
 
 def test_symmetric_mode_uses_the_symmetric_energy():
-    q0, q1, truth = _pair(N, 3, _smooth_gamma)
+    q0, q1, truth = _pair(N, 3, smooth_gamma)
     th0, th1 = _landmarks(truth)
     al = align(q0, q1, th0, th1, landmark_weight=1e6, options=AlignOptions(symmetric=True))
     e = symmetric_energy(q0, q1, al.phi, th0, th1, al.lam)
@@ -159,14 +119,14 @@ def test_symmetric_mode_uses_the_symmetric_energy():
 
 
 def test_without_refinement_the_dp_warp_is_returned():
-    q0, q1, _ = _pair(N, 3, _smooth_gamma)
+    q0, q1, _ = _pair(N, 3, smooth_gamma)
     al = align(q0, q1, options=AlignOptions(refine=False))
     assert al.winner == "dp" and al.refined_energy is None and al.iterations == 0
     np.testing.assert_array_equal(al.phi, al.dp_phi)
 
 
 def test_invalid_inputs_raise_value_error():
-    q0, q1, _ = _pair(40, 3, _smooth_gamma)
+    q0, q1, _ = _pair(40, 3, smooth_gamma)
     bad = q0.copy()
     bad[5, 2] = np.nan
     with pytest.raises(ValueError, match="NaN"):
@@ -186,7 +146,7 @@ def test_invalid_inputs_raise_value_error():
 
 
 def test_inputs_are_not_modified():
-    q0, q1, truth = _pair(60, 3, _strong_gamma)
+    q0, q1, truth = _pair(60, 3, strong_gamma)
     th0, th1 = np.array([0.3, 0.6]), np.array([0.35, 0.58])
     copies = [x.copy() for x in (q0, q1, th0, th1)]
     align(q0, q1, th0, th1, options=AlignOptions(symmetric=True))

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.special import erf
 
 from pipeline.elastic.energy import landmark_energy, landmark_lambda, symmetric_energy
 from pipeline.elastic.refine import (
@@ -14,51 +13,15 @@ from pipeline.elastic.refine import (
     psi_from_phi,
     refine_warp,
 )
-from pipeline.elastic.srv import srv
+from pipeline.elastic.warp_cases import inverse_warp, smooth_gamma, strong_gamma, warped_pair
 
 # ---------------------------------------------------------------------------------------------------------------
 # test curves: c1 = c0 o gamma with a known gamma (c0 a smooth function, sampled at c1's warped times)
 # ---------------------------------------------------------------------------------------------------------------
 
 
-def _smooth_function(t: np.ndarray, d: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    out = np.outer(t, rng.normal(size=d) + 1.0)  # a drift keeps |c'| away from 0
-    for f in range(1, 5):
-        a = rng.normal(size=d) / f**1.5
-        ph = rng.uniform(0.0, 2.0 * np.pi, size=d)
-        out += a * np.sin(np.pi * f * t[:, None] + ph)
-    return out
-
-
-def _smooth_gamma(s: np.ndarray) -> np.ndarray:
-    return s + 0.3 * np.sin(2.0 * np.pi * s) / (2.0 * np.pi)  # slopes 0.7 .. 1.3
-
-
-def _strong_gamma(s: np.ndarray) -> np.ndarray:
-    # gamma' = 0.3 + 3.2 exp(-(s - mu)^2 / (2 w^2)) (before normalisation): slopes from 0.3 to 3.5.
-    mu, w = 0.55, 0.0873
-    z = w * np.sqrt(2.0)
-
-    def g(x):
-        return 0.3 * x + 3.2 * w * np.sqrt(np.pi / 2.0) * (erf((x - mu) / z) - erf(-mu / z))
-
-    return g(s) / g(1.0)
-
-
-def _inverse(g, t: np.ndarray) -> np.ndarray:
-    lo, hi = np.zeros_like(t), np.ones_like(t)
-    for _ in range(60):  # bisection to 1e-18: independent of the code under test
-        mid = 0.5 * (lo + hi)
-        below = g(mid) < t
-        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
-    return 0.5 * (lo + hi)
-
-
 def _pair(n0: int, n1: int, d: int, gamma, seed: int = 3):
-    c0 = _smooth_function(np.linspace(0.0, 1.0, n0), d, seed)
-    c1 = _smooth_function(gamma(np.linspace(0.0, 1.0, n1)), d, seed)
-    return srv(c0), srv(c1), _inverse(gamma, np.linspace(0.0, 1.0, n0))
+    return warped_pair(n0, n1, d, gamma, seed)
 
 
 def _random_psi(rng: np.random.Generator, m: int) -> np.ndarray:
@@ -184,10 +147,10 @@ def test_landmark_gradient_has_the_continuous_form():
 def test_refinement_recovers_a_known_warp_and_never_increases_energy():
     """From a coarse (DP-like) start, the warp converges to gamma^-1 within the grid's discretisation."""
     n = 200
-    q0, q1, truth = _pair(n, n, 3, _strong_gamma)
+    q0, q1, truth = _pair(n, n, 3, strong_gamma)
     coarse = np.linspace(0.0, 1.0, 9)
     t = np.linspace(0.0, 1.0, n)
-    start = np.interp(t, coarse, _inverse(_strong_gamma, coarse))
+    start = np.interp(t, coarse, inverse_warp(strong_gamma, coarse))
     assert np.max(np.abs(start - truth)) > 5e-3
     res = refine_warp(q0, q1, start)
     assert res.total <= res.initial_total
@@ -204,7 +167,7 @@ def test_exact_model_minimises_the_exact_energy():
     """model="exact" descends on energy.py's energy itself: it ends below the energy of gamma^-1 and below
     the smoothed model's warp (whose exact energy is judged, never minimised)."""
     n = 120
-    q0, q1, truth = _pair(n, n, 3, _smooth_gamma)
+    q0, q1, truth = _pair(n, n, 3, smooth_gamma)
     start = np.linspace(0.0, 1.0, n)
     exact = refine_warp(q0, q1, start, model="exact", max_iter=400)
     smooth = refine_warp(q0, q1, start, model="smoothed")
@@ -240,7 +203,7 @@ def test_energy_never_increases_from_any_start(symmetric):
 def test_min_and_max_slope_are_respected():
     """The strong warp wants slopes 0.29 .. 3.3: bounds [0.5, 2] must hold on every returned segment."""
     n = 120
-    q0, q1, _ = _pair(n, n, 3, _strong_gamma)
+    q0, q1, _ = _pair(n, n, 3, strong_gamma)
     start = np.linspace(0.0, 1.0, n)
     res = refine_warp(q0, q1, start, min_slope=0.5, max_slope=2.0, max_iter=200)
     slopes = np.diff(res.phi) * (n - 1)
@@ -255,7 +218,7 @@ def test_min_and_max_slope_are_respected():
 
 def test_large_landmark_weight_drives_residuals_to_zero():
     n = 150
-    q0, q1, _ = _pair(n, n, 3, _smooth_gamma)
+    q0, q1, _ = _pair(n, n, 3, smooth_gamma)
     th0, th1 = np.array([0.3, 0.62]), np.array([0.35, 0.6])
     start = np.linspace(0.0, 1.0, n)
     for symmetric in (False, True):

@@ -367,6 +367,21 @@ def test_banded_exact_and_symmetric_match_full():
         assert abs(bd.energy - full.energy) <= 1e-6 * abs(full.energy)
 
 
+def test_banded_without_shared_structure_is_valid():
+    """Banding is a heuristic: on unrelated curves it returns a valid stencil path, never below the optimum."""
+    rng = np.random.default_rng(11)
+    q0 = rng.normal(size=(299, 3))
+    q1 = rng.normal(size=(299, 3))
+    full = dp_warp(q0, q1, M=6, band=None)
+    bd = dp_warp(q0, q1, M=6, band=4)
+    assert bd.energy >= full.energy - 1e-9 * norms(q0, q1)
+    steps = np.diff(bd.path, axis=0)
+    moves = {tuple(m) for m in coprime_stencil(6).tolist()}
+    assert all(tuple(s) in moves for s in steps.tolist())
+    ref = landmark_energy(q0, q1, bd.phi, [], [], 0.0).total
+    assert abs(bd.energy - ref) <= 1e-9 * norms(q0, q1)
+
+
 def test_auto_band_switch(monkeypatch):
     import pipeline.elastic.dp as dpmod
 

@@ -722,7 +722,7 @@ class _Problem:
 
 
 def _landmark_arrays(pr: _Problem) -> tuple[np.ndarray, ...]:
-    """Kernel landmark arrays (see :func:`_dp_sweep`); empty in exact mode (there lambda = infinity)."""
+    """Kernel landmark arrays (see :func:`_row_generic`); empty in exact mode (there lambda = infinity)."""
     N0, N1 = pr.N0, pr.N1
     if pr.exact or pr.theta0.size == 0 or pr.lam == 0.0:
         e_i = np.zeros(0, dtype=np.int64)

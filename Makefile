@@ -26,12 +26,12 @@ bench: install
 	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 demo: install
-	$(BIN)/elastic-mocap inspect sample_bvh/walk_6steps.bvh sample_bvh/walk_limp_left.bvh
-	$(BIN)/elastic-mocap retime --reference sample_bvh/walk_6steps.bvh sample_bvh/walk_limp_left.bvh \
+	$(BIN)/elastic-mocap inspect sample_bvh/walk_6steps.bvh sample_bvh/walk_limp_late.bvh
+	$(BIN)/elastic-mocap retime --reference sample_bvh/walk_6steps.bvh sample_bvh/walk_limp_late.bvh \
 		-o out/retime/limp_on_6steps.bvh --usd out/retime/limp_on_6steps.usda --warp-out out/retime/warp.csv
 	$(BIN)/elastic-mocap blend sample_bvh/walk_6steps.bvh sample_bvh/walk_obstacle.bvh --tau 0.5 \
 		-o out/blend/obstacle_half.bvh --usd out/blend/obstacle_half.usda
-	$(BIN)/elastic-mocap compare sample_bvh/walk_6steps.bvh sample_bvh/walk_limp_left.bvh -o out/compare
+	$(BIN)/elastic-mocap compare sample_bvh/walk_6steps.bvh sample_bvh/walk_limp_late.bvh -o out/compare
 	@echo "demo outputs are in out/ (open the .bvh in Blender, the .usda in usdview, the .png figures in out/compare)"
 
 samples: install

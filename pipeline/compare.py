@@ -131,7 +131,6 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
             if tau == 0.5:
                 mid[method] = res.motion
     table = format_table(rows)
-    say("\n" + table)
     written.append(write_bytes_atomic(out_dir / "table.txt", (table + "\n").encode()))
     written.append(write_bytes_atomic(
         out_dir / "metrics.json", (json.dumps(all_metrics, indent=1, sort_keys=True, default=_json) + "\n").encode()))

@@ -21,6 +21,10 @@ SAMPLES: dict[str, GaitParams] = {
                             start_frames=15, stop_frames=15, jitter_deg=0.2, seed=3),
     "walk_limp_left": GaitParams(n_steps=6, limp=0.7, limp_side="left", fps=60.0, start_frames=15,
                                  stop_frames=15, jitter_deg=0.2, seed=4),
+    # Starts later, walks faster and limps: its steps are out of phase with walk_6steps under a uniform stretch,
+    # the case the landmark-guided warp is for (the pair `make demo` retimes and compares).
+    "walk_limp_late": GaitParams(n_steps=6, cadence=125.0, stride_length=145.0, limp=0.5, limp_side="right",
+                                 fps=60.0, start_frames=60, stop_frames=10, jitter_deg=0.2, seed=8),
     "walk_obstacle": GaitParams(n_steps=6, obstacle_step=2, fps=60.0, start_frames=15, stop_frames=15,
                                 jitter_deg=0.2, seed=5),
     "walk_turning": GaitParams(n_steps=6, turn_rate_deg_per_step=15.0, heading_deg=30.0, fps=60.0,

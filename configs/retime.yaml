@@ -1,4 +1,4 @@
-# elastic-mocap run configs/retime.yaml: retime the limping walk onto the 6-step walk (sample clips).
+# elastic-mocap run configs/retime.yaml: retime the late-starting, limping walk onto the 6-step walk (samples).
 # Every key not given here keeps its default (configs/default.yaml documents them all).
 # Paths in `job` are relative to this file.
 
@@ -15,5 +15,5 @@ export:
 job:
   kind: retime
   reference: ../sample_bvh/walk_6steps.bvh      # A: the timing to follow
-  clip: ../sample_bvh/walk_limp_left.bvh        # B: the clip to retime
+  clip: ../sample_bvh/walk_limp_late.bvh        # B: the clip to retime
   output: ../out/retime/limp_on_6steps.bvh      # plus .bvh.json sidecar, .usda, .warp.json

@@ -9,6 +9,7 @@ so that outputs are reproducible) goes to the ``OUT.bvh.json`` sidecar and to th
 from __future__ import annotations
 
 import json
+import os
 import time
 import warnings
 from collections.abc import Callable
@@ -282,7 +283,7 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
         raise ValueError(f"{path}: job.{missing[0]} is required for `run`")
 
     def resolve(p: Path) -> Path:
-        return p if p.is_absolute() else (base / p)
+        return p if p.is_absolute() else Path(os.path.normpath(base / p))
 
     ref, clip, out = resolve(job.reference), resolve(job.clip), resolve(job.output)
     if job.kind == "retime":

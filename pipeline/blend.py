@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -46,7 +46,6 @@ class BlendResult:
     zero_crossings: int
     output_times_a: np.ndarray  # A's normalised time shown at each output frame
     landmarks_out_frames: np.ndarray
-    notes: list[str] = field(default_factory=list)
 
     def summary(self) -> dict:
         out = {
@@ -56,7 +55,6 @@ class BlendResult:
             "anchor_corrections_max": float(self.anchor_corrections.max()) if self.anchor_corrections.size else 0.0,
             "zero_crossings": self.zero_crossings,
             "landmarks_out_frames": [float(x) for x in self.landmarks_out_frames],
-            "notes": list(self.notes),
         }
         if self.match is not None:
             out["match"] = self.match.summary()
@@ -111,7 +109,6 @@ def blend_pair(
     blend_config = blend_config or BlendConfig()
     match_config = match_config or MatchConfig()
     ca, cb = curves if curves is not None else unroll_pair(motion_a, motion_b, unroll_options)
-    notes: list[str] = []
     la = np.asarray(landmarks_a_frames, dtype=np.float64)
     lb = np.asarray(landmarks_b_frames, dtype=np.float64)
 
@@ -185,7 +182,7 @@ def blend_pair(
         out = roll(blended, motion_a)
     out = _place_locomotion(out, ca, loco_world)
     lm_out = _landmarks_out(la, ca.n_frames, shown)
-    return BlendResult(out, method, float(tau), match, cblend.corrections, cblend.zero_crossings, shown, lm_out, notes)
+    return BlendResult(out, method, float(tau), match, cblend.corrections, cblend.zero_crossings, shown, lm_out)
 
 
 def blend_knots(n_a: int, n_b: int, w_grid: np.ndarray, w_phi: np.ndarray, anchors: np.ndarray) -> np.ndarray:

@@ -495,6 +495,30 @@ def _kernel_dir() -> Path:
     raise RuntimeError(f"no writable directory for the generated DP kernels among {cands}")
 
 
+def _load_numba_registries() -> None:
+    """Import numba's lazily loaded implementation registries without its BLAS probe importing scipy.linalg.
+
+    Why: the first call of any numba function in a process, cached or not, runs ``CPUContext.refresh()``, which
+    imports ``numba.np.arraymath``; at import that module probes for BLAS (``_check_blas`` ->
+    ``import scipy.linalg.cython_blas``), which imports all of scipy.linalg: 0.1-0.5 s of a retime process that
+    otherwise never imports scipy. None of our kernels needs the probe's answer (it only selects the inner
+    product that ``np.correlate`` / ``np.convolve`` compile to); np.dot in :func:`_band_gram` resolves the BLAS
+    routine from scipy.linalg.cython_blas at its first call, at run time, independently of the probe. So the
+    probe is made to fail fast (a ``None`` entry in sys.modules makes that one import raise ImportError without
+    importing scipy), then the entry is removed again. Nothing is done when scipy.linalg or numba's registries
+    are already loaded (e.g. in batch workers, which import scipy.linalg for threadpoolctl).
+    """
+    blas = "scipy.linalg.cython_blas"
+    if "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules or blas in sys.modules:
+        return
+    sys.modules[blas] = None  # type: ignore[assignment]
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        if blas in sys.modules and sys.modules[blas] is None:
+            del sys.modules[blas]
+
+
 @functools.lru_cache(maxsize=16)
 def _fast_sweep(M: int) -> Callable[..., None]:
     """The generated ``sweep`` for stencil M, written once as a module file so numba can cache it on disk.
@@ -988,6 +1012,7 @@ def dp_warp(
         raise ValueError(f"band must be 'auto', None or a positive int, got {band!r}")
 
     pr = _Problem(q0, q1, th0, th1, lam, int(M), bool(symmetric), bool(exact))
+    _load_numba_registries()  # before the first kernel call (see there)
     if banded:
         path, cells, w_final = _solve_banded(pr, w0, log)
     else:

@@ -101,6 +101,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 __all__ = [
@@ -213,6 +214,11 @@ class _Problem:
         der = qj * (6.0 * u - 6.0 * u2) + vj * (3.0 * u2 - 4.0 * u + 1.0) + vk * (3.0 * u2 - 2.0 * u)
         return val, der
 
+    def _smoothed_terms(self, j: np.ndarray, off: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Smoothed model: D_k (segments, d) and q1s(phi_k) (nodes, d), fused in one pass (:func:`_smoothed_dk`);
+        bitwise equal to :meth:`_hermite` and the numpy expression for D_k (same operations in the same order)."""
+        return _smoothed_dk(self.q1, self.v1, self.cum_q1, j, off / self.h1, self.h1)
+
     def energy_parts(
         self, phi: np.ndarray, want_grad: bool, smooth: bool = False
     ) -> tuple[float, float, np.ndarray | None]:
@@ -230,8 +236,8 @@ class _Problem:
             return np.inf, np.inf, None
         same = j0 == j1
         if smooth:
-            val, q1_at = self._hermite(j, off / h1)
-            dk = (self.cum_q1[j1] - self.cum_q1[j0]) + h1 * (val[1:] - val[:-1])
+            # = (cum_q1[j1] - cum_q1[j0]) + h1 (val[1:] - val[:-1]) with (val, q1_at) = self._hermite(j, off / h1)
+            dk, q1_at = self._smoothed_terms(j, off)
             q1_right, q1_left = q1_at[1:], q1_at[:-1]
         else:
             # D_k = Q1(phi_k+1) - Q1(phi_k); exact product when both ends lie in one q1 segment (no
@@ -318,6 +324,50 @@ class _Problem:
         suffix = np.cumsum(g[:, ::-1], axis=1)[:, ::-1]
         inner = suffix[:, 1:] - (g @ phi)[:, None]
         return (2.0 / float(np.sum(psi**2))) * psi[None, :] * inner / h0
+
+
+@numba.njit(cache=True, nogil=True)
+def _smoothed_dk(q1, v1, cum_q1, j, u, h1):
+    """Fused smoothed-model terms of :meth:`_Problem.energy_parts` at the nodes phi_k = s_j[k] + u[k] h1.
+
+    Returns (dk, der): dk[k] = (Q1(s_j[k+1]) - Q1(s_j[k])) + h1 (val[k+1] - val[k]) = D_k with the cubic Hermite
+    Q1s, der[k] = q1s(phi_k), where val, der are :meth:`_Problem._hermite`'s. Every element is computed with the
+    same float64 operations in the same order as that numpy code (no fastmath, no reassociation), so the result
+    is bitwise identical; it only avoids the ~15 (nodes, d) temporaries and the three row gathers.
+    """
+    n = j.shape[0]
+    d = q1.shape[1]
+    val = np.empty((n, d))
+    der = np.empty((n, d))
+    for k in range(n):
+        jj = j[k]
+        uk = u[k]
+        u2 = uk * uk
+        u3 = u2 * uk
+        wa = 3.0 * u2 - 2.0 * u3
+        wb = u3 - 2.0 * u2 + uk
+        wc = u3 - u2
+        da = 6.0 * uk - 6.0 * u2
+        db = 3.0 * u2 - 4.0 * uk + 1.0
+        dc = 3.0 * u2 - 2.0 * uk
+        qr = q1[jj]
+        vr = v1[jj]
+        vs = v1[jj + 1]
+        out_v = val[k]
+        out_d = der[k]
+        for c in range(d):  # row views: a plain loop the compiler vectorises
+            out_v[c] = qr[c] * wa + vr[c] * wb + vs[c] * wc
+            out_d[c] = qr[c] * da + vr[c] * db + vs[c] * dc
+    dk = np.empty((n - 1, d))
+    for k in range(n - 1):
+        c1 = cum_q1[j[k + 1]]
+        c0 = cum_q1[j[k]]
+        v_next = val[k + 1]
+        v_here = val[k]
+        out = dk[k]
+        for c in range(d):
+            out[c] = (c1[c] - c0[c]) + h1 * (v_next[c] - v_here[c])
+    return dk, der
 
 
 def phi_from_psi(psi: np.ndarray) -> np.ndarray:

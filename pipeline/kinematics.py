@@ -16,6 +16,9 @@ equal rotations give equal quaternions.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -29,6 +32,7 @@ __all__ = [
     "end_site_positions",
     "euler_to_matrix",
     "forward_kinematics",
+    "kinematics_memo",
     "local_rotations",
     "local_translations",
     "matrix_from_quat_wxyz",
@@ -134,11 +138,63 @@ def matrix_to_euler(R: np.ndarray, order: str = "ZXY") -> np.ndarray:
     return out
 
 
+# ---------------------------------------------------------------------------------------------------------------
+# Job-scoped memo of the per-motion kinematics
+
+#: The active memo (None: off): {kind: [(values, skeleton, snapshot of values, result), ...]}.
+_MEMO: contextvars.ContextVar[dict | None] = contextvars.ContextVar("kinematics_memo", default=None)
+
+
+@contextlib.contextmanager
+def kinematics_memo() -> Iterator[None]:
+    """Inside this block, :func:`local_rotations` and :func:`forward_kinematics` compute each motion once.
+
+    A job asks for the same clip's kinematics several times (unroll's T-pose check and locomotion positions,
+    the landmark detector's T-pose check and joint positions): about 0.15 s of a 2000-frame retime. A result is
+    reused only for the same ``values`` array object and the same skeleton object whose contents still equal a
+    snapshot taken when it was computed (so an in-place edit of ``values`` recomputes), and every caller gets its
+    own copy (so a caller that edits its result cannot change another's). The results are therefore exactly
+    what the functions return without the memo. Scoped by a context variable (threads and tasks do not share
+    it) and dropped when the block ends.
+    """
+    token = _MEMO.set({})
+    try:
+        yield
+    finally:
+        _MEMO.reset(token)
+
+
+def _memo_get(kind: str, motion: Motion):
+    memo = _MEMO.get()
+    if memo is None:
+        return None
+    for values, skeleton, snapshot, result in memo.get(kind, ()):
+        if values is motion.values and skeleton is motion.skeleton and np.array_equal(snapshot, values):
+            return result
+    return None
+
+
+def _memo_put(kind: str, motion: Motion, result) -> None:
+    memo = _MEMO.get()
+    if memo is not None:
+        memo.setdefault(kind, []).append((motion.values, motion.skeleton, np.array(motion.values), result))
+
+
 def local_rotations(motion: Motion) -> np.ndarray:
     """Local rotation of every joint in every frame, ``(F, J, 3, 3)``, from its rotation channels in file order.
 
     A joint without rotation channels gets the identity; one with one or two gets the product of those.
+    Computed once per motion inside :func:`kinematics_memo`.
     """
+    hit = _memo_get("local_rotations", motion)
+    if hit is not None:
+        return hit.copy()
+    out = _local_rotations(motion)
+    _memo_put("local_rotations", motion, out.copy())
+    return out
+
+
+def _local_rotations(motion: Motion) -> np.ndarray:
     sk = motion.skeleton
     F = motion.n_frames
     out = np.empty((F, len(sk), 3, 3))
@@ -185,7 +241,17 @@ def forward_kinematics(motion: Motion) -> Pose:
 
     ``R_w[j] = R_w[parent] R_local[j]`` and ``p_w[j] = p_w[parent] + R_w[parent] t_local[j]``; roots use the
     identity and the origin as parent. Joints are in depth-first order, so parents are done first.
+    Computed once per motion inside :func:`kinematics_memo`.
     """
+    hit = _memo_get("forward_kinematics", motion)
+    if hit is not None:
+        return Pose(positions=hit.positions.copy(), rotations=hit.rotations.copy())
+    pose = _forward_kinematics(motion)
+    _memo_put("forward_kinematics", motion, Pose(positions=pose.positions.copy(), rotations=pose.rotations.copy()))
+    return pose
+
+
+def _forward_kinematics(motion: Motion) -> Pose:
     sk = motion.skeleton
     R_loc = local_rotations(motion)
     t_loc = local_translations(motion)

@@ -23,6 +23,7 @@ from pipeline.atomic import write_bytes_atomic
 from pipeline.blend import BlendResult, blend_pair
 from pipeline.bvh import BVHWarning, format_bvh, read_bvh
 from pipeline.config import Config
+from pipeline.kinematics import kinematics_memo
 from pipeline.landmarks import LandmarkOptions, landmarks_for, load_manual_landmarks, select_landmarks
 from pipeline.match import MatchResult, match_curves
 from pipeline.metrics import guess_unit
@@ -141,6 +142,20 @@ def retime_job(
     Returns the files ``bvh``, ``sidecar``, ``warp`` (JSON) and, with ``usd`` (default ``export.usd``), ``usd``.
     ``start_s``/``end_s`` crop the output to that part of A's timeline.
     """
+    with kinematics_memo():  # unroll and landmarks both need each clip's kinematics: compute them once
+        return _retime_job(reference, clip, cfg, usd=usd, start_s=start_s, end_s=end_s, progress=progress)
+
+
+def _retime_job(
+    reference: str | Path | Motion,
+    clip: str | Path | Motion,
+    cfg: Config | None,
+    *,
+    usd: bool | None,
+    start_s: float | None,
+    end_s: float | None,
+    progress: Progress | None,
+) -> JobOutput:
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
     times: dict[str, float] = {}
@@ -241,10 +256,11 @@ def prepare_pair(clip_a, clip_b, cfg: Config, say: Progress | None = None):
     say = say or (lambda _msg: None)
     a = clip_a if isinstance(clip_a, Motion) else load_clip(clip_a, cfg)
     b = clip_b if isinstance(clip_b, Motion) else load_clip(clip_b, cfg)
-    say("unroll")
-    ca, cb = unroll_pair(a, b, unroll_options(cfg))
-    say("landmarks")
-    la, lb, lm_record = pair_landmarks(a, b, ca, cb, cfg)
+    with kinematics_memo():  # unroll and landmarks both need each clip's kinematics: compute them once
+        say("unroll")
+        ca, cb = unroll_pair(a, b, unroll_options(cfg))
+        say("landmarks")
+        la, lb, lm_record = pair_landmarks(a, b, ca, cb, cfg)
     return a, b, ca, cb, la, lb, lm_record
 
 

@@ -138,10 +138,25 @@ def _continuous_quats_xyzw(quats: np.ndarray) -> np.ndarray:
     if len(q) == 0:
         return q
     # Frame 0: a fixed hemisphere (w >= 0) so that the output does not depend on the converter's sign choice.
-    q[0] *= np.where(q[0, :, 3:4] < 0.0, -1.0, 1.0)
-    for k in range(1, len(q)):
-        dots = np.einsum("jc,jc->j", q[k], q[k - 1])
-        q[k] *= np.where(dots < 0.0, -1.0, 1.0)[:, None]
+    # Frame k is flipped (s_k = -1) when <q_k, s_k-1 q_k-1> < 0. Negation is exact, so that dot is exactly
+    # s_k-1 d_k with d_k = <q_k, q_k-1> of the inputs: s_k = s_k-1 where d_k > 0, -s_k-1 where d_k < 0, and +1
+    # where d_k is 0 or NaN (no flip). Vectorised over frames: s_k = s_r (-1)^(number of d < 0 in (r, k]),
+    # r the last reset at or before k (frame 0 with s_0 from w, or a frame with d = 0 / NaN, s_r = +1).
+    n = len(q)
+    dots = np.einsum("fjc,fjc->fj", q[1:], q[:-1])
+    neg = dots < 0.0
+    reset = np.ones((n,) + q.shape[1:2], dtype=bool)
+    reset[1:] = ~(neg | (dots > 0.0))
+    start_sign = np.ones(reset.shape)
+    start_sign[0] = np.where(q[0, :, 3] < 0.0, -1.0, 1.0)
+    n_neg = np.zeros(reset.shape, dtype=np.int64)
+    np.cumsum(neg, axis=0, out=n_neg[1:])
+    frames = np.arange(n)[:, None]
+    last = np.maximum.accumulate(np.where(reset, frames, 0), axis=0)
+    cols = np.arange(reset.shape[1])[None, :]
+    parity = (n_neg - n_neg[last, cols]) % 2
+    sign = np.where(parity == 1, -start_sign[last, cols], start_sign[last, cols])
+    q *= sign[:, :, None]
     return q
 
 
@@ -259,9 +274,14 @@ def _build_stage(motion: Motion, meters_per_unit: float | None, metadata: Mappin
         if n_frames:
             t_g = np.ascontiguousarray(trans[:, group], dtype=np.float32)
             q_g = np.ascontiguousarray(quats[:, group], dtype=np.float32)  # Gf.Quatf memory order: x, y, z, w
-            for k in range(n_frames):
-                t_attr.Set(Vt.Vec3fArray.FromNumpy(t_g[k]), Usd.TimeCode(k))
-                r_attr.Set(Vt.QuatfArray.FromNumpy(q_g[k]), Usd.TimeCode(k))
+            # The samples go straight into the layer (Sdf) inside one change block: UsdAttribute.Set sends a
+            # change notification per sample, half of this function's time at 2000 frames; same layer content.
+            layer = stage.GetEditTarget().GetLayer()
+            t_path, r_path = t_attr.GetPath(), r_attr.GetPath()
+            with Sdf.ChangeBlock():
+                for k in range(n_frames):
+                    layer.SetTimeSample(t_path, float(k), Vt.Vec3fArray.FromNumpy(t_g[k]))
+                    layer.SetTimeSample(r_path, float(k), Vt.QuatfArray.FromNumpy(q_g[k]))
         else:
             # No frames: the animation holds the rest pose as its default value.
             t_attr.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(offsets[group], dtype=np.float32)))

@@ -54,18 +54,27 @@ def outputs(root: Path) -> dict[str, bytes]:
             if p.is_file() and p.name not in skip}
 
 
-def timed(kind: str, workers: int, ref: Path, clips: Path, out: Path, warm_clips: Path) -> tuple[float, int]:
-    """Seconds for one forced batch on a started, warmed executor; and the clips done."""
+def timed(kind: str, workers: int, ref: Path, clips: Path, out: Path, warm_clips: Path) -> tuple[float, int, str]:
+    """Seconds for one forced batch on a started, warmed executor; the clips done; and a note on where the time
+    went: the mean seconds of one clip inside a worker, the client's CPU seconds (reading, hashing, writing and
+    for Dask the in-process scheduler) and the 1-minute load average before and after (the machine is shared)."""
     ex = make_executor(kind, workers=workers, dask_local=workers if kind == "dask" else None)
     try:
         ex.start()
         run_batch(ref, warm_clips, out.with_name(out.name + "_warm"), Config(), force=True, _executor=ex)
-        t0 = time.perf_counter()
+        load0 = os.getloadavg()[0]
+        t0, c0 = time.perf_counter(), time.process_time()
         res = run_batch(ref, clips, out, Config(), force=True, _executor=ex)
-        seconds = time.perf_counter() - t0
+        seconds, client_s = time.perf_counter() - t0, time.process_time() - c0
+        load1 = os.getloadavg()[0]
     finally:
         ex.close()
-    return seconds, sum(r["status"] == "done" for r in res.rows)
+    per_clip = [r["seconds"] for r in res.rows if r.get("seconds")]
+    cpu = [r["cpu_seconds"] for r in res.rows if r.get("cpu_seconds")]
+    note = (f"clip in worker {sum(per_clip) / max(len(per_clip), 1):5.2f} s wall, "
+            f"{sum(cpu) / max(len(cpu), 1):5.2f} s CPU; client CPU {client_s:5.2f} s, "
+            f"load {load0:.2f} -> {load1:.2f}")
+    return seconds, sum(r["status"] == "done" for r in res.rows), note
 
 
 def main() -> int:
@@ -88,12 +97,12 @@ def main() -> int:
         rates: dict[tuple[str, int], float] = {}
         for kind in kinds:
             for w in (1, 2):
-                s, done = timed(kind, w, ref, tmp / "clips", tmp / f"out_{kind}{w}", warm)
+                s, done, note = timed(kind, w, ref, tmp / "clips", tmp / f"out_{kind}{w}", warm)
                 if done != n:
                     print(f"{kind} x{w}: only {done}/{n} clips done")
                     return 1
                 rates[(kind, w)] = n / s
-                print(f"{kind:5s} {w} worker(s): {s:7.2f} s  {n / s:6.2f} clips/s")
+                print(f"{kind:5s} {w} worker(s): {s:7.2f} s  {n / s:6.2f} clips/s  ({note})")
         ok = True
         for kind in kinds:
             ratio = rates[(kind, 2)] / rates[(kind, 1)]

@@ -246,10 +246,44 @@ def reference_name(reference: Path, in_dir: Path) -> str:
 # Worker side
 
 
+# glibc mallopt parameters (malloc.h) and the values set in every worker: the largest mmap threshold glibc's own
+# dynamic rule can reach on 64-bit (DEFAULT_MMAP_THRESHOLD_MAX) and twice that for trimming, as that rule keeps.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024
+TRIM_THRESHOLD_BYTES = 2 * MMAP_THRESHOLD_BYTES
+
+
+def _tune_malloc() -> bool:
+    """Let glibc serve a clip's temporary arrays from the heap instead of fresh ``mmap`` pages; True if applied.
+
+    Why: a Dask nanny starts its worker with ``MALLOC_TRIM_THRESHOLD_=65536`` (``distributed.nanny.pre-spawn-
+    environ``). Setting any malloc threshold switches off glibc's dynamic mmap threshold, so every array above
+    128 KiB (a clip's (frames, dims) temporaries in the warp refinement are 0.1-1 MB) is a new ``mmap`` whose
+    pages are zero-filled on first touch and unmapped on free: measured ~470 000 minor page faults and ~0.6 s of
+    system time per 1200-frame clip on a Dask worker, against ~5 000 and ~0.03 s in a pool worker, which made a
+    Dask clip about twice as slow. ``mallopt`` at run time works on any worker (also one of an existing cluster
+    whose environment we do not control, or a pool worker spawned from a client a LocalCluster already set the
+    variable in). Memory is still returned to the system once more than :data:`TRIM_THRESHOLD_BYTES` is free at
+    the top of the heap. Elsewhere than glibc this does nothing.
+    """
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) and \
+        bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
+
+
 def _pin_threads() -> None:
-    """One BLAS / OpenMP / numba thread in this process (the workers are the parallelism)."""
+    """One BLAS / OpenMP / numba thread in this process (the workers are the parallelism), and glibc's malloc
+    tuned for many mid-size temporary arrays (:func:`_tune_malloc`)."""
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ[var] = "1"
+    _tune_malloc()
     import numpy  # noqa: F401  (load the BLAS libraries so that threadpoolctl sees them)
     import scipy.linalg  # noqa: F401
 
@@ -358,7 +392,7 @@ def process_clip(task: dict[str, Any], reference_data: bytes | None = None) -> d
     JSON data, the mode and the USD switch; the reference's bytes come in ``task`` or as ``reference_data`` (a
     scattered Dask future). Returns ``{"status", "reason", "files": {role: bytes}, "row", "seconds"}``; never
     raises for a problem of the clip (it is the result), and writes nothing."""
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.thread_time()
     # blas_threads goes to the summary (not the sidecar): it shows the pin held in every executor.
     out: dict[str, Any] = {"name": task["name"], "output": task["output"], "files": {},
                            "row": {"blas_threads": blas_threads()}}
@@ -418,6 +452,8 @@ def process_clip(task: dict[str, Any], reference_data: bytes | None = None) -> d
         out.update(status="failed", reason=f"{type(exc).__name__}: {msg}", files={})
     finally:
         out["seconds"] = time.perf_counter() - t0
+        # CPU time of the thread that ran the clip: with ``seconds`` it tells computing from waiting for a core.
+        out["row"]["cpu_seconds"] = time.thread_time() - cpu0
     return out
 
 

@@ -122,6 +122,35 @@ def test_executors_give_byte_identical_outputs(tmp_path, reference, cluster):
     assert _files(outs["dask"]) == serial
 
 
+def test_dask_workers_reuse_freed_memory(cluster):
+    """A Dask nanny starts its worker with MALLOC_TRIM_THRESHOLD_ set, which fixes glibc's mmap threshold at
+    128 KiB: every freed 2 MB array is unmapped and the next one faults in 512 fresh pages (that made a Dask clip
+    about twice as slow as a pool clip). The worker set-up must let such arrays be reused from the heap."""
+    from pipeline.batch import make_executor
+
+    def faults_per_array() -> tuple[str | None, float]:
+        import resource
+
+        import numpy as np
+
+        np.ones(1 << 18).sum()  # the first one may fault in new heap pages
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        for _ in range(50):
+            np.ones(1 << 18).sum()  # 2 MB, allocated and freed
+        after = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        return os.environ.get("MALLOC_TRIM_THRESHOLD_"), (after - before) / 50
+
+    ex = make_executor("dask", scheduler=cluster.scheduler_address)
+    try:
+        ex.start()
+        got = ex._client.run(faults_per_array)
+    finally:
+        ex.close()
+    assert len(got) == 2
+    # 512 pages of 4 KiB per array without the fix; a handful at most (other threads of the worker) with it.
+    assert all(per_array < 50 for _env, per_array in got.values()), got
+
+
 def _wait_for_state(out: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> int:
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout_s:

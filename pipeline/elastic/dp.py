@@ -48,6 +48,7 @@ without shared structure it can miss it by a few per cent (``band=None`` forces 
 from __future__ import annotations
 
 import functools
+import gc
 import hashlib
 import importlib.util
 import logging
@@ -505,18 +506,36 @@ def _load_numba_registries() -> None:
     product that ``np.correlate`` / ``np.convolve`` compile to); np.dot in :func:`_band_gram` resolves the BLAS
     routine from scipy.linalg.cython_blas at its first call, at run time, independently of the probe. So the
     probe is made to fail fast (a ``None`` entry in sys.modules makes that one import raise ImportError without
-    importing scipy), then the entry is removed again. Nothing is done when scipy.linalg or numba's registries
-    are already loaded (e.g. in batch workers, which import scipy.linalg for threadpoolctl).
+    importing scipy), then the entry is removed again; the probe is left alone when scipy.linalg or numba's
+    registries are already loaded (e.g. in batch workers, which import scipy.linalg for threadpoolctl). The
+    refresh itself then runs here, once per process, with the cyclic GC paused (see below).
     """
-    blas = "scipy.linalg.cython_blas"
-    if "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules or blas in sys.modules:
+    global _REGISTRIES_LOADED
+    if _REGISTRIES_LOADED:
         return
-    sys.modules[blas] = None  # type: ignore[assignment]
+    _REGISTRIES_LOADED = True
+    # The registries create ~100 000 long-lived objects; the cyclic GC would scan the growing heap some 100
+    # times meanwhile (0.05-0.07 s measured in a retime process), for no garbage: paused for this one step.
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
     try:
-        import numba.np.arraymath  # noqa: F401
+        blas = "scipy.linalg.cython_blas"
+        if not ("numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules or blas in sys.modules):
+            sys.modules[blas] = None  # type: ignore[assignment]
+            try:
+                import numba.np.arraymath  # noqa: F401
+            finally:
+                if blas in sys.modules and sys.modules[blas] is None:
+                    del sys.modules[blas]
+        from numba.core.registry import cpu_target
+
+        cpu_target.target_context.refresh()  # what the first kernel call (cache load or compile) does first
     finally:
-        if blas in sys.modules and sys.modules[blas] is None:
-            del sys.modules[blas]
+        if gc_was_enabled:
+            gc.enable()
+
+
+_REGISTRIES_LOADED = False
 
 
 @functools.lru_cache(maxsize=16)

@@ -98,10 +98,10 @@ class of quasi-Newton methods for Riemannian optimization, SIAM J. Optim. 25(3),
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 __all__ = [
@@ -217,7 +217,7 @@ class _Problem:
     def _smoothed_terms(self, j: np.ndarray, off: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Smoothed model: D_k (segments, d) and q1s(phi_k) (nodes, d), fused in one pass (:func:`_smoothed_dk`);
         bitwise equal to :meth:`_hermite` and the numpy expression for D_k (same operations in the same order)."""
-        return _smoothed_dk(self.q1, self.v1, self.cum_q1, j, off / self.h1, self.h1)
+        return _smoothed_dk_kernel()(self.q1, self.v1, self.cum_q1, j, off / self.h1, self.h1)
 
     def energy_parts(
         self, phi: np.ndarray, want_grad: bool, smooth: bool = False
@@ -326,7 +326,15 @@ class _Problem:
         return (2.0 / float(np.sum(psi**2))) * psi[None, :] * inner / h0
 
 
-@numba.njit(cache=True, nogil=True)
+@functools.lru_cache(maxsize=1)
+def _smoothed_dk_kernel():
+    """:func:`_smoothed_dk` compiled by numba (cached on disk); numba is imported on first use only, so that
+    importing this module stays as cheap as before."""
+    import numba
+
+    return numba.njit(cache=True, nogil=True)(_smoothed_dk)
+
+
 def _smoothed_dk(q1, v1, cum_q1, j, u, h1):
     """Fused smoothed-model terms of :meth:`_Problem.energy_parts` at the nodes phi_k = s_j[k] + u[k] h1.
 

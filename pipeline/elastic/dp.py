@@ -527,9 +527,12 @@ def _load_numba_registries() -> None:
             finally:
                 if blas in sys.modules and sys.modules[blas] is None:
                     del sys.modules[blas]
-        from numba.core.registry import cpu_target
+        try:
+            from numba.core.registry import cpu_target
 
-        cpu_target.target_context.refresh()  # what the first kernel call (cache load or compile) does first
+            cpu_target.target_context.refresh()  # what the first kernel call (cache load or compile) does first
+        except (ImportError, AttributeError):  # another numba layout: the first kernel call refreshes as usual
+            pass
     finally:
         if gc_was_enabled:
             gc.enable()

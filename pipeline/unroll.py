@@ -395,13 +395,24 @@ def euler_filter(
         ref = np.asarray(reference_deg, dtype=np.float64)
         d0 = np.stack([wrapped_sq(cands[q, 0] - ref) for q in (0, 1)])
         branch[0] = (d0[1] < d0[0]) & flippable
-    # The branch is a two-state recurrence over frames (ties keep the input branch); the loop is per frame over
-    # all joints at once.
-    for f in range(1, F):
-        prev = branch[f - 1].astype(bool)
-        d_keep = np.where(prev, dist[1, 0, f - 1], dist[0, 0, f - 1])
-        d_flip = np.where(prev, dist[1, 1, f - 1], dist[0, 1, f - 1])
-        branch[f] = (d_flip < d_keep) & flippable
+    # The branch is a two-state recurrence over frames (ties keep the input branch): branch[f] = after1[f] if
+    # branch[f - 1] else after0[f]. Per frame and joint that map is a constant (after0 == after1: the chain
+    # restarts there), the identity or a negation, so branch[f] = (value at the last restart r <= f) XOR (parity
+    # of the negations in (r, f]): solved for all frames at once with cumulative sums (booleans only, exact).
+    if F > 1:
+        after0 = (dist[0, 1] < dist[0, 0]) & flippable  # (F - 1, J): the next branch when the previous is 0
+        after1 = (dist[1, 1] < dist[1, 0]) & flippable  # ... when it is 1
+        restart = np.ones((F, J), dtype=bool)
+        restart[1:] = after0 == after1
+        start_val = branch.astype(bool)  # frame 0's branch
+        start_val[1:] = after0
+        negate = np.zeros((F, J), dtype=np.int64)
+        negate[1:] = after0 & ~after1
+        n_neg = np.cumsum(negate, axis=0)
+        last = np.maximum.accumulate(np.where(restart, np.arange(F)[:, None], 0), axis=0)
+        cols = np.arange(J)[None, :]
+        odd = ((n_neg - n_neg[last, cols]) % 2).astype(bool)
+        branch = (start_val[last, cols] ^ odd).astype(np.int8)
     chosen = np.where(branch[..., None] == 1, flip, a)
     # Whole turns: frame 0 is kept (or put nearest the reference), then each frame takes the multiple of 360 per
     # angle nearest the previous filtered frame, k_f = k_{f-1} + round((c_{f-1} - c_f) / 360).

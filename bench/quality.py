@@ -2,6 +2,7 @@
 
     python bench/quality.py            all five pairs, four methods, the landmark-weight sweep, unroll variants
     python bench/quality.py --quick    one pair, fewer settings (used by the test suite)
+    python bench/quality.py --spans partial    only the given spans (whole, cropped, partial; see "Spans")
 
 Pairs (clip B retimed onto reference A, same dataset): B = ``walk_normal_001`` onto A = dataset-1 ``walk_tired_001``,
 ``walk_old_001``; dataset-2 ``walk_elderly_001``, ``walk_exhausted_001``, ``walk_youthful_001``.
@@ -12,7 +13,17 @@ drive the elastic-landmarks match; crossings 4 onwards are **held out**. A warp 
 B crossing theta_b_i shows in the retimed output at A-time phi^{-1}(theta_b_i), and its error is
 phi^{-1}(theta_b_i) - theta_a_i in milliseconds of A's timeline. Methods: ``uniform`` (phi = id in normalised
 time), ``dtw`` (:func:`pipeline.dtw.dtw_warp` on joint-angle velocities of the same curves), ``elastic-reparam``
-(:func:`pipeline.match.match_curves` with ``use_landmarks=False``) and ``elastic-landmarks`` (K = 3).
+(:func:`pipeline.match.match_curves` with ``use_landmarks=False``) and ``elastic-landmarks`` (K = 3). The target
+(DESIGN.md section 7) compares elastic-landmarks with the two baselines, ``uniform`` and ``dtw``; elastic-reparam is
+printed beside them for information (is it the landmarks or the elastic data term that places the crossings?).
+
+Spans. ``whole``: the clips as they are (phi is pinned at both ends although A and B may hold different numbers of
+gait cycles, so every method can be a whole cycle off). ``cropped``: both cut to the common crossings plus the same
+margin *in gait phase* on both sides (:func:`crop_to_common_cycles`). ``partial``: the batch's ``--partial`` cut
+(:func:`pipeline.batch._crop_spans`): both keep their start and end after their last common crossing plus a common
+tail. Both crops place the cut with the last common crossing, a held-out one; for ``cropped`` this hands the
+uniform stretch both ends of the held-out span at the same phase (it becomes linear interpolation between crossing
+1 and crossing n), for ``partial`` only the end.
 
 Licence: Bandai-Namco motion may not be redistributed; nothing derived from it is written by this script (all in
 memory).
@@ -39,6 +50,7 @@ sys.path.insert(0, str(REPO))
 import numpy as np  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
 
+from pipeline.batch import _crop_spans  # noqa: E402
 from pipeline.config import Config, load_config  # noqa: E402
 from pipeline.dtw import dtw_warp  # noqa: E402
 from pipeline.elastic.curves import invert_warp  # noqa: E402
@@ -55,6 +67,8 @@ PAIRS = (
 )
 K = 3
 METHODS = ("uniform", "dtw", "elastic-reparam", "elastic-landmarks")
+#: What elastic-landmarks must beat (DESIGN.md section 7): a uniform stretch and DTW on joint-angle velocities.
+BASELINES = ("uniform", "dtw")
 SWEEP = (1e3, 1e4, 1e5, 1e6, 1e7)
 #: Unroll variants tried when elastic-landmarks is not closest everywhere (Bandai's Spine sits near gimbal lock).
 VARIANTS = (
@@ -62,11 +76,12 @@ VARIANTS = (
     ("expmap/body", {"unroll": {"rotation": "expmap"}}),
     ("euler/lower_body", {"unroll": {"channels": "lower_body"}}),
     ("expmap/lower_body", {"unroll": {"rotation": "expmap", "channels": "lower_body"}}),
+    # Knee crossings are where the two hips' flexions pass each other: weighting the hip joints (UpperLeg_*) makes
+    # the data term follow what defines the landmark; `all` keeps the hands and toes, which carry step timing too.
+    ("euler/all, UpperLeg x5", {"unroll": {"channels": "all", "weights": {"UpperLeg_L": 5.0, "UpperLeg_R": 5.0}}}),
 )
-#: "whole": the clips as they are (phi pinned at both ends although the clips hold different numbers of cycles);
-#: "cropped": both cut to the common cycles (:func:`crop_to_common_cycles`; the cut uses the last common crossing,
-#: i.e. the extent of the held-out ones, the same for every method).
-SPANS = ("whole", "cropped")
+#: See the module docstring ("Spans"); the cuts use the last common crossing, the same for every method.
+SPANS = ("whole", "cropped", "partial")
 
 
 @dataclass
@@ -110,19 +125,47 @@ def prepare(dataset: str, style: str, cfg: Config, clips: dict) -> PairData:
                     cb.frame_time_s, la, lb, tuple(rec["found"]), joint_energy_shares(ca))
 
 
-def crop_to_common_cycles(p: PairData) -> PairData:
-    """Both clips cut to the same gait content: half a cycle before the first common crossing to half a cycle after
-    the last (clipped to the clip), so neither has whole cycles the other lacks (what a batch
-    ``--crop-to-landmarks`` would do). Landmarks are shifted into the cropped frames."""
-
-    def span(la: np.ndarray, n: int) -> tuple[int, int]:
-        half = 0.5 * float(np.median(np.diff(la)))
-        return max(0, int(np.floor(la[0] - half))), min(n - 1, int(np.ceil(la[-1] + half)))
-
-    sa, ea = span(p.la, p.n_a)
-    sb, eb = span(p.lb, p.n_b)
+def _cut(p: PairData, sa: int, ea: int, sb: int, eb: int) -> PairData:
+    """Frames sa..ea of A and sb..eb of B (inclusive), landmarks shifted into the cut frames."""
     return PairData(p.name, p.values_a[sa:ea + 1], p.values_b[sb:eb + 1], p.frame_time_a_s, p.frame_time_b_s,
                     p.la - sa, p.lb - sb, p.found, p.shares)
+
+
+def crop_to_common_cycles(p: PairData) -> PairData:
+    """Both clips cut to the same gait content: from the first to the last common crossing plus the same margin in
+    gait phase on either side, half a cycle of A where both clips have that much (else what both have), so that
+    phi's pinned ends join the same phases and neither clip keeps cycles the other lacks.
+
+    The margin in B is the margin in A divided by the pair's rate r = (la_n - la_1) dt_a / ((lb_n - lb_1) dt_b)
+    (seconds of A per second of B). Cutting each clip to half of its own cycle independently, clipped to the clip
+    (an earlier version), left the ends at different phases whenever one clip lacked the room (A 'tired' starts
+    0.27 cycles before its first crossing, B 0.52; B ends 0.14 cycles after its 8th crossing in dataset-2): the
+    uniform stretch was then up to 0.4 s off and the elastic warps had to absorb the mismatch at the ends.
+    """
+    dt_a, dt_b = p.frame_time_a_s, p.frame_time_b_s
+    rate = ((p.la[-1] - p.la[0]) * dt_a) / ((p.lb[-1] - p.lb[0]) * dt_b)
+    half_s = 0.5 * float(np.median(np.diff(p.la))) * dt_a
+    head_s = min(half_s, p.la[0] * dt_a, p.lb[0] * dt_b * rate)
+    tail_s = min(half_s, (p.n_a - 1 - p.la[-1]) * dt_a, (p.n_b - 1 - p.lb[-1]) * dt_b * rate)
+
+    def span(first: float, last: float, dt: float, scale: float, n: int) -> tuple[int, int]:
+        lo = int(round(first - head_s / (scale * dt)))
+        hi = int(round(last + tail_s / (scale * dt)))
+        return max(lo, 0), min(hi, n - 1)
+
+    sa, ea = span(p.la[0], p.la[-1], dt_a, 1.0, p.n_a)
+    sb, eb = span(p.lb[0], p.lb[-1], dt_b, rate, p.n_b)
+    return _cut(p, sa, ea, sb, eb)
+
+
+def crop_partial(p: PairData) -> PairData:
+    """The batch's ``--partial`` cut (:func:`pipeline.batch._crop_spans`, DESIGN.md section 6 "Batch"): both clips
+    keep their start and end after their last common crossing plus a common tail (in reference time)."""
+    (sa, ea), (sb, eb) = _crop_spans(p.la, p.lb, p.n_a, p.n_b, p.frame_time_a_s, p.frame_time_b_s, "partial")
+    return _cut(p, sa, ea, sb, eb)
+
+
+CROPS = {"whole": lambda p: p, "cropped": crop_to_common_cycles, "partial": crop_partial}
 
 
 def inverse_uniform(p: PairData, frames_b: np.ndarray) -> np.ndarray:
@@ -168,26 +211,30 @@ def fmt_row(cells, widths) -> str:
     return "  ".join(str(c).rjust(w) if i else str(c).ljust(w) for i, (c, w) in pairs)
 
 
-def print_method_table(rows: list[tuple[PairData, dict]], title: str) -> dict[str, bool]:
-    """Mean and max |error| per pair and method; returns pair -> elastic-landmarks closest (by mean |error|)."""
+def print_method_table(rows: list[tuple[PairData, dict]], title: str) -> dict[str, tuple[bool, float, float]]:
+    """Mean and max |error| per pair and method; returns pair -> (elastic-landmarks closer than both baselines by
+    mean |error|, its mean |error| in ms, half of A's median crossing interval in ms); "vs ER" says whether it also
+    beats elastic-reparam (information only)."""
     print(f"\n{title}")
     print("held-out knee crossings (4th onwards of the common count), |phi^-1(theta_b) - theta_a| in ms of A's "
           "timeline: mean / max")
-    widths = [30, 7, 17, 17, 17, 17, 9, 8]
-    print(fmt_row(["pair (B onto A)", "held", *METHODS, "EL best", "EL/next"], widths))
+    widths = [30, 7, 17, 17, 17, 17, 9, 8, 6]
+    print(fmt_row(["pair (B onto A)", "held", *METHODS, "EL best", "EL/base", "vs ER"], widths))
     verdict = {}
     for p, res in rows:
         means = {k: float(np.mean(np.abs(res[k]["err"]))) for k in METHODS}
         maxes = {k: float(np.max(np.abs(res[k]["err"]))) for k in METHODS}
-        others = min(means[k] for k in METHODS if k != "elastic-landmarks")
+        others = min(means[k] for k in BASELINES)
         best = means["elastic-landmarks"] < others
-        verdict[p.name] = best
+        half_cycle_ms = 0.5 * float(np.median(np.diff(p.la))) * p.frame_time_a_s * 1000.0
+        verdict[p.name] = (best, means["elastic-landmarks"], half_cycle_ms)
         ratio = means["elastic-landmarks"] / others if others > 0 else float("inf")
         cells = [p.name, str(p.la.size - K)] + [f"{means[k]:7.1f} / {maxes[k]:6.1f}" for k in METHODS]
-        print(fmt_row(cells + ["yes" if best else "NO", f"{ratio:.2f}x"], widths))
-    n_ok = sum(verdict.values())
-    print(f"elastic-landmarks closest (lowest mean |error|) on {n_ok}/{len(verdict)} pairs; "
-          f"EL/next = its mean over the best other method's mean")
+        vs_er = "<" if means["elastic-landmarks"] < means["elastic-reparam"] else ">="
+        print(fmt_row(cells + ["yes" if best else "NO", f"{ratio:.2f}x", vs_er], widths))
+    n_ok = sum(v[0] for v in verdict.values())
+    print(f"elastic-landmarks closer than uniform and dtw (mean |error|) on {n_ok}/{len(verdict)} pairs; "
+          f"EL/base = its mean over the better baseline's; vs ER: below (<) elastic-reparam's mean or not")
     return verdict
 
 
@@ -223,7 +270,11 @@ def sweep(p: PairData, cfg: Config, weights) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="one pair, fewer settings (for the test suite)")
+    ap.add_argument("--spans", default=",".join(SPANS), help=f"comma-separated subset of {','.join(SPANS)}")
     args = ap.parse_args(argv)
+    spans = tuple(s for s in args.spans.split(",") if s)
+    if not spans or any(s not in CROPS for s in spans):
+        ap.error(f"--spans takes a comma-separated subset of {','.join(SPANS)}, got {args.spans!r}")
     if not DATA.is_dir():
         print(f"SKIP: {DATA} is absent (the shared Bandai-Namco clips)")
         return 0
@@ -237,24 +288,26 @@ def main(argv: list[str] | None = None) -> int:
     summary = {}
     t_all = time.perf_counter()
     with threadpool_limits(1):
-        for span in SPANS:
+        for span in spans:
             for label, over in variants:
                 cfg = load_config(None, {"landmarks": {"select": f"first:{K}"}, **over})
                 rows = []
                 for ds, st in pairs:
-                    p = prepare(ds, st, cfg, clips)
-                    if span == "cropped":
-                        p = crop_to_common_cycles(p)
+                    p = CROPS[span](prepare(ds, st, cfg, clips))
                     rows.append((p, evaluate(p, cfg)))
                 key = f"{span}, {label}"
                 summary[key] = print_method_table(rows, f"== {span} clips, unroll {label} ==")
                 print_details(rows)
                 if label == variants[0][0]:
                     sweep(rows[0][0], cfg, weights)
-    print("\nsummary: elastic-landmarks closest on every pair?")
+    print("\nsummary: elastic-landmarks closest on every pair? (closer than uniform and dtw; worst = its largest "
+          "mean |error| over the pairs; a win with errors above half a gait cycle is a win between wrong cycles)")
     for label, verdict in summary.items():
-        bad = [k for k, v in verdict.items() if not v]
-        print(f"  {label:34s} {'YES' if not bad else 'no (' + ', '.join(bad) + ')'}")
+        bad = [k for k, v in verdict.items() if not v[0]]
+        worst = max(v[1] for v in verdict.values())
+        off = sum(v[1] > v[2] for v in verdict.values())
+        note = f"worst {worst:.0f} ms" + (f", {off} pair(s) over half a cycle" if off else "")
+        print(f"  {label:34s} {'YES' if not bad else 'no (' + ', '.join(bad) + ')'}  [{note}]")
     print(f"total {time.perf_counter() - t_all:.1f} s")
     return 0
 

@@ -6,7 +6,9 @@ Set ``ELASTIC_MOCAP_DEBUG=1`` to see the traceback of a user error.
 
 from __future__ import annotations
 
+import atexit
 import functools
+import gc
 import json
 import os
 import sys
@@ -20,6 +22,10 @@ import click
 from pipeline import __version__
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 110}
+
+# A command's process ends right after its work: skip the cyclic collector's final scan of the ~1e6 objects that
+# numpy, numba and usd-core leave behind (about 0.2 s per retime).
+atexit.register(gc.freeze)
 
 
 class UserFacingError(click.ClickException):
@@ -224,6 +230,7 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
     """
     from pipeline.run import retime_job, write_outputs
 
+    gc.freeze()  # the imported modules live as long as the process: the collector need not rescan them
     cfg = _load(config_path)
     usd_out = _usd_path(usd_out)
     res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,

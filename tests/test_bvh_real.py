@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shared_data import DATA, needs_data
 
 from pipeline.bvh import format_bvh, parse_bvh, read_bvh, write_bvh
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "bvh"
-pytestmark = pytest.mark.skipif(not DATA.is_dir(), reason=f"real BVH clips not found at {DATA}")
+pytestmark = needs_data
 
 SIX = ("Xposition", "Yposition", "Zposition")
 

@@ -8,11 +8,10 @@ Newton's method, the tau = 1 reference by scipy's Slerp, joint positions by UsdS
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
+from shared_data import BANDAI, needs_bandai
 
 from pipeline.blend_curves import METHODS
 from pipeline.bvh import parse_bvh, read_bvh
@@ -22,9 +21,6 @@ from pipeline.motion import Motion
 from pipeline.retime import retime, sample_motion
 from pipeline.run import blend_job, retime_job
 from pipeline.synth import GaitParams, generate
-
-BANDAI = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "bvh" / "bandai-namco"
-needs_bandai = pytest.mark.skipif(not BANDAI.is_dir(), reason=f"shared Bandai clips not found at {BANDAI}")
 
 WARP_AMPLITUDE = 0.08  # gamma(t) = t + a sin(2 pi t) / (2 pi): slopes 1 -+ a, a smooth increasing warp
 DENSITY = 4  # B = A∘gamma is sampled at 4x A's rate, so that sampling B back is not limited by interpolation

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from shared_data import DATA, needs_data
 
 from pipeline.kinematics import (
     EULER_ORDERS,
@@ -24,9 +23,6 @@ from pipeline.kinematics import (
     slerp_wxyz,
 )
 from pipeline.motion import EndSite, Joint, Motion, Skeleton
-
-REPO = Path(__file__).resolve().parents[1]
-DATA = REPO.parent / "shared" / "data" / "bvh"
 
 
 def _angles(rng: np.random.Generator, n: int, k: int = 3) -> np.ndarray:
@@ -238,7 +234,7 @@ REAL_CLIPS = [
 ]
 
 
-@pytest.mark.skipif(not DATA.is_dir(), reason=f"shared real clips not found at {DATA}")
+@needs_data
 @pytest.mark.parametrize("rel", REAL_CLIPS)
 def test_fk_matches_bvhio_on_real_clips(rel: str) -> None:
     bvhio = pytest.importorskip("bvhio")

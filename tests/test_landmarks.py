@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from shared_data import DATA, SAMPLES, needs_data
 
 from pipeline.bvh import read_bvh
 from pipeline.kinematics import forward_kinematics
@@ -34,11 +35,6 @@ from pipeline.landmarks import (
 )
 from pipeline.motion import Joint, Motion, Skeleton
 from pipeline.synth import GaitParams, generate
-
-ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data" / "bvh"
-SAMPLES = ROOT / "sample_bvh"
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"shared real clips not found at {DATA}")
 
 #: Shortest plausible gait cycle (seconds between two left-knee-forward crossings) for the real walks.
 MIN_GAIT_PERIOD_S = 0.5

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from shared_data import DATA, needs_data
 
 from pipeline.metrics import (
     clip_metrics,
@@ -21,8 +21,6 @@ from pipeline.metrics import (
     step_amplitudes,
 )
 from pipeline.motion import EndSite, Joint, Motion, Skeleton
-
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "bvh"
 
 ROT = ("Zrotation", "Xrotation", "Yrotation")
 POS = ("Xposition", "Yposition", "Zposition")
@@ -228,7 +226,7 @@ REAL = {
 }
 
 
-@pytest.mark.skipif(not DATA.is_dir(), reason=f"shared real clips not found at {DATA}")
+@needs_data
 @pytest.mark.parametrize("rel", sorted(REAL))
 def test_real_clips_units_joints_and_plausible_walks(rel):
     from pipeline.bvh import read_bvh

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from shared_data import DATA, SAMPLES, needs_data
 
 from pipeline.bvh import read_bvh
 from pipeline.kinematics import euler_to_matrix, local_rotations, rotation_angle_between
@@ -32,12 +33,8 @@ from pipeline.unroll import (
     unroll_pair,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data" / "bvh"
-SAMPLES = ROOT / "sample_bvh"
 TAIT_BRYAN = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"shared real clips not found at {DATA}")
 
 
 def _real_paths() -> list[Path]:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shared_data import DATA
 
 from pipeline.kinematics import forward_kinematics, skeleton_height
 from pipeline.motion import EndSite, Joint, Motion, Skeleton
@@ -14,7 +15,6 @@ from pipeline.usd import export_usd, joint_paths, stage_fps, usd_bytes
 pxr = pytest.importorskip("pxr", reason="usd-core is a runtime dependency; it must be installed")
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation  # noqa: E402
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "bvh"
 REAL_CLIPS = sorted(DATA.glob("*/*.bvh")) if DATA.is_dir() else []
 
 ROT = ("Zrotation", "Xrotation", "Yrotation")

@@ -41,7 +41,7 @@ from pipeline.bvh import write_bvh  # noqa: E402
 from pipeline.motion import Joint, Motion, Skeleton  # noqa: E402
 from pipeline.synth import GaitParams, generate  # noqa: E402
 
-VENV_BIN = REPO / ".venv" / "bin"
+VENV_BIN = Path(sys.executable).parent  # the environment running this script (make bench: .venv)
 CLI = VENV_BIN / "elastic-mocap"
 PYTHON = VENV_BIN / "python"
 TARGET_WALL_S = 1.0

@@ -26,6 +26,7 @@ import numpy as np
 from pipeline.blend_curves import METHODS, blend_curve, blend_root_motion, blended_timing
 from pipeline.config import BlendConfig, MatchConfig
 from pipeline.kinematics import forward_kinematics
+from pipeline.landmarks import LandmarkError, leg_length
 from pipeline.match import MatchResult, match_curves
 from pipeline.motion import Motion
 from pipeline.unroll import JointCurve, UnrollOptions, joint_energy_shares, roll, unroll_pair
@@ -74,9 +75,12 @@ def _horizontal(up_axis: str) -> list[int]:
     return [(u + 1) % 3, (u + 2) % 3]
 
 
-def _hip_height(curve: JointCurve) -> float:
-    u = "XYZ".index(curve.up_axis)
-    return float(np.median(curve.locomotion_positions[:, u]))
+def _leg_length(motion: Motion) -> float:
+    """Leg length (file units), the scale of a walker's stride; NaN where no knees are found."""
+    try:
+        return float(leg_length(motion))
+    except LandmarkError:
+        return float("nan")
 
 
 def blend_pair(
@@ -145,8 +149,10 @@ def blend_pair(
     pb = _sample_rows(cb.locomotion_positions, b_frames)
     ha = np.interp(a_frames_grid, np.arange(ca.n_frames), ca.heading_rad)
     hb = np.interp(b_frames, np.arange(cb.n_frames), cb.heading_rad)
-    hip_b = _hip_height(cb)
-    scale_b = _hip_height(ca) / hip_b if hip_b > 0 else 1.0
+    # B's stride scaled to A's body: the hip height ratio, measured as leg length (a skeleton property; the median
+    # hip height would also follow each gait's crouch and bob).
+    leg_a, leg_b = _leg_length(motion_a), _leg_length(motion_b)
+    scale_b = leg_a / leg_b if np.isfinite(leg_a) and np.isfinite(leg_b) and leg_b > 0 else 1.0
     heading, hpos, height = blend_root_motion(tau, ha, pa[:, horiz], pa[:, up], hb, pb[:, horiz], pb[:, up], scale_b)
     out_heading = np.interp(shown, grid, heading)
     loco_world = np.zeros((shown.size, 3))

@@ -9,11 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.bvh import read_bvh
 from pipeline.config import Config
 from pipeline.kinematics import forward_kinematics, skeleton_height
 from pipeline.metrics import guess_unit
-from pipeline.run import unroll_options
+from pipeline.run import load_clip, unroll_options
 from pipeline.unroll import joint_energy_shares, locomotion_joint, near_gimbal_lock, unroll
 
 
@@ -22,7 +21,7 @@ def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
     cfg = cfg or Config()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        motion = read_bvh(path)
+        motion = load_clip(path, cfg)
         sk = motion.skeleton
         pose = forward_kinematics(motion)
         up = "XYZ".index(cfg.landmarks.up_axis)
@@ -32,7 +31,10 @@ def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
         if loco >= 0 and motion.n_frames:
             track = pose.positions[:, loco][:, horiz]
             travel = float(np.linalg.norm(track[-1] - track[0]))
-        unit, mpu = guess_unit(motion)
+        try:
+            unit, mpu = guess_unit(motion, cfg.landmarks.up_axis)
+        except ValueError:  # no vertical extent (a single joint): nothing to guess from
+            unit, mpu = "unknown", 1.0
         shares: dict[str, float] = {}
         if motion.n_frames >= 3:
             curve = unroll(motion, unroll_options(cfg))
@@ -53,7 +55,7 @@ def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
         "joint_orders": {j.original_name: j.rotation_order for j in sk.joints},
         "unit_guess": unit,
         "meters_per_unit": mpu,
-        "skeleton_height": round(skeleton_height(motion), 6),
+        "skeleton_height": round(skeleton_height(motion, cfg.landmarks.up_axis), 6),
         "locomotion_joint": sk.joints[loco].name if loco >= 0 else None,
         "travel": round(travel, 6),
         "travel_m": round(travel * mpu, 6),

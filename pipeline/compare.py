@@ -23,6 +23,7 @@ from pipeline.metrics import compare_metrics
 from pipeline.motion import Motion
 from pipeline.retime import retime
 from pipeline.run import Progress, blend_job, prepare_pair, trimmed, write_outputs
+from pipeline.unroll import locomotion_joint
 
 TAUS = (0.25, 0.5, 0.75)
 TABLE_METRICS = ("foot_sliding_m_s", "steps", "sub_threshold_steps", "hop_frames", "lean_excess_deg", "drift_max_deg")
@@ -42,9 +43,11 @@ def _events(motion: Motion, options: LandmarkOptions) -> list[float] | None:
 
 
 def _local_positions(m: Motion) -> np.ndarray:
-    """Joint positions relative to the first root, so that checks ignore where a clip is placed in the world."""
+    """Joint positions relative to the locomotion joint (a static dummy root would not move with the figure), so
+    that checks ignore where a clip is placed in the world."""
     p = forward_kinematics(m).positions
-    return p - p[:, :1]
+    j = max(locomotion_joint(m), 0)
+    return p - p[:, j : j + 1]
 
 
 def _check(out: Motion, ref: Motion) -> float | None:

@@ -86,7 +86,7 @@ STEP_AMPLITUDE_FRACTION = 0.3
 _UP = {"X": 0, "Y": 1, "Z": 2}
 
 
-def guess_unit(motion: Motion) -> tuple[str, float]:
+def guess_unit(motion: Motion, up_axis: str = "Y") -> tuple[str, float]:
     """Guess the length unit of a clip from its skeleton height: ``(name, meters_per_unit)``.
 
     The unit chosen is the one of :data:`KNOWN_UNITS` whose implied height ``h * meters_per_unit`` is nearest to
@@ -100,7 +100,7 @@ def guess_unit(motion: Motion) -> tuple[str, float]:
     ValueError
         If the skeleton has no vertical extent (a single joint, or everything at one height).
     """
-    h = skeleton_height(motion)
+    h = skeleton_height(motion, up_axis=up_axis)
     if not (math.isfinite(h) and h > 0):
         raise ValueError(
             f"cannot guess the unit of {motion.source or 'a clip'}: skeleton height is {h}; give the unit explicitly"
@@ -405,7 +405,7 @@ def clip_metrics(
         ``steps`` (events, amplitudes, median, threshold, count, sub-threshold events).
     """
     if meters_per_unit is None:
-        unit, mpu = guess_unit(motion)
+        unit, mpu = guess_unit(motion, up_axis)
     else:
         unit, mpu = "given", float(meters_per_unit)
     ax = _UP[up_axis.upper()]

@@ -93,12 +93,18 @@ def crop_frames(n_frames: int, frame_time_s: float, start_s: float | None, end_s
     return keep
 
 
-def warp_table(warp_frames: np.ndarray, frame_time_a_s: float, frame_time_b_s: float) -> dict:
-    """The A-frame -> B-frame map as a JSON-friendly dict (frames and seconds)."""
+def warp_table(warp_frames: np.ndarray, frame_time_a_s: float, frame_time_b_s: float,
+               a_frames: np.ndarray | None = None) -> dict:
+    """The A-frame -> B-frame map as a JSON-friendly dict (frames and seconds of each clip's file).
+
+    ``a_frames`` are A's file frames the rows belong to (default 0, 1, ...; a crop or a dropped T-pose frame
+    shifts them); ``warp_frames`` are B's (fractional) file frames.
+    """
     s = np.asarray(warp_frames, dtype=np.float64)
+    a = np.arange(s.size) if a_frames is None else np.asarray(a_frames, dtype=np.int64)
     return {
-        "a_frame": list(range(s.size)),
-        "a_time_s": [round(k * frame_time_a_s, 9) for k in range(s.size)],
+        "a_frame": [int(k) for k in a],
+        "a_time_s": [round(int(k) * frame_time_a_s, 9) for k in a],
         "b_frame": [round(float(x), 9) for x in s],
         "b_time_s": [round(float(x) * frame_time_b_s, 9) for x in s],
     }

@@ -43,6 +43,8 @@ class JobOutput:
     motion: Motion | None = None
     match: MatchResult | None = None
     timings_s: dict = field(default_factory=dict)
+    meters_per_unit: float = 1.0
+    up_axis: str = "Y"
 
 
 def unroll_options(cfg: Config) -> UnrollOptions:
@@ -63,7 +65,8 @@ def load_clip(path: str | Path, cfg: Config) -> Motion:
         try:
             return read_bvh(path)
         except BVHWarning as w:
-            raise ValueError(f"{path}: {w} (parse.strict_frames is on)") from None
+            # The warning says "file:line: 'Frames: N' but the file holds M complete rows ...; using M".
+            raise ValueError(f"{str(w).split(';')[0]} (parse.strict_frames is on)") from None
 
 
 def trimmed(motion: Motion, curve: JointCurve) -> Motion:
@@ -104,10 +107,11 @@ def pair_landmarks(
 
 
 def _check_units(a: Motion, b: Motion, cfg: Config) -> float:
-    unit_a, mpu_a = guess_unit(a)
-    unit_b, mpu_b = guess_unit(b)
+    """Metres per file unit of the pair: ``export.meters_per_unit`` if given, else the (agreeing) unit guesses."""
     if cfg.export.meters_per_unit is not None:
         return cfg.export.meters_per_unit
+    unit_a, mpu_a = guess_unit(a, cfg.landmarks.up_axis)
+    unit_b, mpu_b = guess_unit(b, cfg.landmarks.up_axis)
     if unit_a != unit_b:
         raise ValueError(
             f"unit guesses differ: {a.source or 'A'} looks like {unit_a}, {b.source or 'B'} like {unit_b}; "
@@ -121,10 +125,11 @@ def _sidecar(kind: str, cfg: Config, record: dict) -> bytes:
     return (json.dumps(meta, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()
 
 
-def _usd(motion: Motion, mpu: float, record: dict) -> bytes:
+def _usd(output: JobOutput, fmt: str = "usda") -> bytes:
     from pipeline.usd import usd_bytes
 
-    return usd_bytes(motion, fmt="usda", meters_per_unit=mpu, metadata=record)
+    return usd_bytes(output.motion, fmt=fmt, meters_per_unit=output.meters_per_unit, metadata=output.record,
+                     up_axis=output.up_axis)
 
 
 def retime_job(
@@ -187,6 +192,7 @@ def _retime_job(
     if keep is not None:
         warp = warp[keep]
     out = retime(trimmed(b, cb), warp, ca.frame_time_s)
+    a_frames = (keep if keep is not None else np.arange(ca.n_frames)) + ca.first_frame
     times["retime"] = time.perf_counter() - t
     record = {
         "reference": str(a.source), "clip": str(b.source),
@@ -194,19 +200,23 @@ def _retime_job(
         "landmarks": lm_record, "match": m.summary(),
         "joint_shares_top": dict(sorted(m.joint_shares.items(), key=lambda kv: -kv[1])[:5]),
         "crop_s": [start_s, end_s],
+        # Frames unroll dropped at the start (a T-pose): the output starts at this frame of A.
+        "first_frame": {"a": ca.first_frame, "b": cb.first_frame},
     }
     say("export")
     t = time.perf_counter()
+    table = warp_table(warp + cb.first_frame, ca.frame_time_s, cb.frame_time_s, a_frames=a_frames)
     files = {
         "bvh": format_bvh(out, cfg.export.precision).encode(),
         "sidecar": _sidecar("retime", cfg, record),
-        "warp": warp_table_bytes(warp_table(warp, ca.frame_time_s, cb.frame_time_s), Path("w.json")),
+        "warp": warp_table_bytes(table, Path("w.json")),
     }
+    result = JobOutput(files, record, out, m, times, mpu, cfg.landmarks.up_axis)
     if cfg.export.usd if usd is None else usd:
-        files["usd"] = _usd(out, mpu, record)
+        files["usd"] = _usd(result)
     times["export"] = time.perf_counter() - t
     times["total"] = time.perf_counter() - t0
-    return JobOutput(files, record, out, m, times)
+    return result
 
 
 def blend_job(
@@ -231,6 +241,9 @@ def blend_job(
         _pair = prepare_pair(clip_a, clip_b, cfg, say)
     a, b, ca, cb, la, lb, lm_record = _pair
     mpu = _check_units(a, b, cfg)
+    if method == "elastic-landmarks" and la.size == 0:
+        warnings.warn("elastic-landmarks without landmarks (landmarks.source none, or none found) is "
+                      "elastic-reparam", stacklevel=2)
     say(f"blend {method} tau={tau:g}")
     cached = (_matches or {}).get(method)
     res: BlendResult = blend_pair(
@@ -246,9 +259,11 @@ def blend_job(
         "bvh": format_bvh(res.motion, cfg.export.precision).encode(),
         "sidecar": _sidecar("blend", cfg, record),
     }
+    result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis)
     if cfg.export.usd if usd is None else usd:
-        files["usd"] = _usd(res.motion, mpu, record)
-    return JobOutput(files, record, res.motion, res.match, {"total": time.perf_counter() - t0})
+        files["usd"] = _usd(result)
+    result.timings_s["total"] = time.perf_counter() - t0
+    return result
 
 
 def prepare_pair(clip_a, clip_b, cfg: Config, say: Progress | None = None):
@@ -266,24 +281,38 @@ def prepare_pair(clip_a, clip_b, cfg: Config, say: Progress | None = None):
 
 def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Path | None = None,
                   warp_path: str | Path | None = None) -> list[Path]:
-    """Write a job's files atomically: the BVH, its ``.json`` sidecar, and the USD / warp table if asked for."""
+    """Write a job's files: the BVH, its ``.json`` sidecar, and the USD / warp table if asked for.
+
+    Every file's bytes are made before anything is written, each write is atomic, and if one write fails the
+    files this call already wrote are removed again: a failure leaves no partial set of outputs.
+    """
     bvh_path = Path(bvh_path)
-    written = [write_bytes_atomic(bvh_path, output.files["bvh"])]
-    written.append(write_bytes_atomic(bvh_path.with_name(bvh_path.name + ".json"), output.files["sidecar"]))
+    plan: list[tuple[Path, bytes]] = [
+        (bvh_path, output.files["bvh"]),
+        (bvh_path.with_name(bvh_path.name + ".json"), output.files["sidecar"]),
+    ]
     if usd_path is not None:
         if "usd" not in output.files:
             raise ValueError("no USD was produced for this job")
-        data = output.files["usd"]
-        if Path(usd_path).suffix.lower() in (".usdc", ".usd"):
-            from pipeline.usd import usd_bytes
-
-            data = usd_bytes(output.motion, fmt="usdc", metadata=output.record)
-        written.append(write_bytes_atomic(usd_path, data))
+        binary = Path(usd_path).suffix.lower() in (".usdc", ".usd")
+        plan.append((Path(usd_path), _usd(output, "usdc") if binary else output.files["usd"]))
     if warp_path is not None and "warp" in output.files:
         data = output.files["warp"]
         if Path(warp_path).suffix.lower() == ".csv":
             data = warp_table_bytes(json.loads(data), Path(warp_path))
-        written.append(write_bytes_atomic(warp_path, data))
+        plan.append((Path(warp_path), data))
+    for path, _ in plan:
+        for parent in path.parents:
+            if parent.exists() and not parent.is_dir():
+                raise ValueError(f"cannot write {path}: {parent} is not a folder")
+    written: list[Path] = []
+    try:
+        for path, data in plan:
+            written.append(write_bytes_atomic(path, data))
+    except BaseException:
+        for path in written:
+            path.unlink(missing_ok=True)
+        raise
     return written
 
 

@@ -186,7 +186,8 @@ def _to_vt_value(value: Any) -> Any:
     return json.dumps(value, sort_keys=True, default=str)
 
 
-def _build_stage(motion: Motion, meters_per_unit: float | None, metadata: Mapping[str, Any] | None):
+def _build_stage(motion: Motion, meters_per_unit: float | None, metadata: Mapping[str, Any] | None,
+                 up_axis: str = "Y"):
     """The UsdSkel stage of ``motion`` on an anonymous in-memory layer (nothing is written to disk)."""
     from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
@@ -195,7 +196,7 @@ def _build_stage(motion: Motion, meters_per_unit: float | None, metadata: Mappin
     from pipeline.metrics import KNOWN_UNITS, guess_unit
 
     if meters_per_unit is None:
-        unit_name, meters_per_unit = guess_unit(motion)
+        unit_name, meters_per_unit = guess_unit(motion, up_axis)
     else:
         meters_per_unit = float(meters_per_unit)
         unit_name = next((k for k, v in KNOWN_UNITS.items() if v == meters_per_unit), "given")
@@ -210,7 +211,9 @@ def _build_stage(motion: Motion, meters_per_unit: float | None, metadata: Mappin
 
     layer = Sdf.Layer.CreateAnonymous(".usda")
     stage = Usd.Stage.Open(layer)
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    if up_axis not in ("Y", "Z"):
+        raise ValueError(f"USD stages are Y-up or Z-up; got up axis {up_axis!r}")
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up_axis == "Y" else UsdGeom.Tokens.z)
     UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
     stage.SetTimeCodesPerSecond(fps)
     stage.SetFramesPerSecond(fps)
@@ -321,6 +324,7 @@ def usd_bytes(
     fmt: str = "usda",
     meters_per_unit: float | None = None,
     metadata: Mapping[str, Any] | None = None,
+    up_axis: str = "Y",
 ) -> bytes:
     """The bytes of the UsdSkel export of ``motion`` (what :func:`export_usd` would write), without a file.
 
@@ -334,6 +338,8 @@ def usd_bytes(
     metadata : dict, optional
         Run metadata, stored under ``customLayerData["elasticMocap"]["run"]`` (JSON-like values; anything USD
         cannot hold natively is stored as JSON text).
+    up_axis : {"Y", "Z"}
+        The clip's up axis, written as the stage's ``upAxis`` (and used by the unit guess).
 
     Returns
     -------
@@ -341,7 +347,7 @@ def usd_bytes(
         Identical for identical inputs (``usda``).
     """
     fmt = _format_of("x." + fmt, fmt)
-    stage = _build_stage(motion, meters_per_unit, metadata)
+    stage = _build_stage(motion, meters_per_unit, metadata, up_axis)
     layer = stage.GetRootLayer()
     if fmt == "usda":
         return layer.ExportToString().encode("utf-8")
@@ -354,6 +360,7 @@ def export_usd(
     *,
     meters_per_unit: float | None = None,
     metadata: Mapping[str, Any] | None = None,
+    up_axis: str = "Y",
 ) -> None:
     """Write ``motion`` as a UsdSkel stage to ``path`` (format from the extension: .usda, .usdc, .usd).
 
@@ -361,5 +368,6 @@ def export_usd(
     then renamed over ``path``), so a failure never leaves a partial file. The module docstring describes the
     stage.
     """
-    data = usd_bytes(motion, fmt=_format_of(path, None), meters_per_unit=meters_per_unit, metadata=metadata)
+    data = usd_bytes(motion, fmt=_format_of(path, None), meters_per_unit=meters_per_unit, metadata=metadata,
+                     up_axis=up_axis)
     write_bytes_atomic(path, data)

@@ -1,0 +1,91 @@
+"""The one-job path's outputs: warp tables in file frames, all-or-nothing writes, units and up axes, root travel."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pipeline.config import load_config
+from pipeline.kinematics import forward_kinematics
+from pipeline.metrics import guess_unit
+from pipeline.motion import Joint, Motion, Skeleton
+from pipeline.run import blend_job, retime_job, write_outputs
+from pipeline.synth import GaitParams, generate
+from pipeline.unroll import locomotion_joint
+from pipeline.usd import usd_bytes
+
+
+def _walk(**kw) -> Motion:
+    base = dict(n_steps=6, fps=30.0, start_frames=8, stop_frames=8, jitter_deg=0.2, seed=1)
+    base.update(kw)
+    return generate(GaitParams(**base))[0]
+
+
+@pytest.fixture(scope="module")
+def pair():
+    return _walk(), _walk(cadence=95.0, fps=60.0, seed=2)
+
+
+def test_cropped_warp_table_is_numbered_in_a_file_frames(pair):
+    a, b = pair
+    res = retime_job(a, b, load_config(), start_s=1.0, end_s=2.0)
+    table = json.loads(res.files["warp"])
+    assert table["a_frame"][0] == 30 and table["a_frame"][-1] == 60
+    assert table["a_time_s"][0] == pytest.approx(1.0)
+    assert len(table["b_frame"]) == res.motion.n_frames == 31
+
+
+def test_dropped_tpose_frame_shifts_the_table_back_to_file_frames():
+    a, b = _walk(tpose_frame=True), _walk(cadence=95.0, fps=60.0, seed=2, tpose_frame=True)
+    res = retime_job(a, b, load_config(None, {"unroll": {"tpose": "drop"}}))
+    table = json.loads(res.files["warp"])
+    assert res.record["first_frame"] == {"a": 1, "b": 1}
+    assert table["a_frame"][0] == 1 and table["a_frame"][-1] == a.n_frames - 1
+    assert min(table["b_frame"]) >= 1.0  # B's file frame 0 (its T-pose) is never shown
+
+
+def test_failed_write_leaves_no_outputs(pair, tmp_path):
+    a, b = pair
+    res = retime_job(a, b, load_config())
+    blocker = tmp_path / "afile"
+    blocker.write_text("not a folder")
+    with pytest.raises(ValueError, match="is not a folder"):
+        write_outputs(res, tmp_path / "out.bvh", warp_path=blocker / "w.csv")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_binary_usd_keeps_the_configured_unit(pair, tmp_path):
+    from pxr import Usd, UsdGeom
+
+    a, b = pair
+    res = retime_job(a, b, load_config(None, {"export": {"meters_per_unit": 0.02}}), usd=True)
+    write_outputs(res, tmp_path / "o.bvh", usd_path=tmp_path / "o.usdc")
+    stage = Usd.Stage.Open(str(tmp_path / "o.usdc"))
+    assert UsdGeom.GetStageMetersPerUnit(stage) == pytest.approx(0.02)
+
+
+def test_unit_guess_and_usd_follow_the_up_axis():
+    # A 170-unit chain standing along Z: centimetres when Z is up; no height at all along Y.
+    sk = Skeleton((Joint("Hips", -1, (0.0, 0.0, 90.0), ("Zrotation", "Xrotation", "Yrotation")),
+                   Joint("Head", 0, (0.0, 0.0, 80.0), ("Zrotation", "Xrotation", "Yrotation")),
+                   Joint("Foot", 0, (0.0, 0.0, -90.0), ())))
+    m = Motion(sk, np.zeros((3, 6)), 1 / 30)
+    assert guess_unit(m, "Z") == ("cm", 0.01)
+    with pytest.raises(ValueError):
+        guess_unit(m, "Y")
+    text = usd_bytes(m, up_axis="Z").decode()
+    assert 'upAxis = "Z"' in text and "metersPerUnit = 0.01" in text
+
+
+def test_blend_at_tau_one_travels_like_b(pair):
+    # Same skeleton: B's stride must not be rescaled, so the blend at tau = 1 covers B's horizontal travel.
+    a, b = pair
+    out = blend_job(a, b, load_config(), tau=1.0, method="linear").motion
+
+    def travel(m: Motion) -> float:
+        p = forward_kinematics(m).positions[:, locomotion_joint(m)]
+        return float(np.linalg.norm(p[-1, [0, 2]] - p[0, [0, 2]]))
+
+    assert travel(out) == pytest.approx(travel(b), rel=1e-3)

@@ -603,7 +603,15 @@ def locomotion_joint(motion: Motion, override: str | None = None, up_axis: str =
     """
     sk = motion.skeleton
     if override is not None:
-        return sk.index(override)
+        try:
+            joint = sk.index(override)
+        except KeyError:
+            raise ValueError(f"{motion.source or 'clip'}: unroll.locomotion_joint {override!r} is not a joint of this "
+                             f"clip (joints: {', '.join(sk.names)})") from None
+        if not sk.joints[joint].position_channels:
+            raise ValueError(f"{motion.source or 'clip'}: unroll.locomotion_joint {override!r} has no position "
+                             "channels, so it cannot carry the travel")
+        return joint
     horiz = {POSITION_CHANNELS[a] for a in _horizontal_axes(up_axis)}
     moving = []
     for i, j in enumerate(sk.joints):

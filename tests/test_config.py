@@ -89,3 +89,10 @@ def test_overrides_merge_into_sections(tmp_path):
     cfg = load_config(p, overrides={"match": {"symmetric": True}})
     assert cfg.match.dp.stencil == 7 and cfg.match.symmetric is True
     assert cfg.match.refine.enabled is True
+
+
+def test_key_given_twice_is_an_error_with_its_line(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("blend:\n  tau: 0.2\nmatch:\n  symmetric: true\nblend:\n  tau: 0.9\n")
+    with pytest.raises(ConfigError, match=r":5: invalid YAML: key 'blend' is given twice"):
+        load_config(p)

@@ -518,3 +518,15 @@ def test_still_curve_and_one_frame():
     assert np.array_equal(roll(c, still).values, still.values)
     one = unroll(m.with_values(m.values[:1]), UnrollOptions(channels="all", tpose="keep"))
     assert isinstance(one, JointCurve) and one.n_frames == 1
+
+
+def test_locomotion_joint_override_errors_name_the_key_and_the_joints():
+    from pipeline.synth import GaitParams, generate
+    from pipeline.unroll import locomotion_joint
+
+    m = generate(GaitParams(n_steps=2, fps=30.0, start_frames=2, stop_frames=2))[0]
+    with pytest.raises(ValueError, match=r"unroll.locomotion_joint 'Nope' is not a joint .*joints: Hips, "):
+        locomotion_joint(m, "Nope")
+    with pytest.raises(ValueError, match="has no position channels"):
+        locomotion_joint(m, "LeftFoot")
+    assert m.skeleton.joints[locomotion_joint(m, "Hips")].name == "Hips"

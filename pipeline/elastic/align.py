@@ -26,6 +26,8 @@ from .dp import dp_warp
 from .energy import (
     DEFAULT_LANDMARK_WEIGHT,
     EnergyParts,
+    check_landmarks,
+    check_srv_pair,
     inverse_landmark_residuals,
     landmark_energy,
     landmark_lambda,
@@ -130,24 +132,6 @@ class Alignment:
     seconds: float
 
 
-def _srv_array(q, name: str) -> np.ndarray:
-    a = np.array(q, dtype=np.float64)
-    if a.ndim != 2 or a.shape[0] < 1 or a.shape[1] < 1:
-        raise ValueError(f"{name} must be a 2-D (segments, dims) array with at least one segment; got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains NaN or inf")
-    return a
-
-
-def _landmarks(th, name: str) -> np.ndarray:
-    a = np.array(th, dtype=np.float64).reshape(-1)
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains NaN or inf")
-    if a.size and (a.min() < 0.0 or a.max() > 1.0):
-        raise ValueError(f"{name} must lie in [0, 1] (normalised time); got {a.min()!r} .. {a.max()!r}")
-    return a
-
-
 def align(
     q0: np.ndarray,
     q1: np.ndarray,
@@ -183,14 +167,8 @@ def align(
     """
     t_start = time.perf_counter()
     opt = options if options is not None else AlignOptions()
-    a = _srv_array(q0, "q0")
-    b = _srv_array(q1, "q1")
-    if a.shape[1] != b.shape[1]:
-        raise ValueError(f"q0 and q1 have different dimensions: {a.shape[1]} and {b.shape[1]}")
-    th0 = _landmarks(theta0, "theta0")
-    th1 = _landmarks(theta1, "theta1")
-    if th0.size != th1.size:
-        raise ValueError(f"theta0 and theta1 must have equal counts; got {th0.size} and {th1.size}")
+    a, b = check_srv_pair(q0, q1)
+    th0, th1 = check_landmarks(theta0, theta1)
     w = float(landmark_weight)
     if not np.isfinite(w) or w < 0.0:
         raise ValueError(f"landmark_weight must be finite and >= 0; got {landmark_weight!r}")

@@ -64,6 +64,8 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from .energy import check_landmarks, check_srv_pair
+
 __all__ = [
     "AUTO_BAND_CELLS",
     "COARSE_MAX_NODES",
@@ -933,28 +935,6 @@ def _solve_banded(
 # --------------------------------------------------------------------------------------------------------------
 
 
-def _as_srv(q: np.ndarray, name: str) -> np.ndarray:
-    arr = np.asarray(q, dtype=np.float64)  # read only, never written: no copy needed
-    if arr.ndim != 2:
-        raise ValueError(f"{name} must be a 2-D array (segments, dims), got shape {arr.shape}")
-    if arr.shape[0] < 1 or arr.shape[1] < 1:
-        raise ValueError(f"{name} is empty: shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or infinite values")
-    return np.ascontiguousarray(arr)
-
-
-def _as_landmarks(theta: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
-    arr = np.array(theta, dtype=np.float64, copy=True).reshape(-1) if np.size(theta) else np.zeros(0)
-    if np.ndim(theta) > 1:
-        raise ValueError(f"{name} must be 1-D, got shape {np.shape(theta)}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or infinite values")
-    if np.any((arr < 0.0) | (arr > 1.0)):
-        raise ValueError(f"{name} must lie in [0, 1] (normalised time), got {arr}")
-    return arr
-
-
 def dp_warp(
     q0: np.ndarray,
     q1: np.ndarray,
@@ -997,14 +977,8 @@ def dp_warp(
         (the message names both sample counts).
     """
     t_start = time.perf_counter()
-    q0 = _as_srv(q0, "q0")
-    q1 = _as_srv(q1, "q1")
-    if q0.shape[1] != q1.shape[1]:
-        raise ValueError(f"q0 and q1 must have the same dimension, got {q0.shape[1]} and {q1.shape[1]}")
-    th0 = _as_landmarks(theta0, "theta0")
-    th1 = _as_landmarks(theta1, "theta1")
-    if th0.shape != th1.shape:
-        raise ValueError(f"theta0 and theta1 must have the same length, got {th0.size} and {th1.size}")
+    q0, q1 = check_srv_pair(q0, q1)  # copies: the caller's arrays are never touched
+    th0, th1 = check_landmarks(theta0, theta1)
     coprime_stencil(M)  # validates M
     if M > MAX_M:
         raise ValueError(f"M={M} is above MAX_M={MAX_M} (the generated kernel's size and compile time grow as M^3)")

@@ -84,7 +84,8 @@ class EnergyParts(NamedTuple):
 # ---------------------------------------------------------------------------------------------------------------
 
 
-def _check_pair(q0: np.ndarray, q1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def check_srv_pair(q0: np.ndarray, q1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Copies of two SRVs as finite float64 (segments, d) arrays of equal d, or a ValueError saying what is wrong."""
     a = _as_values(q0, name="q0")
     b = _as_values(q1, name="q1")
     if a.shape[1] != b.shape[1]:
@@ -112,7 +113,8 @@ def _check_phi(phi: np.ndarray, n_nodes: int | None = None) -> np.ndarray:
     return p
 
 
-def _check_landmarks(theta0: np.ndarray, theta1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def check_landmarks(theta0: np.ndarray, theta1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Copies of two landmark lists as 1-D float64 arrays in [0, 1] of equal length, or a ValueError."""
     out = []
     for name, th in (("theta0", theta0), ("theta1", theta1)):
         a = np.array(th, dtype=np.float64, copy=True)
@@ -146,7 +148,7 @@ def landmark_lambda(
     q0: np.ndarray, q1: np.ndarray, landmark_weight: float = DEFAULT_LANDMARK_WEIGHT
 ) -> float:
     """``lambda = landmark_weight * (||q0||^2 + ||q1||^2) / 2`` with both SRVs on uniform grids (section 4)."""
-    a, b = _check_pair(q0, q1)
+    a, b = check_srv_pair(q0, q1)
     w = float(landmark_weight)
     if not np.isfinite(w) or w < 0.0:
         raise ValueError(f"landmark_weight must be finite and >= 0; got {landmark_weight!r}")
@@ -157,7 +159,7 @@ def landmark_lambda(
 
 def data_energy(q0: np.ndarray, q1: np.ndarray, phi: np.ndarray) -> float:
     """``||q0 - q1 * phi||^2``, exact on the merged pieces (q0, q1 uniform; phi node values at c0's nodes)."""
-    a, b = _check_pair(q0, q1)
+    a, b = check_srv_pair(q0, q1)
     p = _check_phi(phi, a.shape[0] + 1)
     return _data(a, b, p)
 
@@ -184,14 +186,14 @@ def landmark_residuals(phi: np.ndarray, theta0: np.ndarray, theta1: np.ndarray) 
     ``phi(theta0_i)`` is the linear interpolation of the node values ``phi`` at ``t_k = k/(len(phi)-1)``.
     """
     p = _check_phi(phi)
-    th0, th1 = _check_landmarks(theta0, theta1)
+    th0, th1 = check_landmarks(theta0, theta1)
     return _forward_res(p, th0, th1)
 
 
 def inverse_landmark_residuals(phi: np.ndarray, theta0: np.ndarray, theta1: np.ndarray) -> np.ndarray:
     """``phi^{-1}(theta1_i) - theta0_i`` in c0's normalised time (exact inverse of the piecewise-linear phi)."""
     p = _check_phi(phi)
-    th0, th1 = _check_landmarks(theta0, theta1)
+    th0, th1 = check_landmarks(theta0, theta1)
     return _inverse_res(p, th0, th1)
 
 
@@ -213,9 +215,9 @@ def landmark_energy(
     theta0, theta1 : (K,) landmarks in [0, 1] (c0's and c1's normalised time), K may be 0.
     lam : float >= 0, e.g. from :func:`landmark_lambda`.
     """
-    a, b = _check_pair(q0, q1)
+    a, b = check_srv_pair(q0, q1)
     p = _check_phi(phi, a.shape[0] + 1)
-    th0, th1 = _check_landmarks(theta0, theta1)
+    th0, th1 = check_landmarks(theta0, theta1)
     lam_f = _check_lam(lam)
     data = _data(a, b, p)
     res = _forward_res(p, th0, th1)
@@ -235,9 +237,9 @@ def symmetric_energy(
 
     Same parameters as :func:`landmark_energy`; ``landmark`` is the sum of both landmark terms.
     """
-    a, b = _check_pair(q0, q1)
+    a, b = check_srv_pair(q0, q1)
     p = _check_phi(phi, a.shape[0] + 1)
-    th0, th1 = _check_landmarks(theta0, theta1)
+    th0, th1 = check_landmarks(theta0, theta1)
     lam_f = _check_lam(lam)
     data = _data(a, b, p)
     fwd = _forward_res(p, th0, th1)

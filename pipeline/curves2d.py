@@ -11,8 +11,8 @@
     landmarks, with landmarks at the index and ring fingertips, and with an unsuitable choice (index tip to
     middle tip, ring tip to little tip: the correspondence is off by one finger).
 
-Open matching is the DP (:func:`pipeline.elastic.dp.dp_warp`) followed by the gradient refinement
-(:func:`pipeline.elastic.refine.refine_warp`) of energy (3.1), the geodesic the straight SRV line (Satz 1);
+Open matching is :func:`pipeline.elastic.align.align` (the DP, then the gradient refinement,
+the lower of the two) of energy (3.1), the geodesic the straight SRV line (Satz 1);
 closed matching is :func:`pipeline.elastic.closed.match_closed` (energy 3.2) and the closed geodesic
 Exp_{q0}(tau Log_{q0}(q1 o phi)). Landmark times are normalised times on each curve.
 
@@ -31,10 +31,9 @@ from matplotlib.figure import Figure
 
 from pipeline.atomic import write_bytes_atomic
 from pipeline.elastic import closed as cl
+from pipeline.elastic.align import AlignOptions, align
 from pipeline.elastic.curves import open_geodesic
-from pipeline.elastic.dp import dp_warp
-from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT, landmark_lambda
-from pipeline.elastic.refine import refine_warp
+from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT
 from pipeline.elastic.srv import srv
 
 __all__ = [
@@ -163,14 +162,9 @@ def match_open(
     -------
     phi (n0,) node values, data term, landmark term.
     """
-    q0, q1 = srv(c0), srv(c1)
-    lam = landmark_lambda(q0, q1, landmark_weight) if len(theta0) else 0.0
-    res = dp_warp(q0, q1, theta0, theta1, lam=lam, M=M)
-    phi, data, landmark = np.asarray(res.phi), float(res.data), float(res.landmark)
-    if refine:
-        ref = refine_warp(q0, q1, phi, theta0, theta1, lam=lam)
-        if ref.total < data + landmark:
-            phi, data, landmark = np.asarray(ref.phi), float(ref.data), float(ref.landmark)
+    al = align(srv(c0), srv(c1), theta0, theta1, landmark_weight=landmark_weight if len(theta0) else 0.0,
+               options=AlignOptions(M=M, refine=refine))
+    phi, data, landmark = np.asarray(al.phi), float(al.energy.data), float(al.energy.landmark)
     return phi, data, landmark
 
 

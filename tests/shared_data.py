@@ -15,3 +15,26 @@ BANDAI = DATA / "bandai-namco"
 
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"shared real clips not found at {DATA}")
 needs_bandai = pytest.mark.skipif(not BANDAI.is_dir(), reason=f"shared Bandai-Namco clips not found at {BANDAI}")
+
+#: A two-joint clip (6-channel root, 3-channel child with an End Site, two frames): the BVH tests' base text.
+SMALL_BVH = """HIERARCHY
+ROOT Hips
+{
+\tOFFSET 0 0 0
+\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+\tJOINT LeftUpLeg
+\t{
+\t\tOFFSET 1 -2 0.5
+\t\tCHANNELS 3 Zrotation Yrotation Xrotation
+\t\tEnd Site
+\t\t{
+\t\t\tOFFSET 0 -3 0
+\t\t}
+\t}
+}
+MOTION
+Frames: 2
+Frame Time: 0.0333333
+1 2 3 10 20 30 -1 -2 -3
+4 5 6 40 50 60 -4 -5 -6
+"""

@@ -8,31 +8,10 @@ import warnings
 
 import numpy as np
 import pytest
+from shared_data import SMALL_BVH as SMALL
 
 from pipeline.bvh import BVHError, BVHWarning, format_bvh, parse_bvh, read_bvh, write_bvh
 from pipeline.motion import EndSite, Joint, Motion, Skeleton
-
-SMALL = """HIERARCHY
-ROOT Hips
-{
-\tOFFSET 0 0 0
-\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-\tJOINT LeftUpLeg
-\t{
-\t\tOFFSET 1 -2 0.5
-\t\tCHANNELS 3 Zrotation Yrotation Xrotation
-\t\tEnd Site
-\t\t{
-\t\t\tOFFSET 0 -3 0
-\t\t}
-\t}
-}
-MOTION
-Frames: 2
-Frame Time: 0.0333333
-1 2 3 10 20 30 -1 -2 -3
-4 5 6 40 50 60 -4 -5 -6
-"""
 
 
 def roundtrip(m: Motion, precision: int = 6) -> Motion:

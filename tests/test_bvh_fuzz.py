@@ -15,32 +15,13 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from shared_data import SMALL_BVH
 
 from pipeline.bvh import BVHError, BVHWarning, format_bvh, parse_bvh, read_bvh
 from pipeline.motion import Motion
 
 BASES = [
-    b"""HIERARCHY
-ROOT Hips
-{
-\tOFFSET 0 0 0
-\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-\tJOINT LeftUpLeg
-\t{
-\t\tOFFSET 1 -2 0.5
-\t\tCHANNELS 3 Zrotation Yrotation Xrotation
-\t\tEnd Site
-\t\t{
-\t\t\tOFFSET 0 -3 0
-\t\t}
-\t}
-}
-MOTION
-Frames: 2
-Frame Time: 0.0333333
-1 2 3 10 20 30 -1 -2 -3
-4 5 6 40 50 60 -4 -5 -6
-""",
+    SMALL_BVH.encode(),
     b"""\xef\xbb\xbfhierarchy\r
 root mixamorig:Hips {\r
   offset 0 0 0\r

@@ -23,6 +23,7 @@ from pipeline.elastic.curves import (
     warp_eval,
 )
 from pipeline.elastic.srv import srv
+from pipeline.elastic.warp_cases import random_warp
 
 
 def _curve(rng: np.random.Generator, n: int, d: int) -> np.ndarray:
@@ -32,15 +33,6 @@ def _curve(rng: np.random.Generator, n: int, d: int) -> np.ndarray:
 def _knots(rng: np.random.Generator, m: int) -> np.ndarray:
     t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.2, 3.0, size=m))])
     return t / t[-1]
-
-
-def _warp(rng: np.random.Generator, n: int, strength: float = 1.0) -> np.ndarray:
-    """Node values of a random strictly increasing warp 0 -> 1 (slopes roughly in [e^-s, e^s])."""
-    steps = np.exp(strength * rng.uniform(-1.0, 1.0, size=n - 1))
-    phi = np.concatenate([[0.0], np.cumsum(steps)])
-    phi /= phi[-1]
-    phi[-1] = 1.0
-    return phi
 
 
 def _pc_eval(knots: np.ndarray, values: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -165,7 +157,7 @@ def test_act_against_dense_quadrature(uniform_phi: bool) -> None:
     k1 = _knots(rng, m1)
     q1 = rng.normal(size=(m1, d))
     tphi = uniform_knots(n_phi - 1) if uniform_phi else _knots(rng, n_phi - 1)
-    phi = _warp(rng, n_phi, strength=1.2)
+    phi = random_warp(rng, n_phi, strength=1.2)
     kg, g = _knots(rng, 5), rng.normal(size=(5, d))  # another piecewise-constant function
     ka, va = act(q1, k1, tphi, phi)
     assert ka[0] == 0.0 and ka[-1] == 1.0 and np.all(np.diff(ka) > 0)
@@ -201,7 +193,7 @@ def test_act_is_an_isometry_and_gives_the_warped_curve(d: int) -> None:
     q2 = rng.normal(size=(29, d))
     n0 = 41
     t0 = uniform_knots(n0 - 1)
-    phi = _warp(rng, n0, strength=1.5)
+    phi = random_warp(rng, n0, strength=1.5)
     ka, va = act(q1, None, t0, phi)
     kb, vb = act(q2, None, t0, phi)
     # ||q1 * phi|| = ||q1||, <q1 * phi, q2 * phi> = <q1, q2>  (reparametrisation invariance)
@@ -236,7 +228,7 @@ def test_act_identity_and_validation() -> None:
 def test_invert_and_compose_warps() -> None:
     rng = np.random.default_rng(13)
     t = uniform_knots(20)
-    phi = _warp(rng, 21, strength=1.3)
+    phi = random_warp(rng, 21, strength=1.3)
     inv = invert_warp(t, phi)
     # phi(phi^{-1}(t_k)) = t_k, and phi^{-1}(phi(t_k)) = t_k
     np.testing.assert_allclose(warp_eval(t, phi, inv), t, atol=1e-15)
@@ -252,7 +244,7 @@ def test_invert_and_compose_warps() -> None:
     # composition with the identity, and phi^{-1} o phi on phi's own node grid
     np.testing.assert_allclose(compose_warps(t, phi, t, t), phi, atol=1e-15)
     np.testing.assert_allclose(compose_warps(t, phi, phi, t), t, atol=1e-15)
-    psi = _warp(rng, 31)
+    psi = random_warp(rng, 31)
     tb = uniform_knots(30)
     expected = np.interp(np.interp(t, t, phi), tb, psi)
     np.testing.assert_allclose(compose_warps(t, phi, tb, psi), expected, atol=1e-15)
@@ -287,7 +279,7 @@ def test_inputs_not_modified() -> None:
     c0, c1 = _curve(rng, 9, 2), _curve(rng, 12, 2)
     q1 = srv(c1)
     t = uniform_knots(8)
-    phi = _warp(rng, 9)
+    phi = random_warp(rng, 9)
     phi[-1] = 1.0 - 1e-14  # gets snapped inside, never in the caller's array
     copies = [x.copy() for x in (c0, c1, q1, t, phi)]
     open_geodesic(c0, c1, 0.3)

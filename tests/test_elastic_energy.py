@@ -20,14 +20,7 @@ from pipeline.elastic.energy import (
     symmetric_energy,
 )
 from pipeline.elastic.srv import srv
-
-
-def _warp(rng: np.random.Generator, n: int, strength: float = 1.0) -> np.ndarray:
-    steps = np.exp(strength * rng.uniform(-1.0, 1.0, size=n - 1))
-    phi = np.concatenate([[0.0], np.cumsum(steps)])
-    phi /= phi[-1]
-    phi[-1] = 1.0
-    return phi
+from pipeline.elastic.warp_cases import random_warp
 
 
 def _dense_data(q0: np.ndarray, q1: np.ndarray, phi: np.ndarray, per: int = 40_000) -> tuple[float, float]:
@@ -73,7 +66,7 @@ def _case(seed: int, n0: int = 7, n1: int = 10, d: int = 2):
     c0 = np.cumsum(rng.normal(size=(n0, d)), axis=0)
     c1 = np.cumsum(rng.normal(size=(n1, d)), axis=0)
     c1[4] = c1[3]  # a zero segment
-    phi = _warp(rng, n0, strength=1.0)
+    phi = random_warp(rng, n0, strength=1.0)
     theta0 = np.array([0.0, 0.23, 0.5, 0.871])
     theta1 = np.array([0.05, 0.3, 0.41, 0.9])
     return srv(c0), srv(c1), phi, theta0, theta1, c0, c1
@@ -226,7 +219,7 @@ def test_data_term_bound_behind_the_default_weight() -> None:
     q0, q1, _, _, _, _, _ = _case(10, n0=12, n1=15, d=3)
     n0_sq, n1_sq = np.sum(q0 * q0) / len(q0), np.sum(q1 * q1) / len(q1)
     for _ in range(20):
-        e = data_energy(q0, q1, _warp(rng, 12, strength=2.0))
+        e = data_energy(q0, q1, random_warp(rng, 12, strength=2.0))
         assert 0.0 <= e <= (np.sqrt(n0_sq) + np.sqrt(n1_sq)) ** 2 + 1e-12
     # the extreme is reached for q1 = -q0 under the identity
     ident = np.arange(12) / 11

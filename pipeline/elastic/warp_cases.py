@@ -58,6 +58,15 @@ def inverse_warp(gamma: Warp, t: np.ndarray) -> np.ndarray:
     return 0.5 * (lo + hi)
 
 
+def random_warp(rng: np.random.Generator, n: int, strength: float = 1.0) -> np.ndarray:
+    """Node values (n,) of a seeded random strictly increasing warp from 0 to 1 (slopes about e^-s to e^s)."""
+    steps = np.exp(strength * rng.uniform(-1.0, 1.0, size=n - 1))
+    phi = np.concatenate([[0.0], np.cumsum(steps)])
+    phi /= phi[-1]
+    phi[-1] = 1.0
+    return phi
+
+
 def warped_pair(n0: int, n1: int, d: int, gamma: Warp, seed: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """SRVs of c0 (n0 samples) and c1 = c0∘gamma (n1 samples), and gamma^{-1} at c0's nodes (the true phi)."""
     c0 = smooth_curve(np.linspace(0.0, 1.0, n0), d, seed)

@@ -7,7 +7,10 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 
 .PHONY: install test lint bench demo samples figures retime clean
 
+# Byte-compile the package on every install: where PYTHONDONTWRITEBYTECODE is set (as on CI), Python would
+# otherwise compile its 40 modules from source in every process (about 0.08 s of each CLI command).
 install: $(STAMP)
+	@$(BIN)/python -m compileall -q pipeline
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -46,3 +49,4 @@ figures: install
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache .numba_cache
+	find pipeline tests bench -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -125,11 +125,15 @@ def _sidecar(kind: str, cfg: Config, record: dict) -> bytes:
     return (json.dumps(meta, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()
 
 
-def _usd(output: JobOutput, fmt: str = "usda") -> bytes:
-    from pipeline.usd import usd_bytes
+#: Builds USD bytes like :func:`pipeline.usd.usd_bytes` (e.g. :meth:`pipeline.usd_worker.UsdWorker.usd_bytes`).
+UsdBuilder = Callable[..., bytes]
 
-    return usd_bytes(output.motion, fmt=fmt, meters_per_unit=output.meters_per_unit, metadata=output.record,
-                     up_axis=output.up_axis)
+
+def _usd(output: JobOutput, fmt: str = "usda", builder: UsdBuilder | None = None) -> bytes:
+    if builder is None:
+        from pipeline.usd import usd_bytes as builder
+    return builder(output.motion, fmt=fmt, meters_per_unit=output.meters_per_unit, metadata=output.record,
+                   up_axis=output.up_axis)
 
 
 def retime_job(
@@ -141,14 +145,17 @@ def retime_job(
     start_s: float | None = None,
     end_s: float | None = None,
     progress: Progress | None = None,
+    usd_builder: UsdBuilder | None = None,
 ) -> JobOutput:
     """Retime ``clip`` (B) onto ``reference`` (A): B's steps land where A's do, at A's frame rate.
 
-    Returns the files ``bvh``, ``sidecar``, ``warp`` (JSON) and, with ``usd`` (default ``export.usd``), ``usd``.
+    Returns the files ``bvh``, ``sidecar``, ``warp`` (JSON) and, with ``usd`` (default ``export.usd``), ``usd``
+    (made by ``usd_builder``, default :func:`pipeline.usd.usd_bytes` in this process).
     ``start_s``/``end_s`` crop the output to that part of A's timeline.
     """
     with kinematics_memo():  # unroll and landmarks both need each clip's kinematics: compute them once
-        return _retime_job(reference, clip, cfg, usd=usd, start_s=start_s, end_s=end_s, progress=progress)
+        return _retime_job(reference, clip, cfg, usd=usd, start_s=start_s, end_s=end_s, progress=progress,
+                           usd_builder=usd_builder)
 
 
 def _retime_job(
@@ -160,6 +167,7 @@ def _retime_job(
     start_s: float | None,
     end_s: float | None,
     progress: Progress | None,
+    usd_builder: UsdBuilder | None,
 ) -> JobOutput:
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
@@ -213,7 +221,7 @@ def _retime_job(
     }
     result = JobOutput(files, record, out, m, times, mpu, cfg.landmarks.up_axis)
     if cfg.export.usd if usd is None else usd:
-        files["usd"] = _usd(result)
+        files["usd"] = _usd(result, builder=usd_builder)
     times["export"] = time.perf_counter() - t
     times["total"] = time.perf_counter() - t0
     return result
@@ -228,10 +236,12 @@ def blend_job(
     method: str | None = None,
     usd: bool | None = None,
     progress: Progress | None = None,
+    usd_builder: UsdBuilder | None = None,
     _pair: tuple[Motion, Motion, JointCurve, JointCurve, np.ndarray, np.ndarray, dict] | None = None,
     _matches: dict[str, MatchResult] | None = None,
 ) -> JobOutput:
-    """Blend A and B at ``tau`` (default ``blend.tau``) with ``method`` (default ``blend.method``)."""
+    """Blend A and B at ``tau`` (default ``blend.tau``) with ``method`` (default ``blend.method``); the USD (with
+    ``usd``, default ``export.usd``) is made by ``usd_builder`` as in :func:`retime_job`."""
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
     tau = cfg.blend.tau if tau is None else float(tau)
@@ -261,7 +271,7 @@ def blend_job(
     }
     result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis)
     if cfg.export.usd if usd is None else usd:
-        files["usd"] = _usd(result)
+        files["usd"] = _usd(result, builder=usd_builder)
     result.timings_s["total"] = time.perf_counter() - t0
     return result
 
@@ -280,8 +290,10 @@ def prepare_pair(clip_a, clip_b, cfg: Config, say: Progress | None = None):
 
 
 def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Path | None = None,
-                  warp_path: str | Path | None = None) -> list[Path]:
+                  warp_path: str | Path | None = None, usd_builder: UsdBuilder | None = None) -> list[Path]:
     """Write a job's files: the BVH, its ``.json`` sidecar, and the USD / warp table if asked for.
+
+    A binary USD path (``.usdc``, ``.usd``) has the stage rebuilt in that format by ``usd_builder``.
 
     Every file's bytes are made before anything is written, each write is atomic, and if one write fails the
     files this call already wrote are removed again: a failure leaves no partial set of outputs.
@@ -295,7 +307,7 @@ def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Pa
         if "usd" not in output.files:
             raise ValueError("no USD was produced for this job")
         binary = Path(usd_path).suffix.lower() in (".usdc", ".usd")
-        plan.append((Path(usd_path), _usd(output, "usdc") if binary else output.files["usd"]))
+        plan.append((Path(usd_path), _usd(output, "usdc", usd_builder) if binary else output.files["usd"]))
     if warp_path is not None and "warp" in output.files:
         data = output.files["warp"]
         if Path(warp_path).suffix.lower() == ".csv":

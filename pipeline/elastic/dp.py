@@ -25,10 +25,14 @@ compiler vectorises. Row i is computed on [lo[i], hi[i]]: the cone of slopes [1/
 (full grid; no path leaves it, and every node in it is on some path), a band (banded mode), or the cones between
 consecutive exact landmark nodes. The fast kernel is generated per M (:func:`_kernel_source`): each loop body
 evaluates a group of moves at once, so a G cell that several moves read is loaded once, and equal-weight pieces
-are summed before scaling. Rows whose edges can contain a theta0, and rows next to an exact landmark node, go
-through :func:`_row_generic` (per-move loops with every term); in E_sym the columns next to a theta1 are
-recomputed the same way. Plain float64, no fastmath, one thread: bitwise reproducible. The generated module is
-written once to a cache directory (next to NUMBA_CACHE_DIR) so that numba caches its machine code on disk.
+are summed before scaling. On every row the fast kernel evaluates the moves a <= amax[i]
+(:func:`_row_move_split`; the others read +inf sources): moves that would jump over an exact landmark node are
+thereby excluded, and the moves whose edges can contain a theta0 (a >= i - g, g the last landmark segment before
+row i) are evaluated by :func:`_row_generic` (per-move loops with every term) and min-combined; in E_sym the
+columns next to a theta1 are recomputed the same way. Plain float64, no fastmath, one thread: bitwise
+reproducible (the kernel asks LLVM for 512-bit vectors where the CPU has them, :func:`_prefer_512bit_vectors`;
+lanes are independent cells, so the vector width does not change a result). The generated module is written
+once to a cache directory (next to NUMBA_CACHE_DIR) so that numba caches its machine code on disk.
 
 Exact landmarks (lambda = infinity). Landmark i is snapped to the grid node
 (round(theta0_i (n0 - 1)), round(theta1_i (n1 - 1))) and the path must pass through every snapped node: the DP
@@ -63,6 +67,8 @@ from pathlib import Path
 
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 from .energy import check_landmarks, check_srv_pair
 
@@ -188,16 +194,18 @@ def _piece_tables(M: int) -> tuple[np.ndarray, ...]:
 def _row_generic(
     i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
     Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to,
+    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to, a_min, combine,
 ):  # fmt: skip
-    """H(i, j) for j in [c_from, c_to] with every term: per move, straight loops over j (vectorised), pieces
-    four at a time.
+    """H(i, j) for j in [c_from, c_to] with every term, over the moves with a >= a_min: per move, straight loops
+    over j (vectorised), pieces four at a time. ``combine``: H(i, j) = min(stored value, result), else the
+    result overwrites it.
 
-    Used for rows next to an exact landmark node (moves from rows < barrier[i] are excluded) and for rows whose
-    edges can contain a theta0 (landmark term lam (s_l + m (theta0 - t_k) - theta1)^2 on edges with theta0 in
-    (t_k, t_i]; t-landmarks sorted, those in segments k .. i-1 are lt[lt_P[k]:lt_P[i]], lt_x = theta0 N0,
-    lt_y = theta1). In E_sym the inverse term lam (t_k + (theta1 - s_l) / m - theta0)^2 is added on edges whose
-    s-interval (s_l, s_j] contains theta1 (segment ls_seg, ls_x = theta1 N1, ls_y = theta0).
+    Used for the moves of a row whose edges can contain a theta0 (landmark term
+    lam (s_l + m (theta0 - t_k) - theta1)^2 on edges with theta0 in (t_k, t_i]; t-landmarks sorted, those in
+    segments k .. i-1 are lt[lt_P[k]:lt_P[i]], lt_x = theta0 N0, lt_y = theta1), the fast kernel having done
+    the other moves; moves from rows < barrier[i] (an exact landmark node) are excluded. In E_sym the inverse
+    term lam (t_k + (theta1 - s_l) / m - theta0)^2 is added on edges whose s-interval (s_l, s_j] contains
+    theta1 (segment ls_seg, ls_x = theta1 N1, ls_y = theta0).
     """
     K = ma.shape[0]
     lo_i = c_from
@@ -210,7 +218,7 @@ def _row_generic(
         a = ma[m]
         b = mb[m]
         k = i - a
-        if k < barrier[i] or k < 0:
+        if k < barrier[i] or k < 0 or a < a_min:
             continue
         js = max(lo_i, lo[k] + b)  # the source (k, j - b) must be a computed cell of row k
         je = min(hi_i, hi[k] + b)
@@ -266,8 +274,13 @@ def _row_generic(
             bv[x] = v if v < bv[x] else bv[x]
     o = hbase[i + M] + lo_i
     out = Hbuf[o : o + Lrow]
-    for x in range(Lrow):
-        out[x] = best[x]
+    if combine:
+        for x in range(Lrow):
+            v = best[x]
+            out[x] = v if v < out[x] else out[x]
+    else:
+        for x in range(Lrow):
+            out[x] = best[x]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -312,7 +325,7 @@ def _fix_cells(
         if c_from <= c_to:
             _row_generic(
                 i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-                lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to,
+                lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to, 1, False,
             )  # fmt: skip
 
 
@@ -381,6 +394,26 @@ def _traceback(
 # The fast row kernel: generated per M (all moves of a pass in one loop body over j)
 # --------------------------------------------------------------------------------------------------------------
 
+@intrinsic
+def _prefer_512bit_vectors(typingctx):
+    """Mark the calling function with the LLVM attribute "prefer-vector-width"="512" (emits no code).
+
+    Why: LLVM's tuning for AVX-512 CPUs prefers 256-bit vectors; the fast kernel is bound by FP-add throughput
+    over independent cells, and 512-bit vectors measured 13 % faster on its sweep here (M = 10, n = 1000).
+    Without AVX-512 the attribute has no effect. The attribute goes on the one function being lowered (the
+    generated ``sweep``), not on the process-wide target machine. llvmlite's attribute set accepts only its
+    known keywords, so the string attribute is added with ``set.add``.
+    """
+    sig = types.none()
+
+    def codegen(context, builder, signature, args):
+        attrs = builder.function.attributes
+        set.add(attrs, '"prefer-vector-width"="512"')
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 #: A pass of the generated kernel evaluates moves (sorted by slope) that together read at most this many
 #: distinct G cells per j, so that the loaded values stay in registers and are shared between moves.
 _PASS_G_LIMIT = 36
@@ -428,14 +461,16 @@ def _kernel_source(M: int) -> str:
         "import numba",
         "import numpy as np",
         "",
-        "from pipeline.elastic.dp import _fix_cells, _row_generic",
+        "from pipeline.elastic.dp import _fix_cells, _prefer_512bit_vectors, _row_generic",
         "",
         "",
         "@numba.njit(cache=True, nogil=True)",
-        f"def sweep({args}, special, W, pad):",
+        f"def sweep({args}, amax, amin_lm, W, pad):",
+        "    _prefer_512bit_vectors()",
         "    tv = np.empty(N1 + 2, dtype=np.float64)",
         "    rowbuf = np.empty(N1 + 2 + pad, dtype=np.float64)",
         "    best = np.empty(N1 + 2, dtype=np.float64)",
+        f"    infrow = np.full(N1 + 2 * pad + {2 * M + 2}, np.inf)",
         *consts,
         "    for i in range(1, N0 + 1):",
         "        # stored cells of row i outside [lo, hi] are unreachable: +inf",
@@ -444,38 +479,39 @@ def _kernel_source(M: int) -> str:
         "            Hbuf[c] = np.inf",
         "        for c in range(hbase[i + M] + hi[i] + 1, o + W):",
         "            Hbuf[c] = np.inf",
-        "        if special[i]:",
-        f"            _row_generic(i, {args}, tv, best, lo[i], hi[i])",
-        "        else:",
-        "            L = hi[i] - lo[i] + 1",
-        "            # short (band) rows: round the trip count up so the vector loop does all the work; the extra",
-        "            # lanes read slack / neighbouring storage and are discarded",
-        "            Lp = ((L + pad - 1) // pad) * pad",
-        f"            c0 = lo[i] - {M}",
+        "        L = hi[i] - lo[i] + 1",
+        "        # short (band) rows: round the trip count up so the vector loop does all the work; the extra",
+        "        # lanes read slack / neighbouring storage and are discarded",
+        "        Lp = ((L + pad - 1) // pad) * pad",
+        f"        c0 = lo[i] - {M}",
+        "        # moves with a > amax[i] (from behind an exact landmark node, or across a theta0) read +inf sources",
+        "        am = amax[i]",
     ]
     for r in range(1, M + 1):
-        L.append(f"            o = gbase[i - {r} + {M}] + c0")
-        L.append(f"            gr{r} = Gbuf[o : o + Lp + {M}]")
-        L.append(f"            o = hbase[i - {r} + {M}] + c0")
-        L.append(f"            h{r} = Hbuf[o : o + Lp + {M}]")
-    L.append("            out = rowbuf[:Lp]")
+        L.append(f"        o = gbase[i - {r} + {M}] + c0")
+        L.append(f"        gr{r} = Gbuf[o : o + Lp + {M}]")
+        L.append(f"        o = hbase[i - {r} + {M}] + c0")
+        L.append(f"        h{r} = Hbuf[o : o + Lp + {M}] if am >= {r} else infrow[: Lp + {M}]")
+    L.append("        out = rowbuf[:Lp]")
     for n_pass, grp in enumerate(passes):
-        L.append("            for x in range(Lp):")
+        L.append("        for x in range(Lp):")
         for r, c in sorted(set().union(*[cells[m] for m in grp])):
-            L.append(f"                g{r}_{c} = gr{r}[x + {M - c}]")
+            L.append(f"            g{r}_{c} = gr{r}[x + {M - c}]")
         for t, m in enumerate(grp):
             if t == 0:
-                L.append(f"                best_x = {exprs[m]}")
+                L.append(f"            best_x = {exprs[m]}")
             else:
-                L.append(f"                v = {exprs[m]}")
-                L.append("                best_x = v if v < best_x else best_x")
+                L.append(f"            v = {exprs[m]}")
+                L.append("            best_x = v if v < best_x else best_x")
         if n_pass == 0:
-            L.append("                out[x] = best_x")
+            L.append("            out[x] = best_x")
         else:
-            L.append("                out[x] = best_x if best_x < out[x] else out[x]")
-    L.append(f"            o = hbase[i + {M}] + lo[i]")
-    L.append("            for x in range(L):")
-    L.append("                Hbuf[o + x] = out[x]")
+            L.append("            out[x] = best_x if best_x < out[x] else out[x]")
+    L.append(f"        o = hbase[i + {M}] + lo[i]")
+    L.append("        for x in range(L):")
+    L.append("            Hbuf[o + x] = out[x]")
+    L.append(f"        if amin_lm[i] <= {M}:")
+    L.append(f"            _row_generic(i, {args}, tv, best, lo[i], hi[i], amin_lm[i], True)")
     L.append("        if symmetric:")
     L.append(f"            _fix_cells(i, {args}, tv, best)")
     return "\n".join(L) + "\n"
@@ -809,6 +845,26 @@ def _storage(lo: np.ndarray, hi: np.ndarray, M: int, extra: int) -> tuple[np.nda
     return s_lo, s_hi, int(np.max(s_hi - s_lo + 1))
 
 
+def _row_move_split(N0: int, M: int, barrier: np.ndarray, lt_P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row i: the fast kernel's moves are a <= amax[i], :func:`_row_generic`'s a >= amin_lm[i] (> M: none).
+
+    A move (a, b) into row i starts on row k = i - a. It is excluded when k < barrier[i] (it would jump over an
+    exact landmark node). Its edge carries a landmark term when some theta0 lies in a segment k .. i - 1, i.e.
+    when a >= i - g for the last landmark segment g < i: those moves need :func:`_row_generic`.
+    """
+    rows = np.arange(N0 + 1, dtype=np.int64)
+    amax = np.minimum(M, rows - barrier)
+    # last segment g <= i - 1 holding a t-landmark: lt_P[g + 1] > lt_P[g]
+    has = np.zeros(N0 + 1, dtype=bool)
+    has[: N0] = lt_P[1:] > lt_P[:-1]
+    last = np.maximum.accumulate(np.where(has, rows, -1))
+    g = np.concatenate(([-1], last[:-1]))  # last landmark segment < i
+    near = (g >= 0) & (rows - g <= M)
+    amin_lm = np.where(near, rows - g, M + 1)
+    amax = np.where(near, np.minimum(amax, rows - g - 1), amax)
+    return np.ascontiguousarray(amax, dtype=np.int64), np.ascontiguousarray(amin_lm, dtype=np.int64)
+
+
 def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band: bool) -> tuple[np.ndarray, int]:
     """One DP over the rows' j ranges [lo, hi]; returns (path, cells). G is dense (BLAS) unless ``band``."""
     N0, N1, M = pr.N0, pr.N1, pr.M
@@ -848,13 +904,11 @@ def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band
     Hbuf[hbase[M]] = 0.0  # start node (0, 0)
     lm = _landmark_arrays(pr)
     lt_P = lm[0]
-    rows = np.arange(N0 + 1)
-    special = (barrier > 0) & (barrier > rows - M)
-    special |= (lt_P - lt_P[np.maximum(rows - M, 0)]) > 0
+    amax, amin_lm = _row_move_split(N0, M, barrier, lt_P)
     lam = float(pr.lam if not pr.exact else 0.0)
     args = (N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
             *lm, lam, bool(pr.symmetric))  # fmt: skip
-    _fast_sweep(M)(*args, special.astype(np.int8), W, pad)
+    _fast_sweep(M)(*args, amax, amin_lm, W, pad)
     path = _traceback(*args)
     return path, cells
 

@@ -1,10 +1,27 @@
 """Stage 4: match two joint-space curves with their landmarks through the elastic core.
 
-The two curves are brought to a working grid (DESIGN.md section 4, "Working grid"): by default both are resampled,
-piecewise-linearly in normalised time, to a common number of uniform nodes N = min(max(n_a, n_b), max_nodes); the
-native grids are used only on request and only when 0.8 <= (n_b - 1)/(n_a - 1) <= 1.25, because the stencil's index
-slopes become warp slopes scaled by that ratio. The warp phi maps A's normalised time to B's (phi(0) = 0,
-phi(1) = 1) and minimises the landmark energy (3.1) (or the symmetric energy of section 2.6).
+The two curves are brought to a working grid (DESIGN.md section 4, "Working grid"): by default both are resampled
+in normalised time to a common number of uniform nodes N = min(max(n_a, n_b), max_nodes); the native grids are
+used only on request and only when 0.8 <= (n_b - 1)/(n_a - 1) <= 1.25, because the stencil's index slopes become
+warp slopes scaled by that ratio. The warp phi maps A's normalised time to B's (phi(0) = 0, phi(1) = 1) and
+minimises the landmark energy (3.1) (or the symmetric energy of section 2.6).
+
+Two choices differ from the plain discretisation, both because a clip samples a smooth motion:
+
+* **Resampling by cubic spline** (``match.resample: cubic``, :func:`pipeline.elastic.curves.resample`). A clip
+  upsampled piecewise-linearly (a 30 fps clip on the grid of a 120 fps one) is a polyline with a kink at every
+  original frame, its SRV a step function with a jump there; the energy then prefers warps that line those kinks
+  up with the other curve's, not the true correspondence. The C^2 spline through the frames has no kinks.
+* **Winner by the smoothed model** (``match.refine.judge: smoothed``, :class:`pipeline.elastic.align.AlignOptions`).
+  The refinement descends on a C^1 model of q_b; the DP and the refined warp are compared in that energy
+  too, because the exact energy of the piecewise-constant SRVs rewards node-aligned warps (the DP's) by more
+  than the true warp's residual.
+
+Measured on retime(A∘gamma, onto=A) (tests/test_end_to_end.py, A at 60 fps synthetic and 30 fps Bandai, B the
+spline of A sampled at gamma at 4x A's rate): max |phi - gamma^-1| fell from 0.28 / 0.16 A frames (linear
+resampling, exact judge) to 0.025 / 0.016, the retimed joints' max error from 0.38% / 0.82% of the skeleton height
+to 0.06% / 0.08%. Neither choice changes the work when both clips have N frames (no resampling; the
+refinement ran before too).
 """
 
 from __future__ import annotations
@@ -20,6 +37,11 @@ from pipeline.elastic.align import Alignment, AlignOptions, align
 from pipeline.elastic.curves import resample
 from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT
 from pipeline.elastic.srv import srv
+
+#: Resampling to the working grid when ``MatchConfig`` has no ``resample`` key: the not-a-knot cubic spline.
+DEFAULT_RESAMPLE = "cubic"
+#: Energy that picks {DP, refined} when ``RefineConfig`` has no ``judge`` key: the refinement's smoothed model.
+DEFAULT_JUDGE = "smoothed"
 
 
 @dataclass
@@ -134,8 +156,9 @@ def match_curves(
 
     t0 = time.perf_counter()
     na_w, nb_w = working_grid_size(n_a, n_b, cfg)
-    ca = resample(a, na_w) if na_w != n_a else a
-    cb = resample(b, nb_w) if nb_w != n_b else b
+    method = getattr(cfg, "resample", DEFAULT_RESAMPLE)
+    ca = resample(a, na_w, method=method) if na_w != n_a else a
+    cb = resample(b, nb_w, method=method) if nb_w != n_b else b
     q_a, q_b = srv(ca), srv(cb)
     t1 = time.perf_counter()
 
@@ -150,6 +173,7 @@ def match_curves(
         min_slope=cfg.refine.min_slope,
         max_iter=cfg.refine.max_iter,
         memory=cfg.refine.memory,
+        judge=getattr(cfg.refine, "judge", DEFAULT_JUDGE),
     )
     th_a, th_b = (theta_a, theta_b) if use_landmarks else (np.empty(0), np.empty(0))
     try:

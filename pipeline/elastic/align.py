@@ -4,8 +4,9 @@
 eqs. 5.1-5.3) on the landmark energy (3.1) or the symmetric energy (2.6), refines its warp on the
 psi = sqrt(phi') sphere (:func:`refine.refine_warp`, Lemmas 4 and 5), recomputes both warps' energies with
 :mod:`energy` (the independent merged-piece evaluation) and returns the warp of lower energy, recording which
-one won. The landmark weight is scale free: ``lambda = landmark_weight (||q0||^2 + ||q1||^2) / 2``
-(:func:`energy.landmark_lambda`).
+one won: by default the exact energy, with ``AlignOptions.judge = "smoothed"`` the refinement's smoothed model
+(for curves that sample smooth motions; see :class:`AlignOptions`). The landmark weight is scale free:
+``lambda = landmark_weight (||q0||^2 + ||q1||^2) / 2`` (:func:`energy.landmark_lambda`).
 
 Exact landmarks (``AlignOptions.exact_landmarks``, lambda = infinity): the DP passes through the landmark
 nodes snapped to the grids (``dp_warp(exact=True)``, residuals up to half a frame). The refinement cannot
@@ -34,7 +35,7 @@ from .energy import (
     landmark_residuals,
     symmetric_energy,
 )
-from .refine import DEFAULT_MIN_SLOPE, refine_warp
+from .refine import DEFAULT_MIN_SLOPE, discrete_energy, refine_warp
 
 __all__ = ["AlignOptions", "Alignment", "align", "EXACT_REFINE_WEIGHT"]
 
@@ -66,7 +67,14 @@ class AlignOptions:
         L-BFGS memory.
     refine_model : str
         "smoothed" (default), "exact" or "smoothed+exact": the energy the refinement descends on (see
-        :mod:`refine`); the comparison with the DP always uses the exact energy.
+        :mod:`refine`).
+    judge : str
+        "exact" (default) or "smoothed": the energy that picks the winner of {DP, refined} (and the refinement's
+        result among its stages). "smoothed" is the smoothed model of :mod:`refine` (q1 replaced by its C^1
+        model q1s), the better estimate of the continuous energy when both curves sample smooth motions: the
+        exact energy of piecewise-constant SRVs rewards warps that line up q1's jumps with q0's, by margins
+        larger than the residual of the true warp (measurements in :mod:`refine`, "Judging by the smoothed
+        model"). The reported energies stay exact either way.
     """
 
     M: int = 6
@@ -79,6 +87,7 @@ class AlignOptions:
     max_iter: int = 300
     memory: int = 30
     refine_model: str = "smoothed"
+    judge: str = "exact"
 
 
 @dataclass(frozen=True)
@@ -113,6 +122,11 @@ class Alignment:
         Whether the DP ran in banded mode.
     dp_seconds, refine_seconds, seconds : float
         Wall times of the DP, the refinement and the whole call.
+    judge : str
+        The energy that picked the winner ("exact" or "smoothed", from the options).
+    dp_judged_total, refined_judged_total : float
+        Total energies of the DP and the refined warp in that energy (NaN for the refined one without
+        refinement).
     """
 
     phi: np.ndarray
@@ -130,6 +144,9 @@ class Alignment:
     dp_seconds: float
     refine_seconds: float
     seconds: float
+    judge: str = "exact"
+    dp_judged_total: float = float("nan")
+    refined_judged_total: float = float("nan")
 
 
 def align(
@@ -167,6 +184,8 @@ def align(
     """
     t_start = time.perf_counter()
     opt = options if options is not None else AlignOptions()
+    if opt.judge not in ("exact", "smoothed"):
+        raise ValueError(f"judge must be 'exact' or 'smoothed'; got {opt.judge!r}")
     a, b = check_srv_pair(q0, q1)
     th0, th1 = check_landmarks(theta0, theta1)
     w = float(landmark_weight)
@@ -197,6 +216,10 @@ def align(
     dp_phi = np.array(dp.phi, dtype=np.float64)
     dp_e = energy_of(dp_phi)
     phi, winner, energy = dp_phi, "dp", dp_e
+    dp_judged = float(dp_e.total)
+    refined_judged = float("nan")
+    if opt.judge == "smoothed" and not opt.refine:
+        dp_judged = discrete_energy(a, b, dp_phi, th0, th1, lam, opt.symmetric, smoothed=True)[2]
     refined_e: EnergyParts | None = None
     iterations, converged, refine_seconds = 0, None, 0.0
     if opt.refine:
@@ -213,11 +236,17 @@ def align(
             max_iter=opt.max_iter,
             memory=opt.memory,
             model=opt.refine_model,
+            select=opt.judge,
         )
         refine_seconds = res.seconds
         iterations, converged = res.iterations, res.converged
         refined_e = energy_of(res.phi)
-        if refined_e.total < dp_e.total:
+        if opt.judge == "smoothed":
+            # The refinement judged its start (the DP warp) in the same smoothed energy.
+            dp_judged, refined_judged = float(res.initial_model_total), float(res.model_total)
+        else:
+            refined_judged = float(refined_e.total)
+        if refined_judged < dp_judged:
             phi, winner, energy = res.phi, "refined", refined_e
     return Alignment(
         phi=phi,
@@ -235,4 +264,7 @@ def align(
         dp_seconds=float(dp.seconds),
         refine_seconds=refine_seconds,
         seconds=time.perf_counter() - t_start,
+        judge=opt.judge,
+        dp_judged_total=dp_judged,
+        refined_judged_total=refined_judged,
     )

@@ -22,7 +22,8 @@ act(q1, k1, phi_knots, phi_values) -> (knots, values)        exact ``(q1 * phi)(
 warp_eval(phi_knots, phi_values, t) -> values               piecewise-linear evaluation of a warp
 compose_warps(t, phi_a, t_b, phi_b) -> (n,)    node values of ``phi_b o phi_a`` at ``t``
 invert_warp(t, phi, t_out=None) -> (n_out,)    node values of ``phi^{-1}`` at ``t_out`` (exact for PL phi)
-resample(c, n, knots=None) -> (n, d)           piecewise-linear resampling to ``n`` uniform nodes
+resample(c, n, knots=None, method="linear")    resampling to ``n`` uniform nodes (linear or cubic spline)
+cubic_spline_slopes(y, t) -> (m, d)           knot slopes of the not-a-knot C^2 cubic spline
 curve_from_q(q, start, knots=None)             alias of ``srv.srv_inverse``
 
 Warps: a warp ``phi`` is piecewise linear through ``(phi_knots[k], phi_values[k])``, strictly increasing, and
@@ -47,6 +48,7 @@ __all__ = [
     "act",
     "antiparallel_pieces",
     "compose_warps",
+    "cubic_spline_slopes",
     "curve_from_q",
     "distance_sq",
     "inner",
@@ -400,24 +402,116 @@ def invert_warp(t: np.ndarray, phi: np.ndarray, t_out: np.ndarray | None = None)
     return np.interp(np.clip(to, pv[0], pv[-1]), pv, tk)
 
 
-def resample(c: np.ndarray, n: int, knots: np.ndarray | None = None) -> np.ndarray:
-    """Sample the piecewise-linear curve ``c`` (at ``knots``, default uniform) at ``n`` uniform nodes.
+def resample(c: np.ndarray, n: int, knots: np.ndarray | None = None, method: str = "linear") -> np.ndarray:
+    """Sample the curve through ``c`` (at ``knots``, default uniform) at ``n`` uniform nodes.
 
     The new nodes are ``uniform_knots(n-1)`` mapped affinely onto ``[knots[0], knots[-1]]`` (normalised time,
     never arc length); end samples are copied exactly.
+
+    Parameters
+    ----------
+    c : ndarray (m, d)
+        Samples of the curve.
+    n : int
+        Number of output nodes (>= 2).
+    knots : ndarray (m,), optional
+        Parameter values of the samples (default uniform ``k / (m - 1)``).
+    method : {"linear", "cubic"}
+        ``"linear"``: the piecewise-linear curve of DESIGN.md section 4. ``"cubic"``: the C^2 interpolating cubic
+        spline with not-a-knot end conditions (:func:`cubic_spline_slopes`; 3 samples give the interpolating
+        parabola, 2 the line). A motion is a smooth function of time sampled at frames: when a clip is
+        upsampled to a finer working grid, the linear interpolant puts a kink at every original frame (its SRV
+        jumps there), and a matcher lines those kinks up with the other curve's; the spline's SRV is continuous,
+        and its error is O(h^4) against O(h^2) for smooth motions.
+
+    Returns
+    -------
+    ndarray (n, d)
     """
     x = _as_curve(c)
     n_i = int(n)
     if n_i != n or n_i < 2:
         raise ValueError(f"n must be an integer >= 2; got {n!r}")
+    if method not in ("linear", "cubic"):
+        raise ValueError(f"method must be 'linear' or 'cubic'; got {method!r}")
     t = _as_knots(knots, x.shape[0] - 1)
     u = t[0] + uniform_knots(n_i - 1) * (t[-1] - t[0])
     u[-1] = t[-1]
     j = np.clip(np.searchsorted(t, u, side="right") - 1, 0, t.shape[0] - 2)
-    w = ((u - t[j]) / (t[j + 1] - t[j]))[:, None]
-    out = (1.0 - w) * x[j] + w * x[j + 1]
+    h = t[j + 1] - t[j]
+    w = ((u - t[j]) / h)[:, None]
+    if method == "linear" or x.shape[0] == 2:
+        out = (1.0 - w) * x[j] + w * x[j + 1]
+    else:
+        # Cubic Hermite form of the spline on each interval, with the spline's knot slopes.
+        m = cubic_spline_slopes(x, t)
+        w2 = w * w
+        w3 = w2 * w
+        hh = h[:, None]
+        out = ((2.0 * w3 - 3.0 * w2 + 1.0) * x[j] + (w3 - 2.0 * w2 + w) * hh * m[j]
+               + (-2.0 * w3 + 3.0 * w2) * x[j + 1] + (w3 - w2) * hh * m[j + 1])
     out[0], out[-1] = x[0], x[-1]
     return out
+
+
+def cubic_spline_slopes(y: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Knot derivatives ``s (m, d)`` of the C^2 cubic spline through ``y (m, d)`` at knots ``t (m,)``, m >= 3.
+
+    Not-a-knot end conditions (the third derivative is continuous at the second and the last-but-one knot, so
+    a cubic is reproduced exactly); for m = 3 the interpolating parabola. With ``h_i = t_i+1 - t_i`` and
+    ``delta_i = (y_i+1 - y_i) / h_i``, C^2 continuity at an interior knot is the tridiagonal row
+    ``h_i s_i-1 + 2 (h_i-1 + h_i) s_i + h_i-1 s_i+1 = 3 (h_i delta_i-1 + h_i-1 delta_i)``; the end rows are the
+    not-a-knot conditions with the neighbouring row eliminated. Solved by the Thomas algorithm (the matrix is
+    diagonally dominant in its interior rows), vectorised over the d columns.
+    """
+    y = np.asarray(y, dtype=np.float64)
+    t = np.asarray(t, dtype=np.float64)
+    m = y.shape[0]
+    h = np.diff(t)
+    delta = np.diff(y, axis=0) / h[:, None]
+    if m == 3:
+        # Parabola through the three points: its derivative at each knot.
+        s = np.empty_like(y)
+        c2 = (delta[1] - delta[0]) / (t[2] - t[0])
+        s[0] = delta[0] - c2 * h[0]
+        s[1] = delta[0] + c2 * h[0]
+        s[2] = delta[1] + c2 * h[1]
+        return s
+    lower = np.zeros(m)  # coefficient of s_i-1 in row i
+    diag = np.zeros(m)
+    upper = np.zeros(m)  # coefficient of s_i+1 in row i
+    rhs = np.zeros_like(y)
+    lower[1:-1] = h[1:]
+    diag[1:-1] = 2.0 * (h[:-1] + h[1:])
+    upper[1:-1] = h[:-1]
+    rhs[1:-1] = 3.0 * (h[1:, None] * delta[:-1] + h[:-1, None] * delta[1:])
+    # Not-a-knot at the start: h1 s0 + (h0 + h1) s1 = ((h0 + 2 (h0 + h1)) h1 delta0 + h0^2 delta1) / (h0 + h1).
+    diag[0], upper[0] = h[1], h[0] + h[1]
+    rhs[0] = ((h[0] + 2.0 * (h[0] + h[1])) * h[1] * delta[0] + h[0] ** 2 * delta[1]) / (h[0] + h[1])
+    # and at the end: (h_-2 + h_-1) s_-2 + h_-2 s_-1 = (h_-1^2 delta_-2 + (2 (h_-2 + h_-1) + h_-1) h_-2 delta_-1)
+    # / (h_-2 + h_-1).
+    lower[-1], diag[-1] = h[-1] + h[-2], h[-2]
+    rhs[-1] = (h[-1] ** 2 * delta[-2] + (2.0 * (h[-2] + h[-1]) + h[-1]) * h[-2] * delta[-1]) / (h[-2] + h[-1])
+    # Thomas sweeps without pivoting: the pivots are h1, h0 + h1, then those of the diagonally dominant interior
+    # rows, and the last row's stays positive (about 0.46 h for uniform knots).
+    # The scalar recurrences run on Python floats; the row updates are then two numpy operations per row.
+    lo_l, di_l, up_l = lower.tolist(), diag.tolist(), upper.tolist()
+    cp = [0.0] * m
+    inv = [0.0] * m
+    inv[0] = 1.0 / di_l[0]
+    cp[0] = up_l[0] * inv[0]
+    for i in range(1, m):
+        inv[i] = 1.0 / (di_l[i] - lo_l[i] * cp[i - 1])
+        cp[i] = up_l[i] * inv[i]
+    inv_a = np.asarray(inv)
+    dp = rhs * inv_a[:, None]
+    fac = (lower * inv_a).tolist()
+    for i in range(1, m):
+        dp[i] -= fac[i] * dp[i - 1]
+    s = dp
+    for i in range(m - 2, -1, -1):
+        s[i] -= cp[i] * s[i + 1]
+    return s
 
 
 def curve_from_q(q: np.ndarray, start: np.ndarray, knots: np.ndarray | None = None) -> np.ndarray:

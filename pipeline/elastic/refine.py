@@ -85,6 +85,19 @@ two-loop recursion is not a multiple of the identity but the inverse of I / gamm
 curvature of the stiff landmark terms (lam is ~1e5 times the data scale). On the strong warp at n = 1000 with
 three landmarks this cut the steps from 640-1010 to 100-130 (w = 1e5).
 
+Judging by the smoothed model
+-----------------------------
+``select="smoothed"`` picks the result among the start and the stages' results by the smoothed model's energy
+instead of the exact one. Why: when c0 and c1 are samples of smooth motions, the exact discrete energy of their
+piecewise-constant SRVs is the continuous energy plus an aliasing term that depends on where the warp's nodes
+fall between q1's knots, and that term is the larger one near the optimum. Measured on retime(A o gamma, onto=A)
+(tests/test_end_to_end.py, working grid of about 900 nodes, A spline-resampled): the exact energy of gamma^-1 is
+0.32 (synthetic) / 0.40 (Bandai), of the DP warp 0.22 / 0.37 (warp 0.3 / 0.24 A frames off gamma^-1), of the
+smoothed refinement's warp 0.31 / 0.39 (0.025 / 0.016 frames off); the smoothed energies are 0.020 / 0.012 at
+gamma^-1, 0.17 / 0.29 at the DP warp and 0.017 / 0.011 at the refined warp. The exact energy thus prefers the DP's
+knot-aligned path by a margin 15x the true residual, the smoothed one ranks the warps as their distance to
+gamma^-1 does. The reported energies stay exact.
+
 The exact model started from a DP warp usually stops at once ("line search"): the DP's path nodes lie exactly
 on q1's knots, where the exact energy has kinks, so neither one-sided gradient gives descent. Use
 ``"smoothed+exact"`` to minimise the exact energy.
@@ -128,7 +141,7 @@ class RefineResult:
     data, landmark, total : float
         Energy parts of the refined warp (``landmark`` includes the symmetric inverse term when symmetric).
     initial_data, initial_landmark, initial_total : float
-        The same parts at the starting warp. ``total <= initial_total`` always holds (monotone descent).
+        The same parts at the starting warp. ``total <= initial_total`` holds with ``select="exact"``.
     iterations : int
         Number of accepted L-BFGS steps.
     converged : bool
@@ -140,6 +153,9 @@ class RefineResult:
         L2 norm of the Riemannian gradient at the result.
     seconds : float
         Wall time of the refinement.
+    model_total, initial_model_total : float
+        Total energy of the result and of the start in the energy that selected the result (equal to ``total``
+        and ``initial_total`` with ``select="exact"``; the smoothed model's with ``select="smoothed"``).
     """
 
     phi: np.ndarray
@@ -154,6 +170,8 @@ class RefineResult:
     reason: str
     grad_norm: float
     seconds: float
+    model_total: float = float("nan")
+    initial_model_total: float = float("nan")
 
 
 class _Problem:
@@ -428,8 +446,12 @@ def discrete_energy(
     theta1=(),
     lam: float = 0.0,
     symmetric: bool = False,
+    smoothed: bool = False,
 ) -> tuple[float, float, float]:
     """Exact discrete energy (3.1) / (2.6) of a piecewise-linear warp via the antiderivative form (R2).
+
+    With ``smoothed`` the data term is the smoothed model's instead (q1 replaced by q1s, see the module
+    docstring): the energy ``select="smoothed"`` judges warps by.
 
     Parameters
     ----------
@@ -455,7 +477,7 @@ def discrete_energy(
     phi = np.asarray(phi, dtype=np.float64)
     if phi.shape != (prob.n0,):
         raise ValueError(f"phi must have {prob.n0} node values; got shape {phi.shape}")
-    data, landmark, _ = prob.energy_parts(phi, want_grad=False)
+    data, landmark, _ = prob.energy_parts(phi, want_grad=False, smooth=smoothed)
     return data, landmark, data + landmark
 
 
@@ -644,6 +666,7 @@ def refine_warp(
     gtol: float = 1e-9,
     ftol: float = 1e-15,
     model: str = "smoothed",
+    select: str = "exact",
 ) -> RefineResult:
     """Refine a warp by Riemannian L-BFGS on the psi = sqrt(phi') sphere (DESIGN.md section 4).
 
@@ -652,8 +675,9 @@ def refine_warp(
     that are piecewise linear on c0's grid, starting from ``phi_init`` (normally the DP warp). The descent runs
     on the smoothed model (``model="smoothed"``, default), on the exact discrete energy (``"exact"``), or on
     the first and then the second (``"smoothed+exact"``); see the module docstring for why smoothed is the
-    default. Whatever the model, the result is the warp of lowest **exact** energy among the start and the
-    stages' results, so it never exceeds the start's.
+    default. With ``select="exact"`` (default) the result is the warp of lowest **exact** energy among the start
+    and the stages' results, so it never exceeds the start's; with ``select="smoothed"`` it is the one of lowest
+    smoothed-model energy (see "Judging by the smoothed model" in the module docstring).
 
     Parameters
     ----------
@@ -682,6 +706,10 @@ def refine_warp(
         Stop a stage when the energy decrease of a step is below ftol (||q0||^2 + ||q1||^2) three times in a row.
     model : {"smoothed", "exact", "smoothed+exact"}
         Energy the descent minimises (the reported energies are always exact).
+    select : {"exact", "smoothed"}
+        Energy that picks the result among the start and the stages' results. ``"smoothed"``: the result's
+        ``total`` may then exceed ``initial_total`` (both stay exact); ``model_total`` and
+        ``initial_model_total`` are the smoothed energies it was chosen by.
 
     Returns
     -------
@@ -691,6 +719,8 @@ def refine_warp(
     start = time.perf_counter()
     if model not in ("smoothed", "exact", "smoothed+exact"):
         raise ValueError(f"model must be 'smoothed', 'exact' or 'smoothed+exact'; got {model!r}")
+    if select not in ("exact", "smoothed"):
+        raise ValueError(f"select must be 'exact' or 'smoothed'; got {select!r}")
     prob = _as_problem(q0, q1, theta0, theta1, lam, symmetric)
     phi0 = np.array(phi_init, dtype=np.float64)
     if phi0.shape != (prob.n0,):
@@ -711,8 +741,18 @@ def refine_warp(
     psi /= np.sqrt(h * float(np.dot(psi, psi)))
     lo = min(float(min_slope), float(np.min(psi**2)))
     hi = max(float(max_slope), float(np.max(psi**2)))
-    d0, l0, _ = prob.energy_parts(phi0, want_grad=False)
-    best_phi, best = phi0, (d0, l0)
+    by_model = select == "smoothed"
+
+    def judged(phi: np.ndarray) -> tuple[float, float, float]:
+        """Exact data and landmark energy of phi, and the total of the energy that selects."""
+        d, lm, _ = prob.energy_parts(phi, want_grad=False)
+        if by_model:
+            ds, ls, _ = prob.energy_parts(phi, want_grad=False, smooth=True)
+            return d, lm, ds + ls
+        return d, lm, d + lm
+
+    d0, l0, j0 = judged(phi0)
+    best_phi, best, best_j = phi0, (d0, l0), j0
     iterations = 0
     runs = []
     for stage in model.split("+"):
@@ -722,9 +762,9 @@ def refine_warp(
         psi = run.psi
     for r in runs:
         phi = phi_from_psi(r.psi)
-        d, lm, _ = prob.energy_parts(phi, want_grad=False)
-        if d + lm <= best[0] + best[1]:
-            best_phi, best = phi, (d, lm)
+        d, lm, jv = judged(phi)
+        if jv <= best_j:
+            best_phi, best, best_j = phi, (d, lm), jv
     last = runs[-1]
     return RefineResult(
         phi=best_phi,
@@ -739,4 +779,6 @@ def refine_warp(
         reason=last.reason,
         grad_norm=float(np.sqrt(h * np.dot(last.grad, last.grad))),
         seconds=time.perf_counter() - start,
+        model_total=float(best_j) if by_model else float(best[0] + best[1]),
+        initial_model_total=float(j0) if by_model else float(d0 + l0),
     )

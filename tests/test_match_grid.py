@@ -1,0 +1,36 @@
+"""match_curves on clips of different frame rates: the working grid and the warp it recovers.
+
+A 30 fps-like curve A (120 frames) against B = A∘gamma sampled at 4x A's rate (477 frames): the working grid is
+B's N = 477 nodes, A is upsampled to it (by cubic spline, match.py's default), and the warp must come back to
+gamma^{-1} (computed by bisection in warp_cases, independently of the matcher) within a few hundredths of an
+A frame, the accuracy retime(A∘gamma, onto=A) needs for 0.2% of the skeleton height (tests/test_end_to_end.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from test_refine_judge import gait_like, gamma
+
+from pipeline.config import MatchConfig
+from pipeline.elastic.warp_cases import inverse_warp
+from pipeline.match import match_curves
+
+N_A = 120
+N_B = 4 * (N_A - 1) + 1
+
+
+def test_match_upsampled_clip_recovers_the_warp_within_hundredths_of_a_frame():
+    a = gait_like(np.linspace(0.0, 1.0, N_A), 20, 1)
+    b = gait_like(gamma(np.linspace(0.0, 1.0, N_B)), 20, 1)
+    a_before, b_before = a.copy(), b.copy()
+    m = match_curves(a, b, [], [], MatchConfig(), frame_time_a_s=1 / 30, frame_time_b_s=1 / 120,
+                     use_landmarks=False)
+    assert m.grid.size == N_B
+    frames_a = np.arange(N_A, dtype=np.float64)
+    got_b_frames = m.warp_frames(frames_a)
+    want_b_frames = inverse_warp(gamma, frames_a / (N_A - 1)) * (N_B - 1)
+    err_a_frames = np.abs(got_b_frames - want_b_frames).max() / 4.0
+    print(f"\nmax |phi - gamma^-1| = {err_a_frames:.4f} A frames (winner {m.winner})")
+    assert err_a_frames < 0.03
+    np.testing.assert_array_equal(a, a_before)
+    np.testing.assert_array_equal(b, b_before)

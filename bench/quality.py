@@ -56,7 +56,7 @@ from pipeline.dtw import dtw_warp  # noqa: E402
 from pipeline.elastic.curves import invert_warp  # noqa: E402
 from pipeline.landmarks import LandmarkWarning  # noqa: E402
 from pipeline.match import match_curves  # noqa: E402
-from pipeline.run import load_clip, pair_landmarks, unroll_options  # noqa: E402
+from pipeline.run import load_clip, pair_landmarks, unroll_options, with_knee_signal  # noqa: E402
 from pipeline.unroll import joint_energy_shares, unroll_pair  # noqa: E402
 
 DATA = REPO.parent / "shared" / "data" / "bvh" / "bandai-namco"
@@ -70,6 +70,8 @@ METHODS = ("uniform", "dtw", "elastic-reparam", "elastic-landmarks")
 #: What elastic-landmarks must beat (DESIGN.md section 7): a uniform stretch and DTW on joint-angle velocities.
 BASELINES = ("uniform", "dtw")
 SWEEP = (1e3, 1e4, 1e5, 1e6, 1e7)
+#: The knee-signal weight of the variant that uses it (matching curves are radians; the signal is in leg lengths).
+KNEE_SIGNAL_WEIGHT = 30.0
 #: Unroll variants tried when elastic-landmarks is not closest everywhere (Bandai's Spine sits near gimbal lock).
 VARIANTS = (
     ("euler/body (default)", {}),
@@ -79,7 +81,13 @@ VARIANTS = (
     # Knee crossings are where the two hips' flexions pass each other: weighting the hip joints (UpperLeg_*) makes
     # the data term follow what defines the landmark; `all` keeps the hands and toes, which carry step timing too.
     ("euler/all, UpperLeg x5", {"unroll": {"channels": "all", "weights": {"UpperLeg_L": 5.0, "UpperLeg_R": 5.0}}}),
+    # The knee signal itself as one more matched channel (match.knee_signal_weight, pipeline.run.with_knee_signal):
+    # the data term then aligns the quantity whose zeros are the crossings, also where a shuffling step crosses the
+    # knees frames away from where the joint angles put it (dataset-1 'old', 4th crossing).
+    ("euler/body + knee signal x30", {"match": {"knee_signal_weight": KNEE_SIGNAL_WEIGHT}}),
 )
+#: Knee-signal weights of the sweep printed for the first pair of each span (0 = off).
+KNEE_SWEEP = (0.0, 3.0, 10.0, 30.0, 100.0)
 #: See the module docstring ("Spans"); the cuts use the last common crossing, the same for every method.
 SPANS = ("whole", "cropped", "partial")
 
@@ -121,6 +129,7 @@ def prepare(dataset: str, style: str, cfg: Config, clips: dict) -> PairData:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", LandmarkWarning)
         la, lb, rec = pair_landmarks(a, b, ca, cb, c2)
+        ca, cb = with_knee_signal(a, b, ca, cb, cfg)
     return PairData(f"{dataset} normal->{style}", ca.matching_values, cb.matching_values, ca.frame_time_s,
                     cb.frame_time_s, la, lb, tuple(rec["found"]), joint_energy_shares(ca))
 
@@ -267,6 +276,23 @@ def sweep(p: PairData, cfg: Config, weights) -> None:
                        f"{err.mean():7.1f} / {err.max():6.1f}", m.winner, f"{s * 1e3:.0f} ms"], widths))
 
 
+def knee_sweep(span: str, cfg: Config, clips: dict, weights) -> None:
+    """Held-out errors of elastic-landmarks and the baselines on every pair for each knee-signal weight."""
+    print(f"\nknee_signal_weight sweep ({span} clips; mean |held-out error| in ms: elastic-landmarks, and the better"
+          " of uniform / dtw on the same curves)")
+    for w in weights:
+        c = cfg.model_copy(update={"match": cfg.match.model_copy(update={"knee_signal_weight": w})})
+        cells, wins = [], 0
+        for ds, st in PAIRS:
+            p = CROPS[span](prepare(ds, st, c, clips))
+            res = evaluate(p, c)
+            el = float(np.mean(np.abs(res["elastic-landmarks"]["err"])))
+            base = min(float(np.mean(np.abs(res[k]["err"]))) for k in BASELINES)
+            wins += el < base
+            cells.append(f"{st} {el:5.1f} vs {base:5.1f}")
+        print(f"  weight {w:5g}: closest on {wins}/{len(PAIRS)} | " + " | ".join(cells))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="one pair, fewer settings (for the test suite)")
@@ -300,6 +326,8 @@ def main(argv: list[str] | None = None) -> int:
                 print_details(rows)
                 if label == variants[0][0]:
                     sweep(rows[0][0], cfg, weights)
+                    if not args.quick:
+                        knee_sweep(span, cfg, clips, KNEE_SWEEP)
     print("\nsummary: elastic-landmarks closest on every pair? (closer than uniform and dtw; worst = its largest "
           "mean |error| over the pairs; a win with errors above half a gait cycle is a win between wrong cycles)")
     for label, verdict in summary.items():
@@ -307,7 +335,7 @@ def main(argv: list[str] | None = None) -> int:
         worst = max(v[1] for v in verdict.values())
         off = sum(v[1] > v[2] for v in verdict.values())
         note = f"worst {worst:.0f} ms" + (f", {off} pair(s) over half a cycle" if off else "")
-        print(f"  {label:34s} {'YES' if not bad else 'no (' + ', '.join(bad) + ')'}  [{note}]")
+        print(f"  {label:38s} {'YES' if not bad else 'no (' + ', '.join(bad) + ')'}  [{note}]")
     print(f"total {time.perf_counter() - t_all:.1f} s")
     return 0
 

@@ -31,6 +31,9 @@ match:
   landmark_weight: null       # scale-free landmark weight; null = the elastic core's default
   exact_landmarks: false      # true: landmarks are hard constraints (DP per landmark interval)
   symmetric: false            # true: the symmetric energy (inverse landmark term as well)
+  knee_signal_weight: 0.0     # > 0: both matched curves get one more channel, this weight times the knee signal
+                              # <p_lknee - p_rknee, forward> / leg length, whose zeros are the knee crossings:
+                              # the data term then lines up what defines the landmarks (bench/quality.py: 30)
   dp:
     stencil: 6                # M: moves (a, b) coprime, 1 <= a, b <= M (6: 23 moves, 7: 35, 10: 63)
     band: auto                # auto (banded coarse-to-fine above 4e6 cells) | full | an integer band half-width

@@ -76,6 +76,7 @@ class MatchConfig(_Section):
     landmark_weight: float | None = Field(None, ge=0, description="None: the elastic core's default")
     exact_landmarks: bool = False
     symmetric: bool = False
+    knee_signal_weight: float = Field(0.0, ge=0, description="0: off; else the knee signal joins the matched curves")
     dp: DPConfig = Field(default_factory=DPConfig)
     refine: RefineConfig = Field(default_factory=RefineConfig)
 

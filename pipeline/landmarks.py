@@ -329,6 +329,19 @@ class LandmarkResult:
             keep &= fr <= n_frames - 1
         return fr[keep]
 
+    def knee_signal(self, first_frame: int, n_frames: int) -> np.ndarray:
+        """The knee signal ``f / leg_length`` (dimensionless; its zeros are the knee crossings) on the frames of a
+        curve that dropped ``first_frame`` leading frames, ``(n_frames,)``; frames detection excluded (a T-pose)
+        take the nearest detected value."""
+        if self.f.size == 0:
+            raise LandmarkError(f"{self.source or 'clip'}: manual landmarks carry no knee signal")
+        f = self.f / self.leg_length
+        ok = np.flatnonzero(np.isfinite(f))
+        if ok.size == 0:
+            raise LandmarkError(f"{self.source or 'clip'}: the knee signal is undefined on every frame")
+        idx = np.arange(first_frame, first_frame + n_frames)
+        return np.interp(idx, ok, f[ok])  # constant beyond the ends: the nearest detected value
+
     def to_dict(self, signals: bool = False) -> dict[str, Any]:
         """JSON-ready summary (``signals=True`` adds ``f``, ``speed`` and ``gate`` per frame)."""
         out: dict[str, Any] = {

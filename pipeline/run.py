@@ -24,7 +24,13 @@ from pipeline.blend import BlendResult, blend_pair
 from pipeline.bvh import BVHWarning, format_bvh, read_bvh
 from pipeline.config import Config
 from pipeline.kinematics import kinematics_memo
-from pipeline.landmarks import LandmarkOptions, landmarks_for, load_manual_landmarks, select_landmarks
+from pipeline.landmarks import (
+    LandmarkOptions,
+    detect_knee_crossings,
+    landmarks_for,
+    load_manual_landmarks,
+    select_landmarks,
+)
 from pipeline.match import MatchResult, match_curves
 from pipeline.metrics import guess_unit
 from pipeline.motion import Motion
@@ -106,6 +112,28 @@ def pair_landmarks(
     return sel.frames_a, sel.frames_b, record
 
 
+def with_knee_signal(
+    a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, cfg: Config
+) -> tuple[JointCurve, JointCurve]:
+    """The curves with ``match.knee_signal_weight`` times the knee signal appended to their matching values.
+
+    The knee signal ``<p_lknee - p_rknee, forward> / leg length`` (:meth:`LandmarkResult.knee_signal`) is what
+    defines the knee-crossing landmarks (its zeros); as one more matched channel it makes the elastic data term
+    line up the crossings themselves, not only the joint angles around them (a shuffling step crosses the knees
+    frames away from where its pose says). Only matching sees the channel: blends and retimed output use the
+    joint angles as before. Weight 0 (the default) returns the curves unchanged.
+    """
+    w = cfg.match.knee_signal_weight
+    if w == 0:
+        return ca, cb
+    options = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll)
+    out = []
+    for motion, curve in ((a, ca), (b, cb)):
+        f = detect_knee_crossings(motion, options).knee_signal(curve.first_frame, curve.n_frames)
+        out.append(replace(curve, matching_values=np.column_stack([curve.matching_values, w * f])))
+    return out[0], out[1]
+
+
 def _check_units(a: Motion, b: Motion, cfg: Config) -> float:
     """Metres per file unit of the pair: ``export.meters_per_unit`` if given, else the (agreeing) unit guesses."""
     if cfg.export.meters_per_unit is not None:
@@ -184,6 +212,7 @@ def _retime_job(
     say("landmarks")
     t = time.perf_counter()
     la, lb, lm_record = pair_landmarks(a, b, ca, cb, cfg)
+    ca, cb = with_knee_signal(a, b, ca, cb, cfg)
     times["landmarks"] = time.perf_counter() - t
     say("match")
     t = time.perf_counter()
@@ -286,6 +315,7 @@ def prepare_pair(clip_a, clip_b, cfg: Config, say: Progress | None = None):
         ca, cb = unroll_pair(a, b, unroll_options(cfg))
         say("landmarks")
         la, lb, lm_record = pair_landmarks(a, b, ca, cb, cfg)
+        ca, cb = with_knee_signal(a, b, ca, cb, cfg)
     return a, b, ca, cb, la, lb, lm_record
 
 
@@ -356,5 +386,8 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
     return compare_job(ref, clip, out, cfg, progress=progress)
 
 
-__all__ = ["JobOutput", "blend_job", "prepare_pair", "retime_job", "run_config", "unroll_options", "write_outputs"]
+__all__ = [
+    "JobOutput", "blend_job", "prepare_pair", "retime_job", "run_config", "unroll_options", "with_knee_signal",
+    "write_outputs",
+]
 

@@ -89,3 +89,38 @@ def test_blend_at_tau_one_travels_like_b(pair):
         return float(np.linalg.norm(p[-1, [0, 2]] - p[0, [0, 2]]))
 
     assert travel(out) == pytest.approx(travel(b), rel=1e-3)
+
+
+def _zeros(x: np.ndarray) -> np.ndarray:
+    """Subframe zeros of a sampled signal (linear interpolation between frames of opposite sign)."""
+    i = np.flatnonzero(np.sign(x[:-1]) * np.sign(x[1:]) < 0)
+    return i + x[i] / (x[i] - x[i + 1])
+
+
+def test_knee_signal_channel_joins_the_matched_curves_only():
+    from pipeline.run import prepare_pair
+
+    a, truth = generate(GaitParams(n_steps=6, fps=60.0, start_frames=8, stop_frames=8, jitter_deg=0.2, seed=1))
+    b = _walk(cadence=95.0, seed=2)
+    off = prepare_pair(a, b, load_config())
+    on = prepare_pair(a, b, load_config(None, {"match": {"knee_signal_weight": 30.0}}))
+    for c_off, c_on in zip(off[2:4], on[2:4], strict=True):
+        assert c_on.matching_values.shape[1] == c_off.matching_values.shape[1] + 1
+        np.testing.assert_array_equal(c_on.matching_values[:, :-1], c_off.matching_values)
+        np.testing.assert_array_equal(c_on.values, c_off.values)  # blends and outputs see the joint angles only
+    # The new column is 30 x the knee signal: its zeros are the model's knee crossings (synth's analytic truth,
+    # found by root finding on the model, not by the landmark detector).
+    col = on[2].matching_values[:, -1]
+    got = _zeros(col)
+    want = np.asarray(truth["knee_crossings_frame"])
+    assert got.size >= want.size
+    nearest = np.array([got[np.argmin(np.abs(got - w))] for w in want])
+    assert np.max(np.abs(nearest - want)) < 0.1
+    assert 5.0 < np.max(np.abs(col)) < 30.0  # 30 x a signal of a fraction of a leg length
+
+
+def test_knee_signal_weight_must_not_be_negative():
+    from pipeline.config import ConfigError
+
+    with pytest.raises(ConfigError, match="knee_signal_weight"):
+        load_config(None, {"match": {"knee_signal_weight": -1.0}})

@@ -178,6 +178,21 @@ def _piece_tables(M: int) -> tuple[np.ndarray, ...]:
     return out
 
 
+@functools.lru_cache(maxsize=32)
+def _move_order(M: int) -> np.ndarray:
+    """(K, K) int64: row m lists all moves by |log(b/a) - log(b_m/a_m)| (ties: smaller a + b, then index), m first.
+
+    The traceback tries the moves in this order after move m (paths are smooth, the next move is usually close).
+    """
+    st = coprime_stencil(M)
+    ls = np.log(st[:, 1] / st[:, 0])
+    out = np.empty((st.shape[0], st.shape[0]), dtype=np.int64)
+    for m in range(st.shape[0]):
+        out[m] = np.lexsort((np.arange(st.shape[0]), st.sum(axis=1), np.abs(ls - ls[m])))
+    out.setflags(write=False)
+    return out
+
+
 # --------------------------------------------------------------------------------------------------------------
 # numba kernels (one signature each: C-contiguous int64 / float64 / int8 arrays, int64 / float64 scalars)
 #
@@ -194,11 +209,10 @@ def _piece_tables(M: int) -> tuple[np.ndarray, ...]:
 def _row_generic(
     i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
     Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to, a_min, combine,
+    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to, a_min,
 ):  # fmt: skip
-    """H(i, j) for j in [c_from, c_to] with every term, over the moves with a >= a_min: per move, straight loops
-    over j (vectorised), pieces four at a time. ``combine``: H(i, j) = min(stored value, result), else the
-    result overwrites it.
+    """H(i, j) = min(stored H(i, j), the moves with a >= a_min) for j in [c_from, c_to], every term included: per
+    move, straight loops over j (vectorised), pieces four at a time.
 
     Used for the moves of a row whose edges can contain a theta0 (landmark term
     lam (s_l + m (theta0 - t_k) - theta1)^2 on edges with theta0 in (t_k, t_i]; t-landmarks sorted, those in
@@ -274,13 +288,9 @@ def _row_generic(
             bv[x] = v if v < bv[x] else bv[x]
     o = hbase[i + M] + lo_i
     out = Hbuf[o : o + Lrow]
-    if combine:
-        for x in range(Lrow):
-            v = best[x]
-            out[x] = v if v < out[x] else out[x]
-    else:
-        for x in range(Lrow):
-            out[x] = best[x]
+    for x in range(Lrow):
+        v = best[x]
+        out[x] = v if v < out[x] else out[x]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -323,9 +333,13 @@ def _fix_cells(
         c_from = max(lo[i], g + 1)
         c_to = min(hi[i], g + M)
         if c_from <= c_to:
+            o = hbase[i + M]
+            for j in range(c_from, c_to + 1):
+                Hbuf[o + j] = np.inf
+            # a_min = ma[0] (= 1): every move (an array element, so that both callers share one signature)
             _row_generic(
                 i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-                lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to, 1, False,
+                lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to, ma[0],
             )  # fmt: skip
 
 
@@ -333,7 +347,7 @@ def _fix_cells(
 def _traceback(
     N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
     Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
+    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, order,
 ):  # fmt: skip
     """Optimal path (P, 2) from (0, 0) to (N0, N1): at each node, the move that attains the minimum."""
     out = np.empty((N0 + 2, 2), dtype=np.int64)
@@ -351,31 +365,25 @@ def _traceback(
         if i == 0:
             break
         # The move that attains H(i, j): re-evaluated in scalar arithmetic, which can differ from the kernel's
-        # summation order in the last bits, hence the tolerance. Paths are smooth, so the previous move is tried
-        # first; without a move within the tolerance, the smallest value wins.
+        # summation order in the last bits, hence the tolerance. Paths are smooth, so the moves are tried in
+        # order of slope distance from the previous move (order[prev]: prev itself first); without a move within
+        # the tolerance, the smallest value wins.
         target = Hbuf[hbase[i + M] + j]
         tol = 1e-12 * (1.0 + abs(target))
         m = -1
-        if prev >= 0:
+        bestv = np.inf
+        for t in range(K):
+            mm = order[prev, t] if prev >= 0 else t
             v = _move_value(
-                i, j, prev, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi,
+                i, j, mm, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi,
                 barrier, lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
             )  # fmt: skip
             if v <= target + tol:
-                m = prev
-        if m < 0:
-            bestv = np.inf
-            for mm in range(K):
-                v = _move_value(
-                    i, j, mm, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi,
-                    barrier, lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
-                )  # fmt: skip
-                if v <= target + tol:
-                    m = mm
-                    break
-                if v < bestv:
-                    bestv = v
-                    m = mm
+                m = mm
+                break
+            if v < bestv:
+                bestv = v
+                m = mm
         if m < 0:
             return np.empty((0, 2), dtype=np.int64)
         prev = m
@@ -420,14 +428,17 @@ _PASS_G_LIMIT = 36
 
 
 def _kernel_source(M: int) -> str:
-    """Source of ``sweep`` for stencil M: rows with landmarks or barriers go to :func:`_row_generic`.
+    """Source of ``sweep`` for stencil M and of its pass functions ``_pass0``, ``_pass1``, ...
 
-    For a plain row i, node j (x = j - lo[i]) reads the G cells (i - r, j - c), 1 <= r, c <= M, and the sources
+    For row i, node j (x = j - lo[i]) reads the G cells (i - r, j - c), 1 <= r, c <= M, and the sources
     H(i - a, j - b). Each move's cost is written as H + sum over weight classes of const * (sum of G cells);
     identical sub-expressions (the same G cell) are loaded once per pass. Plain float64 arithmetic, no fastmath.
+    Each pass is its own function (one loop over x): LLVM's compile time grows faster than linearly with a
+    function's size, and the per-pass register allocation measured faster too (M = 10: 5 s instead of 7.5 s to
+    compile, 10 % less run time). Moves whose edges can contain a theta0 are redone by :func:`_row_generic`.
     """
     st = coprime_stencil(M).tolist()
-    consts: list[str] = []
+    consts: dict[int, list[str]] = {}
     exprs: list[str] = []
     cells: list[set[tuple[int, int]]] = []
     for m, (a, b) in enumerate(st):
@@ -439,7 +450,7 @@ def _kernel_source(M: int) -> str:
         terms = []
         for length, offs in sorted(groups.items()):
             name = f"k{m}_{length}"
-            consts.append(f"    {name} = coefs[{m}] * ({length}.0 / {a * b}.0)")
+            consts.setdefault(m, []).append(f"    {name} = coefs[{m}] * ({length}.0 / {a * b}.0)")
             terms.append(f"{name} * ({' + '.join(f'g{r}_{c}' for r, c in sorted(offs))})")
         exprs.append(f"h{a}[x + {M - b}] + ({' + '.join(terms)})")
         cells.append({rc for offs in groups.values() for rc in offs})
@@ -462,16 +473,40 @@ def _kernel_source(M: int) -> str:
         "import numpy as np",
         "",
         "from pipeline.elastic.dp import _fix_cells, _prefer_512bit_vectors, _row_generic",
+    ]
+    calls: list[str] = []
+    for n_pass, grp in enumerate(passes):
+        pcells = sorted(set().union(*[cells[m] for m in grp]))
+        rows_g = sorted({r for r, _ in pcells})
+        rows_h = sorted({st[m][0] for m in grp})
+        pargs = ", ".join([f"gr{r}" for r in rows_g] + [f"h{a}" for a in rows_h] + ["out", "Lp", "coefs"])
+        calls.append(f"        _pass{n_pass}({pargs})")
+        L += ["", "", "@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)", f"def _pass{n_pass}({pargs}):",
+              "    _prefer_512bit_vectors()"]  # fmt: skip
+        for m in grp:
+            L += consts[m]
+        L.append("    for x in range(Lp):")
+        for r, c in pcells:
+            L.append(f"        g{r}_{c} = gr{r}[x + {M - c}]")
+        for t, m in enumerate(grp):
+            if t == 0:
+                L.append(f"        best_x = {exprs[m]}")
+            else:
+                L.append(f"        v = {exprs[m]}")
+                L.append("        best_x = v if v < best_x else best_x")
+        if n_pass == 0:
+            L.append("        out[x] = best_x")
+        else:
+            L.append("        out[x] = best_x if best_x < out[x] else out[x]")
+    L += [
         "",
         "",
         "@numba.njit(cache=True, nogil=True)",
         f"def sweep({args}, amax, amin_lm, W, pad):",
-        "    _prefer_512bit_vectors()",
         "    tv = np.empty(N1 + 2, dtype=np.float64)",
         "    rowbuf = np.empty(N1 + 2 + pad, dtype=np.float64)",
         "    best = np.empty(N1 + 2, dtype=np.float64)",
         f"    infrow = np.full(N1 + 2 * pad + {2 * M + 2}, np.inf)",
-        *consts,
         "    for i in range(1, N0 + 1):",
         "        # stored cells of row i outside [lo, hi] are unreachable: +inf",
         f"        o = (i + {M}) * W",
@@ -493,25 +528,12 @@ def _kernel_source(M: int) -> str:
         L.append(f"        o = hbase[i - {r} + {M}] + c0")
         L.append(f"        h{r} = Hbuf[o : o + Lp + {M}] if am >= {r} else infrow[: Lp + {M}]")
     L.append("        out = rowbuf[:Lp]")
-    for n_pass, grp in enumerate(passes):
-        L.append("        for x in range(Lp):")
-        for r, c in sorted(set().union(*[cells[m] for m in grp])):
-            L.append(f"            g{r}_{c} = gr{r}[x + {M - c}]")
-        for t, m in enumerate(grp):
-            if t == 0:
-                L.append(f"            best_x = {exprs[m]}")
-            else:
-                L.append(f"            v = {exprs[m]}")
-                L.append("            best_x = v if v < best_x else best_x")
-        if n_pass == 0:
-            L.append("            out[x] = best_x")
-        else:
-            L.append("            out[x] = best_x if best_x < out[x] else out[x]")
+    L += calls
     L.append(f"        o = hbase[i + {M}] + lo[i]")
     L.append("        for x in range(L):")
     L.append("            Hbuf[o + x] = out[x]")
     L.append(f"        if amin_lm[i] <= {M}:")
-    L.append(f"            _row_generic(i, {args}, tv, best, lo[i], hi[i], amin_lm[i], True)")
+    L.append(f"            _row_generic(i, {args}, tv, best, lo[i], hi[i], amin_lm[i])")
     L.append("        if symmetric:")
     L.append(f"            _fix_cells(i, {args}, tv, best)")
     return "\n".join(L) + "\n"
@@ -640,7 +662,7 @@ def _path_cross(q0, q1, path, N0, N1):
 
 
 #: Trip-count padding of the fast kernel on band rows (a multiple of the compiler's vector width x unroll).
-_ROW_PAD = 16
+_ROW_PAD = 8
 
 #: Row block of the banded Gram computation (one small BLAS product per block).
 _GRAM_BLOCK = 16
@@ -909,7 +931,7 @@ def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band
     args = (N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
             *lm, lam, bool(pr.symmetric))  # fmt: skip
     _fast_sweep(M)(*args, amax, amin_lm, W, pad)
-    path = _traceback(*args)
+    path = _traceback(*args, _move_order(M))
     return path, cells
 
 

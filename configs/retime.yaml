@@ -6,6 +6,8 @@ landmarks:
   select: first:3             # the paper's K = 3 landmarks (knee crossings)
 
 match:
+  knee_signal_weight: 30.0    # also match the knee signal itself, so that held-out steps land where A's do
+                              # (bench/quality.py: 7-15 ms on the Bandai pairs; 0, the default, is the paper's curve)
   refine:
     enabled: true             # DP, then gradient refinement; the lower energy wins
 

@@ -25,6 +25,7 @@ from pipeline.bvh import BVHWarning, format_bvh, read_bvh
 from pipeline.config import Config
 from pipeline.kinematics import kinematics_memo
 from pipeline.landmarks import (
+    LandmarkError,
     LandmarkOptions,
     detect_knee_crossings,
     landmarks_for,
@@ -129,7 +130,10 @@ def with_knee_signal(
     options = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll)
     out = []
     for motion, curve in ((a, ca), (b, cb)):
-        f = detect_knee_crossings(motion, options).knee_signal(curve.first_frame, curve.n_frames)
+        try:
+            f = detect_knee_crossings(motion, options).knee_signal(curve.first_frame, curve.n_frames)
+        except LandmarkError as exc:  # e.g. no knees: say which setting needs them
+            raise LandmarkError(f"match.knee_signal_weight {w:g} needs the knee signal: {exc}") from None
         out.append(replace(curve, matching_values=np.column_stack([curve.matching_values, w * f])))
     return out[0], out[1]
 

@@ -124,3 +124,21 @@ def test_knee_signal_weight_must_not_be_negative():
 
     with pytest.raises(ConfigError, match="knee_signal_weight"):
         load_config(None, {"match": {"knee_signal_weight": -1.0}})
+
+
+def test_knee_signal_without_knees_is_a_clear_error():
+    from pipeline.landmarks import LandmarkError
+    from pipeline.run import unroll_options, with_knee_signal
+    from pipeline.unroll import unroll_pair
+
+    sk = Skeleton((Joint("root", -1, (0.0, 0.0, 0.0), ("Xposition", "Yposition", "Zposition", "Zrotation",
+                                                            "Xrotation", "Yrotation")),
+                   Joint("arm", 0, (0.0, 10.0, 0.0), ("Zrotation", "Xrotation", "Yrotation"))))
+    t = np.linspace(0.0, 2.0, 61)[:, None]
+    vals = np.hstack([100.0 * t, 0 * t, 0 * t, 0 * t, 0 * t, 0 * t, 30 * np.sin(3 * t), 0 * t, 0 * t])
+    m = Motion(sk, vals, 1.0 / 30.0)
+    cfg = load_config(None, {"match": {"knee_signal_weight": 5.0},
+                             "landmarks": {"source": "none", "heading": "travel"}})
+    ca, cb = unroll_pair(m, m, unroll_options(cfg))
+    with pytest.raises(LandmarkError, match="knee_signal_weight 5 needs the knee signal"):
+        with_knee_signal(m, m, ca, cb, cfg)

@@ -28,6 +28,8 @@ landmarks:
 match:
   grid: common                # common (both curves resampled to N uniform nodes) | native (only if rates are close)
   max_nodes: 2000             # cap on N for the common grid
+  resample: cubic             # cubic (C2 spline through the frames: no kinks at the frames for the warp to line
+                              # up) | linear (piecewise-linear)
   landmark_weight: null       # scale-free landmark weight; null = the elastic core's default
   exact_landmarks: false      # true: landmarks are hard constraints (DP per landmark interval)
   symmetric: false            # true: the symmetric energy (inverse landmark term as well)
@@ -42,6 +44,9 @@ match:
     max_iter: 300               # refinement steps per stage
     min_slope: 1.0e-3           # phi' never drops below this during refinement
     memory: 30                # L-BFGS memory
+    judge: smoothed           # energy that picks the DP or the refined warp: smoothed (the refinement's C1 model
+                              # of q_b; ranks warps of sampled smooth motion by accuracy) | exact (the discrete
+                              # energy of the piecewise-constant SRVs); reported energies are exact either way
 
 blend:
   method: elastic-landmarks   # linear | elastic | elastic-reparam | elastic-landmarks

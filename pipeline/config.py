@@ -68,10 +68,13 @@ class RefineConfig(_Section):
     max_iter: int = Field(300, ge=0)
     min_slope: float = Field(1e-3, gt=0)
     memory: int = Field(30, ge=1)
+    judge: Literal["smoothed", "exact"] = Field(
+        "smoothed", description="energy that picks the DP or the refined warp (reported energies are exact)")
 
 
 class MatchConfig(_Section):
     grid: Literal["common", "native"] = "common"
+    resample: Literal["cubic", "linear"] = Field("cubic", description="how curves are brought to the working grid")
     max_nodes: int = Field(2000, ge=8)
     landmark_weight: float | None = Field(None, ge=0, description="None: the elastic core's default")
     exact_landmarks: bool = False

@@ -38,11 +38,6 @@ from pipeline.elastic.curves import resample
 from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT
 from pipeline.elastic.srv import srv
 
-#: Resampling to the working grid when ``MatchConfig`` has no ``resample`` key: the not-a-knot cubic spline.
-DEFAULT_RESAMPLE = "cubic"
-#: Energy that picks {DP, refined} when ``RefineConfig`` has no ``judge`` key: the refinement's smoothed model.
-DEFAULT_JUDGE = "smoothed"
-
 
 @dataclass
 class MatchResult:
@@ -156,7 +151,7 @@ def match_curves(
 
     t0 = time.perf_counter()
     na_w, nb_w = working_grid_size(n_a, n_b, cfg)
-    method = getattr(cfg, "resample", DEFAULT_RESAMPLE)
+    method = cfg.resample
     ca = resample(a, na_w, method=method) if na_w != n_a else a
     cb = resample(b, nb_w, method=method) if nb_w != n_b else b
     q_a, q_b = srv(ca), srv(cb)
@@ -173,7 +168,7 @@ def match_curves(
         min_slope=cfg.refine.min_slope,
         max_iter=cfg.refine.max_iter,
         memory=cfg.refine.memory,
-        judge=getattr(cfg.refine, "judge", DEFAULT_JUDGE),
+        judge=cfg.refine.judge,
     )
     th_a, th_b = (theta_a, theta_b) if use_landmarks else (np.empty(0), np.empty(0))
     try:

@@ -34,3 +34,20 @@ def test_match_upsampled_clip_recovers_the_warp_within_hundredths_of_a_frame():
     assert err_a_frames < 0.03
     np.testing.assert_array_equal(a, a_before)
     np.testing.assert_array_equal(b, b_before)
+
+
+def test_config_keys_select_the_resampling_and_the_judge():
+    """``match.resample`` and ``match.refine.judge`` reach the matcher: linear resampling with the exact judge (the
+    pre-spline behaviour) recovers the warp markedly worse on the same problem, and the judge is recorded."""
+    a = gait_like(np.linspace(0.0, 1.0, N_A), 20, 1)
+    b = gait_like(gamma(np.linspace(0.0, 1.0, N_B)), 20, 1)
+    frames_a = np.arange(N_A, dtype=np.float64)
+    want = inverse_warp(gamma, frames_a / (N_A - 1)) * (N_B - 1)
+    errs = {}
+    for resample, judge in (("cubic", "smoothed"), ("linear", "exact")):
+        cfg = MatchConfig.model_validate({"resample": resample, "refine": {"judge": judge}})
+        m = match_curves(a, b, [], [], cfg, frame_time_a_s=1 / 30, frame_time_b_s=1 / 120, use_landmarks=False)
+        assert m.alignment.judge == judge
+        errs[resample] = np.abs(m.warp_frames(frames_a) - want).max() / 4.0
+    print(f"\nmax |phi - gamma^-1| in A frames: cubic/smoothed {errs['cubic']:.4f}, linear/exact {errs['linear']:.4f}")
+    assert errs["linear"] > 3 * errs["cubic"]

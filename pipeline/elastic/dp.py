@@ -23,16 +23,17 @@ q0 and q1, not from the DP table), so it is the energy of the returned phi.
 Sweep. Row i of H depends only on earlier rows (every move has a >= 1), so a row is one loop over j that the
 compiler vectorises. Row i is computed on [lo[i], hi[i]]: the cone of slopes [1/M, M] from (0, 0) and to the end
 (full grid; no path leaves it, and every node in it is on some path), a band (banded mode), or the cones between
-consecutive exact landmark nodes. The fast kernel is generated per M (:func:`_kernel_source`): each loop body
-evaluates a group of moves at once, so a G cell that several moves read is loaded once, and equal-weight pieces
-are summed before scaling. On every row the fast kernel evaluates the moves a <= amax[i]
-(:func:`_row_move_split`; the others read +inf sources): moves that would jump over an exact landmark node are
-thereby excluded, and the moves whose edges can contain a theta0 (a >= i - g, g the last landmark segment before
-row i) are evaluated by :func:`_row_generic` (per-move loops with every term) and min-combined; in E_sym the
-columns next to a theta1 are recomputed the same way. Plain float64, no fastmath, one thread: bitwise
-reproducible (the kernel asks LLVM for 512-bit vectors where the CPU has them, :func:`_prefer_512bit_vectors`;
-lanes are independent cells, so the vector width does not change a result). The generated module is written
-once to a cache directory (next to NUMBA_CACHE_DIR) so that numba caches its machine code on disk.
+consecutive exact landmark nodes. The fast kernel is generated per M (:func:`_kernel_source`, its passes as
+LLVM IR by :func:`_pass_intrinsic`): each loop body evaluates a group of moves at once, so a G cell that several
+moves read is loaded once, and equal-weight pieces are summed before scaling. On every row the fast kernel
+evaluates the moves a <= amax[i] (:func:`_row_move_split`; the others read +inf sources): moves that would jump
+over an exact landmark node are thereby excluded, and the moves whose edges can contain a theta0 (a >= i - g, g
+the last landmark segment before row i) are evaluated by :func:`_row_generic` (per-move loops with every term)
+and min-combined; in E_sym the columns next to a theta1 are recomputed the same way. Plain float64, no fastmath,
+one thread: bitwise reproducible (the kernel asks LLVM for 512-bit vectors where the CPU has them,
+:func:`_prefer_512bit_vectors`; lanes are independent cells, so the vector width does not change a result). The
+generated module is written once to a cache directory (next to NUMBA_CACHE_DIR) so that numba caches its
+machine code on disk.
 
 Exact landmarks (lambda = infinity). Landmark i is snapped to the grid node
 (round(theta0_i (n0 - 1)), round(theta1_i (n1 - 1))) and the path must pass through every snapped node: the DP
@@ -60,6 +61,7 @@ import math
 import os
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -436,9 +438,8 @@ def _traceback(
 # The fast row kernel: generated per M (all moves of a pass in one loop body over j)
 # --------------------------------------------------------------------------------------------------------------
 
-@intrinsic
-def _prefer_512bit_vectors(typingctx):
-    """Mark the calling function with the LLVM attribute "prefer-vector-width"="512" (emits no code).
+def _prefer_512bit_vectors(function) -> None:  # noqa: ANN001 - an llvmlite ir.Function
+    """Give the LLVM function being lowered the attribute "prefer-vector-width"="512".
 
     Why: LLVM's tuning for AVX-512 CPUs prefers 256-bit vectors; the fast kernel is bound by FP-add throughput
     over independent cells, and 512-bit vectors measured 13 % faster on its sweep here (M = 10, n = 1000).
@@ -446,116 +447,165 @@ def _prefer_512bit_vectors(typingctx):
     generated ``sweep``), not on the process-wide target machine. llvmlite's attribute set accepts only its
     known keywords, so the string attribute is added with ``set.add``.
     """
-    sig = types.none()
+    set.add(function.attributes, '"prefer-vector-width"="512"')
 
-    def codegen(context, builder, signature, args):
-        attrs = builder.function.attributes
-        set.add(attrs, '"prefer-vector-width"="512"')
-        return context.get_dummy_value()
-
-    return sig, codegen
-
-
-#: Kernels with at most this many passes have them inline in ``sweep`` (else one function per pass).
-_INLINE_MAX_PASSES = 1
 
 #: A pass of the generated kernel evaluates moves (sorted by slope) that together read at most this many
 #: distinct G cells per j, so that the loaded values stay in registers and are shared between moves.
 _PASS_G_LIMIT = 36
 
 
-def _kernel_source(M: int) -> str:
-    """Source of ``sweep`` for stencil M and of its pass functions ``_pass0``, ``_pass1``, ...
+@functools.lru_cache(maxsize=32)
+def _kernel_spec(M: int) -> tuple[tuple[tuple[int, int], ...], tuple[tuple[int, ...], ...], tuple]:
+    """The fast kernel's plan for stencil M: (moves, passes, classes).
 
-    For row i, node j (x = j - lo[i]) reads the G cells (i - r, j - c), 1 <= r, c <= M, and the sources
-    H(i - a, j - b). Each move's cost is written as H + sum over weight classes of const * (sum of G cells);
-    identical sub-expressions (the same G cell) are loaded once per pass. Plain float64 arithmetic, no fastmath.
-    Each pass is its own function (one loop over x): LLVM's compile time grows faster than linearly with a
-    function's size, and the per-pass register allocation measured faster too (M = 10: 5 s instead of 7.5 s to
-    compile, 10 % less run time). Moves whose edges can contain a theta0 are redone by :func:`_row_generic`.
+    classes[m] lists move m's weight classes (length, cells): its pieces of equal length (in units of 1 / (a b))
+    and their G cells (r, c), counted back from the target node (i, j), sorted. A pass is a list of moves
+    (sorted by slope) that together read at most _PASS_G_LIMIT distinct G cells.
     """
-    st = coprime_stencil(M).tolist()
-    consts: dict[int, list[str]] = {}
-    exprs: list[str] = []
+    st = [tuple(mv) for mv in coprime_stencil(M).tolist()]
+    classes = []
     cells: list[set[tuple[int, int]]] = []
-    for m, (a, b) in enumerate(st):
+    for a, b in st:
         xs = sorted(set(range(0, a * b + 1, b)) | set(range(0, a * b + 1, a)))
         groups: dict[int, list[tuple[int, int]]] = {}
         for x0, x1 in zip(xs[:-1], xs[1:], strict=True):
             xm2 = x0 + x1
             groups.setdefault(x1 - x0, []).append((a - xm2 // (2 * b), b - xm2 // (2 * a)))  # (r, c) back from (i, j)
-        terms = []
-        for length, offs in sorted(groups.items()):
-            name = f"k{m}_{length}"
-            if m not in consts:
-                # coefs[m] = -2 sqrt(a b / (N0 N1)) recomputed from nn = N0 N1 exactly as _run computes it
-                # (correctly rounded division and sqrt): no array reads, which numba is slow to compile
-                consts[m] = [f"    c{m} = -2.0 * math.sqrt({a * b}.0 / nn)"]
-            consts[m].append(f"    {name} = c{m} * ({length}.0 / {a * b}.0)")
-            terms.append(f"{name} * ({' + '.join(f'g{r}_{c}' for r, c in sorted(offs))})")
-        exprs.append(f"h{a}[x + {M - b}] + ({' + '.join(terms)})")
+        classes.append(tuple((length, tuple(sorted(offs))) for length, offs in sorted(groups.items())))
         cells.append({rc for offs in groups.values() for rc in offs})
-    passes: list[list[int]] = []
+    passes: list[tuple[int, ...]] = []
     cur: list[int] = []
     cur_cells: set[tuple[int, int]] = set()
     for m in sorted(range(len(st)), key=lambda m: (st[m][1] / st[m][0], m)):
         need = cur_cells | cells[m]
         if cur and len(need) > _PASS_G_LIMIT:
-            passes.append(cur)
+            passes.append(tuple(cur))
             cur, need = [], set(cells[m])
         cur.append(m)
         cur_cells = need
-    passes.append(cur)
+    passes.append(tuple(cur))
+    return tuple(st), tuple(passes), tuple(classes)
+
+
+def _pass_layout(M: int, n_pass: int) -> tuple[list[tuple[int, int]], list[int], list[int]]:
+    """(cells, G rows, H rows) that pass n_pass of the kernel for stencil M reads."""
+    st, passes, classes = _kernel_spec(M)
+    grp = passes[n_pass]
+    pcells = sorted({rc for m in grp for _, offs in classes[m] for rc in offs})
+    return pcells, sorted({r for r, _ in pcells}), sorted({st[m][0] for m in grp})
+
+
+@functools.lru_cache(maxsize=256)
+def _pass_intrinsic(M: int, n_pass: int):  # noqa: ANN202 - a numba intrinsic
+    """Pass n_pass of the fast kernel for stencil M, as a numba intrinsic that emits the loop in LLVM IR.
+
+    ``_kpass(Gbuf, Hbuf, out, offs, n_vec, nn)``: for x in [0, 8 n_vec), with offs = (og_r for the pass's G
+    rows r, then oh_a for its H rows a):
+
+        best = min over the pass's moves (a, b) of
+               Hbuf[oh_a + x + M - b] + (k_1 * (sum of class 1's G cells) + k_2 * (...) + ...),
+        G cell (r, c) = Gbuf[og_r + x + M - c],  k_l = c_m * (l / (a b)),  c_m = -2 sqrt(a b / nn);
+        out[x] = best (pass 0) or min(out[x], best).
+
+    Sums and products are evaluated left to right exactly as the Python expression would be, min(v, acc) as
+    "v if v < acc else acc", plain IEEE float64 (no fast-math flags), so the result is bit for bit the
+    numba-compiled Python loop it replaces. Why IR: numba's front end (typing and lowering) took about one
+    second per pass of hundreds of additions; the IR costs LLVM's time only. LLVM vectorises the loop (lanes
+    are independent cells), with 512-bit vectors where available (see :func:`_prefer_512bit_vectors`).
+    """
+    from llvmlite import ir
+    from numba.core import cgutils
+
+    st, passes, classes = _kernel_spec(M)
+    grp = passes[n_pass]
+    pcells, rows_g, rows_h = _pass_layout(M, n_pass)
+    n_offs = len(rows_g) + len(rows_h)
+
+    @intrinsic
+    def _kpass(typingctx, g_t, h_t, out_t, offs_t, n_t, nn_t):
+        sig = types.none(g_t, h_t, out_t, offs_t, n_t, nn_t)
+        if not (isinstance(offs_t, types.UniTuple) and offs_t.count == n_offs):
+            raise TypeError(f"_kpass(M={M}, pass {n_pass}) expects {n_offs} offsets")
+
+        def codegen(context, builder, signature, args):
+            _prefer_512bit_vectors(builder.function)
+            g_arg, h_arg, out_arg, offs, n_vec, nn = args
+            f64 = ir.DoubleType()
+            gdata = context.make_array(signature.args[0])(context, builder, g_arg).data
+            hdata = context.make_array(signature.args[1])(context, builder, h_arg).data
+            odata = context.make_array(signature.args[2])(context, builder, out_arg).data
+            og = {r: builder.extract_value(offs, t) for t, r in enumerate(rows_g)}
+            oh = {a: builder.extract_value(offs, len(rows_g) + t) for t, a in enumerate(rows_h)}
+            sqrt = builder.module.declare_intrinsic("llvm.sqrt", [f64])
+            kc = {}
+            for m in grp:
+                a, b = st[m]
+                ab_nn = builder.fdiv(ir.Constant(f64, float(a * b)), nn)
+                cm = builder.fmul(ir.Constant(f64, -2.0), builder.call(sqrt, [ab_nn]))
+                for length, _ in classes[m]:
+                    kc[m, length] = builder.fmul(cm, ir.Constant(f64, length / (a * b)))
+            count = builder.mul(n_vec, ir.Constant(n_vec.type, _ROW_PAD))
+            # row base pointers outside the loop; inside, base[x + k] (inbounds, nsw): one register per row,
+            # the constant k folds into the address
+            gp = {r: builder.gep(gdata, [og[r]], inbounds=True) for r in rows_g}
+            hp = {a: builder.gep(hdata, [oh[a]], inbounds=True) for a in rows_h}
+            with cgutils.for_range(builder, count) as loop:
+                x = loop.index
+
+                def load(base, k):
+                    idx = builder.add(x, ir.Constant(x.type, k), flags=["nsw"])
+                    return builder.load(builder.gep(base, [idx], inbounds=True))
+
+                g = {(r, c): load(gp[r], M - c) for r, c in pcells}
+                best = None
+                for m in grp:
+                    a, b = st[m]
+                    total = None
+                    for length, offs_rc in classes[m]:
+                        ssum = g[offs_rc[0]]
+                        for rc in offs_rc[1:]:
+                            ssum = builder.fadd(ssum, g[rc])
+                        term = builder.fmul(kc[m, length], ssum)
+                        total = term if total is None else builder.fadd(total, term)
+                    v = builder.fadd(load(hp[a], M - b), total)
+                    best = v if best is None else builder.select(builder.fcmp_ordered("<", v, best), v, best)
+                optr = builder.gep(odata, [x])
+                if n_pass > 0:
+                    acc = builder.load(optr)
+                    best = builder.select(builder.fcmp_ordered("<", best, acc), best, acc)
+                builder.store(best, optr)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    return _kpass
+
+
+def _kernel_source(M: int) -> str:
+    """Source of ``sweep`` for stencil M (the module file that numba caches).
+
+    For row i, node j (x = j - lo[i]) reads the G cells (i - r, j - c), 1 <= r, c <= M, and the sources
+    H(i - a, j - b). Each move's cost is H + sum over weight classes of const * (sum of G cells); a G cell that
+    several moves of a pass read is loaded once. The passes are numba intrinsics (:func:`_pass_intrinsic`)
+    called per row. Moves whose edges can contain a theta0 are redone by :func:`_row_generic`.
+    """
+    _, passes, _ = _kernel_spec(M)
     args = ("N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier, "
             "lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric")  # fmt: skip
     L: list[str] = [
         f'"""Generated by pipeline.elastic.dp._kernel_source({M}); do not edit."""',
-        "import math",
-        "",
         "import numba",
         "import numpy as np",
         "",
-        "from pipeline.elastic.dp import _fix_cells, _prefer_512bit_vectors, _row_generic",
-    ]
-    # Few passes (small M): the pass loops go inline into sweep (the per-row calls would cost more than they
-    # save); many passes: one function per pass.
-    inline = len(passes) <= _INLINE_MAX_PASSES
-    calls: list[str] = []
-    hoisted: list[str] = []
-    for n_pass, grp in enumerate(passes):
-        pcells = sorted(set().union(*[cells[m] for m in grp]))
-        rows_g = sorted({r for r, _ in pcells})
-        rows_h = sorted({st[m][0] for m in grp})
-        body = [f"    Lp = n_vec * {_ROW_PAD}"]
-        body += [f"    gr{r} = Gbuf[og{r} : og{r} + Lp + {M}]" for r in rows_g]
-        body += [f"    h{a} = Hbuf[oh{a} : oh{a} + Lp + {M}]" for a in rows_h]
-        body.append("    out = rowbuf[:Lp]")
-        kc = [c for m in grp for c in consts[m]]
-        body.append("    for x in range(Lp):")
-        body += [f"        g{r}_{c} = gr{r}[x + {M - c}]" for r, c in pcells]
-        # min(e0, e1, ...) is e0, then "v if v < acc else acc" left to right, as selects (no branches: numba
-        # types and lowers a branch-free body several times faster)
-        body.append("        best_x = min(")
-        body += [f"            {exprs[m]}," for m in grp]
-        body.append("        )")
-        body.append("        out[x] = best_x" if n_pass == 0 else "        out[x] = min(out[x], best_x)")
-        if inline:
-            hoisted += kc
-            calls += ["    " + line for line in body]
-            continue
-        # arguments: the two buffers and the rows' offsets (few arguments: the call is per row and pass)
-        pargs = ", ".join(["Gbuf", "Hbuf", "rowbuf"] + [f"og{r}" for r in rows_g] + [f"oh{a}" for a in rows_h]
-                          + ["n_vec", "nn"])  # fmt: skip
-        calls.append(f"        _pass{n_pass}({pargs})")
-        L += ["", "", "@numba.njit(cache=True, nogil=True, no_cpython_wrapper=True)", f"def _pass{n_pass}({pargs}):",
-              "    _prefer_512bit_vectors()", *kc, *body]  # fmt: skip
-    L += [
+        "from pipeline.elastic.dp import _fix_cells, _pass_intrinsic, _row_generic",
+        "",
+        *[f"_kpass{n} = _pass_intrinsic({M}, {n})" for n in range(len(passes))],
         "",
         "",
         "@numba.njit(cache=True, nogil=True)",
         f"def sweep({args}, amax, amin_lm, W, oinf):",
         "    nn = float(N0) * float(N1)",
-        *(["    _prefer_512bit_vectors()", *hoisted] if inline else []),
         "    tv = np.empty(N1 + 2, dtype=np.float64)",
         f"    rowbuf = np.empty(N1 + {2 + _ROW_PAD}, dtype=np.float64)",
         "    best = np.empty(N1 + 2, dtype=np.float64)",
@@ -568,9 +618,8 @@ def _kernel_source(M: int) -> str:
         "            Hbuf[c] = np.inf",
         "        L = hi[i] - lo[i] + 1",
         "        # the trip count is rounded up to whole vectors (_ROW_PAD lanes), so the vector loop does all the",
-        "        # work (and LLVM emits no scalar epilogue); the extra lanes read the rows' slack and are discarded",
+        "        # work; the extra lanes read the rows' slack and are discarded",
         f"        n_vec = (L + {_ROW_PAD - 1}) // {_ROW_PAD}",
-        f"        Lp = n_vec * {_ROW_PAD}",
         f"        c0 = lo[i] - {M}",
         "        # moves with a > amax[i] (from behind an exact landmark node, or across a theta0) read the +inf",
         "        # run of Hbuf at oinf as their sources",
@@ -579,7 +628,10 @@ def _kernel_source(M: int) -> str:
     for r in range(1, M + 1):
         L.append(f"        og{r} = gbase[i - {r} + {M}] + c0")
         L.append(f"        oh{r} = hbase[i - {r} + {M}] + c0 if am >= {r} else oinf")
-    L += calls
+    for n in range(len(passes)):
+        _, rows_g, rows_h = _pass_layout(M, n)
+        offs = ", ".join([f"og{r}" for r in rows_g] + [f"oh{a}" for a in rows_h])
+        L.append(f"        _kpass{n}(Gbuf, Hbuf, rowbuf, ({offs}), n_vec, nn)")
     L.append(f"        o = hbase[i + {M}] + lo[i]")
     L.append("        for x in range(L):")
     L.append("            Hbuf[o + x] = rowbuf[x]")
@@ -939,6 +991,27 @@ def _row_move_split(N0: int, M: int, barrier: np.ndarray, lt_P: np.ndarray) -> t
     return np.ascontiguousarray(amax, dtype=np.int64), np.ascontiguousarray(amin_lm, dtype=np.int64)
 
 
+#: Full-grid G and H buffers up to this size are kept per thread and reused by the next call: touching fresh
+#: memory costs page faults (about 2.5 ms for the two 8 MB buffers at n = 1000, a tenth of the DP).
+_SCRATCH_MAX_BYTES = 32 * 2**20
+
+_SCRATCH = threading.local()
+
+
+def _scratch(key: str, n: int) -> np.ndarray:
+    """An uninitialised float64 buffer of n elements; the same memory on the next call from this thread
+    (the caller initialises what it reads; nothing returned to the user refers to it)."""
+    cache = _SCRATCH.__dict__
+    buf = cache.get(key)
+    if buf is None or buf.shape[0] < n:
+        buf = np.empty(n, dtype=np.float64)
+        if n * 8 <= _SCRATCH_MAX_BYTES:
+            cache[key] = buf
+        else:
+            cache.pop(key, None)
+    return buf[:n]
+
+
 def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band: bool) -> tuple[np.ndarray, int]:
     """One DP over the rows' j ranges [lo, hi]; returns (path, cells). G is dense (BLAS) unless ``band``."""
     N0, N1, M = pr.N0, pr.N1, pr.M
@@ -960,7 +1033,7 @@ def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band
         s_lo = np.full(N0 + M + 1, -M, dtype=np.int64)
         W = N1 + M + 1 + _ROW_PAD
         WG = N1 + M + 1 + _ROW_PAD
-        Gp = np.empty((N0 + M, WG), dtype=np.float64)
+        Gp = _scratch("G", (N0 + M) * WG).reshape(N0 + M, WG)
         Gp[:M] = 0.0
         Gp[:, :M] = 0.0
         Gp[:, M + N1 :] = 0.0
@@ -976,7 +1049,7 @@ def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band
         Hbuf = np.full(oinf + n_inf, np.inf)
     else:
         oinf = (N0 + M + 1) * W
-        Hbuf = np.empty(oinf + n_inf, dtype=np.float64)
+        Hbuf = _scratch("H", oinf + n_inf)
         Hbuf[: (M + 1) * W] = np.inf  # padding rows and row 0; the sweep fills each later row's margins
         Hbuf[oinf:] = np.inf
     Hbuf[hbase[M]] = 0.0  # start node (0, 0)

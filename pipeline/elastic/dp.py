@@ -211,17 +211,17 @@ def _move_order(M: int) -> np.ndarray:
 def _row_generic(
     i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
     Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to, a_min,
+    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to,
 ):  # fmt: skip
-    """H(i, j) = min(stored H(i, j), the moves with a >= a_min) for j in [c_from, c_to], every term included: per
-    move, straight loops over j (vectorised), pieces four at a time.
+    """H(i, j) for j in [c_from, c_to] with every term: per move, straight loops over j (vectorised), pieces
+    four at a time.
 
-    Used for the moves of a row whose edges can contain a theta0 (landmark term
-    lam (s_l + m (theta0 - t_k) - theta1)^2 on edges with theta0 in (t_k, t_i]; t-landmarks sorted, those in
-    segments k .. i-1 are lt[lt_P[k]:lt_P[i]], lt_x = theta0 N0, lt_y = theta1), the fast kernel having done
-    the other moves; moves from rows < barrier[i] (an exact landmark node) are excluded. In E_sym the inverse
-    term lam (t_k + (theta1 - s_l) / m - theta0)^2 is added on edges whose s-interval (s_l, s_j] contains
-    theta1 (segment ls_seg, ls_x = theta1 N1, ls_y = theta0).
+    Used in E_sym for the cells that some edge reaches across a theta1 (:func:`_fix_cells`). Terms: the
+    landmark term lam (s_l + m (theta0 - t_k) - theta1)^2 on edges with theta0 in (t_k, t_i] (t-landmarks
+    sorted, those in segments k .. i-1 are lt[lt_P[k]:lt_P[i]], lt_x = theta0 N0, lt_y = theta1), and the
+    inverse term lam (t_k + (theta1 - s_l) / m - theta0)^2 on edges whose s-interval (s_l, s_j] contains theta1
+    (segment ls_seg, ls_x = theta1 N1, ls_y = theta0); moves from rows < barrier[i] (an exact landmark node) are
+    excluded.
     """
     K = ma.shape[0]
     lo_i = c_from
@@ -235,7 +235,7 @@ def _row_generic(
         a = ma[m]
         b = mb[m]
         k = i - a
-        if k < barrier[i] or k < 0 or a < a_min:
+        if k < barrier[i] or k < 0:
             continue
         js = max(lo_i, lo[k] + b)  # the source (k, j - b) must be a computed cell of row k
         je = min(hi_i, hi[k] + b)
@@ -249,36 +249,6 @@ def _row_generic(
             tv[x] = hv[x]
         p = pstart[m]
         p1 = pstart[m + 1]
-        while p + 7 < p1:  # eight pieces per pass over tv (fewer loads and stores of tv)
-            o = gbase[k + pdu[p] + M] - b + pdv[p] + js
-            g0 = Gbuf[o : o + L]
-            o = gbase[k + pdu[p + 1] + M] - b + pdv[p + 1] + js
-            g1 = Gbuf[o : o + L]
-            o = gbase[k + pdu[p + 2] + M] - b + pdv[p + 2] + js
-            g2 = Gbuf[o : o + L]
-            o = gbase[k + pdu[p + 3] + M] - b + pdv[p + 3] + js
-            g3 = Gbuf[o : o + L]
-            o = gbase[k + pdu[p + 4] + M] - b + pdv[p + 4] + js
-            g4 = Gbuf[o : o + L]
-            o = gbase[k + pdu[p + 5] + M] - b + pdv[p + 5] + js
-            g5 = Gbuf[o : o + L]
-            o = gbase[k + pdu[p + 6] + M] - b + pdv[p + 6] + js
-            g6 = Gbuf[o : o + L]
-            o = gbase[k + pdu[p + 7] + M] - b + pdv[p + 7] + js
-            g7 = Gbuf[o : o + L]
-            w0 = coef * pw[p]
-            w1 = coef * pw[p + 1]
-            w2 = coef * pw[p + 2]
-            w3 = coef * pw[p + 3]
-            w4 = coef * pw[p + 4]
-            w5 = coef * pw[p + 5]
-            w6 = coef * pw[p + 6]
-            w7 = coef * pw[p + 7]
-            for x in range(L):
-                tv[x] += ((w0 * g0[x] + w1 * g1[x]) + (w2 * g2[x] + w3 * g3[x])) + (
-                    (w4 * g4[x] + w5 * g5[x]) + (w6 * g6[x] + w7 * g7[x])
-                )
-            p += 8
         while p + 3 < p1:
             o = gbase[k + pdu[p] + M] - b + pdv[p] + js
             g0 = Gbuf[o : o + L]
@@ -325,8 +295,38 @@ def _row_generic(
     o = hbase[i + M] + lo_i
     out = Hbuf[o : o + Lrow]
     for x in range(Lrow):
-        v = best[x]
-        out[x] = v if v < out[x] else out[x]
+        out[x] = best[x]
+
+
+@numba.njit(cache=True, nogil=True)
+def _landmark_row(i, TV, stride, L, ma, mb, lo, lt_P, lt_x, lt_y, lam, N1, out):
+    """out[x] = min over moves m of TV[m stride + x] + the move's landmark terms, x = j - lo[i] in [0, L).
+
+    TV holds each move's H(source) + cross term (the fast kernel's passes in store mode; +inf for moves the
+    kernel may not take). The landmark term lam (s_l + m (theta0 - t_k) - theta1)^2 is added for every theta0 in
+    the edge's c0-interval (t_k, t_i] (landmarks in segments k .. i - 1: lt[lt_P[k]:lt_P[i]]).
+    """
+    inv_N1 = 1.0 / N1
+    for x in range(L):
+        out[x] = np.inf
+    lo_i = lo[i]
+    for m in range(ma.shape[0]):
+        a = ma[m]
+        b = mb[m]
+        k = i - a
+        tv = TV[m * stride : m * stride + L]
+        if k >= 0:
+            for q in range(lt_P[k], lt_P[i]):
+                # e = s_l + m (theta0 - t_k) - theta1 at l = lo_i + x - b; a reciprocal instead of a division per
+                # cell (the traceback's scalar re-evaluation divides: it allows for last-bit differences)
+                c = (lo_i - b) + b * ((lt_x[q] - k) / a)
+                y = lt_y[q]
+                for x in range(L):
+                    e = (x + c) * inv_N1 - y
+                    tv[x] += lam * e * e
+        for x in range(L):
+            v = tv[x]
+            out[x] = v if v < out[x] else out[x]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -369,13 +369,9 @@ def _fix_cells(
         c_from = max(lo[i], g + 1)
         c_to = min(hi[i], g + M)
         if c_from <= c_to:
-            o = hbase[i + M]
-            for j in range(c_from, c_to + 1):
-                Hbuf[o + j] = np.inf
-            # a_min = ma[0] (= 1): every move (an array element, so that both callers share one signature)
             _row_generic(
                 i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-                lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to, ma[0],
+                lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to,
             )  # fmt: skip
 
 
@@ -497,7 +493,7 @@ def _pass_layout(M: int, n_pass: int) -> tuple[list[tuple[int, int]], list[int],
 
 
 @functools.lru_cache(maxsize=256)
-def _pass_intrinsic(M: int, n_pass: int):  # noqa: ANN202 - a numba intrinsic
+def _pass_intrinsic(M: int, n_pass: int, store: bool = False):  # noqa: ANN202 - a numba intrinsic
     """Pass n_pass of the fast kernel for stencil M, as a numba intrinsic that emits the loop in LLVM IR.
 
     ``_kpass(Gbuf, Hbuf, out, offs, n_vec, nn)``: for x in [0, 8 n_vec), with offs = (og_r for the pass's G
@@ -507,6 +503,9 @@ def _pass_intrinsic(M: int, n_pass: int):  # noqa: ANN202 - a numba intrinsic
                Hbuf[oh_a + x + M - b] + (k_1 * (sum of class 1's G cells) + k_2 * (...) + ...),
         G cell (r, c) = Gbuf[og_r + x + M - c],  k_l = c_m * (l / (a b)),  c_m = -2 sqrt(a b / nn);
         out[x] = best (pass 0) or min(out[x], best).
+
+    ``store=True`` (rows with landmark terms): ``_kpass(Gbuf, Hbuf, TV, offs, n_vec, nn, stride)`` stores every
+    move's value at TV[m stride + x] instead (m the move's stencil index), for :func:`_landmark_row`.
 
     Sums and products are evaluated left to right exactly as the Python expression would be, min(v, acc) as
     "v if v < acc else acc", plain IEEE float64 (no fast-math flags), so the result is bit for bit the
@@ -522,15 +521,14 @@ def _pass_intrinsic(M: int, n_pass: int):  # noqa: ANN202 - a numba intrinsic
     pcells, rows_g, rows_h = _pass_layout(M, n_pass)
     n_offs = len(rows_g) + len(rows_h)
 
-    @intrinsic
-    def _kpass(typingctx, g_t, h_t, out_t, offs_t, n_t, nn_t):
-        sig = types.none(g_t, h_t, out_t, offs_t, n_t, nn_t)
-        if not (isinstance(offs_t, types.UniTuple) and offs_t.count == n_offs):
-            raise TypeError(f"_kpass(M={M}, pass {n_pass}) expects {n_offs} offsets")
+    def typer(typingctx, g_t, h_t, out_t, offs_t, n_t, nn_t, *stride_t):
+        sig = types.none(g_t, h_t, out_t, offs_t, n_t, nn_t, *stride_t)
+        if not (isinstance(offs_t, types.UniTuple) and offs_t.count == n_offs) or len(stride_t) != int(store):
+            raise TypeError(f"_kpass(M={M}, pass {n_pass}, store={store}): wrong arguments")
 
         def codegen(context, builder, signature, args):
             _prefer_512bit_vectors(builder.function)
-            g_arg, h_arg, out_arg, offs, n_vec, nn = args
+            g_arg, h_arg, out_arg, offs, n_vec, nn = args[:6]
             f64 = ir.DoubleType()
             gdata = context.make_array(signature.args[0])(context, builder, g_arg).data
             hdata = context.make_array(signature.args[1])(context, builder, h_arg).data
@@ -569,17 +567,32 @@ def _pass_intrinsic(M: int, n_pass: int):  # noqa: ANN202 - a numba intrinsic
                         term = builder.fmul(kc[m, length], ssum)
                         total = term if total is None else builder.fadd(total, term)
                     v = builder.fadd(load(hp[a], M - b), total)
+                    if store:
+                        idx = builder.add(builder.mul(ir.Constant(x.type, m), args[6]), x)
+                        builder.store(v, builder.gep(odata, [idx], inbounds=True))
+                        continue
                     best = v if best is None else builder.select(builder.fcmp_ordered("<", v, best), v, best)
-                optr = builder.gep(odata, [x])
-                if n_pass > 0:
-                    acc = builder.load(optr)
-                    best = builder.select(builder.fcmp_ordered("<", best, acc), best, acc)
-                builder.store(best, optr)
+                if not store:
+                    optr = builder.gep(odata, [x])
+                    if n_pass > 0:
+                        acc = builder.load(optr)
+                        best = builder.select(builder.fcmp_ordered("<", best, acc), best, acc)
+                    builder.store(best, optr)
             return context.get_dummy_value()
 
         return sig, codegen
 
-    return _kpass
+    if store:
+
+        def _kpass_store(typingctx, g_t, h_t, out_t, offs_t, n_t, nn_t, stride_t):
+            return typer(typingctx, g_t, h_t, out_t, offs_t, n_t, nn_t, stride_t)
+
+        return intrinsic(_kpass_store)
+
+    def _kpass(typingctx, g_t, h_t, out_t, offs_t, n_t, nn_t):
+        return typer(typingctx, g_t, h_t, out_t, offs_t, n_t, nn_t)
+
+    return intrinsic(_kpass)
 
 
 def _kernel_source(M: int) -> str:
@@ -588,7 +601,8 @@ def _kernel_source(M: int) -> str:
     For row i, node j (x = j - lo[i]) reads the G cells (i - r, j - c), 1 <= r, c <= M, and the sources
     H(i - a, j - b). Each move's cost is H + sum over weight classes of const * (sum of G cells); a G cell that
     several moves of a pass read is loaded once. The passes are numba intrinsics (:func:`_pass_intrinsic`)
-    called per row. Moves whose edges can contain a theta0 are redone by :func:`_row_generic`.
+    called per row. On rows whose edges can contain a theta0, the passes store every move's value and
+    :func:`_landmark_row` adds the landmark terms.
     """
     _, passes, _ = _kernel_spec(M)
     args = ("N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier, "
@@ -598,17 +612,20 @@ def _kernel_source(M: int) -> str:
         "import numba",
         "import numpy as np",
         "",
-        "from pipeline.elastic.dp import _fix_cells, _pass_intrinsic, _row_generic",
+        "from pipeline.elastic.dp import _fix_cells, _landmark_row, _pass_intrinsic",
         "",
         *[f"_kpass{n} = _pass_intrinsic({M}, {n})" for n in range(len(passes))],
+        *[f"_kpass{n}_store = _pass_intrinsic({M}, {n}, True)" for n in range(len(passes))],
         "",
         "",
         "@numba.njit(cache=True, nogil=True)",
-        f"def sweep({args}, amax, amin_lm, W, oinf):",
+        f"def sweep({args}, amax, lm_row, W, oinf):",
         "    nn = float(N0) * float(N1)",
         "    tv = np.empty(N1 + 2, dtype=np.float64)",
         f"    rowbuf = np.empty(N1 + {2 + _ROW_PAD}, dtype=np.float64)",
         "    best = np.empty(N1 + 2, dtype=np.float64)",
+        f"    stride = N1 + {2 + _ROW_PAD}",
+        "    TV = np.empty(ma.shape[0] * stride, dtype=np.float64)  # per-move values on rows with landmark terms",
         "    for i in range(1, N0 + 1):",
         "        # stored cells of row i outside [lo, hi] are unreachable: +inf",
         f"        o = (i + {M}) * W",
@@ -621,22 +638,28 @@ def _kernel_source(M: int) -> str:
         "        # work; the extra lanes read the rows' slack and are discarded",
         f"        n_vec = (L + {_ROW_PAD - 1}) // {_ROW_PAD}",
         f"        c0 = lo[i] - {M}",
-        "        # moves with a > amax[i] (from behind an exact landmark node, or across a theta0) read the +inf",
-        "        # run of Hbuf at oinf as their sources",
+        "        # moves with a > amax[i] (they would jump over an exact landmark node) read the +inf run of Hbuf",
+        "        # at oinf as their sources",
         "        am = amax[i]",
     ]
     for r in range(1, M + 1):
         L.append(f"        og{r} = gbase[i - {r} + {M}] + c0")
         L.append(f"        oh{r} = hbase[i - {r} + {M}] + c0 if am >= {r} else oinf")
+    L.append("        if lm_row[i]:")
+    L.append("            # edges into this row can contain a theta0: every move's value, then the landmark terms")
     for n in range(len(passes)):
         _, rows_g, rows_h = _pass_layout(M, n)
         offs = ", ".join([f"og{r}" for r in rows_g] + [f"oh{a}" for a in rows_h])
-        L.append(f"        _kpass{n}(Gbuf, Hbuf, rowbuf, ({offs}), n_vec, nn)")
+        L.append(f"            _kpass{n}_store(Gbuf, Hbuf, TV, ({offs}), n_vec, nn, stride)")
+    L.append("            _landmark_row(i, TV, stride, L, ma, mb, lo, lt_P, lt_x, lt_y, lam, N1, rowbuf)")
+    L.append("        else:")
+    for n in range(len(passes)):
+        _, rows_g, rows_h = _pass_layout(M, n)
+        offs = ", ".join([f"og{r}" for r in rows_g] + [f"oh{a}" for a in rows_h])
+        L.append(f"            _kpass{n}(Gbuf, Hbuf, rowbuf, ({offs}), n_vec, nn)")
     L.append(f"        o = hbase[i + {M}] + lo[i]")
     L.append("        for x in range(L):")
     L.append("            Hbuf[o + x] = rowbuf[x]")
-    L.append(f"        if amin_lm[i] <= {M}:")
-    L.append(f"            _row_generic(i, {args}, tv, best, lo[i], hi[i], amin_lm[i])")
     L.append("        if symmetric:")
     L.append(f"            _fix_cells(i, {args}, tv, best)")
     return "\n".join(L) + "\n"
@@ -972,23 +995,17 @@ def _storage(lo: np.ndarray, hi: np.ndarray, M: int, extra: int) -> tuple[np.nda
 
 
 def _row_move_split(N0: int, M: int, barrier: np.ndarray, lt_P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per row i: the fast kernel's moves are a <= amax[i], :func:`_row_generic`'s a >= amin_lm[i] (> M: none).
+    """Per row i: amax[i], the largest a of a move into row i that the kernel may take, and lm_row[i].
 
-    A move (a, b) into row i starts on row k = i - a. It is excluded when k < barrier[i] (it would jump over an
-    exact landmark node). Its edge carries a landmark term when some theta0 lies in a segment k .. i - 1, i.e.
-    when a >= i - g for the last landmark segment g < i: those moves need :func:`_row_generic`.
+    A move (a, b) into row i starts on row k = i - a; it is excluded when k < barrier[i] (it would jump over an
+    exact landmark node). lm_row[i] = 1 when some edge into row i can contain a theta0, i.e. when a t-landmark
+    lies in a segment g with i - M <= g <= i - 1: there the moves' values get the landmark terms
+    (:func:`_landmark_row`).
     """
     rows = np.arange(N0 + 1, dtype=np.int64)
     amax = np.minimum(M, rows - barrier)
-    # last segment g <= i - 1 holding a t-landmark: lt_P[g + 1] > lt_P[g]
-    has = np.zeros(N0 + 1, dtype=bool)
-    has[: N0] = lt_P[1:] > lt_P[:-1]
-    last = np.maximum.accumulate(np.where(has, rows, -1))
-    g = np.concatenate(([-1], last[:-1]))  # last landmark segment < i
-    near = (g >= 0) & (rows - g <= M)
-    amin_lm = np.where(near, rows - g, M + 1)
-    amax = np.where(near, np.minimum(amax, rows - g - 1), amax)
-    return np.ascontiguousarray(amax, dtype=np.int64), np.ascontiguousarray(amin_lm, dtype=np.int64)
+    lm_row = (lt_P - lt_P[np.maximum(rows - M, 0)]) > 0
+    return np.ascontiguousarray(amax, dtype=np.int64), lm_row.astype(np.int8)
 
 
 #: Full-grid G and H buffers up to this size are kept per thread and reused by the next call: touching fresh
@@ -1055,11 +1072,11 @@ def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band
     Hbuf[hbase[M]] = 0.0  # start node (0, 0)
     lm = _landmark_arrays(pr)
     lt_P = lm[0]
-    amax, amin_lm = _row_move_split(N0, M, barrier, lt_P)
+    amax, lm_row = _row_move_split(N0, M, barrier, lt_P)
     lam = float(pr.lam if not pr.exact else 0.0)
     args = (N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
             *lm, lam, bool(pr.symmetric))  # fmt: skip
-    _fast_sweep(M)(*args, amax, amin_lm, W, oinf)
+    _fast_sweep(M)(*args, amax, lm_row, W, oinf)
     path = _traceback(*args, _move_order(M))
     return path, cells
 

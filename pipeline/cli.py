@@ -238,9 +238,9 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
         if cfg.export.usd:
             usd_worker.start()
         res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
-                         progress=_progress(quiet), usd_builder=usd_worker.usd_bytes)
+                         progress=_progress(quiet), usd_export=usd_worker.submit)
         usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
-        written = write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, usd_builder=usd_worker.usd_bytes)
+        written = write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, usd_export=usd_worker.submit)
     for p in written:
         click.echo(str(p))
     m = res.record["match"]
@@ -279,9 +279,9 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
         if cfg.export.usd:
             usd_worker.start()
         res = blend_job(clip_a, clip_b, cfg, tau=tau, method=method, usd=usd_out is not None or None,
-                        progress=_progress(quiet), usd_builder=usd_worker.usd_bytes)
+                        progress=_progress(quiet), usd_export=usd_worker.submit)
         usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
-        written = write_outputs(res, output, usd_path=usd_path, usd_builder=usd_worker.usd_bytes)
+        written = write_outputs(res, output, usd_path=usd_path, usd_export=usd_worker.submit)
     for p in written:
         click.echo(str(p))
 

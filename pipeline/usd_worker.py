@@ -19,11 +19,13 @@ This module imports only the standard library, so that starting a worker costs t
 
 from __future__ import annotations
 
+import functools
 import os
 import pickle
 import signal
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import Any, BinaryIO
@@ -31,6 +33,14 @@ from typing import Any, BinaryIO
 __all__ = ["UsdWorker"]
 
 _PROTOCOL = pickle.HIGHEST_PROTOCOL
+#: What a dead, killed or confused child looks like from this side of the pipes.
+_BROKEN = (OSError, EOFError, pickle.PickleError, ValueError, TypeError, AttributeError)
+
+
+def _in_process(motion: Any, kwargs: dict[str, Any]) -> bytes:
+    from pipeline.usd import usd_bytes
+
+    return usd_bytes(motion, **kwargs)
 
 
 class UsdWorker:
@@ -42,6 +52,9 @@ class UsdWorker:
 
     def __init__(self, start: bool = True) -> None:
         self._proc: subprocess.Popen[bytes] | None = None
+        self._sent = 0  # requests written to the child
+        self._received = 0  # replies read from it
+        self._replies: dict[int, tuple[str, Any]] = {}
         if start:
             self.start()
 
@@ -66,29 +79,59 @@ class UsdWorker:
         except OSError:
             self._proc = None
 
-    def usd_bytes(self, motion: Any, **kwargs: Any) -> bytes:
-        """:func:`pipeline.usd.usd_bytes` ``(motion, **kwargs)``, built by the child if it runs, else here."""
+    def submit(self, motion: Any, **kwargs: Any) -> Callable[[], bytes]:
+        """Start :func:`pipeline.usd.usd_bytes` ``(motion, **kwargs)`` and return a function giving its bytes.
+
+        With the child running, the request goes out now and the child builds while this process does other
+        work (formats the BVH, the sidecar); the returned function waits for the reply. Without it, the returned
+        function builds in this process. At most one request is in flight: a second ``submit`` first reads the
+        reply to the first (so neither process can block the other on a full pipe).
+        """
         proc = self._proc
         if proc is not None and proc.poll() is None:
-            assert proc.stdin is not None and proc.stdout is not None
+            assert proc.stdin is not None
             try:
+                self._receive_all()
                 pickle.dump((motion, kwargs), proc.stdin, protocol=_PROTOCOL)
                 proc.stdin.flush()
-                status, value = pickle.load(proc.stdout)
-            except (OSError, EOFError, pickle.PickleError, ValueError, TypeError):
-                self._stop()  # the child is gone or out of step: nothing more is asked of it
-            else:
-                if status == "ok" and isinstance(value, bytes):
-                    return value
-                if status == "error" and isinstance(value, BaseException):
-                    raise value
+            except _BROKEN:
                 self._stop()
-        from pipeline.usd import usd_bytes
+            else:
+                ticket = self._sent
+                self._sent += 1
+                return functools.partial(self._collect, ticket, motion, kwargs)
+        return functools.partial(_in_process, motion, kwargs)
 
-        return usd_bytes(motion, **kwargs)
+    def usd_bytes(self, motion: Any, **kwargs: Any) -> bytes:
+        """:func:`pipeline.usd.usd_bytes` ``(motion, **kwargs)``, built by the child if it runs, else here."""
+        return self.submit(motion, **kwargs)()
+
+    def _receive_all(self) -> None:
+        """Read every reply still in the pipe (in order) into ``_replies``."""
+        while self._received < self._sent:
+            assert self._proc is not None and self._proc.stdout is not None
+            self._replies[self._received] = pickle.load(self._proc.stdout)
+            self._received += 1
+
+    def _collect(self, ticket: int, motion: Any, kwargs: dict[str, Any]) -> bytes:
+        if ticket not in self._replies and self.running:
+            try:
+                self._receive_all()
+            except _BROKEN:
+                self._stop()
+        status, value = self._replies.pop(ticket, (None, None))
+        if status == "ok" and isinstance(value, bytes):
+            return value
+        if status == "error" and isinstance(value, BaseException):
+            raise value
+        return _in_process(motion, kwargs)  # the child died or answered garbage: build here instead
 
     def close(self) -> None:
-        """End the child: end of input lets it exit; one that does not within 5 s is killed."""
+        """End the child: end of input lets it exit; one that does not within 5 s is killed, and so is one with a
+        reply nobody collected (it may be blocked writing it)."""
+        if self._received < self._sent:
+            self._stop()
+            return
         proc, self._proc = self._proc, None
         if proc is None:
             return
@@ -104,7 +147,9 @@ class UsdWorker:
                 proc.stdout.close()
 
     def _stop(self) -> None:
+        """Kill the child; requests still in flight will be built in this process when collected."""
         proc, self._proc = self._proc, None
+        self._received = self._sent  # their replies are lost with the child (a new child starts from zero)
         if proc is not None:
             proc.kill()
             proc.wait()
@@ -165,6 +210,8 @@ def main() -> None:
     except Exception:  # e.g. usd-core missing: exit quietly; the parent builds in-process and reports the error
         sys.exit(1)
     serve(inp, out)
+    # Every reply is flushed: skip the interpreter's teardown of usd-core (0.1 s the parent would wait for).
+    os._exit(0)
 
 
 if __name__ == "__main__":

@@ -104,3 +104,18 @@ def test_the_cli_process_leaves_usd_core_to_the_worker(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "False", out.stderr
     assert (tmp_path / "o.usda").read_text().startswith("#usda 1.0")
+
+
+def test_submitted_exports_are_collected_in_any_order_without_blocking(motion):
+    """Each submit starts the build; a second submit reads the first reply off the pipe (so neither process can
+    block on a full pipe: a reply is megabytes), and results are handed out per ticket."""
+    short = motion.with_values(motion.values[:40])
+    with UsdWorker() as worker:
+        first = worker.submit(motion, meters_per_unit=0.01)
+        second = worker.submit(short, meters_per_unit=0.01)
+        assert second() == usd_bytes(short, meters_per_unit=0.01)
+        assert first() == usd_bytes(motion, meters_per_unit=0.01)
+        pending = worker.submit(motion)  # never collected: closing must not hang on the child's unread reply
+        proc = worker._proc
+    assert proc.poll() is not None
+    assert pending().startswith(b"#usda")  # built here once the child is gone

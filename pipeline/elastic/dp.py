@@ -299,8 +299,9 @@ def _row_generic(
 
 
 @numba.njit(cache=True, nogil=True)
-def _landmark_row(i, TV, stride, L, ma, mb, lo, lt_P, lt_x, lt_y, lam, N1, out):
-    """out[x] = min over moves m of TV[m stride + x] + the move's landmark terms, x = j - lo[i] in [0, L).
+def _landmark_row(i, TV, stride, L, ma, mb, j0, lt_P, lt_x, lt_y, lam, N1, out):
+    """out[x] = min over moves m of TV[m stride + x] + the move's landmark terms, for the cells j = j0 + x of
+    row i, x in [0, L).
 
     TV holds each move's H(source) + cross term (the fast kernel's passes in store mode; +inf for moves the
     kernel may not take). The landmark term lam (s_l + m (theta0 - t_k) - theta1)^2 is added for every theta0 in
@@ -309,7 +310,6 @@ def _landmark_row(i, TV, stride, L, ma, mb, lo, lt_P, lt_x, lt_y, lam, N1, out):
     inv_N1 = 1.0 / N1
     for x in range(L):
         out[x] = np.inf
-    lo_i = lo[i]
     for m in range(ma.shape[0]):
         a = ma[m]
         b = mb[m]
@@ -317,9 +317,9 @@ def _landmark_row(i, TV, stride, L, ma, mb, lo, lt_P, lt_x, lt_y, lam, N1, out):
         tv = TV[m * stride : m * stride + L]
         if k >= 0:
             for q in range(lt_P[k], lt_P[i]):
-                # e = s_l + m (theta0 - t_k) - theta1 at l = lo_i + x - b; a reciprocal instead of a division per
+                # e = s_l + m (theta0 - t_k) - theta1 at l = j0 + x - b; a reciprocal instead of a division per
                 # cell (the traceback's scalar re-evaluation divides: it allows for last-bit differences)
-                c = (lo_i - b) + b * ((lt_x[q] - k) / a)
+                c = (j0 - b) + b * ((lt_x[q] - k) / a)
                 y = lt_y[q]
                 for x in range(L):
                     e = (x + c) * inv_N1 - y
@@ -447,8 +447,10 @@ def _prefer_512bit_vectors(function) -> None:  # noqa: ANN001 - an llvmlite ir.F
 
 
 #: A pass of the generated kernel evaluates moves (sorted by slope) that together read at most this many
-#: distinct G cells per j, so that the loaded values stay in registers and are shared between moves.
+#: distinct G cells per j, so that the loaded values are shared between moves (M = 10: 4 passes at 36 cells,
+#: 3 at 52, measured 7 % faster).
 _PASS_G_LIMIT = 36
+_PASS_G_LIMIT_LARGE_M = 52  # for M >= 9
 
 
 @functools.lru_cache(maxsize=32)
@@ -457,7 +459,7 @@ def _kernel_spec(M: int) -> tuple[tuple[tuple[int, int], ...], tuple[tuple[int, 
 
     classes[m] lists move m's weight classes (length, cells): its pieces of equal length (in units of 1 / (a b))
     and their G cells (r, c), counted back from the target node (i, j), sorted. A pass is a list of moves
-    (sorted by slope) that together read at most _PASS_G_LIMIT distinct G cells.
+    (sorted by slope) that together read at most _PASS_G_LIMIT (M < 9) or _PASS_G_LIMIT_LARGE_M distinct G cells.
     """
     st = [tuple(mv) for mv in coprime_stencil(M).tolist()]
     classes = []
@@ -475,7 +477,7 @@ def _kernel_spec(M: int) -> tuple[tuple[tuple[int, int], ...], tuple[tuple[int, 
     cur_cells: set[tuple[int, int]] = set()
     for m in sorted(range(len(st)), key=lambda m: (st[m][1] / st[m][0], m)):
         need = cur_cells | cells[m]
-        if cur and len(need) > _PASS_G_LIMIT:
+        if cur and len(need) > (_PASS_G_LIMIT if M < 9 else _PASS_G_LIMIT_LARGE_M):
             passes.append(tuple(cur))
             cur, need = [], set(cells[m])
         cur.append(m)
@@ -624,8 +626,7 @@ def _kernel_source(M: int) -> str:
         "    tv = np.empty(N1 + 2, dtype=np.float64)",
         f"    rowbuf = np.empty(N1 + {2 + _ROW_PAD}, dtype=np.float64)",
         "    best = np.empty(N1 + 2, dtype=np.float64)",
-        f"    stride = N1 + {2 + _ROW_PAD}",
-        "    TV = np.empty(ma.shape[0] * stride, dtype=np.float64)  # per-move values on rows with landmark terms",
+        f"    TV = np.empty(ma.shape[0] * {_LM_CHUNK}, dtype=np.float64)  # per-move values (landmark rows)",
         "    for i in range(1, N0 + 1):",
         "        # stored cells of row i outside [lo, hi] are unreachable: +inf",
         f"        o = (i + {M}) * W",
@@ -646,12 +647,16 @@ def _kernel_source(M: int) -> str:
         L.append(f"        og{r} = gbase[i - {r} + {M}] + c0")
         L.append(f"        oh{r} = hbase[i - {r} + {M}] + c0 if am >= {r} else oinf")
     L.append("        if lm_row[i]:")
-    L.append("            # edges into this row can contain a theta0: every move's value, then the landmark terms")
+    L.append("            # edges into this row can contain a theta0: every move's value, then the landmark terms, in")
+    L.append(f"            # chunks of {_LM_CHUNK} cells (the values of all moves stay in the L1 cache)")
+    L.append(f"            for xo in range(0, L, {_LM_CHUNK}):")
+    L.append(f"                nv = min({_LM_CHUNK // _ROW_PAD}, n_vec - xo // {_ROW_PAD})")
     for n in range(len(passes)):
         _, rows_g, rows_h = _pass_layout(M, n)
-        offs = ", ".join([f"og{r}" for r in rows_g] + [f"oh{a}" for a in rows_h])
-        L.append(f"            _kpass{n}_store(Gbuf, Hbuf, TV, ({offs}), n_vec, nn, stride)")
-    L.append("            _landmark_row(i, TV, stride, L, ma, mb, lo, lt_P, lt_x, lt_y, lam, N1, rowbuf)")
+        offs = ", ".join([f"og{r} + xo" for r in rows_g] + [f"oh{a} + xo" for a in rows_h])
+        L.append(f"                _kpass{n}_store(Gbuf, Hbuf, TV, ({offs}), nv, nn, {_LM_CHUNK})")
+    L.append(f"                _landmark_row(i, TV, {_LM_CHUNK}, min({_LM_CHUNK}, L - xo), ma, mb, lo[i] + xo,")
+    L.append("                              lt_P, lt_x, lt_y, lam, N1, rowbuf[xo:])")
     L.append("        else:")
     for n in range(len(passes)):
         _, rows_g, rows_h = _pass_layout(M, n)
@@ -786,6 +791,9 @@ def _path_cross(q0, q1, path, N0, N1):
         total += math.sqrt(ab / (float(N0) * float(N1))) * s / ab
     return total
 
+
+#: Rows with landmark terms are evaluated in chunks of this many cells (a multiple of _ROW_PAD).
+_LM_CHUNK = 64
 
 #: Trip-count padding of the fast kernel's rows (a multiple of the compiler's vector width: 8 doubles in a
 #: 512-bit vector). Every stored row has this many columns of slack to the right.

@@ -143,6 +143,7 @@ def main() -> int:
     print(f"{'n':>6} {'M':>3} {'mode':>7} {'wall ms':>10} {'cpu ms':>8} {'cells':>10} {'energy':>14}")
     full_t: dict[tuple[int, int], float] = {}
     full_e: dict[tuple[int, int], float] = {}
+    full0_t: dict[tuple[int, int], float] = {}
     pairs = {}
     for n in sorted(set(full_ns + band_ns + ([3000] if not quick else []))):
         pairs[n] = make_pair(n)
@@ -160,6 +161,14 @@ def main() -> int:
             full_e[(n, M)] = r.energy
             print(f"{n:>6} {M:>3} {'full':>7} {t * 1e3:>10.2f} {CPU_S[id(r)] * 1e3:>8.2f} {r.cells:>10} "
                   f"{r.energy:>14.8f}")  # fmt: skip
+            if n == max(full_ns):  # the same pair without landmarks (lambda = 0)
+                def run0(q0=q0, q1=q1, M=M):
+                    return dp_warp(q0, q1, M=M, band=None)
+
+                t0, r0 = best_time(run0, reps)
+                full0_t[(n, M)] = t0
+                print(f"{n:>6} {M:>3} {'full/0':>7} {t0 * 1e3:>10.2f} {CPU_S[id(r0)] * 1e3:>8.2f} {r0.cells:>10} "
+                      f"{r0.energy:>14.8f}  (no landmarks)")  # fmt: skip
 
     band_t: dict[tuple[int, int], float] = {}
     peak_mb: dict[tuple[int, int], float] = {}
@@ -245,7 +254,7 @@ def main() -> int:
             t0 = time.perf_counter()
             fn(q0, q1)
             tf = time.perf_counter() - t0
-            to, _r = best_time(lambda M=M: dp_warp(q0, q1, M=M, band=None), reps)
+            to = full0_t[(n, M)]
             tl = full_t[(n, M)]
             print(f"  n={n:>5} {name:<16} fdasrsf {tf * 1e3:>10.1f} ms   ours M={M:<2} {to * 1e3:>8.2f} ms   "
                   f"ratio {tf / to:>8.0f}x   (ours with landmarks {tl * 1e3:.2f} ms: {tf / tl:.0f}x; "

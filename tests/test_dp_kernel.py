@@ -1,0 +1,59 @@
+"""The fast DP kernel's code paths that the small-grid tests do not reach (pipeline.elastic.dp).
+
+Rows longer than the landmark-row chunk (several chunks per row), the per-thread scratch buffers reused across
+calls of different sizes, and the stencil M = 10 with its three generated passes, each against the independent
+pure-Python DP of test_elastic_dp (no code from dp.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_elastic_dp import ref_dp
+
+import pipeline.elastic.dp as dpmod
+from pipeline.elastic.dp import dp_warp
+
+
+@pytest.mark.parametrize("symmetric", [False, True])
+@pytest.mark.parametrize(("N0", "N1", "M"), [(120, 120, 3), (100, 120, 4)])
+def test_long_landmark_rows_equal_independent_dp(symmetric, N0, N1, M):
+    """Rows of up to ~100 cells with landmark terms (more than one chunk of the landmark-row path)."""
+    i = N0 // 2  # the cone's width at the middle row (slopes 1/M .. M from both ends)
+    width = min(M * i, N1 - -(-(N0 - i) // M)) - max(-(-i // M), N1 - M * (N0 - i)) + 1
+    assert width > dpmod._LM_CHUNK + 8
+    rng = np.random.default_rng(N0 * 1000 + N1 + M)
+    q0 = rng.normal(size=(N0, 2))
+    q1 = rng.normal(size=(N1, 2))
+    th0 = [0.0, 0.2, 0.5 + 0.5 / N0, 0.77]  # at 0, on nodes and between nodes
+    th1 = [0.05, 0.3, 0.5, 0.8]
+    lam = 3.0
+    ref = ref_dp(q0, q1, M, th0, th1, lam, symmetric)
+    res = dp_warp(q0, q1, th0, th1, lam=lam, M=M, symmetric=symmetric, band=None)
+    assert res.energy == pytest.approx(ref, rel=1e-10)
+
+
+def test_m10_equals_independent_dp():
+    """M = 10 (63 moves in three passes of the generated kernel), with landmarks."""
+    rng = np.random.default_rng(10)
+    q0 = rng.normal(size=(22, 2))
+    q1 = rng.normal(size=(70, 2))
+    th0, th1, lam = [0.3, 0.65], [0.4, 0.6], 2.0
+    ref = ref_dp(q0, q1, 10, th0, th1, lam, False)
+    res = dp_warp(q0, q1, th0, th1, lam=lam, M=10, band=None)
+    assert res.energy == pytest.approx(ref, rel=1e-10)
+
+
+def test_results_bitwise_stable_across_calls_of_other_sizes():
+    """The reused full-grid buffers carry nothing from one call to the next: same inputs, same bits."""
+    rng = np.random.default_rng(3)
+    qa0, qa1 = rng.normal(size=(300, 4)), rng.normal(size=(280, 4))
+    qb0, qb1 = rng.normal(size=(420, 4)), rng.normal(size=(400, 4))
+    kw = dict(theta0=[0.4], theta1=[0.45], lam=1.0, M=7, band=None)
+    first = dp_warp(qa0, qa1, **kw)
+    dp_warp(qb0, qb1, **kw)  # larger: the buffers grow and hold other values
+    dp_warp(qa0[:100], qa1[:90], **kw)  # smaller: a prefix of the buffers is reused
+    again = dp_warp(qa0, qa1, **kw)
+    assert np.array_equal(first.path, again.path)
+    assert np.array_equal(first.phi, again.phi)
+    assert first.energy == again.energy

@@ -26,10 +26,12 @@ compiler vectorises. Row i is computed on [lo[i], hi[i]]: the cone of slopes [1/
 consecutive exact landmark nodes. The fast kernel is generated per M (:func:`_kernel_source`, its passes as
 LLVM IR by :func:`_pass_intrinsic`): each loop body evaluates a group of moves at once, so a G cell that several
 moves read is loaded once, and equal-weight pieces are summed before scaling. On every row the fast kernel
-evaluates the moves a <= amax[i] (:func:`_row_move_split`; the others read +inf sources): moves that would jump
-over an exact landmark node are thereby excluded, and the moves whose edges can contain a theta0 (a >= i - g, g
-the last landmark segment before row i) are evaluated by :func:`_row_generic` (per-move loops with every term)
-and min-combined; in E_sym the columns next to a theta1 are recomputed the same way. Plain float64, no fastmath,
+evaluates the moves a <= amax[i] (:func:`_row_move_split`; the others read +inf sources, so moves that would
+jump over an exact landmark node are excluded). On the rows whose edges can contain a theta0 (a landmark in one
+of the M segments before the row) the passes store every move's value and :func:`_landmark_row` adds the
+landmark terms before the minimum; in E_sym the columns next to a theta1 are recomputed by :func:`_row_generic`
+(per-move loops with every term). Full-grid G and H buffers are reused per thread (:func:`_scratch`). The
+traceback re-evaluates the moves at each path node (no predecessor table). Plain float64, no fastmath,
 one thread: bitwise reproducible (the kernel asks LLVM for 512-bit vectors where the CPU has them,
 :func:`_prefer_512bit_vectors`; lanes are independent cells, so the vector width does not change a result). The
 generated module is written once to a cache directory (next to NUMBA_CACHE_DIR) so that numba caches its

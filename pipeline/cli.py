@@ -20,7 +20,6 @@ from typing import Any
 import click
 
 from pipeline import __version__
-from pipeline.usd_worker import UsdWorker
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 110}
 
@@ -229,19 +228,15 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --usd out.usda --warp-out warp.csv
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --start 1.0 --end 4.5 --config configs/retime.yaml
     """
-    usd_out = _usd_path(usd_out)
-    with UsdWorker(start=usd_out is not None) as usd_worker:  # loads usd-core on the other core meanwhile
-        from pipeline.run import retime_job, write_outputs
+    from pipeline.run import retime_job, write_outputs
 
-        gc.freeze()  # the imported modules live as long as the process: the collector need not rescan them
-        cfg = _load(config_path)
-        if cfg.export.usd:
-            usd_worker.start()
-        res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
-                         progress=_progress(quiet), usd_export=usd_worker.submit)
-        usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
-        written = write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, usd_export=usd_worker.submit)
-    for p in written:
+    gc.freeze()  # the imported modules live as long as the process: the collector need not rescan them
+    cfg = _load(config_path)
+    usd_out = _usd_path(usd_out)
+    res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
+                     progress=_progress(quiet))
+    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
+    for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out):
         click.echo(str(p))
     m = res.record["match"]
     if m["residual_frames"]:
@@ -271,18 +266,14 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
       elastic-mocap blend walk.bvh tired_walk.bvh --tau 0.5 -o half_tired.bvh
       elastic-mocap blend a.bvh b.bvh --tau 0.3 --method elastic -o out.bvh --usd out.usda
     """
-    usd_out = _usd_path(usd_out)
-    with UsdWorker(start=usd_out is not None) as usd_worker:  # loads usd-core on the other core meanwhile
-        from pipeline.run import blend_job, write_outputs
+    from pipeline.run import blend_job, write_outputs
 
-        cfg = _load(config_path)
-        if cfg.export.usd:
-            usd_worker.start()
-        res = blend_job(clip_a, clip_b, cfg, tau=tau, method=method, usd=usd_out is not None or None,
-                        progress=_progress(quiet), usd_export=usd_worker.submit)
-        usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
-        written = write_outputs(res, output, usd_path=usd_path, usd_export=usd_worker.submit)
-    for p in written:
+    cfg = _load(config_path)
+    usd_out = _usd_path(usd_out)
+    res = blend_job(clip_a, clip_b, cfg, tau=tau, method=method, usd=usd_out is not None or None,
+                    progress=_progress(quiet))
+    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
+    for p in write_outputs(res, output, usd_path=usd_path):
         click.echo(str(p))
 
 

@@ -157,23 +157,11 @@ def _sidecar(kind: str, cfg: Config, record: dict) -> bytes:
     return (json.dumps(meta, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()
 
 
-#: Starts the export of :func:`pipeline.usd.usd_bytes` ``(motion, **kwargs)`` and returns a function giving its
-#: bytes, e.g. :meth:`pipeline.usd_worker.UsdWorker.submit` (built in another process meanwhile).
-UsdExport = Callable[..., Callable[[], bytes]]
+def _usd(output: JobOutput, fmt: str = "usda") -> bytes:
+    from pipeline.usd import usd_bytes
 
-
-def _in_process_export(motion: Motion, **kwargs) -> Callable[[], bytes]:
-    def build() -> bytes:
-        from pipeline.usd import usd_bytes
-
-        return usd_bytes(motion, **kwargs)
-
-    return build
-
-
-def _start_usd(output: JobOutput, fmt: str = "usda", export: UsdExport | None = None) -> Callable[[], bytes]:
-    return (export or _in_process_export)(output.motion, fmt=fmt, meters_per_unit=output.meters_per_unit,
-                                          metadata=output.record, up_axis=output.up_axis)
+    return usd_bytes(output.motion, fmt=fmt, meters_per_unit=output.meters_per_unit, metadata=output.record,
+                     up_axis=output.up_axis)
 
 
 def retime_job(
@@ -185,17 +173,14 @@ def retime_job(
     start_s: float | None = None,
     end_s: float | None = None,
     progress: Progress | None = None,
-    usd_export: UsdExport | None = None,
 ) -> JobOutput:
     """Retime ``clip`` (B) onto ``reference`` (A): B's steps land where A's do, at A's frame rate.
 
-    Returns the files ``bvh``, ``sidecar``, ``warp`` (JSON) and, with ``usd`` (default ``export.usd``), ``usd``
-    (made through ``usd_export``; default: :func:`pipeline.usd.usd_bytes` in this process).
+    Returns the files ``bvh``, ``sidecar``, ``warp`` (JSON) and, with ``usd`` (default ``export.usd``), ``usd``.
     ``start_s``/``end_s`` crop the output to that part of A's timeline.
     """
     with kinematics_memo():  # unroll and landmarks both need each clip's kinematics: compute them once
-        return _retime_job(reference, clip, cfg, usd=usd, start_s=start_s, end_s=end_s, progress=progress,
-                           usd_export=usd_export)
+        return _retime_job(reference, clip, cfg, usd=usd, start_s=start_s, end_s=end_s, progress=progress)
 
 
 def _retime_job(
@@ -207,7 +192,6 @@ def _retime_job(
     start_s: float | None,
     end_s: float | None,
     progress: Progress | None,
-    usd_export: UsdExport | None,
 ) -> JobOutput:
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
@@ -254,17 +238,15 @@ def _retime_job(
     }
     say("export")
     t = time.perf_counter()
-    result = JobOutput({}, record, out, m, times, mpu, cfg.landmarks.up_axis)
-    # The USD first: an export in another process builds it while this one formats the BVH and the tables.
-    usd_bytes = _start_usd(result, export=usd_export) if (cfg.export.usd if usd is None else usd) else None
     table = warp_table(warp + cb.first_frame, ca.frame_time_s, cb.frame_time_s, a_frames=a_frames)
-    result.files.update({
+    files = {
         "bvh": format_bvh(out, cfg.export.precision).encode(),
         "sidecar": _sidecar("retime", cfg, record),
         "warp": warp_table_bytes(table, Path("w.json")),
-    })
-    if usd_bytes is not None:
-        result.files["usd"] = usd_bytes()
+    }
+    result = JobOutput(files, record, out, m, times, mpu, cfg.landmarks.up_axis)
+    if cfg.export.usd if usd is None else usd:
+        files["usd"] = _usd(result)
     times["export"] = time.perf_counter() - t
     times["total"] = time.perf_counter() - t0
     return result
@@ -279,12 +261,10 @@ def blend_job(
     method: str | None = None,
     usd: bool | None = None,
     progress: Progress | None = None,
-    usd_export: UsdExport | None = None,
     _pair: tuple[Motion, Motion, JointCurve, JointCurve, np.ndarray, np.ndarray, dict] | None = None,
     _matches: dict[str, MatchResult] | None = None,
 ) -> JobOutput:
-    """Blend A and B at ``tau`` (default ``blend.tau``) with ``method`` (default ``blend.method``); the USD (with
-    ``usd``, default ``export.usd``) is made through ``usd_export`` as in :func:`retime_job`."""
+    """Blend A and B at ``tau`` (default ``blend.tau``) with ``method`` (default ``blend.method``)."""
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
     tau = cfg.blend.tau if tau is None else float(tau)
@@ -308,14 +288,13 @@ def blend_job(
     record = {
         "clip_a": str(a.source), "clip_b": str(b.source), "landmarks": lm_record, **res.summary(),
     }
-    result = JobOutput({}, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis)
-    usd_bytes = _start_usd(result, export=usd_export) if (cfg.export.usd if usd is None else usd) else None
-    result.files.update({
+    files = {
         "bvh": format_bvh(res.motion, cfg.export.precision).encode(),
         "sidecar": _sidecar("blend", cfg, record),
-    })
-    if usd_bytes is not None:
-        result.files["usd"] = usd_bytes()
+    }
+    result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis)
+    if cfg.export.usd if usd is None else usd:
+        files["usd"] = _usd(result)
     result.timings_s["total"] = time.perf_counter() - t0
     return result
 
@@ -335,10 +314,10 @@ def prepare_pair(clip_a, clip_b, cfg: Config, say: Progress | None = None):
 
 
 def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Path | None = None,
-                  warp_path: str | Path | None = None, usd_export: UsdExport | None = None) -> list[Path]:
+                  warp_path: str | Path | None = None) -> list[Path]:
     """Write a job's files: the BVH, its ``.json`` sidecar, and the USD / warp table if asked for.
 
-    A binary USD path (``.usdc``, ``.usd``) has the stage rebuilt in that format through ``usd_export``.
+    A binary USD path (``.usdc``, ``.usd``) has the stage rebuilt in that format.
 
     Every file's bytes are made before anything is written, each write is atomic, and if one write fails the
     files this call already wrote are removed again: a failure leaves no partial set of outputs.
@@ -352,7 +331,7 @@ def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Pa
         if "usd" not in output.files:
             raise ValueError("no USD was produced for this job")
         binary = Path(usd_path).suffix.lower() in (".usdc", ".usd")
-        plan.append((Path(usd_path), _start_usd(output, "usdc", usd_export)() if binary else output.files["usd"]))
+        plan.append((Path(usd_path), _usd(output, "usdc") if binary else output.files["usd"]))
     if warp_path is not None and "warp" in output.files:
         data = output.files["warp"]
         if Path(warp_path).suffix.lower() == ".csv":

@@ -210,6 +210,20 @@ def _move_order(M: int) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
+def _add_landmark_terms(tv, L, j0, a, b, k, i, lt_P, lt_x, lt_y, lam, inv_N1):
+    """tv[x] += lam (s_l + m (theta0 - t_k) - theta1)^2 for the cells j = j0 + x (l = j - b) of move (a, b) from
+    row k into row i, for every theta0 in the edge's c0-interval (landmarks lt[lt_P[k]:lt_P[i]])."""
+    for q in range(lt_P[k], lt_P[i]):
+        # a reciprocal instead of a division per cell (the traceback's scalar re-evaluation divides: it allows
+        # for last-bit differences)
+        c = (j0 - b) + b * ((lt_x[q] - k) / a)
+        y = lt_y[q]
+        for x in range(L):
+            e = (x + c) * inv_N1 - y
+            tv[x] += lam * e * e
+
+
+@numba.njit(cache=True, nogil=True)
 def _row_generic(
     i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
     Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
@@ -274,14 +288,7 @@ def _row_generic(
             for x in range(L):
                 tv[x] += w0 * g0[x]
             p += 1
-        for q in range(lt_P[k], lt_P[i]):
-            # e = (s_l + m (theta0 - t_k) - theta1) with l = js + x - b; a reciprocal instead of a division per
-            # cell (the traceback's scalar re-evaluation divides: it allows for last-bit differences)
-            c = (js - b) + b * ((lt_x[q] - k) / a)
-            y = lt_y[q]
-            for x in range(L):
-                e = (x + c) * inv_N1 - y
-                tv[x] += lam * e * e
+        _add_landmark_terms(tv, L, js, a, b, k, i, lt_P, lt_x, lt_y, lam, inv_N1)
         if symmetric:
             for q in range(n_s):
                 g = ls_seg[q]
@@ -318,14 +325,7 @@ def _landmark_row(i, TV, stride, L, ma, mb, j0, lt_P, lt_x, lt_y, lam, N1, out):
         k = i - a
         tv = TV[m * stride : m * stride + L]
         if k >= 0:
-            for q in range(lt_P[k], lt_P[i]):
-                # e = s_l + m (theta0 - t_k) - theta1 at l = j0 + x - b; a reciprocal instead of a division per
-                # cell (the traceback's scalar re-evaluation divides: it allows for last-bit differences)
-                c = (j0 - b) + b * ((lt_x[q] - k) / a)
-                y = lt_y[q]
-                for x in range(L):
-                    e = (x + c) * inv_N1 - y
-                    tv[x] += lam * e * e
+            _add_landmark_terms(tv, L, j0, a, b, k, i, lt_P, lt_x, lt_y, lam, inv_N1)
         for x in range(L):
             v = tv[x]
             out[x] = v if v < out[x] else out[x]

@@ -27,6 +27,7 @@ from pipeline.kinematics import kinematics_memo
 from pipeline.landmarks import (
     LandmarkError,
     LandmarkOptions,
+    LandmarkResult,
     detect_knee_crossings,
     landmarks_for,
     load_manual_landmarks,
@@ -83,24 +84,33 @@ def trimmed(motion: Motion, curve: JointCurve) -> Motion:
     return motion.with_values(motion.values[curve.first_frame:])
 
 
-def pair_landmarks(
-    a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, cfg: Config
-) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Matched landmarks of a pair in curve frames (stage 3), and a record of what was found and chosen.
-
-    Detection runs on the whole clips (it handles a leading T-pose itself); the events are then expressed in the
-    frames of the curves, which may have dropped that frame.
-    """
+def detect_pair(a: Motion, b: Motion, cfg: Config) -> tuple[LandmarkResult, LandmarkResult] | None:
+    """The landmarks of both clips as ``landmarks.source`` says (knee crossings or the manual file), in the clips'
+    own frames; None for ``source: none``. Detection runs on the whole clips (it handles a leading T-pose)."""
     lm = cfg.landmarks
     if lm.source == "none":
-        return np.empty(0), np.empty(0), {"source": "none"}
+        return None
     if lm.source == "manual" and lm.manual_file is None:
         raise ValueError("landmarks.source is 'manual' but landmarks.manual_file is not set")
     options = LandmarkOptions.from_config(lm, cfg.unroll)
     manual = load_manual_landmarks(lm.manual_file) if lm.source == "manual" else None
+    return landmarks_for(a, options, manual), landmarks_for(b, options, manual)
+
+
+def pair_landmarks(
+    a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, cfg: Config,
+    detected: tuple[LandmarkResult, LandmarkResult] | None = None,
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Matched landmarks of a pair in curve frames (stage 3), and a record of what was found and chosen.
+
+    ``detected`` is :func:`detect_pair`'s result if the caller has it (else it is computed); the events are
+    expressed in the frames of the curves, which may have dropped a leading T-pose frame.
+    """
+    lm = cfg.landmarks
+    if lm.source == "none":
+        return np.empty(0), np.empty(0), {"source": "none"}
     found = []
-    for motion, curve in ((a, ca), (b, cb)):
-        res = landmarks_for(motion, options, manual)
+    for res, curve in zip(detected or detect_pair(a, b, cfg), (ca, cb), strict=True):
         frames = res.curve_frames(curve.first_frame, curve.n_frames)
         found.append(replace(res, events_frame=frames, events_s=(frames + curve.first_frame) * res.frame_time_s))
     sel = select_landmarks(found[0], found[1], lm.select)
@@ -114,7 +124,8 @@ def pair_landmarks(
 
 
 def with_knee_signal(
-    a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, cfg: Config
+    a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, cfg: Config,
+    detected: tuple[LandmarkResult, LandmarkResult] | None = None,
 ) -> tuple[JointCurve, JointCurve]:
     """The curves with ``match.knee_signal_weight`` times the knee signal appended to their matching values.
 
@@ -122,16 +133,20 @@ def with_knee_signal(
     defines the knee-crossing landmarks (its zeros); as one more matched channel it makes the elastic data term
     line up the crossings themselves, not only the joint angles around them (a shuffling step crosses the knees
     frames away from where its pose says). Only matching sees the channel: blends and retimed output use the
-    joint angles as before. Weight 0 (the default) returns the curves unchanged.
+    joint angles as before. Weight 0 (the default) returns the curves unchanged. Knee-crossing results in
+    ``detected`` (:func:`detect_pair`) are reused; manual landmarks carry no signal, so it is detected then.
     """
     w = cfg.match.knee_signal_weight
     if w == 0:
         return ca, cb
     options = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll)
+    reuse = detected if detected is not None and all(r.method == "knees" for r in detected) else (None, None)
     out = []
-    for motion, curve in ((a, ca), (b, cb)):
+    for motion, curve, res in zip((a, b), (ca, cb), reuse, strict=True):
         try:
-            f = detect_knee_crossings(motion, options).knee_signal(curve.first_frame, curve.n_frames)
+            if res is None:
+                res = detect_knee_crossings(motion, options)
+            f = res.knee_signal(curve.first_frame, curve.n_frames)
         except LandmarkError as exc:  # e.g. no knees: say which setting needs them
             raise LandmarkError(f"match.knee_signal_weight {w:g} needs the knee signal: {exc}") from None
         out.append(replace(curve, matching_values=np.column_stack([curve.matching_values, w * f])))
@@ -207,8 +222,9 @@ def _retime_job(
     times["unroll"] = time.perf_counter() - t
     say("landmarks")
     t = time.perf_counter()
-    la, lb, lm_record = pair_landmarks(a, b, ca, cb, cfg)
-    ca, cb = with_knee_signal(a, b, ca, cb, cfg)
+    detected = detect_pair(a, b, cfg)
+    la, lb, lm_record = pair_landmarks(a, b, ca, cb, cfg, detected)
+    ca, cb = with_knee_signal(a, b, ca, cb, cfg, detected)
     times["landmarks"] = time.perf_counter() - t
     say("match")
     t = time.perf_counter()
@@ -308,8 +324,9 @@ def prepare_pair(clip_a, clip_b, cfg: Config, say: Progress | None = None):
         say("unroll")
         ca, cb = unroll_pair(a, b, unroll_options(cfg))
         say("landmarks")
-        la, lb, lm_record = pair_landmarks(a, b, ca, cb, cfg)
-        ca, cb = with_knee_signal(a, b, ca, cb, cfg)
+        detected = detect_pair(a, b, cfg)
+        la, lb, lm_record = pair_landmarks(a, b, ca, cb, cfg, detected)
+        ca, cb = with_knee_signal(a, b, ca, cb, cfg, detected)
     return a, b, ca, cb, la, lb, lm_record
 
 
@@ -381,7 +398,7 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
 
 
 __all__ = [
-    "JobOutput", "blend_job", "prepare_pair", "retime_job", "run_config", "unroll_options", "with_knee_signal",
-    "write_outputs",
+    "JobOutput", "blend_job", "detect_pair", "pair_landmarks", "prepare_pair", "retime_job", "run_config",
+    "unroll_options", "with_knee_signal", "write_outputs",
 ]
 

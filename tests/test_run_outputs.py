@@ -142,3 +142,16 @@ def test_knee_signal_without_knees_is_a_clear_error():
     ca, cb = unroll_pair(m, m, unroll_options(cfg))
     with pytest.raises(LandmarkError, match="knee_signal_weight 5 needs the knee signal"):
         with_knee_signal(m, m, ca, cb, cfg)
+
+
+def test_knee_signal_from_the_pair_detection_equals_a_fresh_one(pair):
+    from pipeline.run import detect_pair, unroll_options, with_knee_signal
+    from pipeline.unroll import unroll_pair
+
+    a, b = pair
+    cfg = load_config(None, {"match": {"knee_signal_weight": 30.0}})
+    ca, cb = unroll_pair(a, b, unroll_options(cfg))
+    reused = with_knee_signal(a, b, ca, cb, cfg, detect_pair(a, b, cfg))
+    fresh = with_knee_signal(a, b, ca, cb, cfg)
+    for r, f in zip(reused, fresh, strict=True):
+        np.testing.assert_array_equal(r.matching_values, f.matching_values)

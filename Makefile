@@ -7,8 +7,8 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 
 .PHONY: install test lint bench demo samples figures retime clean
 
-# Byte-compile the package on every install: where PYTHONDONTWRITEBYTECODE is set (as on CI), Python would
-# otherwise compile its 40 modules from source in every process (about 0.08 s of each CLI command).
+# Byte-compile the package on every install: where PYTHONDONTWRITEBYTECODE is set (as on CI), every process
+# would otherwise compile the modules it imports from source (23 in a retime: about 0.08 s of the command).
 install: $(STAMP)
 	@$(BIN)/python -m compileall -q pipeline
 

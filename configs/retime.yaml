@@ -7,7 +7,8 @@ landmarks:
 
 match:
   knee_signal_weight: 30.0    # also match the knee signal itself, so that held-out steps land where A's do
-                              # (bench/quality.py: 7-15 ms on the Bandai pairs; 0, the default, is the paper's curve)
+                              # (bench/quality.py, Bandai pairs, partial spans: 7-15 ms off; 0, the default, is the
+                              # paper's curve)
   refine:
     enabled: true             # DP, then gradient refinement; the lower energy wins
 

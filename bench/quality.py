@@ -56,7 +56,7 @@ from pipeline.dtw import dtw_warp  # noqa: E402
 from pipeline.elastic.curves import invert_warp  # noqa: E402
 from pipeline.landmarks import LandmarkWarning  # noqa: E402
 from pipeline.match import match_curves  # noqa: E402
-from pipeline.run import detect_pair, load_clip, pair_landmarks, unroll_options, with_knee_signal  # noqa: E402
+from pipeline.run import landmark_stage, load_clip, unroll_options  # noqa: E402
 from pipeline.unroll import joint_energy_shares, unroll_pair  # noqa: E402
 
 DATA = REPO.parent / "shared" / "data" / "bvh" / "bandai-namco"
@@ -128,9 +128,7 @@ def prepare(dataset: str, style: str, cfg: Config, clips: dict) -> PairData:
     c2 = cfg.model_copy(update={"landmarks": cfg.landmarks.model_copy(update={"select": "common-prefix"})})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", LandmarkWarning)
-        detected = detect_pair(a, b, cfg)
-        la, lb, rec = pair_landmarks(a, b, ca, cb, c2, detected)
-        ca, cb = with_knee_signal(a, b, ca, cb, cfg, detected)
+        ca, cb, la, lb, rec = landmark_stage(a, b, ca, cb, c2)
     return PairData(f"{dataset} normal->{style}", ca.matching_values, cb.matching_values, ca.frame_time_s,
                     cb.frame_time_s, la, lb, tuple(rec["found"]), joint_energy_shares(ca))
 

@@ -153,6 +153,17 @@ def with_knee_signal(
     return out[0], out[1]
 
 
+def landmark_stage(
+    a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, cfg: Config
+) -> tuple[JointCurve, JointCurve, np.ndarray, np.ndarray, dict]:
+    """Stage 3 for a pair: one detection (:func:`detect_pair`) for the matched landmarks (:func:`pair_landmarks`)
+    and the knee-signal channel (:func:`with_knee_signal`); returns ``(ca, cb, la, lb, record)``."""
+    detected = detect_pair(a, b, cfg)
+    la, lb, record = pair_landmarks(a, b, ca, cb, cfg, detected)
+    ca, cb = with_knee_signal(a, b, ca, cb, cfg, detected)
+    return ca, cb, la, lb, record
+
+
 def _check_units(a: Motion, b: Motion, cfg: Config) -> float:
     """Metres per file unit of the pair: ``export.meters_per_unit`` if given, else the (agreeing) unit guesses."""
     if cfg.export.meters_per_unit is not None:
@@ -222,9 +233,7 @@ def _retime_job(
     times["unroll"] = time.perf_counter() - t
     say("landmarks")
     t = time.perf_counter()
-    detected = detect_pair(a, b, cfg)
-    la, lb, lm_record = pair_landmarks(a, b, ca, cb, cfg, detected)
-    ca, cb = with_knee_signal(a, b, ca, cb, cfg, detected)
+    ca, cb, la, lb, lm_record = landmark_stage(a, b, ca, cb, cfg)
     times["landmarks"] = time.perf_counter() - t
     say("match")
     t = time.perf_counter()
@@ -324,9 +333,7 @@ def prepare_pair(clip_a, clip_b, cfg: Config, say: Progress | None = None):
         say("unroll")
         ca, cb = unroll_pair(a, b, unroll_options(cfg))
         say("landmarks")
-        detected = detect_pair(a, b, cfg)
-        la, lb, lm_record = pair_landmarks(a, b, ca, cb, cfg, detected)
-        ca, cb = with_knee_signal(a, b, ca, cb, cfg, detected)
+        ca, cb, la, lb, lm_record = landmark_stage(a, b, ca, cb, cfg)
     return a, b, ca, cb, la, lb, lm_record
 
 
@@ -398,7 +405,7 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
 
 
 __all__ = [
-    "JobOutput", "blend_job", "detect_pair", "pair_landmarks", "prepare_pair", "retime_job", "run_config",
-    "unroll_options", "with_knee_signal", "write_outputs",
+    "JobOutput", "blend_job", "detect_pair", "landmark_stage", "pair_landmarks", "prepare_pair", "retime_job",
+    "run_config", "unroll_options", "with_knee_signal", "write_outputs",
 ]
 

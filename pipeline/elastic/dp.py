@@ -609,6 +609,12 @@ def _kernel_source(M: int) -> str:
     :func:`_landmark_row` adds the landmark terms.
     """
     _, passes, _ = _kernel_spec(M)
+
+    def offsets(n: int, shift: str) -> str:
+        """The offsets tuple of pass n's call: its G rows' then its H rows' offsets, each plus ``shift``."""
+        _, rows_g, rows_h = _pass_layout(M, n)
+        return ", ".join([f"og{r}{shift}" for r in rows_g] + [f"oh{a}{shift}" for a in rows_h])
+
     args = ("N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier, "
             "lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric")  # fmt: skip
     L: list[str] = [
@@ -654,16 +660,12 @@ def _kernel_source(M: int) -> str:
     L.append(f"            for xo in range(0, L, {_LM_CHUNK}):")
     L.append(f"                nv = min({_LM_CHUNK // _ROW_PAD}, n_vec - xo // {_ROW_PAD})")
     for n in range(len(passes)):
-        _, rows_g, rows_h = _pass_layout(M, n)
-        offs = ", ".join([f"og{r} + xo" for r in rows_g] + [f"oh{a} + xo" for a in rows_h])
-        L.append(f"                _kpass{n}_store(Gbuf, Hbuf, TV, ({offs}), nv, nn, {_LM_CHUNK})")
+        L.append(f"                _kpass{n}_store(Gbuf, Hbuf, TV, ({offsets(n, ' + xo')}), nv, nn, {_LM_CHUNK})")
     L.append(f"                _landmark_row(i, TV, {_LM_CHUNK}, min({_LM_CHUNK}, L - xo), ma, mb, lo[i] + xo,")
     L.append("                              lt_P, lt_x, lt_y, lam, N1, rowbuf[xo:])")
     L.append("        else:")
     for n in range(len(passes)):
-        _, rows_g, rows_h = _pass_layout(M, n)
-        offs = ", ".join([f"og{r}" for r in rows_g] + [f"oh{a}" for a in rows_h])
-        L.append(f"            _kpass{n}(Gbuf, Hbuf, rowbuf, ({offs}), n_vec, nn)")
+        L.append(f"            _kpass{n}(Gbuf, Hbuf, rowbuf, ({offsets(n, '')}), n_vec, nn)")
     L.append(f"        o = hbase[i + {M}] + lo[i]")
     L.append("        for x in range(L):")
     L.append("            Hbuf[o + x] = rowbuf[x]")

@@ -31,10 +31,11 @@ jump over an exact landmark node are excluded). On the rows whose edges can cont
 of the M segments before the row) the passes store every move's value and :func:`_landmark_row` adds the
 landmark terms before the minimum; in E_sym the columns next to a theta1 are recomputed by :func:`_row_generic`
 (per-move loops with every term). Full-grid G and H buffers are reused per thread (:func:`_scratch`). The
-traceback re-evaluates the moves at each path node (no predecessor table). Plain float64, no fastmath,
-one thread: bitwise reproducible (the kernel asks LLVM for 512-bit vectors where the CPU has them,
-:func:`_prefer_512bit_vectors`; lanes are independent cells, so the vector width does not change a result). The
-generated module is written once to a cache directory (next to NUMBA_CACHE_DIR) so that numba caches its
+traceback re-evaluates the moves at each path node (no predecessor table). Plain float64 with multiply-adds
+(no other fast-math), one thread: bitwise reproducible on a given CPU (the kernel asks LLVM for 512-bit
+vectors where the CPU has them, :func:`_prefer_512bit_vectors`; lanes are independent cells, so the vector
+width does not change a result). The generated module is written once to a cache directory (next to
+NUMBA_CACHE_DIR) so that numba caches its
 machine code on disk.
 
 Exact landmarks (lambda = infinity). Landmark i is snapped to the grid node
@@ -504,18 +505,21 @@ def _pass_intrinsic(M: int, n_pass: int, store: bool = False):  # noqa: ANN202 -
     rows r, then oh_a for its H rows a):
 
         best = min over the pass's moves (a, b) of
-               Hbuf[oh_a + x + M - b] + (k_1 * (sum of class 1's G cells) + k_2 * (...) + ...),
+               ((Hbuf[oh_a + x + M - b] + k_1 * (sum of class 1's G cells)) + k_2 * (...)) + ...,
         G cell (r, c) = Gbuf[og_r + x + M - c],  k_l = c_m * (l / (a b)),  c_m = -2 sqrt(a b / nn);
         out[x] = best (pass 0) or min(out[x], best).
 
     ``store=True`` (rows with landmark terms): ``_kpass(Gbuf, Hbuf, TV, offs, n_vec, nn, stride)`` stores every
     move's value at TV[m stride + x] instead (m the move's stencil index), for :func:`_landmark_row`.
 
-    Sums and products are evaluated left to right exactly as the Python expression would be, min(v, acc) as
-    "v if v < acc else acc", plain IEEE float64 (no fast-math flags), so the result is bit for bit the
-    numba-compiled Python loop it replaces. Why IR: numba's front end (typing and lowering) took about one
-    second per pass of hundreds of additions; the IR costs LLVM's time only. LLVM vectorises the loop (lanes
-    are independent cells), with 512-bit vectors where available (see :func:`_prefer_512bit_vectors`).
+    Each class's G cells are summed left to right and each "+ k_l * sum" is one multiply-add
+    (``llvm.fmuladd``: fused where the CPU has FMA), min(v, acc) as "v if v < acc else acc"; no other
+    fast-math freedom, so a result is bitwise reproducible on a given CPU. The multiply-adds measured 9 %
+    faster at M = 10 (sweep 19.5 against 21.4 ms, interleaved runs) and agree with the scalar
+    :func:`_move_value` to rounding (the traceback's tolerance). Why IR: numba's front end (typing and
+    lowering) took about one second per pass of hundreds of additions; the IR costs LLVM's time only. LLVM
+    vectorises the loop (lanes are independent cells), with 512-bit vectors where available (see
+    :func:`_prefer_512bit_vectors`).
     """
     from llvmlite import ir
     from numba.core import cgutils
@@ -540,6 +544,8 @@ def _pass_intrinsic(M: int, n_pass: int, store: bool = False):  # noqa: ANN202 -
             og = {r: builder.extract_value(offs, t) for t, r in enumerate(rows_g)}
             oh = {a: builder.extract_value(offs, len(rows_g) + t) for t, a in enumerate(rows_h)}
             sqrt = builder.module.declare_intrinsic("llvm.sqrt", [f64])
+            # fused where the CPU has FMA (one rounding instead of two), multiply then add where it has not
+            fmuladd = builder.module.declare_intrinsic("llvm.fmuladd", [f64], ir.FunctionType(f64, [f64, f64, f64]))
             kc = {}
             for m in grp:
                 a, b = st[m]
@@ -563,14 +569,12 @@ def _pass_intrinsic(M: int, n_pass: int, store: bool = False):  # noqa: ANN202 -
                 best = None
                 for m in grp:
                     a, b = st[m]
-                    total = None
+                    v = load(hp[a], M - b)
                     for length, offs_rc in classes[m]:
                         ssum = g[offs_rc[0]]
                         for rc in offs_rc[1:]:
                             ssum = builder.fadd(ssum, g[rc])
-                        term = builder.fmul(kc[m, length], ssum)
-                        total = term if total is None else builder.fadd(total, term)
-                    v = builder.fadd(load(hp[a], M - b), total)
+                        v = builder.call(fmuladd, [kc[m, length], ssum, v])
                     if store:
                         idx = builder.add(builder.mul(ir.Constant(x.type, m), args[6]), x)
                         builder.store(v, builder.gep(odata, [idx], inbounds=True))

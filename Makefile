@@ -11,6 +11,7 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 # would otherwise compile the modules it imports from source (23 in a retime: about 0.08 s of the command).
 install: $(STAMP)
 	@$(BIN)/python -m compileall -q pipeline
+	@$(BIN)/python -m pipeline.elastic.aot --check >/dev/null || $(BIN)/python -m pipeline.elastic.aot
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -48,5 +49,5 @@ figures: install
 	$(BIN)/elastic-mocap curves -o out/figures --resolution full
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .ruff_cache .numba_cache
+	rm -rf $(VENV) out .pytest_cache .ruff_cache .numba_cache pipeline/elastic/_aot_kernels*
 	find pipeline tests bench -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -28,6 +28,9 @@ from pathlib import Path  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 os.environ.setdefault("NUMBA_CACHE_DIR", str(REPO / ".numba_cache"))
+# the numba kernels (compiled or loaded from numba's cache), also for M = 6, which make install compiles ahead of
+# time too (pipeline.elastic.aot): the cold-compile figures and the targets are about numba's
+os.environ.setdefault("ELASTIC_MOCAP_AOT", "0")
 sys.path.insert(0, str(REPO))
 
 import numpy as np  # noqa: E402

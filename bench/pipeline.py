@@ -1,7 +1,8 @@
 """End-to-end benchmark of ``elastic-mocap retime`` (DESIGN.md section 7, "End to end"), printed in one run.
 
-    python bench/pipeline.py            2000-frame, 120 fps, 30-joint clips: CLI process warm (best of 3) and
-                                        cold (fresh NUMBA_CACHE_DIR), peak RSS, per-stage times, import time,
+    python bench/pipeline.py            2000-frame, 120 fps, 30-joint clips: CLI process warm (best of 3; the
+                                        ahead-of-time kernels of make install), with numba only (warm cache)
+                                        and cold (numba, fresh NUMBA_CACHE_DIR), peak RSS, per-stage times, import time,
                                         and a cProfile of the CLI process if the 1 s target is missed
     python bench/pipeline.py --quick    400-frame clips, one warm run, no cold run (used by the test suite)
 
@@ -184,10 +185,18 @@ def main(argv: list[str] | None = None) -> int:
                     "--usd", str(tmp / "out.usda")]
 
         rows = []
+        # numba only: the kernels compiled (cold) or loaded from numba's disk cache (warm) in the process
+        jit_env = dict(env, ELASTIC_MOCAP_AOT="0")
         if not args.quick:
             with tempfile.TemporaryDirectory(prefix="numba_cold_") as cold_dir:
-                cold_env = dict(env, NUMBA_CACHE_DIR=cold_dir)
-                rows.append(("cold (fresh NUMBA_CACHE_DIR)", *timed_process(cli_args, cold_env)))
+                cold = timed_process(cli_args, dict(jit_env, NUMBA_CACHE_DIR=cold_dir))
+            rows.append(("cold: numba, fresh NUMBA_CACHE_DIR", *cold))
+            timed_process(cli_args, jit_env)  # warm numba's cache
+            jit = [timed_process(cli_args, jit_env) for _ in range(repeats)]
+            rows.append((f"numba, warm cache, best of {repeats}", min(w for w, _ in jit), max(r for _, r in jit)))
+        from pipeline.elastic import aot
+
+        aot_state = "ahead-of-time kernels (make install)" if aot.load() is not None else "numba (no current AOT build)"
         timed_process(cli_args, env)  # warm the cache
         warm = [timed_process(cli_args, env) for _ in range(repeats)]
         best_wall = min(w for w, _ in warm)
@@ -202,10 +211,11 @@ def main(argv: list[str] | None = None) -> int:
         for label, wall, rss in rows:
             name = label if "all" not in label else label + " (median)"
             print(f"  {name:32s} {wall:8.3f} {wall / TARGET_WALL_S:7.2f}x {rss:12.1f} {rss / TARGET_RSS_MB:7.2f}x")
-        print(f"  targets: wall < {TARGET_WALL_S:.1f} s warm, peak RSS < {TARGET_RSS_MB:.0f} MB")
+        print(f"  targets: wall < {TARGET_WALL_S:.1f} s warm, peak RSS < {TARGET_RSS_MB:.0f} MB; the warm rows use "
+              f"{aot_state}")
         print("  outputs: " + ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in sorted(outputs.items())))
-        if len(rows) > 1:
-            print(f"  cold / warm = {rows[0][1] / best_wall:.1f}x")
+        if len(rows) > 2:
+            print(f"  cold / warm = {rows[0][1] / best_wall:.1f}x; numba warm / warm = {rows[1][1] / best_wall:.2f}x")
 
         imp, _ = import_time(env, IMPORT_CLI, repeats)
         imp_all, top_imports = import_time(env, IMPORT_ALL, repeats)

@@ -198,9 +198,17 @@ def _local_rotations(motion: Motion) -> np.ndarray:
     sk = motion.skeleton
     F = motion.n_frames
     out = np.empty((F, len(sk), 3, 3))
+    # Joints with the same rotation order in one call each: a clip has one or two orders, and one call over
+    # (F, joints, 3) angles costs about what one joint's call did (the per-call overhead dominates at F = 2000).
+    by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
     for jn, joint in enumerate(sk.joints):
         cols = [sk.channel_index(jn, ch) for ch in joint.channels if ch in ROTATION_CHANNELS]
-        out[:, jn] = euler_to_matrix(motion.values[:, cols], joint.rotation_order)
+        joints, col_lists = by_order.setdefault(joint.rotation_order, ([], []))
+        joints.append(jn)
+        col_lists.append(cols)
+    for order, (joints, col_lists) in by_order.items():
+        cols = np.array(col_lists, dtype=np.int64).reshape(len(joints), len(order))
+        out[:, joints] = euler_to_matrix(motion.values[:, cols], order)
     return out
 
 

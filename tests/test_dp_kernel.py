@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from test_elastic_dp import ref_dp
 
-import pipeline.elastic.dp as dpmod
+import pipeline.elastic.dp_kernels as dpk
 from pipeline.elastic.dp import dp_warp
 
 
@@ -21,7 +21,7 @@ def test_long_landmark_rows_equal_independent_dp(symmetric, N0, N1, M):
     """Rows of up to ~100 cells with landmark terms (more than one chunk of the landmark-row path)."""
     i = N0 // 2  # the cone's width at the middle row (slopes 1/M .. M from both ends)
     width = min(M * i, N1 - -(-(N0 - i) // M)) - max(-(-i // M), N1 - M * (N0 - i)) + 1
-    assert width > dpmod._LM_CHUNK + 8
+    assert width > dpk._LM_CHUNK + 8
     rng = np.random.default_rng(N0 * 1000 + N1 + M)
     q0 = rng.normal(size=(N0, 2))
     q1 = rng.normal(size=(N1, 2))

@@ -346,8 +346,17 @@ class _Problem:
 
 @functools.lru_cache(maxsize=1)
 def _smoothed_dk_kernel():
-    """:func:`_smoothed_dk` compiled by numba (cached on disk); numba is imported on first use only, so that
-    importing this module stays as cheap as before."""
+    """:func:`_smoothed_dk` compiled: the ahead-of-time copy (:mod:`pipeline.elastic.aot`) where built and
+    current, else by numba (cached on disk; numba is imported on first use only, so that importing this module
+    stays cheap)."""
+    from . import aot
+
+    return aot.compiled("smoothed_dk", _smoothed_dk_numba) or _smoothed_dk_numba()
+
+
+@functools.lru_cache(maxsize=1)
+def _smoothed_dk_numba():
+    """:func:`_smoothed_dk` compiled by numba (cached on disk)."""
     import numba
 
     return numba.njit(cache=True, nogil=True)(_smoothed_dk)

@@ -64,8 +64,11 @@ __all__ = ["rab", "rab_distance", "rab_inverse", "segment_lengths", "srv", "srv_
 
 
 def _as_curve(c: np.ndarray, name: str = "c", min_rows: int = 2) -> np.ndarray:
-    """Return ``c`` as a new finite float64 array of shape (n, d), n >= min_rows, or raise ValueError."""
-    arr = np.array(c, dtype=np.float64, copy=True)
+    """Return ``c`` as a new finite C-contiguous float64 array of shape (n, d), n >= min_rows, or raise ValueError.
+
+    C order because the compiled kernels take C-contiguous rows (a Fortran-ordered input would otherwise need
+    another specialisation)."""
+    arr = np.array(c, dtype=np.float64, copy=True, order="C")
     if arr.ndim != 2:
         raise ValueError(f"{name} must be a 2-D array (samples, dims); got shape {arr.shape}")
     if arr.shape[0] < min_rows:

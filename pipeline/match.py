@@ -27,6 +27,7 @@ refinement ran before too).
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -181,6 +182,7 @@ def match_curves(
     phi = np.asarray(al.phi, dtype=np.float64)
     residual_norm = np.interp(theta_a, grid, phi) - theta_b
     residual_frames = residual_norm * (n_b - 1)
+    _warn_unmatched(la, residual_frames, options)
     return MatchResult(
         grid=grid,
         phi=phi,
@@ -197,6 +199,35 @@ def match_curves(
         frame_time_b_s=frame_time_b_s,
         timings_s={"resample_srv": t1 - t0, "align": t2 - t1, "dp": al.dp_seconds, "refine": al.refine_seconds},
         alignment=al,
+    )
+
+
+#: A landmark whose match lands farther than this from its partner (frames of B) is reported.
+UNMATCHED_LANDMARK_FRAMES = 1.0
+
+
+def _warn_unmatched(landmarks_a_frames: np.ndarray, residual_frames: np.ndarray, options: AlignOptions) -> None:
+    """Warn when some landmark pair ends more than :data:`UNMATCHED_LANDMARK_FRAMES` apart.
+
+    Why: the matched landmarks usually land within hundredths of a frame; a large residual means the pair cannot
+    be joined by the DP's slopes [1/M, M] (e.g. hand-given landmarks that squeeze many frames of B into a few of
+    A) and the refinement (slopes up to 1 / min_slope) is off or did not get there, or that the landmark weight
+    loses against the data. The result is still the best warp found.
+    """
+    if options.exact_landmarks:
+        return  # the DP passes through them (unreachable ones are a ValueError); residuals are snapping only
+    far = np.flatnonzero(np.abs(residual_frames) > UNMATCHED_LANDMARK_FRAMES)
+    if far.size == 0:
+        return
+    k = int(far[np.argmax(np.abs(residual_frames[far]))])
+    warnings.warn(
+        f"{far.size} of {residual_frames.size} landmarks end more than {UNMATCHED_LANDMARK_FRAMES:g} frame from "
+        f"their partners (worst: landmark {k + 1} at A frame {landmarks_a_frames[k]:.1f}, "
+        f"{residual_frames[k]:+.1f} frames of B): the stencil's slopes [1/{options.M}, {options.M}]"
+        f"{'' if options.refine else ' (refinement off)'} may not reach them; check the landmarks, or raise "
+        "match.dp.stencil, enable match.refine or use match.exact_landmarks",
+        UserWarning,
+        stacklevel=3,
     )
 
 

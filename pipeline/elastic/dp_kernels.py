@@ -657,7 +657,8 @@ def _band_gram(q0, q1, c_lo, c_hi, gbase, Gbuf):
             cmax = max(cmax, c_hi[r])
         if cmax < cmin:
             continue
-        blk = np.dot(q0[r0:r1], q1[cmin : cmax + 1].T)
+        # contiguous copies of the two small blocks: numba's np.dot calls BLAS only on contiguous operands
+        blk = np.dot(np.ascontiguousarray(q0[r0:r1]), np.ascontiguousarray(q1[cmin : cmax + 1]).T)
         for r in range(r0, r1):
             o = gbase[r]
             for c in range(c_lo[r], c_hi[r] + 1):

@@ -27,6 +27,25 @@ CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 110}
 # numpy, numba and usd-core leave behind (about 0.2 s per retime).
 atexit.register(gc.freeze)
 
+#: Freed heap memory that glibc's malloc keeps for reuse instead of returning it to the kernel (M_TOP_PAD).
+KEEP_FREED_BYTES = 256 * 2**20
+
+
+def _keep_freed_memory() -> None:
+    """Let malloc keep up to :data:`KEEP_FREED_BYTES` of freed heap for the rest of this (short) process.
+
+    Why: every stage allocates and frees arrays of a few MB; pages handed back to the kernel are faulted in again
+    (and zeroed) by the next allocation. In a 2000-frame retime (bench/pipeline.py's clips) keeping them cut the
+    page faults from 56 000 to 41 500 and the process from 1.30 to 1.12 s (medians of 8 interleaved runs); peak
+    RSS does not change (untouched pad pages are never resident). glibc only; elsewhere this does nothing.
+    """
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).mallopt(-2, KEEP_FREED_BYTES)  # -2: M_TOP_PAD in glibc's malloc.h
+    except (OSError, AttributeError):
+        pass
+
 
 class UserFacingError(click.ClickException):
     exit_code = 1
@@ -85,6 +104,7 @@ def main() -> None:
       elastic-mocap blend A.bvh B.bvh --tau 0.5 -o mid.bvh
       elastic-mocap compare A.bvh B.bvh -o out/compare
     """
+    _keep_freed_memory()
 
 
 @main.command(context_settings=CONTEXT)

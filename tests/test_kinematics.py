@@ -55,6 +55,23 @@ def test_fewer_than_three_axes_match_scipy(order: str) -> None:
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("order", ["ZXY", "XZ", "Y", "", "ZZX"])
+def test_euler_to_matrix_of_one_rotation_and_of_nested_batches(order: str) -> None:
+    """A single angle triple (shape (k,)) and a (frames, joints, k) batch give the per-rotation matrices."""
+    rng = np.random.default_rng(3)
+    a = _angles(rng, 24, len(order)).reshape(4, 6, len(order))
+    batch = euler_to_matrix(a, order)
+    assert batch.shape == (4, 6, 3, 3)
+    for f, j in ((0, 0), (3, 5), (2, 1)):
+        one = euler_to_matrix(a[f, j], order)
+        assert one.shape == (3, 3)
+        expected = np.eye(3)
+        for n, axis in enumerate(order):  # the product R_c1(a1) R_c2(a2) ... of single-axis scipy rotations
+            expected = expected @ Rotation.from_euler(axis, a[f, j, n], degrees=True).as_matrix()
+        np.testing.assert_allclose(one, expected, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch[f, j], expected, rtol=0, atol=1e-12)
+
+
 def test_euler_to_matrix_lists_channels_left_to_right() -> None:
     # Hand check of the product order: Rz(90) Rx(90) sends e_y to Rz(90) e_z = e_z, and e_z to Rz(90)(-e_y) = e_x.
     R = euler_to_matrix(np.array([[90.0, 90.0]]), "ZX")[0]

@@ -182,7 +182,8 @@ def match_curves(
     phi = np.asarray(al.phi, dtype=np.float64)
     residual_norm = np.interp(theta_a, grid, phi) - theta_b
     residual_frames = residual_norm * (n_b - 1)
-    _warn_unmatched(la, residual_frames, options)
+    if use_landmarks:  # without them (elastic-reparam) the residuals only say where the landmarks went
+        _warn_unmatched(la, residual_frames, options)
     return MatchResult(
         grid=grid,
         phi=phi,

@@ -72,3 +72,8 @@ def test_landmarks_the_stencil_cannot_reach_are_reported():
         ok = match_curves(a, b, [30.0, 32.0], [30.0, 90.0], MatchConfig(), frame_time_a_s=1 / 30,
                           frame_time_b_s=1 / 30)
     assert ok.winner == "refined" and np.abs(ok.residual_frames).max() < 0.1
+    with warnings.catch_warnings():  # without landmarks (elastic-reparam) there is nothing to warn about
+        warnings.simplefilter("error")
+        free = match_curves(a, b, [30.0, 32.0], [30.0, 90.0], dp_only, frame_time_a_s=1 / 30,
+                            frame_time_b_s=1 / 30, use_landmarks=False)
+    assert abs(free.residual_frames[1]) > 1.0

@@ -23,20 +23,21 @@ q0 and q1, not from the DP table), so it is the energy of the returned phi.
 Sweep. Row i of H depends only on earlier rows (every move has a >= 1), so a row is one loop over j that the
 compiler vectorises. Row i is computed on [lo[i], hi[i]]: the cone of slopes [1/M, M] from (0, 0) and to the end
 (full grid; no path leaves it, and every node in it is on some path), a band (banded mode), or the cones between
-consecutive exact landmark nodes. The fast kernel is generated per M (:func:`_kernel_source`, its passes as
-LLVM IR by :func:`_pass_intrinsic`): each loop body evaluates a group of moves at once, so a G cell that several
-moves read is loaded once, and equal-weight pieces are summed before scaling. On every row the fast kernel
-evaluates the moves a <= amax[i] (:func:`_row_move_split`; the others read +inf sources, so moves that would
-jump over an exact landmark node are excluded). On the rows whose edges can contain a theta0 (a landmark in one
-of the M segments before the row) the passes store every move's value and :func:`_landmark_row` adds the
-landmark terms before the minimum; in E_sym the columns next to a theta1 are recomputed by :func:`_row_generic`
-(per-move loops with every term). Full-grid G and H buffers are reused per thread (:func:`_scratch`). The
-traceback re-evaluates the moves at each path node (no predecessor table). Plain float64 with multiply-adds
-(no other fast-math), one thread: bitwise reproducible on a given CPU (the kernel asks LLVM for 512-bit
-vectors where the CPU has them, :func:`_prefer_512bit_vectors`; lanes are independent cells, so the vector
-width does not change a result). The generated module is written once to a cache directory (next to
-NUMBA_CACHE_DIR) so that numba caches its
-machine code on disk.
+consecutive exact landmark nodes. The fast kernel is generated per M (:func:`dp_kernels._kernel_source`, its passes
+as LLVM IR by :func:`dp_kernels._pass_intrinsic`): each loop body evaluates a group of moves at once, so a G cell
+that several moves read is loaded once, and equal-weight pieces are summed before scaling. On every row the fast
+kernel evaluates the moves a <= amax[i] (:func:`_row_move_split`; the others read +inf sources, so moves that would
+jump over an exact landmark node are excluded). On the rows whose edges can contain a theta0 (a landmark in one of
+the M segments before the row) the passes store every move's value and :func:`dp_kernels._landmark_row` adds the
+landmark terms before the minimum; in E_sym the columns next to a theta1 are recomputed by
+:func:`dp_kernels._row_generic` (per-move loops with every term). Full-grid G and H buffers are reused per thread
+(:func:`_scratch`). The traceback re-evaluates the moves at each path node (no predecessor table). Plain float64
+with multiply-adds (no other fast-math), one thread: bitwise reproducible on a given CPU (the kernel asks LLVM for
+512-bit vectors where the CPU has them, :func:`dp_kernels._prefer_512bit_vectors`; lanes are independent cells, so
+the vector width does not change a result). The kernels live in :mod:`pipeline.elastic.dp_kernels` and are called
+through :func:`kernel`: the ahead-of-time compiled copies of :mod:`pipeline.elastic.aot` where ``make install``
+built them, else numba's (the generated module is written once to a cache directory next to NUMBA_CACHE_DIR, so that
+numba caches its machine code on disk).
 
 Exact landmarks (lambda = infinity). Landmark i is snapped to the grid node
 (round(theta0_i (n0 - 1)), round(theta1_i (n1 - 1))) and the path must pass through every snapped node: the DP
@@ -309,7 +310,7 @@ class _Problem:
 
 
 def _landmark_arrays(pr: _Problem) -> tuple[np.ndarray, ...]:
-    """Kernel landmark arrays (see :func:`_row_generic`); empty in exact mode (there lambda = infinity)."""
+    """Kernel landmark arrays (see :func:`dp_kernels._row_generic`); empty in exact mode (there lambda = infinity)."""
     N0, N1 = pr.N0, pr.N1
     if pr.exact or pr.theta0.size == 0 or pr.lam == 0.0:
         e_i = np.zeros(0, dtype=np.int64)
@@ -354,7 +355,7 @@ def _row_move_split(N0: int, M: int, barrier: np.ndarray, lt_P: np.ndarray) -> t
     A move (a, b) into row i starts on row k = i - a; it is excluded when k < barrier[i] (it would jump over an
     exact landmark node). lm_row[i] = 1 when some edge into row i can contain a theta0, i.e. when a t-landmark
     lies in a segment g with i - M <= g <= i - 1: there the moves' values get the landmark terms
-    (:func:`_landmark_row`).
+    (:func:`dp_kernels._landmark_row`).
     """
     rows = np.arange(N0 + 1, dtype=np.int64)
     amax = np.minimum(M, rows - barrier)
@@ -532,8 +533,9 @@ def dp_warp(
     q1 : (n1 - 1, d) SRV of c1 on s_j = j / (n1 - 1).
     theta0, theta1 : (K,) landmark times in [0, 1] (subframe allowed) on c0 and c1.
     lam : landmark weight lambda >= 0 (see ``energy.landmark_lambda``); ignored when ``exact``.
-    M : stencil size, moves (a, b) coprime with 1 <= a, b <= M (1 <= M <= MAX_M; each M compiles its own
-        generated kernel once, a few seconds, cached on disk).
+    M : stencil size, moves (a, b) coprime with 1 <= a, b <= M (1 <= M <= MAX_M). Each M has its own generated
+        kernel: M = 6 is compiled ahead of time at ``make install``; another M is compiled by numba at its first
+        use (a few seconds, then cached on disk).
     symmetric : minimise E_sym (adds lam (phi^-1(theta1_i) - theta0_i)^2).
     exact : lambda = infinity. Rule: landmark i is snapped to the grid node
         (round(theta0_i (n0 - 1)), round(theta1_i (n1 - 1))) and the path is constrained to pass through

@@ -251,8 +251,8 @@ def main() -> int:
         for name, fn, M in (("DP2 nbhd_dim 7", dp2, 7), ("DP (63 moves)", dp63, 10)):
             n_prev, t_prev = last[name]
             est = t_prev * (n / n_prev) ** 2.2
-            if est > 40.0:
-                print(f"  n={n} {name}: skipped (estimated {est:.0f} s > 40 s)")
+            if est > 120.0:  # the figures are at n = 1000 (fdasrsf: about 15 s and 25 s): run unless absurd
+                print(f"  n={n} {name}: skipped (estimated {est:.0f} s > 120 s)")
                 continue
             t0 = time.perf_counter()
             fn(q0, q1)

@@ -49,5 +49,5 @@ figures: install
 	$(BIN)/elastic-mocap curves -o out/figures --resolution full
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .ruff_cache .numba_cache pipeline/elastic/_aot_kernels*
+	rm -rf $(VENV) out .pytest_cache .ruff_cache .numba_cache pipeline/elastic/_aot_kernels* pipeline/elastic/.aot-build-*
 	find pipeline tests bench -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -26,13 +26,11 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.machinery
 import importlib.util
 import json
 import os
-import shutil
-import subprocess
 import sys
-import sysconfig
 import time
 import warnings
 from collections.abc import Callable
@@ -81,7 +79,7 @@ def source_tag(directory: Path | None = None) -> str:
 
 
 def _paths(directory: Path) -> tuple[Path, Path]:
-    suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]  # what numba.pycc names the module (e.g. .cpython-311-...so)
     return directory / f"{MODULE_NAME}{suffix}", directory / f"{MODULE_NAME}.json"
 
 
@@ -223,6 +221,7 @@ def _arg_spec(t: Any, name: str) -> dict:
 def _self_test(directory: Path, expected: dict[str, list], stencils: tuple[int, ...]) -> None:
     """Run :func:`probe_results` on the module in ``directory`` in another process; raise unless it runs (no
     illegal instruction, no numba import) and gives numba's results."""
+    import subprocess
     code = ("import json, sys; from pipeline.elastic import aot; assert aot.load() is not None, 'module not loaded'; "
             f"r = aot.probe_results({tuple(stencils)!r}); assert 'numba' not in sys.modules, 'numba imported'; "
             "print(json.dumps(r))")  # fmt: skip
@@ -244,6 +243,8 @@ def build(directory: Path = _HERE, stencils: tuple[int, ...] = DEFAULT_STENCILS,
     Returns the module's path. Raises on failure (no compiler, an untraced kernel, a failed self-test); the
     module in place, if any, is then left as it was.
     """
+    import shutil
+
     from . import dp, dp_kernels, refine
 
     t0 = time.perf_counter()

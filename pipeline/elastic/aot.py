@@ -4,7 +4,7 @@ Why: a retime process spends about half a second on numba before its first DP (i
 its registries, loading the cached machine code), more than the DP itself. ``make install`` runs
 ``python -m pipeline.elastic.aot`` once, which compiles the kernels that a default run calls (the DP sweep for
 the default stencil M = 6, the traceback, the path energy, the banded Gram matrix, the coarse levels' SRVs and
-refine's smoothed-model terms) with numba's ahead-of-time compiler into an extension module next to this file,
+refine's smoothed-model sums) with numba's ahead-of-time compiler into an extension module next to this file,
 ``_aot_kernels``, for this machine's CPU (its model and its feature flags). The compiled code is the same
 numba code (:mod:`pipeline.elastic.dp_kernels`, :mod:`pipeline.elastic.refine`) through the same LLVM
 passes, with one difference: numba's ahead-of-time wrappers keep the GIL (``nogil`` applies to jitted
@@ -50,7 +50,7 @@ _SOURCES = ("aot.py", "dp.py", "dp_kernels.py", "refine.py")
 #: Stencils whose DP sweep is compiled ahead of time (the default stencil; others use numba).
 DEFAULT_STENCILS = (6,)
 #: The kernels compiled besides the sweeps (``sweep_M<M>`` per stencil).
-EXPORTS = ("traceback", "path_cross", "band_gram", "coarsen_srv", "smoothed_dk")
+EXPORTS = ("traceback", "path_cross", "band_gram", "coarsen_srv", "smoothed_sums")
 #: A build in progress works in a hidden folder next to the module (git-ignored).
 _BUILD_PREFIX = ".aot-build-"
 
@@ -251,14 +251,14 @@ def build(directory: Path = _HERE, stencils: tuple[int, ...] = DEFAULT_STENCILS,
     tag = source_tag()  # of the sources as they are when the tracing starts
     saved = os.environ.get("ELASTIC_MOCAP_AOT")
     os.environ["ELASTIC_MOCAP_AOT"] = "0"  # trace with numba, not with an older compiled module
-    for cached in (_load, dp.kernel, refine._smoothed_dk_kernel):
+    for cached in (_load, dp.kernel, refine._smoothed_sums_kernel):
         cached.cache_clear()
     try:
         expected = probe_results(stencils)  # with numba: compiles every kernel for the callers' argument types
         kernels: dict[str, Any] = {f"sweep_M{M}": dp_kernels._fast_sweep(M) for M in stencils}
         kernels.update(traceback=dp_kernels._traceback, path_cross=dp_kernels._path_cross,
                        band_gram=dp_kernels._band_gram, coarsen_srv=dp_kernels._coarsen_srv,
-                       smoothed_dk=refine._smoothed_dk_numba())  # fmt: skip
+                       smoothed_sums=refine._smoothed_sums_numba())  # fmt: skip
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # numba.pycc's pending-deprecation notice
             from numba.core.codegen import AOTCPUCodegen
@@ -305,7 +305,7 @@ def build(directory: Path = _HERE, stencils: tuple[int, ...] = DEFAULT_STENCILS,
             os.environ.pop("ELASTIC_MOCAP_AOT", None)
         else:
             os.environ["ELASTIC_MOCAP_AOT"] = saved
-        for cached in (_load, dp.kernel, refine._smoothed_dk_kernel):
+        for cached in (_load, dp.kernel, refine._smoothed_sums_kernel):
             cached.cache_clear()
     if verbose:
         print(f"elastic core: compiled {len(kernels)} kernels ahead of time into {so.name} "

@@ -232,10 +232,10 @@ class _Problem:
         der = qj * (6.0 * u - 6.0 * u2) + vj * (3.0 * u2 - 4.0 * u + 1.0) + vk * (3.0 * u2 - 2.0 * u)
         return val, der
 
-    def _smoothed_terms(self, j: np.ndarray, off: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Smoothed model: D_k (segments, d) and q1s(phi_k) (nodes, d), fused in one pass (:func:`_smoothed_dk`);
-        bitwise equal to :meth:`_hermite` and the numpy expression for D_k (same operations in the same order)."""
-        return _smoothed_dk_kernel()(self.q1, self.v1, self.cum_q1, j, off / self.h1, self.h1)
+    def _smoothed_sums(self, j: np.ndarray, off: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Smoothed model, per segment k: <q0_k, D_k>, <q0_k, q1s(phi_k+1)>, <q0_k, q1s(phi_k)> in one pass
+        (:func:`_smoothed_sums`; D_k and q1s element by element as :meth:`_hermite` and its numpy expression)."""
+        return _smoothed_sums_kernel()(self.q0, self.q1, self.v1, self.cum_q1, j, off / self.h1, self.h1)
 
     def energy_parts(
         self, phi: np.ndarray, want_grad: bool, smooth: bool = False
@@ -254,16 +254,15 @@ class _Problem:
             return np.inf, np.inf, None
         same = j0 == j1
         if smooth:
-            # = (cum_q1[j1] - cum_q1[j0]) + h1 (val[1:] - val[:-1]) with (val, q1_at) = self._hermite(j, off / h1)
-            dk, q1_at = self._smoothed_terms(j, off)
-            q1_right, q1_left = q1_at[1:], q1_at[:-1]
+            # ck = <q0_k, D_k>, D_k = (cum_q1[j1] - cum_q1[j0]) + h1 (val[1:] - val[:-1]), and the gradient's
+            # <q0_k, q1s(phi_k+1)>, <q0_k, q1s(phi_k)>, with (val, q1s) = self._hermite(j, off / h1): one pass
+            ck, left, right = self._smoothed_sums(j, off)
         else:
             # D_k = Q1(phi_k+1) - Q1(phi_k); exact product when both ends lie in one q1 segment (no
             # cancellation).
             dk = (self.cum_q1[j1] - self.cum_q1[j0]) + off[1:, None] * q1[j1] - off[:-1, None] * q1[j0]
             dk[same] = delta[same, None] * q1[j0[same]]
-            q1_right, q1_left = q1[j1], q1[j0]
-        ck = np.einsum("ij,ij->i", q0, dk)
+            ck = np.einsum("ij,ij->i", q0, dk)
         a = np.sqrt(delta / h0)
         if smooth:
             data = float(np.sum(h0 * self.sq0) + np.sum(h1 * self.sq1) - 2.0 * np.sum(ck / a))
@@ -277,9 +276,10 @@ class _Problem:
         landmark = 0.0
         grad = None
         if want_grad:
-            # <q0_k-1, q1(phi_k)> and <q0_k, q1(phi_k)> with q1(phi_k) the value on the segment containing phi_k.
-            left = np.einsum("ij,ij->i", q0, q1_right)  # segment k, evaluated at its right node phi_k+1
-            right = np.einsum("ij,ij->i", q0, q1_left)  # segment k, evaluated at its left node phi_k
+            if not smooth:
+                # <q0_k-1, q1(phi_k)> and <q0_k, q1(phi_k)>, q1(phi_k) the value on the segment containing phi_k
+                left = np.einsum("ij,ij->i", q0, q1[j1])  # segment k, evaluated at its right node phi_k+1
+                right = np.einsum("ij,ij->i", q0, q1[j0])  # segment k, evaluated at its left node phi_k
             curv = ck / (2.0 * h0 * a**3)
             grad = np.zeros(self.n0)
             grad[1:] += -2.0 * (left / a - curv)  # d T_k / d phi_k+1
@@ -345,35 +345,43 @@ class _Problem:
 
 
 @functools.lru_cache(maxsize=1)
-def _smoothed_dk_kernel():
-    """:func:`_smoothed_dk` compiled: the ahead-of-time copy (:mod:`pipeline.elastic.aot`) where built and
+def _smoothed_sums_kernel():
+    """:func:`_smoothed_sums` compiled: the ahead-of-time copy (:mod:`pipeline.elastic.aot`) where built and
     current, else by numba (cached on disk; numba is imported on first use only, so that importing this module
     stays cheap)."""
     from . import aot
 
-    return aot.compiled("smoothed_dk", _smoothed_dk_numba) or _smoothed_dk_numba()
+    return aot.compiled("smoothed_sums", _smoothed_sums_numba) or _smoothed_sums_numba()
 
 
 @functools.lru_cache(maxsize=1)
-def _smoothed_dk_numba():
-    """:func:`_smoothed_dk` compiled by numba (cached on disk)."""
+def _smoothed_sums_numba():
+    """:func:`_smoothed_sums` compiled by numba (cached on disk)."""
     import numba
 
-    return numba.njit(cache=True, nogil=True)(_smoothed_dk)
+    return numba.njit(cache=True, nogil=True)(_smoothed_sums)
 
 
-def _smoothed_dk(q1, v1, cum_q1, j, u, h1):
-    """Fused smoothed-model terms of :meth:`_Problem.energy_parts` at the nodes phi_k = s_j[k] + u[k] h1.
+def _smoothed_sums(q0, q1, v1, cum_q1, j, u, h1):
+    """The smoothed-model sums of :meth:`_Problem.energy_parts` at the nodes phi_k = s_j[k] + u[k] h1, in one pass.
 
-    Returns (dk, der): dk[k] = (Q1(s_j[k+1]) - Q1(s_j[k])) + h1 (val[k+1] - val[k]) = D_k with the cubic Hermite
-    Q1s, der[k] = q1s(phi_k), where val, der are :meth:`_Problem._hermite`'s. Every element is computed with the
-    same float64 operations in the same order as that numpy code (no fastmath, no reassociation), so the result
-    is bitwise identical; it only avoids the ~15 (nodes, d) temporaries and the three row gathers.
+    Returns (ck, left, right), each (n - 1,): ck[k] = <q0_k, D_k> with D_k = (Q1(s_j[k+1]) - Q1(s_j[k])) +
+    h1 (val[k+1] - val[k]) (the cubic Hermite Q1s), left[k] = <q0_k, q1s(phi_k+1)>, right[k] = <q0_k, q1s(phi_k)>,
+    where val, q1s are :meth:`_Problem._hermite`'s. Every element of val, q1s and D_k is computed with the same
+    float64 operations in the same order as that numpy code; the three dot products are summed over the
+    dimensions left to right (numpy's einsum sums in another order: equal to rounding). Why one pass: the numpy
+    form makes ~15 (nodes, d) temporaries and three row gathers per energy evaluation, about 100 of which a
+    refinement at 2000 nodes makes.
     """
     n = j.shape[0]
     d = q1.shape[1]
-    val = np.empty((n, d))
-    der = np.empty((n, d))
+    ck = np.empty(n - 1)
+    left = np.empty(n - 1)
+    right = np.empty(n - 1)
+    val_prev = np.empty(d)
+    der_prev = np.empty(d)
+    val = np.empty(d)
+    der = np.empty(d)
     for k in range(n):
         jj = j[k]
         uk = u[k]
@@ -388,21 +396,26 @@ def _smoothed_dk(q1, v1, cum_q1, j, u, h1):
         qr = q1[jj]
         vr = v1[jj]
         vs = v1[jj + 1]
-        out_v = val[k]
-        out_d = der[k]
         for c in range(d):  # row views: a plain loop the compiler vectorises
-            out_v[c] = qr[c] * wa + vr[c] * wb + vs[c] * wc
-            out_d[c] = qr[c] * da + vr[c] * db + vs[c] * dc
-    dk = np.empty((n - 1, d))
-    for k in range(n - 1):
-        c1 = cum_q1[j[k + 1]]
-        c0 = cum_q1[j[k]]
-        v_next = val[k + 1]
-        v_here = val[k]
-        out = dk[k]
-        for c in range(d):
-            out[c] = (c1[c] - c0[c]) + h1 * (v_next[c] - v_here[c])
-    return dk, der
+            val[c] = qr[c] * wa + vr[c] * wb + vs[c] * wc
+            der[c] = qr[c] * da + vr[c] * db + vs[c] * dc
+        if k > 0:  # segment k - 1, between node k - 1 (prev) and node k
+            c1 = cum_q1[jj]
+            c0 = cum_q1[j[k - 1]]
+            a = q0[k - 1]
+            s_ck = 0.0
+            s_left = 0.0
+            s_right = 0.0
+            for c in range(d):
+                s_ck += a[c] * ((c1[c] - c0[c]) + h1 * (val[c] - val_prev[c]))
+                s_left += a[c] * der[c]
+                s_right += a[c] * der_prev[c]
+            ck[k - 1] = s_ck
+            left[k - 1] = s_left
+            right[k - 1] = s_right
+        val_prev, val = val, val_prev
+        der_prev, der = der, der_prev
+    return ck, left, right
 
 
 def phi_from_psi(psi: np.ndarray) -> np.ndarray:

@@ -57,3 +57,33 @@ def test_results_bitwise_stable_across_calls_of_other_sizes():
     assert np.array_equal(first.path, again.path)
     assert np.array_equal(first.phi, again.phi)
     assert first.energy == again.energy
+
+
+def test_stale_generated_kernels_are_pruned(tmp_path, monkeypatch):
+    """A day-old generated module of another source version goes, with numba's cache files; the current one,
+    a recent other version (maybe another checkout's, in use) and other stencils' modules stay."""
+    import os
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    kdir = tmp_path / "elastic_dp_kernels"
+    cdir = tmp_path / "elastic_dp_kernels_0123abcd"  # numba's folder for that source folder
+    kdir.mkdir()
+    cdir.mkdir()
+    names = {"keep": "elastic_dp_kernel_M6_aaaa", "old": "elastic_dp_kernel_M6_bbbb",
+             "recent": "elastic_dp_kernel_M6_cccc", "other_m": "elastic_dp_kernel_M7_dddd"}  # fmt: skip
+    day = dpk.STALE_KERNEL_AGE_S
+    for label, name in names.items():
+        py = kdir / f"{name}.py"
+        py.write_text("# generated\n")
+        cache = [cdir / f"{name}.sweep-11.py311.nbi", cdir / f"{name}.sweep-11.py311.1.nbc"]
+        for f in cache:
+            f.write_bytes(b"x")
+        age = 0.0 if label == "recent" else 2 * day
+        os.utime(py, (py.stat().st_atime - age, py.stat().st_mtime - age))
+    removed = dpk._prune_stale_kernels(kdir, 6, keep=names["keep"])
+    gone = {p.name for p in removed}
+    assert gone == {f"{names['old']}.py", f"{names['old']}.sweep-11.py311.nbi", f"{names['old']}.sweep-11.py311.1.nbc"}
+    for label in ("keep", "recent", "other_m"):
+        assert (kdir / f"{names[label]}.py").exists()
+        assert (cdir / f"{names[label]}.sweep-11.py311.nbi").exists()
+    assert not (kdir / f"{names['old']}.py").exists()

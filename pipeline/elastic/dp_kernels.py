@@ -588,6 +588,7 @@ def _fast_sweep(M: int) -> Callable[..., None]:
         tmp = path.with_suffix(f".tmp{os.getpid()}")
         tmp.write_text(src)
         os.replace(tmp, path)  # atomic: concurrent processes write identical content
+        _prune_stale_kernels(path.parent, M, keep=name)
     if name not in sys.modules:
         spec = importlib.util.spec_from_file_location(name, path)
         assert spec is not None and spec.loader is not None
@@ -595,6 +596,46 @@ def _fast_sweep(M: int) -> Callable[..., None]:
         sys.modules[name] = mod  # numba's cache rebuilds the function's environment by importing the module
         spec.loader.exec_module(mod)
     return sys.modules[name].sweep
+
+
+#: A generated kernel of another source version is removed once it is this old (seconds): each edit of the
+#: kernel sources would otherwise leave its kernels (about 1 MB per stencil with numba's cache) behind for good.
+STALE_KERNEL_AGE_S = 24 * 3600.0
+
+
+def _prune_stale_kernels(kernel_dir: Path, M: int, keep: str) -> list[Path]:
+    """Remove stencil M's generated kernel modules other than ``keep`` that are older than
+    :data:`STALE_KERNEL_AGE_S`, with their files in numba's cache; returns what was removed.
+
+    Why the age: a module of another version may belong to another checkout sharing the cache directory and be
+    in use right now; one not written for a day is not. A removed one that is still wanted is just regenerated.
+    """
+    import time
+
+    removed: list[Path] = []
+    now = time.time()
+    for old in kernel_dir.glob(f"elastic_dp_kernel_M{M}_*.py"):
+        if old.stem == keep:
+            continue
+        try:
+            if now - old.stat().st_mtime < STALE_KERNEL_AGE_S:
+                continue
+            old.unlink()
+        except OSError:
+            continue  # another process removed or replaced it first
+        removed.append(old)
+        # numba's index and data files of the module: in a folder per source folder under NUMBA_CACHE_DIR, or
+        # in __pycache__ beside the module without it
+        cached = list((kernel_dir / "__pycache__").glob(f"{old.stem}.*"))
+        if os.environ.get("NUMBA_CACHE_DIR"):
+            cached += Path(os.environ["NUMBA_CACHE_DIR"]).glob(f"*/{old.stem}.*")
+        for f in cached:
+            try:
+                f.unlink()
+                removed.append(f)
+            except OSError:
+                pass
+    return removed
 
 
 @numba.njit(cache=True, nogil=True)

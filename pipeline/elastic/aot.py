@@ -245,20 +245,22 @@ def build(directory: Path = _HERE, stencils: tuple[int, ...] = DEFAULT_STENCILS,
     """
     import shutil
 
-    from . import dp, dp_kernels, refine
+    from . import dp, refine
 
     t0 = time.perf_counter()
     tag = source_tag()  # of the sources as they are when the tracing starts
     saved = os.environ.get("ELASTIC_MOCAP_AOT")
     os.environ["ELASTIC_MOCAP_AOT"] = "0"  # trace with numba, not with an older compiled module
-    for cached in (_load, dp.kernel, refine._smoothed_sums_kernel):
+    lookups = (_load, dp.kernel, refine._smoothed_sums_kernel)  # what may hold compiled kernels
+    for cached in lookups:
         cached.cache_clear()
     try:
         expected = probe_results(stencils)  # with numba: compiles every kernel for the callers' argument types
-        kernels: dict[str, Any] = {f"sweep_M{M}": dp_kernels._fast_sweep(M) for M in stencils}
-        kernels.update(traceback=dp_kernels._traceback, path_cross=dp_kernels._path_cross,
-                       band_gram=dp_kernels._band_gram, coarsen_srv=dp_kernels._coarsen_srv,
-                       smoothed_sums=refine._smoothed_sums_numba())  # fmt: skip
+        names = (*(f"sweep_M{M}" for M in stencils), *EXPORTS)
+        kernels: dict[str, Any] = {
+            name: refine._smoothed_sums_numba() if name == "smoothed_sums" else dp._numba_kernel(name)
+            for name in names
+        }
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # numba.pycc's pending-deprecation notice
             from numba.core.codegen import AOTCPUCodegen
@@ -305,7 +307,7 @@ def build(directory: Path = _HERE, stencils: tuple[int, ...] = DEFAULT_STENCILS,
             os.environ.pop("ELASTIC_MOCAP_AOT", None)
         else:
             os.environ["ELASTIC_MOCAP_AOT"] = saved
-        for cached in (_load, dp.kernel, refine._smoothed_sums_kernel):
+        for cached in lookups:
             cached.cache_clear()
     if verbose:
         print(f"elastic core: compiled {len(kernels)} kernels ahead of time into {so.name} "

@@ -23,6 +23,13 @@ from pipeline import __version__
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 110}
 
+# numpy asks the kernel for transparent huge pages on every array of 4 MB or more. A command touches each such
+# array once, and where a fresh huge page is expensive to fault in (virtual machines whose host backs guest memory
+# lazily) that dominates: in a 2000-frame retime the DP's first sweep over its two 31 MB buffers took 23-184 ms
+# with huge pages (120-150 ms of kernel time in 3 of 5 processes) and 29-45 ms without. Set before numpy is
+# imported; an explicit NUMPY_MADVISE_HUGEPAGE in the environment wins.
+os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
+
 # A command's process ends right after its work: skip the cyclic collector's final scan of the ~1e6 objects that
 # numpy, numba and usd-core leave behind (about 0.2 s per retime).
 atexit.register(gc.freeze)

@@ -186,10 +186,28 @@ def _to_vt_value(value: Any) -> Any:
     return json.dumps(value, sort_keys=True, default=str)
 
 
-def _build_stage(motion: Motion, meters_per_unit: float | None, metadata: Mapping[str, Any] | None,
+def _attribute(prim, name: str, type_name, value: Any = None, *, uniform: bool = False):
+    """A schema attribute spec on ``prim`` (not ``custom``), with ``value`` as its default when given."""
+    from pxr import Sdf
+
+    attr = Sdf.AttributeSpec(prim, name, type_name, Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying)
+    if value is not None:
+        attr.default = value
+    return attr
+
+
+def _build_layer(motion: Motion, meters_per_unit: float | None, metadata: Mapping[str, Any] | None,
                  up_axis: str = "Y"):
-    """The UsdSkel stage of ``motion`` on an anonymous in-memory layer (nothing is written to disk)."""
-    from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
+    """The UsdSkel stage of ``motion`` as an anonymous in-memory layer (nothing is written to disk).
+
+    Authored with usd-core's layer API (``Sdf``) rather than through a ``Usd.Stage`` and the ``UsdSkel`` schema
+    classes: the specs are the ones ``UsdSkel.Skeleton.Define``, ``Create*Attr``, ``BindingAPI.Apply`` and
+    ``UsdGeom.SetStageUpAxis`` author (same text, byte for byte), but the process never loads the Usd, Pcp,
+    UsdGeom and UsdSkel libraries nor builds the schema registry, 40-70 ms of a retime process. The attribute
+    types and variabilities below are UsdSkel's schema (``uniform token[] joints``, ``quatf[] rotations``, ...);
+    the tests read the result back through ``UsdSkel`` and run every usd-core validator on it.
+    """
+    from pxr import Gf, Sdf, Vt
 
     from pipeline import __version__
     from pipeline.kinematics import local_rotations, local_translations, quat_xyzw_from_matrix
@@ -202,23 +220,23 @@ def _build_stage(motion: Motion, meters_per_unit: float | None, metadata: Mappin
         unit_name = next((k for k, v in KNOWN_UNITS.items() if v == meters_per_unit), "given")
     if not (math.isfinite(meters_per_unit) and meters_per_unit > 0):
         raise ValueError(f"meters_per_unit must be positive and finite, got {meters_per_unit}")
+    if up_axis not in ("Y", "Z"):
+        raise ValueError(f"USD stages are Y-up or Z-up; got up axis {up_axis!r}")
 
     skel = motion.skeleton
     n_frames, n_joints = motion.n_frames, len(skel)
     fps = stage_fps(motion.frame_time_s)
     paths = joint_paths(motion)
     offsets = np.array([j.offset for j in skel.joints], dtype=np.float64).reshape(n_joints, 3)
+    types = Sdf.ValueTypeNames
 
     layer = Sdf.Layer.CreateAnonymous(".usda")
-    stage = Usd.Stage.Open(layer)
-    if up_axis not in ("Y", "Z"):
-        raise ValueError(f"USD stages are Y-up or Z-up; got up axis {up_axis!r}")
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up_axis == "Y" else UsdGeom.Tokens.z)
-    UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
-    stage.SetTimeCodesPerSecond(fps)
-    stage.SetFramesPerSecond(fps)
-    stage.SetStartTimeCode(0.0)
-    stage.SetEndTimeCode(float(max(n_frames - 1, 0)))
+    layer.pseudoRoot.SetInfo("upAxis", up_axis)  # layer metadata that UsdGeom's plugInfo registers
+    layer.pseudoRoot.SetInfo("metersPerUnit", meters_per_unit)
+    layer.timeCodesPerSecond = fps
+    layer.framesPerSecond = fps
+    layer.startTimeCode = 0.0
+    layer.endTimeCode = float(max(n_frames - 1, 0))
 
     info = {
         "generator": f"elastic-mocap {__version__}",
@@ -234,8 +252,8 @@ def _build_stage(motion: Motion, meters_per_unit: float | None, metadata: Mappin
         info["run"] = dict(metadata)
     layer.customLayerData = {"elasticMocap": _to_vt_value(info)}
 
-    root = UsdSkel.Root.Define(stage, f"/{ROOT_PRIM}")
-    stage.SetDefaultPrim(root.GetPrim())
+    root = Sdf.PrimSpec(layer.pseudoRoot, ROOT_PRIM, Sdf.SpecifierDef, "SkelRoot")
+    layer.defaultPrim = ROOT_PRIM
 
     if n_frames:
         rot = local_rotations(motion)  # (F, J, 3, 3), column vectors
@@ -247,14 +265,15 @@ def _build_stage(motion: Motion, meters_per_unit: float | None, metadata: Mappin
     several = len(groups) > 1
     for group in groups:
         suffix = f"_{paths[group[0]]}" if several else ""
-        skel_prim = UsdSkel.Skeleton.Define(stage, f"/{ROOT_PRIM}/Skeleton{suffix}")
-        anim = UsdSkel.Animation.Define(stage, f"/{ROOT_PRIM}/Animation{suffix}")
+        skel_prim = Sdf.PrimSpec(root, f"Skeleton{suffix}", Sdf.SpecifierDef, "Skeleton")
+        anim = Sdf.PrimSpec(root, f"Animation{suffix}", Sdf.SpecifierDef, "SkelAnimation")
         joint_tokens = Vt.TokenArray([paths[i] for i in group])
-        skel_prim.CreateJointsAttr(joint_tokens)
-        skel_prim.CreateJointNamesAttr(Vt.TokenArray([skel.joints[i].name for i in group]))
-        skel_prim.GetPrim().SetCustomDataByKey(
-            "elasticMocap:originalJointNames", Vt.StringArray([skel.joints[i].original_name for i in group])
-        )
+        _attribute(skel_prim, "joints", types.TokenArray, joint_tokens, uniform=True)
+        _attribute(skel_prim, "jointNames", types.TokenArray, Vt.TokenArray([skel.joints[i].name for i in group]),
+                   uniform=True)  # fmt: skip
+        skel_prim.customData = {
+            "elasticMocap": {"originalJointNames": Vt.StringArray([skel.joints[i].original_name for i in group])}
+        }
 
         # Rest pose of the file: identity rotations, OFFSET translations (Gf matrices are row-vector:
         # the translation is the last row). World = sum of the offsets along the chain.
@@ -267,32 +286,31 @@ def _build_stage(motion: Motion, meters_per_unit: float | None, metadata: Mappin
             world[k] = offsets[g] + (world[local_index[parent]] if parent >= 0 else 0.0)
             rest[k, 3, :3] = offsets[g]
             bind[k, 3, :3] = world[k]
-        skel_prim.CreateRestTransformsAttr(Vt.Matrix4dArray.FromNumpy(rest))
-        skel_prim.CreateBindTransformsAttr(Vt.Matrix4dArray.FromNumpy(bind))
+        _attribute(skel_prim, "restTransforms", types.Matrix4dArray, Vt.Matrix4dArray.FromNumpy(rest), uniform=True)
+        _attribute(skel_prim, "bindTransforms", types.Matrix4dArray, Vt.Matrix4dArray.FromNumpy(bind), uniform=True)
 
-        anim.CreateJointsAttr(joint_tokens)
-        t_attr = anim.CreateTranslationsAttr()
-        r_attr = anim.CreateRotationsAttr()
-        anim.CreateScalesAttr(Vt.Vec3hArray(len(group), Gf.Vec3h(1.0, 1.0, 1.0)))
+        _attribute(anim, "joints", types.TokenArray, joint_tokens, uniform=True)
+        _attribute(anim, "scales", types.Half3Array, Vt.Vec3hArray(len(group), Gf.Vec3h(1.0, 1.0, 1.0)))
         if n_frames:
+            t_path = _attribute(anim, "translations", types.Float3Array).path
+            r_path = _attribute(anim, "rotations", types.QuatfArray).path
             t_g = np.ascontiguousarray(trans[:, group], dtype=np.float32)
             q_g = np.ascontiguousarray(quats[:, group], dtype=np.float32)  # Gf.Quatf memory order: x, y, z, w
-            # The samples go straight into the layer (Sdf) inside one change block: UsdAttribute.Set sends a
-            # change notification per sample, half of this function's time at 2000 frames; same layer content.
-            layer = stage.GetEditTarget().GetLayer()
-            t_path, r_path = t_attr.GetPath(), r_attr.GetPath()
-            with Sdf.ChangeBlock():
+            with Sdf.ChangeBlock():  # one change notification for all samples instead of one per sample
                 for k in range(n_frames):
                     layer.SetTimeSample(t_path, float(k), Vt.Vec3fArray.FromNumpy(t_g[k]))
                     layer.SetTimeSample(r_path, float(k), Vt.QuatfArray.FromNumpy(q_g[k]))
         else:
             # No frames: the animation holds the rest pose as its default value.
-            t_attr.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(offsets[group], dtype=np.float32)))
-            r_attr.Set(Vt.QuatfArray(len(group), Gf.Quatf(1.0, 0.0, 0.0, 0.0)))
+            _attribute(anim, "translations", types.Float3Array,
+                       Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(offsets[group], dtype=np.float32)))  # fmt: skip
+            _attribute(anim, "rotations", types.QuatfArray, Vt.QuatfArray(len(group), Gf.Quatf(1.0, 0.0, 0.0, 0.0)))
 
-        binding = UsdSkel.BindingAPI.Apply(skel_prim.GetPrim())
-        binding.CreateAnimationSourceRel().SetTargets([anim.GetPath()])
-    return stage
+        # UsdSkel.BindingAPI.Apply + CreateAnimationSourceRel().SetTargets([anim])
+        skel_prim.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=["SkelBindingAPI"]))
+        source = Sdf.RelationshipSpec(skel_prim, "skel:animationSource", False)
+        source.targetPathList.explicitItems = [anim.path]
+    return layer
 
 
 def _format_of(path: str | os.PathLike[str], fmt: str | None) -> str:
@@ -347,8 +365,7 @@ def usd_bytes(
         Identical for identical inputs (``usda``).
     """
     fmt = _format_of("x." + fmt, fmt)
-    stage = _build_stage(motion, meters_per_unit, metadata, up_axis)
-    layer = stage.GetRootLayer()
+    layer = _build_layer(motion, meters_per_unit, metadata, up_axis)
     if fmt == "usda":
         return layer.ExportToString().encode("utf-8")
     return _crate_bytes(layer)

@@ -287,3 +287,54 @@ def test_stage_fps_snaps_only_truncated_integer_rates():
     assert stage_fps(0.0083333) == 120.0 and stage_fps(1 / 30) == 30.0 and stage_fps(0.033333) == 30.0
     assert stage_fps(1 / 29.97) == pytest.approx(29.97) and stage_fps(0.0125) == 80.0
     assert stage_fps(1 / 23.976) == pytest.approx(23.976) and stage_fps(0.3) == pytest.approx(1 / 0.3)
+
+
+def test_authored_properties_match_the_usdskel_schema():
+    """The layer is authored spec by spec (Sdf), so check every property against UsdSkel's own prim definitions:
+    same type, same variability, not custom; the prims carry the schema's type names and the binding API."""
+    stage = _open(usd_bytes(_hand_motion(), meters_per_unit=0.01))
+    layer = stage.GetRootLayer()
+    registry = Usd.SchemaRegistry()
+    seen = set()
+    for prim in stage.Traverse():
+        definition = registry.FindConcretePrimDefinition(prim.GetTypeName())
+        assert definition is not None, f"{prim.GetPath()}: {prim.GetTypeName()!r} is not a concrete schema"
+        if prim.IsA(UsdSkel.Skeleton):
+            assert prim.HasAPI(UsdSkel.BindingAPI)
+            definition = prim.GetPrimDefinition()  # with the applied binding API's properties
+        for prop in prim.GetAuthoredProperties():
+            spec = definition.GetPropertyDefinition(prop.GetName())
+            assert spec, f"{prop.GetPath()} is not a property of the {prim.GetTypeName()} schema"
+            # what the layer says (Usd resolves type and variability of schema properties from the definition)
+            authored = layer.GetPropertyAtPath(prop.GetPath())
+            assert not authored.custom, prop.GetPath()
+            if isinstance(prop, Usd.Attribute):
+                schema_attr = definition.GetAttributeDefinition(prop.GetName())
+                assert authored.typeName == schema_attr.GetTypeName(), prop.GetPath()
+                assert authored.variability == schema_attr.GetVariability(), prop.GetPath()
+            else:
+                assert isinstance(prop, Usd.Relationship) and spec.IsRelationship(), prop.GetPath()
+            seen.add((prim.GetTypeName(), prop.GetName()))
+    assert {("Skeleton", "skel:animationSource"), ("SkelAnimation", "rotations"), ("SkelAnimation", "scales"),
+            ("Skeleton", "restTransforms"), ("Skeleton", "bindTransforms")} <= seen  # fmt: skip
+
+
+def test_export_loads_only_usd_core_layer_libraries():
+    """The export authors the layer directly, so a process that only exports never loads the stage and schema
+    libraries (Usd, UsdGeom, UsdSkel: 40-70 ms of a retime process)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np\n"
+        "from pipeline.motion import Joint, Motion, Skeleton\n"
+        "from pipeline.usd import usd_bytes\n"
+        "sk = Skeleton((Joint('Hips', -1, (0.0, 90.0, 0.0), ('Xposition', 'Yposition', 'Zposition', 'Zrotation',"
+        " 'Xrotation', 'Yrotation')), Joint('Leg', 0, (0.0, -40.0, 0.0), ('Zrotation', 'Xrotation', 'Yrotation'))))\n"
+        "data = usd_bytes(Motion(sk, np.zeros((3, sk.n_channels)), 1 / 30), meters_per_unit=0.01)\n"
+        "assert data.startswith(b'#usda 1.0')\n"
+        "print(sorted(m for m in sys.modules if m.startswith('pxr.Usd')))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[1])  # fmt: skip
+    assert out.stdout.strip() == "[]", out.stdout

@@ -104,7 +104,7 @@ def timed_process(args: list[str], env: dict) -> tuple[float, float]:
 
 IMPORT_CLI = "import pipeline.cli"
 #: What a retime process imports beyond the CLI module (the CLI imports these lazily).
-IMPORT_ALL = "import pipeline.cli, pipeline.run; from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt"
+IMPORT_ALL = "import pipeline.cli, pipeline.run; from pxr import Gf, Sdf, Vt"
 
 
 def import_time(env: dict, code: str, repeats: int) -> tuple[float, list[tuple[float, str]]]:

@@ -444,7 +444,7 @@ def process_clip(task: dict[str, Any], reference_data: bytes | None = None) -> d
                     out["row"]["spans"] = {"reference": [a0, a1], "clip": [b0, b1]}
                 out["row"]["mode"] = mode
             res = retime_job(a, b, cfg, usd=task["usd"])
-        out["files"] = {role: data for role, data in res.files.items() if role in ("bvh", "sidecar", "usd")}
+        out["files"] = {role: res.files[role] for role in ("bvh", "sidecar", "usd") if role in res.files}
         out["row"].update(_row_from_record(res.record), frames_in=frames_in)
         out["status"], out["reason"] = "done", ""
     except Exception as exc:  # noqa: BLE001 - failure isolation: any problem of one clip is its result

@@ -12,7 +12,7 @@ import json
 import os
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, MutableMapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -42,11 +42,43 @@ from pipeline.unroll import JointCurve, UnrollOptions, joint_energy_shares, unro
 Progress = Callable[[str], None]
 
 
+class Files(MutableMapping[str, bytes]):
+    """File contents keyed by role; a role given as a zero-argument function is made at its first read.
+
+    Why: a retime always offers its warp table, but it is written only when asked for (``--warp-out``), and
+    encoding the table of a 2000-frame clip as indented JSON took about 25 ms of every retime process.
+    """
+
+    def __init__(self, items: dict[str, bytes | Callable[[], bytes]]) -> None:
+        self._items = dict(items)
+
+    def __getitem__(self, role: str) -> bytes:
+        data = self._items[role]
+        if callable(data):
+            data = self._items[role] = data()
+        return data
+
+    def __setitem__(self, role: str, data: bytes | Callable[[], bytes]) -> None:
+        self._items[role] = data
+
+    def __delitem__(self, role: str) -> None:
+        del self._items[role]
+
+    def __contains__(self, role: object) -> bool:  # without making the role (Mapping's would read it)
+        return role in self._items
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+
 @dataclass
 class JobOutput:
     """What one job produced: file contents keyed by role, and a JSON-friendly record of what was done."""
 
-    files: dict[str, bytes]
+    files: MutableMapping[str, bytes]
     record: dict
     motion: Motion | None = None
     match: MatchResult | None = None
@@ -263,12 +295,13 @@ def _retime_job(
     }
     say("export")
     t = time.perf_counter()
-    table = warp_table(warp + cb.first_frame, ca.frame_time_s, cb.frame_time_s, a_frames=a_frames)
-    files = {
+    b_frames = warp + cb.first_frame
+    files = Files({
         "bvh": format_bvh(out, cfg.export.precision).encode(),
         "sidecar": _sidecar("retime", cfg, record),
-        "warp": warp_table_bytes(table, Path("w.json")),
-    }
+        "warp": lambda: warp_table_bytes(warp_table(b_frames, ca.frame_time_s, cb.frame_time_s, a_frames=a_frames),
+                                         Path("w.json")),
+    })  # fmt: skip
     result = JobOutput(files, record, out, m, times, mpu, cfg.landmarks.up_axis)
     if cfg.export.usd if usd is None else usd:
         files["usd"] = _usd(result)

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -31,8 +31,10 @@ __all__ = [
     "axis_rotation",
     "end_site_positions",
     "euler_to_matrix",
+    "euler_to_quat_wxyz",
     "forward_kinematics",
     "kinematics_memo",
+    "local_quats_wxyz",
     "local_rotations",
     "local_translations",
     "matrix_from_quat_wxyz",
@@ -126,6 +128,40 @@ def _mix(c: np.ndarray, x: np.ndarray | float, s: np.ndarray, y: np.ndarray | fl
     if type(ty) is float:
         return tx
     return tx + ty
+
+
+def euler_to_quat_wxyz(angles_deg: np.ndarray, order: str = "ZXY") -> np.ndarray:
+    """Unit quaternions ``(..., 4)`` scalar-first ``(w, x, y, z)``, canonical sign, of :func:`euler_to_matrix`'s
+    rotations: ``q = q_c1(a1) q_c2(a2) ...`` (Hamilton product, so that ``R(q) = R_c1(a1) R_c2(a2) ...``) with
+    ``q_axis(a) = (cos a/2, sin a/2 e_axis)``.
+
+    The same ``angles_deg`` and ``order`` conventions as :func:`euler_to_matrix`; where a quaternion is what is
+    wanted (slerp, USD) this is about five times faster than converting the matrices.
+    """
+    order = order.upper()
+    a = np.asarray(angles_deg, dtype=np.float64)
+    if a.shape[-1:] != (len(order),):
+        raise ValueError(f"angles_deg has shape {a.shape}, expected (..., {len(order)}) for order {order!r}")
+    bad = [c for c in order if c not in _AXIS]
+    if bad:
+        raise ValueError(f"order {order!r}: unknown axis letter(s) {bad}")
+    half = 0.5 * np.deg2rad(np.moveaxis(a, -1, 0))
+    cos, sin = np.cos(half), np.sin(half)
+    # (w, v) (c, s e_i) = (c w - s v_i, c v + s w e_i + s v x e_i); with (i, j, k) the axis and the next two,
+    # v x e_i has v_k in place j and -v_j in place k. Components are kept as separate arrays, or as the exact
+    # constants 0 and 1 while they still are (see _mix).
+    w: np.ndarray | float = 1.0
+    v: list[np.ndarray | float] = [0.0, 0.0, 0.0]
+    for n, axis in enumerate(order):
+        i = _AXIS[axis]
+        j, k = (i + 1) % 3, (i + 2) % 3
+        c, s, ms = cos[n], sin[n], -sin[n]
+        w, v[i], v[j], v[k] = (_mix(c, w, ms, v[i]), _mix(c, v[i], s, w),
+                               _mix(c, v[j], s, v[k]), _mix(c, v[k], ms, v[j]))  # fmt: skip
+    q = np.empty(a.shape[:-1] + (4,))
+    for n, comp in enumerate((w, *v)):
+        q[..., n] = comp
+    return _canonical_sign(q)
 
 
 def matrix_to_euler(R: np.ndarray, order: str = "ZXY") -> np.ndarray:
@@ -223,9 +259,20 @@ def local_rotations(motion: Motion) -> np.ndarray:
 
 
 def _local_rotations(motion: Motion) -> np.ndarray:
+    return _per_rotation_order(motion, euler_to_matrix, (3, 3))
+
+
+def local_quats_wxyz(motion: Motion) -> np.ndarray:
+    """Local rotation of every joint in every frame as a unit quaternion ``(F, J, 4)`` ``(w, x, y, z)``, canonical
+    sign: the rotations of :func:`local_rotations` (:func:`euler_to_quat_wxyz`)."""
+    return _per_rotation_order(motion, euler_to_quat_wxyz, (4,))
+
+
+def _per_rotation_order(motion: Motion, convert: Callable[[np.ndarray, str], np.ndarray],
+                        shape: tuple[int, ...]) -> np.ndarray:
+    """``(F, J) + shape``: ``convert(angles_deg, order)`` of every joint's rotation channels in file order."""
     sk = motion.skeleton
-    F = motion.n_frames
-    out = np.empty((F, len(sk), 3, 3))
+    out = np.empty((motion.n_frames, len(sk)) + shape)
     # Joints with the same rotation order in one call each: a clip has one or two orders, and one call over
     # (F, joints, 3) angles costs about what one joint's call did (the per-call overhead dominates at F = 2000).
     by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
@@ -236,7 +283,7 @@ def _local_rotations(motion: Motion) -> np.ndarray:
         col_lists.append(cols)
     for order, (joints, col_lists) in by_order.items():
         cols = np.array(col_lists, dtype=np.int64).reshape(len(joints), len(order))
-        out[:, joints] = euler_to_matrix(motion.values[:, cols], order)
+        out[:, joints] = convert(motion.values[:, cols], order)
     return out
 
 

@@ -15,10 +15,9 @@ import numpy as np
 
 from pipeline.kinematics import (
     EULER_ORDERS,
-    euler_to_matrix,
+    euler_to_quat_wxyz,
     matrix_from_quat_wxyz,
     matrix_to_euler,
-    quat_wxyz_from_matrix,
     slerp_wxyz,
 )
 from pipeline.motion import Motion
@@ -51,7 +50,7 @@ def sample_motion(motion: Motion, frames: np.ndarray) -> np.ndarray:
     for order, col_lists in groups.items():
         cols = np.array(col_lists)  # (joints, 3)
         ang = vals[:, cols]  # (frames, joints, 3)
-        quats = quat_wxyz_from_matrix(euler_to_matrix(ang, order))
+        quats = euler_to_quat_wxyz(ang, order)
         q = slerp_wxyz(quats[lo], quats[hi], np.broadcast_to(w[:, None], quats[lo].shape[:-1]))
         eul = matrix_to_euler(matrix_from_quat_wxyz(q), order)
         out[:, cols], _, _ = euler_filter(eul, [order] * len(col_lists), reference_deg=ang[nearest[0]])

@@ -210,7 +210,7 @@ def _build_layer(motion: Motion, meters_per_unit: float | None, metadata: Mappin
     from pxr import Gf, Sdf, Vt
 
     from pipeline import __version__
-    from pipeline.kinematics import local_rotations, local_translations, quat_xyzw_from_matrix
+    from pipeline.kinematics import local_quats_wxyz, local_translations
     from pipeline.metrics import KNOWN_UNITS, guess_unit
 
     if meters_per_unit is None:
@@ -256,10 +256,8 @@ def _build_layer(motion: Motion, meters_per_unit: float | None, metadata: Mappin
     layer.defaultPrim = ROOT_PRIM
 
     if n_frames:
-        rot = local_rotations(motion)  # (F, J, 3, 3), column vectors
         trans = local_translations(motion)  # (F, J, 3)
-        quats = np.asarray(quat_xyzw_from_matrix(rot.reshape(-1, 3, 3)), dtype=np.float64)
-        quats = _continuous_quats_xyzw(quats.reshape(n_frames, n_joints, 4))
+        quats = _continuous_quats_xyzw(np.roll(local_quats_wxyz(motion), -1, axis=-1))  # (F, J, 4) x, y, z, w
 
     groups = _root_groups(motion)
     several = len(groups) > 1

@@ -11,7 +11,10 @@ from pipeline.kinematics import (
     EULER_ORDERS,
     end_site_positions,
     euler_to_matrix,
+    euler_to_quat_wxyz,
     forward_kinematics,
+    local_quats_wxyz,
+    local_rotations,
     local_translations,
     matrix_from_quat_wxyz,
     matrix_from_quat_xyzw,
@@ -70,6 +73,46 @@ def test_euler_to_matrix_of_one_rotation_and_of_nested_batches(order: str) -> No
             expected = expected @ Rotation.from_euler(axis, a[f, j, n], degrees=True).as_matrix()
         np.testing.assert_allclose(one, expected, rtol=0, atol=1e-12)
         np.testing.assert_allclose(batch[f, j], expected, rtol=0, atol=1e-12)
+
+
+def _canonical_wxyz_from_scipy(rot: Rotation) -> np.ndarray:
+    q = np.roll(rot.as_quat(), 1, axis=-1)  # scipy: x, y, z, w
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+@pytest.mark.parametrize("order", EULER_ORDERS)
+def test_euler_to_quat_matches_scipy(order: str) -> None:
+    rng = np.random.default_rng(4)
+    a = rng.uniform(-400.0, 400.0, size=(300, 3))  # beyond +-180: the half angles cross pi
+    got = euler_to_quat_wxyz(a, order)
+    assert got.shape == (300, 4)
+    assert np.all(got[:, 0] >= 0.0)
+    np.testing.assert_allclose(got, _canonical_wxyz_from_scipy(Rotation.from_euler(order, a, degrees=True)),
+                               rtol=0, atol=1e-12)  # fmt: skip
+
+
+@pytest.mark.parametrize("order", ["", "X", "ZY", "ZZX", "XYX"])
+def test_euler_to_quat_of_partial_and_repeated_axes_is_the_product(order: str) -> None:
+    """Fewer axes, repeated axes, a single triple and a nested batch: the product of single-axis rotations."""
+    rng = np.random.default_rng(5)
+    a = _angles(rng, 24, len(order)).reshape(4, 6, len(order))
+    batch = euler_to_quat_wxyz(a, order)
+    assert batch.shape == (4, 6, 4)
+    for f, j in ((0, 0), (3, 5), (2, 1)):
+        expected = Rotation.identity()
+        for n, axis in enumerate(order):
+            expected = expected * Rotation.from_euler(axis, a[f, j, n], degrees=True)
+        np.testing.assert_allclose(euler_to_quat_wxyz(a[f, j], order), _canonical_wxyz_from_scipy(expected),
+                                   rtol=0, atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(batch[f, j], _canonical_wxyz_from_scipy(expected), rtol=0, atol=1e-12)
+
+
+def test_local_quats_are_the_local_rotations() -> None:
+    m = _chain()
+    q = local_quats_wxyz(m)
+    assert q.shape == (m.n_frames, len(m.skeleton), 4)
+    np.testing.assert_allclose(matrix_from_quat_wxyz(q), local_rotations(m), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(q[:, 2], [[1.0, 0.0, 0.0, 0.0]] * 2)  # B has no rotation channels
 
 
 def test_euler_to_matrix_lists_channels_left_to_right() -> None:

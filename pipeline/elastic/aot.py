@@ -3,12 +3,13 @@
 Why: a retime process spends about half a second on numba before its first DP (importing numba, refreshing
 its registries, loading the cached machine code), more than the DP itself. ``make install`` runs
 ``python -m pipeline.elastic.aot`` once, which compiles the kernels that a default run calls (the DP sweep for
-the default stencil M = 6, the traceback, the path energy, the banded Gram matrix, the coarse levels' SRVs and
-refine's smoothed-model sums) with numba's ahead-of-time compiler into an extension module next to this file,
-``_aot_kernels``, for this machine's CPU (its model and its feature flags). The compiled code is the same
-numba code (:mod:`pipeline.elastic.dp_kernels`, :mod:`pipeline.elastic.refine`) through the same LLVM
-passes, with one difference: numba's ahead-of-time wrappers keep the GIL (``nogil`` applies to jitted
-functions only), so threads do not run these kernels in parallel (nothing here does; batch uses processes).
+the default stencil M = 6, the traceback, the path energy, the banded Gram matrix, the coarse levels' SRVs,
+refine's smoothed-model sums and its L-BFGS recursion and transports) with numba's ahead-of-time compiler into
+an extension module next to this file, ``_aot_kernels``, for this machine's CPU (its model and its feature
+flags). The compiled code is the same numba code (:mod:`pipeline.elastic.dp_kernels`,
+:mod:`pipeline.elastic.refine`) through the same LLVM passes, with one difference: numba's ahead-of-time
+wrappers keep the GIL (``nogil`` applies to jitted functions only), so threads do not run these kernels in
+parallel (nothing here does; batch uses processes).
 numba stays the source of truth and the fallback.
 
 The build traces the kernels with numba on small problems (so each has the argument types its callers pass),
@@ -50,7 +51,8 @@ _SOURCES = ("aot.py", "dp.py", "dp_kernels.py", "refine.py")
 #: Stencils whose DP sweep is compiled ahead of time (the default stencil; others use numba).
 DEFAULT_STENCILS = (6,)
 #: The kernels compiled besides the sweeps (``sweep_M<M>`` per stencil).
-EXPORTS = ("traceback", "path_cross", "band_gram", "coarsen_srv", "smoothed_sums")
+EXPORTS = ("traceback", "path_cross", "band_gram", "coarsen_srv", "smoothed_sums", "lbfgs_pull", "lbfgs_push",
+           "lbfgs_transport")
 #: A build in progress works in a hidden folder next to the module (git-ignored).
 _BUILD_PREFIX = ".aot-build-"
 
@@ -251,14 +253,14 @@ def build(directory: Path = _HERE, stencils: tuple[int, ...] = DEFAULT_STENCILS,
     tag = source_tag()  # of the sources as they are when the tracing starts
     saved = os.environ.get("ELASTIC_MOCAP_AOT")
     os.environ["ELASTIC_MOCAP_AOT"] = "0"  # trace with numba, not with an older compiled module
-    lookups = (_load, dp.kernel, refine._smoothed_sums_kernel)  # what may hold compiled kernels
+    lookups = (_load, dp.kernel, refine._kernel)  # what may hold compiled kernels
     for cached in lookups:
         cached.cache_clear()
     try:
         expected = probe_results(stencils)  # with numba: compiles every kernel for the callers' argument types
         names = (*(f"sweep_M{M}" for M in stencils), *EXPORTS)
         kernels: dict[str, Any] = {
-            name: refine._smoothed_sums_numba() if name == "smoothed_sums" else dp._numba_kernel(name)
+            name: refine._numba_kernel(name) if name in refine.KERNELS else dp._numba_kernel(name)
             for name in names
         }
         with warnings.catch_warnings():

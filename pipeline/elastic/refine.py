@@ -235,7 +235,7 @@ class _Problem:
     def _smoothed_sums(self, j: np.ndarray, off: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Smoothed model, per segment k: <q0_k, D_k>, <q0_k, q1s(phi_k+1)>, <q0_k, q1s(phi_k)> in one pass
         (:func:`_smoothed_sums`; D_k and q1s element by element as :meth:`_hermite` and its numpy expression)."""
-        return _smoothed_sums_kernel()(self.q0, self.q1, self.v1, self.cum_q1, j, off / self.h1, self.h1)
+        return _kernel("smoothed_sums")(self.q0, self.q1, self.v1, self.cum_q1, j, off / self.h1, self.h1)
 
     def energy_parts(
         self, phi: np.ndarray, want_grad: bool, smooth: bool = False
@@ -344,22 +344,27 @@ class _Problem:
         return (2.0 / float(np.sum(psi**2))) * psi[None, :] * inner / h0
 
 
-@functools.lru_cache(maxsize=1)
-def _smoothed_sums_kernel():
-    """:func:`_smoothed_sums` compiled: the ahead-of-time copy (:mod:`pipeline.elastic.aot`) where built and
-    current, else by numba (cached on disk; numba is imported on first use only, so that importing this module
-    stays cheap)."""
+@functools.cache
+def _kernel(name: str):
+    """Kernel ``name`` of :data:`KERNELS` compiled: the ahead-of-time copy (:mod:`pipeline.elastic.aot`) where
+    built and current, else by numba (cached on disk; numba is imported on first use only, so that importing this
+    module stays cheap)."""
     from . import aot
 
-    return aot.compiled("smoothed_sums", _smoothed_sums_numba) or _smoothed_sums_numba()
+    return aot.compiled(name, functools.partial(_numba_kernel, name)) or _numba_kernel(name)
 
 
-@functools.lru_cache(maxsize=1)
-def _smoothed_sums_numba():
-    """:func:`_smoothed_sums` compiled by numba (cached on disk)."""
+@functools.cache
+def _numba_kernel(name: str):
+    """Kernel ``name`` of :data:`KERNELS` compiled by numba (cached on disk)."""
     import numba
 
-    return numba.njit(cache=True, nogil=True)(_smoothed_sums)
+    # A kernel's calls to the helpers resolve to this module's globals when numba compiles it: make those the
+    # helpers' numba versions first (as plain functions they keep this module importable without numba).
+    for helper in _KERNEL_HELPERS:
+        if not hasattr(globals()[helper], "py_func"):
+            globals()[helper] = numba.njit(cache=True, nogil=True)(globals()[helper])
+    return numba.njit(cache=True, nogil=True)(KERNELS[name])
 
 
 def _smoothed_sums(q0, q1, v1, cum_q1, j, u, h1):
@@ -538,6 +543,61 @@ def _sphere_step(psi: np.ndarray, direction: np.ndarray, h: float, alpha: float)
     return out / np.sqrt(h * float(np.dot(out, out)))
 
 
+# L-BFGS pairs: rows (start + t) % m of S and Y (m = memory), t = 0 (oldest) .. count - 1, in the L2 metric
+# <a, b> = h sum_k a_k b_k. Compiled because the recursion and the transports are ~270 vector operations per
+# iteration at memory 30: about half of a 2000-node refinement's time as numpy calls. The sums run in four
+# interleaved partial sums: one running sum waits for each addition before the next (LLVM keeps the order
+# of floating-point additions as written), four keep the adder busy.
+
+
+def _dot4(A, r, b):  # noqa: ANN001, ANN202 - a numba kernel
+    """sum_k A[r, k] b[k] in four interleaved partial sums."""
+    n = b.shape[0]
+    s0 = s1 = s2 = s3 = 0.0
+    n4 = n - n % 4
+    for k in range(0, n4, 4):
+        s0 += A[r, k] * b[k]
+        s1 += A[r, k + 1] * b[k + 1]
+        s2 += A[r, k + 2] * b[k + 2]
+        s3 += A[r, k + 3] * b[k + 3]
+    for k in range(n4, n):
+        s0 += A[r, k] * b[k]
+    return (s0 + s1) + (s2 + s3)
+
+
+def _lbfgs_pull(S, Y, start, count, h, qv, rho, alpha):  # noqa: ANN001, ANN202 - a numba kernel
+    """First loop of the two-loop recursion (Nocedal & Wright, Algorithm 7.4), newest pair first:
+    rho_t = 1 / <y_t, s_t>, alpha_t = rho_t <s_t, q>, q <- q - alpha_t y_t (qv, rho, alpha in place)."""
+    m, n = S.shape
+    for t in range(count - 1, -1, -1):
+        r = (start + t) % m
+        rho[t] = 1.0 / (h * _dot4(S, r, Y[r]))
+        a = rho[t] * (h * _dot4(S, r, qv))
+        alpha[t] = a
+        for k in range(n):
+            qv[k] -= a * Y[r, k]
+
+
+def _lbfgs_push(S, Y, start, count, h, qv, rho, alpha):  # noqa: ANN001, ANN202 - a numba kernel
+    """Second loop, oldest pair first: q <- q + (alpha_t - rho_t <y_t, q>) s_t (qv in place)."""
+    m, n = S.shape
+    for t in range(count):
+        r = (start + t) % m
+        c = alpha[t] - rho[t] * (h * _dot4(Y, r, qv))
+        for k in range(n):
+            qv[k] += c * S[r, k]
+
+
+def _lbfgs_transport(A, start, count, p, h):  # noqa: ANN001, ANN202 - a numba kernel
+    """Vector transport by projection onto the tangent space at p of the rows in use: a <- a - <a, p> p."""
+    m, n = A.shape
+    for t in range(count):
+        r = (start + t) % m
+        c = h * _dot4(A, r, p)
+        for k in range(n):
+            A[r, k] -= c * p[k]
+
+
 @dataclass
 class _Run:
     psi: np.ndarray
@@ -579,34 +639,32 @@ def _lbfgs(
     assert grad is not None  # the start is strictly increasing (checked by the caller)
     precondition = prob.lam > 0.0 and prob.theta0.size > 0
     energy = data + landmark
-    s_list: list[np.ndarray] = []
-    y_list: list[np.ndarray] = []
+    pull, push, transport = _kernel("lbfgs_pull"), _kernel("lbfgs_push"), _kernel("lbfgs_transport")
+    S = np.empty((memory, psi.shape[0]))  # the stored pairs (see _lbfgs_pull), in the current tangent space
+    Y = np.empty_like(S)
+    rho, alphas = np.empty(memory), np.empty(memory)
+    start = count = 0
     iterations, converged, reason, small = 0, False, "max_iter", 0
     while iterations < max_iter:
         gnorm = np.sqrt(dot(grad, grad))
         if gnorm <= gtol * gscale:
             converged, reason = True, "gradient"
             break
-        # Two-loop recursion in the L2 metric; the stored pairs live in the current tangent space.
+        # Two-loop recursion in the L2 metric.
         qv = grad.copy()
-        rhos = [1.0 / dot(y, s) for s, y in zip(s_list, y_list, strict=True)]
-        alphas = []
-        for s, y, rho in zip(reversed(s_list), reversed(y_list), reversed(rhos), strict=True):
-            a_i = rho * dot(s, qv)
-            alphas.append(a_i)
-            qv -= a_i * y
-        if s_list:
-            gamma = dot(s_list[-1], y_list[-1]) / dot(y_list[-1], y_list[-1])
+        pull(S, Y, start, count, h, qv, rho, alphas)
+        if count:
+            s_last, y_last = S[(start + count - 1) % memory], Y[(start + count - 1) % memory]
+            gamma = dot(s_last, y_last) / dot(y_last, y_last)
         else:
             gamma = min(1.0, 0.1 / gnorm)  # first step: a geodesic angle of at most 0.1 rad
         if precondition:
             # B0 = I / gamma0 + 2 lam J J^T (Woodbury), gamma0 from the pairs with the known landmark
             # curvature removed: the data term's scale, not the landmarks'.
             jac = np.array([project(psi, j) for j in prob.residual_gradients(psi)])
-            if s_list:
-                s_, y_ = s_list[-1], y_list[-1]
-                y_data = y_ - 2.0 * prob.lam * (jac.T @ (h * (jac @ s_)))
-                sy = dot(s_, y_data)
+            if count:
+                y_data = y_last - 2.0 * prob.lam * (jac.T @ (h * (jac @ s_last)))
+                sy = dot(s_last, y_data)
                 gamma = sy / dot(y_data, y_data) if sy > 0 else gamma
             gram = h * (jac @ jac.T)
             small_mat = np.eye(jac.shape[0]) / (2.0 * prob.lam) + gamma * gram
@@ -614,13 +672,11 @@ def _lbfgs(
             qv = gamma * qv - gamma**2 * (jac.T @ coef)
         else:
             qv *= gamma
-        for s, y, rho, a_i in zip(s_list, y_list, rhos, reversed(alphas), strict=True):
-            qv += (a_i - rho * dot(y, qv)) * s
+        push(S, Y, start, count, h, qv, rho, alphas)
         direction = project(psi, -qv)
         slope = dot(grad, direction)
         if not slope < 0.0:
-            s_list.clear()
-            y_list.clear()
+            start = count = 0
             direction = -grad * min(1.0, 0.1 / gnorm)
             slope = dot(grad, direction)
         # Cap the step below a quarter great circle and, by bisection, to the slope bounds.
@@ -646,23 +702,22 @@ def _lbfgs(
                 break
             alpha *= 0.5
         if not accepted:
-            if s_list:  # retry from a steepest-descent step before giving up
-                s_list.clear()
-                y_list.clear()
+            if count:  # retry from a steepest-descent step before giving up
+                start = count = 0
                 continue
             converged, reason = True, "line search"
             break
         new_energy = d_t + l_t
         step = project(trial, alpha * direction)  # vector transport by projection
         yv = g_t - project(trial, grad)
-        s_list = [project(trial, s) for s in s_list]
-        y_list = [project(trial, y) for y in y_list]
-        if dot(step, yv) > 1e-12 * np.sqrt(dot(step, step) * dot(yv, yv)):
-            s_list.append(step)
-            y_list.append(yv)
-            if len(s_list) > memory:
-                s_list.pop(0)
-                y_list.pop(0)
+        transport(S, start, count, trial, h)
+        transport(Y, start, count, trial, h)
+        if memory and dot(step, yv) > 1e-12 * np.sqrt(dot(step, step) * dot(yv, yv)):
+            if count == memory:  # drop the oldest pair
+                start, count = (start + 1) % memory, count - 1
+            S[(start + count) % memory] = step
+            Y[(start + count) % memory] = yv
+            count += 1
         decrease = energy - new_energy
         psi, grad, energy, data, landmark = trial, g_t, new_energy, d_t, l_t
         iterations += 1
@@ -804,3 +859,14 @@ def refine_warp(
         model_total=float(best_j) if by_model else float(best[0] + best[1]),
         initial_model_total=float(j0) if by_model else float(d0 + l0),
     )
+
+
+#: The compiled kernels of this module by name (:func:`_kernel`; :mod:`pipeline.elastic.aot` builds them too).
+KERNELS = {
+    "smoothed_sums": _smoothed_sums,
+    "lbfgs_pull": _lbfgs_pull,
+    "lbfgs_push": _lbfgs_push,
+    "lbfgs_transport": _lbfgs_transport,
+}
+#: Functions the kernels call (compiled with them).
+_KERNEL_HELPERS = ("_dot4",)

@@ -1,6 +1,6 @@
 """End-to-end benchmark of ``elastic-mocap retime`` (DESIGN.md section 7, "End to end"), printed in one run.
 
-    python bench/pipeline.py            2000-frame, 120 fps, 30-joint clips: CLI process warm (best of 3; the
+    python bench/pipeline.py            2000-frame, 120 fps, 30-joint clips: CLI process warm (best of 5; the
                                         ahead-of-time kernels of make install), with numba only (warm cache)
                                         and cold (numba, fresh NUMBA_CACHE_DIR), peak RSS, per-stage times, import time,
                                         and a cProfile of the CLI process if the 1 s target is missed
@@ -47,6 +47,9 @@ CLI = VENV_BIN / "elastic-mocap"
 PYTHON = VENV_BIN / "python"
 TARGET_WALL_S = 1.0
 TARGET_RSS_MB = 500.0
+#: Warm CLI runs: this VM's speed drifts by 30-50 % within minutes, and the minimum over runs is the figure
+#: least affected by it (bench/dp.py takes the minimum over 7 repeats likewise); all runs' median is printed too.
+WARM_RUNS = 5
 _ZXY = ("Zrotation", "Xrotation", "Yrotation")
 
 
@@ -198,12 +201,13 @@ def main(argv: list[str] | None = None) -> int:
 
         aot_state = "ahead-of-time kernels (make install)" if aot.load() is not None else "numba (no current AOT build)"
         timed_process(cli_args, env)  # warm the cache
-        warm = [timed_process(cli_args, env) for _ in range(repeats)]
+        warm_runs = 1 if args.quick else WARM_RUNS
+        warm = [timed_process(cli_args, env) for _ in range(warm_runs)]
         best_wall = min(w for w, _ in warm)
         peak = max(r for _, r in warm)
-        rows.append((f"warm, best of {repeats}", best_wall, peak))
-        if repeats > 1:
-            rows.append((f"warm, all {repeats} runs", float(np.median([w for w, _ in warm])), peak))
+        rows.append((f"warm, best of {warm_runs}", best_wall, peak))
+        if warm_runs > 1:
+            rows.append((f"warm, all {warm_runs} runs", float(np.median([w for w, _ in warm])), peak))
         outputs = {p.name: p.stat().st_size for p in tmp.iterdir() if p.name.startswith("out")}
 
         print("\nelastic-mocap retime process")
@@ -214,6 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  targets: wall < {TARGET_WALL_S:.1f} s warm, peak RSS < {TARGET_RSS_MB:.0f} MB; the warm rows use "
               f"{aot_state}")
         print("  outputs: " + ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in sorted(outputs.items())))
+        print("  warm runs, s: " + " ".join(f"{w:.3f}" for w, _ in warm))
         if len(rows) > 2:
             print(f"  cold / warm = {rows[0][1] / best_wall:.1f}x; numba warm / warm = {rows[1][1] / best_wall:.2f}x")
 

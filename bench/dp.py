@@ -233,7 +233,7 @@ def main() -> int:
         return 0
     dp2, dp63 = funcs
     print("fdasrsf 2.7.3, stencil for stencil (no landmarks on either side, lambda = 0):")
-    f_ns = [40, 60] if quick else [100, 250]
+    f_ns = [40, 60] if quick else [100, 250, 500]
     last: dict[str, tuple[int, float]] = {}
     for n in f_ns:
         q0, q1, _ = make_pair(n)
@@ -245,23 +245,25 @@ def main() -> int:
             last[name] = (n, tf)
             print(f"  n={n:>5} {name:<16} fdasrsf {tf * 1e3:>10.1f} ms   ours M={M:<2} {to * 1e3:>8.2f} ms   "
                   f"ratio {tf / to:>8.0f}x")  # fmt: skip
-    if not quick:
-        n = 1000
+    for n in [] if quick else [1000, 3000]:
         q0, q1, th1 = pairs[n]
         for name, fn, M in (("DP2 nbhd_dim 7", dp2, 7), ("DP (63 moves)", dp63, 10)):
             n_prev, t_prev = last[name]
             est = t_prev * (n / n_prev) ** 2.2
             if est > 120.0:  # the figures are at n = 1000 (fdasrsf: about 15 s and 25 s): run unless absurd
-                print(f"  n={n} {name}: skipped (estimated {est:.0f} s > 120 s)")
+                print(f"  n={n:>5} {name:<16} fdasrsf skipped (estimated {est:.0f} s from n={n_prev}, > 120 s)")
                 continue
             t0 = time.perf_counter()
             fn(q0, q1)
             tf = time.perf_counter() - t0
-            to = full0_t[(n, M)]
-            tl = full_t[(n, M)]
+            last[name] = (n, tf)
+            to = full0_t.get((n, M)) or best_time(lambda q0=q0, q1=q1, M=M: dp_warp(q0, q1, M=M, band=None), 2)[0]
+            extra = ""
+            if (n, M) in full_t:
+                tl = full_t[(n, M)]
+                extra = f"   (ours with landmarks {tl * 1e3:.2f} ms: {tf / tl:.0f}x; target >= 1000x)"
             print(f"  n={n:>5} {name:<16} fdasrsf {tf * 1e3:>10.1f} ms   ours M={M:<2} {to * 1e3:>8.2f} ms   "
-                  f"ratio {tf / to:>8.0f}x   (ours with landmarks {tl * 1e3:.2f} ms: {tf / tl:.0f}x; "
-                  f"target >= 1000x)")  # fmt: skip
+                  f"ratio {tf / to:>8.0f}x{extra}")  # fmt: skip
     return 0
 
 

@@ -250,8 +250,8 @@ def main() -> int:
         for name, fn, M in (("DP2 nbhd_dim 7", dp2, 7), ("DP (63 moves)", dp63, 10)):
             n_prev, t_prev = last[name]
             est = t_prev * (n / n_prev) ** 2.2
-            if est > 120.0:  # the figures are at n = 1000 (fdasrsf: about 15 s and 25 s): run unless absurd
-                print(f"  n={n:>5} {name:<16} fdasrsf skipped (estimated {est:.0f} s from n={n_prev}, > 120 s)")
+            if est > 600.0:  # n = 3000 takes fdasrsf about 2.5 and 4.5 min here: run unless absurd
+                print(f"  n={n:>5} {name:<16} fdasrsf skipped (estimated {est:.0f} s from n={n_prev}, > 600 s)")
                 continue
             t0 = time.perf_counter()
             fn(q0, q1)

@@ -88,13 +88,7 @@ def euler_to_matrix(angles_deg: np.ndarray, order: str = "ZXY") -> np.ndarray:
     ndarray, shape (..., 3, 3)
         For three distinct axes this equals ``Rotation.from_euler(order.upper(), angles_deg, degrees=True)``.
     """
-    order = order.upper()
-    a = np.asarray(angles_deg, dtype=np.float64)
-    if a.shape[-1:] != (len(order),):
-        raise ValueError(f"angles_deg has shape {a.shape}, expected (..., {len(order)}) for order {order!r}")
-    bad = [c for c in order if c not in _AXIS]
-    if bad:
-        raise ValueError(f"order {order!r}: unknown axis letter(s) {bad}")
+    a, order = _euler_args(angles_deg, order)
     # R R_axis(angle) mixes two columns of R: with (i, j, k) the axis and the next two, column j becomes
     # c col_j + s col_k and column k becomes c col_k - s col_j. The nine entries are kept as separate arrays
     # (or the exact constants 0 and 1 while they still are), so no (..., 3, 3) temporaries or stacked 3x3
@@ -117,6 +111,18 @@ def euler_to_matrix(angles_deg: np.ndarray, order: str = "ZXY") -> np.ndarray:
     return R
 
 
+def _euler_args(angles_deg: np.ndarray, order: str) -> tuple[np.ndarray, str]:
+    """(angles as float64, upper-case order), checked: one angle per axis letter, letters X, Y, Z only."""
+    order = order.upper()
+    a = np.asarray(angles_deg, dtype=np.float64)
+    if a.shape[-1:] != (len(order),):
+        raise ValueError(f"angles_deg has shape {a.shape}, expected (..., {len(order)}) for order {order!r}")
+    bad = [c for c in order if c not in _AXIS]
+    if bad:
+        raise ValueError(f"order {order!r}: unknown axis letter(s) {bad}")
+    return a, order
+
+
 def _mix(c: np.ndarray, x: np.ndarray | float, s: np.ndarray, y: np.ndarray | float) -> np.ndarray | float:
     """c x + s y, where x and y may be the exact constants 0.0 and 1.0 (those products are not computed).
 
@@ -136,15 +142,9 @@ def euler_to_quat_wxyz(angles_deg: np.ndarray, order: str = "ZXY") -> np.ndarray
     ``q_axis(a) = (cos a/2, sin a/2 e_axis)``.
 
     The same ``angles_deg`` and ``order`` conventions as :func:`euler_to_matrix`; where a quaternion is what is
-    wanted (slerp, USD) this is about five times faster than converting the matrices.
+    wanted (slerp, USD) this is two to three times faster than converting the matrices.
     """
-    order = order.upper()
-    a = np.asarray(angles_deg, dtype=np.float64)
-    if a.shape[-1:] != (len(order),):
-        raise ValueError(f"angles_deg has shape {a.shape}, expected (..., {len(order)}) for order {order!r}")
-    bad = [c for c in order if c not in _AXIS]
-    if bad:
-        raise ValueError(f"order {order!r}: unknown axis letter(s) {bad}")
+    a, order = _euler_args(angles_deg, order)
     half = 0.5 * np.deg2rad(np.moveaxis(a, -1, 0))
     cos, sin = np.cos(half), np.sin(half)
     # (w, v) (c, s e_i) = (c w - s v_i, c v + s w e_i + s v x e_i); with (i, j, k) the axis and the next two,

@@ -122,8 +122,10 @@ def pair_paths(dataset: str, style: str) -> tuple[Path, Path]:
 
 def prepare(dataset: str, style: str, cfg: Config, clips: dict) -> PairData:
     path_a, path_b = pair_paths(dataset, style)
-    a = clips.setdefault(path_a, load_clip(path_a, cfg))
-    b = clips.setdefault(path_b, load_clip(path_b, cfg))
+    for path in (path_a, path_b):
+        if path not in clips:  # parse each file once (setdefault would parse it on every call)
+            clips[path] = load_clip(path, cfg)
+    a, b = clips[path_a], clips[path_b]
     ca, cb = unroll_pair(a, b, unroll_options(cfg))
     c2 = cfg.model_copy(update={"landmarks": cfg.landmarks.model_copy(update={"select": "common-prefix"})})
     with warnings.catch_warnings():

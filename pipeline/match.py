@@ -20,8 +20,8 @@ Two choices differ from the plain discretisation, both because a clip samples a 
 Measured on retime(A∘gamma, onto=A) (tests/test_end_to_end.py, A at 60 fps synthetic and 30 fps Bandai, B the
 spline of A sampled at gamma at 4x A's rate): max |phi - gamma^-1| fell from 0.28 / 0.16 A frames (linear
 resampling, exact judge) to 0.025 / 0.016, the retimed joints' max error from 0.38% / 0.82% of the skeleton height
-to 0.06% / 0.08%. Neither choice changes the work when both clips have N frames (no resampling; the
-refinement ran before too).
+to 0.06% / 0.08%. Cubic resampling adds no work when both clips have N frames (no resampling); the smoothed
+judge adds one smoothed-model energy per candidate warp.
 """
 
 from __future__ import annotations

@@ -160,6 +160,12 @@ def compiled(name: str, fallback: Callable[[], Callable[..., Any]]) -> Callable[
     return call
 
 
+def kernel(name: str, numba_kernel: Callable[[str], Callable[..., Any]]) -> Callable[..., Any]:
+    """Kernel ``name``: the compiled copy behind its argument check (:func:`compiled`) where the module is current,
+    else ``numba_kernel(name)``, which is also the fallback for calls the check refuses."""
+    return compiled(name, functools.partial(numba_kernel, name)) or numba_kernel(name)
+
+
 def _problems() -> list[tuple[str, dict]]:
     """Small seeded DP and alignment problems that take every kernel through the argument types of real calls:
     full grid with landmarks, E_sym, exact landmarks, banded (coarse levels and band Gram), and align (the
@@ -169,10 +175,7 @@ def _problems() -> list[tuple[str, dict]]:
     c0 = np.stack([np.sin(2 * np.pi * t), np.cos(3 * t), t**2], axis=1)
     c1 = np.stack([np.sin(2 * np.pi * t**1.2), np.cos(3 * t**1.2), t**2.4], axis=1)
     c1 += 1e-3 * rng.standard_normal(c1.shape)
-
-    def srv(c: np.ndarray) -> np.ndarray:
-        v = np.diff(c, axis=0) * (c.shape[0] - 1)
-        return v / np.sqrt(np.maximum(np.linalg.norm(v, axis=1), 1e-12))[:, None]
+    from .srv import srv  # the SRVs real callers pass (C-ordered float64)
 
     pair = dict(q0=srv(c0), q1=srv(c1), theta0=np.array([0.3, 0.6]), theta1=np.array([0.35, 0.62]))
     return [

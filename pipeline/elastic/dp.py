@@ -208,7 +208,7 @@ def kernel(name: str) -> Callable[..., object]:
     """
     from . import aot
 
-    return aot.compiled(name, functools.partial(_numba_kernel, name)) or _numba_kernel(name)
+    return aot.kernel(name, _numba_kernel)
 
 
 @functools.lru_cache(maxsize=64)

@@ -577,8 +577,8 @@ _REGISTRIES_LOADED = False
 def _fast_sweep(M: int) -> Callable[..., None]:
     """The generated ``sweep`` for stencil M, written once as a module file so numba can cache it on disk.
 
-    The module name carries a hash of the generated source and of this file, so a change of either compiles
-    afresh instead of loading a stale cache.
+    The module name carries a hash of the generated source, of this file and of dp.py (which lays out the
+    sweep's arguments), so a change of any of them compiles afresh instead of loading a stale cache.
     """
     src = _kernel_source(M)
     tag = hashlib.sha1((src + Path(__file__).read_text() + _DP_SOURCE.read_text()).encode()).hexdigest()[:16]

@@ -351,7 +351,7 @@ def _kernel(name: str):
     module stays cheap)."""
     from . import aot
 
-    return aot.compiled(name, functools.partial(_numba_kernel, name)) or _numba_kernel(name)
+    return aot.kernel(name, _numba_kernel)
 
 
 @functools.cache
@@ -359,6 +359,9 @@ def _numba_kernel(name: str):
     """Kernel ``name`` of :data:`KERNELS` compiled by numba (cached on disk)."""
     import numba
 
+    from . import dp_kernels
+
+    dp_kernels._load_numba_registries()  # before the first numba kernel call (see there)
     # A kernel's calls to the helpers resolve to this module's globals when numba compiles it: make those the
     # helpers' numba versions first (as plain functions they keep this module importable without numba).
     for helper in _KERNEL_HELPERS:

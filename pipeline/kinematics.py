@@ -40,6 +40,7 @@ __all__ = [
     "matrix_from_quat_wxyz",
     "matrix_from_quat_xyzw",
     "matrix_to_euler",
+    "pose_steps_deg",
     "quat_wxyz_from_matrix",
     "quat_xyzw_from_matrix",
     "rotation_angle_between",
@@ -211,7 +212,8 @@ _MEMO: contextvars.ContextVar[dict | None] = contextvars.ContextVar("kinematics_
 
 @contextlib.contextmanager
 def kinematics_memo() -> Iterator[None]:
-    """Inside this block, :func:`local_rotations` and :func:`forward_kinematics` compute each motion once.
+    """Inside this block, :func:`local_rotations`, :func:`forward_kinematics` and :func:`pose_steps_deg` compute
+    each motion once.
 
     A job asks for the same clip's kinematics several times (unroll's T-pose check and locomotion positions,
     the landmark detector's T-pose check and joint positions): about 0.15 s of a 2000-frame retime. A result is
@@ -260,6 +262,22 @@ def local_rotations(motion: Motion) -> np.ndarray:
 
 def _local_rotations(motion: Motion) -> np.ndarray:
     return _per_rotation_order(motion, euler_to_matrix, (3, 3))
+
+
+def pose_steps_deg(motion: Motion) -> np.ndarray:
+    """Pose step from each frame to the next, ``(F - 1,)`` degrees: the sum over joints of the geodesic angle
+    (:func:`rotation_angle_between`) between the two frames' local rotations.
+
+    Branch-free (an Euler flip or a whole turn is no step). Computed once per motion inside
+    :func:`kinematics_memo`: unroll and the landmark detector both test frame 0 for a T-pose with it.
+    """
+    hit = _memo_get("pose_steps_deg", motion)
+    if hit is not None:
+        return hit.copy()
+    R = local_rotations(motion)
+    out = np.rad2deg(rotation_angle_between(R[:-1], R[1:]).sum(axis=1))
+    _memo_put("pose_steps_deg", motion, out.copy())
+    return out
 
 
 def local_quats_wxyz(motion: Motion) -> np.ndarray:

@@ -40,6 +40,7 @@ from typing import Any, Literal
 import numpy as np
 
 from pipeline.kinematics import forward_kinematics
+from pipeline.median import median
 from pipeline.motion import Motion, Skeleton
 from pipeline.unroll import detect_tpose, facing_directions, locomotion_joint, travel_directions
 
@@ -185,7 +186,7 @@ def leg_length(motion: Motion, knees: tuple[int, int] | None = None, positions: 
             shank = np.linalg.norm(positions[:, kids[0]] - positions[:, k], axis=1)
         else:
             shank = np.full(1, np.linalg.norm(_ankle_offset(sk, k)))
-        total.append(float(np.median(thigh)) + float(np.median(shank)))
+        total.append(median(thigh) + median(shank))
     return float(np.mean(total))
 
 

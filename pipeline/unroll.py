@@ -41,8 +41,10 @@ from pipeline.kinematics import (
     forward_kinematics,
     local_rotations,
     matrix_to_euler,
+    pose_steps_deg,
     rotation_angle_between,
 )
+from pipeline.median import median
 from pipeline.motion import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton, same_layout
 
 __all__ = [
@@ -711,7 +713,7 @@ def travel_directions(loc: np.ndarray, frame_time_s: float, up_axis: str, smooth
     hv = v.copy()
     hv[:, _AXIS[up_axis.upper()]] = 0.0
     speed = np.linalg.norm(hv, axis=1)
-    valid = speed > 0.05 * max(float(np.median(speed)) if F else 0.0, 1e-300)
+    valid = speed > 0.05 * max(median(speed) if F else 0.0, 1e-300)
     return _directions_from(v, frame_time_s, up_axis, smooth_s, valid)
 
 
@@ -737,14 +739,10 @@ def detect_tpose(motion: Motion, ratio: float = 10.0) -> tuple[bool, float]:
     (branch-free). Frame 0 is a T-pose when its step to frame 1 exceeds ``ratio`` times the median step of the
     other frames and one degree.
     """
-    return _tpose_from_rotations(local_rotations(motion), ratio)
-
-
-def _tpose_from_rotations(R: np.ndarray, ratio: float) -> tuple[bool, float]:
-    if R.shape[0] < 3:
+    steps = pose_steps_deg(motion)
+    if steps.shape[0] < 2:
         return False, 0.0
-    steps = np.rad2deg(rotation_angle_between(R[:-1], R[1:]).sum(axis=1))
-    med = float(np.median(steps[1:]))
+    med = median(steps[1:])
     r = float(steps[0] / med) if med > 0 else (np.inf if steps[0] > 0 else 0.0)
     return bool(steps[0] > ratio * med and steps[0] > 1.0), r
 
@@ -785,7 +783,7 @@ def _prepare(motion: Motion, options: UnrollOptions, means: dict[int, np.ndarray
     if options.tpose == "drop":
         first = 1
     elif options.tpose == "auto":
-        is_t, r = _tpose_from_rotations(R_all, options.tpose_ratio)
+        is_t, r = detect_tpose(motion, options.tpose_ratio)
         if is_t:
             first = 1
             warnings.warn(

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.kinematics import forward_kinematics, kinematics_memo, local_rotations
+from pipeline.kinematics import forward_kinematics, kinematics_memo, local_rotations, pose_steps_deg
 from pipeline.motion import Joint, Motion, Skeleton
 
 _ZXY = ("Zrotation", "Xrotation", "Yrotation")
@@ -93,3 +93,24 @@ def _plain_positions(m: Motion) -> np.ndarray:
                 Rw[jn] = Rw[joint.parent] @ R
                 out[f, jn] = out[f, joint.parent] + Rw[joint.parent] @ t
     return out
+
+
+def test_pose_steps_are_memoised_copies_of_the_geodesic_step_sums() -> None:
+    from scipy.spatial.transform import Rotation
+
+    m = _motion(frames=20)
+    plain = pose_steps_deg(m)
+    # Independent: the angle of the relative rotation between consecutive frames, summed over joints.
+    sk = m.skeleton
+    expected = np.zeros(m.n_frames - 1)
+    for jn, joint in enumerate(sk.joints):
+        cols = [sk.channel_index(jn, c) for c in joint.channels if c.endswith("rotation")]
+        order = "".join(c[0] for c in joint.channels if c.endswith("rotation"))
+        r = Rotation.from_euler(order, m.values[:, cols], degrees=True)
+        expected += np.rad2deg((r[:-1].inv() * r[1:]).magnitude())
+    assert np.allclose(plain, expected, atol=1e-9)
+    with kinematics_memo():
+        first = pose_steps_deg(m)
+        first[:] = -1.0  # a caller editing its result must not change what the next caller gets
+        again = pose_steps_deg(m)
+        assert again.tobytes() == plain.tobytes()

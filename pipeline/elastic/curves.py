@@ -139,7 +139,21 @@ def merged_knots(*knots: np.ndarray) -> np.ndarray:
     if not knots:
         raise ValueError("merged_knots needs at least one knot vector")
     grids = _snap_grids([_check_grid(k, f"knots[{i}]") for i, k in enumerate(knots)])
-    return np.unique(np.concatenate(grids))
+    return _sorted_union(np.concatenate(grids))[0]
+
+
+def _sorted_union(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(values, return_index=True)`` for finite floats: the sorted distinct values, and where each
+    first occurs.
+
+    Why not ``np.unique``: it tests for a masked array through ``np.ma``, which imports ``numpy.ma`` at the first
+    call (10-70 ms of a retime process). Same stable sort and the same equality test, so the same result.
+    """
+    order = np.argsort(values, kind="stable")
+    s = values[order]
+    keep = np.ones(s.shape[0], dtype=bool)
+    keep[1:] = s[1:] != s[:-1]
+    return s[keep], order[keep]
 
 
 def _pieces(*grids: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -162,7 +176,7 @@ def pieces(*knots: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]
     grid ``g`` that contains merged piece ``p``.
     """
     grids = _snap_grids([_check_grid(k, f"knots[{i}]") for i, k in enumerate(knots)])
-    merged = np.unique(np.concatenate(grids))
+    merged = _sorted_union(np.concatenate(grids))[0]
     left = merged[:-1]
     idx = [np.clip(np.searchsorted(g, left, side="right") - 1, 0, g.shape[0] - 2) for g in grids]
     return merged, np.diff(merged), idx
@@ -353,7 +367,7 @@ def act(
     slopes = np.diff(pv) / np.diff(tk)
     # partition in s: all phi values and all q1 knots; is_phi marks points that are phi nodes (exact preimage)
     s_all = np.concatenate([pv, kq])
-    s, first = np.unique(s_all, return_index=True)
+    s, first = _sorted_union(s_all)
     is_phi = first < pv.shape[0]
     j = np.clip(np.searchsorted(pv, s, side="right") - 1, 0, pv.shape[0] - 2)  # phi piece starting at/below s
     t = np.where(

@@ -385,25 +385,32 @@ def euler_filter(
     if F == 0:
         return a.copy(), k, branch
 
+    # Component-major copies (3, F, J): the distances below then sum three contiguous planes, the same
+    # additions in the same order as a sum over the last axis of (F, J, 3), about twice as fast.
+    cands = (np.moveaxis(a, -1, 0).copy(), np.moveaxis(flip, -1, 0).copy())
+
     def wrapped_sq(d: np.ndarray) -> np.ndarray:
         # Squared distance after the best whole-turn shift of every angle: the shift that brings a candidate
-        # nearest the previous frame only depends on the angles modulo 360.
-        return np.sum((d - 360.0 * np.round(d / 360.0)) ** 2, axis=-1)
+        # nearest the previous frame only depends on the angles modulo 360. (d is a temporary: updated in place.)
+        d -= 360.0 * np.round(d / 360.0)
+        d *= d
+        return d[0] + d[1] + d[2]
 
-    cands = np.stack([a, flip], axis=0)  # (2, F, J, 3)
-    # dist[p, q, f - 1, j]: candidate q at frame f against candidate p at frame f - 1.
-    dist = np.stack([np.stack([wrapped_sq(cands[q, 1:] - cands[p, :-1]) for q in (0, 1)]) for p in (0, 1)])
+    def dist(p: int, q: int) -> np.ndarray:
+        """(F - 1, J): candidate q at frame f against candidate p at frame f - 1."""
+        return wrapped_sq(cands[q][:, 1:] - cands[p][:, :-1])
+
     if reference_deg is not None:
         ref = np.asarray(reference_deg, dtype=np.float64)
-        d0 = np.stack([wrapped_sq(cands[q, 0] - ref) for q in (0, 1)])
+        d0 = [wrapped_sq(cands[q][:, 0] - ref.T) for q in (0, 1)]
         branch[0] = (d0[1] < d0[0]) & flippable
     # The branch is a two-state recurrence over frames (ties keep the input branch): branch[f] = after1[f] if
     # branch[f - 1] else after0[f]. Per frame and joint that map is a constant (after0 == after1: the chain
     # restarts there), the identity or a negation, so branch[f] = (value at the last restart r <= f) XOR (parity
     # of the negations in (r, f]): solved for all frames at once with cumulative sums (booleans only, exact).
     if F > 1:
-        after0 = (dist[0, 1] < dist[0, 0]) & flippable  # (F - 1, J): the next branch when the previous is 0
-        after1 = (dist[1, 1] < dist[1, 0]) & flippable  # ... when it is 1
+        after0 = (dist(0, 1) < dist(0, 0)) & flippable  # (F - 1, J): the next branch when the previous is 0
+        after1 = (dist(1, 1) < dist(1, 0)) & flippable  # ... when it is 1
         restart = np.ones((F, J), dtype=bool)
         restart[1:] = after0 == after1
         start_val = branch.astype(bool)  # frame 0's branch
@@ -420,7 +427,10 @@ def euler_filter(
     # angle nearest the previous filtered frame, k_f = k_{f-1} + round((c_{f-1} - c_f) / 360).
     k0 = np.zeros((J, 3)) if reference_deg is None else np.round((ref - chosen[0]) / 360.0)
     steps = np.round((chosen[:-1] - chosen[1:]) / 360.0)
-    kf = np.concatenate([k0[None], k0[None] + np.cumsum(steps, axis=0)], axis=0)
+    kf = np.empty(a.shape)
+    kf[0] = k0
+    np.cumsum(steps, axis=0, out=kf[1:])
+    kf[1:] += k0
     k = kf.astype(np.int64)
     return chosen + 360.0 * kf, k, branch
 

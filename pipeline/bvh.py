@@ -364,24 +364,25 @@ class _Parser:
         start_line = ft_tok.line - 1
         start = sum(len(s) + 1 for s in self.lines[:start_line]) + ft_tok.end
         rest = self.text[start:]
-        tokens = rest.split()
-        n = len(tokens)
         if n_channels == 0:
-            if n:
+            if rest.split():
                 raise self._data_error(
                     start_line, ft_tok.end, 0,
                     lambda t: f"expected no MOTION values (the skeleton has no channels), got {t!r}", "end of file",
                 )
             return np.zeros((frames_declared, 0)), frame_time_s, ft_tok.text
         values = None
-        # float() would also take '1_0', non-ASCII digits and nan/inf; the checks below keep the grammar
-        # strict, and fall back to a token-by-token scan only to locate an error.
-        if rest.isascii() and "_" not in rest:
+        # Whitespace-separated ASCII numbers in one C pass (no list of token strings: half the time of
+        # split + np.array on a 2 MB file). It refuses what Python's float() refuses here (hex, '1_0', '1-2')
+        # and takes the same nan/inf spellings, which the finite check below turns into errors; any refusal
+        # falls back to the token-by-token scan that locates the error. (Whitespace alone would read as [-1.0].)
+        if rest.isascii() and not rest.isspace():
             try:
-                values = np.array(tokens, dtype=np.float64)
+                values = np.fromstring(rest, dtype=np.float64, sep=" ")
             except ValueError:
                 values = None
         if values is None:
+            tokens = rest.split()
             bad = next((i for i, t in enumerate(tokens) if not _NUMBER.fullmatch(t)), None)
             if bad is not None:
                 raise self._data_error(start_line, ft_tok.end, bad, lambda t: f"expected a number, got {t!r}",
@@ -394,7 +395,7 @@ class _Parser:
             where = f"frame {frame + 1}, channel {labels[ch]}"
             raise self._data_error(start_line, ft_tok.end, bad,
                                    lambda t: f"{where}: expected a finite number, got {t!r}", "a finite number")
-        rows, extra = divmod(n, n_channels)
+        rows, extra = divmod(values.size, n_channels)
         if extra:
             raise self._short_row(start_line, ft_tok.end, n_channels, rows, extra)
         if rows != frames_declared:

@@ -374,3 +374,15 @@ def test_parse_benchmark_quick_runs():
     assert proc.returncode == 0, proc.stderr
     assert re.search(r"^parse \(read_bvh.*\): \d+\.\d ms", proc.stdout, re.M), proc.stdout
     assert re.search(r"^write \(write_bvh.*\): \d+\.\d ms", proc.stdout, re.M), proc.stdout
+
+
+def test_motion_numbers_read_as_python_floats_read_them():
+    """Every spelling the grammar takes (signs, exponents, bare points, -0) reads to float()'s value, bit for bit,
+    whatever whitespace separates the values (rows may also wrap over lines)."""
+    head = SMALL.split("MOTION")[0]
+    spellings = ["1.", ".5", "+3", "-0", "0.000", "1E3", "-.25", "1e-7", "123456.789012", "-0.000001"]
+    values = spellings + ["2.5"] * (18 - len(spellings))
+    body = " ".join(values[:9]) + "\r\n\t" + "  ".join(values[9:14]) + "\n" + "\t".join(values[14:]) + "  \n"
+    m = parse_bvh(head + "MOTION\nFrames: 2\nFrame Time: 0.04\n" + body)
+    got = m.values.ravel()
+    assert [v.hex() for v in got] == [float(t).hex() for t in values]

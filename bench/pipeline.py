@@ -10,7 +10,8 @@ Clips: :mod:`pipeline.synth` walks at 120 fps (A: cadence 110 steps/min; B: cade
 seed), truncated to exactly the frame count. synth's skeleton has 21 joints; this script appends 9 bench-only
 joints (four finger bases per hand and a head-top joint, ZXY rotations with small seeded motion) to reach 30, so
 the clips have 30 joints and 93 channels. Targets: under 1 s wall with a warm numba cache, peak RSS under 500 MB.
-The CLI writes the BVH, its sidecar and a USD (``--usd out.usda``); landmarks are the default knee crossings.
+The CLI writes the BVH, its sidecar and a USD (``--usd out.usda``, built in the CLI's USD helper process, whose
+peak RSS is added to the CLI's); landmarks are the default knee crossings.
 """
 
 from __future__ import annotations
@@ -91,18 +92,51 @@ def make_clip(n_frames: int, cadence: float, limp: float, seed: int) -> Motion:
     return extend_to_30_joints(motion, seed)
 
 
-def timed_process(args: list[str], env: dict) -> tuple[float, float]:
-    """(wall s, peak RSS MB) of one process, measured with os.wait4 on that process alone."""
-    t = time.perf_counter()
-    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    err = proc.stderr.read()
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    proc.stderr.close()
-    if proc.returncode != 0:
-        raise RuntimeError(f"{' '.join(map(str, args))} failed ({proc.returncode}):\n{err.decode()}")
-    return wall, usage.ru_maxrss / 1024.0  # Linux: kilobytes
+def timed_process(args: list[str], env: dict, helpers_rss: bool = False) -> tuple[float, float]:
+    """(wall s, peak RSS MB) of one process, and with ``helpers_rss`` of its helper processes too (the CLI's USD
+    helper).
+
+    The process's own peak comes from os.wait4. A helper's is its VmHWM in /proc, read every few ms while it
+    lives (a high-water mark, so the last reading is its peak); the sum of the peaks is reported, an upper bound
+    of the memory the command held at any one time. The readings take CPU from the measured command, so timed
+    runs go without them.
+    """
+    helpers: dict[int, int] = {}  # pid -> VmHWM kB, last reading
+    with tempfile.TemporaryFile() as err_file:
+        t = time.perf_counter()
+        proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=err_file)
+        while True:
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG if helpers_rss else 0)
+            if pid:
+                break
+            for child in _children(proc.pid):
+                hwm = _vm_hwm_kb(child)
+                if hwm is not None:
+                    helpers[child] = hwm
+            time.sleep(0.004)
+        wall = time.perf_counter() - t
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode != 0:
+            err_file.seek(0)
+            raise RuntimeError(f"{' '.join(map(str, args))} failed ({proc.returncode}):\n{err_file.read().decode()}")
+    return wall, (usage.ru_maxrss + sum(helpers.values())) / 1024.0  # Linux: kilobytes
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        return [int(x) for x in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+def _vm_hwm_kb(pid: int) -> int | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    except (OSError, ValueError):
+        pass
+    return None
 
 
 IMPORT_CLI = "import pipeline.cli"
@@ -202,12 +236,20 @@ def main(argv: list[str] | None = None) -> int:
         aot_state = "ahead-of-time kernels (make install)" if aot.load() is not None else "numba (no current AOT build)"
         timed_process(cli_args, env)  # warm the cache
         warm_runs = 1 if args.quick else WARM_RUNS
-        warm = [timed_process(cli_args, env) for _ in range(warm_runs)]
-        best_wall = min(w for w, _ in warm)
-        peak = max(r for _, r in warm)
+        # Interleaved with the warm runs (this VM's speed drifts): the same command with the USD export in the CLI
+        # process (no helper process), which shows what the helper saves.
+        warm, inproc = [], []
+        for _ in range(warm_runs):
+            warm.append(timed_process(cli_args, env)[0])
+            if warm_runs > 1:
+                inproc.append(timed_process(cli_args, dict(env, ELASTIC_MOCAP_USD_HELPER="0")))
+        best_wall = min(warm)
+        peak = timed_process(cli_args, env, helpers_rss=True)[1]  # one more run, for the CLI + helper peak RSS
         rows.append((f"warm, best of {warm_runs}", best_wall, peak))
         if warm_runs > 1:
-            rows.append((f"warm, all {warm_runs} runs", float(np.median([w for w, _ in warm])), peak))
+            rows.append((f"warm, all {warm_runs} runs", float(np.median(warm)), peak))
+            rows.append((f"warm, USD in-process, best of {warm_runs}", min(w for w, _ in inproc),
+                         max(r for _, r in inproc)))
         outputs = {p.name: p.stat().st_size for p in tmp.iterdir() if p.name.startswith("out")}
 
         print("\nelastic-mocap retime process")
@@ -218,7 +260,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  targets: wall < {TARGET_WALL_S:.1f} s warm, peak RSS < {TARGET_RSS_MB:.0f} MB; the warm rows use "
               f"{aot_state}")
         print("  outputs: " + ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in sorted(outputs.items())))
-        print("  warm runs, s: " + " ".join(f"{w:.3f}" for w, _ in warm))
+        print("  warm runs, s: " + " ".join(f"{w:.3f}" for w in warm))
+        print("  the warm rows' USD is built in the CLI's helper process (pipeline.usd_helper), except in the USD "
+              "in-process row (ELASTIC_MOCAP_USD_HELPER=0); their peak RSS is the CLI's plus the helper's, read in one"
+              " more run")
         if len(rows) > 2:
             print(f"  cold / warm = {rows[0][1] / best_wall:.1f}x; numba warm / warm = {rows[1][1] / best_wall:.2f}x")
 

@@ -7,6 +7,7 @@ Set ``ELASTIC_MOCAP_DEBUG=1`` to see the traceback of a user error.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import functools
 import gc
 import json
@@ -221,10 +222,35 @@ def _progress(quiet: bool):
     return lambda msg: click.echo(f"[elastic-mocap] {msg}", err=True)
 
 
-def _usd_path(value: Path | None) -> Path | None:
-    if value is not None and value.suffix.lower() not in (".usda", ".usdc", ".usd"):
+def _usd_path(value: Path | None) -> tuple[Path | None, str]:
+    """``--usd``'s path, checked, and the format its extension means (``usda`` when there is none)."""
+    if value is None:
+        return None, "usda"
+    ext = value.suffix.lower()
+    if ext not in (".usda", ".usdc", ".usd"):
         raise click.BadParameter("must end in .usda, .usdc or .usd", param_hint="--usd")
-    return value
+    return value, "usda" if ext == ".usda" else "usdc"
+
+
+@contextlib.contextmanager
+def _config_and_usd_helper(config_path: Path | None, usd_out: Path | None):
+    """The command's config, and a USD helper process (:mod:`pipeline.usd_helper`) if the command writes USD.
+
+    The helper is forked before anything imports numpy (as soon as ``--usd`` is seen, else once the config says
+    ``export.usd``) and stopped when the command ends. ``ELASTIC_MOCAP_USD_HELPER=0`` exports in-process.
+    """
+    from pipeline.usd_helper import UsdHelper
+
+    enabled = os.environ.get("ELASTIC_MOCAP_USD_HELPER", "1") != "0"
+    helper = UsdHelper.start(max_requests=1) if enabled and usd_out is not None else None  # a job makes one USD
+    try:
+        cfg = _load(config_path)
+        if helper is None and enabled and cfg.export.usd:
+            helper = UsdHelper.start(max_requests=1)
+        yield cfg, helper
+    finally:
+        if helper is not None:
+            helper.close()
 
 
 @main.command(context_settings=CONTEXT)
@@ -255,16 +281,16 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --usd out.usda --warp-out warp.csv
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --start 1.0 --end 4.5 --config configs/retime.yaml
     """
-    from pipeline.run import retime_job, write_outputs
+    usd_out, usd_format = _usd_path(usd_out)
+    with _config_and_usd_helper(config_path, usd_out) as (cfg, helper):
+        from pipeline.run import retime_job, write_outputs
 
-    gc.freeze()  # the imported modules live as long as the process: the collector need not rescan them
-    cfg = _load(config_path)
-    usd_out = _usd_path(usd_out)
-    res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
-                     progress=_progress(quiet))
-    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
-    for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out):
-        click.echo(str(p))
+        gc.freeze()  # the imported modules live as long as the process: the collector need not rescan them
+        res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
+                         progress=_progress(quiet), usd_format=usd_format, usd_helper=helper)
+        usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
+        for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out):
+            click.echo(str(p))
     m = res.record["match"]
     if m["residual_frames"]:
         worst = max(abs(x) for x in m["residual_ms"])
@@ -293,15 +319,15 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
       elastic-mocap blend walk.bvh tired_walk.bvh --tau 0.5 -o half_tired.bvh
       elastic-mocap blend a.bvh b.bvh --tau 0.3 --method elastic -o out.bvh --usd out.usda
     """
-    from pipeline.run import blend_job, write_outputs
+    usd_out, usd_format = _usd_path(usd_out)
+    with _config_and_usd_helper(config_path, usd_out) as (cfg, helper):
+        from pipeline.run import blend_job, write_outputs
 
-    cfg = _load(config_path)
-    usd_out = _usd_path(usd_out)
-    res = blend_job(clip_a, clip_b, cfg, tau=tau, method=method, usd=usd_out is not None or None,
-                    progress=_progress(quiet))
-    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
-    for p in write_outputs(res, output, usd_path=usd_path):
-        click.echo(str(p))
+        res = blend_job(clip_a, clip_b, cfg, tau=tau, method=method, usd=usd_out is not None or None,
+                        progress=_progress(quiet), usd_format=usd_format, usd_helper=helper)
+        usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
+        for p in write_outputs(res, output, usd_path=usd_path):
+            click.echo(str(p))
 
 
 @main.command(context_settings=CONTEXT)

@@ -15,6 +15,7 @@ import warnings
 from collections.abc import Callable, Iterator, MutableMapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -38,6 +39,10 @@ from pipeline.metrics import guess_unit
 from pipeline.motion import Motion
 from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
 from pipeline.unroll import JointCurve, UnrollOptions, joint_energy_shares, unroll_pair
+from pipeline.usd import USDC_MAGIC
+
+if TYPE_CHECKING:
+    from pipeline.usd_helper import UsdHelper
 
 Progress = Callable[[str], None]
 
@@ -215,11 +220,16 @@ def _sidecar(kind: str, cfg: Config, record: dict) -> bytes:
     return (json.dumps(meta, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()
 
 
-def _usd(output: JobOutput, fmt: str = "usda") -> bytes:
+def _usd(output: JobOutput, fmt: str = "usda", helper: UsdHelper | None = None) -> bytes | Callable[[], bytes]:
+    """The USD bytes of a job's motion; with a ``helper``, a function that waits for the helper's bytes (a lazy
+    role of :class:`Files`: the helper builds the layer while the caller formats the BVH)."""
+    kwargs = {"fmt": fmt, "meters_per_unit": output.meters_per_unit, "metadata": output.record,
+              "up_axis": output.up_axis}
+    if helper is not None:
+        return helper.submit(output.motion, **kwargs)
     from pipeline.usd import usd_bytes
 
-    return usd_bytes(output.motion, fmt=fmt, meters_per_unit=output.meters_per_unit, metadata=output.record,
-                     up_axis=output.up_axis)
+    return usd_bytes(output.motion, **kwargs)
 
 
 def retime_job(
@@ -231,14 +241,18 @@ def retime_job(
     start_s: float | None = None,
     end_s: float | None = None,
     progress: Progress | None = None,
+    usd_format: str = "usda",
+    usd_helper: UsdHelper | None = None,
 ) -> JobOutput:
     """Retime ``clip`` (B) onto ``reference`` (A): B's steps land where A's do, at A's frame rate.
 
-    Returns the files ``bvh``, ``sidecar``, ``warp`` (JSON) and, with ``usd`` (default ``export.usd``), ``usd``.
+    Returns the files ``bvh``, ``sidecar``, ``warp`` (JSON) and, with ``usd`` (default ``export.usd``), ``usd``
+    in ``usd_format`` (``usda`` or ``usdc``), built by ``usd_helper`` if one is given.
     ``start_s``/``end_s`` crop the output to that part of A's timeline.
     """
     with kinematics_memo():  # unroll and landmarks both need each clip's kinematics: compute them once
-        return _retime_job(reference, clip, cfg, usd=usd, start_s=start_s, end_s=end_s, progress=progress)
+        return _retime_job(reference, clip, cfg, usd=usd, start_s=start_s, end_s=end_s, progress=progress,
+                           usd_format=usd_format, usd_helper=usd_helper)
 
 
 def _retime_job(
@@ -250,6 +264,8 @@ def _retime_job(
     start_s: float | None,
     end_s: float | None,
     progress: Progress | None,
+    usd_format: str,
+    usd_helper: UsdHelper | None,
 ) -> JobOutput:
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
@@ -296,15 +312,15 @@ def _retime_job(
     say("export")
     t = time.perf_counter()
     b_frames = warp + cb.first_frame
-    files = Files({
-        "bvh": format_bvh(out, cfg.export.precision).encode(),
-        "sidecar": _sidecar("retime", cfg, record),
-        "warp": lambda: warp_table_bytes(warp_table(b_frames, ca.frame_time_s, cb.frame_time_s, a_frames=a_frames),
-                                         Path("w.json")),
-    })  # fmt: skip
+    files = Files({})
     result = JobOutput(files, record, out, m, times, mpu, cfg.landmarks.up_axis)
-    if cfg.export.usd if usd is None else usd:
-        files["usd"] = _usd(result)
+    usd_role = _usd(result, usd_format, usd_helper) if (cfg.export.usd if usd is None else usd) else None
+    files["bvh"] = format_bvh(out, cfg.export.precision).encode()
+    files["sidecar"] = _sidecar("retime", cfg, record)
+    files["warp"] = lambda: warp_table_bytes(warp_table(b_frames, ca.frame_time_s, cb.frame_time_s,
+                                                        a_frames=a_frames), Path("w.json"))  # fmt: skip
+    if usd_role is not None:
+        files["usd"] = usd_role
     times["export"] = time.perf_counter() - t
     times["total"] = time.perf_counter() - t0
     return result
@@ -319,10 +335,14 @@ def blend_job(
     method: str | None = None,
     usd: bool | None = None,
     progress: Progress | None = None,
+    usd_format: str = "usda",
+    usd_helper: UsdHelper | None = None,
     _pair: tuple[Motion, Motion, JointCurve, JointCurve, np.ndarray, np.ndarray, dict] | None = None,
     _matches: dict[str, MatchResult] | None = None,
 ) -> JobOutput:
-    """Blend A and B at ``tau`` (default ``blend.tau``) with ``method`` (default ``blend.method``)."""
+    """Blend A and B at ``tau`` (default ``blend.tau``) with ``method`` (default ``blend.method``).
+
+    The files and the USD options are :func:`retime_job`'s, without the warp table."""
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
     tau = cfg.blend.tau if tau is None else float(tau)
@@ -346,13 +366,13 @@ def blend_job(
     record = {
         "clip_a": str(a.source), "clip_b": str(b.source), "landmarks": lm_record, **res.summary(),
     }
-    files = {
-        "bvh": format_bvh(res.motion, cfg.export.precision).encode(),
-        "sidecar": _sidecar("blend", cfg, record),
-    }
+    files = Files({})
     result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis)
-    if cfg.export.usd if usd is None else usd:
-        files["usd"] = _usd(result)
+    usd_role = _usd(result, usd_format, usd_helper) if (cfg.export.usd if usd is None else usd) else None
+    files["bvh"] = format_bvh(res.motion, cfg.export.precision).encode()
+    files["sidecar"] = _sidecar("blend", cfg, record)
+    if usd_role is not None:
+        files["usd"] = usd_role
     result.timings_s["total"] = time.perf_counter() - t0
     return result
 
@@ -374,7 +394,8 @@ def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Pa
                   warp_path: str | Path | None = None) -> list[Path]:
     """Write a job's files: the BVH, its ``.json`` sidecar, and the USD / warp table if asked for.
 
-    A binary USD path (``.usdc``, ``.usd``) has the stage rebuilt in that format.
+    A USD path whose format (``.usda`` text; ``.usdc``, ``.usd`` binary) differs from the job's has the stage
+    rebuilt in that format.
 
     Every file's bytes are made before anything is written, each write is atomic, and if one write fails the
     files this call already wrote are removed again: a failure leaves no partial set of outputs.
@@ -388,7 +409,10 @@ def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Pa
         if "usd" not in output.files:
             raise ValueError("no USD was produced for this job")
         binary = Path(usd_path).suffix.lower() in (".usdc", ".usd")
-        plan.append((Path(usd_path), _usd(output, "usdc") if binary else output.files["usd"]))
+        data = output.files["usd"]
+        if binary != data.startswith(USDC_MAGIC):
+            data = _usd(output, "usdc" if binary else "usda")
+        plan.append((Path(usd_path), data))
     if warp_path is not None and "warp" in output.files:
         data = output.files["warp"]
         if Path(warp_path).suffix.lower() == ".csv":

@@ -64,10 +64,12 @@ import numpy as np
 from pipeline.atomic import write_bytes_atomic
 from pipeline.motion import Motion
 
-__all__ = ["export_usd", "usd_bytes", "joint_paths", "sanitize_identifier", "stage_fps", "USD_FORMATS"]
+__all__ = ["export_usd", "usd_bytes", "joint_paths", "sanitize_identifier", "stage_fps", "USD_FORMATS", "USDC_MAGIC"]
 
 #: File extensions we write, and the Sdf file format each one means (``.usd`` is binary crate by default).
 USD_FORMATS = {".usda": "usda", ".usdc": "usdc", ".usd": "usdc"}
+#: The first bytes of a binary (crate) file.
+USDC_MAGIC = b"PXR-USDC"
 
 #: Name of the SkelRoot prim (also the stage's defaultPrim).
 ROOT_PRIM = "Motion"

@@ -354,19 +354,26 @@ def forward_kinematics(motion: Motion) -> Pose:
 
 def _forward_kinematics(motion: Motion) -> Pose:
     sk = motion.skeleton
-    R_loc = local_rotations(motion)
-    t_loc = local_translations(motion)
+    # Joint-major copies, (J, 3, 3, F) and (J, 3, F): every matrix entry of a joint is one contiguous row over the
+    # frames, so each product below is a few long vector operations. numpy's stacked 3 x 3 products (one small
+    # matrix product per frame) took twice as long on 2000 frames x 30 joints.
+    R_loc = np.ascontiguousarray(np.moveaxis(local_rotations(motion), 0, -1))
+    t_loc = np.ascontiguousarray(np.moveaxis(local_translations(motion), 0, -1))
     R_w = np.empty_like(R_loc)
     p_w = np.empty_like(t_loc)
     for jn, joint in enumerate(sk.joints):
         p = joint.parent
         if p < 0:
-            R_w[:, jn] = R_loc[:, jn]
-            p_w[:, jn] = t_loc[:, jn]
-        else:
-            R_w[:, jn] = R_w[:, p] @ R_loc[:, jn]
-            p_w[:, jn] = p_w[:, p] + np.einsum("fab,fb->fa", R_w[:, p], t_loc[:, jn])
-    return Pose(positions=p_w, rotations=R_w)
+            R_w[jn] = R_loc[jn]
+            p_w[jn] = t_loc[jn]
+            continue
+        A, B, t = R_w[p], R_loc[jn], t_loc[jn]
+        for i in range(3):
+            for k in range(3):
+                R_w[jn, i, k] = A[i, 0] * B[0, k] + A[i, 1] * B[1, k] + A[i, 2] * B[2, k]
+            p_w[jn, i] = p_w[p, i] + (A[i, 0] * t[0] + A[i, 1] * t[1] + A[i, 2] * t[2])
+    return Pose(positions=np.ascontiguousarray(np.moveaxis(p_w, -1, 0)),
+                rotations=np.ascontiguousarray(np.moveaxis(R_w, -1, 0)))
 
 
 def end_site_positions(motion: Motion, pose: Pose | None = None) -> np.ndarray:

@@ -372,22 +372,24 @@ class _Parser:
                 )
             return np.zeros((frames_declared, 0)), frame_time_s, ft_tok.text
         values = None
-        # Whitespace-separated ASCII numbers in one C pass (no list of token strings: half the time of
-        # split + np.array on a 2 MB file). It refuses what Python's float() refuses here (hex, '1_0', '1-2')
-        # and takes the same nan/inf spellings, which the finite check below turns into errors; any refusal
-        # falls back to the token-by-token scan that locates the error. (Whitespace alone would read as [-1.0].)
-        if rest.isascii() and not rest.isspace():
-            try:
-                values = np.fromstring(rest, dtype=np.float64, sep=" ")
-            except ValueError:
-                values = None
+        plain = rest.isascii() and "_" not in rest
+        if plain and not rest.isspace():  # (numpy reads whitespace alone as [-1.0])
+            values = _finite_numbers(rest)
         if values is None:
             tokens = rest.split()
-            bad = next((i for i, t in enumerate(tokens) if not _NUMBER.fullmatch(t)), None)
-            if bad is not None:
-                raise self._data_error(start_line, ft_tok.end, bad, lambda t: f"expected a number, got {t!r}",
-                                       "a number")
-            values = np.array(tokens, dtype=np.float64)  # strict numbers, separated by non-ASCII whitespace
+            # float() would also take '1_0', non-ASCII digits and nan/inf; the checks below keep the grammar
+            # strict, and fall back to a token-by-token scan only to locate an error.
+            if plain:
+                try:
+                    values = np.array(tokens, dtype=np.float64)
+                except ValueError:
+                    values = None
+            if values is None:
+                bad = next((i for i, t in enumerate(tokens) if not _NUMBER.fullmatch(t)), None)
+                if bad is not None:
+                    raise self._data_error(start_line, ft_tok.end, bad, lambda t: f"expected a number, got {t!r}",
+                                           "a number")
+                values = np.array(tokens, dtype=np.float64)  # strict numbers, separated by non-ASCII whitespace
         finite = np.isfinite(values)
         if not finite.all():
             bad = int(np.argmin(finite))
@@ -445,6 +447,23 @@ class _Parser:
                 return BVHError(f"frame {rows + 1}: expected {n_channels} values, got {extra}",
                                 path=self.source, line=line, column=col, expected=expected)
         raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _finite_numbers(text: str) -> np.ndarray | None:
+    """The whitespace-separated numbers of ASCII ``text`` in one C pass, or None unless every token is a number
+    and every number is finite (the caller then reads the tokens one by one, which also locates any error).
+
+    Why: half the time of ``str.split`` and ``np.array`` on the 2 MB MOTION block of a 2000-frame clip. Where it
+    returns an array, its values are those ``float()`` gives the tokens; what it refuses (hex, '1-2', junk) or
+    reads as NaN or infinity (``nan(...)`` too) goes to the caller's token-by-token path, so errors read as before.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)  # numpy < 2 warns and returns what it read so far
+        try:
+            values = np.fromstring(text, dtype=np.float64, sep=" ")
+        except (ValueError, DeprecationWarning):
+            return None
+    return values if np.isfinite(values).all() else None
 
 
 def _after(tok: _Tok) -> _Tok:

@@ -115,6 +115,7 @@ CASES = [
     ("underscore-number", edit({19: "1 2 3 1_0 20 30 -1 -2 -3"}), 19, 7, r"expected a number, got '1_0'"),
     ("hex-number", edit({19: "1 2 3 0x10 20 30 -1 -2 -3"}), 19, 7, r"expected a number, got '0x10'"),
     ("glued-numbers", edit({20: "4 5 6 40 50 60 -4 -5-6"}), 20, 19, r"expected a number, got '-5-6'"),
+    ("msvc-nan", edit({20: "4 5 6 40 50 60 -4 -5 -nan(ind)"}), 20, 22, r"expected a number, got '-nan\(ind\)'"),
     ("non-ascii-digit", edit({19: "1 2 3 10 \u0662\u0660 30 -1 -2 -3"}), 19, 10, r"expected a number, got"),
     ("nul-in-row", edit({19: "1 2 3 10 20\x00 30 -1 -2 -3"}), 19, 10, r"expected a number, got '20\\x00'"),
     ("short-row-middle", edit(insert={19: "7 8 9 70 80 -7 -8 -9"}), 20, 1, r"frame 2: expected 9 values, got 8"),

@@ -43,16 +43,28 @@ def _gone(pid: int) -> bool:
     return False
 
 
-def test_helper_bytes_equal_the_in_process_export_and_it_is_reaped():
+def _no_in_process_export(monkeypatch) -> None:
+    """From here on this process cannot export (the helper, forked before, keeps the real function)."""
+    import pipeline.usd
+
+    def refuse(*_a, **_k):
+        raise AssertionError("exported in-process")
+
+    monkeypatch.setattr(pipeline.usd, "usd_bytes", refuse)
+
+
+def test_helper_bytes_equal_the_in_process_export_and_it_is_reaped(monkeypatch):
     m = _motion()
+    expected = {fmt: usd_bytes(m, fmt=fmt, **KW) for fmt in ("usda", "usdc")}
     with UsdHelper.start() as helper:
         assert helper is not None
+        _no_in_process_export(monkeypatch)
         text = helper.submit(m, **KW)
-        assert text() == usd_bytes(m, **KW)
+        assert text() == expected["usda"]
         assert text() is text()  # made once
         crate = helper.submit(m, fmt="usdc", **KW)()  # a second request to the same helper
         assert crate.startswith(USDC_MAGIC)
-        assert crate == usd_bytes(m, fmt="usdc", **KW)
+        assert crate == expected["usdc"]
         pid = helper.pid
     assert helper.closed and _gone(pid)
 
@@ -105,6 +117,26 @@ def test_a_dead_helper_gives_the_in_process_bytes(when: str):
     assert _gone(helper.pid)
 
 
+def test_a_read_after_close_or_an_unpicklable_request_exports_in_process():
+    m = _motion()
+    helper = UsdHelper.start()
+    assert helper is not None
+    pending = helper.submit(m, **KW)
+    helper.close()
+    with open(os.devnull, "rb") as f1, open(__file__, "rb") as f2:  # may take the closed pipes' numbers
+        assert f1.fileno() > 0 and f2.fileno() > 0
+        assert pending() == usd_bytes(m, **KW)
+
+    class LocalMotion(Motion):  # a local class cannot be pickled
+        pass
+
+    local = LocalMotion(m.skeleton, m.values, m.frame_time_s, source=m.source)
+    with UsdHelper.start() as helper:
+        assert helper.submit(local, **KW)() == usd_bytes(m, **KW)
+        assert not helper.closed  # the helper itself did not fail: the next request goes to it
+        assert helper.submit(m, **KW)() == usd_bytes(m, **KW)
+
+
 def test_closing_a_helper_that_never_answered_stops_it():
     helper = UsdHelper.start()
     assert helper is not None
@@ -149,6 +181,36 @@ def test_cli_with_usd_writes_the_in_process_bytes_without_loading_usd_core(clips
     assert sorted(outputs["1"]) == ["o.bvh", "o.bvh.json", "o.usda"]
     assert outputs["1"] == outputs["0"]
     assert outputs["1"]["o.usda"].startswith(b"#usda 1.0")
+
+
+def _children() -> set[int]:
+    tid = os.getpid()
+    return {int(x) for x in Path(f"/proc/{tid}/task/{tid}/children").read_text().split()}
+
+
+def test_cli_with_export_usd_in_the_config_uses_the_helper_too(clips, tmp_path):
+    cfg = tmp_path / "usd.yaml"
+    cfg.write_text("export:\n  usd: true\n")
+    lines = _cli(["retime", "-q", "--config", str(cfg), "--reference", str(clips / "a.bvh"), str(clips / "b.bvh"),
+                  "-o", str(tmp_path / "o.bvh")])  # fmt: skip
+    assert lines[-1] == "PXR_LOADED False"
+    assert (tmp_path / "o.usda").read_bytes().startswith(b"#usda 1.0")
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads the child list from /proc")
+def test_a_failed_job_leaves_no_helper_behind(clips, tmp_path):
+    from click.testing import CliRunner
+
+    from pipeline.cli import main
+
+    bad = tmp_path / "bad.bvh"
+    bad.write_text("HIERARCHY\nROOT Hips\n{\n")
+    before = _children()
+    res = CliRunner().invoke(main, ["retime", "-q", "--reference", str(clips / "a.bvh"), str(bad),
+                                    "-o", str(tmp_path / "o.bvh"), "--usd", str(tmp_path / "o.usda")])  # fmt: skip
+    assert res.exit_code == 1, res.output
+    assert _children() <= before
+    assert not list(tmp_path.glob("o.*"))
 
 
 def test_cli_binary_usd_through_the_helper_is_a_crate_made_once(clips, tmp_path):

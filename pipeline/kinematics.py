@@ -264,17 +264,18 @@ def _local_rotations(motion: Motion) -> np.ndarray:
     return _per_rotation_order(motion, euler_to_matrix, (3, 3))
 
 
-def pose_steps_deg(motion: Motion) -> np.ndarray:
+def pose_steps_deg(motion: Motion, rotations: np.ndarray | None = None) -> np.ndarray:
     """Pose step from each frame to the next, ``(F - 1,)`` degrees: the sum over joints of the geodesic angle
     (:func:`rotation_angle_between`) between the two frames' local rotations.
 
-    Branch-free (an Euler flip or a whole turn is no step). Computed once per motion inside
-    :func:`kinematics_memo`: unroll and the landmark detector both test frame 0 for a T-pose with it.
+    Branch-free (an Euler flip or a whole turn is no step). ``rotations``: the motion's :func:`local_rotations`
+    if the caller has them. Computed once per motion inside :func:`kinematics_memo`: unroll and the landmark
+    detector both test frame 0 for a T-pose with it.
     """
     hit = _memo_get("pose_steps_deg", motion)
     if hit is not None:
         return hit.copy()
-    R = local_rotations(motion)
+    R = local_rotations(motion) if rotations is None else rotations
     out = np.rad2deg(rotation_angle_between(R[:-1], R[1:]).sum(axis=1))
     _memo_put("pose_steps_deg", motion, out.copy())
     return out

@@ -402,7 +402,7 @@ def euler_filter(
 
     if reference_deg is not None:
         ref = np.asarray(reference_deg, dtype=np.float64)
-        d0 = [wrapped_sq(cands[q][:, 0] - ref.T) for q in (0, 1)]
+        d0 = [wrapped_sq(cands[q][:, 0] - np.broadcast_to(ref, (J, 3)).T) for q in (0, 1)]
         branch[0] = (d0[1] < d0[0]) & flippable
     # The branch is a two-state recurrence over frames (ties keep the input branch): branch[f] = after1[f] if
     # branch[f - 1] else after0[f]. Per frame and joint that map is a constant (after0 == after1: the chain
@@ -749,7 +749,10 @@ def detect_tpose(motion: Motion, ratio: float = 10.0) -> tuple[bool, float]:
     (branch-free). Frame 0 is a T-pose when its step to frame 1 exceeds ``ratio`` times the median step of the
     other frames and one degree.
     """
-    steps = pose_steps_deg(motion)
+    return _tpose_from_steps(pose_steps_deg(motion), ratio)
+
+
+def _tpose_from_steps(steps: np.ndarray, ratio: float) -> tuple[bool, float]:
     if steps.shape[0] < 2:
         return False, 0.0
     med = median(steps[1:])
@@ -793,7 +796,7 @@ def _prepare(motion: Motion, options: UnrollOptions, means: dict[int, np.ndarray
     if options.tpose == "drop":
         first = 1
     elif options.tpose == "auto":
-        is_t, r = detect_tpose(motion, options.tpose_ratio)
+        is_t, r = _tpose_from_steps(pose_steps_deg(motion, R_all), options.tpose_ratio)
         if is_t:
             first = 1
             warnings.warn(

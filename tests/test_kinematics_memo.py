@@ -95,8 +95,10 @@ def _plain_positions(m: Motion) -> np.ndarray:
     return out
 
 
-def test_pose_steps_are_memoised_copies_of_the_geodesic_step_sums() -> None:
+def test_pose_steps_are_memoised_copies_of_the_geodesic_step_sums(monkeypatch) -> None:
     from scipy.spatial.transform import Rotation
+
+    import pipeline.kinematics as kin
 
     m = _motion(frames=20)
     plain = pose_steps_deg(m)
@@ -109,8 +111,14 @@ def test_pose_steps_are_memoised_copies_of_the_geodesic_step_sums() -> None:
         r = Rotation.from_euler(order, m.values[:, cols], degrees=True)
         expected += np.rad2deg((r[:-1].inv() * r[1:]).magnitude())
     assert np.allclose(plain, expected, atol=1e-9)
+    calls = []
+    real = kin.rotation_angle_between
+    monkeypatch.setattr(kin, "rotation_angle_between", lambda a, b: calls.append(1) or real(a, b))
     with kinematics_memo():
         first = pose_steps_deg(m)
         first[:] = -1.0  # a caller editing its result must not change what the next caller gets
-        again = pose_steps_deg(m)
+        again = pose_steps_deg(m, local_rotations(m))
         assert again.tobytes() == plain.tobytes()
+    assert len(calls) == 1  # computed once inside the block
+    pose_steps_deg(m)
+    assert len(calls) == 2  # and again outside it

@@ -115,6 +115,58 @@ def test_filter_recovers_a_continuous_path_through_both_branches(order):
     assert np.max(np.abs(cand + 360 * k[:, 0] - filt[:, 0])) < 1e-9
 
 
+def _filter_one_frame_at_a_time(a: np.ndarray, orders: list[str], ref: np.ndarray | None):
+    """euler_filter's rule applied frame by frame in plain Python floats: candidate q at frame f is compared with
+    the chosen candidate of frame f - 1 (angles modulo 360), the flip wins only if strictly nearer, whole turns
+    follow the previous frame."""
+
+    def wsq(x, y):
+        return sum(((xi - yi) - 360.0 * round((xi - yi) / 360.0)) ** 2 for xi, yi in zip(x, y, strict=True))
+
+    F, J = a.shape[:2]
+    out = np.zeros_like(a)
+    branch = np.zeros((F, J), dtype=np.int8)
+    for j, order in enumerate(orders):
+        flippable = len(order) == 3 and (len(set(order)) == 3 or (order[0] == order[2] != order[1]))
+        cands = [[list(map(float, a[f, j])), list(map(float, euler_flip(a[f, j], order)))
+                  if flippable else list(map(float, a[f, j]))] for f in range(F)]  # fmt: skip
+        prev, turns = None, [0.0, 0.0, 0.0]
+        for f in range(F):
+            b = 0
+            against = prev if f else (None if ref is None else list(map(float, ref[j])))
+            if against is not None and flippable and wsq(cands[f][1], against) < wsq(cands[f][0], against):
+                b = 1
+            c = cands[f][b]
+            if f == 0:
+                r0 = c if ref is None else list(ref[j])  # without a reference frame 0 keeps its turns
+                turns = [float(round((r - x) / 360.0)) for r, x in zip(r0, c, strict=True)]
+            else:
+                turns = [k + float(round((p - x) / 360.0)) for k, p, x in zip(turns, prev, c, strict=True)]
+            out[f, j] = [x + 360.0 * k for x, k in zip(c, turns, strict=True)]
+            branch[f, j], prev = b, c
+    return out, branch
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_filter_equals_the_frame_by_frame_rule_bitwise(seed):
+    rng = np.random.default_rng(seed)
+    orders = ["ZXY", "XYZ", "ZYX", "ZXZ", "XYX", "YZX", "XZY", "YXZ", "XXY"]  # XXY: no second branch
+    F = [1, 2, 60, 60, 60, 60][seed]
+    a = np.cumsum(rng.normal(scale=[5.0, 40.0, 90.0, 150.0, 60.0, 20.0][seed], size=(F, len(orders), 3)), axis=0)
+    if seed % 2:
+        a = np.round(a / 45.0) * 45.0  # exact ties between the branches
+    ref = None if seed in (0, 2) else rng.uniform(-400.0, 400.0, size=(len(orders), 3))
+    filt, k, branch = euler_filter(a, orders, reference_deg=ref)
+    want, want_branch = _filter_one_frame_at_a_time(a, orders, ref)
+    assert np.array_equal(branch, want_branch)
+    assert np.array_equal(filt, want)
+    assert np.array_equal(k, np.round((filt - np.where(branch[..., None] == 1, _flips(a, orders), a)) / 360.0))
+
+
+def _flips(a: np.ndarray, orders: list[str]) -> np.ndarray:
+    return np.stack([a[:, j] if o == "XXY" else euler_flip(a[:, j], o) for j, o in enumerate(orders)], axis=1)
+
+
 def test_filter_keeps_frame_zero_and_is_pure():
     x = np.array([[[10.0, 20.0, 30.0]], [[10.0 + 360, 20.0, 30.0 - 720]]])
     before = x.copy()

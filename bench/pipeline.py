@@ -96,10 +96,11 @@ def timed_process(args: list[str], env: dict, helpers_rss: bool = False) -> tupl
     """(wall s, peak RSS MB) of one process, and with ``helpers_rss`` of its helper processes too (the CLI's USD
     helper).
 
-    The process's own peak comes from os.wait4. A helper's is its VmHWM in /proc, read every few ms while it
-    lives (a high-water mark, so the last reading is its peak); the sum of the peaks is reported, an upper bound
-    of the memory the command held at any one time. The readings take CPU from the measured command, so timed
-    runs go without them.
+    The process's own peak comes from os.wait4 (Linux reports the larger of its own and its reaped children's,
+    so if a helper outgrew the CLI, its peak is counted twice). A helper's is its VmHWM in /proc, read every few
+    ms while it lives (a high-water mark: the last reading is its peak, up to what it allocated in its last few
+    ms). The sum of the peaks is reported, an upper bound of the memory the command held at any one time. The
+    readings take CPU from the measured command, so timed runs go without them.
     """
     helpers: dict[int, int] = {}  # pid -> VmHWM kB, last reading
     with tempfile.TemporaryFile() as err_file:
@@ -123,6 +124,7 @@ def timed_process(args: list[str], env: dict, helpers_rss: bool = False) -> tupl
 
 
 def _children(pid: int) -> list[int]:
+    """Process ids of ``pid``'s children (Linux /proc; empty elsewhere or once it has exited)."""
     try:
         return [int(x) for x in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
     except OSError:
@@ -130,6 +132,7 @@ def _children(pid: int) -> list[int]:
 
 
 def _vm_hwm_kb(pid: int) -> int | None:
+    """Peak resident set size of a live process in kB (VmHWM), None if it has gone."""
     try:
         for line in Path(f"/proc/{pid}/status").read_text().splitlines():
             if line.startswith("VmHWM:"):

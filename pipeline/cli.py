@@ -14,13 +14,17 @@ import json
 import os
 import sys
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from pipeline import __version__
+
+if TYPE_CHECKING:
+    from pipeline.config import Config
+    from pipeline.usd_helper import UsdHelper
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 110}
 
@@ -233,7 +237,7 @@ def _usd_path(value: Path | None) -> tuple[Path | None, str]:
 
 
 @contextlib.contextmanager
-def _config_and_usd_helper(config_path: Path | None, usd_out: Path | None):
+def _config_and_usd_helper(config_path: Path | None, usd_out: Path | None) -> Iterator[tuple[Config, UsdHelper | None]]:
     """The command's config, and a USD helper process (:mod:`pipeline.usd_helper`) if the command writes USD.
 
     The helper is forked before anything imports numpy (as soon as ``--usd`` is seen, else once the config says

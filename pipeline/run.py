@@ -220,16 +220,31 @@ def _sidecar(kind: str, cfg: Config, record: dict) -> bytes:
     return (json.dumps(meta, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()
 
 
-def _usd(output: JobOutput, fmt: str = "usda", helper: UsdHelper | None = None) -> bytes | Callable[[], bytes]:
-    """The USD bytes of a job's motion; with a ``helper``, a function that waits for the helper's bytes (a lazy
-    role of :class:`Files`: the helper builds the layer while the caller formats the BVH)."""
-    kwargs = {"fmt": fmt, "meters_per_unit": output.meters_per_unit, "metadata": output.record,
-              "up_axis": output.up_axis}
-    if helper is not None:
-        return helper.submit(output.motion, **kwargs)
+def _usd(output: JobOutput, fmt: str = "usda") -> bytes:
+    """The USD bytes of a job's motion, made in this process."""
     from pipeline.usd import usd_bytes
 
-    return usd_bytes(output.motion, **kwargs)
+    return usd_bytes(output.motion, **_usd_kwargs(output, fmt))
+
+
+def _usd_kwargs(output: JobOutput, fmt: str) -> dict:
+    return {"fmt": fmt, "meters_per_unit": output.meters_per_unit, "metadata": output.record,
+            "up_axis": output.up_axis}
+
+
+def _add_files(output: JobOutput, made: Callable[[], dict[str, bytes | Callable[[], bytes]]], usd: bool, fmt: str,
+               helper: UsdHelper | None) -> None:
+    """Put a job's files into ``output.files``: the roles ``made()`` returns and, with ``usd``, the USD in ``fmt``.
+
+    With a ``helper`` the USD request goes out first, so that the helper builds the layer while ``made`` formats
+    the BVH; the role then waits for the helper's bytes when it is first read (and raises any export error there).
+    Without one it is made last, in this process, as before.
+    """
+    pending = helper.submit(output.motion, **_usd_kwargs(output, fmt)) if usd and helper is not None else None
+    for role, data in made().items():
+        output.files[role] = data
+    if usd:
+        output.files["usd"] = pending if pending is not None else _usd(output, fmt)
 
 
 def retime_job(
@@ -247,7 +262,8 @@ def retime_job(
     """Retime ``clip`` (B) onto ``reference`` (A): B's steps land where A's do, at A's frame rate.
 
     Returns the files ``bvh``, ``sidecar``, ``warp`` (JSON) and, with ``usd`` (default ``export.usd``), ``usd``
-    in ``usd_format`` (``usda`` or ``usdc``), built by ``usd_helper`` if one is given.
+    in ``usd_format`` (``usda`` or ``usdc``). With a ``usd_helper`` (:mod:`pipeline.usd_helper`) the USD is built
+    there; the role then waits for it when first read, and an export error is raised at that read.
     ``start_s``/``end_s`` crop the output to that part of A's timeline.
     """
     with kinematics_memo():  # unroll and landmarks both need each clip's kinematics: compute them once
@@ -312,15 +328,13 @@ def _retime_job(
     say("export")
     t = time.perf_counter()
     b_frames = warp + cb.first_frame
-    files = Files({})
-    result = JobOutput(files, record, out, m, times, mpu, cfg.landmarks.up_axis)
-    usd_role = _usd(result, usd_format, usd_helper) if (cfg.export.usd if usd is None else usd) else None
-    files["bvh"] = format_bvh(out, cfg.export.precision).encode()
-    files["sidecar"] = _sidecar("retime", cfg, record)
-    files["warp"] = lambda: warp_table_bytes(warp_table(b_frames, ca.frame_time_s, cb.frame_time_s,
-                                                        a_frames=a_frames), Path("w.json"))  # fmt: skip
-    if usd_role is not None:
-        files["usd"] = usd_role
+    result = JobOutput(Files({}), record, out, m, times, mpu, cfg.landmarks.up_axis)
+    _add_files(result, lambda: {
+        "bvh": format_bvh(out, cfg.export.precision).encode(),
+        "sidecar": _sidecar("retime", cfg, record),
+        "warp": lambda: warp_table_bytes(warp_table(b_frames, ca.frame_time_s, cb.frame_time_s, a_frames=a_frames),
+                                         Path("w.json")),
+    }, cfg.export.usd if usd is None else usd, usd_format, usd_helper)  # fmt: skip
     times["export"] = time.perf_counter() - t
     times["total"] = time.perf_counter() - t0
     return result
@@ -366,13 +380,11 @@ def blend_job(
     record = {
         "clip_a": str(a.source), "clip_b": str(b.source), "landmarks": lm_record, **res.summary(),
     }
-    files = Files({})
-    result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis)
-    usd_role = _usd(result, usd_format, usd_helper) if (cfg.export.usd if usd is None else usd) else None
-    files["bvh"] = format_bvh(res.motion, cfg.export.precision).encode()
-    files["sidecar"] = _sidecar("blend", cfg, record)
-    if usd_role is not None:
-        files["usd"] = usd_role
+    result = JobOutput(Files({}), record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis)
+    _add_files(result, lambda: {
+        "bvh": format_bvh(res.motion, cfg.export.precision).encode(),
+        "sidecar": _sidecar("blend", cfg, record),
+    }, cfg.export.usd if usd is None else usd, usd_format, usd_helper)  # fmt: skip
     result.timings_s["total"] = time.perf_counter() - t0
     return result
 

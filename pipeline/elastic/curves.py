@@ -147,7 +147,8 @@ def _sorted_union(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     first occurs.
 
     Why not ``np.unique``: it tests for a masked array through ``np.ma``, which imports ``numpy.ma`` at the first
-    call (10-70 ms of a retime process). Same stable sort and the same equality test, so the same result.
+    call (10-70 ms of a retime process). A stable sort and the same equality test: the same values and indices as
+    ``np.unique(..., return_index=True)`` (without ``return_index`` numpy may keep the other of 0.0 and -0.0).
     """
     order = np.argsort(values, kind="stable")
     s = values[order]

@@ -357,7 +357,7 @@ def _forward_kinematics(motion: Motion) -> Pose:
     sk = motion.skeleton
     # Joint-major copies, (J, 3, 3, F) and (J, 3, F): every matrix entry of a joint is one contiguous row over the
     # frames, so each product below is a few long vector operations. numpy's stacked 3 x 3 products (one small
-    # matrix product per frame) took twice as long on 2000 frames x 30 joints.
+    # matrix product per frame) took half as long again on 2000 frames x 30 joints (19 against 13 ms).
     R_loc = np.ascontiguousarray(np.moveaxis(local_rotations(motion), 0, -1))
     t_loc = np.ascontiguousarray(np.moveaxis(local_translations(motion), 0, -1))
     R_w = np.empty_like(R_loc)

@@ -235,31 +235,25 @@ def main() -> int:
     print("fdasrsf 2.7.3, stencil for stencil (no landmarks on either side, lambda = 0):")
     f_ns = [40, 60] if quick else [100, 250, 500]
     last: dict[str, tuple[int, float]] = {}
-    for n in f_ns:
-        q0, q1, _ = make_pair(n)
+    for n in f_ns + ([] if quick else [1000, 3000]):
+        small = n in f_ns  # the large sizes reuse the pairs and timings of the full-grid section above
+        q0, q1, _ = make_pair(n) if small else pairs[n]
         for name, fn, M in (("DP2 nbhd_dim 7", dp2, 7), ("DP (63 moves)", dp63, 10)):
-            t0 = time.perf_counter()
-            fn(q0, q1)
-            tf = time.perf_counter() - t0
-            to, _r = best_time(lambda q0=q0, q1=q1, M=M: dp_warp(q0, q1, M=M, band=None), reps)
-            last[name] = (n, tf)
-            print(f"  n={n:>5} {name:<16} fdasrsf {tf * 1e3:>10.1f} ms   ours M={M:<2} {to * 1e3:>8.2f} ms   "
-                  f"ratio {tf / to:>8.0f}x")  # fmt: skip
-    for n in [] if quick else [1000, 3000]:
-        q0, q1, th1 = pairs[n]
-        for name, fn, M in (("DP2 nbhd_dim 7", dp2, 7), ("DP (63 moves)", dp63, 10)):
-            n_prev, t_prev = last[name]
-            est = t_prev * (n / n_prev) ** 2.2
-            if est > 600.0:  # n = 3000 takes fdasrsf about 2.5 and 4.5 min here: run unless absurd
-                print(f"  n={n:>5} {name:<16} fdasrsf skipped (estimated {est:.0f} s from n={n_prev}, > 600 s)")
-                continue
+            if not small:
+                n_prev, t_prev = last[name]
+                est = t_prev * (n / n_prev) ** 2.2
+                if est > 600.0:  # n = 3000 takes fdasrsf about 2.5 and 4.5 min here: run unless absurd
+                    print(f"  n={n:>5} {name:<16} fdasrsf skipped (estimated {est:.0f} s from n={n_prev}, > 600 s)")
+                    continue
             t0 = time.perf_counter()
             fn(q0, q1)
             tf = time.perf_counter() - t0
             last[name] = (n, tf)
-            to = full0_t.get((n, M)) or best_time(lambda q0=q0, q1=q1, M=M: dp_warp(q0, q1, M=M, band=None), 2)[0]
+            to = None if small else full0_t.get((n, M))
+            if to is None:
+                to = best_time(lambda q0=q0, q1=q1, M=M: dp_warp(q0, q1, M=M, band=None), reps if small else 2)[0]
             extra = ""
-            if (n, M) in full_t:
+            if not small and (n, M) in full_t:
                 tl = full_t[(n, M)]
                 extra = f"   (ours with landmarks {tl * 1e3:.2f} ms: {tf / tl:.0f}x; target >= 1000x)"
             print(f"  n={n:>5} {name:<16} fdasrsf {tf * 1e3:>10.1f} ms   ours M={M:<2} {to * 1e3:>8.2f} ms   "

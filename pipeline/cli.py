@@ -226,14 +226,17 @@ def _progress(quiet: bool):
     return lambda msg: click.echo(f"[elastic-mocap] {msg}", err=True)
 
 
-def _usd_path(value: Path | None) -> tuple[Path | None, str]:
-    """``--usd``'s path, checked, and the format its extension means (``usda`` when there is none)."""
-    if value is None:
-        return None, "usda"
-    ext = value.suffix.lower()
-    if ext not in (".usda", ".usdc", ".usd"):
+def _usd_path(value: Path | None) -> Path | None:
+    if value is not None and value.suffix.lower() not in (".usda", ".usdc", ".usd"):
         raise click.BadParameter("must end in .usda, .usdc or .usd", param_hint="--usd")
-    return value, "usda" if ext == ".usda" else "usdc"
+    return value
+
+
+def _usd_format(usd_out: Path | None) -> str:
+    """The USD format a job should make: the one ``--usd``'s extension means, else text (``OUT.usda``)."""
+    from pipeline.usd import USD_FORMATS
+
+    return "usda" if usd_out is None else USD_FORMATS[usd_out.suffix.lower()]
 
 
 @contextlib.contextmanager
@@ -285,13 +288,13 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --usd out.usda --warp-out warp.csv
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --start 1.0 --end 4.5 --config configs/retime.yaml
     """
-    usd_out, usd_format = _usd_path(usd_out)
+    usd_out = _usd_path(usd_out)
     with _config_and_usd_helper(config_path, usd_out) as (cfg, helper):
         from pipeline.run import retime_job, write_outputs
 
         gc.freeze()  # the imported modules live as long as the process: the collector need not rescan them
         res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
-                         progress=_progress(quiet), usd_format=usd_format, usd_helper=helper)
+                         progress=_progress(quiet), usd_format=_usd_format(usd_out), usd_helper=helper)
         usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
         for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out):
             click.echo(str(p))
@@ -323,12 +326,12 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
       elastic-mocap blend walk.bvh tired_walk.bvh --tau 0.5 -o half_tired.bvh
       elastic-mocap blend a.bvh b.bvh --tau 0.3 --method elastic -o out.bvh --usd out.usda
     """
-    usd_out, usd_format = _usd_path(usd_out)
+    usd_out = _usd_path(usd_out)
     with _config_and_usd_helper(config_path, usd_out) as (cfg, helper):
         from pipeline.run import blend_job, write_outputs
 
         res = blend_job(clip_a, clip_b, cfg, tau=tau, method=method, usd=usd_out is not None or None,
-                        progress=_progress(quiet), usd_format=usd_format, usd_helper=helper)
+                        progress=_progress(quiet), usd_format=_usd_format(usd_out), usd_helper=helper)
         usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
         for p in write_outputs(res, output, usd_path=usd_path):
             click.echo(str(p))

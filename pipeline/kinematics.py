@@ -44,6 +44,7 @@ __all__ = [
     "quat_wxyz_from_matrix",
     "quat_xyzw_from_matrix",
     "rotation_angle_between",
+    "rotation_groups",
     "skeleton_height",
     "slerp_wxyz",
 ]
@@ -287,21 +288,27 @@ def local_quats_wxyz(motion: Motion) -> np.ndarray:
     return _per_rotation_order(motion, euler_to_quat_wxyz, (4,))
 
 
+def rotation_groups(skeleton: Skeleton) -> dict[str, tuple[list[int], np.ndarray]]:
+    """The joints of each rotation order: ``{order: (joint indices, (joints, len(order)) motion columns)}``, the
+    columns of a joint's rotation channels in file order (``order``'s axes).
+
+    Why: converting all joints of one order in one call over ``(F, joints, 3)`` angles costs about what one
+    joint's call did (the per-call overhead dominates at F = 2000), and a clip has one or two orders.
+    """
+    by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
+    for jn, joint in enumerate(skeleton.joints):
+        joints, col_lists = by_order.setdefault(joint.rotation_order, ([], []))
+        joints.append(jn)
+        col_lists.append([skeleton.channel_index(jn, ch) for ch in joint.channels if ch in ROTATION_CHANNELS])
+    return {order: (joints, np.array(cols, dtype=np.int64).reshape(len(joints), len(order)))
+            for order, (joints, cols) in by_order.items()}
+
+
 def _per_rotation_order(motion: Motion, convert: Callable[[np.ndarray, str], np.ndarray],
                         shape: tuple[int, ...]) -> np.ndarray:
     """``(F, J) + shape``: ``convert(angles_deg, order)`` of every joint's rotation channels in file order."""
-    sk = motion.skeleton
-    out = np.empty((motion.n_frames, len(sk)) + shape)
-    # Joints with the same rotation order in one call each: a clip has one or two orders, and one call over
-    # (F, joints, 3) angles costs about what one joint's call did (the per-call overhead dominates at F = 2000).
-    by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
-    for jn, joint in enumerate(sk.joints):
-        cols = [sk.channel_index(jn, ch) for ch in joint.channels if ch in ROTATION_CHANNELS]
-        joints, col_lists = by_order.setdefault(joint.rotation_order, ([], []))
-        joints.append(jn)
-        col_lists.append(cols)
-    for order, (joints, col_lists) in by_order.items():
-        cols = np.array(col_lists, dtype=np.int64).reshape(len(joints), len(order))
+    out = np.empty((motion.n_frames, len(motion.skeleton)) + shape)
+    for order, (joints, cols) in rotation_groups(motion.skeleton).items():
         out[:, joints] = convert(motion.values[:, cols], order)
     return out
 

@@ -220,7 +220,7 @@ def _warn_unmatched(landmarks_a_frames: np.ndarray, residual_frames: np.ndarray,
     far = np.flatnonzero(np.abs(residual_frames) > UNMATCHED_LANDMARK_FRAMES)
     if far.size == 0:
         return
-    k = int(far[np.argmax(np.abs(residual_frames[far]))])
+    k = int(np.argmax(np.abs(residual_frames)))  # the worst is above the threshold, so among them
     warnings.warn(
         f"{far.size} of {residual_frames.size} landmarks end more than {UNMATCHED_LANDMARK_FRAMES:g} frame from "
         f"their partners (worst: landmark {k + 1} at A frame {landmarks_a_frames[k]:.1f}, "

@@ -18,6 +18,7 @@ from pipeline.kinematics import (
     euler_to_quat_wxyz,
     matrix_from_quat_wxyz,
     matrix_to_euler,
+    rotation_groups,
     slerp_wxyz,
 )
 from pipeline.motion import Motion
@@ -37,23 +38,16 @@ def sample_motion(motion: Motion, frames: np.ndarray) -> np.ndarray:
     vals = motion.values
     out = vals[lo] * (1.0 - w)[:, None] + vals[hi] * w[:, None]
     nearest = np.round(s).astype(np.int64)
-    sk = motion.skeleton
     # Rotations of 3-axis joints are slerped: the linear blend of Euler angles is not the rotation in between.
-    # Columns of all such joints of one order are handled together, a loop over frames only for the branch choice.
-    groups: dict[str, list[list[int]]] = {}
-    for ji, joint in enumerate(sk.joints):
-        order = joint.rotation_order
+    # Columns of all such joints of one order are handled together.
+    for order, (joints, cols) in rotation_groups(motion.skeleton).items():
         if order not in EULER_ORDERS:
             continue
-        cols = [sk.channel_index(ji, f"{ax}rotation") for ax in order]
-        groups.setdefault(order, []).append(cols)
-    for order, col_lists in groups.items():
-        cols = np.array(col_lists)  # (joints, 3)
         ang = vals[:, cols]  # (frames, joints, 3)
         quats = euler_to_quat_wxyz(ang, order)
         q = slerp_wxyz(quats[lo], quats[hi], np.broadcast_to(w[:, None], quats[lo].shape[:-1]))
         eul = matrix_to_euler(matrix_from_quat_wxyz(q), order)
-        out[:, cols], _, _ = euler_filter(eul, [order] * len(col_lists), reference_deg=ang[nearest[0]])
+        out[:, cols], _, _ = euler_filter(eul, [order] * len(joints), reference_deg=ang[nearest[0]])
     return out
 
 

@@ -39,7 +39,7 @@ from pipeline.metrics import guess_unit
 from pipeline.motion import Motion
 from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
 from pipeline.unroll import JointCurve, UnrollOptions, joint_energy_shares, unroll_pair
-from pipeline.usd import USDC_MAGIC
+from pipeline.usd import USD_FORMATS, USDC_MAGIC
 
 if TYPE_CHECKING:
     from pipeline.usd_helper import UsdHelper
@@ -420,10 +420,10 @@ def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Pa
     if usd_path is not None:
         if "usd" not in output.files:
             raise ValueError("no USD was produced for this job")
-        binary = Path(usd_path).suffix.lower() in (".usdc", ".usd")
+        fmt = USD_FORMATS.get(Path(usd_path).suffix.lower(), "usda")
         data = output.files["usd"]
-        if binary != data.startswith(USDC_MAGIC):
-            data = _usd(output, "usdc" if binary else "usda")
+        if (fmt == "usdc") != data.startswith(USDC_MAGIC):
+            data = _usd(output, fmt)
         plan.append((Path(usd_path), data))
     if warp_path is not None and "warp" in output.files:
         data = output.files["warp"]

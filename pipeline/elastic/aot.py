@@ -6,10 +6,9 @@ its registries, loading the cached machine code), more than the DP itself. ``mak
 the default stencil M = 6, the traceback, the path energy, the banded Gram matrix, the coarse levels' SRVs,
 refine's smoothed-model sums and its L-BFGS recursion and transports) with numba's ahead-of-time compiler into
 an extension module next to this file, ``_aot_kernels``, for this machine's CPU (its model and its feature
-flags). The compiled code is the same numba code (:mod:`pipeline.elastic.dp_kernels`,
-:mod:`pipeline.elastic.refine`) through the same LLVM passes, with one difference: numba's ahead-of-time
-wrappers keep the GIL (``nogil`` applies to jitted functions only), so threads do not run these kernels in
-parallel (nothing here does; batch uses processes).
+flags). The compiled code is the same numba code (:mod:`pipeline.elastic.dp_kernels`) through the same LLVM
+passes, with one difference: numba's ahead-of-time wrappers keep the GIL (``nogil`` applies to jitted functions
+only), so threads do not run these kernels in parallel (nothing here does; batch uses processes).
 numba stays the source of truth and the fallback.
 
 The build traces the kernels with numba on small problems (so each has the argument types its callers pass),
@@ -45,8 +44,8 @@ __all__ = ["DEFAULT_STENCILS", "EXPORTS", "MODULE_NAME", "build", "compiled", "l
 
 MODULE_NAME = "_aot_kernels"
 _HERE = Path(__file__).resolve().parent
-#: Sources whose change makes a built module stale (the compiled code comes from dp_kernels.py and refine.py;
-#: dp.py sets up the generated sweep's layout; this file traces the signatures).
+#: Sources whose change makes a built module stale (the compiled code comes from dp_kernels.py; dp.py sets up
+#: the generated sweep's layout; refine.py and this file set the argument types the kernels are traced with).
 _SOURCES = ("aot.py", "dp.py", "dp_kernels.py", "refine.py")
 #: Stencils whose DP sweep is compiled ahead of time (the default stencil; others use numba).
 DEFAULT_STENCILS = (6,)
@@ -91,7 +90,9 @@ def _module_dir() -> Path:
 
 
 @functools.lru_cache(maxsize=4)
-def _load(directory: Path, honour_env: bool = True) -> tuple[ModuleType, dict[str, list]] | None:
+def _load(directory: Path, honour_env: bool = True) -> tuple[ModuleType, dict[str, Any]] | None:
+    """The current compiled module in ``directory`` and its build record (``args``: each kernel's argument specs;
+    ``numba``: the version that built it), or None."""
     if honour_env and os.environ.get("ELASTIC_MOCAP_AOT", "1") == "0":
         return None
     so, meta = _paths(directory)
@@ -109,7 +110,7 @@ def _load(directory: Path, honour_env: bool = True) -> tuple[ModuleType, dict[st
         spec.loader.exec_module(mod)
     except ImportError:
         return None
-    return mod, info.get("args", {})
+    return mod, info
 
 
 def load() -> ModuleType | None:
@@ -146,10 +147,10 @@ def compiled(name: str, fallback: Callable[[], Callable[..., Any]]) -> Callable[
     recorded goes to ``fallback()``, the numba kernel, instead.
     """
     got = _load(_module_dir())
-    if got is None or not hasattr(got[0], name) or name not in got[1]:
+    if got is None or not hasattr(got[0], name) or name not in got[1].get("args", {}):
         return None
     fn = getattr(got[0], name)
-    specs: list[dict] = got[1][name]
+    specs: list[dict] = got[1]["args"][name]
 
     def call(*args: Any) -> Any:
         if len(args) != len(specs) or not all(_accepts(sp, a) for sp, a in zip(specs, args, strict=True)):
@@ -250,22 +251,19 @@ def build(directory: Path = _HERE, stencils: tuple[int, ...] = DEFAULT_STENCILS,
     """
     import shutil
 
-    from . import dp, refine
+    from . import dp
 
     t0 = time.perf_counter()
     tag = source_tag()  # of the sources as they are when the tracing starts
     saved = os.environ.get("ELASTIC_MOCAP_AOT")
     os.environ["ELASTIC_MOCAP_AOT"] = "0"  # trace with numba, not with an older compiled module
-    lookups = (_load, dp.kernel, refine._kernel)  # what may hold compiled kernels
+    lookups = (_load, dp.kernel)  # what may hold compiled kernels (refine's lookup is dp.kernel)
     for cached in lookups:
         cached.cache_clear()
     try:
         expected = probe_results(stencils)  # with numba: compiles every kernel for the callers' argument types
         names = (*(f"sweep_M{M}" for M in stencils), *EXPORTS)
-        kernels: dict[str, Any] = {
-            name: refine._numba_kernel(name) if name in refine.KERNELS else dp._numba_kernel(name)
-            for name in names
-        }
+        kernels: dict[str, Any] = {name: dp._numba_kernel(name) for name in names}
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # numba.pycc's pending-deprecation notice
             from numba.core.codegen import AOTCPUCodegen
@@ -324,14 +322,14 @@ def is_current(directory: Path = _HERE) -> bool:
     """Whether ``directory`` holds a module built from the current sources (ignores ELASTIC_MOCAP_AOT), by the
     installed numba."""
     _load.cache_clear()
-    if _load(directory, honour_env=False) is None:
+    got = _load(directory, honour_env=False)
+    if got is None:
         return False
     from importlib.metadata import PackageNotFoundError, version
 
     try:
-        recorded = json.loads(_paths(directory)[1].read_text()).get("numba")
-        return recorded == version("numba")
-    except (OSError, ValueError, PackageNotFoundError):
+        return got[1].get("numba") == version("numba")
+    except PackageNotFoundError:
         return False
 
 

@@ -200,7 +200,8 @@ def _move_order(M: int) -> np.ndarray:
 
 @functools.lru_cache(maxsize=64)
 def kernel(name: str) -> Callable[..., object]:
-    """The kernel ``name`` ("sweep_M<M>", "traceback", "path_cross", "band_gram", "coarsen_srv").
+    """The kernel ``name`` ("sweep_M<M>", "traceback", "path_cross", "band_gram", "coarsen_srv", and the
+    refinement's :data:`pipeline.elastic.refine.KERNELS`).
 
     The ahead-of-time compiled copy when :func:`pipeline.elastic.aot.compiled` finds a current one (no numba
     import in this process; calls with other array layouts go to numba), else the numba function from

@@ -111,11 +111,15 @@ class of quasi-Newton methods for Riemannian optimization, SIAM J. Optim. 25(3),
 
 from __future__ import annotations
 
-import functools
 import time
 from dataclasses import dataclass
 
 import numpy as np
+
+# The refinement's kernels (KERNELS) live with the DP's in dp_kernels and are looked up like them: the ahead-of-time
+# copy where built and current, else numba's (_numba_kernel, which the tests compare with the active one).
+from .dp import _numba_kernel  # noqa: F401
+from .dp import kernel as _kernel
 
 __all__ = [
     "RefineResult",
@@ -344,88 +348,6 @@ class _Problem:
         return (2.0 / float(np.sum(psi**2))) * psi[None, :] * inner / h0
 
 
-@functools.cache
-def _kernel(name: str):
-    """Kernel ``name`` of :data:`KERNELS` compiled: the ahead-of-time copy (:mod:`pipeline.elastic.aot`) where
-    built and current, else by numba (cached on disk; numba is imported on first use only, so that importing this
-    module stays cheap)."""
-    from . import aot
-
-    return aot.kernel(name, _numba_kernel)
-
-
-@functools.cache
-def _numba_kernel(name: str):
-    """Kernel ``name`` of :data:`KERNELS` compiled by numba (cached on disk)."""
-    import numba
-
-    from . import dp_kernels
-
-    dp_kernels._load_numba_registries()  # before the first numba kernel call (see there)
-    # A kernel's calls to the helpers resolve to this module's globals when numba compiles it: make those the
-    # helpers' numba versions first (as plain functions they keep this module importable without numba).
-    for helper in _KERNEL_HELPERS:
-        if not hasattr(globals()[helper], "py_func"):
-            globals()[helper] = numba.njit(cache=True, nogil=True)(globals()[helper])
-    return numba.njit(cache=True, nogil=True)(KERNELS[name])
-
-
-def _smoothed_sums(q0, q1, v1, cum_q1, j, u, h1):
-    """The smoothed-model sums of :meth:`_Problem.energy_parts` at the nodes phi_k = s_j[k] + u[k] h1, in one pass.
-
-    Returns (ck, left, right), each (n - 1,): ck[k] = <q0_k, D_k> with D_k = (Q1(s_j[k+1]) - Q1(s_j[k])) +
-    h1 (val[k+1] - val[k]) (the cubic Hermite Q1s), left[k] = <q0_k, q1s(phi_k+1)>, right[k] = <q0_k, q1s(phi_k)>,
-    where val, q1s are :meth:`_Problem._hermite`'s. Every element of val, q1s and D_k is computed with the same
-    float64 operations in the same order as that numpy code; the three dot products are summed over the
-    dimensions left to right (numpy's einsum sums in another order: equal to rounding). Why one pass: the numpy
-    form makes ~15 (nodes, d) temporaries and three row gathers per energy evaluation, about 100 of which a
-    refinement at 2000 nodes makes.
-    """
-    n = j.shape[0]
-    d = q1.shape[1]
-    ck = np.empty(n - 1)
-    left = np.empty(n - 1)
-    right = np.empty(n - 1)
-    val_prev = np.empty(d)
-    der_prev = np.empty(d)
-    val = np.empty(d)
-    der = np.empty(d)
-    for k in range(n):
-        jj = j[k]
-        uk = u[k]
-        u2 = uk * uk
-        u3 = u2 * uk
-        wa = 3.0 * u2 - 2.0 * u3
-        wb = u3 - 2.0 * u2 + uk
-        wc = u3 - u2
-        da = 6.0 * uk - 6.0 * u2
-        db = 3.0 * u2 - 4.0 * uk + 1.0
-        dc = 3.0 * u2 - 2.0 * uk
-        qr = q1[jj]
-        vr = v1[jj]
-        vs = v1[jj + 1]
-        for c in range(d):  # row views: a plain loop the compiler vectorises
-            val[c] = qr[c] * wa + vr[c] * wb + vs[c] * wc
-            der[c] = qr[c] * da + vr[c] * db + vs[c] * dc
-        if k > 0:  # segment k - 1, between node k - 1 (prev) and node k
-            c1 = cum_q1[jj]
-            c0 = cum_q1[j[k - 1]]
-            a = q0[k - 1]
-            s_ck = 0.0
-            s_left = 0.0
-            s_right = 0.0
-            for c in range(d):
-                s_ck += a[c] * ((c1[c] - c0[c]) + h1 * (val[c] - val_prev[c]))
-                s_left += a[c] * der[c]
-                s_right += a[c] * der_prev[c]
-            ck[k - 1] = s_ck
-            left[k - 1] = s_left
-            right[k - 1] = s_right
-        val_prev, val = val, val_prev
-        der_prev, der = der, der_prev
-    return ck, left, right
-
-
 def phi_from_psi(psi: np.ndarray) -> np.ndarray:
     """Node values (R1): phi_k = sum_{j<k} psi_j^2 / sum_j psi_j^2, so phi[0] = 0 and phi[-1] = 1 exactly."""
     w = np.asarray(psi, dtype=np.float64) ** 2
@@ -547,60 +469,6 @@ def _sphere_step(psi: np.ndarray, direction: np.ndarray, h: float, alpha: float)
 
 
 # L-BFGS pairs: rows (start + t) % m of S and Y (m = memory), t = 0 (oldest) .. count - 1, in the L2 metric
-# <a, b> = h sum_k a_k b_k. Compiled because the recursion and the transports are ~270 vector operations per
-# iteration at memory 30: about half of a 2000-node refinement's time as numpy calls. The sums run in four
-# interleaved partial sums: one running sum waits for each addition before the next (LLVM keeps the order
-# of floating-point additions as written), four keep the adder busy.
-
-
-def _dot4(A, r, b):  # noqa: ANN001, ANN202 - a numba kernel
-    """sum_k A[r, k] b[k] in four interleaved partial sums."""
-    n = b.shape[0]
-    s0 = s1 = s2 = s3 = 0.0
-    n4 = n - n % 4
-    for k in range(0, n4, 4):
-        s0 += A[r, k] * b[k]
-        s1 += A[r, k + 1] * b[k + 1]
-        s2 += A[r, k + 2] * b[k + 2]
-        s3 += A[r, k + 3] * b[k + 3]
-    for k in range(n4, n):
-        s0 += A[r, k] * b[k]
-    return (s0 + s1) + (s2 + s3)
-
-
-def _lbfgs_pull(S, Y, start, count, h, qv, rho, alpha):  # noqa: ANN001, ANN202 - a numba kernel
-    """First loop of the two-loop recursion (Nocedal & Wright, Algorithm 7.4), newest pair first:
-    rho_t = 1 / <y_t, s_t>, alpha_t = rho_t <s_t, q>, q <- q - alpha_t y_t (qv, rho, alpha in place)."""
-    m, n = S.shape
-    for t in range(count - 1, -1, -1):
-        r = (start + t) % m
-        rho[t] = 1.0 / (h * _dot4(S, r, Y[r]))
-        a = rho[t] * (h * _dot4(S, r, qv))
-        alpha[t] = a
-        for k in range(n):
-            qv[k] -= a * Y[r, k]
-
-
-def _lbfgs_push(S, Y, start, count, h, qv, rho, alpha):  # noqa: ANN001, ANN202 - a numba kernel
-    """Second loop, oldest pair first: q <- q + (alpha_t - rho_t <y_t, q>) s_t (qv in place)."""
-    m, n = S.shape
-    for t in range(count):
-        r = (start + t) % m
-        c = alpha[t] - rho[t] * (h * _dot4(Y, r, qv))
-        for k in range(n):
-            qv[k] += c * S[r, k]
-
-
-def _lbfgs_transport(A, start, count, p, h):  # noqa: ANN001, ANN202 - a numba kernel
-    """Vector transport by projection onto the tangent space at p of the rows in use: a <- a - <a, p> p."""
-    m, n = A.shape
-    for t in range(count):
-        r = (start + t) % m
-        c = h * _dot4(A, r, p)
-        for k in range(n):
-            A[r, k] -= c * p[k]
-
-
 @dataclass
 class _Run:
     psi: np.ndarray
@@ -864,12 +732,5 @@ def refine_warp(
     )
 
 
-#: The compiled kernels of this module by name (:func:`_kernel`; :mod:`pipeline.elastic.aot` builds them too).
-KERNELS = {
-    "smoothed_sums": _smoothed_sums,
-    "lbfgs_pull": _lbfgs_pull,
-    "lbfgs_push": _lbfgs_push,
-    "lbfgs_transport": _lbfgs_transport,
-}
-#: Functions the kernels call (compiled with them).
-_KERNEL_HELPERS = ("_dot4",)
+#: The compiled kernels of the refinement (their code: :mod:`pipeline.elastic.dp_kernels`).
+KERNELS = ("smoothed_sums", "lbfgs_pull", "lbfgs_push", "lbfgs_transport")

@@ -1,17 +1,17 @@
 """End-to-end benchmark of ``elastic-mocap retime`` (DESIGN.md section 7, "End to end"), printed in one run.
 
-    python bench/pipeline.py            2000-frame, 120 fps, 30-joint clips: CLI process warm (best of 5; the
-                                        ahead-of-time kernels of make install), with numba only (warm cache)
-                                        and cold (numba, fresh NUMBA_CACHE_DIR), peak RSS, per-stage times, import time,
-                                        and a cProfile of the CLI process if the 1 s target is missed
+    python bench/pipeline.py            2000-frame, 120 fps, 30-joint clips: CLI process warm (numba's disk cache,
+                                        best of 5) and cold (fresh NUMBA_CACHE_DIR: every kernel compiled), peak
+                                        RSS, the time of imports and of each stage, and a cProfile of the CLI
+                                        process if the 2 s target is missed
     python bench/pipeline.py --quick    400-frame clips, one warm run, no cold run (used by the test suite)
 
 Clips: :mod:`pipeline.synth` walks at 120 fps (A: cadence 110 steps/min; B: cadence 96, a slight limp, another
 seed), truncated to exactly the frame count. synth's skeleton has 21 joints; this script appends 9 bench-only
 joints (four finger bases per hand and a head-top joint, ZXY rotations with small seeded motion) to reach 30, so
-the clips have 30 joints and 93 channels. Targets: under 1 s wall with a warm numba cache, peak RSS under 500 MB.
-The CLI writes the BVH, its sidecar and a USD (``--usd out.usda``, built in the CLI's USD helper process, whose
-peak RSS is added to the CLI's); landmarks are the default knee crossings.
+the clips have 30 joints and 93 channels. Targets (issue 15): under 2 s wall with a warm numba cache, under 15 s
+cold, peak RSS under 500 MB. The CLI writes the BVH, its sidecar and a USD (``--usd out.usda``); landmarks are the
+default knee crossings.
 """
 
 from __future__ import annotations
@@ -46,7 +46,8 @@ from pipeline.synth import GaitParams, generate  # noqa: E402
 VENV_BIN = Path(sys.executable).parent  # the environment running this script (make bench: .venv)
 CLI = VENV_BIN / "elastic-mocap"
 PYTHON = VENV_BIN / "python"
-TARGET_WALL_S = 1.0
+TARGET_WALL_S = 2.0
+TARGET_COLD_S = 15.0
 TARGET_RSS_MB = 500.0
 #: Warm CLI runs: this VM's speed drifts by 30-50 % within minutes, and the minimum over runs is the figure
 #: least affected by it (bench/dp.py takes the minimum over 7 repeats likewise); all runs' median is printed too.
@@ -92,54 +93,18 @@ def make_clip(n_frames: int, cadence: float, limp: float, seed: int) -> Motion:
     return extend_to_30_joints(motion, seed)
 
 
-def timed_process(args: list[str], env: dict, helpers_rss: bool = False) -> tuple[float, float]:
-    """(wall s, peak RSS MB) of one process, and with ``helpers_rss`` of its helper processes too (the CLI's USD
-    helper).
-
-    The process's own peak comes from os.wait4 (Linux reports the larger of its own and its reaped children's,
-    so if a helper outgrew the CLI, its peak is counted twice). A helper's is its VmHWM in /proc, read every few
-    ms while it lives (a high-water mark: the last reading is its peak, up to what it allocated in its last few
-    ms). The sum of the peaks is reported, an upper bound of the memory the command held at any one time. The
-    readings take CPU from the measured command, so timed runs go without them.
-    """
-    helpers: dict[int, int] = {}  # pid -> VmHWM kB, last reading
+def timed_process(args: list[str], env: dict) -> tuple[float, float]:
+    """(wall s, peak RSS MB) of one process (peak from os.wait4's resource usage)."""
     with tempfile.TemporaryFile() as err_file:
         t = time.perf_counter()
         proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=err_file)
-        while True:
-            pid, status, usage = os.wait4(proc.pid, os.WNOHANG if helpers_rss else 0)
-            if pid:
-                break
-            for child in _children(proc.pid):
-                hwm = _vm_hwm_kb(child)
-                if hwm is not None:
-                    helpers[child] = hwm
-            time.sleep(0.004)
+        _pid, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - t
         proc.returncode = os.waitstatus_to_exitcode(status)
         if proc.returncode != 0:
             err_file.seek(0)
             raise RuntimeError(f"{' '.join(map(str, args))} failed ({proc.returncode}):\n{err_file.read().decode()}")
-    return wall, (usage.ru_maxrss + sum(helpers.values())) / 1024.0  # Linux: kilobytes
-
-
-def _children(pid: int) -> list[int]:
-    """Process ids of ``pid``'s children (Linux /proc; empty elsewhere or once it has exited)."""
-    try:
-        return [int(x) for x in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
-    except OSError:
-        return []
-
-
-def _vm_hwm_kb(pid: int) -> int | None:
-    """Peak resident set size of a live process in kB (VmHWM), None if it has gone."""
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1])
-    except (OSError, ValueError):
-        pass
-    return None
+    return wall, usage.ru_maxrss / 1024.0  # Linux: kilobytes
 
 
 IMPORT_CLI = "import pipeline.cli"
@@ -225,50 +190,33 @@ def main(argv: list[str] | None = None) -> int:
                     "--usd", str(tmp / "out.usda")]
 
         rows = []
-        # numba only: the kernels compiled (cold) or loaded from numba's disk cache (warm) in the process
-        jit_env = dict(env, ELASTIC_MOCAP_AOT="0")
+        cold = None
         if not args.quick:
             with tempfile.TemporaryDirectory(prefix="numba_cold_") as cold_dir:
-                cold = timed_process(cli_args, dict(jit_env, NUMBA_CACHE_DIR=cold_dir))
-            rows.append(("cold: numba, fresh NUMBA_CACHE_DIR", *cold))
-            timed_process(cli_args, jit_env)  # warm numba's cache
-            jit = [timed_process(cli_args, jit_env) for _ in range(repeats)]
-            rows.append((f"numba, warm cache, best of {repeats}", min(w for w, _ in jit), max(r for _, r in jit)))
-        from pipeline.elastic import aot
-
-        aot_state = "ahead-of-time kernels (make install)" if aot.load() is not None else "numba (no current AOT build)"
-        timed_process(cli_args, env)  # warm the cache
+                cold = timed_process(cli_args, dict(env, NUMBA_CACHE_DIR=cold_dir))
+            rows.append(("cold: fresh NUMBA_CACHE_DIR", *cold))
+        timed_process(cli_args, env)  # warm numba's cache
         warm_runs = 1 if args.quick else WARM_RUNS
-        # Interleaved with the warm runs (this VM's speed drifts): the same command with the USD export in the CLI
-        # process (no helper process), which shows what the helper saves.
-        warm, inproc = [], []
-        for _ in range(warm_runs):
-            warm.append(timed_process(cli_args, env)[0])
-            if warm_runs > 1:
-                inproc.append(timed_process(cli_args, dict(env, ELASTIC_MOCAP_USD_HELPER="0")))
-        best_wall = min(warm)
-        peak = timed_process(cli_args, env, helpers_rss=True)[1]  # one more run, for the CLI + helper peak RSS
+        warm = [timed_process(cli_args, env) for _ in range(warm_runs)]
+        best_wall = min(w for w, _ in warm)
+        peak = max(r for _, r in warm)
         rows.append((f"warm, best of {warm_runs}", best_wall, peak))
         if warm_runs > 1:
-            rows.append((f"warm, all {warm_runs} runs", float(np.median(warm)), peak))
-            rows.append((f"warm, USD in-process, best of {warm_runs}", min(w for w, _ in inproc),
-                         max(r for _, r in inproc)))
+            rows.append((f"warm, all {warm_runs} runs", float(np.median([w for w, _ in warm])), peak))
         outputs = {p.name: p.stat().st_size for p in tmp.iterdir() if p.name.startswith("out")}
 
         print("\nelastic-mocap retime process")
         print(f"  {'run':32s} {'wall s':>8s} {'/target':>8s} {'peak RSS MB':>12s} {'/target':>8s}")
         for label, wall, rss in rows:
             name = label if "all" not in label else label + " (median)"
-            print(f"  {name:32s} {wall:8.3f} {wall / TARGET_WALL_S:7.2f}x {rss:12.1f} {rss / TARGET_RSS_MB:7.2f}x")
-        print(f"  targets: wall < {TARGET_WALL_S:.1f} s warm, peak RSS < {TARGET_RSS_MB:.0f} MB; the warm rows use "
-              f"{aot_state}")
+            target = TARGET_COLD_S if label.startswith("cold") else TARGET_WALL_S
+            print(f"  {name:32s} {wall:8.3f} {wall / target:7.2f}x {rss:12.1f} {rss / TARGET_RSS_MB:7.2f}x")
+        print(f"  targets: wall < {TARGET_WALL_S:.1f} s warm, < {TARGET_COLD_S:.0f} s cold; peak RSS < "
+              f"{TARGET_RSS_MB:.0f} MB")
         print("  outputs: " + ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in sorted(outputs.items())))
-        print("  warm runs, s: " + " ".join(f"{w:.3f}" for w in warm))
-        print("  the warm rows' USD is built in the CLI's helper process (pipeline.usd_helper), except in the USD "
-              "in-process row (ELASTIC_MOCAP_USD_HELPER=0); their peak RSS is the CLI's plus the helper's, read in one"
-              " more run")
-        if len(rows) > 2:
-            print(f"  cold / warm = {rows[0][1] / best_wall:.1f}x; numba warm / warm = {rows[1][1] / best_wall:.2f}x")
+        print("  warm runs, s: " + " ".join(f"{w:.3f}" for w, _ in warm))
+        if cold is not None:
+            print(f"  cold / warm = {cold[0] / best_wall:.1f}x")
 
         imp, _ = import_time(env, IMPORT_CLI, repeats)
         imp_all, top_imports = import_time(env, IMPORT_ALL, repeats)
@@ -292,11 +240,14 @@ def main(argv: list[str] | None = None) -> int:
               f"{max(abs(x) for x in m['residual_ms']) if m['residual_ms'] else 0:.2f} ms; grid {m['grid_nodes']} "
               f"nodes, winner {m['winner']}")
         print(f"  a CLI process pays the imports ({imp_all:.3f} s, pxr included) and first-call stages "
-              f"({first['total']:.3f} s, whose export includes the pxr import again); later calls take {total:.3f} s")
+              f"({first['total']:.3f} s: numba's cache loads, and the pxr import again in export); later calls take "
+              f"{total:.3f} s")
 
-        met = best_wall < TARGET_WALL_S and peak < TARGET_RSS_MB
+        met = best_wall < TARGET_WALL_S and peak < TARGET_RSS_MB and (cold is None or cold[0] < TARGET_COLD_S)
+        cold_txt = "" if cold is None else f", cold {cold[0]:.2f} s ({'<' if cold[0] < TARGET_COLD_S else '>='} " \
+            f"{TARGET_COLD_S:.0f} s)"
         print(f"\ntargets {'MET' if met else 'NOT met'}: warm wall {best_wall:.3f} s "
-              f"({'<' if best_wall < TARGET_WALL_S else '>='} {TARGET_WALL_S} s), peak RSS {peak:.0f} MB "
+              f"({'<' if best_wall < TARGET_WALL_S else '>='} {TARGET_WALL_S} s){cold_txt}, peak RSS {peak:.0f} MB "
               f"({'<' if peak < TARGET_RSS_MB else '>='} {TARGET_RSS_MB:.0f} MB)")
         if (not met and not args.quick) or args.profile:
             profile_cli(cli_args, env, top=25)

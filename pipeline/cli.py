@@ -6,58 +6,20 @@ Set ``ELASTIC_MOCAP_DEBUG=1`` to see the traceback of a user error.
 
 from __future__ import annotations
 
-import atexit
-import contextlib
 import functools
-import gc
 import json
 import os
 import sys
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import click
 
 from pipeline import __version__
 
-if TYPE_CHECKING:
-    from pipeline.config import Config
-    from pipeline.usd_helper import UsdHelper
-
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 110}
-
-# numpy asks the kernel for transparent huge pages on every array of 4 MB or more. A command touches each such
-# array once, and where a fresh huge page is expensive to fault in (virtual machines whose host backs guest memory
-# lazily) that dominates: in a 2000-frame retime the DP's first sweep over its two 31 MB buffers took 23-184 ms
-# with huge pages (120-150 ms of kernel time in 3 of 5 processes) and 29-45 ms without. Set before numpy is
-# imported; an explicit NUMPY_MADVISE_HUGEPAGE in the environment wins.
-os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
-
-# A command's process ends right after its work: skip the cyclic collector's final scan of the ~1e6 objects that
-# numpy, numba and usd-core leave behind (about 0.2 s per retime).
-atexit.register(gc.freeze)
-
-#: Freed heap memory that glibc's malloc keeps for reuse instead of returning it to the kernel (M_TOP_PAD).
-KEEP_FREED_BYTES = 256 * 2**20
-
-
-def _keep_freed_memory() -> None:
-    """Let malloc keep up to :data:`KEEP_FREED_BYTES` of freed heap for the rest of this (short) process.
-
-    Why: every stage allocates and frees arrays of a few MB; pages handed back to the kernel are faulted in again
-    (and zeroed) by the next allocation. In a 2000-frame retime (bench/pipeline.py's clips) keeping them cut the
-    page faults from 56 000 to 41 500 and the process from 1.30 to 1.12 s (medians of 8 interleaved runs); peak
-    RSS does not change (untouched pad pages are never resident). glibc only; elsewhere this does nothing.
-    """
-    try:
-        import ctypes
-
-        ctypes.CDLL(None).mallopt(-2, KEEP_FREED_BYTES)  # -2: M_TOP_PAD in glibc's malloc.h
-    except (OSError, AttributeError):
-        pass
-
 
 class UserFacingError(click.ClickException):
     exit_code = 1
@@ -116,7 +78,6 @@ def main() -> None:
       elastic-mocap blend A.bvh B.bvh --tau 0.5 -o mid.bvh
       elastic-mocap compare A.bvh B.bvh -o out/compare
     """
-    _keep_freed_memory()
 
 
 @main.command(context_settings=CONTEXT)
@@ -239,27 +200,6 @@ def _usd_format(usd_out: Path | None) -> str:
     return "usda" if usd_out is None else USD_FORMATS[usd_out.suffix.lower()]
 
 
-@contextlib.contextmanager
-def _config_and_usd_helper(config_path: Path | None, usd_out: Path | None) -> Iterator[tuple[Config, UsdHelper | None]]:
-    """The command's config, and a USD helper process (:mod:`pipeline.usd_helper`) if the command writes USD.
-
-    The helper is forked before anything imports numpy (as soon as ``--usd`` is seen, else once the config says
-    ``export.usd``) and stopped when the command ends. ``ELASTIC_MOCAP_USD_HELPER=0`` exports in-process.
-    """
-    from pipeline.usd_helper import UsdHelper
-
-    enabled = os.environ.get("ELASTIC_MOCAP_USD_HELPER", "1") != "0"
-    helper = UsdHelper.start(max_requests=1) if enabled and usd_out is not None else None  # a job makes one USD
-    try:
-        cfg = _load(config_path)
-        if helper is None and enabled and cfg.export.usd:
-            helper = UsdHelper.start(max_requests=1)
-        yield cfg, helper
-    finally:
-        if helper is not None:
-            helper.close()
-
-
 @main.command(context_settings=CONTEXT)
 @click.option("--reference", "-r", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="Clip A: the timing to follow.")
@@ -288,16 +228,15 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --usd out.usda --warp-out warp.csv
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --start 1.0 --end 4.5 --config configs/retime.yaml
     """
-    usd_out = _usd_path(usd_out)
-    with _config_and_usd_helper(config_path, usd_out) as (cfg, helper):
-        from pipeline.run import retime_job, write_outputs
+    from pipeline.run import retime_job, write_outputs
 
-        gc.freeze()  # the imported modules live as long as the process: the collector need not rescan them
-        res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
-                         progress=_progress(quiet), usd_format=_usd_format(usd_out), usd_helper=helper)
-        usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
-        for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out):
-            click.echo(str(p))
+    usd_out = _usd_path(usd_out)
+    cfg = _load(config_path)
+    res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
+                     progress=_progress(quiet), usd_format=_usd_format(usd_out))
+    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
+    for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out):
+        click.echo(str(p))
     m = res.record["match"]
     if m["residual_frames"]:
         worst = max(abs(x) for x in m["residual_ms"])
@@ -326,15 +265,15 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
       elastic-mocap blend walk.bvh tired_walk.bvh --tau 0.5 -o half_tired.bvh
       elastic-mocap blend a.bvh b.bvh --tau 0.3 --method elastic -o out.bvh --usd out.usda
     """
-    usd_out = _usd_path(usd_out)
-    with _config_and_usd_helper(config_path, usd_out) as (cfg, helper):
-        from pipeline.run import blend_job, write_outputs
+    from pipeline.run import blend_job, write_outputs
 
-        res = blend_job(clip_a, clip_b, cfg, tau=tau, method=method, usd=usd_out is not None or None,
-                        progress=_progress(quiet), usd_format=_usd_format(usd_out), usd_helper=helper)
-        usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
-        for p in write_outputs(res, output, usd_path=usd_path):
-            click.echo(str(p))
+    usd_out = _usd_path(usd_out)
+    cfg = _load(config_path)
+    res = blend_job(clip_a, clip_b, cfg, tau=tau, method=method, usd=usd_out is not None or None,
+                    progress=_progress(quiet), usd_format=_usd_format(usd_out))
+    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
+    for p in write_outputs(res, output, usd_path=usd_path):
+        click.echo(str(p))
 
 
 @main.command(context_settings=CONTEXT)
@@ -379,7 +318,7 @@ def run_cmd(config_file: Path, quiet: bool) -> None:
       elastic-mocap run configs/retime.yaml
       elastic-mocap run configs/blend.yaml
     """
-    from pipeline.run import run_config
+    from pipeline.config_job import run_config
 
     for p in run_config(config_file, progress=_progress(quiet)):
         click.echo(str(p))

@@ -9,13 +9,11 @@ so that outputs are reproducible) goes to the ``OUT.bvh.json`` sidecar and to th
 from __future__ import annotations
 
 import json
-import os
 import time
 import warnings
-from collections.abc import Callable, Iterator, MutableMapping
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,55 +39,22 @@ from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
 from pipeline.unroll import JointCurve, UnrollOptions, joint_energy_shares, unroll_pair
 from pipeline.usd import USD_FORMATS, USDC_MAGIC
 
-if TYPE_CHECKING:
-    from pipeline.usd_helper import UsdHelper
-
 Progress = Callable[[str], None]
-
-
-class Files(MutableMapping[str, bytes]):
-    """File contents keyed by role; a role given as a zero-argument function is made at its first read.
-
-    Why: a retime always offers its warp table, but it is written only when asked for (``--warp-out``), and
-    encoding the table of a 2000-frame clip as indented JSON took about 25 ms of every retime process.
-    """
-
-    def __init__(self, items: dict[str, bytes | Callable[[], bytes]]) -> None:
-        self._items = dict(items)
-
-    def __getitem__(self, role: str) -> bytes:
-        data = self._items[role]
-        if callable(data):
-            data = self._items[role] = data()
-        return data
-
-    def __setitem__(self, role: str, data: bytes | Callable[[], bytes]) -> None:
-        self._items[role] = data
-
-    def __delitem__(self, role: str) -> None:
-        del self._items[role]
-
-    def __contains__(self, role: object) -> bool:  # without making the role (Mapping's would read it)
-        return role in self._items
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._items)
-
-    def __len__(self) -> int:
-        return len(self._items)
 
 
 @dataclass
 class JobOutput:
     """What one job produced: file contents keyed by role, and a JSON-friendly record of what was done."""
 
-    files: MutableMapping[str, bytes]
+    files: dict[str, bytes]
     record: dict
     motion: Motion | None = None
     match: MatchResult | None = None
     timings_s: dict = field(default_factory=dict)
     meters_per_unit: float = 1.0
     up_axis: str = "Y"
+    #: A retime's A-frame -> B-frame table (:func:`pipeline.retime.warp_table`); encoded only when written.
+    warp_table: dict | None = None
 
 
 def unroll_options(cfg: Config) -> UnrollOptions:
@@ -221,30 +186,11 @@ def _sidecar(kind: str, cfg: Config, record: dict) -> bytes:
 
 
 def _usd(output: JobOutput, fmt: str = "usda") -> bytes:
-    """The USD bytes of a job's motion, made in this process."""
+    """The USD bytes (``fmt``: ``usda`` or ``usdc``) of a job's motion, with the job's record as metadata."""
     from pipeline.usd import usd_bytes
 
-    return usd_bytes(output.motion, **_usd_kwargs(output, fmt))
-
-
-def _usd_kwargs(output: JobOutput, fmt: str) -> dict:
-    return {"fmt": fmt, "meters_per_unit": output.meters_per_unit, "metadata": output.record,
-            "up_axis": output.up_axis}
-
-
-def _add_files(output: JobOutput, made: Callable[[], dict[str, bytes | Callable[[], bytes]]], usd: bool, fmt: str,
-               helper: UsdHelper | None) -> None:
-    """Put a job's files into ``output.files``: the roles ``made()`` returns and, with ``usd``, the USD in ``fmt``.
-
-    With a ``helper`` the USD request goes out first, so that the helper builds the layer while ``made`` formats
-    the BVH; the role then waits for the helper's bytes when it is first read (and raises any export error there).
-    Without one it is made last, in this process, as before.
-    """
-    pending = helper.submit(output.motion, **_usd_kwargs(output, fmt)) if usd and helper is not None else None
-    for role, data in made().items():
-        output.files[role] = data
-    if usd:
-        output.files["usd"] = pending if pending is not None else _usd(output, fmt)
+    return usd_bytes(output.motion, fmt=fmt, meters_per_unit=output.meters_per_unit, metadata=output.record,
+                     up_axis=output.up_axis)
 
 
 def retime_job(
@@ -257,18 +203,16 @@ def retime_job(
     end_s: float | None = None,
     progress: Progress | None = None,
     usd_format: str = "usda",
-    usd_helper: UsdHelper | None = None,
 ) -> JobOutput:
     """Retime ``clip`` (B) onto ``reference`` (A): B's steps land where A's do, at A's frame rate.
 
-    Returns the files ``bvh``, ``sidecar``, ``warp`` (JSON) and, with ``usd`` (default ``export.usd``), ``usd``
-    in ``usd_format`` (``usda`` or ``usdc``). With a ``usd_helper`` (:mod:`pipeline.usd_helper`) the USD is built
-    there; the role then waits for it when first read, and an export error is raised at that read.
-    ``start_s``/``end_s`` crop the output to that part of A's timeline.
+    Returns the files ``bvh``, ``sidecar`` and, with ``usd`` (default ``export.usd``), ``usd`` in
+    ``usd_format`` (``usda`` or ``usdc``), and the warp table (``warp_table``, written by :func:`write_outputs`
+    when asked for). ``start_s``/``end_s`` crop the output to that part of A's timeline.
     """
     with kinematics_memo():  # unroll and landmarks both need each clip's kinematics: compute them once
         return _retime_job(reference, clip, cfg, usd=usd, start_s=start_s, end_s=end_s, progress=progress,
-                           usd_format=usd_format, usd_helper=usd_helper)
+                           usd_format=usd_format)
 
 
 def _retime_job(
@@ -281,7 +225,6 @@ def _retime_job(
     end_s: float | None,
     progress: Progress | None,
     usd_format: str,
-    usd_helper: UsdHelper | None,
 ) -> JobOutput:
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
@@ -328,13 +271,11 @@ def _retime_job(
     say("export")
     t = time.perf_counter()
     b_frames = warp + cb.first_frame
-    result = JobOutput(Files({}), record, out, m, times, mpu, cfg.landmarks.up_axis)
-    _add_files(result, lambda: {
-        "bvh": format_bvh(out, cfg.export.precision).encode(),
-        "sidecar": _sidecar("retime", cfg, record),
-        "warp": lambda: warp_table_bytes(warp_table(b_frames, ca.frame_time_s, cb.frame_time_s, a_frames=a_frames),
-                                         Path("w.json")),
-    }, cfg.export.usd if usd is None else usd, usd_format, usd_helper)  # fmt: skip
+    files = {"bvh": format_bvh(out, cfg.export.precision).encode(), "sidecar": _sidecar("retime", cfg, record)}
+    table = warp_table(b_frames, ca.frame_time_s, cb.frame_time_s, a_frames=a_frames)
+    result = JobOutput(files, record, out, m, times, mpu, cfg.landmarks.up_axis, table)
+    if cfg.export.usd if usd is None else usd:
+        files["usd"] = _usd(result, usd_format)
     times["export"] = time.perf_counter() - t
     times["total"] = time.perf_counter() - t0
     return result
@@ -350,7 +291,6 @@ def blend_job(
     usd: bool | None = None,
     progress: Progress | None = None,
     usd_format: str = "usda",
-    usd_helper: UsdHelper | None = None,
     _pair: tuple[Motion, Motion, JointCurve, JointCurve, np.ndarray, np.ndarray, dict] | None = None,
     _matches: dict[str, MatchResult] | None = None,
 ) -> JobOutput:
@@ -380,11 +320,10 @@ def blend_job(
     record = {
         "clip_a": str(a.source), "clip_b": str(b.source), "landmarks": lm_record, **res.summary(),
     }
-    result = JobOutput(Files({}), record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis)
-    _add_files(result, lambda: {
-        "bvh": format_bvh(res.motion, cfg.export.precision).encode(),
-        "sidecar": _sidecar("blend", cfg, record),
-    }, cfg.export.usd if usd is None else usd, usd_format, usd_helper)  # fmt: skip
+    files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(), "sidecar": _sidecar("blend", cfg, record)}
+    result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis)
+    if cfg.export.usd if usd is None else usd:
+        files["usd"] = _usd(result, usd_format)
     result.timings_s["total"] = time.perf_counter() - t0
     return result
 
@@ -425,11 +364,8 @@ def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Pa
         if (fmt == "usdc") != data.startswith(USDC_MAGIC):
             data = _usd(output, fmt)
         plan.append((Path(usd_path), data))
-    if warp_path is not None and "warp" in output.files:
-        data = output.files["warp"]
-        if Path(warp_path).suffix.lower() == ".csv":
-            data = warp_table_bytes(json.loads(data), Path(warp_path))
-        plan.append((Path(warp_path), data))
+    if warp_path is not None and output.warp_table is not None:
+        plan.append((Path(warp_path), warp_table_bytes(output.warp_table, Path(warp_path))))
     for path, _ in plan:
         for parent in path.parents:
             if parent.exists() and not parent.is_dir():
@@ -445,36 +381,8 @@ def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Pa
     return written
 
 
-def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]:
-    """``elastic-mocap run CONFIG``: the job its ``job`` section describes, with that config."""
-    from pipeline.config import load_config
-
-    cfg = load_config(path)
-    job = cfg.job
-    base = Path(path).resolve().parent
-    missing = [k for k in ("reference", "clip", "output") if getattr(job, k) is None]
-    if missing:
-        raise ValueError(f"{path}: job.{missing[0]} is required for `run`")
-
-    def resolve(p: Path) -> Path:
-        return p if p.is_absolute() else Path(os.path.normpath(base / p))
-
-    ref, clip, out = resolve(job.reference), resolve(job.clip), resolve(job.output)
-    if job.kind == "retime":
-        res = retime_job(ref, clip, cfg, progress=progress)
-        usd_path = out.with_suffix(".usda") if "usd" in res.files else None
-        return write_outputs(res, out, usd_path=usd_path, warp_path=out.with_suffix(".warp.json"))
-    if job.kind == "blend":
-        res = blend_job(ref, clip, cfg, progress=progress)
-        usd_path = out.with_suffix(".usda") if "usd" in res.files else None
-        return write_outputs(res, out, usd_path=usd_path)
-    from pipeline.compare import compare_job
-
-    return compare_job(ref, clip, out, cfg, progress=progress)
-
-
 __all__ = [
     "JobOutput", "blend_job", "detect_pair", "landmark_stage", "pair_landmarks", "prepare_pair", "retime_job",
-    "run_config", "unroll_options", "with_knee_signal", "write_outputs",
+    "unroll_options", "with_knee_signal", "write_outputs",
 ]
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -274,15 +273,3 @@ def test_console_script_config_error_has_no_traceback(tmp_path):
     assert done.stderr.strip().count("\n") == 0 and "selcet" in done.stderr, done.stderr
     ok = subprocess.run([*cmd, "inspect", str(A)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert ok.returncode == 0 and "walk_6steps" in ok.stdout
-
-
-@pytest.mark.parametrize(("setting", "expected"), [(None, "False"), ("1", "True")])
-def test_cli_process_turns_off_numpy_huge_pages_unless_asked(setting, expected):
-    """The CLI process imports numpy without transparent huge pages (see pipeline/cli.py); the user's
-    NUMPY_MADVISE_HUGEPAGE wins."""
-    env = {k: v for k, v in os.environ.items() if k != "NUMPY_MADVISE_HUGEPAGE"}
-    if setting is not None:
-        env["NUMPY_MADVISE_HUGEPAGE"] = setting
-    code = "import pipeline.cli, numpy; print(numpy._core.multiarray._get_madvise_hugepage())"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO, env=env)
-    assert out.stdout.strip() == expected

@@ -11,7 +11,7 @@ from pipeline.config import load_config
 from pipeline.kinematics import forward_kinematics
 from pipeline.metrics import guess_unit
 from pipeline.motion import Joint, Motion, Skeleton
-from pipeline.run import Files, blend_job, retime_job, write_outputs
+from pipeline.run import blend_job, retime_job, write_outputs
 from pipeline.synth import GaitParams, generate
 from pipeline.unroll import locomotion_joint
 from pipeline.usd import usd_bytes
@@ -28,36 +28,29 @@ def pair():
     return _walk(), _walk(cadence=95.0, fps=60.0, seed=2)
 
 
-def test_cropped_warp_table_is_numbered_in_a_file_frames(pair):
+def _written_table(res, tmp_path) -> dict:
+    """The warp table as ``write_outputs`` writes it (JSON)."""
+    warp = tmp_path / "w.json"
+    write_outputs(res, tmp_path / "o.bvh", warp_path=warp)
+    return json.loads(warp.read_text())
+
+
+def test_cropped_warp_table_is_numbered_in_a_file_frames(pair, tmp_path):
     a, b = pair
     res = retime_job(a, b, load_config(), start_s=1.0, end_s=2.0)
-    table = json.loads(res.files["warp"])
+    table = _written_table(res, tmp_path)
     assert table["a_frame"][0] == 30 and table["a_frame"][-1] == 60
     assert table["a_time_s"][0] == pytest.approx(1.0)
     assert len(table["b_frame"]) == res.motion.n_frames == 31
 
 
-def test_dropped_tpose_frame_shifts_the_table_back_to_file_frames():
+def test_dropped_tpose_frame_shifts_the_table_back_to_file_frames(tmp_path):
     a, b = _walk(tpose_frame=True), _walk(cadence=95.0, fps=60.0, seed=2, tpose_frame=True)
     res = retime_job(a, b, load_config(None, {"unroll": {"tpose": "drop"}}))
-    table = json.loads(res.files["warp"])
+    table = _written_table(res, tmp_path)
     assert res.record["first_frame"] == {"a": 1, "b": 1}
     assert table["a_frame"][0] == 1 and table["a_frame"][-1] == a.n_frames - 1
     assert min(table["b_frame"]) >= 1.0  # B's file frame 0 (its T-pose) is never shown
-
-
-def test_files_make_a_lazy_role_once_at_its_first_read():
-    calls = []
-    files = Files({"bvh": b"B", "warp": lambda: calls.append(1) or b"W"})
-    assert set(files) == {"bvh", "warp"} and len(files) == 2 and "warp" in files
-    assert calls == []  # listing the roles makes nothing
-    assert files["bvh"] == b"B"
-    assert calls == []
-    assert files["warp"] == b"W" and files["warp"] == b"W" and dict(files.items())["warp"] == b"W"
-    assert calls == [1]
-    files["usd"] = b"U"
-    del files["bvh"]
-    assert dict(files) == {"warp": b"W", "usd": b"U"}
 
 
 def test_failed_write_leaves_no_outputs(pair, tmp_path):

@@ -1,0 +1,38 @@
+"""``elastic-mocap run CONFIG``: the one job (retime, blend or compare) that a config file's ``job`` section names.
+
+It sits above :mod:`pipeline.run` (one retime or blend job) and :mod:`pipeline.compare` (the four methods), so
+that neither imports the other's caller.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from pipeline.compare import compare_job
+from pipeline.config import load_config
+from pipeline.run import Progress, blend_job, retime_job, write_outputs
+
+
+def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]:
+    """``elastic-mocap run CONFIG``: the job its ``job`` section describes, with that config."""
+    cfg = load_config(path)
+    job = cfg.job
+    base = Path(path).resolve().parent
+    missing = [k for k in ("reference", "clip", "output") if getattr(job, k) is None]
+    if missing:
+        raise ValueError(f"{path}: job.{missing[0]} is required for `run`")
+
+    def resolve(p: Path) -> Path:
+        return p if p.is_absolute() else Path(os.path.normpath(base / p))
+
+    ref, clip, out = resolve(job.reference), resolve(job.clip), resolve(job.output)
+    if job.kind == "retime":
+        res = retime_job(ref, clip, cfg, progress=progress)
+        usd_path = out.with_suffix(".usda") if "usd" in res.files else None
+        return write_outputs(res, out, usd_path=usd_path, warp_path=out.with_suffix(".warp.json"))
+    if job.kind == "blend":
+        res = blend_job(ref, clip, cfg, progress=progress)
+        usd_path = out.with_suffix(".usda") if "usd" in res.files else None
+        return write_outputs(res, out, usd_path=usd_path)
+    return compare_job(ref, clip, out, cfg, progress=progress)

@@ -1,0 +1,140 @@
+"""The house rules that the layout promises (README "Architecture"): imports go one way, modules stay small.
+
+Read from the sources' syntax trees, so they hold for lazy (function-level) imports too; imports under
+``if TYPE_CHECKING:`` are left out, as they never run.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "pipeline"
+MAX_LINES = 700
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(PACKAGE.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _is_type_checking(node: ast.If) -> bool:
+    test = node.test
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def _imports(path: Path, modules: set[str]) -> set[str]:
+    """The package modules that ``path`` imports (anywhere in the file, TYPE_CHECKING blocks excepted)."""
+    name = _module_name(path)
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found: set[str] = set()
+
+    def visit(node: ast.AST) -> None:
+        if isinstance(node, ast.If) and _is_type_checking(node):
+            for child in node.orelse:
+                visit(child)
+            return
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                found.add(alias.name)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            found.add(mod)
+            for alias in node.names:  # `from pipeline import viz` imports a module
+                found.add(f"{mod}.{alias.name}")
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    visit(ast.parse(path.read_text(), str(path)))
+    # A module's own package __init__ runs on import but is not an edge of the layout; keep known modules only.
+    return {m for m in found if m in modules and m != name and m != package}
+
+
+def _graph() -> dict[str, set[str]]:
+    files = sorted(PACKAGE.rglob("*.py"))
+    modules = {_module_name(p) for p in files}
+    return {_module_name(p): _imports(p, modules) for p in files}
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    out: list[list[str]] = []
+    counter = [0]
+
+    def strong(v: str) -> None:
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph[v]:
+            if w not in index:
+                strong(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            strong(v)
+    return out
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert _cycles(graph) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_circles_in_the_package():
+    assert _cycles(_graph()) == []
+
+
+def test_the_elastic_core_imports_nothing_from_the_rest_of_the_package():
+    graph = _graph()
+    for mod, deps in graph.items():
+        if mod.startswith("pipeline.elastic"):
+            outside = {d for d in deps if not d.startswith("pipeline.elastic")}
+            assert not outside, f"{mod} imports {sorted(outside)}"
+
+
+def test_io_modules_know_nothing_of_the_elastic_maths():
+    graph = _graph()
+    for mod in ("pipeline.bvh", "pipeline.usd"):
+        assert not {d for d in graph[mod] if d.startswith("pipeline.elastic")}, mod
+
+
+def test_no_module_over_700_lines():
+    long = {str(p.relative_to(PACKAGE.parent)): n for p in PACKAGE.rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > MAX_LINES}
+    assert not long, long
+
+
+def test_no_low_level_numba_or_llvm_machinery():
+    """Kernels are plain @njit code: no llvmlite, numba internals or the deprecated pycc build."""
+    banned = ("llvmlite", "numba.core", "numba.pycc", "numba.extending", "os.fork")
+    for path in PACKAGE.rglob("*.py"):
+        text = path.read_text()
+        hits = [b for b in banned if b in text]
+        assert not hits, f"{path.name} uses {hits}"

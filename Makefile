@@ -5,7 +5,18 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 
-.PHONY: install test lint bench demo samples figures retime clean
+.PHONY: help install test lint bench demo samples figures retime clean
+
+help:
+	@echo "make demo      the main job on sample_bvh/ (inspect, retime, blend, compare), results in out/"
+	@echo "make test      the whole test suite"
+	@echo "make install   .venv with the package and its dev extra; warms numba's kernel cache"
+	@echo "make lint      ruff over pipeline, tests and bench"
+	@echo "make bench     the benchmarks (bench/*.py), printing the figures of docs/design.md"
+	@echo "make figures   the paper's 2-D experiments into out/figures/"
+	@echo "make samples   regenerate sample_bvh/ bit for bit"
+	@echo "make retime REF=ref.bvh DIR=clips/ [OUT=out/retimed] [ARGS='--workers 2']   batch-retime a folder"
+	@echo "make clean     remove .venv, out/, caches"
 
 # Byte-compile the package on every install: where PYTHONDONTWRITEBYTECODE is set (as on CI), every process
 # would otherwise compile the modules it imports from source (23 in a retime: about 0.08 s of the command).

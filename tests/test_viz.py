@@ -1,4 +1,4 @@
-"""Tests of pipeline/viz.py: valid, deterministic, correctly sized PNGs written atomically; clear errors.
+"""Tests of pipeline/viz/: valid, deterministic, correctly sized PNGs written atomically; clear errors.
 
 The motions are built by hand (a 9-joint walker in metres, Y up), so the tests do not depend on the generator.
 """
@@ -6,6 +6,8 @@ The motions are built by hand (a 9-joint walker in metres, Y up), so the tests d
 from __future__ import annotations
 
 import struct
+import subprocess
+import sys
 import zlib
 from pathlib import Path
 
@@ -17,6 +19,7 @@ from matplotlib.image import imread
 from pipeline import viz
 from pipeline.motion import EndSite, Joint, Motion, Skeleton
 
+REPO = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 ROOT6 = ("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation")
 
@@ -278,3 +281,24 @@ def test_size_arguments_validated(tmp_path):
         viz.plot_signal(tmp_path / "x.png", [0.0, 1.0], {"f": [0.0, 1.0]}, figsize_in=(0.0, 3.0))
     with pytest.raises(ValueError, match="dpi"):
         viz.plot_signal(tmp_path / "x.png", [0.0, 1.0], {"f": [0.0, 1.0]}, dpi=-1)
+
+
+def test_matplotlib_is_loaded_by_the_first_figure_not_by_imports_or_a_retime(tmp_path):
+    """Importing the figures (and the commands that draw them) and running a retime that draws nothing must not
+    load matplotlib; drawing a figure does. In a fresh process: this one has matplotlib loaded already."""
+    a, b = REPO / "sample_bvh" / "walk_6steps.bvh", REPO / "sample_bvh" / "walk_limp_left.bvh"
+    code = f"""
+import sys
+import pipeline.viz, pipeline.compare, pipeline.cli, pipeline.run
+from pipeline.run import retime_job, write_outputs
+print("after imports", "matplotlib" in sys.modules)
+write_outputs(retime_job({str(a)!r}, {str(b)!r}), {str(tmp_path / "r.bvh")!r})
+print("after retime", "matplotlib" in sys.modules)
+pipeline.viz.plot_signal({str(tmp_path / "s.png")!r}, [0.0, 1.0], {{"f": [0.0, 1.0]}})
+print("after a figure", "matplotlib" in sys.modules)
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines() == ["after imports False", "after retime False", "after a figure True"]
+    assert (tmp_path / "r.bvh").stat().st_size > 0
+    check_png(tmp_path / "s.png", (1000, 360))

@@ -1,0 +1,119 @@
+"""Foot trajectories: each foot's height over time and its path seen from above, one row per clip.
+
+Height is measured above the clip's ground level as in DESIGN.md section 6's contact metric (5th percentile of
+the lower foot); the top view is in the clip's own travel frame. Lengths in metres when the unit is recognised.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.kinematics import forward_kinematics
+from pipeline.motion import Motion
+from pipeline.viz.figure import SIDE_COLOURS, check_motions, display_scales, new_figure, save_png
+from pipeline.viz.joints import find_feet, forward_and_mover, up_index
+
+
+def plot_foot_trajectories(
+    path: str | Path,
+    motions: Mapping[str, Motion],
+    *,
+    up_axis: str = "Y",
+    foot_names: Mapping[str, str] | Sequence[str] | None = None,
+    contact_threshold: float | None = None,
+    title: str | None = None,
+    figsize_in: tuple[float, float] | None = None,
+    dpi: float = 100,
+) -> Path:
+    """Left and right foot: height over time and horizontal path seen from above, one row per motion.
+
+    The foot is the toe joint, else the ankle (:func:`find_feet`). Height is measured above the clip's ground
+    level, the 5th percentile of the lower foot's height (as in DESIGN.md section 6's contact metric). The top
+    view is in the clip's own travel frame: forward (:func:`forward_axis_of`) against lateral (``up x forward``,
+    positive to the figure's left), both from the root's start. Rows share their axes so clips compare at a
+    glance. With ``contact_threshold`` a dashed line marks the contact height, and samples below it are drawn as
+    dots in the top view (a foot that slides shows as a smear of dots instead of a single spot).
+
+    Parameters
+    ----------
+    path : str or Path
+    motions : dict name -> Motion
+    up_axis : "X", "Y" or "Z"
+    foot_names : {"left": name, "right": name} or (left, right), optional
+        Joint names, the same in every clip; default by name patterns (:data:`FOOT_NAME_PATTERNS`).
+    contact_threshold : float, optional
+        Contact height in the display unit (metres when the unit is recognised).
+    title : str, optional
+    figsize_in, dpi
+        Default size: 11 inches wide, 2.6 inches per row.
+
+    Returns
+    -------
+    Path
+    """
+    check_motions(motions, "plot_foot_trajectories")
+    ax_up = up_index(up_axis)
+    if contact_threshold is not None and not math.isfinite(contact_threshold):
+        raise ValueError(f"contact_threshold must be finite, got {contact_threshold!r}")
+    unit, scale = display_scales(motions)
+    up_vec = np.zeros(3)
+    up_vec[ax_up] = 1.0
+
+    rows = []
+    for name, m in motions.items():
+        feet = find_feet(m, foot_names)
+        pos = forward_kinematics(m).positions * scale[name]
+        fwd, mover = forward_and_mover(pos, ax_up)
+        lat = np.cross(up_vec, fwd)
+        start = pos[0, mover]
+        h = {s: pos[:, j, ax_up] for s, j in feet.items()}
+        ground = float(np.percentile(np.minimum(h["left"], h["right"]), 5.0))
+        t = np.arange(m.n_frames) * m.frame_time_s
+        data = {s: (h[s] - ground, (pos[:, j] - start) @ fwd, (pos[:, j] - start) @ lat) for s, j in feet.items()}
+        rows.append((name, m, t, data, {s: m.skeleton.names[j] for s, j in feet.items()}))
+
+    n_rows = len(rows)
+    if figsize_in is None:
+        figsize_in = (11.0, 0.8 + 2.6 * n_rows)
+    fig = new_figure(figsize_in, dpi)
+    axes = fig.subplots(n_rows, 2, squeeze=False, width_ratios=(1.0, 1.25))
+    for r in range(1, n_rows):
+        axes[r, 0].sharex(axes[0, 0])
+        axes[r, 0].sharey(axes[0, 0])
+        axes[r, 1].sharex(axes[0, 1])
+        axes[r, 1].sharey(axes[0, 1])
+    for r, (name, _m, t, data, jnames) in enumerate(rows):
+        ah, at = axes[r]
+        for s in ("left", "right"):
+            hh, f, l_ = data[s]
+            ah.plot(t, hh, color=SIDE_COLOURS[s], lw=1.3, label=f"{s} foot")
+            at.plot(f, l_, color=SIDE_COLOURS[s], lw=1.0)
+            if contact_threshold is not None:
+                c = hh < contact_threshold
+                at.plot(f[c], l_[c], "o", color=SIDE_COLOURS[s], ms=2.5, alpha=0.6,
+                        label=f"{s} foot in contact" if r == 0 else None)
+        if contact_threshold is not None:
+            ah.axhline(contact_threshold, color="0.3", ls="--", lw=0.9,
+                       label=f"contact threshold {contact_threshold:.3g} {unit}" if r == 0 else None)
+        ah.axhline(0.0, color="0.75", lw=0.8, zorder=0)
+        feet = f"{jnames['left']} / {jnames['right']}"
+        ah.set_title(f"{name}: foot height above ground ({feet})", loc="left", fontsize=9)
+        at.set_title(f"{name}: foot path seen from above", loc="left", fontsize=9)
+        ah.set_ylabel(f"height ({unit})", fontsize=9)
+        at.set_ylabel(f"lateral ({unit}), + = left", fontsize=9)
+        ah.grid(True, color="0.92", lw=0.6)
+        at.grid(True, color="0.92", lw=0.6)
+        if r == n_rows - 1:
+            ah.set_xlabel("time (s)")
+            at.set_xlabel(f"forward, along the travel ({unit})")
+    # One legend for the figure, below the panels: the colours mean the same in every row.
+    h0, l0 = axes[0, 0].get_legend_handles_labels()
+    h1, l1 = axes[0, 1].get_legend_handles_labels()
+    fig.legend(h0 + h1, l0 + l1, loc="outside lower center", ncols=min(len(l0 + l1), 5), fontsize=8,
+               frameon=False)
+    fig.suptitle(title or "Foot trajectories")
+    return save_png(fig, path, dpi)

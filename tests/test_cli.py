@@ -15,11 +15,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from pipeline.bvh import read_bvh
 from pipeline.cli import main
+from pipeline.kinematics import forward_kinematics
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLES = REPO / "sample_bvh"
@@ -129,6 +131,45 @@ def test_blend_writes_a_bvh_on_a_skeleton(tmp_path):
     assert json.loads((tmp_path / "mid.bvh.json").read_text())["method"] == "elastic-landmarks"
 
 
+def header(path: Path) -> tuple[int, float]:
+    """(frames, frame time in s) read off a BVH file's MOTION header, independently of the parser."""
+    text = path.read_text().splitlines()
+    frames = int(next(s for s in text if s.startswith("Frames:")).split()[1])
+    return frames, float(next(s for s in text if s.startswith("Frame Time:")).split()[2])
+
+
+def motion_numbers(path: Path) -> np.ndarray:
+    """The MOTION rows of a BVH file as written, one row per frame, independently of the parser."""
+    text = path.read_text().splitlines()
+    start = text.index(next(s for s in text if s.startswith("Frame Time:"))) + 1
+    return np.array([[float(x) for x in row.split()] for row in text[start:] if row.strip()])
+
+
+def sliding_m_s(path: Path, meters_per_unit: float) -> float:
+    """Foot sliding of a clip by DESIGN.md section 6, in plain numpy on forward-kinematics positions.
+
+    Feet = toe and ankle (``*ToeBase``, ``*Foot``); ground = 5th percentile of each frame's lowest point of
+    each foot; contact = toe or ankle below 3% of the leg length (hip-knee-ankle, median over frames) above the
+    ground; sliding = mean horizontal speed over frame intervals with that joint in contact at both ends.
+    """
+    m = read_bvh(path)
+    pos = forward_kinematics(m).positions * meters_per_unit  # Y up
+    j = {name: m.skeleton.index(name) for name in m.skeleton.names}
+    leg = np.mean([np.median(np.linalg.norm(pos[:, j[f"{s}UpLeg"]] - pos[:, j[f"{s}Leg"]], axis=-1)
+                             + np.linalg.norm(pos[:, j[f"{s}Leg"]] - pos[:, j[f"{s}Foot"]], axis=-1))
+                   for s in ("Left", "Right")])
+    feet = [[j[f"{s}ToeBase"], j[f"{s}Foot"]] for s in ("Left", "Right")]
+    ground = np.percentile(np.stack([pos[:, f, 1].min(axis=1) for f in feet], axis=1), 5.0)
+    dist, count = 0.0, 0
+    for joint in (k for f in feet for k in f):
+        low = pos[:, joint, 1] - ground < 0.03 * leg
+        both = low[1:] & low[:-1]
+        step = np.linalg.norm(np.diff(pos[:, joint][:, [0, 2]], axis=0), axis=-1)
+        dist += float(step[both].sum())
+        count += int(both.sum())
+    return dist / (count * m.frame_time_s)
+
+
 def test_compare_writes_twelve_bvh_and_metrics(tmp_path):
     out = tmp_path / "cmp"
     cli("compare", A, B, "-o", out, "--no-figures", "-q")
@@ -137,13 +178,46 @@ def test_compare_writes_twelve_bvh_and_metrics(tmp_path):
     assert not list(out.glob("*.png")), "--no-figures"
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["methods"]) == set(METHODS)
+    mpu = {"cm": 0.01, "m": 1.0}[json.loads((SAMPLES / "walk_6steps.bvh.json").read_text())["units"]]
+    inputs = {"a": sliding_m_s(A, mpu), "b": sliding_m_s(B, mpu)}
+    (n_a, dt_a), (n_b, dt_b) = header(A), header(B)
     for m in METHODS:
         assert set(metrics["methods"][m]) == {"0.25", "0.5", "0.75"}
-        assert metrics["methods"][m]["0.5"]["out"]["foot_sliding_m_s"] >= 0
+        for tau in ("0.25", "0.5", "0.75"):
+            # The figure compare reports is the one measured independently on the file it wrote (which is
+            # rounded to the written precision, hence the tolerance).
+            got = metrics["methods"][m][tau]["out"]["foot_sliding_m_s"]
+            assert got == pytest.approx(sliding_m_s(out / f"{m}_tau{tau}.bvh", mpu), rel=2e-3), (m, tau)
+        for who in ("a", "b"):
+            assert metrics["methods"][m]["0.5"]["foot_sliding"][f"{who}_m_s"] == pytest.approx(inputs[who], rel=2e-3)
+        # Its own tau = 0 / 1 checks, against the files: tau 0 has A's frames, tau 1 lasts as long as B at A's rate.
+        assert metrics["checks"][m]["0"]["frames"] == n_a
+        assert metrics["checks"][m]["1"]["frames"] == round((n_b - 1) * dt_b / dt_a) + 1
         for tau in ("0", "1"):
             assert metrics["checks"][m][tau]["max_joint_deviation_of_height"] < 1e-3
+    # The landmark-guided blend plants its feet about as well as the inputs do (synthetic walks, planted feet).
+    el = sliding_m_s(out / "elastic-landmarks_tau0.5.bvh", mpu)
+    assert el <= 1.5 * max(inputs.values()), (el, inputs)
     for name in want:
-        read_bvh(out / name)
+        assert read_bvh(out / name).n_frames == header(out / name)[0]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_blend_at_tau_0_writes_a_and_at_tau_1_takes_b_timing(tmp_path, method):
+    """tau = 0 writes A's numbers exactly (to the written precision); tau = 1 lasts as long as B, at A's rate,
+    with B's steps where B's ground truth (its synth sidecar) puts them. Checked on the files, not by compare."""
+    late = SAMPLES / "walk_limp_late.bvh"  # another duration than A
+    cli("blend", A, late, "--tau", "0", "--method", method, "-o", tmp_path / "t0.bvh", "-q")
+    cli("blend", A, late, "--tau", "1", "--method", method, "-o", tmp_path / "t1.bvh", "-q")
+    assert header(tmp_path / "t0.bvh") == header(A)
+    np.testing.assert_array_equal(motion_numbers(tmp_path / "t0.bvh"), motion_numbers(A))
+    (n_a, dt_a), (n_b, dt_b) = header(A), header(late)
+    n1, dt1 = header(tmp_path / "t1.bvh")
+    assert dt1 == dt_a and n1 == round((n_b - 1) * dt_b / dt_a) + 1 != n_a
+    truth_s = json.loads((SAMPLES / "walk_limp_late.bvh.json").read_text())["knee_crossings_s"]
+    found = json.loads(cli("landmarks", "--json", tmp_path / "t1.bvh").stdout)["events_frame"]
+    assert len(found) == len(truth_s)
+    np.testing.assert_allclose(np.array(found) * dt_a, truth_s, atol=dt_a)
 
 
 def test_curves_low_resolution_writes_figures(tmp_path):

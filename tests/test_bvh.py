@@ -372,8 +372,24 @@ def test_parse_benchmark_quick_runs():
     proc = subprocess.run([sys.executable, str(root / "bench" / "parse.py"), "--quick"], capture_output=True,
                           text=True, timeout=120, cwd=root)
     assert proc.returncode == 0, proc.stderr
-    assert re.search(r"^parse \(read_bvh.*\): \d+\.\d ms", proc.stdout, re.M), proc.stdout
-    assert re.search(r"^write \(write_bvh.*\): \d+\.\d ms", proc.stdout, re.M), proc.stdout
+    out = proc.stdout
+
+    def figure(pattern: str) -> float:
+        m = re.search(pattern, out, re.M)
+        assert m, f"{pattern!r} not in:\n{out}"
+        return float(m.group(1))
+
+    assert figure(r"^clip: (\d+) frames, 30 joints") == 200  # --quick: a 200-frame, 30-joint clip
+    parse_ms = figure(r"^parse \(read_bvh, best of 2\): (\d+\.\d) ms")
+    write_ms = figure(r"^write \(write_bvh, best of 2\): (\d+\.\d) ms")
+    # DESIGN.md section 7: a 2000-frame clip parses in under 0.1 s; a tenth of it must not take longer.
+    assert 0.0 < parse_ms < 100.0 and 0.0 < write_ms < 100.0
+    if "bvhio: not installed" not in out:
+        for name in ("readAsBvh", "readAsHierarchy"):
+            theirs = figure(rf"^bvhio\.{name} \(best of 1\): (\d+\.\d) ms")
+            ratio = figure(rf"^ratio bvhio\.{name} / read_bvh: (\d+\.\d)x")
+            lo, hi = (theirs - 0.05) / (parse_ms + 0.05), (theirs + 0.05) / (parse_ms - 0.05)
+            assert lo - 0.05 <= ratio <= hi + 0.05, (name, theirs, parse_ms, ratio)
 
 
 def test_motion_numbers_read_as_python_floats_read_them():

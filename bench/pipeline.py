@@ -240,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{max(abs(x) for x in m['residual_ms']) if m['residual_ms'] else 0:.2f} ms; grid {m['grid_nodes']} "
               f"nodes, winner {m['winner']}")
         print(f"  a CLI process pays the imports ({imp_all:.3f} s, pxr included) and first-call stages "
-              f"({first['total']:.3f} s: numba's cache loads, and the pxr import again in export); later calls take "
+              f"({first['total']:.3f} s, numba's cache loads and the pxr import again in export); later calls take "
               f"{total:.3f} s")
 
         met = best_wall < TARGET_WALL_S and peak < TARGET_RSS_MB and (cold is None or cold[0] < TARGET_COLD_S)

@@ -157,11 +157,11 @@ def test_pipeline_quick_figures():
     assert (n_a, n_b, joints) == (QUICK_FRAMES, QUICK_FRAMES, 30)
     assert channels == 6 + 3 * (joints - 1)  # a 6-channel root, three rotations on every other joint
 
-    # The process table: each /target column is its figure over the target (1 s, 500 MB).
+    # The process table: each /target column is its figure over the target (2 s warm, 500 MB).
     wall, wall_ratio, rss, rss_ratio = (float(x) for x in _line(
         out, rf"^\s+warm, best of 1\s+({FLOAT})\s+({FLOAT})x\s+({FLOAT})\s+({FLOAT})x$").groups())
     assert 0.0 < wall < 120.0 and 10.0 < rss < 100000.0
-    assert wall_ratio == pytest.approx(wall / 1.0, abs=0.006)
+    assert wall_ratio == pytest.approx(wall / 2.0, abs=0.006)
     assert rss_ratio == pytest.approx(rss / 500.0, abs=0.006)
     warm_runs = _floats(_line(out, r"^\s+warm runs, s: (.*)$").group(1))
     assert min(warm_runs) == pytest.approx(wall, abs=0.0006)
@@ -206,4 +206,4 @@ def test_pipeline_quick_figures():
     assert float(pays.group(2)) == rows["total"][0] and float(pays.group(3)) == total
 
     verdict = _line(out, r"^targets (MET|NOT met): warm wall").group(1)
-    assert verdict == ("MET" if wall < 1.0 and rss < 500.0 else "NOT met")
+    assert verdict == ("MET" if wall < 2.0 and rss < 500.0 else "NOT met")

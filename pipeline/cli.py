@@ -1,7 +1,9 @@
 """The ``elastic-mocap`` command line: thin click commands over the Python API.
 
-Exit codes: 0 success, 1 a user error (one-line message on stderr, no traceback), 2 a usage error (click's own).
-Set ``ELASTIC_MOCAP_DEBUG=1`` to see the traceback of a user error.
+Exit codes: 0 success, 1 a user error (one-line message on stderr, no traceback), 2 a usage error (click's own),
+141 when the reader of stdout went away (``| head``; quietly, as other command-line tools do).
+Set ``ELASTIC_MOCAP_DEBUG=1`` to see the traceback of a user error. Every writer checks its outputs before any
+work (:mod:`pipeline.safe_paths`): an output that is an input, or that cannot be written, is a user error.
 """
 
 from __future__ import annotations
@@ -35,9 +37,11 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             with warnings.catch_warnings():
-                warnings.simplefilter("default")
+                warnings.simplefilter("ignore" if kwargs.get("quiet") else "default")
                 warnings.showwarning = _show_warning
                 return fn(*args, **kwargs)
+        except BrokenPipeError:
+            _quiet_broken_pipe()
         except (ValueError, OSError, KeyError) as exc:
             if os.environ.get("ELASTIC_MOCAP_DEBUG"):
                 raise
@@ -47,6 +51,17 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             raise UserFacingError(msg.splitlines()[0] if msg else type(exc).__name__) from None
 
     return wrapper
+
+
+def _quiet_broken_pipe() -> None:
+    """End quietly (exit 141, 128 + SIGPIPE) when stdout's reader has gone (``inspect ... | head -1``): point
+    stdout at /dev/null so that the interpreter's last flush does not complain either."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # no real stdout (an in-process runner): nothing to silence
+        pass
+    sys.exit(141)
 
 
 def _show_warning(message: Any, category: Any, filename: str, lineno: int, file: Any = None, line: Any = None):
@@ -126,8 +141,9 @@ def inspect(clips: tuple[Path, ...], as_json: bool, config_path: Path | None) ->
 @click.option("--precision", default=4, show_default=True, help="Decimals written to the BVH.")
 @click.option("--samples", "samples_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write the committed sample set (sample_bvh/) into this folder instead.")
+@_config_option
 @user_errors
-def synth(out: Path | None, samples_dir: Path | None, precision: int, **kw: Any) -> None:
+def synth(out: Path | None, samples_dir: Path | None, precision: int, config_path: Path | None, **kw: Any) -> None:
     """Generate a synthetic walk with its ground truth (knee crossings, foot contacts) in OUT.json.
 
     \b
@@ -135,9 +151,16 @@ def synth(out: Path | None, samples_dir: Path | None, precision: int, **kw: Any)
       elastic-mocap synth walk.bvh --steps 6 --fps 60
       elastic-mocap synth limp.bvh --limp 0.4 --limp-side right --turn 10
       elastic-mocap synth --samples sample_bvh
+      elastic-mocap synth walk.bvh --config configs/default.yaml   # export.precision of the config
+
+    With --config, the config's export.precision sets the decimals unless --precision is given.
     """
     from pipeline.synth import GaitParams, generate, write_clip
 
+    if config_path is not None:
+        cfg = _load(config_path)
+        if click.get_current_context().get_parameter_source("precision") is click.core.ParameterSource.DEFAULT:
+            precision = cfg.export.precision
     if samples_dir is not None:
         from pipeline.synth_samples import write_samples
 
@@ -146,6 +169,10 @@ def synth(out: Path | None, samples_dir: Path | None, precision: int, **kw: Any)
         return
     if out is None:
         raise click.UsageError("give OUT (a .bvh path) or --samples DIR")
+    from pipeline.safe_paths import check_outputs
+
+    check_outputs([(out, (".bvh",), "the BVH output"), (out.with_name(out.name + ".json"), None, "the ground truth")],
+                  [config_path])
     params = GaitParams(
         n_steps=kw["steps"], cadence=kw["cadence"], stride_length=kw["stride"], arm_swing=kw["arm_swing"],
         limp=kw["limp"], limp_side=kw["limp_side"], obstacle_step=kw["obstacle_step"],
@@ -154,7 +181,7 @@ def synth(out: Path | None, samples_dir: Path | None, precision: int, **kw: Any)
         gimbal_joint=kw["gimbal_joint"], fps=kw["fps"], seed=kw["seed"],
     )
     motion, truth = generate(params)
-    bvh_path, json_path = write_clip(out, motion, truth, precision=precision)
+    bvh_path, json_path = write_clip(out, motion, truth, precision=precision, inputs=[config_path])
     click.echo(f"wrote {bvh_path} ({motion.n_frames} frames at {motion.fps:g} fps) and {json_path}")
 
 
@@ -175,8 +202,9 @@ def curves(out_dir: Path, resolution: str) -> None:
       elastic-mocap curves -o out/figures
       elastic-mocap curves --resolution low
     """
-    from pipeline.curves2d import make_figures
+    from pipeline.curves2d import check_figure_outputs, make_figures
 
+    check_figure_outputs(out_dir)
     for p in make_figures(out_dir, resolution=resolution):
         click.echo(str(p))
 
@@ -228,14 +256,16 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --usd out.usda --warp-out warp.csv
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --start 1.0 --end 4.5 --config configs/retime.yaml
     """
-    from pipeline.run import retime_job, write_outputs
+    from pipeline.run import check_job_outputs, retime_job, write_outputs
 
     usd_out = _usd_path(usd_out)
     cfg = _load(config_path)
+    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if cfg.export.usd else None)
+    inputs = [reference, clip, config_path]
+    check_job_outputs(output, inputs, usd_path=usd_path, warp_path=warp_out)
     res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
                      progress=_progress(quiet), usd_format=_usd_format(usd_out))
-    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
-    for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out):
+    for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs):
         click.echo(str(p))
     m = res.record["match"]
     if m["residual_frames"]:
@@ -265,14 +295,16 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
       elastic-mocap blend walk.bvh tired_walk.bvh --tau 0.5 -o half_tired.bvh
       elastic-mocap blend a.bvh b.bvh --tau 0.3 --method elastic -o out.bvh --usd out.usda
     """
-    from pipeline.run import blend_job, write_outputs
+    from pipeline.run import blend_job, check_job_outputs, write_outputs
 
     usd_out = _usd_path(usd_out)
     cfg = _load(config_path)
+    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if cfg.export.usd else None)
+    inputs = [clip_a, clip_b, config_path]
+    check_job_outputs(output, inputs, usd_path=usd_path)
     res = blend_job(clip_a, clip_b, cfg, tau=tau, method=method, usd=usd_out is not None or None,
                     progress=_progress(quiet), usd_format=_usd_format(usd_out))
-    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if "usd" in res.files else None)
-    for p in write_outputs(res, output, usd_path=usd_path):
+    for p in write_outputs(res, output, usd_path=usd_path, inputs=inputs):
         click.echo(str(p))
 
 
@@ -299,28 +331,33 @@ def compare(clip_a: Path, clip_b: Path, out_dir: Path, no_figures: bool, quiet: 
     from pipeline.compare import compare_job, format_table  # noqa: F401
 
     cfg = _load(config_path)
-    paths = compare_job(clip_a, clip_b, out_dir, cfg, progress=_progress(quiet), figures=not no_figures)
+    paths = compare_job(clip_a, clip_b, out_dir, cfg, progress=_progress(quiet), figures=not no_figures,
+                        inputs=[config_path])
     click.echo((out_dir / "table.txt").read_text().rstrip())
     click.echo(f"{len(paths)} files in {out_dir}")
 
 
 @main.command("run", context_settings=CONTEXT)
-@click.argument("config_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("config_file", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
+@_config_option
 @user_errors
-def run_cmd(config_file: Path, quiet: bool) -> None:
+def run_cmd(config_file: Path | None, quiet: bool, config_path: Path | None) -> None:
     """Run the job a config file describes (its `job` section: kind, reference, clip, output).
 
+    The config is CONFIG_FILE or --config (the same thing, as the other commands spell it; give one).
     Relative paths in the `job` section are relative to the config file.
 
     \b
     Examples:
       elastic-mocap run configs/retime.yaml
-      elastic-mocap run configs/blend.yaml
+      elastic-mocap run --config configs/blend.yaml
     """
     from pipeline.config_job import run_config
 
-    for p in run_config(config_file, progress=_progress(quiet)):
+    if (config_file is None) == (config_path is None):
+        raise click.UsageError("give the job's config once: CONFIG_FILE or --config FILE")
+    for p in run_config(config_file or config_path, progress=_progress(quiet)):
         click.echo(str(p))
 
 
@@ -345,6 +382,10 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
     from pipeline.run import load_clip
 
     cfg = _load(config_path)
+    if plot is not None:
+        from pipeline.safe_paths import check_outputs
+
+        check_outputs([(plot, (".png",), "--plot")], [clip, manual, config_path])
     motion = load_clip(clip, cfg)
     res = landmarks_for(motion, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll), manual)
     if plot is not None:

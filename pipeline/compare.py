@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import write_bytes_atomic
+from pipeline.atomic import write_files_atomic
 from pipeline.blend_curves import METHODS
 from pipeline.config import Config
 from pipeline.kinematics import forward_kinematics, skeleton_height
@@ -22,10 +22,22 @@ from pipeline.landmarks import LandmarkError, LandmarkOptions, detect_knee_cross
 from pipeline.metrics import compare_metrics
 from pipeline.motion import Motion
 from pipeline.retime import retime
-from pipeline.run import Progress, blend_job, prepare_pair, trimmed, write_outputs
+from pipeline.run import (
+    Progress,
+    blend_job,
+    check_pair,
+    load_clip,
+    output_checks,
+    output_plan,
+    prepare_pair,
+    trimmed,
+)
+from pipeline.safe_paths import check_outputs
 from pipeline.unroll import locomotion_joint
 
 TAUS = (0.25, 0.5, 0.75)
+#: The figures :func:`compare_job` writes into its folder (``warp.png`` only when elastic-landmarks ran).
+FIGURE_NAMES = ("warp.png", "stick_strips.png", "feet.png", "metrics.png")
 TABLE_METRICS = ("foot_sliding_m_s", "steps", "sub_threshold_steps", "hop_frames", "lean_excess_deg", "drift_max_deg")
 
 
@@ -85,20 +97,45 @@ def format_table(rows: dict[str, dict[float, dict[str, float | None]]]) -> str:
     return "\n".join(lines)
 
 
+def compare_outputs(out_dir: str | Path, taus: tuple[float, ...] = TAUS, methods: tuple[str, ...] = METHODS,
+                    figures: bool = True) -> list[tuple[Path, tuple[str, ...] | None, str]]:
+    """Every file :func:`compare_job` would write into ``out_dir``, as :func:`check_outputs` takes them."""
+    out_dir = Path(out_dir)
+    outs = []
+    for method in methods:
+        for tau in taus:
+            stem = f"{method}_tau{tau_label(tau)}"
+            outs += output_checks(out_dir / f"{stem}.bvh", usd_path=out_dir / f"{stem}.usda")
+    outs += [(out_dir / "table.txt", None, "the table"), (out_dir / "metrics.json", None, "the metrics")]
+    if figures:
+        outs += [(out_dir / n, None, "the figure") for n in FIGURE_NAMES]
+    return outs
+
+
 def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, *,
                 progress: Progress | None = None, taus: tuple[float, ...] = TAUS,
-                methods: tuple[str, ...] = METHODS, figures: bool = True) -> list[Path]:
-    """Run the four methods at each tau on one pair and write outputs, metrics and figures into ``out_dir``."""
+                methods: tuple[str, ...] = METHODS, figures: bool = True, inputs=()) -> list[Path]:
+    """Run the four methods at each tau on one pair and write outputs, metrics and figures into ``out_dir``.
+
+    Before any work, every file it would write is checked (:func:`check_outputs`: none is a clip or one of
+    ``inputs``, e.g. the config, and each can be written). The BVH, sidecar, USD, table and metrics files are
+    written together, all-or-nothing (:func:`write_files_atomic`); the figures (made from them) follow.
+    """
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
     out_dir = Path(out_dir)
-    pair = prepare_pair(clip_a, clip_b, cfg, say)
+    clip_paths = [c.source if isinstance(c, Motion) else c for c in (clip_a, clip_b)]
+    check_outputs(compare_outputs(out_dir, taus, methods, figures), [*clip_paths, *inputs])
+    a = clip_a if isinstance(clip_a, Motion) else load_clip(clip_a, cfg)
+    b = clip_b if isinstance(clip_b, Motion) else load_clip(clip_b, cfg)
+    check_pair(a, b, cfg)
+    pair = prepare_pair(a, b, cfg, say)
     a, b, ca, cb, la, lb, lm_record = pair
     a_t, b_t = trimmed(a, ca), trimmed(b, cb)
     lm_opts = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll, tpose="keep")
     ev_a, ev_b = _events(a_t, lm_opts), _events(b_t, lm_opts)
     matches: dict = {}
-    written: list[Path] = []
+    plan: list[tuple[Path, bytes]] = []
     all_metrics: dict = {"landmarks": lm_record, "methods": {}, "checks": {}}
     rows: dict[str, dict[float, dict]] = {}
     mid: dict[str, Motion] = {}
@@ -120,7 +157,7 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
                 }
                 continue
             stem = f"{method}_tau{tau_label(tau)}"
-            written += write_outputs(res, out_dir / f"{stem}.bvh", usd_path=out_dir / f"{stem}.usda")
+            plan += output_plan(res, out_dir / f"{stem}.bvh", usd_path=out_dir / f"{stem}.usda")
             m = res.match
             metrics = compare_metrics(
                 res.motion, a_t, b_t, tau, meters_per_unit=mpu,
@@ -134,9 +171,10 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
             if tau == 0.5:
                 mid[method] = res.motion
     table = format_table(rows)
-    written.append(write_bytes_atomic(out_dir / "table.txt", (table + "\n").encode()))
-    written.append(write_bytes_atomic(
-        out_dir / "metrics.json", (json.dumps(all_metrics, indent=1, sort_keys=True, default=_json) + "\n").encode()))
+    plan.append((out_dir / "table.txt", (table + "\n").encode()))
+    plan.append((out_dir / "metrics.json",
+                 (json.dumps(all_metrics, indent=1, sort_keys=True, default=_json) + "\n").encode()))
+    written = write_files_atomic(plan)
     if figures:
         say("figures")
         written += _figures(out_dir, a_t, b_t, mid, matches, rows, cfg)

@@ -11,11 +11,15 @@ from pathlib import Path
 
 from pipeline.compare import compare_job
 from pipeline.config import load_config
-from pipeline.run import Progress, blend_job, retime_job, write_outputs
+from pipeline.run import Progress, blend_job, check_job_outputs, retime_job, write_outputs
 
 
 def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]:
-    """``elastic-mocap run CONFIG``: the job its ``job`` section describes, with that config."""
+    """``elastic-mocap run CONFIG``: the job its ``job`` section describes, with that config.
+
+    Every output (the BVH, its sidecar, the USD with ``export.usd``, the warp table ``OUT.warp.json`` of a
+    retime; every file of a compare) is checked before any work: none may be a clip or the config itself.
+    """
     cfg = load_config(path)
     job = cfg.job
     base = Path(path).resolve().parent
@@ -27,12 +31,15 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
         return p if p.is_absolute() else Path(os.path.normpath(base / p))
 
     ref, clip, out = resolve(job.reference), resolve(job.clip), resolve(job.output)
+    inputs = [ref, clip, Path(path)]
+    usd_path = out.with_suffix(".usda") if cfg.export.usd else None
     if job.kind == "retime":
+        warp_path = out.with_suffix(".warp.json")
+        check_job_outputs(out, inputs, usd_path=usd_path, warp_path=warp_path)
         res = retime_job(ref, clip, cfg, progress=progress)
-        usd_path = out.with_suffix(".usda") if "usd" in res.files else None
-        return write_outputs(res, out, usd_path=usd_path, warp_path=out.with_suffix(".warp.json"))
+        return write_outputs(res, out, usd_path=usd_path, warp_path=warp_path, inputs=inputs)
     if job.kind == "blend":
+        check_job_outputs(out, inputs, usd_path=usd_path)
         res = blend_job(ref, clip, cfg, progress=progress)
-        usd_path = out.with_suffix(".usda") if "usd" in res.files else None
-        return write_outputs(res, out, usd_path=usd_path)
-    return compare_job(ref, clip, out, cfg, progress=progress)
+        return write_outputs(res, out, usd_path=usd_path, inputs=inputs)
+    return compare_job(ref, clip, out, cfg, progress=progress, inputs=[Path(path)])

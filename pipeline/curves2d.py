@@ -393,6 +393,20 @@ def run_experiments(resolution: str = "low") -> Experiments:
     return Experiments(resolution=resolution, open=opens, closed=closed)
 
 
+#: The files :func:`make_figures` writes into its folder: Figs. 6.1, 6.2, 6.3 and 6.7.
+FIGURE_NAMES = (
+    "curves2d_fig6_1_open_curves.png", "curves2d_fig6_2_open_matching.png", "curves2d_fig6_3_open_landmarks.png",
+    "curves2d_fig6_7_hands.png",
+)
+
+
+def check_figure_outputs(out_dir: str | Path) -> None:
+    """Refuse, before any work, a folder the figures cannot be written into (a file, an unwritable folder)."""
+    from pipeline.safe_paths import check_outputs
+
+    check_outputs([(Path(out_dir) / n, (".png",), "the figure") for n in FIGURE_NAMES], [])
+
+
 def _save(fig: Figure, path: Path) -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
@@ -426,7 +440,7 @@ def _fig_open_curves(ex: Experiments, out: Path) -> Path:
     ax.legend(fontsize=8)
     ax.set_title("Fig. 6.1: two open plane curves", fontsize=10)
     fig.tight_layout()
-    return _save(fig, out / "curves2d_fig6_1_open_curves.png")
+    return _save(fig, out / FIGURE_NAMES[0])
 
 
 def _geodesic_panel(ax, e: OpenExperiment, spacing: float = 1.3) -> None:
@@ -462,7 +476,7 @@ def _fig_open_free(ex: Experiments, out: Path) -> Path:
     ax2.set_title(f"warp phi, energy (3.1) = {e.energy:.4f}", fontsize=9)
     fig.suptitle("Fig. 6.2: matching without landmarks", fontsize=10)
     fig.tight_layout()
-    return _save(fig, out / "curves2d_fig6_2_open_matching.png")
+    return _save(fig, out / FIGURE_NAMES[1])
 
 
 def _fig_open_landmarks(ex: Experiments, out: Path) -> Path:
@@ -481,7 +495,7 @@ def _fig_open_landmarks(ex: Experiments, out: Path) -> Path:
         ax2.set_title(f"max |residual| = {np.max(np.abs(e.residuals)):.1e}, E = {e.energy:.3f}", fontsize=8)
     fig.suptitle("Fig. 6.3: three landmark choices (red: landmarks on c0)", fontsize=10)
     fig.tight_layout()
-    return _save(fig, out / "curves2d_fig6_3_open_landmarks.png")
+    return _save(fig, out / FIGURE_NAMES[2])
 
 
 def _fig_hands(ex: Experiments, out: Path) -> Path:
@@ -512,7 +526,7 @@ def _fig_hands(ex: Experiments, out: Path) -> Path:
         ax.set_title(f"d = {m.distance:.3f}, E(3.2) = {m.energy:.3f}", fontsize=7)
     fig.suptitle("Fig. 6.7: closed geodesics between two hands (black dots: landmarks)", fontsize=10)
     fig.tight_layout()
-    return _save(fig, out / "curves2d_fig6_7_hands.png")
+    return _save(fig, out / FIGURE_NAMES[3])
 
 
 def make_figures(
@@ -531,6 +545,7 @@ def make_figures(
     Paths of Fig. 6.1 (the open curves), 6.2 (matching without landmarks), 6.3 (three landmark choices) and
     6.7 (the hands).
     """
+    check_figure_outputs(out_dir)
     ex = run_experiments(resolution) if experiments is None else experiments
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

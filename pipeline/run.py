@@ -2,8 +2,10 @@
 
 Every job returns its outputs as bytes (:class:`JobOutput`) and leaves writing to the caller: the CLI writes them
 next to each other, the batch runner's client writes what its workers return (a cluster needs no shared disk).
-Writes are atomic (:mod:`pipeline.atomic`). Run metadata (method, options, landmarks, energies; never timings,
-so that outputs are reproducible) goes to the ``OUT.bvh.json`` sidecar and to the USD's customLayerData.
+A job's files are written all-or-nothing (:func:`pipeline.atomic.write_files_atomic`) after the checks of
+:mod:`pipeline.safe_paths` (no output is an input; every output can be written). Run metadata (method,
+options, landmarks, energies; never timings, so that outputs are reproducible) goes to the ``OUT.bvh.json``
+sidecar and to the USD's customLayerData.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import __version__
-from pipeline.atomic import write_bytes_atomic
+from pipeline.atomic import write_files_atomic
 from pipeline.blend import BlendResult, blend_pair
 from pipeline.bvh import BVHWarning, format_bvh, read_bvh
 from pipeline.config import Config
@@ -35,9 +37,11 @@ from pipeline.landmarks import (
 from pipeline.match import MatchResult, match_curves
 from pipeline.metrics import guess_unit
 from pipeline.motion import Motion
-from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
+from pipeline.retime import retime, warp_table, warp_table_bytes
+from pipeline.safe_paths import check_outputs
 from pipeline.unroll import JointCurve, UnrollOptions, joint_energy_shares, unroll_pair
 from pipeline.usd import USD_FORMATS, USDC_MAGIC
+from pipeline.validate import check_clip, check_same_skeleton
 
 Progress = Callable[[str], None]
 
@@ -55,6 +59,8 @@ class JobOutput:
     up_axis: str = "Y"
     #: A retime's A-frame -> B-frame table (:func:`pipeline.retime.warp_table`); encoded only when written.
     warp_table: dict | None = None
+    #: The files the job read (its clips): :func:`write_outputs` never writes over them.
+    inputs: tuple[str, ...] = ()
 
 
 def unroll_options(cfg: Config) -> UnrollOptions:
@@ -180,6 +186,40 @@ def _check_units(a: Motion, b: Motion, cfg: Config) -> float:
     return mpu_a
 
 
+def check_pair(a: Motion, b: Motion, cfg: Config) -> None:
+    """The semantic checks of a pair before any stage (:mod:`pipeline.validate`): one skeleton (named first
+    difference, before any unit guess), physical values, a skeleton with height and a joint that moves."""
+    check_same_skeleton(a, b)
+    for m in (a, b):
+        check_clip(m, cfg.landmarks.up_axis)
+
+
+def _sources(*motions: Motion) -> tuple[str, ...]:
+    return tuple(str(m.source) for m in motions if m.source)
+
+
+def crop_curve_frames(curve: JointCurve, start_s: float | None, end_s: float | None) -> np.ndarray:
+    """The curve frames whose time on A's file timeline (``(k + first_frame) * dt``: a dropped leading T-pose
+    shifts them) lies in ``[start_s, end_s]``; warns when the range reaches beyond the clip, errors if fewer than
+    two frames are kept."""
+    dt = curve.frame_time_s
+    t = (np.arange(curve.n_frames) + curve.first_frame) * dt
+    lo = -np.inf if start_s is None else start_s
+    hi = np.inf if end_s is None else end_s
+    first, last = (curve.first_frame * dt, t[-1]) if curve.n_frames else (0.0, 0.0)
+    src = curve.source or "the reference"
+    if start_s is not None and not first - 1e-9 <= start_s <= last + 1e-9:
+        warnings.warn(f"--start {start_s:g} s is outside {src} ({first:.3f}-{last:.3f} s)", stacklevel=3)
+    if end_s is not None and not first - 1e-9 <= end_s <= last + 1e-9:
+        warnings.warn(f"--end {end_s:g} s is outside {src} ({first:.3f}-{last:.3f} s); the output ends at "
+                      f"{min(max(end_s, first), last):.3f} s", stacklevel=3)
+    keep = np.flatnonzero((t >= lo - 1e-9) & (t <= hi + 1e-9))
+    if keep.size < 2:
+        raise ValueError(f"--start/--end keep {keep.size} frame(s) of {src} ({first:.3f}-{last:.3f} s); "
+                         "need at least 2")
+    return keep
+
+
 def _sidecar(kind: str, cfg: Config, record: dict) -> bytes:
     meta = {"elastic_mocap": __version__, "kind": kind, "config": cfg.model_dump(mode="json"), **record}
     return (json.dumps(meta, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()
@@ -233,6 +273,7 @@ def _retime_job(
     a = reference if isinstance(reference, Motion) else load_clip(reference, cfg)
     b = clip if isinstance(clip, Motion) else load_clip(clip, cfg)
     times["parse"] = time.perf_counter() - t0
+    check_pair(a, b, cfg)
     mpu = _check_units(a, b, cfg)
     say("unroll")
     t = time.perf_counter()
@@ -253,7 +294,7 @@ def _retime_job(
     say("retime")
     t = time.perf_counter()
     warp = m.warp_frames(np.arange(ca.n_frames, dtype=np.float64))
-    keep = crop_frames(ca.n_frames, ca.frame_time_s, start_s, end_s) if (start_s, end_s) != (None, None) else None
+    keep = crop_curve_frames(ca, start_s, end_s) if (start_s, end_s) != (None, None) else None
     if keep is not None:
         warp = warp[keep]
     out = retime(trimmed(b, cb), warp, ca.frame_time_s)
@@ -273,7 +314,7 @@ def _retime_job(
     b_frames = warp + cb.first_frame
     files = {"bvh": format_bvh(out, cfg.export.precision).encode(), "sidecar": _sidecar("retime", cfg, record)}
     table = warp_table(b_frames, ca.frame_time_s, cb.frame_time_s, a_frames=a_frames)
-    result = JobOutput(files, record, out, m, times, mpu, cfg.landmarks.up_axis, table)
+    result = JobOutput(files, record, out, m, times, mpu, cfg.landmarks.up_axis, table, _sources(a, b))
     if cfg.export.usd if usd is None else usd:
         files["usd"] = _usd(result, usd_format)
     times["export"] = time.perf_counter() - t
@@ -303,7 +344,10 @@ def blend_job(
     method = method or cfg.blend.method
     t0 = time.perf_counter()
     if _pair is None:
-        _pair = prepare_pair(clip_a, clip_b, cfg, say)
+        a = clip_a if isinstance(clip_a, Motion) else load_clip(clip_a, cfg)
+        b = clip_b if isinstance(clip_b, Motion) else load_clip(clip_b, cfg)
+        check_pair(a, b, cfg)
+        _pair = prepare_pair(a, b, cfg, say)
     a, b, ca, cb, la, lb, lm_record = _pair
     mpu = _check_units(a, b, cfg)
     if method == "elastic-landmarks" and la.size == 0:
@@ -321,7 +365,7 @@ def blend_job(
         "clip_a": str(a.source), "clip_b": str(b.source), "landmarks": lm_record, **res.summary(),
     }
     files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(), "sidecar": _sidecar("blend", cfg, record)}
-    result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis)
+    result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis, inputs=_sources(a, b))
     if cfg.export.usd if usd is None else usd:
         files["usd"] = _usd(result, usd_format)
     result.timings_s["total"] = time.perf_counter() - t0
@@ -341,48 +385,71 @@ def prepare_pair(clip_a, clip_b, cfg: Config, say: Progress | None = None):
     return a, b, ca, cb, la, lb, lm_record
 
 
-def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Path | None = None,
-                  warp_path: str | Path | None = None) -> list[Path]:
-    """Write a job's files: the BVH, its ``.json`` sidecar, and the USD / warp table if asked for.
+def sidecar_path(bvh_path: str | Path) -> Path:
+    """The run-metadata sidecar beside a BVH output: ``OUT.bvh.json``."""
+    bvh_path = Path(bvh_path)
+    return bvh_path.with_name(bvh_path.name + ".json")
 
-    A USD path whose format (``.usda`` text; ``.usdc``, ``.usd`` binary) differs from the job's has the stage
-    rebuilt in that format.
 
-    Every file's bytes are made before anything is written, each write is atomic, and if one write fails the
-    files this call already wrote are removed again: a failure leaves no partial set of outputs.
-    """
+def output_checks(bvh_path: str | Path, *, usd_path: str | Path | None = None,
+                  warp_path: str | Path | None = None) -> list[tuple[Path, tuple[str, ...] | None, str]]:
+    """The files :func:`write_outputs` makes for these paths, with their extensions and names, as
+    :func:`pipeline.safe_paths.check_outputs` takes them."""
+    outs: list[tuple[Path, tuple[str, ...] | None, str]] = [
+        (Path(bvh_path), (".bvh",), "the BVH output"), (sidecar_path(bvh_path), None, "the sidecar"),
+    ]
+    if usd_path is not None:
+        outs.append((Path(usd_path), tuple(USD_FORMATS), "the USD output"))
+    if warp_path is not None:
+        outs.append((Path(warp_path), (".json", ".csv"), "the warp table"))
+    return outs
+
+
+def check_job_outputs(bvh_path: str | Path, inputs, *, usd_path: str | Path | None = None,
+                      warp_path: str | Path | None = None) -> None:
+    """Refuse, before any work, outputs that are inputs or cannot be written (:func:`check_outputs`)."""
+    check_outputs(output_checks(bvh_path, usd_path=usd_path, warp_path=warp_path), inputs)
+
+
+def output_plan(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Path | None = None,
+                warp_path: str | Path | None = None) -> list[tuple[Path, bytes]]:
+    """The ``(path, bytes)`` of every file :func:`write_outputs` writes for these paths."""
     bvh_path = Path(bvh_path)
     plan: list[tuple[Path, bytes]] = [
-        (bvh_path, output.files["bvh"]),
-        (bvh_path.with_name(bvh_path.name + ".json"), output.files["sidecar"]),
+        (bvh_path, output.files["bvh"]), (sidecar_path(bvh_path), output.files["sidecar"]),
     ]
     if usd_path is not None:
         if "usd" not in output.files:
             raise ValueError("no USD was produced for this job")
-        fmt = USD_FORMATS.get(Path(usd_path).suffix.lower(), "usda")
+        fmt = USD_FORMATS[Path(usd_path).suffix.lower()]
         data = output.files["usd"]
         if (fmt == "usdc") != data.startswith(USDC_MAGIC):
             data = _usd(output, fmt)
         plan.append((Path(usd_path), data))
     if warp_path is not None and output.warp_table is not None:
         plan.append((Path(warp_path), warp_table_bytes(output.warp_table, Path(warp_path))))
-    for path, _ in plan:
-        for parent in path.parents:
-            if parent.exists() and not parent.is_dir():
-                raise ValueError(f"cannot write {path}: {parent} is not a folder")
-    written: list[Path] = []
-    try:
-        for path, data in plan:
-            written.append(write_bytes_atomic(path, data))
-    except BaseException:
-        for path in written:
-            path.unlink(missing_ok=True)
-        raise
-    return written
+    return plan
+
+
+def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Path | None = None,
+                  warp_path: str | Path | None = None, inputs=()) -> list[Path]:
+    """Write a job's files: the BVH, its ``.json`` sidecar, and the USD / warp table if asked for.
+
+    A USD path whose format (``.usda`` text; ``.usdc``, ``.usd`` binary) differs from the job's has the stage
+    rebuilt in that format.
+
+    First every path is checked (:func:`check_job_outputs`: none is one of the job's clips or of ``inputs``,
+    every one can be written and has its format's extension). Then the files are written all-or-nothing
+    (:func:`pipeline.atomic.write_files_atomic`): if one write fails, every target keeps its earlier content.
+    """
+    check_job_outputs(bvh_path, [*output.inputs, *inputs], usd_path=usd_path,
+                      warp_path=warp_path if output.warp_table is not None else None)
+    return write_files_atomic(output_plan(output, bvh_path, usd_path=usd_path, warp_path=warp_path))
 
 
 __all__ = [
-    "JobOutput", "blend_job", "detect_pair", "landmark_stage", "pair_landmarks", "prepare_pair", "retime_job",
-    "unroll_options", "with_knee_signal", "write_outputs",
+    "JobOutput", "blend_job", "check_job_outputs", "check_pair", "crop_curve_frames", "detect_pair",
+    "landmark_stage", "output_plan", "pair_landmarks", "prepare_pair", "retime_job", "unroll_options",
+    "with_knee_signal", "write_outputs",
 ]
 

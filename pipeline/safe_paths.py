@@ -44,3 +44,42 @@ def refuse_overwrite(outputs: Iterable[str | Path | None], inputs: Iterable[str 
         for inp in ins:
             if same_file(out, inp):
                 raise OverwriteError(f"refusing to write {out}: it is the input {inp} (inputs are never modified)")
+
+
+def check_output(path: str | Path, suffixes: Iterable[str] | None = None, what: str = "output") -> None:
+    """Raise :class:`OverwriteError` if ``path`` cannot be written, before any work is done.
+
+    Refused: a path that is a folder; a parent that is a file (``some_file/x.bvh``); a nearest existing folder
+    that this process may not write into (``os.access``: as root, permission bits do not stop a write and are not
+    reported); an extension not in ``suffixes`` (lower case, with the dot), when given (``-o out.usda`` for BVH
+    text). ``what`` names the output in the message (``--plot``, ``the BVH output``...).
+    """
+    p = Path(path)
+    if suffixes is not None:
+        allowed = tuple(suffixes)
+        if p.suffix.lower() not in allowed:
+            raise OverwriteError(f"cannot write {what} {p}: the name must end in {' or '.join(allowed)}")
+    if p.is_dir():
+        raise OverwriteError(f"cannot write {what} {p}: it is a folder")
+    for parent in p.absolute().parents:
+        if not os.path.lexists(parent):
+            continue
+        if not parent.is_dir():
+            raise OverwriteError(f"cannot write {what} {p}: {parent} is a file, not a folder")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise OverwriteError(f"cannot write {what} {p}: the folder {parent} is not writable")
+        break
+
+
+def check_outputs(outputs: Iterable[tuple[str | Path, Iterable[str] | None, str]],
+                  inputs: Iterable[str | Path | None]) -> None:
+    """Every check a writer makes before its work: :func:`check_output` for each ``(path, suffixes, what)``,
+    no two outputs the same file, and no output the same file as an input (:func:`refuse_overwrite`)."""
+    outs = list(outputs)
+    for path, suffixes, what in outs:
+        check_output(path, suffixes, what)
+    for i, (a, _, _) in enumerate(outs):
+        for b, _, _ in outs[i + 1:]:
+            if same_file(a, b):
+                raise OverwriteError(f"refusing to write {a} twice: it is also the output {b}")
+    refuse_overwrite([p for p, _, _ in outs], inputs)

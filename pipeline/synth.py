@@ -41,6 +41,7 @@ import dataclasses
 import json
 import math
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -577,17 +578,21 @@ def format_truth(truth: dict, digits: int = 12) -> str:
     return json.dumps(_stable(truth, digits), sort_keys=True, indent=2, allow_nan=False) + "\n"
 
 
-def write_clip(path_bvh: str | os.PathLike, motion: Motion, truth: dict, precision: int = 4) -> tuple[Path, Path]:
-    """Write ``motion`` as BVH (``bvh.write_bvh``, atomic) and ``truth`` as the sidecar ``<path_bvh>.json``.
+def write_clip(path_bvh: str | os.PathLike, motion: Motion, truth: dict, precision: int = 4,
+               inputs: Iterable[str | os.PathLike | None] = ()) -> tuple[Path, Path]:
+    """Write ``motion`` as BVH (``bvh.format_bvh``) and ``truth`` as the sidecar ``<path_bvh>.json``.
 
+    Both paths are checked first (:func:`pipeline.safe_paths.check_outputs`: a ``.bvh`` name, a writable folder,
+    neither one of ``inputs``), then written together, all-or-nothing (:func:`pipeline.atomic.write_files_atomic`).
     Returns the two paths. Both files are deterministic: rerunning gives byte-identical output.
     """
-    from pipeline.atomic import write_text_atomic
-    from pipeline.bvh import write_bvh
+    from pipeline.atomic import write_files_atomic
+    from pipeline.bvh import format_bvh
+    from pipeline.safe_paths import check_outputs
 
     path_bvh = Path(path_bvh)
-    path_bvh.parent.mkdir(parents=True, exist_ok=True)
-    write_bvh(motion, path_bvh, precision=precision)
     side = path_bvh.with_name(path_bvh.name + ".json")
-    write_text_atomic(side, format_truth(truth))
+    check_outputs([(path_bvh, (".bvh",), "the BVH output"), (side, None, "the ground truth")], inputs)
+    write_files_atomic([(path_bvh, format_bvh(motion, precision).encode("utf-8")),
+                        (side, format_truth(truth).encode("utf-8"))])
     return path_bvh, side

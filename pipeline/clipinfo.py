@@ -68,12 +68,20 @@ def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
     }
 
 
+def human_fps(fps: float) -> str:
+    """A frame rate as a person writes it: ``120`` for the 120.0048 of a ``0.008333`` s frame time (a rate within
+    1e-4 of a whole number is that number), else up to three decimals (``29.97``, ``23.976``)."""
+    if fps > 0 and abs(fps - round(fps)) <= 1e-4 * fps:
+        return str(round(fps))
+    return f"{fps:.3f}".rstrip("0").rstrip(".")
+
+
 def format_clip_info(info: dict[str, Any]) -> str:
     """A short human-readable block for one clip."""
     orders = ", ".join(f"{k} x{v}" for k, v in info["rotation_orders"].items())
     lines = [
         f"{info['file']}",
-        f"  frames {info['frames']} at {info['fps']:.3f} fps, duration {info['duration_s']:.3f} s",
+        f"  frames {info['frames']} at {human_fps(info['fps'])} fps, duration {info['duration_s']:.3f} s",
         f"  joints {info['joints']} (roots: {', '.join(info['roots'])}), channels {info['channels']}",
         f"  rotation orders: {orders}",
         f"  unit guess: {info['unit_guess']} ({info['meters_per_unit']} m/unit), "

@@ -73,13 +73,13 @@ def check_output(path: str | Path, suffixes: Iterable[str] | None = None, what: 
 
 def check_outputs(outputs: Iterable[tuple[str | Path, Iterable[str] | None, str]],
                   inputs: Iterable[str | Path | None]) -> None:
-    """Every check a writer makes before its work: :func:`check_output` for each ``(path, suffixes, what)``,
-    no two outputs the same file, and no output the same file as an input (:func:`refuse_overwrite`)."""
+    """Every check a writer makes before its work: no output the same file as an input (:func:`refuse_overwrite`),
+    no two outputs the same file, and :func:`check_output` for each ``(path, suffixes, what)``."""
     outs = list(outputs)
-    for path, suffixes, what in outs:
-        check_output(path, suffixes, what)
+    refuse_overwrite([p for p, _, _ in outs], inputs)  # first: the message a user must not miss
     for i, (a, _, _) in enumerate(outs):
         for b, _, _ in outs[i + 1:]:
             if same_file(a, b):
                 raise OverwriteError(f"refusing to write {a} twice: it is also the output {b}")
-    refuse_overwrite([p for p, _, _ in outs], inputs)
+    for path, suffixes, what in outs:
+        check_output(path, suffixes, what)

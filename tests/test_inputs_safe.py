@@ -157,8 +157,8 @@ def test_curves_refuses_a_folder_that_is_a_file_before_work(tmp_path):
     f = tmp_path / "afile"
     f.write_bytes(b"keep")
     rc, _, err = _cli("curves", "--resolution", "low", "-o", f / "figs")
-    assert rc == 1 and err.strip() == f"error: cannot write the figure {f / 'figs' / 'curves2d_fig6_1_open_curves.png'}: " \
-        f"{f} is a file, not a folder"
+    fig = f / "figs" / "curves2d_fig6_1_open_curves.png"
+    assert rc == 1 and err.strip() == f"error: cannot write the figure {fig}: {f} is a file, not a folder"
     assert f.read_bytes() == b"keep"
 
 

@@ -58,7 +58,7 @@ def test_failed_write_leaves_no_outputs(pair, tmp_path):
     res = retime_job(a, b, load_config())
     blocker = tmp_path / "afile"
     blocker.write_text("not a folder")
-    with pytest.raises(ValueError, match="is not a folder"):
+    with pytest.raises(ValueError, match="afile is a file, not a folder"):
         write_outputs(res, tmp_path / "out.bvh", warp_path=blocker / "w.csv")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
 

@@ -43,8 +43,8 @@ def skeleton_difference(a: Motion, b: Motion) -> str | None:
         return f"{len(ja)} vs {len(jb)} joints ({_name(longer, 'one clip')} also has {extra!r})"
     for x, y in zip(ja, jb, strict=True):
         if x.parent != y.parent:
-            pa = ja[x.parent].name if x.parent is not None and x.parent >= 0 else "no parent (a root)"
-            pb = jb[y.parent].name if y.parent is not None and y.parent >= 0 else "no parent (a root)"
+            pa = repr(ja[x.parent].name) if x.parent >= 0 else "nothing (a root)"
+            pb = repr(jb[y.parent].name) if y.parent >= 0 else "nothing (a root)"
             return f"joint {x.name!r} hangs under {pa} in one and under {pb} in the other"
     return same_layout(a.skeleton, b.skeleton)
 

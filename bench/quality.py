@@ -52,12 +52,13 @@ from threadpoolctl import threadpool_limits  # noqa: E402
 
 from pipeline.batch import _crop_spans  # noqa: E402
 from pipeline.config import Config, load_config  # noqa: E402
+from pipeline.curve_diagnostics import joint_energy_shares  # noqa: E402
 from pipeline.dtw import dtw_warp  # noqa: E402
 from pipeline.elastic.curves import invert_warp  # noqa: E402
 from pipeline.landmarks import LandmarkWarning  # noqa: E402
 from pipeline.match import match_curves  # noqa: E402
+from pipeline.pair_lift import unroll_pair  # noqa: E402
 from pipeline.run import landmark_stage, load_clip, unroll_options  # noqa: E402
-from pipeline.unroll import joint_energy_shares, unroll_pair  # noqa: E402
 
 DATA = REPO.parent / "shared" / "data" / "bvh" / "bandai-namco"
 #: (dataset, reference A style); clip B is always that dataset's walk_normal_001.

@@ -339,7 +339,8 @@ _REF_CACHE: dict[tuple[str, str], tuple[Any, Any]] = {}
 def _reference(name: str, data: bytes, cfg: Any) -> tuple[Any, Any]:
     """Parsed reference and its landmarks, cached per worker (every clip of a batch shares them)."""
     from pipeline.bvh import parse_bvh
-    from pipeline.landmarks import LandmarkOptions, landmarks_for
+    from pipeline.knee_crossings import LandmarkOptions
+    from pipeline.manual_landmarks import landmarks_for
 
     key = (name, hashlib.sha256(data).hexdigest() + json.dumps(cfg.model_dump(mode="json"), sort_keys=True))
     if key not in _REF_CACHE:
@@ -401,9 +402,11 @@ def process_clip(task: dict[str, Any], reference_data: bytes | None = None) -> d
 
         from pipeline.bvh import BVHWarning, parse_bvh
         from pipeline.config import Config
-        from pipeline.landmarks import LandmarkOptions, LandmarkWarning, landmarks_for
+        from pipeline.knee_crossings import LandmarkOptions
+        from pipeline.landmarks import LandmarkWarning
+        from pipeline.manual_landmarks import landmarks_for
+        from pipeline.pair_lift import check_compatible
         from pipeline.run import retime_job
-        from pipeline.unroll import check_compatible
 
         cfg = Config.model_validate(task["config"])
         ref_bytes = reference_data if reference_data is not None else task["reference_data"]
@@ -977,7 +980,8 @@ def run_batch(
 
 def _check_reference(path: Path, in_dir: Path, cfg: Any) -> dict[str, Any]:
     from pipeline.bvh import parse_bvh
-    from pipeline.landmarks import LandmarkOptions, landmarks_for
+    from pipeline.knee_crossings import LandmarkOptions
+    from pipeline.manual_landmarks import landmarks_for
 
     try:
         data = path.read_bytes()

@@ -24,12 +24,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from pipeline.blend_curves import METHODS, blend_curve, blend_root_motion, blended_timing
+from pipeline.body import LandmarkError, leg_length
 from pipeline.config import BlendConfig, MatchConfig
+from pipeline.curve_diagnostics import joint_energy_shares
 from pipeline.kinematics import forward_kinematics
-from pipeline.landmarks import LandmarkError, leg_length
 from pipeline.match import MatchResult, match_curves
 from pipeline.motion import Motion
-from pipeline.unroll import JointCurve, UnrollOptions, joint_energy_shares, roll, unroll_pair
+from pipeline.pair_lift import unroll_pair
+from pipeline.unroll import JointCurve, UnrollOptions, roll
 
 WARPED = ("elastic-reparam", "elastic-landmarks")
 

@@ -9,11 +9,13 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.body import locomotion_joint
 from pipeline.config import Config
-from pipeline.kinematics import forward_kinematics, skeleton_height
+from pipeline.curve_diagnostics import joint_energy_shares, near_gimbal_lock
+from pipeline.kinematics import clip_kinematics, skeleton_height
 from pipeline.metrics import guess_unit
 from pipeline.run import load_clip, unroll_options
-from pipeline.unroll import joint_energy_shares, locomotion_joint, near_gimbal_lock, unroll
+from pipeline.unroll import unroll
 
 
 def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
@@ -23,7 +25,8 @@ def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
         warnings.simplefilter("always")
         motion = load_clip(path, cfg)
         sk = motion.skeleton
-        pose = forward_kinematics(motion)
+        kinematics = clip_kinematics(motion)  # for the travel below and for unroll
+        pose = kinematics.pose
         up = "XYZ".index(cfg.landmarks.up_axis)
         horiz = [i for i in range(3) if i != up]
         loco = locomotion_joint(motion, cfg.unroll.locomotion_joint, up_axis=cfg.landmarks.up_axis)
@@ -37,7 +40,7 @@ def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
             unit, mpu = "unknown", 1.0
         shares: dict[str, float] = {}
         if motion.n_frames >= 3:
-            curve = unroll(motion, unroll_options(cfg))
+            curve = unroll(motion, unroll_options(cfg), kinematics=kinematics)
             shares = joint_energy_shares(curve)
         locked = near_gimbal_lock(motion)
     orders = Counter(j.rotation_order or "-" for j in sk.joints)

@@ -16,14 +16,14 @@ import numpy as np
 
 from pipeline.atomic import write_bytes_atomic
 from pipeline.blend_curves import METHODS
+from pipeline.body import LandmarkError, locomotion_joint
 from pipeline.config import Config
 from pipeline.kinematics import forward_kinematics, skeleton_height
-from pipeline.landmarks import LandmarkError, LandmarkOptions, detect_knee_crossings
+from pipeline.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.metrics import compare_metrics
 from pipeline.motion import Motion
 from pipeline.retime import retime
 from pipeline.run import Progress, blend_job, prepare_pair, trimmed, write_outputs
-from pipeline.unroll import locomotion_joint
 
 TAUS = (0.25, 0.5, 0.75)
 TABLE_METRICS = ("foot_sliding_m_s", "steps", "sub_threshold_steps", "hop_frames", "lean_excess_deg", "drift_max_deg")

@@ -16,9 +16,7 @@ equal rotations give equal quaternions.
 
 from __future__ import annotations
 
-import contextlib
-import contextvars
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -27,13 +25,14 @@ from pipeline.motion import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skelet
 
 __all__ = [
     "EULER_ORDERS",
+    "ClipKinematics",
     "Pose",
     "axis_rotation",
+    "clip_kinematics",
     "end_site_positions",
     "euler_to_matrix",
     "euler_to_quat_wxyz",
     "forward_kinematics",
-    "kinematics_memo",
     "local_quats_wxyz",
     "local_rotations",
     "local_translations",
@@ -204,64 +203,11 @@ def matrix_to_euler(R: np.ndarray, order: str = "ZXY") -> np.ndarray:
     return out
 
 
-# ---------------------------------------------------------------------------------------------------------------
-# Job-scoped memo of the per-motion kinematics
-
-#: The active memo (None: off): {kind: [(values, skeleton, snapshot of values, result), ...]}.
-_MEMO: contextvars.ContextVar[dict | None] = contextvars.ContextVar("kinematics_memo", default=None)
-
-
-@contextlib.contextmanager
-def kinematics_memo() -> Iterator[None]:
-    """Inside this block, :func:`local_rotations`, :func:`forward_kinematics` and :func:`pose_steps_deg` compute
-    each motion once.
-
-    A job asks for the same clip's kinematics several times (unroll's T-pose check and locomotion positions,
-    the landmark detector's T-pose check and joint positions): about 0.15 s of a 2000-frame retime. A result is
-    reused only for the same ``values`` array object and the same skeleton object whose contents still equal a
-    snapshot taken when it was computed (so an in-place edit of ``values`` recomputes), and every caller gets its
-    own copy (so a caller that edits its result cannot change another's). The results are therefore exactly
-    what the functions return without the memo. Scoped by a context variable (threads and tasks do not share
-    it) and dropped when the block ends.
-    """
-    token = _MEMO.set({})
-    try:
-        yield
-    finally:
-        _MEMO.reset(token)
-
-
-def _memo_get(kind: str, motion: Motion):
-    memo = _MEMO.get()
-    if memo is None:
-        return None
-    for values, skeleton, snapshot, result in memo.get(kind, ()):
-        if values is motion.values and skeleton is motion.skeleton and np.array_equal(snapshot, values):
-            return result
-    return None
-
-
-def _memo_put(kind: str, motion: Motion, result) -> None:
-    memo = _MEMO.get()
-    if memo is not None:
-        memo.setdefault(kind, []).append((motion.values, motion.skeleton, np.array(motion.values), result))
-
-
 def local_rotations(motion: Motion) -> np.ndarray:
     """Local rotation of every joint in every frame, ``(F, J, 3, 3)``, from its rotation channels in file order.
 
     A joint without rotation channels gets the identity; one with one or two gets the product of those.
-    Computed once per motion inside :func:`kinematics_memo`.
     """
-    hit = _memo_get("local_rotations", motion)
-    if hit is not None:
-        return hit.copy()
-    out = _local_rotations(motion)
-    _memo_put("local_rotations", motion, out.copy())
-    return out
-
-
-def _local_rotations(motion: Motion) -> np.ndarray:
     return _per_rotation_order(motion, euler_to_matrix, (3, 3))
 
 
@@ -269,17 +215,11 @@ def pose_steps_deg(motion: Motion, rotations: np.ndarray | None = None) -> np.nd
     """Pose step from each frame to the next, ``(F - 1,)`` degrees: the sum over joints of the geodesic angle
     (:func:`rotation_angle_between`) between the two frames' local rotations.
 
-    Branch-free (an Euler flip or a whole turn is no step). ``rotations``: the motion's :func:`local_rotations`
-    if the caller has them. Computed once per motion inside :func:`kinematics_memo`: unroll and the landmark
-    detector both test frame 0 for a T-pose with it.
+    Branch-free (an Euler flip or a whole turn is no step): unroll and the landmark detector both test frame 0
+    for a T-pose with it. ``rotations``: the motion's :func:`local_rotations` if the caller has them.
     """
-    hit = _memo_get("pose_steps_deg", motion)
-    if hit is not None:
-        return hit.copy()
     R = local_rotations(motion) if rotations is None else rotations
-    out = np.rad2deg(rotation_angle_between(R[:-1], R[1:]).sum(axis=1))
-    _memo_put("pose_steps_deg", motion, out.copy())
-    return out
+    return np.rad2deg(rotation_angle_between(R[:-1], R[1:]).sum(axis=1))
 
 
 def local_quats_wxyz(motion: Motion) -> np.ndarray:
@@ -345,27 +285,20 @@ class Pose:
     rotations: np.ndarray
 
 
-def forward_kinematics(motion: Motion) -> Pose:
+def forward_kinematics(motion: Motion, rotations: np.ndarray | None = None) -> Pose:
     """World positions and rotations of all joints (DESIGN.md section 3).
 
     ``R_w[j] = R_w[parent] R_local[j]`` and ``p_w[j] = p_w[parent] + R_w[parent] t_local[j]``; roots use the
     identity and the origin as parent. Joints are in depth-first order, so parents are done first.
-    Computed once per motion inside :func:`kinematics_memo`.
+    ``rotations``: the motion's :func:`local_rotations` if the caller has them.
     """
-    hit = _memo_get("forward_kinematics", motion)
-    if hit is not None:
-        return Pose(positions=hit.positions.copy(), rotations=hit.rotations.copy())
-    pose = _forward_kinematics(motion)
-    _memo_put("forward_kinematics", motion, Pose(positions=pose.positions.copy(), rotations=pose.rotations.copy()))
-    return pose
-
-
-def _forward_kinematics(motion: Motion) -> Pose:
     sk = motion.skeleton
+    if rotations is None:
+        rotations = local_rotations(motion)
     # Joint-major copies, (J, 3, 3, F) and (J, 3, F): every matrix entry of a joint is one contiguous row over the
     # frames, so each product below is a few long vector operations. numpy's stacked 3 x 3 products (one small
     # matrix product per frame) took half as long again on 2000 frames x 30 joints (19 against 13 ms).
-    R_loc = np.ascontiguousarray(np.moveaxis(local_rotations(motion), 0, -1))
+    R_loc = np.ascontiguousarray(np.moveaxis(rotations, 0, -1))
     t_loc = np.ascontiguousarray(np.moveaxis(local_translations(motion), 0, -1))
     R_w = np.empty_like(R_loc)
     p_w = np.empty_like(t_loc)
@@ -382,6 +315,47 @@ def _forward_kinematics(motion: Motion) -> Pose:
             p_w[jn, i] = p_w[p, i] + (A[i, 0] * t[0] + A[i, 1] * t[1] + A[i, 2] * t[2])
     return Pose(positions=np.ascontiguousarray(np.moveaxis(p_w, -1, 0)),
                 rotations=np.ascontiguousarray(np.moveaxis(R_w, -1, 0)))
+
+
+@dataclass(frozen=True)
+class ClipKinematics:
+    """One clip's kinematics as stages 2 and 3 both use them, computed once per job (:func:`clip_kinematics`).
+
+    ``pipeline.run`` computes them once per clip and passes them to the unroll stage and to the landmark
+    detector (their ``kinematics`` argument); each computes them itself when they are not given.
+
+    Attributes
+    ----------
+    rotations : ndarray, shape (F, J, 3, 3)
+        :func:`local_rotations`.
+    steps_deg : ndarray, shape (F - 1,)
+        :func:`pose_steps_deg` (the T-pose test).
+    pose : Pose
+        :func:`forward_kinematics` of the whole clip.
+    """
+
+    rotations: np.ndarray
+    steps_deg: np.ndarray
+    pose: Pose
+
+    def check(self, motion: Motion) -> None:
+        """Raise ValueError unless these kinematics have ``motion``'s frame and joint counts (the same clip)."""
+        want = (motion.n_frames, len(motion.skeleton))
+        if self.rotations.shape[:2] != want or self.pose.positions.shape[:2] != want:
+            raise ValueError(f"kinematics of {self.rotations.shape[0]} frames x {self.rotations.shape[1]} joints "
+                             f"given for {motion.source or 'a clip'} of {want[0]} frames x {want[1]} joints")
+
+    def pose_from(self, first: int) -> Pose:
+        """The pose without the first ``first`` frames (a dropped T-pose), as views."""
+        if first == 0:
+            return self.pose
+        return Pose(positions=self.pose.positions[first:], rotations=self.pose.rotations[first:])
+
+
+def clip_kinematics(motion: Motion) -> ClipKinematics:
+    """Local rotations, pose steps and forward kinematics of a clip, each computed once."""
+    rotations = local_rotations(motion)
+    return ClipKinematics(rotations, pose_steps_deg(motion, rotations), forward_kinematics(motion, rotations))
 
 
 def end_site_positions(motion: Motion, pose: Pose | None = None) -> np.ndarray:

@@ -3,11 +3,12 @@
 What is measured (every figure JSON-serialisable; lengths in metres, times in seconds or frames, angles in
 degrees):
 
-* **Ground and contact.** A foot is a toe joint and/or an ankle joint found by name (:func:`find_leg_joints`).
-  The ground level is the 5th percentile, over frames and both feet, of each foot's lowest point (the lower of
-  its toe and ankle heights). A foot is in contact in a frame when its toe *or* its ankle is less than 3% of
-  the leg length above the ground; there is no speed criterion (DESIGN.md section 6). The leg length is the
-  mean over both legs of |hip - knee| + |knee - ankle| (median over frames).
+* **Ground and contact.** A foot is a toe joint and/or an ankle joint found by name
+  (:func:`pipeline.body.find_leg_joints`). The ground level is the 5th percentile, over frames and both feet, of
+  each foot's lowest point (the lower of its toe and ankle heights). A foot is in contact in a frame when its toe
+  *or* its ankle is less than 3% of the leg length above the ground; there is no speed criterion (DESIGN.md
+  section 6). The leg length is the mean over both legs of |hip - knee| + |knee - ankle| (median over frames;
+  :meth:`pipeline.body.LegJoints.leg_length`).
 * **Foot sliding** (m/s): the mean horizontal speed of the foot joints while in contact, taken over the frame
   intervals ``k -> k+1`` at whose both ends that joint (toe or ankle) is in contact, so that a toe pivoting in
   place during heel-off counts as still and the swing never leaks in through a finite difference. Because
@@ -16,12 +17,12 @@ degrees):
   sliding between clips at the same frame rate (as ``compare`` does: every output is at A's rate).
 * **Hop**: frames in which neither foot is in contact.
 * **Lean**: tilt of the torso (pelvis -> neck) from vertical, per frame; max and mean.
-* **Steps**: knee-crossing events (given as input, e.g. from ``landmarks.py``) whose swing amplitude exceeds 30%
-  of the clip's median amplitude. The amplitude of an event is the smaller of the knee signal's excursions on
-  either side of it (its trough since the previous event, its peak before the next one), where the knee signal
-  is f(t) = <p_leftknee - p_rightknee, forward>, forward = (smoothed right-to-left hip vector) x up (as the
-  unroll stage's facing direction), so a jitter through zero (an extra small step) has a small amplitude even when a
-  full swing follows it.
+* **Steps**: knee-crossing events (given as input, e.g. from :mod:`pipeline.knee_crossings`) whose swing
+  amplitude exceeds 30% of the clip's median amplitude. The amplitude of an event is the smaller of the knee
+  signal's excursions on either side of it (its trough since the previous event, its peak before the next one),
+  where the knee signal is f(t) = <p_leftknee - p_rightknee, forward>, forward = (smoothed right-to-left hip
+  vector) x up (:func:`pipeline.body.knee_signal` on :func:`pipeline.body.facing_directions`, as the landmark
+  stage), so a jitter through zero (an extra small step) has a small amplitude even when a full swing follows it.
 * **Drift** (:func:`end_pose_drift`): the output's last pose against the blend (1 - tau) A + tau B of the inputs'
   last poses, per rotation channel, degrees, with B lifted by multiples of 360 to the nearest of A.
 * **Landmark residuals** (:func:`landmark_residuals`): phi(theta0_i) - theta1_i in B's frames and in ms.
@@ -33,13 +34,12 @@ skeleton height; every function accepts an explicit ``meters_per_unit``.
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from pipeline.body import SIDES, facing_directions, find_leg_joints, knee_signal
 from pipeline.kinematics import forward_kinematics, skeleton_height
 from pipeline.motion import ROTATION_CHANNELS, Motion, same_layout
 
@@ -49,16 +49,13 @@ __all__ = [
     "KNOWN_UNITS",
     "STEP_AMPLITUDE_FRACTION",
     "TYPICAL_HEIGHT_M",
-    "LegJoints",
     "clip_metrics",
     "compare_metrics",
     "contact_mask",
     "end_pose_drift",
-    "find_leg_joints",
     "foot_sliding",
     "guess_unit",
     "intervals",
-    "knee_signal",
     "landmark_residuals",
     "step_amplitudes",
     "torso_lean_deg",
@@ -107,114 +104,6 @@ def guess_unit(motion: Motion, up_axis: str = "Y") -> tuple[str, float]:
         )
     best = min(KNOWN_UNITS.items(), key=lambda kv: abs(math.log(h * kv[1] / TYPICAL_HEIGHT_M)))
     return best[0], best[1]
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# Joints by name
-
-#: Body-part spellings (normalised: lower case, letters and digits only), in order of preference.
-_PARTS = {
-    "hip": ("upleg", "upperleg", "thigh", "hip", "femur"),
-    "knee": ("leg", "lowerleg", "knee", "calf", "shin", "tibia"),
-    "ankle": ("foot", "ankle"),
-    "toe": ("toebase", "toe", "toes", "toe0", "ball"),
-}
-_SIDES = {"left": ("left", "l"), "right": ("right", "r")}
-
-
-def _normalise(name: str) -> str:
-    # "mixamorig:LeftFoot" -> "leftfoot", "Foot_L" -> "footl", "Bip01 L Foot" -> "bip01lfoot"
-    return re.sub(r"[^a-z0-9]", "", name.rsplit(":", 1)[-1].lower())
-
-
-def _side_part(name: str, side: str, part: str) -> bool:
-    n = _normalise(name)
-    n = re.sub(r"^bip0*1", "", n)  # 3ds Max biped prefix
-    return any(n in (f"{s}{part}", f"{part}{s}") for s in _SIDES[side])
-
-
-@dataclass(frozen=True)
-class LegJoints:
-    """Joint indices used by the metrics: per side (``"left"``, ``"right"``) hip, knee, ankle, toe (toe or
-    ankle may be ``None`` but not both), and the torso's top joint (neck, else head, else the highest spine)."""
-
-    hip: dict[str, int]
-    knee: dict[str, int]
-    ankle: dict[str, int | None]
-    toe: dict[str, int | None]
-    neck: int
-
-    def foot(self, side: str) -> list[int]:
-        return [j for j in (self.toe[side], self.ankle[side]) if j is not None]
-
-    def names(self, motion: Motion) -> dict[str, Any]:
-        names = motion.skeleton.names
-
-        def nm(j):
-            return None if j is None else names[j]
-
-        out: dict[str, Any] = {role: {s: nm(getattr(self, role)[s]) for s in _SIDES}
-                               for role in ("hip", "knee", "ankle", "toe")}
-        out["neck"] = names[self.neck]
-        return out
-
-
-def find_leg_joints(motion: Motion, overrides: Mapping[str, str] | None = None) -> LegJoints:
-    """Find hips, knees, ankles, toes and the neck by name patterns.
-
-    Recognised spellings include ``LeftUpLeg/LeftLeg/LeftFoot/LeftToeBase`` (Mixamo, any ``prefix:``),
-    ``LeftHip/LeftKnee/LeftAnkle/LeftToe`` (CMU, mocapbank), ``UpperLeg_L/LowerLeg_L/Foot_L/Toes_L`` (Bandai),
-    ``Bip01 L Thigh/Calf/Foot/Toe0``. ``overrides`` maps ``"left_knee"``-style keys (sides ``left``/``right``,
-    roles ``hip``/``knee``/``ankle``/``toe``) or ``"neck"`` to joint names.
-
-    Raises
-    ------
-    ValueError
-        Naming what could not be found (the message suggests ``overrides``).
-    """
-    sk = motion.skeleton
-    overrides = dict(overrides or {})
-    found: dict[str, dict[str, int | None]] = {role: {} for role in _PARTS}
-    for role, parts in _PARTS.items():
-        for side in _SIDES:
-            key = f"{side}_{role}"
-            if key in overrides:
-                found[role][side] = sk.index(overrides.pop(key))
-                continue
-            hit = None
-            for part in parts:
-                for i, j in enumerate(sk.joints):
-                    if _side_part(j.name, side, part):
-                        hit = i
-                        break
-                if hit is not None:
-                    break
-            found[role][side] = hit
-    if "neck" in overrides:
-        neck = sk.index(overrides.pop("neck"))
-    else:
-        neck = _find_neck(motion)
-    if overrides:
-        raise ValueError(f"unknown joint override keys {sorted(overrides)}")
-    missing = [f"{s}_{r}" for r in ("hip", "knee") for s in _SIDES if found[r][s] is None]
-    missing += [f"{s}_ankle/toe" for s in _SIDES if found["ankle"][s] is None and found["toe"][s] is None]
-    if missing:
-        raise ValueError(
-            f"{motion.source or 'clip'}: could not find joints {missing} by name; pass them as overrides"
-        )
-    return LegJoints(hip=found["hip"], knee=found["knee"], ankle=found["ankle"], toe=found["toe"],  # type: ignore[arg-type]
-                     neck=neck)
-
-
-def _find_neck(motion: Motion) -> int:
-    names = [_normalise(n) for n in motion.skeleton.names]
-    for want in ("neck", "neck1", "lowerneck", "head"):
-        if want in names:
-            return names.index(want)
-    spine = [i for i, n in enumerate(names) if n.startswith(("spine", "chest"))]
-    if spine:
-        return spine[-1]
-    raise ValueError(f"{motion.source or 'clip'}: no neck, head, spine or chest joint found; pass 'neck'")
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -267,21 +156,6 @@ def torso_lean_deg(pelvis: np.ndarray, neck: np.ndarray, up_axis: str = "Y") -> 
     norm = np.linalg.norm(v, axis=-1)
     cos = np.clip(up / np.where(norm > 0, norm, 1.0), -1.0, 1.0)
     return np.degrees(np.arccos(cos))
-
-
-def knee_signal(pose_positions: np.ndarray, legs: LegJoints, frame_time_s: float, up_axis: str = "Y",
-                smooth_s: float = 0.5) -> np.ndarray:
-    """f(t) = <p_leftknee - p_rightknee, forward> (file units) of DESIGN.md section 6.
-
-    ``forward`` is the landmark stage's facing direction (:func:`pipeline.unroll.facing_directions`, heading
-    smoothed over ``smooth_s`` seconds), so steps are counted on the same signal the landmarks come from.
-    """
-    from pipeline.unroll import facing_directions
-
-    p = np.asarray(pose_positions, dtype=np.float64)
-    fwd = facing_directions(p, legs.hip["left"], legs.hip["right"], frame_time_s, up_axis, smooth_s)
-    d = p[:, legs.knee["left"]] - p[:, legs.knee["right"]]
-    return np.einsum("fc,fc->f", d, fwd)
 
 
 def step_amplitudes(signal: np.ndarray, events: Sequence[float]) -> np.ndarray:
@@ -392,7 +266,7 @@ def clip_metrics(
         Knee-crossing frames (subframe allowed); without them the ``steps`` entry is ``None``.
     up_axis : str
     joints : mapping, optional
-        Name overrides for :func:`find_leg_joints`.
+        Name overrides for :func:`pipeline.body.find_leg_joints`.
     per_frame : bool
         Also return the per-frame lean (``lean_deg["per_frame"]``); off by default to keep reports small.
 
@@ -416,12 +290,8 @@ def clip_metrics(
     if n == 0:
         raise ValueError(f"{motion.source or 'clip'}: no frames to measure")
 
-    leg_len = float(np.mean([
-        np.median(np.linalg.norm(pos[:, legs.hip[s]] - pos[:, legs.knee[s]], axis=-1)
-                  + np.linalg.norm(pos[:, legs.knee[s]] - pos[:, legs.foot(s)[-1]], axis=-1))
-        for s in _SIDES
-    ]))
-    lowest = np.stack([pos[:, legs.foot(s), ax].min(axis=1) for s in _SIDES], axis=1)  # (F, 2)
+    leg_len = legs.leg_length(pos)
+    lowest = np.stack([pos[:, legs.foot(s), ax].min(axis=1) for s in SIDES], axis=1)  # (F, 2)
     ground = float(np.percentile(lowest, GROUND_PERCENTILE))
     threshold = CONTACT_FRACTION * leg_len
 
@@ -429,7 +299,7 @@ def clip_metrics(
     sliding_num, sliding_den = 0.0, 0
     foot_in_contact = {}
     per_foot_sliding = {}
-    for s in _SIDES:
+    for s in SIDES:
         fj = legs.foot(s)
         c = contact_mask(pos[:, fj, ax], ground, threshold)  # (F, k)
         foot_in_contact[s] = c.any(axis=1)
@@ -448,7 +318,10 @@ def clip_metrics(
     steps = None
     if events is not None:
         ev = sorted(float(e) for e in events)
-        f = knee_signal(pos, legs, motion.frame_time_s, up_axis)
+        # The landmark stage's knee signal, on its facing direction (heading smoothed over 0.5 s), so that steps
+        # are counted on the signal the landmarks come from.
+        forward = facing_directions(pos, legs.hip["left"], legs.hip["right"], motion.frame_time_s, up_axis, 0.5)
+        f = knee_signal(pos, (legs.knee["left"], legs.knee["right"]), forward)
         amp = step_amplitudes(f, ev)
         med = float(np.median(amp)) if len(amp) else float("nan")
         thr = STEP_AMPLITUDE_FRACTION * med

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.euler_filter import euler_filter
 from pipeline.kinematics import (
     EULER_ORDERS,
     euler_to_quat_wxyz,
@@ -22,7 +23,6 @@ from pipeline.kinematics import (
     slerp_wxyz,
 )
 from pipeline.motion import Motion
-from pipeline.unroll import euler_filter
 
 
 def sample_motion(motion: Motion, frames: np.ndarray) -> np.ndarray:

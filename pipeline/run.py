@@ -22,23 +22,21 @@ import numpy as np
 from pipeline import __version__
 from pipeline.atomic import write_bytes_atomic
 from pipeline.blend import BlendResult, blend_pair
+from pipeline.body import LandmarkError
 from pipeline.bvh import BVHWarning, format_bvh, read_bvh
 from pipeline.config import Config
-from pipeline.kinematics import kinematics_memo
-from pipeline.landmarks import (
-    LandmarkError,
-    LandmarkOptions,
-    LandmarkResult,
-    detect_knee_crossings,
-    landmarks_for,
-    load_manual_landmarks,
-    select_landmarks,
-)
+from pipeline.curve_diagnostics import joint_energy_shares
+from pipeline.kinematics import ClipKinematics, clip_kinematics
+from pipeline.knee_crossings import LandmarkOptions, detect_knee_crossings
+from pipeline.landmark_selection import select_landmarks
+from pipeline.landmarks import LandmarkResult
+from pipeline.manual_landmarks import landmarks_for, load_manual_landmarks
 from pipeline.match import MatchResult, match_curves
 from pipeline.metrics import guess_unit
 from pipeline.motion import Motion
+from pipeline.pair_lift import unroll_pair
 from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
-from pipeline.unroll import JointCurve, UnrollOptions, joint_energy_shares, unroll_pair
+from pipeline.unroll import JointCurve, UnrollOptions
 from pipeline.usd import USD_FORMATS, USDC_MAGIC
 
 if TYPE_CHECKING:
@@ -121,9 +119,11 @@ def trimmed(motion: Motion, curve: JointCurve) -> Motion:
     return motion.with_values(motion.values[curve.first_frame:])
 
 
-def detect_pair(a: Motion, b: Motion, cfg: Config) -> tuple[LandmarkResult, LandmarkResult] | None:
+def detect_pair(a: Motion, b: Motion, cfg: Config, kinematics: tuple[ClipKinematics, ClipKinematics] | None = None
+                ) -> tuple[LandmarkResult, LandmarkResult] | None:
     """The landmarks of both clips as ``landmarks.source`` says (knee crossings or the manual file), in the clips'
-    own frames; None for ``source: none``. Detection runs on the whole clips (it handles a leading T-pose)."""
+    own frames; None for ``source: none``. Detection runs on the whole clips (it handles a leading T-pose), with
+    the clips' ``kinematics`` if given (:func:`~pipeline.kinematics.clip_kinematics`)."""
     lm = cfg.landmarks
     if lm.source == "none":
         return None
@@ -131,7 +131,8 @@ def detect_pair(a: Motion, b: Motion, cfg: Config) -> tuple[LandmarkResult, Land
         raise ValueError("landmarks.source is 'manual' but landmarks.manual_file is not set")
     options = LandmarkOptions.from_config(lm, cfg.unroll)
     manual = load_manual_landmarks(lm.manual_file) if lm.source == "manual" else None
-    return landmarks_for(a, options, manual), landmarks_for(b, options, manual)
+    kin_a, kin_b = kinematics if kinematics is not None else (None, None)
+    return landmarks_for(a, options, manual, kin_a), landmarks_for(b, options, manual, kin_b)
 
 
 def pair_landmarks(
@@ -191,11 +192,13 @@ def with_knee_signal(
 
 
 def landmark_stage(
-    a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, cfg: Config
+    a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, cfg: Config,
+    kinematics: tuple[ClipKinematics, ClipKinematics] | None = None,
 ) -> tuple[JointCurve, JointCurve, np.ndarray, np.ndarray, dict]:
-    """Stage 3 for a pair: one detection (:func:`detect_pair`) for the matched landmarks (:func:`pair_landmarks`)
-    and the knee-signal channel (:func:`with_knee_signal`); returns ``(ca, cb, la, lb, record)``."""
-    detected = detect_pair(a, b, cfg)
+    """Stage 3 for a pair: one detection (:func:`detect_pair`, with the clips' ``kinematics`` if given) for the
+    matched landmarks (:func:`pair_landmarks`) and the knee-signal channel (:func:`with_knee_signal`); returns
+    ``(ca, cb, la, lb, record)``."""
+    detected = detect_pair(a, b, cfg, kinematics)
     la, lb, record = pair_landmarks(a, b, ca, cb, cfg, detected)
     ca, cb = with_knee_signal(a, b, ca, cb, cfg, detected)
     return ca, cb, la, lb, record
@@ -266,9 +269,8 @@ def retime_job(
     there; the role then waits for it when first read, and an export error is raised at that read.
     ``start_s``/``end_s`` crop the output to that part of A's timeline.
     """
-    with kinematics_memo():  # unroll and landmarks both need each clip's kinematics: compute them once
-        return _retime_job(reference, clip, cfg, usd=usd, start_s=start_s, end_s=end_s, progress=progress,
-                           usd_format=usd_format, usd_helper=usd_helper)
+    return _retime_job(reference, clip, cfg, usd=usd, start_s=start_s, end_s=end_s, progress=progress,
+                       usd_format=usd_format, usd_helper=usd_helper)
 
 
 def _retime_job(
@@ -293,11 +295,12 @@ def _retime_job(
     mpu = _check_units(a, b, cfg)
     say("unroll")
     t = time.perf_counter()
-    ca, cb = unroll_pair(a, b, unroll_options(cfg))
+    kinematics = clip_kinematics(a), clip_kinematics(b)  # unroll and landmarks both use them: computed once
+    ca, cb = unroll_pair(a, b, unroll_options(cfg), kinematics)
     times["unroll"] = time.perf_counter() - t
     say("landmarks")
     t = time.perf_counter()
-    ca, cb, la, lb, lm_record = landmark_stage(a, b, ca, cb, cfg)
+    ca, cb, la, lb, lm_record = landmark_stage(a, b, ca, cb, cfg, kinematics)
     times["landmarks"] = time.perf_counter() - t
     say("match")
     t = time.perf_counter()
@@ -394,11 +397,11 @@ def prepare_pair(clip_a, clip_b, cfg: Config, say: Progress | None = None):
     say = say or (lambda _msg: None)
     a = clip_a if isinstance(clip_a, Motion) else load_clip(clip_a, cfg)
     b = clip_b if isinstance(clip_b, Motion) else load_clip(clip_b, cfg)
-    with kinematics_memo():  # unroll and landmarks both need each clip's kinematics: compute them once
-        say("unroll")
-        ca, cb = unroll_pair(a, b, unroll_options(cfg))
-        say("landmarks")
-        ca, cb, la, lb, lm_record = landmark_stage(a, b, ca, cb, cfg)
+    say("unroll")
+    kinematics = clip_kinematics(a), clip_kinematics(b)  # unroll and landmarks both use them: computed once
+    ca, cb = unroll_pair(a, b, unroll_options(cfg), kinematics)
+    say("landmarks")
+    ca, cb, la, lb, lm_record = landmark_stage(a, b, ca, cb, cfg, kinematics)
     return a, b, ca, cb, la, lb, lm_record
 
 

@@ -20,7 +20,8 @@ from pipeline.batch import STATE_NAME, BatchError, run_batch
 from pipeline.bvh import format_bvh, read_bvh
 from pipeline.cli import main
 from pipeline.config import Config
-from pipeline.landmarks import LandmarkOptions, landmarks_for
+from pipeline.knee_crossings import LandmarkOptions
+from pipeline.manual_landmarks import landmarks_for
 from pipeline.synth import GaitParams, generate
 
 ROOT = Path(__file__).resolve().parents[1]

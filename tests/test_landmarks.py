@@ -1,4 +1,5 @@
-"""Stage 3 (pipeline/landmarks.py): knee crossings against analytic truth and real clips; selection; files."""
+"""Stage 3 (pipeline/landmarks.py, knee_crossings.py, landmark_selection.py, manual_landmarks.py, landmark_plot.py;
+knees from pipeline/body.py): knee crossings against analytic truth and real clips; selection; files."""
 
 from __future__ import annotations
 
@@ -13,26 +14,20 @@ import pytest
 from scipy.spatial.transform import Rotation
 from shared_data import DATA, SAMPLES, needs_data
 
+from pipeline.body import LandmarkError, NoKneesError, find_knees
 from pipeline.bvh import read_bvh
 from pipeline.kinematics import forward_kinematics
+from pipeline.knee_crossings import LandmarkOptions, classify_crossings, detect_knee_crossings
+from pipeline.landmark_plot import plot_landmarks
+from pipeline.landmark_selection import select_landmarks
 from pipeline.landmarks import (
     ClipTooShort,
     LandmarkCountMismatch,
-    LandmarkError,
-    LandmarkOptions,
     LandmarkResult,
     LandmarkWarning,
-    NoKneesError,
     RejectedEvent,
-    classify_crossings,
-    detect_knee_crossings,
-    find_knees,
-    landmarks_for,
-    load_manual_landmarks,
-    manual_result,
-    plot_landmarks,
-    select_landmarks,
 )
+from pipeline.manual_landmarks import landmarks_for, load_manual_landmarks, manual_result
 from pipeline.motion import Joint, Motion, Skeleton
 from pipeline.synth import GaitParams, generate
 
@@ -437,7 +432,7 @@ def test_plot_and_json(tmp_path):
 def test_gaussian_smooth_matches_scipy():
     from scipy.ndimage import gaussian_filter1d
 
-    from pipeline.landmarks import gaussian_smooth
+    from pipeline.knee_crossings import gaussian_smooth
 
     x = np.random.default_rng(4).normal(size=300).cumsum()
     for sigma in (0.3, 1.0, 3.0, 12.5):

@@ -10,11 +10,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 from shared_data import DATA, needs_data
 
+from pipeline.body import find_leg_joints
 from pipeline.metrics import (
     clip_metrics,
     compare_metrics,
     end_pose_drift,
-    find_leg_joints,
     guess_unit,
     intervals,
     landmark_residuals,

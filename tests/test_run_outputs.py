@@ -7,13 +7,13 @@ import json
 import numpy as np
 import pytest
 
+from pipeline.body import locomotion_joint
 from pipeline.config import load_config
 from pipeline.kinematics import forward_kinematics
 from pipeline.metrics import guess_unit
 from pipeline.motion import Joint, Motion, Skeleton
 from pipeline.run import Files, blend_job, retime_job, write_outputs
 from pipeline.synth import GaitParams, generate
-from pipeline.unroll import locomotion_joint
 from pipeline.usd import usd_bytes
 
 
@@ -141,9 +141,9 @@ def test_knee_signal_weight_must_not_be_negative():
 
 
 def test_knee_signal_without_knees_is_a_clear_error():
-    from pipeline.landmarks import LandmarkError
+    from pipeline.body import LandmarkError
+    from pipeline.pair_lift import unroll_pair
     from pipeline.run import unroll_options, with_knee_signal
-    from pipeline.unroll import unroll_pair
 
     sk = Skeleton((Joint("root", -1, (0.0, 0.0, 0.0), ("Xposition", "Yposition", "Zposition", "Zrotation",
                                                             "Xrotation", "Yrotation")),
@@ -159,8 +159,8 @@ def test_knee_signal_without_knees_is_a_clear_error():
 
 
 def test_knee_signal_from_the_pair_detection_equals_a_fresh_one(pair):
+    from pipeline.pair_lift import unroll_pair
     from pipeline.run import detect_pair, unroll_options, with_knee_signal
-    from pipeline.unroll import unroll_pair
 
     a, b = pair
     cfg = load_config(None, {"match": {"knee_signal_weight": 30.0}})

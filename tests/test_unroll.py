@@ -1,4 +1,5 @@
-"""Stage 2 (pipeline/unroll.py): Euler filter, round trip, heading split, presets, pair handling (issue 4)."""
+"""Stage 2 (pipeline/unroll.py, euler_filter.py, pair_lift.py, curve_diagnostics.py): Euler filter, round trip,
+heading split, presets, pair handling (issue 4)."""
 
 from __future__ import annotations
 
@@ -12,25 +13,21 @@ import pytest
 from scipy.spatial.transform import Rotation
 from shared_data import DATA, SAMPLES, needs_data
 
+from pipeline.body import body_joints
 from pipeline.bvh import read_bvh
+from pipeline.curve_diagnostics import joint_energy_shares, near_gimbal_lock
+from pipeline.euler_filter import euler_filter, euler_flip
 from pipeline.kinematics import euler_to_matrix, local_rotations, rotation_angle_between
 from pipeline.motion import Joint, Motion, Skeleton
+from pipeline.pair_lift import check_compatible, lift, unroll_pair
 from pipeline.unroll import (
     IncompatibleClips,
     JointCurve,
     UnrollOptions,
     UnrollWarning,
-    body_joints,
-    check_compatible,
-    euler_filter,
-    euler_flip,
-    joint_energy_shares,
-    lift,
-    near_gimbal_lock,
     preset_joints,
     roll,
     unroll,
-    unroll_pair,
 )
 
 TAIT_BRYAN = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
@@ -527,9 +524,9 @@ def test_smoothing_touches_the_matching_curve_only():
     # ...with zero phase: a slow sinusoid comes through in place.
     t = np.arange(600) / 120.0
     fake = replace(plain, values=np.sin(2 * np.pi * 0.5 * t)[:, None])
-    from pipeline.unroll import _smooth
+    from pipeline.unroll import smooth_matching
 
-    out = _smooth(fake.values, 1 / 120.0, 4.0, None)[:, 0]
+    out = smooth_matching(fake.values, 1 / 120.0, 4.0, None)[:, 0]
     assert np.argmax(out[:240]) == np.argmax(fake.values[:240, 0])
     with pytest.raises(ValueError, match="Nyquist"):
         unroll(m, UnrollOptions(smooth_hz=80.0))
@@ -573,8 +570,8 @@ def test_still_curve_and_one_frame():
 
 
 def test_locomotion_joint_override_errors_name_the_key_and_the_joints():
+    from pipeline.body import locomotion_joint
     from pipeline.synth import GaitParams, generate
-    from pipeline.unroll import locomotion_joint
 
     m = generate(GaitParams(n_steps=2, fps=30.0, start_frames=2, stop_frames=2))[0]
     with pytest.raises(ValueError, match=r"unroll.locomotion_joint 'Nope' is not a joint .*joints: Hips, "):

@@ -35,7 +35,8 @@ __all__ = ["check_compatible", "common_joints", "lift", "unroll_pair"]
 
 
 def check_compatible(a: Motion | Skeleton, b: Motion | Skeleton) -> None:
-    """Raise :class:`IncompatibleClips` naming the first difference of joints, hierarchy or channel layout.
+    """Raise :class:`~pipeline.unroll.IncompatibleClips` naming the first difference of joints, hierarchy or
+    channel layout.
 
     Different frame counts, frame rates and bone lengths are fine (DESIGN.md section 5, "Matchable clips").
     """
@@ -73,8 +74,8 @@ def lift(curve_b: JointCurve, curve_a: JointCurve) -> JointCurve:
     Returns
     -------
     JointCurve
-        A new curve (B's rotations, A's branches); :func:`roll` rolls it through rotations, so the numbers may
-        differ from B's input while the rotations agree to about 1e-12 rad.
+        A new curve (B's rotations, A's branches); :func:`~pipeline.unroll.roll` rolls it through rotations, so
+        the numbers may differ from B's input while the rotations agree to about 1e-12 rad.
 
     Raises
     ------
@@ -156,9 +157,9 @@ def unroll_pair(motion_a: Motion, motion_b: Motion, options: UnrollOptions | Non
                 kinematics: tuple[ClipKinematics, ClipKinematics] | None = None) -> tuple[JointCurve, JointCurve]:
     """Curves of a pair on a common channel set, B lifted onto A's branches (DESIGN.md section 5).
 
-    Checks compatibility (:class:`IncompatibleClips`), takes the joints moving in either clip (within the
-    ``channels`` preset) and the position channels moving in either clip, unrolls both (B's exp maps in A's
-    chart), and lifts B (:func:`lift`). ``kinematics``: both clips'
+    Checks compatibility (:class:`~pipeline.unroll.IncompatibleClips`), takes the joints moving in either clip
+    (within the ``channels`` preset) and the position channels moving in either clip, unrolls both (B's exp maps
+    in A's chart), and lifts B (:func:`lift`). ``kinematics``: both clips'
     :func:`~pipeline.kinematics.clip_kinematics` if the caller has them (else they are computed here).
     """
     options = options or UnrollOptions()

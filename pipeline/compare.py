@@ -16,9 +16,10 @@ import numpy as np
 
 from pipeline.atomic import write_files_atomic
 from pipeline.blend_curves import METHODS
+from pipeline.body import LandmarkError, locomotion_joint
 from pipeline.config import Config
 from pipeline.kinematics import forward_kinematics, skeleton_height
-from pipeline.landmarks import LandmarkError, LandmarkOptions, detect_knee_crossings
+from pipeline.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.metrics import compare_metrics
 from pipeline.motion import Motion
 from pipeline.retime import retime
@@ -33,7 +34,6 @@ from pipeline.run import (
     trimmed,
 )
 from pipeline.safe_paths import check_outputs
-from pipeline.unroll import locomotion_joint
 
 TAUS = (0.25, 0.5, 0.75)
 #: The figures :func:`compare_job` writes into its folder (``warp.png`` only when elastic-landmarks ran).

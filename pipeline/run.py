@@ -253,21 +253,6 @@ def retime_job(
     ``usd_format`` (``usda`` or ``usdc``), and the warp table (``warp_table``, written by :func:`write_outputs`
     when asked for). ``start_s``/``end_s`` crop the output to that part of A's timeline.
     """
-    return _retime_job(reference, clip, cfg, usd=usd, start_s=start_s, end_s=end_s, progress=progress,
-                       usd_format=usd_format)
-
-
-def _retime_job(
-    reference: str | Path | Motion,
-    clip: str | Path | Motion,
-    cfg: Config | None,
-    *,
-    usd: bool | None,
-    start_s: float | None,
-    end_s: float | None,
-    progress: Progress | None,
-    usd_format: str,
-) -> JobOutput:
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
     times: dict[str, float] = {}

@@ -34,7 +34,6 @@ from typing import Any
 import numpy as np
 
 from pipeline.kinematics import forward_kinematics, pose_steps_deg
-from pipeline.median import median
 from pipeline.motion import POSITION_CHANNELS, Motion, Skeleton
 
 __all__ = [
@@ -424,7 +423,7 @@ def leg_length(motion: Motion, knees: tuple[int, int] | None = None, positions: 
             shank = np.linalg.norm(positions[:, kids[0]] - positions[:, k], axis=1)
         else:
             shank = np.full(1, np.linalg.norm(_ankle_offset(sk, k)))
-        total.append(median(thigh) + median(shank))
+        total.append(float(np.median(thigh)) + float(np.median(shank)))
     return float(np.mean(total))
 
 
@@ -460,7 +459,7 @@ def travel_directions(loc: np.ndarray, frame_time_s: float, up_axis: str, smooth
     hv = v.copy()
     hv[:, _AXIS[up_axis.upper()]] = 0.0
     speed = np.linalg.norm(hv, axis=1)
-    valid = speed > 0.05 * max(median(speed) if F else 0.0, 1e-300)
+    valid = speed > 0.05 * max(float(np.median(speed)) if F else 0.0, 1e-300)
     return _directions_from(v, frame_time_s, up_axis, smooth_s, valid)
 
 
@@ -558,6 +557,6 @@ def detect_tpose(motion: Motion, ratio: float = 10.0, steps_deg: np.ndarray | No
     steps = pose_steps_deg(motion) if steps_deg is None else steps_deg
     if steps.shape[0] < 2:
         return False, 0.0
-    med = median(steps[1:])
+    med = float(np.median(steps[1:]))
     r = float(steps[0] / med) if med > 0 else (np.inf if steps[0] > 0 else 0.0)
     return bool(steps[0] > ratio * med and steps[0] > 1.0), r

@@ -7,7 +7,8 @@ LocalCluster with 1 and 2 workers: starts the executor (warm: the initializer / 
 kernels), runs a warm-up batch, then times one full batch (``--force``, so every clip is computed). Prints clips/s,
 the speed-up of 2 workers over 1, and whether all outputs are byte-identical.
 
-Usage: ``python bench/batch.py [--quick] [--clips N] [--no-dask]``
+Usage: ``python bench/batch.py [--quick] [--clips N] [--no-dask] [--keep DIR]`` (``--keep``: the clips and the
+outputs stay in DIR, as ``reference.bvh``, ``clips/`` and ``out_<executor><workers>/``).
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.batch import STATE_NAME, make_executor, run_batch  # noqa: E402
+from pipeline.batch import STATE_NAME, run_batch  # noqa: E402
+from pipeline.batch_executors import open_executor  # noqa: E402
 from pipeline.bvh import format_bvh  # noqa: E402
 from pipeline.config import Config  # noqa: E402
 from pipeline.synth import GaitParams, generate  # noqa: E402
@@ -58,17 +60,13 @@ def timed(kind: str, workers: int, ref: Path, clips: Path, out: Path, warm_clips
     """Seconds for one forced batch on a started, warmed executor; the clips done; and a note on where the time
     went: the mean seconds of one clip inside a worker, the client's CPU seconds (reading, hashing, writing and
     for Dask the in-process scheduler) and the 1-minute load average before and after (the machine is shared)."""
-    ex = make_executor(kind, workers=workers, dask_local=workers if kind == "dask" else None)
-    try:
-        ex.start()
-        run_batch(ref, warm_clips, out.with_name(out.name + "_warm"), Config(), force=True, _executor=ex)
+    with open_executor(kind, workers=workers, dask_local=workers if kind == "dask" else None) as (ex, n):
+        run_batch(ref, warm_clips, out.with_name(out.name + "_warm"), Config(), force=True, executor=ex, workers=n)
         load0 = os.getloadavg()[0]
         t0, c0 = time.perf_counter(), time.process_time()
-        res = run_batch(ref, clips, out, Config(), force=True, _executor=ex)
+        res = run_batch(ref, clips, out, Config(), force=True, executor=ex, workers=n)
         seconds, client_s = time.perf_counter() - t0, time.process_time() - c0
         load1 = os.getloadavg()[0]
-    finally:
-        ex.close()
     per_clip = [r["seconds"] for r in res.rows if r.get("seconds")]
     cpu = [r["cpu_seconds"] for r in res.rows if r.get("cpu_seconds")]
     note = (f"clip in worker {sum(per_clip) / max(len(per_clip), 1):5.2f} s wall, "
@@ -82,12 +80,14 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="a few short clips (for the test suite)")
     ap.add_argument("--clips", type=int, default=None)
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--keep", type=Path, default=None, help="write the clips and outputs here (kept)")
     args = ap.parse_args()
     n = args.clips or (4 if args.quick else 40)
     os.environ.setdefault("NUMBA_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".numba_cache"))
     kinds = ["pool"] + ([] if args.no_dask else ["dask"])
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory() as scratch:
+        tmp = args.keep or Path(scratch)
+        tmp.mkdir(parents=True, exist_ok=True)
         ref, frames = make_clips(tmp, n, args.quick)
         warm = tmp / "warm"
         for p in sorted((tmp / "clips").rglob("*.bvh"))[:4]:
@@ -102,12 +102,12 @@ def main() -> int:
                     print(f"{kind} x{w}: only {done}/{n} clips done")
                     return 1
                 rates[(kind, w)] = n / s
-                print(f"{kind:5s} {w} worker(s): {s:7.2f} s  {n / s:6.2f} clips/s  ({note})")
+                print(f"{kind:5s} {w} worker(s): {s:8.3f} s  {n / s:7.3f} clips/s  ({note})")
         ok = True
         for kind in kinds:
             ratio = rates[(kind, 2)] / rates[(kind, 1)]
             flag = "ok" if ratio >= SPEEDUP_TARGET else f"below target {SPEEDUP_TARGET}"
-            print(f"{kind:5s} speed-up 2 vs 1 workers: {ratio:.2f}x ({flag})")
+            print(f"{kind:5s} speed-up 2 vs 1 workers: {ratio:.3f}x ({flag})")
             ok &= ratio >= SPEEDUP_TARGET
         ref_out = outputs(tmp / "out_pool1")
         same = True

@@ -50,7 +50,7 @@ sys.path.insert(0, str(REPO))
 import numpy as np  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
 
-from pipeline.batch import _crop_spans  # noqa: E402
+from pipeline.batch_worker import crop_spans as _crop_spans  # noqa: E402
 from pipeline.config import Config, load_config  # noqa: E402
 from pipeline.dtw import dtw_warp  # noqa: E402
 from pipeline.elastic.curves import invert_warp  # noqa: E402

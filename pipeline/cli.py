@@ -453,6 +453,10 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
     clips (state in OUT_DIR/.elastic-mocap-batch.json); OUT_DIR/summary.json and summary.csv list every clip.
     Exit code 1 if any clip failed, 130 if interrupted (finished clips are kept; rerun to complete).
 
+    Inputs are never written: OUT_DIR may not be IN_DIR, and a batch whose outputs would land on a clip, the
+    reference or the manifest is refused before any clip runs (exit 1). OUT_DIR may lie inside IN_DIR: its files
+    are never scanned as inputs.
+
     \b
     Examples:
       elastic-mocap batch --reference ref.bvh clips/ out/retimed

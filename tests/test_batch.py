@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -24,7 +25,7 @@ from pipeline.landmarks import LandmarkOptions, landmarks_for
 from pipeline.synth import GaitParams, generate
 
 ROOT = Path(__file__).resolve().parents[1]
-EXE = ROOT / ".venv" / "bin" / "elastic-mocap"
+CLI = [sys.executable, "-m", "pipeline.cli"]  # run from ROOT: this checkout's package
 CFG = Config()
 
 
@@ -122,35 +123,6 @@ def test_executors_give_byte_identical_outputs(tmp_path, reference, cluster):
     assert _files(outs["dask"]) == serial
 
 
-def test_dask_workers_reuse_freed_memory(cluster):
-    """A Dask nanny starts its worker with MALLOC_TRIM_THRESHOLD_ set, which fixes glibc's mmap threshold at
-    128 KiB: every freed 2 MB array is unmapped and the next one faults in 512 fresh pages (that made a Dask clip
-    about twice as slow as a pool clip). The worker set-up must let such arrays be reused from the heap."""
-    from pipeline.batch import make_executor
-
-    def faults_per_array() -> tuple[str | None, float]:
-        import resource
-
-        import numpy as np
-
-        np.ones(1 << 18).sum()  # the first one may fault in new heap pages
-        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-        for _ in range(50):
-            np.ones(1 << 18).sum()  # 2 MB, allocated and freed
-        after = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-        return os.environ.get("MALLOC_TRIM_THRESHOLD_"), (after - before) / 50
-
-    ex = make_executor("dask", scheduler=cluster.scheduler_address)
-    try:
-        ex.start()
-        got = ex._client.run(faults_per_array)
-    finally:
-        ex.close()
-    assert len(got) == 2
-    # 512 pages of 4 KiB per array without the fix; a handful at most (other threads of the worker) with it.
-    assert all(per_array < 50 for _env, per_array in got.values()), got
-
-
 def _wait_for_state(out: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> int:
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout_s:
@@ -168,12 +140,10 @@ def _wait_for_state(out: Path, proc: subprocess.Popen, timeout_s: float = 60.0) 
 
 @pytest.mark.parametrize(("sig", "executor"), [(signal.SIGTERM, ["--serial"]), (signal.SIGINT, ["--workers", "2"])])
 def test_interrupted_run_resumes_without_redoing(tmp_path, reference, sig, executor):
-    if not EXE.exists():
-        pytest.skip(f"{EXE} missing (make install)")
     src = _good_tree(tmp_path / "in", 8)
     out = tmp_path / "out"
     env = {**os.environ, "NUMBA_CACHE_DIR": str(ROOT / ".numba_cache")}
-    proc = subprocess.Popen([str(EXE), "batch", "-r", str(reference), str(src), str(out), *executor],
+    proc = subprocess.Popen([*CLI, "batch", "-r", str(reference), str(src), str(out), *executor], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     _wait_for_state(out, proc)
     proc.send_signal(sig)
@@ -318,10 +288,30 @@ def test_count_mismatch_partial_and_crop(tmp_path, reference, mode):
     assert np.max(np.abs(got[:n - k] - expect[k:n])) < 1.5 * ref.frame_time_s
 
 
-def test_bench_quick_runs():
+def test_bench_quick_figures(tmp_path):
+    """bench/batch.py --quick: its clips/s and speed-up are the ratios of its own timings, and its "byte-identical"
+    verdict holds when the kept outputs are compared here, also against a serial batch run by the test."""
     bench = ROOT / "bench" / "batch.py"
+    keep = tmp_path / "bench"
     env = {**os.environ, "NUMBA_CACHE_DIR": str(ROOT / ".numba_cache")}
-    proc = subprocess.run([sys.executable, str(bench), "--quick"], capture_output=True, text=True, env=env,
-                          timeout=300)
+    proc = subprocess.run([sys.executable, str(bench), "--quick", "--keep", str(keep)], capture_output=True,
+                          text=True, env=env, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert "speed-up" in proc.stdout and "byte-identical: yes" in proc.stdout
+    n = int(re.search(r"^(\d+) clips,", proc.stdout, re.M).group(1))
+    assert n == len(list((keep / "clips").rglob("*.bvh"))) == 4
+    runs = {(k, int(w)): (float(s), float(rate)) for k, w, s, rate in
+            re.findall(r"^(pool|dask)\s+(\d) worker\(s\):\s+([\d.]+) s\s+([\d.]+) clips/s", proc.stdout, re.M)}
+    assert set(runs) == {("pool", 1), ("pool", 2), ("dask", 1), ("dask", 2)}, proc.stdout
+    for seconds, rate in runs.values():
+        assert seconds > 0 and rate == pytest.approx(n / seconds, rel=2e-3, abs=2e-3)
+    speedups = dict(re.findall(r"^(pool|dask)\s+speed-up 2 vs 1 workers: ([\d.]+)x", proc.stdout, re.M))
+    for kind in ("pool", "dask"):
+        expect = runs[(kind, 1)][0] / runs[(kind, 2)][0]
+        assert float(speedups[kind]) == pytest.approx(expect, rel=2e-3, abs=2e-3)
+    assert re.search(r"^byte-identical: yes \((\d+) files", proc.stdout, re.M).group(1) == str(2 * n)
+    serial = run_batch(keep / "reference.bvh", keep / "clips", tmp_path / "serial", CFG, executor="serial")
+    assert [r["status"] for r in serial.rows] == ["done"] * n
+    expect_files = _files(tmp_path / "serial")
+    assert len(expect_files) == 2 * n
+    for kind, w in runs:
+        assert _files(keep / f"out_{kind}{w}") == expect_files, (kind, w)

@@ -1,0 +1,49 @@
+"""Batch stage, Dask: the clips run on a :mod:`dask.distributed` cluster (the only module importing distributed).
+
+An existing scheduler (``--scheduler tcp://host:8786``) or a ``LocalCluster`` of single-threaded worker processes
+(``--dask-local N``). Every worker, also one that joins later, is set up by :class:`WorkerSetup` as a pool worker
+is by its initializer (:func:`pipeline.batch_worker.setup_worker`). The clips go through the client's
+:class:`concurrent.futures.Executor` (``client.get_executor``), so the batch loop is the same as for a process
+pool; ``pure=False``: a resubmitted clip runs again instead of reusing a result the cluster keeps.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+from typing import Any
+
+from distributed import Client, LocalCluster, WorkerPlugin
+
+from pipeline.batch_worker import setup_worker
+
+
+class WorkerSetup(WorkerPlugin):
+    """On every worker: one BLAS thread and warm numba kernels (:func:`pipeline.batch_worker.setup_worker`)."""
+
+    name = "elastic-mocap-setup"
+
+    def setup(self, worker: Any) -> None:
+        setup_worker()
+
+
+@contextmanager
+def dask_executor(scheduler: str | None = None, local_workers: int | None = None
+                  ) -> Iterator[tuple[cf.Executor, int]]:
+    """The client's executor and the cluster's thread count, for a scheduler's address or a new LocalCluster of
+    ``local_workers`` workers; client (and cluster) closed on leaving."""
+    with ExitStack() as stack:
+        if scheduler is not None:
+            client = stack.enter_context(Client(scheduler))
+        else:
+            cluster = stack.enter_context(LocalCluster(n_workers=int(local_workers or 1), threads_per_worker=1,
+                                                       processes=True, dashboard_address=None))
+            client = stack.enter_context(Client(cluster))
+        client.register_plugin(WorkerSetup(), name=WorkerSetup.name)
+        client.wait_for_workers(1)
+        executor = client.get_executor(pure=False)
+        try:
+            yield executor, max(1, sum(client.nthreads().values()))
+        finally:
+            executor.shutdown(wait=False)  # cancels what is still in flight

@@ -1,0 +1,207 @@
+"""Batch stage, the worker side: a worker process's set-up and one clip's retiming, as plain functions.
+
+Whatever executor runs them (:mod:`pipeline.batch_executors`, :mod:`pipeline.batch_dask`), a worker is set up
+once by :func:`setup_worker` (one BLAS / OpenMP / numba thread: the workers are the parallelism, and the results
+equal the serial run's; the numba kernels warmed by a tiny alignment) and then runs :func:`process_clip` per clip.
+:func:`process_clip` takes plain data (the clip's and the reference's bytes, the config as JSON data) and returns
+the output files as bytes and a summary row: it writes nothing, and a problem of the clip is its result, not an
+exception. It applies the skip rule and the ``partial`` / ``crop`` cuts (:func:`crop_spans`; the rule and the cuts
+are described in :mod:`pipeline.batch`) and then the one-job path :func:`pipeline.run.retime_job`.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import signal
+import time
+from typing import Any, Literal
+
+CROP_MARGIN_S = 0.25
+
+Mode = Literal["skip", "partial", "crop"]
+
+
+def pin_threads() -> None:
+    """One BLAS / OpenMP / numba thread in this process (the workers are the parallelism).
+
+    The variables reach libraries not loaded yet (numba reads ``NUMBA_NUM_THREADS`` at import); threadpoolctl
+    limits the BLAS libraries already loaded (numpy and scipy are imported here so that it sees them).
+    """
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ[var] = "1"
+    import numpy  # noqa: F401  (load the BLAS libraries so that threadpoolctl sees them)
+    import scipy.linalg  # noqa: F401
+
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is optional; the variables above still apply
+        return
+    threadpool_limits(limits=1)
+
+
+def blas_threads() -> int:
+    """The largest thread count of the BLAS libraries loaded here (0 if threadpoolctl is missing)."""
+    try:
+        from threadpoolctl import threadpool_info
+    except ImportError:  # pragma: no cover
+        return 0
+    return max((int(i.get("num_threads", 0)) for i in threadpool_info() if i.get("user_api") == "blas"), default=0)
+
+
+@functools.cache
+def warm_up() -> None:
+    """Compile or load (cache) the numba kernels with a tiny landmark alignment, once per process."""
+    import numpy as np
+
+    import pipeline.run  # noqa: F401  (the stages' imports, so that the first clip is not slower)
+    from pipeline.elastic.align import align
+    from pipeline.elastic.srv import srv
+
+    t = np.linspace(0.0, 1.0, 24)
+    c0 = np.stack([np.sin(3 * t), np.cos(2 * t), t], axis=1)
+    c1 = np.stack([np.sin(3 * t**1.3), np.cos(2 * t**1.3), t**1.3], axis=1)
+    align(srv(c0), srv(c1), [0.5], [0.5 ** (1 / 1.3)])
+
+
+def setup_worker() -> None:
+    """A worker's set-up: pinned threads, then warm numba kernels (the Dask worker plugin runs this)."""
+    pin_threads()
+    warm_up()
+
+
+def init_pool_worker() -> None:
+    """Process-pool initializer: SIGINT left to the client (it cancels and saves), then :func:`setup_worker`."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    setup_worker()
+
+
+@functools.lru_cache(maxsize=1)
+def _reference(name: str, data: bytes, cfg_json: str) -> tuple[Any, Any]:
+    """Parsed reference and its landmarks, kept for the next clip (every clip of a batch shares them)."""
+    from pipeline.bvh import parse_bvh
+    from pipeline.config import Config
+    from pipeline.landmarks import LandmarkOptions, landmarks_for
+
+    cfg = Config.model_validate(json.loads(cfg_json))
+    motion = parse_bvh(data.decode("utf-8"), source=name)
+    return motion, landmarks_for(motion, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll))
+
+
+def crop_spans(ea, eb, n_a: int, n_b: int, dt_a: float, dt_b: float, mode: Mode) -> tuple[tuple[int, int], ...]:
+    """Frame spans ``(first, last)`` (inclusive) of A and B for the partial and crop modes (:mod:`pipeline.batch`,
+    "Skip rule and modes"), from both clips' landmark frames ``ea``, ``eb``, frame counts and frame times."""
+    n = min(len(ea), len(eb))
+    rate = ((ea[n - 1] - ea[0]) * dt_a) / ((eb[n - 1] - eb[0]) * dt_b) if n >= 2 else 1.0
+
+    def room_after(e, k: int, n_frames: int, dt: float) -> float:
+        return ((e[k + 1] - e[k]) / 2 if len(e) > k + 1 else (n_frames - 1 - e[k])) * dt
+
+    def room_before(e, dt: float) -> float:
+        return e[0] * dt
+
+    tail_s = min(room_after(ea, n - 1, n_a, dt_a), room_after(eb, n - 1, n_b, dt_b) * rate)
+    if mode == "crop":
+        tail_s = min(tail_s, CROP_MARGIN_S)
+        head_s = min(CROP_MARGIN_S, room_before(ea, dt_a), room_before(eb, dt_b) * rate)
+        start_a, start_b = ea[0] - head_s / dt_a, eb[0] - head_s / (rate * dt_b)
+    else:
+        start_a = start_b = 0.0
+    end_a, end_b = ea[n - 1] + tail_s / dt_a, eb[n - 1] + tail_s / (rate * dt_b)
+
+    def span(s: float, e: float, n_frames: int) -> tuple[int, int]:
+        lo, hi = max(int(round(s)), 0), min(int(round(e)), n_frames - 1)
+        return lo, hi
+
+    return span(start_a, end_a, n_a), span(start_b, end_b, n_b)
+
+
+def _row_from_record(record: dict) -> dict[str, Any]:
+    m = record["match"]
+    res = [abs(x) for x in m.get("residual_ms", [])]
+    return {
+        "frames_in": record["frames_in"], "frames_out": record["frames_out"],
+        "landmarks_matched": len(m.get("residual_ms", [])),
+        "energy": dict(m.get("energy", {})), "residual_max_ms": max(res) if res else None,
+    }
+
+
+def process_clip(task: dict[str, Any]) -> dict[str, Any]:
+    """Retime one clip (runs in a worker).
+
+    Parameters
+    ----------
+    task : dict
+        Plain data: ``name``, ``output``, ``reference`` (the names), ``clip_data`` and ``reference_data`` (the
+        files' bytes), ``config`` (the config as JSON data), ``mode`` and ``usd``.
+
+    Returns
+    -------
+    dict
+        ``{"name", "output", "status", "reason", "files": {role: bytes}, "row", "seconds"}``. Never raises for a
+        problem of the clip (it is the result), and writes nothing.
+    """
+    t0, cpu0 = time.perf_counter(), time.thread_time()
+    # blas_threads goes to the summary (not the sidecar): it shows the pin held in every executor.
+    out: dict[str, Any] = {"name": task["name"], "output": task["output"], "files": {},
+                           "row": {"blas_threads": blas_threads()}}
+    try:
+        import warnings
+
+        from pipeline.bvh import BVHWarning, parse_bvh
+        from pipeline.config import Config
+        from pipeline.landmarks import LandmarkOptions, LandmarkWarning, landmarks_for
+        from pipeline.run import retime_job
+        from pipeline.unroll import check_compatible
+
+        cfg = Config.model_validate(task["config"])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", LandmarkWarning)
+            if cfg.parse.strict_frames:
+                warnings.simplefilter("error", BVHWarning)
+            else:
+                warnings.simplefilter("ignore", BVHWarning)
+            a, la = _reference(task["reference"], task["reference_data"], json.dumps(task["config"], sort_keys=True))
+            try:
+                text = task["clip_data"].decode("utf-8")
+            except UnicodeDecodeError as exc:
+                raise ValueError(f"{task['name']}: not a text BVH file ({exc.reason} at byte {exc.start})") from None
+            b = parse_bvh(text, source=task["name"])
+            frames_in = b.n_frames
+            check_compatible(a, b)
+            if cfg.landmarks.source == "knees":
+                lb = landmarks_for(b, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll))
+                na, nb = la.n_events, lb.n_events
+                out["row"].update(landmarks_reference=na, landmarks_clip=nb)
+                mode = "full"
+                if na != nb:
+                    if task["mode"] == "skip":
+                        out.update(status="skipped", reason=f"knee crossings differ: {nb} in the clip, {na} in the "
+                                   "reference (use --partial or --crop-to-landmarks)")
+                        return out
+                    need = 2 if task["mode"] == "crop" else 1
+                    if min(na, nb) < need:
+                        out.update(status="skipped", reason=f"{task['mode']} needs {need} common landmark(s), "
+                                   f"have {min(na, nb)} ({nb} in the clip, {na} in the reference)")
+                        return out
+                    (a0, a1), (b0, b1) = crop_spans(la.events_frame, lb.events_frame, a.n_frames, b.n_frames,
+                                                     a.frame_time_s, b.frame_time_s, task["mode"])
+                    a = a.with_values(a.values[a0:a1 + 1])
+                    b = b.with_values(b.values[b0:b1 + 1])
+                    mode = task["mode"]
+                    out["row"]["spans"] = {"reference": [a0, a1], "clip": [b0, b1]}
+                out["row"]["mode"] = mode
+            res = retime_job(a, b, cfg, usd=task["usd"])
+        out["files"] = {role: res.files[role] for role in ("bvh", "sidecar", "usd") if role in res.files}
+        out["row"].update(_row_from_record(res.record), frames_in=frames_in)
+        out["status"], out["reason"] = "done", ""
+    except Exception as exc:  # noqa: BLE001 - failure isolation: any problem of one clip is its result
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        out.update(status="failed", reason=f"{type(exc).__name__}: {msg}", files={})
+    finally:
+        out["seconds"] = time.perf_counter() - t0
+        # CPU time of the thread that ran the clip: with ``seconds`` it tells computing from waiting for a core.
+        out["row"]["cpu_seconds"] = time.thread_time() - cpu0
+    return out
+

@@ -166,8 +166,10 @@ def run_batch(
         raise BatchError(f"{in_dir}: not a folder")
     if not reference.is_file():
         raise BatchError(f"{reference}: reference clip not found")
-    refuse_overwrite([out_dir], [in_dir])  # OUT_DIR = IN_DIR would replace every clip by its retimed version
+    # OUT_DIR = IN_DIR would replace every clip by its retimed version. The resolved path too: "in/new/.." is
+    # IN_DIR once "in/new" is made, though it names no existing folder yet.
     out_root = out_dir.resolve()
+    refuse_overwrite([out_dir, out_root], [in_dir])
     jobs = manifest_jobs(Path(manifest), in_dir, reference) if manifest else folder_jobs(in_dir, reference, out_root)
     usd = cfg.export.usd if usd is None else bool(usd)
     cfg_data = Config.model_validate(cfg.model_dump(mode="json")).model_dump(mode="json")

@@ -20,7 +20,7 @@ printed beside them for information (is it the landmarks or the elastic data ter
 Spans. ``whole``: the clips as they are (phi is pinned at both ends although A and B may hold different numbers of
 gait cycles, so every method can be a whole cycle off). ``cropped``: both cut to the common crossings plus the same
 margin *in gait phase* on both sides (:func:`crop_to_common_cycles`). ``partial``: the batch's ``--partial`` cut
-(:func:`pipeline.batch._crop_spans`): both keep their start and end after their last common crossing plus a common
+(:func:`pipeline.batch_worker.crop_spans`): both keep their start and end after their last common crossing plus a common
 tail. Both crops place the cut with the last common crossing, a held-out one; for ``cropped`` this hands the
 uniform stretch both ends of the held-out span at the same phase (it becomes linear interpolation between crossing
 1 and crossing n), for ``partial`` only the end.
@@ -50,7 +50,7 @@ sys.path.insert(0, str(REPO))
 import numpy as np  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
 
-from pipeline.batch import _crop_spans  # noqa: E402
+from pipeline.batch_worker import crop_spans  # noqa: E402
 from pipeline.config import Config, load_config  # noqa: E402
 from pipeline.curve_diagnostics import joint_energy_shares  # noqa: E402
 from pipeline.dtw import dtw_warp  # noqa: E402
@@ -170,9 +170,9 @@ def crop_to_common_cycles(p: PairData) -> PairData:
 
 
 def crop_partial(p: PairData) -> PairData:
-    """The batch's ``--partial`` cut (:func:`pipeline.batch._crop_spans`, DESIGN.md section 6 "Batch"): both clips
+    """The batch's ``--partial`` cut (:func:`pipeline.batch_worker.crop_spans`, DESIGN.md section 6 "Batch"): both clips
     keep their start and end after their last common crossing plus a common tail (in reference time)."""
-    (sa, ea), (sb, eb) = _crop_spans(p.la, p.lb, p.n_a, p.n_b, p.frame_time_a_s, p.frame_time_b_s, "partial")
+    (sa, ea), (sb, eb) = crop_spans(p.la, p.lb, p.n_a, p.n_b, p.frame_time_a_s, p.frame_time_b_s, "partial")
     return _cut(p, sa, ea, sb, eb)
 
 

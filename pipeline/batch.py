@@ -57,11 +57,11 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager, nullcontext, suppress
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
 
-from pipeline.atomic import write_bytes_atomic
+from pipeline.atomic import write_files_atomic
 from pipeline.batch_executors import open_executor
 from pipeline.batch_jobs import (
     BatchError,
@@ -344,18 +344,13 @@ def _record(res: dict[str, Any], row: dict[str, Any], info: dict[str, Any], out_
         remove_outputs(out_root, state, res["output"])
         return
     names = output_names(res["output"], "usd" in res["files"])
-    written = {}
     try:
-        for role, data in res["files"].items():
-            write_bytes_atomic(output_target(out_root, names[role]), data)
-            written[names[role]] = sha256(data)
+        # All of the clip's files are the new ones or (on any failure) all the previous run's.
+        write_files_atomic([(output_target(out_root, names[role]), data) for role, data in res["files"].items()])
     except (OSError, BatchError) as exc:
         row.update(status="failed", reason=f"writing outputs: {exc}")
-        for rel in written:
-            with suppress(OSError):
-                output_target(out_root, rel).unlink()
-        state["clips"].pop(res["output"], None)
         return
+    written = {names[role]: sha256(data) for role, data in res["files"].items()}
     stored_row = {k: v for k, v in row.items() if k not in ("status", "reason", "hash")}
     state["clips"][res["output"]] = {"hash": info["hash"], "status": "done", "files": written, "row": stored_row}
     save_state(out_root, state)

@@ -20,15 +20,13 @@ def same_file(a: str | Path, b: str | Path) -> bool:
     """Whether paths ``a`` and ``b`` name the same file.
 
     Where both exist, the file system decides (device and inode: links, ``..``, case-insensitive names and hard
-    links all count as the same file). A path that does not exist cannot be an existing file; two paths that do
-    not exist are the same where they resolve to the same absolute path.
+    links all count as the same file). Otherwise they are the same where they resolve to the same absolute path:
+    ``in/new/..`` is ``in`` once a writer has made the missing folder ``in/new``.
     """
     try:
         return os.path.samefile(a, b)
     except OSError:
         pass
-    if os.path.lexists(a) != os.path.lexists(b):
-        return False
     return os.path.normcase(os.path.realpath(a)) == os.path.normcase(os.path.realpath(b))
 
 

@@ -249,3 +249,13 @@ def test_write_files_atomic_restores_when_a_replace_fails(tmp_path, monkeypatch)
     monkeypatch.setattr(atomic.os, "replace", real)
     assert write_files_atomic(plan) == [p for p, _ in plan]
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == {p.name: d for p, d in plan}
+
+
+def test_a_path_through_a_missing_folder_and_dotdot_is_the_folder_it_resolves_to(tmp_path):
+    """``in/new/..`` names ``in`` once a writer makes ``in/new``: the check must not wait for that."""
+    from pipeline.safe_paths import same_file
+
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "a.bvh").write_text("x")
+    assert same_file(tmp_path / "in" / "new" / ".." / "a.bvh", tmp_path / "in" / "a.bvh")
+    assert not same_file(tmp_path / "in" / "new" / "a.bvh", tmp_path / "in" / "a.bvh")

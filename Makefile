@@ -9,9 +9,10 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 
 # Byte-compile the package on every install: where PYTHONDONTWRITEBYTECODE is set (as on CI), every process
 # would otherwise compile the modules it imports from source (23 in a retime: about 0.08 s of the command).
+# Then warm numba's on-disk cache (.numba_cache): the first real command loads the kernels instead of compiling.
 install: $(STAMP)
 	@$(BIN)/python -m compileall -q pipeline
-	@$(BIN)/python -m pipeline.elastic.aot --check >/dev/null || $(BIN)/python -m pipeline.elastic.aot
+	@$(BIN)/python -m pipeline.elastic.warm
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -49,5 +50,5 @@ figures: install
 	$(BIN)/elastic-mocap curves -o out/figures --resolution full
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .ruff_cache .numba_cache pipeline/elastic/_aot_kernels* pipeline/elastic/.aot-build-*
+	rm -rf $(VENV) out .pytest_cache .ruff_cache .numba_cache
 	find pipeline tests bench -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -3,6 +3,9 @@
     python bench/dp.py            full run (full grid up to n = 1000 (+3000 at M = 7), banded 1000/3000/7200,
                                   cold/warm compile, fdasrsf 2.7.3 stencil for stencil)
     python bench/dp.py --quick    tiny sizes (used by the test suite)
+    python bench/dp.py --against REV
+                                  the same DP exported from git revision REV (``git archive``) against this
+                                  tree's, timed in two worker processes in alternating rounds on the same inputs
 
 Problem: d = 60 smooth curves, c1 = c0 o gamma, three landmarks, lambda from the scale-free weight; the Gram
 matrix is computed inside every timed call. One thread (NUMBA_NUM_THREADS=1, BLAS pinned by threadpoolctl).
@@ -28,8 +31,7 @@ from pathlib import Path  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 os.environ.setdefault("NUMBA_CACHE_DIR", str(REPO / ".numba_cache"))
-# the numba kernels (compiled or loaded from numba's cache), also for M = 6, which make install compiles ahead of
-# time too (pipeline.elastic.aot): the cold-compile figures and the targets are about numba's
+# a revision that still has the ahead-of-time build (--against) uses numba's kernels too: kernels against kernels
 os.environ.setdefault("ELASTIC_MOCAP_AOT", "0")
 sys.path.insert(0, str(REPO))
 
@@ -129,12 +131,102 @@ def fdasrsf_funcs():
     return dp2, dp63
 
 
+#: A worker of --against: imports ``pipeline.elastic.dp`` from the folder given as argv[1], loads the inputs
+#: (argv[2], .npz), then answers each line "<case>" on stdin with the minimum wall time (ms) of REPS calls and the
+#: energy. Cases: "<M> lm" (three landmarks) and "<M> free" (lambda = 0), full grid.
+_WORKER = """
+import sys, time
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+from threadpoolctl import threadpool_limits
+threadpool_limits(1)
+from pipeline.elastic.dp import dp_warp
+z = np.load(sys.argv[2])
+q0, q1, th0, th1, lam, reps = z["q0"], z["q1"], z["th0"], z["th1"], float(z["lam"]), int(z["reps"])
+print("ready", flush=True)
+for line in sys.stdin:
+    M, mode = line.split()
+    kw = dict(theta0=th0, theta1=th1, lam=lam) if mode == "lm" else {}
+    best = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        r = dp_warp(q0, q1, M=int(M), band=None, **kw)
+        best = min(best, time.perf_counter() - t0)
+    print(best * 1e3, repr(r.energy), flush=True)
+"""
+
+
+def against(rev: str, n: int, rounds: int, reps: int) -> int:
+    """The DP of revision ``rev`` against this tree's, interleaved: per case (M = 6, 7, 10, with and without
+    landmarks) each round times both once (``reps`` calls each, minimum), alternating which goes first; prints
+    both medians over the rounds and their ratio."""
+    pair = make_pair(n)
+    q0, q1, th1 = pair
+    with tempfile.TemporaryDirectory() as tmp:
+        old = Path(tmp) / "old"
+        old.mkdir()
+        archive = subprocess.run(["git", "-C", str(REPO), "archive", rev, "pipeline/__init__.py", "pipeline/elastic"],
+                                 capture_output=True, check=True).stdout  # fmt: skip
+        subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
+        inputs = Path(tmp) / "inputs.npz"
+        np.savez(inputs, q0=q0, q1=q1, th0=THETA0, th1=th1, lam=lam_for(q0, q1), reps=reps)
+        workers = {}
+        for label, root in (("old", old), ("new", REPO)):
+            workers[label] = subprocess.Popen([sys.executable, "-c", _WORKER, str(root), str(inputs)], cwd=tmp,
+                                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)  # fmt: skip
+        try:
+            for w in workers.values():
+                assert w.stdout is not None and w.stdout.readline().strip() == "ready"
+
+            def ask(label: str, case: str) -> tuple[float, float]:
+                w = workers[label]
+                assert w.stdin is not None and w.stdout is not None
+                w.stdin.write(case + "\n")
+                w.stdin.flush()
+                ms, energy = w.stdout.readline().split()
+                return float(ms), float(energy)
+
+            print(f"DP of revision {rev} (old) against this tree (new): full grid n={n}, d={D}, one thread, "
+                  f"{rounds} alternating rounds of {reps} calls each (median of the per-round minima)")
+            print(f"{'M':>3} {'landmarks':>9} {'old ms':>9} {'new ms':>9} {'new/old':>8} {'energy rel diff':>16}")
+            for M in (6, 7, 10):
+                for mode in ("lm", "free"):
+                    case = f"{M} {mode}"
+                    ask("old", case)  # compile or load, first touches
+                    ask("new", case)
+                    t_old, t_new = [], []
+                    for k in range(rounds):
+                        order = ("old", "new") if k % 2 == 0 else ("new", "old")
+                        for label in order:
+                            ms, e = ask(label, case)
+                            (t_old if label == "old" else t_new).append(ms)
+                            if label == "old":
+                                e_old = e
+                            else:
+                                e_new = e
+                    mo, mn = float(np.median(t_old)), float(np.median(t_new))
+                    rel = abs(e_new - e_old) / abs(e_old)
+                    print(f"{M:>3} {'yes' if mode == 'lm' else 'no':>9} {mo:>9.2f} {mn:>9.2f} {mn / mo:>8.3f} "
+                          f"{rel:>16.1e}")  # fmt: skip
+        finally:
+            for w in workers.values():
+                if w.stdin is not None:
+                    w.stdin.close()
+                w.wait(timeout=60)
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="tiny sizes only (seconds)")
     ap.add_argument("--no-fdasrsf", action="store_true", help="skip the fdasrsf comparison")
+    ap.add_argument("--against", metavar="REV", help="time the DP of git revision REV against this tree's, "
+                    "interleaved (e.g. 4ffb3f0, the last tree with the LLVM IR kernel)")  # fmt: skip
+    ap.add_argument("--rounds", type=int, default=9, help="alternating rounds per case of --against")
     args = ap.parse_args()
     threadpool_limits(1)
+    if args.against:
+        return against(args.against, 1000, args.rounds, 5)
     quick = args.quick
     full_ns = [60, 100] if quick else [100, 250, 500, 1000]
     band_ns = [200, 400] if quick else [1000, 3000, 7200]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from test_elastic_dp import ref_dp
 
-import pipeline.elastic.dp_kernels as dpk
+import pipeline.elastic.dp_sweep as dps
 from pipeline.elastic.dp import dp_warp
 
 
@@ -21,7 +21,7 @@ def test_long_landmark_rows_equal_independent_dp(symmetric, N0, N1, M):
     """Rows of up to ~100 cells with landmark terms (more than one chunk of the landmark-row path)."""
     i = N0 // 2  # the cone's width at the middle row (slopes 1/M .. M from both ends)
     width = min(M * i, N1 - -(-(N0 - i) // M)) - max(-(-i // M), N1 - M * (N0 - i)) + 1
-    assert width > dpk._LM_CHUNK + 8
+    assert width > dps.LM_CHUNK + 8
     rng = np.random.default_rng(N0 * 1000 + N1 + M)
     q0 = rng.normal(size=(N0, 2))
     q1 = rng.normal(size=(N1, 2))
@@ -71,7 +71,7 @@ def test_stale_generated_kernels_are_pruned(tmp_path, monkeypatch):
     cdir.mkdir()
     names = {"keep": "elastic_dp_kernel_M6_aaaa", "old": "elastic_dp_kernel_M6_bbbb",
              "recent": "elastic_dp_kernel_M6_cccc", "other_m": "elastic_dp_kernel_M7_dddd"}  # fmt: skip
-    day = dpk.STALE_KERNEL_AGE_S
+    day = dps.STALE_KERNEL_AGE_S
     for label, name in names.items():
         py = kdir / f"{name}.py"
         py.write_text("# generated\n")
@@ -80,7 +80,7 @@ def test_stale_generated_kernels_are_pruned(tmp_path, monkeypatch):
             f.write_bytes(b"x")
         age = 0.0 if label == "recent" else 2 * day
         os.utime(py, (py.stat().st_atime - age, py.stat().st_mtime - age))
-    removed = dpk._prune_stale_kernels(kdir, 6, keep=names["keep"])
+    removed = dps._prune_stale_kernels(kdir, 6, keep=names["keep"])
     gone = {p.name for p in removed}
     assert gone == {f"{names['old']}.py", f"{names['old']}.sweep-11.py311.nbi", f"{names['old']}.sweep-11.py311.1.nbc"}
     for label in ("keep", "recent", "other_m"):

@@ -1,4 +1,4 @@
-"""Tests of pipeline.elastic.refine: exact discrete energy, its gradient on the psi sphere, the L-BFGS descent."""
+"""Tests of pipeline.elastic.refine(_model): exact discrete energy, its gradient on the psi sphere, the descent."""
 
 from __future__ import annotations
 
@@ -6,13 +6,8 @@ import numpy as np
 import pytest
 
 from pipeline.elastic.energy import landmark_energy, landmark_lambda, symmetric_energy
-from pipeline.elastic.refine import (
-    discrete_energy,
-    phi_from_psi,
-    psi_energy_gradient,
-    psi_from_phi,
-    refine_warp,
-)
+from pipeline.elastic.refine import refine_warp
+from pipeline.elastic.refine_model import discrete_energy, phi_from_psi, psi_energy_gradient, psi_from_phi
 from pipeline.elastic.warp_cases import inverse_warp, smooth_gamma, strong_gamma, warped_pair
 
 # ---------------------------------------------------------------------------------------------------------------

@@ -12,7 +12,8 @@ import pytest
 
 from pipeline.elastic.align import AlignOptions, align
 from pipeline.elastic.curves import resample
-from pipeline.elastic.refine import discrete_energy, refine_warp
+from pipeline.elastic.refine import refine_warp
+from pipeline.elastic.refine_model import discrete_energy
 from pipeline.elastic.srv import srv
 from pipeline.elastic.warp_cases import inverse_warp
 

@@ -1,4 +1,4 @@
-"""The refinement's compiled kernels against numpy.
+"""The refinement's numba kernels (pipeline.elastic.refine_kernels) against numpy.
 
 The fused smoothed-model sums (``_smoothed_sums``): the reference is the numpy form of the smoothed model,
 :meth:`_Problem._hermite` for the cubic Hermite values and derivatives, then D_k and the three dot products with
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.elastic import refine
+from pipeline.elastic import refine_kernels, refine_model
 
 
 @pytest.mark.parametrize(("n", "d", "seed"), [(50, 3, 0), (301, 54, 1), (120, 1, 2)])
@@ -20,7 +20,7 @@ def test_fused_sums_equal_the_numpy_smoothed_model(n, d, seed):
     rng = np.random.default_rng(seed)
     q0 = rng.standard_normal((n - 1, d))
     q1 = rng.standard_normal((n + 17, d))
-    prob = refine._Problem(q0, q1, np.array([0.4]), np.array([0.45]), 1.0, False)
+    prob = refine_model._Problem(q0, q1, np.array([0.4]), np.array([0.45]), 1.0, False)
     steps = rng.uniform(0.2, 3.0, size=n - 1)
     phi = np.concatenate([[0.0], np.cumsum(steps) / steps.sum()])
     phi[-1] = 1.0
@@ -53,9 +53,8 @@ def _ring(rng: np.random.Generator, m: int, n: int, start: int, count: int):
     return S, Y, s_list, y_list
 
 
-@pytest.mark.parametrize("compiled", [refine._kernel, refine._numba_kernel], ids=["active", "numba"])
 @pytest.mark.parametrize(("m", "n", "start", "count"), [(8, 203, 6, 5), (30, 1999, 0, 30), (4, 9, 3, 0)])
-def test_lbfgs_kernels_equal_the_numpy_two_loop_recursion(compiled, m, n, start, count):
+def test_lbfgs_kernels_equal_the_numpy_two_loop_recursion(m, n, start, count):
     rng = np.random.default_rng(m + n + start)
     h = 1.0 / n
     S, Y, s_list, y_list = _ring(rng, m, n, start, count)
@@ -74,16 +73,16 @@ def test_lbfgs_kernels_equal_the_numpy_two_loop_recursion(compiled, m, n, start,
         q = q + (a - rho * h * (y @ q)) * s
 
     qv, rho, alpha = g.copy(), np.empty(m), np.empty(m)
-    compiled("lbfgs_pull")(S, Y, start, count, h, qv, rho, alpha)
+    refine_kernels._lbfgs_pull(S, Y, start, count, h, qv, rho, alpha)
     qv *= gamma
-    compiled("lbfgs_push")(S, Y, start, count, h, qv, rho, alpha)
+    refine_kernels._lbfgs_push(S, Y, start, count, h, qv, rho, alpha)
     np.testing.assert_allclose(qv, q, rtol=1e-12, atol=1e-12 * np.abs(q).max())
     np.testing.assert_allclose(rho[:count], rhos, rtol=1e-12)
 
     p = rng.standard_normal(n)
     p /= np.sqrt(h * (p @ p))
     before = S.copy()
-    compiled("lbfgs_transport")(S, start, count, p, h)
+    refine_kernels._lbfgs_transport(S, start, count, p, h)
     for t, s in enumerate(s_list):
         row = (start + t) % m
         np.testing.assert_allclose(S[row], s - h * (s @ p) * p, rtol=0, atol=1e-12 * np.abs(s).max())

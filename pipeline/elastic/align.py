@@ -35,7 +35,8 @@ from .energy import (
     landmark_residuals,
     symmetric_energy,
 )
-from .refine import DEFAULT_MIN_SLOPE, discrete_energy, refine_warp
+from .refine import DEFAULT_MIN_SLOPE, refine_warp
+from .refine_model import discrete_energy
 
 __all__ = ["AlignOptions", "Alignment", "align", "EXACT_REFINE_WEIGHT"]
 

@@ -23,21 +23,17 @@ q0 and q1, not from the DP table), so it is the energy of the returned phi.
 Sweep. Row i of H depends only on earlier rows (every move has a >= 1), so a row is one loop over j that the
 compiler vectorises. Row i is computed on [lo[i], hi[i]]: the cone of slopes [1/M, M] from (0, 0) and to the end
 (full grid; no path leaves it, and every node in it is on some path), a band (banded mode), or the cones between
-consecutive exact landmark nodes. The fast kernel is generated per M (:func:`dp_kernels._kernel_source`, its passes
-as LLVM IR by :func:`dp_kernels._pass_intrinsic`): each loop body evaluates a group of moves at once, so a G cell
-that several moves read is loaded once, and equal-weight pieces are summed before scaling. On every row the fast
-kernel evaluates the moves a <= amax[i] (:func:`_row_move_split`; the others read +inf sources, so moves that would
-jump over an exact landmark node are excluded). On the rows whose edges can contain a theta0 (a landmark in one of
-the M segments before the row) the passes store every move's value and :func:`dp_kernels._landmark_row` adds the
-landmark terms before the minimum; in E_sym the columns next to a theta1 are recomputed by
-:func:`dp_kernels._row_generic` (per-move loops with every term). Full-grid G and H buffers are reused per thread
-(:func:`_scratch`). The traceback re-evaluates the moves at each path node (no predecessor table). Plain float64
-with multiply-adds (no other fast-math), one thread: bitwise reproducible on a given CPU (the kernel asks LLVM for
-512-bit vectors where the CPU has them, :func:`dp_kernels._prefer_512bit_vectors`; lanes are independent cells, so
-the vector width does not change a result). The kernels live in :mod:`pipeline.elastic.dp_kernels` and are called
-through :func:`kernel`: the ahead-of-time compiled copies of :mod:`pipeline.elastic.aot` where ``make install``
-built them, else numba's (the generated module is written once to a cache directory next to NUMBA_CACHE_DIR, so that
-numba caches its machine code on disk).
+consecutive exact landmark nodes. The fast sweep is generated per M (:mod:`pipeline.elastic.dp_sweep`): each loop
+body evaluates a group of moves at once, so a G cell that several moves read is loaded once, and equal-weight
+pieces are summed before scaling. On every row the sweep evaluates the moves a <= amax[i] (:func:`_row_move_split`;
+the others read +inf sources, so moves that would jump over an exact landmark node are excluded). On the rows whose
+edges can contain a theta0 (a landmark in one of the M segments before the row) the passes store every move's value
+and :func:`dp_kernels._landmark_row` adds the landmark terms before the minimum; in E_sym the columns next to a
+theta1 are recomputed by :func:`dp_kernels._row_generic` (per-move loops with every term). Full-grid G and H buffers
+are reused per thread (:func:`_scratch`). The traceback re-evaluates the moves at each path node (no predecessor
+table). Plain float64 (no fast-math), one thread: bitwise reproducible on a given CPU. The stencil and its piece
+table are :mod:`pipeline.elastic.stencil`'s; the kernels are plain numba functions
+(:mod:`pipeline.elastic.dp_kernels`, :mod:`pipeline.elastic.dp_sweep`) kept in numba's on-disk cache.
 
 Exact landmarks (lambda = infinity). Landmark i is snapped to the grid node
 (round(theta0_i (n0 - 1)), round(theta1_i (n1 - 1))) and the path must pass through every snapped node: the DP
@@ -56,7 +52,6 @@ without shared structure it can miss it by a few per cent (``band=None`` forces 
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 import threading
@@ -66,7 +61,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import dp_kernels
+from .dp_sweep import sweep
 from .energy import check_landmarks, check_srv_pair
+from .stencil import ROW_PAD, coprime_stencil, move_index, move_order, piece_tables
 
 __all__ = [
     "AUTO_BAND_CELLS",
@@ -88,10 +86,6 @@ DEFAULT_BAND_WIDTH = 8
 COARSE_MAX_NODES = 128
 #: Largest stencil size accepted (M = 12: 91 moves).
 MAX_M = 12
-
-#: Trip-count padding of the fast kernel's rows (a multiple of the compiler's vector width: 8 doubles in a
-#: 512-bit vector). Every stored row has this many columns of slack to the right.
-_ROW_PAD = 8
 
 
 @dataclass(frozen=True)
@@ -126,101 +120,6 @@ class DPResult:
     residuals: np.ndarray = field(default_factory=lambda: np.zeros(0))
     residuals_inverse: np.ndarray = field(default_factory=lambda: np.zeros(0))
     band_width: int | None = None
-
-
-# --------------------------------------------------------------------------------------------------------------
-# Stencil and piece tables
-# --------------------------------------------------------------------------------------------------------------
-
-
-def coprime_stencil(M: int) -> np.ndarray:
-    """Moves (a, b) with 1 <= a, b <= M and gcd(a, b) = 1, as a (K, 2) int64 array sorted by (a, b).
-
-    M = 6 gives 23 moves, M = 7 gives 35, M = 10 gives 63 (DESIGN.md section 4, "Dynamic programming").
-    """
-    if isinstance(M, bool) or not isinstance(M, int | np.integer) or M < 1:
-        raise ValueError(f"M must be a positive integer, got {M!r}")
-    moves = [(a, b) for a in range(1, M + 1) for b in range(1, M + 1) if math.gcd(a, b) == 1]
-    return np.array(moves, dtype=np.int64).reshape(-1, 2)
-
-
-@functools.lru_cache(maxsize=32)
-def _piece_tables(M: int) -> tuple[np.ndarray, ...]:
-    """Per move: the merged pieces (du, dv, w) in index units, in CSR form (pstart, pdu, pdv, pw).
-
-    Breakpoints of the edge (a, b) in units of 1 / (a b): q0's at multiples of b, q1's at multiples of a. A piece
-    [x0, x1] uses q0 offset floor(xm / b) and q1 offset floor(xm / a) at its midpoint xm; its weight is the
-    fraction (x1 - x0) / (a b) of the edge.
-    """
-    st = coprime_stencil(M)
-    pstart = [0]
-    pdu: list[int] = []
-    pdv: list[int] = []
-    pw: list[float] = []
-    for a, b in st.tolist():
-        xs = sorted(set(range(0, a * b + 1, b)) | set(range(0, a * b + 1, a)))
-        for x0, x1 in zip(xs[:-1], xs[1:], strict=True):
-            xm2 = x0 + x1  # twice the midpoint, kept integer
-            pdu.append(xm2 // (2 * b))
-            pdv.append(xm2 // (2 * a))
-            pw.append((x1 - x0) / (a * b))
-        pstart.append(len(pdu))
-    out = (
-        np.ascontiguousarray(st[:, 0]),
-        np.ascontiguousarray(st[:, 1]),
-        np.array(pstart, dtype=np.int64),
-        np.array(pdu, dtype=np.int64),
-        np.array(pdv, dtype=np.int64),
-        np.array(pw, dtype=np.float64),
-    )
-    for arr in out:
-        arr.setflags(write=False)
-    return out
-
-
-@functools.lru_cache(maxsize=32)
-def _move_order(M: int) -> np.ndarray:
-    """(K, K) int64: row m lists all moves by |log(b/a) - log(b_m/a_m)| (ties: smaller a + b, then index), m first.
-
-    The traceback tries the moves in this order after move m (paths are smooth, the next move is usually close).
-    """
-    st = coprime_stencil(M)
-    ls = np.log(st[:, 1] / st[:, 0])
-    out = np.empty((st.shape[0], st.shape[0]), dtype=np.int64)
-    for m in range(st.shape[0]):
-        out[m] = np.lexsort((np.arange(st.shape[0]), st.sum(axis=1), np.abs(ls - ls[m])))
-    out.setflags(write=False)
-    return out
-
-
-# --------------------------------------------------------------------------------------------------------------
-# Kernels: ahead-of-time compiled where built (pipeline.elastic.aot), else numba (pipeline.elastic.dp_kernels)
-# --------------------------------------------------------------------------------------------------------------
-
-
-@functools.lru_cache(maxsize=64)
-def kernel(name: str) -> Callable[..., object]:
-    """The kernel ``name`` ("sweep_M<M>", "traceback", "path_cross", "band_gram", "coarsen_srv", and the
-    refinement's :data:`pipeline.elastic.refine.KERNELS`).
-
-    The ahead-of-time compiled copy when :func:`pipeline.elastic.aot.compiled` finds a current one (no numba
-    import in this process; calls with other array layouts go to numba), else the numba function from
-    :mod:`pipeline.elastic.dp_kernels` (compiled or loaded from numba's disk cache at first use).
-    """
-    from . import aot
-
-    return aot.kernel(name, _numba_kernel)
-
-
-@functools.lru_cache(maxsize=64)
-def _numba_kernel(name: str) -> Callable[..., object]:
-    """The numba version of :func:`kernel` ``name``."""
-    from . import dp_kernels
-
-    dp_kernels._load_numba_registries()  # before the first numba kernel call (see there)
-    if name.startswith("sweep_M"):
-        return dp_kernels._fast_sweep(int(name[len("sweep_M") :]))
-    return getattr(dp_kernels, "_" + name)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -388,24 +287,24 @@ def _scratch(key: str, n: int) -> np.ndarray:
 def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band: bool) -> tuple[np.ndarray, int]:
     """One DP over the rows' j ranges [lo, hi]; returns (path, cells). G is dense (BLAS) unless ``band``."""
     N0, N1, M = pr.N0, pr.N1, pr.M
-    ma, mb, pstart, pdu, pdv, pw = _piece_tables(M)
+    ma, mb, pstart, pdu, pdv, pw, _ = piece_tables(M)
     coefs = -2.0 * np.sqrt((ma * mb).astype(np.float64) / (float(N0) * float(N1)))
     cells = int(np.sum(hi - lo + 1))
     if band:
         s_lo, s_hi, W = _storage(lo, hi, M, extra=1)
         g_lo, g_hi, WG = _storage(lo, hi, M, extra=0)
         gbase = np.arange(N0 + M, dtype=np.int64) * WG - g_lo
-        Gbuf = np.zeros((N0 + M) * WG + _ROW_PAD + WG, dtype=np.float64)  # slack for the padded trip counts
+        Gbuf = np.zeros((N0 + M) * WG + ROW_PAD + WG, dtype=np.float64)  # slack for the padded trip counts
         gb = np.ascontiguousarray(gbase[M:])
         c_lo = np.maximum(g_lo[M:], 0)
         c_hi = np.minimum(g_hi[M:], N1 - 1)
-        kernel("band_gram")(pr.q0, pr.q1, c_lo, c_hi, gb, Gbuf)
+        dp_kernels._band_gram(pr.q0, pr.q1, c_lo, c_hi, gb, Gbuf)
     else:
-        # full grid: every row stores columns -M .. N1 + _ROW_PAD (the padded lanes' reads stay in the row);
+        # full grid: every row stores columns -M .. N1 + ROW_PAD (the padded lanes' reads stay in the row);
         # G from one BLAS call into the padded buffer
         s_lo = np.full(N0 + M + 1, -M, dtype=np.int64)
-        W = N1 + M + 1 + _ROW_PAD
-        WG = N1 + M + 1 + _ROW_PAD
+        W = N1 + M + 1 + ROW_PAD
+        WG = N1 + M + 1 + ROW_PAD
         Gp = _scratch("G", (N0 + M) * WG).reshape(N0 + M, WG)
         Gp[:M] = 0.0
         Gp[:, :M] = 0.0
@@ -415,10 +314,10 @@ def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band
         gbase = np.arange(N0 + M, dtype=np.int64) * WG + M
     hbase = np.arange(N0 + M + 1, dtype=np.int64) * W - s_lo
     # after the rows: a run of +inf, the sources of the moves that the fast kernel must not take (see sweep)
-    n_inf = W + 2 * _ROW_PAD + 2 * M + 2
+    n_inf = W + 2 * ROW_PAD + 2 * M + 2
     if band:
-        # trip counts are padded to _ROW_PAD lanes, whose reads must see defined values
-        oinf = (N0 + M + 1) * W + _ROW_PAD + W
+        # trip counts are padded to ROW_PAD lanes, whose reads must see defined values
+        oinf = (N0 + M + 1) * W + ROW_PAD + W
         Hbuf = np.full(oinf + n_inf, np.inf)
     else:
         oinf = (N0 + M + 1) * W
@@ -432,8 +331,8 @@ def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band
     lam = float(pr.lam if not pr.exact else 0.0)
     args = (N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
             *lm, lam, bool(pr.symmetric))  # fmt: skip
-    kernel(f"sweep_M{M}")(*args, amax, lm_row, W, oinf)
-    path = kernel("traceback")(*args, _move_order(M))
+    sweep(M)(*args, amax, lm_row, W, oinf)
+    path = dp_kernels._traceback(*args, move_order(M))
     return path, cells
 
 
@@ -469,7 +368,7 @@ def _solve_banded(
             _check_waypoints(_waypoints(n0c, n1c, pr.theta0, pr.theta1, pr.exact), pr.M, n0c + 1, n1c + 1)
         except ValueError:
             break  # the coarse grid cannot express the path (e.g. close exact landmarks): solve fully here
-        coarsen = kernel("coarsen_srv")
+        coarsen = dp_kernels._coarsen_srv
         levels.append(
             _Problem(coarsen(cur.q0, n0c), coarsen(cur.q1, n1c), pr.theta0, pr.theta1, pr.lam, pr.M, pr.symmetric,
                      pr.exact)
@@ -535,8 +434,8 @@ def dp_warp(
     theta0, theta1 : (K,) landmark times in [0, 1] (subframe allowed) on c0 and c1.
     lam : landmark weight lambda >= 0 (see ``energy.landmark_lambda``); ignored when ``exact``.
     M : stencil size, moves (a, b) coprime with 1 <= a, b <= M (1 <= M <= MAX_M). Each M has its own generated
-        kernel: M = 6 is compiled ahead of time at ``make install``; another M is compiled by numba at its first
-        use (a few seconds, then cached on disk).
+        sweep, compiled by numba at its first use (seconds; then loaded from numba's disk cache). ``make install``
+        warms the cache for the configs' stencils (:mod:`pipeline.elastic.warm`).
     symmetric : minimise E_sym (adds lam (phi^-1(theta1_i) - theta0_i)^2).
     exact : lambda = infinity. Rule: landmark i is snapped to the grid node
         (round(theta0_i (n0 - 1)), round(theta1_i (n1 - 1))) and the path is constrained to pass through
@@ -603,7 +502,8 @@ def dp_warp(
     phi = np.interp(np.arange(n0) / N0, t_nodes, s_nodes)
     phi[0], phi[-1] = 0.0, 1.0
     norms = float(np.einsum("ij,ij->", q0, q0) / N0 + np.einsum("ij,ij->", q1, q1) / N1)
-    data = norms - 2.0 * float(kernel("path_cross")(q0, q1, path, N0, N1))
+    _, _, pstart, pdu, pdv, _, plen = piece_tables(M)
+    data = norms - 2.0 * float(dp_kernels._path_cross(q0, q1, path, N0, N1, move_index(M), pstart, pdu, pdv, plen))
     res = np.interp(th0, t_nodes, s_nodes) - th1
     res_inv = np.interp(th1, s_nodes, t_nodes) - th0
     if exact:

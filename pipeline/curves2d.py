@@ -32,6 +32,8 @@ from matplotlib.figure import Figure
 from pipeline.atomic import write_bytes_atomic
 from pipeline.elastic import closed as cl
 from pipeline.elastic.align import AlignOptions, align
+from pipeline.elastic.closed_geodesic import geodesic_path
+from pipeline.elastic.closed_manifold import closed_curve
 from pipeline.elastic.curves import open_geodesic
 from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT
 from pipeline.elastic.srv import srv
@@ -322,10 +324,10 @@ class ClosedExperiment:
 
 def _closed_experiment(name, title, c0, c1, theta0, theta1, taus) -> ClosedExperiment:
     m = cl.match_closed(c0, c1, theta0, theta1)
-    qs = cl.geodesic_path(m.q0, m.q1_matched, taus, v=m.log)
+    qs = geodesic_path(m.q0, m.q1_matched, taus, v=m.log)
     cen0, cen1 = c0.mean(axis=0), c1.mean(axis=0)
     curves = [
-        cl.closed_curve(q, centroid=(1 - tau) * cen0 + tau * cen1) for q, tau in zip(qs, taus, strict=True)
+        closed_curve(q, centroid=(1 - tau) * cen0 + tau * cen1) for q, tau in zip(qs, taus, strict=True)
     ]
     return ClosedExperiment(
         name=name,

@@ -118,7 +118,7 @@ def test_hands_without_landmarks_find_the_start_point_and_fingers(ex: c2.Experim
     # the geodesic starts at c0 and ends at c1 o phi (up to translation)
     first, last = e.curves[0], e.curves[-1]
     np.testing.assert_allclose(first - first.mean(0), e.c0 - e.c0.mean(0), atol=1e-9)
-    target = c2.cl.closed_curve(e.match.q1_matched)
+    target = c2.closed_curve(e.match.q1_matched)
     np.testing.assert_allclose(last - last.mean(0), target - target.mean(0), atol=1e-6)
 
 

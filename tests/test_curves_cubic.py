@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from pipeline.elastic.curves import cubic_spline_slopes, resample, uniform_knots
+from pipeline.elastic.curves import cubic_spline_slopes, resample
+from pipeline.elastic.grids import uniform_knots
 
 
 @pytest.mark.parametrize("m", [3, 4, 5, 17, 200])

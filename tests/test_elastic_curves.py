@@ -13,15 +13,13 @@ from pipeline.elastic.curves import (
     distance_sq,
     inner,
     invert_warp,
-    merged_knots,
     norm_sq,
     open_distance,
     open_geodesic,
-    pieces,
     resample,
-    uniform_knots,
     warp_eval,
 )
+from pipeline.elastic.grids import merged_knots, pieces, uniform_knots
 from pipeline.elastic.srv import srv
 from pipeline.elastic.warp_cases import random_warp
 

@@ -6,12 +6,8 @@ finite sum over **pieces**, the intervals of the merged partition of the grids i
 ``l_p``: ``<q, p> = sum_p l_p <q_p, p_p>``. Grids that are combined must span the same interval; endpoints that
 differ by at most 1e-12 (relative to the span) are taken as equal.
 
-Public API
+Public API (the grids themselves, ``uniform_knots``, ``merged_knots``, ``pieces``: :mod:`pipeline.elastic.grids`)
 ----------
-uniform_knots(m) -> (m+1,)                     ``k / m``, correctly rounded (the grid of every uniform SRV)
-merged_knots(*knots) -> (P+1,)                 sorted union of the grids
-pieces(*knots) -> (merged, lengths, [idx...])  merged knots, piece lengths, and per grid the index of the
-                                               grid's piece that contains each merged piece
 inner(q0, k0, q1, k1=None) -> float           L2 inner product over merged pieces (None = uniform)
 norm_sq(q, k=None) -> float                    ``sum_k h_k |q_k|^2``
 distance_sq(q0, k0, q1, k1) -> float           ``||q0 - q1||^2`` over merged pieces (no cancellation)
@@ -40,7 +36,19 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .srv import _as_curve, _as_knots, _as_values, _row_norms, srv, srv_inverse
+from .grids import (
+    _END_RTOL,
+    _as_curve,
+    _as_knots,
+    _as_values,
+    _check_grid,
+    _pieces,
+    _row_norms,
+    _sorted_union,
+    pieces,
+    uniform_knots,
+)
+from .srv import srv, srv_inverse
 
 __all__ = [
     "Geodesic",
@@ -53,17 +61,13 @@ __all__ = [
     "distance_sq",
     "inner",
     "invert_warp",
-    "merged_knots",
     "norm_sq",
     "open_distance",
     "open_geodesic",
-    "pieces",
     "resample",
-    "uniform_knots",
     "warp_eval",
 ]
 
-_END_RTOL = 1e-12  # grids whose endpoints differ by at most this (relative to the span) are the same interval
 _ANTIPARALLEL_ATOL = 1e-9  # radians: q0 and q1 count as opposite when their angle is within this of pi
 
 
@@ -98,89 +102,6 @@ class Geodesic(NamedTuple):
 # ---------------------------------------------------------------------------------------------------------------
 # grids and pieces
 # ---------------------------------------------------------------------------------------------------------------
-
-
-def uniform_knots(m: int) -> np.ndarray:
-    """Uniform knots ``k / m`` for ``k = 0..m`` (m segments), each correctly rounded; ``[0] = 0``, ``[-1] = 1``."""
-    m_i = int(m)
-    if m_i != m or m_i < 1:
-        raise ValueError(f"the number of segments must be a positive integer; got {m!r}")
-    return np.arange(m_i + 1, dtype=np.float64) / m_i
-
-
-def _check_grid(k: np.ndarray, name: str) -> np.ndarray:
-    arr = np.asarray(k, dtype=np.float64)
-    if arr.ndim != 1 or arr.shape[0] < 2:
-        raise ValueError(f"{name} must be a 1-D array of at least 2 knots; got shape {arr.shape}")
-    return _as_knots(arr, arr.shape[0] - 1, name=name)
-
-
-def _snap_grids(grids: list[np.ndarray]) -> list[np.ndarray]:
-    """Check that all grids span the same interval; return copies with endpoints set to the first grid's."""
-    lo, hi = grids[0][0], grids[0][-1]
-    span = hi - lo
-    out = []
-    for i, g in enumerate(grids):
-        if abs(g[0] - lo) > _END_RTOL * span or abs(g[-1] - hi) > _END_RTOL * span:
-            raise ValueError(
-                f"grids must span the same interval: grid 0 spans [{lo!r}, {hi!r}], grid {i} spans "
-                f"[{g[0]!r}, {g[-1]!r}]"
-            )
-        g = g.copy()
-        g[0], g[-1] = lo, hi
-        if np.any(np.diff(g) <= 0.0):
-            raise ValueError(f"grid {i} is not strictly increasing after aligning its endpoints")
-        out.append(g)
-    return out
-
-
-def merged_knots(*knots: np.ndarray) -> np.ndarray:
-    """Sorted union of the knot vectors (all spanning the same interval): the knots of the merged pieces."""
-    if not knots:
-        raise ValueError("merged_knots needs at least one knot vector")
-    grids = _snap_grids([_check_grid(k, f"knots[{i}]") for i, k in enumerate(knots)])
-    return _sorted_union(np.concatenate(grids))[0]
-
-
-def _sorted_union(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``np.unique(values, return_index=True)`` for finite floats: the sorted distinct values, and where each
-    first occurs.
-
-    Why not ``np.unique``: it tests for a masked array through ``np.ma``, which imports ``numpy.ma`` at the first
-    call (10-70 ms of a retime process). A stable sort and the same equality test: the same values and indices as
-    ``np.unique(..., return_index=True)`` (without ``return_index`` numpy may keep the other of 0.0 and -0.0).
-    """
-    order = np.argsort(values, kind="stable")
-    s = values[order]
-    keep = np.ones(s.shape[0], dtype=bool)
-    keep[1:] = s[1:] != s[:-1]
-    return s[keep], order[keep]
-
-
-def _pieces(*grids: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Lengths of the merged pieces and, per grid, the index of its piece containing each merged piece.
-
-    The index is found from the merged piece's **left endpoint** (the last grid knot <= it), which is exact:
-    every grid knot is a merged knot, so no merged piece straddles a grid knot.
-    """
-    merged, lengths, idx = pieces(*grids)
-    del merged
-    return lengths, idx
-
-
-def pieces(*knots: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-    """Merged partition of several grids.
-
-    Returns
-    -------
-    merged : (P+1,) knots; lengths : (P,) ``l_p``; idx : list of (P,) int arrays, ``idx[g][p]`` the piece of
-    grid ``g`` that contains merged piece ``p``.
-    """
-    grids = _snap_grids([_check_grid(k, f"knots[{i}]") for i, k in enumerate(knots)])
-    merged = _sorted_union(np.concatenate(grids))[0]
-    left = merged[:-1]
-    idx = [np.clip(np.searchsorted(g, left, side="right") - 1, 0, g.shape[0] - 2) for g in grids]
-    return merged, np.diff(merged), idx
 
 
 def _pc(q: np.ndarray, k: np.ndarray | None, name: str) -> tuple[np.ndarray, np.ndarray]:

@@ -35,8 +35,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .curves import act, pieces, uniform_knots
-from .srv import _as_values
+from .curves import act
+from .grids import _as_values, pieces, uniform_knots
 
 __all__ = [
     "DEFAULT_LANDMARK_WEIGHT",

@@ -41,8 +41,8 @@ rab_inverse(p, a, b, start, knots=None) -> c (n, d)
 rab_distance(p0, p1, a, b, knots=None, knots1=None) -> float
 segment_lengths(knots) -> h (m,)
 
-Validation helpers shared by the other ``elastic`` modules (private): ``_as_curve``, ``_as_knots``,
-``_as_values``. Inputs are never modified (every function works on copies or new arrays).
+The validation helpers and the merged pieces are :mod:`pipeline.elastic.grids`'. Inputs are never modified (every
+function works on copies or new arrays).
 
 References
 ----------
@@ -55,74 +55,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .grids import _as_curve, _as_knots, _as_start, _as_values, _pieces, _row_norms
+
 __all__ = ["rab", "rab_distance", "rab_inverse", "segment_lengths", "srv", "srv_inverse"]
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# validation helpers (shared with curves.py and energy.py)
-# ---------------------------------------------------------------------------------------------------------------
-
-
-def _as_curve(c: np.ndarray, name: str = "c", min_rows: int = 2) -> np.ndarray:
-    """Return ``c`` as a new finite C-contiguous float64 array of shape (n, d), n >= min_rows, or raise ValueError.
-
-    C order because the compiled kernels take C-contiguous rows (a Fortran-ordered input would otherwise need
-    another specialisation)."""
-    arr = np.array(c, dtype=np.float64, copy=True, order="C")
-    if arr.ndim != 2:
-        raise ValueError(f"{name} must be a 2-D array (samples, dims); got shape {arr.shape}")
-    if arr.shape[0] < min_rows:
-        raise ValueError(f"{name} needs at least {min_rows} rows; got {arr.shape[0]}")
-    if arr.shape[1] < 1:
-        raise ValueError(f"{name} must have at least one column (dimension); got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf")
-    return arr
-
-
-def _as_values(q: np.ndarray, name: str = "q") -> np.ndarray:
-    """Return piecewise-constant values as a new finite float64 (m, d) array, m >= 1, or raise ValueError."""
-    return _as_curve(q, name=name, min_rows=1)
-
-
-def _as_knots(knots: np.ndarray | None, n_segments: int, name: str = "knots") -> np.ndarray:
-    """Return knots (n_segments + 1,) as a new float64 array: finite, strictly increasing.
-
-    ``None`` gives the uniform knots ``k / n_segments`` (computed as a division, so they are correctly rounded
-    and identical to those of :func:`pipeline.elastic.curves.uniform_knots`).
-    """
-    if knots is None:
-        return np.arange(n_segments + 1, dtype=np.float64) / n_segments
-    arr = np.array(knots, dtype=np.float64, copy=True)
-    if arr.ndim != 1:
-        raise ValueError(f"{name} must be 1-D; got shape {arr.shape}")
-    if arr.shape[0] != n_segments + 1:
-        raise ValueError(f"{name} must have {n_segments + 1} entries (segments + 1); got {arr.shape[0]}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf")
-    if np.any(np.diff(arr) <= 0.0):
-        raise ValueError(f"{name} must be strictly increasing")
-    return arr
-
-
-def _as_start(start: np.ndarray, d: int) -> np.ndarray:
-    arr = np.array(start, dtype=np.float64, copy=True).reshape(-1)
-    if arr.shape[0] != d:
-        raise ValueError(f"start must have {d} entries (one per dimension); got {arr.shape[0]}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError("start contains NaN or inf")
-    return arr
-
-
-def _row_norms(v: np.ndarray) -> np.ndarray:
-    """Euclidean norm of each row, scaled so that tiny or huge rows neither underflow nor overflow.
-
-    A row has norm exactly 0 iff every entry is 0 (plain ``sqrt(sum v^2)`` would return 0 for rows of
-    size 1e-170, and the SRV would then set a nonzero segment to 0).
-    """
-    scale = np.max(np.abs(v), axis=1) if v.shape[1] else np.zeros(v.shape[0])
-    safe = np.where(scale > 0.0, scale, 1.0)
-    return scale * np.sqrt(np.sum((v / safe[:, None]) ** 2, axis=1))
 
 
 def segment_lengths(knots: np.ndarray) -> np.ndarray:
@@ -316,8 +251,6 @@ def rab_distance(
     float
         For ``a = 2b`` this is exactly the L2 distance of the images, i.e. ``2 b * ||q0 - q1||`` for SRVs q.
     """
-    from .curves import _pieces  # local import: curves imports this module
-
     a_f, b_f = _check_ab(a, b)
     x0 = _as_values(p0, name="p0")
     x1 = _as_values(p1, name="p1")

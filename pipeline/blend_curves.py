@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.elastic.srv import srv
+from pipeline.elastic.curves import open_geodesic
 
 METHODS = ("linear", "elastic", "elastic-reparam", "elastic-landmarks")
 
@@ -29,35 +29,14 @@ class CurveBlend:
     corrections : ndarray (m - 1,)
         Size (Euclidean norm, curve units) of the end-point correction on each anchored segment.
     zero_crossings : int
-        Segments where the blended SRV vanishes although neither input's does (no geodesic exists there).
+        Segments where the blended SRV vanishes (within rounding) although neither input's does: the inputs' SRVs
+        are opposite there (:attr:`pipeline.elastic.curves.Geodesic.zero_crossings`).
     """
 
     values: np.ndarray
     anchors: np.ndarray
     corrections: np.ndarray
     zero_crossings: int
-
-
-def geodesic_values(c_a: np.ndarray, c_b: np.ndarray, tau: float, start: np.ndarray,
-                    knots: np.ndarray | None = None) -> tuple[np.ndarray, int]:
-    """Points of the open SRV geodesic (Satz 1) between two curves sampled at the same ``knots``, from ``start``.
-
-    q(tau) = (1 - tau) q_a + tau q_b on every segment, and c(tau)_{k+1} = c(tau)_k + h_k |q_k| q_k (exact for
-    piecewise-linear curves). ``knots`` default to a uniform grid on [0, 1]. Returns the curve and the number of
-    segments where q(tau) vanishes while q_a or q_b does not.
-    """
-    n = c_a.shape[0]
-    h = np.diff(knots) if knots is not None else np.full(n - 1, 1.0 / (n - 1))
-    q_a, q_b = srv(c_a, knots), srv(c_b, knots)
-    q = (1.0 - tau) * q_a + tau * q_b
-    qn = np.linalg.norm(q, axis=1)
-    crossings = int(np.sum((qn == 0) & ((np.linalg.norm(q_a, axis=1) > 0) | (np.linalg.norm(q_b, axis=1) > 0))))
-    steps = (h * qn)[:, None] * q
-    out = np.empty_like(c_a)
-    out[0] = start
-    np.cumsum(steps, axis=0, out=out[1:])
-    out[1:] += start
-    return out, crossings
 
 
 def blend_curve(
@@ -105,8 +84,10 @@ def blend_curve(
     zero = 0
     for k0, k1 in zip(nodes[:-1], nodes[1:], strict=True):
         seg_t = t[k0 : k1 + 1]
-        seg, z = geodesic_values(c_a[k0 : k1 + 1], c_b[k0 : k1 + 1], tau, linear[k0], seg_t)
-        zero += z
+        # the open SRV geodesic (Satz 1) from the blended pose linear[k0] = (1 - tau) c_a[k0] + tau c_b[k0]
+        geo = open_geodesic(c_a[k0 : k1 + 1], c_b[k0 : k1 + 1], tau, seg_t, seg_t)
+        seg = geo.curve
+        zero += len(geo.zero_crossings)
         if anchoring:
             gap = linear[k1] - seg[-1]
             ramp = ((seg_t - seg_t[0]) / (seg_t[-1] - seg_t[0]))[:, None]

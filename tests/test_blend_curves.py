@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pipeline.blend_curves import blend_curve, blend_root_motion, blended_timing, geodesic_values
+from pipeline.blend_curves import blend_curve, blend_root_motion, blended_timing
 
 
 def _walk_curves(n=241, d=4, cycles=6, seed=0):
@@ -38,16 +38,18 @@ def test_geodesic_matches_independent_srv_formula():
     expect = [a[0] * 0.7 + b[0] * 0.3]
     for k in range(30):
         expect.append(expect[-1] + h * np.linalg.norm(q[k]) * q[k])
-    got, crossings = geodesic_values(a, b, tau, a[0] * 0.7 + b[0] * 0.3)
-    np.testing.assert_allclose(got, np.array(expect), atol=1e-12)
-    assert crossings == 0
+    got = blend_curve("elastic", tau, a, b, anchoring=False)
+    np.testing.assert_allclose(got.values, np.array(expect), atol=1e-12)
+    assert got.zero_crossings == 0
 
 
 def test_zero_crossing_reported():
     a = np.array([[0.0], [1.0], [2.0]])
     b = np.array([[0.0], [-1.0], [-2.0]])
-    _, crossings = geodesic_values(a, b, 0.5, np.zeros(1))
-    assert crossings == 2
+    assert blend_curve("elastic", 0.5, a, b, anchoring=False).zero_crossings == 2
+    # opposite up to rounding (the exact test |q| == 0 would miss these): still reported
+    c = a * (1.0 + 1e-15)
+    assert blend_curve("elastic", 0.5, c, b, anchoring=False).zero_crossings == 2
 
 
 def test_anchoring_removes_drift_and_reports_corrections():

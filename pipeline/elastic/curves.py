@@ -216,7 +216,12 @@ def open_geodesic(
     b = srv(x1, t1)[i1]
     q = (1.0 - tau_f) * a + tau_f * b
     start = (1.0 - tau_f) * x0[0] + tau_f * x1[0]
-    curve = srv_inverse(q, start, merged)
+    # c(tau) = start + cumsum(l_p |q_p| q_p), |q_p| by np.linalg.norm: the blend's curves (pipeline.blend_curves)
+    # have always been integrated with exactly these operations, and their output bytes stay so
+    curve = np.empty((q.shape[0] + 1, q.shape[1]))
+    curve[0] = start
+    np.cumsum((lengths * np.linalg.norm(q, axis=1))[:, None] * q, axis=0, out=curve[1:])
+    curve[1:] += start
     na, nb, nq = _row_norms(a), _row_norms(b), _row_norms(q)
     vanish = (na > 0.0) & (nb > 0.0) & (nq <= 1e-12 * (np.abs(1.0 - tau_f) * na + np.abs(tau_f) * nb))
     crossings = tuple(

@@ -234,9 +234,7 @@ def main(argv: list[str] | None = None) -> int:
             timed_process(cli_args, jit_env)  # warm numba's cache
             jit = [timed_process(cli_args, jit_env) for _ in range(repeats)]
             rows.append((f"numba, warm cache, best of {repeats}", min(w for w, _ in jit), max(r for _, r in jit)))
-        from pipeline.elastic import aot
-
-        aot_state = "ahead-of-time kernels (make install)" if aot.load() is not None else "numba (no current AOT build)"
+        aot_state = "numba's on-disk cache (make install warms it)"  # pipeline.elastic.aot is gone
         timed_process(cli_args, env)  # warm the cache
         warm_runs = 1 if args.quick else WARM_RUNS
         # Interleaved with the warm runs (this VM's speed drifts): the same command with the USD export in the CLI

@@ -1,4 +1,4 @@
-"""Benchmark: batch retiming throughput (DESIGN.md section 7: 40 clips of >= 1000 frames, warm workers, BLAS
+"""Benchmark: batch retiming throughput (docs/design.md section 7: 40 clips of >= 1000 frames, warm workers, BLAS
 pinned to one thread, speed-up >= 1.7 with 2 workers; Dask outputs byte-identical).
 
 Generates the clips in a temporary directory (synthetic walks at 120 fps, 10 steps at 70-80 steps/min, so every

@@ -1,4 +1,4 @@
-"""Benchmark of pipeline.elastic.dp (DESIGN.md section 7: DP figures), printed as figures and ratios in one run.
+"""Benchmark of pipeline.elastic.dp (docs/design.md section 7: DP figures), printed as figures and ratios in one run.
 
     python bench/dp.py            full run (full grid up to n = 1000 (+3000 at M = 7), banded 1000/3000/7200,
                                   cold/warm compile, fdasrsf 2.7.3 stencil for stencil)
@@ -289,7 +289,7 @@ def main() -> int:
                   f"peak {peak_mb[(n, M)]:.1f} MB (tracemalloc){extra}")  # fmt: skip
 
     print()
-    print("targets (DESIGN.md section 7):")
+    print("targets (docs/design.md section 7):")
     if not quick:
         for M, target in ((7, 15.0), (10, 25.0)):
             t = full_t[(1000, M)] * 1e3

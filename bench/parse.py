@@ -1,4 +1,4 @@
-"""Benchmark: parse and write a BVH clip (DESIGN.md section 7: 2000 frames, 30 joints, parse under 0.1 s).
+"""Benchmark: parse and write a BVH clip (docs/design.md section 7: 2000 frames, 30 joints, parse under 0.1 s).
 
 Generates a synthetic clip in a temporary directory (a 30-joint tree, root and one more joint with 6 channels,
 the rest with 3, i.e. 96 channels; smooth seeded random angles), then times ``read_bvh`` and ``write_bvh`` (best
@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline.bvh import read_bvh, write_bvh  # noqa: E402
 
-PARSE_TARGET_S = 0.1  # DESIGN.md section 7, for 2000 frames x 30 joints
+PARSE_TARGET_S = 0.1  # docs/design.md section 7, for 2000 frames x 30 joints
 WRITE_TARGET_S = 0.2
 
 

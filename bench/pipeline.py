@@ -1,4 +1,4 @@
-"""End-to-end benchmark of ``elastic-mocap retime`` (DESIGN.md section 7, "End to end"), printed in one run.
+"""End-to-end benchmark of ``elastic-mocap retime`` (docs/design.md section 7, "End to end"), printed in one run.
 
     python bench/pipeline.py            2000-frame, 120 fps, 30-joint clips: CLI process warm (numba's disk cache,
                                         best of 5) and cold (fresh NUMBA_CACHE_DIR: every kernel compiled), peak

@@ -1,4 +1,4 @@
-"""Quality benchmark on real Bandai-Namco pairs (DESIGN.md section 7, "Real pairs"), printed as tables in one run.
+"""Quality benchmark on real Bandai-Namco pairs (docs/design.md section 7, "Real pairs"), printed as tables in one run.
 
     python bench/quality.py            all five pairs, four methods, the landmark-weight sweep, unroll variants
     python bench/quality.py --quick    one pair, fewer settings (used by the test suite)
@@ -14,7 +14,7 @@ B crossing theta_b_i shows in the retimed output at A-time phi^{-1}(theta_b_i), 
 phi^{-1}(theta_b_i) - theta_a_i in milliseconds of A's timeline. Methods: ``uniform`` (phi = id in normalised
 time), ``dtw`` (:func:`pipeline.dtw.dtw_warp` on joint-angle velocities of the same curves), ``elastic-reparam``
 (:func:`pipeline.match.match_curves` with ``use_landmarks=False``) and ``elastic-landmarks`` (K = 3). The target
-(DESIGN.md section 7) compares elastic-landmarks with the two baselines, ``uniform`` and ``dtw``; elastic-reparam is
+(docs/design.md section 7) compares elastic-landmarks with the two baselines, ``uniform`` and ``dtw``; elastic-reparam is
 printed beside them for information (is it the landmarks or the elastic data term that places the crossings?).
 
 Spans. ``whole``: the clips as they are (phi is pinned at both ends although A and B may hold different numbers of
@@ -68,7 +68,7 @@ PAIRS = (
 )
 K = 3
 METHODS = ("uniform", "dtw", "elastic-reparam", "elastic-landmarks")
-#: What elastic-landmarks must beat (DESIGN.md section 7): a uniform stretch and DTW on joint-angle velocities.
+#: What elastic-landmarks must beat (docs/design.md section 7): a uniform stretch and DTW on joint-angle velocities.
 BASELINES = ("uniform", "dtw")
 SWEEP = (1e3, 1e4, 1e5, 1e6, 1e7)
 #: The knee-signal weight of the variant that uses it (matching curves are radians; the signal is in leg lengths).
@@ -170,7 +170,7 @@ def crop_to_common_cycles(p: PairData) -> PairData:
 
 
 def crop_partial(p: PairData) -> PairData:
-    """The batch's ``--partial`` cut (:func:`pipeline.batch_worker.crop_spans`, DESIGN.md section 6 "Batch"): both clips
+    """The batch's ``--partial`` cut (:func:`pipeline.batch_worker.crop_spans`, docs/design.md section 6 "Batch"): both clips
     keep their start and end after their last common crossing plus a common tail (in reference time)."""
     (sa, ea), (sb, eb) = crop_spans(p.la, p.lb, p.n_a, p.n_b, p.frame_time_a_s, p.frame_time_b_s, "partial")
     return _cut(p, sa, ea, sb, eb)

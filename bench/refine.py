@@ -1,4 +1,4 @@
-"""Benchmark: warp recovery by DP + refinement (DESIGN.md section 7: max |phi - gamma^-1| < 1e-4 at n = 1000).
+"""Benchmark: warp recovery by DP + refinement (docs/design.md section 7: max |phi - gamma^-1| < 1e-4 at n = 1000).
 
 Pairs c1 = c0 o gamma: c0 a smooth seeded curve in R^60 sampled at n uniform times, c1 the same function
 sampled at gamma(s_j), so the true warp (c0's time -> c1's time) is phi = gamma^-1. Two warps: "smooth"
@@ -26,7 +26,7 @@ from pipeline.elastic.align import AlignOptions, align  # noqa: E402
 from pipeline.elastic.energy import data_energy  # noqa: E402
 from pipeline.elastic.warp_cases import smooth_gamma, strong_gamma, warped_pair  # noqa: E402
 
-TARGET = 1e-4  # DESIGN.md section 7, at n = 1000 after refinement
+TARGET = 1e-4  # docs/design.md section 7, at n = 1000 after refinement
 
 
 def pair(n: int, d: int, gamma, seed: int = 3):

@@ -1,7 +1,7 @@
 """Batch stage, the loop and its public API: every clip of a folder (or a manifest) retimed onto a reference, in
 parallel, resumable (:func:`run_batch`).
 
-DESIGN.md section 6 ("Batch"). The client (this process) finds the jobs (:mod:`pipeline.batch_jobs`), checks every
+docs/design.md section 6 ("Batch"). The client (this process) finds the jobs (:mod:`pipeline.batch_jobs`), checks every
 path (no output may land outside OUT_DIR or on an input), hashes the inputs and sends each worker the *content* of
 the reference and of one clip (bytes, so a cluster needs no shared disk). A worker (:mod:`pipeline.batch_worker`)
 parses them (with the relative names as sources, so that the sidecar is the same whichever machine ran it),

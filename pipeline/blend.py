@@ -1,4 +1,4 @@
-"""Stage 5b: blend two clips at weight tau with one of the paper's four methods (DESIGN.md section 6).
+"""Stage 5b: blend two clips at weight tau with one of the paper's four methods (docs/design.md section 6).
 
 The pair is unrolled on a common channel set with B lifted onto A's branches (:func:`pipeline.unroll.unroll_pair`),
 so all four methods see the same curves; they differ only in the warp and the curve blend:

@@ -1,6 +1,6 @@
 """Curve-level blending on the working grid: the four methods of the paper, anchoring, timing and root motion.
 
-Everything here works on arrays sampled on A's working grid t_k = k/(N-1) (DESIGN.md section 6, "Blend at tau"):
+Everything here works on arrays sampled on A's working grid t_k = k/(N-1) (docs/design.md section 6, "Blend at tau"):
 ``c_a`` is A's curve, ``c_b_phi`` is B's curve shown through the warp, B(phi(t_k)) (for the warp-free methods
 phi = id). The motion-level driver is :mod:`pipeline.blend`.
 """
@@ -50,7 +50,7 @@ def blend_curve(
 ) -> CurveBlend:
     """Blend two curves sampled at the same ``knots`` (default: uniform on [0, 1]) at weight ``tau``.
 
-    ``linear`` is (1 - tau) c_a + tau c_b_phi (DESIGN.md section 6). The elastic methods follow the SRV geodesic
+    ``linear`` is (1 - tau) c_a + tau c_b_phi (docs/design.md section 6). The elastic methods follow the SRV geodesic
     between c_a and c_b_phi. With ``anchoring`` the geodesic is taken per segment between consecutive anchors
     (0, the knots nearest the given times, 1), each started from the linearly blended pose at its first anchor
     and corrected by the linear-in-time term that makes it end at the linearly blended pose at the next anchor, so
@@ -99,7 +99,7 @@ def blend_curve(
 
 def blended_timing(grid: np.ndarray, phi: np.ndarray, tau: float, duration_a_s: float, duration_b_s: float,
                    frame_time_s: float, timing: str = "interpolated") -> np.ndarray:
-    """A's normalised time shown at each output frame (DESIGN.md section 6, timing through gamma_tau).
+    """A's normalised time shown at each output frame (docs/design.md section 6, timing through gamma_tau).
 
     gamma_tau = (1 - tau) id + tau phi; the output lasts T_tau = (1 - tau) T_a + tau T_b, is sampled at A's frame
     time, and output time u shows c_tau(gamma_tau^{-1}(u / T_tau)); landmarks then land at
@@ -128,7 +128,7 @@ def blend_root_motion(
     height_b_phi: np.ndarray,
     scale_b: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Blend root motion on the working grid (DESIGN.md section 6, "Root motion").
+    """Blend root motion on the working grid (docs/design.md section 6, "Root motion").
 
     Per grid segment, the heading change and the horizontal displacement of the locomotion joint expressed in the
     heading frame (both per unit of normalised time) are blended (1 - tau) A + tau B∘phi, B's displacement scaled

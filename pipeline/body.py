@@ -1,4 +1,4 @@
-"""The body's semantics, shared by stages 2 and 3 and the metrics (DESIGN.md sections 5 and 6).
+"""The body's semantics, shared by stages 2 and 3 and the metrics (docs/design.md sections 5 and 6).
 
 Which joints are what, by name and hierarchy:
 
@@ -358,7 +358,7 @@ def _horizontal_axes(up_axis: str) -> list[int]:
 
 def locomotion_joint(motion: Motion, override: str | None = None, up_axis: str = "Y",
                      tolerance: float = 1e-6) -> int:
-    """The joint that carries the travel (DESIGN.md section 5), -1 if no joint moves horizontally.
+    """The joint that carries the travel (docs/design.md section 5), -1 if no joint moves horizontally.
 
     The first joint, depth first, with non-constant horizontal position channels (range above ``tolerance``, file
     units): Bandai's ``Hips``, not the static ``joint_Root``. If a descendant of that joint also has moving
@@ -439,11 +439,11 @@ def facing_directions(
     up_axis: str = "Y",
     smooth_s: float = 0.5,
 ) -> np.ndarray:
-    """Unit horizontal facing directions ``(F, 3)`` from the hip joints (DESIGN.md section 6).
+    """Unit horizontal facing directions ``(F, 3)`` from the hip joints (docs/design.md section 6).
 
     ``forward = (p_left - p_right) x up`` made horizontal, its heading angle smoothed (``smooth_s``: see
     :func:`smooth_angle`). In a right-handed frame this points where the figure faces: Y up, left hip at +X gives
-    +Z. (DESIGN.md writes ``up x (p_left - p_right)``, which is the opposite direction; checked on every shared
+    +Z. (the first design wrote ``up x (p_left - p_right)``, which is the opposite direction; checked on every shared
     real clip, where ``(p_left - p_right) x up`` agrees with the direction of travel.)
     """
     hip = positions[:, left_hip] - positions[:, right_hip]
@@ -534,7 +534,7 @@ def heading_angles(forward: np.ndarray, up_axis: str = "Y") -> np.ndarray:
 
 
 def knee_signal(positions: np.ndarray, knees: tuple[int, int], forward: np.ndarray) -> np.ndarray:
-    """The knee signal ``f(t) = <p_leftknee(t) - p_rightknee(t), forward(t)>`` (DESIGN.md section 6), ``(F,)``.
+    """The knee signal ``f(t) = <p_leftknee(t) - p_rightknee(t), forward(t)>`` (docs/design.md section 6), ``(F,)``.
 
     ``positions (F, J, 3)`` world joint positions, ``knees`` the (left, right) knee joints, ``forward (F, 3)``
     the facing (or travel) direction. Its - to + sign changes are the knee crossings.

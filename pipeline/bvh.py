@@ -1,4 +1,4 @@
-"""Stage 1: read and write BVH files (DESIGN.md section 3).
+"""Stage 1: read and write BVH files (docs/design.md section 3).
 
 The reader turns BVH text into a :class:`~pipeline.motion.Motion`: joints in file order (depth first, parents
 before children), channels in file order with canonical names (``Xposition`` ... ``Zrotation``), the channel
@@ -359,7 +359,7 @@ class _Parser:
             raise self.error(f"Frame Time must be positive and finite, got {ft_tok.text!r}", ft_tok,
                              "a positive frame time")
 
-        # The data: everything after the frame time token, read in one pass (DESIGN.md section 3: MOTION
+        # The data: everything after the frame time token, read in one pass (docs/design.md section 3: MOTION
         # is a token stream, rows may wrap over lines).
         start_line = ft_tok.line - 1
         start = sum(len(s) + 1 for s in self.lines[:start_line]) + ft_tok.end
@@ -491,7 +491,7 @@ def _unique_names(names: list[str]) -> list[str]:
 
 
 def parse_bvh(text: str, source: str = "<string>") -> Motion:
-    """Parse BVH text into a :class:`Motion` (DESIGN.md section 3).
+    """Parse BVH text into a :class:`Motion` (docs/design.md section 3).
 
     Parameters
     ----------

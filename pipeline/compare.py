@@ -1,7 +1,7 @@
 """``elastic-mocap compare``: the paper's four methods at tau in {0.25, 0.5, 0.75}, with metrics and figures.
 
 For each method and tau it writes ``<method>_tau<tau>.bvh``, its ``.bvh.json`` sidecar and ``.usda``; then
-``metrics.json`` (DESIGN.md section 6 metrics of every output against the inputs, plus the tau = 0 and tau = 1
+``metrics.json`` (docs/design.md section 6 metrics of every output against the inputs, plus the tau = 0 and tau = 1
 checks), ``table.txt`` (the printed table) and figures in the spirit of the paper's Figs. 6.8-6.11: the warps
 with the landmarks, stick-figure strips and foot trajectories per method, and a comparison grid of the metrics.
 """

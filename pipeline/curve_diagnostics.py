@@ -1,4 +1,4 @@
-"""Diagnostics of a clip's joint-space curve for ``inspect`` and the match results (DESIGN.md section 5, "Channels
+"""Diagnostics of a clip's joint-space curve for ``inspect`` and the match results (docs/design.md section 5, "Channels
 and branches"): each joint's share of ||q||^2 of the curve's SRV (eq. 2.2; :func:`joint_energy_shares`) and the
 joints whose middle Euler angle comes near gimbal lock (:func:`near_gimbal_lock`).
 """
@@ -19,7 +19,7 @@ __all__ = ["GimbalLock", "joint_energy_shares", "near_gimbal_lock"]
 
 
 def joint_energy_shares(curve: JointCurve, which: Literal["matching", "values"] = "matching") -> dict[str, float]:
-    """Each joint's share of ||q||^2, the squared SRV norm of the curve (DESIGN.md eq. 2.2).
+    """Each joint's share of ||q||^2, the squared SRV norm of the curve (docs/design.md eq. 2.2).
 
     With ``t_k = k / (n - 1)``, ``h = 1 / (n - 1)``, ``v_k = (c_{k+1} - c_k) / h`` and ``q_k = v_k / sqrt|v_k|``,
     ``||q||^2 = sum_k h |v_k|`` splits over columns as ``h sum_k v_kc^2 / |v_k|``; a joint's share is the sum of

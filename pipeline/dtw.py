@@ -1,6 +1,6 @@
 """Dynamic time warping on joint-angle velocities: the classic baseline the elastic matcher is compared against.
 
-A small NumPy implementation of our own (no GPL dependency), used by ``bench/quality.py`` (DESIGN.md section 7,
+A small NumPy implementation of our own (no GPL dependency), used by ``bench/quality.py`` (docs/design.md section 7,
 "Real pairs": the held-out knee crossings must land closer with elastic landmarks than with DTW). It is not part of
 the retiming path.
 

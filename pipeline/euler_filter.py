@@ -1,4 +1,4 @@
-"""Stage 2's Euler filter: each joint's angle triples on continuous branches (DESIGN.md section 5, "Channels and
+"""Stage 2's Euler filter: each joint's angle triples on continuous branches (docs/design.md section 5, "Channels and
 branches").
 
 A rotation has two Euler triples per Tait-Bryan order, ``(a, b, c)`` and its flip ``(a + 180, 180 - b, c + 180)``
@@ -48,7 +48,7 @@ def euler_filter(
     orders: Sequence[str],
     reference_deg: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Euler filter (DESIGN.md section 5): each frame's triple on the branch nearest the previous frame.
+    """Euler filter (docs/design.md section 5): each frame's triple on the branch nearest the previous frame.
 
     For every joint and frame, the candidates are the input triple and its flip (:func:`euler_flip`), each with
     every angle moved by the multiple of 360 degrees nearest the previous filtered frame; the candidate with the

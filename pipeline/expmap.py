@@ -1,4 +1,4 @@
-"""Stage 2's exp-map chart of rotations (DESIGN.md section 5, ``rotation: expmap``), and rotations about an axis.
+"""Stage 2's exp-map chart of rotations (docs/design.md section 5, ``rotation: expmap``), and rotations about an axis.
 
 A joint's rotations ``R_k`` are carried as rotation vectors ``v_k = log(R_mean^T R_k)`` (angle in [0, pi] times
 the unit axis), relative to the chordal mean ``R_mean`` of the clip (:func:`mean_rotation`), so the chart has no

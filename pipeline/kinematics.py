@@ -1,6 +1,6 @@
-"""Euler channels <-> rotation matrices and quaternions, and forward kinematics (DESIGN.md section 3).
+"""Euler channels <-> rotation matrices and quaternions, and forward kinematics (docs/design.md section 3).
 
-Conventions (DESIGN.md section 3, "Rotation of a joint"): the rotation of a joint is the product of its per-axis
+Conventions (docs/design.md section 3, "Rotation of a joint"): the rotation of a joint is the product of its per-axis
 rotations **in the order the channels are listed**, ``R = R_c1(a1) R_c2(a2) R_c3(a3)``, acting on column vectors.
 This equals ``scipy.spatial.transform.Rotation.from_euler(order.upper(), angles, degrees=True)`` (intrinsic axes).
 A joint's world transform is ``R_w = R_w(parent) R_local`` and ``p_w = p_w(parent) + R_w(parent) t_local``, where
@@ -74,7 +74,7 @@ def axis_rotation(axis: str, angles_deg: np.ndarray) -> np.ndarray:
 
 
 def euler_to_matrix(angles_deg: np.ndarray, order: str = "ZXY") -> np.ndarray:
-    """Rotation matrices ``R = R_c1(a1) R_c2(a2) ... `` from Euler angles in the listed order (DESIGN.md s. 3).
+    """Rotation matrices ``R = R_c1(a1) R_c2(a2) ... `` from Euler angles in the listed order (docs/design.md s. 3).
 
     Parameters
     ----------
@@ -256,7 +256,7 @@ def _per_rotation_order(motion: Motion, convert: Callable[[np.ndarray, str], np.
 def local_translations(motion: Motion) -> np.ndarray:
     """Local translation of every joint in every frame, ``(F, J, 3)``, in file units.
 
-    The OFFSET, with each listed position channel replacing its component (DESIGN.md section 3: position channels
+    The OFFSET, with each listed position channel replacing its component (docs/design.md section 3: position channels
     replace OFFSET, they do not add to it).
     """
     sk = motion.skeleton
@@ -286,7 +286,7 @@ class Pose:
 
 
 def forward_kinematics(motion: Motion, rotations: np.ndarray | None = None) -> Pose:
-    """World positions and rotations of all joints (DESIGN.md section 3).
+    """World positions and rotations of all joints (docs/design.md section 3).
 
     ``R_w[j] = R_w[parent] R_local[j]`` and ``p_w[j] = p_w[parent] + R_w[parent] t_local[j]``; roots use the
     identity and the origin as parent. Joints are in depth-first order, so parents are done first.

@@ -1,4 +1,4 @@
-"""Stage 3: the paper's knee-crossing landmarks of one clip (DESIGN.md section 6, "Knee crossings").
+"""Stage 3: the paper's knee-crossing landmarks of one clip (docs/design.md section 6, "Knee crossings").
 
 A knee crossing is the moment the left knee passes the right knee going forward: with ``forward`` the facing
 direction (``(p_lefthip - p_righthip) x up``, its heading smoothed; or the direction of travel; both from
@@ -214,7 +214,7 @@ def classify_crossings(f: np.ndarray, speed: np.ndarray, leg: float, frame_time_
 
 def detect_knee_crossings(motion: Motion, options: LandmarkOptions | None = None,
                           kinematics: ClipKinematics | None = None) -> LandmarkResult:
-    """Knee-crossing landmarks of a clip (DESIGN.md section 6; see the module docstring).
+    """Knee-crossing landmarks of a clip (docs/design.md section 6; see the module docstring).
 
     ``kinematics``: the motion's :func:`~pipeline.kinematics.clip_kinematics` if the caller has them (else they
     are computed here).

@@ -1,5 +1,5 @@
 """Stage 3's figure: a clip's knee signal, speed gate and knee-crossing events (``elastic-mocap landmarks
---plot``; DESIGN.md section 6, "Knee crossings")."""
+--plot``; docs/design.md section 6, "Knee crossings")."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Stage 3 for a pair: which landmarks of clip A go with which of clip B (DESIGN.md section 6, "Selection").
+"""Stage 3 for a pair: which landmarks of clip A go with which of clip B (docs/design.md section 6, "Selection").
 
 ``first:K`` pairs the first ``min(K, nA, nB)`` events of each clip (the paper uses K = 3), ``all`` pairs every
 event and requires equal counts, ``common-prefix`` pairs the first ``min(nA, nB)``. The pairs are the landmarks
@@ -53,7 +53,7 @@ def _events(x: LandmarkResult | Sequence[float] | np.ndarray) -> np.ndarray:
 
 def select_landmarks(a: LandmarkResult | Sequence[float], b: LandmarkResult | Sequence[float],
                      select: str = "first:3") -> Selection:
-    """Pair the landmarks of two clips (DESIGN.md section 6, "Selection").
+    """Pair the landmarks of two clips (docs/design.md section 6, "Selection").
 
     ``first:K`` takes the first ``min(K, nA, nB)`` of each (a :class:`LandmarkWarning` when that is fewer than
     K); ``all`` takes every event and raises :class:`LandmarkCountMismatch` if the counts differ;

@@ -1,4 +1,4 @@
-"""Stage 3's data: the landmarks of one clip (:class:`LandmarkResult`), and the stage's errors (DESIGN.md
+"""Stage 3's data: the landmarks of one clip (:class:`LandmarkResult`), and the stage's errors (docs/design.md
 section 6, "Knee crossings").
 
 The landmarks of a clip are the paper's knee crossings (:mod:`pipeline.knee_crossings`: the moments the left knee

@@ -1,5 +1,5 @@
 """Stage 3's manual landmarks: landmark files (YAML or JSON, frames or seconds per clip), and
-:func:`landmarks_for`, which takes them in place of the detected knee crossings (DESIGN.md section 6: "Manual
+:func:`landmarks_for`, which takes them in place of the detected knee crossings (docs/design.md section 6: "Manual
 landmarks take the same path").
 """
 

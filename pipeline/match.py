@@ -1,6 +1,6 @@
 """Stage 4: match two joint-space curves with their landmarks through the elastic core.
 
-The two curves are brought to a working grid (DESIGN.md section 4, "Working grid"): by default both are resampled
+The two curves are brought to a working grid (docs/design.md section 4, "Working grid"): by default both are resampled
 in normalised time to a common number of uniform nodes N = min(max(n_a, n_b), max_nodes); the native grids are
 used only on request and only when 0.8 <= (n_b - 1)/(n_a - 1) <= 1.25, because the stencil's index slopes become
 warp slopes scaled by that ratio. The warp phi maps A's normalised time to B's (phi(0) = 0, phi(1) = 1) and
@@ -98,7 +98,7 @@ class MatchResult:
 
 
 def working_grid_size(n_a: int, n_b: int, cfg: MatchConfig) -> tuple[int, int]:
-    """Node counts of the working grids of A and B (DESIGN.md section 4, "Working grid")."""
+    """Node counts of the working grids of A and B (docs/design.md section 4, "Working grid")."""
     if cfg.grid == "native":
         ratio = (n_b - 1) / max(n_a - 1, 1)
         if not 0.8 <= ratio <= 1.25:

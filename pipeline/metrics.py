@@ -1,4 +1,4 @@
-"""Motion-quality metrics (DESIGN.md section 6), in SI units via the clip's unit.
+"""Motion-quality metrics (docs/design.md section 6), in SI units via the clip's unit.
 
 What is measured (every figure JSON-serialisable; lengths in metres, times in seconds or frames, angles in
 degrees):
@@ -6,7 +6,7 @@ degrees):
 * **Ground and contact.** A foot is a toe joint and/or an ankle joint found by name
   (:func:`pipeline.body.find_leg_joints`). The ground level is the 5th percentile, over frames and both feet, of
   each foot's lowest point (the lower of its toe and ankle heights). A foot is in contact in a frame when its toe
-  *or* its ankle is less than 3% of the leg length above the ground; there is no speed criterion (DESIGN.md
+  *or* its ankle is less than 3% of the leg length above the ground; there is no speed criterion (docs/design.md
   section 6). The leg length is the mean over both legs of |hip - knee| + |knee - ankle| (median over frames;
   :meth:`pipeline.body.LegJoints.leg_length`).
 * **Foot sliding** (m/s): the mean horizontal speed of the foot joints while in contact, taken over the frame
@@ -73,11 +73,11 @@ KNOWN_UNITS: dict[str, float] = {
 
 #: Assumed standing height of a captured human, metres: the anchor of :func:`guess_unit`.
 TYPICAL_HEIGHT_M = 1.7
-#: Ground level = this percentile of the feet's lowest points (DESIGN.md section 6).
+#: Ground level = this percentile of the feet's lowest points (docs/design.md section 6).
 GROUND_PERCENTILE = 5.0
-#: Contact when toe or ankle is below this fraction of the leg length above the ground (DESIGN.md section 6).
+#: Contact when toe or ankle is below this fraction of the leg length above the ground (docs/design.md section 6).
 CONTACT_FRACTION = 0.03
-#: A knee crossing is a step when its amplitude exceeds this fraction of the clip's median (DESIGN.md section 6).
+#: A knee crossing is a step when its amplitude exceeds this fraction of the clip's median (docs/design.md section 6).
 STEP_AMPLITUDE_FRACTION = 0.3
 
 _UP = {"X": 0, "Y": 1, "Z": 2}
@@ -191,7 +191,7 @@ def landmark_residuals(phi: np.ndarray, theta0: Sequence[float], theta1: Sequenc
                        frame_time_b_s: float) -> dict[str, Any]:
     """Residuals ``phi(theta0_i) - theta1_i`` of a warp at its landmarks, in B's frames and milliseconds.
 
-    ``phi`` holds node values at ``t_k = k / (len(phi) - 1)`` (piecewise linear, DESIGN.md section 4);
+    ``phi`` holds node values at ``t_k = k / (len(phi) - 1)`` (piecewise linear, docs/design.md section 4);
     ``theta0``, ``theta1`` are normalised times; one unit of normalised time on B is ``n_frames_b - 1`` frames.
     """
     phi = np.asarray(phi, dtype=np.float64)
@@ -211,7 +211,7 @@ def end_pose_drift(out: Motion, a: Motion, b: Motion, tau: float) -> dict[str, A
     """Difference (degrees) of ``out``'s last pose from ``(1 - tau) A_last + tau B_last``, per rotation channel.
 
     B's last angles are first lifted by multiples of 360 degrees to the nearest of A's (the torus lift of
-    DESIGN.md section 5), and the difference is wrapped to (-180, 180]. Position channels are left out: the
+    docs/design.md section 5), and the difference is wrapped to (-180, 180]. Position channels are left out: the
     root's end position is integrated root motion, not a blend of end positions.
     """
     for name, other in (("b", b), ("out", out)):
@@ -255,7 +255,7 @@ def clip_metrics(
     joints: Mapping[str, str] | None = None,
     per_frame: bool = False,
 ) -> dict[str, Any]:
-    """All single-clip metrics of DESIGN.md section 6 as a JSON-serialisable dict.
+    """All single-clip metrics of docs/design.md section 6 as a JSON-serialisable dict.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Stage 2 for a pair of clips: compatibility, the common channel set and the per-pair lift (DESIGN.md section 5,
+"""Stage 2 for a pair of clips: compatibility, the common channel set and the per-pair lift (docs/design.md section 5,
 "Matchable clips", "Channel set per pair", "Per-pair lift").
 
 Two clips are matched only with the same joints, hierarchy and channels (:func:`check_compatible`, else
@@ -38,7 +38,7 @@ def check_compatible(a: Motion | Skeleton, b: Motion | Skeleton) -> None:
     """Raise :class:`~pipeline.unroll.IncompatibleClips` naming the first difference of joints, hierarchy or
     channel layout.
 
-    Different frame counts, frame rates and bone lengths are fine (DESIGN.md section 5, "Matchable clips").
+    Different frame counts, frame rates and bone lengths are fine (docs/design.md section 5, "Matchable clips").
     """
     ska = a.skeleton if isinstance(a, Motion) else a
     skb = b.skeleton if isinstance(b, Motion) else b
@@ -64,7 +64,7 @@ def _common(pa: PreparedClip, pb: PreparedClip, options: UnrollOptions) -> list[
 
 
 def lift(curve_b: JointCurve, curve_a: JointCurve) -> JointCurve:
-    """B's curve moved onto A's branches (DESIGN.md section 5, "Per-pair lift"); rotations unchanged.
+    """B's curve moved onto A's branches (docs/design.md section 5, "Per-pair lift"); rotations unchanged.
 
     Joint space is a torus: per joint, B's whole track is put on the Euler branch (the triple or its flip,
     :func:`euler_flip`) and shifted by the multiples of 2 pi per channel that bring B's first frame nearest A's
@@ -155,7 +155,7 @@ def _wraps_from(new_deg: np.ndarray, curve: JointCurve, j: int, cols: list[int],
 
 def unroll_pair(motion_a: Motion, motion_b: Motion, options: UnrollOptions | None = None,
                 kinematics: tuple[ClipKinematics, ClipKinematics] | None = None) -> tuple[JointCurve, JointCurve]:
-    """Curves of a pair on a common channel set, B lifted onto A's branches (DESIGN.md section 5).
+    """Curves of a pair on a common channel set, B lifted onto A's branches (docs/design.md section 5).
 
     Checks compatibility (:class:`~pipeline.unroll.IncompatibleClips`), takes the joints moving in either clip
     (within the ``channels`` preset) and the position channels moving in either clip, unrolls both (B's exp maps

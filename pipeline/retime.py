@@ -1,4 +1,4 @@
-"""Stage 5a: retime clip B onto clip A through a matched warp (DESIGN.md section 6, "Retime B onto A").
+"""Stage 5a: retime clip B onto clip A through a matched warp (docs/design.md section 6, "Retime B onto A").
 
 B∘phi is sampled at A's frame times: rotations by quaternion slerp between B's neighbouring frames, converted back
 to each joint's channel order and put on the Euler branch nearest the previous output frame; position channels

@@ -1,4 +1,4 @@
-"""Stage 2's root heading split ``R_root = R_up(h) R_local`` (DESIGN.md section 5, "Root heading").
+"""Stage 2's root heading split ``R_root = R_up(h) R_local`` (docs/design.md section 5, "Root heading").
 
 The heading ``h(t)`` about the up axis comes from the facing direction of the hips or the direction of travel
 (:mod:`pipeline.body`), measured from the heading joint's own rest facing; the curve then carries

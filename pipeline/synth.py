@@ -27,7 +27,7 @@ Everything is a closed-form function of the time ``tau`` (seconds since the firs
   ``f = L_thigh (sin(phi_L) - sin(phi_R))``.
 
 Ground truth is computed from this model, not by forward kinematics of the written file: the knee crossings
-(DESIGN.md section 6: ``f`` changes sign from - to +) are the roots of the closed-form ``sin(phi_L) -
+(docs/design.md section 6: ``f`` changes sign from - to +) are the roots of the closed-form ``sin(phi_L) -
 sin(phi_R)``, bracketed on a grid of 16 samples per frame and refined with Brent's method to 1e-12 s; contacts are
 the stance intervals of the phase schedule. Frame ``i`` is at ``t = i * frame_time_s``, frame 0 being the first
 frame written (the T-pose frame if there is one).

@@ -1,4 +1,4 @@
-"""Stage 2: a :class:`~pipeline.motion.Motion` to a joint-space curve and back (DESIGN.md section 5).
+"""Stage 2: a :class:`~pipeline.motion.Motion` to a joint-space curve and back (docs/design.md section 5).
 
 ``unroll`` turns a clip into a :class:`JointCurve`: the rotation channels of the chosen joints in radians, made
 continuous by the **Euler filter** (:mod:`pipeline.euler_filter`: per joint and frame, the equivalent triple
@@ -161,7 +161,7 @@ class UnrollOptions:
 
 @dataclass
 class JointCurve:
-    """A clip as a curve in joint space (DESIGN.md section 5), with what :func:`roll` needs to go back.
+    """A clip as a curve in joint space (docs/design.md section 5), with what :func:`roll` needs to go back.
 
     Attributes
     ----------
@@ -554,7 +554,7 @@ def moving_joints(p: PreparedClip, preset: Sequence[int]) -> list[int]:
 
 def unroll(motion: Motion, options: UnrollOptions | None = None, *, joints: Sequence[int] | None = None,
            reference: JointCurve | None = None, kinematics: ClipKinematics | None = None) -> JointCurve:
-    """A clip as a joint-space curve (DESIGN.md section 5).
+    """A clip as a joint-space curve (docs/design.md section 5).
 
     Parameters
     ----------
@@ -612,7 +612,7 @@ def _continuous_euler(R: np.ndarray, order: str) -> np.ndarray:
 
 
 def roll(curve: JointCurve, template: Motion) -> Motion:
-    """A curve back to a :class:`Motion` on ``template``'s skeleton (DESIGN.md section 5, "Round trip").
+    """A curve back to a :class:`Motion` on ``template``'s skeleton (docs/design.md section 5, "Round trip").
 
     Joints whose curve columns (and, for the heading joint, heading track) are unchanged since :func:`unroll`, on
     a curve of unchanged length, get the stored input numbers back exactly; so does every translation track left

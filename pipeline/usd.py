@@ -3,7 +3,7 @@
 ``pxr`` is imported lazily inside the functions, so importing this module (and the CLI) stays cheap and works
 without usd-core until an export is actually asked for.
 
-Layout of the written stage (DESIGN.md section 2: I/O knows nothing about the elastic maths)::
+Layout of the written stage (docs/design.md section 2: I/O knows nothing about the elastic maths)::
 
     #usda 1.0  (upAxis = "Y", metersPerUnit = unit of the clip, timeCodesPerSecond = framesPerSecond = fps,
                 startTimeCode = 0, endTimeCode = frames - 1, defaultPrim = "Motion",

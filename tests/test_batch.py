@@ -1,4 +1,4 @@
-"""Batch retiming (DESIGN.md section 6, "Batch"): failure isolation, byte-identical executors, resuming after a
+"""Batch retiming (docs/design.md section 6, "Batch"): failure isolation, byte-identical executors, resuming after a
 real signal, path safety, the skip rule and its partial / crop modes."""
 
 from __future__ import annotations

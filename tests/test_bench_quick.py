@@ -114,7 +114,7 @@ def test_quality_quick_figures():
         assert errs.size == row["held"]
         el_mean, el_max = row["elastic-landmarks"]
         assert abs(np.abs(errs).mean() - el_mean) <= 0.5 + 0.05 and abs(np.abs(errs).max() - el_max) <= 0.5 + 0.05
-        # Residuals at the K landmarks that drive the match: well within a frame (DESIGN.md section 4).
+        # Residuals at the K landmarks that drive the match: well within a frame (docs/design.md section 4).
         resid = np.array(_floats(detail.group(7)))
         assert resid.size == K and np.all(np.abs(resid) <= 0.05)
         # The verdict columns follow from the means: EL best = below both baselines; EL/base over the better one.
@@ -192,7 +192,7 @@ def test_pipeline_quick_figures():
     assert rows["total"][2] == 100.0
 
     # Landmarks: three crossings in each 400-frame walk, all used, residual under a frame; the working grid is
-    # max(n_a, n_b) nodes (DESIGN.md section 4).
+    # max(n_a, n_b) nodes (docs/design.md section 4).
     lm = _line(out, rf"landmarks: found A/B \[(\d+), (\d+)\], used (\d+), worst residual ({FLOAT}) ms; grid (\d+) "
                     r"nodes, winner (dp|refined)$")
     found_a, found_b, used = (int(lm.group(i)) for i in (1, 2, 3))

@@ -1,5 +1,5 @@
 """Blend quality (issue 5): end-pose drift over 12 gait cycles with anchoring, and the four methods compared on
-synthetic pairs by the metrics of DESIGN.md section 6 (sub-threshold steps, foot sliding).
+synthetic pairs by the metrics of docs/design.md section 6 (sub-threshold steps, foot sliding).
 
 Thresholds are stated here; the measured figures are printed (``pytest -s``), never stored as expectations.
 """
@@ -114,7 +114,7 @@ def test_elastic_landmarks_has_full_steps_and_less_sliding_than_linear_and_elast
             inputs = (m["foot_sliding"]["a_m_s"], m["foot_sliding"]["b_m_s"])
     print(f"\n{name}: foot sliding (m/s) " + ", ".join(f"{k} {v:.4f}" for k, v in sliding.items())
           + f"; inputs A {inputs[0]:.4f}, B {inputs[1]:.4f}; sub-threshold steps {sub}")
-    # Steps: a knee crossing counts when its swing amplitude exceeds 30% of the clip's median (DESIGN.md 6).
+    # Steps: a knee crossing counts when its swing amplitude exceeds 30% of the clip's median (docs/design.md 6).
     assert sub["elastic-landmarks"] == [], f"elastic-landmarks has sub-threshold steps at {sub['elastic-landmarks']}"
     assert steps_out == len(ev_a)
     # Sliding: mean horizontal foot speed in contact (contact = toe or ankle below 3% of the leg length).

@@ -382,7 +382,7 @@ def test_parse_benchmark_quick_runs():
     assert figure(r"^clip: (\d+) frames, 30 joints") == 200  # --quick: a 200-frame, 30-joint clip
     parse_ms = figure(r"^parse \(read_bvh, best of 2\): (\d+\.\d) ms")
     write_ms = figure(r"^write \(write_bvh, best of 2\): (\d+\.\d) ms")
-    # DESIGN.md section 7: a 2000-frame clip parses in under 0.1 s; a tenth of it must not take longer.
+    # docs/design.md section 7: a 2000-frame clip parses in under 0.1 s; a tenth of it must not take longer.
     assert 0.0 < parse_ms < 100.0 and 0.0 < write_ms < 100.0
     if "bvhio: not installed" not in out:
         for name in ("readAsBvh", "readAsHierarchy"):

@@ -145,7 +145,7 @@ def motion_numbers(path: Path) -> np.ndarray:
 
 
 def sliding_m_s(path: Path, meters_per_unit: float) -> float:
-    """Foot sliding of a clip by DESIGN.md section 6, in plain numpy on forward-kinematics positions.
+    """Foot sliding of a clip by docs/design.md section 6, in plain numpy on forward-kinematics positions.
 
     Feet = toe and ankle (``*ToeBase``, ``*Foot``); ground = 5th percentile of each frame's lowest point of
     each foot; contact = toe or ankle below 3% of the leg length (hip-knee-ankle, median over frames) above the

@@ -1,4 +1,4 @@
-"""Tests of pipeline.elastic.dp (DESIGN.md section 4, "Dynamic programming"): exactness against brute force,
+"""Tests of pipeline.elastic.dp (docs/design.md section 4, "Dynamic programming"): exactness against brute force,
 energies against independent recomputations, warp recovery, landmarks, banded mode, validation."""
 
 from __future__ import annotations

@@ -65,7 +65,7 @@ def warped_copy(a: Motion, density: int = DENSITY) -> Motion:
     A∘gamma needs A between its frames. A clip is a smooth motion sampled at frames, and a DCC plays a BVH's
     channels through smooth per-channel curves, so A between frames is taken as scipy's C^2 cubic spline
     (not-a-knot) through A's frames, per channel, in continuous Euler angles (:func:`continuous_channels`; the
-    joint-angle representation the matcher's curves use, DESIGN.md section 5). Not slerp between A's frames
+    joint-angle representation the matcher's curves use, docs/design.md section 5). Not slerp between A's frames
     (``pipeline.retime.sample_motion``): that B is a polyline-like copy with corners at A's frames, which puts the
     exact-warp floor at 0.17% of the height (slerp between B's samples cuts A's corners) and makes the matcher
     line up corners, and it is the code under test. Another smooth interpolant gives another A∘gamma: B from

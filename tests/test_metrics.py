@@ -277,7 +277,7 @@ def test_synthetic_contacts_overlap_truth_and_steps_match(kw):
         precision = (got & want).sum() / got.sum()
         recall = (got & want).sum() / want.sum()
         print(kw, side, f"precision {precision:.3f} recall {recall:.3f}")
-        # Height-only contact (no speed criterion, DESIGN.md section 6) also flags the first and last few
+        # Height-only contact (no speed criterion, docs/design.md section 6) also flags the first and last few
         # frames of a swing, when the foot is still low: precision below 1 is the definition, not a bug.
         assert precision > 0.75 and recall > 0.9
     print(kw, "sliding", r["foot_sliding_m_s"], "hop", r["hop"]["frames"], "lean", r["lean_deg"]["max"])

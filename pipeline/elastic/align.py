@@ -1,4 +1,4 @@
-"""One entry point for matching two open curves: DP, then refinement, keep the better (DESIGN.md section 4).
+"""One entry point for matching two open curves: DP, then refinement, keep the better (docs/design.md section 4).
 
 ``align(q0, q1, theta0, theta1, landmark_weight, options)`` runs the exact stencil DP (:func:`dp.dp_warp`,
 eqs. 5.1-5.3) on the landmark energy (3.1) or the symmetric energy (2.6), refines its warp on the

@@ -1,4 +1,4 @@
-"""Matching of closed curves with landmarks (DESIGN.md section 4, "Closed curves", energy 3.2): the best start
+"""Matching of closed curves with landmarks (docs/design.md section 4, "Closed curves", energy 3.2): the best start
 shift and circle warp by the DP per admissible shift, polished on a smooth surrogate, judged by the closed
 distance of :mod:`pipeline.elastic.closed_geodesic` (the manifold: :mod:`pipeline.elastic.closed_manifold`).
 
@@ -330,7 +330,7 @@ def match_closed(
     n_steps: int = DEFAULT_STEPS,
     rel_tol: float = 1e-8,
 ) -> ClosedMatch:
-    """Match two closed curves with landmarks: start point, warp, and the energy (3.2) (DESIGN.md section 4).
+    """Match two closed curves with landmarks: start point, warp, and the energy (3.2) (docs/design.md section 4).
 
     Steps (all on c0's grid of n0 samples; c1 may have another count n1):
 

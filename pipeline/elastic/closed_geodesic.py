@@ -1,4 +1,4 @@
-"""Geodesics of closed curves on {F = 0} with the induced L2 metric (DESIGN.md section 4, "Closed curves"): Exp by
+"""Geodesics of closed curves on {F = 0} with the induced L2 metric (docs/design.md section 4, "Closed curves"): Exp by
 RATTLE, Log by shooting (BBMM 2014 section 2.3.1), the closed distance ||Log_{q0}(q1)|| and the geodesic path.
 The constraint and projections are :mod:`pipeline.elastic.closed_manifold`.
 

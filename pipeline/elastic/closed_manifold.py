@@ -1,9 +1,9 @@
 """Closed curves in R^d under the SRV (L2) metric: the closure constraint, its gradient and Gram matrix, the
-projection onto {F = 0} and onto its tangent spaces (DESIGN.md section 4, "Closed curves"). Geodesics (RATTLE Exp,
+projection onto {F = 0} and onto its tangent spaces (docs/design.md section 4, "Closed curves"). Geodesics (RATTLE Exp,
 Log by shooting, distance) are :mod:`pipeline.elastic.closed_geodesic`; matching with landmarks (energy 3.2)
 :mod:`pipeline.elastic.closed`.
 
-Discretisation (DESIGN.md section 4, "Closed curves"): a closed curve with n samples c_0 .. c_{n-1} has n
+Discretisation (docs/design.md section 4, "Closed curves"): a closed curve with n samples c_0 .. c_{n-1} has n
 segments, the last from c_{n-1} back to c_0, on the uniform grid t_k = k/n of [0, 1] with h = 1/n. Its SRV is
 q (n, d), piecewise constant, q_k = v_k / sqrt|v_k| with v_k = (c_{k+1} - c_k)/h (indices mod n). The inner
 product is the L2 one, <q, p> = h sum_k q_k . p_k.

@@ -1,6 +1,6 @@
 """Open curves in R^d: piecewise-constant functions, SRV distance and geodesic, the reparametrisation action.
 
-Everything here is exact for the discretisation of DESIGN.md section 4: a piecewise-constant function is a pair
+Everything here is exact for the discretisation of docs/design.md section 4: a piecewise-constant function is a pair
 ``(knots (m+1,), values (m, d))`` (value ``values[j]`` on ``[knots[j], knots[j+1])``), and every integral is a
 finite sum over **pieces**, the intervals of the merged partition of the grids involved, each with its length
 ``l_p``: ``<q, p> = sum_p l_p <q_p, p_p>``. Grids that are combined must span the same interval; endpoints that
@@ -191,7 +191,7 @@ def open_geodesic(
     knots0: np.ndarray | None = None,
     knots1: np.ndarray | None = None,
 ) -> Geodesic:
-    """Point at ``tau`` of the SRV geodesic from ``c0`` to ``c1`` (Satz 1, DESIGN.md section 4).
+    """Point at ``tau`` of the SRV geodesic from ``c0`` to ``c1`` (Satz 1, docs/design.md section 4).
 
     ``q(tau) = (1 - tau) q0 + tau q1`` on the merged pieces; ``c(tau)(0) = (1 - tau) c0(0) + tau c1(0)``;
     ``c(tau)`` at the merged knots is the cumulative sum of ``l_p |q_p(tau)| q_p(tau)``. ``tau = 0`` gives ``c0``
@@ -265,7 +265,7 @@ def warp_eval(phi_knots: np.ndarray, phi_values: np.ndarray, t: np.ndarray) -> n
 def act(
     q1: np.ndarray, k1: np.ndarray | None, phi_knots: np.ndarray, phi_values: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Exact reparametrisation action ``(q1 * phi)(t) = sqrt(phi'(t)) q1(phi(t))`` (DESIGN.md section 4).
+    """Exact reparametrisation action ``(q1 * phi)(t) = sqrt(phi'(t)) q1(phi(t))`` (docs/design.md section 4).
 
     ``phi`` is piecewise linear through ``(phi_knots, phi_values)``, strictly increasing, with ``phi_values``
     spanning ``q1``'s interval (endpoints within 1e-12 are snapped). The result is piecewise constant on the
@@ -358,7 +358,7 @@ def resample(c: np.ndarray, n: int, knots: np.ndarray | None = None, method: str
     knots : ndarray (m,), optional
         Parameter values of the samples (default uniform ``k / (m - 1)``).
     method : {"linear", "cubic"}
-        ``"linear"``: the piecewise-linear curve of DESIGN.md section 4. ``"cubic"``: the C^2 interpolating cubic
+        ``"linear"``: the piecewise-linear curve of docs/design.md section 4. ``"cubic"``: the C^2 interpolating cubic
         spline with not-a-knot end conditions (:func:`cubic_spline_slopes`; 3 samples give the interpolating
         parabola, 2 the line). A motion is a smooth function of time sampled at frames: when a clip is
         upsampled to a finer working grid, the linear interpolant puts a kink at every original frame (its SRV

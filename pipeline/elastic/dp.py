@@ -1,4 +1,4 @@
-"""Exact dynamic programme for the landmark energy on the grid of a coprime stencil (DESIGN.md section 4).
+"""Exact dynamic programme for the landmark energy on the grid of a coprime stencil (docs/design.md section 4).
 
 The DP (eqs. 5.1-5.3) minimises, over piecewise-linear warps phi whose pieces join grid nodes
 (t_i, s_j) = (i / (n0 - 1), j / (n1 - 1)) by moves (a, b) of the coprime stencil 1 <= a, b <= M,
@@ -167,7 +167,7 @@ def _check_waypoints(wps: np.ndarray, M: int, n0: int, n1: int) -> None:
                 )
             raise ValueError(
                 f"DP slope range infeasible: {what}, but the stencil M={M} only allows index slopes in "
-                f"[1/{M}, {M}]; resample both curves to a common grid (DESIGN.md section 4, 'Working grid') "
+                f"[1/{M}, {M}]; resample both curves to a common grid (docs/design.md section 4, 'Working grid') "
                 f"or use a larger M"
             )
 

@@ -1,4 +1,4 @@
-"""numba kernels of the dynamic programme (:mod:`pipeline.elastic.dp`, DESIGN.md section 4, eqs. 5.1-5.3): the
+"""numba kernels of the dynamic programme (:mod:`pipeline.elastic.dp`, docs/design.md section 4, eqs. 5.1-5.3): the
 generic row (every term), the landmark rows, the traceback, the exact path energy (eq. 3.1 along the path), the
 banded Gram matrix and the coarse levels' SRVs. The fast row sweep is generated per stencil by
 :mod:`pipeline.elastic.dp_sweep` and calls :func:`_landmark_row` and :func:`_fix_cells` from here.

@@ -1,4 +1,4 @@
-"""The DP's fast row sweep (DESIGN.md section 4, eqs. 5.1-5.3), generated per stencil M as plain numba code.
+"""The DP's fast row sweep (docs/design.md section 4, eqs. 5.1-5.3), generated per stencil M as plain numba code.
 
 For row i of the DP table H, node j (x = j - lo[i]) reads the G cells (i - r, j - c), 1 <= r, c <= M, and
 the sources H(i - a, j - b). A move's value is H(source) + sum over its weight classes of k * (sum of the

@@ -1,4 +1,4 @@
-"""Landmark energies of a warp (DESIGN.md section 4: eq. 3.1 and the symmetric energy of section 2.6).
+"""Landmark energies of a warp (docs/design.md section 4: eq. 3.1 and the symmetric energy of section 2.6).
 
 Conventions: ``q0`` (n0-1, d) and ``q1`` (n1-1, d) are SRVs on uniform grids (``k/(n0-1)``, ``k/(n1-1)``). A warp
 ``phi`` is given by its node values ``phi (n0,)`` at c0's nodes ``t_k = k/(n0-1)`` (so ``len(phi) = len(q0) + 1``),

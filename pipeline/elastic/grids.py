@@ -1,4 +1,4 @@
-"""Grids of piecewise-constant functions (DESIGN.md section 4, "SRV (eq. 2.2)" and the merged pieces of every
+"""Grids of piecewise-constant functions (docs/design.md section 4, "SRV (eq. 2.2)" and the merged pieces of every
 integral): validation of curves, values and knots, uniform knots, the merged partition of several grids, and
 overflow-safe row norms. The bottom of :mod:`pipeline.elastic`: :mod:`pipeline.elastic.srv` and
 :mod:`pipeline.elastic.curves` import from here, this imports nothing of the package.

@@ -1,4 +1,4 @@
-"""Gradient refinement of a warp on the psi = sqrt(phi') sphere (DESIGN.md section 4, Lemmas 4 and 5).
+"""Gradient refinement of a warp on the psi = sqrt(phi') sphere (docs/design.md section 4, Lemmas 4 and 5).
 
 The dynamic programme returns a warp whose slopes are restricted to the stencil's ratios b/a. This module
 polishes it by a Riemannian L-BFGS descent on the unit sphere of square-root slopes, minimising the **exact
@@ -107,7 +107,7 @@ def refine_warp(
     model: str = "smoothed",
     select: str = "exact",
 ) -> RefineResult:
-    """Refine a warp by Riemannian L-BFGS on the psi = sqrt(phi') sphere (DESIGN.md section 4).
+    """Refine a warp by Riemannian L-BFGS on the psi = sqrt(phi') sphere (docs/design.md section 4).
 
     Minimises the exact discrete energy E(phi) = ||q0 - q1 * phi||^2 + lam sum_i (phi(theta0_i) - theta1_i)^2
     (eq. 3.1), plus lam sum_i (phi^{-1}(theta1_i) - theta0_i)^2 when ``symmetric`` (section 2.6), over warps

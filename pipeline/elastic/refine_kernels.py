@@ -1,5 +1,5 @@
 """numba kernels of the refinement (:mod:`pipeline.elastic.refine_model`, :mod:`pipeline.elastic.refine_lbfgs`;
-DESIGN.md section 4, Lemmas 4 and 5): the smoothed model's sums (R2 with the cubic Hermite Q1s) in one pass, and
+docs/design.md section 4, Lemmas 4 and 5): the smoothed model's sums (R2 with the cubic Hermite Q1s) in one pass, and
 the L-BFGS two-loop recursion and vector transports on the pairs' ring buffer.
 
 Plain ``@numba.njit(cache=True)`` functions, kept in numba's on-disk cache like the DP's.

@@ -1,4 +1,4 @@
-"""The refinement's optimiser: Riemannian L-BFGS on the L2 unit sphere of psi = sqrt(phi') (DESIGN.md section 4,
+"""The refinement's optimiser: Riemannian L-BFGS on the L2 unit sphere of psi = sqrt(phi') (docs/design.md section 4,
 Lemmas 4 and 5; the energy model is :mod:`pipeline.elastic.refine_model`).
 
 Optimiser

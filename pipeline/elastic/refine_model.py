@@ -1,4 +1,4 @@
-"""The refinement's energy model on the psi = sqrt(phi') sphere (DESIGN.md section 4, Lemmas 4 and 5): the exact
+"""The refinement's energy model on the psi = sqrt(phi') sphere (docs/design.md section 4, Lemmas 4 and 5): the exact
 discrete energy (3.1) / (2.6) of a warp in the antiderivative form (R2), the smoothed model, and their gradients.
 The optimiser is :mod:`pipeline.elastic.refine_lbfgs`, the stage :mod:`pipeline.elastic.refine`.
 
@@ -12,7 +12,7 @@ c0 has n0 uniform nodes t_k = k h, h = 1/(n0 - 1). The unknown is psi, piecewise
 piecewise linear with slope m_k = (phi_k+1 - phi_k) / h = psi_k^2 on the sphere. Dividing by the total makes
 phi[-1] = 1 exactly at every psi, so the energy F(psi) = E(phi(psi)) is defined on all of R^(n0-1) minus 0 and
 is homogeneous of degree 0: its Euclidean gradient is automatically tangent to the sphere. The slope enters
-only as psi_k^2, so sqrt(phi') = |psi| (the guard DESIGN.md asks for) holds by construction.
+only as psi_k^2, so sqrt(phi') = |psi| (the guard docs/design.md asks for) holds by construction.
 
 Data term. q1 is piecewise constant on its own uniform grid s_j = j h1; let Q1(s) = int_0^s q1 be its exact,
 continuous, piecewise-linear antiderivative. On segment k the substitution s = phi(t), ds = m_k dt gives
@@ -29,7 +29,7 @@ pieces; R2 just integrates it analytically). It is a piecewise-smooth function o
 wherever no phi_k sits exactly on a knot s_j, with dQ1(s)/ds = q1(s); its gradient jumps where a node crosses
 a knot of q1 (and a DP warp has its path nodes exactly on knots).
 
-Choice: descend on a smoothed q1, judge on the exact energy. DESIGN.md allows either exact differentiation
+Choice: descend on a smoothed q1, judge on the exact energy. docs/design.md allows either exact differentiation
 or a smoothed q1. Both are implemented (``model="exact"`` and ``model="smoothed"``); smoothed is the default
 because measurements on c1 = c0 o gamma (bench/refine.py) show that
 
@@ -326,7 +326,7 @@ def discrete_energy(
     lam : float
         Landmark weight lambda (already scaled, see ``energy.landmark_lambda``).
     symmetric : bool
-        Add the inverse term lam sum (phi^{-1}(theta1_i) - theta0_i)^2 (DESIGN.md section 4, E_sym).
+        Add the inverse term lam sum (phi^{-1}(theta1_i) - theta0_i)^2 (docs/design.md section 4, E_sym).
 
     Returns
     -------

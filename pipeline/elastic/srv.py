@@ -1,6 +1,6 @@
-"""Square-root velocity (SRV) transform, its inverse, and the general elastic map R^{a,b} (DESIGN.md section 4).
+"""Square-root velocity (SRV) transform, its inverse, and the general elastic map R^{a,b} (docs/design.md section 4).
 
-Discretisation (exact, DESIGN.md section 4 "SRV (eq. 2.2)"): an open curve with ``n`` samples ``c`` of shape
+Discretisation (exact, docs/design.md section 4 "SRV (eq. 2.2)"): an open curve with ``n`` samples ``c`` of shape
 ``(n, d)`` is the piecewise-linear curve through ``c_k`` at the knots ``t_k`` (default ``t_k = k/(n-1)``). On
 segment ``k`` (length ``h_k = t_{k+1} - t_k``) its velocity is constant, ``v_k = (c_{k+1} - c_k) / h_k``, so its
 SRV is the piecewise-constant function
@@ -23,7 +23,7 @@ with inverse ``c' = |p|^2 u / (4 b^2)`` (``u`` the direction of the first ``d`` 
 ``alpha`` the angle between the directions of the first ``d`` components; :func:`rab_distance` integrates it
 over the merged pieces and returns the square root (an L2 metric of a pointwise metric, hence a metric). The
 pointwise formula is the Euclidean-cone metric over the sphere with angles scaled by ``kappa``; since ``alpha``
-is at most pi and ``kappa <= 1`` on the valid range, the ``min(pi, .)`` never binds there (kept as in DESIGN).
+is at most pi and ``kappa <= 1`` on the valid range, the ``min(pi, .)`` never binds there (kept as in docs/design.md).
 
 Exact relation to the SRV (tested): for ``a = 2 b`` the last component is exactly 0 and
 
@@ -72,7 +72,7 @@ def segment_lengths(knots: np.ndarray) -> np.ndarray:
 
 
 def srv(c: np.ndarray, knots: np.ndarray | None = None) -> np.ndarray:
-    """Square-root velocity of a piecewise-linear curve (DESIGN.md section 4, eq. 2.2).
+    """Square-root velocity of a piecewise-linear curve (docs/design.md section 4, eq. 2.2).
 
     Parameters
     ----------
@@ -141,7 +141,7 @@ def _check_ab(a: float, b: float) -> tuple[float, float]:
 
 
 def rab(c: np.ndarray, a: float, b: float, knots: np.ndarray | None = None) -> np.ndarray:
-    """General elastic map ``R^{a,b}(c) = |c'|^{1/2} (a u, sqrt(4b^2 - a^2))`` per segment (DESIGN.md section 4).
+    """General elastic map ``R^{a,b}(c) = |c'|^{1/2} (a u, sqrt(4b^2 - a^2))`` per segment (docs/design.md section 4).
 
     Parameters
     ----------
@@ -231,7 +231,7 @@ def rab_distance(
     knots: np.ndarray | None = None,
     knots1: np.ndarray | None = None,
 ) -> float:
-    """Flat-cone L2 distance of two R^{a,b} images (DESIGN.md section 4, general elastic metric).
+    """Flat-cone L2 distance of two R^{a,b} images (docs/design.md section 4, general elastic metric).
 
     ``sqrt( sum_p l_p dist^2(p0_p, p1_p) )`` over the merged pieces of both grids, with the pointwise
     ``dist^2 = |p0|^2 + |p1|^2 - 2 |p0||p1| cos(min(pi, kappa alpha))``, ``kappa = a / (2b)``.

@@ -1,4 +1,4 @@
-"""The DP's stencil and its piece table (DESIGN.md section 4, "Dynamic programming", eqs. 5.1-5.3).
+"""The DP's stencil and its piece table (docs/design.md section 4, "Dynamic programming", eqs. 5.1-5.3).
 
 The moves of the coprime stencil M are the (a, b) with 1 <= a, b <= M and gcd(a, b) = 1. A move from node
 (k, l) to (k + a, l + b) crosses a segments of c0 and b of c1; in units of 1 / (a b) of the edge, q0's
@@ -29,7 +29,7 @@ ROW_PAD = 8
 def coprime_stencil(M: int) -> np.ndarray:
     """Moves (a, b) with 1 <= a, b <= M and gcd(a, b) = 1, as a (K, 2) int64 array sorted by (a, b).
 
-    M = 6 gives 23 moves, M = 7 gives 35, M = 10 gives 63 (DESIGN.md section 4, "Dynamic programming").
+    M = 6 gives 23 moves, M = 7 gives 35, M = 10 gives 63 (docs/design.md section 4, "Dynamic programming").
     """
     if isinstance(M, bool) or not isinstance(M, int | np.integer) or M < 1:
         raise ValueError(f"M must be a positive integer, got {M!r}")

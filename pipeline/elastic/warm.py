@@ -2,7 +2,7 @@
 
 Runs a tiny :func:`pipeline.elastic.align.align` per stencil the configs use (M = 6, 7, 10), with and without
 landmarks and with the refinement (DP sweep, traceback, path energy: eqs. 5.1-5.3; the refinement's smoothed sums
-and L-BFGS kernels: Lemmas 4 and 5 of DESIGN.md section 4), one in E_sym, and one banded DP (banded Gram matrix,
+and L-BFGS kernels: Lemmas 4 and 5 of docs/design.md section 4), one in E_sym, and one banded DP (banded Gram matrix,
 coarse SRVs). Every kernel is then compiled and stored under NUMBA_CACHE_DIR, so the first real command loads
 machine code instead of compiling it.
 """

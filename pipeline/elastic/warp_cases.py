@@ -1,6 +1,6 @@
 """Known-warp test pairs: c1 = c0∘gamma for smooth seeded curves, with gamma^{-1} computed independently.
 
-Used by the tests and the benchmarks of the matcher (DESIGN.md section 7, "Warp recovery"): the true warp from
+Used by the tests and the benchmarks of the matcher (docs/design.md section 7, "Warp recovery"): the true warp from
 c0's time to c1's time is phi = gamma^{-1}, found here by bisection, which shares nothing with the DP or the
 refinement.
 """

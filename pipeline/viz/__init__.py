@@ -7,7 +7,7 @@ drawn, not by importing this package.
 
 Lengths are shown in metres when :func:`pipeline.metrics.guess_unit` recognises the clip's unit, else in file
 units (the axis label says which). Times are in seconds. Warps and landmarks use the normalised time of
-DESIGN.md section 4 (``t in [0, 1]`` over a clip, ``phi`` maps A's time to B's time) and are drawn in seconds.
+docs/design.md section 4 (``t in [0, 1]`` over a clip, ``phi`` maps A's time to B's time) and are drawn in seconds.
 
 Modules, one figure (or one shared job) each:
 

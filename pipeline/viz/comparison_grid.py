@@ -1,6 +1,6 @@
 """The metrics panel of ``compare``: grouped bars per method and blend weight tau, one panel per metric.
 
-DESIGN.md section 6's metrics (foot sliding, steps, hop, lean, drift) of the four methods at each tau; units
+docs/design.md section 6's metrics (foot sliding, steps, hop, lean, drift) of the four methods at each tau; units
 are read off the metric names' suffixes.
 """
 
@@ -47,7 +47,7 @@ def plot_comparison_grid(
 ) -> Path:
     """Grouped bar charts, one panel per metric: bars per method, groups per blend weight tau.
 
-    For the ``compare`` command (DESIGN.md section 6: the four methods at tau in {0.25, 0.5, 0.75}, plus 0 and 1
+    For the ``compare`` command (docs/design.md section 6: the four methods at tau in {0.25, 0.5, 0.75}, plus 0 and 1
     as checks). A missing value (``None`` or NaN) leaves a gap marked "n/a". Units are read off the metric name's
     suffix (``_m_s`` -> m/s, ``_deg``, ``_frames``, ``_ms``, ``_m``, ``_s``); a panel's title is the name
     without it (``foot_sliding_m_s`` -> "foot sliding") unless ``labels`` gives one.

@@ -1,6 +1,6 @@
 """Foot trajectories: each foot's height over time and its path seen from above, one row per clip.
 
-Height is measured above the clip's ground level as in DESIGN.md section 6's contact metric (5th percentile of
+Height is measured above the clip's ground level as in docs/design.md section 6's contact metric (5th percentile of
 the lower foot); the top view is in the clip's own travel frame. Lengths in metres when the unit is recognised.
 """
 
@@ -32,7 +32,7 @@ def plot_foot_trajectories(
     """Left and right foot: height over time and horizontal path seen from above, one row per motion.
 
     The foot is the toe joint, else the ankle (:func:`find_feet`). Height is measured above the clip's ground
-    level, the 5th percentile of the lower foot's height (as in DESIGN.md section 6's contact metric). The top
+    level, the 5th percentile of the lower foot's height (as in docs/design.md section 6's contact metric). The top
     view is in the clip's own travel frame: forward (:func:`forward_axis_of`) against lateral (``up x forward``,
     positive to the figure's left), both from the root's start. Rows share their axes so clips compare at a
     glance. With ``contact_threshold`` a dashed line marks the contact height, and samples below it are drawn as

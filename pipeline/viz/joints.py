@@ -18,7 +18,7 @@ from pipeline.motion import Motion
 _UP = {"X": 0, "Y": 1, "Z": 2}
 
 #: Foot joint spellings per side, in order of preference (toe before ankle: the toe is what touches the ground
-#: last, and DESIGN.md section 6 measures contact at "toe or ankle"). Matched on the name after any ``prefix:``,
+#: last, and docs/design.md section 6 measures contact at "toe or ankle"). Matched on the name after any ``prefix:``,
 #: case-insensitively, ignoring ``_``, spaces and ``-``.
 FOOT_NAME_PATTERNS = {
     "left": ("LeftToeBase", "LeftToe", "Toes_L", "Toe_L", "L_Toe", "LeftFoot", "LeftAnkle", "Foot_L", "L_Foot",

@@ -1,7 +1,7 @@
 """The warp figure: ``phi`` (A's time -> B's time) in seconds with its landmarks, and its deviation from a
 uniform stretch in B's frames.
 
-Warps and landmarks use the normalised time of DESIGN.md section 4 (``t in [0, 1]`` over a clip, ``phi`` maps
+Warps and landmarks use the normalised time of docs/design.md section 4 (``t in [0, 1]`` over a clip, ``phi`` maps
 A's time to B's time); the landmark residuals drawn are eq. 3.1's landmark term, ``phi(theta_A) - theta_B``.
 """
 
@@ -46,7 +46,7 @@ def plot_warp(
     figsize_in: tuple[float, float] = (7.0, 7.5),
     dpi: float = 100,
 ) -> Path:
-    """Plot a warp ``phi`` (A's time -> B's time, DESIGN.md section 4) in seconds, with its landmarks.
+    """Plot a warp ``phi`` (A's time -> B's time, docs/design.md section 4) in seconds, with its landmarks.
 
     Two panels sharing A's time axis. Top: ``B time = phi(A time)`` against the diagonal (the uniform stretch
     ``phi = id``, which maps A's start and end onto B's), landmark targets ``(theta_a_i, theta_b_i)`` as open

@@ -14,8 +14,8 @@ B crossing theta_b_i shows in the retimed output at A-time phi^{-1}(theta_b_i), 
 phi^{-1}(theta_b_i) - theta_a_i in milliseconds of A's timeline. Methods: ``uniform`` (phi = id in normalised
 time), ``dtw`` (:func:`pipeline.dtw.dtw_warp` on joint-angle velocities of the same curves), ``elastic-reparam``
 (:func:`pipeline.match.match_curves` with ``use_landmarks=False``) and ``elastic-landmarks`` (K = 3). The
-target (docs/design.md section 7) compares elastic-landmarks with the two baselines, ``uniform`` and ``dtw``; elastic-reparam is
-printed beside them for information (is it the landmarks or the elastic data term that places the crossings?).
+target (docs/design.md section 7) compares elastic-landmarks with the two baselines, ``uniform`` and ``dtw``;
+elastic-reparam is printed beside them for information (is it the landmarks or the elastic data term that places the crossings?).
 
 Spans. ``whole``: the clips as they are (phi is pinned at both ends although A and B may hold different numbers of
 gait cycles, so every method can be a whole cycle off). ``cropped``: both cut to the common crossings plus the same
@@ -171,7 +171,8 @@ def crop_to_common_cycles(p: PairData) -> PairData:
 
 def crop_partial(p: PairData) -> PairData:
     """The batch's ``--partial`` cut (:func:`pipeline.batch_worker.crop_spans`, docs/design.md section 6
-    "Batch"): both clips keep their start and end after their last common crossing plus a common tail (in reference time)."""
+    "Batch"): both clips keep their start and end after their last common crossing plus a common tail (in
+    reference time)."""
     (sa, ea), (sb, eb) = crop_spans(p.la, p.lb, p.n_a, p.n_b, p.frame_time_a_s, p.frame_time_b_s, "partial")
     return _cut(p, sa, ea, sb, eb)
 

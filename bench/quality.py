@@ -15,7 +15,8 @@ phi^{-1}(theta_b_i) - theta_a_i in milliseconds of A's timeline. Methods: ``unif
 time), ``dtw`` (:func:`pipeline.dtw.dtw_warp` on joint-angle velocities of the same curves), ``elastic-reparam``
 (:func:`pipeline.match.match_curves` with ``use_landmarks=False``) and ``elastic-landmarks`` (K = 3). The
 target (docs/design.md section 7) compares elastic-landmarks with the two baselines, ``uniform`` and ``dtw``;
-elastic-reparam is printed beside them for information (is it the landmarks or the elastic data term that places the crossings?).
+elastic-reparam is printed beside them for information (is it the landmarks or the elastic data term that places
+the crossings?).
 
 Spans. ``whole``: the clips as they are (phi is pinned at both ends although A and B may hold different numbers of
 gait cycles, so every method can be a whole cycle off). ``cropped``: both cut to the common crossings plus the same

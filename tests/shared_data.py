@@ -38,3 +38,15 @@ Frame Time: 0.0333333
 1 2 3 10 20 30 -1 -2 -3
 4 5 6 40 50 60 -4 -5 -6
 """
+
+
+def synth_clip(path: Path, **kw) -> Path:
+    """A small synthetic walk (4 steps at 30 fps unless ``kw`` says otherwise) written as BVH to ``path``."""
+    from pipeline.bvh import format_bvh
+    from pipeline.synth import GaitParams, generate
+
+    params = {"n_steps": 4, "fps": 30.0, "start_frames": 10, "stop_frames": 10, **kw}
+    motion, _ = generate(GaitParams(**params))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(format_bvh(motion, 4))
+    return path

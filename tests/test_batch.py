@@ -16,40 +16,32 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from shared_data import synth_clip
 
 from pipeline.batch import STATE_NAME, BatchError, run_batch
-from pipeline.bvh import format_bvh, read_bvh
+from pipeline.bvh import read_bvh
 from pipeline.cli import main
 from pipeline.config import Config
 from pipeline.knee_crossings import LandmarkOptions
 from pipeline.manual_landmarks import landmarks_for
-from pipeline.synth import GaitParams, generate
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "pipeline.cli"]  # run from ROOT: this checkout's package
 CFG = Config()
 
 
-def _clip(path: Path, **kw) -> Path:
-    params = {"n_steps": 4, "fps": 30.0, "start_frames": 10, "stop_frames": 10, **kw}
-    motion, _ = generate(GaitParams(**params))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(format_bvh(motion, 4))
-    return path
-
-
 def _good_tree(root: Path, n: int = 3) -> Path:
     """n good clips (same step count as the reference, other cadences), one in a subfolder."""
     cadences = [100.0, 120.0, 105.0, 115.0, 95.0, 125.0, 110.0, 98.0, 118.0, 102.0]
     for i in range(n):
-        _clip(root / ("walks" if i % 2 else "") / f"clip{i:02d}.bvh", cadence=cadences[i % len(cadences)], seed=i,
+        synth_clip(root / ("walks" if i % 2 else "") / f"clip{i:02d}.bvh", cadence=cadences[i % len(cadences)], seed=i,
               jitter_deg=0.5)
     return root
 
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory) -> Path:
-    return _clip(tmp_path_factory.mktemp("ref") / "ref.bvh", cadence=110.0)
+    return synth_clip(tmp_path_factory.mktemp("ref") / "ref.bvh", cadence=110.0)
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +66,7 @@ def test_bad_clips_are_reported_and_the_others_done(tmp_path, reference):
     good = (src / "clip00.bvh").read_text()
     (src / "broken.bvh").write_text(good[: len(good) // 2])  # truncated in the MOTION rows
     (src / "other_skeleton.bvh").write_text(good.replace("JOINT LeftFoot", "JOINT LeftAnkle"))
-    _clip(src / "six_steps.bvh", n_steps=8, cadence=110.0)  # more knee crossings than the reference
+    synth_clip(src / "six_steps.bvh", n_steps=8, cadence=110.0)  # more knee crossings than the reference
     out = tmp_path / "out"
     res = CliRunner().invoke(main, ["batch", "-r", str(reference), str(src), str(out), "--serial"])
     assert res.exit_code == 1, res.output
@@ -169,19 +161,19 @@ def test_interrupted_run_resumes_without_redoing(tmp_path, reference, sig, execu
     assert not [p for p in tmp_path.rglob("*") if p.name.endswith(".tmp")]
 
     # A new reference (another cadence) redoes everything; --force too.
-    new_ref = _clip(tmp_path / "ref2" / "ref.bvh", cadence=104.0)
+    new_ref = synth_clip(tmp_path / "ref2" / "ref.bvh", cadence=104.0)
     res = run_batch(new_ref, src, out, CFG, executor="serial")
     assert [r["status"] for r in res.rows] == ["done"] * 8
     res = run_batch(new_ref, src, out, CFG, executor="serial", force=True)
     assert [r["status"] for r in res.rows] == ["done"] * 8
 
 
-def test_unchanged_clip_rerun_and_edited_clip(tmp_path, reference):
+def test_unchanged_clip_rerun_and_editedsynth_clip(tmp_path, reference):
     src = _good_tree(tmp_path / "in", 2)
     out = tmp_path / "out"
     run_batch(reference, src, out, CFG, executor="serial")
     before = (out / "clip00.bvh").read_bytes()
-    _clip(src / "walks" / "clip01.bvh", cadence=90.0, seed=7)  # the content changes
+    synth_clip(src / "walks" / "clip01.bvh", cadence=90.0, seed=7)  # the content changes
     (out / "clip00.bvh").write_bytes(before)  # rewritten, same bytes: still unchanged
     res = run_batch(reference, src, out, CFG, executor="serial")
     assert {r["clip"]: r["status"] for r in res.rows} == {"clip00.bvh": "unchanged", "walks/clip01.bvh": "done"}
@@ -225,10 +217,10 @@ def test_manifest_jobs_and_their_outputs(tmp_path, reference):
 
 def test_symlinks_escaping_the_trees_are_refused(tmp_path, reference):
     src = _good_tree(tmp_path / "in", 1)
-    outside = _clip(tmp_path / "elsewhere" / "outside.bvh", cadence=100.0)
+    outside = synth_clip(tmp_path / "elsewhere" / "outside.bvh", cadence=100.0)
     (src / "linked.bvh").symlink_to(outside)
     (src / "sub").mkdir()
-    _clip(src / "sub" / "inner.bvh", cadence=100.0)
+    synth_clip(src / "sub" / "inner.bvh", cadence=100.0)
     out = tmp_path / "out"
     out.mkdir()
     escape = tmp_path / "escape"
@@ -246,7 +238,7 @@ def test_symlinks_escaping_the_trees_are_refused(tmp_path, reference):
 
 def test_reference_inside_in_dir_and_out_dir_inside_are_not_jobs(tmp_path):
     src = _good_tree(tmp_path / "in", 2)
-    ref = _clip(src / "ref.bvh", cadence=110.0)
+    ref = synth_clip(src / "ref.bvh", cadence=110.0)
     out = src / "retimed"
     run_batch(ref, src, out, CFG, executor="serial")
     res = run_batch(ref, src, out, CFG, executor="serial")  # the outputs inside IN_DIR are not new jobs
@@ -261,7 +253,7 @@ def _events(motion) -> np.ndarray:
 @pytest.mark.parametrize("mode", ["partial", "crop"])
 def test_count_mismatch_partial_and_crop(tmp_path, reference, mode):
     src = tmp_path / "in"
-    _clip(src / "long.bvh", n_steps=8, cadence=100.0, seed=3)
+    synth_clip(src / "long.bvh", n_steps=8, cadence=100.0, seed=3)
     out = tmp_path / mode
     skipped = run_batch(reference, src, tmp_path / "skip", CFG, executor="serial")
     assert skipped.rows[0]["status"] == "skipped"

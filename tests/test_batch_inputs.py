@@ -14,30 +14,21 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from shared_data import synth_clip
 
 from pipeline.batch import STATE_NAME, run_batch
-from pipeline.bvh import format_bvh
 from pipeline.cli import main
 from pipeline.config import Config
 from pipeline.safe_paths import OverwriteError
-from pipeline.synth import GaitParams, generate
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _clip(path: Path, **kw) -> Path:
-    params = {"n_steps": 4, "fps": 30.0, "start_frames": 10, "stop_frames": 10, **kw}
-    motion, _ = generate(GaitParams(**params))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(format_bvh(motion, 4))
-    return path
-
-
 def _tree(root: Path) -> tuple[Path, Path]:
     """IN_DIR with two clips (one in a subfolder) and the reference inside it."""
-    _clip(root / "clip00.bvh", cadence=100.0, seed=1)
-    _clip(root / "walks" / "clip01.bvh", cadence=120.0, seed=2)
-    return root, _clip(root / "ref.bvh", cadence=110.0)
+    synth_clip(root / "clip00.bvh", cadence=100.0, seed=1)
+    synth_clip(root / "walks" / "clip01.bvh", cadence=120.0, seed=2)
+    return root, synth_clip(root / "ref.bvh", cadence=110.0)
 
 
 def _snapshot(root: Path) -> dict[str, bytes | None]:
@@ -78,7 +69,7 @@ def test_batch_into_its_own_input_folder_is_refused(tmp_path, spelling):
     assert not (src / "summary.csv").exists() and not (src / STATE_NAME).exists()
 
 
-def test_out_dir_equal_to_in_dir_is_refused_even_where_no_output_lands_on_a_clip(tmp_path):
+def test_out_dir_equal_to_in_dir_is_refused_even_where_no_output_lands_on_asynth_clip(tmp_path):
     src, ref = _tree(tmp_path / "in")
     man = tmp_path / "jobs.csv"
     man.write_text("clip,output\nclip00.bvh,retimed/clip00.bvh\n")
@@ -89,9 +80,9 @@ def test_out_dir_equal_to_in_dir_is_refused_even_where_no_output_lands_on_a_clip
 def test_manifest_row_whose_output_is_another_rows_input_is_refused(tmp_path):
     data = tmp_path / "data"
     src = data / "clips"
-    _clip(src / "a.bvh", cadence=100.0, seed=1)
-    _clip(src / "b.bvh", cadence=120.0, seed=2)
-    ref = _clip(tmp_path / "ref.bvh", cadence=110.0)
+    synth_clip(src / "a.bvh", cadence=100.0, seed=1)
+    synth_clip(src / "b.bvh", cadence=120.0, seed=2)
+    ref = synth_clip(tmp_path / "ref.bvh", cadence=110.0)
     man = tmp_path / "jobs.csv"
     man.write_text("clip,output\na.bvh,clips/b.bvh\nb.bvh,\n")  # OUT_DIR = data: a's output is data/clips/b.bvh
     _refused(tmp_path, ["-r", str(ref), str(src), str(data), "--manifest", str(man)], data / "clips" / "b.bvh",
@@ -100,12 +91,12 @@ def test_manifest_row_whose_output_is_another_rows_input_is_refused(tmp_path):
 
 def test_outputs_onto_the_reference_or_the_manifest_are_refused(tmp_path):
     src = tmp_path / "in"
-    _clip(src / "clip00.bvh", cadence=100.0, seed=1)
+    synth_clip(src / "clip00.bvh", cadence=100.0, seed=1)
     out = tmp_path / "out"
-    ref = _clip(out / "clip00.bvh", cadence=110.0)  # the reference lies where clip00's output would go
+    ref = synth_clip(out / "clip00.bvh", cadence=110.0)  # the reference lies where clip00's output would go
     _refused(tmp_path, ["-r", str(ref), str(src), str(out)], out / "clip00.bvh", ref)
     ref.unlink()
-    ref = _clip(tmp_path / "ref.bvh", cadence=110.0)
+    ref = synth_clip(tmp_path / "ref.bvh", cadence=110.0)
     man = out / "summary.csv"  # a manifest where the batch writes its summary
     man.write_text("clip,output\nclip00.bvh,clip00.bvh\n")
     _refused(tmp_path, ["-r", str(ref), str(src), str(out), "--manifest", str(man)], man, man)
@@ -129,8 +120,8 @@ def test_a_change_of_the_code_invalidates_the_resume_state(tmp_path):
     pkg = tmp_path / "pkg"
     shutil.copytree(ROOT / "pipeline", pkg / "pipeline", ignore=shutil.ignore_patterns("__pycache__"))
     src = tmp_path / "in"
-    _clip(src / "clip00.bvh", cadence=100.0, seed=1)
-    ref = _clip(tmp_path / "ref.bvh", cadence=110.0)
+    synth_clip(src / "clip00.bvh", cadence=100.0, seed=1)
+    ref = synth_clip(tmp_path / "ref.bvh", cadence=110.0)
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(pkg), "NUMBA_CACHE_DIR": str(tmp_path / "numba_cache")}
 

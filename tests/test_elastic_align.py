@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -166,7 +167,16 @@ def test_bench_refine_quick_runs():
         timeout=120,
     )
     assert out.returncode == 0, out.stderr
-    assert "after refinement" in out.stdout and "strong" in out.stdout and "smooth" in out.stdout
+    h = float(re.search(r"\(h = ([\d.e+-]+)\)", out.stdout).group(1))
+    rows = re.findall(r"^(smooth|strong)\s+([\d.e+-]+)\s+([\d.e+-]+)\s+\d+x .*?([\d.e+-]+) / ([\d.e+-]+) / "
+                      r"([\d.e+-]+)\s+\(winner: (dp|refined)\)$", out.stdout, re.M)
+    assert {r[0] for r in rows} == {"smooth", "strong"}
+    for _warp, after_dp, after_ref, e_dp, e_ref, e_true in (r[:6] for r in rows):
+        after_dp, after_ref, e_dp, e_ref, e_true = map(float, (after_dp, after_ref, e_dp, e_ref, e_true))
+        # Refinement recovers gamma^-1 far better than the DP's stencil slopes, to a tenth of a grid step,
+        assert after_ref < min(0.2 * after_dp, 0.1 * h)
+        # lowers the energy, and ends near the energy of the true warp gamma^-1 (the bench evaluates both).
+        assert e_ref <= e_dp and abs(e_ref - e_true) <= 0.05 * e_true
 
 
 def test_package_reexports_without_shadowing_submodules():

@@ -3,7 +3,9 @@ energies against independent recomputations, warp recovery, landmarks, banded mo
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -443,4 +445,21 @@ def test_bench_quick_runs():
         capture_output=True, text=True, timeout=300, cwd=REPO,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
-    assert "ms" in out.stdout
+    rows = {}
+    for line in out.stdout.splitlines():
+        m = re.match(r"^\s*(\d+)\s+(\d+)\s+(full|full/0|banded)\s+([\d.]+)\s+([\d.]+)\s+(\d+)\s+([\d.]+)", line)
+        if m:
+            rows[(int(m.group(1)), int(m.group(2)), m.group(3))] = float(m.group(7))
+    # A larger stencil holds the smaller one's moves (M = 6 within 7 within 10): its optimum is never higher.
+    for n in (60, 100):
+        assert rows[(n, 10, "full")] <= rows[(n, 7, "full")] <= rows[(n, 6, "full")] + 1e-8, n
+    # Dropping the landmark penalty can only lower the optimum.
+    for M in (6, 7, 10):
+        assert rows[(100, M, "full/0")] <= rows[(100, M, "full")] + 1e-8
+    # The printed optimum is the one an independent pure-Python DP finds on the bench's own problem.
+    spec = importlib.util.spec_from_file_location("bench_dp", REPO / "bench" / "dp.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    q0, q1, th1 = bench.make_pair(60)
+    ref = ref_dp(q0, q1, 6, list(bench.THETA0), list(th1), bench.lam_for(q0, q1), False)
+    assert rows[(60, 6, "full")] == pytest.approx(ref, abs=1e-8)

@@ -23,7 +23,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline.batch import STATE_NAME, run_batch  # noqa: E402
-from pipeline.batch_executors import open_executor  # noqa: E402
+from pipeline.batch.executors import open_executor  # noqa: E402
 from pipeline.bvh import format_bvh  # noqa: E402
 from pipeline.config import Config  # noqa: E402
 from pipeline.synth import GaitParams, generate  # noqa: E402

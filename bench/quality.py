@@ -21,7 +21,7 @@ the crossings?).
 Spans. ``whole``: the clips as they are (phi is pinned at both ends although A and B may hold different numbers of
 gait cycles, so every method can be a whole cycle off). ``cropped``: both cut to the common crossings plus the same
 margin *in gait phase* on both sides (:func:`crop_to_common_cycles`). ``partial``: the batch's ``--partial`` cut
-(:func:`pipeline.batch_worker.crop_spans`): both keep their start and end after their last common crossing plus a common
+(:func:`pipeline.batch.worker.crop_spans`): both keep their start and end after their last common crossing plus a common
 tail. Both crops place the cut with the last common crossing, a held-out one; for ``cropped`` this hands the
 uniform stretch both ends of the held-out span at the same phase (it becomes linear interpolation between crossing
 1 and crossing n), for ``partial`` only the end.
@@ -51,15 +51,15 @@ sys.path.insert(0, str(REPO))
 import numpy as np  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
 
-from pipeline.batch_worker import crop_spans  # noqa: E402
+from pipeline.batch.worker import crop_spans  # noqa: E402
 from pipeline.config import Config, load_config  # noqa: E402
-from pipeline.curve_diagnostics import joint_energy_shares  # noqa: E402
 from pipeline.dtw import dtw_warp  # noqa: E402
 from pipeline.elastic.curves import invert_warp  # noqa: E402
 from pipeline.landmarks import LandmarkWarning  # noqa: E402
 from pipeline.match import match_curves  # noqa: E402
-from pipeline.pair_lift import unroll_pair  # noqa: E402
 from pipeline.run import landmark_stage, load_clip, unroll_options  # noqa: E402
+from pipeline.unroll.diagnostics import joint_energy_shares  # noqa: E402
+from pipeline.unroll.pair_lift import unroll_pair  # noqa: E402
 
 DATA = REPO.parent / "shared" / "data" / "bvh" / "bandai-namco"
 #: (dataset, reference A style); clip B is always that dataset's walk_normal_001.
@@ -171,7 +171,7 @@ def crop_to_common_cycles(p: PairData) -> PairData:
 
 
 def crop_partial(p: PairData) -> PairData:
-    """The batch's ``--partial`` cut (:func:`pipeline.batch_worker.crop_spans`, docs/design.md section 6
+    """The batch's ``--partial`` cut (:func:`pipeline.batch.worker.crop_spans`, docs/design.md section 6
     "Batch"): both clips keep their start and end after their last common crossing plus a common tail (in
     reference time)."""
     (sa, ea), (sb, eb) = crop_spans(p.la, p.lb, p.n_a, p.n_b, p.frame_time_a_s, p.frame_time_b_s, "partial")

@@ -1,7 +1,8 @@
 """Stage 5b: blend two clips at weight tau with one of the paper's four methods (docs/design.md section 6).
 
-The pair is unrolled on a common channel set with B lifted onto A's branches (:func:`pipeline.unroll.unroll_pair`),
-so all four methods see the same curves; they differ only in the warp and the curve blend:
+The pair is unrolled on a common channel set with B lifted onto A's branches
+(:func:`pipeline.unroll.pair_lift.unroll_pair`), so all four methods see the same curves; they differ only in the
+warp and the curve blend:
 
 ==================  =====================  ================================================
 method              warp                   curve blend
@@ -26,12 +27,12 @@ import numpy as np
 from pipeline.blend_curves import METHODS, blend_curve, blend_root_motion, blended_timing
 from pipeline.body import LandmarkError, leg_length
 from pipeline.config import BlendConfig, MatchConfig
-from pipeline.curve_diagnostics import joint_energy_shares
 from pipeline.kinematics import forward_kinematics
 from pipeline.match import MatchResult, match_curves
 from pipeline.motion import Motion
-from pipeline.pair_lift import unroll_pair
-from pipeline.unroll import JointCurve, UnrollOptions, roll
+from pipeline.unroll.curve import JointCurve, UnrollOptions, roll
+from pipeline.unroll.diagnostics import joint_energy_shares
+from pipeline.unroll.pair_lift import unroll_pair
 
 WARPED = ("elastic-reparam", "elastic-landmarks")
 
@@ -106,7 +107,7 @@ def blend_pair(
     landmarks_a_frames, landmarks_b_frames : sequence of float
         Matched landmarks in each clip's curve frames (after any dropped T-pose frame).
     curves : (JointCurve, JointCurve), optional
-        The pair as :func:`pipeline.unroll.unroll_pair` returns it, to reuse across methods and tau.
+        The pair as :func:`pipeline.unroll.pair_lift.unroll_pair` returns it, to reuse across methods and tau.
     match : MatchResult, optional
         A match of this pair for this method, to reuse across tau.
     """

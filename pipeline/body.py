@@ -20,7 +20,7 @@ What the body does, from world joint positions (:func:`pipeline.kinematics.forwa
   changes are the knee-crossing landmarks;
 * a leading **T-pose** frame (:func:`detect_tpose`: frame 0's pose step far above the median step).
 
-This module sits below :mod:`pipeline.unroll` and the landmark modules and imports only the data model,
+This module sits below :mod:`pipeline.unroll.curve` and the landmark modules and imports only the data model,
 :mod:`pipeline.kinematics` and :mod:`pipeline.median`.
 """
 

@@ -378,9 +378,9 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
       elastic-mocap landmarks walk.bvh
       elastic-mocap landmarks walk.bvh --json --plot walk_landmarks.png
     """
-    from pipeline.knee_crossings import LandmarkOptions
-    from pipeline.landmark_plot import plot_landmarks
-    from pipeline.manual_landmarks import landmarks_for
+    from pipeline.landmarks.knee_crossings import LandmarkOptions
+    from pipeline.landmarks.manual import landmarks_for
+    from pipeline.landmarks.plot import plot_landmarks
     from pipeline.run import load_clip
 
     cfg = _load(config_path)

@@ -19,7 +19,7 @@ from pipeline.blend_curves import METHODS
 from pipeline.body import LandmarkError, locomotion_joint
 from pipeline.config import Config
 from pipeline.kinematics import forward_kinematics, skeleton_height
-from pipeline.knee_crossings import LandmarkOptions, detect_knee_crossings
+from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.metrics import compare_metrics
 from pipeline.motion import Motion
 from pipeline.retime import retime

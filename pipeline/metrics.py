@@ -17,7 +17,7 @@ degrees):
   sliding between clips at the same frame rate (as ``compare`` does: every output is at A's rate).
 * **Hop**: frames in which neither foot is in contact.
 * **Lean**: tilt of the torso (pelvis -> neck) from vertical, per frame; max and mean.
-* **Steps**: knee-crossing events (given as input, e.g. from :mod:`pipeline.knee_crossings`) whose swing
+* **Steps**: knee-crossing events (given as input, e.g. from :mod:`pipeline.landmarks.knee_crossings`) whose swing
   amplitude exceeds 30% of the clip's median amplitude. The amplitude of an event is the smaller of the knee
   signal's excursions on either side of it (its trough since the previous event, its peak before the next one),
   where the knee signal is f(t) = <p_leftknee - p_rightknee, forward>, forward = (smoothed right-to-left hip

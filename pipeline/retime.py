@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.euler_filter import euler_filter
 from pipeline.kinematics import (
     EULER_ORDERS,
     euler_to_quat_wxyz,
@@ -23,6 +22,7 @@ from pipeline.kinematics import (
     slerp_wxyz,
 )
 from pipeline.motion import Motion
+from pipeline.unroll.euler_filter import euler_filter
 
 
 def sample_motion(motion: Motion, frames: np.ndarray) -> np.ndarray:

@@ -25,19 +25,19 @@ from pipeline.blend import BlendResult, blend_pair
 from pipeline.body import LandmarkError
 from pipeline.bvh import BVHWarning, format_bvh, read_bvh
 from pipeline.config import Config
-from pipeline.curve_diagnostics import joint_energy_shares
 from pipeline.kinematics import ClipKinematics, clip_kinematics
-from pipeline.knee_crossings import LandmarkOptions, detect_knee_crossings
-from pipeline.landmark_selection import select_landmarks
 from pipeline.landmarks import LandmarkResult
-from pipeline.manual_landmarks import landmarks_for, load_manual_landmarks
+from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
+from pipeline.landmarks.manual import landmarks_for, load_manual_landmarks
+from pipeline.landmarks.selection import select_landmarks
 from pipeline.match import MatchResult, match_curves
 from pipeline.metrics import guess_unit
 from pipeline.motion import Motion
-from pipeline.pair_lift import unroll_pair
 from pipeline.retime import retime, warp_table, warp_table_bytes
 from pipeline.safe_paths import check_outputs
-from pipeline.unroll import JointCurve, UnrollOptions
+from pipeline.unroll.curve import JointCurve, UnrollOptions
+from pipeline.unroll.diagnostics import joint_energy_shares
+from pipeline.unroll.pair_lift import unroll_pair
 from pipeline.usd import USD_FORMATS, USDC_MAGIC
 from pipeline.validate import check_clip, check_same_skeleton
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from pipeline.kinematics import skeleton_height
 from pipeline.motion import ROTATION_CHANNELS, Motion, same_layout
-from pipeline.unroll import IncompatibleClips
+from pipeline.unroll.curve import IncompatibleClips
 
 #: Largest rotation (degrees) taken as physical: a million degrees is ~2800 turns, far beyond any unwrapped
 #: capture; larger values are corrupt data (and lose all precision in the angle arithmetic).
@@ -50,7 +50,7 @@ def skeleton_difference(a: Motion, b: Motion) -> str | None:
 
 
 def check_same_skeleton(a: Motion, b: Motion) -> None:
-    """Raise :class:`pipeline.unroll.IncompatibleClips` if the clips' skeletons differ, naming the first
+    """Raise :class:`pipeline.unroll.curve.IncompatibleClips` if the clips' skeletons differ, naming the first
     difference (joint names, hierarchy or channel layout)."""
     diff = skeleton_difference(a, b)
     if diff is not None:

@@ -22,8 +22,8 @@ from pipeline.batch import STATE_NAME, BatchError, run_batch
 from pipeline.bvh import read_bvh
 from pipeline.cli import main
 from pipeline.config import Config
-from pipeline.knee_crossings import LandmarkOptions
-from pipeline.manual_landmarks import landmarks_for
+from pipeline.landmarks.knee_crossings import LandmarkOptions
+from pipeline.landmarks.manual import landmarks_for
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "pipeline.cli"]  # run from ROOT: this checkout's package

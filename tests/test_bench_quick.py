@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from pipeline.bvh import read_bvh
-from pipeline.knee_crossings import LandmarkOptions, detect_knee_crossings
+from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 
 REPO = Path(__file__).resolve().parents[1]
 BANDAI = REPO.parent / "shared" / "data" / "bvh" / "bandai-namco"

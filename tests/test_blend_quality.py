@@ -13,7 +13,7 @@ import pytest
 
 from pipeline.blend_curves import METHODS
 from pipeline.config import load_config
-from pipeline.knee_crossings import LandmarkOptions, detect_knee_crossings
+from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.metrics import compare_metrics, end_pose_drift
 from pipeline.motion import Motion
 from pipeline.run import blend_job, prepare_pair

@@ -18,12 +18,12 @@ from shared_data import BANDAI, needs_bandai
 from pipeline.blend_curves import METHODS
 from pipeline.bvh import parse_bvh, read_bvh
 from pipeline.config import Config
-from pipeline.euler_filter import euler_filter
 from pipeline.kinematics import forward_kinematics, skeleton_height
 from pipeline.motion import Motion
 from pipeline.retime import retime
 from pipeline.run import blend_job, retime_job
 from pipeline.synth import GaitParams, generate
+from pipeline.unroll.euler_filter import euler_filter
 
 WARP_AMPLITUDE = 0.08  # gamma(t) = t + a sin(2 pi t) / (2 pi): slopes 1 -+ a, a smooth increasing warp
 DENSITY = 4  # B = A∘gamma is sampled at 4x A's rate, so that sampling B back is not limited by interpolation

@@ -25,11 +25,11 @@ from pipeline.kinematics import (
     local_rotations,
     pose_steps_deg,
 )
-from pipeline.knee_crossings import LandmarkOptions, detect_knee_crossings
+from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.motion import Motion
-from pipeline.pair_lift import unroll_pair
 from pipeline.run import landmark_stage, prepare_pair, unroll_options
-from pipeline.unroll import JointCurve, UnrollOptions, unroll
+from pipeline.unroll.curve import JointCurve, UnrollOptions, unroll
+from pipeline.unroll.pair_lift import unroll_pair
 
 CLIPS = [SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_30fps.bvh", SAMPLES / "walk_turning.bvh"]
 REAL = [DATA / "cmu" / "131_01.bvh", DATA / "bandai-namco" / "dataset-1_walk_normal_002.bvh"]

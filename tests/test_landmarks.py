@@ -17,9 +17,6 @@ from shared_data import DATA, SAMPLES, needs_data
 from pipeline.body import LandmarkError, NoKneesError, find_knees
 from pipeline.bvh import read_bvh
 from pipeline.kinematics import forward_kinematics
-from pipeline.knee_crossings import LandmarkOptions, classify_crossings, detect_knee_crossings
-from pipeline.landmark_plot import plot_landmarks
-from pipeline.landmark_selection import select_landmarks
 from pipeline.landmarks import (
     ClipTooShort,
     LandmarkCountMismatch,
@@ -27,7 +24,10 @@ from pipeline.landmarks import (
     LandmarkWarning,
     RejectedEvent,
 )
-from pipeline.manual_landmarks import landmarks_for, load_manual_landmarks, manual_result
+from pipeline.landmarks.knee_crossings import LandmarkOptions, classify_crossings, detect_knee_crossings
+from pipeline.landmarks.manual import landmarks_for, load_manual_landmarks, manual_result
+from pipeline.landmarks.plot import plot_landmarks
+from pipeline.landmarks.selection import select_landmarks
 from pipeline.motion import Joint, Motion, Skeleton
 from pipeline.synth import GaitParams, generate
 
@@ -205,7 +205,7 @@ def test_tpose_frame_and_curve_frames():
     assert r.first_frame == 1 and math.isnan(r.f[0]) and r.f.size == motion.n_frames
     tr = np.asarray(truth["knee_crossings_frame"])  # frame 0 = the T-pose frame, as in the motion
     assert np.abs(r.events_frame - tr).max() < 0.5
-    from pipeline.unroll import unroll
+    from pipeline.unroll.curve import unroll
 
     with pytest.warns(UserWarning, match="T-pose"):
         curve = unroll(motion)
@@ -432,7 +432,7 @@ def test_plot_and_json(tmp_path):
 def test_gaussian_smooth_matches_scipy():
     from scipy.ndimage import gaussian_filter1d
 
-    from pipeline.knee_crossings import gaussian_smooth
+    from pipeline.landmarks.knee_crossings import gaussian_smooth
 
     x = np.random.default_rng(4).normal(size=300).cumsum()
     for sigma in (0.3, 1.0, 3.0, 12.5):

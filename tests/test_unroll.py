@@ -15,12 +15,9 @@ from shared_data import DATA, SAMPLES, needs_data
 
 from pipeline.body import body_joints
 from pipeline.bvh import read_bvh
-from pipeline.curve_diagnostics import joint_energy_shares, near_gimbal_lock
-from pipeline.euler_filter import euler_filter, euler_flip
 from pipeline.kinematics import euler_to_matrix, local_rotations, rotation_angle_between
 from pipeline.motion import Joint, Motion, Skeleton
-from pipeline.pair_lift import check_compatible, lift, unroll_pair
-from pipeline.unroll import (
+from pipeline.unroll.curve import (
     IncompatibleClips,
     JointCurve,
     UnrollOptions,
@@ -29,6 +26,9 @@ from pipeline.unroll import (
     roll,
     unroll,
 )
+from pipeline.unroll.diagnostics import joint_energy_shares, near_gimbal_lock
+from pipeline.unroll.euler_filter import euler_filter, euler_flip
+from pipeline.unroll.pair_lift import check_compatible, lift, unroll_pair
 
 TAIT_BRYAN = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 
@@ -524,7 +524,7 @@ def test_smoothing_touches_the_matching_curve_only():
     # ...with zero phase: a slow sinusoid comes through in place.
     t = np.arange(600) / 120.0
     fake = replace(plain, values=np.sin(2 * np.pi * 0.5 * t)[:, None])
-    from pipeline.unroll import smooth_matching
+    from pipeline.unroll.curve import smooth_matching
 
     out = smooth_matching(fake.values, 1 / 120.0, 4.0, None)[:, 0]
     assert np.argmax(out[:240]) == np.argmax(fake.values[:240, 0])

@@ -19,7 +19,7 @@ from typing import Any
 
 from pipeline import __version__
 from pipeline.atomic import write_bytes_atomic
-from pipeline.batch_jobs import BatchError, output_target
+from pipeline.batch.jobs import BatchError, output_target
 
 STATE_NAME = ".elastic-mocap-batch.json"
 STATE_FORMAT = 1

@@ -5,7 +5,7 @@ A rotation has two Euler triples per Tait-Bryan order, ``(a, b, c)`` and its fli
 (``(a + 180, -b, c + 180)`` for proper Euler orders), each up to multiples of 360 degrees per angle.
 :func:`euler_filter` picks, per joint and frame, the candidate nearest the previous frame (what Blender's
 ``to_euler(order, prev)`` and Maya's Euler filter do), and returns the chosen whole turns and branches, so that
-:mod:`pipeline.unroll` can restore the input numbers exactly. Joints with one or two rotation channels are only
+:mod:`pipeline.unroll.curve` can restore the input numbers exactly. Joints with one or two rotation channels are only
 unwrapped by 360 degrees (:func:`unwrap_deg`). The retime stage uses the same filter on its slerped rotations.
 """
 

@@ -70,7 +70,7 @@ class LandmarkOptions:
     locomotion_joint : str or None
         Override of :func:`pipeline.body.locomotion_joint`.
     tpose : "auto", "keep" or "drop"
-        Leading T-pose frame handling, as in :class:`pipeline.unroll.UnrollOptions`.
+        Leading T-pose frame handling, as in :class:`pipeline.unroll.curve.UnrollOptions`.
     facing_smooth_s : float
         Smoothing of the facing heading (:func:`pipeline.body.smooth_angle`), seconds.
     speed_smooth_s : float

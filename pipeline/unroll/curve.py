@@ -1,17 +1,17 @@
 """Stage 2: a :class:`~pipeline.motion.Motion` to a joint-space curve and back (docs/design.md section 5).
 
 ``unroll`` turns a clip into a :class:`JointCurve`: the rotation channels of the chosen joints in radians, made
-continuous by the **Euler filter** (:mod:`pipeline.euler_filter`: per joint and frame, the equivalent triple
+continuous by the **Euler filter** (:mod:`pipeline.unroll.euler_filter`: per joint and frame, the equivalent triple
 nearest the previous frame, among ``(a, b, c)`` and its other branch, plus multiples of 2 pi), or as exponential
-maps ``log(R_mean^T R_k)`` per joint (:mod:`pipeline.expmap`). The root heading is split off
+maps ``log(R_mean^T R_k)`` per joint (:mod:`pipeline.unroll.expmap`). The root heading is split off
 (``R_root = R_up(h) R_local``, the curve carries ``R_local``; ``h`` from the facing or travel direction of
 :mod:`pipeline.body`), every moving position channel is carried as a translation track beside the curve (with the
 locomotion joint marked), and the curve stores each frame's wrap counts and branch choices together with the input
 numbers, so that :func:`roll` restores an unmodified curve's input **exactly**. A modified curve rolls to
 continuous angles whose frame 0 lies in (-180, 180] (equal to the input in rotation, not in numbers).
 
-A pair of clips (common channel set, B lifted onto A's branches) is :mod:`pipeline.pair_lift`'s job; the
-diagnostics of ``inspect`` (energy shares, gimbal lock) are in :mod:`pipeline.curve_diagnostics`.
+A pair of clips (common channel set, B lifted onto A's branches) is :mod:`pipeline.unroll.pair_lift`'s job; the
+diagnostics of ``inspect`` (energy shares, gimbal lock) are in :mod:`pipeline.unroll.diagnostics`.
 
 Notes
 -----
@@ -32,8 +32,6 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from pipeline.body import body_joints, detect_tpose, locomotion_joint, lower_body_joints
-from pipeline.euler_filter import euler_filter, euler_flip, is_tait_bryan, to_first_turn, unwrap_deg
-from pipeline.expmap import axis_angle_matrix, continuous_rotvec, exp_so3, log_so3, mean_rotation
 from pipeline.kinematics import (
     ClipKinematics,
     clip_kinematics,
@@ -42,7 +40,9 @@ from pipeline.kinematics import (
     rotation_angle_between,
 )
 from pipeline.motion import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton, same_layout
-from pipeline.root_heading import split_heading
+from pipeline.unroll.euler_filter import euler_filter, euler_flip, is_tait_bryan, to_first_turn, unwrap_deg
+from pipeline.unroll.expmap import axis_angle_matrix, continuous_rotvec, exp_so3, log_so3, mean_rotation
+from pipeline.unroll.root_heading import split_heading
 
 __all__ = [
     "ChannelRef",
@@ -562,7 +562,7 @@ def unroll(motion: Motion, options: UnrollOptions | None = None, *, joints: Sequ
     options : UnrollOptions
     joints : sequence of int, optional
         Joints whose rotation channels form the curve (a pair's common set,
-        :func:`~pipeline.pair_lift.common_joints`). Default: the joints of the ``channels`` preset with a moving
+        :func:`~pipeline.unroll.pair_lift.common_joints`). Default: the joints of the ``channels`` preset with a moving
         rotation channel.
     reference : JointCurve, optional
         Exp-map mode: take ``R_mean`` of each joint from this curve (clip A of a pair), so both curves live in the

@@ -2,7 +2,7 @@
 "Matchable clips", "Channel set per pair", "Per-pair lift").
 
 Two clips are matched only with the same joints, hierarchy and channels (:func:`check_compatible`, else
-:class:`~pipeline.unroll.IncompatibleClips` naming the first difference). Their curves share one channel set: the
+:class:`~pipeline.unroll.curve.IncompatibleClips` naming the first difference). Their curves share one channel set: the
 joints moving in either clip (:func:`common_joints`), and the position channels moving in either. Joint space is
 a torus, so B's curve is moved onto A's branches (:func:`lift`): per joint, the Euler branch and the shifts by
 2 pi k per channel that bring B's first frame nearest A's first frame, the same rotations throughout.
@@ -15,10 +15,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from pipeline.euler_filter import euler_flip, is_tait_bryan
 from pipeline.kinematics import ClipKinematics
 from pipeline.motion import Motion, Skeleton, same_layout
-from pipeline.unroll import (
+from pipeline.unroll.curve import (
     IncompatibleClips,
     JointCurve,
     PreparedClip,
@@ -29,13 +28,14 @@ from pipeline.unroll import (
     preset_joints,
     smooth_matching,
 )
+from pipeline.unroll.euler_filter import euler_flip, is_tait_bryan
 
 __all__ = ["check_compatible", "common_joints", "lift", "unroll_pair"]
 
 
 
 def check_compatible(a: Motion | Skeleton, b: Motion | Skeleton) -> None:
-    """Raise :class:`~pipeline.unroll.IncompatibleClips` naming the first difference of joints, hierarchy or
+    """Raise :class:`~pipeline.unroll.curve.IncompatibleClips` naming the first difference of joints, hierarchy or
     channel layout.
 
     Different frame counts, frame rates and bone lengths are fine (docs/design.md section 5, "Matchable clips").
@@ -74,7 +74,7 @@ def lift(curve_b: JointCurve, curve_a: JointCurve) -> JointCurve:
     Returns
     -------
     JointCurve
-        A new curve (B's rotations, A's branches); :func:`~pipeline.unroll.roll` rolls it through rotations, so
+        A new curve (B's rotations, A's branches); :func:`~pipeline.unroll.curve.roll` rolls it through rotations, so
         the numbers may differ from B's input while the rotations agree to about 1e-12 rad.
 
     Raises
@@ -157,7 +157,7 @@ def unroll_pair(motion_a: Motion, motion_b: Motion, options: UnrollOptions | Non
                 kinematics: tuple[ClipKinematics, ClipKinematics] | None = None) -> tuple[JointCurve, JointCurve]:
     """Curves of a pair on a common channel set, B lifted onto A's branches (docs/design.md section 5).
 
-    Checks compatibility (:class:`~pipeline.unroll.IncompatibleClips`), takes the joints moving in either clip
+    Checks compatibility (:class:`~pipeline.unroll.curve.IncompatibleClips`), takes the joints moving in either clip
     (within the ``channels`` preset) and the position channels moving in either clip, unrolls both (B's exp maps
     in A's chart), and lifts B (:func:`lift`). ``kinematics``: both clips'
     :func:`~pipeline.kinematics.clip_kinematics` if the caller has them (else they are computed here).

@@ -1,17 +1,17 @@
 """Batch stage, the loop and its public API: every clip of a folder (or a manifest) retimed onto a reference, in
 parallel, resumable (:func:`run_batch`).
 
-docs/design.md section 6 ("Batch"). The client (this process) finds the jobs (:mod:`pipeline.batch_jobs`), checks every
+docs/design.md section 6 ("Batch"). The client (this process) finds the jobs (:mod:`pipeline.batch.jobs`), checks every
 path (no output may land outside OUT_DIR or on an input), hashes the inputs and sends each worker the *content* of
-the reference and of one clip (bytes, so a cluster needs no shared disk). A worker (:mod:`pipeline.batch_worker`)
+the reference and of one clip (bytes, so a cluster needs no shared disk). A worker (:mod:`pipeline.batch.worker`)
 parses them (with the relative names as sources, so that the sidecar is the same whichever machine ran it),
 applies the skip rule and runs the one-job path :func:`pipeline.run.retime_job`; it returns the output files as
 bytes and a summary row. Only the client writes, atomically, under ``OUT_DIR``; the resume state
-(:mod:`pipeline.batch_state`) and the summary (:mod:`pipeline.batch_summary`) after every clip.
+(:mod:`pipeline.batch.state`) and the summary (:mod:`pipeline.batch.summary`) after every clip.
 
-The clips run on a :class:`concurrent.futures.Executor` (:mod:`pipeline.batch_executors`: in this process, a
-process pool, or Dask through :mod:`pipeline.batch_dask`); one loop keeps at most ``2 x workers`` clips in flight,
-so memory does not grow with the folder. A clip that fails, or whose worker dies, is that clip's failure only.
+The clips run on a :class:`concurrent.futures.Executor` (:mod:`pipeline.batch.executors`: in this process, a
+process pool, or Dask through :mod:`pipeline.batch.dask_cluster`); one loop keeps at most ``2 x workers`` clips in
+flight, so memory does not grow with the folder. A clip that fails, or whose worker dies, is that clip's failure only.
 
 Skip rule and modes
 -------------------
@@ -62,8 +62,8 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.atomic import write_files_atomic
-from pipeline.batch_executors import open_executor
-from pipeline.batch_jobs import (
+from pipeline.batch.executors import open_executor
+from pipeline.batch.jobs import (
     BatchError,
     Job,
     folder_jobs,
@@ -73,7 +73,7 @@ from pipeline.batch_jobs import (
     reference_name,
     refuse_input_overwrites,
 )
-from pipeline.batch_state import (
+from pipeline.batch.state import (
     STATE_NAME,
     code_hash,
     job_hash,
@@ -84,8 +84,8 @@ from pipeline.batch_state import (
     save_state,
     sha256,
 )
-from pipeline.batch_summary import SUMMARY_CSV, SUMMARY_JSON, BatchResult, format_table, write_summary
-from pipeline.batch_worker import Mode, process_clip
+from pipeline.batch.summary import SUMMARY_CSV, SUMMARY_JSON, BatchResult, format_table, write_summary
+from pipeline.batch.worker import Mode, process_clip
 from pipeline.safe_paths import refuse_overwrite
 
 ProgressFn = Callable[[int, int, dict[str, Any]], None]
@@ -129,7 +129,7 @@ def run_batch(
     manifest : path, optional
         CSV or YAML list of ``clip`` / ``output`` / ``reference`` instead of scanning ``in_dir``.
     executor : "serial", "pool", "dask", or a :class:`concurrent.futures.Executor`
-        Where the clips run (:func:`pipeline.batch_executors.open_executor`). An executor object is used as it
+        Where the clips run (:func:`pipeline.batch.executors.open_executor`). An executor object is used as it
         is and left open (the benchmark reuses one across runs); ``workers`` then gives its size.
     workers, scheduler, dask_local
         Pool size; Dask scheduler address or LocalCluster size.
@@ -308,8 +308,8 @@ def _refuse_writes_onto_inputs(out_root: Path, jobs: list[Job], reference: Path,
 def _check_reference(path: Path, in_dir: Path, cfg: Any) -> dict[str, Any]:
     """A reference's name, bytes, SHA-256 and knee-crossing count; :class:`BatchError` if it cannot be used."""
     from pipeline.bvh import parse_bvh
-    from pipeline.knee_crossings import LandmarkOptions
-    from pipeline.manual_landmarks import landmarks_for
+    from pipeline.landmarks.knee_crossings import LandmarkOptions
+    from pipeline.landmarks.manual import landmarks_for
 
     try:
         data = path.read_bytes()

@@ -10,9 +10,9 @@ from typing import Literal
 
 import numpy as np
 
-from pipeline.euler_filter import is_tait_bryan
 from pipeline.motion import Motion
-from pipeline.unroll import JointCurve, rotation_columns
+from pipeline.unroll.curve import JointCurve, rotation_columns
+from pipeline.unroll.euler_filter import is_tait_bryan
 
 __all__ = ["GimbalLock", "joint_energy_shares", "near_gimbal_lock"]
 

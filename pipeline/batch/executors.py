@@ -6,9 +6,9 @@
 ``serial``  :class:`SerialExecutor`: each clip runs in this process when submitted (BLAS pinned to one thread for
             the run, so results equal the workers').
 ``pool``    :class:`concurrent.futures.ProcessPoolExecutor` with the ``spawn`` context (numba and ``fork`` do not
-            mix); its initializer :func:`pipeline.batch_worker.init_pool_worker` pins BLAS to one thread, leaves
+            mix); its initializer :func:`pipeline.batch.worker.init_pool_worker` pins BLAS to one thread, leaves
             SIGINT to the client and warms the numba kernels; every worker is started before the first clip.
-``dask``    :mod:`dask.distributed` (:mod:`pipeline.batch_dask`): an existing scheduler or a ``LocalCluster``.
+``dask``    :mod:`dask.distributed` (:mod:`pipeline.batch.dask_cluster`): an existing scheduler or a ``LocalCluster``.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from pipeline.batch_jobs import BatchError
-from pipeline.batch_worker import init_pool_worker, warm_up
+from pipeline.batch.jobs import BatchError
+from pipeline.batch.worker import init_pool_worker, warm_up
 
 
 class SerialExecutor(cf.Executor):
@@ -78,7 +78,7 @@ def open_executor(kind: str = "pool", workers: int | None = None, scheduler: str
     elif kind == "dask":
         if (scheduler is None) == (dask_local is None):
             raise BatchError("dask needs exactly one of a scheduler address and a LocalCluster size")
-        from pipeline.batch_dask import dask_executor
+        from pipeline.batch.dask_cluster import dask_executor
 
         with dask_executor(scheduler, dask_local) as opened:
             yield opened

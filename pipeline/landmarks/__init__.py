@@ -1,17 +1,17 @@
 """Stage 3's data: the landmarks of one clip (:class:`LandmarkResult`), and the stage's errors (docs/design.md
 section 6, "Knee crossings").
 
-The landmarks of a clip are the paper's knee crossings (:mod:`pipeline.knee_crossings`: the moments the left knee
-passes the right knee going forward) or the frames of a manual landmark file (:mod:`pipeline.manual_landmarks`,
-whose :func:`~pipeline.manual_landmarks.landmarks_for` chooses between the two); either way a
-:class:`LandmarkResult`, whose events :mod:`pipeline.landmark_selection` pairs between two clips.
-:mod:`pipeline.landmark_plot` draws one. Which joints are the knees, and the leg length that scales the
+The landmarks of a clip are the paper's knee crossings (:mod:`pipeline.landmarks.knee_crossings`: the moments the
+left knee passes the right knee going forward) or the frames of a manual landmark file
+(:mod:`pipeline.landmarks.manual`, whose :func:`~pipeline.landmarks.manual.landmarks_for` chooses between the
+two); either way a :class:`LandmarkResult`, whose events :mod:`pipeline.landmarks.selection` pairs between two clips.
+:mod:`pipeline.landmarks.plot` draws one. Which joints are the knees, and the leg length that scales the
 thresholds, are the body's (:mod:`pipeline.body`, which also defines :class:`~pipeline.body.LandmarkError` and
 :class:`~pipeline.body.NoKneesError`).
 
 Event frames are in the numbering of the motion given (frame 0 = its first row). A leading T-pose frame
-(``tpose: auto``, as in :mod:`pipeline.unroll`) is excluded from detection; :meth:`LandmarkResult.curve_frames`
-converts to a :class:`~pipeline.unroll.JointCurve`'s frames.
+(``tpose: auto``, as in :mod:`pipeline.unroll.curve`) is excluded from detection; :meth:`LandmarkResult.curve_frames`
+converts to a :class:`~pipeline.unroll.curve.JointCurve`'s frames.
 """
 
 from __future__ import annotations

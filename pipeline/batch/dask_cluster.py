@@ -2,7 +2,7 @@
 
 An existing scheduler (``--scheduler tcp://host:8786``) or a ``LocalCluster`` of single-threaded worker processes
 (``--dask-local N``). Every worker, also one that joins later, is set up by :class:`WorkerSetup` as a pool worker
-is by its initializer (:func:`pipeline.batch_worker.setup_worker`). The clips go through the client's
+is by its initializer (:func:`pipeline.batch.worker.setup_worker`). The clips go through the client's
 :class:`concurrent.futures.Executor` (``client.get_executor``), so the batch loop is the same as for a process
 pool; ``pure=False``: a resubmitted clip runs again instead of reusing a result the cluster keeps.
 """
@@ -16,11 +16,11 @@ from typing import Any
 
 from distributed import Client, LocalCluster, WorkerPlugin
 
-from pipeline.batch_worker import setup_worker
+from pipeline.batch.worker import setup_worker
 
 
 class WorkerSetup(WorkerPlugin):
-    """On every worker: one BLAS thread and warm numba kernels (:func:`pipeline.batch_worker.setup_worker`)."""
+    """On every worker: one BLAS thread and warm numba kernels (:func:`pipeline.batch.worker.setup_worker`)."""
 
     name = "elastic-mocap-setup"
 

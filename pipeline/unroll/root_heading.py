@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.body import ancestors, facing_directions, facing_hips, find_knees, heading_angles, travel_directions
-from pipeline.euler_filter import is_tait_bryan
 from pipeline.kinematics import Pose, rotation_angle_between
 from pipeline.motion import Motion
+from pipeline.unroll.euler_filter import is_tait_bryan
 
 __all__ = ["split_heading"]
 
@@ -47,7 +47,7 @@ def split_heading(
         Locomotion joint (-1: none), with its world positions ``loc_positions (F, 3)``.
     heading : "facing", "travel" or "off"
     up_axis, left_knee, right_knee, smooth_s
-        As in :class:`pipeline.unroll.UnrollOptions` (``smooth_s`` is ``facing_smooth_s``).
+        As in :class:`pipeline.unroll.curve.UnrollOptions` (``smooth_s`` is ``facing_smooth_s``).
 
     Returns
     -------

@@ -1,6 +1,6 @@
 """Batch stage, the worker side: a worker process's set-up and one clip's retiming, as plain functions.
 
-Whatever executor runs them (:mod:`pipeline.batch_executors`, :mod:`pipeline.batch_dask`), a worker is set up
+Whatever executor runs them (:mod:`pipeline.batch.executors`, :mod:`pipeline.batch.dask_cluster`), a worker is set up
 once by :func:`setup_worker` (one BLAS / OpenMP / numba thread: the workers are the parallelism, and the results
 equal the serial run's; the numba kernels warmed by a tiny alignment) and then runs :func:`process_clip` per clip.
 :func:`process_clip` takes plain data (the clip's and the reference's bytes, the config as JSON data) and returns
@@ -82,8 +82,8 @@ def _reference(name: str, data: bytes, cfg_json: str) -> tuple[Any, Any]:
     """Parsed reference and its landmarks, kept for the next clip (every clip of a batch shares them)."""
     from pipeline.bvh import parse_bvh
     from pipeline.config import Config
-    from pipeline.knee_crossings import LandmarkOptions
-    from pipeline.manual_landmarks import landmarks_for
+    from pipeline.landmarks.knee_crossings import LandmarkOptions
+    from pipeline.landmarks.manual import landmarks_for
 
     cfg = Config.model_validate(json.loads(cfg_json))
     motion = parse_bvh(data.decode("utf-8"), source=name)
@@ -152,11 +152,11 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
 
         from pipeline.bvh import BVHWarning, parse_bvh
         from pipeline.config import Config
-        from pipeline.knee_crossings import LandmarkOptions
         from pipeline.landmarks import LandmarkWarning
-        from pipeline.manual_landmarks import landmarks_for
-        from pipeline.pair_lift import check_compatible
+        from pipeline.landmarks.knee_crossings import LandmarkOptions
+        from pipeline.landmarks.manual import landmarks_for
         from pipeline.run import retime_job
+        from pipeline.unroll.pair_lift import check_compatible
 
         cfg = Config.model_validate(task["config"])
         with warnings.catch_warnings():

@@ -13,8 +13,8 @@ import numpy as np
 
 from pipeline.body import LandmarkError
 from pipeline.kinematics import ClipKinematics
-from pipeline.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.landmarks import LandmarkResult
+from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.motion import Motion
 
 __all__ = ["ManualLandmarks", "landmarks_for", "load_manual_landmarks", "manual_result"]

@@ -1,7 +1,7 @@
 """Semantic input checks: clips that parse but make no sense are refused before any stage, naming the file.
 
 Parsing (:mod:`pipeline.bvh`) guarantees a well-formed file; these checks say what is wrong with a clip that is
-well-formed but cannot be retimed or blended (docs/design.md section 5, "Matchable clips"):
+well-formed but cannot be retimed or blended (docs/design.md section 3):
 
 - two clips of different skeletons: the first difference of joint names, hierarchy or channels
   (:func:`check_same_skeleton`, before any unit guess would report a misleading unit mismatch);

@@ -251,8 +251,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{total:.3f} s")
 
         met = best_wall < TARGET_WALL_S and peak < TARGET_RSS_MB and (cold is None or cold[0] < TARGET_COLD_S)
-        cold_txt = "" if cold is None else f", first call after install {cold[0]:.2f} s ({'<' if cold[0] < TARGET_COLD_S else '>='} " \
-            f"{TARGET_COLD_S:.0f} s)"
+        cold_txt = "" if cold is None else (
+            f", first call after install {cold[0]:.2f} s ({'<' if cold[0] < TARGET_COLD_S else '>='} "
+            f"{TARGET_COLD_S:.0f} s)")
         print(f"\ntargets {'MET' if met else 'NOT met'}: warm wall {best_wall:.3f} s "
               f"({'<' if best_wall < TARGET_WALL_S else '>='} {TARGET_WALL_S} s){cold_txt}, peak RSS {peak:.0f} MB "
               f"({'<' if peak < TARGET_RSS_MB else '>='} {TARGET_RSS_MB:.0f} MB)")

@@ -17,7 +17,9 @@ unroll:
 landmarks:
   source: knees               # knees (knee-crossing detection) | manual (manual_file) | none
   manual_file: null           # YAML/JSON with per-clip landmark frames or seconds (source: manual)
-  select: first:3             # first:K (the paper uses K = 3) | all (counts must agree) | common-prefix
+  select: matched             # matched (the events of A and B paired by a monotone alignment: knee crossings of
+                              # both sides, foot-lift peaks, turns; every pair a landmark) | first:K (the paper:
+                              # K = 3 knee crossings) | all (counts must agree) | common-prefix
   up_axis: Y                  # X | Y | Z
   heading: facing             # facing (up x hip vector) | travel (direction of the locomotion joint)
   left_knee: null             # knee joint names; null = found by name patterns (LeftKnee, LeftLeg, LowerLeg_L ...)
@@ -36,6 +38,11 @@ match:
   knee_signal_weight: 0.0     # > 0: both matched curves get one more channel, this weight times the knee signal
                               # <p_lknee - p_rknee, forward> / leg length, whose zeros are the knee crossings:
                               # the data term then lines up what defines the landmarks (bench/quality.py: 30)
+  ends: free                  # free (retime: B's extra steps before the first and after the last matched event
+                              # are cut, and a B shorter than A covers only its part of A) | fixed (whole clips)
+  max_speed_ratio: 2.5        # the sidecar records the warp's slope range; warn when B plays faster than this
+                              # (or slower than 1 / this) for longer than 0.1 s
+  turn_weight: 0.0            # > 0: the heading rate (radians per second times this) joins the matched curves
   dp:
     stencil: 6                # M: moves (a, b) coprime, 1 <= a, b <= M (6: 23 moves, 7: 35, 10: 63)
     band: auto                # auto (banded coarse-to-fine above 4e6 cells) | full | an integer band half-width

@@ -371,13 +371,16 @@ def run_cmd(config_file: Path | None, quiet: bool, config_path: Path | None) -> 
 @_config_option
 @user_errors
 def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None, config_path: Path | None) -> None:
-    """Find the knee crossings of CLIP (left knee passing the right going forward): the paper's landmarks.
+    """Find the knee crossings of CLIP (left knee passing the right going forward): the paper's landmarks,
+    and every event of the clip (knee crossings of both sides in swing, foot-lift peaks, turns, starts, stops).
 
     \b
     Examples:
       elastic-mocap landmarks walk.bvh
       elastic-mocap landmarks walk.bvh --json --plot walk_landmarks.png
     """
+    from pipeline.landmarks.events import detect_events
+    from pipeline.landmarks.events_plot import plot_events
     from pipeline.landmarks.knee_crossings import LandmarkOptions
     from pipeline.landmarks.manual import landmarks_for
     from pipeline.landmarks.plot import plot_landmarks
@@ -389,17 +392,30 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
 
         check_outputs([(plot, (".png",), "--plot")], [clip, manual, config_path])
     motion = load_clip(clip, cfg)
-    res = landmarks_for(motion, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll), manual)
+    options = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll)
+    res = landmarks_for(motion, options, manual)
+    events = detect_events(motion, options) if manual is None else None
     if plot is not None:
-        plot_landmarks(res, plot)
+        if events is not None:
+            plot_events(events, plot)
+        else:
+            plot_landmarks(res, plot)
     if as_json:
-        click.echo(json.dumps(res.to_dict(), sort_keys=True))
+        out = res.to_dict()
+        if events is not None:
+            out["events"] = events.to_dict()
+        click.echo(json.dumps(out, sort_keys=True))
         return
     click.echo(f"{clip}: {res.n_events} landmark(s) ({res.method}), knees {', '.join(res.knees) or '-'}")
     for fr, ts in zip(res.events_frame, res.events_s, strict=True):
         click.echo(f"  frame {fr:9.3f}   {ts:8.3f} s")
     for r in res.rejected:
         click.echo(f"  rejected at frame {r.frame:.2f} ({r.time_s:.3f} s): {r.reason}")
+    if events is not None:
+        click.echo("events: " + ", ".join(f"{v} {k}" for k, v in events.counts().items()))
+        for e in events.events:
+            feats = " ".join(f"{k} {v:.3g}" for k, v in e.features.items())
+            click.echo(f"  {e.kind:5s} {e.side or '-':5s} frame {e.frame:9.3f}   {e.time_s:8.3f} s   {feats}")
     if plot is not None:
         click.echo(f"plot: {plot}")
 

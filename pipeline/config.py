@@ -40,7 +40,7 @@ class UnrollConfig(_Section):
 class LandmarksConfig(_Section):
     source: Literal["knees", "manual", "none"] = "knees"
     manual_file: Path | None = None
-    select: str = "first:3"
+    select: str = Field("matched", description="matched (event correspondence) | first:K | all | common-prefix")
     up_axis: Literal["X", "Y", "Z"] = "Y"
     heading: Literal["facing", "travel"] = "facing"
     left_knee: str | None = None
@@ -51,11 +51,11 @@ class LandmarksConfig(_Section):
     @field_validator("select")
     @classmethod
     def _check_select(cls, v: str) -> str:
-        if v in ("all", "common-prefix"):
+        if v in ("all", "common-prefix", "matched"):
             return v
         if v.startswith("first:") and v[6:].isdigit() and int(v[6:]) >= 1:
             return v
-        raise ValueError("expected 'first:K' (K >= 1), 'all' or 'common-prefix'")
+        raise ValueError("expected 'matched', 'first:K' (K >= 1), 'all' or 'common-prefix'")
 
 
 class DPConfig(_Section):
@@ -80,6 +80,10 @@ class MatchConfig(_Section):
     exact_landmarks: bool = False
     symmetric: bool = False
     knee_signal_weight: float = Field(0.0, ge=0, description="0: off; else the knee signal joins the matched curves")
+    ends: Literal["fixed", "free"] = Field(
+        "free", description="free: retime cuts B's (or A's) material beyond the matched events; fixed: whole clips")
+    max_speed_ratio: float = Field(2.5, gt=1, description="warn when B plays faster than this, or slower than 1/it")
+    turn_weight: float = Field(0.0, ge=0, description="0: off; else the heading rate joins the matched curves")
     dp: DPConfig = Field(default_factory=DPConfig)
     refine: RefineConfig = Field(default_factory=RefineConfig)
 

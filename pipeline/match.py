@@ -236,3 +236,81 @@ def _energies(al: Alignment) -> dict:
     out = {k: float(getattr(al.energy, k)) for k in ("data", "landmark", "total")}
     out.update({f"dp_{k}": float(getattr(al.dp_energy, k)) for k in ("data", "landmark", "total")})
     return out
+
+
+#: A stretch of the warp beyond ``match.max_speed_ratio`` shorter than this (seconds of A) is not reported.
+SPEED_STRETCH_MIN_S = 0.1
+
+
+def _longest_run(mask: np.ndarray) -> tuple[int, int]:
+    """Start and length of the longest run of True in ``mask`` ((0, 0) if none)."""
+    best, start, run_start = 0, 0, None
+    for i, v in enumerate(np.append(mask, False)):
+        if v and run_start is None:
+            run_start = i
+        elif not v and run_start is not None:
+            if i - run_start > best:
+                best, start = i - run_start, run_start
+            run_start = None
+    return start, best
+
+
+def speed_report(match: MatchResult, max_speed_ratio: float, warn: bool = True) -> dict:
+    """The warp's speed (B's seconds per A's second, per A frame step): its range and the longest stretches above
+    ``max_speed_ratio`` and below its inverse (issue #16: no silent freezes or fast-forwards); warns when a
+    stretch lasts longer than :data:`SPEED_STRETCH_MIN_S`."""
+    n = match.n_frames_a
+    w = match.warp_frames(np.arange(n, dtype=np.float64))
+    speed = np.diff(w) * match.frame_time_b_s / match.frame_time_a_s
+    dt = match.frame_time_a_s
+    out: dict = {"min": float(speed.min()) if speed.size else 1.0, "max": float(speed.max()) if speed.size else 1.0,
+                 "max_speed_ratio": float(max_speed_ratio)}
+    for name, mask in (("fast", speed > max_speed_ratio), ("slow", speed < 1.0 / max_speed_ratio)):
+        start, length = _longest_run(mask)
+        out[f"longest_{name}_s"] = float(length * dt)
+        out[f"longest_{name}_start_frame"] = int(start) if length else None
+    if warn:
+        for name, word, lim in (("fast", "faster", max_speed_ratio), ("slow", "slower", 1.0 / max_speed_ratio)):
+            if out[f"longest_{name}_s"] > SPEED_STRETCH_MIN_S:
+                warnings.warn(
+                    f"the warp plays B {word} than {lim:.3g}x for {out[f'longest_{name}_s']:.2f} s (from A frame "
+                    f"{out[f'longest_{name}_start_frame']}; speed range {out['min']:.2f}-{out['max']:.2f}x): check "
+                    "the landmarks, or use match.ends: free for clips of other lengths", UserWarning, stacklevel=3)
+    return out
+
+
+#: Free ends cut less than this (seconds) from neither clip: a near miss is left to the warp.
+FREE_END_MIN_CUT_S = 0.1
+
+
+def free_end_span(la: np.ndarray, lb: np.ndarray, n_a: int, n_b: int, frame_time_a_s: float,
+                  frame_time_b_s: float, min_cut_s: float = FREE_END_MIN_CUT_S) -> tuple[int, int, int, int]:
+    """The matched spans ``(a0, a1, b0, b1)`` (inclusive frames) of ``match.ends: free``.
+
+    Before the first matched landmark, the clip with more material (measured at the pairs' mean speed ratio, or
+    real time with one pair) keeps only as much as the other has; after the last likewise. So B's extra steps
+    before the first and after the last matched event are cut, not squeezed into A's timeline, and a B that
+    covers only part of A is retimed onto that part. Cuts under ``min_cut_s`` are not made.
+    """
+    la = np.asarray(la, dtype=np.float64)
+    lb = np.asarray(lb, dtype=np.float64)
+    a0, a1, b0, b1 = 0, n_a - 1, 0, n_b - 1
+    if la.size == 0:
+        return a0, a1, b0, b1
+    if la.size >= 2 and la[-1] > la[0] and lb[-1] > lb[0]:
+        s = (lb[-1] - lb[0]) / (la[-1] - la[0])  # B frames per A frame
+    else:
+        s = frame_time_a_s / frame_time_b_s
+    lead_b = lb[0] - la[0] * s  # B frames before what A's lead needs
+    if lead_b * frame_time_b_s > min_cut_s:
+        b0 = int(np.floor(lead_b))
+    elif -lead_b * frame_time_b_s > min_cut_s:
+        a0 = int(np.floor(la[0] - lb[0] / s))
+    tail_b = (n_b - 1 - lb[-1]) - (n_a - 1 - la[-1]) * s
+    if tail_b * frame_time_b_s > min_cut_s:
+        b1 = int(np.ceil(n_b - 1 - tail_b))
+    elif -tail_b * frame_time_b_s > min_cut_s:
+        a1 = int(np.ceil(la[-1] + (n_b - 1 - lb[-1]) / s))
+    a0, b0 = max(a0, 0), max(b0, 0)
+    a1, b1 = min(a1, n_a - 1), min(b1, n_b - 1)
+    return a0, a1, b0, b1

@@ -26,11 +26,13 @@ from pipeline.body import LandmarkError
 from pipeline.bvh import BVHWarning, format_bvh, read_bvh
 from pipeline.config import Config
 from pipeline.kinematics import ClipKinematics, clip_kinematics
-from pipeline.landmarks import LandmarkResult
+from pipeline.landmarks import LandmarkResult, LandmarkWarning
+from pipeline.landmarks.correspondence import CorrespondenceOptions, match_events
+from pipeline.landmarks.events import ClipEvents, detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.landmarks.manual import landmarks_for, load_manual_landmarks
 from pipeline.landmarks.selection import select_landmarks
-from pipeline.match import MatchResult, match_curves
+from pipeline.match import MatchResult, free_end_span, match_curves, speed_report
 from pipeline.metrics import guess_unit
 from pipeline.motion import Motion
 from pipeline.retime import retime, warp_table, warp_table_bytes
@@ -109,15 +111,25 @@ def detect_pair(a: Motion, b: Motion, cfg: Config, kinematics: tuple[ClipKinemat
 def pair_landmarks(
     a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, cfg: Config,
     detected: tuple[LandmarkResult, LandmarkResult] | None = None,
+    events: tuple[ClipEvents, ClipEvents] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Matched landmarks of a pair in curve frames (stage 3), and a record of what was found and chosen.
 
     ``detected`` is :func:`detect_pair`'s result if the caller has it (else it is computed); the events are
-    expressed in the frames of the curves, which may have dropped a leading T-pose frame.
+    expressed in the frames of the curves, which may have dropped a leading T-pose frame. ``select: matched``
+    pairs the clips' ``events`` (:func:`pipeline.landmarks.events.detect_events`) by :func:`matched_landmarks`.
     """
     lm = cfg.landmarks
     if lm.source == "none":
         return np.empty(0), np.empty(0), {"source": "none"}
+    if lm.select == "matched":
+        if lm.source != "knees":
+            raise LandmarkError("landmarks.select: matched pairs detected events; it needs landmarks.source: knees "
+                                "(use first:K or all with manual landmarks)")
+        if events is None:
+            options = LandmarkOptions.from_config(lm, cfg.unroll)
+            events = detect_events(a, options), detect_events(b, options)
+        return matched_landmarks(ca, cb, cfg, events)
     found = []
     for res, curve in zip(detected or detect_pair(a, b, cfg), (ca, cb), strict=True):
         frames = res.curve_frames(curve.first_frame, curve.n_frames)
@@ -130,6 +142,59 @@ def pair_landmarks(
         "rejected": [len(found[0].rejected), len(found[1].rejected)],
     }
     return sel.frames_a, sel.frames_b, record
+
+
+#: Node cap of the landmark-free warp that predicts the events' times (a tenth of a second at 120 fps is a dozen
+#: frames: a coarse grid predicts well enough, at a few per cent of a retime's cost).
+PREDICT_NODES = 240
+
+
+def landmark_free_warp(ca: JointCurve, cb: JointCurve, cfg: Config) -> MatchResult:
+    """The elastic-reparam warp (no landmarks) on a coarse grid without refinement: the correspondence's clock."""
+    mc = cfg.match.model_copy(update={
+        "max_nodes": min(cfg.match.max_nodes, PREDICT_NODES), "ends": "fixed",
+        "refine": cfg.match.refine.model_copy(update={"enabled": False})})
+    return match_curves(ca.matching_values, cb.matching_values, [], [], mc, frame_time_a_s=ca.frame_time_s,
+                        frame_time_b_s=cb.frame_time_s, use_landmarks=False)
+
+
+def matched_landmarks(ca: JointCurve, cb: JointCurve, cfg: Config, events: tuple[ClipEvents, ClipEvents]
+                      ) -> tuple[np.ndarray, np.ndarray, dict]:
+    """``select: matched``: the pairs of a monotone alignment of A's and B's events (costs from kind, features and
+    the landmark-free warp's timing; :mod:`pipeline.landmarks.correspondence`), in curve frames, and the record
+    (every pair, every unmatched event and why). No event in a clip: landmark-free matching, with a warning."""
+    ev = []
+    for clip_events, curve in zip(events, (ca, cb), strict=True):
+        inside = [e.shifted(curve.first_frame, curve.frame_time_s) for e in clip_events.events]
+        ev.append([e for e in inside if 0 <= e.frame <= curve.n_frames - 1])
+    record: dict = {"source": "knees", "select": "matched",
+                    "events": [events[0].counts(), events[1].counts()],
+                    "rejected": [len(events[0].rejected), len(events[1].rejected)]}
+    opts = CorrespondenceOptions()
+    if not any(e.kind in opts.kinds for e in ev[0]) or not any(e.kind in opts.kinds for e in ev[1]):
+        names = [c.source or n for c, n in ((ca, "clip A"), (cb, "clip B"))]
+        empty = [n for n, e in zip(names, ev, strict=True) if not any(x.kind in opts.kinds for x in e)]
+        warnings.warn(f"select: matched: no event in {' and '.join(empty)}: landmark-free matching "
+                      "(elastic-reparam)", LandmarkWarning, stacklevel=3)
+        record.update({"found": [len(ev[0]), len(ev[1])], "matched": 0, "a_frames": [], "b_frames": [],
+                       "fallback": "no events: landmark-free matching"})
+        return np.empty(0), np.empty(0), record
+    clock = landmark_free_warp(ca, cb, cfg)
+    dta, dtb = ca.frame_time_s, cb.frame_time_s
+
+    def predict_b_s(t_a: float) -> float:
+        fa = t_a / dta - ca.first_frame
+        return float((clock.warp_frames(np.array([fa]))[0] + cb.first_frame) * dtb)
+
+    em = match_events(ev[0], ev[1], predict_b_s, opts)
+    fa, fb = em.frames()
+    record.update({
+        "found": [len(em.events_a), len(em.events_b)], "matched": len(em.pairs),
+        "unmatched": [len(em.unmatched_a), len(em.unmatched_b)],
+        "a_frames": [float(x) for x in fa], "b_frames": [float(x) for x in fb],
+        "correspondence": em.record(),
+    })
+    return fa, fb, record
 
 
 def with_knee_signal(
@@ -166,13 +231,40 @@ def landmark_stage(
     a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, cfg: Config,
     kinematics: tuple[ClipKinematics, ClipKinematics] | None = None,
 ) -> tuple[JointCurve, JointCurve, np.ndarray, np.ndarray, dict]:
-    """Stage 3 for a pair: one detection (:func:`detect_pair`, with the clips' ``kinematics`` if given) for the
-    matched landmarks (:func:`pair_landmarks`) and the knee-signal channel (:func:`with_knee_signal`); returns
+    """Stage 3 for a pair: one detection (:func:`detect_pair`, or every event with ``select: matched``; with the
+    clips' ``kinematics`` if given) for the knee-signal and turn channels (:func:`with_knee_signal`,
+    :func:`with_turn_rate`) and the matched landmarks (:func:`pair_landmarks`); returns
     ``(ca, cb, la, lb, record)``."""
-    detected = detect_pair(a, b, cfg, kinematics)
-    la, lb, record = pair_landmarks(a, b, ca, cb, cfg, detected)
+    lm = cfg.landmarks
+    events = None
+    if lm.select == "matched" and lm.source == "knees":
+        options = LandmarkOptions.from_config(lm, cfg.unroll)
+        kin_a, kin_b = kinematics if kinematics is not None else (None, None)
+        events = detect_events(a, options, kinematics=kin_a), detect_events(b, options, kinematics=kin_b)
+        detected = events[0].knees, events[1].knees
+    else:
+        detected = detect_pair(a, b, cfg, kinematics)
     ca, cb = with_knee_signal(a, b, ca, cb, cfg, detected)
+    ca, cb = with_turn_rate(ca, cb, cfg, events)
+    la, lb, record = pair_landmarks(a, b, ca, cb, cfg, detected, events)
     return ca, cb, la, lb, record
+
+
+def with_turn_rate(ca: JointCurve, cb: JointCurve, cfg: Config,
+                   events: tuple[ClipEvents, ClipEvents] | None) -> tuple[JointCurve, JointCurve]:
+    """The curves with ``match.turn_weight`` times the facing heading rate (radians per second) appended to their
+    matching values, so that the data term lines turns up; weight 0 (the default) returns them unchanged."""
+    w = cfg.match.turn_weight
+    if w == 0:
+        return ca, cb
+    if events is None:
+        raise LandmarkError("match.turn_weight needs the events (landmarks.select: matched, source: knees)")
+    out = []
+    for curve, ev in zip((ca, cb), events, strict=True):
+        rate = np.radians(np.nan_to_num(ev.heading_rate_deg_s))
+        r = rate[curve.first_frame:curve.first_frame + curve.n_frames]
+        out.append(replace(curve, matching_values=np.column_stack([curve.matching_values, w * r])))
+    return out[0], out[1]
 
 
 def _check_units(a: Motion, b: Motion, cfg: Config) -> float:
@@ -273,29 +365,47 @@ def retime_job(
     times["landmarks"] = time.perf_counter() - t
     say("match")
     t = time.perf_counter()
+    span = (0, ca.n_frames - 1, 0, cb.n_frames - 1)
+    if cfg.match.ends == "free" and la.size:
+        span = free_end_span(la, lb, ca.n_frames, cb.n_frames, ca.frame_time_s, cb.frame_time_s)
+    a0, a1, b0, b1 = span
     m = match_curves(
-        ca.matching_values, cb.matching_values, la, lb, cfg.match,
+        ca.matching_values[a0:a1 + 1], cb.matching_values[b0:b1 + 1], la - a0, lb - b0, cfg.match,
         frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s, joint_shares=joint_energy_shares(ca),
         use_landmarks=cfg.landmarks.source != "none",
     )
     times["match"] = time.perf_counter() - t
     say("retime")
     t = time.perf_counter()
-    warp = m.warp_frames(np.arange(ca.n_frames, dtype=np.float64))
-    keep = crop_curve_frames(ca, start_s, end_s) if (start_s, end_s) != (None, None) else None
-    if keep is not None:
-        warp = warp[keep]
+    speed = speed_report(m, cfg.match.max_speed_ratio)
+    frames = np.arange(a0, a1 + 1)
+    if (start_s, end_s) != (None, None):
+        frames = np.intersect1d(frames, crop_curve_frames(ca, start_s, end_s))
+        if frames.size < 2:
+            raise ValueError(f"--start/--end keep {frames.size} frame(s) of the matched span (A frames "
+                             f"{a0 + ca.first_frame}-{a1 + ca.first_frame}); need at least 2")
+    warp = m.warp_frames((frames - a0).astype(np.float64)) + b0
     out = retime(trimmed(b, cb), warp, ca.frame_time_s)
-    a_frames = (keep if keep is not None else np.arange(ca.n_frames)) + ca.first_frame
+    a_frames = frames + ca.first_frame
     times["retime"] = time.perf_counter() - t
+    summary = m.summary()
+    summary["landmarks_a_frames"] = [x + a0 for x in summary["landmarks_a_frames"]]
+    summary["landmarks_b_frames"] = [x + b0 for x in summary["landmarks_b_frames"]]
     record = {
         "reference": str(a.source), "clip": str(b.source),
         "frames_in": b.n_frames, "frames_out": out.n_frames, "fps_out": 1.0 / ca.frame_time_s,
-        "landmarks": lm_record, "match": m.summary(),
+        "landmarks": lm_record, "match": summary,
         "joint_shares_top": dict(sorted(m.joint_shares.items(), key=lambda kv: -kv[1])[:5]),
         "crop_s": [start_s, end_s],
         # Frames unroll dropped at the start (a T-pose): the output starts at this frame of A.
         "first_frame": {"a": ca.first_frame, "b": cb.first_frame},
+        "ends": cfg.match.ends,
+        # The matched spans (inclusive, the clips' own frames): a free end cut the rest.
+        "span": {"a_frames": [a0 + ca.first_frame, a1 + ca.first_frame],
+                 "b_frames": [b0 + cb.first_frame, b1 + cb.first_frame],
+                 "a_s": [(a0 + ca.first_frame) * ca.frame_time_s, (a1 + ca.first_frame) * ca.frame_time_s],
+                 "b_s": [(b0 + cb.first_frame) * cb.frame_time_s, (b1 + cb.first_frame) * cb.frame_time_s]},
+        "speed": speed,
     }
     say("export")
     t = time.perf_counter()

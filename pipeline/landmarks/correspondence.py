@@ -1,0 +1,215 @@
+"""Stage 3 for a pair: which events of clip A go with which of clip B (``landmarks.select: matched``;
+docs/design.md section 6, "Correspondence"; issue #16).
+
+A monotone sequence alignment (a DP over the two time-sorted event sequences, as in edit distance): each event
+is either paired with one event of the other clip, or left unmatched at the price ``unmatched_cost``. Pairs
+keep the order of both sequences. The cost of pairing A's event ``i`` with B's event ``j`` is
+
+    c(i, j) = ((pred_b(t_a_i) - t_b_j) / time_scale_s)^2 + feature_weight * sum_k (log(x_a_ik / x_b_jk))^2
+
+where ``pred_b`` is B's time predicted for A's time by the landmark-free elastic warp (elastic-reparam) and the
+features are the events' amplitudes and durations (compared as ratios); events of different kinds or sides cannot
+be paired. A pair costing more than two unmatched events is never taken (leaving both is cheaper), so every pair
+is within ``time_scale_s * sqrt(2 * unmatched_cost)`` of its predicted time.
+
+:func:`align_events` solves the DP (O(n m)); :func:`brute_force_alignment` enumerates every monotone matching (the
+test of the DP). :func:`match_events` runs it on two clips' events and says, for each unmatched event, why.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.landmarks.events import Event
+
+__all__ = ["CorrespondenceOptions", "EventMatch", "align_events", "brute_force_alignment", "match_events",
+           "pair_cost"]
+
+
+@dataclass(frozen=True)
+class CorrespondenceOptions:
+    """Costs of the event alignment.
+
+    Attributes
+    ----------
+    time_scale_s : float
+        A pair whose B event is this far from its predicted time costs 1.
+    unmatched_cost : float
+        Price of leaving one event unmatched.
+    feature_weight : float
+        Weight of the squared log-ratios of the features.
+    kinds : tuple of str
+        The event kinds taking part (``start`` and ``stop`` are soft: the speed gate's transitions move with the
+        threshold, so they are left out by default).
+    """
+
+    time_scale_s: float = 0.15
+    unmatched_cost: float = 1.0
+    feature_weight: float = 0.5
+    kinds: tuple[str, ...] = ("knee", "lift", "turn")
+
+
+@dataclass
+class EventMatch:
+    """The alignment of two clips' events.
+
+    Attributes
+    ----------
+    pairs : list of (int, int)
+        Indices into ``events_a`` and ``events_b``, increasing in both.
+    cost : float
+        Total cost (pairs plus unmatched prices).
+    events_a, events_b : list of Event
+    unmatched_a, unmatched_b : list of (int, str)
+        Index and reason of each unmatched event.
+    pair_costs : list of float
+    """
+
+    pairs: list[tuple[int, int]]
+    cost: float
+    events_a: list[Event]
+    events_b: list[Event]
+    unmatched_a: list[tuple[int, str]] = field(default_factory=list)
+    unmatched_b: list[tuple[int, str]] = field(default_factory=list)
+    pair_costs: list[float] = field(default_factory=list)
+
+    def frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """The pairs' frames in A and in B (the landmarks of eq. 3.1)."""
+        fa = np.array([self.events_a[i].frame for i, _ in self.pairs], dtype=np.float64)
+        fb = np.array([self.events_b[j].frame for _, j in self.pairs], dtype=np.float64)
+        return fa, fb
+
+    def record(self) -> dict:
+        """JSON-ready: every pair, every unmatched event and why."""
+        def ev(e: Event) -> dict:
+            return {"kind": e.kind, "side": e.side, "frame": float(e.frame)}
+
+        return {
+            "pairs": [{"a": ev(self.events_a[i]), "b": ev(self.events_b[j]), "cost": float(c)}
+                      for (i, j), c in zip(self.pairs, self.pair_costs, strict=True)],
+            "unmatched_a": [{**ev(self.events_a[i]), "reason": r} for i, r in self.unmatched_a],
+            "unmatched_b": [{**ev(self.events_b[j]), "reason": r} for j, r in self.unmatched_b],
+            "cost": float(self.cost),
+        }
+
+
+def pair_cost(a: Event, b: Event, predicted_b_s: float, options: CorrespondenceOptions) -> float:
+    """Cost of pairing ``a`` with ``b`` (``inf`` for other kinds or sides); ``predicted_b_s``: B's time that the
+    landmark-free warp gives for ``a``'s time."""
+    if a.kind != b.kind or a.side != b.side:
+        return math.inf
+    c = ((predicted_b_s - b.time_s) / options.time_scale_s) ** 2
+    for k, xa in a.features.items():
+        xb = b.features.get(k)
+        if xb is not None and xa > 0 and xb > 0:
+            c += options.feature_weight * math.log(xa / xb) ** 2
+    return float(c)
+
+
+def align_events(cost: np.ndarray, unmatched_cost: float) -> tuple[list[tuple[int, int]], float]:
+    """Minimum-cost monotone alignment of two sequences given the pair costs ``cost (n, m)`` (inf: not allowed)
+    and a price per unmatched element; returns the pairs and the total cost."""
+    n, m = cost.shape
+    D = np.empty((n + 1, m + 1))
+    D[:, 0] = np.arange(n + 1) * unmatched_cost
+    D[0, :] = np.arange(m + 1) * unmatched_cost
+    move = np.zeros((n + 1, m + 1), dtype=np.int8)  # 0 pair, 1 skip A, 2 skip B
+    move[1:, 0] = 1
+    move[0, 1:] = 2
+    for i in range(1, n + 1):
+        for j in range(1, m + 1):
+            best, how = D[i - 1, j] + unmatched_cost, 1
+            if D[i, j - 1] + unmatched_cost < best:
+                best, how = D[i, j - 1] + unmatched_cost, 2
+            c = cost[i - 1, j - 1]
+            if D[i - 1, j - 1] + c < best:
+                best, how = D[i - 1, j - 1] + c, 0
+            D[i, j], move[i, j] = best, how
+    pairs = []
+    i, j = n, m
+    while i > 0 or j > 0:
+        how = move[i, j]
+        if how == 0:
+            pairs.append((i - 1, j - 1))
+            i, j = i - 1, j - 1
+        elif how == 1:
+            i -= 1
+        else:
+            j -= 1
+    return pairs[::-1], float(D[n, m])
+
+
+def brute_force_alignment(cost: np.ndarray, unmatched_cost: float) -> float:
+    """The minimum of :func:`align_events`'s objective over every monotone matching, by enumeration (tests)."""
+    n, m = cost.shape
+    best = (n + m) * unmatched_cost
+    for k in range(1, min(n, m) + 1):
+        for ia in itertools.combinations(range(n), k):
+            for jb in itertools.combinations(range(m), k):
+                c = sum(cost[i, j] for i, j in zip(ia, jb, strict=True)) + (n + m - 2 * k) * unmatched_cost
+                best = min(best, c)
+    return float(best)
+
+
+def match_events(events_a: Sequence[Event], events_b: Sequence[Event], predict_b_s: Callable[[float], float],
+                 options: CorrespondenceOptions | None = None) -> EventMatch:
+    """Align two clips' events (the kinds of ``options.kinds``); ``predict_b_s`` maps A's time (s) to B's by the
+    landmark-free warp."""
+    opts = options or CorrespondenceOptions()
+    ea = [e for e in events_a if e.kind in opts.kinds]
+    eb = [e for e in events_b if e.kind in opts.kinds]
+    pred = [predict_b_s(e.time_s) for e in ea]
+    cost = np.array([[pair_cost(a, b, p, opts) for b in eb] for a, p in zip(ea, pred, strict=True)],
+                    dtype=np.float64).reshape(len(ea), len(eb))
+    pairs, total = align_events(cost, opts.unmatched_cost)
+    # Pairs must be strictly increasing in both clips' frames (two events of one clip at the same frame, e.g. a
+    # lift peak on a knee crossing, would give a landmark interval of length 0): later duplicates are dropped.
+    kept: list[tuple[int, int]] = []
+    dropped: dict[str, set[int]] = {"a": set(), "b": set()}
+    for i, j in pairs:
+        if kept and (ea[i].frame <= ea[kept[-1][0]].frame + 1e-6 or eb[j].frame <= eb[kept[-1][1]].frame + 1e-6):
+            dropped["a"].add(i)
+            dropped["b"].add(j)
+            continue
+        kept.append((i, j))
+    paired_a = {i for i, _ in kept}
+    paired_b = {j for _, j in kept}
+    limit = opts.time_scale_s * math.sqrt(2 * opts.unmatched_cost)
+
+    def why_a(i: int) -> str:
+        if i in dropped["a"]:
+            return "paired at the same frame as an earlier pair"
+        same = [j for j, b in enumerate(eb) if b.kind == ea[i].kind and b.side == ea[i].side]
+        if not same:
+            return f"B has no {ea[i].kind} event of side {ea[i].side}"
+        j = min(same, key=lambda j: abs(eb[j].time_s - pred[i]))
+        gap = eb[j].time_s - pred[i]
+        if abs(gap) > limit:
+            return (f"nearest {ea[i].kind} event of B is {gap:+.3f} s from the predicted time (beyond "
+                    f"{limit:.3f} s)")
+        return "its candidates are paired with other events (order or features)"
+
+    def why_b(j: int) -> str:
+        if j in dropped["b"]:
+            return "paired at the same frame as an earlier pair"
+        same = [i for i, a in enumerate(ea) if a.kind == eb[j].kind and a.side == eb[j].side]
+        if not same:
+            return f"A has no {eb[j].kind} event of side {eb[j].side}"
+        i = min(same, key=lambda i: abs(pred[i] - eb[j].time_s))
+        gap = eb[j].time_s - pred[i]
+        if abs(gap) > limit:
+            return (f"nearest {eb[j].kind} event of A predicts {-gap:+.3f} s from it (beyond {limit:.3f} s; "
+                    "outside A's span?)")
+        return "its candidates are paired with other events (order or features)"
+
+    return EventMatch(
+        pairs=kept, cost=total, events_a=ea, events_b=eb,
+        unmatched_a=[(i, why_a(i)) for i in range(len(ea)) if i not in paired_a],
+        unmatched_b=[(j, why_b(j)) for j in range(len(eb)) if j not in paired_b],
+        pair_costs=[float(cost[i, j]) for i, j in kept],
+    )

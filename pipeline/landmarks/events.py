@@ -1,0 +1,294 @@
+"""Stage 3: the timed gait events of one clip (docs/design.md section 6, "Events"; issue #16).
+
+Four kinds, each event with a subframe time in the motion's frames, a side where it has one, and features:
+
+* ``knee`` - a knee crossing in either direction: the left knee passing the right going forward (side
+  ``left``: the left leg leads) is the paper's landmark (:mod:`pipeline.landmarks.knee_crossings`, same
+  hysteresis, speed gate and minimum period); the right knee passing the left (side ``right``) is the same rule
+  on ``-f``. A crossing is kept only while the leading leg swings: its foot is above the clip's ground by
+  ``swing_height_leg`` leg lengths or moves horizontally faster than ``swing_speed_leg_per_s`` (a simple height
+  and speed rule). Features: ``amplitude`` (the larger of the knee signal's extremes either side, leg lengths).
+* ``lift`` - a foot-lift peak: a local maximum of the higher foot's height above the ground beyond ``lift_leg``
+  leg lengths (an obstacle clearance), at subframe precision by a parabola through the three frames around it.
+  Side: the higher foot. Features: ``amplitude`` (leg lengths), ``duration`` (seconds above half of it).
+* ``turn`` - an interval where the facing heading turns faster than ``turn_deg_per_s`` for at least
+  ``turn_min_s``; the event is the rate-weighted centre of the interval. Side: ``left`` (counter-clockwise seen
+  from above) or ``right``. Features: ``amplitude`` (degrees turned), ``duration``.
+* ``start`` / ``stop`` - the speed gate's transitions (locomotion joint faster / slower than the landmarks'
+  ``min_speed_leg_per_s``), interpolated between frames, where the state before and after lasts at least
+  ``gate_min_s``.
+
+:func:`detect_events` returns a :class:`ClipEvents`; rejected knee crossings keep their reasons.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pipeline.body import facing_directions, facing_hips, find_knees, find_leg_joints, heading_angles
+from pipeline.kinematics import ClipKinematics, clip_kinematics
+from pipeline.landmarks import LandmarkResult, RejectedEvent
+from pipeline.landmarks.knee_crossings import LandmarkOptions, classify_crossings, detect_knee_crossings
+from pipeline.motion import Motion
+
+__all__ = ["EVENT_KINDS", "ClipEvents", "Event", "EventOptions", "detect_events"]
+
+#: Every event kind, in the order the JSON and the plot list them.
+EVENT_KINDS = ("knee", "lift", "turn", "start", "stop")
+
+
+@dataclass(frozen=True)
+class EventOptions:
+    """Thresholds of :func:`detect_events` beyond the knee crossings' (:class:`LandmarkOptions`).
+
+    Attributes
+    ----------
+    swing_height_leg : float
+        A foot this many leg lengths above its ground is in swing.
+    swing_speed_leg_per_s : float
+        A foot moving horizontally faster than this (leg lengths per second) is in swing.
+    lift_leg : float
+        Foot-lift peaks count above this many leg lengths (a normal step lifts the ankle about 0.1).
+    turn_deg_per_s : float
+        Turns: the facing heading's rate must exceed this (degrees per second).
+    turn_min_s : float
+        Minimum duration of a turn.
+    gate_min_s : float
+        Starts and stops: the state before and after lasts at least this long.
+    facing_smooth_s : float
+        Smoothing of the heading for turns (seconds; less than the knee crossings' 0.5 s, so that a turn on the
+        spot keeps its rate).
+    """
+
+    swing_height_leg: float = 0.04
+    swing_speed_leg_per_s: float = 0.6
+    lift_leg: float = 0.2
+    turn_deg_per_s: float = 45.0
+    turn_min_s: float = 0.2
+    gate_min_s: float = 0.3
+    facing_smooth_s: float = 0.15
+
+
+@dataclass(frozen=True)
+class Event:
+    """One timed event: kind, subframe frame (the motion's numbering), time, side (or None), features."""
+
+    kind: str
+    frame: float
+    time_s: float
+    side: str | None
+    features: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "frame": float(self.frame), "time_s": float(self.time_s), "side": self.side,
+                "features": {k: float(v) for k, v in self.features.items()}}
+
+    def shifted(self, frames: float, frame_time_s: float) -> Event:
+        """The event with its frame moved by ``-frames`` (e.g. into a curve that dropped a T-pose frame)."""
+        fr = self.frame - frames
+        return Event(self.kind, fr, self.time_s, self.side, dict(self.features))
+
+
+@dataclass
+class ClipEvents:
+    """Events of one clip, sorted by frame, and the signals they came from.
+
+    Attributes
+    ----------
+    events : list of Event
+    rejected : list of (side, RejectedEvent)
+        Knee crossings that are not events, and why.
+    knees : LandmarkResult
+        The paper's knee-crossing detection (left side), whose ``f``, ``speed`` and ``gate`` the events use.
+    foot_height : ndarray (frames, 2)
+        Left and right foot height above the clip's ground, leg lengths (NaN on excluded frames).
+    heading_rate_deg_s : ndarray (frames,)
+    """
+
+    events: list[Event]
+    rejected: list[tuple[str, RejectedEvent]]
+    knees: LandmarkResult
+    foot_height: np.ndarray
+    heading_rate_deg_s: np.ndarray
+    options: dict = field(default_factory=dict)
+
+    @property
+    def source(self) -> str | None:
+        return self.knees.source
+
+    @property
+    def frame_time_s(self) -> float:
+        return self.knees.frame_time_s
+
+    def of_kind(self, kind: str) -> list[Event]:
+        return [e for e in self.events if e.kind == kind]
+
+    def counts(self) -> dict[str, int]:
+        return {k: len(self.of_kind(k)) for k in EVENT_KINDS}
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "clip": self.source, "n_frames": self.knees.n_frames, "frame_time_s": self.frame_time_s,
+            "first_frame": self.knees.first_frame, "leg_length": float(self.knees.leg_length),
+            "counts": self.counts(), "events": [e.to_dict() for e in self.events],
+            "rejected": [{"kind": "knee", "side": s, "frame": r.frame, "time_s": r.time_s, "reason": r.reason}
+                         for s, r in self.rejected],
+            "options": dict(self.options),
+        }
+
+
+def _interp_at(x: np.ndarray, t: float) -> float:
+    i = int(np.clip(np.floor(t), 0, x.size - 2))
+    u = t - i
+    return float((1 - u) * x[i] + u * x[i + 1])
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Inclusive index ranges where ``mask`` is True."""
+    m = np.concatenate([[False], mask.astype(bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1, strict=True))
+
+
+def _knee_events(f: np.ndarray, speed: np.ndarray, leg: float, dt: float, lopts: LandmarkOptions,
+                 foot_h: np.ndarray, foot_v: np.ndarray, eopts: EventOptions, first: int
+                 ) -> tuple[list[Event], list[tuple[str, RejectedEvent]]]:
+    events: list[Event] = []
+    rejected: list[tuple[str, RejectedEvent]] = []
+    for side, sign, col in (("left", 1.0, 0), ("right", -1.0, 1)):
+        kept, rej = classify_crossings(sign * f, speed, leg, dt, lopts)
+        rejected += [(side, RejectedEvent(r.frame + first, (r.frame + first) * dt, r.reason)) for r in rej]
+        for t in kept:
+            h = _interp_at(foot_h[:, col], t)
+            v = _interp_at(foot_v[:, col], t)
+            if not (h > eopts.swing_height_leg or v > eopts.swing_speed_leg_per_s):
+                fr = t + first
+                rejected.append((side, RejectedEvent(
+                    float(fr), float(fr * dt),
+                    f"not in swing: the {side} foot is {h:.3f} leg lengths up and moves {v:.2f} leg lengths/s "
+                    f"(needs > {eopts.swing_height_leg:g} or > {eopts.swing_speed_leg_per_s:g})")))
+                continue
+            i = int(np.floor(t))
+            lo, hi = max(0, i - int(0.5 / dt)), min(f.size, i + int(0.5 / dt) + 2)
+            amp = float(np.nanmax(np.abs(f[lo:hi]))) / leg
+            events.append(Event("knee", float(t + first), float((t + first) * dt), side, {"amplitude": amp}))
+    return events, rejected
+
+
+def _lift_events(foot_h: np.ndarray, dt: float, eopts: EventOptions, first: int) -> list[Event]:
+    top = np.max(foot_h, axis=1)
+    out: list[Event] = []
+    n = top.size
+    for i in range(1, n - 1):
+        if not (top[i] > eopts.lift_leg and top[i] >= top[i - 1] and top[i] > top[i + 1]):
+            continue
+        y0, y1, y2 = top[i - 1], top[i], top[i + 1]
+        den = y0 - 2 * y1 + y2
+        off = 0.5 * (y0 - y2) / den if den < 0 else 0.0
+        t = i + float(np.clip(off, -0.5, 0.5))
+        half = 0.5 * y1
+        lo = i
+        while lo > 0 and top[lo - 1] > half:
+            lo -= 1
+        hi = i
+        while hi < n - 1 and top[hi + 1] > half:
+            hi += 1
+        # One peak per excursion above half height (a plateau's wobble is not a second clearance).
+        if out and out[-1].features["_lo"] == lo:
+            if y1 <= out[-1].features["amplitude"]:
+                continue
+            out.pop()
+        side = "left" if foot_h[i, 0] >= foot_h[i, 1] else "right"
+        out.append(Event("lift", float(t + first), float((t + first) * dt), side,
+                         {"amplitude": float(y1), "duration": float((hi - lo + 1) * dt), "_lo": float(lo)}))
+    return [Event(e.kind, e.frame, e.time_s, e.side, {k: v for k, v in e.features.items() if k != "_lo"})
+            for e in out]
+
+
+def _turn_events(rate_deg: np.ndarray, dt: float, eopts: EventOptions, first: int) -> list[Event]:
+    out: list[Event] = []
+    for sign, side in ((1.0, "left"), (-1.0, "right")):
+        r = sign * rate_deg
+        for lo, hi in _runs(r > eopts.turn_deg_per_s):
+            dur = (hi - lo + 1) * dt
+            if dur < eopts.turn_min_s:
+                continue
+            w = r[lo:hi + 1]
+            t = float(np.sum(w * np.arange(lo, hi + 1)) / np.sum(w))
+            out.append(Event("turn", t + first, (t + first) * dt, side,
+                             {"amplitude": float(np.sum(w) * dt), "duration": float(dur)}))
+    return out
+
+
+def _gate_events(speed: np.ndarray, threshold: float, dt: float, eopts: EventOptions, first: int) -> list[Event]:
+    gate = speed > threshold
+    out: list[Event] = []
+    runs = _runs(gate)
+    need = eopts.gate_min_s / dt
+    for lo, hi in runs:
+        if hi - lo + 1 < need:
+            continue
+        if lo > 0 and not np.any(gate[max(0, lo - int(need)):lo]):
+            a, b = speed[lo - 1], speed[lo]
+            t = lo - 1 + (threshold - a) / (b - a) if b != a else float(lo)
+            out.append(Event("start", t + first, (t + first) * dt, None, {}))
+        if hi < gate.size - 1 and not np.any(gate[hi + 1:hi + 1 + int(need)]):
+            a, b = speed[hi], speed[hi + 1]
+            t = hi + (a - threshold) / (a - b) if b != a else float(hi)
+            out.append(Event("stop", t + first, (t + first) * dt, None, {}))
+    return out
+
+
+def detect_events(motion: Motion, options: LandmarkOptions | None = None, event_options: EventOptions | None = None,
+                  kinematics: ClipKinematics | None = None) -> ClipEvents:
+    """Every event of a clip (see the module docstring), sorted by frame.
+
+    Raises what :func:`~pipeline.landmarks.knee_crossings.detect_knee_crossings` raises (no knees, too short).
+    """
+    lopts = options or LandmarkOptions()
+    eopts = event_options or EventOptions()
+    if kinematics is None:
+        kinematics = clip_kinematics(motion)
+    knees = detect_knee_crossings(motion, lopts, kinematics)
+    first, dt, leg = knees.first_frame, knees.frame_time_s, knees.leg_length
+    m = motion.with_values(motion.values[first:]) if first else motion
+    pos = kinematics.pose_from(first).positions
+    u = "XYZ".index(lopts.up_axis)
+    legs = find_leg_joints(m)
+    n = pos.shape[0]
+    foot_h = np.empty((n, 2))
+    foot_v = np.empty((n, 2))
+    for c, side in enumerate(("left", "right")):
+        joints = legs.foot(side)
+        heights = pos[:, joints, u]
+        ground = np.percentile(heights, 2.0, axis=0)
+        foot_h[:, c] = np.max(heights - ground[None, :], axis=1) / leg
+        p = pos[:, joints[-1]].copy()
+        p[:, u] = 0.0
+        foot_v[:, c] = np.linalg.norm(np.gradient(p, dt, axis=0), axis=1) / leg if n > 1 else 0.0
+    f = knees.f[first:]
+    speed = knees.speed[first:]
+    events, rejected = _knee_events(f, speed, leg, dt, lopts, foot_h, foot_v, eopts, first)
+    events += _lift_events(foot_h, dt, eopts, first)
+    lk, rk = find_knees(m.skeleton, lopts.left_knee, lopts.right_knee, source=m.source)
+    hips = facing_hips(m.skeleton, (lk, rk))
+    rate = np.zeros(n)
+    if hips is not None and n > 2:
+        fwd = facing_directions(pos, hips[0], hips[1], dt, lopts.up_axis, eopts.facing_smooth_s)
+        rate = np.degrees(np.gradient(heading_angles(fwd, lopts.up_axis), dt))
+        events += _turn_events(rate, dt, eopts, first)
+    if lopts.min_speed_leg_per_s > 0:
+        events += _gate_events(speed, lopts.min_speed_leg_per_s * leg, dt, eopts, first)
+    events.sort(key=lambda e: (e.frame, EVENT_KINDS.index(e.kind)))
+
+    def full(x: np.ndarray) -> np.ndarray:
+        if not first:
+            return x
+        return np.concatenate([np.full((first,) + x.shape[1:], np.nan), x])
+
+    opts = {k: getattr(eopts, k) for k in eopts.__dataclass_fields__}
+    return ClipEvents(events, rejected, knees, full(foot_h), full(rate), opts)
+

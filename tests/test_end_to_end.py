@@ -17,7 +17,7 @@ from shared_data import BANDAI, needs_bandai
 
 from pipeline.blend_curves import METHODS
 from pipeline.bvh import parse_bvh, read_bvh
-from pipeline.config import Config
+from pipeline.config import Config, load_config
 from pipeline.kinematics import forward_kinematics, skeleton_height
 from pipeline.motion import Motion
 from pipeline.retime import retime
@@ -287,7 +287,8 @@ def _horizontal_travel(m: Motion, joint: str) -> float:
 def test_bandai_normal_retimed_onto_tired_keeps_its_travel():
     normal = read_bvh(BANDAI / "dataset-1_walk_normal_001.bvh")
     tired = read_bvh(BANDAI / "dataset-1_walk_tired_001.bvh")
-    out = retime_job(tired, normal, Config())
+    # Whole clips (fixed ends): free ends would cut the part of tired beyond normal's last matched step.
+    out = retime_job(tired, normal, load_config(None, {"match": {"ends": "fixed"}}))
     assert out.motion.n_frames == tired.n_frames
     own = _horizontal_travel(normal, "Hips")
     got = _horizontal_travel(out.motion, "Hips")

@@ -46,7 +46,7 @@ def test_cropped_warp_table_is_numbered_in_a_file_frames(pair, tmp_path):
 
 def test_dropped_tpose_frame_shifts_the_table_back_to_file_frames(tmp_path):
     a, b = _walk(tpose_frame=True), _walk(cadence=95.0, fps=60.0, seed=2, tpose_frame=True)
-    res = retime_job(a, b, load_config(None, {"unroll": {"tpose": "drop"}}))
+    res = retime_job(a, b, load_config(None, {"unroll": {"tpose": "drop"}, "match": {"ends": "fixed"}}))
     table = _written_table(res, tmp_path)
     assert res.record["first_frame"] == {"a": 1, "b": 1}
     assert table["a_frame"][0] == 1 and table["a_frame"][-1] == a.n_frames - 1

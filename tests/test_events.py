@@ -5,14 +5,13 @@ import json
 
 import numpy as np
 import pytest
+from shared_data import SAMPLES
+from test_cli import cli
 
 from pipeline.bvh import read_bvh
 from pipeline.landmarks.events import EVENT_KINDS, EventOptions, _knee_events, detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.synth import GaitParams, generate
-from shared_data import SAMPLES
-
-from test_cli import cli
 
 
 def _in_contact(frame: float, intervals) -> bool:

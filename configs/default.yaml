@@ -41,7 +41,7 @@ match:
   ends: free                  # free (retime: B's extra steps before the first and after the last matched event
                               # are cut, and a B shorter than A covers only its part of A) | fixed (whole clips)
   max_speed_ratio: 2.5        # the sidecar records the warp's slope range; warn when B plays faster than this
-                              # (or slower than 1 / this) for longer than 0.1 s
+                              # (or slower than 1 / this) for longer than 0.25 s while B moves
   turn_weight: 0.0            # > 0: the heading rate (radians per second times this) joins the matched curves
   dp:
     stencil: 6                # M: moves (a, b) coprime, 1 <= a, b <= M (6: 23 moves, 7: 35, 10: 63)

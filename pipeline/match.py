@@ -239,7 +239,7 @@ def _energies(al: Alignment) -> dict:
 
 
 #: A stretch of the warp beyond ``match.max_speed_ratio`` shorter than this (seconds of A) is not reported.
-SPEED_STRETCH_MIN_S = 0.1
+SPEED_STRETCH_MIN_S = 0.25
 
 
 def _longest_run(mask: np.ndarray) -> tuple[int, int]:
@@ -255,20 +255,29 @@ def _longest_run(mask: np.ndarray) -> tuple[int, int]:
     return start, best
 
 
-def speed_report(match: MatchResult, max_speed_ratio: float, warn: bool = True) -> dict:
+def speed_report(match: MatchResult, max_speed_ratio: float, warn: bool = True,
+                 b_moving: np.ndarray | None = None, a_offset: int = 0) -> dict:
     """The warp's speed (B's seconds per A's second, per A frame step): its range and the longest stretches above
     ``max_speed_ratio`` and below its inverse (issue #16: no silent freezes or fast-forwards); warns when a
-    stretch lasts longer than :data:`SPEED_STRETCH_MIN_S`."""
+    stretch lasts longer than :data:`SPEED_STRETCH_MIN_S`.
+
+    ``b_moving`` (bool per B frame of the match): where B stands still its speed is invisible, and those steps
+    count in neither stretch (the range covers every step). ``a_offset``: added to the stretches' start frames (the
+    match's frame 0 in A's own numbering)."""
     n = match.n_frames_a
     w = match.warp_frames(np.arange(n, dtype=np.float64))
     speed = np.diff(w) * match.frame_time_b_s / match.frame_time_a_s
     dt = match.frame_time_a_s
+    seen = np.ones(speed.size, dtype=bool)
+    if b_moving is not None and speed.size:
+        mid = np.clip(np.round(0.5 * (w[:-1] + w[1:])).astype(int), 0, len(b_moving) - 1)
+        seen = np.asarray(b_moving, dtype=bool)[mid]
     out: dict = {"min": float(speed.min()) if speed.size else 1.0, "max": float(speed.max()) if speed.size else 1.0,
                  "max_speed_ratio": float(max_speed_ratio)}
-    for name, mask in (("fast", speed > max_speed_ratio), ("slow", speed < 1.0 / max_speed_ratio)):
+    for name, mask in (("fast", seen & (speed > max_speed_ratio)), ("slow", seen & (speed < 1.0 / max_speed_ratio))):
         start, length = _longest_run(mask)
         out[f"longest_{name}_s"] = float(length * dt)
-        out[f"longest_{name}_start_frame"] = int(start) if length else None
+        out[f"longest_{name}_start_frame"] = int(start) + a_offset if length else None
     if warn:
         for name, word, lim in (("fast", "faster", max_speed_ratio), ("slow", "slower", 1.0 / max_speed_ratio)):
             if out[f"longest_{name}_s"] > SPEED_STRETCH_MIN_S:
@@ -277,6 +286,18 @@ def speed_report(match: MatchResult, max_speed_ratio: float, warn: bool = True) 
                     f"{out[f'longest_{name}_start_frame']}; speed range {out['min']:.2f}-{out['max']:.2f}x): check "
                     "the landmarks, or use match.ends: free for clips of other lengths", UserWarning, stacklevel=3)
     return out
+
+
+def moving_frames(values: np.ndarray, frame_time_s: float, still_fraction: float = 0.1) -> np.ndarray:
+    """Frames of a curve ``(n, d)`` that move: the pose's rate (smoothed over 0.2 s) above ``still_fraction`` of
+    its median (bool per frame)."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.shape[0] < 2:
+        return np.ones(v.shape[0], dtype=bool)
+    rate = np.linalg.norm(np.gradient(v, axis=0), axis=1)
+    k = max(1, int(round(0.1 / frame_time_s)))
+    rate = np.convolve(np.pad(rate, k, mode="edge"), np.ones(2 * k + 1) / (2 * k + 1), mode="valid")
+    return rate > still_fraction * float(np.median(rate))
 
 
 #: Free ends cut less than this (seconds) from neither clip: a near miss is left to the warp.

@@ -32,7 +32,7 @@ from pipeline.landmarks.events import ClipEvents, detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.landmarks.manual import landmarks_for, load_manual_landmarks
 from pipeline.landmarks.selection import select_landmarks
-from pipeline.match import MatchResult, free_end_span, match_curves, speed_report
+from pipeline.match import MatchResult, free_end_span, match_curves, moving_frames, speed_report
 from pipeline.metrics import guess_unit
 from pipeline.motion import Motion
 from pipeline.retime import retime, warp_table, warp_table_bytes
@@ -171,9 +171,10 @@ def matched_landmarks(ca: JointCurve, cb: JointCurve, cfg: Config, events: tuple
                     "events": [events[0].counts(), events[1].counts()],
                     "rejected": [len(events[0].rejected), len(events[1].rejected)]}
     opts = CorrespondenceOptions()
-    if not any(e.kind in opts.kinds for e in ev[0]) or not any(e.kind in opts.kinds for e in ev[1]):
+    lk = opts.landmark_kinds
+    if not any(e.kind in lk for e in ev[0]) or not any(e.kind in lk for e in ev[1]):
         names = [c.source or n for c, n in ((ca, "clip A"), (cb, "clip B"))]
-        empty = [n for n, e in zip(names, ev, strict=True) if not any(x.kind in opts.kinds for x in e)]
+        empty = [n for n, e in zip(names, ev, strict=True) if not any(x.kind in lk for x in e)]
         warnings.warn(f"select: matched: no event in {' and '.join(empty)}: landmark-free matching "
                       "(elastic-reparam)", LandmarkWarning, stacklevel=3)
         record.update({"found": [len(ev[0]), len(ev[1])], "matched": 0, "a_frames": [], "b_frames": [],
@@ -186,10 +187,11 @@ def matched_landmarks(ca: JointCurve, cb: JointCurve, cfg: Config, events: tuple
         fa = t_a / dta - ca.first_frame
         return float((clock.warp_frames(np.array([fa]))[0] + cb.first_frame) * dtb)
 
-    em = match_events(ev[0], ev[1], predict_b_s, opts)
-    fa, fb = em.frames()
+    em = match_events(ev[0], ev[1], predict_b_s, opts, free_ends=cfg.match.ends == "free",
+                      max_rate=cfg.match.max_speed_ratio)
+    fa, fb = em.frames(opts.landmark_kinds)
     record.update({
-        "found": [len(em.events_a), len(em.events_b)], "matched": len(em.pairs),
+        "found": [len(em.events_a), len(em.events_b)], "matched": len(em.pairs), "landmarks": int(fa.size),
         "unmatched": [len(em.unmatched_a), len(em.unmatched_b)],
         "a_frames": [float(x) for x in fa], "b_frames": [float(x) for x in fb],
         "correspondence": em.record(),
@@ -377,7 +379,8 @@ def retime_job(
     times["match"] = time.perf_counter() - t
     say("retime")
     t = time.perf_counter()
-    speed = speed_report(m, cfg.match.max_speed_ratio)
+    speed = speed_report(m, cfg.match.max_speed_ratio,
+                         b_moving=moving_frames(cb.values[b0:b1 + 1], cb.frame_time_s), a_offset=a0 + ca.first_frame)
     frames = np.arange(a0, a1 + 1)
     if (start_s, end_s) != (None, None):
         frames = np.intersect1d(frames, crop_curve_frames(ca, start_s, end_s))

@@ -18,16 +18,19 @@ import pytest
 from click.testing import CliRunner
 from shared_data import synth_clip
 
-from pipeline.batch import STATE_NAME, BatchError, run_batch
+from pipeline.batch import STATE_NAME, BatchError, format_table, run_batch
 from pipeline.bvh import read_bvh
 from pipeline.cli import main
-from pipeline.config import Config
+from pipeline.config import Config, load_config
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.landmarks.manual import landmarks_for
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "pipeline.cli"]  # run from ROOT: this checkout's package
 CFG = Config()
+#: The paper's landmarks (the first three knee crossings) with whole clips: the skip rule and its partial / crop
+#: modes.
+CFG_FIRST3 = load_config(None, {"landmarks": {"select": "first:3"}, "match": {"ends": "fixed"}})
 
 
 def _good_tree(root: Path, n: int = 3) -> Path:
@@ -80,10 +83,14 @@ def test_bad_clips_are_reported_and_the_others_done(tmp_path, reference):
     n_ref = landmarks_for(read_bvh(reference), LandmarkOptions.from_config(CFG.landmarks, CFG.unroll)).n_events
     n_six = landmarks_for(read_bvh(src / "six_steps.bvh"), LandmarkOptions.from_config(CFG.landmarks)).n_events
     assert n_six != n_ref
-    assert six["status"] == "skipped" and f"{n_six} in the clip, {n_ref} in the reference" in six["reason"]
+    # The default (select: matched, free ends) retimes it over the common part, and says so.
+    assert six["status"] == "done" and six["mode"] == "common part"
+    assert f"{n_six} in the clip, {n_ref} in the reference" in six["reason"] and "common part" in six["reason"]
+    assert six["events_matched"] >= 2 * n_ref - 1 and six["events_unmatched"] >= 2 * (n_six - n_ref) - 1
     # Outputs exist for the good clips only; the BVH is the reference's length at its rate.
     names = sorted(_files(out))
-    assert names == ["clip00.bvh", "clip00.bvh.json", "walks/clip01.bvh", "walks/clip01.bvh.json"]
+    assert names == ["clip00.bvh", "clip00.bvh.json", "six_steps.bvh", "six_steps.bvh.json", "walks/clip01.bvh",
+                     "walks/clip01.bvh.json"]
     out_motion = read_bvh(out / "walks" / "clip01.bvh")
     ref_motion = read_bvh(reference)
     assert out_motion.n_frames == ref_motion.n_frames
@@ -98,7 +105,7 @@ def test_bad_clips_are_reported_and_the_others_done(tmp_path, reference):
     assert int(table["walks/clip01.bvh"]["frames_in"]) == src_frames
     assert int(table["walks/clip01.bvh"]["frames_out"]) == ref_motion.n_frames
     assert float(table["walks/clip01.bvh"]["residual_max_ms"]) < 1000 * ref_motion.frame_time_s
-    assert json.loads((out / "summary.json").read_text())["counts"] == {"done": 2, "failed": 2, "skipped": 1}
+    assert json.loads((out / "summary.json").read_text())["counts"] == {"done": 3, "failed": 2}
 
 
 def test_executors_give_byte_identical_outputs(tmp_path, reference, cluster):
@@ -255,9 +262,9 @@ def test_count_mismatch_partial_and_crop(tmp_path, reference, mode):
     src = tmp_path / "in"
     synth_clip(src / "long.bvh", n_steps=8, cadence=100.0, seed=3)
     out = tmp_path / mode
-    skipped = run_batch(reference, src, tmp_path / "skip", CFG, executor="serial")
+    skipped = run_batch(reference, src, tmp_path / "skip", CFG_FIRST3, executor="serial")
     assert skipped.rows[0]["status"] == "skipped"
-    res = run_batch(reference, src, out, CFG, executor="serial", mode=mode)
+    res = run_batch(reference, src, out, CFG_FIRST3, executor="serial", mode=mode)
     row = res.rows[0]
     assert row["status"] == "done" and row["mode"] == mode, row
     ref = read_bvh(reference)
@@ -279,6 +286,24 @@ def test_count_mismatch_partial_and_crop(tmp_path, reference, mode):
     assert n >= len(expect) - 1 >= 1
     k = int(np.argmin(np.abs(got[0] - expect)))
     assert np.max(np.abs(got[:n - k] - expect[k:n])) < 1.5 * ref.frame_time_s
+
+
+def test_count_mismatch_is_retimed_over_the_common_part_by_default(tmp_path, reference):
+    src = tmp_path / "in"
+    synth_clip(src / "long.bvh", n_steps=8, cadence=100.0, seed=3)
+    res = run_batch(reference, src, tmp_path / "out", CFG, executor="serial")
+    row = res.rows[0]
+    assert row["status"] == "done" and row["mode"] == "common part" and "common part" in row["reason"], row
+    ref = read_bvh(reference)
+    span = row["span"]
+    assert span["a_frames"] == [0, ref.n_frames - 1]  # the longer clip covers the reference
+    assert row["frames_out"] == ref.n_frames and row["events_unmatched"] >= 1
+    # The knee crossings of the output land on the reference's (within a frame), found independently.
+    # (B walks on where the reference stops: its next step may begin inside the reference's tail.)
+    ref_ev, got = _events(ref), _events(read_bvh(tmp_path / "out" / "long.bvh"))
+    assert len(got) >= len(ref_ev)
+    assert np.max(np.abs(got[:len(ref_ev)] - ref_ev)) < ref.frame_time_s
+    assert "m" in format_table(res).splitlines()[1]
 
 
 def test_bench_quick_figures(tmp_path):

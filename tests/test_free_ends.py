@@ -26,52 +26,60 @@ def test_free_end_span_cuts_the_longer_lead_and_tail():
 
 @pytest.fixture(scope="module")
 def extra_steps():
-    a, ta = generate(GaitParams(n_steps=8, fps=30.0, start_frames=8, stop_frames=8, seed=1))
+    """A: steps 2-9 of a 13-step walk B (cut from it: frame k of A is frame f0 + k of B, the analytic truth), so B
+    has 2 extra steps before A's and 3 after."""
     b, tb = generate(GaitParams(n_steps=13, fps=30.0, start_frames=8, stop_frames=8, seed=2, cadence=100.0))
+    kb = tb["knee_crossings_frame"]  # B's left crossings: steps 0, 2, 4, ...
+    f0 = int(0.5 * (kb[0] + kb[1])) + 3  # after step 1's crossing, before step 2's
+    f1 = int(0.5 * (kb[4] + kb[5]))  # after step 9's crossing (kb[4] is step 8's), before step 10's
+    a = b.with_values(b.values[f0:f1 + 1])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = retime_job(a, b, load_config(None))
-    return a, ta, b, tb, res
+    return a, b, f0, f1, res
 
 
 def test_extra_steps_before_and_after_are_cut_and_crossings_match_within_half_a_frame(extra_steps):
-    a, ta, b, tb, res = extra_steps
+    a, b, f0, f1, res = extra_steps
     rec = res.record
     b0, b1 = rec["span"]["b_frames"]
-    # B's left crossings: steps 0, 2, 4, ...; its step 2 is A's step 0, its last 3 steps are extra.
-    kb = tb["knee_crossings_frame"]
-    pairs = rec["landmarks"]["correspondence"]["pairs"]
-    assert kb[0] < b0 < kb[1]  # the two extra steps before are cut
-    assert pairs[-1]["b"]["frame"] < b1 <= kb[-2] + 1 < b.n_frames - 30  # and the three after
+    assert abs(b0 - f0) <= 2 and abs(b1 - f1) <= 2, (b0, b1, f0, f1)  # the extra steps are cut
     assert rec["span"]["a_frames"] == [0, a.n_frames - 1] and res.motion.n_frames == a.n_frames
-    left_b = [p["b"]["frame"] for p in pairs if p["a"]["side"] == "left"]
-    np.testing.assert_allclose(left_b, kb[1:1 + len(left_b)], atol=0.5)
-    assert len(rec["landmarks"]["correspondence"]["unmatched_b"]) == 5  # 2 extra steps before, 3 after
-    assert max(abs(x) for x in rec["match"]["residual_frames"]) < 0.5
-    # On the output: every knee crossing of A has one of the retimed B within half a frame.
+    pairs = [p for p in rec["landmarks"]["correspondence"]["pairs"] if p["a"]["kind"] == "knee"]
+    assert len(pairs) >= 7
+    err = [abs(p["b"]["frame"] - (p["a"]["frame"] + f0)) for p in pairs]
+    print(f"\nmatched knee crossings vs the truth: max {max(err):.3f} frames; span of B {b0}-{b1} (truth {f0}-{f1})")
+    assert max(err) < 0.5
+    unmatched = [u for u in rec["landmarks"]["correspondence"]["unmatched_b"] if u["kind"] == "knee"]
+    assert len(unmatched) >= 4  # B's crossings outside A: 2 steps before, 3 after (the last may be rejected)
+    # The retimed B: every knee crossing of A has one of the output within half a frame.
     ka = [e.frame for e in detect_events(a).of_kind("knee")]
     ko = [e.frame for e in detect_events(res.motion).of_kind("knee")]
     worst = max(min(abs(x - y) for y in ko) for x in ka)
-    print(f"\nworst crossing of the retimed B vs A: {worst:.3f} frames (30 fps); span of B {b0}-{b1}")
+    print(f"worst crossing of the retimed B vs A: {worst:.3f} frames (30 fps)")
     assert worst < 0.5
 
 
 def test_the_sidecar_records_the_warps_speed(extra_steps):
-    a, ta, *_, res = extra_steps
+    *_, res = extra_steps
     sp = res.record["speed"]
-    assert 0 < sp["min"] <= sp["max"] and sp["max_speed_ratio"] == 2.5
-    # Within A's walk B plays at its own pace: the only slow stretch is where A stops and stands while B
-    # (cut mid-walk) is slowed to a stand, and the fast one no longer than the warned 0.1 s.
-    assert sp["longest_fast_s"] <= 0.1
-    if sp["longest_slow_s"] > 0.1:
-        assert sp["longest_slow_start_frame"] > ta["knee_crossings_frame"][-1]
+    assert sp["max_speed_ratio"] == 2.5
+    # A is a part of B: B plays at about its own pace (the span's edges within a frame of the truth), no stretch
+    # beyond the limits.
+    assert 0.5 < sp["min"] <= sp["max"] < 2.0 and sp["longest_fast_s"] == sp["longest_slow_s"] == 0.0
 
 
 def test_a_fast_forward_is_warned_about():
-    a, _ = generate(GaitParams(n_steps=10, fps=30.0, start_frames=8, stop_frames=8))
-    b, _ = generate(GaitParams(n_steps=3, fps=30.0, start_frames=8, stop_frames=8))
+    # A short take (two steps, no standing) onto a longer reference, whole clips: stretched over all of A.
+    a, _ = generate(GaitParams(n_steps=6, fps=30.0, start_frames=8, stop_frames=8))
+    b, _ = generate(GaitParams(n_steps=2, fps=30.0, start_frames=0, stop_frames=0, cadence=130.0))
     cfg = load_config(None, {"landmarks": {"select": "first:3"}, "match": {"ends": "fixed"}})
-    with pytest.warns(UserWarning, match="plays B (faster|slower)"):
+    with pytest.warns(UserWarning, match="plays B slower"):
         res = retime_job(a, b, cfg)
-    sp = res.record["speed"]
-    assert sp["longest_fast_s"] > 0.1 or sp["longest_slow_s"] > 0.1
+    assert res.record["speed"]["longest_slow_s"] > 0.25
+    # Free ends: B covers only its part of A, at a plausible speed.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        free = retime_job(a, b, load_config(None))
+    a0, a1 = free.record["span"]["a_frames"]
+    assert (a1 - a0 + 1) < 1.5 * b.n_frames and free.record["speed"]["longest_slow_s"] <= 0.25

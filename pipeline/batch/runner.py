@@ -15,9 +15,16 @@ flight, so memory does not grow with the folder. A clip that fails, or whose wor
 
 Skip rule and modes
 -------------------
-A clip whose knee-crossing count differs from the reference's is *skipped* with that reason, unless
+With ``landmarks.select: matched`` (the default) and ``match.ends: free`` (the default) a clip whose
+knee-crossing count differs from the reference's is retimed over its common part: the events of both clips are
+paired (:mod:`pipeline.landmarks.correspondence`) and free ends (:func:`pipeline.match.free_end_span`) cut what
+only one clip has; the row's ``mode`` is ``common part`` and its reason says so, and the columns
+``events_reference``, ``events_clip``, ``events_matched`` and ``events_unmatched`` count the events. ``partial``
+with ``select: matched`` does the same with fixed ends configured. Otherwise (``select: first:K`` and the like, or
+``match.ends: fixed`` without ``--partial``) such a clip is *skipped* with that reason, unless
 
-* ``partial`` ("free end"): with ``n = min(nA, nB)`` common landmarks, both clips keep their start and are cut
+* ``partial`` ("free end", for ``select`` other than ``matched``): with ``n = min(nA, nB)`` common landmarks, both
+  clips keep their start and are cut
   after their ``n``-th landmark plus a common tail: ``tail = min(tail_A, r tail_B)`` seconds of reference time,
   where ``tail_X`` is the time to the clip's end, or half the time to its next (unmatched) landmark, and
   ``r = (thetaA_n - thetaA_1) / (thetaB_n - thetaB_1)`` (seconds of A per second of B; 1 when n = 1) extrapolates

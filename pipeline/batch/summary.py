@@ -22,7 +22,8 @@ SUMMARY_CSV = "summary.csv"
 
 CSV_COLUMNS = (
     "clip", "output", "status", "reason", "mode", "frames_in", "frames_out", "landmarks_reference",
-    "landmarks_clip", "landmarks_matched", "energy_total", "energy_data", "energy_landmark", "residual_max_ms",
+    "landmarks_clip", "landmarks_matched", "events_reference", "events_clip", "events_matched", "events_unmatched",
+    "energy_total", "energy_data", "energy_landmark", "residual_max_ms",
     "seconds",
 )
 
@@ -79,13 +80,20 @@ def write_summary(result: BatchResult) -> None:
 
 def format_table(result: BatchResult, max_rows: int = 40) -> str:
     """A short text table: one line per clip (the first ``max_rows``), then the counts."""
-    lines = [f"{'clip':<36} {'status':<9} {'frames':>11} {'lm':>5} {'res ms':>7} {'s':>6}  reason"]
+    lines = [f"{'clip':<36} {'status':<9} {'frames':>11} {'events':>11} {'res ms':>7} {'s':>6}  reason"]
     for r in result.rows[:max_rows]:
         frames = f"{r.get('frames_in', '')}->{r.get('frames_out', '')}" if r.get("frames_out") is not None else ""
-        lm = "" if r.get("landmarks_clip") is None else f"{r.get('landmarks_clip')}/{r.get('landmarks_reference')}"
+        # Events of the clip and the reference, and how many pairs the matching used ("12/10 m9"), or the knee
+        # crossings found and the landmarks used ("15/15 u3").
+        if r.get("events_matched") is not None:
+            lm = f"{r.get('events_clip')}/{r.get('events_reference')} m{r['events_matched']}"
+        elif r.get("landmarks_clip") is not None:
+            lm = f"{r.get('landmarks_clip')}/{r.get('landmarks_reference')} u{r.get('landmarks_matched') or 0}"
+        else:
+            lm = ""
         res = "" if r.get("residual_max_ms") is None else f"{r['residual_max_ms']:.2f}"
         sec = "" if r.get("seconds") is None else f"{r['seconds']:.2f}"
-        lines.append(f"{r['clip'][:36]:<36} {r['status']:<9} {frames:>11} {lm:>5} {res:>7} {sec:>6}  "
+        lines.append(f"{r['clip'][:36]:<36} {r['status']:<9} {frames:>11} {lm:>11} {res:>7} {sec:>6}  "
                      f"{(r.get('reason') or '')[:70]}")
     if len(result.rows) > max_rows:
         lines.append(f"... {len(result.rows) - max_rows} more in summary.csv")

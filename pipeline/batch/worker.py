@@ -121,11 +121,19 @@ def crop_spans(ea, eb, n_a: int, n_b: int, dt_a: float, dt_b: float, mode: Mode)
 def _row_from_record(record: dict) -> dict[str, Any]:
     m = record["match"]
     res = [abs(x) for x in m.get("residual_ms", [])]
-    return {
+    lm = record.get("landmarks", {})
+    row = {
         "frames_in": record["frames_in"], "frames_out": record["frames_out"],
         "landmarks_matched": len(m.get("residual_ms", [])),
         "energy": dict(m.get("energy", {})), "residual_max_ms": max(res) if res else None,
     }
+    if lm.get("select") == "matched":
+        found = lm.get("found", [0, 0])
+        row.update(events_reference=found[0], events_clip=found[1], events_matched=lm.get("matched", 0),
+                   events_unmatched=sum(lm.get("unmatched", [0, 0])))
+    if "span" in record:
+        row["span"] = record["span"]
+    return row
 
 
 def process_clip(task: dict[str, Any]) -> dict[str, Any]:
@@ -178,7 +186,16 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
                 na, nb = la.n_events, lb.n_events
                 out["row"].update(landmarks_reference=na, landmarks_clip=nb)
                 mode = "full"
-                if na != nb:
+                common = cfg.landmarks.select == "matched" and (
+                    (cfg.match.ends == "free" and task["mode"] != "crop") or task["mode"] == "partial")
+                if na != nb and common:
+                    # The events' correspondence pairs what both clips have; free ends cut the rest.
+                    if cfg.match.ends != "free":
+                        cfg = cfg.model_copy(update={"match": cfg.match.model_copy(update={"ends": "free"})})
+                    mode = "common part"
+                    out["reason"] = (f"knee crossings differ ({nb} in the clip, {na} in the reference): retimed "
+                                     "over the common part (matched events, free ends)")
+                elif na != nb:
                     if task["mode"] == "skip":
                         out.update(status="skipped", reason=f"knee crossings differ: {nb} in the clip, {na} in the "
                                    "reference (use --partial or --crop-to-landmarks)")
@@ -198,7 +215,7 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
             res = retime_job(a, b, cfg, usd=task["usd"])
         out["files"] = {role: res.files[role] for role in ("bvh", "sidecar", "usd") if role in res.files}
         out["row"].update(_row_from_record(res.record), frames_in=frames_in)
-        out["status"], out["reason"] = "done", ""
+        out["status"], out["reason"] = "done", out.get("reason", "")
     except Exception as exc:  # noqa: BLE001 - failure isolation: any problem of one clip is its result
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         out.update(status="failed", reason=f"{type(exc).__name__}: {msg}", files={})

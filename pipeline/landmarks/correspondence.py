@@ -27,8 +27,8 @@ import numpy as np
 
 from pipeline.landmarks.events import Event
 
-__all__ = ["CorrespondenceOptions", "EventMatch", "align_events", "brute_force_alignment", "match_events",
-           "pair_cost"]
+__all__ = ["CorrespondenceOptions", "EventMatch", "affine_clocks", "align_events", "brute_force_alignment",
+           "implausible_steps", "match_events", "pair_cost", "step_period_ratio"]
 
 
 @dataclass(frozen=True)
@@ -44,14 +44,18 @@ class CorrespondenceOptions:
     feature_weight : float
         Weight of the squared log-ratios of the features.
     kinds : tuple of str
-        The event kinds taking part (``start`` and ``stop`` are soft: the speed gate's transitions move with the
-        threshold, so they are left out by default).
+        The event kinds taking part in the alignment.
+    landmark_kinds : tuple of str
+        The kinds whose pairs become landmarks. ``start`` and ``stop`` are soft (the speed gate's transitions
+        move with its threshold): they vote in the alignment (a clip that starts from standing is placed against
+        the other's start) but are no landmarks.
     """
 
     time_scale_s: float = 0.15
     unmatched_cost: float = 1.0
     feature_weight: float = 0.5
-    kinds: tuple[str, ...] = ("knee", "lift", "turn")
+    kinds: tuple[str, ...] = ("knee", "lift", "turn", "start", "stop")
+    landmark_kinds: tuple[str, ...] = ("knee", "lift", "turn")
 
 
 @dataclass
@@ -77,11 +81,13 @@ class EventMatch:
     unmatched_a: list[tuple[int, str]] = field(default_factory=list)
     unmatched_b: list[tuple[int, str]] = field(default_factory=list)
     pair_costs: list[float] = field(default_factory=list)
+    clock: str = "warp"
 
-    def frames(self) -> tuple[np.ndarray, np.ndarray]:
-        """The pairs' frames in A and in B (the landmarks of eq. 3.1)."""
-        fa = np.array([self.events_a[i].frame for i, _ in self.pairs], dtype=np.float64)
-        fb = np.array([self.events_b[j].frame for _, j in self.pairs], dtype=np.float64)
+    def frames(self, kinds: Sequence[str] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The pairs' frames in A and in B (the landmarks of eq. 3.1), of the given kinds only if ``kinds``."""
+        use = [(i, j) for i, j in self.pairs if kinds is None or self.events_a[i].kind in kinds]
+        fa = np.array([self.events_a[i].frame for i, _ in use], dtype=np.float64)
+        fb = np.array([self.events_b[j].frame for _, j in use], dtype=np.float64)
         return fa, fb
 
     def record(self) -> dict:
@@ -94,7 +100,7 @@ class EventMatch:
                       for (i, j), c in zip(self.pairs, self.pair_costs, strict=True)],
             "unmatched_a": [{**ev(self.events_a[i]), "reason": r} for i, r in self.unmatched_a],
             "unmatched_b": [{**ev(self.events_b[j]), "reason": r} for j, r in self.unmatched_b],
-            "cost": float(self.cost),
+            "cost": float(self.cost), "clock": self.clock,
         }
 
 
@@ -156,17 +162,80 @@ def brute_force_alignment(cost: np.ndarray, unmatched_cost: float) -> float:
     return float(best)
 
 
+def step_period_ratio(events_a: Sequence[Event], events_b: Sequence[Event]) -> float:
+    """B's gait period over A's: the ratio of the median intervals between same-side knee crossings (1 when a clip
+    has fewer than two)."""
+    def period(ev: Sequence[Event]) -> float | None:
+        gaps = []
+        for side in ("left", "right"):
+            t = [e.time_s for e in ev if e.kind == "knee" and e.side == side]
+            gaps += list(np.diff(t))
+        return float(np.median(gaps)) if gaps else None
+
+    pa, pb = period(events_a), period(events_b)
+    return pb / pa if pa and pb else 1.0
+
+
+def affine_clocks(events_a: Sequence[Event], events_b: Sequence[Event], rate: float,
+                  resolution_s: float = 0.02) -> list[float]:
+    """Offsets ``o`` of the clocks ``t_b = o + rate t_a`` that put some pair of same-kind, same-side events
+    exactly on each other (rounded to ``resolution_s``, unique): the candidates of free-end correspondence, where
+    one clip has steps the other has not and a warp over whole clips would spread the events."""
+    out = {round((b.time_s - rate * a.time_s) / resolution_s) * resolution_s
+           for a in events_a for b in events_b if a.kind == b.kind and a.side == b.side}
+    return sorted(out)
+
+
+def _compatible_costs(ea: Sequence[Event], eb: Sequence[Event], opts: CorrespondenceOptions
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The clock-free parts of the pair costs: the feature term (inf for other kinds or sides), A's and B's times."""
+    feat = np.array([[pair_cost(a, b, b.time_s, opts) for b in eb] for a in ea], dtype=np.float64)
+    return (feat.reshape(len(ea), len(eb)), np.array([a.time_s for a in ea], dtype=np.float64),
+            np.array([b.time_s for b in eb], dtype=np.float64))
+
+
+def implausible_steps(pairs: Sequence[tuple[int, int]], ta: np.ndarray, tb: np.ndarray, max_rate: float) -> int:
+    """How many consecutive pairs imply B playing faster than ``max_rate`` or slower than ``1 / max_rate``
+    between them (B's seconds per A's second)."""
+    bad = 0
+    for (i0, j0), (i1, j1) in zip(pairs, pairs[1:], strict=False):
+        da, db = ta[i1] - ta[i0], tb[j1] - tb[j0]
+        if da <= 0 or db <= 0 or not 1.0 / max_rate <= db / da <= max_rate:
+            bad += 1
+    return bad
+
+
 def match_events(events_a: Sequence[Event], events_b: Sequence[Event], predict_b_s: Callable[[float], float],
-                 options: CorrespondenceOptions | None = None) -> EventMatch:
+                 options: CorrespondenceOptions | None = None, free_ends: bool = False,
+                 max_rate: float | None = None) -> EventMatch:
     """Align two clips' events (the kinds of ``options.kinds``); ``predict_b_s`` maps A's time (s) to B's by the
-    landmark-free warp."""
+    landmark-free warp.
+
+    ``free_ends``: also try the clocks ``t_b = o + r t_a`` (:func:`affine_clocks`, ``r`` the gait-period ratio
+    :func:`step_period_ratio`) and keep the cheapest alignment; the warp's clock wins ties. With clips of other
+    lengths the landmark-free warp (fixed ends) stretches one over the other and predicts the events spread out;
+    an offset clock finds the common part. ``EventMatch.clock`` says which clock won. ``max_rate``: each clock's
+    alignment pays ``unmatched_cost`` more per consecutive pair that implies B playing faster than ``max_rate``
+    or slower than its inverse (:func:`implausible_steps`), so that a clock skipping steps loses.
+    """
     opts = options or CorrespondenceOptions()
     ea = [e for e in events_a if e.kind in opts.kinds]
     eb = [e for e in events_b if e.kind in opts.kinds]
-    pred = [predict_b_s(e.time_s) for e in ea]
-    cost = np.array([[pair_cost(a, b, p, opts) for b in eb] for a, p in zip(ea, pred, strict=True)],
-                    dtype=np.float64).reshape(len(ea), len(eb))
-    pairs, total = align_events(cost, opts.unmatched_cost)
+    feat, ta, tb = _compatible_costs(ea, eb, opts)
+    clocks: list[tuple[str, np.ndarray]] = [("warp", np.array([predict_b_s(t) for t in ta], dtype=np.float64))]
+    if free_ends and ea and eb:
+        rate = step_period_ratio(ea, eb)
+        clocks += [(f"offset {o:+.2f} s, rate {rate:.3f}", o + rate * ta) for o in affine_clocks(ea, eb, rate)]
+    best = None
+    for name, pred_arr in clocks:
+        cost = feat + ((pred_arr[:, None] - tb[None, :]) / opts.time_scale_s) ** 2
+        pairs, total = align_events(cost, opts.unmatched_cost)
+        if max_rate is not None:
+            total += opts.unmatched_cost * implausible_steps(pairs, ta, tb, max_rate)
+        if best is None or total < best[2] - 1e-9:
+            best = (name, pred_arr, total, pairs, cost)
+    clock, pred_arr, total, pairs, cost = best
+    pred = [float(x) for x in pred_arr]
     # Pairs must be strictly increasing in both clips' frames (two events of one clip at the same frame, e.g. a
     # lift peak on a knee crossing, would give a landmark interval of length 0): later duplicates are dropped.
     kept: list[tuple[int, int]] = []
@@ -208,7 +277,7 @@ def match_events(events_a: Sequence[Event], events_b: Sequence[Event], predict_b
         return "its candidates are paired with other events (order or features)"
 
     return EventMatch(
-        pairs=kept, cost=total, events_a=ea, events_b=eb,
+        pairs=kept, cost=total, events_a=ea, events_b=eb, clock=clock,
         unmatched_a=[(i, why_a(i)) for i in range(len(ea)) if i not in paired_a],
         unmatched_b=[(j, why_b(j)) for j in range(len(eb)) if j not in paired_b],
         pair_costs=[float(cost[i, j]) for i, j in kept],

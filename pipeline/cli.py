@@ -271,6 +271,16 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
     if m["residual_frames"]:
         worst = max(abs(x) for x in m["residual_ms"])
         click.echo(f"{len(m['residual_frames'])} landmarks matched, worst residual {worst:.2f} ms", err=True)
+    lm = res.record["landmarks"]
+    if lm.get("select") == "matched":
+        click.echo(f"events: {lm['found'][0]} in the reference, {lm['found'][1]} in the clip, "
+                   f"{lm.get('matched', 0)} matched, {sum(lm.get('unmatched', [0, 0]))} unmatched", err=True)
+    sp = res.record["span"]
+    click.echo(f"matched span ({res.record['ends']} ends): reference {sp['a_s'][0]:.3f}-{sp['a_s'][1]:.3f} s "
+               f"(frames {sp['a_frames'][0]}-{sp['a_frames'][1]}), clip {sp['b_s'][0]:.3f}-{sp['b_s'][1]:.3f} s "
+               f"(frames {sp['b_frames'][0]}-{sp['b_frames'][1]})", err=True)
+    speed = res.record["speed"]
+    click.echo(f"warp speed {speed['min']:.2f}-{speed['max']:.2f}x", err=True)
 
 
 @main.command(context_settings=CONTEXT)

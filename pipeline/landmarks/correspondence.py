@@ -49,6 +49,9 @@ class CorrespondenceOptions:
         The kinds whose pairs become landmarks. ``start`` and ``stop`` are soft (the speed gate's transitions
         move with its threshold): they vote in the alignment (a clip that starts from standing is placed against
         the other's start) but are no landmarks.
+    tie_cost : float
+        With free ends, clocks whose alignments cost within this of the cheapest are near-ties; the one least
+        shifted from the whole-clip warp wins.
     """
 
     time_scale_s: float = 0.15
@@ -56,6 +59,7 @@ class CorrespondenceOptions:
     feature_weight: float = 0.5
     kinds: tuple[str, ...] = ("knee", "lift", "turn", "start", "stop")
     landmark_kinds: tuple[str, ...] = ("knee", "lift", "turn")
+    tie_cost: float = 0.05
 
 
 @dataclass
@@ -226,15 +230,20 @@ def match_events(events_a: Sequence[Event], events_b: Sequence[Event], predict_b
     if free_ends and ea and eb:
         rate = step_period_ratio(ea, eb)
         clocks += [(f"offset {o:+.2f} s, rate {rate:.3f}", o + rate * ta) for o in affine_clocks(ea, eb, rate)]
-    best = None
-    for name, pred_arr in clocks:
+    tried = []
+    for k, (name, pred_arr) in enumerate(clocks):
         cost = feat + ((pred_arr[:, None] - tb[None, :]) / opts.time_scale_s) ** 2
         pairs, total = align_events(cost, opts.unmatched_cost)
         if max_rate is not None:
             total += opts.unmatched_cost * implausible_steps(pairs, ta, tb, max_rate)
-        if best is None or total < best[2] - 1e-9:
-            best = (name, pred_arr, total, pairs, cost)
-    clock, pred_arr, total, pairs, cost = best
+        # How far the clock moves B's start from A's (0 for the warp of whole clips).
+        shift = 0.0 if k == 0 else abs(float(pred_arr[0] - clocks[0][1][0]))
+        tried.append((total, shift, k, name, pred_arr, pairs, cost))
+    # The cheapest; among near-ties (a periodic walk pairs as well one cycle later) the least shifted from the
+    # whole-clip warp: material is cut only where the events say so.
+    low = min(t[0] for t in tried)
+    total, _, _, clock, pred_arr, pairs, cost = min((t for t in tried if t[0] <= low + opts.tie_cost),
+                                                   key=lambda t: (t[1], t[0], t[2]))
     pred = [float(x) for x in pred_arr]
     # Pairs must be strictly increasing in both clips' frames (two events of one clip at the same frame, e.g. a
     # lift peak on a knee crossing, would give a landmark interval of length 0): later duplicates are dropped.

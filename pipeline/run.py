@@ -144,9 +144,10 @@ def pair_landmarks(
     return sel.frames_a, sel.frames_b, record
 
 
-#: Node cap of the landmark-free warp that predicts the events' times (a tenth of a second at 120 fps is a dozen
-#: frames: a coarse grid predicts well enough, at a few per cent of a retime's cost).
-PREDICT_NODES = 240
+#: Node cap of the landmark-free warp that predicts the events' times: the pair costs scale time by 0.15 s, and 80
+#: nodes over a 10 s take are 0.13 s apart, so a coarse grid predicts well enough, at a few per cent of a retime's
+#: cost (bench/quality.py, "whole clips").
+PREDICT_NODES = 80
 
 
 def landmark_free_warp(ca: JointCurve, cb: JointCurve, cfg: Config) -> MatchResult:

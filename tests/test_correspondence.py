@@ -13,6 +13,7 @@ from pipeline.landmarks import LandmarkWarning
 from pipeline.landmarks.correspondence import (
     CorrespondenceOptions,
     align_events,
+    alignment_cost,
     brute_force_alignment,
     match_events,
 )
@@ -33,6 +34,10 @@ def test_the_event_dp_equals_brute_force_on_small_sequences(seed):
     price = float(rng.uniform(0.2, 1.5))
     pairs, total = align_events(cost, price)
     assert total == pytest.approx(brute_force_alignment(cost, price), abs=1e-12)
+    assert alignment_cost(cost, price) == pytest.approx(total, abs=1e-12)
+    stacked = alignment_cost(np.stack([cost, cost + 0.1]), price)  # a stack of matrices, as the clocks use
+    assert stacked[0] == pytest.approx(total, abs=1e-12)
+    assert stacked[1] == pytest.approx(brute_force_alignment(cost + 0.1, price), abs=1e-12)
     # The pairs are monotone and their cost is the total.
     assert all(i0 < i1 and j0 < j1 for (i0, j0), (i1, j1) in zip(pairs, pairs[1:], strict=False))
     again = sum(cost[i, j] for i, j in pairs) + (n + m - 2 * len(pairs)) * price

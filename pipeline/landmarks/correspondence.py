@@ -27,8 +27,8 @@ import numpy as np
 
 from pipeline.landmarks.events import Event
 
-__all__ = ["CorrespondenceOptions", "EventMatch", "affine_clocks", "align_events", "brute_force_alignment",
-           "implausible_steps", "match_events", "pair_cost", "step_period_ratio"]
+__all__ = ["CorrespondenceOptions", "EventMatch", "affine_clocks", "align_events", "alignment_cost",
+           "brute_force_alignment", "implausible_steps", "match_events", "pair_cost", "step_period_ratio"]
 
 
 @dataclass(frozen=True)
@@ -154,6 +154,25 @@ def align_events(cost: np.ndarray, unmatched_cost: float) -> tuple[list[tuple[in
     return pairs[::-1], float(D[n, m])
 
 
+def alignment_cost(cost: np.ndarray, unmatched_cost: float) -> float | np.ndarray:
+    """:func:`align_events`'s total alone, a row at a time: with ``c_j = min(D[i-1, j] + u, D[i-1, j-1] +
+    cost[i-1, j-1])``, ``D[i, j] = min_k<=j (c_k + (j - k) u)``, a running minimum (no traceback). ``cost`` may
+    be a stack ``(K, n, m)`` of cost matrices: then the K totals."""
+    c3 = np.asarray(cost, dtype=np.float64)
+    single = c3.ndim == 2
+    if single:
+        c3 = c3[None]
+    _, n, m = c3.shape
+    u = unmatched_cost
+    ramp = np.arange(m + 1) * u
+    prev = np.broadcast_to(ramp, (c3.shape[0], m + 1)).copy()
+    for i in range(1, n + 1):
+        c = prev + u
+        c[:, 1:] = np.minimum(c[:, 1:], prev[:, :-1] + c3[:, i - 1])
+        prev = ramp + np.minimum.accumulate(c - ramp, axis=1)
+    return float(prev[0, m]) if single else prev[:, m].copy()
+
+
 def brute_force_alignment(cost: np.ndarray, unmatched_cost: float) -> float:
     """The minimum of :func:`align_events`'s objective over every monotone matching, by enumeration (tests)."""
     n, m = cost.shape
@@ -230,15 +249,23 @@ def match_events(events_a: Sequence[Event], events_b: Sequence[Event], predict_b
     if free_ends and ea and eb:
         rate = step_period_ratio(ea, eb)
         clocks += [(f"offset {o:+.2f} s, rate {rate:.3f}", o + rate * ta) for o in affine_clocks(ea, eb, rate)]
+    # Each clock's alignment cost first (cheap, no traceback); then the full DP and the plausibility penalty in
+    # increasing order of that cost, until the cost alone exceeds the best total so far plus the tie margin (the
+    # penalty only adds, so no clock left out could win or tie).
+    preds = np.stack([pred_arr for _, pred_arr in clocks]).reshape(len(clocks), len(ea))
+    costs = feat[None] + ((preds[:, :, None] - tb[None, None, :]) / opts.time_scale_s) ** 2
+    raw = alignment_cost(costs, opts.unmatched_cost)
     tried = []
-    for k, (name, pred_arr) in enumerate(clocks):
-        cost = feat + ((pred_arr[:, None] - tb[None, :]) / opts.time_scale_s) ** 2
-        pairs, total = align_events(cost, opts.unmatched_cost)
+    for k in sorted(range(len(clocks)), key=lambda k: (raw[k], k)):
+        if tried and raw[k] > min(t[0] for t in tried) + opts.tie_cost:
+            break
+        name, pred_arr = clocks[k]
+        pairs, total = align_events(costs[k], opts.unmatched_cost)
         if max_rate is not None:
             total += opts.unmatched_cost * implausible_steps(pairs, ta, tb, max_rate)
         # How far the clock moves B's start from A's (0 for the warp of whole clips).
         shift = 0.0 if k == 0 else abs(float(pred_arr[0] - clocks[0][1][0]))
-        tried.append((total, shift, k, name, pred_arr, pairs, cost))
+        tried.append((total, shift, k, name, pred_arr, pairs, costs[k]))
     # The cheapest; among near-ties (a periodic walk pairs as well one cycle later) the least shifted from the
     # whole-clip warp: material is cut only where the events say so.
     low = min(t[0] for t in tried)

@@ -140,6 +140,20 @@ class ClipEvents:
         }
 
 
+_LEGS: dict[tuple, object] = {}
+
+
+def _leg_joints(motion: Motion):
+    """:func:`pipeline.body.find_leg_joints`, once per skeleton (the name search is a third of the events' cost;
+    the two clips of a pair share their skeleton)."""
+    key = tuple((j.name, j.parent) for j in motion.skeleton.joints)
+    if key not in _LEGS:
+        if len(_LEGS) > 16:
+            _LEGS.clear()
+        _LEGS[key] = find_leg_joints(motion)
+    return _LEGS[key]
+
+
 def _interp_at(x: np.ndarray, t: float) -> float:
     i = int(np.clip(np.floor(t), 0, x.size - 2))
     u = t - i
@@ -257,7 +271,7 @@ def detect_events(motion: Motion, options: LandmarkOptions | None = None, event_
     m = motion.with_values(motion.values[first:]) if first else motion
     pos = kinematics.pose_from(first).positions
     u = "XYZ".index(lopts.up_axis)
-    legs = find_leg_joints(m)
+    legs = _leg_joints(m)
     n = pos.shape[0]
     foot_h = np.empty((n, 2))
     foot_v = np.empty((n, 2))

@@ -4,6 +4,10 @@
     python bench/quality.py --quick    one pair, fewer settings (used by the test suite)
     python bench/quality.py --spans partial    only the given spans (whole, cropped, partial; see "Spans")
 
+The last section (:func:`whole_clip_events`, issue #16) matches whole clips with every event (``select:
+matched``): residual per event kind for uniform, DTW and the configurations of :data:`EVENT_CONFIGS`, events
+matched and unmatched, and the added cost of events and correspondence.
+
 Pairs (clip B retimed onto reference A, same dataset): B = ``walk_normal_001`` onto A = dataset-1 ``walk_tired_001``,
 ``walk_old_001``; dataset-2 ``walk_elderly_001``, ``walk_exhausted_001``, ``walk_youthful_001``.
 
@@ -340,8 +344,78 @@ def main(argv: list[str] | None = None) -> int:
         off = sum(v[1] > v[2] for v in verdict.values())
         note = f"worst {worst:.0f} ms" + (f", {off} pair(s) over half a cycle" if off else "")
         print(f"  {label:38s} {'YES' if not bad else 'no (' + ', '.join(bad) + ')'}  [{note}]")
+    with threadpool_limits(1):
+        whole_clip_events(pairs, clips, repeats=1 if args.quick else 3)
     print(f"total {time.perf_counter() - t_all:.1f} s")
     return 0
+
+
+#: Configurations of the whole-clip event section: (label, config overrides).
+EVENT_CONFIGS = (
+    ("first:3, fixed ends (paper)", {"landmarks": {"select": "first:3"}, "match": {"ends": "fixed"}}),
+    ("matched, fixed ends", {"match": {"ends": "fixed"}}),
+    ("matched, free ends (default)", {}),
+    ("matched, free, turn x1", {"match": {"turn_weight": 1.0}}),
+    ("matched, free, knee signal x30", {"match": {"knee_signal_weight": KNEE_SIGNAL_WEIGHT}}),
+)
+
+
+def whole_clip_events(pairs, clips: dict, repeats: int = 3) -> None:
+    """Whole clips, every matched event (issue #16): residual in ms of B per event kind (median / max) for a
+    uniform stretch, DTW and each configuration of :data:`EVENT_CONFIGS`, at the pairs of the default
+    correspondence (``select: matched``, free ends: the reference; the other methods are measured at the same
+    pairs); events matched / unmatched; and the added cost of events and correspondence (the landmark stage of
+    ``matched`` minus that of ``first:3``) against the whole retime (median of ``repeats`` runs)."""
+    from pipeline.run import retime_job
+
+    print("\n== matched events, whole clips (issue #16): residual at the default correspondence's pairs, ms of B "
+          "(median / max per kind) ==")
+    cost_share = []
+    for ds, st in pairs:
+        path_a, path_b = pair_paths(ds, st)
+        a, b = clips.get(path_a) or load_clip(path_a, Config()), clips.get(path_b) or load_clip(path_b, Config())
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            runs = {label: retime_job(a, b, load_config(None, over)) for label, over in EVENT_CONFIGS}
+        ref = runs["matched, free ends (default)"].record["landmarks"]
+        pairs_ev = ref["correspondence"]["pairs"]
+        kinds = sorted({p["a"]["kind"] for p in pairs_ev if p["a"]["kind"] in ("knee", "lift", "turn")})
+        print(f"{ds} normal->{st}: events A {ref['events'][0]}, B {ref['events'][1]}; matched {ref['matched']}, "
+              f"unmatched A {ref['unmatched'][0]} B {ref['unmatched'][1]} (clock: {ref['correspondence']['clock']})")
+        cfg = Config()
+        ca, cb = unroll_pair(a, b, unroll_options(cfg))
+        d = dtw_warp(ca.matching_values, cb.matching_values, ca.frame_time_s, cb.frame_time_s)
+        # Each method's B frame for A's frames of the pairs (whole clips' frames).
+        warps = {
+            "uniform": lambda fa, na=a.n_frames, nb=b.n_frames: fa * (nb - 1) / (na - 1),
+            "dtw": lambda fa, w=d.warp_frames, f0=ca.first_frame, g0=cb.first_frame:
+                np.interp(fa - f0, np.arange(w.size), w) + g0,
+        }
+        for label, res in runs.items():
+            a0, b0 = res.record["span"]["a_frames"][0], res.record["span"]["b_frames"][0]
+            warps[label] = lambda fa, m=res.match, a0=a0, b0=b0: m.warp_frames(np.asarray(fa) - a0) + b0
+        for label, warp in warps.items():
+            cells = []
+            for kind in kinds:
+                fa = np.array([p["a"]["frame"] for p in pairs_ev if p["a"]["kind"] == kind])
+                fb = np.array([p["b"]["frame"] for p in pairs_ev if p["a"]["kind"] == kind])
+                err = np.abs(warp(fa) - fb) * b.frame_time_s * 1e3
+                cells.append(f"{kind} ({fa.size}) {np.median(err):6.1f} / {err.max():6.1f}")
+            print(f"  {label:32s} " + " | ".join(cells))
+        times = {"matched": [], "first:3": []}
+        for _ in range(repeats):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                for sel in times:
+                    times[sel].append(retime_job(a, b, load_config(None, {"landmarks": {"select": sel}})).timings_s)
+        lm = np.median([t["landmarks"] for t in times["matched"]])
+        lm3 = np.median([t["landmarks"] for t in times["first:3"]])
+        total = np.median([t["total"] for t in times["matched"]])
+        cost_share.append((lm - lm3) / total)
+        print(f"  cost: landmark stage {lm * 1e3:.1f} ms (matched) vs {lm3 * 1e3:.1f} ms (first:3); retime "
+              f"{total * 1e3:.0f} ms: events and correspondence add {100 * cost_share[-1]:.1f} %")
+    print(f"events and correspondence: median {100 * float(np.median(cost_share)):.1f} % of a retime "
+          f"(target under 10 %)")
 
 
 if __name__ == "__main__":

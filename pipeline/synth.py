@@ -114,6 +114,11 @@ class GaitParams:
     seed : int
     swing_lift, obstacle_lift : float
         Peak foot (ankle) lift of a normal and of the obstacle step, cm.
+    turn_step : int or None
+        A step during whose travel the heading turns by ``turn_deg`` (smoothstep over one step's travel, on top
+        of ``turn_rate_deg_per_step``); None: no such turn.
+    turn_deg : float
+        The turn of ``turn_step``, degrees (positive turns left).
     """
 
     n_steps: int = 4
@@ -135,6 +140,8 @@ class GaitParams:
     seed: int = 0
     swing_lift: float = 8.0
     obstacle_lift: float = 35.0
+    turn_step: int | None = None
+    turn_deg: float = 90.0
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first unusable parameter."""
@@ -154,6 +161,10 @@ class GaitParams:
             raise ValueError("start_frames and stop_frames must be >= 0")
         if self.jitter_deg < 0:
             raise ValueError(f"jitter_deg must be >= 0, got {self.jitter_deg}")
+        if self.turn_step is not None and not 0 <= self.turn_step < self.n_steps:
+            raise ValueError(f"turn_step must be in [0, {self.n_steps - 1}] or None, got {self.turn_step}")
+        if abs(self.turn_deg) > 180:
+            raise ValueError(f"turn_deg must be within +-180, got {self.turn_deg}")
         if abs(self.turn_rate_deg_per_step) > 45:
             raise ValueError(f"turn_rate_deg_per_step must be within +-45, got {self.turn_rate_deg_per_step}")
         if self.stride_length / 2 > 0.95 * (_THIGH + _SHANK):
@@ -239,6 +250,18 @@ class _Model:
         self.t_start = prm.start_frames / prm.fps
         self.t_walk = self._t_of_p(float(self.n))
         self.X_end = float(self.step * _ramp_integral(np.array(float(self.n)), self.n))
+        self._turn = None
+        if prm.turn_step is not None:
+            # The turn runs over the travel of step ``turn_step`` (phase k to k + 1); the path is integrated.
+            x0 = float(self.travel(np.array(float(prm.turn_step))))
+            x1 = float(self.travel(np.array(float(prm.turn_step + 1))))
+            grid = np.linspace(-2.0 * self.step, self.X_end + 2.0 * self.step, 20001)
+            self._turn = (x0, max(x1 - x0, 1e-9), math.radians(prm.turn_deg))
+            h = self.heading(grid)
+            dx = np.diff(grid)
+            xs = np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(h[1:]) + np.sin(h[:-1])) * dx)])
+            zs = np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(h[1:]) + np.cos(h[:-1])) * dx)])
+            self._path_table = (grid, xs - np.interp(0.0, grid, xs), zs - np.interp(0.0, grid, zs))
         self._plan_feet()
 
     # phase <-> time -----------------------------------------------------------------------------------------
@@ -264,11 +287,19 @@ class _Model:
         return self.step * _ramp_integral(p, self.n)
 
     def heading(self, X):
-        return self.h0 + self.c * X
+        h = self.h0 + self.c * X
+        if self._turn is not None:
+            x0, length, amount = self._turn
+            h = h + amount * _smoothstep((np.asarray(X, dtype=np.float64) - x0) / length)
+        return h
 
     def path(self, X):
-        """World (x, z) of the path point at travel ``X`` (closed-form arc of constant curvature ``c``)."""
+        """World (x, z) of the path point at travel ``X`` (closed-form arc of constant curvature ``c``; integrated
+        numerically with a ``turn_step``)."""
         X = np.asarray(X, dtype=np.float64)
+        if self._turn is not None:
+            grid, xs, zs = self._path_table
+            return np.interp(X, grid, xs), np.interp(X, grid, zs)
         if abs(self.c) < 1e-15:
             return X * math.sin(self.h0), X * math.cos(self.h0)
         h = self.h0 + self.c * X
@@ -511,6 +542,10 @@ def generate(params: GaitParams) -> tuple[Motion, dict]:
     return motion, truth
 
 
+#: Parameters added after the committed samples, with their defaults (left out of the truth when at them).
+_LATER_PARAMS = {"turn_step": None, "turn_deg": 90.0}
+
+
 def _truth(m: _Model, params: GaitParams, offset: int, n_anim: int) -> dict:
     """Ground truth from the closed-form model (no forward kinematics of the written channels)."""
     dt = 1.0 / params.fps
@@ -553,7 +588,9 @@ def _truth(m: _Model, params: GaitParams, offset: int, n_anim: int) -> dict:
         "knee_crossings_frame": cross_frame,
         "knee_crossings_phase": [float(m.phase(np.array([t]))[0]) for t in cross_tau],
         "foot_contacts": contacts,
-        "params": dataclasses.asdict(params),
+        # Parameters added later appear only when set, so that the committed samples' truth files stay as they were.
+        "params": {k: v for k, v in dataclasses.asdict(params).items()
+                   if k not in _LATER_PARAMS or v != _LATER_PARAMS[k]},
     }
 
 

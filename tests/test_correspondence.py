@@ -107,3 +107,21 @@ def test_the_blend_clears_the_obstacle_once_at_nearly_the_inputs_lift():
     lifts = detect_events(out.motion).of_kind("lift")
     print(f"\nblend lifts {[round(e.features['amplitude'], 3) for e in lifts]}, inputs' lower lift {lift:.3f}")
     assert len(lifts) == 1 and lifts[0].features["amplitude"] >= 0.9 * lift
+
+
+def test_turns_at_different_steps_line_up_within_a_frame():
+    a, _ = generate(GaitParams(n_steps=8, turn_step=3, fps=30.0, start_frames=8, stop_frames=8, seed=1))
+    b, _ = generate(GaitParams(n_steps=10, turn_step=5, fps=30.0, start_frames=8, stop_frames=8, seed=2,
+                               cadence=100.0))
+    (turn_a,) = detect_events(a).of_kind("turn")
+    assert turn_a.side == "left" and 80 < turn_a.features["amplitude"] < 100
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = retime_job(a, b, load_config(None))
+        old = retime_job(a, b, load_config(None, OLD))
+    (got,) = detect_events(res.motion).of_kind("turn")
+    frame = got.frame + res.record["span"]["a_frames"][0]
+    (old_got,) = detect_events(old.motion).of_kind("turn")
+    print(f"\nturn: A frame {turn_a.frame:.2f}, retimed B {frame:.2f} (first:3, fixed ends: {old_got.frame:.2f})")
+    assert abs(frame - turn_a.frame) < 1.0
+    assert abs(old_got.frame - turn_a.frame) > 5.0

@@ -34,6 +34,17 @@ def test_every_knee_crossing_of_the_generator_lies_in_a_swing_of_its_leading_leg
     np.testing.assert_allclose(left, truth["knee_crossings_frame"], atol=0.5)
 
 
+def test_knee_crossings_of_a_walk_turning_at_one_step_lie_in_swings():
+    motion, truth = generate(GaitParams(n_steps=8, turn_step=3, turn_deg=120.0, fps=30.0))
+    ev = detect_events(motion)
+    knees = ev.of_kind("knee")
+    assert len(knees) >= 7  # one per step
+    for e in knees:
+        assert not _in_contact(e.frame, truth["foot_contacts"][e.side]), e
+    (turn,) = ev.of_kind("turn")
+    assert turn.side == "left" and 110 < turn.features["amplitude"] < 130
+
+
 def test_a_crossing_with_the_leading_foot_on_the_ground_and_still_is_rejected():
     dt = 1 / 60
     t = np.arange(120) * dt

@@ -117,15 +117,16 @@ def pair_landmarks(
 
     ``detected`` is :func:`detect_pair`'s result if the caller has it (else it is computed); the events are
     expressed in the frames of the curves, which may have dropped a leading T-pose frame. ``select: matched``
-    pairs the clips' ``events`` (:func:`pipeline.landmarks.events.detect_events`) by :func:`matched_landmarks`.
+    pairs the clips' ``events`` (:func:`pipeline.landmarks.events.detect_events`) by :func:`matched_landmarks`;
+    with manual landmarks (paired by the user) it takes them all in order (``common-prefix``).
     """
     lm = cfg.landmarks
     if lm.source == "none":
         return np.empty(0), np.empty(0), {"source": "none"}
-    if lm.select == "matched":
-        if lm.source != "knees":
-            raise LandmarkError("landmarks.select: matched pairs detected events; it needs landmarks.source: knees "
-                                "(use first:K or all with manual landmarks)")
+    select = lm.select
+    if select == "matched" and lm.source == "manual":
+        select = "common-prefix"  # hand-given landmarks are paired by the user: all of them, in order
+    elif select == "matched":
         if events is None:
             options = LandmarkOptions.from_config(lm, cfg.unroll)
             events = detect_events(a, options), detect_events(b, options)
@@ -134,9 +135,9 @@ def pair_landmarks(
     for res, curve in zip(detected or detect_pair(a, b, cfg), (ca, cb), strict=True):
         frames = res.curve_frames(curve.first_frame, curve.n_frames)
         found.append(replace(res, events_frame=frames, events_s=(frames + curve.first_frame) * res.frame_time_s))
-    sel = select_landmarks(found[0], found[1], lm.select)
+    sel = select_landmarks(found[0], found[1], select)
     record = {
-        "source": lm.source, "select": lm.select,
+        "source": lm.source, "select": lm.select if select == lm.select else f"{lm.select} (manual: {select})",
         "found": [int(found[0].n_events), int(found[1].n_events)],
         "a_frames": [float(x) for x in sel.frames_a], "b_frames": [float(x) for x in sel.frames_b],
         "rejected": [len(found[0].rejected), len(found[1].rejected)],

@@ -125,3 +125,18 @@ def test_turns_at_different_steps_line_up_within_a_frame():
     print(f"\nturn: A frame {turn_a.frame:.2f}, retimed B {frame:.2f} (first:3, fixed ends: {old_got.frame:.2f})")
     assert abs(frame - turn_a.frame) < 1.0
     assert abs(old_got.frame - turn_a.frame) > 5.0
+
+
+def test_matched_with_manual_landmarks_pairs_them_all_in_order(tmp_path):
+    from shared_data import SAMPLES
+
+    man = tmp_path / "lm.yaml"
+    man.write_text("walk_6steps.bvh: {frames: [20, 60, 90, 125, 157]}\n"
+                   "walk_limp_late.bvh: {frames: [63, 96, 127, 154, 185]}\n")
+    cfg = load_config(None, {"landmarks": {"source": "manual", "manual_file": str(man)}})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = retime_job(SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_limp_late.bvh", cfg)
+    rec = res.record["landmarks"]
+    assert rec["select"] == "matched (manual: common-prefix)"
+    assert rec["a_frames"] == [20, 60, 90, 125, 157] and rec["b_frames"] == [63, 96, 127, 154, 185]

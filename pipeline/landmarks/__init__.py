@@ -4,8 +4,15 @@ section 6, "Knee crossings").
 The landmarks of a clip are the paper's knee crossings (:mod:`pipeline.landmarks.knee_crossings`: the moments the
 left knee passes the right knee going forward) or the frames of a manual landmark file
 (:mod:`pipeline.landmarks.manual`, whose :func:`~pipeline.landmarks.manual.landmarks_for` chooses between the
-two); either way a :class:`LandmarkResult`, whose events :mod:`pipeline.landmarks.selection` pairs between two clips.
-:mod:`pipeline.landmarks.plot` draws one. Which joints are the knees, and the leg length that scales the
+two); either way a :class:`LandmarkResult`, whose events :mod:`pipeline.landmarks.selection` pairs between two clips
+(``first:K``, ``all``, ``common-prefix``). :mod:`pipeline.landmarks.plot` draws one.
+
+Beyond the paper (issue #16): :mod:`pipeline.landmarks.events` finds every timed event of a clip (knee crossings of
+both sides while the leading leg swings, foot-lift peaks, turns, starts and stops; drawn by
+:mod:`pipeline.landmarks.events_plot`), and :mod:`pipeline.landmarks.correspondence` pairs two clips' events by a
+monotone alignment (``landmarks.select: matched``, the default), whose pairs are the landmarks of eq. 3.1.
+
+Which joints are the knees, and the leg length that scales the
 thresholds, are the body's (:mod:`pipeline.body`, which also defines :class:`~pipeline.body.LandmarkError` and
 :class:`~pipeline.body.NoKneesError`).
 

@@ -196,7 +196,10 @@ def test_pipeline_quick_figures():
     lm = _line(out, rf"landmarks: found A/B \[(\d+), (\d+)\], used (\d+), worst residual ({FLOAT}) ms; grid (\d+) "
                     r"nodes, winner (dp|refined)$")
     found_a, found_b, used = (int(lm.group(i)) for i in (1, 2, 3))
-    assert used == min(found_a, found_b) >= 2
+    # The default select: matched pairs events of every kind (knee crossings of both sides, starts, stops) and
+    # leaves the unpaired ones out, so the landmarks used are at most the smaller count (the paper's first:K used
+    # exactly min(found)).
+    assert 2 <= used <= min(found_a, found_b)
     assert 0.0 <= float(lm.group(4)) < 1e3 / QUICK_FPS
     assert int(lm.group(5)) == max(n_a, n_b)
 

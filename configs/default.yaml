@@ -53,6 +53,8 @@ blend:
   tau: 0.5                    # 0 = first clip (A), 1 = second clip (B)
   timing: interpolated        # interpolated (through gamma_tau) | reference (keep A's timing)
   anchoring: true             # anchor the geodesic at matched landmarks so drift cannot accumulate
+  contacts: preserve          # preserve (planted feet stay planted, on the ground: leg IK after blending) | off;
+                              # linear always stays raw (the baseline)
 
 export:
   precision: 6                # decimals written to BVH

@@ -13,7 +13,9 @@ elastic-reparam     DP + refinement        SRV geodesic of c_a and c_b∘phi (la
 elastic-landmarks   DP + refinement        SRV geodesic of c_a and c_b∘phi (landmark energy)
 ==================  =====================  ================================================
 
-Timing (through gamma_tau), root motion, lift and output skeleton (A's) are the same for all four.
+Timing (through gamma_tau), root motion, lift and output skeleton (A's) are the same for all four. With
+``blend.contacts: preserve`` (the default) the three elastic methods then keep the inputs' foot contacts
+(:mod:`pipeline.contacts`: detected on A and B, scheduled through gamma_tau, solved by leg IK); ``linear`` stays raw.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import numpy as np
 from pipeline.blend_curves import METHODS, blend_curve, blend_root_motion, blended_timing
 from pipeline.body import LandmarkError, leg_length
 from pipeline.config import BlendConfig, MatchConfig
+from pipeline.contacts.apply import preserve_blend
 from pipeline.kinematics import forward_kinematics
 from pipeline.match import MatchResult, match_curves
 from pipeline.motion import Motion
@@ -50,6 +53,7 @@ class BlendResult:
     zero_crossings: int
     output_times_a: np.ndarray  # A's normalised time shown at each output frame
     landmarks_out_frames: np.ndarray
+    contacts: dict | None = None
 
     def summary(self) -> dict:
         out = {
@@ -62,6 +66,8 @@ class BlendResult:
         }
         if self.match is not None:
             out["match"] = self.match.summary()
+        if self.contacts is not None:
+            out["contacts"] = self.contacts
         return out
 
 
@@ -190,8 +196,13 @@ def blend_pair(
         warnings.simplefilter("ignore")
         out = roll(blended, motion_a)
     out = _place_locomotion(out, ca, loco_world)
+    contacts = None
+    if blend_config.contacts == "preserve" and method != "linear":
+        # The inputs' contacts through gamma_tau: A's and B's frames shown at each output frame.
+        out, contacts = preserve_blend(out, motion_a, motion_b, tau, shown * (ca.n_frames - 1), b_at, ca.up_axis)
     lm_out = _landmarks_out(la, ca.n_frames, shown)
-    return BlendResult(out, method, float(tau), match, cblend.corrections, cblend.zero_crossings, shown, lm_out)
+    return BlendResult(out, method, float(tau), match, cblend.corrections, cblend.zero_crossings, shown, lm_out,
+                       contacts)
 
 
 def blend_knots(n_a: int, n_b: int, w_grid: np.ndarray, w_phi: np.ndarray, anchors: np.ndarray) -> np.ndarray:

@@ -89,6 +89,8 @@ class BlendConfig(_Section):
     tau: float = Field(0.5, ge=0, le=1)
     timing: Literal["interpolated", "reference"] = "interpolated"
     anchoring: bool = True
+    contacts: Literal["preserve", "off"] = Field(
+        "preserve", description="preserve: planted feet pinned by leg IK (not for linear, the raw baseline)")
 
 
 class ExportConfig(_Section):

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.body import SIDES, facing_directions, find_leg_joints, knee_signal
-from pipeline.kinematics import forward_kinematics, skeleton_height
+from pipeline.kinematics import forward_kinematics, local_rotations, rotation_angle_between, skeleton_height
 from pipeline.motion import ROTATION_CHANNELS, Motion, same_layout
 
 __all__ = [
@@ -51,12 +51,14 @@ __all__ = [
     "TYPICAL_HEIGHT_M",
     "clip_metrics",
     "compare_metrics",
+    "contact_quality",
     "contact_mask",
     "end_pose_drift",
     "foot_sliding",
     "guess_unit",
     "intervals",
     "landmark_residuals",
+    "max_angular_speed_deg_s",
     "step_amplitudes",
     "torso_lean_deg",
 ]
@@ -413,3 +415,62 @@ def compare_metrics(
     if phi is not None:
         result["landmarks"] = landmark_residuals(phi, theta0, theta1, b.n_frames, b.frame_time_s)
     return result
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Contact quality (issue 17): measured on the contacts the clip itself shows (pipeline.contacts.detect)
+
+
+def max_angular_speed_deg_s(motion: Motion) -> float:
+    """The largest joint angular speed (degrees per second): the geodesic angle between consecutive local
+    rotations of any joint over the frame time (a pop detector; branch-free)."""
+    if motion.n_frames < 2:
+        return 0.0
+    R = local_rotations(motion)
+    return float(np.rad2deg(rotation_angle_between(R[:-1], R[1:]).max()) / motion.frame_time_s)
+
+
+def contact_quality(motion: Motion, *, meters_per_unit: float | None = None, up_axis: str = "Y") -> dict[str, Any]:
+    """Planted-foot sliding (m/s), height above the ground and penetration (cm), and the largest joint angular
+    speed (deg/s) of one clip, on its own contacts (:func:`pipeline.contacts.detect_contacts`).
+
+    A planted foot's height is the soft minimum of its joints' heights above their ground levels (the weight
+    moves from one joint to the other over 2 % of the leg, as the IK's targets do); its position moves with the
+    same weights. **Sliding**: the mean horizontal speed of that point over the frame steps with the foot planted
+    at both ends. **Height**: the median height of the planted feet over their planted frames. **Penetration**: the deepest a planted foot goes below its ground.
+    """
+    from pipeline.contacts.detect import detect_contacts, horizontal_axes
+
+    mpu = guess_unit(motion, up_axis)[1] if meters_per_unit is None else float(meters_per_unit)
+    c = detect_contacts(motion, up_axis)
+    pos = forward_kinematics(motion).positions
+    horiz = horizontal_axes(up_axis)
+    soft = 0.02 * c.leg_length
+    dist, steps, depth = 0.0, 0, 0.0
+    lows = []
+    for s in SIDES:
+        h = c.heights[s]
+        if h.shape[1] == 2:
+            w0 = np.clip(0.5 + (h[:, 1] - h[:, 0]) / (2.0 * soft), 0.0, 1.0)
+            w = np.stack([w0, 1.0 - w0], axis=1)
+        else:
+            w = np.ones((len(h), 1))
+        low = (w * h).sum(axis=1)
+        p = pos[:, c.joints[s]][:, :, horiz]
+        both = c.planted[s][1:] & c.planted[s][:-1]
+        wm = 0.5 * (w[1:] + w[:-1])
+        step = np.linalg.norm(np.einsum("fk,fki->fi", wm, np.diff(p, axis=0)), axis=-1)
+        dist += float(step[both].sum())
+        steps += int(both.sum())
+        lows.append(low[c.planted[s]])
+        if c.planted[s].any():
+            depth = max(depth, float(-low[c.planted[s]].min()))
+    planted_low = np.concatenate(lows)
+    height = float(np.median(planted_low)) if planted_low.size else float("nan")
+    return {
+        "foot_sliding_m_s": _finite(dist * mpu / (steps * motion.frame_time_s)) if steps else None,
+        "planted_height_cm": _finite(height * mpu * 100.0),
+        "penetration_cm": depth * mpu * 100.0,
+        "max_angular_speed_deg_s": max_angular_speed_deg_s(motion),
+        "contact_intervals": {s: c.intervals(s) for s in SIDES},
+    }

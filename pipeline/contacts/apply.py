@@ -1,0 +1,33 @@
+"""Contacts in the blend and retime stages: detect on the inputs, schedule on the output, solve
+(docs/design.md section 6, "Contacts")."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.contacts.detect import ContactOptions, detect_contacts
+from pipeline.contacts.preserve import preserve_contacts
+from pipeline.contacts.schedule import merge_schedule
+from pipeline.motion import Motion
+
+__all__ = ["CONTACT_MODES", "preserve_blend", "preserve_retime"]
+
+CONTACT_MODES = ("preserve", "off")
+
+
+def preserve_blend(out: Motion, a: Motion, b: Motion, tau: float, frames_a: np.ndarray, frames_b: np.ndarray,
+                   up_axis: str = "Y", options: ContactOptions | None = None) -> tuple[Motion, dict]:
+    """A blend's output with the inputs' contacts kept: ``frames_a``/``frames_b`` are the inputs' (fractional)
+    frames shown at each output frame (gamma_tau)."""
+    ca = detect_contacts(a, up_axis, options)
+    cb = detect_contacts(b, up_axis, options)
+    schedule = merge_schedule([ca, cb], [frames_a, frames_b], [1.0 - tau, tau], out.frame_time_s)
+    return preserve_contacts(out, schedule)
+
+
+def preserve_retime(out: Motion, b: Motion, warp_frames: np.ndarray, up_axis: str = "Y",
+                    options: ContactOptions | None = None) -> tuple[Motion, dict]:
+    """A retime's output with B's contacts kept: ``warp_frames[k]`` is B's frame shown at output frame ``k``."""
+    cb = detect_contacts(b, up_axis, options)
+    schedule = merge_schedule([cb], [warp_frames], [1.0], out.frame_time_s)
+    return preserve_contacts(out, schedule)

@@ -1,0 +1,190 @@
+"""Contacts, detection: when each foot is planted (docs/design.md section 6, "Contacts").
+
+Per clip and per foot (its ankle and toe, or the one of them the skeleton has; :func:`pipeline.body.find_leg_joints`):
+
+* every foot joint ``j`` has a **ground level** ``g_j``: the 5th percentile of its height over the clip, both feet
+  pooled (an ankle stands higher than a toe, so each joint role has its own level);
+* a joint is **down** from a frame where its height above ``g_j`` is below ``height_on_leg`` and its horizontal
+  speed below ``speed_on_leg_s`` (both in leg lengths, per second for the speed) until a frame where the height
+  exceeds ``height_off_leg`` or the speed exceeds ``speed_off_leg_s`` (hysteresis: the "off" bounds are wider);
+* a **foot is planted** where any of its joints is down (a heel rise keeps the toe planted); gaps shorter than
+  ``min_duration_s`` are closed, then intervals shorter than it are dropped.
+
+A frame's speed is the larger of the horizontal (up axis left out) mean speeds over ``speed_window_s`` before and
+after it, so the first and last still frames of a stance count as still and capture noise at 120 fps averages out; everything is in the clip's
+unit, relative to its leg length (:meth:`pipeline.body.LegJoints.leg_length`), so no unit guess is needed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.body import SIDES, LegJoints, find_leg_joints
+from pipeline.kinematics import forward_kinematics
+from pipeline.motion import Motion
+
+__all__ = ["ContactOptions", "FootContacts", "detect_contacts", "horizontal_axes", "mask_intervals"]
+
+_AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+
+@dataclass(frozen=True)
+class ContactOptions:
+    """Thresholds of :func:`detect_contacts` (lengths in leg lengths, speeds in leg lengths per second)."""
+
+    height_on_leg: float = 0.05
+    height_off_leg: float = 0.12
+    speed_on_leg_s: float = 0.1
+    speed_off_leg_s: float = 0.2
+    min_duration_s: float = 0.05
+    speed_window_s: float = 1.0 / 60.0
+    ground_percentile: float = 5.0
+
+
+@dataclass
+class FootContacts:
+    """A clip's contacts: per side the planted mask and intervals, and the per-joint signals behind them."""
+
+    up_axis: str
+    frame_time_s: float
+    leg_length: float  # file units
+    legs: LegJoints
+    #: side -> foot joint indices (toe first, then ankle, those that exist)
+    joints: dict[str, list[int]]
+    #: side -> (F, k) joint heights above their ground levels, file units
+    heights: dict[str, np.ndarray]
+    #: side -> (F, k) horizontal speeds, file units per second
+    speeds: dict[str, np.ndarray]
+    #: side -> (F, k) bool, each joint down
+    down: dict[str, np.ndarray]
+    #: side -> (F,) bool, the foot planted
+    planted: dict[str, np.ndarray]
+    #: side -> (k,) ground level (world height, file units) of each foot joint
+    ground: dict[str, np.ndarray]
+    options: ContactOptions = field(default_factory=ContactOptions)
+
+    def intervals(self, side: str) -> list[list[int]]:
+        """The planted intervals of one foot, ``[[first, last], ...]`` (inclusive frames)."""
+        return mask_intervals(self.planted[side])
+
+    def summary(self, meters_per_unit: float | None = None) -> dict:
+        """JSON-friendly: intervals (frames and seconds) and ground levels per foot."""
+        dt = self.frame_time_s
+        out: dict = {"up_axis": self.up_axis, "leg_length": self.leg_length, "feet": {}}
+        if meters_per_unit is not None:
+            out["meters_per_unit"] = meters_per_unit
+        for s in SIDES:
+            iv = self.intervals(s)
+            out["feet"][s] = {
+                "intervals_frame": iv,
+                "intervals_s": [[round(a * dt, 9), round(b * dt, 9)] for a, b in iv],
+                "planted_fraction": float(self.planted[s].mean()) if self.planted[s].size else 0.0,
+                "ground": [float(g) for g in self.ground[s]],
+            }
+        return out
+
+
+def horizontal_axes(up_axis: str) -> list[int]:
+    u = _AXIS[up_axis.upper()]
+    return [c for c in range(3) if c != u]
+
+
+def mask_intervals(mask: np.ndarray) -> list[list[int]]:
+    """Runs of True in a boolean (F,) array as ``[[start, end], ...]`` (inclusive)."""
+    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
+    d = np.flatnonzero(np.diff(m.astype(np.int8)))
+    return [[int(a), int(b) - 1] for a, b in zip(d[::2], d[1::2], strict=True)]
+
+
+def _hysteresis(low_on: np.ndarray, high_off: np.ndarray) -> np.ndarray:
+    """Down from a frame with ``low_on`` until a frame with ``high_off`` (per column of (F, k) arrays)."""
+    F, k = low_on.shape
+    out = np.zeros((F, k), dtype=bool)
+    for c in range(k):
+        on, off = low_on[:, c], high_off[:, c]
+        state = False
+        col = out[:, c]
+        for f in range(F):
+            if state:
+                state = not off[f]
+            else:
+                state = bool(on[f])
+            col[f] = state
+    return out
+
+
+def _speed(p: np.ndarray, dt: float, h: int) -> np.ndarray:
+    """Per frame, the larger of the mean speeds over the ``h`` frames before and after it ((F, k, 2) -> (F, k))."""
+    F = len(p)
+    idx = np.arange(F)
+    back = np.linalg.norm(p - p[np.maximum(idx - h, 0)], axis=-1) / (np.minimum(idx, h)[:, None].clip(1) * dt)
+    fwd = np.linalg.norm(p[np.minimum(idx + h, F - 1)] - p, axis=-1) / (np.minimum(F - 1 - idx, h)[:, None].clip(1) * dt)
+    return np.maximum(back, fwd)
+
+
+def clean_mask(mask: np.ndarray, min_frames: int) -> np.ndarray:
+    """Close gaps shorter than ``min_frames`` (inside the clip), then drop runs shorter than it."""
+    m = np.asarray(mask, dtype=bool).copy()
+    if min_frames <= 1:
+        return m
+    runs = mask_intervals(m)
+    for (_, e0), (s1, _) in zip(runs[:-1], runs[1:], strict=True):
+        if s1 - e0 - 1 < min_frames:
+            m[e0 + 1:s1] = True
+    for s, e in mask_intervals(m):
+        if e - s + 1 < min_frames:
+            m[s:e + 1] = False
+    return m
+
+
+def detect_contacts(
+    motion: Motion,
+    up_axis: str = "Y",
+    options: ContactOptions | None = None,
+    *,
+    joints: Mapping[str, str] | None = None,
+    positions: np.ndarray | None = None,
+) -> FootContacts:
+    """Contact intervals of both feet of ``motion`` (see the module docstring).
+
+    Parameters
+    ----------
+    joints : mapping, optional
+        Name overrides for :func:`pipeline.body.find_leg_joints` (``left_ankle``, ``right_toe``, ...).
+    positions : ndarray (F, J, 3), optional
+        The clip's world joint positions if the caller has them.
+    """
+    options = options or ContactOptions()
+    legs = find_leg_joints(motion, joints)
+    pos = forward_kinematics(motion).positions if positions is None else positions
+    up = _AXIS[up_axis.upper()]
+    horiz = horizontal_axes(up_axis)
+    leg = legs.leg_length(pos)
+    dt = motion.frame_time_s
+    feet = {s: legs.foot(s) for s in SIDES}
+    # Ground level per joint role (toe, ankle), both feet pooled.
+    roles = {s: [("toe" if j == legs.toe[s] else "ankle") for j in feet[s]] for s in SIDES}
+    levels: dict[str, float] = {}
+    for role in ("toe", "ankle"):
+        hs = [pos[:, j, up] for s in SIDES for j, r in zip(feet[s], roles[s], strict=True) if r == role]
+        if hs:
+            levels[role] = float(np.percentile(np.concatenate(hs), options.ground_percentile))
+    min_frames = max(1, int(round(options.min_duration_s / dt)))
+    heights, speeds, down, planted, ground = {}, {}, {}, {}, {}
+    for s in SIDES:
+        fj = feet[s]
+        g = np.array([levels[r] for r in roles[s]])
+        h = pos[:, fj, up] - g
+        p = pos[:, fj][:, :, horiz]
+        if len(p) > 1:
+            v = _speed(p, dt, max(1, int(round(options.speed_window_s / dt))))
+        else:
+            v = np.zeros(h.shape)
+        d = _hysteresis((h < options.height_on_leg * leg) & (v < options.speed_on_leg_s * leg),
+                        (h > options.height_off_leg * leg) | (v > options.speed_off_leg_s * leg))
+        heights[s], speeds[s], down[s], ground[s] = h, v, d, g
+        planted[s] = clean_mask(d.any(axis=1), min_frames)
+    return FootContacts(up_axis.upper(), dt, leg, legs, feet, heights, speeds, down, planted, ground, options)

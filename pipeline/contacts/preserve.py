@@ -1,0 +1,183 @@
+"""Contacts, the solve: planted feet pinned to one target per interval by leg IK (docs/design.md section 6).
+
+For each foot and each interval of the output's :class:`~pipeline.contacts.schedule.ContactSchedule`:
+
+* the **target** is the foot as the blend has it at the interval's middle frame, moved onto the blended ground:
+  horizontally each foot joint (toe, ankle) stays where it is at the middle; vertically the foot's lowest joint
+  (a soft minimum of the joints' heights above their ground levels, over 2 % of the leg) sits on the ground. The
+  foot's correction is the weighted sum of its joints' corrections, so a heel rise about a planted toe and a toe
+  landing about a planted heel survive;
+* the correction is eased in and out over ``ease_s`` (smoothstep) around each interval; between two intervals
+  closer than two easing windows it moves from one interval's correction to the next;
+* the pelvis (the locomotion joint) is lowered where a leg cannot reach its goal without straightening beyond the
+  blended leg's straightest pose (:func:`pipeline.leg_ik.pelvis_drop`, then a running maximum and a moving
+  average over the easing window, so the drop is smooth and never too small);
+* each leg is solved by :func:`pipeline.leg_ik.two_bone_ik` (blended swivel, foot orientation kept) and the new
+  local rotations of thigh, knee and ankle are written back as Euler angles on the branch nearest the blended
+  frame's own angles (:func:`pipeline.unroll.euler_filter.euler_filter`). Frames without a correction are left as
+  they are, bit for bit; root motion is as blended apart from the pelvis drop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.body import SIDES, locomotion_joint
+from pipeline.contacts.detect import mask_intervals
+from pipeline.contacts.schedule import ContactSchedule
+from pipeline.kinematics import forward_kinematics, local_rotations, matrix_to_euler
+from pipeline.leg_ik import pelvis_drop, two_bone_ik
+from pipeline.motion import ROTATION_CHANNELS, Motion
+from pipeline.unroll.euler_filter import euler_filter
+
+__all__ = ["EASE_S", "preserve_contacts"]
+
+#: Easing window of every correction, seconds.
+EASE_S = 0.1
+_AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+
+def _smooth(u: np.ndarray) -> np.ndarray:
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+def eased(corr: np.ndarray, planted: np.ndarray, ease: int) -> np.ndarray:
+    """``corr`` (F, 3) kept on planted frames, eased to zero (or to the next interval's) over ``ease`` frames."""
+    F = len(corr)
+    out = np.zeros_like(corr)
+    ivs = mask_intervals(planted)
+    for s, e in ivs:
+        out[s:e + 1] = corr[s:e + 1]
+    if not ivs or ease < 1:
+        return out
+    s0 = ivs[0][0]
+    n = min(ease, s0)
+    t = np.arange(s0 - n, s0)
+    out[t] = corr[s0] * _smooth((t - (s0 - ease - 1)) / (ease + 1))[:, None]
+    e1 = ivs[-1][1]
+    n = min(ease, F - 1 - e1)
+    t = np.arange(e1 + 1, e1 + 1 + n)
+    out[t] = corr[e1] * (1.0 - _smooth((t - e1) / (ease + 1)))[:, None]
+    for (_, e0), (s1, _) in zip(ivs[:-1], ivs[1:], strict=True):
+        t = np.arange(e0 + 1, s1)
+        g = s1 - e0 - 1
+        if g <= 2 * ease:
+            out[t] = corr[e0] + _smooth((t - e0) / (g + 1))[:, None] * (corr[s1] - corr[e0])
+        else:
+            down, up = t[:ease], t[-ease:]
+            out[down] = corr[e0] * (1.0 - _smooth((down - e0) / (ease + 1)))[:, None]
+            out[up] = corr[s1] * _smooth((up - (s1 - ease - 1)) / (ease + 1))[:, None]
+    return out
+
+
+def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, planted: np.ndarray, up: int,
+                     soft: float) -> np.ndarray:
+    """Per frame (F, 3): the move of the foot onto its interval's target (zero outside the intervals)."""
+    F = len(P)
+    h = P[:, joints, up] - ground  # (F, k)
+    if len(joints) == 2:
+        w_first = np.clip(0.5 + (h[:, 1] - h[:, 0]) / (2.0 * soft), 0.0, 1.0)
+        w = np.stack([w_first, 1.0 - w_first], axis=1)
+    else:
+        w = np.ones((F, 1))
+    corr = np.zeros((F, 3))
+    for s, e in mask_intervals(planted):
+        mid = (s + e) // 2
+        sl = slice(s, e + 1)
+        d = P[mid, joints][None] - P[sl][:, joints]  # (n, k, 3): each joint back to its middle position
+        c = np.einsum("nk,nki->ni", w[sl], d)
+        c[:, up] = -np.einsum("nk,nk->n", w[sl], h[sl])
+        corr[sl] = c
+    return corr
+
+
+def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float = EASE_S) -> tuple[Motion, dict]:
+    """``motion`` with its planted feet on their targets (see the module docstring); returns it and a record."""
+    sk = motion.skeleton
+    legs = schedule.legs
+    up = _AXIS[schedule.up_axis]
+    up_vec = np.eye(3)[up]
+    pose = forward_kinematics(motion)
+    P, W = pose.positions, pose.rotations
+    F = motion.n_frames
+    ease = max(1, int(round(ease_s / motion.frame_time_s)))
+    soft = 0.02 * schedule.leg_length
+    chains, goals, hips, reach, corrs = [], [], [], [], {}
+    for s in SIDES:
+        th, kn, an = legs.hip[s], legs.knee[s], legs.ankle[s]
+        if an is None or sk.joints[an].parent != kn or sk.joints[kn].parent != th:
+            continue
+        c = eased(_foot_correction(P, schedule.joints[s], schedule.ground[s], schedule.planted[s], up, soft),
+                  schedule.planted[s], ease)
+        corrs[s] = c
+        full = np.linalg.norm(P[:, kn] - P[:, th], axis=-1) + np.linalg.norm(P[:, an] - P[:, kn], axis=-1)
+        straightest = float(np.max(np.linalg.norm(P[:, an] - P[:, th], axis=-1)))
+        reach.append(np.minimum(straightest, full))
+        chains.append((s, th, kn, an))
+        goals.append(P[:, an] + c)
+        hips.append(P[:, th])
+    record: dict = {"intervals": {s: schedule.intervals(s) for s in SIDES}, "ease_s": ease_s}
+    if not chains:
+        record["solved_legs"] = []
+        return motion, record
+    drop = pelvis_drop(np.stack(hips), np.stack(goals), np.stack(reach), up_vec)
+    if drop.any():
+        k = 2 * ease + 1
+        pad = np.pad(drop, ease, mode="edge")
+        runmax = np.lib.stride_tricks.sliding_window_view(pad, k).max(axis=1)
+        drop = np.convolve(np.pad(runmax, ease, mode="edge"), np.ones(k) / k, mode="valid")
+    shift = drop[:, None] * up_vec
+    values = motion.values.copy()
+    L = local_rotations(motion)
+    changed_any = drop > 0
+    for (s, th, kn, an), goal, rch in zip(chains, goals, reach, strict=True):
+        changed = np.any(corrs[s] != 0.0, axis=1) | (drop > 0)
+        changed_any |= changed
+        if not changed.any():
+            continue
+        f = np.flatnonzero(changed)
+        R1, R2, _ = two_bone_ik(P[f, th] - shift[f], P[f, kn] - shift[f], P[f, an] - shift[f], goal[f], rch[f])
+        W_th = np.einsum("fij,fjk->fik", R1, W[f, th])
+        W_kn = np.einsum("fij,fjk->fik", R2, np.einsum("fij,fjk->fik", R1, W[f, kn]))
+        parent = sk.joints[th].parent
+        W_par = W[f, parent] if parent >= 0 else np.broadcast_to(np.eye(3), W_th.shape)
+        new_local = {
+            th: np.einsum("fji,fjk->fik", W_par, W_th),
+            kn: np.einsum("fji,fjk->fik", W_th, W_kn),
+            an: np.einsum("fji,fjk->fik", W_kn, W[f, an]),
+        }
+        for j, R in new_local.items():
+            _write_rotation(values, motion, j, f, R, L)
+    loco = locomotion_joint(motion, up_axis=schedule.up_axis)
+    if drop.any() and loco >= 0:
+        joint = sk.joints[loco]
+        parent = joint.parent
+        local = -shift if parent < 0 else np.einsum("fji,fj->fi", W[:, parent], -shift)
+        for axis, name in enumerate(("Xposition", "Yposition", "Zposition")):
+            if name in joint.position_channels:
+                values[:, sk.channel_index(loco, name)] += local[:, axis]
+    record.update({
+        "solved_legs": [c[0] for c in chains],
+        "frames_changed": int(changed_any.sum()),
+        "max_correction": float(max(np.linalg.norm(c, axis=1).max() for c in corrs.values())),
+        "max_pelvis_drop": float(drop.max()),
+    })
+    return motion.with_values(values), record
+
+
+def _write_rotation(values: np.ndarray, motion: Motion, joint: int, frames: np.ndarray, R: np.ndarray,
+                    L: np.ndarray) -> None:
+    """Write local rotations ``R`` of ``joint`` at ``frames`` as Euler angles on the branch nearest the old ones."""
+    sk = motion.skeleton
+    j = sk.joints[joint]
+    chans = [c for c in j.channels if c in ROTATION_CHANNELS]
+    if len(chans) != 3:
+        return  # a leg joint with fewer rotation channels cannot take a general rotation: left as blended
+    cols = [sk.channel_index(joint, c) for c in chans]
+    order = j.rotation_order
+    new = matrix_to_euler(R, order)  # (n, 3)
+    old = values[frames][:, cols]
+    # Every frame is filtered against its own blended angles: one "frame" of n joints with the old as reference.
+    filtered, _, _ = euler_filter(new[None], [order] * len(frames), reference_deg=old)
+    values[np.ix_(frames, cols)] = filtered[0]

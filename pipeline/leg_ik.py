@@ -1,0 +1,98 @@
+"""Analytic two-bone leg IK (hip, knee, ankle), vectorised over frames (docs/design.md section 6, "Contacts").
+
+For a hip ``h``, knee ``k``, ankle ``a`` and a goal ``g`` (world positions, ``(F, 3)``), with thigh and shank lengths
+``l1 = |k - h|``, ``l2 = |a - k|``:
+
+* the reach ``d = |g - h|`` is clipped to ``[|l1 - l2|, reach]`` (``reach`` at most ``l1 + l2``: a leg is never
+  straightened past it; :func:`pelvis_drop` lowers the pelvis so that the goal is within reach);
+* the **swivel** (where the knee points around the hip-goal axis) is the blended pose's: the knee's direction
+  perpendicular to the hip-ankle axis, turned with that axis onto the hip-goal axis;
+* the knee goes to ``h + l1 (cos(alpha) u + sin(alpha) p)`` with ``cos(alpha) = (l1^2 + d^2 - l2^2) / (2 l1 d)``;
+* the world rotations: ``R1`` takes the thigh frame (thigh direction, leg-plane normal) onto the new one, ``R2``
+  turns the shank about the new plane normal onto the goal; the foot keeps its world orientation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["pelvis_drop", "two_bone_ik"]
+
+_EPS = 1e-12
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > _EPS, n, 1.0), n[..., 0]
+
+
+def _frames(e1: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Orthonormal frames (F, 3, 3) with columns ``e1``, ``n``, ``e1 x n``."""
+    return np.stack([e1, n, np.cross(e1, n)], axis=-1)
+
+
+def _min_rotation(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The smallest rotations (F, 3, 3) taking unit vectors ``x`` onto unit vectors ``y`` (Rodrigues)."""
+    v = np.cross(x, y)
+    c = np.einsum("fi,fi->f", x, y)
+    K = np.zeros(x.shape[:-1] + (3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    scale = 1.0 / np.maximum(1.0 + c, 1e-9)
+    return np.eye(3) + K + np.einsum("fij,fjk->fik", K, K) * scale[:, None, None]
+
+
+def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, goal: np.ndarray,
+                reach: np.ndarray | float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World rotations that take the leg's ankle to ``goal`` (all ``(F, 3)``).
+
+    Returns ``(R1, R2, knee_new)``: the thigh's new world rotation is ``R1 W_thigh``, the shank's ``R2 R1 W_shank``
+    (``R1``, ``R2``: ``(F, 3, 3)``), and the knee's new position. ``reach`` (default ``l1 + l2``) bounds the
+    hip-goal distance used.
+    """
+    tv, l1 = _unit(knee - hip)
+    _, l2 = _unit(ankle - knee)
+    axis_old, _ = _unit(ankle - hip)
+    u, d = _unit(goal - hip)
+    full = l1 + l2
+    top = full if reach is None else np.minimum(np.broadcast_to(reach, full.shape), full)
+    d = np.clip(d, np.abs(l1 - l2) + 1e-9 * full, top)
+    # Swivel: the knee's offset from the hip-ankle axis, turned with that axis onto the hip-goal axis.
+    perp = (knee - hip) - np.einsum("fi,fi->f", knee - hip, axis_old)[:, None] * axis_old
+    turn = _min_rotation(axis_old, u)
+    p = np.einsum("fij,fj->fi", turn, perp)
+    p = p - np.einsum("fi,fi->f", p, u)[:, None] * u
+    p, pn = _unit(p)
+    bad = pn < 1e-9 * full
+    if bad.any():  # a straight blended leg has no swivel: keep the nearest frame's
+        good = np.flatnonzero(~bad)
+        if good.size:
+            near = good[np.clip(np.searchsorted(good, np.flatnonzero(bad)), 0, good.size - 1)]
+            p[bad] = p[near]
+    cos_a = np.clip((l1 ** 2 + d ** 2 - l2 ** 2) / (2.0 * l1 * d), -1.0, 1.0)
+    sin_a = np.sqrt(1.0 - cos_a ** 2)
+    knee_new = hip + l1[:, None] * (cos_a[:, None] * u + sin_a[:, None] * p)
+    n_old, _ = _unit(np.cross(tv, axis_old))
+    tv_new, _ = _unit(knee_new - hip)
+    n_new, _ = _unit(np.cross(tv_new, u))
+    R1 = np.einsum("fij,fkj->fik", _frames(tv_new, n_new), _frames(tv, n_old))
+    s1, _ = _unit(np.einsum("fij,fj->fi", R1, ankle - knee))
+    target = hip + d[:, None] * u
+    s_new, _ = _unit(target - knee_new)
+    R2 = np.einsum("fij,fkj->fik", _frames(s_new, n_new), _frames(s1, n_new))
+    return R1, R2, knee_new
+
+
+def pelvis_drop(hips: np.ndarray, goals: np.ndarray, reach: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """How far (``(F,)``, >= 0) to lower the pelvis along the unit ``up`` so that every leg reaches its goal.
+
+    ``hips``, ``goals``: ``(legs, F, 3)``; ``reach``: ``(legs,)`` or ``(legs, F)``. For a leg with horizontal
+    distance ``r`` and height ``z`` from hip to goal, lowering by ``delta`` gives ``(z - delta)^2 + r^2 = reach^2``;
+    a goal beyond ``reach`` horizontally lowers the pelvis to the goal's height (the leg then points at it).
+    """
+    v = hips - goals
+    z = np.einsum("lfi,i->lf", v, up)
+    r2 = np.einsum("lfi,lfi->lf", v, v) - z ** 2
+    R = np.broadcast_to(np.asarray(reach, dtype=np.float64).reshape(len(hips), -1), z.shape)
+    delta = z - np.sqrt(np.clip(R ** 2 - r2, 0.0, None))
+    return np.clip(delta, 0.0, None).max(axis=0)

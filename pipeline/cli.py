@@ -240,11 +240,14 @@ def _usd_format(usd_out: Path | None) -> str:
               help="Write the A-frame -> B-frame map here (.json or .csv) for audio, props or a DCC time warp.")
 @click.option("--start", "start_s", type=float, default=None, help="Crop the output: start, seconds on A's timeline.")
 @click.option("--end", "end_s", type=float, default=None, help="Crop the output: end, seconds on A's timeline.")
+@click.option("--contacts", "contacts_mode", type=click.Choice(["off", "preserve"]), default="off", show_default=True,
+              help="preserve: pin B's planted feet in the retimed output by leg IK (slerped frames can slide).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
 @_config_option
 @user_errors
 def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp_out: Path | None,
-           start_s: float | None, end_s: float | None, quiet: bool, config_path: Path | None) -> None:
+           start_s: float | None, end_s: float | None, contacts_mode: str, quiet: bool,
+           config_path: Path | None) -> None:
     """Retime CLIP (B) so that its steps land where the reference's (A) steps land, at A's frame rate.
 
     The output keeps B's skeleton and world placement. Landmarks are the knee crossings (see `landmarks`);
@@ -264,7 +267,7 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
     inputs = [reference, clip, config_path]
     check_job_outputs(output, inputs, usd_path=usd_path, warp_path=warp_out)
     res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
-                     progress=_progress(quiet), usd_format=_usd_format(usd_out))
+                     progress=_progress(quiet), usd_format=_usd_format(usd_out), contacts=contacts_mode)
     for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs):
         click.echo(str(p))
     m = res.record["match"]
@@ -359,6 +362,47 @@ def run_cmd(config_file: Path | None, quiet: bool, config_path: Path | None) -> 
         raise click.UsageError("give the job's config once: CONFIG_FILE or --config FILE")
     for p in run_config(config_file or config_path, progress=_progress(quiet)):
         click.echo(str(p))
+
+
+@main.command(context_settings=CONTEXT)
+@click.argument("clip", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print the contact intervals per foot as JSON.")
+@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write a PNG of both feet's height and speed with the intervals.")
+@_config_option
+@user_errors
+def contacts(clip: Path, as_json: bool, plot: Path | None, config_path: Path | None) -> None:
+    """Find when each foot of CLIP is planted (height above the clip's ground and horizontal speed).
+
+    \b
+    Examples:
+      elastic-mocap contacts walk.bvh
+      elastic-mocap contacts walk.bvh --json --plot walk_contacts.png
+    """
+    from pipeline.contacts.detect import detect_contacts
+    from pipeline.run import load_clip
+    from pipeline.safe_paths import check_outputs
+
+    cfg = _load(config_path)
+    if plot is not None:
+        check_outputs([(plot, (".png",), "--plot")], [clip, config_path])
+    motion = load_clip(clip, cfg)
+    res = detect_contacts(motion, cfg.landmarks.up_axis)
+    if plot is not None:
+        from pipeline.contacts.plot import plot_contacts
+
+        plot_contacts(res, plot, title=f"contacts of {clip.name}")
+    summary = res.summary()
+    if as_json:
+        click.echo(json.dumps(summary, sort_keys=True))
+        return
+    for side, foot in summary["feet"].items():
+        click.echo(f"{clip}: {side} foot planted {foot['planted_fraction']:.0%} of the clip, "
+                   f"{len(foot['intervals_frame'])} interval(s)")
+        for (a, b), (ta, tb) in zip(foot["intervals_frame"], foot["intervals_s"], strict=True):
+            click.echo(f"  frames {a:6d}-{b:6d}   {ta:8.3f}-{tb:8.3f} s")
+    if plot is not None:
+        click.echo(f"plot: {plot}")
 
 
 @main.command(context_settings=CONTEXT)

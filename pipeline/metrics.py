@@ -40,7 +40,12 @@ from typing import Any
 import numpy as np
 
 from pipeline.body import SIDES, facing_directions, find_leg_joints, knee_signal
-from pipeline.kinematics import forward_kinematics, local_rotations, rotation_angle_between, skeleton_height
+from pipeline.kinematics import (
+    forward_kinematics,
+    local_rotations,
+    rotation_angle_between,
+    skeleton_height,
+)
 from pipeline.motion import ROTATION_CHANNELS, Motion, same_layout
 
 __all__ = [

@@ -25,6 +25,7 @@ from pipeline.blend import BlendResult, blend_pair
 from pipeline.body import LandmarkError
 from pipeline.bvh import BVHWarning, format_bvh, read_bvh
 from pipeline.config import Config
+from pipeline.contacts.apply import preserve_retime
 from pipeline.kinematics import ClipKinematics, clip_kinematics
 from pipeline.landmarks import LandmarkResult
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
@@ -246,12 +247,15 @@ def retime_job(
     end_s: float | None = None,
     progress: Progress | None = None,
     usd_format: str = "usda",
+    contacts: str = "off",
 ) -> JobOutput:
     """Retime ``clip`` (B) onto ``reference`` (A): B's steps land where A's do, at A's frame rate.
 
     Returns the files ``bvh``, ``sidecar`` and, with ``usd`` (default ``export.usd``), ``usd`` in
     ``usd_format`` (``usda`` or ``usdc``), and the warp table (``warp_table``, written by :func:`write_outputs`
-    when asked for). ``start_s``/``end_s`` crop the output to that part of A's timeline.
+    when asked for). ``start_s``/``end_s`` crop the output to that part of A's timeline. ``contacts``
+    ``"preserve"`` pins B's planted feet in the output (:func:`pipeline.contacts.apply.preserve_retime`); the
+    default ``"off"`` only resamples B.
     """
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
@@ -286,6 +290,9 @@ def retime_job(
     if keep is not None:
         warp = warp[keep]
     out = retime(trimmed(b, cb), warp, ca.frame_time_s)
+    contact_record = None
+    if contacts == "preserve":
+        out, contact_record = preserve_retime(out, trimmed(b, cb), warp, cfg.landmarks.up_axis)
     a_frames = (keep if keep is not None else np.arange(ca.n_frames)) + ca.first_frame
     times["retime"] = time.perf_counter() - t
     record = {
@@ -297,6 +304,8 @@ def retime_job(
         # Frames unroll dropped at the start (a T-pose): the output starts at this frame of A.
         "first_frame": {"a": ca.first_frame, "b": cb.first_frame},
     }
+    if contact_record is not None:
+        record["contacts"] = contact_record
     say("export")
     t = time.perf_counter()
     b_frames = warp + cb.first_frame

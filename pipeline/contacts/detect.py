@@ -1,6 +1,7 @@
 """Contacts, detection: when each foot is planted (docs/design.md section 6, "Contacts").
 
-Per clip and per foot (its ankle and toe, or the one of them the skeleton has; :func:`pipeline.body.find_leg_joints`):
+Per clip and per foot (its ankle and toe, or the one of them the skeleton has;
+:func:`pipeline.body.find_leg_joints`):
 
 * every foot joint ``j`` has a **ground level** ``g_j``: the 5th percentile of its height over the clip, both feet
   pooled (an ankle stands higher than a toe, so each joint role has its own level);
@@ -121,7 +122,8 @@ def _speed(p: np.ndarray, dt: float, h: int) -> np.ndarray:
     F = len(p)
     idx = np.arange(F)
     back = np.linalg.norm(p - p[np.maximum(idx - h, 0)], axis=-1) / (np.minimum(idx, h)[:, None].clip(1) * dt)
-    fwd = np.linalg.norm(p[np.minimum(idx + h, F - 1)] - p, axis=-1) / (np.minimum(F - 1 - idx, h)[:, None].clip(1) * dt)
+    ahead = np.minimum(F - 1 - idx, h)[:, None].clip(1)
+    fwd = np.linalg.norm(p[np.minimum(idx + h, F - 1)] - p, axis=-1) / (ahead * dt)
     return np.maximum(back, fwd)
 
 

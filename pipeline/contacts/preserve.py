@@ -100,7 +100,6 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
     up_vec = np.eye(3)[up]
     pose = forward_kinematics(motion)
     P, W = pose.positions, pose.rotations
-    F = motion.n_frames
     ease = max(1, int(round(ease_s / motion.frame_time_s)))
     soft = 0.02 * schedule.leg_length
     chains, goals, hips, reach, corrs = [], [], [], [], {}

@@ -3,10 +3,10 @@
 Each output frame shows a (fractional) frame of each input: a retime shows B's frame ``warp[k]``, a blend shows A's
 and B's frames through gamma_tau. An input's contact state at a fractional frame is that of its nearest frame.
 
-**Merge rule.** A foot is planted in the output where the inputs' weighted vote exceeds one half:
-``(1 - tau) planted_A + tau planted_B > 1/2``. Where both inputs plant it, it is planted; where neither does, it is
+**Merge rule.** A foot is planted in the output where the inputs' weighted vote is at least one half:
+``(1 - tau) planted_A + tau planted_B >= 1/2``. Where both inputs plant it, it is planted; where neither does, it is
 not; where they disagree, the input nearer the output decides (A for tau < 1/2, B for tau > 1/2), and at
-tau = 1/2 the foot is planted only where both plant it (a foot that swings in one input swings in the blend).
+tau = 1/2 the foot is planted where either input plants it (a planted foot is never left to slide).
 Gaps and intervals shorter than the detection's minimum duration are then cleaned as in detection. Each output
 interval's ground level is the inputs' ground levels blended with the same weights.
 """
@@ -55,7 +55,7 @@ def merge_schedule(inputs: Sequence[FootContacts], frames: Sequence[np.ndarray],
     planted, ground = {}, {}
     for s in SIDES:
         vote = sum(w * state_at(c.planted[s], f) for c, f, w in zip(inputs, frames, weights, strict=True))
-        planted[s] = clean_mask(vote > 0.5 + 1e-12, min_frames)
+        planted[s] = clean_mask(vote > 0.5 - 1e-12, min_frames)
         ground[s] = sum(w * c.ground[s] for c, w in zip(inputs, weights, strict=True))
     leg = float(sum(w * c.leg_length for c, w in zip(inputs, weights, strict=True)))
     return ContactSchedule(first.legs, first.joints, planted, ground, leg, frame_time_s, first.up_axis)

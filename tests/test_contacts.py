@@ -1,0 +1,74 @@
+"""Contacts (pipeline.contacts): detection against the generator's analytic contacts, a blend of generator clips,
+the contacts command's output check, and the Euler write-back."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.bvh import read_bvh
+from pipeline.config import Config
+from pipeline.contacts.detect import detect_contacts
+from pipeline.metrics import contact_quality
+from pipeline.run import blend_job
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
+
+
+@pytest.mark.parametrize("name", ["walk_6steps", "walk_limp_left", "walk_obstacle", "walk_fast"])
+def test_intervals_within_one_frame_of_the_generator(name):
+    m = read_bvh(SAMPLES / f"{name}.bvh")
+    truth = json.loads((SAMPLES / f"{name}.bvh.json").read_text())["foot_contacts"]
+    c = detect_contacts(m)
+    for side in ("left", "right"):
+        got = np.array(c.intervals(side), dtype=float)
+        want = np.array(truth[side])
+        assert got.shape == want.shape
+        assert np.abs(got - want).max() <= 1.0
+
+
+@pytest.fixture(scope="module")
+def synth_blends():
+    a, b = SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_limp_left.bvh"
+    out = {}
+    for mode in ("preserve", "off"):
+        cfg = Config()
+        cfg.blend.contacts = mode
+        out[mode] = blend_job(a, b, cfg, tau=0.5)
+    return out
+
+
+def test_synth_blend_feet_stay_planted(synth_blends):
+    q = contact_quality(synth_blends["preserve"].motion)
+    assert q["foot_sliding_m_s"] < 1e-3
+    assert abs(q["planted_height_cm"]) < 0.1
+    assert synth_blends["preserve"].record["contacts"]["solved_legs"] == ["left", "right"]
+    q_off = contact_quality(synth_blends["off"].motion)
+    assert q_off["foot_sliding_m_s"] > q["foot_sliding_m_s"]
+
+
+def test_write_back_stays_on_the_blended_branches(synth_blends):
+    on, off = synth_blends["preserve"].motion, synth_blends["off"].motion
+    d = np.abs(on.values - off.values)
+    labels = on.skeleton.channel_labels()
+    rot = np.array([lab.endswith("rotation") for lab in labels])
+    assert d[:, rot].max() < 60.0  # corrections of a few degrees, never a branch (180) or a turn (360)
+    steps = np.abs(np.diff(on.values[:, rot], axis=0))
+    assert steps.max() < 30.0
+
+
+def test_contacts_command_refuses_to_overwrite_its_clip(tmp_path):
+    from click.testing import CliRunner
+
+    from pipeline.cli import main
+
+    clip = tmp_path / "walk.bvh"
+    clip.write_bytes((SAMPLES / "walk_6steps.bvh").read_bytes())
+    r = CliRunner().invoke(main, ["contacts", str(clip), "--plot", str(clip)])
+    assert r.exit_code != 0 and "refusing" in r.output
+    assert clip.read_bytes() == (SAMPLES / "walk_6steps.bvh").read_bytes()
+    r = CliRunner().invoke(main, ["contacts", str(clip), "--json"])
+    assert r.exit_code == 0
+    feet = json.loads(r.output)["feet"]
+    assert len(feet["left"]["intervals_frame"]) == 4

@@ -442,7 +442,8 @@ def contact_quality(motion: Motion, *, meters_per_unit: float | None = None, up_
     A planted foot's height is the soft minimum of its joints' heights above their ground levels (the weight
     moves from one joint to the other over 2 % of the leg, as the IK's targets do); its position moves with the
     same weights. **Sliding**: the mean horizontal speed of that point over the frame steps with the foot planted
-    at both ends. **Height**: the median height of the planted feet over their planted frames. **Penetration**: the deepest a planted foot goes below its ground.
+    at both ends. **Height**: the median height of the planted feet over their planted frames.
+    **Penetration**: the deepest a planted foot goes below its ground.
     """
     from pipeline.contacts.detect import detect_contacts, horizontal_axes
 

@@ -12,7 +12,8 @@ Per clip and per foot (its ankle and toe, or the one of them the skeleton has;
   ``min_duration_s`` are closed, then intervals shorter than it are dropped.
 
 A frame's speed is the larger of the horizontal (up axis left out) mean speeds over ``speed_window_s`` before and
-after it, so the first and last still frames of a stance count as still and capture noise at 120 fps averages out; everything is in the clip's
+after it, so the first and last still frames of a stance count as still and capture noise at 120 fps averages
+out; everything is in the clip's
 unit, relative to its leg length (:meth:`pipeline.body.LegJoints.leg_length`), so no unit guess is needed.
 """
 

@@ -15,7 +15,8 @@ elastic-landmarks   DP + refinement        SRV geodesic of c_a and c_b∘phi (la
 
 Timing (through gamma_tau), root motion, lift and output skeleton (A's) are the same for all four. With
 ``blend.contacts: preserve`` (the default) the three elastic methods then keep the inputs' foot contacts
-(:mod:`pipeline.contacts`: detected on A and B, scheduled through gamma_tau, solved by leg IK); ``linear`` stays raw.
+(:mod:`pipeline.contacts`: detected on A and B, scheduled through gamma_tau, solved by leg IK); ``linear`` stays raw,
+and so do tau = 0 and tau = 1 (the output is then A, or B at A's rate, with its own feet).
 """
 
 from __future__ import annotations
@@ -197,8 +198,9 @@ def blend_pair(
         out = roll(blended, motion_a)
     out = _place_locomotion(out, ca, loco_world)
     contacts = None
-    if blend_config.contacts == "preserve" and method != "linear":
-        # The inputs' contacts through gamma_tau: A's and B's frames shown at each output frame.
+    if blend_config.contacts == "preserve" and method != "linear" and 0.0 < tau < 1.0:
+        # The inputs' contacts through gamma_tau: A's and B's frames shown at each output frame. At tau = 0 and 1
+        # the output is an input (A, or B at A's rate) and keeps that input's own feet.
         out, contacts = preserve_blend(out, motion_a, motion_b, tau, shown * (ca.n_frames - 1), b_at, ca.up_axis)
     lm_out = _landmarks_out(la, ca.n_frames, shown)
     return BlendResult(out, method, float(tau), match, cblend.corrections, cblend.zero_crossings, shown, lm_out,

@@ -92,6 +92,12 @@ class BlendConfig(_Section):
     contacts: Literal["preserve", "off"] = Field(
         "preserve", description="preserve: planted feet pinned by leg IK (not for linear, the raw baseline)")
 
+    @field_validator("contacts", mode="before")
+    @classmethod
+    def _yaml_off(cls, v: Any) -> Any:
+        # YAML 1.1 reads a bare ``off`` as false.
+        return "off" if v is False else v
+
 
 class ExportConfig(_Section):
     precision: int = Field(6, ge=1, le=12)

@@ -171,7 +171,10 @@ def sliding_m_s(path: Path, meters_per_unit: float) -> float:
 
 def test_compare_writes_twelve_bvh_and_metrics(tmp_path):
     out = tmp_path / "cmp"
-    cli("compare", A, B, "-o", out, "--no-figures", "-q")
+    # The paper's methods as they are (blend.contacts off): the sliding bound below is the raw method's.
+    raw = tmp_path / "raw.yaml"
+    raw.write_text("blend:\n  contacts: off\n")
+    cli("compare", A, B, "-o", out, "--no-figures", "-q", "--config", raw)
     want = {f"{m}_tau{t}.bvh" for m in METHODS for t in ("0.25", "0.5", "0.75")}
     assert {p.name for p in out.glob("*.bvh")} == want
     assert not list(out.glob("*.png")), "--no-figures"

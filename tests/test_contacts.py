@@ -72,3 +72,35 @@ def test_contacts_command_refuses_to_overwrite_its_clip(tmp_path):
     assert r.exit_code == 0
     feet = json.loads(r.output)["feet"]
     assert len(feet["left"]["intervals_frame"]) == 4
+
+
+def test_merge_rule_agreement_plants_and_the_blend_decides_disagreement():
+    from dataclasses import replace
+
+    from pipeline.contacts.schedule import merge_schedule
+
+    m = read_bvh(SAMPLES / "walk_6steps.bvh")
+    c = detect_contacts(m)
+    n = m.n_frames
+    frames = np.arange(n, dtype=float)
+    lifted = {s: np.zeros(n, dtype=bool) for s in ("left", "right")}
+    never = replace(c, planted=lifted)
+    # Both inputs agree: their contacts, whatever the blend's own.
+    both = merge_schedule([c, c], [frames, frames], [0.5, 0.5], m.frame_time_s, output=never)
+    np.testing.assert_array_equal(both.planted["left"], c.planted["left"])
+    # They disagree everywhere A plants: the blend's own contacts decide, planted or not.
+    yes = merge_schedule([c, never], [frames, frames], [0.5, 0.5], m.frame_time_s, output=c)
+    no = merge_schedule([c, never], [frames, frames], [0.5, 0.5], m.frame_time_s, output=never)
+    np.testing.assert_array_equal(yes.planted["left"], c.planted["left"])
+    assert not no.planted["left"].any()
+    # Without the blend's detection, the weighted vote: the nearer input wins.
+    vote = merge_schedule([c, never], [frames, frames], [0.75, 0.25], m.frame_time_s)
+    np.testing.assert_array_equal(vote.planted["left"], c.planted["left"])
+
+
+def test_yaml_off_reads_as_contacts_off(tmp_path):
+    from pipeline.config import load_config
+
+    p = tmp_path / "c.yaml"
+    p.write_text("blend:\n  contacts: off\n")
+    assert load_config(p).blend.contacts == "off"

@@ -18,10 +18,12 @@ CONTACT_MODES = ("preserve", "off")
 def preserve_blend(out: Motion, a: Motion, b: Motion, tau: float, frames_a: np.ndarray, frames_b: np.ndarray,
                    up_axis: str = "Y", options: ContactOptions | None = None) -> tuple[Motion, dict]:
     """A blend's output with the inputs' contacts kept: ``frames_a``/``frames_b`` are the inputs' (fractional)
-    frames shown at each output frame (gamma_tau)."""
+    frames shown at each output frame (gamma_tau). Where the inputs disagree, the blend's own contacts decide
+    (:func:`pipeline.contacts.schedule.merge_schedule`)."""
     ca = detect_contacts(a, up_axis, options)
     cb = detect_contacts(b, up_axis, options)
-    schedule = merge_schedule([ca, cb], [frames_a, frames_b], [1.0 - tau, tau], out.frame_time_s)
+    co = detect_contacts(out, up_axis, options)
+    schedule = merge_schedule([ca, cb], [frames_a, frames_b], [1.0 - tau, tau], out.frame_time_s, output=co)
     return preserve_contacts(out, schedule)
 
 

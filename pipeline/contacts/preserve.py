@@ -9,6 +9,8 @@ For each foot and each interval of the output's :class:`~pipeline.contacts.sched
   landing about a planted heel survive;
 * the correction is eased in and out over ``ease_s`` (smoothstep) around each interval; between two intervals
   closer than two easing windows it moves from one interval's correction to the next;
+* on every frame, planted or not, a foot whose lowest joint (the same soft minimum) would end below the blended
+  ground is lifted onto it (no penetration; the blend's swinging feet can dip under the floor);
 * the pelvis (the locomotion joint) is lowered where a leg cannot reach its goal without straightening beyond the
   blended leg's straightest pose (:func:`pipeline.leg_ik.pelvis_drop`, then a running maximum and a moving
   average over the easing window, so the drop is smooth and never too small);
@@ -30,7 +32,7 @@ from pipeline.leg_ik import pelvis_drop, two_bone_ik
 from pipeline.motion import ROTATION_CHANNELS, Motion
 from pipeline.unroll.euler_filter import euler_filter
 
-__all__ = ["EASE_S", "preserve_contacts"]
+__all__ = ["EASE_S", "foot_weights", "preserve_contacts"]
 
 #: Easing window of every correction, seconds.
 EASE_S = 0.1
@@ -71,16 +73,21 @@ def eased(corr: np.ndarray, planted: np.ndarray, ease: int) -> np.ndarray:
     return out
 
 
+def foot_weights(h: np.ndarray, soft: float) -> np.ndarray:
+    """The soft minimum's weights (F, k) of a foot's joints' heights ``h`` (F, k): all on the lower joint, shared
+    linearly while the two are within ``soft`` of each other."""
+    if h.shape[1] == 2:
+        w_first = np.clip(0.5 + (h[:, 1] - h[:, 0]) / (2.0 * soft), 0.0, 1.0)
+        return np.stack([w_first, 1.0 - w_first], axis=1)
+    return np.ones((len(h), 1))
+
+
 def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, planted: np.ndarray, up: int,
                      soft: float) -> np.ndarray:
     """Per frame (F, 3): the move of the foot onto its interval's target (zero outside the intervals)."""
     F = len(P)
     h = P[:, joints, up] - ground  # (F, k)
-    if len(joints) == 2:
-        w_first = np.clip(0.5 + (h[:, 1] - h[:, 0]) / (2.0 * soft), 0.0, 1.0)
-        w = np.stack([w_first, 1.0 - w_first], axis=1)
-    else:
-        w = np.ones((F, 1))
+    w = foot_weights(h, soft)
     corr = np.zeros((F, 3))
     for s, e in mask_intervals(planted):
         mid = (s + e) // 2
@@ -107,8 +114,13 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
         th, kn, an = legs.hip[s], legs.knee[s], legs.ankle[s]
         if an is None or sk.joints[an].parent != kn or sk.joints[kn].parent != th:
             continue
-        c = eased(_foot_correction(P, schedule.joints[s], schedule.ground[s], schedule.planted[s], up, soft),
+        fj = schedule.joints[s]
+        c = eased(_foot_correction(P, fj, schedule.ground[s], schedule.planted[s], up, soft),
                   schedule.planted[s], ease)
+        # Never below the floor: a foot whose lowest joint would end under the ground is lifted onto it.
+        h = P[:, fj, up] - schedule.ground[s]
+        low = np.einsum("fk,fk->f", foot_weights(h, soft), h) + c[:, up]
+        c[:, up] += np.clip(-low, 0.0, None)
         corrs[s] = c
         full = np.linalg.norm(P[:, kn] - P[:, th], axis=-1) + np.linalg.norm(P[:, an] - P[:, kn], axis=-1)
         straightest = float(np.max(np.linalg.norm(P[:, an] - P[:, th], axis=-1)))

@@ -3,11 +3,14 @@
 Each output frame shows a (fractional) frame of each input: a retime shows B's frame ``warp[k]``, a blend shows A's
 and B's frames through gamma_tau. An input's contact state at a fractional frame is that of its nearest frame.
 
-**Merge rule.** A foot is planted in the output where the inputs' weighted vote is at least one half:
-``(1 - tau) planted_A + tau planted_B >= 1/2``. Where both inputs plant it, it is planted; where neither does, it is
-not; where they disagree, the input nearer the output decides (A for tau < 1/2, B for tau > 1/2), and at
-tau = 1/2 the foot is planted where either input plants it (a planted foot is never left to slide).
-Gaps and intervals shorter than the detection's minimum duration are then cleaned as in detection. Each output
+**Merge rule.** Where both inputs plant a foot, it is planted in the output; where neither does, it is not; where
+they disagree (one input's foot is down while the other's steps, as at the edges of a stance or where the inputs
+fall out of step), the blend's own motion decides: the output's foot is planted there where the detection of
+:mod:`.detect`, run on the uncorrected blend, finds it down. Without the blend's detection (``output=None``) the
+weighted vote decides, ``(1 - tau) planted_A + tau planted_B >= 1/2``. (A pure vote at tau = 1/2 would pin a foot
+that the blend carries through a whole step, where one input stands and the other walks: a correction of a stride
+and a pelvis dropped by a third of the leg.) Gaps and intervals shorter than the detection's minimum duration are
+then cleaned as in detection. Each output
 interval's ground level is the inputs' ground levels blended with the same weights.
 """
 
@@ -47,15 +50,22 @@ def state_at(planted: np.ndarray, frames: np.ndarray) -> np.ndarray:
 
 
 def merge_schedule(inputs: Sequence[FootContacts], frames: Sequence[np.ndarray], weights: Sequence[float],
-                   frame_time_s: float) -> ContactSchedule:
+                   frame_time_s: float, output: FootContacts | None = None) -> ContactSchedule:
     """The output's schedule from the inputs' contacts shown at ``frames`` (one array of input frames per output
-    frame, per input) with blend ``weights`` (summing to 1); the output's skeleton is the first input's."""
+    frame, per input) with blend ``weights`` (summing to 1); the output's skeleton is the first input's.
+    ``output``: the contacts detected on the uncorrected output, which decide where the inputs disagree."""
     first = inputs[0]
     min_frames = max(1, int(round(first.options.min_duration_s / frame_time_s)))
     planted, ground = {}, {}
     for s in SIDES:
-        vote = sum(w * state_at(c.planted[s], f) for c, f, w in zip(inputs, frames, weights, strict=True))
-        planted[s] = clean_mask(vote > 0.5 - 1e-12, min_frames)
+        states = [state_at(c.planted[s], f) for c, f in zip(inputs, frames, strict=True)]
+        both, either = np.logical_and.reduce(states), np.logical_or.reduce(states)
+        if output is None:
+            vote = sum(w * st for st, w in zip(states, weights, strict=True))
+            mask = vote > 0.5 - 1e-12
+        else:
+            mask = both | (either & output.planted[s])
+        planted[s] = clean_mask(mask, min_frames)
         ground[s] = sum(w * c.ground[s] for c, w in zip(inputs, weights, strict=True))
     leg = float(sum(w * c.leg_length for c, w in zip(inputs, weights, strict=True)))
     return ContactSchedule(first.legs, first.joints, planted, ground, leg, frame_time_s, first.up_axis)

@@ -38,7 +38,10 @@ from pipeline.safe_paths import check_outputs
 TAUS = (0.25, 0.5, 0.75)
 #: The figures :func:`compare_job` writes into its folder (``warp.png`` only when elastic-landmarks ran).
 FIGURE_NAMES = ("warp.png", "stick_strips.png", "feet.png", "metrics.png")
-TABLE_METRICS = ("foot_sliding_m_s", "steps", "sub_threshold_steps", "hop_frames", "lean_excess_deg", "drift_max_deg")
+TABLE_METRICS = ("foot_sliding_m_s", "steps", "sub_threshold_steps", "hop_frames", "lean_excess_deg", "drift_max_deg",
+                 "planted_sliding_m_s", "planted_height_cm", "penetration_cm", "max_ang_speed_deg_s")
+#: The inputs' rows of the table (the same per-clip measures; blend-relative ones, lean excess and drift, n/a).
+INPUT_ROWS = {"A": "a", "B": "b"}
 
 
 def tau_label(tau: float) -> str:
@@ -69,25 +72,38 @@ def _check(out: Motion, ref: Motion) -> float | None:
     return float(np.max(np.abs(_local_positions(out) - _local_positions(ref))) / skeleton_height(ref))
 
 
-def flat_metrics(m: dict) -> dict[str, float | None]:
-    """The headline figures of :func:`pipeline.metrics.compare_metrics` for the table and the grid."""
-    out = m["out"]
-    steps = out.get("steps") or {}
+def flat_metrics(m: dict, who: str = "out") -> dict[str, float | None]:
+    """The headline figures of :func:`pipeline.metrics.compare_metrics` for the table and the grid: of the blend
+    (``who="out"``) or of an input (``"a"``, ``"b"``, measured the same way; lean excess and drift are the
+    blend's, against its inputs, so n/a for them)."""
+    clip = m[who]
+    steps = clip.get("steps") or {}
     drift = m.get("drift") or {}
+    cq = (m.get("contacts") or {}).get(who) or {}
+    own = who == "out"
     return {
-        "foot_sliding_m_s": out.get("foot_sliding_m_s"),
+        "foot_sliding_m_s": clip.get("foot_sliding_m_s"),
         "steps": steps.get("count"),
         "sub_threshold_steps": len(steps.get("sub_threshold_events") or []) if steps else None,
-        "hop_frames": (out.get("hop") or {}).get("frames"),
-        "lean_excess_deg": (m.get("lean") or {}).get("excess_deg"),
-        "drift_max_deg": drift.get("max_abs_deg") if isinstance(drift, dict) else None,
+        "hop_frames": (clip.get("hop") or {}).get("frames"),
+        "lean_excess_deg": (m.get("lean") or {}).get("excess_deg") if own else None,
+        "drift_max_deg": drift.get("max_abs_deg") if own and isinstance(drift, dict) else None,
+        "planted_sliding_m_s": cq.get("foot_sliding_m_s"),
+        "planted_height_cm": cq.get("planted_height_cm"),
+        "penetration_cm": cq.get("penetration_cm"),
+        "max_ang_speed_deg_s": cq.get("max_angular_speed_deg_s"),
     }
 
 
-def format_table(rows: dict[str, dict[float, dict[str, float | None]]]) -> str:
+def format_table(rows: dict[str, dict[float, dict[str, float | None]]],
+                 inputs: dict[str, dict[str, float | None]] | None = None) -> str:
+    """The table: one row per method and tau, after the inputs' rows (``inputs``: ``{"A": figures, "B": ...}``,
+    shown with tau 0 and 1)."""
     head = f"{'method':<18} {'tau':>5} " + " ".join(f"{k:>19}" for k in TABLE_METRICS)
     lines = [head, "-" * len(head)]
-    for method, per_tau in rows.items():
+    every = {name: {tau: vals} for (name, vals), tau in zip((inputs or {}).items(), (0.0, 1.0), strict=False)}
+    every.update(rows)
+    for method, per_tau in every.items():
         for tau, vals in per_tau.items():
             cells = []
             for k in TABLE_METRICS:
@@ -139,6 +155,7 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
     all_metrics: dict = {"landmarks": lm_record, "methods": {}, "checks": {}}
     rows: dict[str, dict[float, dict]] = {}
     mid: dict[str, Motion] = {}
+    input_rows: dict[str, dict] = {}
     mpu = cfg.export.meters_per_unit
     for method in methods:
         rows[method] = {}
@@ -168,9 +185,13 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
             )
             all_metrics["methods"][method][tau_label(tau)] = metrics
             rows[method][tau] = flat_metrics(metrics)
+            if not input_rows:
+                input_rows = {row: flat_metrics(metrics, who) for row, who in INPUT_ROWS.items()}
+                all_metrics["inputs"] = {row: {"clip": metrics[who], "contacts": metrics["contacts"][who]}
+                                         for row, who in INPUT_ROWS.items()}
             if tau == 0.5:
                 mid[method] = res.motion
-    table = format_table(rows)
+    table = format_table(rows, input_rows)
     plan.append((out_dir / "table.txt", (table + "\n").encode()))
     plan.append((out_dir / "metrics.json",
                  (json.dumps(all_metrics, indent=1, sort_keys=True, default=_json) + "\n").encode()))

@@ -24,7 +24,10 @@ degrees):
   vector) x up (:func:`pipeline.body.knee_signal` on :func:`pipeline.body.facing_directions`, as the landmark
   stage), so a jitter through zero (an extra small step) has a small amplitude even when a full swing follows it.
 * **Drift** (:func:`end_pose_drift`): the output's last pose against the blend (1 - tau) A + tau B of the inputs'
-  last poses, per rotation channel, degrees, with B lifted by multiples of 360 to the nearest of A.
+  last poses (B's angles on A's branch), the geodesic rotation angle per joint, degrees.
+* **Contact quality** (:func:`contact_quality`, issue 17): on the contacts each clip itself shows
+  (:mod:`pipeline.contacts.detect`), planted-foot sliding (m/s), planted-foot height above the ground and
+  penetration below it (cm), and the largest joint angular speed (deg/s, a pop detector).
 * **Landmark residuals** (:func:`landmark_residuals`): phi(theta0_i) - theta1_i in B's frames and in ms.
 
 Units: :func:`guess_unit` (also used by ``usd.py`` for ``metersPerUnit``) guesses the file unit from the
@@ -56,6 +59,7 @@ __all__ = [
     "TYPICAL_HEIGHT_M",
     "clip_metrics",
     "compare_metrics",
+    "contact_qualities",
     "contact_quality",
     "contact_mask",
     "end_pose_drift",
@@ -215,32 +219,46 @@ def landmark_residuals(phi: np.ndarray, theta0: Sequence[float], theta1: Sequenc
 
 
 def end_pose_drift(out: Motion, a: Motion, b: Motion, tau: float) -> dict[str, Any]:
-    """Difference (degrees) of ``out``'s last pose from ``(1 - tau) A_last + tau B_last``, per rotation channel.
+    """Geodesic angle (degrees) per joint between ``out``'s last pose and ``(1 - tau) A_last + tau B_last``.
 
-    B's last angles are first lifted by multiples of 360 degrees to the nearest of A's (the torus lift of
-    docs/design.md section 5), and the difference is wrapped to (-180, 180]. Position channels are left out: the
-    root's end position is integrated root motion, not a blend of end positions.
+    The target is the blend of the last frames' angles with B's angles first moved onto A's branch: of B's two
+    Euler triples of the same rotation (``(x, y, z)`` and ``(x + 180, 180 - y, z + 180)`` for three distinct axes),
+    each lifted by whole turns to the nearest of A's (the torus lift of docs/design.md section 5), the nearer one.
+    Each joint's drift is then the angle of the rotation from the target to ``out``'s last rotation
+    (:func:`pipeline.kinematics.rotation_angle_between`), so an Euler branch or a whole turn is no drift. Position
+    channels are left out: the root's end position is integrated root motion, not a blend of end positions.
     """
+    from pipeline.kinematics import euler_to_matrix
+
     for name, other in (("b", b), ("out", out)):
         diff = same_layout(a.skeleton, other.skeleton)
         if diff is not None:
             raise ValueError(f"drift: clip {name} does not have A's layout: {diff}")
     if min(out.n_frames, a.n_frames, b.n_frames) == 0:
         raise ValueError("drift needs at least one frame in every clip")
-    labels = a.skeleton.channel_labels()
-    rot = [i for i, lab in enumerate(labels) if lab.rsplit(".", 1)[1] in ROTATION_CHANNELS]
-    la, lb, lo = a.values[-1, rot], b.values[-1, rot], out.values[-1, rot]
-    lb = lb - 360.0 * np.round((lb - la) / 360.0)
-    target = (1.0 - tau) * la + tau * lb
-    d = lo - target
-    d = d - 360.0 * np.ceil((d - 180.0) / 360.0)  # wrap to (-180, 180]
-    per = {labels[i]: float(v) for i, v in zip(rot, d, strict=True)}
-    absd = np.abs(d)
+    sk = a.skeleton
+    per: dict[str, float] = {}
+    for j, joint in enumerate(sk.joints):
+        chans = [c for c in joint.channels if c in ROTATION_CHANNELS]
+        if not chans:
+            continue
+        cols = [sk.channel_index(j, c) for c in chans]
+        order = "".join(c[0] for c in chans)
+        la, lb, lo = a.values[-1, cols], b.values[-1, cols], out.values[-1, cols]
+        candidates = [lb]
+        if len(set(order)) == 3:
+            candidates.append(lb + np.array([180.0, 0.0, 180.0]) - np.array([0.0, 2.0 * lb[1] - 180.0, 0.0]))
+        lifted = [c - 360.0 * np.round((c - la) / 360.0) for c in candidates]
+        lb = min(lifted, key=lambda c: float(np.sum((c - la) ** 2)))
+        target = euler_to_matrix((1.0 - tau) * la + tau * lb, order)
+        per[joint.name] = float(np.rad2deg(rotation_angle_between(target, euler_to_matrix(lo, order))))
+    d = np.array(list(per.values()))
+    names = list(per)
     return {
-        "per_channel_deg": per,
-        "max_abs_deg": float(absd.max()) if len(absd) else 0.0,
-        "mean_abs_deg": float(absd.mean()) if len(absd) else 0.0,
-        "worst_channel": labels[rot[int(absd.argmax())]] if len(absd) else None,
+        "per_joint_deg": per,
+        "max_abs_deg": float(d.max()) if len(d) else 0.0,
+        "mean_abs_deg": float(d.mean()) if len(d) else 0.0,
+        "worst_joint": names[int(d.argmax())] if len(d) else None,
     }
 
 
@@ -414,6 +432,8 @@ def compare_metrics(
         "drift": end_pose_drift(out, a, b, tau),
         "landmarks": None,
     }
+    result["contacts"] = contact_qualities(out, a, b, meters_per_unit=per["out"]["meters_per_unit"],
+                                           up_axis=up_axis)
     steps = {k: (per[k]["steps"] or {}).get("count") for k in per}
     result["steps"] = {"out": steps["out"], "a": steps["a"], "b": steps["b"],
                        "out_sub_threshold": (per["out"]["steps"] or {}).get("sub_threshold_events")}
@@ -480,3 +500,16 @@ def contact_quality(motion: Motion, *, meters_per_unit: float | None = None, up_
         "max_angular_speed_deg_s": max_angular_speed_deg_s(motion),
         "contact_intervals": {s: c.intervals(s) for s in SIDES},
     }
+
+
+def contact_qualities(out: Motion, a: Motion, b: Motion, *, meters_per_unit: float | None = None,
+                      up_axis: str = "Y") -> dict[str, dict[str, Any] | None]:
+    """:func:`contact_quality` of a blend and of its inputs, measured the same way (``None`` for a clip whose
+    legs are not found)."""
+    result: dict[str, dict[str, Any] | None] = {}
+    for name, m in (("out", out), ("a", a), ("b", b)):
+        try:
+            result[name] = contact_quality(m, meters_per_unit=meters_per_unit, up_axis=up_axis)
+        except ValueError:  # no hips, knees or feet found by name
+            result[name] = None
+    return result

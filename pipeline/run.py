@@ -32,7 +32,7 @@ from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_cross
 from pipeline.landmarks.manual import landmarks_for, load_manual_landmarks
 from pipeline.landmarks.selection import select_landmarks
 from pipeline.match import MatchResult, match_curves
-from pipeline.metrics import guess_unit
+from pipeline.metrics import contact_qualities, guess_unit
 from pipeline.motion import Motion
 from pipeline.retime import retime, warp_table, warp_table_bytes
 from pipeline.safe_paths import check_outputs
@@ -360,6 +360,8 @@ def blend_job(
         _matches[method] = res.match
     record = {
         "clip_a": str(a.source), "clip_b": str(b.source), "landmarks": lm_record, **res.summary(),
+        "contact_quality": contact_qualities(res.motion, trimmed(a, ca), trimmed(b, cb), meters_per_unit=mpu,
+                                             up_axis=cfg.landmarks.up_axis),
     }
     files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(), "sidecar": _sidecar("blend", cfg, record)}
     result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis, inputs=_sources(a, b))

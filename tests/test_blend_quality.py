@@ -63,7 +63,7 @@ def test_twelve_cycle_blend_has_no_end_pose_drift_with_anchoring(long_pair, sele
     d_free = end_pose_drift(free.motion, a, b, 0.5)
     print(f"\n12 cycles, {n_landmarks} landmarks ({select}): end-pose drift anchored "
           f"{d_anchored['max_abs_deg']:.3g} deg, unanchored {d_free['max_abs_deg']:.3g} deg "
-          f"({d_free['worst_channel']}); anchor corrections max {anchored.record['anchor_corrections_max']:.3g}")
+          f"({d_free['worst_joint']}); anchor corrections max {anchored.record['anchor_corrections_max']:.3g}")
     assert d_anchored["max_abs_deg"] < DRIFT_LIMIT_DEG
     assert d_free["max_abs_deg"] > d_anchored["max_abs_deg"], "anchoring should matter on 12 cycles"
 

@@ -104,3 +104,29 @@ def test_yaml_off_reads_as_contacts_off(tmp_path):
     p = tmp_path / "c.yaml"
     p.write_text("blend:\n  contacts: off\n")
     assert load_config(p).blend.contacts == "off"
+
+
+def test_compare_table_has_the_inputs_and_the_contact_figures(tmp_path):
+    from pipeline.compare import TABLE_METRICS, compare_job
+
+    a, b = SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_limp_left.bvh"
+    out = tmp_path / "cmp"
+    compare_job(a, b, out, Config(), taus=(0.5,), methods=("linear", "elastic-landmarks"), figures=False)
+    lines = (out / "table.txt").read_text().splitlines()
+    head = lines[0].split()
+    assert {"planted_sliding_m_s", "planted_height_cm", "penetration_cm", "max_ang_speed_deg_s"} <= set(head)
+    rows = {ln.split()[0]: ln.split()[2:] for ln in lines[2:]}
+    assert set(rows) == {"A", "B", "linear", "elastic-landmarks"}
+    metrics = json.loads((out / "metrics.json").read_text())
+    col = list(TABLE_METRICS).index("planted_sliding_m_s")
+    for row, clip in (("A", a), ("B", b)):
+        # The inputs' rows: their own contact quality, measured as the blend's is.
+        q = contact_quality(read_bvh(clip))
+        assert float(rows[row][col]) == pytest.approx(q["foot_sliding_m_s"], rel=1e-3)
+        assert metrics["inputs"][row]["contacts"]["foot_sliding_m_s"] == pytest.approx(q["foot_sliding_m_s"])
+    # The blend's sidecar carries the same figures as compare's metrics.
+    side = json.loads((out / "elastic-landmarks_tau0.5.bvh.json").read_text())["contact_quality"]["out"]
+    got = metrics["methods"]["elastic-landmarks"]["0.5"]["contacts"]["out"]
+    assert side["foot_sliding_m_s"] == pytest.approx(got["foot_sliding_m_s"], abs=1e-9)
+    # Contacts kept: the corrected blend's planted feet slide less than the raw linear baseline's.
+    assert float(rows["elastic-landmarks"][col]) < float(rows["linear"][col])

@@ -162,9 +162,19 @@ def test_drift_and_landmark_residuals_by_hand():
     a.values[-1, col], b.values[-1, col], out.values[-1, col] = 170.0, -170.0, -179.0
     # B lifted to 190; blend at 0.5 is 180; -179 is 1 degree past it across the wrap.
     d = end_pose_drift(out, a, b, 0.5)
-    assert d["per_channel_deg"]["Spine.Yrotation"] == pytest.approx(1.0)
-    assert d["max_abs_deg"] == pytest.approx(1.0) and d["worst_channel"] == "Spine.Yrotation"
-    assert all(k.rsplit(".", 1)[1].endswith("rotation") for k in d["per_channel_deg"])
+    assert d["per_joint_deg"]["Spine"] == pytest.approx(1.0)
+    assert d["max_abs_deg"] == pytest.approx(1.0) and d["worst_joint"] == "Spine"
+    assert set(d["per_joint_deg"]) == {j.name for j in sk.joints if j.rotation_order}
+    # B's last pose on the other Euler branch of the same rotation (x + 180, 180 - y, z + 180) is no drift,
+    # where the per-channel difference read tau x 180 degrees.
+    spine = sk.joints[sk.index("Spine")]
+    cols = [sk.channel_index(sk.index("Spine"), c) for c in spine.channels if c.endswith("rotation")]
+    a2, b2, b_same, out2 = _still(5), _still(7), _still(7), _still(6)
+    b_same.values[-1, cols] = [10.0, 30.0, 20.0]
+    b2.values[-1, cols] = [190.0, 150.0, 200.0]
+    out2.values[-1, cols] = [5.0, 15.0, 10.0]
+    assert end_pose_drift(out2, a2, b_same, 0.5)["max_abs_deg"] < 1e-9
+    assert end_pose_drift(out2, a2, b2, 0.5)["max_abs_deg"] < 1e-9
 
     lm = landmark_residuals(np.linspace(0, 1, 11), [0.5, 0.25], [0.45, 0.25], n_frames_b=101,
                             frame_time_b_s=0.01)

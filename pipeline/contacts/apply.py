@@ -19,8 +19,12 @@ def preserve_blend(out: Motion, a: Motion, b: Motion, tau: float, frames_a: np.n
                    up_axis: str = "Y", options: ContactOptions | None = None) -> tuple[Motion, dict]:
     """A blend's output with the inputs' contacts kept: ``frames_a``/``frames_b`` are the inputs' (fractional)
     frames shown at each output frame (gamma_tau). Where the inputs disagree, the blend's own contacts decide
-    (:func:`pipeline.contacts.schedule.merge_schedule`)."""
-    ca = detect_contacts(a, up_axis, options)
+    (:func:`pipeline.contacts.schedule.merge_schedule`). A pair whose legs are not found is left as blended (the
+    record says why)."""
+    try:
+        ca = detect_contacts(a, up_axis, options)
+    except ValueError as e:  # no legs found by name: nothing to keep
+        return out, {"skipped": str(e)}
     cb = detect_contacts(b, up_axis, options)
     co = detect_contacts(out, up_axis, options)
     schedule = merge_schedule([ca, cb], [frames_a, frames_b], [1.0 - tau, tau], out.frame_time_s, output=co)

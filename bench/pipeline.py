@@ -13,7 +13,8 @@ joints (four finger bases per hand and a head-top joint, ZXY rotations with smal
 the clips have 30 joints and 93 channels. Targets (issue 15): under 2 s wall with a warm numba cache, the first
 call after ``make clean && make install`` under 15 s, peak RSS under 500 MB (a compile from an empty cache is
 printed, without a target: ``make install`` warms the cache so that no user command pays it). The CLI writes the
-BVH, its sidecar and a USD (``--usd out.usda``); landmarks are the default knee crossings.
+BVH, its sidecar and a USD (``--usd out.usda``); landmarks are the default knee crossings. It also prints the time
+``blend.contacts: preserve`` adds to a blend of the two clips (issue 17: under 100 ms at 2000 frames).
 """
 
 from __future__ import annotations
@@ -51,6 +52,8 @@ PYTHON = VENV_BIN / "python"
 TARGET_WALL_S = 2.0
 TARGET_COLD_S = 15.0
 TARGET_RSS_MB = 500.0
+#: What ``blend.contacts: preserve`` may add to a blend of two 2000-frame clips (issue 17).
+TARGET_CONTACTS_S = 0.1
 #: Warm CLI runs: this VM's speed drifts by 30-50 % within minutes, and the minimum over runs is the figure
 #: least affected by it (bench/dp.py takes the minimum over 7 repeats likewise); all runs' median is printed too.
 WARM_RUNS = 5
@@ -144,6 +147,38 @@ def stage_times(path_a: Path, path_b: Path, repeats: int) -> tuple[dict, dict]:
     first = one()
     best = min((one() for _ in range(repeats)), key=lambda t: t["total"])
     return first, best
+
+
+def contact_time(path_a: Path, path_b: Path, repeats: int, profile: bool = False) -> tuple[float, dict]:
+    """Seconds that ``blend.contacts: preserve`` adds to a blend (tau 0.5, elastic-landmarks) of the two clips:
+    :func:`pipeline.contacts.apply.preserve_blend` on the raw blend (detection on A, B and the blend, the schedule
+    through gamma_tau, the IK solve and the Euler write-back), best of ``repeats``; and its record."""
+    from pipeline.blend import blend_pair
+    from pipeline.config import BlendConfig, Config
+    from pipeline.contacts.apply import preserve_blend
+    from pipeline.run import load_clip, prepare_pair, trimmed
+
+    cfg = Config()
+    a, b, ca, cb, la, lb, _ = prepare_pair(load_clip(path_a, cfg), load_clip(path_b, cfg), cfg)
+    at, bt = trimmed(a, ca), trimmed(b, cb)
+    raw = blend_pair(at, bt, 0.5, "elastic-landmarks", la, lb, match_config=cfg.match,
+                     blend_config=BlendConfig(contacts="off"), curves=(ca, cb))
+    shown = raw.output_times_a
+    frames_a = shown * (ca.n_frames - 1)
+    frames_b = np.interp(shown, raw.match.grid, raw.match.phi) * (cb.n_frames - 1)
+    best, record = math.inf, {}
+    with threadpool_limits(1):
+        for _ in range(repeats):
+            t = time.perf_counter()
+            _, record = preserve_blend(raw.motion, at, bt, 0.5, frames_a, frames_b, ca.up_axis)
+            best = min(best, time.perf_counter() - t)
+        if profile:
+            import cProfile
+
+            prof = cProfile.Profile()
+            prof.runcall(preserve_blend, raw.motion, at, bt, 0.5, frames_a, frames_b, ca.up_axis)
+            pstats.Stats(prof).sort_stats("tottime").print_stats(15)
+    return best, record
 
 
 def profile_cli(args: list[str], env: dict, top: int) -> None:
@@ -249,6 +284,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  a CLI process pays the imports ({imp_all:.3f} s, pxr included) and first-call stages "
               f"({first['total']:.3f} s, numba's cache loads and the pxr import again in export); later calls take "
               f"{total:.3f} s")
+
+        ct, ct_rec = contact_time(path_a, path_b, repeats)
+        print(f"\ncontacts (blend.contacts preserve) add {ct * 1e3:.1f} ms to a blend of the two clips at tau 0.5 "
+              f"(elastic-landmarks; detection on A, B and the blend, schedule, leg IK, Euler write-back; best of "
+              f"{repeats}; target < {TARGET_CONTACTS_S * 1e3:.0f} ms: {'met' if ct < TARGET_CONTACTS_S else 'NOT met'})"
+              f"; {ct_rec.get('frames_changed', 0)} frames corrected, max pelvis drop "
+              f"{ct_rec.get('max_pelvis_drop', 0.0):.2f} units")
+        if ct >= TARGET_CONTACTS_S and not args.quick:
+            contact_time(path_a, path_b, 1, profile=True)
 
         met = best_wall < TARGET_WALL_S and peak < TARGET_RSS_MB and (cold is None or cold[0] < TARGET_COLD_S)
         cold_txt = "" if cold is None else (

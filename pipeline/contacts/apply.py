@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.body import locomotion_joint
 from pipeline.contacts.detect import ContactOptions, detect_contacts
+from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
 from pipeline.contacts.preserve import preserve_contacts
 from pipeline.contacts.schedule import merge_schedule
 from pipeline.motion import Motion
@@ -26,9 +28,11 @@ def preserve_blend(out: Motion, a: Motion, b: Motion, tau: float, frames_a: np.n
     except ValueError as e:  # no legs found by name: nothing to keep
         return out, {"skipped": str(e)}
     cb = detect_contacts(b, up_axis, options)
-    co = detect_contacts(out, up_axis, options)
+    # The blend's legs once, for its own detection and for the solve.
+    pose = leg_pose(out, leg_joint_set(out, ca.legs, [locomotion_joint(out, up_axis=up_axis)]))
+    co = detect_contacts(out, up_axis, options, positions=pose.positions)
     schedule = merge_schedule([ca, cb], [frames_a, frames_b], [1.0 - tau, tau], out.frame_time_s, output=co)
-    return preserve_contacts(out, schedule)
+    return preserve_contacts(out, schedule, pose=pose)
 
 
 def preserve_retime(out: Motion, b: Motion, warp_frames: np.ndarray, up_axis: str = "Y",

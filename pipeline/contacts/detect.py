@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.body import SIDES, LegJoints, find_leg_joints
-from pipeline.kinematics import forward_kinematics
 from pipeline.motion import Motion
 
 __all__ = ["ContactOptions", "FootContacts", "detect_contacts", "horizontal_axes", "mask_intervals"]
@@ -158,11 +157,16 @@ def detect_contacts(
     joints : mapping, optional
         Name overrides for :func:`pipeline.body.find_leg_joints` (``left_ankle``, ``right_toe``, ...).
     positions : ndarray (F, J, 3), optional
-        The clip's world joint positions if the caller has them.
+        The clip's world joint positions if the caller has them (those of the legs and their ancestors are read;
+        by default :func:`pipeline.contacts.leg_pose.leg_pose` computes just those).
     """
     options = options or ContactOptions()
     legs = find_leg_joints(motion, joints)
-    pos = forward_kinematics(motion).positions if positions is None else positions
+    if positions is None:
+        from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
+
+        positions = leg_pose(motion, leg_joint_set(motion, legs)).positions
+    pos = positions
     up = _AXIS[up_axis.upper()]
     horiz = horizontal_axes(up_axis)
     leg = legs.leg_length(pos)

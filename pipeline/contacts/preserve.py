@@ -16,8 +16,8 @@ For each foot and each interval of the output's :class:`~pipeline.contacts.sched
   average over the easing window, so the drop is smooth and never too small);
 * each leg is solved by :func:`pipeline.leg_ik.two_bone_ik` (blended swivel, foot orientation kept) and the new
   local rotations of thigh, knee and ankle are written back as Euler angles on the branch nearest the blended
-  frame's own angles (:func:`pipeline.unroll.euler_filter.euler_filter`). Frames without a correction are left as
-  they are, bit for bit; root motion is as blended apart from the pelvis drop.
+  frame's own angles (the Euler filter's candidates, :func:`pipeline.unroll.euler_filter.euler_flip`). Frames
+  without a correction are left as they are, bit for bit; root motion is as blended apart from the pelvis drop.
 """
 
 from __future__ import annotations
@@ -26,11 +26,12 @@ import numpy as np
 
 from pipeline.body import SIDES, locomotion_joint
 from pipeline.contacts.detect import mask_intervals
+from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
 from pipeline.contacts.schedule import ContactSchedule
-from pipeline.kinematics import forward_kinematics, local_rotations, matrix_to_euler
+from pipeline.kinematics import Pose, matrix_to_euler
 from pipeline.leg_ik import pelvis_drop, two_bone_ik
 from pipeline.motion import ROTATION_CHANNELS, Motion
-from pipeline.unroll.euler_filter import euler_filter
+from pipeline.unroll.euler_filter import euler_flip, is_tait_bryan
 
 __all__ = ["EASE_S", "foot_weights", "preserve_contacts"]
 
@@ -99,13 +100,18 @@ def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, plant
     return corr
 
 
-def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float = EASE_S) -> tuple[Motion, dict]:
-    """``motion`` with its planted feet on their targets (see the module docstring); returns it and a record."""
+def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float = EASE_S,
+                      pose: Pose | None = None) -> tuple[Motion, dict]:
+    """``motion`` with its planted feet on their targets (see the module docstring); returns it and a record.
+    ``pose``: ``motion``'s :func:`pipeline.contacts.leg_pose.leg_pose` (with the locomotion joint) if the caller
+    has it."""
     sk = motion.skeleton
     legs = schedule.legs
     up = _AXIS[schedule.up_axis]
     up_vec = np.eye(3)[up]
-    pose = forward_kinematics(motion)
+    loco = locomotion_joint(motion, up_axis=schedule.up_axis)
+    if pose is None:
+        pose = leg_pose(motion, leg_joint_set(motion, legs, [loco]))
     P, W = pose.positions, pose.rotations
     ease = max(1, int(round(ease_s / motion.frame_time_s)))
     soft = 0.02 * schedule.leg_length
@@ -140,7 +146,6 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
         drop = np.convolve(np.pad(runmax, ease, mode="edge"), np.ones(k) / k, mode="valid")
     shift = drop[:, None] * up_vec
     values = motion.values.copy()
-    L = local_rotations(motion)
     changed_any = drop > 0
     for (s, th, kn, an), goal, rch in zip(chains, goals, reach, strict=True):
         changed = np.any(corrs[s] != 0.0, axis=1) | (drop > 0)
@@ -159,8 +164,7 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
             an: np.einsum("fji,fjk->fik", W_kn, W[f, an]),
         }
         for j, R in new_local.items():
-            _write_rotation(values, motion, j, f, R, L)
-    loco = locomotion_joint(motion, up_axis=schedule.up_axis)
+            _write_rotation(values, motion, j, f, R)
     if drop.any() and loco >= 0:
         joint = sk.joints[loco]
         parent = joint.parent
@@ -177,9 +181,12 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
     return motion.with_values(values), record
 
 
-def _write_rotation(values: np.ndarray, motion: Motion, joint: int, frames: np.ndarray, R: np.ndarray,
-                    L: np.ndarray) -> None:
-    """Write local rotations ``R`` of ``joint`` at ``frames`` as Euler angles on the branch nearest the old ones."""
+def _write_rotation(values: np.ndarray, motion: Motion, joint: int, frames: np.ndarray, R: np.ndarray) -> None:
+    """Write local rotations ``R`` of ``joint`` at ``frames`` as Euler angles on the branch nearest the old ones.
+
+    The Euler filter's choice (:mod:`pipeline.unroll.euler_filter`) with every frame's own blended angles as its
+    reference: of the triple and its flip (:func:`~pipeline.unroll.euler_filter.euler_flip`), each angle moved by
+    the whole turns nearest the old angle, the nearer candidate (ties keep the first)."""
     sk = motion.skeleton
     j = sk.joints[joint]
     chans = [c for c in j.channels if c in ROTATION_CHANNELS]
@@ -187,8 +194,13 @@ def _write_rotation(values: np.ndarray, motion: Motion, joint: int, frames: np.n
         return  # a leg joint with fewer rotation channels cannot take a general rotation: left as blended
     cols = [sk.channel_index(joint, c) for c in chans]
     order = j.rotation_order
-    new = matrix_to_euler(R, order)  # (n, 3)
     old = values[frames][:, cols]
-    # Every frame is filtered against its own blended angles: one "frame" of n joints with the old as reference.
-    filtered, _, _ = euler_filter(new[None], [order] * len(frames), reference_deg=old)
-    values[np.ix_(frames, cols)] = filtered[0]
+    candidates = [matrix_to_euler(R, order)]  # (n, 3)
+    if is_tait_bryan(order) or (order[0] == order[2] and order[0] != order[1]):
+        candidates.append(euler_flip(candidates[0], order))
+    lifted = [c - 360.0 * np.round((c - old) / 360.0) for c in candidates]
+    best = lifted[0]
+    if len(lifted) == 2:
+        flip = np.sum((lifted[1] - old) ** 2, axis=1) < np.sum((lifted[0] - old) ** 2, axis=1)
+        best = np.where(flip[:, None], lifted[1], lifted[0])
+    values[np.ix_(frames, cols)] = best

@@ -130,3 +130,17 @@ def test_compare_table_has_the_inputs_and_the_contact_figures(tmp_path):
     assert side["foot_sliding_m_s"] == pytest.approx(got["foot_sliding_m_s"], abs=1e-9)
     # Contacts kept: the corrected blend's planted feet slide less than the raw linear baseline's.
     assert float(rows["elastic-landmarks"][col]) < float(rows["linear"][col])
+
+
+@pytest.mark.parametrize("name", ["walk_6steps.bvh", "walk_limp_left.bvh"])
+def test_leg_pose_is_forward_kinematics_on_the_legs(name):
+    from pipeline.body import find_leg_joints
+    from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
+    from pipeline.kinematics import forward_kinematics
+
+    m = read_bvh(SAMPLES / name)
+    joints = leg_joint_set(m, find_leg_joints(m))
+    assert 0 < len(joints) < len(m.skeleton.joints)
+    full, legs = forward_kinematics(m), leg_pose(m, joints)
+    np.testing.assert_allclose(legs.positions[:, joints], full.positions[:, joints], atol=1e-9)
+    np.testing.assert_allclose(legs.rotations[:, joints], full.rotations[:, joints], atol=1e-12)

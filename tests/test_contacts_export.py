@@ -1,0 +1,62 @@
+"""Contacts in the written outputs (issue 17): the USD of a contact-corrected blend carries the BVH's pose, and
+``retime --contacts preserve`` pins B's planted feet."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.bvh import read_bvh
+from pipeline.config import Config
+from pipeline.kinematics import forward_kinematics, skeleton_height
+from pipeline.metrics import contact_quality
+from pipeline.run import blend_job
+
+pytest.importorskip("pxr", reason="usd-core is a runtime dependency; it must be installed")
+from test_usd import _open, _usd_positions  # noqa: E402
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
+A, B = SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_limp_left.bvh"
+
+
+def test_usd_of_a_contact_corrected_blend_has_the_bvh_pose(tmp_path):
+    jobs = {}
+    for mode in ("preserve", "off"):
+        cfg = Config()
+        cfg.blend.contacts = mode
+        jobs[mode] = blend_job(A, B, cfg, tau=0.5, usd=True)
+    job = jobs["preserve"]
+    assert job.record["contacts"]["frames_changed"] > 0
+    path = tmp_path / "blend.bvh"
+    path.write_bytes(job.files["bvh"])
+    bvh = read_bvh(path)
+    frames = range(bvh.n_frames)
+    want = forward_kinematics(bvh).positions
+    got = _usd_positions(_open(job.files["usd"]), bvh, frames)
+    height = skeleton_height(bvh)
+    assert np.abs(got - want).max() <= 1e-4 * height
+    # ... and that pose is the corrected one, not the raw blend's: the feet differ by centimetres somewhere.
+    raw = _usd_positions(_open(jobs["off"].files["usd"]), bvh, frames)
+    feet = [bvh.skeleton.index(n) for n in ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")]
+    assert np.abs(raw[:, feet] - got[:, feet]).max() > 1.0
+
+
+def test_retime_contacts_preserve_pins_b_feet(tmp_path):
+    from click.testing import CliRunner
+
+    from pipeline.cli import main
+
+    q = {}
+    for mode in ("preserve", "off"):
+        out = tmp_path / f"{mode}.bvh"
+        r = CliRunner().invoke(main, ["retime", "-r", str(A), str(B), "-o", str(out), "-q", "--contacts", mode])
+        assert r.exit_code == 0, r.output
+        side = json.loads(out.with_name(out.name + ".json").read_text())
+        assert ("contacts" in side) == (mode == "preserve")
+        q[mode] = contact_quality(read_bvh(out), meters_per_unit=0.01)
+    assert q["preserve"]["foot_sliding_m_s"] < 1e-3 < q["off"]["foot_sliding_m_s"]
+    assert abs(q["preserve"]["planted_height_cm"]) < 0.1
+    assert q["preserve"]["penetration_cm"] < 0.1

@@ -16,10 +16,18 @@ from pipeline.run import blend_job
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 
 
-@pytest.mark.parametrize("name", ["walk_6steps", "walk_limp_left", "walk_obstacle", "walk_fast"])
+@pytest.mark.parametrize("name", ["walk_6steps", "walk_limp_left", "walk_obstacle", "walk_fast", "walk_30fps",
+                                  "walk_4steps", "walk_limp_late", "walk_turning", "synth_120", "synth_30"])
 def test_intervals_within_one_frame_of_the_generator(name):
-    m = read_bvh(SAMPLES / f"{name}.bvh")
-    truth = json.loads((SAMPLES / f"{name}.bvh.json").read_text())["foot_contacts"]
+    """At 30, 60 and 120 fps: the generator's stance intervals (fractional frames) against the detected ones."""
+    if name.startswith("synth_"):
+        from pipeline.synth import GaitParams, generate
+
+        m, meta = generate(GaitParams(n_steps=4, fps=float(name[6:]), start_frames=40, stop_frames=40))
+        truth = meta["foot_contacts"]
+    else:
+        m = read_bvh(SAMPLES / f"{name}.bvh")
+        truth = json.loads((SAMPLES / f"{name}.bvh.json").read_text())["foot_contacts"]
     c = detect_contacts(m)
     for side in ("left", "right"):
         got = np.array(c.intervals(side), dtype=float)

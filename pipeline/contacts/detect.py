@@ -7,14 +7,21 @@ Per clip and per foot (its ankle and toe, or the one of them the skeleton has;
   pooled (an ankle stands higher than a toe, so each joint role has its own level);
 * a joint is **down** from a frame where its height above ``g_j`` is below ``height_on_leg`` and its horizontal
   speed below ``speed_on_leg_s`` (both in leg lengths, per second for the speed) until a frame where the height
-  exceeds ``height_off_leg`` or the speed exceeds ``speed_off_leg_s`` (hysteresis: the "off" bounds are wider);
+  exceeds ``height_off_leg`` or the speed exceeds ``speed_off_leg_s`` (hysteresis on the height: its "off" bound
+  is wider; the speed bound is one, 0.1 leg lengths per second, since a wider one let a 120 fps foot that starts
+  its swing slowly stay down two frames into it);
+* each joint's down runs then get their edges on the frames where it stops and starts moving
+  (:func:`_refine_edges`: the window speed and the thresholds lag there by a frame or two at 120 fps, and at 30 fps
+  the step into the first still frame is a whole frame's motion);
 * a **foot is planted** where any of its joints is down (a heel rise keeps the toe planted); gaps shorter than
   ``min_duration_s`` are closed, then intervals shorter than it are dropped.
 
 A frame's speed is the larger of the horizontal (up axis left out) mean speeds over ``speed_window_s`` before and
-after it, so the first and last still frames of a stance count as still and capture noise at 120 fps averages
-out; everything is in the clip's
-unit, relative to its leg length (:meth:`pipeline.body.LegJoints.leg_length`), so no unit guess is needed.
+after it (capture noise at 120 fps averages out; the edge refinement then takes back the first and last still
+frames, which this speed rejects). The generator's truth (:mod:`pipeline.synth`) is the stance of its phase
+schedule: the toe does not move horizontally, though it starts lifting before the swing; detection agrees with
+it to a frame at 30, 60 and 120 fps. Everything is in the clip's unit, relative to its leg length
+(:meth:`pipeline.body.LegJoints.leg_length`), so no unit guess is needed.
 """
 
 from __future__ import annotations
@@ -39,7 +46,8 @@ class ContactOptions:
     height_on_leg: float = 0.05
     height_off_leg: float = 0.12
     speed_on_leg_s: float = 0.1
-    speed_off_leg_s: float = 0.2
+    speed_off_leg_s: float = 0.1
+    edge_speed_leg_s: float = 0.025
     min_duration_s: float = 0.05
     speed_window_s: float = 1.0 / 60.0
     ground_percentile: float = 5.0
@@ -101,20 +109,14 @@ def mask_intervals(mask: np.ndarray) -> list[list[int]]:
 
 
 def _hysteresis(low_on: np.ndarray, high_off: np.ndarray) -> np.ndarray:
-    """Down from a frame with ``low_on`` until a frame with ``high_off`` (per column of (F, k) arrays)."""
-    F, k = low_on.shape
-    out = np.zeros((F, k), dtype=bool)
-    for c in range(k):
-        on, off = low_on[:, c], high_off[:, c]
-        state = False
-        col = out[:, c]
-        for f in range(F):
-            if state:
-                state = not off[f]
-            else:
-                state = bool(on[f])
-            col[f] = state
-    return out
+    """Down from a frame with ``low_on`` until a frame with ``high_off`` (per column of (F, k) arrays): each frame
+    takes the state of the last frame at or before it with either (``low_on`` wins where both hold), else up."""
+    F = len(low_on)
+    event = low_on | high_off
+    idx = np.where(event, np.arange(F)[:, None], -1)
+    last = np.maximum.accumulate(idx, axis=0)
+    cols = np.arange(low_on.shape[1])[None, :]
+    return (last >= 0) & low_on[np.maximum(last, 0), cols]
 
 
 def _speed(p: np.ndarray, dt: float, h: int) -> np.ndarray:
@@ -125,6 +127,42 @@ def _speed(p: np.ndarray, dt: float, h: int) -> np.ndarray:
     ahead = np.minimum(F - 1 - idx, h)[:, None].clip(1)
     fwd = np.linalg.norm(p[np.minimum(idx + h, F - 1)] - p, axis=-1) / (ahead * dt)
     return np.maximum(back, fwd)
+
+
+def _refine_edges(down: np.ndarray, p: np.ndarray, low: np.ndarray, dt: float, floor_speed: float) -> np.ndarray:
+    """Each run of ``down`` (F, k) with its edges on the frames where the joint stops and starts moving.
+
+    The window speeds and thresholds that make detection robust lag at the edges (a 120 fps foot that starts
+    moving smoothly stays under the speed bound for a frame or two; at 30 fps the step into the first still frame
+    is a whole frame's motion). Per run, with ``th`` the larger of ``floor_speed`` and twice the run's median speed
+    (its own noise): edge frames whose instant speed (central difference over one frame each side) is above
+    ``th`` are dropped, then the run takes in a neighbouring frame (``low``: under the "off" height bound) while the
+    one-frame step between it and the run is under ``th / 2`` (the foot is where the run has it)."""
+    F = len(p)
+    out = down.copy()
+    if F < 3:
+        return out
+    step = np.linalg.norm(np.diff(p, axis=0), axis=-1) / dt  # (F - 1, k): frame f to f + 1
+    v = np.zeros(p.shape[:2])
+    v[1:-1] = np.linalg.norm(p[2:] - p[:-2], axis=-1) / (2.0 * dt)
+    v[0], v[-1] = step[0], step[-1]
+    for c in range(down.shape[1]):
+        for s, e in mask_intervals(down[:, c]):
+            th = max(floor_speed, 2.0 * float(np.median(v[s:e + 1, c])))
+            a, b = s, e
+            while a < b and v[a, c] > th:
+                a += 1
+            while b > a and v[b, c] > th:
+                b -= 1
+            out[s:a, c] = False
+            out[b + 1:e + 1, c] = False
+            while a > 0 and not out[a - 1, c] and low[a - 1, c] and step[a - 1, c] <= 0.5 * th:
+                a -= 1
+                out[a, c] = True
+            while b < F - 1 and not out[b + 1, c] and low[b + 1, c] and step[b, c] <= 0.5 * th:
+                b += 1
+                out[b, c] = True
+    return out
 
 
 def clean_mask(mask: np.ndarray, min_frames: int) -> np.ndarray:
@@ -192,6 +230,8 @@ def detect_contacts(
             v = np.zeros(h.shape)
         d = _hysteresis((h < options.height_on_leg * leg) & (v < options.speed_on_leg_s * leg),
                         (h > options.height_off_leg * leg) | (v > options.speed_off_leg_s * leg))
+        if len(p) > 1:
+            d = _refine_edges(d, p, h < options.height_off_leg * leg, dt, options.edge_speed_leg_s * leg)
         heights[s], speeds[s], down[s], ground[s] = h, v, d, g
         planted[s] = clean_mask(d.any(axis=1), min_frames)
     return FootContacts(up_axis.upper(), dt, leg, legs, feet, heights, speeds, down, planted, ground, options)

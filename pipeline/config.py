@@ -93,6 +93,14 @@ class BlendConfig(_Section):
     tau: float = Field(0.5, ge=0, le=1)
     timing: Literal["interpolated", "reference"] = "interpolated"
     anchoring: bool = True
+    contacts: Literal["preserve", "off"] = Field(
+        "preserve", description="preserve: planted feet pinned by leg IK (not for linear, the raw baseline)")
+
+    @field_validator("contacts", mode="before")
+    @classmethod
+    def _yaml_off(cls, v: Any) -> Any:
+        # YAML 1.1 reads a bare ``off`` as false.
+        return "off" if v is False else v
 
 
 class ExportConfig(_Section):

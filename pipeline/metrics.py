@@ -24,7 +24,10 @@ degrees):
   vector) x up (:func:`pipeline.body.knee_signal` on :func:`pipeline.body.facing_directions`, as the landmark
   stage), so a jitter through zero (an extra small step) has a small amplitude even when a full swing follows it.
 * **Drift** (:func:`end_pose_drift`): the output's last pose against the blend (1 - tau) A + tau B of the inputs'
-  last poses, per rotation channel, degrees, with B lifted by multiples of 360 to the nearest of A.
+  last poses (B's angles on A's branch), the geodesic rotation angle per joint, degrees.
+* **Contact quality** (:func:`contact_quality`, issue 17): on the contacts each clip itself shows
+  (:mod:`pipeline.contacts.detect`), planted-foot sliding (m/s), planted-foot height above the ground and
+  penetration below it (cm), and the largest joint angular speed (deg/s, a pop detector).
 * **Landmark residuals** (:func:`landmark_residuals`): phi(theta0_i) - theta1_i in B's frames and in ms.
 
 Units: :func:`guess_unit` (also used by ``usd.py`` for ``metersPerUnit``) guesses the file unit from the
@@ -40,7 +43,12 @@ from typing import Any
 import numpy as np
 
 from pipeline.body import SIDES, facing_directions, find_leg_joints, knee_signal
-from pipeline.kinematics import forward_kinematics, skeleton_height
+from pipeline.kinematics import (
+    forward_kinematics,
+    local_rotations,
+    rotation_angle_between,
+    skeleton_height,
+)
 from pipeline.motion import ROTATION_CHANNELS, Motion, same_layout
 
 __all__ = [
@@ -51,12 +59,15 @@ __all__ = [
     "TYPICAL_HEIGHT_M",
     "clip_metrics",
     "compare_metrics",
+    "contact_qualities",
+    "contact_quality",
     "contact_mask",
     "end_pose_drift",
     "foot_sliding",
     "guess_unit",
     "intervals",
     "landmark_residuals",
+    "max_angular_speed_deg_s",
     "step_amplitudes",
     "torso_lean_deg",
 ]
@@ -208,32 +219,46 @@ def landmark_residuals(phi: np.ndarray, theta0: Sequence[float], theta1: Sequenc
 
 
 def end_pose_drift(out: Motion, a: Motion, b: Motion, tau: float) -> dict[str, Any]:
-    """Difference (degrees) of ``out``'s last pose from ``(1 - tau) A_last + tau B_last``, per rotation channel.
+    """Geodesic angle (degrees) per joint between ``out``'s last pose and ``(1 - tau) A_last + tau B_last``.
 
-    B's last angles are first lifted by multiples of 360 degrees to the nearest of A's (the torus lift of
-    docs/design.md section 5), and the difference is wrapped to (-180, 180]. Position channels are left out: the
-    root's end position is integrated root motion, not a blend of end positions.
+    The target is the blend of the last frames' angles with B's angles first moved onto A's branch: of B's two
+    Euler triples of the same rotation (``(x, y, z)`` and ``(x + 180, 180 - y, z + 180)`` for three distinct axes),
+    each lifted by whole turns to the nearest of A's (the torus lift of docs/design.md section 5), the nearer one.
+    Each joint's drift is then the angle of the rotation from the target to ``out``'s last rotation
+    (:func:`pipeline.kinematics.rotation_angle_between`), so an Euler branch or a whole turn is no drift. Position
+    channels are left out: the root's end position is integrated root motion, not a blend of end positions.
     """
+    from pipeline.kinematics import euler_to_matrix
+
     for name, other in (("b", b), ("out", out)):
         diff = same_layout(a.skeleton, other.skeleton)
         if diff is not None:
             raise ValueError(f"drift: clip {name} does not have A's layout: {diff}")
     if min(out.n_frames, a.n_frames, b.n_frames) == 0:
         raise ValueError("drift needs at least one frame in every clip")
-    labels = a.skeleton.channel_labels()
-    rot = [i for i, lab in enumerate(labels) if lab.rsplit(".", 1)[1] in ROTATION_CHANNELS]
-    la, lb, lo = a.values[-1, rot], b.values[-1, rot], out.values[-1, rot]
-    lb = lb - 360.0 * np.round((lb - la) / 360.0)
-    target = (1.0 - tau) * la + tau * lb
-    d = lo - target
-    d = d - 360.0 * np.ceil((d - 180.0) / 360.0)  # wrap to (-180, 180]
-    per = {labels[i]: float(v) for i, v in zip(rot, d, strict=True)}
-    absd = np.abs(d)
+    sk = a.skeleton
+    per: dict[str, float] = {}
+    for j, joint in enumerate(sk.joints):
+        chans = [c for c in joint.channels if c in ROTATION_CHANNELS]
+        if not chans:
+            continue
+        cols = [sk.channel_index(j, c) for c in chans]
+        order = "".join(c[0] for c in chans)
+        la, lb, lo = a.values[-1, cols], b.values[-1, cols], out.values[-1, cols]
+        candidates = [lb]
+        if len(set(order)) == 3:
+            candidates.append(lb + np.array([180.0, 0.0, 180.0]) - np.array([0.0, 2.0 * lb[1] - 180.0, 0.0]))
+        lifted = [c - 360.0 * np.round((c - la) / 360.0) for c in candidates]
+        lb = min(lifted, key=lambda c: float(np.sum((c - la) ** 2)))
+        target = euler_to_matrix((1.0 - tau) * la + tau * lb, order)
+        per[joint.name] = float(np.rad2deg(rotation_angle_between(target, euler_to_matrix(lo, order))))
+    d = np.array(list(per.values()))
+    names = list(per)
     return {
-        "per_channel_deg": per,
-        "max_abs_deg": float(absd.max()) if len(absd) else 0.0,
-        "mean_abs_deg": float(absd.mean()) if len(absd) else 0.0,
-        "worst_channel": labels[rot[int(absd.argmax())]] if len(absd) else None,
+        "per_joint_deg": per,
+        "max_abs_deg": float(d.max()) if len(d) else 0.0,
+        "mean_abs_deg": float(d.mean()) if len(d) else 0.0,
+        "worst_joint": names[int(d.argmax())] if len(d) else None,
     }
 
 
@@ -407,9 +432,84 @@ def compare_metrics(
         "drift": end_pose_drift(out, a, b, tau),
         "landmarks": None,
     }
+    result["contacts"] = contact_qualities(out, a, b, meters_per_unit=per["out"]["meters_per_unit"],
+                                           up_axis=up_axis)
     steps = {k: (per[k]["steps"] or {}).get("count") for k in per}
     result["steps"] = {"out": steps["out"], "a": steps["a"], "b": steps["b"],
                        "out_sub_threshold": (per["out"]["steps"] or {}).get("sub_threshold_events")}
     if phi is not None:
         result["landmarks"] = landmark_residuals(phi, theta0, theta1, b.n_frames, b.frame_time_s)
+    return result
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Contact quality (issue 17): measured on the contacts the clip itself shows (pipeline.contacts.detect)
+
+
+def max_angular_speed_deg_s(motion: Motion) -> float:
+    """The largest joint angular speed (degrees per second): the geodesic angle between consecutive local
+    rotations of any joint over the frame time (a pop detector; branch-free)."""
+    if motion.n_frames < 2:
+        return 0.0
+    R = local_rotations(motion)
+    return float(np.rad2deg(rotation_angle_between(R[:-1], R[1:]).max()) / motion.frame_time_s)
+
+
+def contact_quality(motion: Motion, *, meters_per_unit: float | None = None, up_axis: str = "Y") -> dict[str, Any]:
+    """Planted-foot sliding (m/s), height above the ground and penetration (cm), and the largest joint angular
+    speed (deg/s) of one clip, on its own contacts (:func:`pipeline.contacts.detect_contacts`).
+
+    A planted foot's height is the soft minimum of its joints' heights above their ground levels (the weight
+    moves from one joint to the other over 2 % of the leg, as the IK's targets do); its position moves with the
+    same weights. **Sliding**: the mean horizontal speed of that point over the frame steps with the foot planted
+    at both ends. **Height**: the median height of the planted feet over their planted frames.
+    **Penetration**: the deepest a planted foot goes below its ground.
+    """
+    from pipeline.contacts.detect import detect_contacts, horizontal_axes
+
+    mpu = guess_unit(motion, up_axis)[1] if meters_per_unit is None else float(meters_per_unit)
+    c = detect_contacts(motion, up_axis)
+    pos = forward_kinematics(motion).positions
+    horiz = horizontal_axes(up_axis)
+    soft = 0.02 * c.leg_length
+    dist, steps, depth = 0.0, 0, 0.0
+    lows = []
+    for s in SIDES:
+        h = c.heights[s]
+        if h.shape[1] == 2:
+            w0 = np.clip(0.5 + (h[:, 1] - h[:, 0]) / (2.0 * soft), 0.0, 1.0)
+            w = np.stack([w0, 1.0 - w0], axis=1)
+        else:
+            w = np.ones((len(h), 1))
+        low = (w * h).sum(axis=1)
+        p = pos[:, c.joints[s]][:, :, horiz]
+        both = c.planted[s][1:] & c.planted[s][:-1]
+        wm = 0.5 * (w[1:] + w[:-1])
+        step = np.linalg.norm(np.einsum("fk,fki->fi", wm, np.diff(p, axis=0)), axis=-1)
+        dist += float(step[both].sum())
+        steps += int(both.sum())
+        lows.append(low[c.planted[s]])
+        if c.planted[s].any():
+            depth = max(depth, float(-low[c.planted[s]].min()))
+    planted_low = np.concatenate(lows)
+    height = float(np.median(planted_low)) if planted_low.size else float("nan")
+    return {
+        "foot_sliding_m_s": _finite(dist * mpu / (steps * motion.frame_time_s)) if steps else None,
+        "planted_height_cm": _finite(height * mpu * 100.0),
+        "penetration_cm": depth * mpu * 100.0,
+        "max_angular_speed_deg_s": max_angular_speed_deg_s(motion),
+        "contact_intervals": {s: c.intervals(s) for s in SIDES},
+    }
+
+
+def contact_qualities(out: Motion, a: Motion, b: Motion, *, meters_per_unit: float | None = None,
+                      up_axis: str = "Y") -> dict[str, dict[str, Any] | None]:
+    """:func:`contact_quality` of a blend and of its inputs, measured the same way (``None`` for a clip whose
+    legs are not found)."""
+    result: dict[str, dict[str, Any] | None] = {}
+    for name, m in (("out", out), ("a", a), ("b", b)):
+        try:
+            result[name] = contact_quality(m, meters_per_unit=meters_per_unit, up_axis=up_axis)
+        except ValueError:  # no hips, knees or feet found by name
+            result[name] = None
     return result

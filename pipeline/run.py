@@ -25,6 +25,7 @@ from pipeline.blend import BlendResult, blend_pair
 from pipeline.body import LandmarkError
 from pipeline.bvh import BVHWarning, format_bvh, read_bvh
 from pipeline.config import Config
+from pipeline.contacts.apply import preserve_retime
 from pipeline.kinematics import ClipKinematics, clip_kinematics
 from pipeline.landmarks import LandmarkResult, LandmarkWarning
 from pipeline.landmarks.correspondence import CorrespondenceOptions, match_events
@@ -33,7 +34,7 @@ from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_cross
 from pipeline.landmarks.manual import landmarks_for, load_manual_landmarks
 from pipeline.landmarks.selection import select_landmarks
 from pipeline.match import MatchResult, free_end_span, match_curves, moving_frames, speed_report
-from pipeline.metrics import guess_unit
+from pipeline.metrics import contact_qualities, guess_unit
 from pipeline.motion import Motion
 from pipeline.retime import retime, warp_table, warp_table_bytes
 from pipeline.safe_paths import check_outputs
@@ -342,12 +343,15 @@ def retime_job(
     end_s: float | None = None,
     progress: Progress | None = None,
     usd_format: str = "usda",
+    contacts: str = "off",
 ) -> JobOutput:
     """Retime ``clip`` (B) onto ``reference`` (A): B's steps land where A's do, at A's frame rate.
 
     Returns the files ``bvh``, ``sidecar`` and, with ``usd`` (default ``export.usd``), ``usd`` in
     ``usd_format`` (``usda`` or ``usdc``), and the warp table (``warp_table``, written by :func:`write_outputs`
-    when asked for). ``start_s``/``end_s`` crop the output to that part of A's timeline.
+    when asked for). ``start_s``/``end_s`` crop the output to that part of A's timeline. ``contacts``
+    ``"preserve"`` pins B's planted feet in the output (:func:`pipeline.contacts.apply.preserve_retime`); the
+    default ``"off"`` only resamples B.
     """
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
@@ -391,6 +395,9 @@ def retime_job(
                              f"{a0 + ca.first_frame}-{a1 + ca.first_frame}); need at least 2")
     warp = m.warp_frames((frames - a0).astype(np.float64)) + b0
     out = retime(trimmed(b, cb), warp, ca.frame_time_s)
+    contact_record = None
+    if contacts == "preserve":
+        out, contact_record = preserve_retime(out, trimmed(b, cb), warp, cfg.landmarks.up_axis)
     a_frames = frames + ca.first_frame
     times["retime"] = time.perf_counter() - t
     summary = m.summary()
@@ -412,6 +419,8 @@ def retime_job(
                  "b_s": [(b0 + cb.first_frame) * cb.frame_time_s, (b1 + cb.first_frame) * cb.frame_time_s]},
         "speed": speed,
     }
+    if contact_record is not None:
+        record["contacts"] = contact_record
     say("export")
     t = time.perf_counter()
     b_frames = warp + cb.first_frame
@@ -466,6 +475,8 @@ def blend_job(
         _matches[method] = res.match
     record = {
         "clip_a": str(a.source), "clip_b": str(b.source), "landmarks": lm_record, **res.summary(),
+        "contact_quality": contact_qualities(res.motion, trimmed(a, ca), trimmed(b, cb), meters_per_unit=mpu,
+                                             up_axis=cfg.landmarks.up_axis),
     }
     files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(), "sidecar": _sidecar("blend", cfg, record)}
     result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis, inputs=_sources(a, b))

@@ -1,0 +1,237 @@
+"""Contacts, detection: when each foot is planted (docs/design.md section 6, "Contacts").
+
+Per clip and per foot (its ankle and toe, or the one of them the skeleton has;
+:func:`pipeline.body.find_leg_joints`):
+
+* every foot joint ``j`` has a **ground level** ``g_j``: the 5th percentile of its height over the clip, both feet
+  pooled (an ankle stands higher than a toe, so each joint role has its own level);
+* a joint is **down** from a frame where its height above ``g_j`` is below ``height_on_leg`` and its horizontal
+  speed below ``speed_on_leg_s`` (both in leg lengths, per second for the speed) until a frame where the height
+  exceeds ``height_off_leg`` or the speed exceeds ``speed_off_leg_s`` (hysteresis on the height: its "off" bound
+  is wider; the speed bound is one, 0.1 leg lengths per second, since a wider one let a 120 fps foot that starts
+  its swing slowly stay down two frames into it);
+* each joint's down runs then get their edges on the frames where it stops and starts moving
+  (:func:`_refine_edges`: the window speed and the thresholds lag there by a frame or two at 120 fps, and at 30 fps
+  the step into the first still frame is a whole frame's motion);
+* a **foot is planted** where any of its joints is down (a heel rise keeps the toe planted); gaps shorter than
+  ``min_duration_s`` are closed, then intervals shorter than it are dropped.
+
+A frame's speed is the larger of the horizontal (up axis left out) mean speeds over ``speed_window_s`` before and
+after it (capture noise at 120 fps averages out; the edge refinement then takes back the first and last still
+frames, which this speed rejects). The generator's truth (:mod:`pipeline.synth`) is the stance of its phase
+schedule: the toe does not move horizontally, though it starts lifting before the swing; detection agrees with
+it to a frame at 30, 60 and 120 fps. Everything is in the clip's unit, relative to its leg length
+(:meth:`pipeline.body.LegJoints.leg_length`), so no unit guess is needed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.body import SIDES, LegJoints, find_leg_joints
+from pipeline.motion import Motion
+
+__all__ = ["ContactOptions", "FootContacts", "detect_contacts", "horizontal_axes", "mask_intervals"]
+
+_AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+
+@dataclass(frozen=True)
+class ContactOptions:
+    """Thresholds of :func:`detect_contacts` (lengths in leg lengths, speeds in leg lengths per second)."""
+
+    height_on_leg: float = 0.05
+    height_off_leg: float = 0.12
+    speed_on_leg_s: float = 0.1
+    speed_off_leg_s: float = 0.1
+    edge_speed_leg_s: float = 0.025
+    min_duration_s: float = 0.05
+    speed_window_s: float = 1.0 / 60.0
+    ground_percentile: float = 5.0
+
+
+@dataclass
+class FootContacts:
+    """A clip's contacts: per side the planted mask and intervals, and the per-joint signals behind them."""
+
+    up_axis: str
+    frame_time_s: float
+    leg_length: float  # file units
+    legs: LegJoints
+    #: side -> foot joint indices (toe first, then ankle, those that exist)
+    joints: dict[str, list[int]]
+    #: side -> (F, k) joint heights above their ground levels, file units
+    heights: dict[str, np.ndarray]
+    #: side -> (F, k) horizontal speeds, file units per second
+    speeds: dict[str, np.ndarray]
+    #: side -> (F, k) bool, each joint down
+    down: dict[str, np.ndarray]
+    #: side -> (F,) bool, the foot planted
+    planted: dict[str, np.ndarray]
+    #: side -> (k,) ground level (world height, file units) of each foot joint
+    ground: dict[str, np.ndarray]
+    options: ContactOptions = field(default_factory=ContactOptions)
+
+    def intervals(self, side: str) -> list[list[int]]:
+        """The planted intervals of one foot, ``[[first, last], ...]`` (inclusive frames)."""
+        return mask_intervals(self.planted[side])
+
+    def summary(self, meters_per_unit: float | None = None) -> dict:
+        """JSON-friendly: intervals (frames and seconds) and ground levels per foot."""
+        dt = self.frame_time_s
+        out: dict = {"up_axis": self.up_axis, "leg_length": self.leg_length, "feet": {}}
+        if meters_per_unit is not None:
+            out["meters_per_unit"] = meters_per_unit
+        for s in SIDES:
+            iv = self.intervals(s)
+            out["feet"][s] = {
+                "intervals_frame": iv,
+                "intervals_s": [[round(a * dt, 9), round(b * dt, 9)] for a, b in iv],
+                "planted_fraction": float(self.planted[s].mean()) if self.planted[s].size else 0.0,
+                "ground": [float(g) for g in self.ground[s]],
+            }
+        return out
+
+
+def horizontal_axes(up_axis: str) -> list[int]:
+    u = _AXIS[up_axis.upper()]
+    return [c for c in range(3) if c != u]
+
+
+def mask_intervals(mask: np.ndarray) -> list[list[int]]:
+    """Runs of True in a boolean (F,) array as ``[[start, end], ...]`` (inclusive)."""
+    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
+    d = np.flatnonzero(np.diff(m.astype(np.int8)))
+    return [[int(a), int(b) - 1] for a, b in zip(d[::2], d[1::2], strict=True)]
+
+
+def _hysteresis(low_on: np.ndarray, high_off: np.ndarray) -> np.ndarray:
+    """Down from a frame with ``low_on`` until a frame with ``high_off`` (per column of (F, k) arrays): each frame
+    takes the state of the last frame at or before it with either (``low_on`` wins where both hold), else up."""
+    F = len(low_on)
+    event = low_on | high_off
+    idx = np.where(event, np.arange(F)[:, None], -1)
+    last = np.maximum.accumulate(idx, axis=0)
+    cols = np.arange(low_on.shape[1])[None, :]
+    return (last >= 0) & low_on[np.maximum(last, 0), cols]
+
+
+def _speed(p: np.ndarray, dt: float, h: int) -> np.ndarray:
+    """Per frame, the larger of the mean speeds over the ``h`` frames before and after it ((F, k, 2) -> (F, k))."""
+    F = len(p)
+    idx = np.arange(F)
+    back = np.linalg.norm(p - p[np.maximum(idx - h, 0)], axis=-1) / (np.minimum(idx, h)[:, None].clip(1) * dt)
+    ahead = np.minimum(F - 1 - idx, h)[:, None].clip(1)
+    fwd = np.linalg.norm(p[np.minimum(idx + h, F - 1)] - p, axis=-1) / (ahead * dt)
+    return np.maximum(back, fwd)
+
+
+def _refine_edges(down: np.ndarray, p: np.ndarray, low: np.ndarray, dt: float, floor_speed: float) -> np.ndarray:
+    """Each run of ``down`` (F, k) with its edges on the frames where the joint stops and starts moving.
+
+    The window speeds and thresholds that make detection robust lag at the edges (a 120 fps foot that starts
+    moving smoothly stays under the speed bound for a frame or two; at 30 fps the step into the first still frame
+    is a whole frame's motion). Per run, with ``th`` the larger of ``floor_speed`` and twice the run's median speed
+    (its own noise): edge frames whose instant speed (central difference over one frame each side) is above
+    ``th`` are dropped, then the run takes in a neighbouring frame (``low``: under the "off" height bound) while the
+    one-frame step between it and the run is under ``th / 2`` (the foot is where the run has it)."""
+    F = len(p)
+    out = down.copy()
+    if F < 3:
+        return out
+    step = np.linalg.norm(np.diff(p, axis=0), axis=-1) / dt  # (F - 1, k): frame f to f + 1
+    v = np.zeros(p.shape[:2])
+    v[1:-1] = np.linalg.norm(p[2:] - p[:-2], axis=-1) / (2.0 * dt)
+    v[0], v[-1] = step[0], step[-1]
+    for c in range(down.shape[1]):
+        for s, e in mask_intervals(down[:, c]):
+            th = max(floor_speed, 2.0 * float(np.median(v[s:e + 1, c])))
+            a, b = s, e
+            while a < b and v[a, c] > th:
+                a += 1
+            while b > a and v[b, c] > th:
+                b -= 1
+            out[s:a, c] = False
+            out[b + 1:e + 1, c] = False
+            while a > 0 and not out[a - 1, c] and low[a - 1, c] and step[a - 1, c] <= 0.5 * th:
+                a -= 1
+                out[a, c] = True
+            while b < F - 1 and not out[b + 1, c] and low[b + 1, c] and step[b, c] <= 0.5 * th:
+                b += 1
+                out[b, c] = True
+    return out
+
+
+def clean_mask(mask: np.ndarray, min_frames: int) -> np.ndarray:
+    """Close gaps shorter than ``min_frames`` (inside the clip), then drop runs shorter than it."""
+    m = np.asarray(mask, dtype=bool).copy()
+    if min_frames <= 1:
+        return m
+    runs = mask_intervals(m)
+    for (_, e0), (s1, _) in zip(runs[:-1], runs[1:], strict=True):
+        if s1 - e0 - 1 < min_frames:
+            m[e0 + 1:s1] = True
+    for s, e in mask_intervals(m):
+        if e - s + 1 < min_frames:
+            m[s:e + 1] = False
+    return m
+
+
+def detect_contacts(
+    motion: Motion,
+    up_axis: str = "Y",
+    options: ContactOptions | None = None,
+    *,
+    joints: Mapping[str, str] | None = None,
+    positions: np.ndarray | None = None,
+) -> FootContacts:
+    """Contact intervals of both feet of ``motion`` (see the module docstring).
+
+    Parameters
+    ----------
+    joints : mapping, optional
+        Name overrides for :func:`pipeline.body.find_leg_joints` (``left_ankle``, ``right_toe``, ...).
+    positions : ndarray (F, J, 3), optional
+        The clip's world joint positions if the caller has them (those of the legs and their ancestors are read;
+        by default :func:`pipeline.contacts.leg_pose.leg_pose` computes just those).
+    """
+    options = options or ContactOptions()
+    legs = find_leg_joints(motion, joints)
+    if positions is None:
+        from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
+
+        positions = leg_pose(motion, leg_joint_set(motion, legs)).positions
+    pos = positions
+    up = _AXIS[up_axis.upper()]
+    horiz = horizontal_axes(up_axis)
+    leg = legs.leg_length(pos)
+    dt = motion.frame_time_s
+    feet = {s: legs.foot(s) for s in SIDES}
+    # Ground level per joint role (toe, ankle), both feet pooled.
+    roles = {s: [("toe" if j == legs.toe[s] else "ankle") for j in feet[s]] for s in SIDES}
+    levels: dict[str, float] = {}
+    for role in ("toe", "ankle"):
+        hs = [pos[:, j, up] for s in SIDES for j, r in zip(feet[s], roles[s], strict=True) if r == role]
+        if hs:
+            levels[role] = float(np.percentile(np.concatenate(hs), options.ground_percentile))
+    min_frames = max(1, int(round(options.min_duration_s / dt)))
+    heights, speeds, down, planted, ground = {}, {}, {}, {}, {}
+    for s in SIDES:
+        fj = feet[s]
+        g = np.array([levels[r] for r in roles[s]])
+        h = pos[:, fj, up] - g
+        p = pos[:, fj][:, :, horiz]
+        if len(p) > 1:
+            v = _speed(p, dt, max(1, int(round(options.speed_window_s / dt))))
+        else:
+            v = np.zeros(h.shape)
+        d = _hysteresis((h < options.height_on_leg * leg) & (v < options.speed_on_leg_s * leg),
+                        (h > options.height_off_leg * leg) | (v > options.speed_off_leg_s * leg))
+        if len(p) > 1:
+            d = _refine_edges(d, p, h < options.height_off_leg * leg, dt, options.edge_speed_leg_s * leg)
+        heights[s], speeds[s], down[s], ground[s] = h, v, d, g
+        planted[s] = clean_mask(d.any(axis=1), min_frames)
+    return FootContacts(up_axis.upper(), dt, leg, legs, feet, heights, speeds, down, planted, ground, options)

@@ -1,0 +1,154 @@
+"""Contacts (pipeline.contacts): detection against the generator's analytic contacts, a blend of generator clips,
+the contacts command's output check, and the Euler write-back."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.bvh import read_bvh
+from pipeline.config import Config
+from pipeline.contacts.detect import detect_contacts
+from pipeline.metrics import contact_quality
+from pipeline.run import blend_job
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
+
+
+@pytest.mark.parametrize("name", ["walk_6steps", "walk_limp_left", "walk_obstacle", "walk_fast", "walk_30fps",
+                                  "walk_4steps", "walk_limp_late", "walk_turning", "synth_120", "synth_30"])
+def test_intervals_within_one_frame_of_the_generator(name):
+    """At 30, 60 and 120 fps: the generator's stance intervals (fractional frames) against the detected ones."""
+    if name.startswith("synth_"):
+        from pipeline.synth import GaitParams, generate
+
+        m, meta = generate(GaitParams(n_steps=4, fps=float(name[6:]), start_frames=40, stop_frames=40))
+        truth = meta["foot_contacts"]
+    else:
+        m = read_bvh(SAMPLES / f"{name}.bvh")
+        truth = json.loads((SAMPLES / f"{name}.bvh.json").read_text())["foot_contacts"]
+    c = detect_contacts(m)
+    for side in ("left", "right"):
+        got = np.array(c.intervals(side), dtype=float)
+        want = np.array(truth[side])
+        assert got.shape == want.shape
+        assert np.abs(got - want).max() <= 1.0
+
+
+@pytest.fixture(scope="module")
+def synth_blends():
+    a, b = SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_limp_left.bvh"
+    out = {}
+    for mode in ("preserve", "off"):
+        cfg = Config()
+        cfg.blend.contacts = mode
+        out[mode] = blend_job(a, b, cfg, tau=0.5)
+    return out
+
+
+def test_synth_blend_feet_stay_planted(synth_blends):
+    q = contact_quality(synth_blends["preserve"].motion)
+    assert q["foot_sliding_m_s"] < 1e-3
+    assert abs(q["planted_height_cm"]) < 0.1
+    assert synth_blends["preserve"].record["contacts"]["solved_legs"] == ["left", "right"]
+    q_off = contact_quality(synth_blends["off"].motion)
+    assert q_off["foot_sliding_m_s"] > q["foot_sliding_m_s"]
+
+
+def test_write_back_stays_on_the_blended_branches(synth_blends):
+    on, off = synth_blends["preserve"].motion, synth_blends["off"].motion
+    d = np.abs(on.values - off.values)
+    labels = on.skeleton.channel_labels()
+    rot = np.array([lab.endswith("rotation") for lab in labels])
+    assert d[:, rot].max() < 60.0  # corrections of a few degrees, never a branch (180) or a turn (360)
+    steps = np.abs(np.diff(on.values[:, rot], axis=0))
+    assert steps.max() < 30.0
+
+
+def test_contacts_command_refuses_to_overwrite_its_clip(tmp_path):
+    from click.testing import CliRunner
+
+    from pipeline.cli import main
+
+    clip = tmp_path / "walk.bvh"
+    clip.write_bytes((SAMPLES / "walk_6steps.bvh").read_bytes())
+    r = CliRunner().invoke(main, ["contacts", str(clip), "--plot", str(clip)])
+    assert r.exit_code != 0 and "refusing" in r.output
+    assert clip.read_bytes() == (SAMPLES / "walk_6steps.bvh").read_bytes()
+    r = CliRunner().invoke(main, ["contacts", str(clip), "--json"])
+    assert r.exit_code == 0
+    feet = json.loads(r.output)["feet"]
+    assert len(feet["left"]["intervals_frame"]) == 4
+
+
+def test_merge_rule_agreement_plants_and_the_blend_decides_disagreement():
+    from dataclasses import replace
+
+    from pipeline.contacts.schedule import merge_schedule
+
+    m = read_bvh(SAMPLES / "walk_6steps.bvh")
+    c = detect_contacts(m)
+    n = m.n_frames
+    frames = np.arange(n, dtype=float)
+    lifted = {s: np.zeros(n, dtype=bool) for s in ("left", "right")}
+    never = replace(c, planted=lifted)
+    # Both inputs agree: their contacts, whatever the blend's own.
+    both = merge_schedule([c, c], [frames, frames], [0.5, 0.5], m.frame_time_s, output=never)
+    np.testing.assert_array_equal(both.planted["left"], c.planted["left"])
+    # They disagree everywhere A plants: the blend's own contacts decide, planted or not.
+    yes = merge_schedule([c, never], [frames, frames], [0.5, 0.5], m.frame_time_s, output=c)
+    no = merge_schedule([c, never], [frames, frames], [0.5, 0.5], m.frame_time_s, output=never)
+    np.testing.assert_array_equal(yes.planted["left"], c.planted["left"])
+    assert not no.planted["left"].any()
+    # Without the blend's detection, the weighted vote: the nearer input wins.
+    vote = merge_schedule([c, never], [frames, frames], [0.75, 0.25], m.frame_time_s)
+    np.testing.assert_array_equal(vote.planted["left"], c.planted["left"])
+
+
+def test_yaml_off_reads_as_contacts_off(tmp_path):
+    from pipeline.config import load_config
+
+    p = tmp_path / "c.yaml"
+    p.write_text("blend:\n  contacts: off\n")
+    assert load_config(p).blend.contacts == "off"
+
+
+def test_compare_table_has_the_inputs_and_the_contact_figures(tmp_path):
+    from pipeline.compare import TABLE_METRICS, compare_job
+
+    a, b = SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_limp_left.bvh"
+    out = tmp_path / "cmp"
+    compare_job(a, b, out, Config(), taus=(0.5,), methods=("linear", "elastic-landmarks"), figures=False)
+    lines = (out / "table.txt").read_text().splitlines()
+    head = lines[0].split()
+    assert {"planted_sliding_m_s", "planted_height_cm", "penetration_cm", "max_ang_speed_deg_s"} <= set(head)
+    rows = {ln.split()[0]: ln.split()[2:] for ln in lines[2:]}
+    assert set(rows) == {"A", "B", "linear", "elastic-landmarks"}
+    metrics = json.loads((out / "metrics.json").read_text())
+    col = list(TABLE_METRICS).index("planted_sliding_m_s")
+    for row, clip in (("A", a), ("B", b)):
+        # The inputs' rows: their own contact quality, measured as the blend's is.
+        q = contact_quality(read_bvh(clip))
+        assert float(rows[row][col]) == pytest.approx(q["foot_sliding_m_s"], rel=1e-3)
+        assert metrics["inputs"][row]["contacts"]["foot_sliding_m_s"] == pytest.approx(q["foot_sliding_m_s"])
+    # The blend's sidecar carries the same figures as compare's metrics.
+    side = json.loads((out / "elastic-landmarks_tau0.5.bvh.json").read_text())["contact_quality"]["out"]
+    got = metrics["methods"]["elastic-landmarks"]["0.5"]["contacts"]["out"]
+    assert side["foot_sliding_m_s"] == pytest.approx(got["foot_sliding_m_s"], abs=1e-9)
+    # Contacts kept: the corrected blend's planted feet slide less than the raw linear baseline's.
+    assert float(rows["elastic-landmarks"][col]) < float(rows["linear"][col])
+
+
+@pytest.mark.parametrize("name", ["walk_6steps.bvh", "walk_limp_left.bvh"])
+def test_leg_pose_is_forward_kinematics_on_the_legs(name):
+    from pipeline.body import find_leg_joints
+    from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
+    from pipeline.kinematics import forward_kinematics
+
+    m = read_bvh(SAMPLES / name)
+    joints = leg_joint_set(m, find_leg_joints(m))
+    assert 0 < len(joints) < len(m.skeleton.joints)
+    full, legs = forward_kinematics(m), leg_pose(m, joints)
+    np.testing.assert_allclose(legs.positions[:, joints], full.positions[:, joints], atol=1e-9)
+    np.testing.assert_allclose(legs.rotations[:, joints], full.rotations[:, joints], atol=1e-12)

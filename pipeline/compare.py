@@ -128,16 +128,31 @@ def compare_outputs(out_dir: str | Path, taus: tuple[float, ...] = TAUS, methods
     return outs
 
 
+#: The paper's landmarks (its K = 3 knee crossings): compare reproduces the paper's comparison unless the config
+#: chooses a selection itself (the retime and blend default, ``matched``, pairs every event instead).
+PAPER_SELECT = "first:3"
+
+
+def paper_config(cfg: Config) -> Config:
+    """``cfg`` with ``landmarks.select: first:3`` where the config leaves the selection at its default."""
+    if "select" in cfg.landmarks.model_fields_set:
+        return cfg
+    return cfg.model_copy(update={"landmarks": cfg.landmarks.model_copy(update={"select": PAPER_SELECT})})
+
+
 def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, *,
                 progress: Progress | None = None, taus: tuple[float, ...] = TAUS,
                 methods: tuple[str, ...] = METHODS, figures: bool = True, inputs=()) -> list[Path]:
     """Run the four methods at each tau on one pair and write outputs, metrics and figures into ``out_dir``.
 
+    The landmarks are the paper's (:func:`paper_config`: the first three knee crossings) unless ``cfg`` sets
+    ``landmarks.select``.
+
     Before any work, every file it would write is checked (:func:`check_outputs`: none is a clip or one of
     ``inputs``, e.g. the config, and each can be written). The BVH, sidecar, USD, table and metrics files are
     written together, all-or-nothing (:func:`write_files_atomic`); the figures (made from them) follow.
     """
-    cfg = cfg or Config()
+    cfg = paper_config(cfg or Config())
     say = progress or (lambda _msg: None)
     out_dir = Path(out_dir)
     clip_paths = [c.source if isinstance(c, Motion) else c for c in (clip_a, clip_b)]

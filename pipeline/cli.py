@@ -500,8 +500,9 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
           quiet: bool, config_path: Path | None) -> None:
     """Retime every clip of IN_DIR (recursive *.bvh) onto the reference, mirroring the tree into OUT_DIR.
 
-    Each clip gives OUT_DIR/<rel>.bvh and .bvh.json (and .usda with export.usd). Clips whose knee-crossing count
-    differs from the reference's are skipped unless --partial or --crop-to-landmarks. A rerun skips unchanged
+    Each clip gives OUT_DIR/<rel>.bvh and .bvh.json (and .usda with export.usd). A clip whose knee-crossing count
+    differs from the reference's is retimed over its common part (landmarks.select: matched, the default); with
+    first:K it is skipped unless --partial or --crop-to-landmarks. A rerun skips unchanged
     clips (state in OUT_DIR/.elastic-mocap-batch.json); OUT_DIR/summary.json and summary.csv list every clip.
     Exit code 1 if any clip failed, 130 if interrupted (finished clips are kept; rerun to complete).
 

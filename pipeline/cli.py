@@ -129,6 +129,13 @@ def inspect(clips: tuple[Path, ...], as_json: bool, config_path: Path | None) ->
 @click.option("--limp-side", type=click.Choice(["left", "right"]), default="left", show_default=True)
 @click.option("--obstacle-step", type=int, default=None, help="High knee lift at step K (0-based).")
 @click.option("--turn", default=0.0, show_default=True, help="Heading change per step, degrees (positive: left).")
+@click.option("--jump-step", type=int, default=None,
+              help="A two-footed jump in place before step K (2..steps-2): stop, jump, land, walk on.")
+@click.option("--jump-height", default=30.0, show_default=True, help="Peak lift of the jump, cm.")
+@click.option("--spot-turn-step", type=int, default=None,
+              help="A turn on the spot before step K (2..steps-2): stop, pivot with small shuffles, walk on.")
+@click.option("--spot-turn-deg", default=180.0, show_default=True,
+              help="The turn on the spot, degrees (positive: left).")
 @click.option("--heading", default=0.0, show_default=True, help="Initial world heading, degrees.")
 @click.option("--start-frames", default=30, show_default=True, help="Standing frames before the walk.")
 @click.option("--stop-frames", default=30, show_default=True, help="Standing frames after the walk.")
@@ -150,6 +157,7 @@ def synth(out: Path | None, samples_dir: Path | None, precision: int, config_pat
     Examples:
       elastic-mocap synth walk.bvh --steps 6 --fps 60
       elastic-mocap synth limp.bvh --limp 0.4 --limp-side right --turn 10
+      elastic-mocap synth jump.bvh --steps 6 --jump-step 3 --spot-turn-step 4
       elastic-mocap synth --samples sample_bvh
       elastic-mocap synth walk.bvh --config configs/default.yaml   # export.precision of the config
 
@@ -178,7 +186,8 @@ def synth(out: Path | None, samples_dir: Path | None, precision: int, config_pat
         limp=kw["limp"], limp_side=kw["limp_side"], obstacle_step=kw["obstacle_step"],
         turn_rate_deg_per_step=kw["turn"], heading_deg=kw["heading"], start_frames=kw["start_frames"],
         stop_frames=kw["stop_frames"], scale=kw["scale"], tpose_frame=kw["tpose"], jitter_deg=kw["jitter"],
-        gimbal_joint=kw["gimbal_joint"], fps=kw["fps"], seed=kw["seed"],
+        gimbal_joint=kw["gimbal_joint"], fps=kw["fps"], seed=kw["seed"], jump_step=kw["jump_step"],
+        jump_height=kw["jump_height"], spot_turn_step=kw["spot_turn_step"], spot_turn_deg=kw["spot_turn_deg"],
     )
     motion, truth = generate(params)
     bvh_path, json_path = write_clip(out, motion, truth, precision=precision, inputs=[config_path])

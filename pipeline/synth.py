@@ -61,6 +61,14 @@ HEEL_RISE_FROM = 0.7
 _HEEL_RISE_CM = 8.0
 #: Fraction of a swing over which the ankle height blends from the heel rise into the swing lift.
 SWING_BLEND = 0.25
+#: Duration of a jump's pause (crouch, flight, landing), seconds; the flight is ``JUMP_FLIGHT`` of it.
+JUMP_S = 1.2
+JUMP_FLIGHT = (0.35, 0.65)
+#: Crouch before take-off and after landing (hip drop), cm at scale 1.
+_JUMP_CROUCH_CM = 12.0
+#: Duration of a turn on the spot, seconds; peak lift of its shuffles, cm at scale 1.
+SPOT_TURN_S = 1.6
+_SHUFFLE_LIFT_CM = 3.0
 _ZXY = ("Zrotation", "Xrotation", "Yrotation")
 _ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition") + _ZXY
 
@@ -119,6 +127,18 @@ class GaitParams:
         of ``turn_rate_deg_per_step``); None: no such turn.
     turn_deg : float
         The turn of ``turn_step``, degrees (positive turns left).
+    jump_step : int or None
+        A two-footed jump before step ``jump_step`` (2 .. n_steps - 2): the walker slows to a stop with the feet
+        side by side after step ``jump_step - 1``, crouches, both feet leave the ground together and land together
+        in place (a pause of ``JUMP_S`` seconds), then walks on. None: no jump.
+    jump_height : float
+        Peak lift of both feet (and the hips) in the jump's flight, cm.
+    spot_turn_step : int or None
+        A turn on the spot before step ``spot_turn_step`` (2 .. n_steps - 2): the walker stops as for a jump, pivots
+        by ``spot_turn_deg`` about the midpoint of its feet with four small shuffles (alternating feet, each foot
+        twice, no forward travel; a pause of ``SPOT_TURN_S`` seconds), then walks on in its new direction.
+    spot_turn_deg : float
+        The turn on the spot, degrees (positive turns left).
     """
 
     n_steps: int = 4
@@ -142,6 +162,10 @@ class GaitParams:
     obstacle_lift: float = 35.0
     turn_step: int | None = None
     turn_deg: float = 90.0
+    jump_step: int | None = None
+    jump_height: float = 30.0
+    spot_turn_step: int | None = None
+    spot_turn_deg: float = 180.0
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first unusable parameter."""
@@ -165,6 +189,17 @@ class GaitParams:
             raise ValueError(f"turn_step must be in [0, {self.n_steps - 1}] or None, got {self.turn_step}")
         if abs(self.turn_deg) > 180:
             raise ValueError(f"turn_deg must be within +-180, got {self.turn_deg}")
+        for name in ("jump_step", "spot_turn_step"):
+            k = getattr(self, name)
+            if k is not None and (int(k) != k or not 2 <= k <= self.n_steps - 2):
+                raise ValueError(f"{name} must be an integer in [2, n_steps - 2] = [2, {self.n_steps - 2}] or None, "
+                                 f"got {k}")
+        if self.jump_step is not None and self.jump_step == self.spot_turn_step:
+            raise ValueError("jump_step and spot_turn_step must differ")
+        if not (math.isfinite(self.jump_height) and 0 < self.jump_height <= 60):
+            raise ValueError(f"jump_height must be in (0, 60] cm, got {self.jump_height}")
+        if abs(self.spot_turn_deg) > 180:
+            raise ValueError(f"spot_turn_deg must be within +-180, got {self.spot_turn_deg}")
         if abs(self.turn_rate_deg_per_step) > 45:
             raise ValueError(f"turn_rate_deg_per_step must be within +-45, got {self.turn_rate_deg_per_step}")
         if self.stride_length / 2 > 0.95 * (_THIGH + _SHANK):
@@ -248,8 +283,23 @@ class _Model:
         self.h0 = math.radians(prm.heading_deg)
         self.c = math.radians(prm.turn_rate_deg_per_step) / self.step  # heading change per unit of travel
         self.t_start = prm.start_frames / prm.fps
+        # Pauses (a jump, a turn on the spot) between steps: (step k, kind, duration s, walk-time start s_j,
+        # extended-phase start qs_j). The extended phase ``q`` counts steps and, during pause j, runs from qs_j
+        # to qs_j + 1 while the walk phase ``p`` is held at k; swings and contacts are scheduled in ``q``.
+        self.pauses: list[tuple[int, str, float, float, float]] = []
+        todo = sorted([(prm.jump_step, "jump", JUMP_S)] * (prm.jump_step is not None)
+                      + [(prm.spot_turn_step, "turn", SPOT_TURN_S)] * (prm.spot_turn_step is not None))
+        acc = 0.0
+        for i, (k, kind, dur) in enumerate(todo):
+            self.pauses.append((int(k), kind, dur, float(self._t_of_p(float(k))) + acc, float(k + i)))
+            acc += dur
         self.t_walk = self._t_of_p(float(self.n))
-        self.X_end = float(self.step * _ramp_integral(np.array(float(self.n)), self.n))
+        if self.pauses:
+            self.t_walk = self.t_walk + acc
+        self.q_end = float(self.n + len(self.pauses))
+        self.X_end = float(self.travel(np.array(float(self.n))))
+        self._spot = [(float(self.travel(np.array(float(k)))), math.radians(prm.spot_turn_deg))
+                      for k, kind, *_ in self.pauses if kind == "turn"]
         self._turn = None
         if prm.turn_step is not None:
             # The turn runs over the travel of step ``turn_step`` (phase k to k + 1); the path is integrated.
@@ -262,6 +312,8 @@ class _Model:
             xs = np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(h[1:]) + np.sin(h[:-1])) * dx)])
             zs = np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(h[1:]) + np.cos(h[:-1])) * dx)])
             self._path_table = (grid, xs - np.interp(0.0, grid, xs), zs - np.interp(0.0, grid, zs))
+        if self._spot:
+            self._path_table = self._spot_path_table()
         self._plan_feet()
 
     # phase <-> time -----------------------------------------------------------------------------------------
@@ -271,6 +323,11 @@ class _Model:
     def phase(self, tau: np.ndarray) -> np.ndarray:
         """Gait phase at animation time ``tau`` (Newton on the monotone ``t(p)``, exact to 1e-13)."""
         tw = np.clip(np.asarray(tau, dtype=np.float64) - self.t_start, 0.0, self.t_walk)
+        if self.pauses:
+            tw0 = tw
+            tw = tw0.copy()
+            for _, _, dur, s0, _ in self.pauses:
+                tw = tw - np.clip(tw0 - s0, 0.0, dur)
         p = tw / self.T
         for _ in range(60):
             g = self._t_of_p(p) - tw
@@ -280,11 +337,55 @@ class _Model:
         return np.clip(p, 0.0, float(self.n))
 
     def tau_of_phase(self, p: float) -> float:
-        return float(self.t_start + self._t_of_p(p))
+        """Animation time of extended phase ``p`` (the walk phase when there are no pauses)."""
+        q, extra = p, 0.0
+        for _, _, dur, s0, qs in self.pauses:
+            if q >= qs + 1.0:
+                p, extra = p - 1.0, extra + dur
+            elif q > qs:
+                return float(self.t_start + s0 + (q - qs) * dur)
+        if not self.pauses:
+            return float(self.t_start + self._t_of_p(p))
+        return float(self.t_start + self._t_of_p(p) + extra)
+
+    def progress(self, tau: np.ndarray) -> list[np.ndarray]:
+        """Per pause, its progress 0 -> 1 (linear in time) at animation times ``tau``."""
+        tw = np.clip(np.asarray(tau, dtype=np.float64) - self.t_start, 0.0, self.t_walk)
+        return [np.clip((tw - s0) / dur, 0.0, 1.0) for _, _, dur, s0, _ in self.pauses]
 
     # root path -----------------------------------------------------------------------------------------------
     def travel(self, p):
-        return self.step * _ramp_integral(p, self.n)
+        """Travel of the hips at walk phase ``p``: one speed ramp (0 -> 1 -> 0) per stretch between pauses."""
+        if not self.pauses:
+            return self.step * _ramp_integral(p, self.n)
+        edges = [0] + [k for k, *_ in self.pauses] + [self.n]
+        p = np.asarray(p, dtype=np.float64)
+        return self.step * sum(_ramp_integral(p - a, float(b - a)) for a, b in zip(edges[:-1], edges[1:], strict=True))
+
+    def path_heading(self, X):
+        """Heading of the path at travel ``X``: :meth:`heading` plus every turn on the spot passed (X beyond it)."""
+        h = self.heading(X)
+        for xk, amount in self._spot:
+            h = h + amount * (np.asarray(X, dtype=np.float64) > xk)
+        return h
+
+    def _spot_path_table(self):
+        """The path integrated piecewise between turns on the spot (the heading steps there, at zero speed)."""
+        lo, hi = -2.0 * self.step, self.X_end + 2.0 * self.step
+        edges = [lo] + [xk for xk, _ in self._spot] + [hi]
+        grids, xs, zs, x0, z0 = [], [], [], 0.0, 0.0
+        for i, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+            g = np.linspace(a, b, max(int(20000 * (b - a) / (hi - lo)), 2) + 1)
+            h = self.heading(g) + sum(amount for _, amount in self._spot[:i])
+            dx = np.diff(g)
+            gx = x0 + np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(h[1:]) + np.sin(h[:-1])) * dx)])
+            gz = z0 + np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(h[1:]) + np.cos(h[:-1])) * dx)])
+            grids.append(g)
+            xs.append(gx)
+            zs.append(gz)
+            x0, z0 = float(gx[-1]), float(gz[-1])
+        grid, xs, zs = np.concatenate(grids), np.concatenate(xs), np.concatenate(zs)
+        return grid, xs - np.interp(0.0, grid, xs), zs - np.interp(0.0, grid, zs)
 
     def heading(self, X):
         h = self.h0 + self.c * X
@@ -297,7 +398,7 @@ class _Model:
         """World (x, z) of the path point at travel ``X`` (closed-form arc of constant curvature ``c``; integrated
         numerically with a ``turn_step``)."""
         X = np.asarray(X, dtype=np.float64)
-        if self._turn is not None:
+        if self._turn is not None or self._spot:
             grid, xs, zs = self._path_table
             return np.interp(X, grid, xs), np.interp(X, grid, zs)
         if abs(self.c) < 1e-15:
@@ -307,48 +408,94 @@ class _Model:
 
     # feet ----------------------------------------------------------------------------------------------------
     def _plan_feet(self) -> None:
-        """Plants (travel of the foot, heading) per foot and the swing schedule in phase."""
-        n = self.n
-        plants = {0: [(-self.stagger / 2)], 1: [(self.stagger / 2)]}  # 0 = left, 1 = right
-        swings = {0: [], 1: []}  # (k, p_lift, p_land)
+        """Plants (world ankle (x, z), foot heading) per foot and the swing schedule in extended phase.
+
+        ``swings[foot]`` lists ``(step k or -1 in a pause, q_lift, q_land, peak lift cm, heel rise cm)``, in order;
+        ``plants[foot][i]`` is where the foot stands before swing ``i``.
+        """
+        n, s = self.n, self.prm.scale
+        heel = _HEEL_RISE_CM * s
+        sides = (1.0, -1.0)
+        plants = {f: [self._foot_world(f, (-1.0 if f == 0 else 1.0) * self.stagger / 2, sides[f])] for f in (0, 1)}
+        items = {0: [], 1: []}  # (q_lift, q_land, target plant, lift, heel, k)
+        ends = [k for k, *_ in self.pauses] + [n]
         for k in range(n):
             foot = k % 2
-            if k >= n - 2:  # last two landings: side by side, the last swing foot a stagger ahead
-                X = self.X_end + (self.stagger / 2 if k == n - 1 else -self.stagger / 2)
+            seg_end = min(e for e in ends if e > k)
+            q_off = float(sum(1 for kj, *_ in self.pauses if kj <= k))
+            if k >= seg_end - 2:  # last two landings before a stop: side by side, the last swing foot ahead
+                fwd = self.stagger / 2 if k == seg_end - 1 else -self.stagger / 2
+                if seg_end == n:
+                    target = self._foot_world(foot, self.X_end + fwd, sides[foot])
+                else:
+                    target = self._stop_point(seg_end, sides[foot] * self.w, fwd, 0.0)
             else:
-                X = float(self.travel(np.array(k + 1.5 - DS / 2)))  # under the hips at mid-stance
-            plants[foot].append(X)
-            swings[foot].append((k, float(k), float(k + 1 - DS)))
+                target = self._foot_world(foot, float(self.travel(np.array(k + 1.5 - DS / 2))), sides[foot])
+            lift = self.prm.obstacle_lift if k == self.prm.obstacle_step else self.prm.swing_lift
+            if not self.pauses:
+                items[foot].append((float(k), float(k + 1 - DS), target, lift, heel, k))
+            else:
+                # The first step after a pause starts like the clip's first step: no heel rise before it (one
+                # would bend that knee past the other while both feet are still down).
+                hr = 0.0 if any(kj == k for kj, *_ in self.pauses) else heel
+                items[foot].append((k + q_off, k + 1 - DS + q_off, target, lift, hr, k))
+        for k, kind, _, _, qs in self.pauses:
+            # Where each foot stands during the pause: after step k - 1 (its foot ahead) and k - 2 (behind).
+            fwd = {(k - 1) % 2: self.stagger / 2, k % 2: -self.stagger / 2}
+            if kind == "jump":
+                for f in (0, 1):
+                    here = self._stop_point(k, sides[f] * self.w, fwd[f], 0.0)
+                    items[f].append((qs + JUMP_FLIGHT[0], qs + JUMP_FLIGHT[1], here, self.prm.jump_height, 0.0, -1))
+            else:
+                # Four shuffles, the foot of step k first (so that its last shuffle is well before step k):
+                # first foot to 1/3 of the turn, second to 2/3, first to all of it, second to all of it.
+                amount = math.radians(self.prm.spot_turn_deg)
+                order = (k % 2, (k + 1) % 2, k % 2, (k + 1) % 2)
+                frac = (1.0 / 3.0, 2.0 / 3.0, 1.0, 1.0)
+                for i, (f, a) in enumerate(zip(order, frac, strict=True)):
+                    target = self._stop_point(k, sides[f] * self.w, fwd[f], a * amount)
+                    items[f].append((qs + (i + 0.1) / 4.0, qs + (i + 0.9) / 4.0, target, _SHUFFLE_LIFT_CM, 0.0, -1))
+        swings = {0: [], 1: []}
+        for f in (0, 1):
+            for q0, q1, target, lift, hr, k in sorted(items[f], key=lambda it: it[0]):
+                plants[f].append(target)
+                swings[f].append((k, q0, q1, lift, hr))
         self.plants = plants
         self.swings = swings
 
+    def _stop_point(self, k: int, left: float, fwd: float, turned: float):
+        """World (x, z) and heading of a point ``left``, ``fwd`` of the hips where they stop before step ``k``,
+        in the body frame turned by ``turned`` radians about the hips (a foot during a turn on the spot)."""
+        X = float(self.travel(np.array(float(k))))
+        x, z = self.path(np.array(X))
+        h = float(self.heading(X)) + sum(a for xk, a in self._spot if X > xk) + turned
+        return np.array([float(x) + left * math.cos(h) + fwd * math.sin(h),
+                         float(z) - left * math.sin(h) + fwd * math.cos(h)]), h
+
     def _foot_world(self, foot: int, X_plant: float, side: float):
         x, z = self.path(np.array(X_plant))
-        h = float(self.heading(X_plant))
+        h = float(self.path_heading(X_plant)) if self._spot else float(self.heading(X_plant))
         return np.array([float(x) + side * self.w * math.cos(h), float(z) - side * self.w * math.sin(h)]), h
 
     def foot(self, foot: int, p: np.ndarray):
         """World ankle (x, y, z) and foot heading of one foot at phases ``p``."""
-        side = 1.0 if foot == 0 else -1.0
-        pl = [self._foot_world(foot, X, side) for X in self.plants[foot]]
+        pl = self.plants[foot]
         xz = np.broadcast_to(pl[0][0], p.shape + (2,)).copy()
         hf = np.full(p.shape, pl[0][1])
         y = np.full(p.shape, self.ankle_h)
         prev_land = None
-        for i, (k, p0, p1) in enumerate(self.swings[foot]):
+        for i, (_, p0, p1, lift, heel) in enumerate(self.swings[foot]):
             u = (p - p0) / (p1 - p0)
             a = _smoothstep(u)[..., None]
             (xa, ha), (xb, hb) = pl[i], pl[i + 1]
             moving = p > p0
             xz = np.where(moving[..., None], xa + a * (xb - xa), xz)
             hf = np.where(moving, ha + a[..., 0] * (hb - ha), hf)
-            lift = self.prm.obstacle_lift if k == self.prm.obstacle_step else self.prm.swing_lift
             in_swing = (u > 0) & (u < 1)
             y_swing = lift * self.prm.scale * np.sin(math.pi * u) ** 2
             if prev_land is not None:
                 # Heel rise over the end of the stance that precedes this swing: rise = H v^2, v: 0 -> 1 at toe-off.
                 st0 = prev_land
-                heel = _HEEL_RISE_CM * self.prm.scale
                 rise_len = (1.0 - HEEL_RISE_FROM) * (p0 - st0)
                 v = (p - (st0 + HEEL_RISE_FROM * (p0 - st0))) / rise_len
                 y = np.where((p > st0) & (p <= p0), self.ankle_h + heel * np.clip(v, 0.0, 1.0) ** 2, y)
@@ -368,7 +515,7 @@ class _Model:
     def contacts_phase(self, foot: int) -> list[tuple[float, float]]:
         """Stance intervals of one foot in phase units (-inf / +inf for the standing ends)."""
         out, start = [], -math.inf
-        for _, p0, p1 in self.swings[foot]:
+        for _, p0, p1, _, _ in self.swings[foot]:
             out.append((start, p0))
             start = p1
         out.append((start, math.inf))
@@ -382,8 +529,25 @@ class _Model:
         h = self.heading(X)
         px, pz = self.path(X)
         walking = np.clip(np.minimum(p, self.n - p), 0.0, 1.0)  # 0 standing, 1 in full stride
+        q, lift_y, crouch = p, 0.0, 0.0
+        if self.pauses:
+            prog = self.progress(tau)
+            q = p + sum(prog)  # extended phase: the swings' and contacts' clock
+            lift_y, crouch = np.zeros(p.shape), np.zeros(p.shape)
+            for (k, kind, _, _, _), u in zip(self.pauses, prog, strict=True):
+                walking = np.minimum(walking, np.clip(np.abs(p - k), 0.0, 1.0))
+                if kind == "turn":
+                    h = h + math.radians(self.prm.spot_turn_deg) * _smoothstep(u)
+                    continue
+                a, b = JUMP_FLIGHT
+                uf = (u - a) / (b - a)
+                flight = np.sin(math.pi * uf) ** 2 * ((uf > 0) & (uf < 1))
+                lift_y = lift_y + self.prm.jump_height * self.prm.scale * flight
+                for c0, c1 in ((a - 0.25, a), (b, b + 0.25)):  # crouch into the take-off and out of the landing
+                    v = (u - c0) / (c1 - c0)
+                    crouch = crouch + _JUMP_CROUCH_CM * self.prm.scale * np.sin(math.pi * v) ** 2 * ((v > 0) & (v < 1))
         roll = np.deg2rad(3.0) * np.sin(math.pi * p) * walking  # pelvic list: drops to the swing side
-        feet = [self.foot(0, p), self.foot(1, p)]
+        feet = [self.foot(0, q), self.foot(1, q)]
         # Hip height: the highest the legs allow (99.5% reach) capped at the standing height.
         reach = 0.995 * (self.L1 + self.L2)
         R_root = axis_rotation("Y", np.rad2deg(h)) @ axis_rotation("Z", np.rad2deg(roll))
@@ -403,15 +567,15 @@ class _Model:
             limits.append(np.minimum(lim, ank[..., 1] - off[..., 1] + np.sqrt(np.maximum(reach ** 2 - dh2, 0.0))))
         # A hard min (C0 with a kink where the binding leg changes); a smooth minimum would also move the knee
         # crossings, which are kept exactly as they were.
-        hip_y = np.minimum(self.ankle_h + self.drop + reach, np.minimum(limits[0], limits[1]))
+        hip_y = np.minimum(self.ankle_h + self.drop + reach + lift_y, np.minimum(limits[0], limits[1])) - crouch
         if self.prm.limp > 0:
             lf = 0 if self.prm.limp_side == "left" else 1
             dip = np.zeros(p.shape)
             for a, b in self.contacts_phase(lf):
-                a, b = max(a, 0.0), min(b, float(self.n))
+                a, b = max(a, 0.0), min(b, self.q_end)
                 if b > a:
-                    u = np.clip((p - a) / (b - a), 0.0, 1.0)
-                    dip += np.sin(math.pi * u) ** 2 * ((p > a) & (p < b))
+                    u = np.clip((q - a) / (b - a), 0.0, 1.0)
+                    dip += np.sin(math.pi * u) ** 2 * ((q > a) & (q < b))
             hip_y = hip_y - 2.5 * self.prm.scale * self.prm.limp * dip * walking
         return dict(tau=tau, p=p, X=X, h=h, px=px, pz=pz, hip_y=hip_y, roll=roll, walking=walking,
                     ankles=[feet[0][0], feet[1][0]], foot_h=[feet[0][1], feet[1][1]])
@@ -467,7 +631,11 @@ def generate(params: GaitParams) -> tuple[Motion, dict]:
         frame 0 the first written), ``knee_crossings_phase``, ``foot_contacts`` ({"left", "right"}: lists of
         ``[start_frame, end_frame]``, subframe, clipped to the animated frames), ``walk_start_frame``,
         ``walk_end_frame``, ``frame_time_s``, ``n_frames``, ``tpose_frame``, ``units``, ``up_axis``,
-        ``facing_at_heading_0``, ``params``. See the module docstring for how they are computed.
+        ``facing_at_heading_0``, ``params``. With ``jump_step``: ``jump`` (``step``, ``span_frame`` of the pause,
+        ``takeoff_frame`` / ``landing_frame`` and their ``_s`` times, ``height``; the flight is also a gap in both
+        feet's contacts). With ``spot_turn_step``: ``spot_turn`` (``step``, ``span_frame`` / ``span_s`` of the
+        pause, ``deg``; its shuffles are gaps in the contacts). See the module docstring for how they are
+        computed.
     """
     params.validate()
     m = _Model(params)
@@ -543,7 +711,8 @@ def generate(params: GaitParams) -> tuple[Motion, dict]:
 
 
 #: Parameters added after the committed samples, with their defaults (left out of the truth when at them).
-_LATER_PARAMS = {"turn_step": None, "turn_deg": 90.0}
+_LATER_PARAMS = {"turn_step": None, "turn_deg": 90.0, "jump_step": None, "jump_height": 30.0, "spot_turn_step": None,
+                 "spot_turn_deg": 180.0}
 
 
 def _truth(m: _Model, params: GaitParams, offset: int, n_anim: int) -> dict:
@@ -562,6 +731,10 @@ def _truth(m: _Model, params: GaitParams, offset: int, n_anim: int) -> dict:
             continue
         cross_tau.append(brentq(lambda x: float(m.knee_difference(np.array([x]))[0]), a, b, xtol=1e-12,
                                 rtol=4 * np.finfo(float).eps))
+    # A pause (a jump, a turn on the spot) is not a step: sign changes of the knee difference inside one (the
+    # shuffles of a turn) are not knee crossings.
+    spans = [(m.t_start + s0, m.t_start + s0 + dur) for _, _, dur, s0, _ in m.pauses]
+    cross_tau = [t for t in cross_tau if not any(a <= t <= b for a, b in spans)]
     cross_frame = [offset + t / dt for t in cross_tau]
     last = float(offset + n_anim - 1)
     contacts = {}
@@ -572,7 +745,17 @@ def _truth(m: _Model, params: GaitParams, offset: int, n_anim: int) -> dict:
             fb = last if b == math.inf else offset + m.tau_of_phase(b) / dt
             ivs.append([fa, fb])
         contacts[name] = ivs
-    return {
+    extra = {}
+    for k, kind, dur, s0, qs in m.pauses:
+        span = [offset + (m.t_start + s0) / dt, offset + (m.t_start + s0 + dur) / dt]
+        if kind == "jump":
+            up, down = (offset + m.tau_of_phase(qs + u) / dt for u in JUMP_FLIGHT)
+            extra["jump"] = {"step": k, "span_frame": span, "takeoff_frame": up, "landing_frame": down,
+                             "takeoff_s": up * dt, "landing_s": down * dt, "height": params.jump_height * params.scale}
+        else:
+            extra["spot_turn"] = {"step": k, "span_frame": span, "span_s": [span[0] * dt, span[1] * dt],
+                                  "deg": float(params.spot_turn_deg)}
+    return extra | {
         "generator": "pipeline.synth",
         "units": "cm",
         "up_axis": "Y",

@@ -263,3 +263,32 @@ def test_no_one_frame_jumps(samples) -> None:
         for toe in ("LeftToeBase", "RightToeBase"):
             y = P[toe][1:, 1] if prm.tpose_frame else P[toe][:, 1]
             assert np.abs(np.diff(y)).max() < 2.0 * v_ref * dt, (name, toe, np.abs(np.diff(y)).max(), 2 * v_ref * dt)
+
+
+@pytest.mark.parametrize("bad", [dict(n_steps=6, jump_step=1), dict(n_steps=6, jump_step=5),
+                                 dict(n_steps=6, spot_turn_step=5), dict(n_steps=6, jump_step=3, spot_turn_step=3),
+                                 dict(n_steps=6, jump_step=3, jump_height=0.0),
+                                 dict(n_steps=6, spot_turn_step=3, spot_turn_deg=200.0)])
+def test_bad_jump_and_spot_turn_params_raise(bad) -> None:
+    with pytest.raises(ValueError):
+        generate(GaitParams(**bad))
+
+
+def test_jumps_and_turns_on_the_spot_have_no_one_frame_jumps() -> None:
+    """The rotation channels of clips with pauses are as smooth as a walk's (the bound of test_no_one_frame_jumps),
+    and a pause lengthens the clip by its duration without moving the steps before it."""
+    from pipeline.synth import JUMP_S, SPOT_TURN_S
+
+    plain_m, plain = generate(GaitParams(n_steps=6, fps=60.0))
+    for kw, dur in ((dict(jump_step=3), JUMP_S), (dict(spot_turn_step=2, spot_turn_deg=-150.0), SPOT_TURN_S),
+                    (dict(jump_step=4, spot_turn_step=2, limp=0.5), JUMP_S + SPOT_TURN_S)):
+        m, truth = generate(GaitParams(n_steps=6, fps=60.0, **kw))
+        sk = m.skeleton
+        rot = [sk.channel_index(j, c) for j, jt in enumerate(sk.joints) for c in jt.channels if c.endswith("rotation")]
+        d = np.abs(np.diff(m.values[:, rot], axis=0))
+        bound = np.maximum(5.0 * np.percentile(d, 90, axis=0), 360.0 * m.frame_time_s)
+        bad = [(sk.channel_labels()[rot[i]], float(d[:, i].max())) for i in np.nonzero(d.max(axis=0) > bound)[0]]
+        assert not bad, (kw, bad)
+        assert m.n_frames - plain_m.n_frames == pytest.approx(dur * 60.0, abs=1.0)
+        if kw.get("jump_step") == 3:  # step 0 is a plain walk's (a pause at step 2 would make it a stopping step)
+            assert truth["knee_crossings_frame"][0] == pytest.approx(plain["knee_crossings_frame"][0], abs=1e-6)

@@ -19,6 +19,14 @@ Everything is a closed-form function of the time ``tau`` (seconds since the firs
 * **Feet.** Each foot is planted (held fixed in world coordinates) between a landing and its next toe-off and
   moves on a minimum-jerk path with a ``sin^2`` lift during its swing; a foot lands where the hips will be at its
   mid-stance. The heel rises (ankle only, not horizontally) over the last 30% of a stance.
+* **Pauses.** A two-footed jump (``jump_step``) or a turn on the spot (``spot_turn_step``) before step ``k`` splits
+  the walk: the hips' speed ramps down to zero at phase ``k`` (the two landings before it side by side, as at the
+  end of a walk) and up again after it, and the pause (``JUMP_S`` / ``SPOT_TURN_S`` seconds) holds ``p`` at ``k``.
+  Swings and contacts run on an extended phase ``q`` that advances by one over each pause. In a jump the hips
+  crouch, both feet and the hips rise by ``jump_height`` (``sin^2``) over the flight (``JUMP_FLIGHT`` of the pause)
+  and crouch again; in a turn on the spot the hips stay put and their heading turns by ``spot_turn_deg``
+  (smoothstep) while the feet shuffle four times (each foot twice) about them. The first step after a pause has
+  no heel rise (like the first step of the clip).
 * **Legs.** Analytic 2-link inverse kinematics in the pelvis frame: the thigh's ``Zrotation`` takes the leg
   plane, its ``Xrotation = -phi`` pitches it, the knee (``LeftLeg``) bends by ``Xrotation = kappa``, the ankle
   keeps the foot level and pointing along its landing heading. Because the pelvis never yaws relative to the
@@ -28,8 +36,9 @@ Everything is a closed-form function of the time ``tau`` (seconds since the firs
 
 Ground truth is computed from this model, not by forward kinematics of the written file: the knee crossings
 (docs/design.md section 6: ``f`` changes sign from - to +) are the roots of the closed-form ``sin(phi_L) -
-sin(phi_R)``, bracketed on a grid of 16 samples per frame and refined with Brent's method to 1e-12 s; contacts are
-the stance intervals of the phase schedule. Frame ``i`` is at ``t = i * frame_time_s``, frame 0 being the first
+sin(phi_R)``, bracketed on a grid of 16 samples per frame and refined with Brent's method to 1e-12 s, leaving
+out any inside a pause (a jump or a turn on the spot is not a step); contacts are the stance intervals of the
+phase schedule. Frame ``i`` is at ``t = i * frame_time_s``, frame 0 being the first
 frame written (the T-pose frame if there is one).
 
 Units: centimetres (times ``scale``) and degrees; ``GaitParams.stride_length`` is one gait cycle (two steps).
@@ -50,36 +59,29 @@ from scipy.optimize import brentq
 
 from pipeline.kinematics import axis_rotation, matrix_to_euler
 from pipeline.motion import EndSite, Joint, Motion, Skeleton
+from pipeline.synth_model import (
+    _ANKLE_H,
+    _HIP_DROP,
+    _HIP_HALF_WIDTH,
+    _SHANK,
+    _THIGH,
+    _TOE_FWD,
+    _TOE_TIP,
+    DS,
+    HEEL_RISE_FROM,
+    JUMP_FLIGHT,
+    JUMP_S,
+    SPOT_TURN_S,
+    SWING_BLEND,
+    _Model,
+)
 
-__all__ = ["GaitParams", "build_skeleton", "format_truth", "generate", "write_clip", "LEG_JOINTS"]
+__all__ = ["DS", "HEEL_RISE_FROM", "JUMP_FLIGHT", "JUMP_S", "LEG_JOINTS", "SPOT_TURN_S", "SWING_BLEND",
+           "GaitParams", "build_skeleton", "format_truth", "generate", "write_clip"]
 
-#: Fraction of a step with both feet on the ground.
-DS = 0.2
-#: Heel rise begins at this fraction of a stance.
-HEEL_RISE_FROM = 0.7
-#: Ankle height gained by the heel rise at toe-off, cm at scale 1.
-_HEEL_RISE_CM = 8.0
-#: Fraction of a swing over which the ankle height blends from the heel rise into the swing lift.
-SWING_BLEND = 0.25
-#: Duration of a jump's pause (crouch, flight, landing), seconds; the flight is ``JUMP_FLIGHT`` of it.
-JUMP_S = 1.2
-JUMP_FLIGHT = (0.35, 0.65)
-#: Crouch before take-off and after landing (hip drop), cm at scale 1.
-_JUMP_CROUCH_CM = 12.0
-#: Duration of a turn on the spot, seconds; peak lift of its shuffles, cm at scale 1.
-SPOT_TURN_S = 1.6
-_SHUFFLE_LIFT_CM = 3.0
 _ZXY = ("Zrotation", "Xrotation", "Yrotation")
 _ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition") + _ZXY
 
-# Skeleton geometry at scale 1, centimetres.
-_HIP_HALF_WIDTH = 9.0
-_HIP_DROP = 3.0
-_THIGH = 44.0
-_SHANK = 42.0
-_ANKLE_H = 7.0
-_TOE_FWD = 13.0
-_TOE_TIP = 5.0
 
 #: Joints whose rotation channels drive the knees and feet; they carry no jitter and cannot be the gimbal joint.
 LEG_JOINTS = tuple(f"{s}{n}" for s in ("Left", "Right") for n in ("UpLeg", "Leg", "Foot", "ToeBase"))
@@ -239,371 +241,6 @@ def build_skeleton(scale: float = 1.0) -> Skeleton:
         add(f"{side}ForeArm", f"{side}Arm", (sx * 28.0, 0.0, 0.0))
         add(f"{side}Hand", f"{side}ForeArm", (sx * 25.0, 0.0, 0.0), end=(sx * 15.0, 0.0, 0.0))
     return Skeleton(tuple(joints))
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# The closed-form model
-
-
-def _smoothstep(u: np.ndarray) -> np.ndarray:
-    """Minimum-jerk 0 -> 1 on [0, 1] (clamped outside): 10u^3 - 15u^4 + 6u^5."""
-    u = np.clip(u, 0.0, 1.0)
-    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
-
-
-def _ramp_integral(p: np.ndarray, n: float) -> np.ndarray:
-    """Integral over [0, p] of the speed profile: smoothstep up over [0, 1], 1, smoothstep down over [n-1, n]."""
-
-    def S(u):  # integral of the smoothstep from 0 to min(u, 1)
-        uc = np.clip(u, 0.0, 1.0)
-        return uc ** 4 * (2.5 + uc * (-3.0 + uc))
-
-    p = np.clip(p, 0.0, n)
-    # full speed after the up-ramp, minus what the down-ramp over [n-1, n] falls short of full speed
-    up = S(p) + np.maximum(p - 1.0, 0.0)
-    down_deficit = np.maximum(p - (n - 1.0), 0.0) - (S(1.0) - S(np.minimum(n - p, 1.0)))
-    return up - down_deficit
-
-
-class _Model:
-    """The generator's closed-form gait as functions of animation time ``tau`` (s)."""
-
-    def __init__(self, prm: GaitParams) -> None:
-        self.prm = prm
-        s = prm.scale
-        self.n = int(prm.n_steps)
-        self.T = 60.0 / prm.cadence
-        sign = 1.0 if prm.limp_side == "left" else -1.0
-        # alpha > 0 lengthens even steps (left swings), i.e. shortens the left leg's single stance.
-        self.alpha = 0.3 * prm.limp * sign
-        self.step = prm.stride_length / 2.0 * s
-        self.L1, self.L2 = _THIGH * s, _SHANK * s
-        self.w, self.drop, self.ankle_h = _HIP_HALF_WIDTH * s, _HIP_DROP * s, _ANKLE_H * s
-        self.stagger = 0.15 * self.step  # standing feet staggered: the first swing foot starts behind
-        self.h0 = math.radians(prm.heading_deg)
-        self.c = math.radians(prm.turn_rate_deg_per_step) / self.step  # heading change per unit of travel
-        self.t_start = prm.start_frames / prm.fps
-        # Pauses (a jump, a turn on the spot) between steps: (step k, kind, duration s, walk-time start s_j,
-        # extended-phase start qs_j). The extended phase ``q`` counts steps and, during pause j, runs from qs_j
-        # to qs_j + 1 while the walk phase ``p`` is held at k; swings and contacts are scheduled in ``q``.
-        self.pauses: list[tuple[int, str, float, float, float]] = []
-        todo = sorted([(prm.jump_step, "jump", JUMP_S)] * (prm.jump_step is not None)
-                      + [(prm.spot_turn_step, "turn", SPOT_TURN_S)] * (prm.spot_turn_step is not None))
-        acc = 0.0
-        for i, (k, kind, dur) in enumerate(todo):
-            self.pauses.append((int(k), kind, dur, float(self._t_of_p(float(k))) + acc, float(k + i)))
-            acc += dur
-        self.t_walk = self._t_of_p(float(self.n))
-        if self.pauses:
-            self.t_walk = self.t_walk + acc
-        self.q_end = float(self.n + len(self.pauses))
-        self.X_end = float(self.travel(np.array(float(self.n))))
-        self._spot = [(float(self.travel(np.array(float(k)))), math.radians(prm.spot_turn_deg))
-                      for k, kind, *_ in self.pauses if kind == "turn"]
-        self._turn = None
-        if prm.turn_step is not None:
-            # The turn runs over the travel of step ``turn_step`` (phase k to k + 1); the path is integrated.
-            x0 = float(self.travel(np.array(float(prm.turn_step))))
-            x1 = float(self.travel(np.array(float(prm.turn_step + 1))))
-            grid = np.linspace(-2.0 * self.step, self.X_end + 2.0 * self.step, 20001)
-            self._turn = (x0, max(x1 - x0, 1e-9), math.radians(prm.turn_deg))
-            h = self.heading(grid)
-            dx = np.diff(grid)
-            xs = np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(h[1:]) + np.sin(h[:-1])) * dx)])
-            zs = np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(h[1:]) + np.cos(h[:-1])) * dx)])
-            self._path_table = (grid, xs - np.interp(0.0, grid, xs), zs - np.interp(0.0, grid, zs))
-        if self._spot:
-            self._path_table = self._spot_path_table()
-        self._plan_feet()
-
-    # phase <-> time -----------------------------------------------------------------------------------------
-    def _t_of_p(self, p):
-        return self.T * (p + (self.alpha / math.pi) * (1.0 - np.cos(math.pi * p)))
-
-    def phase(self, tau: np.ndarray) -> np.ndarray:
-        """Gait phase at animation time ``tau`` (Newton on the monotone ``t(p)``, exact to 1e-13)."""
-        tw = np.clip(np.asarray(tau, dtype=np.float64) - self.t_start, 0.0, self.t_walk)
-        if self.pauses:
-            tw0 = tw
-            tw = tw0.copy()
-            for _, _, dur, s0, _ in self.pauses:
-                tw = tw - np.clip(tw0 - s0, 0.0, dur)
-        p = tw / self.T
-        for _ in range(60):
-            g = self._t_of_p(p) - tw
-            p = p - g / (self.T * (1.0 + self.alpha * np.sin(math.pi * p)))
-            if np.max(np.abs(g)) < 1e-14:
-                break
-        return np.clip(p, 0.0, float(self.n))
-
-    def tau_of_phase(self, p: float) -> float:
-        """Animation time of extended phase ``p`` (the walk phase when there are no pauses)."""
-        q, extra = p, 0.0
-        for _, _, dur, s0, qs in self.pauses:
-            if q >= qs + 1.0:
-                p, extra = p - 1.0, extra + dur
-            elif q > qs:
-                return float(self.t_start + s0 + (q - qs) * dur)
-        if not self.pauses:
-            return float(self.t_start + self._t_of_p(p))
-        return float(self.t_start + self._t_of_p(p) + extra)
-
-    def progress(self, tau: np.ndarray) -> list[np.ndarray]:
-        """Per pause, its progress 0 -> 1 (linear in time) at animation times ``tau``."""
-        tw = np.clip(np.asarray(tau, dtype=np.float64) - self.t_start, 0.0, self.t_walk)
-        return [np.clip((tw - s0) / dur, 0.0, 1.0) for _, _, dur, s0, _ in self.pauses]
-
-    # root path -----------------------------------------------------------------------------------------------
-    def travel(self, p):
-        """Travel of the hips at walk phase ``p``: one speed ramp (0 -> 1 -> 0) per stretch between pauses."""
-        if not self.pauses:
-            return self.step * _ramp_integral(p, self.n)
-        edges = [0] + [k for k, *_ in self.pauses] + [self.n]
-        p = np.asarray(p, dtype=np.float64)
-        return self.step * sum(_ramp_integral(p - a, float(b - a)) for a, b in zip(edges[:-1], edges[1:], strict=True))
-
-    def path_heading(self, X):
-        """Heading of the path at travel ``X``: :meth:`heading` plus every turn on the spot passed (X beyond it)."""
-        h = self.heading(X)
-        for xk, amount in self._spot:
-            h = h + amount * (np.asarray(X, dtype=np.float64) > xk)
-        return h
-
-    def _spot_path_table(self):
-        """The path integrated piecewise between turns on the spot (the heading steps there, at zero speed)."""
-        lo, hi = -2.0 * self.step, self.X_end + 2.0 * self.step
-        edges = [lo] + [xk for xk, _ in self._spot] + [hi]
-        grids, xs, zs, x0, z0 = [], [], [], 0.0, 0.0
-        for i, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
-            g = np.linspace(a, b, max(int(20000 * (b - a) / (hi - lo)), 2) + 1)
-            h = self.heading(g) + sum(amount for _, amount in self._spot[:i])
-            dx = np.diff(g)
-            gx = x0 + np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(h[1:]) + np.sin(h[:-1])) * dx)])
-            gz = z0 + np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(h[1:]) + np.cos(h[:-1])) * dx)])
-            grids.append(g)
-            xs.append(gx)
-            zs.append(gz)
-            x0, z0 = float(gx[-1]), float(gz[-1])
-        grid, xs, zs = np.concatenate(grids), np.concatenate(xs), np.concatenate(zs)
-        return grid, xs - np.interp(0.0, grid, xs), zs - np.interp(0.0, grid, zs)
-
-    def heading(self, X):
-        h = self.h0 + self.c * X
-        if self._turn is not None:
-            x0, length, amount = self._turn
-            h = h + amount * _smoothstep((np.asarray(X, dtype=np.float64) - x0) / length)
-        return h
-
-    def path(self, X):
-        """World (x, z) of the path point at travel ``X`` (closed-form arc of constant curvature ``c``; integrated
-        numerically with a ``turn_step``)."""
-        X = np.asarray(X, dtype=np.float64)
-        if self._turn is not None or self._spot:
-            grid, xs, zs = self._path_table
-            return np.interp(X, grid, xs), np.interp(X, grid, zs)
-        if abs(self.c) < 1e-15:
-            return X * math.sin(self.h0), X * math.cos(self.h0)
-        h = self.h0 + self.c * X
-        return (math.cos(self.h0) - np.cos(h)) / self.c, (np.sin(h) - math.sin(self.h0)) / self.c
-
-    # feet ----------------------------------------------------------------------------------------------------
-    def _plan_feet(self) -> None:
-        """Plants (world ankle (x, z), foot heading) per foot and the swing schedule in extended phase.
-
-        ``swings[foot]`` lists ``(step k or -1 in a pause, q_lift, q_land, peak lift cm, heel rise cm)``, in order;
-        ``plants[foot][i]`` is where the foot stands before swing ``i``.
-        """
-        n, s = self.n, self.prm.scale
-        heel = _HEEL_RISE_CM * s
-        sides = (1.0, -1.0)
-        plants = {f: [self._foot_world(f, (-1.0 if f == 0 else 1.0) * self.stagger / 2, sides[f])] for f in (0, 1)}
-        items = {0: [], 1: []}  # (q_lift, q_land, target plant, lift, heel, k)
-        ends = [k for k, *_ in self.pauses] + [n]
-        for k in range(n):
-            foot = k % 2
-            seg_end = min(e for e in ends if e > k)
-            q_off = float(sum(1 for kj, *_ in self.pauses if kj <= k))
-            if k >= seg_end - 2:  # last two landings before a stop: side by side, the last swing foot ahead
-                fwd = self.stagger / 2 if k == seg_end - 1 else -self.stagger / 2
-                if seg_end == n:
-                    target = self._foot_world(foot, self.X_end + fwd, sides[foot])
-                else:
-                    target = self._stop_point(seg_end, sides[foot] * self.w, fwd, 0.0)
-            else:
-                target = self._foot_world(foot, float(self.travel(np.array(k + 1.5 - DS / 2))), sides[foot])
-            lift = self.prm.obstacle_lift if k == self.prm.obstacle_step else self.prm.swing_lift
-            if not self.pauses:
-                items[foot].append((float(k), float(k + 1 - DS), target, lift, heel, k))
-            else:
-                # The first step after a pause starts like the clip's first step: no heel rise before it (one
-                # would bend that knee past the other while both feet are still down).
-                hr = 0.0 if any(kj == k for kj, *_ in self.pauses) else heel
-                items[foot].append((k + q_off, k + 1 - DS + q_off, target, lift, hr, k))
-        for k, kind, _, _, qs in self.pauses:
-            # Where each foot stands during the pause: after step k - 1 (its foot ahead) and k - 2 (behind).
-            fwd = {(k - 1) % 2: self.stagger / 2, k % 2: -self.stagger / 2}
-            if kind == "jump":
-                for f in (0, 1):
-                    here = self._stop_point(k, sides[f] * self.w, fwd[f], 0.0)
-                    items[f].append((qs + JUMP_FLIGHT[0], qs + JUMP_FLIGHT[1], here, self.prm.jump_height, 0.0, -1))
-            else:
-                # Four shuffles, the foot of step k first (so that its last shuffle is well before step k):
-                # first foot to 1/3 of the turn, second to 2/3, first to all of it, second to all of it.
-                amount = math.radians(self.prm.spot_turn_deg)
-                order = (k % 2, (k + 1) % 2, k % 2, (k + 1) % 2)
-                frac = (1.0 / 3.0, 2.0 / 3.0, 1.0, 1.0)
-                for i, (f, a) in enumerate(zip(order, frac, strict=True)):
-                    target = self._stop_point(k, sides[f] * self.w, fwd[f], a * amount)
-                    items[f].append((qs + (i + 0.1) / 4.0, qs + (i + 0.9) / 4.0, target, _SHUFFLE_LIFT_CM, 0.0, -1))
-        swings = {0: [], 1: []}
-        for f in (0, 1):
-            for q0, q1, target, lift, hr, k in sorted(items[f], key=lambda it: it[0]):
-                plants[f].append(target)
-                swings[f].append((k, q0, q1, lift, hr))
-        self.plants = plants
-        self.swings = swings
-
-    def _stop_point(self, k: int, left: float, fwd: float, turned: float):
-        """World (x, z) and heading of a point ``left``, ``fwd`` of the hips where they stop before step ``k``,
-        in the body frame turned by ``turned`` radians about the hips (a foot during a turn on the spot)."""
-        X = float(self.travel(np.array(float(k))))
-        x, z = self.path(np.array(X))
-        h = float(self.heading(X)) + sum(a for xk, a in self._spot if X > xk) + turned
-        return np.array([float(x) + left * math.cos(h) + fwd * math.sin(h),
-                         float(z) - left * math.sin(h) + fwd * math.cos(h)]), h
-
-    def _foot_world(self, foot: int, X_plant: float, side: float):
-        x, z = self.path(np.array(X_plant))
-        h = float(self.path_heading(X_plant)) if self._spot else float(self.heading(X_plant))
-        return np.array([float(x) + side * self.w * math.cos(h), float(z) - side * self.w * math.sin(h)]), h
-
-    def foot(self, foot: int, p: np.ndarray):
-        """World ankle (x, y, z) and foot heading of one foot at phases ``p``."""
-        pl = self.plants[foot]
-        xz = np.broadcast_to(pl[0][0], p.shape + (2,)).copy()
-        hf = np.full(p.shape, pl[0][1])
-        y = np.full(p.shape, self.ankle_h)
-        prev_land = None
-        for i, (_, p0, p1, lift, heel) in enumerate(self.swings[foot]):
-            u = (p - p0) / (p1 - p0)
-            a = _smoothstep(u)[..., None]
-            (xa, ha), (xb, hb) = pl[i], pl[i + 1]
-            moving = p > p0
-            xz = np.where(moving[..., None], xa + a * (xb - xa), xz)
-            hf = np.where(moving, ha + a[..., 0] * (hb - ha), hf)
-            in_swing = (u > 0) & (u < 1)
-            y_swing = lift * self.prm.scale * np.sin(math.pi * u) ** 2
-            if prev_land is not None:
-                # Heel rise over the end of the stance that precedes this swing: rise = H v^2, v: 0 -> 1 at toe-off.
-                st0 = prev_land
-                rise_len = (1.0 - HEEL_RISE_FROM) * (p0 - st0)
-                v = (p - (st0 + HEEL_RISE_FROM * (p0 - st0))) / rise_len
-                y = np.where((p > st0) & (p <= p0), self.ankle_h + heel * np.clip(v, 0.0, 1.0) ** 2, y)
-                # The swing's sin^2 lift starts on the ground, but at toe-off the ankle is ``heel`` up and still
-                # rising: blend from the heel rise's tangent line at toe-off (value H, slope 2H / rise_len per
-                # phase) into the lift over the first SWING_BLEND of the swing, with a smoothstep weight (zero
-                # slope at both ends), so the ankle height, and with it every leg angle, is C1 at toe-off. The
-                # blend ends before the earliest knee crossing (about 0.34 of a swing), so the crossings, which
-                # depend only on the thigh angles there, are unchanged.
-                slope_u = 2.0 * heel / rise_len * (p1 - p0)  # d(rise)/du at toe-off
-                w = _smoothstep(u / SWING_BLEND)
-                y_swing = (1.0 - w) * (heel + slope_u * u) + w * y_swing
-            y = np.where(in_swing, self.ankle_h + y_swing, y)
-            prev_land = p1
-        return np.stack([xz[..., 0], y, xz[..., 1]], axis=-1), hf
-
-    def contacts_phase(self, foot: int) -> list[tuple[float, float]]:
-        """Stance intervals of one foot in phase units (-inf / +inf for the standing ends)."""
-        out, start = [], -math.inf
-        for _, p0, p1, _, _ in self.swings[foot]:
-            out.append((start, p0))
-            start = p1
-        out.append((start, math.inf))
-        return out
-
-    # whole body ----------------------------------------------------------------------------------------------
-    def evaluate(self, tau: np.ndarray) -> dict[str, np.ndarray]:
-        tau = np.atleast_1d(np.asarray(tau, dtype=np.float64))
-        p = self.phase(tau)
-        X = self.travel(p)
-        h = self.heading(X)
-        px, pz = self.path(X)
-        walking = np.clip(np.minimum(p, self.n - p), 0.0, 1.0)  # 0 standing, 1 in full stride
-        q, lift_y, crouch = p, 0.0, 0.0
-        if self.pauses:
-            prog = self.progress(tau)
-            q = p + sum(prog)  # extended phase: the swings' and contacts' clock
-            lift_y, crouch = np.zeros(p.shape), np.zeros(p.shape)
-            for (k, kind, _, _, _), u in zip(self.pauses, prog, strict=True):
-                walking = np.minimum(walking, np.clip(np.abs(p - k), 0.0, 1.0))
-                if kind == "turn":
-                    h = h + math.radians(self.prm.spot_turn_deg) * _smoothstep(u)
-                    continue
-                a, b = JUMP_FLIGHT
-                uf = (u - a) / (b - a)
-                flight = np.sin(math.pi * uf) ** 2 * ((uf > 0) & (uf < 1))
-                lift_y = lift_y + self.prm.jump_height * self.prm.scale * flight
-                for c0, c1 in ((a - 0.25, a), (b, b + 0.25)):  # crouch into the take-off and out of the landing
-                    v = (u - c0) / (c1 - c0)
-                    crouch = crouch + _JUMP_CROUCH_CM * self.prm.scale * np.sin(math.pi * v) ** 2 * ((v > 0) & (v < 1))
-        roll = np.deg2rad(3.0) * np.sin(math.pi * p) * walking  # pelvic list: drops to the swing side
-        feet = [self.foot(0, q), self.foot(1, q)]
-        # Hip height: the highest the legs allow (99.5% reach) capped at the standing height.
-        reach = 0.995 * (self.L1 + self.L2)
-        R_root = axis_rotation("Y", np.rad2deg(h)) @ axis_rotation("Z", np.rad2deg(roll))
-        limits = []
-        for f, (ank, _) in enumerate(feet):
-            side = 1.0 if f == 0 else -1.0
-            jx = px + side * self.w * np.cos(h)
-            jz = pz - side * self.w * np.sin(h)
-            dh2 = (ank[..., 0] - jx) ** 2 + (ank[..., 2] - jz) ** 2
-            lim = ank[..., 1] + self.drop + np.sqrt(np.maximum(reach ** 2 - dh2, 0.0))
-            # The same reach limit with the hip joint where the pelvic list really puts it: the list raises the
-            # swing-side joint by up to w sin(3 deg) ~ 0.47 cm, more than the 0.5% reach margin, so late in a
-            # swing the leg would otherwise be stretched to the IK clamp and its knee would snap straight in one
-            # frame. This term binds only then; the no-list term still binds at the knee crossings.
-            off = R_root @ np.array([side * self.w, -self.drop, 0.0])  # hip joint minus root, world
-            dh2 = (ank[..., 0] - px - off[..., 0]) ** 2 + (ank[..., 2] - pz - off[..., 2]) ** 2
-            limits.append(np.minimum(lim, ank[..., 1] - off[..., 1] + np.sqrt(np.maximum(reach ** 2 - dh2, 0.0))))
-        # A hard min (C0 with a kink where the binding leg changes); a smooth minimum would also move the knee
-        # crossings, which are kept exactly as they were.
-        hip_y = np.minimum(self.ankle_h + self.drop + reach + lift_y, np.minimum(limits[0], limits[1])) - crouch
-        if self.prm.limp > 0:
-            lf = 0 if self.prm.limp_side == "left" else 1
-            dip = np.zeros(p.shape)
-            for a, b in self.contacts_phase(lf):
-                a, b = max(a, 0.0), min(b, self.q_end)
-                if b > a:
-                    u = np.clip((q - a) / (b - a), 0.0, 1.0)
-                    dip += np.sin(math.pi * u) ** 2 * ((q > a) & (q < b))
-            hip_y = hip_y - 2.5 * self.prm.scale * self.prm.limp * dip * walking
-        return dict(tau=tau, p=p, X=X, h=h, px=px, pz=pz, hip_y=hip_y, roll=roll, walking=walking,
-                    ankles=[feet[0][0], feet[1][0]], foot_h=[feet[0][1], feet[1][1]])
-
-    def root_rotation(self, ev) -> np.ndarray:
-        """``R_root = R_y(h) R_z(roll)``: heading, then list about the body's own forward axis."""
-        return axis_rotation("Y", np.rad2deg(ev["h"])) @ axis_rotation("Z", np.rad2deg(ev["roll"]))
-
-    def leg_ik(self, ev, foot: int):
-        """Pelvis-frame 2-link IK: (abduction, phi, kappa, psi) in radians per sample."""
-        side = 1.0 if foot == 0 else -1.0
-        R = self.root_rotation(ev)
-        root = np.stack([ev["px"], ev["hip_y"], ev["pz"]], axis=-1)
-        joint = root + R @ np.array([side * self.w, -self.drop, 0.0])
-        rel = np.einsum("fba,fb->fa", R, ev["ankles"][foot] - joint)  # R^T (ankle - hip joint)
-        ab = np.arctan2(rel[:, 0], -rel[:, 1])
-        r = np.hypot(rel[:, 0], rel[:, 1])
-        z = rel[:, 2]
-        D = np.minimum(np.hypot(r, z), 0.9999 * (self.L1 + self.L2))
-        L1, L2 = self.L1, self.L2
-        phi = np.arctan2(z, r) + np.arccos(np.clip((L1 * L1 + D * D - L2 * L2) / (2 * L1 * D), -1.0, 1.0))
-        kappa = math.pi - np.arccos(np.clip((L1 * L1 + L2 * L2 - D * D) / (2 * L1 * L2), -1.0, 1.0))
-        return ab, phi, kappa, phi - kappa
-
-    def knee_difference(self, tau) -> np.ndarray:
-        """``sin(phi_L) - sin(phi_R)``: the facing-direction knee difference divided by the thigh length."""
-        ev = self.evaluate(tau)
-        return np.sin(self.leg_ik(ev, 0)[1]) - np.sin(self.leg_ik(ev, 1)[1])
 
 
 # ---------------------------------------------------------------------------------------------------------------

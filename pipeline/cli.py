@@ -157,7 +157,7 @@ def synth(out: Path | None, samples_dir: Path | None, precision: int, config_pat
     Examples:
       elastic-mocap synth walk.bvh --steps 6 --fps 60
       elastic-mocap synth limp.bvh --limp 0.4 --limp-side right --turn 10
-      elastic-mocap synth jump.bvh --steps 6 --jump-step 3 --spot-turn-step 4
+      elastic-mocap synth jump.bvh --steps 6 --jump-step 2 --spot-turn-step 4
       elastic-mocap synth --samples sample_bvh
       elastic-mocap synth walk.bvh --config configs/default.yaml   # export.precision of the config
 

@@ -139,6 +139,7 @@ class GaitParams:
         A turn on the spot before step ``spot_turn_step`` (2 .. n_steps - 2): the walker stops as for a jump, pivots
         by ``spot_turn_deg`` about the midpoint of its feet with four small shuffles (alternating feet, each foot
         twice, no forward travel; a pause of ``SPOT_TURN_S`` seconds), then walks on in its new direction.
+        At least 2 steps from ``jump_step``.
     spot_turn_deg : float
         The turn on the spot, degrees (positive turns left).
     """
@@ -196,8 +197,10 @@ class GaitParams:
             if k is not None and (int(k) != k or not 2 <= k <= self.n_steps - 2):
                 raise ValueError(f"{name} must be an integer in [2, n_steps - 2] = [2, {self.n_steps - 2}] or None, "
                                  f"got {k}")
-        if self.jump_step is not None and self.jump_step == self.spot_turn_step:
-            raise ValueError("jump_step and spot_turn_step must differ")
+        if self.jump_step is not None and self.spot_turn_step is not None and \
+                abs(self.jump_step - self.spot_turn_step) < 2:
+            raise ValueError("jump_step and spot_turn_step must be at least 2 steps apart (a walk between two pauses "
+                             f"needs two steps), got {self.jump_step} and {self.spot_turn_step}")
         if not (math.isfinite(self.jump_height) and 0 < self.jump_height <= 60):
             raise ValueError(f"jump_height must be in (0, 60] cm, got {self.jump_height}")
         if abs(self.spot_turn_deg) > 180:

@@ -267,6 +267,7 @@ def test_no_one_frame_jumps(samples) -> None:
 
 @pytest.mark.parametrize("bad", [dict(n_steps=6, jump_step=1), dict(n_steps=6, jump_step=5),
                                  dict(n_steps=6, spot_turn_step=5), dict(n_steps=6, jump_step=3, spot_turn_step=3),
+                                 dict(n_steps=6, jump_step=3, spot_turn_step=4),
                                  dict(n_steps=6, jump_step=3, jump_height=0.0),
                                  dict(n_steps=6, spot_turn_step=3, spot_turn_deg=200.0)])
 def test_bad_jump_and_spot_turn_params_raise(bad) -> None:

@@ -1,5 +1,5 @@
-"""Contacts on the shared real pairs (issue 17): Bandai normal against two styles and the two CMU clips, blended by
-the default method at tau 0.25, 0.5, 0.75, with ``blend.contacts`` preserve and off, all measured by
+"""Contacts on the shared real pairs (issue 17): Bandai normal against every other Bandai clip and the two CMU
+clips, blended by the default method at tau 0.25, 0.5, 0.75, with ``blend.contacts`` preserve and off, all measured by
 :func:`pipeline.metrics.contact_quality` (the inputs the same way, on their own contacts)."""
 
 import warnings
@@ -13,9 +13,17 @@ from pipeline.run import blend_job, load_clip, prepare_pair, trimmed
 
 pytestmark = [needs_data, needs_bandai]
 
+#: Bandai normal_001 against every other Bandai clip. dataset-2 normal_001 is the pair whose swinging knee, nearly
+#: straight and slightly hyperextended where the lifted foot would dip under the floor, flipped over in the IK
+#: before the knee's swivel came from its hinge in the thigh's frame (pipeline.leg_ik.knee_direction).
+OTHERS = {
+    "tired": "dataset-1_walk_tired_001", "old": "dataset-1_walk_old_001", "giant": "dataset-1_walk_giant_001",
+    "normal-002": "dataset-1_walk_normal_002", "normal-d2": "dataset-2_walk_normal_001",
+    "turn-left": "dataset-2_walk-turn-left_normal_001", "elderly": "dataset-2_walk_elderly_001",
+    "exhausted": "dataset-2_walk_exhausted_001", "youthful": "dataset-2_walk_youthful_001",
+}
 PAIRS = {
-    "normal-tired": (BANDAI / "dataset-1_walk_normal_001.bvh", BANDAI / "dataset-1_walk_tired_001.bvh"),
-    "normal-old": (BANDAI / "dataset-1_walk_normal_001.bvh", BANDAI / "dataset-1_walk_old_001.bvh"),
+    **{f"normal-{k}": (BANDAI / "dataset-1_walk_normal_001.bvh", BANDAI / f"{v}.bvh") for k, v in OTHERS.items()},
     "cmu": (DATA / "cmu" / "131_01.bvh", DATA / "cmu" / "131_02.bvh"),
 }
 TAUS = (0.25, 0.5, 0.75)

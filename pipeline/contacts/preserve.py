@@ -14,7 +14,9 @@ For each foot and each interval of the output's :class:`~pipeline.contacts.sched
 * the pelvis (the locomotion joint) is lowered where a leg cannot reach its goal without straightening beyond the
   blended leg's straightest pose (:func:`pipeline.leg_ik.pelvis_drop`, then a running maximum and a moving
   average over the easing window, so the drop is smooth and never too small);
-* each leg is solved by :func:`pipeline.leg_ik.two_bone_ik` (blended swivel, foot orientation kept) and the new
+* each leg is solved by :func:`pipeline.leg_ik.two_bone_ik` (the blended swivel where the knee is clearly bent, the
+  knee's hinge direction in the thigh's frame where it is straight or hyperextended:
+  :func:`pipeline.leg_ik.knee_direction`; foot orientation kept) and the new
   local rotations of thigh, knee and ankle are written back as Euler angles on the branch nearest the blended
   frame's own angles (the Euler filter's candidates, :func:`pipeline.unroll.euler_filter.euler_flip`). Frames
   without a correction are left as they are, bit for bit; root motion is as blended apart from the pelvis drop.
@@ -29,7 +31,7 @@ from pipeline.contacts.detect import mask_intervals
 from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
 from pipeline.contacts.schedule import ContactSchedule
 from pipeline.kinematics import Pose, matrix_to_euler
-from pipeline.leg_ik import pelvis_drop, two_bone_ik
+from pipeline.leg_ik import knee_direction, pelvis_drop, two_bone_ik
 from pipeline.motion import ROTATION_CHANNELS, Motion
 from pipeline.unroll.euler_filter import euler_flip, is_tait_bryan
 
@@ -153,7 +155,11 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
         if not changed.any():
             continue
         f = np.flatnonzero(changed)
-        R1, R2, _ = two_bone_ik(P[f, th] - shift[f], P[f, kn] - shift[f], P[f, an] - shift[f], goal[f], rch[f])
+        # The knee's swivel from its hinge in the thigh's frame where the blended knee is straight or hyperextended
+        # (a swinging leg lifted off the floor would otherwise bend backwards and flip; leg_ik.knee_direction).
+        swivel = knee_direction(P[:, th], P[:, kn], P[:, an], W[:, th])
+        R1, R2, _ = two_bone_ik(P[f, th] - shift[f], P[f, kn] - shift[f], P[f, an] - shift[f], goal[f], rch[f],
+                                None if swivel is None else swivel[f])
         W_th = np.einsum("fij,fjk->fik", R1, W[f, th])
         W_kn = np.einsum("fij,fjk->fik", R2, np.einsum("fij,fjk->fik", R1, W[f, kn]))
         parent = sk.joints[th].parent

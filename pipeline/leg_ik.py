@@ -44,7 +44,7 @@ def _min_rotation(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
     K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
     scale = 1.0 / np.maximum(1.0 + c, 1e-9)
-    return np.eye(3) + K + np.einsum("fij,fjk->fik", K, K) * scale[:, None, None]
+    return np.eye(3) + K + K @ K * scale[:, None, None]
 
 
 def _smooth(u: np.ndarray) -> np.ndarray:
@@ -135,11 +135,11 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, goal: np.n
         n_old = np.where((np.einsum("fi,fi->f", n_old, n_sw) < 0.0)[:, None], -n_old, n_old)
     tv_new, _ = _unit(knee_new - hip)
     n_new, _ = _unit(np.cross(tv_new, u))
-    R1 = np.einsum("fij,fkj->fik", _frames(tv_new, n_new), _frames(tv, n_old))
+    R1 = _frames(tv_new, n_new) @ np.swapaxes(_frames(tv, n_old), -1, -2)
     s1, _ = _unit(np.einsum("fij,fj->fi", R1, ankle - knee))
     target = hip + d[:, None] * u
     s_new, _ = _unit(target - knee_new)
-    R2 = np.einsum("fij,fkj->fik", _frames(s_new, n_new), _frames(s1, n_new))
+    R2 = _frames(s_new, n_new) @ np.swapaxes(_frames(s1, n_new), -1, -2)
     return R1, R2, knee_new
 
 

@@ -54,6 +54,6 @@ def leg_pose(motion: Motion, joints: list[int]) -> Pose:
             W[:, j] = R
             P[:, j] = t_loc[:, j]
         else:
-            W[:, j] = np.einsum("fij,fjk->fik", W[:, p], R)
+            W[:, j] = W[:, p] @ R
             P[:, j] = P[:, p] + np.einsum("fij,fj->fi", W[:, p], t_loc[:, j])
     return Pose(positions=P, rotations=W)

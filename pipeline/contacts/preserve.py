@@ -160,14 +160,14 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
         swivel = knee_direction(P[:, th], P[:, kn], P[:, an], W[:, th])
         R1, R2, _ = two_bone_ik(P[f, th] - shift[f], P[f, kn] - shift[f], P[f, an] - shift[f], goal[f], rch[f],
                                 None if swivel is None else swivel[f])
-        W_th = np.einsum("fij,fjk->fik", R1, W[f, th])
-        W_kn = np.einsum("fij,fjk->fik", R2, np.einsum("fij,fjk->fik", R1, W[f, kn]))
+        W_th = R1 @ W[f, th]
+        W_kn = R2 @ (R1 @ W[f, kn])
         parent = sk.joints[th].parent
         W_par = W[f, parent] if parent >= 0 else np.broadcast_to(np.eye(3), W_th.shape)
         new_local = {
-            th: np.einsum("fji,fjk->fik", W_par, W_th),
-            kn: np.einsum("fji,fjk->fik", W_th, W_kn),
-            an: np.einsum("fji,fjk->fik", W_kn, W[f, an]),
+            th: np.swapaxes(W_par, -1, -2) @ W_th,
+            kn: np.swapaxes(W_th, -1, -2) @ W_kn,
+            an: np.swapaxes(W_kn, -1, -2) @ W[f, an],
         }
         for j, R in new_local.items():
             _write_rotation(values, motion, j, f, R)

@@ -119,8 +119,3 @@ def write_files_atomic(plan: Iterable[tuple[str | Path, bytes]]) -> list[Path]:
         if bak is not None:
             _unlink(bak)
     return [target for target, _ in items]
-
-
-def write_text_atomic(path: str | Path, text: str) -> Path:
-    """UTF-8 text version of :func:`write_bytes_atomic` (newlines written as given)."""
-    return write_bytes_atomic(path, text.encode("utf-8"))

@@ -9,6 +9,7 @@ plays at A's frame rate.
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -73,16 +74,26 @@ def retime(motion_b: Motion, warp_frames: np.ndarray, frame_time_s: float) -> Mo
     return out
 
 
-def crop_frames(n_frames: int, frame_time_s: float, start_s: float | None, end_s: float | None) -> np.ndarray:
-    """Indices of the frames in [start_s, end_s] (seconds on that clip's timeline), with a clear error if none."""
-    t = np.arange(n_frames) * frame_time_s
+def crop_frames(n_frames: int, frame_time_s: float, start_s: float | None, end_s: float | None,
+                first_frame: int = 0, source: str = "the clip") -> np.ndarray:
+    """Indices of the frames whose time on the file's timeline, ``(k + first_frame) * frame_time_s`` (a dropped
+    leading T-pose shifts them), lies in ``[start_s, end_s]``.
+
+    Warns when the range reaches beyond the clip (naming ``source``); a ValueError if fewer than two frames are kept.
+    """
+    t = (np.arange(n_frames) + first_frame) * frame_time_s
     lo = -np.inf if start_s is None else start_s
     hi = np.inf if end_s is None else end_s
+    first, last = (first_frame * frame_time_s, t[-1]) if n_frames else (0.0, 0.0)
+    if start_s is not None and not first - 1e-9 <= start_s <= last + 1e-9:
+        warnings.warn(f"--start {start_s:g} s is outside {source} ({first:.3f}-{last:.3f} s)", stacklevel=3)
+    if end_s is not None and not first - 1e-9 <= end_s <= last + 1e-9:
+        warnings.warn(f"--end {end_s:g} s is outside {source} ({first:.3f}-{last:.3f} s); the output ends at "
+                      f"{min(max(end_s, first), last):.3f} s", stacklevel=3)
     keep = np.flatnonzero((t >= lo - 1e-9) & (t <= hi + 1e-9))
     if keep.size < 2:
-        raise ValueError(
-            f"--start/--end keep {keep.size} frame(s) of a {t[-1] if n_frames else 0:.3f} s clip; need at least 2"
-        )
+        raise ValueError(f"--start/--end keep {keep.size} frame(s) of {source} ({first:.3f}-{last:.3f} s); "
+                         "need at least 2")
     return keep
 
 

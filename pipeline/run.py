@@ -36,7 +36,7 @@ from pipeline.landmarks.selection import select_landmarks
 from pipeline.match import MatchResult, free_end_span, match_curves, moving_frames, speed_report
 from pipeline.metrics import contact_qualities, guess_unit
 from pipeline.motion import Motion
-from pipeline.retime import retime, warp_table, warp_table_bytes
+from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
 from pipeline.safe_paths import check_outputs
 from pipeline.unroll.curve import JointCurve, UnrollOptions
 from pipeline.unroll.diagnostics import joint_energy_shares
@@ -298,28 +298,6 @@ def _sources(*motions: Motion) -> tuple[str, ...]:
     return tuple(str(m.source) for m in motions if m.source)
 
 
-def crop_curve_frames(curve: JointCurve, start_s: float | None, end_s: float | None) -> np.ndarray:
-    """The curve frames whose time on A's file timeline (``(k + first_frame) * dt``: a dropped leading T-pose
-    shifts them) lies in ``[start_s, end_s]``; warns when the range reaches beyond the clip, errors if fewer than
-    two frames are kept."""
-    dt = curve.frame_time_s
-    t = (np.arange(curve.n_frames) + curve.first_frame) * dt
-    lo = -np.inf if start_s is None else start_s
-    hi = np.inf if end_s is None else end_s
-    first, last = (curve.first_frame * dt, t[-1]) if curve.n_frames else (0.0, 0.0)
-    src = curve.source or "the reference"
-    if start_s is not None and not first - 1e-9 <= start_s <= last + 1e-9:
-        warnings.warn(f"--start {start_s:g} s is outside {src} ({first:.3f}-{last:.3f} s)", stacklevel=3)
-    if end_s is not None and not first - 1e-9 <= end_s <= last + 1e-9:
-        warnings.warn(f"--end {end_s:g} s is outside {src} ({first:.3f}-{last:.3f} s); the output ends at "
-                      f"{min(max(end_s, first), last):.3f} s", stacklevel=3)
-    keep = np.flatnonzero((t >= lo - 1e-9) & (t <= hi + 1e-9))
-    if keep.size < 2:
-        raise ValueError(f"--start/--end keep {keep.size} frame(s) of {src} ({first:.3f}-{last:.3f} s); "
-                         "need at least 2")
-    return keep
-
-
 def _sidecar(kind: str, cfg: Config, record: dict) -> bytes:
     meta = {"elastic_mocap": __version__, "kind": kind, "config": cfg.model_dump(mode="json"), **record}
     return (json.dumps(meta, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()
@@ -389,7 +367,8 @@ def retime_job(
                          b_moving=moving_frames(cb.values[b0:b1 + 1], cb.frame_time_s), a_offset=a0 + ca.first_frame)
     frames = np.arange(a0, a1 + 1)
     if (start_s, end_s) != (None, None):
-        frames = np.intersect1d(frames, crop_curve_frames(ca, start_s, end_s))
+        frames = np.intersect1d(frames, crop_frames(ca.n_frames, ca.frame_time_s, start_s, end_s, ca.first_frame,
+                                                     ca.source or "the reference"))
         if frames.size < 2:
             raise ValueError(f"--start/--end keep {frames.size} frame(s) of the matched span (A frames "
                              f"{a0 + ca.first_frame}-{a1 + ca.first_frame}); need at least 2")
@@ -562,7 +541,7 @@ def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Pa
 
 
 __all__ = [
-    "JobOutput", "blend_job", "check_job_outputs", "check_pair", "crop_curve_frames", "detect_pair",
+    "JobOutput", "blend_job", "check_job_outputs", "check_pair", "detect_pair",
     "landmark_stage", "output_plan", "pair_landmarks", "prepare_pair", "retime_job", "unroll_options",
     "with_knee_signal", "write_outputs",
 ]

@@ -8,77 +8,24 @@ work (:mod:`pipeline.safe_paths`): an output that is an input, or that cannot be
 
 from __future__ import annotations
 
-import functools
 import json
-import os
 import sys
-import warnings
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import click
 
 from pipeline import __version__
-
-CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 110}
-
-class UserFacingError(click.ClickException):
-    exit_code = 1
-
-    def show(self, file: Any = None) -> None:
-        click.echo(f"error: {self.message}", err=True)
-
-
-def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn the errors a user can cause (bad files, bad config, bad data) into exit code 1 and one line."""
-
-    @functools.wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore" if kwargs.get("quiet") else "default")
-                warnings.showwarning = _show_warning
-                return fn(*args, **kwargs)
-        except BrokenPipeError:
-            _quiet_broken_pipe()
-        except (ValueError, OSError, KeyError) as exc:
-            if os.environ.get("ELASTIC_MOCAP_DEBUG"):
-                raise
-            msg = str(exc) if not isinstance(exc, KeyError) else str(exc.args[0])
-            if isinstance(exc, OSError) and exc.filename and exc.strerror:
-                msg = f"{exc.filename}: {exc.strerror}"
-            raise UserFacingError(msg.splitlines()[0] if msg else type(exc).__name__) from None
-
-    return wrapper
-
-
-def _quiet_broken_pipe() -> None:
-    """End quietly (exit 141, 128 + SIGPIPE) when stdout's reader has gone (``inspect ... | head -1``): point
-    stdout at /dev/null so that the interpreter's last flush does not complain either."""
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-    except (OSError, ValueError):  # no real stdout (an in-process runner): nothing to silence
-        pass
-    sys.exit(141)
-
-
-def _show_warning(message: Any, category: Any, filename: str, lineno: int, file: Any = None, line: Any = None):
-    click.echo(f"warning: {message}", err=True)
-
-
-def _config_option(fn: Callable[..., Any]) -> Callable[..., Any]:
-    return click.option(
-        "--config", "config_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
-        help="YAML config (see configs/default.yaml); defaults apply to every key it leaves out.",
-    )(fn)
-
-
-def _load(config_path: Path | None, overrides: dict[str, Any] | None = None):
-    from pipeline.config import load_config
-
-    return load_config(config_path, overrides)
+from pipeline.cli_common import (
+    CONTEXT,
+    UserFacingError,
+    checked_usd_path,
+    config_option,
+    load_settings,
+    progress_printer,
+    usd_format_of,
+    user_errors,
+)
 
 
 @click.group(context_settings=CONTEXT)
@@ -98,7 +45,7 @@ def main() -> None:
 @main.command(context_settings=CONTEXT)
 @click.argument("clips", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object per clip instead of a table.")
-@_config_option
+@config_option
 @user_errors
 def inspect(clips: tuple[Path, ...], as_json: bool, config_path: Path | None) -> None:
     """Describe BVH clips: joints, channel orders, frames, fps, duration, unit guess, travel, warnings.
@@ -110,7 +57,7 @@ def inspect(clips: tuple[Path, ...], as_json: bool, config_path: Path | None) ->
     """
     from pipeline.clipinfo import clip_info, format_clip_info
 
-    cfg = _load(config_path)
+    cfg = load_settings(config_path)
     for path in clips:
         info = clip_info(path, cfg)
         if as_json:
@@ -148,7 +95,7 @@ def inspect(clips: tuple[Path, ...], as_json: bool, config_path: Path | None) ->
 @click.option("--precision", default=4, show_default=True, help="Decimals written to the BVH.")
 @click.option("--samples", "samples_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write the committed sample set (sample_bvh/) into this folder instead.")
-@_config_option
+@config_option
 @user_errors
 def synth(out: Path | None, samples_dir: Path | None, precision: int, config_path: Path | None, **kw: Any) -> None:
     """Generate a synthetic walk with its ground truth (knee crossings, foot contacts) in OUT.json.
@@ -166,7 +113,7 @@ def synth(out: Path | None, samples_dir: Path | None, precision: int, config_pat
     from pipeline.synth import GaitParams, generate, write_clip
 
     if config_path is not None:
-        cfg = _load(config_path)
+        cfg = load_settings(config_path)
         if click.get_current_context().get_parameter_source("precision") is click.core.ParameterSource.DEFAULT:
             precision = cfg.export.precision
     if samples_dir is not None:
@@ -218,25 +165,6 @@ def curves(out_dir: Path, resolution: str) -> None:
         click.echo(str(p))
 
 
-def _progress(quiet: bool):
-    if quiet:
-        return None
-    return lambda msg: click.echo(f"[elastic-mocap] {msg}", err=True)
-
-
-def _usd_path(value: Path | None) -> Path | None:
-    if value is not None and value.suffix.lower() not in (".usda", ".usdc", ".usd"):
-        raise click.BadParameter("must end in .usda, .usdc or .usd", param_hint="--usd")
-    return value
-
-
-def _usd_format(usd_out: Path | None) -> str:
-    """The USD format a job should make: the one ``--usd``'s extension means, else text (``OUT.usda``)."""
-    from pipeline.usd import USD_FORMATS
-
-    return "usda" if usd_out is None else USD_FORMATS[usd_out.suffix.lower()]
-
-
 @main.command(context_settings=CONTEXT)
 @click.option("--reference", "-r", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="Clip A: the timing to follow.")
@@ -252,7 +180,7 @@ def _usd_format(usd_out: Path | None) -> str:
 @click.option("--contacts", "contacts_mode", type=click.Choice(["off", "preserve"]), default="off", show_default=True,
               help="preserve: pin B's planted feet in the retimed output by leg IK (slerped frames can slide).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
-@_config_option
+@config_option
 @user_errors
 def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp_out: Path | None,
            start_s: float | None, end_s: float | None, contacts_mode: str, quiet: bool,
@@ -270,13 +198,13 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
     """
     from pipeline.run import check_job_outputs, retime_job, write_outputs
 
-    usd_out = _usd_path(usd_out)
-    cfg = _load(config_path)
+    usd_out = checked_usd_path(usd_out)
+    cfg = load_settings(config_path)
     usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if cfg.export.usd else None)
     inputs = [reference, clip, config_path]
     check_job_outputs(output, inputs, usd_path=usd_path, warp_path=warp_out)
     res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
-                     progress=_progress(quiet), usd_format=_usd_format(usd_out), contacts=contacts_mode)
+                     progress=progress_printer(quiet), usd_format=usd_format_of(usd_out), contacts=contacts_mode)
     for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs):
         click.echo(str(p))
     m = res.record["match"]
@@ -306,7 +234,7 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
 @click.option("--usd", "usd_out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write USD here.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
-@_config_option
+@config_option
 @user_errors
 def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, output: Path, usd_out: Path | None,
           quiet: bool, config_path: Path | None) -> None:
@@ -319,13 +247,13 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
     """
     from pipeline.run import blend_job, check_job_outputs, write_outputs
 
-    usd_out = _usd_path(usd_out)
-    cfg = _load(config_path)
+    usd_out = checked_usd_path(usd_out)
+    cfg = load_settings(config_path)
     usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if cfg.export.usd else None)
     inputs = [clip_a, clip_b, config_path]
     check_job_outputs(output, inputs, usd_path=usd_path)
     res = blend_job(clip_a, clip_b, cfg, tau=tau, method=method, usd=usd_out is not None or None,
-                    progress=_progress(quiet), usd_format=_usd_format(usd_out))
+                    progress=progress_printer(quiet), usd_format=usd_format_of(usd_out))
     for p in write_outputs(res, output, usd_path=usd_path, inputs=inputs):
         click.echo(str(p))
 
@@ -337,7 +265,7 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
               help="Folder for the outputs, metrics.json, table.txt and figures.")
 @click.option("--no-figures", is_flag=True, help="Skip the figures.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
-@_config_option
+@config_option
 @user_errors
 def compare(clip_a: Path, clip_b: Path, out_dir: Path, no_figures: bool, quiet: bool,
             config_path: Path | None) -> None:
@@ -352,8 +280,8 @@ def compare(clip_a: Path, clip_b: Path, out_dir: Path, no_figures: bool, quiet: 
     """
     from pipeline.compare import compare_job, format_table  # noqa: F401
 
-    cfg = _load(config_path)
-    paths = compare_job(clip_a, clip_b, out_dir, cfg, progress=_progress(quiet), figures=not no_figures,
+    cfg = load_settings(config_path)
+    paths = compare_job(clip_a, clip_b, out_dir, cfg, progress=progress_printer(quiet), figures=not no_figures,
                         inputs=[config_path])
     click.echo((out_dir / "table.txt").read_text().rstrip())
     click.echo(f"{len(paths)} files in {out_dir}")
@@ -362,7 +290,7 @@ def compare(clip_a: Path, clip_b: Path, out_dir: Path, no_figures: bool, quiet: 
 @main.command("run", context_settings=CONTEXT)
 @click.argument("config_file", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
-@_config_option
+@config_option
 @user_errors
 def run_cmd(config_file: Path | None, quiet: bool, config_path: Path | None) -> None:
     """Run the job a config file describes (its `job` section: kind, reference, clip, output).
@@ -379,7 +307,7 @@ def run_cmd(config_file: Path | None, quiet: bool, config_path: Path | None) -> 
 
     if (config_file is None) == (config_path is None):
         raise click.UsageError("give the job's config once: CONFIG_FILE or --config FILE")
-    for p in run_config(config_file or config_path, progress=_progress(quiet)):
+    for p in run_config(config_file or config_path, progress=progress_printer(quiet)):
         click.echo(str(p))
 
 
@@ -388,7 +316,7 @@ def run_cmd(config_file: Path | None, quiet: bool, config_path: Path | None) -> 
 @click.option("--json", "as_json", is_flag=True, help="Print the contact intervals per foot as JSON.")
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write a PNG of both feet's height and speed with the intervals.")
-@_config_option
+@config_option
 @user_errors
 def contacts(clip: Path, as_json: bool, plot: Path | None, config_path: Path | None) -> None:
     """Find when each foot of CLIP is planted (height above the clip's ground and horizontal speed).
@@ -402,7 +330,7 @@ def contacts(clip: Path, as_json: bool, plot: Path | None, config_path: Path | N
     from pipeline.run import load_clip
     from pipeline.safe_paths import check_outputs
 
-    cfg = _load(config_path)
+    cfg = load_settings(config_path)
     if plot is not None:
         check_outputs([(plot, (".png",), "--plot")], [clip, config_path])
     motion = load_clip(clip, cfg)
@@ -431,7 +359,7 @@ def contacts(clip: Path, as_json: bool, plot: Path | None, config_path: Path | N
               help="Write a PNG of the knee signal, the speed gate and the events.")
 @click.option("--manual", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Read landmarks from this YAML/JSON file instead of detecting knee crossings.")
-@_config_option
+@config_option
 @user_errors
 def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None, config_path: Path | None) -> None:
     """Find the knee crossings of CLIP (left knee passing the right going forward): the paper's landmarks,
@@ -449,7 +377,7 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
     from pipeline.landmarks.plot import plot_landmarks
     from pipeline.run import load_clip
 
-    cfg = _load(config_path)
+    cfg = load_settings(config_path)
     if plot is not None:
         from pipeline.safe_paths import check_outputs
 
@@ -502,7 +430,7 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
 @click.option("--crop-to-landmarks", is_flag=True,
               help="Clips whose knee-crossing count differs: crop both to their first..last common landmark.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines and no table.")
-@_config_option
+@config_option
 @user_errors
 def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, workers: int | None, serial: bool,
           scheduler: str | None, dask_local: int | None, force: bool, partial: bool, crop_to_landmarks: bool,
@@ -535,7 +463,7 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
         raise click.UsageError("give at most one of --partial and --crop-to-landmarks")
     executor = "serial" if serial else ("dask" if scheduler or dask_local else "pool")
     mode = "partial" if partial else ("crop" if crop_to_landmarks else "skip")
-    cfg = _load(config_path)
+    cfg = load_settings(config_path)
 
     def progress(i: int, n: int, row: dict[str, Any]) -> None:
         sec = f" {row['seconds']:.2f} s" if row.get("seconds") else ""
@@ -554,6 +482,11 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
     click.echo(f"summary: {out_dir / 'summary.csv'}")
     if res.failed:
         raise UserFacingError(f"{res.counts().get('failed', 0)} clip(s) failed (see {out_dir / 'summary.csv'})")
+
+
+# Commands that live in modules of their own (``pipeline/cli_*.py``), registered here.
+for _command in ():
+    main.add_command(_command)
 
 
 def run_cli() -> None:  # pragma: no cover - console entry for `python -m pipeline.cli`

@@ -109,8 +109,20 @@ class ExportConfig(_Section):
     meters_per_unit: float | None = Field(None, gt=0)
 
 
+class LoopConfig(_Section):
+    cycles: int = Field(1, ge=1, description="consecutive gait cycles in the loop")
+    root: Literal["travel", "in-place"] = Field("travel", description="travel: walk on per cycle; in-place: treadmill")
+    margin_s: float = Field(0.2, ge=0, description="distance of the cycle from starts, stops, turns and lifts")
+    contacts: Literal["preserve", "off"] = Field("preserve", description="preserve: planted feet pinned by leg IK")
+
+    @field_validator("contacts", mode="before")
+    @classmethod
+    def _yaml_off(cls, v: Any) -> Any:
+        return "off" if v is False else v
+
+
 class JobConfig(_Section):
-    kind: Literal["retime", "blend", "compare"] = "retime"
+    kind: Literal["retime", "blend", "compare", "loop"] = "retime"
     reference: Path | None = None
     clip: Path | None = None
     output: Path | None = None
@@ -123,6 +135,8 @@ class Config(_Section):
     match: MatchConfig = Field(default_factory=MatchConfig)
     blend: BlendConfig = Field(default_factory=BlendConfig)
     export: ExportConfig = Field(default_factory=ExportConfig)
+    # Not in model_dump: the other jobs' sidecars stay as they were; the loop's sidecar adds it.
+    loop: LoopConfig = Field(default_factory=LoopConfig, exclude=True)
     job: JobConfig = Field(default_factory=JobConfig)
 
 

@@ -1,0 +1,214 @@
+"""``elastic-mocap loop``: a walk cycle that repeats without a seam, as one job (docs/design.md section 10;
+issue #19). Stages: parse -> unroll -> events -> cycle choice (:mod:`.cycle`) -> closing (:mod:`.closing`) ->
+root motion (:mod:`.root_motion`) -> roll (:mod:`.assemble`) -> seam and feet checks (:mod:`.seam`) -> export.
+
+The result is a :class:`pipeline.run.JobOutput` (BVH, sidecar, USD), written by :func:`pipeline.run.write_outputs`
+(outputs checked against the inputs first, all files written together). The BVH has exactly the cycle's frames:
+the frame after its last is its first, none is repeated.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import __version__
+from pipeline.bvh import format_bvh
+from pipeline.config import Config
+from pipeline.kinematics import clip_kinematics
+from pipeline.landmarks.events import detect_events
+from pipeline.landmarks.knee_crossings import LandmarkOptions
+from pipeline.loop.assemble import cycle_curve, repeat_motion, to_motion
+from pipeline.loop.closing import ClosedSpan, close_span
+from pipeline.loop.cycle import CycleSpan, choose_cycles
+from pipeline.loop.feet import pin_feet
+from pipeline.loop.root_motion import CycleRoot, cycle_root
+from pipeline.loop.seam import pose_change, relative_positions, seam_foot_speeds
+from pipeline.metrics import contact_quality, guess_unit
+from pipeline.motion import Motion
+from pipeline.run import JobOutput, Progress, load_clip, trimmed, unroll_options
+from pipeline.unroll.curve import JointCurve, unroll
+from pipeline.validate import check_clip
+
+__all__ = ["LoopResult", "loop_clip", "loop_job"]
+
+#: Copies of the cycle on which the feet are checked (the middle seams are the ones a repeat shows).
+CHECK_REPEATS = 3
+
+
+@dataclass
+class LoopResult:
+    """A loop and what went into it: the cycle (``motion``), the same cycle repeated ``CHECK_REPEATS`` times with
+    its root motion (``repeated``), the chosen span, the closing of the joint angles, the root, and the record
+    that the sidecar carries."""
+
+    motion: Motion
+    repeated: Motion
+    span: CycleSpan
+    closing: ClosedSpan
+    root: CycleRoot
+    record: dict
+    curve: JointCurve
+
+
+def _close_outside(curve: JointCurve, s: int, e: int) -> np.ndarray:
+    """The input channels outside the curve that move over the span (fingers, toes' ends...), closed in degrees
+    like the curve, so that they too come round; position channels are translation tracks (closed apart)."""
+    src = curve.source_values[s:e + 1].copy()
+    labels = curve.skeleton.channel_labels()
+    inside = {curve.skeleton.channel_index(c.joint, c.channel) for c in curve.columns
+              if not c.channel.startswith("expmap")}
+    for j in curve.joints:
+        if curve.columns[curve.joint_columns(j)[0]].channel.startswith("expmap"):
+            inside |= {curve.skeleton.channel_index(j, ch) for ch in curve.skeleton.joints[j].channels
+                       if ch.endswith("rotation")}
+    cols = [i for i, lab in enumerate(labels) if lab.endswith("rotation") and i not in inside
+            and np.ptp(src[:, i]) > 0]
+    out = src[:-1]
+    if cols:
+        out[:, cols] = close_span(np.unwrap(src[:, cols], period=360.0, axis=0)).values
+    return out
+
+
+def _seam_record(inp: Motion, out: Motion, curve: JointCurve, span: CycleSpan, root: CycleRoot) -> dict:
+    """Pose change last -> first of the cycle and of the raw cut, against the input's median frame step."""
+    s, e = span.start, span.end
+    loco, up = curve.locomotion_joint, curve.up_axis
+    rel_in = relative_positions(inp.with_values(inp.values[s:e + 1]), loco, curve.heading_rad[s:e + 1], up)
+    rel_out = relative_positions(out, loco, root.heading, up)
+    steps = pose_change(rel_in[:-1], rel_in[1:])
+    median = float(np.median(steps))
+    raw = float(pose_change(rel_in[-2], rel_in[0]))
+    closed = float(pose_change(rel_out[-1], rel_out[0]))
+    return {"median_step": median, "raw": raw, "closed": closed,
+            "raw_ratio": raw / median if median > 0 else None,
+            "closed_ratio": closed / median if median > 0 else None,
+            "units": "file units, mean over joints, positions relative to the locomotion joint"}
+
+
+def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: int | None = None,
+              root: str | None = None, progress: Progress | None = None) -> LoopResult:
+    """Make a seamless cycle of ``clip`` (the Python API of ``elastic-mocap loop``).
+
+    Parameters
+    ----------
+    clip : path or Motion
+    cfg : Config
+        The ``loop`` section gives the defaults of ``cycles`` and ``root``; ``unroll`` and ``landmarks`` as for
+        the other jobs.
+    cycles : int, optional
+        Consecutive gait cycles in the loop.
+    root : "travel" or "in-place", optional
+
+    Raises
+    ------
+    pipeline.loop.cycle.NoCycleError
+        (a ValueError) where the clip has no usable cycle, naming why.
+    """
+    cfg = cfg or Config()
+    say = progress or (lambda _msg: None)
+    n_cycles = cfg.loop.cycles if cycles is None else int(cycles)
+    mode = cfg.loop.root if root is None else root
+    m = clip if isinstance(clip, Motion) else load_clip(clip, cfg)
+    check_clip(m, cfg.landmarks.up_axis)
+    mpu = cfg.export.meters_per_unit or guess_unit(m, cfg.landmarks.up_axis)[1]
+    say("unroll")
+    kin = clip_kinematics(m)
+    curve = unroll(m, unroll_options(cfg), kinematics=kin)
+    say("events")
+    events = detect_events(m, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll), kinematics=kin)
+    say("cycle")
+    span = choose_cycles(curve.matching_values, curve.frame_time_s, events, curve.first_frame, n_cycles,
+                         margin_s=cfg.loop.margin_s)
+    s, e = span.start, span.end
+    say(f"close frames {s + curve.first_frame}-{e - 1 + curve.first_frame}")
+    closing = close_span(curve.values[s:e + 1])
+    tracks = close_span(curve.translations[s:e + 1]).values
+    r = cycle_root(curve.heading_rad[s:e + 1], curve.locomotion_positions[s:e + 1], curve.up_axis, mode)
+    cyc = cycle_curve(curve, s, closing.values, tracks, r)
+    cyc.source_values = _close_outside(curve, s, e)
+    inp = trimmed(m, curve)
+    out = to_motion(cyc, inp)
+    travel_root = r if mode == "travel" else cycle_root(curve.heading_rad[s:e + 1],
+                                                        curve.locomotion_positions[s:e + 1], curve.up_axis)
+    travel = out if mode == "travel" else to_motion(
+        replace(cycle_curve(curve, s, closing.values, tracks, travel_root), source_values=cyc.source_values), inp)
+    pin_record: dict = {"off": True}
+    if cfg.loop.contacts == "preserve":
+        say("pin the planted feet")
+        (out, travel), pin_record = pin_feet([out, travel], travel, inp, s, curve, travel_root)
+    say("check seams and feet")
+    repeated = repeat_motion(travel, curve, travel_root, CHECK_REPEATS)
+    record = _record(m, inp, out, repeated, curve, span, closing, r, mode, mpu, cfg)
+    record["contacts"] = {"mode": cfg.loop.contacts, **pin_record}
+    return LoopResult(out, repeated, span, closing, r, record, curve)
+
+
+def _feet(inp: Motion, repeated: Motion, span: CycleSpan, mpu: float, up: str) -> dict:
+    try:
+        q_in = contact_quality(inp.with_values(inp.values[span.start:span.end]), meters_per_unit=mpu, up_axis=up)
+        q_out = contact_quality(repeated, meters_per_unit=mpu, up_axis=up)
+        seam = seam_foot_speeds(repeated, span.n_frames, mpu, up)
+    except ValueError as exc:  # no legs found by name
+        return {"skipped": str(exc)}
+    return {"input_sliding_m_s": q_in["foot_sliding_m_s"], "cycle_sliding_m_s": q_out["foot_sliding_m_s"],
+            "seam_planted_speed_m_s": seam, "measured_on": f"the cycle repeated {CHECK_REPEATS}x with its travel"}
+
+
+def _record(m: Motion, inp: Motion, out: Motion, repeated: Motion, curve: JointCurve, span: CycleSpan,
+            closing: ClosedSpan, r: CycleRoot, mode: str, mpu: float, cfg: Config) -> dict:
+    f0, dt = curve.first_frame, curve.frame_time_s
+    s, e = span.start + f0, span.end + f0
+    unit = "deg" if curve.rotation == "euler" else "rad"
+
+    def conv(x: float) -> float:
+        return float(np.degrees(x)) if unit == "deg" else float(x)
+
+    return {
+        "clip": str(m.source), "frames_in": m.n_frames, "frames_out": out.n_frames, "fps": 1.0 / dt,
+        "span": {"frames": [s, e - 1], "end_frame": e, "s": [s * dt, (e - 1) * dt], "duration_s": (e - s) * dt,
+                 "cycles": span.n_cycles, "side": span.side,
+                 "crossings_frame": [x + f0 for x in span.crossings], "end_distance": span.distance,
+                 "candidates": span.candidates},
+        "seam": _seam_record(inp, out, curve, span, r),
+        "projection": {"srv_change_l2": closing.srv_change, "srv_norm_l2": closing.srv_norm,
+                       "relative_change": closing.srv_change / closing.srv_norm if closing.srv_norm else 0.0,
+                       f"max_channel_change_{unit}": conv(closing.max_change),
+                       f"gap_max_{unit}": conv(float(np.max(np.abs(closing.gap)))) if closing.gap.size else 0.0},
+        "root": {"mode": mode, "turn_per_cycle_deg": float(np.degrees(r.turn_rad)),
+                 "travel_per_cycle": [float(x) for x in r.travel],
+                 "travel_per_cycle_m": float(np.linalg.norm(r.travel) * mpu),
+                 "travel_local": [float(x) for x in r.travel_local], "height_gap": r.height_gap,
+                 "locomotion_joint": curve.skeleton.joints[curve.locomotion_joint].name
+                 if curve.locomotion_joint >= 0 else None},
+        "feet": _feet(inp, repeated, span, mpu, cfg.landmarks.up_axis),
+        "meters_per_unit": mpu,
+    }
+
+
+def loop_job(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: int | None = None,
+             root: str | None = None, usd: bool | None = None, usd_format: str = "usda",
+             progress: Progress | None = None) -> JobOutput:
+    """:func:`loop_clip` with its files: ``bvh``, ``sidecar`` and, with ``usd`` (default ``export.usd``), ``usd``."""
+    cfg = cfg or Config()
+    t0 = time.perf_counter()
+    res = loop_clip(clip, cfg, cycles=cycles, root=root, progress=progress)
+    (progress or (lambda _m: None))("export")
+    config = {**cfg.model_dump(mode="json"), "loop": cfg.loop.model_dump(mode="json")}
+    meta = {"elastic_mocap": __version__, "kind": "loop", "config": config, **res.record}
+    files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(),
+             "sidecar": (json.dumps(meta, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()}
+    mpu = res.record["meters_per_unit"]
+    out = JobOutput(files, res.record, res.motion, None, {}, mpu, cfg.landmarks.up_axis,
+                    inputs=(str(res.curve.source),) if res.curve.source else ())
+    if cfg.export.usd if usd is None else usd:
+        from pipeline.usd import usd_bytes
+
+        files["usd"] = usd_bytes(res.motion, fmt=usd_format, meters_per_unit=mpu, metadata=res.record,
+                                 up_axis=cfg.landmarks.up_axis)
+    out.timings_s["total"] = time.perf_counter() - t0
+    return out

@@ -68,8 +68,14 @@ export:
   usd: false                  # also write OUT.usda next to each BVH
   meters_per_unit: null       # null = guessed from the skeleton height
 
+loop:                         # `elastic-mocap loop` (a seamless walk cycle)
+  cycles: 1                   # consecutive gait cycles in the loop
+  root: travel                # travel (the same travel and turn every cycle) | in-place (a treadmill)
+  margin_s: 0.2               # the cycle keeps this far (seconds) from starts, stops, turns and foot lifts
+  contacts: preserve          # preserve (planted feet pinned through the seam by leg IK) | off
+
 job:                          # used by `elastic-mocap run CONFIG`
-  kind: retime                # retime | blend | compare
+  kind: retime                # retime | blend | compare | loop (loop needs only clip and output)
   reference: null             # clip A (the reference)
   clip: null                  # clip B
   output: null                # output BVH (or folder, for compare)

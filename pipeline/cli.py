@@ -26,6 +26,7 @@ from pipeline.cli_common import (
     usd_format_of,
     user_errors,
 )
+from pipeline.cli_loop import loop
 
 
 @click.group(context_settings=CONTEXT)
@@ -485,7 +486,7 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
 
 
 # Commands that live in modules of their own (``pipeline/cli_*.py``), registered here.
-for _command in ():
+for _command in (loop,):
     main.add_command(_command)
 
 

@@ -1,4 +1,4 @@
-"""``elastic-mocap run CONFIG``: the one job (retime, blend or compare) that a config file's ``job`` section names.
+"""``elastic-mocap run CONFIG``: the one job (retime, blend, compare or loop) that a config's ``job`` section names.
 
 It sits above :mod:`pipeline.run` (one retime or blend job) and :mod:`pipeline.compare` (the four methods), so
 that neither imports the other's caller.
@@ -23,16 +23,23 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
     cfg = load_config(path)
     job = cfg.job
     base = Path(path).resolve().parent
-    missing = [k for k in ("reference", "clip", "output") if getattr(job, k) is None]
+    needed = ("clip", "output") if job.kind == "loop" else ("reference", "clip", "output")
+    missing = [k for k in needed if getattr(job, k) is None]
     if missing:
         raise ValueError(f"{path}: job.{missing[0]} is required for `run`")
 
     def resolve(p: Path) -> Path:
         return p if p.is_absolute() else Path(os.path.normpath(base / p))
 
-    ref, clip, out = resolve(job.reference), resolve(job.clip), resolve(job.output)
-    inputs = [ref, clip, Path(path)]
+    clip, out = resolve(job.clip), resolve(job.output)
     usd_path = out.with_suffix(".usda") if cfg.export.usd else None
+    if job.kind == "loop":
+        from pipeline.loop import loop_job
+
+        check_job_outputs(out, [clip, Path(path)], usd_path=usd_path)
+        return write_outputs(loop_job(clip, cfg, progress=progress), out, usd_path=usd_path, inputs=[Path(path)])
+    ref = resolve(job.reference)
+    inputs = [ref, clip, Path(path)]
     if job.kind == "retime":
         warp_path = out.with_suffix(".warp.json")
         check_job_outputs(out, inputs, usd_path=usd_path, warp_path=warp_path)

@@ -1,0 +1,175 @@
+"""``loop`` (issue #19) on synthetic walks: the seam closed and the raw one not, the exact length, the feet, the
+root path repeated, the projection's change, bad input, the CLI and ``job.kind: loop``."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from pipeline.bvh import format_bvh, read_bvh
+from pipeline.cli import main
+from pipeline.config import Config
+from pipeline.config_job import run_config
+from pipeline.loop import NoCycleError, loop_clip
+from pipeline.synth import GaitParams, generate
+
+
+def _walk(**kw):
+    params = {"n_steps": 8, "fps": 60.0, "start_frames": 20, "stop_frames": 20, **kw}
+    m, _ = generate(GaitParams(**params))
+    return m
+
+
+def _drifting(m):
+    """The walk with a slow drift (a tiring walker: the trunk leans on, the arms hang lower): no two cycles alike."""
+    v = m.values.copy()
+    ramp = np.linspace(0.0, 1.0, m.n_frames)
+    sk = m.skeleton
+    for name, channel, deg in (("Spine", "Xrotation", 25.0), ("Spine1", "Xrotation", 15.0),
+                               ("LeftArm", "Zrotation", 20.0), ("RightArm", "Zrotation", -20.0)):
+        v[:, sk.channel_index(sk.index(name), channel)] += deg * ramp
+    return m.with_values(v)
+
+
+@pytest.fixture(scope="module")
+def periodic():
+    return loop_clip(_walk())
+
+
+@pytest.fixture(scope="module")
+def drifting():
+    return loop_clip(_drifting(_walk()))
+
+
+def test_seam_closed_where_the_raw_cut_jumps(drifting):
+    seam = drifting.record["seam"]
+    assert seam["closed"] <= 1.5 * seam["median_step"]
+    assert seam["raw"] >= 3.0 * seam["closed"]
+    assert seam["raw"] >= 2.0 * seam["median_step"]
+
+
+def test_periodic_walk_seam_is_a_normal_step(periodic):
+    seam = periodic.record["seam"]
+    assert 0.2 * seam["median_step"] <= seam["closed"] <= 1.5 * seam["median_step"]
+
+
+def test_exact_length_and_no_duplicated_frame(periodic, tmp_path):
+    sp = periodic.record["span"]
+    n = sp["end_frame"] - sp["frames"][0]
+    assert periodic.motion.n_frames == n == periodic.span.n_frames
+    assert sp["frames"][1] == sp["end_frame"] - 1
+    path = tmp_path / "c.bvh"
+    path.write_text(format_bvh(periodic.motion, 6))
+    back = read_bvh(path)
+    assert back.n_frames == n
+    # The last frame is not the first again: the loop's next frame is.
+    assert not np.allclose(back.values[-1], back.values[0], atol=1e-3)
+    # One cycle of a 110 steps/min walk at 60 fps: 2 steps of 0.545 s.
+    assert abs(n - 2 * 60.0 * 60.0 / 110.0) <= 3
+
+
+def test_projection_change_smaller_when_nearly_closed(periodic, drifting):
+    p, d = periodic.record["projection"], drifting.record["projection"]
+    assert p["srv_change_l2"] > 0 and d["srv_change_l2"] > 0
+    assert p["srv_change_l2"] < 0.3 * d["srv_change_l2"]
+    assert p["max_channel_change_deg"] < d["max_channel_change_deg"]
+    assert d["gap_max_deg"] > 3.0
+
+
+def test_feet_slide_no_more_than_the_input(drifting):
+    feet = drifting.record["feet"]
+    assert feet["cycle_sliding_m_s"] <= feet["input_sliding_m_s"] + 0.005
+    seam = [v for v in feet["seam_planted_speed_m_s"].values() if v is not None]
+    assert seam, "a foot is planted across the seam (the cycle starts near a contact)"
+    assert max(seam) < 0.05
+
+
+def _root_path(motion):
+    from pipeline.kinematics import forward_kinematics
+
+    return forward_kinematics(motion).positions[:, 0]
+
+
+def test_travel_repeated_three_times_walks_on(periodic):
+    L = periodic.motion.n_frames
+    p = _root_path(periodic.repeated)[:, [0, 2]]
+    assert len(p) == 3 * L
+    step = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    typical = np.median(step)
+    for k in (L, 2 * L):
+        assert step[k - 1] <= 1.5 * typical
+        assert step[k - 1] >= 0.5 * typical
+    travel = np.linalg.norm(periodic.record["root"]["travel_per_cycle"])
+    assert travel == pytest.approx(130.0, rel=0.05)  # the generator's stride, cm
+    assert np.linalg.norm(p[-1] - p[0]) > 2.5 * travel
+
+
+def test_turning_walk_turns_the_same_every_cycle():
+    res = loop_clip(_walk(turn_rate_deg_per_step=4.0, n_steps=10))
+    assert res.record["root"]["turn_per_cycle_deg"] == pytest.approx(8.0, abs=1.5)
+    p = _root_path(res.repeated)[:, [0, 2]]
+    step = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    L = res.motion.n_frames
+    assert max(step[L - 1], step[2 * L - 1]) <= 1.5 * np.median(step)
+
+
+def test_in_place_stays_put():
+    res = loop_clip(_walk(), root="in-place")
+    p = _root_path(res.motion)[:, [0, 2]]
+    assert res.record["root"]["travel_per_cycle"] == [0.0, 0.0, 0.0]
+    assert np.ptp(p, axis=0).max() < 15.0  # sway only, against a 130 cm stride
+    step = np.linalg.norm(np.diff(np.vstack([p, p[:1]]), axis=0), axis=1)
+    assert step[-1] <= 2.0 * np.median(step) + 1e-6
+    assert res.record["seam"]["closed"] <= 1.5 * res.record["seam"]["median_step"]
+
+
+def test_two_cycles_are_twice_as_long(periodic):
+    two = loop_clip(_walk(), cycles=2)
+    assert abs(two.motion.n_frames - 2 * periodic.motion.n_frames) <= 3
+    assert two.record["span"]["cycles"] == 2
+
+
+def test_clip_without_a_cycle_is_a_clear_error():
+    with pytest.raises(NoCycleError, match="no gait cycle"):
+        loop_clip(_walk(n_steps=2))
+    with pytest.raises(NoCycleError, match="crossings"):
+        loop_clip(_walk(n_steps=8), cycles=20)
+
+
+def test_cli_writes_the_cycle_and_its_sidecar(tmp_path):
+    clip = tmp_path / "walk.bvh"
+    clip.write_text(format_bvh(_walk(), 5))
+    out = tmp_path / "o" / "cycle.bvh"
+    r = CliRunner().invoke(main, ["loop", str(clip), "-o", str(out), "--in-place", "--usd", str(tmp_path / "c.usda")])
+    assert r.exit_code == 0, r.output
+    meta = json.loads((tmp_path / "o" / "cycle.bvh.json").read_text())
+    assert meta["kind"] == "loop" and meta["root"]["mode"] == "in-place"
+    assert meta["config"]["loop"]["cycles"] == 1
+    assert read_bvh(out).n_frames == meta["frames_out"] == meta["span"]["end_frame"] - meta["span"]["frames"][0]
+    assert (tmp_path / "c.usda").read_text().startswith("#usda")
+    assert "seam" in r.output and "unroll" in r.output
+    quiet = CliRunner().invoke(main, ["loop", str(clip), "-o", str(tmp_path / "q.bvh"), "-q"])
+    assert quiet.exit_code == 0 and "[elastic-mocap]" not in quiet.output
+    bad = tmp_path / "short.bvh"
+    bad.write_text(format_bvh(_walk(n_steps=2), 5))
+    r = CliRunner().invoke(main, ["loop", str(bad), "-o", str(tmp_path / "x.bvh")])
+    assert r.exit_code == 1 and "no gait cycle" in r.output
+    assert not (tmp_path / "x.bvh").exists()
+    r = CliRunner().invoke(main, ["loop", str(clip), "-o", str(clip)])
+    assert r.exit_code == 1 and "input" in r.output
+
+
+def test_run_config_loop_job(tmp_path):
+    clip = tmp_path / "walk.bvh"
+    clip.write_text(format_bvh(_walk(), 5))
+    cfg = tmp_path / "loop.yaml"
+    cfg.write_text("loop:\n  cycles: 2\n  root: in-place\njob:\n  kind: loop\n  clip: walk.bvh\n  output: out/c.bvh\n")
+    written = run_config(cfg)
+    assert [p.name for p in written] == ["c.bvh", "c.bvh.json"]
+    meta = json.loads((tmp_path / "out" / "c.bvh.json").read_text())
+    assert meta["span"]["cycles"] == 2 and meta["root"]["mode"] == "in-place"
+
+
+def test_loop_section_does_not_change_other_sidecars():
+    assert "loop" not in Config().model_dump()

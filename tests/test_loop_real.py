@@ -1,0 +1,54 @@
+"""``loop`` (issue #19) on the shared real walks (Bandai-Namco, 30 fps, and the same takes resampled to 120 fps,
+the usual capture rate, where one frame's step is a quarter as large and a raw cut's jump stands out): the seam
+closed, the raw cut's several times larger, the feet planted, and a take without a cycle refused. Skips, saying
+so, only where the shared folder is absent."""
+
+import numpy as np
+import pytest
+
+from pipeline.bvh import read_bvh
+from pipeline.loop import NoCycleError, loop_clip
+from pipeline.retime import retime
+from tests.shared_data import BANDAI, needs_bandai
+
+WALKS = ["dataset-1_walk_old_001.bvh", "dataset-2_walk_exhausted_001.bvh", "dataset-1_walk_giant_001.bvh",
+         "dataset-2_walk_elderly_001.bvh"]
+
+
+def _at_120(m):
+    return retime(m, np.arange(0.0, m.n_frames - 1 + 1e-9, 0.25), m.frame_time_s / 4.0)
+
+
+@needs_bandai
+@pytest.mark.parametrize("name", WALKS)
+def test_real_walk_seam_and_feet(name):
+    m = read_bvh(BANDAI / name)
+    for clip in (m, _at_120(m)):
+        res = loop_clip(clip)
+        seam, feet = res.record["seam"], res.record["feet"]
+        assert seam["closed"] <= 1.5 * seam["median_step"], (name, clip.fps, seam)
+        assert feet["cycle_sliding_m_s"] <= feet["input_sliding_m_s"], (name, clip.fps, feet)
+        assert res.motion.n_frames == res.span.n_frames
+    # At 120 fps a frame's step is small against the cycle-to-cycle variation the raw cut carries.
+    assert seam["raw"] >= 2.5 * seam["closed"], (name, seam)
+
+
+@needs_bandai
+def test_real_walk_travel_repeats_on():
+    res = loop_clip(read_bvh(BANDAI / "dataset-2_walk_normal_001.bvh"))
+    from pipeline.kinematics import forward_kinematics
+
+    loco = res.curve.locomotion_joint
+    p = forward_kinematics(res.repeated).positions[:, loco][:, [0, 2]]
+    step = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    L = res.motion.n_frames
+    assert max(step[L - 1], step[2 * L - 1]) <= 1.5 * np.median(step)
+    assert min(step[L - 1], step[2 * L - 1]) >= 0.5 * np.median(step)
+
+
+@needs_bandai
+def test_real_take_without_a_cycle():
+    with pytest.raises(NoCycleError, match="2 knee crossing"):
+        loop_clip(read_bvh(BANDAI / "dataset-1_walk_normal_002.bvh"))
+    with pytest.raises(NoCycleError, match="near a turn"):
+        loop_clip(read_bvh(BANDAI / "dataset-2_walk-turn-left_normal_001.bvh"))

@@ -48,16 +48,16 @@ def loop(clip: Path, output: Path, cycles: int | None, root: str | None, usd_out
       elastic-mocap loop walk.bvh -o treadmill.bvh --in-place --cycles 2 --usd treadmill.usda
     """
     from pipeline.loop import loop_job
-    from pipeline.run import check_job_outputs, write_outputs
+    from pipeline.loop.outputs import check_loop_outputs, write_loop_outputs
 
     usd_out = checked_usd_path(usd_out)
     cfg = load_settings(config_path)
     usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if cfg.export.usd else None)
     inputs = [clip, config_path]
-    check_job_outputs(output, inputs, usd_path=usd_path)
+    check_loop_outputs(output, inputs, usd_path=usd_path)
     res = loop_job(clip, cfg, cycles=cycles, root=root, usd=usd_out is not None or None,
                    usd_format=usd_format_of(usd_out), progress=progress_printer(quiet))
-    for p in write_outputs(res, output, usd_path=usd_path, inputs=inputs):
+    for p in write_loop_outputs(res, output, usd_path=usd_path, inputs=inputs):
         click.echo(str(p))
     rec = res.record
     sp, seam = rec["span"], rec["seam"]

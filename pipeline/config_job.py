@@ -35,9 +35,10 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
     usd_path = out.with_suffix(".usda") if cfg.export.usd else None
     if job.kind == "loop":
         from pipeline.loop import loop_job
+        from pipeline.loop.outputs import check_loop_outputs, write_loop_outputs
 
-        check_job_outputs(out, [clip, Path(path)], usd_path=usd_path)
-        return write_outputs(loop_job(clip, cfg, progress=progress), out, usd_path=usd_path, inputs=[Path(path)])
+        check_loop_outputs(out, [clip, Path(path)], usd_path=usd_path)
+        return write_loop_outputs(loop_job(clip, cfg, progress=progress), out, usd_path=usd_path, inputs=[Path(path)])
     ref = resolve(job.reference)
     inputs = [ref, clip, Path(path)]
     if job.kind == "retime":

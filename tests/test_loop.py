@@ -173,3 +173,24 @@ def test_run_config_loop_job(tmp_path):
 
 def test_loop_section_does_not_change_other_sidecars():
     assert "loop" not in Config().model_dump()
+
+
+def test_bench_quick_prints_its_figures():
+    import os
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    env = dict(os.environ)
+    env.setdefault("NUMBA_CACHE_DIR", str(repo / ".numba_cache"))
+    res = subprocess.run([sys.executable, str(repo / "bench" / "loop.py"), "--quick"], cwd=repo, env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    out = res.stdout
+    m = re.search(r"loop_job \(API\) warm: ([\d.]+) s .* target ([\d.]+)", out)
+    assert m and float(m.group(2)) == pytest.approx(float(m.group(1)), abs=0.006)
+    assert float(m.group(1)) < 5.0
+    assert len(re.findall(r"elastic-mocap loop process warm", out)) == 2
+    assert re.search(r"cycle of \d+ frames", out)

@@ -5,11 +5,11 @@ so, only where the shared folder is absent."""
 
 import numpy as np
 import pytest
+from shared_data import BANDAI, needs_bandai
 
 from pipeline.bvh import read_bvh
 from pipeline.loop import NoCycleError, loop_clip
 from pipeline.retime import retime
-from tests.shared_data import BANDAI, needs_bandai
 
 WALKS = ["dataset-1_walk_old_001.bvh", "dataset-2_walk_exhausted_001.bvh", "dataset-1_walk_giant_001.bvh",
          "dataset-2_walk_elderly_001.bvh"]

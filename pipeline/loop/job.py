@@ -2,22 +2,24 @@
 issue #19). Stages: parse -> unroll -> events -> cycle choice (:mod:`.cycle`) -> closing (:mod:`.closing`) ->
 root motion (:mod:`.root_motion`) -> roll (:mod:`.assemble`) -> seam and feet checks (:mod:`.seam`) -> export.
 
-The result is a :class:`pipeline.run.JobOutput` (BVH, sidecar, USD), written by :func:`pipeline.run.write_outputs`
-(outputs checked against the inputs first, all files written together). The BVH has exactly the cycle's frames:
+The result is a :class:`pipeline.loop.outputs.LoopOutput` (BVH, sidecar, USD), written by
+:func:`pipeline.loop.outputs.write_loop_outputs` (outputs checked against the inputs first, all files written
+together). The BVH has exactly the cycle's frames:
 the frame after its last is its first, none is repeated.
 """
 
 from __future__ import annotations
 
-import json
 import time
+import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from pipeline import __version__
-from pipeline.bvh import format_bvh
+from pipeline.bvh import BVHWarning, format_bvh, read_bvh
 from pipeline.config import Config
 from pipeline.kinematics import clip_kinematics
 from pipeline.landmarks.events import detect_events
@@ -26,15 +28,17 @@ from pipeline.loop.assemble import cycle_curve, repeat_motion, to_motion
 from pipeline.loop.closing import ClosedSpan, close_span
 from pipeline.loop.cycle import CycleSpan, choose_cycles
 from pipeline.loop.feet import pin_feet
+from pipeline.loop.outputs import LoopOutput, sidecar_bytes
 from pipeline.loop.root_motion import CycleRoot, cycle_root
 from pipeline.loop.seam import pose_change, relative_positions, seam_foot_speeds
 from pipeline.metrics import contact_quality, guess_unit
 from pipeline.motion import Motion
-from pipeline.run import JobOutput, Progress, load_clip, trimmed, unroll_options
-from pipeline.unroll.curve import JointCurve, unroll
+from pipeline.unroll.curve import JointCurve, UnrollOptions, unroll
 from pipeline.validate import check_clip
 
 __all__ = ["LoopResult", "loop_clip", "loop_job"]
+
+Progress = Callable[[str], None]
 
 #: Copies of the cycle on which the feet are checked (the middle seams are the ones a repeat shows).
 CHECK_REPEATS = 3
@@ -53,6 +57,23 @@ class LoopResult:
     root: CycleRoot
     record: dict
     curve: JointCurve
+
+
+def load_clip(path: str | Path, cfg: Config) -> Motion:
+    """Parse a clip; with ``parse.strict_frames`` a frame-count mismatch is an error (as for every job)."""
+    with warnings.catch_warnings():
+        if cfg.parse.strict_frames:
+            warnings.simplefilter("error", BVHWarning)
+        try:
+            return read_bvh(path)
+        except BVHWarning as w:
+            raise ValueError(f"{str(w).split(';')[0]} (parse.strict_frames is on)") from None
+
+
+def _unroll_options(cfg: Config) -> UnrollOptions:
+    lm = cfg.landmarks
+    return UnrollOptions.from_config(cfg.unroll, heading=lm.heading, up_axis=lm.up_axis, left_knee=lm.left_knee,
+                                     right_knee=lm.right_knee)
 
 
 def _close_outside(curve: JointCurve, s: int, e: int) -> np.ndarray:
@@ -118,7 +139,7 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
     mpu = cfg.export.meters_per_unit or guess_unit(m, cfg.landmarks.up_axis)[1]
     say("unroll")
     kin = clip_kinematics(m)
-    curve = unroll(m, unroll_options(cfg), kinematics=kin)
+    curve = unroll(m, _unroll_options(cfg), kinematics=kin)
     say("events")
     events = detect_events(m, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll), kinematics=kin)
     say("cycle")
@@ -131,7 +152,7 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
     r = cycle_root(curve.heading_rad[s:e + 1], curve.locomotion_positions[s:e + 1], curve.up_axis, mode)
     cyc = cycle_curve(curve, s, closing.values, tracks, r)
     cyc.source_values = _close_outside(curve, s, e)
-    inp = trimmed(m, curve)
+    inp = m.with_values(m.values[curve.first_frame:]) if curve.first_frame else m
     out = to_motion(cyc, inp)
     travel_root = r if mode == "travel" else cycle_root(curve.heading_rad[s:e + 1],
                                                         curve.locomotion_positions[s:e + 1], curve.up_axis)
@@ -192,7 +213,7 @@ def _record(m: Motion, inp: Motion, out: Motion, repeated: Motion, curve: JointC
 
 def loop_job(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: int | None = None,
              root: str | None = None, usd: bool | None = None, usd_format: str = "usda",
-             progress: Progress | None = None) -> JobOutput:
+             progress: Progress | None = None) -> LoopOutput:
     """:func:`loop_clip` with its files: ``bvh``, ``sidecar`` and, with ``usd`` (default ``export.usd``), ``usd``."""
     cfg = cfg or Config()
     t0 = time.perf_counter()
@@ -200,11 +221,10 @@ def loop_job(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: in
     (progress or (lambda _m: None))("export")
     config = {**cfg.model_dump(mode="json"), "loop": cfg.loop.model_dump(mode="json")}
     meta = {"elastic_mocap": __version__, "kind": "loop", "config": config, **res.record}
-    files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(),
-             "sidecar": (json.dumps(meta, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()}
+    files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(), "sidecar": sidecar_bytes(meta)}
     mpu = res.record["meters_per_unit"]
-    out = JobOutput(files, res.record, res.motion, None, {}, mpu, cfg.landmarks.up_axis,
-                    inputs=(str(res.curve.source),) if res.curve.source else ())
+    out = LoopOutput(files, res.record, res.motion, mpu, cfg.landmarks.up_axis,
+                     inputs=(str(res.curve.source),) if res.curve.source else ())
     if cfg.export.usd if usd is None else usd:
         from pipeline.usd import usd_bytes
 

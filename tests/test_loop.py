@@ -79,10 +79,12 @@ def test_projection_change_smaller_when_nearly_closed(periodic, drifting):
 
 def test_feet_slide_no_more_than_the_input(drifting):
     feet = drifting.record["feet"]
-    assert feet["cycle_sliding_m_s"] <= feet["input_sliding_m_s"] + 0.005
+    assert feet["cycle_sliding_m_s"] <= feet["input_sliding_m_s"]
     seam = [v for v in feet["seam_planted_speed_m_s"].values() if v is not None]
     assert seam, "a foot is planted across the seam (the cycle starts near a contact)"
-    assert max(seam) < 0.05
+    assert max(seam) < 0.01
+    assert drifting.record["contacts"]["mode"] == "preserve"
+    assert drifting.record["contacts"]["solved_legs"] == ["left", "right"]
 
 
 def _root_path(motion):

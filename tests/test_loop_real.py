@@ -8,6 +8,7 @@ import pytest
 from shared_data import BANDAI, needs_bandai
 
 from pipeline.bvh import read_bvh
+from pipeline.config import load_config
 from pipeline.loop import NoCycleError, loop_clip
 from pipeline.retime import retime
 
@@ -31,6 +32,16 @@ def test_real_walk_seam_and_feet(name):
         assert res.motion.n_frames == res.span.n_frames
     # At 120 fps a frame's step is small against the cycle-to-cycle variation the raw cut carries.
     assert seam["raw"] >= 2.5 * seam["closed"], (name, seam)
+
+
+@needs_bandai
+def test_real_walk_feet_need_the_pinning():
+    m = read_bvh(BANDAI / "dataset-2_walk_exhausted_001.bvh")
+    pinned = loop_clip(m).record["feet"]
+    raw = loop_clip(m, load_config(None, {"loop": {"contacts": "off"}})).record["feet"]
+    # The closing moves the legs a little all through the cycle: unpinned, the planted feet slide more than the
+    # input's; pinned, less.
+    assert raw["cycle_sliding_m_s"] > pinned["input_sliding_m_s"] > pinned["cycle_sliding_m_s"]
 
 
 @needs_bandai

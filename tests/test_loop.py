@@ -196,3 +196,20 @@ def test_bench_quick_prints_its_figures():
     assert float(m.group(1)) < 5.0
     assert len(re.findall(r"elastic-mocap loop process warm", out)) == 2
     assert re.search(r"cycle of \d+ frames", out)
+
+
+def test_cycle_keeps_away_from_an_obstacle_step():
+    from pipeline.landmarks.events import detect_events
+
+    # Step 2 of 10 lifts the foot high (an obstacle): the cycle is a later one, with the candidates around the
+    # lift refused, saying so.
+    m = _walk(n_steps=10, obstacle_step=2)
+    lifts = [e.frame for e in detect_events(m).of_kind("lift")]
+    assert len(lifts) == 1
+    res = loop_clip(m)
+    a, b = res.record["span"]["frames"]
+    assert a > lifts[0] + 12
+    assert sum("near a lift" in c.get("refused", "") for c in res.span.candidates) >= 2
+    # With the obstacle in the middle of a 6-step walk, no cycle is clean: a clear error.
+    with pytest.raises(NoCycleError, match="near a lift"):
+        loop_clip(_walk(n_steps=6, obstacle_step=3))

@@ -143,14 +143,6 @@ def choose_cycles(c: np.ndarray, frame_time_s: float, events: ClipEvents, first_
             if between != n_cycles:
                 cand["refused"] = f"{between} crossings of the other side between them (expected {n_cycles})"
                 continue
-            hit = [why for lo, hi, why in blockers if hi >= t0 - margin and lo <= t1 + margin]
-            if hit:
-                cand["refused"] = f"near a {hit[0]}"
-                continue
-            a, b = int(np.floor(t0)), int(np.ceil(t1))
-            if not gate[max(a, 0):min(b, n - 1) + 1].all():
-                cand["refused"] = "the locomotion joint stands still in it (speed gate)"
-                continue
             length = int(round(t1 - t0))
             first = int(round(t0))
             # The seam where the motion is slowest over the first cycle (from the crossing on).
@@ -161,6 +153,14 @@ def choose_cycles(c: np.ndarray, frame_time_s: float, events: ClipEvents, first_
             start = int(phase[np.argmin(speed[phase])])
             ends = np.arange(start + length - r, start + length + r + 1)
             ends = ends[(ends > start + 3) & (ends < n)]
+            lo_f, hi_f = min(t0, start), int(ends[-1])
+            hit = [why for lo, hi, why in blockers if hi >= lo_f - margin and lo <= hi_f + margin]
+            if hit:
+                cand["refused"] = f"near a {hit[0]}"
+                continue
+            if not gate[int(np.floor(lo_f)):hi_f + 1].all():
+                cand["refused"] = "the locomotion joint stands still in it (speed gate)"
+                continue
             d = end_distance(c, dt, np.array([start]), ends)[0]
             k = int(np.argmin(d))
             dist = float(d[k])
@@ -175,6 +175,6 @@ def choose_cycles(c: np.ndarray, frame_time_s: float, events: ClipEvents, first_
                 f"{counts['right']} right); {n_cycles} cycle(s) need {n_cycles + 1} crossings of one side")
         reasons = "; ".join(f"{c_['crossings_frame'][0]:.0f}-{c_['crossings_frame'][1]:.0f}: {c_['refused']}"
                             for c_ in candidates[:4])
-        raise NoCycleError(f"{src}: no gait cycle to loop away from starts, stops and turns: all "
+        raise NoCycleError(f"{src}: no gait cycle to loop away from starts, stops, turns and foot lifts: all "
                            f"{len(candidates)} candidate(s) refused (frames {reasons})")
     return CycleSpan(best.start, best.end, best.side, best.crossings, n_cycles, best.distance, candidates)

@@ -120,7 +120,7 @@ def test_in_place_stays_put():
     res = loop_clip(_walk(), root="in-place")
     p = _root_path(res.motion)[:, [0, 2]]
     assert res.record["root"]["travel_per_cycle"] == [0.0, 0.0, 0.0]
-    assert np.ptp(p, axis=0).max() < 15.0  # sway only, against a 130 cm stride
+    assert np.ptp(p, axis=0).max() < 15.0  # no travel left (the generator's hips do not sway; the real walks' do)
     step = np.linalg.norm(np.diff(np.vstack([p, p[:1]]), axis=0), axis=1)
     assert step[-1] <= 2.0 * np.median(step) + 1e-6
     assert res.record["seam"]["closed"] <= 1.5 * res.record["seam"]["median_step"]

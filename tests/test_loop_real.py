@@ -63,3 +63,18 @@ def test_real_take_without_a_cycle():
         loop_clip(read_bvh(BANDAI / "dataset-1_walk_normal_002.bvh"))
     with pytest.raises(NoCycleError, match="near a turn"):
         loop_clip(read_bvh(BANDAI / "dataset-2_walk-turn-left_normal_001.bvh"))
+
+
+@needs_bandai
+def test_real_walk_in_place_keeps_the_sway_and_comes_round():
+    from pipeline.kinematics import forward_kinematics
+    from pipeline.loop.assemble import repeat_motion
+
+    res = loop_clip(read_bvh(BANDAI / "dataset-2_walk_normal_001.bvh"), root="in-place")
+    rep = repeat_motion(res.motion, res.curve, res.root, 3)
+    p = forward_kinematics(rep).positions[:, res.curve.locomotion_joint][:, [0, 2]]
+    L = res.motion.n_frames
+    np.testing.assert_allclose(p[L], p[0], atol=1e-6)  # every repeat starts where the first did
+    assert 1.0 < np.ptp(p, axis=0).max() < 15.0  # the sway (cm), not a 1.3 m stride
+    step = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    assert step[L - 1] <= 2.0 * np.median(step)

@@ -46,9 +46,10 @@ CHECK_REPEATS = 3
 
 @dataclass
 class LoopResult:
-    """A loop and what went into it: the cycle (``motion``), the same cycle repeated ``CHECK_REPEATS`` times with
-    its root motion (``repeated``), the chosen span, the closing of the joint angles, the root, and the record
-    that the sidecar carries."""
+    """A loop and what went into it: the cycle (``motion``), the chosen span, the closing of the joint angles, the
+    root, the record that the sidecar carries, and the cycle repeated ``CHECK_REPEATS`` times with its travel
+    (``repeated``; for an in-place cycle, its poses with the travel restored), on which the feet are measured.
+    ``pipeline.loop.assemble.repeat_motion(res.motion, res.curve, res.root, n)`` repeats the cycle as it is."""
 
     motion: Motion
     repeated: Motion
@@ -158,7 +159,7 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
                                                         curve.locomotion_positions[s:e + 1], curve.up_axis)
     travel = out if mode == "travel" else to_motion(
         replace(cycle_curve(curve, s, closing.values, tracks, travel_root), source_values=cyc.source_values), inp)
-    pin_record: dict = {"off": True}
+    pin_record: dict = {}
     if cfg.loop.contacts == "preserve":
         say("pin the planted feet")
         (out, travel), pin_record = pin_feet([out, travel], travel, inp, s, curve, travel_root)

@@ -73,6 +73,7 @@ def test_projection_change_smaller_when_nearly_closed(periodic, drifting):
     p, d = periodic.record["projection"], drifting.record["projection"]
     assert p["srv_change_l2"] > 0 and d["srv_change_l2"] > 0
     assert p["srv_change_l2"] < 0.3 * d["srv_change_l2"]
+    assert 0 < p["curve_change_l2_rad"] < 0.3 * d["curve_change_l2_rad"]
     assert p["max_channel_change_deg"] < d["max_channel_change_deg"]
     assert d["gap_max_deg"] > 3.0
 
@@ -213,3 +214,36 @@ def test_cycle_keeps_away_from_an_obstacle_step():
     # With the obstacle in the middle of a 6-step walk, no cycle is clean: a clear error.
     with pytest.raises(NoCycleError, match="near a lift"):
         loop_clip(_walk(n_steps=6, obstacle_step=3))
+
+
+@pytest.mark.parametrize("d", [1, 3, 70])
+def test_close_span_any_dimension(d):
+    from pipeline.loop.closing import close_span
+
+    rng = np.random.default_rng(d)
+    L = 80
+    t = np.arange(L + 1) / L
+    amp = rng.uniform(0.2, 1.0, d)
+    c = amp * np.sin(2 * np.pi * t[:, None] + rng.uniform(0, 6, d))  # periodic: c[L] == c[0]
+    same = close_span(c)
+    assert same.srv_change < 1e-9 and same.max_change < 1e-9
+    np.testing.assert_allclose(same.values, c[:-1], atol=1e-9)
+    gap = rng.normal(0.0, 0.05, d)
+    opened = c + t[:, None] * gap  # a drift: the end misses the start by ``gap``
+    res = close_span(opened)
+    np.testing.assert_allclose(res.gap, gap, atol=1e-12)
+    assert res.values.shape == (L, d)
+    seam = np.linalg.norm(res.values[0] - res.values[-1])
+    steps = np.linalg.norm(np.diff(res.values, axis=0), axis=1)
+    assert seam <= 1.2 * steps.max()  # the last frame flows into the first
+    # The change is of the gap's size, not more: the curve moves by about the gap spread over the cycle.
+    assert res.max_change <= 1.0 * np.abs(gap).max() + 1e-12
+    assert res.srv_change > 0
+
+
+def test_close_span_refuses_a_curve_that_goes_nowhere_back():
+    from pipeline.loop.closing import close_span
+
+    line = np.linspace(0.0, 1.0, 30)[:, None] * np.array([1.0, 2.0])  # straight out, never back
+    with pytest.raises(ValueError, match="cannot close"):
+        close_span(line)

@@ -22,7 +22,10 @@ import numpy as np
 from pipeline.elastic.closed_manifold import closed_curve, l2_norm, project_closed
 from pipeline.elastic.srv import srv
 
-__all__ = ["ClosedSpan", "close_span"]
+__all__ = ["MAX_GAP_SHARE", "ClosedSpan", "close_span"]
+
+#: A gap larger than this share of the curve's length is no cycle to close (a loop's is a few per cent).
+MAX_GAP_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -39,6 +42,9 @@ class ClosedSpan:
         ``||q' - q||``, the projection's change in the SRV space (L2 on ``[0, 1]``).
     srv_norm : float
         ``||q||``, for scale (``||q||^2`` is the cycle's length in the curve's units).
+    curve_change : float
+        ``sqrt(mean_k |c'_k - c_k|^2)``, the change in the curve space (L2 over the cycle's normalised time; the
+        curve's units).
     max_change : float
         The largest change of any sample of any column, ``max |c' - c|`` (the curve's units).
     """
@@ -47,6 +53,7 @@ class ClosedSpan:
     gap: np.ndarray
     srv_change: float
     srv_norm: float
+    curve_change: float
     max_change: float
 
 
@@ -58,19 +65,25 @@ def close_span(c: np.ndarray) -> ClosedSpan:
     Raises
     ------
     ValueError
-        If the projection stalls (a gap comparable to the cycle's whole length: no cycle to close).
+        If the gap is over :data:`MAX_GAP_SHARE` of the curve's length, or the projection stalls: no cycle.
     """
     c = np.asarray(c, dtype=np.float64)
     if c.ndim != 2 or c.shape[0] < 3:
         raise ValueError(f"a cycle needs at least 3 samples (2 frames and the return), got shape {c.shape}")
     gap = c[-1] - c[0]
     if c.shape[1] == 0 or not np.any(np.diff(c, axis=0)):
-        return ClosedSpan(c[:-1].copy(), gap, 0.0, 0.0, 0.0)
+        return ClosedSpan(c[:-1].copy(), gap, 0.0, 0.0, 0.0, 0.0)
     q = srv(c)
+    length = float(np.sum(np.linalg.norm(np.diff(c, axis=0), axis=1)))
+    if np.linalg.norm(gap) > MAX_GAP_SHARE * length:
+        raise ValueError(f"cannot close the cycle: its end is {np.linalg.norm(gap):.3g} from its start, more than "
+                         f"{MAX_GAP_SHARE:g} of its whole length {length:.3g} (not a cycle)")
     try:
         qc = project_closed(q)
     except RuntimeError as exc:
         raise ValueError(f"cannot close the cycle: {exc}") from None
     closed = closed_curve(qc)
     closed += np.mean(c[:-1] - closed, axis=0)
-    return ClosedSpan(closed, gap, l2_norm(qc - q), l2_norm(q), float(np.max(np.abs(closed - c[:-1]))))
+    change = closed - c[:-1]
+    return ClosedSpan(closed, gap, l2_norm(qc - q), l2_norm(q), float(np.sqrt(np.mean(np.sum(change**2, axis=1)))),
+                      float(np.max(np.abs(change))))

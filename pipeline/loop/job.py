@@ -96,6 +96,16 @@ def _close_outside(curve: JointCurve, s: int, e: int) -> np.ndarray:
     return out
 
 
+def _close_tracks(curve: JointCurve, s: int, e: int) -> np.ndarray:
+    """The translation tracks over the cycle, closed, but for the locomotion joint's (its path is the root
+    motion's, :mod:`pipeline.loop.root_motion`, which sets those channels)."""
+    tracks = curve.translations[s:e].copy()
+    cols = [i for i, c in enumerate(curve.translation_columns) if c.joint != curve.locomotion_joint]
+    if cols:
+        tracks[:, cols] = close_span(curve.translations[s:e + 1, cols]).values
+    return tracks
+
+
 def _seam_record(inp: Motion, out: Motion, curve: JointCurve, span: CycleSpan, root: CycleRoot) -> dict:
     """Pose change last -> first of the cycle and of the raw cut, against the input's median frame step."""
     s, e = span.start, span.end
@@ -149,7 +159,7 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
     s, e = span.start, span.end
     say(f"close frames {s + curve.first_frame}-{e - 1 + curve.first_frame}")
     closing = close_span(curve.values[s:e + 1])
-    tracks = close_span(curve.translations[s:e + 1]).values
+    tracks = _close_tracks(curve, s, e)
     r = cycle_root(curve.heading_rad[s:e + 1], curve.locomotion_positions[s:e + 1], curve.up_axis, mode)
     cyc = cycle_curve(curve, s, closing.values, tracks, r)
     cyc.source_values = _close_outside(curve, s, e)
@@ -199,6 +209,7 @@ def _record(m: Motion, inp: Motion, out: Motion, repeated: Motion, curve: JointC
         "seam": _seam_record(inp, out, curve, span, r),
         "projection": {"srv_change_l2": closing.srv_change, "srv_norm_l2": closing.srv_norm,
                        "relative_change": closing.srv_change / closing.srv_norm if closing.srv_norm else 0.0,
+                       "curve_change_l2_rad": closing.curve_change,
                        f"max_channel_change_{unit}": conv(closing.max_change),
                        f"gap_max_{unit}": conv(float(np.max(np.abs(closing.gap)))) if closing.gap.size else 0.0},
         "root": {"mode": mode, "turn_per_cycle_deg": float(np.degrees(r.turn_rad)),

@@ -74,6 +74,8 @@ class CycleSpan:
 
 
 def _velocity(c: np.ndarray, frames: np.ndarray, w: int, dt: float) -> np.ndarray:
+    """Velocity (k, d) of the curve ``c`` at ``frames``: the difference over ``+-w`` frames (one-sided at the
+    clip's ends)."""
     n = c.shape[0]
     lo = np.clip(frames - w, 0, n - 1)
     hi = np.clip(frames + w, 0, n - 1)
@@ -92,6 +94,8 @@ def end_distance(c: np.ndarray, frame_time_s: float, starts: np.ndarray, ends: n
 
 
 def _blockers(events: ClipEvents, first: int) -> list[tuple[float, float, str]]:
+    """The frames (curve numbering, from - to) that a cycle keeps away from, each with its name: starts and stops
+    at their time, turns and lifts over their duration."""
     out = []
     for e in events.events:
         if e.kind in BLOCKING_KINDS:

@@ -72,6 +72,7 @@ def load_clip(path: str | Path, cfg: Config) -> Motion:
 
 
 def _unroll_options(cfg: Config) -> UnrollOptions:
+    """The unroll stage's options from the config (as for the other jobs: the landmark section's axes and knees)."""
     lm = cfg.landmarks
     return UnrollOptions.from_config(cfg.unroll, heading=lm.heading, up_axis=lm.up_axis, left_knee=lm.left_knee,
                                      right_knee=lm.right_knee)
@@ -181,6 +182,7 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
 
 
 def _feet(inp: Motion, repeated: Motion, span: CycleSpan, mpu: float, up: str) -> dict:
+    """Planted-foot sliding (m/s) of the input over the span and of the cycle repeated, and at the seams."""
     try:
         q_in = contact_quality(inp.with_values(inp.values[span.start:span.end]), meters_per_unit=mpu, up_axis=up)
         q_out = contact_quality(repeated, meters_per_unit=mpu, up_axis=up)
@@ -193,6 +195,7 @@ def _feet(inp: Motion, repeated: Motion, span: CycleSpan, mpu: float, up: str) -
 
 def _record(m: Motion, inp: Motion, out: Motion, repeated: Motion, curve: JointCurve, span: CycleSpan,
             closing: ClosedSpan, r: CycleRoot, mode: str, mpu: float, cfg: Config) -> dict:
+    """The sidecar's record: the span, the seam, the projection's change, the root and the feet."""
     f0, dt = curve.first_frame, curve.frame_time_s
     s, e = span.start + f0, span.end + f0
     unit = "deg" if curve.rotation == "euler" else "rad"

@@ -37,6 +37,7 @@ def horizontal_axes(up_axis: str) -> list[int]:
 
 
 def _rotate(xy: np.ndarray, angle: np.ndarray | float) -> np.ndarray:
+    """Horizontal vectors (..., 2) turned by ``angle`` (radians) about the up axis."""
     c, s = np.cos(angle), np.sin(angle)
     return np.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], axis=-1)
 

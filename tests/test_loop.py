@@ -115,6 +115,12 @@ def test_turning_walk_turns_the_same_every_cycle():
     step = np.linalg.norm(np.diff(p, axis=0), axis=1)
     L = res.motion.n_frames
     assert max(step[L - 1], step[2 * L - 1]) <= 1.5 * np.median(step)
+    # The body turns with the path: in the world frame (no heading taken out) the pose flows across the seams.
+    from pipeline.loop.seam import pose_change, relative_positions
+
+    rel = relative_positions(res.repeated, 0, np.zeros(res.repeated.n_frames))
+    change = pose_change(rel[:-1], rel[1:])
+    assert max(change[L - 1], change[2 * L - 1]) <= 1.5 * np.median(change)
 
 
 def test_in_place_stays_put():

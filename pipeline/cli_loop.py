@@ -36,7 +36,8 @@ from pipeline.cli_common import (
 def loop(clip: Path, output: Path, cycles: int | None, root: str | None, usd_out: Path | None, quiet: bool,
          config_path: Path | None) -> None:
     """Make a seamless walk cycle of CLIP: the gait cycle between two same-side knee crossings whose ends are
-    closest (away from starts, stops and turns), closed by the projection onto closed curves in SRV space.
+    closest (away from starts, stops, turns and foot lifts), closed by the projection onto closed curves in SRV
+    space.
 
     The BVH has exactly the cycle's frames: the frame after the last is the first. With --travel the cycle
     turns and travels by the same amounts every time (the sidecar's root.travel_per_cycle and

@@ -9,7 +9,7 @@ from shared_data import SAMPLES
 from test_cli import cli
 
 from pipeline.bvh import read_bvh
-from pipeline.landmarks.events import EVENT_KINDS, EventOptions, _knee_events, detect_events
+from pipeline.landmarks.events import EVENT_KINDS, _knee_events, detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.synth import GaitParams, generate
 
@@ -50,11 +50,11 @@ def test_a_crossing_with_the_leading_foot_on_the_ground_and_still_is_rejected():
     t = np.arange(120) * dt
     f = np.sin(2 * np.pi * t)  # crosses - to + at 1 s (left leads) and + to - at 0.5 s (right leads)
     speed = np.full(t.size, 10.0)
-    grounded = np.zeros((t.size, 2))
-    events, rejected = _knee_events(f, speed, 1.0, dt, LandmarkOptions(), grounded, grounded, EventOptions(), 0)
+    planted = np.ones((t.size, 2), dtype=bool)  # both feet planted throughout (foot contacts)
+    events, rejected = _knee_events(f, speed, 1.0, dt, LandmarkOptions(), planted, 0)
     assert events == [] and rejected and all("not in swing" in r.reason for _, r in rejected)
-    swinging = np.full((t.size, 2), 0.5)
-    events, _ = _knee_events(f, speed, 1.0, dt, LandmarkOptions(), swinging, grounded, EventOptions(), 0)
+    swinging = np.zeros((t.size, 2), dtype=bool)
+    events, _ = _knee_events(f, speed, 1.0, dt, LandmarkOptions(), swinging, 0)
     assert {e.side for e in events} == {"left", "right"}
 
 

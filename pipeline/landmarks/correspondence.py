@@ -8,9 +8,10 @@ keep the order of both sequences. The cost of pairing A's event ``i`` with B's e
     c(i, j) = ((pred_b(t_a_i) - t_b_j) / time_scale_s)^2 + feature_weight * sum_k (log(x_a_ik / x_b_jk))^2
 
 where ``pred_b`` is B's time predicted for A's time by the landmark-free elastic warp (elastic-reparam) and the
-features are the events' amplitudes and durations (compared as ratios); events of different kinds or sides cannot
-be paired. A pair costing more than two unmatched events is never taken (leaving both is cheaper), so every pair
-is within ``time_scale_s * sqrt(2 * unmatched_cost)`` of its predicted time.
+features are the events' amplitudes, durations and (jumps) heights, compared as ratios; kind agreement is a hard
+cost: events of different kinds or sides cannot be paired (a jump pairs only with a jump, never with a lift peak
+or a knee crossing). A pair costing more than two unmatched events is never taken (leaving both is cheaper), so
+every pair is within ``time_scale_s * sqrt(2 * unmatched_cost)`` of its predicted time.
 
 :func:`align_events` solves the DP (O(n m)); :func:`brute_force_alignment` enumerates every monotone matching (the
 test of the DP). :func:`match_events` runs it on two clips' events and says, for each unmatched event, why.
@@ -57,8 +58,8 @@ class CorrespondenceOptions:
     time_scale_s: float = 0.15
     unmatched_cost: float = 1.0
     feature_weight: float = 0.5
-    kinds: tuple[str, ...] = ("knee", "lift", "turn", "start", "stop")
-    landmark_kinds: tuple[str, ...] = ("knee", "lift", "turn")
+    kinds: tuple[str, ...] = ("knee", "lift", "jump", "turn", "start", "stop")
+    landmark_kinds: tuple[str, ...] = ("knee", "lift", "jump", "turn")
     tie_cost: float = 0.05
 
 

@@ -1,16 +1,26 @@
 """Stage 3: the timed gait events of one clip (docs/design.md section 6, "Events"; issue #16).
 
-Four kinds, each event with a subframe time in the motion's frames, a side where it has one, and features:
+Five kinds, each event with a subframe time in the motion's frames, a side where it has one, and features:
 
 * ``knee`` - a knee crossing in either direction: the left knee passing the right going forward (side
   ``left``: the left leg leads) is the paper's landmark (:mod:`pipeline.landmarks.knee_crossings`, same
   hysteresis, speed gate and minimum period); the right knee passing the left (side ``right``) is the same rule
-  on ``-f``. A crossing is kept only while the leading leg swings: its foot is above the clip's ground by
-  ``swing_height_leg`` leg lengths or moves horizontally faster than ``swing_speed_leg_per_s`` (a simple height
-  and speed rule). Features: ``amplitude`` (the larger of the knee signal's extremes either side, leg lengths).
+  on ``-f``. A crossing is kept only while the leading leg swings: its foot is not planted, by the foot contacts
+  of :func:`pipeline.contacts.detect.detect_contacts` (height and speed with hysteresis, minimum duration; the
+  same detection the contact-preserving blends use), on at least one of the two frames around the crossing.
+  Features: ``amplitude`` (the larger of the knee signal's extremes either side, leg lengths).
 * ``lift`` - a foot-lift peak: a local maximum of the higher foot's height above the ground beyond ``lift_leg``
   leg lengths (an obstacle clearance), at subframe precision by a parabola through the three frames around it.
   Side: the higher foot. Features: ``amplitude`` (leg lengths), ``duration`` (seconds above half of it).
+* ``jump`` - a flight phase: a run of frames where neither foot is planted (the same contacts), at least
+  ``jump_min_s`` long, in which the lower foot's lowest joint (ankle or toe) rises above ``jump_height_leg`` leg
+  lengths (a running stride's flight stays below it, and so do the gaps in the contacts of noisy 120 fps takes:
+  at most 0.08 on the CMU obstacle walks 131_01/02, 0.35 in the generator's 30 cm jump). Its time is
+  **mid-flight**: halfway between the take-off (half a frame after the later foot's last planted frame) and the
+  landing (half a frame before the earlier foot's first planted frame). No side (a hop on one leg and a
+  two-footed jump are both jumps, so that the same obstacle course done either way pairs). Features:
+  ``duration`` (take-off to landing, seconds), ``height`` (the peak over the flight of the lower foot's lowest
+  joint, leg lengths). A lift peak inside a jump's flight is the jump, not a clearance: it is not reported.
 * ``turn`` - an interval where the facing heading turns faster than ``turn_deg_per_s`` for at least
   ``turn_min_s``; the event is the rate-weighted centre of the interval. Side: ``left`` (counter-clockwise seen
   from above) or ``right``. Features: ``amplitude`` (degrees turned), ``duration``.
@@ -29,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.body import facing_directions, facing_hips, find_knees, find_leg_joints, heading_angles
+from pipeline.contacts.detect import detect_contacts
 from pipeline.kinematics import ClipKinematics, clip_kinematics
 from pipeline.landmarks import LandmarkResult, RejectedEvent
 from pipeline.landmarks.knee_crossings import LandmarkOptions, classify_crossings, detect_knee_crossings
@@ -37,7 +48,7 @@ from pipeline.motion import Motion
 __all__ = ["EVENT_KINDS", "ClipEvents", "Event", "EventOptions", "detect_events"]
 
 #: Every event kind, in the order the JSON and the plot list them.
-EVENT_KINDS = ("knee", "lift", "turn", "start", "stop")
+EVENT_KINDS = ("knee", "lift", "jump", "turn", "start", "stop")
 
 
 @dataclass(frozen=True)
@@ -46,12 +57,12 @@ class EventOptions:
 
     Attributes
     ----------
-    swing_height_leg : float
-        A foot this many leg lengths above its ground is in swing.
-    swing_speed_leg_per_s : float
-        A foot moving horizontally faster than this (leg lengths per second) is in swing.
     lift_leg : float
         Foot-lift peaks count above this many leg lengths (a normal step lifts the ankle about 0.1).
+    jump_min_s : float
+        Jumps: minimum flight (neither foot planted), seconds.
+    jump_height_leg : float
+        Jumps: the lower foot's lowest joint must rise above this many leg lengths in the flight.
     turn_deg_per_s : float
         Turns: the facing heading's rate must exceed this (degrees per second).
     turn_min_s : float
@@ -63,9 +74,9 @@ class EventOptions:
         spot keeps its rate).
     """
 
-    swing_height_leg: float = 0.04
-    swing_speed_leg_per_s: float = 0.6
     lift_leg: float = 0.2
+    jump_min_s: float = 0.1
+    jump_height_leg: float = 0.15
     turn_deg_per_s: float = 45.0
     turn_min_s: float = 0.2
     gate_min_s: float = 0.3
@@ -106,6 +117,10 @@ class ClipEvents:
     foot_height : ndarray (frames, 2)
         Left and right foot height above the clip's ground, leg lengths (NaN on excluded frames).
     heading_rate_deg_s : ndarray (frames,)
+    options : dict
+        The :class:`EventOptions` used.
+    planted : ndarray (frames, 2) of bool
+        Left and right foot planted (:func:`pipeline.contacts.detect.detect_contacts`; False on excluded frames).
     """
 
     events: list[Event]
@@ -114,6 +129,7 @@ class ClipEvents:
     foot_height: np.ndarray
     heading_rate_deg_s: np.ndarray
     options: dict = field(default_factory=dict)
+    planted: np.ndarray | None = None
 
     @property
     def source(self) -> str | None:
@@ -168,22 +184,23 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _knee_events(f: np.ndarray, speed: np.ndarray, leg: float, dt: float, lopts: LandmarkOptions,
-                 foot_h: np.ndarray, foot_v: np.ndarray, eopts: EventOptions, first: int
-                 ) -> tuple[list[Event], list[tuple[str, RejectedEvent]]]:
+                 planted: np.ndarray, first: int) -> tuple[list[Event], list[tuple[str, RejectedEvent]]]:
+    """Knee crossings of both sides (``planted`` (frames, 2): the left and right feet's contacts); a crossing
+    whose leading foot is planted on both frames around it is rejected (not in swing)."""
     events: list[Event] = []
     rejected: list[tuple[str, RejectedEvent]] = []
+    n = f.size
     for side, sign, col in (("left", 1.0, 0), ("right", -1.0, 1)):
         kept, rej = classify_crossings(sign * f, speed, leg, dt, lopts)
         rejected += [(side, RejectedEvent(r.frame + first, (r.frame + first) * dt, r.reason)) for r in rej]
         for t in kept:
-            h = _interp_at(foot_h[:, col], t)
-            v = _interp_at(foot_v[:, col], t)
-            if not (h > eopts.swing_height_leg or v > eopts.swing_speed_leg_per_s):
+            i0 = int(np.clip(np.floor(t), 0, n - 1))
+            i1 = min(i0 + 1, n - 1)
+            if planted[i0, col] and planted[i1, col]:
                 fr = t + first
                 rejected.append((side, RejectedEvent(
                     float(fr), float(fr * dt),
-                    f"not in swing: the {side} foot is {h:.3f} leg lengths up and moves {v:.2f} leg lengths/s "
-                    f"(needs > {eopts.swing_height_leg:g} or > {eopts.swing_speed_leg_per_s:g})")))
+                    f"not in swing: the {side} foot is planted (foot contacts) on frames {i0 + first}-{i1 + first}")))
                 continue
             i = int(np.floor(t))
             lo, hi = max(0, i - int(0.5 / dt)), min(f.size, i + int(0.5 / dt) + 2)
@@ -192,7 +209,31 @@ def _knee_events(f: np.ndarray, speed: np.ndarray, leg: float, dt: float, lopts:
     return events, rejected
 
 
-def _lift_events(foot_h: np.ndarray, dt: float, eopts: EventOptions, first: int) -> list[Event]:
+def _jump_events(planted: np.ndarray, foot_low: np.ndarray, dt: float, eopts: EventOptions, first: int
+                 ) -> tuple[list[Event], list[tuple[int, int]]]:
+    """Jumps (see the module docstring) and their flights (inclusive frame ranges, neither foot planted);
+    ``foot_low`` (frames, 2): each foot's lowest joint above its ground, leg lengths."""
+    n = planted.shape[0]
+    out: list[Event] = []
+    flights: list[tuple[int, int]] = []
+    lower = np.min(foot_low, axis=1)
+    for lo, hi in _runs(~np.any(planted, axis=1)):
+        if lo == 0 or hi == n - 1:
+            continue  # no take-off or no landing inside the clip
+        up, down = lo - 0.5, hi + 0.5
+        height = float(np.max(lower[lo:hi + 1]))
+        if (down - up) * dt < eopts.jump_min_s or not height > eopts.jump_height_leg:
+            continue
+        t = 0.5 * (up + down)
+        flights.append((int(lo), int(hi)))
+        out.append(Event("jump", float(t + first), float((t + first) * dt), None,
+                         {"duration": float((down - up) * dt), "height": height}))
+    return out, flights
+
+
+def _lift_events(foot_h: np.ndarray, dt: float, eopts: EventOptions, first: int,
+                 flights: list[tuple[int, int]] = ()) -> list[Event]:
+    """Lift peaks (see the module docstring), none inside a jump's ``flights`` (inclusive frame ranges)."""
     top = np.max(foot_h, axis=1)
     out: list[Event] = []
     n = top.size
@@ -219,7 +260,7 @@ def _lift_events(foot_h: np.ndarray, dt: float, eopts: EventOptions, first: int)
         out.append(Event("lift", float(t + first), float((t + first) * dt), side,
                          {"amplitude": float(y1), "duration": float((hi - lo + 1) * dt), "_lo": float(lo)}))
     return [Event(e.kind, e.frame, e.time_s, e.side, {k: v for k, v in e.features.items() if k != "_lo"})
-            for e in out]
+            for e in out if not any(lo <= e.frame - first <= hi for lo, hi in flights)]
 
 
 def _turn_events(rate_deg: np.ndarray, dt: float, eopts: EventOptions, first: int) -> list[Event]:
@@ -274,19 +315,19 @@ def detect_events(motion: Motion, options: LandmarkOptions | None = None, event_
     legs = _leg_joints(m)
     n = pos.shape[0]
     foot_h = np.empty((n, 2))
-    foot_v = np.empty((n, 2))
+    foot_low = np.empty((n, 2))
     for c, side in enumerate(("left", "right")):
-        joints = legs.foot(side)
-        heights = pos[:, joints, u]
-        ground = np.percentile(heights, 2.0, axis=0)
-        foot_h[:, c] = np.max(heights - ground[None, :], axis=1) / leg
-        p = pos[:, joints[-1]].copy()
-        p[:, u] = 0.0
-        foot_v[:, c] = np.linalg.norm(np.gradient(p, dt, axis=0), axis=1) / leg if n > 1 else 0.0
+        heights = pos[:, legs.foot(side), u]
+        above = heights - np.percentile(heights, 2.0, axis=0)[None, :]
+        foot_h[:, c] = np.max(above, axis=1) / leg
+        foot_low[:, c] = np.min(above, axis=1) / leg
+    contacts = detect_contacts(m, lopts.up_axis, positions=pos)
+    planted = np.column_stack([contacts.planted["left"], contacts.planted["right"]])
     f = knees.f[first:]
     speed = knees.speed[first:]
-    events, rejected = _knee_events(f, speed, leg, dt, lopts, foot_h, foot_v, eopts, first)
-    events += _lift_events(foot_h, dt, eopts, first)
+    events, rejected = _knee_events(f, speed, leg, dt, lopts, planted, first)
+    jumps, flights = _jump_events(planted, foot_low, dt, eopts, first)
+    events += jumps + _lift_events(foot_h, dt, eopts, first, flights)
     lk, rk = find_knees(m.skeleton, lopts.left_knee, lopts.right_knee, source=m.source)
     hips = facing_hips(m.skeleton, (lk, rk))
     rate = np.zeros(n)
@@ -298,11 +339,11 @@ def detect_events(motion: Motion, options: LandmarkOptions | None = None, event_
         events += _gate_events(speed, lopts.min_speed_leg_per_s * leg, dt, eopts, first)
     events.sort(key=lambda e: (e.frame, EVENT_KINDS.index(e.kind)))
 
-    def full(x: np.ndarray) -> np.ndarray:
+    def full(x: np.ndarray, fill=np.nan) -> np.ndarray:
         if not first:
             return x
-        return np.concatenate([np.full((first,) + x.shape[1:], np.nan), x])
+        return np.concatenate([np.full((first,) + x.shape[1:], fill, dtype=x.dtype), x])
 
     opts = {k: getattr(eopts, k) for k in eopts.__dataclass_fields__}
-    return ClipEvents(events, rejected, knees, full(foot_h), full(rate), opts)
+    return ClipEvents(events, rejected, knees, full(foot_h), full(rate), opts, full(planted, False))
 

@@ -1,7 +1,8 @@
 """Stage 3's figure of every event kind (``elastic-mocap landmarks --plot``; docs/design.md section 6, "Events").
 
 Three panels over the clip's time: the knee signal with the knee crossings of both sides (kept and rejected),
-the feet's heights with the lift peaks, and the heading rate and the speed with turns, starts and stops.
+the feet's heights with the lift peaks and the jumps (mid-flight, at the flight's height), and the heading rate
+and the speed with turns, starts and stops.
 """
 
 from __future__ import annotations
@@ -51,6 +52,9 @@ def plot_events(events: ClipEvents, path: str | Path, title: str | None = None) 
     ax2.axhline(float(events.options.get("lift_leg", 0.2)), color="0.5", ls="--", lw=0.8, label="lift threshold")
     for e in events.of_kind("lift"):
         ax2.plot([e.time_s], [e.features["amplitude"]], "v", color=_COLOURS[e.side], ms=8)
+    for k, e in enumerate(events.of_kind("jump")):
+        ax2.axvline(e.time_s, color="tab:red", ls=":", lw=1.2)
+        ax2.plot([e.time_s], [e.features["height"]], "^", color="tab:red", ms=8, label="jump" if k == 0 else None)
     ax2.set_ylabel("leg lengths")
     ax2.legend(loc="upper right", fontsize=7)
     ax3.plot(t, events.heading_rate_deg_s, color="tab:orange", lw=1.0, label="heading rate (deg/s)")

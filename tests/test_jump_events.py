@@ -1,0 +1,82 @@
+"""Jump events (pipeline.landmarks.events, kind ``jump``; issue #16): the generator's two-footed jump
+(``synth --jump-step``) is one jump at mid-flight and no knee crossing, and jumps pair across clips whose jumps come
+at different steps (pipeline.landmarks.correspondence through pipeline.run's matched landmarks)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from test_cli import cli
+
+from pipeline.bvh import read_bvh
+from pipeline.config import Config
+from pipeline.landmarks.correspondence import CorrespondenceOptions, pair_cost
+from pipeline.landmarks.events import EVENT_KINDS, Event, detect_events
+from pipeline.run import prepare_pair
+from pipeline.synth import GaitParams, generate
+
+
+def _mid_flight(truth: dict) -> float:
+    return 0.5 * (truth["jump"]["takeoff_frame"] + truth["jump"]["landing_frame"])
+
+
+@pytest.mark.parametrize(("fps", "step"), [(30.0, 2), (30.0, 4), (120.0, 3)])
+def test_a_two_footed_jump_is_one_jump_event_at_mid_flight_and_no_knee_crossing(fps, step):
+    motion, truth = generate(GaitParams(n_steps=7, jump_step=step, fps=fps))
+    ev = detect_events(motion)
+    (jump,) = ev.of_kind("jump")
+    assert abs(jump.frame - _mid_flight(truth)) <= 1.0
+    assert jump.side is None
+    assert jump.features["height"] > 0.3  # 30 cm over a leg of about 0.9 m
+    assert 0 < jump.features["duration"] <= truth["jump"]["landing_s"] - truth["jump"]["takeoff_s"]
+    a, b = truth["jump"]["span_frame"]
+    assert not [e for e in ev.of_kind("knee") if a <= e.frame <= b]
+    assert not [e for e in ev.of_kind("lift") if a <= e.frame <= b]  # the flight is the jump, not a clearance
+    assert len(ev.of_kind("knee")) == 7
+
+
+def test_walks_without_a_jump_have_none():
+    for prm in (GaitParams(n_steps=6, fps=30.0), GaitParams(n_steps=6, obstacle_step=3, fps=30.0),
+                GaitParams(n_steps=6, spot_turn_step=3, fps=30.0)):
+        assert detect_events(generate(prm)[0]).of_kind("jump") == []
+
+
+def test_the_landmarks_command_shows_the_jump(tmp_path):
+    clip = tmp_path / "j.bvh"
+    cli("synth", clip, "--steps", "6", "--jump-step", "3", "--fps", "30")
+    truth = json.loads((tmp_path / "j.bvh.json").read_text())
+    png = tmp_path / "ev.png"
+    out = json.loads(cli("landmarks", "--json", "--plot", png, clip).stdout)
+    assert out["events"]["counts"]["jump"] == 1 and set(out["events"]["counts"]) == set(EVENT_KINDS)
+    (jump,) = [e for e in out["events"]["events"] if e["kind"] == "jump"]
+    assert abs(jump["frame"] - _mid_flight(truth)) <= 1.0 and set(jump["features"]) == {"duration", "height"}
+    assert png.read_bytes().startswith(b"\x89PNG")
+    assert read_bvh(clip).n_frames == truth["n_frames"]
+
+
+def test_a_jump_pairs_only_with_a_jump():
+    jump = Event("jump", 10.0, 1.0, None, {"duration": 0.2, "height": 0.3})
+    lift = Event("lift", 10.0, 1.0, None, {"amplitude": 0.3, "duration": 0.2})
+    opts = CorrespondenceOptions()
+    assert "jump" in opts.kinds and "jump" in opts.landmark_kinds
+    assert pair_cost(jump, lift, 1.0, opts) == np.inf
+    assert pair_cost(jump, jump, 1.0, opts) == 0.0
+    higher = Event("jump", 10.0, 1.0, None, {"duration": 0.2, "height": 0.6})
+    assert pair_cost(jump, higher, 1.0, opts) > 0.2  # the feature term: log(2)^2 / 2
+
+
+def test_jumps_at_different_steps_pair_across_two_clips():
+    a, ta = generate(GaitParams(n_steps=8, jump_step=3, fps=30.0))
+    b, tb = generate(GaitParams(n_steps=10, jump_step=5, fps=30.0))
+    *_, ca, cb, la, lb, record = prepare_pair(a, b, Config())
+    pairs = record["correspondence"]["pairs"]
+    jumps = [p for p in pairs if p["a"]["kind"] == "jump"]
+    assert len(jumps) == 1
+    (pair,) = jumps
+    assert pair["b"]["kind"] == "jump"
+    assert abs(pair["a"]["frame"] + ca.first_frame - _mid_flight(ta)) <= 1.0
+    assert abs(pair["b"]["frame"] + cb.first_frame - _mid_flight(tb)) <= 1.0
+    # The jump pair is a landmark of the energy.
+    assert np.any(np.isclose(la, pair["a"]["frame"])) and np.any(np.isclose(lb, pair["b"]["frame"]))

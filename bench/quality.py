@@ -3,10 +3,14 @@
     python bench/quality.py            all five pairs, four methods, the landmark-weight sweep, unroll variants
     python bench/quality.py --quick    one pair, fewer settings (used by the test suite)
     python bench/quality.py --spans partial    only the given spans (whole, cropped, partial; see "Spans")
+    python bench/quality.py --events-only      only the whole-clip events section
 
 The last section (:func:`whole_clip_events`, issue #16) matches whole clips with every event (``select:
-matched``): residual per event kind for uniform, DTW and the configurations of :data:`EVENT_CONFIGS`, events
-matched and unmatched, and the added cost of events and correspondence.
+matched``): residual per event kind for uniform, DTW and the configurations of :data:`EVENT_CONFIGS` (the paper's
+first:3, fixed and free ends, ``match.turn_weight`` 0 / 0.5 / 1 / 2, ``match.space: positions``, the knee
+signal), on the Bandai whole takes and the generator's obstacle, turn, turn-on-the-spot and jump pairs
+(:data:`SYNTH_PAIRS`), pooled per set; events matched and unmatched; and the added cost of events and
+correspondence as a share of a retime.
 
 Pairs (clip B retimed onto reference A, same dataset): B = ``walk_normal_001`` onto A = dataset-1 ``walk_tired_001``,
 ``walk_old_001``; dataset-2 ``walk_elderly_001``, ``walk_exhausted_001``, ``walk_youthful_001``.
@@ -305,6 +309,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="one pair, fewer settings (for the test suite)")
     ap.add_argument("--spans", default=",".join(SPANS), help=f"comma-separated subset of {','.join(SPANS)}")
+    ap.add_argument("--events-only", action="store_true", help="only the whole-clip events section (issue #16)")
     args = ap.parse_args(argv)
     spans = tuple(s for s in args.spans.split(",") if s)
     if not spans or any(s not in CROPS for s in spans):
@@ -322,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = {}
     t_all = time.perf_counter()
     with threadpool_limits(1):
-        for span in spans:
+        for span in () if args.events_only else spans:
             for label, over in variants:
                 cfg = load_config(None, {"landmarks": {"select": f"first:{K}"}, **over})
                 rows = []
@@ -336,8 +341,9 @@ def main(argv: list[str] | None = None) -> int:
                     sweep(rows[0][0], cfg, weights)
                     if not args.quick:
                         knee_sweep(span, cfg, clips, KNEE_SWEEP)
-    print("\nsummary: elastic-landmarks closest on every pair? (closer than uniform and dtw; worst = its largest "
-          "mean |error| over the pairs; a win with errors above half a gait cycle is a win between wrong cycles)")
+    if summary:
+        print("\nsummary: elastic-landmarks closest on every pair? (closer than uniform and dtw; worst = its largest "
+              "mean |error| over the pairs; a win with errors above half a gait cycle is a win between wrong cycles)")
     for label, verdict in summary.items():
         bad = [k for k, v in verdict.items() if not v[0]]
         worst = max(v[1] for v in verdict.values())
@@ -345,63 +351,132 @@ def main(argv: list[str] | None = None) -> int:
         note = f"worst {worst:.0f} ms" + (f", {off} pair(s) over half a cycle" if off else "")
         print(f"  {label:38s} {'YES' if not bad else 'no (' + ', '.join(bad) + ')'}  [{note}]")
     with threadpool_limits(1):
-        whole_clip_events(pairs, clips, repeats=1 if args.quick else 3)
+        whole_clip_events(pairs, clips, repeats=1 if args.quick else 3, quick=args.quick)
     print(f"total {time.perf_counter() - t_all:.1f} s")
     return 0
 
 
-#: Configurations of the whole-clip event section: (label, config overrides).
+#: Configurations of the whole-clip event section: (label, config overrides). ``turn x0`` is the default.
 EVENT_CONFIGS = (
     ("first:3, fixed ends (paper)", {"landmarks": {"select": "first:3"}, "match": {"ends": "fixed"}}),
     ("matched, fixed ends", {"match": {"ends": "fixed"}}),
     ("matched, free ends (default)", {}),
-    ("matched, free, turn x1", {"match": {"turn_weight": 1.0}}),
-    ("matched, free, knee signal x30", {"match": {"knee_signal_weight": KNEE_SIGNAL_WEIGHT}}),
+    ("turn x0.5", {"match": {"turn_weight": 0.5}}),
+    ("turn x1", {"match": {"turn_weight": 1.0}}),
+    ("turn x2", {"match": {"turn_weight": 2.0}}),
+    ("space positions", {"match": {"space": "positions"}}),
+    ("space positions, turn x1", {"match": {"space": "positions", "turn_weight": 1.0}}),
+    ("knee signal x30", {"match": {"knee_signal_weight": KNEE_SIGNAL_WEIGHT}}),
 )
+#: The matched channels of the data term alone (``landmark_weight: 0``, fixed ends): with landmarks every matched
+#: event is pinned and all configurations score about 0 at the pairs, so whether a channel helps the warp place
+#: events shows where the landmarks do not pull.
+CHANNELS = (("angles", {}), ("angles, turn x0.5", {"turn_weight": 0.5}), ("angles, turn x1", {"turn_weight": 1.0}),
+            ("angles, turn x2", {"turn_weight": 2.0}), ("positions", {"space": "positions"}),
+            ("positions, turn x1", {"space": "positions", "turn_weight": 1.0}))
+EVENT_CONFIGS = EVENT_CONFIGS + tuple(
+    (f"data term: {name}", {"match": {"landmark_weight": 0.0, "ends": "fixed", **over}}) for name, over in CHANNELS)
+#: The quick run's subset (the test suite): the default, a turn weight, the positions space, two data terms.
+QUICK_EVENT_CONFIGS = ("matched, free ends (default)", "turn x1", "space positions", "data term: angles",
+                       "data term: positions")
+#: The generator's pairs of the section (issue #16): the same event at another step of a longer walk.
+SYNTH_PAIRS = (
+    ("obstacle 3/8 vs 5/10", {"obstacle_step": 3}, {"obstacle_step": 5}),
+    ("turn 90 deg 3/8 vs 5/10", {"turn_step": 3, "turn_deg": 90.0}, {"turn_step": 5, "turn_deg": 90.0}),
+    ("turn on the spot 3/8 vs 5/10", {"spot_turn_step": 3}, {"spot_turn_step": 5}),
+    ("jump 3/8 vs 5/10", {"jump_step": 3}, {"jump_step": 5}),
+)
+DEFAULT_LABEL = "matched, free ends (default)"
+SCORED_KINDS = ("knee", "lift", "jump", "turn")
 
 
-def whole_clip_events(pairs, clips: dict, repeats: int = 3) -> None:
+def synth_pair(over_a: dict, over_b: dict):
+    """Clips A (8 steps) and B (10 steps) of the generator at 30 fps with the given parameters."""
+    from pipeline.synth import GaitParams, generate
+
+    a, _ = generate(GaitParams(n_steps=8, fps=30.0, **over_a))
+    b, _ = generate(GaitParams(n_steps=10, fps=30.0, **over_b))
+    return a, b
+
+
+def event_residuals(name: str, a, b, configs) -> dict:
+    """One pair of the whole-clip section: per method (uniform, DTW, each configuration) the absolute residual
+    (ms of B) per event kind at the default correspondence's pairs, and each configuration's matched / unmatched
+    counts; prints the pair's rows and returns ``{label: {kind: errors}}``."""
+    from pipeline.run import retime_job
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        runs = {label: retime_job(a, b, load_config(None, over)) for label, over in configs}
+    ref = runs[DEFAULT_LABEL].record["landmarks"]
+    pairs_ev = ref["correspondence"]["pairs"]
+    kinds = [k for k in SCORED_KINDS if any(p["a"]["kind"] == k for p in pairs_ev)]
+    print(f"{name}: events A {ref['events'][0]}, B {ref['events'][1]} (clock: {ref['correspondence']['clock']})")
+    cfg = Config()
+    ca, cb = unroll_pair(a, b, unroll_options(cfg))
+    d = dtw_warp(ca.matching_values, cb.matching_values, ca.frame_time_s, cb.frame_time_s)
+    # Each method's B frame for A's frames of the pairs (whole clips' frames).
+    warps = {
+        "uniform": lambda fa, na=a.n_frames, nb=b.n_frames: fa * (nb - 1) / (na - 1),
+        "dtw": lambda fa, w=d.warp_frames, f0=ca.first_frame, g0=cb.first_frame:
+            np.interp(fa - f0, np.arange(w.size), w) + g0,
+    }
+    counts = {}
+    for label, res in runs.items():
+        a0, b0 = res.record["span"]["a_frames"][0], res.record["span"]["b_frames"][0]
+        warps[label] = lambda fa, m=res.match, a0=a0, b0=b0: m.warp_frames(np.asarray(fa) - a0) + b0
+        lm = res.record["landmarks"]
+        counts[label] = (f"matched {lm['matched']}, unmatched {lm['unmatched'][0]}/{lm['unmatched'][1]}"
+                         if "unmatched" in lm else f"{len(lm['a_frames'])} landmarks")
+    out: dict = {}
+    for label, warp in warps.items():
+        cells = []
+        out[label] = {}
+        for kind in kinds:
+            fa = np.array([p["a"]["frame"] for p in pairs_ev if p["a"]["kind"] == kind])
+            fb = np.array([p["b"]["frame"] for p in pairs_ev if p["a"]["kind"] == kind])
+            # The pairs' frames are curve frames: the whole clips' frames are those plus the dropped T-pose.
+            fa, fb = fa + ca.first_frame, fb + cb.first_frame
+            err = np.abs(warp(fa) - fb) * b.frame_time_s * 1e3
+            out[label][kind] = err
+            cells.append(f"{kind} ({fa.size}) {np.median(err):6.1f} / {err.max():6.1f}")
+        print(f"  {label:32s} " + " | ".join(cells) + (f" | {counts[label]}" if label in counts else ""))
+    return out
+
+
+def print_pooled(title: str, results: list[dict]) -> None:
+    """Residuals pooled over pairs: median / max per kind and method."""
+    if not results:
+        return
+    print(f"  pooled over {title} (ms of B, median / max per kind):")
+    for label in results[0]:
+        cells = []
+        for kind in SCORED_KINDS:
+            errs = [r[label][kind] for r in results if kind in r.get(label, {})]
+            if errs:
+                e = np.concatenate(errs)
+                cells.append(f"{kind} ({e.size}) {np.median(e):6.1f} / {e.max():6.1f}")
+        print(f"    {label:32s} " + " | ".join(cells))
+
+
+def whole_clip_events(pairs, clips: dict, repeats: int = 3, quick: bool = False) -> None:
     """Whole clips, every matched event (issue #16): residual in ms of B per event kind (median / max) for a
     uniform stretch, DTW and each configuration of :data:`EVENT_CONFIGS`, at the pairs of the default
     correspondence (``select: matched``, free ends: the reference; the other methods are measured at the same
-    pairs); events matched / unmatched; and the added cost of events and correspondence (the landmark stage of
+    pairs), on the Bandai whole takes and the generator's pairs of :data:`SYNTH_PAIRS`; events matched /
+    unmatched per configuration; and the added cost of events and correspondence (the landmark stage of
     ``matched`` minus that of ``first:3``) against the whole retime (median of ``repeats`` runs)."""
     from pipeline.run import retime_job
 
+    configs = [c for c in EVENT_CONFIGS if not quick or c[0] in QUICK_EVENT_CONFIGS]
     print("\n== matched events, whole clips (issue #16): residual at the default correspondence's pairs, ms of B "
           "(median / max per kind) ==")
     cost_share = []
+    bandai = []
     for ds, st in pairs:
         path_a, path_b = pair_paths(ds, st)
         a, b = clips.get(path_a) or load_clip(path_a, Config()), clips.get(path_b) or load_clip(path_b, Config())
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            runs = {label: retime_job(a, b, load_config(None, over)) for label, over in EVENT_CONFIGS}
-        ref = runs["matched, free ends (default)"].record["landmarks"]
-        pairs_ev = ref["correspondence"]["pairs"]
-        kinds = sorted({p["a"]["kind"] for p in pairs_ev if p["a"]["kind"] in ("knee", "lift", "turn")})
-        print(f"{ds} normal->{st}: events A {ref['events'][0]}, B {ref['events'][1]}; matched {ref['matched']}, "
-              f"unmatched A {ref['unmatched'][0]} B {ref['unmatched'][1]} (clock: {ref['correspondence']['clock']})")
-        cfg = Config()
-        ca, cb = unroll_pair(a, b, unroll_options(cfg))
-        d = dtw_warp(ca.matching_values, cb.matching_values, ca.frame_time_s, cb.frame_time_s)
-        # Each method's B frame for A's frames of the pairs (whole clips' frames).
-        warps = {
-            "uniform": lambda fa, na=a.n_frames, nb=b.n_frames: fa * (nb - 1) / (na - 1),
-            "dtw": lambda fa, w=d.warp_frames, f0=ca.first_frame, g0=cb.first_frame:
-                np.interp(fa - f0, np.arange(w.size), w) + g0,
-        }
-        for label, res in runs.items():
-            a0, b0 = res.record["span"]["a_frames"][0], res.record["span"]["b_frames"][0]
-            warps[label] = lambda fa, m=res.match, a0=a0, b0=b0: m.warp_frames(np.asarray(fa) - a0) + b0
-        for label, warp in warps.items():
-            cells = []
-            for kind in kinds:
-                fa = np.array([p["a"]["frame"] for p in pairs_ev if p["a"]["kind"] == kind])
-                fb = np.array([p["b"]["frame"] for p in pairs_ev if p["a"]["kind"] == kind])
-                err = np.abs(warp(fa) - fb) * b.frame_time_s * 1e3
-                cells.append(f"{kind} ({fa.size}) {np.median(err):6.1f} / {err.max():6.1f}")
-            print(f"  {label:32s} " + " | ".join(cells))
+        bandai.append(event_residuals(f"{ds} normal->{st}", a, b, configs))
         times = {"matched": [], "first:3": []}
         for _ in range(repeats):
             with warnings.catch_warnings():
@@ -414,6 +489,12 @@ def whole_clip_events(pairs, clips: dict, repeats: int = 3) -> None:
         cost_share.append((lm - lm3) / total)
         print(f"  cost: landmark stage {lm * 1e3:.1f} ms (matched) vs {lm3 * 1e3:.1f} ms (first:3); retime "
               f"{total * 1e3:.0f} ms: events and correspondence add {100 * cost_share[-1]:.1f} %")
+    print_pooled(f"{len(bandai)} Bandai pair(s)", bandai)
+    synth = []
+    for name, over_a, over_b in SYNTH_PAIRS[:1] if quick else SYNTH_PAIRS:
+        a, b = synth_pair(over_a, over_b)
+        synth.append(event_residuals(f"generator {name}", a, b, configs))
+    print_pooled(f"{len(synth)} generator pair(s)", synth)
     print(f"events and correspondence: median {100 * float(np.median(cost_share)):.1f} % of a retime "
           f"(target under 10 %)")
 

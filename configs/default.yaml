@@ -43,6 +43,8 @@ match:
   max_speed_ratio: 2.5        # the sidecar records the warp's slope range; warn when B plays faster than this
                               # (or slower than 1 / this) for longer than 0.25 s while B moves
   turn_weight: 0.0            # > 0: the heading rate (radians per second times this) joins the matched curves
+  space: angles               # angles (the joint-angle curve) | positions (joint positions in the walker's own
+                              # frame: root-relative, heading removed, in leg lengths; registration curves)
   dp:
     stencil: 6                # M: moves (a, b) coprime, 1 <= a, b <= M (6: 23 moves, 7: 35, 10: 63)
     band: auto                # auto (banded coarse-to-fine above 4e6 cells) | full | an integer band half-width

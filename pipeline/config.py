@@ -84,6 +84,8 @@ class MatchConfig(_Section):
         "free", description="free: retime cuts B's (or A's) material beyond the matched events; fixed: whole clips")
     max_speed_ratio: float = Field(2.5, gt=1, description="warn when B plays faster than this, or slower than 1/it")
     turn_weight: float = Field(0.0, ge=0, description="0: off; else the heading rate joins the matched curves")
+    space: Literal["angles", "positions"] = Field(
+        "angles", description="the matched curve: joint angles, or joint positions in the walker's own frame")
     dp: DPConfig = Field(default_factory=DPConfig)
     refine: RefineConfig = Field(default_factory=RefineConfig)
 

@@ -36,6 +36,7 @@ from pipeline.landmarks.selection import select_landmarks
 from pipeline.match import MatchResult, free_end_span, match_curves, moving_frames, speed_report
 from pipeline.metrics import contact_qualities, guess_unit
 from pipeline.motion import Motion
+from pipeline.position_curves import with_position_space
 from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
 from pipeline.safe_paths import check_outputs
 from pipeline.unroll.curve import JointCurve, UnrollOptions
@@ -249,6 +250,7 @@ def landmark_stage(
         detected = events[0].knees, events[1].knees
     else:
         detected = detect_pair(a, b, cfg, kinematics)
+    ca, cb = with_position_space(a, b, ca, cb, cfg.match.space, kinematics, lm.left_knee, lm.right_knee)
     ca, cb = with_knee_signal(a, b, ca, cb, cfg, detected)
     ca, cb = with_turn_rate(ca, cb, cfg, events)
     la, lb, record = pair_landmarks(a, b, ca, cb, cfg, detected, events)

@@ -170,10 +170,16 @@ def _leg_joints(motion: Motion):
     return _LEGS[key]
 
 
-def _interp_at(x: np.ndarray, t: float) -> float:
-    i = int(np.clip(np.floor(t), 0, x.size - 2))
-    u = t - i
-    return float((1 - u) * x[i] + u * x[i + 1])
+def _leg_names(motion: Motion, legs) -> dict[str, str]:
+    """The found leg joints as :func:`pipeline.body.find_leg_joints` overrides, so that the contacts' detection
+    skips the name search (every role it finds, and the neck)."""
+    names = motion.skeleton.names
+    out = {"neck": names[legs.neck]}
+    for role in ("hip", "knee", "ankle", "toe"):
+        for side, j in getattr(legs, role).items():
+            if j is not None:
+                out[f"{side}_{role}"] = names[j]
+    return out
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -321,7 +327,7 @@ def detect_events(motion: Motion, options: LandmarkOptions | None = None, event_
         above = heights - np.percentile(heights, 2.0, axis=0)[None, :]
         foot_h[:, c] = np.max(above, axis=1) / leg
         foot_low[:, c] = np.min(above, axis=1) / leg
-    contacts = detect_contacts(m, lopts.up_axis, positions=pos)
+    contacts = detect_contacts(m, lopts.up_axis, positions=pos, joints=_leg_names(m, legs))
     planted = np.column_stack([contacts.planted["left"], contacts.planted["right"]])
     f = knees.f[first:]
     speed = knees.speed[first:]

@@ -83,9 +83,14 @@ class MatchConfig(_Section):
     ends: Literal["fixed", "free"] = Field(
         "free", description="free: retime cuts B's (or A's) material beyond the matched events; fixed: whole clips")
     max_speed_ratio: float = Field(2.5, gt=1, description="warn when B plays faster than this, or slower than 1/it")
-    turn_weight: float = Field(0.0, ge=0, description="0: off; else the heading rate joins the matched curves")
-    space: Literal["angles", "positions"] = Field(
-        "angles", description="the matched curve: joint angles, or joint positions in the walker's own frame")
+    turn_weight: float = Field(0.0, ge=0, description=(
+        "0: off; else the heading rate joins the matched curves. Measured (bench/quality.py, data term alone, "
+        "Bandai knee crossings, median/max ms): 0: 39/2366, 0.5: 38/2372, 1: 28/2234, 2: 48/3751; with matched "
+        "landmarks all pin every pair; no clear gain, so 0"))
+    space: Literal["angles", "positions"] = Field("angles", description=(
+        "the matched curve: joint angles, or joint positions in the walker's own frame (root-relative, heading "
+        "removed, leg lengths). Measured (bench/quality.py, data term alone, Bandai knee crossings, median/max "
+        "ms): angles 39/2366, positions 212/3795; generator turns 1.3/2.4 both; so angles"))
     dp: DPConfig = Field(default_factory=DPConfig)
     refine: RefineConfig = Field(default_factory=RefineConfig)
 

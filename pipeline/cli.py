@@ -179,11 +179,13 @@ def curves(out_dir: Path, resolution: str) -> None:
 @click.option("--end", "end_s", type=float, default=None, help="Crop the output: end, seconds on A's timeline.")
 @click.option("--contacts", "contacts_mode", type=click.Choice(["off", "preserve"]), default="off", show_default=True,
               help="preserve: pin B's planted feet in the retimed output by leg IK (slerped frames can slide).")
+@click.option("--view", "view_page", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write an HTML page (.html) that plays A, B and the result with the warp.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
 @config_option
 @user_errors
 def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp_out: Path | None,
-           start_s: float | None, end_s: float | None, contacts_mode: str, quiet: bool,
+           start_s: float | None, end_s: float | None, contacts_mode: str, view_page: Path | None, quiet: bool,
            config_path: Path | None) -> None:
     """Retime CLIP (B) so that its steps land where the reference's (A) steps land, at A's frame rate.
 
@@ -195,6 +197,7 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
       elastic-mocap retime --reference walk_a.bvh walk_b.bvh -o b_on_a.bvh
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --usd out.usda --warp-out warp.csv
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --start 1.0 --end 4.5 --config configs/retime.yaml
+      elastic-mocap retime -r a.bvh b.bvh -o out.bvh --view out.html
     """
     from pipeline.run import check_job_outputs, retime_job, write_outputs
 
@@ -203,10 +206,19 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
     usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if cfg.export.usd else None)
     inputs = [reference, clip, config_path]
     check_job_outputs(output, inputs, usd_path=usd_path, warp_path=warp_out)
+    if view_page is not None:
+        from pipeline.viz.player.page import check_page_output
+
+        check_page_output(view_page, inputs, "--view", others=[output, output.with_name(output.name + ".json"),
+                                                               usd_path, warp_out])
     res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
                      progress=progress_printer(quiet), usd_format=usd_format_of(usd_out), contacts=contacts_mode)
     for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs):
         click.echo(str(p))
+    if view_page is not None:
+        from pipeline.viz.player.scenes import write_pair_page
+
+        click.echo(str(write_pair_page(view_page, "retime", reference, clip, res, cfg, inputs)))
     m = res.record["match"]
     if m["residual_frames"]:
         worst = max(abs(x) for x in m["residual_ms"])
@@ -233,17 +245,20 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Output BVH.")
 @click.option("--usd", "usd_out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write USD here.")
+@click.option("--view", "view_page", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write an HTML page (.html) that plays A, B and the blend with the warp.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
 @config_option
 @user_errors
 def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, output: Path, usd_out: Path | None,
-          quiet: bool, config_path: Path | None) -> None:
+          view_page: Path | None, quiet: bool, config_path: Path | None) -> None:
     """Blend two clips into a new motion at weight TAU along the elastic geodesic (A's skeleton and rate).
 
     \b
     Examples:
       elastic-mocap blend walk.bvh tired_walk.bvh --tau 0.5 -o half_tired.bvh
       elastic-mocap blend a.bvh b.bvh --tau 0.3 --method elastic -o out.bvh --usd out.usda
+      elastic-mocap blend a.bvh b.bvh --tau 0.5 -o mid.bvh --view mid.html
     """
     from pipeline.run import blend_job, check_job_outputs, write_outputs
 
@@ -252,10 +267,19 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
     usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if cfg.export.usd else None)
     inputs = [clip_a, clip_b, config_path]
     check_job_outputs(output, inputs, usd_path=usd_path)
+    if view_page is not None:
+        from pipeline.viz.player.page import check_page_output
+
+        check_page_output(view_page, inputs, "--view", others=[output, output.with_name(output.name + ".json"),
+                                                               usd_path])
     res = blend_job(clip_a, clip_b, cfg, tau=tau, method=method, usd=usd_out is not None or None,
                     progress=progress_printer(quiet), usd_format=usd_format_of(usd_out))
     for p in write_outputs(res, output, usd_path=usd_path, inputs=inputs):
         click.echo(str(p))
+    if view_page is not None:
+        from pipeline.viz.player.scenes import write_pair_page
+
+        click.echo(str(write_pair_page(view_page, "blend", clip_a, clip_b, res, cfg, inputs)))
 
 
 @main.command(context_settings=CONTEXT)
@@ -485,7 +509,9 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
 
 
 # Commands that live in modules of their own (``pipeline/cli_*.py``), registered here.
-for _command in ():
+from pipeline.cli_view import view  # noqa: E402
+
+for _command in (view,):
     main.add_command(_command)
 
 

@@ -125,6 +125,7 @@ def compare_outputs(out_dir: str | Path, taus: tuple[float, ...] = TAUS, methods
     outs += [(out_dir / "table.txt", None, "the table"), (out_dir / "metrics.json", None, "the metrics")]
     if figures:
         outs += [(out_dir / n, None, "the figure") for n in FIGURE_NAMES]
+        outs.append((out_dir / "index.html", (".html",), "the page"))
     return outs
 
 
@@ -214,6 +215,12 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
     if figures:
         say("figures")
         written += _figures(out_dir, a_t, b_t, mid, matches, rows, cfg)
+        from pipeline.viz.player.scenes import write_compare_page
+
+        written.append(write_compare_page(
+            out_dir, a_t, b_t, cfg, inputs=[*clip_paths, *inputs], matches=matches, rows=rows, input_rows=input_rows,
+            stems=[(m, t, f"{m}_tau{tau_label(t)}") for m in methods for t in taus], lm_record=lm_record,
+            columns=TABLE_METRICS, meters_per_unit=mpu))
     return written
 
 

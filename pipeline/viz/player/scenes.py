@@ -1,0 +1,222 @@
+"""The data of each kind of player page (issue #18): ``view`` (clips side by side), ``retime --view`` (A, B and B
+retimed, with the warp), ``blend --view`` (A, B and the blend, with the warp) and ``compare``'s ``index.html``
+(A, B, every method and tau, the warps and the metrics table).
+
+A scene is a JSON-ready dict: ``title``, ``kind``, ``clips`` (:func:`pipeline.viz.player.clip_data.clip_data`),
+``warps`` (``t_a``, ``t_b``: B's time shown at A's time, seconds of the clips' files; ``pairs``: the matched
+landmarks), ``metrics`` (compare's table) and ``current`` (the clip the page opens on, for compare).
+
+The strips' markers of A and B are the events the job's detection finds, with the job's landmarks (the
+sidecar's ``landmarks`` record) marked as used; the sidecar counts them the same way: ``found`` events plus
+``rejected`` crossings per clip. A result's markers are the events detected on the result itself, beside the
+landmark times it was meant to meet (``targets_s``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.bvh import read_bvh
+from pipeline.config import Config
+from pipeline.landmarks.knee_crossings import LandmarkOptions
+from pipeline.motion import Motion
+from pipeline.viz.player.clip_data import clip_data, landmark_marks
+
+__all__ = ["blend_scene", "compare_scene", "match_warp", "retime_scene", "view_scene", "write_compare_page", "write_pair_page"]
+
+
+def _mode(cfg: Config) -> str | None:
+    lm = cfg.landmarks
+    if lm.source == "none":
+        return None
+    if lm.source == "manual":
+        return "manual"
+    return "events" if lm.select == "matched" else "knees"
+
+
+def _marks(motion: Motion, cfg: Config, mode: str | None, landmark_frames=(), first_frame: int | None = None):
+    if mode is None:
+        return []
+    if mode == "manual":  # hand-given landmarks: nothing detected, every landmark used
+        dt = motion.frame_time_s
+        ff = first_frame or 0
+        return [{"t": (f + ff) * dt, "kind": "manual", "side": None, "state": "landmark", "n": i + 1,
+                 "why": "manual landmark"} for i, f in enumerate(landmark_frames)]
+    options = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll)
+    return landmark_marks(motion, options, landmark_frames, first_frame, mode=mode)
+
+
+def _result_marks(motion: Motion, cfg: Config) -> list[dict]:
+    mode = _mode(cfg)
+    return _marks(motion, cfg, "events" if mode in ("events", "manual") else mode)
+
+
+def _sidecar(path: Path) -> dict | None:
+    side = path.with_name(path.name + ".json")
+    try:
+        return json.loads(side.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _letter(i: int) -> str:
+    return chr(ord("A") + i) if i < 26 else f"C{i + 1}"
+
+
+def view_scene(paths: Sequence[str | Path], cfg: Config | None = None, motions: Sequence[Motion] | None = None
+               ) -> dict:
+    """Clips side by side (``elastic-mocap view``): each with its detected events and contacts; a clip written
+    by ``retime`` or ``blend`` (its ``.bvh.json`` sidecar beside it) is labelled with its method and tau."""
+    cfg = cfg or Config()
+    up = cfg.landmarks.up_axis
+    clips = []
+    for i, path in enumerate(paths):
+        path = Path(path)
+        m = motions[i] if motions is not None else read_bvh(path)
+        meta = _sidecar(path) or {}
+        label = f"{_letter(i)}: {path.name}"
+        if meta.get("kind") == "blend":
+            label += f" ({meta.get('method')}, tau {meta.get('tau'):g})"
+        elif meta.get("kind") == "retime":
+            label += " (retimed)"
+        clips.append(clip_data(m, name=_letter(i), label=label, up_axis=up,
+                               meters_per_unit=cfg.export.meters_per_unit, marks=_result_marks(m, cfg),
+                               method=meta.get("method"), tau=meta.get("tau")))
+    return {"title": "elastic-mocap: " + ", ".join(Path(p).name for p in paths), "kind": "view", "clips": clips,
+            "warps": [], "metrics": None, "current": None}
+
+
+def _pair_inputs(a: Motion, b: Motion, cfg: Config, record: dict, mpu: float | None) -> list[dict]:
+    lm = record.get("landmarks") or {}
+    ff = record.get("first_frame") or {}
+    mode = _mode(cfg)
+    up = cfg.landmarks.up_axis
+    out = []
+    for name, m, key, who in (("A", a, "a_frames", "a"), ("B", b, "b_frames", "b")):
+        marks = _marks(m, cfg, mode, lm.get(key) or (), ff.get(who))
+        out.append(clip_data(m, name=name, label=f"{name}: {Path(str(m.source)).name}", up_axis=up,
+                             meters_per_unit=mpu, marks=marks))
+    return out
+
+
+def match_warp(match, first_a: int = 0, first_b: int = 0, method: str = "elastic-landmarks") -> dict:
+    """A :class:`pipeline.match.MatchResult`'s warp sampled at A's frames, in seconds of the clips' files."""
+    fa = np.arange(match.n_frames_a, dtype=np.float64)
+    fb = match.warp_frames(fa)
+    dta, dtb = match.frame_time_a_s, match.frame_time_b_s
+    pairs = [[(float(x) * (match.n_frames_a - 1) + first_a) * dta, (float(y) * (match.n_frames_b - 1) + first_b) * dtb]
+             for x, y in zip(match.theta_a, match.theta_b, strict=True)]
+    return {"method": method, "t_a": [round(float(x), 6) for x in (fa + first_a) * dta],
+            "t_b": [round(float(y), 6) for y in (fb + first_b) * dtb], "pairs": pairs,
+            "duration_a_s": (match.n_frames_a - 1 + first_a) * dta,
+            "duration_b_s": (match.n_frames_b - 1 + first_b) * dtb}
+
+
+def retime_scene(a: Motion, b: Motion, result, cfg: Config | None = None) -> dict:
+    """A, B and B retimed onto A's timeline (``result``: :func:`pipeline.run.retime_job`'s output), with the warp.
+
+    The result starts on the shared timeline where its first frame sits on A's (a free end or ``--start`` crops
+    it); its targets are A's landmark times."""
+    cfg = cfg or Config()
+    rec = result.record
+    clips = _pair_inputs(a, b, cfg, rec, result.meters_per_unit)
+    table = result.warp_table
+    t0 = float(table["a_time_s"][0])
+    ffa = (rec.get("first_frame") or {}).get("a", 0)
+    lm = rec.get("landmarks") or {}
+    targets = [(f + ffa) * a.frame_time_s - t0 for f in lm.get("a_frames") or ()]
+    out = result.motion
+    clips.append(clip_data(out, name="B on A", label="B retimed onto A", up_axis=cfg.landmarks.up_axis,
+                           meters_per_unit=result.meters_per_unit, role="result", t0_s=t0,
+                           marks=_result_marks(out, cfg), targets_s=[t for t in targets if t >= -1e-9],
+                           method="retime"))
+    ffb = (rec.get("first_frame") or {}).get("b", 0)
+    warp = {"method": "elastic-landmarks", "t_a": table["a_time_s"], "t_b": table["b_time_s"],
+            "pairs": [[(x + ffa) * a.frame_time_s, (y + ffb) * b.frame_time_s]
+                      for x, y in zip(lm.get("a_frames") or (), lm.get("b_frames") or (), strict=False)],
+            "duration_a_s": (a.n_frames - 1) * a.frame_time_s, "duration_b_s": (b.n_frames - 1) * b.frame_time_s}
+    clips[2]["warp"] = 0
+    return {"title": f"retime: {Path(str(b.source)).name} onto {Path(str(a.source)).name}", "kind": "retime",
+            "clips": clips, "warps": [warp], "metrics": None, "current": None}
+
+
+def blend_scene(a: Motion, b: Motion, result, cfg: Config | None = None) -> dict:
+    """A, B and their blend (``result``: :func:`pipeline.run.blend_job`'s output), with the warp when the method
+    has one."""
+    cfg = cfg or Config()
+    rec = result.record
+    clips = _pair_inputs(a, b, cfg, rec, result.meters_per_unit)
+    out = result.motion
+    method, tau = rec.get("method"), rec.get("tau")
+    targets = [f * out.frame_time_s for f in rec.get("landmarks_out_frames") or ()]
+    clips.append(clip_data(out, name="blend", label=f"{method}, tau {tau:g}", up_axis=cfg.landmarks.up_axis,
+                           meters_per_unit=result.meters_per_unit, role="result", marks=_result_marks(out, cfg),
+                           targets_s=targets, method=method, tau=tau))
+    warps = []
+    if result.match is not None:
+        warps.append(match_warp(result.match, method=method))
+        clips[2]["warp"] = 0
+    return {"title": f"blend: {Path(str(a.source)).name} and {Path(str(b.source)).name} at tau {tau:g}",
+            "kind": "blend", "clips": clips, "warps": warps, "metrics": None, "current": None}
+
+
+def compare_scene(out_dir: str | Path, a: Motion, b: Motion, cfg: Config, *, stems: Sequence[tuple[str, float, str]],
+                  matches: dict, rows: dict, input_rows: dict, lm_record: dict, columns: Sequence[str],
+                  meters_per_unit: float | None = None) -> dict:
+    """``compare``'s page: A and B (the clips the methods saw, a leading T-pose dropped), every result BVH
+    ``out_dir/<stem>.bvh`` as written (``stems``: ``(method, tau, stem)``), the warps of the methods that have
+    one, and the metrics table (``rows``: method -> tau -> figures; ``input_rows``: ``A``/``B`` -> figures)."""
+    out_dir = Path(out_dir)
+    clips = _pair_inputs(a, b, cfg, {"landmarks": lm_record, "first_frame": {"a": 0, "b": 0}}, meters_per_unit)
+    warps: list[dict] = []
+    warp_of: dict[str, int] = {}
+    for method, m in matches.items():
+        warp_of[method] = len(warps)
+        warps.append(match_warp(m, method=method))
+    table_rows = [{"method": name, "tau": t, "values": [vals.get(c) for c in columns], "clip": i}
+                  for i, ((name, vals), t) in enumerate(zip(input_rows.items(), (0.0, 1.0), strict=False))]
+    current = None
+    for method, tau, stem in stems:
+        path = out_dir / f"{stem}.bvh"
+        m = read_bvh(path)
+        meta = _sidecar(path) or {}
+        targets = [f * m.frame_time_s for f in meta.get("landmarks_out_frames") or ()]
+        clip = clip_data(m, name=f"{method} {tau:g}", label=f"{method}, tau {tau:g}", up_axis=cfg.landmarks.up_axis,
+                         meters_per_unit=meters_per_unit, role="result", marks=_result_marks(m, cfg),
+                         targets_s=targets, method=method, tau=tau)
+        if method in warp_of:
+            clip["warp"] = warp_of[method]
+        idx = len(clips)
+        clips.append(clip)
+        vals = rows.get(method, {}).get(tau, {})
+        table_rows.append({"method": method, "tau": tau, "values": [vals.get(c) for c in columns], "clip": idx})
+        if current is None or (method == "elastic-landmarks" and abs(tau - 0.5) < 1e-9):
+            current = idx
+    return {"title": f"compare: {Path(str(a.source)).name} and {Path(str(b.source)).name}", "kind": "compare",
+            "clips": clips, "warps": warps, "current": current,
+            "metrics": {"columns": list(columns), "rows": table_rows}}
+
+
+def write_pair_page(page: str | Path, kind: str, clip_a: str | Path, clip_b: str | Path, result, cfg: Config,
+                    inputs: Sequence[str | Path | None] = ()) -> Path:
+    """Write the page of a ``retime`` or ``blend`` job (``kind``) to ``page``: the two clips as the job read them
+    (parsed again) and its ``result``, checked and written atomically (:func:`~pipeline.viz.player.page.write_page`).
+    """
+    from pipeline.run import load_clip
+    from pipeline.viz.player.page import write_page
+
+    scene_of = {"retime": retime_scene, "blend": blend_scene}[kind]
+    a, b = load_clip(clip_a, cfg), load_clip(clip_b, cfg)
+    return write_page(page, scene_of(a, b, result, cfg), [clip_a, clip_b, *inputs])
+
+
+def write_compare_page(out_dir: str | Path, a: Motion, b: Motion, cfg: Config, *, inputs=(), **scene) -> Path:
+    """Write ``compare``'s ``out_dir/index.html`` (:func:`compare_scene` with ``scene``'s keywords), atomically,
+    after the result BVHs are written (it reads them)."""
+    from pipeline.viz.player.page import write_page
+
+    return write_page(Path(out_dir) / "index.html", compare_scene(out_dir, a, b, cfg, **scene), inputs)

@@ -7,7 +7,7 @@
   const CLIPS = SCENE.clips;
   const HUES = ["#2f6fd0", "#e07b22", "#2a9d5b", "#b0389b", "#7a5cd6", "#c23b3b", "#2d9fb3", "#8a7a21",
     "#5b6b8c", "#d05f8a", "#3f8f2f", "#a0522d", "#4b4bb8", "#2f8f8f"];
-  const SVGNS = "http:" + "//www.w3.org/2000/svg"; // the SVG namespace name (an identifier, never fetched)
+  const SVGNS = "http://www.w3.org/2000/svg"; // the SVG namespace: a name, never fetched
   const S = { time: 0, playing: false, speed: 1, loop: true, layout: "side", follow: true, focus: null,
     current: SCENE.current, visible: new Set(), ready: false, dirty: true, lastHash: 0 };
   let duration = 0, baseDt = 1 / 30;
@@ -528,7 +528,9 @@
     requestAnimationFrame(tick);
   }
 
+  // Read-only hook for tests and the console: the state, and a decoded position (metres, Y up, as embedded).
   window.player = {
+    point(ci, p, f) { const c = CLIPS[ci], F = c.n_frames, i = p * 3 * F + f; return [c.pos[i], c.pos[i + F], c.pos[i + 2 * F]]; },
     state() {
       return {
         ready: S.ready, time_s: S.time, playing: S.playing, speed: S.speed, loop: S.loop, layout: S.layout,

@@ -26,7 +26,8 @@ from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.motion import Motion
 from pipeline.viz.player.clip_data import clip_data, landmark_marks
 
-__all__ = ["blend_scene", "compare_scene", "match_warp", "retime_scene", "view_scene", "write_compare_page", "write_pair_page"]
+__all__ = ["blend_scene", "compare_scene", "match_warp", "retime_scene", "view_scene", "write_compare_page",
+           "write_pair_page"]
 
 
 def _mode(cfg: Config) -> str | None:

@@ -368,7 +368,7 @@
     for (const r of SCENE.metrics.rows) {
       const tr = el("tr", { class: "row", "data-clip": r.clip, "data-method": r.method }, body);
       el("td", {}, tr, r.method); el("td", {}, tr, fmt(r.tau, 2));
-      for (const v of r.values) el("td", {}, tr, v === null ? "n/a" : Number(v).toPrecision(4));
+      for (const v of r.values) el("td", {}, tr, v === null ? "n/a" : Number.isInteger(v) ? String(v) : Number(v).toPrecision(4));
       tr.addEventListener("click", () => { showCurrent(r.clip); });
     }
   }

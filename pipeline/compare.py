@@ -3,7 +3,8 @@
 For each method and tau it writes ``<method>_tau<tau>.bvh``, its ``.bvh.json`` sidecar and ``.usda``; then
 ``metrics.json`` (docs/design.md section 6 metrics of every output against the inputs, plus the tau = 0 and tau = 1
 checks), ``table.txt`` (the printed table) and figures in the spirit of the paper's Figs. 6.8-6.11: the warps
-with the landmarks, stick-figure strips and foot trajectories per method, and a comparison grid of the metrics.
+with the landmarks, stick-figure strips and foot trajectories per method, and a comparison grid of the metrics;
+and ``index.html``, the player page (:mod:`pipeline.viz.player`) of A, B and every result with the metrics table.
 """
 
 from __future__ import annotations
@@ -125,7 +126,7 @@ def compare_outputs(out_dir: str | Path, taus: tuple[float, ...] = TAUS, methods
     outs += [(out_dir / "table.txt", None, "the table"), (out_dir / "metrics.json", None, "the metrics")]
     if figures:
         outs += [(out_dir / n, None, "the figure") for n in FIGURE_NAMES]
-        outs.append((out_dir / "index.html", (".html",), "the page"))
+    outs.append((out_dir / "index.html", (".html",), "the page"))
     return outs
 
 
@@ -215,12 +216,12 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
     if figures:
         say("figures")
         written += _figures(out_dir, a_t, b_t, mid, matches, rows, cfg)
-        from pipeline.viz.player.scenes import write_compare_page
+    from pipeline.viz.player.scenes import write_compare_page
 
-        written.append(write_compare_page(
-            out_dir, a_t, b_t, cfg, inputs=[*clip_paths, *inputs], matches=matches, rows=rows, input_rows=input_rows,
-            stems=[(m, t, f"{m}_tau{tau_label(t)}") for m in methods for t in taus], lm_record=lm_record,
-            columns=TABLE_METRICS, meters_per_unit=mpu))
+    written.append(write_compare_page(
+        out_dir, a_t, b_t, cfg, inputs=[*clip_paths, *inputs], matches=matches, rows=rows, input_rows=input_rows,
+        stems=[(m, t, f"{m}_tau{tau_label(t)}") for m in methods for t in taus], lm_record=lm_record,
+        columns=TABLE_METRICS, meters_per_unit=mpu))
     return written
 
 

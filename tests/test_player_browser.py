@@ -48,6 +48,17 @@ def pages(tmp_path_factory) -> dict:
 
 
 @pytest.fixture(scope="module")
+def compare_page(tmp_path_factory) -> Path:
+    from pipeline.compare import compare_job
+
+    d = tmp_path_factory.mktemp("compare")
+    written = compare_job(SAMPLES / "walk_4steps.bvh", SAMPLES / "walk_fast.bvh", d, taus=(0.5,),
+                          methods=("linear", "elastic-landmarks"), figures=False)  # the page without the PNGs
+    assert d / "index.html" in written
+    return d / "index.html"
+
+
+@pytest.fixture(scope="module")
 def browser():
     options = webdriver.ChromeOptions()
     options.binary_location = str(CHROMIUM)
@@ -196,3 +207,23 @@ def test_the_browser_decodes_the_forward_kinematics(browser, pages):
             got = browser.execute_script(f"return window.player.point(0, {k}, {f})")
             want = p[f, a.skeleton.index(names[k])].astype(np.float32)
             np.testing.assert_array_equal(np.asarray(got, dtype=np.float32), want)
+
+
+def test_compare_page_shows_the_current_method_and_switches_on_a_row_click(browser, compare_page):
+    open_page(browser, compare_page)
+    assert severe(browser) == []
+    s = state(browser)
+    # A, B, linear 0.5, elastic-landmarks 0.5: the page opens on A, B and elastic-landmarks at tau 0.5
+    assert s["visible"] == [0, 1, 3] and s["current"] == 3
+    rows = browser.find_elements(By.CSS_SELECTOR, "#metrics tr.row")
+    assert [r.get_attribute("data-method") for r in rows] == ["A", "B", "linear", "elastic-landmarks"]
+    current = browser.find_elements(By.CSS_SELECTOR, "#metrics tr.current")
+    assert len(current) == 1 and current[0].get_attribute("data-method") == "elastic-landmarks"
+    assert browser.find_element(By.CSS_SELECTOR, "#warp").is_displayed()
+    rows[2].click()
+    s = state(browser)
+    assert s["visible"] == [0, 1, 2] and s["current"] == 2
+    assert browser.find_element(By.CSS_SELECTOR, "#metrics tr.current").get_attribute("data-method") == "linear"
+    assert "identity" in browser.find_element(By.CSS_SELECTOR, "#warp").text  # linear has no warp
+    assert figure_mask(canvas_pixels(browser)).sum() > 500
+    assert severe(browser) == []

@@ -200,3 +200,14 @@ def test_blend_view_refuses_a_page_that_is_another_output_before_any_work(tmp_pa
     r = CliRunner().invoke(main, ["blend", str(a), str(b), "-o", str(out), "-q", "--view", str(tmp_path / "v.txt")])
     assert r.exit_code == 1 and "must end in .html" in r.output
     assert not out.exists()
+
+
+def test_other_up_axes_are_turned_to_y_up_by_a_rotation():
+    from pipeline.viz.player.clip_data import y_up_metres
+
+    basis = np.eye(3)
+    for up in ("X", "Y", "Z"):
+        r = y_up_metres(basis, up, 1.0)  # rows: where x, y, z go
+        np.testing.assert_allclose(r["XYZ".index(up)], [0.0, 1.0, 0.0])
+        assert np.linalg.det(r) == pytest.approx(1.0)  # a rotation, not a mirror: left stays left
+    np.testing.assert_allclose(y_up_metres(np.array([[0.0, 0.0, 250.0]]), "Z", 0.01), [[0.0, 2.5, 0.0]])

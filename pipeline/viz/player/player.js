@@ -40,23 +40,30 @@
     const i = p * 3 * F;
     const x = P[i + f0] * (1 - u) + P[i + f1] * u, y = P[i + F + f0] * (1 - u) + P[i + F + f1] * u;
     const z = P[i + 2 * F + f0] * (1 - u) + P[i + 2 * F + f1] * u;
-    return [x + o[0], y - c.ground_y, z + o[2]];
+    const dx = x - c.start[0], dz = z - c.start[2]; // turned about the vertical through the clip's start
+    return [c.cos * dx - c.sin * dz + o[0], y - c.ground_y, c.sin * dx + c.cos * dz + o[2]];
+  }
+  function travelOf(c) { // unit horizontal travel of the root over the clip, null if it hardly moves
+    const F = c.n_frames, i = rootIndex(c) * 3 * F, P = c.pos;
+    const dx = P[i + F - 1] - P[i], dz = P[i + 2 * F + F - 1] - P[i + 2 * F], len = Math.hypot(dx, dz);
+    return len < 0.3 ? null : [dx / len, dz / len];
   }
   function rootIndex(c) { return Math.max(0, c.parents.indexOf(-1)); }
+  // Layouts: "side" (side by side) and "overlay" start every clip at one spot, turned to walk the way the first
+  // shown clip walks; "world" shows the clips where they were captured.
   function layout() {
     const vis = CLIPS.map((c, i) => i).filter(i => S.visible.has(i));
     const ref = CLIPS[vis.length ? vis[0] : 0];
-    const r = rootIndex(ref), F = ref.n_frames, P = ref.pos, i = r * 3 * F;
-    let dx = P[i + F - 1] - P[i], dz = P[i + 2 * F + F - 1] - P[i + 2 * F];
-    const len = Math.hypot(dx, dz);
-    if (len < 0.3) { dx = 0; dz = 1; } else { dx /= len; dz /= len; }
-    S.travel = [dx, dz];
-    const lane = [dz, -dx], spacing = 1.25;
+    const tr = travelOf(ref) || [0, 1];
+    S.travel = tr;
+    const lane = [tr[1], -tr[0]], spacing = 1.25, aligned = S.layout !== "world";
     vis.forEach((ci, k) => {
-      const c = CLIPS[ci], j = rootIndex(c) * 3 * c.n_frames;
-      const sx = -c.pos[j], sz = -c.pos[j + 2 * c.n_frames];
+      const c = CLIPS[ci], j = rootIndex(c) * 3 * c.n_frames, own = travelOf(c);
+      const a = aligned && own ? Math.atan2(tr[1], tr[0]) - Math.atan2(own[1], own[0]) : 0;
+      c.cos = Math.cos(a); c.sin = Math.sin(a);
+      c.start = aligned ? [c.pos[j], 0, c.pos[j + 2 * c.n_frames]] : [0, 0, 0];
       const s = S.layout === "side" ? (k - (vis.length - 1) / 2) * spacing : 0;
-      c.offset = [sx + lane[0] * s, 0, sz + lane[1] * s];
+      c.offset = [lane[0] * s, 0, lane[1] * s];
       c.lane = k;
     });
     S.dirty = true;
@@ -201,13 +208,24 @@
     }
     g.globalAlpha = 1;
     g.font = "600 13px system-ui, sans-serif"; g.textAlign = "center";
-    for (const e of extras.filter(e => e.kind === "label")) {
+    // labels: nearest figure first; a label that would cover one already placed moves up
+    const placed = [];
+    for (const e of extras.filter(e => e.kind === "label").sort((a, b) => a.at[2] - b.at[2])) {
       const tw = g.measureText(e.text).width;
-      g.fillStyle = "rgba(255,255,255,0.82)"; g.fillRect(e.at[0] - tw / 2 - 4, e.at[1] - 14, tw + 8, 18);
-      g.fillStyle = e.col; g.fillText(e.text, e.at[0], e.at[1]);
+      let x = e.at[0], y = e.at[1];
+      for (let k = 0; k < 12; k++) {
+        const hit = placed.find(r => Math.abs(r.x - x) < (r.w + tw) / 2 + 6 && Math.abs(r.y - y) < 20);
+        if (!hit) break;
+        y = hit.y - 21;
+      }
+      placed.push({ x, y, w: tw });
+      g.fillStyle = "rgba(255,255,255,0.82)"; g.fillRect(x - tw / 2 - 4, y - 14, tw + 8, 18);
+      g.fillStyle = e.col; g.fillText(e.text, x, y);
     }
     g.textAlign = "left"; g.font = "12px system-ui, sans-serif"; g.fillStyle = "#444";
-    g.fillText(`${S.layout === "side" ? "side by side" : "overlaid"} \u00b7 camera ${S.follow ? "follows" : "fixed"}`, 10, h - 10);
+    const how = { side: "side by side, starts and headings aligned", overlay: "overlaid, starts and headings aligned",
+      world: "as captured" }[S.layout];
+    g.fillText(`${how} \u00b7 camera ${S.follow ? "follows" : "fixed"}`, 10, h - 10);
   }
 
   // ---- timeline, strips, warp, table -------------------------------------------------------------------
@@ -227,20 +245,27 @@
     ui.play.classList.toggle("on", S.playing);
     if (document.activeElement !== ui.scrub || !ui.scrubbing) ui.scrub.value = S.time.toFixed(4);
     ui.time.textContent = `${S.time.toFixed(3)} s / ${duration.toFixed(2)} s  (${frameLabel()})`;
-    ui.layout.textContent = S.layout === "side" ? "Side by side" : "Overlaid";
+    ui.layout.textContent = { side: "Side by side", overlay: "Overlaid", world: "As captured" }[S.layout];
     ui.follow.textContent = S.follow ? "Camera follows" : "Camera fixed";
     ui.follow.classList.toggle("on", S.follow);
     const x = 1000 * S.time / (duration || 1);
     for (const cur of document.querySelectorAll(".strip .cursor")) { cur.setAttribute("x1", x); cur.setAttribute("x2", x); }
     drawWarpCursor();
   }
+  const SHAPES = { // event kinds other than knee crossings (circles)
+    lift: (x, y) => `M${x},${y - 5}L${x + 4.5},${y}L${x},${y + 5}L${x - 4.5},${y}Z`,
+    turn: (x, y) => `M${x - 4},${y - 4}h8v8h-8Z`,
+    start: (x, y) => `M${x - 4},${y - 5}L${x + 5},${y}L${x - 4},${y + 5}Z`,
+    stop: (x, y) => `M${x + 4},${y - 5}L${x - 5},${y}L${x + 4},${y + 5}Z`,
+  };
   function stripX(t) { return 1000 * t / (duration || 1); }
   function buildStrips() {
     const box = document.getElementById("strips");
     el("div", { class: "legend" }, box).innerHTML =
-      "<span>\u25cf landmark used by the match (numbered)</span><span>\u25cb event detected, not used</span>" +
-      "<span style=\"color:#c0392b\">\u2715 rejected knee crossing</span><span>\u2502 target landmark time</span>" +
-      "<span>bars: foot contacts (upper left, lower right)</span>";
+      "<span>filled, numbered: a landmark the match used</span><span>hollow: detected, not used</span>" +
+      "<span>\u25cb knee crossing (upper: left leads) \u25c7 foot lift \u25a1 turn \u25b7 start \u25c1 stop</span>" +
+      "<span style=\"color:#c0392b\">\u2715 rejected knee crossing</span><span>\u2506 target landmark time</span>" +
+      "<span>bars: foot contacts (top left, bottom right)</span>";
     CLIPS.forEach((c, ci) => {
       const row = el("div", { class: "strip", "data-clip": ci }, box);
       el("div", { class: "name", title: c.source || c.label }, row, c.label).style.color = HUES[ci % HUES.length];
@@ -269,10 +294,10 @@
           el("svg:path", { d: `M${x - 3},${y - 4}L${x + 3},${y + 4}M${x - 3},${y + 4}L${x + 3},${y - 4}`, stroke: "#c0392b",
             "stroke-width": 2, fill: "none", "vector-effect": "non-scaling-stroke" }, gm);
         } else {
-          const col = HUES[ci % HUES.length];
-          el("svg:ellipse", { cx: x, cy: y, rx: 4, ry: 4.5, fill: m.state === "landmark" ? col : "#fff", stroke: col,
-            "stroke-width": 1.5, "vector-effect": "non-scaling-stroke" }, gm);
-          if (m.kind !== "knee") el("svg:text", { x: x + 5, y: y + 3, fill: "#555" }, gm, m.kind);
+          const col = HUES[ci % HUES.length], fill = m.state === "landmark" ? col : "#fff";
+          const st = { fill, stroke: col, "stroke-width": 1.5, "vector-effect": "non-scaling-stroke" };
+          if (m.kind === "knee" || m.kind === "manual") el("svg:ellipse", { cx: x, cy: y, rx: 4, ry: 4.5, ...st }, gm);
+          else el("svg:path", { d: SHAPES[m.kind] ? SHAPES[m.kind](x, y) : SHAPES.lift(x, y), ...st }, gm);
           if (m.n) el("svg:text", { x: x - 2.5, y: m.side === "right" ? 45 : 9, fill: "#333" }, gm, String(m.n));
         }
       }
@@ -425,7 +450,7 @@
   function buildUi() {
     const header = el("header", {}, document.body);
     el("h1", {}, header, SCENE.title);
-    el("span", { class: "hint" }, header, "drag: orbit \u00b7 shift- or right-drag: pan \u00b7 wheel: zoom \u00b7 \u2190 \u2192: one frame \u00b7 space: play/pause \u00b7 starts aligned");
+    el("span", { class: "hint" }, header, "drag: orbit \u00b7 shift- or right-drag: pan \u00b7 wheel: zoom \u00b7 \u2190 \u2192: one frame \u00b7 space: play/pause");
     const stage = el("div", { id: "stage" }, document.body);
     stage.appendChild(canvas);
     el("div", { id: "msg" }, stage);
@@ -451,7 +476,9 @@
     ui.scrub.addEventListener("change", () => { ui.scrubbing = false; setTime(parseFloat(ui.scrub.value), true); });
     ui.speed.addEventListener("change", () => { S.speed = parseFloat(ui.speed.value); });
     ui.loop.addEventListener("change", () => { S.loop = ui.loop.checked; });
-    ui.layout.addEventListener("click", () => { S.layout = S.layout === "side" ? "overlay" : "side"; layout(); });
+    ui.layout.addEventListener("click", () => {
+      S.layout = { side: "overlay", overlay: "world", world: "side" }[S.layout]; layout();
+    });
     ui.follow.addEventListener("click", () => {
       if (S.follow) cam.target = followTarget(); S.follow = !S.follow; S.dirty = true;
     });

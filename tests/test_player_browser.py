@@ -78,7 +78,7 @@ def state(driver) -> dict:
 def open_page(driver, page: Path, fragment: str = "") -> None:
     driver.get("about:blank")
     driver.get(page.as_uri() + fragment)
-    for _ in range(100):
+    for _ in range(400):  # up to 20 s on a busy machine
         if driver.execute_script("return !!(window.player && window.player.state().ready)"):
             time.sleep(0.15)  # the first animation frame draws
             return

@@ -285,8 +285,9 @@
         el("svg:line", { class: "target", x1: stripX(t0 + t), x2: stripX(t0 + t), y1: 10, y2: 36, stroke: "#555",
           "stroke-width": 1.5, "stroke-dasharray": "3 2", "vector-effect": "non-scaling-stroke" }, svg);
       }
-      for (const m of c.marks) {
-        const x = stripX(t0 + m.t), y = m.side === "right" ? 28 : 18;
+      const knee = m => m.kind === "knee" || m.kind === "manual";
+      for (const m of [...c.marks.filter(m => !knee(m)), ...c.marks.filter(knee)]) { // crossings on top
+        const x = stripX(t0 + m.t), y = !knee(m) ? 23 : m.side === "right" ? 30 : 16;
         const gm = el("svg:g", { class: "mark " + m.state, "data-t": (t0 + m.t).toFixed(6) }, svg);
         el("svg:title", {}, gm, `${m.kind}${m.side ? " " + m.side : ""} at ${m.t.toFixed(3)} s: ${m.state}` +
           (m.n ? ` #${m.n}` : "") + ` (${m.why})`);
@@ -296,9 +297,9 @@
         } else {
           const col = HUES[ci % HUES.length], fill = m.state === "landmark" ? col : "#fff";
           const st = { fill, stroke: col, "stroke-width": 1.5, "vector-effect": "non-scaling-stroke" };
-          if (m.kind === "knee" || m.kind === "manual") el("svg:ellipse", { cx: x, cy: y, rx: 4, ry: 4.5, ...st }, gm);
+          if (knee(m)) el("svg:ellipse", { cx: x, cy: y, rx: 4, ry: 4.5, ...st }, gm);
           else el("svg:path", { d: SHAPES[m.kind] ? SHAPES[m.kind](x, y) : SHAPES.lift(x, y), ...st }, gm);
-          if (m.n) el("svg:text", { x: x - 2.5, y: m.side === "right" ? 45 : 9, fill: "#333" }, gm, String(m.n));
+          if (m.n) el("svg:text", { x: x - 2.5, y: m.side === "right" ? 44 : 10, fill: "#333" }, gm, String(m.n));
         }
       }
       el("svg:line", { class: "cursor", x1: 0, x2: 0, y1: 0, y2: 46, stroke: "#d22", "stroke-width": 1.5,

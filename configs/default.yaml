@@ -68,8 +68,14 @@ export:
   usd: false                  # also write OUT.usda next to each BVH
   meters_per_unit: null       # null = guessed from the skeleton height
 
+mean:                         # the elastic Karcher mean of a folder (`elastic-mocap mean`, job.kind: mean)
+  max_iter: 10                # most Karcher steps
+  tol: 5.0e-3                 # stop when a step moves the mean less (relative L2 change of its SRV)
+  reference: null             # starting clip (path, or name in the folder); null = the clip of median duration
+  workers: null               # process-pool size for the alignments; null = the number of cores
+
 job:                          # used by `elastic-mocap run CONFIG`
-  kind: retime                # retime | blend | compare
+  kind: retime                # retime | blend | compare | mean
   reference: null             # clip A (the reference)
-  clip: null                  # clip B
+  clip: null                  # clip B (kind mean: the folder of clips)
   output: null                # output BVH (or folder, for compare)

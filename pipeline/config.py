@@ -109,8 +109,15 @@ class ExportConfig(_Section):
     meters_per_unit: float | None = Field(None, gt=0)
 
 
+class MeanConfig(_Section):
+    max_iter: int = Field(10, ge=1, description="most Karcher steps")
+    tol: float = Field(5e-3, gt=0, description="stop when a step moves the mean less (relative L2 of its SRV)")
+    reference: Path | None = Field(None, description="starting clip; None: the one of median duration")
+    workers: int | None = Field(None, ge=1, description="process-pool size for the alignments; None: cores")
+
+
 class JobConfig(_Section):
-    kind: Literal["retime", "blend", "compare"] = "retime"
+    kind: Literal["retime", "blend", "compare", "mean"] = "retime"
     reference: Path | None = None
     clip: Path | None = None
     output: Path | None = None
@@ -123,6 +130,9 @@ class Config(_Section):
     match: MatchConfig = Field(default_factory=MatchConfig)
     blend: BlendConfig = Field(default_factory=BlendConfig)
     export: ExportConfig = Field(default_factory=ExportConfig)
+    # Left out of dumps (exclude): other jobs' sidecars and batch hashes stay as they were; a mean's sidecar
+    # records the section itself.
+    mean: MeanConfig = Field(default_factory=MeanConfig, exclude=True)
     job: JobConfig = Field(default_factory=JobConfig)
 
 

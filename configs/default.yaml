@@ -70,7 +70,7 @@ export:
 
 mean:                         # the elastic Karcher mean of a folder (`elastic-mocap mean`, job.kind: mean)
   max_iter: 10                # most Karcher steps
-  tol: 5.0e-3                 # stop when a step moves the mean less (relative L2 change of its SRV)
+  tol: 5.0e-3                 # stop when a step moves the mean less (relative L2 change of its curve)
   reference: null             # starting clip (path, or name in the folder); null = the clip of median duration
   workers: null               # process-pool size for the alignments; null = the number of cores
 

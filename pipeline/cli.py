@@ -485,7 +485,9 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
 
 
 # Commands that live in modules of their own (``pipeline/cli_*.py``), registered here.
-for _command in ():
+from pipeline.cli_mean import mean as _mean  # noqa: E402
+
+for _command in (_mean,):
     main.add_command(_command)
 
 

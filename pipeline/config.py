@@ -111,7 +111,7 @@ class ExportConfig(_Section):
 
 class MeanConfig(_Section):
     max_iter: int = Field(10, ge=1, description="most Karcher steps")
-    tol: float = Field(5e-3, gt=0, description="stop when a step moves the mean less (relative L2 of its SRV)")
+    tol: float = Field(5e-3, gt=0, description="stop when a step moves the mean less (relative L2 change of its curve)")
     reference: Path | None = Field(None, description="starting clip; None: the one of median duration")
     workers: int | None = Field(None, ge=1, description="process-pool size for the alignments; None: cores")
 

@@ -1,4 +1,4 @@
-"""``elastic-mocap run CONFIG``: the one job (retime, blend or compare) that a config file's ``job`` section names.
+"""``elastic-mocap run CONFIG``: the one job (retime, blend, compare or mean) that a config's ``job`` section names.
 
 It sits above :mod:`pipeline.run` (one retime or blend job) and :mod:`pipeline.compare` (the four methods), so
 that neither imports the other's caller.
@@ -23,6 +23,8 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
     cfg = load_config(path)
     job = cfg.job
     base = Path(path).resolve().parent
+    if job.kind == "mean":
+        return _run_mean(cfg, Path(path), base, progress)
     missing = [k for k in ("reference", "clip", "output") if getattr(job, k) is None]
     if missing:
         raise ValueError(f"{path}: job.{missing[0]} is required for `run`")
@@ -43,3 +45,25 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
         res = blend_job(ref, clip, cfg, progress=progress)
         return write_outputs(res, out, usd_path=usd_path, inputs=inputs)
     return compare_job(ref, clip, out, cfg, progress=progress, inputs=[Path(path)])
+
+
+def _run_mean(cfg, path: Path, base: Path, progress: Progress | None) -> list[Path]:
+    """``job.kind: mean``: the mean of the folder ``job.clip`` into ``job.output`` (``mean`` section's settings;
+    relative paths from the config's folder). Progress lines name each aligned clip."""
+    from pipeline.mean import mean_clips
+    from pipeline.mean.outputs import check_mean_outputs, write_mean_outputs
+
+    job = cfg.job
+    missing = [k for k in ("clip", "output") if getattr(job, k) is None]
+    if missing:
+        raise ValueError(f"{path}: job.{missing[0]} is required for `run` (kind mean: clip is the folder)")
+    folder, out = (p if p.is_absolute() else Path(os.path.normpath(base / p)) for p in (job.clip, job.output))
+    ref = cfg.mean.reference
+    if ref is not None and not ref.is_absolute() and (base / ref).exists():
+        ref = Path(os.path.normpath(base / ref))
+    usd_path = out.with_suffix(".usda") if cfg.export.usd else None
+    check_mean_outputs(out, folder, [path], usd_path)
+    say = (lambda i, n, row: progress(f"{row['round']}: {row.get('clip', 'energy')} "
+                                      f"{row.get('error') or row.get('energy')}")) if progress else None
+    res = mean_clips(folder, cfg, reference=ref, progress=say, exclude=(out,))
+    return write_mean_outputs(res, out, usd_path, [path])

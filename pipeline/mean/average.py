@@ -85,13 +85,13 @@ def recentre_times(gamma_bar: np.ndarray, n_out: int) -> np.ndarray:
 
 
 def relative_change(old: np.ndarray, new: np.ndarray) -> float:
-    """Relative L2 change ``||q_new - q_old|| / ||q_old||`` of two curves' SRVs, both brought to the larger of
-    their frame counts in normalised time (the L2 norm on [0, 1], so curves of other lengths compare)."""
+    """Relative L2 change ``||c_new - c_old|| / ||c_old - mean(c_old)||`` of two curves (n, d), both brought to
+    the larger of their frame counts in normalised time (L2 on [0, 1], so curves of other lengths compare). The
+    curves, not their SRVs: an SRV (a derivative) would measure the alignments' sub-frame jitter as movement."""
     n = max(old.shape[0], new.shape[0])
     a, b = (warped_rows(c, np.linspace(0.0, c.shape[0] - 1, n)) for c in (old, new))
-    qa, qb = srv(a), srv(b)
-    denom = float(np.sqrt(np.sum(qa * qa) / (n - 1)))
-    return float(np.sqrt(np.sum((qb - qa) ** 2) / (n - 1))) / max(denom, 1e-300)
+    spread = float(np.sqrt(np.mean(np.sum((a - a.mean(axis=0)) ** 2, axis=1))))
+    return float(np.sqrt(np.mean(np.sum((b - a) ** 2, axis=1)))) / max(spread, 1e-300)
 
 
 def _local_steps(heading: np.ndarray, horiz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

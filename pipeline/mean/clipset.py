@@ -2,9 +2,10 @@
 
 Every ``*.bvh`` under the folder (recursive, sorted by relative path, links to folders not followed) is parsed
 (stage 1). A clip that cannot be read, whose values make no sense (:func:`pipeline.validate.check_clip`) or whose
-skeleton differs from the family's (joint names, hierarchy, channel layout: :func:`pipeline.validate.skeleton_difference`,
-as a pair's check) is *left out* with its reason; the others are averaged. The family's skeleton is the
-reference's if one is given, else the one most clips share (ties: the first clip's in name order).
+skeleton differs from the family's (joint names, hierarchy, channel layout:
+:func:`pipeline.validate.skeleton_difference`, as a pair's check) is *left out* with its reason; the others are
+averaged. The family's skeleton is the reference's if one is given, else the one most clips share (ties: the
+first clip's in name order).
 
 The starting clip (:func:`choose_reference`), when none is given: the clip whose duration is closest to the
 median duration of the set (ties: the first in name order). Why not the medoid: the medoid needs n(n - 1)/2

@@ -3,7 +3,7 @@
 The energy of an estimate mu is the sum over the clips of their squared elastic distances to it, each with its
 best warp and its landmarks (the match energy (3.1) of :mod:`pipeline.mean.align_unit`):
 
-    E(mu) = sum_i min_gamma ( ||q_mu - (q_i o gamma) sqrt(gamma')||^2 + lambda sum_k (gamma(theta_mu,k) - theta_i,k)^2 ).
+    E(mu) = sum_i min_gamma ||q_mu - (q_i o gamma) sqrt(gamma')||^2 + lambda sum_k (gamma(theta_mu,k) - theta_i,k)^2.
 
 One step from mu_k (:func:`karcher_step`, the arrays of :mod:`pipeline.mean.average`):
 
@@ -18,10 +18,11 @@ One step from mu_k (:func:`karcher_step`, the arrays of :mod:`pipeline.mean.aver
 Non-increasing energy: a step is accepted only if the energy of the new estimate (its clips aligned again) is not
 above the old one. If it is, the step is halved (mu + alpha (mean - mu) in SRV space, and the re-centring warp
 (1 - alpha) id + alpha gamma_bar), up to ``max_halvings`` times; if no step lowers the energy the iteration stops
-(``stop = "no descent"``: the alignments' own accuracy is reached) and keeps the last accepted estimate. So the
-recorded energies never increase. The iteration stops when an accepted step moves the estimate less than ``tol``
-(relative L2 change of its SRV, :func:`pipeline.mean.average.relative_change`; ``stop = "tolerance"``) or after
-``max_iter`` steps (``stop = "max_iter"``).
+(``stop = "no descent"``) and keeps the last accepted estimate. So the recorded energies never increase. The
+iteration stops when a full step moves the estimate less than ``tol`` (relative L2 change of its curve,
+:func:`pipeline.mean.average.relative_change`; ``stop = "tolerance"``): the step is taken if it does not raise
+the energy, else the estimate stays (near the optimum the energies of estimates that close differ by the
+alignments' own noise, a DP on frames); or after ``max_iter`` steps (``stop = "max_iter"``).
 
 Determinism: the clips are in name order, every alignment is a pure function of its inputs, and the results are
 combined in clip order, so a process pool and a Dask cluster give the same mean (bit for bit, pinned BLAS).
@@ -77,7 +78,8 @@ class KarcherResult:
     """The mean and how it was reached. ``alignments``: each clip's alignment to the final estimate (clip
     order); ``energies[k]`` the energy of the k-th accepted estimate (0: the starting clip); ``changes[k]`` the
     relative change of accepted step k + 1; ``steps`` its step size alpha; ``stop``: ``tolerance``, ``max_iter``
-    or ``no descent``; ``rejected``: the trial steps whose energy was higher (iteration, alpha, energy)."""
+    or ``no descent``; ``rejected``: the trial steps whose energy was higher (iteration, alpha, energy, change);
+    ``last_change``: the relative change of the last full step tried (accepted or not)."""
 
     estimate: Estimate
     alignments: list[dict]
@@ -86,6 +88,7 @@ class KarcherResult:
     steps: list[float]
     stop: str
     rejected: list[dict]
+    last_change: float = float("nan")
 
     @property
     def iterations(self) -> int:
@@ -138,25 +141,31 @@ def karcher_mean(family: Family, align_all: AlignAll, *, max_iter: int = 10, tol
     if als is None:
         als = align_all(est, "start")
     energies, changes, steps, rejected = [energy(als)], [], [], []
-    stop = "max_iter"
+    stop, last_change = "max_iter", float("nan")
     for it in range(1, max_iter + 1):
-        alpha = 1.0
+        alpha, accepted = 1.0, False
         for _ in range(max_halvings + 1):
             cand = karcher_step(family, est, als, alpha)
+            change = relative_change(est.weighted, cand.weighted)
+            if alpha == 1.0:
+                last_change = change
             cand_als = align_all(cand, f"iteration {it}" + (f" (step {alpha:g})" if alpha < 1 else ""))
             e = energy(cand_als)
             if e <= energies[-1]:
+                accepted = True
                 break
-            rejected.append({"iteration": it, "step": alpha, "energy": e})
+            rejected.append({"iteration": it, "step": alpha, "energy": e, "change": change})
+            if alpha == 1.0 and change < tol:
+                break  # the full step moves less than tol: converged, within the alignments' own noise
             alpha *= 0.5
-        else:
-            stop = "no descent"
+        if not accepted:
+            stop = "tolerance" if last_change < tol else "no descent"
             break
-        changes.append(relative_change(est.weighted, cand.weighted))
+        changes.append(change)
         steps.append(alpha)
         energies.append(e)
         est, als = cand, cand_als
-        if changes[-1] < tol:
+        if alpha == 1.0 and change < tol:
             stop = "tolerance"
             break
-    return KarcherResult(est, als, energies, changes, steps, stop, rejected)
+    return KarcherResult(est, als, energies, changes, steps, stop, rejected, last_change)

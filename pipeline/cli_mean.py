@@ -1,0 +1,77 @@
+"""``elastic-mocap mean``: the elastic Karcher mean of a folder of clips (:mod:`pipeline.mean`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+
+from pipeline.cli_common import CONTEXT, checked_usd_path, config_option, load_settings, user_errors
+
+
+def mean_progress(i: int, n: int, row: dict[str, Any]) -> None:
+    """One stderr line per aligned clip and per step (swappable for a progress bar)."""
+    if row["stage"] == "align":
+        what = f"error: {row['error']}" if row.get("error") else f"distance^2 {row['energy']:.4g}"
+        click.echo(f"[{row['round']}] [{i}/{n}] {row['clip']} {what}", err=True)
+    else:
+        click.echo(f"[{row['round']}] energy {row['energy']:.6g}", err=True)
+
+
+@click.command("mean", context_settings=CONTEXT)
+@click.argument("folder", type=click.Path(file_okay=False, path_type=Path))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="The mean BVH (OUT.bvh.json, mean_summary.csv/json and mean_warps.csv are written beside it).")
+@click.option("--reference", "-r", default=None,
+              help="Starting clip (a path or a name in FOLDER); default: the clip of median duration.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Local worker processes for the alignments (default: mean.workers, else the cores).")
+@click.option("--scheduler", default=None, help="Address of a running Dask scheduler (tcp://host:8786).")
+@click.option("--dask-local", type=click.IntRange(min=1), default=None,
+              help="Start a Dask LocalCluster with this many single-threaded worker processes.")
+@click.option("--usd", "usd_out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write the mean as USD (UsdSkel) here (.usda text, .usdc/.usd binary).")
+@click.option("--max-iter", type=click.IntRange(min=1), default=None, help="Most Karcher steps (mean.max_iter, 10).")
+@click.option("--tol", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Stop when a step moves the mean less than this (relative L2 change; mean.tol, 5e-3).")
+@click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
+@config_option
+@user_errors
+def mean(folder: Path, output: Path, reference: str | None, workers: int | None, scheduler: str | None,
+         dask_local: int | None, usd_out: Path | None, max_iter: int | None, tol: float | None, quiet: bool,
+         config_path: Path | None) -> None:
+    """The elastic Karcher mean with landmarks of the clips of FOLDER (every *.bvh, recursive).
+
+    Every clip is aligned to the current mean with its events as landmarks (landmarks.select: matched), the
+    aligned clips are averaged in SRV space, the mean is re-centred on the family's mean timing, and this is
+    repeated until the mean moves less than --tol. Clips of another skeleton, or unreadable, are left out with
+    the reason. The sidecar records the energies; mean_summary.csv lists every clip's distance to the mean
+    (outliers first) and its warp.
+
+    \b
+    Examples:
+      elastic-mocap mean walks/ -o walk_mean.bvh
+      elastic-mocap mean walks/ -o out/mean.bvh --usd out/mean.usda --workers 2
+      elastic-mocap mean walks/ -o out/mean.bvh --dask-local 4 --reference walks/take_03.bvh
+    """
+    from pipeline.mean import mean_clips
+    from pipeline.mean.outputs import check_mean_outputs, write_mean_outputs
+
+    if sum(x is not None for x in (workers, scheduler, dask_local)) > 1:
+        raise click.UsageError("give at most one of --workers, --scheduler and --dask-local")
+    usd_out = checked_usd_path(usd_out)
+    cfg = load_settings(config_path)
+    inputs = [config_path] if config_path is not None else []
+    if usd_out is None and cfg.export.usd:
+        usd_out = output.with_suffix(".usda")
+    check_mean_outputs(output, folder, inputs, usd_out)
+    executor = "dask" if scheduler or dask_local else "pool"
+    res = mean_clips(folder, cfg, reference=reference, max_iter=max_iter, tol=tol, executor=executor,
+                     workers=workers, scheduler=scheduler, dask_local=dask_local,
+                     progress=None if quiet else mean_progress, exclude=(output,))
+    for p in write_mean_outputs(res, output, usd_out, inputs):
+        click.echo(str(p))
+    k = res.karcher
+    click.echo(f"{len(res.names)} clips averaged ({len(res.left_out)} left out), {k.iterations} iterations, "
+               f"stopped on {k.stop}, energy {k.energies[0]:.4g} -> {k.energies[-1]:.4g}", err=True)

@@ -1,0 +1,155 @@
+"""Mean, the outputs: the mean BVH, its sidecar, USD, and the per-clip summary with every clip's warp.
+
+Files (all checked before any work by :func:`check_mean_outputs`: none may be a clip of the folder, the folder
+itself or the config; every one writable with its format's extension; then written all-or-nothing by
+:func:`pipeline.atomic.write_files_atomic`):
+
+* ``OUT.bvh`` the mean motion (the starting clip's skeleton and frame time) and ``OUT.bvh.json``, the sidecar:
+  iterations, energies, changes, step sizes, tolerance, why it stopped, the clips used and left out;
+* ``--usd`` the same motion as UsdSkel with the sidecar's record as customLayerData;
+* ``mean_summary.csv`` and ``mean_summary.json`` beside OUT: one row per clip, outliers first (the clips used
+  sorted by elastic distance to the mean, largest first, then those left out with their reason): distance,
+  landmarks, the warp's slope range (clip seconds per mean second) and its values at 11 evenly spaced times;
+* ``mean_warps.csv`` beside OUT: per mean frame, the (fractional) frame of every clip shown there.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import __version__
+from pipeline.atomic import write_files_atomic
+from pipeline.bvh import format_bvh
+from pipeline.mean.average import clip_frames
+from pipeline.mean.job import MeanResult
+from pipeline.metrics import guess_unit
+from pipeline.safe_paths import OverwriteError, check_outputs, same_file
+from pipeline.usd import USD_FORMATS
+
+SUMMARY_FIELDS = ["clip", "status", "distance", "energy", "landmarks", "slope_min", "slope_max", "frames",
+                  "duration_s", "warp_csv", "reason"]
+
+
+def summary_paths(bvh_path: str | Path) -> dict[str, Path]:
+    """The summary files beside the mean BVH."""
+    folder = Path(bvh_path).parent
+    return {"summary_csv": folder / "mean_summary.csv", "summary_json": folder / "mean_summary.json",
+            "warps_csv": folder / "mean_warps.csv"}
+
+
+def check_mean_outputs(bvh_path: str | Path, folder: str | Path, inputs=(), usd_path: str | Path | None = None
+                       ) -> None:
+    """Refuse, before any work, outputs that are an input (a clip, the folder, the config) or cannot be written."""
+    from pipeline.mean.clipset import scan_folder
+    from pipeline.run import output_checks
+
+    outs = output_checks(bvh_path, usd_path=usd_path)
+    outs += [(p, None, name.replace("_", " ")) for name, p in summary_paths(bvh_path).items()]
+    for p, _, _ in outs:
+        if same_file(p, folder):
+            raise OverwriteError(f"refusing to write {p}: it is the folder of clips {folder}")
+    clips = [p for _, p in scan_folder(Path(folder))] if Path(folder).is_dir() else []
+    check_outputs(outs, [*clips, *inputs])
+
+
+def _warp_record(result: MeanResult, i: int, alignment: dict) -> dict:
+    n = result.estimate.n_frames
+    frames = clip_frames(alignment["grid"], alignment["phi"], n, int(result.n_frames[i]))
+    dt_mean = result.estimate.curve.frame_time_s
+    slope = np.diff(frames) * result.frame_times_s[i] / dt_mean
+    t = np.linspace(0.0, 1.0, 11)
+    phi = np.interp(t, np.linspace(0.0, 1.0, n), frames / (result.n_frames[i] - 1))
+    return {"frames": frames, "slope_min": float(slope.min()), "slope_max": float(slope.max()),
+            "phi_samples": [float(x) for x in phi]}
+
+
+def summary_rows(result: MeanResult, warps_name: str = "mean_warps.csv") -> list[dict]:
+    """One row per clip, outliers first (module docstring)."""
+    rows = []
+    for i, (name, al) in enumerate(zip(result.names, result.karcher.alignments, strict=True)):
+        w = _warp_record(result, i, al)
+        rows.append({
+            "clip": name, "status": "used", "distance": float(np.sqrt(max(al["energy"]["total"], 0.0))),
+            "energy": al["energy"]["total"], "landmarks": al["landmarks"], "slope_min": w["slope_min"],
+            "slope_max": w["slope_max"], "frames": int(result.n_frames[i]), "duration_s": float(result.durations_s[i]),
+            "warp_csv": warps_name, "reason": "starting clip" if name == result.reference else "",
+            "phi_samples": w["phi_samples"],
+        })
+    rows.sort(key=lambda r: -r["distance"])
+    for e in result.left_out:
+        rows.append({"clip": e.name, "status": "left out", "reason": e.reason})
+    return rows
+
+
+def _csv(rows: list[dict]) -> bytes:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=SUMMARY_FIELDS, extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue().encode()
+
+
+def _warps_csv(result: MeanResult) -> bytes:
+    cols = [_warp_record(result, i, al)["frames"] for i, al in enumerate(result.karcher.alignments)]
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["mean_frame", *result.names])
+    for j in range(result.estimate.n_frames):
+        writer.writerow([j, *(f"{c[j]:.4f}" for c in cols)])
+    return buf.getvalue().encode()
+
+
+def mean_record(result: MeanResult) -> dict:
+    """The sidecar's record: the iteration and the clips (no timings, so that outputs are reproducible)."""
+    k = result.karcher
+    return {
+        "elastic_mocap": __version__, "kind": "mean", "folder": str(result.folder),
+        "config": {**result.config.model_dump(mode="json"), "mean": result.config.mean.model_dump(mode="json")},
+        "reference": result.reference, "reference_choice": result.reference_reason,
+        "iterations": k.iterations, "energies": k.energies, "changes": k.changes, "steps": k.steps,
+        "rejected_steps": k.rejected, "last_change": k.last_change, "stop": k.stop, "tolerance": result.settings["tol"],
+        "max_iter": result.settings["max_iter"], "frames": result.estimate.n_frames,
+        "duration_s": (result.estimate.n_frames - 1) * result.estimate.curve.frame_time_s,
+        "clips_used": result.names,
+        "clips_left_out": [{"clip": e.name, "reason": e.reason} for e in result.left_out],
+        "root_motion": "mean of the warped clips' steps in the walker's own frame, from the starting clip's start",
+    }
+
+
+def mean_files(result: MeanResult, bvh_path: str | Path, usd_path: str | Path | None = None
+               ) -> list[tuple[Path, bytes]]:
+    """Every ``(path, bytes)`` the mean writes (module docstring)."""
+    from pipeline.run import sidecar_path
+    from pipeline.usd import usd_bytes
+
+    cfg = result.config
+    record = mean_record(result)
+    rows = summary_rows(result)
+    paths = summary_paths(bvh_path)
+    plan = [
+        (Path(bvh_path), format_bvh(result.motion, cfg.export.precision).encode()),
+        (sidecar_path(bvh_path), (json.dumps(record, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()),
+        (paths["summary_csv"], _csv(rows)),
+        (paths["summary_json"], (json.dumps({"mean": str(bvh_path), "rows": rows}, indent=1, allow_nan=False)
+                                 + "\n").encode()),
+        (paths["warps_csv"], _warps_csv(result)),
+    ]
+    if usd_path is not None:
+        up = cfg.landmarks.up_axis
+        mpu = cfg.export.meters_per_unit or guess_unit(result.motion, up)[1]
+        plan.append((Path(usd_path), usd_bytes(result.motion, fmt=USD_FORMATS[Path(usd_path).suffix.lower()],
+                                               meters_per_unit=mpu, metadata=record, up_axis=up)))
+    return plan
+
+
+def write_mean_outputs(result: MeanResult, bvh_path: str | Path, usd_path: str | Path | None = None,
+                       inputs=()) -> list[Path]:
+    """Check every output (:func:`check_mean_outputs`), then write them all-or-nothing."""
+    check_mean_outputs(bvh_path, result.folder, [*result.inputs, *inputs], usd_path)
+    return write_files_atomic(mean_files(result, bvh_path, usd_path))

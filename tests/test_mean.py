@@ -1,0 +1,132 @@
+"""The elastic Karcher mean (pipeline/mean): a family of synthetic walks, identical clips, convergence, left-out
+clips, bad inputs. Short clips (30 fps, 4-6 steps) and few iterations, in this process (``executor="serial"``)."""
+
+from __future__ import annotations
+
+import shutil
+import warnings
+
+import numpy as np
+import pytest
+
+from pipeline.config import Config
+from pipeline.kinematics import forward_kinematics
+from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
+from pipeline.mean import MeanError, mean_clips
+from pipeline.synth import GaitParams, generate, write_clip
+
+CADENCE, STRIDE, ARMS = 110.0, 130.0, 20.0
+
+
+def family_params(n: int = 5, seed: int = 7) -> list[GaitParams]:
+    """Walks whose cadence, stride and arm swing are spread (seeded) around known values."""
+    rng = np.random.default_rng(seed)
+    return [GaitParams(n_steps=6, cadence=CADENCE * (1 + 0.05 * rng.uniform(-1, 1)),
+                       stride_length=STRIDE * (1 + 0.05 * rng.uniform(-1, 1)),
+                       arm_swing=ARMS * (1 + 0.2 * rng.uniform(-1, 1)), fps=30.0, start_frames=3, stop_frames=3,
+                       seed=i) for i in range(n)]
+
+
+def write_family(folder, params) -> list:
+    folder.mkdir(parents=True, exist_ok=True)
+    motions = []
+    for i, p in enumerate(params):
+        m, truth = generate(p)
+        write_clip(folder / f"walk_{i:02d}.bvh", m, truth)
+        motions.append(m)
+    return motions
+
+
+def crossings_s(motion) -> np.ndarray:
+    """Knee-crossing times (s), by the landmark detector (independent of the mean code)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return np.asarray(detect_knee_crossings(motion, LandmarkOptions.from_config(Config().landmarks)).events_s)
+
+
+def cadence_and_stride(motion) -> tuple[float, float]:
+    """Steps per minute from the knee crossings (one per step) and root travel (cm) per gait cycle (two steps)
+    between the first and the last crossing."""
+    t = crossings_s(motion)
+    steps = t.size - 1
+    cadence = 60.0 * steps / (t[-1] - t[0])
+    hips = forward_kinematics(motion).positions[:, 0][:, [0, 2]]
+    f = t / motion.frame_time_s
+    p0, p1 = (np.array([np.interp(x, np.arange(len(hips)), hips[:, c]) for c in range(2)]) for x in (f[0], f[-1]))
+    return cadence, float(np.linalg.norm(p1 - p0)) / (steps / 2.0)
+
+
+@pytest.fixture(scope="module")
+def family(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("family")
+    motions = write_family(folder, family_params())
+    res = mean_clips(folder, executor="serial", max_iter=8, tol=1e-2)
+    return folder, motions, res
+
+
+def test_family_mean_has_the_family_cadence_stride_and_timing(family):
+    _, motions, res = family
+    measured = np.array([cadence_and_stride(m) for m in motions])
+    cadence, stride = cadence_and_stride(res.motion)
+    assert abs(cadence / measured[:, 0].mean() - 1) < 0.02, (cadence, measured[:, 0])
+    assert abs(stride / measured[:, 1].mean() - 1) < 0.02, (stride, measured[:, 1])
+    # The spread is real: the mean is not simply one of the clips.
+    assert np.ptp(measured[:, 0]) / measured[:, 0].mean() > 0.04
+    # Knee crossings at the family's mean times (seconds since the clip's start), within a frame.
+    t = np.array([crossings_s(m) for m in motions])
+    tm = crossings_s(res.motion)
+    assert tm.size == t.shape[1]
+    assert np.max(np.abs(tm - t.mean(axis=0))) < 1.0 / 30.0, (tm, t.mean(axis=0))
+    # The mean lasts the mean duration.
+    dur = (res.motion.n_frames - 1) * res.motion.frame_time_s
+    assert abs(dur - np.mean([m.duration_s for m in motions])) <= 0.5 / 30.0
+
+
+def test_energy_non_increasing_and_stops_on_tolerance(family):
+    _, _, res = family
+    k = res.karcher
+    assert np.all(np.diff(k.energies) <= 0), k.energies
+    assert k.energies[-1] < k.energies[0]
+    assert k.stop == "tolerance", (k.stop, k.changes)
+    assert k.iterations < 8 and k.last_change < 1e-2
+    assert k.iterations >= 1 and k.changes[0] > 1e-2  # it did move from the starting clip
+
+
+def test_mean_of_identical_clips_is_that_clip(tmp_path):
+    m, truth = generate(family_params(1)[0])
+    for i in range(3):
+        write_clip(tmp_path / f"same_{i}.bvh", m, truth)
+    res = mean_clips(tmp_path, executor="serial", max_iter=3)
+    assert res.motion.n_frames == m.n_frames
+    from pipeline.bvh import read_bvh
+
+    clip = read_bvh(tmp_path / "same_0.bvh")
+    pa, pb = forward_kinematics(res.motion).positions, forward_kinematics(clip).positions
+    assert np.max(np.abs(pa - pb)) < 1e-6, np.max(np.abs(pa - pb))
+    assert res.karcher.energies[0] < 1e-12
+    assert all(r["energy"]["total"] < 1e-12 for r in res.karcher.alignments)
+
+
+def test_other_skeleton_and_unreadable_clips_are_left_out(tmp_path):
+    write_family(tmp_path, family_params(2))
+    text = (tmp_path / "walk_00.bvh").read_text()
+    (tmp_path / "other.bvh").write_text(text.replace("LeftArm", "LeftUpperArm"))
+    (tmp_path / "broken.bvh").write_text("HIERARCHY\nROOT Hips\n{\n")
+    res = mean_clips(tmp_path, executor="serial", max_iter=1)
+    assert res.names == ["walk_00.bvh", "walk_01.bvh"]
+    reasons = {e.name: e.reason for e in res.left_out}
+    assert "another skeleton" in reasons["other.bvh"] and "LeftUpperArm" in reasons["other.bvh"]
+    assert reasons["broken.bvh"].startswith("unreadable")
+
+
+def test_bad_inputs_give_clear_errors(tmp_path):
+    with pytest.raises(MeanError, match="no \\*.bvh"):
+        mean_clips(tmp_path, executor="serial")
+    write_family(tmp_path, family_params(1))
+    with pytest.raises(MeanError, match="at least 2 clips"):
+        mean_clips(tmp_path, executor="serial")
+    with pytest.raises(MeanError, match="not a folder"):
+        mean_clips(tmp_path / "missing", executor="serial")
+    shutil.copy(tmp_path / "walk_00.bvh", tmp_path / "walk_01.bvh")
+    with pytest.raises(MeanError, match="not one of the clips"):
+        mean_clips(tmp_path, executor="serial", reference=tmp_path / "nope.bvh")

@@ -45,10 +45,10 @@ def crossings_s(motion) -> np.ndarray:
 
 
 def cadence_and_stride(motion) -> tuple[float, float]:
-    """Steps per minute from the knee crossings (one per step) and root travel (cm) per gait cycle (two steps)
-    between the first and the last crossing."""
+    """Steps per minute from the knee crossings (the left knee passing the right one forwards: one per gait
+    cycle of two steps) and root travel (cm) per gait cycle between the first and the last crossing."""
     t = crossings_s(motion)
-    steps = t.size - 1
+    steps = 2 * (t.size - 1)
     cadence = 60.0 * steps / (t[-1] - t[0])
     hips = forward_kinematics(motion).positions[:, 0][:, [0, 2]]
     f = t / motion.frame_time_s

@@ -9,7 +9,8 @@ itself or the config; every one writable with its format's extension; then writt
 * ``--usd`` the same motion as UsdSkel with the sidecar's record as customLayerData;
 * ``mean_summary.csv`` and ``mean_summary.json`` beside OUT: one row per clip, outliers first (the clips used
   sorted by elastic distance to the mean, largest first, then those left out with their reason): distance,
-  landmarks, the warp's slope range (clip seconds per mean second) and its values at 11 evenly spaced times;
+  landmarks, the warp's slope range (clip seconds per mean second) and its values at 11 evenly spaced times (the
+  reason column flags a warp beyond ``match.max_speed_ratio``: a clip of another length or step count);
 * ``mean_warps.csv`` beside OUT: per mean frame, the (fractional) frame of every clip shown there.
 """
 
@@ -71,13 +72,19 @@ def _warp_record(result: MeanResult, i: int, alignment: dict) -> dict:
 def summary_rows(result: MeanResult, warps_name: str = "mean_warps.csv") -> list[dict]:
     """One row per clip, outliers first (module docstring)."""
     rows = []
+    r = result.config.match.max_speed_ratio
     for i, (name, al) in enumerate(zip(result.names, result.karcher.alignments, strict=True)):
         w = _warp_record(result, i, al)
+        notes = ["starting clip"] if name == result.reference else []
+        if w["slope_max"] > r or w["slope_min"] < 1.0 / r:
+            notes.append(f"warp speed {w['slope_min']:.3g}-{w['slope_max']:.3g}x beyond match.max_speed_ratio "
+                         f"{r:g}: the mean averages whole clips, so one of another length or step count is "
+                         "squeezed or stretched")
         rows.append({
             "clip": name, "status": "used", "distance": float(np.sqrt(max(al["energy"]["total"], 0.0))),
             "energy": al["energy"]["total"], "landmarks": al["landmarks"], "slope_min": w["slope_min"],
             "slope_max": w["slope_max"], "frames": int(result.n_frames[i]), "duration_s": float(result.durations_s[i]),
-            "warp_csv": warps_name, "reason": "starting clip" if name == result.reference else "",
+            "warp_csv": warps_name, "reason": "; ".join(notes),
             "phi_samples": w["phi_samples"],
         })
     rows.sort(key=lambda r: -r["distance"])

@@ -47,7 +47,8 @@ def mean(folder: Path, output: Path, reference: str | None, workers: int | None,
     aligned clips are averaged in SRV space, the mean is re-centred on the family's mean timing, and this is
     repeated until the mean moves less than --tol. Clips of another skeleton, or unreadable, are left out with
     the reason. The sidecar records the energies; mean_summary.csv lists every clip's distance to the mean
-    (outliers first) and its warp.
+    (outliers first) and its warp. No output may be a clip of FOLDER; the output BVH may lie in FOLDER and is then
+    not read as a clip (an earlier mean under another name would be).
 
     \b
     Examples:

@@ -77,6 +77,10 @@ def test_family_mean_has_the_family_cadence_stride_and_timing(family):
     tm = crossings_s(res.motion)
     assert tm.size == t.shape[1]
     assert np.max(np.abs(tm - t.mean(axis=0))) < 1.0 / 30.0, (tm, t.mean(axis=0))
+    # It walks: its planted feet stay put (the family's slide well under 1 mm/s; 2 cm/s would show).
+    from pipeline.metrics import contact_quality
+
+    assert contact_quality(res.motion)["foot_sliding_m_s"] < 0.02
     # The mean lasts the mean duration.
     dur = (res.motion.n_frames - 1) * res.motion.frame_time_s
     assert abs(dur - np.mean([m.duration_s for m in motions])) <= 0.5 / 30.0

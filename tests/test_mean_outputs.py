@@ -39,6 +39,7 @@ def test_files_and_summary_outliers_first(walks, tmp_path):
     assert side["kind"] == "mean" and side["clips_used"] == ["walk_00.bvh", "walk_01.bvh", "walk_02.bvh"]
     assert side["energies"] == res.karcher.energies and side["tolerance"] == res.settings["tol"]
     assert side["config"]["mean"]["max_iter"] == 10
+    assert side["contact_quality"]["foot_sliding_m_s"] < 0.02
     rows = list(csv.DictReader((out.parent / "mean_summary.csv").open()))
     d = [float(r["distance"]) for r in rows]
     assert d == sorted(d, reverse=True) and d[0] > 0

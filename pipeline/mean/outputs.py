@@ -28,7 +28,7 @@ from pipeline.atomic import write_files_atomic
 from pipeline.bvh import format_bvh
 from pipeline.mean.average import clip_frames
 from pipeline.mean.job import MeanResult
-from pipeline.metrics import guess_unit
+from pipeline.metrics import contact_quality, guess_unit
 from pipeline.safe_paths import OverwriteError, check_outputs, same_file
 from pipeline.usd import USD_FORMATS
 
@@ -126,7 +126,15 @@ def mean_record(result: MeanResult) -> dict:
         "clips_used": result.names,
         "clips_left_out": [{"clip": e.name, "reason": e.reason} for e in result.left_out],
         "root_motion": "mean of the warped clips' steps in the walker's own frame, from the starting clip's start",
+        # The mean's planted feet (sliding m/s, height and penetration cm), as a blend's sidecar reports them.
+        "contact_quality": contact_quality(result.motion, meters_per_unit=_meters_per_unit(result),
+                                           up_axis=result.config.landmarks.up_axis),
     }
+
+
+def _meters_per_unit(result: MeanResult) -> float:
+    cfg = result.config
+    return cfg.export.meters_per_unit or guess_unit(result.motion, cfg.landmarks.up_axis)[1]
 
 
 def mean_files(result: MeanResult, bvh_path: str | Path, usd_path: str | Path | None = None
@@ -148,10 +156,9 @@ def mean_files(result: MeanResult, bvh_path: str | Path, usd_path: str | Path | 
         (paths["warps_csv"], _warps_csv(result)),
     ]
     if usd_path is not None:
-        up = cfg.landmarks.up_axis
-        mpu = cfg.export.meters_per_unit or guess_unit(result.motion, up)[1]
         plan.append((Path(usd_path), usd_bytes(result.motion, fmt=USD_FORMATS[Path(usd_path).suffix.lower()],
-                                               meters_per_unit=mpu, metadata=record, up_axis=up)))
+                                               meters_per_unit=_meters_per_unit(result), metadata=record,
+                                               up_axis=cfg.landmarks.up_axis)))
     return plan
 
 

@@ -73,6 +73,8 @@ mean:                         # the elastic Karcher mean of a folder (`elastic-m
   tol: 5.0e-3                 # stop when a step moves the mean less (relative L2 change of its curve)
   reference: null             # starting clip (path, or name in the folder); null = the clip of median duration
   workers: null               # process-pool size for the alignments; null = the number of cores
+  common_steps: false         # true: cut every clip to its first K knee crossings (K the smallest count, 0.25 s
+                              # margins) so that clips of other step counts average step with step
 
 job:                          # used by `elastic-mocap run CONFIG`
   kind: retime                # retime | blend | compare | mean

@@ -35,12 +35,14 @@ def mean_progress(i: int, n: int, row: dict[str, Any]) -> None:
 @click.option("--max-iter", type=click.IntRange(min=1), default=None, help="Most Karcher steps (mean.max_iter, 10).")
 @click.option("--tol", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Stop when a step moves the mean less than this (relative L2 change; mean.tol, 5e-3).")
+@click.option("--common-steps", is_flag=True, default=None,
+              help="Cut every clip to the same number of gait cycles first (takes of other step counts).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
 @config_option
 @user_errors
 def mean(folder: Path, output: Path, reference: str | None, workers: int | None, scheduler: str | None,
-         dask_local: int | None, usd_out: Path | None, max_iter: int | None, tol: float | None, quiet: bool,
-         config_path: Path | None) -> None:
+         dask_local: int | None, usd_out: Path | None, max_iter: int | None, tol: float | None,
+         common_steps: bool | None, quiet: bool, config_path: Path | None) -> None:
     """The elastic Karcher mean with landmarks of the clips of FOLDER (every *.bvh, recursive).
 
     Every clip is aligned to the current mean with its events as landmarks (landmarks.select: matched), the
@@ -70,7 +72,8 @@ def mean(folder: Path, output: Path, reference: str | None, workers: int | None,
     executor = "dask" if scheduler or dask_local else "pool"
     res = mean_clips(folder, cfg, reference=reference, max_iter=max_iter, tol=tol, executor=executor,
                      workers=workers, scheduler=scheduler, dask_local=dask_local,
-                     progress=None if quiet else mean_progress, exclude=(output,))
+                     progress=None if quiet else mean_progress, exclude=(output,),
+                     common_steps=True if common_steps else None)
     for p in write_mean_outputs(res, output, usd_out, inputs):
         click.echo(str(p))
     k = res.karcher

@@ -114,6 +114,7 @@ class MeanConfig(_Section):
     tol: float = Field(5e-3, gt=0, description="stop when a step moves the mean less (relative L2 change of its curve)")
     reference: Path | None = Field(None, description="starting clip; None: the one of median duration")
     workers: int | None = Field(None, ge=1, description="process-pool size for the alignments; None: cores")
+    common_steps: bool = Field(False, description="cut every clip to the same number of gait cycles first")
 
 
 class JobConfig(_Section):

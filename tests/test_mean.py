@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import shutil
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -134,3 +135,26 @@ def test_bad_inputs_give_clear_errors(tmp_path):
     shutil.copy(tmp_path / "walk_00.bvh", tmp_path / "walk_01.bvh")
     with pytest.raises(MeanError, match="not one of the clips"):
         mean_clips(tmp_path, executor="serial", reference=tmp_path / "nope.bvh")
+
+
+def test_common_steps_average_step_with_step(tmp_path):
+    params = family_params(3, seed=9)
+    params[2] = replace(params[2], n_steps=8)  # two more steps than the others
+    motions = write_family(tmp_path, params)
+    counts = [crossings_s(m).size for m in motions]
+    assert counts[2] > counts[0] == counts[1]
+    whole = mean_clips(tmp_path, executor="serial", max_iter=2)
+    cut = mean_clips(tmp_path, executor="serial", max_iter=4, common_steps=True)
+    assert crossings_s(cut.motion).size == counts[0]
+    # Cut to the common cycles, every clip plays at about its own speed; whole, the longer take is squeezed.
+    from pipeline.mean.outputs import summary_rows
+
+    def speeds(res):
+        return {r["clip"]: (r["slope_min"], r["slope_max"]) for r in summary_rows(res)}
+
+    lo, hi = speeds(whole)["walk_02.bvh"]
+    assert hi > 1.4
+    assert all(1 / 2.5 < lo < hi < 2.5 for lo, hi in speeds(cut).values()), speeds(cut)
+    assert cut.settings["crops"]["walk_02.bvh"][1] < motions[2].n_frames - 1
+    cadence, _ = cadence_and_stride(cut.motion)
+    assert abs(cadence / np.mean([cadence_and_stride(m)[0] for m in motions]) - 1) < 0.03

@@ -13,6 +13,11 @@ elastic alignments before the first step, while the start only seeds the iterati
 the estimate's timing on the family's mean timing from the first iteration on); a clip of median length starts
 the iteration near the family's mean duration, so the first estimate is already of the right length.
 
+With ``common_steps`` (:func:`crop_to_common_steps`) every clip is first cut to the same number of gait cycles:
+from its first knee crossing to its K-th, K the smallest count in the set, with a margin of
+:data:`CROP_MARGIN_S` on either side (what the clip has). Without it the mean averages whole clips, and a clip of
+another step count is squeezed onto the others' steps (the summary flags its warp).
+
 The curves (stage 2, :func:`family_curves`): every clip unrolled on one channel set (the joints of the
 ``unroll.channels`` preset with a rotation channel moving in *any* clip, and every position channel moving in
 any clip), each clip's curve lifted onto the starting clip's Euler branches (:func:`pipeline.unroll.pair_lift.lift`),
@@ -29,12 +34,17 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.body import LandmarkError
 from pipeline.config import Config
+from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.motion import Motion
 from pipeline.run import load_clip, unroll_options
 from pipeline.unroll.curve import JointCurve, assemble_curve, moving_joints, prepare_clip, preset_joints
 from pipeline.unroll.pair_lift import lift
 from pipeline.validate import check_clip, skeleton_difference
+
+#: Seconds kept before the first and after the K-th knee crossing when clips are cut to their common steps.
+CROP_MARGIN_S = 0.25
 
 
 class MeanError(ValueError):
@@ -50,6 +60,7 @@ class ClipEntry:
     path: Path
     motion: Motion | None = None
     reason: str = ""
+    crop: tuple[int, int] | None = None
 
 
 @dataclass
@@ -105,9 +116,10 @@ def choose_reference(motions: list[Motion]) -> tuple[int, str]:
 
 
 def load_clip_set(folder: str | Path, cfg: Config, reference: str | Path | None = None,
-                  exclude: tuple[Path, ...] = ()) -> ClipSet:
-    """Read the folder's clips, leave out the unreadable, the unusable and those of another skeleton, and choose
-    the starting clip (``reference``, else :func:`choose_reference`).
+                  exclude: tuple[Path, ...] = (), common_steps: bool = False) -> ClipSet:
+    """Read the folder's clips, leave out the unreadable, the unusable and those of another skeleton, cut them to
+    their common steps if asked (:func:`crop_to_common_steps`), and choose the starting clip (``reference``,
+    else :func:`choose_reference`).
 
     Raises
     ------
@@ -157,11 +169,41 @@ def load_clip_set(folder: str | Path, cfg: Config, reference: str | Path | None 
         why = "; ".join(f"{e.name}: {e.reason}" for e in left_out[:3])
         raise MeanError(f"{folder}: a mean needs at least 2 clips of one skeleton, got {len(used)}"
                         + (f" (left out: {why})" if why else ""))
+    clip_set = ClipSet(folder, used, left_out, 0, "")
+    if common_steps:
+        crop_to_common_steps(clip_set, cfg)
     if ref_name is not None:
         k, why = next(i for i, e in enumerate(used) if e.name == ref_name), "given (--reference)"
     else:
         k, why = choose_reference([e.motion for e in used])
-    return ClipSet(folder, used, left_out, k, why)
+    clip_set.reference, clip_set.reference_reason = k, why
+    return clip_set
+
+
+def crop_to_common_steps(clip_set: ClipSet, cfg: Config, margin_s: float = CROP_MARGIN_S) -> ClipSet:
+    """Every clip cut to the same number of gait cycles (module docstring); each entry's ``crop`` records the
+    kept frames ``(first, last)`` of its file. Raises :class:`MeanError` if some clip has fewer than 2 knee
+    crossings (no whole cycle)."""
+    options = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll)
+    events = []
+    for c in clip_set.clips:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                events.append(np.asarray(detect_knee_crossings(c.motion, options).events_frame))
+        except LandmarkError as exc:
+            raise MeanError(f"{c.name}: cannot cut to the common steps: {exc}") from None
+    k = min(e.size for e in events)
+    if k < 2:
+        worst = clip_set.clips[int(np.argmin([e.size for e in events]))].name
+        raise MeanError(f"{worst}: fewer than 2 knee crossings, no whole gait cycle to cut the clips to")
+    for c, e in zip(clip_set.clips, events, strict=True):
+        pad = margin_s / c.motion.frame_time_s
+        first = max(0, int(np.floor(e[0] - pad)))
+        last = min(c.motion.n_frames - 1, int(np.ceil(e[k - 1] + pad)))
+        c.crop = (first, last)
+        c.motion = c.motion.with_values(c.motion.values[first:last + 1])
+    return clip_set
 
 
 def _layout_key(m: Motion) -> tuple:

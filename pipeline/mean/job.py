@@ -86,6 +86,7 @@ def mean_clips(
     dask_local: int | None = None,
     progress: Progress | None = None,
     exclude: tuple[Path, ...] = (),
+    common_steps: bool | None = None,
 ) -> MeanResult:
     """The elastic Karcher mean with landmarks of the clips of ``folder`` (module docstring).
 
@@ -100,6 +101,9 @@ def mean_clips(
     executor : "serial", "pool" or "dask"
         Where the alignments run (:func:`pipeline.batch.executors.open_executor`); ``dask`` with exactly one of
         ``scheduler`` and ``dask_local``.
+    common_steps : bool, optional
+        Cut every clip to the same number of gait cycles first (default ``mean.common_steps``;
+        :func:`pipeline.mean.clipset.crop_to_common_steps`).
 
     Raises
     ------
@@ -114,8 +118,9 @@ def mean_clips(
     max_iter = mc.max_iter if max_iter is None else int(max_iter)
     tol = mc.tol if tol is None else float(tol)
     workers = mc.workers if workers is None else workers
+    common_steps = mc.common_steps if common_steps is None else bool(common_steps)
     report = progress or (lambda _i, _n, _row: None)
-    clip_set = load_clip_set(folder, cfg, reference, exclude)
+    clip_set = load_clip_set(folder, cfg, reference, exclude, common_steps)
     curves = family_curves(clip_set, cfg)
     config_json = cfg.model_dump(mode="json")
     with open_executor(executor, workers=workers, scheduler=scheduler, dask_local=dask_local) as (pool, _n):
@@ -161,7 +166,8 @@ def mean_clips(
         Path(folder), result.estimate, result, family.names, [c.path for c in clip_set.clips], clip_set.left_out,
         family.names[family.reference], clip_set.reference_reason, cfg, family.durations_s,
         np.array([c.frame_time_s for c in curves]), np.array([c.n_frames for c in curves]),
-        {"max_iter": max_iter, "tol": tol, "executor": executor},
+        {"max_iter": max_iter, "tol": tol, "executor": executor, "common_steps": common_steps,
+         "crops": {c.name: list(c.crop) for c in clip_set.clips if c.crop is not None}},
     )
 
 

@@ -122,6 +122,7 @@ def mean_record(result: MeanResult) -> dict:
         "iterations": k.iterations, "energies": k.energies, "changes": k.changes, "steps": k.steps,
         "rejected_steps": k.rejected, "last_change": k.last_change, "stop": k.stop, "tolerance": result.settings["tol"],
         "max_iter": result.settings["max_iter"], "frames": result.estimate.n_frames,
+        "common_steps": result.settings["common_steps"], "crops": result.settings["crops"],
         "duration_s": (result.estimate.n_frames - 1) * result.estimate.curve.frame_time_s,
         "clips_used": result.names,
         "clips_left_out": [{"clip": e.name, "reason": e.reason} for e in result.left_out],

@@ -75,6 +75,8 @@ mean:                         # the elastic Karcher mean of a folder (`elastic-m
   workers: null               # process-pool size for the alignments; null = the number of cores
   common_steps: false         # true: cut every clip to its first K knee crossings (K the smallest count, 0.25 s
                               # margins) so that clips of other step counts average step with step
+  contacts: off               # off: the mean as averaged | preserve: the clips' planted feet pinned on it by leg
+                              # IK (real takes: 6 -> 0.1 cm/s sliding; it also pins the heel rise of late stance)
 
 job:                          # used by `elastic-mocap run CONFIG`
   kind: retime                # retime | blend | compare | mean

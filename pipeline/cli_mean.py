@@ -37,12 +37,14 @@ def mean_progress(i: int, n: int, row: dict[str, Any]) -> None:
               help="Stop when a step moves the mean less than this (relative L2 change; mean.tol, 5e-3).")
 @click.option("--common-steps", is_flag=True, default=None,
               help="Cut every clip to the same number of gait cycles first (takes of other step counts).")
+@click.option("--contacts", "contacts_mode", type=click.Choice(["off", "preserve"]), default=None,
+              help="preserve: pin the clips' planted feet on the mean by leg IK (mean.contacts, off).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
 @config_option
 @user_errors
 def mean(folder: Path, output: Path, reference: str | None, workers: int | None, scheduler: str | None,
          dask_local: int | None, usd_out: Path | None, max_iter: int | None, tol: float | None,
-         common_steps: bool | None, quiet: bool, config_path: Path | None) -> None:
+         common_steps: bool | None, contacts_mode: str | None, quiet: bool, config_path: Path | None) -> None:
     """The elastic Karcher mean with landmarks of the clips of FOLDER (every *.bvh, recursive).
 
     Every clip is aligned to the current mean with its events as landmarks (landmarks.select: matched), the
@@ -73,7 +75,7 @@ def mean(folder: Path, output: Path, reference: str | None, workers: int | None,
     res = mean_clips(folder, cfg, reference=reference, max_iter=max_iter, tol=tol, executor=executor,
                      workers=workers, scheduler=scheduler, dask_local=dask_local,
                      progress=None if quiet else mean_progress, exclude=(output,),
-                     common_steps=True if common_steps else None)
+                     common_steps=True if common_steps else None, contacts=contacts_mode)
     for p in write_mean_outputs(res, output, usd_out, inputs):
         click.echo(str(p))
     k = res.karcher

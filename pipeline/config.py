@@ -115,6 +115,12 @@ class MeanConfig(_Section):
     reference: Path | None = Field(None, description="starting clip; None: the one of median duration")
     workers: int | None = Field(None, ge=1, description="process-pool size for the alignments; None: cores")
     common_steps: bool = Field(False, description="cut every clip to the same number of gait cycles first")
+    contacts: Literal["preserve", "off"] = Field("off", description="preserve: the clips' planted feet pinned")
+
+    @field_validator("contacts", mode="before")
+    @classmethod
+    def _yaml_off(cls, v: Any) -> Any:
+        return "off" if v is False else v
 
 
 class JobConfig(_Section):

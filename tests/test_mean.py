@@ -14,6 +14,7 @@ from pipeline.config import Config
 from pipeline.kinematics import forward_kinematics
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.mean import MeanError, mean_clips
+from pipeline.metrics import contact_quality
 from pipeline.synth import GaitParams, generate, write_clip
 
 CADENCE, STRIDE, ARMS = 110.0, 130.0, 20.0
@@ -79,8 +80,6 @@ def test_family_mean_has_the_family_cadence_stride_and_timing(family):
     assert tm.size == t.shape[1]
     assert np.max(np.abs(tm - t.mean(axis=0))) < 1.0 / 30.0, (tm, t.mean(axis=0))
     # It walks: its planted feet stay put (the family's slide well under 1 mm/s; 2 cm/s would show).
-    from pipeline.metrics import contact_quality
-
     assert contact_quality(res.motion)["foot_sliding_m_s"] < 0.02
     # The mean lasts the mean duration.
     dur = (res.motion.n_frames - 1) * res.motion.frame_time_s
@@ -158,3 +157,13 @@ def test_common_steps_average_step_with_step(tmp_path):
     assert cut.settings["crops"]["walk_02.bvh"][1] < motions[2].n_frames - 1
     cadence, _ = cadence_and_stride(cut.motion)
     assert abs(cadence / np.mean([cadence_and_stride(m)[0] for m in motions]) - 1) < 0.03
+
+
+def test_contacts_preserve_pins_the_planted_feet(family):
+    folder, _, res = family
+    pinned = mean_clips(folder, executor="serial", max_iter=8, tol=1e-2, contacts="preserve")
+    before = contact_quality(res.motion)["foot_sliding_m_s"]
+    after = contact_quality(pinned.motion)["foot_sliding_m_s"]
+    assert before > 1e-3 and after < 0.1 * before, (before, after)
+    assert pinned.contacts["solved_legs"] == ["left", "right"]
+    assert np.array_equal(pinned.estimate.motion.values, res.motion.values)  # the iteration is the same

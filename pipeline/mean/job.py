@@ -24,9 +24,12 @@ import numpy as np
 from pipeline.body import LandmarkError, leg_length
 from pipeline.config import Config
 from pipeline.mean.align_unit import align_to_estimate
+from pipeline.mean.average import clip_frames
 from pipeline.mean.clipset import ClipEntry, ClipSet, MeanError, family_curves, load_clip_set
+from pipeline.mean.contacts import preserve_mean
 from pipeline.mean.estimate import Estimate
 from pipeline.mean.karcher import Family, KarcherResult, energy, initial_estimate, karcher_mean
+from pipeline.motion import Motion
 from pipeline.run import trimmed
 
 Progress = Callable[[int, int, dict[str, Any]], None]
@@ -49,10 +52,13 @@ class MeanResult:
     frame_times_s: np.ndarray
     n_frames: np.ndarray
     settings: dict = field(default_factory=dict)
+    #: The mean as written: the estimate's motion, with the clips' planted feet kept (``contacts: preserve``).
+    motion: Motion | None = None
+    contacts: dict | None = None
 
-    @property
-    def motion(self):
-        return self.estimate.motion
+    def __post_init__(self) -> None:
+        if self.motion is None:
+            self.motion = self.estimate.motion
 
     @property
     def inputs(self) -> tuple[Path, ...]:
@@ -87,6 +93,7 @@ def mean_clips(
     progress: Progress | None = None,
     exclude: tuple[Path, ...] = (),
     common_steps: bool | None = None,
+    contacts: str | None = None,
 ) -> MeanResult:
     """The elastic Karcher mean with landmarks of the clips of ``folder`` (module docstring).
 
@@ -104,6 +111,9 @@ def mean_clips(
     common_steps : bool, optional
         Cut every clip to the same number of gait cycles first (default ``mean.common_steps``;
         :func:`pipeline.mean.clipset.crop_to_common_steps`).
+    contacts : "preserve" or "off", optional
+        Default ``mean.contacts`` (``off``): ``preserve`` pins the clips' planted feet on the final mean
+        (:func:`pipeline.mean.contacts.preserve_mean`); the iteration itself works on the averaged motion.
 
     Raises
     ------
@@ -119,6 +129,7 @@ def mean_clips(
     tol = mc.tol if tol is None else float(tol)
     workers = mc.workers if workers is None else workers
     common_steps = mc.common_steps if common_steps is None else bool(common_steps)
+    contacts = mc.contacts if contacts is None else contacts
     report = progress or (lambda _i, _n, _row: None)
     clip_set = load_clip_set(folder, cfg, reference, exclude, common_steps)
     curves = family_curves(clip_set, cfg)
@@ -162,12 +173,20 @@ def mean_clips(
 
         report(0, 0, {"stage": "step", "round": "start", "energy": energy(first)})
         result = karcher_mean(family, align_all, max_iter=max_iter, tol=tol, first=(est, first))
+    motion, contact_record = result.estimate.motion, None
+    if contacts == "preserve":
+        frames = [clip_frames(a["grid"], a["phi"], motion.n_frames, c.n_frames)
+                  for a, c in zip(result.alignments, family.curves, strict=True)]
+        motion, contact_record = preserve_mean(motion, [trimmed(m, c) for m, c in zip(family.motions, family.curves,
+                                                                                   strict=True)],
+                                               frames, cfg.landmarks.up_axis)
     return MeanResult(
         Path(folder), result.estimate, result, family.names, [c.path for c in clip_set.clips], clip_set.left_out,
         family.names[family.reference], clip_set.reference_reason, cfg, family.durations_s,
         np.array([c.frame_time_s for c in curves]), np.array([c.n_frames for c in curves]),
         {"max_iter": max_iter, "tol": tol, "executor": executor, "common_steps": common_steps,
-         "crops": {c.name: list(c.crop) for c in clip_set.clips if c.crop is not None}},
+         "crops": {c.name: list(c.crop) for c in clip_set.clips if c.crop is not None}, "contacts": contacts},
+        motion, contact_record,
     )
 
 

@@ -123,6 +123,7 @@ def mean_record(result: MeanResult) -> dict:
         "rejected_steps": k.rejected, "last_change": k.last_change, "stop": k.stop, "tolerance": result.settings["tol"],
         "max_iter": result.settings["max_iter"], "frames": result.estimate.n_frames,
         "common_steps": result.settings["common_steps"], "crops": result.settings["crops"],
+        "contacts": result.contacts if result.contacts is not None else result.settings["contacts"],
         "duration_s": (result.estimate.n_frames - 1) * result.estimate.curve.frame_time_s,
         "clips_used": result.names,
         "clips_left_out": [{"clip": e.name, "reason": e.reason} for e in result.left_out],

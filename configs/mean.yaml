@@ -7,6 +7,7 @@ mean:
   tol: 5.0e-3
   reference: null             # null: the clip of median duration starts the iteration
   workers: 2
+  common_steps: true          # the samples have 4 to 6 steps: average their common gait cycles
 job:
   kind: mean
   clip: ../sample_bvh         # the folder of clips

@@ -9,8 +9,9 @@ itself or the config; every one writable with its format's extension; then writt
 * ``--usd`` the same motion as UsdSkel with the sidecar's record as customLayerData;
 * ``mean_summary.csv`` and ``mean_summary.json`` beside OUT: one row per clip, outliers first (the clips used
   sorted by elastic distance to the mean, largest first, then those left out with their reason): distance,
-  landmarks, the warp's slope range (clip seconds per mean second) and its values at 11 evenly spaced times (the
-  reason column flags a warp beyond ``match.max_speed_ratio``: a clip of another length or step count);
+  landmarks, the warp's slope range (clip seconds per mean second, over 0.25 s) and its values at 11 evenly
+  spaced times (the reason column flags a warp beyond ``match.max_speed_ratio``: a clip of another length or
+  step count);
 * ``mean_warps.csv`` beside OUT: per mean frame, the (fractional) frame of every clip shown there.
 """
 
@@ -31,6 +32,10 @@ from pipeline.mean.job import MeanResult
 from pipeline.metrics import contact_quality, guess_unit
 from pipeline.safe_paths import OverwriteError, check_outputs, same_file
 from pipeline.usd import USD_FORMATS
+
+#: The warp's speed range (clip seconds per mean second) is measured over this much of the mean (seconds), as
+#: a retime reports stretches beyond ``match.max_speed_ratio`` only when they last this long.
+SPEED_WINDOW_S = 0.25
 
 SUMMARY_FIELDS = ["clip", "status", "distance", "energy", "landmarks", "slope_min", "slope_max", "frames",
                   "duration_s", "warp_csv", "reason"]
@@ -62,7 +67,9 @@ def _warp_record(result: MeanResult, i: int, alignment: dict) -> dict:
     n = result.estimate.n_frames
     frames = clip_frames(alignment["grid"], alignment["phi"], n, int(result.n_frames[i]))
     dt_mean = result.estimate.curve.frame_time_s
-    slope = np.diff(frames) * result.frame_times_s[i] / dt_mean
+    # Sustained speed: over SPEED_WINDOW_S of the mean (a DP warp's single steps are spiky).
+    w = max(1, min(n - 1, int(round(SPEED_WINDOW_S / dt_mean))))
+    slope = (frames[w:] - frames[:-w]) / w * result.frame_times_s[i] / dt_mean
     t = np.linspace(0.0, 1.0, 11)
     phi = np.interp(t, np.linspace(0.0, 1.0, n), frames / (result.n_frames[i] - 1))
     return {"frames": frames, "slope_min": float(slope.min()), "slope_max": float(slope.max()),

@@ -76,8 +76,18 @@ loop:                         # `elastic-mocap loop` (a seamless walk cycle)
   margin_s: 0.2               # the cycle keeps this far (seconds) from starts, stops, turns and foot lifts
   contacts: preserve          # preserve (planted feet pinned through the seam by leg IK) | off
 
+mean:                         # the elastic Karcher mean of a folder (`elastic-mocap mean`, job.kind: mean)
+  max_iter: 10                # most Karcher steps
+  tol: 5.0e-3                 # stop when a step moves the mean less (relative L2 change of its curve)
+  reference: null             # starting clip (path, or name in the folder); null = the clip of median duration
+  workers: null               # process-pool size for the alignments; null = the number of cores
+  common_steps: false         # true: cut every clip to its first K knee crossings (K the smallest count, 0.25 s
+                              # margins) so that clips of other step counts average step with step
+  contacts: off               # off: the mean as averaged | preserve: the clips' planted feet pinned on it by leg
+                              # IK (real takes: 6 -> 0.1 cm/s sliding; it also pins the heel rise of late stance)
+
 job:                          # used by `elastic-mocap run CONFIG`
-  kind: retime                # retime | blend | compare | loop (loop needs only clip and output)
+  kind: retime                # retime | blend | compare | loop | mean (loop needs only clip and output)
   reference: null             # clip A (the reference)
-  clip: null                  # clip B
+  clip: null                  # clip B (kind mean: the folder of clips)
   output: null                # output BVH (or folder, for compare)

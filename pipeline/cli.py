@@ -27,6 +27,7 @@ from pipeline.cli_common import (
     user_errors,
 )
 from pipeline.cli_loop import loop
+from pipeline.cli_mean import mean
 from pipeline.cli_view import view
 
 
@@ -511,7 +512,7 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
 
 
 # Commands that live in modules of their own (``pipeline/cli_*.py``), registered here.
-for _command in (loop, view):
+for _command in (loop, mean, view):
     main.add_command(_command)
 
 

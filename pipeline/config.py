@@ -9,10 +9,10 @@ every key; :func:`default_config` gives the same values without a file.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator
 
 
 class ConfigError(ValueError):
@@ -21,6 +21,10 @@ class ConfigError(ValueError):
 
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+#: ``blend/loop/mean.contacts``; YAML 1.1 reads a bare ``off`` as false, so false means off.
+ContactsMode = Annotated[Literal["preserve", "off"], BeforeValidator(lambda v: "off" if v is False else v)]
 
 
 class ParseConfig(_Section):
@@ -100,14 +104,8 @@ class BlendConfig(_Section):
     tau: float = Field(0.5, ge=0, le=1)
     timing: Literal["interpolated", "reference"] = "interpolated"
     anchoring: bool = True
-    contacts: Literal["preserve", "off"] = Field(
+    contacts: ContactsMode = Field(
         "preserve", description="preserve: planted feet pinned by leg IK (not for linear, the raw baseline)")
-
-    @field_validator("contacts", mode="before")
-    @classmethod
-    def _yaml_off(cls, v: Any) -> Any:
-        # YAML 1.1 reads a bare ``off`` as false.
-        return "off" if v is False else v
 
 
 class ExportConfig(_Section):
@@ -120,16 +118,20 @@ class LoopConfig(_Section):
     cycles: int = Field(1, ge=1, description="consecutive gait cycles in the loop")
     root: Literal["travel", "in-place"] = Field("travel", description="travel: walk on per cycle; in-place: treadmill")
     margin_s: float = Field(0.2, ge=0, description="distance of the cycle from starts, stops, turns and lifts")
-    contacts: Literal["preserve", "off"] = Field("preserve", description="preserve: planted feet pinned by leg IK")
+    contacts: ContactsMode = Field("preserve", description="preserve: planted feet pinned by leg IK")
 
-    @field_validator("contacts", mode="before")
-    @classmethod
-    def _yaml_off(cls, v: Any) -> Any:
-        return "off" if v is False else v
+
+class MeanConfig(_Section):
+    max_iter: int = Field(10, ge=1, description="most Karcher steps")
+    tol: float = Field(5e-3, gt=0, description="stop when a step moves the mean less (relative L2 change of its curve)")
+    reference: Path | None = Field(None, description="starting clip; None: the one of median duration")
+    workers: int | None = Field(None, ge=1, description="process-pool size for the alignments; None: cores")
+    common_steps: bool = Field(False, description="cut every clip to the same number of gait cycles first")
+    contacts: ContactsMode = Field("off", description="preserve: the clips' planted feet pinned")
 
 
 class JobConfig(_Section):
-    kind: Literal["retime", "blend", "compare", "loop"] = "retime"
+    kind: Literal["retime", "blend", "compare", "loop", "mean"] = "retime"
     reference: Path | None = None
     clip: Path | None = None
     output: Path | None = None
@@ -144,6 +146,9 @@ class Config(_Section):
     export: ExportConfig = Field(default_factory=ExportConfig)
     # Not in model_dump: the other jobs' sidecars stay as they were; the loop's sidecar adds it.
     loop: LoopConfig = Field(default_factory=LoopConfig, exclude=True)
+    # Left out of dumps (exclude): other jobs' sidecars and batch hashes stay as they were; a mean's sidecar
+    # records the section itself.
+    mean: MeanConfig = Field(default_factory=MeanConfig, exclude=True)
     job: JobConfig = Field(default_factory=JobConfig)
 
 

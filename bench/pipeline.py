@@ -156,7 +156,8 @@ def contact_time(path_a: Path, path_b: Path, repeats: int, profile: bool = False
     from pipeline.blend import blend_pair
     from pipeline.config import BlendConfig, Config
     from pipeline.contacts.apply import preserve_blend
-    from pipeline.run import load_clip, prepare_pair, trimmed
+    from pipeline.job_inputs import load_clip
+    from pipeline.run import prepare_pair, trimmed
 
     cfg = Config()
     a, b, ca, cb, la, lb, _ = prepare_pair(load_clip(path_a, cfg), load_clip(path_b, cfg), cfg)

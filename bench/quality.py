@@ -63,9 +63,10 @@ from pipeline.batch.worker import crop_spans  # noqa: E402
 from pipeline.config import Config, load_config  # noqa: E402
 from pipeline.dtw import dtw_warp  # noqa: E402
 from pipeline.elastic.curves import invert_warp  # noqa: E402
+from pipeline.job_inputs import load_clip, unroll_options  # noqa: E402
 from pipeline.landmarks import LandmarkWarning  # noqa: E402
 from pipeline.match import match_curves  # noqa: E402
-from pipeline.run import landmark_stage, load_clip, unroll_options  # noqa: E402
+from pipeline.run import landmark_stage  # noqa: E402
 from pipeline.unroll.diagnostics import joint_energy_shares  # noqa: E402
 from pipeline.unroll.pair_lift import unroll_pair  # noqa: E402
 

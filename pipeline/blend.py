@@ -31,7 +31,7 @@ from pipeline.blend_curves import METHODS, blend_curve, blend_root_motion, blend
 from pipeline.body import LandmarkError, leg_length
 from pipeline.config import BlendConfig, MatchConfig
 from pipeline.contacts.apply import preserve_blend
-from pipeline.kinematics import forward_kinematics
+from pipeline.kinematics import place_joint
 from pipeline.match import MatchResult, match_curves
 from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve, UnrollOptions, roll
@@ -196,7 +196,7 @@ def blend_pair(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         out = roll(blended, motion_a)
-    out = _place_locomotion(out, ca, loco_world)
+    out = place_joint(out, ca.locomotion_joint, loco_world)
     contacts = None
     if blend_config.contacts == "preserve" and method != "linear" and 0.0 < tau < 1.0:
         # The inputs' contacts through gamma_tau: A's and B's frames shown at each output frame. At tau = 0 and 1
@@ -235,25 +235,3 @@ def _landmarks_out(la: np.ndarray, n_a: int, shown: np.ndarray) -> np.ndarray:
     return np.interp(t, shown, np.arange(shown.size, dtype=np.float64))
 
 
-def _place_locomotion(out: Motion, curve: JointCurve, world: np.ndarray) -> Motion:
-    """Set the locomotion joint's position channels so that its world position is ``world`` (F, 3)."""
-    j = curve.locomotion_joint
-    if j < 0:
-        return out
-    sk = out.skeleton
-    joint = sk.joints[j]
-    pos_cols = {c: sk.channel_index(j, c) for c in joint.position_channels}
-    if not pos_cols:
-        return out
-    values = out.values.copy()
-    parent = joint.parent
-    if parent < 0:
-        local = world
-    else:
-        pose = forward_kinematics(out)
-        Rp = pose.rotations[:, parent]
-        local = np.einsum("fji,fj->fi", Rp, world - pose.positions[:, parent])
-    for axis, name in enumerate(("Xposition", "Yposition", "Zposition")):
-        if name in pos_cols:
-            values[:, pos_cols[name]] = local[:, axis]
-    return out.with_values(values)

@@ -354,7 +354,7 @@ def contacts(clip: Path, as_json: bool, plot: Path | None, config_path: Path | N
       elastic-mocap contacts walk.bvh --json --plot walk_contacts.png
     """
     from pipeline.contacts.detect import detect_contacts
-    from pipeline.run import load_clip
+    from pipeline.job_inputs import load_clip
     from pipeline.safe_paths import check_outputs
 
     cfg = load_settings(config_path)
@@ -397,12 +397,12 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
       elastic-mocap landmarks walk.bvh
       elastic-mocap landmarks walk.bvh --json --plot walk_landmarks.png
     """
+    from pipeline.job_inputs import load_clip
     from pipeline.landmarks.events import detect_events
     from pipeline.landmarks.events_plot import plot_events
     from pipeline.landmarks.knee_crossings import LandmarkOptions
     from pipeline.landmarks.manual import landmarks_for
     from pipeline.landmarks.plot import plot_landmarks
-    from pipeline.run import load_clip
 
     cfg = load_settings(config_path)
     if plot is not None:

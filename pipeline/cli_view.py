@@ -27,7 +27,7 @@ def view(clips: tuple[Path, ...], output: Path, config_path: Path | None) -> Non
       elastic-mocap view sample_bvh/walk_6steps.bvh sample_bvh/walk_limp_late.bvh -o walks.html
       elastic-mocap view out/compare/*.bvh -o all.html
     """
-    from pipeline.run import load_clip
+    from pipeline.job_inputs import load_clip
     from pipeline.viz.player.page import check_page_output, write_page
     from pipeline.viz.player.scenes import view_scene
 

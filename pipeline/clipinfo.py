@@ -11,9 +11,9 @@ import numpy as np
 
 from pipeline.body import locomotion_joint
 from pipeline.config import Config
+from pipeline.job_inputs import load_clip, unroll_options
 from pipeline.kinematics import clip_kinematics, skeleton_height
 from pipeline.metrics import guess_unit
-from pipeline.run import load_clip, unroll_options
 from pipeline.unroll.curve import unroll
 from pipeline.unroll.diagnostics import joint_energy_shares, near_gimbal_lock
 

@@ -19,6 +19,7 @@ from pipeline.atomic import write_files_atomic
 from pipeline.blend_curves import METHODS
 from pipeline.body import LandmarkError, locomotion_joint
 from pipeline.config import Config
+from pipeline.job_inputs import load_clip
 from pipeline.kinematics import forward_kinematics, skeleton_height
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.metrics import compare_metrics
@@ -28,7 +29,6 @@ from pipeline.run import (
     Progress,
     blend_job,
     check_pair,
-    load_clip,
     output_checks,
     output_plan,
     prepare_pair,

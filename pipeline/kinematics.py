@@ -24,28 +24,11 @@ import numpy as np
 from pipeline.motion import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton
 
 __all__ = [
-    "EULER_ORDERS",
-    "ClipKinematics",
-    "Pose",
-    "axis_rotation",
-    "clip_kinematics",
-    "end_site_positions",
-    "euler_to_matrix",
-    "euler_to_quat_wxyz",
-    "forward_kinematics",
-    "local_quats_wxyz",
-    "local_rotations",
-    "local_translations",
-    "matrix_from_quat_wxyz",
-    "matrix_from_quat_xyzw",
-    "matrix_to_euler",
-    "pose_steps_deg",
-    "quat_wxyz_from_matrix",
-    "quat_xyzw_from_matrix",
-    "rotation_angle_between",
-    "rotation_groups",
-    "skeleton_height",
-    "slerp_wxyz",
+    "ClipKinematics", "EULER_ORDERS", "Pose", "axis_rotation", "clip_kinematics", "end_site_positions",
+    "euler_to_matrix", "euler_to_quat_wxyz", "forward_kinematics", "local_quats_wxyz", "local_rotations",
+    "local_translations", "matrix_from_quat_wxyz", "matrix_from_quat_xyzw", "matrix_to_euler", "place_joint",
+    "pose_steps_deg", "quat_wxyz_from_matrix", "quat_xyzw_from_matrix", "rotation_angle_between",
+    "rotation_groups", "skeleton_height", "slerp_wxyz",
 ]
 
 #: The six Tait-Bryan orders (three distinct axes) that ``matrix_to_euler`` inverts.
@@ -315,6 +298,29 @@ def forward_kinematics(motion: Motion, rotations: np.ndarray | None = None) -> P
             p_w[jn, i] = p_w[p, i] + (A[i, 0] * t[0] + A[i, 1] * t[1] + A[i, 2] * t[2])
     return Pose(positions=np.ascontiguousarray(np.moveaxis(p_w, -1, 0)),
                 rotations=np.ascontiguousarray(np.moveaxis(R_w, -1, 0)))
+
+
+def place_joint(out: Motion, joint: int, world: np.ndarray) -> Motion:
+    """``out`` with ``joint``'s position channels set so that its world position is ``world`` (F, 3): the
+    root's channels are world positions, a lower joint's are R_parent^T (world - p_parent) in its parent's frame."""
+    if joint < 0:
+        return out
+    sk = out.skeleton
+    node = sk.joints[joint]
+    pos_cols = {c: sk.channel_index(joint, c) for c in node.position_channels}
+    if not pos_cols:
+        return out
+    values = out.values.copy()
+    parent = node.parent
+    if parent < 0:
+        local = world
+    else:
+        pose = forward_kinematics(out)
+        local = np.einsum("fji,fj->fi", pose.rotations[:, parent], world - pose.positions[:, parent])
+    for axis, name in enumerate(("Xposition", "Yposition", "Zposition")):
+        if name in pos_cols:
+            values[:, pos_cols[name]] = local[:, axis]
+    return out.with_values(values)
 
 
 @dataclass(frozen=True)

@@ -23,9 +23,10 @@ from pipeline import __version__
 from pipeline.atomic import write_files_atomic
 from pipeline.blend import BlendResult, blend_pair
 from pipeline.body import LandmarkError
-from pipeline.bvh import BVHWarning, format_bvh, read_bvh
+from pipeline.bvh import format_bvh
 from pipeline.config import Config
 from pipeline.contacts.apply import preserve_retime
+from pipeline.job_inputs import load_clip, unroll_options
 from pipeline.kinematics import ClipKinematics, clip_kinematics
 from pipeline.landmarks import LandmarkResult, LandmarkWarning
 from pipeline.landmarks.correspondence import CorrespondenceOptions, match_events
@@ -39,7 +40,7 @@ from pipeline.motion import Motion
 from pipeline.position_curves import with_position_space
 from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
 from pipeline.safe_paths import check_outputs
-from pipeline.unroll.curve import JointCurve, UnrollOptions
+from pipeline.unroll.curve import JointCurve
 from pipeline.unroll.diagnostics import joint_energy_shares
 from pipeline.unroll.pair_lift import unroll_pair
 from pipeline.usd import USD_FORMATS, USDC_MAGIC
@@ -63,28 +64,6 @@ class JobOutput:
     warp_table: dict | None = None
     #: The files the job read (its clips): :func:`write_outputs` never writes over them.
     inputs: tuple[str, ...] = ()
-
-
-def unroll_options(cfg: Config) -> UnrollOptions:
-    """The unroll stage's options from its config section (and the landmark section's axes and knees)."""
-    u, lm = cfg.unroll, cfg.landmarks
-    return UnrollOptions(
-        rotation=u.rotation, channels=u.channels, weights=dict(u.weights), tpose=u.tpose, smooth_hz=u.smooth_hz,
-        locomotion_joint=u.locomotion_joint, moving_tolerance_deg=u.moving_tolerance_deg, heading=lm.heading,
-        up_axis=lm.up_axis, left_knee=lm.left_knee, right_knee=lm.right_knee,
-    )
-
-
-def load_clip(path: str | Path, cfg: Config) -> Motion:
-    """Parse one clip (stage 1); with ``parse.strict_frames`` a frame-count mismatch is an error."""
-    with warnings.catch_warnings():
-        if cfg.parse.strict_frames:
-            warnings.simplefilter("error", BVHWarning)
-        try:
-            return read_bvh(path)
-        except BVHWarning as w:
-            # The warning says "file:line: 'Frames: N' but the file holds M complete rows ...; using M".
-            raise ValueError(f"{str(w).split(';')[0]} (parse.strict_frames is on)") from None
 
 
 def trimmed(motion: Motion, curve: JointCurve) -> Motion:
@@ -544,7 +523,7 @@ def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Pa
 
 __all__ = [
     "JobOutput", "blend_job", "check_job_outputs", "check_pair", "detect_pair",
-    "landmark_stage", "output_plan", "pair_landmarks", "prepare_pair", "retime_job", "unroll_options",
+    "landmark_stage", "output_plan", "pair_landmarks", "prepare_pair", "retime_job",
     "with_knee_signal", "write_outputs",
 ]
 

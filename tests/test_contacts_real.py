@@ -8,8 +8,9 @@ import pytest
 from shared_data import BANDAI, DATA, needs_bandai, needs_data
 
 from pipeline.config import Config
+from pipeline.job_inputs import load_clip
 from pipeline.metrics import contact_quality, guess_unit
-from pipeline.run import blend_job, load_clip, prepare_pair, trimmed
+from pipeline.run import blend_job, prepare_pair, trimmed
 
 pytestmark = [needs_data, needs_bandai]
 

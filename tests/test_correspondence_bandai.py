@@ -12,8 +12,9 @@ from shared_data import BANDAI, needs_bandai
 from pipeline.bvh import read_bvh
 from pipeline.config import load_config
 from pipeline.dtw import dtw_warp
+from pipeline.job_inputs import unroll_options
 from pipeline.landmarks.events import detect_events
-from pipeline.run import retime_job, unroll_options
+from pipeline.run import retime_job
 from pipeline.unroll.pair_lift import unroll_pair
 
 PAIRS = [

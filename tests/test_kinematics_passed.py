@@ -17,6 +17,7 @@ from shared_data import DATA, SAMPLES
 
 from pipeline.bvh import read_bvh
 from pipeline.config import Config, load_config
+from pipeline.job_inputs import unroll_options
 from pipeline.kinematics import (
     ClipKinematics,
     Pose,
@@ -27,7 +28,7 @@ from pipeline.kinematics import (
 )
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.motion import Motion
-from pipeline.run import landmark_stage, prepare_pair, unroll_options
+from pipeline.run import landmark_stage, prepare_pair
 from pipeline.unroll.curve import JointCurve, UnrollOptions, unroll
 from pipeline.unroll.pair_lift import unroll_pair
 

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from pipeline.config import Config, ConfigError, load_config
+from pipeline.job_inputs import unroll_options
 from pipeline.kinematics import clip_kinematics
 from pipeline.position_curves import position_curve, with_position_space
-from pipeline.run import prepare_pair, retime_job, unroll_options
+from pipeline.run import prepare_pair, retime_job
 from pipeline.synth import GaitParams, generate
 from pipeline.unroll.pair_lift import unroll_pair
 

@@ -135,7 +135,8 @@ def test_knee_signal_weight_must_not_be_negative():
 
 def test_knee_signal_without_knees_is_a_clear_error():
     from pipeline.body import LandmarkError
-    from pipeline.run import unroll_options, with_knee_signal
+    from pipeline.job_inputs import unroll_options
+    from pipeline.run import with_knee_signal
     from pipeline.unroll.pair_lift import unroll_pair
 
     sk = Skeleton((Joint("root", -1, (0.0, 0.0, 0.0), ("Xposition", "Yposition", "Zposition", "Zrotation",
@@ -152,7 +153,8 @@ def test_knee_signal_without_knees_is_a_clear_error():
 
 
 def test_knee_signal_from_the_pair_detection_equals_a_fresh_one(pair):
-    from pipeline.run import detect_pair, unroll_options, with_knee_signal
+    from pipeline.job_inputs import unroll_options
+    from pipeline.run import detect_pair, with_knee_signal
     from pipeline.unroll.pair_lift import unroll_pair
 
     a, b = pair

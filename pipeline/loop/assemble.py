@@ -15,14 +15,14 @@ from dataclasses import replace
 
 import numpy as np
 
-from pipeline.kinematics import euler_to_matrix, forward_kinematics, matrix_to_euler
+from pipeline.kinematics import euler_to_matrix, forward_kinematics, matrix_to_euler, place_joint
 from pipeline.loop.root_motion import CycleRoot, repeat_transform
 from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve, roll, rotation_columns
 from pipeline.unroll.euler_filter import euler_filter
 from pipeline.unroll.expmap import axis_angle_matrix
 
-__all__ = ["cycle_curve", "place_locomotion", "repeat_motion", "to_motion"]
+__all__ = ["cycle_curve", "repeat_motion", "to_motion"]
 
 
 def cycle_curve(curve: JointCurve, start: int, values: np.ndarray, translations: np.ndarray,
@@ -61,29 +61,7 @@ def repeat_motion(cycle: Motion, curve: JointCurve, root: CycleRoot, n: int) -> 
         return out
     world = forward_kinematics(cycle).positions[:, loco]
     placed = np.concatenate([repeat_transform(root, curve.up_axis, k)[1](world) for k in range(n)], axis=0)
-    return place_locomotion(out, loco, placed)
-
-
-def place_locomotion(out: Motion, loco: int, world: np.ndarray) -> Motion:
-    """``out`` with joint ``loco``'s position channels set so that its world position is ``world`` (F, 3)."""
-    if loco < 0:
-        return out
-    sk = out.skeleton
-    joint = sk.joints[loco]
-    pos_cols = {c: sk.channel_index(loco, c) for c in joint.position_channels}
-    if not pos_cols:
-        return out
-    values = out.values.copy()
-    parent = joint.parent
-    if parent < 0:
-        local = world
-    else:
-        pose = forward_kinematics(out)
-        local = np.einsum("fji,fj->fi", pose.rotations[:, parent], world - pose.positions[:, parent])
-    for axis, name in enumerate(("Xposition", "Yposition", "Zposition")):
-        if name in pos_cols:
-            values[:, pos_cols[name]] = local[:, axis]
-    return out.with_values(values)
+    return place_joint(out, loco, placed)
 
 
 def to_motion(curve: JointCurve, template: Motion) -> Motion:
@@ -91,4 +69,4 @@ def to_motion(curve: JointCurve, template: Motion) -> Motion:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         out = roll(curve, template)
-    return place_locomotion(out, curve.locomotion_joint, curve.locomotion_positions)
+    return place_joint(out, curve.locomotion_joint, curve.locomotion_positions)

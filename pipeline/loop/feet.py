@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.contacts import detect_contacts, merge_schedule, preserve_contacts
-from pipeline.kinematics import forward_kinematics
-from pipeline.loop.assemble import place_locomotion, repeat_motion
+from pipeline.kinematics import forward_kinematics, place_joint
+from pipeline.loop.assemble import repeat_motion
 from pipeline.loop.root_motion import CycleRoot
 from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve, rotation_columns
@@ -54,6 +54,6 @@ def pin_feet(cycles: list[Motion], travel: Motion, inp: Motion, start: int, curv
         values[:, cols] = fixed.values[mid][:, cols]
         pinned = m.with_values(values)
         if drop is not None and np.any(drop):
-            pinned = place_locomotion(pinned, loco, forward_kinematics(m).positions[:, loco] + drop)
+            pinned = place_joint(pinned, loco, forward_kinematics(m).positions[:, loco] + drop)
         out.append(pinned)
     return out, {k: v for k, v in record.items() if k != "intervals"}

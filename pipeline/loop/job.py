@@ -11,7 +11,6 @@ the frame after its last is its first, none is repeated.
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -19,8 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import __version__
-from pipeline.bvh import BVHWarning, format_bvh, read_bvh
+from pipeline.bvh import format_bvh
 from pipeline.config import Config
+from pipeline.job_inputs import load_clip, unroll_options
 from pipeline.kinematics import clip_kinematics
 from pipeline.landmarks.events import detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
@@ -33,7 +33,7 @@ from pipeline.loop.root_motion import CycleRoot, cycle_root
 from pipeline.loop.seam import pose_change, relative_positions, seam_foot_speeds
 from pipeline.metrics import contact_quality, guess_unit
 from pipeline.motion import Motion
-from pipeline.unroll.curve import JointCurve, UnrollOptions, unroll
+from pipeline.unroll.curve import JointCurve, unroll
 from pipeline.validate import check_clip
 
 __all__ = ["LoopResult", "loop_clip", "loop_job"]
@@ -58,24 +58,6 @@ class LoopResult:
     root: CycleRoot
     record: dict
     curve: JointCurve
-
-
-def load_clip(path: str | Path, cfg: Config) -> Motion:
-    """Parse a clip; with ``parse.strict_frames`` a frame-count mismatch is an error (as for every job)."""
-    with warnings.catch_warnings():
-        if cfg.parse.strict_frames:
-            warnings.simplefilter("error", BVHWarning)
-        try:
-            return read_bvh(path)
-        except BVHWarning as w:
-            raise ValueError(f"{str(w).split(';')[0]} (parse.strict_frames is on)") from None
-
-
-def _unroll_options(cfg: Config) -> UnrollOptions:
-    """The unroll stage's options from the config (as for the other jobs: the landmark section's axes and knees)."""
-    lm = cfg.landmarks
-    return UnrollOptions.from_config(cfg.unroll, heading=lm.heading, up_axis=lm.up_axis, left_knee=lm.left_knee,
-                                     right_knee=lm.right_knee)
 
 
 def _close_outside(curve: JointCurve, s: int, e: int) -> np.ndarray:
@@ -151,7 +133,7 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
     mpu = cfg.export.meters_per_unit or guess_unit(m, cfg.landmarks.up_axis)[1]
     say("unroll")
     kin = clip_kinematics(m)
-    curve = unroll(m, _unroll_options(cfg), kinematics=kin)
+    curve = unroll(m, unroll_options(cfg), kinematics=kin)
     say("events")
     events = detect_events(m, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll), kinematics=kin)
     say("cycle")

@@ -36,9 +36,9 @@ import numpy as np
 
 from pipeline.body import LandmarkError
 from pipeline.config import Config
+from pipeline.job_inputs import load_clip, unroll_options
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.motion import Motion
-from pipeline.run import load_clip, unroll_options
 from pipeline.unroll.curve import JointCurve, assemble_curve, moving_joints, prepare_clip, preset_joints
 from pipeline.unroll.pair_lift import lift
 from pipeline.validate import check_clip, skeleton_difference

@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pipeline.blend import _place_locomotion
+from pipeline.kinematics import place_joint
 from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve, roll, smooth_matching
 
@@ -84,6 +84,6 @@ def build_estimate(template: Motion, ref_curve: JointCurve, weighted: np.ndarray
     )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        motion = _place_locomotion(roll(curve, template), curve, world)
+        motion = place_joint(roll(curve, template), curve.locomotion_joint, world)
     motion.source = "mean"
     return Estimate(weighted, heading, horiz, height, translations, curve, motion)

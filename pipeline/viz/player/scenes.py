@@ -207,7 +207,7 @@ def write_pair_page(page: str | Path, kind: str, clip_a: str | Path, clip_b: str
     """Write the page of a ``retime`` or ``blend`` job (``kind``) to ``page``: the two clips as the job read them
     (parsed again) and its ``result``, checked and written atomically (:func:`~pipeline.viz.player.page.write_page`).
     """
-    from pipeline.run import load_clip
+    from pipeline.job_inputs import load_clip
     from pipeline.viz.player.page import write_page
 
     scene_of = {"retime": retime_scene, "blend": blend_scene}[kind]

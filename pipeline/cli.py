@@ -179,11 +179,14 @@ def curves(out_dir: Path, resolution: str) -> None:
 @click.option("--end", "end_s", type=float, default=None, help="Crop the output: end, seconds on A's timeline.")
 @click.option("--contacts", "contacts_mode", type=click.Choice(["off", "preserve"]), default="off", show_default=True,
               help="preserve: pin B's planted feet in the retimed output by leg IK (slerped frames can slide).")
+@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write a PNG of the warp against the identity and B's speed ratio over time, with the "
+                   "match.max_speed_ratio limits.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
 @config_option
 @user_errors
 def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp_out: Path | None,
-           start_s: float | None, end_s: float | None, contacts_mode: str, quiet: bool,
+           start_s: float | None, end_s: float | None, contacts_mode: str, plot: Path | None, quiet: bool,
            config_path: Path | None) -> None:
     """Retime CLIP (B) so that its steps land where the reference's (A) steps land, at A's frame rate.
 
@@ -195,18 +198,25 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
       elastic-mocap retime --reference walk_a.bvh walk_b.bvh -o b_on_a.bvh
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --usd out.usda --warp-out warp.csv
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --start 1.0 --end 4.5 --config configs/retime.yaml
+      elastic-mocap retime -r a.bvh b.bvh -o out.bvh --plot warp.png
     """
-    from pipeline.run import check_job_outputs, retime_job, write_outputs
+    from pipeline.run import output_checks, retime_job, write_outputs
+    from pipeline.safe_paths import check_outputs
 
     usd_out = checked_usd_path(usd_out)
     cfg = load_settings(config_path)
     usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if cfg.export.usd else None)
     inputs = [reference, clip, config_path]
-    check_job_outputs(output, inputs, usd_path=usd_path, warp_path=warp_out)
+    outs = output_checks(output, usd_path=usd_path, warp_path=warp_out)
+    check_outputs(outs + ([(plot, (".png",), "--plot")] if plot is not None else []), inputs)
     res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
                      progress=progress_printer(quiet), usd_format=usd_format_of(usd_out), contacts=contacts_mode)
     for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs):
         click.echo(str(p))
+    if plot is not None:
+        from pipeline.viz.retime_warp import plot_retime_result
+
+        click.echo(str(plot_retime_result(res, plot, uses_landmarks=cfg.landmarks.source != "none")))
     m = res.record["match"]
     if m["residual_frames"]:
         worst = max(abs(x) for x in m["residual_ms"])
@@ -258,31 +268,80 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
         click.echo(str(p))
 
 
+def _tau_list(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[float, ...] | None:
+    """``--tau 0.3,0.6``: distinct weights in [0, 1]."""
+    if value is None:
+        return None
+    out: list[float] = []
+    for part in value.split(","):
+        try:
+            tau = float(part)
+        except ValueError:
+            raise click.BadParameter(f"{part.strip()!r} is not a number (give e.g. 0.3,0.6)") from None
+        if not 0.0 <= tau <= 1.0:
+            raise click.BadParameter(f"{tau:g} is not in [0, 1]")
+        if tau in out:
+            raise click.BadParameter(f"{tau:g} is given twice")
+        out.append(tau)
+    return tuple(out)
+
+
+def _method_list(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[str, ...] | None:
+    """``--methods linear,elastic-landmarks``: distinct known method names."""
+    from pipeline.blend_curves import METHODS
+
+    if value is None:
+        return None
+    out: list[str] = []
+    for part in value.split(","):
+        name = part.strip()
+        if name not in METHODS:
+            raise click.BadParameter(f"unknown method {name!r} (choose from {', '.join(METHODS)})")
+        if name in out:
+            raise click.BadParameter(f"{name} is given twice")
+        out.append(name)
+    return tuple(out)
+
+
 @main.command(context_settings=CONTEXT)
 @click.argument("clip_a", type=click.Path(dir_okay=False, path_type=Path))
 @click.argument("clip_b", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Folder for the outputs, metrics.json, table.txt and figures.")
+@click.option("--tau", "taus", callback=_tau_list, default=None, metavar="T1,T2,...",
+              help="Blend weights to write, comma-separated, each in [0, 1] (default 0.25,0.5,0.75; 0 and 1 are "
+                   "always run as checks).")
+@click.option("--methods", callback=_method_list, default=None, metavar="M1,M2,...",
+              help="Methods to run, comma-separated (default: all four: linear, elastic, elastic-reparam, "
+                   "elastic-landmarks).")
 @click.option("--no-figures", is_flag=True, help="Skip the figures.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
 @config_option
 @user_errors
-def compare(clip_a: Path, clip_b: Path, out_dir: Path, no_figures: bool, quiet: bool,
-            config_path: Path | None) -> None:
+def compare(clip_a: Path, clip_b: Path, out_dir: Path, taus: tuple[float, ...] | None,
+            methods: tuple[str, ...] | None, no_figures: bool, quiet: bool, config_path: Path | None) -> None:
     """Run the paper's four methods (linear, elastic, elastic-reparam, elastic-landmarks) at tau 0.25/0.5/0.75.
 
     Writes <method>_tau<tau>.bvh/.usda/.bvh.json, metrics.json (foot sliding, steps, hop, lean, drift,
     landmark residuals), table.txt and figures (warp, stick-figure strips, foot trajectories, metrics).
+    --tau and --methods choose what runs. On a terminal a progress bar shows the steps done, the current step
+    and the time left.
 
     \b
     Examples:
       elastic-mocap compare sample_bvh/walk_6steps.bvh sample_bvh/walk_limp_left.bvh -o out/compare
+      elastic-mocap compare a.bvh b.bvh -o out/cmp --tau 0.3,0.6 --methods linear,elastic-landmarks
     """
-    from pipeline.compare import compare_job, format_table  # noqa: F401
+    from pipeline.compare import METHODS, TAUS, compare_job, compare_steps
+    from pipeline.progress import progress_bar
 
+    taus = taus or TAUS
+    methods = methods or METHODS
     cfg = load_settings(config_path)
-    paths = compare_job(clip_a, clip_b, out_dir, cfg, progress=progress_printer(quiet), figures=not no_figures,
-                        inputs=[config_path])
+    with progress_bar(compare_steps(taus, methods, not no_figures), "compare") as bar:
+        say = None if quiet else (lambda msg: bar.message(f"[elastic-mocap] {msg}", msg))
+        paths = compare_job(clip_a, clip_b, out_dir, cfg, progress=say, figures=not no_figures,
+                            inputs=[config_path], taus=taus, methods=methods, step=None if quiet else bar.update)
     click.echo((out_dir / "table.txt").read_text().rstrip())
     click.echo(f"{len(paths)} files in {out_dir}")
 
@@ -465,15 +524,20 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
     mode = "partial" if partial else ("crop" if crop_to_landmarks else "skip")
     cfg = load_settings(config_path)
 
-    def progress(i: int, n: int, row: dict[str, Any]) -> None:
-        sec = f" {row['seconds']:.2f} s" if row.get("seconds") else ""
-        why = f" ({row['reason']})" if row["status"] in ("skipped", "failed") and row.get("reason") else ""
-        click.echo(f"[{i}/{n}] {row['clip']} {row['status']}{sec}{why}", err=True)
+    from pipeline.progress import progress_bar
 
     try:
-        res = run_batch(reference, in_dir, out_dir, cfg, manifest=manifest, executor=executor, workers=workers,
-                        scheduler=scheduler, dask_local=dask_local, force=force, mode=mode,
-                        progress=None if quiet else progress)
+        with progress_bar(None, "batch") as bar:  # the clip count is known once the jobs are listed
+
+            def progress(i: int, n: int, row: dict[str, Any]) -> None:
+                sec = f" {row['seconds']:.2f} s" if row.get("seconds") else ""
+                why = f" ({row['reason']})" if row["status"] in ("skipped", "failed") and row.get("reason") else ""
+                bar.update(f"{row['clip']} {row['status']}", line=f"[{i}/{n}] {row['clip']} {row['status']}{sec}{why}",
+                           total=n)
+
+            res = run_batch(reference, in_dir, out_dir, cfg, manifest=manifest, executor=executor, workers=workers,
+                            scheduler=scheduler, dask_local=dask_local, force=force, mode=mode,
+                            progress=None if quiet else progress)
     except BatchInterrupted as exc:
         click.echo(f"interrupted: {exc.result.counts()}; state saved in {out_dir}, rerun to finish", err=True)
         sys.exit(130)

@@ -140,20 +140,62 @@ def paper_config(cfg: Config) -> Config:
     return cfg.model_copy(update={"landmarks": cfg.landmarks.model_copy(update={"select": PAPER_SELECT})})
 
 
+def check_choice(taus: tuple[float, ...], methods: tuple[str, ...]) -> None:
+    """Raise ValueError unless ``taus`` are distinct weights in [0, 1] and ``methods`` distinct known methods (at
+    least one of each)."""
+    if not taus:
+        raise ValueError("compare: give at least one tau")
+    if not methods:
+        raise ValueError("compare: give at least one method")
+    for tau in taus:
+        if not (0.0 <= float(tau) <= 1.0):
+            raise ValueError(f"compare: tau must lie in [0, 1], got {tau:g}")
+    if len({float(t) for t in taus}) != len(taus):
+        raise ValueError(f"compare: a tau is given twice ({', '.join(tau_label(t) for t in taus)})")
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f"compare: unknown method {unknown[0]!r} (known: {', '.join(METHODS)})")
+    if len(set(methods)) != len(methods):
+        raise ValueError(f"compare: a method is given twice ({', '.join(methods)})")
+
+
+def compare_steps(taus: tuple[float, ...] = TAUS, methods: tuple[str, ...] = METHODS, figures: bool = True) -> int:
+    """How many steps :func:`compare_job` reports to its ``step`` callback: the pair's preparation, one blend per
+    method and tau (the tau = 0 and 1 checks included), and the figures."""
+    return 1 + len(methods) * len(_blend_taus(taus)) + int(figures)
+
+
+def _blend_taus(taus: tuple[float, ...]) -> tuple[float, ...]:
+    """The weights each method is blended at: 0 (the check that it gives A), the chosen ones, 1 (gives B)."""
+    return tuple(dict.fromkeys((0.0, *(float(t) for t in taus), 1.0)))
+
+
+def middle_tau(taus: tuple[float, ...]) -> float:
+    """The chosen weight nearest 0.5 (the stick-figure strip shows the methods there)."""
+    return min((float(t) for t in taus), key=lambda t: (abs(t - 0.5), t))
+
+
 def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, *,
                 progress: Progress | None = None, taus: tuple[float, ...] = TAUS,
-                methods: tuple[str, ...] = METHODS, figures: bool = True, inputs=()) -> list[Path]:
-    """Run the four methods at each tau on one pair and write outputs, metrics and figures into ``out_dir``.
+                methods: tuple[str, ...] = METHODS, figures: bool = True, inputs=(),
+                step: Progress | None = None) -> list[Path]:
+    """Run the methods at each tau on one pair and write outputs, metrics and figures into ``out_dir``.
 
     The landmarks are the paper's (:func:`paper_config`: the first three knee crossings) unless ``cfg`` sets
-    ``landmarks.select``.
+    ``landmarks.select``. ``taus`` (distinct, in [0, 1]) and ``methods`` (distinct names of
+    :data:`pipeline.blend_curves.METHODS`) choose what runs (:func:`check_choice`); every method is also run at
+    tau = 0 and 1 as checks. ``progress`` gets the messages, ``step`` the label of each finished step
+    (:func:`compare_steps` of them; for a progress bar).
 
     Before any work, every file it would write is checked (:func:`check_outputs`: none is a clip or one of
     ``inputs``, e.g. the config, and each can be written). The BVH, sidecar, USD, table and metrics files are
     written together, all-or-nothing (:func:`write_files_atomic`); the figures (made from them) follow.
     """
+    taus, methods = tuple(float(t) for t in taus), tuple(methods)
+    check_choice(taus, methods)
     cfg = paper_config(cfg or Config())
     say = progress or (lambda _msg: None)
+    done = step or (lambda _label: None)
     out_dir = Path(out_dir)
     clip_paths = [c.source if isinstance(c, Motion) else c for c in (clip_a, clip_b)]
     check_outputs(compare_outputs(out_dir, taus, methods, figures), [*clip_paths, *inputs])
@@ -161,6 +203,7 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
     b = clip_b if isinstance(clip_b, Motion) else load_clip(clip_b, cfg)
     check_pair(a, b, cfg)
     pair = prepare_pair(a, b, cfg, say)
+    done("pair prepared")
     a, b, ca, cb, la, lb, lm_record = pair
     a_t, b_t = trimmed(a, ca), trimmed(b, cb)
     lm_opts = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll, tpose="keep")
@@ -175,10 +218,11 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
     for method in methods:
         rows[method] = {}
         all_metrics["methods"][method] = {}
-        for tau in (0.0, *taus, 1.0):
+        for tau in _blend_taus(taus):
             say(f"{method} tau={tau_label(tau)}")
-            check = tau in (0.0, 1.0)
-            res = blend_job(a, b, cfg, tau=tau, method=method, usd=not check, _pair=pair, _matches=matches)
+            check, chosen = tau in (0.0, 1.0), tau in taus
+            res = blend_job(a, b, cfg, tau=tau, method=method, usd=chosen, _pair=pair, _matches=matches)
+            done(f"{method} tau={tau_label(tau)}")
             if check:
                 # tau = 0 must give A; tau = 1 must give B (at A's frame rate, on A's skeleton).
                 ref = a_t if tau == 0.0 else retime(b_t, np.linspace(0, b_t.n_frames - 1, res.motion.n_frames),
@@ -187,6 +231,7 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
                     "frames": res.motion.n_frames,
                     "max_joint_deviation_of_height": _check(res.motion, ref),
                 }
+            if not chosen:
                 continue
             stem = f"{method}_tau{tau_label(tau)}"
             plan += output_plan(res, out_dir / f"{stem}.bvh", usd_path=out_dir / f"{stem}.usda")
@@ -204,7 +249,7 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
                 input_rows = {row: flat_metrics(metrics, who) for row, who in INPUT_ROWS.items()}
                 all_metrics["inputs"] = {row: {"clip": metrics[who], "contacts": metrics["contacts"][who]}
                                          for row, who in INPUT_ROWS.items()}
-            if tau == 0.5:
+            if tau == middle_tau(taus):
                 mid[method] = res.motion
     table = format_table(rows, input_rows)
     plan.append((out_dir / "table.txt", (table + "\n").encode()))
@@ -213,7 +258,8 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
     written = write_files_atomic(plan)
     if figures:
         say("figures")
-        written += _figures(out_dir, a_t, b_t, mid, matches, rows, cfg)
+        written += _figures(out_dir, a_t, b_t, mid, matches, rows, cfg, input_rows, middle_tau(taus))
+        done("figures")
     return written
 
 
@@ -226,24 +272,28 @@ def _json(x):
 
 
 def _figures(out_dir: Path, a: Motion, b: Motion, mid: dict[str, Motion], matches: dict, rows: dict,
-             cfg: Config) -> list[Path]:
+             cfg: Config, input_rows: dict, tau_mid: float) -> list[Path]:
     from pipeline import viz
 
     up = cfg.landmarks.up_axis
     paths = []
-    lm = matches.get("elastic-landmarks")
-    if lm is not None:
-        others = {k: (v.grid, v.phi) for k, v in matches.items() if k != "elastic-landmarks"}
+    # The warp of the landmark method, else of the landmark-free elastic warp (linear and elastic have none).
+    shown = next((k for k in ("elastic-landmarks", "elastic-reparam") if k in matches), None)
+    if shown is not None:
+        lm = matches[shown]
+        others = {k: (v.grid, v.phi) for k, v in matches.items() if k != shown}
         paths.append(viz.plot_warp(
             out_dir / "warp.png", lm.grid, lm.phi, lm.theta_a, lm.theta_b, n_frames_a=lm.n_frames_a,
             n_frames_b=lm.n_frames_b, frame_time_a_s=lm.frame_time_a_s, frame_time_b_s=lm.frame_time_b_s,
-            title="warp phi: B's time shown at A's time", other_warps=others,
+            method=shown, title=f"warp of {shown}: B's time shown at A's time", other_warps=others,
         ))
-    motions = {"A": a, **{f"{k} (tau 0.5)": v for k, v in mid.items()}, "B": b}
+    t = tau_label(tau_mid)
+    motions = {"A": a, **{f"{k} (tau {t})": v for k, v in mid.items()}, "B": b}
+    which = "the four methods" if len(mid) == 4 else ", ".join(mid)
     paths.append(viz.plot_stick_strip(out_dir / "stick_strips.png", motions, up_axis=up,
-                                      title="stick figures: A, the four methods at tau = 0.5, B"))
+                                      title=f"stick figures: A, {which} at tau = {t}, B"))
     paths.append(viz.plot_foot_trajectories(out_dir / "feet.png", motions, up_axis=up,
                                             title="foot trajectories"))
     paths.append(viz.plot_comparison_grid(out_dir / "metrics.png", rows, list(TABLE_METRICS),
-                                          title="metrics per method and tau"))
+                                          title="metrics per method and tau", inputs=input_rows))
     return paths

@@ -51,6 +51,15 @@ def new_figure(figsize_in: tuple[float, float], dpi: float, **kw) -> Figure:
     return fig
 
 
+def fit_text(text: str, width_in: float, fontsize_pt: float, margin_in: float = 0.3) -> str:
+    """``text`` wrapped at spaces into lines that fit ``width_in`` inches at ``fontsize_pt`` (a generous estimate
+    of the glyphs' width), so that a title or a note is never cut at the figure's edge."""
+    import textwrap
+
+    chars = max(20, int((width_in - 2 * margin_in) * 72.0 / (0.62 * fontsize_pt)))
+    return "\n".join(textwrap.fill(line, chars) if len(line) > chars else line for line in text.split("\n"))
+
+
 def save_png(fig: Figure, path: str | Path, dpi: float) -> Path:
     """Render ``fig`` to PNG bytes in memory and write them atomically."""
     buf = io.BytesIO()

@@ -1,0 +1,168 @@
+"""The figure of ``elastic-mocap retime --plot``: the warp against the identity and B's speed ratio over time.
+
+Top: ``phi`` (docs/design.md section 4: A's time -> B's time) over the matched span in the clips' own seconds,
+against the uniform stretch (the diagonal from the span's start to its end), with the matched landmarks. Bottom:
+B's speed ratio ``phi'`` (B's seconds played per second of A, per A frame step, as the sidecar's ``speed``
+record measures it) on a log scale, with ``match.max_speed_ratio`` and its inverse drawn and the steps beyond
+them marked: where B would fast-forward or freeze.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from pipeline.viz.figure import CYCLE, fit_text, new_figure, save_png
+from pipeline.viz.warp import _warp_arrays
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = ["plot_retime_result", "plot_retime_warp", "retime_method", "retime_warp_figure", "speed_ratio"]
+
+
+def speed_ratio(grid: np.ndarray, phi: np.ndarray, n_frames_a: int, n_frames_b: int, frame_time_a_s: float,
+                frame_time_b_s: float) -> np.ndarray:
+    """B's speed ratio per A frame step (``n_frames_a - 1`` values): B's seconds per A's second, as
+    :func:`pipeline.match.speed_report` measures it."""
+    fa = np.arange(n_frames_a, dtype=np.float64)
+    w = np.interp(fa / max(n_frames_a - 1, 1), grid, phi) * (n_frames_b - 1)
+    return np.diff(w) * frame_time_b_s / frame_time_a_s
+
+
+def retime_warp_figure(
+    grid: np.ndarray,
+    phi: np.ndarray,
+    theta_a: Sequence[float] = (),
+    theta_b: Sequence[float] = (),
+    *,
+    n_frames_a: int,
+    n_frames_b: int,
+    frame_time_a_s: float,
+    frame_time_b_s: float,
+    method: str,
+    max_speed_ratio: float,
+    a_start_s: float = 0.0,
+    b_start_s: float = 0.0,
+    title: str | None = None,
+    figsize_in: tuple[float, float] = (8.0, 7.5),
+    dpi: float = 100,
+) -> Figure:
+    """The figure of :func:`plot_retime_warp` (see the module docstring), not yet written."""
+    g, p = _warp_arrays(grid, phi, "plot_retime_warp")
+    ta = np.asarray(theta_a, dtype=np.float64).reshape(-1)
+    tb = np.asarray(theta_b, dtype=np.float64).reshape(-1)
+    if ta.shape != tb.shape:
+        raise ValueError(f"plot_retime_warp: theta_a has {ta.size} landmarks, theta_b {tb.size}")
+    for n, ft, who in ((n_frames_a, frame_time_a_s, "a"), (n_frames_b, frame_time_b_s, "b")):
+        if int(n) != n or n < 2:
+            raise ValueError(f"plot_retime_warp: n_frames_{who} must be an integer >= 2, got {n!r}")
+        if not (ft > 0 and math.isfinite(ft)):
+            raise ValueError(f"plot_retime_warp: frame_time_{who}_s must be positive, got {ft!r}")
+    if not (max_speed_ratio > 1 and math.isfinite(max_speed_ratio)):
+        raise ValueError(f"plot_retime_warp: max_speed_ratio must be a number > 1, got {max_speed_ratio!r}")
+    if not method:
+        raise ValueError("plot_retime_warp: name the method")
+
+    dur_a = (n_frames_a - 1) * frame_time_a_s
+    dur_b = (n_frames_b - 1) * frame_time_b_s
+    fig = new_figure(figsize_in, dpi)
+    ax, sp = fig.subplots(2, 1, sharex=True, height_ratios=(1.6, 1.0))
+
+    xa = a_start_s + g * dur_a
+    ax.plot([a_start_s, a_start_s + dur_a], [b_start_s, b_start_s + dur_b], color="0.55", lw=1.0, ls=":",
+            label="identity (uniform stretch of the span)")
+    ax.plot(xa, b_start_s + p * dur_b, color=CYCLE[0], lw=2.0, label=f"warp $\\varphi$ ({method})")
+    if ta.size:
+        ax.plot(a_start_s + ta * dur_a, b_start_s + tb * dur_b, "o", mfc="none", mec="k", ms=7, mew=1.2,
+                label=f"matched landmarks ({ta.size})")
+    ax.set_ylabel("B time (s)")
+    ax.grid(True, color="0.9", lw=0.6)
+    ax.set_title("B's time shown at each time of A", fontsize=10)
+
+    ratio = speed_ratio(g, p, n_frames_a, n_frames_b, frame_time_a_s, frame_time_b_s)
+    t_mid = a_start_s + (np.arange(ratio.size) + 0.5) * frame_time_a_s
+    hi, lo = float(max_speed_ratio), 1.0 / float(max_speed_ratio)
+    # The log axis spans the limits with room either side; a frozen B (ratio 0) or a wild jump sits on its edge.
+    bottom, top = lo / 4.0, hi * 4.0
+    shown = np.clip(ratio, bottom, top)
+    sp.plot(t_mid, shown, color=CYCLE[0], lw=1.4, label="B's speed ratio $\\varphi'$")
+    sp.axhline(1.0, color="0.55", lw=1.0, ls=":")
+    for k, v in enumerate((hi, lo)):
+        sp.axhline(v, color=CYCLE[1], lw=1.1, ls="--",
+                   label=None if k else f"limits: max_speed_ratio {hi:g} and 1/{hi:g}")
+    out = (ratio > hi) | (ratio < lo)
+    if out.any():
+        sp.plot(t_mid[out], shown[out], "o", color=CYCLE[1], ms=3, label=f"beyond the limits ({int(out.sum())} steps)")
+    sp.set_yscale("log")
+    sp.set_ylim(bottom / 1.1, top * 1.1)
+    sp.set_ylabel("B seconds per A second")
+    sp.set_xlabel("A time (s)")
+    sp.set_xlim(a_start_s, a_start_s + dur_a)
+    sp.grid(True, which="both", color="0.92", lw=0.5)
+    sp.set_title(f"speed ratio: {float(ratio.min()):.2f}x to {float(ratio.max()):.2f}x", fontsize=10)
+    handles, labels = [], []
+    for a in (ax, sp):
+        h, lab = a.get_legend_handles_labels()
+        handles += h
+        labels += lab
+    fig.legend(handles, labels, loc="outside lower center", ncols=2, fontsize="small", frameon=False)
+    fig.suptitle(fit_text(title or f"Retime warp: {method}", figsize_in[0], 12.0))
+    return fig
+
+
+def plot_retime_warp(path: str | Path, grid: np.ndarray, phi: np.ndarray, theta_a: Sequence[float] = (),
+                     theta_b: Sequence[float] = (), *, dpi: float = 100, **kw) -> Path:
+    """Write the retime figure (module docstring) as a PNG, atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+    grid, phi : array, shape (n,)
+        The warp over the matched span, in its normalised times (:class:`pipeline.match.MatchResult`).
+    theta_a, theta_b : sequence of float
+        Matched landmarks in the same normalised times.
+    n_frames_a, n_frames_b : int >= 2
+        Frames of the matched spans.
+    frame_time_a_s, frame_time_b_s : float > 0
+    method : str
+        Named in the title and the legend (e.g. ``"elastic-landmarks"``).
+    max_speed_ratio : float > 1
+        ``match.max_speed_ratio``: its value and inverse are drawn.
+    a_start_s, b_start_s : float
+        Where the spans start in the clips' own seconds (free ends cut the rest).
+    title : str, optional
+    figsize_in, dpi
+
+    Returns
+    -------
+    Path
+    """
+    return save_png(retime_warp_figure(grid, phi, theta_a, theta_b, dpi=dpi, **kw), path, dpi)
+
+
+def retime_method(match, uses_landmarks: bool = True) -> str:
+    """The paper's name of a retime's warp: ``elastic-landmarks`` when landmarks were matched, else
+    ``elastic-reparam`` (the elastic warp alone)."""
+    return "elastic-landmarks" if uses_landmarks and np.size(match.theta_a) else "elastic-reparam"
+
+
+def plot_retime_result(result, path: str | Path, *, uses_landmarks: bool = True, dpi: float = 100) -> Path:
+    """:func:`plot_retime_warp` of a retime job's result (:func:`pipeline.run.retime_job`): its match, matched
+    span, speed limit and method (:func:`retime_method`, with the refinement's verdict in the title)."""
+    m, rec = result.match, result.record
+    method = retime_method(m, uses_landmarks)
+    a_name, b_name = Path(rec["reference"]).name, Path(rec["clip"]).name
+    how = "refined" if m.winner == "refined" else "dynamic programme"
+    select = (rec.get("landmarks") or {}).get("select")
+    lm = f", landmarks {select}" if method == "elastic-landmarks" and select else ""
+    return plot_retime_warp(
+        path, m.grid, m.phi, m.theta_a, m.theta_b, n_frames_a=m.n_frames_a, n_frames_b=m.n_frames_b,
+        frame_time_a_s=m.frame_time_a_s, frame_time_b_s=m.frame_time_b_s, method=method,
+        max_speed_ratio=rec["speed"]["max_speed_ratio"], a_start_s=rec["span"]["a_s"][0],
+        b_start_s=rec["span"]["b_s"][0],
+        title=f"{b_name} retimed onto {a_name}: {method} warp ({how}{lm})", dpi=dpi)

@@ -9,48 +9,53 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pipeline.viz.figure import CYCLE, new_figure, save_png
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+
+_UNITS = (("_m_s", "m/s"), ("_deg_s", "deg/s"), ("_deg", "deg"), ("_frames", "frames"), ("_ms", "ms"),
+          ("_cm", "cm"), ("_m", "m"), ("_s", "s"), ("_fraction", "fraction"))
+
 
 def _metric_unit(name: str) -> str:
-    for suffix, unit in (("_m_s", "m/s"), ("_deg", "deg"), ("_frames", "frames"), ("_ms", "ms"), ("_m", "m"),
-                         ("_s", "s"), ("_fraction", "fraction")):
+    for suffix, unit in _UNITS:
         if name.endswith(suffix):
             return unit
-    if name.split("_")[0] in ("steps", "count", "events", "hop"):
+    if "steps" in name.split("_") or name.split("_")[0] in ("count", "events", "hop"):
         return "count"
     return ""
 
 
 def _metric_title(name: str) -> str:
     """``"foot_sliding_m_s"`` -> ``"foot sliding"``: the name without its unit suffix, words spaced."""
-    for suffix in ("_m_s", "_deg", "_frames", "_ms", "_m", "_s", "_fraction"):
+    for suffix, _ in _UNITS:
         if name.endswith(suffix) and len(name) > len(suffix):
             name = name[: -len(suffix)]
             break
     return name.replace("_", " ")
 
 
-def plot_comparison_grid(
-    path: str | Path,
-    metrics: Mapping[str, Mapping[float, Mapping[str, float | None]]],
-    metric_names: Sequence[str],
-    *,
-    title: str | None = None,
-    labels: Mapping[str, str] | None = None,
-    ncols: int | None = None,
-    figsize_in: tuple[float, float] | None = None,
-    dpi: float = 100,
-) -> Path:
+#: Colours of the inputs' bars (A at tau = 0, B at tau = 1): greys, apart from the methods' colours.
+INPUT_COLOURS = {"A": "0.35", "B": "0.65"}
+
+
+def plot_comparison_grid(path: str | Path, metrics: Mapping[str, Mapping[float, Mapping[str, float | None]]],
+                         metric_names: Sequence[str], *, dpi: float = 100, **kw) -> Path:
     """Grouped bar charts, one panel per metric: bars per method, groups per blend weight tau.
 
     For the ``compare`` command (docs/design.md section 6: the four methods at tau in {0.25, 0.5, 0.75}, plus 0 and 1
-    as checks). A missing value (``None`` or NaN) leaves a gap marked "n/a". Units are read off the metric name's
-    suffix (``_m_s`` -> m/s, ``_deg``, ``_frames``, ``_ms``, ``_m``, ``_s``); a panel's title is the name
-    without it (``foot_sliding_m_s`` -> "foot sliding") unless ``labels`` gives one.
+    as checks). A missing value (``None`` or NaN) leaves a gap marked "n/a"; a metric with no value at all (for
+    any method, tau or input) gets no panel. With ``inputs`` the inputs' own values stand beside the blends: A's
+    bar at tau = 0 and B's at tau = 1 (grey). Units are read off the metric name's suffix (``_m_s`` -> m/s,
+    ``_deg_s``, ``_deg``, ``_frames``, ``_ms``, ``_cm``, ``_m``, ``_s``); a panel's title is the name without it
+    (``foot_sliding_m_s`` -> "foot sliding") unless ``labels`` gives one. The legend takes a free cell of the
+    grid, or goes below it.
 
     Parameters
     ----------
@@ -59,6 +64,8 @@ def plot_comparison_grid(
         E.g. ``{"linear": {0.5: {"foot_sliding_m_s": 0.12, "hop_frames": 3}}, "elastic-landmarks": {...}}``.
     metric_names : sequence of str
         Which metrics to draw, in panel order; each must occur for at least one method and tau.
+    inputs : dict "A"/"B" -> dict metric name -> value, optional
+        The inputs' values of the same metrics.
     title : str, optional
     labels : dict metric name -> panel title, optional
     ncols : int, optional
@@ -70,6 +77,21 @@ def plot_comparison_grid(
     -------
     Path
     """
+    return save_png(comparison_grid_figure(metrics, metric_names, dpi=dpi, **kw), path, dpi)
+
+
+def comparison_grid_figure(
+    metrics: Mapping[str, Mapping[float, Mapping[str, float | None]]],
+    metric_names: Sequence[str],
+    *,
+    inputs: Mapping[str, Mapping[str, float | None]] | None = None,
+    title: str | None = None,
+    labels: Mapping[str, str] | None = None,
+    ncols: int | None = None,
+    figsize_in: tuple[float, float] | None = None,
+    dpi: float = 100,
+) -> Figure:
+    """The figure of :func:`plot_comparison_grid`, not yet written."""
     if not isinstance(metrics, Mapping) or not metrics:
         raise ValueError("plot_comparison_grid: metrics must be a non-empty dict method -> tau -> name -> value")
     names = list(metric_names)
@@ -82,45 +104,77 @@ def plot_comparison_grid(
     for n in names:
         if not any(n in v for per in metrics.values() for v in per.values()):
             raise ValueError(f"plot_comparison_grid: metric {n!r} occurs for no method and tau")
+    ins = {k: v for k, v in (inputs or {}).items() if k in INPUT_COLOURS}
 
     def value(method: str, tau: float, name: str) -> float:
         per = {float(t): v for t, v in metrics[method].items()}
         v = per.get(tau, {}).get(name)
         return float("nan") if v is None else float(v)
 
+    def input_value(who: str, name: str) -> float:
+        v = ins.get(who, {}).get(name)
+        return float("nan") if v is None else float(v)
+
+    # Empty panels go: a metric no method, tau or input has a value for (e.g. contacts of clips without feet).
+    names = [n for n in names if any(np.isfinite(value(m, t, n)) for m in methods for t in taus)
+             or any(np.isfinite(input_value(w, n)) for w in ins)]
+    if not names:
+        raise ValueError("plot_comparison_grid: no metric has a value")
     nc = min(len(names), 3) if ncols is None else int(ncols)
     if nc < 1:
         raise ValueError(f"plot_comparison_grid: ncols must be >= 1, got {ncols!r}")
     nr = math.ceil(len(names) / nc)
     if figsize_in is None:
-        figsize_in = (4.0 * nc, 0.9 + 3.0 * nr)
+        figsize_in = (4.0 * nc, 0.9 + 3.0 * nr + (0.5 if len(names) == nr * nc else 0.0))
     fig = new_figure(figsize_in, dpi)
-    axes = fig.subplots(nr, nc, squeeze=False)
+    grid = fig.add_gridspec(nr, nc)
     width = 0.8 / len(methods)
-    xs = np.arange(len(taus))
+    panels = []
     for k, name in enumerate(names):
-        ax = axes[k // nc, k % nc]
-        vals = np.array([[value(m, t, name) for t in taus] for m in methods])  # (methods, taus)
-        top = np.nanmax(np.abs(vals)) if np.any(np.isfinite(vals)) else 1.0
+        ax = fig.add_subplot(grid[k // nc, k % nc])
+        panels.append(ax)
+        # Groups: A (tau = 0) where it has a value, the blends' taus, B (tau = 1) likewise (a measure of the blend
+        # against its inputs, lean excess or drift, has none for the inputs).
+        own = {w: input_value(w, name) for w in ins if np.isfinite(input_value(w, name))}
+        groups = ([("A", 0.0)] if "A" in own else []) + [(None, t) for t in taus] + \
+            ([("B", 1.0)] if "B" in own else [])
+        xs = np.arange(len(groups))
+        vals = np.array([[value(m, t, name) for _, t in groups] for m in methods])  # (methods, groups)
+        every = np.concatenate([vals.ravel(), np.array(list(own.values()), dtype=np.float64)])
+        top = float(np.nanmax(np.abs(every))) if np.any(np.isfinite(every)) else 1.0
         top = top if top > 0 else 1.0
         for i, m in enumerate(methods):
             pos = xs - 0.4 + (i + 0.5) * width
             v = vals[i]
-            ok = np.isfinite(v)
+            blend = np.array([who is None for who, _ in groups])
+            ok = np.isfinite(v) & blend
             ax.bar(pos[ok], v[ok], width * 0.92, color=CYCLE[i % len(CYCLE)], label=m)
-            for p_ in pos[~ok]:
+            for p_ in pos[~np.isfinite(v) & blend]:
                 ax.text(p_, 0.02 * top, "n/a", rotation=90, ha="center", va="bottom", fontsize=7, color="0.4")
-        ax.set_xticks(xs, [f"{t:g}" for t in taus])
-        ax.set_xlabel("blend weight $\\tau$")
+        for g, (who, _) in enumerate(groups):
+            if who is None:
+                continue
+            ax.bar([xs[g]], [own[who]], 0.5, color=INPUT_COLOURS[who], label=f"{who} (input)")
+        ax.set_xticks(xs, [f"{t:g}" if who is None else f"{who}" for who, t in groups])
+        ax.set_xlabel("blend weight $\\tau$ (A = 0, B = 1)" if ins else "blend weight $\\tau$")
         unit = _metric_unit(name)
         ax.set_ylabel(unit or "value")
         ax.set_title((labels or {}).get(name, _metric_title(name)), fontsize=10)
         ax.axhline(0.0, color="0.5", lw=0.7)
         ax.grid(True, axis="y", color="0.92", lw=0.6)
         ax.set_axisbelow(True)
-    for k in range(len(names), nr * nc):
-        axes[k // nc, k % nc].set_axis_off()
-    handles, labs = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labs, loc="outside lower center", ncols=min(len(methods), 4), fontsize=9)
+    handles, labs = {}, {}
+    for ax in panels:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+            labs[lab] = lab
+    order = [m for m in methods if m in handles] + [f"{w} (input)" for w in INPUT_COLOURS if f"{w} (input)" in handles]
+    if len(names) < nr * nc:  # a free cell of the grid holds the legend, off every panel
+        free = fig.add_subplot(grid[nr - 1, len(names) % nc:])
+        free.set_axis_off()
+        free.legend([handles[k] for k in order], order, loc="center", fontsize=9, frameon=False)
+    else:
+        fig.legend([handles[k] for k in order], order, loc="outside lower center", ncols=min(len(order), 6),
+                   fontsize=9, frameon=False)
     fig.suptitle(title or "Methods compared by blend weight")
-    return save_png(fig, path, dpi)
+    return fig

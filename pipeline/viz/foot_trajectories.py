@@ -100,9 +100,13 @@ def plot_foot_trajectories(
             ah.axhline(contact_threshold, color="0.3", ls="--", lw=0.9,
                        label=f"contact threshold {contact_threshold:.3g} {unit}" if r == 0 else None)
         ah.axhline(0.0, color="0.75", lw=0.8, zorder=0)
-        feet = f"{jnames['left']} / {jnames['right']}"
-        ah.set_title(f"{name}: foot height above ground ({feet})", loc="left", fontsize=9)
-        at.set_title(f"{name}: foot path seen from above", loc="left", fontsize=9)
+        # The clip's name once per row, over its first panel; what each column shows once, over the top row
+        # (titles per panel ran into each other with long names).
+        ah.set_title(name, loc="left", fontsize=9, fontweight="bold")
+        if r == 0:
+            feet = f"{jnames['left']} / {jnames['right']}"
+            ah.set_title(f"foot height above ground ({feet})", loc="right", fontsize=9)
+            at.set_title("foot path seen from above", loc="right", fontsize=9)
         ah.set_ylabel(f"height ({unit})", fontsize=9)
         at.set_ylabel(f"lateral ({unit}), + = left", fontsize=9)
         ah.grid(True, color="0.92", lw=0.6)

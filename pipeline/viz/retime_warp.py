@@ -68,6 +68,8 @@ def retime_warp_figure(
     if not method:
         raise ValueError("plot_retime_warp: name the method")
 
+    from matplotlib.ticker import NullLocator
+
     dur_a = (n_frames_a - 1) * frame_time_a_s
     dur_b = (n_frames_b - 1) * frame_time_b_s
     fig = new_figure(figsize_in, dpi)
@@ -100,10 +102,13 @@ def retime_warp_figure(
         sp.plot(t_mid[out], shown[out], "o", color=CYCLE[1], ms=3, label=f"beyond the limits ({int(out.sum())} steps)")
     sp.set_yscale("log")
     sp.set_ylim(bottom / 1.1, top * 1.1)
+    ticks = [v for v in (0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 10.0, 20.0) if bottom / 1.1 <= v <= top * 1.1]
+    sp.set_yticks(ticks, [f"{v:g}x" for v in ticks])
+    sp.yaxis.set_minor_locator(NullLocator())
     sp.set_ylabel("B seconds per A second")
     sp.set_xlabel("A time (s)")
     sp.set_xlim(a_start_s, a_start_s + dur_a)
-    sp.grid(True, which="both", color="0.92", lw=0.5)
+    sp.grid(True, color="0.92", lw=0.5)
     sp.set_title(f"speed ratio: {float(ratio.min()):.2f}x to {float(ratio.max()):.2f}x", fontsize=10)
     handles, labels = [], []
     for a in (ax, sp):

@@ -10,10 +10,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline.viz.figure import CYCLE, new_figure, save_png
+from pipeline.viz.figure import CYCLE, fit_text, new_figure, save_png
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def _warp_arrays(grid, phi, what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -30,22 +34,8 @@ def _warp_arrays(grid, phi, what: str) -> tuple[np.ndarray, np.ndarray]:
     return g, p
 
 
-def plot_warp(
-    path: str | Path,
-    grid: np.ndarray,
-    phi: np.ndarray,
-    theta_a: Sequence[float] = (),
-    theta_b: Sequence[float] = (),
-    *,
-    n_frames_a: int,
-    n_frames_b: int,
-    frame_time_a_s: float,
-    frame_time_b_s: float,
-    title: str | None = None,
-    other_warps: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
-    figsize_in: tuple[float, float] = (7.0, 7.5),
-    dpi: float = 100,
-) -> Path:
+def plot_warp(path: str | Path, grid: np.ndarray, phi: np.ndarray, theta_a: Sequence[float] = (),
+              theta_b: Sequence[float] = (), *, dpi: float = 100, **kw) -> Path:
     """Plot a warp ``phi`` (A's time -> B's time, docs/design.md section 4) in seconds, with its landmarks.
 
     Two panels sharing A's time axis. Top: ``B time = phi(A time)`` against the diagonal (the uniform stretch
@@ -53,7 +43,8 @@ def plot_warp(
     circles and where the warp sends them, ``(theta_a_i, phi(theta_a_i))``, as filled dots. Bottom: the same
     curves as their deviation from the uniform stretch in B's frames, ``(phi(t) - t) (n_b - 1)``, where small
     warps become visible; the landmark residuals ``phi(theta_a_i) - theta_b_i`` (eq. 3.1's landmark term) are the
-    vertical gaps between circles and dots, and the largest is quoted in the legend (frames and ms).
+    vertical gaps between circles and dots, and the largest is quoted in the legend (frames and ms). The legend
+    sits below the panels, off the data.
 
     Parameters
     ----------
@@ -67,6 +58,8 @@ def plot_warp(
     n_frames_a, n_frames_b : int >= 2
     frame_time_a_s, frame_time_b_s : float > 0
         Turn normalised time into seconds: ``t_s = t (n - 1) frame_time_s``.
+    method : str, optional
+        The method whose warp this is (e.g. ``"elastic-landmarks"``): named in the legend and the default title.
     title : str, optional
     other_warps : dict name -> (grid, phi), optional
         Further warps (e.g. DTW, the DP before refinement) drawn dashed, same conventions.
@@ -83,6 +76,26 @@ def plot_warp(
     ValueError
         Mismatched or non-monotone arrays, landmark lists of different lengths, bad frame counts or times.
     """
+    return save_png(warp_figure(grid, phi, theta_a, theta_b, dpi=dpi, **kw), path, dpi)
+
+
+def warp_figure(
+    grid: np.ndarray,
+    phi: np.ndarray,
+    theta_a: Sequence[float] = (),
+    theta_b: Sequence[float] = (),
+    *,
+    n_frames_a: int,
+    n_frames_b: int,
+    frame_time_a_s: float,
+    frame_time_b_s: float,
+    method: str | None = None,
+    title: str | None = None,
+    other_warps: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
+    figsize_in: tuple[float, float] = (7.0, 8.0),
+    dpi: float = 100,
+) -> Figure:
+    """The figure of :func:`plot_warp`, not yet written."""
     g, p = _warp_arrays(grid, phi, "plot_warp")
     ta = np.asarray(theta_a, dtype=np.float64).reshape(-1)
     tb = np.asarray(theta_b, dtype=np.float64).reshape(-1)
@@ -111,7 +124,8 @@ def plot_warp(
         c = CYCLE[(k + 1) % len(CYCLE)]
         ax.plot(og * dur_a, op * dur_b, color=c, lw=1.3, ls="--", label=name)
         dev.plot(og * dur_a, (op - og) * fr_b, color=c, lw=1.3, ls="--")
-    ax.plot(g * dur_a, p * dur_b, color=CYCLE[0], lw=2.0, label="warp $\\varphi$")
+    ax.plot(g * dur_a, p * dur_b, color=CYCLE[0], lw=2.0, label=f"warp $\\varphi$ ({method})" if method else
+            "warp $\\varphi$")
     dev.plot(g * dur_a, (p - g) * fr_b, color=CYCLE[0], lw=2.0)
 
     if ta.size:
@@ -133,9 +147,11 @@ def plot_warp(
     ax.set_ylim(0, dur_b)
     ax.set_ylabel(f"B time (s)   [{n_frames_b} frames, {1 / frame_time_b_s:.4g} fps]")
     ax.grid(True, color="0.9", lw=0.6)
-    ax.legend(loc="upper left", fontsize="small", framealpha=0.9)
-    ax.set_title(title or "Time warp: B time against A time")
+    ax.set_title(fit_text(title or (f"Time warp of {method}: B time against A time" if method else
+                                    "Time warp: B time against A time"), figsize_in[0], 12.0))
     dev.set_xlabel(f"A time (s)   [{n_frames_a} frames, {1 / frame_time_a_s:.4g} fps]")
     dev.set_ylabel("warp - uniform stretch\n(B frames)")
     dev.grid(True, color="0.9", lw=0.6)
-    return save_png(fig, path, dpi)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=2, fontsize="small",
+               frameon=False)  # below the panels: never over the curves
+    return fig

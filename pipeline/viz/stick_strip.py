@@ -188,7 +188,7 @@ def _draw(rows: list, layout: str, body: float, unit: str, n_poses: int, title: 
                         lw=1.6 if s != "centre" else 1.3, solid_capstyle="round")
             ax.plot(x[k, used], y[k, used], "o", color="0.25", ms=1.6, zorder=3)
             ax.text(float(np.median(x[k, used])), -0.04 * body, f"{frames[k] * m.frame_time_s:.2f} s",
-                    ha="center", va="top", fontsize=7, color="0.3")
+                    ha="center", va="top", fontsize=7, color="0.3", gid="time-label")
         ax.axhline(0.0, color="0.75", lw=0.8, zorder=0)
         ax.set_title(f"{name}: {m.n_frames} frames, {m.duration_s:.2f} s", loc="left", fontsize=9)
         ax.set_ylabel(f"height ({unit})", fontsize=8)

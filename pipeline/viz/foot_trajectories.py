@@ -9,17 +9,25 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pipeline.kinematics import forward_kinematics
 from pipeline.motion import Motion
-from pipeline.viz.figure import SIDE_COLOURS, check_motions, display_scales, new_figure, save_png
+from pipeline.viz.figure import SIDE_COLOURS, check_motions, display_scales, fit_text, new_figure, save_png
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 from pipeline.viz.joints import find_feet, forward_and_mover, up_index
 
 
-def plot_foot_trajectories(
-    path: str | Path,
+def plot_foot_trajectories(path: str | Path, motions: Mapping[str, Motion], *, dpi: float = 100, **kw) -> Path:
+    """Write :func:`foot_trajectories_figure` as a PNG (atomically); the keywords are its own."""
+    return save_png(foot_trajectories_figure(motions, dpi=dpi, **kw), path, dpi)
+
+
+def foot_trajectories_figure(
     motions: Mapping[str, Motion],
     *,
     up_axis: str = "Y",
@@ -28,7 +36,7 @@ def plot_foot_trajectories(
     title: str | None = None,
     figsize_in: tuple[float, float] | None = None,
     dpi: float = 100,
-) -> Path:
+) -> Figure:
     """Left and right foot: height over time and horizontal path seen from above, one row per motion.
 
     The foot is the toe joint, else the ankle (:func:`find_feet`). Height is measured above the clip's ground
@@ -38,9 +46,10 @@ def plot_foot_trajectories(
     glance. With ``contact_threshold`` a dashed line marks the contact height, and samples below it are drawn as
     dots in the top view (a foot that slides shows as a smear of dots instead of a single spot).
 
+    Each row's clip is named over its first panel; what each column shows is said once, over the top row.
+
     Parameters
     ----------
-    path : str or Path
     motions : dict name -> Motion
     up_axis : "X", "Y" or "Z"
     foot_names : {"left": name, "right": name} or (left, right), optional
@@ -53,7 +62,7 @@ def plot_foot_trajectories(
 
     Returns
     -------
-    Path
+    Figure
     """
     check_motions(motions, "plot_foot_trajectories")
     ax_up = up_index(up_axis)
@@ -100,13 +109,11 @@ def plot_foot_trajectories(
             ah.axhline(contact_threshold, color="0.3", ls="--", lw=0.9,
                        label=f"contact threshold {contact_threshold:.3g} {unit}" if r == 0 else None)
         ah.axhline(0.0, color="0.75", lw=0.8, zorder=0)
-        # The clip's name once per row, over its first panel; what each column shows once, over the top row
+        # The clip's name once per row, over its first panel; what each column shows, once, under the suptitle
         # (titles per panel ran into each other with long names).
-        ah.set_title(name, loc="left", fontsize=9, fontweight="bold")
+        ah.set_title(fit_text(name, figsize_in[0] * 0.45, 9.0), loc="left", fontsize=9, fontweight="bold")
         if r == 0:
             feet = f"{jnames['left']} / {jnames['right']}"
-            ah.set_title(f"foot height above ground ({feet})", loc="right", fontsize=9)
-            at.set_title("foot path seen from above", loc="right", fontsize=9)
         ah.set_ylabel(f"height ({unit})", fontsize=9)
         at.set_ylabel(f"lateral ({unit}), + = left", fontsize=9)
         ah.grid(True, color="0.92", lw=0.6)
@@ -119,5 +126,6 @@ def plot_foot_trajectories(
     h1, l1 = axes[0, 1].get_legend_handles_labels()
     fig.legend(h0 + h1, l0 + l1, loc="outside lower center", ncols=min(len(l0 + l1), 5), fontsize=8,
                frameon=False)
-    fig.suptitle(title or "Foot trajectories")
-    return save_png(fig, path, dpi)
+    columns = f"left: foot height above the ground ({feet}); right: foot paths seen from above"
+    fig.suptitle(fit_text(f"{title or 'Foot trajectories'}\n{columns}", figsize_in[0], 12.0))
+    return fig

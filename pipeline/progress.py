@@ -95,7 +95,7 @@ class ProgressBar:
         bar = self._ensure_bar()
         if bar is not None:
             self.current = item_label if item_label is not None else line
-            bar.update(0)
+            bar.render_progress()
         else:
             click.echo(line, file=self.stream)
 

@@ -500,7 +500,8 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
     differs from the reference's is retimed over its common part (landmarks.select: matched, the default); with
     first:K it is skipped unless --partial or --crop-to-landmarks. A rerun skips unchanged
     clips (state in OUT_DIR/.elastic-mocap-batch.json); OUT_DIR/summary.json and summary.csv list every clip.
-    Exit code 1 if any clip failed, 130 if interrupted (finished clips are kept; rerun to complete).
+    Exit code 1 if any clip failed, 130 if interrupted (finished clips are kept; rerun to complete). On a terminal a
+    progress bar shows the clips done, the current clip and the time left; elsewhere one line per clip.
 
     Inputs are never written: OUT_DIR may not be IN_DIR, and a batch whose outputs would land on a clip, the
     reference or the manifest is refused before any clip runs (exit 1). OUT_DIR may lie inside IN_DIR: its files

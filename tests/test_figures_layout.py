@@ -235,3 +235,16 @@ def test_long_titles_wrap_inside_the_figure(walk):
     assert_texts_inside(fig)
     drawn(fig)
     assert_legends_off_data(fig)
+
+
+def test_manual_landmarks_plot_numbers_them_and_claims_no_signal(walk, tmp_path):
+    from pipeline.landmarks.manual import load_manual_landmarks, manual_result
+
+    p = tmp_path / "lm.yaml"
+    p.write_text("walk_6steps.bvh: {frames: [20, 90, 160]}\n")
+    r = manual_result(load_manual_landmarks(p), walk)
+    fig = landmarks_figure(r)
+    assert [t.get_text() for t in numbers(fig)] == ["1", "2", "3"]
+    assert "3 manual landmark(s)" in fig.axes[0].get_title()
+    assert not [ln for ax in fig.axes for ln in ax.lines if ln.get_gid() == "other-direction"]
+    assert_texts_inside(fig)

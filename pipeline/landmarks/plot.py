@@ -76,16 +76,21 @@ def landmarks_figure(result: LandmarkResult, title: str | None = None) -> Figure
     ax2.sharex(ax1)
     ax1.tick_params(labelbottom=False)
     f = result.f / leg if result.f.size else result.f
-    if f.size:
+    signals = bool(np.any(np.isfinite(f)))  # manual landmarks come without the knee signal and the gate
+    if signals:
         ax1.plot(t, f, color="0.2", lw=1.2, label="f = <knee L - knee R, forward> / leg")
-    hyst = float(result.options.get("hysteresis_leg", 0.02))
-    ax1.axhspan(-hyst, hyst, color="tab:orange", alpha=0.15, label=f"hysteresis +-{hyst:g}")
+        hyst = float(result.options.get("hysteresis_leg", 0.02))
+        ax1.axhspan(-hyst, hyst, color="tab:orange", alpha=0.15, label=f"hysteresis +-{hyst:g}")
+    else:
+        for ax in (ax1, ax2):
+            ax.text(0.5, 0.5, f"no knee signal: {result.method} landmarks", transform=ax.transAxes, ha="center",
+                    va="center", fontsize=9, color="0.4")
     ax1.axhline(0, color="0.5", lw=0.6)
     for k, e in enumerate(result.events_s):
         ax1.axvline(e, color="tab:green", lw=1.0, alpha=0.8,
                     label=f"kept event, numbered ({result.n_events})" if k == 0 else None)
         ax2.axvline(e, color="tab:green", lw=1.0, alpha=0.5)
-    other = other_way_crossings(result.f, result.first_frame) * dt if f.size else np.zeros(0)
+    other = other_way_crossings(result.f, result.first_frame) * dt if signals else np.zeros(0)
     if other.size:
         ax1.plot(other, np.zeros(other.size), "o", mfc="white", mec="tab:purple", ms=6, mew=1.4,
                  label=f"other direction (right knee passes left; {other.size})", gid="other-direction")
@@ -98,20 +103,23 @@ def landmarks_figure(result: LandmarkResult, title: str | None = None) -> Figure
     ax1.set_ylabel("leg lengths")
     ax1.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)  # beside, off the data
     name = Path(result.source).name if result.source else "clip"
-    ax1.set_title(fit_text(title or f"{name}: {result.n_events} knee crossing(s), {n_rej} rejected "
-                                    f"(knees {', '.join(result.knees)})", 10.0, 10.0), fontsize=10)
+    what = f"knee crossing(s), {n_rej} rejected (knees {', '.join(result.knees)})" if signals else \
+        f"{result.method} landmark(s)"
+    ax1.set_title(fit_text(title or f"{name}: {result.n_events} {what}", 10.0, 10.0), fontsize=10)
     sp = result.speed / leg
-    ax2.plot(t, sp, color="tab:blue", lw=1.2, label=f"speed of {result.locomotion_joint or '-'}")
-    thr = float(result.options.get("min_speed_leg_per_s", 0.1))
-    ax2.axhline(thr, color="tab:blue", ls="--", lw=0.8, label=f"gate {thr:g} leg/s")
+    if signals:
+        ax2.plot(t, sp, color="tab:blue", lw=1.2, label=f"speed of {result.locomotion_joint or '-'}")
+        thr = float(result.options.get("min_speed_leg_per_s", 0.1))
+        ax2.axhline(thr, color="tab:blue", ls="--", lw=0.8, label=f"gate {thr:g} leg/s")
     closed = ~np.asarray(result.gate, dtype=bool)
-    if closed.any() and t.size:
+    if signals and closed.any() and t.size:
         top = float(np.nanmax(sp)) if np.any(np.isfinite(sp)) else 1.0
         ax2.fill_between(t, 0, max(top, thr) * 1.05, where=closed, color="0.6", alpha=0.3, step="mid",
                          label="gate closed")
     ax2.set_ylabel("leg lengths / s")
     ax2.set_xlabel("time (s)")
-    ax2.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    if signals:
+        ax2.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     if notes:
         notes_panel(fig, axes[2], ["rejected:"] + notes, 10.0)
     return fig

@@ -69,7 +69,8 @@ def events_figure(events: ClipEvents, title: str | None = None) -> Figure:
     if rej:
         ax1.plot(rej, np.zeros(len(rej)), "x", color="tab:red", ms=7, mew=2, label=f"rejected, numbered ({len(rej)})")
         for k, x in enumerate(rej):
-            ax1.annotate(str(k + 1), (x, 0.0), textcoords="offset points", xytext=(3, 6), color="tab:red", fontsize=8)
+            ax1.annotate(str(k + 1), (x, 0.0), textcoords="offset points", xytext=(3, 6 + 9 * (k % 2)), color="tab:red",
+                     fontsize=8)
     ax1.set_xlim(float(t[0]) if t.size else 0.0, float(t[-1]) if t.size > 1 else 1.0)
     for side in ("left", "right"):
         numbered = [(k, e) for k, e in enumerate(knees) if e.side == side]

@@ -96,8 +96,8 @@ def landmarks_figure(result: LandmarkResult, title: str | None = None) -> Figure
                  label=f"other direction (right knee passes left; {other.size})", gid="other-direction")
     for k, r in enumerate(result.rejected):
         ax1.plot([r.time_s], [0.0], "x", color="tab:red", ms=8, mew=2, label="rejected, numbered" if k == 0 else None)
-        ax1.annotate(str(k + 1), (r.time_s, 0.0), textcoords="offset points", xytext=(3, 6), color="tab:red",
-                     fontsize=8)
+        ax1.annotate(str(k + 1), (r.time_s, 0.0), textcoords="offset points", xytext=(3, 6 + 9 * (k % 2)),
+                     color="tab:red", fontsize=8)
     ax1.set_xlim(float(t[0]) if t.size else 0.0, float(t[-1]) if t.size > 1 else 1.0)
     number_events(ax1, result.events_s, "tab:green")
     ax1.set_ylabel("leg lengths")

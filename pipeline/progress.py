@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import sys
 import time
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import IO, Any
@@ -131,7 +132,18 @@ def progress_bar(total: int | None, label: str, *, stream: IO[str] | None = None
     """
     stream = sys.stderr if stream is None else stream
     bar = ProgressBar(total, label, stream, is_terminal(stream) if terminal is None else bool(terminal))
+    shown = warnings.showwarning
+
+    def show(*args: Any, **kw: Any) -> None:  # a warning starts on a line of its own, not after the bar
+        if bar._bar is not None:
+            stream.write("\n")
+        shown(*args, **kw)
+
+    if bar.terminal:
+        warnings.showwarning = show
     try:
         yield bar
     finally:
+        if bar.terminal:
+            warnings.showwarning = shown
         bar.close()

@@ -65,9 +65,13 @@ def test_a_bar_with_count_current_item_and_eta_on_a_terminal():
             "with progress_bar(3, 'mean') as bar:\n"
             "    for k in range(3):\n"
             "        time.sleep(0.3)\n"
-            "        bar.update(f'clip_{k}.bvh', line=f'PLAIN LINE {k}')\n")
+            "        bar.update(f'clip_{k}.bvh', line=f'PLAIN LINE {k}')\n"
+            "        if k == 0:\n"
+            "            import warnings; warnings.warn('odd clip')\n")
     rc, _, term = run_on_a_terminal(["-c", code])
     assert rc == 0, term
+    # A warning during the bar starts on a line of its own (not glued to the bar's line).
+    assert re.search(r"clip_0\.bvh\s*\r?\n[^\r\n]*UserWarning: odd clip", term), term
     assert "PLAIN LINE" not in term
     assert re.search(r"mean\s+\[#+-*\]\s+1/3\s+ETA 00:0\d\s+clip_0\.bvh", term), term
     assert "2/3" in term and "3/3" in term and "clip_2.bvh" in term

@@ -1,9 +1,11 @@
-"""``elastic-mocap compare``: the paper's four methods at tau in {0.25, 0.5, 0.75}, with metrics and figures.
+"""``elastic-mocap compare``: the paper's four methods at tau in {0.25, 0.5, 0.75} (or the methods and weights
+chosen, :func:`check_choice`), with metrics and figures.
 
 For each method and tau it writes ``<method>_tau<tau>.bvh``, its ``.bvh.json`` sidecar and ``.usda``; then
 ``metrics.json`` (docs/design.md section 6 metrics of every output against the inputs, plus the tau = 0 and tau = 1
 checks), ``table.txt`` (the printed table) and figures in the spirit of the paper's Figs. 6.8-6.11: the warps
-with the landmarks, stick-figure strips and foot trajectories per method, and a comparison grid of the metrics.
+with the landmarks, stick-figure strips and foot trajectories per method (at the chosen tau nearest 0.5), and a
+comparison grid of the metrics with the inputs' own values.
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ from pipeline.run import (
 from pipeline.safe_paths import check_outputs
 
 TAUS = (0.25, 0.5, 0.75)
-#: The figures :func:`compare_job` writes into its folder (``warp.png`` only when elastic-landmarks ran).
+#: The figures :func:`compare_job` writes into its folder (``warp.png`` only when an elastic warp ran: that of
+#: elastic-landmarks, else of elastic-reparam).
 FIGURE_NAMES = ("warp.png", "stick_strips.png", "feet.png", "metrics.png")
 TABLE_METRICS = ("foot_sliding_m_s", "steps", "sub_threshold_steps", "hop_frames", "lean_excess_deg", "drift_max_deg",
                  "planted_sliding_m_s", "planted_height_cm", "penetration_cm", "max_ang_speed_deg_s")

@@ -298,5 +298,6 @@ def _figures(out_dir: Path, a: Motion, b: Motion, mid: dict[str, Motion], matche
     paths.append(viz.plot_foot_trajectories(out_dir / "feet.png", motions, up_axis=up,
                                             title="foot trajectories"))
     paths.append(viz.plot_comparison_grid(out_dir / "metrics.png", rows, list(TABLE_METRICS),
-                                          title="metrics per method and tau", inputs=input_rows))
+                                          title="metrics per method and tau, beside the inputs A and B",
+                                          inputs=input_rows))
     return paths

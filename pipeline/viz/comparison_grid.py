@@ -50,12 +50,12 @@ def plot_comparison_grid(path: str | Path, metrics: Mapping[str, Mapping[float, 
     """Grouped bar charts, one panel per metric: bars per method, groups per blend weight tau.
 
     For the ``compare`` command (docs/design.md section 6: the four methods at tau in {0.25, 0.5, 0.75}, plus 0 and 1
-    as checks). A missing value (``None`` or NaN) leaves a gap marked "n/a"; a metric with no value at all (for
-    any method, tau or input) gets no panel. With ``inputs`` the inputs' own values stand beside the blends: A's
-    bar at tau = 0 and B's at tau = 1 (grey). Units are read off the metric name's suffix (``_m_s`` -> m/s,
-    ``_deg_s``, ``_deg``, ``_frames``, ``_ms``, ``_cm``, ``_m``, ``_s``); a panel's title is the name without it
-    (``foot_sliding_m_s`` -> "foot sliding") unless ``labels`` gives one. The legend takes a free cell of the
-    grid, or goes below it.
+    as checks). A missing value (``None`` or NaN) leaves a gap marked "n/a", a zero a "0" at the foot of its bar;
+    a metric with no value at all (for any method, tau or input) gets no panel. With ``inputs`` the inputs' own
+    values stand beside the blends: A's bar at tau = 0 and B's at tau = 1 (grey). Units are read off the metric
+    name's suffix (``_m_s`` -> m/s, ``_deg_s``, ``_deg``, ``_frames``, ``_ms``, ``_cm``, ``_m``, ``_s``); a panel's
+    title is the name without it (``foot_sliding_m_s`` -> "foot sliding") unless ``labels`` gives one. The legend
+    takes a free cell of the grid, or goes below it.
 
     Parameters
     ----------
@@ -151,10 +151,14 @@ def comparison_grid_figure(
             ax.bar(pos[ok], v[ok], width * 0.92, color=CYCLE[i % len(CYCLE)], label=m)
             for p_ in pos[~np.isfinite(v) & blend]:
                 ax.text(p_, 0.02 * top, "n/a", rotation=90, ha="center", va="bottom", fontsize=7, color="0.4")
+            for p_ in pos[ok & (v == 0)]:  # a zero is a value: say so where its bar has no height
+                ax.text(p_, 0.01 * top, "0", ha="center", va="bottom", fontsize=6, color=CYCLE[i % len(CYCLE)])
         for g, (who, _) in enumerate(groups):
             if who is None:
                 continue
             ax.bar([xs[g]], [own[who]], 0.5, color=INPUT_COLOURS[who], label=f"{who} (input)")
+            if own[who] == 0:
+                ax.text(xs[g], 0.01 * top, "0", ha="center", va="bottom", fontsize=6, color=INPUT_COLOURS[who])
         ax.set_xticks(xs, [f"{t:g}" if who is None else f"{who}" for who, t in groups])
         ax.set_xlabel("blend weight $\\tau$ (A = 0, B = 1)" if ins else "blend weight $\\tau$")
         unit = _metric_unit(name)

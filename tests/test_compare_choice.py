@@ -20,7 +20,7 @@ def test_compare_runs_only_the_chosen_methods_at_the_chosen_taus(tmp_path):
     res = cli("compare", A, B, "-o", out, "--methods", "linear", "--tau", "0.3,0.6", "--no-figures")
     stems = [f"linear_tau{t}" for t in ("0.3", "0.6")]
     want = sorted([f"{s}{ext}" for s in stems for ext in (".bvh", ".bvh.json", ".usda")] +
-                  ["metrics.json", "table.txt"])
+                  ["index.html", "metrics.json", "table.txt"])
     assert files_in(out) == want
     metrics = json.loads((out / "metrics.json").read_text())
     assert list(metrics["methods"]) == ["linear"] and sorted(metrics["methods"]["linear"]) == ["0.3", "0.6"]

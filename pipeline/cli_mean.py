@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
@@ -10,13 +11,32 @@ import click
 from pipeline.cli_common import CONTEXT, checked_usd_path, config_option, load_settings, user_errors
 
 
-def mean_progress(i: int, n: int, row: dict[str, Any]) -> None:
-    """One stderr line per aligned clip and per step (swappable for a progress bar)."""
-    if row["stage"] == "align":
-        what = f"error: {row['error']}" if row.get("error") else f"distance^2 {row['energy']:.4g}"
-        click.echo(f"[{row['round']}] [{i}/{n}] {row['clip']} {what}", err=True)
-    else:
-        click.echo(f"[{row['round']}] energy {row['energy']:.6g}", err=True)
+class MeanProgress:
+    """Progress of the Karcher iteration: one bar per round over the clips' alignments on a terminal (count, ETA,
+    current clip; :func:`pipeline.progress.progress_bar`), else one stderr line per aligned clip and per step."""
+
+    def __init__(self) -> None:
+        self._stack = ExitStack()
+        self._bar: Any = None
+        self._round: Any = None
+
+    def __call__(self, i: int, n: int, row: dict[str, Any]) -> None:
+        from pipeline.progress import progress_bar
+
+        if row["stage"] == "align":
+            if self._bar is None or row["round"] != self._round:
+                self.close()
+                self._round = row["round"]
+                self._bar = self._stack.enter_context(progress_bar(n, f"mean, {row['round']}"))
+            what = f"error: {row['error']}" if row.get("error") else f"distance^2 {row['energy']:.4g}"
+            self._bar.update(row["clip"], line=f"[{row['round']}] [{i}/{n}] {row['clip']} {what}")
+        else:
+            self.close()
+            click.echo(f"[{row['round']}] energy {row['energy']:.6g}", err=True)
+
+    def close(self) -> None:
+        self._stack.close()
+        self._bar = None
 
 
 @click.command("mean", context_settings=CONTEXT)
@@ -72,10 +92,14 @@ def mean(folder: Path, output: Path, reference: str | None, workers: int | None,
         usd_out = output.with_suffix(".usda")
     check_mean_outputs(output, folder, inputs, usd_out)
     executor = "dask" if scheduler or dask_local else "pool"
-    res = mean_clips(folder, cfg, reference=reference, max_iter=max_iter, tol=tol, executor=executor,
-                     workers=workers, scheduler=scheduler, dask_local=dask_local,
-                     progress=None if quiet else mean_progress, exclude=(output,),
-                     common_steps=True if common_steps else None, contacts=contacts_mode)
+    progress = None if quiet else MeanProgress()
+    try:
+        res = mean_clips(folder, cfg, reference=reference, max_iter=max_iter, tol=tol, executor=executor,
+                         workers=workers, scheduler=scheduler, dask_local=dask_local, progress=progress,
+                         exclude=(output,), common_steps=True if common_steps else None, contacts=contacts_mode)
+    finally:
+        if progress is not None:
+            progress.close()
     for p in write_mean_outputs(res, output, usd_out, inputs):
         click.echo(str(p))
     k = res.karcher

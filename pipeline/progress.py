@@ -1,4 +1,4 @@
-"""Progress of multi-item commands (``batch``, ``compare``, and later ``mean``): a bar on a terminal, plain lines
+"""Progress of multi-item commands (``batch``, ``compare``, ``mean``): a bar on a terminal, plain lines
 elsewhere.
 
 :func:`progress_bar` is the one helper. When the stream (stderr by default) is a terminal it draws click's

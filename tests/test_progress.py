@@ -114,3 +114,14 @@ def test_compare_draws_its_steps_on_a_terminal(tmp_path):
     assert re.search(r"compare\s+\[#+-*\]\s+1/4\s+ETA \d\d:\d\d\s+pair prepared", term), term
     assert re.search(r"3/4\s+ETA \d\d:\d\d\s+linear tau=0\.5", term), term
     assert "4/4" in term and "files in" in out
+
+
+def test_mean_draws_a_bar_per_karcher_round_on_a_terminal(folder, tmp_path):
+    rc, out, term = run_on_a_terminal(["-m", "pipeline.cli", "mean", str(folder / "clips"), "-o",
+                                       str(tmp_path / "mean.bvh"), "--max-iter", "1", "--workers", "1"])
+    assert rc == 0, term
+    assert not re.search(r"\] \[\d/2\] walk", term), term  # the plain lines are for logs
+    # A bar for the alignments to the starting clip, then one for the first Karcher step.
+    for label in ("mean, start", "mean, iteration 1"):
+        assert re.search(rf"{label}\s+\[#+-*\]\s+1/2\s+ETA \d\d:\d\d\s+walk_\w+\.bvh", term), term
+    assert "2/2" in term and "mean.bvh" in out

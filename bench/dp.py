@@ -39,10 +39,18 @@ import numpy as np  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
 
 from pipeline.elastic.dp import dp_warp  # noqa: E402
+from pipeline.elastic.dp_free import dp_warp_free  # noqa: E402
 
 D = 60
 THETA0 = np.array([0.25, 0.5, 0.75])
 LANDMARK_WEIGHT = 1.0
+
+
+def free_bounds(N: int, th1: np.ndarray) -> tuple[tuple[int, int], tuple[int, int]]:
+    """Bounds (start, end) of the free-end DP in cells: up to the first landmark and from the last, both curves."""
+    start = (int(THETA0[0] * N) - 1, int(th1[0] * N) - 1)
+    end = (int((1.0 - THETA0[-1]) * N) - 1, int((1.0 - th1[-1]) * N) - 1)
+    return start, end
 
 
 def make_pair(n: int, d: int = D, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -256,6 +264,15 @@ def main() -> int:
             full_e[(n, M)] = r.energy
             print(f"{n:>6} {M:>3} {'full':>7} {t * 1e3:>10.2f} {CPU_S[id(r)] * 1e3:>8.2f} {r.cells:>10} "
                   f"{r.energy:>14.8f}")  # fmt: skip
+            if n <= 1000:  # free ends: start and end anywhere before the first / after the last landmark
+                def run_free(q0=q0, q1=q1, th1=th1, lam=lam, M=M):
+                    start, end = free_bounds(q0.shape[0], th1)
+                    return dp_warp_free(q0, q1, THETA0, th1, lam=lam, M=M, start=start, end=end)
+
+                tf, rf = best_time(run_free, reps)
+                print(f"{n:>6} {M:>3} {'free':>7} {tf * 1e3:>10.2f} {CPU_S[id(rf)] * 1e3:>8.2f} {rf.cells:>10} "
+                      f"{rf.energy:>14.8f}  ({len(rf.ratios) + 1} DPs, free/fixed {tf / t:.2f}x, start "
+                      f"{rf.start}, end {rf.end})")  # fmt: skip
             if n == max(full_ns):  # the same pair without landmarks (lambda = 0)
                 def run0(q0=q0, q1=q1, M=M):
                     return dp_warp(q0, q1, M=M, band=None)

@@ -26,6 +26,7 @@ judge adds one smoothed-model energy per candidate warp.
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from collections.abc import Sequence
@@ -36,7 +37,8 @@ import numpy as np
 from pipeline.config import MatchConfig
 from pipeline.elastic.align import Alignment, AlignOptions, align
 from pipeline.elastic.curves import resample
-from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT
+from pipeline.elastic.dp_free import dp_warp_free
+from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT, landmark_lambda
 from pipeline.elastic.srv import srv
 
 
@@ -335,3 +337,69 @@ def free_end_span(la: np.ndarray, lb: np.ndarray, n_a: int, n_b: int, frame_time
     a0, b0 = max(a0, 0), max(b0, 0)
     a1, b1 = min(a1, n_a - 1), min(b1, n_b - 1)
     return a0, a1, b0, b1
+
+
+def free_end_dp_span(values_a: np.ndarray, values_b: np.ndarray, la: np.ndarray, lb: np.ndarray, cfg: MatchConfig,
+                     frame_time_a_s: float = 1.0, frame_time_b_s: float = 1.0,
+                     min_cut_s: float = FREE_END_MIN_CUT_S) -> tuple[tuple[int, int, int, int], dict]:
+    """The matched spans ``(a0, a1, b0, b1)`` (inclusive frames) of ``match.ends: free`` by the free-end DP
+    (:func:`pipeline.elastic.dp_free.dp_warp_free`), and a record of it.
+
+    On the working grid (:func:`working_grid_size`), the DP may start on A's first node against any of B's nodes
+    before B's first matched landmark, or on B's first node against any of A's before A's first landmark, and end
+    likewise after the last; among those paths it takes the one of least energy (3.1) per unit of matched length
+    (the mean squared SRV norm of the two matched pieces; Dinkelbach's iteration, see the module of the DP). So
+    B's material before the first and after the last matched event is cut, not squeezed in, and a B that covers
+    only part of A is matched onto that part. The bound (the first and last matched landmarks) keeps every matched
+    landmark inside the span: the correspondence has already decided which events both clips have, and the record
+    counts the landmarks the span dropped (0 by this bound). The span's ends are rounded outwards to frames; cuts
+    under ``min_cut_s`` are not made. The refinement then runs on the cut curves (:func:`match_curves`, fixed ends
+    at the DP's start and end). Without landmarks nothing is cut.
+
+    Landmark weight: ``match.landmark_weight`` (the penalty form also under ``match.exact_landmarks``: the DP only
+    chooses the span here).
+    """
+    a = np.asarray(values_a, dtype=np.float64)
+    b = np.asarray(values_b, dtype=np.float64)
+    la = np.asarray(la, dtype=np.float64).reshape(-1)
+    lb = np.asarray(lb, dtype=np.float64).reshape(-1)
+    n_a, n_b = a.shape[0], b.shape[0]
+    full = (0, n_a - 1, 0, n_b - 1)
+    if la.size == 0:
+        return full, {"method": "none (no landmarks)", "dropped_landmarks": 0}
+    t0 = time.perf_counter()
+    na_w, nb_w = working_grid_size(n_a, n_b, cfg)
+    ca = resample(a, na_w, method=cfg.resample) if na_w != n_a else a
+    cb = resample(b, nb_w, method=cfg.resample) if nb_w != n_b else b
+    q_a, q_b = srv(ca), srv(cb)
+    N0, N1 = na_w - 1, nb_w - 1
+    th_a, th_b = la / (n_a - 1), lb / (n_b - 1)
+    # start cells strictly before the first landmark's node, end cells strictly after the last's
+    start = (max(0, math.ceil(th_a.min() * N0) - 1), max(0, math.ceil(th_b.min() * N1) - 1))
+    end = (max(0, N0 - math.floor(th_a.max() * N0) - 1), max(0, N1 - math.floor(th_b.max() * N1) - 1))
+    weight = DEFAULT_LANDMARK_WEIGHT if cfg.landmark_weight is None else cfg.landmark_weight
+    lam = landmark_lambda(q_a, q_b, weight)
+    try:
+        res = dp_warp_free(q_a, q_b, th_a, th_b, lam=lam, M=cfg.dp.stencil, symmetric=cfg.symmetric,
+                           start=start, end=end)
+    except ValueError as exc:
+        raise ValueError(f"cannot match {n_b} frames onto {n_a} frames with free ends: {exc}") from None
+    eps = 1e-9
+    a0 = min(math.floor(res.span0[0] * (n_a - 1) + eps), int(np.floor(la.min())))
+    a1 = max(math.ceil(res.span0[1] * (n_a - 1) - eps), int(np.ceil(la.max())))
+    b0 = min(math.floor(res.span1[0] * (n_b - 1) + eps), int(np.floor(lb.min())))
+    b1 = max(math.ceil(res.span1[1] * (n_b - 1) - eps), int(np.ceil(lb.max())))
+    if a0 * frame_time_a_s < min_cut_s:
+        a0 = 0
+    if b0 * frame_time_b_s < min_cut_s:
+        b0 = 0
+    if (n_a - 1 - a1) * frame_time_a_s < min_cut_s:
+        a1 = n_a - 1
+    if (n_b - 1 - b1) * frame_time_b_s < min_cut_s:
+        b1 = n_b - 1
+    span = (max(a0, 0), min(a1, n_a - 1), max(b0, 0), min(b1, n_b - 1))
+    dropped = int(np.sum((la < span[0]) | (la > span[1]) | (lb < span[2]) | (lb > span[3])))
+    return span, {"method": "free-end DP", "ratio": float(res.ratio), "ratios": [float(x) for x in res.ratios],
+                  "dp_span_a": [float(x * (n_a - 1)) for x in res.span0],
+                  "dp_span_b": [float(x * (n_b - 1)) for x in res.span1],
+                  "dropped_landmarks": dropped, "seconds": time.perf_counter() - t0}

@@ -72,6 +72,7 @@ __all__ = [
     "DEFAULT_BAND_WIDTH",
     "MAX_M",
     "DPResult",
+    "FreeCells",
     "coprime_stencil",
     "dp_warp",
 ]
@@ -284,8 +285,30 @@ def _scratch(key: str, n: int) -> np.ndarray:
     return buf[:n]
 
 
-def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band: bool) -> tuple[np.ndarray, int]:
-    """One DP over the rows' j ranges [lo, hi]; returns (path, cells). G is dense (BLAS) unless ``band``."""
+@dataclass(frozen=True)
+class FreeCells:
+    """Start and end cells of a free-end DP (:mod:`pipeline.elastic.dp_free`) with their values.
+
+    Attributes
+    ----------
+    row0 : (J,) start values H(0, j) of the start cells (0, j), j = 0 .. J - 1.
+    col0 : (I,) start values H(i, 0) of the start cells (i, 0), i = 1 .. I - 1 (col0[0] is unused: row0[0]).
+    end_row : (J',) values added to H(N0, j) at the end cells (N0, j), j = N1 - J' + 1 .. N1.
+    end_col : (I',) values added to H(i, N1) at the end cells (i, N1), i = N0 - I' + 1 .. N0.
+    """
+
+    row0: np.ndarray
+    col0: np.ndarray
+    end_row: np.ndarray
+    end_col: np.ndarray
+
+
+def _run(
+    pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band: bool, free: FreeCells | None = None
+) -> tuple[np.ndarray, int, float]:
+    """One DP over the rows' j ranges [lo, hi]; returns (path, cells, value of the path's end). G is dense (BLAS)
+    unless ``band``. ``free`` (full grid only): the start cells and their values, the end cells and their added
+    values; the path ends at the end cell of least value (fixed ends: from (0, 0) at 0 to (N0, N1))."""
     N0, N1, M = pr.N0, pr.N1, pr.M
     ma, mb, pstart, pdu, pdv, pw, _ = piece_tables(M)
     coefs = -2.0 * np.sqrt((ma * mb).astype(np.float64) / (float(N0) * float(N1)))
@@ -325,15 +348,35 @@ def _run(pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band
         Hbuf[: (M + 1) * W] = np.inf  # padding rows and row 0; the sweep fills each later row's margins
         Hbuf[oinf:] = np.inf
     Hbuf[hbase[M]] = 0.0  # start node (0, 0)
+    hcol = np.zeros(0, dtype=np.float64)
+    if free is not None:
+        if band:
+            raise ValueError("free ends run on the full grid")
+        Hbuf[hbase[M] : hbase[M] + free.row0.shape[0]] = free.row0  # start cells (0, j)
+        hcol = np.ascontiguousarray(free.col0, dtype=np.float64)  # start cells (i, 0), set by the sweep
     lm = _landmark_arrays(pr)
     lt_P = lm[0]
     amax, lm_row = _row_move_split(N0, M, barrier, lt_P)
     lam = float(pr.lam if not pr.exact else 0.0)
     args = (N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
             *lm, lam, bool(pr.symmetric))  # fmt: skip
-    sweep(M)(*args, amax, lm_row, W, oinf)
-    path = dp_kernels._traceback(*args, move_order(M))
-    return path, cells
+    sweep(M)(*args, amax, lm_row, W, oinf, hcol)
+    i_end, j_end = N0, N1
+    if free is not None:
+        jr = np.arange(N1 - free.end_row.shape[0] + 1, N1 + 1)
+        ic = np.arange(N0 - free.end_col.shape[0] + 1, N0 + 1)
+        v_row = Hbuf[hbase[N0 + M] + jr] + free.end_row
+        v_col = Hbuf[hbase[ic + M] + N1] + free.end_col
+        # least value; ties: the first of the end row, then of the end column (deterministic)
+        if v_row.size and (not v_col.size or v_row.min() <= v_col.min()):
+            i_end, j_end = N0, int(jr[int(np.argmin(v_row))])
+        else:
+            i_end, j_end = int(ic[int(np.argmin(v_col))]), N1
+        end_value = float(min(v_row.min() if v_row.size else np.inf, v_col.min() if v_col.size else np.inf))
+    else:
+        end_value = float(Hbuf[hbase[N0 + M] + N1])
+    path = dp_kernels._traceback(*args, move_order(M), i_end, j_end)
+    return path, cells, end_value
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -376,7 +419,7 @@ def _solve_banded(
     top = levels[-1]
     wps = _waypoints(top.N0, top.N1, pr.theta0, pr.theta1, pr.exact)
     lo, hi, barrier = _cone(top.N0, top.N1, pr.M, wps)
-    path, cells = _run(top, lo, hi, barrier, band=False)
+    path, cells, _ = _run(top, lo, hi, barrier, band=False)
     w = w0
     for lev in reversed(levels[:-1]):
         prev_N0, prev_N1 = path[-1, 0], path[-1, 1]
@@ -388,7 +431,7 @@ def _solve_banded(
         w = w0
         while True:
             lo, hi = _band_rows(centre, w, clo, chi)
-            new_path, c = _run(lev, lo, hi, barrier, band=True)
+            new_path, c, _ = _run(lev, lo, hi, barrier, band=True)
             cells += c
             full = bool(np.all(lo == clo) and np.all(hi == chi))
             if new_path.shape[0] > 0:
@@ -491,9 +534,9 @@ def dp_warp(
         path, cells, w_final = _solve_banded(pr, w0, log)
     else:
         lo, hi, barrier = _cone(N0, N1, M, wps)
-        path, cells = _run(pr, lo, hi, barrier, band=False)
+        path, cells, _ = _run(pr, lo, hi, barrier, band=False)
         w_final = None
-    if path.shape[0] == 0:
+    if path.shape[0] == 0 or path[0, 0] != 0 or path[0, 1] != 0:
         raise RuntimeError("DP found no path although the slope range is feasible; this is a bug")
 
     # energy of the returned warp, recomputed from q0, q1 and phi

@@ -199,14 +199,16 @@ def _fix_cells(
 def _traceback(
     N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
     Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, order,
+    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, order, i_end, j_end,
 ):  # fmt: skip
-    """Optimal path (P, 2) from (0, 0) to (N0, N1): at each node, the move that attains the minimum."""
-    out = np.empty((N0 + 2, 2), dtype=np.int64)
-    i = N0
-    j = N1
+    """Optimal path (P, 2) to the end node (i_end, j_end) ((N0, N1) with fixed ends): at each node, the move that
+    attains the minimum, back to a start node on row 0 or column 0 ((0, 0) with fixed ends; with free ends the
+    start cells are the finite cells of row 0 and column 0, which no move reaches)."""
+    out = np.empty((i_end + 2, 2), dtype=np.int64)
+    i = i_end
+    j = j_end
     n = 0
-    if not Hbuf[hbase[N0 + M] + N1] < np.inf:
+    if not Hbuf[hbase[i_end + M] + j_end] < np.inf:
         return np.empty((0, 2), dtype=np.int64)
     K = ma.shape[0]
     prev = -1
@@ -214,7 +216,7 @@ def _traceback(
         out[n, 0] = i
         out[n, 1] = j
         n += 1
-        if i == 0:
+        if i == 0 or j == 0:
             break
         # The move that attains H(i, j): re-evaluated in scalar arithmetic, which can differ from the kernel's
         # summation order in the last bits, hence the tolerance. Paths are smooth, so the moves are tried in
@@ -241,8 +243,6 @@ def _traceback(
         prev = m
         i -= ma[m]
         j -= mb[m]
-    if j != 0:
-        return np.empty((0, 2), dtype=np.int64)
     res = np.empty((n, 2), dtype=np.int64)
     for p in range(n):
         res[p, 0] = out[n - 1 - p, 0]

@@ -141,7 +141,8 @@ def _pass_source(M: int, n_pass: int, store: bool) -> list[str]:
 
 
 def sweep_source(M: int) -> str:
-    """Source of the module for stencil M: its passes and ``sweep``, which fills the DP table H row by row.
+    """Source of the module for stencil M: its passes and ``sweep``, which fills the DP table H row by row (and
+    writes the free-end DP's column-0 start cells ``hcol``, :mod:`pipeline.elastic.dp_free`; empty with fixed ends).
 
     On rows whose edges can contain a theta0 the passes store every move's value and
     :func:`pipeline.elastic.dp_kernels._landmark_row` adds the landmark terms before the minimum; in E_sym the
@@ -172,7 +173,7 @@ def sweep_source(M: int) -> str:
     L += [
         "",
         "@numba.njit(cache=True, nogil=True)",
-        f"def sweep({args}, amax, lm_row, W, oinf):",
+        f"def sweep({args}, amax, lm_row, W, oinf, hcol):",
         "    nn = float(N0) * float(N1)",
         "    tv = np.empty(N1 + 2, dtype=np.float64)",
         f"    rowbuf = np.empty(N1 + {2 + ROW_PAD}, dtype=np.float64)",
@@ -214,6 +215,9 @@ def sweep_source(M: int) -> str:
     L.append("            Hbuf[o + x] = rowbuf[x]")
     L.append("        if symmetric:")
     L.append(f"            _fix_cells(i, {args}, tv, best)")
+    L.append("        if i < hcol.shape[0]:")
+    L.append("            # free start: the start cell (i, 0) (no move reaches column 0) with its start value")
+    L.append(f"            Hbuf[hbase[i + {M}]] = hcol[i]")
     return "\n".join(L) + "\n"
 
 

@@ -189,10 +189,14 @@ def test_a_short_take_plays_at_a_plausible_speed_over_the_span_it_covers():
     assert sp["longest_fast_s"] <= SPEED_STRETCH_MIN_S and sp["longest_slow_s"] <= SPEED_STRETCH_MIN_S
 
 
-def test_landmark_lambda_scale_is_the_length_scale():
-    # the length L of the whole curves is the mean squared norm that lambda is normalised by
+def test_the_length_is_the_scale_that_lambda_is_normalised_by():
+    # over whole curves (zero bounds) L = (||q0||^2 + ||q1||^2) / 2, the scale of lambda (landmark_lambda at weight 1)
     rng = np.random.default_rng(0)
-    q0, q1 = rng.normal(size=(30, 2)), rng.normal(size=(30, 2))
+    q0, q1 = rng.normal(size=(30, 2)), rng.normal(size=(36, 2))
     res = dp_warp_free(q0, q1, M=3)
-    if res.start == (0, 0) and res.end == (30, 30):
-        assert res.length == pytest.approx(landmark_lambda(q0, q1, 1.0))
+    assert res.start == (0, 0) and res.end == (30, 36)
+    assert res.length == pytest.approx(landmark_lambda(q0, q1, 1.0), rel=1e-12)
+    # and the ratio is scale free: scaling both curves' SRVs leaves it (and the path) unchanged
+    big = dp_warp_free(3.0 * q0, 3.0 * q1, M=3, start=(4, 5), end=(3, 2))
+    small = dp_warp_free(q0, q1, M=3, start=(4, 5), end=(3, 2))
+    assert np.array_equal(big.path, small.path) and big.ratio == pytest.approx(small.ratio, rel=1e-10)

@@ -302,41 +302,52 @@ def moving_frames(values: np.ndarray, frame_time_s: float, still_fraction: float
     return rate > still_fraction * float(np.median(rate))
 
 
-#: Free ends cut less than this (seconds) from neither clip: a near miss is left to the warp.
+#: Free ends make no cut that holds less than this much movement (seconds at the clip's median pose rate,
+#: :func:`moving_seconds`): standing still, or a near miss, is left to the warp.
 FREE_END_MIN_CUT_S = 0.1
 
 
-def free_end_span(la: np.ndarray, lb: np.ndarray, n_a: int, n_b: int, frame_time_a_s: float,
-                  frame_time_b_s: float, min_cut_s: float = FREE_END_MIN_CUT_S) -> tuple[int, int, int, int]:
-    """The matched spans ``(a0, a1, b0, b1)`` (inclusive frames) of ``match.ends: free``.
+def moving_seconds(values: np.ndarray, frame_time_s: float, smooth_s: float = 0.05) -> np.ndarray:
+    """Cumulative movement of a curve ``(n, d)`` in seconds of its typical motion: ``out[k]`` is the arc length of
+    frames 0..k (the pose rate, of the curve Gaussian-smoothed over ``smooth_s`` so that capture jitter does not
+    count) divided by the median pose rate; ``out[0] = 0``. A still stretch adds about nothing, a stretch that
+    moves as the clip usually does adds its duration."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.shape[0] < 2:
+        return np.zeros(v.shape[0])
+    sigma = smooth_s / frame_time_s
+    r = max(1, int(4.0 * sigma + 0.5))
+    w = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    w /= w.sum()
+    pad = np.pad(v, ((r, r), (0, 0)), mode="edge")
+    sm = np.stack([np.convolve(pad[:, k], w, mode="valid") for k in range(v.shape[1])], axis=1)
+    step = np.linalg.norm(np.diff(sm, axis=0), axis=1)
+    med = float(np.median(step))
+    if not med > 0.0:
+        return np.zeros(v.shape[0])
+    return np.concatenate([[0.0], np.cumsum(step)]) * frame_time_s / med
 
-    Before the first matched landmark, the clip with more material (measured at the pairs' mean speed ratio, or
-    real time with one pair) keeps only as much as the other has; after the last likewise. So B's extra steps
-    before the first and after the last matched event are cut, not squeezed into A's timeline, and a B that
-    covers only part of A is retimed onto that part. Cuts under ``min_cut_s`` are not made.
-    """
-    la = np.asarray(la, dtype=np.float64)
-    lb = np.asarray(lb, dtype=np.float64)
-    a0, a1, b0, b1 = 0, n_a - 1, 0, n_b - 1
-    if la.size == 0:
-        return a0, a1, b0, b1
-    if la.size >= 2 and la[-1] > la[0] and lb[-1] > lb[0]:
-        s = (lb[-1] - lb[0]) / (la[-1] - la[0])  # B frames per A frame
-    else:
-        s = frame_time_a_s / frame_time_b_s
-    lead_b = lb[0] - la[0] * s  # B frames before what A's lead needs
-    if lead_b * frame_time_b_s > min_cut_s:
-        b0 = int(np.floor(lead_b))
-    elif -lead_b * frame_time_b_s > min_cut_s:
-        a0 = int(np.floor(la[0] - lb[0] / s))
-    tail_b = (n_b - 1 - lb[-1]) - (n_a - 1 - la[-1]) * s
-    if tail_b * frame_time_b_s > min_cut_s:
-        b1 = int(np.ceil(n_b - 1 - tail_b))
-    elif -tail_b * frame_time_b_s > min_cut_s:
-        a1 = int(np.ceil(la[-1] + (n_b - 1 - lb[-1]) / s))
-    a0, b0 = max(a0, 0), max(b0, 0)
-    a1, b1 = min(a1, n_a - 1), min(b1, n_b - 1)
-    return a0, a1, b0, b1
+
+def _still_start(a0: int, b0: int, mov_a: np.ndarray, mov_b: np.ndarray, dt_a: float, dt_b: float, min_cut_s: float,
+                 max_speed_ratio: float) -> tuple[int, int]:
+    """The start cuts ``a0``, ``b0`` of :func:`free_end_dp_span` after the rule for standing still (its comment);
+    ``mov_*`` are :func:`moving_seconds` from the clip's start (reversed for the end)."""
+    cuts = [a0, b0]
+    movs, dts = (mov_a, mov_b), (dt_a, dt_b)
+
+    def still_s(k: int) -> float:  # time from the cut until min_cut_s of movement
+        m = movs[k]
+        return (int(np.searchsorted(m, m[cuts[k]] + min_cut_s)) - cuts[k]) * dts[k]
+
+    for k, keep in ((0, max_speed_ratio), (1, 1.0)):
+        if movs[k][cuts[k]] >= min_cut_s:
+            continue  # the cut holds movement: extra material, the DP's cut stands
+        excess = still_s(k) - keep * still_s(1 - k)
+        if excess < 0.0:
+            cuts[k] = max(0, cuts[k] - math.ceil(-excess / dts[k] - 1e-9))
+        elif k == 1 and excess > min_cut_s:  # B stands longer than A there: its extra standing is cut
+            cuts[k] += math.floor(excess / dts[k] + 1e-9)
+    return cuts[0], cuts[1]
 
 
 def free_end_dp_span(values_a: np.ndarray, values_b: np.ndarray, la: np.ndarray, lb: np.ndarray, cfg: MatchConfig,
@@ -352,9 +363,13 @@ def free_end_dp_span(values_a: np.ndarray, values_b: np.ndarray, la: np.ndarray,
     B's material before the first and after the last matched event is cut, not squeezed in, and a B that covers
     only part of A is matched onto that part. The bound (the first and last matched landmarks) keeps every matched
     landmark inside the span: the correspondence has already decided which events both clips have, and the record
-    counts the landmarks the span dropped (0 by this bound). The span's ends are rounded outwards to frames; cuts
-    under ``min_cut_s`` are not made. The refinement then runs on the cut curves (:func:`match_curves`, fixed ends
-    at the DP's start and end). Without landmarks nothing is cut.
+    counts the landmarks the span dropped (0 by this bound). The span's ends are rounded outwards to frames.
+    Standing still is not extra material: where a cut holds under ``min_cut_s`` of movement
+    (:func:`moving_seconds`), B keeps as much still time at that end as A has there (B's extra standing is cut at
+    real time, when it exceeds ``min_cut_s``) and A up to ``match.max_speed_ratio`` times as much as B (B's still
+    pose is held over A's standing, so the output keeps A's timeline); the ratio alone would cut any standing end
+    (capture jitter does not correlate), also A's. The match (:func:`match_curves`, fixed ends) then runs on the
+    cut curves. Without landmarks nothing is cut.
 
     Landmark weight: ``match.landmark_weight`` (the penalty form also under ``match.exact_landmarks``: the DP only
     chooses the span here).
@@ -367,7 +382,6 @@ def free_end_dp_span(values_a: np.ndarray, values_b: np.ndarray, la: np.ndarray,
     full = (0, n_a - 1, 0, n_b - 1)
     if la.size == 0:
         return full, {"method": "none (no landmarks)", "dropped_landmarks": 0}
-    t0 = time.perf_counter()
     na_w, nb_w = working_grid_size(n_a, n_b, cfg)
     ca = resample(a, na_w, method=cfg.resample) if na_w != n_a else a
     cb = resample(b, nb_w, method=cfg.resample) if nb_w != n_b else b
@@ -389,17 +403,21 @@ def free_end_dp_span(values_a: np.ndarray, values_b: np.ndarray, la: np.ndarray,
     a1 = max(math.ceil(res.span0[1] * (n_a - 1) - eps), int(np.ceil(la.max())))
     b0 = min(math.floor(res.span1[0] * (n_b - 1) + eps), int(np.floor(lb.min())))
     b1 = max(math.ceil(res.span1[1] * (n_b - 1) - eps), int(np.ceil(lb.max())))
-    if a0 * frame_time_a_s < min_cut_s:
-        a0 = 0
-    if b0 * frame_time_b_s < min_cut_s:
-        b0 = 0
-    if (n_a - 1 - a1) * frame_time_a_s < min_cut_s:
-        a1 = n_a - 1
-    if (n_b - 1 - b1) * frame_time_b_s < min_cut_s:
-        b1 = n_b - 1
+    # The ratio favours cutting any end that matches worse than the rest, standing still too (its jitter does not
+    # correlate), and among still frames the DP's choice is arbitrary. So where the cut holds under min_cut_s of
+    # movement the still time is set by rule: B keeps as much still time at that end as A has there (B's extra
+    # standing cut at real time), A up to max_speed_ratio times as much as B (B's still pose held over A's
+    # standing: the output keeps A's timeline). Every matched landmark stays inside the span.
+    mov_a, mov_b = moving_seconds(a, frame_time_a_s), moving_seconds(b, frame_time_b_s)
+    a0, b0 = _still_start(a0, b0, mov_a, mov_b, frame_time_a_s, frame_time_b_s, min_cut_s, cfg.max_speed_ratio)
+    n1, m1 = _still_start(n_a - 1 - a1, n_b - 1 - b1, mov_a[-1] - mov_a[::-1], mov_b[-1] - mov_b[::-1],
+                          frame_time_a_s, frame_time_b_s, min_cut_s, cfg.max_speed_ratio)
+    a1, b1 = n_a - 1 - n1, n_b - 1 - m1
+    a0, b0 = min(a0, int(np.floor(la.min()))), min(b0, int(np.floor(lb.min())))
+    a1, b1 = max(a1, int(np.ceil(la.max()))), max(b1, int(np.ceil(lb.max())))
     span = (max(a0, 0), min(a1, n_a - 1), max(b0, 0), min(b1, n_b - 1))
     dropped = int(np.sum((la < span[0]) | (la > span[1]) | (lb < span[2]) | (lb > span[3])))
     return span, {"method": "free-end DP", "ratio": float(res.ratio), "ratios": [float(x) for x in res.ratios],
                   "dp_span_a": [float(x * (n_a - 1)) for x in res.span0],
                   "dp_span_b": [float(x * (n_b - 1)) for x in res.span1],
-                  "dropped_landmarks": dropped, "seconds": time.perf_counter() - t0}
+                  "dropped_landmarks": dropped}

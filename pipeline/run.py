@@ -33,7 +33,7 @@ from pipeline.landmarks.events import ClipEvents, detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.landmarks.manual import landmarks_for, load_manual_landmarks
 from pipeline.landmarks.selection import select_landmarks
-from pipeline.match import MatchResult, free_end_span, match_curves, moving_frames, speed_report
+from pipeline.match import MatchResult, free_end_dp_span, match_curves, moving_frames, speed_report
 from pipeline.metrics import contact_qualities, guess_unit
 from pipeline.motion import Motion
 from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
@@ -352,8 +352,10 @@ def retime_job(
     say("match")
     t = time.perf_counter()
     span = (0, ca.n_frames - 1, 0, cb.n_frames - 1)
+    free_record = None
     if cfg.match.ends == "free" and la.size:
-        span = free_end_span(la, lb, ca.n_frames, cb.n_frames, ca.frame_time_s, cb.frame_time_s)
+        span, free_record = free_end_dp_span(ca.matching_values, cb.matching_values, la, lb, cfg.match,
+                                             ca.frame_time_s, cb.frame_time_s)
     a0, a1, b0, b1 = span
     m = match_curves(
         ca.matching_values[a0:a1 + 1], cb.matching_values[b0:b1 + 1], la - a0, lb - b0, cfg.match,
@@ -398,6 +400,8 @@ def retime_job(
                  "b_s": [(b0 + cb.first_frame) * cb.frame_time_s, (b1 + cb.first_frame) * cb.frame_time_s]},
         "speed": speed,
     }
+    if free_record is not None:
+        record["free_ends"] = free_record
     if contact_record is not None:
         record["contacts"] = contact_record
     say("export")

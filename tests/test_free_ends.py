@@ -1,5 +1,6 @@
 """Free ends (match.ends: free; issue #16): B's extra steps before the first and after the last matched event
-are cut, the matched span is reported, the warp's speed is recorded."""
+are cut by the free-end DP, standing still is not taken for extra material, the matched span is reported, the
+warp's speed is recorded."""
 
 import warnings
 
@@ -8,20 +9,45 @@ import pytest
 
 from pipeline.config import load_config
 from pipeline.landmarks.events import detect_events
-from pipeline.match import free_end_span
+from pipeline.match import free_end_dp_span, moving_seconds
 from pipeline.run import retime_job
 from pipeline.synth import GaitParams, generate
 
 
-def test_free_end_span_cuts_the_longer_lead_and_tail():
-    # B has 30 frames more before the first landmark and 20 more after the last, same rate.
-    la, lb = np.array([10.0, 50.0]), np.array([40.0, 80.0])
-    assert free_end_span(la, lb, 61, 101, 1 / 30, 1 / 30) == (0, 60, 30, 90)
-    # The reverse: A has the extra material; B covers only its part of A.
-    assert free_end_span(lb, la, 101, 61, 1 / 30, 1 / 30) == (30, 90, 0, 60)
-    # Nothing to cut below the threshold, or without landmarks.
-    assert free_end_span(la, la + 1, 61, 62, 1 / 30, 1 / 30) == (0, 60, 0, 61)
-    assert free_end_span(np.empty(0), np.empty(0), 61, 101, 1 / 30, 1 / 30) == (0, 60, 0, 100)
+def test_without_landmarks_nothing_is_cut():
+    v = np.random.default_rng(0).normal(size=(40, 3)).cumsum(axis=0)
+    span, rec = free_end_dp_span(v, v[:30], np.empty(0), np.empty(0), load_config(None).match, 1 / 30, 1 / 30)
+    assert span == (0, 39, 0, 29) and rec["dropped_landmarks"] == 0
+
+
+def test_moving_seconds_counts_movement_not_jitter():
+    dt = 1 / 60
+    rng = np.random.default_rng(1)
+    t = np.arange(300) * dt
+    walk = np.stack([np.sin(2 * np.pi * t), np.cos(2 * np.pi * t)], axis=1)
+    walk[:100] = walk[100]  # standing for the first 100 frames
+    v = walk + 0.01 * rng.normal(size=walk.shape)  # capture jitter: its raw rate is a fair part of the walk's
+    mov = moving_seconds(v, dt)
+    assert mov[90] < 0.05  # 1.5 s of standing: under 0.05 s of movement
+    assert mov[-1] - mov[110] == pytest.approx(189 * dt, rel=0.1)  # walking counts its duration
+
+
+def test_standing_still_at_the_ends_is_not_cut_from_the_reference():
+    # A and B both stand before and after their six steps: A 15 frames each side, B 60 before and 10 after. The
+    # ratio alone prefers to cut A's final stand (its jitter does not correlate with B's); the rule for standing
+    # keeps A's timeline whole and cuts B's extra standing at real time.
+    a, _ = generate(GaitParams(n_steps=6, fps=60.0, start_frames=15, stop_frames=15, seed=2, cadence=110.0))
+    b, _ = generate(GaitParams(n_steps=6, fps=60.0, start_frames=60, stop_frames=10, seed=8, cadence=125.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = retime_job(a, b, load_config(None))
+    rec = res.record
+    print(f"\nspan A {rec['span']['a_frames']}, B {rec['span']['b_frames']}; DP span {rec['free_ends']}")
+    assert rec["free_ends"]["dp_span_a"][1] < a.n_frames - 1 - 10  # the DP alone cut A's final stand
+    assert rec["span"]["a_frames"] == [0, a.n_frames - 1] and res.motion.n_frames == a.n_frames
+    b0, b1 = rec["span"]["b_frames"]
+    assert b1 == b.n_frames - 1 and abs(b0 - 45) <= 5  # B keeps about A's 15 standing frames of its 60
+    assert rec["speed"]["longest_fast_s"] <= 0.25 and rec["speed"]["longest_slow_s"] <= 0.25
 
 
 @pytest.fixture(scope="module")

@@ -17,11 +17,12 @@ Skip rule and modes
 -------------------
 With ``landmarks.select: matched`` (the default) and ``match.ends: free`` (the default) a clip whose
 knee-crossing count differs from the reference's is retimed over its common part: the events of both clips are
-paired (:mod:`pipeline.landmarks.correspondence`) and free ends (:func:`pipeline.match.free_end_span`) cut what
-only one clip has; the row's ``mode`` is ``common part`` and its reason says so, and the columns
-``events_reference``, ``events_clip``, ``events_matched`` and ``events_unmatched`` count the events. ``partial``
-with ``select: matched`` does the same with fixed ends configured. Otherwise (``select: first:K`` and the like, or
-``match.ends: fixed`` without ``--partial``) such a clip is *skipped* with that reason, unless
+paired (:mod:`pipeline.landmarks.correspondence`) and free ends (the free-end DP,
+:func:`pipeline.match.free_end_dp_span`, the same matching as ``retime``) cut what only one clip has; the row's
+``mode`` is ``common part`` and its reason says so, and the columns ``events_reference``, ``events_clip``,
+``events_matched`` and ``events_unmatched`` count the events. ``partial`` with ``select: matched`` does the same
+with fixed ends configured. Otherwise (``select: first:K`` and the like, or ``match.ends: fixed`` without
+``--partial``) such a clip is *skipped* with that reason, unless
 
 * ``partial`` ("free end", for ``select`` other than ``matched``): with ``n = min(nA, nB)`` common landmarks, both
   clips keep their start and are cut

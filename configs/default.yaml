@@ -51,6 +51,8 @@ match:
     max_iter: 300               # refinement steps per stage
     min_slope: 1.0e-3           # phi' never drops below this during refinement
     memory: 30                # L-BFGS memory
+    rtol: 2.0e-4              # windowed stop: stop when the last `window` steps together lowered the energy by at
+    window: 30                # most rtol max(|E|, 1e-3 scale); window 0: off (only max_iter, gradient, energy stops)
     judge: smoothed           # energy that picks the DP or the refined warp: smoothed (the refinement's C1 model
                               # of q_b; ranks warps of sampled smooth motion by accuracy) | exact (the discrete
                               # energy of the piecewise-constant SRVs); reported energies are exact either way

@@ -68,6 +68,8 @@ class RefineConfig(_Section):
     max_iter: int = Field(300, ge=0)
     min_slope: float = Field(1e-3, gt=0)
     memory: int = Field(30, ge=1)
+    rtol: float = Field(2e-4, ge=0, description="windowed stop: energy fall over the last `window` steps, relative")
+    window: int = Field(30, ge=0, description="steps of the windowed stop (0: off)")
     judge: Literal["smoothed", "exact"] = Field(
         "smoothed", description="energy that picks the DP or the refined warp (reported energies are exact)")
 

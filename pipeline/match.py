@@ -171,6 +171,8 @@ def match_curves(
         min_slope=cfg.refine.min_slope,
         max_iter=cfg.refine.max_iter,
         memory=cfg.refine.memory,
+        rtol=cfg.refine.rtol,
+        window=cfg.refine.window,
         judge=cfg.refine.judge,
     )
     th_a, th_b = (theta_a, theta_b) if use_landmarks else (np.empty(0), np.empty(0))

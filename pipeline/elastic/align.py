@@ -66,6 +66,8 @@ class AlignOptions:
         Refinement steps per stage.
     memory : int
         L-BFGS memory.
+    rtol, window : float, int
+        The refinement's windowed stop (:func:`refine.refine_warp`; window 0: off).
     refine_model : str
         "smoothed" (default), "exact" or "smoothed+exact": the energy the refinement descends on (see
         :mod:`refine`).
@@ -87,6 +89,8 @@ class AlignOptions:
     max_slope: float | None = None
     max_iter: int = 300
     memory: int = 30
+    rtol: float = 0.0
+    window: int = 0
     refine_model: str = "smoothed"
     judge: str = "exact"
 
@@ -236,6 +240,8 @@ def align(
             max_slope=opt.max_slope,
             max_iter=opt.max_iter,
             memory=opt.memory,
+            rtol=opt.rtol,
+            window=opt.window,
             model=opt.refine_model,
             select=opt.judge,
         )

@@ -104,6 +104,8 @@ def refine_warp(
     memory: int = 30,
     gtol: float = 1e-9,
     ftol: float = 1e-15,
+    rtol: float = 0.0,
+    window: int = 0,
     model: str = "smoothed",
     select: str = "exact",
 ) -> RefineResult:
@@ -143,6 +145,9 @@ def refine_warp(
         Stop a stage when ||grad||_L2 <= gtol (||q0||^2 + ||q1||^2).
     ftol : float
         Stop a stage when the energy decrease of a step is below ftol (||q0||^2 + ||q1||^2) three times in a row.
+    rtol, window : float, int
+        With ``window`` K > 0, stop a stage when its last K accepted steps together lowered the energy by at most
+        rtol max(|E|, 1e-3 (||q0||^2 + ||q1||^2)) (reason ``"window"``); K = 0: off.
     model : {"smoothed", "exact", "smoothed+exact"}
         Energy the descent minimises (the reported energies are always exact).
     select : {"exact", "smoothed"}
@@ -195,7 +200,7 @@ def refine_warp(
     iterations = 0
     runs = []
     for stage in model.split("+"):
-        run = _lbfgs(prob, psi, stage == "smoothed", lo, hi, max_iter, memory, gtol, ftol)
+        run = _lbfgs(prob, psi, stage == "smoothed", lo, hi, max_iter, memory, gtol, ftol, rtol, window)
         iterations += run.iterations
         runs.append(run)
         psi = run.psi

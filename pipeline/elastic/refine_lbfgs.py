@@ -13,6 +13,10 @@ two-loop recursion is not a multiple of the identity but the inverse of I / gamm
 curvature of the stiff landmark terms (lam is ~1e5 times the data scale). On the strong warp at n = 1000 with
 three landmarks this cut the steps from 640-1010 to 100-130 (w = 1e5).
 
+Stops: the gradient norm, three steps in a row of negligible decrease, ``max_iter``, and (``window`` K > 0) the
+windowed relative stop: the last K accepted steps together lowered the energy by at most rtol max(|E|, 1e-3
+scale), for descents that crawl (docs/design.md section 4, measurements there).
+
 The two-loop recursion and the transports run in :mod:`pipeline.elastic.refine_kernels`.
 
 References
@@ -61,8 +65,14 @@ def _lbfgs(
     memory: int,
     gtol: float,
     ftol: float,
+    rtol: float = 0.0,
+    window: int = 0,
 ) -> _Run:
-    """Riemannian L-BFGS on the L2 unit sphere from psi (monotone: every accepted step passes Armijo)."""
+    """Riemannian L-BFGS on the L2 unit sphere from psi (monotone: every accepted step passes Armijo).
+
+    Stops: the gradient below ``gtol`` times the data scale; three steps in a row each lowering the energy by at
+    most ``ftol`` times the scale; with ``window`` K > 0, the last K accepted steps together lowering it by at most
+    ``rtol max(|E|, 1e-3 scale)`` (a descent that crawls, e.g. along the slope bounds); ``max_iter`` steps."""
     h = prob.h0
     scale = float(np.sum(h * prob.sq0) + np.sum(prob.h1 * prob.sq1))
     gscale = scale  # not + lam: with a huge lambda that would stop before the data term is resolved
@@ -87,6 +97,7 @@ def _lbfgs(
     rho, alphas = np.empty(memory), np.empty(memory)
     start = count = 0
     iterations, converged, reason, small = 0, False, "max_iter", 0
+    history = [energy]  # energies after each accepted step (the windowed stop)
     while iterations < max_iter:
         gnorm = np.sqrt(dot(grad, grad))
         if gnorm <= gtol * gscale:
@@ -167,4 +178,9 @@ def _lbfgs(
         if small >= 3:
             converged, reason = True, "energy"
             break
+        if window > 0:
+            history.append(energy)
+            if len(history) > window and history[-1 - window] - energy <= rtol * max(abs(energy), 1e-3 * scale):
+                converged, reason = True, "window"
+                break
     return _Run(psi, data, landmark, grad, iterations, converged, reason)

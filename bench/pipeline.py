@@ -281,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
         m = rec["match"]
         print(f"  landmarks: found A/B {rec['landmarks']['found']}, used {len(m['residual_frames'])}, worst residual "
               f"{max(abs(x) for x in m['residual_ms']) if m['residual_ms'] else 0:.2f} ms; grid {m['grid_nodes']} "
-              f"nodes, winner {m['winner']}")
+              f"nodes, winner {m['winner']}; matched span A {rec['span']['a_frames']}, B {rec['span']['b_frames']}")
         print(f"  a CLI process pays the imports ({imp_all:.3f} s, pxr included) and first-call stages "
               f"({first['total']:.3f} s, numba's cache loads and the pxr import again in export); later calls take "
               f"{total:.3f} s")

@@ -192,16 +192,18 @@ def test_pipeline_quick_figures():
     assert rows["total"][2] == 100.0
 
     # Landmarks: three crossings in each 400-frame walk, all used, residual under a frame; the working grid is
-    # max(n_a, n_b) nodes (docs/design.md section 4).
+    # max of the matched spans' frame counts (docs/design.md section 4; free ends match the spans).
     lm = _line(out, rf"landmarks: found A/B \[(\d+), (\d+)\], used (\d+), worst residual ({FLOAT}) ms; grid (\d+) "
-                    r"nodes, winner (dp|refined)$")
+                    r"nodes, winner (dp|refined); matched span A \[(\d+), (\d+)\], B \[(\d+), (\d+)\]$")
     found_a, found_b, used = (int(lm.group(i)) for i in (1, 2, 3))
     # The default select: matched pairs events of every kind (knee crossings of both sides, starts, stops) and
     # leaves the unpaired ones out, so the landmarks used are at most the smaller count (the paper's first:K used
     # exactly min(found)).
     assert 2 <= used <= min(found_a, found_b)
     assert 0.0 <= float(lm.group(4)) < 1e3 / QUICK_FPS
-    assert int(lm.group(5)) == max(n_a, n_b)
+    a0, a1, b0, b1 = (int(lm.group(i)) for i in (7, 8, 9, 10))
+    assert 0 <= a0 < a1 < n_a and 0 <= b0 < b1 < n_b  # match.ends: free matches the spans (inclusive frames)
+    assert int(lm.group(5)) == max(a1 - a0 + 1, b1 - b0 + 1)
 
     pays = _line(out, rf"imports \(({FLOAT}) s, pxr included\) and first-call stages \(({FLOAT}) s, .* later calls "
                       rf"take ({FLOAT}) s$")

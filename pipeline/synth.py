@@ -16,9 +16,15 @@ Everything is a closed-form function of the time ``tau`` (seconds since the firs
 * **Root path.** The hips advance ``X(p) = step_length * integral of a smooth 0 -> 1 -> 0 speed ramp`` along the
   heading ``h = heading + turn_rate * X / step_length`` (closed-form arc), at a height limited by the legs' reach
   (an inverted-pendulum bob), with a small pelvic list (roll about the body's forward axis only).
-* **Feet.** Each foot is planted (held fixed in world coordinates) between a landing and its next toe-off and
-  moves on a minimum-jerk path with a ``sin^2`` lift during its swing; a foot lands where the hips will be at its
-  mid-stance. The heel rises (ankle only, not horizontally) over the last 30% of a stance.
+* **Feet.** Each foot is planted between a landing and its next toe-off and moves on a minimum-jerk path with a
+  ``sin^2`` lift during its swing; a foot lands (level) where the hips will be at its mid-stance. The foot is a
+  rigid body whose toe joint (``ToeBase``) follows that path as a level foot's toe would, so it is held fixed in
+  world coordinates through the whole stance. Over the heel rise, the last ``1 - HEEL_RISE_FROM`` (30%) of a stance
+  after the first swing, the foot pitches heel up about the toe joint (pitch ``B v^2``, ``v`` 0 -> 1,
+  ``B = HEEL_PITCH_DEG``): the ankle rises and moves forward on an arc around the toe, at a constant distance
+  from it (closed form: ankle = toe - ``R_y(heading) R_x(pitch) t``, ``t`` the toe's offset from the ankle). The
+  swing lifts off from the toe and blends the pitch back to level over its first ``SWING_BLEND``; the toe
+  segment is bent back by the pitch (it stays level, on the ground, in the stance).
 * **Pauses.** A two-footed jump (``jump_step``) or a turn on the spot (``spot_turn_step``) before step ``k`` splits
   the walk: the hips' speed ramps down to zero at phase ``k`` (the two landings before it side by side, as at the
   end of a walk) and up again after it, and the pause (``JUMP_S`` / ``SPOT_TURN_S`` seconds) holds ``p`` at ``k``.
@@ -28,18 +34,25 @@ Everything is a closed-form function of the time ``tau`` (seconds since the firs
   (smoothstep) while the feet shuffle four times (each foot twice) about them. The first step after a pause has
   no heel rise (like the first step of the clip).
 * **Legs.** Analytic 2-link inverse kinematics in the pelvis frame: the thigh's ``Zrotation`` takes the leg
-  plane, its ``Xrotation = -phi`` pitches it, the knee (``LeftLeg``) bends by ``Xrotation = kappa``, the ankle
-  keeps the foot level and pointing along its landing heading. Because the pelvis never yaws relative to the
-  heading or pitches, and the thigh's twist is zero, a knee's forward coordinate relative to its hip joint is
-  exactly ``L_thigh sin(phi)``, and the hips are side by side; so the facing-direction knee difference is
-  ``f = L_thigh (sin(phi_L) - sin(phi_R))``.
+  plane, its ``Xrotation = -phi`` pitches it (the IK's target is the ankle of the foot model above, arc and
+  all), the knee (``LeftLeg``) bends by ``Xrotation = kappa``, the ankle turns the foot to its heading and pitch
+  (``R_y(heading) R_x(pitch)`` in the world; level outside the heel rise and the start of a swing). Because the
+  pelvis never yaws relative to the heading or pitches, and the thigh's twist is zero, a knee's forward
+  coordinate relative to its hip joint is exactly ``L_thigh sin(phi)`` whatever ankle position the IK solved for,
+  and the hips are side by side; so the facing-direction knee difference is ``f = L_thigh (sin(phi_L) -
+  sin(phi_R))``.
 
 Ground truth is computed from this model, not by forward kinematics of the written file: the knee crossings
 (docs/design.md section 6: ``f`` changes sign from - to +) are the roots of the closed-form ``sin(phi_L) -
 sin(phi_R)``, bracketed on a grid of 16 samples per frame and refined with Brent's method to 1e-12 s, leaving
-out any inside a pause (a jump or a turn on the spot is not a step); contacts are the stance intervals of the
-phase schedule. Frame ``i`` is at ``t = i * frame_time_s``, frame 0 being the first
-frame written (the T-pose frame if there is one).
+out any inside a pause (a jump or a turn on the spot is not a step). Contacts are intervals of the phase
+schedule, mapped to frames through the closed-form ``t(p)``: ``foot_contacts`` are the stances, landing to
+toe-off, over which the **toe joint** is planted (its world position fixed, on the ground); ``ankle_contacts``
+are their parts over which the **ankle** is planted too, landing to the start of the heel rise (the whole stance
+where there is none: the stances before the clip's first swing, before the first step after a pause and before
+a jump's or a shuffle's swing, and the last one).
+Frame ``i`` is at ``t = i * frame_time_s``, frame 0 being the first frame written (the T-pose frame if there is
+one).
 
 Units: centimetres (times ``scale``) and degrees; ``GaitParams.stride_length`` is one gait cycle (two steps).
 """
@@ -68,6 +81,7 @@ from pipeline.synth_model import (
     _TOE_FWD,
     _TOE_TIP,
     DS,
+    HEEL_PITCH_DEG,
     HEEL_RISE_FROM,
     JUMP_FLIGHT,
     JUMP_S,
@@ -76,8 +90,8 @@ from pipeline.synth_model import (
     _Model,
 )
 
-__all__ = ["DS", "HEEL_RISE_FROM", "JUMP_FLIGHT", "JUMP_S", "LEG_JOINTS", "SPOT_TURN_S", "SWING_BLEND",
-           "GaitParams", "build_skeleton", "format_truth", "generate", "write_clip"]
+__all__ = ["DS", "HEEL_PITCH_DEG", "HEEL_RISE_FROM", "JUMP_FLIGHT", "JUMP_S", "LEG_JOINTS", "SPOT_TURN_S",
+           "SWING_BLEND", "GaitParams", "build_skeleton", "format_truth", "generate", "write_clip"]
 
 _ZXY = ("Zrotation", "Xrotation", "Yrotation")
 _ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition") + _ZXY
@@ -269,7 +283,9 @@ def generate(params: GaitParams) -> tuple[Motion, dict]:
     truth : dict
         JSON-ready: ``knee_crossings_s`` / ``knee_crossings_frame`` (subframe, ``t = frame * frame_time_s``,
         frame 0 the first written), ``knee_crossings_phase``, ``foot_contacts`` ({"left", "right"}: lists of
-        ``[start_frame, end_frame]``, subframe, clipped to the animated frames), ``walk_start_frame``,
+        ``[start_frame, end_frame]``, subframe, clipped to the animated frames; the toe joint planted),
+        ``ankle_contacts`` (the same, the ankle planted too: each ends where the heel rise begins),
+        ``walk_start_frame``,
         ``walk_end_frame``, ``frame_time_s``, ``n_frames``, ``tpose_frame``, ``units``, ``up_axis``,
         ``facing_at_heading_0``, ``params``. With ``jump_step``: ``jump`` (``step``, ``span_frame`` of the pause,
         ``takeoff_frame`` / ``landing_frame`` and their ``_s`` times, ``height``; the flight is also a gap in both
@@ -303,10 +319,16 @@ def generate(params: GaitParams) -> tuple[Motion, dict]:
         phis.append(phi)
         put(f"{side}UpLeg", np.stack([np.rad2deg(ab), -np.rad2deg(phi), np.zeros(F)], axis=1))
         put(f"{side}Leg", np.stack([np.zeros(F), np.rad2deg(kappa), np.zeros(F)], axis=1))
-        # Ankle: undo the shank's world orientation, then face the foot's own heading (level foot).
+        # Ankle: undo the shank's world orientation, then face the foot's own heading and pitch it heel up about
+        # its lateral axis (level outside the heel rise and the start of a swing): the foot's world rotation is
+        # R_y(heading) R_x(pitch), which keeps the toe joint where the model puts it.
+        pitch = np.rad2deg(ev["foot_pitch"][foot])
         R_shank = R_root @ axis_rotation("Z", np.rad2deg(ab)) @ axis_rotation("X", -np.rad2deg(psi))
-        R_ankle = np.swapaxes(R_shank, 1, 2) @ axis_rotation("Y", np.rad2deg(ev["foot_h"][foot]))
+        R_ankle = (np.swapaxes(R_shank, 1, 2) @ axis_rotation("Y", np.rad2deg(ev["foot_h"][foot]))
+                   @ axis_rotation("X", pitch))
         put(f"{side}Foot", _euler_unwrapped(R_ankle))
+        # Toes: bent back by the pitch at the toe joint, so that the toe segment stays level (on the ground).
+        put(f"{side}ToeBase", np.stack([np.zeros(F), -pitch, np.zeros(F)], axis=1))
 
     # Upper body: counter-swing of the arms, a little lean and twist (no effect on legs or feet).
     swing = (np.sin(phis[1]) - np.sin(phis[0])) / (2.0 * math.sin(math.radians(25.0)))  # ~ +-1 in full stride
@@ -377,14 +399,15 @@ def _truth(m: _Model, params: GaitParams, offset: int, n_anim: int) -> dict:
     cross_tau = [t for t in cross_tau if not any(a <= t <= b for a, b in spans)]
     cross_frame = [offset + t / dt for t in cross_tau]
     last = float(offset + n_anim - 1)
-    contacts = {}
+    contacts, ankle_contacts = {}, {}
     for foot, name in ((0, "left"), (1, "right")):
-        ivs = []
-        for a, b in m.contacts_phase(foot):
-            fa = float(offset) if a == -math.inf else offset + m.tau_of_phase(a) / dt
-            fb = last if b == math.inf else offset + m.tau_of_phase(b) / dt
-            ivs.append([fa, fb])
-        contacts[name] = ivs
+        for out, phases in ((contacts, m.contacts_phase(foot)), (ankle_contacts, m.ankle_contacts_phase(foot))):
+            ivs = []
+            for a, b in phases:
+                fa = float(offset) if a == -math.inf else offset + m.tau_of_phase(a) / dt
+                fb = last if b == math.inf else offset + m.tau_of_phase(b) / dt
+                ivs.append([fa, fb])
+            out[name] = ivs
     extra = {}
     for k, kind, dur, s0, qs in m.pauses:
         span = [offset + (m.t_start + s0) / dt, offset + (m.t_start + s0 + dur) / dt]
@@ -411,6 +434,7 @@ def _truth(m: _Model, params: GaitParams, offset: int, n_anim: int) -> dict:
         "knee_crossings_frame": cross_frame,
         "knee_crossings_phase": [float(m.phase(np.array([t]))[0]) for t in cross_tau],
         "foot_contacts": contacts,
+        "ankle_contacts": ankle_contacts,
         # Parameters added later appear only when set, so that the committed samples' truth files stay as they were.
         "params": {k: v for k, v in dataclasses.asdict(params).items()
                    if k not in _LATER_PARAMS or v != _LATER_PARAMS[k]},

@@ -17,9 +17,11 @@ from pipeline.kinematics import axis_rotation
 DS = 0.2
 #: Heel rise begins at this fraction of a stance.
 HEEL_RISE_FROM = 0.7
-#: Ankle height gained by the heel rise at toe-off, cm at scale 1.
-_HEEL_RISE_CM = 8.0
-#: Fraction of a swing over which the ankle height blends from the heel rise into the swing lift.
+#: Pitch of the foot (heel up, about the toe joint) at toe-off, degrees: the ankle then stands
+#: ``ANKLE_H cos b + TOE_FWD sin b - ANKLE_H`` ~ 6.7 cm higher and ``TOE_FWD (1 - cos b) + ANKLE_H sin b`` ~ 7.5 cm
+#: further forward than on the flat foot (at scale 1).
+HEEL_PITCH_DEG = 40.0
+#: Fraction of a swing over which the foot's pitch blends from the heel rise to level.
 SWING_BLEND = 0.25
 #: Duration of a jump's pause (crouch, flight, landing), seconds; the flight is ``JUMP_FLIGHT`` of it.
 JUMP_S = 1.2
@@ -30,7 +32,6 @@ _JUMP_CROUCH_CM = 12.0
 SPOT_TURN_S = 1.6
 _SHUFFLE_LIFT_CM = 3.0
 
-# Skeleton geometry at scale 1, centimetres.
 # Skeleton geometry at scale 1, centimetres.
 _HIP_HALF_WIDTH = 9.0
 _HIP_DROP = 3.0
@@ -206,11 +207,11 @@ class _Model:
     def _plan_feet(self) -> None:
         """Plants (world ankle (x, z), foot heading) per foot and the swing schedule in extended phase.
 
-        ``swings[foot]`` lists ``(step k or -1 in a pause, q_lift, q_land, peak lift cm, heel rise cm)``, in order;
-        ``plants[foot][i]`` is where the foot stands before swing ``i``.
+        ``swings[foot]`` lists ``(step k or -1 in a pause, q_lift, q_land, peak lift cm, heel-rise pitch rad)``, in
+        order; ``plants[foot][i]`` is where the foot stands (its flat-foot ankle) before swing ``i``.
         """
-        n, s = self.n, self.prm.scale
-        heel = _HEEL_RISE_CM * s
+        n = self.n
+        heel = math.radians(HEEL_PITCH_DEG)
         sides = (1.0, -1.0)
         plants = {f: [self._foot_world(f, (-1.0 if f == 0 else 1.0) * self.stagger / 2, sides[f])] for f in (0, 1)}
         items = {0: [], 1: []}  # (q_lift, q_land, target plant, lift, heel, k)
@@ -274,11 +275,21 @@ class _Model:
         return np.array([float(x) + side * self.w * math.cos(h), float(z) - side * self.w * math.sin(h)]), h
 
     def foot(self, foot: int, p: np.ndarray):
-        """World ankle (x, y, z) and foot heading of one foot at phases ``p``."""
+        """World ankle (x, y, z), foot heading and foot pitch (rad, heel up) of one foot at phases ``p``.
+
+        The foot is a rigid body with its toe joint ``t = (0, -ankle_h, toe_fwd)`` from the ankle in the foot's
+        frame ``R_y(heading) R_x(pitch)``. A *base* path is planned as for a level foot: the flat-foot ankle,
+        fixed at the plant through a stance and moving on a minimum-jerk path with a ``sin^2`` lift in a swing.
+        The toe joint is where the base path puts a level foot's toe, ``base + R_y(h) t``, always; the ankle is
+        ``toe - R_y(h) R_x(pitch) t``. So through a stance the toe stays exactly where it was planted (with
+        ``pitch = 0`` the ankle too); over the heel rise the foot pitches about the toe, the ankle on an arc
+        around it; the swing lifts off from the toe and brings the foot level again.
+        """
         pl = self.plants[foot]
         xz = np.broadcast_to(pl[0][0], p.shape + (2,)).copy()
         hf = np.full(p.shape, pl[0][1])
         y = np.full(p.shape, self.ankle_h)
+        pitch = np.zeros(p.shape)
         prev_land = None
         for i, (_, p0, p1, lift, heel) in enumerate(self.swings[foot]):
             u = (p - p0) / (p1 - p0)
@@ -288,31 +299,46 @@ class _Model:
             xz = np.where(moving[..., None], xa + a * (xb - xa), xz)
             hf = np.where(moving, ha + a[..., 0] * (hb - ha), hf)
             in_swing = (u > 0) & (u < 1)
-            y_swing = lift * self.prm.scale * np.sin(math.pi * u) ** 2
+            y = np.where(in_swing, self.ankle_h + lift * self.prm.scale * np.sin(math.pi * u) ** 2, y)
             if prev_land is not None:
-                # Heel rise over the end of the stance that precedes this swing: rise = H v^2, v: 0 -> 1 at toe-off.
+                # Heel rise over the end of the stance that precedes this swing: pitch = B v^2, v: 0 -> 1 at toe-off.
                 st0 = prev_land
                 rise_len = (1.0 - HEEL_RISE_FROM) * (p0 - st0)
                 v = (p - (st0 + HEEL_RISE_FROM * (p0 - st0))) / rise_len
-                y = np.where((p > st0) & (p <= p0), self.ankle_h + heel * np.clip(v, 0.0, 1.0) ** 2, y)
-                # The swing's sin^2 lift starts on the ground, but at toe-off the ankle is ``heel`` up and still
-                # rising: blend from the heel rise's tangent line at toe-off (value H, slope 2H / rise_len per
-                # phase) into the lift over the first SWING_BLEND of the swing, with a smoothstep weight (zero
-                # slope at both ends), so the ankle height, and with it every leg angle, is C1 at toe-off. The
-                # blend ends before the earliest knee crossing (about 0.34 of a swing), so the crossings, which
-                # depend only on the thigh angles there, are unchanged.
-                slope_u = 2.0 * heel / rise_len * (p1 - p0)  # d(rise)/du at toe-off
+                pitch = np.where((p > st0) & (p <= p0), heel * np.clip(v, 0.0, 1.0) ** 2, pitch)
+                # At toe-off the foot is pitched B and still pitching: blend from the heel rise's tangent line
+                # (value B, slope 2B / rise_len per phase) to level over the first SWING_BLEND of the swing, with a
+                # smoothstep weight (zero slope at both ends), so the pitch, and with it the ankle and every leg
+                # angle, is C1 at toe-off. The blend ends before the earliest knee crossing (about 0.34 of a
+                # swing), so the swinging ankle there is the base path's, as with a level foot.
+                slope_u = 2.0 * heel / rise_len * (p1 - p0)  # d(pitch)/du at toe-off
                 w = _smoothstep(u / SWING_BLEND)
-                y_swing = (1.0 - w) * (heel + slope_u * u) + w * y_swing
-            y = np.where(in_swing, self.ankle_h + y_swing, y)
+                pitch = np.where(in_swing, (1.0 - w) * (heel + slope_u * u), pitch)
             prev_land = p1
-        return np.stack([xz[..., 0], y, xz[..., 1]], axis=-1), hf
+        # Ankle = base + R_y(h) (t - R_x(pitch) t): zero for a level foot.
+        a_h, t_f = self.ankle_h, _TOE_FWD * self.prm.scale
+        up = a_h * np.cos(pitch) + t_f * np.sin(pitch) - a_h
+        fwd = t_f * (1.0 - np.cos(pitch)) + a_h * np.sin(pitch)
+        ankle = np.stack([xz[..., 0] + fwd * np.sin(hf), y + up, xz[..., 1] + fwd * np.cos(hf)], axis=-1)
+        return ankle, hf, pitch
 
     def contacts_phase(self, foot: int) -> list[tuple[float, float]]:
-        """Stance intervals of one foot in phase units (-inf / +inf for the standing ends)."""
+        """Stance intervals of one foot in phase units (-inf / +inf for the standing ends): landing to toe-off,
+        where its toe joint is planted."""
         out, start = [], -math.inf
         for _, p0, p1, _, _ in self.swings[foot]:
             out.append((start, p0))
+            start = p1
+        out.append((start, math.inf))
+        return out
+
+    def ankle_contacts_phase(self, foot: int) -> list[tuple[float, float]]:
+        """Intervals of one foot's stances where its ankle is planted too (phase units, as
+        :meth:`contacts_phase`): landing to the start of the heel rise, or to toe-off for a stance without one."""
+        out, start = [], -math.inf
+        for _, p0, p1, _, heel in self.swings[foot]:
+            rises = heel > 0 and start > -math.inf  # as in :meth:`foot`: no heel rise before the first swing
+            out.append((start, start + HEEL_RISE_FROM * (p0 - start) if rises else p0))
             start = p1
         out.append((start, math.inf))
         return out
@@ -348,7 +374,7 @@ class _Model:
         reach = 0.995 * (self.L1 + self.L2)
         R_root = axis_rotation("Y", np.rad2deg(h)) @ axis_rotation("Z", np.rad2deg(roll))
         limits = []
-        for f, (ank, _) in enumerate(feet):
+        for f, (ank, _, _) in enumerate(feet):
             side = 1.0 if f == 0 else -1.0
             jx = px + side * self.w * np.cos(h)
             jz = pz - side * self.w * np.sin(h)
@@ -374,7 +400,8 @@ class _Model:
                     dip += np.sin(math.pi * u) ** 2 * ((q > a) & (q < b))
             hip_y = hip_y - 2.5 * self.prm.scale * self.prm.limp * dip * walking
         return dict(tau=tau, p=p, X=X, h=h, px=px, pz=pz, hip_y=hip_y, roll=roll, walking=walking,
-                    ankles=[feet[0][0], feet[1][0]], foot_h=[feet[0][1], feet[1][1]])
+                    ankles=[feet[0][0], feet[1][0]], foot_h=[feet[0][1], feet[1][1]],
+                    foot_pitch=[feet[0][2], feet[1][2]])
 
     def root_rotation(self, ev) -> np.ndarray:
         """``R_root = R_y(h) R_z(roll)``: heading, then list about the body's own forward axis."""

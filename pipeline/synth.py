@@ -20,11 +20,12 @@ Everything is a closed-form function of the time ``tau`` (seconds since the firs
   ``sin^2`` lift during its swing; a foot lands (level) where the hips will be at its mid-stance. The foot is a
   rigid body whose toe joint (``ToeBase``) follows that path as a level foot's toe would, so it is held fixed in
   world coordinates through the whole stance. Over the heel rise, the last ``1 - HEEL_RISE_FROM`` (30%) of a stance
-  after the first swing, the foot pitches heel up about the toe joint (pitch ``B v^2``, ``v`` 0 -> 1,
-  ``B = HEEL_PITCH_DEG``): the ankle rises and moves forward on an arc around the toe, at a constant distance
-  from it (closed form: ankle = toe - ``R_y(heading) R_x(pitch) t``, ``t`` the toe's offset from the ankle). The
-  swing lifts off from the toe and blends the pitch back to level over its first ``SWING_BLEND``; the toe
-  segment is bent back by the pitch (it stays level, on the ground, in the stance).
+  after the first swing, the foot pitches heel up about the toe joint (pitch ``B S(v)``, ``v`` 0 -> 1, ``S``
+  the minimum-jerk smoothstep, ``B = HEEL_PITCH_DEG``): the ankle rises and moves forward on an arc around the
+  toe, at a constant distance from it (closed form: ankle = toe - ``R_y(heading) R_x(pitch) t``, ``t`` the toe's
+  offset from the ankle). The swing lifts off from the toe and eases the pitch back to level over its first
+  ``SWING_BLEND`` (``B (1 - S(u / SWING_BLEND))``); the toe segment is bent back by the pitch (it stays level, on
+  the ground, in the stance).
 * **Pauses.** A two-footed jump (``jump_step``) or a turn on the spot (``spot_turn_step``) before step ``k`` splits
   the walk: the hips' speed ramps down to zero at phase ``k`` (the two landings before it side by side, as at the
   end of a walk) and up again after it, and the pause (``JUMP_S`` / ``SPOT_TURN_S`` seconds) holds ``p`` at ``k``.

@@ -21,8 +21,8 @@ HEEL_RISE_FROM = 0.7
 #: ``ANKLE_H cos b + TOE_FWD sin b - ANKLE_H`` ~ 6.7 cm higher and ``TOE_FWD (1 - cos b) + ANKLE_H sin b`` ~ 7.5 cm
 #: further forward than on the flat foot (at scale 1).
 HEEL_PITCH_DEG = 40.0
-#: Fraction of a swing over which the foot's pitch blends from the heel rise to level.
-SWING_BLEND = 0.25
+#: Fraction of a swing over which the foot's pitch eases from the heel rise's back to level.
+SWING_BLEND = 0.5
 #: Duration of a jump's pause (crouch, flight, landing), seconds; the flight is ``JUMP_FLIGHT`` of it.
 JUMP_S = 1.2
 JUMP_FLIGHT = (0.35, 0.65)
@@ -301,19 +301,17 @@ class _Model:
             in_swing = (u > 0) & (u < 1)
             y = np.where(in_swing, self.ankle_h + lift * self.prm.scale * np.sin(math.pi * u) ** 2, y)
             if prev_land is not None:
-                # Heel rise over the end of the stance that precedes this swing: pitch = B v^2, v: 0 -> 1 at toe-off.
+                # Heel rise over the end of the stance that precedes this swing: pitch = B S(v), v: 0 -> 1 at
+                # toe-off (S the minimum-jerk smoothstep); over the first SWING_BLEND of the swing the foot comes
+                # level again, pitch = B (1 - S(u / SWING_BLEND)). The pitch is C2 (zero rate at toe-off), so the
+                # ankle and every leg angle are smooth there; a level foot's toe-off (the old model) was at rest
+                # too. Easing the pitch out over half the swing keeps the ankle moving forward through it (the
+                # toe's minimum-jerk path starts slowly, and bringing the foot level moves the ankle back
+                # relative to the toe).
                 st0 = prev_land
-                rise_len = (1.0 - HEEL_RISE_FROM) * (p0 - st0)
-                v = (p - (st0 + HEEL_RISE_FROM * (p0 - st0))) / rise_len
-                pitch = np.where((p > st0) & (p <= p0), heel * np.clip(v, 0.0, 1.0) ** 2, pitch)
-                # At toe-off the foot is pitched B and still pitching: blend from the heel rise's tangent line
-                # (value B, slope 2B / rise_len per phase) to level over the first SWING_BLEND of the swing, with a
-                # smoothstep weight (zero slope at both ends), so the pitch, and with it the ankle and every leg
-                # angle, is C1 at toe-off. The blend ends before the earliest knee crossing (about 0.34 of a
-                # swing), so the swinging ankle there is the base path's, as with a level foot.
-                slope_u = 2.0 * heel / rise_len * (p1 - p0)  # d(pitch)/du at toe-off
-                w = _smoothstep(u / SWING_BLEND)
-                pitch = np.where(in_swing, (1.0 - w) * (heel + slope_u * u), pitch)
+                v = (p - (st0 + HEEL_RISE_FROM * (p0 - st0))) / ((1.0 - HEEL_RISE_FROM) * (p0 - st0))
+                pitch = np.where((p > st0) & (p <= p0), heel * _smoothstep(v), pitch)
+                pitch = np.where(in_swing, heel * (1.0 - _smoothstep(u / SWING_BLEND)), pitch)
             prev_land = p1
         # Ankle = base + R_y(h) (t - R_x(pitch) t): zero for a level foot.
         a_h, t_f = self.ankle_h, _TOE_FWD * self.prm.scale

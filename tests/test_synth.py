@@ -137,15 +137,18 @@ def test_feet_static_in_declared_contacts(samples, name: str) -> None:
     m, truth = samples[name]
     P = scipy_fk(m)
     fps = 1.0 / truth["frame_time_s"]
-    for foot, key in (("LeftFoot", "left"), ("RightFoot", "right")):
+    # The toe joint is planted over foot_contacts (the whole stance), the ankle over ankle_contacts (until the heel
+    # rise begins; after that it rises about the toe: tests/test_synth_feet.py).
+    for foot, key, truth_key in (("LeftToeBase", "left", "foot_contacts"), ("RightToeBase", "right", "foot_contacts"),
+                                 ("LeftFoot", "left", "ankle_contacts"), ("RightFoot", "right", "ankle_contacts")):
         xz = P[foot][:, [0, 2]]
         speed = np.linalg.norm(np.diff(xz, axis=0), axis=1) * fps  # cm/s between consecutive frames
         moving = speed.max()
         assert moving > 200.0  # the swing really moves
-        for s, e in truth["foot_contacts"][key]:
+        for s, e in truth[truth_key][key]:
             i0, i1 = int(np.ceil(s)), int(np.floor(e))
             if i1 > i0:
-                assert speed[i0:i1].max() < 0.5, (key, s, e, speed[i0:i1].max())
+                assert speed[i0:i1].max() < 0.5, (foot, s, e, speed[i0:i1].max())
         # and the foot moves between contacts (the intervals are not just everything)
         ivs = truth["foot_contacts"][key]
         for (_, e0), (s1, _) in zip(ivs[:-1], ivs[1:], strict=True):
@@ -234,16 +237,30 @@ def _jump_cases(samples) -> list[tuple[str, object, GaitParams]]:
     return cases
 
 
+def _toe_bend_bound(prm: GaitParams, dt: float) -> float:
+    """Per-frame bound (degrees) of the toes' bend, twice its fastest planned rate: the toes bend back by the foot's
+    pitch, ``B S(v)`` over the heel rise (the last ``1 - HEEL_RISE_FROM`` of a ``1 + DS`` step stance), then
+    ``B (1 - S(u / SWING_BLEND))`` over the start of the ``1 - DS`` step swing; the minimum-jerk ``S`` has a peak
+    slope of 15/8. The shortest step is the limp's."""
+    from pipeline.synth import DS, HEEL_PITCH_DEG, HEEL_RISE_FROM, SWING_BLEND
+
+    T = 60.0 / prm.cadence * (1.0 - 0.3 * prm.limp)
+    shortest = min((1.0 - HEEL_RISE_FROM) * (1.0 + DS), SWING_BLEND * (1.0 - DS)) * T  # seconds
+    return 2.0 * 1.875 * HEEL_PITCH_DEG / shortest * dt
+
+
 def test_no_one_frame_jumps(samples) -> None:
     """Rotation channels and toe heights change by bounded amounts per frame (no phase-change discontinuity).
 
     Rotations: a smooth channel's largest per-frame change is a small multiple of its typical (90th-percentile)
     change; 5x allows the kinks of the model (hip height is a min of the two legs' limits) but not a jump, which
     adds the whole discontinuity (the old toe-off jump was 30+ deg on the knee, 7x the p90 in walk_4steps).
-    A floor of 360 deg/s keeps near-static channels (jitter only) from failing on noise.
-    Toe height: the foot is kept level, so the toe moves vertically with the ankle, whose fastest planned
-    vertical motions are the sin^2 swing lift (peak pi * lift / T_swing) and the end of the heel rise
-    (2 * 8 cm / (0.3 * stance)); twice the larger, per frame, is the bound (the old jump was the full 8 cm).
+    A floor of 360 deg/s keeps near-static channels (jitter only) from failing on noise. The toes' bend is still
+    but for the heel rise and the start of a swing (a p90 of nearly zero), so it has the analytic bound of
+    :func:`_toe_bend_bound` instead (the same twice-the-planned-rate rule as the toe height).
+    Toe height: the toe joint stays on the ground through a stance (the heel rises about it) and is lifted by the
+    sin^2 swing lift (peak pi * lift / T_swing); twice that, per frame, is the bound (the old jump was the full
+    8 cm of the heel rise).
     """
     for name, m, prm in _jump_cases(samples):
         v = m.values[1:] if prm.tpose_frame else m.values  # the T-pose frame is a deliberate jump
@@ -252,13 +269,15 @@ def test_no_one_frame_jumps(samples) -> None:
         rot = [sk.channel_index(j, c) for j, jt in enumerate(sk.joints) for c in jt.channels if c.endswith("rotation")]
         d = np.abs(np.diff(v[:, rot], axis=0))
         bound = np.maximum(5.0 * np.percentile(d, 90, axis=0), 360.0 * dt)
+        labels = [sk.channel_labels()[i] for i in rot]
+        bound[[k for k, lb in enumerate(labels) if "ToeBase" in lb]] = _toe_bend_bound(prm, dt)
         bad = [(sk.channel_labels()[rot[i]], float(d[:, i].max()), float(bound[i]))
                for i in np.nonzero(d.max(axis=0) > bound)[0]]
         assert not bad, (name, bad)
         # toe height
         T = 60.0 / prm.cadence * (1.0 - 0.3 * prm.limp)  # shortest step
         lift = max(prm.swing_lift, prm.obstacle_lift if prm.obstacle_step is not None else 0.0) * prm.scale
-        v_ref = max(np.pi * lift / (0.8 * T), 2.0 * 8.0 * prm.scale / (0.3 * 1.2 * T))  # cm/s
+        v_ref = np.pi * lift / (0.8 * T)  # cm/s
         P = scipy_fk(m)
         for toe in ("LeftToeBase", "RightToeBase"):
             y = P[toe][1:, 1] if prm.tpose_frame else P[toe][:, 1]
@@ -283,11 +302,14 @@ def test_jumps_and_turns_on_the_spot_have_no_one_frame_jumps() -> None:
     plain_m, plain = generate(GaitParams(n_steps=6, fps=60.0))
     for kw, dur in ((dict(jump_step=3), JUMP_S), (dict(spot_turn_step=2, spot_turn_deg=-150.0), SPOT_TURN_S),
                     (dict(jump_step=4, spot_turn_step=2, limp=0.5), JUMP_S + SPOT_TURN_S)):
-        m, truth = generate(GaitParams(n_steps=6, fps=60.0, **kw))
+        prm = GaitParams(n_steps=6, fps=60.0, **kw)
+        m, truth = generate(prm)
         sk = m.skeleton
         rot = [sk.channel_index(j, c) for j, jt in enumerate(sk.joints) for c in jt.channels if c.endswith("rotation")]
         d = np.abs(np.diff(m.values[:, rot], axis=0))
         bound = np.maximum(5.0 * np.percentile(d, 90, axis=0), 360.0 * m.frame_time_s)
+        labels = [sk.channel_labels()[i] for i in rot]
+        bound[[k for k, lb in enumerate(labels) if "ToeBase" in lb]] = _toe_bend_bound(prm, m.frame_time_s)
         bad = [(sk.channel_labels()[rot[i]], float(d[:, i].max())) for i in np.nonzero(d.max(axis=0) > bound)[0]]
         assert not bad, (kw, bad)
         assert m.n_frames - plain_m.n_frames == pytest.approx(dur * 60.0, abs=1.0)

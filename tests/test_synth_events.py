@@ -112,12 +112,14 @@ def test_a_turn_on_the_spot_turns_in_place_and_gives_one_turn_event(clips, name)
 def test_feet_stay_put_in_the_declared_contacts_of_a_pause(clips, name):
     motion, truth, _ = clips[name]
     P = scipy_fk(motion)
-    for foot, key in (("LeftFoot", "left"), ("RightFoot", "right")):
+    # The toe joint is planted over foot_contacts, the ankle over ankle_contacts (until a heel rise begins).
+    for foot, key, truth_key in (("LeftToeBase", "left", "foot_contacts"), ("RightToeBase", "right", "foot_contacts"),
+                                 ("LeftFoot", "left", "ankle_contacts"), ("RightFoot", "right", "ankle_contacts")):
         speed = np.linalg.norm(np.diff(P[foot][:, [0, 2]], axis=0), axis=1) / truth["frame_time_s"]
-        for s, e in truth["foot_contacts"][key]:
+        for s, e in truth[truth_key][key]:
             i0, i1 = int(np.ceil(s)), int(np.floor(e))
             if i1 > i0:
-                assert speed[i0:i1].max() < 0.5, (key, s, e)
+                assert speed[i0:i1].max() < 0.5, (foot, s, e)
 
 
 def test_synth_command_writes_the_jump_and_the_turn_on_the_spot(tmp_path):

@@ -157,3 +157,26 @@ def test_knee_crossing_truth_matches_fk_of_a_written_file_to_a_microsecond(tmp_p
     expected = np.array(truth["knee_crossings_s"])
     assert len(expected) == 2 and len(found) == len(expected), (found, expected)
     np.testing.assert_allclose(found, expected, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(limp=0.7), dict(turn_rate_deg_per_step=15.0), dict(obstacle_step=2),
+                                dict(jump_step=3), dict(spot_turn_step=2, spot_turn_deg=-150.0)])
+def test_the_ankle_keeps_moving_forward_as_the_foot_comes_level_in_a_swing(kw) -> None:
+    """Bringing the pitched foot level moves the ankle back relative to the toe; easing the pitch out over
+    SWING_BLEND of the swing keeps that slower than the toe's own forward motion, so the ankle never moves
+    backwards along the foot's heading (a trailing leg would be stretched and the hips pulled down)."""
+    from pipeline.synth_model import _Model
+
+    md = _Model(GaitParams(n_steps=6, **kw))
+    n = 0
+    for f in (0, 1):
+        for i, (_, p0, p1, _, heel) in enumerate(md.swings[f]):
+            if heel == 0.0 or i == 0:  # no heel rise before the clip's first swing
+                continue
+            n += 1
+            q = np.linspace(p0, p1, 4001)
+            ankle, h, pitch = md.foot(f, q)
+            assert pitch[0] == pytest.approx(heel) and pitch[-1] == 0.0
+            fwd = np.stack([np.sin(h[1:]), np.cos(h[1:])], axis=-1)
+            assert np.einsum("ni,ni->n", np.diff(ankle[:, [0, 2]], axis=0), fwd).min() > -1e-9
+    assert n >= 3

@@ -38,10 +38,12 @@ def test_usd_of_a_contact_corrected_blend_has_the_bvh_pose(tmp_path):
     got = _usd_positions(_open(job.files["usd"]), bvh, frames)
     height = skeleton_height(bvh)
     assert np.abs(got - want).max() <= 1e-4 * height
-    # ... and that pose is the corrected one, not the raw blend's: the feet differ by centimetres somewhere.
+    # ... and that pose is the corrected one, not the raw blend's: the feet differ by millimetres somewhere, far
+    # more than the USD's tolerance above (0.02 cm). (6.9 mm since the generator's heel rises about the toe; 8.4 cm
+    # before, when the correction pulled the level foot's lifted toe back to the ground.)
     raw = _usd_positions(_open(jobs["off"].files["usd"]), bvh, frames)
     feet = [bvh.skeleton.index(n) for n in ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")]
-    assert np.abs(raw[:, feet] - got[:, feet]).max() > 1.0
+    assert np.abs(raw[:, feet] - got[:, feet]).max() > 0.3
 
 
 def test_retime_contacts_preserve_pins_b_feet(tmp_path):

@@ -24,8 +24,9 @@ Everything is a closed-form function of the time ``tau`` (seconds since the firs
   the minimum-jerk smoothstep, ``B = HEEL_PITCH_DEG``): the ankle rises and moves forward on an arc around the
   toe, at a constant distance from it (closed form: ankle = toe - ``R_y(heading) R_x(pitch) t``, ``t`` the toe's
   offset from the ankle). The swing lifts off from the toe and eases the pitch back to level over its first
-  ``SWING_BLEND`` (``B (1 - S(u / SWING_BLEND))``); the toe segment is bent back by the pitch (it stays level, on
-  the ground, in the stance).
+  ``SWING_BLEND`` (``B (1 - S(u / SWING_BLEND))``). The toes do not bend (``ToeBase`` rotations stay zero, as
+  before): the toe segment pitches with the foot, so its End Site, ``_TOE_TIP`` ahead of the toe joint, dips up
+  to ``_TOE_TIP sin B`` (3.2 cm) below the ground at toe-off; the toe joint is the foot's ground point.
 * **Pauses.** A two-footed jump (``jump_step``) or a turn on the spot (``spot_turn_step``) before step ``k`` splits
   the walk: the hips' speed ramps down to zero at phase ``k`` (the two landings before it side by side, as at the
   end of a walk) and up again after it, and the pause (``JUMP_S`` / ``SPOT_TURN_S`` seconds) holds ``p`` at ``k``.
@@ -328,8 +329,6 @@ def generate(params: GaitParams) -> tuple[Motion, dict]:
         R_ankle = (np.swapaxes(R_shank, 1, 2) @ axis_rotation("Y", np.rad2deg(ev["foot_h"][foot]))
                    @ axis_rotation("X", pitch))
         put(f"{side}Foot", _euler_unwrapped(R_ankle))
-        # Toes: bent back by the pitch at the toe joint, so that the toe segment stays level (on the ground).
-        put(f"{side}ToeBase", np.stack([np.zeros(F), -pitch, np.zeros(F)], axis=1))
 
     # Upper body: counter-swing of the arms, a little lean and twist (no effect on legs or feet).
     swing = (np.sin(phis[1]) - np.sin(phis[0])) / (2.0 * math.sin(math.radians(25.0)))  # ~ +-1 in full stride

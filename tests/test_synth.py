@@ -237,27 +237,13 @@ def _jump_cases(samples) -> list[tuple[str, object, GaitParams]]:
     return cases
 
 
-def _toe_bend_bound(prm: GaitParams, dt: float) -> float:
-    """Per-frame bound (degrees) of the toes' bend, twice its fastest planned rate: the toes bend back by the foot's
-    pitch, ``B S(v)`` over the heel rise (the last ``1 - HEEL_RISE_FROM`` of a ``1 + DS`` step stance), then
-    ``B (1 - S(u / SWING_BLEND))`` over the start of the ``1 - DS`` step swing; the minimum-jerk ``S`` has a peak
-    slope of 15/8. The shortest step is the limp's."""
-    from pipeline.synth import DS, HEEL_PITCH_DEG, HEEL_RISE_FROM, SWING_BLEND
-
-    T = 60.0 / prm.cadence * (1.0 - 0.3 * prm.limp)
-    shortest = min((1.0 - HEEL_RISE_FROM) * (1.0 + DS), SWING_BLEND * (1.0 - DS)) * T  # seconds
-    return 2.0 * 1.875 * HEEL_PITCH_DEG / shortest * dt
-
-
 def test_no_one_frame_jumps(samples) -> None:
     """Rotation channels and toe heights change by bounded amounts per frame (no phase-change discontinuity).
 
     Rotations: a smooth channel's largest per-frame change is a small multiple of its typical (90th-percentile)
     change; 5x allows the kinks of the model (hip height is a min of the two legs' limits) but not a jump, which
     adds the whole discontinuity (the old toe-off jump was 30+ deg on the knee, 7x the p90 in walk_4steps).
-    A floor of 360 deg/s keeps near-static channels (jitter only) from failing on noise. The toes' bend is still
-    but for the heel rise and the start of a swing (a p90 of nearly zero), so it has the analytic bound of
-    :func:`_toe_bend_bound` instead (the same twice-the-planned-rate rule as the toe height).
+    A floor of 360 deg/s keeps near-static channels (jitter only) from failing on noise.
     Toe height: the toe joint stays on the ground through a stance (the heel rises about it) and is lifted by the
     sin^2 swing lift (peak pi * lift / T_swing); twice that, per frame, is the bound (the old jump was the full
     8 cm of the heel rise).
@@ -269,8 +255,6 @@ def test_no_one_frame_jumps(samples) -> None:
         rot = [sk.channel_index(j, c) for j, jt in enumerate(sk.joints) for c in jt.channels if c.endswith("rotation")]
         d = np.abs(np.diff(v[:, rot], axis=0))
         bound = np.maximum(5.0 * np.percentile(d, 90, axis=0), 360.0 * dt)
-        labels = [sk.channel_labels()[i] for i in rot]
-        bound[[k for k, lb in enumerate(labels) if "ToeBase" in lb]] = _toe_bend_bound(prm, dt)
         bad = [(sk.channel_labels()[rot[i]], float(d[:, i].max()), float(bound[i]))
                for i in np.nonzero(d.max(axis=0) > bound)[0]]
         assert not bad, (name, bad)
@@ -302,14 +286,11 @@ def test_jumps_and_turns_on_the_spot_have_no_one_frame_jumps() -> None:
     plain_m, plain = generate(GaitParams(n_steps=6, fps=60.0))
     for kw, dur in ((dict(jump_step=3), JUMP_S), (dict(spot_turn_step=2, spot_turn_deg=-150.0), SPOT_TURN_S),
                     (dict(jump_step=4, spot_turn_step=2, limp=0.5), JUMP_S + SPOT_TURN_S)):
-        prm = GaitParams(n_steps=6, fps=60.0, **kw)
-        m, truth = generate(prm)
+        m, truth = generate(GaitParams(n_steps=6, fps=60.0, **kw))
         sk = m.skeleton
         rot = [sk.channel_index(j, c) for j, jt in enumerate(sk.joints) for c in jt.channels if c.endswith("rotation")]
         d = np.abs(np.diff(m.values[:, rot], axis=0))
         bound = np.maximum(5.0 * np.percentile(d, 90, axis=0), 360.0 * m.frame_time_s)
-        labels = [sk.channel_labels()[i] for i in rot]
-        bound[[k for k, lb in enumerate(labels) if "ToeBase" in lb]] = _toe_bend_bound(prm, m.frame_time_s)
         bad = [(sk.channel_labels()[rot[i]], float(d[:, i].max())) for i in np.nonzero(d.max(axis=0) > bound)[0]]
         assert not bad, (kw, bad)
         assert m.n_frames - plain_m.n_frames == pytest.approx(dur * 60.0, abs=1.0)

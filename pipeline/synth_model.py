@@ -386,7 +386,7 @@ class _Model:
             dh2 = (ank[..., 0] - px - off[..., 0]) ** 2 + (ank[..., 2] - pz - off[..., 2]) ** 2
             limits.append(np.minimum(lim, ank[..., 1] - off[..., 1] + np.sqrt(np.maximum(reach ** 2 - dh2, 0.0))))
         # A hard min (C0 with a kink where the binding leg changes); a smooth minimum would also move the knee
-        # crossings, which are kept exactly as they were.
+        # crossings (their truth is this model either way, but the samples would change for nothing).
         hip_y = np.minimum(self.ankle_h + self.drop + reach + lift_y, np.minimum(limits[0], limits[1])) - crouch
         if self.prm.limp > 0:
             lf = 0 if self.prm.limp_side == "left" else 1

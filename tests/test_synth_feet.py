@@ -149,14 +149,14 @@ def test_knee_crossing_truth_matches_fk_of_a_written_file_to_a_microsecond(tmp_p
     f = _knee_difference(P, mf.skeleton)
     model = _Model(prm)
     closed = model.L1 * model.knee_difference(np.arange(m.n_frames) * m.frame_time_s)
-    assert np.abs(f - closed).max() < 1e-4  # 8 decimals of a degree on 44 cm: ~1e-7 cm per channel
+    assert np.abs(f - closed).max() < 1e-6  # 8 decimals of a degree on 44 cm: ~1e-8 cm per channel (7e-9 cm)
     assert np.abs(forward_kinematics(m).positions - P).max() < 1e-5
     i = np.nonzero((f[:-1] < 0) & (f[1:] >= 0))[0]
     i = i[(i > 10) & (i < len(f) - 10)]
     found = (i + f[i] / (f[i] - f[i + 1])) * m.frame_time_s
     expected = np.array(truth["knee_crossings_s"])
     assert len(expected) == 2 and len(found) == len(expected), (found, expected)
-    np.testing.assert_allclose(found, expected, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(found, expected, rtol=0, atol=1e-6)  # 1.3e-7 .. 2.0e-7 s
 
 
 @pytest.mark.parametrize("kw", [dict(), dict(limp=0.7), dict(turn_rate_deg_per_step=15.0), dict(obstacle_step=2),

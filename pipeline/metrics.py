@@ -459,13 +459,18 @@ def contact_quality(motion: Motion, *, meters_per_unit: float | None = None, up_
     """Planted-foot sliding (m/s), height above the ground and penetration (cm), and the largest joint angular
     speed (deg/s) of one clip, on its own contacts (:func:`pipeline.contacts.detect_contacts`).
 
-    A planted foot's height is the soft minimum of its joints' heights above their ground levels (the weight
-    moves from one joint to the other over 2 % of the leg, as the IK's targets do); its position moves with the
-    same weights. **Sliding**: the mean horizontal speed of that point over the frame steps with the foot planted
-    at both ends. **Height**: the median height of the planted feet over their planted frames.
-    **Penetration**: the deepest a planted foot goes below its ground.
+    A planted foot is measured by the joints that are down (:attr:`pipeline.contacts.detect.FootContacts.down`),
+    as the IK pins it (:func:`pipeline.contacts.preserve.foot_weights`, docs/design.md section 6): a toe pivot by
+    its toe, a heel strike by its ankle, a flat foot by the soft minimum of both heights above their ground levels
+    (the weight moves from one joint to the other over 2 % of the leg). **Sliding**: the mean horizontal speed of
+    that point over the frame steps with the foot planted at both ends, weighted by the joints down at both ends
+    (a heel rising about its planted toe moves forward on its arc, and is not the foot sliding). **Height**: the
+    median height of that point over the planted frames. **Penetration**: the deepest a planted foot's lowest
+    joint (the soft minimum over all its joints, down or not, as the IK's lift onto the ground) goes below its
+    ground.
     """
     from pipeline.contacts.detect import detect_contacts, horizontal_axes
+    from pipeline.contacts.preserve import foot_weights
 
     mpu = guess_unit(motion, up_axis)[1] if meters_per_unit is None else float(meters_per_unit)
     c = detect_contacts(motion, up_axis)
@@ -475,22 +480,17 @@ def contact_quality(motion: Motion, *, meters_per_unit: float | None = None, up_
     dist, steps, depth = 0.0, 0, 0.0
     lows = []
     for s in SIDES:
-        h = c.heights[s]
-        if h.shape[1] == 2:
-            w0 = np.clip(0.5 + (h[:, 1] - h[:, 0]) / (2.0 * soft), 0.0, 1.0)
-            w = np.stack([w0, 1.0 - w0], axis=1)
-        else:
-            w = np.ones((len(h), 1))
-        low = (w * h).sum(axis=1)
+        h, planted = c.heights[s], c.planted[s]
+        down = c.down[s] & planted[:, None]
         p = pos[:, c.joints[s]][:, :, horiz]
-        both = c.planted[s][1:] & c.planted[s][:-1]
-        wm = 0.5 * (w[1:] + w[:-1])
+        both = planted[1:] & planted[:-1]
+        wm = foot_weights(0.5 * (h[1:] + h[:-1]), soft, down[1:] & down[:-1])
         step = np.linalg.norm(np.einsum("fk,fki->fi", wm, np.diff(p, axis=0)), axis=-1)
         dist += float(step[both].sum())
         steps += int(both.sum())
-        lows.append(low[c.planted[s]])
-        if c.planted[s].any():
-            depth = max(depth, float(-low[c.planted[s]].min()))
+        lows.append((foot_weights(h, soft, down) * h).sum(axis=1)[planted])
+        if planted.any():
+            depth = max(depth, float(-(foot_weights(h, soft) * h).sum(axis=1)[planted].min()))
     planted_low = np.concatenate(lows)
     height = float(np.median(planted_low)) if planted_low.size else float("nan")
     return {

@@ -4,13 +4,19 @@ For each foot and each interval of the output's :class:`~pipeline.contacts.sched
 
 * the **target** is the foot as the blend has it at the interval's middle frame, moved onto the blended ground:
   horizontally each foot joint (toe, ankle) stays where it is at the middle; vertically the foot's lowest joint
-  (a soft minimum of the joints' heights above their ground levels, over 2 % of the leg) sits on the ground. The
-  foot's correction is the weighted sum of its joints' corrections, so a heel rise about a planted toe and a toe
-  landing about a planted heel survive;
+  sits on the ground. The foot's correction is the weighted sum of its joints' corrections (each joint back to its
+  middle position, and down onto its ground), weighted by the **joints down on that frame** (the schedule's
+  per-joint mask, docs/design.md section 6): a toe pivot is pinned by its toe, a heel strike by its ankle, a flat
+  foot by both, with a soft minimum of their heights above their ground levels (all the weight on the lower,
+  shared linearly while they are within 2 % of the leg; :func:`foot_weights`). So a heel rise about a planted toe
+  and a toe landing about a planted heel survive: a soft minimum over both joints in a heel rise would give the
+  rising ankle up to half the weight over the first 2 % of the leg of its rise, while it swings forward on its
+  arc about the toe, and drag the toe back;
 * the correction is eased in and out over ``ease_s`` (smoothstep) around each interval; between two intervals
   closer than two easing windows it moves from one interval's correction to the next;
-* on every frame, planted or not, a foot whose lowest joint (the same soft minimum) would end below the blended
-  ground is lifted onto it (no penetration; the blend's swinging feet can dip under the floor);
+* on every frame, planted or not, a foot whose lowest joint (the soft minimum over all its joints, whatever
+  their state: a joint below the floor is lifted even where it is not down) would end below the blended ground is
+  lifted onto it (no penetration; the blend's swinging feet can dip under the floor);
 * the pelvis (the locomotion joint) is lowered where a leg cannot reach its goal without straightening beyond the
   blended leg's straightest pose (:func:`pipeline.leg_ik.pelvis_drop`, then a running maximum and a moving
   average over the easing window, so the drop is smooth and never too small);
@@ -76,21 +82,29 @@ def eased(corr: np.ndarray, planted: np.ndarray, ease: int) -> np.ndarray:
     return out
 
 
-def foot_weights(h: np.ndarray, soft: float) -> np.ndarray:
+def foot_weights(h: np.ndarray, soft: float, down: np.ndarray | None = None) -> np.ndarray:
     """The soft minimum's weights (F, k) of a foot's joints' heights ``h`` (F, k): all on the lower joint, shared
-    linearly while the two are within ``soft`` of each other."""
-    if h.shape[1] == 2:
-        w_first = np.clip(0.5 + (h[:, 1] - h[:, 0]) / (2.0 * soft), 0.0, 1.0)
-        return np.stack([w_first, 1.0 - w_first], axis=1)
-    return np.ones((len(h), 1))
+    linearly while the two are within ``soft`` of each other.
+
+    With ``down`` (F, k) bool, the soft minimum is among the joints down on each frame: on a frame where one
+    joint of two is down, all the weight is on it; where both or neither are, on both as without ``down``."""
+    if h.shape[1] != 2:
+        return np.ones((len(h), 1))
+    w_first = np.clip(0.5 + (h[:, 1] - h[:, 0]) / (2.0 * soft), 0.0, 1.0)
+    w = np.stack([w_first, 1.0 - w_first], axis=1)
+    if down is None:
+        return w
+    one = down.sum(axis=1) == 1
+    return np.where(one[:, None], down.astype(np.float64), w)
 
 
-def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, planted: np.ndarray, up: int,
-                     soft: float) -> np.ndarray:
-    """Per frame (F, 3): the move of the foot onto its interval's target (zero outside the intervals)."""
+def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, planted: np.ndarray,
+                     down: np.ndarray, up: int, soft: float) -> np.ndarray:
+    """Per frame (F, 3): the move of the foot onto its interval's target (zero outside the intervals), weighted by
+    the joints ``down`` (F, k) on each frame."""
     F = len(P)
     h = P[:, joints, up] - ground  # (F, k)
-    w = foot_weights(h, soft)
+    w = foot_weights(h, soft, down)
     corr = np.zeros((F, 3))
     for s, e in mask_intervals(planted):
         mid = (s + e) // 2
@@ -123,9 +137,10 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
         if an is None or sk.joints[an].parent != kn or sk.joints[kn].parent != th:
             continue
         fj = schedule.joints[s]
-        c = eased(_foot_correction(P, fj, schedule.ground[s], schedule.planted[s], up, soft),
+        c = eased(_foot_correction(P, fj, schedule.ground[s], schedule.planted[s], schedule.down[s], up, soft),
                   schedule.planted[s], ease)
-        # Never below the floor: a foot whose lowest joint would end under the ground is lifted onto it.
+        # Never below the floor: a foot whose lowest joint would end under the ground is lifted onto it (all its
+        # joints, down or not).
         h = P[:, fj, up] - schedule.ground[s]
         low = np.einsum("fk,fk->f", foot_weights(h, soft), h) + c[:, up]
         c[:, up] += np.clip(-low, 0.0, None)

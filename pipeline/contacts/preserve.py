@@ -98,21 +98,45 @@ def foot_weights(h: np.ndarray, soft: float, down: np.ndarray | None = None) -> 
     return np.where(one[:, None], down.astype(np.float64), w)
 
 
+def _set_runs(down: np.ndarray) -> list[tuple[int, int]]:
+    """Runs ``(first, last)`` (relative frames) of an interval's frames with the same joints down (``down`` (n, k);
+    a frame with none down counts as all down, as in :func:`foot_weights`)."""
+    rows = down.copy()
+    rows[~rows.any(axis=1)] = True
+    cuts = [0, *(np.flatnonzero(np.any(rows[1:] != rows[:-1], axis=1)) + 1).tolist(), len(rows)]
+    return [(a, b - 1) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+
+
 def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, planted: np.ndarray,
                      down: np.ndarray, up: int, soft: float) -> np.ndarray:
-    """Per frame (F, 3): the move of the foot onto its interval's target (zero outside the intervals), weighted by
-    the joints ``down`` (F, k) on each frame."""
+    """Per frame (F, 3): the move of the foot onto its interval's targets (zero outside the intervals), weighted by
+    the joints ``down`` (F, k) on each frame.
+
+    Horizontally, the run of frames with the same joints down that holds the interval's middle frame takes the
+    joints' positions there as targets; each later run the joints' corrected positions on the last frame before
+    it, each earlier run those on the first frame after it. Where the joints down change (a heel rise, a heel
+    strike), the correction so moves by a frame's step of the joint that stays down, not by the change of the
+    foot's shape since the middle frame. Vertically the lowest joint down sits on the ground."""
     F = len(P)
     h = P[:, joints, up] - ground  # (F, k)
     w = foot_weights(h, soft, down)
+    horiz = [c for c in range(3) if c != up]
     corr = np.zeros((F, 3))
+
+    def pin(a: int, b: int, target: np.ndarray) -> None:
+        d = target[None] - P[a:b + 1, joints]  # (n, k, 3): each joint back to its target
+        corr[a:b + 1, horiz] = np.einsum("nk,nki->ni", w[a:b + 1], d)[:, horiz]
+
     for s, e in mask_intervals(planted):
         mid = (s + e) // 2
-        sl = slice(s, e + 1)
-        d = P[mid, joints][None] - P[sl][:, joints]  # (n, k, 3): each joint back to its middle position
-        c = np.einsum("nk,nki->ni", w[sl], d)
-        c[:, up] = -np.einsum("nk,nk->n", w[sl], h[sl])
-        corr[sl] = c
+        runs = [(s + a, s + b) for a, b in _set_runs(down[s:e + 1])]
+        i = next(r for r, (a, b) in enumerate(runs) if a <= mid <= b)
+        pin(*runs[i], P[mid, joints])
+        for a, b in runs[i + 1:]:
+            pin(a, b, P[a - 1, joints] + corr[a - 1])
+        for a, b in reversed(runs[:i]):
+            pin(a, b, P[b + 1, joints] + corr[b + 1])
+        corr[s:e + 1, up] = -np.einsum("nk,nk->n", w[s:e + 1], h[s:e + 1])
     return corr
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from pipeline.bvh import read_bvh
 from pipeline.config import Config
-from pipeline.contacts.detect import detect_contacts
+from pipeline.contacts.detect import detect_contacts, mask_intervals
 from pipeline.metrics import contact_quality
 from pipeline.run import blend_job
 
@@ -34,6 +34,54 @@ def test_intervals_within_one_frame_of_the_generator(name):
         want = np.array(truth[side])
         assert got.shape == want.shape
         assert np.abs(got - want).max() <= 1.0
+
+
+@pytest.mark.parametrize("name", ["walk_6steps", "walk_limp_left", "walk_fast", "walk_30fps", "walk_4steps",
+                                  "synth_120", "synth_30"])
+def test_each_joint_down_against_the_generator(name):
+    """Per joint (the masks the IK pins a foot by): the toe's down runs against the generator's ``foot_contacts``
+    (the whole stance), the ankle's against ``ankle_contacts`` (until the heel rise begins); measured at most 1.2
+    frames (120 fps), 1.0 elsewhere."""
+    if name.startswith("synth_"):
+        from pipeline.synth import GaitParams, generate
+
+        m, truth = generate(GaitParams(n_steps=4, fps=float(name[6:]), start_frames=40, stop_frames=40))
+    else:
+        m = read_bvh(SAMPLES / f"{name}.bvh")
+        truth = json.loads((SAMPLES / f"{name}.bvh.json").read_text())
+    c = detect_contacts(m)
+    for side in ("left", "right"):
+        for col, key in ((0, "foot_contacts"), (1, "ankle_contacts")):
+            got = np.array(mask_intervals(c.down[side][:, col]), dtype=float)
+            want = np.array(truth[key][side])
+            assert got.shape == want.shape
+            assert np.abs(got - want).max() <= 1.25
+
+
+@pytest.mark.parametrize("name", ["walk_6steps", "walk_30fps", "walk_turning"])
+def test_a_heel_rising_about_its_planted_toe_is_not_sliding(name):
+    """contact_quality measures a planted foot by its joints down: an untouched generator walk, whose toe is still
+    through the stance while the ankle rises on its arc about it, reads under 0.3 mm/s (measured 0.09-0.15; a soft
+    minimum over both joints read about 2.3 mm/s, the ankle carrying half the weight over its first 1.7 cm)."""
+    m = read_bvh(SAMPLES / f"{name}.bvh")
+    assert contact_quality(m)["foot_sliding_m_s"] < 3e-4
+
+
+def test_the_schedule_carries_each_joint_down_through_the_warp():
+    """merge_schedule's per-joint masks: on an identity warp the input's own (on its planted frames); through a
+    warp that shows each output frame's input frame ``2k``, the input's mask at those frames."""
+    from pipeline.contacts.schedule import merge_schedule
+
+    m = read_bvh(SAMPLES / "walk_6steps.bvh")
+    c = detect_contacts(m)
+    n = m.n_frames
+    same = merge_schedule([c], [np.arange(n, dtype=float)], [1.0], m.frame_time_s)
+    half = merge_schedule([c], [2.0 * np.arange(n // 2)], [1.0], m.frame_time_s)
+    for side in ("left", "right"):
+        np.testing.assert_array_equal(same.down[side], c.down[side] & c.planted[side][:, None])
+        assert (same.down[side][:, 0] & ~same.down[side][:, 1]).any()  # heel rises: the toe alone down
+        want = c.down[side][::2][:n // 2] & half.planted[side][:, None]
+        assert np.mean(half.down[side] != want) < 0.01  # the cleaning may close or drop a frame at a run's edge
 
 
 @pytest.fixture(scope="module")

@@ -12,9 +12,12 @@ degrees):
 * **Foot sliding** (m/s): the mean horizontal speed of the foot joints while in contact, taken over the frame
   intervals ``k -> k+1`` at whose both ends that joint (toe or ankle) is in contact, so that a toe pivoting in
   place during heel-off counts as still and the swing never leaks in through a finite difference. Because
-  contact has no speed criterion, the low first and last frames of every swing count as contact: perfectly
-  planted synthetic walks (``pipeline.synth``) measure about 0.09 m/s at 120 fps and 0.03 m/s at 30 fps. Compare
-  sliding between clips at the same frame rate (as ``compare`` does: every output is at A's rate).
+  contact has no speed criterion, the low first and last frames of every swing (and the heel's first rise about
+  the planted toe) count as contact: perfectly planted synthetic walks (``pipeline.synth``) measure 0.05-0.12 m/s
+  at 60 and 120 fps (the default gait 0.076 m/s at 120 fps, 0.054 at 60) and about 0.03 m/s at 30 fps (the
+  default gait 0.028; ``walk_30fps``, a longer stride, 0.067). Compare sliding between clips at the same frame
+  rate (as ``compare`` does: every output is at A's rate); :func:`contact_quality` measures planted feet on the
+  joints detected down instead (an untouched synthetic walk: under 0.2 mm/s).
 * **Hop**: frames in which neither foot is in contact.
 * **Lean**: tilt of the torso (pelvis -> neck) from vertical, per frame; max and mean.
 * **Steps**: knee-crossing events (given as input, e.g. from :mod:`pipeline.landmarks.knee_crossings`) whose swing
@@ -26,8 +29,9 @@ degrees):
 * **Drift** (:func:`end_pose_drift`): the output's last pose against the blend (1 - tau) A + tau B of the inputs'
   last poses (B's angles on A's branch), the geodesic rotation angle per joint, degrees.
 * **Contact quality** (:func:`contact_quality`, issue 17): on the contacts each clip itself shows
-  (:mod:`pipeline.contacts.detect`), planted-foot sliding (m/s), planted-foot height above the ground and
-  penetration below it (cm), and the largest joint angular speed (deg/s, a pop detector).
+  (:mod:`pipeline.contacts.detect`), planted-foot sliding (m/s) and height above the ground (cm) of the joints
+  down on each frame (a toe pivot: the toe; a flat foot: both; a heel strike: the ankle), penetration below it
+  (cm, over all the foot's joints), and the largest joint angular speed (deg/s, a pop detector).
 * **Landmark residuals** (:func:`landmark_residuals`): phi(theta0_i) - theta1_i in B's frames and in ms.
 
 Units: :func:`guess_unit` (also used by ``usd.py`` for ``metersPerUnit``) guesses the file unit from the

@@ -19,9 +19,11 @@ Per clip and per foot (its ankle and toe, or the one of them the skeleton has;
 A frame's speed is the larger of the horizontal (up axis left out) mean speeds over ``speed_window_s`` before and
 after it (capture noise at 120 fps averages out; the edge refinement then takes back the first and last still
 frames, which this speed rejects). The generator's truth (:mod:`pipeline.synth`) is the stance of its phase
-schedule: the toe does not move horizontally, though it starts lifting before the swing; detection agrees with
-it to a frame at 30, 60 and 120 fps. Everything is in the clip's unit, relative to its leg length
-(:meth:`pipeline.body.LegJoints.leg_length`), so no unit guess is needed.
+schedule: the toe stays down through the whole stance (``foot_contacts``), the ankle until the heel rise begins
+(``ankle_contacts``), after which it rises on an arc about the planted toe. Detection agrees with the feet's
+stances to a frame at 30, 60 and 120 fps, and each joint's down runs with its own truth to 1.2 frames (the
+per-joint masks are what the IK pins a foot by: :mod:`pipeline.contacts.preserve`). Everything is in the clip's
+unit, relative to its leg length (:meth:`pipeline.body.LegJoints.leg_length`), so no unit guess is needed.
 """
 
 from __future__ import annotations

@@ -1,17 +1,20 @@
-"""Contacts, the solve: planted feet pinned to one target per interval by leg IK (docs/design.md section 6).
+"""Contacts, the solve: planted feet pinned to their targets by leg IK (docs/design.md section 6).
 
 For each foot and each interval of the output's :class:`~pipeline.contacts.schedule.ContactSchedule`:
 
-* the **target** is the foot as the blend has it at the interval's middle frame, moved onto the blended ground:
-  horizontally each foot joint (toe, ankle) stays where it is at the middle; vertically the foot's lowest joint
-  sits on the ground. The foot's correction is the weighted sum of its joints' corrections (each joint back to its
-  middle position, and down onto its ground), weighted by the **joints down on that frame** (the schedule's
-  per-joint mask, docs/design.md section 6): a toe pivot is pinned by its toe, a heel strike by its ankle, a flat
-  foot by both, with a soft minimum of their heights above their ground levels (all the weight on the lower,
-  shared linearly while they are within 2 % of the leg; :func:`foot_weights`). So a heel rise about a planted toe
-  and a toe landing about a planted heel survive: a soft minimum over both joints in a heel rise would give the
-  rising ankle up to half the weight over the first 2 % of the leg of its rise, while it swings forward on its
-  arc about the toe, and drag the toe back;
+* the foot is pinned by the **joints down on each frame** (the schedule's per-joint mask, docs/design.md
+  section 6): a toe pivot by its toe, a heel strike by its ankle, a flat foot by both, with a soft minimum of their
+  heights above their ground levels (all the weight on the lower, shared linearly while they are within 2 % of the
+  leg; :func:`foot_weights`). The foot's correction is the weighted sum of its joints' moves onto their targets;
+  vertically the lowest joint down sits on the blended ground. So a heel rise about a planted toe and a toe
+  landing about a planted heel survive: a soft minimum over both joints in a heel rise would give the rising
+  ankle up to half the weight over the first 2 % of the leg of its rise, while it swings forward on its arc about
+  the toe, and drag the toe back;
+* the horizontal **targets**: an interval is cut into runs of frames with the same joints down; the run that
+  holds the interval's middle frame keeps each joint where the blend has it at the middle, each later run where
+  the corrected joints are on the frame before it, each earlier run where they are on the frame after it (one
+  target per interval where the joints down do not change; where they change, the correction moves by a frame's
+  step of the joint that stays down, not by the change of the foot's shape since the middle frame);
 * the correction is eased in and out over ``ease_s`` (smoothstep) around each interval; between two intervals
   closer than two easing windows it moves from one interval's correction to the next;
 * on every frame, planted or not, a foot whose lowest joint (the soft minimum over all its joints, whatever

@@ -125,7 +125,13 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, goal: np.n
     cos_a = np.clip((l1 ** 2 + d ** 2 - l2 ** 2) / (2.0 * l1 * d), -1.0, 1.0)
     sin_a = np.sqrt(1.0 - cos_a ** 2)
     knee_new = hip + l1[:, None] * (cos_a[:, None] * u + sin_a[:, None] * p)
-    n_old, _ = _unit(np.cross(tv, axis_old))
+    n_old, n_len = _unit(np.cross(tv, axis_old))
+    # A straight old leg (a T-pose) has no plane of its own: its normal from the swivel turned back onto the old
+    # axis (for a bent leg the two agree: tv = cos axis + sin perp gives tv x axis = sin perp x axis).
+    straight = n_len < 1e-6
+    if straight.any():
+        back = np.einsum("fji,fj->fi", turn[straight], p[straight])
+        n_old[straight] = _unit(np.cross(back, axis_old[straight]))[0]
     if swivel is not None:
         # The old leg plane's normal on the side of the given swivel: where it disagrees with the blended knee's (a
         # straight or hyperextended knee, given a forward swivel), the blended plane's normal is turned over, so

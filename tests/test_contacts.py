@@ -200,3 +200,16 @@ def test_leg_pose_is_forward_kinematics_on_the_legs(name):
     full, legs = forward_kinematics(m), leg_pose(m, joints)
     np.testing.assert_allclose(legs.positions[:, joints], full.positions[:, joints], atol=1e-9)
     np.testing.assert_allclose(legs.rotations[:, joints], full.rotations[:, joints], atol=1e-12)
+
+
+def test_an_identity_retime_leaves_a_t_pose_frame_alone():
+    """walk_30fps starts with a T-pose frame, its legs exactly straight, inside the easing window of the first
+    stance: the IK took its thigh's old plane from a zero normal there and turned the leg a quarter turn (toe 146
+    cm off). Now no joint moves more than 1 mm (measured 0.9 mm, on a stance frame)."""
+    from pipeline.contacts.apply import preserve_retime
+    from pipeline.kinematics import forward_kinematics
+
+    m = read_bvh(SAMPLES / "walk_30fps.bvh")
+    out, _ = preserve_retime(m, m, np.arange(m.n_frames, dtype=float))
+    moved = np.linalg.norm(forward_kinematics(out).positions - forward_kinematics(m).positions, axis=-1)
+    assert moved.max() < 0.1

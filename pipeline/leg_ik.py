@@ -100,7 +100,8 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, goal: np.n
     Returns ``(R1, R2, knee_new)``: the thigh's new world rotation is ``R1 W_thigh``, the shank's ``R2 R1 W_shank``
     (``R1``, ``R2``: ``(F, 3, 3)``), and the knee's new position. ``reach`` (default ``l1 + l2``) bounds the
     hip-goal distance used. ``swivel`` (F, 3): the direction the knee points, around the hip-ankle axis (default
-    the blended knee's offset from that axis; :func:`knee_direction` for one that never flips).
+    the blended knee's offset from that axis; :func:`knee_direction` for one that never flips). A straight old leg
+    (a T-pose) has no plane of its own; it takes the plane of the swivel and the hip-ankle axis.
     """
     tv, l1 = _unit(knee - hip)
     _, l2 = _unit(ankle - knee)

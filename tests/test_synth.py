@@ -137,15 +137,18 @@ def test_feet_static_in_declared_contacts(samples, name: str) -> None:
     m, truth = samples[name]
     P = scipy_fk(m)
     fps = 1.0 / truth["frame_time_s"]
-    for foot, key in (("LeftFoot", "left"), ("RightFoot", "right")):
+    # The toe joint is planted over foot_contacts (the whole stance), the ankle over ankle_contacts (until the heel
+    # rise begins; after that it rises about the toe: tests/test_synth_feet.py).
+    for foot, key, truth_key in (("LeftToeBase", "left", "foot_contacts"), ("RightToeBase", "right", "foot_contacts"),
+                                 ("LeftFoot", "left", "ankle_contacts"), ("RightFoot", "right", "ankle_contacts")):
         xz = P[foot][:, [0, 2]]
         speed = np.linalg.norm(np.diff(xz, axis=0), axis=1) * fps  # cm/s between consecutive frames
         moving = speed.max()
         assert moving > 200.0  # the swing really moves
-        for s, e in truth["foot_contacts"][key]:
+        for s, e in truth[truth_key][key]:
             i0, i1 = int(np.ceil(s)), int(np.floor(e))
             if i1 > i0:
-                assert speed[i0:i1].max() < 0.5, (key, s, e, speed[i0:i1].max())
+                assert speed[i0:i1].max() < 0.5, (foot, s, e, speed[i0:i1].max())
         # and the foot moves between contacts (the intervals are not just everything)
         ivs = truth["foot_contacts"][key]
         for (_, e0), (s1, _) in zip(ivs[:-1], ivs[1:], strict=True):
@@ -241,9 +244,9 @@ def test_no_one_frame_jumps(samples) -> None:
     change; 5x allows the kinks of the model (hip height is a min of the two legs' limits) but not a jump, which
     adds the whole discontinuity (the old toe-off jump was 30+ deg on the knee, 7x the p90 in walk_4steps).
     A floor of 360 deg/s keeps near-static channels (jitter only) from failing on noise.
-    Toe height: the foot is kept level, so the toe moves vertically with the ankle, whose fastest planned
-    vertical motions are the sin^2 swing lift (peak pi * lift / T_swing) and the end of the heel rise
-    (2 * 8 cm / (0.3 * stance)); twice the larger, per frame, is the bound (the old jump was the full 8 cm).
+    Toe height: the toe joint stays on the ground through a stance (the heel rises about it) and is lifted by the
+    sin^2 swing lift (peak pi * lift / T_swing); twice that, per frame, is the bound (the old jump was the full
+    8 cm of the heel rise).
     """
     for name, m, prm in _jump_cases(samples):
         v = m.values[1:] if prm.tpose_frame else m.values  # the T-pose frame is a deliberate jump
@@ -258,7 +261,7 @@ def test_no_one_frame_jumps(samples) -> None:
         # toe height
         T = 60.0 / prm.cadence * (1.0 - 0.3 * prm.limp)  # shortest step
         lift = max(prm.swing_lift, prm.obstacle_lift if prm.obstacle_step is not None else 0.0) * prm.scale
-        v_ref = max(np.pi * lift / (0.8 * T), 2.0 * 8.0 * prm.scale / (0.3 * 1.2 * T))  # cm/s
+        v_ref = np.pi * lift / (0.8 * T)  # cm/s
         P = scipy_fk(m)
         for toe in ("LeftToeBase", "RightToeBase"):
             y = P[toe][1:, 1] if prm.tpose_frame else P[toe][:, 1]

@@ -1,16 +1,25 @@
-"""Contacts, the solve: planted feet pinned to one target per interval by leg IK (docs/design.md section 6).
+"""Contacts, the solve: planted feet pinned to their targets by leg IK (docs/design.md section 6).
 
 For each foot and each interval of the output's :class:`~pipeline.contacts.schedule.ContactSchedule`:
 
-* the **target** is the foot as the blend has it at the interval's middle frame, moved onto the blended ground:
-  horizontally each foot joint (toe, ankle) stays where it is at the middle; vertically the foot's lowest joint
-  (a soft minimum of the joints' heights above their ground levels, over 2 % of the leg) sits on the ground. The
-  foot's correction is the weighted sum of its joints' corrections, so a heel rise about a planted toe and a toe
-  landing about a planted heel survive;
+* the foot is pinned by the **joints down on each frame** (the schedule's per-joint mask, docs/design.md
+  section 6): a toe pivot by its toe, a heel strike by its ankle, a flat foot by both, with a soft minimum of their
+  heights above their ground levels (all the weight on the lower, shared linearly while they are within 2 % of the
+  leg; :func:`foot_weights`). The foot's correction is the weighted sum of its joints' moves onto their targets;
+  vertically the lowest joint down sits on the blended ground. So a heel rise about a planted toe and a toe
+  landing about a planted heel survive: a soft minimum over both joints in a heel rise would give the rising
+  ankle up to half the weight over the first 2 % of the leg of its rise, while it swings forward on its arc about
+  the toe, and drag the toe back;
+* the horizontal **targets**: an interval is cut into runs of frames with the same joints down; the run that
+  holds the interval's middle frame keeps each joint where the blend has it at the middle, each later run where
+  the corrected joints are on the frame before it, each earlier run where they are on the frame after it (one
+  target per interval where the joints down do not change; where they change, the correction moves by a frame's
+  step of the joint that stays down, not by the change of the foot's shape since the middle frame);
 * the correction is eased in and out over ``ease_s`` (smoothstep) around each interval; between two intervals
   closer than two easing windows it moves from one interval's correction to the next;
-* on every frame, planted or not, a foot whose lowest joint (the same soft minimum) would end below the blended
-  ground is lifted onto it (no penetration; the blend's swinging feet can dip under the floor);
+* on every frame, planted or not, a foot whose lowest joint (the soft minimum over all its joints, whatever
+  their state: a joint below the floor is lifted even where it is not down) would end below the blended ground is
+  lifted onto it (no penetration; the blend's swinging feet can dip under the floor);
 * the pelvis (the locomotion joint) is lowered where a leg cannot reach its goal without straightening beyond the
   blended leg's straightest pose (:func:`pipeline.leg_ik.pelvis_drop`, then a running maximum and a moving
   average over the easing window, so the drop is smooth and never too small);
@@ -76,29 +85,61 @@ def eased(corr: np.ndarray, planted: np.ndarray, ease: int) -> np.ndarray:
     return out
 
 
-def foot_weights(h: np.ndarray, soft: float) -> np.ndarray:
+def foot_weights(h: np.ndarray, soft: float, down: np.ndarray | None = None) -> np.ndarray:
     """The soft minimum's weights (F, k) of a foot's joints' heights ``h`` (F, k): all on the lower joint, shared
-    linearly while the two are within ``soft`` of each other."""
-    if h.shape[1] == 2:
-        w_first = np.clip(0.5 + (h[:, 1] - h[:, 0]) / (2.0 * soft), 0.0, 1.0)
-        return np.stack([w_first, 1.0 - w_first], axis=1)
-    return np.ones((len(h), 1))
+    linearly while the two are within ``soft`` of each other.
+
+    With ``down`` (F, k) bool, the soft minimum is among the joints down on each frame: on a frame where one
+    joint of two is down, all the weight is on it; where both or neither are, on both as without ``down``."""
+    if h.shape[1] != 2:
+        return np.ones((len(h), 1))
+    w_first = np.clip(0.5 + (h[:, 1] - h[:, 0]) / (2.0 * soft), 0.0, 1.0)
+    w = np.stack([w_first, 1.0 - w_first], axis=1)
+    if down is None:
+        return w
+    one = down.sum(axis=1) == 1
+    return np.where(one[:, None], down.astype(np.float64), w)
 
 
-def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, planted: np.ndarray, up: int,
-                     soft: float) -> np.ndarray:
-    """Per frame (F, 3): the move of the foot onto its interval's target (zero outside the intervals)."""
+def _set_runs(down: np.ndarray) -> list[tuple[int, int]]:
+    """Runs ``(first, last)`` (relative frames) of an interval's frames with the same joints down (``down`` (n, k);
+    a frame with none down counts as all down, as in :func:`foot_weights`)."""
+    rows = down.copy()
+    rows[~rows.any(axis=1)] = True
+    cuts = [0, *(np.flatnonzero(np.any(rows[1:] != rows[:-1], axis=1)) + 1).tolist(), len(rows)]
+    return [(a, b - 1) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+
+
+def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, planted: np.ndarray,
+                     down: np.ndarray, up: int, soft: float) -> np.ndarray:
+    """Per frame (F, 3): the move of the foot onto its interval's targets (zero outside the intervals), weighted by
+    the joints ``down`` (F, k) on each frame.
+
+    Horizontally, the run of frames with the same joints down that holds the interval's middle frame takes the
+    joints' positions there as targets; each later run the joints' corrected positions on the last frame before
+    it, each earlier run those on the first frame after it. Where the joints down change (a heel rise, a heel
+    strike), the correction so moves by a frame's step of the joint that stays down, not by the change of the
+    foot's shape since the middle frame. Vertically the lowest joint down sits on the ground."""
     F = len(P)
     h = P[:, joints, up] - ground  # (F, k)
-    w = foot_weights(h, soft)
+    w = foot_weights(h, soft, down)
+    horiz = [c for c in range(3) if c != up]
     corr = np.zeros((F, 3))
+
+    def pin(a: int, b: int, target: np.ndarray) -> None:
+        d = target[None] - P[a:b + 1, joints]  # (n, k, 3): each joint back to its target
+        corr[a:b + 1, horiz] = np.einsum("nk,nki->ni", w[a:b + 1], d)[:, horiz]
+
     for s, e in mask_intervals(planted):
         mid = (s + e) // 2
-        sl = slice(s, e + 1)
-        d = P[mid, joints][None] - P[sl][:, joints]  # (n, k, 3): each joint back to its middle position
-        c = np.einsum("nk,nki->ni", w[sl], d)
-        c[:, up] = -np.einsum("nk,nk->n", w[sl], h[sl])
-        corr[sl] = c
+        runs = [(s + a, s + b) for a, b in _set_runs(down[s:e + 1])]
+        i = next(r for r, (a, b) in enumerate(runs) if a <= mid <= b)
+        pin(*runs[i], P[mid, joints])
+        for a, b in runs[i + 1:]:
+            pin(a, b, P[a - 1, joints] + corr[a - 1])
+        for a, b in reversed(runs[:i]):
+            pin(a, b, P[b + 1, joints] + corr[b + 1])
+        corr[s:e + 1, up] = -np.einsum("nk,nk->n", w[s:e + 1], h[s:e + 1])
     return corr
 
 
@@ -123,9 +164,10 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
         if an is None or sk.joints[an].parent != kn or sk.joints[kn].parent != th:
             continue
         fj = schedule.joints[s]
-        c = eased(_foot_correction(P, fj, schedule.ground[s], schedule.planted[s], up, soft),
+        c = eased(_foot_correction(P, fj, schedule.ground[s], schedule.planted[s], schedule.down[s], up, soft),
                   schedule.planted[s], ease)
-        # Never below the floor: a foot whose lowest joint would end under the ground is lifted onto it.
+        # Never below the floor: a foot whose lowest joint would end under the ground is lifted onto it (all its
+        # joints, down or not).
         h = P[:, fj, up] - schedule.ground[s]
         low = np.einsum("fk,fk->f", foot_weights(h, soft), h) + c[:, up]
         c[:, up] += np.clip(-low, 0.0, None)

@@ -211,3 +211,24 @@ def test_other_up_axes_are_turned_to_y_up_by_a_rotation():
         np.testing.assert_allclose(r["XYZ".index(up)], [0.0, 1.0, 0.0])
         assert np.linalg.det(r) == pytest.approx(1.0)  # a rotation, not a mirror: left stays left
     np.testing.assert_allclose(y_up_metres(np.array([[0.0, 0.0, 250.0]]), "Z", 0.01), [[0.0, 2.5, 0.0]])
+
+
+def test_a_blend_sidecar_labels_its_clip_with_or_without_tau(tmp_path):
+    clip = tmp_path / "mid.bvh"
+    clip.write_bytes((SAMPLES / "walk_4steps.bvh").read_bytes())
+    for meta, label in (({"kind": "blend", "method": "elastic", "tau": 0.25}, "(elastic, tau 0.25)"),
+                        ({"kind": "blend", "method": "linear"}, "(linear)")):
+        (tmp_path / "mid.bvh.json").write_text(json.dumps(meta))
+        assert view_scene([clip])["clips"][0]["label"] == f"A: mid.bvh {label}"
+
+
+def test_a_retime_page_names_the_warp_it_drew(tmp_path):
+    from pipeline.config import load_config
+    from pipeline.run import retime_job
+    from pipeline.viz.player.scenes import retime_scene
+
+    a, b = read_bvh(SAMPLES / "walk_4steps.bvh"), read_bvh(SAMPLES / "walk_fast.bvh")
+    for source, method in (("knees", "elastic-landmarks"), ("none", "elastic-reparam")):
+        cfg = load_config(None, {"landmarks": {"source": source}})
+        scene = retime_scene(a, b, retime_job(a, b, cfg), cfg)
+        assert scene["warps"][0]["method"] == method

@@ -25,6 +25,7 @@ from pipeline.config import Config
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.motion import Motion
 from pipeline.viz.player.clip_data import clip_data, landmark_marks
+from pipeline.viz.retime_warp import retime_method
 
 __all__ = ["blend_scene", "compare_scene", "match_warp", "retime_scene", "view_scene", "write_compare_page",
            "write_pair_page"]
@@ -81,7 +82,8 @@ def view_scene(paths: Sequence[str | Path], cfg: Config | None = None, motions: 
         meta = _sidecar(path) or {}
         label = f"{_letter(i)}: {path.name}"
         if meta.get("kind") == "blend":
-            label += f" ({meta.get('method')}, tau {meta.get('tau'):g})"
+            tau = meta.get("tau")
+            label += f" ({meta.get('method')}" + (f", tau {tau:g})" if isinstance(tau, int | float) else ")")
         elif meta.get("kind") == "retime":
             label += " (retimed)"
         clips.append(clip_data(m, name=_letter(i), label=label, up_axis=up,
@@ -136,7 +138,8 @@ def retime_scene(a: Motion, b: Motion, result, cfg: Config | None = None) -> dic
                            marks=_result_marks(out, cfg), targets_s=[t for t in targets if t >= -1e-9],
                            method="retime"))
     ffb = (rec.get("first_frame") or {}).get("b", 0)
-    warp = {"method": "elastic-landmarks", "t_a": table["a_time_s"], "t_b": table["b_time_s"],
+    warp = {"method": retime_method(result.match, cfg.landmarks.source != "none"),
+            "t_a": table["a_time_s"], "t_b": table["b_time_s"],
             "pairs": [[(x + ffa) * a.frame_time_s, (y + ffb) * b.frame_time_s]
                       for x, y in zip(lm.get("a_frames") or (), lm.get("b_frames") or (), strict=False)],
             "duration_a_s": (a.n_frames - 1) * a.frame_time_s, "duration_b_s": (b.n_frames - 1) * b.frame_time_s}

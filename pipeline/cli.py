@@ -211,7 +211,7 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
 
     usd_out = checked_usd_path(usd_out)
     cfg = load_settings(config_path)
-    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if cfg.export.usd else None)
+    usd_path = cfg.export.usd_path(output, usd_out)
     inputs = [reference, clip, config_path]
     outs = output_checks(output, usd_path=usd_path, warp_path=warp_out)
     if plot is not None:
@@ -279,7 +279,7 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
 
     usd_out = checked_usd_path(usd_out)
     cfg = load_settings(config_path)
-    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if cfg.export.usd else None)
+    usd_path = cfg.export.usd_path(output, usd_out)
     inputs = [clip_a, clip_b, config_path]
     outs = output_checks(output, usd_path=usd_path)
     if view_page is not None:

@@ -53,7 +53,7 @@ def loop(clip: Path, output: Path, cycles: int | None, root: str | None, usd_out
 
     usd_out = checked_usd_path(usd_out)
     cfg = load_settings(config_path)
-    usd_path = usd_out if usd_out is not None else (output.with_suffix(".usda") if cfg.export.usd else None)
+    usd_path = cfg.export.usd_path(output, usd_out)
     inputs = [clip, config_path]
     check_loop_outputs(output, inputs, usd_path=usd_path)
     res = loop_job(clip, cfg, cycles=cycles, root=root, usd=usd_out is not None or None,

@@ -88,8 +88,7 @@ def mean(folder: Path, output: Path, reference: str | None, workers: int | None,
     usd_out = checked_usd_path(usd_out)
     cfg = load_settings(config_path)
     inputs = [config_path] if config_path is not None else []
-    if usd_out is None and cfg.export.usd:
-        usd_out = output.with_suffix(".usda")
+    usd_out = cfg.export.usd_path(output, usd_out)
     check_mean_outputs(output, folder, inputs, usd_out)
     executor = "dask" if scheduler or dask_local else "pool"
     progress = None if quiet else MeanProgress()

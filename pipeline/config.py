@@ -115,6 +115,12 @@ class ExportConfig(_Section):
     usd: bool = False
     meters_per_unit: float | None = Field(None, gt=0)
 
+    def usd_path(self, output: Path, given: Path | None = None) -> Path | None:
+        """Where a job's USD goes: the path given (``--usd``), else ``OUTPUT.usda`` when ``usd`` is on, else None."""
+        if given is not None:
+            return given
+        return Path(output).with_suffix(".usda") if self.usd else None
+
 
 class LoopConfig(_Section):
     cycles: int = Field(1, ge=1, description="consecutive gait cycles in the loop")

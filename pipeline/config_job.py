@@ -23,18 +23,19 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
     cfg = load_config(path)
     job = cfg.job
     base = Path(path).resolve().parent
-    if job.kind == "mean":
-        return _run_mean(cfg, Path(path), base, progress)
-    needed = ("clip", "output") if job.kind == "loop" else ("reference", "clip", "output")
+    needed = ("clip", "output") if job.kind in ("loop", "mean") else ("reference", "clip", "output")
     missing = [k for k in needed if getattr(job, k) is None]
     if missing:
-        raise ValueError(f"{path}: job.{missing[0]} is required for `run`")
+        folder = " (kind mean: clip is the folder)" if job.kind == "mean" else ""
+        raise ValueError(f"{path}: job.{missing[0]} is required for `run`{folder}")
 
     def resolve(p: Path) -> Path:
         return p if p.is_absolute() else Path(os.path.normpath(base / p))
 
     clip, out = resolve(job.clip), resolve(job.output)
-    usd_path = out.with_suffix(".usda") if cfg.export.usd else None
+    usd_path = cfg.export.usd_path(out)
+    if job.kind == "mean":
+        return _run_mean(cfg, clip, out, usd_path, Path(path), base, progress)
     if job.kind == "loop":
         from pipeline.loop import loop_job
         from pipeline.loop.outputs import check_loop_outputs, write_loop_outputs
@@ -55,21 +56,16 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
     return compare_job(ref, clip, out, cfg, progress=progress, inputs=[Path(path)])
 
 
-def _run_mean(cfg, path: Path, base: Path, progress: Progress | None) -> list[Path]:
+def _run_mean(cfg, folder: Path, out: Path, usd_path: Path | None, path: Path, base: Path,
+              progress: Progress | None) -> list[Path]:
     """``job.kind: mean``: the mean of the folder ``job.clip`` into ``job.output`` (``mean`` section's settings;
     relative paths from the config's folder). Progress lines name each aligned clip."""
     from pipeline.mean import mean_clips
     from pipeline.mean.outputs import check_mean_outputs, write_mean_outputs
 
-    job = cfg.job
-    missing = [k for k in ("clip", "output") if getattr(job, k) is None]
-    if missing:
-        raise ValueError(f"{path}: job.{missing[0]} is required for `run` (kind mean: clip is the folder)")
-    folder, out = (p if p.is_absolute() else Path(os.path.normpath(base / p)) for p in (job.clip, job.output))
     ref = cfg.mean.reference
     if ref is not None and not ref.is_absolute() and (base / ref).exists():
         ref = Path(os.path.normpath(base / ref))
-    usd_path = out.with_suffix(".usda") if cfg.export.usd else None
     check_mean_outputs(out, folder, [path], usd_path)
     say = (lambda i, n, row: progress(f"{row['round']}: {row.get('clip', 'energy')} "
                                       f"{row.get('error') or row.get('energy')}")) if progress else None

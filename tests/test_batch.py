@@ -324,8 +324,11 @@ def test_bench_quick_figures(tmp_path):
         assert seconds > 0 and rate == pytest.approx(n / seconds, rel=2e-3, abs=2e-3)
     speedups = dict(re.findall(r"^(pool|dask)\s+speed-up 2 vs 1 workers: ([\d.]+)x", proc.stdout, re.M))
     for kind in ("pool", "dask"):
-        expect = runs[(kind, 1)][0] / runs[(kind, 2)][0]
-        assert float(speedups[kind]) == pytest.approx(expect, rel=2e-3, abs=2e-3)
+        s1, s2 = runs[(kind, 1)][0], runs[(kind, 2)][0]
+        # The printed seconds are rounded to 0.5 ms, the printed ratio to 0.0005: the ratio of the printed
+        # seconds may differ from it by their relative rounding errors.
+        tol = (s1 / s2) * (0.0005 / s1 + 0.0005 / s2) + 0.0005
+        assert float(speedups[kind]) == pytest.approx(s1 / s2, abs=1.01 * tol)
     assert re.search(r"^byte-identical: yes \((\d+) files", proc.stdout, re.M).group(1) == str(2 * n)
     serial = run_batch(keep / "reference.bvh", keep / "clips", tmp_path / "serial", CFG, executor="serial")
     assert [r["status"] for r in serial.rows] == ["done"] * n

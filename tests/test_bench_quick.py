@@ -188,7 +188,10 @@ def test_pipeline_quick_figures():
         assert rows["match.dp"][col] + rows["match.refine"][col] <= rows["match.align"][col] + 0.002
     total = rows["total"][1]
     for name, (_first, later, share) in rows.items():
-        assert share == pytest.approx(100.0 * later / total, abs=0.05 + 100.0 * 0.0005 / total), name
+        # share = later / total from unrounded times, printed to 0.05 %; the printed later and total are rounded
+        # to 0.5 ms each, so the ratio of the printed values is off by up to 100 (0.0005 / total) (1 + later / total).
+        tol = 0.05 + 100.0 * 0.0005 / total * (1.0 + later / total)
+        assert share == pytest.approx(100.0 * later / total, abs=1.01 * tol), name
     assert rows["total"][2] == 100.0
 
     # Landmarks: three crossings in each 400-frame walk, all used, residual under a frame; the working grid is

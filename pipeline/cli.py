@@ -206,7 +206,8 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --view out.html
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --plot warp.png
     """
-    from pipeline.run import output_checks, retime_job, write_outputs
+    from pipeline.job_outputs import output_checks
+    from pipeline.run import retime_job, write_outputs
     from pipeline.safe_paths import check_outputs
 
     usd_out = checked_usd_path(usd_out)
@@ -274,7 +275,8 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
       elastic-mocap blend a.bvh b.bvh --tau 0.3 --method elastic -o out.bvh --usd out.usda
       elastic-mocap blend a.bvh b.bvh --tau 0.5 -o mid.bvh --view mid.html
     """
-    from pipeline.run import blend_job, output_checks, write_outputs
+    from pipeline.job_outputs import output_checks
+    from pipeline.run import blend_job, write_outputs
     from pipeline.safe_paths import check_outputs
 
     usd_out = checked_usd_path(usd_out)

@@ -22,6 +22,7 @@ from pipeline.blend_curves import METHODS
 from pipeline.body import LandmarkError, locomotion_joint
 from pipeline.config import Config
 from pipeline.job_inputs import load_clip
+from pipeline.job_outputs import output_checks
 from pipeline.kinematics import forward_kinematics, skeleton_height
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.metrics import compare_metrics
@@ -31,7 +32,6 @@ from pipeline.run import (
     Progress,
     blend_job,
     check_pair,
-    output_checks,
     output_plan,
     prepare_pair,
     trimmed,

@@ -11,7 +11,8 @@ from pathlib import Path
 
 from pipeline.compare import compare_job
 from pipeline.config import load_config
-from pipeline.run import Progress, blend_job, check_job_outputs, retime_job, write_outputs
+from pipeline.job_outputs import check_job_outputs
+from pipeline.run import Progress, blend_job, retime_job, write_outputs
 
 
 def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]:

@@ -10,7 +10,6 @@ sidecar and to the USD's customLayerData.
 
 from __future__ import annotations
 
-import json
 import time
 import warnings
 from collections.abc import Callable
@@ -19,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import __version__
 from pipeline.atomic import write_files_atomic
 from pipeline.blend import BlendResult, blend_pair
 from pipeline.body import LandmarkError
@@ -27,6 +25,7 @@ from pipeline.bvh import format_bvh
 from pipeline.config import Config
 from pipeline.contacts.apply import preserve_retime
 from pipeline.job_inputs import load_clip, unroll_options
+from pipeline.job_outputs import check_job_outputs, sidecar_bytes, sidecar_meta, sidecar_path, usd_entry
 from pipeline.kinematics import ClipKinematics, clip_kinematics
 from pipeline.landmarks import LandmarkResult, LandmarkWarning
 from pipeline.landmarks.correspondence import CorrespondenceOptions, match_events
@@ -39,11 +38,9 @@ from pipeline.metrics import contact_qualities, guess_unit
 from pipeline.motion import Motion
 from pipeline.position_curves import with_position_space
 from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
-from pipeline.safe_paths import check_outputs
 from pipeline.unroll.curve import JointCurve
 from pipeline.unroll.diagnostics import joint_energy_shares
 from pipeline.unroll.pair_lift import unroll_pair
-from pipeline.usd import USD_FORMATS, USDC_MAGIC
 from pipeline.validate import check_clip, check_same_skeleton
 
 Progress = Callable[[str], None]
@@ -279,11 +276,6 @@ def _sources(*motions: Motion) -> tuple[str, ...]:
     return tuple(str(m.source) for m in motions if m.source)
 
 
-def _sidecar(kind: str, cfg: Config, record: dict) -> bytes:
-    meta = {"elastic_mocap": __version__, "kind": kind, "config": cfg.model_dump(mode="json"), **record}
-    return (json.dumps(meta, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()
-
-
 def _usd(output: JobOutput, fmt: str = "usda") -> bytes:
     """The USD bytes (``fmt``: ``usda`` or ``usdc``) of a job's motion, with the job's record as metadata."""
     from pipeline.usd import usd_bytes
@@ -388,7 +380,8 @@ def retime_job(
     say("export")
     t = time.perf_counter()
     b_frames = warp + cb.first_frame
-    files = {"bvh": format_bvh(out, cfg.export.precision).encode(), "sidecar": _sidecar("retime", cfg, record)}
+    files = {"bvh": format_bvh(out, cfg.export.precision).encode(),
+             "sidecar": sidecar_bytes(sidecar_meta("retime", cfg, record))}
     table = warp_table(b_frames, ca.frame_time_s, cb.frame_time_s, a_frames=a_frames)
     result = JobOutput(files, record, out, m, times, mpu, cfg.landmarks.up_axis, table, _sources(a, b))
     if cfg.export.usd if usd is None else usd:
@@ -442,7 +435,8 @@ def blend_job(
         "contact_quality": contact_qualities(res.motion, trimmed(a, ca), trimmed(b, cb), meters_per_unit=mpu,
                                              up_axis=cfg.landmarks.up_axis),
     }
-    files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(), "sidecar": _sidecar("blend", cfg, record)}
+    files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(),
+             "sidecar": sidecar_bytes(sidecar_meta("blend", cfg, record))}
     result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis, inputs=_sources(a, b))
     if cfg.export.usd if usd is None else usd:
         files["usd"] = _usd(result, usd_format)
@@ -463,32 +457,6 @@ def prepare_pair(clip_a, clip_b, cfg: Config, say: Progress | None = None):
     return a, b, ca, cb, la, lb, lm_record
 
 
-def sidecar_path(bvh_path: str | Path) -> Path:
-    """The run-metadata sidecar beside a BVH output: ``OUT.bvh.json``."""
-    bvh_path = Path(bvh_path)
-    return bvh_path.with_name(bvh_path.name + ".json")
-
-
-def output_checks(bvh_path: str | Path, *, usd_path: str | Path | None = None,
-                  warp_path: str | Path | None = None) -> list[tuple[Path, tuple[str, ...] | None, str]]:
-    """The files :func:`write_outputs` makes for these paths, with their extensions and names, as
-    :func:`pipeline.safe_paths.check_outputs` takes them."""
-    outs: list[tuple[Path, tuple[str, ...] | None, str]] = [
-        (Path(bvh_path), (".bvh",), "the BVH output"), (sidecar_path(bvh_path), None, "the sidecar"),
-    ]
-    if usd_path is not None:
-        outs.append((Path(usd_path), tuple(USD_FORMATS), "the USD output"))
-    if warp_path is not None:
-        outs.append((Path(warp_path), (".json", ".csv"), "the warp table"))
-    return outs
-
-
-def check_job_outputs(bvh_path: str | Path, inputs, *, usd_path: str | Path | None = None,
-                      warp_path: str | Path | None = None) -> None:
-    """Refuse, before any work, outputs that are inputs or cannot be written (:func:`check_outputs`)."""
-    check_outputs(output_checks(bvh_path, usd_path=usd_path, warp_path=warp_path), inputs)
-
-
 def output_plan(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Path | None = None,
                 warp_path: str | Path | None = None) -> list[tuple[Path, bytes]]:
     """The ``(path, bytes)`` of every file :func:`write_outputs` writes for these paths."""
@@ -499,11 +467,7 @@ def output_plan(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Path
     if usd_path is not None:
         if "usd" not in output.files:
             raise ValueError("no USD was produced for this job")
-        fmt = USD_FORMATS[Path(usd_path).suffix.lower()]
-        data = output.files["usd"]
-        if (fmt == "usdc") != data.startswith(USDC_MAGIC):
-            data = _usd(output, fmt)
-        plan.append((Path(usd_path), data))
+        plan.append(usd_entry(usd_path, output.files["usd"], lambda fmt: _usd(output, fmt)))
     if warp_path is not None and output.warp_table is not None:
         plan.append((Path(warp_path), warp_table_bytes(output.warp_table, Path(warp_path))))
     return plan

@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import __version__
 from pipeline.bvh import format_bvh
 from pipeline.config import Config
 from pipeline.job_inputs import load_clip, unroll_options
+from pipeline.job_outputs import sidecar_bytes, sidecar_meta
 from pipeline.kinematics import clip_kinematics
 from pipeline.landmarks.events import detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
@@ -28,7 +28,7 @@ from pipeline.loop.assemble import cycle_curve, repeat_motion, to_motion
 from pipeline.loop.closing import ClosedSpan, close_span
 from pipeline.loop.cycle import CycleSpan, choose_cycles
 from pipeline.loop.feet import pin_feet
-from pipeline.loop.outputs import LoopOutput, sidecar_bytes
+from pipeline.loop.outputs import LoopOutput
 from pipeline.loop.root_motion import CycleRoot, cycle_root
 from pipeline.loop.seam import pose_change, relative_positions, seam_foot_speeds
 from pipeline.metrics import contact_quality, guess_unit
@@ -216,8 +216,7 @@ def loop_job(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: in
     t0 = time.perf_counter()
     res = loop_clip(clip, cfg, cycles=cycles, root=root, progress=progress)
     (progress or (lambda _m: None))("export")
-    config = {**cfg.model_dump(mode="json"), "loop": cfg.loop.model_dump(mode="json")}
-    meta = {"elastic_mocap": __version__, "kind": "loop", "config": config, **res.record}
+    meta = sidecar_meta("loop", cfg, res.record, sections=("loop",))
     files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(), "sidecar": sidecar_bytes(meta)}
     mpu = res.record["meters_per_unit"]
     out = LoopOutput(files, res.record, res.motion, mpu, cfg.landmarks.up_axis,

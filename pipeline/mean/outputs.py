@@ -24,14 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import __version__
 from pipeline.atomic import write_files_atomic
 from pipeline.bvh import format_bvh
+from pipeline.job_outputs import output_checks, sidecar_bytes, sidecar_meta, sidecar_path, usd_entry
 from pipeline.mean.average import clip_frames
 from pipeline.mean.job import MeanResult
 from pipeline.metrics import contact_quality, guess_unit
 from pipeline.safe_paths import OverwriteError, check_outputs, same_file
-from pipeline.usd import USD_FORMATS
 
 #: The warp's speed range (clip seconds per mean second) is measured over this much of the mean (seconds), as
 #: a retime reports stretches beyond ``match.max_speed_ratio`` only when they last this long.
@@ -52,7 +51,6 @@ def check_mean_outputs(bvh_path: str | Path, folder: str | Path, inputs=(), usd_
                        ) -> None:
     """Refuse, before any work, outputs that are an input (a clip, the folder, the config) or cannot be written."""
     from pipeline.mean.clipset import scan_folder
-    from pipeline.run import output_checks
 
     outs = output_checks(bvh_path, usd_path=usd_path)
     outs += [(p, None, name.replace("_", " ")) for name, p in summary_paths(bvh_path).items()]
@@ -76,12 +74,19 @@ def _warp_record(result: MeanResult, i: int, alignment: dict) -> dict:
             "phi_samples": [float(x) for x in phi]}
 
 
-def summary_rows(result: MeanResult, warps_name: str = "mean_warps.csv") -> list[dict]:
-    """One row per clip, outliers first (module docstring)."""
+def warp_records(result: MeanResult) -> list[dict]:
+    """Every used clip's warp: its frame at each mean frame, its sustained speed range and 11 samples."""
+    return [_warp_record(result, i, al) for i, al in enumerate(result.karcher.alignments)]
+
+
+def summary_rows(result: MeanResult, warps_name: str = "mean_warps.csv", warps: list[dict] | None = None
+                 ) -> list[dict]:
+    """One row per clip, outliers first (module docstring); ``warps`` are :func:`warp_records`'s (computed if
+    not given)."""
     rows = []
     r = result.config.match.max_speed_ratio
-    for i, (name, al) in enumerate(zip(result.names, result.karcher.alignments, strict=True)):
-        w = _warp_record(result, i, al)
+    warps = warp_records(result) if warps is None else warps
+    for i, (name, al, w) in enumerate(zip(result.names, result.karcher.alignments, warps, strict=True)):
         notes = ["starting clip"] if name == result.reference else []
         if w["slope_max"] > r or w["slope_min"] < 1.0 / r:
             notes.append(f"warp speed {w['slope_min']:.3g}-{w['slope_max']:.3g}x beyond match.max_speed_ratio "
@@ -109,8 +114,8 @@ def _csv(rows: list[dict]) -> bytes:
     return buf.getvalue().encode()
 
 
-def _warps_csv(result: MeanResult) -> bytes:
-    cols = [_warp_record(result, i, al)["frames"] for i, al in enumerate(result.karcher.alignments)]
+def _warps_csv(result: MeanResult, warps: list[dict]) -> bytes:
+    cols = [w["frames"] for w in warps]
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(["mean_frame", *result.names])
@@ -119,12 +124,14 @@ def _warps_csv(result: MeanResult) -> bytes:
     return buf.getvalue().encode()
 
 
-def mean_record(result: MeanResult) -> dict:
-    """The sidecar's record: the iteration and the clips (no timings, so that outputs are reproducible)."""
+def mean_record(result: MeanResult, meters_per_unit: float | None = None) -> dict:
+    """The sidecar's content: the iteration and the clips (no timings, so that outputs are reproducible), with
+    the config and its ``mean`` section (:func:`pipeline.job_outputs.sidecar_meta`). ``meters_per_unit``: the
+    export's (guessed from the mean if not given)."""
     k = result.karcher
-    return {
-        "elastic_mocap": __version__, "kind": "mean", "folder": str(result.folder),
-        "config": {**result.config.model_dump(mode="json"), "mean": result.config.mean.model_dump(mode="json")},
+    mpu = _meters_per_unit(result) if meters_per_unit is None else meters_per_unit
+    return sidecar_meta("mean", result.config, {
+        "folder": str(result.folder),
         "reference": result.reference, "reference_choice": result.reference_reason,
         "iterations": k.iterations, "energies": k.energies, "changes": k.changes, "steps": k.steps,
         "rejected_steps": k.rejected, "last_change": k.last_change, "stop": k.stop, "tolerance": result.settings["tol"],
@@ -136,9 +143,8 @@ def mean_record(result: MeanResult) -> dict:
         "clips_left_out": [{"clip": e.name, "reason": e.reason} for e in result.left_out],
         "root_motion": "mean of the warped clips' steps in the walker's own frame, from the starting clip's start",
         # The mean's planted feet (sliding m/s, height and penetration cm), as a blend's sidecar reports them.
-        "contact_quality": contact_quality(result.motion, meters_per_unit=_meters_per_unit(result),
-                                           up_axis=result.config.landmarks.up_axis),
-    }
+        "contact_quality": contact_quality(result.motion, meters_per_unit=mpu, up_axis=result.config.landmarks.up_axis),
+    }, sections=("mean",))
 
 
 def _meters_per_unit(result: MeanResult) -> float:
@@ -149,25 +155,25 @@ def _meters_per_unit(result: MeanResult) -> float:
 def mean_files(result: MeanResult, bvh_path: str | Path, usd_path: str | Path | None = None
                ) -> list[tuple[Path, bytes]]:
     """Every ``(path, bytes)`` the mean writes (module docstring)."""
-    from pipeline.run import sidecar_path
     from pipeline.usd import usd_bytes
 
     cfg = result.config
-    record = mean_record(result)
-    rows = summary_rows(result)
+    mpu = _meters_per_unit(result)  # the unit guess runs forward kinematics: once
+    record = mean_record(result, mpu)
+    warps = warp_records(result)
+    rows = summary_rows(result, warps=warps)
     paths = summary_paths(bvh_path)
     plan = [
         (Path(bvh_path), format_bvh(result.motion, cfg.export.precision).encode()),
-        (sidecar_path(bvh_path), (json.dumps(record, indent=1, sort_keys=True, allow_nan=False) + "\n").encode()),
+        (sidecar_path(bvh_path), sidecar_bytes(record)),
         (paths["summary_csv"], _csv(rows)),
         (paths["summary_json"], (json.dumps({"mean": str(bvh_path), "rows": rows}, indent=1, allow_nan=False)
                                  + "\n").encode()),
-        (paths["warps_csv"], _warps_csv(result)),
+        (paths["warps_csv"], _warps_csv(result, warps)),
     ]
     if usd_path is not None:
-        plan.append((Path(usd_path), usd_bytes(result.motion, fmt=USD_FORMATS[Path(usd_path).suffix.lower()],
-                                               meters_per_unit=_meters_per_unit(result), metadata=record,
-                                               up_axis=cfg.landmarks.up_axis)))
+        plan.append(usd_entry(usd_path, None, lambda fmt: usd_bytes(
+            result.motion, fmt=fmt, meters_per_unit=mpu, metadata=record, up_axis=cfg.landmarks.up_axis)))
     return plan
 
 

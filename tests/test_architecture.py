@@ -138,3 +138,17 @@ def test_no_low_level_numba_or_llvm_machinery():
         text = path.read_text()
         hits = [b for b in banned if b in text]
         assert not hits, f"{path.name} uses {hits}"
+
+
+def test_loop_and_view_do_not_import_the_matcher():
+    """docs/design.md section 2: the commands that only read clips (``loop``, ``view``) read them through
+    ``job_inputs`` and write through ``job_outputs``, so they pay no numba import (a third of a loop's time)."""
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "import pipeline.cli_loop, pipeline.cli_view, pipeline.loop.job, pipeline.viz.player.scenes\n"
+            "print(sorted(m for m in ('numba', 'pipeline.run', 'pipeline.match') if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[1])
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr

@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from pipeline.blend_curves import METHODS, blend_curve, blend_root_motion, blended_timing
-from pipeline.body import LandmarkError, leg_length
+from pipeline.body import LandmarkError, heading_plane_axes, leg_length
 from pipeline.config import BlendConfig, MatchConfig
 from pipeline.contacts.apply import preserve_blend
 from pipeline.kinematics import place_joint
@@ -76,13 +76,6 @@ def _sample_rows(x: np.ndarray, frames: np.ndarray) -> np.ndarray:
     """Rows of ``x`` (frames, k) linearly interpolated at fractional ``frames``."""
     idx = np.arange(x.shape[0], dtype=np.float64)
     return np.stack([np.interp(frames, idx, x[:, c]) for c in range(x.shape[1])], axis=1)
-
-
-def _horizontal(up_axis: str) -> list[int]:
-    # Cyclic order after the up axis, so that a positive heading turns the first horizontal axis to the second
-    # exactly as a right-handed rotation about the up axis does (Y up: Z -> X).
-    u = "XYZ".index(up_axis)
-    return [(u + 1) % 3, (u + 2) % 3]
 
 
 def _leg_length(motion: Motion) -> float:
@@ -153,7 +146,7 @@ def blend_pair(
     values = np.stack([np.interp(shown, grid, cblend.values[:, c]) for c in range(ca.d)], axis=1)
 
     # Root motion on the knots, then at the output frames.
-    horiz = _horizontal(ca.up_axis)
+    horiz = heading_plane_axes(ca.up_axis)
     up = "XYZ".index(ca.up_axis)
     pa = _sample_rows(ca.locomotion_positions, a_frames_grid)
     pb = _sample_rows(cb.locomotion_positions, b_frames)

@@ -351,9 +351,18 @@ def lower_body_joints(skeleton: Skeleton, left_knee: str | None, right_knee: str
 # Locomotion joint and leg length
 
 
-def _horizontal_axes(up_axis: str) -> list[int]:
+def horizontal_axes(up_axis: str) -> list[int]:
+    """The two axes other than ``up_axis``, in increasing order (for speeds and distances, where order is moot)."""
     u = _AXIS[up_axis.upper()]
     return [a for a in range(3) if a != u]
+
+
+def heading_plane_axes(up_axis: str) -> list[int]:
+    """The two horizontal axes in the cyclic order after the up axis (Y up: Z then X), so that a positive heading
+    turns the first towards the second as a right-handed rotation about the up axis does (root motion in blend,
+    loop and mean)."""
+    u = _AXIS[up_axis.upper()]
+    return [(u + 1) % 3, (u + 2) % 3]
 
 
 def locomotion_joint(motion: Motion, override: str | None = None, up_axis: str = "Y",
@@ -377,7 +386,7 @@ def locomotion_joint(motion: Motion, override: str | None = None, up_axis: str =
             raise ValueError(f"{motion.source or 'clip'}: unroll.locomotion_joint {override!r} has no position "
                              "channels, so it cannot carry the travel")
         return joint
-    horiz = {POSITION_CHANNELS[a] for a in _horizontal_axes(up_axis)}
+    horiz = {POSITION_CHANNELS[a] for a in horizontal_axes(up_axis)}
     moving = []
     for i, j in enumerate(sk.joints):
         cols = [sk.channel_index(i, c) for c in j.channels if c in horiz]

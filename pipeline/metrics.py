@@ -473,7 +473,8 @@ def contact_quality(motion: Motion, *, meters_per_unit: float | None = None, up_
     joint (the soft minimum over all its joints, down or not, as the IK's lift onto the ground) goes below its
     ground.
     """
-    from pipeline.contacts.detect import detect_contacts, horizontal_axes
+    from pipeline.body import horizontal_axes
+    from pipeline.contacts.detect import detect_contacts
     from pipeline.contacts.preserve import foot_weights
 
     mpu = guess_unit(motion, up_axis)[1] if meters_per_unit is None else float(meters_per_unit)

@@ -33,10 +33,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.body import SIDES, LegJoints, find_leg_joints
+from pipeline.body import SIDES, LegJoints, find_leg_joints, horizontal_axes
 from pipeline.motion import Motion
 
-__all__ = ["ContactOptions", "FootContacts", "detect_contacts", "horizontal_axes", "mask_intervals"]
+__all__ = ["ContactOptions", "FootContacts", "detect_contacts", "mask_intervals"]
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 
@@ -96,11 +96,6 @@ class FootContacts:
                 "ground": [float(g) for g in self.ground[s]],
             }
         return out
-
-
-def horizontal_axes(up_axis: str) -> list[int]:
-    u = _AXIS[up_axis.upper()]
-    return [c for c in range(3) if c != u]
 
 
 def mask_intervals(mask: np.ndarray) -> list[list[int]]:

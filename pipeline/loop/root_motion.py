@@ -22,18 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.body import heading_plane_axes
 from pipeline.loop.closing import close_span
 
-__all__ = ["ROOT_MODES", "CycleRoot", "cycle_root", "horizontal_axes", "repeat_transform"]
+__all__ = ["ROOT_MODES", "CycleRoot", "cycle_root", "repeat_transform"]
 
 ROOT_MODES = ("travel", "in-place")
-
-
-def horizontal_axes(up_axis: str) -> list[int]:
-    """The two horizontal axes in the cyclic order after the up axis (a positive heading turns the first to the
-    second, as in :mod:`pipeline.blend`)."""
-    u = "XYZ".index(up_axis)
-    return [(u + 1) % 3, (u + 2) % 3]
 
 
 def _rotate(xy: np.ndarray, angle: np.ndarray | float) -> np.ndarray:
@@ -67,7 +61,7 @@ def cycle_root(heading: np.ndarray, positions: np.ndarray, up_axis: str, mode: s
     p = np.asarray(positions, dtype=np.float64)
     L = p.shape[0] - 1
     up = "XYZ".index(up_axis)
-    hz = horizontal_axes(up_axis)
+    hz = heading_plane_axes(up_axis)
     xy = p[:, hz]
     out = np.empty((L, 3))
     height = close_span(p[:, up:up + 1])
@@ -97,7 +91,7 @@ def repeat_transform(root: CycleRoot, up_axis: str, k: int) -> tuple[float, np.n
     """The turn (radians) and the map of world positions (a function) that place cycle ``k`` (0 = the cycle
     itself): the rigid ground-plane motion of :func:`cycle_root`'s ``travel`` mode applied ``k`` times, about
     the cycle's first root position."""
-    hz = horizontal_axes(up_axis)
+    hz = heading_plane_axes(up_axis)
     origin = root.positions[0, hz]
     step = root.travel[hz]
     # The start of cycle k: p0 + sum_{i<k} R(i turn) step.

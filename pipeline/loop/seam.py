@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.body import SIDES
-from pipeline.contacts.detect import detect_contacts, horizontal_axes
+from pipeline.body import SIDES, horizontal_axes
+from pipeline.contacts.detect import detect_contacts
 from pipeline.kinematics import forward_kinematics
 from pipeline.motion import Motion
 

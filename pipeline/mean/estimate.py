@@ -20,16 +20,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pipeline.body import heading_plane_axes
 from pipeline.kinematics import place_joint
 from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve, roll, smooth_matching
-
-
-def horizontal_axes(up_axis: str) -> list[int]:
-    """The two horizontal axes in the order in which a positive heading turns the first towards the second
-    (Y up: Z then X), as the blend's root motion uses them."""
-    u = "XYZ".index(up_axis)
-    return [(u + 1) % 3, (u + 2) % 3]
 
 
 def averaging_weights(curve: JointCurve) -> np.ndarray:
@@ -59,7 +53,7 @@ class Estimate:
 
 def clip_tracks(curve: JointCurve) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """A clip's curve as the estimate's arrays: weighted values, heading, horizontal path, height, translations."""
-    h = horizontal_axes(curve.up_axis)
+    h = heading_plane_axes(curve.up_axis)
     up = "XYZ".index(curve.up_axis)
     heading = curve.heading_rad if curve.heading_joint >= 0 else np.zeros(curve.n_frames)
     return (curve.values * averaging_weights(curve)[None, :], np.asarray(heading, dtype=np.float64),
@@ -73,7 +67,7 @@ def build_estimate(template: Motion, ref_curve: JointCurve, weighted: np.ndarray
     n = weighted.shape[0]
     values = weighted / averaging_weights(ref_curve)[None, :]
     world = np.zeros((n, 3))
-    world[:, horizontal_axes(ref_curve.up_axis)] = horiz
+    world[:, heading_plane_axes(ref_curve.up_axis)] = horiz
     world[:, "XYZ".index(ref_curve.up_axis)] = height
     matching = smooth_matching(values, ref_curve.frame_time_s, ref_curve.smooth_hz, "the mean") * ref_curve.weights
     curve = replace(

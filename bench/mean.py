@@ -5,15 +5,17 @@ around 110 steps/min, 130 cm, 20 degrees, seeded; standing frames pad each to ex
 a temporary folder;
 then :func:`pipeline.mean.mean_clips` runs on a process pool of 1 and of 2 workers (the pool's start-up and
 warm-up included, as a user meets it), ``--max-iter`` steps at most. Prints both times, the speed-up, the
-iterations and why the iteration stopped, and whether both pools gave the same mean (to 1e-12).
+iterations and why the iteration stopped, a digest of the mean's values, and whether both pools gave the same
+mean (to 1e-12).
 
-Usage: ``python bench/mean.py [--quick] [--clips N] [--frames F] [--max-iter K]`` (``--quick``: 6 clips of 300
-frames).
+Usage: ``python bench/mean.py [--quick] [--clips N] [--frames F] [--max-iter K] [--workers W ...]``
+(``--quick``: 6 clips of 300 frames; ``--workers 1``: only the one-worker pool, no speed-up or comparison).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import sys
 import tempfile
 import time
@@ -51,6 +53,7 @@ def main() -> None:
     ap.add_argument("--clips", type=int, default=None)
     ap.add_argument("--frames", type=int, default=None)
     ap.add_argument("--max-iter", type=int, default=4)
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="pool sizes to time (default 1 2)")
     args = ap.parse_args()
     n = args.clips or (6 if args.quick else 20)
     frames = args.frames or (300 if args.quick else 1000)
@@ -58,16 +61,18 @@ def main() -> None:
         folder = Path(tmp)
         make_clips(folder, n, frames)
         times, results = {}, {}
-        for workers in (1, 2):
+        for workers in args.workers:
             t0 = time.perf_counter()
             results[workers] = mean_clips(folder, executor="pool", workers=workers, max_iter=args.max_iter)
             times[workers] = time.perf_counter() - t0
             k = results[workers].karcher
             print(f"mean of {n} clips x {frames} frames, {workers} worker(s): {times[workers]:.1f} s "
                   f"({k.iterations} iterations, {len(k.rejected)} rejected steps, stopped on {k.stop}; "
-                  f"energy {k.energies[0]:.4g} -> {k.energies[-1]:.4g})")
-    same = np.max(np.abs(results[1].motion.values - results[2].motion.values)) <= 1e-12
-    print(f"speed-up with 2 workers: {times[1] / times[2]:.2f}x; same mean with 1 and 2 workers: {same}")
+                  f"energy {k.energies[0]:.4g} -> {k.energies[-1]:.4g}; mean values sha256 "
+                  f"{hashlib.sha256(results[workers].motion.values.tobytes()).hexdigest()[:12]})")
+    if 1 in results and 2 in results:
+        same = np.max(np.abs(results[1].motion.values - results[2].motion.values)) <= 1e-12
+        print(f"speed-up with 2 workers: {times[1] / times[2]:.2f}x; same mean with 1 and 2 workers: {same}")
 
 
 if __name__ == "__main__":

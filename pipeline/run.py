@@ -214,21 +214,25 @@ def with_knee_signal(
 
 def landmark_stage(
     a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, cfg: Config,
-    kinematics: tuple[ClipKinematics, ClipKinematics] | None = None,
+    kinematics: tuple[ClipKinematics | None, ClipKinematics | None] | None = None,
+    events: tuple[ClipEvents | None, ClipEvents | None] | None = None,
 ) -> tuple[JointCurve, JointCurve, np.ndarray, np.ndarray, dict]:
     """Stage 3 for a pair: one detection (:func:`detect_pair`, or every event with ``select: matched``; with the
     clips' ``kinematics`` if given) for the knee-signal and turn channels (:func:`with_knee_signal`,
     :func:`with_turn_rate`) and the matched landmarks (:func:`pair_landmarks`); returns
-    ``(ca, cb, la, lb, record)``."""
+    ``(ca, cb, la, lb, record)``. ``kinematics`` and ``events`` (:func:`detect_events`, used with ``select:
+    matched``) may each hold either clip's, precomputed (a caller that aligns one clip many times: the mean);
+    a None is computed here."""
     lm = cfg.landmarks
-    events = None
     if lm.select == "matched" and lm.source == "knees":
         options = LandmarkOptions.from_config(lm, cfg.unroll)
         kin_a, kin_b = kinematics if kinematics is not None else (None, None)
-        events = detect_events(a, options, kinematics=kin_a), detect_events(b, options, kinematics=kin_b)
+        ev_a, ev_b = events if events is not None else (None, None)
+        events = (ev_a if ev_a is not None else detect_events(a, options, kinematics=kin_a),
+                  ev_b if ev_b is not None else detect_events(b, options, kinematics=kin_b))
         detected = events[0].knees, events[1].knees
     else:
-        detected = detect_pair(a, b, cfg, kinematics)
+        events, detected = None, detect_pair(a, b, cfg, kinematics)
     ca, cb = with_position_space(a, b, ca, cb, cfg.match.space, kinematics, lm.left_knee, lm.right_knee)
     ca, cb = with_knee_signal(a, b, ca, cb, cfg, detected)
     ca, cb = with_turn_rate(ca, cb, cfg, events)

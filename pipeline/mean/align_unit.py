@@ -14,26 +14,73 @@ estimate's frames, the clip sampled through the warp: :mod:`pipeline.mean.averag
 ``total`` their sum. The match's own energy on its working grid (cubic resampling, piecewise-constant SRVs of
 both clips, so it includes the mismatch of the two samplings) is kept as ``match_energy``; for fixed warps the
 SRV average minimises ``data`` exactly, so that is the energy the iteration follows.
+
+What stage 3 needs of each clip besides its motion and curve (:class:`LandmarkData`, :func:`landmark_data`: its
+events and, where a setting needs them, its kinematics) is computed once per clip by the caller, a clip when the
+set is loaded and the estimate once per round, and passed in: a clip never changes between rounds, and the round's
+estimate is the same for every clip.
 """
 
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from pipeline.config import Config
 from pipeline.elastic.srv import srv
+from pipeline.kinematics import ClipKinematics, clip_kinematics
+from pipeline.landmarks.events import ClipEvents, detect_events
+from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.mean.average import clip_frames, warped_rows
 from pipeline.mean.estimate import averaging_weights
 from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve
 
 
-def align_to_estimate(estimate: Motion, estimate_curve: JointCurve, clip: Motion, clip_curve: JointCurve,
-                      config: dict[str, Any]) -> dict[str, Any]:
-    """Align ``clip`` to the estimate (module docstring); ``config`` is the job's config as JSON data.
+@dataclass
+class LandmarkData:
+    """One clip's precomputed stage-3 inputs (:func:`landmark_data`): its events (``select: matched`` with knee
+    landmarks), its kinematics (only where a setting needs them: ``match.space: positions``, or knee crossings
+    detected per pair), or the one-line ``error`` their detection raised."""
+
+    events: ClipEvents | None = None
+    kinematics: ClipKinematics | None = None
+    error: str | None = None
+
+
+def _message(exc: Exception) -> str:
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+
+def landmark_data(motion: Motion, cfg: Config, kinematics: ClipKinematics | None = None) -> LandmarkData:
+    """What :func:`align_to_estimate` needs of ``motion`` for stage 3 (:class:`LandmarkData`), computed as
+    :func:`pipeline.run.landmark_stage` would compute it; ``kinematics``: the motion's
+    :func:`~pipeline.kinematics.clip_kinematics` if the caller has them. A detection that fails is the
+    result's ``error`` (the clip's alignments report it), not an exception."""
+    lm = cfg.landmarks
+    matched = lm.select == "matched" and lm.source == "knees"
+    keep_kinematics = cfg.match.space == "positions" or (not matched and lm.source == "knees")
+    if not matched and not keep_kinematics:
+        return LandmarkData()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # as in the work unit: the client reports per clip
+            kin = kinematics if kinematics is not None else clip_kinematics(motion)
+            events = None
+            if matched:
+                events = detect_events(motion, LandmarkOptions.from_config(lm, cfg.unroll), kinematics=kin)
+    except (ValueError, ArithmeticError) as exc:
+        return LandmarkData(error=_message(exc))
+    return LandmarkData(events, kin if keep_kinematics else None)
+
+
+def align_to_estimate(estimate: Motion, estimate_curve: JointCurve, estimate_data: LandmarkData, clip: Motion,
+                      clip_curve: JointCurve, clip_data: LandmarkData, config: dict[str, Any]) -> dict[str, Any]:
+    """Align ``clip`` to the estimate (module docstring); ``estimate_data`` and ``clip_data`` are their
+    :func:`landmark_data`, ``config`` is the job's config as JSON data.
 
     Returns
     -------
@@ -46,17 +93,22 @@ def align_to_estimate(estimate: Motion, estimate_curve: JointCurve, clip: Motion
     from pipeline.run import landmark_stage
     from pipeline.unroll.diagnostics import joint_energy_shares
 
+    for data in (estimate_data, clip_data):
+        if data.error is not None:
+            return {"error": data.error}
     cfg = Config.model_validate(config)
     cfg.match.ends = "fixed"
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the client reports per clip; workers' warnings would be lost
-            ca, cb, la, lb, _record = landmark_stage(estimate, clip, estimate_curve, clip_curve, cfg)
+            ca, cb, la, lb, _record = landmark_stage(estimate, clip, estimate_curve, clip_curve, cfg,
+                                                     (estimate_data.kinematics, clip_data.kinematics),
+                                                     (estimate_data.events, clip_data.events))
             m = match_curves(ca.matching_values, cb.matching_values, la, lb, cfg.match,
                              frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s,
                              joint_shares=joint_energy_shares(ca), use_landmarks=cfg.landmarks.source != "none")
     except (ValueError, ArithmeticError) as exc:
-        return {"error": str(exc).splitlines()[0] if str(exc) else type(exc).__name__}
+        return {"error": _message(exc)}
     grid, phi = np.asarray(m.grid, dtype=np.float64), np.asarray(m.phi, dtype=np.float64)
     w = averaging_weights(estimate_curve)[None, :]
     n = estimate_curve.n_frames

@@ -37,6 +37,7 @@ import numpy as np
 from pipeline.body import LandmarkError
 from pipeline.config import Config
 from pipeline.job_inputs import load_clip, unroll_options
+from pipeline.kinematics import ClipKinematics
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve, assemble_curve, moving_joints, prepare_clip, preset_joints
@@ -210,17 +211,20 @@ def _layout_key(m: Motion) -> tuple:
     return tuple((j.name, j.parent, tuple(j.channels)) for j in m.skeleton.joints)
 
 
-def family_curves(clip_set: ClipSet, cfg: Config) -> list[JointCurve]:
+def family_curves(clip_set: ClipSet, cfg: Config, kinematics: list[ClipKinematics] | None = None
+                  ) -> list[JointCurve]:
     """One curve per clip of the set, on one channel set, lifted onto the starting clip's branches (module
-    docstring); in the set's order."""
+    docstring); in the set's order. ``kinematics``: the clips' :func:`~pipeline.kinematics.clip_kinematics`
+    (set order) if the caller has them, else computed here."""
     options = unroll_options(cfg)
     motions = clip_set.motions
     k = clip_set.reference
+    kin = kinematics if kinematics is not None else [None] * len(motions)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a dropped T-pose frame is recorded by the curve's first_frame
-        ref = prepare_clip(motions[k], options)
+        ref = prepare_clip(motions[k], options, kinematics=kin[k])
         means = ref.means if options.rotation == "expmap" else None
-        prepared = [ref if i == k else prepare_clip(m, options, means) for i, m in enumerate(motions)]
+        prepared = [ref if i == k else prepare_clip(m, options, means, kin[i]) for i, m in enumerate(motions)]
     preset = preset_joints(ref.motion, options)
     joints = sorted(set().union(*(moving_joints(p, preset) for p in prepared)))
     tcols = sorted(set().union(*(p.trans_cols for p in prepared)))

@@ -23,7 +23,8 @@ import numpy as np
 
 from pipeline.body import LandmarkError, leg_length
 from pipeline.config import Config
-from pipeline.mean.align_unit import align_to_estimate
+from pipeline.kinematics import clip_kinematics
+from pipeline.mean.align_unit import LandmarkData, align_to_estimate, landmark_data
 from pipeline.mean.average import clip_frames
 from pipeline.mean.clipset import ClipEntry, ClipSet, MeanError, family_curves, load_clip_set
 from pipeline.mean.contacts import preserve_mean
@@ -132,13 +133,18 @@ def mean_clips(
     contacts = mc.contacts if contacts is None else contacts
     report = progress or (lambda _i, _n, _row: None)
     clip_set = load_clip_set(folder, cfg, reference, exclude, common_steps)
-    curves = family_curves(clip_set, cfg)
+    # Each clip's kinematics and events once (the unroll and every round's alignments use them), not per round.
+    kinematics = [clip_kinematics(m) for m in clip_set.motions]
+    curves = family_curves(clip_set, cfg, kinematics)
+    clip_data = [landmark_data(m, cfg, k) for m, k in zip(clip_set.motions, kinematics, strict=True)]
+    del kinematics
     config_json = cfg.model_dump(mode="json")
     with open_executor(executor, workers=workers, scheduler=scheduler, dask_local=dask_local) as (pool, _n):
-        def run_round(family: Family, est: Estimate, label: str) -> list[dict]:
+        def run_round(family: Family, data: list[LandmarkData], est: Estimate, label: str) -> list[dict]:
             n = len(family.names)
-            results = pool.map(align_to_estimate, [est.motion] * n, [est.curve] * n, family.motions,
-                               family.curves, [config_json] * n)
+            est_data = landmark_data(est.motion, cfg)  # the round's estimate: once, not once per clip
+            results = pool.map(align_to_estimate, [est.motion] * n, [est.curve] * n, [est_data] * n,
+                               family.motions, family.curves, data, [config_json] * n)
             out = []
             for i, (name, res) in enumerate(zip(family.names, results, strict=True), start=1):
                 report(i, n, {"stage": "align", "round": label, "clip": name, "energy": res.get("energy", {}).get(
@@ -148,7 +154,7 @@ def mean_clips(
 
         family = _family(clip_set, curves)
         est = initial_estimate(family)
-        first = run_round(family, est, "start")
+        first = run_round(family, clip_data, est, "start")
         failed = [i for i, r in enumerate(first) if "error" in r]
         if failed:
             if family.reference in failed:
@@ -159,12 +165,13 @@ def mean_clips(
             clip_set = _without(clip_set, failed)
             keep = [i for i in range(len(first)) if i not in failed]
             curves = [curves[i] for i in keep]
+            clip_data = [clip_data[i] for i in keep]
             first = [first[i] for i in keep]
             family = _family(clip_set, curves)
             est = initial_estimate(family)
 
         def align_all(e: Estimate, label: str) -> list[dict]:
-            res = run_round(family, e, label)
+            res = run_round(family, clip_data, e, label)
             bad = next((i for i, r in enumerate(res) if "error" in r), None)
             if bad is not None:
                 raise MeanError(f"{family.names[bad]} cannot be aligned to the mean ({label}): {res[bad]['error']}")

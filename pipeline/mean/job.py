@@ -7,6 +7,11 @@ mapped over it in clip order, and returns a :class:`MeanResult` whose files (:mo
 caller writes. A clip that cannot be aligned to the starting clip is left out with the reason; one that fails
 later stops the job with its name.
 
+Work done once: each clip's kinematics (for its curve and its events) and events
+(:func:`pipeline.mean.align_unit.landmark_data`) when the set is loaded, the estimate's once per round on the
+client; every work unit gets them with its clip's motion and curve (the executors have no broadcast common to a
+process pool and Dask, so each round ships every unit its own clip's data, but nothing is recomputed).
+
 Progress goes to ``progress(i, n, row)`` (as :func:`pipeline.batch.run_batch` reports clips): one call per aligned
 clip (``row["stage"] == "align"``: the round, the clip, its energy or its error) and one per accepted or rejected
 step (``"step"``: the iteration, the energy, the change).

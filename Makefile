@@ -44,11 +44,14 @@ bench: install
 demo: install
 	$(BIN)/elastic-mocap inspect sample_bvh/walk_6steps.bvh sample_bvh/walk_limp_late.bvh
 	$(BIN)/elastic-mocap retime --reference sample_bvh/walk_6steps.bvh sample_bvh/walk_limp_late.bvh \
-		-o out/retime/limp_on_6steps.bvh --usd out/retime/limp_on_6steps.usda --warp-out out/retime/warp.csv
+		-o out/retime/limp_on_6steps.bvh --usd out/retime/limp_on_6steps.usda --warp-out out/retime/warp.csv \
+		--view out/retime/limp_on_6steps.html --plot out/retime/warp.png
 	$(BIN)/elastic-mocap blend sample_bvh/walk_6steps.bvh sample_bvh/walk_obstacle.bvh --tau 0.5 \
-		-o out/blend/obstacle_half.bvh --usd out/blend/obstacle_half.usda
+		-o out/blend/obstacle_half.bvh --usd out/blend/obstacle_half.usda --view out/blend/obstacle_half.html
 	$(BIN)/elastic-mocap compare sample_bvh/walk_6steps.bvh sample_bvh/walk_limp_late.bvh -o out/compare
-	@echo "demo outputs are in out/ (open the .bvh in Blender, the .usda in usdview, the .png figures in out/compare)"
+	$(BIN)/elastic-mocap loop sample_bvh/walk_6steps.bvh -o out/loop/cycle.bvh --usd out/loop/cycle.usda
+	@echo "demo outputs are in out/: open out/compare/index.html (or any .html) in a browser to watch them, the"
+	@echo ".bvh in Blender, the .usda in usdview, the .png figures in out/compare"
 
 samples: install
 	$(BIN)/python -m pipeline.synth_samples sample_bvh

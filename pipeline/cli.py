@@ -224,16 +224,17 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
     check_outputs(outs, inputs)
     res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
                      progress=progress_printer(quiet), usd_format=usd_format_of(usd_out), contacts=contacts_mode)
-    for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs):
-        click.echo(str(p))
+    extra = []  # written with the job's files, all or nothing
     if plot is not None:
-        from pipeline.viz.retime_warp import plot_retime_result
+        from pipeline.viz.retime_warp import retime_result_png
 
-        click.echo(str(plot_retime_result(res, plot, uses_landmarks=cfg.landmarks.source != "none")))
+        extra.append((plot, retime_result_png(res, uses_landmarks=cfg.landmarks.source != "none")))
     if view_page is not None:
-        from pipeline.viz.player.scenes import write_pair_page
+        from pipeline.viz.player.scenes import pair_page_bytes
 
-        click.echo(str(write_pair_page(view_page, "retime", reference, clip, res, cfg, inputs)))
+        extra.append((view_page, pair_page_bytes("retime", reference, clip, res, cfg)))
+    for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs, extra=extra):
+        click.echo(str(p))
     m = res.record["match"]
     if m["residual_frames"]:
         worst = max(abs(x) for x in m["residual_ms"])
@@ -291,12 +292,13 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
     check_outputs(outs, inputs)
     res = blend_job(clip_a, clip_b, cfg, tau=tau, method=method, usd=usd_out is not None or None,
                     progress=progress_printer(quiet), usd_format=usd_format_of(usd_out))
-    for p in write_outputs(res, output, usd_path=usd_path, inputs=inputs):
-        click.echo(str(p))
+    extra = []  # written with the job's files, all or nothing
     if view_page is not None:
-        from pipeline.viz.player.scenes import write_pair_page
+        from pipeline.viz.player.scenes import pair_page_bytes
 
-        click.echo(str(write_pair_page(view_page, "blend", clip_a, clip_b, res, cfg, inputs)))
+        extra.append((view_page, pair_page_bytes("blend", clip_a, clip_b, res, cfg)))
+    for p in write_outputs(res, output, usd_path=usd_path, inputs=inputs, extra=extra):
+        click.echo(str(p))
 
 
 def _tau_list(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[float, ...] | None:

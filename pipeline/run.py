@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -25,7 +25,7 @@ from pipeline.bvh import format_bvh
 from pipeline.config import Config
 from pipeline.contacts.apply import preserve_retime
 from pipeline.job_inputs import load_clip, unroll_options
-from pipeline.job_outputs import check_job_outputs, sidecar_bytes, sidecar_meta, sidecar_path, usd_entry
+from pipeline.job_outputs import check_job_outputs, output_checks, sidecar_bytes, sidecar_meta, sidecar_path, usd_entry
 from pipeline.kinematics import ClipKinematics, clip_kinematics
 from pipeline.landmarks import LandmarkResult, LandmarkWarning
 from pipeline.landmarks.correspondence import CorrespondenceOptions, match_events
@@ -38,6 +38,7 @@ from pipeline.metrics import contact_qualities, guess_unit
 from pipeline.motion import Motion
 from pipeline.position_curves import with_position_space
 from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
+from pipeline.safe_paths import check_outputs
 from pipeline.unroll.curve import JointCurve
 from pipeline.unroll.diagnostics import joint_energy_shares
 from pipeline.unroll.pair_lift import unroll_pair
@@ -478,8 +479,10 @@ def output_plan(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Path
 
 
 def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Path | None = None,
-                  warp_path: str | Path | None = None, inputs=()) -> list[Path]:
-    """Write a job's files: the BVH, its ``.json`` sidecar, and the USD / warp table if asked for.
+                  warp_path: str | Path | None = None, inputs=(),
+                  extra: Sequence[tuple[Path, bytes]] = ()) -> list[Path]:
+    """Write a job's files: the BVH, its ``.json`` sidecar, the USD / warp table if asked for, and ``extra``
+    ``(path, bytes)`` files made from the result (``retime --plot``'s PNG, a ``--view`` page).
 
     A USD path whose format (``.usda`` text; ``.usdc``, ``.usd`` binary) differs from the job's has the stage
     rebuilt in that format.
@@ -488,9 +491,10 @@ def write_outputs(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Pa
     every one can be written and has its format's extension). Then the files are written all-or-nothing
     (:func:`pipeline.atomic.write_files_atomic`): if one write fails, every target keeps its earlier content.
     """
-    check_job_outputs(bvh_path, [*output.inputs, *inputs], usd_path=usd_path,
-                      warp_path=warp_path if output.warp_table is not None else None)
-    return write_files_atomic(output_plan(output, bvh_path, usd_path=usd_path, warp_path=warp_path))
+    outs = output_checks(bvh_path, usd_path=usd_path, warp_path=warp_path if output.warp_table is not None else None)
+    check_outputs(outs + [(Path(p), None, "an output") for p, _ in extra], [*output.inputs, *inputs])
+    plan = output_plan(output, bvh_path, usd_path=usd_path, warp_path=warp_path)
+    return write_files_atomic(plan + [(Path(p), data) for p, data in extra])
 
 
 __all__ = [

@@ -164,3 +164,35 @@ def test_knee_signal_from_the_pair_detection_equals_a_fresh_one(pair):
     fresh = with_knee_signal(a, b, ca, cb, cfg)
     for r, f in zip(reused, fresh, strict=True):
         np.testing.assert_array_equal(r.matching_values, f.matching_values)
+
+
+def test_extra_files_are_checked_and_written_with_the_job(tmp_path):
+    """``retime --plot/--view`` and ``blend --view`` hand their PNG and page to write_outputs, so that they are
+    checked with the job's files before any write and written in the same all-or-nothing set."""
+    from shared_data import SAMPLES
+
+    from pipeline.safe_paths import OverwriteError
+
+    a, b = SAMPLES / "walk_4steps.bvh", SAMPLES / "walk_fast.bvh"
+    res = retime_job(a, b, load_config(None))
+    out = tmp_path / "out.bvh"
+    with pytest.raises(OverwriteError, match="refusing to write"):
+        write_outputs(res, out, extra=[(tmp_path / "page.html", b"<html>"), (b, b"not a clip")])
+    with pytest.raises(OverwriteError, match="twice"):
+        write_outputs(res, out, extra=[(tmp_path / "out.bvh.json", b"{}")])
+    assert sorted(tmp_path.iterdir()) == []  # refused before any write
+    written = write_outputs(res, out, extra=[(tmp_path / "warp.png", b"\x89PNG"), (tmp_path / "p.html", b"<p>")])
+    assert [p.name for p in written] == ["out.bvh", "out.bvh.json", "warp.png", "p.html"]
+    assert (tmp_path / "warp.png").read_bytes() == b"\x89PNG" and (tmp_path / "p.html").read_bytes() == b"<p>"
+
+
+def test_retime_cli_writes_its_plot_and_page_with_the_job(tmp_path):
+    from shared_data import SAMPLES
+    from test_cli import cli
+
+    a, b = SAMPLES / "walk_4steps.bvh", SAMPLES / "walk_fast.bvh"
+    res = cli("retime", "-r", a, b, "-o", tmp_path / "o.bvh", "--plot", tmp_path / "w.png", "--view",
+              tmp_path / "o.html", "-q")
+    assert res.stdout.split() == [str(tmp_path / n) for n in ("o.bvh", "o.bvh.json", "w.png", "o.html")]
+    assert (tmp_path / "w.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "o.html").read_text().startswith("<!DOCTYPE html>")

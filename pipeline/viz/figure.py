@@ -60,12 +60,17 @@ def fit_text(text: str, width_in: float, fontsize_pt: float, margin_in: float = 
     return "\n".join(textwrap.fill(line, chars) if len(line) > chars else line for line in text.split("\n"))
 
 
-def save_png(fig: Figure, path: str | Path, dpi: float) -> Path:
-    """Render ``fig`` to PNG bytes in memory and write them atomically."""
+def png_bytes(fig: Figure, dpi: float) -> bytes:
+    """``fig`` rendered to PNG bytes in memory."""
     buf = io.BytesIO()
     # No Software tag (it carries the matplotlib version) and no other metadata: identical data, identical bytes.
     fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
-    return write_bytes_atomic(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def save_png(fig: Figure, path: str | Path, dpi: float) -> Path:
+    """Render ``fig`` to PNG bytes in memory and write them atomically."""
+    return write_bytes_atomic(path, png_bytes(fig, dpi))
 
 
 def display_scales(motions: Mapping[str, Motion]) -> tuple[str, dict[str, float]]:

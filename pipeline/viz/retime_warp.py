@@ -16,13 +16,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline.viz.figure import CYCLE, fit_text, new_figure, save_png
+from pipeline.viz.figure import CYCLE, fit_text, new_figure, png_bytes, save_png
 from pipeline.viz.warp import _warp_arrays
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["plot_retime_result", "plot_retime_warp", "retime_method", "retime_warp_figure", "speed_ratio"]
+__all__ = ["plot_retime_warp", "retime_method", "retime_result_png", "retime_warp_figure", "speed_ratio"]
 
 
 def speed_ratio(grid: np.ndarray, phi: np.ndarray, n_frames_a: int, n_frames_b: int, frame_time_a_s: float,
@@ -156,18 +156,20 @@ def retime_method(match, uses_landmarks: bool = True) -> str:
     return "elastic-landmarks" if uses_landmarks and np.size(match.theta_a) else "elastic-reparam"
 
 
-def plot_retime_result(result, path: str | Path, *, uses_landmarks: bool = True, dpi: float = 100) -> Path:
-    """:func:`plot_retime_warp` of a retime job's result (:func:`pipeline.run.retime_job`): its match, matched
-    span, speed limit and method (:func:`retime_method`, with the refinement's verdict in the title)."""
+def retime_result_png(result, *, uses_landmarks: bool = True, dpi: float = 100) -> bytes:
+    """The PNG bytes of :func:`plot_retime_warp` for a retime job's result (:func:`pipeline.run.retime_job`): its
+    match, matched span, speed limit and method (:func:`retime_method`, with the refinement's verdict in the
+    title), for the job's all-or-nothing writes."""
     m, rec = result.match, result.record
     method = retime_method(m, uses_landmarks)
     a_name, b_name = Path(rec["reference"]).name, Path(rec["clip"]).name
     how = "refined" if m.winner == "refined" else "dynamic programme"
     select = (rec.get("landmarks") or {}).get("select")
     lm = f", landmarks {select}" if method == "elastic-landmarks" and select else ""
-    return plot_retime_warp(
-        path, m.grid, m.phi, m.theta_a, m.theta_b, n_frames_a=m.n_frames_a, n_frames_b=m.n_frames_b,
+    fig = retime_warp_figure(
+        m.grid, m.phi, m.theta_a, m.theta_b, n_frames_a=m.n_frames_a, n_frames_b=m.n_frames_b,
         frame_time_a_s=m.frame_time_a_s, frame_time_b_s=m.frame_time_b_s, method=method,
         max_speed_ratio=rec["speed"]["max_speed_ratio"], a_start_s=rec["span"]["a_s"][0],
         b_start_s=rec["span"]["b_s"][0],
         title=f"{b_name} retimed onto {a_name}: {method} warp ({how}{lm})", dpi=dpi)
+    return png_bytes(fig, dpi)

@@ -28,7 +28,7 @@ from pipeline.viz.player.clip_data import clip_data, landmark_marks
 from pipeline.viz.retime_warp import retime_method
 
 __all__ = ["blend_scene", "compare_scene", "match_warp", "retime_scene", "view_scene", "write_compare_page",
-           "write_pair_page"]
+           "pair_page_bytes"]
 
 
 def _mode(cfg: Config) -> str | None:
@@ -205,17 +205,15 @@ def compare_scene(out_dir: str | Path, a: Motion, b: Motion, cfg: Config, *, ste
             "metrics": {"columns": list(columns), "rows": table_rows}}
 
 
-def write_pair_page(page: str | Path, kind: str, clip_a: str | Path, clip_b: str | Path, result, cfg: Config,
-                    inputs: Sequence[str | Path | None] = ()) -> Path:
-    """Write the page of a ``retime`` or ``blend`` job (``kind``) to ``page``: the two clips as the job read them
-    (parsed again) and its ``result``, checked and written atomically (:func:`~pipeline.viz.player.page.write_page`).
-    """
+def pair_page_bytes(kind: str, clip_a: str | Path, clip_b: str | Path, result, cfg: Config) -> bytes:
+    """The page of a ``retime`` or ``blend`` job (``kind``): the two clips as the job read them (parsed again) and
+    its ``result``, as HTML bytes for the job's all-or-nothing writes (:func:`pipeline.run.write_outputs`)."""
     from pipeline.job_inputs import load_clip
-    from pipeline.viz.player.page import write_page
+    from pipeline.viz.player.page import page_html
 
     scene_of = {"retime": retime_scene, "blend": blend_scene}[kind]
     a, b = load_clip(clip_a, cfg), load_clip(clip_b, cfg)
-    return write_page(page, scene_of(a, b, result, cfg), [clip_a, clip_b, *inputs])
+    return page_html(scene_of(a, b, result, cfg)).encode("utf-8")
 
 
 def write_compare_page(out_dir: str | Path, a: Motion, b: Motion, cfg: Config, *, inputs=(), **scene) -> Path:

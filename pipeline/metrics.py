@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -54,6 +54,9 @@ from pipeline.kinematics import (
     skeleton_height,
 )
 from pipeline.motion import ROTATION_CHANNELS, Motion, same_layout
+
+if TYPE_CHECKING:
+    from pipeline.contacts.detect import FootContacts
 
 __all__ = [
     "CONTACT_FRACTION",
@@ -459,7 +462,8 @@ def max_angular_speed_deg_s(motion: Motion) -> float:
     return float(np.rad2deg(rotation_angle_between(R[:-1], R[1:]).max()) / motion.frame_time_s)
 
 
-def contact_quality(motion: Motion, *, meters_per_unit: float | None = None, up_axis: str = "Y") -> dict[str, Any]:
+def contact_quality(motion: Motion, *, meters_per_unit: float | None = None, up_axis: str = "Y",
+                    contacts: FootContacts | None = None, positions: np.ndarray | None = None) -> dict[str, Any]:
     """Planted-foot sliding (m/s), height above the ground and penetration (cm), and the largest joint angular
     speed (deg/s) of one clip, on its own contacts (:func:`pipeline.contacts.detect_contacts`).
 
@@ -472,14 +476,18 @@ def contact_quality(motion: Motion, *, meters_per_unit: float | None = None, up_
     median height of that point over the planted frames. **Penetration**: the deepest a planted foot's lowest
     joint (the soft minimum over all its joints, down or not, as the IK's lift onto the ground) goes below its
     ground.
+
+    ``contacts`` (:class:`pipeline.contacts.detect.FootContacts`, ``detect_contacts(motion, up_axis)``) and
+    ``positions`` (F, J, 3; ``forward_kinematics(motion).positions``) are used as given where the caller already
+    has them for this same motion (each is computed here otherwise).
     """
     from pipeline.body import horizontal_axes
     from pipeline.contacts.detect import detect_contacts
     from pipeline.contacts.preserve import foot_weights
 
     mpu = guess_unit(motion, up_axis)[1] if meters_per_unit is None else float(meters_per_unit)
-    c = detect_contacts(motion, up_axis)
-    pos = forward_kinematics(motion).positions
+    c = detect_contacts(motion, up_axis) if contacts is None else contacts
+    pos = forward_kinematics(motion).positions if positions is None else positions
     horiz = horizontal_axes(up_axis)
     soft = 0.02 * c.leg_length
     dist, steps, depth = 0.0, 0, 0.0

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.body import SIDES, horizontal_axes
-from pipeline.contacts.detect import detect_contacts
+from pipeline.contacts.detect import FootContacts, detect_contacts
 from pipeline.kinematics import forward_kinematics
 from pipeline.motion import Motion
 
@@ -56,12 +56,17 @@ def pose_change(rel_a: np.ndarray, rel_b: np.ndarray) -> np.ndarray:
     return np.mean(np.linalg.norm(np.asarray(rel_b) - np.asarray(rel_a), axis=-1), axis=-1)
 
 
-def seam_foot_speeds(repeated: Motion, cycle_frames: int, meters_per_unit: float, up_axis: str = "Y") -> dict:
+def seam_foot_speeds(repeated: Motion, cycle_frames: int, meters_per_unit: float, up_axis: str = "Y", *,
+                     contacts: FootContacts | None = None, positions: np.ndarray | None = None) -> dict:
     """Per foot, the largest horizontal speed (m/s) of its lowest joint over the seams of ``repeated`` (the cycle
     of ``cycle_frames`` frames, repeated) where the foot is planted on both sides; None for a foot never planted
-    across a seam."""
-    c = detect_contacts(repeated, up_axis)
-    pos = forward_kinematics(repeated).positions
+    across a seam.
+
+    ``contacts`` (``detect_contacts(repeated, up_axis)``) and ``positions`` (``forward_kinematics(repeated)
+    .positions``): those of :func:`pipeline.metrics.contact_quality` on the same motion, if the caller has them.
+    """
+    c = detect_contacts(repeated, up_axis) if contacts is None else contacts
+    pos = forward_kinematics(repeated).positions if positions is None else positions
     hz = horizontal_axes(up_axis)
     dt = repeated.frame_time_s
     out: dict = {}

@@ -46,10 +46,15 @@ def pin_feet(cycles: list[Motion], travel: Motion, inp: Motion, start: int, curv
     cols = [c for j in range(len(sk.joints)) if j != curve.heading_joint for c in rotation_columns(sk, j)]
     loco = curve.locomotion_joint
     drop = None
-    if loco >= 0:
-        drop = (forward_kinematics(fixed).positions[mid, loco] - forward_kinematics(rep).positions[mid, loco])
-    out = []
-    for m in cycles:
+    if loco >= 0:  # forward kinematics works frame by frame: the middle copy's frames alone give the same numbers
+        drop = (forward_kinematics(fixed.with_values(fixed.values[mid])).positions[:, loco]
+                - forward_kinematics(rep.with_values(rep.values[mid])).positions[:, loco])
+    out: list[Motion] = []
+    for i, m in enumerate(cycles):
+        same = next((k for k in range(i) if cycles[k] is m), None)
+        if same is not None:  # the same motion twice (the travelling cycle in travel mode): pinned once
+            out.append(out[same])
+            continue
         values = m.values.copy()
         values[:, cols] = fixed.values[mid][:, cols]
         pinned = m.with_values(values)

@@ -453,17 +453,19 @@ def compare_metrics(
 # Contact quality (issue 17): measured on the contacts the clip itself shows (pipeline.contacts.detect)
 
 
-def max_angular_speed_deg_s(motion: Motion) -> float:
+def max_angular_speed_deg_s(motion: Motion, rotations: np.ndarray | None = None) -> float:
     """The largest joint angular speed (degrees per second): the geodesic angle between consecutive local
-    rotations of any joint over the frame time (a pop detector; branch-free)."""
+    rotations of any joint over the frame time (a pop detector; branch-free). ``rotations``: the motion's
+    :func:`pipeline.kinematics.local_rotations` if the caller has them."""
     if motion.n_frames < 2:
         return 0.0
-    R = local_rotations(motion)
+    R = local_rotations(motion) if rotations is None else rotations
     return float(np.rad2deg(rotation_angle_between(R[:-1], R[1:]).max()) / motion.frame_time_s)
 
 
 def contact_quality(motion: Motion, *, meters_per_unit: float | None = None, up_axis: str = "Y",
-                    contacts: FootContacts | None = None, positions: np.ndarray | None = None) -> dict[str, Any]:
+                    contacts: FootContacts | None = None, positions: np.ndarray | None = None,
+                    rotations: np.ndarray | None = None) -> dict[str, Any]:
     """Planted-foot sliding (m/s), height above the ground and penetration (cm), and the largest joint angular
     speed (deg/s) of one clip, on its own contacts (:func:`pipeline.contacts.detect_contacts`).
 
@@ -477,9 +479,10 @@ def contact_quality(motion: Motion, *, meters_per_unit: float | None = None, up_
     joint (the soft minimum over all its joints, down or not, as the IK's lift onto the ground) goes below its
     ground.
 
-    ``contacts`` (:class:`pipeline.contacts.detect.FootContacts`, ``detect_contacts(motion, up_axis)``) and
-    ``positions`` (F, J, 3; ``forward_kinematics(motion).positions``) are used as given where the caller already
-    has them for this same motion (each is computed here otherwise).
+    ``contacts`` (:class:`pipeline.contacts.detect.FootContacts`, ``detect_contacts(motion, up_axis)``),
+    ``positions`` (F, J, 3; ``forward_kinematics(motion).positions``) and ``rotations`` (F, J, 3, 3;
+    ``local_rotations(motion)``) are used as given where the caller already has them for this same motion (each
+    is computed here otherwise).
     """
     from pipeline.body import horizontal_axes
     from pipeline.contacts.detect import detect_contacts
@@ -510,7 +513,7 @@ def contact_quality(motion: Motion, *, meters_per_unit: float | None = None, up_
         "foot_sliding_m_s": _finite(dist * mpu / (steps * motion.frame_time_s)) if steps else None,
         "planted_height_cm": _finite(height * mpu * 100.0),
         "penetration_cm": depth * mpu * 100.0,
-        "max_angular_speed_deg_s": max_angular_speed_deg_s(motion),
+        "max_angular_speed_deg_s": max_angular_speed_deg_s(motion, rotations),
         "contact_intervals": {s: c.intervals(s) for s in SIDES},
     }
 

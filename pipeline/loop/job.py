@@ -22,7 +22,7 @@ from pipeline.config import Config
 from pipeline.contacts.detect import detect_contacts
 from pipeline.job_inputs import load_clip, unroll_options
 from pipeline.job_outputs import sidecar_bytes, sidecar_meta
-from pipeline.kinematics import clip_kinematics, forward_kinematics
+from pipeline.kinematics import ClipKinematics, clip_kinematics, forward_kinematics, local_rotations
 from pipeline.landmarks.events import detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.loop.assemble import cycle_curve, repeat_motion, to_motion
@@ -159,25 +159,28 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
         (out, travel), pin_record = pin_feet([out, travel], travel, inp, s, curve, travel_root)
     say("check seams and feet")
     repeated = repeat_motion(travel, curve, travel_root, CHECK_REPEATS)
-    record = _record(m, inp, kin.pose.positions[curve.first_frame:], out, repeated, curve, span, closing, r, mode,
-                     mpu, cfg)
+    record = _record(m, inp, kin, out, repeated, curve, span, closing, r, mode, mpu, cfg)
     record["contacts"] = {"mode": cfg.loop.contacts, **pin_record}
     return LoopResult(out, repeated, span, closing, r, record, curve)
 
 
-def _feet(inp: Motion, inp_positions: np.ndarray, repeated: Motion, span: CycleSpan, mpu: float, up: str) -> dict:
+def _feet(inp: Motion, kin: ClipKinematics, first: int, repeated: Motion, span: CycleSpan, mpu: float, up: str
+          ) -> dict:
     """Planted-foot sliding (m/s) of the input over the span and of the cycle repeated, and at the seams.
 
-    ``inp_positions``: ``inp``'s world joint positions (forward kinematics works frame by frame, so the span's
-    rows are those of the span cut out). The cycle repeated has its contacts and positions computed once for
-    both measures."""
+    ``kin``: the clip's rotations and forward kinematics, ``inp`` being the clip from frame ``first`` (both work
+    frame by frame, so the span's rows are those of the span cut out). The cycle repeated has its contacts and
+    kinematics computed once for both measures."""
+    a, b = span.start, span.end
+    rows = slice(first + a, first + b)
     try:
-        q_in = contact_quality(inp.with_values(inp.values[span.start:span.end]), meters_per_unit=mpu, up_axis=up,
-                               positions=inp_positions[span.start:span.end])
+        q_in = contact_quality(inp.with_values(inp.values[a:b]), meters_per_unit=mpu, up_axis=up,
+                               positions=kin.pose.positions[rows], rotations=kin.rotations[rows])
         rep_contacts = detect_contacts(repeated, up)
-        rep_positions = forward_kinematics(repeated).positions
+        rep_rotations = local_rotations(repeated)
+        rep_positions = forward_kinematics(repeated, rep_rotations).positions
         q_out = contact_quality(repeated, meters_per_unit=mpu, up_axis=up, contacts=rep_contacts,
-                                positions=rep_positions)
+                                positions=rep_positions, rotations=rep_rotations)
         seam = seam_foot_speeds(repeated, span.n_frames, mpu, up, contacts=rep_contacts, positions=rep_positions)
     except ValueError as exc:  # no legs found by name
         return {"skipped": str(exc)}
@@ -185,10 +188,10 @@ def _feet(inp: Motion, inp_positions: np.ndarray, repeated: Motion, span: CycleS
             "seam_planted_speed_m_s": seam, "measured_on": f"the cycle repeated {CHECK_REPEATS}x with its travel"}
 
 
-def _record(m: Motion, inp: Motion, inp_positions: np.ndarray, out: Motion, repeated: Motion, curve: JointCurve,
+def _record(m: Motion, inp: Motion, kin: ClipKinematics, out: Motion, repeated: Motion, curve: JointCurve,
             span: CycleSpan, closing: ClosedSpan, r: CycleRoot, mode: str, mpu: float, cfg: Config) -> dict:
     """The sidecar's record: the span, the seam, the projection's change, the root and the feet
-    (``inp_positions``: ``inp``'s world joint positions)."""
+    (``kin``: ``m``'s kinematics)."""
     f0, dt = curve.first_frame, curve.frame_time_s
     s, e = span.start + f0, span.end + f0
     unit = "deg" if curve.rotation == "euler" else "rad"
@@ -214,7 +217,7 @@ def _record(m: Motion, inp: Motion, inp_positions: np.ndarray, out: Motion, repe
                  "travel_local": [float(x) for x in r.travel_local], "height_gap": r.height_gap,
                  "locomotion_joint": curve.skeleton.joints[curve.locomotion_joint].name
                  if curve.locomotion_joint >= 0 else None},
-        "feet": _feet(inp, inp_positions, repeated, span, mpu, cfg.landmarks.up_axis),
+        "feet": _feet(inp, kin, f0, repeated, span, mpu, cfg.landmarks.up_axis),
         "meters_per_unit": mpu,
     }
 

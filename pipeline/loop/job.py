@@ -90,11 +90,14 @@ def _close_tracks(curve: JointCurve, s: int, e: int) -> np.ndarray:
     return tracks
 
 
-def _seam_record(inp: Motion, out: Motion, curve: JointCurve, span: CycleSpan, root: CycleRoot) -> dict:
-    """Pose change last -> first of the cycle and of the raw cut, against the input's median frame step."""
+def _seam_record(inp: Motion, inp_positions: np.ndarray, out: Motion, curve: JointCurve, span: CycleSpan,
+                 root: CycleRoot) -> dict:
+    """Pose change last -> first of the cycle and of the raw cut, against the input's median frame step
+    (``inp_positions``: ``inp``'s world joint positions; forward kinematics works frame by frame)."""
     s, e = span.start, span.end
     loco, up = curve.locomotion_joint, curve.up_axis
-    rel_in = relative_positions(inp.with_values(inp.values[s:e + 1]), loco, curve.heading_rad[s:e + 1], up)
+    rel_in = relative_positions(inp.with_values(inp.values[s:e + 1]), loco, curve.heading_rad[s:e + 1], up,
+                                positions=inp_positions[s:e + 1])
     rel_out = relative_positions(out, loco, root.heading, up)
     steps = pose_change(rel_in[:-1], rel_in[1:])
     median = float(np.median(steps))
@@ -205,7 +208,7 @@ def _record(m: Motion, inp: Motion, kin: ClipKinematics, out: Motion, repeated: 
                  "cycles": span.n_cycles, "side": span.side,
                  "crossings_frame": [x + f0 for x in span.crossings], "end_distance": span.distance,
                  "candidates": span.candidates},
-        "seam": _seam_record(inp, out, curve, span, r),
+        "seam": _seam_record(inp, kin.pose_from(f0).positions, out, curve, span, r),
         "projection": {"srv_change_l2": closing.srv_change, "srv_norm_l2": closing.srv_norm,
                        "relative_change": closing.srv_change / closing.srv_norm if closing.srv_norm else 0.0,
                        "curve_change_l2_rad": closing.curve_change,

@@ -37,10 +37,14 @@ def _subtree(motion: Motion, loco: int) -> list[int]:
     return keep
 
 
-def relative_positions(motion: Motion, loco: int, heading_rad: np.ndarray, up_axis: str = "Y") -> np.ndarray:
+def relative_positions(motion: Motion, loco: int, heading_rad: np.ndarray, up_axis: str = "Y",
+                       positions: np.ndarray | None = None) -> np.ndarray:
     """Positions (F, J', 3) of joint ``loco`` (the locomotion joint; -1: every joint, about the world origin) and
-    its descendants relative to it, rotated by ``-heading_rad`` (F,) about the up axis."""
-    pos = forward_kinematics(motion).positions[:, _subtree(motion, loco)]
+    its descendants relative to it, rotated by ``-heading_rad`` (F,) about the up axis. ``positions``: the
+    motion's ``forward_kinematics(motion).positions`` if the caller has them."""
+    if positions is None:
+        positions = forward_kinematics(motion).positions
+    pos = positions[:, _subtree(motion, loco)]
     rel = pos - pos[:, :1] if loco >= 0 else pos.copy()
     u = "XYZ".index(up_axis)
     a, b = (u + 1) % 3, (u + 2) % 3

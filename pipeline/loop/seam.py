@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.body import SIDES, horizontal_axes
-from pipeline.contacts.detect import detect_contacts
+from pipeline.contacts.detect import FootContacts, detect_contacts
 from pipeline.kinematics import forward_kinematics
 from pipeline.motion import Motion
 
@@ -37,10 +37,14 @@ def _subtree(motion: Motion, loco: int) -> list[int]:
     return keep
 
 
-def relative_positions(motion: Motion, loco: int, heading_rad: np.ndarray, up_axis: str = "Y") -> np.ndarray:
+def relative_positions(motion: Motion, loco: int, heading_rad: np.ndarray, up_axis: str = "Y",
+                       positions: np.ndarray | None = None) -> np.ndarray:
     """Positions (F, J', 3) of joint ``loco`` (the locomotion joint; -1: every joint, about the world origin) and
-    its descendants relative to it, rotated by ``-heading_rad`` (F,) about the up axis."""
-    pos = forward_kinematics(motion).positions[:, _subtree(motion, loco)]
+    its descendants relative to it, rotated by ``-heading_rad`` (F,) about the up axis. ``positions``: the
+    motion's ``forward_kinematics(motion).positions`` if the caller has them."""
+    if positions is None:
+        positions = forward_kinematics(motion).positions
+    pos = positions[:, _subtree(motion, loco)]
     rel = pos - pos[:, :1] if loco >= 0 else pos.copy()
     u = "XYZ".index(up_axis)
     a, b = (u + 1) % 3, (u + 2) % 3
@@ -56,12 +60,17 @@ def pose_change(rel_a: np.ndarray, rel_b: np.ndarray) -> np.ndarray:
     return np.mean(np.linalg.norm(np.asarray(rel_b) - np.asarray(rel_a), axis=-1), axis=-1)
 
 
-def seam_foot_speeds(repeated: Motion, cycle_frames: int, meters_per_unit: float, up_axis: str = "Y") -> dict:
+def seam_foot_speeds(repeated: Motion, cycle_frames: int, meters_per_unit: float, up_axis: str = "Y", *,
+                     contacts: FootContacts | None = None, positions: np.ndarray | None = None) -> dict:
     """Per foot, the largest horizontal speed (m/s) of its lowest joint over the seams of ``repeated`` (the cycle
     of ``cycle_frames`` frames, repeated) where the foot is planted on both sides; None for a foot never planted
-    across a seam."""
-    c = detect_contacts(repeated, up_axis)
-    pos = forward_kinematics(repeated).positions
+    across a seam.
+
+    ``contacts`` (``detect_contacts(repeated, up_axis)``) and ``positions`` (``forward_kinematics(repeated)
+    .positions``): those of :func:`pipeline.metrics.contact_quality` on the same motion, if the caller has them.
+    """
+    c = detect_contacts(repeated, up_axis) if contacts is None else contacts
+    pos = forward_kinematics(repeated).positions if positions is None else positions
     hz = horizontal_axes(up_axis)
     dt = repeated.frame_time_s
     out: dict = {}

@@ -253,3 +253,20 @@ def test_close_span_refuses_a_curve_that_goes_nowhere_back():
     line = np.linspace(0.0, 1.0, 30)[:, None] * np.array([1.0, 2.0])  # straight out, never back
     with pytest.raises(ValueError, match="cannot close"):
         close_span(line)
+
+
+def test_the_checks_given_precomputed_contacts_and_kinematics_equal_their_own():
+    """The loop computes the repeated cycle's contacts and FK once for both checks; given them, contact_quality
+    and seam_foot_speeds give exactly what they compute themselves."""
+    from pipeline.contacts.detect import detect_contacts
+    from pipeline.kinematics import forward_kinematics
+    from pipeline.loop.seam import seam_foot_speeds
+    from pipeline.metrics import contact_quality
+
+    m, _ = generate(GaitParams(n_steps=6, fps=60))
+    contacts = detect_contacts(m, "Y")
+    pose = forward_kinematics(m)
+    given = contact_quality(m, meters_per_unit=0.01, contacts=contacts, positions=pose.positions)
+    assert json.dumps(given, sort_keys=True) == json.dumps(contact_quality(m, meters_per_unit=0.01), sort_keys=True)
+    own = seam_foot_speeds(m, 60, 0.01)
+    assert seam_foot_speeds(m, 60, 0.01, contacts=contacts, positions=pose.positions) == own

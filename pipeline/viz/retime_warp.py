@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.viz.figure import CYCLE, fit_text, new_figure, png_bytes, save_png
-from pipeline.viz.warp import _warp_arrays
+from pipeline.viz.warp import _warp_inputs
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -53,16 +53,8 @@ def retime_warp_figure(
     dpi: float = 100,
 ) -> Figure:
     """The figure of :func:`plot_retime_warp` (see the module docstring), not yet written."""
-    g, p = _warp_arrays(grid, phi, "plot_retime_warp")
-    ta = np.asarray(theta_a, dtype=np.float64).reshape(-1)
-    tb = np.asarray(theta_b, dtype=np.float64).reshape(-1)
-    if ta.shape != tb.shape:
-        raise ValueError(f"plot_retime_warp: theta_a has {ta.size} landmarks, theta_b {tb.size}")
-    for n, ft, who in ((n_frames_a, frame_time_a_s, "a"), (n_frames_b, frame_time_b_s, "b")):
-        if int(n) != n or n < 2:
-            raise ValueError(f"plot_retime_warp: n_frames_{who} must be an integer >= 2, got {n!r}")
-        if not (ft > 0 and math.isfinite(ft)):
-            raise ValueError(f"plot_retime_warp: frame_time_{who}_s must be positive, got {ft!r}")
+    g, p, ta, tb = _warp_inputs(grid, phi, theta_a, theta_b, n_frames_a, n_frames_b, frame_time_a_s,
+                                frame_time_b_s, "plot_retime_warp")
     if not (max_speed_ratio > 1 and math.isfinite(max_speed_ratio)):
         raise ValueError(f"plot_retime_warp: max_speed_ratio must be a number > 1, got {max_speed_ratio!r}")
     if not method:

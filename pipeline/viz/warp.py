@@ -34,6 +34,25 @@ def _warp_arrays(grid, phi, what: str) -> tuple[np.ndarray, np.ndarray]:
     return g, p
 
 
+def _warp_inputs(grid, phi, theta_a, theta_b, n_frames_a, n_frames_b, frame_time_a_s, frame_time_b_s,
+                 what: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The checked warp (:func:`_warp_arrays`) and landmark pairs of a warp figure; the clips' frame counts and
+    frame times checked too."""
+    g, p = _warp_arrays(grid, phi, what)
+    ta = np.asarray(theta_a, dtype=np.float64).reshape(-1)
+    tb = np.asarray(theta_b, dtype=np.float64).reshape(-1)
+    if ta.shape != tb.shape:
+        raise ValueError(f"{what}: theta_a has {ta.size} landmarks, theta_b {tb.size}")
+    if not (np.all(np.isfinite(ta)) and np.all(np.isfinite(tb))):
+        raise ValueError(f"{what}: landmarks must be finite")
+    for n, ft, who in ((n_frames_a, frame_time_a_s, "a"), (n_frames_b, frame_time_b_s, "b")):
+        if int(n) != n or n < 2:
+            raise ValueError(f"{what}: n_frames_{who} must be an integer >= 2, got {n!r}")
+        if not (ft > 0 and math.isfinite(ft)):
+            raise ValueError(f"{what}: frame_time_{who}_s must be positive, got {ft!r}")
+    return g, p, ta, tb
+
+
 def plot_warp(path: str | Path, grid: np.ndarray, phi: np.ndarray, theta_a: Sequence[float] = (),
               theta_b: Sequence[float] = (), *, dpi: float = 100, **kw) -> Path:
     """Plot a warp ``phi`` (A's time -> B's time, docs/design.md section 4) in seconds, with its landmarks.
@@ -96,18 +115,8 @@ def warp_figure(
     dpi: float = 100,
 ) -> Figure:
     """The figure of :func:`plot_warp`, not yet written."""
-    g, p = _warp_arrays(grid, phi, "plot_warp")
-    ta = np.asarray(theta_a, dtype=np.float64).reshape(-1)
-    tb = np.asarray(theta_b, dtype=np.float64).reshape(-1)
-    if ta.shape != tb.shape:
-        raise ValueError(f"plot_warp: theta_a has {ta.size} landmarks, theta_b {tb.size}")
-    if not (np.all(np.isfinite(ta)) and np.all(np.isfinite(tb))):
-        raise ValueError("plot_warp: landmarks must be finite")
-    for n, ft, who in ((n_frames_a, frame_time_a_s, "a"), (n_frames_b, frame_time_b_s, "b")):
-        if int(n) != n or n < 2:
-            raise ValueError(f"plot_warp: n_frames_{who} must be an integer >= 2, got {n!r}")
-        if not (ft > 0 and math.isfinite(ft)):
-            raise ValueError(f"plot_warp: frame_time_{who}_s must be positive, got {ft!r}")
+    g, p, ta, tb = _warp_inputs(grid, phi, theta_a, theta_b, n_frames_a, n_frames_b, frame_time_a_s,
+                                frame_time_b_s, "plot_warp")
     others = {name: _warp_arrays(og, op, f"plot_warp: other warp {name!r}")
               for name, (og, op) in (other_warps or {}).items()}
 

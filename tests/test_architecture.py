@@ -152,3 +152,17 @@ def test_loop_and_view_do_not_import_the_matcher():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=Path(__file__).resolve().parents[1])
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_the_package_tracks_no_binary_files() -> None:
+    """Build outputs (extension modules, object files, pickles) are ignored, never committed under pipeline/."""
+    import subprocess
+
+    root = PACKAGE.parent
+    try:
+        tracked = subprocess.run(["git", "ls-files", "pipeline"], cwd=root, capture_output=True, text=True,
+                                 check=True).stdout.split()
+    except (OSError, subprocess.CalledProcessError):  # not a git checkout (an sdist): look at the files instead
+        tracked = [str(p.relative_to(root)) for p in PACKAGE.rglob("*") if p.is_file()]
+    binary = (".so", ".pyd", ".dll", ".dylib", ".o", ".a", ".bin", ".pkl", ".npy", ".npz")
+    assert [p for p in tracked if p.endswith(binary) and "__pycache__" not in p] == []

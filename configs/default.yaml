@@ -41,7 +41,12 @@ match:
   ends: free                  # free (retime: B's extra steps before the first and after the last matched event
                               # are cut, and a B shorter than A covers only its part of A) | fixed (whole clips)
   max_speed_ratio: 2.5        # the sidecar records the warp's slope range; warn when B plays faster than this
-                              # (or slower than 1 / this) for longer than 0.25 s while B moves
+                              # (or slower than 1 / this) for longer than 0.25 s while B moves; the smooth
+                              # warp keeps inside [1 / this, this] unless the landmarks force it out (a warning)
+  smoothing: rate             # rate (a warp whose speed ratio changes at most max_speed_rate per second, through
+                              # the landmarks: no stutter) | off (the exact optimum of the landmark energy, the
+                              # paper's; its speed may jump from frame to frame)
+  max_speed_rate: 3.0         # per second of A: 3 takes B from 1x to 2x in no less than a third of a second
   turn_weight: 0.0            # > 0: the heading rate (radians per second times this) joins the matched curves
   space: angles               # angles (the joint-angle curve) | positions (joint positions in the walker's own
                               # frame: root-relative, heading removed, in leg lengths; registration curves)

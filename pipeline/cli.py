@@ -249,6 +249,10 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
                f"(frames {sp['b_frames'][0]}-{sp['b_frames'][1]})", err=True)
     speed = res.record["speed"]
     click.echo(f"warp speed {speed['min']:.2f}-{speed['max']:.2f}x", err=True)
+    q = res.record["motion_quality"]
+    click.echo(f"motion: joints' jerk {q['jerk_ratio']:.2f}x the input's, acceleration {q['accel_ratio']:.2f}x "
+               f"(scaled by the mean speed ratio {q['mean_speed_ratio']:.2f}); speed ratio changes up to "
+               f"{q['speed_rate_max_per_s']:.2f}/s", err=True)
 
 
 @main.command(context_settings=CONTEXT)

@@ -89,6 +89,12 @@ class MatchConfig(_Section):
     ends: Literal["fixed", "free"] = Field(
         "free", description="free: retime cuts B's (or A's) material beyond the matched events; fixed: whole clips")
     max_speed_ratio: float = Field(2.5, gt=1, description="warn when B plays faster than this, or slower than 1/it")
+    smoothing: Literal["rate", "off"] = Field("rate", description=(
+        "rate: the warp nearest the elastic optimum whose speed ratio changes at most max_speed_rate per second, "
+        "through the landmarks (issue #23); off: the exact optimum of the landmark energy (the paper's)"))
+    max_speed_rate: float = Field(3.0, gt=0, description=(
+        "largest rate of change of the smooth warp's speed ratio, per second of A (3: 1x to 2x in a third of a "
+        "second at the quickest)"))
     turn_weight: float = Field(0.0, ge=0, description=(
         "0: off; else the heading rate joins the matched curves. Measured (bench/quality.py, data term alone, "
         "Bandai knee crossings, median/max ms): 0: 39/2366, 0.5: 38/2372, 1: 28/2234, 2: 48/3751; with matched "
@@ -99,6 +105,12 @@ class MatchConfig(_Section):
         "ms): angles 39/2366, positions 212/3795; generator turns 1.3/2.4 both; so angles"))
     dp: DPConfig = Field(default_factory=DPConfig)
     refine: RefineConfig = Field(default_factory=RefineConfig)
+
+    @field_validator("smoothing", mode="before")
+    @classmethod
+    def _smoothing_off(cls, v: object) -> object:
+        # YAML 1.1 reads a bare `off` as false (and `on` as true): take them as the words they were.
+        return {False: "off", True: "rate"}.get(v, v) if isinstance(v, bool) else v
 
 
 class BlendConfig(_Section):

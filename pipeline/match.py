@@ -38,8 +38,9 @@ from pipeline.config import MatchConfig
 from pipeline.elastic.align import Alignment, AlignOptions, align
 from pipeline.elastic.curves import resample
 from pipeline.elastic.dp_free import dp_warp_free
-from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT, landmark_lambda
+from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT, landmark_energy, landmark_lambda, symmetric_energy
 from pipeline.elastic.srv import srv
+from pipeline.elastic.warp_smooth import SmoothWarp, smooth_warp
 
 
 @dataclass
@@ -61,8 +62,10 @@ class MatchResult:
     joint_shares : dict
         Each joint's share of ||q_a||^2 (the channels that dominate the match).
     winner : str
-        ``"dp"`` or ``"refined"``.
+        ``"dp"`` or ``"refined"``: which warp won the landmark energy (before smoothing).
     timings_s : dict
+    smoothing : SmoothWarp or None
+        How the smooth warp came about (``match.smoothing: rate``); None for the exact optimum.
     """
 
     grid: np.ndarray
@@ -80,11 +83,13 @@ class MatchResult:
     frame_time_b_s: float
     timings_s: dict = field(default_factory=dict)
     alignment: Alignment | None = None
+    smoothing: SmoothWarp | None = None
 
     def warp_frames(self, frames_a: np.ndarray) -> np.ndarray:
         """B's (fractional) frame shown at each of A's (fractional) frames."""
         t = np.asarray(frames_a, dtype=np.float64) / max(self.n_frames_a - 1, 1)
-        return np.interp(t, self.grid, self.phi) * (self.n_frames_b - 1)
+        phi = self.smoothing.at(t) if self.smoothing is not None else np.interp(t, self.grid, self.phi)
+        return phi * (self.n_frames_b - 1)
 
     def summary(self) -> dict:
         """JSON-friendly record of the match (no timings, so that run metadata stays reproducible)."""
@@ -96,6 +101,7 @@ class MatchResult:
             "energy": {k: float(v) for k, v in self.energy.items()},
             "winner": self.winner,
             "grid_nodes": int(self.grid.size),
+            "smoothing": self.smoothing.record() if self.smoothing is not None else "off",
         }
 
 
@@ -124,6 +130,7 @@ def match_curves(
     frame_time_b_s: float,
     joint_shares: dict[str, float] | None = None,
     use_landmarks: bool = True,
+    time_offset_a_s: float = 0.0,
     log=None,
 ) -> MatchResult:
     """Match curve B onto curve A: the warp minimising the landmark energy (3.1) on the working grid.
@@ -137,6 +144,12 @@ def match_curves(
     cfg : MatchConfig
     use_landmarks : bool
         False matches without landmarks (``elastic-reparam``: lambda = 0), with the same settings otherwise.
+    time_offset_a_s : float
+        A's time of the curves' first frame, for the warnings (a free end's span starts later).
+
+    With ``match.smoothing: rate`` (the default) the optimum is replaced by the smooth warp through the same
+    landmarks (:func:`pipeline.elastic.warp_smooth.smooth_warp`): its speed ratio changes at most
+    ``match.max_speed_rate`` per second; ``energy`` is then the smooth warp's, ``optimum_*`` the optimum's.
     """
     a = np.asarray(values_a, dtype=np.float64)
     b = np.asarray(values_b, dtype=np.float64)
@@ -184,6 +197,19 @@ def match_curves(
 
     grid = np.linspace(0.0, 1.0, na_w)
     phi = np.asarray(al.phi, dtype=np.float64)
+    energy = _energies(al)
+    smooth = None
+    if cfg.smoothing == "rate":
+        smooth = smooth_warp(grid, phi, th_a, th_b, (n_a - 1) * frame_time_a_s, (n_b - 1) * frame_time_b_s,
+                             max_rate_per_s=cfg.max_speed_rate, max_speed_ratio=cfg.max_speed_ratio)
+        phi = smooth.phi
+        # The reported energy is the warp's own (3.1), recomputed; the optimum's stays beside it.
+        fn = symmetric_energy if options.symmetric else landmark_energy
+        e = fn(q_a, q_b, phi, th_a, th_b, al.lam)
+        energy.update({f"optimum_{k}": energy[k] for k in ("data", "landmark", "total")})
+        energy.update({k: float(getattr(e, k)) for k in ("data", "landmark", "total")})
+        _warn_forced(smooth, cfg, time_offset_a_s)
+    t3 = time.perf_counter()
     residual_norm = np.interp(theta_a, grid, phi) - theta_b
     residual_frames = residual_norm * (n_b - 1)
     if use_landmarks:  # without them (elastic-reparam) the residuals only say where the landmarks went
@@ -195,15 +221,17 @@ def match_curves(
         theta_b=theta_b,
         residual_frames=residual_frames,
         residual_ms=residual_frames * frame_time_b_s * 1000.0,
-        energy=_energies(al),
+        energy=energy,
         joint_shares=dict(joint_shares or {}),
         winner=al.winner,
         n_frames_a=n_a,
         n_frames_b=n_b,
         frame_time_a_s=frame_time_a_s,
         frame_time_b_s=frame_time_b_s,
-        timings_s={"resample_srv": t1 - t0, "align": t2 - t1, "dp": al.dp_seconds, "refine": al.refine_seconds},
+        timings_s={"resample_srv": t1 - t0, "align": t2 - t1, "dp": al.dp_seconds, "refine": al.refine_seconds,
+                   "smooth": t3 - t2},
         alignment=al,
+        smoothing=smooth,
     )
 
 
@@ -234,6 +262,20 @@ def _warn_unmatched(landmarks_a_frames: np.ndarray, residual_frames: np.ndarray,
         UserWarning,
         stacklevel=3,
     )
+
+
+def _warn_forced(smooth: SmoothWarp, cfg: MatchConfig, time_offset_a_s: float) -> None:
+    """Warn where the landmarks force the smooth warp past its rate or speed bounds (the landmarks win)."""
+    for f in smooth.forced:
+        warnings.warn(
+            f"the landmarks force the warp's speed to change by up to {f['max_rate_per_s']:.2f}/s (above "
+            f"match.max_speed_rate {cfg.max_speed_rate:g}/s) at A {f['start_s'] + time_offset_a_s:.2f}-"
+            f"{f['end_s'] + time_offset_a_s:.2f} s: check the landmarks there", UserWarning, stacklevel=4)
+    for f in smooth.speed_forced:
+        warnings.warn(
+            f"the landmarks force B to play at {f['min']:.2f}-{f['max']:.2f}x (outside 1/{cfg.max_speed_ratio:g}-"
+            f"{cfg.max_speed_ratio:g}x, match.max_speed_ratio) at A {f['start_s'] + time_offset_a_s:.2f}-"
+            f"{f['end_s'] + time_offset_a_s:.2f} s: check the landmarks there", UserWarning, stacklevel=4)
 
 
 def _energies(al: Alignment) -> dict:

@@ -1,8 +1,8 @@
 """Stage 5a: retime clip B onto clip A through a matched warp (docs/design.md section 6, "Retime B onto A").
 
-B∘phi is sampled at A's frame times: rotations by quaternion slerp between B's neighbouring frames, converted back
-to each joint's channel order and put on the Euler branch nearest the previous output frame; position channels
-(translation tracks) are warped the same way, linearly. The output keeps B's skeleton and B's world placement and
+B∘phi is sampled at A's frame times: rotations through the C^2 cubic spline of their quaternions (slerp between
+neighbouring frames on request, :func:`sample_motion`), converted back to each joint's channel order and put on the
+Euler branch nearest the previous output frame; position channels (translation tracks) through the same spline. The output keeps B's skeleton and B's world placement and
 plays at A's frame rate.
 """
 
@@ -13,6 +13,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from pipeline.kinematics import (
     EULER_ORDERS,
@@ -26,27 +27,57 @@ from pipeline.motion import Motion
 from pipeline.unroll.euler_filter import euler_filter
 
 
-def sample_motion(motion: Motion, frames: np.ndarray) -> np.ndarray:
-    """Channel values of ``motion`` at fractional ``frames`` ``(m,)``: slerp for rotations, linear otherwise.
+def _continuous_quats(quats: np.ndarray) -> np.ndarray:
+    """Quaternions (frames, ..., 4) with each frame's sign chosen nearest the previous frame's (q and -q are one
+    rotation; a spline through the components needs them on one sheet)."""
+    q = quats.copy()
+    for k in range(1, q.shape[0]):
+        flip = np.sum(q[k] * q[k - 1], axis=-1) < 0.0
+        q[k][flip] *= -1.0
+    return q
 
-    Returns ``(m, channels)``; at integer frames rotations reproduce the stored angles up to rounding, on the
-    stored branch.
+
+def sample_motion(motion: Motion, frames: np.ndarray, method: str = "cubic") -> np.ndarray:
+    """Channel values of ``motion`` at fractional ``frames`` ``(m,)``.
+
+    ``method="cubic"`` (the default): every channel through the C^2 cubic spline through B's frames (scipy's
+    not-a-knot ``CubicSpline``), rotations through the spline of their quaternions' components (on one sheet),
+    renormalised. ``"slerp"``: slerp between neighbouring frames for rotations, linear otherwise.
+
+    Why cubic: slerp is continuous but its angular velocity jumps at every source frame, so a clip played slower
+    than it was captured (B's frames farther apart than the output's) moves in straight pieces with a kink at each
+    of B's frames; its joints' jerk was 5.8x the input's (scaled) on a 1 s Bandai walk played at 0.37x. The
+    spline's acceleration is continuous. At integer frames both reproduce the stored rotations (up to rounding),
+    on the stored branch.
+
+    Returns ``(m, channels)``.
     """
+    if method not in ("cubic", "slerp"):
+        raise ValueError(f"method must be 'cubic' or 'slerp', got {method!r}")
     s = np.clip(np.asarray(frames, dtype=np.float64), 0.0, motion.n_frames - 1)
     lo = np.minimum(np.floor(s).astype(np.int64), max(motion.n_frames - 2, 0))
     hi = np.minimum(lo + 1, motion.n_frames - 1)
     w = s - lo
     vals = motion.values
-    out = vals[lo] * (1.0 - w)[:, None] + vals[hi] * w[:, None]
+    cubic = method == "cubic" and motion.n_frames >= 3
+    knots = np.arange(motion.n_frames, dtype=np.float64)
+    if cubic:
+        out = CubicSpline(knots, vals, axis=0)(s)
+    else:
+        out = vals[lo] * (1.0 - w)[:, None] + vals[hi] * w[:, None]
     nearest = np.round(s).astype(np.int64)
-    # Rotations of 3-axis joints are slerped: the linear blend of Euler angles is not the rotation in between.
-    # Columns of all such joints of one order are handled together.
+    # Rotations of 3-axis joints are interpolated as rotations: the blend of Euler angles is not the rotation in
+    # between. Columns of all such joints of one order are handled together.
     for order, (joints, cols) in rotation_groups(motion.skeleton).items():
         if order not in EULER_ORDERS:
             continue
         ang = vals[:, cols]  # (frames, joints, 3)
         quats = euler_to_quat_wxyz(ang, order)
-        q = slerp_wxyz(quats[lo], quats[hi], np.broadcast_to(w[:, None], quats[lo].shape[:-1]))
+        if cubic:
+            q = CubicSpline(knots, _continuous_quats(quats), axis=0)(s)
+            q /= np.linalg.norm(q, axis=-1, keepdims=True)
+        else:
+            q = slerp_wxyz(quats[lo], quats[hi], np.broadcast_to(w[:, None], quats[lo].shape[:-1]))
         eul = matrix_to_euler(matrix_from_quat_wxyz(q), order)
         out[:, cols], _, _ = euler_filter(eul, [order] * len(joints), reference_deg=ang[nearest[0]])
     return out

@@ -21,7 +21,7 @@ import numpy as np
 from pipeline.atomic import write_files_atomic
 from pipeline.blend import BlendResult, blend_pair
 from pipeline.body import LandmarkError
-from pipeline.bvh import format_bvh
+from pipeline.bvh import format_bvh, parse_bvh
 from pipeline.config import Config
 from pipeline.contacts.apply import preserve_retime
 from pipeline.job_inputs import load_clip, unroll_options
@@ -36,6 +36,7 @@ from pipeline.landmarks.selection import select_landmarks
 from pipeline.match import MatchResult, free_end_dp_span, match_curves, moving_frames, speed_report
 from pipeline.metrics import contact_qualities, guess_unit
 from pipeline.motion import Motion
+from pipeline.motion_quality import retime_quality
 from pipeline.position_curves import with_position_space
 from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
 from pipeline.safe_paths import check_outputs
@@ -338,7 +339,7 @@ def retime_job(
     m = match_curves(
         ca.matching_values[a0:a1 + 1], cb.matching_values[b0:b1 + 1], la - a0, lb - b0, cfg.match,
         frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s, joint_shares=joint_energy_shares(ca),
-        use_landmarks=cfg.landmarks.source != "none",
+        use_landmarks=cfg.landmarks.source != "none", time_offset_a_s=(a0 + ca.first_frame) * ca.frame_time_s,
     )
     times["match"] = time.perf_counter() - t
     say("retime")
@@ -385,9 +386,14 @@ def retime_job(
     say("export")
     t = time.perf_counter()
     b_frames = warp + cb.first_frame
-    files = {"bvh": format_bvh(out, cfg.export.precision).encode(),
-             "sidecar": sidecar_bytes(sidecar_meta("retime", cfg, record))}
+    bvh_text = format_bvh(out, cfg.export.precision)
     table = warp_table(b_frames, ca.frame_time_s, cb.frame_time_s, a_frames=a_frames)
+    # Judged on the file as written (parsed back), from its joints' positions: not from the warp (issue #23).
+    record["motion_quality"] = retime_quality(
+        parse_bvh(bvh_text, "the output"), trimmed(b, cb), (int(np.floor(warp.min())), int(np.ceil(warp.max()))),
+        meters_per_unit=mpu, a_time_s=np.asarray(table["a_time_s"]), b_time_s=np.asarray(table["b_time_s"]),
+        label=f"the retime of {b.source or 'B'}")
+    files = {"bvh": bvh_text.encode(), "sidecar": sidecar_bytes(sidecar_meta("retime", cfg, record))}
     result = JobOutput(files, record, out, m, times, mpu, cfg.landmarks.up_axis, table, _sources(a, b))
     if cfg.export.usd if usd is None else usd:
         files["usd"] = _usd(result, usd_format)

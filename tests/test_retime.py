@@ -1,10 +1,10 @@
-"""Retiming: slerp sampling, the Euler filter on output, warp tables, cropping."""
+"""Retiming: cubic and slerp sampling, the Euler filter on output, warp tables, cropping."""
 
 import json
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation, RotationSpline, Slerp
 
 from pipeline.motion import Joint, Motion, Skeleton
 from pipeline.retime import (
@@ -46,11 +46,11 @@ def test_identity_warp_gives_clip_back(order):
     assert np.max(np.abs(np.diff(out.values[:, 3:9], axis=0))) < 60
 
 
-def test_fractional_frames_are_slerped():
+def test_fractional_frames_are_slerped_on_request():
     m = _motion("ZXY")
     s = np.linspace(0, m.n_frames - 1, 57) ** 1.0
     s = (s / s[-1]) ** 1.3 * (m.n_frames - 1)
-    out = sample_motion(m, s)
+    out = sample_motion(m, s, method="slerp")
     key = Rotation.from_euler("ZXY", m.values[:, 3:6], degrees=True)
     expect = Slerp(np.arange(m.n_frames), key)(s)
     got = Rotation.from_euler("ZXY", out[:, 3:6], degrees=True)
@@ -58,6 +58,31 @@ def test_fractional_frames_are_slerped():
     np.testing.assert_allclose(out[:, 0], np.interp(s, np.arange(m.n_frames), m.values[:, 0]))
     # A single-axis joint is interpolated linearly (exact for one axis).
     np.testing.assert_allclose(out[:, 9], np.interp(s, np.arange(m.n_frames), m.values[:, 9]))
+
+
+def test_fractional_frames_follow_a_smooth_curve_through_the_frames():
+    """The default cubic sampling: the stored rotations at integer frames, between them within a small angle of
+    scipy's RotationSpline (another C^2 interpolant of the same keys), and no kink at the keys: played 4x slower,
+    the angular velocity's change from one output step to the next stays far below slerp's at the keys."""
+    m = _motion("ZXY", frames=60)
+    key = Rotation.from_euler("ZXY", m.values[:, 6:9], degrees=True)
+    at_keys = sample_motion(m, np.arange(m.n_frames, dtype=float))
+    assert np.max((key.inv() * Rotation.from_euler("ZXY", at_keys[:, 6:9], degrees=True)).magnitude()) < 1e-9
+    s = np.linspace(0, m.n_frames - 1, 4 * (m.n_frames - 1) + 1)
+    got = Rotation.from_euler("ZXY", sample_motion(m, s)[:, 6:9], degrees=True)
+    reference = RotationSpline(np.arange(m.n_frames), key)(s)
+    assert np.degrees(np.max((reference.inv() * got).magnitude())) < 0.5
+
+    def kink(values: np.ndarray) -> float:
+        r = Rotation.from_euler("ZXY", values, degrees=True)
+        omega = (r[:-1].inv() * r[1:]).as_rotvec()  # per output step, in the moving frame
+        return float(np.max(np.linalg.norm(np.diff(omega, axis=0), axis=1)))
+
+    slerped = sample_motion(m, s, method="slerp")[:, 6:9]
+    assert kink(sample_motion(m, s)[:, 6:9]) < 0.3 * kink(slerped)
+    # position channels: the spline through the samples of a smooth track stays on it between frames
+    t = s / (m.n_frames - 1)
+    np.testing.assert_allclose(sample_motion(m, s)[:, 1], 90 + 2 * np.sin(8 * t), atol=1e-3)
 
 
 def test_retime_rate_and_bad_warp():

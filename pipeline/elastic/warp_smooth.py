@@ -1,0 +1,324 @@
+"""Smooth time warps: the landmark energy's minimiser made into a tempo a person could have (issue #23).
+
+The exact minimiser phi* of the landmark energy (3.1) is piecewise linear with slopes from the DP's stencil and
+the refinement's free steps: its speed ratio may jump from one frame to the next (1.77x -> 0.59x on a Bandai
+pair), and a motion played through it stutters. A person's tempo changes gradually. This module replaces phi*
+by a warp near it whose speed changes at most ``max_rate_per_s`` per second, through the same landmarks and with
+the same (fixed) ends.
+
+The model, in seconds: A's time x in [0, T_a], B's time y(x) in [0, T_b], y(0) = 0, y(T_a) = T_b. y is a
+uniform cubic B-spline (knot spacing about :data:`KNOT_SPACING_S`), so its speed ratio s = y' is C^1 and the
+rate of change of the speed, y'', is continuous and piecewise linear: its extremes sit on the knots, where the
+bound is checked exactly. The warp minimises
+
+    J(y) = sum_k w_k (y(x_k) - y*_k)^2                       fidelity to the optimum y* = T_b phi* (grid x_k)
+         + tau^6 int (y''')^2 dx                             the jerk of time, tau = JERK_SCALE_S
+         + rho sum_j spacing dist(y''(knot_j), [-R', R'])^2  the rate bound, R' = RATE_MARGIN max_rate_per_s
+         + mu rho sum_k w_k dist(y'(x_k), [1/S, S])^2        the speed range, S = max_speed_ratio
+
+under the linear equality constraints y(0) = 0, y(T_a) = T_b and y(x_i) = y_i at the landmarks (A's landmark
+time onto B's: the landmark lands exactly, up to rounding). The two bounds are Moreau-Yosida penalties, solved by
+semismooth Newton (each step a quadratic problem on the current active set; it stops when the set stops
+changing), with continuation in rho until the bound holds. They are penalties, not hard constraints, because
+the landmarks win: where two landmarks need B to change speed faster than the bound (or to leave the speed
+range), no warp through them keeps it, and the penalty spreads the excess as little as it can; the result says
+where and by how much (``forced``, ``speed_forced``). Elsewhere the bound acts only where the optimum's tempo
+changes too fast, so the warp stays the optimum's where that is already smooth.
+
+Each step is one banded Cholesky solve (bandwidth 3) with a Schur complement for the constraint rows, so the
+cost is linear in the clip's duration.
+
+References
+----------
+Bauer, Eslitzbichler, Grasmair, Landmark-guided elastic shape analysis of human character motions (2017), eq. (3.1).
+Hintermueller, Ito, Kunisch, The primal-dual active set strategy as a semismooth Newton method (2003).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import cho_solve_banded, cholesky_banded
+
+#: Knot spacing of the smooth warp's spline (seconds of A): a tempo changes over a third of a second or more, so
+#: 20 knots per second hold every warp the rate bound allows, and keep the system small and well conditioned.
+KNOT_SPACING_S = 0.05
+#: Time scale of the jerk term (seconds): the jerk of time weighs as a shift of the warp over this long. A
+#: person's tempo drifts over steps, not frames (measured: docs/design.md section 6, "Smooth warps").
+JERK_SCALE_S = 0.1
+#: The rate (and speed range) aimed at, as a fraction of the bound promised: the penalty's small excess stays
+#: inside the bound.
+RATE_MARGIN = 0.95
+#: Weights of the rate penalty tried in turn (per (1/s)^2 of excess and second of A, against the fidelity's
+#: s^2 per second of A); the strongest keeps the system's condition number near 1e11.
+RATE_PENALTIES = (1e-1, 1e0, 1e1, 1e2, 1e3)
+#: Weight of the speed-range penalty against the rate penalty's (per unit of speed ratio squared, against per
+#: (1/s)^2): a speed 0.1 outside the range costs as much as a rate 1/s above the bound, so where the landmarks
+#: force one of them the warp changes speed fast rather than freeze or run backwards.
+SPEED_PENALTY = 1e2
+#: Semismooth Newton steps per weight (the active sets usually settle in 2-5).
+NEWTON_STEPS = 30
+
+
+@dataclass(frozen=True)
+class SmoothWarp:
+    """A smooth warp on the working grid, and how it came about.
+
+    Attributes
+    ----------
+    phi : ndarray (N,)
+        The warp at the grid's nodes, normalised (phi[0] = 0, phi[-1] = 1), strictly increasing.
+    max_rate_per_s : float
+        The largest rate of change of the speed ratio, |d^2 y / dx^2| (B seconds per A second, per A second).
+    raw_max_rate_per_s : float
+        The same of the optimum phi* on the grid (finite differences of its slopes).
+    speed_range : tuple of float
+        Smallest and largest speed ratio dy/dx on the grid.
+    max_shift_s : float
+        Largest |y - y*| on the grid (seconds of B): how far the smooth warp moved from the optimum.
+    coef : ndarray (knot intervals + 3,)
+        The spline's coefficients (B's seconds); :meth:`at` evaluates it anywhere.
+    spacing_s, duration_a_s, duration_b_s : float
+        Its knot spacing and the spans' durations.
+    forced : list of dict
+        Stretches of A (``start_s``, ``end_s``, ``max_rate_per_s``) where the landmarks force a rate above the
+        bound; empty when it holds everywhere.
+    speed_forced : list of dict
+        Stretches where the speed ratio leaves [1 / max_speed_ratio, max_speed_ratio] (``start_s``, ``end_s``,
+        ``min``, ``max``).
+    """
+
+    phi: np.ndarray
+    max_rate_per_s: float
+    raw_max_rate_per_s: float
+    speed_range: tuple[float, float]
+    max_shift_s: float
+    coef: np.ndarray
+    spacing_s: float
+    duration_a_s: float
+    duration_b_s: float
+    forced: list[dict] = field(default_factory=list)
+    speed_forced: list[dict] = field(default_factory=list)
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        """The warp at A's normalised times ``t`` (B's normalised time): the spline itself, C^2, not an
+        interpolation of the grid's nodes (whose kinks would show in the speed between nodes)."""
+        x = np.clip(np.asarray(t, dtype=np.float64), 0.0, 1.0) * self.duration_a_s
+        y = _basis(x, self.spacing_s, self.coef.size - 3) @ self.coef
+        return np.clip(y / self.duration_b_s, 0.0, 1.0)
+
+    def record(self) -> dict:
+        """JSON-friendly summary (for sidecars)."""
+        return {"max_rate_per_s": float(self.max_rate_per_s), "raw_max_rate_per_s": float(self.raw_max_rate_per_s),
+                "speed_range": [float(self.speed_range[0]), float(self.speed_range[1])],
+                "max_shift_s": float(self.max_shift_s), "forced": list(self.forced),
+                "speed_forced": list(self.speed_forced)}
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """Rows of a uniform cubic B-spline basis matrix: row r is ``vals[r]`` at columns ``start[r] .. start[r] + 3``."""
+
+    start: np.ndarray
+    vals: np.ndarray
+
+    def __matmul__(self, coef: np.ndarray) -> np.ndarray:
+        return np.einsum("rk,rk->r", self.vals, coef[self.start[:, None] + np.arange(4)])
+
+    def gram_banded(self, weights: np.ndarray, n_coef: int) -> np.ndarray:
+        """sum_r w_r v_r v_r^T in the upper band storage of :func:`scipy.linalg.cholesky_banded` (bandwidth 3)."""
+        ab = np.zeros((4, n_coef))
+        for p in range(4):
+            for q in range(p, 4):
+                np.add.at(ab[3 - (q - p)], self.start + q, weights * self.vals[:, p] * self.vals[:, q])
+        return ab
+
+    def transpose_times(self, v: np.ndarray, n_coef: int) -> np.ndarray:
+        out = np.zeros(n_coef)
+        np.add.at(out, (self.start[:, None] + np.arange(4)).reshape(-1), (self.vals * v[:, None]).reshape(-1))
+        return out
+
+    def dense(self, n_coef: int) -> np.ndarray:
+        out = np.zeros((self.start.size, n_coef))
+        np.put_along_axis(out, self.start[:, None] + np.arange(4), self.vals, axis=1)
+        return out
+
+
+def _basis(x: np.ndarray, spacing: float, n_intervals: int, deriv: int = 0) -> _Rows:
+    """The uniform cubic B-spline basis (or its ``deriv``-th derivative) at ``x``.
+
+    Knots at j * spacing, j = -3 .. n_intervals + 3; coefficient j (0 .. n_intervals + 2) belongs to the basis
+    function whose support starts at knot j - 3. On interval i (x in [i, i+1) spacing, local u in [0, 1)) the
+    four functions i .. i+3 are [(1-u)^3, 3u^3 - 6u^2 + 4, -3u^3 + 3u^2 + 3u + 1, u^3] / 6.
+    """
+    t = np.asarray(x, dtype=np.float64) / spacing
+    i = np.clip(np.floor(t).astype(np.int64), 0, n_intervals - 1)
+    u = t - i
+    one = np.ones_like(u)
+    if deriv == 0:
+        w = [(1 - u) ** 3, 3 * u**3 - 6 * u**2 + 4, -3 * u**3 + 3 * u**2 + 3 * u + 1, u**3]
+    elif deriv == 1:
+        w = [-3 * (1 - u) ** 2, 9 * u**2 - 12 * u, -9 * u**2 + 6 * u + 3, 3 * u**2]
+    elif deriv == 2:
+        w = [6 * (1 - u), 18 * u - 12, -18 * u + 6, 6 * u]
+    else:
+        w = [-6 * one, 18 * one, -18 * one, 6 * one]
+    return _Rows(start=i, vals=np.stack(w, axis=1) / 6.0 / spacing**deriv)
+
+
+def _stretches(x: np.ndarray, mask: np.ndarray, values: np.ndarray) -> list[tuple[float, float, np.ndarray]]:
+    """Runs of True in ``mask`` as (start x, end x, the values on the run)."""
+    out = []
+    idx = np.flatnonzero(mask)
+    if idx.size == 0:
+        return out
+    breaks = np.flatnonzero(np.diff(idx) > 1)
+    for run in np.split(idx, breaks + 1):
+        out.append((float(x[run[0]]), float(x[run[-1]]), values[run]))
+    return out
+
+
+def smooth_warp(
+    grid: np.ndarray,
+    phi: np.ndarray,
+    theta_a: np.ndarray,
+    theta_b: np.ndarray,
+    duration_a_s: float,
+    duration_b_s: float,
+    *,
+    max_rate_per_s: float = 3.0,
+    max_speed_ratio: float = 2.5,
+) -> SmoothWarp:
+    """A warp near ``phi`` whose speed ratio changes at most ``max_rate_per_s`` per second (module doc).
+
+    Parameters
+    ----------
+    grid : ndarray (N,)
+        A's normalised times of the working grid (uniform, 0 to 1).
+    phi : ndarray (N,)
+        The optimum warp at those nodes (B's normalised time), increasing, phi[0] = 0, phi[-1] = 1.
+    theta_a, theta_b : ndarray (K,)
+        Matched landmarks (normalised times of A and B); the smooth warp passes through them.
+    duration_a_s, duration_b_s : float
+        Durations of A's and B's matched spans, so that speed ratios are B seconds per A second.
+    max_rate_per_s : float
+        Bound on |d(speed ratio)/dt| (per second of A).
+    max_speed_ratio : float
+        The speed ratio is kept in [1 / max_speed_ratio, max_speed_ratio] unless the landmarks force it out.
+
+    Returns
+    -------
+    SmoothWarp
+
+    Raises
+    ------
+    ValueError
+        Durations that are not positive, grids of other shapes, or landmarks so close that no increasing warp
+        through them was found.
+    """
+    grid = np.asarray(grid, dtype=np.float64)
+    phi = np.asarray(phi, dtype=np.float64)
+    T_a, T_b = float(duration_a_s), float(duration_b_s)
+    if not (T_a > 0.0 and T_b > 0.0 and np.isfinite(T_a) and np.isfinite(T_b)):
+        raise ValueError(f"durations must be positive and finite, got {T_a!r} and {T_b!r}")
+    if grid.size < 2 or grid.shape != phi.shape:
+        raise ValueError(f"grid and phi must be (N,) with N >= 2, got {grid.shape} and {phi.shape}")
+    x = grid * T_a
+    y_star = phi * T_b
+    h = np.diff(x)
+    raw_slopes = np.diff(y_star) / h
+    raw_rate = float(np.max(np.abs(np.diff(raw_slopes)) / (0.5 * (h[:-1] + h[1:])))) if h.size > 1 else 0.0
+
+    n_int = max(3, int(round(T_a / KNOT_SPACING_S)))
+    spacing = T_a / n_int
+    m = n_int + 3
+    w_fid = np.concatenate([[h[0] / 2], 0.5 * (h[:-1] + h[1:]), [h[-1] / 2]])  # trapezoid weights in A seconds
+    E = _basis(x, spacing, n_int)
+    S1 = _basis(x, spacing, n_int, deriv=1)
+    knots = np.arange(n_int + 1) * spacing
+    R2 = _basis(knots, spacing, n_int, deriv=2)  # y'' is piecewise linear: its extremes sit on the knots
+    D3 = _basis(knots[:-1] + 0.5 * spacing, spacing, n_int, deriv=3)  # y''' per interval (constant)
+    xa = np.concatenate([[0.0], np.asarray(theta_a, dtype=np.float64) * T_a, [T_a]])
+    yb = np.concatenate([[0.0], np.asarray(theta_b, dtype=np.float64) * T_b, [T_b]])
+    Cd = _basis(xa, spacing, n_int).dense(m)
+
+    base = E.gram_banded(w_fid, m) + JERK_SCALE_S**6 * D3.gram_banded(np.full(n_int, spacing), m)
+    rhs_fid = E.transpose_times(w_fid * y_star, m)
+    lo_promised, hi_promised = 1.0 / max_speed_ratio, max_speed_ratio
+    lo, hi = lo_promised / RATE_MARGIN, hi_promised * RATE_MARGIN  # aimed inside, as the rate
+    bound = RATE_MARGIN * max_rate_per_s
+
+    jerk_w = np.full(n_int, spacing * JERK_SCALE_S**6)
+
+    def penalties(c: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The speeds and rates of ``c``, and their distances to the allowed ranges (0 inside)."""
+        s_now, r_now = S1 @ c, R2 @ c
+        return s_now, r_now, s_now - np.clip(s_now, lo, hi), r_now - np.clip(r_now, -bound, bound)
+
+    def objective(c: np.ndarray, rho: float) -> float:
+        """J of the module doc (every term >= 0; convex and C^1 in the coefficients)."""
+        _, _, ds, dr = penalties(c, rho)
+        return float(np.sum(w_fid * (E @ c - y_star) ** 2) + np.sum(jerk_w * (D3 @ c) ** 2)
+                     + rho * (np.sum(spacing * dr**2) + SPEED_PENALTY * np.sum(w_fid * ds**2)))
+
+    def newton_point(c: np.ndarray, rho: float) -> np.ndarray:
+        """The minimiser, under the constraints, of J's quadratic model at ``c`` (its active sets frozen): a
+        banded Cholesky solve and a Schur complement for the constraint rows."""
+        s_now, r_now, ds, dr = penalties(c, rho)
+        ws = np.where(ds != 0.0, SPEED_PENALTY * rho * w_fid, 0.0)
+        wr = np.where(dr != 0.0, rho * spacing, 0.0)
+        H = base + S1.gram_banded(ws, m) + R2.gram_banded(wr, m)
+        g = rhs_fid + S1.transpose_times(ws * (s_now - ds), m) + R2.transpose_times(wr * (r_now - dr), m)
+        factor = (cholesky_banded(H), False)
+        Hg, HC = cho_solve_banded(factor, g), cho_solve_banded(factor, Cd.T)
+        return Hg - HC @ np.linalg.solve(Cd @ HC, Cd @ Hg - yb)
+
+    def solve(rho: float, coef: np.ndarray) -> np.ndarray:
+        """Damped semismooth Newton for one rate weight ``rho``, from the feasible ``coef``. The model matches J's
+        value and gradient at ``coef``, so its minimiser is a descent direction; steps are halved until J falls
+        (a full step can overshoot where a strong penalty switches on), which makes the iteration converge."""
+        j_now = objective(coef, rho)
+        for _ in range(NEWTON_STEPS):
+            step = newton_point(coef, rho) - coef
+            alpha = 1.0
+            while alpha > 1e-6:
+                trial = coef + alpha * step
+                j_trial = objective(trial, rho)
+                if j_trial <= j_now:
+                    break
+                alpha *= 0.5
+            else:
+                break
+            done = j_now - j_trial <= 1e-12 * max(j_now, 1e-30)
+            coef, j_now = trial, j_trial
+            if done:
+                break
+        return coef
+
+    # Continuation in the rate weight: each weight starts from the last one's warp and the loop stops once the
+    # bound holds (a weak penalty leaves an excess, a strong one conditions the system badly). What is still
+    # above the bound at the strongest weight is what the landmarks force.
+    coef = newton_point(np.zeros(m), 0.0)  # the fidelity's own fit through the constraints: feasible
+    for rho in RATE_PENALTIES:
+        coef = solve(rho, coef)
+        s_now = S1 @ coef
+        if np.abs(R2 @ coef).max() <= max_rate_per_s and s_now.min() >= lo_promised and s_now.max() <= hi_promised:
+            break
+
+    y = E @ coef
+    y[0], y[-1] = 0.0, T_b
+    s = S1 @ coef
+    if np.any(np.diff(y) <= 0.0) or np.any(s <= 0.0):
+        raise ValueError("no increasing smooth warp through the landmarks was found: they leave B no time "
+                         "between them (match.smoothing: off keeps the elastic optimum)")
+    rate = np.abs(R2 @ coef)
+    forced = [{"start_s": a, "end_s": b, "max_rate_per_s": float(v.max())}
+              for a, b, v in _stretches(knots, rate > max_rate_per_s, rate)]
+    outside = (s < lo_promised * (1 - 1e-3)) | (s > hi_promised * (1 + 1e-3))
+    speed_forced = [{"start_s": a, "end_s": b, "min": float(v.min()), "max": float(v.max())}
+                    for a, b, v in _stretches(x, outside, s)]
+    return SmoothWarp(phi=y / T_b, max_rate_per_s=float(rate.max()), raw_max_rate_per_s=raw_rate,
+                      speed_range=(float(s.min()), float(s.max())), max_shift_s=float(np.max(np.abs(y - y_star))),
+                      coef=coef, spacing_s=spacing, duration_a_s=T_a, duration_b_s=T_b,
+                      forced=forced, speed_forced=speed_forced)

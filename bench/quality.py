@@ -203,7 +203,9 @@ def inverse_match(p: PairData, m) -> callable:
 
 
 def elastic(p: PairData, cfg: Config, use_landmarks: bool, weight: float | None = None):
-    mc = cfg.match if weight is None else cfg.match.model_copy(update={"landmark_weight": weight})
+    # The weight sweep is about the landmark energy's optimum: the smooth warp would pass through the landmarks
+    # whatever the weight (issue #23).
+    mc = cfg.match if weight is None else cfg.match.model_copy(update={"landmark_weight": weight, "smoothing": "off"})
     return match_curves(p.values_a, p.values_b, p.la[:K], p.lb[:K], mc, frame_time_a_s=p.frame_time_a_s,
                         frame_time_b_s=p.frame_time_b_s, use_landmarks=use_landmarks)
 

@@ -201,7 +201,8 @@ def match_curves(
     smooth = None
     if cfg.smoothing == "rate":
         smooth = smooth_warp(grid, phi, th_a, th_b, (n_a - 1) * frame_time_a_s, (n_b - 1) * frame_time_b_s,
-                             max_rate_per_s=cfg.max_speed_rate, max_speed_ratio=cfg.max_speed_ratio)
+                             max_rate_per_s=cfg.max_speed_rate, max_speed_ratio=cfg.max_speed_ratio,
+                             b_moving=moving_frames(b, frame_time_b_s))
         phi = smooth.phi
         # The reported energy is the warp's own (3.1), recomputed; the optimum's stays beside it.
         fn = symmetric_energy if options.symmetric else landmark_energy
@@ -210,7 +211,7 @@ def match_curves(
         energy.update({k: float(getattr(e, k)) for k in ("data", "landmark", "total")})
         _warn_forced(smooth, cfg, time_offset_a_s)
     t3 = time.perf_counter()
-    residual_norm = np.interp(theta_a, grid, phi) - theta_b
+    residual_norm = (smooth.at(theta_a) if smooth is not None else np.interp(theta_a, grid, phi)) - theta_b
     residual_frames = residual_norm * (n_b - 1)
     if use_landmarks:  # without them (elastic-reparam) the residuals only say where the landmarks went
         _warn_unmatched(la, residual_frames, options)

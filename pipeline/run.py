@@ -132,9 +132,10 @@ PREDICT_NODES = 80
 
 
 def landmark_free_warp(ca: JointCurve, cb: JointCurve, cfg: Config) -> MatchResult:
-    """The elastic-reparam warp (no landmarks) on a coarse grid without refinement: the correspondence's clock."""
+    """The elastic-reparam warp (no landmarks) on a coarse grid without refinement: the correspondence's clock
+    (the optimum itself: it only predicts times, and nobody plays it)."""
     mc = cfg.match.model_copy(update={
-        "max_nodes": min(cfg.match.max_nodes, PREDICT_NODES), "ends": "fixed",
+        "max_nodes": min(cfg.match.max_nodes, PREDICT_NODES), "ends": "fixed", "smoothing": "off",
         "refine": cfg.match.refine.model_copy(update={"enabled": False})})
     return match_curves(ca.matching_values, cb.matching_values, [], [], mc, frame_time_a_s=ca.frame_time_s,
                         frame_time_b_s=cb.frame_time_s, use_landmarks=False)

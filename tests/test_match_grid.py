@@ -58,10 +58,11 @@ def test_config_keys_select_the_resampling_and_the_judge():
 
 def test_landmarks_the_stencil_cannot_reach_are_reported():
     """Hand-given landmarks that squeeze 60 frames of B into 2 of A (slope 30 > M = 6): the DP alone ends them far
-    apart and a warning names the worst one; the refinement (slopes up to 1 / min_slope) reaches them, silently."""
+    apart and a warning names the worst one; the refinement (slopes up to 1 / min_slope) reaches them, silently.
+    The engine's optimum (match.smoothing: off): a smooth warp would pass through them by construction."""
     a = gait_like(np.linspace(0.0, 1.0, N_A), 6, 2)
     b = gait_like(gamma(np.linspace(0.0, 1.0, N_A)), 6, 2)
-    dp_only = MatchConfig(refine={"enabled": False})
+    dp_only = MatchConfig(refine={"enabled": False}, smoothing="off")
     says = r"2 of 2 landmarks end more.*worst: landmark \d at A frame 3[02]\.0.*slopes \[1/6, 6\] \(refinement off\)"
     with pytest.warns(UserWarning, match=says) as rec:
         m = match_curves(a, b, [30.0, 32.0], [30.0, 90.0], dp_only, frame_time_a_s=1 / 30, frame_time_b_s=1 / 30)
@@ -69,7 +70,7 @@ def test_landmarks_the_stencil_cannot_reach_are_reported():
     assert len([w for w in rec if "landmarks end more than" in str(w.message)]) == 1
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        ok = match_curves(a, b, [30.0, 32.0], [30.0, 90.0], MatchConfig(), frame_time_a_s=1 / 30,
+        ok = match_curves(a, b, [30.0, 32.0], [30.0, 90.0], MatchConfig(smoothing="off"), frame_time_a_s=1 / 30,
                           frame_time_b_s=1 / 30)
     assert ok.winner == "refined" and np.abs(ok.residual_frames).max() < 0.1
     with warnings.catch_warnings():  # without landmarks (elastic-reparam) there is nothing to warn about

@@ -14,7 +14,7 @@ bound is checked exactly. The warp minimises
     J(y) = sum_k w_k (y(x_k) - y*_k)^2                       fidelity to the optimum y* = T_b phi* (grid x_k)
          + tau^6 int (y''')^2 dx                             the jerk of time, tau = JERK_SCALE_S
          + rho sum_j spacing dist(y''(knot_j), [-R', R'])^2  the rate bound, R' = RATE_MARGIN max_rate_per_s
-         + mu rho sum_k w_k dist(y'(x_k), [1/S, S])^2        the speed range, S = max_speed_ratio
+         + mu rho sum_k w_k (dist(y'(x_k), [1/S, S]) / bound)^2   the speed range, S = max_speed_ratio
 
 under the linear equality constraints y(0) = 0, y(T_a) = T_b and y(x_i) = y_i at the landmarks (A's landmark
 time onto B's: the landmark lands exactly, up to rounding). The two bounds are Moreau-Yosida penalties, solved by
@@ -57,6 +57,8 @@ RATE_PENALTIES = (1e-1, 1e0, 1e1, 1e2, 1e3)
 #: (1/s)^2): a speed 0.1 outside the range costs as much as a rate 1/s above the bound, so where the landmarks
 #: force one of them the warp changes speed fast rather than freeze or run backwards.
 SPEED_PENALTY = 1e2
+#: The lower speed bound where B stands still (its speed is invisible there, but time must not stop or run back).
+STILL_MIN_SPEED = 0.05
 #: Semismooth Newton steps per weight (the active sets usually settle in 2-5).
 NEWTON_STEPS = 30
 
@@ -189,6 +191,7 @@ def smooth_warp(
     *,
     max_rate_per_s: float = 3.0,
     max_speed_ratio: float = 2.5,
+    b_moving: np.ndarray | None = None,
 ) -> SmoothWarp:
     """A warp near ``phi`` whose speed ratio changes at most ``max_rate_per_s`` per second (module doc).
 
@@ -206,6 +209,10 @@ def smooth_warp(
         Bound on |d(speed ratio)/dt| (per second of A).
     max_speed_ratio : float
         The speed ratio is kept in [1 / max_speed_ratio, max_speed_ratio] unless the landmarks force it out.
+    b_moving : ndarray of bool, optional
+        Whether B moves, per sample of B's normalised time (uniform, e.g. per frame). Where B stands still its
+        speed is invisible, so the lower speed bound there is only :data:`STILL_MIN_SPEED` (the warp may hold B's
+        still pose over A's longer standing), and nothing there is reported.
 
     Returns
     -------
@@ -246,10 +253,21 @@ def smooth_warp(
     base = E.gram_banded(w_fid, m) + JERK_SCALE_S**6 * D3.gram_banded(np.full(n_int, spacing), m)
     rhs_fid = E.transpose_times(w_fid * y_star, m)
     lo_promised, hi_promised = 1.0 / max_speed_ratio, max_speed_ratio
-    lo, hi = lo_promised / RATE_MARGIN, hi_promised * RATE_MARGIN  # aimed inside, as the rate
+    hi = hi_promised * RATE_MARGIN  # aimed inside, as the rate
+    moving = np.ones(x.size, dtype=bool)
+    if b_moving is not None and np.size(b_moving) > 0:
+        mov = np.asarray(b_moving, dtype=bool)
+        moving = mov[np.clip(np.round(phi * (mov.size - 1)).astype(np.int64), 0, mov.size - 1)]
+    lo = np.where(moving, lo_promised / RATE_MARGIN, STILL_MIN_SPEED)
     bound = RATE_MARGIN * max_rate_per_s
 
     jerk_w = np.full(n_int, spacing * JERK_SCALE_S**6)
+
+    def speed_w(ds: np.ndarray) -> np.ndarray:
+        """Weights of the speed penalty: relative to the bound that is crossed, so that where the constraints
+        force the speed below its bounds the deficit is shared in proportion to them (a still stretch, bound
+        STILL_MIN_SPEED, gives up a proportionally small part and time never runs backwards)."""
+        return w_fid / np.where(ds < 0.0, lo, hi) ** 2
 
     def penalties(c: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The speeds and rates of ``c``, and their distances to the allowed ranges (0 inside)."""
@@ -260,13 +278,13 @@ def smooth_warp(
         """J of the module doc (every term >= 0; convex and C^1 in the coefficients)."""
         _, _, ds, dr = penalties(c, rho)
         return float(np.sum(w_fid * (E @ c - y_star) ** 2) + np.sum(jerk_w * (D3 @ c) ** 2)
-                     + rho * (np.sum(spacing * dr**2) + SPEED_PENALTY * np.sum(w_fid * ds**2)))
+                     + rho * (np.sum(spacing * dr**2) + SPEED_PENALTY * np.sum(speed_w(ds) * ds**2)))
 
     def newton_point(c: np.ndarray, rho: float) -> np.ndarray:
         """The minimiser, under the constraints, of J's quadratic model at ``c`` (its active sets frozen): a
         banded Cholesky solve and a Schur complement for the constraint rows."""
         s_now, r_now, ds, dr = penalties(c, rho)
-        ws = np.where(ds != 0.0, SPEED_PENALTY * rho * w_fid, 0.0)
+        ws = np.where(ds != 0.0, SPEED_PENALTY * rho * speed_w(ds), 0.0)
         wr = np.where(dr != 0.0, rho * spacing, 0.0)
         H = base + S1.gram_banded(ws, m) + R2.gram_banded(wr, m)
         g = rhs_fid + S1.transpose_times(ws * (s_now - ds), m) + R2.transpose_times(wr * (r_now - dr), m)
@@ -303,7 +321,8 @@ def smooth_warp(
     for rho in RATE_PENALTIES:
         coef = solve(rho, coef)
         s_now = S1 @ coef
-        if np.abs(R2 @ coef).max() <= max_rate_per_s and s_now.min() >= lo_promised and s_now.max() <= hi_promised:
+        if (np.abs(R2 @ coef).max() <= max_rate_per_s and np.all(s_now[moving] >= lo_promised)
+                and s_now.max() <= hi_promised):
             break
 
     y = E @ coef
@@ -315,7 +334,7 @@ def smooth_warp(
     rate = np.abs(R2 @ coef)
     forced = [{"start_s": a, "end_s": b, "max_rate_per_s": float(v.max())}
               for a, b, v in _stretches(knots, rate > max_rate_per_s, rate)]
-    outside = (s < lo_promised * (1 - 1e-3)) | (s > hi_promised * (1 + 1e-3))
+    outside = moving & ((s < lo_promised * (1 - 1e-3)) | (s > hi_promised * (1 + 1e-3)))
     speed_forced = [{"start_s": a, "end_s": b, "min": float(v.min()), "max": float(v.max())}
                     for a, b, v in _stretches(x, outside, s)]
     return SmoothWarp(phi=y / T_b, max_rate_per_s=float(rate.max()), raw_max_rate_per_s=raw_rate,

@@ -43,7 +43,7 @@ TAUS = (0.25, 0.5, 0.75)
 #: elastic-landmarks, else of elastic-reparam).
 FIGURE_NAMES = ("warp.png", "stick_strips.png", "feet.png", "metrics.png")
 TABLE_METRICS = ("foot_sliding_m_s", "steps", "sub_threshold_steps", "hop_frames", "lean_excess_deg", "drift_max_deg",
-                 "planted_sliding_m_s", "planted_height_cm", "penetration_cm", "max_ang_speed_deg_s")
+                 "planted_sliding_m_s", "planted_height_cm", "penetration_cm", "max_ang_speed_deg_s", "jerk_ratio")
 #: The inputs' rows of the table (the same per-clip measures; blend-relative ones, lean excess and drift, n/a).
 INPUT_ROWS = {"A": "a", "B": "b"}
 
@@ -96,6 +96,8 @@ def flat_metrics(m: dict, who: str = "out") -> dict[str, float | None]:
         "planted_height_cm": cq.get("planted_height_cm"),
         "penetration_cm": cq.get("penetration_cm"),
         "max_ang_speed_deg_s": cq.get("max_angular_speed_deg_s"),
+        # the joints' median jerk against the jerkier input's at the blend's tempo (pipeline.motion_quality)
+        "jerk_ratio": (m.get("motion_quality") or {}).get("jerk_ratio") if own else None,
     }
 
 
@@ -248,6 +250,7 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
                 theta0=m.theta_a if m is not None else (), theta1=m.theta_b if m is not None else (),
                 up_axis=cfg.landmarks.up_axis,
             )
+            metrics["motion_quality"] = res.record["motion_quality"]
             all_metrics["methods"][method][tau_label(tau)] = metrics
             rows[method][tau] = flat_metrics(metrics)
             if not input_rows:

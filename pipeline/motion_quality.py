@@ -112,3 +112,23 @@ def retime_quality(out: Motion, b: Motion, b_span: tuple[int, int], *, meters_pe
             f"{', '.join(str(f) for f in sorted(rec['worst_jerk_frames']))}: check the warp there (--plot)",
             UserWarning, stacklevel=2)
     return rec
+
+
+def blend_quality(out: Motion, a: Motion, b: Motion, *, meters_per_unit: float) -> dict:
+    """Acceleration and jerk of a blend against its inputs', each input scaled to the blend's duration.
+
+    A blend of duration T plays A's motion at the mean speed ratio r_A = T_A / T and B's at r_B = T_B / T (its
+    timing interpolates theirs), so the blend is compared with the worse (larger) of r_A^3 median J(A) and
+    r_B^3 median J(B) (module doc): ``jerk_ratio`` and ``accel_ratio`` near or below 1 mean the blend moves no
+    more abruptly than its jerkier input would at the blend's tempo.
+    """
+    acc_o, jerk_o = acceleration_jerk(joint_positions_m(out, meters_per_unit), out.frame_time_s)
+    t_out = (out.n_frames - 1) * out.frame_time_s
+    refs_acc, refs_jerk = [], []
+    for clip in (a, b):
+        acc, jerk = acceleration_jerk(joint_positions_m(clip, meters_per_unit), clip.frame_time_s)
+        r = (clip.n_frames - 1) * clip.frame_time_s / t_out if t_out > 0 else float("nan")
+        refs_acc.append(r**2 * _median(acc))
+        refs_jerk.append(r**3 * _median(jerk))
+    return {"accel_median_m_s2": _median(acc_o), "jerk_median_m_s3": _median(jerk_o),
+            "accel_ratio": _median(acc_o) / max(refs_acc), "jerk_ratio": _median(jerk_o) / max(refs_jerk)}

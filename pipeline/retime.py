@@ -2,8 +2,8 @@
 
 B∘phi is sampled at A's frame times: rotations through the C^2 cubic spline of their quaternions (slerp between
 neighbouring frames on request, :func:`sample_motion`), converted back to each joint's channel order and put on the
-Euler branch nearest the previous output frame; position channels (translation tracks) through the same spline. The output keeps B's skeleton and B's world placement and
-plays at A's frame rate.
+Euler branch nearest the previous output frame; position channels (translation tracks) through the same spline.
+The output keeps B's skeleton and B's world placement and plays at A's frame rate.
 """
 
 from __future__ import annotations

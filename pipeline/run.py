@@ -36,7 +36,7 @@ from pipeline.landmarks.selection import select_landmarks
 from pipeline.match import MatchResult, free_end_dp_span, match_curves, moving_frames, speed_report
 from pipeline.metrics import contact_qualities, guess_unit
 from pipeline.motion import Motion
-from pipeline.motion_quality import retime_quality
+from pipeline.motion_quality import blend_quality, retime_quality
 from pipeline.position_curves import with_position_space
 from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
 from pipeline.safe_paths import check_outputs
@@ -447,8 +447,10 @@ def blend_job(
         "contact_quality": contact_qualities(res.motion, trimmed(a, ca), trimmed(b, cb), meters_per_unit=mpu,
                                              up_axis=cfg.landmarks.up_axis),
     }
-    files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(),
-             "sidecar": sidecar_bytes(sidecar_meta("blend", cfg, record))}
+    bvh_text = format_bvh(res.motion, cfg.export.precision)
+    record["motion_quality"] = blend_quality(parse_bvh(bvh_text, "the output"), trimmed(a, ca), trimmed(b, cb),
+                                             meters_per_unit=mpu)
+    files = {"bvh": bvh_text.encode(), "sidecar": sidecar_bytes(sidecar_meta("blend", cfg, record))}
     result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis, inputs=_sources(a, b))
     if cfg.export.usd if usd is None else usd:
         files["usd"] = _usd(result, usd_format)

@@ -46,7 +46,10 @@ def test_files_and_summary_outliers_first(walks, tmp_path):
     js = json.loads((out.parent / "mean_summary.json").read_text())["rows"]
     assert [r["clip"] for r in js] == [r["clip"] for r in rows]
     assert all(len(r["phi_samples"]) == 11 and r["phi_samples"][0] == 0 and abs(r["phi_samples"][-1] - 1) < 1e-9
-               and 0 < r["slope_min"] <= 1 <= r["slope_max"] for r in js)
+               and 0 < r["slope_min"] <= r["slope_max"] for r in js)
+    # a smooth warp (issue #23) of a clip slower than the mean throughout stays below 1: no slope need cross 1,
+    # but the clips' sustained speeds straddle the mean's
+    assert min(r["slope_min"] for r in js) <= 1 <= max(r["slope_max"] for r in js)
     warps = list(csv.reader((out.parent / "mean_warps.csv").open()))
     assert warps[0] == ["mean_frame", "walk_00.bvh", "walk_01.bvh", "walk_02.bvh"]
     assert len(warps) == 1 + res.motion.n_frames

@@ -4,7 +4,9 @@ Top: ``phi`` (docs/design.md section 4: A's time -> B's time) over the matched s
 against the uniform stretch (the diagonal from the span's start to its end), with the matched landmarks. Bottom:
 B's speed ratio ``phi'`` (B's seconds played per second of A, per A frame step, as the sidecar's ``speed``
 record measures it) on a log scale, with ``match.max_speed_ratio`` and its inverse drawn and the steps beyond
-them marked: where B would fast-forward or freeze.
+them marked: where B would fast-forward or freeze. A smooth warp (``match.smoothing: rate``) is drawn over the
+landmark energy's optimum it replaced (thin), and the panel's title gives the speed ratio's largest rate of change
+and the joints' jerk against the input's (:mod:`pipeline.motion_quality`).
 """
 
 from __future__ import annotations
@@ -49,6 +51,8 @@ def retime_warp_figure(
     a_start_s: float = 0.0,
     b_start_s: float = 0.0,
     title: str | None = None,
+    optimum_phi: np.ndarray | None = None,
+    note: str | None = None,
     figsize_in: tuple[float, float] = (8.0, 7.5),
     dpi: float = 100,
 ) -> Figure:
@@ -70,6 +74,9 @@ def retime_warp_figure(
     xa = a_start_s + g * dur_a
     ax.plot([a_start_s, a_start_s + dur_a], [b_start_s, b_start_s + dur_b], color="0.55", lw=1.0, ls=":",
             label="identity (uniform stretch of the span)")
+    if optimum_phi is not None:  # the landmark energy's optimum, which the smooth warp replaced (issue #23)
+        ax.plot(xa, b_start_s + np.asarray(optimum_phi) * dur_b, color=CYCLE[2], lw=0.9, alpha=0.8,
+                label="the energy's optimum (unsmoothed)")
     ax.plot(xa, b_start_s + p * dur_b, color=CYCLE[0], lw=2.0, label=f"warp $\\varphi$ ({method})")
     if ta.size:
         ax.plot(a_start_s + ta * dur_a, b_start_s + tb * dur_b, "o", mfc="none", mec="k", ms=7, mew=1.2,
@@ -84,6 +91,10 @@ def retime_warp_figure(
     # The log axis spans the limits with room either side; a frozen B (ratio 0) or a wild jump sits on its edge.
     bottom, top = lo / 4.0, hi * 4.0
     shown = np.clip(ratio, bottom, top)
+    if optimum_phi is not None:
+        raw = speed_ratio(g, np.asarray(optimum_phi, dtype=np.float64), n_frames_a, n_frames_b, frame_time_a_s,
+                          frame_time_b_s)
+        sp.plot(t_mid, np.clip(raw, bottom, top), color=CYCLE[2], lw=0.7, alpha=0.7)
     sp.plot(t_mid, shown, color=CYCLE[0], lw=1.4, label="B's speed ratio $\\varphi'$")
     sp.axhline(1.0, color="0.55", lw=1.0, ls=":")
     for k, v in enumerate((hi, lo)):
@@ -101,7 +112,8 @@ def retime_warp_figure(
     sp.set_xlabel("A time (s)")
     sp.set_xlim(a_start_s, a_start_s + dur_a)
     sp.grid(True, color="0.92", lw=0.5)
-    sp.set_title(f"speed ratio: {float(ratio.min()):.2f}x to {float(ratio.max()):.2f}x", fontsize=10)
+    sp.set_title(fit_text(f"speed ratio: {float(ratio.min()):.2f}x to {float(ratio.max()):.2f}x"
+                          + (f"; {note}" if note else ""), figsize_in[0], 10.0), fontsize=10)
     handles, labels = [], []
     for a in (ax, sp):
         h, lab = a.get_legend_handles_labels()
@@ -148,6 +160,15 @@ def retime_method(match, uses_landmarks: bool = True) -> str:
     return "elastic-landmarks" if uses_landmarks and np.size(match.theta_a) else "elastic-reparam"
 
 
+def _quality_note(quality: dict | None, smoothing: dict | str | None) -> str | None:
+    """The smoothness figures of a retime (issue #23) for the speed panel's title."""
+    if not quality:
+        return None
+    bound = " (smoothed)" if isinstance(smoothing, dict) else " (unsmoothed)"
+    return (f"changes up to {quality['speed_rate_max_per_s']:.2f}/s{bound}; joints' jerk "
+            f"{quality['jerk_ratio']:.2f}x the input's")
+
+
 def retime_result_png(result, *, uses_landmarks: bool = True, dpi: float = 100) -> bytes:
     """The PNG bytes of :func:`plot_retime_warp` for a retime job's result (:func:`pipeline.run.retime_job`): its
     match, matched span, speed limit and method (:func:`retime_method`, with the refinement's verdict in the
@@ -163,5 +184,7 @@ def retime_result_png(result, *, uses_landmarks: bool = True, dpi: float = 100) 
         frame_time_a_s=m.frame_time_a_s, frame_time_b_s=m.frame_time_b_s, method=method,
         max_speed_ratio=rec["speed"]["max_speed_ratio"], a_start_s=rec["span"]["a_s"][0],
         b_start_s=rec["span"]["b_s"][0],
-        title=f"{b_name} retimed onto {a_name}: {method} warp ({how}{lm})", dpi=dpi)
+        title=f"{b_name} retimed onto {a_name}: {method} warp ({how}{lm})", dpi=dpi,
+        optimum_phi=m.alignment.phi if m.smoothing is not None and m.alignment is not None else None,
+        note=_quality_note(rec.get("motion_quality"), rec.get("match", {}).get("smoothing")))
     return png_bytes(fig, dpi)

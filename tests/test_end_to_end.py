@@ -133,6 +133,11 @@ def test_retime_of_warped_copy_gives_back_the_reference(which):
     # stretch misses by several frames (test_retime_recovers_more_than_a_uniform_stretch).
     assert warp_err.max() < 0.1, f"warp error {warp_err.max():.3f} A frames"
     assert err < 2e-3, f"retime(A∘gamma, onto=A) misses A by {err:.4f} of the skeleton height (limit 0.002)"
+    # ... and the warp is smooth (issue #23): the speed ratio of the written warp table changes at most
+    # match.max_speed_rate per second
+    a_s, b_s = np.asarray(out.warp_table["a_time_s"]), np.asarray(out.warp_table["b_time_s"])
+    speed = np.diff(b_s) / np.diff(a_s)
+    assert np.max(np.abs(np.diff(speed)) / np.diff(a_s)[1:]) <= 3.0 * 1.02
 
 
 @pytest.mark.parametrize("which", list(_clips_for_retime()))

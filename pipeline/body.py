@@ -254,18 +254,18 @@ def find_leg_joints(motion: Motion, overrides: Mapping[str, str] | None = None) 
                 if hit is not None:
                     break
             found[role][side] = hit
+    missing = [f"{s}_{r}" for r in ("hip", "knee") for s in SIDES if found[r][s] is None]
+    missing += [f"{s}_ankle/toe" for s in SIDES if found["ankle"][s] is None and found["toe"][s] is None]
+    if missing:  # the legs first: they are what a user has to name
+        raise ValueError(
+            f"{motion.source or 'clip'}: could not find joints {missing} by name; pass them as overrides"
+        )
     if "neck" in overrides:
         neck = sk.index(overrides.pop("neck"))
     else:
         neck = _find_neck(motion)
     if overrides:
         raise ValueError(f"unknown joint override keys {sorted(overrides)}")
-    missing = [f"{s}_{r}" for r in ("hip", "knee") for s in SIDES if found[r][s] is None]
-    missing += [f"{s}_ankle/toe" for s in SIDES if found["ankle"][s] is None and found["toe"][s] is None]
-    if missing:
-        raise ValueError(
-            f"{motion.source or 'clip'}: could not find joints {missing} by name; pass them as overrides"
-        )
     return LegJoints(hip=found["hip"], knee=found["knee"], ankle=found["ankle"], toe=found["toe"],  # type: ignore[arg-type]
                      neck=neck)
 

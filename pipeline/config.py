@@ -99,10 +99,11 @@ class MatchConfig(_Section):
         "0: off; else the heading rate joins the matched curves. Measured (bench/quality.py, data term alone, "
         "Bandai knee crossings, median/max ms): 0: 39/2366, 0.5: 38/2372, 1: 28/2234, 2: 48/3751; with matched "
         "landmarks all pin every pair; no clear gain, so 0"))
-    space: Literal["angles", "positions"] = Field("angles", description=(
+    space: Literal["angles", "positions", "landmarks"] = Field("angles", description=(
         "the matched curve: joint angles, or joint positions in the walker's own frame (root-relative, heading "
         "removed, leg lengths). Measured (bench/quality.py, data term alone, Bandai knee crossings, median/max "
-        "ms): angles 39/2366, positions 212/3795; generator turns 1.3/2.4 both; so angles"))
+        "ms): angles 39/2366, positions 212/3795; generator turns 1.3/2.4 both; so angles. landmarks: the body "
+        "landmarks every rig has (hips, knees, ankles, toes, wrists, head), what a retime across skeletons uses"))
     dp: DPConfig = Field(default_factory=DPConfig)
     refine: RefineConfig = Field(default_factory=RefineConfig)
 

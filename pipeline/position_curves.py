@@ -71,10 +71,10 @@ def with_position_space(a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, sp
                         left_knee: str | None = None, right_knee: str | None = None) -> tuple[JointCurve, JointCurve]:
     """The curves with their matching values replaced by :func:`position_curve` for ``space == "positions"``;
     ``"angles"`` (the default of ``match.space``) returns them unchanged."""
-    if space == "angles":
+    if space in ("angles", "landmarks"):  # landmarks: the curves were built so (pipeline.cross_rig)
         return ca, cb
     if space != "positions":
-        raise ValueError(f"match.space must be 'angles' or 'positions', got {space!r}")
+        raise ValueError(f"match.space must be 'angles', 'positions' or 'landmarks', got {space!r}")
     kin = kinematics if kinematics is not None else (None, None)
     return tuple(replace(c, matching_values=position_curve(m, c, k, left_knee, right_knee))  # type: ignore[return-value]
                  for m, c, k in zip((a, b), (ca, cb), kin, strict=True))

@@ -24,6 +24,7 @@ from pipeline.body import LandmarkError
 from pipeline.bvh import format_bvh, parse_bvh
 from pipeline.config import Config
 from pipeline.contacts.apply import preserve_retime
+from pipeline.cross_rig import landmark_pair
 from pipeline.job_inputs import load_clip, unroll_options
 from pipeline.job_outputs import check_job_outputs, output_checks, sidecar_bytes, sidecar_meta, sidecar_path, usd_entry
 from pipeline.kinematics import ClipKinematics, clip_kinematics
@@ -40,10 +41,10 @@ from pipeline.motion_quality import blend_quality, retime_quality
 from pipeline.position_curves import with_position_space
 from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
 from pipeline.safe_paths import check_outputs
-from pipeline.unroll.curve import JointCurve
+from pipeline.unroll.curve import IncompatibleClips, JointCurve
 from pipeline.unroll.diagnostics import joint_energy_shares
 from pipeline.unroll.pair_lift import unroll_pair
-from pipeline.validate import check_clip, check_same_skeleton
+from pipeline.validate import check_clip, check_same_skeleton, skeleton_difference
 
 Progress = Callable[[str], None]
 
@@ -273,8 +274,13 @@ def _check_units(a: Motion, b: Motion, cfg: Config) -> float:
 
 def check_pair(a: Motion, b: Motion, cfg: Config) -> None:
     """The semantic checks of a pair before any stage (:mod:`pipeline.validate`): one skeleton (named first
-    difference, before any unit guess), physical values, a skeleton with height and a joint that moves."""
-    check_same_skeleton(a, b)
+    difference, before any unit guess, and why a blend needs one), physical values, a skeleton with height and a
+    joint that moves."""
+    try:
+        check_same_skeleton(a, b)
+    except IncompatibleClips as exc:
+        raise IncompatibleClips(f"{exc}: blending joint angles needs one rig; to give B A's timing on its own "
+                                "rig, retime it (elastic-mocap retime -r A B)") from None
     for m in (a, b):
         check_clip(m, cfg.landmarks.up_axis)
 
@@ -318,12 +324,25 @@ def retime_job(
     a = reference if isinstance(reference, Motion) else load_clip(reference, cfg)
     b = clip if isinstance(clip, Motion) else load_clip(clip, cfg)
     times["parse"] = time.perf_counter() - t0
-    check_pair(a, b, cfg)
-    mpu = _check_units(a, b, cfg)
+    # B keeps its rig and only the timing comes from A, so a reference on another skeleton is matched on the
+    # body landmarks both rigs have (issue #28); same rigs keep the angle-space match unless configured otherwise.
+    cross = skeleton_difference(a, b) is not None or cfg.match.space == "landmarks"
+    if cross:
+        for m in (a, b):
+            check_clip(m, cfg.landmarks.up_axis)
+        mpu = cfg.export.meters_per_unit or guess_unit(b, cfg.landmarks.up_axis)[1]
+        cfg = cfg.model_copy(update={"match": cfg.match.model_copy(update={"space": "landmarks"})})
+    else:
+        check_pair(a, b, cfg)
+        mpu = _check_units(a, b, cfg)
     say("unroll")
     t = time.perf_counter()
     kinematics = clip_kinematics(a), clip_kinematics(b)  # unroll and landmarks both use them: computed once
-    ca, cb = unroll_pair(a, b, unroll_options(cfg), kinematics)
+    cross_record = None
+    if cross:
+        ca, cb, cross_record = landmark_pair(a, b, unroll_options(cfg), kinematics, cfg.landmarks.up_axis)
+    else:
+        ca, cb = unroll_pair(a, b, unroll_options(cfg), kinematics)
     times["unroll"] = time.perf_counter() - t
     say("landmarks")
     t = time.perf_counter()
@@ -339,7 +358,8 @@ def retime_job(
     a0, a1, b0, b1 = span
     m = match_curves(
         ca.matching_values[a0:a1 + 1], cb.matching_values[b0:b1 + 1], la - a0, lb - b0, cfg.match,
-        frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s, joint_shares=joint_energy_shares(ca),
+        frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s,
+        joint_shares=None if cross else joint_energy_shares(ca),
         use_landmarks=cfg.landmarks.source != "none", time_offset_a_s=(a0 + ca.first_frame) * ca.frame_time_s,
     )
     times["match"] = time.perf_counter() - t
@@ -382,6 +402,8 @@ def retime_job(
     }
     if free_record is not None:
         record["free_ends"] = free_record
+    if cross_record is not None:
+        record["across_skeletons"] = cross_record
     if contact_record is not None:
         record["contacts"] = contact_record
     say("export")

@@ -12,7 +12,7 @@ import warnings
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+from fk_reference import world_positions
 from shared_data import BANDAI, DATA, needs_bandai, needs_data
 
 from pipeline.bvh import parse_bvh, read_bvh
@@ -95,38 +95,11 @@ def test_smoothing_off_reads_as_the_word_in_yaml(tmp_path):
 # --- the measure ----------------------------------------------------------------------------------------------
 
 
-def fk_positions_scipy(motion, frames) -> np.ndarray:
-    """World joint positions by a separate FK path: scipy's Rotation per joint, parents first (frames, J, 3)."""
-    sk = motion.skeleton
-    out = np.zeros((len(frames), len(sk.joints), 3))
-    for fi, f in enumerate(frames):
-        world_r: list[Rotation] = []
-        world_p: list[np.ndarray] = []
-        for j, joint in enumerate(sk.joints):
-            offset = np.asarray(joint.offset, dtype=np.float64).copy()
-            rot = Rotation.identity()
-            order = "".join(c[0] for c in joint.channels if c.endswith("rotation"))
-            angles = [motion.values[f, sk.channel_index(j, f"{ax}rotation")] for ax in order]
-            if order:
-                rot = Rotation.from_euler(order.upper(), angles, degrees=True)
-            for ax in "XYZ":
-                if f"{ax}position" in joint.channels:
-                    offset["XYZ".index(ax)] = motion.values[f, sk.channel_index(j, f"{ax}position")]
-            if joint.parent < 0:
-                world_r.append(rot)
-                world_p.append(offset)
-            else:
-                world_r.append(world_r[joint.parent] * rot)
-                world_p.append(world_p[joint.parent] + world_r[joint.parent].apply(offset))
-            out[fi, j] = world_p[-1]
-    return out
-
-
 @needs_bandai
 def test_the_jerk_measure_equals_finite_differences_of_an_independent_fk():
     clip = read_bvh(BANDAI / "dataset-1_walk_tired_001.bvh")
     frames = [40, 41, 42, 43, 44]
-    p = fk_positions_scipy(clip, frames) * 0.01  # Bandai's unit is the centimetre
+    p = world_positions(clip)[frames] * 0.01  # Bandai's unit is the centimetre
     dt = clip.frame_time_s
     acc_expected = np.linalg.norm(p[2] - 2 * p[1] + p[0], axis=-1) / dt**2
     jerk_expected = np.linalg.norm(p[3] - 3 * p[2] + 3 * p[1] - p[0], axis=-1) / dt**3

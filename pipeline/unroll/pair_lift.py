@@ -173,3 +173,12 @@ def unroll_pair(motion_a: Motion, motion_b: Motion, options: UnrollOptions | Non
     cb = assemble_curve(pb, joints, options, tcols)
     return ca, lift(cb, ca)
 
+
+
+def unroll_clip(motion: Motion, options: UnrollOptions | None = None,
+                kinematics: ClipKinematics | None = None) -> JointCurve:
+    """The curve of one clip on its own channel set (the joints that move within the ``channels`` preset): what
+    :func:`unroll_pair` gives A, without a partner (a retime across skeletons unrolls each clip alone)."""
+    options = options or UnrollOptions()
+    prepared = prepare_clip(motion, options, None, kinematics)
+    return assemble_curve(prepared, _common(prepared, prepared, options), options, sorted(prepared.trans_cols))

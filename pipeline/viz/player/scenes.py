@@ -99,10 +99,11 @@ def _pair_inputs(a: Motion, b: Motion, cfg: Config, record: dict, mpu: float | N
     mode = _mode(cfg)
     up = cfg.landmarks.up_axis
     out = []
+    other_rig = "across_skeletons" in record  # A on its own rig and unit (issue #28): its own unit guess
     for name, m, key, who in (("A", a, "a_frames", "a"), ("B", b, "b_frames", "b")):
         marks = _marks(m, cfg, mode, lm.get(key) or (), ff.get(who))
         out.append(clip_data(m, name=name, label=f"{name}: {Path(str(m.source)).name}", up_axis=up,
-                             meters_per_unit=mpu, marks=marks))
+                             meters_per_unit=None if other_rig and who == "a" else mpu, marks=marks))
     return out
 
 

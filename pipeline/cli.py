@@ -169,8 +169,14 @@ def curves(out_dir: Path, resolution: str) -> None:
 
 
 @main.command(context_settings=CONTEXT)
-@click.option("--reference", "-r", required=True, type=click.Path(dir_okay=False, path_type=Path),
-              help="Clip A: the timing to follow.")
+@click.option("--reference", "-r", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Clip A: the timing to follow (any rig: another skeleton is matched on body landmarks).")
+@click.option("--beats", "beats_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Instead of a reference: beat times, one per line (seconds) or a CSV with a time_s column; "
+                   "B's steps land on them in order.")
+@click.option("--bpm", type=float, default=None, help="Instead of a reference: a tempo; B's steps land on its beats.")
+@click.option("--offset", "offset_s", type=float, default=None,
+              help="With --bpm: the time of the first beat (default: B's lead-in starts at 0 s).")
 @click.argument("clip", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="Output BVH (a sidecar OUT.bvh.json with the run's metadata is written next to it).")
@@ -190,13 +196,17 @@ def curves(out_dir: Path, resolution: str) -> None:
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
 @config_option
 @user_errors
-def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp_out: Path | None,
+def retime(reference: Path | None, beats_file: Path | None, bpm: float | None, offset_s: float | None, clip: Path,
+           output: Path, usd_out: Path | None, warp_out: Path | None,
            start_s: float | None, end_s: float | None, contacts_mode: str, plot: Path | None,
            view_page: Path | None, quiet: bool, config_path: Path | None) -> None:
-    """Retime CLIP (B) so that its steps land where the reference's (A) steps land, at A's frame rate.
+    """Retime CLIP (B) so that its steps land where the reference's (A) steps land, at A's frame rate; or, with
+    --beats or --bpm, on the given times.
 
     The output keeps B's skeleton and world placement. Landmarks are the knee crossings (see `landmarks`);
-    the warp minimises the landmark-guided elastic energy (DP, then gradient refinement).
+    the warp minimises the landmark-guided elastic energy (DP, then gradient refinement) and is smoothed so that
+    its speed changes at most match.max_speed_rate per second. A reference on another rig is matched on the
+    body landmarks both rigs have (hips, knees, ankles, toes, wrists, head).
 
     \b
     Examples:
@@ -205,15 +215,24 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --start 1.0 --end 4.5 --config configs/retime.yaml
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --view out.html
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --plot warp.png
+      elastic-mocap retime walk.bvh --bpm 100 -o walk_100bpm.bvh
+      elastic-mocap retime walk.bvh --beats beats.csv -o walk_on_beats.bvh --warp-out warp.csv
     """
     from pipeline.job_outputs import output_checks
     from pipeline.run import retime_job, write_outputs
     from pipeline.safe_paths import check_outputs
 
+    timings = sum(x is not None for x in (reference, beats_file, bpm))
+    if timings != 1:
+        raise click.UsageError("give the timing once: --reference A, --beats FILE or --bpm N")
+    if offset_s is not None and bpm is None:
+        raise click.UsageError("--offset goes with --bpm")
+    if reference is None and (start_s is not None or end_s is not None):
+        raise click.UsageError("--start/--end crop a reference's timeline; with --beats, give only the beats wanted")
     usd_out = checked_usd_path(usd_out)
     cfg = load_settings(config_path)
     usd_path = cfg.export.usd_path(output, usd_out)
-    inputs = [reference, clip, config_path]
+    inputs = [reference or beats_file, clip, config_path]
     outs = output_checks(output, usd_path=usd_path, warp_path=warp_out)
     if plot is not None:
         outs.append((plot, (".png",), "--plot"))
@@ -222,6 +241,10 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
 
         outs.append((view_page, PAGE_SUFFIXES, "--view"))
     check_outputs(outs, inputs)
+    if reference is None:
+        _retime_to_times(clip, cfg, beats_file, bpm, offset_s, output, usd_out, usd_path, warp_out, contacts_mode,
+                         plot, view_page, [x for x in inputs if x is not None])
+        return
     res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
                      progress=progress_printer(quiet), usd_format=usd_format_of(usd_out), contacts=contacts_mode)
     extra = []  # written with the job's files, all or nothing
@@ -253,6 +276,38 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
     click.echo(f"motion: joints' jerk {q['jerk_ratio']:.2f}x the input's, acceleration {q['accel_ratio']:.2f}x "
                f"(scaled by the mean speed ratio {q['mean_speed_ratio']:.2f}); speed ratio changes up to "
                f"{q['speed_rate_max_per_s']:.2f}/s", err=True)
+
+
+def _retime_to_times(clip: Path, cfg, beats_file: Path | None, bpm: float | None, offset_s: float | None,
+                     output: Path, usd_out: Path | None, usd_path: Path | None, warp_out: Path | None,
+                     contacts_mode: str, plot: Path | None, view_page: Path | None, inputs: list[Path]) -> None:
+    """``retime CLIP --beats FILE`` / ``--bpm N``: the job, its extra files and its summary."""
+    from pipeline.retime_times import read_beats, retime_to_times_job
+    from pipeline.run import write_outputs
+
+    beats = read_beats(beats_file) if beats_file is not None else None
+    res = retime_to_times_job(clip, cfg, beats_s=beats, bpm=bpm, offset_s=offset_s, usd=usd_out is not None or None,
+                              usd_format=usd_format_of(usd_out), contacts=contacts_mode)
+    extra = []
+    if plot is not None:
+        from pipeline.viz.retime_warp import beats_result_png
+
+        extra.append((plot, beats_result_png(res)))
+    if view_page is not None:
+        from pipeline.viz.player.scenes import beats_page_bytes
+
+        extra.append((view_page, beats_page_bytes(clip, res, cfg)))
+    for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs, extra=extra):
+        click.echo(str(p))
+    r = res.record
+    off = max(abs(x) for x in r["landed_frames_off"])
+    click.echo(f"{len(r['beats_s'])} steps on {'the beats' if bpm is None else f'{bpm:g} bpm'}, worst "
+               f"{off:.2f} frames off; output {r['output_start_s']:.3f} s onwards, {r['frames_out']} frames",
+               err=True)
+    q = r["motion_quality"]
+    click.echo(f"warp speed {r['speed']['min']:.2f}-{r['speed']['max']:.2f}x; motion: joints' jerk "
+               f"{q['jerk_ratio']:.2f}x the input's; speed ratio changes up to {q['speed_rate_max_per_s']:.2f}/s",
+               err=True)
 
 
 @main.command(context_settings=CONTEXT)

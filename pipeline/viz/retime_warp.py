@@ -188,3 +188,19 @@ def retime_result_png(result, *, uses_landmarks: bool = True, dpi: float = 100) 
         optimum_phi=m.alignment.phi if m.smoothing is not None and m.alignment is not None else None,
         note=_quality_note(rec.get("motion_quality"), rec.get("match", {}).get("smoothing")))
     return png_bytes(fig, dpi)
+
+
+def beats_result_png(result, *, dpi: float = 100) -> bytes:
+    """The PNG bytes of :func:`plot_retime_warp` for a retime onto beats or a tempo
+    (:func:`pipeline.retime_times.retime_to_times_job`): the music's time against B's, the beats as landmarks."""
+    m, rec = result.match, result.record
+    bpm = f"{rec['bpm']:g} bpm" if rec.get("bpm") else f"{len(rec['beats_s'])} beats"
+    fig = retime_warp_figure(
+        m.grid, m.phi, m.theta_a, m.theta_b, n_frames_a=m.n_frames_a, n_frames_b=m.n_frames_b,
+        frame_time_a_s=m.frame_time_a_s, frame_time_b_s=m.frame_time_b_s, method=f"steps on {bpm}",
+        max_speed_ratio=rec["speed"]["max_speed_ratio"],
+        a_start_s=rec["span_s"][0], b_start_s=rec["span"]["b_frames"][0] / rec["fps_out"],
+        title=f"{Path(rec['clip']).name} retimed onto {bpm}", dpi=dpi,
+        note=_quality_note(rec.get("motion_quality"), rec.get("smoothing")))
+    return png_bytes(fig, dpi)
+

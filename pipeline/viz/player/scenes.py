@@ -149,6 +149,37 @@ def retime_scene(a: Motion, b: Motion, result, cfg: Config | None = None) -> dic
             "clips": clips, "warps": [warp], "metrics": None, "current": None}
 
 
+def beats_scene(b: Motion, result, cfg: Config | None = None) -> dict:
+    """B and B retimed onto beats or a tempo (``result``: :func:`pipeline.retime_times.retime_to_times_job`'s
+    output), on the music's timeline, the beats as the result's targets, with the warp."""
+    cfg = cfg or Config()
+    rec = result.record
+    up = cfg.landmarks.up_axis
+    table = result.warp_table
+    t0 = float(table["a_time_s"][0])
+    steps = [f * b.frame_time_s for f in rec["steps_b_frames"]]
+    clips = [clip_data(b, name="B", label=f"B: {Path(str(b.source)).name}", up_axis=up,
+                       meters_per_unit=result.meters_per_unit, marks=_marks(b, cfg, _mode(cfg))),
+             clip_data(result.motion, name="B on the beats", label=f"B on {rec['timing']}", up_axis=up,
+                       meters_per_unit=result.meters_per_unit, role="result", t0_s=t0,
+                       marks=_result_marks(result.motion, cfg), targets_s=[t - t0 for t in rec["beats_s"]],
+                       method="retime")]
+    warp = {"method": rec["timing"], "t_a": table["a_time_s"], "t_b": table["b_time_s"],
+            "pairs": [[t, s] for t, s in zip(rec["beats_s"], steps, strict=True)],
+            "duration_a_s": float(table["a_time_s"][-1]), "duration_b_s": (b.n_frames - 1) * b.frame_time_s}
+    clips[1]["warp"] = 0
+    return {"title": f"retime: {Path(str(b.source)).name} onto {rec['timing']}", "kind": "retime",
+            "clips": clips, "warps": [warp], "metrics": None, "current": None}
+
+
+def beats_page_bytes(clip: str | Path, result, cfg: Config) -> bytes:
+    """The page of a retime onto beats (:func:`beats_scene`), as HTML bytes for the job's writes."""
+    from pipeline.job_inputs import load_clip
+    from pipeline.viz.player.page import page_html
+
+    return page_html(beats_scene(load_clip(clip, cfg), result, cfg)).encode("utf-8")
+
+
 def blend_scene(a: Motion, b: Motion, result, cfg: Config | None = None) -> dict:
     """A, B and their blend (``result``: :func:`pipeline.run.blend_job`'s output), with the warp when the method
     has one."""

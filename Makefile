@@ -64,5 +64,5 @@ figures: install
 	$(BIN)/elastic-mocap curves -o out/figures --resolution full
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .ruff_cache .numba_cache
+	rm -rf $(VENV) out .pytest_cache .ruff_cache .numba_cache .numba_cache_generic
 	find pipeline tests bench -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,20 +1,32 @@
-"""Where the tests find their data: the committed samples, and the real clips in ../shared/data/bvh/.
+"""Where the tests find their data: the committed samples, and the real clips in ``$ELASTIC_MOCAP_DATA/bvh/``.
 
-Tests that read the real clips are marked ``needs_data`` / ``needs_bandai``: they skip, naming the folder, only
-where it is absent (a clone without the shared folder beside it).
+``ELASTIC_MOCAP_DATA`` names the folder that holds the real clips' ``bvh/`` folder (default ``../shared/data``
+beside the repository), so the real-clip tests run on any machine that has the clips somewhere (issue 26). Tests
+that read them are marked ``needs_data`` / ``needs_bandai``: they skip, naming the folder and the variable, only
+where it is absent.
 """
 
+import os
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLES = REPO / "sample_bvh"
-DATA = REPO.parent / "shared" / "data" / "bvh"
+DATA_ENV = "ELASTIC_MOCAP_DATA"
+DATA_ROOT = Path(os.environ.get(DATA_ENV) or REPO.parent / "shared" / "data").expanduser()
+DATA = DATA_ROOT / "bvh"
 BANDAI = DATA / "bandai-namco"
+CMU = DATA / "cmu"
 
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"shared real clips not found at {DATA}")
-needs_bandai = pytest.mark.skipif(not BANDAI.is_dir(), reason=f"shared Bandai-Namco clips not found at {BANDAI}")
+
+def missing(what: str, path: Path) -> str:
+    """A skip reason for absent real clips: what was looked for, where, and the variable that moves it."""
+    return f"{what} not found at {path} (set {DATA_ENV} to the folder holding bvh/)"
+
+
+needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=missing("shared real clips", DATA))
+needs_bandai = pytest.mark.skipif(not BANDAI.is_dir(), reason=missing("shared Bandai-Namco clips", BANDAI))
 
 #: A two-joint clip (6-channel root, 3-channel child with an End Site, two frames): the BVH tests' base text.
 SMALL_BVH = """HIERARCHY

@@ -17,12 +17,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shared_data import BANDAI, needs_bandai
 
 from pipeline.bvh import read_bvh
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 
 REPO = Path(__file__).resolve().parents[1]
-BANDAI = REPO.parent / "shared" / "data" / "bvh" / "bandai-namco"
 FLOAT = r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?"
 QUICK_FRAMES = 400  # bench/pipeline.py --quick: two 400-frame clips
 QUICK_FPS = 120.0
@@ -78,7 +78,7 @@ def _crossings(path: Path) -> tuple[np.ndarray, int, float]:
     return np.asarray(res.events_frame, dtype=np.float64), m.n_frames, m.frame_time_s
 
 
-@pytest.mark.skipif(not BANDAI.is_dir(), reason=f"shared Bandai-Namco clips absent ({BANDAI})")
+@needs_bandai
 def test_quality_quick_figures():
     out = _run("quality.py")
     assert "pairs: dataset-1_walk_normal_001 onto dataset-1_walk_tired_001" in out

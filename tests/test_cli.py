@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from shared_data import BANDAI, needs_bandai
 
 from pipeline.bvh import read_bvh
 from pipeline.cli import main
@@ -27,7 +28,6 @@ SAMPLES = REPO / "sample_bvh"
 A = SAMPLES / "walk_6steps.bvh"
 B = SAMPLES / "walk_limp_left.bvh"
 OBSTACLE = SAMPLES / "walk_obstacle.bvh"
-BANDAI = REPO / ".." / "shared" / "data" / "bvh" / "bandai-namco"
 PNG = b"\x89PNG\r\n\x1a\n"
 METHODS = ("linear", "elastic", "elastic-reparam", "elastic-landmarks")
 
@@ -321,7 +321,7 @@ def test_user_errors_exit_1_without_partial_output(tmp_path):
         assert files_in(out_dir) == [], f"{name}: partial output {files_in(out_dir)}"
 
 
-@pytest.mark.skipif(not BANDAI.is_dir(), reason=f"shared Bandai clips not found at {BANDAI}")
+@needs_bandai
 def test_mismatched_skeletons_exit_1_without_output(tmp_path):
     res = cli("retime", "-r", A, BANDAI / "dataset-1_walk_normal_001.bvh", "-o", tmp_path / "o" / "r.bvh", "-q",
               ok=False)

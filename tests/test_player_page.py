@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from shared_data import CMU as CMU_DIR
+from shared_data import missing
 
 from pipeline.bvh import read_bvh
 from pipeline.cli import main
@@ -24,7 +26,7 @@ from pipeline.viz.player.page import page_html
 from pipeline.viz.player.scenes import view_scene
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_bvh"
-CMU = Path("/work/shared/data/bvh/cmu/131_01.bvh")
+CMU = CMU_DIR / "131_01.bvh"
 SVG_NAMESPACE = "http://www.w3.org/2000/svg"  # an XML namespace name: an identifier, never fetched
 
 
@@ -117,7 +119,7 @@ def test_a_page_of_12_clips_of_2000_frames_is_under_10_mb(tmp_path):
     assert all(c["n_frames"] == 2000 for c in scene_of(html.decode())["clips"])
 
 
-@pytest.mark.skipif(not CMU.is_file(), reason=f"{CMU} is absent (the shared real clips)")
+@pytest.mark.skipif(not CMU.is_file(), reason=missing("the CMU clip", CMU))
 def test_a_page_of_12_real_clips_of_2000_frames_is_under_10_mb():
     m = read_bvh(CMU)
     reps = -(-2000 // m.n_frames)

@@ -14,7 +14,9 @@ from pipeline.elastic.warp_cases import smooth_gamma, warped_pair
 
 @pytest.fixture(scope="module")
 def crawling():
-    """c1 = c0 o gamma plus noise, two landmarks, from the identity: the old rule runs to max_iter (300)."""
+    """c1 = c0 o gamma plus noise, two landmarks, from the identity: the old rule crawls for about max_iter (300)
+    steps (it may end on max_iter or, one step earlier or later depending on the CPU's rounding, on its energy
+    test: the test asserts neither)."""
     n = 300
     q0, q1, truth = warped_pair(n, n, 3, smooth_gamma, 3)
     q1 = q1 + 0.3 * np.random.default_rng(3).normal(size=q1.shape)
@@ -27,11 +29,12 @@ def crawling():
 def test_the_windowed_stop_ends_a_crawl_early_at_about_the_same_energy(crawling):
     q0, q1, start, th0, th1, lam = crawling
     old = refine_warp(q0, q1, start, th0, th1, lam, max_iter=300)
-    assert old.iterations == 300 and old.reason == "max_iter"
+    # Machine-independent (issue 26): the old rule does not stop on the window, and it needs many more steps.
+    assert old.reason != "window"
     new = refine_warp(q0, q1, start, th0, th1, lam, max_iter=300, rtol=2e-4, window=30)
     print(f"\nold: {old.iterations} steps, E {old.total:.8g}; windowed: {new.iterations} steps ({new.reason}), "
           f"E {new.total:.8g} ({(new.total - old.total) / old.total:+.2e} relative)")
-    assert new.reason == "window" and new.iterations < 200
+    assert new.reason == "window" and new.iterations <= 0.75 * old.iterations
     assert abs(new.total - old.total) <= 1e-3 * abs(old.total)
     assert new.total < 0.5 * new.initial_total  # it did descend
 
@@ -59,6 +62,7 @@ def test_the_config_keys_reach_the_refinement():
         m = match_curves(a, b, [90.0], [100.0], cfg.match, frame_time_a_s=1 / 30, frame_time_b_s=1 / 30)
         steps[window] = m.alignment.iterations
     print(f"\nrefinement steps: window 0 {steps[0]}, window 3 (rtol 0.5) {steps[3]}")
-    assert steps[3] == 3 < steps[0]
+    # Both runs are the same descent until the window fires: fewer steps with it, and never before its 3 steps.
+    assert 3 <= steps[3] < steps[0]
     default = load_config(None).match.refine
     assert (default.rtol, default.window) == (2e-4, 30)

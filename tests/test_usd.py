@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from shared_data import DATA
+from shared_data import DATA, missing
 
 from pipeline.kinematics import forward_kinematics, skeleton_height
 from pipeline.motion import EndSite, Joint, Motion, Skeleton
@@ -239,7 +239,7 @@ def test_joint_paths_are_hierarchical():
             assert "/" not in p
 
 
-@pytest.mark.skipif(not REAL_CLIPS, reason=f"shared real clips not found at {DATA}")
+@pytest.mark.skipif(not REAL_CLIPS, reason=missing("shared real clips", DATA))
 @pytest.mark.parametrize("path", REAL_CLIPS, ids=lambda p: p.stem)
 def test_real_clip_exports_match_forward_kinematics_and_validate(path):
     from pipeline.bvh import read_bvh

@@ -29,8 +29,11 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from pipeline.safe_paths import report_created_folders
+
+        note = None if kwargs.get("quiet") else (lambda f: click.echo(f"created folder {f}", err=True))
         try:
-            with warnings.catch_warnings():
+            with warnings.catch_warnings(), report_created_folders(note):
                 warnings.simplefilter("ignore" if kwargs.get("quiet") else "default")
                 warnings.showwarning = _show_warning
                 return fn(*args, **kwargs)

@@ -3,13 +3,24 @@
 A motion-capture take is often the only copy of a day of stage time, so an output path that names an input (the
 same path, a symlink to it, a path through ``..``, another spelling on a case-insensitive file system, a hard link)
 is refused before anything is computed or written.
+
+The same check refuses, before any work, an output that could not be written at the end (issue 26): a folder in
+the way, a parent that is a file, a folder in which no file can be created. The last is tried, not inferred from
+permission bits (as root they say nothing; ``/proc`` and read-only mounts refuse files whatever they say): a
+probe file is created and removed in the nearest existing folder. Missing output folders are then made, before
+the work, and reported (:func:`report_created_folders`).
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
+import tempfile
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
+
+#: Who hears of a folder :func:`check_outputs` made (the CLI prints it; :func:`report_created_folders`).
+_on_created: list[Callable[[Path], None]] = []
 
 
 class OverwriteError(ValueError):
@@ -44,13 +55,75 @@ def refuse_overwrite(outputs: Iterable[str | Path | None], inputs: Iterable[str 
                 raise OverwriteError(f"refusing to write {out}: it is the input {inp} (inputs are never modified)")
 
 
+@contextmanager
+def report_created_folders(callback: Callable[[Path], None] | None) -> Iterator[None]:
+    """Within the block, ``callback(folder)`` hears of every output folder :func:`check_outputs` creates."""
+    if callback is None:
+        yield
+        return
+    _on_created.append(callback)
+    try:
+        yield
+    finally:
+        _on_created.remove(callback)
+
+
+def _probe_folder(folder: Path) -> str | None:
+    """Why no file can be created in the existing ``folder`` (None if one can), to follow "is": a probe file
+    made and removed."""
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return "not writable"
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".elastic-mocap-probe.", dir=folder)
+    except OSError as exc:
+        return f"not writable (creating a file there: {exc.strerror or type(exc).__name__})"
+    os.close(fd)
+    try:
+        os.unlink(probe)
+    except OSError:
+        pass
+    return None
+
+
+def check_folder(folder: str | Path, what: str = "the output folder") -> None:
+    """Raise :class:`OverwriteError` naming the folder if ``folder`` cannot be an output folder: it is a file, a
+    parent is a file, or neither it (existing) nor its nearest existing parent takes a new file (a probe)."""
+    f = Path(folder)
+    for cand in (f.absolute(), *f.absolute().parents):
+        if not os.path.lexists(cand):
+            continue
+        if not cand.is_dir():
+            raise OverwriteError(f"cannot write {what} {f}: {cand} is a file, not a folder")
+        why = _probe_folder(cand)
+        if why:
+            raise OverwriteError(f"cannot write {what} {f}: the folder {cand} is {why}")
+        return
+
+
+def make_folder(folder: str | Path, what: str = "the output folder") -> Path | None:
+    """Create the missing ``folder`` (and its parents) after :func:`check_folder`; report it (return it) if it was
+    made here, None if it existed."""
+    f = Path(folder)
+    if f.is_dir():
+        return None
+    check_folder(f, what)
+    try:
+        f.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OverwriteError(f"cannot create the folder {f} for {what}: {exc.strerror or exc}") from None
+    for cb in list(_on_created):
+        cb(f)
+    return f
+
+
 def check_output(path: str | Path, suffixes: Iterable[str] | None = None, what: str = "output") -> None:
     """Raise :class:`OverwriteError` if ``path`` cannot be written, before any work is done.
 
     Refused: a path that is a folder; a parent that is a file (``some_file/x.bvh``); a nearest existing folder
-    that this process may not write into (``os.access``: as root, permission bits do not stop a write and are not
-    reported); an extension not in ``suffixes`` (lower case, with the dot), when given (``-o out.usda`` for BVH
-    text). ``what`` names the output in the message (``--plot``, ``the BVH output``...).
+    in which no file can be created (a probe file made and removed: as root, permission bits do not stop a
+    write, and ``/proc`` or a read-only mount refuse one whatever they say); an extension not in ``suffixes``
+    (lower case, with the dot), when given (``-o out.usda`` for BVH text). ``what`` names the output in the
+    message (``--plot``, ``the BVH output``...).
     """
     p = Path(path)
     if suffixes is not None:
@@ -64,15 +137,17 @@ def check_output(path: str | Path, suffixes: Iterable[str] | None = None, what: 
             continue
         if not parent.is_dir():
             raise OverwriteError(f"cannot write {what} {p}: {parent} is a file, not a folder")
-        if not os.access(parent, os.W_OK | os.X_OK):
-            raise OverwriteError(f"cannot write {what} {p}: the folder {parent} is not writable")
+        why = _probe_folder(parent)
+        if why:
+            raise OverwriteError(f"cannot write {what} {p}: the folder {parent} is {why}")
         break
 
 
 def check_outputs(outputs: Iterable[tuple[str | Path, Iterable[str] | None, str]],
                   inputs: Iterable[str | Path | None]) -> None:
     """Every check a writer makes before its work: no output the same file as an input (:func:`refuse_overwrite`),
-    no two outputs the same file, and :func:`check_output` for each ``(path, suffixes, what)``."""
+    no two outputs the same file, and :func:`check_output` for each ``(path, suffixes, what)``; then the missing
+    output folders are made (:func:`make_folder`, reported), so that the work ends in a folder that takes files."""
     outs = list(outputs)
     refuse_overwrite([p for p, _, _ in outs], inputs)  # first: the message a user must not miss
     for i, (a, _, _) in enumerate(outs):
@@ -81,3 +156,5 @@ def check_outputs(outputs: Iterable[tuple[str | Path, Iterable[str] | None, str]
                 raise OverwriteError(f"refusing to write {a} twice: it is also the output {b}")
     for path, suffixes, what in outs:
         check_output(path, suffixes, what)
+    for path, _, what in outs:
+        make_folder(Path(path).parent, what)

@@ -94,7 +94,7 @@ from pipeline.batch.state import (
 )
 from pipeline.batch.summary import SUMMARY_CSV, SUMMARY_JSON, BatchResult, format_table, write_summary
 from pipeline.batch.worker import Mode, process_clip
-from pipeline.safe_paths import refuse_overwrite
+from pipeline.safe_paths import check_folder, make_folder, refuse_overwrite
 
 ProgressFn = Callable[[int, int, dict[str, Any]], None]
 
@@ -178,6 +178,7 @@ def run_batch(
     # IN_DIR once "in/new" is made, though it names no existing folder yet.
     out_root = out_dir.resolve()
     refuse_overwrite([out_dir, out_root], [in_dir])
+    check_folder(out_dir, "the batch output folder")  # before any clip runs, naming the folder (issue 26)
     jobs = manifest_jobs(Path(manifest), in_dir, reference) if manifest else folder_jobs(in_dir, reference, out_root)
     usd = cfg.export.usd if usd is None else bool(usd)
     cfg_data = Config.model_validate(cfg.model_dump(mode="json")).model_dump(mode="json")
@@ -189,7 +190,7 @@ def run_batch(
     for job in jobs:
         if job.reference_path not in refs:
             refs[job.reference_path] = _check_reference(job.reference_path, in_dir, cfg)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    make_folder(out_dir, "the batch output folder")
 
     code = code_hash()
     t_start = time.perf_counter()

@@ -72,7 +72,7 @@ def timed(kind: str, workers: int, ref: Path, clips: Path, out: Path, warm_clips
     note = (f"clip in worker {sum(per_clip) / max(len(per_clip), 1):5.2f} s wall, "
             f"{sum(cpu) / max(len(cpu), 1):5.2f} s CPU; client CPU {client_s:5.2f} s, "
             f"load {load0:.2f} -> {load1:.2f}")
-    return seconds, sum(r["status"] == "done" for r in res.rows), note
+    return seconds, sum(r["status"] in ("done", "done-with-warnings") for r in res.rows), note
 
 
 def main() -> int:

@@ -521,19 +521,24 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
               help="Clips whose knee-crossing count differs: retime up to the last common landmark (free end).")
 @click.option("--crop-to-landmarks", is_flag=True,
               help="Clips whose knee-crossing count differs: crop both to their first..last common landmark.")
-@click.option("-q", "--quiet", is_flag=True, help="No progress lines and no table.")
+@click.option("-q", "--quiet", is_flag=True,
+              help="No progress lines; the table lists only the clips whose verdict is not clean.")
+@click.option("--strict", is_flag=True,
+              help="Exit 1 unless every clip is clean (done, no warning): for CI over clip libraries.")
 @config_option
 @user_errors
 def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, workers: int | None, serial: bool,
           scheduler: str | None, dask_local: int | None, force: bool, partial: bool, crop_to_landmarks: bool,
-          quiet: bool, config_path: Path | None) -> None:
+          quiet: bool, strict: bool, config_path: Path | None) -> None:
     """Retime every clip of IN_DIR (recursive *.bvh) onto the reference, mirroring the tree into OUT_DIR.
 
     Each clip gives OUT_DIR/<rel>.bvh and .bvh.json (and .usda with export.usd). A clip whose knee-crossing count
     differs from the reference's is retimed over its common part (landmarks.select: matched, the default); with
     first:K it is skipped unless --partial or --crop-to-landmarks. A rerun skips unchanged
-    clips (state in OUT_DIR/.elastic-mocap-batch.json); OUT_DIR/summary.json and summary.csv list every clip.
-    Exit code 1 if any clip failed, 130 if interrupted (finished clips are kept; rerun to complete). On a terminal a
+    clips (state in OUT_DIR/.elastic-mocap-batch.json) and keeps their rows (reused: yes); OUT_DIR/summary.json
+    and summary.csv list every clip with its verdict: done, done-with-warnings (every warning its job raised),
+    skipped or failed, and the reason. Exit code 1 if any clip failed (with --strict: if any is not clean), 130 if
+    interrupted (finished clips are kept; rerun to complete). On a terminal a
     progress bar shows the clips done, the current clip and the time left; elsewhere one line per clip.
 
     Inputs are never written: OUT_DIR may not be IN_DIR, and a batch whose outputs would land on a clip, the
@@ -564,10 +569,12 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
         with progress_bar(None, "batch") as bar:  # the clip count is known once the jobs are listed
 
             def progress(i: int, n: int, row: dict[str, Any]) -> None:
-                sec = f" {row['seconds']:.2f} s" if row.get("seconds") else ""
+                status = "unchanged" if row.get("reused") else row["status"]
+                sec = f" {row['seconds']:.2f} s" if row.get("seconds") and not row.get("reused") else ""
                 why = f" ({row['reason']})" if row["status"] in ("skipped", "failed") and row.get("reason") else ""
-                bar.update(f"{row['clip']} {row['status']}", line=f"[{i}/{n}] {row['clip']} {row['status']}{sec}{why}",
-                           total=n)
+                if row.get("warnings"):
+                    why += f" ({len(row['warnings'])} warning(s): {row['warnings'][0]})"
+                bar.update(f"{row['clip']} {status}", line=f"[{i}/{n}] {row['clip']} {status}{sec}{why}", total=n)
 
             res = run_batch(reference, in_dir, out_dir, cfg, manifest=manifest, executor=executor, workers=workers,
                             scheduler=scheduler, dask_local=dask_local, force=force, mode=mode,
@@ -575,11 +582,13 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
     except BatchInterrupted as exc:
         click.echo(f"interrupted: {exc.result.counts()}; state saved in {out_dir}, rerun to finish", err=True)
         sys.exit(130)
-    if not quiet:
-        click.echo(format_table(res))
+    if not quiet or res.not_clean():  # -q silences progress, never a verdict that is not clean
+        click.echo(format_table(res, only_not_clean=quiet))
     click.echo(f"summary: {out_dir / 'summary.csv'}")
     if res.failed:
         raise UserFacingError(f"{res.counts().get('failed', 0)} clip(s) failed (see {out_dir / 'summary.csv'})")
+    if strict and res.not_clean():
+        raise UserFacingError(f"--strict: {len(res.not_clean())} clip(s) not clean (see {out_dir / 'summary.csv'})")
 
 
 # Commands that live in modules of their own (``pipeline/cli_*.py``), registered here.

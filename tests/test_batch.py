@@ -19,6 +19,7 @@ from click.testing import CliRunner
 from shared_data import synth_clip
 
 from pipeline.batch import STATE_NAME, BatchError, format_table, run_batch
+from pipeline.batch.summary import DONE
 from pipeline.bvh import read_bvh
 from pipeline.cli import main
 from pipeline.config import Config, load_config
@@ -60,6 +61,11 @@ def _files(root: Path) -> dict[str, bytes]:
             if p.is_file() and p.name not in skip}
 
 
+def _verdict(row: dict) -> str:
+    """A row's status, or ``unchanged`` where a rerun reused the first run's row (status kept, ``reused`` set)."""
+    return "unchanged" if row.get("reused") else row["status"]
+
+
 def _summary(out: Path) -> dict[str, dict]:
     return {r["clip"]: r for r in json.loads((out / "summary.json").read_text())["clips"]}
 
@@ -84,7 +90,8 @@ def test_bad_clips_are_reported_and_the_others_done(tmp_path, reference):
     n_six = landmarks_for(read_bvh(src / "six_steps.bvh"), LandmarkOptions.from_config(CFG.landmarks)).n_events
     assert n_six != n_ref
     # The default (select: matched, free ends) retimes it over the common part, and says so.
-    assert six["status"] == "done" and six["mode"] == "common part"
+    # (its warp may be warned about, e.g. slow stretches at the cut: done, with or without warnings)
+    assert six["status"] in ("done", "done-with-warnings") and six["mode"] == "common part"
     assert f"{n_six} in the clip, {n_ref} in the reference" in six["reason"] and "common part" in six["reason"]
     assert six["events_matched"] >= 2 * n_ref - 1 and six["events_unmatched"] >= 2 * (n_six - n_ref) - 1
     # Outputs exist for the good clips only; the BVH is the reference's length at its rate.
@@ -105,7 +112,8 @@ def test_bad_clips_are_reported_and_the_others_done(tmp_path, reference):
     assert int(table["walks/clip01.bvh"]["frames_in"]) == src_frames
     assert int(table["walks/clip01.bvh"]["frames_out"]) == ref_motion.n_frames
     assert float(table["walks/clip01.bvh"]["residual_max_ms"]) < 1000 * ref_motion.frame_time_s
-    assert json.loads((out / "summary.json").read_text())["counts"] == {"done": 3, "failed": 2}
+    counts = json.loads((out / "summary.json").read_text())["counts"]
+    assert counts.get("done", 0) + counts.get("done-with-warnings", 0) == 3 and counts["failed"] == 2
 
 
 def test_executors_give_byte_identical_outputs(tmp_path, reference, cluster):
@@ -161,18 +169,18 @@ def test_interrupted_run_resumes_without_redoing(tmp_path, reference, sig, execu
     assert sum(r["status"] == "pending" for r in rows.values()) == 8 - len(state)
 
     res = run_batch(reference, src, out, CFG, executor="serial")
-    by = {r["output"]: r["status"] for r in res.rows}
+    by = {r["output"]: _verdict(r) for r in res.rows}
     assert {k for k, v in by.items() if v == "unchanged"} == set(state)
-    assert {k for k, v in by.items() if v == "done"} == set(by) - set(state)
+    assert {k for k, v in by.items() if v in DONE} == set(by) - set(state)
     assert {rel: (out / rel).stat().st_mtime_ns for rel in state} == first
     assert not [p for p in tmp_path.rglob("*") if p.name.endswith(".tmp")]
 
     # A new reference (another cadence) redoes everything; --force too.
     new_ref = synth_clip(tmp_path / "ref2" / "ref.bvh", cadence=104.0)
     res = run_batch(new_ref, src, out, CFG, executor="serial")
-    assert [r["status"] for r in res.rows] == ["done"] * 8
+    assert all(r["status"] in DONE and not r["reused"] for r in res.rows), res.rows
     res = run_batch(new_ref, src, out, CFG, executor="serial", force=True)
-    assert [r["status"] for r in res.rows] == ["done"] * 8
+    assert all(r["status"] in DONE and not r["reused"] for r in res.rows), res.rows
 
 
 def test_unchanged_clip_rerun_and_editedsynth_clip(tmp_path, reference):
@@ -183,10 +191,10 @@ def test_unchanged_clip_rerun_and_editedsynth_clip(tmp_path, reference):
     synth_clip(src / "walks" / "clip01.bvh", cadence=90.0, seed=7)  # the content changes
     (out / "clip00.bvh").write_bytes(before)  # rewritten, same bytes: still unchanged
     res = run_batch(reference, src, out, CFG, executor="serial")
-    assert {r["clip"]: r["status"] for r in res.rows} == {"clip00.bvh": "unchanged", "walks/clip01.bvh": "done"}
+    assert {r["clip"]: _verdict(r) for r in res.rows} == {"clip00.bvh": "unchanged", "walks/clip01.bvh": "done"}
     (out / "clip00.bvh").unlink()  # a missing output is redone
     res = run_batch(reference, src, out, CFG, executor="serial")
-    assert {r["clip"]: r["status"] for r in res.rows} == {"clip00.bvh": "done", "walks/clip01.bvh": "unchanged"}
+    assert {r["clip"]: _verdict(r) for r in res.rows} == {"clip00.bvh": "done", "walks/clip01.bvh": "unchanged"}
     assert (out / "clip00.bvh").read_bytes() == before
 
 
@@ -250,7 +258,7 @@ def test_reference_inside_in_dir_and_out_dir_inside_are_not_jobs(tmp_path):
     run_batch(ref, src, out, CFG, executor="serial")
     res = run_batch(ref, src, out, CFG, executor="serial")  # the outputs inside IN_DIR are not new jobs
     assert sorted(r["clip"] for r in res.rows) == ["clip00.bvh", "walks/clip01.bvh"]
-    assert {r["status"] for r in res.rows} == {"unchanged"}
+    assert {_verdict(r) for r in res.rows} == {"unchanged"}
 
 
 def _events(motion) -> np.ndarray:
@@ -266,7 +274,7 @@ def test_count_mismatch_partial_and_crop(tmp_path, reference, mode):
     assert skipped.rows[0]["status"] == "skipped"
     res = run_batch(reference, src, out, CFG_FIRST3, executor="serial", mode=mode)
     row = res.rows[0]
-    assert row["status"] == "done" and row["mode"] == mode, row
+    assert row["status"] in DONE and row["mode"] == mode, row
     ref = read_bvh(reference)
     ref_ev = _events(ref)
     got = _events(read_bvh(out / "long.bvh"))
@@ -293,7 +301,7 @@ def test_count_mismatch_is_retimed_over_the_common_part_by_default(tmp_path, ref
     synth_clip(src / "long.bvh", n_steps=8, cadence=100.0, seed=3)
     res = run_batch(reference, src, tmp_path / "out", CFG, executor="serial")
     row = res.rows[0]
-    assert row["status"] == "done" and row["mode"] == "common part" and "common part" in row["reason"], row
+    assert row["status"] in DONE and row["mode"] == "common part" and "common part" in row["reason"], row
     ref = read_bvh(reference)
     span = row["span"]
     assert span["a_frames"] == [0, ref.n_frames - 1]  # the longer clip covers the reference

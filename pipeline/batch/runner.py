@@ -50,8 +50,9 @@ Resuming
 ``OUT_DIR/.elastic-mocap-batch.json`` (written atomically after every clip) holds per output the job hash: SHA-256
 of the package version, a hash of the package's code, the config (as JSON), the mode, the USD switch, the
 reference's name and content hash, the clip's name and content hash and the output path. A rerun reports a clip
-whose hash is unchanged and whose recorded outputs are still there with the recorded content hashes as
-``unchanged`` and does not send it to a worker; ``force`` redoes all. Changing the reference, or the code, changes
+whose hash is unchanged and whose recorded outputs are still there with the recorded content hashes with the
+first run's row, whole (status, reason, warnings, figures; ``reused`` true), and does not send it to a worker;
+``force`` redoes all. Changing the reference, or the code, changes
 every hash. (A ``landmarks.manual_file`` is hashed by its path in the config, not by its content.) Failed and
 skipped clips are always retried. Ctrl-C or SIGTERM cancels the queued clips and saves the state and the summary
 of what was finished; a rerun completes the batch.
@@ -92,7 +93,7 @@ from pipeline.batch.state import (
     save_state,
     sha256,
 )
-from pipeline.batch.summary import SUMMARY_CSV, SUMMARY_JSON, BatchResult, format_table, write_summary
+from pipeline.batch.summary import DONE, SUMMARY_CSV, SUMMARY_JSON, BatchResult, format_table, write_summary
 from pipeline.batch.worker import Mode, process_clip
 from pipeline.safe_paths import check_folder, make_folder, refuse_overwrite
 
@@ -201,7 +202,7 @@ def run_batch(
         base = {"clip": job.name, "output": job.output, "reference": ref["name"], "status": "pending", "reason": "",
                 "mode": None, "frames_in": None, "frames_out": None, "landmarks_reference": ref["landmarks"],
                 "landmarks_clip": None, "landmarks_matched": None, "energy": {}, "residual_max_ms": None,
-                "seconds": None}
+                "seconds": None, "warnings": [], "reused": False}
         rows[job.output] = base
         if job.refused:
             base.update(status="failed", reason=job.refused)
@@ -218,8 +219,10 @@ def run_batch(
         prev = state["clips"].get(job.output)
         if not force and prev and prev.get("hash") == h and prev.get("status") == "done" and \
                 outputs_intact(out_root, prev.get("files", {})):
-            base.update({k: v for k, v in prev.get("row", {}).items() if k in base})
-            base.update(status="unchanged", reason="clip, reference, config and code unchanged", seconds=0.0)
+            # The first run's row, whole: its status, reason, warnings and figures are still this output's.
+            base.update(prev.get("row", {}), reused=True)
+            if base["status"] == "pending":  # a state written before rows kept their verdict
+                base["status"] = "done"
             continue
         del data  # read again at submission: at most the in-flight clips are held in memory
         todo.append((job, {"hash": h, "ref": ref}))
@@ -349,7 +352,7 @@ def _record(res: dict[str, Any], row: dict[str, Any], info: dict[str, Any], out_
     if "spans" in res.get("row", {}):
         row["spans"] = res["row"]["spans"]
     row.update(status=res["status"], reason=res.get("reason", ""), seconds=res.get("seconds"))
-    if res["status"] != "done":
+    if res["status"] not in DONE:
         remove_outputs(out_root, state, res["output"])
         return
     names = output_names(res["output"], "usd" in res["files"])
@@ -360,7 +363,8 @@ def _record(res: dict[str, Any], row: dict[str, Any], info: dict[str, Any], out_
         row.update(status="failed", reason=f"writing outputs: {exc}")
         return
     written = {names[role]: sha256(data) for role, data in res["files"].items()}
-    stored_row = {k: v for k, v in row.items() if k not in ("status", "reason", "hash")}
+    # The whole row (with its verdict) is kept: a rerun that reuses the outputs reports exactly this row.
+    stored_row = {k: v for k, v in row.items() if k not in ("hash", "reused")}
     state["clips"][res["output"]] = {"hash": info["hash"], "status": "done", "files": written, "row": stored_row}
     save_state(out_root, state)
 

@@ -66,9 +66,14 @@ def warm_up() -> None:
 
 
 def setup_worker() -> None:
-    """A worker's set-up: pinned threads, then warm numba kernels (the Dask worker plugin runs this)."""
+    """A worker's set-up: pinned threads, then warm numba kernels (the Dask worker plugin runs this). What the
+    warm-up might warn is no clip's: it is not shown (a worker's stderr names no clip)."""
+    import warnings
+
     pin_threads()
-    warm_up()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        warm_up()
 
 
 def init_pool_worker() -> None:
@@ -118,6 +123,30 @@ def crop_spans(ea, eb, n_a: int, n_b: int, dt_a: float, dt_b: float, mode: Mode)
     return span(start_a, end_a, n_a), span(start_b, end_b, n_b)
 
 
+#: Warning classes that are a library's housekeeping (an API going away), never a clip's problem: not a verdict.
+HOUSEKEEPING = (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning, FutureWarning)
+
+
+def clip_warnings(caught: list) -> list[str]:
+    """The messages of the warnings a clip's job raised (:func:`warnings.catch_warnings` records), in order, each
+    once, without library housekeeping (:data:`HOUSEKEEPING`): the clip's verdict (issue 26). Any warning class
+    counts, so that a check added to a stage later (jerk, sliding, ...) reaches the summary with no change here."""
+    out: list[str] = []
+    for w in caught:
+        if issubclass(w.category, HOUSEKEEPING):
+            continue
+        msg = " ".join(str(w.message).split())  # one line in the table and the CSV
+        if msg and msg not in out:
+            out.append(msg)
+    return out
+
+
+def _optional(record: dict, section: str, key: str) -> float | None:
+    """``record[section][key]`` as a float, None where the job did not compute it (another stage's figure)."""
+    v = (record.get(section) or {}).get(key)
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+
 def _row_from_record(record: dict) -> dict[str, Any]:
     m = record["match"]
     res = [abs(x) for x in m.get("residual_ms", [])]
@@ -126,6 +155,9 @@ def _row_from_record(record: dict) -> dict[str, Any]:
         "frames_in": record["frames_in"], "frames_out": record["frames_out"],
         "landmarks_matched": len(m.get("residual_ms", [])),
         "energy": dict(m.get("energy", {})), "residual_max_ms": max(res) if res else None,
+        # The output's motion quality and foot sliding, where the retime job judged them (empty otherwise).
+        "jerk_ratio": _optional(record, "motion_quality", "jerk_ratio"),
+        "sliding_ratio": _optional(record, "sliding", "ratio"),
     }
     if lm.get("select") == "matched":
         found = lm.get("found", [0, 0])
@@ -149,18 +181,20 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
     -------
     dict
         ``{"name", "output", "status", "reason", "files": {role: bytes}, "row", "seconds"}``. Never raises for a
-        problem of the clip (it is the result), and writes nothing.
+        problem of the clip (it is the result), and writes nothing. ``status`` is ``done``, ``done-with-warnings``
+        (the job raised warnings: ``row["warnings"]``, their messages, :func:`clip_warnings`), ``skipped`` or
+        ``failed``.
     """
     t0, cpu0 = time.perf_counter(), time.thread_time()
     # blas_threads goes to the summary (not the sidecar): it shows the pin held in every executor.
     out: dict[str, Any] = {"name": task["name"], "output": task["output"], "files": {},
                            "row": {"blas_threads": blas_threads()}}
+    caught: list = []  # the clip's warnings (recorded below)
     try:
         import warnings
 
         from pipeline.bvh import BVHWarning, parse_bvh
         from pipeline.config import Config
-        from pipeline.landmarks import LandmarkWarning
         from pipeline.landmarks.knee_crossings import LandmarkOptions
         from pipeline.landmarks.manual import landmarks_for
         from pipeline.run import retime_job
@@ -168,12 +202,14 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
 
         cfg = Config.model_validate(task["config"])
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", LandmarkWarning)
+            # The reference's own warnings are not this clip's (and it is parsed once per worker, cached).
+            warnings.simplefilter("ignore")
+            a, la = _reference(task["reference"], task["reference_data"], json.dumps(task["config"], sort_keys=True))
+        # Every warning of the clip's job is recorded for its verdict: none reaches a worker's stderr unnamed.
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
             if cfg.parse.strict_frames:
                 warnings.simplefilter("error", BVHWarning)
-            else:
-                warnings.simplefilter("ignore", BVHWarning)
-            a, la = _reference(task["reference"], task["reference_data"], json.dumps(task["config"], sort_keys=True))
             try:
                 text = task["clip_data"].decode("utf-8")
             except UnicodeDecodeError as exc:
@@ -199,11 +235,13 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
                     if task["mode"] == "skip":
                         out.update(status="skipped", reason=f"knee crossings differ: {nb} in the clip, {na} in the "
                                    "reference (use --partial or --crop-to-landmarks)")
+                        out["row"]["warnings"] = clip_warnings(caught)
                         return out
                     need = 2 if task["mode"] == "crop" else 1
                     if min(na, nb) < need:
                         out.update(status="skipped", reason=f"{task['mode']} needs {need} common landmark(s), "
                                    f"have {min(na, nb)} ({nb} in the clip, {na} in the reference)")
+                        out["row"]["warnings"] = clip_warnings(caught)
                         return out
                     (a0, a1), (b0, b1) = crop_spans(la.events_frame, lb.events_frame, a.n_frames, b.n_frames,
                                                      a.frame_time_s, b.frame_time_s, task["mode"])
@@ -213,12 +251,14 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
                     out["row"]["spans"] = {"reference": [a0, a1], "clip": [b0, b1]}
                 out["row"]["mode"] = mode
             res = retime_job(a, b, cfg, usd=task["usd"])
+        found = clip_warnings(caught)
         out["files"] = {role: res.files[role] for role in ("bvh", "sidecar", "usd") if role in res.files}
-        out["row"].update(_row_from_record(res.record), frames_in=frames_in)
-        out["status"], out["reason"] = "done", out.get("reason", "")
+        out["row"].update(_row_from_record(res.record), frames_in=frames_in, warnings=found)
+        out["status"], out["reason"] = ("done-with-warnings" if found else "done"), out.get("reason", "")
     except Exception as exc:  # noqa: BLE001 - failure isolation: any problem of one clip is its result
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         out.update(status="failed", reason=f"{type(exc).__name__}: {msg}", files={})
+        out["row"]["warnings"] = clip_warnings(caught)  # what the job said before it failed
     finally:
         out["seconds"] = time.perf_counter() - t0
         # CPU time of the thread that ran the clip: with ``seconds`` it tells computing from waiting for a core.

@@ -507,7 +507,9 @@ def smooth_angle(h: np.ndarray, sigma_frames: float) -> np.ndarray:
     """
     h = np.asarray(h, dtype=np.float64)
     F = h.size
-    if sigma_frames <= 0 or F < 4:
+    # Below half a frame the neighbours' weights underflow (exp(-2) at 0.5, 0 at 0.02) and the fit is singular:
+    # there is nothing to smooth at that scale (issue 26: a 'Frame Time' of seconds made it 'Singular matrix').
+    if not sigma_frames >= 0.5 or F < 4:
         return h.copy()
     r = int(np.ceil(4 * sigma_frames))
     tau = np.arange(-r, r + 1, dtype=np.float64)

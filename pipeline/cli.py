@@ -421,11 +421,14 @@ def contacts(clip: Path, as_json: bool, plot: Path | None, config_path: Path | N
     from pipeline.contacts.detect import detect_contacts
     from pipeline.job_inputs import load_clip
     from pipeline.safe_paths import check_outputs
+    from pipeline.validate import check_frame_time, check_values
 
     cfg = load_settings(config_path)
     if plot is not None:
         check_outputs([(plot, (".png",), "--plot")], [clip, config_path])
     motion = load_clip(clip, cfg)
+    check_frame_time(motion)
+    check_values(motion)
     res = detect_contacts(motion, cfg.landmarks.up_axis)
     if plot is not None:
         from pipeline.contacts.plot import plot_contacts
@@ -468,6 +471,7 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
     from pipeline.landmarks.knee_crossings import LandmarkOptions
     from pipeline.landmarks.manual import landmarks_for
     from pipeline.landmarks.plot import plot_landmarks
+    from pipeline.validate import check_frame_time, check_values
 
     cfg = load_settings(config_path)
     if plot is not None:
@@ -475,6 +479,8 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
 
         check_outputs([(plot, (".png",), "--plot")], [clip, manual, config_path])
     motion = load_clip(clip, cfg)
+    check_frame_time(motion)  # the checks retime makes of the values (issue 26: 1e300 degrees got through)
+    check_values(motion)
     options = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll)
     res = landmarks_for(motion, options, manual)
     events = detect_events(motion, options) if manual is None else None

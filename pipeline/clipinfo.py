@@ -16,6 +16,7 @@ from pipeline.kinematics import clip_kinematics, skeleton_height
 from pipeline.metrics import guess_unit
 from pipeline.unroll.curve import unroll
 from pipeline.unroll.diagnostics import joint_energy_shares, near_gimbal_lock
+from pipeline.validate import check_frame_time
 
 
 def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
@@ -24,6 +25,7 @@ def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         motion = load_clip(path, cfg)
+        check_frame_time(motion)  # a corrupt Frame Time sizes the stages' windows (issue 26): say so instead
         sk = motion.skeleton
         kinematics = clip_kinematics(motion)  # for the travel below and for unroll
         pose = kinematics.pose

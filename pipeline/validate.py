@@ -6,6 +6,8 @@ well-formed but cannot be retimed or blended (docs/design.md section 3):
 - two clips of different skeletons: the first difference of joint names, hierarchy or channels
   (:func:`check_same_skeleton`, before any unit guess would report a misleading unit mismatch);
 - rotation values that are not physical: non-finite, or beyond :data:`MAX_ROTATION_DEG` (file, frame, channel);
+- a frame time no capture has: outside [:data:`MIN_FRAME_TIME_S`, :data:`MAX_FRAME_TIME_S`] (issue 26: ``Frame
+  Time: 1e9`` reached the stages and ended as ``Singular matrix``; ``1e-9`` would ask for windows of 10^8 frames);
 - a skeleton of zero height, or a clip in which no channel moves (:func:`check_clip`).
 """
 
@@ -20,6 +22,12 @@ from pipeline.unroll.curve import IncompatibleClips
 #: Largest rotation (degrees) taken as physical: a million degrees is ~2800 turns, far beyond any unwrapped
 #: capture; larger values are corrupt data (and lose all precision in the angle arithmetic).
 MAX_ROTATION_DEG = 1e6
+
+
+#: Frame times (seconds) taken as a capture's: 10 kHz to 1 fps. Guards only (no real take is near either), so that
+#: a corrupt header is named as such instead of failing deep in a stage whose windows are seconds / frame time.
+MIN_FRAME_TIME_S = 1e-4
+MAX_FRAME_TIME_S = 1.0
 
 
 class ClipError(ValueError):
@@ -76,10 +84,20 @@ def check_values(m: Motion, name: str = "the clip") -> None:
     raise ClipError(f"{_name(m, name)}: frame {frame + 1}, channel {joint}.{channel}: {value:g} {why}")
 
 
+def check_frame_time(m: Motion, name: str = "the clip") -> None:
+    """Raise :class:`ClipError` naming the file if its frame time is outside [:data:`MIN_FRAME_TIME_S`,
+    :data:`MAX_FRAME_TIME_S`] (the parser has already refused zero, negative and non-finite ones)."""
+    ft = float(m.frame_time_s)
+    if not MIN_FRAME_TIME_S <= ft <= MAX_FRAME_TIME_S:
+        raise ClipError(f"{_name(m, name)}: 'Frame Time: {ft:g}' ({1.0 / ft:.3g} fps) is not a capture's frame time "
+                        f"(expected {MIN_FRAME_TIME_S:g} to {MAX_FRAME_TIME_S:g} s); fix the file's Frame Time line")
+
+
 def check_clip(m: Motion, up_axis: str = "Y", name: str = "the clip") -> None:
-    """All single-clip checks: :func:`check_values`, then a skeleton with height (frame 0's pose, as the unit
-    guess measures it), then some channel that moves (clips of one frame are left to the stages, whose message
-    says how many frames they need)."""
+    """All single-clip checks: :func:`check_frame_time`, :func:`check_values`, then a skeleton with height (frame
+    0's pose, as the unit guess measures it), then some channel that moves (clips of one frame are left to the
+    stages, whose message says how many frames they need)."""
+    check_frame_time(m, name)
     check_values(m, name)
     if m.n_frames == 0:
         return

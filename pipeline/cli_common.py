@@ -35,7 +35,7 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
         try:
             with warnings.catch_warnings(), report_created_folders(note):
                 warnings.simplefilter("ignore" if kwargs.get("quiet") else "default")
-                warnings.showwarning = _show_warning
+                warnings.showwarning = _warning_printer()
                 return fn(*args, **kwargs)
         except BrokenPipeError:
             _quiet_broken_pipe()
@@ -61,8 +61,19 @@ def _quiet_broken_pipe() -> None:
     sys.exit(141)
 
 
-def _show_warning(message: Any, category: Any, filename: str, lineno: int, file: Any = None, line: Any = None):
-    click.echo(f"warning: {message}", err=True)
+def _warning_printer() -> Callable[..., None]:
+    """A ``warnings.showwarning`` that prints ``warning: MESSAGE`` once per message in a command (two stages
+    may check the same thing, e.g. the landmark detection run for the match and for the summary; issue 26)."""
+    seen: set[str] = set()
+
+    def show(message: Any, category: Any, filename: str, lineno: int, file: Any = None, line: Any = None) -> None:
+        text = str(message)
+        if text in seen:
+            return
+        seen.add(text)
+        click.echo(f"warning: {text}", err=True)
+
+    return show
 
 
 def config_option(fn: Callable[..., Any]) -> Callable[..., Any]:

@@ -30,7 +30,7 @@ from pipeline.cli_common import (
               help="Keep the cycle's travel and turn, the same every cycle (the default: loop.root).")
 @click.option("--usd", "usd_out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write USD (UsdSkel) here (.usda text, .usdc/.usd binary).")
-@click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 @config_option
 @user_errors
 def loop(clip: Path, output: Path, cycles: int | None, root: str | None, usd_out: Path | None, quiet: bool,
@@ -59,7 +59,8 @@ def loop(clip: Path, output: Path, cycles: int | None, root: str | None, usd_out
     res = loop_job(clip, cfg, cycles=cycles, root=root, usd=usd_out is not None or None,
                    usd_format=usd_format_of(usd_out), progress=progress_printer(quiet))
     for p in write_loop_outputs(res, output, usd_path=usd_path, inputs=inputs):
-        click.echo(str(p))
+        if not quiet:  # -q: nothing printed (issue 26); errors still are
+            click.echo(str(p))
     rec = res.record
     sp, seam = rec["span"], rec["seam"]
     if not quiet:

@@ -239,13 +239,43 @@ def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None
         line = _node_line(root, loc)
         at = f"{where}:{line}" if line is not None else where
         if err["type"] == "extra_forbidden":
-            msg = f"{at}: unknown key '{key}'"
+            msg = f"{at}: unknown key '{key}'" + _did_you_mean(loc)
         else:
             msg = f"{at}: {key}: {err['msg']} (got {err.get('input')!r})"
         more = len(exc.errors()) - 1
         if more:
             msg += f" (and {more} more problem{'s' if more > 1 else ''})"
         raise ConfigError(msg) from None
+
+
+def _model_keys(cls: type[BaseModel], prefix: str = "") -> dict[str, type[BaseModel] | None]:
+    """Every dotted key of a config model (``landmarks.min_speed_leg_per_s``), with its model where it is a
+    section."""
+    out: dict[str, type[BaseModel] | None] = {}
+    for name, field in cls.model_fields.items():
+        ann = field.annotation
+        sub = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+        out[prefix + name] = sub
+        if sub is not None:
+            out.update(_model_keys(sub, prefix + name + "."))
+    return out
+
+
+def _did_you_mean(loc: tuple) -> str:
+    """`` (did you mean 'x'?)`` for an unknown key at ``loc`` (issue 26): the closest key of its own section
+    (:func:`difflib.get_close_matches`), else the same name in another section; empty if nothing is close."""
+    import difflib
+
+    keys = _model_keys(Config)
+    parent, name = ".".join(str(p) for p in loc[:-1]), str(loc[-1])
+    siblings = [k.rsplit(".", 1)[-1] for k in keys if k.rpartition(".")[0] == parent]
+    close = difflib.get_close_matches(name, siblings, n=1, cutoff=0.6)
+    if close:
+        return f" (did you mean '{parent + '.' if parent else ''}{close[0]}'?)"
+    elsewhere = sorted(k for k in keys if k.rsplit(".", 1)[-1] == name)
+    if elsewhere:
+        return f" (did you mean '{elsewhere[0]}'?)"
+    return ""
 
 
 def _merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:

@@ -1,5 +1,6 @@
 """Config loading: defaults, the documented default file, and errors that name file, line and key."""
 
+import re
 from pathlib import Path
 
 import pytest
@@ -96,3 +97,23 @@ def test_key_given_twice_is_an_error_with_its_line(tmp_path):
     p.write_text("blend:\n  tau: 0.2\nmatch:\n  symmetric: true\nblend:\n  tau: 0.9\n")
     with pytest.raises(ConfigError, match=r":5: invalid YAML: key 'blend' is given twice"):
         load_config(p)
+
+
+@pytest.mark.parametrize(("yaml_text", "hint"), [
+    ("landmarks:\n  min_speed_leg_per_sec: 0\n", "did you mean 'landmarks.min_speed_leg_per_s'?"),
+    ("match:\n  min_speed_leg_per_s: 0\n", "did you mean 'landmarks.min_speed_leg_per_s'?"),  # wrong section
+    ("landmark:\n  select: matched\n", "did you mean 'landmarks'?"),
+])
+def test_an_unknown_key_gets_a_suggestion(tmp_path, yaml_text, hint):
+    p = tmp_path / "c.yaml"
+    p.write_text(yaml_text)
+    with pytest.raises(ConfigError, match=re.escape(hint)):
+        load_config(p)
+
+
+def test_a_key_like_none_gets_no_suggestion(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("landmarks:\n  zzzz: 0\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(p)
+    assert "unknown key 'landmarks.zzzz'" in str(err.value) and "did you mean" not in str(err.value)

@@ -7,8 +7,8 @@ is refused before anything is computed or written.
 The same check refuses, before any work, an output that could not be written at the end (issue 26): a folder in
 the way, a parent that is a file, a folder in which no file can be created. The last is tried, not inferred from
 permission bits (as root they say nothing; ``/proc`` and read-only mounts refuse files whatever they say): a
-probe file is created and removed in the nearest existing folder. Missing output folders are then made, before
-the work, and reported (:func:`report_created_folders`).
+probe file is created and removed in the nearest existing folder. Missing output folders are made by the writers,
+with the files, and reported once the command has succeeded (:func:`report_created_folders`).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-#: Who hears of a folder :func:`check_outputs` made (the CLI prints it; :func:`report_created_folders`).
-_on_created: list[Callable[[Path], None]] = []
+#: The folders the checks found missing, per :func:`report_created_folders` block (innermost last).
+_missing: list[list[Path]] = []
 
 
 class OverwriteError(ValueError):
@@ -57,15 +57,24 @@ def refuse_overwrite(outputs: Iterable[str | Path | None], inputs: Iterable[str 
 
 @contextmanager
 def report_created_folders(callback: Callable[[Path], None] | None) -> Iterator[None]:
-    """Within the block, ``callback(folder)`` hears of every output folder :func:`check_outputs` creates."""
-    if callback is None:
-        yield
-        return
-    _on_created.append(callback)
+    """Within the block, the output folders the checks found missing are noted; if the block ends without an
+    error, ``callback(folder)`` hears of each that exists by then (the writers made it). A failed command
+    reports nothing, and leaves no folder: the checks make none (:func:`check_outputs`)."""
+    noted: list[Path] = []
+    _missing.append(noted)
     try:
         yield
     finally:
-        _on_created.remove(callback)
+        _missing.remove(noted)
+    if callback is not None:
+        for folder in dict.fromkeys(noted):
+            if folder.is_dir():
+                callback(folder)
+
+
+def _note_missing(folder: Path) -> None:
+    for noted in _missing:
+        noted.append(folder)
 
 
 def _probe_folder(folder: Path) -> str | None:
@@ -101,8 +110,9 @@ def check_folder(folder: str | Path, what: str = "the output folder") -> None:
 
 
 def make_folder(folder: str | Path, what: str = "the output folder") -> Path | None:
-    """Create the missing ``folder`` (and its parents) after :func:`check_folder`; report it (return it) if it was
-    made here, None if it existed."""
+    """Create the missing ``folder`` (and its parents) after :func:`check_folder`, for a writer that needs it
+    before its files (batch's OUT_DIR); return it if it was made here (and note it for
+    :func:`report_created_folders`), None if it existed."""
     f = Path(folder)
     if f.is_dir():
         return None
@@ -111,8 +121,7 @@ def make_folder(folder: str | Path, what: str = "the output folder") -> Path | N
         f.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OverwriteError(f"cannot create the folder {f} for {what}: {exc.strerror or exc}") from None
-    for cb in list(_on_created):
-        cb(f)
+    _note_missing(f)
     return f
 
 
@@ -146,8 +155,9 @@ def check_output(path: str | Path, suffixes: Iterable[str] | None = None, what: 
 def check_outputs(outputs: Iterable[tuple[str | Path, Iterable[str] | None, str]],
                   inputs: Iterable[str | Path | None]) -> None:
     """Every check a writer makes before its work: no output the same file as an input (:func:`refuse_overwrite`),
-    no two outputs the same file, and :func:`check_output` for each ``(path, suffixes, what)``; then the missing
-    output folders are made (:func:`make_folder`, reported), so that the work ends in a folder that takes files."""
+    no two outputs the same file, and :func:`check_output` for each ``(path, suffixes, what)`` (whose nearest
+    existing folder must take a new file). Missing output folders are noted, not made: the atomic writers make
+    them with the files, and :func:`report_created_folders` reports them once the command has succeeded."""
     outs = list(outputs)
     refuse_overwrite([p for p, _, _ in outs], inputs)  # first: the message a user must not miss
     for i, (a, _, _) in enumerate(outs):
@@ -156,5 +166,7 @@ def check_outputs(outputs: Iterable[tuple[str | Path, Iterable[str] | None, str]
                 raise OverwriteError(f"refusing to write {a} twice: it is also the output {b}")
     for path, suffixes, what in outs:
         check_output(path, suffixes, what)
-    for path, _, what in outs:
-        make_folder(Path(path).parent, what)
+    for path, _, _ in outs:
+        parent = Path(path).parent
+        if not parent.is_dir():
+            _note_missing(parent)

@@ -101,7 +101,9 @@ def test_mutated_files_give_motion_or_bvherror(scratch, data):
             assert str(err).startswith(f"{path}:{err.line}")
             m = None
         elapsed = time.perf_counter() - t0
-    assert elapsed < 1.0
+    # A hang guard, not a timing: a parse of these few-kB files takes milliseconds, but the bound must hold on a
+    # loaded 2-core machine too (issue 26; it was 1 s).
+    assert elapsed < 10.0
     if m is None:
         return
     assert isinstance(m, Motion)

@@ -97,3 +97,13 @@ def test_the_checks_leave_no_probe_behind(tmp_path):
     assert list(tmp_path.iterdir()) == []  # the probe file is gone and nothing was made
     with pytest.raises(OverwriteError, match="/proc is not writable"):
         check_folder(NO_FILES / "sub" / "deeper")
+
+
+def test_a_command_that_fails_makes_no_folder_and_says_one_line(clips, tmp_path):
+    garbage = tmp_path / "garbage.bvh"
+    garbage.write_text("HIERARCHY\nROOT Hips\n{\n")
+    new = tmp_path / "never"
+    code, out, err = _cli("retime", "-r", clips["a"], garbage, "-o", new / "x.bvh")
+    assert code == 1
+    assert [x for x in err.splitlines() if x.strip()] == [x for x in err.splitlines() if x.startswith("error:")]
+    assert not new.exists()

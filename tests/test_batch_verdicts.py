@@ -74,8 +74,10 @@ def test_each_clip_gets_its_verdict_and_its_own_warnings(library, tmp_path):
     assert "Frames:" in table["truncated.bvh"]["warnings"] and table["good_a.bvh"]["warnings"] == ""
     assert set(CSV_COLUMNS) <= set(table["good_a.bvh"])
     # The printed table shows the verdict and the warning.
-    line = next(x for x in format_table(res).splitlines() if x.startswith("truncated.bvh"))
-    assert "done-with-warnings" in line and "warning: truncated.bvh:" in line
+    printed = format_table(res).splitlines()
+    i = next(k for k, x in enumerate(printed) if x.startswith("truncated.bvh"))
+    assert "done-with-warnings" in printed[i] and printed[i + 1].lstrip().startswith("warning: truncated.bvh:")
+    assert max(len(x) for x in printed) <= 100  # fits a terminal; summary.csv keeps the text whole
     assert [r["clip"] for r in res.not_clean()] == ["standing.bvh", "truncated.bvh"]
 
 

@@ -124,18 +124,32 @@ def write_summary(result: BatchResult) -> None:
     write_bytes_atomic(result.out_dir / SUMMARY_CSV, buf.getvalue().encode())
 
 
+TABLE_WIDTH = 100  # the printed table's width (issue 26); summary.csv keeps every name and reason whole
+
+
+def _fit(text: str, width: int) -> str:
+    """``text`` shortened in the middle to ``width`` characters (a clip's name keeps its folder and its end)."""
+    if len(text) <= width:
+        return text
+    head = (width - 3) // 2
+    return text[:head] + "..." + text[len(text) - (width - 3 - head):]
+
+
 def format_table(result: BatchResult, max_rows: int = 40, *, only_not_clean: bool = False) -> str:
-    """A short text table: one line per clip (the first ``max_rows``; with ``only_not_clean`` only the clips
-    whose verdict is not clean, what ``-q`` still prints), then the counts."""
+    """A text table of at most :data:`TABLE_WIDTH` columns: one line per clip (the first ``max_rows``; with
+    ``only_not_clean`` only the clips whose verdict is not clean, what ``-q`` still prints), the reason and the
+    warnings indented on the next line, then the counts."""
     rows = result.not_clean() if only_not_clean else result.rows
-    lines = [f"{'clip':<32} {'status':<18} {'frames':>11} {'events':>9} {'res ms':>7} {'s':>6}  reason / warnings"]
+    lines = [f"{'clip':<36} {'status':<18} {'frames':>11} {'events':>9} {'res ms':>7} {'s':>6}"]
     for r in rows[:max_rows]:
         frames = f"{r.get('frames_in', '')}->{r.get('frames_out', '')}" if r.get("frames_out") is not None else ""
         res = "" if r.get("residual_max_ms") is None else f"{r['residual_max_ms']:.2f}"
         sec = "reused" if r.get("reused") else ("" if r.get("seconds") is None else f"{r['seconds']:.2f}")
-        name = r["clip"] if len(r["clip"]) <= 32 else r["clip"][:14] + "..." + r["clip"][-15:]
-        lines.append(f"{name:<32} {r['status']:<18} {frames:>11} {_events_cell(r):>9} {res:>7} {sec:>6}  "
-                     f"{_why(r)[:100]}")
+        lines.append(f"{_fit(r['clip'], 36):<36} {r['status']:<18} {frames:>11} {_events_cell(r):>9} {res:>7} "
+                     f"{sec:>6}")
+        why = _why(r)
+        if why:
+            lines.append("    " + (why if len(why) <= TABLE_WIDTH - 4 else why[:TABLE_WIDTH - 7] + "..."))
     if len(rows) > max_rows:
         lines.append(f"... {len(rows) - max_rows} more in summary.csv")
     reused = sum(bool(r.get("reused")) for r in result.rows)

@@ -202,8 +202,11 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
 
         cfg = Config.model_validate(task["config"])
         with warnings.catch_warnings():
-            # The reference's own warnings are not this clip's (and it is parsed once per worker, cached).
+            # The reference's own warnings are not this clip's (and it is parsed once per worker, cached); with
+            # parse.strict_frames its frame-count mismatch is still an error, as before.
             warnings.simplefilter("ignore")
+            if cfg.parse.strict_frames:
+                warnings.simplefilter("error", BVHWarning)
             a, la = _reference(task["reference"], task["reference_data"], json.dumps(task["config"], sort_keys=True))
         # Every warning of the clip's job is recorded for its verdict: none reaches a worker's stderr unnamed.
         with warnings.catch_warnings(record=True) as caught:

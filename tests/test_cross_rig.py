@@ -158,3 +158,19 @@ def test_a_blend_across_skeletons_is_refused_and_points_to_retime(tmp_path):
     write_bvh(other_rig(a), tmp_path / "b.bvh")
     with pytest.raises(ValueError, match="one rig.*retime"):
         blend_job(a, tmp_path / "b.bvh", Config())
+
+
+def test_batch_takes_a_reference_on_another_rig(tmp_path):
+    a, _ = generate(GaitParams(n_steps=6, fps=120.0, cadence=110.0, seed=1))
+    write_bvh(other_rig(a), tmp_path / "ref.bvh")
+    (tmp_path / "in").mkdir()
+    for seed, cadence in ((4, 92.0), (5, 120.0)):
+        b, _ = generate(GaitParams(n_steps=6, fps=60.0, cadence=cadence, seed=seed))
+        write_bvh(b, tmp_path / "in" / f"walk_{seed}.bvh")
+    r = CliRunner().invoke(main, ["batch", "--reference", str(tmp_path / "ref.bvh"), str(tmp_path / "in"),
+                                  str(tmp_path / "out"), "--serial", "-q"])
+    assert r.exit_code == 0, r.output
+    for seed in (4, 5):
+        out = parse_bvh((tmp_path / "out" / f"walk_{seed}.bvh").read_text(), "out")
+        assert [j.name for j in out.skeleton.joints] == [j.name for j in a.skeleton.joints]  # B's rig, not A's
+        assert out.frame_time_s == pytest.approx(1 / 30)  # the reference's rate

@@ -198,7 +198,6 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
         from pipeline.landmarks.knee_crossings import LandmarkOptions
         from pipeline.landmarks.manual import landmarks_for
         from pipeline.run import retime_job
-        from pipeline.unroll.pair_lift import check_compatible
 
         cfg = Config.model_validate(task["config"])
         with warnings.catch_warnings():
@@ -219,7 +218,7 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
                 raise ValueError(f"{task['name']}: not a text BVH file ({exc.reason} at byte {exc.start})") from None
             b = parse_bvh(text, source=task["name"])
             frames_in = b.n_frames
-            check_compatible(a, b)
+            # a reference on another rig is fine: retime_job matches the two on their body landmarks (issue #28)
             if cfg.landmarks.source == "knees":
                 lb = landmarks_for(b, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll))
                 na, nb = la.n_events, lb.n_events

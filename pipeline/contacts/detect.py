@@ -43,7 +43,14 @@ _AXIS = {"X": 0, "Y": 1, "Z": 2}
 
 @dataclass(frozen=True)
 class ContactOptions:
-    """Thresholds of :func:`detect_contacts` (lengths in leg lengths, speeds in leg lengths per second)."""
+    """Thresholds of :func:`detect_contacts` (lengths in leg lengths, speeds in leg lengths per second).
+
+    The speed bounds are fractions of the clip's own swing speed (``speed_on_swing``, ``speed_off_swing``: of the
+    median horizontal speed of the foot joints while clearly airborne), held between the guards
+    ``speed_min_leg_s`` and ``speed_max_leg_s``; a clip without a swing (a standing take) uses the guards'
+    lower bound ``speed_on_leg_s`` / ``speed_off_leg_s`` (the absolute rule). Heights are above each joint role's
+    floor, estimated from the contacts of a first, absolute pass (issue #24).
+    """
 
     height_on_leg: float = 0.05
     height_off_leg: float = 0.12
@@ -53,6 +60,12 @@ class ContactOptions:
     min_duration_s: float = 0.05
     speed_window_s: float = 1.0 / 60.0
     ground_percentile: float = 5.0
+    relative: bool = True
+    speed_on_swing: float = 0.08
+    speed_off_swing: float = 0.12
+    speed_min_leg_s: float = 0.1
+    speed_max_leg_s: float = 0.6
+    airborne_leg: float = 0.05
 
 
 @dataclass
@@ -76,6 +89,10 @@ class FootContacts:
     #: side -> (k,) ground level (world height, file units) of each foot joint
     ground: dict[str, np.ndarray]
     options: ContactOptions = field(default_factory=ContactOptions)
+    #: the clip's swing speed (file units per second; None: no swing, the absolute bounds were used)
+    swing_speed: float | None = None
+    #: the speed bounds used, on and off (file units per second)
+    speed_bounds: tuple[float, float] = (0.0, 0.0)
 
     def intervals(self, side: str) -> list[list[int]]:
         """The planted intervals of one foot, ``[[first, last], ...]`` (inclusive frames)."""
@@ -84,7 +101,9 @@ class FootContacts:
     def summary(self, meters_per_unit: float | None = None) -> dict:
         """JSON-friendly: intervals (frames and seconds) and ground levels per foot."""
         dt = self.frame_time_s
-        out: dict = {"up_axis": self.up_axis, "leg_length": self.leg_length, "feet": {}}
+        out: dict = {"up_axis": self.up_axis, "leg_length": self.leg_length, "feet": {},
+                     "swing_speed_leg_s": None if self.swing_speed is None else self.swing_speed / self.leg_length,
+                     "speed_bounds_leg_s": [b / self.leg_length for b in self.speed_bounds]}
         if meters_per_unit is not None:
             out["meters_per_unit"] = meters_per_unit
         for s in SIDES:
@@ -177,6 +196,67 @@ def clean_mask(mask: np.ndarray, min_frames: int) -> np.ndarray:
     return m
 
 
+def _floor_levels(pos: np.ndarray, feet: dict, roles: dict, up: int, down: dict[str, np.ndarray] | None,
+                  percentile: float) -> dict[str, float]:
+    """Ground level per joint role (toe, ankle), both feet pooled: the median height of the role's joints over the
+    frames ``down`` holds them down (the floor estimated from the contacts), else (no ``down``, or none down) the
+    ``percentile``-th percentile of its height over the clip."""
+    levels: dict[str, float] = {}
+    for role in ("toe", "ankle"):
+        hs, hd = [], []
+        for s in SIDES:
+            for c, (j, r) in enumerate(zip(feet[s], roles[s], strict=True)):
+                if r != role:
+                    continue
+                hs.append(pos[:, j, up])
+                if down is not None:
+                    hd.append(pos[down[s][:, c], j, up])
+        if not hs:
+            continue
+        planted = np.concatenate(hd) if hd else np.empty(0)
+        levels[role] = float(np.median(planted)) if planted.size else float(np.percentile(np.concatenate(hs),
+                                                                                            percentile))
+    return levels
+
+
+def _swing_speed(heights: dict, speeds: dict, planted: dict, leg: float, options: ContactOptions,
+                 dt: float) -> float | None:
+    """The clip's swing speed (file units per second): the median horizontal speed of the foot joints over the
+    frames where their foot is not planted and the joint stands more than ``airborne_leg`` leg lengths above its
+    floor (clearly airborne); None when there are fewer than 0.1 s of such frames (a standing take)."""
+    vals = []
+    for s in SIDES:
+        air = (~planted[s])[:, None] & (heights[s] > options.airborne_leg * leg)
+        vals.append(speeds[s][air])
+    v = np.concatenate(vals) if vals else np.empty(0)
+    if v.size * dt < 0.1:
+        return None
+    return float(np.median(v))
+
+
+def _detect_pass(pos: np.ndarray, feet: dict, roles: dict, levels: dict, up: int, horiz, leg: float, dt: float,
+                 options: ContactOptions, speed_on: float, speed_off: float, min_frames: int):
+    """One detection with the given floor ``levels`` and speed bounds (file units per second): per side the joint
+    heights, speeds, down masks, the planted mask and the ground levels."""
+    heights, speeds, down, planted, ground = {}, {}, {}, {}, {}
+    for s in SIDES:
+        fj = feet[s]
+        g = np.array([levels[r] for r in roles[s]])
+        h = pos[:, fj, up] - g
+        p = pos[:, fj][:, :, horiz]
+        if len(p) > 1:
+            v = _speed(p, dt, max(1, int(round(options.speed_window_s / dt))))
+        else:
+            v = np.zeros(h.shape)
+        d = _hysteresis((h < options.height_on_leg * leg) & (v < speed_on),
+                        (h > options.height_off_leg * leg) | (v > speed_off))
+        if len(p) > 1:
+            d = _refine_edges(d, p, h < options.height_off_leg * leg, dt, options.edge_speed_leg_s * leg)
+        heights[s], speeds[s], down[s], ground[s] = h, v, d, g
+        planted[s] = clean_mask(d.any(axis=1), min_frames)
+    return heights, speeds, down, planted, ground
+
+
 def detect_contacts(
     motion: Motion,
     up_axis: str = "Y",
@@ -186,6 +266,12 @@ def detect_contacts(
     positions: np.ndarray | None = None,
 ) -> FootContacts:
     """Contact intervals of both feet of ``motion`` (see the module docstring).
+
+    Two passes (issue #24): the absolute rule (ground levels at a low percentile, speed bounds
+    ``speed_on_leg_s`` / ``speed_off_leg_s``) gives first contacts; from them the floor of each joint role (the
+    median height of its joints while down) and the clip's swing speed (:func:`_swing_speed`); the second pass
+    detects with heights above that floor and speed bounds ``speed_on_swing`` / ``speed_off_swing`` times the
+    swing speed, each held within ``[speed_min_leg_s, speed_max_leg_s]`` leg lengths per second.
 
     Parameters
     ----------
@@ -207,28 +293,21 @@ def detect_contacts(
     leg = legs.leg_length(pos)
     dt = motion.frame_time_s
     feet = {s: legs.foot(s) for s in SIDES}
-    # Ground level per joint role (toe, ankle), both feet pooled.
     roles = {s: [("toe" if j == legs.toe[s] else "ankle") for j in feet[s]] for s in SIDES}
-    levels: dict[str, float] = {}
-    for role in ("toe", "ankle"):
-        hs = [pos[:, j, up] for s in SIDES for j, r in zip(feet[s], roles[s], strict=True) if r == role]
-        if hs:
-            levels[role] = float(np.percentile(np.concatenate(hs), options.ground_percentile))
     min_frames = max(1, int(round(options.min_duration_s / dt)))
-    heights, speeds, down, planted, ground = {}, {}, {}, {}, {}
-    for s in SIDES:
-        fj = feet[s]
-        g = np.array([levels[r] for r in roles[s]])
-        h = pos[:, fj, up] - g
-        p = pos[:, fj][:, :, horiz]
-        if len(p) > 1:
-            v = _speed(p, dt, max(1, int(round(options.speed_window_s / dt))))
-        else:
-            v = np.zeros(h.shape)
-        d = _hysteresis((h < options.height_on_leg * leg) & (v < options.speed_on_leg_s * leg),
-                        (h > options.height_off_leg * leg) | (v > options.speed_off_leg_s * leg))
-        if len(p) > 1:
-            d = _refine_edges(d, p, h < options.height_off_leg * leg, dt, options.edge_speed_leg_s * leg)
-        heights[s], speeds[s], down[s], ground[s] = h, v, d, g
-        planted[s] = clean_mask(d.any(axis=1), min_frames)
-    return FootContacts(up_axis.upper(), dt, leg, legs, feet, heights, speeds, down, planted, ground, options)
+    levels = _floor_levels(pos, feet, roles, up, None, options.ground_percentile)
+    on, off = options.speed_on_leg_s * leg, options.speed_off_leg_s * leg
+    res = _detect_pass(pos, feet, roles, levels, up, horiz, leg, dt, options, on, off, min_frames)
+    swing = None
+    if options.relative:
+        levels = _floor_levels(pos, feet, roles, up, res[2], options.ground_percentile)
+        h2 = {s: pos[:, feet[s], up] - np.array([levels[r] for r in roles[s]]) for s in SIDES}
+        swing = _swing_speed(h2, res[1], res[3], leg, options, dt)
+        if swing is not None:
+            lo, hi = options.speed_min_leg_s * leg, options.speed_max_leg_s * leg
+            on = float(np.clip(options.speed_on_swing * swing, lo, hi))
+            off = max(on, float(np.clip(options.speed_off_swing * swing, lo, hi)))
+        res = _detect_pass(pos, feet, roles, levels, up, horiz, leg, dt, options, on, off, min_frames)
+    heights, speeds, down, planted, ground = res
+    return FootContacts(up_axis.upper(), dt, leg, legs, feet, heights, speeds, down, planted, ground, options,
+                        swing_speed=swing, speed_bounds=(on, off))

@@ -58,8 +58,8 @@ class CorrespondenceOptions:
     time_scale_s: float = 0.15
     unmatched_cost: float = 1.0
     feature_weight: float = 0.5
-    kinds: tuple[str, ...] = ("knee", "lift", "jump", "turn", "start", "stop")
-    landmark_kinds: tuple[str, ...] = ("knee", "lift", "jump", "turn")
+    kinds: tuple[str, ...] = ("knee", "clearance", "turn", "start", "stop")
+    landmark_kinds: tuple[str, ...] = ("knee", "clearance", "turn")
     tie_cost: float = 0.05
 
 

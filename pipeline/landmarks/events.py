@@ -3,24 +3,20 @@
 Five kinds, each event with a subframe time in the motion's frames, a side where it has one, and features:
 
 * ``knee`` - a knee crossing in either direction: the left knee passing the right going forward (side
-  ``left``: the left leg leads) is the paper's landmark (:mod:`pipeline.landmarks.knee_crossings`, same
-  hysteresis, speed gate and minimum period); the right knee passing the left (side ``right``) is the same rule
-  on ``-f``. A crossing is kept only while the leading leg swings: its foot is not planted, by the foot contacts
-  of :func:`pipeline.contacts.detect.detect_contacts` (height and speed with hysteresis, minimum duration; the
-  same detection the contact-preserving blends use), on at least one of the two frames around the crossing.
-  Features: ``amplitude`` (the larger of the knee signal's extremes either side, leg lengths).
-* ``lift`` - a foot-lift peak: a local maximum of the higher foot's height above the ground beyond ``lift_leg``
-  leg lengths (an obstacle clearance), at subframe precision by a parabola through the three frames around it.
-  Side: the higher foot. Features: ``amplitude`` (leg lengths), ``duration`` (seconds above half of it).
-* ``jump`` - a flight phase: a run of frames where neither foot is planted (the same contacts), at least
-  ``jump_min_s`` long, in which the lower foot's lowest joint (ankle or toe) rises above ``jump_height_leg`` leg
-  lengths (a running stride's flight stays below it, and so do the gaps in the contacts of noisy 120 fps takes:
-  at most 0.08 on the CMU obstacle walks 131_01/02, 0.35 in the generator's 30 cm jump). Its time is
-  **mid-flight**: halfway between the take-off (half a frame after the later foot's last planted frame) and the
-  landing (half a frame before the earlier foot's first planted frame). No side (a hop on one leg and a
-  two-footed jump are both jumps, so that the same obstacle course done either way pairs). Features:
-  ``duration`` (take-off to landing, seconds), ``height`` (the peak over the flight of the lower foot's lowest
-  joint, leg lengths). A lift peak inside a jump's flight is the jump, not a clearance: it is not reported.
+  ``left``: the left leg leads) is the paper's landmark (:mod:`pipeline.landmarks.knee_crossings`, same speed gate
+  and minimum period); the right knee passing the left (side ``right``) is the same rule on ``-f``. Gated (issue
+  #24): the hysteresis is ``knee_hysteresis`` of the clip's knee amplitude (the 95th percentile of ``|f|`` where
+  the speed gate is open), never less than the paper's ``hysteresis_leg``; no crossing while the facing heading
+  (smoothed as the knee signal's forward direction) turns faster than ``turn_gate_deg_s`` (a turn-around rotates
+  the direction ``f`` is projected on, and the knees "cross" in it); and the leading foot must be airborne by the
+  clip-relative contacts of :func:`pipeline.contacts.detect.detect_contacts` on both frames around the crossing
+  (rejected "not in swing" otherwise). Features: ``amplitude`` (the larger of the knee signal's extremes either
+  side, leg lengths). The left-leading gated crossings are also :attr:`ClipEvents.knees`' ``events_frame``: the
+  one list the CLI, every selection and ``compare`` use (:func:`gated_knee_crossings`).
+* ``clearance`` - an obstacle step or a jump (:mod:`pipeline.landmarks.clearance`): a foot's lowest point above the
+  clip's floor peaking above both an absolute guard and a multiple of the clip's median swing clearance, or a
+  flight (neither foot planted) whose lower foot does; timed at the height peak; side the foot, None for a
+  flight; features ``height``, ``duration``, ``flight`` (1 or 0), ``ratio``.
 * ``turn`` - an interval where the facing heading turns faster than ``turn_deg_per_s`` for at least
   ``turn_min_s``; the event is the rate-weighted centre of the interval. Side: ``left`` (counter-clockwise seen
   from above) or ``right``. Features: ``amplitude`` (degrees turned), ``duration``.
@@ -33,22 +29,30 @@ Five kinds, each event with a subframe time in the motion's frames, a side where
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from pipeline.body import facing_directions, facing_hips, find_knees, find_leg_joints, heading_angles
+from pipeline.body import (
+    facing_directions,
+    facing_hips,
+    find_knees,
+    find_leg_joints,
+    heading_angles,
+    horizontal_axes,
+)
 from pipeline.contacts.detect import detect_contacts
 from pipeline.kinematics import ClipKinematics, clip_kinematics
 from pipeline.landmarks import LandmarkResult, RejectedEvent
+from pipeline.landmarks.clearance import ClearanceOptions, clearance_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions, classify_crossings, detect_knee_crossings
 from pipeline.motion import Motion
 
-__all__ = ["EVENT_KINDS", "ClipEvents", "Event", "EventOptions", "detect_events"]
+__all__ = ["EVENT_KINDS", "ClipEvents", "Event", "EventOptions", "detect_events", "gated_knee_crossings"]
 
 #: Every event kind, in the order the JSON and the plot list them.
-EVENT_KINDS = ("knee", "lift", "jump", "turn", "start", "stop")
+EVENT_KINDS = ("knee", "clearance", "turn", "start", "stop")
 
 
 @dataclass(frozen=True)
@@ -57,12 +61,13 @@ class EventOptions:
 
     Attributes
     ----------
-    lift_leg : float
-        Foot-lift peaks count above this many leg lengths (a normal step lifts the ankle about 0.1).
-    jump_min_s : float
-        Jumps: minimum flight (neither foot planted), seconds.
-    jump_height_leg : float
-        Jumps: the lower foot's lowest joint must rise above this many leg lengths in the flight.
+    clearance_ratio, clearance_min_leg, clearance_fallback_leg, clearance_straightness, flight_min_s
+        Clearances (:class:`pipeline.landmarks.clearance.ClearanceOptions`: ``ratio``, ``min_height_leg``,
+        ``fallback_height_leg``, ``min_straightness``, ``flight_min_s``).
+    knee_hysteresis : float
+        Knee crossings: the hysteresis as a fraction of the clip's knee amplitude (at least ``hysteresis_leg``).
+    turn_gate_deg_s : float
+        Knee crossings: none while the facing heading turns faster than this (degrees per second).
     turn_deg_per_s : float
         Turns: the facing heading's rate must exceed this (degrees per second).
     turn_min_s : float
@@ -74,9 +79,13 @@ class EventOptions:
         spot keeps its rate).
     """
 
-    lift_leg: float = 0.2
-    jump_min_s: float = 0.1
-    jump_height_leg: float = 0.15
+    clearance_ratio: float = 3.0
+    clearance_min_leg: float = 0.2
+    clearance_fallback_leg: float = 0.35
+    clearance_straightness: float = 0.5
+    flight_min_s: float = 0.1
+    knee_hysteresis: float = 0.1
+    turn_gate_deg_s: float = 100.0
     turn_deg_per_s: float = 45.0
     turn_min_s: float = 0.2
     gate_min_s: float = 0.3
@@ -113,9 +122,11 @@ class ClipEvents:
     rejected : list of (side, RejectedEvent)
         Knee crossings that are not events, and why.
     knees : LandmarkResult
-        The paper's knee-crossing detection (left side), whose ``f``, ``speed`` and ``gate`` the events use.
+        The paper's knee-crossing detection (left side), whose ``f``, ``speed`` and ``gate`` the events use, with
+        its ``events_frame`` the gated left-leading crossings (and ``rejected`` every left one that is not).
     foot_height : ndarray (frames, 2)
-        Left and right foot height above the clip's ground, leg lengths (NaN on excluded frames).
+        Left and right foot height (its highest joint) above the floor of the contacts, leg lengths (NaN on
+        excluded frames).
     heading_rate_deg_s : ndarray (frames,)
     options : dict
         The :class:`EventOptions` used.
@@ -189,24 +200,44 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1, strict=True))
 
 
+def knee_hysteresis(f: np.ndarray, gate: np.ndarray, leg: float, lopts: LandmarkOptions,
+                    eopts: EventOptions) -> float:
+    """The knee crossings' hysteresis (file units): ``knee_hysteresis`` times the clip's knee amplitude (the 95th
+    percentile of ``|f|`` over the frames where the speed gate is open, every frame if it never is), at least the
+    paper's ``hysteresis_leg`` leg lengths."""
+    ok = np.isfinite(f)
+    use = ok & gate if np.any(ok & gate) else ok
+    amp = float(np.percentile(np.abs(f[use]), 95.0)) if np.any(use) else 0.0
+    return max(lopts.hysteresis_leg * leg, eopts.knee_hysteresis * amp)
+
+
 def _knee_events(f: np.ndarray, speed: np.ndarray, leg: float, dt: float, lopts: LandmarkOptions,
-                 planted: np.ndarray, first: int) -> tuple[list[Event], list[tuple[str, RejectedEvent]]]:
-    """Knee crossings of both sides (``planted`` (frames, 2): the left and right feet's contacts); a crossing
-    whose leading foot is planted on both frames around it is rejected (not in swing)."""
+                 planted: np.ndarray, first: int, hysteresis: float, knee_rate: np.ndarray,
+                 eopts: EventOptions) -> tuple[list[Event], list[tuple[str, RejectedEvent]]]:
+    """Knee crossings of both sides (``planted`` (frames, 2): the left and right feet's contacts; ``knee_rate``:
+    the heading rate of the knee signal's forward direction, degrees per second); gated as the module docstring
+    says (hysteresis ``hysteresis`` file units, the turn gate, the leading foot airborne)."""
     events: list[Event] = []
     rejected: list[tuple[str, RejectedEvent]] = []
     n = f.size
+    opts = replace(lopts, hysteresis_leg=hysteresis / leg)
     for side, sign, col in (("left", 1.0, 0), ("right", -1.0, 1)):
-        kept, rej = classify_crossings(sign * f, speed, leg, dt, lopts)
+        kept, rej = classify_crossings(sign * f, speed, leg, dt, opts)
         rejected += [(side, RejectedEvent(r.frame + first, (r.frame + first) * dt, r.reason)) for r in rej]
         for t in kept:
             i0 = int(np.clip(np.floor(t), 0, n - 1))
             i1 = min(i0 + 1, n - 1)
-            if planted[i0, col] and planted[i1, col]:
-                fr = t + first
+            fr = t + first
+            turn = float(max(abs(knee_rate[i0]), abs(knee_rate[i1])))
+            if turn > eopts.turn_gate_deg_s:
+                rejected.append((side, RejectedEvent(float(fr), float(fr * dt), (
+                    f"turning: the heading turns at {turn:.0f} deg/s (turn_gate_deg_s {eopts.turn_gate_deg_s:g})"))))
+                continue
+            if planted[i0, col] or planted[i1, col]:
                 rejected.append((side, RejectedEvent(
                     float(fr), float(fr * dt),
-                    f"not in swing: the {side} foot is planted (foot contacts) on frames {i0 + first}-{i1 + first}")))
+                    f"not in swing: the {side} foot is planted (foot contacts) on frame "
+                    f"{(i0 if planted[i0, col] else i1) + first}")))
                 continue
             i = int(np.floor(t))
             lo, hi = max(0, i - int(0.5 / dt)), min(f.size, i + int(0.5 / dt) + 2)
@@ -215,58 +246,15 @@ def _knee_events(f: np.ndarray, speed: np.ndarray, leg: float, dt: float, lopts:
     return events, rejected
 
 
-def _jump_events(planted: np.ndarray, foot_low: np.ndarray, dt: float, eopts: EventOptions, first: int
-                 ) -> tuple[list[Event], list[tuple[int, int]]]:
-    """Jumps (see the module docstring) and their flights (inclusive frame ranges, neither foot planted);
-    ``foot_low`` (frames, 2): each foot's lowest joint above its ground, leg lengths."""
-    n = planted.shape[0]
-    out: list[Event] = []
-    flights: list[tuple[int, int]] = []
-    lower = np.min(foot_low, axis=1)
-    for lo, hi in _runs(~np.any(planted, axis=1)):
-        if lo == 0 or hi == n - 1:
-            continue  # no take-off or no landing inside the clip
-        up, down = lo - 0.5, hi + 0.5
-        height = float(np.max(lower[lo:hi + 1]))
-        if (down - up) * dt < eopts.jump_min_s or not height > eopts.jump_height_leg:
-            continue
-        t = 0.5 * (up + down)
-        flights.append((int(lo), int(hi)))
-        out.append(Event("jump", float(t + first), float((t + first) * dt), None,
-                         {"duration": float((down - up) * dt), "height": height}))
-    return out, flights
-
-
-def _lift_events(foot_h: np.ndarray, dt: float, eopts: EventOptions, first: int,
-                 flights: list[tuple[int, int]] = ()) -> list[Event]:
-    """Lift peaks (see the module docstring), none inside a jump's ``flights`` (inclusive frame ranges)."""
-    top = np.max(foot_h, axis=1)
-    out: list[Event] = []
-    n = top.size
-    for i in range(1, n - 1):
-        if not (top[i] > eopts.lift_leg and top[i] >= top[i - 1] and top[i] > top[i + 1]):
-            continue
-        y0, y1, y2 = top[i - 1], top[i], top[i + 1]
-        den = y0 - 2 * y1 + y2
-        off = 0.5 * (y0 - y2) / den if den < 0 else 0.0
-        t = i + float(np.clip(off, -0.5, 0.5))
-        half = 0.5 * y1
-        lo = i
-        while lo > 0 and top[lo - 1] > half:
-            lo -= 1
-        hi = i
-        while hi < n - 1 and top[hi + 1] > half:
-            hi += 1
-        # One peak per excursion above half height (a plateau's wobble is not a second clearance).
-        if out and out[-1].features["_lo"] == lo:
-            if y1 <= out[-1].features["amplitude"]:
-                continue
-            out.pop()
-        side = "left" if foot_h[i, 0] >= foot_h[i, 1] else "right"
-        out.append(Event("lift", float(t + first), float((t + first) * dt), side,
-                         {"amplitude": float(y1), "duration": float((hi - lo + 1) * dt), "_lo": float(lo)}))
-    return [Event(e.kind, e.frame, e.time_s, e.side, {k: v for k, v in e.features.items() if k != "_lo"})
-            for e in out if not any(lo <= e.frame - first <= hi for lo, hi in flights)]
+def _clearance_events(contacts, pos: np.ndarray, up_axis: str, dt: float, eopts: EventOptions, first: int
+                      ) -> tuple[list[Event], dict]:
+    """Clearances (:func:`pipeline.landmarks.clearance.clearance_events`) as events in the motion's frames."""
+    copts = ClearanceOptions(ratio=eopts.clearance_ratio, min_height_leg=eopts.clearance_min_leg,
+                             fallback_height_leg=eopts.clearance_fallback_leg,
+                             min_straightness=eopts.clearance_straightness, flight_min_s=eopts.flight_min_s)
+    found, stats = clearance_events(contacts, pos, horizontal_axes(up_axis), copts)
+    return [Event("clearance", float(t + first), float((t + first) * dt), side, feats) for t, side, feats in found
+            ], stats
 
 
 def _turn_events(rate_deg: np.ndarray, dt: float, eopts: EventOptions, first: int) -> list[Event]:
@@ -317,29 +305,28 @@ def detect_events(motion: Motion, options: LandmarkOptions | None = None, event_
     first, dt, leg = knees.first_frame, knees.frame_time_s, knees.leg_length
     m = motion.with_values(motion.values[first:]) if first else motion
     pos = kinematics.pose_from(first).positions
-    u = "XYZ".index(lopts.up_axis)
     legs = _leg_joints(m)
     n = pos.shape[0]
-    foot_h = np.empty((n, 2))
-    foot_low = np.empty((n, 2))
-    for c, side in enumerate(("left", "right")):
-        heights = pos[:, legs.foot(side), u]
-        above = heights - np.percentile(heights, 2.0, axis=0)[None, :]
-        foot_h[:, c] = np.max(above, axis=1) / leg
-        foot_low[:, c] = np.min(above, axis=1) / leg
     contacts = detect_contacts(m, lopts.up_axis, positions=pos, joints=_leg_names(m, legs))
     planted = np.column_stack([contacts.planted["left"], contacts.planted["right"]])
+    foot_h = np.column_stack([contacts.heights[s].max(axis=1) for s in ("left", "right")]) / leg
     f = knees.f[first:]
     speed = knees.speed[first:]
-    events, rejected = _knee_events(f, speed, leg, dt, lopts, planted, first)
-    jumps, flights = _jump_events(planted, foot_low, dt, eopts, first)
-    events += jumps + _lift_events(foot_h, dt, eopts, first, flights)
     lk, rk = find_knees(m.skeleton, lopts.left_knee, lopts.right_knee, source=m.source)
     hips = facing_hips(m.skeleton, (lk, rk))
     rate = np.zeros(n)
+    knee_rate = np.zeros(n)
     if hips is not None and n > 2:
         fwd = facing_directions(pos, hips[0], hips[1], dt, lopts.up_axis, eopts.facing_smooth_s)
         rate = np.degrees(np.gradient(heading_angles(fwd, lopts.up_axis), dt))
+        if lopts.heading == "facing":
+            kf = facing_directions(pos, hips[0], hips[1], dt, lopts.up_axis, lopts.facing_smooth_s)
+            knee_rate = np.degrees(np.gradient(heading_angles(kf, lopts.up_axis), dt))
+    hyst = knee_hysteresis(f, knees.gate[first:], leg, lopts, eopts)
+    events, rejected = _knee_events(f, speed, leg, dt, lopts, planted, first, hyst, knee_rate, eopts)
+    clear, clear_stats = _clearance_events(contacts, pos, lopts.up_axis, dt, eopts, first)
+    events += clear
+    if hips is not None and n > 2:
         events += _turn_events(rate, dt, eopts, first)
     if lopts.min_speed_leg_per_s > 0:
         events += _gate_events(speed, lopts.min_speed_leg_per_s * leg, dt, eopts, first)
@@ -351,5 +338,20 @@ def detect_events(motion: Motion, options: LandmarkOptions | None = None, event_
         return np.concatenate([np.full((first,) + x.shape[1:], fill, dtype=x.dtype), x])
 
     opts = {k: getattr(eopts, k) for k in eopts.__dataclass_fields__}
-    return ClipEvents(events, rejected, knees, full(foot_h), full(rate), opts, full(planted, False))
+    opts.update(knee_hysteresis_leg=hyst / leg, median_swing_clearance_leg=clear_stats["median_swing_leg"],
+                clearance_threshold_leg=clear_stats["threshold_leg"])
+    left = np.array([e.frame for e in events if e.kind == "knee" and e.side == "left"], dtype=np.float64)
+    gated = replace(knees, events_frame=left, events_s=left * dt,
+                    rejected=sorted([r for sd, r in rejected if sd == "left"], key=lambda r: r.frame),
+                    options={**knees.options, "gated": True, "knee_hysteresis_leg": hyst / leg,
+                             "turn_gate_deg_s": eopts.turn_gate_deg_s})
+    return ClipEvents(events, rejected, gated, full(foot_h), full(rate), opts, full(planted, False))
+
+
+def gated_knee_crossings(motion: Motion, options: LandmarkOptions | None = None,
+                         kinematics: ClipKinematics | None = None,
+                         event_options: EventOptions | None = None) -> LandmarkResult:
+    """The clip's gated left-leading knee crossings (:func:`detect_events`' ``knees``): the one list of knee
+    landmarks that the CLI, every selection (``first:K``, ``all``, ``common-prefix``) and ``compare`` use."""
+    return detect_events(motion, options, event_options, kinematics).knees
 

@@ -1,7 +1,7 @@
 """Stage 3's figure of every event kind (``elastic-mocap landmarks --plot``; docs/design.md section 6, "Events").
 
 Three panels over the clip's time: the knee signal with the knee crossings of both sides (kept and rejected),
-the feet's heights with the lift peaks and the jumps (mid-flight, at the flight's height), and the heading rate
+the feet's heights with the clearances (at their peaks and heights; a flight also as a dotted line), and the heading rate
 and the speed with turns, starts and stops.
 """
 
@@ -85,14 +85,16 @@ def events_figure(events: ClipEvents, title: str | None = None) -> Figure:
                            f"; {len(rej)} rejected", 10.0, 10.0), fontsize=10)
     ax2.plot(t, events.foot_height[:, 0], color=_COLOURS["left"], lw=1.0, label="left foot height / leg")
     ax2.plot(t, events.foot_height[:, 1], color=_COLOURS["right"], lw=1.0, label="right foot height / leg")
-    ax2.axhline(float(events.options.get("lift_leg", 0.2)), color="0.5", ls="--", lw=0.8, label="lift threshold")
-    lifts = events.of_kind("lift")
-    for k, e in enumerate(lifts):
-        ax2.plot([e.time_s], [e.features["amplitude"]], "v", color=_COLOURS[e.side], ms=8,
-                 label=f"lift peak ({len(lifts)})" if k == 0 else None)
-    for k, e in enumerate(events.of_kind("jump")):
-        ax2.axvline(e.time_s, color="tab:red", ls=":", lw=1.2)
-        ax2.plot([e.time_s], [e.features["height"]], "^", color="tab:red", ms=8, label="jump" if k == 0 else None)
+    thr = events.options.get("clearance_threshold_leg")
+    if thr is not None:
+        ax2.axhline(float(thr), color="0.5", ls="--", lw=0.8, label="clearance threshold (lowest joint)")
+    clears = events.of_kind("clearance")
+    for k, e in enumerate(clears):
+        colour = _COLOURS[e.side] if e.side in _COLOURS else "tab:red"
+        if e.side is None:
+            ax2.axvline(e.time_s, color=colour, ls=":", lw=1.2)
+        ax2.plot([e.time_s], [e.features["height"]], "^" if e.side is None else "v", color=colour, ms=8,
+                 label=f"clearance ({len(clears)}; ^ flight)" if k == 0 else None)
     ax2.set_ylabel("leg lengths")
     ax2.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
     ax3.plot(t, events.heading_rate_deg_s, color="tab:orange", lw=1.0, label="heading rate (deg/s)")

@@ -3,7 +3,7 @@
 A cycle runs between two knee crossings of the same side (:mod:`pipeline.landmarks.events`: the ``knee`` events,
 each with its side), ``N`` cycles between crossing ``i`` and crossing ``i + N`` of one side, with exactly ``N``
 crossings of the other side between them (no crossing missed). Candidates are refused where the span, widened
-by ``margin_s``, touches a start, a stop, a turn or a foot-lift peak (an obstacle step is not the typical gait),
+by ``margin_s``, touches a start, a stop, a turn or a clearance (an obstacle step or a jump is not the typical gait),
 or where the speed gate is closed on any of its frames.
 
 The cycle is the frames ``start .. end - 1`` of the curve; frame ``end`` is where the motion has come round again,
@@ -32,7 +32,7 @@ from pipeline.landmarks.events import ClipEvents
 __all__ = ["BLOCKING_KINDS", "CycleSpan", "NoCycleError", "choose_cycles", "end_distance"]
 
 #: Event kinds a cycle keeps away from.
-BLOCKING_KINDS = ("start", "stop", "turn", "lift")
+BLOCKING_KINDS = ("start", "stop", "turn", "clearance")
 #: Time scale of the velocity term of the end distance, seconds.
 TAU_S = 0.1
 

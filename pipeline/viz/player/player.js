@@ -253,7 +253,7 @@
     drawWarpCursor();
   }
   const SHAPES = { // event kinds other than knee crossings (circles)
-    lift: (x, y) => `M${x},${y - 5}L${x + 4.5},${y}L${x},${y + 5}L${x - 4.5},${y}Z`,
+    clearance: (x, y) => `M${x},${y - 5}L${x + 4.5},${y}L${x},${y + 5}L${x - 4.5},${y}Z`,
     turn: (x, y) => `M${x - 4},${y - 4}h8v8h-8Z`,
     start: (x, y) => `M${x - 4},${y - 5}L${x + 5},${y}L${x - 4},${y + 5}Z`,
     stop: (x, y) => `M${x + 4},${y - 5}L${x - 5},${y}L${x + 4},${y + 5}Z`,
@@ -263,7 +263,7 @@
     const box = document.getElementById("strips");
     el("div", { class: "legend" }, box).innerHTML =
       "<span>filled, numbered: a landmark the match used</span><span>hollow: detected, not used</span>" +
-      "<span>\u25cb knee crossing (upper: left leads) \u25c7 foot lift \u25a1 turn \u25b7 start \u25c1 stop</span>" +
+      "<span>\u25cb knee crossing (upper: left leads) \u25c7 clearance \u25a1 turn \u25b7 start \u25c1 stop</span>" +
       "<span style=\"color:#c0392b\">\u2715 rejected knee crossing</span><span>\u2506 target landmark time</span>" +
       "<span>bars: foot contacts (top left, bottom right)</span>";
     CLIPS.forEach((c, ci) => {
@@ -298,7 +298,7 @@
           const col = HUES[ci % HUES.length], fill = m.state === "landmark" ? col : "#fff";
           const st = { fill, stroke: col, "stroke-width": 1.5, "vector-effect": "non-scaling-stroke" };
           if (knee(m)) el("svg:ellipse", { cx: x, cy: y, rx: 4, ry: 4.5, ...st }, gm);
-          else el("svg:path", { d: SHAPES[m.kind] ? SHAPES[m.kind](x, y) : SHAPES.lift(x, y), ...st }, gm);
+          else el("svg:path", { d: SHAPES[m.kind] ? SHAPES[m.kind](x, y) : SHAPES.clearance(x, y), ...st }, gm);
           if (m.n) el("svg:text", { x: x - 2.5, y: m.side === "right" ? 44 : 10, fill: "#333" }, gm, String(m.n));
         }
       }

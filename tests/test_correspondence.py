@@ -50,13 +50,13 @@ def _knee(t: float, side: str) -> Event:
 
 
 def test_unmatched_events_are_reported_with_why():
-    a = [_knee(1.0, "left"), _knee(1.5, "right"), Event("lift", 170, 1.7, "left", {"amplitude": 0.4}),
+    a = [_knee(1.0, "left"), _knee(1.5, "right"), Event("clearance", 170, 1.7, "left", {"height": 0.4}),
          _knee(2.0, "left")]
     b = [_knee(0.2, "right"), _knee(1.02, "left"), _knee(1.49, "right"), _knee(2.01, "left")]
     em = match_events(a, b, lambda t: t, CorrespondenceOptions())
     assert [(a[i].time_s, b[j].time_s) for i, j in em.pairs] == [(1.0, 1.02), (1.5, 1.49), (2.0, 2.01)]
     (ia, why_a), = em.unmatched_a
-    assert a[ia].kind == "lift" and "no lift event" in why_a
+    assert a[ia].kind == "clearance" and "no clearance event" in why_a
     (jb, why_b), = em.unmatched_b
     assert b[jb].time_s == 0.2 and "beyond" in why_b
     rec = em.record()
@@ -83,31 +83,31 @@ def _obstacle_pair():
 
 def test_obstacle_at_step_3_of_8_against_step_5_of_10_lands_within_a_frame():
     a, b = _obstacle_pair()
-    (lift_a,) = detect_events(a).of_kind("lift")
+    (lift_a,) = detect_events(a).of_kind("clearance")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = retime_job(a, b, load_config(None))
         old = retime_job(a, b, load_config(None, OLD))
-    lifts = detect_events(res.motion).of_kind("lift")
+    lifts = detect_events(res.motion).of_kind("clearance")
     assert len(lifts) == 1
     got = lifts[0].frame + res.record["span"]["a_frames"][0]
-    old_got = detect_events(old.motion).of_kind("lift")[0].frame
+    old_got = detect_events(old.motion).of_kind("clearance")[0].frame
     print(f"\nclearance: A frame {lift_a.frame:.2f}, retimed B {got:.2f} (first:3, fixed ends: {old_got:.2f})")
     assert abs(got - lift_a.frame) < 1.0
     assert abs(old_got - lift_a.frame) > 5.0  # the paper's first three crossings lose it: the case for matching
     rec = res.record["landmarks"]
-    assert rec["select"] == "matched" and any(p["a"]["kind"] == "lift" for p in rec["correspondence"]["pairs"])
+    assert rec["select"] == "matched" and any(p["a"]["kind"] == "clearance" for p in rec["correspondence"]["pairs"])
 
 
 def test_the_blend_clears_the_obstacle_once_at_nearly_the_inputs_lift():
     a, b = _obstacle_pair()
-    lift = min(detect_events(m).of_kind("lift")[0].features["amplitude"] for m in (a, b))
+    lift = min(detect_events(m).of_kind("clearance")[0].features["height"] for m in (a, b))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         out = blend_job(a, b, load_config(None), tau=0.5)
-    lifts = detect_events(out.motion).of_kind("lift")
-    print(f"\nblend lifts {[round(e.features['amplitude'], 3) for e in lifts]}, inputs' lower lift {lift:.3f}")
-    assert len(lifts) == 1 and lifts[0].features["amplitude"] >= 0.9 * lift
+    lifts = detect_events(out.motion).of_kind("clearance")
+    print(f"\nblend lifts {[round(e.features['height'], 3) for e in lifts]}, inputs' lower lift {lift:.3f}")
+    assert len(lifts) == 1 and lifts[0].features["height"] >= 0.9 * lift
 
 
 def test_turns_at_different_steps_line_up_within_a_frame():

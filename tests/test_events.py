@@ -1,5 +1,5 @@
-"""Events per clip (pipeline.landmarks.events): knee crossings of both sides only in swing, lift peaks, turns,
-starts and stops; the `landmarks` command shows them (issue #16)."""
+"""Events per clip (pipeline.landmarks.events): knee crossings of both sides only in swing, clearances, turns,
+starts and stops; the `landmarks` command shows them (issues #16, #24)."""
 
 import json
 
@@ -9,7 +9,7 @@ from shared_data import SAMPLES
 from test_cli import cli
 
 from pipeline.bvh import read_bvh
-from pipeline.landmarks.events import EVENT_KINDS, _knee_events, detect_events
+from pipeline.landmarks.events import EVENT_KINDS, EventOptions, _knee_events, detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.synth import GaitParams, generate
 
@@ -51,24 +51,49 @@ def test_a_crossing_with_the_leading_foot_on_the_ground_and_still_is_rejected():
     f = np.sin(2 * np.pi * t)  # crosses - to + at 1 s (left leads) and + to - at 0.5 s (right leads)
     speed = np.full(t.size, 10.0)
     planted = np.ones((t.size, 2), dtype=bool)  # both feet planted throughout (foot contacts)
-    events, rejected = _knee_events(f, speed, 1.0, dt, LandmarkOptions(), planted, 0)
+    still = np.zeros(t.size)
+    events, rejected = _knee_events(f, speed, 1.0, dt, LandmarkOptions(), planted, 0, 0.02, still, EventOptions())
     assert events == [] and rejected and all("not in swing" in r.reason for _, r in rejected)
     swinging = np.zeros((t.size, 2), dtype=bool)
-    events, _ = _knee_events(f, speed, 1.0, dt, LandmarkOptions(), swinging, 0)
+    events, _ = _knee_events(f, speed, 1.0, dt, LandmarkOptions(), swinging, 0, 0.02, still, EventOptions())
     assert {e.side for e in events} == {"left", "right"}
+    # A flickering contact: planted on one of the two frames around each crossing is enough to reject it.
+    flicker = np.zeros((t.size, 2), dtype=bool)
+    for e in events:
+        flicker[int(np.floor(e.frame)) + 1, 0 if e.side == "left" else 1] = True
+    again, rejected = _knee_events(f, speed, 1.0, dt, LandmarkOptions(), flicker, 0, 0.02, still, EventOptions())
+    assert again == [] and len(rejected) == len(events)
 
 
-def test_the_obstacle_step_gives_one_lift_peak_on_its_foot():
+def test_no_crossing_while_the_heading_turns_fast_nor_inside_the_hysteresis():
+    dt = 1 / 60
+    t = np.arange(120) * dt
+    f = np.sin(2 * np.pi * t)
+    speed = np.full(t.size, 10.0)
+    air = np.zeros((t.size, 2), dtype=bool)
+    opts = EventOptions()
+    turning = np.full(t.size, 1.5 * opts.turn_gate_deg_s)
+    events, rejected = _knee_events(f, speed, 1.0, dt, LandmarkOptions(), air, 0, 0.02, turning, opts)
+    assert events == [] and rejected and all("turning" in r.reason for _, r in rejected)
+    slow = np.full(t.size, 0.5 * opts.turn_gate_deg_s)
+    assert len(_knee_events(f, speed, 1.0, dt, LandmarkOptions(), air, 0, 0.02, slow, opts)[0]) == 3
+    # A hysteresis above the signal's amplitude keeps none.
+    events, _ = _knee_events(f, speed, 1.0, dt, LandmarkOptions(), air, 0, 1.01, slow, opts)
+    assert events == []
+
+
+def test_the_obstacle_step_gives_one_clearance_on_its_foot():
     motion, truth = generate(GaitParams(n_steps=8, obstacle_step=3, fps=30.0, start_frames=8, stop_frames=8))
-    lifts = detect_events(motion).of_kind("lift")
+    lifts = detect_events(motion).of_kind("clearance")
     assert len(lifts) == 1
     (lift,) = lifts
-    assert lift.side == "right"  # step 3: the generator's steps alternate, the left foot first
+    # step 3: the generator's steps alternate, the left foot first
+    assert lift.side == "right" and lift.features["flight"] == 0.0
     swing = [iv for iv in zip([c[1] for c in truth["foot_contacts"]["right"][:-1]],
                               [c[0] for c in truth["foot_contacts"]["right"][1:]], strict=True)]
     lo, hi = swing[1]  # the right foot's second swing is step 3
     assert lo < lift.frame < hi
-    assert lift.features["amplitude"] > 0.3 and lift.features["duration"] > 0
+    assert lift.features["height"] > 0.3 and lift.features["duration"] > 0 and lift.features["ratio"] > 3.0
 
 
 def test_a_turning_walk_has_turn_events_and_a_straight_one_none():
@@ -93,10 +118,10 @@ def test_landmarks_command_shows_every_kind(tmp_path):
     out = json.loads(cli("landmarks", "--json", "--plot", png, SAMPLES / "walk_obstacle.bvh").stdout)
     assert set(out["events"]["counts"]) == set(EVENT_KINDS)
     kinds = {e["kind"] for e in out["events"]["events"]}
-    assert {"knee", "lift", "start", "stop"} <= kinds
+    assert {"knee", "clearance", "start", "stop"} <= kinds
     assert png.read_bytes().startswith(b"\x89PNG")
     text = cli("landmarks", SAMPLES / "walk_obstacle.bvh").stdout
-    assert "lift" in text and "knee  right" in text
+    assert "clearance" in text and "knee  right" in text
 
 
 def test_landmarks_plot_on_the_clip_is_refused_before_any_work(tmp_path):

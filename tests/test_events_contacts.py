@@ -31,8 +31,9 @@ def clips() -> dict:
 
 
 def _planted_around(planted: np.ndarray, frame: float, side: str) -> bool:
+    """The foot planted on either frame around ``frame`` (the leading foot must be airborne on both)."""
     i = int(np.floor(frame))
-    return bool(planted[i, SIDE[side]] and planted[min(i + 1, len(planted) - 1), SIDE[side]])
+    return bool(planted[i, SIDE[side]] or planted[min(i + 1, len(planted) - 1), SIDE[side]])
 
 
 def _check_gate(motion) -> tuple:
@@ -46,9 +47,10 @@ def _check_gate(motion) -> tuple:
         assert not ev.planted[:first].any()
     for e in ev.of_kind("knee"):
         assert not _planted_around(ev.planted, e.frame, e.side), e
-    gated = [(s, r) for s, r in ev.rejected if "not in swing" in r.reason]
+    gated = [(s, r) for s, r in ev.rejected if "not in swing" in r.reason or r.reason.startswith("turning")]
     for side, r in gated:
-        assert _planted_around(ev.planted, r.frame, side) and "foot contacts" in r.reason
+        if "not in swing" in r.reason:
+            assert _planted_around(ev.planted, r.frame, side) and "foot contacts" in r.reason
     return ev, gated
 
 
@@ -57,8 +59,13 @@ def test_every_knee_crossing_has_its_leading_foot_off_the_ground_by_the_contacts
     motion, truth = clips[name]
     ev, _ = _check_gate(motion)
     knees = ev.of_kind("knee")
-    assert len(knees) == CASES[name].n_steps
+    # One per step, but for the crossings inside a fast turn (the turn gate, issue #24: 120 degrees over one
+    # step turns faster than the gate)
     pauses = [truth[k]["span_frame"] for k in ("jump", "spot_turn") if k in truth]
+    turning = [r for _, r in ev.rejected if r.reason.startswith("turning")
+               and not any(a <= r.frame <= b for a, b in pauses)]
+    assert len(knees) == CASES[name].n_steps - len(turning)
+    assert len(turning) <= (1 if name == "turn" else 0)
     for e in knees:
         # and in a swing of the generator's truth, outside any jump or turn on the spot
         assert not any(a <= e.frame <= b for a, b in truth["foot_contacts"][e.side]), (name, e)
@@ -70,7 +77,7 @@ def test_the_contacts_reject_a_crossing_inside_a_turn_on_the_spot(clips):
     _, gated = _check_gate(motion)
     a, b = truth["spot_turn"]["span_frame"]
     # The pivoting knees pass each other with the feet planted: the speed gate lets this one through (the hips
-    # move as the walker pivots), the contacts do not.
+    # move as the walker pivots), the turn gate or the contacts do not.
     assert gated and all(a <= r.frame <= b for _, r in gated)
 
 

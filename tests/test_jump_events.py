@@ -1,6 +1,7 @@
-"""Jump events (pipeline.landmarks.events, kind ``jump``; issue #16): the generator's two-footed jump
-(``synth --jump-step``) is one jump at mid-flight and no knee crossing, and jumps pair across clips whose jumps come
-at different steps (pipeline.landmarks.correspondence through pipeline.run's matched landmarks)."""
+"""Jumps are clearances (pipeline.landmarks.events, kind ``clearance`` with ``flight`` 1; issues #16, #24): the
+generator's two-footed jump (``synth --jump-step``) is one flight clearance at its height peak (mid-flight, the
+``sin^2`` rise is symmetric) and no knee crossing, and jumps pair across clips whose jumps come at different steps
+(pipeline.landmarks.correspondence through pipeline.run's matched landmarks)."""
 
 from __future__ import annotations
 
@@ -23,24 +24,23 @@ def _mid_flight(truth: dict) -> float:
 
 
 @pytest.mark.parametrize(("fps", "step"), [(30.0, 2), (30.0, 4), (120.0, 3)])
-def test_a_two_footed_jump_is_one_jump_event_at_mid_flight_and_no_knee_crossing(fps, step):
+def test_a_two_footed_jump_is_one_flight_clearance_at_mid_flight_and_no_knee_crossing(fps, step):
     motion, truth = generate(GaitParams(n_steps=7, jump_step=step, fps=fps))
     ev = detect_events(motion)
-    (jump,) = ev.of_kind("jump")
+    (jump,) = ev.of_kind("clearance")
     assert abs(jump.frame - _mid_flight(truth)) <= 1.0
-    assert jump.side is None
+    assert jump.side is None and jump.features["flight"] == 1.0
     assert jump.features["height"] > 0.3  # 30 cm over a leg of about 0.9 m
     assert 0 < jump.features["duration"] <= truth["jump"]["landing_s"] - truth["jump"]["takeoff_s"]
     a, b = truth["jump"]["span_frame"]
     assert not [e for e in ev.of_kind("knee") if a <= e.frame <= b]
-    assert not [e for e in ev.of_kind("lift") if a <= e.frame <= b]  # the flight is the jump, not a clearance
     assert len(ev.of_kind("knee")) == 7
 
 
-def test_walks_without_a_jump_have_none():
+def test_walks_without_a_jump_have_no_flight():
     for prm in (GaitParams(n_steps=6, fps=30.0), GaitParams(n_steps=6, obstacle_step=3, fps=30.0),
                 GaitParams(n_steps=6, spot_turn_step=3, fps=30.0)):
-        assert detect_events(generate(prm)[0]).of_kind("jump") == []
+        assert [e for e in detect_events(generate(prm)[0]).of_kind("clearance") if e.features["flight"]] == []
 
 
 def test_the_landmarks_command_shows_the_jump(tmp_path):
@@ -49,21 +49,22 @@ def test_the_landmarks_command_shows_the_jump(tmp_path):
     truth = json.loads((tmp_path / "j.bvh.json").read_text())
     png = tmp_path / "ev.png"
     out = json.loads(cli("landmarks", "--json", "--plot", png, clip).stdout)
-    assert out["events"]["counts"]["jump"] == 1 and set(out["events"]["counts"]) == set(EVENT_KINDS)
-    (jump,) = [e for e in out["events"]["events"] if e["kind"] == "jump"]
-    assert abs(jump["frame"] - _mid_flight(truth)) <= 1.0 and set(jump["features"]) == {"duration", "height"}
+    assert out["events"]["counts"]["clearance"] == 1 and set(out["events"]["counts"]) == set(EVENT_KINDS)
+    (jump,) = [e for e in out["events"]["events"] if e["kind"] == "clearance"]
+    assert abs(jump["frame"] - _mid_flight(truth)) <= 1.0
+    assert set(jump["features"]) == {"duration", "height", "flight", "ratio"} and jump["side"] is None
     assert png.read_bytes().startswith(b"\x89PNG")
     assert read_bvh(clip).n_frames == truth["n_frames"]
 
 
-def test_a_jump_pairs_only_with_a_jump():
-    jump = Event("jump", 10.0, 1.0, None, {"duration": 0.2, "height": 0.3})
-    lift = Event("lift", 10.0, 1.0, None, {"amplitude": 0.3, "duration": 0.2})
+def test_a_clearance_pairs_only_with_a_clearance():
+    jump = Event("clearance", 10.0, 1.0, None, {"duration": 0.2, "height": 0.3, "flight": 1.0})
+    knee = Event("knee", 10.0, 1.0, None, {"amplitude": 0.3})
     opts = CorrespondenceOptions()
-    assert "jump" in opts.kinds and "jump" in opts.landmark_kinds
-    assert pair_cost(jump, lift, 1.0, opts) == np.inf
+    assert "clearance" in opts.kinds and "clearance" in opts.landmark_kinds
+    assert pair_cost(jump, knee, 1.0, opts) == np.inf
     assert pair_cost(jump, jump, 1.0, opts) == 0.0
-    higher = Event("jump", 10.0, 1.0, None, {"duration": 0.2, "height": 0.6})
+    higher = Event("clearance", 10.0, 1.0, None, {"duration": 0.2, "height": 0.6, "flight": 1.0})
     assert pair_cost(jump, higher, 1.0, opts) > 0.2  # the feature term: log(2)^2 / 2
 
 
@@ -72,10 +73,10 @@ def test_jumps_at_different_steps_pair_across_two_clips():
     b, tb = generate(GaitParams(n_steps=10, jump_step=5, fps=30.0))
     *_, ca, cb, la, lb, record = prepare_pair(a, b, Config())
     pairs = record["correspondence"]["pairs"]
-    jumps = [p for p in pairs if p["a"]["kind"] == "jump"]
+    jumps = [p for p in pairs if p["a"]["kind"] == "clearance"]
     assert len(jumps) == 1
     (pair,) = jumps
-    assert pair["b"]["kind"] == "jump"
+    assert pair["b"]["kind"] == "clearance"
     assert abs(pair["a"]["frame"] + ca.first_frame - _mid_flight(ta)) <= 1.0
     assert abs(pair["b"]["frame"] + cb.first_frame - _mid_flight(tb)) <= 1.0
     # The jump pair is a landmark of the energy.

@@ -211,14 +211,14 @@ def test_cycle_keeps_away_from_an_obstacle_step():
     # Step 2 of 10 lifts the foot high (an obstacle): the cycle is a later one, with the candidates around the
     # lift refused, saying so.
     m = _walk(n_steps=10, obstacle_step=2)
-    lifts = [e.frame for e in detect_events(m).of_kind("lift")]
+    lifts = [e.frame for e in detect_events(m).of_kind("clearance")]
     assert len(lifts) == 1
     res = loop_clip(m)
     a, b = res.record["span"]["frames"]
     assert a > lifts[0] + 12
-    assert sum("near a lift" in c.get("refused", "") for c in res.span.candidates) >= 2
+    assert sum("near a clearance" in c.get("refused", "") for c in res.span.candidates) >= 2
     # With the obstacle in the middle of a 6-step walk, no cycle is clean: a clear error.
-    with pytest.raises(NoCycleError, match="near a lift"):
+    with pytest.raises(NoCycleError, match="near a clearance"):
         loop_clip(_walk(n_steps=6, obstacle_step=3))
 
 

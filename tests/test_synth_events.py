@@ -77,11 +77,10 @@ def test_a_jump_leaves_and_lands_on_both_feet_together_and_the_knees_do_not_pass
             assert y[fr] - ground < 2.0, (foot, fr)  # and on the ground either side
     f = knee_difference(motion)[int(np.ceil(a)):int(np.floor(b)) + 1]
     assert np.all(np.sign(f) == np.sign(f[0])) and np.min(np.abs(f)) > 1.0  # cm: the knees never pass
-    # The flight is one jump event (tests/test_jump_events.py), not a lift peak.
-    jumps = [e for e in ev.of_kind("jump") if a <= e.frame <= b]
+    # The flight is one clearance (tests/test_jump_events.py), a flight, not a foot's.
+    jumps = [e for e in ev.of_kind("clearance") if a <= e.frame <= b]
     assert len(jumps) == 1 and up < jumps[0].frame < down
-    assert jumps[0].features["height"] > 0.3
-    assert not [e for e in ev.of_kind("lift") if a <= e.frame <= b]
+    assert jumps[0].features["height"] > 0.3 and jumps[0].side is None and jumps[0].features["flight"] == 1.0
 
 
 @pytest.mark.parametrize("name", ["spot_turn", "both"])

@@ -66,6 +66,7 @@ class ContactOptions:
     speed_min_leg_s: float = 0.1
     speed_max_leg_s: float = 0.6
     airborne_leg: float = 0.05
+    floor_percentile: float = 10.0
 
 
 @dataclass
@@ -197,10 +198,12 @@ def clean_mask(mask: np.ndarray, min_frames: int) -> np.ndarray:
 
 
 def _floor_levels(pos: np.ndarray, feet: dict, roles: dict, up: int, down: dict[str, np.ndarray] | None,
-                  percentile: float) -> dict[str, float]:
-    """Ground level per joint role (toe, ankle), both feet pooled: the median height of the role's joints over the
-    frames ``down`` holds them down (the floor estimated from the contacts), else (no ``down``, or none down) the
-    ``percentile``-th percentile of its height over the clip."""
+                  percentile: float, down_percentile: float = 10.0) -> dict[str, float]:
+    """Ground level per joint role (toe, ankle), both feet pooled: the ``down_percentile``-th percentile of the
+    role's joints' heights over the frames ``down`` holds them down (the floor estimated from the contacts: where
+    the planted feet stand, a low percentile so that a toe planted on tiptoe or a foot sliding on its edge does
+    not raise it), else (no ``down``, or none down) the ``percentile``-th percentile of its height over the
+    clip."""
     levels: dict[str, float] = {}
     for role in ("toe", "ankle"):
         hs, hd = [], []
@@ -214,8 +217,8 @@ def _floor_levels(pos: np.ndarray, feet: dict, roles: dict, up: int, down: dict[
         if not hs:
             continue
         planted = np.concatenate(hd) if hd else np.empty(0)
-        levels[role] = float(np.median(planted)) if planted.size else float(np.percentile(np.concatenate(hs),
-                                                                                            percentile))
+        levels[role] = (float(np.percentile(planted, down_percentile)) if planted.size
+                        else float(np.percentile(np.concatenate(hs), percentile)))
     return levels
 
 
@@ -300,7 +303,7 @@ def detect_contacts(
     res = _detect_pass(pos, feet, roles, levels, up, horiz, leg, dt, options, on, off, min_frames)
     swing = None
     if options.relative:
-        levels = _floor_levels(pos, feet, roles, up, res[2], options.ground_percentile)
+        levels = _floor_levels(pos, feet, roles, up, res[2], options.ground_percentile, options.floor_percentile)
         h2 = {s: pos[:, feet[s], up] - np.array([levels[r] for r in roles[s]]) for s in SIDES}
         swing = _swing_speed(h2, res[1], res[3], leg, options, dt)
         if swing is not None:

@@ -1,8 +1,8 @@
 """Stage 3's figure of every event kind (``elastic-mocap landmarks --plot``; docs/design.md section 6, "Events").
 
 Three panels over the clip's time: the knee signal with the knee crossings of both sides (kept and rejected),
-the feet's heights with the clearances (at their peaks and heights; a flight also as a dotted line), and the heading rate
-and the speed with turns, starts and stops.
+the feet's heights with the clearances (at their peaks and heights; a flight also as a dotted line), and the
+heading rate and the speed with turns, starts and stops.
 """
 
 from __future__ import annotations

@@ -75,7 +75,7 @@ export:
 loop:                         # `elastic-mocap loop` (a seamless walk cycle)
   cycles: 1                   # consecutive gait cycles in the loop
   root: travel                # travel (the same travel and turn every cycle) | in-place (a treadmill)
-  margin_s: 0.2               # the cycle keeps this far (seconds) from starts, stops, turns and foot lifts
+  margin_s: 0.2               # the cycle keeps this far (seconds) from starts, stops, turns and clearances
   contacts: preserve          # preserve (planted feet pinned through the seam by leg IK) | off
 
 mean:                         # the elastic Karcher mean of a folder (`elastic-mocap mean`, job.kind: mean)

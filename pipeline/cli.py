@@ -454,8 +454,9 @@ def contacts(clip: Path, as_json: bool, plot: Path | None, config_path: Path | N
 @config_option
 @user_errors
 def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None, config_path: Path | None) -> None:
-    """Find the knee crossings of CLIP (left knee passing the right going forward): the paper's landmarks,
-    and every event of the clip (knee crossings of both sides in swing, foot-lift peaks, turns, starts, stops).
+    """Find the knee crossings of CLIP (left knee passing the right going forward, gated: in a swing of the left
+    leg, not in a fast turn): the paper's landmarks, and every event of the clip (knee crossings of both sides,
+    clearances: obstacle steps and jumps, turns, starts, stops).
 
     \b
     Examples:
@@ -476,8 +477,8 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
         check_outputs([(plot, (".png",), "--plot")], [clip, manual, config_path])
     motion = load_clip(clip, cfg)
     options = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll)
-    res = landmarks_for(motion, options, manual)
     events = detect_events(motion, options) if manual is None else None
+    res = events.knees if events is not None else landmarks_for(motion, options, manual)  # the gated crossings
     if plot is not None:
         if events is not None:
             plot_events(events, plot)

@@ -24,7 +24,8 @@ from pipeline.config import Config
 from pipeline.job_inputs import load_clip
 from pipeline.job_outputs import output_checks
 from pipeline.kinematics import forward_kinematics, skeleton_height
-from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
+from pipeline.landmarks.events import gated_knee_crossings
+from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.metrics import compare_metrics
 from pipeline.motion import Motion
 from pipeline.retime import retime
@@ -56,7 +57,7 @@ def _events(motion: Motion, options: LandmarkOptions) -> list[float] | None:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return [float(x) for x in detect_knee_crossings(motion, options).events_frame]
+            return [float(x) for x in gated_knee_crossings(motion, options).events_frame]
     except LandmarkError:
         return None
 

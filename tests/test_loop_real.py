@@ -61,8 +61,14 @@ def test_real_walk_travel_repeats_on():
 def test_real_take_without_a_cycle():
     with pytest.raises(NoCycleError, match="2 knee crossing"):
         loop_clip(read_bvh(BANDAI / "dataset-1_walk_normal_002.bvh"))
-    with pytest.raises(NoCycleError, match="near a turn"):
-        loop_clip(read_bvh(BANDAI / "dataset-2_walk-turn-left_normal_001.bvh"))
+
+
+@needs_bandai
+def test_real_walk_that_turns_all_along_loops_near_its_turn():
+    # A walk that turns all along loops the closest cycle, saying that it is near a turn (issue #24).
+    with pytest.warns(UserWarning, match="near a turn"):
+        res = loop_clip(read_bvh(BANDAI / "dataset-2_walk-turn-left_normal_001.bvh"))
+    assert res.span.candidates and all("refused" in c for c in res.span.candidates if "distance" not in c)
 
 
 @needs_bandai

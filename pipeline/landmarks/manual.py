@@ -14,7 +14,7 @@ import numpy as np
 from pipeline.body import LandmarkError
 from pipeline.kinematics import ClipKinematics
 from pipeline.landmarks import LandmarkResult
-from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
+from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.motion import Motion
 
 __all__ = ["ManualLandmarks", "landmarks_for", "load_manual_landmarks", "manual_result"]
@@ -148,13 +148,17 @@ def manual_result(manual: ManualLandmarks, motion: Motion, name: str | None = No
 def landmarks_for(motion: Motion, options: LandmarkOptions | None = None,
                   manual: ManualLandmarks | str | Path | None = None,
                   kinematics: ClipKinematics | None = None) -> LandmarkResult:
-    """Knee crossings, or the manual landmarks of ``manual`` (a loaded file or its path) when given.
+    """Knee crossings (the gated ones, :func:`pipeline.landmarks.events.gated_knee_crossings`: the one list the CLI,
+    every selection and ``compare`` use; issue #24), or the manual landmarks of ``manual`` (a loaded file or its
+    path) when given.
 
     ``kinematics``: the motion's :func:`~pipeline.kinematics.clip_kinematics` for the detector, if the caller has
     them (manual landmarks need none).
     """
     if manual is None:
-        return detect_knee_crossings(motion, options, kinematics)
+        from pipeline.landmarks.events import gated_knee_crossings
+
+        return gated_knee_crossings(motion, options, kinematics)
     if not isinstance(manual, ManualLandmarks):
         manual = load_manual_landmarks(manual)
     return manual_result(manual, motion)

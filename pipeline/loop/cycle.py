@@ -4,7 +4,9 @@ A cycle runs between two knee crossings of the same side (:mod:`pipeline.landmar
 each with its side), ``N`` cycles between crossing ``i`` and crossing ``i + N`` of one side, with exactly ``N``
 crossings of the other side between them (no crossing missed). Candidates are refused where the span, widened
 by ``margin_s``, touches a start, a stop, a turn or a clearance (an obstacle step or a jump is not the typical gait),
-or where the speed gate is closed on any of its frames.
+or where the speed gate is closed on any of its frames. A walk that turns all along (every candidate near a turn,
+and near nothing else) still loops: the closest of those candidates is kept, with a warning naming the turn (the
+loop then turns the same every cycle; issue #24: every shared walk of at least 2.5 s loops).
 
 The cycle is the frames ``start .. end - 1`` of the curve; frame ``end`` is where the motion has come round again,
 the frame that the loop replaces by ``start``. A loop may begin at any of its frames: ``start`` is the frame of
@@ -23,6 +25,7 @@ what the SRV distance would see, the kink that no closure removes. Both gaps are
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -136,6 +139,7 @@ def choose_cycles(c: np.ndarray, frame_time_s: float, events: ClipEvents, first_
     speed = np.linalg.norm(_velocity(c, np.arange(n), w, dt), axis=1)
     candidates: list[dict] = []
     best: CycleSpan | None = None
+    turning: list[tuple] = []  # candidates refused only for a turn, the fallback
     for side in ("left", "right"):
         own = [e.frame - first_frame for e in knees if e.side == side]
         other = np.array([e.frame - first_frame for e in knees if e.side != side])
@@ -161,6 +165,8 @@ def choose_cycles(c: np.ndarray, frame_time_s: float, events: ClipEvents, first_
             hit = [why for lo, hi, why in blockers if hi >= lo_f - margin and lo <= hi_f + margin]
             if hit:
                 cand["refused"] = f"near a {hit[0]}"
+                if all(why.startswith("turn ") for why in hit):
+                    turning.append((cand, start, ends, t0, t1))
                 continue
             if not gate[int(np.floor(lo_f)):hi_f + 1].all():
                 cand["refused"] = "the locomotion joint stands still in it (speed gate)"
@@ -172,6 +178,20 @@ def choose_cycles(c: np.ndarray, frame_time_s: float, events: ClipEvents, first_
             if best is None or dist < best.distance:
                 best = CycleSpan(start, int(ends[k]), side, (float(t0), float(t1)), n_cycles, dist)
     if best is None:
+        for cand, start, ends, t0, t1 in turning:
+            if not gate[int(np.floor(min(t0, start))):int(ends[-1]) + 1].all():
+                continue
+            d = end_distance(c, dt, np.array([start]), ends)[0]
+            k = int(np.argmin(d))
+            if best is None or float(d[k]) < best.distance:
+                best = CycleSpan(start, int(ends[k]), cand["side"], (float(t0), float(t1)), n_cycles, float(d[k]))
+                chosen = cand
+        if best is not None:
+            chosen["distance"] = best.distance
+            warnings.warn(f"{src}: every gait cycle is near a turn; looping the closest one (frames "
+                          f"{best.start + first_frame}-{best.end + first_frame}, {chosen['refused']}): the loop "
+                          "turns the same every cycle", UserWarning, stacklevel=2)
+    if best is None:
         counts = {s: sum(e.side == s for e in knees) for s in ("left", "right")}
         if not candidates:
             raise NoCycleError(
@@ -179,6 +199,6 @@ def choose_cycles(c: np.ndarray, frame_time_s: float, events: ClipEvents, first_
                 f"{counts['right']} right); {n_cycles} cycle(s) need {n_cycles + 1} crossings of one side")
         reasons = "; ".join(f"{c_['crossings_frame'][0]:.0f}-{c_['crossings_frame'][1]:.0f}: {c_['refused']}"
                             for c_ in candidates[:4])
-        raise NoCycleError(f"{src}: no gait cycle to loop away from starts, stops, turns and foot lifts: all "
+        raise NoCycleError(f"{src}: no gait cycle to loop away from starts, stops, turns and clearances: all "
                            f"{len(candidates)} candidate(s) refused (frames {reasons})")
     return CycleSpan(best.start, best.end, best.side, best.crossings, n_cycles, best.distance, candidates)

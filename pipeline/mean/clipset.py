@@ -38,7 +38,8 @@ from pipeline.body import LandmarkError
 from pipeline.config import Config
 from pipeline.job_inputs import load_clip, unroll_options
 from pipeline.kinematics import ClipKinematics
-from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
+from pipeline.landmarks.events import gated_knee_crossings
+from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve, assemble_curve, moving_joints, prepare_clip, preset_joints
 from pipeline.unroll.pair_lift import lift
@@ -191,7 +192,7 @@ def crop_to_common_steps(clip_set: ClipSet, cfg: Config, margin_s: float = CROP_
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                events.append(np.asarray(detect_knee_crossings(c.motion, options).events_frame))
+                events.append(np.asarray(gated_knee_crossings(c.motion, options).events_frame))
         except LandmarkError as exc:
             raise MeanError(f"{c.name}: cannot cut to the common steps: {exc}") from None
     k = min(e.size for e in events)

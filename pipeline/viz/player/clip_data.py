@@ -147,21 +147,20 @@ def landmark_marks(motion: Motion, options, landmark_frames=(), first_frame: int
     """The strip's markers of one clip: every detected event and every rejected knee crossing.
 
     ``mode``: ``events`` (:func:`pipeline.landmarks.events.detect_events`, what ``select: matched`` pairs) or
-    ``knees`` (:func:`~pipeline.landmarks.knee_crossings.detect_knee_crossings`, the paper's ``first:K``).
+    ``knees`` (:func:`~pipeline.landmarks.events.gated_knee_crossings`, what ``first:K`` pairs).
     ``landmark_frames`` are the landmarks the match used, in the frames of the clip's curve (a dropped T-pose
     frame shifts them by ``first_frame``; None: try 0 and 1); an event there is ``state: landmark`` (numbered in
     order), another detected event ``event``, a rejected crossing ``rejected`` (with its reason). Each marker:
     ``t`` (seconds of the clip), ``kind``, ``side``, ``state``, ``n`` (landmark number or null), ``why``.
     """
-    from pipeline.landmarks.events import detect_events
-    from pipeline.landmarks.knee_crossings import detect_knee_crossings
+    from pipeline.landmarks.events import detect_events, gated_knee_crossings
 
     dt = motion.frame_time_s
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             if mode == "knees":
-                res = detect_knee_crossings(motion, options)
+                res = gated_knee_crossings(motion, options)
                 found = [(float(f), "knee", "left") for f in res.events_frame]
                 rejected = [("left", r) for r in res.rejected]
             else:

@@ -158,6 +158,13 @@ class GaitParams:
         At least 2 steps from ``jump_step``.
     spot_turn_deg : float
         The turn on the spot, degrees (positive turns left).
+    obstacle_steps, jump_steps : tuple of int
+        An obstacle course (issue #24): more obstacle steps (lifted ``obstacle_lift``) and more two-footed jumps,
+        besides ``obstacle_step`` and ``jump_step``. Every pause (jumps, the turn on the spot) at least 2 steps from
+        the next.
+    high_knee_steps : tuple of int
+        Stylised high steps without an obstacle: these steps lift the foot ``high_knee_lift`` cm.
+    high_knee_lift : float
     """
 
     n_steps: int = 4
@@ -185,6 +192,20 @@ class GaitParams:
     jump_height: float = 30.0
     spot_turn_step: int | None = None
     spot_turn_deg: float = 180.0
+    obstacle_steps: tuple[int, ...] = ()
+    jump_steps: tuple[int, ...] = ()
+    high_knee_steps: tuple[int, ...] = ()
+    high_knee_lift: float = 20.0
+
+    def all_obstacle_steps(self) -> tuple[int, ...]:
+        """Every obstacle step, sorted (``obstacle_step`` and ``obstacle_steps``)."""
+        extra = () if self.obstacle_step is None else (int(self.obstacle_step),)
+        return tuple(sorted(set(extra) | {int(k) for k in self.obstacle_steps}))
+
+    def all_jump_steps(self) -> tuple[int, ...]:
+        """Every jump's step, sorted (``jump_step`` and ``jump_steps``)."""
+        extra = () if self.jump_step is None else (int(self.jump_step),)
+        return tuple(sorted(set(extra) | {int(k) for k in self.jump_steps}))
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first unusable parameter."""
@@ -217,6 +238,22 @@ class GaitParams:
                 abs(self.jump_step - self.spot_turn_step) < 2:
             raise ValueError("jump_step and spot_turn_step must be at least 2 steps apart (a walk between two pauses "
                              f"needs two steps), got {self.jump_step} and {self.spot_turn_step}")
+        for name in ("obstacle_steps", "high_knee_steps"):
+            for k in getattr(self, name):
+                if int(k) != k or not 0 <= k < self.n_steps:
+                    raise ValueError(f"{name} must hold integers in [0, {self.n_steps - 1}], got {k}")
+        for k in self.jump_steps:
+            if int(k) != k or not 2 <= k <= self.n_steps - 2:
+                raise ValueError(f"jump_steps must hold integers in [2, {self.n_steps - 2}], got {k}")
+        pauses = sorted(list(self.all_jump_steps()) + ([self.spot_turn_step] if self.spot_turn_step is not None
+                                                       else []))
+        if any(b - a < 2 for a, b in zip(pauses[:-1], pauses[1:], strict=True)):
+            raise ValueError(f"the pauses (jumps, the turn on the spot) must be at least 2 steps apart, got steps "
+                             f"{pauses}")
+        if set(self.high_knee_steps) & set(self.all_obstacle_steps()):
+            raise ValueError("a step cannot be both a high-knee step and an obstacle step")
+        if not (math.isfinite(self.high_knee_lift) and 0 < self.high_knee_lift <= 60):
+            raise ValueError(f"high_knee_lift must be in (0, 60] cm, got {self.high_knee_lift}")
         if not (math.isfinite(self.jump_height) and 0 < self.jump_height <= 60):
             raise ValueError(f"jump_height must be in (0, 60] cm, got {self.jump_height}")
         if abs(self.spot_turn_deg) > 180:
@@ -374,6 +411,7 @@ def generate(params: GaitParams) -> tuple[Motion, dict]:
 
 #: Parameters added after the committed samples, with their defaults (left out of the truth when at them).
 _LATER_PARAMS = {"turn_step": None, "turn_deg": 90.0, "jump_step": None, "jump_height": 30.0, "spot_turn_step": None,
+                 "obstacle_steps": (), "jump_steps": (), "high_knee_steps": (), "high_knee_lift": 20.0,
                  "spot_turn_deg": 180.0}
 
 
@@ -408,13 +446,17 @@ def _truth(m: _Model, params: GaitParams, offset: int, n_anim: int) -> dict:
                 fb = last if b == math.inf else offset + m.tau_of_phase(b) / dt
                 ivs.append([fa, fb])
             out[name] = ivs
-    extra = {}
+    extra: dict = {}
+    jumps = []
     for k, kind, dur, s0, qs in m.pauses:
         span = [offset + (m.t_start + s0) / dt, offset + (m.t_start + s0 + dur) / dt]
         if kind == "jump":
             up, down = (offset + m.tau_of_phase(qs + u) / dt for u in JUMP_FLIGHT)
-            extra["jump"] = {"step": k, "span_frame": span, "takeoff_frame": up, "landing_frame": down,
-                             "takeoff_s": up * dt, "landing_s": down * dt, "height": params.jump_height * params.scale}
+            jumps.append({"step": k, "span_frame": span, "takeoff_frame": up, "landing_frame": down,
+                          "takeoff_s": up * dt, "landing_s": down * dt, "height": params.jump_height * params.scale})
+            extra["jump"] = jumps[0]  # the first jump (one-jump clips' key, as before)
+            if len(jumps) > 1:
+                extra["jumps"] = list(jumps)
         else:
             extra["spot_turn"] = {"step": k, "span_frame": span, "span_s": [span[0] * dt, span[1] * dt],
                                   "deg": float(params.spot_turn_deg)}

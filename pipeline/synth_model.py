@@ -84,7 +84,7 @@ class _Model:
         # extended-phase start qs_j). The extended phase ``q`` counts steps and, during pause j, runs from qs_j
         # to qs_j + 1 while the walk phase ``p`` is held at k; swings and contacts are scheduled in ``q``.
         self.pauses: list[tuple[int, str, float, float, float]] = []
-        todo = sorted([(prm.jump_step, "jump", JUMP_S)] * (prm.jump_step is not None)
+        todo = sorted([(k, "jump", JUMP_S) for k in prm.all_jump_steps()]
                       + [(prm.spot_turn_step, "turn", SPOT_TURN_S)] * (prm.spot_turn_step is not None))
         acc = 0.0
         for i, (k, kind, dur) in enumerate(todo):
@@ -228,7 +228,7 @@ class _Model:
                     target = self._stop_point(seg_end, sides[foot] * self.w, fwd, 0.0)
             else:
                 target = self._foot_world(foot, float(self.travel(np.array(k + 1.5 - DS / 2))), sides[foot])
-            lift = self.prm.obstacle_lift if k == self.prm.obstacle_step else self.prm.swing_lift
+            lift = self.step_lift(k)
             if not self.pauses:
                 items[foot].append((float(k), float(k + 1 - DS), target, lift, heel, k))
             else:
@@ -259,6 +259,14 @@ class _Model:
                 swings[f].append((k, q0, q1, lift, hr))
         self.plants = plants
         self.swings = swings
+
+    def step_lift(self, k: int) -> float:
+        """Peak lift of step ``k``'s foot, cm at scale 1: an obstacle's, a stylised high knee's or a normal swing's."""
+        if k in self.prm.all_obstacle_steps():
+            return self.prm.obstacle_lift
+        if k in self.prm.high_knee_steps:
+            return self.prm.high_knee_lift
+        return self.prm.swing_lift
 
     def _stop_point(self, k: int, left: float, fwd: float, turned: float):
         """World (x, z) and heading of a point ``left``, ``fwd`` of the hips where they stop before step ``k``,

@@ -149,3 +149,52 @@ def test_loop_finds_a_cycle_in_every_shared_walk_of_at_least_2_5_s(name):
         warnings.simplefilter("ignore")
         res = loop_clip(m)
     assert res.motion.n_frames == res.span.n_frames > 0
+
+
+@pytest.mark.parametrize("fps", [30.0, 120.0])
+def test_a_landing_with_residual_motion_stays_planted(fps):
+    """A generator walk whose feet keep sliding forward after each landing (0.35 leg/s, easing to rest over the
+    first 40 % of the stance, as real landing feet do at 0.1-0.45 leg/s): the clip-relative contacts keep one
+    planted interval per stance covering at least 85 % of it; the absolute 0.1 leg/s gate
+    (``relative=False``) loses the landings."""
+    from pipeline.contacts.detect import ContactOptions, detect_contacts, mask_intervals
+
+    motion, truth = generate(STYLES["plain"].__class__(n_steps=8, fps=fps, start_frames=20, stop_frames=20))
+    p = forward_kinematics(motion).positions.copy()
+    legs = find_leg_joints(motion)
+    leg = legs.leg_length(p)
+    dt = motion.frame_time_s
+    for side in ("left", "right"):
+        joints = legs.foot(side)
+        prev_end = None
+        for a, b in truth["foot_contacts"][side]:
+            i0, i1 = int(np.ceil(a)), int(np.floor(b))
+            if prev_end is not None:  # a landing: the foot arrives short and slides on into its place
+                n_slide = max(2, int(0.4 * (i1 - i0)))
+                v = 0.35 * leg * np.clip(1.0 - np.arange(n_slide + 1) / n_slide, 0.0, 1.0)  # per second
+                rest = v.sum() * dt
+                offset = -rest + np.concatenate([[0.0], np.cumsum(v[:-1]) * dt])  # 0 at the slide's end
+                # eased in over the second half of the swing before (moving fast there anyway)
+                s0 = (prev_end + i0) // 2
+                u = (np.arange(s0, i0) - s0) / max(i0 - s0, 1)
+                for j in joints:
+                    p[s0:i0, j, 2] -= rest * u * u * (3 - 2 * u)
+                    p[i0:i0 + n_slide + 1, j, 2] += offset
+            prev_end = i1
+
+    def coverage(options):
+        c = detect_contacts(motion, positions=p, options=options)
+        out = []
+        for side in ("left", "right"):
+            runs = mask_intervals(c.planted[side])
+            for a, b in truth["foot_contacts"][side][1:]:
+                i0, i1 = int(np.ceil(a)), int(np.floor(b))
+                inside = [r for r in runs if r[1] >= i0 and r[0] <= i1]
+                covered = sum(min(r[1], i1) - max(r[0], i0) + 1 for r in inside)
+                out.append((len(inside), covered / (i1 - i0 + 1)))
+        return out
+
+    rel = coverage(ContactOptions())
+    assert all(n == 1 and f >= 0.85 for n, f in rel), rel
+    absolute = coverage(ContactOptions(relative=False))
+    assert min(f for _, f in absolute) < 0.8, absolute

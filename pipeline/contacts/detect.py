@@ -67,6 +67,7 @@ class ContactOptions:
     speed_max_leg_s: float = 0.6
     airborne_leg: float = 0.05
     floor_percentile: float = 10.0
+    landing_edge: float = 1.0
 
 
 @dataclass
@@ -146,7 +147,8 @@ def _speed(p: np.ndarray, dt: float, h: int) -> np.ndarray:
     return np.maximum(back, fwd)
 
 
-def _refine_edges(down: np.ndarray, p: np.ndarray, low: np.ndarray, dt: float, floor_speed: float) -> np.ndarray:
+def _refine_edges(down: np.ndarray, p: np.ndarray, low: np.ndarray, dt: float, floor_speed: float,
+                  landing_speed: float = 0.0, height: np.ndarray | None = None) -> np.ndarray:
     """Each run of ``down`` (F, k) with its edges on the frames where the joint stops and starts moving.
 
     The window speeds and thresholds that make detection robust lag at the edges (a 120 fps foot that starts
@@ -154,7 +156,11 @@ def _refine_edges(down: np.ndarray, p: np.ndarray, low: np.ndarray, dt: float, f
     is a whole frame's motion). Per run, with ``th`` the larger of ``floor_speed`` and twice the run's median speed
     (its own noise): edge frames whose instant speed (central difference over one frame each side) is above
     ``th`` are dropped, then the run takes in a neighbouring frame (``low``: under the "off" height bound) while the
-    one-frame step between it and the run is under ``th / 2`` (the foot is where the run has it)."""
+    one-frame step between it and the run is under ``th / 2`` (the foot is where the run has it). At a run's
+    first frames (a landing), with ``height`` (F, k) given, a frame faster than ``th`` but not than
+    ``landing_speed`` is dropped only while the joint still comes down (it sinks faster than ``th`` to the next
+    frame): a foot on the floor that still slides a little (real landings: 0.1-0.45 leg lengths per second) has
+    landed, a foot easing down onto it (the generator's minimum-jerk landing) has not yet (issue #24)."""
     F = len(p)
     out = down.copy()
     if F < 3:
@@ -167,7 +173,8 @@ def _refine_edges(down: np.ndarray, p: np.ndarray, low: np.ndarray, dt: float, f
         for s, e in mask_intervals(down[:, c]):
             th = max(floor_speed, 2.0 * float(np.median(v[s:e + 1, c])))
             a, b = s, e
-            while a < b and v[a, c] > th:
+            while a < b and v[a, c] > th and (height is None or v[a, c] > landing_speed
+                                              or (height[a, c] - height[a + 1, c]) / dt > th):
                 a += 1
             while b > a and v[b, c] > th:
                 b -= 1
@@ -254,7 +261,8 @@ def _detect_pass(pos: np.ndarray, feet: dict, roles: dict, levels: dict, up: int
         d = _hysteresis((h < options.height_on_leg * leg) & (v < speed_on),
                         (h > options.height_off_leg * leg) | (v > speed_off))
         if len(p) > 1:
-            d = _refine_edges(d, p, h < options.height_off_leg * leg, dt, options.edge_speed_leg_s * leg)
+            d = _refine_edges(d, p, h < options.height_off_leg * leg, dt, options.edge_speed_leg_s * leg,
+                              options.landing_edge * speed_on, h if options.relative else None)
         heights[s], speeds[s], down[s], ground[s] = h, v, d, g
         planted[s] = clean_mask(d.any(axis=1), min_frames)
     return heights, speeds, down, planted, ground

@@ -18,8 +18,8 @@ landmarks:
   source: knees               # knees (knee-crossing detection) | manual (manual_file) | none
   manual_file: null           # YAML/JSON with per-clip landmark frames or seconds (source: manual)
   select: matched             # matched (the events of A and B paired by a monotone alignment: knee crossings of
-                              # both sides, foot-lift peaks, turns; every pair a landmark) | first:K (the paper:
-                              # K = 3 knee crossings) | all (counts must agree) | common-prefix
+                              # both sides, clearances, turns; every pair a landmark) | first:K (the paper:
+                              # K = 3 gated knee crossings) | all (counts must agree) | common-prefix
   up_axis: Y                  # X | Y | Z
   heading: facing             # facing (up x hip vector) | travel (direction of the locomotion joint)
   left_knee: null             # knee joint names; null = found by name patterns (LeftKnee, LeftLeg, LowerLeg_L ...)

@@ -69,6 +69,15 @@ def inspect(clips: tuple[Path, ...], as_json: bool, config_path: Path | None) ->
             click.echo(format_clip_info(info))
 
 
+def _steps(text: str, option: str) -> tuple[int, ...]:
+    """A comma-separated list of step indices (``"2,5,8"``; empty: none)."""
+    try:
+        return tuple(int(x) for x in text.replace(" ", "").split(",") if x)
+    except ValueError:
+        raise click.BadParameter(f"expected step numbers separated by commas, e.g. 2,5,8; got {text!r}",
+                                 param_hint=option) from None
+
+
 @main.command(context_settings=CONTEXT)
 @click.argument("out", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--steps", default=4, show_default=True, help="Number of steps (>= 2), left foot first.")
@@ -78,6 +87,10 @@ def inspect(clips: tuple[Path, ...], as_json: bool, config_path: Path | None) ->
 @click.option("--limp", default=0.0, show_default=True, help="0..1: asymmetric stance/swing on --limp-side.")
 @click.option("--limp-side", type=click.Choice(["left", "right"]), default="left", show_default=True)
 @click.option("--obstacle-step", type=int, default=None, help="High knee lift at step K (0-based).")
+@click.option("--obstacle-steps", default="", help="An obstacle course: more obstacle steps, e.g. 2,5,8.")
+@click.option("--jump-steps", default="", help="More two-footed jumps, before steps e.g. 2,5,8 (2 apart or more).")
+@click.option("--swing-lift", default=8.0, show_default=True, help="Peak lift of an ordinary swing, cm.")
+@click.option("--obstacle-lift", default=35.0, show_default=True, help="Peak lift of an obstacle step, cm.")
 @click.option("--turn", default=0.0, show_default=True, help="Heading change per step, degrees (positive: left).")
 @click.option("--jump-step", type=int, default=None,
               help="A two-footed jump in place before step K (2..steps-2): stop, jump, land, walk on.")
@@ -108,6 +121,7 @@ def synth(out: Path | None, samples_dir: Path | None, precision: int, config_pat
       elastic-mocap synth walk.bvh --steps 6 --fps 60
       elastic-mocap synth limp.bvh --limp 0.4 --limp-side right --turn 10
       elastic-mocap synth jump.bvh --steps 6 --jump-step 2 --spot-turn-step 4
+      elastic-mocap synth course.bvh --steps 11 --obstacle-steps 2,5 --jump-steps 8
       elastic-mocap synth --samples sample_bvh
       elastic-mocap synth walk.bvh --config configs/default.yaml   # export.precision of the config
 
@@ -138,6 +152,9 @@ def synth(out: Path | None, samples_dir: Path | None, precision: int, config_pat
         stop_frames=kw["stop_frames"], scale=kw["scale"], tpose_frame=kw["tpose"], jitter_deg=kw["jitter"],
         gimbal_joint=kw["gimbal_joint"], fps=kw["fps"], seed=kw["seed"], jump_step=kw["jump_step"],
         jump_height=kw["jump_height"], spot_turn_step=kw["spot_turn_step"], spot_turn_deg=kw["spot_turn_deg"],
+        obstacle_steps=_steps(kw["obstacle_steps"], "--obstacle-steps"),
+        jump_steps=_steps(kw["jump_steps"], "--jump-steps"), swing_lift=kw["swing_lift"],
+        obstacle_lift=kw["obstacle_lift"],
     )
     motion, truth = generate(params)
     bvh_path, json_path = write_clip(out, motion, truth, precision=precision, inputs=[config_path])
@@ -499,7 +516,7 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
         click.echo("events: " + ", ".join(f"{v} {k}" for k, v in events.counts().items()))
         for e in events.events:
             feats = " ".join(f"{k} {v:.3g}" for k, v in e.features.items())
-            click.echo(f"  {e.kind:5s} {e.side or '-':5s} frame {e.frame:9.3f}   {e.time_s:8.3f} s   {feats}")
+            click.echo(f"  {e.kind:9s} {e.side or '-':5s} frame {e.frame:9.3f}   {e.time_s:8.3f} s   {feats}")
     if plot is not None:
         click.echo(f"plot: {plot}")
 

@@ -2,6 +2,7 @@
 starts and stops; the `landmarks` command shows them (issues #16, #24)."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -121,7 +122,7 @@ def test_landmarks_command_shows_every_kind(tmp_path):
     assert {"knee", "clearance", "start", "stop"} <= kinds
     assert png.read_bytes().startswith(b"\x89PNG")
     text = cli("landmarks", SAMPLES / "walk_obstacle.bvh").stdout
-    assert "clearance" in text and "knee  right" in text
+    assert re.search(r"clearance\s+left", text) and re.search(r"knee\s+right", text)  # step 2: the left foot
 
 
 def test_landmarks_plot_on_the_clip_is_refused_before_any_work(tmp_path):

@@ -198,3 +198,17 @@ def test_a_landing_with_residual_motion_stays_planted(fps):
     assert all(n == 1 and f >= 0.85 for n, f in rel), rel
     absolute = coverage(ContactOptions(relative=False))
     assert min(f for _, f in absolute) < 0.8, absolute
+
+
+def test_synth_command_writes_an_obstacle_course(tmp_path):
+    """``synth --obstacle-steps / --jump-steps``: the course's clearances, found by ``landmarks``."""
+    import json
+
+    from test_cli import cli
+
+    clip = tmp_path / "course.bvh"
+    cli("synth", clip, "--steps", "11", "--obstacle-steps", "2,5", "--jump-steps", "8", "--fps", "60")
+    out = json.loads(cli("landmarks", "--json", clip).stdout)
+    found = [(e["side"], e["features"]["flight"]) for e in out["events"]["events"] if e["kind"] == "clearance"]
+    assert found == [("left", 0.0), ("right", 0.0), (None, 1.0)]
+    assert cli("synth", tmp_path / "bad.bvh", "--obstacle-steps", "2,x", ok=False).exit_code != 0

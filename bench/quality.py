@@ -388,7 +388,7 @@ SYNTH_PAIRS = (
     ("jump 3/8 vs 5/10", {"jump_step": 3}, {"jump_step": 5}),
 )
 DEFAULT_LABEL = "matched, free ends (default)"
-SCORED_KINDS = ("knee", "lift", "jump", "turn")
+SCORED_KINDS = ("knee", "clearance", "turn")
 
 
 def synth_pair(over_a: dict, over_b: dict):

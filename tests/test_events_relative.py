@@ -212,3 +212,35 @@ def test_synth_command_writes_an_obstacle_course(tmp_path):
     found = [(e["side"], e["features"]["flight"]) for e in out["events"]["events"] if e["kind"] == "clearance"]
     assert found == [("left", 0.0), ("right", 0.0), (None, 1.0)]
     assert cli("synth", tmp_path / "bad.bvh", "--obstacle-steps", "2,x", ok=False).exit_code != 0
+
+
+def test_a_hop_whose_trailing_foot_stays_low_is_the_leading_foot_clearance():
+    """Clearances from given contacts (pipeline.landmarks.clearance): one swing of a plain generator walk raised
+    to 0.5 leg lengths is a clearance of its foot; with the other foot off the ground too around its peak, but
+    low (a hop), the flight is no clearance, and the swing is, its ``flight`` feature 1; with the other foot as
+    high, it is one flight clearance without a side."""
+    from dataclasses import replace
+
+    from pipeline.contacts.detect import detect_contacts, mask_intervals
+    from pipeline.landmarks.clearance import clearance_events
+
+    motion, _ = generate(STYLES["plain"])
+    p = forward_kinematics(motion).positions
+    c = detect_contacts(motion, positions=p)
+    leg = c.leg_length
+    a, b = [r for r in mask_intervals(~c.planted["left"]) if r[0] > 0][2]  # the left foot's third swing
+    mid = (a + b) // 2
+    bump = np.zeros(len(p))
+    bump[a:b + 1] = np.sin(np.linspace(0.0, np.pi, b - a + 1)) ** 2
+    heights = dict(c.heights, left=c.heights["left"] + 0.5 * leg * bump[:, None])
+    one, _ = clearance_events(replace(c, heights=heights), p, (0, 2))
+    assert [(e[1], e[2]["flight"]) for e in one] == [("left", 0.0)] and abs(one[0][0] - mid) <= 1.0
+    hop = dict(c.planted, right=c.planted["right"].copy())
+    hop["right"][mid - 10:mid + 11] = False
+    low = dict(heights, right=c.heights["right"].copy())
+    low["right"][mid - 10:mid + 11] = np.maximum(low["right"][mid - 10:mid + 11], 0.06 * leg)
+    got, _ = clearance_events(replace(c, heights=low, planted=hop), p, (0, 2))
+    assert [(e[1], e[2]["flight"]) for e in got] == [("left", 1.0)]
+    high = dict(low, right=low["right"] + 0.5 * leg * bump[:, None])
+    got, _ = clearance_events(replace(c, heights=high, planted=hop), p, (0, 2))
+    assert [(e[1], e[2]["flight"]) for e in got] == [(None, 1.0)]

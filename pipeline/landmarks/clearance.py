@@ -16,14 +16,16 @@ A swing or flight is a clearance event where its peak exceeds both ``min_height_
 of any style at most 2.1 times (issue #24; measured here in docs/design.md). A one-foot clearance must also carry
 the foot somewhere: the horizontal distance from lift-off to landing is at least ``min_straightness`` of the
 path the foot travelled (a step over an obstacle goes over it; the stylised kicks of CMU 131, thrown forward
-and brought back, travel 3-9 times their displacement). A swing whose peak lies inside a flight is that flight.
+and brought back, travel 3-9 times their displacement). A swing whose peak lies inside a flight that is a
+clearance is that flight; inside a flight that is not (a hop whose trailing foot stays low), it is the leading
+foot's clearance, its ``flight`` feature 1 all the same.
 Where the clip has fewer than ``min_swings`` swings, ``m`` is unknown and the guard alone is used, raised to
 ``fallback_height_leg``.
 
 Each event: kind ``clearance``, timed at the height peak (subframe, a parabola through the three frames around
 it), side the foot (None for a flight), features ``height`` (the peak clearance, leg lengths), ``duration``
-(lift-off to landing, seconds), ``flight`` (1 where both feet are airborne, else 0), ``ratio`` (height / ``m``;
-0 where ``m`` is unknown).
+(lift-off to landing, seconds), ``flight`` (1 where both feet are airborne at the peak, else 0), ``ratio``
+(height / ``m``; 0 where ``m`` is unknown).
 """
 
 from __future__ import annotations
@@ -129,19 +131,24 @@ def clearance_events(contacts: FootContacts, positions: np.ndarray, horiz: tuple
     both_up = ~(contacts.planted["left"] | contacts.planted["right"])
     lower = low.min(axis=1)
     flights = [(a, b) for a, b in _interior_runs(both_up) if (b - a + 1) * dt >= opts.flight_min_s]
+    cleared = []  # the flights that are clearances
     for a, b in flights:
         i = a + int(np.argmax(lower[a:b + 1]))
         if lower[i] > thr:
+            cleared.append((a, b))
             out.append((_subframe_peak(lower, i), None, {
                 "height": float(lower[i]), "duration": float((b - a + 1) * dt), "flight": 1.0,
                 "ratio": float(lower[i] / med) if med else 0.0}))
     for s, a, b, i, h in swings:
-        if h <= thr or any(fa <= i <= fb for fa, fb in flights):
+        if h <= thr or any(fa <= i <= fb for fa, fb in cleared):
             continue
         if _straightness(contacts, s, a, b, horiz, positions) < opts.min_straightness:
             continue
         c = _SIDES.index(s)
+        # A hop whose trailing foot stays low: the leading foot's clearance, in a flight all the same.
+        airborne = float(bool(both_up[i]))
         out.append((_subframe_peak(low[:, c], i), s, {
-            "height": h, "duration": float((b - a + 1) * dt), "flight": 0.0, "ratio": float(h / med) if med else 0.0}))
+            "height": h, "duration": float((b - a + 1) * dt), "flight": airborne,
+            "ratio": float(h / med) if med else 0.0}))
     out.sort(key=lambda e: e[0])
     return out, {"median_swing_leg": med, "threshold_leg": float(thr), "n_swings": len(swings)}

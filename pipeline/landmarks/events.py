@@ -41,6 +41,8 @@ from pipeline.body import (
     find_leg_joints,
     heading_angles,
     horizontal_axes,
+    locomotion_joint,
+    travel_directions,
 )
 from pipeline.contacts.detect import detect_contacts
 from pipeline.kinematics import ClipKinematics, clip_kinematics
@@ -321,6 +323,11 @@ def detect_events(motion: Motion, options: LandmarkOptions | None = None, event_
         rate = np.degrees(np.gradient(heading_angles(fwd, lopts.up_axis), dt))
         if lopts.heading == "facing":
             kf = facing_directions(pos, hips[0], hips[1], dt, lopts.up_axis, lopts.facing_smooth_s)
+            knee_rate = np.degrees(np.gradient(heading_angles(kf, lopts.up_axis), dt))
+    if lopts.heading == "travel" and n > 2:  # the knee signal's forward direction is the travel's
+        loc = locomotion_joint(m, lopts.locomotion_joint, lopts.up_axis)
+        if loc >= 0:
+            kf = travel_directions(pos[:, loc], dt, lopts.up_axis, lopts.facing_smooth_s)
             knee_rate = np.degrees(np.gradient(heading_angles(kf, lopts.up_axis), dt))
     hyst = knee_hysteresis(f, knees.gate[first:], leg, lopts, eopts)
     events, rejected = _knee_events(f, speed, leg, dt, lopts, planted, first, hyst, knee_rate, eopts)

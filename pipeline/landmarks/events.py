@@ -127,8 +127,8 @@ class ClipEvents:
         The paper's knee-crossing detection (left side), whose ``f``, ``speed`` and ``gate`` the events use, with
         its ``events_frame`` the gated left-leading crossings (and ``rejected`` every left one that is not).
     foot_height : ndarray (frames, 2)
-        Left and right foot height (its highest joint) above the floor of the contacts, leg lengths (NaN on
-        excluded frames).
+        Left and right foot clearance (its lowest joint's height above the floor of the contacts, the signal of
+        the clearances), leg lengths (NaN on excluded frames).
     heading_rate_deg_s : ndarray (frames,)
     options : dict
         The :class:`EventOptions` used.
@@ -311,7 +311,7 @@ def detect_events(motion: Motion, options: LandmarkOptions | None = None, event_
     n = pos.shape[0]
     contacts = detect_contacts(m, lopts.up_axis, positions=pos, joints=_leg_names(m, legs))
     planted = np.column_stack([contacts.planted["left"], contacts.planted["right"]])
-    foot_h = np.column_stack([contacts.heights[s].max(axis=1) for s in ("left", "right")]) / leg
+    foot_h = np.column_stack([contacts.heights[s].min(axis=1) for s in ("left", "right")]) / leg  # clearance
     f = knees.f[first:]
     speed = knees.speed[first:]
     lk, rk = find_knees(m.skeleton, lopts.left_knee, lopts.right_knee, source=m.source)

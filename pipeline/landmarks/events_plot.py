@@ -83,11 +83,11 @@ def events_figure(events: ClipEvents, title: str | None = None) -> Figure:
     name = Path(res.source).name if res.source else "clip"
     ax1.set_title(fit_text(title or f"{name}: " + ", ".join(f"{v} {k}" for k, v in c.items()) +
                            f"; {len(rej)} rejected", 10.0, 10.0), fontsize=10)
-    ax2.plot(t, events.foot_height[:, 0], color=_COLOURS["left"], lw=1.0, label="left foot height / leg")
-    ax2.plot(t, events.foot_height[:, 1], color=_COLOURS["right"], lw=1.0, label="right foot height / leg")
+    ax2.plot(t, events.foot_height[:, 0], color=_COLOURS["left"], lw=1.0, label="left foot clearance / leg")
+    ax2.plot(t, events.foot_height[:, 1], color=_COLOURS["right"], lw=1.0, label="right foot clearance / leg")
     thr = events.options.get("clearance_threshold_leg")
     if thr is not None:
-        ax2.axhline(float(thr), color="0.5", ls="--", lw=0.8, label="clearance threshold (lowest joint)")
+        ax2.axhline(float(thr), color="0.5", ls="--", lw=0.8, label="clearance threshold")
     clears = events.of_kind("clearance")
     for k, e in enumerate(clears):
         colour = _COLOURS[e.side] if e.side in _COLOURS else "tab:red"

@@ -25,7 +25,8 @@ landmarks:
   left_knee: null             # knee joint names; null = found by name patterns (LeftKnee, LeftLeg, LowerLeg_L ...)
   right_knee: null
   min_speed_leg_per_s: 0.1    # events count only while the locomotion joint moves faster (leg lengths per s)
-  hysteresis_leg: 0.02        # |knee distance| must exceed this (leg lengths) on both sides of an event
+  hysteresis_leg: 0.02        # |knee distance| must exceed this (leg lengths) on both sides of an event; the events
+                              # raise it to 0.1 of the clip's knee amplitude where that is larger (issue #24)
 
 match:
   grid: common                # common (both curves resampled to N uniform nodes) | native (only if rates are close)

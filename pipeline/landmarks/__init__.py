@@ -7,8 +7,9 @@ left knee passes the right knee going forward) or the frames of a manual landmar
 two); either way a :class:`LandmarkResult`, whose events :mod:`pipeline.landmarks.selection` pairs between two clips
 (``first:K``, ``all``, ``common-prefix``). :mod:`pipeline.landmarks.plot` draws one.
 
-Beyond the paper (issue #16): :mod:`pipeline.landmarks.events` finds every timed event of a clip (knee crossings of
-both sides while the leading leg swings, foot-lift peaks, turns, starts and stops; drawn by
+Beyond the paper (issues #16, #24): :mod:`pipeline.landmarks.events` finds every timed event of a clip (gated knee
+crossings of both sides while the leading leg swings, clearances (:mod:`pipeline.landmarks.clearance`: obstacle
+steps and jumps), turns, starts and stops; drawn by
 :mod:`pipeline.landmarks.events_plot`), and :mod:`pipeline.landmarks.correspondence` pairs two clips' events by a
 monotone alignment (``landmarks.select: matched``, the default), whose pairs are the landmarks of eq. 3.1.
 

@@ -1,4 +1,4 @@
-"""Stage 3: the timed gait events of one clip (docs/design.md section 6, "Events"; issue #16).
+"""Stage 3: the timed gait events of one clip (docs/design.md section 6, "Events"; issues #16, #24).
 
 Five kinds, each event with a subframe time in the motion's frames, a side where it has one, and features:
 

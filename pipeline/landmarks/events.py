@@ -6,9 +6,10 @@ Five kinds, each event with a subframe time in the motion's frames, a side where
   ``left``: the left leg leads) is the paper's landmark (:mod:`pipeline.landmarks.knee_crossings`, same speed gate
   and minimum period); the right knee passing the left (side ``right``) is the same rule on ``-f``. Gated (issue
   #24): the hysteresis is ``knee_hysteresis`` of the clip's knee amplitude (the 95th percentile of ``|f|`` where
-  the speed gate is open), never less than the paper's ``hysteresis_leg``; no crossing while the facing heading
-  (smoothed as the knee signal's forward direction) turns faster than ``turn_gate_deg_s`` (a turn-around rotates
-  the direction ``f`` is projected on, and the knees "cross" in it); and the leading foot must be airborne by the
+  the speed gate is open), never less than the paper's ``hysteresis_leg``; no crossing while the heading turns
+  faster than ``turn_gate_deg_s`` (the faster of the knee signal's forward direction and the facing smoothed as
+  for the turns: a turn-around rotates the direction ``f`` is projected on, and the knees "cross" in it); and
+  the leading foot must be airborne by the
   clip-relative contacts of :func:`pipeline.contacts.detect.detect_contacts` on both frames around the crossing
   (rejected "not in swing" otherwise). Features: ``amplitude`` (the larger of the knee signal's extremes either
   side, leg lengths). The left-leading gated crossings are also :attr:`ClipEvents.knees`' ``events_frame``: the
@@ -330,7 +331,10 @@ def detect_events(motion: Motion, options: LandmarkOptions | None = None, event_
             kf = travel_directions(pos[:, loc], dt, lopts.up_axis, lopts.facing_smooth_s)
             knee_rate = np.degrees(np.gradient(heading_angles(kf, lopts.up_axis), dt))
     hyst = knee_hysteresis(f, knees.gate[first:], leg, lopts, eopts)
-    events, rejected = _knee_events(f, speed, leg, dt, lopts, planted, first, hyst, knee_rate, eopts)
+    # The turn gate reads the faster of the two headings' rates: the knee signal's forward direction (smoothed
+    # over facing_smooth_s, which lags a turn) and the facing smoothed as for the turns (0.15 s, which does not).
+    gate_rate = np.maximum(np.abs(knee_rate), np.abs(rate))
+    events, rejected = _knee_events(f, speed, leg, dt, lopts, planted, first, hyst, gate_rate, eopts)
     clear, clear_stats = _clearance_events(contacts, pos, lopts.up_axis, dt, eopts, first)
     events += clear
     if hips is not None and n > 2:

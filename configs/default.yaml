@@ -18,14 +18,15 @@ landmarks:
   source: knees               # knees (knee-crossing detection) | manual (manual_file) | none
   manual_file: null           # YAML/JSON with per-clip landmark frames or seconds (source: manual)
   select: matched             # matched (the events of A and B paired by a monotone alignment: knee crossings of
-                              # both sides, foot-lift peaks, turns; every pair a landmark) | first:K (the paper:
-                              # K = 3 knee crossings) | all (counts must agree) | common-prefix
+                              # both sides, clearances, turns; every pair a landmark) | first:K (the paper:
+                              # K = 3 gated knee crossings) | all (counts must agree) | common-prefix
   up_axis: Y                  # X | Y | Z
   heading: facing             # facing (up x hip vector) | travel (direction of the locomotion joint)
   left_knee: null             # knee joint names; null = found by name patterns (LeftKnee, LeftLeg, LowerLeg_L ...)
   right_knee: null
   min_speed_leg_per_s: 0.1    # events count only while the locomotion joint moves faster (leg lengths per s)
-  hysteresis_leg: 0.02        # |knee distance| must exceed this (leg lengths) on both sides of an event
+  hysteresis_leg: 0.02        # |knee distance| must exceed this (leg lengths) on both sides of an event; the events
+                              # raise it to 0.1 of the clip's knee amplitude where that is larger (issue #24)
 
 match:
   grid: common                # common (both curves resampled to N uniform nodes) | native (only if rates are close)
@@ -80,7 +81,7 @@ export:
 loop:                         # `elastic-mocap loop` (a seamless walk cycle)
   cycles: 1                   # consecutive gait cycles in the loop
   root: travel                # travel (the same travel and turn every cycle) | in-place (a treadmill)
-  margin_s: 0.2               # the cycle keeps this far (seconds) from starts, stops, turns and foot lifts
+  margin_s: 0.2               # the cycle keeps this far (seconds) from starts, stops, turns and clearances
   contacts: preserve          # preserve (planted feet pinned through the seam by leg IK) | off
 
 mean:                         # the elastic Karcher mean of a folder (`elastic-mocap mean`, job.kind: mean)

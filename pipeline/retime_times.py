@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +32,7 @@ from pipeline.metrics import guess_unit
 from pipeline.motion import Motion
 from pipeline.motion_quality import retime_quality
 from pipeline.retime import retime, warp_table
-from pipeline.run import JobOutput, _usd
+from pipeline.run import JobOutput, job_usd
 from pipeline.validate import check_clip
 
 __all__ = ["read_beats", "retime_to_times_job", "step_frames", "tempo_beats"]
@@ -215,12 +216,10 @@ def retime_to_times_job(
     landed = np.interp(steps, warp, frames_a * 1.0)
     record["landed_frames_off"] = [float(x) for x in landed - beats / dt]
     table = warp_table(warp, dt, dt, a_frames=frames_a)
-    speed_report_m = MatchResult(grid=grid, phi=phi, theta_a=m.theta_a, theta_b=m.theta_b,
-                                 residual_frames=m.residual_frames, residual_ms=m.residual_ms, energy={},
-                                 joint_shares={}, winner="beats", n_frames_a=frames_a.size,
-                                 n_frames_b=int(round(T_b / dt)) + 1, frame_time_a_s=dt, frame_time_b_s=dt,
-                                 smoothing=smooth)
-    record["speed"] = speed_report(speed_report_m, cfg.match.max_speed_ratio, warn=False)
+    # the speed per output frame step: the same warp seen on the output's frames and B's
+    on_frames = replace(m, n_frames_a=frames_a.size, n_frames_b=int(round(T_b / dt)) + 1, frame_time_a_s=dt,
+                        frame_time_b_s=dt)
+    record["speed"] = speed_report(on_frames, cfg.match.max_speed_ratio, warn=False)
     bvh_text = format_bvh(out, cfg.export.precision)
     record["motion_quality"] = retime_quality(
         parse_bvh(bvh_text, "the output"), b, (int(np.floor(warp.min())), int(np.ceil(warp.max()))),
@@ -230,6 +229,6 @@ def retime_to_times_job(
     result = JobOutput(files, record, out, m, {}, mpu, cfg.landmarks.up_axis, table,
                        tuple(str(x) for x in (b.source,) if x))
     if cfg.export.usd if usd is None else usd:
-        files["usd"] = _usd(result, usd_format)
+        files["usd"] = job_usd(result, usd_format)
     result.timings_s["total"] = time.perf_counter() - t0
     return result

@@ -289,7 +289,7 @@ def _sources(*motions: Motion) -> tuple[str, ...]:
     return tuple(str(m.source) for m in motions if m.source)
 
 
-def _usd(output: JobOutput, fmt: str = "usda") -> bytes:
+def job_usd(output: JobOutput, fmt: str = "usda") -> bytes:
     """The USD bytes (``fmt``: ``usda`` or ``usdc``) of a job's motion, with the job's record as metadata."""
     from pipeline.usd import usd_bytes
 
@@ -419,7 +419,7 @@ def retime_job(
     files = {"bvh": bvh_text.encode(), "sidecar": sidecar_bytes(sidecar_meta("retime", cfg, record))}
     result = JobOutput(files, record, out, m, times, mpu, cfg.landmarks.up_axis, table, _sources(a, b))
     if cfg.export.usd if usd is None else usd:
-        files["usd"] = _usd(result, usd_format)
+        files["usd"] = job_usd(result, usd_format)
     times["export"] = time.perf_counter() - t
     times["total"] = time.perf_counter() - t0
     return result
@@ -475,7 +475,7 @@ def blend_job(
     files = {"bvh": bvh_text.encode(), "sidecar": sidecar_bytes(sidecar_meta("blend", cfg, record))}
     result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis, inputs=_sources(a, b))
     if cfg.export.usd if usd is None else usd:
-        files["usd"] = _usd(result, usd_format)
+        files["usd"] = job_usd(result, usd_format)
     result.timings_s["total"] = time.perf_counter() - t0
     return result
 

@@ -503,7 +503,7 @@ def output_plan(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Path
     if usd_path is not None:
         if "usd" not in output.files:
             raise ValueError("no USD was produced for this job")
-        plan.append(usd_entry(usd_path, output.files["usd"], lambda fmt: _usd(output, fmt)))
+        plan.append(usd_entry(usd_path, output.files["usd"], lambda fmt: job_usd(output, fmt)))
     if warp_path is not None and output.warp_table is not None:
         plan.append((Path(warp_path), warp_table_bytes(output.warp_table, Path(warp_path))))
     return plan

@@ -50,13 +50,18 @@ def _cli(*args) -> tuple[int, str, str]:
     return res.exit_code, res.stdout, res.stderr
 
 
-@pytest.mark.parametrize(("clip", "needle"), [
+SEMANTIC_ERRORS = [
     ("other", "the skeletons of {a} and {clip} differ: joint 5 is 'LeftToeBase' in one and 'LeftToe' in the other"),
     ("huge", "{clip}: frame 6, channel Hips.Xrotation: 1e+300 is beyond 1e+06 degrees"),
     ("flat", "{clip}: the skeleton has zero height"),
     ("still", "{clip}: no joint moves"),
-])
-@pytest.mark.parametrize("command", ["retime", "blend"])
+]
+
+
+# A retime takes a clip on another skeleton (issue #28): test_a_retime_takes_another_skeleton_and_a_blend_says_why_not
+@pytest.mark.parametrize(("command", "clip", "needle"), [
+    (command, clip, needle) for command in ("retime", "blend") for clip, needle in SEMANTIC_ERRORS
+    if (command, clip) != ("retime", "other")])
 def test_semantic_errors_name_the_file_and_the_problem(clips, tmp_path, clip, needle, command):
     out = tmp_path / "o.bvh"
     args = ["-r", clips["a"], clips[clip]] if command == "retime" else [clips["a"], clips[clip]]
@@ -65,6 +70,15 @@ def test_semantic_errors_name_the_file_and_the_problem(clips, tmp_path, clip, ne
     assert err.count("\n") == 1 and "Traceback" not in err
     assert needle.format(a=clips["a"], clip=clips[clip]) in err, err
     assert not list(tmp_path.iterdir())
+
+
+def test_a_retime_takes_another_skeleton_and_a_blend_says_why_not(clips, tmp_path):
+    out = tmp_path / "o.bvh"
+    rc, _, err = _cli("retime", "-r", clips["a"], clips["other"], "-o", out, "-q")
+    assert rc == 0, err
+    assert "LeftToe\n" in out.read_text() or "JOINT LeftToe" in out.read_text()  # B's own rig, its names
+    rc, _, err = _cli("blend", clips["a"], clips["other"], "-o", tmp_path / "m.bvh", "-q")
+    assert rc == 1 and "needs one rig" in err and "retime" in err
 
 
 def test_tpose_crop_starts_at_the_right_file_frame(tmp_path):

@@ -40,7 +40,7 @@ from pipeline.elastic.curves import resample
 from pipeline.elastic.dp_free import dp_warp_free
 from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT, landmark_energy, landmark_lambda, symmetric_energy
 from pipeline.elastic.srv import srv
-from pipeline.elastic.warp_smooth import SmoothWarp, smooth_warp
+from pipeline.elastic.warp_smooth import NoSmoothWarp, SmoothWarp, smooth_warp
 
 
 @dataclass
@@ -200,9 +200,16 @@ def match_curves(
     energy = _energies(al)
     smooth = None
     if cfg.smoothing == "rate":
-        smooth = smooth_warp(grid, phi, th_a, th_b, (n_a - 1) * frame_time_a_s, (n_b - 1) * frame_time_b_s,
-                             max_rate_per_s=cfg.max_speed_rate, max_speed_ratio=cfg.max_speed_ratio,
-                             b_moving=moving_frames(b, frame_time_b_s))
+        try:
+            smooth = smooth_warp(grid, phi, th_a, th_b, (n_a - 1) * frame_time_a_s, (n_b - 1) * frame_time_b_s,
+                                 max_rate_per_s=cfg.max_speed_rate, max_speed_ratio=cfg.max_speed_ratio,
+                                 b_moving=moving_frames(b, frame_time_b_s))
+        except NoSmoothWarp as exc:  # the landmarks leave no room: the optimum, which is increasing, is kept
+            warnings.warn(f"the landmarks leave B almost no time around A {exc.start_s + time_offset_a_s:.2f}-"
+                          f"{exc.end_s + time_offset_a_s:.2f} s: no smooth warp passes them, so the warp is the "
+                          "energy's optimum, unsmoothed; check the landmarks, or use match.ends: free",
+                          UserWarning, stacklevel=2)
+    if smooth is not None:
         phi = smooth.phi
         # The reported energy is the warp's own (3.1), recomputed; the optimum's stays beside it.
         fn = symmetric_energy if options.symmetric else landmark_energy

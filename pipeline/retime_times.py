@@ -22,7 +22,7 @@ import numpy as np
 from pipeline.bvh import format_bvh, parse_bvh
 from pipeline.config import Config
 from pipeline.contacts.apply import preserve_retime
-from pipeline.elastic.warp_smooth import smooth_warp
+from pipeline.elastic.warp_smooth import NoSmoothWarp, smooth_warp
 from pipeline.job_inputs import load_clip
 from pipeline.job_outputs import sidecar_bytes, sidecar_meta
 from pipeline.landmarks.events import detect_events
@@ -190,10 +190,15 @@ def retime_to_times_job(
     phi = phi_lin
     if cfg.match.smoothing == "rate":
         b_mov = moving_frames(b.values, dt)[int(round(b_start / dt)):int(round(b_end / dt)) + 1]
-        smooth = smooth_warp(grid, phi_lin, theta_a[inner], theta_b[inner], T_a, T_b,
-                             max_rate_per_s=cfg.match.max_speed_rate, max_speed_ratio=cfg.match.max_speed_ratio,
-                             b_moving=b_mov)
-        phi = smooth.phi
+        try:
+            smooth = smooth_warp(grid, phi_lin, theta_a[inner], theta_b[inner], T_a, T_b,
+                                 max_rate_per_s=cfg.match.max_speed_rate, max_speed_ratio=cfg.match.max_speed_ratio,
+                                 b_moving=b_mov)
+            phi = smooth.phi
+        except NoSmoothWarp as exc:  # beats B cannot follow smoothly: the straight pieces between them
+            warnings.warn(f"the beats leave {name} almost no time around {exc.start_s + t_start:.2f}-"
+                          f"{exc.end_s + t_start:.2f} s: the warp joins the beats by straight pieces, unsmoothed",
+                          UserWarning, stacklevel=2)
     m = MatchResult(grid=grid, phi=phi, theta_a=theta_a[inner], theta_b=theta_b[inner],
                     residual_frames=np.zeros(int(inner.sum())), residual_ms=np.zeros(int(inner.sum())),
                     energy={}, joint_shares={}, winner="beats", n_frames_a=n_grid, n_frames_b=n_grid,

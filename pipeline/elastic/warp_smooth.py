@@ -63,6 +63,16 @@ STILL_MIN_SPEED = 0.05
 NEWTON_STEPS = 30
 
 
+class NoSmoothWarp(ValueError):
+    """The landmarks (or the ends) leave B so little time somewhere (``start_s`` to ``end_s`` of A's span) that
+    no increasing smooth warp was found."""
+
+    def __init__(self, start_s: float, end_s: float) -> None:
+        self.start_s, self.end_s = start_s, end_s
+        super().__init__(f"no increasing smooth warp through the landmarks was found: around A {start_s:.2f}-"
+                         f"{end_s:.2f} s they leave B almost no time")
+
+
 @dataclass(frozen=True)
 class SmoothWarp:
     """A smooth warp on the working grid, and how it came about.
@@ -221,8 +231,9 @@ def smooth_warp(
     Raises
     ------
     ValueError
-        Durations that are not positive, grids of other shapes, or landmarks so close that no increasing warp
-        through them was found.
+        Durations that are not positive, or grids of other shapes.
+    NoSmoothWarp
+        Landmarks so close that no increasing warp through them was found (callers keep the optimum).
     """
     grid = np.asarray(grid, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
@@ -329,8 +340,8 @@ def smooth_warp(
     y[0], y[-1] = 0.0, T_b
     s = S1 @ coef
     if np.any(np.diff(y) <= 0.0) or np.any(s <= 0.0):
-        raise ValueError("no increasing smooth warp through the landmarks was found: they leave B no time "
-                         "between them (match.smoothing: off keeps the elastic optimum)")
+        bad = x[np.flatnonzero(s <= 0.0)] if np.any(s <= 0.0) else x[1:][np.diff(y) <= 0.0]
+        raise NoSmoothWarp(float(bad.min()), float(bad.max()))
     rate = np.abs(R2 @ coef)
     forced = [{"start_s": a, "end_s": b, "max_rate_per_s": float(v.max())}
               for a, b, v in _stretches(knots, rate > max_rate_per_s, rate)]

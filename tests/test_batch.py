@@ -74,17 +74,21 @@ def test_bad_clips_are_reported_and_the_others_done(tmp_path, reference):
     src = _good_tree(tmp_path / "in", 2)
     good = (src / "clip00.bvh").read_text()
     (src / "broken.bvh").write_text(good[: len(good) // 2])  # truncated in the MOTION rows
+    # another rig is retimed (issue #28: matched on its body landmarks); a rig without findable legs is refused
     (src / "other_skeleton.bvh").write_text(good.replace("JOINT LeftFoot", "JOINT LeftAnkle"))
+    (src / "no_legs.bvh").write_text(good.replace("JOINT LeftUpLeg", "JOINT Bone1").replace("JOINT LeftLeg",
+                                                                                            "JOINT Bone2"))
     synth_clip(src / "six_steps.bvh", n_steps=8, cadence=110.0)  # more knee crossings than the reference
     out = tmp_path / "out"
     res = CliRunner().invoke(main, ["batch", "-r", str(reference), str(src), str(out), "--serial"])
     assert res.exit_code == 1, res.output
     rows = _summary(out)
-    assert set(rows) == {"clip00.bvh", "walks/clip01.bvh", "broken.bvh", "other_skeleton.bvh", "six_steps.bvh"}
-    assert rows["clip00.bvh"]["status"] == rows["walks/clip01.bvh"]["status"] == "done"
+    assert set(rows) == {"clip00.bvh", "walks/clip01.bvh", "broken.bvh", "other_skeleton.bvh", "no_legs.bvh",
+                         "six_steps.bvh"}
+    assert {rows["clip00.bvh"]["status"], rows["walks/clip01.bvh"]["status"]} <= {"done", "done-with-warnings"}
     assert rows["broken.bvh"]["status"] == "failed" and "BVHError" in rows["broken.bvh"]["reason"]
-    assert rows["other_skeleton.bvh"]["status"] == "failed"
-    assert "LeftAnkle" in rows["other_skeleton.bvh"]["reason"] and "LeftFoot" in rows["other_skeleton.bvh"]["reason"]
+    assert rows["other_skeleton.bvh"]["status"] in ("done", "done-with-warnings")
+    assert rows["no_legs.bvh"]["status"] == "failed" and "knee" in rows["no_legs.bvh"]["reason"].lower()
     six = rows["six_steps.bvh"]
     n_ref = landmarks_for(read_bvh(reference), LandmarkOptions.from_config(CFG.landmarks, CFG.unroll)).n_events
     n_six = landmarks_for(read_bvh(src / "six_steps.bvh"), LandmarkOptions.from_config(CFG.landmarks)).n_events
@@ -96,8 +100,8 @@ def test_bad_clips_are_reported_and_the_others_done(tmp_path, reference):
     assert six["events_matched"] >= 2 * n_ref - 1 and six["events_unmatched"] >= 2 * (n_six - n_ref) - 1
     # Outputs exist for the good clips only; the BVH is the reference's length at its rate.
     names = sorted(_files(out))
-    assert names == ["clip00.bvh", "clip00.bvh.json", "six_steps.bvh", "six_steps.bvh.json", "walks/clip01.bvh",
-                     "walks/clip01.bvh.json"]
+    assert names == ["clip00.bvh", "clip00.bvh.json", "other_skeleton.bvh", "other_skeleton.bvh.json",
+                     "six_steps.bvh", "six_steps.bvh.json", "walks/clip01.bvh", "walks/clip01.bvh.json"]
     out_motion = read_bvh(out / "walks" / "clip01.bvh")
     ref_motion = read_bvh(reference)
     assert out_motion.n_frames == ref_motion.n_frames
@@ -113,7 +117,7 @@ def test_bad_clips_are_reported_and_the_others_done(tmp_path, reference):
     assert int(table["walks/clip01.bvh"]["frames_out"]) == ref_motion.n_frames
     assert float(table["walks/clip01.bvh"]["residual_max_ms"]) < 1000 * ref_motion.frame_time_s
     counts = json.loads((out / "summary.json").read_text())["counts"]
-    assert counts.get("done", 0) + counts.get("done-with-warnings", 0) == 3 and counts["failed"] == 2
+    assert counts.get("done", 0) + counts.get("done-with-warnings", 0) == 4 and counts["failed"] == 2
 
 
 def test_executors_give_byte_identical_outputs(tmp_path, reference, cluster):

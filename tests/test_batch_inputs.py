@@ -110,8 +110,9 @@ def test_out_dir_inside_in_dir_is_allowed_and_not_scanned(tmp_path):
     res = CliRunner().invoke(main, ["batch", "-r", str(ref), str(src), str(out), "--serial", "-q"])
     assert res.exit_code == 0, res.output
     rows = json.loads((out / "summary.json").read_text())["clips"]
-    assert {r["clip"]: (r["status"], r["reused"]) for r in rows} == {"clip00.bvh": ("done", True),
-                                                                      "walks/clip01.bvh": ("done", True)}
+    # done, with or without warnings (a generator walk retimed may be judged jerkier than its input): reused
+    assert {r["clip"]: (r["status"].split("-")[0], r["reused"]) for r in rows} == {
+        "clip00.bvh": ("done", True), "walks/clip01.bvh": ("done", True)}
     assert "OUT_DIR may lie inside IN_DIR" in CliRunner().invoke(main, ["batch", "--help"]).output
 
 
@@ -131,7 +132,7 @@ def test_a_change_of_the_code_invalidates_the_resume_state(tmp_path):
                                "--serial", "-q"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
         assert proc.returncode == 0, proc.stderr
         rows = json.loads((out / "summary.json").read_text())["clips"]
-        return {r["clip"]: "unchanged" if r["reused"] else r["status"] for r in rows}
+        return {r["clip"]: "unchanged" if r["reused"] else r["status"].split("-")[0] for r in rows}
 
     where = subprocess.run([sys.executable, "-c", "import pipeline; print(pipeline.__file__)"], cwd=tmp_path,
                            env=env, capture_output=True, text=True, check=True).stdout.strip()

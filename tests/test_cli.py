@@ -323,7 +323,8 @@ def test_user_errors_exit_1_without_partial_output(tmp_path):
 
 @needs_bandai
 def test_mismatched_skeletons_exit_1_without_output(tmp_path):
-    res = cli("retime", "-r", A, BANDAI / "dataset-1_walk_normal_001.bvh", "-o", tmp_path / "o" / "r.bvh", "-q",
+    # a blend needs one rig (a retime takes another: tests/test_cross_rig.py)
+    res = cli("blend", A, BANDAI / "dataset-1_walk_normal_001.bvh", "-o", tmp_path / "o" / "r.bvh", "-q",
               ok=False)
     _one_clear_line(res)
     assert files_in(tmp_path) == []

@@ -59,6 +59,8 @@ def test_retime_contacts_preserve_pins_b_feet(tmp_path):
         side = json.loads(out.with_name(out.name + ".json").read_text())
         assert ("contacts" in side) == (mode == "preserve")
         q[mode] = contact_quality(read_bvh(out), meters_per_unit=0.01)
-    assert q["preserve"]["foot_sliding_m_s"] < 1e-3 < q["off"]["foot_sliding_m_s"]
+    # the raw retime's feet barely slide since its warp is smooth and B is sampled by a C^2 spline (issue #23),
+    # so the pins are judged against it: a tenth of its sliding at most
+    assert q["preserve"]["foot_sliding_m_s"] < min(1e-3, 0.1 * q["off"]["foot_sliding_m_s"])
     assert abs(q["preserve"]["planted_height_cm"]) < 0.1
     assert q["preserve"]["penetration_cm"] < 0.1

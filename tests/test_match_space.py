@@ -56,7 +56,10 @@ def test_a_pair_differing_by_heading_scale_and_cadence_retimes_as_well_as_with_a
     la, lb = np.array(ta["knee_crossings_frame"]), np.array(tb["knee_crossings_frame"])
     err = {}
     for space in ("angles", "positions"):
-        cfg = load_config(None, {"landmarks": {"source": source}, "match": {"space": space, "ends": "fixed"}})
+        # the data terms compared on the energy's optimum (the engine's): a smooth warp lags where B starts to
+        # walk when no landmark pins it (issue #23)
+        cfg = load_config(None, {"landmarks": {"source": source},
+                                 "match": {"space": space, "ends": "fixed", "smoothing": "off"}})
         res = retime_job(a, b, cfg)
         err[space] = np.abs(res.match.warp_frames(la) - lb).max()
     # Landmark-free (the data term alone) the positions space does at least as well (0.09 against 0.14 frames

@@ -11,7 +11,8 @@ uniform cubic B-spline (knot spacing about :data:`KNOT_SPACING_S`), so its speed
 rate of change of the speed, y'', is continuous and piecewise linear: its extremes sit on the knots, where the
 bound is checked exactly. The warp minimises
 
-    J(y) = sum_k w_k (y(x_k) - y*_k)^2                       fidelity to the optimum y* = T_b phi* (grid x_k)
+    J(y) = sum_k w_k (y(x_k) - y*_k)^2                       fidelity to the optimum y* = T_b phi* (grid x_k;
+                                                             w_k small where B stands still)
          + tau^6 int (y''')^2 dx                             the jerk of time, tau = JERK_SCALE_S
          + rho sum_j spacing dist(y''(knot_j), [-R', R'])^2  the rate bound, R' = RATE_MARGIN max_rate_per_s
          + mu rho sum_k w_k (dist(y'(x_k), [1/S, S]) / bound)^2   the speed range, S = max_speed_ratio
@@ -59,6 +60,8 @@ RATE_PENALTIES = (1e-1, 1e0, 1e1, 1e2, 1e3)
 SPEED_PENALTY = 1e2
 #: The lower speed bound where B stands still (its speed is invisible there, but time must not stop or run back).
 STILL_MIN_SPEED = 0.05
+#: Weight of the fit to the optimum where B stands still, against where it moves.
+STILL_FIDELITY = 0.01
 #: Semismooth Newton steps per weight (the active sets usually settle in 2-5).
 NEWTON_STEPS = 30
 
@@ -261,14 +264,18 @@ def smooth_warp(
     yb = np.concatenate([[0.0], np.asarray(theta_b, dtype=np.float64) * T_b, [T_b]])
     Cd = _basis(xa, spacing, n_int).dense(m)
 
-    base = E.gram_banded(w_fid, m) + JERK_SCALE_S**6 * D3.gram_banded(np.full(n_int, spacing), m)
-    rhs_fid = E.transpose_times(w_fid * y_star, m)
-    lo_promised, hi_promised = 1.0 / max_speed_ratio, max_speed_ratio
-    hi = hi_promised * RATE_MARGIN  # aimed inside, as the rate
     moving = np.ones(x.size, dtype=bool)
     if b_moving is not None and np.size(b_moving) > 0:
         mov = np.asarray(b_moving, dtype=bool)
         moving = mov[np.clip(np.round(phi * (mov.size - 1)).astype(np.int64), 0, mov.size - 1)]
+    # Where B stands still, which of its still frames is shown does not show: the fit to the optimum there is
+    # loose, so that the optimum's freezes and dashes through standing (its choice among still frames is
+    # arbitrary) do not pull the warp off where B moves.
+    w_fit = w_fid * np.where(moving, 1.0, STILL_FIDELITY)
+    base = E.gram_banded(w_fit, m) + JERK_SCALE_S**6 * D3.gram_banded(np.full(n_int, spacing), m)
+    rhs_fid = E.transpose_times(w_fit * y_star, m)
+    lo_promised, hi_promised = 1.0 / max_speed_ratio, max_speed_ratio
+    hi = hi_promised * RATE_MARGIN  # aimed inside, as the rate
     lo = np.where(moving, lo_promised / RATE_MARGIN, STILL_MIN_SPEED)
     bound = RATE_MARGIN * max_rate_per_s
 
@@ -288,7 +295,7 @@ def smooth_warp(
     def objective(c: np.ndarray, rho: float) -> float:
         """J of the module doc (every term >= 0; convex and C^1 in the coefficients)."""
         _, _, ds, dr = penalties(c, rho)
-        return float(np.sum(w_fid * (E @ c - y_star) ** 2) + np.sum(jerk_w * (D3 @ c) ** 2)
+        return float(np.sum(w_fit * (E @ c - y_star) ** 2) + np.sum(jerk_w * (D3 @ c) ** 2)
                      + rho * (np.sum(spacing * dr**2) + SPEED_PENALTY * np.sum(speed_w(ds) * ds**2)))
 
     def newton_point(c: np.ndarray, rho: float) -> np.ndarray:

@@ -55,6 +55,8 @@ class BlendResult:
     output_times_a: np.ndarray  # A's normalised time shown at each output frame
     landmarks_out_frames: np.ndarray
     contacts: dict | None = None
+    #: B's (fractional) frame shown at each output frame (A's is ``output_times_a * (n_a - 1)``)
+    frames_b: np.ndarray | None = None
 
     def summary(self) -> dict:
         out = {
@@ -197,7 +199,7 @@ def blend_pair(
         out, contacts = preserve_blend(out, motion_a, motion_b, tau, shown * (ca.n_frames - 1), b_at, ca.up_axis)
     lm_out = _landmarks_out(la, ca.n_frames, shown)
     return BlendResult(out, method, float(tau), match, cblend.corrections, cblend.zero_crossings, shown, lm_out,
-                       contacts)
+                       contacts, b_at)
 
 
 def blend_knots(n_a: int, n_b: int, w_grid: np.ndarray, w_phi: np.ndarray, anchors: np.ndarray) -> np.ndarray:

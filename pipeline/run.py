@@ -35,6 +35,7 @@ from pipeline.landmarks.manual import landmarks_for, load_manual_landmarks
 from pipeline.landmarks.selection import select_landmarks
 from pipeline.match import MatchResult, free_end_dp_span, match_curves, moving_frames, speed_report
 from pipeline.metrics import contact_qualities, guess_unit
+from pipeline.sliding import sliding_record
 from pipeline.motion import Motion
 from pipeline.position_curves import with_position_space
 from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
@@ -382,6 +383,8 @@ def retime_job(
         record["free_ends"] = free_record
     if contact_record is not None:
         record["contacts"] = contact_record
+    # Sliding where a viewer expects a planted foot, against B (issue 25; pipeline.sliding).
+    record["sliding"] = sliding_record(out, [trimmed(b, cb)], [warp], [1.0], mpu, cfg.landmarks.up_axis)
     say("export")
     t = time.perf_counter()
     b_frames = warp + cb.first_frame
@@ -439,6 +442,10 @@ def blend_job(
         "clip_a": str(a.source), "clip_b": str(b.source), "landmarks": lm_record, **res.summary(),
         "contact_quality": contact_qualities(res.motion, trimmed(a, ca), trimmed(b, cb), meters_per_unit=mpu,
                                              up_axis=cfg.landmarks.up_axis),
+        # Sliding where a viewer expects a planted foot, against the worse input (issue 25; pipeline.sliding).
+        "sliding": sliding_record(res.motion, [trimmed(a, ca), trimmed(b, cb)],
+                                  [res.output_times_a * (ca.n_frames - 1), res.frames_b], [1.0 - tau, tau], mpu,
+                                  cfg.landmarks.up_axis),
     }
     files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(),
              "sidecar": sidecar_bytes(sidecar_meta("blend", cfg, record))}

@@ -1,24 +1,37 @@
-"""Contacts through the warp: the output's contact schedule from its inputs' contacts (docs/design.md section 6).
+"""Contacts through the warp: the output's contact schedule from its inputs' contacts (docs/design.md section 6;
+issue 25).
 
 Each output frame shows a (fractional) frame of each input: a retime shows B's frame ``warp[k]``, a blend shows A's
-and B's frames through gamma_tau. An input's contact state at a fractional frame is that of its nearest frame.
+and B's frames through gamma_tau. An input's contact state at a fractional frame is that of its nearest frame, so
+the stance boundaries are carried through the timing.
 
-**Merge rule.** Where both inputs plant a foot, it is planted in the output; where neither does, it is not; where
-they disagree (one input's foot is down while the other's steps, as at the edges of a stance or where the inputs
-fall out of step), the blend's own motion decides: the output's foot is planted there where the detection of
-:mod:`.detect`, run on the uncorrected blend, finds it down. Without the blend's detection (``output=None``) the
-weighted vote decides, ``(1 - tau) planted_A + tau planted_B >= 1/2``. (A pure vote at tau = 1/2 would pin a foot
-that the blend carries through a whole step, where one input stands and the other walks: a correction of a stride
-and a pelvis dropped by a third of the leg.) Gaps and intervals shorter than the detection's minimum duration are
-then cleaned as in detection. Each output
-interval's ground level is the inputs' ground levels blended with the same weights.
+**Merge rule** (it never consults its own result: no detection runs on the output). Per foot:
+
+* the **dominant input** (the larger blend weight; A at tau = 1/2) plants the foot where it is planted: where the
+  inputs' step counts differ, or one stands while the other walks, the output follows it for that stretch;
+* each stance interval of another input that **overlaps** the dominant's stances for at least half its length is
+  the same step planted a little earlier or later, and is planted too (the edges of a stance where the inputs
+  disagree); an interval that does not is a step the dominant input does not take, and is left as blended;
+* with the output's uncorrected foot positions (``positions``), each interval is **extended through the low-foot
+  phase**: frame by frame outwards while the foot's lowest joint stays under ``LOW_OF_CLEARANCE`` of the
+  output's swing clearance (the 95th percentile of that height) and slower than ``FAST_OF_SWING`` of its swing
+  speed (a foot that drags through its swing is not extended); on those frames the lowest joint is the one down
+  (a toe pivoting at toe-off, a heel landing). Without it the IK released a foot that was still on the floor,
+  and the blend's toe slid there (issue 25: 81-96 % of the measured sliding was on unpinned low frames);
+* **guard** (docs/design.md section 9: a weighted vote once pinned a foot the blend carries through a whole step,
+  a 50 cm correction): a frame whose joints down are farther than ``MAX_SHIFT_OF_LEG`` leg lengths (horizontally)
+  from where the output has them at the interval's middle frame is not pinned; the interval keeps the run of
+  frames around its middle within that bound.
+
+Gaps and intervals shorter than the detection's minimum duration are cleaned as in detection. Each output
+interval's ground level is the inputs' ground levels blended with the weights.
 
 **Which joints are down.** The solver pins a planted foot by the joints that are down on each frame (a toe pivot:
 the toe; a flat foot: both; a heel strike: the ankle; docs/design.md section 6), so the schedule carries a per-joint
-mask too: each joint's state in each input (:attr:`~pipeline.contacts.detect.FootContacts.down`) at the frame the
-output shows, merged by the same rule (the blend's own detection of that joint decides a disagreement), cleaned the
-same way, and kept only on the foot's planted frames. An input whose foot has other joints than the first input's
-(a toe missing) counts each joint as down where its foot is planted.
+mask too: where the dominant input plants the foot, its joints down (shown at that frame); where only another
+input does, that input's; on an extended frame, or where no joint is down, the output's lowest joint. An input
+whose foot has other joints than the first input's (a toe missing) counts each joint as down where its foot is
+planted.
 """
 
 from __future__ import annotations
@@ -31,7 +44,14 @@ import numpy as np
 from pipeline.body import SIDES, LegJoints
 from pipeline.contacts.detect import FootContacts, clean_mask, mask_intervals
 
-__all__ = ["ContactSchedule", "merge_schedule", "state_at"]
+__all__ = ["FAST_OF_SWING", "LOW_OF_CLEARANCE", "MAX_SHIFT_OF_LEG", "ContactSchedule", "merge_schedule", "state_at"]
+
+#: The low-foot phase: the lowest joint under this fraction of the output's swing clearance (95th percentile).
+LOW_OF_CLEARANCE = 0.3
+#: ... and slower than this fraction of its swing speed (median foot speed above that band).
+FAST_OF_SWING = 0.5
+#: Guard: no joint is pinned farther than this many leg lengths from where the output has it mid-interval.
+MAX_SHIFT_OF_LEG = 0.15
 
 
 @dataclass
@@ -62,16 +82,13 @@ def state_at(planted: np.ndarray, frames: np.ndarray) -> np.ndarray:
     return np.asarray(planted, dtype=bool)[idx]
 
 
-def _merged(states: list[np.ndarray], weights: Sequence[float], output: np.ndarray | None,
-            min_frames: int) -> np.ndarray:
-    """The merge rule of the module docstring over the inputs' ``states`` (F,) at the output's frames, with the
-    blend's own state ``output`` (or the weighted vote without it), cleaned."""
-    both, either = np.logical_and.reduce(states), np.logical_or.reduce(states)
-    if output is None:
-        mask = sum(w * st for st, w in zip(states, weights, strict=True)) > 0.5 - 1e-12
-    else:
-        mask = both | (either & output)
-    return clean_mask(mask, min_frames)
+def _overlapping(lead: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """``other``'s intervals that overlap ``lead`` for at least half their length ((F,) bool)."""
+    out = np.zeros_like(other)
+    for a, b in mask_intervals(other):
+        if 2 * int(lead[a:b + 1].sum()) >= b - a + 1:
+            out[a:b + 1] = True
+    return out
 
 
 def _joint_down(c: FootContacts, side: str, k: int) -> np.ndarray:
@@ -82,24 +99,108 @@ def _joint_down(c: FootContacts, side: str, k: int) -> np.ndarray:
     return np.repeat(c.planted[side][:, None], k, axis=1)
 
 
+def _lowest(h: np.ndarray) -> np.ndarray:
+    """(F, k) bool: the lowest joint of each frame."""
+    return np.arange(h.shape[1])[None, :] == np.argmin(h, axis=1)[:, None]
+
+
+def _foot_signals(P: np.ndarray, joints: dict[str, list[int]], ground: dict[str, np.ndarray], up: int,
+                  dt: float) -> tuple[dict, dict, float, float]:
+    """Per side the output's joint heights above their ground (F, k) and the foot's speed (F,: the slowest joint's
+    horizontal speed, the larger step either side); the clip's swing clearance and swing speed (both feet)."""
+    horiz = [c for c in range(3) if c != up]
+    h, v = {}, {}
+    for s in SIDES:
+        h[s] = P[:, joints[s], up] - ground[s]
+        p = P[:, joints[s]][:, :, horiz]
+        step = (np.linalg.norm(np.diff(p, axis=0), axis=-1) / dt).min(axis=1) if len(p) > 1 else np.zeros(0)
+        v[s] = np.maximum(np.concatenate([step[:1], step]), np.concatenate([step, step[-1:]])) if step.size \
+            else np.zeros(len(p))
+    low = np.concatenate([h[s].min(axis=1) for s in SIDES])
+    clearance = float(np.percentile(low, 95.0))
+    band = LOW_OF_CLEARANCE * clearance
+    air = np.concatenate([v[s][h[s].min(axis=1) > band] for s in SIDES])
+    swing = float(np.median(air)) if air.size else float("inf")
+    return h, v, clearance, swing
+
+
+def _extend(planted: np.ndarray, low: np.ndarray) -> np.ndarray:
+    """``planted`` with each interval grown outwards over the consecutive ``low`` frames next to it."""
+    out = planted.copy()
+    F = len(out)
+    for a, b in mask_intervals(planted):
+        while a > 0 and low[a - 1] and not out[a - 1]:
+            a -= 1
+            out[a] = True
+        while b < F - 1 and low[b + 1] and not out[b + 1]:
+            b += 1
+            out[b] = True
+    return out
+
+
+def _guard(planted: np.ndarray, down: np.ndarray, P: np.ndarray, joints: list[int], up: int,
+           limit: float) -> np.ndarray:
+    """Each interval cut to the run around its middle frame where the joints down stay within ``limit``
+    (horizontally) of where the output has them at the middle."""
+    horiz = [c for c in range(3) if c != up]
+    out = planted.copy()
+    for a, b in mask_intervals(planted):
+        mid = (a + b) // 2
+        p = P[a:b + 1][:, joints][:, :, horiz]
+        d = np.linalg.norm(p - p[mid - a][None], axis=-1)  # (n, k)
+        far = np.where(down[a:b + 1], d, 0.0).max(axis=1) > limit
+        if not far.any():
+            continue
+        rel = np.flatnonzero(far)
+        lo = rel[rel < mid - a]
+        hi = rel[rel > mid - a]
+        first = a + (lo.max() + 1 if lo.size else 0)
+        last = a + (hi.min() - 1 if hi.size else b - a)
+        out[a:b + 1] = False
+        out[first:last + 1] = True
+    return out
+
+
 def merge_schedule(inputs: Sequence[FootContacts], frames: Sequence[np.ndarray], weights: Sequence[float],
-                   frame_time_s: float, output: FootContacts | None = None) -> ContactSchedule:
+                   frame_time_s: float, positions: np.ndarray | None = None) -> ContactSchedule:
     """The output's schedule from the inputs' contacts shown at ``frames`` (one array of input frames per output
     frame, per input) with blend ``weights`` (summing to 1); the output's skeleton is the first input's.
-    ``output``: the contacts detected on the uncorrected output, which decide where the inputs disagree."""
+    ``positions`` (F, J, 3): the uncorrected output's world joint positions (its legs read), for the low-foot
+    extension and the guard (module docstring); without them the inputs' stances alone."""
     first = inputs[0]
     min_frames = max(1, int(round(first.options.min_duration_s / frame_time_s)))
-    planted, ground, down = {}, {}, {}
-    for s in SIDES:
-        states = [state_at(c.planted[s], f) for c, f in zip(inputs, frames, strict=True)]
-        planted[s] = _merged(states, weights, None if output is None else output.planted[s], min_frames)
-        ground[s] = sum(w * c.ground[s] for c, w in zip(inputs, weights, strict=True))
-        k = len(first.joints[s])
-        per = [_joint_down(c, s, k) for c in inputs]
-        out_down = None if output is None else _joint_down(output, s, k)
-        down[s] = np.stack([
-            _merged([state_at(d[:, j], f) for d, f in zip(per, frames, strict=True)], weights,
-                    None if out_down is None else out_down[:, j], min_frames)
-            for j in range(k)], axis=1) & planted[s][:, None]
+    lead = int(np.argmax(np.asarray(weights, dtype=np.float64) - 1e-9 * np.arange(len(weights))))
+    up = {"X": 0, "Y": 1, "Z": 2}[first.up_axis]
+    ground = {s: sum(w * c.ground[s] for c, w in zip(inputs, weights, strict=True)) for s in SIDES}
     leg = float(sum(w * c.leg_length for c, w in zip(inputs, weights, strict=True)))
+    if positions is not None:
+        heights, speeds, clearance, swing = _foot_signals(positions, first.joints, ground, up, frame_time_s)
+    planted, down = {}, {}
+    for s in SIDES:
+        k = len(first.joints[s])
+        states = [state_at(c.planted[s], f) for c, f in zip(inputs, frames, strict=True)]
+        downs = [np.stack([state_at(d[:, j], f) for j in range(k)], axis=1)
+                 for d, f in zip([_joint_down(c, s, k) for c in inputs], frames, strict=True)]
+        lead_st = states[lead]
+        mask = lead_st.copy()
+        dn = np.where(lead_st[:, None], downs[lead], False)
+        for i, st in enumerate(states):
+            if i == lead:
+                continue
+            same_step = _overlapping(lead_st, st) & ~mask
+            dn |= np.where(same_step[:, None], downs[i], False)
+            mask |= same_step
+        mask = clean_mask(mask, min_frames)
+        if positions is not None:
+            h = heights[s]
+            low = (h.min(axis=1) < max(LOW_OF_CLEARANCE * clearance, 0.01 * leg)) & (speeds[s] < FAST_OF_SWING * swing)
+            grown = _extend(mask, low)
+            lowest = _lowest(h)
+            dn = np.where((grown & ~mask)[:, None] | ~dn.any(axis=1, keepdims=True), lowest, dn)
+            mask = _guard(grown, dn & grown[:, None], positions, first.joints[s], up, MAX_SHIFT_OF_LEG * leg)
+            mask = clean_mask(mask, min_frames)
+        else:
+            dn = np.where(~dn.any(axis=1, keepdims=True), True, dn)
+        planted[s] = mask
+        down[s] = dn & mask[:, None]
     return ContactSchedule(first.legs, first.joints, planted, ground, leg, frame_time_s, first.up_axis, down)

@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.body import locomotion_joint
 from pipeline.contacts import detect_contacts, merge_schedule, preserve_contacts
+from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
 from pipeline.kinematics import forward_kinematics, place_joint
 from pipeline.loop.assemble import repeat_motion
 from pipeline.loop.root_motion import CycleRoot
@@ -39,8 +41,10 @@ def pin_feet(cycles: list[Motion], travel: Motion, inp: Motion, start: int, curv
         return cycles, {"skipped": str(exc)}
     rep = repeat_motion(travel, curve, root, COPIES)
     frames = np.tile(np.arange(start, start + L, dtype=np.float64), COPIES)
-    schedule = merge_schedule([contacts], [frames], [1.0], travel.frame_time_s)
-    fixed, record = preserve_contacts(rep, schedule)
+    # The blend's and retime's schedule (one input): the repeat's feet extend each stance through its low phase.
+    pose = leg_pose(rep, leg_joint_set(rep, contacts.legs, [locomotion_joint(rep, up_axis=up)]))
+    schedule = merge_schedule([contacts], [frames], [1.0], travel.frame_time_s, positions=pose.positions)
+    fixed, record = preserve_contacts(rep, schedule, pose=pose)
     mid = slice(L, 2 * L)
     sk = travel.skeleton
     cols = [c for j in range(len(sk.joints)) if j != curve.heading_joint for c in rotation_columns(sk, j)]

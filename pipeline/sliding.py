@@ -18,8 +18,10 @@ planted foot, with its own definitions (it shares no code with :mod:`pipeline.co
 * **Expected planted** (:func:`expected_mask`): for an input, its own low-and-slow frames (its stance); for an
   output, the inputs' stances carried through the warps (the input frame each output frame shows, nearest frame):
   the stance of the input with the larger weight (A at tau = 1/2), and each stance interval of the other input
-  that overlaps one of those (the same step, planted a little earlier or later), plus every frame where the
-  output's own foot is low and slow.
+  that overlaps one of those for half its length or more (the same step, planted a little earlier or later),
+  plus every frame where the output's own foot is low and slow. A stance of the dominant input inside which
+  another input takes a whole step (one stands while the other walks) is not carried: the inputs disagree on
+  whether the foot steps there, and the output's own low and slow feet say what a viewer sees.
 * **Sliding**: the mean ``v`` over the steps with both frames expected planted, m/s; its ratio to the worse input
   (the larger of the inputs' figures, each on its own stance) is what :func:`viewer_sliding` reports. **Planted
   height**: the median ``h`` over the expected-planted frames, against the blended floors (cm); **penetration**:
@@ -139,13 +141,22 @@ def expected_mask(own: np.ndarray, stances: Sequence[np.ndarray], frames: Sequen
     the dominant input's ``stances`` shown at ``frames`` (the first input where the weights tie) and the other
     inputs' stance intervals that overlap those."""
     carried = [_at(st, f) for st, f in zip(stances, frames, strict=True)]
-    lead = int(np.argmax(np.asarray(weights, dtype=np.float64) - 1e-9 * np.arange(len(weights))))
-    out = carried[lead].copy()
-    for i, c in enumerate(carried):
-        if i == lead:
+    w = np.asarray(weights, dtype=np.float64)
+    lead = int(np.argmax(w - 1e-9 * np.arange(len(w))))
+    others = [c for i, c in enumerate(carried) if i != lead and w[i] > 0.0]
+    out = np.zeros_like(carried[lead])
+    for a, b in _runs(carried[lead]):
+        # A stance inside which another input takes a whole step: the inputs disagree on whether the foot steps,
+        # and the output's own feet say what a viewer sees there.
+        if any(s > 0 and e < b - a for c in others for s, e in _runs(~c[a:b + 1])):
             continue
+        out[a:b + 1] = True
+    for c in others:
         for a, b in _runs(c):
-            if carried[lead][a:b + 1].any():
+            inside = _runs(~carried[lead][a:b + 1])
+            if any(s > 0 and e < b - a for s, e in inside):  # the dominant input steps inside it: not this step
+                continue
+            if 2 * int(out[a:b + 1].sum()) >= b - a + 1:  # the same step, planted a little earlier or later
                 out[a:b + 1] = True
     return out | np.asarray(own, dtype=bool)
 

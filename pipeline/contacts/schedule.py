@@ -82,10 +82,24 @@ def state_at(planted: np.ndarray, frames: np.ndarray) -> np.ndarray:
     return np.asarray(planted, dtype=bool)[idx]
 
 
+def _out_of_step(lead: np.ndarray, others: list[np.ndarray]) -> np.ndarray:
+    """(F,) bool: the frames of ``lead``'s intervals inside which another input lifts the foot and plants it again
+    (a whole swing of it inside one stance: one input stands while the other steps)."""
+    out = np.zeros_like(lead)
+    for a, b in mask_intervals(lead):
+        for o in others:
+            if any(s > a and e < b for s, e in mask_intervals(~o[a:b + 1]) for s, e in [(s + a, e + a)]):
+                out[a:b + 1] = True
+    return out
+
+
 def _overlapping(lead: np.ndarray, other: np.ndarray) -> np.ndarray:
-    """``other``'s intervals that overlap ``lead`` for at least half their length ((F,) bool)."""
+    """``other``'s intervals that overlap ``lead`` for at least half their length and hold no whole swing of
+    ``lead`` ((F,) bool)."""
     out = np.zeros_like(other)
     for a, b in mask_intervals(other):
+        if any(s > 0 and e < b - a for s, e in mask_intervals(~lead[a:b + 1])):
+            continue
         if 2 * int(lead[a:b + 1].sum()) >= b - a + 1:
             out[a:b + 1] = True
     return out
@@ -182,6 +196,11 @@ def merge_schedule(inputs: Sequence[FootContacts], frames: Sequence[np.ndarray],
         downs = [np.stack([state_at(d[:, j], f) for j in range(k)], axis=1)
                  for d, f in zip([_joint_down(c, s, k) for c in inputs], frames, strict=True)]
         lead_st = states[lead]
+        # Where the other input steps inside one of the dominant's stances, the blend carries the foot through
+        # that step: there the foot is planted only where every input plants it (the blend's foot is still).
+        others = [st for i, st in enumerate(states) if i != lead and weights[i] > 0.0]
+        odd = _out_of_step(lead_st, others)
+        lead_st = lead_st & ~(odd & ~np.logical_and.reduce([lead_st, *others]))
         mask = lead_st.copy()
         dn = np.where(lead_st[:, None], downs[lead], False)
         for i, st in enumerate(states):

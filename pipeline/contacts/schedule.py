@@ -51,7 +51,7 @@ LOW_OF_CLEARANCE = 0.3
 #: ... and slower than this fraction of its swing speed (median foot speed above that band).
 FAST_OF_SWING = 0.5
 #: Guard: no joint is pinned farther than this many leg lengths from where the output has it mid-interval.
-MAX_SHIFT_OF_LEG = 0.15
+MAX_SHIFT_OF_LEG = 0.3
 
 
 @dataclass
@@ -118,10 +118,22 @@ def _lowest(h: np.ndarray) -> np.ndarray:
     return np.arange(h.shape[1])[None, :] == np.argmin(h, axis=1)[:, None]
 
 
-def _foot_signals(P: np.ndarray, joints: dict[str, list[int]], ground: dict[str, np.ndarray], up: int,
-                  dt: float) -> tuple[dict, dict, float, float]:
+def _low_phase(h: dict[str, np.ndarray], v: dict[str, np.ndarray], leg: float) -> dict[str, np.ndarray]:
+    """Per side (F,) bool: the foot's lowest joint under ``LOW_OF_CLEARANCE`` of the clip's swing clearance (the
+    95th percentile of that height, both feet; at least 1 % of the leg) and slower than ``FAST_OF_SWING`` of its
+    swing speed (the median foot speed above that band). ``h``: side -> (F, k) joint heights above their ground;
+    ``v``: side -> (F,) the foot's speed (its slowest joint's)."""
+    low = {s: h[s].min(axis=1) for s in SIDES}
+    band = max(LOW_OF_CLEARANCE * float(np.percentile(np.concatenate(list(low.values())), 95.0)), 0.01 * leg)
+    air = np.concatenate([v[s][low[s] > band] for s in SIDES])
+    swing = float(np.median(air)) if air.size else float("inf")
+    return {s: (low[s] < band) & (v[s] < FAST_OF_SWING * swing) for s in SIDES}
+
+
+def _output_signals(P: np.ndarray, joints: dict[str, list[int]], ground: dict[str, np.ndarray], up: int,
+                    dt: float) -> tuple[dict, dict]:
     """Per side the output's joint heights above their ground (F, k) and the foot's speed (F,: the slowest joint's
-    horizontal speed, the larger step either side); the clip's swing clearance and swing speed (both feet)."""
+    horizontal speed, the larger step either side)."""
     horiz = [c for c in range(3) if c != up]
     h, v = {}, {}
     for s in SIDES:
@@ -130,12 +142,21 @@ def _foot_signals(P: np.ndarray, joints: dict[str, list[int]], ground: dict[str,
         step = (np.linalg.norm(np.diff(p, axis=0), axis=-1) / dt).min(axis=1) if len(p) > 1 else np.zeros(0)
         v[s] = np.maximum(np.concatenate([step[:1], step]), np.concatenate([step, step[-1:]])) if step.size \
             else np.zeros(len(p))
-    low = np.concatenate([h[s].min(axis=1) for s in SIDES])
-    clearance = float(np.percentile(low, 95.0))
-    band = LOW_OF_CLEARANCE * clearance
-    air = np.concatenate([v[s][h[s].min(axis=1) > band] for s in SIDES])
-    swing = float(np.median(air)) if air.size else float("inf")
-    return h, v, clearance, swing
+    return h, v
+
+
+def _input_stance(c: FootContacts, k: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """An input's planted mask and (F, k) joints down per side, each stance extended through the input's own
+    low-foot phase (:func:`_low_phase`; the lowest joint down on the frames added)."""
+    low = _low_phase(c.heights, {s: c.speeds[s].min(axis=1) for s in SIDES}, c.leg_length)
+    planted, down = {}, {}
+    for s in SIDES:
+        d = _joint_down(c, s, k)
+        grown = _extend(c.planted[s], low[s])
+        lowest = _lowest(c.heights[s]) if c.heights[s].shape[1] == k else np.ones((len(grown), k), dtype=bool)
+        planted[s] = grown
+        down[s] = np.where((grown & ~c.planted[s])[:, None], lowest, d & c.planted[s][:, None])
+    return planted, down
 
 
 def _extend(planted: np.ndarray, low: np.ndarray) -> np.ndarray:
@@ -188,13 +209,15 @@ def merge_schedule(inputs: Sequence[FootContacts], frames: Sequence[np.ndarray],
     ground = {s: sum(w * c.ground[s] for c, w in zip(inputs, weights, strict=True)) for s in SIDES}
     leg = float(sum(w * c.leg_length for c, w in zip(inputs, weights, strict=True)))
     if positions is not None:
-        heights, speeds, clearance, swing = _foot_signals(positions, first.joints, ground, up, frame_time_s)
+        heights, speeds = _output_signals(positions, first.joints, ground, up, frame_time_s)
+        out_low = _low_phase(heights, speeds, leg)
+    stances = [[_input_stance(c, len(first.joints[s])) for s in SIDES] for c in inputs]
     planted, down = {}, {}
-    for s in SIDES:
+    for si, s in enumerate(SIDES):
         k = len(first.joints[s])
-        states = [state_at(c.planted[s], f) for c, f in zip(inputs, frames, strict=True)]
-        downs = [np.stack([state_at(d[:, j], f) for j in range(k)], axis=1)
-                 for d, f in zip([_joint_down(c, s, k) for c in inputs], frames, strict=True)]
+        states = [state_at(st[si][0][s], f) for st, f in zip(stances, frames, strict=True)]
+        downs = [np.stack([state_at(st[si][1][s][:, j], f) for j in range(k)], axis=1)
+                 for st, f in zip(stances, frames, strict=True)]
         lead_st = states[lead]
         # Where the other input steps inside one of the dominant's stances, the blend carries the foot through
         # that step: there the foot is planted only where every input plants it (the blend's foot is still).
@@ -211,10 +234,8 @@ def merge_schedule(inputs: Sequence[FootContacts], frames: Sequence[np.ndarray],
             mask |= same_step
         mask = clean_mask(mask, min_frames)
         if positions is not None:
-            h = heights[s]
-            low = (h.min(axis=1) < max(LOW_OF_CLEARANCE * clearance, 0.01 * leg)) & (speeds[s] < FAST_OF_SWING * swing)
-            grown = _extend(mask, low)
-            lowest = _lowest(h)
+            grown = _extend(mask, out_low[s])
+            lowest = _lowest(heights[s])
             dn = np.where((grown & ~mask)[:, None] | ~dn.any(axis=1, keepdims=True), lowest, dn)
             mask = _guard(grown, dn & grown[:, None], positions, first.joints[s], up, MAX_SHIFT_OF_LEG * leg)
             mask = clean_mask(mask, min_frames)

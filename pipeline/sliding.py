@@ -17,9 +17,11 @@ planted foot, with its own definitions (it shares no code with :mod:`pipeline.co
   floors only as guards (``MIN_BAND_OF_LEG`` of the leg).
 * **Expected planted** (:func:`expected_mask`): for an input, its own low-and-slow frames (its stance); for an
   output, the inputs' stances carried through the warps (the input frame each output frame shows, nearest frame):
-  the stance of the input with the larger weight (A at tau = 1/2), and each stance interval of the other input
-  that overlaps one of those for half its length or more (the same step, planted a little earlier or later),
-  plus every frame where the output's own foot is low and slow. A stance of the dominant input inside which
+  each stance interval of the input with the larger weight (A at tau = 1/2), its edges moved towards those of the
+  other input's interval of the same step (the one overlapping it most, if it overlaps the dominant's stances for
+  half its length or more and holds no whole swing of the dominant input) by the blend weights (a stance that
+  ends at frame 40 in A and 46 in B ends at 43 at tau = 1/2), plus every frame where the output's own foot is low
+  and slow. A stance of the dominant input inside which
   another input takes a whole step (one stands while the other walks) is not carried: the inputs disagree on
   whether the foot steps there, and the output's own low and slow feet say what a viewer sees.
 * **Sliding**: the mean ``v`` over the steps with both frames expected planted, m/s; its ratio to the worse input
@@ -150,14 +152,21 @@ def expected_mask(own: np.ndarray, stances: Sequence[np.ndarray], frames: Sequen
         # and the output's own feet say what a viewer sees there.
         if any(s > 0 and e < b - a for c in others for s, e in _runs(~c[a:b + 1])):
             continue
-        out[a:b + 1] = True
-    for c in others:
-        for a, b in _runs(c):
-            inside = _runs(~carried[lead][a:b + 1])
-            if any(s > 0 and e < b - a for s, e in inside):  # the dominant input steps inside it: not this step
+        edges, ws = [(a, b)], [w[lead]]
+        for i, c in enumerate(carried):
+            if i == lead or w[i] <= 0.0:
                 continue
-            if 2 * int(out[a:b + 1].sum()) >= b - a + 1:  # the same step, planted a little earlier or later
-                out[a:b + 1] = True
+            near = [(x, y) for x, y in _runs(c) if min(y, b) >= max(x, a)  # overlapping this stance ...
+                    and not any(s > 0 and e < y - x for s, e in _runs(~carried[lead][x:y + 1]))  # ... one step
+                    and 2 * int(carried[lead][x:y + 1].sum()) >= y - x + 1]
+            if near:
+                edges.append(max(near, key=lambda xy: min(xy[1], b) - max(xy[0], a)))
+                ws.append(w[i])
+        # The same step's edges, weighted as the blend weights its inputs.
+        k = np.asarray(ws) / np.sum(ws)
+        lo = int(np.round(k @ np.array([e[0] for e in edges], dtype=np.float64)))
+        hi = int(np.round(k @ np.array([e[1] for e in edges], dtype=np.float64)))
+        out[lo:hi + 1] = True
     return out | np.asarray(own, dtype=bool)
 
 

@@ -93,16 +93,20 @@ def _out_of_step(lead: np.ndarray, others: list[np.ndarray]) -> np.ndarray:
     return out
 
 
-def _overlapping(lead: np.ndarray, other: np.ndarray) -> np.ndarray:
-    """``other``'s intervals that overlap ``lead`` for at least half their length and hold no whole swing of
-    ``lead`` ((F,) bool)."""
-    out = np.zeros_like(other)
+def _same_step(lead: np.ndarray, other: np.ndarray, a0: int, a1: int) -> tuple[int, int] | None:
+    """``other``'s interval that is the same step as ``lead``'s interval ``[a0, a1]``: the one overlapping it the
+    most, if it overlaps ``lead``'s stances for at least half its length and holds no whole swing of ``lead``
+    (else ``None``)."""
+    best, most = None, 0
     for a, b in mask_intervals(other):
+        shared = min(b, a1) - max(a, a0) + 1
+        if shared <= 0 or shared <= most:
+            continue
         if any(s > 0 and e < b - a for s, e in mask_intervals(~lead[a:b + 1])):
             continue
         if 2 * int(lead[a:b + 1].sum()) >= b - a + 1:
-            out[a:b + 1] = True
-    return out
+            best, most = (a, b), shared
+    return best
 
 
 def _joint_down(c: FootContacts, side: str, k: int) -> np.ndarray:
@@ -224,14 +228,24 @@ def merge_schedule(inputs: Sequence[FootContacts], frames: Sequence[np.ndarray],
         others = [st for i, st in enumerate(states) if i != lead and weights[i] > 0.0]
         odd = _out_of_step(lead_st, others)
         lead_st = lead_st & ~(odd & ~np.logical_and.reduce([lead_st, *others]))
-        mask = lead_st.copy()
-        dn = np.where(lead_st[:, None], downs[lead], False)
-        for i, st in enumerate(states):
-            if i == lead:
-                continue
-            same_step = _overlapping(lead_st, st) & ~mask
-            dn |= np.where(same_step[:, None], downs[i], False)
-            mask |= same_step
+        mask = np.zeros_like(lead_st)
+        dn = np.zeros_like(downs[lead])
+        for a0, a1 in mask_intervals(lead_st):
+            ends, ws = [(a0, a1)], [float(weights[lead])]
+            for i, st in enumerate(states):
+                if i != lead and weights[i] > 0.0:
+                    match = _same_step(lead_st, st, a0, a1)
+                    if match is not None:
+                        ends.append(match)
+                        ws.append(float(weights[i]))
+                        span = slice(match[0], match[1] + 1)
+                        dn[span] |= np.where(lead_st[span, None], False, downs[i][span])
+            # The stance's boundaries carried through the timing: the inputs' edges of this step, weighted.
+            w = np.asarray(ws) / sum(ws)
+            first_f = int(np.round(w @ np.array([e[0] for e in ends], dtype=np.float64)))
+            last_f = int(np.round(w @ np.array([e[1] for e in ends], dtype=np.float64)))
+            mask[first_f:last_f + 1] = True
+        dn = np.where(lead_st[:, None], downs[lead], dn) & mask[:, None]
         mask = clean_mask(mask, min_frames)
         if positions is not None:
             grown = _extend(mask, out_low[s])

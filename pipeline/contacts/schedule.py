@@ -51,7 +51,7 @@ LOW_OF_CLEARANCE = 0.3
 #: ... and slower than this fraction of its swing speed (median foot speed above that band).
 FAST_OF_SWING = 0.5
 #: Guard: no joint is pinned farther than this many leg lengths from where the output has it mid-interval.
-MAX_SHIFT_OF_LEG = 0.3
+MAX_SHIFT_OF_LEG = 0.15
 
 
 @dataclass

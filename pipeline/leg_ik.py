@@ -141,7 +141,9 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, goal: np.n
         n_sw = np.cross(perp - np.einsum("fi,fi->f", perp, axis_old)[:, None] * axis_old, axis_old)
         n_old = np.where((np.einsum("fi,fi->f", n_old, n_sw) < 0.0)[:, None], -n_old, n_old)
     tv_new, _ = _unit(knee_new - hip)
-    n_new, _ = _unit(np.cross(tv_new, u))
+    # The new plane's normal from the swivel: tv_new x u = sin(alpha) p x u, and p x u stays defined where the leg
+    # is straightened to its full length (sin(alpha) = 0: a T-pose frame makes the straightest pose the full leg).
+    n_new, _ = _unit(np.cross(p, u))
     R1 = _frames(tv_new, n_new) @ np.swapaxes(_frames(tv, n_old), -1, -2)
     s1, _ = _unit(np.einsum("fij,fj->fi", R1, ankle - knee))
     target = hip + d[:, None] * u

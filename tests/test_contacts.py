@@ -68,8 +68,9 @@ def test_a_heel_rising_about_its_planted_toe_is_not_sliding(name):
 
 
 def test_the_schedule_carries_each_joint_down_through_the_warp():
-    """merge_schedule's per-joint masks: on an identity warp the input's own (on its planted frames); through a
-    warp that shows each output frame's input frame ``2k``, the input's mask at those frames."""
+    """merge_schedule's per-joint masks: on an identity warp the input's own on its detected stances (each stance
+    extended through the input's low-foot phase, the lowest joint down on the frames added); through a warp that
+    shows each output frame's input frame ``2k``, the identity's masks at those frames."""
     from pipeline.contacts.schedule import merge_schedule
 
     m = read_bvh(SAMPLES / "walk_6steps.bvh")
@@ -78,9 +79,15 @@ def test_the_schedule_carries_each_joint_down_through_the_warp():
     same = merge_schedule([c], [np.arange(n, dtype=float)], [1.0], m.frame_time_s)
     half = merge_schedule([c], [2.0 * np.arange(n // 2)], [1.0], m.frame_time_s)
     for side in ("left", "right"):
-        np.testing.assert_array_equal(same.down[side], c.down[side] & c.planted[side][:, None])
+        det = c.planted[side] & c.down[side].any(axis=1)
+        np.testing.assert_array_equal(same.down[side][det], c.down[side][det])
         assert (same.down[side][:, 0] & ~same.down[side][:, 1]).any()  # heel rises: the toe alone down
-        want = c.down[side][::2][:n // 2] & half.planted[side][:, None]
+        assert np.all(same.planted[side] >= c.planted[side])
+        added = same.planted[side] & ~c.planted[side]
+        assert added.any() and np.all(same.down[side][added].sum(axis=1) == 1)
+        lowest = np.argmin(c.heights[side], axis=1)
+        np.testing.assert_array_equal(np.argmax(same.down[side][added], axis=1), lowest[added])
+        want = same.down[side][::2][:n // 2] & half.planted[side][:, None]
         assert np.mean(half.down[side] != want) < 0.01  # the cleaning may close or drop a frame at a run's edge
 
 
@@ -130,7 +137,10 @@ def test_contacts_command_refuses_to_overwrite_its_clip(tmp_path):
     assert len(feet["left"]["intervals_frame"]) == 4
 
 
-def test_merge_rule_agreement_plants_and_the_blend_decides_disagreement():
+def test_merge_rule_follows_the_dominant_input_and_blends_a_steps_edges():
+    """The schedule never consults its own result: where both inputs plant, the foot is planted; where only one
+    does, the dominant input (the larger weight, A at tau = 1/2) decides; the same step's edges, where the
+    inputs disagree on them, are weighted by the blend weights."""
     from dataclasses import replace
 
     from pipeline.contacts.schedule import merge_schedule
@@ -139,19 +149,24 @@ def test_merge_rule_agreement_plants_and_the_blend_decides_disagreement():
     c = detect_contacts(m)
     n = m.n_frames
     frames = np.arange(n, dtype=float)
+    ref = merge_schedule([c], [frames], [1.0], m.frame_time_s).planted["left"]
     lifted = {s: np.zeros(n, dtype=bool) for s in ("left", "right")}
-    never = replace(c, planted=lifted)
-    # Both inputs agree: their contacts, whatever the blend's own.
-    both = merge_schedule([c, c], [frames, frames], [0.5, 0.5], m.frame_time_s, output=never)
-    np.testing.assert_array_equal(both.planted["left"], c.planted["left"])
-    # They disagree everywhere A plants: the blend's own contacts decide, planted or not.
-    yes = merge_schedule([c, never], [frames, frames], [0.5, 0.5], m.frame_time_s, output=c)
-    no = merge_schedule([c, never], [frames, frames], [0.5, 0.5], m.frame_time_s, output=never)
-    np.testing.assert_array_equal(yes.planted["left"], c.planted["left"])
-    assert not no.planted["left"].any()
-    # Without the blend's detection, the weighted vote: the nearer input wins.
-    vote = merge_schedule([c, never], [frames, frames], [0.75, 0.25], m.frame_time_s)
-    np.testing.assert_array_equal(vote.planted["left"], c.planted["left"])
+    never = replace(c, planted=lifted, down={s: np.zeros_like(c.down[s]) for s in c.down})
+    both = merge_schedule([c, c], [frames, frames], [0.5, 0.5], m.frame_time_s)
+    np.testing.assert_array_equal(both.planted["left"], ref)
+    # One input plants, the other never: the dominant input decides, whichever it is.
+    for w, want in ((0.5, ref), (0.25, ref), (0.75, np.zeros(n, dtype=bool))):
+        got = merge_schedule([c, never], [frames, frames], [1.0 - w, w], m.frame_time_s).planted["left"]
+        np.testing.assert_array_equal(got, want)
+    # B's stances shown 4 frames later: each step's edges 4 w frames later.
+    late = merge_schedule([c, c], [frames, frames - 4.0], [0.5, 0.5], m.frame_time_s).planted["left"]
+    iv, iv_late = mask_intervals(ref), mask_intervals(late)
+    assert len(iv) == len(iv_late)
+    inner = [(a, b) for (a, b), (x, y) in zip(iv, iv_late, strict=True) if a > 0 and b < n - 5]
+    assert inner
+    for (a, b), (x, y) in zip(iv, iv_late, strict=True):
+        if (a, b) in inner:
+            assert (x, y) == (a + 2, b + 2)
 
 
 def test_yaml_off_reads_as_contacts_off(tmp_path):

@@ -111,7 +111,7 @@ def _set_runs(down: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, planted: np.ndarray,
-                     down: np.ndarray, up: int, soft: float) -> np.ndarray:
+                     down: np.ndarray, up: int, soft: float, lifting: np.ndarray | None = None) -> np.ndarray:
     """Per frame (F, 3): the move of the foot onto its interval's targets (zero outside the intervals), weighted by
     the joints ``down`` (F, k) on each frame.
 
@@ -140,6 +140,8 @@ def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, plant
         for a, b in reversed(runs[:i]):
             pin(a, b, P[b + 1, joints] + corr[b + 1])
         corr[s:e + 1, up] = -np.einsum("nk,nk->n", w[s:e + 1], h[s:e + 1])
+    if lifting is not None:
+        corr[lifting, up] = 0.0  # the low-foot phase: held horizontally, at the foot's own height
     return corr
 
 
@@ -164,8 +166,9 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
         if an is None or sk.joints[an].parent != kn or sk.joints[kn].parent != th:
             continue
         fj = schedule.joints[s]
-        c = eased(_foot_correction(P, fj, schedule.ground[s], schedule.planted[s], schedule.down[s], up, soft),
-                  schedule.planted[s], ease)
+        lifting = None if schedule.lifting is None else schedule.lifting[s]
+        c = eased(_foot_correction(P, fj, schedule.ground[s], schedule.planted[s], schedule.down[s], up, soft,
+                                   lifting), schedule.planted[s], ease)
         # Never below the floor: a foot whose lowest joint would end under the ground is lifted onto it (all its
         # joints, down or not).
         h = P[:, fj, up] - schedule.ground[s]

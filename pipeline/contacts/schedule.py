@@ -71,6 +71,9 @@ class ContactSchedule:
     up_axis: str
     #: side -> (F, k) bool, each foot joint down (only on planted frames)
     down: dict[str, np.ndarray]
+    #: side -> (F,) bool, planted frames of the low-foot phase outside every input's detected stance: the foot is
+    #: held horizontally there and left at its own height (it is lifting or landing); ``None``: no such frames
+    lifting: dict[str, np.ndarray] | None = None
 
     def intervals(self, side: str) -> list[list[int]]:
         return mask_intervals(self.planted[side])
@@ -216,7 +219,7 @@ def merge_schedule(inputs: Sequence[FootContacts], frames: Sequence[np.ndarray],
         heights, speeds = _output_signals(positions, first.joints, ground, up, frame_time_s)
         out_low = _low_phase(heights, speeds, leg)
     stances = [[_input_stance(c, len(first.joints[s])) for s in SIDES] for c in inputs]
-    planted, down = {}, {}
+    planted, down, lifting = {}, {}, {}
     for si, s in enumerate(SIDES):
         k = len(first.joints[s])
         states = [state_at(st[si][0][s], f) for st, f in zip(stances, frames, strict=True)]
@@ -257,4 +260,7 @@ def merge_schedule(inputs: Sequence[FootContacts], frames: Sequence[np.ndarray],
             dn = np.where(~dn.any(axis=1, keepdims=True), True, dn)
         planted[s] = mask
         down[s] = dn & mask[:, None]
-    return ContactSchedule(first.legs, first.joints, planted, ground, leg, frame_time_s, first.up_axis, down)
+        detected = np.logical_or.reduce([state_at(c.planted[s], f) for c, f in zip(inputs, frames, strict=True)])
+        lifting[s] = mask & ~detected
+    return ContactSchedule(first.legs, first.joints, planted, ground, leg, frame_time_s, first.up_axis, down,
+                           lifting)

@@ -220,11 +220,15 @@ def test_leg_pose_is_forward_kinematics_on_the_legs(name):
 def test_an_identity_retime_leaves_a_t_pose_frame_alone():
     """walk_30fps starts with a T-pose frame, its legs exactly straight, inside the easing window of the first
     stance: the IK took its thigh's old plane from a zero normal there and turned the leg a quarter turn (toe 146
-    cm off). Now no joint moves more than 1 mm (measured 0.9 mm, on a stance frame)."""
+    cm off). Now the T-pose frame moves under 1 mm, and no frame's leg flips: the largest move is the toe-off
+    held through the low-foot phase (issue 25), under the schedule's guard of 0.15 leg lengths. The T-pose's straight
+    legs also make the straightest pose the full leg, where the IK's new leg plane had no normal (a degenerate
+    thigh rotation, a 130 cm flip at a toe-off reaching full length) until it came from the swivel."""
     from pipeline.contacts.apply import preserve_retime
     from pipeline.kinematics import forward_kinematics
 
     m = read_bvh(SAMPLES / "walk_30fps.bvh")
     out, _ = preserve_retime(m, m, np.arange(m.n_frames, dtype=float))
     moved = np.linalg.norm(forward_kinematics(out).positions - forward_kinematics(m).positions, axis=-1)
-    assert moved.max() < 0.1
+    assert moved[0].max() < 0.1
+    assert moved.max() < 0.15 * detect_contacts(m).leg_length

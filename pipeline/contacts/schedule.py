@@ -49,7 +49,7 @@ __all__ = ["FAST_OF_SWING", "LOW_OF_CLEARANCE", "MAX_SHIFT_OF_LEG", "ContactSche
 #: The low-foot phase: the lowest joint under this fraction of the output's swing clearance (95th percentile).
 LOW_OF_CLEARANCE = 0.3
 #: ... and slower than this fraction of its swing speed (median foot speed above that band).
-FAST_OF_SWING = 0.5
+FAST_OF_SWING = 0.4
 #: Guard: no joint is pinned farther than this many leg lengths from where the output has it mid-interval.
 MAX_SHIFT_OF_LEG = 0.15
 

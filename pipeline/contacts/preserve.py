@@ -74,14 +74,12 @@ def eased(corr: np.ndarray, planted: np.ndarray, ease: int) -> np.ndarray:
     t = np.arange(e1 + 1, e1 + 1 + n)
     out[t] = corr[e1] * (1.0 - _smooth((t - e1) / (ease + 1)))[:, None]
     for (_, e0), (s1, _) in zip(ivs[:-1], ivs[1:], strict=True):
+        # Between two intervals the foot is airborne (the schedule holds it through its low phase): the correction
+        # moves from one interval's to the next over the whole gap, so the leg's angles change as slowly as they
+        # can (a release over 0.1 s after a 10 cm correction raised the knee's angular speed past the inputs').
         t = np.arange(e0 + 1, s1)
         g = s1 - e0 - 1
-        if g <= 2 * ease:
-            out[t] = corr[e0] + _smooth((t - e0) / (g + 1))[:, None] * (corr[s1] - corr[e0])
-        else:
-            down, up = t[:ease], t[-ease:]
-            out[down] = corr[e0] * (1.0 - _smooth((down - e0) / (ease + 1)))[:, None]
-            out[up] = corr[s1] * _smooth((up - (s1 - ease - 1)) / (ease + 1))[:, None]
+        out[t] = corr[e0] + _smooth((t - e0) / (g + 1))[:, None] * (corr[s1] - corr[e0])
     return out
 
 
@@ -172,7 +170,7 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
         # Never below the floor: a foot whose lowest joint would end under the ground is lifted onto it (all its
         # joints, down or not).
         h = P[:, fj, up] - schedule.ground[s]
-        low = np.einsum("fk,fk->f", foot_weights(h, soft), h) + c[:, up]
+        low = h.min(axis=1) + c[:, up]  # the lowest joint, hard minimum: none ends below the floor
         c[:, up] += np.clip(-low, 0.0, None)
         corrs[s] = c
         full = np.linalg.norm(P[:, kn] - P[:, th], axis=-1) + np.linalg.norm(P[:, an] - P[:, kn], axis=-1)

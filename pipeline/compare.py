@@ -42,8 +42,11 @@ TAUS = (0.25, 0.5, 0.75)
 #: The figures :func:`compare_job` writes into its folder (``warp.png`` only when an elastic warp ran: that of
 #: elastic-landmarks, else of elastic-reparam).
 FIGURE_NAMES = ("warp.png", "stick_strips.png", "feet.png", "metrics.png")
+#: ``sliding_m_s`` and ``sliding_ratio`` (to the worse input): where a viewer expects a planted foot
+#: (pipeline.sliding, issue 25); ``detected_sliding_m_s``: on the clip's own detected contacts.
 TABLE_METRICS = ("foot_sliding_m_s", "steps", "sub_threshold_steps", "hop_frames", "lean_excess_deg", "drift_max_deg",
-                 "planted_sliding_m_s", "planted_height_cm", "penetration_cm", "max_ang_speed_deg_s")
+                 "sliding_m_s", "sliding_ratio", "detected_sliding_m_s", "planted_height_cm", "penetration_cm",
+                 "max_ang_speed_deg_s")
 #: The inputs' rows of the table (the same per-clip measures; blend-relative ones, lean excess and drift, n/a).
 INPUT_ROWS = {"A": "a", "B": "b"}
 
@@ -85,6 +88,8 @@ def flat_metrics(m: dict, who: str = "out") -> dict[str, float | None]:
     drift = m.get("drift") or {}
     cq = (m.get("contacts") or {}).get(who) or {}
     own = who == "out"
+    sl = m.get("sliding") or {}
+    viewer = sl.get("output_m_s") if own else ((sl.get("inputs") or [{}, {}])[0 if who == "a" else 1] or {}).get("m_s")
     return {
         "foot_sliding_m_s": clip.get("foot_sliding_m_s"),
         "steps": steps.get("count"),
@@ -92,7 +97,9 @@ def flat_metrics(m: dict, who: str = "out") -> dict[str, float | None]:
         "hop_frames": (clip.get("hop") or {}).get("frames"),
         "lean_excess_deg": (m.get("lean") or {}).get("excess_deg") if own else None,
         "drift_max_deg": drift.get("max_abs_deg") if own and isinstance(drift, dict) else None,
-        "planted_sliding_m_s": cq.get("foot_sliding_m_s"),
+        "sliding_m_s": viewer,
+        "sliding_ratio": sl.get("ratio") if own else None,
+        "detected_sliding_m_s": cq.get("foot_sliding_m_s"),
         "planted_height_cm": cq.get("planted_height_cm"),
         "penetration_cm": cq.get("penetration_cm"),
         "max_ang_speed_deg_s": cq.get("max_angular_speed_deg_s"),
@@ -248,6 +255,8 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
                 theta0=m.theta_a if m is not None else (), theta1=m.theta_b if m is not None else (),
                 up_axis=cfg.landmarks.up_axis,
             )
+            # The blend's sidecar measured the sliding where a viewer expects a planted foot (it has the warps).
+            metrics["sliding"] = res.record.get("sliding")
             all_metrics["methods"][method][tau_label(tau)] = metrics
             rows[method][tau] = flat_metrics(metrics)
             if not input_rows:

@@ -400,8 +400,13 @@ def compare_metrics(
     theta1: Sequence[float] = (),
     up_axis: str = "Y",
     joints: Mapping[str, str] | None = None,
+    frames: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """Metrics of a blend ``out`` of ``a`` and ``b`` at ``tau``, reported against the inputs.
+
+    ``frames`` (A's and B's fractional frames shown at each output frame) adds ``sliding``: the sliding where a
+    viewer expects a planted foot, against the worse input (:func:`pipeline.sliding.sliding_record`, issue 25);
+    ``contacts`` measures on each clip's own detected contacts.
 
     ``events`` maps ``"out"``, ``"a"``, ``"b"`` to knee-crossing frames. ``phi`` (warp node values) with
     ``theta0``/``theta1`` adds landmark residuals (in B's frames and ms). Returns ``{"out", "a", "b"}``
@@ -441,6 +446,12 @@ def compare_metrics(
     }
     result["contacts"] = contact_qualities(out, a, b, meters_per_unit=per["out"]["meters_per_unit"],
                                            up_axis=up_axis)
+    result["contacts"]["measured_on"] = "each clip's own detected contacts (pipeline.contacts.detect)"
+    if frames is not None:
+        from pipeline.sliding import sliding_record
+
+        result["sliding"] = sliding_record(out, [a, b], list(frames), [1.0 - tau, tau],
+                                           per["out"]["meters_per_unit"], up_axis)
     steps = {k: (per[k]["steps"] or {}).get("count") for k in per}
     result["steps"] = {"out": steps["out"], "a": steps["a"], "b": steps["b"],
                        "out_sub_threshold": (per["out"]["steps"] or {}).get("sub_threshold_events")}

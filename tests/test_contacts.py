@@ -185,11 +185,12 @@ def test_compare_table_has_the_inputs_and_the_contact_figures(tmp_path):
     compare_job(a, b, out, Config(), taus=(0.5,), methods=("linear", "elastic-landmarks"), figures=False)
     lines = (out / "table.txt").read_text().splitlines()
     head = lines[0].split()
-    assert {"planted_sliding_m_s", "planted_height_cm", "penetration_cm", "max_ang_speed_deg_s"} <= set(head)
+    assert {"sliding_m_s", "sliding_ratio", "detected_sliding_m_s", "planted_height_cm", "penetration_cm",
+            "max_ang_speed_deg_s"} <= set(head)
     rows = {ln.split()[0]: ln.split()[2:] for ln in lines[2:]}
     assert set(rows) == {"A", "B", "linear", "elastic-landmarks"}
     metrics = json.loads((out / "metrics.json").read_text())
-    col = list(TABLE_METRICS).index("planted_sliding_m_s")
+    col = list(TABLE_METRICS).index("detected_sliding_m_s")
     for row, clip in (("A", a), ("B", b)):
         # The inputs' rows: their own contact quality, measured as the blend's is.
         q = contact_quality(read_bvh(clip))
@@ -201,6 +202,13 @@ def test_compare_table_has_the_inputs_and_the_contact_figures(tmp_path):
     assert side["foot_sliding_m_s"] == pytest.approx(got["foot_sliding_m_s"], abs=1e-9)
     # Contacts kept: the corrected blend's planted feet slide less than the raw linear baseline's.
     assert float(rows["elastic-landmarks"][col]) < float(rows["linear"][col])
+    # The viewer's measure (issue 25): the sidecar's record["sliding"] is compare's, and the table shows it.
+    viewer = json.loads((out / "elastic-landmarks_tau0.5.bvh.json").read_text())["sliding"]
+    assert viewer == metrics["methods"]["elastic-landmarks"]["0.5"]["sliding"]
+    vcol, rcol = list(TABLE_METRICS).index("sliding_m_s"), list(TABLE_METRICS).index("sliding_ratio")
+    assert float(rows["elastic-landmarks"][vcol]) == pytest.approx(viewer["output_m_s"], rel=1e-3)
+    assert float(rows["elastic-landmarks"][rcol]) == pytest.approx(viewer["ratio"], rel=1e-3)
+    assert float(rows["elastic-landmarks"][rcol]) < float(rows["linear"][rcol])
 
 
 @pytest.mark.parametrize("name", ["walk_6steps.bvh", "walk_limp_left.bvh"])

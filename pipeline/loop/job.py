@@ -33,6 +33,7 @@ from pipeline.loop.outputs import LoopOutput
 from pipeline.loop.root_motion import CycleRoot, cycle_root
 from pipeline.loop.seam import pose_change, relative_positions, seam_foot_speeds
 from pipeline.metrics import contact_quality, guess_unit
+from pipeline.sliding import sliding_record
 from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve, unroll
 from pipeline.validate import check_clip
@@ -164,6 +165,10 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
     repeated = repeat_motion(travel, curve, travel_root, CHECK_REPEATS)
     record = _record(m, inp, kin, out, repeated, curve, span, closing, r, mode, mpu, cfg)
     record["contacts"] = {"mode": cfg.loop.contacts, **pin_record}
+    # Sliding where a viewer expects a planted foot (issue 25; pipeline.sliding): the cycle repeated, each frame
+    # showing the input's frame s + k mod L, against the input on the same definition.
+    shown = s + np.arange(repeated.n_frames, dtype=np.float64) % travel.n_frames
+    record["sliding"] = sliding_record(repeated, [inp], [shown], [1.0], mpu, curve.up_axis)
     return LoopResult(out, repeated, span, closing, r, record, curve)
 
 

@@ -1,0 +1,133 @@
+"""The sliding a viewer sees (pipeline.sliding, issue 25): a slide the output's own detector misses is counted, the
+measure shares no code with what it judges, and generator blends with different step counts and styles keep their
+contacts by it (the raw blends do not)."""
+
+import ast
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.bvh import read_bvh
+from pipeline.config import Config
+from pipeline.contacts.detect import detect_contacts
+from pipeline.metrics import contact_quality, max_angular_speed_deg_s
+from pipeline.run import blend_job, prepare_pair, retime_job, trimmed
+from pipeline.sliding import viewer_sliding
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _slid(m, side: str, speed_m_s: float, mpu: float = 0.01):
+    """``m`` with its root carried forward at ``speed_m_s`` through the middle of one stance of ``side`` (the
+    planted foot slides with it; afterwards the root keeps the offset), and that stance's frames."""
+    c = detect_contacts(m)
+    a, b = max(c.intervals(side), key=lambda iv: iv[1] - iv[0])
+    a, b = a + 2, b - 2
+    k = np.arange(m.n_frames)
+    offset = np.clip(k - a, 0, b - a) * m.frame_time_s * speed_m_s / mpu  # file units (cm)
+    values = m.values.copy()
+    col = m.skeleton.channel_index(0, "Zposition")
+    values[:, col] += offset
+    return m.with_values(values), (a, b)
+
+
+def test_a_slide_the_detector_misses_is_counted():
+    """A planted stance made to slide at 0.3 m/s: the clip's own detector no longer finds the foot planted there
+    (so the contact quality on detected contacts does not see the slide), while the viewer's measure, on the
+    input's stance through the (identity) warp and the low and slow frames, counts it."""
+    m = read_bvh(SAMPLES / "walk_6steps.bvh")
+    slid, (a, b) = _slid(m, "left", 0.3)
+    assert detect_contacts(slid).planted["left"][a + 1:b].mean() < 0.2  # the detector misses the slide
+    frames = np.arange(m.n_frames, dtype=float)
+    before = viewer_sliding(m, [m], [frames], [1.0], 0.01)
+    after = viewer_sliding(slid, [m], [frames], [1.0], 0.01)
+    assert before["ratio"] == pytest.approx(1.0)
+    # The slide is counted: the sliding steps' share of 0.3 m/s, at least half of the frames' worth.
+    counted = after["output_m_s"] - before["output_m_s"]
+    share = (b - a) / sum(after["output"]["expected_frames"].values())
+    assert counted > 0.5 * 0.3 * share
+    assert after["ratio"] > 2.0
+    # On the detected contacts the slide is all but invisible: under a fifth of what the viewer's measure adds.
+    detected = contact_quality(slid, meters_per_unit=0.01)["foot_sliding_m_s"]
+    assert detected - contact_quality(m, meters_per_unit=0.01)["foot_sliding_m_s"] < 0.2 * counted
+
+
+def test_the_measure_shares_no_code_with_contacts():
+    """pipeline.sliding imports nothing of pipeline.contacts (or of the IK) it judges."""
+    tree = ast.parse((ROOT / "pipeline" / "sliding.py").read_text())
+    names = [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)] + \
+        [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+    assert names and not [n for n in names if n and ("contacts" in n or "leg_ik" in n)]
+
+
+#: Generator pairs: different step counts (6 against 4), styles (a limp, a turn, an obstacle's high step).
+PAIRS = {"6-4 steps": ("walk_6steps", "walk_4steps"), "limp": ("walk_6steps", "walk_limp_left"),
+         "turning": ("walk_4steps", "walk_turning"), "obstacle": ("walk_6steps", "walk_obstacle")}
+TAUS = (0.25, 0.5, 0.75)
+
+
+def bounds(record: dict, out, a, b) -> dict[str, bool]:
+    """Issue 25's bounds of one output against its inputs: sliding <= 1.2x the worse input by the viewer's
+    measure, planted height at most 0.5 % of the figure's height above the inputs' (blended by the weights), no
+    foot deeper below the floor than the inputs', the largest joint angular speed within the inputs'."""
+    s = record["sliding"]
+    o = s["output"]
+    deepest = max(p["penetration_cm"] for p in s["inputs"])
+    return {
+        "sliding": s["ratio"] <= 1.2,
+        "height": o["planted_height_cm"] <= s["inputs_planted_height_cm"] + 0.005 * s["figure_height_cm"],
+        "penetration": o["penetration_cm"] <= deepest + 1e-6,
+        "angular": max_angular_speed_deg_s(out) <= max(max_angular_speed_deg_s(a), max_angular_speed_deg_s(b)),
+    }
+
+
+@pytest.fixture(scope="module")
+def generator_blends():
+    out = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for name, (pa, pb) in PAIRS.items():
+            cfg = Config()
+            pair = prepare_pair(read_bvh(SAMPLES / f"{pa}.bvh"), read_bvh(SAMPLES / f"{pb}.bvh"), cfg, None)
+            at, bt = trimmed(pair[0], pair[2]), trimmed(pair[1], pair[3])
+            matches: dict = {}
+            for mode, taus in (("preserve", TAUS), ("off", (0.5,))):
+                c = Config()
+                c.blend.contacts = mode
+                for tau in taus:
+                    res = blend_job(pair[0], pair[1], c, tau=tau, usd=False, _pair=pair, _matches=matches)
+                    out[name, mode, tau] = bounds(res.record, res.motion, at, bt), res.record["sliding"]
+    return out
+
+
+@pytest.mark.parametrize("tau", TAUS)
+@pytest.mark.parametrize("name", list(PAIRS))
+def test_generator_blends_keep_their_contacts(generator_blends, name, tau):
+    ok, s = generator_blends[name, "preserve", tau]
+    assert all(ok.values()), (ok, s["ratio"], s["output"])
+
+
+@pytest.mark.parametrize("name", list(PAIRS))
+def test_raw_generator_blends_fail_the_bounds(generator_blends, name):
+    """The same bounds catch the uncorrected blend (so the test above can fail)."""
+    ok, s = generator_blends[name, "off", 0.5]
+    assert not ok["sliding"], s
+
+
+def test_retime_and_loop_record_the_same_measure():
+    """A retime with --contacts preserve and a loop record ``sliding`` (the blend's keys), and the retime's
+    preserved output slides less than the plain retime by it."""
+    from pipeline.loop import loop_job
+
+    a, b = SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_limp_left.bvh"
+    got = {mode: retime_job(a, b, Config(), usd=False, contacts=mode).record["sliding"]
+           for mode in ("preserve", "off")}
+    for s in got.values():
+        assert {"output_m_s", "worse_input_m_s", "ratio"} <= set(s)
+    assert got["preserve"]["ratio"] <= 1.2
+    assert got["preserve"]["output_m_s"] < got["off"]["output_m_s"]
+    loop = loop_job(a, Config()).record["sliding"]
+    assert loop["ratio"] is not None and loop["ratio"] <= 1.2

@@ -151,7 +151,7 @@ def stage_times(path_a: Path, path_b: Path, repeats: int) -> tuple[dict, dict]:
 
 def contact_time(path_a: Path, path_b: Path, repeats: int, profile: bool = False) -> tuple[float, dict]:
     """Seconds that ``blend.contacts: preserve`` adds to a blend (tau 0.5, elastic-landmarks) of the two clips:
-    :func:`pipeline.contacts.apply.preserve_blend` on the raw blend (detection on A, B and the blend, the schedule
+    :func:`pipeline.contacts.apply.preserve_blend` on the raw blend (detection on A and B, the schedule
     through gamma_tau, the IK solve and the Euler write-back), best of ``repeats``; and its record."""
     from pipeline.blend import blend_pair
     from pipeline.config import BlendConfig, Config
@@ -288,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
 
         ct, ct_rec = contact_time(path_a, path_b, repeats)
         print(f"\ncontacts (blend.contacts preserve) add {ct * 1e3:.1f} ms to a blend of the two clips at tau 0.5 "
-              f"(elastic-landmarks; detection on A, B and the blend, schedule, leg IK, Euler write-back; best of "
+              f"(elastic-landmarks; detection on A and B, schedule, leg IK, Euler write-back; best of "
               f"{repeats}; target < {TARGET_CONTACTS_S * 1e3:.0f} ms: {'met' if ct < TARGET_CONTACTS_S else 'NOT met'})"
               f"; {ct_rec.get('frames_changed', 0)} frames corrected, max pelvis drop "
               f"{ct_rec.get('max_pelvis_drop', 0.0):.2f} units")

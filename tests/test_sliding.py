@@ -131,3 +131,26 @@ def test_retime_and_loop_record_the_same_measure():
     assert got["preserve"]["output_m_s"] < got["off"]["output_m_s"]
     loop = loop_job(a, Config()).record["sliding"]
     assert loop["ratio"] is not None and loop["ratio"] <= 1.2
+
+
+def test_contacts_bench_quick_prints_its_figures():
+    """bench/contacts.py --quick: the contacts' cost and the viewer's measure, its ratio the quotient of the two
+    speeds it prints (to their printed precision)."""
+    import os
+    import re
+    import subprocess
+    import sys
+
+    env = dict(os.environ)
+    env.setdefault("NUMBA_CACHE_DIR", str(ROOT / ".numba_cache"))
+    res = subprocess.run([sys.executable, str(ROOT / "bench" / "contacts.py"), "--quick"], cwd=ROOT, env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    ms = re.search(r"add (\d+\.\d) ms to a blend of two 400-frame clips", res.stdout)
+    assert ms and float(ms.group(1)) > 0.0
+    m = re.search(r"planted foot: (\d+\.\d{4}) m/s, worse input (\d+\.\d{4}) m/s, ratio (\d+\.\d{3})", res.stdout)
+    assert m, res.stdout
+    out_, worse, ratio = (float(x) for x in m.groups())
+    assert worse > 0.0
+    lo, hi = (out_ - 5e-5) / (worse + 5e-5), (out_ + 5e-5) / (worse - 5e-5)
+    assert lo - 5e-4 <= ratio <= hi + 5e-4

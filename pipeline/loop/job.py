@@ -33,8 +33,8 @@ from pipeline.loop.outputs import LoopOutput
 from pipeline.loop.root_motion import CycleRoot, cycle_root
 from pipeline.loop.seam import pose_change, relative_positions, seam_foot_speeds
 from pipeline.metrics import contact_quality, guess_unit
-from pipeline.sliding import sliding_record
 from pipeline.motion import Motion
+from pipeline.sliding import sliding_record
 from pipeline.unroll.curve import JointCurve, unroll
 from pipeline.validate import check_clip
 

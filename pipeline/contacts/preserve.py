@@ -15,9 +15,13 @@ For each foot and each interval of the output's :class:`~pipeline.contacts.sched
   the corrected joints are on the frame before it, each earlier run where they are on the frame after it (one
   target per interval where the joints down do not change; where they change, the correction moves by a frame's
   step of the joint that stays down, not by the change of the foot's shape since the middle frame);
-* the correction is eased in and out over ``ease_s`` (smoothstep) around each interval; between two intervals
-  closer than two easing windows it moves from one interval's correction to the next;
-* on every frame, planted or not, a foot whose lowest joint (the soft minimum over all its joints, whatever
+* vertically the lowest joint down sits on the blended ground, except on the schedule's ``lifting`` frames (the
+  low-foot phase outside the inputs' detected stances: held horizontally, at the foot's own height);
+* between two intervals the foot is airborne (the schedule holds it through its whole low phase), and the
+  correction moves from one interval's to the next over the whole gap (smoothstep); before the first and after the
+  last interval it eases in and out over ``ease_s`` (issue 25: a release over 0.1 s right after each interval put
+  the slide on frames where the foot was still low);
+* on every frame, planted or not, a foot whose lowest joint (the hard minimum over all its joints, whatever
   their state: a joint below the floor is lifted even where it is not down) would end below the blended ground is
   lifted onto it (no penetration; the blend's swinging feet can dip under the floor);
 * the pelvis (the locomotion joint) is lowered where a leg cannot reach its goal without straightening beyond the
@@ -57,7 +61,8 @@ def _smooth(u: np.ndarray) -> np.ndarray:
 
 
 def eased(corr: np.ndarray, planted: np.ndarray, ease: int) -> np.ndarray:
-    """``corr`` (F, 3) kept on planted frames, eased to zero (or to the next interval's) over ``ease`` frames."""
+    """``corr`` (F, 3) kept on planted frames, moved from one interval's to the next over the whole gap between
+    them, eased from and to zero over ``ease`` frames before the first and after the last interval."""
     F = len(corr)
     out = np.zeros_like(corr)
     ivs = mask_intervals(planted)

@@ -9,9 +9,14 @@ the stance boundaries are carried through the timing.
 
 * the **dominant input** (the larger blend weight; A at tau = 1/2) plants the foot where it is planted: where the
   inputs' step counts differ, or one stands while the other walks, the output follows it for that stretch;
-* each stance interval of another input that **overlaps** the dominant's stances for at least half its length is
-  the same step planted a little earlier or later, and is planted too (the edges of a stance where the inputs
-  disagree); an interval that does not is a step the dominant input does not take, and is left as blended;
+* each input's stance is first extended through that input's own low-foot phase (the rule below, on its own
+  feet), then shown at the output's frames;
+* an interval of another input that overlaps the dominant's stances for at least half its length and holds no
+  whole swing of the dominant is the **same step**, planted a little earlier or later: the output's stance runs
+  from the weighted mean of the two starts to that of the two ends (the blend weights; stance boundaries carried
+  through the timing). An interval that is no such step is a step the dominant input does not take, and is left
+  as blended; a dominant stance inside which the other input takes a whole step (one stands while the other
+  walks) is planted only where both inputs plant (the blend carries the foot through that step);
 * with the output's uncorrected foot positions (``positions``), each interval is **extended through the low-foot
   phase**: frame by frame outwards while the foot's lowest joint stays under ``LOW_OF_CLEARANCE`` of the
   output's swing clearance (the 95th percentile of that height) and slower than ``FAST_OF_SWING`` of its swing
@@ -23,7 +28,9 @@ the stance boundaries are carried through the timing.
   from where the output has them at the interval's middle frame is not pinned; the interval keeps the run of
   frames around its middle within that bound.
 
-Gaps and intervals shorter than the detection's minimum duration are cleaned as in detection. Each output
+Low-foot frames outside every input's detected stance are ``lifting``: the solve holds the foot horizontally
+there and leaves its height as blended. Gaps and intervals shorter than the detection's minimum duration are
+cleaned as in detection. Each output
 interval's ground level is the inputs' ground levels blended with the weights.
 
 **Which joints are down.** The solver pins a planted foot by the joints that are down on each frame (a toe pivot:

@@ -2,8 +2,9 @@
 keeps its two inputs' (:func:`pipeline.contacts.apply.preserve_blend`), with n inputs of weight 1/n.
 
 Each clip's planted intervals (:func:`pipeline.contacts.detect.detect_contacts`) are carried onto the mean's
-frames through the clip's final warp, merged (:func:`pipeline.contacts.schedule.merge_schedule`: planted where
-every clip is, and where some are and the mean's own feet say so), and the mean's feet are pinned there by the
+frames through the clip's final warp, merged (:func:`pipeline.contacts.schedule.merge_schedule`, issue 25: the
+first clip's stances, each step's edges averaged over the clips that take the same step, held through the mean's
+low-foot phase), and the mean's feet are pinned there by the
 two-bone leg IK (:func:`pipeline.contacts.preserve.preserve_contacts`: one target per interval on the mean
 ground, eased in and out). Averaging angles of feet planted at other places in other clips leaves the mean's
 planted feet sliding a little; this removes it (three Bandai walks cut to their common steps: 6.3 cm/s of
@@ -33,7 +34,6 @@ def preserve_mean(mean: Motion, clips: list[Motion], frames: list[np.ndarray], u
     except ValueError as exc:  # no legs found by name: nothing to keep
         return mean, {"skipped": str(exc)}
     pose = leg_pose(mean, leg_joint_set(mean, contacts[0].legs, [locomotion_joint(mean, up_axis=up_axis)]))
-    own = detect_contacts(mean, up_axis, positions=pose.positions)
     n = len(clips)
-    schedule = merge_schedule(contacts, frames, [1.0 / n] * n, mean.frame_time_s, output=own)
+    schedule = merge_schedule(contacts, frames, [1.0 / n] * n, mean.frame_time_s, positions=pose.positions)
     return preserve_contacts(mean, schedule, pose=pose)

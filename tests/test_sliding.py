@@ -154,3 +154,27 @@ def test_contacts_bench_quick_prints_its_figures():
     assert worse > 0.0
     lo, hi = (out_ - 5e-5) / (worse + 5e-5), (out_ + 5e-5) / (worse - 5e-5)
     assert lo - 5e-4 <= ratio <= hi + 5e-4
+
+
+def test_expected_frames_weigh_a_steps_edges_and_skip_out_of_step_stances():
+    """expected_mask on made-up stances (identity warps): the same step planted 4 frames later in B ends 2 frames
+    later at tau 1/2 and 1 at tau 1/4; a stance of A inside which B takes a whole step is not carried (the output's
+    own low and slow frames still are)."""
+    from pipeline.sliding import expected_mask
+
+    n = 60
+    f = np.arange(n, dtype=float)
+    a = np.zeros(n, dtype=bool)
+    a[10:21] = True
+    b = np.roll(a, 4)
+    own = np.zeros(n, dtype=bool)
+    for w, shift in ((0.5, 2), (0.25, 1), (0.0, 0)):
+        got = np.flatnonzero(expected_mask(own, [a, b], [f, f], [1.0 - w, w]))
+        assert (got[0], got[-1]) == (10 + shift, 20 + shift)
+    standing = np.zeros(n, dtype=bool)
+    standing[5:50] = True
+    walking = np.zeros(n, dtype=bool)
+    walking[5:15] = walking[25:35] = walking[45:55] = True
+    assert not expected_mask(own, [standing, walking], [f, f], [0.5, 0.5]).any()
+    own[30:33] = True
+    np.testing.assert_array_equal(expected_mask(own, [standing, walking], [f, f], [0.5, 0.5]), own)

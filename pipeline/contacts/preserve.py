@@ -114,7 +114,8 @@ def _set_runs(down: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, planted: np.ndarray,
-                     down: np.ndarray, up: int, soft: float, lifting: np.ndarray | None = None) -> np.ndarray:
+                     down: np.ndarray, up: int, soft: float, lifting: np.ndarray | None = None,
+                     step_limit: np.ndarray | None = None) -> np.ndarray:
     """Per frame (F, 3): the move of the foot onto its interval's targets (zero outside the intervals), weighted by
     the joints ``down`` (F, k) on each frame.
 
@@ -144,8 +145,33 @@ def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, plant
             pin(a, b, P[b + 1, joints] + corr[b + 1])
         corr[s:e + 1, up] = -np.einsum("nk,nk->n", w[s:e + 1], h[s:e + 1])
     if lifting is not None:
-        corr[lifting, up] = 0.0  # the low-foot phase: held horizontally, at the foot's own height
+        corr[lifting, up] = 0.0  # the low-foot phase: the foot at its own height
+        if step_limit is not None:
+            _follow_inputs(corr, P[:, joints], w, planted, lifting, np.einsum("fk,fk->f", w, step_limit), horiz)
     return corr
+
+
+def _follow_inputs(corr: np.ndarray, q: np.ndarray, w: np.ndarray, planted: np.ndarray, lifting: np.ndarray,
+                   limit: np.ndarray, horiz: list[int]) -> None:
+    """On each run of low-foot frames next to a stance, the foot moves (horizontally) as the output moves it but no
+    farther per frame than the inputs' feet do (``limit``, the output frame's step of the inputs' feet), outwards
+    from the stance's own correction. In place on ``corr``; ``q`` (F, k, 3): the foot's joints, ``w`` (F, k) their
+    weights on each frame (a frame's step is that of its own joints, where the joints down change). An
+    input's own low phase so stays as it is (an identity retime moves nothing), and a blend's foot that slides
+    where the inputs' feet pivot is held (issue 25)."""
+    F = len(corr)
+    for a, b in mask_intervals(lifting):
+        after = a > 0 and planted[a - 1] and not lifting[a - 1]  # leaving the stance before it: walk forwards
+        before = b < F - 1 and planted[b + 1] and not lifting[b + 1]  # landing into a stance after it: backwards
+        if after == before:  # held between two stance frames, or alone: as pinned
+            continue
+        order, prev = (range(a, b + 1), -1) if after else (range(b, a - 1, -1), 1)
+        for k in order:
+            j = k + prev
+            step = (w[k] @ (q[k] - q[j]))[horiz]
+            n = float(np.linalg.norm(step))
+            allowed = step if n <= limit[k if after else j] else step * (limit[k if after else j] / n)
+            corr[k, horiz] = corr[j, horiz] + allowed - step
 
 
 def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float = EASE_S,
@@ -170,8 +196,9 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
             continue
         fj = schedule.joints[s]
         lifting = None if schedule.lifting is None else schedule.lifting[s]
+        limit = None if schedule.step_limit is None else schedule.step_limit[s]
         c = eased(_foot_correction(P, fj, schedule.ground[s], schedule.planted[s], schedule.down[s], up, soft,
-                                   lifting), schedule.planted[s], ease)
+                                   lifting, limit), schedule.planted[s], ease)
         # Never below the floor: a foot whose lowest joint would end under the ground is lifted onto it (all its
         # joints, down or not).
         h = P[:, fj, up] - schedule.ground[s]

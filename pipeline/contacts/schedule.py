@@ -78,9 +78,13 @@ class ContactSchedule:
     up_axis: str
     #: side -> (F, k) bool, each foot joint down (only on planted frames)
     down: dict[str, np.ndarray]
-    #: side -> (F,) bool, planted frames of the low-foot phase outside every input's detected stance: the foot is
-    #: held horizontally there and left at its own height (it is lifting or landing); ``None``: no such frames
+    #: side -> (F,) bool, planted frames of the low-foot phase outside every input's detected stance: the foot keeps
+    #: its own height there (it is lifting or landing), held horizontally, or with one input moving no faster than
+    #: the input's does (``step_limit``); ``None``: no such frames
     lifting: dict[str, np.ndarray] | None = None
+    #: side -> (F, k) the input's foot joints' step onto each output frame (their horizontal speed, per output frame
+    #: through the warp; file units of the output's leg), with one input; ``None``: the foot is held there
+    step_limit: dict[str, np.ndarray] | None = None
 
     def intervals(self, side: str) -> list[list[int]]:
         return mask_intervals(self.planted[side])
@@ -226,7 +230,7 @@ def merge_schedule(inputs: Sequence[FootContacts], frames: Sequence[np.ndarray],
         heights, speeds = _output_signals(positions, first.joints, ground, up, frame_time_s)
         out_low = _low_phase(heights, speeds, leg)
     stances = [[_input_stance(c, len(first.joints[s])) for s in SIDES] for c in inputs]
-    planted, down, lifting = {}, {}, {}
+    planted, down, lifting, limit = {}, {}, {}, {}
     for si, s in enumerate(SIDES):
         k = len(first.joints[s])
         states = [state_at(st[si][0][s], f) for st, f in zip(stances, frames, strict=True)]
@@ -269,5 +273,28 @@ def merge_schedule(inputs: Sequence[FootContacts], frames: Sequence[np.ndarray],
         down[s] = dn & mask[:, None]
         detected = np.logical_or.reduce([state_at(c.planted[s], f) for c, f in zip(inputs, frames, strict=True)])
         lifting[s] = mask & ~detected
+        limit[s] = _input_steps(inputs, frames, weights, s, leg, k)
+    # One input (a retime, a loop): its own low-foot motion is the reference, and the foot follows it there (an
+    # identity retime moves nothing). A blend holds the foot on those frames: its inputs' feet pivot or land
+    # where the blend's slides, and letting it move as fast as the faster input's slid 1.3-2.6x the worse input
+    # on five of the 30 shared blends.
+    single = sum(1 for w in weights if w > 0.0) == 1
     return ContactSchedule(first.legs, first.joints, planted, ground, leg, frame_time_s, first.up_axis, down,
-                           lifting)
+                           lifting, limit if single else None)
+
+
+def _input_steps(inputs: Sequence[FootContacts], frames: Sequence[np.ndarray], weights: Sequence[float], side: str,
+                 leg: float, k: int) -> np.ndarray:
+    """(F, k) how far the inputs' foot joints move onto each output frame: per input each joint's horizontal speed
+    at the frame shown times the input time the output frame step covers (the warp's local slope), scaled to the
+    output's leg; weighted by the weights."""
+    out = 0.0
+    for c, f, w in zip(inputs, frames, weights, strict=True):
+        f = np.asarray(f, dtype=np.float64)
+        sp = c.speeds[side]
+        if sp.shape[1] != k:  # a foot with other joints than the output's: its slowest joint for each
+            sp = np.repeat(sp.min(axis=1, keepdims=True), k, axis=1)
+        idx = np.clip(np.round(f).astype(np.int64), 0, len(sp) - 1)
+        span = np.abs(np.diff(f, prepend=f[:1])) if len(f) else np.zeros(0)
+        out = out + w * sp[idx] * (span * c.frame_time_s * leg / c.leg_length)[:, None]
+    return np.asarray(out, dtype=np.float64)

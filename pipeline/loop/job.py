@@ -166,9 +166,12 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
     record = _record(m, inp, kin, out, repeated, curve, span, closing, r, mode, mpu, cfg)
     record["contacts"] = {"mode": cfg.loop.contacts, **pin_record}
     # Sliding where a viewer expects a planted foot (issue 25; pipeline.sliding): the cycle repeated, each frame
-    # showing the input's frame s + k mod L, against the input on the same definition.
-    shown = s + np.arange(repeated.n_frames, dtype=np.float64) % travel.n_frames
-    record["sliding"] = sliding_record(repeated, [inp], [shown], [1.0], mpu, curve.up_axis)
+    # showing the span's frame k mod L, against the input's span on the same definition (the whole clip's standing
+    # ends would lower the input's figure).
+    L = travel.n_frames
+    shown = np.arange(repeated.n_frames, dtype=np.float64) % L
+    record["sliding"] = sliding_record(repeated, [inp.with_values(inp.values[s:s + L])], [shown], [1.0], mpu,
+                                       curve.up_axis)
     return LoopResult(out, repeated, span, closing, r, record, curve)
 
 

@@ -16,7 +16,8 @@ For each foot and each interval of the output's :class:`~pipeline.contacts.sched
   target per interval where the joints down do not change; where they change, the correction moves by a frame's
   step of the joint that stays down, not by the change of the foot's shape since the middle frame);
 * vertically the lowest joint down sits on the blended ground, except on the schedule's ``lifting`` frames (the
-  low-foot phase outside the inputs' detected stances: held horizontally, at the foot's own height);
+  low-foot phase outside the inputs' detected stances: at the foot's own height; held horizontally in a blend, and
+  with one input moving no farther per frame than the input's joints do, :func:`_follow_inputs`);
 * between two intervals the foot is airborne (the schedule holds it through its whole low phase), and the
   correction moves from one interval's to the next over the whole gap (smoothstep); before the first and after the
   last interval it eases in and out over ``ease_s`` (issue 25: a release over 0.1 s right after each interval put

@@ -28,8 +28,10 @@ the stance boundaries are carried through the timing.
   from where the output has them at the interval's middle frame is not pinned; the interval keeps the run of
   frames around its middle within that bound.
 
-Low-foot frames outside every input's detected stance are ``lifting``: the solve holds the foot horizontally
-there and leaves its height as blended. Gaps and intervals shorter than the detection's minimum duration are
+Low-foot frames outside every input's detected stance are ``lifting``: the solve leaves the foot's height as
+blended there and, in a blend, holds it horizontally; with one input (a retime, a loop) it lets the foot move as
+far per frame as the input's joints do through the warp (``step_limit``), so an untouched clip retimed onto itself
+is not changed. Gaps and intervals shorter than the detection's minimum duration are
 cleaned as in detection. Each output
 interval's ground level is the inputs' ground levels blended with the weights.
 

@@ -41,6 +41,7 @@ from pipeline.motion_quality import blend_quality, retime_quality
 from pipeline.position_curves import with_position_space
 from pipeline.retime import crop_frames, retime, warp_table, warp_table_bytes
 from pipeline.safe_paths import check_outputs
+from pipeline.sliding import sliding_record
 from pipeline.unroll.curve import IncompatibleClips, JointCurve
 from pipeline.unroll.diagnostics import joint_energy_shares
 from pipeline.unroll.pair_lift import unroll_pair
@@ -406,6 +407,8 @@ def retime_job(
         record["across_skeletons"] = cross_record
     if contact_record is not None:
         record["contacts"] = contact_record
+    # Sliding where a viewer expects a planted foot, against B (issue 25; pipeline.sliding).
+    record["sliding"] = sliding_record(out, [trimmed(b, cb)], [warp], [1.0], mpu, cfg.landmarks.up_axis)
     say("export")
     t = time.perf_counter()
     b_frames = warp + cb.first_frame
@@ -468,6 +471,10 @@ def blend_job(
         "clip_a": str(a.source), "clip_b": str(b.source), "landmarks": lm_record, **res.summary(),
         "contact_quality": contact_qualities(res.motion, trimmed(a, ca), trimmed(b, cb), meters_per_unit=mpu,
                                              up_axis=cfg.landmarks.up_axis),
+        # Sliding where a viewer expects a planted foot, against the worse input (issue 25; pipeline.sliding).
+        "sliding": sliding_record(res.motion, [trimmed(a, ca), trimmed(b, cb)],
+                                  [res.output_times_a * (ca.n_frames - 1), res.frames_b], [1.0 - tau, tau], mpu,
+                                  cfg.landmarks.up_axis),
     }
     bvh_text = format_bvh(res.motion, cfg.export.precision)
     record["motion_quality"] = blend_quality(parse_bvh(bvh_text, "the output"), trimmed(a, ca), trimmed(b, cb),

@@ -68,8 +68,9 @@ def test_a_heel_rising_about_its_planted_toe_is_not_sliding(name):
 
 
 def test_the_schedule_carries_each_joint_down_through_the_warp():
-    """merge_schedule's per-joint masks: on an identity warp the input's own (on its planted frames); through a
-    warp that shows each output frame's input frame ``2k``, the input's mask at those frames."""
+    """merge_schedule's per-joint masks: on an identity warp the input's own on its detected stances (each stance
+    extended through the input's low-foot phase, the lowest joint down on the frames added); through a warp that
+    shows each output frame's input frame ``2k``, the identity's masks at those frames."""
     from pipeline.contacts.schedule import merge_schedule
 
     m = read_bvh(SAMPLES / "walk_6steps.bvh")
@@ -78,9 +79,15 @@ def test_the_schedule_carries_each_joint_down_through_the_warp():
     same = merge_schedule([c], [np.arange(n, dtype=float)], [1.0], m.frame_time_s)
     half = merge_schedule([c], [2.0 * np.arange(n // 2)], [1.0], m.frame_time_s)
     for side in ("left", "right"):
-        np.testing.assert_array_equal(same.down[side], c.down[side] & c.planted[side][:, None])
+        det = c.planted[side] & c.down[side].any(axis=1)
+        np.testing.assert_array_equal(same.down[side][det], c.down[side][det])
         assert (same.down[side][:, 0] & ~same.down[side][:, 1]).any()  # heel rises: the toe alone down
-        want = c.down[side][::2][:n // 2] & half.planted[side][:, None]
+        assert np.all(same.planted[side] >= c.planted[side])
+        added = same.planted[side] & ~c.planted[side]
+        assert added.any() and np.all(same.down[side][added].sum(axis=1) == 1)
+        lowest = np.argmin(c.heights[side], axis=1)
+        np.testing.assert_array_equal(np.argmax(same.down[side][added], axis=1), lowest[added])
+        want = same.down[side][::2][:n // 2] & half.planted[side][:, None]
         assert np.mean(half.down[side] != want) < 0.01  # the cleaning may close or drop a frame at a run's edge
 
 
@@ -130,7 +137,10 @@ def test_contacts_command_refuses_to_overwrite_its_clip(tmp_path):
     assert len(feet["left"]["intervals_frame"]) == 4
 
 
-def test_merge_rule_agreement_plants_and_the_blend_decides_disagreement():
+def test_merge_rule_follows_the_dominant_input_and_blends_a_steps_edges():
+    """The schedule never consults its own result: where both inputs plant, the foot is planted; where only one
+    does, the dominant input (the larger weight, A at tau = 1/2) decides; the same step's edges, where the
+    inputs disagree on them, are weighted by the blend weights."""
     from dataclasses import replace
 
     from pipeline.contacts.schedule import merge_schedule
@@ -139,19 +149,24 @@ def test_merge_rule_agreement_plants_and_the_blend_decides_disagreement():
     c = detect_contacts(m)
     n = m.n_frames
     frames = np.arange(n, dtype=float)
+    ref = merge_schedule([c], [frames], [1.0], m.frame_time_s).planted["left"]
     lifted = {s: np.zeros(n, dtype=bool) for s in ("left", "right")}
-    never = replace(c, planted=lifted)
-    # Both inputs agree: their contacts, whatever the blend's own.
-    both = merge_schedule([c, c], [frames, frames], [0.5, 0.5], m.frame_time_s, output=never)
-    np.testing.assert_array_equal(both.planted["left"], c.planted["left"])
-    # They disagree everywhere A plants: the blend's own contacts decide, planted or not.
-    yes = merge_schedule([c, never], [frames, frames], [0.5, 0.5], m.frame_time_s, output=c)
-    no = merge_schedule([c, never], [frames, frames], [0.5, 0.5], m.frame_time_s, output=never)
-    np.testing.assert_array_equal(yes.planted["left"], c.planted["left"])
-    assert not no.planted["left"].any()
-    # Without the blend's detection, the weighted vote: the nearer input wins.
-    vote = merge_schedule([c, never], [frames, frames], [0.75, 0.25], m.frame_time_s)
-    np.testing.assert_array_equal(vote.planted["left"], c.planted["left"])
+    never = replace(c, planted=lifted, down={s: np.zeros_like(c.down[s]) for s in c.down})
+    both = merge_schedule([c, c], [frames, frames], [0.5, 0.5], m.frame_time_s)
+    np.testing.assert_array_equal(both.planted["left"], ref)
+    # One input plants, the other never: the dominant input decides, whichever it is.
+    for w, want in ((0.5, ref), (0.25, ref), (0.75, np.zeros(n, dtype=bool))):
+        got = merge_schedule([c, never], [frames, frames], [1.0 - w, w], m.frame_time_s).planted["left"]
+        np.testing.assert_array_equal(got, want)
+    # B's stances shown 4 frames later: each step's edges 4 w frames later.
+    late = merge_schedule([c, c], [frames, frames - 4.0], [0.5, 0.5], m.frame_time_s).planted["left"]
+    iv, iv_late = mask_intervals(ref), mask_intervals(late)
+    assert len(iv) == len(iv_late)
+    inner = [(a, b) for (a, b), (x, y) in zip(iv, iv_late, strict=True) if a > 0 and b < n - 5]
+    assert inner
+    for (a, b), (x, y) in zip(iv, iv_late, strict=True):
+        if (a, b) in inner:
+            assert (x, y) == (a + 2, b + 2)
 
 
 def test_yaml_off_reads_as_contacts_off(tmp_path):
@@ -170,11 +185,12 @@ def test_compare_table_has_the_inputs_and_the_contact_figures(tmp_path):
     compare_job(a, b, out, Config(), taus=(0.5,), methods=("linear", "elastic-landmarks"), figures=False)
     lines = (out / "table.txt").read_text().splitlines()
     head = lines[0].split()
-    assert {"planted_sliding_m_s", "planted_height_cm", "penetration_cm", "max_ang_speed_deg_s"} <= set(head)
+    assert {"sliding_m_s", "sliding_ratio", "detected_sliding_m_s", "planted_height_cm", "penetration_cm",
+            "max_ang_speed_deg_s"} <= set(head)
     rows = {ln.split()[0]: ln.split()[2:] for ln in lines[2:]}
     assert set(rows) == {"A", "B", "linear", "elastic-landmarks"}
     metrics = json.loads((out / "metrics.json").read_text())
-    col = list(TABLE_METRICS).index("planted_sliding_m_s")
+    col = list(TABLE_METRICS).index("detected_sliding_m_s")
     for row, clip in (("A", a), ("B", b)):
         # The inputs' rows: their own contact quality, measured as the blend's is.
         q = contact_quality(read_bvh(clip))
@@ -186,6 +202,13 @@ def test_compare_table_has_the_inputs_and_the_contact_figures(tmp_path):
     assert side["foot_sliding_m_s"] == pytest.approx(got["foot_sliding_m_s"], abs=1e-9)
     # Contacts kept: the corrected blend's planted feet slide less than the raw linear baseline's.
     assert float(rows["elastic-landmarks"][col]) < float(rows["linear"][col])
+    # The viewer's measure (issue 25): the sidecar's record["sliding"] is compare's, and the table shows it.
+    viewer = json.loads((out / "elastic-landmarks_tau0.5.bvh.json").read_text())["sliding"]
+    assert viewer == metrics["methods"]["elastic-landmarks"]["0.5"]["sliding"]
+    vcol, rcol = list(TABLE_METRICS).index("sliding_m_s"), list(TABLE_METRICS).index("sliding_ratio")
+    assert float(rows["elastic-landmarks"][vcol]) == pytest.approx(viewer["output_m_s"], rel=1e-3)
+    assert float(rows["elastic-landmarks"][rcol]) == pytest.approx(viewer["ratio"], rel=1e-3)
+    assert float(rows["elastic-landmarks"][rcol]) < float(rows["linear"][rcol])
 
 
 @pytest.mark.parametrize("name", ["walk_6steps.bvh", "walk_limp_left.bvh"])
@@ -205,11 +228,15 @@ def test_leg_pose_is_forward_kinematics_on_the_legs(name):
 def test_an_identity_retime_leaves_a_t_pose_frame_alone():
     """walk_30fps starts with a T-pose frame, its legs exactly straight, inside the easing window of the first
     stance: the IK took its thigh's old plane from a zero normal there and turned the leg a quarter turn (toe 146
-    cm off). Now no joint moves more than 1 mm (measured 0.9 mm, on a stance frame)."""
+    cm off). Now the T-pose frame moves under 1 mm, and no frame's leg flips: the largest move is the toe-off
+    held through the low-foot phase (issue 25), under the schedule's guard of 0.15 leg lengths. The T-pose's straight
+    legs also make the straightest pose the full leg, where the IK's new leg plane had no normal (a degenerate
+    thigh rotation, a 130 cm flip at a toe-off reaching full length) until it came from the swivel."""
     from pipeline.contacts.apply import preserve_retime
     from pipeline.kinematics import forward_kinematics
 
     m = read_bvh(SAMPLES / "walk_30fps.bvh")
     out, _ = preserve_retime(m, m, np.arange(m.n_frames, dtype=float))
     moved = np.linalg.norm(forward_kinematics(out).positions - forward_kinematics(m).positions, axis=-1)
-    assert moved.max() < 0.1
+    assert moved[0].max() < 0.1
+    assert moved.max() < 0.15 * detect_contacts(m).leg_length

@@ -15,9 +15,14 @@ For each foot and each interval of the output's :class:`~pipeline.contacts.sched
   the corrected joints are on the frame before it, each earlier run where they are on the frame after it (one
   target per interval where the joints down do not change; where they change, the correction moves by a frame's
   step of the joint that stays down, not by the change of the foot's shape since the middle frame);
-* the correction is eased in and out over ``ease_s`` (smoothstep) around each interval; between two intervals
-  closer than two easing windows it moves from one interval's correction to the next;
-* on every frame, planted or not, a foot whose lowest joint (the soft minimum over all its joints, whatever
+* vertically the lowest joint down sits on the blended ground, except on the schedule's ``lifting`` frames (the
+  low-foot phase outside the inputs' detected stances: at the foot's own height; held horizontally in a blend, and
+  with one input moving no farther per frame than the input's joints do, :func:`_follow_inputs`);
+* between two intervals the foot is airborne (the schedule holds it through its whole low phase), and the
+  correction moves from one interval's to the next over the whole gap (smoothstep); before the first and after the
+  last interval it eases in and out over ``ease_s`` (issue 25: a release over 0.1 s right after each interval put
+  the slide on frames where the foot was still low);
+* on every frame, planted or not, a foot whose lowest joint (the hard minimum over all its joints, whatever
   their state: a joint below the floor is lifted even where it is not down) would end below the blended ground is
   lifted onto it (no penetration; the blend's swinging feet can dip under the floor);
 * the pelvis (the locomotion joint) is lowered where a leg cannot reach its goal without straightening beyond the
@@ -57,7 +62,8 @@ def _smooth(u: np.ndarray) -> np.ndarray:
 
 
 def eased(corr: np.ndarray, planted: np.ndarray, ease: int) -> np.ndarray:
-    """``corr`` (F, 3) kept on planted frames, eased to zero (or to the next interval's) over ``ease`` frames."""
+    """``corr`` (F, 3) kept on planted frames, moved from one interval's to the next over the whole gap between
+    them, eased from and to zero over ``ease`` frames before the first and after the last interval."""
     F = len(corr)
     out = np.zeros_like(corr)
     ivs = mask_intervals(planted)
@@ -74,14 +80,12 @@ def eased(corr: np.ndarray, planted: np.ndarray, ease: int) -> np.ndarray:
     t = np.arange(e1 + 1, e1 + 1 + n)
     out[t] = corr[e1] * (1.0 - _smooth((t - e1) / (ease + 1)))[:, None]
     for (_, e0), (s1, _) in zip(ivs[:-1], ivs[1:], strict=True):
+        # Between two intervals the foot is airborne (the schedule holds it through its low phase): the correction
+        # moves from one interval's to the next over the whole gap, so the leg's angles change as slowly as they
+        # can (a release over 0.1 s after a 10 cm correction raised the knee's angular speed past the inputs').
         t = np.arange(e0 + 1, s1)
         g = s1 - e0 - 1
-        if g <= 2 * ease:
-            out[t] = corr[e0] + _smooth((t - e0) / (g + 1))[:, None] * (corr[s1] - corr[e0])
-        else:
-            down, up = t[:ease], t[-ease:]
-            out[down] = corr[e0] * (1.0 - _smooth((down - e0) / (ease + 1)))[:, None]
-            out[up] = corr[s1] * _smooth((up - (s1 - ease - 1)) / (ease + 1))[:, None]
+        out[t] = corr[e0] + _smooth((t - e0) / (g + 1))[:, None] * (corr[s1] - corr[e0])
     return out
 
 
@@ -111,7 +115,8 @@ def _set_runs(down: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, planted: np.ndarray,
-                     down: np.ndarray, up: int, soft: float) -> np.ndarray:
+                     down: np.ndarray, up: int, soft: float, lifting: np.ndarray | None = None,
+                     step_limit: np.ndarray | None = None) -> np.ndarray:
     """Per frame (F, 3): the move of the foot onto its interval's targets (zero outside the intervals), weighted by
     the joints ``down`` (F, k) on each frame.
 
@@ -140,7 +145,34 @@ def _foot_correction(P: np.ndarray, joints: list[int], ground: np.ndarray, plant
         for a, b in reversed(runs[:i]):
             pin(a, b, P[b + 1, joints] + corr[b + 1])
         corr[s:e + 1, up] = -np.einsum("nk,nk->n", w[s:e + 1], h[s:e + 1])
+    if lifting is not None:
+        corr[lifting, up] = 0.0  # the low-foot phase: the foot at its own height
+        if step_limit is not None:
+            _follow_inputs(corr, P[:, joints], w, planted, lifting, np.einsum("fk,fk->f", w, step_limit), horiz)
     return corr
+
+
+def _follow_inputs(corr: np.ndarray, q: np.ndarray, w: np.ndarray, planted: np.ndarray, lifting: np.ndarray,
+                   limit: np.ndarray, horiz: list[int]) -> None:
+    """On each run of low-foot frames next to a stance, the foot moves (horizontally) as the output moves it but no
+    farther per frame than the inputs' feet do (``limit``, the output frame's step of the inputs' feet), outwards
+    from the stance's own correction. In place on ``corr``; ``q`` (F, k, 3): the foot's joints, ``w`` (F, k) their
+    weights on each frame (a frame's step is that of its own joints, where the joints down change). An
+    input's own low phase so stays as it is (an identity retime moves nothing), and a blend's foot that slides
+    where the inputs' feet pivot is held (issue 25)."""
+    F = len(corr)
+    for a, b in mask_intervals(lifting):
+        after = a > 0 and planted[a - 1] and not lifting[a - 1]  # leaving the stance before it: walk forwards
+        before = b < F - 1 and planted[b + 1] and not lifting[b + 1]  # landing into a stance after it: backwards
+        if after == before:  # held between two stance frames, or alone: as pinned
+            continue
+        order, prev = (range(a, b + 1), -1) if after else (range(b, a - 1, -1), 1)
+        for k in order:
+            j = k + prev
+            step = (w[k] @ (q[k] - q[j]))[horiz]
+            n = float(np.linalg.norm(step))
+            allowed = step if n <= limit[k if after else j] else step * (limit[k if after else j] / n)
+            corr[k, horiz] = corr[j, horiz] + allowed - step
 
 
 def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float = EASE_S,
@@ -164,12 +196,14 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
         if an is None or sk.joints[an].parent != kn or sk.joints[kn].parent != th:
             continue
         fj = schedule.joints[s]
-        c = eased(_foot_correction(P, fj, schedule.ground[s], schedule.planted[s], schedule.down[s], up, soft),
-                  schedule.planted[s], ease)
+        lifting = None if schedule.lifting is None else schedule.lifting[s]
+        limit = None if schedule.step_limit is None else schedule.step_limit[s]
+        c = eased(_foot_correction(P, fj, schedule.ground[s], schedule.planted[s], schedule.down[s], up, soft,
+                                   lifting, limit), schedule.planted[s], ease)
         # Never below the floor: a foot whose lowest joint would end under the ground is lifted onto it (all its
         # joints, down or not).
         h = P[:, fj, up] - schedule.ground[s]
-        low = np.einsum("fk,fk->f", foot_weights(h, soft), h) + c[:, up]
+        low = h.min(axis=1) + c[:, up]  # the lowest joint, hard minimum: none ends below the floor
         c[:, up] += np.clip(-low, 0.0, None)
         corrs[s] = c
         full = np.linalg.norm(P[:, kn] - P[:, th], axis=-1) + np.linalg.norm(P[:, an] - P[:, kn], axis=-1)

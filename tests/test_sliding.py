@@ -35,20 +35,22 @@ def _slid(m, side: str, speed_m_s: float, mpu: float = 0.01):
 
 
 def test_a_slide_the_detector_misses_is_counted():
-    """A planted stance made to slide at 0.3 m/s: the clip's own detector no longer finds the foot planted there
+    """A planted stance made to slide at 0.6 m/s: the clip's own detector no longer finds the foot planted there
     (so the contact quality on detected contacts does not see the slide), while the viewer's measure, on the
     input's stance through the (identity) warp and the low and slow frames, counts it."""
     m = read_bvh(SAMPLES / "walk_6steps.bvh")
-    slid, (a, b) = _slid(m, "left", 0.3)
+    # 0.6 m/s: the detector's speed gate is relative to the clip's swing speed (issue 24) and keeps a landing that
+    # still slides a little planted, so the slide it misses is a faster one
+    slid, (a, b) = _slid(m, "left", 0.6)
     assert detect_contacts(slid).planted["left"][a + 1:b].mean() < 0.2  # the detector misses the slide
     frames = np.arange(m.n_frames, dtype=float)
     before = viewer_sliding(m, [m], [frames], [1.0], 0.01)
     after = viewer_sliding(slid, [m], [frames], [1.0], 0.01)
     assert before["ratio"] == pytest.approx(1.0)
-    # The slide is counted: the sliding steps' share of 0.3 m/s, at least half of the frames' worth.
+    # The slide is counted: the sliding steps' share of 0.6 m/s, at least half of the frames' worth.
     counted = after["output_m_s"] - before["output_m_s"]
     share = (b - a) / sum(after["output"]["expected_frames"].values())
-    assert counted > 0.5 * 0.3 * share
+    assert counted > 0.5 * 0.6 * share
     assert after["ratio"] > 2.0
     # On the detected contacts the slide is all but invisible: under a fifth of what the viewer's measure adds.
     detected = contact_quality(slid, meters_per_unit=0.01)["foot_sliding_m_s"]

@@ -164,9 +164,9 @@ def matched_landmarks(ca: JointCurve, cb: JointCurve, cfg: Config, events: tuple
     clock = landmark_free_warp(ca, cb, cfg)
     dta, dtb = ca.frame_time_s, cb.frame_time_s
 
-    def predict_b_s(t_a: float) -> float:
-        fa = t_a / dta - ca.first_frame
-        return float((clock.warp_frames(np.array([fa]))[0] + cb.first_frame) * dtb)
+    def predict_b_s(t_a):  # vectorised: the correspondence calls it on arrays of A's times
+        fa = np.asarray(t_a, dtype=np.float64) / dta - ca.first_frame
+        return (clock.warp_frames(fa) + cb.first_frame) * dtb
 
     em = match_events(ev[0], ev[1], predict_b_s, opts, free_ends=cfg.match.ends == "free",
                       max_rate=cfg.match.max_speed_ratio)

@@ -56,7 +56,7 @@ def test_unmatched_events_are_reported_with_why():
     em = match_events(a, b, lambda t: t, CorrespondenceOptions())
     assert [(a[i].time_s, b[j].time_s) for i, j in em.pairs] == [(1.0, 1.02), (1.5, 1.49), (2.0, 2.01)]
     (ia, why_a), = em.unmatched_a
-    assert a[ia].kind == "lift" and "no lift event" in why_a
+    assert a[ia].kind == "lift" and "no clearance event" in why_a
     (jb, why_b), = em.unmatched_b
     assert b[jb].time_s == 0.2 and "beyond" in why_b
     rec = em.record()

@@ -56,13 +56,17 @@ def test_the_landmarks_command_shows_the_jump(tmp_path):
     assert read_bvh(clip).n_frames == truth["n_frames"]
 
 
-def test_a_jump_pairs_only_with_a_jump():
+def test_a_jump_pairs_with_a_lift_of_the_same_obstacle_at_a_price():
+    """Issue #24: lift, jump and clearance are one class (an obstacle stepped over pairs with one jumped), the
+    flight mismatch costs, a knee crossing never pairs with either."""
     jump = Event("jump", 10.0, 1.0, None, {"duration": 0.2, "height": 0.3})
     lift = Event("lift", 10.0, 1.0, None, {"amplitude": 0.3, "duration": 0.2})
+    knee = Event("knee", 10.0, 1.0, "left", {"amplitude": 0.3})
     opts = CorrespondenceOptions()
     assert "jump" in opts.kinds and "jump" in opts.landmark_kinds
-    assert pair_cost(jump, lift, 1.0, opts) == np.inf
     assert pair_cost(jump, jump, 1.0, opts) == 0.0
+    assert 0.0 < pair_cost(jump, lift, 1.0, opts) < opts.salient_unmatched_cost
+    assert pair_cost(jump, knee, 1.0, opts) == np.inf
     higher = Event("jump", 10.0, 1.0, None, {"duration": 0.2, "height": 0.6})
     assert pair_cost(jump, higher, 1.0, opts) > 0.2  # the feature term: log(2)^2 / 2
 

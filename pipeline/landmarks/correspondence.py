@@ -1,66 +1,164 @@
 """Stage 3 for a pair: which events of clip A go with which of clip B (``landmarks.select: matched``;
-docs/design.md section 6, "Correspondence"; issue #16).
+docs/design.md section 6, "Correspondence"; issues #16 and #24).
 
-A monotone sequence alignment (a DP over the two time-sorted event sequences, as in edit distance): each event
-is either paired with one event of the other clip, or left unmatched at the price ``unmatched_cost``. Pairs
-keep the order of both sequences. The cost of pairing A's event ``i`` with B's event ``j`` is
+Salience first (issue #24). Rare events lead, knee crossings follow:
 
-    c(i, j) = ((pred_b(t_a_i) - t_b_j) / time_scale_s)^2 + feature_weight * sum_k (log(x_a_ik / x_b_jk))^2
+1. **Salient events** (clearances: kinds ``clearance``, ``lift`` and ``jump``, one class, so an obstacle cleared
+   by two foot lifts pairs with the same obstacle jumped; turns; starts; stops) are aligned first, by a monotone
+   alignment (:func:`pipeline.landmarks.alignment.sparse_alignment`) whose pair cost is
 
-where ``pred_b`` is B's time predicted for A's time by the landmark-free elastic warp (elastic-reparam) and the
-features are the events' amplitudes, durations and (jumps) heights, compared as ratios; kind agreement is a hard
-cost: events of different kinds or sides cannot be paired (a jump pairs only with a jump, never with a lift peak
-or a knee crossing). A pair costing more than two unmatched events is never taken (leaving both is cheaper), so
-every pair is within ``time_scale_s * sqrt(2 * unmatched_cost)`` of its predicted time.
+       c(i, j) = ((clock(t_a_i) - t_b_j) / s_sal)^2 + feature_weight * sum_k (log(x_a_ik / x_b_jk))^2
+                 + flight_mismatch_cost [one flies, the other steps over] + side_mismatch_cost [other foot],
 
-:func:`align_events` solves the DP (O(n m)); :func:`brute_force_alignment` enumerates every monotone matching (the
-test of the DP). :func:`match_events` runs it on two clips' events and says, for each unmatched event, why.
+   with a broad time scale ``s_sal`` (``salient_time_scale_periods`` of A's own gait period, at least
+   ``salient_time_scale_min_s``): the landmark-free clock may place an obstacle a second off, so order and
+   features decide. Leaving a salient event unmatched costs ``salient_unmatched_cost`` (10x a knee crossing's),
+   so pairs of ordinary crossings never outbid an obstacle. Consecutive salient pairs that imply B playing
+   faster than ``max_rate`` (or slower than its inverse) lose the costlier of the two.
+2. **A piecewise clock.** The salient pairs of the anchor kinds (clearances and turns; starts and stops are
+   soft: the speed gate's threshold moves them) cut both clips into segments. Inside each, the knee crossings
+   are aligned (same side only) under the better of two clocks: the straight line between the segment's anchors,
+   or the landmark-free warp mapped affinely onto them (before the first and after the last anchor: the base
+   clock shifted through the anchor, or the gait-period ratio from it). The pairing window is proportional to
+   the segment: ``max(time_scale_s * sqrt(2 unmatched_cost), segment_window * segment duration)``, at most
+   ``max_window_periods`` of B's gait period (so that a crossing never pairs one cycle off).
+3. **Base clocks.** The landmark-free warp over whole clips; with ``free_ends`` also the clocks
+   ``t_b = o + r t_a`` (``r`` the gait-period ratio) that put an event near either clip's start on an event of
+   the other, scored cheaply (every event against its nearest partner, vectorised), the best few solved in full.
+   The cheapest total wins; among near-ties the clock least shifted from the warp.
+
+Every step works on candidate pairs inside a window (a few per event), never on a full ``n x m`` array, so the
+correspondence is near-linear in the number of events (bench/long_takes.py).
+
+:func:`match_events` returns an :class:`EventMatch`: every pair, and every unmatched event with the reason.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.landmarks.alignment import align_events, alignment_cost, brute_force_alignment, sparse_alignment
 from pipeline.landmarks.events import Event
 
-__all__ = ["CorrespondenceOptions", "EventMatch", "affine_clocks", "align_events", "alignment_cost",
-           "brute_force_alignment", "implausible_steps", "match_events", "pair_cost", "step_period_ratio"]
+__all__ = ["ANCHOR_KINDS", "CLEARANCE_KINDS", "SALIENT_KINDS", "CorrespondenceOptions", "EventMatch",
+           "align_events", "alignment_cost", "brute_force_alignment", "event_class", "implausible_steps", "is_salient",
+           "match_events", "pair_cost", "sparse_alignment", "step_period_ratio"]
+
+#: Kinds of the one "clearance" class: before and after issue #24 merged ``lift`` and ``jump`` into ``clearance``.
+CLEARANCE_KINDS = ("clearance", "lift", "jump")
+#: Rare events, aligned before the knee crossings.
+SALIENT_KINDS = (*CLEARANCE_KINDS, "turn", "start", "stop")
+#: Salient kinds whose pairs cut the clips into the piecewise clock's segments.
+ANCHOR_KINDS = (*CLEARANCE_KINDS, "turn")
 
 
 @dataclass(frozen=True)
 class CorrespondenceOptions:
-    """Costs of the event alignment.
+    """Costs of the event alignment (see the module docstring for the formulas).
 
     Attributes
     ----------
     time_scale_s : float
-        A pair whose B event is this far from its predicted time costs 1.
+        Knee crossings: a pair this far from its predicted time costs 1 (outside anchored segments).
     unmatched_cost : float
-        Price of leaving one event unmatched.
+        Price of leaving one knee crossing unmatched.
     feature_weight : float
         Weight of the squared log-ratios of the features.
     kinds : tuple of str
         The event kinds taking part in the alignment.
     landmark_kinds : tuple of str
-        The kinds whose pairs become landmarks. ``start`` and ``stop`` are soft (the speed gate's transitions
-        move with its threshold): they vote in the alignment (a clip that starts from standing is placed against
-        the other's start) but are no landmarks.
+        The kinds whose pairs become landmarks of eq. 3.1 (starts and stops vote but are no landmarks).
     tie_cost : float
-        With free ends, clocks whose alignments cost within this of the cheapest are near-ties; the one least
-        shifted from the whole-clip warp wins.
+        Base clocks whose alignments cost within this of the cheapest are near-ties.
+    salient_unmatched_cost : float
+        Price of leaving one salient event (clearance, turn, start, stop) unmatched.
+    salient_time_scale_periods, salient_time_scale_min_s : float
+        Salient pairs: the time scale is this many of A's gait periods, at least the minimum (seconds; also the
+        scale when A has no gait period).
+    flight_mismatch_cost : float
+        A clearance with both feet airborne paired with one stepped over.
+    side_mismatch_cost : float
+        A clearance of the left foot paired with one of the right.
+    segment_window : float
+        Knee window inside a segment between two anchors, as a fraction of the segment's duration in B.
+    max_window_periods : float
+        Cap of that window, in B's gait periods.
+    end_events : int
+        Free ends: offset clocks pair one of the first ``end_events`` events of a kind in either clip.
+    max_clocks : int
+        Free ends: offset clocks solved in full (the best by the cheap score).
+    salient_turn_deg : float
+        Turns of at least this many degrees are salient; smaller ones (the heading's sway in a straight walk:
+        12-28 degrees on every shared clip, against 55-183 for real turns) are paired like knee crossings.
     """
 
     time_scale_s: float = 0.15
     unmatched_cost: float = 1.0
     feature_weight: float = 0.5
-    kinds: tuple[str, ...] = ("knee", "lift", "jump", "turn", "start", "stop")
-    landmark_kinds: tuple[str, ...] = ("knee", "lift", "jump", "turn")
+    kinds: tuple[str, ...] = ("knee", *SALIENT_KINDS)
+    landmark_kinds: tuple[str, ...] = ("knee", *ANCHOR_KINDS)
     tie_cost: float = 0.05
+    salient_unmatched_cost: float = 10.0
+    salient_time_scale_periods: float = 1.0
+    salient_time_scale_min_s: float = 0.5
+    flight_mismatch_cost: float = 0.5
+    side_mismatch_cost: float = 0.25
+    segment_window: float = 0.1
+    max_window_periods: float = 0.45
+    end_events: int = 3
+    max_clocks: int = 6
+    salient_turn_deg: float = 40.0
+
+
+def event_class(kind: str) -> str:
+    """``clearance`` for every clearance kind (``clearance``, ``lift``, ``jump``), else the kind."""
+    return "clearance" if kind in CLEARANCE_KINDS else kind
+
+
+def _key(e: Event) -> tuple[str, str | None]:
+    """What must agree for a pair: the class, and the side for knee crossings and turns."""
+    cls = event_class(e.kind)
+    return (cls, e.side if cls in ("knee", "turn") else None)
+
+
+def is_salient(e: Event, options: CorrespondenceOptions) -> bool:
+    """Clearances, starts, stops, and turns of at least ``options.salient_turn_deg``."""
+    if e.kind == "turn":
+        return float(e.features.get("amplitude", 0.0)) >= options.salient_turn_deg
+    return e.kind in SALIENT_KINDS
+
+
+def _airborne(e: Event) -> bool:
+    return e.kind == "jump" or float(e.features.get("flight", 0.0)) > 0.5
+
+
+def _feature_cost(a: Event, b: Event, options: CorrespondenceOptions) -> float:
+    c = 0.0
+    for k, xa in a.features.items():
+        xb = b.features.get(k)
+        if k != "flight" and xb is not None and xa > 0 and xb > 0:
+            c += options.feature_weight * math.log(xa / xb) ** 2
+    if event_class(a.kind) == "clearance":
+        if _airborne(a) != _airborne(b):
+            c += options.flight_mismatch_cost
+        if a.side is not None and b.side is not None and a.side != b.side:
+            c += options.side_mismatch_cost
+    return c
+
+
+def pair_cost(a: Event, b: Event, predicted_b_s: float, options: CorrespondenceOptions,
+              time_scale_s: float | None = None) -> float:
+    """Cost of pairing ``a`` with ``b`` (``inf`` for other classes, or other sides of knee crossings and turns);
+    ``predicted_b_s``: B's time the clock gives for ``a``'s time; ``time_scale_s`` (default
+    ``options.time_scale_s``) the time that costs 1."""
+    if _key(a) != _key(b):
+        return math.inf
+    s = options.time_scale_s if time_scale_s is None else time_scale_s
+    return float(((predicted_b_s - b.time_s) / s) ** 2 + _feature_cost(a, b, options))
 
 
 @dataclass
@@ -77,6 +175,10 @@ class EventMatch:
     unmatched_a, unmatched_b : list of (int, str)
         Index and reason of each unmatched event.
     pair_costs : list of float
+    clock : str
+        The base clock that won.
+    segments : list of dict
+        The piecewise clock: each segment's span, clock, window and pairs.
     """
 
     pairs: list[tuple[int, int]]
@@ -87,6 +189,7 @@ class EventMatch:
     unmatched_b: list[tuple[int, str]] = field(default_factory=list)
     pair_costs: list[float] = field(default_factory=list)
     clock: str = "warp"
+    segments: list[dict] = field(default_factory=list)
 
     def frames(self, kinds: Sequence[str] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The pairs' frames in A and in B (the landmarks of eq. 3.1), of the given kinds only if ``kinds``."""
@@ -96,7 +199,7 @@ class EventMatch:
         return fa, fb
 
     def record(self) -> dict:
-        """JSON-ready: every pair, every unmatched event and why."""
+        """JSON-ready: every pair, every unmatched event and why, and the piecewise clock's segments."""
         def ev(e: Event) -> dict:
             return {"kind": e.kind, "side": e.side, "frame": float(e.frame)}
 
@@ -105,117 +208,24 @@ class EventMatch:
                       for (i, j), c in zip(self.pairs, self.pair_costs, strict=True)],
             "unmatched_a": [{**ev(self.events_a[i]), "reason": r} for i, r in self.unmatched_a],
             "unmatched_b": [{**ev(self.events_b[j]), "reason": r} for j, r in self.unmatched_b],
-            "cost": float(self.cost), "clock": self.clock,
+            "cost": float(self.cost), "clock": self.clock, "segments": list(self.segments),
         }
-
-
-def pair_cost(a: Event, b: Event, predicted_b_s: float, options: CorrespondenceOptions) -> float:
-    """Cost of pairing ``a`` with ``b`` (``inf`` for other kinds or sides); ``predicted_b_s``: B's time that the
-    landmark-free warp gives for ``a``'s time."""
-    if a.kind != b.kind or a.side != b.side:
-        return math.inf
-    c = ((predicted_b_s - b.time_s) / options.time_scale_s) ** 2
-    for k, xa in a.features.items():
-        xb = b.features.get(k)
-        if xb is not None and xa > 0 and xb > 0:
-            c += options.feature_weight * math.log(xa / xb) ** 2
-    return float(c)
-
-
-def align_events(cost: np.ndarray, unmatched_cost: float) -> tuple[list[tuple[int, int]], float]:
-    """Minimum-cost monotone alignment of two sequences given the pair costs ``cost (n, m)`` (inf: not allowed)
-    and a price per unmatched element; returns the pairs and the total cost."""
-    n, m = cost.shape
-    D = np.empty((n + 1, m + 1))
-    D[:, 0] = np.arange(n + 1) * unmatched_cost
-    D[0, :] = np.arange(m + 1) * unmatched_cost
-    move = np.zeros((n + 1, m + 1), dtype=np.int8)  # 0 pair, 1 skip A, 2 skip B
-    move[1:, 0] = 1
-    move[0, 1:] = 2
-    for i in range(1, n + 1):
-        for j in range(1, m + 1):
-            best, how = D[i - 1, j] + unmatched_cost, 1
-            if D[i, j - 1] + unmatched_cost < best:
-                best, how = D[i, j - 1] + unmatched_cost, 2
-            c = cost[i - 1, j - 1]
-            if D[i - 1, j - 1] + c < best:
-                best, how = D[i - 1, j - 1] + c, 0
-            D[i, j], move[i, j] = best, how
-    pairs = []
-    i, j = n, m
-    while i > 0 or j > 0:
-        how = move[i, j]
-        if how == 0:
-            pairs.append((i - 1, j - 1))
-            i, j = i - 1, j - 1
-        elif how == 1:
-            i -= 1
-        else:
-            j -= 1
-    return pairs[::-1], float(D[n, m])
-
-
-def alignment_cost(cost: np.ndarray, unmatched_cost: float) -> float | np.ndarray:
-    """:func:`align_events`'s total alone, a row at a time: with ``c_j = min(D[i-1, j] + u, D[i-1, j-1] +
-    cost[i-1, j-1])``, ``D[i, j] = min_k<=j (c_k + (j - k) u)``, a running minimum (no traceback). ``cost`` may
-    be a stack ``(K, n, m)`` of cost matrices: then the K totals."""
-    c3 = np.asarray(cost, dtype=np.float64)
-    single = c3.ndim == 2
-    if single:
-        c3 = c3[None]
-    _, n, m = c3.shape
-    u = unmatched_cost
-    ramp = np.arange(m + 1) * u
-    prev = np.broadcast_to(ramp, (c3.shape[0], m + 1)).copy()
-    for i in range(1, n + 1):
-        c = prev + u
-        c[:, 1:] = np.minimum(c[:, 1:], prev[:, :-1] + c3[:, i - 1])
-        prev = ramp + np.minimum.accumulate(c - ramp, axis=1)
-    return float(prev[0, m]) if single else prev[:, m].copy()
-
-
-def brute_force_alignment(cost: np.ndarray, unmatched_cost: float) -> float:
-    """The minimum of :func:`align_events`'s objective over every monotone matching, by enumeration (tests)."""
-    n, m = cost.shape
-    best = (n + m) * unmatched_cost
-    for k in range(1, min(n, m) + 1):
-        for ia in itertools.combinations(range(n), k):
-            for jb in itertools.combinations(range(m), k):
-                c = sum(cost[i, j] for i, j in zip(ia, jb, strict=True)) + (n + m - 2 * k) * unmatched_cost
-                best = min(best, c)
-    return float(best)
 
 
 def step_period_ratio(events_a: Sequence[Event], events_b: Sequence[Event]) -> float:
     """B's gait period over A's: the ratio of the median intervals between same-side knee crossings (1 when a clip
     has fewer than two)."""
-    def period(ev: Sequence[Event]) -> float | None:
-        gaps = []
-        for side in ("left", "right"):
-            t = [e.time_s for e in ev if e.kind == "knee" and e.side == side]
-            gaps += list(np.diff(t))
-        return float(np.median(gaps)) if gaps else None
-
-    pa, pb = period(events_a), period(events_b)
+    pa, pb = gait_period(events_a), gait_period(events_b)
     return pb / pa if pa and pb else 1.0
 
 
-def affine_clocks(events_a: Sequence[Event], events_b: Sequence[Event], rate: float,
-                  resolution_s: float = 0.02) -> list[float]:
-    """Offsets ``o`` of the clocks ``t_b = o + rate t_a`` that put some pair of same-kind, same-side events
-    exactly on each other (rounded to ``resolution_s``, unique): the candidates of free-end correspondence, where
-    one clip has steps the other has not and a warp over whole clips would spread the events."""
-    out = {round((b.time_s - rate * a.time_s) / resolution_s) * resolution_s
-           for a in events_a for b in events_b if a.kind == b.kind and a.side == b.side}
-    return sorted(out)
-
-
-def _compatible_costs(ea: Sequence[Event], eb: Sequence[Event], opts: CorrespondenceOptions
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The clock-free parts of the pair costs: the feature term (inf for other kinds or sides), A's and B's times."""
-    feat = np.array([[pair_cost(a, b, b.time_s, opts) for b in eb] for a in ea], dtype=np.float64)
-    return (feat.reshape(len(ea), len(eb)), np.array([a.time_s for a in ea], dtype=np.float64),
-            np.array([b.time_s for b in eb], dtype=np.float64))
+def gait_period(events: Sequence[Event]) -> float | None:
+    """Median interval between same-side knee crossings (seconds), None without two of one side."""
+    gaps: list[float] = []
+    for side in ("left", "right"):
+        t = [e.time_s for e in events if e.kind == "knee" and e.side == side]
+        gaps += list(np.diff(t))
+    return float(np.median(gaps)) if gaps else None
 
 
 def implausible_steps(pairs: Sequence[tuple[int, int]], ta: np.ndarray, tb: np.ndarray, max_rate: float) -> int:
@@ -229,93 +239,400 @@ def implausible_steps(pairs: Sequence[tuple[int, int]], ta: np.ndarray, tb: np.n
     return bad
 
 
+Clock = Callable[[np.ndarray], np.ndarray]
+
+
+def _vector_clock(predict_b_s: Callable[[float], float]) -> Clock:
+    """``predict_b_s`` on arrays: called once on the array where it accepts one, else element by element."""
+    def clock(t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, dtype=np.float64)
+        try:
+            out = np.asarray(predict_b_s(t), dtype=np.float64)
+            if out.shape == t.shape:
+                return out
+        except (TypeError, ValueError):
+            pass
+        return np.array([predict_b_s(float(x)) for x in t.reshape(-1)], dtype=np.float64).reshape(t.shape)
+    return clock
+
+
+def _candidates(pred: np.ndarray, t_sorted: np.ndarray, window: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs ``(k, l)`` with ``|t_sorted[l] - pred[k]| <= window`` (``t_sorted`` increasing), by binary search."""
+    lo = np.searchsorted(t_sorted, pred - window, side="left")
+    hi = np.searchsorted(t_sorted, pred + window, side="right")
+    counts = np.maximum(hi - lo, 0)
+    k = np.repeat(np.arange(pred.size), counts)
+    start = np.repeat(np.cumsum(counts) - counts, counts)
+    return k, np.repeat(lo, counts) + (np.arange(k.size) - start)
+
+
+class _Features:
+    """Log-features of a list of events (NaN where absent or not positive), for vectorised feature costs."""
+
+    def __init__(self, ea: Sequence[Event], eb: Sequence[Event]):
+        keys = sorted({k for e in (*ea, *eb) for k in e.features if k != "flight"})
+
+        def table(ev: Sequence[Event]) -> np.ndarray:
+            x = np.full((len(ev), len(keys)), np.nan)
+            for r, e in enumerate(ev):
+                for c, k in enumerate(keys):
+                    v = e.features.get(k)
+                    if v is not None and v > 0:
+                        x[r, c] = math.log(v)
+            return x
+
+        self.a, self.b = table(ea), table(eb)
+
+    def cost(self, ia: np.ndarray, jb: np.ndarray, weight: float) -> np.ndarray:
+        if self.a.shape[1] == 0 or ia.size == 0:
+            return np.zeros(ia.size)
+        d = self.a[ia] - self.b[jb]
+        return weight * np.nansum(d * d, axis=1)
+
+
+@dataclass
+class _Solution:
+    total: float
+    pairs: list[tuple[int, int]]
+    costs: list[float]
+    pred: np.ndarray          # B time predicted for each A event (NaN: not predicted)
+    window: np.ndarray        # pairing window (s) of each A event
+    dropped: dict[int, str]   # A event -> reason it lost its pair (rate, order)
+    dropped_b: dict[int, str]
+    segments: list[dict]
+    name: str = "warp"
+    shift: float = 0.0
+
+
+class _Pair:
+    """One clip pair's events and what every solution shares."""
+
+    def __init__(self, ea: list[Event], eb: list[Event], opts: CorrespondenceOptions, max_rate: float | None):
+        self.ea, self.eb, self.opts, self.max_rate = ea, eb, opts, max_rate
+        self.ta = np.array([e.time_s for e in ea], dtype=np.float64)
+        self.tb = np.array([e.time_s for e in eb], dtype=np.float64)
+        self.feat = _Features(ea, eb)
+        sal_a = [is_salient(e, opts) for e in ea]
+        sal_b = [is_salient(e, opts) for e in eb]
+        self.sal_a = np.flatnonzero(np.array(sal_a, dtype=bool)).astype(np.int64)
+        self.sal_b = np.flatnonzero(np.array(sal_b, dtype=bool)).astype(np.int64)
+        # Minor events (knee crossings, small turns), grouped by class and side: paired inside the segments.
+        keys = sorted({_key(e) for e, s in zip((*ea, *eb), sal_a + sal_b, strict=True) if not s}, key=str)
+        self.knee_a = {k: np.array([i for i, e in enumerate(ea) if not sal_a[i] and _key(e) == k], dtype=np.int64)
+                       for k in keys}
+        self.knee_b = {k: np.array([j for j, e in enumerate(eb) if not sal_b[j] and _key(e) == k], dtype=np.int64)
+                       for k in keys}
+        self.period_a, self.period_b = gait_period(ea), gait_period(eb)
+        self.rate = self.period_b / self.period_a if self.period_a and self.period_b else 1.0
+        self.sal_scale = max(opts.salient_time_scale_min_s,
+                             opts.salient_time_scale_periods * (self.period_a or 0.0))
+        self.base_window = opts.time_scale_s * math.sqrt(2 * opts.unmatched_cost)
+        self.sal_window = self.sal_scale * math.sqrt(2 * opts.salient_unmatched_cost)
+
+    # -- step 1: salient events ------------------------------------------------------------------------------
+    def salient(self, clock: Clock, pred: np.ndarray, window: np.ndarray, dropped: dict, dropped_b: dict
+                ) -> tuple[list[tuple[int, int]], list[float], float]:
+        opts, ea, eb = self.opts, self.ea, self.eb
+        sa, sb = self.sal_a, self.sal_b
+        u = opts.salient_unmatched_cost
+        if sa.size:
+            pred[sa] = clock(self.ta[sa])
+            window[sa] = self.sal_window
+        if not sa.size or not sb.size:
+            return [], [], u * (sa.size + sb.size)
+        ia, jb = [], []
+        for key in {_key(ea[i]) for i in sa}:
+            ka = sa[[_key(ea[i]) == key for i in sa]]
+            kb = sb[[_key(eb[j]) == key for j in sb]]
+            if not kb.size:
+                continue
+            k, l = _candidates(pred[ka], self.tb[kb], self.sal_window)
+            ia.append(ka[k])
+            jb.append(kb[l])
+        if not ia:
+            return [], [], u * (sa.size + sb.size)
+        ia_g, jb_g = np.concatenate(ia), np.concatenate(jb)
+        cost = np.array([pair_cost(ea[i], eb[j], pred[i], opts, self.sal_scale) for i, j in zip(ia_g, jb_g,
+                                                                                               strict=True)])
+        # Local indices of the salient sequences for the solver.
+        loc_a = np.searchsorted(sa, ia_g)
+        loc_b = np.searchsorted(sb, jb_g)
+        chosen, _ = sparse_alignment(loc_a, loc_b, cost, sa.size, sb.size, u)
+        pairs = [(int(ia_g[c]), int(jb_g[c])) for c in chosen]
+        costs = [float(cost[c]) for c in chosen]
+        if self.max_rate is not None:
+            pairs, costs = self._plausible(pairs, costs, dropped, dropped_b)
+        total = sum(costs) + u * (sa.size + sb.size - 2 * len(pairs))
+        return pairs, costs, float(total)
+
+    def _plausible(self, pairs, costs, dropped, dropped_b):
+        """Drop, one at a time, the costlier of two consecutive salient pairs implying B faster than ``max_rate``
+        or slower than its inverse."""
+        r = self.max_rate
+        while True:
+            bad = None
+            for k in range(len(pairs) - 1):
+                (i0, j0), (i1, j1) = pairs[k], pairs[k + 1]
+                da, db = self.ta[i1] - self.ta[i0], self.tb[j1] - self.tb[j0]
+                if da > 0 and db > 0 and 1.0 / r <= db / da <= r:
+                    continue
+                bad = (k if costs[k] >= costs[k + 1] else k + 1, db / da if da > 0 else math.inf)
+                break
+            if bad is None:
+                return pairs, costs
+            k, ratio = bad
+            i, j = pairs.pop(k)
+            costs.pop(k)
+            why = (f"its pair with {self.eb[j].kind} of B at {self.tb[j]:.2f} s implied B playing {ratio:.2f}x "
+                   f"A's speed next to another salient pair (beyond {r:g}x)")
+            dropped[i] = why
+            dropped_b[j] = why
+
+    # -- step 2: knee crossings inside the segments ----------------------------------------------------------
+    def knees(self, clock: Clock, knots: list[tuple[float, float]], pred: np.ndarray, window: np.ndarray
+              ) -> tuple[list[tuple[int, int]], list[float], float, list[dict]]:
+        opts, u = self.opts, self.opts.unmatched_cost
+        edges_a = [-math.inf] + [a for a, _ in knots] + [math.inf]
+        edges_b = [-math.inf] + [b for _, b in knots] + [math.inf]
+        pairs: list[tuple[int, int]] = []
+        costs: list[float] = []
+        total = 0.0
+        segments = []
+        for s in range(len(edges_a) - 1):
+            a0, a1, b0, b1 = edges_a[s], edges_a[s + 1], edges_b[s], edges_b[s + 1]
+            ina = {side: idx[(self.ta[idx] > a0) & (self.ta[idx] < a1)] for side, idx in self.knee_a.items()}
+            inb = {side: idx[(self.tb[idx] > b0) & (self.tb[idx] < b1)] for side, idx in self.knee_b.items()}
+            n_a = sum(v.size for v in ina.values())
+            n_b = sum(v.size for v in inb.values())
+            if n_a == 0 or n_b == 0:
+                total += u * (n_a + n_b)
+                continue
+            w = self.base_window
+            if math.isfinite(a0) and math.isfinite(a1):
+                w = max(w, opts.segment_window * (b1 - b0))
+                if self.period_b:
+                    w = max(self.base_window, min(w, opts.max_window_periods * self.period_b))
+            best = None
+            for name, seg_clock in self._segment_clocks(clock, a0, a1, b0, b1):
+                got = self._align_knees(ina, inb, seg_clock, w)
+                if best is None or got[2] < best[2] - 1e-12:
+                    best = (*got, name)
+            seg_pairs, seg_costs, seg_total, seg_pred, name = best
+            for i, p in seg_pred.items():
+                pred[i] = p
+                window[i] = w
+            pairs += seg_pairs
+            costs += seg_costs
+            total += seg_total
+            segments.append({"a_s": [_finite(a0), _finite(a1)], "b_s": [_finite(b0), _finite(b1)], "clock": name,
+                             "window_s": float(w), "pairs": len(seg_pairs), "knees": [n_a, n_b]})
+        return pairs, costs, float(total), segments
+
+    def _segment_clocks(self, clock: Clock, a0: float, a1: float, b0: float, b1: float):
+        """The candidate clocks of one segment (see the module docstring)."""
+        if math.isfinite(a0) and math.isfinite(a1):
+            yield "linear", lambda t: b0 + (t - a0) * (b1 - b0) / (a1 - a0)
+            w0, w1 = clock(np.array([a0, a1]))
+            if w1 - w0 > 1e-9:
+                yield "warp", lambda t: b0 + (clock(t) - w0) * (b1 - b0) / (w1 - w0)
+        elif math.isfinite(a0) or math.isfinite(a1):
+            ta, tb = (a0, b0) if math.isfinite(a0) else (a1, b1)
+            w = float(clock(np.array([ta]))[0])
+            yield "base", lambda t: clock(t) - w + tb
+            yield "period ratio", lambda t: tb + self.rate * (t - ta)
+        else:
+            yield "base", clock
+
+    def _align_knees(self, ina: dict, inb: dict, seg_clock: Clock, w: float):
+        opts, u = self.opts, self.opts.unmatched_cost
+        scale = w / math.sqrt(2 * u)
+        all_a = np.sort(np.concatenate(list(ina.values())))
+        all_b = np.sort(np.concatenate(list(inb.values())))
+        pred_all = seg_clock(self.ta[all_a])
+        pred = dict(zip(all_a.tolist(), pred_all.tolist(), strict=True))
+        ia, jb = [], []
+        for side in ina:
+            ka, kb = ina[side], inb[side]
+            if not ka.size or not kb.size:
+                continue
+            p = np.array([pred[i] for i in ka.tolist()])
+            k, l = _candidates(p, self.tb[kb], w)
+            ia.append(ka[k])
+            jb.append(kb[l])
+        if not ia:
+            return [], [], u * (all_a.size + all_b.size), pred
+        ia_g, jb_g = np.concatenate(ia), np.concatenate(jb)
+        p_g = np.array([pred[i] for i in ia_g.tolist()])
+        cost = ((p_g - self.tb[jb_g]) / scale) ** 2 + self.feat.cost(ia_g, jb_g, opts.feature_weight)
+        chosen, total = sparse_alignment(np.searchsorted(all_a, ia_g), np.searchsorted(all_b, jb_g), cost,
+                                         all_a.size, all_b.size, u)
+        return ([(int(ia_g[c]), int(jb_g[c])) for c in chosen], [float(cost[c]) for c in chosen], total, pred)
+
+    # -- one base clock --------------------------------------------------------------------------------------
+    def solve(self, clock: Clock, name: str) -> _Solution:
+        pred = np.full(len(self.ea), np.nan)
+        window = np.full(len(self.ea), self.base_window)
+        dropped: dict[int, str] = {}
+        dropped_b: dict[int, str] = {}
+        sal_pairs, sal_costs, sal_total = self.salient(clock, pred, window, dropped, dropped_b)
+        knots = [(self.ta[i], self.tb[j]) for i, j in sal_pairs if self.ea[i].kind in ANCHOR_KINDS]
+        knee_pairs, knee_costs, knee_total, segments = self.knees(clock, knots, pred, window)
+        pairs, costs = self._merge(sal_pairs, sal_costs, knee_pairs, knee_costs, dropped, dropped_b)
+        total = sal_total + knee_total
+        if self.max_rate is not None:
+            total += self.opts.unmatched_cost * implausible_steps(pairs, self.ta, self.tb, self.max_rate)
+        return _Solution(total, pairs, costs, pred, window, dropped, dropped_b, segments, name)
+
+    def _merge(self, sal_pairs, sal_costs, knee_pairs, knee_costs, dropped, dropped_b):
+        """One list of pairs, strictly increasing in both clips' frames: anchors and knee pairs first (ordered by
+        construction), then the soft pairs (starts, stops) where they keep the order; of two pairs at one frame
+        (a clearance peak on a knee crossing) the salient one stays."""
+        fa = np.array([e.frame for e in self.ea])
+        fb = np.array([e.frame for e in self.eb])
+        hard = [(p, c) for p, c in zip(sal_pairs, sal_costs, strict=True) if self.ea[p[0]].kind in ANCHOR_KINDS]
+        soft = [(p, c) for p, c in zip(sal_pairs, sal_costs, strict=True) if self.ea[p[0]].kind not in ANCHOR_KINDS]
+        rank = {p: 0 for p, _ in hard}
+        items = sorted(hard + list(zip(knee_pairs, knee_costs, strict=True)),
+                       key=lambda pc: (fa[pc[0][0]], rank.get(pc[0], 1)))
+        kept: list[tuple[tuple[int, int], float]] = []
+        for (i, j), c in items:
+            if kept and (fa[i] <= fa[kept[-1][0][0]] + 1e-6 or fb[j] <= fb[kept[-1][0][1]] + 1e-6):
+                dropped[i] = dropped_b[j] = "paired at the same frame as an earlier pair"
+                continue
+            kept.append(((i, j), c))
+        for (i, j), c in soft:
+            k = int(np.searchsorted([fa[p[0]] for p, _ in kept], fa[i]))
+            before_ok = k == 0 or (fa[kept[k - 1][0][0]] < fa[i] - 1e-6 and fb[kept[k - 1][0][1]] < fb[j] - 1e-6)
+            after_ok = k == len(kept) or (fa[kept[k][0][0]] > fa[i] + 1e-6 and fb[kept[k][0][1]] > fb[j] + 1e-6)
+            if before_ok and after_ok:
+                kept.insert(k, ((i, j), c))
+            else:
+                dropped[i] = dropped_b[j] = "its pair would cross the order of the knee-crossing pairs"
+        return [p for p, _ in kept], [c for _, c in kept]
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _offset_clocks(pair: _Pair) -> list[tuple[float, float]]:
+    """Free ends: offsets ``o`` of the clocks ``t_b = o + r t_a`` pairing an event among the first
+    ``end_events`` of its kind in either clip with one of the other, each with a cheap score (every event
+    against its nearest partner of the same class and side, both directions), best first."""
+    opts, r = pair.opts, pair.rate
+    groups: dict[tuple, tuple[list[int], list[int]]] = {}
+    for i, e in enumerate(pair.ea):
+        groups.setdefault(_key(e), ([], []))[0].append(i)
+    for j, e in enumerate(pair.eb):
+        groups.setdefault(_key(e), ([], []))[1].append(j)
+    offsets = set()
+    for ia, jb in groups.values():
+        if not ia or not jb:
+            continue
+        ta, tb = pair.ta[ia], pair.tb[jb]
+        k = opts.end_events
+        for x in (tb[None, :] - r * ta[:k, None], tb[:k, None] - r * ta[None, :]):
+            offsets.update(np.round(x.reshape(-1) / 0.02).astype(np.int64).tolist())
+    if not offsets:
+        return []
+    o = np.array(sorted(offsets), dtype=np.float64) * 0.02
+    score = np.zeros(o.size)
+    for key, (ia, jb) in groups.items():
+        sal = key[0] != "knee"
+        u = opts.salient_unmatched_cost if sal else opts.unmatched_cost
+        scale = pair.sal_scale if sal else opts.time_scale_s
+        ta, tb = pair.ta[ia], pair.tb[jb]
+        if not ia or not jb:
+            score += u * (len(ia) + len(jb))
+            continue
+        for src, dst, fwd in ((ta, tb, True), (tb, ta, False)):
+            for lo in range(0, o.size, 256):  # chunks of clocks: memory stays O(256 x events)
+                oc = o[lo:lo + 256, None]
+                p = oc + r * src[None, :] if fwd else (src[None, :] - oc) / r
+                k = np.clip(np.searchsorted(dst, p), 1, dst.size - 1) if dst.size > 1 else np.zeros_like(p, int)
+                d = np.abs(p - dst[k])
+                if dst.size > 1:
+                    d = np.minimum(d, np.abs(p - dst[k - 1]))
+                score[lo:lo + 256] += 0.5 * np.minimum((d / scale) ** 2, 2 * u).sum(axis=1)
+    order = np.argsort(score, kind="stable")
+    return [(float(o[k]), float(score[k])) for k in order]
+
+
 def match_events(events_a: Sequence[Event], events_b: Sequence[Event], predict_b_s: Callable[[float], float],
                  options: CorrespondenceOptions | None = None, free_ends: bool = False,
                  max_rate: float | None = None) -> EventMatch:
-    """Align two clips' events (the kinds of ``options.kinds``); ``predict_b_s`` maps A's time (s) to B's by the
-    landmark-free warp.
+    """Align two clips' events (the kinds of ``options.kinds``), salient events first (see the module
+    docstring); ``predict_b_s`` maps A's time (s) to B's by the landmark-free warp (called on an array where it
+    accepts one).
 
-    ``free_ends``: also try the clocks ``t_b = o + r t_a`` (:func:`affine_clocks`, ``r`` the gait-period ratio
-    :func:`step_period_ratio`) and keep the cheapest alignment; the warp's clock wins ties. With clips of other
-    lengths the landmark-free warp (fixed ends) stretches one over the other and predicts the events spread out;
-    an offset clock finds the common part. ``EventMatch.clock`` says which clock won. ``max_rate``: each clock's
-    alignment pays ``unmatched_cost`` more per consecutive pair that implies B playing faster than ``max_rate``
-    or slower than its inverse (:func:`implausible_steps`), so that a clock skipping steps loses.
+    ``free_ends``: also try the offset clocks ``t_b = o + r t_a`` and keep the cheapest total; ``EventMatch.clock``
+    says which clock won. ``max_rate``: salient pairs implying B faster than ``max_rate`` (or slower than its
+    inverse) next to another lose the costlier, and each base clock pays ``unmatched_cost`` per consecutive pair
+    implying it (:func:`implausible_steps`), so that a clock skipping steps loses.
     """
     opts = options or CorrespondenceOptions()
-    ea = [e for e in events_a if e.kind in opts.kinds]
-    eb = [e for e in events_b if e.kind in opts.kinds]
-    feat, ta, tb = _compatible_costs(ea, eb, opts)
-    clocks: list[tuple[str, np.ndarray]] = [("warp", np.array([predict_b_s(t) for t in ta], dtype=np.float64))]
+    ea = sorted((e for e in events_a if e.kind in opts.kinds), key=lambda e: e.frame)
+    eb = sorted((e for e in events_b if e.kind in opts.kinds), key=lambda e: e.frame)
+    pair = _Pair(ea, eb, opts, max_rate)
+    warp = _vector_clock(predict_b_s)
+    solutions = [pair.solve(warp, "warp")]
     if free_ends and ea and eb:
-        rate = step_period_ratio(ea, eb)
-        clocks += [(f"offset {o:+.2f} s, rate {rate:.3f}", o + rate * ta) for o in affine_clocks(ea, eb, rate)]
-    # Each clock's alignment cost first (cheap, no traceback); then the full DP and the plausibility penalty in
-    # increasing order of that cost, until the cost alone exceeds the best total so far plus the tie margin (the
-    # penalty only adds, so no clock left out could win or tie).
-    preds = np.stack([pred_arr for _, pred_arr in clocks]).reshape(len(clocks), len(ea))
-    costs = feat[None] + ((preds[:, :, None] - tb[None, None, :]) / opts.time_scale_s) ** 2
-    raw = alignment_cost(costs, opts.unmatched_cost)
-    tried = []
-    for k in sorted(range(len(clocks)), key=lambda k: (raw[k], k)):
-        if tried and raw[k] > min(t[0] for t in tried) + opts.tie_cost:
-            break
-        name, pred_arr = clocks[k]
-        pairs, total = align_events(costs[k], opts.unmatched_cost)
-        if max_rate is not None:
-            total += opts.unmatched_cost * implausible_steps(pairs, ta, tb, max_rate)
-        # How far the clock moves B's start from A's (0 for the warp of whole clips).
-        shift = 0.0 if k == 0 else abs(float(pred_arr[0] - clocks[0][1][0]))
-        tried.append((total, shift, k, name, pred_arr, pairs, costs[k]))
-    # The cheapest; among near-ties (a periodic walk pairs as well one cycle later) the least shifted from the
-    # whole-clip warp: material is cut only where the events say so.
-    low = min(t[0] for t in tried)
-    total, _, _, clock, pred_arr, pairs, cost = min((t for t in tried if t[0] <= low + opts.tie_cost),
-                                                   key=lambda t: (t[1], t[0], t[2]))
-    pred = [float(x) for x in pred_arr]
-    # Pairs must be strictly increasing in both clips' frames (two events of one clip at the same frame, e.g. a
-    # lift peak on a knee crossing, would give a landmark interval of length 0): later duplicates are dropped.
-    kept: list[tuple[int, int]] = []
-    dropped: dict[str, set[int]] = {"a": set(), "b": set()}
-    for i, j in pairs:
-        if kept and (ea[i].frame <= ea[kept[-1][0]].frame + 1e-6 or eb[j].frame <= eb[kept[-1][1]].frame + 1e-6):
-            dropped["a"].add(i)
-            dropped["b"].add(j)
-            continue
-        kept.append((i, j))
-    paired_a = {i for i, _ in kept}
-    paired_b = {j for _, j in kept}
-    limit = opts.time_scale_s * math.sqrt(2 * opts.unmatched_cost)
+        w0 = float(warp(pair.ta[:1])[0])
+        for o, _ in _offset_clocks(pair)[:opts.max_clocks]:
+            sol = pair.solve(lambda t, o=o: o + pair.rate * np.asarray(t, dtype=np.float64),
+                             f"offset {o:+.2f} s, rate {pair.rate:.3f}")
+            sol.shift = abs(o + pair.rate * pair.ta[0] - w0)
+            solutions.append(sol)
+    low = min(s.total for s in solutions)
+    best = min((s for s in solutions if s.total <= low + opts.tie_cost), key=lambda s: (s.shift, s.total))
+    return _result(pair, best)
+
+
+def _result(pair: _Pair, sol: _Solution) -> EventMatch:
+    """The winning solution as an :class:`EventMatch`, with a reason for every unmatched event."""
+    ea, eb, ta, tb = pair.ea, pair.eb, pair.ta, pair.tb
+    paired_a = {i for i, _ in sol.pairs}
+    paired_b = {j for _, j in sol.pairs}
+    pred = sol.pred
+
+    def name(e: Event) -> str:
+        cls = event_class(e.kind)
+        side = f" of side {e.side}" if _key(e)[1] is not None else ""
+        return f"{cls} event{side}" + (" (clearance, lift or jump)" if cls == "clearance" else "")
 
     def why_a(i: int) -> str:
-        if i in dropped["a"]:
-            return "paired at the same frame as an earlier pair"
-        same = [j for j, b in enumerate(eb) if b.kind == ea[i].kind and b.side == ea[i].side]
+        if i in sol.dropped:
+            return sol.dropped[i]
+        same = [j for j, b in enumerate(eb) if _key(b) == _key(ea[i])]
         if not same:
-            return f"B has no {ea[i].kind} event of side {ea[i].side}"
-        j = min(same, key=lambda j: abs(eb[j].time_s - pred[i]))
-        gap = eb[j].time_s - pred[i]
-        if abs(gap) > limit:
-            return (f"nearest {ea[i].kind} event of B is {gap:+.3f} s from the predicted time (beyond "
-                    f"{limit:.3f} s)")
+            return f"B has no {name(ea[i])}"
+        if not np.isfinite(pred[i]):
+            return f"B has no {name(ea[i])} between the same anchors (salient pairs)"
+        j = min(same, key=lambda j: abs(tb[j] - pred[i]))
+        gap = tb[j] - pred[i]
+        if abs(gap) > sol.window[i]:
+            return (f"nearest {event_class(ea[i].kind)} event of B is {gap:+.3f} s from the predicted time (beyond "
+                    f"{sol.window[i]:.3f} s)")
         return "its candidates are paired with other events (order or features)"
 
     def why_b(j: int) -> str:
-        if j in dropped["b"]:
-            return "paired at the same frame as an earlier pair"
-        same = [i for i, a in enumerate(ea) if a.kind == eb[j].kind and a.side == eb[j].side]
+        if j in sol.dropped_b:
+            return sol.dropped_b[j]
+        same = [i for i, a in enumerate(ea) if _key(a) == _key(eb[j]) and np.isfinite(pred[i])]
+        if not any(_key(a) == _key(eb[j]) for a in ea):
+            return f"A has no {name(eb[j])}"
         if not same:
-            return f"A has no {eb[j].kind} event of side {eb[j].side}"
-        i = min(same, key=lambda i: abs(pred[i] - eb[j].time_s))
-        gap = eb[j].time_s - pred[i]
-        if abs(gap) > limit:
-            return (f"nearest {eb[j].kind} event of A predicts {-gap:+.3f} s from it (beyond {limit:.3f} s; "
-                    "outside A's span?)")
+            return f"A has no {name(eb[j])} between the same anchors (salient pairs)"
+        i = min(same, key=lambda i: abs(pred[i] - tb[j]))
+        gap = tb[j] - pred[i]
+        if abs(gap) > sol.window[i]:
+            return (f"nearest {event_class(eb[j].kind)} event of A predicts {-gap:+.3f} s from it (beyond "
+                    f"{sol.window[i]:.3f} s; outside A's span?)")
         return "its candidates are paired with other events (order or features)"
 
     return EventMatch(
-        pairs=kept, cost=total, events_a=ea, events_b=eb, clock=clock,
+        pairs=sol.pairs, cost=sol.total, events_a=ea, events_b=eb, clock=sol.name,
         unmatched_a=[(i, why_a(i)) for i in range(len(ea)) if i not in paired_a],
         unmatched_b=[(j, why_b(j)) for j in range(len(eb)) if j not in paired_b],
-        pair_costs=[float(cost[i, j]) for i, j in kept],
+        pair_costs=sol.costs, segments=sol.segments,
     )

@@ -413,7 +413,14 @@ class _Pair:
                 if self.period_b:
                     w = max(self.base_window, min(w, opts.max_window_periods * self.period_b))
             best = None
-            for name, seg_clock in self._segment_clocks(clock, a0, a1, b0, b1):
+            local = _local_rate(self.ta, self.tb, ina, inb)
+            near = [(ka1 - ka0, kb1 - kb0) for (ka0, kb0), (ka1, kb1) in zip(knots, knots[1:], strict=False)]
+            adjacent = None
+            if near and not math.isfinite(a0):
+                adjacent = near[0][1] / near[0][0]
+            elif near and not math.isfinite(a1):
+                adjacent = near[-1][1] / near[-1][0]
+            for name, seg_clock in self._segment_clocks(clock, a0, a1, b0, b1, local, adjacent):
                 got = self._align_knees(ina, inb, seg_clock, w)
                 if best is None or got[2] < best[2] - 1e-12:
                     best = (*got, name)
@@ -428,8 +435,10 @@ class _Pair:
                              "window_s": float(w), "pairs": len(seg_pairs), "knees": [n_a, n_b]})
         return pairs, costs, float(total), segments
 
-    def _segment_clocks(self, clock: Clock, a0: float, a1: float, b0: float, b1: float):
-        """The candidate clocks of one segment (see the module docstring)."""
+    def _segment_clocks(self, clock: Clock, a0: float, a1: float, b0: float, b1: float,
+                        local: float | None = None, adjacent: float | None = None):
+        """The candidate clocks of one segment (see the module docstring); ``local``: the segment's own gait-period
+        ratio, ``adjacent``: the rate of the neighbouring segment between two anchors."""
         if math.isfinite(a0) and math.isfinite(a1):
             yield "linear", lambda t: b0 + (t - a0) * (b1 - b0) / (a1 - a0)
             w0, w1 = clock(np.array([a0, a1]))
@@ -440,6 +449,9 @@ class _Pair:
             w = float(clock(np.array([ta]))[0])
             yield "base", lambda t: clock(t) - w + tb
             yield "period ratio", lambda t: tb + self.rate * (t - ta)
+            for nm, r in (("local period ratio", local), ("adjacent rate", adjacent)):
+                if r is not None and r > 0:
+                    yield nm, lambda t, r=r: tb + r * (t - ta)
         else:
             yield "base", clock
 
@@ -509,6 +521,17 @@ class _Pair:
             else:
                 dropped[i] = dropped_b[j] = "its pair would cross the order of the knee-crossing pairs"
         return [p for p, _ in kept], [c for _, c in kept]
+
+
+def _local_rate(ta: np.ndarray, tb: np.ndarray, ina: dict, inb: dict) -> float | None:
+    """B's over A's median interval between consecutive minor events of one class and side inside a segment
+    (the segment's own cadence ratio); None without two of a kind in both."""
+    def period(t: np.ndarray, groups: dict) -> float | None:
+        gaps = np.concatenate([np.diff(t[idx]) for idx in groups.values() if idx.size > 1] or [np.empty(0)])
+        return float(np.median(gaps)) if gaps.size else None
+
+    pa, pb = period(ta, ina), period(tb, inb)
+    return pb / pa if pa and pb else None
 
 
 def _finite(x: float) -> float | None:
@@ -590,7 +613,7 @@ def match_events(events_a: Sequence[Event], events_b: Sequence[Event], predict_b
 
 def _result(pair: _Pair, sol: _Solution) -> EventMatch:
     """The winning solution as an :class:`EventMatch`, with a reason for every unmatched event."""
-    ea, eb, ta, tb = pair.ea, pair.eb, pair.ta, pair.tb
+    ea, eb, tb = pair.ea, pair.eb, pair.tb
     paired_a = {i for i, _ in sol.pairs}
     paired_b = {j for _, j in sol.pairs}
     pred = sol.pred

@@ -388,6 +388,29 @@ class _Pair:
             dropped[i] = why
             dropped_b[j] = why
 
+    def _plausible_minor(self, pairs, costs, dropped, dropped_b):
+        """Of two consecutive pairs implying B faster than ``max_rate`` (or slower than its inverse), drop the
+        costlier minor one (a knee crossing or small turn; anchors stay), until none is left; returns the pairs,
+        their costs and what the dropped pairs add to the total (two unmatched prices less their cost)."""
+        r, u = self.max_rate, self.opts.unmatched_cost
+        minor = [not is_salient(self.ea[i], self.opts) for i, _ in pairs]
+        extra = 0.0
+        k = 0
+        while k < len(pairs) - 1:
+            (i0, j0), (i1, j1) = pairs[k], pairs[k + 1]
+            da, db = self.ta[i1] - self.ta[i0], self.tb[j1] - self.tb[j0]
+            if (da > 0 and db > 0 and 1.0 / r <= db / da <= r) or not (minor[k] or minor[k + 1]):
+                k += 1
+                continue
+            drop = k if minor[k] and (not minor[k + 1] or costs[k] >= costs[k + 1]) else k + 1
+            i, j = pairs.pop(drop)
+            extra += 2 * u - costs.pop(drop)
+            minor.pop(drop)
+            dropped[i] = dropped_b[j] = (f"its pair implied B playing {db / da if da > 0 else math.inf:.2f}x A's "
+                                         f"speed next to the neighbouring pair (beyond {r:g}x)")
+            k = max(0, drop - 1)
+        return pairs, costs, extra
+
     # -- step 2: knee crossings inside the segments ----------------------------------------------------------
     def knees(self, clock: Clock, knots: list[tuple[float, float]], pred: np.ndarray, window: np.ndarray
               ) -> tuple[list[tuple[int, int]], list[float], float, list[dict]]:
@@ -492,7 +515,8 @@ class _Pair:
         pairs, costs = self._merge(sal_pairs, sal_costs, knee_pairs, knee_costs, dropped, dropped_b)
         total = sal_total + knee_total
         if self.max_rate is not None:
-            total += self.opts.unmatched_cost * implausible_steps(pairs, self.ta, self.tb, self.max_rate)
+            pairs, costs, extra = self._plausible_minor(pairs, costs, dropped, dropped_b)
+            total += extra + self.opts.unmatched_cost * implausible_steps(pairs, self.ta, self.tb, self.max_rate)
         return _Solution(total, pairs, costs, pred, window, dropped, dropped_b, segments, name)
 
     def _merge(self, sal_pairs, sal_costs, knee_pairs, knee_costs, dropped, dropped_b):

@@ -20,6 +20,7 @@ import numpy as np
 
 from pipeline.atomic import write_files_atomic
 from pipeline.blend import BlendResult, blend_pair
+from pipeline.blend_span import matched_span_pair
 from pipeline.body import LandmarkError
 from pipeline.bvh import format_bvh
 from pipeline.config import Config
@@ -396,6 +397,10 @@ def retime_job(
     return result
 
 
+#: :func:`blend_job`'s matched span of the last pair it cut (the pair object itself, its match config, the cut pair).
+_SPAN_CACHE: dict = {}
+
+
 def blend_job(
     clip_a: str | Path | Motion,
     clip_b: str | Path | Motion,
@@ -424,6 +429,15 @@ def blend_job(
         _pair = prepare_pair(a, b, cfg, say)
     a, b, ca, cb, la, lb, lm_record = _pair
     mpu = _check_units(a, b, cfg)
+    span_record = None
+    if cfg.match.ends == "free" and la.size:
+        # Issue #24: like retime, blend the matched span only; what has no partner is left out, with a warning.
+        # One span per pair (compare blends one pair at several methods and taus): kept beside the pair.
+        if _SPAN_CACHE.get("pair") is not _pair or _SPAN_CACHE.get("match") != cfg.match:
+            _SPAN_CACHE.update(pair=_pair, match=cfg.match, span=matched_span_pair(
+                trimmed(a, ca), trimmed(b, cb), ca, cb, la, lb, cfg.match))
+        a, b, ca, cb, la, lb, span_record = _SPAN_CACHE["span"]
+        ca, cb = replace(ca, first_frame=0), replace(cb, first_frame=0)  # a and b are trimmed to the curves
     if method == "elastic-landmarks" and la.size == 0:
         warnings.warn("elastic-landmarks without landmarks (landmarks.source none, or none found) is "
                       "elastic-reparam", stacklevel=2)
@@ -437,6 +451,7 @@ def blend_job(
         _matches[method] = res.match
     record = {
         "clip_a": str(a.source), "clip_b": str(b.source), "landmarks": lm_record, **res.summary(),
+        **({"matched_span": span_record} if span_record is not None else {}),
         "contact_quality": contact_qualities(res.motion, trimmed(a, ca), trimmed(b, cb), meters_per_unit=mpu,
                                              up_axis=cfg.landmarks.up_axis),
     }

@@ -60,7 +60,7 @@ def inspect(clips: tuple[Path, ...], as_json: bool, config_path: Path | None) ->
     """
     from pipeline.clipinfo import clip_info, format_clip_info
 
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="inspect")
     for path in clips:
         info = clip_info(path, cfg)
         if as_json:
@@ -116,7 +116,7 @@ def synth(out: Path | None, samples_dir: Path | None, precision: int, config_pat
     from pipeline.synth import GaitParams, generate, write_clip
 
     if config_path is not None:
-        cfg = load_settings(config_path)
+        cfg = load_settings(config_path, command="synth")
         if click.get_current_context().get_parameter_source("precision") is click.core.ParameterSource.DEFAULT:
             precision = cfg.export.precision
     if samples_dir is not None:
@@ -211,7 +211,7 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
     from pipeline.safe_paths import check_outputs
 
     usd_out = checked_usd_path(usd_out)
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="retime")
     usd_path = cfg.export.usd_path(output, usd_out)
     inputs = [reference, clip, config_path]
     outs = output_checks(output, usd_path=usd_path, warp_path=warp_out)
@@ -281,7 +281,7 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
     from pipeline.safe_paths import check_outputs
 
     usd_out = checked_usd_path(usd_out)
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="blend")
     usd_path = cfg.export.usd_path(output, usd_out)
     inputs = [clip_a, clip_b, config_path]
     outs = output_checks(output, usd_path=usd_path)
@@ -370,7 +370,7 @@ def compare(clip_a: Path, clip_b: Path, out_dir: Path, taus: tuple[float, ...] |
 
     taus = taus or TAUS
     methods = methods or METHODS
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="compare")
     with progress_bar(compare_steps(taus, methods, not no_figures), "compare") as bar:
         say = None if quiet else (lambda msg: bar.message(f"[elastic-mocap] {msg}", msg))
         paths = compare_job(clip_a, clip_b, out_dir, cfg, progress=say, figures=not no_figures,
@@ -422,7 +422,7 @@ def contacts(clip: Path, as_json: bool, plot: Path | None, config_path: Path | N
     from pipeline.job_inputs import load_clip
     from pipeline.safe_paths import check_outputs
 
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="contacts")
     if plot is not None:
         check_outputs([(plot, (".png",), "--plot")], [clip, config_path])
     motion = load_clip(clip, cfg)
@@ -469,7 +469,7 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
     from pipeline.landmarks.manual import landmarks_for
     from pipeline.landmarks.plot import plot_landmarks
 
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="landmarks")
     if plot is not None:
         from pipeline.safe_paths import check_outputs
 
@@ -556,7 +556,7 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
         raise click.UsageError("give at most one of --partial and --crop-to-landmarks")
     executor = "serial" if serial else ("dask" if scheduler or dask_local else "pool")
     mode = "partial" if partial else ("crop" if crop_to_landmarks else "skip")
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="batch")
 
     from pipeline.progress import progress_bar
 

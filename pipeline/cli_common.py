@@ -69,10 +69,17 @@ def config_option(fn: Callable[..., Any]) -> Callable[..., Any]:
     )(fn)
 
 
-def load_settings(config_path: Path | None, overrides: dict[str, Any] | None = None):
+def load_settings(config_path: Path | None, overrides: dict[str, Any] | None = None, command: str | None = None):
+    """The config (defaults without a file); with ``command``, a warning for each key the file sets that the
+    command does not read (:mod:`pipeline.config_use`)."""
     from pipeline.config import load_config
 
-    return load_config(config_path, overrides)
+    cfg = load_config(config_path, overrides)
+    if command is not None and config_path is not None:
+        from pipeline.config_use import warn_unused_keys
+
+        warn_unused_keys(cfg, command, config_path)
+    return cfg
 
 
 def progress_printer(quiet: bool):

@@ -52,7 +52,7 @@ def loop(clip: Path, output: Path, cycles: int | None, root: str | None, usd_out
     from pipeline.loop.outputs import check_loop_outputs, write_loop_outputs
 
     usd_out = checked_usd_path(usd_out)
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="loop")
     usd_path = cfg.export.usd_path(output, usd_out)
     inputs = [clip, config_path]
     check_loop_outputs(output, inputs, usd_path=usd_path)

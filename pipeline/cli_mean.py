@@ -86,7 +86,7 @@ def mean(folder: Path, output: Path, reference: str | None, workers: int | None,
     if sum(x is not None for x in (workers, scheduler, dask_local)) > 1:
         raise click.UsageError("give at most one of --workers, --scheduler and --dask-local")
     usd_out = checked_usd_path(usd_out)
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="mean")
     inputs = [config_path] if config_path is not None else []
     usd_out = cfg.export.usd_path(output, usd_out)
     check_mean_outputs(output, folder, inputs, usd_out)

@@ -35,7 +35,7 @@ def view(clips: tuple[Path, ...], output: Path, config_path: Path | None) -> Non
     for clip in clips:
         if not clip.is_file():
             raise ValueError(f"{clip}: no such clip")
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="view")
     motions = [load_clip(c, cfg) for c in clips]
     click.echo(str(write_page(output, view_scene(clips, cfg, motions), [*clips, config_path])))
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from pipeline.compare import compare_job
 from pipeline.config import load_config
+from pipeline.config_use import warn_unused_keys
 from pipeline.job_outputs import check_job_outputs
 from pipeline.run import Progress, blend_job, retime_job, write_outputs
 
@@ -22,6 +23,7 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
     retime; every file of a compare) is checked before any work: none may be a clip or the config itself.
     """
     cfg = load_config(path)
+    warn_unused_keys(cfg, "run", path)
     job = cfg.job
     base = Path(path).resolve().parent
     needed = ("clip", "output") if job.kind in ("loop", "mean") else ("reference", "clip", "output")

@@ -187,12 +187,15 @@ def curves(out_dir: Path, resolution: str) -> None:
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write a PNG of the warp against the identity and B's speed ratio over time, with the "
                    "match.max_speed_ratio limits.")
+@click.option("--uniform", is_flag=True,
+              help="A clip without steps (a standing take): retime uniformly instead of refusing "
+                   "(match.no_steps: uniform).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
 @config_option
 @user_errors
 def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp_out: Path | None,
            start_s: float | None, end_s: float | None, contacts_mode: str, plot: Path | None,
-           view_page: Path | None, quiet: bool, config_path: Path | None) -> None:
+           view_page: Path | None, uniform: bool, quiet: bool, config_path: Path | None) -> None:
     """Retime CLIP (B) so that its steps land where the reference's (A) steps land, at A's frame rate.
 
     The output keeps B's skeleton and world placement. Landmarks are the knee crossings (see `landmarks`);
@@ -205,13 +208,14 @@ def retime(reference: Path, clip: Path, output: Path, usd_out: Path | None, warp
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --start 1.0 --end 4.5 --config configs/retime.yaml
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --view out.html
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --plot warp.png
+      elastic-mocap retime -r walk.bvh standing.bvh -o out.bvh --uniform
     """
     from pipeline.job_outputs import output_checks
     from pipeline.run import retime_job, write_outputs
     from pipeline.safe_paths import check_outputs
 
     usd_out = checked_usd_path(usd_out)
-    cfg = load_settings(config_path, command="retime")
+    cfg = load_settings(config_path, {"match": {"no_steps": "uniform"}} if uniform else None, command="retime")
     usd_path = cfg.export.usd_path(output, usd_out)
     inputs = [reference, clip, config_path]
     outs = output_checks(output, usd_path=usd_path, warp_path=warp_out)

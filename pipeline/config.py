@@ -97,6 +97,9 @@ class MatchConfig(_Section):
         "the matched curve: joint angles, or joint positions in the walker's own frame (root-relative, heading "
         "removed, leg lengths). Measured (bench/quality.py, data term alone, Bandai knee crossings, median/max "
         "ms): angles 39/2366, positions 212/3795; generator turns 1.3/2.4 both; so angles"))
+    no_steps: Literal["refuse", "uniform"] = Field("refuse", description=(
+        "a clip without knee crossings or clearances (a standing take): refuse the job, or retime uniformly "
+        "(B stretched evenly over A; blend: the elastic method's identity warp)"))
     dp: DPConfig = Field(default_factory=DPConfig)
     refine: RefineConfig = Field(default_factory=RefineConfig)
 

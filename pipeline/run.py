@@ -34,6 +34,7 @@ from pipeline.landmarks.events import ClipEvents, detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.landmarks.manual import landmarks_for, load_manual_landmarks
 from pipeline.landmarks.selection import select_landmarks
+from pipeline.landmarks.steps import NoStepsError, no_steps_message, step_count, uniform_match
 from pipeline.match import MatchResult, free_end_dp_span, match_curves, moving_frames, speed_report
 from pipeline.metrics import contact_qualities, guess_unit
 from pipeline.motion import Motion
@@ -230,8 +231,18 @@ def landmark_stage(
         events = (ev_a if ev_a is not None else detect_events(a, options, kinematics=kin_a),
                   ev_b if ev_b is not None else detect_events(b, options, kinematics=kin_b))
         detected = events[0].knees, events[1].knees
+        steps = step_count(events[0].counts()), step_count(events[1].counts())
     else:
         events, detected = None, detect_pair(a, b, cfg, kinematics)
+        steps = (detected[0].n_events, detected[1].n_events) if lm.source == "knees" else None
+    if steps is not None and 0 in steps:  # issue #24: no steps, no retime (unless asked for a uniform one)
+        names = [str(m.source or n) for m, n, k in zip((a, b), ("clip A", "clip B"), steps, strict=True) if k == 0]
+        if cfg.match.no_steps != "uniform":
+            raise NoStepsError(no_steps_message(names))
+        warnings.warn(f"{' and '.join(names)}: no steps: uniform timing (match.no_steps: uniform)", UserWarning,
+                      stacklevel=2)
+        return ca, cb, np.empty(0), np.empty(0), {"source": lm.source, "no_steps": "uniform",
+                                                  "steps": [int(k) for k in steps], "without_steps": names}
     ca, cb = with_position_space(a, b, ca, cb, cfg.match.space, kinematics, lm.left_knee, lm.right_knee)
     ca, cb = with_knee_signal(a, b, ca, cb, cfg, detected)
     ca, cb = with_turn_rate(ca, cb, cfg, events)
@@ -336,11 +347,14 @@ def retime_job(
         span, free_record = free_end_dp_span(ca.matching_values, cb.matching_values, la, lb, cfg.match,
                                              ca.frame_time_s, cb.frame_time_s)
     a0, a1, b0, b1 = span
-    m = match_curves(
-        ca.matching_values[a0:a1 + 1], cb.matching_values[b0:b1 + 1], la - a0, lb - b0, cfg.match,
-        frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s, joint_shares=joint_energy_shares(ca),
-        use_landmarks=cfg.landmarks.source != "none",
-    )
+    if lm_record.get("no_steps") == "uniform":
+        m = uniform_match(ca.n_frames, cb.n_frames, ca.frame_time_s, cb.frame_time_s)
+    else:
+        m = match_curves(
+            ca.matching_values[a0:a1 + 1], cb.matching_values[b0:b1 + 1], la - a0, lb - b0, cfg.match,
+            frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s, joint_shares=joint_energy_shares(ca),
+            use_landmarks=cfg.landmarks.source != "none",
+        )
     times["match"] = time.perf_counter() - t
     say("retime")
     t = time.perf_counter()
@@ -429,6 +443,10 @@ def blend_job(
         _pair = prepare_pair(a, b, cfg, say)
     a, b, ca, cb, la, lb, lm_record = _pair
     mpu = _check_units(a, b, cfg)
+    if lm_record.get("no_steps") == "uniform" and method in ("elastic-reparam", "elastic-landmarks"):
+        warnings.warn(f"match.no_steps: uniform: {method} becomes elastic (the identity warp)", UserWarning,
+                      stacklevel=2)
+        method = "elastic"
     span_record = None
     if cfg.match.ends == "free" and la.size:
         # Issue #24: like retime, blend the matched span only; what has no partner is left out, with a warning.

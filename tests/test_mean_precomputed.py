@@ -17,6 +17,7 @@ from pipeline.config import Config
 from pipeline.job_inputs import unroll_options
 from pipeline.landmarks.events import detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
+from pipeline.landmarks.steps import NoStepsError
 from pipeline.mean.align_unit import LandmarkData, align_to_estimate, landmark_data
 from pipeline.run import landmark_stage
 from pipeline.unroll.pair_lift import unroll_pair
@@ -69,8 +70,9 @@ def test_the_stage_uses_the_events_it_is_given() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         eb = detect_events(b, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll))
-    _, _, la, _, rec = _stage(a, b, ca, cb, cfg, events=(None, replace(eb, events=[])))
-    assert la.size == 0 and rec["fallback"] == "no events: landmark-free matching"
+    # B's given events (none) are used, not detected again: B has steps, yet the stage finds none (issue #24).
+    with pytest.raises(NoStepsError):
+        _stage(a, b, ca, cb, cfg, events=(None, replace(eb, events=[])))
 
 
 def test_a_clip_whose_detection_fails_is_an_alignment_error() -> None:

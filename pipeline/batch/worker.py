@@ -18,6 +18,8 @@ import signal
 import time
 from typing import Any, Literal
 
+from pipeline.landmarks.steps import NoStepsError
+
 CROP_MARGIN_S = 0.25
 
 Mode = Literal["skip", "partial", "crop"]
@@ -216,6 +218,8 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
         out["files"] = {role: res.files[role] for role in ("bvh", "sidecar", "usd") if role in res.files}
         out["row"].update(_row_from_record(res.record), frames_in=frames_in)
         out["status"], out["reason"] = "done", out.get("reason", "")
+    except NoStepsError as exc:  # issue #24: a standing take is skipped, with the refusal's reason
+        out.update(status="skipped", reason=str(exc), files={})
     except Exception as exc:  # noqa: BLE001 - failure isolation: any problem of one clip is its result
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         out.update(status="failed", reason=f"{type(exc).__name__}: {msg}", files={})

@@ -39,7 +39,11 @@ match:
                               # <p_lknee - p_rknee, forward> / leg length, whose zeros are the knee crossings:
                               # the data term then lines up what defines the landmarks (bench/quality.py: 30)
   ends: free                  # free (retime: B's extra steps before the first and after the last matched event
-                              # are cut, and a B shorter than A covers only its part of A) | fixed (whole clips)
+                              # are cut, and a B shorter than A covers only its part of A; blend: the blend
+                              # covers the matched span, a warning says what was left out) | fixed (whole clips)
+  no_steps: refuse            # a clip without knee crossings or clearances (a standing take): refuse (batch:
+                              # skipped; mean: left out) | uniform (retime: B stretched evenly over A, also
+                              # `retime --uniform`; blend: the elastic method's identity warp)
   max_speed_ratio: 2.5        # the sidecar records the warp's slope range; warn when B plays faster than this
                               # (or slower than 1 / this) for longer than 0.25 s while B moves
   turn_weight: 0.0            # > 0: the heading rate (radians per second times this) joins the matched curves

@@ -209,8 +209,14 @@ def test_blend_at_tau_0_writes_a_and_at_tau_1_takes_b_timing(tmp_path, method):
     """tau = 0 writes A's numbers exactly (to the written precision); tau = 1 lasts as long as B, at A's rate,
     with B's steps where B's ground truth (its synth sidecar) puts them. Checked on the files, not by compare."""
     late = SAMPLES / "walk_limp_late.bvh"  # another duration than A
-    cli("blend", A, late, "--tau", "0", "--method", method, "-o", tmp_path / "t0.bvh", "-q")
-    cli("blend", A, late, "--tau", "1", "--method", method, "-o", tmp_path / "t1.bvh", "-q")
+    fixed = tmp_path / "fixed.yaml"  # whole clips (free ends, the default, blend the matched span: below)
+    fixed.write_text("match:\n  ends: fixed\n")
+    cli("blend", A, late, "--tau", "0", "--method", method, "-o", tmp_path / "t0.bvh", "-q", "--config", fixed)
+    cli("blend", A, late, "--tau", "1", "--method", method, "-o", tmp_path / "t1.bvh", "-q", "--config", fixed)
+    # Free ends: tau = 1 lasts as long as B's matched span (issue #24), which the sidecar records.
+    cli("blend", A, late, "--tau", "1", "--method", method, "-o", tmp_path / "f1.bvh", "-q")
+    span = json.loads((tmp_path / "f1.bvh.json").read_text())["matched_span"]["span"]["b_frames"]
+    assert header(tmp_path / "f1.bvh")[0] == round((span[1] - span[0]) * header(late)[1] / header(A)[1]) + 1
     assert header(tmp_path / "t0.bvh") == header(A)
     np.testing.assert_array_equal(motion_numbers(tmp_path / "t0.bvh"), motion_numbers(A))
     (n_a, dt_a), (n_b, dt_b) = header(A), header(late)

@@ -16,16 +16,28 @@ took 1.9 GB).
 
 :func:`align_events` (the dense ``O(n m)`` DP over a full cost matrix, as in edit distance),
 :func:`alignment_cost` (its total alone, vectorised by rows) and :func:`brute_force_alignment` (enumeration)
-are the references the tests compare the sparse solver with.
+are the references the tests compare the sparse solver with. The helpers the correspondence builds its candidates
+with: :func:`window_candidates` (pairs within a time window, by binary search), :class:`EventFeatures`
+(vectorised feature costs), :func:`vector_clock` and :func:`local_rate`.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-__all__ = ["align_events", "alignment_cost", "brute_force_alignment", "sparse_alignment"]
+if TYPE_CHECKING:
+    from pipeline.landmarks.events import Event
+
+__all__ = ["Clock", "EventFeatures", "align_events", "alignment_cost", "brute_force_alignment", "local_rate",
+           "sparse_alignment", "vector_clock", "window_candidates"]
+
+#: A clock: B's times (s) predicted for an array of A's times.
+Clock = Callable[[np.ndarray], np.ndarray]
 
 
 def sparse_alignment(i: np.ndarray, j: np.ndarray, cost: np.ndarray, n: int, m: int, unmatched_cost: float
@@ -161,3 +173,63 @@ def brute_force_alignment(cost: np.ndarray, unmatched_cost: float) -> float:
                 c = sum(cost[a, b] for a, b in zip(ia, jb, strict=True)) + (n + m - 2 * k) * unmatched_cost
                 best = min(best, c)
     return float(best)
+
+
+def vector_clock(predict_b_s: Callable[[float], float]) -> Clock:
+    """``predict_b_s`` on arrays: called once on the array where it accepts one, else element by element."""
+    def clock(t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, dtype=np.float64)
+        try:
+            out = np.asarray(predict_b_s(t), dtype=np.float64)
+            if out.shape == t.shape:
+                return out
+        except (TypeError, ValueError):
+            pass
+        return np.array([predict_b_s(float(x)) for x in t.reshape(-1)], dtype=np.float64).reshape(t.shape)
+    return clock
+
+
+def window_candidates(pred: np.ndarray, t_sorted: np.ndarray, window: float | np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs ``(k, l)`` with ``|t_sorted[l] - pred[k]| <= window`` (``t_sorted`` increasing), by binary search."""
+    lo = np.searchsorted(t_sorted, pred - window, side="left")
+    hi = np.searchsorted(t_sorted, pred + window, side="right")
+    counts = np.maximum(hi - lo, 0)
+    k = np.repeat(np.arange(pred.size), counts)
+    start = np.repeat(np.cumsum(counts) - counts, counts)
+    return k, np.repeat(lo, counts) + (np.arange(k.size) - start)
+
+
+class EventFeatures:
+    """Log-features of two lists of events (NaN where absent or not positive), for vectorised feature costs."""
+
+    def __init__(self, ea: Sequence[Event], eb: Sequence[Event]):
+        keys = sorted({k for e in (*ea, *eb) for k in e.features if k != "flight"})
+
+        def table(ev: Sequence[Event]) -> np.ndarray:
+            x = np.full((len(ev), len(keys)), np.nan)
+            for r, e in enumerate(ev):
+                for c, k in enumerate(keys):
+                    v = e.features.get(k)
+                    if v is not None and v > 0:
+                        x[r, c] = math.log(v)
+            return x
+
+        self.a, self.b = table(ea), table(eb)
+
+    def cost(self, ia: np.ndarray, jb: np.ndarray, weight: float) -> np.ndarray:
+        if self.a.shape[1] == 0 or ia.size == 0:
+            return np.zeros(ia.size)
+        d = self.a[ia] - self.b[jb]
+        return weight * np.nansum(d * d, axis=1)
+
+
+def local_rate(ta: np.ndarray, tb: np.ndarray, ina: dict, inb: dict) -> float | None:
+    """B's over A's median interval between consecutive minor events of one class and side inside a segment
+    (the segment's own cadence ratio); None without two of a kind in both."""
+    def period(t: np.ndarray, groups: dict) -> float | None:
+        gaps = np.concatenate([np.diff(t[idx]) for idx in groups.values() if idx.size > 1] or [np.empty(0)])
+        return float(np.median(gaps)) if gaps.size else None
+
+    pa, pb = period(ta, ina), period(tb, inb)
+    return pb / pa if pa and pb else None

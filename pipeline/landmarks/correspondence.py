@@ -41,7 +41,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.landmarks.alignment import align_events, alignment_cost, brute_force_alignment, sparse_alignment
+from pipeline.landmarks.alignment import (
+    Clock,
+    EventFeatures,
+    align_events,
+    alignment_cost,
+    brute_force_alignment,
+    local_rate,
+    sparse_alignment,
+    vector_clock,
+    window_candidates,
+)
 from pipeline.landmarks.events import Event
 
 __all__ = ["ANCHOR_KINDS", "CLEARANCE_KINDS", "SALIENT_KINDS", "CorrespondenceOptions", "EventMatch",
@@ -239,57 +249,6 @@ def implausible_steps(pairs: Sequence[tuple[int, int]], ta: np.ndarray, tb: np.n
     return bad
 
 
-Clock = Callable[[np.ndarray], np.ndarray]
-
-
-def _vector_clock(predict_b_s: Callable[[float], float]) -> Clock:
-    """``predict_b_s`` on arrays: called once on the array where it accepts one, else element by element."""
-    def clock(t: np.ndarray) -> np.ndarray:
-        t = np.asarray(t, dtype=np.float64)
-        try:
-            out = np.asarray(predict_b_s(t), dtype=np.float64)
-            if out.shape == t.shape:
-                return out
-        except (TypeError, ValueError):
-            pass
-        return np.array([predict_b_s(float(x)) for x in t.reshape(-1)], dtype=np.float64).reshape(t.shape)
-    return clock
-
-
-def _candidates(pred: np.ndarray, t_sorted: np.ndarray, window: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs ``(k, l)`` with ``|t_sorted[l] - pred[k]| <= window`` (``t_sorted`` increasing), by binary search."""
-    lo = np.searchsorted(t_sorted, pred - window, side="left")
-    hi = np.searchsorted(t_sorted, pred + window, side="right")
-    counts = np.maximum(hi - lo, 0)
-    k = np.repeat(np.arange(pred.size), counts)
-    start = np.repeat(np.cumsum(counts) - counts, counts)
-    return k, np.repeat(lo, counts) + (np.arange(k.size) - start)
-
-
-class _Features:
-    """Log-features of a list of events (NaN where absent or not positive), for vectorised feature costs."""
-
-    def __init__(self, ea: Sequence[Event], eb: Sequence[Event]):
-        keys = sorted({k for e in (*ea, *eb) for k in e.features if k != "flight"})
-
-        def table(ev: Sequence[Event]) -> np.ndarray:
-            x = np.full((len(ev), len(keys)), np.nan)
-            for r, e in enumerate(ev):
-                for c, k in enumerate(keys):
-                    v = e.features.get(k)
-                    if v is not None and v > 0:
-                        x[r, c] = math.log(v)
-            return x
-
-        self.a, self.b = table(ea), table(eb)
-
-    def cost(self, ia: np.ndarray, jb: np.ndarray, weight: float) -> np.ndarray:
-        if self.a.shape[1] == 0 or ia.size == 0:
-            return np.zeros(ia.size)
-        d = self.a[ia] - self.b[jb]
-        return weight * np.nansum(d * d, axis=1)
-
-
 @dataclass
 class _Solution:
     total: float
@@ -311,7 +270,7 @@ class _Pair:
         self.ea, self.eb, self.opts, self.max_rate = ea, eb, opts, max_rate
         self.ta = np.array([e.time_s for e in ea], dtype=np.float64)
         self.tb = np.array([e.time_s for e in eb], dtype=np.float64)
-        self.feat = _Features(ea, eb)
+        self.feat = EventFeatures(ea, eb)
         sal_a = [is_salient(e, opts) for e in ea]
         sal_b = [is_salient(e, opts) for e in eb]
         self.sal_a = np.flatnonzero(np.array(sal_a, dtype=bool)).astype(np.int64)
@@ -346,7 +305,7 @@ class _Pair:
             kb = sb[[_key(eb[j]) == key for j in sb]]
             if not kb.size:
                 continue
-            k, l = _candidates(pred[ka], self.tb[kb], self.sal_window)
+            k, l = window_candidates(pred[ka], self.tb[kb], self.sal_window)
             ia.append(ka[k])
             jb.append(kb[l])
         if not ia:
@@ -436,7 +395,7 @@ class _Pair:
                 if self.period_b:
                     w = max(self.base_window, min(w, opts.max_window_periods * self.period_b))
             best = None
-            local = _local_rate(self.ta, self.tb, ina, inb)
+            local = local_rate(self.ta, self.tb, ina, inb)
             near = [(ka1 - ka0, kb1 - kb0) for (ka0, kb0), (ka1, kb1) in zip(knots, knots[1:], strict=False)]
             adjacent = None
             if near and not math.isfinite(a0):
@@ -491,7 +450,7 @@ class _Pair:
             if not ka.size or not kb.size:
                 continue
             p = np.array([pred[i] for i in ka.tolist()])
-            k, l = _candidates(p, self.tb[kb], w)
+            k, l = window_candidates(p, self.tb[kb], w)
             ia.append(ka[k])
             jb.append(kb[l])
         if not ia:
@@ -545,17 +504,6 @@ class _Pair:
             else:
                 dropped[i] = dropped_b[j] = "its pair would cross the order of the knee-crossing pairs"
         return [p for p, _ in kept], [c for _, c in kept]
-
-
-def _local_rate(ta: np.ndarray, tb: np.ndarray, ina: dict, inb: dict) -> float | None:
-    """B's over A's median interval between consecutive minor events of one class and side inside a segment
-    (the segment's own cadence ratio); None without two of a kind in both."""
-    def period(t: np.ndarray, groups: dict) -> float | None:
-        gaps = np.concatenate([np.diff(t[idx]) for idx in groups.values() if idx.size > 1] or [np.empty(0)])
-        return float(np.median(gaps)) if gaps.size else None
-
-    pa, pb = period(ta, ina), period(tb, inb)
-    return pb / pa if pa and pb else None
 
 
 def _finite(x: float) -> float | None:
@@ -621,7 +569,7 @@ def match_events(events_a: Sequence[Event], events_b: Sequence[Event], predict_b
     ea = sorted((e for e in events_a if e.kind in opts.kinds), key=lambda e: e.frame)
     eb = sorted((e for e in events_b if e.kind in opts.kinds), key=lambda e: e.frame)
     pair = _Pair(ea, eb, opts, max_rate)
-    warp = _vector_clock(predict_b_s)
+    warp = vector_clock(predict_b_s)
     solutions = [pair.solve(warp, "warp")]
     if free_ends and ea and eb:
         w0 = float(warp(pair.ta[:1])[0])
@@ -647,16 +595,24 @@ def _result(pair: _Pair, sol: _Solution) -> EventMatch:
         side = f" of side {e.side}" if _key(e)[1] is not None else ""
         return f"{cls} event{side}" + (" (clearance, lift or jump)" if cls == "clearance" else "")
 
+    by_key_b: dict = {}
+    for j, e in enumerate(eb):
+        by_key_b.setdefault(_key(e), []).append(j)
+    by_key_a: dict = {}
+    for i, e in enumerate(ea):
+        by_key_a.setdefault(_key(e), []).append(i)
+
     def why_a(i: int) -> str:
         if i in sol.dropped:
             return sol.dropped[i]
-        same = [j for j, b in enumerate(eb) if _key(b) == _key(ea[i])]
+        same = by_key_b.get(_key(ea[i]), [])
         if not same:
             return f"B has no {name(ea[i])}"
         if not np.isfinite(pred[i]):
             return f"B has no {name(ea[i])} between the same anchors (salient pairs)"
-        j = min(same, key=lambda j: abs(tb[j] - pred[i]))
-        gap = tb[j] - pred[i]
+        t = tb[same]
+        k = int(np.clip(np.searchsorted(t, pred[i]), 1, t.size - 1)) if t.size > 1 else 0
+        gap = min((t[k] - pred[i], t[k - 1] - pred[i]) if t.size > 1 else (t[0] - pred[i],), key=abs)
         if abs(gap) > sol.window[i]:
             return (f"nearest {event_class(ea[i].kind)} event of B is {gap:+.3f} s from the predicted time (beyond "
                     f"{sol.window[i]:.3f} s)")
@@ -665,12 +621,12 @@ def _result(pair: _Pair, sol: _Solution) -> EventMatch:
     def why_b(j: int) -> str:
         if j in sol.dropped_b:
             return sol.dropped_b[j]
-        same = [i for i, a in enumerate(ea) if _key(a) == _key(eb[j]) and np.isfinite(pred[i])]
-        if not any(_key(a) == _key(eb[j]) for a in ea):
+        if _key(eb[j]) not in by_key_a:
             return f"A has no {name(eb[j])}"
+        same = [i for i in by_key_a[_key(eb[j])] if np.isfinite(pred[i])]
         if not same:
             return f"A has no {name(eb[j])} between the same anchors (salient pairs)"
-        i = min(same, key=lambda i: abs(pred[i] - tb[j]))
+        i = same[int(np.argmin(np.abs(pred[same] - tb[j])))]
         gap = tb[j] - pred[i]
         if abs(gap) > sol.window[i]:
             return (f"nearest {event_class(eb[j].kind)} event of A predicts {-gap:+.3f} s from it (beyond "

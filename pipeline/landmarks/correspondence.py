@@ -104,6 +104,9 @@ class CorrespondenceOptions:
     salient_turn_deg : float
         Turns of at least this many degrees are salient; smaller ones (the heading's sway in a straight walk:
         12-28 degrees on every shared clip, against 55-183 for real turns) are paired like knee crossings.
+    side_swap_cost : float
+        In a segment next to an anchor, knee crossings may pair with the other side's (an obstacle cleared with
+        the other lead leg) at this price per pair.
     """
 
     time_scale_s: float = 0.15
@@ -122,6 +125,7 @@ class CorrespondenceOptions:
     end_events: int = 3
     max_clocks: int = 6
     salient_turn_deg: float = 40.0
+    side_swap_cost: float = 0.3
 
 
 def event_class(kind: str) -> str:
@@ -402,10 +406,14 @@ class _Pair:
                 adjacent = near[0][1] / near[0][0]
             elif near and not math.isfinite(a1):
                 adjacent = near[-1][1] / near[-1][0]
+            # Next to an anchor, the knee crossings may pair across sides: an obstacle cleared with the other
+            # lead leg puts B's left crossings where A's right ones are (the anchor fixes the phase).
+            swaps = (False, True) if knots else (False,)
             for name, seg_clock in self._segment_clocks(clock, a0, a1, b0, b1, local, adjacent):
-                got = self._align_knees(ina, inb, seg_clock, w)
-                if best is None or got[2] < best[2] - 1e-12:
-                    best = (*got, name)
+                for swap in swaps:
+                    got = self._align_knees(ina, inb, seg_clock, w, swap)
+                    if best is None or got[2] < best[2] - 1e-12:
+                        best = (*got, name + (", sides swapped" if swap else ""))
             seg_pairs, seg_costs, seg_total, seg_pred, name = best
             for i, p in seg_pred.items():
                 pred[i] = p
@@ -430,6 +438,7 @@ class _Pair:
             ta, tb = (a0, b0) if math.isfinite(a0) else (a1, b1)
             w = float(clock(np.array([ta]))[0])
             yield "base", lambda t: clock(t) - w + tb
+            yield "base unshifted", clock  # the landmark-free warp may hold the walking right but the anchor off
             yield "period ratio", lambda t: tb + self.rate * (t - ta)
             for nm, r in (("local period ratio", local), ("adjacent rate", adjacent)):
                 if r is not None and r > 0:
@@ -437,7 +446,9 @@ class _Pair:
         else:
             yield "base", clock
 
-    def _align_knees(self, ina: dict, inb: dict, seg_clock: Clock, w: float):
+    def _align_knees(self, ina: dict, inb: dict, seg_clock: Clock, w: float, swap: bool = False):
+        """Align a segment's minor events under ``seg_clock`` within the window ``w``; ``swap``: knee crossings
+        pair with the other side's, each pair paying ``side_swap_cost``."""
         opts, u = self.opts, self.opts.unmatched_cost
         scale = w / math.sqrt(2 * u)
         all_a = np.sort(np.concatenate(list(ina.values())))
@@ -445,19 +456,23 @@ class _Pair:
         pred_all = seg_clock(self.ta[all_a])
         pred = dict(zip(all_a.tolist(), pred_all.tolist(), strict=True))
         ia, jb = [], []
-        for side in ina:
-            ka, kb = ina[side], inb[side]
+        extra = []
+        for key in ina:
+            other = (key[0], {"left": "right", "right": "left"}.get(key[1], key[1])) if swap else key
+            ka, kb = ina[key], inb.get(other, np.empty(0, dtype=np.int64))
             if not ka.size or not kb.size:
                 continue
             p = np.array([pred[i] for i in ka.tolist()])
             k, l = window_candidates(p, self.tb[kb], w)
             ia.append(ka[k])
             jb.append(kb[l])
+            extra.append(np.full(k.size, opts.side_swap_cost if other != key else 0.0))
         if not ia:
             return [], [], u * (all_a.size + all_b.size), pred
         ia_g, jb_g = np.concatenate(ia), np.concatenate(jb)
         p_g = np.array([pred[i] for i in ia_g.tolist()])
-        cost = ((p_g - self.tb[jb_g]) / scale) ** 2 + self.feat.cost(ia_g, jb_g, opts.feature_weight)
+        cost = (((p_g - self.tb[jb_g]) / scale) ** 2 + self.feat.cost(ia_g, jb_g, opts.feature_weight)
+                + np.concatenate(extra))
         chosen, total = sparse_alignment(np.searchsorted(all_a, ia_g), np.searchsorted(all_b, jb_g), cost,
                                          all_a.size, all_b.size, u)
         return ([(int(ia_g[c]), int(jb_g[c])) for c in chosen], [float(cost[c]) for c in chosen], total, pred)

@@ -4,7 +4,8 @@
 names the sections it reads (:data:`COMMAND_SECTIONS`); a key given in the config file with a value other than
 its default, in a section the command does not read, draws a :class:`UnusedConfigWarning` naming the key, its
 value, the file and the command. Keys left at their default are not reported, so that ``configs/default.yaml``
-(every key, documented) works with every command. ``run`` reads the sections of its ``job.kind`` and ``job``.
+(every key, documented) works with every command. ``run`` reads the sections of its ``job.kind`` and ``job``;
+the ``job`` section is never reported for the other commands (it names the files their arguments give).
 """
 
 from __future__ import annotations
@@ -58,7 +59,9 @@ def unused_keys(cfg: Config, command: str) -> list[tuple[str, object]]:
     if command == "run":
         sections = (*COMMAND_SECTIONS.get(cfg.job.kind, _PAIR), "job")
     else:
-        sections = (*COMMAND_SECTIONS.get(command, tuple(Config.model_fields)),)
+        # The job section names the files, which the other commands take as arguments: the ready-made configs
+        # (configs/retime.yaml, blend.yaml) serve `run` and the command alike, so it is never reported.
+        sections = (*COMMAND_SECTIONS.get(command, tuple(Config.model_fields)), "job")
     out: list[tuple[str, object]] = []
     for name in Config.model_fields:
         if name not in sections and name in cfg.model_fields_set:

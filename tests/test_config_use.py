@@ -33,6 +33,12 @@ def test_the_default_config_file_draws_no_warning(command):
     assert unused_keys(cfg, command) == []
 
 
+@pytest.mark.parametrize("name", ["retime", "blend", "loop", "mean"])
+def test_the_ready_made_configs_draw_none_for_their_command_or_run(name):
+    cfg = load_config(REPO / "configs" / f"{name}.yaml")
+    assert unused_keys(cfg, name) == [] and unused_keys(cfg, "run") == []
+
+
 def test_the_cli_warns_about_a_key_the_command_ignores(tmp_path):
     conf = tmp_path / "c.yaml"
     conf.write_text("blend:\n  tau: 0.25\n")

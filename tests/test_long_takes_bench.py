@@ -3,6 +3,7 @@ takes it builds are walks of exactly the asked length whose obstacle cycles are 
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
 import subprocess
@@ -14,13 +15,25 @@ from pipeline.landmarks.correspondence import event_class
 from pipeline.landmarks.events import detect_events
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "bench"))
+
+
+def _bench_module():
+    """bench/long_takes.py as a module, loaded from its file (bench/ on sys.path would shadow the package: it
+    holds a pipeline.py, and spawned workers inherit sys.path)."""
+    spec = importlib.util.spec_from_file_location("long_takes_bench", REPO / "bench" / "long_takes.py")
+    module = importlib.util.module_from_spec(spec)
+    env, path = dict(os.environ), list(sys.path)
+    try:
+        spec.loader.exec_module(module)
+    finally:  # the script pins thread counts and its path for its own process: not for the test session
+        os.environ.clear()
+        os.environ.update(env)
+        sys.path[:] = path
+    return module
 
 
 def test_the_looped_take_has_the_asked_length_steps_throughout_and_its_obstacles():
-    from long_takes import looped_take
-
-    m = looped_take(3000, 132, seed=1, obstacle_phase=5)
+    m = _bench_module().looped_take(3000, 132, seed=1, obstacle_phase=5)
     assert m.n_frames == 3000
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -352,10 +352,14 @@ class _Pair:
             dropped_b[j] = why
 
     def _plausible_minor(self, pairs, costs, dropped, dropped_b):
-        """Of two consecutive pairs implying B faster than ``max_rate`` (or slower than its inverse), drop the
-        costlier minor one (a knee crossing or small turn; anchors stay), until none is left; returns the pairs,
-        their costs and what the dropped pairs add to the total (two unmatched prices less their cost)."""
+        """Of two consecutive landmark pairs implying B faster than ``max_rate`` (or slower than its inverse), drop
+        the costlier minor one (a knee crossing or small turn; anchors stay), until none is left. Starts and stops
+        are no landmarks (the warp need not follow them): they take no part. Returns the pairs, their costs and
+        what the dropped pairs add to the total (two unmatched prices less their cost)."""
         r, u = self.max_rate, self.opts.unmatched_cost
+        soft = [(p, c) for p, c in zip(pairs, costs, strict=True) if self.ea[p[0]].kind not in ANCHOR_KINDS + ("knee",)]
+        keep = [(p, c) for p, c in zip(pairs, costs, strict=True) if (p, c) not in soft]
+        pairs, costs = [p for p, _ in keep], [c for _, c in keep]
         minor = [not is_salient(self.ea[i], self.opts) for i, _ in pairs]
         extra = 0.0
         k = 0
@@ -372,7 +376,8 @@ class _Pair:
             dropped[i] = dropped_b[j] = (f"its pair implied B playing {db / da if da > 0 else math.inf:.2f}x A's "
                                          f"speed next to the neighbouring pair (beyond {r:g}x)")
             k = max(0, drop - 1)
-        return pairs, costs, extra
+        merged = sorted(list(zip(pairs, costs, strict=True)) + soft, key=lambda pc: self.ea[pc[0][0]].frame)
+        return [p for p, _ in merged], [c for _, c in merged], extra
 
     # -- step 2: knee crossings inside the segments ----------------------------------------------------------
     def knees(self, clock: Clock, knots: list[tuple[float, float]], pred: np.ndarray, window: np.ndarray
@@ -490,7 +495,8 @@ class _Pair:
         total = sal_total + knee_total
         if self.max_rate is not None:
             pairs, costs, extra = self._plausible_minor(pairs, costs, dropped, dropped_b)
-            total += extra + self.opts.unmatched_cost * implausible_steps(pairs, self.ta, self.tb, self.max_rate)
+            marks = [p for p in pairs if self.ea[p[0]].kind in self.opts.landmark_kinds]
+            total += extra + self.opts.unmatched_cost * implausible_steps(marks, self.ta, self.tb, self.max_rate)
         return _Solution(total, pairs, costs, pred, window, dropped, dropped_b, segments, name)
 
     def _merge(self, sal_pairs, sal_costs, knee_pairs, knee_costs, dropped, dropped_b):

@@ -60,7 +60,7 @@ def inspect(clips: tuple[Path, ...], as_json: bool, config_path: Path | None) ->
     """
     from pipeline.clipinfo import clip_info, format_clip_info
 
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="inspect")
     for path in clips:
         info = clip_info(path, cfg)
         if as_json:
@@ -130,7 +130,7 @@ def synth(out: Path | None, samples_dir: Path | None, precision: int, config_pat
     from pipeline.synth import GaitParams, generate, write_clip
 
     if config_path is not None:
-        cfg = load_settings(config_path)
+        cfg = load_settings(config_path, command="synth")
         if click.get_current_context().get_parameter_source("precision") is click.core.ParameterSource.DEFAULT:
             precision = cfg.export.precision
     if samples_dir is not None:
@@ -210,13 +210,16 @@ def curves(out_dir: Path, resolution: str) -> None:
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write a PNG of the warp against the identity and B's speed ratio over time, with the "
                    "match.max_speed_ratio limits.")
+@click.option("--uniform", is_flag=True,
+              help="A clip without steps (a standing take): retime uniformly instead of refusing "
+                   "(match.no_steps: uniform).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
 @config_option
 @user_errors
 def retime(reference: Path | None, beats_file: Path | None, bpm: float | None, offset_s: float | None, clip: Path,
            output: Path, usd_out: Path | None, warp_out: Path | None,
            start_s: float | None, end_s: float | None, contacts_mode: str, plot: Path | None,
-           view_page: Path | None, quiet: bool, config_path: Path | None) -> None:
+           view_page: Path | None, uniform: bool, quiet: bool, config_path: Path | None) -> None:
     """Retime CLIP (B) so that its steps land where the reference's (A) steps land, at A's frame rate; or, with
     --beats or --bpm, on the given times.
 
@@ -234,6 +237,7 @@ def retime(reference: Path | None, beats_file: Path | None, bpm: float | None, o
       elastic-mocap retime -r a.bvh b.bvh -o out.bvh --plot warp.png
       elastic-mocap retime walk.bvh --bpm 100 -o walk_100bpm.bvh
       elastic-mocap retime walk.bvh --beats beats.csv -o walk_on_beats.bvh --warp-out warp.csv
+      elastic-mocap retime -r walk.bvh standing.bvh -o out.bvh --uniform
     """
     from pipeline.job_outputs import output_checks
     from pipeline.run import retime_job, write_outputs
@@ -247,7 +251,7 @@ def retime(reference: Path | None, beats_file: Path | None, bpm: float | None, o
     if reference is None and (start_s is not None or end_s is not None):
         raise click.UsageError("--start/--end crop a reference's timeline; with --beats, give only the beats wanted")
     usd_out = checked_usd_path(usd_out)
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, {"match": {"no_steps": "uniform"}} if uniform else None, command="retime")
     usd_path = cfg.export.usd_path(output, usd_out)
     inputs = [reference or beats_file, clip, config_path]
     outs = output_checks(output, usd_path=usd_path, warp_path=warp_out)
@@ -357,7 +361,7 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
     from pipeline.safe_paths import check_outputs
 
     usd_out = checked_usd_path(usd_out)
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="blend")
     usd_path = cfg.export.usd_path(output, usd_out)
     inputs = [clip_a, clip_b, config_path]
     outs = output_checks(output, usd_path=usd_path)
@@ -446,7 +450,7 @@ def compare(clip_a: Path, clip_b: Path, out_dir: Path, taus: tuple[float, ...] |
 
     taus = taus or TAUS
     methods = methods or METHODS
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="compare")
     with progress_bar(compare_steps(taus, methods, not no_figures), "compare") as bar:
         say = None if quiet else (lambda msg: bar.message(f"[elastic-mocap] {msg}", msg))
         paths = compare_job(clip_a, clip_b, out_dir, cfg, progress=say, figures=not no_figures,
@@ -499,7 +503,7 @@ def contacts(clip: Path, as_json: bool, plot: Path | None, config_path: Path | N
     from pipeline.safe_paths import check_outputs
     from pipeline.validate import check_frame_time, check_values
 
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="contacts")
     if plot is not None:
         check_outputs([(plot, (".png",), "--plot")], [clip, config_path])
     motion = load_clip(clip, cfg)
@@ -550,7 +554,7 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
     from pipeline.landmarks.plot import plot_landmarks
     from pipeline.validate import check_frame_time, check_values
 
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="landmarks")
     if plot is not None:
         from pipeline.safe_paths import check_outputs
 
@@ -644,7 +648,7 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
         raise click.UsageError("give at most one of --partial and --crop-to-landmarks")
     executor = "serial" if serial else ("dask" if scheduler or dask_local else "pool")
     mode = "partial" if partial else ("crop" if crop_to_landmarks else "skip")
-    cfg = load_settings(config_path)
+    cfg = load_settings(config_path, command="batch")
 
     from pipeline.progress import progress_bar
 

@@ -104,6 +104,9 @@ class MatchConfig(_Section):
         "removed, leg lengths). Measured (bench/quality.py, data term alone, Bandai knee crossings, median/max "
         "ms): angles 39/2366, positions 212/3795; generator turns 1.3/2.4 both; so angles. landmarks: the body "
         "landmarks every rig has (hips, knees, ankles, toes, wrists, head), what a retime across skeletons uses"))
+    no_steps: Literal["refuse", "uniform"] = Field("refuse", description=(
+        "a clip without knee crossings or clearances (a standing take): refuse the job, or retime uniformly "
+        "(B stretched evenly over A; blend: the elastic method's identity warp)"))
     dp: DPConfig = Field(default_factory=DPConfig)
     refine: RefineConfig = Field(default_factory=RefineConfig)
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from pipeline.atomic import write_files_atomic
 from pipeline.blend import BlendResult, blend_pair
+from pipeline.blend_span import matched_span_pair
 from pipeline.body import LandmarkError
 from pipeline.bvh import format_bvh, parse_bvh
 from pipeline.config import Config
@@ -34,6 +35,7 @@ from pipeline.landmarks.events import ClipEvents, detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.landmarks.manual import landmarks_for, load_manual_landmarks
 from pipeline.landmarks.selection import select_landmarks
+from pipeline.landmarks.steps import NoStepsError, no_steps_message, step_count, uniform_match
 from pipeline.match import MatchResult, free_end_dp_span, match_curves, moving_frames, speed_report
 from pipeline.metrics import contact_qualities, guess_unit
 from pipeline.motion import Motion
@@ -168,9 +170,9 @@ def matched_landmarks(ca: JointCurve, cb: JointCurve, cfg: Config, events: tuple
     clock = landmark_free_warp(ca, cb, cfg)
     dta, dtb = ca.frame_time_s, cb.frame_time_s
 
-    def predict_b_s(t_a: float) -> float:
-        fa = t_a / dta - ca.first_frame
-        return float((clock.warp_frames(np.array([fa]))[0] + cb.first_frame) * dtb)
+    def predict_b_s(t_a):  # vectorised: the correspondence calls it on arrays of A's times
+        fa = np.asarray(t_a, dtype=np.float64) / dta - ca.first_frame
+        return (clock.warp_frames(fa) + cb.first_frame) * dtb
 
     em = match_events(ev[0], ev[1], predict_b_s, opts, free_ends=cfg.match.ends == "free",
                       max_rate=cfg.match.max_speed_ratio)
@@ -233,8 +235,18 @@ def landmark_stage(
         events = (ev_a if ev_a is not None else detect_events(a, options, kinematics=kin_a),
                   ev_b if ev_b is not None else detect_events(b, options, kinematics=kin_b))
         detected = events[0].knees, events[1].knees
+        steps = step_count(events[0].counts()), step_count(events[1].counts())
     else:
         events, detected = None, detect_pair(a, b, cfg, kinematics)
+        steps = (detected[0].n_events, detected[1].n_events) if lm.source == "knees" else None
+    if steps is not None and 0 in steps:  # issue #24: no steps, no retime (unless asked for a uniform one)
+        names = [str(m.source or n) for m, n, k in zip((a, b), ("clip A", "clip B"), steps, strict=True) if k == 0]
+        if cfg.match.no_steps != "uniform":
+            raise NoStepsError(no_steps_message(names))
+        warnings.warn(f"{' and '.join(names)}: no steps: uniform timing (match.no_steps: uniform)", UserWarning,
+                      stacklevel=2)
+        return ca, cb, np.empty(0), np.empty(0), {"source": lm.source, "no_steps": "uniform",
+                                                  "steps": [int(k) for k in steps], "without_steps": names}
     ca, cb = with_position_space(a, b, ca, cb, cfg.match.space, kinematics, lm.left_knee, lm.right_knee)
     ca, cb = with_knee_signal(a, b, ca, cb, cfg, detected)
     ca, cb = with_turn_rate(ca, cb, cfg, events)
@@ -357,12 +369,15 @@ def retime_job(
         span, free_record = free_end_dp_span(ca.matching_values, cb.matching_values, la, lb, cfg.match,
                                              ca.frame_time_s, cb.frame_time_s)
     a0, a1, b0, b1 = span
-    m = match_curves(
-        ca.matching_values[a0:a1 + 1], cb.matching_values[b0:b1 + 1], la - a0, lb - b0, cfg.match,
-        frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s,
-        joint_shares=None if cross else joint_energy_shares(ca),
-        use_landmarks=cfg.landmarks.source != "none", time_offset_a_s=(a0 + ca.first_frame) * ca.frame_time_s,
-    )
+    if lm_record.get("no_steps") == "uniform":
+        m = uniform_match(ca.n_frames, cb.n_frames, ca.frame_time_s, cb.frame_time_s)
+    else:
+        m = match_curves(
+            ca.matching_values[a0:a1 + 1], cb.matching_values[b0:b1 + 1], la - a0, lb - b0, cfg.match,
+            frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s,
+            joint_shares=None if cross else joint_energy_shares(ca),
+            use_landmarks=cfg.landmarks.source != "none", time_offset_a_s=(a0 + ca.first_frame) * ca.frame_time_s,
+        )
     times["match"] = time.perf_counter() - t
     say("retime")
     t = time.perf_counter()
@@ -428,6 +443,10 @@ def retime_job(
     return result
 
 
+#: :func:`blend_job`'s matched span of the last pair it cut (the pair object itself, its match config, the cut pair).
+_SPAN_CACHE: dict = {}
+
+
 def blend_job(
     clip_a: str | Path | Motion,
     clip_b: str | Path | Motion,
@@ -456,6 +475,19 @@ def blend_job(
         _pair = prepare_pair(a, b, cfg, say)
     a, b, ca, cb, la, lb, lm_record = _pair
     mpu = _check_units(a, b, cfg)
+    if lm_record.get("no_steps") == "uniform" and method in ("elastic-reparam", "elastic-landmarks"):
+        warnings.warn(f"match.no_steps: uniform: {method} becomes elastic (the identity warp)", UserWarning,
+                      stacklevel=2)
+        method = "elastic"
+    span_record = None
+    if cfg.match.ends == "free" and la.size:
+        # Issue #24: like retime, blend the matched span only; what has no partner is left out, with a warning.
+        # One span per pair (compare blends one pair at several methods and taus): kept beside the pair.
+        if _SPAN_CACHE.get("pair") is not _pair or _SPAN_CACHE.get("match") != cfg.match:
+            _SPAN_CACHE.update(pair=_pair, match=cfg.match, span=matched_span_pair(
+                trimmed(a, ca), trimmed(b, cb), ca, cb, la, lb, cfg.match))
+        a, b, ca, cb, la, lb, span_record = _SPAN_CACHE["span"]
+        ca, cb = replace(ca, first_frame=0), replace(cb, first_frame=0)  # a and b are trimmed to the curves
     if method == "elastic-landmarks" and la.size == 0:
         warnings.warn("elastic-landmarks without landmarks (landmarks.source none, or none found) is "
                       "elastic-reparam", stacklevel=2)
@@ -469,6 +501,7 @@ def blend_job(
         _matches[method] = res.match
     record = {
         "clip_a": str(a.source), "clip_b": str(b.source), "landmarks": lm_record, **res.summary(),
+        **({"matched_span": span_record} if span_record is not None else {}),
         "contact_quality": contact_qualities(res.motion, trimmed(a, ca), trimmed(b, cb), meters_per_unit=mpu,
                                              up_axis=cfg.landmarks.up_axis),
         # Sliding where a viewer expects a planted foot, against the worse input (issue 25; pipeline.sliding).

@@ -57,13 +57,17 @@ def test_the_landmarks_command_shows_the_jump(tmp_path):
     assert read_bvh(clip).n_frames == truth["n_frames"]
 
 
-def test_a_clearance_pairs_only_with_a_clearance():
+def test_a_jump_pairs_with_a_step_over_the_same_obstacle_at_a_price():
+    """Issue #24: a clearance jumped (a flight) pairs with one stepped over (one foot), the flight mismatch
+    costs, a knee crossing never pairs with either."""
     jump = Event("clearance", 10.0, 1.0, None, {"duration": 0.2, "height": 0.3, "flight": 1.0})
-    knee = Event("knee", 10.0, 1.0, None, {"amplitude": 0.3})
+    step_over = Event("clearance", 10.0, 1.0, "left", {"duration": 0.2, "height": 0.3, "flight": 0.0})
+    knee = Event("knee", 10.0, 1.0, "left", {"amplitude": 0.3})
     opts = CorrespondenceOptions()
     assert "clearance" in opts.kinds and "clearance" in opts.landmark_kinds
-    assert pair_cost(jump, knee, 1.0, opts) == np.inf
     assert pair_cost(jump, jump, 1.0, opts) == 0.0
+    assert 0.0 < pair_cost(jump, step_over, 1.0, opts) < opts.salient_unmatched_cost
+    assert pair_cost(jump, knee, 1.0, opts) == np.inf
     higher = Event("clearance", 10.0, 1.0, None, {"duration": 0.2, "height": 0.6, "flight": 1.0})
     assert pair_cost(jump, higher, 1.0, opts) > 0.2  # the feature term: log(2)^2 / 2
 

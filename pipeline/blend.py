@@ -74,6 +74,10 @@ class BlendResult:
         return out
 
 
+#: :func:`pipeline.match.match_curves`'s ``forced_speed_slack`` for a blend's warp (see its use).
+BLEND_FORCED_SPEED_SLACK = 0.5
+
+
 def _sample_rows(x: np.ndarray, frames: np.ndarray) -> np.ndarray:
     """Rows of ``x`` (frames, k) linearly interpolated at fractional ``frames``."""
     idx = np.arange(x.shape[0], dtype=np.float64)
@@ -127,6 +131,10 @@ def blend_pair(
                 ca.matching_values, cb.matching_values, la, lb, match_config,
                 frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s,
                 joint_shares=joint_energy_shares(ca), use_landmarks=method == "elastic-landmarks",
+                # where the landmarks force a speed out of range, stay near the optimum's pairing of poses: the
+                # contacts' schedule pairs the inputs' stances through it (a 1 s take blended with a 6.5 s walk
+                # slid 3.6x the worse input with slack 1, 1.15x with 0.5)
+                forced_speed_slack=BLEND_FORCED_SPEED_SLACK,
             )
         w_grid, w_phi = match.grid, match.phi
     else:

@@ -131,6 +131,7 @@ def match_curves(
     joint_shares: dict[str, float] | None = None,
     use_landmarks: bool = True,
     time_offset_a_s: float = 0.0,
+    forced_speed_slack: float = 1.0,
     log=None,
 ) -> MatchResult:
     """Match curve B onto curve A: the warp minimising the landmark energy (3.1) on the working grid.
@@ -146,6 +147,8 @@ def match_curves(
         False matches without landmarks (``elastic-reparam``: lambda = 0), with the same settings otherwise.
     time_offset_a_s : float
         A's time of the curves' first frame, for the warnings (a free end's span starts later).
+    forced_speed_slack : float
+        :func:`pipeline.elastic.warp_smooth.smooth_warp`'s ``forced_slack``.
 
     With ``match.smoothing: rate`` (the default) the optimum is replaced by the smooth warp through the same
     landmarks (:func:`pipeline.elastic.warp_smooth.smooth_warp`): its speed ratio changes at most
@@ -203,7 +206,7 @@ def match_curves(
         try:
             smooth = smooth_warp(grid, phi, th_a, th_b, (n_a - 1) * frame_time_a_s, (n_b - 1) * frame_time_b_s,
                                  max_rate_per_s=cfg.max_speed_rate, max_speed_ratio=cfg.max_speed_ratio,
-                                 b_moving=moving_frames(b, frame_time_b_s))
+                                 b_moving=moving_frames(b, frame_time_b_s), forced_slack=forced_speed_slack)
         except NoSmoothWarp as exc:  # the landmarks leave no room: the optimum, which is increasing, is kept
             warnings.warn(f"the landmarks leave B almost no time around A {exc.start_s + time_offset_a_s:.2f}-"
                           f"{exc.end_s + time_offset_a_s:.2f} s: no smooth warp passes them, so the warp is the "

@@ -99,7 +99,8 @@ def test_a_fast_forward_is_warned_about():
     # A short take (two steps, no standing) onto a longer reference, whole clips: stretched over all of A.
     a, _ = generate(GaitParams(n_steps=6, fps=30.0, start_frames=8, stop_frames=8))
     b, _ = generate(GaitParams(n_steps=2, fps=30.0, start_frames=0, stop_frames=0, cadence=130.0))
-    cfg = load_config(None, {"landmarks": {"select": "first:3"}, "match": {"ends": "fixed"}})
+    # matched events: B's one gated crossing (its first, at the clip's start, is not in swing) pairs with A's
+    cfg = load_config(None, {"match": {"ends": "fixed"}})
     with pytest.warns(UserWarning, match="plays B slower"):
         res = retime_job(a, b, cfg)
     assert res.record["speed"]["longest_slow_s"] > 0.25

@@ -96,7 +96,8 @@ def test_batch_skips_a_standing_take_with_the_reason(tmp_path):
     out = tmp_path / "out"
     res = CliRunner().invoke(main, ["batch", "-r", str(ref), str(src), str(out), "--serial"])
     rows = {r["clip"]: r for r in json.loads((out / "summary.json").read_text())["clips"]}
-    assert rows["walk.bvh"]["status"] == "done", res.output
+    # done (a generator walk retimed may be warned about as jerkier than its input: its gait model is C1)
+    assert rows["walk.bvh"]["status"] in ("done", "done-with-warnings"), res.output
     assert rows["standing.bvh"]["status"] == "skipped"
     assert "no steps" in rows["standing.bvh"]["reason"] and "no_steps: uniform" in rows["standing.bvh"]["reason"]
     assert not (out / "standing.bvh").exists()

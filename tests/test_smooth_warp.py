@@ -177,20 +177,13 @@ def test_real_retimes_are_smooth_and_land_their_landmarks(tmp_path, ref, clip):
     assert "jerk_ratio" in json.dumps(sidecar)
 
 
-def test_landmarks_that_leave_no_room_keep_the_optimum_with_a_warning():
-    """Whole clips of 6.5 s and 1 s whose last landmark leaves B 0.05 s for A's last 3.8 s: no increasing smooth
-    warp exists; the match keeps the (increasing) optimum and says where."""
-    from pipeline.config import MatchConfig
-    from pipeline.elastic.warp_smooth import NoSmoothWarp
-    from pipeline.match import match_curves
-
+def test_landmarks_that_leave_b_almost_no_time_still_give_an_increasing_warp():
+    """Whole clips of 6.5 s and 1 s whose last landmark leaves B 0.05 s for A's last 3.8 s (mean speed 0.013x):
+    the speed bounds give way to the segment's mean, the warp stays increasing through the landmarks, and the
+    stretch is reported as forced."""
     g = np.linspace(0.0, 1.0, 777)
     ta, tb = np.array([2.176, 2.71]) / 6.4667, np.array([0.454, 0.949])
-    with pytest.raises(NoSmoothWarp, match="around A 2"):
-        smooth_warp(g, np.interp(g, [0, *ta, 1], [0, *tb, 1]), ta, tb, 6.4667, 1.0)
-    t = np.linspace(0.0, 1.0, 195)[:, None]
-    a = np.hstack([np.sin(2 * np.pi * 6 * t), np.cos(2 * np.pi * 6 * t)])
-    b = a[::6][:31] if a[::6].shape[0] >= 31 else a[:31]
-    with pytest.warns(UserWarning, match="no smooth warp passes them"):
-        m = match_curves(a, b, ta * 194, tb * 30, MatchConfig(), frame_time_a_s=1 / 30, frame_time_b_s=1 / 30)
-    assert m.smoothing is None and np.all(np.diff(m.phi) >= 0)
+    sw = smooth_warp(g, np.interp(g, [0, *ta, 1], [0, *tb, 1]), ta, tb, 6.4667, 1.0)
+    assert np.all(np.diff(sw.phi) > 0)
+    assert np.abs(sw.at(ta) - tb).max() < 1e-6
+    assert sw.speed_forced and min(f["min"] for f in sw.speed_forced) < 0.05

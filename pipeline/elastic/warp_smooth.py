@@ -205,6 +205,7 @@ def smooth_warp(
     max_rate_per_s: float = 3.0,
     max_speed_ratio: float = 2.5,
     b_moving: np.ndarray | None = None,
+    forced_slack: float = 1.0,
 ) -> SmoothWarp:
     """A warp near ``phi`` whose speed ratio changes at most ``max_rate_per_s`` per second (module doc).
 
@@ -226,6 +227,9 @@ def smooth_warp(
         Whether B moves, per sample of B's normalised time (uniform, e.g. per frame). Where B stands still its
         speed is invisible, so the lower speed bound there is only :data:`STILL_MIN_SPEED` (the warp may hold B's
         still pose over A's longer standing), and nothing there is reported.
+    forced_slack : float in (0, 1]
+        Where the landmarks need a mean speed outside the range, the bounds there become that mean times
+        ``forced_slack`` (lower) and over it (upper).
 
     Returns
     -------
@@ -275,8 +279,16 @@ def smooth_warp(
     base = E.gram_banded(w_fit, m) + JERK_SCALE_S**6 * D3.gram_banded(np.full(n_int, spacing), m)
     rhs_fid = E.transpose_times(w_fit * y_star, m)
     lo_promised, hi_promised = 1.0 / max_speed_ratio, max_speed_ratio
-    hi = hi_promised * RATE_MARGIN  # aimed inside, as the rate
-    lo = np.where(moving, lo_promised / RATE_MARGIN, STILL_MIN_SPEED)
+    # Where the constraints themselves need B slower (or faster) than the range on average (a 1 s take matched
+    # onto 2.7 s of A), the bounds give way to the segment's mean speed times (over) forced_slack, and the stretch
+    # is reported as forced: pulling every speed towards the range would only bend the warp away (a 1 s Bandai
+    # take: 0.18 s of its 1 s). A retime (slack 1) plays such a stretch near its mean speed; a blend (slack 0.5,
+    # pipeline.blend) keeps closer to the optimum's pairing of poses, which its contacts rely on.
+    order = np.argsort(xa)
+    seg_speed = np.diff(yb[order]) / np.maximum(np.diff(xa[order]), 1e-12)
+    seg_mean = seg_speed[np.clip(np.searchsorted(xa[order], x, side="right") - 1, 0, seg_speed.size - 1)]
+    hi = np.maximum(hi_promised, seg_mean / forced_slack) * RATE_MARGIN  # aimed inside, as the rate
+    lo = np.where(moving, np.minimum(lo_promised, forced_slack * seg_mean) / RATE_MARGIN, STILL_MIN_SPEED)
     bound = RATE_MARGIN * max_rate_per_s
 
     jerk_w = np.full(n_int, spacing * JERK_SCALE_S**6)
@@ -339,8 +351,8 @@ def smooth_warp(
     for rho in RATE_PENALTIES:
         coef = solve(rho, coef)
         s_now = S1 @ coef
-        if (np.abs(R2 @ coef).max() <= max_rate_per_s and np.all(s_now[moving] >= lo_promised)
-                and s_now.max() <= hi_promised):
+        if (np.abs(R2 @ coef).max() <= max_rate_per_s and np.all(s_now[moving] >= lo[moving] * RATE_MARGIN)
+                and np.all(s_now <= hi / RATE_MARGIN)):
             break
 
     y = E @ coef

@@ -5,6 +5,7 @@ step, and ``loop`` finding a cycle in every shared walk of at least 2.5 s."""
 
 from __future__ import annotations
 
+import re
 import warnings
 
 import numpy as np
@@ -20,6 +21,18 @@ from pipeline.synth_courses import COURSES, STYLES, clearance_peaks
 
 SHARED = sorted((DATA / "bandai-namco").glob("*.bvh")) + sorted((DATA / "cmu").glob("*.bvh")) if DATA.is_dir() else []
 NAMES = [p.name for p in SHARED] or ["absent"]
+
+
+def _header_duration_s(path) -> float:
+    """(Frames - 1) x Frame Time from a BVH's MOTION header (cheap: for choosing test cases at collection)."""
+    text = path.read_text(errors="replace")
+    frames = re.search(r"Frames:\s*(\d+)", text)
+    ft = re.search(r"Frame Time:\s*([0-9.eE+-]+)", text)
+    return (int(frames.group(1)) - 1) * float(ft.group(1)) if frames and ft else 0.0
+
+
+#: The shared walks of at least 2.5 s (issue #24: each must loop).
+LONG_NAMES = [p.name for p in SHARED if _header_duration_s(p) >= 2.5] or ["absent"]
 
 
 def _clip(name: str):
@@ -138,13 +151,12 @@ def test_the_courses_spacings_differ_as_asked():
 
 
 @needs_data
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", LONG_NAMES)
 def test_loop_finds_a_cycle_in_every_shared_walk_of_at_least_2_5_s(name):
     from pipeline.loop import loop_clip
 
     m = _clip(name)
-    if (m.n_frames - 1) * m.frame_time_s < 2.5:
-        pytest.skip(f"{name} lasts under 2.5 s")
+    assert (m.n_frames - 1) * m.frame_time_s >= 2.5
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = loop_clip(m)

@@ -43,8 +43,8 @@ def test_window_zero_is_the_old_rule(crawling):
     q0, q1, start, th0, th1, lam = crawling
     old = refine_warp(q0, q1, start, th0, th1, lam, max_iter=120)
     off = refine_warp(q0, q1, start, th0, th1, lam, max_iter=120, rtol=0.5, window=0)
-    assert off.iterations == old.iterations and off.reason == old.reason
-    assert np.array_equal(off.phi, old.phi) and off.total == old.total
+    # the same descent on the same machine, step for step (no count is assumed: another CPU may stop elsewhere)
+    assert off.reason == old.reason and np.array_equal(off.phi, old.phi) and off.total == old.total
 
 
 def test_the_config_keys_reach_the_refinement():

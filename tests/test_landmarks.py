@@ -438,3 +438,22 @@ def test_gaussian_smooth_matches_scipy():
     for sigma in (0.3, 1.0, 3.0, 12.5):
         np.testing.assert_allclose(gaussian_smooth(x, sigma), gaussian_filter1d(x, sigma, mode="nearest"),
                                    rtol=0, atol=1e-12 * np.abs(x).max())
+
+
+def test_the_speed_gate_warning_names_its_key_with_its_section_once(tmp_path):
+    """An in-place clip (no joint moves horizontally): the `landmarks` command's warning names the config key as
+    written in a config file (`landmarks.min_speed_leg_per_s`), once."""
+    from click.testing import CliRunner
+
+    from pipeline.bvh import write_bvh
+    from pipeline.cli import main
+    from pipeline.synth import GaitParams, generate
+
+    m, _ = generate(GaitParams(n_steps=4, fps=30.0))
+    v = m.values.copy()
+    sk = m.skeleton
+    for ax in ("X", "Z"):
+        v[:, sk.channel_index(0, f"{ax}position")] = v[0, sk.channel_index(0, f"{ax}position")]
+    write_bvh(m.with_values(v), tmp_path / "in_place.bvh")
+    r = CliRunner().invoke(main, ["landmarks", str(tmp_path / "in_place.bvh")])
+    assert r.output.count("landmarks.min_speed_leg_per_s: 0") == 1, r.output

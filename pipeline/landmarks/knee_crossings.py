@@ -265,7 +265,7 @@ def detect_knee_crossings(motion: Motion, options: LandmarkOptions | None = None
         speed = np.zeros(n_used)
         if opts.min_speed_leg_per_s > 0:
             warnings.warn(f"{src}: no joint moves horizontally (an in-place clip?): the speed gate rejects every "
-                          "knee crossing; set min_speed_leg_per_s: 0 to detect them anyway",
+                          "knee crossing; set landmarks.min_speed_leg_per_s: 0 in the config to detect them anyway",
                           LandmarkWarning, stacklevel=2)
     if opts.heading == "facing":
         hips = facing_hips(sk, (lk, rk))

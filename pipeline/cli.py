@@ -379,6 +379,25 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
         extra.append((view_page, pair_page_bytes("blend", clip_a, clip_b, res, cfg)))
     for p in write_outputs(res, output, usd_path=usd_path, inputs=inputs, extra=extra):
         click.echo(str(p))
+    _blend_summary(res.record, res.motion)
+
+
+def _blend_summary(r: dict, out) -> None:
+    """What a blend did, as retime says it (issue #26): landmarks, span, duration, feet and smoothness."""
+    lm = r.get("landmarks") or {}
+    if lm.get("select") == "matched":
+        click.echo(f"events: {lm['found'][0]} in A, {lm['found'][1]} in B, {lm.get('matched', 0)} matched",
+                   err=True)
+    span = (r.get("matched_span") or {}).get("span")
+    if span:
+        click.echo(f"matched span ({r['matched_span']['ends']} ends): A frames {span['a_frames'][0]}-"
+                   f"{span['a_frames'][1]}, B frames {span['b_frames'][0]}-{span['b_frames'][1]}", err=True)
+    duration_s = (out.n_frames - 1) * out.frame_time_s
+    click.echo(f"{r['method']} at tau {r['tau']:g}: {out.n_frames} frames, {duration_s:.3f} s", err=True)
+    q, sl = r.get("motion_quality") or {}, r.get("sliding") or {}
+    if q and sl.get("ratio") is not None:
+        click.echo(f"feet: planted sliding {sl['ratio']:.2f}x the worse input's; motion: joints' jerk "
+                   f"{q['jerk_ratio']:.2f}x the jerkier input's at the blend's tempo", err=True)
 
 
 def _tau_list(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[float, ...] | None:

@@ -31,3 +31,16 @@ def test_a_warning_is_printed_once(tmp_path):
     lines = [x for x in res.stderr.splitlines() if x.startswith("warning:")]
     assert lines, res.stderr
     assert len(lines) == len(set(lines))
+
+
+def test_blend_prints_a_summary_as_retime_does(tmp_path):
+    """Issue #26: what a blend did, on stderr after the files: its events, span, duration, feet and smoothness."""
+    from click.testing import CliRunner
+
+    from pipeline.cli import main
+
+    r = CliRunner().invoke(main, ["blend", "sample_bvh/walk_6steps.bvh", "sample_bvh/walk_4steps.bvh", "-o",
+                                  str(tmp_path / "m.bvh"), "-q"])
+    assert r.exit_code == 0, r.output
+    assert "matched" in r.stderr and "at tau 0.5:" in r.stderr and " s\n" in r.stderr
+    assert "planted sliding" in r.stderr and "jerk" in r.stderr

@@ -85,6 +85,8 @@ export:
 loop:                         # `elastic-mocap loop` (a seamless walk cycle)
   cycles: 1                   # consecutive gait cycles in the loop
   root: travel                # travel (the same travel and turn every cycle) | in-place (a treadmill)
+  origin: true                # in-place: the root starts at the ground plane's origin (false: where the cycle
+                              # starts in the clip)
   margin_s: 0.2               # the cycle keeps this far (seconds) from starts, stops, turns and clearances
   contacts: preserve          # preserve (planted feet pinned through the seam by leg IK) | off
 

@@ -141,6 +141,8 @@ class ExportConfig(_Section):
 class LoopConfig(_Section):
     cycles: int = Field(1, ge=1, description="consecutive gait cycles in the loop")
     root: Literal["travel", "in-place"] = Field("travel", description="travel: walk on per cycle; in-place: treadmill")
+    origin: bool = Field(True, description="in-place: the root starts at the ground plane's origin (false: where "
+                                          "the cycle starts in the clip)")
     margin_s: float = Field(0.2, ge=0, description="distance of the cycle from starts, stops, turns and lifts")
     contacts: ContactsMode = Field("preserve", description="preserve: planted feet pinned by leg IK")
 

@@ -270,3 +270,26 @@ def test_the_checks_given_precomputed_contacts_and_kinematics_equal_their_own():
     assert json.dumps(given, sort_keys=True) == json.dumps(contact_quality(m, meters_per_unit=0.01), sort_keys=True)
     own = seam_foot_speeds(m, 60, 0.01)
     assert seam_foot_speeds(m, 60, 0.01, contacts=contacts, positions=pose.positions) == own
+
+
+def test_an_in_place_cycle_starts_at_the_origin_unless_asked_otherwise(tmp_path):
+    """Issue #26: `loop --in-place` puts the root's first frame at the ground plane's origin (x, z = 0);
+    `loop.origin: false` keeps where the cycle starts in the clip."""
+    from click.testing import CliRunner
+
+    from pipeline.bvh import read_bvh
+    from pipeline.cli import main
+
+    def first_root_xz(*extra: str) -> tuple[float, float]:
+        out = tmp_path / "c.bvh"
+        r = CliRunner().invoke(main, ["loop", "sample_bvh/walk_6steps.bvh", "-o", str(out), "--in-place", "-q",
+                                      *extra])
+        assert r.exit_code == 0, r.output
+        m = read_bvh(out)
+        return tuple(float(m.values[0, m.skeleton.channel_index(0, f"{ax}position")]) for ax in "XZ")
+
+    assert first_root_xz() == pytest.approx((0.0, 0.0), abs=1e-6)
+    cfg = tmp_path / "keep.yaml"
+    cfg.write_text("loop:\n  origin: false\n")
+    x, z = first_root_xz("--config", str(cfg))
+    assert abs(x) + abs(z) > 10.0  # the cycle starts 0.8 m into the sample walk

@@ -148,7 +148,8 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
     say(f"close frames {s + curve.first_frame}-{e - 1 + curve.first_frame}")
     closing = close_span(curve.values[s:e + 1])
     tracks = _close_tracks(curve, s, e)
-    r = cycle_root(curve.heading_rad[s:e + 1], curve.locomotion_positions[s:e + 1], curve.up_axis, mode)
+    r = cycle_root(curve.heading_rad[s:e + 1], curve.locomotion_positions[s:e + 1], curve.up_axis, mode,
+                   origin=cfg.loop.origin)
     cyc = cycle_curve(curve, s, closing.values, tracks, r)
     cyc.source_values = _close_outside(curve, s, e)
     inp = m.with_values(m.values[curve.first_frame:]) if curve.first_frame else m

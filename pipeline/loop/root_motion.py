@@ -53,8 +53,12 @@ class CycleRoot:
     height_gap: float
 
 
-def cycle_root(heading: np.ndarray, positions: np.ndarray, up_axis: str, mode: str = "travel") -> CycleRoot:
-    """Root motion of a cycle from the span's ``heading`` (L + 1,) and locomotion ``positions`` (L + 1, 3)."""
+def cycle_root(heading: np.ndarray, positions: np.ndarray, up_axis: str, mode: str = "travel",
+               origin: bool = True) -> CycleRoot:
+    """Root motion of a cycle from the span's ``heading`` (L + 1,) and locomotion ``positions`` (L + 1, 3).
+
+    ``origin`` (``in-place`` only): the path starts at the ground plane's origin (a treadmill cycle placed where a
+    game engine or DCC expects it), else where the span starts in the clip."""
     if mode not in ROOT_MODES:
         raise ValueError(f"loop root mode must be one of {', '.join(ROOT_MODES)}, got {mode!r}")
     h = np.asarray(heading, dtype=np.float64)
@@ -80,7 +84,8 @@ def cycle_root(heading: np.ndarray, positions: np.ndarray, up_axis: str, mode: s
         out_h = h[0] + np.concatenate([[0.0], np.cumsum(dh)[:-1]])
         mid = out_h + 0.5 * dh
         steps = _rotate(local, mid)
-        out[:, hz] = xy[0] + np.concatenate([np.zeros((1, 2)), np.cumsum(steps, axis=0)[:-1]])
+        start = np.zeros(2) if origin else xy[0]
+        out[:, hz] = start + np.concatenate([np.zeros((1, 2)), np.cumsum(steps, axis=0)[:-1]])
         turn, travel = 0.0, np.zeros(2)
     world = np.zeros(3)
     world[hz] = travel

@@ -54,7 +54,7 @@ demo: install
 	@echo ".bvh in Blender, the .usda in usdview, the .png figures in out/compare"
 
 samples: install
-	$(BIN)/python -m pipeline.synth_samples sample_bvh
+	$(BIN)/python -m pipeline.synth.samples sample_bvh
 
 retime: install
 	@test -n "$(REF)" -a -n "$(DIR)" || { echo "usage: make retime REF=ref.bvh DIR=clips/ [OUT=out/retimed] [ARGS='--workers 2']"; exit 2; }

@@ -24,9 +24,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline.batch import STATE_NAME, run_batch  # noqa: E402
 from pipeline.batch.executors import open_executor  # noqa: E402
-from pipeline.bvh import format_bvh  # noqa: E402
 from pipeline.config import Config  # noqa: E402
-from pipeline.synth import GaitParams, generate  # noqa: E402
+from pipeline.io.bvh import format_bvh  # noqa: E402
+from pipeline.synth.gait import GaitParams, generate  # noqa: E402
 
 SPEEDUP_TARGET = 1.7
 

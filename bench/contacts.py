@@ -7,8 +7,8 @@
 
 Times :func:`pipeline.contacts.apply.preserve_blend` on the raw blend: detection on A and B, the schedule through
 gamma_tau (dominant input, the same step's edges weighted, the low-foot phase, the guard; no detection on the blend),
-the IK solve and the Euler write-back. Apart from it, the viewer's sliding measure (:mod:`pipeline.sliding`) that
-the sidecar adds, and its ratio to the worse input.
+the IK solve and the Euler write-back. Apart from it, the viewer's sliding measure (:mod:`pipeline.metrics.sliding`)
+that the sidecar adds, and its ratio to the worse input.
 """
 
 from __future__ import annotations
@@ -35,9 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     n = args.frames or (400 if args.quick else 2000)
     repeats = 2 if args.quick else 5
-    from pipeline.bvh import write_bvh
     from pipeline.config import Config
-    from pipeline.run import blend_job
+    from pipeline.io.bvh import write_bvh
+    from pipeline.jobs.retime_blend import blend_job
 
     with tempfile.TemporaryDirectory() as tmp:
         pa, pb = Path(tmp) / "a.bvh", Path(tmp) / "b.bvh"

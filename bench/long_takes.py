@@ -4,7 +4,7 @@
     python bench/long_takes.py --sizes 2000    any sizes
     python bench/long_takes.py --quick         2k frames only (the test suite's check that it runs)
 
-Takes: :mod:`pipeline.synth` walks looped. One gait cycle from the middle of a generated walk (A: 132 frames a
+Takes: :mod:`pipeline.synth.gait` walks looped. One gait cycle from the middle of a generated walk (A: 132 frames a
 cycle at 120 fps, cadence 109; B: 150 frames, cadence 96, a slight limp, another seed) is repeated with the root's
 travel accumulated, every tenth cycle taken from the same walk generated with an obstacle in that cycle (a
 clearance; B's obstacles four cycles later in its pattern than A's), between the walks' own standing start and end;
@@ -49,7 +49,7 @@ def looped_take(n_frames: int, cycle: int, seed: int, obstacle_phase: int, limp:
     """A walk of exactly ``n_frames`` frames at 120 fps: a generated walk's middle gait cycle (``cycle`` frames)
     repeated with the root's horizontal travel accumulated, every tenth cycle (``obstacle_phase`` mod 10) with an
     obstacle, between the generated walk's standing start and its end."""
-    from pipeline.synth import GaitParams, generate
+    from pipeline.synth.gait import GaitParams, generate
 
     cadence = 2 * 60 * 120.0 / cycle
     base = {"n_steps": 12, "fps": 120.0, "cadence": cadence, "seed": seed, "limp": limp}
@@ -85,8 +85,8 @@ def looped_take(n_frames: int, cycle: int, seed: int, obstacle_phase: int, limp:
 def child(n_frames: int) -> dict:
     from threadpoolctl import threadpool_limits
 
+    import pipeline.jobs.retime_blend as run
     import pipeline.landmarks.correspondence as corr
-    import pipeline.run as run
     from pipeline.config import load_config
 
     spent = {"correspondence": 0.0}

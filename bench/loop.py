@@ -1,6 +1,6 @@
 """Benchmark of ``elastic-mocap loop`` (issue #19): a seamless cycle of a 2000-frame clip, target under 1 s warm.
 
-    python bench/loop.py            a 2000-frame, 120 fps synthetic walk (pipeline.synth, truncated to exactly
+    python bench/loop.py            a 2000-frame, 120 fps synthetic walk (pipeline.synth.gait, truncated to exactly
                                     2000 frames): the job through the Python API (loop_job: BVH and sidecar
                                     bytes; best of 5 after one warm-up run) with the time of each stage, and the
                                     ``elastic-mocap loop`` process (BVH and sidecar written, then with a USD too;
@@ -29,10 +29,10 @@ REPO = Path(__file__).resolve().parents[1]
 os.environ.setdefault("NUMBA_CACHE_DIR", str(REPO / ".numba_cache"))
 sys.path.insert(0, str(REPO))
 
-from pipeline.bvh import write_bvh  # noqa: E402
 from pipeline.config import Config  # noqa: E402
+from pipeline.io.bvh import write_bvh  # noqa: E402
 from pipeline.loop import loop_job  # noqa: E402
-from pipeline.synth import GaitParams, generate  # noqa: E402
+from pipeline.synth.gait import GaitParams, generate  # noqa: E402
 
 TARGET_S = 1.0
 
@@ -79,7 +79,7 @@ def main() -> None:
             walls = []
             for i in range(runs_cli):
                 o = Path(tmp) / f"c{i}.bvh"
-                cmd = [sys.executable, "-m", "pipeline.cli", "loop", str(path), "-o", str(o), "-q"]
+                cmd = [sys.executable, "-m", "pipeline.cli.main", "loop", str(path), "-o", str(o), "-q"]
                 t0 = time.perf_counter()
                 subprocess.run(cmd + (["--usd", str(o.with_suffix(".usda"))] if usd else []), cwd=REPO, check=True,
                                capture_output=True)

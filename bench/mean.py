@@ -27,7 +27,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline.mean import mean_clips  # noqa: E402
-from pipeline.synth import GaitParams, generate, write_clip  # noqa: E402
+from pipeline.synth.gait import GaitParams, generate, write_clip  # noqa: E402
 
 
 def make_clips(folder: Path, n: int, frames: int) -> None:

@@ -20,7 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.bvh import read_bvh, write_bvh  # noqa: E402
+from pipeline.io.bvh import read_bvh, write_bvh  # noqa: E402
 
 PARSE_TARGET_S = 0.1  # docs/design.md section 7, for 2000 frames x 30 joints
 WRITE_TARGET_S = 0.2

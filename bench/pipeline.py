@@ -7,7 +7,7 @@
                                         process if the 2 s target is missed
     python bench/pipeline.py --quick    400-frame clips, one warm run, no cold run (used by the test suite)
 
-Clips: :mod:`pipeline.synth` walks at 120 fps (A: cadence 110 steps/min; B: cadence 96, a slight limp, another
+Clips: :mod:`pipeline.synth.gait` walks at 120 fps (A: cadence 110 steps/min; B: cadence 96, a slight limp, another
 seed), truncated to exactly the frame count. synth's skeleton has 21 joints; this script appends 9 bench-only
 joints (four finger bases per hand and a head-top joint, ZXY rotations with small seeded motion) to reach 30, so
 the clips have 30 joints and 93 channels. Targets (issue 15): under 2 s wall with a warm numba cache, the first
@@ -42,9 +42,9 @@ sys.path.insert(0, str(REPO))
 import numpy as np  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
 
-from pipeline.bvh import write_bvh  # noqa: E402
-from pipeline.motion import Joint, Motion, Skeleton  # noqa: E402
-from pipeline.synth import GaitParams, generate  # noqa: E402
+from pipeline.body.motion import Joint, Motion, Skeleton  # noqa: E402
+from pipeline.io.bvh import write_bvh  # noqa: E402
+from pipeline.synth.gait import GaitParams, generate  # noqa: E402
 
 VENV_BIN = Path(sys.executable).parent  # the environment running this script (make bench: .venv)
 CLI = VENV_BIN / "elastic-mocap"
@@ -112,9 +112,9 @@ def timed_process(args: list[str], env: dict) -> tuple[float, float]:
     return wall, usage.ru_maxrss / 1024.0  # Linux: kilobytes
 
 
-IMPORT_CLI = "import pipeline.cli"
+IMPORT_CLI = "import pipeline.cli.main"
 #: What a retime process imports beyond the CLI module (the CLI imports these lazily).
-IMPORT_ALL = "import pipeline.cli, pipeline.run; from pxr import Gf, Sdf, Vt"
+IMPORT_ALL = "import pipeline.cli.main, pipeline.jobs.retime_blend; from pxr import Gf, Sdf, Vt"
 
 
 def import_time(env: dict, code: str, repeats: int) -> tuple[float, list[tuple[float, str]]]:
@@ -132,9 +132,9 @@ def import_time(env: dict, code: str, repeats: int) -> tuple[float, list[tuple[f
 
 
 def stage_times(path_a: Path, path_b: Path, repeats: int) -> tuple[dict, dict]:
-    """Per-stage seconds of :func:`pipeline.run.retime_job` in this process: the first call (what every CLI
-    process pays: numba cache loads, the lazy pxr import) and the best total of ``repeats`` later calls."""
-    from pipeline.run import retime_job
+    """Per-stage seconds of :func:`pipeline.jobs.retime_blend.retime_job` in this process: the first call (what every
+    CLI process pays: numba cache loads, the lazy pxr import) and the best total of ``repeats`` later calls."""
+    from pipeline.jobs.retime_blend import retime_job
 
     def one() -> dict:
         with threadpool_limits(1):
@@ -153,11 +153,11 @@ def contact_time(path_a: Path, path_b: Path, repeats: int, profile: bool = False
     """Seconds that ``blend.contacts: preserve`` adds to a blend (tau 0.5, elastic-landmarks) of the two clips:
     :func:`pipeline.contacts.apply.preserve_blend` on the raw blend (detection on A and B, the schedule
     through gamma_tau, the IK solve and the Euler write-back), best of ``repeats``; and its record."""
-    from pipeline.blend import blend_pair
+    from pipeline.blend.pair import blend_pair
     from pipeline.config import BlendConfig, Config
     from pipeline.contacts.apply import preserve_blend
-    from pipeline.job_inputs import load_clip
-    from pipeline.run import prepare_pair, trimmed
+    from pipeline.io.load import load_clip
+    from pipeline.jobs.retime_blend import prepare_pair, trimmed
 
     cfg = Config()
     a, b, ca, cb, la, lb, _ = prepare_pair(load_clip(path_a, cfg), load_clip(path_b, cfg), cfg)
@@ -273,7 +273,8 @@ def main(argv: list[str] | None = None) -> int:
         rec = st.pop("_record")
         first.pop("_record")
         total = st["total"]
-        print("\nstages of pipeline.run.retime_job in this process (excludes imports and file writes): the first call "
+        print("\nstages of pipeline.jobs.retime_blend.retime_job in this process (excludes imports and file writes): "
+              "the first call "
               f"(numba cache loads, lazy pxr import: what each CLI process pays) and the best of {repeats} later calls")
         print(f"  {'stage':22s} {'first s':>8s} {'later s':>8s} {'share':>7s}")
         for k, v in st.items():

@@ -16,12 +16,13 @@ Pairs (clip B retimed onto reference A, same dataset): B = ``walk_normal_001`` o
 ``walk_old_001``; dataset-2 ``walk_elderly_001``, ``walk_exhausted_001``, ``walk_youthful_001``.
 
 Measure. Knee crossings of A and B are detected by :mod:`pipeline.landmarks` and expressed in curve frames as
-:func:`pipeline.run.pair_landmarks` does (select ``common-prefix``: the first min(nA, nB) of each). The first K = 3
+:func:`pipeline.jobs.retime_blend.pair_landmarks` does (select ``common-prefix``: the first min(nA, nB) of each). The
+first K = 3
 drive the elastic-landmarks match; crossings 4 onwards are **held out**. A warp phi maps A's time to B's; a held-out
 B crossing theta_b_i shows in the retimed output at A-time phi^{-1}(theta_b_i), and its error is
 phi^{-1}(theta_b_i) - theta_a_i in milliseconds of A's timeline. Methods: ``uniform`` (phi = id in normalised
-time), ``dtw`` (:func:`pipeline.dtw.dtw_warp` on joint-angle velocities of the same curves), ``elastic-reparam``
-(:func:`pipeline.match.match_curves` with ``use_landmarks=False``) and ``elastic-landmarks`` (K = 3). The
+time), ``dtw`` (:func:`pipeline.match.dtw.dtw_warp` on joint-angle velocities of the same curves), ``elastic-reparam``
+(:func:`pipeline.match.pair.match_curves` with ``use_landmarks=False``) and ``elastic-landmarks`` (K = 3). The
 target (docs/design.md section 7) compares elastic-landmarks with the two baselines, ``uniform`` and ``dtw``;
 elastic-reparam is printed beside them for information (is it the landmarks or the elastic data term that places
 the crossings?).
@@ -61,12 +62,13 @@ from threadpoolctl import threadpool_limits  # noqa: E402
 
 from pipeline.batch.worker import crop_spans  # noqa: E402
 from pipeline.config import Config, load_config  # noqa: E402
-from pipeline.dtw import dtw_warp  # noqa: E402
 from pipeline.elastic.curves import invert_warp  # noqa: E402
-from pipeline.job_inputs import load_clip, unroll_options  # noqa: E402
+from pipeline.io.load import load_clip  # noqa: E402
+from pipeline.jobs.options import unroll_options  # noqa: E402
+from pipeline.jobs.retime_blend import landmark_stage  # noqa: E402
 from pipeline.landmarks import LandmarkWarning  # noqa: E402
-from pipeline.match import match_curves  # noqa: E402
-from pipeline.run import landmark_stage  # noqa: E402
+from pipeline.match.dtw import dtw_warp  # noqa: E402
+from pipeline.match.pair import match_curves  # noqa: E402
 from pipeline.unroll.diagnostics import joint_energy_shares  # noqa: E402
 from pipeline.unroll.pair_lift import unroll_pair  # noqa: E402
 
@@ -92,7 +94,8 @@ VARIANTS = (
     # Knee crossings are where the two hips' flexions pass each other: weighting the hip joints (UpperLeg_*) makes
     # the data term follow what defines the landmark; `all` keeps the hands and toes, which carry step timing too.
     ("euler/all, UpperLeg x5", {"unroll": {"channels": "all", "weights": {"UpperLeg_L": 5.0, "UpperLeg_R": 5.0}}}),
-    # The knee signal itself as one more matched channel (match.knee_signal_weight, pipeline.run.with_knee_signal):
+    # The knee signal itself as one more matched channel (match.knee_signal_weight,
+    # pipeline.jobs.retime_blend.with_knee_signal):
     # the data term then aligns the quantity whose zeros are the crossings, also where a shuffling step crosses the
     # knees frames away from where the joint angles put it (dataset-1 'old', 4th crossing).
     ("euler/body + knee signal x30", {"match": {"knee_signal_weight": KNEE_SIGNAL_WEIGHT}}),
@@ -395,7 +398,7 @@ SCORED_KINDS = ("knee", "clearance", "turn")
 
 def synth_pair(over_a: dict, over_b: dict):
     """Clips A (8 steps) and B (10 steps) of the generator at 30 fps with the given parameters."""
-    from pipeline.synth import GaitParams, generate
+    from pipeline.synth.gait import GaitParams, generate
 
     a, _ = generate(GaitParams(n_steps=8, fps=30.0, **over_a))
     b, _ = generate(GaitParams(n_steps=10, fps=30.0, **over_b))
@@ -406,7 +409,7 @@ def event_residuals(name: str, a, b, configs) -> dict:
     """One pair of the whole-clip section: per method (uniform, DTW, each configuration) the absolute residual
     (ms of B) per event kind at the default correspondence's pairs, and each configuration's matched / unmatched
     counts; prints the pair's rows and returns ``{label: {kind: errors}}``."""
-    from pipeline.run import retime_job
+    from pipeline.jobs.retime_blend import retime_job
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -469,7 +472,7 @@ def whole_clip_events(pairs, clips: dict, repeats: int = 3, quick: bool = False)
     pairs), on the Bandai whole takes and the generator's pairs of :data:`SYNTH_PAIRS`; events matched /
     unmatched per configuration; and the added cost of events and correspondence (the landmark stage of
     ``matched`` minus that of ``first:3``) against the whole retime (median of ``repeats`` runs)."""
-    from pipeline.run import retime_job
+    from pipeline.jobs.retime_blend import retime_job
 
     configs = [c for c in EVENT_CONFIGS if not quick or c[0] in QUICK_EVENT_CONFIGS]
     print("\n== matched events, whole clips (issue #16): residual at the default correspondence's pairs, ms of B "

@@ -8,7 +8,7 @@
 
 Per pair and setting: the speed ratio's rate of change (per second of A, from the warp table: p99 and max), its
 range, the joints' median jerk of the written file against B's scaled by the mean speed ratio cubed (parsed back
-and measured by pipeline.motion_quality), and the largest landmark residual in A frames (where the warp table
+and measured by pipeline.metrics.smoothness), and the largest landmark residual in A frames (where the warp table
 reaches B's landmark, against A's). Targets: rate p99 <= 3/s, jerk <= 1.25x, residual <= 1 frame; smoothing adds
 at most 15 % to the 2000-frame retime.
 """
@@ -34,9 +34,9 @@ sys.path.insert(0, str(REPO))
 
 import numpy as np  # noqa: E402
 
-from pipeline.bvh import parse_bvh, write_bvh  # noqa: E402
 from pipeline.config import Config  # noqa: E402
-from pipeline.run import retime_job  # noqa: E402
+from pipeline.io.bvh import parse_bvh, write_bvh  # noqa: E402
+from pipeline.jobs.retime_blend import retime_job  # noqa: E402
 
 DATA = Path(os.environ.get("ELASTIC_MOCAP_DATA", REPO.parent / "shared" / "data")) / "bvh"
 RATE_TARGET, JERK_TARGET, RESIDUAL_TARGET, COST_TARGET = 3.0, 1.25, 1.0, 1.15

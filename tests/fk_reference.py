@@ -1,12 +1,12 @@
 """Forward kinematics written for the tests, on scipy's Rotation: an FK path that shares no code with
-pipeline.kinematics, so that measures of the package (jerk, knee crossings) can be checked against it."""
+pipeline.body.kinematics, so that measures of the package (jerk, knee crossings) can be checked against it."""
 
 from __future__ import annotations
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from pipeline.motion import Motion
+from pipeline.body.motion import Motion
 
 
 def world_positions(motion: Motion) -> np.ndarray:

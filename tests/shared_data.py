@@ -54,8 +54,8 @@ Frame Time: 0.0333333
 
 def synth_clip(path: Path, **kw) -> Path:
     """A small synthetic walk (4 steps at 30 fps unless ``kw`` says otherwise) written as BVH to ``path``."""
-    from pipeline.bvh import format_bvh
-    from pipeline.synth import GaitParams, generate
+    from pipeline.io.bvh import format_bvh
+    from pipeline.synth.gait import GaitParams, generate
 
     params = {"n_steps": 4, "fps": 30.0, "start_frames": 10, "stop_frames": 10, **kw}
     motion, _ = generate(GaitParams(**params))

@@ -121,7 +121,7 @@ def test_the_elastic_core_imports_nothing_from_the_rest_of_the_package():
 
 def test_io_modules_know_nothing_of_the_elastic_maths():
     graph = _graph()
-    for mod in ("pipeline.bvh", "pipeline.usd"):
+    for mod in ("pipeline.io.bvh", "pipeline.io.usd"):
         assert not {d for d in graph[mod] if d.startswith("pipeline.elastic")}, mod
 
 
@@ -147,8 +147,9 @@ def test_loop_and_view_do_not_import_the_matcher():
     import sys
 
     code = ("import sys\n"
-            "import pipeline.cli_loop, pipeline.cli_view, pipeline.loop.job, pipeline.viz.player.scenes\n"
-            "print(sorted(m for m in ('numba', 'pipeline.run', 'pipeline.match') if m in sys.modules))\n")
+            "import pipeline.cli.loop, pipeline.cli.view, pipeline.loop.job, pipeline.viz.player.scenes\n"
+            "print(sorted(m for m in ('numba', 'pipeline.jobs.retime_blend', 'pipeline.match.pair')\n"
+            "             if m in sys.modules))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=Path(__file__).resolve().parents[1])
     assert out.stdout.strip() == "[]", out.stdout + out.stderr

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from pipeline.bvh import format_bvh
-from pipeline.cli import main
-from pipeline.clipinfo import human_fps
+from pipeline.cli.main import main
 from pipeline.config import Config
-from pipeline.run import retime_job
-from pipeline.synth import GaitParams, generate, write_clip
+from pipeline.io.bvh import format_bvh
+from pipeline.jobs.clip_info import human_fps
+from pipeline.jobs.retime_blend import retime_job
+from pipeline.synth.gait import GaitParams, generate, write_clip
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -97,7 +97,7 @@ def test_tpose_crop_starts_at_the_right_file_frame(tmp_path):
 
 
 def test_closed_pipe_ends_quietly(clips):
-    cmd = f"{sys.executable} -m pipeline.cli inspect {clips['a']} {clips['b']} {clips['a']} | head -1"
+    cmd = f"{sys.executable} -m pipeline.cli.main inspect {clips['a']} {clips['b']} {clips['a']} | head -1"
     p = subprocess.run(["bash", "-o", "pipefail", "-c", cmd], cwd=ROOT, capture_output=True, text=True,
                        timeout=120)
     assert p.stdout.strip() == str(clips["a"])

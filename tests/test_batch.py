@@ -20,14 +20,14 @@ from shared_data import synth_clip
 
 from pipeline.batch import STATE_NAME, BatchError, format_table, run_batch
 from pipeline.batch.summary import DONE
-from pipeline.bvh import read_bvh
-from pipeline.cli import main
+from pipeline.cli.main import main
 from pipeline.config import Config, load_config
+from pipeline.io.bvh import read_bvh
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.landmarks.manual import landmarks_for
 
 ROOT = Path(__file__).resolve().parents[1]
-CLI = [sys.executable, "-m", "pipeline.cli"]  # run from ROOT: this checkout's package
+CLI = [sys.executable, "-m", "pipeline.cli.main"]  # run from ROOT: this checkout's package
 CFG = Config()
 #: The paper's landmarks (the first three knee crossings) with whole clips: the skip rule and its partial / crop
 #: modes.

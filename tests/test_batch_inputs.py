@@ -17,9 +17,9 @@ from click.testing import CliRunner
 from shared_data import synth_clip
 
 from pipeline.batch import STATE_NAME, run_batch
-from pipeline.cli import main
+from pipeline.cli.main import main
 from pipeline.config import Config
-from pipeline.safe_paths import OverwriteError
+from pipeline.io.safe_paths import OverwriteError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -128,7 +128,7 @@ def test_a_change_of_the_code_invalidates_the_resume_state(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(pkg), "NUMBA_CACHE_DIR": str(tmp_path / "numba_cache")}
 
     def batch() -> dict[str, str]:
-        proc = subprocess.run([sys.executable, "-m", "pipeline.cli", "batch", "-r", str(ref), str(src), str(out),
+        proc = subprocess.run([sys.executable, "-m", "pipeline.cli.main", "batch", "-r", str(ref), str(src), str(out),
                                "--serial", "-q"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
         assert proc.returncode == 0, proc.stderr
         rows = json.loads((out / "summary.json").read_text())["clips"]

@@ -21,9 +21,9 @@ from shared_data import BANDAI, needs_bandai, synth_clip
 from pipeline.batch import run_batch
 from pipeline.batch.summary import CSV_COLUMNS, format_table
 from pipeline.batch.worker import _row_from_record, clip_warnings
-from pipeline.bvh import BVHWarning, format_bvh, read_bvh
-from pipeline.cli import main
+from pipeline.cli.main import main
 from pipeline.config import Config
+from pipeline.io.bvh import BVHWarning, format_bvh, read_bvh
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -110,7 +110,7 @@ def _manifest(tmp_path: Path, clips: list[str]) -> Path:
 def test_no_raw_warning_reaches_stderr_from_the_workers(library, tmp_path):
     """Two worker processes: a warning raised in a worker is the clip's row, never a line on stderr."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(ROOT / ".numba_cache")}
-    proc = subprocess.run([sys.executable, "-m", "pipeline.cli", "batch", "-r", str(library["ref"]),
+    proc = subprocess.run([sys.executable, "-m", "pipeline.cli.main", "batch", "-r", str(library["ref"]),
                            str(library["src"]), str(tmp_path / "out"), "--workers", "2", "-q"],
                           cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 1  # the standing take failed

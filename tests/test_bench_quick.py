@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from shared_data import BANDAI, needs_bandai
 
-from pipeline.bvh import read_bvh
+from pipeline.io.bvh import read_bvh
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 
 REPO = Path(__file__).resolve().parents[1]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pipeline.blend_curves import blend_curve, blend_root_motion, blended_timing
+from pipeline.blend.curves import blend_curve, blend_root_motion, blended_timing
 
 
 def _walk_curves(n=241, d=4, cycles=6, seed=0):

@@ -11,13 +11,13 @@ import warnings
 import numpy as np
 import pytest
 
-from pipeline.blend_curves import METHODS
+from pipeline.blend.curves import METHODS
+from pipeline.body.motion import Motion
 from pipeline.config import load_config
+from pipeline.jobs.retime_blend import blend_job, prepare_pair
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
-from pipeline.metrics import compare_metrics, end_pose_drift
-from pipeline.motion import Motion
-from pipeline.run import blend_job, prepare_pair
-from pipeline.synth import GaitParams, generate
+from pipeline.metrics.clip import compare_metrics, end_pose_drift
+from pipeline.synth.gait import GaitParams, generate
 
 DRIFT_LIMIT_DEG = 1.0
 

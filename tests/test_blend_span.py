@@ -1,4 +1,4 @@
-"""Blends of clips of unequal length (pipeline.blend_span, issue #24): ``match.ends: free`` (the default) blends
+"""Blends of clips of unequal length (pipeline.blend.span, issue #24): ``match.ends: free`` (the default) blends
 over the matched span and says what it left out; the shared Bandai straight-and-turn blend keeps full steps
 (measured by foot touchdowns, a definition of this test: not the package's contacts or knee crossings)."""
 
@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from shared_data import BANDAI, needs_bandai
 
-from pipeline.blend_span import SpanWarning, crop_curve
-from pipeline.bvh import read_bvh
+from pipeline.blend.span import SpanWarning, crop_curve
+from pipeline.body.kinematics import forward_kinematics
 from pipeline.config import load_config
-from pipeline.job_inputs import unroll_options
-from pipeline.kinematics import forward_kinematics
-from pipeline.run import blend_job
-from pipeline.synth import GaitParams, generate
+from pipeline.io.bvh import read_bvh
+from pipeline.jobs.options import unroll_options
+from pipeline.jobs.retime_blend import blend_job
+from pipeline.synth.gait import GaitParams, generate
 from pipeline.unroll.pair_lift import unroll_pair
 
 

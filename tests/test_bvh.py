@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from shared_data import SMALL_BVH as SMALL
 
-from pipeline.bvh import BVHError, BVHWarning, format_bvh, parse_bvh, read_bvh, write_bvh
-from pipeline.motion import EndSite, Joint, Motion, Skeleton
+from pipeline.body.motion import EndSite, Joint, Motion, Skeleton
+from pipeline.io.bvh import BVHError, BVHWarning, format_bvh, parse_bvh, read_bvh, write_bvh
 
 
 def roundtrip(m: Motion, precision: int = 6) -> Motion:

@@ -17,8 +17,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shared_data import SMALL_BVH
 
-from pipeline.bvh import BVHError, BVHWarning, format_bvh, parse_bvh, read_bvh
-from pipeline.motion import Motion
+from pipeline.body.motion import Motion
+from pipeline.io.bvh import BVHError, BVHWarning, format_bvh, parse_bvh, read_bvh
 
 BASES = [
     SMALL_BVH.encode(),

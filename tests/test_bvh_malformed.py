@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 
-from pipeline.bvh import BVHError, parse_bvh, read_bvh
+from pipeline.io.bvh import BVHError, parse_bvh, read_bvh
 
 BASE_LINES = [
     "HIERARCHY",  # 1

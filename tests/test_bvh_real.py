@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from shared_data import DATA, needs_data
 
-from pipeline.bvh import format_bvh, parse_bvh, read_bvh, write_bvh
+from pipeline.io.bvh import format_bvh, parse_bvh, read_bvh, write_bvh
 
 pytestmark = needs_data
 

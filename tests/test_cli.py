@@ -19,9 +19,9 @@ import pytest
 from click.testing import CliRunner
 from shared_data import BANDAI, needs_bandai
 
-from pipeline.bvh import read_bvh
-from pipeline.cli import main
-from pipeline.kinematics import forward_kinematics
+from pipeline.body.kinematics import forward_kinematics
+from pipeline.cli.main import main
+from pipeline.io.bvh import read_bvh
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLES = REPO / "sample_bvh"
@@ -349,7 +349,7 @@ def test_console_script_config_error_has_no_traceback(tmp_path):
     cfg = tmp_path / "bad.yaml"
     cfg.write_text("landmarks:\n  selcet: all\n")
     exe = Path(sys.executable).with_name("elastic-mocap")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "pipeline.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "pipeline.cli.main"]
     done = subprocess.run([*cmd, "inspect", str(A), "--config", str(cfg)], capture_output=True, text=True,
                           timeout=120, cwd=tmp_path)
     assert done.returncode == 1

@@ -7,8 +7,8 @@ from pathlib import Path
 
 from click.testing import CliRunner
 
-from pipeline.bvh import format_bvh, read_bvh
-from pipeline.cli import main
+from pipeline.cli.main import main
+from pipeline.io.bvh import format_bvh, read_bvh
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 

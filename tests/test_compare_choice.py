@@ -9,7 +9,7 @@ import pytest
 from shared_data import SAMPLES
 from test_cli import cli, files_in
 
-from pipeline.compare import METHODS, TAUS, compare_outputs, compare_steps
+from pipeline.jobs.compare import METHODS, TAUS, compare_outputs, compare_steps
 
 A = SAMPLES / "walk_4steps.bvh"
 B = SAMPLES / "walk_fast.bvh"

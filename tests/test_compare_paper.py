@@ -7,8 +7,8 @@ import json
 
 from shared_data import SAMPLES
 
-from pipeline.compare import compare_job
 from pipeline.config import Config, load_config
+from pipeline.jobs.compare import compare_job
 
 
 def _sidecar(out_dir) -> dict:

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.bvh import read_bvh
 from pipeline.config import Config
 from pipeline.contacts.detect import detect_contacts, mask_intervals
-from pipeline.metrics import contact_quality
-from pipeline.run import blend_job
+from pipeline.io.bvh import read_bvh
+from pipeline.jobs.retime_blend import blend_job
+from pipeline.metrics.clip import contact_quality
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 
@@ -21,7 +21,7 @@ SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 def test_intervals_within_one_frame_of_the_generator(name):
     """At 30, 60 and 120 fps: the generator's stance intervals (fractional frames) against the detected ones."""
     if name.startswith("synth_"):
-        from pipeline.synth import GaitParams, generate
+        from pipeline.synth.gait import GaitParams, generate
 
         m, meta = generate(GaitParams(n_steps=4, fps=float(name[6:]), start_frames=40, stop_frames=40))
         truth = meta["foot_contacts"]
@@ -43,7 +43,7 @@ def test_each_joint_down_against_the_generator(name):
     (the whole stance), the ankle's against ``ankle_contacts`` (until the heel rise begins); measured at most 1.2
     frames (120 fps), 1.0 elsewhere."""
     if name.startswith("synth_"):
-        from pipeline.synth import GaitParams, generate
+        from pipeline.synth.gait import GaitParams, generate
 
         m, truth = generate(GaitParams(n_steps=4, fps=float(name[6:]), start_frames=40, stop_frames=40))
     else:
@@ -124,7 +124,7 @@ def test_write_back_stays_on_the_blended_branches(synth_blends):
 def test_contacts_command_refuses_to_overwrite_its_clip(tmp_path):
     from click.testing import CliRunner
 
-    from pipeline.cli import main
+    from pipeline.cli.main import main
 
     clip = tmp_path / "walk.bvh"
     clip.write_bytes((SAMPLES / "walk_6steps.bvh").read_bytes())
@@ -178,7 +178,7 @@ def test_yaml_off_reads_as_contacts_off(tmp_path):
 
 
 def test_compare_table_has_the_inputs_and_the_contact_figures(tmp_path):
-    from pipeline.compare import TABLE_METRICS, compare_job
+    from pipeline.jobs.compare import TABLE_METRICS, compare_job
 
     a, b = SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_limp_left.bvh"
     out = tmp_path / "cmp"
@@ -213,9 +213,9 @@ def test_compare_table_has_the_inputs_and_the_contact_figures(tmp_path):
 
 @pytest.mark.parametrize("name", ["walk_6steps.bvh", "walk_limp_left.bvh"])
 def test_leg_pose_is_forward_kinematics_on_the_legs(name):
-    from pipeline.body import find_leg_joints
+    from pipeline.body.kinematics import forward_kinematics
+    from pipeline.body.semantics import find_leg_joints
     from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
-    from pipeline.kinematics import forward_kinematics
 
     m = read_bvh(SAMPLES / name)
     joints = leg_joint_set(m, find_leg_joints(m))
@@ -232,8 +232,8 @@ def test_an_identity_retime_leaves_a_t_pose_frame_alone():
     held through the low-foot phase (issue 25), under the schedule's guard of 0.15 leg lengths. The T-pose's straight
     legs also make the straightest pose the full leg, where the IK's new leg plane had no normal (a degenerate
     thigh rotation, a 130 cm flip at a toe-off reaching full length) until it came from the swivel."""
+    from pipeline.body.kinematics import forward_kinematics
     from pipeline.contacts.apply import preserve_retime
-    from pipeline.kinematics import forward_kinematics
 
     m = read_bvh(SAMPLES / "walk_30fps.bvh")
     out, _ = preserve_retime(m, m, np.arange(m.n_frames, dtype=float))

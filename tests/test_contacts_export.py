@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.bvh import read_bvh
+from pipeline.body.kinematics import forward_kinematics, skeleton_height
 from pipeline.config import Config
-from pipeline.kinematics import forward_kinematics, skeleton_height
-from pipeline.metrics import contact_quality
-from pipeline.run import blend_job
+from pipeline.io.bvh import read_bvh
+from pipeline.jobs.retime_blend import blend_job
+from pipeline.metrics.clip import contact_quality
 
 pytest.importorskip("pxr", reason="usd-core is a runtime dependency; it must be installed")
 from test_usd import _open, _usd_positions  # noqa: E402
@@ -49,7 +49,7 @@ def test_usd_of_a_contact_corrected_blend_has_the_bvh_pose(tmp_path):
 def test_retime_contacts_preserve_pins_b_feet(tmp_path):
     from click.testing import CliRunner
 
-    from pipeline.cli import main
+    from pipeline.cli.main import main
 
     q = {}
     for mode in ("preserve", "off"):

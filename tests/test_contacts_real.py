@@ -1,7 +1,7 @@
 """Contacts on the shared real pairs (issues 17 and 25): Bandai normal against every other Bandai clip and the two
 CMU clips, blended by the default method at tau 0.25, 0.5, 0.75 with ``blend.contacts`` preserve (and off at 0.5),
-measured the way a viewer sees them (:mod:`pipeline.sliding`: on the frames a viewer expects a planted foot, not on
-the output's own detected contacts), against the inputs on the same definition."""
+measured the way a viewer sees them (:mod:`pipeline.metrics.sliding`: on the frames a viewer expects a planted foot,
+not on the output's own detected contacts), against the inputs on the same definition."""
 
 import warnings
 
@@ -10,14 +10,14 @@ from shared_data import BANDAI, DATA, needs_bandai, needs_data
 from test_sliding import bounds
 
 from pipeline.config import Config
-from pipeline.job_inputs import load_clip
-from pipeline.run import blend_job, prepare_pair, trimmed
+from pipeline.io.load import load_clip
+from pipeline.jobs.retime_blend import blend_job, prepare_pair, trimmed
 
 pytestmark = [needs_data, needs_bandai]
 
 #: Bandai normal_001 against every other Bandai clip. dataset-2 normal_001 is the pair whose swinging knee, nearly
 #: straight and slightly hyperextended where the lifted foot would dip under the floor, flipped over in the IK
-#: before the knee's swivel came from its hinge in the thigh's frame (pipeline.leg_ik.knee_direction); tired and
+#: before the knee's swivel came from its hinge in the thigh's frame (pipeline.body.leg_ik.knee_direction); tired and
 #: elderly are issue 25's pairs (1.43x and 1.59x the worse input by an independent measure, at tau 0.5, before).
 OTHERS = {
     "tired": "dataset-1_walk_tired_001", "old": "dataset-1_walk_old_001", "giant": "dataset-1_walk_giant_001",

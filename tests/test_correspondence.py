@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from pipeline.config import load_config
-from pipeline.job_inputs import unroll_options
+from pipeline.jobs.options import unroll_options
+from pipeline.jobs.retime_blend import blend_job, matched_landmarks, retime_job
 from pipeline.landmarks import LandmarkWarning
 from pipeline.landmarks.correspondence import (
     CorrespondenceOptions,
@@ -19,8 +20,7 @@ from pipeline.landmarks.correspondence import (
     match_events,
 )
 from pipeline.landmarks.events import Event, detect_events
-from pipeline.run import blend_job, matched_landmarks, retime_job
-from pipeline.synth import GaitParams, generate
+from pipeline.synth.gait import GaitParams, generate
 from pipeline.unroll.pair_lift import unroll_pair
 
 OLD = {"landmarks": {"select": "first:3"}, "match": {"ends": "fixed"}}

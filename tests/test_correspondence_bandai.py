@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from shared_data import BANDAI, needs_bandai
 
-from pipeline.bvh import read_bvh
 from pipeline.config import load_config
-from pipeline.dtw import dtw_warp
-from pipeline.job_inputs import unroll_options
+from pipeline.io.bvh import read_bvh
+from pipeline.jobs.options import unroll_options
+from pipeline.jobs.retime_blend import retime_job
 from pipeline.landmarks.events import detect_events
-from pipeline.run import retime_job
+from pipeline.match.dtw import dtw_warp
 from pipeline.unroll.pair_lift import unroll_pair
 
 PAIRS = [

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pipeline.config import load_config
+from pipeline.jobs.retime_blend import retime_job
 from pipeline.landmarks.correspondence import (
     CorrespondenceOptions,
     align_events,
@@ -19,8 +20,7 @@ from pipeline.landmarks.correspondence import (
     sparse_alignment,
 )
 from pipeline.landmarks.events import Event, detect_events
-from pipeline.run import retime_job
-from pipeline.synth import GaitParams, generate
+from pipeline.synth.gait import GaitParams, generate
 
 
 @pytest.mark.parametrize("seed", range(40))
@@ -169,7 +169,7 @@ def test_an_obstacle_cleared_with_the_other_lead_leg_keeps_its_knee_crossings_pa
     """A steps over with the right leg (step 3), B with the left (step 6): next to the obstacle, A's right
     crossings fall where B's left ones do. A clock through the obstacle pairing the same sides only pairs none
     of them; the segment's other clocks (the landmark-free warp unshifted, sides swapped) pair them."""
-    from pipeline.run import prepare_pair
+    from pipeline.jobs.retime_blend import prepare_pair
 
     a, _ = generate(GaitParams(n_steps=8, obstacle_step=3, fps=30.0, seed=1))
     b, _ = generate(GaitParams(n_steps=10, obstacle_step=6, fps=30.0, seed=2, cadence=100.0))

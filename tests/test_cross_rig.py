@@ -17,12 +17,12 @@ from fk_reference import knee_zero_crossings
 from scipy.spatial.transform import Rotation
 from shared_data import DATA, needs_data
 
-from pipeline.bvh import parse_bvh, write_bvh
-from pipeline.cli import main
+from pipeline.body.motion import Joint, Motion, Skeleton
+from pipeline.cli.main import main
 from pipeline.config import Config
-from pipeline.motion import Joint, Motion, Skeleton
-from pipeline.run import blend_job, retime_job
-from pipeline.synth import GaitParams, generate
+from pipeline.io.bvh import parse_bvh, write_bvh
+from pipeline.jobs.retime_blend import blend_job, retime_job
+from pipeline.synth.gait import GaitParams, generate
 
 #: Each rig's knees and hips by name (the test's own knowledge of the files, not the package's semantics).
 RIG_JOINTS = {

@@ -1,4 +1,4 @@
-"""Tests of pipeline.curves2d: the 2-D experiments of issue 7 at low resolution, and the figure files."""
+"""Tests of pipeline.viz.curves2d: the 2-D experiments of issue 7 at low resolution, and the figure files."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline import curves2d as c2
+from pipeline.viz import curves2d as c2
 
 
 @pytest.fixture(scope="module")

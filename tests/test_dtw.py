@@ -1,11 +1,11 @@
-"""Tests of pipeline.dtw: the row-scan DTW against a plain cell-by-cell recursion, and warp recovery."""
+"""Tests of pipeline.match.dtw: the row-scan DTW against a plain cell-by-cell recursion, and warp recovery."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pipeline.dtw import dtw_warp, joint_angle_velocities
+from pipeline.match.dtw import dtw_warp, joint_angle_velocities
 
 
 def _naive_dtw_cost(va: np.ndarray, vb: np.ndarray) -> tuple[float, np.ndarray]:

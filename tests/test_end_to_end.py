@@ -15,14 +15,14 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, Slerp
 from shared_data import BANDAI, needs_bandai
 
-from pipeline.blend_curves import METHODS
-from pipeline.bvh import parse_bvh, read_bvh
+from pipeline.blend.curves import METHODS
+from pipeline.blend.retime import retime
+from pipeline.body.kinematics import forward_kinematics, skeleton_height
+from pipeline.body.motion import Motion
 from pipeline.config import Config, load_config
-from pipeline.kinematics import forward_kinematics, skeleton_height
-from pipeline.motion import Motion
-from pipeline.retime import retime
-from pipeline.run import blend_job, retime_job
-from pipeline.synth import GaitParams, generate
+from pipeline.io.bvh import parse_bvh, read_bvh
+from pipeline.jobs.retime_blend import blend_job, retime_job
+from pipeline.synth.gait import GaitParams, generate
 from pipeline.unroll.euler_filter import euler_filter
 
 WARP_AMPLITUDE = 0.08  # gamma(t) = t + a sin(2 pi t) / (2 pi): slopes 1 -+ a, a smooth increasing warp
@@ -66,7 +66,7 @@ def warped_copy(a: Motion, density: int = DENSITY) -> Motion:
     channels through smooth per-channel curves, so A between frames is taken as scipy's C^2 cubic spline
     (not-a-knot) through A's frames, per channel, in continuous Euler angles (:func:`continuous_channels`; the
     joint-angle representation the matcher's curves use, docs/design.md section 5). Not slerp between A's frames
-    (``pipeline.retime.sample_motion``): that B is a polyline-like copy with corners at A's frames, which puts the
+    (``pipeline.blend.retime.sample_motion``): that B is a polyline-like copy with corners at A's frames, which puts the
     exact-warp floor at 0.17% of the height (slerp between B's samples cuts A's corners) and makes the matcher
     line up corners, and it is the code under test. Another smooth interpolant gives another A∘gamma: B from
     scipy's RotationSpline (C^2 in rotation space) differs from this B by up to 0.3% (synthetic, hands) and

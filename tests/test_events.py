@@ -9,10 +9,10 @@ import pytest
 from shared_data import SAMPLES
 from test_cli import cli
 
-from pipeline.bvh import read_bvh
+from pipeline.io.bvh import read_bvh
 from pipeline.landmarks.events import EVENT_KINDS, EventOptions, _knee_events, detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
-from pipeline.synth import GaitParams, generate
+from pipeline.synth.gait import GaitParams, generate
 
 
 def _in_contact(frame: float, intervals) -> bool:

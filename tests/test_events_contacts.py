@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from shared_data import BANDAI, SAMPLES, needs_bandai
 
-from pipeline.bvh import read_bvh
 from pipeline.contacts.detect import detect_contacts
+from pipeline.io.bvh import read_bvh
 from pipeline.landmarks.events import detect_events
-from pipeline.synth import GaitParams, generate
+from pipeline.synth.gait import GaitParams, generate
 
 CASES = {
     "jump": GaitParams(n_steps=6, jump_step=3, fps=30.0),

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from shared_data import DATA, needs_data
 
-from pipeline.body import find_leg_joints
-from pipeline.bvh import read_bvh
-from pipeline.kinematics import forward_kinematics
+from pipeline.body.kinematics import forward_kinematics
+from pipeline.body.semantics import find_leg_joints
+from pipeline.io.bvh import read_bvh
 from pipeline.landmarks.events import detect_events
-from pipeline.synth import generate
-from pipeline.synth_courses import COURSES, STYLES, clearance_peaks
+from pipeline.synth.courses import COURSES, STYLES, clearance_peaks
+from pipeline.synth.gait import generate
 
 SHARED = sorted((DATA / "bandai-namco").glob("*.bvh")) + sorted((DATA / "cmu").glob("*.bvh")) if DATA.is_dir() else []
 NAMES = [p.name for p in SHARED] or ["absent"]
@@ -30,7 +30,8 @@ def _clip(name: str):
 
 def _independent_swing(m) -> dict[str, np.ndarray]:
     """Per side, a frame mask of the foot in swing, by a definition of its own (none of the detectors' code; the
-    joints by :func:`pipeline.body.find_leg_joints`, the positions by plain forward kinematics): the foot counts
+    joints by :func:`pipeline.body.semantics.find_leg_joints`, the positions by plain forward kinematics): the foot
+    counts
     as in swing where its lower joint (ankle or toe) stands more than 4 % of the leg above that joint's 5th height
     percentile, or where its toe moves horizontally faster than 15 % of the toe's 95th speed percentile (central
     differences, Y up)."""

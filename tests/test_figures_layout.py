@@ -20,16 +20,16 @@ from figure_checks import (
 from shared_data import SAMPLES
 from test_viz import walker
 
-from pipeline.bvh import read_bvh
 from pipeline.contacts.detect import detect_contacts
-from pipeline.contacts.plot import contacts_figure
+from pipeline.io.bvh import read_bvh
 from pipeline.landmarks import RejectedEvent
 from pipeline.landmarks.events import detect_events
-from pipeline.landmarks.events_plot import events_figure
 from pipeline.landmarks.knee_crossings import detect_knee_crossings
-from pipeline.landmarks.plot import landmarks_figure, other_way_crossings
 from pipeline.viz.comparison_grid import comparison_grid_figure
+from pipeline.viz.contacts import contacts_figure
+from pipeline.viz.events import events_figure
 from pipeline.viz.foot_trajectories import foot_trajectories_figure
+from pipeline.viz.knee_crossings import landmarks_figure, other_way_crossings
 from pipeline.viz.retime_warp import retime_warp_figure, speed_ratio
 from pipeline.viz.stick_strip import stick_strip_figure
 from pipeline.viz.warp import warp_figure

@@ -123,9 +123,10 @@ def test_zero_bounds_give_the_fixed_ends_path():
 def extra_steps_match():
     """B: a 13-step walk; A: its steps 2 .. 9 (frame k of A is frame f0 + k of B, the analytic truth), so B has
     2 extra steps before A's and 3 after. The free-end DP's span, then the fixed match on it."""
-    from pipeline.match import free_end_dp_span, match_curves
-    from pipeline.run import landmark_stage, unroll_options, unroll_pair
-    from pipeline.synth import GaitParams, generate
+    from pipeline.jobs.retime_blend import landmark_stage, unroll_options, unroll_pair
+    from pipeline.match.free_ends import free_end_dp_span
+    from pipeline.match.pair import match_curves
+    from pipeline.synth.gait import GaitParams, generate
 
     b, tb = generate(GaitParams(n_steps=13, fps=30.0, start_frames=8, stop_frames=8, seed=2, cadence=100.0))
     kb = tb["knee_crossings_frame"]
@@ -164,9 +165,10 @@ def test_extra_steps_are_cut_by_the_free_end_dp(extra_steps_match):
 
 
 def test_a_short_take_plays_at_a_plausible_speed_over_the_span_it_covers():
-    from pipeline.match import SPEED_STRETCH_MIN_S, free_end_dp_span, match_curves, speed_report
-    from pipeline.run import landmark_stage, unroll_options, unroll_pair
-    from pipeline.synth import GaitParams, generate
+    from pipeline.jobs.retime_blend import landmark_stage, unroll_options, unroll_pair
+    from pipeline.match.free_ends import free_end_dp_span
+    from pipeline.match.pair import SPEED_STRETCH_MIN_S, match_curves, speed_report
+    from pipeline.synth.gait import GaitParams, generate
 
     a, _ = generate(GaitParams(n_steps=6, fps=30.0, start_frames=8, stop_frames=8))
     b, _ = generate(GaitParams(n_steps=2, fps=30.0, start_frames=0, stop_frames=0, cadence=130.0))

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from pipeline.config import load_config
+from pipeline.jobs.retime_blend import retime_job
 from pipeline.landmarks.events import detect_events
-from pipeline.match import free_end_dp_span, moving_seconds
-from pipeline.run import retime_job
-from pipeline.synth import GaitParams, generate
+from pipeline.match.free_ends import free_end_dp_span, moving_seconds
+from pipeline.synth.gait import GaitParams, generate
 
 
 def test_without_landmarks_nothing_is_cut():

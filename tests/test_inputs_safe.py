@@ -10,13 +10,13 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from pipeline import atomic
-from pipeline.atomic import write_files_atomic
-from pipeline.cli import main
+from pipeline.cli.main import main
 from pipeline.config import Config
-from pipeline.run import retime_job, write_outputs
-from pipeline.safe_paths import OverwriteError
-from pipeline.synth import GaitParams, generate, write_clip
+from pipeline.io import atomic
+from pipeline.io.atomic import write_files_atomic
+from pipeline.io.safe_paths import OverwriteError
+from pipeline.jobs.retime_blend import retime_job, write_outputs
+from pipeline.synth.gait import GaitParams, generate, write_clip
 
 
 @pytest.fixture(scope="module")
@@ -253,7 +253,7 @@ def test_write_files_atomic_restores_when_a_replace_fails(tmp_path, monkeypatch)
 
 def test_a_path_through_a_missing_folder_and_dotdot_is_the_folder_it_resolves_to(tmp_path):
     """``in/new/..`` names ``in`` once a writer makes ``in/new``: the check must not wait for that."""
-    from pipeline.safe_paths import same_file
+    from pipeline.io.safe_paths import same_file
 
     (tmp_path / "in").mkdir()
     (tmp_path / "in" / "a.bvh").write_text("x")

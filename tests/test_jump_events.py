@@ -1,7 +1,7 @@
 """Jumps are clearances (pipeline.landmarks.events, kind ``clearance`` with ``flight`` 1; issues #16, #24): the
 generator's two-footed jump (``synth --jump-step``) is one flight clearance at its height peak (mid-flight, the
 ``sin^2`` rise is symmetric) and no knee crossing, and jumps pair across clips whose jumps come at different steps
-(pipeline.landmarks.correspondence through pipeline.run's matched landmarks)."""
+(pipeline.landmarks.correspondence through pipeline.jobs.retime_blend's matched landmarks)."""
 
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from test_cli import cli
 
-from pipeline.bvh import read_bvh
 from pipeline.config import Config
+from pipeline.io.bvh import read_bvh
+from pipeline.jobs.retime_blend import prepare_pair
 from pipeline.landmarks.correspondence import CorrespondenceOptions, pair_cost
 from pipeline.landmarks.events import EVENT_KINDS, Event, detect_events
-from pipeline.run import prepare_pair
-from pipeline.synth import GaitParams, generate
+from pipeline.synth.gait import GaitParams, generate
 
 
 def _mid_flight(truth: dict) -> float:

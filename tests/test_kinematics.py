@@ -1,4 +1,4 @@
-"""Tests of pipeline.kinematics against independent computations (scipy, hand-worked FK, bvhio)."""
+"""Tests of pipeline.body.kinematics against independent computations (scipy, hand-worked FK, bvhio)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 from shared_data import DATA, needs_data
 
-from pipeline.kinematics import (
+from pipeline.body.kinematics import (
     EULER_ORDERS,
     end_site_positions,
     euler_to_matrix,
@@ -25,7 +25,7 @@ from pipeline.kinematics import (
     skeleton_height,
     slerp_wxyz,
 )
-from pipeline.motion import EndSite, Joint, Motion, Skeleton
+from pipeline.body.motion import EndSite, Joint, Motion, Skeleton
 
 
 def _angles(rng: np.random.Generator, n: int, k: int = 3) -> np.ndarray:
@@ -298,7 +298,7 @@ REAL_CLIPS = [
 @pytest.mark.parametrize("rel", REAL_CLIPS)
 def test_fk_matches_bvhio_on_real_clips(rel: str) -> None:
     bvhio = pytest.importorskip("bvhio")
-    from pipeline.bvh import read_bvh
+    from pipeline.io.bvh import read_bvh
 
     path = DATA / rel
     motion = read_bvh(path)

@@ -1,4 +1,4 @@
-"""Per-clip kinematics computed once per job and passed to stages 2 and 3 (``pipeline.kinematics.ClipKinematics``).
+"""Per-clip kinematics computed once per job and passed to stages 2 and 3 (``pipeline.body.kinematics.ClipKinematics``).
 
 Unroll and the knee-crossing detector take a clip's kinematics as an optional argument and compute them when it is
 not given. These tests check that passing them changes nothing (bit for bit, on clips with and without a leading
@@ -15,10 +15,7 @@ import numpy as np
 import pytest
 from shared_data import DATA, SAMPLES
 
-from pipeline.bvh import read_bvh
-from pipeline.config import Config, load_config
-from pipeline.job_inputs import unroll_options
-from pipeline.kinematics import (
+from pipeline.body.kinematics import (
     ClipKinematics,
     Pose,
     clip_kinematics,
@@ -26,9 +23,12 @@ from pipeline.kinematics import (
     local_rotations,
     pose_steps_deg,
 )
+from pipeline.body.motion import Motion
+from pipeline.config import Config, load_config
+from pipeline.io.bvh import read_bvh
+from pipeline.jobs.options import unroll_options
+from pipeline.jobs.retime_blend import landmark_stage, prepare_pair
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
-from pipeline.motion import Motion
-from pipeline.run import landmark_stage, prepare_pair
 from pipeline.unroll.curve import JointCurve, UnrollOptions, unroll
 from pipeline.unroll.pair_lift import unroll_pair
 

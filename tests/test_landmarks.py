@@ -1,5 +1,5 @@
 """Stage 3 (pipeline/landmarks.py, knee_crossings.py, landmark_selection.py, manual_landmarks.py, landmark_plot.py;
-knees from pipeline/body.py): knee crossings against analytic truth and real clips; selection; files."""
+knees from pipeline/body/semantics.py): knee crossings against analytic truth and real clips; selection; files."""
 
 from __future__ import annotations
 
@@ -14,9 +14,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 from shared_data import DATA, SAMPLES, needs_data
 
-from pipeline.body import LandmarkError, NoKneesError, find_knees
-from pipeline.bvh import read_bvh
-from pipeline.kinematics import forward_kinematics
+from pipeline.body.kinematics import forward_kinematics
+from pipeline.body.motion import Joint, Motion, Skeleton
+from pipeline.body.semantics import LandmarkError, NoKneesError, find_knees
+from pipeline.io.bvh import read_bvh
 from pipeline.landmarks import (
     ClipTooShort,
     LandmarkCountMismatch,
@@ -26,10 +27,9 @@ from pipeline.landmarks import (
 )
 from pipeline.landmarks.knee_crossings import LandmarkOptions, classify_crossings, detect_knee_crossings
 from pipeline.landmarks.manual import landmarks_for, load_manual_landmarks, manual_result
-from pipeline.landmarks.plot import plot_landmarks
 from pipeline.landmarks.selection import select_landmarks
-from pipeline.motion import Joint, Motion, Skeleton
-from pipeline.synth import GaitParams, generate
+from pipeline.synth.gait import GaitParams, generate
+from pipeline.viz.knee_crossings import plot_landmarks
 
 #: Shortest plausible gait cycle (seconds between two left-knee-forward crossings) for the real walks.
 MIN_GAIT_PERIOD_S = 0.5

@@ -1,8 +1,8 @@
-"""Two-bone leg IK (pipeline.leg_ik): reach, swivel plane, pelvis drop for unreachable goals."""
+"""Two-bone leg IK (pipeline.body.leg_ik): reach, swivel plane, pelvis drop for unreachable goals."""
 
 import numpy as np
 
-from pipeline.leg_ik import knee_direction, pelvis_drop, two_bone_ik
+from pipeline.body.leg_ik import knee_direction, pelvis_drop, two_bone_ik
 
 
 def _leg(F=40, seed=0):

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from pipeline.bvh import format_bvh, read_bvh
-from pipeline.cli import main
+from pipeline.cli.main import main
 from pipeline.config import Config
-from pipeline.config_job import run_config
+from pipeline.io.bvh import format_bvh, read_bvh
 from pipeline.loop import NoCycleError, loop_clip
-from pipeline.synth import GaitParams, generate
+from pipeline.run_config import run_config
+from pipeline.synth.gait import GaitParams, generate
 
 
 def _walk(**kw):
@@ -89,7 +89,7 @@ def test_feet_slide_no_more_than_the_input(drifting):
 
 
 def _root_path(motion):
-    from pipeline.kinematics import forward_kinematics
+    from pipeline.body.kinematics import forward_kinematics
 
     return forward_kinematics(motion).positions[:, 0]
 
@@ -258,10 +258,10 @@ def test_close_span_refuses_a_curve_that_goes_nowhere_back():
 def test_the_checks_given_precomputed_contacts_and_kinematics_equal_their_own():
     """The loop computes the repeated cycle's contacts and FK once for both checks; given them, contact_quality
     and seam_foot_speeds give exactly what they compute themselves."""
+    from pipeline.body.kinematics import forward_kinematics
     from pipeline.contacts.detect import detect_contacts
-    from pipeline.kinematics import forward_kinematics
     from pipeline.loop.seam import seam_foot_speeds
-    from pipeline.metrics import contact_quality
+    from pipeline.metrics.clip import contact_quality
 
     m, _ = generate(GaitParams(n_steps=6, fps=60))
     contacts = detect_contacts(m, "Y")

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from shared_data import BANDAI, needs_bandai
 
-from pipeline.bvh import read_bvh
+from pipeline.blend.retime import retime
 from pipeline.config import load_config
+from pipeline.io.bvh import read_bvh
 from pipeline.loop import NoCycleError, loop_clip
-from pipeline.retime import retime
 
 WALKS = ["dataset-1_walk_old_001.bvh", "dataset-2_walk_exhausted_001.bvh", "dataset-1_walk_giant_001.bvh",
          "dataset-2_walk_elderly_001.bvh"]
@@ -47,7 +47,7 @@ def test_real_walk_feet_need_the_pinning():
 @needs_bandai
 def test_real_walk_travel_repeats_on():
     res = loop_clip(read_bvh(BANDAI / "dataset-2_walk_normal_001.bvh"))
-    from pipeline.kinematics import forward_kinematics
+    from pipeline.body.kinematics import forward_kinematics
 
     loco = res.curve.locomotion_joint
     p = forward_kinematics(res.repeated).positions[:, loco][:, [0, 2]]
@@ -73,7 +73,7 @@ def test_real_walk_that_turns_all_along_loops_near_its_turn():
 
 @needs_bandai
 def test_real_walk_in_place_keeps_the_sway_and_comes_round():
-    from pipeline.kinematics import forward_kinematics
+    from pipeline.body.kinematics import forward_kinematics
     from pipeline.loop.assemble import repeat_motion
 
     res = loop_clip(read_bvh(BANDAI / "dataset-2_walk_normal_001.bvh"), root="in-place")

@@ -16,7 +16,7 @@ from test_refine_judge import gait_like, gamma
 
 from pipeline.config import MatchConfig
 from pipeline.elastic.warp_cases import inverse_warp
-from pipeline.match import match_curves
+from pipeline.match.pair import match_curves
 
 N_A = 120
 N_B = 4 * (N_A - 1) + 1

@@ -1,4 +1,5 @@
-"""``match.space: positions`` (pipeline.position_curves, joined in pipeline.run.landmark_stage; issue #16): joint
+"""``match.space: positions`` (pipeline.unroll.positions, joined in pipeline.jobs.retime_blend.landmark_stage; issue
+#16): joint
 positions in the walker's own frame as the matched curve, invariant to a global heading and the figure's size."""
 
 from __future__ import annotations
@@ -6,13 +7,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pipeline.body.kinematics import clip_kinematics
 from pipeline.config import Config, ConfigError, load_config
-from pipeline.job_inputs import unroll_options
-from pipeline.kinematics import clip_kinematics
-from pipeline.position_curves import position_curve, with_position_space
-from pipeline.run import prepare_pair, retime_job
-from pipeline.synth import GaitParams, generate
+from pipeline.jobs.options import unroll_options
+from pipeline.jobs.retime_blend import prepare_pair, retime_job
+from pipeline.synth.gait import GaitParams, generate
 from pipeline.unroll.pair_lift import unroll_pair
+from pipeline.unroll.positions import position_curve, with_position_space
 
 BASE = {"n_steps": 6, "fps": 30.0, "limp": 0.2}
 

@@ -10,12 +10,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from pipeline.body.kinematics import forward_kinematics
 from pipeline.config import Config
-from pipeline.kinematics import forward_kinematics
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.mean import MeanError, mean_clips
-from pipeline.metrics import contact_quality
-from pipeline.synth import GaitParams, generate, write_clip
+from pipeline.metrics.clip import contact_quality
+from pipeline.synth.gait import GaitParams, generate, write_clip
 
 CADENCE, STRIDE, ARMS = 110.0, 130.0, 20.0
 
@@ -102,7 +102,7 @@ def test_mean_of_identical_clips_is_that_clip(tmp_path):
         write_clip(tmp_path / f"same_{i}.bvh", m, truth)
     res = mean_clips(tmp_path, executor="serial", max_iter=3)
     assert res.motion.n_frames == m.n_frames
-    from pipeline.bvh import read_bvh
+    from pipeline.io.bvh import read_bvh
 
     clip = read_bvh(tmp_path / "same_0.bvh")
     pa, pb = forward_kinematics(res.motion).positions, forward_kinematics(clip).positions

@@ -11,12 +11,12 @@ import pytest
 from click.testing import CliRunner
 from test_mean import family_params, write_family
 
-from pipeline.bvh import read_bvh
-from pipeline.cli import main
-from pipeline.config_job import run_config
+from pipeline.cli.main import main
+from pipeline.io.bvh import read_bvh
+from pipeline.io.safe_paths import OverwriteError
 from pipeline.mean import mean_clips
 from pipeline.mean.outputs import check_mean_outputs, write_mean_outputs
-from pipeline.safe_paths import OverwriteError
+from pipeline.run_config import run_config
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,6 @@
 """The mean's precomputed stage-3 inputs (``pipeline.mean.align_unit.landmark_data``): each clip's events and
-kinematics computed once and passed to :func:`pipeline.run.landmark_stage` give what the stage computes itself (bit
+kinematics computed once and passed to :func:`pipeline.jobs.retime_blend.landmark_stage` give what the stage computes
+itself (bit
 for bit, for either clip or both, with the turn and knee-signal channels and in position space), the stage really
 uses what it is given, and a clip whose detection fails is an alignment error, as before."""
 
@@ -12,14 +13,14 @@ import numpy as np
 import pytest
 from shared_data import SAMPLES
 
-from pipeline.bvh import read_bvh
 from pipeline.config import Config
-from pipeline.job_inputs import unroll_options
+from pipeline.io.bvh import read_bvh
+from pipeline.jobs.options import unroll_options
+from pipeline.jobs.retime_blend import landmark_stage
 from pipeline.landmarks.events import detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.landmarks.steps import NoStepsError
 from pipeline.mean.align_unit import LandmarkData, align_to_estimate, landmark_data
-from pipeline.run import landmark_stage
 from pipeline.unroll.pair_lift import unroll_pair
 
 

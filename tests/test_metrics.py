@@ -10,17 +10,17 @@ import pytest
 from scipy.spatial.transform import Rotation
 from shared_data import DATA, needs_data
 
-from pipeline.body import find_leg_joints
-from pipeline.metrics import (
+from pipeline.body.motion import EndSite, Joint, Motion, Skeleton
+from pipeline.body.semantics import find_leg_joints
+from pipeline.body.units import guess_unit
+from pipeline.metrics.clip import (
     clip_metrics,
     compare_metrics,
     end_pose_drift,
-    guess_unit,
     intervals,
     landmark_residuals,
     step_amplitudes,
 )
-from pipeline.motion import EndSite, Joint, Motion, Skeleton
 
 ROT = ("Zrotation", "Xrotation", "Yrotation")
 POS = ("Xposition", "Yposition", "Zposition")
@@ -239,7 +239,7 @@ REAL = {
 @needs_data
 @pytest.mark.parametrize("rel", sorted(REAL))
 def test_real_clips_units_joints_and_plausible_walks(rel):
-    from pipeline.bvh import read_bvh
+    from pipeline.io.bvh import read_bvh
 
     m = read_bvh(DATA / rel)
     unit, hip, knee, ankle, toe = REAL[rel]
@@ -262,7 +262,7 @@ def test_real_clips_units_joints_and_plausible_walks(rel):
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# Synthetic gait with analytic truth (pipeline.synth)
+# Synthetic gait with analytic truth (pipeline.synth.gait)
 
 
 def _frame_mask(n: int, ivs) -> np.ndarray:
@@ -276,7 +276,7 @@ def _frame_mask(n: int, ivs) -> np.ndarray:
                                 {"turn_rate_deg_per_step": 15.0, "scale": 0.01}],
                          ids=["walk", "6steps", "limp", "obstacle", "30fps", "turn_metres"])
 def test_synthetic_contacts_overlap_truth_and_steps_match(kw):
-    from pipeline.synth import GaitParams, generate
+    from pipeline.synth.gait import GaitParams, generate
 
     m, truth = generate(GaitParams(**kw))
     r = clip_metrics(m, events=truth["knee_crossings_frame"])

@@ -12,13 +12,13 @@ import pytest
 from click.testing import CliRunner
 from shared_data import synth_clip
 
-from pipeline.bvh import format_bvh, read_bvh
-from pipeline.cli import main
+from pipeline.cli.main import main
 from pipeline.config import load_config
+from pipeline.io.bvh import format_bvh, read_bvh
+from pipeline.jobs.retime_blend import blend_job, retime_job
 from pipeline.landmarks.events import detect_events
 from pipeline.landmarks.steps import NoStepsError, step_count
-from pipeline.run import blend_job, retime_job
-from pipeline.synth import GaitParams, generate
+from pipeline.synth.gait import GaitParams, generate
 
 
 def standing_take(n_frames: int = 120, name: str = "standing.bvh"):

@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from pipeline.cli import main
-from pipeline.safe_paths import OverwriteError, check_folder, check_output
-from pipeline.synth import GaitParams, generate, write_clip
+from pipeline.cli.main import main
+from pipeline.io.safe_paths import OverwriteError, check_folder, check_output
+from pipeline.synth.gait import GaitParams, generate, write_clip
 
 LOOPABLE = Path(__file__).resolve().parents[1] / "sample_bvh" / "walk_6steps.bvh"  # a walk with a cycle to cut
 NO_FILES = Path("/proc")  # a folder that exists and takes no new file, whoever asks

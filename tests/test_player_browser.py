@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from pipeline.bvh import read_bvh
-from pipeline.cli import main
-from pipeline.kinematics import forward_kinematics
+from pipeline.body.kinematics import forward_kinematics
+from pipeline.cli.main import main
+from pipeline.io.bvh import read_bvh
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
@@ -49,7 +49,7 @@ def pages(tmp_path_factory) -> dict:
 
 @pytest.fixture(scope="module")
 def compare_page(tmp_path_factory) -> Path:
-    from pipeline.compare import compare_job
+    from pipeline.jobs.compare import compare_job
 
     d = tmp_path_factory.mktemp("compare")
     written = compare_job(SAMPLES / "walk_4steps.bvh", SAMPLES / "walk_fast.bvh", d, taus=(0.5,),

@@ -17,11 +17,11 @@ from click.testing import CliRunner
 from shared_data import CMU as CMU_DIR
 from shared_data import missing
 
-from pipeline.bvh import read_bvh
-from pipeline.cli import main
-from pipeline.kinematics import end_site_positions, forward_kinematics
-from pipeline.motion import Motion
-from pipeline.synth import GaitParams, generate
+from pipeline.body.kinematics import end_site_positions, forward_kinematics
+from pipeline.body.motion import Motion
+from pipeline.cli.main import main
+from pipeline.io.bvh import read_bvh
+from pipeline.synth.gait import GaitParams, generate
 from pipeline.viz.player.page import page_html
 from pipeline.viz.player.scenes import view_scene
 
@@ -88,7 +88,7 @@ def test_placement_dummies_fingers_and_zero_bones_are_not_drawn():
     hand = sk.index("LeftHand")
     joints = list(sk.joints)
     joints.append(replace(joints[hand], name="LeftHandIndex1", parent=hand, channels=(), offset=(5.0, 0.0, 0.0)))
-    from pipeline.motion import Skeleton
+    from pipeline.body.motion import Skeleton
     from pipeline.viz.player.clip_data import drawn_points
 
     pts = drawn_points(Motion(Skeleton(tuple(joints)), m.values, m.frame_time_s))
@@ -226,7 +226,7 @@ def test_a_blend_sidecar_labels_its_clip_with_or_without_tau(tmp_path):
 
 def test_a_retime_page_names_the_warp_it_drew(tmp_path):
     from pipeline.config import load_config
-    from pipeline.run import retime_job
+    from pipeline.jobs.retime_blend import retime_job
     from pipeline.viz.player.scenes import retime_scene
 
     a, b = read_bvh(SAMPLES / "walk_4steps.bvh"), read_bvh(SAMPLES / "walk_fast.bvh")

@@ -16,7 +16,7 @@ import pytest
 from shared_data import REPO, SAMPLES
 from test_cli import cli
 
-from pipeline.progress import is_terminal, progress_bar
+from pipeline.cli.progress import is_terminal, progress_bar
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals are POSIX")
 
@@ -61,7 +61,7 @@ def test_plain_lines_when_the_stream_is_not_a_terminal():
 
 def test_a_bar_with_count_current_item_and_eta_on_a_terminal():
     code = ("import time\n"
-            "from pipeline.progress import progress_bar\n"
+            "from pipeline.cli.progress import progress_bar\n"
             "with progress_bar(3, 'mean') as bar:\n"
             "    for k in range(3):\n"
             "        time.sleep(0.3)\n"
@@ -95,7 +95,7 @@ def test_batch_prints_its_plain_lines_when_stderr_is_not_a_terminal_and_a_bar_on
     for k, x in enumerate(sorted(lines)):
         assert re.fullmatch(rf"\[{k + 1}/2\] walk_\w+\.bvh done \d+\.\d\d s", x), x
     # The rerun on a terminal: both clips unchanged, shown on a bar with the count and the current clip.
-    rc, out, term = run_on_a_terminal(["-m", "pipeline.cli", "batch", "--reference", str(ref),
+    rc, out, term = run_on_a_terminal(["-m", "pipeline.cli.main", "batch", "--reference", str(ref),
                                        str(folder / "clips"), str(folder / "out"), "--serial"])
     assert rc == 0, term
     assert not re.search(r"\[\d/2\] walk", term), term
@@ -105,7 +105,7 @@ def test_batch_prints_its_plain_lines_when_stderr_is_not_a_terminal_and_a_bar_on
 
 
 def test_compare_draws_its_steps_on_a_terminal(tmp_path):
-    rc, out, term = run_on_a_terminal(["-m", "pipeline.cli", "compare", str(SAMPLES / "walk_4steps.bvh"),
+    rc, out, term = run_on_a_terminal(["-m", "pipeline.cli.main", "compare", str(SAMPLES / "walk_4steps.bvh"),
                                        str(SAMPLES / "walk_fast.bvh"), "-o", str(tmp_path / "cmp"),
                                        "--methods", "linear", "--tau", "0.5", "--no-figures"])
     assert rc == 0, term
@@ -117,7 +117,7 @@ def test_compare_draws_its_steps_on_a_terminal(tmp_path):
 
 
 def test_mean_draws_a_bar_per_karcher_round_on_a_terminal(folder, tmp_path):
-    rc, out, term = run_on_a_terminal(["-m", "pipeline.cli", "mean", str(folder / "clips"), "-o",
+    rc, out, term = run_on_a_terminal(["-m", "pipeline.cli.main", "mean", str(folder / "clips"), "-o",
                                        str(tmp_path / "mean.bvh"), "--max-iter", "1", "--workers", "1"])
     assert rc == 0, term
     assert not re.search(r"\] \[\d/2\] walk", term), term  # the plain lines are for logs

@@ -49,7 +49,7 @@ def test_window_zero_is_the_old_rule(crawling):
 
 def test_the_config_keys_reach_the_refinement():
     """match.refine.rtol / window go through match_curves to the descent; the defaults are (2e-4, 30)."""
-    from pipeline.match import match_curves
+    from pipeline.match.pair import match_curves
 
     n = 300
     t = np.linspace(0.0, 1.0, n)

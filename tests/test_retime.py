@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, RotationSpline, Slerp
 
-from pipeline.motion import Joint, Motion, Skeleton
-from pipeline.retime import (
+from pipeline.blend.retime import (
     crop_frames,
     retime,
     sample_motion,
     warp_table,
     warp_table_bytes,
 )
+from pipeline.body.motion import Joint, Motion, Skeleton
 
 
 def _motion(order="ZXY", frames=40, seed=1):

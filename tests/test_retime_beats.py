@@ -15,10 +15,10 @@ from click.testing import CliRunner
 from fk_reference import knee_zero_crossings, world_positions
 from shared_data import BANDAI, needs_bandai
 
-from pipeline.bvh import parse_bvh, read_bvh
-from pipeline.cli import main
+from pipeline.cli.main import main
 from pipeline.config import Config
-from pipeline.retime_times import BeatsError, read_beats, retime_to_times_job
+from pipeline.io.bvh import parse_bvh, read_bvh
+from pipeline.jobs.beats import BeatsError, read_beats, retime_to_times_job
 
 WALK = "dataset-1_walk_normal_001.bvh"
 KNEES, HIPS = ("LowerLeg_L", "LowerLeg_R"), ("UpperLeg_L", "UpperLeg_R")

@@ -7,14 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from pipeline.body import locomotion_joint
+from pipeline.body.kinematics import forward_kinematics
+from pipeline.body.motion import Joint, Motion, Skeleton
+from pipeline.body.semantics import locomotion_joint
+from pipeline.body.units import guess_unit
 from pipeline.config import load_config
-from pipeline.kinematics import forward_kinematics
-from pipeline.metrics import guess_unit
-from pipeline.motion import Joint, Motion, Skeleton
-from pipeline.run import blend_job, retime_job, write_outputs
-from pipeline.synth import GaitParams, generate
-from pipeline.usd import usd_bytes
+from pipeline.io.usd import usd_bytes
+from pipeline.jobs.retime_blend import blend_job, retime_job, write_outputs
+from pipeline.synth.gait import GaitParams, generate
 
 
 def _walk(**kw) -> Motion:
@@ -105,7 +105,7 @@ def _zeros(x: np.ndarray) -> np.ndarray:
 
 
 def test_knee_signal_channel_joins_the_matched_curves_only():
-    from pipeline.run import prepare_pair
+    from pipeline.jobs.retime_blend import prepare_pair
 
     a, truth = generate(GaitParams(n_steps=6, fps=60.0, start_frames=8, stop_frames=8, jitter_deg=0.2, seed=1))
     b = _walk(cadence=95.0, seed=2)
@@ -134,9 +134,9 @@ def test_knee_signal_weight_must_not_be_negative():
 
 
 def test_knee_signal_without_knees_is_a_clear_error():
-    from pipeline.body import LandmarkError
-    from pipeline.job_inputs import unroll_options
-    from pipeline.run import with_knee_signal
+    from pipeline.body.semantics import LandmarkError
+    from pipeline.jobs.options import unroll_options
+    from pipeline.jobs.retime_blend import with_knee_signal
     from pipeline.unroll.pair_lift import unroll_pair
 
     sk = Skeleton((Joint("root", -1, (0.0, 0.0, 0.0), ("Xposition", "Yposition", "Zposition", "Zrotation",
@@ -153,8 +153,8 @@ def test_knee_signal_without_knees_is_a_clear_error():
 
 
 def test_knee_signal_from_the_pair_detection_equals_a_fresh_one(pair):
-    from pipeline.job_inputs import unroll_options
-    from pipeline.run import detect_pair, with_knee_signal
+    from pipeline.jobs.options import unroll_options
+    from pipeline.jobs.retime_blend import detect_pair, with_knee_signal
     from pipeline.unroll.pair_lift import unroll_pair
 
     a, b = pair
@@ -171,7 +171,7 @@ def test_extra_files_are_checked_and_written_with_the_job(tmp_path):
     checked with the job's files before any write and written in the same all-or-nothing set."""
     from shared_data import SAMPLES
 
-    from pipeline.safe_paths import OverwriteError
+    from pipeline.io.safe_paths import OverwriteError
 
     a, b = SAMPLES / "walk_4steps.bvh", SAMPLES / "walk_fast.bvh"
     res = retime_job(a, b, load_config(None))

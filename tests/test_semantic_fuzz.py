@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.bvh import format_bvh
+from pipeline.body.motion import Motion
 from pipeline.config import Config
-from pipeline.motion import Motion
-from pipeline.run import blend_job, retime_job, write_outputs
-from pipeline.synth import GaitParams, generate
+from pipeline.io.bvh import format_bvh
+from pipeline.jobs.retime_blend import blend_job, retime_job, write_outputs
+from pipeline.synth.gait import GaitParams, generate
 
 RNG_SEED = 20261221
 
@@ -203,8 +203,8 @@ def cli_files(tmp_path_factory) -> dict[str, Path]:
 def test_a_mutated_file_through_the_cli_ends_cleanly(cli_files, tmp_path, mutation, command):
     from click.testing import CliRunner
 
-    from pipeline.bvh import read_bvh
-    from pipeline.cli import main
+    from pipeline.cli.main import main
+    from pipeline.io.bvh import read_bvh
 
     bad, good = cli_files[mutation], cli_files["good"]
     out = tmp_path / "out"
@@ -232,11 +232,11 @@ def test_a_mutated_file_through_the_cli_ends_cleanly(cli_files, tmp_path, mutati
 
 
 def test_frame_times_no_capture_has_are_refused_naming_the_file(cli_files, tmp_path):
-    """The guard's two ends (:data:`pipeline.validate.MIN_FRAME_TIME_S` / ``MAX_FRAME_TIME_S``) and a smoothing
+    """The guard's two ends (:data:`pipeline.jobs.validate.MIN_FRAME_TIME_S` / ``MAX_FRAME_TIME_S``) and a smoothing
     scale under half a frame (what a 10 s frame time made of 0.5 s) leaving an angle track as it is."""
-    from pipeline.body import smooth_angle
-    from pipeline.bvh import read_bvh
-    from pipeline.validate import MAX_FRAME_TIME_S, MIN_FRAME_TIME_S, ClipError, check_frame_time
+    from pipeline.body.semantics import smooth_angle
+    from pipeline.io.bvh import read_bvh
+    from pipeline.jobs.validate import MAX_FRAME_TIME_S, MIN_FRAME_TIME_S, ClipError, check_frame_time
 
     text = cli_files["good"].read_text()
     for value in (MAX_FRAME_TIME_S * 2, MIN_FRAME_TIME_S / 2):

@@ -1,5 +1,5 @@
-"""The sliding a viewer sees (pipeline.sliding, issue 25): a slide the output's own detector misses is counted, the
-measure shares no code with what it judges, and generator blends with different step counts and styles keep their
+"""The sliding a viewer sees (pipeline.metrics.sliding, issue 25): a slide the output's own detector misses is counted,
+the measure shares no code with what it judges, and generator blends with different step counts and styles keep their
 contacts by it (the raw blends do not)."""
 
 import ast
@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.bvh import read_bvh
 from pipeline.config import Config
 from pipeline.contacts.detect import detect_contacts
-from pipeline.metrics import contact_quality, max_angular_speed_deg_s
-from pipeline.run import blend_job, prepare_pair, retime_job, trimmed
-from pipeline.sliding import viewer_sliding
+from pipeline.io.bvh import read_bvh
+from pipeline.jobs.retime_blend import blend_job, prepare_pair, retime_job, trimmed
+from pipeline.metrics.clip import contact_quality, max_angular_speed_deg_s
+from pipeline.metrics.sliding import viewer_sliding
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,7 +58,7 @@ def test_a_slide_the_detector_misses_is_counted():
 
 
 def test_the_measure_shares_no_code_with_contacts():
-    """pipeline.sliding imports nothing of pipeline.contacts (or of the IK) it judges."""
+    """pipeline.metrics.sliding imports nothing of pipeline.contacts (or of the IK) it judges."""
     tree = ast.parse((ROOT / "pipeline" / "sliding.py").read_text())
     names = [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)] + \
         [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
@@ -162,7 +162,7 @@ def test_expected_frames_weigh_a_steps_edges_and_skip_out_of_step_stances():
     """expected_mask on made-up stances (identity warps): the same step planted 4 frames later in B ends 2 frames
     later at tau 1/2 and 1 at tau 1/4; a stance of A inside which B takes a whole step is not carried (the output's
     own low and slow frames still are)."""
-    from pipeline.sliding import expected_mask
+    from pipeline.metrics.sliding import expected_mask
 
     n = 60
     f = np.arange(n, dtype=float)

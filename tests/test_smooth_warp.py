@@ -15,11 +15,11 @@ import pytest
 from fk_reference import world_positions
 from shared_data import BANDAI, DATA, needs_bandai, needs_data
 
-from pipeline.bvh import parse_bvh, read_bvh
 from pipeline.config import Config, load_config
 from pipeline.elastic.warp_smooth import smooth_warp
-from pipeline.motion_quality import acceleration_jerk, joint_positions_m, retime_quality
-from pipeline.run import retime_job
+from pipeline.io.bvh import parse_bvh, read_bvh
+from pipeline.jobs.retime_blend import retime_job
+from pipeline.metrics.smoothness import acceleration_jerk, joint_positions_m, retime_quality
 
 RATE = 3.0  # match.max_speed_rate's default
 
@@ -112,7 +112,7 @@ def test_the_jerk_measure_equals_finite_differences_of_an_independent_fk():
 def test_the_measure_sees_a_stutter_and_not_a_uniform_retime():
     """A uniform 1.25x retime of B scales jerk by 1.25^3 exactly where the motion is smooth: ratio near 1; the
     same span played through a warp whose speed jumps every 3 frames is far jerkier."""
-    from pipeline.retime import retime
+    from pipeline.blend.retime import retime
 
     b = read_bvh(BANDAI / "dataset-1_walk_tired_001.bvh")
     n_out = 150
@@ -182,7 +182,7 @@ def test_landmarks_that_leave_no_room_keep_the_optimum_with_a_warning():
     warp exists; the match keeps the (increasing) optimum and says where."""
     from pipeline.config import MatchConfig
     from pipeline.elastic.warp_smooth import NoSmoothWarp
-    from pipeline.match import match_curves
+    from pipeline.match.pair import match_curves
 
     g = np.linspace(0.0, 1.0, 777)
     ta, tb = np.array([2.176, 2.71]) / 6.4667, np.array([0.454, 0.949])

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pipeline.bvh import read_bvh
-from pipeline.synth import GaitParams, generate, write_clip
-from pipeline.synth_samples import SAMPLES, write_samples
+from pipeline.io.bvh import read_bvh
+from pipeline.synth.gait import GaitParams, generate, write_clip
+from pipeline.synth.samples import SAMPLES, write_samples
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE_DIR = REPO / "sample_bvh"
@@ -281,7 +281,7 @@ def test_bad_jump_and_spot_turn_params_raise(bad) -> None:
 def test_jumps_and_turns_on_the_spot_have_no_one_frame_jumps() -> None:
     """The rotation channels of clips with pauses are as smooth as a walk's (the bound of test_no_one_frame_jumps),
     and a pause lengthens the clip by its duration without moving the steps before it."""
-    from pipeline.synth import JUMP_S, SPOT_TURN_S
+    from pipeline.synth.gait import JUMP_S, SPOT_TURN_S
 
     plain_m, plain = generate(GaitParams(n_steps=6, fps=60.0))
     for kw, dur in ((dict(jump_step=3), JUMP_S), (dict(spot_turn_step=2, spot_turn_deg=-150.0), SPOT_TURN_S),

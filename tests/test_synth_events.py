@@ -1,4 +1,4 @@
-"""The generator's two-footed jumps and turns on the spot (pipeline.synth ``jump_step`` / ``spot_turn_step``) and
+"""The generator's two-footed jumps and turns on the spot (pipeline.synth.gait ``jump_step`` / ``spot_turn_step``) and
 what the events detector (pipeline.landmarks.events) finds on them (issue #16): every detected knee crossing lies
 in a swing of its leading leg, and a jump or a turn on the spot gives none."""
 
@@ -12,7 +12,7 @@ from test_cli import cli
 from test_synth import knee_difference, scipy_fk
 
 from pipeline.landmarks.events import detect_events
-from pipeline.synth import GaitParams, generate
+from pipeline.synth.gait import GaitParams, generate
 
 CASES = {
     "jump": GaitParams(n_steps=6, jump_step=3, fps=30.0),

@@ -1,4 +1,4 @@
-"""The generator's feet (pipeline/synth.py, "Feet"): a heel rise is a rotation of the foot about its planted toe
+"""The generator's feet (pipeline/synth/gait.py, "Feet"): a heel rise is a rotation of the foot about its planted toe
 joint, checked by forward kinematics of the generated channels; the truth's contacts say which joint is planted
 when; an untouched generator walk needs no contact correction; the knee-crossing truth (closed form from the
 model) agrees with the forward kinematics of a written file."""
@@ -10,10 +10,10 @@ import copy
 import numpy as np
 import pytest
 
-from pipeline.bvh import read_bvh
+from pipeline.body.kinematics import forward_kinematics
 from pipeline.contacts.apply import preserve_retime
-from pipeline.kinematics import forward_kinematics
-from pipeline.synth import HEEL_PITCH_DEG, GaitParams, generate, write_clip
+from pipeline.io.bvh import read_bvh
+from pipeline.synth.gait import HEEL_PITCH_DEG, GaitParams, generate, write_clip
 
 CASES = {
     "plain_30": GaitParams(n_steps=6, fps=30.0),
@@ -95,7 +95,7 @@ def test_the_heel_rise_reaches_its_pitch_at_toe_off() -> None:
     """The model at the exact toe-off phase: the foot's pitch is HEEL_PITCH_DEG, the ankle is on the circle about
     the planted toe, ``ANKLE_H cos B + TOE_FWD sin B`` above the ground and ``TOE_FWD cos B - ANKLE_H sin B``
     behind the toe."""
-    from pipeline.synth_model import _Model
+    from pipeline.synth.model import _Model
 
     m = _Model(GaitParams(n_steps=6, fps=60.0))
     b = np.radians(HEEL_PITCH_DEG)
@@ -139,7 +139,7 @@ def test_knee_crossing_truth_matches_fk_of_a_written_file_to_a_microsecond(tmp_p
     closed form) are the FK crossings of the written file to < 1e-6 s: written at 1920 fps (the standing time
     kept) with 8 decimals, the zero of ``f`` located by linear interpolation between two frames (error about
     ``dt^2 f'' / (8 f')`` ~ 1e-7 s)."""
-    from pipeline.synth_model import _Model
+    from pipeline.synth.model import _Model
 
     prm = GaitParams(n_steps=4, fps=1920.0, start_frames=480, stop_frames=240, **kw)
     m, truth = generate(prm)
@@ -165,7 +165,7 @@ def test_the_ankle_keeps_moving_forward_as_the_foot_comes_level_in_a_swing(kw) -
     """Bringing the pitched foot level moves the ankle back relative to the toe; easing the pitch out over
     SWING_BLEND of the swing keeps that slower than the toe's own forward motion, so the ankle never moves
     backwards along the foot's heading (a trailing leg would be stretched and the hips pulled down)."""
-    from pipeline.synth_model import _Model
+    from pipeline.synth.model import _Model
 
     md = _Model(GaitParams(n_steps=6, **kw))
     n = 0

@@ -13,10 +13,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 from shared_data import DATA, SAMPLES, needs_data
 
-from pipeline.body import body_joints
-from pipeline.bvh import read_bvh
-from pipeline.kinematics import euler_to_matrix, local_rotations, rotation_angle_between
-from pipeline.motion import Joint, Motion, Skeleton
+from pipeline.body.kinematics import euler_to_matrix, local_rotations, rotation_angle_between
+from pipeline.body.motion import Joint, Motion, Skeleton
+from pipeline.body.semantics import body_joints
+from pipeline.io.bvh import read_bvh
 from pipeline.unroll.curve import (
     IncompatibleClips,
     JointCurve,
@@ -49,7 +49,7 @@ def _read(path: Path) -> Motion:
 
 
 def _synth(**kw):
-    from pipeline.synth import GaitParams, generate
+    from pipeline.synth.gait import GaitParams, generate
 
     return generate(GaitParams(**kw))
 
@@ -82,7 +82,7 @@ def _max_rotation_error(a: Motion, b: Motion) -> float:
 def test_flip_is_the_same_rotation(order):
     rng = np.random.default_rng(1)
     ang = rng.uniform(-180, 180, size=(200, 3))
-    # scipy is independent of pipeline.kinematics; upper case = intrinsic = R_c1 R_c2 R_c3.
+    # scipy is independent of pipeline.body.kinematics; upper case = intrinsic = R_c1 R_c2 R_c3.
     R0 = Rotation.from_euler(order, ang, degrees=True).as_matrix()
     R1 = Rotation.from_euler(order, euler_flip(ang, order), degrees=True).as_matrix()
     assert np.max(np.abs(R0 - R1)) < 1e-12
@@ -570,8 +570,8 @@ def test_still_curve_and_one_frame():
 
 
 def test_locomotion_joint_override_errors_name_the_key_and_the_joints():
-    from pipeline.body import locomotion_joint
-    from pipeline.synth import GaitParams, generate
+    from pipeline.body.semantics import locomotion_joint
+    from pipeline.synth.gait import GaitParams, generate
 
     m = generate(GaitParams(n_steps=2, fps=30.0, start_frames=2, stop_frames=2))[0]
     with pytest.raises(ValueError, match=r"unroll.locomotion_joint 'Nope' is not a joint .*joints: Hips, "):

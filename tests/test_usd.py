@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from shared_data import DATA, missing
 
-from pipeline.kinematics import forward_kinematics, skeleton_height
-from pipeline.motion import EndSite, Joint, Motion, Skeleton
-from pipeline.usd import export_usd, joint_paths, stage_fps, usd_bytes
+from pipeline.body.kinematics import forward_kinematics, skeleton_height
+from pipeline.body.motion import EndSite, Joint, Motion, Skeleton
+from pipeline.io.usd import export_usd, joint_paths, stage_fps, usd_bytes
 
 pxr = pytest.importorskip("pxr", reason="usd-core is a runtime dependency; it must be installed")
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation  # noqa: E402
@@ -242,8 +242,8 @@ def test_joint_paths_are_hierarchical():
 @pytest.mark.skipif(not REAL_CLIPS, reason=missing("shared real clips", DATA))
 @pytest.mark.parametrize("path", REAL_CLIPS, ids=lambda p: p.stem)
 def test_real_clip_exports_match_forward_kinematics_and_validate(path):
-    from pipeline.bvh import read_bvh
-    from pipeline.metrics import guess_unit
+    from pipeline.body.units import guess_unit
+    from pipeline.io.bvh import read_bvh
 
     m = read_bvh(path)
     stage = _open(usd_bytes(m, metadata={"source": path.name}))
@@ -264,7 +264,7 @@ def test_importing_the_module_does_not_import_pxr():
     import subprocess
     import sys
 
-    code = "import sys, pipeline.usd; assert 'pxr' not in sys.modules, 'pxr imported at module import'"
+    code = "import sys, pipeline.io.usd; assert 'pxr' not in sys.modules, 'pxr imported at module import'"
     done = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[1],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
@@ -272,7 +272,7 @@ def test_importing_the_module_does_not_import_pxr():
 
 @pytest.mark.parametrize("kw", [{}, {"fps": 30.0, "turn_rate_deg_per_step": 20.0, "tpose_frame": True}])
 def test_synthetic_gait_clip_matches_forward_kinematics_and_validates(kw):
-    from pipeline.synth import GaitParams, generate
+    from pipeline.synth.gait import GaitParams, generate
 
     m, _ = generate(GaitParams(**kw))
     stage = _open(usd_bytes(m))
@@ -327,8 +327,8 @@ def test_export_loads_only_usd_core_layer_libraries():
 
     code = (
         "import sys, numpy as np\n"
-        "from pipeline.motion import Joint, Motion, Skeleton\n"
-        "from pipeline.usd import usd_bytes\n"
+        "from pipeline.body.motion import Joint, Motion, Skeleton\n"
+        "from pipeline.io.usd import usd_bytes\n"
         "sk = Skeleton((Joint('Hips', -1, (0.0, 90.0, 0.0), ('Xposition', 'Yposition', 'Zposition', 'Zrotation',"
         " 'Xrotation', 'Yrotation')), Joint('Leg', 0, (0.0, -40.0, 0.0), ('Zrotation', 'Xrotation', 'Yrotation'))))\n"
         "data = usd_bytes(Motion(sk, np.zeros((3, sk.n_channels)), 1 / 30), meters_per_unit=0.01)\n"

@@ -1,10 +1,10 @@
-"""pipeline.usd._continuous_quats_xyzw (vectorised) against the frame-by-frame definition, bitwise."""
+"""pipeline.io.usd._continuous_quats_xyzw (vectorised) against the frame-by-frame definition, bitwise."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from pipeline.usd import _continuous_quats_xyzw
+from pipeline.io.usd import _continuous_quats_xyzw
 
 
 def _sequential(quats: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ from matplotlib import _pylab_helpers
 from matplotlib.image import imread
 
 from pipeline import viz
-from pipeline.motion import EndSite, Joint, Motion, Skeleton
+from pipeline.body.motion import EndSite, Joint, Motion, Skeleton
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -289,8 +289,8 @@ def test_matplotlib_is_loaded_by_the_first_figure_not_by_imports_or_a_retime(tmp
     a, b = REPO / "sample_bvh" / "walk_6steps.bvh", REPO / "sample_bvh" / "walk_limp_left.bvh"
     code = f"""
 import sys
-import pipeline.viz, pipeline.compare, pipeline.cli, pipeline.run
-from pipeline.run import retime_job, write_outputs
+import pipeline.viz, pipeline.jobs.compare, pipeline.cli.main, pipeline.jobs.retime_blend
+from pipeline.jobs.retime_blend import retime_job, write_outputs
 print("after imports", "matplotlib" in sys.modules)
 write_outputs(retime_job({str(a)!r}, {str(b)!r}), {str(tmp_path / "r.bvh")!r})
 print("after retime", "matplotlib" in sys.modules)

@@ -4,7 +4,7 @@ The jobs come from a folder scan (:func:`folder_jobs`: every ``*.bvh`` under IN_
 (:func:`manifest_jobs`: CSV or YAML rows of ``clip`` / ``output`` / ``reference``). Output names are clean relative
 paths (:func:`safe_relative`) resolved under OUT_DIR (:func:`output_target`): no ``..``, no absolute path and no
 link can lead a write outside OUT_DIR. :func:`refuse_input_overwrites` is the batch's use of the project's one
-overwrite check (:mod:`pipeline.safe_paths`): no output of any job may land on an input of the batch.
+overwrite check (:mod:`pipeline.io.safe_paths`): no output of any job may land on an input of the batch.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from pipeline.safe_paths import refuse_overwrite
+from pipeline.io.safe_paths import refuse_overwrite
 
 
 class BatchError(ValueError):
@@ -181,12 +181,12 @@ def _file_id(path: Path) -> tuple[int, int] | None:
 
 
 def refuse_input_overwrites(outputs: Iterable[Path], inputs: Iterable[Path]) -> None:
-    """:func:`pipeline.safe_paths.refuse_overwrite` for a whole batch: raise ``OverwriteError`` (one line naming
+    """:func:`pipeline.io.safe_paths.refuse_overwrite` for a whole batch: raise ``OverwriteError`` (one line naming
     both paths) if any output path is the same file as any input.
 
     A batch has thousands of outputs and inputs, so the pairs are not all compared: an output can only be the
     same file as an input with the same device and inode (both exist) or, where one of them does not exist, the
-    same resolved path. The candidates found that way go through :func:`~pipeline.safe_paths.refuse_overwrite`,
+    same resolved path. The candidates found that way go through :func:`~pipeline.io.safe_paths.refuse_overwrite`,
     which decides and words the error.
     """
     by_id: dict[tuple[int, int], list[Path]] = {}

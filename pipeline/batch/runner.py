@@ -5,8 +5,8 @@ docs/design.md section 6 ("Batch"). The client (this process) finds the jobs (:m
 path (no output may land outside OUT_DIR or on an input), hashes the inputs and sends each worker the *content* of
 the reference and of one clip (bytes, so a cluster needs no shared disk). A worker (:mod:`pipeline.batch.worker`)
 parses them (with the relative names as sources, so that the sidecar is the same whichever machine ran it),
-applies the skip rule and runs the one-job path :func:`pipeline.run.retime_job`; it returns the output files as
-bytes and a summary row. Only the client writes, atomically, under ``OUT_DIR``; the resume state
+applies the skip rule and runs the one-job path :func:`pipeline.jobs.retime_blend.retime_job`; it returns the output
+files as bytes and a summary row. Only the client writes, atomically, under ``OUT_DIR``; the resume state
 (:mod:`pipeline.batch.state`) and the summary (:mod:`pipeline.batch.summary`) after every clip.
 
 The clips run on a :class:`concurrent.futures.Executor` (:mod:`pipeline.batch.executors`: in this process, a
@@ -18,8 +18,8 @@ Skip rule and modes
 With ``landmarks.select: matched`` (the default) and ``match.ends: free`` (the default) a clip whose
 knee-crossing count differs from the reference's is retimed over its common part: the events of both clips are
 paired (:mod:`pipeline.landmarks.correspondence`) and free ends (the free-end DP,
-:func:`pipeline.match.free_end_dp_span`, the same matching as ``retime``) cut what only one clip has; the row's
-``mode`` is ``common part`` and its reason says so, and the columns ``events_reference``, ``events_clip``,
+:func:`pipeline.match.free_ends.free_end_dp_span`, the same matching as ``retime``) cut what only one clip has; the
+row's ``mode`` is ``common part`` and its reason says so, and the columns ``events_reference``, ``events_clip``,
 ``events_matched`` and ``events_unmatched`` count the events. ``partial`` with ``select: matched`` does the same
 with fixed ends configured. Otherwise (``select: first:K`` and the like, or ``match.ends: fixed`` without
 ``--partial``) such a clip is *skipped* with that reason, unless
@@ -40,7 +40,7 @@ Clips whose counts agree are retimed whole in every mode. The row's ``mode`` say
 
 Inputs are never written
 ------------------------
-Before any clip runs, the batch is refused (:class:`pipeline.safe_paths.OverwriteError`, nothing written) if
+Before any clip runs, the batch is refused (:class:`pipeline.io.safe_paths.OverwriteError`, nothing written) if
 OUT_DIR is IN_DIR, or if any file the batch may write or delete (every job's BVH, sidecar and USD, the files the
 state records for it, ``summary.csv``, ``summary.json``, the state file) is an input: a clip, a reference or the
 manifest. OUT_DIR may lie inside IN_DIR: the scan does not enter it.
@@ -70,7 +70,6 @@ from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
 
-from pipeline.atomic import write_files_atomic
 from pipeline.batch.executors import open_executor
 from pipeline.batch.jobs import (
     BatchError,
@@ -95,7 +94,8 @@ from pipeline.batch.state import (
 )
 from pipeline.batch.summary import DONE, SUMMARY_CSV, SUMMARY_JSON, BatchResult, format_table, write_summary
 from pipeline.batch.worker import Mode, process_clip
-from pipeline.safe_paths import check_folder, make_folder, refuse_overwrite
+from pipeline.io.atomic import write_files_atomic
+from pipeline.io.safe_paths import check_folder, make_folder, refuse_overwrite
 
 ProgressFn = Callable[[int, int, dict[str, Any]], None]
 
@@ -158,7 +158,7 @@ def run_batch(
 
     Raises
     ------
-    pipeline.safe_paths.OverwriteError
+    pipeline.io.safe_paths.OverwriteError
         An output (folder or file) would be an input; raised before anything is written.
     BatchError
         Unsafe manifest entries, a missing folder, an unusable reference.
@@ -319,7 +319,7 @@ def _refuse_writes_onto_inputs(out_root: Path, jobs: list[Job], reference: Path,
 
 def _check_reference(path: Path, in_dir: Path, cfg: Any) -> dict[str, Any]:
     """A reference's name, bytes, SHA-256 and knee-crossing count; :class:`BatchError` if it cannot be used."""
-    from pipeline.bvh import parse_bvh
+    from pipeline.io.bvh import parse_bvh
     from pipeline.landmarks.knee_crossings import LandmarkOptions
     from pipeline.landmarks.manual import landmarks_for
 

@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from pipeline import __version__
-from pipeline.atomic import write_bytes_atomic
 from pipeline.batch.jobs import BatchError, output_target
+from pipeline.io.atomic import write_bytes_atomic
 
 STATE_NAME = ".elastic-mocap-batch.json"
 STATE_FORMAT = 1

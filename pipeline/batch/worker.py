@@ -6,7 +6,7 @@ equal the serial run's; the numba kernels warmed by a tiny alignment) and then r
 :func:`process_clip` takes plain data (the clip's and the reference's bytes, the config as JSON data) and returns
 the output files as bytes and a summary row: it writes nothing, and a problem of the clip is its result, not an
 exception. It applies the skip rule and the ``partial`` / ``crop`` cuts (:func:`crop_spans`; the rule and the cuts
-are described in :mod:`pipeline.batch`) and then the one-job path :func:`pipeline.run.retime_job`.
+are described in :mod:`pipeline.batch`) and then the one-job path :func:`pipeline.jobs.retime_blend.retime_job`.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def warm_up() -> None:
     """Compile or load (cache) the numba kernels with a tiny landmark alignment, once per process."""
     import numpy as np
 
-    import pipeline.run  # noqa: F401  (the stages' imports, so that the first clip is not slower)
+    import pipeline.jobs.retime_blend  # noqa: F401  (the stages' imports, so that the first clip is not slower)
     from pipeline.elastic.align import align
     from pipeline.elastic.srv import srv
 
@@ -87,8 +87,8 @@ def init_pool_worker() -> None:
 @functools.lru_cache(maxsize=1)
 def _reference(name: str, data: bytes, cfg_json: str) -> tuple[Any, Any]:
     """Parsed reference and its landmarks, kept for the next clip (every clip of a batch shares them)."""
-    from pipeline.bvh import parse_bvh
     from pipeline.config import Config
+    from pipeline.io.bvh import parse_bvh
     from pipeline.landmarks.knee_crossings import LandmarkOptions
     from pipeline.landmarks.manual import landmarks_for
 
@@ -195,11 +195,11 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
     try:
         import warnings
 
-        from pipeline.bvh import BVHWarning, parse_bvh
         from pipeline.config import Config
+        from pipeline.io.bvh import BVHWarning, parse_bvh
+        from pipeline.jobs.retime_blend import retime_job
         from pipeline.landmarks.knee_crossings import LandmarkOptions
         from pipeline.landmarks.manual import landmarks_for
-        from pipeline.run import retime_job
 
         cfg = Config.model_validate(task["config"])
         with warnings.catch_warnings():

@@ -1,5 +1,5 @@
 """Contacts (docs/design.md section 6, "Contacts"): detection (:mod:`.detect`), the output's schedule through the
-warp (:mod:`.schedule`), the IK solve (:mod:`.preserve`, over :mod:`pipeline.leg_ik`) and the blend and retime
+warp (:mod:`.schedule`), the IK solve (:mod:`.preserve`, over :mod:`pipeline.body.leg_ik`) and the blend and retime
 steps that use them (:mod:`.apply`)."""
 
 from pipeline.contacts.detect import ContactOptions, FootContacts, detect_contacts

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.body import locomotion_joint
+from pipeline.body.motion import Motion
+from pipeline.body.semantics import locomotion_joint
 from pipeline.contacts.detect import ContactOptions, detect_contacts
 from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
 from pipeline.contacts.preserve import preserve_contacts
 from pipeline.contacts.schedule import merge_schedule
-from pipeline.motion import Motion
 
 __all__ = ["CONTACT_MODES", "preserve_blend", "preserve_retime"]
 

@@ -1,7 +1,7 @@
 """Contacts, detection: when each foot is planted (docs/design.md section 6, "Contacts").
 
 Per clip and per foot (its ankle and toe, or the one of them the skeleton has;
-:func:`pipeline.body.find_leg_joints`):
+:func:`pipeline.body.semantics.find_leg_joints`):
 
 * every foot joint ``j`` has a **ground level** ``g_j``: the 5th percentile of its height over the clip, both feet
   pooled (an ankle stands higher than a toe, so each joint role has its own level);
@@ -18,12 +18,12 @@ Per clip and per foot (its ankle and toe, or the one of them the skeleton has;
 
 A frame's speed is the larger of the horizontal (up axis left out) mean speeds over ``speed_window_s`` before and
 after it (capture noise at 120 fps averages out; the edge refinement then takes back the first and last still
-frames, which this speed rejects). The generator's truth (:mod:`pipeline.synth`) is the stance of its phase
+frames, which this speed rejects). The generator's truth (:mod:`pipeline.synth.gait`) is the stance of its phase
 schedule: the toe stays down through the whole stance (``foot_contacts``), the ankle until the heel rise begins
 (``ankle_contacts``), after which it rises on an arc about the planted toe. Detection agrees with the feet's
 stances to a frame at 30, 60 and 120 fps, and each joint's down runs with its own truth to 1.2 frames (the
 per-joint masks are what the IK pins a foot by: :mod:`pipeline.contacts.preserve`). Everything is in the clip's
-unit, relative to its leg length (:meth:`pipeline.body.LegJoints.leg_length`), so no unit guess is needed.
+unit, relative to its leg length (:meth:`pipeline.body.semantics.LegJoints.leg_length`), so no unit guess is needed.
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.body import SIDES, LegJoints, find_leg_joints, horizontal_axes
-from pipeline.motion import Motion
+from pipeline.body.motion import Motion
+from pipeline.body.semantics import SIDES, LegJoints, find_leg_joints, horizontal_axes
 
 __all__ = ["ContactOptions", "FootContacts", "detect_contacts", "mask_intervals"]
 
@@ -287,7 +287,7 @@ def detect_contacts(
     Parameters
     ----------
     joints : mapping, optional
-        Name overrides for :func:`pipeline.body.find_leg_joints` (``left_ankle``, ``right_toe``, ...).
+        Name overrides for :func:`pipeline.body.semantics.find_leg_joints` (``left_ankle``, ``right_toe``, ...).
     positions : ndarray (F, J, 3), optional
         The clip's world joint positions if the caller has them (those of the legs and their ancestors are read;
         by default :func:`pipeline.contacts.leg_pose.leg_pose` computes just those).

@@ -3,7 +3,7 @@
 Detection and the solve read the world positions of the hips, knees, ankles and toes and the world rotations of
 the thighs, shanks, ankles and their parents. :func:`leg_pose` computes ``R_w[j] = R_w[parent] R_local[j]`` and
 ``p_w[j] = p_w[parent] + R_w[parent] t_local[j]`` for those joints and their ancestors only (a third of a
-30-joint skeleton); every other joint is left at zero. The numbers equal :func:`pipeline.kinematics.
+30-joint skeleton); every other joint is left at zero. The numbers equal :func:`pipeline.body.kinematics.
 forward_kinematics`'s for the joints it computes (the same products).
 """
 
@@ -13,9 +13,9 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from pipeline.body import LegJoints
-from pipeline.kinematics import Pose, euler_to_matrix, local_translations
-from pipeline.motion import ROTATION_CHANNELS, Motion
+from pipeline.body.kinematics import Pose, euler_to_matrix, local_translations
+from pipeline.body.motion import ROTATION_CHANNELS, Motion
+from pipeline.body.semantics import LegJoints
 
 __all__ = ["leg_joint_set", "leg_pose"]
 

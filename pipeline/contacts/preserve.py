@@ -26,11 +26,11 @@ For each foot and each interval of the output's :class:`~pipeline.contacts.sched
   their state: a joint below the floor is lifted even where it is not down) would end below the blended ground is
   lifted onto it (no penetration; the blend's swinging feet can dip under the floor);
 * the pelvis (the locomotion joint) is lowered where a leg cannot reach its goal without straightening beyond the
-  blended leg's straightest pose (:func:`pipeline.leg_ik.pelvis_drop`, then a running maximum and a moving
+  blended leg's straightest pose (:func:`pipeline.body.leg_ik.pelvis_drop`, then a running maximum and a moving
   average over the easing window, so the drop is smooth and never too small);
-* each leg is solved by :func:`pipeline.leg_ik.two_bone_ik` (the blended swivel where the knee is clearly bent, the
+* each leg is solved by :func:`pipeline.body.leg_ik.two_bone_ik` (the blended swivel where the knee is clearly bent, the
   knee's hinge direction in the thigh's frame where it is straight or hyperextended:
-  :func:`pipeline.leg_ik.knee_direction`; foot orientation kept) and the new
+  :func:`pipeline.body.leg_ik.knee_direction`; foot orientation kept) and the new
   local rotations of thigh, knee and ankle are written back as Euler angles on the branch nearest the blended
   frame's own angles (the Euler filter's candidates, :func:`pipeline.unroll.euler_filter.euler_flip`). Frames
   without a correction are left as they are, bit for bit; root motion is as blended apart from the pelvis drop.
@@ -40,13 +40,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.body import SIDES, locomotion_joint
+from pipeline.body.kinematics import Pose, matrix_to_euler
+from pipeline.body.leg_ik import knee_direction, pelvis_drop, two_bone_ik
+from pipeline.body.motion import ROTATION_CHANNELS, Motion
+from pipeline.body.semantics import SIDES, locomotion_joint
 from pipeline.contacts.detect import mask_intervals
 from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
 from pipeline.contacts.schedule import ContactSchedule
-from pipeline.kinematics import Pose, matrix_to_euler
-from pipeline.leg_ik import knee_direction, pelvis_drop, two_bone_ik
-from pipeline.motion import ROTATION_CHANNELS, Motion
 from pipeline.unroll.euler_filter import euler_flip, is_tait_bryan
 
 __all__ = ["EASE_S", "foot_weights", "preserve_contacts"]

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.body import SIDES, LegJoints
+from pipeline.body.semantics import SIDES, LegJoints
 from pipeline.contacts.detect import FootContacts, clean_mask, mask_intervals
 
 __all__ = ["FAST_OF_SWING", "LOW_OF_CLEARANCE", "MAX_SHIFT_OF_LEG", "ContactSchedule", "merge_schedule", "state_at"]

@@ -216,7 +216,7 @@ def open_geodesic(
     b = srv(x1, t1)[i1]
     q = (1.0 - tau_f) * a + tau_f * b
     start = (1.0 - tau_f) * x0[0] + tau_f * x1[0]
-    # c(tau) = start + cumsum(l_p |q_p| q_p), |q_p| by np.linalg.norm: the blend's curves (pipeline.blend_curves)
+    # c(tau) = start + cumsum(l_p |q_p| q_p), |q_p| by np.linalg.norm: the blend's curves (pipeline.blend.curves)
     # have always been integrated with exactly these operations, and their output bytes stay so
     curve = np.empty((q.shape[0] + 1, q.shape[1]))
     curve[0] = start

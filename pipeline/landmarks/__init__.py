@@ -5,17 +5,18 @@ The landmarks of a clip are the paper's knee crossings (:mod:`pipeline.landmarks
 left knee passes the right knee going forward) or the frames of a manual landmark file
 (:mod:`pipeline.landmarks.manual`, whose :func:`~pipeline.landmarks.manual.landmarks_for` chooses between the
 two); either way a :class:`LandmarkResult`, whose events :mod:`pipeline.landmarks.selection` pairs between two clips
-(``first:K``, ``all``, ``common-prefix``). :mod:`pipeline.landmarks.plot` draws one.
+(``first:K``, ``all``, ``common-prefix``). :mod:`pipeline.viz.knee_crossings` draws one.
 
 Beyond the paper (issues #16, #24): :mod:`pipeline.landmarks.events` finds every timed event of a clip (gated knee
 crossings of both sides while the leading leg swings, clearances (:mod:`pipeline.landmarks.clearance`: obstacle
 steps and jumps), turns, starts and stops; drawn by
-:mod:`pipeline.landmarks.events_plot`), and :mod:`pipeline.landmarks.correspondence` pairs two clips' events by a
+:mod:`pipeline.viz.events`), and :mod:`pipeline.landmarks.correspondence` pairs two clips' events by a
 monotone alignment (``landmarks.select: matched``, the default), whose pairs are the landmarks of eq. 3.1.
 
 Which joints are the knees, and the leg length that scales the
-thresholds, are the body's (:mod:`pipeline.body`, which also defines :class:`~pipeline.body.LandmarkError` and
-:class:`~pipeline.body.NoKneesError`).
+thresholds, are the body's (:mod:`pipeline.body.semantics`, which also defines
+:class:`~pipeline.body.semantics.LandmarkError` and
+:class:`~pipeline.body.semantics.NoKneesError`).
 
 Event frames are in the numbering of the motion given (frame 0 = its first row). A leading T-pose frame
 (``tpose: auto``, as in :mod:`pipeline.unroll.curve`) is excluded from detection; :meth:`LandmarkResult.curve_frames`
@@ -30,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.body import LandmarkError
+from pipeline.body.semantics import LandmarkError
 
 __all__ = [
     "ClipTooShort",

@@ -35,7 +35,9 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.body import (
+from pipeline.body.kinematics import ClipKinematics, clip_kinematics
+from pipeline.body.motion import Motion
+from pipeline.body.semantics import (
     facing_directions,
     facing_hips,
     find_knees,
@@ -46,11 +48,9 @@ from pipeline.body import (
     travel_directions,
 )
 from pipeline.contacts.detect import detect_contacts
-from pipeline.kinematics import ClipKinematics, clip_kinematics
 from pipeline.landmarks import LandmarkResult, RejectedEvent
 from pipeline.landmarks.clearance import ClearanceOptions, clearance_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions, classify_crossings, detect_knee_crossings
-from pipeline.motion import Motion
 
 __all__ = ["EVENT_KINDS", "ClipEvents", "Event", "EventOptions", "detect_events", "gated_knee_crossings"]
 
@@ -174,8 +174,8 @@ _LEGS: dict[tuple, object] = {}
 
 
 def _leg_joints(motion: Motion):
-    """:func:`pipeline.body.find_leg_joints`, once per skeleton (the name search is a third of the events' cost;
-    the two clips of a pair share their skeleton)."""
+    """:func:`pipeline.body.semantics.find_leg_joints`, once per skeleton (the name search is a third of the events'
+    cost; the two clips of a pair share their skeleton)."""
     key = tuple((j.name, j.parent) for j in motion.skeleton.joints)
     if key not in _LEGS:
         if len(_LEGS) > 16:
@@ -185,8 +185,8 @@ def _leg_joints(motion: Motion):
 
 
 def _leg_names(motion: Motion, legs) -> dict[str, str]:
-    """The found leg joints as :func:`pipeline.body.find_leg_joints` overrides, so that the contacts' detection
-    skips the name search (every role it finds, and the neck)."""
+    """The found leg joints as :func:`pipeline.body.semantics.find_leg_joints` overrides, so that the contacts'
+    detection skips the name search (every role it finds, and the neck)."""
     names = motion.skeleton.names
     out = {"neck": names[legs.neck]}
     for role in ("hip", "knee", "ankle", "toe"):

@@ -2,7 +2,7 @@
 
 A knee crossing is the moment the left knee passes the right knee going forward: with ``forward`` the facing
 direction (``(p_lefthip - p_righthip) x up``, its heading smoothed; or the direction of travel; both from
-:mod:`pipeline.body`) the knee signal
+:mod:`pipeline.body.semantics`) the knee signal
 
     f(t) = <p_leftknee(t) - p_rightknee(t), forward(t)>
 
@@ -33,7 +33,9 @@ from typing import Literal
 
 import numpy as np
 
-from pipeline.body import (
+from pipeline.body.kinematics import ClipKinematics, clip_kinematics
+from pipeline.body.motion import Motion
+from pipeline.body.semantics import (
     LandmarkError,
     NoKneesError,
     detect_tpose,
@@ -45,9 +47,7 @@ from pipeline.body import (
     locomotion_joint,
     travel_directions,
 )
-from pipeline.kinematics import ClipKinematics, clip_kinematics
 from pipeline.landmarks import ClipTooShort, LandmarkResult, LandmarkWarning, RejectedEvent
-from pipeline.motion import Motion
 
 __all__ = ["LandmarkOptions", "classify_crossings", "detect_knee_crossings", "gaussian_smooth"]
 
@@ -62,17 +62,17 @@ class LandmarkOptions:
     heading : "facing" or "travel"
         Forward direction: the facing direction from the hips (default) or the locomotion joint's travel.
     left_knee, right_knee : str or None
-        Knee joints; None finds them by name (:func:`pipeline.body.find_knees`).
+        Knee joints; None finds them by name (:func:`pipeline.body.semantics.find_knees`).
     min_speed_leg_per_s : float
         Speed gate: the locomotion joint's horizontal speed must exceed this (leg lengths per second); 0 disables.
     hysteresis_leg : float
         ``|f|`` must exceed this many leg lengths on both sides of an event.
     locomotion_joint : str or None
-        Override of :func:`pipeline.body.locomotion_joint`.
+        Override of :func:`pipeline.body.semantics.locomotion_joint`.
     tpose : "auto", "keep" or "drop"
         Leading T-pose frame handling, as in :class:`pipeline.unroll.curve.UnrollOptions`.
     facing_smooth_s : float
-        Smoothing of the facing heading (:func:`pipeline.body.smooth_angle`), seconds.
+        Smoothing of the facing heading (:func:`pipeline.body.semantics.smooth_angle`), seconds.
     speed_smooth_s : float
         Gaussian smoothing (standard deviation, seconds) of the speed before the gate.
     min_period_s : float
@@ -216,7 +216,7 @@ def detect_knee_crossings(motion: Motion, options: LandmarkOptions | None = None
                           kinematics: ClipKinematics | None = None) -> LandmarkResult:
     """Knee-crossing landmarks of a clip (docs/design.md section 6; see the module docstring).
 
-    ``kinematics``: the motion's :func:`~pipeline.kinematics.clip_kinematics` if the caller has them (else they
+    ``kinematics``: the motion's :func:`~pipeline.body.kinematics.clip_kinematics` if the caller has them (else they
     are computed here).
 
     Raises

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.body import LandmarkError
-from pipeline.kinematics import ClipKinematics
+from pipeline.body.kinematics import ClipKinematics
+from pipeline.body.motion import Motion
+from pipeline.body.semantics import LandmarkError
 from pipeline.landmarks import LandmarkResult
 from pipeline.landmarks.knee_crossings import LandmarkOptions
-from pipeline.motion import Motion
 
 __all__ = ["ManualLandmarks", "landmarks_for", "load_manual_landmarks", "manual_result"]
 
@@ -152,7 +152,7 @@ def landmarks_for(motion: Motion, options: LandmarkOptions | None = None,
     every selection and ``compare`` use; issue #24), or the manual landmarks of ``manual`` (a loaded file or its
     path) when given.
 
-    ``kinematics``: the motion's :func:`~pipeline.kinematics.clip_kinematics` for the detector, if the caller has
+    ``kinematics``: the motion's :func:`~pipeline.body.kinematics.clip_kinematics` for the detector, if the caller has
     them (manual landmarks need none).
     """
     if manual is None:

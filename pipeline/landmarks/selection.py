@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.body import LandmarkError
+from pipeline.body.semantics import LandmarkError
 from pipeline.landmarks import LandmarkCountMismatch, LandmarkResult, LandmarkWarning
 
 __all__ = ["Selection", "parse_selection", "select_landmarks"]

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from pipeline.body import LandmarkError
+from pipeline.body.semantics import LandmarkError
 
 __all__ = ["STEP_KINDS", "NoStepsError", "no_steps_message", "step_count", "uniform_match"]
 
@@ -42,9 +42,9 @@ def no_steps_message(names: Sequence[str]) -> str:
 
 
 def uniform_match(n_frames_a: int, n_frames_b: int, frame_time_a_s: float, frame_time_b_s: float):
-    """The uniform warp ``phi(t) = t`` as a :class:`pipeline.match.MatchResult` (``winner: "uniform"``): B's
+    """The uniform warp ``phi(t) = t`` as a :class:`pipeline.match.pair.MatchResult` (``winner: "uniform"``): B's
     frame ``(n_b - 1) k / (n_a - 1)`` shown at A's frame ``k``."""
-    from pipeline.match import MatchResult
+    from pipeline.match.pair import MatchResult
 
     empty = np.empty(0)
     return MatchResult(grid=np.array([0.0, 1.0]), phi=np.array([0.0, 1.0]), theta_a=empty, theta_b=empty,

@@ -15,9 +15,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from pipeline.kinematics import euler_to_matrix, forward_kinematics, matrix_to_euler, place_joint
+from pipeline.body.kinematics import euler_to_matrix, forward_kinematics, matrix_to_euler, place_joint
+from pipeline.body.motion import Motion
 from pipeline.loop.root_motion import CycleRoot, repeat_transform
-from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve, roll, rotation_columns
 from pipeline.unroll.euler_filter import euler_filter
 from pipeline.unroll.expmap import axis_angle_matrix

@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.body import locomotion_joint
+from pipeline.body.kinematics import forward_kinematics, place_joint
+from pipeline.body.motion import Motion
+from pipeline.body.semantics import locomotion_joint
 from pipeline.contacts import detect_contacts, merge_schedule, preserve_contacts
 from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
-from pipeline.kinematics import forward_kinematics, place_joint
 from pipeline.loop.assemble import repeat_motion
 from pipeline.loop.root_motion import CycleRoot
-from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve, rotation_columns
 
 __all__ = ["pin_feet"]

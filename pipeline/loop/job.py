@@ -17,12 +17,16 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.bvh import format_bvh
+from pipeline.body.kinematics import ClipKinematics, clip_kinematics, forward_kinematics, local_rotations
+from pipeline.body.motion import Motion
+from pipeline.body.units import guess_unit
 from pipeline.config import Config
 from pipeline.contacts.detect import detect_contacts
-from pipeline.job_inputs import load_clip, unroll_options
-from pipeline.job_outputs import sidecar_bytes, sidecar_meta
-from pipeline.kinematics import ClipKinematics, clip_kinematics, forward_kinematics, local_rotations
+from pipeline.io.bvh import format_bvh
+from pipeline.io.load import load_clip
+from pipeline.io.outputs import sidecar_bytes, sidecar_meta
+from pipeline.jobs.options import unroll_options
+from pipeline.jobs.validate import check_clip
 from pipeline.landmarks.events import detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.loop.assemble import cycle_curve, repeat_motion, to_motion
@@ -32,11 +36,9 @@ from pipeline.loop.feet import pin_feet
 from pipeline.loop.outputs import LoopOutput
 from pipeline.loop.root_motion import CycleRoot, cycle_root
 from pipeline.loop.seam import pose_change, relative_positions, seam_foot_speeds
-from pipeline.metrics import contact_quality, guess_unit
-from pipeline.motion import Motion
-from pipeline.sliding import sliding_record
+from pipeline.metrics.clip import contact_quality
+from pipeline.metrics.sliding import sliding_record
 from pipeline.unroll.curve import JointCurve, unroll
-from pipeline.validate import check_clip
 
 __all__ = ["LoopResult", "loop_clip", "loop_job"]
 
@@ -165,7 +167,7 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
     repeated = repeat_motion(travel, curve, travel_root, CHECK_REPEATS)
     record = _record(m, inp, kin, out, repeated, curve, span, closing, r, mode, mpu, cfg)
     record["contacts"] = {"mode": cfg.loop.contacts, **pin_record}
-    # Sliding where a viewer expects a planted foot (issue 25; pipeline.sliding): the cycle repeated, each frame
+    # Sliding where a viewer expects a planted foot (issue 25; pipeline.metrics.sliding): the cycle repeated, each frame
     # showing the span's frame k mod L, against the input's span on the same definition (the whole clip's standing
     # ends would lower the input's figure).
     L = travel.n_frames
@@ -247,7 +249,7 @@ def loop_job(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: in
     out = LoopOutput(files, res.record, res.motion, mpu, cfg.landmarks.up_axis,
                      inputs=(str(res.curve.source),) if res.curve.source else ())
     if cfg.export.usd if usd is None else usd:
-        from pipeline.usd import usd_bytes
+        from pipeline.io.usd import usd_bytes
 
         files["usd"] = usd_bytes(res.motion, fmt=usd_format, meters_per_unit=mpu, metadata=res.record,
                                  up_axis=cfg.landmarks.up_axis)

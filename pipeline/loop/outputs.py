@@ -1,10 +1,11 @@
 """Loop, the job's files: the cycle's BVH, its ``OUT.bvh.json`` sidecar and the USD, checked before any work and
-written all-or-nothing (docs/design.md section 10, "Inputs are sacred"; as :mod:`pipeline.run` does for retime and
+written all-or-nothing (docs/design.md section 10, "Inputs are sacred"; as :mod:`pipeline.jobs.retime_blend` does for
+retime and
 blend, without importing the matching stages: a loop runs no DP, and numba's import would be a third of its time).
 
-Checks: :func:`pipeline.safe_paths.check_outputs` over :func:`pipeline.job_outputs.output_checks` (no output is an
+Checks: :func:`pipeline.io.safe_paths.check_outputs` over :func:`pipeline.io.outputs.output_checks` (no output is an
 input, through links included; every output can be written and has its format's extension). Writes:
-:func:`pipeline.atomic.write_files_atomic`; the sidecar's path and the USD entry are :mod:`pipeline.job_outputs`'s.
+:func:`pipeline.io.atomic.write_files_atomic`; the sidecar's path and the USD entry are :mod:`pipeline.io.outputs`'s.
 """
 
 from __future__ import annotations
@@ -12,11 +13,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pipeline.atomic import write_files_atomic
-from pipeline.job_outputs import output_checks, sidecar_path, usd_entry
-from pipeline.motion import Motion
-from pipeline.safe_paths import check_outputs
-from pipeline.usd import usd_bytes
+from pipeline.body.motion import Motion
+from pipeline.io.atomic import write_files_atomic
+from pipeline.io.outputs import output_checks, sidecar_path, usd_entry
+from pipeline.io.safe_paths import check_outputs
+from pipeline.io.usd import usd_bytes
 
 __all__ = ["LoopOutput", "check_loop_outputs", "write_loop_outputs"]
 

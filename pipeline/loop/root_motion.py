@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.body import heading_plane_axes
+from pipeline.body.semantics import heading_plane_axes
 from pipeline.loop.closing import close_span
 
 __all__ = ["ROOT_MODES", "CycleRoot", "cycle_root", "repeat_transform"]

@@ -7,7 +7,7 @@ The seam is the change from the cycle's last frame to its first; the scale it is
 change from frame to frame of the input over the span.
 
 **Feet.** On the cycle repeated (:mod:`pipeline.loop.job` repeats it with the travel of
-:mod:`pipeline.loop.root_motion`), the planted feet's sliding (:func:`pipeline.metrics.contact_quality`, m/s) and,
+:mod:`pipeline.loop.root_motion`), the planted feet's sliding (:func:`pipeline.metrics.clip.contact_quality`, m/s) and,
 for every seam, the speed of each foot planted on both sides of it (m/s).
 """
 
@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.body import SIDES, horizontal_axes
+from pipeline.body.kinematics import forward_kinematics
+from pipeline.body.motion import Motion
+from pipeline.body.semantics import SIDES, horizontal_axes
 from pipeline.contacts.detect import FootContacts, detect_contacts
-from pipeline.kinematics import forward_kinematics
-from pipeline.motion import Motion
 
 __all__ = ["pose_change", "relative_positions", "seam_foot_speeds"]
 
@@ -67,7 +67,7 @@ def seam_foot_speeds(repeated: Motion, cycle_frames: int, meters_per_unit: float
     across a seam.
 
     ``contacts`` (``detect_contacts(repeated, up_axis)``) and ``positions`` (``forward_kinematics(repeated)
-    .positions``): those of :func:`pipeline.metrics.contact_quality` on the same motion, if the caller has them.
+    .positions``): those of :func:`pipeline.metrics.clip.contact_quality` on the same motion, if the caller has them.
     """
     c = detect_contacts(repeated, up_axis) if contacts is None else contacts
     pos = forward_kinematics(repeated).positions if positions is None else positions

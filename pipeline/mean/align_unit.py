@@ -2,10 +2,11 @@
 
 :func:`align_to_estimate` is what the executors run (:mod:`pipeline.batch.executors`: in this process, a process
 pool or Dask); it takes plain, picklable data and returns a dict, and a problem of the clip is its result, not an
-exception. It is :func:`pipeline.run.retime_job`'s matching path with ``match.ends: fixed`` (the mean averages
-whole clips): :func:`pipeline.run.landmark_stage` (the events of the estimate and of the clip, paired by
+exception. It is :func:`pipeline.jobs.retime_blend.retime_job`'s matching path with ``match.ends: fixed`` (the mean
+averages
+whole clips): :func:`pipeline.jobs.retime_blend.landmark_stage` (the events of the estimate and of the clip, paired by
 ``landmarks.select``, ``matched`` by default; the knee-signal and turn channels when configured), then
-:func:`pipeline.match.match_curves` (DP and refinement of the landmark energy (3.1)).
+:func:`pipeline.match.pair.match_curves` (DP and refinement of the landmark energy (3.1)).
 
 The result is the warp gamma (the estimate's normalised time -> the clip's) on the match's working grid and the
 clip's squared elastic distance to the estimate through it, measured where the Karcher step averages (on the
@@ -29,14 +30,14 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.body.kinematics import ClipKinematics, clip_kinematics
+from pipeline.body.motion import Motion
 from pipeline.config import Config
 from pipeline.elastic.srv import srv
-from pipeline.kinematics import ClipKinematics, clip_kinematics
 from pipeline.landmarks.events import ClipEvents, detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.mean.average import clip_frames, warped_rows
 from pipeline.mean.estimate import averaging_weights
-from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve
 
 
@@ -57,8 +58,8 @@ def _message(exc: Exception) -> str:
 
 def landmark_data(motion: Motion, cfg: Config, kinematics: ClipKinematics | None = None) -> LandmarkData:
     """What :func:`align_to_estimate` needs of ``motion`` for stage 3 (:class:`LandmarkData`), computed as
-    :func:`pipeline.run.landmark_stage` would compute it; ``kinematics``: the motion's
-    :func:`~pipeline.kinematics.clip_kinematics` if the caller has them. A detection that fails is the
+    :func:`pipeline.jobs.retime_blend.landmark_stage` would compute it; ``kinematics``: the motion's
+    :func:`~pipeline.body.kinematics.clip_kinematics` if the caller has them. A detection that fails is the
     result's ``error`` (the clip's alignments report it), not an exception."""
     lm = cfg.landmarks
     matched = lm.select == "matched" and lm.source == "knees"
@@ -89,8 +90,8 @@ def align_to_estimate(estimate: Motion, estimate_curve: JointCurve, estimate_dat
         time there), ``energy`` (``data``, ``landmark``, ``total``), ``landmarks`` (pairs used), ``residual_ms``
         (worst landmark residual), ``winner``; or ``error`` (a one-line message) if the clip could not be aligned.
     """
-    from pipeline.match import match_curves
-    from pipeline.run import landmark_stage
+    from pipeline.jobs.retime_blend import landmark_stage
+    from pipeline.match.pair import match_curves
     from pipeline.unroll.diagnostics import joint_energy_shares
 
     for data in (estimate_data, clip_data):

@@ -18,7 +18,7 @@ puts every event of the estimate at the family's mean time of that event, in sec
 the plain mean warp.
 
 Root motion (:func:`mean_root_motion`) is averaged in the walkers' own frame, as a blend does it
-(:func:`pipeline.blend_curves.blend_root_motion`): per frame step, the heading change and the horizontal step of
+(:func:`pipeline.blend.curves.blend_root_motion`): per frame step, the heading change and the horizontal step of
 the locomotion joint rotated into the walker's heading frame are averaged over the warped clips (each clip's steps
 scaled by the starting clip's leg length over its own), then integrated from the starting clip's first position
 and heading; the height is averaged as it is. So the mean walks the family's mean path shape (stride, bob, turn

@@ -1,9 +1,9 @@
 """Mean, the clip set: the clips of a folder, the skeleton check, the starting clip, and one curve per clip.
 
 Every ``*.bvh`` under the folder (recursive, sorted by relative path, links to folders not followed) is parsed
-(stage 1). A clip that cannot be read, whose values make no sense (:func:`pipeline.validate.check_clip`) or whose
+(stage 1). A clip that cannot be read, whose values make no sense (:func:`pipeline.jobs.validate.check_clip`) or whose
 skeleton differs from the family's (joint names, hierarchy, channel layout:
-:func:`pipeline.validate.skeleton_difference`, as a pair's check) is *left out* with its reason; the others are
+:func:`pipeline.jobs.validate.skeleton_difference`, as a pair's check) is *left out* with its reason; the others are
 averaged. The family's skeleton is the reference's if one is given, else the one most clips share (ties: the
 first clip's in name order).
 
@@ -34,16 +34,17 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.body import LandmarkError
+from pipeline.body.kinematics import ClipKinematics
+from pipeline.body.motion import Motion
+from pipeline.body.semantics import LandmarkError
 from pipeline.config import Config
-from pipeline.job_inputs import load_clip, unroll_options
-from pipeline.kinematics import ClipKinematics
+from pipeline.io.load import load_clip
+from pipeline.jobs.options import unroll_options
+from pipeline.jobs.validate import check_clip, skeleton_difference
 from pipeline.landmarks.events import gated_knee_crossings
 from pipeline.landmarks.knee_crossings import LandmarkOptions
-from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve, assemble_curve, moving_joints, prepare_clip, preset_joints
 from pipeline.unroll.pair_lift import lift
-from pipeline.validate import check_clip, skeleton_difference
 
 #: Seconds kept before the first and after the K-th knee crossing when clips are cut to their common steps.
 CROP_MARGIN_S = 0.25
@@ -215,7 +216,7 @@ def _layout_key(m: Motion) -> tuple:
 def family_curves(clip_set: ClipSet, cfg: Config, kinematics: list[ClipKinematics] | None = None
                   ) -> list[JointCurve]:
     """One curve per clip of the set, on one channel set, lifted onto the starting clip's branches (module
-    docstring); in the set's order. ``kinematics``: the clips' :func:`~pipeline.kinematics.clip_kinematics`
+    docstring); in the set's order. ``kinematics``: the clips' :func:`~pipeline.body.kinematics.clip_kinematics`
     (set order) if the caller has them, else computed here."""
     options = unroll_options(cfg)
     motions = clip_set.motions

@@ -20,9 +20,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pipeline.body import heading_plane_axes
-from pipeline.kinematics import place_joint
-from pipeline.motion import Motion
+from pipeline.body.kinematics import place_joint
+from pipeline.body.motion import Motion
+from pipeline.body.semantics import heading_plane_axes
 from pipeline.unroll.curve import JointCurve, roll, smooth_matching
 
 

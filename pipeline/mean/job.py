@@ -26,17 +26,17 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.body import LandmarkError, leg_length
+from pipeline.body.kinematics import clip_kinematics
+from pipeline.body.motion import Motion
+from pipeline.body.semantics import LandmarkError, leg_length
 from pipeline.config import Config
-from pipeline.kinematics import clip_kinematics
+from pipeline.jobs.retime_blend import trimmed
 from pipeline.mean.align_unit import LandmarkData, align_to_estimate, landmark_data
 from pipeline.mean.average import clip_frames
 from pipeline.mean.clipset import ClipEntry, ClipSet, MeanError, family_curves, load_clip_set
 from pipeline.mean.contacts import preserve_mean
 from pipeline.mean.estimate import Estimate
 from pipeline.mean.karcher import Family, KarcherResult, energy, initial_estimate, karcher_mean
-from pipeline.motion import Motion
-from pipeline.run import trimmed
 
 Progress = Callable[[int, int, dict[str, Any]], None]
 

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.body.motion import Motion
 from pipeline.mean.average import (
     clip_frames,
     mean_root_motion,
@@ -46,7 +47,6 @@ from pipeline.mean.average import (
     warped_rows,
 )
 from pipeline.mean.estimate import Estimate, build_estimate, clip_tracks
-from pipeline.motion import Motion
 from pipeline.unroll.curve import JointCurve
 
 #: Aligns every clip to an estimate: the results of :func:`~pipeline.mean.align_unit.align_to_estimate` in clip

@@ -2,7 +2,7 @@
 
 Files (all checked before any work by :func:`check_mean_outputs`: none may be a clip of the folder, the folder
 itself or the config; every one writable with its format's extension; then written all-or-nothing by
-:func:`pipeline.atomic.write_files_atomic`):
+:func:`pipeline.io.atomic.write_files_atomic`):
 
 * ``OUT.bvh`` the mean motion (the starting clip's skeleton and frame time) and ``OUT.bvh.json``, the sidecar:
   iterations, energies, changes, step sizes, tolerance, why it stopped, the clips used and left out;
@@ -24,13 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import write_files_atomic
-from pipeline.bvh import format_bvh
-from pipeline.job_outputs import output_checks, sidecar_bytes, sidecar_meta, sidecar_path, usd_entry
+from pipeline.body.units import guess_unit
+from pipeline.io.atomic import write_files_atomic
+from pipeline.io.bvh import format_bvh
+from pipeline.io.outputs import output_checks, sidecar_bytes, sidecar_meta, sidecar_path, usd_entry
+from pipeline.io.safe_paths import OverwriteError, check_outputs, same_file
 from pipeline.mean.average import clip_frames
 from pipeline.mean.job import MeanResult
-from pipeline.metrics import contact_quality, guess_unit
-from pipeline.safe_paths import OverwriteError, check_outputs, same_file
+from pipeline.metrics.clip import contact_quality
 
 #: The warp's speed range (clip seconds per mean second) is measured over this much of the mean (seconds), as
 #: a retime reports stretches beyond ``match.max_speed_ratio`` only when they last this long.
@@ -126,7 +127,7 @@ def _warps_csv(result: MeanResult, warps: list[dict]) -> bytes:
 
 def mean_record(result: MeanResult, meters_per_unit: float | None = None) -> dict:
     """The sidecar's content: the iteration and the clips (no timings, so that outputs are reproducible), with
-    the config and its ``mean`` section (:func:`pipeline.job_outputs.sidecar_meta`). ``meters_per_unit``: the
+    the config and its ``mean`` section (:func:`pipeline.io.outputs.sidecar_meta`). ``meters_per_unit``: the
     export's (guessed from the mean if not given)."""
     k = result.karcher
     mpu = _meters_per_unit(result) if meters_per_unit is None else meters_per_unit
@@ -155,7 +156,7 @@ def _meters_per_unit(result: MeanResult) -> float:
 def mean_files(result: MeanResult, bvh_path: str | Path, usd_path: str | Path | None = None
                ) -> list[tuple[Path, bytes]]:
     """Every ``(path, bytes)`` the mean writes (module docstring)."""
-    from pipeline.usd import usd_bytes
+    from pipeline.io.usd import usd_bytes
 
     cfg = result.config
     mpu = _meters_per_unit(result)  # the unit guess runs forward kinematics: once

@@ -1,12 +1,12 @@
-"""Stage 2: a :class:`~pipeline.motion.Motion` to a joint-space curve and back (docs/design.md section 5).
+"""Stage 2: a :class:`~pipeline.body.motion.Motion` to a joint-space curve and back (docs/design.md section 5).
 
 ``unroll`` turns a clip into a :class:`JointCurve`: the rotation channels of the chosen joints in radians, made
 continuous by the **Euler filter** (:mod:`pipeline.unroll.euler_filter`: per joint and frame, the equivalent triple
 nearest the previous frame, among ``(a, b, c)`` and its other branch, plus multiples of 2 pi), or as exponential
 maps ``log(R_mean^T R_k)`` per joint (:mod:`pipeline.unroll.expmap`). The root heading is split off
 (``R_root = R_up(h) R_local``, the curve carries ``R_local``; ``h`` from the facing or travel direction of
-:mod:`pipeline.body`), every moving position channel is carried as a translation track beside the curve (with the
-locomotion joint marked), and the curve stores each frame's wrap counts and branch choices together with the input
+:mod:`pipeline.body.semantics`), every moving position channel is carried as a translation track beside the curve (with
+the locomotion joint marked), and the curve stores each frame's wrap counts and branch choices together with the input
 numbers, so that :func:`roll` restores an unmodified curve's input **exactly**. A modified curve rolls to
 continuous angles whose frame 0 lies in (-180, 180] (equal to the input in rotation, not in numbers).
 
@@ -31,15 +31,15 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
-from pipeline.body import body_joints, detect_tpose, locomotion_joint, lower_body_joints
-from pipeline.kinematics import (
+from pipeline.body.kinematics import (
     ClipKinematics,
     clip_kinematics,
     euler_to_matrix,
     matrix_to_euler,
     rotation_angle_between,
 )
-from pipeline.motion import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton, same_layout
+from pipeline.body.motion import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton, same_layout
+from pipeline.body.semantics import body_joints, detect_tpose, locomotion_joint, lower_body_joints
 from pipeline.unroll.euler_filter import euler_filter, euler_flip, is_tait_bryan, to_first_turn, unwrap_deg
 from pipeline.unroll.expmap import axis_angle_matrix, continuous_rotvec, exp_so3, log_so3, mean_rotation
 from pipeline.unroll.root_heading import split_heading
@@ -96,28 +96,28 @@ class UnrollOptions:
         Euler-filtered angles in radians (default, as in the paper) or per-joint exp maps ``log(R_mean^T R_k)``.
     channels : "body", "all" or "lower_body"
         Joint preset. ``body`` drops fingers, thumbs and hand/toe end joints (see
-        :func:`~pipeline.body.body_joints`); ``lower_body`` keeps the pelvis and the legs (of ``body``).
+        :func:`~pipeline.body.semantics.body_joints`); ``lower_body`` keeps the pelvis and the legs (of ``body``).
     weights : dict
         Joint name (or fnmatch pattern) -> weight multiplying that joint's columns in ``matching_values``.
     tpose : "auto", "keep" or "drop"
         A leading T-pose frame: ``auto`` drops frame 0 (with an :class:`UnrollWarning`) when its pose step exceeds
-        ``tpose_ratio`` times the median step (:func:`~pipeline.body.detect_tpose`).
+        ``tpose_ratio`` times the median step (:func:`~pipeline.body.semantics.detect_tpose`).
     smooth_hz : float or None
         Zero-phase low-pass cut-off of ``matching_values`` (the blend uses the unsmoothed ``values``).
     locomotion_joint : str or None
-        Override of :func:`~pipeline.body.locomotion_joint`.
+        Override of :func:`~pipeline.body.semantics.locomotion_joint`.
     moving_tolerance_deg : float
         A joint whose rotation channels all vary by at most this much is not in the curve. The same number
         (in file units) decides which position channels are translation tracks.
     heading : "facing", "travel" or "off"
         How the heading ``h`` of ``R_root = R_up(h) R_local`` is found
-        (:func:`~pipeline.body.facing_directions`).
+        (:func:`~pipeline.body.semantics.facing_directions`).
     up_axis : "X", "Y" or "Z"
     left_knee, right_knee : str or None
         Knee joints (their parents are the hips of the facing direction); None finds them by name.
     facing_smooth_s : float
         Smoothing scale (Gaussian standard deviation, seconds) of the facing heading
-        (:func:`~pipeline.body.smooth_angle`).
+        (:func:`~pipeline.body.semantics.smooth_angle`).
     """
 
     rotation: Literal["euler", "expmap"] = "euler"
@@ -254,7 +254,7 @@ class JointCurve:
 
     @property
     def column_joint_names(self) -> list[str]:
-        """Joint name of every column (what :func:`pipeline.match.match_curves` calls ``column_joints``)."""
+        """Joint name of every column (what :func:`pipeline.match.pair.match_curves` calls ``column_joints``)."""
         return [c.name for c in self.columns]
 
     def joint_columns(self, joint: int) -> list[int]:
@@ -339,7 +339,7 @@ def prepare_clip(motion: Motion, options: UnrollOptions, means: dict[int, np.nda
     joint's filtered angles or exp maps and whether it moves, the moving position channels.
 
     ``means``: exp-map ``R_mean`` per joint to use (clip A's, for B). ``kinematics``: the motion's
-    :func:`~pipeline.kinematics.clip_kinematics` if the caller has them (else they are computed here).
+    :func:`~pipeline.body.kinematics.clip_kinematics` if the caller has them (else they are computed here).
     """
     sk = motion.skeleton
     src = motion.source
@@ -448,8 +448,8 @@ def prepare_clip(motion: Motion, options: UnrollOptions, means: dict[int, np.nda
 
 
 def preset_joints(motion: Motion, options: UnrollOptions) -> list[int]:
-    """Joints of the ``channels`` preset: all, :func:`~pipeline.body.body_joints`, or those of them in the
-    pelvis and legs (:func:`~pipeline.body.lower_body_joints`)."""
+    """Joints of the ``channels`` preset: all, :func:`~pipeline.body.semantics.body_joints`, or those of them in the
+    pelvis and legs (:func:`~pipeline.body.semantics.lower_body_joints`)."""
     sk = motion.skeleton
     if options.channels == "all":
         return list(range(len(sk)))
@@ -568,7 +568,7 @@ def unroll(motion: Motion, options: UnrollOptions | None = None, *, joints: Sequ
         Exp-map mode: take ``R_mean`` of each joint from this curve (clip A of a pair), so both curves live in the
         same chart.
     kinematics : ClipKinematics, optional
-        The motion's :func:`~pipeline.kinematics.clip_kinematics` if the caller has them (computed here if not).
+        The motion's :func:`~pipeline.body.kinematics.clip_kinematics` if the caller has them (computed here if not).
 
     Returns
     -------

@@ -10,7 +10,7 @@ from typing import Literal
 
 import numpy as np
 
-from pipeline.motion import Motion
+from pipeline.body.motion import Motion
 from pipeline.unroll.curve import JointCurve, rotation_columns
 from pipeline.unroll.euler_filter import is_tait_bryan
 

@@ -15,8 +15,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from pipeline.kinematics import ClipKinematics
-from pipeline.motion import Motion, Skeleton, same_layout
+from pipeline.body.kinematics import ClipKinematics
+from pipeline.body.motion import Motion, Skeleton, same_layout
 from pipeline.unroll.curve import (
     IncompatibleClips,
     JointCurve,
@@ -160,7 +160,7 @@ def unroll_pair(motion_a: Motion, motion_b: Motion, options: UnrollOptions | Non
     Checks compatibility (:class:`~pipeline.unroll.curve.IncompatibleClips`), takes the joints moving in either clip
     (within the ``channels`` preset) and the position channels moving in either clip, unrolls both (B's exp maps
     in A's chart), and lifts B (:func:`lift`). ``kinematics``: both clips'
-    :func:`~pipeline.kinematics.clip_kinematics` if the caller has them (else they are computed here).
+    :func:`~pipeline.body.kinematics.clip_kinematics` if the caller has them (else they are computed here).
     """
     options = options or UnrollOptions()
     check_compatible(motion_a, motion_b)

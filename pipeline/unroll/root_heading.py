@@ -1,7 +1,7 @@
 """Stage 2's root heading split ``R_root = R_up(h) R_local`` (docs/design.md section 5, "Root heading").
 
 The heading ``h(t)`` about the up axis comes from the facing direction of the hips or the direction of travel
-(:mod:`pipeline.body`), measured from the heading joint's own rest facing; the curve then carries
+(:mod:`pipeline.body.semantics`), measured from the heading joint's own rest facing; the curve then carries
 ``R_local = R_up(-h) R`` and the heading belongs to root motion only. The split is made on the locomotion joint
 (else the first root) when it has a three-axis (Tait-Bryan) rotation and its ancestors do not rotate, so that
 ``R_up(h)`` about the world up axis is a rotation about a fixed axis of its parent frame.
@@ -11,9 +11,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.body import ancestors, facing_directions, facing_hips, find_knees, heading_angles, travel_directions
-from pipeline.kinematics import Pose, rotation_angle_between
-from pipeline.motion import Motion
+from pipeline.body.kinematics import Pose, rotation_angle_between
+from pipeline.body.motion import Motion
+from pipeline.body.semantics import (
+    ancestors,
+    facing_directions,
+    facing_hips,
+    find_knees,
+    heading_angles,
+    travel_directions,
+)
 from pipeline.unroll.euler_filter import is_tait_bryan
 
 __all__ = ["split_heading"]

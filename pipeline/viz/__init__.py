@@ -1,12 +1,12 @@
 """Figures a person can look at: warps, stick-figure strips, foot trajectories, metric grids, signals.
 
 Every ``plot_*`` function takes data (Motions, arrays), draws one figure and writes it as a PNG **atomically**
-(:func:`pipeline.atomic.write_bytes_atomic`: a reader never sees half a file), byte-identical for identical data
+(:func:`pipeline.io.atomic.write_bytes_atomic`: a reader never sees half a file), byte-identical for identical data
 and exactly ``figsize_in * dpi`` pixels (:mod:`pipeline.viz.figure`); beside it a ``*_figure`` function returns
 the matplotlib Figure unwritten (the tests check its artists: legends off the data, texts inside the figure, titles
 apart). Matplotlib is loaded by the first figure drawn, not by importing this package.
 
-Lengths are shown in metres when :func:`pipeline.metrics.guess_unit` recognises the clip's unit, else in file
+Lengths are shown in metres when :func:`pipeline.body.units.guess_unit` recognises the clip's unit, else in file
 units (the axis label says which). Times are in seconds. Warps and landmarks use the normalised time of
 docs/design.md section 4 (``t in [0, 1]`` over a clip, ``phi`` maps A's time to B's time) and are drawn in seconds.
 

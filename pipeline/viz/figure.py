@@ -18,8 +18,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pipeline.atomic import write_bytes_atomic
-from pipeline.motion import Motion
+from pipeline.body.motion import Motion
+from pipeline.io.atomic import write_bytes_atomic
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -75,7 +75,7 @@ def save_png(fig: Figure, path: str | Path, dpi: float) -> Path:
 
 def display_scales(motions: Mapping[str, Motion]) -> tuple[str, dict[str, float]]:
     """Per-motion factor to the display unit and the unit's name (``"m"`` or ``"file units"``)."""
-    from pipeline.metrics import guess_unit
+    from pipeline.body.units import guess_unit
 
     out = {}
     for name, m in motions.items():

@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline.kinematics import forward_kinematics
-from pipeline.motion import Motion
+from pipeline.body.kinematics import forward_kinematics
+from pipeline.body.motion import Motion
 from pipeline.viz.figure import SIDE_COLOURS, check_motions, display_scales, fit_text, new_figure, save_png
 
 if TYPE_CHECKING:

@@ -12,8 +12,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from pipeline.kinematics import forward_kinematics
-from pipeline.motion import Motion
+from pipeline.body.kinematics import forward_kinematics
+from pipeline.body.motion import Motion
 
 _UP = {"X": 0, "Y": 1, "Z": 2}
 

@@ -6,7 +6,7 @@ B's speed ratio ``phi'`` (B's seconds played per second of A, per A frame step, 
 record measures it) on a log scale, with ``match.max_speed_ratio`` and its inverse drawn and the steps beyond
 them marked: where B would fast-forward or freeze. A smooth warp (``match.smoothing: rate``) is drawn over the
 landmark energy's optimum it replaced (thin), and the panel's title gives the speed ratio's largest rate of change
-and the joints' jerk against the input's (:mod:`pipeline.motion_quality`).
+and the joints' jerk against the input's (:mod:`pipeline.metrics.smoothness`).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ __all__ = ["plot_retime_warp", "retime_method", "retime_result_png", "retime_war
 def speed_ratio(grid: np.ndarray, phi: np.ndarray, n_frames_a: int, n_frames_b: int, frame_time_a_s: float,
                 frame_time_b_s: float) -> np.ndarray:
     """B's speed ratio per A frame step (``n_frames_a - 1`` values): B's seconds per A's second, as
-    :func:`pipeline.match.speed_report` measures it."""
+    :func:`pipeline.match.pair.speed_report` measures it."""
     fa = np.arange(n_frames_a, dtype=np.float64)
     w = np.interp(fa / max(n_frames_a - 1, 1), grid, phi) * (n_frames_b - 1)
     return np.diff(w) * frame_time_b_s / frame_time_a_s
@@ -132,7 +132,7 @@ def plot_retime_warp(path: str | Path, grid: np.ndarray, phi: np.ndarray, theta_
     ----------
     path : str or Path
     grid, phi : array, shape (n,)
-        The warp over the matched span, in its normalised times (:class:`pipeline.match.MatchResult`).
+        The warp over the matched span, in its normalised times (:class:`pipeline.match.pair.MatchResult`).
     theta_a, theta_b : sequence of float
         Matched landmarks in the same normalised times.
     n_frames_a, n_frames_b : int >= 2
@@ -170,7 +170,8 @@ def _quality_note(quality: dict | None, smoothing: dict | str | None) -> str | N
 
 
 def retime_result_png(result, *, uses_landmarks: bool = True, dpi: float = 100) -> bytes:
-    """The PNG bytes of :func:`plot_retime_warp` for a retime job's result (:func:`pipeline.run.retime_job`): its
+    """The PNG bytes of :func:`plot_retime_warp` for a retime job's result
+    (:func:`pipeline.jobs.retime_blend.retime_job`): its
     match, matched span, speed limit and method (:func:`retime_method`, with the refinement's verdict in the
     title), for the job's all-or-nothing writes."""
     m, rec = result.match, result.record
@@ -192,7 +193,7 @@ def retime_result_png(result, *, uses_landmarks: bool = True, dpi: float = 100) 
 
 def beats_result_png(result, *, dpi: float = 100) -> bytes:
     """The PNG bytes of :func:`plot_retime_warp` for a retime onto beats or a tempo
-    (:func:`pipeline.retime_times.retime_to_times_job`): the music's time against B's, the beats as landmarks."""
+    (:func:`pipeline.jobs.beats.retime_to_times_job`): the music's time against B's, the beats as landmarks."""
     m, rec = result.match, result.record
     bpm = f"{rec['bpm']:g} bpm" if rec.get("bpm") else f"{len(rec['beats_s'])} beats"
     fig = retime_warp_figure(

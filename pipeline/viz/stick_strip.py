@@ -12,8 +12,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline.kinematics import end_site_positions, forward_kinematics
-from pipeline.motion import Motion
+from pipeline.body.kinematics import end_site_positions, forward_kinematics
+from pipeline.body.motion import Motion
 from pipeline.viz.figure import SIDE_COLOURS, check_motions, display_scales, fit_text, new_figure, save_png
 
 if TYPE_CHECKING:
@@ -25,7 +25,7 @@ def _bones(motion: Motion, pts: np.ndarray) -> list[tuple[int, int, str]]:
     """Line segments to draw as (from point, to point, side), over the columns of ``pts`` (F, J + E, 3).
 
     Parent -> child joint links, then joint -> End Site links (End Site columns follow the joints, in
-    :func:`~pipeline.kinematics.end_site_positions` order). A link whose length changes over the clip by more than
+    :func:`~pipeline.body.kinematics.end_site_positions` order). A link whose length changes over the clip by more than
     5% of the figure's height is left out: it is an animated translation, not a bone (Bandai's static
     ``joint_Root`` on the floor and its 6-channel ``Hips`` would otherwise be joined by a line sweeping across the
     strip).
@@ -58,7 +58,7 @@ def plot_stick_strip(path: str | Path, motions: Mapping[str, Motion], *, dpi: fl
     """One row of side-view stick figures per motion (the paper's Figs 6.8-6.11), written as a PNG.
 
     Each row shows ``n_poses`` frames evenly spaced over the clip (first and last included), drawn from
-    :func:`~pipeline.kinematics.forward_kinematics` (parent -> child bones, End Sites included) in the plane of
+    :func:`~pipeline.body.kinematics.forward_kinematics` (parent -> child bones, End Sites included) in the plane of
     the clip's forward axis (:func:`forward_axis_of`) and the up axis, each labelled with its time. The x-axis is
     either true distance or none: where every row's poses stand apart at their actual positions along the travel
     (measured from the clip's start) and their time labels do not touch, the poses stand there and the axis is

@@ -5,8 +5,8 @@ Points are the joints a viewer sees: every joint and End Site except fingers and
 them), joints that sit on their parent (zero OFFSET, no position channels: CMU's ``LHipJoint``, ``lhand``),
 End Sites of zero length, and the placement dummies above the locomotion joint (Bandai's static
 ``joint_Root`` at the origin, which would draw a bone from the floor to the pelvis). A dropped joint's children
-hang from its nearest kept ancestor. Positions are :func:`pipeline.kinematics.forward_kinematics` (and
-:func:`~pipeline.kinematics.end_site_positions`) times the clip's metres per unit, turned so that the clip's up
+hang from its nearest kept ancestor. Positions are :func:`pipeline.body.kinematics.forward_kinematics` (and
+:func:`~pipeline.body.kinematics.end_site_positions`) times the clip's metres per unit, turned so that the clip's up
 axis is +Y, as float32 (:mod:`pipeline.viz.player.encoding`), laid out point by point, axis by axis, frame by
 frame: value ``(p * 3 + k) * n_frames + f``.
 """
@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.body import LandmarkError, locomotion_joint
-from pipeline.kinematics import end_site_positions, forward_kinematics
-from pipeline.motion import Motion
+from pipeline.body.kinematics import end_site_positions, forward_kinematics
+from pipeline.body.motion import Motion
+from pipeline.body.semantics import LandmarkError, locomotion_joint
 from pipeline.viz.joints import limb_side
 from pipeline.viz.player.encoding import encode_f32
 
@@ -194,11 +194,11 @@ def clip_data(motion: Motion, *, name: str, label: str, up_axis: str = "Y", mete
               tau: float | None = None) -> dict:
     """The JSON-ready description of one clip for the page (positions encoded, see the module docstring).
 
-    ``meters_per_unit`` defaults to :func:`pipeline.metrics.guess_unit`. ``t0_s``: where the clip's frame 0 sits
+    ``meters_per_unit`` defaults to :func:`pipeline.body.units.guess_unit`. ``t0_s``: where the clip's frame 0 sits
     on the page's shared timeline. ``targets_s``: landmark times the clip should meet (a result's), seconds of
     the clip.
     """
-    from pipeline.metrics import guess_unit
+    from pipeline.body.units import guess_unit
 
     if motion.n_frames < 1:
         raise ValueError(f"{motion.source or name}: the clip has no frames to show")

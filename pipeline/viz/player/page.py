@@ -14,8 +14,8 @@ from collections.abc import Iterable
 from importlib import resources
 from pathlib import Path
 
-from pipeline.atomic import write_bytes_atomic
-from pipeline.safe_paths import check_outputs
+from pipeline.io.atomic import write_bytes_atomic
+from pipeline.io.safe_paths import check_outputs
 
 __all__ = ["PAGE_SUFFIXES", "check_page_output", "page_html", "write_page"]
 
@@ -47,7 +47,7 @@ def page_html(scene: dict) -> str:
 def check_page_output(path: str | Path, inputs: Iterable[str | Path | None], what: str = "the page",
                       others: Iterable[str | Path | None] = ()) -> None:
     """Refuse, before any work, a page path that is an input, one of the job's ``others`` outputs, cannot be
-    written, or does not end in .html (:func:`pipeline.safe_paths.check_outputs`)."""
+    written, or does not end in .html (:func:`pipeline.io.safe_paths.check_outputs`)."""
     outs = [(Path(path), PAGE_SUFFIXES, what)] + [(Path(o), None, "an output") for o in others if o is not None]
     check_outputs(outs, inputs)
 

@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.bvh import read_bvh
+from pipeline.body.motion import Motion
 from pipeline.config import Config
+from pipeline.io.bvh import read_bvh
 from pipeline.landmarks.knee_crossings import LandmarkOptions
-from pipeline.motion import Motion
 from pipeline.viz.player.clip_data import clip_data, landmark_marks
 from pipeline.viz.retime_warp import retime_method
 
@@ -108,7 +108,7 @@ def _pair_inputs(a: Motion, b: Motion, cfg: Config, record: dict, mpu: float | N
 
 
 def match_warp(match, first_a: int = 0, first_b: int = 0, method: str = "elastic-landmarks") -> dict:
-    """A :class:`pipeline.match.MatchResult`'s warp sampled at A's frames, in seconds of the clips' files."""
+    """A :class:`pipeline.match.pair.MatchResult`'s warp sampled at A's frames, in seconds of the clips' files."""
     fa = np.arange(match.n_frames_a, dtype=np.float64)
     fb = match.warp_frames(fa)
     dta, dtb = match.frame_time_a_s, match.frame_time_b_s
@@ -121,7 +121,8 @@ def match_warp(match, first_a: int = 0, first_b: int = 0, method: str = "elastic
 
 
 def retime_scene(a: Motion, b: Motion, result, cfg: Config | None = None) -> dict:
-    """A, B and B retimed onto A's timeline (``result``: :func:`pipeline.run.retime_job`'s output), with the warp.
+    """A, B and B retimed onto A's timeline (``result``: :func:`pipeline.jobs.retime_blend.retime_job`'s output), with
+    the warp.
 
     The result starts on the shared timeline where its first frame sits on A's (a free end or ``--start`` crops
     it); its targets are A's landmark times."""
@@ -150,7 +151,7 @@ def retime_scene(a: Motion, b: Motion, result, cfg: Config | None = None) -> dic
 
 
 def beats_scene(b: Motion, result, cfg: Config | None = None) -> dict:
-    """B and B retimed onto beats or a tempo (``result``: :func:`pipeline.retime_times.retime_to_times_job`'s
+    """B and B retimed onto beats or a tempo (``result``: :func:`pipeline.jobs.beats.retime_to_times_job`'s
     output), on the music's timeline, the beats as the result's targets, with the warp."""
     cfg = cfg or Config()
     rec = result.record
@@ -174,15 +175,15 @@ def beats_scene(b: Motion, result, cfg: Config | None = None) -> dict:
 
 def beats_page_bytes(clip: str | Path, result, cfg: Config) -> bytes:
     """The page of a retime onto beats (:func:`beats_scene`), as HTML bytes for the job's writes."""
-    from pipeline.job_inputs import load_clip
+    from pipeline.io.load import load_clip
     from pipeline.viz.player.page import page_html
 
     return page_html(beats_scene(load_clip(clip, cfg), result, cfg)).encode("utf-8")
 
 
 def blend_scene(a: Motion, b: Motion, result, cfg: Config | None = None) -> dict:
-    """A, B and their blend (``result``: :func:`pipeline.run.blend_job`'s output), with the warp when the method
-    has one."""
+    """A, B and their blend (``result``: :func:`pipeline.jobs.retime_blend.blend_job`'s output), with the warp when the
+    method has one."""
     cfg = cfg or Config()
     rec = result.record
     clips = _pair_inputs(a, b, cfg, rec, result.meters_per_unit)
@@ -239,8 +240,9 @@ def compare_scene(out_dir: str | Path, a: Motion, b: Motion, cfg: Config, *, ste
 
 def pair_page_bytes(kind: str, clip_a: str | Path, clip_b: str | Path, result, cfg: Config) -> bytes:
     """The page of a ``retime`` or ``blend`` job (``kind``): the two clips as the job read them (parsed again) and
-    its ``result``, as HTML bytes for the job's all-or-nothing writes (:func:`pipeline.run.write_outputs`)."""
-    from pipeline.job_inputs import load_clip
+    its ``result``, as HTML bytes for the job's all-or-nothing writes
+    (:func:`pipeline.jobs.retime_blend.write_outputs`)."""
+    from pipeline.io.load import load_clip
     from pipeline.viz.player.page import page_html
 
     scene_of = {"retime": retime_scene, "blend": blend_scene}[kind]

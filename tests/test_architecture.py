@@ -1,4 +1,5 @@
-"""The house rules that the layout promises (README "Architecture"): imports go one way, modules stay small.
+"""The house rules that the layout promises (README "Architecture"): imports go one way, modules stay small,
+the folders stand in layers.
 
 Read from the sources' syntax trees, so they hold for lazy (function-level) imports too; imports under
 ``if TYPE_CHECKING:`` are left out, as they never run.
@@ -121,8 +122,106 @@ def test_the_elastic_core_imports_nothing_from_the_rest_of_the_package():
 
 def test_io_modules_know_nothing_of_the_elastic_maths():
     graph = _graph()
-    for mod in ("pipeline.io.bvh", "pipeline.io.usd"):
+    io = [m for m in graph if m.startswith("pipeline.io.")]
+    assert {"pipeline.io.bvh", "pipeline.io.usd"} <= set(io)
+    for mod in io:
         assert not {d for d in graph[mod] if d.startswith("pipeline.elastic")}, mod
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The folders (docs/design.md section 2): at most six modules at pipeline/'s top, every other module in a folder
+# named for a stage or a layer, and the rooms (a top module, or a folder with everything under it) stacked in this
+# order, ground first. A room imports only rooms below it: no arrow runs back up, so no two rooms import each
+# other. A new folder or top module must be placed here.
+
+MAX_TOP_MODULES = 6
+MAX_FLOORS = 10
+LAYERS = (
+    "pipeline",  # the package's face: its version
+    "pipeline.config",  # every stage's options (pydantic) and the YAML loader
+    "pipeline.config_use",  # which sections each command reads
+    "pipeline.elastic",  # the maths; imports nothing else (test above)
+    "pipeline.body",  # the data model, kinematics, body semantics, leg IK, units
+    "pipeline.io",  # BVH, USD, atomic writes, path checks, the jobs' file edge
+    "pipeline.unroll",  # stage 2: clip <-> curve
+    "pipeline.match",  # stage 4: the matcher (no motion capture in it)
+    "pipeline.contacts",  # foot contacts and the IK that keeps them
+    "pipeline.landmarks",  # stage 3: events and their correspondence
+    "pipeline.blend",  # stage 5: retime and blend
+    "pipeline.metrics",  # measures of written motion
+    "pipeline.viz",  # every figure and the player: above every stage, so no stage imports figure code
+    "pipeline.synth",  # the gait generator
+    "pipeline.jobs",  # retime, blend, compare, beats, inspect
+    "pipeline.loop",  # walk cycles
+    "pipeline.batch",  # folder jobs
+    "pipeline.mean",  # the Karcher mean (its alignments run on the batch executors)
+    "pipeline.run_config",  # `run CONFIG`: the one job a config names
+    "pipeline.cli",  # the command line
+)
+
+
+def _room(module: str) -> str:
+    """The room of a module: ``pipeline`` itself, or ``pipeline.X`` (a top module, or folder X with its insides)."""
+    return ".".join(module.split(".")[:2])
+
+
+def _room_graph() -> dict[str, set[str]]:
+    rooms: dict[str, set[str]] = {}
+    for mod, deps in _graph().items():
+        rooms.setdefault(_room(mod), set()).update(_room(d) for d in deps if _room(d) != _room(mod))
+    return rooms
+
+
+def _floors(graph: dict[str, set[str]]) -> dict[str, int]:
+    """Floor of each node of an acyclic graph: 1 for a node that imports nothing, else one above its highest import."""
+    floor: dict[str, int] = {}
+    visiting: set[str] = set()
+
+    def of(v: str) -> int:
+        if v not in floor:
+            assert v not in visiting, f"{v} stands in a circle: no floors"
+            visiting.add(v)
+            floor[v] = 1 + max((of(w) for w in graph[v]), default=0)
+        return floor[v]
+
+    for v in graph:
+        of(v)
+    return floor
+
+
+def test_the_floor_counter_counts_floors():
+    assert _floors({"a": {"b", "c"}, "b": {"c"}, "c": set()}) == {"a": 3, "b": 2, "c": 1}
+
+
+def test_at_most_six_modules_at_the_top_of_the_package():
+    top = sorted(p.name for p in PACKAGE.glob("*.py"))
+    assert len(top) <= MAX_TOP_MODULES, top
+
+
+def test_every_room_has_its_place_in_the_layers():
+    rooms = set(_room_graph())
+    assert rooms == set(LAYERS), f"not placed: {sorted(rooms - set(LAYERS))}; gone: {sorted(set(LAYERS) - rooms)}"
+
+
+def test_no_arrow_runs_back_up_between_the_rooms():
+    rank = {room: i for i, room in enumerate(LAYERS)}
+    up = sorted((mod, dep) for mod, deps in _graph().items() for dep in deps
+                if _room(mod) != _room(dep) and rank[_room(dep)] > rank[_room(mod)])
+    assert not up, f"imports of a room above the importer's (LAYERS): {up}"
+
+
+def test_no_stage_imports_figure_code():
+    stages = ("pipeline.unroll", "pipeline.landmarks", "pipeline.contacts", "pipeline.match", "pipeline.blend",
+              "pipeline.body", "pipeline.io", "pipeline.metrics")
+    for mod, deps in _graph().items():
+        if _room(mod) in stages:
+            figures = {d for d in deps if _room(d) == "pipeline.viz"}
+            assert not figures, f"{mod} imports {sorted(figures)}"
+
+
+def test_at_most_ten_floors():
+    floors = _floors(_room_graph())
+    assert max(floors.values()) <= MAX_FLOORS, sorted(floors.items(), key=lambda kv: -kv[1])
 
 
 def test_no_module_over_700_lines():
@@ -142,7 +241,8 @@ def test_no_low_level_numba_or_llvm_machinery():
 
 def test_loop_and_view_do_not_import_the_matcher():
     """docs/design.md section 2: the commands that only read clips (``loop``, ``view``) read them through
-    ``job_inputs`` and write through ``job_outputs``, so they pay no numba import (a third of a loop's time)."""
+    :mod:`pipeline.io.load` and write through :mod:`pipeline.io.outputs`, so they pay no numba import (a third of a
+    loop's time)."""
     import subprocess
     import sys
 

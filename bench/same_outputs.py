@@ -74,6 +74,10 @@ def run_all(tree: Path, out: Path, numba_cache: Path) -> float:
     """Every command of :func:`commands` with the package of ``tree``, outputs under ``out``; the seconds taken."""
     env = dict(os.environ, PYTHONPATH=str(tree), NUMBA_CACHE_DIR=str(numba_cache))
     out.mkdir(parents=True)
+    where = subprocess.run([sys.executable, "-c", "import pipeline.cli; print(pipeline.cli.__file__)"], cwd=out,
+                           env=env, capture_output=True, text=True, check=True).stdout.strip()
+    if not Path(where).resolve().is_relative_to(tree.resolve()):
+        raise SystemExit(f"the package under test is {where}, not the one in {tree}")
     t0 = time.perf_counter()
     for name, args in commands():
         res = subprocess.run([sys.executable, "-m", "pipeline.cli", *args], cwd=out, env=env, capture_output=True)

@@ -59,7 +59,7 @@ def test_a_slide_the_detector_misses_is_counted():
 
 def test_the_measure_shares_no_code_with_contacts():
     """pipeline.metrics.sliding imports nothing of pipeline.contacts (or of the IK) it judges."""
-    tree = ast.parse((ROOT / "pipeline" / "sliding.py").read_text())
+    tree = ast.parse((ROOT / "pipeline" / "metrics" / "sliding.py").read_text())
     names = [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)] + \
         [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
     assert names and not [n for n in names if n and ("contacts" in n or "leg_ik" in n)]

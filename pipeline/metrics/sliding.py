@@ -209,10 +209,12 @@ def viewer_sliding(out: Motion, inputs: Sequence[Motion], frames: Sequence[np.nd
     planted_in = [p["planted_height_cm"] for p in per_in]
     blended = (float(sum(w * p for p, w in zip(planted_in, weights, strict=True)))
                if all(p is not None for p in planted_in) else None)
+    # The sidecar's words are kept as they were before the folders (issue #27: a move changes no output byte);
+    # the module named is now pipeline.metrics.sliding.
     return {
         "output_m_s": fo["m_s"], "worse_input_m_s": worse, "ratio": ratio,
         "basis": "frames a viewer expects planted: the inputs' stances through the warps and the output's "
-                 "low and slow feet (pipeline.metrics.sliding)",
+                 "low and slow feet (pipeline.sliding)",
         "output": fo, "inputs": per_in, "inputs_planted_height_cm": blended,
         "figure_height_cm": so.figure_height * meters_per_unit * 100.0,
     }

@@ -404,7 +404,7 @@ def generate(params: GaitParams) -> tuple[Motion, dict]:
         vals = np.concatenate([tp, vals], axis=0)
         offset = 1
 
-    motion = Motion(sk, vals, dt, None, source="pipeline.synth.gait", metadata={"synth": dataclasses.asdict(params)})
+    motion = Motion(sk, vals, dt, None, source="pipeline.synth", metadata={"synth": dataclasses.asdict(params)})
     truth = _truth(m, params, offset, n_anim)
     return motion, truth
 
@@ -461,7 +461,7 @@ def _truth(m: _Model, params: GaitParams, offset: int, n_anim: int) -> dict:
             extra["spot_turn"] = {"step": k, "span_frame": span, "span_s": [span[0] * dt, span[1] * dt],
                                   "deg": float(params.spot_turn_deg)}
     return extra | {
-        "generator": "pipeline.synth.gait",
+        "generator": "pipeline.synth",
         "units": "cm",
         "up_axis": "Y",
         "facing_at_heading_0": "+Z",

@@ -171,7 +171,7 @@ def test_pipeline_quick_figures():
     assert abs(float(outputs["out.bvh"]) - size_a) <= 0.1 * size_a + 0.011
     assert float(outputs["out.usda"]) > 0.0
 
-    imports = _line(out, rf"import pipeline\.cli\"` ({FLOAT}) s wall; .*\) ({FLOAT}) s \(best of")
+    imports = _line(out, rf"import pipeline\.cli\.main\"` ({FLOAT}) s wall; .*\) ({FLOAT}) s \(best of")
     imp_cli, imp_all = float(imports.group(1)), float(imports.group(2))
     assert 0.0 < imp_cli < imp_all  # the CLI module imports the heavy stages lazily
 

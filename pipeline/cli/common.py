@@ -1,5 +1,5 @@
 """What every ``elastic-mocap`` command shares: the user-error wrapper, the ``--config`` option, progress and
-USD-path helpers. Commands live in :mod:`pipeline.cli.main` and in ``pipeline/cli_*.py`` modules beside it (each
+USD-path helpers. Commands live in :mod:`pipeline.cli.main` and in the modules beside it in ``pipeline/cli/`` (each
 registered on the group in :mod:`pipeline.cli.main`), so that no command module imports another.
 """
 

@@ -38,8 +38,8 @@ Design choices (and why)
   common root joint: every exported joint is a real BVH joint, and each Skeleton is an ordinary single-root
   hierarchy that every DCC importer understands. A single-root clip gets the plain names above.
 * **Units.** Lengths are written in the clip's own units and ``metersPerUnit`` says what they are (the USD way
-  of carrying a unit); it defaults to :func:`pipeline.body.units.guess_unit` (which lives in ``metrics.py``
-  because the metrics need it too).
+  of carrying a unit); it defaults to :func:`pipeline.body.units.guess_unit` (with the body, below the export
+  and the metrics, which both need it).
 * **Frame rate.** ``timeCodesPerSecond = framesPerSecond = fps``, with truncated frame times snapped to an
   integer rate (:func:`stage_fps`: ``.0083333`` -> 120); time code k is frame k.
 * **Quaternion signs** are chosen continuous over time (``q_k . q_{k-1} >= 0``) so that a player interpolating

@@ -7,8 +7,8 @@ from pathlib import Path
 
 from click.testing import CliRunner
 
-from pipeline.bvh import format_bvh, read_bvh
-from pipeline.cli import main
+from pipeline.cli.main import main
+from pipeline.io.bvh import format_bvh, read_bvh
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 
@@ -37,7 +37,7 @@ def test_blend_prints_a_summary_as_retime_does(tmp_path):
     """Issue #26: what a blend did, on stderr after the files: its events, span, duration, feet and smoothness."""
     from click.testing import CliRunner
 
-    from pipeline.cli import main
+    from pipeline.cli.main import main
 
     r = CliRunner().invoke(main, ["blend", "sample_bvh/walk_6steps.bvh", "sample_bvh/walk_4steps.bvh", "-o",
                                   str(tmp_path / "m.bvh"), "-q"])

@@ -445,8 +445,8 @@ def test_the_speed_gate_warning_names_its_key_with_its_section_once(tmp_path):
     written in a config file (`landmarks.min_speed_leg_per_s`), once."""
     from click.testing import CliRunner
 
-    from pipeline.io.bvh import write_bvh
     from pipeline.cli.main import main
+    from pipeline.io.bvh import write_bvh
     from pipeline.synth.gait import GaitParams, generate
 
     m, _ = generate(GaitParams(n_steps=4, fps=30.0))

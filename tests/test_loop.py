@@ -277,8 +277,8 @@ def test_an_in_place_cycle_starts_at_the_origin_unless_asked_otherwise(tmp_path)
     `loop.origin: false` keeps where the cycle starts in the clip."""
     from click.testing import CliRunner
 
-    from pipeline.io.bvh import read_bvh
     from pipeline.cli.main import main
+    from pipeline.io.bvh import read_bvh
 
     def first_root_xz(*extra: str) -> tuple[float, float]:
         out = tmp_path / "c.bvh"

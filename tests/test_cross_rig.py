@@ -153,6 +153,17 @@ def test_a_rig_without_legs_is_refused_naming_what_is_missing(tmp_path):
     assert not (tmp_path / "out.bvh").exists()
 
 
+def test_the_message_names_the_landmarks_used(tmp_path):
+    a, _ = generate(GaitParams(n_steps=6, fps=120.0, cadence=110.0, seed=1))
+    b, _ = generate(GaitParams(n_steps=6, fps=120.0, cadence=92.0, seed=4))
+    write_bvh(a, tmp_path / "a.bvh")
+    write_bvh(other_rig(b), tmp_path / "b.bvh")
+    r = CliRunner().invoke(main, ["retime", "-r", str(tmp_path / "a.bvh"), str(tmp_path / "b.bvh"), "-o",
+                                  str(tmp_path / "out.bvh"), "-q"])
+    assert r.exit_code == 0, r.output
+    assert "across skeletons: matched on" in r.stderr and "left_knee" in r.stderr
+
+
 def test_a_blend_across_skeletons_is_refused_and_points_to_retime(tmp_path):
     a, _ = generate(GaitParams(n_steps=4, fps=60.0))
     write_bvh(other_rig(a), tmp_path / "b.bvh")

@@ -287,6 +287,10 @@ def retime(reference: Path | None, beats_file: Path | None, bpm: float | None, o
     if lm.get("select") == "matched":
         click.echo(f"events: {lm['found'][0]} in the reference, {lm['found'][1]} in the clip, "
                    f"{lm.get('matched', 0)} matched, {sum(lm.get('unmatched', [0, 0]))} unmatched", err=True)
+    across = res.record.get("across_skeletons")
+    if across:
+        click.echo(f"across skeletons: matched on {len(across['landmarks_used'])} body landmarks both rigs have "
+                   f"({', '.join(across['landmarks_used'])}); B keeps its rig", err=True)
     sp = res.record["span"]
     click.echo(f"matched span ({res.record['ends']} ends): reference {sp['a_s'][0]:.3f}-{sp['a_s'][1]:.3f} s "
                f"(frames {sp['a_frames'][0]}-{sp['a_frames'][1]}), clip {sp['b_s'][0]:.3f}-{sp['b_s'][1]:.3f} s "

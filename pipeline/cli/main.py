@@ -263,8 +263,10 @@ def retime(reference: Path | None, beats_file: Path | None, bpm: float | None, o
         outs.append((view_page, PAGE_SUFFIXES, "--view"))
     check_outputs(outs, inputs)
     if reference is None:
-        _retime_to_times(clip, cfg, beats_file, bpm, offset_s, output, usd_out, usd_path, warp_out, contacts_mode,
-                         plot, view_page, [x for x in inputs if x is not None])
+        from pipeline.cli.summaries import retime_to_times
+
+        retime_to_times(clip, cfg, beats_file, bpm, offset_s, output, usd_out, usd_path, warp_out, contacts_mode,
+                        plot, view_page, [x for x in inputs if x is not None])
         return
     res = retime_job(reference, clip, cfg, usd=usd_out is not None or None, start_s=start_s, end_s=end_s,
                      progress=progress_printer(quiet), usd_format=usd_format_of(usd_out), contacts=contacts_mode)
@@ -301,38 +303,6 @@ def retime(reference: Path | None, beats_file: Path | None, bpm: float | None, o
     click.echo(f"motion: joints' jerk {q['jerk_ratio']:.2f}x the input's, acceleration {q['accel_ratio']:.2f}x "
                f"(scaled by the mean speed ratio {q['mean_speed_ratio']:.2f}); speed ratio changes up to "
                f"{q['speed_rate_max_per_s']:.2f}/s", err=True)
-
-
-def _retime_to_times(clip: Path, cfg, beats_file: Path | None, bpm: float | None, offset_s: float | None,
-                     output: Path, usd_out: Path | None, usd_path: Path | None, warp_out: Path | None,
-                     contacts_mode: str, plot: Path | None, view_page: Path | None, inputs: list[Path]) -> None:
-    """``retime CLIP --beats FILE`` / ``--bpm N``: the job, its extra files and its summary."""
-    from pipeline.jobs.beats import read_beats, retime_to_times_job
-    from pipeline.jobs.retime_blend import write_outputs
-
-    beats = read_beats(beats_file) if beats_file is not None else None
-    res = retime_to_times_job(clip, cfg, beats_s=beats, bpm=bpm, offset_s=offset_s, usd=usd_out is not None or None,
-                              usd_format=usd_format_of(usd_out), contacts=contacts_mode)
-    extra = []
-    if plot is not None:
-        from pipeline.viz.retime_warp import beats_result_png
-
-        extra.append((plot, beats_result_png(res)))
-    if view_page is not None:
-        from pipeline.viz.player.scenes import beats_page_bytes
-
-        extra.append((view_page, beats_page_bytes(clip, res, cfg)))
-    for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs, extra=extra):
-        click.echo(str(p))
-    r = res.record
-    off = max(abs(x) for x in r["landed_frames_off"])
-    click.echo(f"{len(r['beats_s'])} steps on {'the beats' if bpm is None else f'{bpm:g} bpm'}, worst "
-               f"{off:.2f} frames off; output {r['output_start_s']:.3f} s onwards, {r['frames_out']} frames",
-               err=True)
-    q = r["motion_quality"]
-    click.echo(f"warp speed {r['speed']['min']:.2f}-{r['speed']['max']:.2f}x; motion: joints' jerk "
-               f"{q['jerk_ratio']:.2f}x the input's; speed ratio changes up to {q['speed_rate_max_per_s']:.2f}/s",
-               err=True)
 
 
 @main.command(context_settings=CONTEXT)
@@ -383,25 +353,9 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
         extra.append((view_page, pair_page_bytes("blend", clip_a, clip_b, res, cfg)))
     for p in write_outputs(res, output, usd_path=usd_path, inputs=inputs, extra=extra):
         click.echo(str(p))
-    _blend_summary(res.record, res.motion)
+    from pipeline.cli.summaries import blend_summary
 
-
-def _blend_summary(r: dict, out) -> None:
-    """What a blend did, as retime says it (issue #26): landmarks, span, duration, feet and smoothness."""
-    lm = r.get("landmarks") or {}
-    if lm.get("select") == "matched":
-        click.echo(f"events: {lm['found'][0]} in A, {lm['found'][1]} in B, {lm.get('matched', 0)} matched",
-                   err=True)
-    span = (r.get("matched_span") or {}).get("span")
-    if span:
-        click.echo(f"matched span ({r['matched_span']['ends']} ends): A frames {span['a_frames'][0]}-"
-                   f"{span['a_frames'][1]}, B frames {span['b_frames'][0]}-{span['b_frames'][1]}", err=True)
-    duration_s = (out.n_frames - 1) * out.frame_time_s
-    click.echo(f"{r['method']} at tau {r['tau']:g}: {out.n_frames} frames, {duration_s:.3f} s", err=True)
-    q, sl = r.get("motion_quality") or {}, r.get("sliding") or {}
-    if q and sl.get("ratio") is not None:
-        click.echo(f"feet: planted sliding {sl['ratio']:.2f}x the worse input's; motion: joints' jerk "
-                   f"{q['jerk_ratio']:.2f}x the jerkier input's at the blend's tempo", err=True)
+    blend_summary(res.record, res.motion)
 
 
 def _tau_list(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[float, ...] | None:

@@ -40,7 +40,7 @@ def test_blend_prints_a_summary_as_retime_does(tmp_path):
     from pipeline.cli.main import main
 
     r = CliRunner().invoke(main, ["blend", "sample_bvh/walk_6steps.bvh", "sample_bvh/walk_4steps.bvh", "-o",
-                                  str(tmp_path / "m.bvh"), "-q"])
+                                  str(tmp_path / "m.bvh")])
     assert r.exit_code == 0, r.output
     assert "matched" in r.stderr and "at tau 0.5:" in r.stderr and " s\n" in r.stderr
     assert "planted sliding" in r.stderr and "jerk" in r.stderr

@@ -353,9 +353,10 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
         extra.append((view_page, pair_page_bytes("blend", clip_a, clip_b, res, cfg)))
     for p in write_outputs(res, output, usd_path=usd_path, inputs=inputs, extra=extra):
         click.echo(str(p))
-    from pipeline.cli.summaries import blend_summary
+    if not quiet:  # -q: the files only (a blend has no verdict to keep)
+        from pipeline.cli.summaries import blend_summary
 
-    blend_summary(res.record, res.motion)
+        blend_summary(res.record, res.motion)
 
 
 def _tau_list(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[float, ...] | None:

@@ -74,7 +74,7 @@ class BlendResult:
         return out
 
 
-#: :func:`pipeline.match.match_curves`'s ``forced_speed_slack`` for a blend's warp (see its use).
+#: :func:`pipeline.match.pair.match_curves`'s ``forced_speed_slack`` for a blend's warp (see its use).
 BLEND_FORCED_SPEED_SLACK = 0.5
 
 

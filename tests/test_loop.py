@@ -293,3 +293,27 @@ def test_an_in_place_cycle_starts_at_the_origin_unless_asked_otherwise(tmp_path)
     cfg.write_text("loop:\n  origin: false\n")
     x, z = first_root_xz("--config", str(cfg))
     assert abs(x) + abs(z) > 10.0  # the cycle starts 0.8 m into the sample walk
+
+
+def test_loop_view_plays_the_clip_and_the_cycle_three_times(tmp_path):
+    """Issue #26: `loop --view PAGE` writes, with the cycle's files, a page of the input and the cycle played
+    three times (3 x the cycle's frames), which is how its seams show in use."""
+    import json
+    import re
+
+    from click.testing import CliRunner
+
+    from pipeline.cli.main import main
+    from pipeline.io.bvh import read_bvh
+
+    out, page = tmp_path / "c.bvh", tmp_path / "c.html"
+    r = CliRunner().invoke(main, ["loop", "sample_bvh/walk_6steps.bvh", "-o", str(out), "--view", str(page), "-q"])
+    assert r.exit_code == 0, r.output
+    m = re.search(r'<script id="player-data" type="application/json">(.*?)</script>', page.read_text(), re.S)
+    clips = json.loads(m.group(1).replace("<\\/", "</"))["clips"]
+    assert [c["n_frames"] for c in clips] == [read_bvh("sample_bvh/walk_6steps.bvh").n_frames,
+                                              3 * read_bvh(out).n_frames]
+    bad = tmp_path / "c.txt"
+    r = CliRunner().invoke(main, ["loop", "sample_bvh/walk_6steps.bvh", "-o", str(tmp_path / "d.bvh"), "--view",
+                                  str(bad)])
+    assert r.exit_code == 1 and not (tmp_path / "d.bvh").exists()

@@ -30,11 +30,13 @@ from pipeline.cli.common import (
               help="Keep the cycle's travel and turn, the same every cycle (the default: loop.root).")
 @click.option("--usd", "usd_out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write USD (UsdSkel) here (.usda text, .usdc/.usd binary).")
+@click.option("--view", "view_page", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write an HTML page (.html) that plays the clip and the cycle repeated three times.")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 @config_option
 @user_errors
-def loop(clip: Path, output: Path, cycles: int | None, root: str | None, usd_out: Path | None, quiet: bool,
-         config_path: Path | None) -> None:
+def loop(clip: Path, output: Path, cycles: int | None, root: str | None, usd_out: Path | None,
+         view_page: Path | None, quiet: bool, config_path: Path | None) -> None:
     """Make a seamless walk cycle of CLIP: the gait cycle between two same-side knee crossings whose ends are
     closest (away from starts, stops, turns and foot lifts), closed by the projection onto closed curves in SRV
     space.
@@ -47,6 +49,7 @@ def loop(clip: Path, output: Path, cycles: int | None, root: str | None, usd_out
     Examples:
       elastic-mocap loop walk.bvh -o walk_cycle.bvh
       elastic-mocap loop walk.bvh -o treadmill.bvh --in-place --cycles 2 --usd treadmill.usda
+      elastic-mocap loop walk.bvh -o walk_cycle.bvh --view walk_cycle.html
     """
     from pipeline.loop import loop_job
     from pipeline.loop.outputs import check_loop_outputs, write_loop_outputs
@@ -56,9 +59,19 @@ def loop(clip: Path, output: Path, cycles: int | None, root: str | None, usd_out
     usd_path = cfg.export.usd_path(output, usd_out)
     inputs = [clip, config_path]
     check_loop_outputs(output, inputs, usd_path=usd_path)
+    if view_page is not None:
+        from pipeline.io.safe_paths import check_outputs
+        from pipeline.viz.player.page import PAGE_SUFFIXES
+
+        check_outputs([(view_page, PAGE_SUFFIXES, "--view")], inputs)
     res = loop_job(clip, cfg, cycles=cycles, root=root, usd=usd_out is not None or None,
                    usd_format=usd_format_of(usd_out), progress=progress_printer(quiet))
-    for p in write_loop_outputs(res, output, usd_path=usd_path, inputs=inputs):
+    extra = []
+    if view_page is not None:
+        from pipeline.viz.player.scenes import loop_page_bytes
+
+        extra.append((view_page, loop_page_bytes(clip, res, cfg)))
+    for p in write_loop_outputs(res, output, usd_path=usd_path, inputs=inputs, extra=extra):
         if not quiet:  # -q: nothing printed (issue 26); errors still are
             click.echo(str(p))
     rec = res.record

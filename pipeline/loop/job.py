@@ -248,7 +248,7 @@ def loop_job(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: in
     files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(), "sidecar": sidecar_bytes(meta)}
     mpu = res.record["meters_per_unit"]
     out = LoopOutput(files, res.record, res.motion, mpu, cfg.landmarks.up_axis,
-                     inputs=(str(res.curve.source),) if res.curve.source else ())
+                     inputs=(str(res.curve.source),) if res.curve.source else (), repeated=res.repeated)
     if cfg.export.usd if usd is None else usd:
         from pipeline.io.usd import usd_bytes
 

@@ -34,6 +34,8 @@ class LoopOutput:
     up_axis: str
     inputs: tuple[str, ...] = ()
     timings_s: dict = field(default_factory=dict)
+    #: The cycle played three times with its travel (what ``loop --view`` shows; the feet are measured on it).
+    repeated: Motion | None = None
 
 
 def check_loop_outputs(bvh_path: str | Path, inputs, usd_path: str | Path | None = None) -> None:
@@ -42,7 +44,7 @@ def check_loop_outputs(bvh_path: str | Path, inputs, usd_path: str | Path | None
 
 
 def write_loop_outputs(output: LoopOutput, bvh_path: str | Path, *, usd_path: str | Path | None = None,
-                       inputs=()) -> list[Path]:
+                       inputs=(), extra: list[tuple[Path, bytes]] = ()) -> list[Path]:
     """Write the BVH, its sidecar and (if asked for) the USD, in the format its extension names; all-or-nothing,
     after :func:`check_loop_outputs` (with the job's clip among the inputs)."""
     bvh_path = Path(bvh_path)
@@ -52,4 +54,5 @@ def write_loop_outputs(output: LoopOutput, bvh_path: str | Path, *, usd_path: st
         plan.append(usd_entry(usd_path, output.files.get("usd"), lambda fmt: usd_bytes(
             output.motion, fmt=fmt, meters_per_unit=output.meters_per_unit, metadata=output.record,
             up_axis=output.up_axis)))
+    plan += [(Path(p), data) for p, data in extra]  # e.g. the --view page: with the job's files, all or nothing
     return write_files_atomic(plan)

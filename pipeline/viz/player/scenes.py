@@ -150,6 +150,30 @@ def retime_scene(a: Motion, b: Motion, result, cfg: Config | None = None) -> dic
             "clips": clips, "warps": [warp], "metrics": None, "current": None}
 
 
+def loop_scene(clip: Motion, result, cfg: Config | None = None) -> dict:
+    """The clip and its walk cycle played three times with its travel (``result``:
+    :func:`pipeline.loop.loop_job`'s output), so the seams show as they will in use."""
+    cfg = cfg or Config()
+    up = cfg.landmarks.up_axis
+    rec = result.record
+    t0 = float(rec["span"]["s"][0])
+    cycles = result.repeated if result.repeated is not None else result.motion
+    clips = [clip_data(clip, name="input", label=f"input: {Path(str(clip.source)).name}", up_axis=up,
+                       meters_per_unit=result.meters_per_unit, marks=_marks(clip, cfg, _mode(cfg))),
+             clip_data(cycles, name="cycle x3", label="the cycle, played three times", up_axis=up,
+                       meters_per_unit=result.meters_per_unit, role="result", t0_s=t0, method="loop")]
+    return {"title": f"loop: {Path(str(clip.source)).name}", "kind": "view", "clips": clips, "warps": [],
+            "metrics": None, "current": None}
+
+
+def loop_page_bytes(clip: str | Path, result, cfg: Config) -> bytes:
+    """The page of a loop (:func:`loop_scene`), as HTML bytes for the job's writes."""
+    from pipeline.io.load import load_clip
+    from pipeline.viz.player.page import page_html
+
+    return page_html(loop_scene(load_clip(clip, cfg), result, cfg)).encode("utf-8")
+
+
 def beats_scene(b: Motion, result, cfg: Config | None = None) -> dict:
     """B and B retimed onto beats or a tempo (``result``: :func:`pipeline.jobs.beats.retime_to_times_job`'s
     output), on the music's timeline, the beats as the result's targets, with the warp."""

@@ -227,3 +227,15 @@ def test_compare_page_shows_the_current_method_and_switches_on_a_row_click(brows
     assert "identity" in browser.find_element(By.CSS_SELECTOR, "#warp").text  # linear has no warp
     assert figure_mask(canvas_pixels(browser)).sum() > 500
     assert severe(browser) == []
+
+
+def test_the_compare_pages_url_records_the_chosen_result(browser, compare_page):
+    """Issue #26: a clicked row is written to the fragment (``&result=``), and a link with it opens on that result."""
+    open_page(browser, compare_page)
+    browser.find_elements(By.CSS_SELECTOR, "#metrics tr.row")[2].click()  # linear, clip 2
+    frag = browser.execute_script("return location.hash")
+    assert "result=2" in frag and frag.startswith("#t=")
+    open_page(browser, compare_page, "#t=0.4&result=2")
+    s = state(browser)
+    assert s["current"] == 2 and s["visible"] == [0, 1, 2] and abs(s["time_s"] - 0.4) < 1e-6
+    assert severe(browser) == []

@@ -433,6 +433,10 @@
     const h = new URLSearchParams(location.hash.replace(/^#/, ""));
     if (h.has("t")) { const t = parseFloat(h.get("t")); if (isFinite(t)) S.time = Math.min(Math.max(t, 0), duration); }
     S.playing = h.has("play");
+    if (h.has("result") && SCENE.kind === "compare") {  // the compare page's chosen result (a clicked row)
+      const ci = parseInt(h.get("result"), 10);
+      if (ci >= 0 && ci < CLIPS.length && CLIPS[ci].role === "result") { S.current = ci; S.visible = new Set([0, 1, ci]); }
+    }
     if (h.has("clip")) {
       const ci = parseInt(h.get("clip"), 10);
       if (ci >= 0 && ci < CLIPS.length) { S.focus = ci; S.visible = new Set([ci]); if (CLIPS[ci].role === "result") S.current = ci; }
@@ -441,6 +445,7 @@
   }
   function writeHash() {
     let h = `#t=${S.time.toFixed(3)}`;
+    if (SCENE.kind === "compare" && S.current !== null && S.current !== undefined) h += `&result=${S.current}`;
     if (S.focus !== null) h += `&clip=${S.focus}`;
     if (S.playing) h += "&play";
     if (h !== location.hash) history.replaceState(null, "", h);

@@ -73,3 +73,16 @@ def test_retime_plot_path_is_checked_before_any_work(tmp_path):
     res = cli("retime", "-r", SAMPLES / "walk_6steps.bvh", clip, "-o", tmp_path / "out.bvh", "--plot",
               tmp_path / "warp.txt", ok=False)
     assert res.exit_code == 1 and "--plot" in res.stderr and not (tmp_path / "out.bvh").exists()
+
+
+def test_the_printed_table_fits_100_columns_and_the_file_keeps_every_name(tmp_path):
+    """Issue #26: compare's printed table comes in blocks of columns that fit 100 characters, its headers
+    shortened in the middle; table.txt keeps the whole names."""
+    from pipeline.jobs.compare import TABLE_METRICS
+
+    out = tmp_path / "cmp"
+    res = cli("compare", A, B, "-o", out, "--methods", "linear,elastic-landmarks", "--tau", "0.5", "--no-figures")
+    printed = [ln for ln in res.stdout.splitlines() if ln.startswith(("method", "A ", "linear"))]
+    assert printed and max(len(ln) for ln in res.stdout.splitlines()) <= 100
+    assert sum(ln.startswith("method") for ln in printed) >= 2  # more than one block
+    assert set(TABLE_METRICS) <= set((out / "table.txt").read_text().splitlines()[0].split())

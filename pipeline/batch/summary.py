@@ -127,7 +127,7 @@ def write_summary(result: BatchResult) -> None:
 TABLE_WIDTH = 100  # the printed table's width (issue 26); summary.csv keeps every name and reason whole
 
 
-def _fit(text: str, width: int) -> str:
+def fit_middle(text: str, width: int) -> str:
     """``text`` shortened in the middle to ``width`` characters (a clip's name keeps its folder and its end)."""
     if len(text) <= width:
         return text
@@ -145,7 +145,7 @@ def format_table(result: BatchResult, max_rows: int = 40, *, only_not_clean: boo
         frames = f"{r.get('frames_in', '')}->{r.get('frames_out', '')}" if r.get("frames_out") is not None else ""
         res = "" if r.get("residual_max_ms") is None else f"{r['residual_max_ms']:.2f}"
         sec = "reused" if r.get("reused") else ("" if r.get("seconds") is None else f"{r['seconds']:.2f}")
-        lines.append(f"{_fit(r['clip'], 36):<36} {r['status']:<18} {frames:>11} {_events_cell(r):>9} {res:>7} "
+        lines.append(f"{fit_middle(r['clip'], 36):<36} {r['status']:<18} {frames:>11} {_events_cell(r):>9} {res:>7} "
                      f"{sec:>6}")
         why = _why(r)
         if why:

@@ -433,7 +433,9 @@ def compare(clip_a: Path, clip_b: Path, out_dir: Path, taus: tuple[float, ...] |
         say = None if quiet else (lambda msg: bar.message(f"[elastic-mocap] {msg}", msg))
         paths = compare_job(clip_a, clip_b, out_dir, cfg, progress=say, figures=not no_figures,
                             inputs=[config_path], taus=taus, methods=methods, step=None if quiet else bar.update)
-    click.echo((out_dir / "table.txt").read_text().rstrip())
+    from pipeline.cli.summaries import fitted_table
+
+    click.echo(fitted_table((out_dir / "table.txt").read_text()))
     click.echo(f"{len(paths)} files in {out_dir}")
 
 

@@ -58,3 +58,24 @@ def blend_summary(r: dict, out) -> None:
     if q and sl.get("ratio") is not None:
         click.echo(f"feet: planted sliding {sl['ratio']:.2f}x the worse input's; motion: joints' jerk "
                    f"{q['jerk_ratio']:.2f}x the jerkier input's at the blend's tempo", err=True)
+
+
+def fitted_table(text: str, width: int | None = None) -> str:
+    """A whitespace-separated table (compare's ``table.txt``: method, tau, then one column per figure) in blocks
+    of figure columns that fit ``width`` characters (default the batch table's, issue #26), headers shortened in
+    the middle; ``table.txt`` itself keeps every name whole."""
+    from pipeline.batch.summary import TABLE_WIDTH, fit_middle
+
+    width = width or TABLE_WIDTH
+    lines = [ln.split() for ln in text.splitlines() if ln.strip() and not set(ln.strip()) <= {"-"}]
+    head, rows = lines[0], lines[1:]
+    cell, label = 11, 25
+    per_block = max(1, (width - label) // (cell + 1))
+    out: list[str] = []
+    for start in range(2, len(head), per_block):
+        cols = range(start, min(start + per_block, len(head)))
+        top = f"{head[0]:<18} {head[1]:>5} " + " ".join(f"{fit_middle(head[c], cell):>{cell}}" for c in cols)
+        out += ([""] if out else []) + [top, "-" * len(top)]
+        for r in rows:
+            out.append(f"{r[0]:<18} {r[1]:>5} " + " ".join(f"{fit_middle(r[c], cell):>{cell}}" for c in cols))
+    return "\n".join(out)

@@ -62,8 +62,11 @@ SPEED_PENALTY = 1e2
 STILL_MIN_SPEED = 0.05
 #: Weight of the fit to the optimum where B stands still, against where it moves.
 STILL_FIDELITY = 0.01
-#: Semismooth Newton steps per weight (the active sets usually settle in 2-5).
+#: Semismooth Newton steps per weight (the active sets usually settle in 2-5), and the relative fall of J below
+#: which a step ends them (where the landmarks force the bounds the strong penalties only crawl: 1e-7 of J moves
+#: the warp by far less than a frame).
 NEWTON_STEPS = 30
+NEWTON_RTOL = 1e-7
 
 
 class NoSmoothWarp(ValueError):
@@ -148,6 +151,10 @@ class _Rows:
             for q in range(p, 4):
                 np.add.at(ab[3 - (q - p)], self.start + q, weights * self.vals[:, p] * self.vals[:, q])
         return ab
+
+    def rows_times(self, M: np.ndarray) -> np.ndarray:
+        """This matrix times ``M`` (n_coef, k): each row's four entries against the rows of ``M`` they pick."""
+        return np.einsum("rk,rkc->rc", self.vals, M[self.start[:, None] + np.arange(4)])
 
     def transpose_times(self, v: np.ndarray, n_coef: int) -> np.ndarray:
         out = np.zeros(n_coef)
@@ -266,7 +273,8 @@ def smooth_warp(
     D3 = _basis(knots[:-1] + 0.5 * spacing, spacing, n_int, deriv=3)  # y''' per interval (constant)
     xa = np.concatenate([[0.0], np.asarray(theta_a, dtype=np.float64) * T_a, [T_a]])
     yb = np.concatenate([[0.0], np.asarray(theta_b, dtype=np.float64) * T_b, [T_b]])
-    Cd = _basis(xa, spacing, n_int).dense(m)
+    C = _basis(xa, spacing, n_int)
+    Ct = C.dense(m).T  # (m, constraints): the right-hand sides of the Schur complement's solves
 
     moving = np.ones(x.size, dtype=bool)
     if b_moving is not None and np.size(b_moving) > 0:
@@ -304,6 +312,11 @@ def smooth_warp(
         s_now, r_now = S1 @ c, R2 @ c
         return s_now, r_now, s_now - np.clip(s_now, lo, hi), r_now - np.clip(r_now, -bound, bound)
 
+    def active_sets(c: np.ndarray, rho: float) -> bytes:
+        """Which speed and rate samples lie outside their ranges at ``c`` (the model's active sets)."""
+        _, _, ds, dr = penalties(c, rho)
+        return np.concatenate([ds < 0, ds > 0, dr < 0, dr > 0]).tobytes()
+
     def objective(c: np.ndarray, rho: float) -> float:
         """J of the module doc (every term >= 0; convex and C^1 in the coefficients)."""
         _, _, ds, dr = penalties(c, rho)
@@ -319,8 +332,10 @@ def smooth_warp(
         H = base + S1.gram_banded(ws, m) + R2.gram_banded(wr, m)
         g = rhs_fid + S1.transpose_times(ws * (s_now - ds), m) + R2.transpose_times(wr * (r_now - dr), m)
         factor = (cholesky_banded(H), False)
-        Hg, HC = cho_solve_banded(factor, g), cho_solve_banded(factor, Cd.T)
-        return Hg - HC @ np.linalg.solve(Cd @ HC, Cd @ Hg - yb)
+        Hg, HC = cho_solve_banded(factor, g), cho_solve_banded(factor, Ct)
+        # C's rows have four entries each: C @ HC picks rows of HC (O(K^2), not O(K^2 m) as a dense product;
+        # a 20,000-frame take has 281 constraints and 3,336 coefficients: 3.7 of 12 s of the retime, dense)
+        return Hg - HC @ np.linalg.solve(C.rows_times(HC), C @ Hg - yb)
 
     def solve(rho: float, coef: np.ndarray) -> np.ndarray:
         """Damped semismooth Newton for one rate weight ``rho``, from the feasible ``coef``. The model matches J's
@@ -338,7 +353,10 @@ def smooth_warp(
                 alpha *= 0.5
             else:
                 break
-            done = j_now - j_trial <= 1e-12 * max(j_now, 1e-30)
+            # A full step that leaves the active sets as they were lands on the minimiser of J itself (J is
+            # the model there): done, as when J stops falling.
+            settled = alpha == 1.0 and active_sets(trial, rho) == active_sets(coef, rho)
+            done = settled or j_now - j_trial <= NEWTON_RTOL * max(j_now, 1e-30)
             coef, j_now = trial, j_trial
             if done:
                 break
@@ -348,12 +366,16 @@ def smooth_warp(
     # bound holds (a weak penalty leaves an excess, a strong one conditions the system badly). What is still
     # above the bound at the strongest weight is what the landmarks force.
     coef = newton_point(np.zeros(m), 0.0)  # the fidelity's own fit through the constraints: feasible
+    last_excess = np.inf
     for rho in RATE_PENALTIES:
         coef = solve(rho, coef)
         s_now = S1 @ coef
-        if (np.abs(R2 @ coef).max() <= max_rate_per_s and np.all(s_now[moving] >= lo[moving] * RATE_MARGIN)
-                and np.all(s_now <= hi / RATE_MARGIN)):
+        excess = max(0.0, float(np.abs(R2 @ coef).max()) - max_rate_per_s)
+        if excess == 0.0 and np.all(s_now[moving] >= lo[moving] * RATE_MARGIN) and np.all(s_now <= hi / RATE_MARGIN):
             break
+        if excess > 0.95 * last_excess:
+            break  # a stronger penalty no longer lowers the rate: what is left is what the landmarks force
+        last_excess = excess
 
     y = E @ coef
     y[0], y[-1] = 0.0, T_b

@@ -8,6 +8,7 @@ import warnings
 
 import numpy as np
 import pytest
+from fk_reference import world_positions
 
 from pipeline.config import load_config
 from pipeline.jobs.retime_blend import retime_job
@@ -158,9 +159,16 @@ def test_a_jump_lands_on_the_references_step_over_in_a_retime():
     pairs = res.record["landmarks"]["correspondence"]["pairs"]
     assert any(event_class(p["a"]["kind"]) == "clearance" and event_class(p["b"]["kind"]) == "clearance"
                for p in pairs)
-    out = [e for e in detect_events(res.motion).events if event_class(e.kind) == "clearance"]
+    # Where the jump's apex is in the written motion, by the tests' own FK (not the event detector, whose flight
+    # gate a jump played fast can fall under): the peak of the lower foot's height near A's clearance.
+    out = res.motion
+    p = world_positions(out)
+    names = [j.name for j in out.skeleton.joints]
+    feet = [[names.index(n) for n in (f"{side}Foot", f"{side}ToeBase")] for side in ("Left", "Right")]
+    lower = np.min([p[:, f, 1].min(axis=1) for f in feet], axis=0)
     a0 = res.record["span"]["a_frames"][0]
-    got = min(abs(e.frame + a0 - clear_a[0].frame) for e in out)
+    near = np.arange(max(0, int(clear_a[0].frame) - a0 - 60), min(out.n_frames, int(clear_a[0].frame) - a0 + 60))
+    got = abs(near[np.argmax(lower[near])] + a0 - clear_a[0].frame)
     print(f"\nstep-over at A frame {clear_a[0].frame:.1f}; retimed jump {got:.2f} frames from it")
     assert got <= 2.0
 

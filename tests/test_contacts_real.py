@@ -3,15 +3,12 @@ CMU clips, blended by the default method at tau 0.25, 0.5, 0.75 with ``blend.con
 measured the way a viewer sees them (:mod:`pipeline.metrics.sliding`: on the frames a viewer expects a planted foot,
 not on the output's own detected contacts), against the inputs on the same definition."""
 
-import warnings
 
 import pytest
+from blend_bounds import measure_blends
 from shared_data import BANDAI, DATA, needs_bandai, needs_data
-from test_sliding import bounds
 
-from pipeline.config import Config
 from pipeline.io.load import load_clip
-from pipeline.jobs.retime_blend import blend_job, prepare_pair, trimmed
 
 pytestmark = [needs_data, needs_bandai]
 
@@ -34,21 +31,7 @@ TAUS = (0.25, 0.5, 0.75)
 
 @pytest.fixture(scope="module")
 def measured():
-    out = {}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        for name, (pa, pb) in PAIRS.items():
-            cfg = Config()
-            pair = prepare_pair(load_clip(pa, cfg), load_clip(pb, cfg), cfg, None)
-            at, bt = trimmed(pair[0], pair[2]), trimmed(pair[1], pair[3])
-            matches: dict = {}
-            for mode, taus in (("preserve", TAUS), ("off", (0.5,))):
-                c = Config()
-                c.blend.contacts = mode
-                for tau in taus:
-                    res = blend_job(pair[0], pair[1], c, tau=tau, usd=False, _pair=pair, _matches=matches)
-                    out[name, mode, tau] = bounds(res.record, res.motion, at, bt), res.record["sliding"]
-    return out
+    return measure_blends(PAIRS, load_clip, TAUS)
 
 
 @pytest.mark.parametrize("tau", TAUS)

@@ -3,17 +3,17 @@ the measure shares no code with what it judges, and generator blends with differ
 contacts by it (the raw blends do not)."""
 
 import ast
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from blend_bounds import measure_blends
 
 from pipeline.config import Config
 from pipeline.contacts.detect import detect_contacts
 from pipeline.io.bvh import read_bvh
-from pipeline.jobs.retime_blend import blend_job, prepare_pair, retime_job, trimmed
-from pipeline.metrics.clip import contact_quality, max_angular_speed_deg_s
+from pipeline.jobs.retime_blend import retime_job
+from pipeline.metrics.clip import contact_quality
 from pipeline.metrics.sliding import viewer_sliding
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
@@ -71,38 +71,9 @@ PAIRS = {"6-4 steps": ("walk_6steps", "walk_4steps"), "limp": ("walk_6steps", "w
 TAUS = (0.25, 0.5, 0.75)
 
 
-def bounds(record: dict, out, a, b) -> dict[str, bool]:
-    """Issue 25's bounds of one output against its inputs: sliding <= 1.2x the worse input by the viewer's
-    measure, planted height at most 0.5 % of the figure's height above the inputs' (blended by the weights), no
-    foot deeper below the floor than the inputs', the largest joint angular speed within the inputs'."""
-    s = record["sliding"]
-    o = s["output"]
-    deepest = max(p["penetration_cm"] for p in s["inputs"])
-    return {
-        "sliding": s["ratio"] <= 1.2,
-        "height": o["planted_height_cm"] <= s["inputs_planted_height_cm"] + 0.005 * s["figure_height_cm"],
-        "penetration": o["penetration_cm"] <= deepest + 1e-6,
-        "angular": max_angular_speed_deg_s(out) <= max(max_angular_speed_deg_s(a), max_angular_speed_deg_s(b)),
-    }
-
-
 @pytest.fixture(scope="module")
 def generator_blends():
-    out = {}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        for name, (pa, pb) in PAIRS.items():
-            cfg = Config()
-            pair = prepare_pair(read_bvh(SAMPLES / f"{pa}.bvh"), read_bvh(SAMPLES / f"{pb}.bvh"), cfg, None)
-            at, bt = trimmed(pair[0], pair[2]), trimmed(pair[1], pair[3])
-            matches: dict = {}
-            for mode, taus in (("preserve", TAUS), ("off", (0.5,))):
-                c = Config()
-                c.blend.contacts = mode
-                for tau in taus:
-                    res = blend_job(pair[0], pair[1], c, tau=tau, usd=False, _pair=pair, _matches=matches)
-                    out[name, mode, tau] = bounds(res.record, res.motion, at, bt), res.record["sliding"]
-    return out
+    return measure_blends(PAIRS, lambda name, _cfg: read_bvh(SAMPLES / f"{name}.bvh"), TAUS)
 
 
 @pytest.mark.parametrize("tau", TAUS)

@@ -94,19 +94,25 @@ def _probe_folder(folder: Path) -> str | None:
     return None
 
 
+def _check_nearest_folder(target: Path, candidates: Iterable[Path], what: str) -> None:
+    """Raise :class:`OverwriteError` naming ``target`` if the first existing path of ``candidates`` (the target's
+    folder and its parents, nearest first) is a file, or a folder that takes no new file (:func:`_probe_folder`)."""
+    for cand in candidates:
+        if not os.path.lexists(cand):
+            continue
+        if not cand.is_dir():
+            raise OverwriteError(f"cannot write {what} {target}: {cand} is a file, not a folder")
+        why = _probe_folder(cand)
+        if why:
+            raise OverwriteError(f"cannot write {what} {target}: the folder {cand} is {why}")
+        return
+
+
 def check_folder(folder: str | Path, what: str = "the output folder") -> None:
     """Raise :class:`OverwriteError` naming the folder if ``folder`` cannot be an output folder: it is a file, a
     parent is a file, or neither it (existing) nor its nearest existing parent takes a new file (a probe)."""
     f = Path(folder)
-    for cand in (f.absolute(), *f.absolute().parents):
-        if not os.path.lexists(cand):
-            continue
-        if not cand.is_dir():
-            raise OverwriteError(f"cannot write {what} {f}: {cand} is a file, not a folder")
-        why = _probe_folder(cand)
-        if why:
-            raise OverwriteError(f"cannot write {what} {f}: the folder {cand} is {why}")
-        return
+    _check_nearest_folder(f, (f.absolute(), *f.absolute().parents), what)
 
 
 def make_folder(folder: str | Path, what: str = "the output folder") -> Path | None:
@@ -141,15 +147,7 @@ def check_output(path: str | Path, suffixes: Iterable[str] | None = None, what: 
             raise OverwriteError(f"cannot write {what} {p}: the name must end in {' or '.join(allowed)}")
     if p.is_dir():
         raise OverwriteError(f"cannot write {what} {p}: it is a folder")
-    for parent in p.absolute().parents:
-        if not os.path.lexists(parent):
-            continue
-        if not parent.is_dir():
-            raise OverwriteError(f"cannot write {what} {p}: {parent} is a file, not a folder")
-        why = _probe_folder(parent)
-        if why:
-            raise OverwriteError(f"cannot write {what} {p}: the folder {parent} is {why}")
-        break
+    _check_nearest_folder(p, p.absolute().parents, what)
 
 
 def check_outputs(outputs: Iterable[tuple[str | Path, Iterable[str] | None, str]],

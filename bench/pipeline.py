@@ -157,11 +157,11 @@ def contact_time(path_a: Path, path_b: Path, repeats: int, profile: bool = False
     from pipeline.config import BlendConfig, Config
     from pipeline.contacts.apply import preserve_blend
     from pipeline.io.load import load_clip
-    from pipeline.jobs.retime_blend import prepare_pair, trimmed
+    from pipeline.jobs.pair import prepare_pair
 
     cfg = Config()
-    a, b, ca, cb, la, lb, _ = prepare_pair(load_clip(path_a, cfg), load_clip(path_b, cfg), cfg)
-    at, bt = trimmed(a, ca), trimmed(b, cb)
+    p = prepare_pair(load_clip(path_a, cfg), load_clip(path_b, cfg), cfg)
+    ca, cb, la, lb, at, bt = p.ca, p.cb, p.la, p.lb, p.a_trimmed, p.b_trimmed
     raw = blend_pair(at, bt, 0.5, "elastic-landmarks", la, lb, match_config=cfg.match,
                      blend_config=BlendConfig(contacts="off"), curves=(ca, cb))
     shown = raw.output_times_a

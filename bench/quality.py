@@ -65,7 +65,7 @@ from pipeline.config import Config, load_config  # noqa: E402
 from pipeline.elastic.curves import invert_warp  # noqa: E402
 from pipeline.io.load import load_clip  # noqa: E402
 from pipeline.jobs.options import unroll_options  # noqa: E402
-from pipeline.jobs.retime_blend import landmark_stage  # noqa: E402
+from pipeline.jobs.pair import landmark_stage  # noqa: E402
 from pipeline.landmarks import LandmarkWarning  # noqa: E402
 from pipeline.match.dtw import dtw_warp  # noqa: E402
 from pipeline.match.pair import match_curves  # noqa: E402
@@ -95,7 +95,7 @@ VARIANTS = (
     # the data term follow what defines the landmark; `all` keeps the hands and toes, which carry step timing too.
     ("euler/all, UpperLeg x5", {"unroll": {"channels": "all", "weights": {"UpperLeg_L": 5.0, "UpperLeg_R": 5.0}}}),
     # The knee signal itself as one more matched channel (match.knee_signal_weight,
-    # pipeline.jobs.retime_blend.with_knee_signal):
+    # pipeline.jobs.pair.with_knee_signal):
     # the data term then aligns the quantity whose zeros are the crossings, also where a shuffling step crosses the
     # knees frames away from where the joint angles put it (dataset-1 'old', 4th crossing).
     ("euler/body + knee signal x30", {"match": {"knee_signal_weight": KNEE_SIGNAL_WEIGHT}}),
@@ -144,7 +144,8 @@ def prepare(dataset: str, style: str, cfg: Config, clips: dict) -> PairData:
     c2 = cfg.model_copy(update={"landmarks": cfg.landmarks.model_copy(update={"select": "common-prefix"})})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", LandmarkWarning)
-        ca, cb, la, lb, rec = landmark_stage(a, b, ca, cb, c2)
+        s = landmark_stage(a, b, ca, cb, c2)
+        ca, cb, la, lb, rec = s.curve_a, s.curve_b, s.frames_a, s.frames_b, s.record
     return PairData(f"{dataset} normal->{style}", ca.matching_values, cb.matching_values, ca.frame_time_s,
                     cb.frame_time_s, la, lb, tuple(rec["found"]), joint_energy_shares(ca))
 

@@ -82,6 +82,62 @@ export:
   usd: false                  # also write OUT.usda next to each BVH
   meters_per_unit: null       # null = guessed from the skeleton height
 
+events:                       # the events beyond the knee crossings (landmarks.select: matched; pipeline.landmarks.events)
+  clearance_ratio: 3.0        # a clearance (obstacle step, jump): the foot's peak above this many times the
+                              # clip's median swing clearance
+  clearance_min_leg: 0.2      # ... and at least this high (leg lengths: the guard)
+  clearance_fallback_leg: 0.35  # a clip without swings: a clearance is a peak this high (leg lengths)
+  clearance_straightness: 0.5 # the lifted leg at least this straight (hip-to-foot over the leg's length)
+  flight_min_s: 0.1           # both feet airborne at least this long: a jump
+  knee_hysteresis: 0.1        # knee crossings: hysteresis as a fraction of the clip's knee amplitude (at least
+                              # landmarks.hysteresis_leg)
+  turn_gate_deg_s: 100.0      # knee crossings: none while the facing heading turns faster (degrees per second)
+  turn_deg_per_s: 45.0        # a turn: the facing heading's rate above this (degrees per second)
+  turn_min_s: 0.2             # ... for at least this long (seconds)
+  gate_min_s: 0.3             # starts and stops: the standing and moving states around them last this long
+  facing_smooth_s: 0.15       # smoothing of the heading for turns (seconds; a turn on the spot keeps its rate)
+
+contacts:                     # foot contacts (pipeline.contacts.detect; lengths in leg lengths, speeds in leg
+                              # lengths per second): contacts preserved by retime/blend, the viewer's strips
+  height_on_leg: 0.05         # a foot joint is planted below this height above its floor ...
+  height_off_leg: 0.12        # ... and lifts above this one (hysteresis)
+  speed_on_leg_s: 0.1         # clips without a swing: planted below this horizontal speed ...
+  speed_off_leg_s: 0.1        # ... lifted above this one
+  edge_speed_leg_s: 0.025     # an interval's edge frames: dropped where the foot moves faster than this (or twice
+                              # the interval's own median speed), taken in while it stays where the interval has it
+  min_duration_s: 0.05        # shorter contacts are dropped (seconds)
+  speed_window_s: 0.016666666666666666  # speed measured over this window (seconds; one frame at 60 fps)
+  ground_percentile: 5.0      # the clip's ground: this percentile of the foot joints' heights
+  relative: true              # speed bounds relative to the clip's own swing speed (false: the absolute ones)
+  speed_on_swing: 0.08        # relative: planted below this fraction of the median swing speed ...
+  speed_off_swing: 0.12       # ... lifted above this one
+  speed_min_leg_s: 0.1        # guards of the relative speed bounds: at least this ...
+  speed_max_leg_s: 0.6        # ... and at most this
+  airborne_leg: 0.05          # a foot "clearly airborne" (for the swing speed): this far above its floor
+  floor_percentile: 10.0      # each joint role's floor: this percentile of its heights in a first pass's contacts
+  landing_edge: 1.0           # a landing's first frames faster than the edge bound but not than this many times
+                              # the "on" speed stay planted unless the foot still comes down
+
+correspondence:               # the costs of pairing A's and B's events (landmarks.select: matched;
+                              # pipeline.landmarks.correspondence)
+  time_scale_s: 0.15          # knee crossings: a pair this far (seconds) from its predicted time costs 1
+  unmatched_cost: 1.0         # price of leaving one knee crossing unmatched
+  feature_weight: 0.5         # weight of the squared log-ratios of the events' features
+  kinds: [knee, clearance, lift, jump, turn, start, stop]   # the event kinds that take part
+  landmark_kinds: [knee, clearance, lift, jump, turn]       # the kinds whose pairs become landmarks of eq. 3.1
+  tie_cost: 0.05              # base clocks within this of the cheapest are near-ties
+  salient_unmatched_cost: 10.0  # price of leaving one salient event (clearance, turn, start, stop) unmatched
+  salient_time_scale_periods: 1.0  # salient pairs: time scale in A's gait periods ...
+  salient_time_scale_min_s: 0.5    # ... at least this (seconds)
+  flight_mismatch_cost: 0.5   # a jump (both feet airborne) paired with a step over
+  side_mismatch_cost: 0.25    # a clearance of the left foot paired with one of the right
+  segment_window: 0.1         # knee window inside a segment between anchors, fraction of its duration in B
+  max_window_periods: 0.45    # cap of that window, in B's gait periods
+  end_events: 3               # free ends: offset clocks pair one of the first this many events of a kind
+  max_clocks: 6               # free ends: offset clocks solved in full
+  salient_turn_deg: 40.0      # turns of at least this many degrees are salient (anchors)
+  side_swap_cost: 0.3         # next to an anchor, knee crossings may pair with the other side's at this price
+
 loop:                         # `elastic-mocap loop` (a seamless walk cycle)
   cycles: 1                   # consecutive gait cycles in the loop
   root: travel                # travel (the same travel and turn every cycle) | in-place (a treadmill)

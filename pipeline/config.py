@@ -138,6 +138,71 @@ class ExportConfig(_Section):
         return Path(output).with_suffix(".usda") if self.usd else None
 
 
+class EventsConfig(_Section):
+    """:class:`pipeline.landmarks.events.EventOptions` (the events beyond the knee crossings)."""
+
+    clearance_ratio: float = Field(3.0, gt=0, description="clearance: peak above this many times the median swing")
+    clearance_min_leg: float = Field(0.2, ge=0, description="clearance: at least this height (leg lengths)")
+    clearance_fallback_leg: float = Field(0.35, ge=0, description="clearance without swings: this height")
+    clearance_straightness: float = Field(0.5, ge=0, le=1, description="clearance: the lifted leg this straight")
+    flight_min_s: float = Field(0.1, ge=0, description="both feet airborne this long: a jump")
+    knee_hysteresis: float = Field(0.1, ge=0, description="knee hysteresis, fraction of the knee amplitude")
+    turn_gate_deg_s: float = Field(100.0, gt=0, description="no knee crossing while turning faster")
+    turn_deg_per_s: float = Field(45.0, gt=0, description="a turn: heading rate above this")
+    turn_min_s: float = Field(0.2, ge=0, description="a turn lasts at least this")
+    gate_min_s: float = Field(0.3, ge=0, description="starts and stops: the state before and after this long")
+    facing_smooth_s: float = Field(0.15, ge=0, description="heading smoothing for turns")
+
+
+class ContactsConfig(_Section):
+    """:class:`pipeline.contacts.detect.ContactOptions` (foot contacts; lengths in leg lengths, speeds in leg
+    lengths per second)."""
+
+    height_on_leg: float = Field(0.05, ge=0)
+    height_off_leg: float = Field(0.12, ge=0)
+    speed_on_leg_s: float = Field(0.1, ge=0)
+    speed_off_leg_s: float = Field(0.1, ge=0)
+    edge_speed_leg_s: float = Field(0.025, ge=0)
+    min_duration_s: float = Field(0.05, ge=0)
+    speed_window_s: float = Field(1.0 / 60.0, gt=0)
+    ground_percentile: float = Field(5.0, ge=0, le=100)
+    relative: bool = True
+    speed_on_swing: float = Field(0.08, ge=0)
+    speed_off_swing: float = Field(0.12, ge=0)
+    speed_min_leg_s: float = Field(0.1, ge=0)
+    speed_max_leg_s: float = Field(0.6, ge=0)
+    airborne_leg: float = Field(0.05, ge=0)
+    floor_percentile: float = Field(10.0, ge=0, le=100)
+    landing_edge: float = Field(1.0, ge=0)
+
+
+class CorrespondenceConfig(_Section):
+    """:class:`pipeline.landmarks.correspondence.CorrespondenceOptions` (the costs of ``select: matched``)."""
+
+    time_scale_s: float = Field(0.15, gt=0)
+    unmatched_cost: float = Field(1.0, ge=0)
+    feature_weight: float = Field(0.5, ge=0)
+    kinds: tuple[str, ...] = ("knee", "clearance", "lift", "jump", "turn", "start", "stop")
+    landmark_kinds: tuple[str, ...] = ("knee", "clearance", "lift", "jump", "turn")
+    tie_cost: float = Field(0.05, ge=0)
+    salient_unmatched_cost: float = Field(10.0, ge=0)
+    salient_time_scale_periods: float = Field(1.0, gt=0)
+    salient_time_scale_min_s: float = Field(0.5, gt=0)
+    flight_mismatch_cost: float = Field(0.5, ge=0)
+    side_mismatch_cost: float = Field(0.25, ge=0)
+    segment_window: float = Field(0.1, ge=0)
+    max_window_periods: float = Field(0.45, ge=0)
+    end_events: int = Field(3, ge=1)
+    max_clocks: int = Field(6, ge=1)
+    salient_turn_deg: float = Field(40.0, ge=0)
+    side_swap_cost: float = Field(0.3, ge=0)
+
+
+#: Sections of the stages' finer options: in a sidecar's config only where one differs from its default, so that
+#: the sidecars of runs that leave them alone stay as they were before the sections existed (issue #27).
+TUNING_SECTIONS = ("events", "contacts", "correspondence")
+
+
 class LoopConfig(_Section):
     cycles: int = Field(1, ge=1, description="consecutive gait cycles in the loop")
     root: Literal["travel", "in-place"] = Field("travel", description="travel: walk on per cycle; in-place: treadmill")
@@ -170,6 +235,9 @@ class Config(_Section):
     match: MatchConfig = Field(default_factory=MatchConfig)
     blend: BlendConfig = Field(default_factory=BlendConfig)
     export: ExportConfig = Field(default_factory=ExportConfig)
+    events: EventsConfig = Field(default_factory=EventsConfig)
+    contacts: ContactsConfig = Field(default_factory=ContactsConfig)
+    correspondence: CorrespondenceConfig = Field(default_factory=CorrespondenceConfig)
     # Not in model_dump: the other jobs' sidecars stay as they were; the loop's sidecar adds it.
     loop: LoopConfig = Field(default_factory=LoopConfig, exclude=True)
     # Left out of dumps (exclude): other jobs' sidecars and batch hashes stay as they were; a mean's sidecar

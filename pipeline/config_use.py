@@ -19,20 +19,20 @@ from pipeline.config import Config
 
 __all__ = ["COMMAND_SECTIONS", "UnusedConfigWarning", "unused_keys", "warn_unused_keys"]
 
-_PAIR = ("parse", "unroll", "landmarks", "match", "export")
+_PAIR = ("parse", "unroll", "landmarks", "events", "correspondence", "match", "export")
 
 #: The config sections each command reads.
 COMMAND_SECTIONS: dict[str, tuple[str, ...]] = {
     "inspect": ("parse", "unroll", "landmarks", "export"),
-    "landmarks": ("parse", "unroll", "landmarks"),
-    "contacts": ("parse", "landmarks"),
+    "landmarks": ("parse", "unroll", "landmarks", "events"),
+    "contacts": ("parse", "landmarks", "contacts"),
     "view": ("parse", "unroll", "landmarks", "export"),
     "synth": ("export",),
-    "retime": _PAIR,
+    "retime": (*_PAIR, "contacts"),
     "batch": _PAIR,
-    "blend": (*_PAIR, "blend"),
-    "compare": (*_PAIR, "blend"),
-    "loop": ("parse", "unroll", "landmarks", "loop", "export"),
+    "blend": (*_PAIR, "blend", "contacts"),
+    "compare": (*_PAIR, "blend", "contacts"),
+    "loop": ("parse", "unroll", "landmarks", "events", "loop", "export"),
     "mean": (*_PAIR, "mean"),
 }
 

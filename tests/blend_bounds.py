@@ -7,7 +7,8 @@ import warnings
 from collections.abc import Callable
 
 from pipeline.config import Config
-from pipeline.jobs.retime_blend import blend_job, prepare_pair, trimmed
+from pipeline.jobs.pair import prepare_pair
+from pipeline.jobs.retime_blend import blend_job
 from pipeline.metrics.clip import max_angular_speed_deg_s
 
 
@@ -35,12 +36,12 @@ def measure_blends(pairs: dict, load: Callable, taus: tuple[float, ...]) -> dict
         for name, (pa, pb) in pairs.items():
             cfg = Config()
             pair = prepare_pair(load(pa, cfg), load(pb, cfg), cfg, None)
-            at, bt = trimmed(pair[0], pair[2]), trimmed(pair[1], pair[3])
+            at, bt = pair.a_trimmed, pair.b_trimmed
             matches: dict = {}
             for mode, mode_taus in (("preserve", taus), ("off", (0.5,))):
                 c = Config()
                 c.blend.contacts = mode
                 for tau in mode_taus:
-                    res = blend_job(pair[0], pair[1], c, tau=tau, usd=False, _pair=pair, _matches=matches)
+                    res = blend_job(pair.a, pair.b, c, tau=tau, usd=False, pair=pair, matches=matches)
                     out[name, mode, tau] = bounds(res.record, res.motion, at, bt), res.record["sliding"]
     return out

@@ -14,7 +14,8 @@ import pytest
 from pipeline.blend.curves import METHODS
 from pipeline.body.motion import Motion
 from pipeline.config import load_config
-from pipeline.jobs.retime_blend import blend_job, prepare_pair
+from pipeline.jobs.pair import prepare_pair
+from pipeline.jobs.retime_blend import blend_job
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.metrics.clip import compare_metrics, end_pose_drift
 from pipeline.synth.gait import GaitParams, generate
@@ -104,7 +105,7 @@ def test_elastic_landmarks_has_full_steps_and_less_sliding_than_linear_and_elast
     pair = prepare_pair(a, b, cfg)
     sliding, sub = {}, {}
     for method in METHODS:
-        res = blend_job(a, b, cfg, tau=0.5, method=method, _pair=pair)
+        res = blend_job(a, b, cfg, tau=0.5, method=method, pair=pair)
         m = compare_metrics(res.motion, a, b, 0.5, events={"out": _events(res.motion, options), "a": ev_a,
                                                            "b": ev_b})
         sliding[method] = m["foot_sliding"]["out_m_s"]

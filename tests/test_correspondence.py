@@ -10,7 +10,8 @@ import pytest
 
 from pipeline.config import load_config
 from pipeline.jobs.options import unroll_options
-from pipeline.jobs.retime_blend import blend_job, matched_landmarks, retime_job
+from pipeline.jobs.pair import matched_landmarks
+from pipeline.jobs.retime_blend import blend_job, retime_job
 from pipeline.landmarks import LandmarkWarning
 from pipeline.landmarks.correspondence import (
     CorrespondenceOptions,

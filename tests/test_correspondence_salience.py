@@ -177,13 +177,13 @@ def test_an_obstacle_cleared_with_the_other_lead_leg_keeps_its_knee_crossings_pa
     """A steps over with the right leg (step 3), B with the left (step 6): next to the obstacle, A's right
     crossings fall where B's left ones do. A clock through the obstacle pairing the same sides only pairs none
     of them; the segment's other clocks (the landmark-free warp unshifted, sides swapped) pair them."""
-    from pipeline.jobs.retime_blend import prepare_pair
+    from pipeline.jobs.pair import prepare_pair
 
     a, _ = generate(GaitParams(n_steps=8, obstacle_step=3, fps=30.0, seed=1))
     b, _ = generate(GaitParams(n_steps=10, obstacle_step=6, fps=30.0, seed=2, cadence=100.0))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        *_, record = prepare_pair(a, b, load_config(None))
+        record = prepare_pair(a, b, load_config(None)).record
     corr = record["correspondence"]
     knees = [p for p in corr["pairs"] if p["a"]["kind"] == "knee"]
     n_a = sum(e.kind == "knee" for e in detect_events(a).events)

@@ -123,10 +123,12 @@ def test_zero_bounds_give_the_fixed_ends_path():
 def extra_steps_match():
     """B: a 13-step walk; A: its steps 2 .. 9 (frame k of A is frame f0 + k of B, the analytic truth), so B has
     2 extra steps before A's and 3 after. The free-end DP's span, then the fixed match on it."""
-    from pipeline.jobs.retime_blend import landmark_stage, unroll_options, unroll_pair
+    from pipeline.jobs.options import unroll_options
+    from pipeline.jobs.pair import landmark_stage
     from pipeline.match.free_ends import free_end_dp_span
     from pipeline.match.pair import match_curves
     from pipeline.synth.gait import GaitParams, generate
+    from pipeline.unroll.pair_lift import unroll_pair
 
     b, tb = generate(GaitParams(n_steps=13, fps=30.0, start_frames=8, stop_frames=8, seed=2, cadence=100.0))
     kb = tb["knee_crossings_frame"]
@@ -137,7 +139,8 @@ def extra_steps_match():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ca, cb = unroll_pair(a, b, unroll_options(cfg))
-        ca, cb, la, lb, _ = landmark_stage(a, b, ca, cb, cfg)
+        s = landmark_stage(a, b, ca, cb, cfg)
+        ca, cb, la, lb = s.curve_a, s.curve_b, s.frames_a, s.frames_b
         span, info = free_end_dp_span(ca.matching_values, cb.matching_values, la, lb, cfg.match)
         a0, a1, b0, b1 = span
         m = match_curves(ca.matching_values[a0:a1 + 1], cb.matching_values[b0:b1 + 1], la - a0, lb - b0,
@@ -165,10 +168,12 @@ def test_extra_steps_are_cut_by_the_free_end_dp(extra_steps_match):
 
 
 def test_a_short_take_plays_at_a_plausible_speed_over_the_span_it_covers():
-    from pipeline.jobs.retime_blend import landmark_stage, unroll_options, unroll_pair
+    from pipeline.jobs.options import unroll_options
+    from pipeline.jobs.pair import landmark_stage
     from pipeline.match.free_ends import free_end_dp_span
     from pipeline.match.pair import SPEED_STRETCH_MIN_S, match_curves, speed_report
     from pipeline.synth.gait import GaitParams, generate
+    from pipeline.unroll.pair_lift import unroll_pair
 
     a, _ = generate(GaitParams(n_steps=6, fps=30.0, start_frames=8, stop_frames=8))
     b, _ = generate(GaitParams(n_steps=2, fps=30.0, start_frames=0, stop_frames=0, cadence=130.0))
@@ -176,7 +181,8 @@ def test_a_short_take_plays_at_a_plausible_speed_over_the_span_it_covers():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ca, cb = unroll_pair(a, b, unroll_options(cfg))
-        ca, cb, la, lb, _ = landmark_stage(a, b, ca, cb, cfg)
+        s = landmark_stage(a, b, ca, cb, cfg)
+        ca, cb, la, lb = s.curve_a, s.curve_b, s.frames_a, s.frames_b
         (a0, a1, b0, b1), info = free_end_dp_span(ca.matching_values, cb.matching_values, la, lb, cfg.match)
         m = match_curves(ca.matching_values[a0:a1 + 1], cb.matching_values[b0:b1 + 1], la - a0, lb - b0,
                          cfg.match, frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s)

@@ -13,7 +13,7 @@ from test_cli import cli
 
 from pipeline.config import Config
 from pipeline.io.bvh import read_bvh
-from pipeline.jobs.retime_blend import prepare_pair
+from pipeline.jobs.pair import prepare_pair
 from pipeline.landmarks.correspondence import CorrespondenceOptions, pair_cost
 from pipeline.landmarks.events import EVENT_KINDS, Event, detect_events
 from pipeline.synth.gait import GaitParams, generate
@@ -75,7 +75,8 @@ def test_a_jump_pairs_with_a_step_over_the_same_obstacle_at_a_price():
 def test_jumps_at_different_steps_pair_across_two_clips():
     a, ta = generate(GaitParams(n_steps=8, jump_step=3, fps=30.0))
     b, tb = generate(GaitParams(n_steps=10, jump_step=5, fps=30.0))
-    *_, ca, cb, la, lb, record = prepare_pair(a, b, Config())
+    p = prepare_pair(a, b, Config())
+    ca, cb, la, lb, record = p.ca, p.cb, p.la, p.lb, p.record
     pairs = record["correspondence"]["pairs"]
     jumps = [p for p in pairs if p["a"]["kind"] == "clearance"]
     assert len(jumps) == 1

@@ -3,7 +3,7 @@
 Unroll and the knee-crossing detector take a clip's kinematics as an optional argument and compute them when it is
 not given. These tests check that passing them changes nothing (bit for bit, on clips with and without a leading
 T-pose, where the stages use the pose from frame 1 on), that the stages really use what they are given (so a job
-that passes them computes them once), and that ``run.prepare_pair`` equals the stages run without them.
+that passes them computes them once), and that ``pipeline.jobs.pair.prepare_pair`` equals the stages run without them.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from pipeline.body.motion import Motion
 from pipeline.config import Config, load_config
 from pipeline.io.bvh import read_bvh
 from pipeline.jobs.options import unroll_options
-from pipeline.jobs.retime_blend import landmark_stage, prepare_pair
+from pipeline.jobs.pair import landmark_stage, prepare_pair
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.unroll.curve import JointCurve, UnrollOptions, unroll
 from pipeline.unroll.pair_lift import unroll_pair
@@ -124,9 +124,11 @@ def test_prepare_pair_equals_the_stages_without_passed_kinematics(config) -> Non
     a, b = _read(SAMPLES / "walk_6steps.bvh"), _read(SAMPLES / "walk_30fps.bvh")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        _, _, ca, cb, la, lb, record = prepare_pair(a, b, cfg)
+        p = prepare_pair(a, b, cfg)
+        ca, cb, la, lb, record = p.ca, p.cb, p.la, p.lb, p.record
         ca0, cb0 = unroll_pair(a, b, unroll_options(cfg))
-        ca0, cb0, la0, lb0, record0 = landmark_stage(a, b, ca0, cb0, cfg)
+        s = landmark_stage(a, b, ca0, cb0, cfg)
+        ca0, cb0, la0, lb0, record0 = s.curve_a, s.curve_b, s.frames_a, s.frames_b, s.record
     assert (ca.first_frame, cb.first_frame) == (0, 1)  # walk_30fps starts with a T-pose: the pose from frame 1
     _assert_same_curve(ca, ca0)
     _assert_same_curve(cb, cb0)

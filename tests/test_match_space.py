@@ -10,7 +10,8 @@ import pytest
 from pipeline.body.kinematics import clip_kinematics
 from pipeline.config import Config, ConfigError, load_config
 from pipeline.jobs.options import unroll_options
-from pipeline.jobs.retime_blend import prepare_pair, retime_job
+from pipeline.jobs.pair import prepare_pair
+from pipeline.jobs.retime_blend import retime_job
 from pipeline.synth.gait import GaitParams, generate
 from pipeline.unroll.pair_lift import unroll_pair
 from pipeline.unroll.positions import position_curve, with_position_space
@@ -74,7 +75,8 @@ def test_a_pair_differing_by_heading_scale_and_cadence_retimes_as_well_as_with_a
 def test_the_positions_space_reaches_the_landmark_free_clock_and_blends_keep_angles():
     a, _ = generate(GaitParams(**BASE))
     b, _ = generate(GaitParams(**BASE, cadence=95.0))
-    *_, ca, cb, la, lb, record = prepare_pair(a, b, load_config(None, {"match": {"space": "positions"}}))
+    p = prepare_pair(a, b, load_config(None, {"match": {"space": "positions"}}))
+    ca, la, lb, record = p.ca, p.la, p.lb, p.record
     assert ca.matching_values.shape[1] == 3 * (len(a.skeleton) - 1)
     assert record["matched"] >= 6 and la.size == lb.size >= 6
 

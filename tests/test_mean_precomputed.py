@@ -1,5 +1,5 @@
 """The mean's precomputed stage-3 inputs (``pipeline.mean.align_unit.landmark_data``): each clip's events and
-kinematics computed once and passed to :func:`pipeline.jobs.retime_blend.landmark_stage` give what the stage computes
+kinematics computed once and passed to :func:`pipeline.jobs.pair.landmark_stage` give what the stage computes
 itself (bit
 for bit, for either clip or both, with the turn and knee-signal channels and in position space), the stage really
 uses what it is given, and a clip whose detection fails is an alignment error, as before."""
@@ -16,7 +16,7 @@ from shared_data import SAMPLES
 from pipeline.config import Config
 from pipeline.io.bvh import read_bvh
 from pipeline.jobs.options import unroll_options
-from pipeline.jobs.retime_blend import landmark_stage
+from pipeline.jobs.pair import landmark_stage
 from pipeline.landmarks.events import detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.landmarks.steps import NoStepsError
@@ -35,7 +35,8 @@ def _pair():
 def _stage(a, b, ca, cb, cfg, kinematics=None, events=None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return landmark_stage(a, b, ca, cb, cfg, kinematics, events)
+        s = landmark_stage(a, b, ca, cb, cfg, kinematics, events)
+    return s.curve_a, s.curve_b, s.frames_a, s.frames_b, s.record
 
 
 CONFIGS = {

@@ -105,19 +105,19 @@ def _zeros(x: np.ndarray) -> np.ndarray:
 
 
 def test_knee_signal_channel_joins_the_matched_curves_only():
-    from pipeline.jobs.retime_blend import prepare_pair
+    from pipeline.jobs.pair import prepare_pair
 
     a, truth = generate(GaitParams(n_steps=6, fps=60.0, start_frames=8, stop_frames=8, jitter_deg=0.2, seed=1))
     b = _walk(cadence=95.0, seed=2)
     off = prepare_pair(a, b, load_config())
     on = prepare_pair(a, b, load_config(None, {"match": {"knee_signal_weight": 30.0}}))
-    for c_off, c_on in zip(off[2:4], on[2:4], strict=True):
+    for c_off, c_on in zip((off.ca, off.cb), (on.ca, on.cb), strict=True):
         assert c_on.matching_values.shape[1] == c_off.matching_values.shape[1] + 1
         np.testing.assert_array_equal(c_on.matching_values[:, :-1], c_off.matching_values)
         np.testing.assert_array_equal(c_on.values, c_off.values)  # blends and outputs see the joint angles only
     # The new column is 30 x the knee signal: its zeros are the model's knee crossings (synth's analytic truth,
     # found by root finding on the model, not by the landmark detector).
-    col = on[2].matching_values[:, -1]
+    col = on.ca.matching_values[:, -1]
     got = _zeros(col)
     want = np.asarray(truth["knee_crossings_frame"])
     assert got.size >= want.size
@@ -136,7 +136,7 @@ def test_knee_signal_weight_must_not_be_negative():
 def test_knee_signal_without_knees_is_a_clear_error():
     from pipeline.body.semantics import LandmarkError
     from pipeline.jobs.options import unroll_options
-    from pipeline.jobs.retime_blend import with_knee_signal
+    from pipeline.jobs.pair import with_knee_signal
     from pipeline.unroll.pair_lift import unroll_pair
 
     sk = Skeleton((Joint("root", -1, (0.0, 0.0, 0.0), ("Xposition", "Yposition", "Zposition", "Zrotation",
@@ -154,7 +154,7 @@ def test_knee_signal_without_knees_is_a_clear_error():
 
 def test_knee_signal_from_the_pair_detection_equals_a_fresh_one(pair):
     from pipeline.jobs.options import unroll_options
-    from pipeline.jobs.retime_blend import detect_pair, with_knee_signal
+    from pipeline.jobs.pair import detect_pair, with_knee_signal
     from pipeline.unroll.pair_lift import unroll_pair
 
     a, b = pair

@@ -320,7 +320,7 @@ def _refuse_writes_onto_inputs(out_root: Path, jobs: list[Job], reference: Path,
 def _check_reference(path: Path, in_dir: Path, cfg: Any) -> dict[str, Any]:
     """A reference's name, bytes, SHA-256 and knee-crossing count; :class:`BatchError` if it cannot be used."""
     from pipeline.io.bvh import parse_bvh
-    from pipeline.landmarks.knee_crossings import LandmarkOptions
+    from pipeline.jobs.options import stage_options
     from pipeline.landmarks.manual import landmarks_for
 
     try:
@@ -329,7 +329,7 @@ def _check_reference(path: Path, in_dir: Path, cfg: Any) -> dict[str, Any]:
         motion = parse_bvh(data.decode("utf-8"), source=name)
         n = None
         if cfg.landmarks.source == "knees":
-            n = landmarks_for(motion, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll)).n_events
+            n = landmarks_for(motion, stage_options(cfg).landmarks).n_events
     except (OSError, ValueError) as exc:
         raise BatchError(f"reference {path}: {exc}") from None
     return {"name": name, "data": data, "sha": sha256(data), "landmarks": n}

@@ -89,12 +89,12 @@ def _reference(name: str, data: bytes, cfg_json: str) -> tuple[Any, Any]:
     """Parsed reference and its landmarks, kept for the next clip (every clip of a batch shares them)."""
     from pipeline.config import Config
     from pipeline.io.bvh import parse_bvh
-    from pipeline.landmarks.knee_crossings import LandmarkOptions
+    from pipeline.jobs.options import stage_options
     from pipeline.landmarks.manual import landmarks_for
 
     cfg = Config.model_validate(json.loads(cfg_json))
     motion = parse_bvh(data.decode("utf-8"), source=name)
-    return motion, landmarks_for(motion, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll))
+    return motion, landmarks_for(motion, stage_options(cfg).landmarks)
 
 
 def crop_spans(ea, eb, n_a: int, n_b: int, dt_a: float, dt_b: float, mode: Mode) -> tuple[tuple[int, int], ...]:
@@ -197,8 +197,8 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
 
         from pipeline.config import Config
         from pipeline.io.bvh import BVHWarning, parse_bvh
+        from pipeline.jobs.options import stage_options
         from pipeline.jobs.retime_blend import retime_job
-        from pipeline.landmarks.knee_crossings import LandmarkOptions
         from pipeline.landmarks.manual import landmarks_for
 
         cfg = Config.model_validate(task["config"])
@@ -222,7 +222,7 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
             frames_in = b.n_frames
             # a reference on another rig is fine: retime_job matches the two on their body landmarks (issue #28)
             if cfg.landmarks.source == "knees":
-                lb = landmarks_for(b, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll))
+                lb = landmarks_for(b, stage_options(cfg).landmarks)
                 na, nb = la.n_events, lb.n_events
                 out["row"].update(landmarks_reference=na, landmarks_clip=nb)
                 mode = "full"

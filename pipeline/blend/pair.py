@@ -33,6 +33,7 @@ from pipeline.body.motion import Motion
 from pipeline.body.semantics import LandmarkError, heading_plane_axes, leg_length
 from pipeline.config import BlendConfig, MatchConfig
 from pipeline.contacts.apply import preserve_blend
+from pipeline.contacts.detect import ContactOptions
 from pipeline.match.pair import MatchResult, match_curves
 from pipeline.unroll.curve import JointCurve, UnrollOptions, roll
 from pipeline.unroll.diagnostics import joint_energy_shares
@@ -105,6 +106,7 @@ def blend_pair(
     blend_config: BlendConfig | None = None,
     curves: tuple[JointCurve, JointCurve] | None = None,
     match: MatchResult | None = None,
+    contact_options: ContactOptions | None = None,
 ) -> BlendResult:
     """Blend A and B at ``tau`` (0 gives A, 1 gives B) with ``method``; the output uses A's skeleton and rate.
 
@@ -116,6 +118,8 @@ def blend_pair(
         The pair as :func:`pipeline.unroll.pair_lift.unroll_pair` returns it, to reuse across methods and tau.
     match : MatchResult, optional
         A match of this pair for this method, to reuse across tau.
+    contact_options : ContactOptions, optional
+        The inputs' contact detection for ``blend.contacts: preserve`` (the ``contacts`` config section).
     """
     if method not in METHODS:
         raise ValueError(f"unknown blend method {method!r}; expected one of {', '.join(METHODS)}")
@@ -204,7 +208,8 @@ def blend_pair(
     if blend_config.contacts == "preserve" and method != "linear" and 0.0 < tau < 1.0:
         # The inputs' contacts through gamma_tau: A's and B's frames shown at each output frame. At tau = 0 and 1
         # the output is an input (A, or B at A's rate) and keeps that input's own feet.
-        out, contacts = preserve_blend(out, motion_a, motion_b, tau, shown * (ca.n_frames - 1), b_at, ca.up_axis)
+        out, contacts = preserve_blend(out, motion_a, motion_b, tau, shown * (ca.n_frames - 1), b_at, ca.up_axis,
+                                       contact_options)
     lm_out = _landmarks_out(la, ca.n_frames, shown)
     return BlendResult(out, method, float(tau), match, cblend.corrections, cblend.zero_crossings, shown, lm_out,
                        contacts, b_at)

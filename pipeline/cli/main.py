@@ -278,7 +278,7 @@ def retime(reference: Path | None, beats_file: Path | None, bpm: float | None, o
     if view_page is not None:
         from pipeline.viz.player.scenes import pair_page_bytes
 
-        extra.append((view_page, pair_page_bytes("retime", reference, clip, res, cfg)))
+        extra.append((view_page, pair_page_bytes("retime", res, cfg)))
     for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs, extra=extra):
         click.echo(str(p))
     m = res.record["match"]
@@ -293,10 +293,10 @@ def retime(reference: Path | None, beats_file: Path | None, bpm: float | None, o
     if across:
         click.echo(f"across skeletons: matched on {len(across['landmarks_used'])} body landmarks both rigs have "
                    f"({', '.join(across['landmarks_used'])}); B keeps its rig", err=True)
-    sp = res.record["span"]
-    click.echo(f"matched span ({res.record['ends']} ends): reference {sp['a_s'][0]:.3f}-{sp['a_s'][1]:.3f} s "
-               f"(frames {sp['a_frames'][0]}-{sp['a_frames'][1]}), clip {sp['b_s'][0]:.3f}-{sp['b_s'][1]:.3f} s "
-               f"(frames {sp['b_frames'][0]}-{sp['b_frames'][1]})", err=True)
+    sp = res.span
+    click.echo(f"matched span ({cfg.match.ends} ends): reference {sp.a_s[0]:.3f}-{sp.a_s[1]:.3f} s "
+               f"(frames {sp.a_frames[0]}-{sp.a_frames[1]}), clip {sp.b_s[0]:.3f}-{sp.b_s[1]:.3f} s "
+               f"(frames {sp.b_frames[0]}-{sp.b_frames[1]})", err=True)
     speed = res.record["speed"]
     click.echo(f"warp speed {speed['min']:.2f}-{speed['max']:.2f}x", err=True)
     q = res.record["motion_quality"]
@@ -350,7 +350,7 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
     if view_page is not None:
         from pipeline.viz.player.scenes import pair_page_bytes
 
-        extra.append((view_page, pair_page_bytes("blend", clip_a, clip_b, res, cfg)))
+        extra.append((view_page, pair_page_bytes("blend", res, cfg)))
     for p in write_outputs(res, output, usd_path=usd_path, inputs=inputs, extra=extra):
         click.echo(str(p))
     if not quiet:  # -q: the files only (a blend has no verdict to keep)
@@ -481,6 +481,7 @@ def contacts(clip: Path, as_json: bool, plot: Path | None, config_path: Path | N
     from pipeline.contacts.detect import detect_contacts
     from pipeline.io.load import load_clip
     from pipeline.io.safe_paths import check_outputs
+    from pipeline.jobs.options import stage_options
     from pipeline.jobs.validate import check_frame_time, check_values
 
     cfg = load_settings(config_path, command="contacts")
@@ -489,7 +490,8 @@ def contacts(clip: Path, as_json: bool, plot: Path | None, config_path: Path | N
     motion = load_clip(clip, cfg)
     check_frame_time(motion)
     check_values(motion)
-    res = detect_contacts(motion, cfg.landmarks.up_axis)
+    options = stage_options(cfg)
+    res = detect_contacts(motion, options.up_axis, options.contacts)
     if plot is not None:
         from pipeline.viz.contacts import plot_contacts
 
@@ -527,9 +529,9 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
       elastic-mocap landmarks walk.bvh --json --plot walk_landmarks.png
     """
     from pipeline.io.load import load_clip
+    from pipeline.jobs.options import stage_options
     from pipeline.jobs.validate import check_frame_time, check_values
     from pipeline.landmarks.events import detect_events
-    from pipeline.landmarks.knee_crossings import LandmarkOptions
     from pipeline.landmarks.manual import landmarks_for
     from pipeline.viz.events import plot_events
     from pipeline.viz.knee_crossings import plot_landmarks
@@ -542,8 +544,9 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
     motion = load_clip(clip, cfg)
     check_frame_time(motion)  # the checks retime makes of the values (issue 26: 1e300 degrees got through)
     check_values(motion)
-    options = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll)
-    events = detect_events(motion, options) if manual is None else None
+    stages = stage_options(cfg)
+    options = stages.landmarks
+    events = detect_events(motion, options, stages.events) if manual is None else None
     res = events.knees if events is not None else landmarks_for(motion, options, manual)  # the gated crossings
     if plot is not None:
         if events is not None:

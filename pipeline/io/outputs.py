@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from pipeline import __version__
-from pipeline.config import Config
+from pipeline.config import TUNING_SECTIONS, Config
 from pipeline.io.safe_paths import check_outputs
 from pipeline.io.usd import USD_FORMATS, USDC_MAGIC
 
@@ -56,8 +56,16 @@ def check_job_outputs(bvh_path: str | Path, inputs, *, usd_path: str | Path | No
 
 def config_dump(cfg: Config, sections: Iterable[str] = ()) -> dict:
     """The config as JSON values, with these sections added back (``loop`` and ``mean`` are left out of every
-    dump, so that the other jobs' sidecars and batch hashes stay as they were; their own sidecars record them)."""
-    return {**cfg.model_dump(mode="json"), **{s: getattr(cfg, s).model_dump(mode="json") for s in sections}}
+    dump, so that the other jobs' sidecars and batch hashes stay as they were; their own sidecars record them).
+
+    The finer stage options (:data:`pipeline.config.TUNING_SECTIONS`: ``events``, ``contacts``,
+    ``correspondence``) appear only where a key differs from its default: a default run's sidecar is the one
+    written before they could be set (issue #27)."""
+    dump = cfg.model_dump(mode="json")
+    for name in TUNING_SECTIONS:
+        if getattr(cfg, name) == type(getattr(cfg, name))():
+            dump.pop(name, None)
+    return {**dump, **{s: getattr(cfg, s).model_dump(mode="json") for s in sections}}
 
 
 def sidecar_meta(kind: str, cfg: Config, record: dict, *, sections: Iterable[str] = ()) -> dict:

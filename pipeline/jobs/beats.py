@@ -28,10 +28,11 @@ from pipeline.elastic.warp_smooth import NoSmoothWarp, smooth_warp
 from pipeline.io.bvh import format_bvh, parse_bvh
 from pipeline.io.load import load_clip
 from pipeline.io.outputs import sidecar_bytes, sidecar_meta
-from pipeline.jobs.retime_blend import JobOutput, job_usd
+from pipeline.jobs.options import stage_options
+from pipeline.jobs.results import JobOutput
+from pipeline.jobs.retime_blend import job_usd
 from pipeline.jobs.validate import check_clip
 from pipeline.landmarks.events import detect_events
-from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.match.pair import MatchResult, moving_frames, speed_report
 from pipeline.metrics.smoothness import retime_quality
 
@@ -91,8 +92,8 @@ def tempo_beats(bpm: float, n: int, offset_s: float = 0.0) -> np.ndarray:
 def step_frames(motion: Motion, cfg: Config) -> np.ndarray:
     """B's steps: its gated knee crossings (the events' ``knee`` kind, kept only in swing), in order, with
     alternating sides (a crossing of the same side as the one before is a false double and is dropped)."""
-    options = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll)
-    knees = [e for e in detect_events(motion, options).events if e.kind == "knee"]
+    options = stage_options(cfg)
+    knees = [e for e in detect_events(motion, options.landmarks, options.events).events if e.kind == "knee"]
     kept: list[float] = []
     last_side = None
     for e in sorted(knees, key=lambda e: e.frame):

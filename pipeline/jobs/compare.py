@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -24,17 +25,12 @@ from pipeline.body.motion import Motion
 from pipeline.body.semantics import LandmarkError, locomotion_joint
 from pipeline.config import Config
 from pipeline.io.atomic import write_files_atomic
-from pipeline.io.load import load_clip
+from pipeline.io.load import loaded
 from pipeline.io.outputs import output_checks
 from pipeline.io.safe_paths import check_outputs
-from pipeline.jobs.retime_blend import (
-    Progress,
-    blend_job,
-    check_pair,
-    output_plan,
-    prepare_pair,
-    trimmed,
-)
+from pipeline.jobs.options import stage_options
+from pipeline.jobs.pair import Progress, check_pair, prepare_pair, span_cut
+from pipeline.jobs.retime_blend import blend_job, output_plan
 from pipeline.landmarks.events import gated_knee_crossings
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.metrics.clip import compare_metrics
@@ -214,14 +210,15 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
     out_dir = Path(out_dir)
     clip_paths = [c.source if isinstance(c, Motion) else c for c in (clip_a, clip_b)]
     check_outputs(compare_outputs(out_dir, taus, methods, figures), [*clip_paths, *inputs])
-    a = clip_a if isinstance(clip_a, Motion) else load_clip(clip_a, cfg)
-    b = clip_b if isinstance(clip_b, Motion) else load_clip(clip_b, cfg)
-    check_pair(a, b, cfg)
-    pair = prepare_pair(a, b, cfg, say)
+    a, b = loaded(clip_a, cfg), loaded(clip_b, cfg)
+    check_pair(a.motion, b.motion, a.up_axis)
+    options = stage_options(cfg)
+    pair = prepare_pair(a, b, cfg, say, options)
     done("pair prepared")
-    a, b, ca, cb, la, lb, lm_record = pair
-    a_t, b_t = trimmed(a, ca), trimmed(b, cb)
-    lm_opts = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll, tpose="keep")
+    # Every blend of the pair shares one cut to the matched span (match.ends: free), computed here once.
+    span = span_cut(pair, cfg.match) if cfg.match.ends == "free" and pair.la.size else None
+    lm_record, a_t, b_t = pair.record, pair.a_trimmed, pair.b_trimmed
+    lm_opts = replace(options.landmarks, tpose="keep")  # the metrics' steps: on the clips the methods saw
     ev_a, ev_b = _events(a_t, lm_opts), _events(b_t, lm_opts)
     matches: dict = {}
     plan: list[tuple[Path, bytes]] = []
@@ -236,7 +233,7 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
         for tau in _blend_taus(taus):
             say(f"{method} tau={tau_label(tau)}")
             check, chosen = tau in (0.0, 1.0), tau in taus
-            res = blend_job(a, b, cfg, tau=tau, method=method, usd=chosen, _pair=pair, _matches=matches)
+            res = blend_job(a, b, cfg, tau=tau, method=method, usd=chosen, pair=pair, matches=matches, span=span)
             done(f"{method} tau={tau_label(tau)}")
             if check:
                 # tau = 0 must give A; tau = 1 must give B (at A's frame rate, on A's skeleton).

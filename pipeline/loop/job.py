@@ -25,10 +25,9 @@ from pipeline.contacts.detect import detect_contacts
 from pipeline.io.bvh import format_bvh
 from pipeline.io.load import load_clip
 from pipeline.io.outputs import sidecar_bytes, sidecar_meta
-from pipeline.jobs.options import unroll_options
+from pipeline.jobs.options import stage_options, unroll_options
 from pipeline.jobs.validate import check_clip
 from pipeline.landmarks.events import detect_events
-from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.loop.assemble import cycle_curve, repeat_motion, to_motion
 from pipeline.loop.closing import ClosedSpan, close_span
 from pipeline.loop.cycle import CycleSpan, choose_cycles
@@ -142,7 +141,8 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
     kin = clip_kinematics(m)
     curve = unroll(m, unroll_options(cfg), kinematics=kin)
     say("events")
-    events = detect_events(m, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll), kinematics=kin)
+    options = stage_options(cfg)
+    events = detect_events(m, options.landmarks, options.events, kinematics=kin)
     say("cycle")
     span = choose_cycles(curve.matching_values, curve.frame_time_s, events, curve.first_frame, n_cycles,
                          margin_s=cfg.loop.margin_s)

@@ -34,8 +34,8 @@ from pipeline.body.kinematics import ClipKinematics, clip_kinematics
 from pipeline.body.motion import Motion
 from pipeline.config import Config
 from pipeline.elastic.srv import srv
+from pipeline.jobs.options import stage_options
 from pipeline.landmarks.events import ClipEvents, detect_events
-from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.mean.average import clip_frames, warped_rows
 from pipeline.mean.estimate import averaging_weights
 from pipeline.unroll.curve import JointCurve
@@ -58,7 +58,7 @@ def _message(exc: Exception) -> str:
 
 def landmark_data(motion: Motion, cfg: Config, kinematics: ClipKinematics | None = None) -> LandmarkData:
     """What :func:`align_to_estimate` needs of ``motion`` for stage 3 (:class:`LandmarkData`), computed as
-    :func:`pipeline.jobs.retime_blend.landmark_stage` would compute it; ``kinematics``: the motion's
+    :func:`pipeline.jobs.pair.landmark_stage` would compute it; ``kinematics``: the motion's
     :func:`~pipeline.body.kinematics.clip_kinematics` if the caller has them. A detection that fails is the
     result's ``error`` (the clip's alignments report it), not an exception."""
     lm = cfg.landmarks
@@ -72,7 +72,8 @@ def landmark_data(motion: Motion, cfg: Config, kinematics: ClipKinematics | None
             kin = kinematics if kinematics is not None else clip_kinematics(motion)
             events = None
             if matched:
-                events = detect_events(motion, LandmarkOptions.from_config(lm, cfg.unroll), kinematics=kin)
+                opts = stage_options(cfg)
+                events = detect_events(motion, opts.landmarks, opts.events, kinematics=kin)
     except (ValueError, ArithmeticError) as exc:
         return LandmarkData(error=_message(exc))
     return LandmarkData(events, kin if keep_kinematics else None)
@@ -90,7 +91,7 @@ def align_to_estimate(estimate: Motion, estimate_curve: JointCurve, estimate_dat
         time there), ``energy`` (``data``, ``landmark``, ``total``), ``landmarks`` (pairs used), ``residual_ms``
         (worst landmark residual), ``winner``; or ``error`` (a one-line message) if the clip could not be aligned.
     """
-    from pipeline.jobs.retime_blend import landmark_stage
+    from pipeline.jobs.pair import landmark_stage
     from pipeline.match.pair import match_curves
     from pipeline.unroll.diagnostics import joint_energy_shares
 
@@ -102,9 +103,10 @@ def align_to_estimate(estimate: Motion, estimate_curve: JointCurve, estimate_dat
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the client reports per clip; workers' warnings would be lost
-            ca, cb, la, lb, _record = landmark_stage(estimate, clip, estimate_curve, clip_curve, cfg,
-                                                     (estimate_data.kinematics, clip_data.kinematics),
-                                                     (estimate_data.events, clip_data.events))
+            lms = landmark_stage(estimate, clip, estimate_curve, clip_curve, cfg,
+                                 (estimate_data.kinematics, clip_data.kinematics),
+                                 (estimate_data.events, clip_data.events))
+            ca, cb, la, lb = lms.curve_a, lms.curve_b, lms.frames_a, lms.frames_b
             m = match_curves(ca.matching_values, cb.matching_values, la, lb, cfg.match,
                              frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s,
                              joint_shares=joint_energy_shares(ca), use_landmarks=cfg.landmarks.source != "none")

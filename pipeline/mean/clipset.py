@@ -39,10 +39,9 @@ from pipeline.body.motion import Motion
 from pipeline.body.semantics import LandmarkError
 from pipeline.config import Config
 from pipeline.io.load import load_clip
-from pipeline.jobs.options import unroll_options
+from pipeline.jobs.options import stage_options, unroll_options
 from pipeline.jobs.validate import check_clip, skeleton_difference
 from pipeline.landmarks.events import gated_knee_crossings
-from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.unroll.curve import JointCurve, assemble_curve, moving_joints, prepare_clip, preset_joints
 from pipeline.unroll.pair_lift import lift
 
@@ -187,7 +186,7 @@ def crop_to_common_steps(clip_set: ClipSet, cfg: Config, margin_s: float = CROP_
     """Every clip cut to the same number of gait cycles (module docstring); each entry's ``crop`` records the
     kept frames ``(first, last)`` of its file. Raises :class:`MeanError` if some clip has fewer than 2 knee
     crossings (no whole cycle)."""
-    options = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll)
+    options = stage_options(cfg).landmarks
     events = []
     for c in clip_set.clips:
         try:

@@ -30,7 +30,7 @@ from pipeline.body.kinematics import clip_kinematics
 from pipeline.body.motion import Motion
 from pipeline.body.semantics import LandmarkError, leg_length
 from pipeline.config import Config
-from pipeline.jobs.retime_blend import trimmed
+from pipeline.jobs.results import trimmed
 from pipeline.mean.align_unit import LandmarkData, align_to_estimate, landmark_data
 from pipeline.mean.average import clip_frames
 from pipeline.mean.clipset import ClipEntry, ClipSet, MeanError, family_curves, load_clip_set

@@ -143,7 +143,7 @@ def contact_intervals(motion: Motion, up_axis: str) -> dict[str, list[list[float
 
 
 def landmark_marks(motion: Motion, options, landmark_frames=(), first_frame: int | None = None,
-                   mode: str = "events") -> list[dict]:
+                   mode: str = "events", events=None) -> list[dict]:
     """The strip's markers of one clip: every detected event and every rejected knee crossing.
 
     ``mode``: ``events`` (:func:`pipeline.landmarks.events.detect_events`, what ``select: matched`` pairs) or
@@ -152,6 +152,8 @@ def landmark_marks(motion: Motion, options, landmark_frames=(), first_frame: int
     frame shifts them by ``first_frame``; None: try 0 and 1); an event there is ``state: landmark`` (numbered in
     order), another detected event ``event``, a rejected crossing ``rejected`` (with its reason). Each marker:
     ``t`` (seconds of the clip), ``kind``, ``side``, ``state``, ``n`` (landmark number or null), ``why``.
+    ``events``: the clip's :class:`~pipeline.landmarks.events.ClipEvents` where the job has them (``mode``
+    ``events``), used instead of a second detection.
     """
     from pipeline.landmarks.events import detect_events, gated_knee_crossings
 
@@ -164,7 +166,7 @@ def landmark_marks(motion: Motion, options, landmark_frames=(), first_frame: int
                 found = [(float(f), "knee", "left") for f in res.events_frame]
                 rejected = [("left", r) for r in res.rejected]
             else:
-                ev = detect_events(motion, options)
+                ev = events if events is not None else detect_events(motion, options)
                 found = [(e.frame, e.kind, e.side) for e in ev.events]
                 rejected = ev.rejected
     except (LandmarkError, ValueError):

@@ -40,7 +40,8 @@ def _mode(cfg: Config) -> str | None:
     return "events" if lm.select == "matched" else "knees"
 
 
-def _marks(motion: Motion, cfg: Config, mode: str | None, landmark_frames=(), first_frame: int | None = None):
+def _marks(motion: Motion, cfg: Config, mode: str | None, landmark_frames=(), first_frame: int | None = None,
+           events=None):
     if mode is None:
         return []
     if mode == "manual":  # hand-given landmarks: nothing detected, every landmark used
@@ -49,7 +50,8 @@ def _marks(motion: Motion, cfg: Config, mode: str | None, landmark_frames=(), fi
         return [{"t": (f + ff) * dt, "kind": "manual", "side": None, "state": "landmark", "n": i + 1,
                  "why": "manual landmark"} for i, f in enumerate(landmark_frames)]
     options = LandmarkOptions.from_config(cfg.landmarks, cfg.unroll)
-    return landmark_marks(motion, options, landmark_frames, first_frame, mode=mode)
+    return landmark_marks(motion, options, landmark_frames, first_frame, mode=mode,
+                          events=events if mode == "events" else None)
 
 
 def _result_marks(motion: Motion, cfg: Config) -> list[dict]:
@@ -93,15 +95,17 @@ def view_scene(paths: Sequence[str | Path], cfg: Config | None = None, motions: 
             "warps": [], "metrics": None, "current": None}
 
 
-def _pair_inputs(a: Motion, b: Motion, cfg: Config, record: dict, mpu: float | None) -> list[dict]:
+def _pair_inputs(a: Motion, b: Motion, cfg: Config, record: dict, mpu: float | None, events=None) -> list[dict]:
+    """The players of A and B; ``events``: the job's detection of each whole clip
+    (:attr:`pipeline.jobs.results.PairLandmarks.events`), shown as it is instead of detected again."""
     lm = record.get("landmarks") or {}
     ff = record.get("first_frame") or {}
     mode = _mode(cfg)
     up = cfg.landmarks.up_axis
     out = []
     other_rig = "across_skeletons" in record  # A on its own rig and unit (issue #28): its own unit guess
-    for name, m, key, who in (("A", a, "a_frames", "a"), ("B", b, "b_frames", "b")):
-        marks = _marks(m, cfg, mode, lm.get(key) or (), ff.get(who))
+    for i, (name, m, key, who) in enumerate((("A", a, "a_frames", "a"), ("B", b, "b_frames", "b"))):
+        marks = _marks(m, cfg, mode, lm.get(key) or (), ff.get(who), events[i] if events is not None else None)
         out.append(clip_data(m, name=name, label=f"{name}: {Path(str(m.source)).name}", up_axis=up,
                              meters_per_unit=None if other_rig and who == "a" else mpu, marks=marks))
     return out
@@ -128,7 +132,7 @@ def retime_scene(a: Motion, b: Motion, result, cfg: Config | None = None) -> dic
     it); its targets are A's landmark times."""
     cfg = cfg or Config()
     rec = result.record
-    clips = _pair_inputs(a, b, cfg, rec, result.meters_per_unit)
+    clips = _pair_inputs(a, b, cfg, rec, result.meters_per_unit, _job_events(result))
     table = result.warp_table
     t0 = float(table["a_time_s"][0])
     ffa = (rec.get("first_frame") or {}).get("a", 0)
@@ -210,7 +214,7 @@ def blend_scene(a: Motion, b: Motion, result, cfg: Config | None = None) -> dict
     method has one."""
     cfg = cfg or Config()
     rec = result.record
-    clips = _pair_inputs(a, b, cfg, rec, result.meters_per_unit)
+    clips = _pair_inputs(a, b, cfg, rec, result.meters_per_unit, _job_events(result))
     out = result.motion
     method, tau = rec.get("method"), rec.get("tau")
     targets = [f * out.frame_time_s for f in rec.get("landmarks_out_frames") or ()]
@@ -262,15 +266,20 @@ def compare_scene(out_dir: str | Path, a: Motion, b: Motion, cfg: Config, *, ste
             "metrics": {"columns": list(columns), "rows": table_rows}}
 
 
-def pair_page_bytes(kind: str, clip_a: str | Path, clip_b: str | Path, result, cfg: Config) -> bytes:
-    """The page of a ``retime`` or ``blend`` job (``kind``): the two clips as the job read them (parsed again) and
-    its ``result``, as HTML bytes for the job's all-or-nothing writes
-    (:func:`pipeline.jobs.retime_blend.write_outputs`)."""
-    from pipeline.io.load import load_clip
+def _job_events(result):
+    """The job's events of its two whole clips (:class:`pipeline.jobs.results.PairLandmarks`), or None."""
+    lms = getattr(result, "landmarks", None)
+    return lms.events if lms is not None else None
+
+
+def pair_page_bytes(kind: str, result, cfg: Config) -> bytes:
+    """The page of a ``retime`` or ``blend`` job (``kind``): the two clips as the job read them
+    (:attr:`pipeline.jobs.results.JobOutput.clips`: not read again) with the events it found, and its ``result``,
+    as HTML bytes for the job's all-or-nothing writes (:func:`pipeline.jobs.retime_blend.write_outputs`)."""
     from pipeline.viz.player.page import page_html
 
     scene_of = {"retime": retime_scene, "blend": blend_scene}[kind]
-    a, b = load_clip(clip_a, cfg), load_clip(clip_b, cfg)
+    a, b = result.clips
     return page_html(scene_of(a, b, result, cfg)).encode("utf-8")
 
 

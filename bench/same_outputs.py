@@ -3,7 +3,8 @@
 A move of code (the house's folders) must change no output. This script runs the same commands with the package
 of revision ``REV`` (default ``HEAD``; its tree unpacked by ``git archive`` into a temporary folder) and with the
 working tree's package, each in a fresh output folder, and compares every file written and every command's
-standard output byte for byte:
+standard output byte for byte (a sidecar of a revision before issue #27's ``schema_version`` line is compared
+with the tree's without that one line, and the count of such sidecars is printed):
 
 * the demo of ``make demo`` (``inspect``, ``retime`` with USD, warp table, player page and figure, ``blend`` with
   USD and page, ``compare``, ``loop``) on ``sample_bvh/``;
@@ -88,12 +89,34 @@ def run_all(tree: Path, out: Path, numba_cache: Path) -> float:
     return time.perf_counter() - t0
 
 
-def compare_trees(a: Path, b: Path) -> tuple[int, list[str]]:
-    """Number of files compared and the relative paths that differ (or exist on one side only)."""
+#: The one line issue #27 added to every sidecar (docs/sidecar.md); keys are sorted, so it is matched wherever it
+#: stands.
+VERSION_LINE = b' "schema_version": 1,\n'
+
+
+def _same(old: bytes, new: bytes, rel: str) -> tuple[bool, bool]:
+    """``(equal, equal only without the schema_version line)``: a sidecar of a revision before the line existed
+    is compared with the tree's with that one line taken out, every other byte as it is."""
+    if old == new:
+        return True, False
+    if rel.endswith(".bvh.json") and b'"schema_version"' not in old and new.count(VERSION_LINE) == 1:
+        return old == new.replace(VERSION_LINE, b"", 1), True
+    return False, False
+
+
+def compare_trees(a: Path, b: Path) -> tuple[int, list[str], list[str]]:
+    """Number of files compared, the relative paths that differ (or exist on one side only), and the sidecars
+    that equal the revision's but for the ``schema_version`` line (:func:`_same`)."""
     fa = {p.relative_to(a).as_posix() for p in a.rglob("*") if p.is_file()}
     fb = {p.relative_to(b).as_posix() for p in b.rglob("*") if p.is_file()}
-    diff = sorted(fa ^ fb) + sorted(r for r in fa & fb if (a / r).read_bytes() != (b / r).read_bytes())
-    return len(fa | fb), diff
+    diff, versioned = sorted(fa ^ fb), []
+    for r in sorted(fa & fb):
+        equal, by_version = _same((a / r).read_bytes(), (b / r).read_bytes(), r)
+        if not equal:
+            diff.append(r)
+        elif by_version:
+            versioned.append(r)
+    return len(fa | fb), diff, versioned
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -107,10 +130,12 @@ def main(argv: list[str] | None = None) -> int:
         old = unpack(rev, tmp / "rev")
         t_old = run_all(old, tmp / "out_rev", tmp / "numba_rev")
         t_new = run_all(REPO, tmp / "out_tree", Path(os.environ.get("NUMBA_CACHE_DIR", REPO / ".numba_cache")))
-        n, diff = compare_trees(tmp / "out_rev", tmp / "out_tree")
+        n, diff, versioned = compare_trees(tmp / "out_rev", tmp / "out_tree")
     print(f"{len(commands())} commands, {n} files (outputs and standard outputs) with the package of {rev} "
           f"({t_old:.1f} s) and of the working tree ({t_new:.1f} s): "
-          + ("all byte-identical" if not diff else f"{len(diff)} differ"))
+          + ("all byte-identical" if not diff else f"{len(diff)} differ")
+          + (f" ({len(versioned)} sidecars but for the schema_version line the revision did not write)"
+             if versioned else ""))
     for r in diff:
         print(f"  differs: {r}")
     return 1 if diff else 0

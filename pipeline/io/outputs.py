@@ -4,8 +4,9 @@ Light on purpose (no matcher, no numba), as :mod:`pipeline.io.load` is: retime a
 (:mod:`pipeline.jobs.retime_blend`),
 loop (:mod:`pipeline.loop.outputs`) and mean (:mod:`pipeline.mean.outputs`) share these, and a loop imports no
 matching stage. Run metadata goes to the ``OUT.bvh.json`` sidecar (sorted, indented; never timings, so that
-outputs are reproducible); the checks are those of :func:`pipeline.io.safe_paths.check_outputs` (docs/design.md
-section 10, "Inputs are sacred").
+outputs are reproducible; its keys and types are documented in docs/sidecar.md, versioned by
+``schema_version``); the checks are those of :func:`pipeline.io.safe_paths.check_outputs` (docs/design.md section 10,
+"Inputs are sacred").
 """
 
 from __future__ import annotations
@@ -20,11 +21,14 @@ from pipeline.io.safe_paths import check_outputs
 from pipeline.io.usd import USD_FORMATS, USDC_MAGIC
 
 __all__ = [
-    "check_job_outputs", "config_dump", "output_checks", "sidecar_bytes", "sidecar_meta", "sidecar_path",
-    "usd_entry",
+    "SIDECAR_SCHEMA_VERSION", "check_job_outputs", "config_dump", "output_checks", "sidecar_bytes", "sidecar_meta",
+    "sidecar_path", "usd_entry",
 ]
 
 OutputCheck = tuple[Path, tuple[str, ...] | None, str]
+
+#: Version of the sidecar's layout (docs/sidecar.md): raised when a key listed there is renamed, removed or retyped.
+SIDECAR_SCHEMA_VERSION = 1
 
 
 def sidecar_path(bvh_path: str | Path) -> Path:
@@ -69,9 +73,10 @@ def config_dump(cfg: Config, sections: Iterable[str] = ()) -> dict:
 
 
 def sidecar_meta(kind: str, cfg: Config, record: dict, *, sections: Iterable[str] = ()) -> dict:
-    """A sidecar's content: the package version, the job's kind, its config (:func:`config_dump` with
-    ``sections``) and the job's record."""
-    return {"elastic_mocap": __version__, "kind": kind, "config": config_dump(cfg, sections), **record}
+    """A sidecar's content (docs/sidecar.md): its schema version, the package version, the job's kind, its config
+    (:func:`config_dump` with ``sections``) and the job's record."""
+    return {"schema_version": SIDECAR_SCHEMA_VERSION, "elastic_mocap": __version__, "kind": kind,
+            "config": config_dump(cfg, sections), **record}
 
 
 def sidecar_bytes(meta: dict) -> bytes:

@@ -21,14 +21,13 @@ import numpy as np
 
 from pipeline.blend.retime import retime, warp_table
 from pipeline.body.motion import Motion
-from pipeline.body.units import guess_unit
 from pipeline.config import Config
 from pipeline.contacts.apply import preserve_retime
 from pipeline.elastic.warp_smooth import NoSmoothWarp, smooth_warp
 from pipeline.io.bvh import format_bvh, parse_bvh
-from pipeline.io.load import load_clip
+from pipeline.io.load import LoadedClip, loaded
 from pipeline.io.outputs import sidecar_bytes, sidecar_meta
-from pipeline.jobs.options import stage_options
+from pipeline.jobs.options import StageOptions, stage_options
 from pipeline.jobs.results import JobOutput
 from pipeline.jobs.retime_blend import job_usd
 from pipeline.jobs.validate import check_clip
@@ -89,10 +88,10 @@ def tempo_beats(bpm: float, n: int, offset_s: float = 0.0) -> np.ndarray:
     return offset_s + np.arange(n) * 60.0 / bpm
 
 
-def step_frames(motion: Motion, cfg: Config) -> np.ndarray:
+def step_frames(motion: Motion, options: StageOptions) -> np.ndarray:
     """B's steps: its gated knee crossings (the events' ``knee`` kind, kept only in swing), in order, with
-    alternating sides (a crossing of the same side as the one before is a false double and is dropped)."""
-    options = stage_options(cfg)
+    alternating sides (a crossing of the same side as the one before is a false double and is dropped);
+    ``options``: the job's (:func:`pipeline.jobs.options.stage_options`)."""
     knees = [e for e in detect_events(motion, options.landmarks, options.events).events if e.kind == "knee"]
     kept: list[float] = []
     last_side = None
@@ -118,7 +117,7 @@ def _warn_tempo(beats: np.ndarray, steps_s: np.ndarray, max_ratio: float, source
 
 
 def retime_to_times_job(
-    clip: str | Path | Motion,
+    clip: str | Path | Motion | LoadedClip,
     cfg: Config | None = None,
     *,
     beats_s: np.ndarray | None = None,
@@ -137,12 +136,62 @@ def retime_to_times_job(
     if (beats_s is None) == (bpm is None):
         raise BeatsError("give either beat times or a tempo (--beats FILE or --bpm N)")
     t0 = time.perf_counter()
-    b = clip if isinstance(clip, Motion) else load_clip(clip, cfg)
+    clip = loaded(clip, cfg)
+    b, options = clip.motion, stage_options(cfg)
     name = str(b.source or "the clip")
-    check_clip(b, cfg.landmarks.up_axis, name)
-    mpu = cfg.export.meters_per_unit or guess_unit(b, cfg.landmarks.up_axis)[1]
-    steps = step_frames(b, cfg)
+    check_clip(b, clip.up_axis, name)
+    mpu = cfg.export.meters_per_unit or clip.unit[1]
+    beats, steps = _beats_and_steps(b, options, name, beats_s, bpm, offset_s)
     dt = b.frame_time_s
+    steps_s = steps * dt
+    tempo_warnings = _warn_tempo(beats, steps_s, cfg.match.max_speed_ratio, name)
+    t_start, t_end, b_start, b_end = _music_span(beats, steps_s, beats_s is not None, (b.n_frames - 1) * dt)
+    k0, k1 = math.ceil(t_start / dt - 1e-9), math.floor(t_end / dt + 1e-9)
+    if k1 - k0 < 2:
+        raise BeatsError(f"the beats span {t_end - t_start:.3f} s: too short for a clip")
+    frames_a = np.arange(k0, k1 + 1)
+    m, warp = _beats_warp(b, cfg, name, beats, steps_s, (t_start, t_end, b_start, b_end), frames_a)
+    out = retime(b, warp, dt)
+    record: dict = {"clip": name, "timing": "beats" if beats_s is not None else "tempo",
+                    "bpm": None if bpm is None else float(bpm), "beats_s": [float(x) for x in beats],
+                    "steps_b_frames": [float(x) for x in steps], "frames_in": b.n_frames, "frames_out": out.n_frames,
+                    "fps_out": 1.0 / dt, "output_start_s": float(frames_a[0] * dt),
+                    "span_s": [float(t_start), float(t_end)],
+                    "span": {"a_frames": [int(frames_a[0]), int(frames_a[-1])],
+                             "b_frames": [float(b_start / dt), float(b_end / dt)]},
+                    "tempo_warnings": tempo_warnings,
+                    "smoothing": m.smoothing.record() if m.smoothing is not None else "off"}
+    if contacts == "preserve":
+        out, record["contacts"] = preserve_retime(out, b, warp, options.up_axis, options.contacts)
+    # where the steps landed, read off the written warp: each beat's step, in output frames
+    landed = np.interp(steps, warp, frames_a * 1.0)
+    record["landed_frames_off"] = [float(x) for x in landed - beats / dt]
+    table = warp_table(warp, dt, dt, a_frames=frames_a)
+    # the speed per output frame step: the same warp seen on the output's frames and B's
+    on_frames = replace(m, n_frames_a=frames_a.size, n_frames_b=int(round((b_end - b_start) / dt)) + 1,
+                        frame_time_a_s=dt, frame_time_b_s=dt)
+    record["speed"] = speed_report(on_frames, cfg.match.max_speed_ratio, warn=False)
+    bvh_text = format_bvh(out, cfg.export.precision)
+    written = parse_bvh(bvh_text, "the output")
+    record["motion_quality"] = retime_quality(
+        written, b, (int(np.floor(warp.min())), int(np.ceil(warp.max()))),
+        meters_per_unit=mpu, a_time_s=np.asarray(table["a_time_s"]), b_time_s=np.asarray(table["b_time_s"]),
+        label=f"the retime of {name} onto the beats")
+    files = {"bvh": bvh_text.encode(), "sidecar": sidecar_bytes(sidecar_meta("retime", cfg, record))}
+    result = JobOutput(files, record, out, m, {}, mpu, options.up_axis, table,
+                       tuple(str(x) for x in (b.source,) if x), written=written)
+    if cfg.export.usd if usd is None else usd:
+        files["usd"] = job_usd(result, usd_format)
+    result.timings_s["total"] = time.perf_counter() - t0
+    return result
+
+
+def _beats_and_steps(b: Motion, options: StageOptions, name: str, beats_s, bpm, offset_s
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """B's steps (:func:`step_frames`) and the times they go to, as many of each: the beats given (the first of
+    both where the counts differ, with a warning), or ``bpm``'s tempo from ``offset_s`` (by default where B's
+    lead-in, at its first interval's speed, starts at 0)."""
+    steps = step_frames(b, options)
     if steps.size < 2:
         raise BeatsError(f"{name}: found {steps.size} step(s) (gated knee crossings); a retime onto beats needs "
                          "at least 2 (see `elastic-mocap landmarks`)")
@@ -151,34 +200,40 @@ def retime_to_times_job(
         n = min(beats.size, steps.size)
         if beats.size != steps.size:
             warnings.warn(f"{beats.size} beats and {steps.size} steps in {name}: the first {n} of each are used",
-                          UserWarning, stacklevel=2)
-        beats, steps = beats[:n], steps[:n]
-    else:
-        n = steps.size
-        period = 60.0 / float(bpm)
-        # the first step on the offset; by default where B's lead-in, at the first interval's speed, starts at 0
-        lead = steps[0] * dt / ((steps[1] - steps[0]) * dt / period)
-        beats = tempo_beats(float(bpm), n, lead if offset_s is None else float(offset_s))
-    steps_s = steps * dt
-    tempo_warnings = _warn_tempo(beats, steps_s, cfg.match.max_speed_ratio, name)
+                          UserWarning, stacklevel=3)
+        return beats[:n], steps[:n]
+    dt = b.frame_time_s
+    period = 60.0 / float(bpm)
+    lead = steps[0] * dt / ((steps[1] - steps[0]) * dt / period)
+    return tempo_beats(float(bpm), steps.size, lead if offset_s is None else float(offset_s)), steps
 
-    # The output's span on the music's timeline, and B's span: the beats, or (a tempo) B's whole length with its
-    # lead-in and tail at the neighbouring intervals' speeds.
-    if beats_s is not None:
-        t_start, t_end, b_start, b_end = beats[0], beats[-1], steps_s[0], steps_s[-1]
-    else:
-        s_first = (steps_s[1] - steps_s[0]) / (beats[1] - beats[0])
-        s_last = (steps_s[-1] - steps_s[-2]) / (beats[-1] - beats[-2])
-        b_start, b_end = 0.0, (b.n_frames - 1) * dt
-        t_start = beats[0] - steps_s[0] / s_first
-        t_end = beats[-1] + (b_end - steps_s[-1]) / s_last
-        if t_start < 0:  # the music starts later than B's lead-in would: B's earliest frames are cut
-            b_start = steps_s[0] - beats[0] * s_first
-            t_start = 0.0
-    k0, k1 = math.ceil(t_start / dt - 1e-9), math.floor(t_end / dt + 1e-9)
-    if k1 - k0 < 2:
-        raise BeatsError(f"the beats span {t_end - t_start:.3f} s: too short for a clip")
-    frames_a = np.arange(k0, k1 + 1)
+
+def _music_span(beats: np.ndarray, steps_s: np.ndarray, given: bool, duration_s: float
+                ) -> tuple[float, float, float, float]:
+    """``(t_start, t_end, b_start, b_end)``: the output's span on the music's timeline and B's span (seconds).
+
+    Given beats: from the first beat to the last. A tempo: B's whole length, its lead-in and tail at the
+    neighbouring intervals' speeds; where the music would start before 0, B's earliest frames are cut."""
+    if given:
+        return beats[0], beats[-1], steps_s[0], steps_s[-1]
+    s_first = (steps_s[1] - steps_s[0]) / (beats[1] - beats[0])
+    s_last = (steps_s[-1] - steps_s[-2]) / (beats[-1] - beats[-2])
+    b_start, b_end = 0.0, duration_s
+    t_start = beats[0] - steps_s[0] / s_first
+    t_end = beats[-1] + (b_end - steps_s[-1]) / s_last
+    if t_start < 0:
+        b_start = steps_s[0] - beats[0] * s_first
+        t_start = 0.0
+    return t_start, t_end, b_start, b_end
+
+
+def _beats_warp(b: Motion, cfg: Config, name: str, beats: np.ndarray, steps_s: np.ndarray,
+                span: tuple[float, float, float, float], frames_a: np.ndarray) -> tuple[MatchResult, np.ndarray]:
+    """The warp through the beats (a :class:`MatchResult` on a grid of the span) and B's frame shown at each
+    output frame: the piecewise-linear warp through the beats, smoothed (``match.smoothing: rate``) unless B
+    cannot follow the beats smoothly (a warning, the straight pieces kept)."""
+    t_start, t_end, b_start, b_end = span
+    dt = b.frame_time_s
     T_a, T_b = t_end - t_start, b_end - b_start
     n_grid = max(frames_a.size, int(round(T_b / dt)) + 1)
     grid = np.linspace(0.0, 1.0, n_grid)
@@ -199,42 +254,11 @@ def retime_to_times_job(
         except NoSmoothWarp as exc:  # beats B cannot follow smoothly: the straight pieces between them
             warnings.warn(f"the beats leave {name} almost no time around {exc.start_s + t_start:.2f}-"
                           f"{exc.end_s + t_start:.2f} s: the warp joins the beats by straight pieces, unsmoothed",
-                          UserWarning, stacklevel=2)
+                          UserWarning, stacklevel=3)
     m = MatchResult(grid=grid, phi=phi, theta_a=theta_a[inner], theta_b=theta_b[inner],
                     residual_frames=np.zeros(int(inner.sum())), residual_ms=np.zeros(int(inner.sum())),
                     energy={}, joint_shares={}, winner="beats", n_frames_a=n_grid, n_frames_b=n_grid,
                     frame_time_a_s=T_a / (n_grid - 1), frame_time_b_s=T_b / (n_grid - 1), smoothing=smooth)
     t_norm = (frames_a * dt - t_start) / T_a
     warp = ((smooth.at(t_norm) if smooth is not None else np.interp(t_norm, grid, phi)) * T_b + b_start) / dt
-    out = retime(b, warp, dt)
-    record: dict = {"clip": name, "timing": "beats" if beats_s is not None else "tempo",
-                    "bpm": None if bpm is None else float(bpm), "beats_s": [float(x) for x in beats],
-                    "steps_b_frames": [float(x) for x in steps], "frames_in": b.n_frames, "frames_out": out.n_frames,
-                    "fps_out": 1.0 / dt, "output_start_s": float(frames_a[0] * dt),
-                    "span_s": [float(t_start), float(t_end)],
-                    "span": {"a_frames": [int(frames_a[0]), int(frames_a[-1])],
-                             "b_frames": [float(b_start / dt), float(b_end / dt)]},
-                    "tempo_warnings": tempo_warnings,
-                    "smoothing": smooth.record() if smooth is not None else "off"}
-    if contacts == "preserve":
-        out, record["contacts"] = preserve_retime(out, b, warp, cfg.landmarks.up_axis)
-    # where the steps landed, read off the written warp: each beat's step, in output frames
-    landed = np.interp(steps, warp, frames_a * 1.0)
-    record["landed_frames_off"] = [float(x) for x in landed - beats / dt]
-    table = warp_table(warp, dt, dt, a_frames=frames_a)
-    # the speed per output frame step: the same warp seen on the output's frames and B's
-    on_frames = replace(m, n_frames_a=frames_a.size, n_frames_b=int(round(T_b / dt)) + 1, frame_time_a_s=dt,
-                        frame_time_b_s=dt)
-    record["speed"] = speed_report(on_frames, cfg.match.max_speed_ratio, warn=False)
-    bvh_text = format_bvh(out, cfg.export.precision)
-    record["motion_quality"] = retime_quality(
-        parse_bvh(bvh_text, "the output"), b, (int(np.floor(warp.min())), int(np.ceil(warp.max()))),
-        meters_per_unit=mpu, a_time_s=np.asarray(table["a_time_s"]), b_time_s=np.asarray(table["b_time_s"]),
-        label=f"the retime of {name} onto the beats")
-    files = {"bvh": bvh_text.encode(), "sidecar": sidecar_bytes(sidecar_meta("retime", cfg, record))}
-    result = JobOutput(files, record, out, m, {}, mpu, cfg.landmarks.up_axis, table,
-                       tuple(str(x) for x in (b.source,) if x))
-    if cfg.export.usd if usd is None else usd:
-        files["usd"] = job_usd(result, usd_format)
-    result.timings_s["total"] = time.perf_counter() - t0
-    return result
+    return m, warp

@@ -225,6 +225,7 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
     all_metrics: dict = {"landmarks": lm_record, "methods": {}, "checks": {}}
     rows: dict[str, dict[float, dict]] = {}
     mid: dict[str, Motion] = {}
+    results: dict[str, tuple[Motion, dict]] = {}  # stem -> the result as written, and its record: for the page
     input_rows: dict[str, dict] = {}
     mpu = cfg.export.meters_per_unit
     for method in methods:
@@ -247,6 +248,8 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
                 continue
             stem = f"{method}_tau{tau_label(tau)}"
             plan += output_plan(res, out_dir / f"{stem}.bvh", usd_path=out_dir / f"{stem}.usda")
+            # The page shows each result as its file holds it, named by its path (as reading it back would).
+            results[stem] = replace(res.written, source=str(out_dir / f"{stem}.bvh")), res.record
             m = res.match
             metrics = compare_metrics(
                 res.motion, a_t, b_t, tau, meters_per_unit=mpu,
@@ -279,7 +282,7 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
 
     written.append(write_compare_page(
         out_dir, a_t, b_t, cfg, inputs=[*clip_paths, *inputs], matches=matches, rows=rows, input_rows=input_rows,
-        stems=[(m, t, f"{m}_tau{tau_label(t)}") for m in methods for t in taus], lm_record=lm_record,
+        stems=[(m, t, f"{m}_tau{tau_label(t)}") for m in methods for t in taus], results=results, lm_record=lm_record,
         columns=TABLE_METRICS, meters_per_unit=mpu))
     return written
 

@@ -185,6 +185,9 @@ class JobOutput:
         The job's stage 3 (its events, for the page's strips: not detected again).
     span : MatchedSpan or None
         A retime's matched span.
+    written : Motion or None
+        The output as its BVH file holds it (the text parsed back, as the quality measures judge it): what
+        ``compare``'s page shows, without reading the file again.
     """
 
     files: dict[str, bytes]
@@ -199,3 +202,4 @@ class JobOutput:
     clips: tuple[Motion, Motion] | None = None
     landmarks: PairLandmarks | None = None
     span: MatchedSpan | None = None
+    written: Motion | None = None

@@ -120,13 +120,14 @@ def retime_job(
     bvh_text = format_bvh(out, cfg.export.precision)
     table = warp_table(warp + cb.first_frame, ca.frame_time_s, cb.frame_time_s, a_frames=frames + ca.first_frame)
     # Judged on the file as written (parsed back), from its joints' positions: not from the warp (issue #23).
+    written = parse_bvh(bvh_text, "the output")
     record["motion_quality"] = retime_quality(
-        parse_bvh(bvh_text, "the output"), b_t, (int(np.floor(warp.min())), int(np.ceil(warp.max()))),
+        written, b_t, (int(np.floor(warp.min())), int(np.ceil(warp.max()))),
         meters_per_unit=mpu, a_time_s=np.asarray(table["a_time_s"]), b_time_s=np.asarray(table["b_time_s"]),
         label=f"the retime of {b.source or 'B'}")
     files = {"bvh": bvh_text.encode(), "sidecar": sidecar_bytes(sidecar_meta("retime", cfg, record))}
     result = JobOutput(files, record, out, m, times, mpu, options.up_axis, table, sources(a.motion, b.motion),
-                       clips=(a.motion, b.motion), landmarks=lms, span=span)
+                       clips=(a.motion, b.motion), landmarks=lms, span=span, written=written)
     if cfg.export.usd if usd is None else usd:
         files["usd"] = job_usd(result, usd_format)
     times["export"] = time.perf_counter() - t
@@ -273,10 +274,11 @@ def blend_job(
                                   [1.0 - tau, tau], mpu, pair.clip_a.up_axis),
     }
     bvh_text = format_bvh(res.motion, cfg.export.precision)
-    record["motion_quality"] = blend_quality(parse_bvh(bvh_text, "the output"), a_t, b_t, meters_per_unit=mpu)
+    written = parse_bvh(bvh_text, "the output")  # the file as written: what the measures and compare's page see
+    record["motion_quality"] = blend_quality(written, a_t, b_t, meters_per_unit=mpu)
     files = {"bvh": bvh_text.encode(), "sidecar": sidecar_bytes(sidecar_meta("blend", cfg, record))}
     result = JobOutput(files, record, res.motion, res.match, {}, mpu, pair.clip_a.up_axis,
-                       inputs=sources(a_t, b_t), clips=(pair.a, pair.b), landmarks=pair.landmarks)
+                       inputs=sources(a_t, b_t), clips=(pair.a, pair.b), landmarks=pair.landmarks, written=written)
     if cfg.export.usd if usd is None else usd:
         files["usd"] = job_usd(result, usd_format)
     result.timings_s["total"] = time.perf_counter() - t0

@@ -162,16 +162,7 @@ def mean_clips(
         first = run_round(family, clip_data, est, "start")
         failed = [i for i, r in enumerate(first) if "error" in r]
         if failed:
-            if family.reference in failed:
-                raise MeanError(f"the starting clip {family.names[family.reference]} cannot be aligned to itself: "
-                                f"{first[family.reference]['error']}")
-            for i in failed:
-                clip_set.clips[i].reason = f"cannot be aligned to the starting clip: {first[i]['error']}"
-            clip_set = _without(clip_set, failed)
-            keep = [i for i in range(len(first)) if i not in failed]
-            curves = [curves[i] for i in keep]
-            clip_data = [clip_data[i] for i in keep]
-            first = [first[i] for i in keep]
+            clip_set, curves, clip_data, first = _without_failed(clip_set, family, curves, clip_data, first, failed)
             family = _family(clip_set, curves)
             est = initial_estimate(family)
 
@@ -187,11 +178,7 @@ def mean_clips(
         result = karcher_mean(family, align_all, max_iter=max_iter, tol=tol, first=(est, first))
     motion, contact_record = result.estimate.motion, None
     if contacts == "preserve":
-        frames = [clip_frames(a["grid"], a["phi"], motion.n_frames, c.n_frames)
-                  for a, c in zip(result.alignments, family.curves, strict=True)]
-        motion, contact_record = preserve_mean(motion, [trimmed(m, c) for m, c in zip(family.motions, family.curves,
-                                                                                   strict=True)],
-                                               frames, cfg.landmarks.up_axis)
+        motion, contact_record = _pinned(result, family, cfg.landmarks.up_axis)
     return MeanResult(
         Path(folder), result.estimate, result, family.names, [c.path for c in clip_set.clips], clip_set.left_out,
         family.names[family.reference], clip_set.reference_reason, cfg, family.durations_s,
@@ -200,6 +187,31 @@ def mean_clips(
          "crops": {c.name: list(c.crop) for c in clip_set.clips if c.crop is not None}, "contacts": contacts},
         motion, contact_record,
     )
+
+
+def _without_failed(clip_set: ClipSet, family: Family, curves: list, clip_data: list, first: list[dict],
+                    failed: list[int]) -> tuple[ClipSet, list, list, list[dict]]:
+    """The clips that aligned to the starting clip (each other one left out with its reason): the clip set,
+    curves, landmark data and first alignments without ``failed``. The starting clip itself failing is an
+    error (:class:`MeanError`)."""
+    if family.reference in failed:
+        raise MeanError(f"the starting clip {family.names[family.reference]} cannot be aligned to itself: "
+                        f"{first[family.reference]['error']}")
+    for i in failed:
+        clip_set.clips[i].reason = f"cannot be aligned to the starting clip: {first[i]['error']}"
+    keep = [i for i in range(len(first)) if i not in failed]
+    return (_without(clip_set, failed), [curves[i] for i in keep], [clip_data[i] for i in keep],
+            [first[i] for i in keep])
+
+
+def _pinned(result: KarcherResult, family: Family, up_axis: str) -> tuple[Motion, dict]:
+    """``mean.contacts: preserve``: the mean with the clips' planted feet pinned by leg IK, each clip's frames
+    shown at the mean's frames from its last alignment (:func:`pipeline.mean.contacts.preserve_mean`)."""
+    motion = result.estimate.motion
+    frames = [clip_frames(a["grid"], a["phi"], motion.n_frames, c.n_frames)
+              for a, c in zip(result.alignments, family.curves, strict=True)]
+    clips = [trimmed(m, c) for m, c in zip(family.motions, family.curves, strict=True)]
+    return preserve_mean(motion, clips, frames, up_axis)
 
 
 def _family(clip_set: ClipSet, curves: list) -> Family:

@@ -278,7 +278,6 @@ def clip_metrics(
     else:
         unit, mpu = "given", float(meters_per_unit)
     ax = _UP[up_axis.upper()]
-    horiz = [c for c in range(3) if c != ax]
     legs = find_leg_joints(motion, joints)
     pos = forward_kinematics(motion).positions * mpu  # metres
     n = motion.n_frames
@@ -290,46 +289,10 @@ def clip_metrics(
     ground = float(np.percentile(lowest, GROUND_PERCENTILE))
     threshold = CONTACT_FRACTION * leg_len
 
-    contact: dict[str, Any] = {}
-    sliding_num, sliding_den = 0.0, 0
-    foot_in_contact = {}
-    per_foot_sliding = {}
-    for s in SIDES:
-        fj = legs.foot(s)
-        c = contact_mask(pos[:, fj, ax], ground, threshold)  # (F, k)
-        foot_in_contact[s] = c.any(axis=1)
-        speed, k = foot_sliding(pos[:, fj][:, :, horiz], c, motion.frame_time_s)
-        per_foot_sliding[s] = _finite(speed)
-        if k:
-            sliding_num += speed * k
-            sliding_den += k
-        contact[s] = {"intervals": intervals(foot_in_contact[s]),
-                      "fraction": float(foot_in_contact[s].mean())}
-    hop = ~(foot_in_contact["left"] | foot_in_contact["right"])
-
+    contact, sliding, per_foot_sliding, hop = _contacts(pos, legs, ax, ground, threshold, motion.frame_time_s)
     pelvis = 0.5 * (pos[:, legs.hip["left"]] + pos[:, legs.hip["right"]])
     lean = torso_lean_deg(pelvis, pos[:, legs.neck], up_axis)
-
-    steps = None
-    if events is not None:
-        ev = sorted(float(e) for e in events)
-        # The landmark stage's knee signal, on its facing direction (heading smoothed over 0.5 s), so that steps
-        # are counted on the signal the landmarks come from.
-        forward = facing_directions(pos, legs.hip["left"], legs.hip["right"], motion.frame_time_s, up_axis, 0.5)
-        f = knee_signal(pos, (legs.knee["left"], legs.knee["right"]), forward)
-        amp = step_amplitudes(f, ev)
-        med = float(np.median(amp)) if len(amp) else float("nan")
-        thr = STEP_AMPLITUDE_FRACTION * med
-        keep = amp > thr
-        steps = {
-            "events": ev,
-            "amplitudes_m": amp.tolist(),
-            "median_amplitude_m": _finite(med),
-            "threshold_m": _finite(thr),
-            "count": int(keep.sum()),
-            "sub_threshold_events": [e for e, k in zip(ev, keep, strict=True) if not k],
-        }
-
+    steps = None if events is None else _steps(pos, legs, events, motion.frame_time_s, up_axis)
     return {
         "source": motion.source,
         "unit": unit,
@@ -341,12 +304,59 @@ def clip_metrics(
         "ground_m": ground,
         "contact_threshold_m": threshold,
         "contact": contact,
-        "foot_sliding_m_s": _finite(sliding_num / sliding_den) if sliding_den else None,
+        "foot_sliding_m_s": sliding,
         "foot_sliding_per_foot_m_s": per_foot_sliding,
         "hop": {"frames": int(hop.sum()), "fraction": float(hop.mean()), "intervals": intervals(hop)},
         "lean_deg": {"max": float(lean.max()), "mean": float(lean.mean()),
                      **({"per_frame": lean.tolist()} if per_frame else {})},
         "steps": steps,
+    }
+
+
+def _contacts(pos: np.ndarray, legs, ax: int, ground: float, threshold: float, dt: float):
+    """Per foot the contact intervals and fraction (height above ``ground`` under ``threshold``), the mean
+    sliding speed over both feet's contact frames (None without any), per foot, and the hop mask (no foot
+    down): ``(contact, sliding, per_foot_sliding, hop)``."""
+    horiz = [c for c in range(3) if c != ax]
+    contact: dict[str, Any] = {}
+    sliding_num, sliding_den = 0.0, 0
+    foot_in_contact = {}
+    per_foot_sliding = {}
+    for s in SIDES:
+        fj = legs.foot(s)
+        c = contact_mask(pos[:, fj, ax], ground, threshold)  # (F, k)
+        foot_in_contact[s] = c.any(axis=1)
+        speed, k = foot_sliding(pos[:, fj][:, :, horiz], c, dt)
+        per_foot_sliding[s] = _finite(speed)
+        if k:
+            sliding_num += speed * k
+            sliding_den += k
+        contact[s] = {"intervals": intervals(foot_in_contact[s]),
+                      "fraction": float(foot_in_contact[s].mean())}
+    hop = ~(foot_in_contact["left"] | foot_in_contact["right"])
+    sliding = _finite(sliding_num / sliding_den) if sliding_den else None
+    return contact, sliding, per_foot_sliding, hop
+
+
+def _steps(pos: np.ndarray, legs, events: Sequence[float], dt: float, up_axis: str) -> dict[str, Any]:
+    """The steps entry: each event's swing amplitude on the knee signal, and those above
+    ``STEP_AMPLITUDE_FRACTION`` of the median counted."""
+    ev = sorted(float(e) for e in events)
+    # The landmark stage's knee signal, on its facing direction (heading smoothed over 0.5 s), so that steps
+    # are counted on the signal the landmarks come from.
+    forward = facing_directions(pos, legs.hip["left"], legs.hip["right"], dt, up_axis, 0.5)
+    f = knee_signal(pos, (legs.knee["left"], legs.knee["right"]), forward)
+    amp = step_amplitudes(f, ev)
+    med = float(np.median(amp)) if len(amp) else float("nan")
+    thr = STEP_AMPLITUDE_FRACTION * med
+    keep = amp > thr
+    return {
+        "events": ev,
+        "amplitudes_m": amp.tolist(),
+        "median_amplitude_m": _finite(med),
+        "threshold_m": _finite(thr),
+        "count": int(keep.sum()),
+        "sub_threshold_events": [e for e, k in zip(ev, keep, strict=True) if not k],
     }
 
 

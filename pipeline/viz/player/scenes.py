@@ -231,10 +231,13 @@ def blend_scene(a: Motion, b: Motion, result, cfg: Config | None = None) -> dict
 
 def compare_scene(out_dir: str | Path, a: Motion, b: Motion, cfg: Config, *, stems: Sequence[tuple[str, float, str]],
                   matches: dict, rows: dict, input_rows: dict, lm_record: dict, columns: Sequence[str],
-                  meters_per_unit: float | None = None) -> dict:
+                  meters_per_unit: float | None = None, results: dict | None = None) -> dict:
     """``compare``'s page: A and B (the clips the methods saw, a leading T-pose dropped), every result BVH
     ``out_dir/<stem>.bvh`` as written (``stems``: ``(method, tau, stem)``), the warps of the methods that have
-    one, and the metrics table (``rows``: method -> tau -> figures; ``input_rows``: ``A``/``B`` -> figures)."""
+    one, and the metrics table (``rows``: method -> tau -> figures; ``input_rows``: ``A``/``B`` -> figures).
+
+    ``results`` maps a stem to the job's ``(motion as written, record)``
+    (:attr:`pipeline.jobs.results.JobOutput.written`); a stem without one is read from its file and sidecar."""
     out_dir = Path(out_dir)
     clips = _pair_inputs(a, b, cfg, {"landmarks": lm_record, "first_frame": {"a": 0, "b": 0}}, meters_per_unit)
     warps: list[dict] = []
@@ -247,8 +250,7 @@ def compare_scene(out_dir: str | Path, a: Motion, b: Motion, cfg: Config, *, ste
     current = None
     for method, tau, stem in stems:
         path = out_dir / f"{stem}.bvh"
-        m = read_bvh(path)
-        meta = _sidecar(path) or {}
+        m, meta = (results or {}).get(stem) or (read_bvh(path), _sidecar(path) or {})
         targets = [f * m.frame_time_s for f in meta.get("landmarks_out_frames") or ()]
         clip = clip_data(m, name=f"{method} {tau:g}", label=f"{method}, tau {tau:g}", up_axis=cfg.landmarks.up_axis,
                          meters_per_unit=meters_per_unit, role="result", marks=_result_marks(m, cfg),
@@ -285,7 +287,7 @@ def pair_page_bytes(kind: str, result, cfg: Config) -> bytes:
 
 def write_compare_page(out_dir: str | Path, a: Motion, b: Motion, cfg: Config, *, inputs=(), **scene) -> Path:
     """Write ``compare``'s ``out_dir/index.html`` (:func:`compare_scene` with ``scene``'s keywords), atomically,
-    after the result BVHs are written (it reads them)."""
+    after the result BVHs are written (it reads those whose job results ``results`` does not hold)."""
     from pipeline.viz.player.page import write_page
 
     return write_page(Path(out_dir) / "index.html", compare_scene(out_dir, a, b, cfg, **scene), inputs)

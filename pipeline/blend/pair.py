@@ -129,21 +129,7 @@ def blend_pair(
     la = np.asarray(landmarks_a_frames, dtype=np.float64)
     lb = np.asarray(landmarks_b_frames, dtype=np.float64)
 
-    if method in WARPED:
-        if match is None:
-            match = match_curves(
-                ca.matching_values, cb.matching_values, la, lb, match_config,
-                frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s,
-                joint_shares=joint_energy_shares(ca), use_landmarks=method == "elastic-landmarks",
-                # where the landmarks force a speed out of range, stay near the optimum's pairing of poses: the
-                # contacts' schedule pairs the inputs' stances through it (a 1 s take blended with a 6.5 s walk
-                # slid 3.6x the worse input with slack 1, 1.15x with 0.5)
-                forced_speed_slack=BLEND_FORCED_SPEED_SLACK,
-            )
-        w_grid, w_phi = match.grid, match.phi
-    else:
-        match = None
-        w_grid = w_phi = np.array([0.0, 1.0])
+    match, w_grid, w_phi = _blend_warp(method, match, ca, cb, la, lb, match_config)
     anchors = la / max(ca.n_frames - 1, 1) if la.size else np.empty(0)
     grid = blend_knots(ca.n_frames, cb.n_frames, w_grid, w_phi, anchors)
     phi = np.interp(grid, w_grid, w_phi)
@@ -159,42 +145,9 @@ def blend_pair(
     shown = blended_timing(grid, phi, tau, dur_a, dur_b, ca.frame_time_s, blend_config.timing)
     values = np.stack([np.interp(shown, grid, cblend.values[:, c]) for c in range(ca.d)], axis=1)
 
-    # Root motion on the knots, then at the output frames.
-    horiz = heading_plane_axes(ca.up_axis)
-    up = "XYZ".index(ca.up_axis)
-    pa = _sample_rows(ca.locomotion_positions, a_frames_grid)
-    pb = _sample_rows(cb.locomotion_positions, b_frames)
-    ha = np.interp(a_frames_grid, np.arange(ca.n_frames), ca.heading_rad)
-    hb = np.interp(b_frames, np.arange(cb.n_frames), cb.heading_rad)
-    # B's stride scaled to A's body: the hip height ratio, measured as leg length (a skeleton property; the median
-    # hip height would also follow each gait's crouch and bob).
-    leg_a, leg_b = _leg_length(motion_a), _leg_length(motion_b)
-    scale_b = leg_a / leg_b if np.isfinite(leg_a) and np.isfinite(leg_b) and leg_b > 0 else 1.0
-    heading, hpos, height = blend_root_motion(tau, ha, pa[:, horiz], pa[:, up], hb, pb[:, horiz], pb[:, up], scale_b)
-    out_heading = np.interp(shown, grid, heading)
-    loco_world = np.zeros((shown.size, 3))
-    loco_world[:, horiz[0]] = np.interp(shown, grid, hpos[:, 0])
-    loco_world[:, horiz[1]] = np.interp(shown, grid, hpos[:, 1])
-    loco_world[:, up] = np.interp(shown, grid, height)
-
-    # Translation tracks other than the locomotion joint's: blended linearly through the warp.
-    tr_a = _sample_rows(ca.translations, a_frames_grid) if ca.translations.size else ca.translations
-    tr_b = _sample_rows(cb.translations, b_frames) if cb.translations.size else cb.translations
-    if ca.translations.size:
-        tr = (1.0 - tau) * tr_a + tau * tr_b
-        translations = np.stack([np.interp(shown, grid, tr[:, c]) for c in range(tr.shape[1])], axis=1)
-    else:
-        translations = np.zeros((shown.size, 0))
-
-    # Channels outside the curve (constant, or outside the preset): (1 - tau) a + tau b through the warp, B's
-    # angles first moved by whole turns to lie nearest A's.
-    src_a = _sample_rows(ca.source_values, shown * (ca.n_frames - 1))
-    b_at = np.interp(shown, grid, b_frames)
-    src_b = _sample_rows(cb.source_values, b_at)
-    rot_cols = _rotation_column_mask(motion_a)
-    turns = np.round((src_a[0] - src_b[0]) / 360.0) * rot_cols
-    src = (1.0 - tau) * src_a + tau * (src_b + 360.0 * turns)
-
+    knots = (grid, a_frames_grid, b_frames, shown)
+    out_heading, loco_world = _blend_root(motion_a, motion_b, ca, cb, tau, knots)
+    translations, src, b_at = _blend_tracks(motion_a, ca, cb, tau, knots)
     blended = replace(
         ca, values=values, heading_rad=out_heading if ca.heading_joint >= 0 else ca.heading_rad[:1].repeat(shown.size),
         translations=translations, source_values=src, matching_values=values,
@@ -213,6 +166,73 @@ def blend_pair(
     lm_out = _landmarks_out(la, ca.n_frames, shown)
     return BlendResult(out, method, float(tau), match, cblend.corrections, cblend.zero_crossings, shown, lm_out,
                        contacts, b_at)
+
+
+def _blend_warp(method: str, match: MatchResult | None, ca: JointCurve, cb: JointCurve, la: np.ndarray,
+                lb: np.ndarray, match_config: MatchConfig) -> tuple[MatchResult | None, np.ndarray, np.ndarray]:
+    """The method's warp ``(match, grid, phi)``: the given or a new match for the warped methods, the identity
+    (and no match) for ``linear`` and ``elastic``."""
+    if method not in WARPED:
+        identity = np.array([0.0, 1.0])
+        return None, identity, identity
+    if match is None:
+        match = match_curves(
+            ca.matching_values, cb.matching_values, la, lb, match_config,
+            frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s,
+            joint_shares=joint_energy_shares(ca), use_landmarks=method == "elastic-landmarks",
+            # where the landmarks force a speed out of range, stay near the optimum's pairing of poses: the
+            # contacts' schedule pairs the inputs' stances through it (a 1 s take blended with a 6.5 s walk
+            # slid 3.6x the worse input with slack 1, 1.15x with 0.5)
+            forced_speed_slack=BLEND_FORCED_SPEED_SLACK,
+        )
+    return match, match.grid, match.phi
+
+
+def _blend_root(motion_a: Motion, motion_b: Motion, ca: JointCurve, cb: JointCurve, tau: float,
+                knots: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Root motion on the knots, then at the output frames: ``(heading, locomotion joint's world position)``.
+
+    ``knots``: ``(grid, A's frames, B's frames at the knots, the knot time shown at each output frame)``."""
+    grid, a_frames_grid, b_frames, shown = knots
+    horiz = heading_plane_axes(ca.up_axis)
+    up = "XYZ".index(ca.up_axis)
+    pa = _sample_rows(ca.locomotion_positions, a_frames_grid)
+    pb = _sample_rows(cb.locomotion_positions, b_frames)
+    ha = np.interp(a_frames_grid, np.arange(ca.n_frames), ca.heading_rad)
+    hb = np.interp(b_frames, np.arange(cb.n_frames), cb.heading_rad)
+    # B's stride scaled to A's body: the hip height ratio, measured as leg length (a skeleton property; the median
+    # hip height would also follow each gait's crouch and bob).
+    leg_a, leg_b = _leg_length(motion_a), _leg_length(motion_b)
+    scale_b = leg_a / leg_b if np.isfinite(leg_a) and np.isfinite(leg_b) and leg_b > 0 else 1.0
+    heading, hpos, height = blend_root_motion(tau, ha, pa[:, horiz], pa[:, up], hb, pb[:, horiz], pb[:, up], scale_b)
+    out_heading = np.interp(shown, grid, heading)
+    loco_world = np.zeros((shown.size, 3))
+    loco_world[:, horiz[0]] = np.interp(shown, grid, hpos[:, 0])
+    loco_world[:, horiz[1]] = np.interp(shown, grid, hpos[:, 1])
+    loco_world[:, up] = np.interp(shown, grid, height)
+    return out_heading, loco_world
+
+
+def _blend_tracks(motion_a: Motion, ca: JointCurve, cb: JointCurve, tau: float,
+                  knots: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the curve does not carry, at the output frames: the translation tracks other than the locomotion
+    joint's (blended linearly through the warp), the channels outside the curve ((1 - tau) a + tau b through the
+    warp, B's angles first moved by whole turns to lie nearest A's), and B's frame shown at each output frame."""
+    grid, a_frames_grid, b_frames, shown = knots
+    tr_a = _sample_rows(ca.translations, a_frames_grid) if ca.translations.size else ca.translations
+    tr_b = _sample_rows(cb.translations, b_frames) if cb.translations.size else cb.translations
+    if ca.translations.size:
+        tr = (1.0 - tau) * tr_a + tau * tr_b
+        translations = np.stack([np.interp(shown, grid, tr[:, c]) for c in range(tr.shape[1])], axis=1)
+    else:
+        translations = np.zeros((shown.size, 0))
+    src_a = _sample_rows(ca.source_values, shown * (ca.n_frames - 1))
+    b_at = np.interp(shown, grid, b_frames)
+    src_b = _sample_rows(cb.source_values, b_at)
+    rot_cols = _rotation_column_mask(motion_a)
+    turns = np.round((src_a[0] - src_b[0]) / 360.0) * rot_cols
+    return translations, (1.0 - tau) * src_a + tau * (src_b + 360.0 * turns), b_at
 
 
 def blend_knots(n_a: int, n_b: int, w_grid: np.ndarray, w_phi: np.ndarray, anchors: np.ndarray) -> np.ndarray:

@@ -237,30 +237,14 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
             res = blend_job(a, b, cfg, tau=tau, method=method, usd=chosen, pair=pair, matches=matches, span=span)
             done(f"{method} tau={tau_label(tau)}")
             if check:
-                # tau = 0 must give A; tau = 1 must give B (at A's frame rate, on A's skeleton).
-                ref = a_t if tau == 0.0 else retime(b_t, np.linspace(0, b_t.n_frames - 1, res.motion.n_frames),
-                                                    a_t.frame_time_s)
-                all_metrics["checks"].setdefault(method, {})[tau_label(tau)] = {
-                    "frames": res.motion.n_frames,
-                    "max_joint_deviation_of_height": _check(res.motion, ref),
-                }
+                all_metrics["checks"].setdefault(method, {})[tau_label(tau)] = _end_check(res.motion, a_t, b_t, tau)
             if not chosen:
                 continue
             stem = f"{method}_tau{tau_label(tau)}"
             plan += output_plan(res, out_dir / f"{stem}.bvh", usd_path=out_dir / f"{stem}.usda")
             # The page shows each result as its file holds it, named by its path (as reading it back would).
             results[stem] = replace(res.written, source=str(out_dir / f"{stem}.bvh")), res.record
-            m = res.match
-            metrics = compare_metrics(
-                res.motion, a_t, b_t, tau, meters_per_unit=mpu,
-                events={"out": _events(res.motion, lm_opts), "a": ev_a, "b": ev_b},
-                phi=m.phi if m is not None else None,
-                theta0=m.theta_a if m is not None else (), theta1=m.theta_b if m is not None else (),
-                up_axis=cfg.landmarks.up_axis,
-            )
-            metrics["motion_quality"] = res.record["motion_quality"]
-            # The blend's sidecar measured the sliding where a viewer expects a planted foot (it has the warps).
-            metrics["sliding"] = res.record.get("sliding")
+            metrics = _result_metrics(res, a_t, b_t, tau, mpu, lm_opts, (ev_a, ev_b), options.up_axis)
             all_metrics["methods"][method][tau_label(tau)] = metrics
             rows[method][tau] = flat_metrics(metrics)
             if not input_rows:
@@ -285,6 +269,30 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
         stems=[(m, t, f"{m}_tau{tau_label(t)}") for m in methods for t in taus], results=results, lm_record=lm_record,
         columns=TABLE_METRICS, meters_per_unit=mpu))
     return written
+
+
+def _end_check(out: Motion, a: Motion, b: Motion, tau: float) -> dict:
+    """The tau = 0 and 1 checks: tau = 0 must give A; tau = 1 must give B (at A's frame rate, on A's skeleton)."""
+    ref = a if tau == 0.0 else retime(b, np.linspace(0, b.n_frames - 1, out.n_frames), a.frame_time_s)
+    return {"frames": out.n_frames, "max_joint_deviation_of_height": _check(out, ref)}
+
+
+def _result_metrics(res, a: Motion, b: Motion, tau: float, mpu: float | None, lm_opts: LandmarkOptions,
+                    events: tuple, up_axis: str) -> dict:
+    """One result's metrics against the inputs (:func:`pipeline.metrics.clip.compare_metrics`; the steps on
+    each clip's own gated knee crossings), with the blend job's motion quality and sliding (measured where a
+    viewer expects a planted foot: the job has the warps)."""
+    m = res.match
+    metrics = compare_metrics(
+        res.motion, a, b, tau, meters_per_unit=mpu,
+        events={"out": _events(res.motion, lm_opts), "a": events[0], "b": events[1]},
+        phi=m.phi if m is not None else None,
+        theta0=m.theta_a if m is not None else (), theta1=m.theta_b if m is not None else (),
+        up_axis=up_axis,
+    )
+    metrics["motion_quality"] = res.record["motion_quality"]
+    metrics["sliding"] = res.record.get("sliding")
+    return metrics
 
 
 def _json(x):

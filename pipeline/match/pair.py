@@ -117,6 +117,55 @@ def working_grid_size(n_a: int, n_b: int, cfg: MatchConfig) -> tuple[int, int]:
     return n, n
 
 
+def _checked(values_a, values_b, landmarks_a_frames, landmarks_b_frames):
+    """The curves as ``(frames, d)`` float arrays of one ``d`` and at least 3 frames, and the landmarks as flat
+    arrays of one length: ``(a, b, la, lb)``; else a ValueError saying which."""
+    a = np.asarray(values_a, dtype=np.float64)
+    b = np.asarray(values_b, dtype=np.float64)
+    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1]:
+        raise ValueError(f"curves must be (frames, d) with the same d, got {a.shape} and {b.shape}")
+    if a.shape[0] < 3 or b.shape[0] < 3:
+        raise ValueError(f"clips need at least 3 frames to be matched, got {a.shape[0]} and {b.shape[0]}")
+    la = np.asarray(landmarks_a_frames, dtype=np.float64).reshape(-1)
+    lb = np.asarray(landmarks_b_frames, dtype=np.float64).reshape(-1)
+    if la.size != lb.size:
+        raise ValueError(f"landmark counts differ: {la.size} in A, {lb.size} in B")
+    return a, b, la, lb
+
+
+def align_options(cfg: MatchConfig, use_landmarks: bool = True) -> AlignOptions:
+    """The elastic core's options (:class:`pipeline.elastic.align.AlignOptions`) from the ``match`` section:
+    the DP's stencil and band, the refinement's settings; exact landmarks only where landmarks are used."""
+    return AlignOptions(
+        M=cfg.dp.stencil,
+        band=None if cfg.dp.band == "full" else cfg.dp.band,
+        refine=cfg.refine.enabled,
+        symmetric=cfg.symmetric,
+        exact_landmarks=cfg.exact_landmarks and use_landmarks,
+        min_slope=cfg.refine.min_slope,
+        max_iter=cfg.refine.max_iter,
+        memory=cfg.refine.memory,
+        rtol=cfg.refine.rtol,
+        window=cfg.refine.window,
+        judge=cfg.refine.judge,
+    )
+
+
+def _smooth(grid: np.ndarray, phi: np.ndarray, th_a: np.ndarray, th_b: np.ndarray, dur_a_s: float, dur_b_s: float,
+            cfg: MatchConfig, b_moving: np.ndarray, forced_slack: float, time_offset_a_s: float):
+    """The smooth warp through the landmarks (:func:`pipeline.elastic.warp_smooth.smooth_warp`), or None with a
+    warning where the landmarks leave no room for one (the optimum, which is increasing, is then kept)."""
+    try:
+        return smooth_warp(grid, phi, th_a, th_b, dur_a_s, dur_b_s, max_rate_per_s=cfg.max_speed_rate,
+                           max_speed_ratio=cfg.max_speed_ratio, b_moving=b_moving, forced_slack=forced_slack)
+    except NoSmoothWarp as exc:
+        warnings.warn(f"the landmarks leave B almost no time around A {exc.start_s + time_offset_a_s:.2f}-"
+                      f"{exc.end_s + time_offset_a_s:.2f} s: no smooth warp passes them, so the warp is the "
+                      "energy's optimum, unsmoothed; check the landmarks, or use match.ends: free",
+                      UserWarning, stacklevel=3)
+        return None
+
+
 def match_curves(
     values_a: np.ndarray,
     values_b: np.ndarray,
@@ -152,17 +201,8 @@ def match_curves(
     landmarks (:func:`pipeline.elastic.warp_smooth.smooth_warp`): its speed ratio changes at most
     ``match.max_speed_rate`` per second; ``energy`` is then the smooth warp's, ``optimum_*`` the optimum's.
     """
-    a = np.asarray(values_a, dtype=np.float64)
-    b = np.asarray(values_b, dtype=np.float64)
-    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1]:
-        raise ValueError(f"curves must be (frames, d) with the same d, got {a.shape} and {b.shape}")
+    a, b, la, lb = _checked(values_a, values_b, landmarks_a_frames, landmarks_b_frames)
     n_a, n_b = a.shape[0], b.shape[0]
-    if n_a < 3 or n_b < 3:
-        raise ValueError(f"clips need at least 3 frames to be matched, got {n_a} and {n_b}")
-    la = np.asarray(landmarks_a_frames, dtype=np.float64).reshape(-1)
-    lb = np.asarray(landmarks_b_frames, dtype=np.float64).reshape(-1)
-    if la.size != lb.size:
-        raise ValueError(f"landmark counts differ: {la.size} in A, {lb.size} in B")
     theta_a = la / (n_a - 1)
     theta_b = lb / (n_b - 1)
 
@@ -175,20 +215,7 @@ def match_curves(
     t1 = time.perf_counter()
 
     weight = DEFAULT_LANDMARK_WEIGHT if cfg.landmark_weight is None else cfg.landmark_weight
-    band = None if cfg.dp.band == "full" else cfg.dp.band
-    options = AlignOptions(
-        M=cfg.dp.stencil,
-        band=band,
-        refine=cfg.refine.enabled,
-        symmetric=cfg.symmetric,
-        exact_landmarks=cfg.exact_landmarks and use_landmarks,
-        min_slope=cfg.refine.min_slope,
-        max_iter=cfg.refine.max_iter,
-        memory=cfg.refine.memory,
-        rtol=cfg.refine.rtol,
-        window=cfg.refine.window,
-        judge=cfg.refine.judge,
-    )
+    options = align_options(cfg, use_landmarks)
     th_a, th_b = (theta_a, theta_b) if use_landmarks else (np.empty(0), np.empty(0))
     try:
         al = align(q_a, q_b, th_a, th_b, landmark_weight=weight if use_landmarks else 0.0, options=options)
@@ -201,15 +228,8 @@ def match_curves(
     energy = _energies(al)
     smooth = None
     if cfg.smoothing == "rate":
-        try:
-            smooth = smooth_warp(grid, phi, th_a, th_b, (n_a - 1) * frame_time_a_s, (n_b - 1) * frame_time_b_s,
-                                 max_rate_per_s=cfg.max_speed_rate, max_speed_ratio=cfg.max_speed_ratio,
-                                 b_moving=moving_frames(b, frame_time_b_s), forced_slack=forced_speed_slack)
-        except NoSmoothWarp as exc:  # the landmarks leave no room: the optimum, which is increasing, is kept
-            warnings.warn(f"the landmarks leave B almost no time around A {exc.start_s + time_offset_a_s:.2f}-"
-                          f"{exc.end_s + time_offset_a_s:.2f} s: no smooth warp passes them, so the warp is the "
-                          "energy's optimum, unsmoothed; check the landmarks, or use match.ends: free",
-                          UserWarning, stacklevel=2)
+        smooth = _smooth(grid, phi, th_a, th_b, (n_a - 1) * frame_time_a_s, (n_b - 1) * frame_time_b_s, cfg,
+                         moving_frames(b, frame_time_b_s), forced_speed_slack, time_offset_a_s)
     if smooth is not None:
         phi = smooth.phi
         # The reported energy is the warp's own (3.1), recomputed; the optimum's stays beside it.

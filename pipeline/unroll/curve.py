@@ -333,6 +333,49 @@ class PreparedClip:
     trans_cols: list[int]  # motion columns of the moving position channels
 
 
+def _first_frame(motion: Motion, options: UnrollOptions, kinematics: ClipKinematics) -> int:
+    """The clip's first frame on the curve: 1 where ``tpose`` drops frame 0 (``drop``; ``auto`` when it looks
+    like a T-pose, :func:`detect_tpose`, with a warning), else 0."""
+    src = motion.source or "clip"
+    first = 0
+    if options.tpose == "drop":
+        first = 1
+    elif options.tpose == "auto":
+        is_t, r = detect_tpose(motion, options.tpose_ratio, kinematics.steps_deg)
+        if is_t:
+            first = 1
+            warnings.warn(
+                f"{src}: frame 0 looks like a T-pose (its pose step is {r:.0f}x the median step); "
+                "dropped it (unroll tpose: keep retains it)",
+                UnrollWarning,
+                stacklevel=4,
+            )
+    if first and motion.n_frames < 2:
+        raise ValueError(f"{src}: cannot drop frame 0 of a one-frame clip")
+    return first
+
+
+def _joint_kinds(sk, rotation: str) -> tuple[list, list, list[str]]:
+    """Per joint its rotation order, rotation columns and how its angles are carried: ``none`` (no rotation
+    channels), ``expmap`` (``rotation: expmap``, Tait-Bryan orders), ``euler3`` (three angles, Euler-filtered
+    together) or ``euler`` (fewer angles or other orders: unwrapped per channel)."""
+    orders, rot_cols, kind = [], [], []
+    for j, joint in enumerate(sk.joints):
+        order = joint.rotation_order
+        cols = rotation_columns(sk, j)
+        orders.append(order)
+        rot_cols.append(cols)
+        if not cols:
+            kind.append("none")
+        elif rotation == "expmap" and is_tait_bryan(order):
+            kind.append("expmap")
+        elif len(cols) == 3 and len(order) == 3 and (is_tait_bryan(order) or order[0] == order[2]):
+            kind.append("euler3")
+        else:
+            kind.append("euler")
+    return orders, rot_cols, kind
+
+
 def prepare_clip(motion: Motion, options: UnrollOptions, means: dict[int, np.ndarray] | None = None,
                  kinematics: ClipKinematics | None = None) -> PreparedClip:
     """The first half of :func:`unroll`, for all joints: T-pose handling, locomotion joint, heading split, each
@@ -349,22 +392,8 @@ def prepare_clip(motion: Motion, options: UnrollOptions, means: dict[int, np.nda
         kinematics = clip_kinematics(motion)
     else:
         kinematics.check(motion)
-    first = 0
     R_all = kinematics.rotations
-    if options.tpose == "drop":
-        first = 1
-    elif options.tpose == "auto":
-        is_t, r = detect_tpose(motion, options.tpose_ratio, kinematics.steps_deg)
-        if is_t:
-            first = 1
-            warnings.warn(
-                f"{src or 'clip'}: frame 0 looks like a T-pose (its pose step is {r:.0f}x the median step); "
-                "dropped it (unroll tpose: keep retains it)",
-                UnrollWarning,
-                stacklevel=3,
-            )
-    if first and motion.n_frames < 2:
-        raise ValueError(f"{src or 'clip'}: cannot drop frame 0 of a one-frame clip")
+    first = _first_frame(motion, options, kinematics)
     m = motion.with_values(motion.values[first:]) if first else motion
     F, J = m.n_frames, len(sk)
     up = options.up_axis
@@ -381,27 +410,13 @@ def prepare_clip(motion: Motion, options: UnrollOptions, means: dict[int, np.nda
     if reason is not None:
         warnings.warn(f"{src or 'clip'}: no root heading split: {reason}", UnrollWarning, stacklevel=3)
 
-    orders, rot_cols, kind, values, wraps = [], [], [], [], []
+    orders, rot_cols, kind = _joint_kinds(sk, options.rotation)
+    euler3 = [j for j in range(J) if kind[j] == "euler3"]
+    values: list = [None] * J
+    wraps: list = [None] * J
     branch = np.zeros((F, J), dtype=np.int8)
     moving = np.zeros(J, dtype=bool)
     means_out: dict[int, np.ndarray] = {}
-    euler3 = []
-    for j, joint in enumerate(sk.joints):
-        order = joint.rotation_order
-        cols = rotation_columns(sk, j)
-        orders.append(order)
-        rot_cols.append(cols)
-        values.append(None)
-        wraps.append(None)
-        if not cols:
-            kind.append("none")
-        elif options.rotation == "expmap" and is_tait_bryan(order):
-            kind.append("expmap")
-        elif len(cols) == 3 and len(order) == 3 and (is_tait_bryan(order) or order[0] == order[2]):
-            kind.append("euler3")
-            euler3.append(j)
-        else:
-            kind.append("euler")
 
     def local_for(j: int) -> np.ndarray:
         R = R_loc[:, j]

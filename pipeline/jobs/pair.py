@@ -124,7 +124,7 @@ def matched_landmarks(ca: JointCurve, cb: JointCurve, cfg: Config, events: tuple
     """``select: matched``: the pairs of a monotone alignment of A's and B's events (costs from kind, features and
     the landmark-free warp's timing; :mod:`pipeline.landmarks.correspondence`), in curve frames, and the record
     (every pair, every unmatched event and why). No event in a clip: landmark-free matching, with a warning.
-    ``options``: the ``correspondence`` section's costs (default: its defaults)."""
+    ``options``: the job's correspondence costs (default: ``cfg``'s ``correspondence`` section)."""
     ev = []
     for clip_events, curve in zip(events, (ca, cb), strict=True):
         inside = [e.shifted(curve.first_frame, curve.frame_time_s) for e in clip_events.events]
@@ -132,7 +132,7 @@ def matched_landmarks(ca: JointCurve, cb: JointCurve, cfg: Config, events: tuple
     record: dict = {"source": "knees", "select": "matched",
                     "events": [events[0].counts(), events[1].counts()],
                     "rejected": [len(events[0].rejected), len(events[1].rejected)]}
-    opts = options or CorrespondenceOptions()
+    opts = options or stage_options(cfg).correspondence
     lk = opts.landmark_kinds
     if not any(e.kind in lk for e in ev[0]) or not any(e.kind in lk for e in ev[1]):
         names = [c.source or n for c, n in ((ca, "clip A"), (cb, "clip B"))]

@@ -1,0 +1,130 @@
+"""The stages' typed results reach their consumers, which use them instead of reading or detecting again (#27).
+
+* a retime's ``JobOutput`` carries its matched span (``MatchedSpan``), the clips it read and its stage 3;
+* the ``--view`` page of a retime is made from those: it needs no input file any more;
+* the player strips use the events they are given, not a second detection;
+* a blend uses the span cut it is handed (``SpanCut``: ``compare`` cuts a pair once for all its blends);
+* ``compare``'s page shows the results it is handed, without reading their files back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.config import Config
+from pipeline.io.load import LoadedClip, loaded
+from pipeline.jobs.pair import prepare_pair, span_cut
+from pipeline.jobs.results import MatchedSpan, PairLandmarks, PreparedPair
+from pipeline.jobs.retime_blend import blend_job, retime_job
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
+
+
+@pytest.fixture(scope="module")
+def retimed(tmp_path_factory):
+    """A retime of copies of two sample clips, the copies deleted afterwards."""
+    tmp = tmp_path_factory.mktemp("typed")
+    a, b = tmp / "a.bvh", tmp / "b.bvh"
+    shutil.copy(SAMPLES / "walk_6steps.bvh", a)
+    shutil.copy(SAMPLES / "walk_limp_late.bvh", b)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = retime_job(a, b, Config())
+    a.unlink()
+    b.unlink()
+    return res
+
+
+def test_results_are_frozen(retimed) -> None:
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        retimed.span = None
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        retimed.landmarks.frames_a = np.empty(0)
+
+
+def test_a_retime_carries_its_span_clips_and_landmarks(retimed) -> None:
+    span, rec = retimed.span, retimed.record
+    assert isinstance(span, MatchedSpan) and isinstance(retimed.landmarks, PairLandmarks)
+    # The typed span is the sidecar's, and its seconds are its frames at each clip's frame time.
+    assert span.record() == rec["span"]
+    a, b = retimed.clips
+    assert span.a_s == pytest.approx(tuple(f * a.frame_time_s for f in span.a_frames))
+    assert span.b_s == pytest.approx(tuple(f * b.frame_time_s for f in span.b_frames))
+    assert retimed.landmarks.record == rec["landmarks"]
+    assert retimed.landmarks.events is not None and retimed.landmarks.events[0].knees.n_events >= 3
+    assert retimed.written.n_frames == retimed.motion.n_frames
+
+
+def test_the_retime_page_needs_no_input_file(retimed) -> None:
+    from pipeline.viz.player.scenes import pair_page_bytes
+
+    # The fixture deleted the clips: the page is made from the job's own clips and events.
+    page = pair_page_bytes("retime", retimed, Config())
+    assert b"B retimed onto A" in page and b"b.bvh" in page
+
+
+def test_the_strips_use_the_events_they_are_given(retimed) -> None:
+    from pipeline.config import Config as C
+    from pipeline.jobs.options import stage_options
+    from pipeline.viz.player.clip_data import landmark_marks
+
+    a = retimed.clips[0]
+    ev = retimed.landmarks.events[0]
+    options = stage_options(C()).landmarks
+    detected = landmark_marks(a, options, mode="events")
+    given = landmark_marks(a, options, mode="events", events=ev)
+    assert given == detected and any(m["state"] == "event" for m in given)
+    # Events emptied: no event marker is left, so the strip did not detect them again.
+    none = landmark_marks(a, options, mode="events", events=dataclasses.replace(ev, events=[]))
+    assert not any(m["state"] in ("event", "landmark") for m in none)
+
+
+def test_a_loaded_clip_computes_its_kinematics_once() -> None:
+    clip = loaded(SAMPLES / "walk_6steps.bvh", Config())
+    assert isinstance(clip, LoadedClip) and clip.up_axis == "Y"
+    assert clip.kinematics is clip.kinematics
+    assert loaded(clip, Config()) is clip
+    assert clip.unit[1] > 0
+
+
+@pytest.fixture(scope="module")
+def pair() -> PreparedPair:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return prepare_pair(SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_obstacle.bvh", Config())
+
+
+def test_a_blend_uses_the_span_cut_it_is_given(pair) -> None:
+    cfg = Config()
+    assert cfg.match.ends == "free" and pair.la.size  # the default cuts a pair to its matched span
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cut = span_cut(pair, cfg.match)
+        own = blend_job(pair.a, pair.b, cfg, pair=pair)
+        given = blend_job(pair.a, pair.b, cfg, pair=pair, span=cut)
+        assert given.files["bvh"] == own.files["bvh"] and given.files["sidecar"] == own.files["sidecar"]
+        marked = dataclasses.replace(cut, record={**cut.record, "ends": "given"})
+        used = blend_job(pair.a, pair.b, cfg, pair=pair, span=marked)
+    assert used.record["matched_span"]["ends"] == "given"
+
+
+def test_compare_s_page_shows_the_results_it_is_given(pair, tmp_path) -> None:
+    from pipeline.viz.player.scenes import compare_scene
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = blend_job(pair.a, pair.b, Config(), pair=pair, method="elastic")
+    written = dataclasses.replace(res.written, source=str(tmp_path / "elastic_tau0.5.bvh"))
+    # No file is in tmp_path: the scene must take the result handed to it.
+    scene = compare_scene(tmp_path, pair.a_trimmed, pair.b_trimmed, Config(), stems=[("elastic", 0.5,
+                          "elastic_tau0.5")], matches={}, rows={}, input_rows={}, lm_record=pair.record,
+                          columns=(), results={"elastic_tau0.5": (written, res.record)})
+    shown = scene["clips"][-1]
+    assert shown["method"] == "elastic" and shown["source"] == written.source
+    assert len(shown["targets_s"]) == len(res.record["landmarks_out_frames"])

@@ -128,3 +128,40 @@ def test_compare_s_page_shows_the_results_it_is_given(pair, tmp_path) -> None:
     shown = scene["clips"][-1]
     assert shown["method"] == "elastic" and shown["source"] == written.source
     assert len(shown["targets_s"]) == len(res.record["landmarks_out_frames"])
+
+
+def test_a_retime_uses_the_events_it_is_given() -> None:
+    # Batch counts B's steps first and hands the retime its events: the retime must use them as they are (the
+    # same bytes as its own detection; an emptied list is a clip without steps), not detect them again.
+    from pipeline.io.bvh import read_bvh
+    from pipeline.jobs.options import stage_options
+    from pipeline.landmarks.events import detect_events
+    from pipeline.landmarks.steps import NoStepsError
+
+    a, b = read_bvh(SAMPLES / "walk_6steps.bvh"), read_bvh(SAMPLES / "walk_limp_late.bvh")
+    opts = stage_options(Config())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ev_b = detect_events(b, opts.landmarks, opts.events)
+        own = retime_job(a, b, Config())
+        given = retime_job(a, b, Config(), events=(None, ev_b))
+        assert given.files["bvh"] == own.files["bvh"] and given.files["sidecar"] == own.files["sidecar"]
+        with pytest.raises(NoStepsError):
+            retime_job(a, b, Config(), events=(None, dataclasses.replace(ev_b, events=[])))
+
+
+def test_first_k_landmarks_gate_with_the_yaml_event_options() -> None:
+    # select first:K takes the gated knee crossings; their gate's thresholds (events section) come from the
+    # config: a hysteresis of ten knee amplitudes leaves no crossing.
+    from pipeline.io.bvh import read_bvh
+    from pipeline.jobs.pair import detect_pair
+
+    a, b = read_bvh(SAMPLES / "walk_6steps.bvh"), read_bvh(SAMPLES / "walk_limp_late.bvh")
+    base = {"landmarks": {"select": "first:3"}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        kept = detect_pair(a, b, Config.model_validate(base))
+        gated = detect_pair(a, b, Config.model_validate({**base, "events": {"knee_hysteresis": 10.0}}))
+    assert kept[0].n_events >= 3
+    assert gated[0].n_events < kept[0].n_events
+    assert gated[0].options["knee_hysteresis_leg"] > kept[0].options["knee_hysteresis_leg"]

@@ -86,15 +86,17 @@ def init_pool_worker() -> None:
 
 @functools.lru_cache(maxsize=1)
 def _reference(name: str, data: bytes, cfg_json: str) -> tuple[Any, Any]:
-    """Parsed reference and its landmarks, kept for the next clip (every clip of a batch shares them)."""
+    """Parsed reference and its events (:func:`pipeline.landmarks.events.detect_events`, whose ``knees`` are its
+    landmarks), kept for the next clip (every clip of a batch shares them) and handed to each retime."""
     from pipeline.config import Config
     from pipeline.io.bvh import parse_bvh
     from pipeline.jobs.options import stage_options
-    from pipeline.landmarks.manual import landmarks_for
+    from pipeline.landmarks.events import detect_events
 
     cfg = Config.model_validate(json.loads(cfg_json))
     motion = parse_bvh(data.decode("utf-8"), source=name)
-    return motion, landmarks_for(motion, stage_options(cfg).landmarks)
+    options = stage_options(cfg)
+    return motion, detect_events(motion, options.landmarks, options.events)
 
 
 def crop_spans(ea, eb, n_a: int, n_b: int, dt_a: float, dt_b: float, mode: Mode) -> tuple[tuple[int, int], ...]:
@@ -199,7 +201,7 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
         from pipeline.io.bvh import BVHWarning, parse_bvh
         from pipeline.jobs.options import stage_options
         from pipeline.jobs.retime_blend import retime_job
-        from pipeline.landmarks.manual import landmarks_for
+        from pipeline.landmarks.events import detect_events
 
         cfg = Config.model_validate(task["config"])
         with warnings.catch_warnings():
@@ -208,7 +210,7 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
             warnings.simplefilter("ignore")
             if cfg.parse.strict_frames:
                 warnings.simplefilter("error", BVHWarning)
-            a, la = _reference(task["reference"], task["reference_data"], json.dumps(task["config"], sort_keys=True))
+            a, ev_a = _reference(task["reference"], task["reference_data"], json.dumps(task["config"], sort_keys=True))
         # Every warning of the clip's job is recorded for its verdict: none reaches a worker's stderr unnamed.
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -221,8 +223,14 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
             b = parse_bvh(text, source=task["name"])
             frames_in = b.n_frames
             # a reference on another rig is fine: retime_job matches the two on their body landmarks (issue #28)
+            # B's events, detected once here (its step count) and handed to the retime unless B is cut; A's are
+            # detected again inside the retime, so that what its detection says stays in the clip's verdict.
+            events = None
             if cfg.landmarks.source == "knees":
-                lb = landmarks_for(b, stage_options(cfg).landmarks)
+                options = stage_options(cfg)
+                ev_b = detect_events(b, options.landmarks, options.events)
+                events = None, ev_b
+                la, lb = ev_a.knees, ev_b.knees
                 na, nb = la.n_events, lb.n_events
                 out["row"].update(landmarks_reference=na, landmarks_clip=nb)
                 mode = "full"
@@ -251,10 +259,11 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
                                                      a.frame_time_s, b.frame_time_s, task["mode"])
                     a = a.with_values(a.values[a0:a1 + 1])
                     b = b.with_values(b.values[b0:b1 + 1])
+                    events = None  # detected on the whole clips: the cut ones are detected again
                     mode = task["mode"]
                     out["row"]["spans"] = {"reference": [a0, a1], "clip": [b0, b1]}
                 out["row"]["mode"] = mode
-            res = retime_job(a, b, cfg, usd=task["usd"])
+            res = retime_job(a, b, cfg, usd=task["usd"], events=events)
         found = clip_warnings(caught)
         out["files"] = {role: res.files[role] for role in ("bvh", "sidecar", "usd") if role in res.files}
         out["row"].update(_row_from_record(res.record), frames_in=frames_in, warnings=found)

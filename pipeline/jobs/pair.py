@@ -58,10 +58,11 @@ def detect_pair(a: Motion, b: Motion, cfg: Config, kinematics: tuple[ClipKinemat
         return None
     if lm.source == "manual" and lm.manual_file is None:
         raise ValueError("landmarks.source is 'manual' but landmarks.manual_file is not set")
-    options = (options or stage_options(cfg)).landmarks
+    options = options or stage_options(cfg)
     manual = load_manual_landmarks(lm.manual_file) if lm.source == "manual" else None
     kin_a, kin_b = kinematics if kinematics is not None else (None, None)
-    return landmarks_for(a, options, manual, kin_a), landmarks_for(b, options, manual, kin_b)
+    return (landmarks_for(a, options.landmarks, manual, kin_a, options.events),
+            landmarks_for(b, options.landmarks, manual, kin_b, options.events))
 
 
 def pair_landmarks(

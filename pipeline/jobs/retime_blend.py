@@ -34,6 +34,7 @@ from pipeline.jobs.options import StageOptions, stage_options
 from pipeline.jobs.pair import Progress, check_pair, landmark_stage, pair_units, prepare_pair, sources, span_cut
 from pipeline.jobs.results import JobOutput, MatchedSpan, PairLandmarks, PreparedPair, SpanCut, trimmed
 from pipeline.jobs.validate import check_clip, skeleton_difference
+from pipeline.landmarks.events import ClipEvents
 from pipeline.landmarks.steps import uniform_match
 from pipeline.match.free_ends import free_end_dp_span
 from pipeline.match.pair import MatchResult, match_curves, moving_frames, speed_report
@@ -64,6 +65,7 @@ def retime_job(
     progress: Progress | None = None,
     usd_format: str = "usda",
     contacts: str = "off",
+    events: tuple[ClipEvents | None, ClipEvents | None] | None = None,
 ) -> JobOutput:
     """Retime ``clip`` (B) onto ``reference`` (A): B's steps land where A's do, at A's frame rate.
 
@@ -71,7 +73,8 @@ def retime_job(
     ``usd_format`` (``usda`` or ``usdc``), and the warp table (``warp_table``, written by :func:`write_outputs`
     when asked for). ``start_s``/``end_s`` crop the output to that part of A's timeline. ``contacts``
     ``"preserve"`` pins B's planted feet in the output (:func:`pipeline.contacts.apply.preserve_retime`); the
-    default ``"off"`` only resamples B.
+    default ``"off"`` only resamples B. ``events``: either clip's :func:`~pipeline.landmarks.events.detect_events`
+    of these motions with the job's options, if the caller has them (batch: it counts the steps first).
     """
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
@@ -87,7 +90,7 @@ def retime_job(
     times["unroll"] = time.perf_counter() - t
     say("landmarks")
     t = time.perf_counter()
-    lms = landmark_stage(a.motion, b.motion, ca, cb, cfg, (a.kinematics, b.kinematics), options=options)
+    lms = landmark_stage(a.motion, b.motion, ca, cb, cfg, (a.kinematics, b.kinematics), events, options)
     times["landmarks"] = time.perf_counter() - t
     say("match")
     t = time.perf_counter()

@@ -76,10 +76,19 @@ def _sidecar(files: dict) -> dict:
 
 
 @pytest.fixture(scope="module")
-def sidecars() -> dict[str, dict]:
+def sidecars(tmp_path_factory) -> dict[str, dict]:
+    from dataclasses import replace
+
+    from test_mean import family_params, write_family
+
     from pipeline.jobs.beats import retime_to_times_job
     from pipeline.jobs.retime_blend import blend_job, retime_job
     from pipeline.loop.job import loop_job
+    from pipeline.mean import mean_clips
+    from pipeline.mean.outputs import mean_record
+
+    walks = tmp_path_factory.mktemp("walks")
+    write_family(walks, [replace(p, n_steps=4) for p in family_params(3, seed=5)])
 
     a, b, c = (SAMPLES / f"{n}.bvh" for n in ("walk_6steps", "walk_limp_late", "walk_obstacle"))
     with warnings.catch_warnings():
@@ -89,10 +98,11 @@ def sidecars() -> dict[str, dict]:
             "`retime` onto beats or a tempo": _sidecar(retime_to_times_job(b, Config(), bpm=100.0).files),
             "`blend`": _sidecar(blend_job(a, c, Config()).files),
             "`loop`": _sidecar(loop_job(a, Config()).files),
+            "`mean`": json.loads(json.dumps(mean_record(mean_clips(walks, executor="serial", max_iter=2)))),
         }
 
 
-@pytest.mark.parametrize("section", ["`retime`", "`retime` onto beats or a tempo", "`blend`", "`loop`"])
+@pytest.mark.parametrize("section", ["`retime`", "`retime` onto beats or a tempo", "`blend`", "`loop`", "`mean`"])
 def test_a_written_sidecar_matches_the_documented_schema(sidecars, section) -> None:
     meta = sidecars[section]
     assert meta["schema_version"] == SIDECAR_SCHEMA_VERSION

@@ -145,7 +145,8 @@ class MatchedSpan:
 @dataclass(frozen=True, eq=False)
 class SpanCut:
     """A pair cut to its matched span for a blend with ``match.ends: free``
-    (:func:`pipeline.blend.span.matched_span_pair`): computed once per pair and passed to every blend of it."""
+    (:func:`pipeline.blend.span.matched_span_pair`): computed once per pair and passed to every blend of it.
+    ``record`` is the sidecar's ``matched_span`` (None for a pair a blend takes whole)."""
 
     a: Motion
     b: Motion
@@ -153,7 +154,7 @@ class SpanCut:
     curve_b: JointCurve
     frames_a: np.ndarray
     frames_b: np.ndarray
-    record: dict
+    record: dict | None
 
 
 @dataclass(frozen=True, eq=False)

@@ -258,7 +258,8 @@ def blend_job(
         warnings.warn(f"match.no_steps: uniform: {method} becomes elastic (the identity warp)", UserWarning,
                       stacklevel=2)
         method = "elastic"
-    a_t, b_t, ca, cb, la, lb, span_record = _blend_inputs(pair, cfg, span)
+    cut = _blend_inputs(pair, cfg, span)
+    a_t, b_t, ca, cb, la, lb = cut.a, cut.b, cut.curve_a, cut.curve_b, cut.frames_a, cut.frames_b
     if method == "elastic-landmarks" and la.size == 0:
         warnings.warn("elastic-landmarks without landmarks (landmarks.source none, or none found) is "
                       "elastic-reparam", stacklevel=2)
@@ -270,7 +271,7 @@ def blend_job(
         matches[method] = res.match
     record = {
         "clip_a": str(a_t.source), "clip_b": str(b_t.source), "landmarks": pair.record, **res.summary(),
-        **({"matched_span": span_record} if span_record is not None else {}),
+        **({"matched_span": cut.record} if cut.record is not None else {}),
         "contact_quality": contact_qualities(res.motion, a_t, b_t, meters_per_unit=mpu, up_axis=pair.clip_a.up_axis),
         # Sliding where a viewer expects a planted foot, against the worse input (issue 25; pipeline.metrics.sliding).
         "sliding": sliding_record(res.motion, [a_t, b_t], [res.output_times_a * (ca.n_frames - 1), res.frames_b],
@@ -288,17 +289,17 @@ def blend_job(
     return result
 
 
-def _blend_inputs(pair: PreparedPair, cfg: Config, span: SpanCut | None):
-    """What a blend blends: ``(a, b, ca, cb, la, lb, span record or None)``, the motions as their curves see them.
+def _blend_inputs(pair: PreparedPair, cfg: Config, span: SpanCut | None) -> SpanCut:
+    """What a blend blends, as a :class:`SpanCut`: the motions as their curves see them, the curves and
+    landmarks, and the span's record (None where nothing is cut).
 
     With ``match.ends: free`` and landmarks, like retime, the matched span only (issue #24): what has no partner
     is left out, with a warning; ``span`` is the pair's cut if the caller has it (:func:`span_cut`)."""
     if not (cfg.match.ends == "free" and pair.la.size):
-        return pair.a_trimmed, pair.b_trimmed, pair.ca, pair.cb, pair.la, pair.lb, None
+        return SpanCut(pair.a_trimmed, pair.b_trimmed, pair.ca, pair.cb, pair.la, pair.lb, None)
     cut = span if span is not None else span_cut(pair, cfg.match)
     # The cut motions are trimmed to the cut curves: their frame 0 is the curves' frame 0.
-    ca, cb = replace(cut.curve_a, first_frame=0), replace(cut.curve_b, first_frame=0)
-    return cut.a, cut.b, ca, cb, cut.frames_a, cut.frames_b, cut.record
+    return replace(cut, curve_a=replace(cut.curve_a, first_frame=0), curve_b=replace(cut.curve_b, first_frame=0))
 
 
 def output_plan(output: JobOutput, bvh_path: str | Path, *, usd_path: str | Path | None = None,

@@ -31,7 +31,10 @@ def test_a_two_footed_jump_is_one_flight_clearance_at_mid_flight_and_no_knee_cro
     assert abs(jump.frame - _mid_flight(truth)) <= 1.0
     assert jump.side is None and jump.features["flight"] == 1.0
     assert jump.features["height"] > 0.3  # 30 cm over a leg of about 0.9 m
-    assert 0 < jump.features["duration"] <= truth["jump"]["landing_s"] - truth["jump"]["takeoff_s"]
+    # The contacts see the feet leave and meet the floor straight up and down (issue #24: they used to stay down
+    # 0.07 s into the flight at both ends): the flight spans the true one to a frame at either end.
+    flight_s = truth["jump"]["landing_s"] - truth["jump"]["takeoff_s"]
+    assert abs(jump.features["duration"] - flight_s) <= 2.0 * motion.frame_time_s + 1e-9
     a, b = truth["jump"]["span_frame"]
     assert not [e for e in ev.of_kind("knee") if a <= e.frame <= b]
     assert len(ev.of_kind("knee")) == 7

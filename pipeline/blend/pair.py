@@ -33,7 +33,7 @@ from pipeline.body.motion import Motion
 from pipeline.body.semantics import LandmarkError, heading_plane_axes, leg_length
 from pipeline.config import BlendConfig, MatchConfig
 from pipeline.contacts.apply import preserve_blend
-from pipeline.match.pair import MatchResult, match_curves
+from pipeline.match.pair import MatchResult, match_curves, moving_frames
 from pipeline.unroll.curve import JointCurve, UnrollOptions, roll
 from pipeline.unroll.diagnostics import joint_energy_shares
 from pipeline.unroll.pair_lift import unroll_pair
@@ -135,6 +135,8 @@ def blend_pair(
                 # contacts' schedule pairs the inputs' stances through it (a 1 s take blended with a 6.5 s walk
                 # slid 3.6x the worse input with slack 1, 1.15x with 0.5)
                 forced_speed_slack=BLEND_FORCED_SPEED_SLACK,
+                # a jump's flight holds the pose while the body flies: it is not standing still (issue #24)
+                b_moving=moving_frames(cb.matching_values, cb.frame_time_s, body=cb.locomotion_positions),
             )
         w_grid, w_phi = match.grid, match.phi
     else:

@@ -160,11 +160,18 @@ def _refine_edges(down: np.ndarray, p: np.ndarray, low: np.ndarray, dt: float, f
     first frames (a landing), with ``height`` (F, k) given, a frame faster than ``th`` but not than
     ``landing_speed`` is dropped only while the joint still comes down (it sinks faster than ``th`` to the next
     frame): a foot on the floor that still slides a little (real landings: 0.1-0.45 leg lengths per second) has
-    landed, a foot easing down onto it (the generator's minimum-jerk landing) has not yet (issue #24)."""
+    landed, a foot easing down onto it (the generator's minimum-jerk landing) has not yet (issue #24). With
+    ``height`` the speeds and steps are 3-D (the height joins the horizontal position): a joint rising off the
+    floor or sinking onto it moves, whether or not it moves forward."""
     F = len(p)
     out = down.copy()
     if F < 3:
         return out
+    if height is not None:
+        # The edges see the joint's vertical motion too: a foot that leaves or meets the floor straight up or down
+        # (a jump in place: no horizontal speed at all) stayed "down" through the whole hysteresis band, 0.07 s
+        # into the generator's flight at take-off and at landing, and a blend pinned it there (issue #24).
+        p = np.concatenate([p, height[:, :, None]], axis=-1)
     step = np.linalg.norm(np.diff(p, axis=0), axis=-1) / dt  # (F - 1, k): frame f to f + 1
     v = np.zeros(p.shape[:2])
     v[1:-1] = np.linalg.norm(p[2:] - p[:-2], axis=-1) / (2.0 * dt)

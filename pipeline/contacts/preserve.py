@@ -19,9 +19,10 @@ For each foot and each interval of the output's :class:`~pipeline.contacts.sched
   low-foot phase outside the inputs' detected stances: at the foot's own height; held horizontally in a blend, and
   with one input moving no farther per frame than the input's joints do, :func:`_follow_inputs`);
 * between two intervals the foot is airborne (the schedule holds it through its whole low phase), and the
-  correction moves from one interval's to the next over the whole gap (smoothstep); before the first and after the
-  last interval it eases in and out over ``ease_s`` (issue 25: a release over 0.1 s right after each interval put
-  the slide on frames where the foot was still low);
+  correction moves from one interval's to the next over the whole gap (smoothstep), its vertical part fading as
+  the foot rises (gone at the swing's top, so a blended clearance keeps its height: :func:`eased`); before the
+  first and after the last interval it eases in and out over ``ease_s`` (issue 25: a release over 0.1 s right
+  after each interval put the slide on frames where the foot was still low);
 * on every frame, planted or not, a foot whose lowest joint (the hard minimum over all its joints, whatever
   their state: a joint below the floor is lifted even where it is not down) would end below the blended ground is
   lifted onto it (no penetration; the blend's swinging feet can dip under the floor);
@@ -61,9 +62,18 @@ def _smooth(u: np.ndarray) -> np.ndarray:
     return u * u * (3.0 - 2.0 * u)
 
 
-def eased(corr: np.ndarray, planted: np.ndarray, ease: int) -> np.ndarray:
+def eased(corr: np.ndarray, planted: np.ndarray, ease: int, height: np.ndarray | None = None,
+          up: int | None = None) -> np.ndarray:
     """``corr`` (F, 3) kept on planted frames, moved from one interval's to the next over the whole gap between
-    them, eased from and to zero over ``ease`` frames before the first and after the last interval."""
+    them, eased from and to zero over ``ease`` frames before the first and after the last interval.
+
+    With ``height`` (F,: the foot's lowest joint above its ground, as blended) and the ``up`` axis, the vertical
+    part carried into a gap fades as the foot rises: each edge's share is weighted by ``(h_peak - h) / (h_peak -
+    h_edge)`` (clipped to [0, 1]; ``h_peak`` the gap's highest), so it is whole at its own edge and gone at the
+    swing's top. Why (issue #24): where the dominant input still stands while the blend's foot already lifts
+    (an obstacle step blended with a jump), its stance ends with the foot pulled down several centimetres, and that
+    pull, carried across the gap, lowered the step's top by as much (a 35 cm step-over blended with a 30 cm jump
+    cleared 22-26 cm)."""
     F = len(corr)
     out = np.zeros_like(corr)
     ivs = mask_intervals(planted)
@@ -85,8 +95,20 @@ def eased(corr: np.ndarray, planted: np.ndarray, ease: int) -> np.ndarray:
         # can (a release over 0.1 s after a 10 cm correction raised the knee's angular speed past the inputs').
         t = np.arange(e0 + 1, s1)
         g = s1 - e0 - 1
-        out[t] = corr[e0] + _smooth((t - e0) / (g + 1))[:, None] * (corr[s1] - corr[e0])
+        u = _smooth((t - e0) / (g + 1))
+        out[t] = corr[e0] + u[:, None] * (corr[s1] - corr[e0])
+        if height is not None and up is not None and t.size:
+            h = height[t]
+            out[t, up] = (corr[e0, up] * (1.0 - u) * _edge_share(h, float(height[e0]))
+                          + corr[s1, up] * u * _edge_share(h, float(height[s1])))
     return out
+
+
+def _edge_share(h: np.ndarray, edge: float) -> np.ndarray:
+    """A gap edge's share of its vertical correction on the gap's frames of height ``h``: 1 at the edge's own
+    height ``edge``, 0 at the gap's top (:func:`eased`)."""
+    span = float(h.max()) - edge
+    return np.clip((float(h.max()) - h) / span, 0.0, 1.0) if span > 0 else np.ones_like(h)
 
 
 def foot_weights(h: np.ndarray, soft: float, down: np.ndarray | None = None) -> np.ndarray:
@@ -198,11 +220,11 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
         fj = schedule.joints[s]
         lifting = None if schedule.lifting is None else schedule.lifting[s]
         limit = None if schedule.step_limit is None else schedule.step_limit[s]
+        h = P[:, fj, up] - schedule.ground[s]
         c = eased(_foot_correction(P, fj, schedule.ground[s], schedule.planted[s], schedule.down[s], up, soft,
-                                   lifting, limit), schedule.planted[s], ease)
+                                   lifting, limit), schedule.planted[s], ease, h.min(axis=1), up)
         # Never below the floor: a foot whose lowest joint would end under the ground is lifted onto it (all its
         # joints, down or not).
-        h = P[:, fj, up] - schedule.ground[s]
         low = h.min(axis=1) + c[:, up]  # the lowest joint, hard minimum: none ends below the floor
         c[:, up] += np.clip(-low, 0.0, None)
         corrs[s] = c

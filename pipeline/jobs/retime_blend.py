@@ -372,6 +372,8 @@ def retime_job(
         span, free_record = free_end_dp_span(ca.matching_values, cb.matching_values, la, lb, cfg.match,
                                              ca.frame_time_s, cb.frame_time_s)
     a0, a1, b0, b1 = span
+    # B's frames that move, its body's flight included (a jump holds the pose while the body flies; issue #24).
+    b_moving = moving_frames(cb.matching_values[b0:b1 + 1], cb.frame_time_s, body=cb.locomotion_positions[b0:b1 + 1])
     if lm_record.get("no_steps") == "uniform":
         m = uniform_match(ca.n_frames, cb.n_frames, ca.frame_time_s, cb.frame_time_s)
     else:
@@ -380,12 +382,13 @@ def retime_job(
             frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s,
             joint_shares=None if cross else joint_energy_shares(ca),
             use_landmarks=cfg.landmarks.source != "none", time_offset_a_s=(a0 + ca.first_frame) * ca.frame_time_s,
+            b_moving=b_moving,
         )
     times["match"] = time.perf_counter() - t
     say("retime")
     t = time.perf_counter()
     speed = speed_report(m, cfg.match.max_speed_ratio,
-                         b_moving=moving_frames(cb.values[b0:b1 + 1], cb.frame_time_s), a_offset=a0 + ca.first_frame)
+                         b_moving=b_moving, a_offset=a0 + ca.first_frame)
     frames = np.arange(a0, a1 + 1)
     if (start_s, end_s) != (None, None):
         frames = np.intersect1d(frames, crop_frames(ca.n_frames, ca.frame_time_s, start_s, end_s, ca.first_frame,

@@ -130,6 +130,7 @@ def match_curves(
     use_landmarks: bool = True,
     time_offset_a_s: float = 0.0,
     forced_speed_slack: float = 1.0,
+    b_moving: np.ndarray | None = None,
     log=None,
 ) -> MatchResult:
     """Match curve B onto curve A: the warp minimising the landmark energy (3.1) on the working grid.
@@ -147,6 +148,10 @@ def match_curves(
         A's time of the curves' first frame, for the warnings (a free end's span starts later).
     forced_speed_slack : float
         :func:`pipeline.elastic.warp_smooth.smooth_warp`'s ``forced_slack``.
+    b_moving : ndarray of bool (n_b,), optional
+        B's frames that move, for the smooth warp (where B stands still it follows the optimum loosely); default
+        :func:`moving_frames` of ``values_b``. Callers that have B's body pass ``moving_frames(values_b, dt,
+        body=...)``: a jump's flight holds the pose while the body flies (issue #24).
 
     With ``match.smoothing: rate`` (the default) the optimum is replaced by the smooth warp through the same
     landmarks (:func:`pipeline.elastic.warp_smooth.smooth_warp`): its speed ratio changes at most
@@ -204,7 +209,8 @@ def match_curves(
         try:
             smooth = smooth_warp(grid, phi, th_a, th_b, (n_a - 1) * frame_time_a_s, (n_b - 1) * frame_time_b_s,
                                  max_rate_per_s=cfg.max_speed_rate, max_speed_ratio=cfg.max_speed_ratio,
-                                 b_moving=moving_frames(b, frame_time_b_s), forced_slack=forced_speed_slack)
+                                 b_moving=moving_frames(b, frame_time_b_s) if b_moving is None else b_moving,
+                                 forced_slack=forced_speed_slack)
         except NoSmoothWarp as exc:  # the landmarks leave no room: the optimum, which is increasing, is kept
             warnings.warn(f"the landmarks leave B almost no time around A {exc.start_s + time_offset_a_s:.2f}-"
                           f"{exc.end_s + time_offset_a_s:.2f} s: no smooth warp passes them, so the warp is the "
@@ -343,13 +349,33 @@ def speed_report(match: MatchResult, max_speed_ratio: float, warn: bool = True,
     return out
 
 
-def moving_frames(values: np.ndarray, frame_time_s: float, still_fraction: float = 0.1) -> np.ndarray:
-    """Frames of a curve ``(n, d)`` that move: the pose's rate (smoothed over 0.2 s) above ``still_fraction`` of
-    its median (bool per frame)."""
+def moving_frames(values: np.ndarray, frame_time_s: float, still_fraction: float = 0.1,
+                  body: np.ndarray | None = None) -> np.ndarray:
+    """Frames of a curve ``(n, d)`` that move (bool per frame): the pose's rate (smoothed over 0.2 s) above
+    ``still_fraction`` of its median, or, with ``body`` (``(n, 3)``, the locomotion joint's positions), the body's
+    speed (3-D, smoothed alike) above ``still_fraction`` of its 95th percentile.
+
+    Why the body (issue #24): in a jump's flight the legs hold their pose while the whole body rises and falls, so
+    the pose's rate alone calls the flight "standing still", and the smooth warp, which follows the optimum only
+    loosely where B stands still, parked B at the apex (a 0.6 s hover over a 1.67x spacing difference). A body in
+    flight is never still. The 95th percentile, not the median, is the body's scale: a take that mostly stands
+    would otherwise count its sway as movement."""
     v = np.asarray(values, dtype=np.float64)
     if v.shape[0] < 2:
         return np.ones(v.shape[0], dtype=bool)
-    rate = np.linalg.norm(np.gradient(v, axis=0), axis=1)
     k = max(1, int(round(0.1 / frame_time_s)))
-    rate = np.convolve(np.pad(rate, k, mode="edge"), np.ones(2 * k + 1) / (2 * k + 1), mode="valid")
-    return rate > still_fraction * float(np.median(rate))
+
+    def smoothed(rate: np.ndarray) -> np.ndarray:
+        return np.convolve(np.pad(rate, k, mode="edge"), np.ones(2 * k + 1) / (2 * k + 1), mode="valid")
+
+    rate = smoothed(np.linalg.norm(np.gradient(v, axis=0), axis=1))
+    moving = rate > still_fraction * float(np.median(rate))
+    if body is not None:
+        p = np.asarray(body, dtype=np.float64)
+        if p.shape[0] != v.shape[0]:
+            raise ValueError(f"body positions have {p.shape[0]} frames, the curve {v.shape[0]}")
+        speed = smoothed(np.linalg.norm(np.gradient(p, axis=0), axis=1))
+        scale = float(np.percentile(speed, 95.0))
+        if scale > 0:
+            moving |= speed > still_fraction * scale
+    return moving

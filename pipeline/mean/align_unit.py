@@ -91,7 +91,7 @@ def align_to_estimate(estimate: Motion, estimate_curve: JointCurve, estimate_dat
         (worst landmark residual), ``winner``; or ``error`` (a one-line message) if the clip could not be aligned.
     """
     from pipeline.jobs.retime_blend import landmark_stage
-    from pipeline.match.pair import match_curves
+    from pipeline.match.pair import match_curves, moving_frames
     from pipeline.unroll.diagnostics import joint_energy_shares
 
     for data in (estimate_data, clip_data):
@@ -107,7 +107,8 @@ def align_to_estimate(estimate: Motion, estimate_curve: JointCurve, estimate_dat
                                                      (estimate_data.events, clip_data.events))
             m = match_curves(ca.matching_values, cb.matching_values, la, lb, cfg.match,
                              frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s,
-                             joint_shares=joint_energy_shares(ca), use_landmarks=cfg.landmarks.source != "none")
+                             joint_shares=joint_energy_shares(ca), use_landmarks=cfg.landmarks.source != "none",
+                             b_moving=moving_frames(cb.matching_values, cb.frame_time_s, body=cb.locomotion_positions))
     except (ValueError, ArithmeticError) as exc:
         return {"error": _message(exc)}
     grid, phi = np.asarray(m.grid, dtype=np.float64), np.asarray(m.phi, dtype=np.float64)

@@ -50,7 +50,7 @@ from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
 from pipeline.contacts.schedule import ContactSchedule
 from pipeline.unroll.euler_filter import euler_flip, is_tait_bryan
 
-__all__ = ["EASE_S", "foot_weights", "preserve_contacts"]
+__all__ = ["EASE_S", "foot_weights", "preserve_contacts", "write_rotation"]
 
 #: Easing window of every correction, seconds.
 EASE_S = 0.1
@@ -308,3 +308,7 @@ def _write_rotation(values: np.ndarray, motion: Motion, joint: int, frames: np.n
         flip = np.sum((lifted[1] - old) ** 2, axis=1) < np.sum((lifted[0] - old) ** 2, axis=1)
         best = np.where(flip[:, None], lifted[1], lifted[0])
     values[np.ix_(frames, cols)] = best
+
+
+#: The leg IK's write-back, for other solves on the legs (:mod:`pipeline.blend.clearance_keep`).
+write_rotation = _write_rotation

@@ -22,10 +22,11 @@ foot's clearance, its ``flight`` feature 1 all the same.
 Where the clip has fewer than ``min_swings`` swings, ``m`` is unknown and the guard alone is used, raised to
 ``fallback_height_leg``.
 
-Each event: kind ``clearance``, timed at the height peak (subframe, a parabola through the three frames around
-it), side the foot (None for a flight), features ``height`` (the peak clearance, leg lengths), ``duration``
-(lift-off to landing, seconds), ``flight`` (1 where both feet are airborne at the peak, else 0), ``ratio``
-(height / ``m``; 0 where ``m`` is unknown).
+Each event: kind ``clearance``, timed at the height peak's **plateau centre**: the middle of the run of frames
+around the peak where the clearance stays at or above ``peak_fraction`` (0.95) of the peak, its ends interpolated
+(subframe; a flat top's argmax wanders with the noise, its centre does not); side the foot (None for a flight);
+features ``height`` (the peak clearance, leg lengths), ``duration`` (lift-off to landing, seconds), ``flight`` (1
+where both feet are airborne at the peak, else 0), ``ratio`` (height / ``m``; 0 where ``m`` is unknown).
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ class ClearanceOptions:
     min_straightness: float = 0.5
     flight_min_s: float = 0.1
     min_swings: int = 3
+    peak_fraction: float = 0.95
 
 
 def _interior_runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -83,14 +85,26 @@ def median_swing_clearance(contacts: FootContacts, min_swings: int = 3) -> float
     return float(np.median(peaks)) if len(peaks) >= max(1, min_swings) else None
 
 
-def _subframe_peak(y: np.ndarray, i: int) -> float:
-    """The maximum of a parabola through ``y[i - 1 : i + 2]`` (``i`` on the edges)."""
-    if i <= 0 or i >= y.size - 1:
-        return float(i)
-    y0, y1, y2 = y[i - 1], y[i], y[i + 1]
-    den = y0 - 2.0 * y1 + y2
-    off = 0.5 * (y0 - y2) / den if den < 0 else 0.0
-    return i + float(np.clip(off, -0.5, 0.5))
+def _plateau_centre(y: np.ndarray, i: int, fraction: float) -> float:
+    """The centre of the run of frames around the peak ``i`` where ``y`` stands at or above ``fraction`` of
+    ``y[i]``, its ends interpolated linearly between frames (subframe).
+
+    Why not the argmax (issue #24): a foot held over a wide obstacle, or a jump's top, is flat within the capture's
+    noise, and its argmax wanders over the plateau from one take to the next (and through a retime's warp); the
+    plateau's centre does not. On a peak that is not flat (the generator's ``sin^2`` lifts) it is the peak to a
+    fraction of a frame."""
+    top = float(y[i])
+    level = fraction * top
+    n = y.size
+    a = i
+    while a > 0 and y[a - 1] >= level:
+        a -= 1
+    b = i
+    while b < n - 1 and y[b + 1] >= level:
+        b += 1
+    lo = a - (y[a] - level) / (y[a] - y[a - 1]) if a > 0 and y[a] > y[a - 1] else float(a)
+    hi = b + (y[b] - level) / (y[b] - y[b + 1]) if b < n - 1 and y[b] > y[b + 1] else float(b)
+    return 0.5 * (lo + hi)
 
 
 def _straightness(contacts: FootContacts, side: str, a: int, b: int, horiz: tuple[int, int],
@@ -136,7 +150,7 @@ def clearance_events(contacts: FootContacts, positions: np.ndarray, horiz: tuple
         i = a + int(np.argmax(lower[a:b + 1]))
         if lower[i] > thr:
             cleared.append((a, b))
-            out.append((_subframe_peak(lower, i), None, {
+            out.append((_plateau_centre(lower, i, opts.peak_fraction), None, {
                 "height": float(lower[i]), "duration": float((b - a + 1) * dt), "flight": 1.0,
                 "ratio": float(lower[i] / med) if med else 0.0}))
     for s, a, b, i, h in swings:
@@ -147,7 +161,7 @@ def clearance_events(contacts: FootContacts, positions: np.ndarray, horiz: tuple
         c = _SIDES.index(s)
         # A hop whose trailing foot stays low: the leading foot's clearance, in a flight all the same.
         airborne = float(bool(both_up[i]))
-        out.append((_subframe_peak(low[:, c], i), s, {
+        out.append((_plateau_centre(low[:, c], i, opts.peak_fraction), s, {
             "height": h, "duration": float((b - a + 1) * dt), "flight": airborne,
             "ratio": float(h / med) if med else 0.0}))
     out.sort(key=lambda e: e[0])

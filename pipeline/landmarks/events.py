@@ -67,6 +67,8 @@ class EventOptions:
     clearance_ratio, clearance_min_leg, clearance_fallback_leg, clearance_straightness, flight_min_s
         Clearances (:class:`pipeline.landmarks.clearance.ClearanceOptions`: ``ratio``, ``min_height_leg``,
         ``fallback_height_leg``, ``min_straightness``, ``flight_min_s``).
+    clearance_peak_fraction : float
+        Clearances: timed at the centre of the run above this fraction of the peak (``peak_fraction``).
     knee_hysteresis : float
         Knee crossings: the hysteresis as a fraction of the clip's knee amplitude (at least ``hysteresis_leg``).
     turn_gate_deg_s : float
@@ -87,6 +89,7 @@ class EventOptions:
     clearance_fallback_leg: float = 0.35
     clearance_straightness: float = 0.5
     flight_min_s: float = 0.1
+    clearance_peak_fraction: float = 0.95
     knee_hysteresis: float = 0.1
     turn_gate_deg_s: float = 100.0
     turn_deg_per_s: float = 45.0
@@ -254,7 +257,8 @@ def _clearance_events(contacts, pos: np.ndarray, up_axis: str, dt: float, eopts:
     """Clearances (:func:`pipeline.landmarks.clearance.clearance_events`) as events in the motion's frames."""
     copts = ClearanceOptions(ratio=eopts.clearance_ratio, min_height_leg=eopts.clearance_min_leg,
                              fallback_height_leg=eopts.clearance_fallback_leg,
-                             min_straightness=eopts.clearance_straightness, flight_min_s=eopts.flight_min_s)
+                             min_straightness=eopts.clearance_straightness, flight_min_s=eopts.flight_min_s,
+                             peak_fraction=eopts.clearance_peak_fraction)
     found, stats = clearance_events(contacts, pos, horizontal_axes(up_axis), copts)
     return [Event("clearance", float(t + first), float((t + first) * dt), side, feats) for t, side, feats in found
             ], stats

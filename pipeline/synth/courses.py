@@ -4,7 +4,8 @@ Real takes hold what the plain generator walk does not: obstacle courses done by
 with obstacles spaced differently from one take to the other, turn-arounds, ordinary swings of 0.3-0.5 leg lengths
 (a catwalk, a stomping walk) and stylised high steps without an obstacle. :data:`STYLES` are walks without an
 obstacle (no clearance event may be found in them); :data:`COURSES` are pairs of clips over the same three
-obstacles (one steps over, the other jumps; spacings 1.4-1.8 times apart); :func:`clearance_peaks` gives a clip's
+obstacles (one steps over, the other jumps; spacings 1.4-1.8 times apart); :data:`COMBINATIONS` every pairing of
+step-overs and jumps at spacings alike and 1.7-1.8 times apart, with the same and the other lead leg; :func:`clearance_peaks` gives a clip's
 clearances from the closed-form model (no forward kinematics of the written channels).
 
 The peaks: an obstacle step lifts its foot on ``sin^2`` of its swing's extended phase, and so does a jump both
@@ -18,7 +19,7 @@ from __future__ import annotations
 from pipeline.synth.gait import GaitParams
 from pipeline.synth.model import JUMP_FLIGHT, _Model
 
-__all__ = ["COURSES", "STYLES", "clearance_peaks"]
+__all__ = ["COMBINATIONS", "COURSES", "STYLES", "clearance_peaks", "course"]
 
 #: Walks without an obstacle, one of each style (60 fps, 8-10 steps).
 STYLES: dict[str, GaitParams] = {
@@ -49,6 +50,34 @@ COURSES: dict[str, tuple[GaitParams, GaitParams]] = {
     # Two step-overs and a jump against three jumps (the third obstacle done differently, as in issue #24).
     "mixed": (GaitParams(n_steps=11, fps=120.0, obstacle_steps=(2, 5), jump_steps=(8,)),
               GaitParams(n_steps=11, fps=120.0, jump_steps=(2, 5, 8))),
+}
+
+
+def course(kind: str, spacing: int, cadence: float = 110.0, seed: int = 0, first: int = 2) -> GaitParams:
+    """Three obstacles ``spacing`` steps apart from step ``first`` on (120 fps), each stepped over (``kind``
+    ``"step"``: the foot of that step, left for even steps) or jumped (``"jump"``: a pause of ``JUMP_S``), three
+    steps after the last."""
+    steps = (first, first + spacing, first + 2 * spacing)
+    n = first + 2 * spacing + 3
+    if kind == "step":
+        return GaitParams(n_steps=n, fps=120.0, cadence=cadence, seed=seed, obstacle_steps=steps)
+    if kind == "jump":
+        return GaitParams(n_steps=n, fps=120.0, cadence=cadence, seed=seed, jump_steps=steps)
+    raise ValueError(f"kind must be 'step' or 'jump', got {kind!r}")
+
+
+#: Every combination of issue #24's "done when", as pairs (A, B) over three obstacles at 120 fps: step-over against
+#: step-over (the same lead legs, and the other lead leg at every obstacle), jump against jump, step-over against
+#: jump, the obstacle spacings (in time) about the same (1.05-1.1x) or 1.67-1.83x apart. Each pair read both ways
+#: (B onto A, A onto B) also gives jump against step-over and the spacings' inverse.
+COMBINATIONS: dict[str, tuple[GaitParams, GaitParams]] = {
+    "step-step-1.1": (course("step", 3), course("step", 3, 100.0, 1)),
+    "step-step-1.8": (course("step", 3), course("step", 5, 100.0, 1)),
+    "step-step-1.8-other-leg": (course("step", 3), course("step", 5, 100.0, 1, first=3)),
+    "jump-jump-1.05": (course("jump", 2), course("jump", 2, 100.0, 1)),
+    "jump-jump-1.8": (course("jump", 2), course("jump", 5, 100.0, 1)),
+    "step-jump-1.05": (course("step", 4), course("jump", 2, 110.0, 1)),
+    "step-jump-1.7": (course("step", 7), course("jump", 2, 110.0, 1)),
 }
 
 

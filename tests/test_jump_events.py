@@ -88,3 +88,21 @@ def test_jumps_at_different_steps_pair_across_two_clips():
     assert abs(pair["b"]["frame"] + cb.first_frame - _mid_flight(tb)) <= 1.0
     # The jump pair is a landmark of the energy.
     assert np.any(np.isclose(la, pair["a"]["frame"])) and np.any(np.isclose(lb, pair["b"]["frame"]))
+
+
+@pytest.mark.parametrize("fps", [30.0, 60.0, 120.0])
+def test_the_feet_leave_and_meet_the_floor_at_the_jumps_truth(fps):
+    """The contacts see a foot rise straight up and come straight down (issue #24): a jump in place has no
+    horizontal speed, and the feet stayed planted through the whole height band, 0.07 s into the flight at both
+    ends; now each foot's stance ends within a frame of the take-off and the next begins within a frame of the
+    landing (the generator's truth)."""
+    from pipeline.contacts.detect import detect_contacts, mask_intervals
+
+    motion, truth = generate(GaitParams(n_steps=8, fps=fps, jump_steps=(3,)))
+    c = detect_contacts(motion)
+    up, down = truth["jump"]["takeoff_frame"], truth["jump"]["landing_frame"]
+    for side in ("left", "right"):
+        runs = mask_intervals(c.planted[side])
+        end = min((b for _, b in runs), key=lambda b: abs(b - up))
+        start = min((a for a, _ in runs), key=lambda a: abs(a - down))
+        assert abs(end - up) <= 1.0 and abs(start - down) <= 1.0, (side, end, up, start, down)

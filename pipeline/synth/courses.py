@@ -5,8 +5,9 @@ with obstacles spaced differently from one take to the other, turn-arounds, ordi
 (a catwalk, a stomping walk) and stylised high steps without an obstacle. :data:`STYLES` are walks without an
 obstacle (no clearance event may be found in them); :data:`COURSES` are pairs of clips over the same three
 obstacles (one steps over, the other jumps; spacings 1.4-1.8 times apart); :data:`COMBINATIONS` every pairing of
-step-overs and jumps at spacings alike and 1.7-1.8 times apart, with the same and the other lead leg; :func:`clearance_peaks` gives a clip's
-clearances from the closed-form model (no forward kinematics of the written channels).
+step-overs and jumps at spacings alike and 1.7-1.8 times apart, with the same and the other lead leg;
+:func:`clearance_peaks` gives a clip's clearances from the closed-form model (no forward kinematics of the written
+channels).
 
 The peaks: an obstacle step lifts its foot on ``sin^2`` of its swing's extended phase, and so does a jump both
 feet, and the toe joint (the foot's lowest point, the level foot's ankle standing ``ANKLE_H`` above it) follows

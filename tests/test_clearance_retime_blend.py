@@ -3,7 +3,8 @@
 against jump, step-over against jump, obstacle spacings alike and 1.7-1.8x apart; each pair both ways), at 120 fps:
 
 * the retimed clip's clearances land within 2 frames of the reference's;
-* a tau 0.5 blend clears each obstacle at least 0.9 times as high as the lower input.
+* a tau 0.5 blend clears each obstacle at least 0.9 times as high as the lower input (and where the clips lead over
+  it with different legs, steps over with the dominant input's leg, its other foot on the floor).
 
 Every figure is measured here on the written BVH, parsed back, by the tests' own forward kinematics
 (``tests/fk_reference.py``): a foot's clearance is its lower joint (ankle or toe) above that joint's floor (its 2nd
@@ -90,9 +91,10 @@ def test_retimed_clearances_land_within_two_frames_of_the_references(name, flipp
     assert np.all(np.abs(got) <= 2.0), got
 
 
-def _obstacle_tops(h: np.ndarray, sides: list, n: int, gap: int) -> list[float]:
+def _obstacle_tops(h: np.ndarray, sides: list, n: int, gap: int) -> tuple[list[float], list[float]]:
     """The ``n`` highest tops of the output, at least ``gap`` frames apart, in time order: per obstacle the higher
-    foot (a step-over) or, where ``sides`` says both inputs jump it, the lower foot."""
+    foot (a step-over) or, where ``sides`` says both inputs jump it, the lower foot; and the other foot's height on
+    the frame of a step-over's top."""
     top = h.max(axis=1).copy()
     picks = []
     for _ in range(n):
@@ -100,11 +102,14 @@ def _obstacle_tops(h: np.ndarray, sides: list, n: int, gap: int) -> list[float]:
         picks.append(i)
         top[max(0, i - gap):i + gap + 1] = -np.inf
     picks.sort()
-    out = []
+    tops, other = [], []
     for i, jump in zip(picks, sides, strict=True):
-        seg = h[max(0, i - gap // 2):i + gap // 2 + 1]
-        out.append(float(seg.min(axis=1).max() if jump else seg.max()))
-    return out
+        lo = max(0, i - gap // 2)
+        seg = h[lo:i + gap // 2 + 1]
+        tops.append(float(seg.min(axis=1).max() if jump else seg.max()))
+        k = lo + int(np.argmax(seg.max(axis=1)))
+        other.append(float(h[k].min()))
+    return tops, other
 
 
 @pytest.mark.parametrize("name", list(COMBINATIONS) + ["step-step-1.8-other-leg:flipped"])
@@ -123,7 +128,7 @@ def test_a_half_blend_clears_each_obstacle_at_least_nine_tenths_as_high_as_the_l
     lower_in = np.minimum(*lower)
     higher_in = np.maximum(*lower)
     jumps = [x["side"] is None and y["side"] is None for x, y in zip(ca, cb, strict=True)]
-    tops = np.array(_obstacle_tops(_clearance(out), jumps, 3, int(0.6 / out.frame_time_s)))
+    tops, other = map(np.array, _obstacle_tops(_clearance(out), jumps, 3, int(0.6 / out.frame_time_s)))
     print(f"\n{name}: inputs {np.round(lower[0], 1)} / {np.round(lower[1], 1)} cm, blend {np.round(tops, 1)} cm "
           f"({np.round(tops / lower_in, 2)} of the lower)")
     assert np.all(tops >= 0.9 * lower_in), (tops, lower_in)
@@ -131,6 +136,9 @@ def test_a_half_blend_clears_each_obstacle_at_least_nine_tenths_as_high_as_the_l
     crossed = [str(w.message) for w in caught if "different legs" in str(w.message)]
     other_leg = any(x["side"] and y["side"] and x["side"] != y["side"] for x, y in zip(ca, cb, strict=True))
     assert bool(crossed) == other_leg, crossed
+    if other_leg:  # the dominant input's step-over, its support foot on the floor (both were half up: a shuffle)
+        print(f"the other foot at the tops: {np.round(other, 1)} cm")
+        assert np.all(other < 0.1 * lower_in), other
 
 
 def test_a_flat_topped_clearance_is_timed_at_its_plateau_centre():

@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pipeline.blend.clearance_keep import keep_clearances
+from pipeline.blend.clearance_keep import hold_dominant_legs, keep_clearances, shared_clearances
 from pipeline.blend.curves import METHODS, blend_curve, blend_root_motion, blended_timing
 from pipeline.body.kinematics import place_joint
 from pipeline.body.motion import Motion
@@ -207,10 +207,14 @@ def blend_pair(
     if blend_config.contacts == "preserve" and method != "linear" and 0.0 < tau < 1.0:
         # The inputs' contacts through gamma_tau: A's and B's frames shown at each output frame. At tau = 0 and 1
         # the output is an input (A, or B at A's rate) and keeps that input's own feet.
-        out, contacts = preserve_blend(out, motion_a, motion_b, tau, shown * (ca.n_frames - 1), b_at, ca.up_axis)
-        # The obstacles the inputs clear together, cleared as high in the output (issue #24).
-        out, contacts["clearances"] = keep_clearances(out, motion_a, motion_b, tau, shown * (ca.n_frames - 1), b_at,
-                                                      ca.up_axis)
+        # The obstacles the inputs clear together, cleared as high in the output (issue #24): the dominant input's
+        # legs held where the clips lead with different legs, then the contacts, then the feet lifted where short.
+        a_at = shown * (ca.n_frames - 1)
+        shared = shared_clearances(motion_a, motion_b, tau, a_at, b_at, out.n_frames, out.frame_time_s, ca.up_axis)
+        out, held = hold_dominant_legs(out, shared, *((motion_b, b_at) if tau > 0.5 else (motion_a, a_at)))
+        out, contacts = preserve_blend(out, motion_a, motion_b, tau, a_at, b_at, ca.up_axis)
+        out, contacts["clearances"] = keep_clearances(out, shared, ca.up_axis)
+        contacts["clearances"]["held"] = held
     lm_out = _landmarks_out(la, ca.n_frames, shown)
     return BlendResult(out, method, float(tau), match, cblend.corrections, cblend.zero_crossings, shown, lm_out,
                        contacts, b_at)

@@ -16,7 +16,7 @@ from pipeline.body.kinematics import forward_kinematics
 from pipeline.body.semantics import find_leg_joints
 from pipeline.io.bvh import read_bvh
 from pipeline.landmarks.events import detect_events
-from pipeline.synth.courses import COURSES, STYLES, clearance_peaks
+from pipeline.synth.courses import COMBINATIONS, COURSES, STYLES, clearance_peaks
 from pipeline.synth.gait import generate
 
 SHARED = sorted((DATA / "bandai-namco").glob("*.bvh")) + sorted((DATA / "cmu").glob("*.bvh")) if DATA.is_dir() else []
@@ -127,17 +127,18 @@ def test_no_clearance_on_a_generator_walk_without_an_obstacle(style):
     assert len(ev.of_kind("knee")) >= STYLES[style].n_steps - 1
 
 
-@pytest.mark.parametrize("course", list(COURSES))
-def test_obstacle_clearances_within_two_frames_of_the_analytic_peak(course):
-    """Both clips of every course pair (step-over against jump, spacings 1.3-1.7 times apart), at 120 fps: one
-    clearance per obstacle, each within 2 frames of the model's peak, with its foot (none for a jump)."""
-    for prm in COURSES[course]:
+@pytest.mark.parametrize("course", list(COURSES) + list(COMBINATIONS))
+def test_obstacle_clearances_within_half_a_frame_of_the_analytic_peak(course):
+    """Both clips of every course pair and combination (step-over against jump, jump against jump, the other lead
+    leg, spacings 1.3-1.8 times apart), at 120 fps: one clearance per obstacle, each within half a frame of the
+    model's peak (measured: 0.013 frame at most, the plateau centre), with its foot (none for a jump)."""
+    for prm in {**COURSES, **COMBINATIONS}[course]:
         motion, _ = generate(prm)
         got = detect_events(motion).of_kind("clearance")
         want = clearance_peaks(prm)
         assert len(got) == len(want) == 3, ([e.to_dict() for e in got], want)
         for e, w in zip(got, want, strict=True):
-            assert abs(e.frame - w["peak_frame"]) <= 2.0, (e.to_dict(), w)
+            assert abs(e.frame - w["peak_frame"]) <= 0.5, (e.to_dict(), w)
             assert e.side == w["side"] and e.features["flight"] == (1.0 if w["kind"] == "jump" else 0.0)
             assert e.features["height"] > 0.3 and e.features["duration"] > 0
 

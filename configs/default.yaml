@@ -88,6 +88,8 @@ events:                       # the events beyond the knee crossings (landmarks.
   clearance_min_leg: 0.2      # ... and at least this high (leg lengths: the guard)
   clearance_fallback_leg: 0.35  # a clip without swings: a clearance is a peak this high (leg lengths)
   clearance_straightness: 0.5 # the lifted leg at least this straight (hip-to-foot over the leg's length)
+  clearance_peak_fraction: 0.95  # a clearance is timed at the centre of its run above this fraction of its peak
+                              # (a flat top's argmax wanders)
   flight_min_s: 0.1           # both feet airborne at least this long: a jump
   knee_hysteresis: 0.1        # knee crossings: hysteresis as a fraction of the clip's knee amplitude (at least
                               # landmarks.hysteresis_leg)

@@ -145,6 +145,9 @@ class EventsConfig(_Section):
     clearance_min_leg: float = Field(0.2, ge=0, description="clearance: at least this height (leg lengths)")
     clearance_fallback_leg: float = Field(0.35, ge=0, description="clearance without swings: this height")
     clearance_straightness: float = Field(0.5, ge=0, le=1, description="clearance: the lifted leg this straight")
+    clearance_peak_fraction: float = Field(0.95, gt=0, le=1,
+                                           description="clearance: timed at the centre of the run above this "
+                                                       "fraction of its peak")
     flight_min_s: float = Field(0.1, ge=0, description="both feet airborne this long: a jump")
     knee_hysteresis: float = Field(0.1, ge=0, description="knee hysteresis, fraction of the knee amplitude")
     turn_gate_deg_s: float = Field(100.0, gt=0, description="no knee crossing while turning faster")

@@ -27,6 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pipeline.blend.clearance_keep import hold_dominant_legs, keep_clearances, shared_clearances
 from pipeline.blend.curves import METHODS, blend_curve, blend_root_motion, blended_timing
 from pipeline.body.kinematics import place_joint
 from pipeline.body.motion import Motion
@@ -34,7 +35,7 @@ from pipeline.body.semantics import LandmarkError, heading_plane_axes, leg_lengt
 from pipeline.config import BlendConfig, MatchConfig
 from pipeline.contacts.apply import preserve_blend
 from pipeline.contacts.detect import ContactOptions
-from pipeline.match.pair import MatchResult, match_curves
+from pipeline.match.pair import MatchResult, match_curves, moving_frames
 from pipeline.unroll.curve import JointCurve, UnrollOptions, roll
 from pipeline.unroll.diagnostics import joint_energy_shares
 from pipeline.unroll.pair_lift import unroll_pair
@@ -161,8 +162,14 @@ def blend_pair(
     if blend_config.contacts == "preserve" and method != "linear" and 0.0 < tau < 1.0:
         # The inputs' contacts through gamma_tau: A's and B's frames shown at each output frame. At tau = 0 and 1
         # the output is an input (A, or B at A's rate) and keeps that input's own feet.
-        out, contacts = preserve_blend(out, motion_a, motion_b, tau, shown * (ca.n_frames - 1), b_at, ca.up_axis,
-                                       contact_options)
+        # The obstacles the inputs clear together, cleared as high in the output (issue #24): the dominant input's
+        # legs held where the clips lead with different legs, then the contacts, then the feet lifted where short.
+        a_at = shown * (ca.n_frames - 1)
+        shared = shared_clearances(motion_a, motion_b, tau, a_at, b_at, out.n_frames, out.frame_time_s, ca.up_axis)
+        out, held = hold_dominant_legs(out, shared, *((motion_b, b_at) if tau > 0.5 else (motion_a, a_at)))
+        out, contacts = preserve_blend(out, motion_a, motion_b, tau, a_at, b_at, ca.up_axis, contact_options)
+        out, contacts["clearances"] = keep_clearances(out, shared, ca.up_axis)
+        contacts["clearances"]["held"] = held
     lm_out = _landmarks_out(la, ca.n_frames, shown)
     return BlendResult(out, method, float(tau), match, cblend.corrections, cblend.zero_crossings, shown, lm_out,
                        contacts, b_at)
@@ -184,6 +191,8 @@ def _blend_warp(method: str, match: MatchResult | None, ca: JointCurve, cb: Join
             # contacts' schedule pairs the inputs' stances through it (a 1 s take blended with a 6.5 s walk
             # slid 3.6x the worse input with slack 1, 1.15x with 0.5)
             forced_speed_slack=BLEND_FORCED_SPEED_SLACK,
+            # a jump's flight holds the pose while the body flies: it is not standing still (issue #24)
+            b_moving=moving_frames(cb.matching_values, cb.frame_time_s, body=cb.locomotion_positions),
         )
     return match, match.grid, match.phi
 

@@ -94,7 +94,7 @@ def retime_job(
     times["landmarks"] = time.perf_counter() - t
     say("match")
     t = time.perf_counter()
-    m, (a0, a1, b0, b1), free_record = _retime_match(lms, cfg, cross)
+    m, (a0, a1, b0, b1), free_record, b_moving = _retime_match(lms, cfg, cross)
     ca, cb = lms.curve_a, lms.curve_b
     span = MatchedSpan((a0 + ca.first_frame, a1 + ca.first_frame), (b0 + cb.first_frame, b1 + cb.first_frame),
                        ca.frame_time_s, cb.frame_time_s)
@@ -102,7 +102,7 @@ def retime_job(
     say("retime")
     t = time.perf_counter()
     speed = speed_report(m, cfg.match.max_speed_ratio,
-                         b_moving=moving_frames(cb.values[b0:b1 + 1], cb.frame_time_s), a_offset=a0 + ca.first_frame)
+                         b_moving=b_moving, a_offset=a0 + ca.first_frame)
     frames = _retime_frames(ca, a0, a1, start_s, end_s)
     warp = m.warp_frames((frames - a0).astype(np.float64)) + b0
     b_t = trimmed(b.motion, cb)
@@ -165,9 +165,10 @@ def _retime_curves(a: LoadedClip, b: LoadedClip, options: StageOptions, cross: b
 
 
 def _retime_match(lms: PairLandmarks, cfg: Config, cross: bool
-                  ) -> tuple[MatchResult, tuple[int, int, int, int], dict | None]:
+                  ) -> tuple[MatchResult, tuple[int, int, int, int], dict | None, np.ndarray]:
     """Stage 4 of a retime: the warp, the matched span ``(a0, a1, b0, b1)`` (curve frames; a free end cuts it,
-    :func:`pipeline.match.free_ends.free_end_dp_span`) and the free ends' record (None with fixed ends)."""
+    :func:`pipeline.match.free_ends.free_end_dp_span`), the free ends' record (None with fixed ends) and B's
+    frames of the span that move (:func:`pipeline.match.pair.moving_frames`)."""
     ca, cb, la, lb = lms.curve_a, lms.curve_b, lms.frames_a, lms.frames_b
     span = (0, ca.n_frames - 1, 0, cb.n_frames - 1)
     free_record = None
@@ -175,15 +176,18 @@ def _retime_match(lms: PairLandmarks, cfg: Config, cross: bool
         span, free_record = free_end_dp_span(ca.matching_values, cb.matching_values, la, lb, cfg.match,
                                              ca.frame_time_s, cb.frame_time_s)
     a0, a1, b0, b1 = span
+    # B's frames that move, its body's flight included (a jump holds the pose while the body flies; issue #24).
+    b_moving = moving_frames(cb.matching_values[b0:b1 + 1], cb.frame_time_s, body=cb.locomotion_positions[b0:b1 + 1])
     if lms.uniform:
-        return uniform_match(ca.n_frames, cb.n_frames, ca.frame_time_s, cb.frame_time_s), span, free_record
+        return uniform_match(ca.n_frames, cb.n_frames, ca.frame_time_s, cb.frame_time_s), span, free_record, b_moving
     m = match_curves(
         ca.matching_values[a0:a1 + 1], cb.matching_values[b0:b1 + 1], la - a0, lb - b0, cfg.match,
         frame_time_a_s=ca.frame_time_s, frame_time_b_s=cb.frame_time_s,
         joint_shares=None if cross else joint_energy_shares(ca),
         use_landmarks=cfg.landmarks.source != "none", time_offset_a_s=(a0 + ca.first_frame) * ca.frame_time_s,
+        b_moving=b_moving,
     )
-    return m, span, free_record
+    return m, span, free_record, b_moving
 
 
 def _retime_frames(ca, a0: int, a1: int, start_s: float | None, end_s: float | None) -> np.ndarray:

@@ -109,3 +109,27 @@ def _lbfgs_transport(A, start, count, p, h):
         c = h * _dot4(A[r], p)
         for k in range(n):
             A[r, k] -= c * p[k]
+
+
+@numba.njit(cache=True, nogil=True)
+def _landmark_gram(k, a, e, b, m, w, cw, h):
+    """h J J^T of :class:`pipeline.elastic.refine_model.LandmarkJacobian` (rows psi * (a 1[j < k] + e 1[j = k] - b)),
+    entry by entry from the prefix sums cw of w = psi^2 (the formula in that class's docstring; m_i = a_i cw[k_i] +
+    e_i w[k_i]). Compiled because the numpy form makes about ten (R, R) temporaries per preconditioner step."""
+    r = k.shape[0]
+    total = cw[cw.shape[0] - 1]
+    g = np.empty((r, r))
+    for i in range(r):
+        ki = k[i]
+        for l in range(i, r):
+            kl = k[l]
+            if ki < kl:
+                s = a[i] * a[l] * cw[ki] + e[i] * a[l] * w[ki]
+            elif kl < ki:
+                s = a[i] * a[l] * cw[kl] + a[i] * e[l] * w[kl]
+            else:
+                s = a[i] * a[l] * cw[ki] + e[i] * e[l] * w[ki]
+            s += b[i] * b[l] * total - b[l] * m[i] - b[i] * m[l]
+            g[i, l] = h * s
+            g[l, i] = h * s
+    return g

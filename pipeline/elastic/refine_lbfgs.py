@@ -114,15 +114,16 @@ def _lbfgs(
         if precondition:
             # B0 = I / gamma0 + 2 lam J J^T (Woodbury), gamma0 from the pairs with the known landmark
             # curvature removed: the data term's scale, not the landmarks'.
-            jac = np.array([project(psi, j) for j in prob.residual_gradients(psi)])
+            # The rows are structured (a step at each landmark minus a constant): every product below is a
+            # prefix sum, not a dense (L, n) array (refine_model.LandmarkJacobian).
+            jac = prob.residual_jacobian(psi)
             if count:
-                y_data = y_last - 2.0 * prob.lam * (jac.T @ (h * (jac @ s_last)))
+                y_data = y_last - 2.0 * prob.lam * jac.combine(jac.inner(s_last))
                 sy = dot(s_last, y_data)
                 gamma = sy / dot(y_data, y_data) if sy > 0 else gamma
-            gram = h * (jac @ jac.T)
-            small_mat = np.eye(jac.shape[0]) / (2.0 * prob.lam) + gamma * gram
-            coef = np.linalg.solve(small_mat, h * (jac @ qv))
-            qv = gamma * qv - gamma**2 * (jac.T @ coef)
+            small_mat = np.eye(jac.size) / (2.0 * prob.lam) + gamma * jac.gram()
+            coef = np.linalg.solve(small_mat, jac.inner(qv))
+            qv = gamma * qv - gamma**2 * jac.combine(coef)
         else:
             qv *= gamma
         push(S, Y, start, count, h, qv, rho, alphas)

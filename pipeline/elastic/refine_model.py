@@ -228,32 +228,97 @@ class _Problem:
         euclid = (2.0 / s_total) * psi * inner
         return data, landmark, euclid / self.h0
 
-    def residual_gradients(self, psi: np.ndarray) -> np.ndarray:
-        """Riemannian L2 gradients (R, n0-1) of the landmark residuals (forward, then inverse when symmetric).
+    def residual_jacobian(self, psi: np.ndarray) -> LandmarkJacobian:
+        """Riemannian L2 gradients of the landmark residuals (forward, then inverse when symmetric), structured.
 
         Used by the L-BFGS preconditioner: the landmark terms' Gauss-Newton Hessian 2 lam sum_i J_i J_i^T is
-        the stiff part of the problem (lam ~ 1e5 times the data scale), known in closed form.
+        the stiff part of the problem (lam ~ 1e5 times the data scale), known in closed form. Each residual
+        depends on two node values, with weights A_i on node k_i and B_i on node k_i + 1 (forward: 1 - f and
+        f; inverse: du/dphi, see the module docstring), so the chain rule through (R1) gives the row
+
+            J_i[j] = (2 / (S h)) psi_j ( (A_i + B_i) 1[j < k_i] + B_i 1[j = k_i] - (A_i phi_k_i + B_i phi_k_i+1) )
+
+        (a step in j at the landmark's segment minus a constant), then projected onto the tangent space at psi
+        (J_i - <J_i, psi> psi, which only moves the constant). :class:`LandmarkJacobian` keeps those four numbers
+        per row instead of the dense (R, n0 - 1) array: at 20,000 frames and 279 landmarks the dense rows and
+        their Gram matrix were half of the retime (docs/design.md section 4).
         """
         phi = phi_from_psi(psi)
         h0 = self.h0
-        rows = []
-        k, f = self.lm_k, self.lm_f
-        g = np.zeros((k.size, self.n0))
-        idx = np.arange(k.size)
-        g[idx, k] += 1.0 - f
-        g[idx, k + 1] += f
-        rows.append(g)
+        k, wa, wb = [self.lm_k], [1.0 - self.lm_f], [self.lm_f]
         if self.symmetric:
             kk = np.clip(np.searchsorted(phi, self.theta1, side="right") - 1, 0, self.n0 - 2)
             dl = phi[kk + 1] - phi[kk]
-            g = np.zeros((kk.size, self.n0))
-            g[idx, kk] += -h0 * (phi[kk + 1] - self.theta1) / dl**2
-            g[idx, kk + 1] += -h0 * (self.theta1 - phi[kk]) / dl**2
-            rows.append(g)
-        g = np.vstack(rows)
-        suffix = np.cumsum(g[:, ::-1], axis=1)[:, ::-1]
-        inner = suffix[:, 1:] - (g @ phi)[:, None]
-        return (2.0 / float(np.sum(psi**2))) * psi[None, :] * inner / h0
+            k.append(kk)
+            wa.append(-h0 * (phi[kk + 1] - self.theta1) / dl**2)
+            wb.append(-h0 * (self.theta1 - phi[kk]) / dl**2)
+        seg, a_w, b_w = np.concatenate(k), np.concatenate(wa), np.concatenate(wb)
+        c = 2.0 / (float(np.sum(psi**2)) * h0)
+        return LandmarkJacobian.from_steps(psi, h0, seg, c * (a_w + b_w), c * b_w,
+                                           c * (a_w * phi[seg] + b_w * phi[seg + 1]))
+
+
+class LandmarkJacobian:
+    """R tangent vectors J_i = psi * u_i on the sphere, u_i[j] = a_i 1[j < k_i] + e_i 1[j = k_i] - b_i (the
+    landmark residuals' gradients, :meth:`_Problem.residual_jacobian`), with the L2 products the L-BFGS
+    preconditioner needs in O(n + R) (:meth:`inner`, :meth:`combine`) and O(n + R^2) (:meth:`gram`) from prefix
+    sums, never the dense (R, n) array (:meth:`dense` builds it, for tests).
+
+    Gram entries (any order of the rows), with W = psi^2 and C(k) = sum_{j<k} W_j:
+
+        sum_j W_j u_i u_l = a_i a_l C(min(k_i, k_l)) + a_i e_l W_k_l 1[k_l < k_i] + e_i a_l W_k_i 1[k_i < k_l]
+                            + e_i e_l W_k_i 1[k_i = k_l] - b_l m_i - b_i m_l + b_i b_l C(n),
+        m_i = a_i C(k_i) + e_i W_k_i     (= sum_j W_j (a_i 1[j < k_i] + e_i 1[j = k_i])).
+    """
+
+    def __init__(self, psi: np.ndarray, h: float, k: np.ndarray, a: np.ndarray, e: np.ndarray, b: np.ndarray):
+        self.psi, self.h, self.k, self.a, self.e, self.b = psi, float(h), k, a, e, b
+        w = psi * psi
+        self._w = w
+        self._cw = np.concatenate([[0.0], np.cumsum(w)])  # C(k) = sum_{j<k} W_j
+
+    @classmethod
+    def from_steps(cls, psi: np.ndarray, h: float, k: np.ndarray, a: np.ndarray, e: np.ndarray,
+                   b: np.ndarray) -> LandmarkJacobian:
+        """The rows psi * (a 1[j < k] + e 1[j = k] - b) projected onto the tangent space at psi: J - <J, psi> psi
+        = psi * (... - (b + <J, psi>)), <J_i, psi> = h (m_i - b_i C(n))."""
+        jac = cls(psi, h, k, a, e, b)
+        jac.b = b + h * (jac._m() - b * jac._cw[-1])
+        return jac
+
+    @property
+    def size(self) -> int:
+        """Number of rows R."""
+        return int(self.k.size)
+
+    def _m(self) -> np.ndarray:
+        return self.a * self._cw[self.k] + self.e * self._w[self.k]
+
+    def inner(self, v: np.ndarray) -> np.ndarray:
+        """<J_i, v> = h sum_j J_i[j] v_j for every row (h J v), from the prefix sums of psi v."""
+        pv = self.psi * v
+        prefix = np.concatenate([[0.0], np.cumsum(pv)])
+        return self.h * (self.a * prefix[self.k] + self.e * pv[self.k] - self.b * prefix[-1])
+
+    def combine(self, coef: np.ndarray) -> np.ndarray:
+        """sum_i coef_i J_i (J^T coef): the steps' weights summed over the rows with k_i > j by a suffix sum."""
+        n = self.psi.size
+        at = np.bincount(self.k, weights=coef * self.a, minlength=n)
+        above = np.zeros(n)
+        above[:-1] = np.cumsum(at[::-1])[::-1][1:]  # sum over rows with k_i > j
+        point = np.bincount(self.k, weights=coef * self.e, minlength=n)
+        return self.psi * (above + point - float(np.dot(coef, self.b)))
+
+    def gram(self) -> np.ndarray:
+        """h J J^T (R, R), the L2 inner products of the rows, in O(n + R^2) (formula in the class docstring)."""
+        return refine_kernels._landmark_gram(self.k, self.a, self.e, self.b, self._m(), self._w, self._cw, self.h)
+
+    def dense(self) -> np.ndarray:
+        """The rows as a dense (R, n) array (for tests and small problems)."""
+        j = np.arange(self.psi.size)[None, :]
+        ki = self.k[:, None]
+        u = self.a[:, None] * (j < ki) + self.e[:, None] * (j == ki) - self.b[:, None]
+        return self.psi[None, :] * u
 
 
 def phi_from_psi(psi: np.ndarray) -> np.ndarray:

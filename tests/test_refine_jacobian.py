@@ -81,3 +81,15 @@ def test_rows_are_tangent_to_the_sphere():
     jac = prob.residual_jacobian(psi)
     np.testing.assert_allclose(h * jac.dense() @ psi, 0.0, atol=1e-12)
     np.testing.assert_allclose(jac.inner(psi), 0.0, atol=1e-12)
+
+
+def test_the_preconditioner_solve_holds_for_indefinite_systems_too():
+    """refine_lbfgs._solve_spd: Cholesky where the system is positive definite, LU where the transported pairs made
+    gamma negative and it is not; a^-1 b either way (checked by the residual)."""
+    from pipeline.elastic.refine_lbfgs import _solve_spd
+
+    rng = np.random.default_rng(4)
+    m = rng.standard_normal((30, 30))
+    b = rng.standard_normal(30)
+    for a in (m @ m.T + 1e-3 * np.eye(30), m @ m.T - 5.0 * np.eye(30)):
+        np.testing.assert_allclose(a @ _solve_spd(a, b), b, rtol=0, atol=1e-8 * np.abs(b).max())

@@ -16,7 +16,7 @@ from fk_reference import world_positions
 from shared_data import BANDAI, DATA, needs_bandai, needs_data
 
 from pipeline.config import Config, load_config
-from pipeline.elastic.warp_smooth import smooth_warp
+from pipeline.elastic.warp_smooth import _basis, _constrained_solve, smooth_warp
 from pipeline.io.bvh import parse_bvh, read_bvh
 from pipeline.jobs.retime_blend import retime_job
 from pipeline.metrics.smoothness import acceleration_jerk, joint_positions_m, retime_quality
@@ -187,3 +187,31 @@ def test_landmarks_that_leave_b_almost_no_time_still_give_an_increasing_warp():
     assert np.all(np.diff(sw.phi) > 0)
     assert np.abs(sw.at(ta) - tb).max() < 1e-6
     assert sw.speed_forced and min(f["min"] for f in sw.speed_forced) < 0.05
+
+
+def test_the_banded_kkt_solve_equals_a_dense_one_with_crowded_unsorted_constraints():
+    """pipeline.elastic.warp_smooth._constrained_solve (issue #24, the smoothing linear in the take): the minimiser
+    of c^T H c / 2 - g^T c under C c = rhs from the interleaved banded KKT system equals numpy's dense solve of the
+    same KKT system, also where several constraints share a knot interval and they come unsorted."""
+    rng = np.random.default_rng(5)
+    n_int, spacing = 40, 0.05
+    m = n_int + 3
+    x = np.concatenate([[0.0, 2.0], rng.uniform(0.0, 2.0, 9), [1.01, 1.04, 1.07]])  # crowded near 1 s
+    C = _basis(x, spacing, n_int)
+    fit = _basis(np.linspace(0.0, 2.0, 301), spacing, n_int)
+    H = fit.gram_banded(rng.uniform(0.5, 2.0, 301), m) + _basis(x, spacing, n_int, deriv=2).gram_banded(
+        np.full(x.size, 1e-4), m)  # all four bands filled; the dense reference stays well conditioned
+    g, rhs = rng.standard_normal(m), rng.standard_normal(x.size)
+    dense_h = np.zeros((m, m))
+    for d in range(4):
+        idx = np.arange(m - d)
+        dense_h[idx, idx + d] = dense_h[idx + d, idx] = H[3 - d, idx + d]
+    dense_c = np.zeros((x.size, m))
+    np.put_along_axis(dense_c, C.start[:, None] + np.arange(4), C.vals, axis=1)
+    kkt = np.block([[dense_h, dense_c.T], [dense_c, np.zeros((x.size, x.size))]])
+    want = np.linalg.solve(kkt, np.concatenate([g, rhs]))[:m]
+
+    got = _constrained_solve(H, C, g, rhs)
+
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-8 * np.abs(want).max())
+    np.testing.assert_allclose(dense_c @ got, rhs, rtol=0, atol=1e-9 * np.abs(rhs).max())

@@ -30,6 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
 from . import refine_kernels
 from .refine_model import _Problem
@@ -41,6 +42,16 @@ def _sphere_step(psi: np.ndarray, direction: np.ndarray, h: float, alpha: float)
     theta = alpha * nd
     out = np.cos(theta) * psi + np.sin(theta) * (direction / nd)
     return out / np.sqrt(h * float(np.dot(out, out)))
+
+
+def _solve_spd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a^-1 b for the preconditioner's L x L system I / (2 lam) + gamma h J J^T: by Cholesky (half an LU's work: a
+    10-minute take has 1,007 landmarks, and 300 LU solves were 9 of its 40 s), by LU where the transported pairs
+    gave gamma <= 0 and the matrix is not positive definite."""
+    try:
+        return np.asarray(cho_solve(cho_factor(a, check_finite=False), b, check_finite=False))
+    except LinAlgError:
+        return np.asarray(np.linalg.solve(a, b))
 
 
 # L-BFGS pairs: rows (start + t) % m of S and Y (m = memory), t = 0 (oldest) .. count - 1, in the L2 metric
@@ -122,7 +133,7 @@ def _lbfgs(
                 sy = dot(s_last, y_data)
                 gamma = sy / dot(y_data, y_data) if sy > 0 else gamma
             small_mat = np.eye(jac.size) / (2.0 * prob.lam) + gamma * jac.gram()
-            coef = np.linalg.solve(small_mat, jac.inner(qv))
+            coef = _solve_spd(small_mat, jac.inner(qv))
             qv = gamma * qv - gamma**2 * jac.combine(coef)
         else:
             qv *= gamma

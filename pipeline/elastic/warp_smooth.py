@@ -26,8 +26,8 @@ range), no warp through them keeps it, and the penalty spreads the excess as lit
 where and by how much (``forced``, ``speed_forced``). Elsewhere the bound acts only where the optimum's tempo
 changes too fast, so the warp stays the optimum's where that is already smooth.
 
-Each step is one banded Cholesky solve (bandwidth 3) with a Schur complement for the constraint rows, so the
-cost is linear in the clip's duration.
+Each step is one banded solve of the KKT system, the constraint rows interleaved with the coefficients so that it
+stays banded (:func:`_constrained_solve`), so the cost is linear in the clip's duration.
 
 References
 ----------
@@ -40,7 +40,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import cho_solve_banded, cholesky_banded
+from scipy.linalg import solve_banded
 
 #: Knot spacing of the smooth warp's spline (seconds of A): a tempo changes over a third of a second or more, so
 #: 20 knots per second hold every warp the rate bound allows, and keep the system small and well conditioned.
@@ -152,19 +152,11 @@ class _Rows:
                 np.add.at(ab[3 - (q - p)], self.start + q, weights * self.vals[:, p] * self.vals[:, q])
         return ab
 
-    def rows_times(self, M: np.ndarray) -> np.ndarray:
-        """This matrix times ``M`` (n_coef, k): each row's four entries against the rows of ``M`` they pick."""
-        return np.einsum("rk,rkc->rc", self.vals, M[self.start[:, None] + np.arange(4)])
-
     def transpose_times(self, v: np.ndarray, n_coef: int) -> np.ndarray:
         out = np.zeros(n_coef)
         np.add.at(out, (self.start[:, None] + np.arange(4)).reshape(-1), (self.vals * v[:, None]).reshape(-1))
         return out
 
-    def dense(self, n_coef: int) -> np.ndarray:
-        out = np.zeros((self.start.size, n_coef))
-        np.put_along_axis(out, self.start[:, None] + np.arange(4), self.vals, axis=1)
-        return out
 
 
 def _basis(x: np.ndarray, spacing: float, n_intervals: int, deriv: int = 0) -> _Rows:
@@ -199,6 +191,48 @@ def _stretches(x: np.ndarray, mask: np.ndarray, values: np.ndarray) -> list[tupl
     for run in np.split(idx, breaks + 1):
         out.append((float(x[run[0]]), float(x[run[-1]]), values[run]))
     return out
+
+
+def _constrained_solve(H: np.ndarray, C: _Rows, g: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """The minimiser of c^T H c / 2 - g^T c under C c = rhs: the KKT system [[H, C^T], [C, 0]] [c; l] = [g; rhs],
+    with each multiplier l_r placed right after the last coefficient its row touches, so that the system stays
+    banded (bandwidth 3 plus the constraints that share a window of four coefficients), solved by banded LU with
+    partial pivoting (:func:`scipy.linalg.solve_banded`) in O(m) for m coefficients.
+
+    ``H`` is (4, m) in the upper band storage of :meth:`_Rows.gram_banded`. Why not a Schur complement: it needs
+    H^-1 C^T, dense (m, K), whose K banded solves made O(m K) work and memory (a 72,000-frame take: 12,000
+    coefficients, 1,009 constraints, 6 of its 7 s of smoothing). The constraint rows are scaled to H's diagonal
+    so that the pivots compare like with like (the scaling leaves c unchanged).
+    """
+    m = H.shape[1]
+    n_con = C.start.size
+    last = C.start + 3  # the last coefficient each constraint row touches
+    # Order: coefficient j (key 2j), then the multipliers whose row ends at j (key 2j + 1), in their order.
+    keys = np.concatenate([2 * np.arange(m), 2 * last + 1])
+    order = np.argsort(keys, kind="stable")
+    pos = np.empty(m + n_con, dtype=np.int64)
+    pos[order] = np.arange(m + n_con)
+    pc, pl = pos[:m], pos[m:]
+    sigma = float(np.mean(np.abs(H[3])))
+    rows, cols, vals = [], [], []
+    for d in range(4):  # H[j, j + d] = H[3 - d, j + d], both triangles (the diagonal once)
+        j = np.arange(m - d)
+        for r_, c_ in [(pc[j], pc[j + d])] + ([(pc[j + d], pc[j])] if d else []):
+            rows.append(r_)
+            cols.append(c_)
+            vals.append(H[3 - d, j + d])
+    for q in range(4):  # C[r, start_r + q] and its transpose
+        cc = pc[C.start + q]
+        rows += [pl, cc]
+        cols += [cc, pl]
+        vals += [sigma * C.vals[:, q], sigma * C.vals[:, q]]
+    r_all, c_all, v_all = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    band = int(np.max(np.abs(r_all - c_all)))
+    ab = np.zeros((2 * band + 1, m + n_con))
+    np.add.at(ab, (band + r_all - c_all, c_all), v_all)
+    b = np.empty(m + n_con)
+    b[pc], b[pl] = g, sigma * rhs
+    return solve_banded((band, band), ab, b, check_finite=False)[pc]
 
 
 def smooth_warp(
@@ -274,7 +308,6 @@ def smooth_warp(
     xa = np.concatenate([[0.0], np.asarray(theta_a, dtype=np.float64) * T_a, [T_a]])
     yb = np.concatenate([[0.0], np.asarray(theta_b, dtype=np.float64) * T_b, [T_b]])
     C = _basis(xa, spacing, n_int)
-    Ct = C.dense(m).T  # (m, constraints): the right-hand sides of the Schur complement's solves
 
     moving = np.ones(x.size, dtype=bool)
     if b_moving is not None and np.size(b_moving) > 0:
@@ -324,18 +357,14 @@ def smooth_warp(
                      + rho * (np.sum(spacing * dr**2) + SPEED_PENALTY * np.sum(speed_w(ds) * ds**2)))
 
     def newton_point(c: np.ndarray, rho: float) -> np.ndarray:
-        """The minimiser, under the constraints, of J's quadratic model at ``c`` (its active sets frozen): a
-        banded Cholesky solve and a Schur complement for the constraint rows."""
+        """The minimiser, under the constraints, of J's quadratic model at ``c`` (its active sets frozen): one
+        banded solve of the KKT system (:func:`_constrained_solve`)."""
         s_now, r_now, ds, dr = penalties(c, rho)
         ws = np.where(ds != 0.0, SPEED_PENALTY * rho * speed_w(ds), 0.0)
         wr = np.where(dr != 0.0, rho * spacing, 0.0)
         H = base + S1.gram_banded(ws, m) + R2.gram_banded(wr, m)
         g = rhs_fid + S1.transpose_times(ws * (s_now - ds), m) + R2.transpose_times(wr * (r_now - dr), m)
-        factor = (cholesky_banded(H), False)
-        Hg, HC = cho_solve_banded(factor, g), cho_solve_banded(factor, Ct)
-        # C's rows have four entries each: C @ HC picks rows of HC (O(K^2), not O(K^2 m) as a dense product;
-        # a 20,000-frame take has 281 constraints and 3,336 coefficients: 3.7 of 12 s of the retime, dense)
-        return Hg - HC @ np.linalg.solve(C.rows_times(HC), C @ Hg - yb)
+        return _constrained_solve(H, C, g, yb)
 
     def solve(rho: float, coef: np.ndarray) -> np.ndarray:
         """Damped semismooth Newton for one rate weight ``rho``, from the feasible ``coef``. The model matches J's

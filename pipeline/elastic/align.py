@@ -35,7 +35,7 @@ from .energy import (
     landmark_residuals,
     symmetric_energy,
 )
-from .refine import DEFAULT_MIN_SLOPE, refine_warp
+from .refine import DEFAULT_MIN_SLOPE, RefineResult, refine_warp
 from .refine_model import discrete_energy
 
 __all__ = ["AlignOptions", "Alignment", "align", "EXACT_REFINE_WEIGHT"]
@@ -193,31 +193,14 @@ def align(
         raise ValueError(f"judge must be 'exact' or 'smoothed'; got {opt.judge!r}")
     a, b = check_srv_pair(q0, q1)
     th0, th1 = check_landmarks(theta0, theta1)
-    w = float(landmark_weight)
-    if not np.isfinite(w) or w < 0.0:
-        raise ValueError(f"landmark_weight must be finite and >= 0; got {landmark_weight!r}")
-    if th0.size == 0:
-        lam = 0.0
-    elif opt.exact_landmarks:
-        lam = landmark_lambda(a, b, EXACT_REFINE_WEIGHT)
-    else:
-        lam = landmark_lambda(a, b, w)
+    lam = _lambda(a, b, th0.size, landmark_weight, opt.exact_landmarks)
 
     def energy_of(phi: np.ndarray) -> EnergyParts:
         fn = symmetric_energy if opt.symmetric else landmark_energy
         return fn(a, b, phi, th0, th1, lam)
 
-    dp = dp_warp(
-        a,
-        b,
-        th0,
-        th1,
-        lam=0.0 if opt.exact_landmarks else lam,
-        M=opt.M,
-        symmetric=opt.symmetric,
-        exact=opt.exact_landmarks and th0.size > 0,
-        band=opt.band,
-    )
+    dp = dp_warp(a, b, th0, th1, lam=0.0 if opt.exact_landmarks else lam, M=opt.M, symmetric=opt.symmetric,
+                 exact=opt.exact_landmarks and th0.size > 0, band=opt.band)
     dp_phi = np.array(dp.phi, dtype=np.float64)
     dp_e = energy_of(dp_phi)
     phi, winner, energy = dp_phi, "dp", dp_e
@@ -228,23 +211,7 @@ def align(
     refined_e: EnergyParts | None = None
     iterations, converged, refine_seconds = 0, None, 0.0
     if opt.refine:
-        res = refine_warp(
-            a,
-            b,
-            dp_phi,
-            th0,
-            th1,
-            lam,
-            symmetric=opt.symmetric,
-            min_slope=opt.min_slope,
-            max_slope=opt.max_slope,
-            max_iter=opt.max_iter,
-            memory=opt.memory,
-            rtol=opt.rtol,
-            window=opt.window,
-            model=opt.refine_model,
-            select=opt.judge,
-        )
+        res = _refine(a, b, dp_phi, th0, th1, lam, opt)
         refine_seconds = res.seconds
         iterations, converged = res.iterations, res.converged
         refined_e = energy_of(res.phi)
@@ -275,3 +242,22 @@ def align(
         dp_judged_total=dp_judged,
         refined_judged_total=refined_judged,
     )
+
+
+def _lambda(a: np.ndarray, b: np.ndarray, n_landmarks: int, landmark_weight: float, exact: bool) -> float:
+    """The landmark weight lambda of (3.1): 0 without landmarks, the refinement's stiff weight with exact
+    landmarks, else from the scale-free weight (``energy.landmark_lambda``)."""
+    w = float(landmark_weight)
+    if not np.isfinite(w) or w < 0.0:
+        raise ValueError(f"landmark_weight must be finite and >= 0; got {landmark_weight!r}")
+    if n_landmarks == 0:
+        return 0.0
+    return landmark_lambda(a, b, EXACT_REFINE_WEIGHT if exact else w)
+
+
+def _refine(a: np.ndarray, b: np.ndarray, dp_phi: np.ndarray, th0: np.ndarray, th1: np.ndarray, lam: float,
+            opt: AlignOptions) -> RefineResult:
+    """The refinement of the DP warp with the options' settings."""
+    return refine_warp(a, b, dp_phi, th0, th1, lam, symmetric=opt.symmetric, min_slope=opt.min_slope,
+                       max_slope=opt.max_slope, max_iter=opt.max_iter, memory=opt.memory, rtol=opt.rtol,
+                       window=opt.window, model=opt.refine_model, select=opt.judge)

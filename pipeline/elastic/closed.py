@@ -380,32 +380,13 @@ def match_closed(
     if fine_shifts.size == 0:
         raise ValueError("the landmarks are in different cyclic orders on the two curves: no circle map meets them")
     if n0 > coarse_n or n1 > coarse_n:
-        nc = int(coarse_n)
-        qc0 = closed_srv(_resample_closed(pts0, nc, interpolation))
-        qc1 = closed_srv(_resample_closed(pts1, nc, interpolation))
-        lam_c = landmark_lambda(qc0, qc1, weight) if t0.size else 0.0
-        coarse = [(_dp_at_shift(qc0, qc1, s, t0, t1, lam_c, M).energy, s) for s in _admissible_shifts(nc, t0, t1)]
-        if coarse:
-            best_c = min(coarse)[1]
-            centre = best_c * n1 / nc
-            radius = n1 / nc + 1.0
-            dist = np.abs(_wrap((fine_shifts - centre) / n1)) * n1
-            near = fine_shifts[dist <= radius]
-            fine_shifts = near if near.size else fine_shifts
+        fine_shifts = _near_the_coarse_best(pts0, pts1, fine_shifts, t0, t1, weight, M, int(coarse_n), interpolation)
     results = [(_dp_at_shift(q0, q1, int(s), t0, t1, lam, M), int(s)) for s in fine_shifts]
     dp_best, shift = min(results, key=lambda r: r[0].energy)
     phi = shift / n1 + np.asarray(dp_best.phi, dtype=np.float64)
     phi[0], phi[-1] = shift / n1, shift / n1 + 1.0
-
-    moments = _moments_for(pts1, interpolation)
-    sur = _Surrogate(q0, pts1, moments, t0, t1, lam)
-    x0 = np.concatenate([[phi[0]], np.sqrt(np.maximum(np.diff(phi), 0.0))])
-    f_dp, _ = sur(x0)
-    surrogate, refined = f_dp, False
-    if refine:
-        x_opt, f_opt = _lbfgs(sur, x0, max_iter=max_refine_iter)
-        if f_opt < f_dp:
-            phi, surrogate, refined = sur.phi(x_opt), f_opt, True
+    phi, surrogate, refined = _refine_circle_map(q0, pts1, phi, t0, t1, lam, interpolation,
+                                                 max_refine_iter if refine else None)
     # canonical form: start in [0, 1)
     phi = phi - np.floor(phi[0])
     data, landmark, v, q1m = closed_energy(
@@ -429,3 +410,38 @@ def match_closed(
         dp_energy=float(dp_best.energy),
         refined=refined,
     )
+
+
+def _near_the_coarse_best(pts0: np.ndarray, pts1: np.ndarray, fine_shifts: np.ndarray, t0: np.ndarray,
+                          t1: np.ndarray, weight: float, M: int, nc: int, interpolation: str) -> np.ndarray:
+    """Step 1's coarse search (:func:`match_closed`): the admissible full-resolution shifts within one coarse cell
+    of the best shift at ``nc`` samples (all of them when no coarse shift is admissible or none is near)."""
+    from pipeline.elastic.energy import landmark_lambda
+
+    n1 = pts1.shape[0]
+    qc0 = closed_srv(_resample_closed(pts0, nc, interpolation))
+    qc1 = closed_srv(_resample_closed(pts1, nc, interpolation))
+    lam_c = landmark_lambda(qc0, qc1, weight) if t0.size else 0.0
+    coarse = [(_dp_at_shift(qc0, qc1, s, t0, t1, lam_c, M).energy, s) for s in _admissible_shifts(nc, t0, t1)]
+    if not coarse:
+        return fine_shifts
+    best_c = min(coarse)[1]
+    centre = best_c * n1 / nc
+    radius = n1 / nc + 1.0
+    dist = np.abs(_wrap((fine_shifts - centre) / n1)) * n1
+    near = fine_shifts[dist <= radius]
+    return near if near.size else fine_shifts
+
+
+def _refine_circle_map(q0: np.ndarray, pts1: np.ndarray, phi: np.ndarray, t0: np.ndarray, t1: np.ndarray,
+                       lam: float, interpolation: str, max_iter: int | None) -> tuple[np.ndarray, float, bool]:
+    """Step 2 of :func:`match_closed` (``max_iter`` None: skipped): (phi, its surrogate energy, refined?), the
+    refined map kept only where its surrogate is below the DP map's."""
+    sur = _Surrogate(q0, pts1, _moments_for(pts1, interpolation), t0, t1, lam)
+    x0 = np.concatenate([[phi[0]], np.sqrt(np.maximum(np.diff(phi), 0.0))])
+    f_dp, _ = sur(x0)
+    if max_iter is not None:
+        x_opt, f_opt = _lbfgs(sur, x0, max_iter=max_iter)
+        if f_opt < f_dp:
+            return sur.phi(x_opt), f_opt, True
+    return phi, f_dp, False

@@ -513,21 +513,7 @@ def dp_warp(
     wps = _waypoints(N0, N1, th0, th1, exact)
     if exact:
         _check_waypoints(wps, M, n0, n1)
-    if band == "auto":
-        banded = n0 * n1 > AUTO_BAND_CELLS
-        w0 = DEFAULT_BAND_WIDTH
-        if banded:
-            msg = (f"dp_warp: {n0}x{n1} = {n0 * n1} cells > {AUTO_BAND_CELLS}: using the coarse-to-fine banded DP "
-                   f"(w={w0}); pass band=None for the full grid")  # fmt: skip
-            _LOG.info(msg)
-            if log is not None:
-                log(msg)
-    elif band is None:
-        banded, w0 = False, 0
-    elif isinstance(band, int | np.integer) and not isinstance(band, bool) and band >= 1:
-        banded, w0 = True, int(band)
-    else:
-        raise ValueError(f"band must be 'auto', None or a positive int, got {band!r}")
+    banded, w0 = _band_choice(band, n0, n1, log)
 
     pr = _Problem(q0, q1, th0, th1, lam, int(M), bool(symmetric), bool(exact))
     if banded:
@@ -539,22 +525,8 @@ def dp_warp(
     if path.shape[0] == 0 or path[0, 0] != 0 or path[0, 1] != 0:
         raise RuntimeError("DP found no path although the slope range is feasible; this is a bug")
 
-    # energy of the returned warp, recomputed from q0, q1 and phi
-    t_nodes = path[:, 0] / N0
-    s_nodes = path[:, 1] / N1
-    phi = np.interp(np.arange(n0) / N0, t_nodes, s_nodes)
-    phi[0], phi[-1] = 0.0, 1.0
-    norms = float(np.einsum("ij,ij->", q0, q0) / N0 + np.einsum("ij,ij->", q1, q1) / N1)
-    _, _, pstart, pdu, pdv, _, plen = piece_tables(M)
-    data = norms - 2.0 * float(dp_kernels._path_cross(q0, q1, path, N0, N1, move_index(M), pstart, pdu, pdv, plen))
-    res = np.interp(th0, t_nodes, s_nodes) - th1
-    res_inv = np.interp(th1, s_nodes, t_nodes) - th0
-    if exact:
-        landmark = 0.0
-    else:
-        landmark = lam * float(np.sum(res * res))
-        if symmetric:
-            landmark += lam * float(np.sum(res_inv * res_inv))
+    phi, data, landmark, res, res_inv = _path_energy(q0, q1, path, th0, th1, lam, int(M), bool(symmetric),
+                                                     bool(exact))
     return DPResult(
         phi=phi,
         energy=data + landmark,
@@ -568,3 +540,47 @@ def dp_warp(
         residuals_inverse=res_inv,
         band_width=w_final,
     )
+
+
+def _band_choice(band: str | int | None, n0: int, n1: int, log: Callable[[str], None] | None) -> tuple[bool, int]:
+    """(banded?, starting band half-width) from :func:`dp_warp`'s ``band`` (the automatic choice is logged)."""
+    if band == "auto":
+        banded = n0 * n1 > AUTO_BAND_CELLS
+        w0 = DEFAULT_BAND_WIDTH
+        if banded:
+            msg = (f"dp_warp: {n0}x{n1} = {n0 * n1} cells > {AUTO_BAND_CELLS}: using the coarse-to-fine banded DP "
+                   f"(w={w0}); pass band=None for the full grid")  # fmt: skip
+            _LOG.info(msg)
+            if log is not None:
+                log(msg)
+        return banded, w0
+    if band is None:
+        return False, 0
+    if isinstance(band, int | np.integer) and not isinstance(band, bool) and band >= 1:
+        return True, int(band)
+    raise ValueError(f"band must be 'auto', None or a positive int, got {band!r}")
+
+
+def _path_energy(
+    q0: np.ndarray, q1: np.ndarray, path: np.ndarray, th0: np.ndarray, th1: np.ndarray, lam: float, M: int,
+    symmetric: bool, exact: bool,
+) -> tuple[np.ndarray, float, float, np.ndarray, np.ndarray]:
+    """The returned warp's node values and energy, recomputed from q0, q1 and the path (not read from the DP
+    table): (phi, data, landmark, residuals, inverse residuals); the landmark part is 0 with exact landmarks."""
+    N0, N1 = q0.shape[0], q1.shape[0]
+    t_nodes = path[:, 0] / N0
+    s_nodes = path[:, 1] / N1
+    phi = np.interp(np.arange(N0 + 1) / N0, t_nodes, s_nodes)
+    phi[0], phi[-1] = 0.0, 1.0
+    norms = float(np.einsum("ij,ij->", q0, q0) / N0 + np.einsum("ij,ij->", q1, q1) / N1)
+    _, _, pstart, pdu, pdv, _, plen = piece_tables(M)
+    data = norms - 2.0 * float(dp_kernels._path_cross(q0, q1, path, N0, N1, move_index(M), pstart, pdu, pdv, plen))
+    res = np.interp(th0, t_nodes, s_nodes) - th1
+    res_inv = np.interp(th1, s_nodes, t_nodes) - th0
+    if exact:
+        landmark = 0.0
+    else:
+        landmark = lam * float(np.sum(res * res))
+        if symmetric:
+            landmark += lam * float(np.sum(res_inv * res_inv))
+    return phi, data, landmark, res, res_inv

@@ -129,6 +129,35 @@ def _landmark_terms(path: np.ndarray, N0: int, N1: int, th0: np.ndarray, th1: np
     return total, kept, res
 
 
+def _landmarks_at_time_zero(s_row: np.ndarray, t_col: np.ndarray, th0: np.ndarray, th1: np.ndarray, lam: float,
+                            symmetric: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The landmark terms of the start cells: on a start cell of row 0 phi(0) = s_j, so each theta0 = 0 adds
+    lam (s_j - theta1)^2; in E_sym, on column 0 phi^-1(0) = t_i, each theta1 = 0 adds lam (t_i - theta0)^2."""
+    lm_row = np.zeros(s_row.size)
+    lm_col = np.zeros(t_col.size)
+    for a, b in zip(th0.tolist(), th1.tolist(), strict=True):
+        if a == 0.0:
+            lm_row += lam * (s_row - b) ** 2
+        if symmetric and b == 0.0:
+            lm_col += lam * (t_col - a) ** 2
+    return lm_row, lm_col
+
+
+def _path_data(q0: np.ndarray, q1: np.ndarray, path: np.ndarray, P0: np.ndarray, P1: np.ndarray,
+               M: int) -> tuple[float, float]:
+    """Data part of C and the matched length L of a path (module docstring), from the prefix sums P0, P1 of
+    |q|^2 / N and the path's exact cross term."""
+    N0, N1 = q0.shape[0], q1.shape[0]
+    (i_s, j_s), (i_e, j_e) = path[0], path[-1]
+    norms = float(P0[i_e] - P0[i_s] + P1[j_e] - P1[j_s])
+    _, _, pstart, pdu, pdv, _, plen = piece_tables(M)
+    cross = float(dp_kernels._path_cross(q0, q1, path, N0, N1, move_index(M), pstart, pdu, pdv, plen))
+    length = 0.5 * norms
+    if not length > 0.0:
+        raise ValueError("free-end DP: the matched pieces have zero length (curves that do not move)")
+    return norms - 2.0 * cross, length
+
+
 def dp_warp_free(
     q0: np.ndarray,
     q1: np.ndarray,
@@ -181,18 +210,9 @@ def dp_warp_free(
     P1 = np.concatenate([[0.0], np.cumsum(np.einsum("ij,ij->i", q1, q1))]) / N1
     j_row = np.arange(hi[0] + 1)
     i_col = np.arange(min(SA, N0) + 1)
-    # landmarks at time 0: on a start cell of row 0 phi(0) = s_j; in E_sym, on column 0 phi^-1(0) = t_i
-    lm_row = np.zeros(j_row.size)
-    lm_col = np.zeros(i_col.size)
-    for a, b in zip(th0.tolist(), th1.tolist(), strict=True):
-        if a == 0.0:
-            lm_row += lam * (j_row / N1 - b) ** 2
-        if symmetric and b == 0.0:
-            lm_col += lam * (i_col / N0 - a) ** 2
+    lm_row, lm_col = _landmarks_at_time_zero(j_row / N1, i_col / N0, th0, th1, lam, bool(symmetric))
     j_end = np.arange(N1 - EB, N1 + 1)
     i_end = np.arange(N0 - EA, N0 + 1)
-    _, _, pstart, pdu, pdv, _, plen = piece_tables(M)
-    mi = move_index(M)
     mu, ratios, cells, best = 0.0, [], 0, None
     for _ in range(MAX_DINKELBACH):
         c = 1.0 - 0.5 * mu
@@ -202,14 +222,8 @@ def dp_warp_free(
         cells += n_cells
         if path.shape[0] < 2 or (path[0, 0] != 0 and path[0, 1] != 0):
             raise RuntimeError("free-end DP found no path; this is a bug")
-        (i_s, j_s), (i_e, j_e) = path[0], path[-1]
-        norms = float(P0[i_e] - P0[i_s] + P1[j_e] - P1[j_s])
-        cross = float(dp_kernels._path_cross(q0, q1, path, N0, N1, mi, pstart, pdu, pdv, plen))
+        data, length = _path_data(q0, q1, path, P0, P1, int(M))
         lm_total, kept, res = _landmark_terms(path, N0, N1, th0, th1, lam, bool(symmetric))
-        data = norms - 2.0 * cross
-        length = 0.5 * norms
-        if not length > 0.0:
-            raise ValueError("free-end DP: the matched pieces have zero length (curves that do not move)")
         ratio = (data + lm_total) / length
         if best is not None and not ratio < mu - 1e-12 * max(1.0, abs(mu)):
             break  # F(mu) = 0: no path has a lower ratio than the last winner

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .refine_lbfgs import _lbfgs
-from .refine_model import _as_problem, phi_from_psi, psi_from_phi
+from .refine_model import _as_problem, _Problem, phi_from_psi, psi_from_phi
 
 __all__ = ["DEFAULT_MIN_SLOPE", "RefineResult", "refine_warp"]
 
@@ -166,37 +166,10 @@ def refine_warp(
     if select not in ("exact", "smoothed"):
         raise ValueError(f"select must be 'exact' or 'smoothed'; got {select!r}")
     prob = _as_problem(q0, q1, theta0, theta1, lam, symmetric)
-    phi0 = np.array(phi_init, dtype=np.float64)
-    if phi0.shape != (prob.n0,):
-        raise ValueError(f"phi_init must have {prob.n0} node values; got shape {phi0.shape}")
-    if not np.all(np.isfinite(phi0)):
-        raise ValueError("phi_init must be finite")
-    if np.any(np.diff(phi0) <= 0.0):
-        raise ValueError("phi_init must be strictly increasing")
-    if abs(phi0[0]) > 1e-9 or abs(phi0[-1] - 1.0) > 1e-9:
-        raise ValueError(f"phi_init must run from 0 to 1; got {phi0[0]} .. {phi0[-1]}")
-    if not (min_slope > 0):
-        raise ValueError(f"min_slope must be > 0; got {min_slope}")
-    if max_slope is None:
-        max_slope = 1.0 / min_slope
+    phi0, psi, lo, hi = _start(prob, phi_init, min_slope, max_slope)
     h = prob.h0
-    phi0[0], phi0[-1] = 0.0, 1.0
-    psi = psi_from_phi(phi0)
-    psi /= np.sqrt(h * float(np.dot(psi, psi)))
-    lo = min(float(min_slope), float(np.min(psi**2)))
-    hi = max(float(max_slope), float(np.max(psi**2)))
-    by_model = select == "smoothed"
-
-    def judged(phi: np.ndarray) -> tuple[float, float, float]:
-        """Exact data and landmark energy of phi, and the total of the energy that selects."""
-        d, lm, _ = prob.energy_parts(phi, want_grad=False)
-        if by_model:
-            ds, ls, _ = prob.energy_parts(phi, want_grad=False, smooth=True)
-            return d, lm, ds + ls
-        return d, lm, d + lm
-
-    d0, l0, j0 = judged(phi0)
-    best_phi, best, best_j = phi0, (d0, l0), j0
+    judge = _Judge(prob, select == "smoothed")
+    d0, l0, j0 = judge(phi0)
     iterations = 0
     runs = []
     for stage in model.split("+"):
@@ -204,11 +177,13 @@ def refine_warp(
         iterations += run.iterations
         runs.append(run)
         psi = run.psi
+    best_phi, best, best_j = phi0, (d0, l0), j0
     for r in runs:
         phi = phi_from_psi(r.psi)
-        d, lm, jv = judged(phi)
+        d, lm, jv = judge(phi)
         if jv <= best_j:
             best_phi, best, best_j = phi, (d, lm), jv
+    by_model = judge.by_model
     last = runs[-1]
     return RefineResult(
         phi=best_phi,
@@ -227,3 +202,42 @@ def refine_warp(
         initial_model_total=float(j0) if by_model else float(d0 + l0),
     )
 
+
+def _start(prob: _Problem, phi_init: np.ndarray, min_slope: float,
+           max_slope: float | None) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The checked start: its node values (ends exactly 0 and 1), its psi on the unit sphere, and the slope bounds
+    (``max_slope`` None: 1 / min_slope), widened to the start's own slope range so that the start is feasible."""
+    phi0 = np.array(phi_init, dtype=np.float64)
+    if phi0.shape != (prob.n0,):
+        raise ValueError(f"phi_init must have {prob.n0} node values; got shape {phi0.shape}")
+    if not np.all(np.isfinite(phi0)):
+        raise ValueError("phi_init must be finite")
+    if np.any(np.diff(phi0) <= 0.0):
+        raise ValueError("phi_init must be strictly increasing")
+    if abs(phi0[0]) > 1e-9 or abs(phi0[-1] - 1.0) > 1e-9:
+        raise ValueError(f"phi_init must run from 0 to 1; got {phi0[0]} .. {phi0[-1]}")
+    if not (min_slope > 0):
+        raise ValueError(f"min_slope must be > 0; got {min_slope}")
+    if max_slope is None:
+        max_slope = 1.0 / min_slope
+    phi0[0], phi0[-1] = 0.0, 1.0
+    psi = psi_from_phi(phi0)
+    psi /= np.sqrt(prob.h0 * float(np.dot(psi, psi)))
+    lo = min(float(min_slope), float(np.min(psi**2)))
+    hi = max(float(max_slope), float(np.max(psi**2)))
+    return phi0, psi, lo, hi
+
+
+class _Judge:
+    """Exact data and landmark energy of a warp, and the total of the energy that selects the result (the exact
+    one, or the smoothed model's with ``by_model``)."""
+
+    def __init__(self, prob: _Problem, by_model: bool) -> None:
+        self.prob, self.by_model = prob, by_model
+
+    def __call__(self, phi: np.ndarray) -> tuple[float, float, float]:
+        d, lm, _ = self.prob.energy_parts(phi, want_grad=False)
+        if self.by_model:
+            ds, ls, _ = self.prob.energy_parts(phi, want_grad=False, smooth=True)
+            return d, lm, ds + ls
+        return d, lm, d + lm

@@ -54,7 +54,123 @@ def _solve_spd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.asarray(np.linalg.solve(a, b))
 
 
-# L-BFGS pairs: rows (start + t) % m of S and Y (m = memory), t = 0 (oldest) .. count - 1, in the L2 metric
+def _dot(h: float, a: np.ndarray, b: np.ndarray) -> float:
+    """The L2 inner product h sum_k a_k b_k of piecewise-constant functions."""
+    return h * float(np.dot(a, b))
+
+
+def _project(h: float, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """v projected onto the tangent space at p of the unit sphere."""
+    return v - _dot(h, v, p) * p
+
+
+class _Pairs:
+    """The stored L-BFGS pairs (s, y): rows (start + t) % memory of S and Y, t = 0 (oldest) .. count - 1, in the
+    current tangent space and the L2 metric; the two-loop recursion and the transports run in
+    :mod:`pipeline.elastic.refine_kernels`."""
+
+    def __init__(self, memory: int, n: int) -> None:
+        self.memory = memory
+        self.S = np.empty((memory, n))
+        self.Y = np.empty_like(self.S)
+        self.rho, self.alphas = np.empty(memory), np.empty(memory)
+        self.start = self.count = 0
+
+    def reset(self) -> None:
+        self.start = self.count = 0
+
+    def last(self) -> tuple[np.ndarray, np.ndarray]:
+        r = (self.start + self.count - 1) % self.memory
+        return self.S[r], self.Y[r]
+
+    def pull(self, h: float, qv: np.ndarray) -> None:
+        refine_kernels._lbfgs_pull(self.S, self.Y, self.start, self.count, h, qv, self.rho, self.alphas)
+
+    def push(self, h: float, qv: np.ndarray) -> None:
+        refine_kernels._lbfgs_push(self.S, self.Y, self.start, self.count, h, qv, self.rho, self.alphas)
+
+    def transport(self, p: np.ndarray, h: float) -> None:
+        refine_kernels._lbfgs_transport(self.S, self.start, self.count, p, h)
+        refine_kernels._lbfgs_transport(self.Y, self.start, self.count, p, h)
+
+    def add(self, h: float, step: np.ndarray, yv: np.ndarray) -> None:
+        """Store a pair if its curvature is positive (dropping the oldest when full)."""
+        if self.memory and _dot(h, step, yv) > 1e-12 * np.sqrt(_dot(h, step, step) * _dot(h, yv, yv)):
+            if self.count == self.memory:  # drop the oldest pair
+                self.start, self.count = (self.start + 1) % self.memory, self.count - 1
+            self.S[(self.start + self.count) % self.memory] = step
+            self.Y[(self.start + self.count) % self.memory] = yv
+            self.count += 1
+
+
+def _inverse_hessian_times(prob: _Problem, psi: np.ndarray, grad: np.ndarray, pairs: _Pairs,
+                           precondition: bool) -> np.ndarray:
+    """H grad by the two-loop recursion in the L2 metric, the initial inverse Hessian gamma I, or with landmarks
+    the inverse of I / gamma0 + 2 lam J J^T (Woodbury), gamma0 from the pairs with the known landmark curvature
+    removed: the data term's scale, not the landmarks'."""
+    h = prob.h0
+    gnorm = np.sqrt(_dot(h, grad, grad))
+    qv = grad.copy()
+    pairs.pull(h, qv)
+    if pairs.count:
+        s_last, y_last = pairs.last()
+        gamma = _dot(h, s_last, y_last) / _dot(h, y_last, y_last)
+    else:
+        gamma = min(1.0, 0.1 / gnorm)  # first step: a geodesic angle of at most 0.1 rad
+    if precondition:
+        # The rows are structured (a step at each landmark minus a constant): every product below is a
+        # prefix sum, not a dense (L, n) array (refine_model.LandmarkJacobian).
+        jac = prob.residual_jacobian(psi)
+        if pairs.count:
+            y_data = y_last - 2.0 * prob.lam * jac.combine(jac.inner(s_last))
+            sy = _dot(h, s_last, y_data)
+            gamma = sy / _dot(h, y_data, y_data) if sy > 0 else gamma
+        small_mat = np.eye(jac.size) / (2.0 * prob.lam) + gamma * jac.gram()
+        coef = _solve_spd(small_mat, jac.inner(qv))
+        qv = gamma * qv - gamma**2 * jac.combine(coef)
+    else:
+        qv *= gamma
+    pairs.push(h, qv)
+    return qv
+
+
+def _feasible_step(psi: np.ndarray, direction: np.ndarray, h: float, lo: float, hi: float) -> float:
+    """The first trial step: below a quarter great circle and, by bisection, inside the slope bounds
+    lo <= psi_k^2 <= hi."""
+
+    def feasible(p: np.ndarray) -> bool:
+        w = p**2
+        return bool(np.all(p > 0.0) and w.min() >= lo and w.max() <= hi)
+
+    alpha = min(1.0, (np.pi / 4) / np.sqrt(_dot(h, direction, direction)))
+    if not feasible(_sphere_step(psi, direction, h, alpha)):
+        ok, bad = 0.0, alpha
+        for _ in range(40):
+            mid = 0.5 * (ok + bad)
+            if feasible(_sphere_step(psi, direction, h, mid)):
+                ok = mid
+            else:
+                bad = mid
+        alpha = ok
+    return alpha
+
+
+def _armijo(prob: _Problem, psi: np.ndarray, direction: np.ndarray, alpha: float, slope: float, energy: float,
+            smooth: bool) -> tuple[float, np.ndarray, float, float, np.ndarray] | None:
+    """Armijo backtracking (c = 1e-4) from ``alpha``: (alpha, the point, its data, landmark energy and gradient),
+    or None when 40 halvings find no decrease."""
+    for _ in range(40):
+        if alpha <= 0.0:
+            break
+        trial = _sphere_step(psi, direction, prob.h0, alpha)
+        # The gradient costs little more than the energy and the first trial is usually accepted.
+        d_t, l_t, g_t = prob.psi_energy(trial, True, smooth)
+        if g_t is not None and d_t + l_t <= energy + 1e-4 * alpha * slope:
+            return alpha, trial, d_t, l_t, g_t
+        alpha *= 0.5
+    return None
+
+
 @dataclass
 class _Run:
     psi: np.ndarray
@@ -87,102 +203,38 @@ def _lbfgs(
     h = prob.h0
     scale = float(np.sum(h * prob.sq0) + np.sum(prob.h1 * prob.sq1))
     gscale = scale  # not + lam: with a huge lambda that would stop before the data term is resolved
-
-    def dot(a: np.ndarray, b: np.ndarray) -> float:
-        return h * float(np.dot(a, b))
-
-    def project(p: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return v - dot(v, p) * p
-
-    def feasible(p: np.ndarray) -> bool:
-        w = p**2
-        return bool(np.all(p > 0.0) and w.min() >= lo and w.max() <= hi)
-
-    data, landmark, grad = prob.psi_energy(psi, True, smooth)
-    assert grad is not None  # the start is strictly increasing (checked by the caller)
+    data, landmark, start_grad = prob.psi_energy(psi, True, smooth)
+    assert start_grad is not None  # the start is strictly increasing (checked by the caller)
+    grad: np.ndarray = start_grad
     precondition = prob.lam > 0.0 and prob.theta0.size > 0
     energy = data + landmark
-    pull, push, transport = refine_kernels._lbfgs_pull, refine_kernels._lbfgs_push, refine_kernels._lbfgs_transport
-    S = np.empty((memory, psi.shape[0]))  # the stored pairs (see _lbfgs_pull), in the current tangent space
-    Y = np.empty_like(S)
-    rho, alphas = np.empty(memory), np.empty(memory)
-    start = count = 0
+    pairs = _Pairs(memory, psi.shape[0])
     iterations, converged, reason, small = 0, False, "max_iter", 0
     history = [energy]  # energies after each accepted step (the windowed stop)
     while iterations < max_iter:
-        gnorm = np.sqrt(dot(grad, grad))
+        gnorm = np.sqrt(_dot(h, grad, grad))
         if gnorm <= gtol * gscale:
             converged, reason = True, "gradient"
             break
-        # Two-loop recursion in the L2 metric.
-        qv = grad.copy()
-        pull(S, Y, start, count, h, qv, rho, alphas)
-        if count:
-            s_last, y_last = S[(start + count - 1) % memory], Y[(start + count - 1) % memory]
-            gamma = dot(s_last, y_last) / dot(y_last, y_last)
-        else:
-            gamma = min(1.0, 0.1 / gnorm)  # first step: a geodesic angle of at most 0.1 rad
-        if precondition:
-            # B0 = I / gamma0 + 2 lam J J^T (Woodbury), gamma0 from the pairs with the known landmark
-            # curvature removed: the data term's scale, not the landmarks'.
-            # The rows are structured (a step at each landmark minus a constant): every product below is a
-            # prefix sum, not a dense (L, n) array (refine_model.LandmarkJacobian).
-            jac = prob.residual_jacobian(psi)
-            if count:
-                y_data = y_last - 2.0 * prob.lam * jac.combine(jac.inner(s_last))
-                sy = dot(s_last, y_data)
-                gamma = sy / dot(y_data, y_data) if sy > 0 else gamma
-            small_mat = np.eye(jac.size) / (2.0 * prob.lam) + gamma * jac.gram()
-            coef = _solve_spd(small_mat, jac.inner(qv))
-            qv = gamma * qv - gamma**2 * jac.combine(coef)
-        else:
-            qv *= gamma
-        push(S, Y, start, count, h, qv, rho, alphas)
-        direction = project(psi, -qv)
-        slope = dot(grad, direction)
+        direction = _project(h, psi, -_inverse_hessian_times(prob, psi, grad, pairs, precondition))
+        slope = _dot(h, grad, direction)
         if not slope < 0.0:
-            start = count = 0
+            pairs.reset()
             direction = -grad * min(1.0, 0.1 / gnorm)
-            slope = dot(grad, direction)
-        # Cap the step below a quarter great circle and, by bisection, to the slope bounds.
-        alpha = min(1.0, (np.pi / 4) / np.sqrt(dot(direction, direction)))
-        if not feasible(_sphere_step(psi, direction, h, alpha)):
-            ok, bad = 0.0, alpha
-            for _ in range(40):
-                mid = 0.5 * (ok + bad)
-                if feasible(_sphere_step(psi, direction, h, mid)):
-                    ok = mid
-                else:
-                    bad = mid
-            alpha = ok
-        accepted = False
-        for _ in range(40):  # Armijo backtracking, c = 1e-4
-            if alpha <= 0.0:
-                break
-            trial = _sphere_step(psi, direction, h, alpha)
-            # The gradient costs little more than the energy and the first trial is usually accepted.
-            d_t, l_t, g_t = prob.psi_energy(trial, True, smooth)
-            if g_t is not None and d_t + l_t <= energy + 1e-4 * alpha * slope:
-                accepted = True
-                break
-            alpha *= 0.5
-        if not accepted:
-            if count:  # retry from a steepest-descent step before giving up
-                start = count = 0
+            slope = _dot(h, grad, direction)
+        found = _armijo(prob, psi, direction, _feasible_step(psi, direction, h, lo, hi), slope, energy, smooth)
+        if found is None:
+            if pairs.count:  # retry from a steepest-descent step before giving up
+                pairs.reset()
                 continue
             converged, reason = True, "line search"
             break
+        alpha, trial, d_t, l_t, g_t = found
         new_energy = d_t + l_t
-        step = project(trial, alpha * direction)  # vector transport by projection
-        yv = g_t - project(trial, grad)
-        transport(S, start, count, trial, h)
-        transport(Y, start, count, trial, h)
-        if memory and dot(step, yv) > 1e-12 * np.sqrt(dot(step, step) * dot(yv, yv)):
-            if count == memory:  # drop the oldest pair
-                start, count = (start + 1) % memory, count - 1
-            S[(start + count) % memory] = step
-            Y[(start + count) % memory] = yv
-            count += 1
+        step = _project(h, trial, alpha * direction)  # vector transport by projection
+        yv = g_t - _project(h, trial, grad)
+        pairs.transport(trial, h)
+        pairs.add(h, step, yv)
         decrease = energy - new_energy
         psi, grad, energy, data, landmark = trial, g_t, new_energy, d_t, l_t
         iterations += 1

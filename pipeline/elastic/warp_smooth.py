@@ -290,93 +290,111 @@ def smooth_warp(
         raise ValueError(f"durations must be positive and finite, got {T_a!r} and {T_b!r}")
     if grid.size < 2 or grid.shape != phi.shape:
         raise ValueError(f"grid and phi must be (N,) with N >= 2, got {grid.shape} and {phi.shape}")
-    x = grid * T_a
-    y_star = phi * T_b
-    h = np.diff(x)
-    raw_slopes = np.diff(y_star) / h
-    raw_rate = float(np.max(np.abs(np.diff(raw_slopes)) / (0.5 * (h[:-1] + h[1:])))) if h.size > 1 else 0.0
+    model = _Model(grid * T_a, phi * T_b, T_a, T_b, np.asarray(theta_a, dtype=np.float64) * T_a,
+                   np.asarray(theta_b, dtype=np.float64) * T_b, _moving_on_grid(phi, b_moving),
+                   max_rate_per_s, max_speed_ratio, forced_slack)
+    return model.result(model.continuation())
 
-    n_int = max(3, int(round(T_a / KNOT_SPACING_S)))
-    spacing = T_a / n_int
-    m = n_int + 3
-    w_fid = np.concatenate([[h[0] / 2], 0.5 * (h[:-1] + h[1:]), [h[-1] / 2]])  # trapezoid weights in A seconds
-    E = _basis(x, spacing, n_int)
-    S1 = _basis(x, spacing, n_int, deriv=1)
-    knots = np.arange(n_int + 1) * spacing
-    R2 = _basis(knots, spacing, n_int, deriv=2)  # y'' is piecewise linear: its extremes sit on the knots
-    D3 = _basis(knots[:-1] + 0.5 * spacing, spacing, n_int, deriv=3)  # y''' per interval (constant)
-    xa = np.concatenate([[0.0], np.asarray(theta_a, dtype=np.float64) * T_a, [T_a]])
-    yb = np.concatenate([[0.0], np.asarray(theta_b, dtype=np.float64) * T_b, [T_b]])
-    C = _basis(xa, spacing, n_int)
 
-    moving = np.ones(x.size, dtype=bool)
-    if b_moving is not None and np.size(b_moving) > 0:
-        mov = np.asarray(b_moving, dtype=bool)
-        moving = mov[np.clip(np.round(phi * (mov.size - 1)).astype(np.int64), 0, mov.size - 1)]
-    # Where B stands still, which of its still frames is shown does not show: the fit to the optimum there is
-    # loose, so that the optimum's freezes and dashes through standing (its choice among still frames is
-    # arbitrary) do not pull the warp off where B moves.
-    w_fit = w_fid * np.where(moving, 1.0, STILL_FIDELITY)
-    base = E.gram_banded(w_fit, m) + JERK_SCALE_S**6 * D3.gram_banded(np.full(n_int, spacing), m)
-    rhs_fid = E.transpose_times(w_fit * y_star, m)
-    lo_promised, hi_promised = 1.0 / max_speed_ratio, max_speed_ratio
-    # Where the constraints themselves need B slower (or faster) than the range on average (a 1 s take matched
-    # onto 2.7 s of A), the bounds give way to the segment's mean speed times (over) forced_slack, and the stretch
-    # is reported as forced: pulling every speed towards the range would only bend the warp away (a 1 s Bandai
-    # take: 0.18 s of its 1 s). A retime (slack 1) plays such a stretch near its mean speed; a blend (slack 0.5,
-    # pipeline.blend) keeps closer to the optimum's pairing of poses, which its contacts rely on.
-    order = np.argsort(xa)
-    seg_speed = np.diff(yb[order]) / np.maximum(np.diff(xa[order]), 1e-12)
-    seg_mean = seg_speed[np.clip(np.searchsorted(xa[order], x, side="right") - 1, 0, seg_speed.size - 1)]
-    hi = np.maximum(hi_promised, seg_mean / forced_slack) * RATE_MARGIN  # aimed inside, as the rate
-    lo = np.where(moving, np.minimum(lo_promised, forced_slack * seg_mean) / RATE_MARGIN, STILL_MIN_SPEED)
-    bound = RATE_MARGIN * max_rate_per_s
+def _moving_on_grid(phi: np.ndarray, b_moving: np.ndarray | None) -> np.ndarray:
+    """Whether B moves at each grid node's warped time (all True without ``b_moving``)."""
+    if b_moving is None or np.size(b_moving) == 0:
+        return np.ones(phi.size, dtype=bool)
+    mov = np.asarray(b_moving, dtype=bool)
+    return np.asarray(mov[np.clip(np.round(phi * (mov.size - 1)).astype(np.int64), 0, mov.size - 1)])
 
-    jerk_w = np.full(n_int, spacing * JERK_SCALE_S**6)
 
-    def speed_w(ds: np.ndarray) -> np.ndarray:
+class _Model:
+    """The smooth warp's problem (module doc) on A's grid x (seconds) for the optimum y* (B's seconds): the spline
+    bases, the fixed part of the quadratic model, the speed bounds, and its damped semismooth Newton solver."""
+
+    def __init__(self, x: np.ndarray, y_star: np.ndarray, T_a: float, T_b: float, x_landmarks: np.ndarray,
+                 y_landmarks: np.ndarray, moving: np.ndarray, max_rate_per_s: float, max_speed_ratio: float,
+                 forced_slack: float) -> None:
+        self.x, self.y_star, self.moving, self.T_a, self.T_b = x, y_star, moving, T_a, T_b
+        self.max_rate_per_s = max_rate_per_s
+        h = np.diff(x)
+        raw_slopes = np.diff(y_star) / h
+        self.raw_rate = float(np.max(np.abs(np.diff(raw_slopes)) / (0.5 * (h[:-1] + h[1:])))) if h.size > 1 else 0.0
+        n_int = max(3, int(round(T_a / KNOT_SPACING_S)))
+        self.spacing = spacing = T_a / n_int
+        self.m = m = n_int + 3
+        self.w_fid = np.concatenate([[h[0] / 2], 0.5 * (h[:-1] + h[1:]), [h[-1] / 2]])  # trapezoid weights (A s)
+        self.E = _basis(x, spacing, n_int)
+        self.S1 = _basis(x, spacing, n_int, deriv=1)
+        self.knots = knots = np.arange(n_int + 1) * spacing
+        self.R2 = _basis(knots, spacing, n_int, deriv=2)  # y'' is piecewise linear: its extremes sit on the knots
+        self.D3 = _basis(knots[:-1] + 0.5 * spacing, spacing, n_int, deriv=3)  # y''' per interval (constant)
+        xa = np.concatenate([[0.0], x_landmarks, [T_a]])
+        self.yb = yb = np.concatenate([[0.0], y_landmarks, [T_b]])
+        self.C = _basis(xa, spacing, n_int)
+        # Where B stands still, which of its still frames is shown does not show: the fit to the optimum there is
+        # loose, so that the optimum's freezes and dashes through standing (its choice among still frames is
+        # arbitrary) do not pull the warp off where B moves.
+        self.w_fit = self.w_fid * np.where(moving, 1.0, STILL_FIDELITY)
+        self.base = (self.E.gram_banded(self.w_fit, m)
+                     + JERK_SCALE_S**6 * self.D3.gram_banded(np.full(n_int, spacing), m))
+        self.rhs_fid = self.E.transpose_times(self.w_fit * y_star, m)
+        self.lo_promised, self.hi_promised = 1.0 / max_speed_ratio, max_speed_ratio
+        # Where the constraints themselves need B slower (or faster) than the range on average (a 1 s take matched
+        # onto 2.7 s of A), the bounds give way to the segment's mean speed times (over) forced_slack, and the
+        # stretch is reported as forced: pulling every speed towards the range would only bend the warp away (a 1 s
+        # Bandai take: 0.18 s of its 1 s). A retime (slack 1) plays such a stretch near its mean speed; a blend
+        # (slack 0.5, pipeline.blend) keeps closer to the optimum's pairing of poses, which its contacts rely on.
+        order = np.argsort(xa)
+        seg_speed = np.diff(yb[order]) / np.maximum(np.diff(xa[order]), 1e-12)
+        seg_mean = seg_speed[np.clip(np.searchsorted(xa[order], x, side="right") - 1, 0, seg_speed.size - 1)]
+        self.hi = np.maximum(self.hi_promised, seg_mean / forced_slack) * RATE_MARGIN  # aimed inside, as the rate
+        self.lo = np.where(moving, np.minimum(self.lo_promised, forced_slack * seg_mean) / RATE_MARGIN,
+                           STILL_MIN_SPEED)
+        self.bound = RATE_MARGIN * max_rate_per_s
+        self.jerk_w = np.full(n_int, spacing * JERK_SCALE_S**6)
+
+    def speed_w(self, ds: np.ndarray) -> np.ndarray:
         """Weights of the speed penalty: relative to the bound that is crossed, so that where the constraints
         force the speed below its bounds the deficit is shared in proportion to them (a still stretch, bound
         STILL_MIN_SPEED, gives up a proportionally small part and time never runs backwards)."""
-        return w_fid / np.where(ds < 0.0, lo, hi) ** 2
+        return np.asarray(self.w_fid / np.where(ds < 0.0, self.lo, self.hi) ** 2)
 
-    def penalties(c: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def penalties(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The speeds and rates of ``c``, and their distances to the allowed ranges (0 inside)."""
-        s_now, r_now = S1 @ c, R2 @ c
-        return s_now, r_now, s_now - np.clip(s_now, lo, hi), r_now - np.clip(r_now, -bound, bound)
+        s_now, r_now = self.S1 @ c, self.R2 @ c
+        return s_now, r_now, s_now - np.clip(s_now, self.lo, self.hi), r_now - np.clip(r_now, -self.bound, self.bound)
 
-    def active_sets(c: np.ndarray, rho: float) -> bytes:
+    def active_sets(self, c: np.ndarray) -> bytes:
         """Which speed and rate samples lie outside their ranges at ``c`` (the model's active sets)."""
-        _, _, ds, dr = penalties(c, rho)
+        _, _, ds, dr = self.penalties(c)
         return np.concatenate([ds < 0, ds > 0, dr < 0, dr > 0]).tobytes()
 
-    def objective(c: np.ndarray, rho: float) -> float:
+    def objective(self, c: np.ndarray, rho: float) -> float:
         """J of the module doc (every term >= 0; convex and C^1 in the coefficients)."""
-        _, _, ds, dr = penalties(c, rho)
-        return float(np.sum(w_fit * (E @ c - y_star) ** 2) + np.sum(jerk_w * (D3 @ c) ** 2)
-                     + rho * (np.sum(spacing * dr**2) + SPEED_PENALTY * np.sum(speed_w(ds) * ds**2)))
+        _, _, ds, dr = self.penalties(c)
+        return float(np.sum(self.w_fit * (self.E @ c - self.y_star) ** 2) + np.sum(self.jerk_w * (self.D3 @ c) ** 2)
+                     + rho * (np.sum(self.spacing * dr**2) + SPEED_PENALTY * np.sum(self.speed_w(ds) * ds**2)))
 
-    def newton_point(c: np.ndarray, rho: float) -> np.ndarray:
+    def newton_point(self, c: np.ndarray, rho: float) -> np.ndarray:
         """The minimiser, under the constraints, of J's quadratic model at ``c`` (its active sets frozen): one
         banded solve of the KKT system (:func:`_constrained_solve`)."""
-        s_now, r_now, ds, dr = penalties(c, rho)
-        ws = np.where(ds != 0.0, SPEED_PENALTY * rho * speed_w(ds), 0.0)
-        wr = np.where(dr != 0.0, rho * spacing, 0.0)
-        H = base + S1.gram_banded(ws, m) + R2.gram_banded(wr, m)
-        g = rhs_fid + S1.transpose_times(ws * (s_now - ds), m) + R2.transpose_times(wr * (r_now - dr), m)
-        return _constrained_solve(H, C, g, yb)
+        m = self.m
+        s_now, r_now, ds, dr = self.penalties(c)
+        ws = np.where(ds != 0.0, SPEED_PENALTY * rho * self.speed_w(ds), 0.0)
+        wr = np.where(dr != 0.0, rho * self.spacing, 0.0)
+        H = self.base + self.S1.gram_banded(ws, m) + self.R2.gram_banded(wr, m)
+        g = (self.rhs_fid + self.S1.transpose_times(ws * (s_now - ds), m)
+             + self.R2.transpose_times(wr * (r_now - dr), m))
+        return _constrained_solve(H, self.C, g, self.yb)
 
-    def solve(rho: float, coef: np.ndarray) -> np.ndarray:
+    def solve(self, rho: float, coef: np.ndarray) -> np.ndarray:
         """Damped semismooth Newton for one rate weight ``rho``, from the feasible ``coef``. The model matches J's
         value and gradient at ``coef``, so its minimiser is a descent direction; steps are halved until J falls
         (a full step can overshoot where a strong penalty switches on), which makes the iteration converge."""
-        j_now = objective(coef, rho)
+        j_now = self.objective(coef, rho)
         for _ in range(NEWTON_STEPS):
-            step = newton_point(coef, rho) - coef
+            step = self.newton_point(coef, rho) - coef
             alpha = 1.0
             while alpha > 1e-6:
                 trial = coef + alpha * step
-                j_trial = objective(trial, rho)
+                j_trial = self.objective(trial, rho)
                 if j_trial <= j_now:
                     break
                 alpha *= 0.5
@@ -384,41 +402,48 @@ def smooth_warp(
                 break
             # A full step that leaves the active sets as they were lands on the minimiser of J itself (J is
             # the model there): done, as when J stops falling.
-            settled = alpha == 1.0 and active_sets(trial, rho) == active_sets(coef, rho)
+            settled = alpha == 1.0 and self.active_sets(trial) == self.active_sets(coef)
             done = settled or j_now - j_trial <= NEWTON_RTOL * max(j_now, 1e-30)
             coef, j_now = trial, j_trial
             if done:
                 break
         return coef
 
-    # Continuation in the rate weight: each weight starts from the last one's warp and the loop stops once the
-    # bound holds (a weak penalty leaves an excess, a strong one conditions the system badly). What is still
-    # above the bound at the strongest weight is what the landmarks force.
-    coef = newton_point(np.zeros(m), 0.0)  # the fidelity's own fit through the constraints: feasible
-    last_excess = np.inf
-    for rho in RATE_PENALTIES:
-        coef = solve(rho, coef)
-        s_now = S1 @ coef
-        excess = max(0.0, float(np.abs(R2 @ coef).max()) - max_rate_per_s)
-        if excess == 0.0 and np.all(s_now[moving] >= lo[moving] * RATE_MARGIN) and np.all(s_now <= hi / RATE_MARGIN):
-            break
-        if excess > 0.95 * last_excess:
-            break  # a stronger penalty no longer lowers the rate: what is left is what the landmarks force
-        last_excess = excess
+    def continuation(self) -> np.ndarray:
+        """Continuation in the rate weight: each weight starts from the last one's warp and the loop stops once the
+        bound holds (a weak penalty leaves an excess, a strong one conditions the system badly). What is still
+        above the bound at the strongest weight is what the landmarks force."""
+        moving, lo, hi = self.moving, self.lo, self.hi
+        coef = self.newton_point(np.zeros(self.m), 0.0)  # the fidelity's own fit through the constraints: feasible
+        last_excess = np.inf
+        for rho in RATE_PENALTIES:
+            coef = self.solve(rho, coef)
+            s_now = self.S1 @ coef
+            excess = max(0.0, float(np.abs(self.R2 @ coef).max()) - self.max_rate_per_s)
+            in_range = np.all(s_now[moving] >= lo[moving] * RATE_MARGIN) and np.all(s_now <= hi / RATE_MARGIN)
+            if excess == 0.0 and in_range:
+                break
+            if excess > 0.95 * last_excess:
+                break  # a stronger penalty no longer lowers the rate: what is left is what the landmarks force
+            last_excess = excess
+        return coef
 
-    y = E @ coef
-    y[0], y[-1] = 0.0, T_b
-    s = S1 @ coef
-    if np.any(np.diff(y) <= 0.0) or np.any(s <= 0.0):
-        bad = x[np.flatnonzero(s <= 0.0)] if np.any(s <= 0.0) else x[1:][np.diff(y) <= 0.0]
-        raise NoSmoothWarp(float(bad.min()), float(bad.max()))
-    rate = np.abs(R2 @ coef)
-    forced = [{"start_s": a, "end_s": b, "max_rate_per_s": float(v.max())}
-              for a, b, v in _stretches(knots, rate > max_rate_per_s, rate)]
-    outside = moving & ((s < lo_promised * (1 - 1e-3)) | (s > hi_promised * (1 + 1e-3)))
-    speed_forced = [{"start_s": a, "end_s": b, "min": float(v.min()), "max": float(v.max())}
-                    for a, b, v in _stretches(x, outside, s)]
-    return SmoothWarp(phi=y / T_b, max_rate_per_s=float(rate.max()), raw_max_rate_per_s=raw_rate,
-                      speed_range=(float(s.min()), float(s.max())), max_shift_s=float(np.max(np.abs(y - y_star))),
-                      coef=coef, spacing_s=spacing, duration_a_s=T_a, duration_b_s=T_b,
-                      forced=forced, speed_forced=speed_forced)
+    def result(self, coef: np.ndarray) -> SmoothWarp:
+        """The warp of the coefficients, its rates and speeds, and the stretches where the bounds were forced."""
+        x, T_b = self.x, self.T_b
+        y = self.E @ coef
+        y[0], y[-1] = 0.0, T_b
+        s = self.S1 @ coef
+        if np.any(np.diff(y) <= 0.0) or np.any(s <= 0.0):
+            bad = x[np.flatnonzero(s <= 0.0)] if np.any(s <= 0.0) else x[1:][np.diff(y) <= 0.0]
+            raise NoSmoothWarp(float(bad.min()), float(bad.max()))
+        rate = np.abs(self.R2 @ coef)
+        forced = [{"start_s": a, "end_s": b, "max_rate_per_s": float(v.max())}
+                  for a, b, v in _stretches(self.knots, rate > self.max_rate_per_s, rate)]
+        outside = self.moving & ((s < self.lo_promised * (1 - 1e-3)) | (s > self.hi_promised * (1 + 1e-3)))
+        speed_forced = [{"start_s": a, "end_s": b, "min": float(v.min()), "max": float(v.max())}
+                        for a, b, v in _stretches(x, outside, s)]
+        return SmoothWarp(phi=y / T_b, max_rate_per_s=float(rate.max()), raw_max_rate_per_s=self.raw_rate,
+                          speed_range=(float(s.min()), float(s.max())),
+                          max_shift_s=float(np.max(np.abs(y - self.y_star))), coef=coef, spacing_s=self.spacing,
+                          duration_a_s=self.T_a, duration_b_s=T_b, forced=forced, speed_forced=speed_forced)

@@ -27,6 +27,7 @@ from .dp import dp_warp
 from .energy import (
     DEFAULT_LANDMARK_WEIGHT,
     EnergyParts,
+    Landmarks,
     check_landmarks,
     check_srv_pair,
     inverse_landmark_residuals,
@@ -157,8 +158,8 @@ class Alignment:
 def align(
     q0: np.ndarray,
     q1: np.ndarray,
-    theta0=(),
-    theta1=(),
+    theta0: Landmarks = (),
+    theta1: Landmarks = (),
     landmark_weight: float = DEFAULT_LANDMARK_WEIGHT,
     options: AlignOptions | None = None,
 ) -> Alignment:

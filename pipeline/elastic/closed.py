@@ -10,12 +10,18 @@ Inverse Problems and Imaging 11(4) (2017), energy (3.2).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .closed_geodesic import DEFAULT_STEPS, log_closed
 from .closed_manifold import _as_q, closed_srv, l2_norm, shift_start
+from .energy import Landmarks
+
+if TYPE_CHECKING:  # the DP is imported where it runs: it loads numba (see _dp_at_shift)
+    from .dp import DPResult
 
 __all__ = [
     "ClosedMatch",
@@ -114,7 +120,8 @@ class _Surrogate:
     theta1_i)^2, with phi_k = sigma + S_k / S, S_k = sum_{j<k} x_j^2 (so phi is increasing for every x) and
     Q(phi) the closed SRV of the samples c1(phi_k). Value and exact gradient (chain rule through the SRV)."""
 
-    def __init__(self, q0, c1, moments, theta0, theta1, lam):
+    def __init__(self, q0: np.ndarray, c1: np.ndarray, moments: np.ndarray | None, theta0: np.ndarray,
+                 theta1: np.ndarray, lam: float) -> None:
         self.q0 = q0
         self.n = q0.shape[0]
         self.c1 = c1
@@ -129,7 +136,8 @@ class _Surrogate:
     def phi(self, params: np.ndarray) -> np.ndarray:
         x2 = params[1:] ** 2
         s = np.concatenate([[0.0], np.cumsum(x2)])
-        return params[0] + s / s[-1]
+        result: np.ndarray = params[0] + s / s[-1]
+        return result
 
     def __call__(self, params: np.ndarray) -> tuple[float, np.ndarray]:
         n = self.n
@@ -166,7 +174,8 @@ class _Surrogate:
         return data + landmark, grad
 
 
-def _lbfgs(fun, x0: np.ndarray, max_iter: int, memory: int = 20, rel_ftol: float = 1e-14) -> tuple[np.ndarray, float]:
+def _lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np.ndarray, max_iter: int, memory: int = 20,
+           rel_ftol: float = 1e-14) -> tuple[np.ndarray, float]:
     """Minimise fun (value, gradient) by L-BFGS with Armijo backtracking (a small numpy implementation)."""
     x = x0.copy()
     f, g = fun(x)
@@ -271,7 +280,8 @@ def _admissible_shifts(n1: int, theta0: np.ndarray, theta1: np.ndarray) -> np.nd
     return shifts[ok]
 
 
-def _dp_at_shift(q0, q1, s, theta0, theta1, lam, M):
+def _dp_at_shift(q0: np.ndarray, q1: np.ndarray, s: int, theta0: np.ndarray, theta1: np.ndarray, lam: float,
+                 M: int) -> DPResult:
     from pipeline.elastic.dp import dp_warp  # numba kernel: import lazily so closed.py loads without compiling
 
     n1 = q1.shape[0]
@@ -279,7 +289,7 @@ def _dp_at_shift(q0, q1, s, theta0, theta1, lam, M):
     return dp_warp(q0, shift_start(q1, s), theta0, t1, lam=lam, M=M)
 
 
-def _check_landmarks(theta0, theta1) -> tuple[np.ndarray, np.ndarray]:
+def _check_landmarks(theta0: Landmarks, theta1: Landmarks) -> tuple[np.ndarray, np.ndarray]:
     t0 = np.array(theta0, dtype=np.float64, copy=True).reshape(-1)
     t1 = np.array(theta1, dtype=np.float64, copy=True).reshape(-1)
     if t0.shape != t1.shape:
@@ -293,8 +303,8 @@ def closed_energy(
     c0: np.ndarray,
     c1: np.ndarray,
     phi: np.ndarray,
-    theta0=(),
-    theta1=(),
+    theta0: Landmarks = (),
+    theta1: Landmarks = (),
     lam: float = 0.0,
     interpolation: str = "cubic",
     n_steps: int = DEFAULT_STEPS,
@@ -319,8 +329,8 @@ def closed_energy(
 def match_closed(
     c0: np.ndarray,
     c1: np.ndarray,
-    theta0=(),
-    theta1=(),
+    theta0: Landmarks = (),
+    theta1: Landmarks = (),
     landmark_weight: float | None = None,
     M: int = 6,
     coarse_n: int = 64,

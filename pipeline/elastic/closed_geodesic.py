@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import Literal, overload
 
 import numpy as np
 
@@ -87,13 +88,12 @@ def _rattle(q0: np.ndarray, v: np.ndarray, n_steps: int, keep_path: bool) -> tup
     p = tangent_project(q, v)
     tol = _gap_tolerance(q, 1e-14)
     floor = 1e3 * np.finfo(float).eps * _gap_tolerance(q, 1.0)
-    path_q = [q.copy()] if keep_path else None
-    path_p = [p.copy()] if keep_path else None
+    path_q, path_p = [q.copy()], [p.copy()]  # kept only with keep_path
     lam = np.zeros(q.shape[1])
     for s in range(n_steps):
         free = q + dt * p
         lam_s = lam.copy()  # the multiplier varies smoothly: warm start from the previous step
-        best = None
+        best: tuple[float, np.ndarray, np.ndarray] | None = None
         for _ in range(50):
             trial = free - _apply_gradient(q, lam_s)
             f = closure_gap(trial)
@@ -103,6 +103,7 @@ def _rattle(q0: np.ndarray, v: np.ndarray, n_steps: int, keep_path: bool) -> tup
             if fn <= tol:
                 break
             lam_s = lam_s + np.linalg.solve(_cross_gram(trial, q), f)
+        assert best is not None  # the loop runs at least once
         fn, trial, lam_s = best
         if fn > max(tol, floor) and fn > _gap_tolerance(q, 1e-10):
             raise RuntimeError(
@@ -172,6 +173,12 @@ class LogResult:
     converged: bool
 
 
+@overload
+def log_closed(q0: np.ndarray, q1: np.ndarray, n_steps: int = ..., rel_tol: float = ..., max_iter: int = ...,
+               full_output: Literal[False] = ...) -> np.ndarray: ...
+@overload
+def log_closed(q0: np.ndarray, q1: np.ndarray, n_steps: int = ..., rel_tol: float = ..., max_iter: int = ..., *,
+               full_output: Literal[True]) -> LogResult: ...
 def log_closed(
     q0: np.ndarray,
     q1: np.ndarray,

@@ -134,7 +134,8 @@ def closure_gap(q: np.ndarray) -> np.ndarray:
     """F(q) = sum_k h |q_k| q_k (d,), the closure gap c_n - c_0; zero iff the curve is closed."""
     qq = np.asarray(q, dtype=np.float64)
     r = np.linalg.norm(qq, axis=1)
-    return (r[:, None] * qq).sum(axis=0) / qq.shape[0]
+    result: np.ndarray = (r[:, None] * qq).sum(axis=0) / qq.shape[0]
+    return result
 
 
 def closure_gradient(q: np.ndarray) -> np.ndarray:
@@ -146,14 +147,16 @@ def closure_gradient(q: np.ndarray) -> np.ndarray:
     n, d = qq.shape
     r, inv = _norms(qq)
     g = np.einsum("k,ij->ikj", r, np.eye(d)) + np.einsum("ki,k,kj->ikj", qq, inv, qq)
-    return g
+    result: np.ndarray = g
+    return result
 
 
 def closure_gram(q: np.ndarray) -> np.ndarray:
     """J_ij = <grad F_i, grad F_j> = integral (|q|^2 delta_ij + 3 q_i q_j), a (d, d) SPD matrix (q != 0)."""
     qq = np.asarray(q, dtype=np.float64)
     n, d = qq.shape
-    return (np.sum(qq * qq) * np.eye(d) + 3.0 * qq.T @ qq) / n
+    result: np.ndarray = (np.sum(qq * qq) * np.eye(d) + 3.0 * qq.T @ qq) / n
+    return result
 
 
 def _cross_gram(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -169,19 +172,22 @@ def _cross_gram(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     k += (b * (ra * ib)[:, None]).T @ b
     k += (a * (rb * ia)[:, None]).T @ a
     k += (a * (np.sum(a * b, axis=1) * ia * ib)[:, None]).T @ b
-    return k / n
+    result: np.ndarray = k / n
+    return result
 
 
 def _apply_gradient(q: np.ndarray, x: np.ndarray) -> np.ndarray:
     """sum_i x_i grad F_i(q) (n, d), pointwise |q_k| x + (q_k . x) q_k / |q_k|."""
     r, inv = _norms(q)
-    return r[:, None] * x[None, :] + ((q @ x) * inv)[:, None] * q
+    result: np.ndarray = r[:, None] * x[None, :] + ((q @ x) * inv)[:, None] * q
+    return result
 
 
 def _gradient_dot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """(<grad F_i(q), v>)_i (d,), i.e. h sum_k (|q_k| v_k + q_k (q_k . v_k) / |q_k|), the differential dF(q)[v]."""
     r, inv = _norms(q)
-    return (r[:, None] * v + (np.sum(q * v, axis=1) * inv)[:, None] * q).sum(axis=0) / q.shape[0]
+    result: np.ndarray = (r[:, None] * v + (np.sum(q * v, axis=1) * inv)[:, None] * q).sum(axis=0) / q.shape[0]
+    return result
 
 
 def _gap_tolerance(q: np.ndarray, rel_tol: float) -> float:
@@ -243,4 +249,5 @@ def tangent_project(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     qq = np.asarray(q, dtype=np.float64)
     vv = np.array(v, dtype=np.float64, copy=True).reshape(qq.shape)
     y = np.linalg.solve(closure_gram(qq), _gradient_dot(qq, vv))
-    return vv - _apply_gradient(qq, y)
+    result: np.ndarray = vv - _apply_gradient(qq, y)
+    return result

@@ -259,7 +259,8 @@ def warp_eval(phi_knots: np.ndarray, phi_values: np.ndarray, t: np.ndarray) -> n
         raise ValueError("evaluation points contain NaN or inf")
     if np.any(tt < tk[0]) or np.any(tt > tk[-1]):
         raise ValueError(f"evaluation points must lie in [{tk[0]}, {tk[-1]}]")
-    return np.interp(tt, tk, pv)
+    result: np.ndarray = np.interp(tt, tk, pv)
+    return result
 
 
 def act(
@@ -323,7 +324,8 @@ def compose_warps(t: np.ndarray, phi_a: np.ndarray, t_b: np.ndarray, phi_b: np.n
     if pa[0] < tb[0] - _END_RTOL * span or pa[-1] > tb[-1] + _END_RTOL * span:
         raise ValueError(f"phi_a's values [{pa[0]!r}, {pa[-1]!r}] leave phi_b's domain [{tb[0]!r}, {tb[-1]!r}]")
     del ta
-    return np.interp(np.clip(pa, tb[0], tb[-1]), tb, pb)
+    result: np.ndarray = np.interp(np.clip(pa, tb[0], tb[-1]), tb, pb)
+    return result
 
 
 def invert_warp(t: np.ndarray, phi: np.ndarray, t_out: np.ndarray | None = None) -> np.ndarray:
@@ -340,7 +342,8 @@ def invert_warp(t: np.ndarray, phi: np.ndarray, t_out: np.ndarray | None = None)
     span = pv[-1] - pv[0]
     if np.any(to < pv[0] - _END_RTOL * span) or np.any(to > pv[-1] + _END_RTOL * span):
         raise ValueError(f"t_out must lie in phi's range [{pv[0]!r}, {pv[-1]!r}]")
-    return np.interp(np.clip(to, pv[0], pv[-1]), pv, tk)
+    result: np.ndarray = np.interp(np.clip(to, pv[0], pv[-1]), pv, tk)
+    return result
 
 
 def resample(c: np.ndarray, n: int, knots: np.ndarray | None = None, method: str = "linear") -> np.ndarray:
@@ -392,7 +395,8 @@ def resample(c: np.ndarray, n: int, knots: np.ndarray | None = None, method: str
         out = ((2.0 * w3 - 3.0 * w2 + 1.0) * x[j] + (w3 - 2.0 * w2 + w) * hh * m[j]
                + (-2.0 * w3 + 3.0 * w2) * x[j + 1] + (w3 - w2) * hh * m[j + 1])
     out[0], out[-1] = x[0], x[-1]
-    return out
+    result: np.ndarray = out
+    return result
 
 
 def cubic_spline_slopes(y: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -452,7 +456,8 @@ def cubic_spline_slopes(y: np.ndarray, t: np.ndarray) -> np.ndarray:
     s = dp
     for i in range(m - 2, -1, -1):
         s[i] -= cp[i] * s[i + 1]
-    return s
+    result: np.ndarray = s
+    return result
 
 
 def curve_from_q(q: np.ndarray, start: np.ndarray, knots: np.ndarray | None = None) -> np.ndarray:

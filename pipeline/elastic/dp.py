@@ -58,6 +58,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -203,11 +204,13 @@ class _Problem:
 
     @property
     def N0(self) -> int:
-        return self.q0.shape[0]
+        result: int = self.q0.shape[0]
+        return result
 
     @property
     def N1(self) -> int:
-        return self.q1.shape[0]
+        result: int = self.q1.shape[0]
+        return result
 
 
 def _landmark_arrays(pr: _Problem) -> tuple[np.ndarray, ...]:
@@ -358,8 +361,8 @@ def _run(
     lt_P = lm[0]
     amax, lm_row = _row_move_split(N0, M, barrier, lt_P)
     lam = float(pr.lam if not pr.exact else 0.0)
-    args = (N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-            *lm, lam, bool(pr.symmetric))  # fmt: skip
+    args: tuple[Any, ...] = (N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi,
+                             barrier, *lm, lam, bool(pr.symmetric))  # fmt: skip
     sweep(M)(*args, amax, lm_row, W, oinf, hcol)
     i_end, j_end = N0, N1
     if free is not None:
@@ -375,7 +378,8 @@ def _run(
         end_value = float(min(v_row.min() if v_row.size else np.inf, v_col.min() if v_col.size else np.inf))
     else:
         end_value = float(Hbuf[hbase[N0 + M] + N1])
-    path = dp_kernels._traceback(*args, move_order(M), i_end, j_end)
+    traceback: Callable[..., np.ndarray] = dp_kernels._traceback  # takes the shared argument tuple
+    path = traceback(*args, move_order(M), i_end, j_end)
     return path, cells, end_value
 
 

@@ -3,7 +3,8 @@ generic row (every term), the landmark rows, the traceback, the exact path energ
 banded Gram matrix and the coarse levels' SRVs. The fast row sweep is generated per stencil by
 :mod:`pipeline.elastic.dp_sweep` and calls :func:`_landmark_row` and :func:`_fix_cells` from here.
 
-Plain ``@numba.njit(cache=True)`` functions: compiled at first use and kept in numba's on-disk cache
+Plain ``numba.njit(cache=True, nogil=True)`` functions (through :func:`pipeline.elastic.jit.kernel`, the same call typed
+for mypy): compiled at first use and kept in numba's on-disk cache
 (``NUMBA_CACHE_DIR``; ``make install`` warms it, :mod:`pipeline.elastic.warm`). The callers pass C-contiguous
 int64 / float64 / int8 arrays (the stencil tables read-only) and int64 / float64 / bool scalars.
 """
@@ -12,8 +13,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from .jit import kernel
 
 # --------------------------------------------------------------------------------------------------------------
 # numba kernels (one signature each: C-contiguous int64 / float64 / int8 arrays, int64 / float64 / bool scalars)
@@ -27,8 +29,11 @@ import numpy as np
 # --------------------------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True, nogil=True)
-def _add_landmark_terms(tv, L, j0, a, b, k, i, lt_P, lt_x, lt_y, lam, inv_N1):
+@kernel
+def _add_landmark_terms(
+    tv: np.ndarray, L: int, j0: int, a: int, b: int, k: int, i: int, lt_P: np.ndarray, lt_x: np.ndarray,
+    lt_y: np.ndarray, lam: float, inv_N1: float,
+) -> None:
     """tv[x] += lam (s_l + m (theta0 - t_k) - theta1)^2 for the cells j = j0 + x (l = j - b) of move (a, b) from
     row k into row i, for every theta0 in the edge's c0-interval (landmarks lt[lt_P[k]:lt_P[i]])."""
     for q in range(lt_P[k], lt_P[i]):
@@ -41,12 +46,14 @@ def _add_landmark_terms(tv, L, j0, a, b, k, i, lt_P, lt_x, lt_y, lam, inv_N1):
             tv[x] += lam * e * e
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _row_generic(
-    i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
-    Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best, c_from, c_to,
-):  # fmt: skip
+    i: int, N0: int, N1: int, M: int, ma: np.ndarray, mb: np.ndarray, pstart: np.ndarray, pdu: np.ndarray,
+    pdv: np.ndarray, pw: np.ndarray, coefs: np.ndarray, Gbuf: np.ndarray, gbase: np.ndarray, Hbuf: np.ndarray,
+    hbase: np.ndarray, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, lt_P: np.ndarray, lt_x: np.ndarray,
+    lt_y: np.ndarray, ls_seg: np.ndarray, ls_x: np.ndarray, ls_y: np.ndarray, lam: float, symmetric: bool,
+    tv: np.ndarray, best: np.ndarray, c_from: int, c_to: int,
+) -> None:  # fmt: skip
     """H(i, j) for j in [c_from, c_to] with every term: per move, straight loops over j (vectorised), pieces
     four at a time.
 
@@ -125,8 +132,11 @@ def _row_generic(
         out[x] = best[x]
 
 
-@numba.njit(cache=True, nogil=True)
-def _landmark_row(i, TV, stride, L, ma, mb, j0, lt_P, lt_x, lt_y, lam, N1, out):
+@kernel
+def _landmark_row(
+    i: int, TV: np.ndarray, stride: int, L: int, ma: np.ndarray, mb: np.ndarray, j0: int, lt_P: np.ndarray,
+    lt_x: np.ndarray, lt_y: np.ndarray, lam: float, N1: int, out: np.ndarray,
+) -> None:
     """out[x] = min over moves m of TV[m stride + x] + the move's landmark terms, for the cells j = j0 + x of
     row i, x in [0, L).
 
@@ -149,12 +159,14 @@ def _landmark_row(i, TV, stride, L, ma, mb, j0, lt_P, lt_x, lt_y, lam, N1, out):
             out[x] = v if v < out[x] else out[x]
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _move_value(
-    i, j, m, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
-    Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
-):  # fmt: skip
+    i: int, j: int, m: int, N0: int, N1: int, M: int, ma: np.ndarray, mb: np.ndarray, pstart: np.ndarray,
+    pdu: np.ndarray, pdv: np.ndarray, pw: np.ndarray, coefs: np.ndarray, Gbuf: np.ndarray, gbase: np.ndarray,
+    Hbuf: np.ndarray, hbase: np.ndarray, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, lt_P: np.ndarray,
+    lt_x: np.ndarray, lt_y: np.ndarray, ls_seg: np.ndarray, ls_x: np.ndarray, ls_y: np.ndarray, lam: float,
+    symmetric: bool,
+) -> float:  # fmt: skip
     """H(source) + edge cost (every term) of move m into node (i, j); +inf if the move is not allowed."""
     a = ma[m]
     b = mb[m]
@@ -174,15 +186,18 @@ def _move_value(
             if l <= ls_seg[q] < j:
                 e = (k + a * (ls_x[q] - l) / b) / N0 - ls_y[q]
                 v += lam * e * e
-    return v
+    result: float = v
+    return result
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _fix_cells(
-    i, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
-    Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, tv, best,
-):  # fmt: skip
+    i: int, N0: int, N1: int, M: int, ma: np.ndarray, mb: np.ndarray, pstart: np.ndarray, pdu: np.ndarray,
+    pdv: np.ndarray, pw: np.ndarray, coefs: np.ndarray, Gbuf: np.ndarray, gbase: np.ndarray, Hbuf: np.ndarray,
+    hbase: np.ndarray, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, lt_P: np.ndarray, lt_x: np.ndarray,
+    lt_y: np.ndarray, ls_seg: np.ndarray, ls_x: np.ndarray, ls_y: np.ndarray, lam: float, symmetric: bool,
+    tv: np.ndarray, best: np.ndarray,
+) -> None:  # fmt: skip
     """E_sym: recompute the cells of row i that some edge reaches across a theta1 (j in seg + 1 .. seg + M)."""
     for q in range(ls_seg.shape[0]):
         g = ls_seg[q]
@@ -195,12 +210,14 @@ def _fix_cells(
             )  # fmt: skip
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _traceback(
-    N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs,
-    Gbuf, gbase, Hbuf, hbase, lo, hi, barrier,
-    lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric, order, i_end, j_end,
-):  # fmt: skip
+    N0: int, N1: int, M: int, ma: np.ndarray, mb: np.ndarray, pstart: np.ndarray, pdu: np.ndarray, pdv: np.ndarray,
+    pw: np.ndarray, coefs: np.ndarray, Gbuf: np.ndarray, gbase: np.ndarray, Hbuf: np.ndarray, hbase: np.ndarray,
+    lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, lt_P: np.ndarray, lt_x: np.ndarray, lt_y: np.ndarray,
+    ls_seg: np.ndarray, ls_x: np.ndarray, ls_y: np.ndarray, lam: float, symmetric: bool, order: np.ndarray,
+    i_end: int, j_end: int,
+) -> np.ndarray:  # fmt: skip
     """Optimal path (P, 2) to the end node (i_end, j_end) ((N0, N1) with fixed ends): at each node, the move that
     attains the minimum, back to a start node on row 0 or column 0 ((0, 0) with fixed ends; with free ends the
     start cells are the finite cells of row 0 and column 0, which no move reaches)."""
@@ -250,8 +267,11 @@ def _traceback(
     return res
 
 
-@numba.njit(cache=True, nogil=True)
-def _path_cross(q0, q1, path, N0, N1, move_index, pstart, pdu, pdv, plen):
+@kernel
+def _path_cross(
+    q0: np.ndarray, q1: np.ndarray, path: np.ndarray, N0: int, N1: int, move_index: np.ndarray, pstart: np.ndarray,
+    pdu: np.ndarray, pdv: np.ndarray, plen: np.ndarray,
+) -> float:
     """<q0, q1 * phi> for the path's piecewise-linear phi, summed over every edge's merged pieces exactly.
 
     Independent of the DP's tables H and G: the pieces of each edge (a, b) come from the piece table
@@ -281,8 +301,10 @@ def _path_cross(q0, q1, path, N0, N1, move_index, pstart, pdu, pdv, plen):
 _GRAM_BLOCK = 16
 
 
-@numba.njit(cache=True, nogil=True)
-def _band_gram(q0, q1, c_lo, c_hi, gbase, Gbuf):
+@kernel
+def _band_gram(
+    q0: np.ndarray, q1: np.ndarray, c_lo: np.ndarray, c_hi: np.ndarray, gbase: np.ndarray, Gbuf: np.ndarray,
+) -> None:
     """G[r, c] = <q0[r], q1[c]> for c in [c_lo[r], c_hi[r]], stored at Gbuf[gbase[r] + c].
 
     Blocks of rows share one BLAS product over the union of their column ranges (a few per cent of the grid
@@ -306,8 +328,8 @@ def _band_gram(q0, q1, c_lo, c_hi, gbase, Gbuf):
                 Gbuf[o + c] = blk[r - r0, c - cmin]
 
 
-@numba.njit(cache=True, nogil=True)
-def _dot4(a, b):
+@kernel
+def _dot4(a: np.ndarray, b: np.ndarray) -> float:
     """sum_k a[k] b[k] in four interleaved partial sums (a fixed order, so deterministic). One running sum waits
     for each addition before the next (LLVM keeps the order of floating-point additions as written); four keep
     the adder busy."""
@@ -324,8 +346,8 @@ def _dot4(a, b):
     return (s0 + s1) + (s2 + s3)
 
 
-@numba.njit(cache=True, nogil=True)
-def _coarsen_srv(q, n_seg):
+@kernel
+def _coarsen_srv(q: np.ndarray, n_seg: int) -> np.ndarray:
     """SRV of the curve of q (integrated exactly, c_{k+1} = c_k + |q_k| q_k / N) resampled piecewise-linearly
     at n_seg + 1 uniform nodes (the coarse levels of the banded mode)."""
     N, d = q.shape

@@ -46,8 +46,12 @@ _PASS_G_LIMIT_LARGE_M = 52  # for M >= 9
 LM_CHUNK = 64
 
 
+#: A move's weight classes: (piece length, its G cells (r, c)) pairs.
+_Classes = tuple[tuple[int, tuple[tuple[int, int], ...]], ...]
+
+
 @functools.lru_cache(maxsize=32)
-def _kernel_spec(M: int) -> tuple[tuple[tuple[int, int], ...], tuple[tuple[int, ...], ...], tuple]:
+def _kernel_spec(M: int) -> tuple[tuple[tuple[int, int], ...], tuple[tuple[int, ...], ...], tuple[_Classes, ...]]:
     """The sweep's plan for stencil M: (moves, passes, classes).
 
     classes[m] lists move m's weight classes (length, cells): its pieces of equal length (in units of 1 / (a b))
@@ -55,7 +59,7 @@ def _kernel_spec(M: int) -> tuple[tuple[tuple[int, int], ...], tuple[tuple[int, 
     (sorted by slope) that together read at most _PASS_G_LIMIT (M < 9) or _PASS_G_LIMIT_LARGE_M distinct G cells.
     """
     st = [tuple(mv) for mv in coprime_stencil(M).tolist()]
-    classes = []
+    classes: list[_Classes] = []
     cells: list[set[tuple[int, int]]] = []
     for a, b in st:
         groups: dict[int, list[tuple[int, int]]] = {}
@@ -260,7 +264,8 @@ def sweep(M: int) -> Callable[..., None]:
         mod = importlib.util.module_from_spec(spec)
         sys.modules[name] = mod  # numba's cache rebuilds the function's environment by importing the module
         spec.loader.exec_module(mod)
-    return sys.modules[name].sweep
+    result: Callable[..., None] = sys.modules[name].sweep
+    return result
 
 
 #: A generated module of another source version is removed once it is this old (seconds): each edit of the

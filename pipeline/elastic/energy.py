@@ -31,6 +31,7 @@ counts) with a ValueError naming the problem, and never modified.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -113,7 +114,11 @@ def _check_phi(phi: np.ndarray, n_nodes: int | None = None) -> np.ndarray:
     return p
 
 
-def check_landmarks(theta0: np.ndarray, theta1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+#: Landmark times as the public functions take them: any 1-D sequence of floats (converted, never modified).
+Landmarks = Sequence[float] | np.ndarray
+
+
+def check_landmarks(theta0: Landmarks, theta1: Landmarks) -> tuple[np.ndarray, np.ndarray]:
     """Copies of two landmark lists as 1-D float64 arrays in [0, 1] of equal length, or a ValueError."""
     out = []
     for name, th in (("theta0", theta0), ("theta1", theta1)):
@@ -154,7 +159,8 @@ def landmark_lambda(
         raise ValueError(f"landmark_weight must be finite and >= 0; got {landmark_weight!r}")
     na = float(np.sum(a * a)) / a.shape[0]  # uniform grid: h = 1/m for every segment
     nb = float(np.sum(b * b)) / b.shape[0]
-    return w * 0.5 * (na + nb)
+    result: float = w * 0.5 * (na + nb)
+    return result
 
 
 def data_energy(q0: np.ndarray, q1: np.ndarray, phi: np.ndarray) -> float:
@@ -173,11 +179,13 @@ def _data(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> float:
 
 
 def _forward_res(p: np.ndarray, th0: np.ndarray, th1: np.ndarray) -> np.ndarray:
-    return np.interp(th0, uniform_knots(p.shape[0] - 1), p) - th1
+    result: np.ndarray = np.interp(th0, uniform_knots(p.shape[0] - 1), p) - th1
+    return result
 
 
 def _inverse_res(p: np.ndarray, th0: np.ndarray, th1: np.ndarray) -> np.ndarray:
-    return np.interp(th1, p, uniform_knots(p.shape[0] - 1)) - th0
+    result: np.ndarray = np.interp(th1, p, uniform_knots(p.shape[0] - 1)) - th0
+    return result
 
 
 def landmark_residuals(phi: np.ndarray, theta0: np.ndarray, theta1: np.ndarray) -> np.ndarray:

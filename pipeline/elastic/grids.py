@@ -84,7 +84,8 @@ def _row_norms(v: np.ndarray) -> np.ndarray:
     """
     scale = np.max(np.abs(v), axis=1) if v.shape[1] else np.zeros(v.shape[0])
     safe = np.where(scale > 0.0, scale, 1.0)
-    return scale * np.sqrt(np.sum((v / safe[:, None]) ** 2, axis=1))
+    result: np.ndarray = scale * np.sqrt(np.sum((v / safe[:, None]) ** 2, axis=1))
+    return result
 
 
 def uniform_knots(m: int) -> np.ndarray:

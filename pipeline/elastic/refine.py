@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .energy import Landmarks
 from .refine_lbfgs import _lbfgs
 from .refine_model import _as_problem, _Problem, phi_from_psi, psi_from_phi
 
@@ -94,8 +95,8 @@ def refine_warp(
     q0: np.ndarray,
     q1: np.ndarray,
     phi_init: np.ndarray,
-    theta0=(),
-    theta1=(),
+    theta0: Landmarks = (),
+    theta1: Landmarks = (),
     lam: float = 0.0,
     symmetric: bool = False,
     min_slope: float = DEFAULT_MIN_SLOPE,

@@ -2,19 +2,22 @@
 docs/design.md section 4, Lemmas 4 and 5): the smoothed model's sums (R2 with the cubic Hermite Q1s) in one pass, and
 the L-BFGS two-loop recursion and vector transports on the pairs' ring buffer.
 
-Plain ``@numba.njit(cache=True)`` functions, kept in numba's on-disk cache like the DP's.
+Plain ``numba.njit(cache=True, nogil=True)`` functions (through :func:`pipeline.elastic.jit.kernel`), kept in numba's
+on-disk cache like the DP's.
 """
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from .dp_kernels import _dot4
+from .jit import kernel
 
 
-@numba.njit(cache=True, nogil=True)
-def _smoothed_sums(q0, q1, v1, cum_q1, j, u, h1):
+@kernel
+def _smoothed_sums(
+    q0: np.ndarray, q1: np.ndarray, v1: np.ndarray, cum_q1: np.ndarray, j: np.ndarray, u: np.ndarray, h1: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The smoothed-model sums of refine's ``_Problem.energy_parts`` at the nodes phi_k = s_j[k] + u[k] h1, in one
     pass.
 
@@ -75,8 +78,11 @@ def _smoothed_sums(q0, q1, v1, cum_q1, j, u, h1):
 # ~270 vector operations per iteration at memory 30: about half of a 2000-node refinement's time as numpy calls.
 
 
-@numba.njit(cache=True, nogil=True)
-def _lbfgs_pull(S, Y, start, count, h, qv, rho, alpha):
+@kernel
+def _lbfgs_pull(
+    S: np.ndarray, Y: np.ndarray, start: int, count: int, h: float, qv: np.ndarray, rho: np.ndarray,
+    alpha: np.ndarray,
+) -> None:
     """First loop of the two-loop recursion (Nocedal & Wright, Algorithm 7.4), newest pair first:
     rho_t = 1 / <y_t, s_t>, alpha_t = rho_t <s_t, q>, q <- q - alpha_t y_t (qv, rho, alpha in place)."""
     m, n = S.shape
@@ -89,8 +95,11 @@ def _lbfgs_pull(S, Y, start, count, h, qv, rho, alpha):
             qv[k] -= a * Y[r, k]
 
 
-@numba.njit(cache=True, nogil=True)
-def _lbfgs_push(S, Y, start, count, h, qv, rho, alpha):
+@kernel
+def _lbfgs_push(
+    S: np.ndarray, Y: np.ndarray, start: int, count: int, h: float, qv: np.ndarray, rho: np.ndarray,
+    alpha: np.ndarray,
+) -> None:
     """Second loop, oldest pair first: q <- q + (alpha_t - rho_t <y_t, q>) s_t (qv in place)."""
     m, n = S.shape
     for t in range(count):
@@ -100,8 +109,8 @@ def _lbfgs_push(S, Y, start, count, h, qv, rho, alpha):
             qv[k] += c * S[r, k]
 
 
-@numba.njit(cache=True, nogil=True)
-def _lbfgs_transport(A, start, count, p, h):
+@kernel
+def _lbfgs_transport(A: np.ndarray, start: int, count: int, p: np.ndarray, h: float) -> None:
     """Vector transport by projection onto the tangent space at p of the rows in use: a <- a - <a, p> p."""
     m, n = A.shape
     for t in range(count):
@@ -111,8 +120,11 @@ def _lbfgs_transport(A, start, count, p, h):
             A[r, k] -= c * p[k]
 
 
-@numba.njit(cache=True, nogil=True)
-def _landmark_gram(k, a, e, b, m, w, cw, h):
+@kernel
+def _landmark_gram(
+    k: np.ndarray, a: np.ndarray, e: np.ndarray, b: np.ndarray, m: np.ndarray, w: np.ndarray, cw: np.ndarray,
+    h: float,
+) -> np.ndarray:
     """h J J^T of :class:`pipeline.elastic.refine_model.LandmarkJacobian` (rows psi * (a 1[j < k] + e 1[j = k] - b)),
     entry by entry from the prefix sums cw of w = psi^2 (the formula in that class's docstring; m_i = a_i cw[k_i] +
     e_i w[k_i]). Compiled because the numpy form makes about ten (R, R) temporaries per preconditioner step."""

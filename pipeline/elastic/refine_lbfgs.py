@@ -41,7 +41,8 @@ def _sphere_step(psi: np.ndarray, direction: np.ndarray, h: float, alpha: float)
     nd = np.sqrt(h * float(np.dot(direction, direction)))
     theta = alpha * nd
     out = np.cos(theta) * psi + np.sin(theta) * (direction / nd)
-    return out / np.sqrt(h * float(np.dot(out, out)))
+    result: np.ndarray = out / np.sqrt(h * float(np.dot(out, out)))
+    return result
 
 
 def _solve_spd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -61,7 +62,8 @@ def _dot(h: float, a: np.ndarray, b: np.ndarray) -> float:
 
 def _project(h: float, p: np.ndarray, v: np.ndarray) -> np.ndarray:
     """v projected onto the tangent space at p of the unit sphere."""
-    return v - _dot(h, v, p) * p
+    result: np.ndarray = v - _dot(h, v, p) * p
+    return result
 
 
 class _Pairs:

@@ -82,6 +82,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import refine_kernels
+from .energy import Landmarks
 
 __all__ = ["discrete_energy", "phi_from_psi", "psi_energy_gradient", "psi_from_phi"]
 
@@ -132,7 +133,8 @@ class _Problem:
 
     # -- Q1 and q1 at arbitrary s ---------------------------------------------------------------------------
     def _segment1(self, s: np.ndarray) -> np.ndarray:
-        return np.clip(np.floor(s / self.h1).astype(np.int64), 0, self.n1 - 2)
+        result: np.ndarray = np.clip(np.floor(s / self.h1).astype(np.int64), 0, self.n1 - 2)
+        return result
 
     def _hermite(self, j: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Smoothed model: (Q1s(s) - Q1(s_j)) / h1 and q1s(s) at s = s_j + u h1 (cubic Hermite, see module doc)."""
@@ -292,13 +294,15 @@ class LandmarkJacobian:
         return int(self.k.size)
 
     def _m(self) -> np.ndarray:
-        return self.a * self._cw[self.k] + self.e * self._w[self.k]
+        result: np.ndarray = self.a * self._cw[self.k] + self.e * self._w[self.k]
+        return result
 
     def inner(self, v: np.ndarray) -> np.ndarray:
         """<J_i, v> = h sum_j J_i[j] v_j for every row (h J v), from the prefix sums of psi v."""
         pv = self.psi * v
         prefix = np.concatenate([[0.0], np.cumsum(pv)])
-        return self.h * (self.a * prefix[self.k] + self.e * pv[self.k] - self.b * prefix[-1])
+        result: np.ndarray = self.h * (self.a * prefix[self.k] + self.e * pv[self.k] - self.b * prefix[-1])
+        return result
 
     def combine(self, coef: np.ndarray) -> np.ndarray:
         """sum_i coef_i J_i (J^T coef): the steps' weights summed over the rows with k_i > j by a suffix sum."""
@@ -307,7 +311,8 @@ class LandmarkJacobian:
         above = np.zeros(n)
         above[:-1] = np.cumsum(at[::-1])[::-1][1:]  # sum over rows with k_i > j
         point = np.bincount(self.k, weights=coef * self.e, minlength=n)
-        return self.psi * (above + point - float(np.dot(coef, self.b)))
+        result: np.ndarray = self.psi * (above + point - float(np.dot(coef, self.b)))
+        return result
 
     def gram(self) -> np.ndarray:
         """h J J^T (R, R), the L2 inner products of the rows, in O(n + R^2) (formula in the class docstring)."""
@@ -318,7 +323,8 @@ class LandmarkJacobian:
         j = np.arange(self.psi.size)[None, :]
         ki = self.k[:, None]
         u = self.a[:, None] * (j < ki) + self.e[:, None] * (j == ki) - self.b[:, None]
-        return self.psi[None, :] * u
+        result: np.ndarray = self.psi[None, :] * u
+        return result
 
 
 def phi_from_psi(psi: np.ndarray) -> np.ndarray:
@@ -336,10 +342,12 @@ def psi_from_phi(phi: np.ndarray) -> np.ndarray:
     """psi_k = sqrt(slope of phi on segment k), a unit vector in L2 when phi[0] = 0, phi[-1] = 1."""
     phi = np.asarray(phi, dtype=np.float64)
     slopes = np.diff(phi) * (phi.size - 1)
-    return np.sqrt(np.maximum(slopes, 0.0))
+    result: np.ndarray = np.sqrt(np.maximum(slopes, 0.0))
+    return result
 
 
-def _as_problem(q0, q1, theta0, theta1, lam, symmetric) -> _Problem:
+def _as_problem(q0: np.ndarray, q1: np.ndarray, theta0: Landmarks, theta1: Landmarks, lam: float,
+                symmetric: bool) -> _Problem:
     q0 = np.array(q0, dtype=np.float64)
     q1 = np.array(q1, dtype=np.float64)
     if q0.ndim != 2 or q1.ndim != 2:
@@ -367,8 +375,8 @@ def discrete_energy(
     q0: np.ndarray,
     q1: np.ndarray,
     phi: np.ndarray,
-    theta0=(),
-    theta1=(),
+    theta0: Landmarks = (),
+    theta1: Landmarks = (),
     lam: float = 0.0,
     symmetric: bool = False,
     smoothed: bool = False,
@@ -410,8 +418,8 @@ def psi_energy_gradient(
     q0: np.ndarray,
     q1: np.ndarray,
     psi: np.ndarray,
-    theta0=(),
-    theta1=(),
+    theta0: Landmarks = (),
+    theta1: Landmarks = (),
     lam: float = 0.0,
     symmetric: bool = False,
     smoothed: bool = False,

@@ -220,7 +220,8 @@ def _cone_dist_sq(p0: np.ndarray, p1: np.ndarray, kappa: float) -> np.ndarray:
     alpha = 2.0 * np.arctan2(_row_norms(u0 - u1), _row_norms(u0 + u1))
     theta = np.minimum(np.pi, kappa * alpha)
     # |p0|^2 + |p1|^2 - 2|p0||p1|cos(theta) rewritten without cancellation: (r0 - r1)^2 + 4 r0 r1 sin^2(theta/2).
-    return (r0 - r1) ** 2 + 4.0 * r0 * r1 * np.sin(0.5 * theta) ** 2
+    result: np.ndarray = (r0 - r1) ** 2 + 4.0 * r0 * r1 * np.sin(0.5 * theta) ** 2
+    return result
 
 
 def rab_distance(

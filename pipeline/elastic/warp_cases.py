@@ -30,7 +30,8 @@ def smooth_curve(t: np.ndarray, d: int, seed: int) -> np.ndarray:
 
 def smooth_gamma(s: np.ndarray) -> np.ndarray:
     """gamma(s) = s + 0.3 sin(2 pi s) / (2 pi): slopes 0.7 to 1.3."""
-    return s + 0.3 * np.sin(2.0 * np.pi * s) / (2.0 * np.pi)
+    result: np.ndarray = s + 0.3 * np.sin(2.0 * np.pi * s) / (2.0 * np.pi)
+    return result
 
 
 def strong_gamma(s: np.ndarray) -> np.ndarray:
@@ -38,10 +39,12 @@ def strong_gamma(s: np.ndarray) -> np.ndarray:
     mu, w = 0.55, 0.0873
     z = w * np.sqrt(2.0)
 
-    def g(x: np.ndarray) -> np.ndarray:
-        return 0.3 * x + 3.2 * w * np.sqrt(np.pi / 2.0) * (erf((x - mu) / z) - erf(-mu / z))
+    def g(x: np.ndarray | float) -> np.ndarray:
+        result: np.ndarray = 0.3 * x + 3.2 * w * np.sqrt(np.pi / 2.0) * (erf((x - mu) / z) - erf(-mu / z))
+        return result
 
-    return g(s) / g(1.0)
+    result: np.ndarray = g(s) / g(1.0)
+    return result
 
 
 WARPS: dict[str, Warp] = {"smooth": smooth_gamma, "strong": strong_gamma}
@@ -55,7 +58,8 @@ def inverse_warp(gamma: Warp, t: np.ndarray) -> np.ndarray:
         mid = 0.5 * (lo + hi)
         below = gamma(mid) < t
         lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
-    return 0.5 * (lo + hi)
+    result: np.ndarray = 0.5 * (lo + hi)
+    return result
 
 
 def random_warp(rng: np.random.Generator, n: int, strength: float = 1.0) -> np.ndarray:

@@ -38,6 +38,7 @@ Hintermueller, Ito, Kunisch, The primal-dual active set strategy as a semismooth
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.linalg import solve_banded
@@ -116,17 +117,18 @@ class SmoothWarp:
     spacing_s: float
     duration_a_s: float
     duration_b_s: float
-    forced: list[dict] = field(default_factory=list)
-    speed_forced: list[dict] = field(default_factory=list)
+    forced: list[dict[str, float]] = field(default_factory=list)
+    speed_forced: list[dict[str, float]] = field(default_factory=list)
 
     def at(self, t: np.ndarray) -> np.ndarray:
         """The warp at A's normalised times ``t`` (B's normalised time): the spline itself, C^2, not an
         interpolation of the grid's nodes (whose kinks would show in the speed between nodes)."""
         x = np.clip(np.asarray(t, dtype=np.float64), 0.0, 1.0) * self.duration_a_s
         y = _basis(x, self.spacing_s, self.coef.size - 3) @ self.coef
-        return np.clip(y / self.duration_b_s, 0.0, 1.0)
+        result: np.ndarray = np.clip(y / self.duration_b_s, 0.0, 1.0)
+        return result
 
-    def record(self) -> dict:
+    def record(self) -> dict[str, Any]:
         """JSON-friendly summary (for sidecars)."""
         return {"max_rate_per_s": float(self.max_rate_per_s), "raw_max_rate_per_s": float(self.raw_max_rate_per_s),
                 "speed_range": [float(self.speed_range[0]), float(self.speed_range[1])],
@@ -142,7 +144,8 @@ class _Rows:
     vals: np.ndarray
 
     def __matmul__(self, coef: np.ndarray) -> np.ndarray:
-        return np.einsum("rk,rk->r", self.vals, coef[self.start[:, None] + np.arange(4)])
+        result: np.ndarray = np.einsum("rk,rk->r", self.vals, coef[self.start[:, None] + np.arange(4)])
+        return result
 
     def gram_banded(self, weights: np.ndarray, n_coef: int) -> np.ndarray:
         """sum_r w_r v_r v_r^T in the upper band storage of :func:`scipy.linalg.cholesky_banded` (bandwidth 3)."""
@@ -183,7 +186,7 @@ def _basis(x: np.ndarray, spacing: float, n_intervals: int, deriv: int = 0) -> _
 
 def _stretches(x: np.ndarray, mask: np.ndarray, values: np.ndarray) -> list[tuple[float, float, np.ndarray]]:
     """Runs of True in ``mask`` as (start x, end x, the values on the run)."""
-    out = []
+    out: list[tuple[float, float, np.ndarray]] = []
     idx = np.flatnonzero(mask)
     if idx.size == 0:
         return out
@@ -232,7 +235,8 @@ def _constrained_solve(H: np.ndarray, C: _Rows, g: np.ndarray, rhs: np.ndarray) 
     np.add.at(ab, (band + r_all - c_all, c_all), v_all)
     b = np.empty(m + n_con)
     b[pc], b[pl] = g, sigma * rhs
-    return solve_banded((band, band), ab, b, check_finite=False)[pc]
+    result: np.ndarray = solve_banded((band, band), ab, b, check_finite=False)[pc]
+    return result
 
 
 def smooth_warp(

@@ -10,12 +10,18 @@ Inverse Problems and Imaging 11(4) (2017), energy (3.2).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .closed_geodesic import DEFAULT_STEPS, log_closed
 from .closed_manifold import _as_q, closed_srv, l2_norm, shift_start
+from .energy import Landmarks
+
+if TYPE_CHECKING:  # the DP is imported where it runs: it loads numba (see _dp_at_shift)
+    from .dp import DPResult
 
 __all__ = [
     "ClosedMatch",
@@ -114,7 +120,8 @@ class _Surrogate:
     theta1_i)^2, with phi_k = sigma + S_k / S, S_k = sum_{j<k} x_j^2 (so phi is increasing for every x) and
     Q(phi) the closed SRV of the samples c1(phi_k). Value and exact gradient (chain rule through the SRV)."""
 
-    def __init__(self, q0, c1, moments, theta0, theta1, lam):
+    def __init__(self, q0: np.ndarray, c1: np.ndarray, moments: np.ndarray | None, theta0: np.ndarray,
+                 theta1: np.ndarray, lam: float) -> None:
         self.q0 = q0
         self.n = q0.shape[0]
         self.c1 = c1
@@ -129,7 +136,8 @@ class _Surrogate:
     def phi(self, params: np.ndarray) -> np.ndarray:
         x2 = params[1:] ** 2
         s = np.concatenate([[0.0], np.cumsum(x2)])
-        return params[0] + s / s[-1]
+        result: np.ndarray = params[0] + s / s[-1]
+        return result
 
     def __call__(self, params: np.ndarray) -> tuple[float, np.ndarray]:
         n = self.n
@@ -166,7 +174,8 @@ class _Surrogate:
         return data + landmark, grad
 
 
-def _lbfgs(fun, x0: np.ndarray, max_iter: int, memory: int = 20, rel_ftol: float = 1e-14) -> tuple[np.ndarray, float]:
+def _lbfgs(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np.ndarray, max_iter: int, memory: int = 20,
+           rel_ftol: float = 1e-14) -> tuple[np.ndarray, float]:
     """Minimise fun (value, gradient) by L-BFGS with Armijo backtracking (a small numpy implementation)."""
     x = x0.copy()
     f, g = fun(x)
@@ -271,7 +280,8 @@ def _admissible_shifts(n1: int, theta0: np.ndarray, theta1: np.ndarray) -> np.nd
     return shifts[ok]
 
 
-def _dp_at_shift(q0, q1, s, theta0, theta1, lam, M):
+def _dp_at_shift(q0: np.ndarray, q1: np.ndarray, s: int, theta0: np.ndarray, theta1: np.ndarray, lam: float,
+                 M: int) -> DPResult:
     from pipeline.elastic.dp import dp_warp  # numba kernel: import lazily so closed.py loads without compiling
 
     n1 = q1.shape[0]
@@ -279,7 +289,7 @@ def _dp_at_shift(q0, q1, s, theta0, theta1, lam, M):
     return dp_warp(q0, shift_start(q1, s), theta0, t1, lam=lam, M=M)
 
 
-def _check_landmarks(theta0, theta1) -> tuple[np.ndarray, np.ndarray]:
+def _check_landmarks(theta0: Landmarks, theta1: Landmarks) -> tuple[np.ndarray, np.ndarray]:
     t0 = np.array(theta0, dtype=np.float64, copy=True).reshape(-1)
     t1 = np.array(theta1, dtype=np.float64, copy=True).reshape(-1)
     if t0.shape != t1.shape:
@@ -293,8 +303,8 @@ def closed_energy(
     c0: np.ndarray,
     c1: np.ndarray,
     phi: np.ndarray,
-    theta0=(),
-    theta1=(),
+    theta0: Landmarks = (),
+    theta1: Landmarks = (),
     lam: float = 0.0,
     interpolation: str = "cubic",
     n_steps: int = DEFAULT_STEPS,
@@ -319,8 +329,8 @@ def closed_energy(
 def match_closed(
     c0: np.ndarray,
     c1: np.ndarray,
-    theta0=(),
-    theta1=(),
+    theta0: Landmarks = (),
+    theta1: Landmarks = (),
     landmark_weight: float | None = None,
     M: int = 6,
     coarse_n: int = 64,
@@ -380,32 +390,13 @@ def match_closed(
     if fine_shifts.size == 0:
         raise ValueError("the landmarks are in different cyclic orders on the two curves: no circle map meets them")
     if n0 > coarse_n or n1 > coarse_n:
-        nc = int(coarse_n)
-        qc0 = closed_srv(_resample_closed(pts0, nc, interpolation))
-        qc1 = closed_srv(_resample_closed(pts1, nc, interpolation))
-        lam_c = landmark_lambda(qc0, qc1, weight) if t0.size else 0.0
-        coarse = [(_dp_at_shift(qc0, qc1, s, t0, t1, lam_c, M).energy, s) for s in _admissible_shifts(nc, t0, t1)]
-        if coarse:
-            best_c = min(coarse)[1]
-            centre = best_c * n1 / nc
-            radius = n1 / nc + 1.0
-            dist = np.abs(_wrap((fine_shifts - centre) / n1)) * n1
-            near = fine_shifts[dist <= radius]
-            fine_shifts = near if near.size else fine_shifts
+        fine_shifts = _near_the_coarse_best(pts0, pts1, fine_shifts, t0, t1, weight, M, int(coarse_n), interpolation)
     results = [(_dp_at_shift(q0, q1, int(s), t0, t1, lam, M), int(s)) for s in fine_shifts]
     dp_best, shift = min(results, key=lambda r: r[0].energy)
     phi = shift / n1 + np.asarray(dp_best.phi, dtype=np.float64)
     phi[0], phi[-1] = shift / n1, shift / n1 + 1.0
-
-    moments = _moments_for(pts1, interpolation)
-    sur = _Surrogate(q0, pts1, moments, t0, t1, lam)
-    x0 = np.concatenate([[phi[0]], np.sqrt(np.maximum(np.diff(phi), 0.0))])
-    f_dp, _ = sur(x0)
-    surrogate, refined = f_dp, False
-    if refine:
-        x_opt, f_opt = _lbfgs(sur, x0, max_iter=max_refine_iter)
-        if f_opt < f_dp:
-            phi, surrogate, refined = sur.phi(x_opt), f_opt, True
+    phi, surrogate, refined = _refine_circle_map(q0, pts1, phi, t0, t1, lam, interpolation,
+                                                 max_refine_iter if refine else None)
     # canonical form: start in [0, 1)
     phi = phi - np.floor(phi[0])
     data, landmark, v, q1m = closed_energy(
@@ -429,3 +420,38 @@ def match_closed(
         dp_energy=float(dp_best.energy),
         refined=refined,
     )
+
+
+def _near_the_coarse_best(pts0: np.ndarray, pts1: np.ndarray, fine_shifts: np.ndarray, t0: np.ndarray,
+                          t1: np.ndarray, weight: float, M: int, nc: int, interpolation: str) -> np.ndarray:
+    """Step 1's coarse search (:func:`match_closed`): the admissible full-resolution shifts within one coarse cell
+    of the best shift at ``nc`` samples (all of them when no coarse shift is admissible or none is near)."""
+    from pipeline.elastic.energy import landmark_lambda
+
+    n1 = pts1.shape[0]
+    qc0 = closed_srv(_resample_closed(pts0, nc, interpolation))
+    qc1 = closed_srv(_resample_closed(pts1, nc, interpolation))
+    lam_c = landmark_lambda(qc0, qc1, weight) if t0.size else 0.0
+    coarse = [(_dp_at_shift(qc0, qc1, s, t0, t1, lam_c, M).energy, s) for s in _admissible_shifts(nc, t0, t1)]
+    if not coarse:
+        return fine_shifts
+    best_c = min(coarse)[1]
+    centre = best_c * n1 / nc
+    radius = n1 / nc + 1.0
+    dist = np.abs(_wrap((fine_shifts - centre) / n1)) * n1
+    near = fine_shifts[dist <= radius]
+    return near if near.size else fine_shifts
+
+
+def _refine_circle_map(q0: np.ndarray, pts1: np.ndarray, phi: np.ndarray, t0: np.ndarray, t1: np.ndarray,
+                       lam: float, interpolation: str, max_iter: int | None) -> tuple[np.ndarray, float, bool]:
+    """Step 2 of :func:`match_closed` (``max_iter`` None: skipped): (phi, its surrogate energy, refined?), the
+    refined map kept only where its surrogate is below the DP map's."""
+    sur = _Surrogate(q0, pts1, _moments_for(pts1, interpolation), t0, t1, lam)
+    x0 = np.concatenate([[phi[0]], np.sqrt(np.maximum(np.diff(phi), 0.0))])
+    f_dp, _ = sur(x0)
+    if max_iter is not None:
+        x_opt, f_opt = _lbfgs(sur, x0, max_iter=max_iter)
+        if f_opt < f_dp:
+            return sur.phi(x_opt), f_opt, True
+    return phi, f_dp, False

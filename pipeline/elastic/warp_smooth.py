@@ -26,8 +26,8 @@ range), no warp through them keeps it, and the penalty spreads the excess as lit
 where and by how much (``forced``, ``speed_forced``). Elsewhere the bound acts only where the optimum's tempo
 changes too fast, so the warp stays the optimum's where that is already smooth.
 
-Each step is one banded Cholesky solve (bandwidth 3) with a Schur complement for the constraint rows, so the
-cost is linear in the clip's duration.
+Each step is one banded solve of the KKT system, the constraint rows interleaved with the coefficients so that it
+stays banded (:func:`_constrained_solve`), so the cost is linear in the clip's duration.
 
 References
 ----------
@@ -38,9 +38,10 @@ Hintermueller, Ito, Kunisch, The primal-dual active set strategy as a semismooth
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
-from scipy.linalg import cho_solve_banded, cholesky_banded
+from scipy.linalg import solve_banded
 
 #: Knot spacing of the smooth warp's spline (seconds of A): a tempo changes over a third of a second or more, so
 #: 20 knots per second hold every warp the rate bound allows, and keep the system small and well conditioned.
@@ -116,17 +117,18 @@ class SmoothWarp:
     spacing_s: float
     duration_a_s: float
     duration_b_s: float
-    forced: list[dict] = field(default_factory=list)
-    speed_forced: list[dict] = field(default_factory=list)
+    forced: list[dict[str, float]] = field(default_factory=list)
+    speed_forced: list[dict[str, float]] = field(default_factory=list)
 
     def at(self, t: np.ndarray) -> np.ndarray:
         """The warp at A's normalised times ``t`` (B's normalised time): the spline itself, C^2, not an
         interpolation of the grid's nodes (whose kinks would show in the speed between nodes)."""
         x = np.clip(np.asarray(t, dtype=np.float64), 0.0, 1.0) * self.duration_a_s
         y = _basis(x, self.spacing_s, self.coef.size - 3) @ self.coef
-        return np.clip(y / self.duration_b_s, 0.0, 1.0)
+        result: np.ndarray = np.clip(y / self.duration_b_s, 0.0, 1.0)
+        return result
 
-    def record(self) -> dict:
+    def record(self) -> dict[str, Any]:
         """JSON-friendly summary (for sidecars)."""
         return {"max_rate_per_s": float(self.max_rate_per_s), "raw_max_rate_per_s": float(self.raw_max_rate_per_s),
                 "speed_range": [float(self.speed_range[0]), float(self.speed_range[1])],
@@ -142,7 +144,8 @@ class _Rows:
     vals: np.ndarray
 
     def __matmul__(self, coef: np.ndarray) -> np.ndarray:
-        return np.einsum("rk,rk->r", self.vals, coef[self.start[:, None] + np.arange(4)])
+        result: np.ndarray = np.einsum("rk,rk->r", self.vals, coef[self.start[:, None] + np.arange(4)])
+        return result
 
     def gram_banded(self, weights: np.ndarray, n_coef: int) -> np.ndarray:
         """sum_r w_r v_r v_r^T in the upper band storage of :func:`scipy.linalg.cholesky_banded` (bandwidth 3)."""
@@ -152,19 +155,11 @@ class _Rows:
                 np.add.at(ab[3 - (q - p)], self.start + q, weights * self.vals[:, p] * self.vals[:, q])
         return ab
 
-    def rows_times(self, M: np.ndarray) -> np.ndarray:
-        """This matrix times ``M`` (n_coef, k): each row's four entries against the rows of ``M`` they pick."""
-        return np.einsum("rk,rkc->rc", self.vals, M[self.start[:, None] + np.arange(4)])
-
     def transpose_times(self, v: np.ndarray, n_coef: int) -> np.ndarray:
         out = np.zeros(n_coef)
         np.add.at(out, (self.start[:, None] + np.arange(4)).reshape(-1), (self.vals * v[:, None]).reshape(-1))
         return out
 
-    def dense(self, n_coef: int) -> np.ndarray:
-        out = np.zeros((self.start.size, n_coef))
-        np.put_along_axis(out, self.start[:, None] + np.arange(4), self.vals, axis=1)
-        return out
 
 
 def _basis(x: np.ndarray, spacing: float, n_intervals: int, deriv: int = 0) -> _Rows:
@@ -191,7 +186,7 @@ def _basis(x: np.ndarray, spacing: float, n_intervals: int, deriv: int = 0) -> _
 
 def _stretches(x: np.ndarray, mask: np.ndarray, values: np.ndarray) -> list[tuple[float, float, np.ndarray]]:
     """Runs of True in ``mask`` as (start x, end x, the values on the run)."""
-    out = []
+    out: list[tuple[float, float, np.ndarray]] = []
     idx = np.flatnonzero(mask)
     if idx.size == 0:
         return out
@@ -199,6 +194,49 @@ def _stretches(x: np.ndarray, mask: np.ndarray, values: np.ndarray) -> list[tupl
     for run in np.split(idx, breaks + 1):
         out.append((float(x[run[0]]), float(x[run[-1]]), values[run]))
     return out
+
+
+def _constrained_solve(H: np.ndarray, C: _Rows, g: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """The minimiser of c^T H c / 2 - g^T c under C c = rhs: the KKT system [[H, C^T], [C, 0]] [c; l] = [g; rhs],
+    with each multiplier l_r placed right after the last coefficient its row touches, so that the system stays
+    banded (bandwidth 3 plus the constraints that share a window of four coefficients), solved by banded LU with
+    partial pivoting (:func:`scipy.linalg.solve_banded`) in O(m) for m coefficients.
+
+    ``H`` is (4, m) in the upper band storage of :meth:`_Rows.gram_banded`. Why not a Schur complement: it needs
+    H^-1 C^T, dense (m, K), whose K banded solves made O(m K) work and memory (a 72,000-frame take: 12,000
+    coefficients, 1,009 constraints, 6 of its 7 s of smoothing). The constraint rows are scaled to H's diagonal
+    so that the pivots compare like with like (the scaling leaves c unchanged).
+    """
+    m = H.shape[1]
+    n_con = C.start.size
+    last = C.start + 3  # the last coefficient each constraint row touches
+    # Order: coefficient j (key 2j), then the multipliers whose row ends at j (key 2j + 1), in their order.
+    keys = np.concatenate([2 * np.arange(m), 2 * last + 1])
+    order = np.argsort(keys, kind="stable")
+    pos = np.empty(m + n_con, dtype=np.int64)
+    pos[order] = np.arange(m + n_con)
+    pc, pl = pos[:m], pos[m:]
+    sigma = float(np.mean(np.abs(H[3])))
+    rows, cols, vals = [], [], []
+    for d in range(4):  # H[j, j + d] = H[3 - d, j + d], both triangles (the diagonal once)
+        j = np.arange(m - d)
+        for r_, c_ in [(pc[j], pc[j + d])] + ([(pc[j + d], pc[j])] if d else []):
+            rows.append(r_)
+            cols.append(c_)
+            vals.append(H[3 - d, j + d])
+    for q in range(4):  # C[r, start_r + q] and its transpose
+        cc = pc[C.start + q]
+        rows += [pl, cc]
+        cols += [cc, pl]
+        vals += [sigma * C.vals[:, q], sigma * C.vals[:, q]]
+    r_all, c_all, v_all = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    band = int(np.max(np.abs(r_all - c_all)))
+    ab = np.zeros((2 * band + 1, m + n_con))
+    np.add.at(ab, (band + r_all - c_all, c_all), v_all)
+    b = np.empty(m + n_con)
+    b[pc], b[pl] = g, sigma * rhs
+    result: np.ndarray = solve_banded((band, band), ab, b, check_finite=False)[pc]
+    return result
 
 
 def smooth_warp(
@@ -256,98 +294,111 @@ def smooth_warp(
         raise ValueError(f"durations must be positive and finite, got {T_a!r} and {T_b!r}")
     if grid.size < 2 or grid.shape != phi.shape:
         raise ValueError(f"grid and phi must be (N,) with N >= 2, got {grid.shape} and {phi.shape}")
-    x = grid * T_a
-    y_star = phi * T_b
-    h = np.diff(x)
-    raw_slopes = np.diff(y_star) / h
-    raw_rate = float(np.max(np.abs(np.diff(raw_slopes)) / (0.5 * (h[:-1] + h[1:])))) if h.size > 1 else 0.0
+    model = _Model(grid * T_a, phi * T_b, T_a, T_b, np.asarray(theta_a, dtype=np.float64) * T_a,
+                   np.asarray(theta_b, dtype=np.float64) * T_b, _moving_on_grid(phi, b_moving),
+                   max_rate_per_s, max_speed_ratio, forced_slack)
+    return model.result(model.continuation())
 
-    n_int = max(3, int(round(T_a / KNOT_SPACING_S)))
-    spacing = T_a / n_int
-    m = n_int + 3
-    w_fid = np.concatenate([[h[0] / 2], 0.5 * (h[:-1] + h[1:]), [h[-1] / 2]])  # trapezoid weights in A seconds
-    E = _basis(x, spacing, n_int)
-    S1 = _basis(x, spacing, n_int, deriv=1)
-    knots = np.arange(n_int + 1) * spacing
-    R2 = _basis(knots, spacing, n_int, deriv=2)  # y'' is piecewise linear: its extremes sit on the knots
-    D3 = _basis(knots[:-1] + 0.5 * spacing, spacing, n_int, deriv=3)  # y''' per interval (constant)
-    xa = np.concatenate([[0.0], np.asarray(theta_a, dtype=np.float64) * T_a, [T_a]])
-    yb = np.concatenate([[0.0], np.asarray(theta_b, dtype=np.float64) * T_b, [T_b]])
-    C = _basis(xa, spacing, n_int)
-    Ct = C.dense(m).T  # (m, constraints): the right-hand sides of the Schur complement's solves
 
-    moving = np.ones(x.size, dtype=bool)
-    if b_moving is not None and np.size(b_moving) > 0:
-        mov = np.asarray(b_moving, dtype=bool)
-        moving = mov[np.clip(np.round(phi * (mov.size - 1)).astype(np.int64), 0, mov.size - 1)]
-    # Where B stands still, which of its still frames is shown does not show: the fit to the optimum there is
-    # loose, so that the optimum's freezes and dashes through standing (its choice among still frames is
-    # arbitrary) do not pull the warp off where B moves.
-    w_fit = w_fid * np.where(moving, 1.0, STILL_FIDELITY)
-    base = E.gram_banded(w_fit, m) + JERK_SCALE_S**6 * D3.gram_banded(np.full(n_int, spacing), m)
-    rhs_fid = E.transpose_times(w_fit * y_star, m)
-    lo_promised, hi_promised = 1.0 / max_speed_ratio, max_speed_ratio
-    # Where the constraints themselves need B slower (or faster) than the range on average (a 1 s take matched
-    # onto 2.7 s of A), the bounds give way to the segment's mean speed times (over) forced_slack, and the stretch
-    # is reported as forced: pulling every speed towards the range would only bend the warp away (a 1 s Bandai
-    # take: 0.18 s of its 1 s). A retime (slack 1) plays such a stretch near its mean speed; a blend (slack 0.5,
-    # pipeline.blend) keeps closer to the optimum's pairing of poses, which its contacts rely on.
-    order = np.argsort(xa)
-    seg_speed = np.diff(yb[order]) / np.maximum(np.diff(xa[order]), 1e-12)
-    seg_mean = seg_speed[np.clip(np.searchsorted(xa[order], x, side="right") - 1, 0, seg_speed.size - 1)]
-    hi = np.maximum(hi_promised, seg_mean / forced_slack) * RATE_MARGIN  # aimed inside, as the rate
-    lo = np.where(moving, np.minimum(lo_promised, forced_slack * seg_mean) / RATE_MARGIN, STILL_MIN_SPEED)
-    bound = RATE_MARGIN * max_rate_per_s
+def _moving_on_grid(phi: np.ndarray, b_moving: np.ndarray | None) -> np.ndarray:
+    """Whether B moves at each grid node's warped time (all True without ``b_moving``)."""
+    if b_moving is None or np.size(b_moving) == 0:
+        return np.ones(phi.size, dtype=bool)
+    mov = np.asarray(b_moving, dtype=bool)
+    return np.asarray(mov[np.clip(np.round(phi * (mov.size - 1)).astype(np.int64), 0, mov.size - 1)])
 
-    jerk_w = np.full(n_int, spacing * JERK_SCALE_S**6)
 
-    def speed_w(ds: np.ndarray) -> np.ndarray:
+class _Model:
+    """The smooth warp's problem (module doc) on A's grid x (seconds) for the optimum y* (B's seconds): the spline
+    bases, the fixed part of the quadratic model, the speed bounds, and its damped semismooth Newton solver."""
+
+    def __init__(self, x: np.ndarray, y_star: np.ndarray, T_a: float, T_b: float, x_landmarks: np.ndarray,
+                 y_landmarks: np.ndarray, moving: np.ndarray, max_rate_per_s: float, max_speed_ratio: float,
+                 forced_slack: float) -> None:
+        self.x, self.y_star, self.moving, self.T_a, self.T_b = x, y_star, moving, T_a, T_b
+        self.max_rate_per_s = max_rate_per_s
+        h = np.diff(x)
+        raw_slopes = np.diff(y_star) / h
+        self.raw_rate = float(np.max(np.abs(np.diff(raw_slopes)) / (0.5 * (h[:-1] + h[1:])))) if h.size > 1 else 0.0
+        n_int = max(3, int(round(T_a / KNOT_SPACING_S)))
+        self.spacing = spacing = T_a / n_int
+        self.m = m = n_int + 3
+        self.w_fid = np.concatenate([[h[0] / 2], 0.5 * (h[:-1] + h[1:]), [h[-1] / 2]])  # trapezoid weights (A s)
+        self.E = _basis(x, spacing, n_int)
+        self.S1 = _basis(x, spacing, n_int, deriv=1)
+        self.knots = knots = np.arange(n_int + 1) * spacing
+        self.R2 = _basis(knots, spacing, n_int, deriv=2)  # y'' is piecewise linear: its extremes sit on the knots
+        self.D3 = _basis(knots[:-1] + 0.5 * spacing, spacing, n_int, deriv=3)  # y''' per interval (constant)
+        xa = np.concatenate([[0.0], x_landmarks, [T_a]])
+        self.yb = yb = np.concatenate([[0.0], y_landmarks, [T_b]])
+        self.C = _basis(xa, spacing, n_int)
+        # Where B stands still, which of its still frames is shown does not show: the fit to the optimum there is
+        # loose, so that the optimum's freezes and dashes through standing (its choice among still frames is
+        # arbitrary) do not pull the warp off where B moves.
+        self.w_fit = self.w_fid * np.where(moving, 1.0, STILL_FIDELITY)
+        self.base = (self.E.gram_banded(self.w_fit, m)
+                     + JERK_SCALE_S**6 * self.D3.gram_banded(np.full(n_int, spacing), m))
+        self.rhs_fid = self.E.transpose_times(self.w_fit * y_star, m)
+        self.lo_promised, self.hi_promised = 1.0 / max_speed_ratio, max_speed_ratio
+        # Where the constraints themselves need B slower (or faster) than the range on average (a 1 s take matched
+        # onto 2.7 s of A), the bounds give way to the segment's mean speed times (over) forced_slack, and the
+        # stretch is reported as forced: pulling every speed towards the range would only bend the warp away (a 1 s
+        # Bandai take: 0.18 s of its 1 s). A retime (slack 1) plays such a stretch near its mean speed; a blend
+        # (slack 0.5, pipeline.blend) keeps closer to the optimum's pairing of poses, which its contacts rely on.
+        order = np.argsort(xa)
+        seg_speed = np.diff(yb[order]) / np.maximum(np.diff(xa[order]), 1e-12)
+        seg_mean = seg_speed[np.clip(np.searchsorted(xa[order], x, side="right") - 1, 0, seg_speed.size - 1)]
+        self.hi = np.maximum(self.hi_promised, seg_mean / forced_slack) * RATE_MARGIN  # aimed inside, as the rate
+        self.lo = np.where(moving, np.minimum(self.lo_promised, forced_slack * seg_mean) / RATE_MARGIN,
+                           STILL_MIN_SPEED)
+        self.bound = RATE_MARGIN * max_rate_per_s
+        self.jerk_w = np.full(n_int, spacing * JERK_SCALE_S**6)
+
+    def speed_w(self, ds: np.ndarray) -> np.ndarray:
         """Weights of the speed penalty: relative to the bound that is crossed, so that where the constraints
         force the speed below its bounds the deficit is shared in proportion to them (a still stretch, bound
         STILL_MIN_SPEED, gives up a proportionally small part and time never runs backwards)."""
-        return w_fid / np.where(ds < 0.0, lo, hi) ** 2
+        return np.asarray(self.w_fid / np.where(ds < 0.0, self.lo, self.hi) ** 2)
 
-    def penalties(c: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def penalties(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The speeds and rates of ``c``, and their distances to the allowed ranges (0 inside)."""
-        s_now, r_now = S1 @ c, R2 @ c
-        return s_now, r_now, s_now - np.clip(s_now, lo, hi), r_now - np.clip(r_now, -bound, bound)
+        s_now, r_now = self.S1 @ c, self.R2 @ c
+        return s_now, r_now, s_now - np.clip(s_now, self.lo, self.hi), r_now - np.clip(r_now, -self.bound, self.bound)
 
-    def active_sets(c: np.ndarray, rho: float) -> bytes:
+    def active_sets(self, c: np.ndarray) -> bytes:
         """Which speed and rate samples lie outside their ranges at ``c`` (the model's active sets)."""
-        _, _, ds, dr = penalties(c, rho)
+        _, _, ds, dr = self.penalties(c)
         return np.concatenate([ds < 0, ds > 0, dr < 0, dr > 0]).tobytes()
 
-    def objective(c: np.ndarray, rho: float) -> float:
+    def objective(self, c: np.ndarray, rho: float) -> float:
         """J of the module doc (every term >= 0; convex and C^1 in the coefficients)."""
-        _, _, ds, dr = penalties(c, rho)
-        return float(np.sum(w_fit * (E @ c - y_star) ** 2) + np.sum(jerk_w * (D3 @ c) ** 2)
-                     + rho * (np.sum(spacing * dr**2) + SPEED_PENALTY * np.sum(speed_w(ds) * ds**2)))
+        _, _, ds, dr = self.penalties(c)
+        return float(np.sum(self.w_fit * (self.E @ c - self.y_star) ** 2) + np.sum(self.jerk_w * (self.D3 @ c) ** 2)
+                     + rho * (np.sum(self.spacing * dr**2) + SPEED_PENALTY * np.sum(self.speed_w(ds) * ds**2)))
 
-    def newton_point(c: np.ndarray, rho: float) -> np.ndarray:
-        """The minimiser, under the constraints, of J's quadratic model at ``c`` (its active sets frozen): a
-        banded Cholesky solve and a Schur complement for the constraint rows."""
-        s_now, r_now, ds, dr = penalties(c, rho)
-        ws = np.where(ds != 0.0, SPEED_PENALTY * rho * speed_w(ds), 0.0)
-        wr = np.where(dr != 0.0, rho * spacing, 0.0)
-        H = base + S1.gram_banded(ws, m) + R2.gram_banded(wr, m)
-        g = rhs_fid + S1.transpose_times(ws * (s_now - ds), m) + R2.transpose_times(wr * (r_now - dr), m)
-        factor = (cholesky_banded(H), False)
-        Hg, HC = cho_solve_banded(factor, g), cho_solve_banded(factor, Ct)
-        # C's rows have four entries each: C @ HC picks rows of HC (O(K^2), not O(K^2 m) as a dense product;
-        # a 20,000-frame take has 281 constraints and 3,336 coefficients: 3.7 of 12 s of the retime, dense)
-        return Hg - HC @ np.linalg.solve(C.rows_times(HC), C @ Hg - yb)
+    def newton_point(self, c: np.ndarray, rho: float) -> np.ndarray:
+        """The minimiser, under the constraints, of J's quadratic model at ``c`` (its active sets frozen): one
+        banded solve of the KKT system (:func:`_constrained_solve`)."""
+        m = self.m
+        s_now, r_now, ds, dr = self.penalties(c)
+        ws = np.where(ds != 0.0, SPEED_PENALTY * rho * self.speed_w(ds), 0.0)
+        wr = np.where(dr != 0.0, rho * self.spacing, 0.0)
+        H = self.base + self.S1.gram_banded(ws, m) + self.R2.gram_banded(wr, m)
+        g = (self.rhs_fid + self.S1.transpose_times(ws * (s_now - ds), m)
+             + self.R2.transpose_times(wr * (r_now - dr), m))
+        return _constrained_solve(H, self.C, g, self.yb)
 
-    def solve(rho: float, coef: np.ndarray) -> np.ndarray:
+    def solve(self, rho: float, coef: np.ndarray) -> np.ndarray:
         """Damped semismooth Newton for one rate weight ``rho``, from the feasible ``coef``. The model matches J's
         value and gradient at ``coef``, so its minimiser is a descent direction; steps are halved until J falls
         (a full step can overshoot where a strong penalty switches on), which makes the iteration converge."""
-        j_now = objective(coef, rho)
+        j_now = self.objective(coef, rho)
         for _ in range(NEWTON_STEPS):
-            step = newton_point(coef, rho) - coef
+            step = self.newton_point(coef, rho) - coef
             alpha = 1.0
             while alpha > 1e-6:
                 trial = coef + alpha * step
-                j_trial = objective(trial, rho)
+                j_trial = self.objective(trial, rho)
                 if j_trial <= j_now:
                     break
                 alpha *= 0.5
@@ -355,41 +406,48 @@ def smooth_warp(
                 break
             # A full step that leaves the active sets as they were lands on the minimiser of J itself (J is
             # the model there): done, as when J stops falling.
-            settled = alpha == 1.0 and active_sets(trial, rho) == active_sets(coef, rho)
+            settled = alpha == 1.0 and self.active_sets(trial) == self.active_sets(coef)
             done = settled or j_now - j_trial <= NEWTON_RTOL * max(j_now, 1e-30)
             coef, j_now = trial, j_trial
             if done:
                 break
         return coef
 
-    # Continuation in the rate weight: each weight starts from the last one's warp and the loop stops once the
-    # bound holds (a weak penalty leaves an excess, a strong one conditions the system badly). What is still
-    # above the bound at the strongest weight is what the landmarks force.
-    coef = newton_point(np.zeros(m), 0.0)  # the fidelity's own fit through the constraints: feasible
-    last_excess = np.inf
-    for rho in RATE_PENALTIES:
-        coef = solve(rho, coef)
-        s_now = S1 @ coef
-        excess = max(0.0, float(np.abs(R2 @ coef).max()) - max_rate_per_s)
-        if excess == 0.0 and np.all(s_now[moving] >= lo[moving] * RATE_MARGIN) and np.all(s_now <= hi / RATE_MARGIN):
-            break
-        if excess > 0.95 * last_excess:
-            break  # a stronger penalty no longer lowers the rate: what is left is what the landmarks force
-        last_excess = excess
+    def continuation(self) -> np.ndarray:
+        """Continuation in the rate weight: each weight starts from the last one's warp and the loop stops once the
+        bound holds (a weak penalty leaves an excess, a strong one conditions the system badly). What is still
+        above the bound at the strongest weight is what the landmarks force."""
+        moving, lo, hi = self.moving, self.lo, self.hi
+        coef = self.newton_point(np.zeros(self.m), 0.0)  # the fidelity's own fit through the constraints: feasible
+        last_excess = np.inf
+        for rho in RATE_PENALTIES:
+            coef = self.solve(rho, coef)
+            s_now = self.S1 @ coef
+            excess = max(0.0, float(np.abs(self.R2 @ coef).max()) - self.max_rate_per_s)
+            in_range = np.all(s_now[moving] >= lo[moving] * RATE_MARGIN) and np.all(s_now <= hi / RATE_MARGIN)
+            if excess == 0.0 and in_range:
+                break
+            if excess > 0.95 * last_excess:
+                break  # a stronger penalty no longer lowers the rate: what is left is what the landmarks force
+            last_excess = excess
+        return coef
 
-    y = E @ coef
-    y[0], y[-1] = 0.0, T_b
-    s = S1 @ coef
-    if np.any(np.diff(y) <= 0.0) or np.any(s <= 0.0):
-        bad = x[np.flatnonzero(s <= 0.0)] if np.any(s <= 0.0) else x[1:][np.diff(y) <= 0.0]
-        raise NoSmoothWarp(float(bad.min()), float(bad.max()))
-    rate = np.abs(R2 @ coef)
-    forced = [{"start_s": a, "end_s": b, "max_rate_per_s": float(v.max())}
-              for a, b, v in _stretches(knots, rate > max_rate_per_s, rate)]
-    outside = moving & ((s < lo_promised * (1 - 1e-3)) | (s > hi_promised * (1 + 1e-3)))
-    speed_forced = [{"start_s": a, "end_s": b, "min": float(v.min()), "max": float(v.max())}
-                    for a, b, v in _stretches(x, outside, s)]
-    return SmoothWarp(phi=y / T_b, max_rate_per_s=float(rate.max()), raw_max_rate_per_s=raw_rate,
-                      speed_range=(float(s.min()), float(s.max())), max_shift_s=float(np.max(np.abs(y - y_star))),
-                      coef=coef, spacing_s=spacing, duration_a_s=T_a, duration_b_s=T_b,
-                      forced=forced, speed_forced=speed_forced)
+    def result(self, coef: np.ndarray) -> SmoothWarp:
+        """The warp of the coefficients, its rates and speeds, and the stretches where the bounds were forced."""
+        x, T_b = self.x, self.T_b
+        y = self.E @ coef
+        y[0], y[-1] = 0.0, T_b
+        s = self.S1 @ coef
+        if np.any(np.diff(y) <= 0.0) or np.any(s <= 0.0):
+            bad = x[np.flatnonzero(s <= 0.0)] if np.any(s <= 0.0) else x[1:][np.diff(y) <= 0.0]
+            raise NoSmoothWarp(float(bad.min()), float(bad.max()))
+        rate = np.abs(self.R2 @ coef)
+        forced = [{"start_s": a, "end_s": b, "max_rate_per_s": float(v.max())}
+                  for a, b, v in _stretches(self.knots, rate > self.max_rate_per_s, rate)]
+        outside = self.moving & ((s < self.lo_promised * (1 - 1e-3)) | (s > self.hi_promised * (1 + 1e-3)))
+        speed_forced = [{"start_s": a, "end_s": b, "min": float(v.min()), "max": float(v.max())}
+                        for a, b, v in _stretches(x, outside, s)]
+        return SmoothWarp(phi=y / T_b, max_rate_per_s=float(rate.max()), raw_max_rate_per_s=self.raw_rate,
+                          speed_range=(float(s.min()), float(s.max())),
+                          max_shift_s=float(np.max(np.abs(y - self.y_star))), coef=coef, spacing_s=self.spacing,
+                          duration_a_s=self.T_a, duration_b_s=T_b, forced=forced, speed_forced=speed_forced)

@@ -85,6 +85,7 @@ def looped_take(n_frames: int, cycle: int, seed: int, obstacle_phase: int, limp:
 def child(n_frames: int) -> dict:
     from threadpoolctl import threadpool_limits
 
+    import pipeline.jobs.pair as pair_stages
     import pipeline.jobs.retime_blend as run
     import pipeline.landmarks.correspondence as corr
     from pipeline.config import load_config
@@ -99,7 +100,7 @@ def child(n_frames: int) -> dict:
         finally:
             spent["correspondence"] += time.perf_counter() - t
 
-    run.match_events = timed
+    pair_stages.match_events = timed  # where the job's landmark stage looks it up
     t = time.perf_counter()
     a = looped_take(n_frames, 132, seed=1, obstacle_phase=5)
     b = looped_take(n_frames, 150, seed=2, obstacle_phase=9, limp=0.1)

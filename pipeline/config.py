@@ -14,8 +14,10 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator
 
+from pipeline.errors import MocapError
 
-class ConfigError(ValueError):
+
+class ConfigError(MocapError):
     """A config file that cannot be used: ``file:line: key: message``."""
 
 

@@ -138,6 +138,7 @@ MAX_TOP_MODULES = 6
 MAX_FLOORS = 10
 LAYERS = (
     "pipeline",  # the package's face: its version
+    "pipeline.errors",  # MocapError, the base of every error a user can cause (imports nothing)
     "pipeline.config",  # every stage's options (pydantic) and the YAML loader
     "pipeline.config_use",  # which sections each command reads
     "pipeline.elastic",  # the maths; imports nothing else (test above)
@@ -219,8 +220,15 @@ def test_no_stage_imports_figure_code():
             assert not figures, f"{mod} imports {sorted(figures)}"
 
 
+#: Rooms that import nothing and that every layer may import: the ground the floors stand on, not a floor. Only
+#: the user-error base (issue 27): counting it would lift every room by one because the body raises user errors.
+GROUND = ("pipeline.errors",)
+
+
 def test_at_most_ten_floors():
-    floors = _floors(_room_graph())
+    graph = {room: deps - set(GROUND) for room, deps in _room_graph().items() if room not in GROUND}
+    assert all(not _room_graph()[g] for g in GROUND), "a ground room imports nothing"
+    floors = _floors(graph)
     assert max(floors.values()) <= MAX_FLOORS, sorted(floors.items(), key=lambda kv: -kv[1])
 
 

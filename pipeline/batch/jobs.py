@@ -17,10 +17,11 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+from pipeline.errors import MocapError
 from pipeline.io.safe_paths import refuse_overwrite
 
 
-class BatchError(ValueError):
+class BatchError(MocapError):
     """A batch that cannot start: an unsafe path, a bad manifest, an unusable reference."""
 
 

@@ -21,6 +21,7 @@ import numpy as np
 from pipeline.body.kinematics import ClipKinematics, clip_kinematics
 from pipeline.body.motion import Motion
 from pipeline.body.semantics import SIDES, _side_part, facing_directions, find_leg_joints, locomotion_joint
+from pipeline.errors import MocapError
 
 #: Smoothing of the facing heading (seconds), as :mod:`pipeline.unroll.positions` smooths it.
 FACING_SMOOTH_S = 0.15
@@ -30,7 +31,7 @@ _HEAD_NAMES = ("head",)
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 
 
-class LandmarkJointsError(ValueError):
+class LandmarkJointsError(MocapError):
     """A clip whose legs (or body) cannot be identified for a retime across skeletons."""
 
 

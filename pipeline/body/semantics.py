@@ -35,6 +35,7 @@ import numpy as np
 
 from pipeline.body.kinematics import forward_kinematics, pose_steps_deg
 from pipeline.body.motion import POSITION_CHANNELS, Motion, Skeleton
+from pipeline.errors import MocapError
 
 __all__ = [
     "KNEE_NAME_EXAMPLES",
@@ -64,7 +65,7 @@ _AXIS = {"X": 0, "Y": 1, "Z": 2}
 SIDES = ("left", "right")
 
 
-class LandmarkError(ValueError):
+class LandmarkError(MocapError):
     """A landmark problem the user can fix (no knees, clip too short, bad landmark file, counts differ).
 
     Defined here, with the body, because the first of them (no knees, :class:`NoKneesError`) is found here; the

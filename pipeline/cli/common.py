@@ -8,12 +8,15 @@ from __future__ import annotations
 import functools
 import os
 import sys
+import traceback
 import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import click
+
+from pipeline.errors import REPORT_LINE, MocapError
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 110}
 
@@ -25,7 +28,10 @@ class UserFacingError(click.ClickException):
 
 
 def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn the errors a user can cause (bad files, bad config, bad data) into exit code 1 and one line."""
+    """Turn the errors a user can cause (:class:`pipeline.errors.MocapError`: bad files, bad config, bad data; and
+    ``OSError``) into exit code 1 and one line, ``error: MESSAGE``. Any other exception is a bug: its traceback is
+    shown, then one line asking to report it (:data:`pipeline.errors.REPORT_LINE`), and the exit code is 1.
+    ``ELASTIC_MOCAP_DEBUG=1`` shows a user error's traceback too."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -39,13 +45,20 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
                 return fn(*args, **kwargs)
         except BrokenPipeError:
             _quiet_broken_pipe()
-        except (ValueError, OSError, KeyError) as exc:
+        except (MocapError, OSError) as exc:
             if os.environ.get("ELASTIC_MOCAP_DEBUG"):
                 raise
-            msg = str(exc) if not isinstance(exc, KeyError) else str(exc.args[0])
+            msg = str(exc)
             if isinstance(exc, OSError) and exc.filename and exc.strerror:
                 msg = f"{exc.filename}: {exc.strerror}"
             raise UserFacingError(msg.splitlines()[0] if msg else type(exc).__name__) from None
+        except (click.ClickException, click.exceptions.Exit, click.Abort, KeyboardInterrupt, SystemExit):
+            raise
+        except Exception:
+            # Not a user error: a bug. Its traceback, then one line saying where to report it (issue 27).
+            traceback.print_exc()
+            click.echo(REPORT_LINE, err=True)
+            sys.exit(1)
 
     return wrapper
 

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.body.motion import CHANNEL_NAMES, EndSite, Joint, Motion, Skeleton
+from pipeline.errors import MocapError
 from pipeline.io.atomic import write_bytes_atomic
 
 __all__ = ["BVHError", "BVHWarning", "format_bvh", "parse_bvh", "read_bvh", "write_bvh"]
@@ -48,7 +49,7 @@ _UTF8_BOM = b"\xef\xbb\xbf"
 _MAX_PRECISION = 17
 
 
-class BVHError(ValueError):
+class BVHError(MocapError):
     """A malformed BVH file.
 
     ``str(err)`` is ``"path:line:column: message"``, e.g.

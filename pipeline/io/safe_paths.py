@@ -19,11 +19,13 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from pipeline.errors import MocapError
+
 #: The folders the checks found missing, per :func:`report_created_folders` block (innermost last).
 _missing: list[list[Path]] = []
 
 
-class OverwriteError(ValueError):
+class OverwriteError(MocapError):
     """An output path is (or would overwrite) one of the job's inputs."""
 
 

@@ -25,6 +25,7 @@ from pipeline.body.units import guess_unit
 from pipeline.config import Config
 from pipeline.contacts.apply import preserve_retime
 from pipeline.elastic.warp_smooth import NoSmoothWarp, smooth_warp
+from pipeline.errors import MocapError
 from pipeline.io.bvh import format_bvh, parse_bvh
 from pipeline.io.load import load_clip
 from pipeline.io.outputs import sidecar_bytes, sidecar_meta
@@ -38,7 +39,7 @@ from pipeline.metrics.smoothness import retime_quality
 __all__ = ["read_beats", "retime_to_times_job", "step_frames", "tempo_beats"]
 
 
-class BeatsError(ValueError):
+class BeatsError(MocapError):
     """A beat file that cannot be read as times, or times that cannot be used."""
 
 

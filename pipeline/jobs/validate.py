@@ -17,6 +17,7 @@ import numpy as np
 
 from pipeline.body.kinematics import skeleton_height
 from pipeline.body.motion import ROTATION_CHANNELS, Motion, same_layout
+from pipeline.errors import MocapError
 from pipeline.unroll.curve import IncompatibleClips
 
 #: Largest rotation (degrees) taken as physical: a million degrees is ~2800 turns, far beyond any unwrapped
@@ -30,7 +31,7 @@ MIN_FRAME_TIME_S = 1e-4
 MAX_FRAME_TIME_S = 1.0
 
 
-class ClipError(ValueError):
+class ClipError(MocapError):
     """A clip that parses but cannot be used: unphysical values, no height, nothing moving."""
 
 

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.errors import MocapError
 from pipeline.landmarks.events import ClipEvents
 
 __all__ = ["BLOCKING_KINDS", "CycleSpan", "NoCycleError", "choose_cycles", "end_distance"]
@@ -40,7 +41,7 @@ BLOCKING_KINDS = ("start", "stop", "turn", "clearance")
 TAU_S = 0.1
 
 
-class NoCycleError(ValueError):
+class NoCycleError(MocapError):
     """A clip without a usable gait cycle (too few knee crossings, or every candidate near a start, stop or turn)."""
 
 

@@ -38,6 +38,7 @@ from pipeline.body.kinematics import ClipKinematics
 from pipeline.body.motion import Motion
 from pipeline.body.semantics import LandmarkError
 from pipeline.config import Config
+from pipeline.errors import MocapError
 from pipeline.io.load import load_clip
 from pipeline.jobs.options import unroll_options
 from pipeline.jobs.validate import check_clip, skeleton_difference
@@ -50,7 +51,7 @@ from pipeline.unroll.pair_lift import lift
 CROP_MARGIN_S = 0.25
 
 
-class MeanError(ValueError):
+class MeanError(MocapError):
     """A clip set whose mean cannot be taken (no clips, one clip, an unknown reference)."""
 
 

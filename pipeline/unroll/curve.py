@@ -40,6 +40,7 @@ from pipeline.body.kinematics import (
 )
 from pipeline.body.motion import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton, same_layout
 from pipeline.body.semantics import body_joints, detect_tpose, locomotion_joint, lower_body_joints
+from pipeline.errors import MocapError
 from pipeline.unroll.euler_filter import euler_filter, euler_flip, is_tait_bryan, to_first_turn, unwrap_deg
 from pipeline.unroll.expmap import axis_angle_matrix, continuous_rotvec, exp_so3, log_so3, mean_rotation
 from pipeline.unroll.root_heading import split_heading
@@ -62,7 +63,7 @@ __all__ = [
 ]
 
 
-class IncompatibleClips(ValueError):
+class IncompatibleClips(MocapError):
     """Two clips (or curves) that cannot be matched: different joints, hierarchy, channels or curve columns."""
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from pipeline.config import load_config
+from pipeline.config import ConfigError, load_config
 from pipeline.config_use import warn_unused_keys
 from pipeline.io.outputs import check_job_outputs
 from pipeline.jobs.compare import compare_job
@@ -30,7 +30,7 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
     missing = [k for k in needed if getattr(job, k) is None]
     if missing:
         folder = " (kind mean: clip is the folder)" if job.kind == "mean" else ""
-        raise ValueError(f"{path}: job.{missing[0]} is required for `run`{folder}")
+        raise ConfigError(f"{path}: job.{missing[0]} is required for `run`{folder}")
 
     def resolve(p: Path) -> Path:
         return p if p.is_absolute() else Path(os.path.normpath(base / p))

@@ -18,6 +18,7 @@ import signal
 import time
 from typing import Any, Literal
 
+from pipeline.errors import InputError
 from pipeline.landmarks.steps import NoStepsError
 
 CROP_MARGIN_S = 0.25
@@ -217,7 +218,7 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
             try:
                 text = task["clip_data"].decode("utf-8")
             except UnicodeDecodeError as exc:
-                raise ValueError(f"{task['name']}: not a text BVH file ({exc.reason} at byte {exc.start})") from None
+                raise InputError(f"{task['name']}: not a text BVH file ({exc.reason} at byte {exc.start})") from None
             b = parse_bvh(text, source=task["name"])
             frames_in = b.n_frames
             # a reference on another rig is fine: retime_job matches the two on their body landmarks (issue #28)

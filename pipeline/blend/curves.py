@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.elastic.curves import open_geodesic
+from pipeline.errors import InputError
 
 METHODS = ("linear", "elastic", "elastic-reparam", "elastic-landmarks")
 
@@ -58,9 +59,9 @@ def blend_curve(
     start pose.
     """
     if method not in METHODS:
-        raise ValueError(f"unknown blend method {method!r}; expected one of {', '.join(METHODS)}")
+        raise InputError(f"unknown blend method {method!r}; expected one of {', '.join(METHODS)}")
     if not 0.0 <= tau <= 1.0:
-        raise ValueError(f"tau must lie in [0, 1], got {tau}")
+        raise InputError(f"tau must lie in [0, 1], got {tau}")
     c_a = np.asarray(c_a, dtype=np.float64)
     c_b = np.asarray(c_b_phi, dtype=np.float64)
     if c_a.shape != c_b.shape or c_a.ndim != 2 or c_a.shape[0] < 2:

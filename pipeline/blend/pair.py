@@ -33,6 +33,7 @@ from pipeline.body.motion import Motion
 from pipeline.body.semantics import LandmarkError, heading_plane_axes, leg_length
 from pipeline.config import BlendConfig, MatchConfig
 from pipeline.contacts.apply import preserve_blend
+from pipeline.errors import InputError
 from pipeline.match.pair import MatchResult, match_curves
 from pipeline.unroll.curve import JointCurve, UnrollOptions, roll
 from pipeline.unroll.diagnostics import joint_energy_shares
@@ -118,7 +119,7 @@ def blend_pair(
         A match of this pair for this method, to reuse across tau.
     """
     if method not in METHODS:
-        raise ValueError(f"unknown blend method {method!r}; expected one of {', '.join(METHODS)}")
+        raise InputError(f"unknown blend method {method!r}; expected one of {', '.join(METHODS)}")
     blend_config = blend_config or BlendConfig()
     match_config = match_config or MatchConfig()
     ca, cb = curves if curves is not None else unroll_pair(motion_a, motion_b, unroll_options)

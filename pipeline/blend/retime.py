@@ -24,6 +24,7 @@ from pipeline.body.kinematics import (
     slerp_wxyz,
 )
 from pipeline.body.motion import Motion
+from pipeline.errors import InputError
 from pipeline.unroll.euler_filter import euler_filter
 
 
@@ -123,7 +124,7 @@ def crop_frames(n_frames: int, frame_time_s: float, start_s: float | None, end_s
                       f"{min(max(end_s, first), last):.3f} s", stacklevel=3)
     keep = np.flatnonzero((t >= lo - 1e-9) & (t <= hi + 1e-9))
     if keep.size < 2:
-        raise ValueError(f"--start/--end keep {keep.size} frame(s) of {source} ({first:.3f}-{last:.3f} s); "
+        raise InputError(f"--start/--end keep {keep.size} frame(s) of {source} ({first:.3f}-{last:.3f} s); "
                          "need at least 2")
     return keep
 

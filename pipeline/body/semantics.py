@@ -35,7 +35,7 @@ import numpy as np
 
 from pipeline.body.kinematics import forward_kinematics, pose_steps_deg
 from pipeline.body.motion import POSITION_CHANNELS, Motion, Skeleton
-from pipeline.errors import MocapError
+from pipeline.errors import InputError, MocapError
 
 __all__ = [
     "KNEE_NAME_EXAMPLES",
@@ -258,7 +258,7 @@ def find_leg_joints(motion: Motion, overrides: Mapping[str, str] | None = None) 
     missing = [f"{s}_{r}" for r in ("hip", "knee") for s in SIDES if found[r][s] is None]
     missing += [f"{s}_ankle/toe" for s in SIDES if found["ankle"][s] is None and found["toe"][s] is None]
     if missing:  # the legs first: they are what a user has to name
-        raise ValueError(
+        raise InputError(
             f"{motion.source or 'clip'}: could not find joints {missing} by name; pass them as overrides"
         )
     if "neck" in overrides:
@@ -266,7 +266,7 @@ def find_leg_joints(motion: Motion, overrides: Mapping[str, str] | None = None) 
     else:
         neck = _find_neck(motion)
     if overrides:
-        raise ValueError(f"unknown joint override keys {sorted(overrides)}")
+        raise InputError(f"unknown joint override keys {sorted(overrides)}")
     return LegJoints(hip=found["hip"], knee=found["knee"], ankle=found["ankle"], toe=found["toe"],  # type: ignore[arg-type]
                      neck=neck)
 
@@ -279,7 +279,7 @@ def _find_neck(motion: Motion) -> int:
     spine = [i for i, n in enumerate(names) if n.startswith(("spine", "chest"))]
     if spine:
         return spine[-1]
-    raise ValueError(f"{motion.source or 'clip'}: no neck, head, spine or chest joint found; pass 'neck'")
+    raise InputError(f"{motion.source or 'clip'}: no neck, head, spine or chest joint found; pass 'neck'")
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -333,7 +333,7 @@ def lower_body_joints(skeleton: Skeleton, left_knee: str | None, right_knee: str
     ar = [rk] + ancestors(skeleton, rk)
     common = [a for a in al if a in ar]
     if not common:
-        raise ValueError(f"{source or 'clip'}: the knees have no common ancestor (no pelvis for lower_body)")
+        raise InputError(f"{source or 'clip'}: the knees have no common ancestor (no pelvis for lower_body)")
     pelvis = common[0]
     keep = {pelvis}
     # The chains from the pelvis down to each knee (hips, and e.g. CMU's LHipJoint), then the whole leg
@@ -381,10 +381,10 @@ def locomotion_joint(motion: Motion, override: str | None = None, up_axis: str =
         try:
             joint = sk.index(override)
         except KeyError:
-            raise ValueError(f"{motion.source or 'clip'}: unroll.locomotion_joint {override!r} is not a joint of this "
+            raise InputError(f"{motion.source or 'clip'}: unroll.locomotion_joint {override!r} is not a joint of this "
                              f"clip (joints: {', '.join(sk.names)})") from None
         if not sk.joints[joint].position_channels:
-            raise ValueError(f"{motion.source or 'clip'}: unroll.locomotion_joint {override!r} has no position "
+            raise InputError(f"{motion.source or 'clip'}: unroll.locomotion_joint {override!r} has no position "
                              "channels, so it cannot carry the travel")
         return joint
     horiz = {POSITION_CHANNELS[a] for a in horizontal_axes(up_axis)}

@@ -10,6 +10,7 @@ import math
 
 from pipeline.body.kinematics import skeleton_height
 from pipeline.body.motion import Motion
+from pipeline.errors import InputError
 
 __all__ = ["KNOWN_UNITS", "TYPICAL_HEIGHT_M", "guess_unit"]
 
@@ -43,7 +44,7 @@ def guess_unit(motion: Motion, up_axis: str = "Y") -> tuple[str, float]:
     """
     h = skeleton_height(motion, up_axis=up_axis)
     if not (math.isfinite(h) and h > 0):
-        raise ValueError(
+        raise InputError(
             f"cannot guess the unit of {motion.source or 'a clip'}: skeleton height is {h}; give the unit explicitly"
         )
     best = min(KNOWN_UNITS.items(), key=lambda kv: abs(math.log(h * kv[1] / TYPICAL_HEIGHT_M)))

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from pipeline.cli.common import CONTEXT, config_option, load_settings, user_errors
+from pipeline.errors import InputError
 
 
 @click.command("view", context_settings=CONTEXT)
@@ -34,7 +35,7 @@ def view(clips: tuple[Path, ...], output: Path, config_path: Path | None) -> Non
     check_page_output(output, [*clips, config_path])
     for clip in clips:
         if not clip.is_file():
-            raise ValueError(f"{clip}: no such clip")
+            raise InputError(f"{clip}: no such clip")
     cfg = load_settings(config_path, command="view")
     motions = [load_clip(c, cfg) for c in clips]
     click.echo(str(write_page(output, view_scene(clips, cfg, motions), [*clips, config_path])))

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.body.motion import CHANNEL_NAMES, EndSite, Joint, Motion, Skeleton
-from pipeline.errors import MocapError
+from pipeline.errors import InputError, MocapError
 from pipeline.io.atomic import write_bytes_atomic
 
 __all__ = ["BVHError", "BVHWarning", "format_bvh", "parse_bvh", "read_bvh", "write_bvh"]
@@ -572,7 +572,7 @@ def _rounded(values: np.ndarray, precision: int) -> np.ndarray:
 def _check_name(name: str, what: str) -> None:
     toks = name.split()
     if not toks or name != name.strip() or _CONTROL.search(name) or "{" in toks or "}" in toks:
-        raise ValueError(f"{what} name {name!r} cannot be written to BVH (empty, control character, edge "
+        raise InputError(f"{what} name {name!r} cannot be written to BVH (empty, control character, edge "
                          "spaces or a lone brace)")
 
 
@@ -589,7 +589,7 @@ def format_bvh(motion: Motion, precision: int = 6) -> str:
         If a value is not finite, ``precision`` is out of range, or a name cannot be represented in BVH.
     """
     if not (isinstance(precision, int | np.integer) and 0 <= precision <= _MAX_PRECISION):
-        raise ValueError(f"precision must be an integer in [0, {_MAX_PRECISION}], got {precision!r}")
+        raise InputError(f"precision must be an integer in [0, {_MAX_PRECISION}], got {precision!r}")
     precision = int(precision)
     skel = motion.skeleton
     values = np.asarray(motion.values, dtype=np.float64)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from pipeline.body.motion import Motion
 from pipeline.config import Config
+from pipeline.errors import InputError
 from pipeline.io.bvh import BVHWarning, read_bvh
 
 __all__ = ["load_clip"]
@@ -25,4 +26,4 @@ def load_clip(path: str | Path, cfg: Config) -> Motion:
             return read_bvh(path)
         except BVHWarning as w:
             # The warning says "file:line: 'Frames: N' but the file holds M complete rows ...; using M".
-            raise ValueError(f"{str(w).split(';')[0]} (parse.strict_frames is on)") from None
+            raise InputError(f"{str(w).split(';')[0]} (parse.strict_frames is on)") from None

@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.body.motion import Motion
+from pipeline.errors import InputError
 from pipeline.io.atomic import write_bytes_atomic
 
 __all__ = ["export_usd", "usd_bytes", "joint_paths", "sanitize_identifier", "stage_fps", "USD_FORMATS", "USDC_MAGIC"]
@@ -221,9 +222,9 @@ def _build_layer(motion: Motion, meters_per_unit: float | None, metadata: Mappin
         meters_per_unit = float(meters_per_unit)
         unit_name = next((k for k, v in KNOWN_UNITS.items() if v == meters_per_unit), "given")
     if not (math.isfinite(meters_per_unit) and meters_per_unit > 0):
-        raise ValueError(f"meters_per_unit must be positive and finite, got {meters_per_unit}")
+        raise InputError(f"meters_per_unit must be positive and finite, got {meters_per_unit}")
     if up_axis not in ("Y", "Z"):
-        raise ValueError(f"USD stages are Y-up or Z-up; got up axis {up_axis!r}")
+        raise InputError(f"USD stages are Y-up or Z-up; got up axis {up_axis!r}")
 
     skel = motion.skeleton
     n_frames, n_joints = motion.n_frames, len(skel)
@@ -316,11 +317,11 @@ def _build_layer(motion: Motion, meters_per_unit: float | None, metadata: Mappin
 def _format_of(path: str | os.PathLike[str], fmt: str | None) -> str:
     if fmt is not None:
         if fmt not in ("usda", "usdc"):
-            raise ValueError(f"unknown USD format {fmt!r}; expected 'usda' or 'usdc'")
+            raise InputError(f"unknown USD format {fmt!r}; expected 'usda' or 'usdc'")
         return fmt
     ext = Path(path).suffix.lower()
     if ext not in USD_FORMATS:
-        raise ValueError(f"{os.fspath(path)}: unknown USD extension {ext!r}; expected one of {sorted(USD_FORMATS)}")
+        raise InputError(f"{os.fspath(path)}: unknown USD extension {ext!r}; expected one of {sorted(USD_FORMATS)}")
     return USD_FORMATS[ext]
 
 

@@ -23,6 +23,7 @@ from pipeline.body.kinematics import forward_kinematics, skeleton_height
 from pipeline.body.motion import Motion
 from pipeline.body.semantics import LandmarkError, locomotion_joint
 from pipeline.config import Config
+from pipeline.errors import InputError
 from pipeline.io.atomic import write_files_atomic
 from pipeline.io.load import load_clip
 from pipeline.io.outputs import output_checks
@@ -159,19 +160,19 @@ def check_choice(taus: tuple[float, ...], methods: tuple[str, ...]) -> None:
     """Raise ValueError unless ``taus`` are distinct weights in [0, 1] and ``methods`` distinct known methods (at
     least one of each)."""
     if not taus:
-        raise ValueError("compare: give at least one tau")
+        raise InputError("compare: give at least one tau")
     if not methods:
-        raise ValueError("compare: give at least one method")
+        raise InputError("compare: give at least one method")
     for tau in taus:
         if not (0.0 <= float(tau) <= 1.0):
-            raise ValueError(f"compare: tau must lie in [0, 1], got {tau:g}")
+            raise InputError(f"compare: tau must lie in [0, 1], got {tau:g}")
     if len({float(t) for t in taus}) != len(taus):
-        raise ValueError(f"compare: a tau is given twice ({', '.join(tau_label(t) for t in taus)})")
+        raise InputError(f"compare: a tau is given twice ({', '.join(tau_label(t) for t in taus)})")
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
-        raise ValueError(f"compare: unknown method {unknown[0]!r} (known: {', '.join(METHODS)})")
+        raise InputError(f"compare: unknown method {unknown[0]!r} (known: {', '.join(METHODS)})")
     if len(set(methods)) != len(methods):
-        raise ValueError(f"compare: a method is given twice ({', '.join(methods)})")
+        raise InputError(f"compare: a method is given twice ({', '.join(methods)})")
 
 
 def compare_steps(taus: tuple[float, ...] = TAUS, methods: tuple[str, ...] = METHODS, figures: bool = True) -> int:

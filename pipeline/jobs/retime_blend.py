@@ -27,6 +27,7 @@ from pipeline.body.semantics import LandmarkError
 from pipeline.body.units import guess_unit
 from pipeline.config import Config
 from pipeline.contacts.apply import preserve_retime
+from pipeline.errors import InputError
 from pipeline.io.atomic import write_files_atomic
 from pipeline.io.bvh import format_bvh, parse_bvh
 from pipeline.io.load import load_clip
@@ -88,7 +89,7 @@ def detect_pair(a: Motion, b: Motion, cfg: Config, kinematics: tuple[ClipKinemat
     if lm.source == "none":
         return None
     if lm.source == "manual" and lm.manual_file is None:
-        raise ValueError("landmarks.source is 'manual' but landmarks.manual_file is not set")
+        raise InputError("landmarks.source is 'manual' but landmarks.manual_file is not set")
     options = LandmarkOptions.from_config(lm, cfg.unroll)
     manual = load_manual_landmarks(lm.manual_file) if lm.source == "manual" else None
     kin_a, kin_b = kinematics if kinematics is not None else (None, None)
@@ -281,7 +282,7 @@ def _check_units(a: Motion, b: Motion, cfg: Config) -> float:
     unit_a, mpu_a = guess_unit(a, cfg.landmarks.up_axis)
     unit_b, mpu_b = guess_unit(b, cfg.landmarks.up_axis)
     if unit_a != unit_b:
-        raise ValueError(
+        raise InputError(
             f"unit guesses differ: {a.source or 'A'} looks like {unit_a}, {b.source or 'B'} like {unit_b}; "
             "give export.meters_per_unit to say which unit both are in"
         )
@@ -391,7 +392,7 @@ def retime_job(
         frames = np.intersect1d(frames, crop_frames(ca.n_frames, ca.frame_time_s, start_s, end_s, ca.first_frame,
                                                      ca.source or "the reference"))
         if frames.size < 2:
-            raise ValueError(f"--start/--end keep {frames.size} frame(s) of the matched span (A frames "
+            raise InputError(f"--start/--end keep {frames.size} frame(s) of the matched span (A frames "
                              f"{a0 + ca.first_frame}-{a1 + ca.first_frame}); need at least 2")
     warp = m.warp_frames((frames - a0).astype(np.float64)) + b0
     out = retime(trimmed(b, cb), warp, ca.frame_time_s)

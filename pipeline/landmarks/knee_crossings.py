@@ -47,6 +47,7 @@ from pipeline.body.semantics import (
     locomotion_joint,
     travel_directions,
 )
+from pipeline.errors import InputError
 from pipeline.landmarks import ClipTooShort, LandmarkResult, LandmarkWarning, RejectedEvent
 
 __all__ = ["LandmarkOptions", "classify_crossings", "detect_knee_crossings", "gaussian_smooth"]
@@ -96,16 +97,16 @@ class LandmarkOptions:
 
     def __post_init__(self) -> None:
         if self.up_axis not in ("X", "Y", "Z"):
-            raise ValueError(f"landmarks up_axis must be X, Y or Z, got {self.up_axis!r}")
+            raise InputError(f"landmarks up_axis must be X, Y or Z, got {self.up_axis!r}")
         if self.heading not in ("facing", "travel"):
-            raise ValueError(f"landmarks heading must be 'facing' or 'travel', got {self.heading!r}")
+            raise InputError(f"landmarks heading must be 'facing' or 'travel', got {self.heading!r}")
         if self.tpose not in ("auto", "keep", "drop"):
-            raise ValueError(f"landmarks tpose must be auto, keep or drop, got {self.tpose!r}")
+            raise InputError(f"landmarks tpose must be auto, keep or drop, got {self.tpose!r}")
         for name in ("min_speed_leg_per_s", "hysteresis_leg", "facing_smooth_s", "speed_smooth_s",
                      "min_period_s", "min_clip_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"landmarks {name} must be a finite number >= 0, got {v}")
+                raise InputError(f"landmarks {name} must be a finite number >= 0, got {v}")
 
     @classmethod
     def from_config(cls, cfg, unroll_cfg=None, **overrides) -> LandmarkOptions:

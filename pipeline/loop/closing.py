@@ -21,6 +21,7 @@ import numpy as np
 
 from pipeline.elastic.closed_manifold import closed_curve, l2_norm, project_closed
 from pipeline.elastic.srv import srv
+from pipeline.errors import InputError
 
 __all__ = ["MAX_GAP_SHARE", "ClosedSpan", "close_span"]
 
@@ -76,12 +77,12 @@ def close_span(c: np.ndarray) -> ClosedSpan:
     q = srv(c)
     length = float(np.sum(np.linalg.norm(np.diff(c, axis=0), axis=1)))
     if np.linalg.norm(gap) > MAX_GAP_SHARE * length:
-        raise ValueError(f"cannot close the cycle: its end is {np.linalg.norm(gap):.3g} from its start, more than "
+        raise InputError(f"cannot close the cycle: its end is {np.linalg.norm(gap):.3g} from its start, more than "
                          f"{MAX_GAP_SHARE:g} of its whole length {length:.3g} (not a cycle)")
     try:
         qc = project_closed(q)
     except RuntimeError as exc:
-        raise ValueError(f"cannot close the cycle: {exc}") from None
+        raise InputError(f"cannot close the cycle: {exc}") from None
     closed = closed_curve(qc)
     closed += np.mean(c[:-1] - closed, axis=0)
     change = closed - c[:-1]

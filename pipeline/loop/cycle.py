@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.errors import MocapError
+from pipeline.errors import InputError, MocapError
 from pipeline.landmarks.events import ClipEvents
 
 __all__ = ["BLOCKING_KINDS", "CycleSpan", "NoCycleError", "choose_cycles", "end_distance"]
@@ -127,7 +127,7 @@ def choose_cycles(c: np.ndarray, frame_time_s: float, events: ClipEvents, first_
         With the reason: fewer than two same-side crossings ``n_cycles`` apart, or every candidate refused.
     """
     if n_cycles < 1:
-        raise ValueError(f"cycles must be >= 1, got {n_cycles}")
+        raise InputError(f"cycles must be >= 1, got {n_cycles}")
     n = c.shape[0]
     dt = frame_time_s
     src = events.source or "the clip"

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.body.semantics import heading_plane_axes
+from pipeline.errors import InputError
 from pipeline.loop.closing import close_span
 
 __all__ = ["ROOT_MODES", "CycleRoot", "cycle_root", "repeat_transform"]
@@ -60,7 +61,7 @@ def cycle_root(heading: np.ndarray, positions: np.ndarray, up_axis: str, mode: s
     ``origin`` (``in-place`` only): the path starts at the ground plane's origin (a treadmill cycle placed where a
     game engine or DCC expects it), else where the span starts in the clip."""
     if mode not in ROOT_MODES:
-        raise ValueError(f"loop root mode must be one of {', '.join(ROOT_MODES)}, got {mode!r}")
+        raise InputError(f"loop root mode must be one of {', '.join(ROOT_MODES)}, got {mode!r}")
     h = np.asarray(heading, dtype=np.float64)
     p = np.asarray(positions, dtype=np.float64)
     L = p.shape[0] - 1

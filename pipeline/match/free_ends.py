@@ -16,6 +16,7 @@ from pipeline.elastic.curves import resample
 from pipeline.elastic.dp_free import dp_warp_free
 from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT, landmark_lambda
 from pipeline.elastic.srv import srv
+from pipeline.errors import InputError
 from pipeline.match.pair import working_grid_size
 
 __all__ = ["FREE_END_MIN_CUT_S", "free_end_dp_span", "moving_seconds"]
@@ -116,7 +117,7 @@ def free_end_dp_span(values_a: np.ndarray, values_b: np.ndarray, la: np.ndarray,
         res = dp_warp_free(q_a, q_b, th_a, th_b, lam=lam, M=cfg.dp.stencil, symmetric=cfg.symmetric,
                            start=start, end=end)
     except ValueError as exc:
-        raise ValueError(f"cannot match {n_b} frames onto {n_a} frames with free ends: {exc}") from None
+        raise InputError(f"cannot match {n_b} frames onto {n_a} frames with free ends: {exc}") from None
     eps = 1e-9
     a0 = min(math.floor(res.span0[0] * (n_a - 1) + eps), int(np.floor(la.min())))
     a1 = max(math.ceil(res.span0[1] * (n_a - 1) - eps), int(np.ceil(la.max())))

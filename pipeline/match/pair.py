@@ -39,6 +39,7 @@ from pipeline.elastic.curves import resample
 from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT, landmark_energy, symmetric_energy
 from pipeline.elastic.srv import srv
 from pipeline.elastic.warp_smooth import NoSmoothWarp, SmoothWarp, smooth_warp
+from pipeline.errors import InputError
 
 
 @dataclass
@@ -108,7 +109,7 @@ def working_grid_size(n_a: int, n_b: int, cfg: MatchConfig) -> tuple[int, int]:
     if cfg.grid == "native":
         ratio = (n_b - 1) / max(n_a - 1, 1)
         if not 0.8 <= ratio <= 1.25:
-            raise ValueError(
+            raise InputError(
                 f"native grids need 0.8 <= (n_b-1)/(n_a-1) <= 1.25, got {n_b} vs {n_a} frames "
                 f"(ratio {ratio:.3f}); use match.grid: common"
             )
@@ -158,11 +159,11 @@ def match_curves(
         raise ValueError(f"curves must be (frames, d) with the same d, got {a.shape} and {b.shape}")
     n_a, n_b = a.shape[0], b.shape[0]
     if n_a < 3 or n_b < 3:
-        raise ValueError(f"clips need at least 3 frames to be matched, got {n_a} and {n_b}")
+        raise InputError(f"clips need at least 3 frames to be matched, got {n_a} and {n_b}")
     la = np.asarray(landmarks_a_frames, dtype=np.float64).reshape(-1)
     lb = np.asarray(landmarks_b_frames, dtype=np.float64).reshape(-1)
     if la.size != lb.size:
-        raise ValueError(f"landmark counts differ: {la.size} in A, {lb.size} in B")
+        raise InputError(f"landmark counts differ: {la.size} in A, {lb.size} in B")
     theta_a = la / (n_a - 1)
     theta_b = lb / (n_b - 1)
 
@@ -193,7 +194,7 @@ def match_curves(
     try:
         al = align(q_a, q_b, th_a, th_b, landmark_weight=weight if use_landmarks else 0.0, options=options)
     except ValueError as exc:
-        raise ValueError(f"cannot match {n_b} frames onto {n_a} frames: {exc}") from None
+        raise InputError(f"cannot match {n_b} frames onto {n_a} frames: {exc}") from None
     t2 = time.perf_counter()
 
     grid = np.linspace(0.0, 1.0, na_w)

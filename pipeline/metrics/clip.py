@@ -55,6 +55,7 @@ from pipeline.body.kinematics import (
 from pipeline.body.motion import ROTATION_CHANNELS, Motion, same_layout
 from pipeline.body.semantics import SIDES, facing_directions, find_leg_joints, knee_signal
 from pipeline.body.units import guess_unit
+from pipeline.errors import InputError
 
 if TYPE_CHECKING:
     from pipeline.contacts.detect import FootContacts
@@ -203,9 +204,9 @@ def end_pose_drift(out: Motion, a: Motion, b: Motion, tau: float) -> dict[str, A
     for name, other in (("b", b), ("out", out)):
         diff = same_layout(a.skeleton, other.skeleton)
         if diff is not None:
-            raise ValueError(f"drift: clip {name} does not have A's layout: {diff}")
+            raise InputError(f"drift: clip {name} does not have A's layout: {diff}")
     if min(out.n_frames, a.n_frames, b.n_frames) == 0:
-        raise ValueError("drift needs at least one frame in every clip")
+        raise InputError("drift needs at least one frame in every clip")
     sk = a.skeleton
     per: dict[str, float] = {}
     for j, joint in enumerate(sk.joints):
@@ -283,7 +284,7 @@ def clip_metrics(
     pos = forward_kinematics(motion).positions * mpu  # metres
     n = motion.n_frames
     if n == 0:
-        raise ValueError(f"{motion.source or 'clip'}: no frames to measure")
+        raise InputError(f"{motion.source or 'clip'}: no frames to measure")
 
     leg_len = legs.leg_length(pos)
     lowest = np.stack([pos[:, legs.foot(s), ax].min(axis=1) for s in SIDES], axis=1)  # (F, 2)

@@ -74,6 +74,7 @@ from scipy.optimize import brentq
 
 from pipeline.body.kinematics import axis_rotation, matrix_to_euler
 from pipeline.body.motion import EndSite, Joint, Motion, Skeleton
+from pipeline.errors import InputError
 from pipeline.synth.model import (
     _ANKLE_H,
     _HIP_DROP,
@@ -210,62 +211,62 @@ class GaitParams:
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first unusable parameter."""
         if int(self.n_steps) != self.n_steps or self.n_steps < 2:
-            raise ValueError(f"n_steps must be an integer >= 2, got {self.n_steps}")
+            raise InputError(f"n_steps must be an integer >= 2, got {self.n_steps}")
         for name in ("cadence", "stride_length", "scale", "fps"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be positive, got {v}")
+                raise InputError(f"{name} must be positive, got {v}")
         if not 0.0 <= self.limp <= 1.0:
-            raise ValueError(f"limp must be in [0, 1], got {self.limp}")
+            raise InputError(f"limp must be in [0, 1], got {self.limp}")
         if self.limp_side not in ("left", "right"):
-            raise ValueError(f"limp_side must be 'left' or 'right', got {self.limp_side!r}")
+            raise InputError(f"limp_side must be 'left' or 'right', got {self.limp_side!r}")
         if self.obstacle_step is not None and not 0 <= self.obstacle_step < self.n_steps:
-            raise ValueError(f"obstacle_step must be in [0, {self.n_steps - 1}] or None, got {self.obstacle_step}")
+            raise InputError(f"obstacle_step must be in [0, {self.n_steps - 1}] or None, got {self.obstacle_step}")
         if self.start_frames < 0 or self.stop_frames < 0:
-            raise ValueError("start_frames and stop_frames must be >= 0")
+            raise InputError("start_frames and stop_frames must be >= 0")
         if self.jitter_deg < 0:
-            raise ValueError(f"jitter_deg must be >= 0, got {self.jitter_deg}")
+            raise InputError(f"jitter_deg must be >= 0, got {self.jitter_deg}")
         if self.turn_step is not None and not 0 <= self.turn_step < self.n_steps:
-            raise ValueError(f"turn_step must be in [0, {self.n_steps - 1}] or None, got {self.turn_step}")
+            raise InputError(f"turn_step must be in [0, {self.n_steps - 1}] or None, got {self.turn_step}")
         if abs(self.turn_deg) > 180:
-            raise ValueError(f"turn_deg must be within +-180, got {self.turn_deg}")
+            raise InputError(f"turn_deg must be within +-180, got {self.turn_deg}")
         for name in ("jump_step", "spot_turn_step"):
             k = getattr(self, name)
             if k is not None and (int(k) != k or not 2 <= k <= self.n_steps - 2):
-                raise ValueError(f"{name} must be an integer in [2, n_steps - 2] = [2, {self.n_steps - 2}] or None, "
+                raise InputError(f"{name} must be an integer in [2, n_steps - 2] = [2, {self.n_steps - 2}] or None, "
                                  f"got {k}")
         if self.jump_step is not None and self.spot_turn_step is not None and \
                 abs(self.jump_step - self.spot_turn_step) < 2:
-            raise ValueError("jump_step and spot_turn_step must be at least 2 steps apart (a walk between two pauses "
+            raise InputError("jump_step and spot_turn_step must be at least 2 steps apart (a walk between two pauses "
                              f"needs two steps), got {self.jump_step} and {self.spot_turn_step}")
         for name in ("obstacle_steps", "high_knee_steps"):
             for k in getattr(self, name):
                 if int(k) != k or not 0 <= k < self.n_steps:
-                    raise ValueError(f"{name} must hold integers in [0, {self.n_steps - 1}], got {k}")
+                    raise InputError(f"{name} must hold integers in [0, {self.n_steps - 1}], got {k}")
         for k in self.jump_steps:
             if int(k) != k or not 2 <= k <= self.n_steps - 2:
-                raise ValueError(f"jump_steps must hold integers in [2, {self.n_steps - 2}], got {k}")
+                raise InputError(f"jump_steps must hold integers in [2, {self.n_steps - 2}], got {k}")
         pauses = sorted(list(self.all_jump_steps()) + ([self.spot_turn_step] if self.spot_turn_step is not None
                                                        else []))
         if any(b - a < 2 for a, b in zip(pauses[:-1], pauses[1:], strict=True)):
-            raise ValueError(f"the pauses (jumps, the turn on the spot) must be at least 2 steps apart, got steps "
+            raise InputError(f"the pauses (jumps, the turn on the spot) must be at least 2 steps apart, got steps "
                              f"{pauses}")
         if set(self.high_knee_steps) & set(self.all_obstacle_steps()):
-            raise ValueError("a step cannot be both a high-knee step and an obstacle step")
+            raise InputError("a step cannot be both a high-knee step and an obstacle step")
         if not (math.isfinite(self.high_knee_lift) and 0 < self.high_knee_lift <= 60):
-            raise ValueError(f"high_knee_lift must be in (0, 60] cm, got {self.high_knee_lift}")
+            raise InputError(f"high_knee_lift must be in (0, 60] cm, got {self.high_knee_lift}")
         if not (math.isfinite(self.jump_height) and 0 < self.jump_height <= 60):
-            raise ValueError(f"jump_height must be in (0, 60] cm, got {self.jump_height}")
+            raise InputError(f"jump_height must be in (0, 60] cm, got {self.jump_height}")
         if abs(self.spot_turn_deg) > 180:
-            raise ValueError(f"spot_turn_deg must be within +-180, got {self.spot_turn_deg}")
+            raise InputError(f"spot_turn_deg must be within +-180, got {self.spot_turn_deg}")
         if abs(self.turn_rate_deg_per_step) > 45:
-            raise ValueError(f"turn_rate_deg_per_step must be within +-45, got {self.turn_rate_deg_per_step}")
+            raise InputError(f"turn_rate_deg_per_step must be within +-45, got {self.turn_rate_deg_per_step}")
         if self.stride_length / 2 > 0.95 * (_THIGH + _SHANK):
-            raise ValueError(f"stride_length {self.stride_length} cm is too long for the legs (max about 160)")
+            raise InputError(f"stride_length {self.stride_length} cm is too long for the legs (max about 160)")
         if self.gimbal_joint is not None:
             names = {j.name for j in build_skeleton(1.0).joints}
             if self.gimbal_joint not in names or self.gimbal_joint in LEG_JOINTS or self.gimbal_joint == "Hips":
-                raise ValueError(f"gimbal_joint must be an upper-body joint name, got {self.gimbal_joint!r}")
+                raise InputError(f"gimbal_joint must be an upper-body joint name, got {self.gimbal_joint!r}")
 
 
 def build_skeleton(scale: float = 1.0) -> Skeleton:

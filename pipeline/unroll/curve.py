@@ -40,7 +40,7 @@ from pipeline.body.kinematics import (
 )
 from pipeline.body.motion import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton, same_layout
 from pipeline.body.semantics import body_joints, detect_tpose, locomotion_joint, lower_body_joints
-from pipeline.errors import MocapError
+from pipeline.errors import InputError, MocapError
 from pipeline.unroll.euler_filter import euler_filter, euler_flip, is_tait_bryan, to_first_turn, unwrap_deg
 from pipeline.unroll.expmap import axis_angle_matrix, continuous_rotvec, exp_so3, log_so3, mean_rotation
 from pipeline.unroll.root_heading import split_heading
@@ -145,9 +145,9 @@ class UnrollOptions:
         }
         for name, allowed in checks.items():
             if getattr(self, name) not in allowed:
-                raise ValueError(f"unroll option {name}={getattr(self, name)!r}: expected one of {allowed}")
+                raise InputError(f"unroll option {name}={getattr(self, name)!r}: expected one of {allowed}")
         if self.smooth_hz is not None and not self.smooth_hz > 0:
-            raise ValueError(f"unroll option smooth_hz must be positive or None, got {self.smooth_hz}")
+            raise InputError(f"unroll option smooth_hz must be positive or None, got {self.smooth_hz}")
 
     @classmethod
     def from_config(cls, cfg, **overrides) -> UnrollOptions:
@@ -345,7 +345,7 @@ def prepare_clip(motion: Motion, options: UnrollOptions, means: dict[int, np.nda
     sk = motion.skeleton
     src = motion.source
     if motion.n_frames < 1:
-        raise ValueError(f"{src or 'clip'}: no frames to unroll")
+        raise InputError(f"{src or 'clip'}: no frames to unroll")
     if kinematics is None:
         kinematics = clip_kinematics(motion)
     else:
@@ -365,7 +365,7 @@ def prepare_clip(motion: Motion, options: UnrollOptions, means: dict[int, np.nda
                 stacklevel=3,
             )
     if first and motion.n_frames < 2:
-        raise ValueError(f"{src or 'clip'}: cannot drop frame 0 of a one-frame clip")
+        raise InputError(f"{src or 'clip'}: cannot drop frame 0 of a one-frame clip")
     m = motion.with_values(motion.values[first:]) if first else motion
     F, J = m.n_frames, len(sk)
     up = options.up_axis
@@ -479,7 +479,7 @@ def smooth_matching(values: np.ndarray, frame_time_s: float, smooth_hz: float | 
 
     nyq = 0.5 / frame_time_s
     if smooth_hz >= nyq:
-        raise ValueError(f"{source or 'clip'}: smooth_hz={smooth_hz} is not below the Nyquist frequency {nyq:g} Hz")
+        raise InputError(f"{source or 'clip'}: smooth_hz={smooth_hz} is not below the Nyquist frequency {nyq:g} Hz")
     sos = butter(2, smooth_hz, fs=1.0 / frame_time_s, output="sos")
     padlen = min(3 * (2 * len(sos) + 1), values.shape[0] - 1)
     return sosfiltfilt(sos, values, axis=0, padlen=padlen)

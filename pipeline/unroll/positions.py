@@ -24,6 +24,7 @@ import numpy as np
 from pipeline.body.kinematics import ClipKinematics, clip_kinematics
 from pipeline.body.motion import Motion
 from pipeline.body.semantics import facing_directions, facing_hips, find_knees, leg_length
+from pipeline.errors import InputError
 from pipeline.unroll.curve import JointCurve, smooth_matching
 
 __all__ = ["FACING_SMOOTH_S", "position_curve", "with_position_space"]
@@ -74,7 +75,7 @@ def with_position_space(a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, sp
     if space in ("angles", "landmarks"):  # landmarks: the curves were built so (pipeline.unroll.cross_rig)
         return ca, cb
     if space != "positions":
-        raise ValueError(f"match.space must be 'angles', 'positions' or 'landmarks', got {space!r}")
+        raise InputError(f"match.space must be 'angles', 'positions' or 'landmarks', got {space!r}")
     kin = kinematics if kinematics is not None else (None, None)
     return tuple(replace(c, matching_values=position_curve(m, c, k, left_knee, right_knee))  # type: ignore[return-value]
                  for m, c, k in zip((a, b), (ca, cb), kin, strict=True))

@@ -36,6 +36,7 @@ from pipeline.elastic.closed_manifold import closed_curve
 from pipeline.elastic.curves import open_geodesic
 from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT
 from pipeline.elastic.srv import srv
+from pipeline.errors import InputError
 from pipeline.io.atomic import write_bytes_atomic
 
 __all__ = [
@@ -360,7 +361,7 @@ class Experiments:
 def run_experiments(resolution: str = "low") -> Experiments:
     """Run the seven matchings of issue 7 at the given resolution ("low" for tests, "full" for the figures)."""
     if resolution not in RESOLUTIONS:
-        raise ValueError(f"resolution must be one of {sorted(RESOLUTIONS)}, got {resolution!r}")
+        raise InputError(f"resolution must be one of {sorted(RESOLUTIONS)}, got {resolution!r}")
     cfg = RESOLUTIONS[resolution]
     taus = np.linspace(0.0, 1.0, cfg["taus"])
     c0, c1, ext = open_curves(cfg["open_nodes"])

@@ -14,6 +14,7 @@ import numpy as np
 
 from pipeline.body.kinematics import forward_kinematics
 from pipeline.body.motion import Motion
+from pipeline.errors import InputError
 
 _UP = {"X": 0, "Y": 1, "Z": 2}
 
@@ -130,7 +131,7 @@ def find_feet(motion: Motion, foot_names: Mapping[str, str] | Sequence[str] | No
         try:
             return {s: sk.index(n) for s, n in given.items()}
         except KeyError as e:
-            raise ValueError(f"{motion.source or 'clip'}: {e.args[0]}") from None
+            raise InputError(f"{motion.source or 'clip'}: {e.args[0]}") from None
     names = [_norm_name(n) for n in sk.names]
     out = {}
     for side, patterns in FOOT_NAME_PATTERNS.items():
@@ -140,7 +141,7 @@ def find_feet(motion: Motion, foot_names: Mapping[str, str] | Sequence[str] | No
                 out[side] = names.index(want)
                 break
         else:
-            raise ValueError(
+            raise InputError(
                 f"{motion.source or 'clip'}: no {side} foot joint found (tried {', '.join(patterns)}); "
                 f"joints are {sk.names}; pass foot_names={{'left': ..., 'right': ...}}"
             )

@@ -22,6 +22,7 @@ import numpy as np
 from pipeline.body.kinematics import end_site_positions, forward_kinematics
 from pipeline.body.motion import Motion
 from pipeline.body.semantics import LandmarkError, locomotion_joint
+from pipeline.errors import InputError
 from pipeline.viz.joints import limb_side
 from pipeline.viz.player.encoding import encode_f32
 
@@ -201,12 +202,12 @@ def clip_data(motion: Motion, *, name: str, label: str, up_axis: str = "Y", mete
     from pipeline.body.units import guess_unit
 
     if motion.n_frames < 1:
-        raise ValueError(f"{motion.source or name}: the clip has no frames to show")
+        raise InputError(f"{motion.source or name}: the clip has no frames to show")
     if meters_per_unit is None:
         meters_per_unit = guess_unit(motion, up_axis)[1]
     points = drawn_points(motion, up_axis)
     if not points.sources:
-        raise ValueError(f"{motion.source or name}: no joint to draw")
+        raise InputError(f"{motion.source or name}: no joint to draw")
     pos = point_positions(motion, points, up_axis, meters_per_unit)
     low = np.min(pos[..., 1], axis=1)
     ground = float(np.percentile(low, 5.0))

@@ -183,7 +183,7 @@ class Config(_Section):
 class _UniqueKeyLoader(yaml.SafeLoader):
     """PyYAML's safe loader, refusing a key given twice in one mapping (plain YAML keeps the last silently)."""
 
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False):  # type: ignore[override]
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False):
         seen: set = set()
         for key_node, _ in node.value:
             key = self.construct_object(key_node, deep=deep)
@@ -256,8 +256,8 @@ def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None
         err = exc.errors()[0]
         loc = tuple(err["loc"])
         key = ".".join(str(p) for p in loc) or "<root>"
-        line = _node_line(root, loc)
-        at = f"{where}:{line}" if line is not None else where
+        line_no = _node_line(root, loc)
+        at = f"{where}:{line_no}" if line_no is not None else where
         if err["type"] == "extra_forbidden":
             msg = f"{at}: unknown key '{key}'" + _did_you_mean(loc)
         else:

@@ -32,7 +32,8 @@ def run_config(path: str | Path, progress: Progress | None = None) -> list[Path]
         folder = " (kind mean: clip is the folder)" if job.kind == "mean" else ""
         raise ConfigError(f"{path}: job.{missing[0]} is required for `run`{folder}")
 
-    def resolve(p: Path) -> Path:
+    def resolve(p: Path | None) -> Path:
+        assert p is not None  # the job keys checked above
         return p if p.is_absolute() else Path(os.path.normpath(base / p))
 
     clip, out = resolve(job.clip), resolve(job.output)

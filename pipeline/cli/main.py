@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import click
 
@@ -459,7 +459,9 @@ def run_cmd(config_file: Path | None, quiet: bool, config_path: Path | None) -> 
 
     if (config_file is None) == (config_path is None):
         raise click.UsageError("give the job's config once: CONFIG_FILE or --config FILE")
-    for p in run_config(config_file or config_path, progress=progress_printer(quiet)):
+    job_file = config_file or config_path
+    assert job_file is not None  # one of the two, checked above
+    for p in run_config(job_file, progress=progress_printer(quiet)):
         click.echo(str(p))
 
 
@@ -627,7 +629,7 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
     if partial and crop_to_landmarks:
         raise click.UsageError("give at most one of --partial and --crop-to-landmarks")
     executor = "serial" if serial else ("dask" if scheduler or dask_local else "pool")
-    mode = "partial" if partial else ("crop" if crop_to_landmarks else "skip")
+    mode: Literal["skip", "partial", "crop"] = "partial" if partial else ("crop" if crop_to_landmarks else "skip")
     cfg = load_settings(config_path, command="batch")
 
     from pipeline.cli.progress import progress_bar

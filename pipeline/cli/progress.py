@@ -14,7 +14,7 @@ import time
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import IO, Any
+from typing import IO, Any, TextIO
 
 import click
 
@@ -49,7 +49,7 @@ class ProgressBar:
         Draw the bar (True) or print the plain lines (False).
     """
 
-    def __init__(self, total: int | None, label: str, stream: IO[str], terminal: bool):
+    def __init__(self, total: int | None, label: str, stream: TextIO, terminal: bool):
         self.total = total
         self.label = label
         self.stream = stream
@@ -108,7 +108,7 @@ class ProgressBar:
 
 
 @contextmanager
-def progress_bar(total: int | None, label: str, *, stream: IO[str] | None = None,
+def progress_bar(total: int | None, label: str, *, stream: TextIO | None = None,
                  terminal: bool | None = None) -> Iterator[ProgressBar]:
     """A progress display for ``total`` items (see the module docstring); closed when the block ends.
 

@@ -264,7 +264,7 @@ def _detect_pass(pos: np.ndarray, feet: dict, roles: dict, levels: dict, up: int
             d = _refine_edges(d, p, h < options.height_off_leg * leg, dt, options.edge_speed_leg_s * leg,
                               options.landing_edge * speed_on, h if options.relative else None)
         heights[s], speeds[s], down[s], ground[s] = h, v, d, g
-        planted[s] = clean_mask(d.any(axis=1), min_frames)
+        planted[s] = clean_mask(np.asarray(d.any(axis=1)), min_frames)
     return heights, speeds, down, planted, ground
 
 

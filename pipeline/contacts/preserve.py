@@ -285,4 +285,4 @@ def _write_rotation(values: np.ndarray, motion: Motion, joint: int, frames: np.n
     if len(lifted) == 2:
         flip = np.sum((lifted[1] - old) ** 2, axis=1) < np.sum((lifted[0] - old) ** 2, axis=1)
         best = np.where(flip[:, None], lifted[1], lifted[0])
-    values[np.ix_(frames, cols)] = best
+    values[np.ix_(frames, np.asarray(cols))] = best

@@ -226,7 +226,8 @@ def merge_schedule(inputs: Sequence[FootContacts], frames: Sequence[np.ndarray],
     min_frames = max(1, int(round(first.options.min_duration_s / frame_time_s)))
     lead = int(np.argmax(np.asarray(weights, dtype=np.float64) - 1e-9 * np.arange(len(weights))))
     up = {"X": 0, "Y": 1, "Z": 2}[first.up_axis]
-    ground = {s: sum(w * c.ground[s] for c, w in zip(inputs, weights, strict=True)) for s in SIDES}
+    ground: dict[str, np.ndarray] = {s: sum(w * c.ground[s] for c, w in zip(inputs, weights, strict=True))  # type: ignore[misc]
+                                     for s in SIDES}
     leg = float(sum(w * c.leg_length for c, w in zip(inputs, weights, strict=True)))
     if positions is not None:
         heights, speeds = _output_signals(positions, first.joints, ground, up, frame_time_s)

@@ -45,7 +45,7 @@ def _unlink(path: str | Path) -> None:
         pass
 
 
-def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
+def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (parent folders are created, the mode of a replaced file is kept)."""
     target = Path(path)
     tmp = _write_temp(target, data)

@@ -29,7 +29,7 @@ class OverwriteError(MocapError):
     """An output path is (or would overwrite) one of the job's inputs."""
 
 
-def same_file(a: str | Path, b: str | Path) -> bool:
+def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
     """Whether paths ``a`` and ``b`` name the same file.
 
     Where both exist, the file system decides (device and inode: links, ``..``, case-insensitive names and hard
@@ -43,7 +43,8 @@ def same_file(a: str | Path, b: str | Path) -> bool:
     return os.path.normcase(os.path.realpath(a)) == os.path.normcase(os.path.realpath(b))
 
 
-def refuse_overwrite(outputs: Iterable[str | Path | None], inputs: Iterable[str | Path | None]) -> None:
+def refuse_overwrite(outputs: Iterable[str | os.PathLike[str] | None],
+                     inputs: Iterable[str | os.PathLike[str] | None]) -> None:
     """Raise :class:`OverwriteError` naming both paths if any output is the same file as any input.
 
     ``None`` entries (an optional output that was not asked for) are ignored.
@@ -153,7 +154,7 @@ def check_output(path: str | Path, suffixes: Iterable[str] | None = None, what: 
 
 
 def check_outputs(outputs: Iterable[tuple[str | Path, Iterable[str] | None, str]],
-                  inputs: Iterable[str | Path | None]) -> None:
+                  inputs: Iterable[str | os.PathLike[str] | None]) -> None:
     """Every check a writer makes before its work: no output the same file as an input (:func:`refuse_overwrite`),
     no two outputs the same file, and :func:`check_output` for each ``(path, suffixes, what)`` (whose nearest
     existing folder must take a new file). Missing output folders are noted, not made: the atomic writers make

@@ -26,7 +26,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -133,7 +133,7 @@ def align_events(cost: np.ndarray, unmatched_cost: float) -> tuple[list[tuple[in
     pairs = []
     a, b = n, m
     while a > 0 or b > 0:
-        how = move[a, b]
+        how = int(move[a, b])
         if how == 0:
             pairs.append((a - 1, b - 1))
             a, b = a - 1, b - 1
@@ -175,7 +175,7 @@ def brute_force_alignment(cost: np.ndarray, unmatched_cost: float) -> float:
     return float(best)
 
 
-def vector_clock(predict_b_s: Callable[[float], float]) -> Clock:
+def vector_clock(predict_b_s: Callable[[Any], Any]) -> Clock:
     """``predict_b_s`` on arrays: called once on the array where it accepts one, else element by element."""
     def clock(t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, dtype=np.float64)

@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -332,6 +333,7 @@ class _Pair:
         """Drop, one at a time, the costlier of two consecutive salient pairs implying B faster than ``max_rate``
         or slower than its inverse."""
         r = self.max_rate
+        assert r is not None  # called only with a rate bound
         while True:
             bad = None
             for k in range(len(pairs) - 1):
@@ -357,6 +359,7 @@ class _Pair:
         are no landmarks (the warp need not follow them): they take no part. Returns the pairs, their costs and
         what the dropped pairs add to the total (two unmatched prices less their cost)."""
         r, u = self.max_rate, self.opts.unmatched_cost
+        assert r is not None  # called only with a rate bound
         soft = [(p, c) for p, c in zip(pairs, costs, strict=True) if self.ea[p[0]].kind not in ANCHOR_KINDS + ("knee",)]
         keep = [(p, c) for p, c in zip(pairs, costs, strict=True) if (p, c) not in soft]
         pairs, costs = [p for p, _ in keep], [c for _, c in keep]
@@ -403,7 +406,7 @@ class _Pair:
                 w = max(w, opts.segment_window * (b1 - b0))
                 if self.period_b:
                     w = max(self.base_window, min(w, opts.max_window_periods * self.period_b))
-            best = None
+            best: tuple[Any, ...] | None = None
             local = local_rate(self.ta, self.tb, ina, inb)
             near = [(ka1 - ka0, kb1 - kb0) for (ka0, kb0), (ka1, kb1) in zip(knots, knots[1:], strict=False)]
             adjacent = None
@@ -419,6 +422,7 @@ class _Pair:
                     got = self._align_knees(ina, inb, seg_clock, w, swap)
                     if best is None or got[2] < best[2] - 1e-12:
                         best = (*got, name + (", sides swapped" if swap else ""))
+            assert best is not None  # every segment has at least one clock
             seg_pairs, seg_costs, seg_total, seg_pred, name = best
             for i, p in seg_pred.items():
                 pred[i] = p
@@ -565,13 +569,18 @@ def _offset_clocks(pair: _Pair) -> list[tuple[float, float]]:
             for lo in range(0, o.size, 256):  # chunks of clocks: memory stays O(256 x events)
                 oc = o[lo:lo + 256, None]
                 p = oc + r * src[None, :] if fwd else (src[None, :] - oc) / r
-                k = np.clip(np.searchsorted(dst, p), 1, dst.size - 1) if dst.size > 1 else np.zeros_like(p, int)
-                d = np.abs(p - dst[k])
+                near = np.clip(np.searchsorted(dst, p), 1, dst.size - 1) if dst.size > 1 else np.zeros_like(p, int)
+                d = np.abs(p - dst[near])
                 if dst.size > 1:
-                    d = np.minimum(d, np.abs(p - dst[k - 1]))
+                    d = np.minimum(d, np.abs(p - dst[near - 1]))
                 score[lo:lo + 256] += 0.5 * np.minimum((d / scale) ** 2, 2 * u).sum(axis=1)
     order = np.argsort(score, kind="stable")
     return [(float(o[k]), float(score[k])) for k in order]
+
+
+def _offset_clock(offset: float, rate: float) -> Clock:
+    """The clock ``t -> offset + rate * t`` (seconds of A to seconds of B)."""
+    return lambda t: offset + rate * np.asarray(t, dtype=np.float64)
 
 
 def match_events(events_a: Sequence[Event], events_b: Sequence[Event], predict_b_s: Callable[[float], float],
@@ -595,8 +604,7 @@ def match_events(events_a: Sequence[Event], events_b: Sequence[Event], predict_b
     if free_ends and ea and eb:
         w0 = float(warp(pair.ta[:1])[0])
         for o, _ in _offset_clocks(pair)[:opts.max_clocks]:
-            sol = pair.solve(lambda t, o=o: o + pair.rate * np.asarray(t, dtype=np.float64),
-                             f"offset {o:+.2f} s, rate {pair.rate:.3f}")
+            sol = pair.solve(_offset_clock(o, pair.rate), f"offset {o:+.2f} s, rate {pair.rate:.3f}")
             sol.shift = abs(o + pair.rate * pair.ta[0] - w0)
             solutions.append(sol)
     low = min(s.total for s in solutions)

@@ -249,13 +249,19 @@ def _knee_events(f: np.ndarray, speed: np.ndarray, leg: float, dt: float, lopts:
     return events, rejected
 
 
+def _pair(axes: list[int]) -> tuple[int, int]:
+    """The two horizontal axes as the pair :func:`clearance_events` takes."""
+    a, b = axes
+    return a, b
+
+
 def _clearance_events(contacts, pos: np.ndarray, up_axis: str, dt: float, eopts: EventOptions, first: int
                       ) -> tuple[list[Event], dict]:
     """Clearances (:func:`pipeline.landmarks.clearance.clearance_events`) as events in the motion's frames."""
     copts = ClearanceOptions(ratio=eopts.clearance_ratio, min_height_leg=eopts.clearance_min_leg,
                              fallback_height_leg=eopts.clearance_fallback_leg,
                              min_straightness=eopts.clearance_straightness, flight_min_s=eopts.flight_min_s)
-    found, stats = clearance_events(contacts, pos, horizontal_axes(up_axis), copts)
+    found, stats = clearance_events(contacts, pos, _pair(horizontal_axes(up_axis)), copts)
     return [Event("clearance", float(t + first), float((t + first) * dt), side, feats) for t, side, feats in found
             ], stats
 

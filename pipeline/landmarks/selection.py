@@ -72,6 +72,7 @@ def select_landmarks(a: LandmarkResult | Sequence[float], b: LandmarkResult | Se
             )
         n = na
     elif mode == "first":
+        assert k is not None  # parse_selection gives first:K its K
         n = min(k, na, nb)
         if n < k:
             warnings.warn(f"select: first:{k} found only {n} landmark pair(s) ({na} in {name_a}, {nb} in {name_b})",

@@ -10,6 +10,7 @@ input, through links included; every output can be written and has its format's 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -44,7 +45,7 @@ def check_loop_outputs(bvh_path: str | Path, inputs, usd_path: str | Path | None
 
 
 def write_loop_outputs(output: LoopOutput, bvh_path: str | Path, *, usd_path: str | Path | None = None,
-                       inputs=(), extra: list[tuple[Path, bytes]] = ()) -> list[Path]:
+                       inputs=(), extra: Sequence[tuple[Path, bytes]] = ()) -> list[Path]:
     """Write the BVH, its sidecar and (if asked for) the USD, in the format its extension names; all-or-nothing,
     after :func:`check_loop_outputs` (with the job's clip among the inputs)."""
     bvh_path = Path(bvh_path)

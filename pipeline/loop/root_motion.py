@@ -18,6 +18,7 @@ The root height (the locomotion joint's up coordinate) is closed like the joint 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,7 +94,8 @@ def cycle_root(heading: np.ndarray, positions: np.ndarray, up_axis: str, mode: s
     return CycleRoot(mode, out_h, out, turn, world, _rotate(travel, -h[0]), float(height.gap[0]))
 
 
-def repeat_transform(root: CycleRoot, up_axis: str, k: int) -> tuple[float, np.ndarray]:
+def repeat_transform(root: CycleRoot, up_axis: str, k: int
+                     ) -> tuple[float, Callable[[np.ndarray], np.ndarray]]:
     """The turn (radians) and the map of world positions (a function) that place cycle ``k`` (0 = the cycle
     itself): the rigid ground-plane motion of :func:`cycle_root`'s ``travel`` mode applied ``k`` times, about
     the cycle's first root position."""

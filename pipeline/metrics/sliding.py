@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -170,7 +171,7 @@ def expected_mask(own: np.ndarray, stances: Sequence[np.ndarray], frames: Sequen
     return out | np.asarray(own, dtype=bool)
 
 
-def sliding_of(sig: FootSignals, expected: dict[str, np.ndarray], mpu: float) -> dict[str, float | None]:
+def sliding_of(sig: FootSignals, expected: dict[str, np.ndarray], mpu: float) -> dict[str, Any]:
     """Sliding (m/s) on the ``expected`` frames, planted height (cm, median) and penetration (cm)."""
     dist, n, lows = 0.0, 0, []
     for s in SIDES:

@@ -68,6 +68,7 @@ import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
@@ -438,7 +439,8 @@ def _truth(m: _Model, params: GaitParams, offset: int, n_anim: int) -> dict:
     cross_tau = [t for t in cross_tau if not any(a <= t <= b for a, b in spans)]
     cross_frame = [offset + t / dt for t in cross_tau]
     last = float(offset + n_anim - 1)
-    contacts, ankle_contacts = {}, {}
+    contacts: dict[str, Any] = {}
+    ankle_contacts: dict[str, Any] = {}
     for foot, name in ((0, "left"), (1, "right")):
         for out, phases in ((contacts, m.contacts_phase(foot)), (ankle_contacts, m.ankle_contacts_phase(foot))):
             ivs = []

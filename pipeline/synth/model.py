@@ -8,6 +8,7 @@ Units: centimetres (times ``scale``) and radians inside; ``prm`` is a :class:`pi
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -181,8 +182,8 @@ class _Model:
             xs.append(gx)
             zs.append(gz)
             x0, z0 = float(gx[-1]), float(gz[-1])
-        grid, xs, zs = np.concatenate(grids), np.concatenate(xs), np.concatenate(zs)
-        return grid, xs - np.interp(0.0, grid, xs), zs - np.interp(0.0, grid, zs)
+        grid, x, z = np.concatenate(grids), np.concatenate(xs), np.concatenate(zs)
+        return grid, x - np.interp(0.0, grid, x), z - np.interp(0.0, grid, z)
 
     def heading(self, X):
         h = self.h0 + self.c * X
@@ -214,7 +215,7 @@ class _Model:
         heel = math.radians(HEEL_PITCH_DEG)
         sides = (1.0, -1.0)
         plants = {f: [self._foot_world(f, (-1.0 if f == 0 else 1.0) * self.stagger / 2, sides[f])] for f in (0, 1)}
-        items = {0: [], 1: []}  # (q_lift, q_land, target plant, lift, heel, k)
+        items: dict[int, list[tuple[Any, ...]]] = {0: [], 1: []}  # (q_lift, q_land, target plant, lift, heel, k)
         ends = [k for k, *_ in self.pauses] + [n]
         for k in range(n):
             foot = k % 2
@@ -252,7 +253,7 @@ class _Model:
                 for i, (f, a) in enumerate(zip(order, frac, strict=True)):
                     target = self._stop_point(k, sides[f] * self.w, fwd[f], a * amount)
                     items[f].append((qs + (i + 0.1) / 4.0, qs + (i + 0.9) / 4.0, target, _SHUFFLE_LIFT_CM, 0.0, -1))
-        swings = {0: [], 1: []}
+        swings: dict[int, list[Any]] = {0: [], 1: []}
         for f in (0, 1):
             for q0, q1, target, lift, hr, k in sorted(items[f], key=lambda it: it[0]):
                 plants[f].append(target)
@@ -357,7 +358,9 @@ class _Model:
         h = self.heading(X)
         px, pz = self.path(X)
         walking = np.clip(np.minimum(p, self.n - p), 0.0, 1.0)  # 0 standing, 1 in full stride
-        q, lift_y, crouch = p, 0.0, 0.0
+        lift_y: float | np.ndarray = 0.0
+        crouch: float | np.ndarray = 0.0
+        q = p
         if self.pauses:
             prog = self.progress(tau)
             q = p + sum(prog)  # extended phase: the swings' and contacts' clock

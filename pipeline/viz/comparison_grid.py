@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -167,7 +167,8 @@ def comparison_grid_figure(
         ax.axhline(0.0, color="0.5", lw=0.7)
         ax.grid(True, axis="y", color="0.92", lw=0.6)
         ax.set_axisbelow(True)
-    handles, labs = {}, {}
+    handles: dict[str, Any] = {}
+    labs: dict[str, str] = {}
     for ax in panels:
         for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
             handles.setdefault(lab, h)

@@ -25,6 +25,7 @@ import io
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -63,12 +64,12 @@ RESOLUTIONS: dict[str, dict[str, int]] = {
 # (a) open plane curves
 # ----------------------------------------------------------------------------------------------------------
 
-_OPEN0 = {"centres": (0.2, 0.5, 0.8), "heights": (1.0, 0.7, 1.0), "width": 0.06}
-_OPEN1 = {"centres": (0.3, 0.7), "heights": (1.0, 1.0), "width": 0.08}
+_OPEN0: dict[str, Any] = {"centres": (0.2, 0.5, 0.8), "heights": (1.0, 0.7, 1.0), "width": 0.06}
+_OPEN1: dict[str, Any] = {"centres": (0.3, 0.7), "heights": (1.0, 1.0), "width": 0.08}
 
 
 def _bumps(t: np.ndarray, centres: Sequence[float], heights: Sequence[float], width: float) -> np.ndarray:
-    return sum(h * np.exp(-0.5 * ((t - c) / width) ** 2) for c, h in zip(centres, heights, strict=True))
+    return np.asarray(sum(h * np.exp(-0.5 * ((t - c) / width) ** 2) for c, h in zip(centres, heights, strict=True)))
 
 
 def _extrema(spec: dict) -> tuple[np.ndarray, np.ndarray]:

@@ -113,7 +113,7 @@ def foot_trajectories_figure(
         # (titles per panel ran into each other with long names).
         ah.set_title(fit_text(name, figsize_in[0] * 0.45, 9.0), loc="left", fontsize=9, fontweight="bold")
         if r == 0:
-            feet = f"{jnames['left']} / {jnames['right']}"
+            feet_label = f"{jnames['left']} / {jnames['right']}"
         ah.set_ylabel(f"height ({unit})", fontsize=9)
         at.set_ylabel(f"lateral ({unit}), + = left", fontsize=9)
         ah.grid(True, color="0.92", lw=0.6)
@@ -126,6 +126,6 @@ def foot_trajectories_figure(
     h1, l1 = axes[0, 1].get_legend_handles_labels()
     fig.legend(h0 + h1, l0 + l1, loc="outside lower center", ncols=min(len(l0 + l1), 5), fontsize=8,
                frameon=False)
-    columns = f"left: foot height above the ground ({feet}); right: foot paths seen from above"
+    columns = f"left: foot height above the ground ({feet_label}); right: foot paths seen from above"
     fig.suptitle(fit_text(f"{title or 'Foot trajectories'}\n{columns}", figsize_in[0], 12.0))
     return fig

@@ -56,7 +56,7 @@ def plot_signal(
         if a.shape != t.shape:
             raise ValueError(f"plot_signal: series {name!r} has shape {a.shape}, t_s has {t.shape}")
         ys[name] = a
-    evs = {}
+    evs: dict[str, np.ndarray] = {}
     for name, e in (events or {}).items():
         a = np.asarray(e, dtype=np.float64).reshape(-1)
         if not np.all(np.isfinite(a)):
@@ -68,12 +68,12 @@ def plot_signal(
     for k, (name, y) in enumerate(ys.items()):
         ax.plot(t, y, color=CYCLE[k % len(CYCLE)], lw=1.4, label=name)
     styles = ("-", "--", ":", "-.")
-    for k, (name, e) in enumerate(evs.items()):
+    for k, (name, times) in enumerate(evs.items()):
         c = CYCLE[(len(ys) + k) % len(CYCLE)]
         ls = styles[k % len(styles)]
-        for i, x in enumerate(e):
-            ax.axvline(x, color=c, ls=ls, lw=1.0, alpha=0.85, label=f"{name} ({e.size})" if i == 0 else None)
-        if e.size == 0:
+        for i, x in enumerate(times):
+            ax.axvline(x, color=c, ls=ls, lw=1.0, alpha=0.85, label=f"{name} ({times.size})" if i == 0 else None)
+        if times.size == 0:
             ax.plot([], [], color=c, ls=ls, label=f"{name} (0)")
     for name, v in (hlines or {}).items():
         ax.axhline(float(v), color="0.35", ls=(0, (4, 3)), lw=0.9, label=name)

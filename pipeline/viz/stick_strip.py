@@ -138,7 +138,7 @@ def stick_strip_figure(
 
 def _labels_overlap(fig: Figure) -> bool:
     """Whether two time labels of a row touch (drawn extents, in pixels)."""
-    renderer = fig.canvas.get_renderer()
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]  # the Agg canvas new_figure makes
     fig.draw_without_rendering()
     for ax in fig.axes:
         boxes = sorted((t.get_window_extent(renderer) for t in ax.texts), key=lambda b: b.x0)
@@ -174,7 +174,7 @@ def _draw(rows: list, layout: str, body: float, unit: str, n_poses: int, title: 
         row_in = 11.0 * (ymax + pad + 0.14 * body) / (xmax - xmin + 2 * pad)
         figsize_in = (12.0, 1.2 + n_rows * (0.3 + min(max(row_in, 1.0), 4.0)))
     fig = new_figure(figsize_in, dpi)
-    fig.strip_layout = layout
+    fig.strip_layout = layout  # type: ignore[attr-defined]  # read by the tests and the caller
     # Not shared axes but equal limits and equal aspect with adjustable="datalim": every row has the same box
     # and the same data range, so the same scale, and a row fills the width it is given instead of shrinking.
     axes = fig.subplots(n_rows, 1, squeeze=False)[:, 0]
@@ -198,7 +198,7 @@ def _draw(rows: list, layout: str, body: float, unit: str, n_poses: int, title: 
         ax.autoscale_view()
         ax.set_aspect("equal", adjustable="datalim")
         ax.tick_params(labelsize=8)
-        heights = MaxNLocator(4).tick_values(0.0, ymax)
+        heights = np.asarray(MaxNLocator(4).tick_values(0.0, ymax))
         ax.set_yticks(heights[(heights >= 0) & (heights <= ymax + pad)])  # no negative heights under the floor
         if layout == "slots":
             ax.set_xticks([])

@@ -16,6 +16,7 @@ from __future__ import annotations
 import re
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -162,7 +163,7 @@ def landmark_marks(motion: Motion, options, landmark_frames=(), first_frame: int
             warnings.simplefilter("ignore")
             if mode == "knees":
                 res = gated_knee_crossings(motion, options)
-                found = [(float(f), "knee", "left") for f in res.events_frame]
+                found: list[tuple[float, str, str | None]] = [(float(f), "knee", "left") for f in res.events_frame]
                 rejected = [("left", r) for r in res.rejected]
             else:
                 ev = detect_events(motion, options)
@@ -172,7 +173,7 @@ def landmark_marks(motion: Motion, options, landmark_frames=(), first_frame: int
         return []
     lms = np.asarray(list(landmark_frames), dtype=np.float64)
     shifts = (0, 1) if first_frame is None else (first_frame,)
-    marks = []
+    marks: list[dict[str, Any]] = []
     for frame, kind, side in found:
         hit = lms.size > 0 and any(np.min(np.abs(lms + s - frame)) < 1e-6 for s in shifts)
         marks.append({"t": frame * dt, "kind": kind, "side": side, "state": "landmark" if hit else "event",

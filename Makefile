@@ -5,13 +5,13 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 
-.PHONY: help install test lint bench demo samples figures retime clean
+.PHONY: help install test lint lint-elastic-strict bench demo samples figures retime clean
 
 help:
 	@echo "make demo      the main job on sample_bvh/ (inspect, retime, blend, compare), results in out/"
 	@echo "make test      the whole test suite"
 	@echo "make install   .venv with the package and its dev extra; warms numba's kernel cache"
-	@echo "make lint      ruff over pipeline, tests and bench"
+	@echo "make lint      ruff over pipeline, tests and bench; mypy over pipeline/ (elastic/: make lint-elastic-strict)"
 	@echo "make bench     the benchmarks (bench/*.py), printing the figures of docs/design.md"
 	@echo "make figures   the paper's 2-D experiments into out/figures/"
 	@echo "make samples   regenerate sample_bvh/ bit for bit"
@@ -34,8 +34,14 @@ $(STAMP): pyproject.toml
 test: install
 	$(BIN)/python -m pytest -q
 
+# mypy (pyproject's [tool.mypy]): every package but elastic/ here; elastic/ strictly in lint-elastic-strict, which
+# joins lint (as a prerequisite) once elastic/ is strict-clean.
 lint: install
 	$(BIN)/ruff check pipeline tests bench
+	$(BIN)/mypy pipeline --exclude '^pipeline/elastic/'
+
+lint-elastic-strict: install
+	$(BIN)/mypy pipeline/elastic
 
 bench: install
 	$(BIN)/pip install --quiet -e '.[dev,bench]'

@@ -45,7 +45,7 @@ def blend_curve(
     tau: float,
     c_a: np.ndarray,
     c_b_phi: np.ndarray,
-    anchor_times: Sequence[float] = (),
+    anchor_times: Sequence[float] | np.ndarray = (),
     anchoring: bool = True,
     knots: np.ndarray | None = None,
 ) -> CurveBlend:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -33,7 +34,7 @@ class SpanWarning(UserWarning):
 def crop_curve(curve: JointCurve, lo: int, hi: int) -> JointCurve:
     """The curve's frames ``lo..hi`` (inclusive, curve frames): every array with one row per frame is cut."""
     n = curve.n_frames
-    changes = {}
+    changes: dict[str, Any] = {}
     for f in dataclasses.fields(curve):
         v = getattr(curve, f.name)
         if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == n:

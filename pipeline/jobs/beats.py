@@ -154,6 +154,7 @@ def retime_to_times_job(
                           UserWarning, stacklevel=2)
         beats, steps = beats[:n], steps[:n]
     else:
+        assert bpm is not None  # one of beats_s and bpm, checked above
         n = steps.size
         period = 60.0 / float(bpm)
         # the first step on the offset; by default where B's lead-in, at the first interval's speed, starts at 0

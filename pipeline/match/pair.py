@@ -121,8 +121,8 @@ def working_grid_size(n_a: int, n_b: int, cfg: MatchConfig) -> tuple[int, int]:
 def match_curves(
     values_a: np.ndarray,
     values_b: np.ndarray,
-    landmarks_a_frames: Sequence[float],
-    landmarks_b_frames: Sequence[float],
+    landmarks_a_frames: Sequence[float] | np.ndarray,
+    landmarks_b_frames: Sequence[float] | np.ndarray,
     cfg: MatchConfig,
     *,
     frame_time_a_s: float,

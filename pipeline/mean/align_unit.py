@@ -94,9 +94,9 @@ def align_to_estimate(estimate: Motion, estimate_curve: JointCurve, estimate_dat
     from pipeline.match.pair import match_curves
     from pipeline.unroll.diagnostics import joint_energy_shares
 
-    for data in (estimate_data, clip_data):
-        if data.error is not None:
-            return {"error": data.error}
+    for given in (estimate_data, clip_data):
+        if given.error is not None:
+            return {"error": given.error}
     cfg = Config.model_validate(config)
     cfg.match.ends = "fixed"
     try:

@@ -92,7 +92,7 @@ _UP = {"X": 0, "Y": 1, "Z": 2}
 # Pure functions over arrays
 
 
-def intervals(mask: np.ndarray) -> list[list[int]]:
+def intervals(mask: np.ndarray | np.bool_) -> list[list[int]]:
     """Runs of True in a boolean (F,) array as ``[[start, end], ...]`` (inclusive frame indices)."""
     m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
     d = np.flatnonzero(np.diff(m.astype(np.int8)))
@@ -169,7 +169,8 @@ def step_amplitudes(signal: np.ndarray, events: Sequence[float]) -> np.ndarray:
     return out
 
 
-def landmark_residuals(phi: np.ndarray, theta0: Sequence[float], theta1: Sequence[float], n_frames_b: int,
+def landmark_residuals(phi: np.ndarray, theta0: Sequence[float] | np.ndarray, theta1: Sequence[float] | np.ndarray,
+                       n_frames_b: int,
                        frame_time_b_s: float) -> dict[str, Any]:
     """Residuals ``phi(theta0_i) - theta1_i`` of a warp at its landmarks, in B's frames and milliseconds.
 
@@ -358,10 +359,10 @@ def compare_metrics(
     tau: float,
     *,
     meters_per_unit: float | None = None,
-    events: Mapping[str, Sequence[float]] | None = None,
+    events: Mapping[str, Sequence[float] | None] | None = None,
     phi: np.ndarray | None = None,
-    theta0: Sequence[float] = (),
-    theta1: Sequence[float] = (),
+    theta0: Sequence[float] | np.ndarray = (),
+    theta1: Sequence[float] | np.ndarray = (),
     up_axis: str = "Y",
     joints: Mapping[str, str] | None = None,
     frames: tuple[np.ndarray, np.ndarray] | None = None,

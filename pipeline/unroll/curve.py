@@ -382,7 +382,11 @@ def prepare_clip(motion: Motion, options: UnrollOptions, means: dict[int, np.nda
     if reason is not None:
         warnings.warn(f"{src or 'clip'}: no root heading split: {reason}", UnrollWarning, stacklevel=3)
 
-    orders, rot_cols, kind, values, wraps = [], [], [], [], []
+    orders: list[str] = []
+    rot_cols: list[list[int]] = []
+    kind: list[str] = []
+    values: list[np.ndarray | None] = []
+    wraps: list[np.ndarray | None] = []
     branch = np.zeros((F, J), dtype=np.int8)
     moving = np.zeros(J, dtype=bool)
     means_out: dict[int, np.ndarray] = {}
@@ -491,7 +495,9 @@ def assemble_curve(p: PreparedClip, joints: Sequence[int], options: UnrollOption
     default the clip's moving ones) from a prepared clip."""
     m = p.motion
     sk = m.skeleton
-    cols, vals, wraps = [], [], []
+    cols: list[ChannelRef] = []
+    vals: list[np.ndarray] = []
+    wraps: list[np.ndarray] = []
     for j in sorted(set(joints)):
         if p.kind[j] == "none":
             continue
@@ -501,8 +507,8 @@ def assemble_curve(p: PreparedClip, joints: Sequence[int], options: UnrollOption
         else:
             cols += [ChannelRef(j, name, sk.joints[j].channels[c - sk.channel_slice(j).start])
                      for c in p.rot_cols[j]]
-        vals.append(p.values[j])
-        wraps.append(p.wraps[j])
+        vals.append(p.values[j])  # type: ignore[arg-type]  # a joint of the curve has its values
+        wraps.append(p.wraps[j])  # type: ignore[arg-type]
     F = m.n_frames
     values = np.concatenate(vals, axis=1) if vals else np.zeros((F, 0))
     wrap = np.concatenate(wraps, axis=1).astype(np.int64) if wraps else np.zeros((F, 0), dtype=np.int64)

@@ -6,7 +6,7 @@ joints whose middle Euler angle comes near gimbal lock (:func:`near_gimbal_lock`
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -76,7 +76,7 @@ def near_gimbal_lock(clip: Motion | JointCurve, margin_deg: float = 15.0) -> lis
     (the heading joint's ``R_local``). The distance to the lock does not depend on the branch: ``180 - b`` and
     ``b + 360 k`` are as far from +-90 as ``b``. Sorted by skeleton order.
     """
-    out = []
+    out: list[Any] = []
     if isinstance(clip, JointCurve):
         if clip.rotation != "euler":
             return out

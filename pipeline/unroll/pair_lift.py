@@ -117,13 +117,14 @@ def lift(curve_b: JointCurve, curve_a: JointCurve) -> JointCurve:
             cands = [(False, deg)]
             if can_flip:
                 cands.append((True, euler_flip(deg, order)))
-            best = None
+            pick: tuple[float, bool, np.ndarray, np.ndarray] | None = None
             for flipped, c in cands:
                 k = np.round((np.rad2deg(ref) - c[0]) / 360.0)
                 dist = float(np.sum((c[0] + 360.0 * k - np.rad2deg(ref)) ** 2))
-                if best is None or dist < best[0] - 1e-12:
-                    best = (dist, flipped, c, k)
-            _, flipped, c, k = best
+                if pick is None or dist < pick[0] - 1e-12:
+                    pick = (dist, flipped, c, k)
+            assert pick is not None
+            _, flipped, c, k = pick
             if not flipped and not np.any(k):
                 continue
             vals[:, cols] = np.deg2rad(c + 360.0 * k[None, :])

@@ -113,10 +113,11 @@ def test_no_import_circles_in_the_package():
 
 
 def test_the_elastic_core_imports_nothing_from_the_rest_of_the_package():
+    """Nothing but the ground (:data:`GROUND`: the stopwatch), modules that import nothing themselves."""
     graph = _graph()
     for mod, deps in graph.items():
         if mod.startswith("pipeline.elastic"):
-            outside = {d for d in deps if not d.startswith("pipeline.elastic")}
+            outside = {d for d in deps if not d.startswith("pipeline.elastic") and d not in GROUND}
             assert not outside, f"{mod} imports {sorted(outside)}"
 
 
@@ -136,9 +137,13 @@ def test_io_modules_know_nothing_of_the_elastic_maths():
 
 MAX_TOP_MODULES = 6
 MAX_FLOORS = 10
+#: Top modules that import nothing and that every room may import, the maths included: the ground the floors stand
+#: on, not a floor (issue 27). Counting them would lift every room by one, as the body raises user errors.
+GROUND = ("pipeline.errors", "pipeline.timing")
 LAYERS = (
     "pipeline",  # the package's face: its version
-    "pipeline.errors",  # MocapError, the base of every error a user can cause (imports nothing)
+    "pipeline.errors",  # MocapError, the base of every error a user can cause (ground: imports nothing)
+    "pipeline.timing",  # the Stopwatch of every timing (ground: imports nothing)
     "pipeline.config",  # every stage's options (pydantic) and the YAML loader
     "pipeline.config_use",  # which sections each command reads
     "pipeline.elastic",  # the maths; imports nothing else (test above)
@@ -218,11 +223,6 @@ def test_no_stage_imports_figure_code():
         if _room(mod) in stages:
             figures = {d for d in deps if _room(d) == "pipeline.viz"}
             assert not figures, f"{mod} imports {sorted(figures)}"
-
-
-#: Rooms that import nothing and that every layer may import: the ground the floors stand on, not a floor. Only
-#: the user-error base (issue 27): counting it would lift every room by one because the body raises user errors.
-GROUND = ("pipeline.errors",)
 
 
 def test_at_most_ten_floors():

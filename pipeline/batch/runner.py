@@ -63,7 +63,6 @@ from __future__ import annotations
 import concurrent.futures as cf
 import signal
 import threading
-import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, nullcontext
@@ -96,6 +95,7 @@ from pipeline.batch.summary import DONE, SUMMARY_CSV, SUMMARY_JSON, BatchResult,
 from pipeline.batch.worker import Mode, process_clip
 from pipeline.io.atomic import write_files_atomic
 from pipeline.io.safe_paths import check_folder, make_folder, refuse_overwrite
+from pipeline.timing import Stopwatch
 
 ProgressFn = Callable[[int, int, dict[str, Any]], None]
 
@@ -194,7 +194,7 @@ def run_batch(
     make_folder(out_dir, "the batch output folder")
 
     code = code_hash()
-    t_start = time.perf_counter()
+    clock = Stopwatch()
     rows: dict[str, dict[str, Any]] = {}
     todo: list[tuple[Job, dict[str, Any]]] = []
     for job in jobs:
@@ -289,7 +289,7 @@ def run_batch(
         except KeyboardInterrupt:
             result.interrupted = True
         finally:
-            result.wall_s = time.perf_counter() - t_start
+            result.wall_s = clock.seconds
             for r in result.rows:
                 if r["status"] == "pending" and result.interrupted:
                     r["reason"] = "interrupted"

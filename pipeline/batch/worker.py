@@ -15,11 +15,11 @@ import functools
 import json
 import os
 import signal
-import time
 from typing import Any, Literal
 
 from pipeline.errors import InputError
 from pipeline.landmarks.steps import NoStepsError
+from pipeline.timing import Stopwatch
 
 CROP_MARGIN_S = 0.25
 
@@ -188,7 +188,7 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
         (the job raised warnings: ``row["warnings"]``, their messages, :func:`clip_warnings`), ``skipped`` or
         ``failed``.
     """
-    t0, cpu0 = time.perf_counter(), time.thread_time()
+    clock = Stopwatch()
     # blas_threads goes to the summary (not the sidecar): it shows the pin held in every executor.
     out: dict[str, Any] = {"name": task["name"], "output": task["output"], "files": {},
                            "row": {"blas_threads": blas_threads()}}
@@ -267,8 +267,8 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
         out.update(status="failed", reason=f"{type(exc).__name__}: {msg}", files={})
         out["row"]["warnings"] = clip_warnings(caught)  # what the job said before it failed
     finally:
-        out["seconds"] = time.perf_counter() - t0
+        out["seconds"] = clock.seconds
         # CPU time of the thread that ran the clip: with ``seconds`` it tells computing from waiting for a core.
-        out["row"]["cpu_seconds"] = time.thread_time() - cpu0
+        out["row"]["cpu_seconds"] = clock.cpu_seconds
     return out
 

@@ -18,10 +18,11 @@ the reported ``lam`` is that weight's lambda.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
+
+from pipeline.timing import Stopwatch
 
 from .dp import dp_warp
 from .energy import (
@@ -187,7 +188,7 @@ def align(
         NaN/inf, shapes or dimensions that do not match, landmark counts that differ or lie outside [0, 1], a
         negative weight, or a slope range the DP stencil cannot express.
     """
-    t_start = time.perf_counter()
+    clock = Stopwatch()
     opt = options if options is not None else AlignOptions()
     if opt.judge not in ("exact", "smoothed"):
         raise ValueError(f"judge must be 'exact' or 'smoothed'; got {opt.judge!r}")
@@ -270,7 +271,7 @@ def align(
         banded=bool(dp.banded),
         dp_seconds=float(dp.seconds),
         refine_seconds=refine_seconds,
-        seconds=time.perf_counter() - t_start,
+        seconds=clock.seconds,
         judge=opt.judge,
         dp_judged_total=dp_judged,
         refined_judged_total=refined_judged,

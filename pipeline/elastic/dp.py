@@ -55,11 +55,12 @@ from __future__ import annotations
 import logging
 import math
 import threading
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from pipeline.timing import Stopwatch
 
 from . import dp_kernels
 from .dp_sweep import sweep
@@ -498,7 +499,7 @@ def dp_warp(
     ValueError : bad shapes, NaN, landmarks outside [0, 1], or a slope range the stencil cannot express
         (the message names both sample counts).
     """
-    t_start = time.perf_counter()
+    clock = Stopwatch()
     q0, q1 = check_srv_pair(q0, q1)  # copies: the caller's arrays are never touched
     th0, th1 = check_landmarks(theta0, theta1)
     coprime_stencil(M)  # validates M
@@ -563,7 +564,7 @@ def dp_warp(
         path=path,
         banded=banded,
         cells=cells,
-        seconds=time.perf_counter() - t_start,
+        seconds=clock.seconds,
         residuals=res,
         residuals_inverse=res_inv,
         band_width=w_final,

@@ -40,11 +40,12 @@ practice. The full grid only (no banded mode).
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from pipeline.timing import Stopwatch
 
 from . import dp_kernels
 from .dp import MAX_M, FreeCells, _ceil_div, _check_waypoints, _Problem, _run
@@ -158,7 +159,7 @@ def dp_warp_free(
     ------
     ValueError : bad inputs, bounds outside the grids, or no stencil path from (0, 0) to (N0, N1).
     """
-    t_start = time.perf_counter()
+    clock = Stopwatch()
     q0, q1 = check_srv_pair(q0, q1)
     th0, th1 = check_landmarks(theta0, theta1)
     coprime_stencil(M)
@@ -222,5 +223,5 @@ def dp_warp_free(
     return FreeDPResult(
         path=path, start=(i_s, j_s), end=(i_e, j_e), span0=(i_s / N0, i_e / N0), span1=(j_s / N1, j_e / N1),
         energy=data + lm_total, data=data, landmark=lm_total, length=length, ratio=ratio, ratios=tuple(ratios),
-        kept=kept, residuals=res, cells=cells, seconds=time.perf_counter() - t_start,
+        kept=kept, residuals=res, cells=cells, seconds=clock.seconds,
     )

@@ -32,10 +32,11 @@ class of quasi-Newton methods for Riemannian optimization, SIAM J. Optim. 25(3),
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
+
+from pipeline.timing import Stopwatch
 
 from .refine_lbfgs import _lbfgs
 from .refine_model import _as_problem, phi_from_psi, psi_from_phi
@@ -160,7 +161,7 @@ def refine_warp(
     RefineResult
         Refined node values and exact energies; its total never exceeds the initial one.
     """
-    start = time.perf_counter()
+    clock = Stopwatch()
     if model not in ("smoothed", "exact", "smoothed+exact"):
         raise ValueError(f"model must be 'smoothed', 'exact' or 'smoothed+exact'; got {model!r}")
     if select not in ("exact", "smoothed"):
@@ -222,7 +223,7 @@ def refine_warp(
         converged=last.converged,
         reason=last.reason,
         grad_norm=float(np.sqrt(h * np.dot(last.grad, last.grad))),
-        seconds=time.perf_counter() - start,
+        seconds=clock.seconds,
         model_total=float(best_j) if by_model else float(best[0] + best[1]),
         initial_model_total=float(j0) if by_model else float(d0 + l0),
     )

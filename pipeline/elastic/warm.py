@@ -10,10 +10,11 @@ machine code instead of compiling it.
 from __future__ import annotations
 
 import sys
-import time
 from collections.abc import Sequence
 
 import numpy as np
+
+from pipeline.timing import Stopwatch
 
 from .align import AlignOptions, align
 from .dp import dp_warp
@@ -38,7 +39,7 @@ def _pair(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 def warm(stencils: Sequence[int] = WARM_STENCILS) -> float:
     """Call every kernel once per stencil in ``stencils`` (compiling or loading it); returns the seconds taken."""
-    t0 = time.perf_counter()
+    clock = Stopwatch()
     q0, q1 = _pair(60)
     th0, th1 = [0.3, 0.7], [0.32, 0.68]
     for M in stencils:
@@ -47,7 +48,7 @@ def warm(stencils: Sequence[int] = WARM_STENCILS) -> float:
     align(q0, q1, th0, th1, options=AlignOptions(M=stencils[0], symmetric=True))
     q0b, q1b = _pair(300)
     dp_warp(q0b, q1b, th0, th1, lam=1.0, M=stencils[0], band=4)
-    return time.perf_counter() - t0
+    return clock.seconds
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -12,7 +12,6 @@ interval's speed), the first step on ``--offset`` (default: where that puts the 
 from __future__ import annotations
 
 import math
-import time
 import warnings
 from dataclasses import replace
 from pathlib import Path
@@ -35,6 +34,7 @@ from pipeline.landmarks.events import detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.match.pair import MatchResult, moving_frames, speed_report
 from pipeline.metrics.smoothness import retime_quality
+from pipeline.timing import Stopwatch
 
 __all__ = ["read_beats", "retime_to_times_job", "step_frames", "tempo_beats"]
 
@@ -136,7 +136,7 @@ def retime_to_times_job(
     cfg = cfg or Config()
     if (beats_s is None) == (bpm is None):
         raise BeatsError("give either beat times or a tempo (--beats FILE or --bpm N)")
-    t0 = time.perf_counter()
+    clock = Stopwatch()
     b = clip if isinstance(clip, Motion) else load_clip(clip, cfg)
     name = str(b.source or "the clip")
     check_clip(b, cfg.landmarks.up_axis, name)
@@ -237,5 +237,5 @@ def retime_to_times_job(
                        tuple(str(x) for x in (b.source,) if x))
     if cfg.export.usd if usd is None else usd:
         files["usd"] = job_usd(result, usd_format)
-    result.timings_s["total"] = time.perf_counter() - t0
+    result.timings_s["total"] = clock.seconds
     return result

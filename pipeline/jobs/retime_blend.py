@@ -10,7 +10,6 @@ sidecar and to the USD's customLayerData.
 
 from __future__ import annotations
 
-import time
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -47,6 +46,7 @@ from pipeline.match.pair import MatchResult, match_curves, moving_frames, speed_
 from pipeline.metrics.clip import contact_qualities
 from pipeline.metrics.sliding import sliding_record
 from pipeline.metrics.smoothness import blend_quality, retime_quality
+from pipeline.timing import Stopwatch
 from pipeline.unroll.cross_rig import landmark_pair
 from pipeline.unroll.curve import IncompatibleClips, JointCurve
 from pipeline.unroll.diagnostics import joint_energy_shares
@@ -337,10 +337,10 @@ def retime_job(
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
     times: dict[str, float] = {}
-    t0 = time.perf_counter()
+    clock = Stopwatch()
     a = reference if isinstance(reference, Motion) else load_clip(reference, cfg)
     b = clip if isinstance(clip, Motion) else load_clip(clip, cfg)
-    times["parse"] = time.perf_counter() - t0
+    times["parse"] = clock.seconds
     # B keeps its rig and only the timing comes from A, so a reference on another skeleton is matched on the
     # body landmarks both rigs have (issue #28); same rigs keep the angle-space match unless configured otherwise.
     cross = skeleton_difference(a, b) is not None or cfg.match.space == "landmarks"
@@ -353,20 +353,20 @@ def retime_job(
         check_pair(a, b, cfg)
         mpu = _check_units(a, b, cfg)
     say("unroll")
-    t = time.perf_counter()
+    t = Stopwatch()
     kinematics = clip_kinematics(a), clip_kinematics(b)  # unroll and landmarks both use them: computed once
     cross_record = None
     if cross:
         ca, cb, cross_record = landmark_pair(a, b, unroll_options(cfg), kinematics, cfg.landmarks.up_axis)
     else:
         ca, cb = unroll_pair(a, b, unroll_options(cfg), kinematics)
-    times["unroll"] = time.perf_counter() - t
+    times["unroll"] = t.seconds
     say("landmarks")
-    t = time.perf_counter()
+    t = Stopwatch()
     ca, cb, la, lb, lm_record = landmark_stage(a, b, ca, cb, cfg, kinematics)
-    times["landmarks"] = time.perf_counter() - t
+    times["landmarks"] = t.seconds
     say("match")
-    t = time.perf_counter()
+    t = Stopwatch()
     span = (0, ca.n_frames - 1, 0, cb.n_frames - 1)
     free_record = None
     if cfg.match.ends == "free" and la.size:
@@ -382,9 +382,9 @@ def retime_job(
             joint_shares=None if cross else joint_energy_shares(ca),
             use_landmarks=cfg.landmarks.source != "none", time_offset_a_s=(a0 + ca.first_frame) * ca.frame_time_s,
         )
-    times["match"] = time.perf_counter() - t
+    times["match"] = t.seconds
     say("retime")
-    t = time.perf_counter()
+    t = Stopwatch()
     speed = speed_report(m, cfg.match.max_speed_ratio,
                          b_moving=moving_frames(cb.values[b0:b1 + 1], cb.frame_time_s), a_offset=a0 + ca.first_frame)
     frames = np.arange(a0, a1 + 1)
@@ -400,7 +400,7 @@ def retime_job(
     if contacts == "preserve":
         out, contact_record = preserve_retime(out, trimmed(b, cb), warp, cfg.landmarks.up_axis)
     a_frames = frames + ca.first_frame
-    times["retime"] = time.perf_counter() - t
+    times["retime"] = t.seconds
     summary = m.summary()
     summary["landmarks_a_frames"] = [x + a0 for x in summary["landmarks_a_frames"]]
     summary["landmarks_b_frames"] = [x + b0 for x in summary["landmarks_b_frames"]]
@@ -429,7 +429,7 @@ def retime_job(
     # Sliding where a viewer expects a planted foot, against B (issue 25; pipeline.metrics.sliding).
     record["sliding"] = sliding_record(out, [trimmed(b, cb)], [warp], [1.0], mpu, cfg.landmarks.up_axis)
     say("export")
-    t = time.perf_counter()
+    t = Stopwatch()
     b_frames = warp + cb.first_frame
     bvh_text = format_bvh(out, cfg.export.precision)
     table = warp_table(b_frames, ca.frame_time_s, cb.frame_time_s, a_frames=a_frames)
@@ -442,8 +442,8 @@ def retime_job(
     result = JobOutput(files, record, out, m, times, mpu, cfg.landmarks.up_axis, table, _sources(a, b))
     if cfg.export.usd if usd is None else usd:
         files["usd"] = job_usd(result, usd_format)
-    times["export"] = time.perf_counter() - t
-    times["total"] = time.perf_counter() - t0
+    times["export"] = t.seconds
+    times["total"] = clock.seconds
     return result
 
 
@@ -471,7 +471,7 @@ def blend_job(
     say = progress or (lambda _msg: None)
     tau = cfg.blend.tau if tau is None else float(tau)
     method = method or cfg.blend.method
-    t0 = time.perf_counter()
+    clock = Stopwatch()
     if _pair is None:
         a = clip_a if isinstance(clip_a, Motion) else load_clip(clip_a, cfg)
         b = clip_b if isinstance(clip_b, Motion) else load_clip(clip_b, cfg)
@@ -520,7 +520,7 @@ def blend_job(
     result = JobOutput(files, record, res.motion, res.match, {}, mpu, cfg.landmarks.up_axis, inputs=_sources(a, b))
     if cfg.export.usd if usd is None else usd:
         files["usd"] = job_usd(result, usd_format)
-    result.timings_s["total"] = time.perf_counter() - t0
+    result.timings_s["total"] = clock.seconds
     return result
 
 

@@ -10,7 +10,6 @@ the frame after its last is its first, none is repeated.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -38,6 +37,7 @@ from pipeline.loop.root_motion import CycleRoot, cycle_root
 from pipeline.loop.seam import pose_change, relative_positions, seam_foot_speeds
 from pipeline.metrics.clip import contact_quality
 from pipeline.metrics.sliding import sliding_record
+from pipeline.timing import Stopwatch
 from pipeline.unroll.curve import JointCurve, unroll
 
 __all__ = ["LoopResult", "loop_clip", "loop_job"]
@@ -241,7 +241,7 @@ def loop_job(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: in
              progress: Progress | None = None) -> LoopOutput:
     """:func:`loop_clip` with its files: ``bvh``, ``sidecar`` and, with ``usd`` (default ``export.usd``), ``usd``."""
     cfg = cfg or Config()
-    t0 = time.perf_counter()
+    clock = Stopwatch()
     res = loop_clip(clip, cfg, cycles=cycles, root=root, progress=progress)
     (progress or (lambda _m: None))("export")
     meta = sidecar_meta("loop", cfg, res.record, sections=("loop",))
@@ -254,5 +254,5 @@ def loop_job(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: in
 
         files["usd"] = usd_bytes(res.motion, fmt=usd_format, meters_per_unit=mpu, metadata=res.record,
                                  up_axis=cfg.landmarks.up_axis)
-    out.timings_s["total"] = time.perf_counter() - t0
+    out.timings_s["total"] = clock.seconds
     return out

@@ -26,7 +26,6 @@ judge adds one smoothed-model energy per candidate warp.
 
 from __future__ import annotations
 
-import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -40,6 +39,7 @@ from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT, landmark_energy, sy
 from pipeline.elastic.srv import srv
 from pipeline.elastic.warp_smooth import NoSmoothWarp, SmoothWarp, smooth_warp
 from pipeline.errors import InputError
+from pipeline.timing import Stopwatch
 
 
 @dataclass
@@ -167,13 +167,13 @@ def match_curves(
     theta_a = la / (n_a - 1)
     theta_b = lb / (n_b - 1)
 
-    t0 = time.perf_counter()
+    clock = Stopwatch()
     na_w, nb_w = working_grid_size(n_a, n_b, cfg)
     method = cfg.resample
     ca = resample(a, na_w, method=method) if na_w != n_a else a
     cb = resample(b, nb_w, method=method) if nb_w != n_b else b
     q_a, q_b = srv(ca), srv(cb)
-    t1 = time.perf_counter()
+    resample_s = clock.split()
 
     weight = DEFAULT_LANDMARK_WEIGHT if cfg.landmark_weight is None else cfg.landmark_weight
     band = None if cfg.dp.band == "full" else cfg.dp.band
@@ -195,7 +195,7 @@ def match_curves(
         al = align(q_a, q_b, th_a, th_b, landmark_weight=weight if use_landmarks else 0.0, options=options)
     except ValueError as exc:
         raise InputError(f"cannot match {n_b} frames onto {n_a} frames: {exc}") from None
-    t2 = time.perf_counter()
+    align_s = clock.split()
 
     grid = np.linspace(0.0, 1.0, na_w)
     phi = np.asarray(al.phi, dtype=np.float64)
@@ -219,7 +219,7 @@ def match_curves(
         energy.update({f"optimum_{k}": energy[k] for k in ("data", "landmark", "total")})
         energy.update({k: float(getattr(e, k)) for k in ("data", "landmark", "total")})
         _warn_forced(smooth, cfg, time_offset_a_s)
-    t3 = time.perf_counter()
+    smooth_s = clock.split()
     residual_norm = (smooth.at(theta_a) if smooth is not None else np.interp(theta_a, grid, phi)) - theta_b
     residual_frames = residual_norm * (n_b - 1)
     if use_landmarks:  # without them (elastic-reparam) the residuals only say where the landmarks went
@@ -238,8 +238,8 @@ def match_curves(
         n_frames_b=n_b,
         frame_time_a_s=frame_time_a_s,
         frame_time_b_s=frame_time_b_s,
-        timings_s={"resample_srv": t1 - t0, "align": t2 - t1, "dp": al.dp_seconds, "refine": al.refine_seconds,
-                   "smooth": t3 - t2},
+        timings_s={"resample_srv": resample_s, "align": align_s, "dp": al.dp_seconds, "refine": al.refine_seconds,
+                   "smooth": smooth_s},
         alignment=al,
         smoothing=smooth,
     )

@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import logging
 import math
+import mmap
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -272,13 +273,29 @@ _SCRATCH_MAX_BYTES = 32 * 2**20
 _SCRATCH = threading.local()
 
 
+def _small_pages(n: int) -> np.ndarray:
+    """n float64 of fresh anonymous memory in ordinary pages (zeros).
+
+    Not ``np.empty``: numpy advises the kernel to back an array of 4 MB or more with transparent huge pages
+    (``madvise(MADV_HUGEPAGE)``), and where THP is in ``madvise`` mode the first touch of such memory may stall
+    on the compaction that finds free 2 MB pages. That stall made the first full-size DP of a process (n = 1000:
+    two 8 MB buffers) take 45-55 ms of CPU against 13 ms for the next calls, now about 20 ms (issue 27; the rest
+    is the first touch of the pages, once per thread). Same memory, same values: the results are unchanged.
+    """
+    try:
+        mem = mmap.mmap(-1, max(n, 1) * 8, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    except (AttributeError, OSError, TypeError, ValueError):  # no anonymous mmap flags (Windows): numpy's memory
+        return np.empty(n, dtype=np.float64)
+    return np.frombuffer(mem, dtype=np.float64, count=n)
+
+
 def _scratch(key: str, n: int) -> np.ndarray:
     """An uninitialised float64 buffer of n elements; the same memory on the next call from this thread
     (the caller initialises what it reads; nothing returned to the user refers to it)."""
     cache = _SCRATCH.__dict__
     buf = cache.get(key)
     if buf is None or buf.shape[0] < n:
-        buf = np.empty(n, dtype=np.float64)
+        buf = _small_pages(n)
         if n * 8 <= _SCRATCH_MAX_BYTES:
             cache[key] = buf
         else:

@@ -14,9 +14,25 @@ from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
 from typing import Any
 
+import dask
 from distributed import Client, LocalCluster, WorkerPlugin
 
 from pipeline.batch.worker import setup_worker
+
+
+def worker_environ() -> dict[str, Any]:
+    """The environment a LocalCluster's workers start with: Dask's own (one BLAS / OpenMP thread) without its
+    ``MALLOC_TRIM_THRESHOLD_``.
+
+    Any ``MALLOC_*`` setting switches off glibc's adaptive mmap threshold, so every array of 128 kB or more is
+    new memory from the kernel, page-faulted and zeroed again at each use: a clip's 2000-frame arrays made a Dask
+    worker take 1.5-1.7x the CPU of a pool worker for the same clip (issue 27). Without it a worker keeps the
+    freed memory for the next array, as the pool's workers do. (Workers started by hand for ``--scheduler``:
+    unset it there, or ``distributed.nanny.pre-spawn-environ`` in their Dask config, for the same speed.)
+    """
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return env
 
 
 class WorkerSetup(WorkerPlugin):
@@ -37,8 +53,9 @@ def dask_executor(scheduler: str | None = None, local_workers: int | None = None
         if scheduler is not None:
             client = stack.enter_context(Client(scheduler))
         else:
-            cluster = stack.enter_context(LocalCluster(n_workers=int(local_workers or 1), threads_per_worker=1,
-                                                       processes=True, dashboard_address=None))
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ()}):
+                cluster = stack.enter_context(LocalCluster(n_workers=int(local_workers or 1), threads_per_worker=1,
+                                                           processes=True, dashboard_address=None))
             client = stack.enter_context(Client(cluster))
         client.register_plugin(WorkerSetup(), name=WorkerSetup.name)
         client.wait_for_workers(1)

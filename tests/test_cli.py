@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
+from cli_run import cli, files_in
 from shared_data import BANDAI, needs_bandai
 
 from pipeline.body.kinematics import forward_kinematics
@@ -30,21 +30,6 @@ B = SAMPLES / "walk_limp_left.bvh"
 OBSTACLE = SAMPLES / "walk_obstacle.bvh"
 PNG = b"\x89PNG\r\n\x1a\n"
 METHODS = ("linear", "elastic", "elastic-reparam", "elastic-landmarks")
-
-
-def cli(*args: str, ok: bool = True):
-    result = CliRunner().invoke(main, [str(a) for a in args])
-    # A crash inside a command shows up as result.exception (not SystemExit): never acceptable.
-    assert result.exception is None or isinstance(result.exception, SystemExit), (
-        f"{args}: uncaught {type(result.exception).__name__}: {result.exception}\n{result.output}"
-    )
-    if ok:
-        assert result.exit_code == 0, f"{args}: exit {result.exit_code}\n{result.output}"
-    return result
-
-
-def files_in(folder: Path) -> list[str]:
-    return sorted(p.name for p in folder.rglob("*") if p.is_file()) if folder.exists() else []
 
 
 # ---------------------------------------------------------------------------------------------------------------

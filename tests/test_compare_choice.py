@@ -6,8 +6,8 @@ from __future__ import annotations
 import json
 
 import pytest
+from cli_run import cli, files_in
 from shared_data import SAMPLES
-from test_cli import cli, files_in
 
 from pipeline.jobs.compare import METHODS, TAUS, compare_outputs, compare_steps
 

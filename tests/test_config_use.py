@@ -5,8 +5,8 @@ import warnings
 from pathlib import Path
 
 import pytest
+from cli_run import cli
 from shared_data import SAMPLES
-from test_cli import cli
 
 from pipeline.config import load_config
 from pipeline.config_use import COMMAND_SECTIONS, UnusedConfigWarning, unused_keys, warn_unused_keys

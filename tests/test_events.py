@@ -6,8 +6,8 @@ import re
 
 import numpy as np
 import pytest
+from cli_run import cli
 from shared_data import SAMPLES
-from test_cli import cli
 
 from pipeline.io.bvh import read_bvh
 from pipeline.landmarks.events import EVENT_KINDS, EventOptions, _knee_events, detect_events

@@ -217,7 +217,7 @@ def test_synth_command_writes_an_obstacle_course(tmp_path):
     """``synth --obstacle-steps / --jump-steps``: the course's clearances, found by ``landmarks``."""
     import json
 
-    from test_cli import cli
+    from cli_run import cli
 
     clip = tmp_path / "course.bvh"
     cli("synth", clip, "--steps", "11", "--obstacle-steps", "2,5", "--jump-steps", "8", "--fps", "60")

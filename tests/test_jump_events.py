@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 import pytest
-from test_cli import cli
+from cli_run import cli
 
 from pipeline.config import Config
 from pipeline.io.bvh import read_bvh

@@ -11,7 +11,6 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-SAMPLES = REPO / "sample_bvh"
 HEAVY = ("pxr", "matplotlib", "dask", "distributed")
 
 _PROBE = """
@@ -38,15 +37,15 @@ def test_importing_the_cli_imports_no_heavy_library(tmp_path):
     assert _heavy_after([], tmp_path) == []
 
 
-def test_a_retime_without_usd_imports_no_pxr_matplotlib_or_dask(tmp_path):
-    a, b = SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_limp_late.bvh"
+def test_a_retime_without_usd_imports_no_pxr_matplotlib_or_dask(tmp_path, sample_pair):
+    a, b = sample_pair
     assert _heavy_after(["retime", "-r", str(a), str(b), "-o", str(tmp_path / "o.bvh"), "-q"], tmp_path) == []
     assert (tmp_path / "o.bvh").is_file()
 
 
-def test_the_probe_sees_pxr_when_the_retime_writes_usd(tmp_path):
+def test_the_probe_sees_pxr_when_the_retime_writes_usd(tmp_path, sample_pair):
     """The check above can fail: with ``--usd`` the same probe finds pxr."""
-    a, b = SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_limp_late.bvh"
+    a, b = sample_pair
     found = _heavy_after(["retime", "-r", str(a), str(b), "-o", str(tmp_path / "o.bvh"), "--usd",
                           str(tmp_path / "o.usda"), "-q"], tmp_path)
     assert found == ["pxr"]

@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from test_mean import family_params, write_family
+from mean_family import family_params, write_family
 
 from pipeline.mean import mean_clips
 

@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import pytest
 from click.testing import CliRunner
-from test_mean import family_params, write_family
+from mean_family import family_params, write_family
 
 from pipeline.cli.main import main
 from pipeline.io.bvh import read_bvh

@@ -13,8 +13,8 @@ import subprocess
 import sys
 
 import pytest
+from cli_run import cli
 from shared_data import REPO, SAMPLES
-from test_cli import cli
 
 from pipeline.cli.progress import is_terminal, progress_bar
 

@@ -187,8 +187,8 @@ def test_extra_files_are_checked_and_written_with_the_job(tmp_path):
 
 
 def test_retime_cli_writes_its_plot_and_page_with_the_job(tmp_path):
+    from cli_run import cli
     from shared_data import SAMPLES
-    from test_cli import cli
 
     a, b = SAMPLES / "walk_4steps.bvh", SAMPLES / "walk_fast.bvh"
     res = cli("retime", "-r", a, b, "-o", tmp_path / "o.bvh", "--plot", tmp_path / "w.png", "--view",

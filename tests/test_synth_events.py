@@ -8,7 +8,7 @@ import json
 
 import numpy as np
 import pytest
-from test_cli import cli
+from cli_run import cli
 from test_synth import knee_difference, scipy_fk
 
 from pipeline.landmarks.events import detect_events

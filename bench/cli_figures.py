@@ -4,9 +4,10 @@
    process, best and median of 5 after a warm-up run. Target: <= 2.5 s on 2 cores.
 2. The DP at n = 1000, d = 60, M = 7 with landmarks against fdasrsf 2.7.3's DP2 (nbhd_dim 7) on the same pair:
    in a fresh process, after :func:`pipeline.elastic.warm.warm` (what ``make install`` runs), the first
-   full-size call and the best of 7 later ones. Target: >= 1000x for both.
+   full-size call and the best of 7 later ones, wall and thread CPU. Target: >= 1000x for both (CPU against CPU,
+   the ratio a busy machine moves least).
 3. A Dask worker's time per clip against a process pool worker's, one worker each, the same clips (the
-   ``seconds`` of each clip's row, measured inside the worker). Target: <= 1.15x.
+   ``seconds`` of each clip's row, measured inside the worker; also its thread's CPU seconds). Target: <= 1.15x.
 
     python bench/cli_figures.py [--quick]    (--quick: 400-frame clips, n = 200, 3 batch clips; no targets)
 
@@ -88,17 +89,18 @@ q0, q1, th1 = bdp.make_pair(n)
 lam = bdp.lam_for(q0, q1)
 warm()
 def one():
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.thread_time()
     dp_warp(q0, q1, bdp.THETA0, th1, lam=lam, M=7, band=None)
-    return time.perf_counter() - t
+    return time.perf_counter() - t, time.thread_time() - c
 first = one()
-later = min(one() for _ in range(reps))
-t = time.perf_counter()
+runs = [one() for _ in range(reps)]
+later = (min(r[0] for r in runs), min(r[1] for r in runs))
 fd = bdp.fdasrsf_funcs()
 dp2 = None
 if fd is not None:
+    t, c = time.perf_counter(), time.thread_time()
     fd[0](q0, q1)
-    dp2 = time.perf_counter() - t
+    dp2 = (time.perf_counter() - t, time.thread_time() - c)
 print(json.dumps({"first": first, "later": later, "dp2": dp2}))
 """
 
@@ -151,15 +153,19 @@ def main() -> int:
 
         n = 200 if quick else 1000
         dp = dp_figure(n, 3 if quick else 7)
-        line = f"2. DP n={n} M=7 with landmarks: first full-size call {dp['first'] * 1e3:.1f} ms, later best " \
-               f"{dp['later'] * 1e3:.1f} ms"
+        (fw, fc), (lw, lc) = dp["first"], dp["later"]
+        line = f"2. DP n={n} M=7 with landmarks: first full-size call {fw * 1e3:.1f} ms wall / {fc * 1e3:.1f} ms " \
+               f"CPU, later best {lw * 1e3:.1f} / {lc * 1e3:.1f} ms"
         if dp["dp2"] is None:
             print(line + "; fdasrsf unavailable (pip install -e '.[bench]'), no ratio")
         else:
-            r_first, r_later = dp["dp2"] / dp["first"], dp["dp2"] / dp["later"]
-            print(line + f"; fdasrsf DP2 {dp['dp2']:.2f} s: {r_first:.0f}x first, {r_later:.0f}x later (target >= "
-                  f"{TARGET_DP_RATIO:.0f}x both) {_verdict(min(r_first, r_later) >= TARGET_DP_RATIO, quick)}  "
-                  f"[load {_load()}]")
+            dw, dc = dp["dp2"]
+            # wall against wall and CPU against CPU: on a busy machine the CPU ratio is the steadier one
+            ratios = {"wall": (dw / fw, dw / lw), "CPU": (dc / fc, dc / lc)}
+            text = ", ".join(f"{k} {a:.0f}x first, {b:.0f}x later" for k, (a, b) in ratios.items())
+            ok = min(ratios["CPU"]) >= TARGET_DP_RATIO
+            print(line + f"; fdasrsf DP2 {dw:.2f} s wall / {dc:.2f} s CPU: {text} (target >= "
+                  f"{TARGET_DP_RATIO:.0f}x both, CPU) {_verdict(ok, quick)}  [load {_load()}]")
 
         (tmp / "batch").mkdir()
         per = batch_figure(tmp / "batch", 3 if quick else 8, quick)

@@ -195,38 +195,7 @@ def run_batch(
 
     code = code_hash()
     clock = Stopwatch()
-    rows: dict[str, dict[str, Any]] = {}
-    todo: list[tuple[Job, dict[str, Any]]] = []
-    for job in jobs:
-        ref = refs[job.reference_path]
-        base = {"clip": job.name, "output": job.output, "reference": ref["name"], "status": "pending", "reason": "",
-                "mode": None, "frames_in": None, "frames_out": None, "landmarks_reference": ref["landmarks"],
-                "landmarks_clip": None, "landmarks_matched": None, "energy": {}, "residual_max_ms": None,
-                "seconds": None, "warnings": [], "reused": False}
-        rows[job.output] = base
-        if job.refused:
-            base.update(status="failed", reason=job.refused)
-            continue
-        try:
-            output_target(out_root, job.output)
-            data = job.clip_path.read_bytes()
-        except (BatchError, OSError) as exc:
-            base.update(status="failed", reason=str(exc) if isinstance(exc, BatchError)
-                        else f"{type(exc).__name__}: {exc.strerror or exc}")
-            continue
-        h = job_hash(code, cfg_data, mode, usd, ref["name"], ref["sha"], job.name, sha256(data), job.output)
-        base["hash"] = h
-        prev = state["clips"].get(job.output)
-        if not force and prev and prev.get("hash") == h and prev.get("status") == "done" and \
-                outputs_intact(out_root, prev.get("files", {})):
-            # The first run's row, whole: its status, reason, warnings and figures are still this output's.
-            base.update(prev.get("row", {}), reused=True)
-            if base["status"] == "pending":  # a state written before rows kept their verdict
-                base["status"] = "done"
-            continue
-        del data  # read again at submission: at most the in-flight clips are held in memory
-        todo.append((job, {"hash": h, "ref": ref}))
-
+    rows, todo = _plan(jobs, refs, out_root, state, job_key=(code, cfg_data, mode, usd), force=force)
     for job in jobs:  # refused or unreadable now: stale outputs of an earlier run must not look current
         if rows[job.output]["status"] == "failed":
             remove_outputs(out_root, state, job.output)
@@ -299,6 +268,47 @@ def run_batch(
     if result.interrupted:
         raise BatchInterrupted(result)
     return result
+
+
+def _plan(jobs: list[Job], refs: dict[Path, dict[str, Any]], out_root: Path, state: dict[str, Any],
+          job_key: tuple[str, Any, Mode, bool], force: bool
+          ) -> tuple[dict[str, dict[str, Any]], list[tuple[Job, dict[str, Any]]]]:
+    """Every job's summary row (by output) and the jobs still to run: a refused or unreadable clip is failed here,
+    an unchanged one (the same hash of code, config, mode, USD, reference and clip, its outputs intact) keeps its
+    earlier row unless ``force``; the rest are to do, with their hash and reference."""
+    code, cfg_data, mode, usd = job_key
+    rows: dict[str, dict[str, Any]] = {}
+    todo: list[tuple[Job, dict[str, Any]]] = []
+    for job in jobs:
+        ref = refs[job.reference_path]
+        base = {"clip": job.name, "output": job.output, "reference": ref["name"], "status": "pending", "reason": "",
+                "mode": None, "frames_in": None, "frames_out": None, "landmarks_reference": ref["landmarks"],
+                "landmarks_clip": None, "landmarks_matched": None, "energy": {}, "residual_max_ms": None,
+                "seconds": None, "warnings": [], "reused": False}
+        rows[job.output] = base
+        if job.refused:
+            base.update(status="failed", reason=job.refused)
+            continue
+        try:
+            output_target(out_root, job.output)
+            data = job.clip_path.read_bytes()
+        except (BatchError, OSError) as exc:
+            base.update(status="failed", reason=str(exc) if isinstance(exc, BatchError)
+                        else f"{type(exc).__name__}: {exc.strerror or exc}")
+            continue
+        h = job_hash(code, cfg_data, mode, usd, ref["name"], ref["sha"], job.name, sha256(data), job.output)
+        base["hash"] = h
+        prev = state["clips"].get(job.output)
+        if not force and prev and prev.get("hash") == h and prev.get("status") == "done" and \
+                outputs_intact(out_root, prev.get("files", {})):
+            # The first run's row, whole: its status, reason, warnings and figures are still this output's.
+            base.update(prev.get("row", {}), reused=True)
+            if base["status"] == "pending":  # a state written before rows kept their verdict
+                base["status"] = "done"
+            continue
+        del data  # read again at submission: at most the in-flight clips are held in memory
+        todo.append((job, {"hash": h, "ref": ref}))
+    return rows, todo
 
 
 def _refuse_writes_onto_inputs(out_root: Path, jobs: list[Job], reference: Path, manifest: str | Path | None,

@@ -171,6 +171,44 @@ def _row_from_record(record: dict) -> dict[str, Any]:
     return row
 
 
+def _landmark_rule(a: Any, b: Any, la: Any, lb: Any, cfg: Any, mode: Mode, out: dict[str, Any]
+                   ) -> tuple[Any, Any, Any] | None:
+    """The skip rule and the ``partial`` / ``crop`` cuts (:mod:`pipeline.batch`, "Skip rule and modes") for the
+    reference ``a`` and the clip ``b`` with their knee-crossing landmarks ``la``, ``lb``: the pair and config to
+    retime, or None where the clip is skipped (``out``'s status and reason say why). Notes the landmark counts, the
+    mode and the cut spans in ``out["row"]`` (and the reason of a common-part retime in ``out``)."""
+    na, nb = la.n_events, lb.n_events
+    out["row"].update(landmarks_reference=na, landmarks_clip=nb)
+    used = "full"
+    common = cfg.landmarks.select == "matched" and (
+        (cfg.match.ends == "free" and mode != "crop") or mode == "partial")
+    if na != nb and common:
+        # The events' correspondence pairs what both clips have; free ends cut the rest.
+        if cfg.match.ends != "free":
+            cfg = cfg.model_copy(update={"match": cfg.match.model_copy(update={"ends": "free"})})
+        used = "common part"
+        out["reason"] = (f"knee crossings differ ({nb} in the clip, {na} in the reference): retimed "
+                         "over the common part (matched events, free ends)")
+    elif na != nb:
+        if mode == "skip":
+            out.update(status="skipped", reason=f"knee crossings differ: {nb} in the clip, {na} in the "
+                       "reference (use --partial or --crop-to-landmarks)")
+            return None
+        need = 2 if mode == "crop" else 1
+        if min(na, nb) < need:
+            out.update(status="skipped", reason=f"{mode} needs {need} common landmark(s), "
+                       f"have {min(na, nb)} ({nb} in the clip, {na} in the reference)")
+            return None
+        (a0, a1), (b0, b1) = crop_spans(la.events_frame, lb.events_frame, a.n_frames, b.n_frames,
+                                         a.frame_time_s, b.frame_time_s, mode)
+        a = a.with_values(a.values[a0:a1 + 1])
+        b = b.with_values(b.values[b0:b1 + 1])
+        used = mode
+        out["row"]["spans"] = {"reference": [a0, a1], "clip": [b0, b1]}
+    out["row"]["mode"] = used
+    return a, b, cfg
+
+
 def process_clip(task: dict[str, Any]) -> dict[str, Any]:
     """Retime one clip (runs in a worker).
 
@@ -224,37 +262,11 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
             # a reference on another rig is fine: retime_job matches the two on their body landmarks (issue #28)
             if cfg.landmarks.source == "knees":
                 lb = landmarks_for(b, LandmarkOptions.from_config(cfg.landmarks, cfg.unroll))
-                na, nb = la.n_events, lb.n_events
-                out["row"].update(landmarks_reference=na, landmarks_clip=nb)
-                mode = "full"
-                common = cfg.landmarks.select == "matched" and (
-                    (cfg.match.ends == "free" and task["mode"] != "crop") or task["mode"] == "partial")
-                if na != nb and common:
-                    # The events' correspondence pairs what both clips have; free ends cut the rest.
-                    if cfg.match.ends != "free":
-                        cfg = cfg.model_copy(update={"match": cfg.match.model_copy(update={"ends": "free"})})
-                    mode = "common part"
-                    out["reason"] = (f"knee crossings differ ({nb} in the clip, {na} in the reference): retimed "
-                                     "over the common part (matched events, free ends)")
-                elif na != nb:
-                    if task["mode"] == "skip":
-                        out.update(status="skipped", reason=f"knee crossings differ: {nb} in the clip, {na} in the "
-                                   "reference (use --partial or --crop-to-landmarks)")
-                        out["row"]["warnings"] = clip_warnings(caught)
-                        return out
-                    need = 2 if task["mode"] == "crop" else 1
-                    if min(na, nb) < need:
-                        out.update(status="skipped", reason=f"{task['mode']} needs {need} common landmark(s), "
-                                   f"have {min(na, nb)} ({nb} in the clip, {na} in the reference)")
-                        out["row"]["warnings"] = clip_warnings(caught)
-                        return out
-                    (a0, a1), (b0, b1) = crop_spans(la.events_frame, lb.events_frame, a.n_frames, b.n_frames,
-                                                     a.frame_time_s, b.frame_time_s, task["mode"])
-                    a = a.with_values(a.values[a0:a1 + 1])
-                    b = b.with_values(b.values[b0:b1 + 1])
-                    mode = task["mode"]
-                    out["row"]["spans"] = {"reference": [a0, a1], "clip": [b0, b1]}
-                out["row"]["mode"] = mode
+                ruled = _landmark_rule(a, b, la, lb, cfg, task["mode"], out)
+                if ruled is None:  # skipped: the reason is in out
+                    out["row"]["warnings"] = clip_warnings(caught)
+                    return out
+                a, b, cfg = ruled
             res = retime_job(a, b, cfg, usd=task["usd"])
         found = clip_warnings(caught)
         out["files"] = {role: res.files[role] for role in ("bvh", "sidecar", "usd") if role in res.files}

@@ -11,7 +11,7 @@ help:
 	@echo "make demo      the main job on sample_bvh/ (inspect, retime, blend, compare), results in out/"
 	@echo "make test      the whole test suite"
 	@echo "make install   .venv with the package and its dev extra; warms numba's kernel cache"
-	@echo "make lint      ruff over pipeline, tests and bench"
+	@echo "make lint      ruff over pipeline, tests and bench; mypy over pipeline/ (strict on elastic/)"
 	@echo "make bench     the benchmarks (bench/*.py), printing the figures of docs/design.md"
 	@echo "make figures   the paper's 2-D experiments into out/figures/"
 	@echo "make samples   regenerate sample_bvh/ bit for bit"
@@ -34,8 +34,10 @@ $(STAMP): pyproject.toml
 test: install
 	$(BIN)/python -m pytest -q
 
+# mypy (pyproject's [tool.mypy]): the whole package, elastic/ strictly.
 lint: install
 	$(BIN)/ruff check pipeline tests bench
+	$(BIN)/mypy pipeline
 
 bench: install
 	$(BIN)/pip install --quiet -e '.[dev,bench]'

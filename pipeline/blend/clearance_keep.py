@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -73,13 +74,14 @@ def _clearances(motion: Motion, up_axis: str) -> tuple[FootContacts, list[tuple[
     """An input's contacts and clearance events (frames of the input)."""
     positions = leg_pose(motion, leg_joint_set(motion, find_leg_joints(motion))).positions
     contacts = detect_contacts(motion, up_axis, positions=positions)
-    found, _ = clearance_events(contacts, positions, tuple(horizontal_axes(up_axis)))
+    h0, h1 = horizontal_axes(up_axis)
+    found, _ = clearance_events(contacts, positions, (h0, h1))
     return contacts, found
 
 
 def _pairs(ev_a: list, ev_b: list, out_a: np.ndarray, out_b: np.ndarray, dt: float) -> list[tuple[int, int]]:
     """Mutually nearest clearances of A and B (output frames ``out_a``, ``out_b``) within half the longer's duration."""
-    pairs = []
+    pairs: list[tuple[int, int]] = []
     if not ev_a or not ev_b:
         return pairs
     for i, fa in enumerate(out_a):
@@ -263,7 +265,7 @@ def keep_clearances(out: Motion, shared: SharedClearances | None, up_axis: str =
         centre = (1.0 - tau) * out_a[i] + tau * out_b[j]
         half = 0.5 * max(xa["duration"], xb["duration"]) / out.frame_time_s
         feet, _ = _feet(sa, sb, shared.lead)
-        entry = {"a_frame": float(fa), "b_frame": float(fb), "out_frame": float(centre), "feet": feet,
+        entry: dict[str, Any] = {"a_frame": float(fa), "b_frame": float(fb), "out_frame": float(centre), "feet": feet,
                  "target": float(target), "sides": [sa, sb], "top": {}, "lift": {}}
         for s in feet:
             h = (P[:, ca.joints[s], up] - ground[s]).min(axis=1)

@@ -35,6 +35,7 @@ from pipeline.body.semantics import LandmarkError, heading_plane_axes, leg_lengt
 from pipeline.config import BlendConfig, MatchConfig
 from pipeline.contacts.apply import preserve_blend
 from pipeline.contacts.detect import ContactOptions
+from pipeline.errors import InputError
 from pipeline.match.pair import MatchResult, match_curves, moving_frames
 from pipeline.unroll.curve import JointCurve, UnrollOptions, roll
 from pipeline.unroll.diagnostics import joint_energy_shares
@@ -99,8 +100,8 @@ def blend_pair(
     motion_b: Motion,
     tau: float,
     method: str,
-    landmarks_a_frames: Sequence[float],
-    landmarks_b_frames: Sequence[float],
+    landmarks_a_frames: Sequence[float] | np.ndarray,
+    landmarks_b_frames: Sequence[float] | np.ndarray,
     *,
     unroll_options: UnrollOptions | None = None,
     match_config: MatchConfig | None = None,
@@ -123,7 +124,7 @@ def blend_pair(
         The inputs' contact detection for ``blend.contacts: preserve`` (the ``contacts`` config section).
     """
     if method not in METHODS:
-        raise ValueError(f"unknown blend method {method!r}; expected one of {', '.join(METHODS)}")
+        raise InputError(f"unknown blend method {method!r}; expected one of {', '.join(METHODS)}")
     blend_config = blend_config or BlendConfig()
     match_config = match_config or MatchConfig()
     ca, cb = curves if curves is not None else unroll_pair(motion_a, motion_b, unroll_options)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import click
 
@@ -294,6 +294,7 @@ def retime(reference: Path | None, beats_file: Path | None, bpm: float | None, o
         click.echo(f"across skeletons: matched on {len(across['landmarks_used'])} body landmarks both rigs have "
                    f"({', '.join(across['landmarks_used'])}); B keeps its rig", err=True)
     sp = res.span
+    assert sp is not None  # a retime always has its span
     click.echo(f"matched span ({cfg.match.ends} ends): reference {sp.a_s[0]:.3f}-{sp.a_s[1]:.3f} s "
                f"(frames {sp.a_frames[0]}-{sp.a_frames[1]}), clip {sp.b_s[0]:.3f}-{sp.b_s[1]:.3f} s "
                f"(frames {sp.b_frames[0]}-{sp.b_frames[1]})", err=True)
@@ -459,7 +460,9 @@ def run_cmd(config_file: Path | None, quiet: bool, config_path: Path | None) -> 
 
     if (config_file is None) == (config_path is None):
         raise click.UsageError("give the job's config once: CONFIG_FILE or --config FILE")
-    for p in run_config(config_file or config_path, progress=progress_printer(quiet)):
+    job_file = config_file or config_path
+    assert job_file is not None  # one of the two, checked above
+    for p in run_config(job_file, progress=progress_printer(quiet)):
         click.echo(str(p))
 
 
@@ -630,7 +633,7 @@ def batch(reference: Path, in_dir: Path, out_dir: Path, manifest: Path | None, w
     if partial and crop_to_landmarks:
         raise click.UsageError("give at most one of --partial and --crop-to-landmarks")
     executor = "serial" if serial else ("dask" if scheduler or dask_local else "pool")
-    mode = "partial" if partial else ("crop" if crop_to_landmarks else "skip")
+    mode: Literal["skip", "partial", "crop"] = "partial" if partial else ("crop" if crop_to_landmarks else "skip")
     cfg = load_settings(config_path, command="batch")
 
     from pipeline.cli.progress import progress_bar

@@ -54,13 +54,15 @@ from __future__ import annotations
 
 import logging
 import math
+import mmap
 import threading
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from pipeline.timing import Stopwatch
 
 from . import dp_kernels
 from .dp_sweep import sweep
@@ -274,13 +276,29 @@ _SCRATCH_MAX_BYTES = 32 * 2**20
 _SCRATCH = threading.local()
 
 
+def _small_pages(n: int) -> np.ndarray:
+    """n float64 of fresh anonymous memory in ordinary pages (zeros).
+
+    Not ``np.empty``: numpy advises the kernel to back an array of 4 MB or more with transparent huge pages
+    (``madvise(MADV_HUGEPAGE)``), and where THP is in ``madvise`` mode the first touch of such memory may stall
+    on the compaction that finds free 2 MB pages. That stall made the first full-size DP of a process (n = 1000:
+    two 8 MB buffers) take 45-55 ms of CPU against 13 ms for the next calls, now about 20 ms (issue 27; the rest
+    is the first touch of the pages, once per thread). Same memory, same values: the results are unchanged.
+    """
+    try:
+        mem = mmap.mmap(-1, max(n, 1) * 8, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    except (AttributeError, OSError, TypeError, ValueError):  # no anonymous mmap flags (Windows): numpy's memory
+        return np.empty(n, dtype=np.float64)
+    return np.frombuffer(mem, dtype=np.float64, count=n)
+
+
 def _scratch(key: str, n: int) -> np.ndarray:
     """An uninitialised float64 buffer of n elements; the same memory on the next call from this thread
     (the caller initialises what it reads; nothing returned to the user refers to it)."""
     cache = _SCRATCH.__dict__
     buf = cache.get(key)
     if buf is None or buf.shape[0] < n:
-        buf = np.empty(n, dtype=np.float64)
+        buf = _small_pages(n)
         if n * 8 <= _SCRATCH_MAX_BYTES:
             cache[key] = buf
         else:
@@ -502,7 +520,7 @@ def dp_warp(
     ValueError : bad shapes, NaN, landmarks outside [0, 1], or a slope range the stencil cannot express
         (the message names both sample counts).
     """
-    t_start = time.perf_counter()
+    clock = Stopwatch()
     q0, q1 = check_srv_pair(q0, q1)  # copies: the caller's arrays are never touched
     th0, th1 = check_landmarks(theta0, theta1)
     coprime_stencil(M)  # validates M
@@ -539,7 +557,7 @@ def dp_warp(
         path=path,
         banded=banded,
         cells=cells,
-        seconds=time.perf_counter() - t_start,
+        seconds=clock.seconds,
         residuals=res,
         residuals_inverse=res_inv,
         band_width=w_final,

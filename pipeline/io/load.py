@@ -16,6 +16,7 @@ from pipeline.body.kinematics import ClipKinematics, clip_kinematics
 from pipeline.body.motion import Motion
 from pipeline.body.units import guess_unit
 from pipeline.config import Config
+from pipeline.errors import InputError
 from pipeline.io.bvh import BVHWarning, read_bvh
 
 __all__ = ["LoadedClip", "load_clip", "loaded"]
@@ -30,7 +31,7 @@ def load_clip(path: str | Path, cfg: Config) -> Motion:
             return read_bvh(path)
         except BVHWarning as w:
             # The warning says "file:line: 'Frames: N' but the file holds M complete rows ...; using M".
-            raise ValueError(f"{str(w).split(';')[0]} (parse.strict_frames is on)") from None
+            raise InputError(f"{str(w).split(';')[0]} (parse.strict_frames is on)") from None
 
 
 @dataclass(frozen=True, eq=False)

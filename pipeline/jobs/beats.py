@@ -12,7 +12,6 @@ interval's speed), the first step on ``--offset`` (default: where that puts the 
 from __future__ import annotations
 
 import math
-import time
 import warnings
 from dataclasses import replace
 from pathlib import Path
@@ -24,6 +23,7 @@ from pipeline.body.motion import Motion
 from pipeline.config import Config
 from pipeline.contacts.apply import preserve_retime
 from pipeline.elastic.warp_smooth import NoSmoothWarp, smooth_warp
+from pipeline.errors import MocapError
 from pipeline.io.bvh import format_bvh, parse_bvh
 from pipeline.io.load import LoadedClip, loaded
 from pipeline.io.outputs import sidecar_bytes, sidecar_meta
@@ -34,11 +34,12 @@ from pipeline.jobs.validate import check_clip
 from pipeline.landmarks.events import detect_events
 from pipeline.match.pair import MatchResult, moving_frames, speed_report
 from pipeline.metrics.smoothness import retime_quality
+from pipeline.timing import Stopwatch
 
 __all__ = ["read_beats", "retime_to_times_job", "step_frames", "tempo_beats"]
 
 
-class BeatsError(ValueError):
+class BeatsError(MocapError):
     """A beat file that cannot be read as times, or times that cannot be used."""
 
 
@@ -135,7 +136,7 @@ def retime_to_times_job(
     cfg = cfg or Config()
     if (beats_s is None) == (bpm is None):
         raise BeatsError("give either beat times or a tempo (--beats FILE or --bpm N)")
-    t0 = time.perf_counter()
+    clock = Stopwatch()
     clip = loaded(clip, cfg)
     b, options = clip.motion, stage_options(cfg)
     name = str(b.source or "the clip")
@@ -182,7 +183,7 @@ def retime_to_times_job(
                        tuple(str(x) for x in (b.source,) if x), written=written)
     if cfg.export.usd if usd is None else usd:
         files["usd"] = job_usd(result, usd_format)
-    result.timings_s["total"] = time.perf_counter() - t0
+    result.timings_s["total"] = clock.seconds
     return result
 
 

@@ -22,6 +22,7 @@ from pipeline.body.kinematics import ClipKinematics
 from pipeline.body.motion import Motion
 from pipeline.body.semantics import LandmarkError
 from pipeline.config import Config, MatchConfig
+from pipeline.errors import InputError
 from pipeline.io.load import LoadedClip, loaded
 from pipeline.jobs.options import StageOptions, stage_options
 from pipeline.jobs.results import PairLandmarks, PreparedPair, SpanCut
@@ -47,7 +48,8 @@ __all__ = [
 Progress = Callable[[str], None]
 
 
-def detect_pair(a: Motion, b: Motion, cfg: Config, kinematics: tuple[ClipKinematics, ClipKinematics] | None = None,
+def detect_pair(a: Motion, b: Motion, cfg: Config,
+                kinematics: tuple[ClipKinematics | None, ClipKinematics | None] | None = None,
                 options: StageOptions | None = None) -> tuple[LandmarkResult, LandmarkResult] | None:
     """The landmarks of both clips as ``landmarks.source`` says (knee crossings or the manual file), in the clips'
     own frames; None for ``source: none``. Detection runs on the whole clips (it handles a leading T-pose), with
@@ -56,10 +58,12 @@ def detect_pair(a: Motion, b: Motion, cfg: Config, kinematics: tuple[ClipKinemat
     lm = cfg.landmarks
     if lm.source == "none":
         return None
-    if lm.source == "manual" and lm.manual_file is None:
-        raise ValueError("landmarks.source is 'manual' but landmarks.manual_file is not set")
+    manual = None
+    if lm.source == "manual":
+        if lm.manual_file is None:
+            raise InputError("landmarks.source is 'manual' but landmarks.manual_file is not set")
+        manual = load_manual_landmarks(lm.manual_file)
     options = options or stage_options(cfg)
-    manual = load_manual_landmarks(lm.manual_file) if lm.source == "manual" else None
     kin_a, kin_b = kinematics if kinematics is not None else (None, None)
     return (landmarks_for(a, options.landmarks, manual, kin_a, options.events),
             landmarks_for(b, options.landmarks, manual, kin_b, options.events))
@@ -91,7 +95,9 @@ def pair_landmarks(
                       detect_events(b, options.landmarks, options.events))
         return matched_landmarks(ca, cb, cfg, events, options.correspondence)
     found = []
-    for res, curve in zip(detected or detect_pair(a, b, cfg, options=options), (ca, cb), strict=True):
+    pair = detected or detect_pair(a, b, cfg, options=options)
+    assert pair is not None  # landmarks.source is not "none" here
+    for res, curve in zip(pair, (ca, cb), strict=True):
         frames = res.curve_frames(curve.first_frame, curve.n_frames)
         found.append(replace(res, events_frame=frames, events_s=(frames + curve.first_frame) * res.frame_time_s))
     sel = select_landmarks(found[0], found[1], select)
@@ -210,12 +216,15 @@ def landmark_stage(
     lm = cfg.landmarks
     options = options or stage_options(cfg)
     ev_pair = _pair_events(a, b, lm, options, kinematics, events)
+    detected: tuple[LandmarkResult, LandmarkResult] | None
+    steps: tuple[int, int] | None
     if ev_pair is not None:
         detected = ev_pair[0].knees, ev_pair[1].knees
         steps = step_count(ev_pair[0].counts()), step_count(ev_pair[1].counts())
     else:
         detected = detect_pair(a, b, cfg, kinematics, options)
-        steps = (detected[0].n_events, detected[1].n_events) if lm.source == "knees" else None
+        steps = (detected[0].n_events, detected[1].n_events) if detected is not None and lm.source == "knees" \
+            else None
     if steps is not None and 0 in steps:  # issue #24: no steps, no retime (unless asked for a uniform one)
         return _no_steps(a, b, ca, cb, lm.source, steps, cfg.match.no_steps, ev_pair)
     ca, cb = with_position_space(a, b, ca, cb, cfg.match.space, kinematics, lm.left_knee, lm.right_knee)
@@ -274,7 +283,7 @@ def pair_units(a: LoadedClip, b: LoadedClip, meters_per_unit: float | None) -> f
         return meters_per_unit
     (unit_a, mpu_a), (unit_b, _mpu_b) = a.unit, b.unit
     if unit_a != unit_b:
-        raise ValueError(
+        raise InputError(
             f"unit guesses differ: {a.source or 'A'} looks like {unit_a}, {b.source or 'B'} like {unit_b}; "
             "give export.meters_per_unit to say which unit both are in"
         )

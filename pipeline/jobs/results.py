@@ -193,7 +193,7 @@ class JobOutput:
 
     files: dict[str, bytes]
     record: dict
-    motion: Motion | None = None
+    motion: Motion
     match: MatchResult | None = None
     timings_s: dict = field(default_factory=dict)
     meters_per_unit: float = 1.0

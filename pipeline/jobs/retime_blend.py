@@ -12,7 +12,6 @@ customLayerData. The stages a retime and a blend share (checks, unroll, landmark
 
 from __future__ import annotations
 
-import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import replace
@@ -25,6 +24,7 @@ from pipeline.blend.retime import crop_frames, retime, warp_table, warp_table_by
 from pipeline.body.motion import Motion
 from pipeline.config import Config
 from pipeline.contacts.apply import preserve_retime
+from pipeline.errors import InputError
 from pipeline.io.atomic import write_files_atomic
 from pipeline.io.bvh import format_bvh, parse_bvh
 from pipeline.io.load import LoadedClip, loaded
@@ -41,6 +41,7 @@ from pipeline.match.pair import MatchResult, match_curves, moving_frames, speed_
 from pipeline.metrics.clip import contact_qualities
 from pipeline.metrics.sliding import sliding_record
 from pipeline.metrics.smoothness import blend_quality, retime_quality
+from pipeline.timing import Stopwatch
 from pipeline.unroll.cross_rig import landmark_pair
 from pipeline.unroll.diagnostics import joint_energy_shares
 from pipeline.unroll.pair_lift import unroll_pair
@@ -79,28 +80,28 @@ def retime_job(
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
     times: dict[str, float] = {}
-    t0 = time.perf_counter()
+    clock = Stopwatch()
     a, b = loaded(reference, cfg), loaded(clip, cfg)
-    times["parse"] = time.perf_counter() - t0
+    times["parse"] = clock.seconds
     cfg, cross, mpu = _retime_checks(a, b, cfg)
     options = stage_options(cfg)
     say("unroll")
-    t = time.perf_counter()
+    t = Stopwatch()
     ca, cb, cross_record = _retime_curves(a, b, options, cross)
-    times["unroll"] = time.perf_counter() - t
+    times["unroll"] = t.seconds
     say("landmarks")
-    t = time.perf_counter()
+    t = Stopwatch()
     lms = landmark_stage(a.motion, b.motion, ca, cb, cfg, (a.kinematics, b.kinematics), events, options)
-    times["landmarks"] = time.perf_counter() - t
+    times["landmarks"] = t.seconds
     say("match")
-    t = time.perf_counter()
+    t = Stopwatch()
     m, (a0, a1, b0, b1), free_record, b_moving = _retime_match(lms, cfg, cross)
     ca, cb = lms.curve_a, lms.curve_b
     span = MatchedSpan((a0 + ca.first_frame, a1 + ca.first_frame), (b0 + cb.first_frame, b1 + cb.first_frame),
                        ca.frame_time_s, cb.frame_time_s)
-    times["match"] = time.perf_counter() - t
+    times["match"] = t.seconds
     say("retime")
-    t = time.perf_counter()
+    t = Stopwatch()
     speed = speed_report(m, cfg.match.max_speed_ratio,
                          b_moving=b_moving, a_offset=a0 + ca.first_frame)
     frames = _retime_frames(ca, a0, a1, start_s, end_s)
@@ -110,7 +111,7 @@ def retime_job(
     contact_record = None
     if contacts == "preserve":
         out, contact_record = preserve_retime(out, b_t, warp, options.up_axis, options.contacts)
-    times["retime"] = time.perf_counter() - t
+    times["retime"] = t.seconds
     record = _retime_record(a.motion, b.motion, lms, m, span, (a0, b0), out, cfg, start_s, end_s, speed)
     for key, value in (("free_ends", free_record), ("across_skeletons", cross_record),
                        ("contacts", contact_record)):
@@ -119,7 +120,7 @@ def retime_job(
     # Sliding where a viewer expects a planted foot, against B (issue 25; pipeline.metrics.sliding).
     record["sliding"] = sliding_record(out, [b_t], [warp], [1.0], mpu, options.up_axis)
     say("export")
-    t = time.perf_counter()
+    t = Stopwatch()
     bvh_text = format_bvh(out, cfg.export.precision)
     table = warp_table(warp + cb.first_frame, ca.frame_time_s, cb.frame_time_s, a_frames=frames + ca.first_frame)
     # Judged on the file as written (parsed back), from its joints' positions: not from the warp (issue #23).
@@ -133,8 +134,8 @@ def retime_job(
                        clips=(a.motion, b.motion), landmarks=lms, span=span, written=written)
     if cfg.export.usd if usd is None else usd:
         files["usd"] = job_usd(result, usd_format)
-    times["export"] = time.perf_counter() - t
-    times["total"] = time.perf_counter() - t0
+    times["export"] = t.seconds
+    times["total"] = clock.seconds
     return result
 
 
@@ -198,7 +199,7 @@ def _retime_frames(ca, a0: int, a1: int, start_s: float | None, end_s: float | N
     frames = np.intersect1d(frames, crop_frames(ca.n_frames, ca.frame_time_s, start_s, end_s, ca.first_frame,
                                                  ca.source or "the reference"))
     if frames.size < 2:
-        raise ValueError(f"--start/--end keep {frames.size} frame(s) of the matched span (A frames "
+        raise InputError(f"--start/--end keep {frames.size} frame(s) of the matched span (A frames "
                          f"{a0 + ca.first_frame}-{a1 + ca.first_frame}); need at least 2")
     return frames
 
@@ -252,7 +253,7 @@ def blend_job(
     say = progress or (lambda _msg: None)
     tau = cfg.blend.tau if tau is None else float(tau)
     method = method or cfg.blend.method
-    t0 = time.perf_counter()
+    clock = Stopwatch()
     if pair is None:
         a, b = loaded(clip_a, cfg), loaded(clip_b, cfg)
         check_pair(a.motion, b.motion, a.up_axis)
@@ -289,7 +290,7 @@ def blend_job(
                        inputs=sources(a_t, b_t), clips=(pair.a, pair.b), landmarks=pair.landmarks, written=written)
     if cfg.export.usd if usd is None else usd:
         files["usd"] = job_usd(result, usd_format)
-    result.timings_s["total"] = time.perf_counter() - t0
+    result.timings_s["total"] = clock.seconds
     return result
 
 

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.errors import InputError, MocapError
 from pipeline.landmarks.events import ClipEvents
 
 __all__ = ["BLOCKING_KINDS", "CycleSpan", "NoCycleError", "choose_cycles", "end_distance"]
@@ -40,7 +41,7 @@ BLOCKING_KINDS = ("start", "stop", "turn", "clearance")
 TAU_S = 0.1
 
 
-class NoCycleError(ValueError):
+class NoCycleError(MocapError):
     """A clip without a usable gait cycle (too few knee crossings, or every candidate near a start, stop or turn)."""
 
 
@@ -126,7 +127,7 @@ def choose_cycles(c: np.ndarray, frame_time_s: float, events: ClipEvents, first_
         With the reason: fewer than two same-side crossings ``n_cycles`` apart, or every candidate refused.
     """
     if n_cycles < 1:
-        raise ValueError(f"cycles must be >= 1, got {n_cycles}")
+        raise InputError(f"cycles must be >= 1, got {n_cycles}")
     n = c.shape[0]
     dt = frame_time_s
     src = events.source or "the clip"

@@ -18,11 +18,13 @@ The root height (the locomotion joint's up coordinate) is closed like the joint 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from pipeline.body.semantics import heading_plane_axes
+from pipeline.errors import InputError
 from pipeline.loop.closing import close_span
 
 __all__ = ["ROOT_MODES", "CycleRoot", "cycle_root", "repeat_transform"]
@@ -60,7 +62,7 @@ def cycle_root(heading: np.ndarray, positions: np.ndarray, up_axis: str, mode: s
     ``origin`` (``in-place`` only): the path starts at the ground plane's origin (a treadmill cycle placed where a
     game engine or DCC expects it), else where the span starts in the clip."""
     if mode not in ROOT_MODES:
-        raise ValueError(f"loop root mode must be one of {', '.join(ROOT_MODES)}, got {mode!r}")
+        raise InputError(f"loop root mode must be one of {', '.join(ROOT_MODES)}, got {mode!r}")
     h = np.asarray(heading, dtype=np.float64)
     p = np.asarray(positions, dtype=np.float64)
     L = p.shape[0] - 1
@@ -92,7 +94,8 @@ def cycle_root(heading: np.ndarray, positions: np.ndarray, up_axis: str, mode: s
     return CycleRoot(mode, out_h, out, turn, world, _rotate(travel, -h[0]), float(height.gap[0]))
 
 
-def repeat_transform(root: CycleRoot, up_axis: str, k: int) -> tuple[float, np.ndarray]:
+def repeat_transform(root: CycleRoot, up_axis: str, k: int
+                     ) -> tuple[float, Callable[[np.ndarray], np.ndarray]]:
     """The turn (radians) and the map of world positions (a function) that place cycle ``k`` (0 = the cycle
     itself): the rigid ground-plane motion of :func:`cycle_root`'s ``travel`` mode applied ``k`` times, about
     the cycle's first root position."""

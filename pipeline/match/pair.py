@@ -26,7 +26,6 @@ judge adds one smoothed-model energy per candidate warp.
 
 from __future__ import annotations
 
-import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -39,6 +38,8 @@ from pipeline.elastic.curves import resample
 from pipeline.elastic.energy import DEFAULT_LANDMARK_WEIGHT, landmark_energy, symmetric_energy
 from pipeline.elastic.srv import srv
 from pipeline.elastic.warp_smooth import NoSmoothWarp, SmoothWarp, smooth_warp
+from pipeline.errors import InputError
+from pipeline.timing import Stopwatch
 
 
 @dataclass
@@ -108,7 +109,7 @@ def working_grid_size(n_a: int, n_b: int, cfg: MatchConfig) -> tuple[int, int]:
     if cfg.grid == "native":
         ratio = (n_b - 1) / max(n_a - 1, 1)
         if not 0.8 <= ratio <= 1.25:
-            raise ValueError(
+            raise InputError(
                 f"native grids need 0.8 <= (n_b-1)/(n_a-1) <= 1.25, got {n_b} vs {n_a} frames "
                 f"(ratio {ratio:.3f}); use match.grid: common"
             )
@@ -125,11 +126,11 @@ def _checked(values_a, values_b, landmarks_a_frames, landmarks_b_frames):
     if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1]:
         raise ValueError(f"curves must be (frames, d) with the same d, got {a.shape} and {b.shape}")
     if a.shape[0] < 3 or b.shape[0] < 3:
-        raise ValueError(f"clips need at least 3 frames to be matched, got {a.shape[0]} and {b.shape[0]}")
+        raise InputError(f"clips need at least 3 frames to be matched, got {a.shape[0]} and {b.shape[0]}")
     la = np.asarray(landmarks_a_frames, dtype=np.float64).reshape(-1)
     lb = np.asarray(landmarks_b_frames, dtype=np.float64).reshape(-1)
     if la.size != lb.size:
-        raise ValueError(f"landmark counts differ: {la.size} in A, {lb.size} in B")
+        raise InputError(f"landmark counts differ: {la.size} in A, {lb.size} in B")
     return a, b, la, lb
 
 
@@ -169,8 +170,8 @@ def _smooth(grid: np.ndarray, phi: np.ndarray, th_a: np.ndarray, th_b: np.ndarra
 def match_curves(
     values_a: np.ndarray,
     values_b: np.ndarray,
-    landmarks_a_frames: Sequence[float],
-    landmarks_b_frames: Sequence[float],
+    landmarks_a_frames: Sequence[float] | np.ndarray,
+    landmarks_b_frames: Sequence[float] | np.ndarray,
     cfg: MatchConfig,
     *,
     frame_time_a_s: float,
@@ -211,13 +212,13 @@ def match_curves(
     theta_a = la / (n_a - 1)
     theta_b = lb / (n_b - 1)
 
-    t0 = time.perf_counter()
+    clock = Stopwatch()
     na_w, nb_w = working_grid_size(n_a, n_b, cfg)
     method = cfg.resample
     ca = resample(a, na_w, method=method) if na_w != n_a else a
     cb = resample(b, nb_w, method=method) if nb_w != n_b else b
     q_a, q_b = srv(ca), srv(cb)
-    t1 = time.perf_counter()
+    resample_s = clock.split()
 
     weight = DEFAULT_LANDMARK_WEIGHT if cfg.landmark_weight is None else cfg.landmark_weight
     options = align_options(cfg, use_landmarks)
@@ -225,8 +226,8 @@ def match_curves(
     try:
         al = align(q_a, q_b, th_a, th_b, landmark_weight=weight if use_landmarks else 0.0, options=options)
     except ValueError as exc:
-        raise ValueError(f"cannot match {n_b} frames onto {n_a} frames: {exc}") from None
-    t2 = time.perf_counter()
+        raise InputError(f"cannot match {n_b} frames onto {n_a} frames: {exc}") from None
+    align_s = clock.split()
 
     grid = np.linspace(0.0, 1.0, na_w)
     phi = np.asarray(al.phi, dtype=np.float64)
@@ -244,7 +245,7 @@ def match_curves(
         energy.update({f"optimum_{k}": energy[k] for k in ("data", "landmark", "total")})
         energy.update({k: float(getattr(e, k)) for k in ("data", "landmark", "total")})
         _warn_forced(smooth, cfg, time_offset_a_s)
-    t3 = time.perf_counter()
+    smooth_s = clock.split()
     residual_norm = (smooth.at(theta_a) if smooth is not None else np.interp(theta_a, grid, phi)) - theta_b
     residual_frames = residual_norm * (n_b - 1)
     if use_landmarks:  # without them (elastic-reparam) the residuals only say where the landmarks went
@@ -263,8 +264,8 @@ def match_curves(
         n_frames_b=n_b,
         frame_time_a_s=frame_time_a_s,
         frame_time_b_s=frame_time_b_s,
-        timings_s={"resample_srv": t1 - t0, "align": t2 - t1, "dp": al.dp_seconds, "refine": al.refine_seconds,
-                   "smooth": t3 - t2},
+        timings_s={"resample_srv": resample_s, "align": align_s, "dp": al.dp_seconds, "refine": al.refine_seconds,
+                   "smooth": smooth_s},
         alignment=al,
         smoothing=smooth,
     )

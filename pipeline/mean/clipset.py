@@ -38,6 +38,7 @@ from pipeline.body.kinematics import ClipKinematics
 from pipeline.body.motion import Motion
 from pipeline.body.semantics import LandmarkError
 from pipeline.config import Config
+from pipeline.errors import MocapError
 from pipeline.io.load import load_clip
 from pipeline.jobs.options import stage_options, unroll_options
 from pipeline.jobs.validate import check_clip, skeleton_difference
@@ -49,7 +50,7 @@ from pipeline.unroll.pair_lift import lift
 CROP_MARGIN_S = 0.25
 
 
-class MeanError(ValueError):
+class MeanError(MocapError):
     """A clip set whose mean cannot be taken (no clips, one clip, an unknown reference)."""
 
 
@@ -64,6 +65,13 @@ class ClipEntry:
     reason: str = ""
     crop: tuple[int, int] | None = None
 
+    @property
+    def parsed(self) -> Motion:
+        """The parsed motion of an entry that has one (every clip in use)."""
+        if self.motion is None:
+            raise MeanError(f"{self.name}: not parsed")
+        return self.motion
+
 
 @dataclass
 class ClipSet:
@@ -77,7 +85,7 @@ class ClipSet:
 
     @property
     def motions(self) -> list[Motion]:
-        return [c.motion for c in self.clips]
+        return [c.parsed for c in self.clips]
 
 
 def scan_folder(folder: Path, exclude: tuple[Path, ...] = ()) -> list[tuple[str, Path]]:
@@ -156,13 +164,14 @@ def load_clip_set(folder: str | Path, cfg: Config, reference: str | Path | None 
             raise MeanError(f"the reference {ref_name} is left out: {ref_entry.reason}")
         family = ref_entry
     elif readable:
-        counts = Counter(_layout_key(e.motion) for e in readable)
+        counts = Counter(_layout_key(e.parsed) for e in readable)
         best = max(counts.values())
-        family = next(e for e in readable if counts[_layout_key(e.motion)] == best)
+        family = next(e for e in readable if counts[_layout_key(e.parsed)] == best)
     else:
         family = None
     for e in readable:
-        diff = skeleton_difference(family.motion, e.motion)
+        assert family is not None  # some clip is readable, so a family was chosen
+        diff = skeleton_difference(family.parsed, e.parsed)
         if diff is not None:
             e.reason = f"another skeleton than {family.name}'s: {diff}"
     used = [e for e in entries if not e.reason]
@@ -177,7 +186,7 @@ def load_clip_set(folder: str | Path, cfg: Config, reference: str | Path | None 
     if ref_name is not None:
         k, why = next(i for i, e in enumerate(used) if e.name == ref_name), "given (--reference)"
     else:
-        k, why = choose_reference([e.motion for e in used])
+        k, why = choose_reference([e.parsed for e in used])
     clip_set.reference, clip_set.reference_reason = k, why
     return clip_set
 
@@ -192,7 +201,7 @@ def crop_to_common_steps(clip_set: ClipSet, cfg: Config, margin_s: float = CROP_
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                events.append(np.asarray(gated_knee_crossings(c.motion, options).events_frame))
+                events.append(np.asarray(gated_knee_crossings(c.parsed, options).events_frame))
         except LandmarkError as exc:
             raise MeanError(f"{c.name}: cannot cut to the common steps: {exc}") from None
     k = min(e.size for e in events)
@@ -200,11 +209,12 @@ def crop_to_common_steps(clip_set: ClipSet, cfg: Config, margin_s: float = CROP_
         worst = clip_set.clips[int(np.argmin([e.size for e in events]))].name
         raise MeanError(f"{worst}: fewer than 2 knee crossings, no whole gait cycle to cut the clips to")
     for c, e in zip(clip_set.clips, events, strict=True):
-        pad = margin_s / c.motion.frame_time_s
+        motion = c.parsed
+        pad = margin_s / motion.frame_time_s
         first = max(0, int(np.floor(e[0] - pad)))
-        last = min(c.motion.n_frames - 1, int(np.ceil(e[k - 1] + pad)))
+        last = min(motion.n_frames - 1, int(np.ceil(e[k - 1] + pad)))
         c.crop = (first, last)
-        c.motion = c.motion.with_values(c.motion.values[first:last + 1])
+        c.motion = motion.with_values(motion.values[first:last + 1])
     return clip_set
 
 

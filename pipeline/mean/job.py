@@ -57,14 +57,10 @@ class MeanResult:
     durations_s: np.ndarray
     frame_times_s: np.ndarray
     n_frames: np.ndarray
-    settings: dict = field(default_factory=dict)
     #: The mean as written: the estimate's motion, with the clips' planted feet kept (``contacts: preserve``).
-    motion: Motion | None = None
+    motion: Motion
+    settings: dict = field(default_factory=dict)
     contacts: dict | None = None
-
-    def __post_init__(self) -> None:
-        if self.motion is None:
-            self.motion = self.estimate.motion
 
     @property
     def inputs(self) -> tuple[Path, ...]:
@@ -182,10 +178,10 @@ def mean_clips(
     return MeanResult(
         Path(folder), result.estimate, result, family.names, [c.path for c in clip_set.clips], clip_set.left_out,
         family.names[family.reference], clip_set.reference_reason, cfg, family.durations_s,
-        np.array([c.frame_time_s for c in curves]), np.array([c.n_frames for c in curves]),
+        np.array([c.frame_time_s for c in curves]), np.array([c.n_frames for c in curves]), motion,
         {"max_iter": max_iter, "tol": tol, "executor": executor, "common_steps": common_steps,
          "crops": {c.name: list(c.crop) for c in clip_set.clips if c.crop is not None}, "contacts": contacts},
-        motion, contact_record,
+        contact_record,
     )
 
 

@@ -55,6 +55,7 @@ from pipeline.body.kinematics import (
 from pipeline.body.motion import ROTATION_CHANNELS, Motion, same_layout
 from pipeline.body.semantics import SIDES, facing_directions, find_leg_joints, knee_signal
 from pipeline.body.units import guess_unit
+from pipeline.errors import InputError
 
 if TYPE_CHECKING:
     from pipeline.contacts.detect import FootContacts
@@ -91,7 +92,7 @@ _UP = {"X": 0, "Y": 1, "Z": 2}
 # Pure functions over arrays
 
 
-def intervals(mask: np.ndarray) -> list[list[int]]:
+def intervals(mask: np.ndarray | np.bool_) -> list[list[int]]:
     """Runs of True in a boolean (F,) array as ``[[start, end], ...]`` (inclusive frame indices)."""
     m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
     d = np.flatnonzero(np.diff(m.astype(np.int8)))
@@ -168,7 +169,8 @@ def step_amplitudes(signal: np.ndarray, events: Sequence[float]) -> np.ndarray:
     return out
 
 
-def landmark_residuals(phi: np.ndarray, theta0: Sequence[float], theta1: Sequence[float], n_frames_b: int,
+def landmark_residuals(phi: np.ndarray, theta0: Sequence[float] | np.ndarray, theta1: Sequence[float] | np.ndarray,
+                       n_frames_b: int,
                        frame_time_b_s: float) -> dict[str, Any]:
     """Residuals ``phi(theta0_i) - theta1_i`` of a warp at its landmarks, in B's frames and milliseconds.
 
@@ -203,9 +205,9 @@ def end_pose_drift(out: Motion, a: Motion, b: Motion, tau: float) -> dict[str, A
     for name, other in (("b", b), ("out", out)):
         diff = same_layout(a.skeleton, other.skeleton)
         if diff is not None:
-            raise ValueError(f"drift: clip {name} does not have A's layout: {diff}")
+            raise InputError(f"drift: clip {name} does not have A's layout: {diff}")
     if min(out.n_frames, a.n_frames, b.n_frames) == 0:
-        raise ValueError("drift needs at least one frame in every clip")
+        raise InputError("drift needs at least one frame in every clip")
     sk = a.skeleton
     per: dict[str, float] = {}
     for j, joint in enumerate(sk.joints):
@@ -282,7 +284,7 @@ def clip_metrics(
     pos = forward_kinematics(motion).positions * mpu  # metres
     n = motion.n_frames
     if n == 0:
-        raise ValueError(f"{motion.source or 'clip'}: no frames to measure")
+        raise InputError(f"{motion.source or 'clip'}: no frames to measure")
 
     leg_len = legs.leg_length(pos)
     lowest = np.stack([pos[:, legs.foot(s), ax].min(axis=1) for s in SIDES], axis=1)  # (F, 2)
@@ -367,10 +369,10 @@ def compare_metrics(
     tau: float,
     *,
     meters_per_unit: float | None = None,
-    events: Mapping[str, Sequence[float]] | None = None,
+    events: Mapping[str, Sequence[float] | None] | None = None,
     phi: np.ndarray | None = None,
-    theta0: Sequence[float] = (),
-    theta1: Sequence[float] = (),
+    theta0: Sequence[float] | np.ndarray = (),
+    theta1: Sequence[float] | np.ndarray = (),
     up_axis: str = "Y",
     joints: Mapping[str, str] | None = None,
     frames: tuple[np.ndarray, np.ndarray] | None = None,

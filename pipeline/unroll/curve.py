@@ -40,6 +40,7 @@ from pipeline.body.kinematics import (
 )
 from pipeline.body.motion import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton, same_layout
 from pipeline.body.semantics import body_joints, detect_tpose, locomotion_joint, lower_body_joints
+from pipeline.errors import InputError, MocapError
 from pipeline.unroll.euler_filter import euler_filter, euler_flip, is_tait_bryan, to_first_turn, unwrap_deg
 from pipeline.unroll.expmap import axis_angle_matrix, continuous_rotvec, exp_so3, log_so3, mean_rotation
 from pipeline.unroll.root_heading import split_heading
@@ -62,7 +63,7 @@ __all__ = [
 ]
 
 
-class IncompatibleClips(ValueError):
+class IncompatibleClips(MocapError):
     """Two clips (or curves) that cannot be matched: different joints, hierarchy, channels or curve columns."""
 
 
@@ -144,9 +145,9 @@ class UnrollOptions:
         }
         for name, allowed in checks.items():
             if getattr(self, name) not in allowed:
-                raise ValueError(f"unroll option {name}={getattr(self, name)!r}: expected one of {allowed}")
+                raise InputError(f"unroll option {name}={getattr(self, name)!r}: expected one of {allowed}")
         if self.smooth_hz is not None and not self.smooth_hz > 0:
-            raise ValueError(f"unroll option smooth_hz must be positive or None, got {self.smooth_hz}")
+            raise InputError(f"unroll option smooth_hz must be positive or None, got {self.smooth_hz}")
 
     @classmethod
     def from_config(cls, cfg, **overrides) -> UnrollOptions:
@@ -351,15 +352,17 @@ def _first_frame(motion: Motion, options: UnrollOptions, kinematics: ClipKinemat
                 stacklevel=4,
             )
     if first and motion.n_frames < 2:
-        raise ValueError(f"{src}: cannot drop frame 0 of a one-frame clip")
+        raise InputError(f"{src}: cannot drop frame 0 of a one-frame clip")
     return first
 
 
-def _joint_kinds(sk, rotation: str) -> tuple[list, list, list[str]]:
+def _joint_kinds(sk: Skeleton, rotation: str) -> tuple[list[str], list[list[int]], list[str]]:
     """Per joint its rotation order, rotation columns and how its angles are carried: ``none`` (no rotation
     channels), ``expmap`` (``rotation: expmap``, Tait-Bryan orders), ``euler3`` (three angles, Euler-filtered
     together) or ``euler`` (fewer angles or other orders: unwrapped per channel)."""
-    orders, rot_cols, kind = [], [], []
+    orders: list[str] = []
+    rot_cols: list[list[int]] = []
+    kind: list[str] = []
     for j, joint in enumerate(sk.joints):
         order = joint.rotation_order
         cols = rotation_columns(sk, j)
@@ -387,7 +390,7 @@ def prepare_clip(motion: Motion, options: UnrollOptions, means: dict[int, np.nda
     sk = motion.skeleton
     src = motion.source
     if motion.n_frames < 1:
-        raise ValueError(f"{src or 'clip'}: no frames to unroll")
+        raise InputError(f"{src or 'clip'}: no frames to unroll")
     if kinematics is None:
         kinematics = clip_kinematics(motion)
     else:
@@ -412,8 +415,8 @@ def prepare_clip(motion: Motion, options: UnrollOptions, means: dict[int, np.nda
 
     orders, rot_cols, kind = _joint_kinds(sk, options.rotation)
     euler3 = [j for j in range(J) if kind[j] == "euler3"]
-    values: list = [None] * J
-    wraps: list = [None] * J
+    values: list[np.ndarray | None] = [None] * J
+    wraps: list[np.ndarray | None] = [None] * J
     branch = np.zeros((F, J), dtype=np.int8)
     moving = np.zeros(J, dtype=bool)
     means_out: dict[int, np.ndarray] = {}
@@ -493,7 +496,7 @@ def smooth_matching(values: np.ndarray, frame_time_s: float, smooth_hz: float | 
 
     nyq = 0.5 / frame_time_s
     if smooth_hz >= nyq:
-        raise ValueError(f"{source or 'clip'}: smooth_hz={smooth_hz} is not below the Nyquist frequency {nyq:g} Hz")
+        raise InputError(f"{source or 'clip'}: smooth_hz={smooth_hz} is not below the Nyquist frequency {nyq:g} Hz")
     sos = butter(2, smooth_hz, fs=1.0 / frame_time_s, output="sos")
     padlen = min(3 * (2 * len(sos) + 1), values.shape[0] - 1)
     return sosfiltfilt(sos, values, axis=0, padlen=padlen)
@@ -505,7 +508,9 @@ def assemble_curve(p: PreparedClip, joints: Sequence[int], options: UnrollOption
     default the clip's moving ones) from a prepared clip."""
     m = p.motion
     sk = m.skeleton
-    cols, vals, wraps = [], [], []
+    cols: list[ChannelRef] = []
+    vals: list[np.ndarray] = []
+    wraps: list[np.ndarray] = []
     for j in sorted(set(joints)):
         if p.kind[j] == "none":
             continue
@@ -515,8 +520,8 @@ def assemble_curve(p: PreparedClip, joints: Sequence[int], options: UnrollOption
         else:
             cols += [ChannelRef(j, name, sk.joints[j].channels[c - sk.channel_slice(j).start])
                      for c in p.rot_cols[j]]
-        vals.append(p.values[j])
-        wraps.append(p.wraps[j])
+        vals.append(p.values[j])  # type: ignore[arg-type]  # a joint of the curve has its values
+        wraps.append(p.wraps[j])  # type: ignore[arg-type]
     F = m.n_frames
     values = np.concatenate(vals, axis=1) if vals else np.zeros((F, 0))
     wrap = np.concatenate(wraps, axis=1).astype(np.int64) if wraps else np.zeros((F, 0), dtype=np.int64)

@@ -16,12 +16,14 @@ from __future__ import annotations
 import re
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from pipeline.body.kinematics import end_site_positions, forward_kinematics
 from pipeline.body.motion import Motion
 from pipeline.body.semantics import LandmarkError, locomotion_joint
+from pipeline.errors import InputError
 from pipeline.viz.joints import limb_side
 from pipeline.viz.player.encoding import encode_f32
 
@@ -163,7 +165,7 @@ def landmark_marks(motion: Motion, options, landmark_frames=(), first_frame: int
             warnings.simplefilter("ignore")
             if mode == "knees":
                 res = gated_knee_crossings(motion, options)
-                found = [(float(f), "knee", "left") for f in res.events_frame]
+                found: list[tuple[float, str, str | None]] = [(float(f), "knee", "left") for f in res.events_frame]
                 rejected = [("left", r) for r in res.rejected]
             else:
                 ev = events if events is not None else detect_events(motion, options)
@@ -173,7 +175,7 @@ def landmark_marks(motion: Motion, options, landmark_frames=(), first_frame: int
         return []
     lms = np.asarray(list(landmark_frames), dtype=np.float64)
     shifts = (0, 1) if first_frame is None else (first_frame,)
-    marks = []
+    marks: list[dict[str, Any]] = []
     for frame, kind, side in found:
         hit = lms.size > 0 and any(np.min(np.abs(lms + s - frame)) < 1e-6 for s in shifts)
         marks.append({"t": frame * dt, "kind": kind, "side": side, "state": "landmark" if hit else "event",
@@ -203,12 +205,12 @@ def clip_data(motion: Motion, *, name: str, label: str, up_axis: str = "Y", mete
     from pipeline.body.units import guess_unit
 
     if motion.n_frames < 1:
-        raise ValueError(f"{motion.source or name}: the clip has no frames to show")
+        raise InputError(f"{motion.source or name}: the clip has no frames to show")
     if meters_per_unit is None:
         meters_per_unit = guess_unit(motion, up_axis)[1]
     points = drawn_points(motion, up_axis)
     if not points.sources:
-        raise ValueError(f"{motion.source or name}: no joint to draw")
+        raise InputError(f"{motion.source or name}: no joint to draw")
     pos = point_positions(motion, points, up_axis, meters_per_unit)
     low = np.min(pos[..., 1], axis=1)
     ground = float(np.percentile(low, 5.0))

@@ -55,7 +55,8 @@ first run's row, whole (status, reason, warnings, figures; ``reused`` true), and
 ``force`` redoes all. Changing the reference, or the code, changes
 every hash. (A ``landmarks.manual_file`` is hashed by its path in the config, not by its content.) Failed and
 skipped clips are always retried. Ctrl-C or SIGTERM cancels the queued clips and saves the state and the summary
-of what was finished; a rerun completes the batch.
+of what was finished; a rerun completes the batch. With workers the interrupt takes effect at the dispatch loop's
+next check (within 0.25 s), never inside the executor's own calls, whose locks it could leave held.
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
 
-from pipeline.batch.executors import open_executor
+from pipeline.batch.executors import SerialExecutor, open_executor
 from pipeline.batch.jobs import (
     BatchError,
     Job,
@@ -220,41 +221,20 @@ def run_batch(
         return {"name": job.name, "output": job.output, "reference": ref["name"], "reference_data": ref["data"],
                 "clip_data": job.clip_path.read_bytes(), "config": cfg_data, "mode": mode, "usd": usd}
 
+    def record(output: str, info: dict[str, Any], res: dict[str, Any]) -> None:
+        _record(res, rows[output], info, out_root, state)
+
     opened = open_executor(executor, workers, scheduler, dask_local) if isinstance(executor, str) else \
         nullcontext((executor, max(1, workers or 1)))
-    with _Interrupts() as guard:
+    # In this process only the serial executor runs clips: there an interrupt may stop one at once. With workers,
+    # the main thread is inside the executor's own locks (submit, wait), where an exception raised by a signal
+    # handler can leave a lock held and the shutdown waiting on it for ever: the interrupt waits for the loop.
+    serial = executor == "serial" or isinstance(executor, SerialExecutor)
+    with _Interrupts(immediate=serial) as guard:
         try:
             with opened as (ex, n_workers):
                 result.workers = n_workers
-                queue = deque(todo)
-                infos = {job.output: info for job, info in todo}
-                inflight: dict[cf.Future, str] = {}  # in submission order
-                limit = max(2 * n_workers, 2)
-                try:
-                    while queue or inflight:
-                        # Fill up to the limit, but a finished clip is recorded first (the serial executor
-                        # finishes each clip as it is submitted).
-                        while queue and len(inflight) < limit and not any(f.done() for f in inflight):
-                            job, info = queue.popleft()
-                            try:
-                                inflight[ex.submit(process_clip, task_for(job, info))] = job.output
-                            except (OSError, cf.BrokenExecutor) as exc:
-                                reason = f"OSError: {exc.strerror or exc}" if isinstance(exc, OSError) else \
-                                    f"worker error: {type(exc).__name__}: {exc}"
-                                rows[job.output].update(status="failed", reason=reason)
-                                report(rows[job.output])
-                        if not inflight:
-                            continue
-                        cf.wait(inflight, timeout=0.25, return_when=cf.FIRST_COMPLETED)
-                        for fut in [f for f in inflight if f.done()]:
-                            output = inflight.pop(fut)
-                            res = _result_or_failure(fut, output)
-                            with guard.critical():
-                                _record(res, rows[output], infos[output], out_root, state)
-                            report(rows[output])
-                finally:
-                    for fut in inflight:  # interrupted: what has not run yet never will
-                        fut.cancel()
+                _dispatch(ex, max(2 * n_workers, 2), todo, task_for, record, report, rows, guard)
         except KeyboardInterrupt:
             result.interrupted = True
         finally:
@@ -268,6 +248,45 @@ def run_batch(
     if result.interrupted:
         raise BatchInterrupted(result)
     return result
+
+
+def _dispatch(ex: cf.Executor, limit: int, todo: list[tuple[Job, dict[str, Any]]],
+              task_for: Callable[[Job, dict[str, Any]], dict[str, Any]],
+              record: Callable[[str, dict[str, Any], dict[str, Any]], None],
+              report: Callable[[dict[str, Any]], None], rows: dict[str, dict[str, Any]], guard: _Interrupts) -> None:
+    """Run the ``todo`` jobs on ``ex``, at most ``limit`` in flight, in order: each finished clip is recorded
+    (``record``, never interrupted half-way) and reported. An interrupt held by ``guard`` is raised between two
+    waits; whatever has not started then is cancelled."""
+    queue = deque(todo)
+    infos = {job.output: info for job, info in todo}
+    inflight: dict[cf.Future, str] = {}  # in submission order
+    try:
+        while queue or inflight:
+            guard.check()
+            # Fill up to the limit, but a finished clip is recorded first (the serial executor finishes each clip
+            # as it is submitted).
+            while queue and len(inflight) < limit and not any(f.done() for f in inflight):
+                job, info = queue.popleft()
+                try:
+                    inflight[ex.submit(process_clip, task_for(job, info))] = job.output
+                except (OSError, cf.BrokenExecutor) as exc:
+                    reason = f"OSError: {exc.strerror or exc}" if isinstance(exc, OSError) else \
+                        f"worker error: {type(exc).__name__}: {exc}"
+                    rows[job.output].update(status="failed", reason=reason)
+                    report(rows[job.output])
+            if not inflight:
+                continue
+            cf.wait(inflight, timeout=0.25, return_when=cf.FIRST_COMPLETED)
+            for fut in [f for f in inflight if f.done()]:
+                output = inflight.pop(fut)
+                res = _result_or_failure(fut, output)
+                with guard.critical():
+                    record(output, infos[output], res)
+                report(rows[output])
+        guard.check()  # an interrupt during the last clip or the executor's start still counts
+    finally:
+        for fut in inflight:  # interrupted: what has not run yet never will
+            fut.cancel()
 
 
 def _plan(jobs: list[Job], refs: dict[Path, dict[str, Any]], out_root: Path, state: dict[str, Any],
@@ -380,16 +399,19 @@ def _record(res: dict[str, Any], row: dict[str, Any], info: dict[str, Any], out_
 
 
 class _Interrupts:
-    """SIGINT and SIGTERM raise KeyboardInterrupt, except inside :meth:`critical` (writing one clip's files and the
-    state), where they are held until it ends: a clip is either fully recorded or not at all."""
+    """SIGINT and SIGTERM become a KeyboardInterrupt: at once where ``immediate`` (the serial executor, whose
+    clips run in this thread), else at the dispatch loop's next :meth:`check`; never inside :meth:`critical`
+    (writing one clip's files and the state), where it is held until the section ends, so that a clip is either
+    fully recorded or not at all."""
 
-    def __init__(self) -> None:
+    def __init__(self, immediate: bool = True) -> None:
+        self._immediate = immediate
         self._depth = 0
         self._pending = False
         self._old: dict[int, Any] = {}
 
     def _handler(self, signum: int, frame: Any) -> None:
-        if self._depth:
+        if self._depth or not self._immediate:
             self._pending = True
             return
         raise KeyboardInterrupt(f"signal {signum}")
@@ -405,6 +427,12 @@ class _Interrupts:
             signal.signal(sig, old)
         self._old.clear()
 
+    def check(self) -> None:
+        """Raise the held interrupt, if any, outside a critical section."""
+        if self._pending and not self._depth:
+            self._pending = False
+            raise KeyboardInterrupt("signal")
+
     @contextmanager
     def critical(self) -> Iterator[None]:
         self._depth += 1
@@ -412,9 +440,8 @@ class _Interrupts:
             yield
         finally:
             self._depth -= 1
-        if not self._depth and self._pending:
-            self._pending = False
-            raise KeyboardInterrupt("signal")
+        if self._immediate:
+            self.check()
 
 
 __all__ = [

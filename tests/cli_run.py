@@ -20,5 +20,11 @@ def cli(*args: str, ok: bool = True):
     return result
 
 
+def run_cli(*args) -> tuple[int, str, str]:
+    """Exit code, stdout and stderr of one command, whatever happened (for the tests of failures)."""
+    res = CliRunner().invoke(main, [str(x) for x in args])
+    return res.exit_code, res.stdout, res.stderr
+
+
 def files_in(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.rglob("*") if p.is_file()) if folder.exists() else []

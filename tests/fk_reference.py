@@ -1,5 +1,6 @@
 """Forward kinematics written for the tests, on scipy's Rotation: an FK path that shares no code with
-pipeline.body.kinematics, so that measures of the package (jerk, knee crossings) can be checked against it."""
+pipeline.body.kinematics, so that measures of the package (jerk, knee crossings) and the generator's files can be
+checked against it."""
 
 from __future__ import annotations
 
@@ -35,17 +36,34 @@ def world_positions(motion: Motion) -> np.ndarray:
     return out
 
 
-def knee_zero_crossings(positions: np.ndarray, names: list[str], knees: tuple[str, str],
-                        hips: tuple[str, str]) -> np.ndarray:
-    """Fractional frames where <p_left_knee - p_right_knee, forward> changes sign (either way), forward the
-    horizontal (Y up) direction (p_left_hip - p_right_hip) x up: the knee crossings, without gates.
-    ``positions`` (frames, joints, 3) with the joints' ``names``."""
+def joint_names(motion: Motion) -> list[str]:
+    """The joints' names in the skeleton's order (the second axis of :func:`world_positions`)."""
+    return [j.name for j in motion.skeleton.joints]
+
+
+def positions_by_name(motion: Motion) -> dict[str, np.ndarray]:
+    """World positions (frames, 3) of every joint, by name (:func:`world_positions`)."""
+    p = world_positions(motion)
+    return {name: p[:, j] for j, name in enumerate(joint_names(motion))}
+
+
+def knee_difference(positions: np.ndarray, names: list[str], knees: tuple[str, str] = ("LeftLeg", "RightLeg"),
+                    hips: tuple[str, str] = ("LeftUpLeg", "RightUpLeg")) -> np.ndarray:
+    """f(t) = <p_left_knee - p_right_knee, forward> per frame, forward the horizontal (Y up) direction
+    (p_left_hip - p_right_hip) x up. ``positions`` (frames, joints, 3) with the joints' ``names``."""
     idx = [names.index(n) for n in (*knees, *hips)]
     p = positions
     across = p[:, idx[2]] - p[:, idx[3]]
     fwd = np.cross(across, [0.0, 1.0, 0.0])
     fwd[:, 1] = 0.0
     fwd /= np.linalg.norm(fwd, axis=1, keepdims=True)
-    f = np.einsum("fc,fc->f", p[:, idx[0]] - p[:, idx[1]], fwd)
+    return np.einsum("fc,fc->f", p[:, idx[0]] - p[:, idx[1]], fwd)
+
+
+def knee_zero_crossings(positions: np.ndarray, names: list[str], knees: tuple[str, str],
+                        hips: tuple[str, str]) -> np.ndarray:
+    """Fractional frames where :func:`knee_difference` changes sign (either way): the knee crossings, without
+    gates."""
+    f = knee_difference(positions, names, knees, hips)
     k = np.flatnonzero(np.sign(f[:-1]) * np.sign(f[1:]) < 0)
     return k + f[k] / (f[k] - f[k + 1])

@@ -275,3 +275,29 @@ def test_the_package_tracks_no_binary_files() -> None:
         tracked = [str(p.relative_to(root)) for p in PACKAGE.rglob("*") if p.is_file()]
     binary = (".so", ".pyd", ".dll", ".dylib", ".o", ".a", ".bin", ".pkl", ".npy", ".npz")
     assert [p for p in tracked if p.endswith(binary) and "__pycache__" not in p] == []
+
+
+TESTS = Path(__file__).resolve().parent
+
+
+def _test_modules_imported(source: str) -> set[str]:
+    """The ``test_*`` modules a test file's source imports, at any depth (a function-level import counts)."""
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split(".")[0])
+    return {n for n in names if n.startswith("test_")}
+
+
+def test_the_test_import_finder_finds_a_lazy_import() -> None:
+    src = "import numpy\nfrom test_a import x\ndef f():\n    import test_b.c\n    from shared_data import SAMPLES\n"
+    assert _test_modules_imported(src) == {"test_a", "test_b"}
+
+
+def test_no_test_module_imports_another() -> None:
+    """What test modules share lives in helper modules beside them or in conftest.py (issue #27), so that a test
+    module can be moved, renamed or run alone without pulling another's tests into its collection."""
+    found = {p.name: sorted(_test_modules_imported(p.read_text(encoding="utf-8"))) for p in TESTS.glob("test_*.py")}
+    assert not {k: v for k, v in found.items() if v}

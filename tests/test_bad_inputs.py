@@ -10,9 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
+from cli_run import run_cli
 
-from pipeline.cli.main import main
 from pipeline.config import Config
 from pipeline.io.bvh import format_bvh
 from pipeline.jobs.clip_info import human_fps
@@ -45,11 +44,6 @@ def clips(tmp_path_factory) -> dict[str, Path]:
     return out
 
 
-def _cli(*args) -> tuple[int, str, str]:
-    res = CliRunner().invoke(main, [str(x) for x in args])
-    return res.exit_code, res.stdout, res.stderr
-
-
 SEMANTIC_ERRORS = [
     ("other", "the skeletons of {a} and {clip} differ: joint 5 is 'LeftToeBase' in one and 'LeftToe' in the other"),
     ("huge", "{clip}: frame 6, channel Hips.Xrotation: 1e+300 is beyond 1e+06 degrees"),
@@ -65,7 +59,7 @@ SEMANTIC_ERRORS = [
 def test_semantic_errors_name_the_file_and_the_problem(clips, tmp_path, clip, needle, command):
     out = tmp_path / "o.bvh"
     args = ["-r", clips["a"], clips[clip]] if command == "retime" else [clips["a"], clips[clip]]
-    rc, stdout, err = _cli(command, *args, "-o", out, "-q")
+    rc, stdout, err = run_cli(command, *args, "-o", out, "-q")
     assert rc == 1, err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert needle.format(a=clips["a"], clip=clips[clip]) in err, err
@@ -74,10 +68,10 @@ def test_semantic_errors_name_the_file_and_the_problem(clips, tmp_path, clip, ne
 
 def test_a_retime_takes_another_skeleton_and_a_blend_says_why_not(clips, tmp_path):
     out = tmp_path / "o.bvh"
-    rc, _, err = _cli("retime", "-r", clips["a"], clips["other"], "-o", out, "-q")
+    rc, _, err = run_cli("retime", "-r", clips["a"], clips["other"], "-o", out, "-q")
     assert rc == 0, err
     assert "LeftToe\n" in out.read_text() or "JOINT LeftToe" in out.read_text()  # B's own rig, its names
-    rc, _, err = _cli("blend", clips["a"], clips["other"], "-o", tmp_path / "m.bvh", "-q")
+    rc, _, err = run_cli("blend", clips["a"], clips["other"], "-o", tmp_path / "m.bvh", "-q")
     assert rc == 1 and "needs one rig" in err and "retime" in err
 
 
@@ -108,7 +102,7 @@ def test_closed_pipe_ends_quietly(clips):
 def test_rates_print_as_a_person_would(clips):
     assert (human_fps(1 / 0.008333), human_fps(1 / 0.0333667), human_fps(24000 / 1001), human_fps(30.0)) == (
         "120", "29.97", "23.976", "30")
-    rc, out, _ = _cli("inspect", clips["a"])
+    rc, out, _ = run_cli("inspect", clips["a"])
     assert rc == 0 and " at 30 fps," in out
 
 
@@ -116,7 +110,7 @@ def test_quiet_silences_warnings(clips, tmp_path):
     """A T-pose frame in A makes unroll warn; ``-q`` keeps stderr empty, without ``-q`` the warning shows."""
     a, ta = generate(GaitParams(n_steps=4, fps=30.0, start_frames=8, stop_frames=8, tpose_frame=True))
     pa = write_clip(tmp_path / "t.bvh", a, ta)[0]
-    rc, _, err = _cli("blend", pa, clips["b"], "-o", tmp_path / "o.bvh")
+    rc, _, err = run_cli("blend", pa, clips["b"], "-o", tmp_path / "o.bvh")
     assert rc == 0 and "warning:" in err
-    rc, _, err = _cli("blend", pa, clips["b"], "-o", tmp_path / "o.bvh", "-q")
+    rc, _, err = run_cli("blend", pa, clips["b"], "-o", tmp_path / "o.bvh", "-q")
     assert rc == 0 and err == ""

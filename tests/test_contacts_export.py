@@ -16,7 +16,7 @@ from pipeline.jobs.retime_blend import blend_job
 from pipeline.metrics.clip import contact_quality
 
 pytest.importorskip("pxr", reason="usd-core is a runtime dependency; it must be installed")
-from test_usd import _open, _usd_positions  # noqa: E402
+from usd_read import open_stage, usd_positions  # noqa: E402
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 A, B = SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_limp_left.bvh"
@@ -35,13 +35,13 @@ def test_usd_of_a_contact_corrected_blend_has_the_bvh_pose(tmp_path):
     bvh = read_bvh(path)
     frames = range(bvh.n_frames)
     want = forward_kinematics(bvh).positions
-    got = _usd_positions(_open(job.files["usd"]), bvh, frames)
+    got = usd_positions(open_stage(job.files["usd"]), bvh, frames)
     height = skeleton_height(bvh)
     assert np.abs(got - want).max() <= 1e-4 * height
     # ... and that pose is the corrected one, not the raw blend's: the feet differ by millimetres somewhere, far
     # more than the USD's tolerance above (0.02 cm). (6.9 mm since the generator's heel rises about the toe; 8.4 cm
     # before, when the correction pulled the level foot's lifted toe back to the ground.)
-    raw = _usd_positions(_open(jobs["off"].files["usd"]), bvh, frames)
+    raw = usd_positions(open_stage(jobs["off"].files["usd"]), bvh, frames)
     feet = [bvh.skeleton.index(n) for n in ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")]
     assert np.abs(raw[:, feet] - got[:, feet]).max() > 0.3
 

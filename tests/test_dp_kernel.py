@@ -2,14 +2,14 @@
 
 Rows longer than the landmark-row chunk (several chunks per row), the per-thread scratch buffers reused across
 calls of different sizes, and the stencil M = 10 with its three generated passes, each against the independent
-pure-Python DP of test_elastic_dp (no code from dp.py).
+pure-Python DP of tests/dp_reference.py (no code from dp.py).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_elastic_dp import ref_dp
+from dp_reference import ref_dp
 
 import pipeline.elastic.dp_sweep as dps
 from pipeline.elastic.dp import dp_warp

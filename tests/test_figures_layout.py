@@ -17,8 +17,8 @@ from figure_checks import (
     assert_titles_apart,
     drawn,
 )
+from hand_walker import walker
 from shared_data import SAMPLES
-from test_viz import walker
 
 from pipeline.contacts.detect import detect_contacts
 from pipeline.io.bvh import read_bvh

@@ -8,30 +8,13 @@ import os
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
+from cli_run import run_cli
 
-from pipeline.cli.main import main
 from pipeline.config import Config
 from pipeline.io import atomic
 from pipeline.io.atomic import write_files_atomic
 from pipeline.io.safe_paths import OverwriteError
 from pipeline.jobs.retime_blend import retime_job, write_outputs
-from pipeline.synth.gait import GaitParams, generate, write_clip
-
-
-@pytest.fixture(scope="module")
-def clips(tmp_path_factory) -> dict[str, Path]:
-    d = tmp_path_factory.mktemp("clips")
-    a = generate(GaitParams(n_steps=4, fps=30.0, start_frames=8, stop_frames=8, seed=1))
-    b = generate(GaitParams(n_steps=4, fps=30.0, start_frames=8, stop_frames=8, cadence=95.0, seed=2))
-    pa, _ = write_clip(d / "a.bvh", *a)
-    pb, _ = write_clip(d / "b.bvh", *b)
-    return {"a": pa, "b": pb}
-
-
-def _cli(*args) -> tuple[int, str, str]:
-    res = CliRunner().invoke(main, [str(x) for x in args])
-    return res.exit_code, res.stdout, res.stderr
 
 
 def _snapshot(paths) -> dict[Path, bytes]:
@@ -58,10 +41,10 @@ def _aliases(target: Path, tmp: Path, suffix: str) -> dict[str, Path]:
 
 
 @pytest.fixture
-def work(clips, tmp_path) -> dict[str, Path]:
+def work(two_walks, tmp_path) -> dict[str, Path]:
     """Fresh copies of the clips in tmp_path (the tests point outputs at them)."""
     out = {}
-    for k, p in clips.items():
+    for k, p in two_walks.items():
         q = tmp_path / p.name
         q.write_bytes(p.read_bytes())
         out[k] = q
@@ -73,7 +56,7 @@ def work(clips, tmp_path) -> dict[str, Path]:
 def test_retime_refuses_output_onto_an_input(work, tmp_path, how, which):
     before = _snapshot(work.values())
     out = _aliases(work[which], tmp_path, ".bvh")[how]
-    rc, _, err = _cli("retime", "-r", work["a"], work["b"], "-o", out, "-q")
+    rc, _, err = run_cli("retime", "-r", work["a"], work["b"], "-o", out, "-q")
     _assert_refused(rc, err, out, work[which], before)
 
 
@@ -83,12 +66,12 @@ def test_retime_refuses_usd_and_warp_onto_an_input(work, tmp_path, how):
     before = _snapshot(work.values())
     usd = _aliases(work["b"], tmp_path, ".usda")[how]
     if how == "symlink":
-        rc, _, err = _cli("retime", "-r", work["a"], work["b"], "-o", tmp_path / "o.bvh", "--usd", usd)
+        rc, _, err = run_cli("retime", "-r", work["a"], work["b"], "-o", tmp_path / "o.bvh", "--usd", usd)
         _assert_refused(rc, err, usd, work["b"], before)
     # a sidecar OUT.bvh.json that is an input: the input here is a clip named like a sidecar
     side_in = tmp_path / "c.bvh.json"
     side_in.write_bytes(work["b"].read_bytes())
-    rc, _, err = _cli("retime", "-r", work["a"], side_in, "-o", tmp_path / "c.bvh")
+    rc, _, err = run_cli("retime", "-r", work["a"], side_in, "-o", tmp_path / "c.bvh")
     _assert_refused(rc, err, tmp_path / "c.bvh.json", side_in, _snapshot([*work.values(), side_in]))
     assert not (tmp_path / "c.bvh").exists()
 
@@ -97,7 +80,7 @@ def test_retime_refuses_usd_and_warp_onto_an_input(work, tmp_path, how):
 def test_blend_refuses_output_onto_an_input(work, tmp_path, how):
     before = _snapshot(work.values())
     out = _aliases(work["a"], tmp_path, ".bvh")[how]
-    rc, _, err = _cli("blend", work["a"], work["b"], "--tau", "0.5", "-o", out)
+    rc, _, err = run_cli("blend", work["a"], work["b"], "--tau", "0.5", "-o", out)
     _assert_refused(rc, err, out, work["a"], before)
 
 
@@ -114,7 +97,7 @@ def test_compare_refuses_a_folder_that_holds_an_input_it_would_write(work, tmp_p
         out_dir = d if how == "direct" else d / ".." / "cmp"
         args, inp = (victim, work["b"], "-o", out_dir), victim
     before = _snapshot([*work.values(), victim])
-    rc, _, err = _cli("compare", *args, "--no-figures", "-q")
+    rc, _, err = run_cli("compare", *args, "--no-figures", "-q")
     _assert_refused(rc, err, "linear_tau0.5.bvh", inp, before)
     assert sorted(p.name for p in d.iterdir()) == ["linear_tau0.5.bvh"]
 
@@ -125,9 +108,9 @@ def test_run_refuses_output_onto_an_input(work, tmp_path, how):
     cfg = tmp_path / "job.yaml"
     cfg.write_text(f"job:\n  kind: retime\n  reference: {work['a']}\n  clip: {work['b']}\n  output: {out}\n")
     before = _snapshot([*work.values(), cfg])
-    rc, _, err = _cli("run", cfg, "-q")
+    rc, _, err = run_cli("run", cfg, "-q")
     _assert_refused(rc, err, Path(os.path.normpath(out)) if how != "symlink" else out, work["b"], before)
-    rc2, _, err2 = _cli("run", "--config", cfg, "-q")  # the --config spelling does the same
+    rc2, _, err2 = run_cli("run", "--config", cfg, "-q")  # the --config spelling does the same
     assert (rc2, err2) == (rc, err)
 
 
@@ -139,7 +122,7 @@ def test_synth_refuses_to_write_its_config(tmp_path, how):
     alias = _aliases(cfg, tmp_path, ".bvh.json")[how]
     out = alias.with_name(alias.name[: -len(".json")])
     before = _snapshot([cfg])
-    rc, _, err = _cli("synth", out, "--steps", "2", "--config", alias)
+    rc, _, err = run_cli("synth", out, "--steps", "2", "--config", alias)
     _assert_refused(rc, err, alias, alias, before)
     assert not out.exists()
 
@@ -147,7 +130,7 @@ def test_synth_refuses_to_write_its_config(tmp_path, how):
 def test_synth_config_sets_precision(tmp_path):
     cfg = tmp_path / "c.yaml"
     cfg.write_text("export:\n  precision: 2\n")
-    rc, _, err = _cli("synth", tmp_path / "w.bvh", "--steps", "2", "--fps", "30", "--config", cfg)
+    rc, _, err = run_cli("synth", tmp_path / "w.bvh", "--steps", "2", "--fps", "30", "--config", cfg)
     assert rc == 0, err
     row = (tmp_path / "w.bvh").read_text().split("Frame Time:")[1].splitlines()[1].split()
     assert all(len(v.split(".")[1]) == 2 for v in row if "." in v)
@@ -156,7 +139,7 @@ def test_synth_config_sets_precision(tmp_path):
 def test_curves_refuses_a_folder_that_is_a_file_before_work(tmp_path):
     f = tmp_path / "afile"
     f.write_bytes(b"keep")
-    rc, _, err = _cli("curves", "--resolution", "low", "-o", f / "figs")
+    rc, _, err = run_cli("curves", "--resolution", "low", "-o", f / "figs")
     fig = f / "figs" / "curves2d_fig6_1_open_curves.png"
     assert rc == 1 and err.strip() == f"error: cannot write the figure {fig}: {f} is a file, not a folder"
     assert f.read_bytes() == b"keep"
@@ -171,7 +154,7 @@ def test_curves_refuses_a_folder_that_is_a_file_before_work(tmp_path):
 def test_retime_checks_outputs_before_work(work, tmp_path, args, needle):
     (tmp_path / "afile").write_bytes(b"x")
     args = [a.replace("{t}", str(tmp_path)) for a in args]
-    rc, out, err = _cli("retime", "-r", work["a"], work["b"], *args)  # no -q: no progress line may appear
+    rc, out, err = run_cli("retime", "-r", work["a"], work["b"], *args)  # no -q: no progress line may appear
     assert rc == 1 and needle.replace("{t}", str(tmp_path)) in err and len(err.strip().splitlines()) == 1, err
     assert not list(tmp_path.glob("o.*")) and not (tmp_path / "out.usda").exists()
 
@@ -183,12 +166,12 @@ def test_unwritable_folder_is_refused(work, tmp_path, monkeypatch):
     ro.mkdir()
     real = os.access
     monkeypatch.setattr(os, "access", lambda p, m, **kw: False if Path(p) == ro else real(p, m, **kw))
-    rc, _, err = _cli("blend", work["a"], work["b"], "-o", ro / "x.bvh")
+    rc, _, err = run_cli("blend", work["a"], work["b"], "-o", ro / "x.bvh")
     assert rc == 1 and f"the folder {ro} is not writable" in err
 
 
 def test_landmarks_plot_into_a_file(work, tmp_path):
-    rc, _, err = _cli("landmarks", work["a"], "--plot", work["b"] / "lm.png")
+    rc, _, err = run_cli("landmarks", work["a"], "--plot", work["b"] / "lm.png")
     assert rc == 1 and err.strip() == f"error: cannot write --plot {work['b'] / 'lm.png'}: {work['b']} is a file, " \
         "not a folder"
 
@@ -212,11 +195,11 @@ def test_failed_rerun_keeps_the_previous_outputs(work, tmp_path):
     fails after the others were made.
     """
     out = tmp_path / "o.bvh"
-    rc, _, err = _cli("retime", "-r", work["a"], work["b"], "-o", out, "--warp-out", tmp_path / "w.csv", "-q")
+    rc, _, err = run_cli("retime", "-r", work["a"], work["b"], "-o", out, "--warp-out", tmp_path / "w.csv", "-q")
     assert rc == 0, err
     before = _snapshot([out, tmp_path / "o.bvh.json", tmp_path / "w.csv"])
     long_warp = tmp_path / ("w" * 246 + ".csv")
-    rc, _, err = _cli("retime", "-r", work["a"], work["b"], "-o", out, "--warp-out", long_warp, "--end", "1.5", "-q")
+    rc, _, err = run_cli("retime", "-r", work["a"], work["b"], "-o", out, "--warp-out", long_warp, "--end", "1.5", "-q")
     assert rc == 1 and "name too long" in err.lower(), err
     assert _snapshot(before) == before
     assert not long_warp.exists()

@@ -12,7 +12,7 @@ import warnings
 
 import numpy as np
 import pytest
-from test_refine_judge import gait_like, gamma
+from gait_curves import gait_like, gamma
 
 from pipeline.config import MatchConfig
 from pipeline.elastic.warp_cases import inverse_warp

@@ -8,11 +8,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
+from cli_run import run_cli
 
-from pipeline.cli.main import main
 from pipeline.io.safe_paths import OverwriteError, check_folder, check_output
-from pipeline.synth.gait import GaitParams, generate, write_clip
 
 LOOPABLE = Path(__file__).resolve().parents[1] / "sample_bvh" / "walk_6steps.bvh"  # a walk with a cycle to cut
 NO_FILES = Path("/proc")  # a folder that exists and takes no new file, whoever asks
@@ -21,18 +19,9 @@ needs_proc = pytest.mark.skipif(not sys.platform.startswith("linux") or not NO_F
 
 
 @pytest.fixture(scope="module")
-def clips(tmp_path_factory) -> dict[str, Path]:
-    d = tmp_path_factory.mktemp("clips")
-    a = generate(GaitParams(n_steps=4, fps=30.0, start_frames=8, stop_frames=8, seed=1))
-    b = generate(GaitParams(n_steps=4, fps=30.0, start_frames=8, stop_frames=8, cadence=95.0, seed=2))
-    pa, _ = write_clip(d / "a.bvh", *a)
-    pb, _ = write_clip(d / "b.bvh", *b)
-    return {"a": pa, "b": pb, "dir": d}
-
-
-def _cli(*args) -> tuple[int, str, str]:
-    res = CliRunner().invoke(main, [str(x) for x in args])
-    return res.exit_code, res.stdout, res.stderr
+def clips(two_walks) -> dict[str, Path]:
+    """The two walks and their folder (the input of ``mean`` and ``batch``)."""
+    return {**two_walks, "dir": two_walks["a"].parent}
 
 
 def _commands(clips: dict[str, Path], target: Path, folder: Path) -> dict[str, list]:
@@ -54,7 +43,7 @@ def _commands(clips: dict[str, Path], target: Path, folder: Path) -> dict[str, l
 @pytest.mark.parametrize("command", ["retime", "blend", "loop", "mean", "view", "synth", "compare", "batch"])
 def test_a_folder_that_takes_no_file_is_refused_before_the_work(clips, command):
     args = _commands(clips, NO_FILES / "x.bvh", NO_FILES / "out")[command]
-    code, out, err = _cli(*args)
+    code, out, err = run_cli(*args)
     assert code == 1, (out, err)
     line = err.strip().splitlines()[-1]
     assert line.startswith("error: cannot write") and f"the folder {NO_FILES} is not writable" in line
@@ -67,7 +56,7 @@ def test_a_parent_that_is_a_file_is_refused_naming_it(clips, tmp_path, command):
     blocker = tmp_path / "not_a_folder"
     blocker.write_text("x")
     args = _commands(clips, blocker / "x.bvh", blocker / "out")[command]
-    code, out, err = _cli(*args)
+    code, out, err = run_cli(*args)
     assert code == 1
     assert f"{blocker} is a file, not a folder" in err.strip().splitlines()[-1]
     assert "[elastic-mocap]" not in err
@@ -77,7 +66,7 @@ def test_a_parent_that_is_a_file_is_refused_naming_it(clips, tmp_path, command):
 def test_a_missing_output_folder_is_made_and_reported(clips, tmp_path, command):
     new = tmp_path / "new" / "deeper"
     args = _commands(clips, new / "x.bvh", new)[command]
-    code, out, err = _cli(*args)
+    code, out, err = run_cli(*args)
     assert code == 0, (out, err)
     assert new.is_dir() and any(new.iterdir())
     assert f"created folder {new}" in err
@@ -85,7 +74,7 @@ def test_a_missing_output_folder_is_made_and_reported(clips, tmp_path, command):
 
 def test_quiet_makes_the_folder_without_a_word(clips, tmp_path):
     new = tmp_path / "quiet"
-    code, out, err = _cli("loop", LOOPABLE, "-o", new / "x.bvh", "-q")
+    code, out, err = run_cli("loop", LOOPABLE, "-o", new / "x.bvh", "-q")
     assert code == 0 and (new / "x.bvh").is_file()
     assert "created folder" not in err
 
@@ -103,7 +92,7 @@ def test_a_command_that_fails_makes_no_folder_and_says_one_line(clips, tmp_path)
     garbage = tmp_path / "garbage.bvh"
     garbage.write_text("HIERARCHY\nROOT Hips\n{\n")
     new = tmp_path / "never"
-    code, out, err = _cli("retime", "-r", clips["a"], garbage, "-o", new / "x.bvh")
+    code, out, err = run_cli("retime", "-r", clips["a"], garbage, "-o", new / "x.bvh")
     assert code == 1
     assert [x for x in err.splitlines() if x.strip()] == [x for x in err.splitlines() if x.startswith("error:")]
     assert not new.exists()

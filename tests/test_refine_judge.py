@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from gait_curves import gait_like, gamma
 
 from pipeline.elastic.align import AlignOptions, align
 from pipeline.elastic.curves import resample
@@ -16,22 +17,6 @@ from pipeline.elastic.refine import refine_warp
 from pipeline.elastic.refine_model import discrete_energy
 from pipeline.elastic.srv import srv
 from pipeline.elastic.warp_cases import inverse_warp
-
-
-def gait_like(t: np.ndarray, d: int, seed: int, cycles: float = 6.0) -> np.ndarray:
-    """Zero-mean periodic curves like joint angles: three harmonics per coordinate, seeded amplitudes/phases."""
-    rng = np.random.default_rng(seed)
-    out = np.zeros((t.size, d))
-    for h in (1, 2, 3):
-        amp = rng.normal(size=d) / h**1.5
-        phase = rng.uniform(0.0, 2.0 * np.pi, size=d)
-        out += amp * np.sin(2.0 * np.pi * cycles * h * t[:, None] + phase)
-    return out
-
-
-def gamma(s: np.ndarray) -> np.ndarray:
-    return s + 0.08 * np.sin(2.0 * np.pi * s) / (2.0 * np.pi)
-
 
 N0 = 120  # c0's samples (20 per cycle)
 N1 = 4 * (N0 - 1) + 1  # c1's, and the working grid

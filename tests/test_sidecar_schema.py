@@ -79,7 +79,7 @@ def _sidecar(files: dict) -> dict:
 def sidecars(tmp_path_factory) -> dict[str, dict]:
     from dataclasses import replace
 
-    from test_mean import family_params, write_family
+    from mean_family import family_params, write_family
 
     from pipeline.jobs.beats import retime_to_times_job
     from pipeline.jobs.retime_blend import blend_job, retime_job

@@ -1,4 +1,5 @@
-"""Tests of the synthetic gait generator against an independent scipy-only forward kinematics of the files."""
+"""Tests of the synthetic gait generator against an independent scipy-only forward kinematics of the files
+(tests/fk_reference.py)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+from fk_reference import joint_names, knee_difference, positions_by_name, world_positions
 
 from pipeline.io.bvh import read_bvh
 from pipeline.synth.gait import GaitParams, generate, write_clip
@@ -15,37 +16,6 @@ from pipeline.synth.samples import SAMPLES, write_samples
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE_DIR = REPO / "sample_bvh"
-
-
-def scipy_fk(motion) -> dict[str, np.ndarray]:
-    """World joint positions by name, composing scipy rotations along the parent chain (no pipeline maths)."""
-    sk = motion.skeleton
-    F = motion.n_frames
-    world_R: list[Rotation] = []
-    world_p: list[np.ndarray] = []
-    out = {}
-    for jn, joint in enumerate(sk.joints):
-        cols = sk.channel_slice(jn)
-        vals = motion.values[:, cols]
-        t = np.tile(np.asarray(joint.offset, dtype=float), (F, 1))
-        rot_axes, rot_cols = "", []
-        for c, ch in enumerate(joint.channels):
-            if ch.endswith("position"):
-                t[:, "XYZ".index(ch[0])] = vals[:, c]
-            else:
-                rot_axes += ch[0]
-                rot_cols.append(c)
-        local = (Rotation.from_euler(rot_axes, vals[:, rot_cols], degrees=True) if rot_axes
-                 else Rotation.identity(F))
-        if joint.parent < 0:
-            R, p = local, t
-        else:
-            R = world_R[joint.parent] * local
-            p = world_p[joint.parent] + world_R[joint.parent].apply(t)
-        world_R.append(R)
-        world_p.append(p)
-        out[joint.name] = p
-    return out
 
 
 def upward_crossings(f: np.ndarray, eps: float) -> list[float]:
@@ -63,16 +33,6 @@ def upward_crossings(f: np.ndarray, eps: float) -> list[float]:
             out.append(k + f[k] / (f[k] - f[k + 1]))
         last_sign, last_i = s, i
     return out
-
-
-def knee_difference(motion) -> np.ndarray:
-    """f(t) = <p_lknee - p_rknee, forward>, forward = (right->left hip vector) x up, horizontal, per frame."""
-    P = scipy_fk(motion)
-    lr = P["LeftUpLeg"] - P["RightUpLeg"]
-    fwd = np.cross(lr, [0.0, 1.0, 0.0])
-    fwd[:, 1] = 0.0
-    fwd /= np.linalg.norm(fwd, axis=1, keepdims=True)
-    return np.einsum("fa,fa->f", P["LeftLeg"] - P["RightLeg"], fwd)
 
 
 def _truth(name: str) -> dict:
@@ -106,7 +66,7 @@ def test_regeneration_is_byte_identical(tmp_path: Path) -> None:
 @pytest.mark.parametrize("name", list(SAMPLES))
 def test_knee_crossings_match_independent_fk(samples, name: str) -> None:
     m, truth = samples[name]
-    f = knee_difference(m)
+    f = knee_difference(world_positions(m), joint_names(m))
     leg = 86.0 * truth["params"]["scale"]
     found = upward_crossings(f, eps=1e-4 * leg)
     expected = truth["knee_crossings_frame"]
@@ -120,7 +80,7 @@ def test_knee_crossings_match_independent_fk(samples, name: str) -> None:
 @pytest.mark.parametrize("name", list(SAMPLES))
 def test_no_crossings_while_standing(samples, name: str) -> None:
     m, truth = samples[name]
-    f = knee_difference(m)
+    f = knee_difference(world_positions(m), joint_names(m))
     first = 1 if truth["tpose_frame"] else 0
     a, b = truth["walk_start_frame"], truth["walk_end_frame"]
     before = f[first:int(np.floor(a)) + 1]
@@ -135,7 +95,7 @@ def test_no_crossings_while_standing(samples, name: str) -> None:
 @pytest.mark.parametrize("name", list(SAMPLES))
 def test_feet_static_in_declared_contacts(samples, name: str) -> None:
     m, truth = samples[name]
-    P = scipy_fk(m)
+    P = positions_by_name(m)
     fps = 1.0 / truth["frame_time_s"]
     # The toe joint is planted over foot_contacts (the whole stance), the ankle over ankle_contacts (until the heel
     # rise begins; after that it rises about the toe: tests/test_synth_feet.py).
@@ -164,7 +124,7 @@ def test_tpose_frame_is_a_tpose(samples) -> None:
                 if c.endswith("rotation") and j > 0]
     assert np.all(m.values[0, rot_cols] == 0.0)
     assert np.any(m.values[1, rot_cols] != 0.0)
-    P = scipy_fk(m)
+    P = positions_by_name(m)
     # arms horizontal and straight out sideways; legs straight down
     for side in ("Left", "Right"):
         arm = P[f"{side}Hand"][0] - P[f"{side}Arm"][0]
@@ -205,7 +165,7 @@ def test_limp_is_asymmetric_and_turning_turns(samples) -> None:
     right = [e - s for s, e in c["right"][1:-1]]
     assert np.mean(left) < 0.9 * np.mean(right)  # the painful leg carries the body for less time
     m, t = samples["walk_turning"]
-    P = scipy_fk(m)["Hips"]
+    P = positions_by_name(m)["Hips"]
     d0 = P[40] - P[30]
     d1 = P[-30] - P[-40]
     ang = np.degrees(np.arctan2(d1[0], d1[2]) - np.arctan2(d0[0], d0[2]))
@@ -214,9 +174,9 @@ def test_limp_is_asymmetric_and_turning_turns(samples) -> None:
 
 def test_obstacle_step_lifts_knee_higher(samples) -> None:
     m, t = samples["walk_obstacle"]
-    P = scipy_fk(m)
+    P = positions_by_name(m)
     normal, _ = samples["walk_6steps"]
-    Pn = scipy_fk(normal)
+    Pn = positions_by_name(normal)
     # step 2 is a left swing: the left knee rises far higher than in the plain walk
     assert P["LeftLeg"][:, 1].max() > Pn["LeftLeg"][:, 1].max() + 10.0
 
@@ -262,7 +222,7 @@ def test_no_one_frame_jumps(samples) -> None:
         T = 60.0 / prm.cadence * (1.0 - 0.3 * prm.limp)  # shortest step
         lift = max(prm.swing_lift, prm.obstacle_lift if prm.obstacle_step is not None else 0.0) * prm.scale
         v_ref = np.pi * lift / (0.8 * T)  # cm/s
-        P = scipy_fk(m)
+        P = positions_by_name(m)
         for toe in ("LeftToeBase", "RightToeBase"):
             y = P[toe][1:, 1] if prm.tpose_frame else P[toe][:, 1]
             assert np.abs(np.diff(y)).max() < 2.0 * v_ref * dt, (name, toe, np.abs(np.diff(y)).max(), 2 * v_ref * dt)

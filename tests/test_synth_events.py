@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 from cli_run import cli
-from test_synth import knee_difference, scipy_fk
+from fk_reference import joint_names, knee_difference, positions_by_name, world_positions
 
 from pipeline.landmarks.events import detect_events
 from pipeline.synth.gait import GaitParams, generate
@@ -67,7 +67,7 @@ def test_a_jump_leaves_and_lands_on_both_feet_together_and_the_knees_do_not_pass
         ends = [iv[1] for iv in truth["foot_contacts"][side]]
         starts = [iv[0] for iv in truth["foot_contacts"][side]]
         assert min(abs(np.array(ends) - up)) < 1e-9 and min(abs(np.array(starts) - down)) < 1e-9
-    P = scipy_fk(motion)
+    P = positions_by_name(motion)
     mid = int(round((up + down) / 2))
     for foot in ("LeftToeBase", "RightToeBase"):
         y = P[foot][:, 1]
@@ -75,7 +75,7 @@ def test_a_jump_leaves_and_lands_on_both_feet_together_and_the_knees_do_not_pass
         assert y[mid] - ground > 0.8 * jump["height"]  # both feet in the air together
         for fr in (int(np.floor(up)) - 1, int(np.ceil(down)) + 1):
             assert y[fr] - ground < 2.0, (foot, fr)  # and on the ground either side
-    f = knee_difference(motion)[int(np.ceil(a)):int(np.floor(b)) + 1]
+    f = knee_difference(world_positions(motion), joint_names(motion))[int(np.ceil(a)):int(np.floor(b)) + 1]
     assert np.all(np.sign(f) == np.sign(f[0])) and np.min(np.abs(f)) > 1.0  # cm: the knees never pass
     # The flight is one clearance (tests/test_jump_events.py), a flight, not a foot's.
     jumps = [e for e in ev.of_kind("clearance") if a <= e.frame <= b]
@@ -88,7 +88,7 @@ def test_a_turn_on_the_spot_turns_in_place_and_gives_one_turn_event(clips, name)
     motion, truth, ev = clips[name]
     st = truth["spot_turn"]
     a, b = st["span_frame"]
-    P = scipy_fk(motion)
+    P = positions_by_name(motion)
     hips = P["Hips"][:, [0, 2]]
     inside = hips[int(np.ceil(a)):int(np.floor(b)) + 1]
     assert np.ptp(inside, axis=0).max() < 1e-6  # no travel during the turn
@@ -111,7 +111,7 @@ def test_a_turn_on_the_spot_turns_in_place_and_gives_one_turn_event(clips, name)
 @pytest.mark.parametrize("name", list(CASES))
 def test_feet_stay_put_in_the_declared_contacts_of_a_pause(clips, name):
     motion, truth, _ = clips[name]
-    P = scipy_fk(motion)
+    P = positions_by_name(motion)
     # The toe joint is planted over foot_contacts, the ankle over ankle_contacts (until a heel rise begins).
     for foot, key, truth_key in (("LeftToeBase", "left", "foot_contacts"), ("RightToeBase", "right", "foot_contacts"),
                                  ("LeftFoot", "left", "ankle_contacts"), ("RightFoot", "right", "ankle_contacts")):

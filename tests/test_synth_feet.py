@@ -9,6 +9,7 @@ import copy
 
 import numpy as np
 import pytest
+from fk_reference import joint_names, knee_difference
 
 from pipeline.body.kinematics import forward_kinematics
 from pipeline.contacts.apply import preserve_retime
@@ -122,15 +123,6 @@ def test_an_untouched_generator_walk_needs_no_contact_correction(fps) -> None:
     assert (P0[:, hips, 1] - P1[:, hips, 1]).max() < 0.5
 
 
-def _knee_difference(P: np.ndarray, sk) -> np.ndarray:
-    """FK knee difference along the facing direction (right -> left hip vector x up, horizontal), cm."""
-    lr = P[:, sk.index("LeftUpLeg")] - P[:, sk.index("RightUpLeg")]
-    fwd = np.cross(lr, [0.0, 1.0, 0.0])
-    fwd[:, 1] = 0.0
-    fwd /= np.linalg.norm(fwd, axis=1, keepdims=True)
-    return np.einsum("fa,fa->f", P[:, sk.index("LeftLeg")] - P[:, sk.index("RightLeg")], fwd)
-
-
 @pytest.mark.parametrize("kw", [dict(), dict(limp=0.7, limp_side="left"), dict(turn_rate_deg_per_step=15.0),
                                 dict(obstacle_step=2)])
 def test_knee_crossing_truth_matches_fk_of_a_written_file_to_a_microsecond(tmp_path, kw) -> None:
@@ -146,7 +138,7 @@ def test_knee_crossing_truth_matches_fk_of_a_written_file_to_a_microsecond(tmp_p
     path, _ = write_clip(tmp_path / "walk.bvh", m, truth, precision=8)
     mf = read_bvh(path)
     P = forward_kinematics(mf).positions
-    f = _knee_difference(P, mf.skeleton)
+    f = knee_difference(P, joint_names(mf))  # of the package's FK, cm
     model = _Model(prm)
     closed = model.L1 * model.knee_difference(np.arange(m.n_frames) * m.frame_time_s)
     assert np.abs(f - closed).max() < 1e-6  # 8 decimals of a degree on 44 cm: ~1e-8 cm per channel (7e-9 cm)

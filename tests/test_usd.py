@@ -14,6 +14,7 @@ from pipeline.io.usd import export_usd, joint_paths, stage_fps, usd_bytes
 
 pxr = pytest.importorskip("pxr", reason="usd-core is a runtime dependency; it must be installed")
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation  # noqa: E402
+from usd_read import open_stage, skeletons, usd_positions  # noqa: E402
 
 REAL_CLIPS = sorted(DATA.glob("*/*.bvh")) if DATA.is_dir() else []
 
@@ -46,39 +47,6 @@ def _hand_motion(n_frames: int = 12, seed: int = 0) -> Motion:
     return Motion(sk, values, 1.0 / 30.0, "0.0333333", source="hand-made")
 
 
-def _open(data: bytes, fmt: str = "usda") -> Usd.Stage:
-    layer = Sdf.Layer.CreateAnonymous("." + fmt)
-    assert layer.ImportFromString(data.decode("utf-8"))
-    return Usd.Stage.Open(layer)
-
-
-def _skeletons(stage: Usd.Stage) -> list[UsdSkel.Skeleton]:
-    return [UsdSkel.Skeleton(p) for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton)]
-
-
-def _usd_positions(stage: Usd.Stage, motion: Motion, frames) -> np.ndarray:
-    """Joint positions (len(frames), J, 3) in our joint order, computed by UsdSkel from the stage alone.
-
-    Joints are matched through the ``jointNames`` attribute; skeleton space equals world space here because
-    neither the SkelRoot nor the Skeletons carry a transform (asserted).
-    """
-    cache = UsdSkel.Cache()
-    root = UsdSkel.Root(stage.GetDefaultPrim())
-    assert root and cache.Populate(root, Usd.PrimDefaultPredicate)
-    xf = UsdGeom.XformCache()
-    out = np.full((len(frames), len(motion.skeleton), 3), np.nan)
-    for skel in _skeletons(stage):
-        query = cache.GetSkelQuery(skel)
-        assert query, f"no skeleton query for {skel.GetPath()}"
-        assert np.allclose(np.array(xf.GetLocalToWorldTransform(skel.GetPrim())), np.eye(4))
-        cols = [motion.skeleton.index(n) for n in skel.GetJointNamesAttr().Get()]
-        for k, f in enumerate(frames):
-            mats = np.array(query.ComputeJointSkelTransforms(Usd.TimeCode(f)))
-            out[k, cols] = mats[:, 3, :3]  # Gf matrices are row-vector: translation is the last row
-    assert not np.isnan(out).any(), "some joints are missing from the exported skeletons"
-    return out
-
-
 def _validation_errors(stage: Usd.Stage) -> list[str]:
     """Every validator usd-core's registry lists, run through one ValidationContext on the whole stage."""
     registry = UsdValidation.ValidationRegistry()
@@ -90,7 +58,7 @@ def _validation_errors(stage: Usd.Stage) -> list[str]:
 
 def _check_fk(stage: Usd.Stage, motion: Motion, frames) -> float:
     want = forward_kinematics(motion).positions[list(frames)]
-    got = _usd_positions(stage, motion, frames)
+    got = usd_positions(stage, motion, frames)
     err = float(np.abs(got - want).max())
     height = skeleton_height(motion)
     assert err <= 1e-4 * height, f"UsdSkel positions differ from forward kinematics by {err} (height {height})"
@@ -102,12 +70,12 @@ def _check_fk(stage: Usd.Stage, motion: Motion, frames) -> float:
 
 def test_hand_made_clip_positions_match_forward_kinematics():
     m = _hand_motion()
-    stage = _open(usd_bytes(m, meters_per_unit=0.01))
+    stage = open_stage(usd_bytes(m, meters_per_unit=0.01))
     _check_fk(stage, m, range(m.n_frames))
 
 
 def test_hand_made_clip_passes_every_usd_validator():
-    stage = _open(usd_bytes(_hand_motion(), meters_per_unit=0.01, metadata={"method": "linear", "tau": 0.5}))
+    stage = open_stage(usd_bytes(_hand_motion(), meters_per_unit=0.01, metadata={"method": "linear", "tau": 0.5}))
     errors = _validation_errors(stage)
     assert errors == [], "\n".join(errors)
 
@@ -116,7 +84,7 @@ def test_stage_metadata_and_layout():
     m = _hand_motion(n_frames=7).with_values(_hand_motion(n_frames=7).values, frame_time_s=1.0 / 120.0)
     meta = {"method": "elastic-landmarks", "tau": 0.25, "landmarks": [3.5, 10.0], "clips": ["a.bvh", "b.bvh"],
             "options": {"M": 7, "refine": True}}
-    stage = _open(usd_bytes(m, meters_per_unit=0.0254, metadata=meta))
+    stage = open_stage(usd_bytes(m, meters_per_unit=0.0254, metadata=meta))
     assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y
     assert UsdGeom.GetStageMetersPerUnit(stage) == pytest.approx(0.0254)
     assert stage.GetTimeCodesPerSecond() == pytest.approx(120.0)
@@ -130,7 +98,7 @@ def test_stage_metadata_and_layout():
     assert run["options"]["M"] == 7 and run["options"]["refine"] is True
 
     # Two roots -> two Skeletons, each bound to its own animation with time samples on every frame.
-    skels = _skeletons(stage)
+    skels = skeletons(stage)
     assert len(skels) == 2
     all_paths, all_names = [], []
     for skel in skels:
@@ -161,7 +129,7 @@ def test_stage_metadata_and_layout():
 
 def test_rest_and_bind_transforms_are_the_offset_pose():
     m = _hand_motion(n_frames=3)
-    stage = _open(usd_bytes(m, meters_per_unit=0.01))
+    stage = open_stage(usd_bytes(m, meters_per_unit=0.01))
     rest_pose = m.with_values(np.zeros((1, m.skeleton.n_channels)))
     # Position channels at zero would move the joints: the rest pose is the OFFSETs, so write those instead.
     vals = np.zeros((1, m.skeleton.n_channels))
@@ -170,7 +138,7 @@ def test_rest_and_bind_transforms_are_the_offset_pose():
             if ch in j.channels:
                 vals[0, m.skeleton.channel_index(jn, ch)] = j.offset[axis]
     world = forward_kinematics(rest_pose.with_values(vals)).positions[0]
-    for skel in _skeletons(stage):
+    for skel in skeletons(stage):
         cols = [m.skeleton.index(n) for n in skel.GetJointNamesAttr().Get()]
         rest = np.array(skel.GetRestTransformsAttr().Get())
         bind = np.array(skel.GetBindTransformsAttr().Get())
@@ -192,8 +160,8 @@ def test_same_input_gives_identical_bytes_and_inputs_are_untouched():
 
 def test_quaternions_are_sign_continuous():
     m = _hand_motion(n_frames=30, seed=3)
-    stage = _open(usd_bytes(m, meters_per_unit=0.01))
-    for skel in _skeletons(stage):
+    stage = open_stage(usd_bytes(m, meters_per_unit=0.01))
+    for skel in skeletons(stage):
         anim = UsdSkel.Animation(stage.GetPrimAtPath(
             UsdSkel.BindingAPI(skel.GetPrim()).GetAnimationSourceRel().GetTargets()[0]))
         attr = anim.GetRotationsAttr()
@@ -222,11 +190,11 @@ def test_export_files_usda_usdc_atomic(tmp_path):
 def test_zero_and_one_frame_clips_export_and_validate():
     m = _hand_motion(n_frames=1)
     for clip in (m, m.with_values(np.zeros((0, m.skeleton.n_channels)))):
-        stage = _open(usd_bytes(clip, meters_per_unit=0.01))
+        stage = open_stage(usd_bytes(clip, meters_per_unit=0.01))
         assert stage.GetEndTimeCode() == 0.0
         errors = _validation_errors(stage)
         assert errors == [], "\n".join(errors)
-    _check_fk(_open(usd_bytes(m, meters_per_unit=0.01)), m, [0])
+    _check_fk(open_stage(usd_bytes(m, meters_per_unit=0.01)), m, [0])
 
 
 def test_joint_paths_are_hierarchical():
@@ -246,7 +214,7 @@ def test_real_clip_exports_match_forward_kinematics_and_validate(path):
     from pipeline.io.bvh import read_bvh
 
     m = read_bvh(path)
-    stage = _open(usd_bytes(m, metadata={"source": path.name}))
+    stage = open_stage(usd_bytes(m, metadata={"source": path.name}))
     unit, mpu = guess_unit(m)
     assert UsdGeom.GetStageMetersPerUnit(stage) == pytest.approx(mpu)
     assert stage.GetTimeCodesPerSecond() == pytest.approx(m.fps, rel=1e-4)
@@ -275,7 +243,7 @@ def test_synthetic_gait_clip_matches_forward_kinematics_and_validates(kw):
     from pipeline.synth.gait import GaitParams, generate
 
     m, _ = generate(GaitParams(**kw))
-    stage = _open(usd_bytes(m))
+    stage = open_stage(usd_bytes(m))
     assert UsdGeom.GetStageMetersPerUnit(stage) == pytest.approx(0.01)  # synth writes centimetres
     assert stage.GetTimeCodesPerSecond() == pytest.approx(kw.get("fps", 120.0))
     _check_fk(stage, m, sorted({0, 1, m.n_frames // 4, m.n_frames // 2, m.n_frames - 1}))
@@ -292,7 +260,7 @@ def test_stage_fps_snaps_only_truncated_integer_rates():
 def test_authored_properties_match_the_usdskel_schema():
     """The layer is authored spec by spec (Sdf), so check every property against UsdSkel's own prim definitions:
     same type, same variability, not custom; the prims carry the schema's type names and the binding API."""
-    stage = _open(usd_bytes(_hand_motion(), meters_per_unit=0.01))
+    stage = open_stage(usd_bytes(_hand_motion(), meters_per_unit=0.01))
     layer = stage.GetRootLayer()
     registry = Usd.SchemaRegistry()
     seen = set()

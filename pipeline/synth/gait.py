@@ -341,25 +341,48 @@ def generate(params: GaitParams) -> tuple[Motion, dict]:
     tau = np.arange(n_anim) * dt
     ev = m.evaluate(tau)
     sk = build_skeleton(params.scale)
-    F = n_anim
-    vals = np.zeros((F, sk.n_channels))
-
-    def put(name: str, zxy: np.ndarray) -> None:
-        j = sk.index(name)
-        sl = sk.channel_slice(j)
-        vals[:, sl.stop - 3:sl.stop] = zxy
-
+    vals = np.zeros((n_anim, sk.n_channels))
     R_root = m.root_rotation(ev)
     vals[:, 0] = ev["px"]
     vals[:, 1] = ev["hip_y"]
     vals[:, 2] = ev["pz"]
     vals[:, 3:6] = _euler_unwrapped(R_root)
+    phis = _put_legs(vals, sk, m, ev, R_root)
+    _put_upper_body(vals, sk, params, ev, phis)
+    if params.gimbal_joint is not None:
+        t = tau
+        _put(vals, sk, params.gimbal_joint, np.stack([25.0 * np.sin(2 * math.pi * t / 1.7),
+                                                      89.0 + 0.9 * np.sin(2 * math.pi * t / 1.1),
+                                                      25.0 * np.cos(2 * math.pi * t / 1.3)], axis=1))
+    if params.jitter_deg > 0:
+        _add_jitter(vals, sk, params)
+    offset = 0
+    if params.tpose_frame:
+        vals = np.concatenate([_tpose_row(vals, sk, m), vals], axis=0)
+        offset = 1
+    motion = Motion(sk, vals, dt, None, source="pipeline.synth", metadata={"synth": dataclasses.asdict(params)})
+    truth = _truth(m, params, offset, n_anim)
+    return motion, truth
+
+
+def _put(vals: np.ndarray, sk: Skeleton, name: str, zxy: np.ndarray) -> None:
+    """Write joint ``name``'s ZXY rotation channels (its last three) into ``vals`` (frames, channels)."""
+    j = sk.index(name)
+    sl = sk.channel_slice(j)
+    vals[:, sl.stop - 3:sl.stop] = zxy
+
+
+def _put_legs(vals: np.ndarray, sk: Skeleton, m: _Model, ev: dict[str, np.ndarray],
+              R_root: np.ndarray) -> list[np.ndarray]:
+    """The legs' channels from the model's leg IK (hip, knee, ankle per side); returns the thighs' swing angles
+    ``phi`` (left, right), which drive the upper body."""
+    F = vals.shape[0]
     phis = []
     for foot, side in ((0, "Left"), (1, "Right")):
         ab, phi, kappa, psi = m.leg_ik(ev, foot)
         phis.append(phi)
-        put(f"{side}UpLeg", np.stack([np.rad2deg(ab), -np.rad2deg(phi), np.zeros(F)], axis=1))
-        put(f"{side}Leg", np.stack([np.zeros(F), np.rad2deg(kappa), np.zeros(F)], axis=1))
+        _put(vals, sk, f"{side}UpLeg", np.stack([np.rad2deg(ab), -np.rad2deg(phi), np.zeros(F)], axis=1))
+        _put(vals, sk, f"{side}Leg", np.stack([np.zeros(F), np.rad2deg(kappa), np.zeros(F)], axis=1))
         # Ankle: undo the shank's world orientation, then face the foot's own heading and pitch it heel up about
         # its lateral axis (level outside the heel rise and the start of a swing): the foot's world rotation is
         # R_y(heading) R_x(pitch), which keeps the toe joint where the model puts it.
@@ -367,48 +390,47 @@ def generate(params: GaitParams) -> tuple[Motion, dict]:
         R_shank = R_root @ axis_rotation("Z", np.rad2deg(ab)) @ axis_rotation("X", -np.rad2deg(psi))
         R_ankle = (np.swapaxes(R_shank, 1, 2) @ axis_rotation("Y", np.rad2deg(ev["foot_h"][foot]))
                    @ axis_rotation("X", pitch))
-        put(f"{side}Foot", _euler_unwrapped(R_ankle))
+        _put(vals, sk, f"{side}Foot", _euler_unwrapped(R_ankle))
+    return phis
 
-    # Upper body: counter-swing of the arms, a little lean and twist (no effect on legs or feet).
+
+def _put_upper_body(vals: np.ndarray, sk: Skeleton, params: GaitParams, ev: dict[str, np.ndarray],
+                    phis: list[np.ndarray]) -> None:
+    """Upper body: counter-swing of the arms, a little lean and twist (no effect on legs or feet)."""
+    F = vals.shape[0]
     swing = (np.sin(phis[1]) - np.sin(phis[0])) / (2.0 * math.sin(math.radians(25.0)))  # ~ +-1 in full stride
-    put("Spine", np.stack([np.zeros(F), 3.0 * ev["walking"], 4.0 * swing], axis=1))
-    put("Spine1", np.stack([np.zeros(F), 1.0 * ev["walking"], 2.0 * swing], axis=1))
-    put("Neck", np.stack([np.zeros(F), -2.0 * ev["walking"], -3.0 * swing], axis=1))
-    put("Head", np.stack([np.zeros(F), -2.0 * ev["walking"], -3.0 * swing], axis=1))
+    _put(vals, sk, "Spine", np.stack([np.zeros(F), 3.0 * ev["walking"], 4.0 * swing], axis=1))
+    _put(vals, sk, "Spine1", np.stack([np.zeros(F), 1.0 * ev["walking"], 2.0 * swing], axis=1))
+    _put(vals, sk, "Neck", np.stack([np.zeros(F), -2.0 * ev["walking"], -3.0 * swing], axis=1))
+    _put(vals, sk, "Head", np.stack([np.zeros(F), -2.0 * ev["walking"], -3.0 * swing], axis=1))
     for side, sx, sgn in (("Left", 1.0, 1.0), ("Right", -1.0, -1.0)):
         arm_fwd = params.arm_swing * swing * sgn  # left arm forward when the right leg is forward
         R_arm = axis_rotation("X", -arm_fwd) @ axis_rotation("Z", np.full(F, -80.0 * sx))
-        put(f"{side}Arm", _euler_unwrapped(R_arm))
+        _put(vals, sk, f"{side}Arm", _euler_unwrapped(R_arm))
         elbow = 15.0 + 10.0 * np.clip(arm_fwd / max(params.arm_swing, 1e-9), 0.0, 1.0)
-        put(f"{side}ForeArm", np.stack([np.zeros(F), np.zeros(F), -sx * elbow], axis=1))
+        _put(vals, sk, f"{side}ForeArm", np.stack([np.zeros(F), np.zeros(F), -sx * elbow], axis=1))
 
-    if params.gimbal_joint is not None:
-        t = tau
-        put(params.gimbal_joint, np.stack([25.0 * np.sin(2 * math.pi * t / 1.7),
-                                           89.0 + 0.9 * np.sin(2 * math.pi * t / 1.1),
-                                           25.0 * np.cos(2 * math.pi * t / 1.3)], axis=1))
-    if params.jitter_deg > 0:
-        rng = np.random.default_rng(params.seed)
-        noise = rng.normal(0.0, params.jitter_deg, size=(F, sk.n_channels))
-        for jn, joint in enumerate(sk.joints):
-            if jn == 0 or joint.name in LEG_JOINTS:
-                continue
-            sl = sk.channel_slice(jn)
-            vals[:, sl] += noise[:, sl]
 
-    offset = 0
-    if params.tpose_frame:
-        # Rotations zero except the heading; legs straight, so the feet stand on the ground at the start.
-        tp = np.zeros((1, sk.n_channels))
-        tp[0, 0], tp[0, 2] = vals[0, 0], vals[0, 2]
-        tp[0, 1] = m.ankle_h + m.drop + m.L1 + m.L2
-        tp[0, 3:6] = matrix_to_euler(axis_rotation("Y", np.rad2deg(m.h0))[None], "ZXY")[0]
-        vals = np.concatenate([tp, vals], axis=0)
-        offset = 1
+def _add_jitter(vals: np.ndarray, sk: Skeleton, params: GaitParams) -> None:
+    """Seeded Gaussian noise of ``jitter_deg`` on every channel but the root's and the legs' (the contacts and
+    knee crossings of the truth stay exact)."""
+    rng = np.random.default_rng(params.seed)
+    noise = rng.normal(0.0, params.jitter_deg, size=vals.shape)
+    for jn, joint in enumerate(sk.joints):
+        if jn == 0 or joint.name in LEG_JOINTS:
+            continue
+        sl = sk.channel_slice(jn)
+        vals[:, sl] += noise[:, sl]
 
-    motion = Motion(sk, vals, dt, None, source="pipeline.synth", metadata={"synth": dataclasses.asdict(params)})
-    truth = _truth(m, params, offset, n_anim)
-    return motion, truth
+
+def _tpose_row(vals: np.ndarray, sk: Skeleton, m: _Model) -> np.ndarray:
+    """The T-pose frame put before the walk: rotations zero except the heading; legs straight, so the feet stand
+    on the ground at the start."""
+    tp = np.zeros((1, sk.n_channels))
+    tp[0, 0], tp[0, 2] = vals[0, 0], vals[0, 2]
+    tp[0, 1] = m.ankle_h + m.drop + m.L1 + m.L2
+    tp[0, 3:6] = matrix_to_euler(axis_rotation("Y", np.rad2deg(m.h0))[None], "ZXY")[0]
+    return tp
 
 
 #: Parameters added after the committed samples, with their defaults (left out of the truth when at them).

@@ -16,7 +16,10 @@ from pipeline.landmarks.events import ClipEvents
 from pipeline.viz.knee_crossings import MAX_NOTES, notes_panel, number_events
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
+
+    from pipeline.landmarks import RejectedEvent
 
 __all__ = ["events_figure", "plot_events"]
 
@@ -58,6 +61,21 @@ def events_figure(events: ClipEvents, title: str | None = None) -> Figure:
         ax.sharex(ax1)
     ax1.tick_params(labelbottom=False)
     ax2.tick_params(labelbottom=False)
+    _draw_knees(ax1, events, t, leg, [r for _, r in rejected], title)
+    _draw_clearances(ax2, events, t)
+    _draw_turns_and_speed(ax3, events, t, leg)
+    if notes:
+        notes_panel(fig, axes[3], ["rejected crossings:"] + notes, 10.0)
+    return fig
+
+
+def _draw_knees(ax1: Axes, events: ClipEvents, t: np.ndarray, leg: float, rejected: list[RejectedEvent],
+                title: str | None) -> None:
+    """The first panel: the knee signal in leg lengths, the kept crossings of each side (numbered along the top)
+    and the rejected ones (red crosses, numbered as in the notes); the title counts every kind."""
+    from pipeline.viz.figure import fit_text
+
+    res = events.knees
     ax1.plot(t, res.f / leg, color="0.2", lw=1.1, label="f = <knee L - knee R, forward> / leg")
     ax1.axhline(0, color="0.5", lw=0.6)
     knees = events.of_kind("knee")
@@ -66,12 +84,12 @@ def events_figure(events: ClipEvents, title: str | None = None) -> Figure:
         for k, x in enumerate(ts):
             ax1.axvline(x, color=_COLOURS[side], lw=1.0, alpha=0.8,
                         label=f"kept, {what} ({len(ts)})" if k == 0 else None)
-    rej = [r.time_s for _, r in rejected]
+    rej = [r.time_s for r in rejected]
     if rej:
         ax1.plot(rej, np.zeros(len(rej)), "x", color="tab:red", ms=7, mew=2, label=f"rejected, numbered ({len(rej)})")
         for k, x in enumerate(rej):
             ax1.annotate(str(k + 1), (x, 0.0), textcoords="offset points", xytext=(3, 6 + 9 * (k % 2)), color="tab:red",
-                     fontsize=8)
+                         fontsize=8)
     ax1.set_xlim(float(t[0]) if t.size else 0.0, float(t[-1]) if t.size > 1 else 1.0)
     for side in ("left", "right"):
         numbered = [(k, e) for k, e in enumerate(knees) if e.side == side]
@@ -83,6 +101,11 @@ def events_figure(events: ClipEvents, title: str | None = None) -> Figure:
     name = Path(res.source).name if res.source else "clip"
     ax1.set_title(fit_text(title or f"{name}: " + ", ".join(f"{v} {k}" for k, v in c.items()) +
                            f"; {len(rej)} rejected", 10.0, 10.0), fontsize=10)
+
+
+def _draw_clearances(ax2: Axes, events: ClipEvents, t: np.ndarray) -> None:
+    """The second panel: the feet's heights in leg lengths, the clearance threshold and the clearances (a flight,
+    with no side, also as a dotted line)."""
     ax2.plot(t, events.foot_height[:, 0], color=_COLOURS["left"], lw=1.0, label="left foot clearance / leg")
     ax2.plot(t, events.foot_height[:, 1], color=_COLOURS["right"], lw=1.0, label="right foot clearance / leg")
     thr = events.options.get("clearance_threshold_leg")
@@ -97,6 +120,12 @@ def events_figure(events: ClipEvents, title: str | None = None) -> Figure:
                  label=f"clearance ({len(clears)}; ^ flight)" if k == 0 else None)
     ax2.set_ylabel("leg lengths")
     ax2.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
+
+
+def _draw_turns_and_speed(ax3: Axes, events: ClipEvents, t: np.ndarray, leg: float) -> None:
+    """The third panel: the heading rate with the turn threshold and the turns, and on a twin axis the speed in
+    leg lengths per second with the starts and stops; one legend for both axes."""
+    res = events.knees
     ax3.plot(t, events.heading_rate_deg_s, color="tab:orange", lw=1.0, label="heading rate (deg/s)")
     thr = float(events.options.get("turn_deg_per_s", 45.0))
     ax3.axhline(thr, color="tab:orange", ls="--", lw=0.7, label=f"turn threshold +-{thr:g} deg/s")
@@ -116,9 +145,6 @@ def events_figure(events: ClipEvents, title: str | None = None) -> Figure:
     h4, l4 = ax4.get_legend_handles_labels()
     # Beside the twin axes: to the right of the right-hand axis' labels.
     ax4.legend(h3 + h4, l3 + l4, loc="upper left", bbox_to_anchor=(1.08, 1.0), fontsize=7, frameon=False)
-    if notes:
-        notes_panel(fig, axes[3], ["rejected crossings:"] + notes, 10.0)
-    return fig
 
 
 def _speed_at(speed: np.ndarray, frame: float) -> float:

@@ -69,22 +69,7 @@ def foot_trajectories_figure(
     if contact_threshold is not None and not math.isfinite(contact_threshold):
         raise ValueError(f"contact_threshold must be finite, got {contact_threshold!r}")
     unit, scale = display_scales(motions)
-    up_vec = np.zeros(3)
-    up_vec[ax_up] = 1.0
-
-    rows = []
-    for name, m in motions.items():
-        feet = find_feet(m, foot_names)
-        pos = forward_kinematics(m).positions * scale[name]
-        fwd, mover = forward_and_mover(pos, ax_up)
-        lat = np.cross(up_vec, fwd)
-        start = pos[0, mover]
-        h = {s: pos[:, j, ax_up] for s, j in feet.items()}
-        ground = float(np.percentile(np.minimum(h["left"], h["right"]), 5.0))
-        t = np.arange(m.n_frames) * m.frame_time_s
-        data = {s: (h[s] - ground, (pos[:, j] - start) @ fwd, (pos[:, j] - start) @ lat) for s, j in feet.items()}
-        rows.append((name, m, t, data, {s: m.skeleton.names[j] for s, j in feet.items()}))
-
+    rows = [_foot_row(m, foot_names, ax_up, scale[name]) for name, m in motions.items()]
     n_rows = len(rows)
     if figsize_in is None:
         figsize_in = (11.0, 0.8 + 2.6 * n_rows)
@@ -95,37 +80,66 @@ def foot_trajectories_figure(
         axes[r, 0].sharey(axes[0, 0])
         axes[r, 1].sharex(axes[0, 1])
         axes[r, 1].sharey(axes[0, 1])
-    for r, (name, _m, t, data, jnames) in enumerate(rows):
-        ah, at = axes[r]
-        for s in ("left", "right"):
-            hh, f, l_ = data[s]
-            ah.plot(t, hh, color=SIDE_COLOURS[s], lw=1.3, label=f"{s} foot")
-            at.plot(f, l_, color=SIDE_COLOURS[s], lw=1.0)
-            if contact_threshold is not None:
-                c = hh < contact_threshold
-                at.plot(f[c], l_[c], "o", color=SIDE_COLOURS[s], ms=2.5, alpha=0.6,
-                        label=f"{s} foot in contact" if r == 0 else None)
-        if contact_threshold is not None:
-            ah.axhline(contact_threshold, color="0.3", ls="--", lw=0.9,
-                       label=f"contact threshold {contact_threshold:.3g} {unit}" if r == 0 else None)
-        ah.axhline(0.0, color="0.75", lw=0.8, zorder=0)
-        # The clip's name once per row, over its first panel; what each column shows, once, under the suptitle
-        # (titles per panel ran into each other with long names).
-        ah.set_title(fit_text(name, figsize_in[0] * 0.45, 9.0), loc="left", fontsize=9, fontweight="bold")
-        if r == 0:
-            feet_label = f"{jnames['left']} / {jnames['right']}"
-        ah.set_ylabel(f"height ({unit})", fontsize=9)
-        at.set_ylabel(f"lateral ({unit}), + = left", fontsize=9)
-        ah.grid(True, color="0.92", lw=0.6)
-        at.grid(True, color="0.92", lw=0.6)
-        if r == n_rows - 1:
-            ah.set_xlabel("time (s)")
-            at.set_xlabel(f"forward, along the travel ({unit})")
+    for r, (name, (t, data, _)) in enumerate(zip(motions, rows, strict=True)):
+        _draw_row(axes[r], name, t, data, contact_threshold, unit, first=r == 0, last=r == n_rows - 1,
+                  width_in=figsize_in[0])
     # One legend for the figure, below the panels: the colours mean the same in every row.
     h0, l0 = axes[0, 0].get_legend_handles_labels()
     h1, l1 = axes[0, 1].get_legend_handles_labels()
     fig.legend(h0 + h1, l0 + l1, loc="outside lower center", ncols=min(len(l0 + l1), 5), fontsize=8,
                frameon=False)
+    jnames = rows[0][2]
+    feet_label = f"{jnames['left']} / {jnames['right']}"
     columns = f"left: foot height above the ground ({feet_label}); right: foot paths seen from above"
     fig.suptitle(fit_text(f"{title or 'Foot trajectories'}\n{columns}", figsize_in[0], 12.0))
     return fig
+
+
+_FootData = dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+def _foot_row(m: Motion, foot_names: Mapping[str, str] | Sequence[str] | None, ax_up: int,
+              scale: float) -> tuple[np.ndarray, _FootData, dict[str, str]]:
+    """One clip's times (s), each foot's (height above the ground, forward, lateral) in display units and the feet's
+    joint names: ground the 5th percentile of the lower foot, forward and lateral from the root's start."""
+    up_vec = np.zeros(3)
+    up_vec[ax_up] = 1.0
+    feet = find_feet(m, foot_names)
+    pos = forward_kinematics(m).positions * scale
+    fwd, mover = forward_and_mover(pos, ax_up)
+    lat = np.cross(up_vec, fwd)
+    start = pos[0, mover]
+    h = {s: pos[:, j, ax_up] for s, j in feet.items()}
+    ground = float(np.percentile(np.minimum(h["left"], h["right"]), 5.0))
+    t = np.arange(m.n_frames) * m.frame_time_s
+    data = {s: (h[s] - ground, (pos[:, j] - start) @ fwd, (pos[:, j] - start) @ lat) for s, j in feet.items()}
+    return t, data, {s: m.skeleton.names[j] for s, j in feet.items()}
+
+
+def _draw_row(axes: np.ndarray, name: str, t: np.ndarray, data: _FootData, contact_threshold: float | None,
+              unit: str, *, first: bool, last: bool, width_in: float) -> None:
+    """One clip's row: its feet's heights over time (left panel) and paths from above (right panel); the legend's
+    labels on the first row only, the axes' names on the last."""
+    ah, at = axes
+    for s in ("left", "right"):
+        hh, f, l_ = data[s]
+        ah.plot(t, hh, color=SIDE_COLOURS[s], lw=1.3, label=f"{s} foot")
+        at.plot(f, l_, color=SIDE_COLOURS[s], lw=1.0)
+        if contact_threshold is not None:
+            c = hh < contact_threshold
+            at.plot(f[c], l_[c], "o", color=SIDE_COLOURS[s], ms=2.5, alpha=0.6,
+                    label=f"{s} foot in contact" if first else None)
+    if contact_threshold is not None:
+        ah.axhline(contact_threshold, color="0.3", ls="--", lw=0.9,
+                   label=f"contact threshold {contact_threshold:.3g} {unit}" if first else None)
+    ah.axhline(0.0, color="0.75", lw=0.8, zorder=0)
+    # The clip's name once per row, over its first panel; what each column shows, once, under the suptitle
+    # (titles per panel ran into each other with long names).
+    ah.set_title(fit_text(name, width_in * 0.45, 9.0), loc="left", fontsize=9, fontweight="bold")
+    ah.set_ylabel(f"height ({unit})", fontsize=9)
+    at.set_ylabel(f"lateral ({unit}), + = left", fontsize=9)
+    ah.grid(True, color="0.92", lw=0.6)
+    at.grid(True, color="0.92", lw=0.6)
+    if last:
+        ah.set_xlabel("time (s)")
+        at.set_xlabel(f"forward, along the travel ({unit})")

@@ -22,6 +22,7 @@ from pipeline.viz.figure import CYCLE, fit_text, new_figure, png_bytes, save_png
 from pipeline.viz.warp import _warp_inputs
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 __all__ = ["plot_retime_warp", "retime_method", "retime_result_png", "retime_warp_figure", "speed_ratio"]
@@ -64,36 +65,61 @@ def retime_warp_figure(
     if not method:
         raise ValueError("plot_retime_warp: name the method")
 
-    from matplotlib.ticker import NullLocator
-
     dur_a = (n_frames_a - 1) * frame_time_a_s
     dur_b = (n_frames_b - 1) * frame_time_b_s
     fig = new_figure(figsize_in, dpi)
     ax, sp = fig.subplots(2, 1, sharex=True, height_ratios=(1.6, 1.0))
+    opt = None if optimum_phi is None else np.asarray(optimum_phi)
+    _draw_warp(ax, g, p, ta, tb, opt, (a_start_s, dur_a), (b_start_s, dur_b), method)
+    ratio = speed_ratio(g, p, n_frames_a, n_frames_b, frame_time_a_s, frame_time_b_s)
+    raw = None if opt is None else speed_ratio(g, opt.astype(np.float64, copy=False), n_frames_a, n_frames_b,
+                                               frame_time_a_s, frame_time_b_s)
+    t_mid = a_start_s + (np.arange(ratio.size) + 0.5) * frame_time_a_s
+    _draw_speed(sp, t_mid, ratio, raw, float(max_speed_ratio))
+    sp.set_xlim(a_start_s, a_start_s + dur_a)
+    sp.set_title(fit_text(f"speed ratio: {float(ratio.min()):.2f}x to {float(ratio.max()):.2f}x"
+                          + (f"; {note}" if note else ""), figsize_in[0], 10.0), fontsize=10)
+    handles, labels = [], []
+    for a in (ax, sp):
+        h, lab = a.get_legend_handles_labels()
+        handles += h
+        labels += lab
+    fig.legend(handles, labels, loc="outside lower center", ncols=2, fontsize="small", frameon=False)
+    fig.suptitle(fit_text(title or f"Retime warp: {method}", figsize_in[0], 12.0))
+    return fig
 
-    xa = a_start_s + g * dur_a
-    ax.plot([a_start_s, a_start_s + dur_a], [b_start_s, b_start_s + dur_b], color="0.55", lw=1.0, ls=":",
+
+def _draw_warp(ax: Axes, g: np.ndarray, p: np.ndarray, ta: np.ndarray, tb: np.ndarray, optimum: np.ndarray | None,
+               span_a: tuple[float, float], span_b: tuple[float, float], method: str) -> None:
+    """The top panel: B's time (s) against A's over the span (``(start, duration)`` of each), the uniform stretch,
+    the energy's optimum where a smooth warp replaced it, and the matched landmarks."""
+    (a0, dur_a), (b0, dur_b) = span_a, span_b
+    xa = a0 + g * dur_a
+    ax.plot([a0, a0 + dur_a], [b0, b0 + dur_b], color="0.55", lw=1.0, ls=":",
             label="identity (uniform stretch of the span)")
-    if optimum_phi is not None:  # the landmark energy's optimum, which the smooth warp replaced (issue #23)
-        ax.plot(xa, b_start_s + np.asarray(optimum_phi) * dur_b, color=CYCLE[2], lw=0.9, alpha=0.8,
+    if optimum is not None:  # the landmark energy's optimum, which the smooth warp replaced (issue #23)
+        ax.plot(xa, b0 + optimum * dur_b, color=CYCLE[2], lw=0.9, alpha=0.8,
                 label="the energy's optimum (unsmoothed)")
-    ax.plot(xa, b_start_s + p * dur_b, color=CYCLE[0], lw=2.0, label=f"warp $\\varphi$ ({method})")
+    ax.plot(xa, b0 + p * dur_b, color=CYCLE[0], lw=2.0, label=f"warp $\\varphi$ ({method})")
     if ta.size:
-        ax.plot(a_start_s + ta * dur_a, b_start_s + tb * dur_b, "o", mfc="none", mec="k", ms=7, mew=1.2,
+        ax.plot(a0 + ta * dur_a, b0 + tb * dur_b, "o", mfc="none", mec="k", ms=7, mew=1.2,
                 label=f"matched landmarks ({ta.size})")
     ax.set_ylabel("B time (s)")
     ax.grid(True, color="0.9", lw=0.6)
     ax.set_title("B's time shown at each time of A", fontsize=10)
 
-    ratio = speed_ratio(g, p, n_frames_a, n_frames_b, frame_time_a_s, frame_time_b_s)
-    t_mid = a_start_s + (np.arange(ratio.size) + 0.5) * frame_time_a_s
-    hi, lo = float(max_speed_ratio), 1.0 / float(max_speed_ratio)
+
+def _draw_speed(sp: Axes, t_mid: np.ndarray, ratio: np.ndarray, raw: np.ndarray | None,
+                max_speed_ratio: float) -> None:
+    """The bottom panel: B's speed ratio per A step on a log scale (the optimum's, thin, where given), the limits
+    ``max_speed_ratio`` and its inverse, and the steps beyond them."""
+    from matplotlib.ticker import NullLocator
+
+    hi, lo = max_speed_ratio, 1.0 / max_speed_ratio
     # The log axis spans the limits with room either side; a frozen B (ratio 0) or a wild jump sits on its edge.
     bottom, top = lo / 4.0, hi * 4.0
     shown = np.clip(ratio, bottom, top)
-    if optimum_phi is not None:
-        raw = speed_ratio(g, np.asarray(optimum_phi, dtype=np.float64), n_frames_a, n_frames_b, frame_time_a_s,
-                          frame_time_b_s)
+    if raw is not None:
         sp.plot(t_mid, np.clip(raw, bottom, top), color=CYCLE[2], lw=0.7, alpha=0.7)
     sp.plot(t_mid, shown, color=CYCLE[0], lw=1.4, label="B's speed ratio $\\varphi'$")
     sp.axhline(1.0, color="0.55", lw=1.0, ls=":")
@@ -110,18 +136,7 @@ def retime_warp_figure(
     sp.yaxis.set_minor_locator(NullLocator())
     sp.set_ylabel("B seconds per A second")
     sp.set_xlabel("A time (s)")
-    sp.set_xlim(a_start_s, a_start_s + dur_a)
     sp.grid(True, color="0.92", lw=0.5)
-    sp.set_title(fit_text(f"speed ratio: {float(ratio.min()):.2f}x to {float(ratio.max()):.2f}x"
-                          + (f"; {note}" if note else ""), figsize_in[0], 10.0), fontsize=10)
-    handles, labels = [], []
-    for a in (ax, sp):
-        h, lab = a.get_legend_handles_labels()
-        handles += h
-        labels += lab
-    fig.legend(handles, labels, loc="outside lower center", ncols=2, fontsize="small", frameon=False)
-    fig.suptitle(fit_text(title or f"Retime warp: {method}", figsize_in[0], 12.0))
-    return fig
 
 
 def plot_retime_warp(path: str | Path, grid: np.ndarray, phi: np.ndarray, theta_a: Sequence[float] = (),

@@ -202,15 +202,47 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
     """``motion`` with its planted feet on their targets (see the module docstring); returns it and a record.
     ``pose``: ``motion``'s :func:`pipeline.contacts.leg_pose.leg_pose` (with the locomotion joint) if the caller
     has it."""
-    sk = motion.skeleton
-    legs = schedule.legs
     up = _AXIS[schedule.up_axis]
     up_vec = np.eye(3)[up]
     loco = locomotion_joint(motion, up_axis=schedule.up_axis)
     if pose is None:
-        pose = leg_pose(motion, leg_joint_set(motion, legs, [loco]))
+        pose = leg_pose(motion, leg_joint_set(motion, schedule.legs, [loco]))
     P, W = pose.positions, pose.rotations
     ease = max(1, int(round(ease_s / motion.frame_time_s)))
+    chains, goals, hips, reach, corrs = _leg_goals(motion, P, schedule, ease)
+    record: dict = {"intervals": {s: schedule.intervals(s) for s in SIDES}, "ease_s": ease_s}
+    if not chains:
+        record["solved_legs"] = []
+        return motion, record
+    drop = pelvis_drop(np.stack(hips), np.stack(goals), np.stack(reach), up_vec)
+    if drop.any():
+        drop = _widened_smoothed(drop, ease)
+    shift = drop[:, None] * up_vec
+    values = motion.values.copy()
+    changed_any = drop > 0
+    for (s, th, kn, an), goal, rch in zip(chains, goals, reach, strict=True):
+        changed = np.any(corrs[s] != 0.0, axis=1) | (drop > 0)
+        changed_any |= changed
+        if changed.any():
+            _solve_leg(values, motion, P, W, (th, kn, an), goal, rch, shift, np.flatnonzero(changed))
+    if drop.any() and loco >= 0:
+        _shift_locomotion_joint(values, motion, W, loco, shift)
+    record.update({
+        "solved_legs": [c[0] for c in chains],
+        "frames_changed": int(changed_any.sum()),
+        "max_correction": float(max(np.linalg.norm(c, axis=1).max() for c in corrs.values())),
+        "max_pelvis_drop": float(drop.max()),
+    })
+    return motion.with_values(values), record
+
+
+def _leg_goals(motion: Motion, P: np.ndarray, schedule: ContactSchedule,
+               ease: int) -> tuple[list, list, list, list, dict[str, np.ndarray]]:
+    """Per leg with a hip-knee-ankle chain: the chain ``(side, hip, knee, ankle)``, the ankle's goal (F, 3), the
+    hip's position, the leg's reach (F,) and the foot's eased correction (F, 3), never below the floor."""
+    sk = motion.skeleton
+    legs = schedule.legs
+    up = _AXIS[schedule.up_axis]
     soft = 0.02 * schedule.leg_length
     chains, goals, hips, reach, corrs = [], [], [], [], {}
     for s in SIDES:
@@ -234,55 +266,51 @@ def preserve_contacts(motion: Motion, schedule: ContactSchedule, ease_s: float =
         chains.append((s, th, kn, an))
         goals.append(P[:, an] + c)
         hips.append(P[:, th])
-    record: dict = {"intervals": {s: schedule.intervals(s) for s in SIDES}, "ease_s": ease_s}
-    if not chains:
-        record["solved_legs"] = []
-        return motion, record
-    drop = pelvis_drop(np.stack(hips), np.stack(goals), np.stack(reach), up_vec)
-    if drop.any():
-        k = 2 * ease + 1
-        pad = np.pad(drop, ease, mode="edge")
-        runmax = np.lib.stride_tricks.sliding_window_view(pad, k).max(axis=1)
-        drop = np.convolve(np.pad(runmax, ease, mode="edge"), np.ones(k) / k, mode="valid")
-    shift = drop[:, None] * up_vec
-    values = motion.values.copy()
-    changed_any = drop > 0
-    for (s, th, kn, an), goal, rch in zip(chains, goals, reach, strict=True):
-        changed = np.any(corrs[s] != 0.0, axis=1) | (drop > 0)
-        changed_any |= changed
-        if not changed.any():
-            continue
-        f = np.flatnonzero(changed)
-        # The knee's swivel from its hinge in the thigh's frame where the blended knee is straight or hyperextended
-        # (a swinging leg lifted off the floor would otherwise bend backwards and flip; leg_ik.knee_direction).
-        swivel = knee_direction(P[:, th], P[:, kn], P[:, an], W[:, th])
-        R1, R2, _ = two_bone_ik(P[f, th] - shift[f], P[f, kn] - shift[f], P[f, an] - shift[f], goal[f], rch[f],
-                                None if swivel is None else swivel[f])
-        W_th = R1 @ W[f, th]
-        W_kn = R2 @ (R1 @ W[f, kn])
-        parent = sk.joints[th].parent
-        W_par = W[f, parent] if parent >= 0 else np.broadcast_to(np.eye(3), W_th.shape)
-        new_local = {
-            th: np.swapaxes(W_par, -1, -2) @ W_th,
-            kn: np.swapaxes(W_th, -1, -2) @ W_kn,
-            an: np.swapaxes(W_kn, -1, -2) @ W[f, an],
-        }
-        for j, R in new_local.items():
-            _write_rotation(values, motion, j, f, R)
-    if drop.any() and loco >= 0:
-        joint = sk.joints[loco]
-        parent = joint.parent
-        local = -shift if parent < 0 else np.einsum("fji,fj->fi", W[:, parent], -shift)
-        for axis, name in enumerate(("Xposition", "Yposition", "Zposition")):
-            if name in joint.position_channels:
-                values[:, sk.channel_index(loco, name)] += local[:, axis]
-    record.update({
-        "solved_legs": [c[0] for c in chains],
-        "frames_changed": int(changed_any.sum()),
-        "max_correction": float(max(np.linalg.norm(c, axis=1).max() for c in corrs.values())),
-        "max_pelvis_drop": float(drop.max()),
-    })
-    return motion.with_values(values), record
+    return chains, goals, hips, reach, corrs
+
+
+def _widened_smoothed(drop: np.ndarray, ease: int) -> np.ndarray:
+    """The pelvis drop held at its running maximum over +-``ease`` frames, then averaged over as many: it eases in
+    and out instead of following each frame's need."""
+    k = 2 * ease + 1
+    pad = np.pad(drop, ease, mode="edge")
+    runmax = np.lib.stride_tricks.sliding_window_view(pad, k).max(axis=1)
+    return np.convolve(np.pad(runmax, ease, mode="edge"), np.ones(k) / k, mode="valid")
+
+
+def _solve_leg(values: np.ndarray, motion: Motion, P: np.ndarray, W: np.ndarray, chain: tuple[int, int, int],
+               goal: np.ndarray, rch: np.ndarray, shift: np.ndarray, f: np.ndarray) -> None:
+    """Two-bone IK of one leg (hip, knee, ankle) at frames ``f``, the pelvis lowered by ``shift``: the ankle onto
+    ``goal`` within the reach ``rch``, the three joints' new local rotations written into ``values``."""
+    th, kn, an = chain
+    # The knee's swivel from its hinge in the thigh's frame where the blended knee is straight or hyperextended
+    # (a swinging leg lifted off the floor would otherwise bend backwards and flip; leg_ik.knee_direction).
+    swivel = knee_direction(P[:, th], P[:, kn], P[:, an], W[:, th])
+    R1, R2, _ = two_bone_ik(P[f, th] - shift[f], P[f, kn] - shift[f], P[f, an] - shift[f], goal[f], rch[f],
+                            None if swivel is None else swivel[f])
+    W_th = R1 @ W[f, th]
+    W_kn = R2 @ (R1 @ W[f, kn])
+    parent = motion.skeleton.joints[th].parent
+    W_par = W[f, parent] if parent >= 0 else np.broadcast_to(np.eye(3), W_th.shape)
+    new_local = {
+        th: np.swapaxes(W_par, -1, -2) @ W_th,
+        kn: np.swapaxes(W_th, -1, -2) @ W_kn,
+        an: np.swapaxes(W_kn, -1, -2) @ W[f, an],
+    }
+    for j, R in new_local.items():
+        _write_rotation(values, motion, j, f, R)
+
+
+def _shift_locomotion_joint(values: np.ndarray, motion: Motion, W: np.ndarray, loco: int, shift: np.ndarray) -> None:
+    """Lower the locomotion joint by the world ``shift`` (F, 3) through its position channels, in its parent's
+    frame."""
+    sk = motion.skeleton
+    joint = sk.joints[loco]
+    parent = joint.parent
+    local = -shift if parent < 0 else np.einsum("fji,fj->fi", W[:, parent], -shift)
+    for axis, name in enumerate(("Xposition", "Yposition", "Zposition")):
+        if name in joint.position_channels:
+            values[:, sk.channel_index(loco, name)] += local[:, axis]
 
 
 def _write_rotation(values: np.ndarray, motion: Motion, joint: int, frames: np.ndarray, R: np.ndarray) -> None:

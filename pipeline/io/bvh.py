@@ -601,64 +601,69 @@ def format_bvh(motion: Motion, precision: int = 6) -> str:
         raise ValueError(f"frame {frame + 1}, channel {skel.channel_labels()[col]}: value {values[frame, col]} "
                          "is not finite; BVH cannot store it")
     num = f"%.{precision}f"
-
-    def fmt3(xyz) -> str:
-        arr = np.asarray(xyz, dtype=np.float64)
-        if not np.isfinite(arr).all():
-            raise ValueError(f"offset {tuple(arr)} is not finite")
-        return " ".join(num % v for v in _rounded(arr, precision).tolist())
-
-    children: list[list[int]] = [[] for _ in skel.joints]
-    for i, j in enumerate(skel.joints):
-        if j.parent >= 0:
-            children[j.parent].append(i)
-
-    out = ["HIERARCHY\n"]
-    written: list[int] = []  # joint indices in the order they are written
-
-    def emit(i: int, depth: int) -> None:
-        # Depth-first with an explicit stack, not recursion: a skeleton of any depth can be written.
-        stack: list[tuple[int, int, bool]] = [(i, depth, False)]
-        while stack:
-            k, d, closing = stack.pop()
-            ind = "\t" * d
-            j = skel.joints[k]
-            if closing:
-                for es in j.end_sites:
-                    label = "End Site" if es.name is None else f"End Site {es.name}"
-                    if es.name is not None:
-                        _check_name(es.name, "End Site")
-                    out.append(f"{ind}\t{label}\n{ind}\t{{\n{ind}\t\tOFFSET {fmt3(es.offset)}\n{ind}\t}}\n")
-                out.append(f"{ind}}}\n")
-                continue
-            _check_name(j.original_name, "joint")
-            written.append(k)
-            kw = "ROOT" if j.parent < 0 else "JOINT"
-            out.append(f"{ind}{kw} {j.original_name}\n{ind}{{\n{ind}\tOFFSET {fmt3(j.offset)}\n")
-            out.append(f"{ind}\tCHANNELS {len(j.channels)}{''.join(' ' + c for c in j.channels)}\n")
-            stack.append((k, d, True))
-            for c in reversed(children[k]):
-                stack.append((c, d + 1, False))
-
-    for r in skel.roots:
-        emit(r, 0)
-
+    out, written = _hierarchy(skel, num, precision)
     # BVH lists MOTION columns in hierarchy (depth-first) order. A Skeleton only promises parents before
     # children, so the columns follow the order in which the joints were just written.
     if written != list(range(len(skel.joints))):
         values = values[:, np.concatenate([np.arange(skel.n_channels)[skel.channel_slice(k)] for k in written])]
-
-    literal = motion.frame_time_literal
-    ft_text = repr(float(motion.frame_time_s))
-    if literal is not None and _NUMBER.fullmatch(literal) and float(literal) == motion.frame_time_s:
-        ft_text = literal
-    out.append(f"MOTION\nFrames: {values.shape[0]}\nFrame Time: {ft_text}\n")
+    out.append(f"MOTION\nFrames: {values.shape[0]}\nFrame Time: {_frame_time_text(motion)}\n")
     n_frames, n_ch = values.shape
     if n_frames and n_ch:
         # One %-format over all rows at once: C-speed, no per-row Python loop.
         row = " ".join([num] * n_ch) + "\n"
         out.append((row * n_frames) % tuple(_rounded(values, precision).ravel().tolist()))
     return "".join(out)
+
+
+def _offset_text(xyz, num: str, precision: int) -> str:
+    """An OFFSET's three numbers, each as ``num`` of its rounded value."""
+    arr = np.asarray(xyz, dtype=np.float64)
+    if not np.isfinite(arr).all():
+        raise ValueError(f"offset {tuple(arr)} is not finite")
+    return " ".join(num % v for v in _rounded(arr, precision).tolist())
+
+
+def _hierarchy(skel: Skeleton, num: str, precision: int) -> tuple[list[str], list[int]]:
+    """The HIERARCHY section's text pieces (End Sites included) and the joint indices in the order written
+    (depth-first from each root)."""
+    children: list[list[int]] = [[] for _ in skel.joints]
+    for i, j in enumerate(skel.joints):
+        if j.parent >= 0:
+            children[j.parent].append(i)
+    out = ["HIERARCHY\n"]
+    written: list[int] = []
+    # Depth-first with an explicit stack, not recursion: a skeleton of any depth can be written.
+    stack: list[tuple[int, int, bool]] = [(r, 0, False) for r in reversed(skel.roots)]
+    while stack:
+        k, d, closing = stack.pop()
+        ind = "\t" * d
+        j = skel.joints[k]
+        if closing:
+            for es in j.end_sites:
+                label = "End Site" if es.name is None else f"End Site {es.name}"
+                if es.name is not None:
+                    _check_name(es.name, "End Site")
+                out.append(f"{ind}\t{label}\n{ind}\t{{\n{ind}\t\tOFFSET {_offset_text(es.offset, num, precision)}\n"
+                           f"{ind}\t}}\n")
+            out.append(f"{ind}}}\n")
+            continue
+        _check_name(j.original_name, "joint")
+        written.append(k)
+        kw = "ROOT" if j.parent < 0 else "JOINT"
+        out.append(f"{ind}{kw} {j.original_name}\n{ind}{{\n{ind}\tOFFSET {_offset_text(j.offset, num, precision)}\n")
+        out.append(f"{ind}\tCHANNELS {len(j.channels)}{''.join(' ' + c for c in j.channels)}\n")
+        stack.append((k, d, True))
+        for c in reversed(children[k]):
+            stack.append((c, d + 1, False))
+    return out, written
+
+
+def _frame_time_text(motion: Motion) -> str:
+    """``Frame Time``: the motion's literal when it still parses to ``frame_time_s``, else its ``repr``."""
+    literal = motion.frame_time_literal
+    if literal is not None and _NUMBER.fullmatch(literal) and float(literal) == motion.frame_time_s:
+        return literal
+    return repr(float(motion.frame_time_s))
 
 
 def write_bvh(motion: Motion, path: str | os.PathLike, precision: int = 6) -> None:

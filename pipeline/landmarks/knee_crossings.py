@@ -34,7 +34,7 @@ from typing import Literal
 import numpy as np
 
 from pipeline.body.kinematics import ClipKinematics, clip_kinematics
-from pipeline.body.motion import Motion
+from pipeline.body.motion import Motion, Skeleton
 from pipeline.body.semantics import (
     LandmarkError,
     NoKneesError,
@@ -236,68 +236,26 @@ def detect_knee_crossings(motion: Motion, options: LandmarkOptions | None = None
     else:
         kinematics.check(motion)
     F, dt = motion.n_frames, motion.frame_time_s
-    first = 0
-    if opts.tpose == "drop":
-        first = 1
-    elif opts.tpose == "auto" and detect_tpose(motion, steps_deg=kinematics.steps_deg)[0]:
-        first = 1
-    n_used = F - first
-    if n_used < 3 or (n_used - 1) * dt < opts.min_clip_s:
-        raise ClipTooShort(
-            f"{src}: {n_used} frames ({max(n_used - 1, 0) * dt:.3f} s) is shorter than one step "
-            f"({opts.min_clip_s:g} s): no knee crossing can be detected"
-        )
+    first = _first_used_frame(motion, opts, kinematics)
     m = motion.with_values(motion.values[first:]) if first else motion
     pos = kinematics.pose_from(first).positions
     leg = leg_length(m, (lk, rk), pos)
     if not leg > 0:
         raise LandmarkError(f"{src}: the legs have zero length; cannot scale the thresholds")
-    up = opts.up_axis
-    loc = locomotion_joint(m, opts.locomotion_joint, up)
-    u = "XYZ".index(up)
-    if loc >= 0:
-        p = pos[:, loc].copy()
-        p[:, u] = 0.0
-        v = np.gradient(p, dt, axis=0)
-        speed = np.linalg.norm(v, axis=1)
-        if opts.speed_smooth_s > 0:
-            speed = gaussian_smooth(speed, opts.speed_smooth_s / dt)
-    else:
-        speed = np.zeros(n_used)
-        if opts.min_speed_leg_per_s > 0:
-            warnings.warn(f"{src}: no joint moves horizontally (an in-place clip?): the speed gate rejects every "
-                          "knee crossing; set landmarks.min_speed_leg_per_s: 0 in the config to detect them anyway",
-                          LandmarkWarning, stacklevel=2)
-    if opts.heading == "facing":
-        hips = facing_hips(sk, (lk, rk))
-        if hips is None:
-            raise NoKneesError(f"{src}: the knees {sk.joints[lk].name!r}, {sk.joints[rk].name!r} have no separate "
-                               "hip joints for the facing direction; use heading: travel")
-        forward = facing_directions(pos, hips[0], hips[1], dt, up, opts.facing_smooth_s)
-    else:
-        if loc < 0:
-            raise LandmarkError(f"{src}: heading: travel needs a locomotion joint, and no joint moves horizontally")
-        forward = travel_directions(pos[:, loc], dt, up, opts.facing_smooth_s)
-    f_used = knee_signal(pos, (lk, rk), forward)
-
+    loc = locomotion_joint(m, opts.locomotion_joint, opts.up_axis)
+    speed = _horizontal_speed(pos, loc, dt, opts, src)
+    f_used = knee_signal(pos, (lk, rk), _forward(pos, sk, (lk, rk), loc, dt, opts, src))
     kept_f, rejected_f = classify_crossings(f_used, speed, leg, dt, opts)
     gate_used = speed > opts.min_speed_leg_per_s * leg
-    kept = [float(t) for t in kept_f]
     rejected = [RejectedEvent(r.frame + first, (r.frame + first) * dt, r.reason) for r in rejected_f]
-
-    def full(x: np.ndarray, fill) -> np.ndarray:
-        if not first:
-            return x
-        return np.concatenate([np.full((first,), fill, dtype=x.dtype), x])
-
-    ev = np.asarray(kept, dtype=np.float64) + first
+    ev = np.asarray([float(t) for t in kept_f], dtype=np.float64) + first
     return LandmarkResult(
         events_frame=ev,
         events_s=ev * dt,
         rejected=rejected,
-        f=full(f_used, np.nan),
-        speed=full(speed, np.nan),
-        gate=full(gate_used, False),
+        f=_padded(f_used, first, np.nan),
+        speed=_padded(speed, first, np.nan),
+        gate=_padded(gate_used, first, False),
         leg_length=leg,
         frame_time_s=dt,
         n_frames=F,
@@ -308,3 +266,60 @@ def detect_knee_crossings(motion: Motion, options: LandmarkOptions | None = None
         method="knees",
         options={k: getattr(opts, k) for k in opts.__dataclass_fields__},
     )
+
+
+def _first_used_frame(motion: Motion, opts: LandmarkOptions, kinematics: ClipKinematics) -> int:
+    """1 where a T-pose frame is dropped (``tpose: drop``, or ``auto`` and one is found), else 0; the frames left
+    must last at least ``min_clip_s`` (:class:`ClipTooShort` otherwise)."""
+    first = 0
+    if opts.tpose == "drop":
+        first = 1
+    elif opts.tpose == "auto" and detect_tpose(motion, steps_deg=kinematics.steps_deg)[0]:
+        first = 1
+    n_used, dt = motion.n_frames - first, motion.frame_time_s
+    if n_used < 3 or (n_used - 1) * dt < opts.min_clip_s:
+        raise ClipTooShort(
+            f"{motion.source or 'clip'}: {n_used} frames ({max(n_used - 1, 0) * dt:.3f} s) is shorter than one step "
+            f"({opts.min_clip_s:g} s): no knee crossing can be detected"
+        )
+    return first
+
+
+def _horizontal_speed(pos: np.ndarray, loc: int, dt: float, opts: LandmarkOptions, src: str) -> np.ndarray:
+    """The locomotion joint's horizontal speed per frame (file units/s, smoothed over ``speed_smooth_s``); zeros,
+    with a warning where the speed gate then rejects everything, without a locomotion joint."""
+    if loc >= 0:
+        p = pos[:, loc].copy()
+        p[:, "XYZ".index(opts.up_axis)] = 0.0
+        v = np.gradient(p, dt, axis=0)
+        speed = np.linalg.norm(v, axis=1)
+        if opts.speed_smooth_s > 0:
+            speed = gaussian_smooth(speed, opts.speed_smooth_s / dt)
+        return speed
+    if opts.min_speed_leg_per_s > 0:
+        warnings.warn(f"{src}: no joint moves horizontally (an in-place clip?): the speed gate rejects every "
+                      "knee crossing; set landmarks.min_speed_leg_per_s: 0 in the config to detect them anyway",
+                      LandmarkWarning, stacklevel=3)
+    return np.zeros(pos.shape[0])
+
+
+def _forward(pos: np.ndarray, sk: Skeleton, knees: tuple[int, int], loc: int, dt: float, opts: LandmarkOptions,
+             src: str) -> np.ndarray:
+    """The forward direction per frame (F, 3): the hips' facing (``heading: facing``) or the travel."""
+    lk, rk = knees
+    if opts.heading == "facing":
+        hips = facing_hips(sk, (lk, rk))
+        if hips is None:
+            raise NoKneesError(f"{src}: the knees {sk.joints[lk].name!r}, {sk.joints[rk].name!r} have no separate "
+                               "hip joints for the facing direction; use heading: travel")
+        return facing_directions(pos, hips[0], hips[1], dt, opts.up_axis, opts.facing_smooth_s)
+    if loc < 0:
+        raise LandmarkError(f"{src}: heading: travel needs a locomotion joint, and no joint moves horizontally")
+    return travel_directions(pos[:, loc], dt, opts.up_axis, opts.facing_smooth_s)
+
+
+def _padded(x: np.ndarray, first: int, fill) -> np.ndarray:
+    """``x`` over the clip's frames: ``first`` dropped frames filled with ``fill`` before it."""
+    if not first:
+        return x
+    return np.concatenate([np.full((first,), fill, dtype=x.dtype), x])

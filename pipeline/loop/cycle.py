@@ -132,12 +132,10 @@ def choose_cycles(c: np.ndarray, frame_time_s: float, events: ClipEvents, first_
     dt = frame_time_s
     src = events.source or "the clip"
     knees = [e for e in events.of_kind("knee") if 0 <= e.frame - first_frame <= n - 1]
-    gate = np.asarray(events.knees.gate, dtype=bool)[first_frame:first_frame + n]
-    blockers = _blockers(events, first_frame)
-    margin = margin_s / dt
-    r = max(1, int(round(search_s / dt)))
     w = max(1, int(round(0.05 / dt)))
-    speed = np.linalg.norm(_velocity(c, np.arange(n), w, dt), axis=1)
+    ctx = _Search(c, dt, n_cycles, np.asarray(events.knees.gate, dtype=bool)[first_frame:first_frame + n],
+                  _blockers(events, first_frame), margin_s / dt, max(1, int(round(search_s / dt))),
+                  np.linalg.norm(_velocity(c, np.arange(n), w, dt), axis=1))
     candidates: list[dict] = []
     best: CycleSpan | None = None
     turning: list[tuple] = []  # candidates refused only for a turn, the fallback
@@ -148,58 +146,101 @@ def choose_cycles(c: np.ndarray, frame_time_s: float, events: ClipEvents, first_
             t0, t1 = own[i], own[i + n_cycles]
             cand: dict = {"side": side, "crossings_frame": [t0 + first_frame, t1 + first_frame]}
             candidates.append(cand)
-            between = int(np.sum((other > t0) & (other < t1)))
-            if between != n_cycles:
-                cand["refused"] = f"{between} crossings of the other side between them (expected {n_cycles})"
-                continue
-            length = int(round(t1 - t0))
-            first = int(round(t0))
-            # The seam where the motion is slowest over the first cycle (from the crossing on).
-            phase = np.arange(first, min(first + int(round((t1 - t0) / n_cycles)), n - 1 - length + r))
-            if phase.size == 0 or length < 4:
-                cand["refused"] = "too close to the end of the clip"
-                continue
-            start = int(phase[np.argmin(speed[phase])])
-            ends = np.arange(start + length - r, start + length + r + 1)
-            ends = ends[(ends > start + 3) & (ends < n)]
-            lo_f, hi_f = min(t0, start), int(ends[-1])
-            hit = [why for lo, hi, why in blockers if hi >= lo_f - margin and lo <= hi_f + margin]
-            if hit:
-                cand["refused"] = f"near a {hit[0]}"
-                if all(why.startswith("turn ") for why in hit):
-                    turning.append((cand, start, ends, t0, t1))
-                continue
-            if not gate[int(np.floor(lo_f)):hi_f + 1].all():
-                cand["refused"] = "the locomotion joint stands still in it (speed gate)"
-                continue
-            d = end_distance(c, dt, np.array([start]), ends)[0]
-            k = int(np.argmin(d))
-            dist = float(d[k])
-            cand["distance"] = dist
-            if best is None or dist < best.distance:
-                best = CycleSpan(start, int(ends[k]), side, (float(t0), float(t1)), n_cycles, dist)
+            span = _candidate_span(ctx, cand, t0, t1, other, turning)
+            if span is not None and (best is None or span.distance < best.distance):
+                best = span
     if best is None:
-        for cand, start, ends, t0, t1 in turning:
-            if not gate[int(np.floor(min(t0, start))):int(ends[-1]) + 1].all():
-                continue
-            d = end_distance(c, dt, np.array([start]), ends)[0]
-            k = int(np.argmin(d))
-            if best is None or float(d[k]) < best.distance:
-                best = CycleSpan(start, int(ends[k]), cand["side"], (float(t0), float(t1)), n_cycles, float(d[k]))
-                chosen = cand
+        best, chosen = _closest_turning(ctx, turning)
         if best is not None:
             chosen["distance"] = best.distance
             warnings.warn(f"{src}: every gait cycle is near a turn; looping the closest one (frames "
                           f"{best.start + first_frame}-{best.end + first_frame}, {chosen['refused']}): the loop "
                           "turns the same every cycle", UserWarning, stacklevel=2)
     if best is None:
-        counts = {s: sum(e.side == s for e in knees) for s in ("left", "right")}
-        if not candidates:
-            raise NoCycleError(
-                f"{src}: no gait cycle to loop: {len(knees)} knee crossing(s) ({counts['left']} left, "
-                f"{counts['right']} right); {n_cycles} cycle(s) need {n_cycles + 1} crossings of one side")
-        reasons = "; ".join(f"{c_['crossings_frame'][0]:.0f}-{c_['crossings_frame'][1]:.0f}: {c_['refused']}"
-                            for c_ in candidates[:4])
-        raise NoCycleError(f"{src}: no gait cycle to loop away from starts, stops, turns and clearances: all "
-                           f"{len(candidates)} candidate(s) refused (frames {reasons})")
+        raise _no_cycle_error(src, knees, candidates, n_cycles)
     return CycleSpan(best.start, best.end, best.side, best.crossings, n_cycles, best.distance, candidates)
+
+
+@dataclass(frozen=True)
+class _Search:
+    """What every candidate of :func:`choose_cycles` is judged with: the curve ``c`` and its frame time, the cycles
+    asked for, the speed gate and the curve's speed per curve frame, the blockers, the margin and the ends' search
+    radius (frames)."""
+
+    c: np.ndarray
+    dt: float
+    n_cycles: int
+    gate: np.ndarray
+    blockers: list[tuple[float, float, str]]
+    margin: float
+    r: int
+    speed: np.ndarray
+
+
+def _candidate_span(ctx: _Search, cand: dict, t0: float, t1: float, other: np.ndarray,
+                    turning: list[tuple]) -> CycleSpan | None:
+    """The span of the candidate between crossings ``t0`` and ``t1`` (curve frames) with its closest ends, or None
+    with ``cand["refused"]`` saying why; its distance goes into ``cand``. A candidate refused only for turns joins
+    ``turning`` (the fallback)."""
+    n, r, n_cycles = ctx.c.shape[0], ctx.r, ctx.n_cycles
+    between = int(np.sum((other > t0) & (other < t1)))
+    if between != n_cycles:
+        cand["refused"] = f"{between} crossings of the other side between them (expected {n_cycles})"
+        return None
+    length = int(round(t1 - t0))
+    first = int(round(t0))
+    # The seam where the motion is slowest over the first cycle (from the crossing on).
+    phase = np.arange(first, min(first + int(round((t1 - t0) / n_cycles)), n - 1 - length + r))
+    if phase.size == 0 or length < 4:
+        cand["refused"] = "too close to the end of the clip"
+        return None
+    start = int(phase[np.argmin(ctx.speed[phase])])
+    ends = np.arange(start + length - r, start + length + r + 1)
+    ends = ends[(ends > start + 3) & (ends < n)]
+    lo_f, hi_f = min(t0, start), int(ends[-1])
+    hit = [why for lo, hi, why in ctx.blockers if hi >= lo_f - ctx.margin and lo <= hi_f + ctx.margin]
+    if hit:
+        cand["refused"] = f"near a {hit[0]}"
+        if all(why.startswith("turn ") for why in hit):
+            turning.append((cand, start, ends, t0, t1))
+        return None
+    if not ctx.gate[int(np.floor(lo_f)):hi_f + 1].all():
+        cand["refused"] = "the locomotion joint stands still in it (speed gate)"
+        return None
+    span = _closest_ends(ctx, start, ends, cand["side"], t0, t1)
+    cand["distance"] = span.distance
+    return span
+
+
+def _closest_ends(ctx: _Search, start: int, ends: np.ndarray, side: str, t0: float, t1: float) -> CycleSpan:
+    """The span from ``start`` to whichever of ``ends`` is closest to it in the end distance."""
+    d = end_distance(ctx.c, ctx.dt, np.array([start]), ends)[0]
+    k = int(np.argmin(d))
+    return CycleSpan(start, int(ends[k]), side, (float(t0), float(t1)), ctx.n_cycles, float(d[k]))
+
+
+def _closest_turning(ctx: _Search, turning: list[tuple]) -> tuple[CycleSpan | None, dict]:
+    """Of the candidates refused only for turns, the closest whose span the speed gate lets through, and its
+    candidate record (None and an empty record where there is none)."""
+    best: CycleSpan | None = None
+    chosen: dict = {}
+    for cand, start, ends, t0, t1 in turning:
+        if not ctx.gate[int(np.floor(min(t0, start))):int(ends[-1]) + 1].all():
+            continue
+        span = _closest_ends(ctx, start, ends, cand["side"], t0, t1)
+        if best is None or span.distance < best.distance:
+            best, chosen = span, cand
+    return best, chosen
+
+
+def _no_cycle_error(src: str, knees: list, candidates: list[dict], n_cycles: int) -> NoCycleError:
+    """Why no cycle loops: too few crossings of one side, or the first candidates' refusals."""
+    counts = {s: sum(e.side == s for e in knees) for s in ("left", "right")}
+    if not candidates:
+        return NoCycleError(
+            f"{src}: no gait cycle to loop: {len(knees)} knee crossing(s) ({counts['left']} left, "
+            f"{counts['right']} right); {n_cycles} cycle(s) need {n_cycles + 1} crossings of one side")
+    reasons = "; ".join(f"{c_['crossings_frame'][0]:.0f}-{c_['crossings_frame'][1]:.0f}: {c_['refused']}"
+                        for c_ in candidates[:4])
+    return NoCycleError(f"{src}: no gait cycle to loop away from starts, stops, turns and clearances: all "
+                        f"{len(candidates)} candidate(s) refused (frames {reasons})")

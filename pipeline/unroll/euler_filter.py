@@ -71,38 +71,63 @@ def euler_filter(
     """
     a = np.asarray(angles_deg, dtype=np.float64)
     F, J = a.shape[0], a.shape[1]
+    flip, flippable = _flipped_candidates(a, orders)
+    k = np.zeros(a.shape, dtype=np.int64)
+    branch = np.zeros((F, J), dtype=np.int8)
+    if F == 0:
+        return a.copy(), k, branch
+    ref = None if reference_deg is None else np.asarray(reference_deg, dtype=np.float64)
+    branch = _branches(a, flip, flippable, ref)
+    chosen = np.where(branch[..., None] == 1, flip, a)
+    # Whole turns: frame 0 is kept (or put nearest the reference), then each frame takes the multiple of 360 per
+    # angle nearest the previous filtered frame, k_f = k_{f-1} + round((c_{f-1} - c_f) / 360).
+    k0 = np.zeros((J, 3)) if ref is None else np.round((ref - chosen[0]) / 360.0)
+    steps = np.round((chosen[:-1] - chosen[1:]) / 360.0)
+    kf = np.empty(a.shape)
+    kf[0] = k0
+    np.cumsum(steps, axis=0, out=kf[1:])
+    kf[1:] += k0
+    k = kf.astype(np.int64)
+    return chosen + 360.0 * kf, k, branch
+
+
+def _flipped_candidates(a: np.ndarray, orders: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Every frame's flipped triple (:func:`euler_flip`) at once, and which joints have a second branch (joints
+    without one get their own triple: never strictly nearer, so never chosen)."""
     flippable = np.array([len(o) == 3 and (is_tait_bryan(o) or (o[0] == o[2] and o[0] != o[1])) for o in orders])
     proper = np.array([len(o) == 3 and not is_tait_bryan(o) for o in orders])
-    # Flipped candidates for every frame at once; joints without a second branch get their own triple (never
-    # strictly nearer, so never chosen).
     flip = a.copy()
     flip[..., 0] += 180.0
     flip[..., 2] += 180.0
     flip[..., 1] = np.where(proper[None, :], -a[..., 1], 180.0 - a[..., 1])
     flip[:, ~flippable] = a[:, ~flippable]
-    k = np.zeros(a.shape, dtype=np.int64)
-    branch = np.zeros((F, J), dtype=np.int8)
-    if F == 0:
-        return a.copy(), k, branch
+    return flip, flippable
 
+
+def _wrapped_sq(d: np.ndarray) -> np.ndarray:
+    """Squared distance (3, ...) -> (...) after the best whole-turn shift of every angle: the shift that brings a
+    candidate nearest the previous frame only depends on the angles modulo 360. (d is a temporary: updated in
+    place.)"""
+    d -= 360.0 * np.round(d / 360.0)
+    d *= d
+    return d[0] + d[1] + d[2]
+
+
+def _branches(a: np.ndarray, flip: np.ndarray, flippable: np.ndarray, ref: np.ndarray | None) -> np.ndarray:
+    """The branch (0: the input triple, 1: its flip) per frame and joint, (F, J) int8, each frame's nearest the
+    previous frame's choice (ties keep the input branch); frame 0's nearest ``ref`` where given, else 0."""
+    F, J = a.shape[0], a.shape[1]
+    branch = np.zeros((F, J), dtype=np.int8)
     # Component-major copies (3, F, J): the distances below then sum three contiguous planes, the same
     # additions in the same order as a sum over the last axis of (F, J, 3), about twice as fast.
     cands = (np.moveaxis(a, -1, 0).copy(), np.moveaxis(flip, -1, 0).copy())
 
-    def wrapped_sq(d: np.ndarray) -> np.ndarray:
-        # Squared distance after the best whole-turn shift of every angle: the shift that brings a candidate
-        # nearest the previous frame only depends on the angles modulo 360. (d is a temporary: updated in place.)
-        d -= 360.0 * np.round(d / 360.0)
-        d *= d
-        return d[0] + d[1] + d[2]
-
     def dist(p: int, q: int) -> np.ndarray:
         """(F - 1, J): candidate q at frame f against candidate p at frame f - 1."""
-        return wrapped_sq(cands[q][:, 1:] - cands[p][:, :-1])
+        return _wrapped_sq(cands[q][:, 1:] - cands[p][:, :-1])
 
-    if reference_deg is not None:
-        ref = np.asarray(reference_deg, dtype=np.float64)
-        d0 = [wrapped_sq(cands[q][:, 0] - np.broadcast_to(ref, (J, 3)).T) for q in (0, 1)]
+    if ref is not None:
+        d0 = [_wrapped_sq(cands[q][:, 0] - np.broadcast_to(ref, (J, 3)).T) for q in (0, 1)]
         branch[0] = (d0[1] < d0[0]) & flippable
     # The branch is a two-state recurrence over frames (ties keep the input branch): branch[f] = after1[f] if
     # branch[f - 1] else after0[f]. Per frame and joint that map is a constant (after0 == after1: the chain
@@ -122,17 +147,7 @@ def euler_filter(
         cols = np.arange(J)[None, :]
         odd = ((n_neg - n_neg[last, cols]) % 2).astype(bool)
         branch = (start_val[last, cols] ^ odd).astype(np.int8)
-    chosen = np.where(branch[..., None] == 1, flip, a)
-    # Whole turns: frame 0 is kept (or put nearest the reference), then each frame takes the multiple of 360 per
-    # angle nearest the previous filtered frame, k_f = k_{f-1} + round((c_{f-1} - c_f) / 360).
-    k0 = np.zeros((J, 3)) if reference_deg is None else np.round((ref - chosen[0]) / 360.0)
-    steps = np.round((chosen[:-1] - chosen[1:]) / 360.0)
-    kf = np.empty(a.shape)
-    kf[0] = k0
-    np.cumsum(steps, axis=0, out=kf[1:])
-    kf[1:] += k0
-    k = kf.astype(np.int64)
-    return chosen + 360.0 * kf, k, branch
+    return branch
 
 
 def unwrap_deg(x: np.ndarray, reference: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

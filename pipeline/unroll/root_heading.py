@@ -68,13 +68,29 @@ def split_heading(
         Why no split was possible (None when it was made, or with ``heading="off"``).
     """
     sk = motion.skeleton
-    F = motion.n_frames
-    up = up_axis
-    R_loc = rotations
-    h = np.zeros(F)
+    h = np.zeros(motion.n_frames)
     h_axis = np.zeros(3)
     if heading == "off":
         return h, -1, h_axis, None
+    cand, reason = _split_joint(motion, rotations, loc)
+    forward = None
+    if reason is None:
+        forward, reason = _forward_track(motion, pose, loc, loc_positions, heading, up_axis, left_knee, right_knee,
+                                         smooth_s)
+    if reason is not None:
+        return h, -1, h_axis, reason
+    assert forward is not None
+    parent = sk.joints[cand].parent
+    up_vec = np.eye(3)[_AXIS[up_axis]]
+    R_pw = np.eye(3) if parent < 0 else pose.rotations[0, parent]
+    h_axis = R_pw.T @ up_vec
+    return _heading_from_rest(rotations[:, cand], forward, R_pw, h_axis, up_axis), cand, h_axis, None
+
+
+def _split_joint(motion: Motion, R_loc: np.ndarray, loc: int) -> tuple[int, str | None]:
+    """The joint whose rotation takes the split (the locomotion joint, else the first root) and why it cannot
+    (None when it can): it needs a three-axis rotation and ancestors that do not rotate."""
+    sk = motion.skeleton
     cand = loc if loc >= 0 else (sk.roots[0] if sk.roots else -1)
     reason = None
     if cand < 0:
@@ -86,33 +102,37 @@ def split_heading(
         static = all(np.max(rotation_angle_between(R_loc[:1, a], R_loc[:, a])) < 1e-9 for a in anc)
         if not static:
             reason = f"an ancestor of {sk.joints[cand].name!r} rotates"
-    forward = None
-    if reason is None:
-        if heading == "facing":
-            try:
-                hips = facing_hips(sk, find_knees(sk, left_knee, right_knee, source=motion.source))
-                if hips is None:
-                    raise ValueError("the knees have no separate hip joints")
-                forward = facing_directions(pose.positions, hips[0], hips[1], motion.frame_time_s, up, smooth_s)
-            except ValueError as exc:
-                reason = f"no facing direction ({str(exc).splitlines()[0]})"
-        else:
-            if loc < 0:
-                reason = "no locomotion joint for heading: travel"
-            else:
-                forward = travel_directions(loc_positions, motion.frame_time_s, up, smooth_s)
-    if reason is not None:
-        return h, -1, h_axis, reason
-    assert forward is not None
-    parent = sk.joints[cand].parent
-    up_vec = np.eye(3)[_AXIS[up]]
-    R_pw = np.eye(3) if parent < 0 else pose.rotations[0, parent]
-    h_axis = R_pw.T @ up_vec
+    return cand, reason
+
+
+def _forward_track(motion: Motion, pose: Pose, loc: int, loc_positions: np.ndarray, heading: str, up: str,
+                   left_knee: str | None, right_knee: str | None,
+                   smooth_s: float) -> tuple[np.ndarray | None, str | None]:
+    """The world forward direction per frame (F, 3), from the hips' facing or the travel (``heading``), or why
+    there is none."""
+    sk = motion.skeleton
+    if heading == "facing":
+        try:
+            hips = facing_hips(sk, find_knees(sk, left_knee, right_knee, source=motion.source))
+            if hips is None:
+                raise ValueError("the knees have no separate hip joints")
+            return facing_directions(pose.positions, hips[0], hips[1], motion.frame_time_s, up, smooth_s), None
+        except ValueError as exc:
+            return None, f"no facing direction ({str(exc).splitlines()[0]})"
+    if loc < 0:
+        return None, "no locomotion joint for heading: travel"
+    return travel_directions(loc_positions, motion.frame_time_s, up, smooth_s), None
+
+
+def _heading_from_rest(R_joint: np.ndarray, forward: np.ndarray, R_pw: np.ndarray, h_axis: np.ndarray,
+                       up: str) -> np.ndarray:
+    """The heading h(t) of ``forward`` about the up axis ``h_axis`` (in the parent frame ``R_pw``), measured from
+    the split joint's rest facing (local rotations ``R_joint`` (F, 3, 3)); frame 0 in (-pi, pi]."""
     # Heading is measured from the joint's own rest facing, so that R_local = R_up(-h) R keeps no constant yaw (a
     # skeleton facing +X at rest would otherwise carry 90 degrees of yaw in R_local, gimbal lock for a ZYX root).
     # The rest facing is the joint-frame direction that the world facing maps to on average, made horizontal in
     # the parent frame.
-    f_joint = np.einsum("fba,fb->a", R_loc[:, cand], forward @ R_pw)
+    f_joint = np.einsum("fba,fb->a", R_joint, forward @ R_pw)
     f_rest = f_joint - (f_joint @ h_axis) * h_axis
     n = np.linalg.norm(f_rest)
     if n < 1e-9:
@@ -121,5 +141,4 @@ def split_heading(
         n = np.linalg.norm(f_rest)
     h_rest = heading_angles((R_pw @ (f_rest / n))[None, :], up)[0]
     h = heading_angles(forward, up)
-    h = h - 2 * np.pi * np.round((h[0] - h_rest) / (2 * np.pi)) - h_rest
-    return h, cand, h_axis, None
+    return h - 2 * np.pi * np.round((h[0] - h_rest) / (2 * np.pi)) - h_rest

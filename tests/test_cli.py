@@ -17,14 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from cli_run import cli, files_in
-from shared_data import BANDAI, needs_bandai
+from shared_data import BANDAI, SAMPLES, needs_bandai
 
 from pipeline.body.kinematics import forward_kinematics
 from pipeline.cli.main import main
 from pipeline.io.bvh import read_bvh
 
 REPO = Path(__file__).resolve().parents[1]
-SAMPLES = REPO / "sample_bvh"
 A = SAMPLES / "walk_6steps.bvh"
 B = SAMPLES / "walk_limp_left.bvh"
 OBSTACLE = SAMPLES / "walk_obstacle.bvh"

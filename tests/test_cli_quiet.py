@@ -3,14 +3,11 @@ check made by two stages) is printed once."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from click.testing import CliRunner
+from shared_data import SAMPLES
 
 from pipeline.cli.main import main
 from pipeline.io.bvh import format_bvh, read_bvh
-
-SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 
 
 def test_loop_quiet_prints_nothing(tmp_path):

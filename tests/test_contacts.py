@@ -2,18 +2,16 @@
 the contacts command's output check, and the Euler write-back."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from shared_data import SAMPLES
 
 from pipeline.config import Config
 from pipeline.contacts.detect import detect_contacts, mask_intervals
 from pipeline.io.bvh import read_bvh
 from pipeline.jobs.retime_blend import blend_job
 from pipeline.metrics.clip import contact_quality
-
-SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 
 
 @pytest.mark.parametrize("name", ["walk_6steps", "walk_limp_left", "walk_obstacle", "walk_fast", "walk_30fps",

@@ -4,10 +4,10 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from shared_data import SAMPLES
 
 from pipeline.body.kinematics import forward_kinematics, skeleton_height
 from pipeline.config import Config
@@ -18,7 +18,6 @@ from pipeline.metrics.clip import contact_quality
 pytest.importorskip("pxr", reason="usd-core is a runtime dependency; it must be installed")
 from usd_read import open_stage, usd_positions  # noqa: E402
 
-SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 A, B = SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_limp_left.bvh"
 
 

@@ -4,17 +4,14 @@ shows as one line and exit code 1; anything else is a bug and shows its tracebac
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import click
 import pytest
 from click.testing import CliRunner
+from shared_data import SAMPLES
 
 from pipeline.cli.common import user_errors
 from pipeline.cli.main import main
 from pipeline.errors import REPORT_LINE, InputError, MocapError
-
-SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 
 
 def test_every_user_error_class_is_a_mocap_error_and_still_a_value_error():

@@ -9,10 +9,11 @@ from pathlib import Path
 
 import pytest
 from cli_run import run_cli
+from shared_data import SAMPLES
 
 from pipeline.io.safe_paths import OverwriteError, check_folder, check_output
 
-LOOPABLE = Path(__file__).resolve().parents[1] / "sample_bvh" / "walk_6steps.bvh"  # a walk with a cycle to cut
+LOOPABLE = SAMPLES / "walk_6steps.bvh"  # a walk with a cycle to cut
 NO_FILES = Path("/proc")  # a folder that exists and takes no new file, whoever asks
 needs_proc = pytest.mark.skipif(not sys.platform.startswith("linux") or not NO_FILES.is_dir(),
                                 reason="needs Linux's /proc (a folder that takes no new file, even for root)")

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from shared_data import SAMPLES
 
 from pipeline.body.kinematics import forward_kinematics
 from pipeline.cli.main import main
@@ -25,7 +26,6 @@ from pipeline.io.bvh import read_bvh
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
-SAMPLES = Path(__file__).resolve().parent.parent / "sample_bvh"
 
 if not (CHROMIUM.is_file() and CHROMEDRIVER.is_file()):
     pytest.skip(f"browser tests need Debian's chromium and chromium-driver ({CHROMIUM}, {CHROMEDRIVER} missing; "

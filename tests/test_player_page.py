@@ -9,13 +9,12 @@ import gzip
 import json
 import re
 from html.parser import HTMLParser
-from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 from shared_data import CMU as CMU_DIR
-from shared_data import missing
+from shared_data import SAMPLES, missing
 
 from pipeline.body.kinematics import end_site_positions, forward_kinematics
 from pipeline.body.motion import Motion
@@ -25,7 +24,6 @@ from pipeline.synth.gait import GaitParams, generate
 from pipeline.viz.player.page import page_html
 from pipeline.viz.player.scenes import view_scene
 
-SAMPLES = Path(__file__).resolve().parent.parent / "sample_bvh"
 CMU = CMU_DIR / "131_01.bvh"
 SVG_NAMESPACE = "http://www.w3.org/2000/svg"  # an XML namespace name: an identifier, never fetched
 

@@ -12,12 +12,12 @@ import warnings
 from pathlib import Path
 
 import pytest
+from shared_data import SAMPLES
 
 from pipeline.config import Config
 from pipeline.io.outputs import SIDECAR_SCHEMA_VERSION
 
 REPO = Path(__file__).resolve().parents[1]
-SAMPLES = REPO / "sample_bvh"
 DOC = REPO / "docs" / "sidecar.md"
 
 _ROW = re.compile(r"^\|\s*`([^`]+)`\s*\|\s*([^|]+?)\s*\|\s*([^|]+?)\s*\|")

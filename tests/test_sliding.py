@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from blend_bounds import measure_blends
+from shared_data import SAMPLES
 
 from pipeline.config import Config
 from pipeline.contacts.detect import detect_contacts
@@ -16,7 +17,6 @@ from pipeline.jobs.retime_blend import retime_job
 from pipeline.metrics.clip import contact_quality
 from pipeline.metrics.sliding import viewer_sliding
 
-SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from shared_data import SAMPLES
 
 from pipeline.cli.main import main
 from pipeline.config import Config, load_config
@@ -24,8 +25,6 @@ from pipeline.jobs.options import stage_options
 from pipeline.jobs.pair import prepare_pair
 from pipeline.landmarks.correspondence import CorrespondenceOptions
 from pipeline.landmarks.events import EventOptions
-
-SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 
 
 @pytest.mark.parametrize(("section", "cls"), [("events", EventOptions), ("contacts", ContactOptions),

@@ -12,18 +12,16 @@ from __future__ import annotations
 import dataclasses
 import shutil
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
+from shared_data import SAMPLES
 
 from pipeline.config import Config
 from pipeline.io.load import LoadedClip, loaded
 from pipeline.jobs.pair import prepare_pair, span_cut
 from pipeline.jobs.results import MatchedSpan, PairLandmarks, PreparedPair
 from pipeline.jobs.retime_blend import blend_job, retime_job
-
-SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
 
 
 @pytest.fixture(scope="module")

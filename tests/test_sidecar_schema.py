@@ -12,12 +12,12 @@ import warnings
 from pathlib import Path
 
 import pytest
+from shared_data import SAMPLES
 
 from pipeline.config import Config
 from pipeline.io.outputs import SIDECAR_SCHEMA_VERSION
 
 REPO = Path(__file__).resolve().parents[1]
-SAMPLES = REPO / "sample_bvh"
 DOC = REPO / "docs" / "sidecar.md"
 
 _ROW = re.compile(r"^\|\s*`([^`]+)`\s*\|\s*([^|]+?)\s*\|\s*([^|]+?)\s*\|")
@@ -79,7 +79,7 @@ def _sidecar(files: dict) -> dict:
 def sidecars(tmp_path_factory) -> dict[str, dict]:
     from dataclasses import replace
 
-    from test_mean import family_params, write_family
+    from mean_family import family_params, write_family
 
     from pipeline.jobs.beats import retime_to_times_job
     from pipeline.jobs.retime_blend import blend_job, retime_job

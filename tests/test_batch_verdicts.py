@@ -11,6 +11,7 @@ import os
 import subprocess
 import sys
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,10 +21,11 @@ from shared_data import BANDAI, needs_bandai, synth_clip
 
 from pipeline.batch import run_batch
 from pipeline.batch.summary import CSV_COLUMNS, format_table
-from pipeline.batch.worker import _row_from_record, clip_warnings
+from pipeline.batch.worker import _row_from_summary, clip_warnings
 from pipeline.cli.main import main
 from pipeline.config import Config
 from pipeline.io.bvh import BVHWarning, format_bvh, read_bvh
+from pipeline.jobs.results import JobSummary, MotionQuality
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -157,12 +159,12 @@ def test_warnings_of_any_class_are_recorded_once_and_housekeeping_is_not():
 
 
 def test_quality_figures_reach_the_summary_when_the_job_computes_them():
-    record = {"frames_in": 90, "frames_out": 80, "match": {"residual_ms": [1.0, -2.0], "energy": {"total": 1.0}},
-              "motion_quality": {"jerk_ratio": 1.7, "accel_ratio": 1.2, "speed_rate_p99_per_s": 3.0},
-              "sliding": {"ratio": 2.5}}
-    row = _row_from_record(record)
+    summary = JobSummary(90, 80, residual_ms=(1.0, -2.0), energy={"total": 1.0},
+                         quality=MotionQuality(jerk_ratio=1.7, accel_ratio=1.2), sliding_ratio=2.5)
+    row = _row_from_summary(summary, None)
     assert (row["jerk_ratio"], row["sliding_ratio"]) == (1.7, 2.5)
-    without = _row_from_record({k: v for k, v in record.items() if k not in ("motion_quality", "sliding")})
+    assert (row["landmarks_matched"], row["residual_max_ms"]) == (2, 2.0)
+    without = _row_from_summary(replace(summary, quality=None, sliding_ratio=None), None)
     assert without["jerk_ratio"] is None and without["sliding_ratio"] is None
 
 

@@ -15,11 +15,14 @@ import functools
 import json
 import os
 import signal
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pipeline.errors import InputError
 from pipeline.landmarks.steps import NoStepsError
 from pipeline.timing import Stopwatch
+
+if TYPE_CHECKING:
+    from pipeline.jobs.results import JobSummary, MatchedSpan
 
 CROP_MARGIN_S = 0.25
 
@@ -91,13 +94,12 @@ def _reference(name: str, data: bytes, cfg_json: str) -> tuple[Any, Any]:
     landmarks), kept for the next clip (every clip of a batch shares them) and handed to each retime."""
     from pipeline.config import Config
     from pipeline.io.bvh import parse_bvh
-    from pipeline.jobs.options import stage_options
-    from pipeline.landmarks.events import detect_events
+    from pipeline.jobs.options import clip_events, stage_options
 
     cfg = Config.model_validate(json.loads(cfg_json))
     motion = parse_bvh(data.decode("utf-8"), source=name)
     options = stage_options(cfg)
-    return motion, detect_events(motion, options.landmarks, options.events)
+    return motion, clip_events(motion, options)
 
 
 def crop_spans(ea, eb, n_a: int, n_b: int, dt_a: float, dt_b: float, mode: Mode) -> tuple[tuple[int, int], ...]:
@@ -146,30 +148,22 @@ def clip_warnings(caught: list) -> list[str]:
     return out
 
 
-def _optional(record: dict, section: str, key: str) -> float | None:
-    """``record[section][key]`` as a float, None where the job did not compute it (another stage's figure)."""
-    v = (record.get(section) or {}).get(key)
-    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
-
-
-def _row_from_record(record: dict) -> dict[str, Any]:
-    m = record["match"]
-    res = [abs(x) for x in m.get("residual_ms", [])]
-    lm = record.get("landmarks", {})
-    row = {
-        "frames_in": record["frames_in"], "frames_out": record["frames_out"],
-        "landmarks_matched": len(m.get("residual_ms", [])),
-        "energy": dict(m.get("energy", {})), "residual_max_ms": max(res) if res else None,
-        # The output's motion quality and foot sliding, where the retime job judged them (empty otherwise).
-        "jerk_ratio": _optional(record, "motion_quality", "jerk_ratio"),
-        "sliding_ratio": _optional(record, "sliding", "ratio"),
+def _row_from_summary(summary: JobSummary, span: MatchedSpan | None) -> dict[str, Any]:
+    """The batch table's figures of one retime (:class:`~pipeline.jobs.results.JobSummary`, its matched span)."""
+    res = [abs(x) for x in summary.residual_ms]
+    q = summary.quality
+    row: dict[str, Any] = {
+        "frames_in": summary.frames_in, "frames_out": summary.frames_out, "landmarks_matched": len(res),
+        "energy": dict(summary.energy), "residual_max_ms": max(res) if res else None,
+        # The output's motion quality and foot sliding, where the retime job judged them (None otherwise).
+        "jerk_ratio": q.jerk_ratio if q is not None else None, "sliding_ratio": summary.sliding_ratio,
     }
-    if lm.get("select") == "matched":
-        found = lm.get("found", [0, 0])
-        row.update(events_reference=found[0], events_clip=found[1], events_matched=lm.get("matched", 0),
-                   events_unmatched=sum(lm.get("unmatched", [0, 0])))
-    if "span" in record:
-        row["span"] = record["span"]
+    if summary.events is not None:
+        ev = summary.events
+        row.update(events_reference=ev.found[0], events_clip=ev.found[1], events_matched=ev.matched,
+                   events_unmatched=sum(ev.unmatched))
+    if span is not None:
+        row["span"] = span.record()
     return row
 
 
@@ -238,9 +232,8 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
 
         from pipeline.config import Config
         from pipeline.io.bvh import BVHWarning, parse_bvh
-        from pipeline.jobs.options import stage_options
+        from pipeline.jobs.options import clip_events, stage_options
         from pipeline.jobs.retime_blend import retime_job
-        from pipeline.landmarks.events import detect_events
 
         cfg = Config.model_validate(task["config"])
         with warnings.catch_warnings():
@@ -267,7 +260,7 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
             events = None
             if cfg.landmarks.source == "knees":
                 options = stage_options(cfg)
-                ev_b = detect_events(b, options.landmarks, options.events)
+                ev_b = clip_events(b, options)
                 ruled = _landmark_rule(a, b, ev_a.knees, ev_b.knees, cfg, task["mode"], out)
                 if ruled is None:  # skipped: the reason is in out
                     out["row"]["warnings"] = clip_warnings(caught)
@@ -278,7 +271,8 @@ def process_clip(task: dict[str, Any]) -> dict[str, Any]:
             res = retime_job(a, b, cfg, usd=task["usd"], events=events)
         found = clip_warnings(caught)
         out["files"] = {role: res.files[role] for role in ("bvh", "sidecar", "usd") if role in res.files}
-        out["row"].update(_row_from_record(res.record), frames_in=frames_in, warnings=found)
+        assert res.summary is not None  # a retime has its summary
+        out["row"].update(_row_from_summary(res.summary, res.span), frames_in=frames_in, warnings=found)
         out["status"], out["reason"] = ("done-with-warnings" if found else "done"), out.get("reason", "")
     except NoStepsError as exc:  # issue #24: a standing take is skipped, with the refusal's reason
         out.update(status="skipped", reason=str(exc), files={})

@@ -74,9 +74,9 @@ def loop(clip: Path, output: Path, cycles: int | None, root: str | None, usd_out
     for p in write_loop_outputs(res, output, usd_path=usd_path, inputs=inputs, extra=extra):
         if not quiet:  # -q: nothing printed (issue 26); errors still are
             click.echo(str(p))
-    rec = res.record
-    sp, seam = rec["span"], rec["seam"]
+    s = res.summary
+    assert s is not None
     if not quiet:
-        click.echo(f"cycle: frames {sp['frames'][0]}-{sp['frames'][1]} ({sp['s'][0]:.3f}-{sp['s'][1]:.3f} s, "
-                   f"{rec['frames_out']} frames, {sp['cycles']} cycle(s)); seam {seam['raw_ratio']:.2f}x -> "
-                   f"{seam['closed_ratio']:.2f}x the median frame step", err=True)
+        click.echo(f"cycle: frames {s.frames[0]}-{s.frames[1]} ({s.seconds[0]:.3f}-{s.seconds[1]:.3f} s, "
+                   f"{s.frames_out} frames, {s.cycles} cycle(s)); seam {s.seam_raw_ratio:.2f}x -> "
+                   f"{s.seam_closed_ratio:.2f}x the median frame step", err=True)

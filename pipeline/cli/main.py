@@ -281,29 +281,9 @@ def retime(reference: Path | None, beats_file: Path | None, bpm: float | None, o
         extra.append((view_page, pair_page_bytes("retime", res, cfg)))
     for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs, extra=extra):
         click.echo(str(p))
-    m = res.record["match"]
-    if m["residual_frames"]:
-        worst = max(abs(x) for x in m["residual_ms"])
-        click.echo(f"{len(m['residual_frames'])} landmarks matched, worst residual {worst:.2f} ms", err=True)
-    lm = res.record["landmarks"]
-    if lm.get("select") == "matched":
-        click.echo(f"events: {lm['found'][0]} in the reference, {lm['found'][1]} in the clip, "
-                   f"{lm.get('matched', 0)} matched, {sum(lm.get('unmatched', [0, 0]))} unmatched", err=True)
-    across = res.record.get("across_skeletons")
-    if across:
-        click.echo(f"across skeletons: matched on {len(across['landmarks_used'])} body landmarks both rigs have "
-                   f"({', '.join(across['landmarks_used'])}); B keeps its rig", err=True)
-    sp = res.span
-    assert sp is not None  # a retime always has its span
-    click.echo(f"matched span ({cfg.match.ends} ends): reference {sp.a_s[0]:.3f}-{sp.a_s[1]:.3f} s "
-               f"(frames {sp.a_frames[0]}-{sp.a_frames[1]}), clip {sp.b_s[0]:.3f}-{sp.b_s[1]:.3f} s "
-               f"(frames {sp.b_frames[0]}-{sp.b_frames[1]})", err=True)
-    speed = res.record["speed"]
-    click.echo(f"warp speed {speed['min']:.2f}-{speed['max']:.2f}x", err=True)
-    q = res.record["motion_quality"]
-    click.echo(f"motion: joints' jerk {q['jerk_ratio']:.2f}x the input's, acceleration {q['accel_ratio']:.2f}x "
-               f"(scaled by the mean speed ratio {q['mean_speed_ratio']:.2f}); speed ratio changes up to "
-               f"{q['speed_rate_max_per_s']:.2f}/s", err=True)
+    from pipeline.cli.summaries import retime_summary
+
+    retime_summary(res, cfg.match.ends)
 
 
 @main.command(context_settings=CONTEXT)
@@ -357,7 +337,7 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
     if not quiet:  # -q: the files only (a blend has no verdict to keep)
         from pipeline.cli.summaries import blend_summary
 
-        blend_summary(res.record, res.motion)
+        blend_summary(res)
 
 
 def _tau_list(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[float, ...] | None:
@@ -532,9 +512,8 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
       elastic-mocap landmarks walk.bvh --json --plot walk_landmarks.png
     """
     from pipeline.io.load import load_clip
-    from pipeline.jobs.options import stage_options
+    from pipeline.jobs.options import clip_events, stage_options
     from pipeline.jobs.validate import check_frame_time, check_values
-    from pipeline.landmarks.events import detect_events
     from pipeline.landmarks.manual import landmarks_for
     from pipeline.viz.events import plot_events
     from pipeline.viz.knee_crossings import plot_landmarks
@@ -549,7 +528,7 @@ def landmarks(clip: Path, as_json: bool, plot: Path | None, manual: Path | None,
     check_values(motion)
     stages = stage_options(cfg)
     options = stages.landmarks
-    events = detect_events(motion, options, stages.events) if manual is None else None
+    events = clip_events(motion, stages) if manual is None else None
     res = events.knees if events is not None else landmarks_for(motion, options, manual)  # the gated crossings
     if plot is not None:
         if events is not None:

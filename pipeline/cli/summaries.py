@@ -1,13 +1,18 @@
-"""Two commands' longer ends: ``retime CLIP --beats/--bpm`` (the job, its extra files, its summary) and what a
-``blend`` prints after its files (issues #26, #28); kept beside :mod:`pipeline.cli.main` to keep it short."""
+"""Commands' longer ends: ``retime CLIP --beats/--bpm`` (the job, its extra files, its summary) and what a
+``retime`` and a ``blend`` print after their files, read off the job's :class:`~pipeline.jobs.results.JobSummary`
+(issues #26, #27, #28); kept beside :mod:`pipeline.cli.main` to keep it short."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from pipeline.cli.common import usd_format_of
+
+if TYPE_CHECKING:
+    from pipeline.jobs.results import JobOutput
 
 
 def retime_to_times(clip: Path, cfg, beats_file: Path | None, bpm: float | None, offset_s: float | None,
@@ -31,33 +36,54 @@ def retime_to_times(clip: Path, cfg, beats_file: Path | None, bpm: float | None,
         extra.append((view_page, beats_page_bytes(clip, res, cfg)))
     for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs, extra=extra):
         click.echo(str(p))
-    r = res.record
-    off = max(abs(x) for x in r["landed_frames_off"])
-    click.echo(f"{len(r['beats_s'])} steps on {'the beats' if bpm is None else f'{bpm:g} bpm'}, worst "
-               f"{off:.2f} frames off; output {r['output_start_s']:.3f} s onwards, {r['frames_out']} frames",
-               err=True)
-    q = r["motion_quality"]
-    click.echo(f"warp speed {r['speed']['min']:.2f}-{r['speed']['max']:.2f}x; motion: joints' jerk "
-               f"{q['jerk_ratio']:.2f}x the input's; speed ratio changes up to {q['speed_rate_max_per_s']:.2f}/s",
-               err=True)
+    s = res.summary
+    assert s is not None and s.beats is not None and s.speed is not None and s.quality is not None
+    click.echo(f"{s.beats.n_beats} steps on {'the beats' if bpm is None else f'{bpm:g} bpm'}, worst "
+               f"{s.beats.worst_frames_off:.2f} frames off; output {s.beats.output_start_s:.3f} s onwards, "
+               f"{s.frames_out} frames", err=True)
+    click.echo(f"warp speed {s.speed.min:.2f}-{s.speed.max:.2f}x; motion: joints' jerk "
+               f"{s.quality.jerk_ratio:.2f}x the input's; speed ratio changes up to "
+               f"{s.quality.speed_rate_max_per_s:.2f}/s", err=True)
 
 
-def blend_summary(r: dict, out) -> None:
+def retime_summary(res: JobOutput, ends: str) -> None:
+    """What a retime onto a reference did (issue #26): its landmarks, rigs, matched span, speed and smoothness."""
+    s, sp = res.summary, res.span
+    assert s is not None and sp is not None and s.speed is not None and s.quality is not None
+    if s.residual_ms:
+        click.echo(f"{len(s.residual_ms)} landmarks matched, worst residual {s.worst_residual_ms:.2f} ms", err=True)
+    if s.events is not None:
+        click.echo(f"events: {s.events.found[0]} in the reference, {s.events.found[1]} in the clip, "
+                   f"{s.events.matched} matched, {sum(s.events.unmatched)} unmatched", err=True)
+    if s.across_landmarks:
+        click.echo(f"across skeletons: matched on {len(s.across_landmarks)} body landmarks both rigs have "
+                   f"({', '.join(s.across_landmarks)}); B keeps its rig", err=True)
+    click.echo(f"matched span ({ends} ends): reference {sp.a_s[0]:.3f}-{sp.a_s[1]:.3f} s "
+               f"(frames {sp.a_frames[0]}-{sp.a_frames[1]}), clip {sp.b_s[0]:.3f}-{sp.b_s[1]:.3f} s "
+               f"(frames {sp.b_frames[0]}-{sp.b_frames[1]})", err=True)
+    click.echo(f"warp speed {s.speed.min:.2f}-{s.speed.max:.2f}x", err=True)
+    q = s.quality
+    click.echo(f"motion: joints' jerk {q.jerk_ratio:.2f}x the input's, acceleration {q.accel_ratio:.2f}x "
+               f"(scaled by the mean speed ratio {q.mean_speed_ratio:.2f}); speed ratio changes up to "
+               f"{q.speed_rate_max_per_s:.2f}/s", err=True)
+
+
+def blend_summary(res: JobOutput) -> None:
     """What a blend did, as retime says it (issue #26): landmarks, span, duration, feet and smoothness."""
-    lm = r.get("landmarks") or {}
-    if lm.get("select") == "matched":
-        click.echo(f"events: {lm['found'][0]} in A, {lm['found'][1]} in B, {lm.get('matched', 0)} matched",
+    s, out = res.summary, res.motion
+    assert s is not None
+    if s.events is not None:
+        click.echo(f"events: {s.events.found[0]} in A, {s.events.found[1]} in B, {s.events.matched} matched",
                    err=True)
-    span = (r.get("matched_span") or {}).get("span")
-    if span:
-        click.echo(f"matched span ({r['matched_span']['ends']} ends): A frames {span['a_frames'][0]}-"
-                   f"{span['a_frames'][1]}, B frames {span['b_frames'][0]}-{span['b_frames'][1]}", err=True)
+    if s.blend_span is not None:
+        sp = s.blend_span
+        click.echo(f"matched span (free ends): A frames {sp.a_frames[0]}-{sp.a_frames[1]}, B frames "
+                   f"{sp.b_frames[0]}-{sp.b_frames[1]}", err=True)
     duration_s = (out.n_frames - 1) * out.frame_time_s
-    click.echo(f"{r['method']} at tau {r['tau']:g}: {out.n_frames} frames, {duration_s:.3f} s", err=True)
-    q, sl = r.get("motion_quality") or {}, r.get("sliding") or {}
-    if q and sl.get("ratio") is not None:
-        click.echo(f"feet: planted sliding {sl['ratio']:.2f}x the worse input's; motion: joints' jerk "
-                   f"{q['jerk_ratio']:.2f}x the jerkier input's at the blend's tempo", err=True)
+    click.echo(f"{s.method} at tau {s.tau:g}: {out.n_frames} frames, {duration_s:.3f} s", err=True)
+    if s.quality is not None and s.sliding_ratio is not None:
+        click.echo(f"feet: planted sliding {s.sliding_ratio:.2f}x the worse input's; motion: joints' jerk "
+                   f"{s.quality.jerk_ratio:.2f}x the jerkier input's at the blend's tempo", err=True)
 
 
 def fitted_table(text: str, width: int | None = None) -> str:

@@ -27,11 +27,10 @@ from pipeline.errors import MocapError
 from pipeline.io.bvh import format_bvh, parse_bvh
 from pipeline.io.load import LoadedClip, loaded
 from pipeline.io.outputs import sidecar_bytes, sidecar_meta
-from pipeline.jobs.options import StageOptions, stage_options
-from pipeline.jobs.results import JobOutput
+from pipeline.jobs.options import StageOptions, clip_events, stage_options
+from pipeline.jobs.results import BeatLanding, JobOutput, JobSummary, MotionQuality, WarpSpeed
 from pipeline.jobs.retime_blend import job_usd
 from pipeline.jobs.validate import check_clip
-from pipeline.landmarks.events import detect_events
 from pipeline.match.pair import MatchResult, moving_frames, speed_report
 from pipeline.metrics.smoothness import retime_quality
 from pipeline.timing import Stopwatch
@@ -93,7 +92,7 @@ def step_frames(motion: Motion, options: StageOptions) -> np.ndarray:
     """B's steps: its gated knee crossings (the events' ``knee`` kind, kept only in swing), in order, with
     alternating sides (a crossing of the same side as the one before is a false double and is dropped);
     ``options``: the job's (:func:`pipeline.jobs.options.stage_options`)."""
-    knees = [e for e in detect_events(motion, options.landmarks, options.events).events if e.kind == "knee"]
+    knees = [e for e in clip_events(motion, options).events if e.kind == "knee"]
     kept: list[float] = []
     last_side = None
     for e in sorted(knees, key=lambda e: e.frame):
@@ -179,8 +178,11 @@ def retime_to_times_job(
         meters_per_unit=mpu, a_time_s=np.asarray(table["a_time_s"]), b_time_s=np.asarray(table["b_time_s"]),
         label=f"the retime of {name} onto the beats")
     files = {"bvh": bvh_text.encode(), "sidecar": sidecar_bytes(sidecar_meta("retime", cfg, record))}
+    landing = BeatLanding(len(beats), tuple(record["landed_frames_off"]), record["output_start_s"])
+    summary = JobSummary(b.n_frames, out.n_frames, speed=WarpSpeed.of(record["speed"]),
+                         quality=MotionQuality.of(record["motion_quality"]), beats=landing)
     result = JobOutput(files, record, out, m, {}, mpu, options.up_axis, table,
-                       tuple(str(x) for x in (b.source,) if x), written=written)
+                       tuple(str(x) for x in (b.source,) if x), written=written, summary=summary)
     if cfg.export.usd if usd is None else usd:
         files["usd"] = job_usd(result, usd_format)
     result.timings_s["total"] = clock.seconds

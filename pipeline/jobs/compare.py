@@ -29,11 +29,9 @@ from pipeline.io.atomic import write_files_atomic
 from pipeline.io.load import loaded
 from pipeline.io.outputs import output_checks
 from pipeline.io.safe_paths import check_outputs
-from pipeline.jobs.options import stage_options
+from pipeline.jobs.options import StageOptions, clip_events, stage_options
 from pipeline.jobs.pair import Progress, check_pair, prepare_pair, span_cut
 from pipeline.jobs.retime_blend import blend_job, output_plan
-from pipeline.landmarks.events import gated_knee_crossings
-from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.metrics.clip import compare_metrics
 
 TAUS = (0.25, 0.5, 0.75)
@@ -53,11 +51,12 @@ def tau_label(tau: float) -> str:
     return f"{tau:g}"
 
 
-def _events(motion: Motion, options: LandmarkOptions) -> list[float] | None:
+def _events(motion: Motion, options: StageOptions) -> list[float] | None:
+    """The gated knee crossings of ``motion`` with the job's options (``None`` where it has none)."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return [float(x) for x in gated_knee_crossings(motion, options).events_frame]
+            return [float(x) for x in clip_events(motion, options).knees.events_frame]
     except LandmarkError:
         return None
 
@@ -219,7 +218,8 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
     # Every blend of the pair shares one cut to the matched span (match.ends: free), computed here once.
     span = span_cut(pair, cfg.match) if cfg.match.ends == "free" and pair.la.size else None
     lm_record, a_t, b_t = pair.record, pair.a_trimmed, pair.b_trimmed
-    lm_opts = replace(options.landmarks, tpose="keep")  # the metrics' steps: on the clips the methods saw
+    # the metrics' steps: on the clips the methods saw
+    lm_opts = replace(options, landmarks=replace(options.landmarks, tpose="keep"))
     ev_a, ev_b = _events(a_t, lm_opts), _events(b_t, lm_opts)
     matches: dict = {}
     plan: list[tuple[Path, bytes]] = []
@@ -279,7 +279,7 @@ def _end_check(out: Motion, a: Motion, b: Motion, tau: float) -> dict:
     return {"frames": out.n_frames, "max_joint_deviation_of_height": _check(out, ref)}
 
 
-def _result_metrics(res, a: Motion, b: Motion, tau: float, mpu: float | None, lm_opts: LandmarkOptions,
+def _result_metrics(res, a: Motion, b: Motion, tau: float, mpu: float | None, lm_opts: StageOptions,
                     events: tuple, up_axis: str) -> dict:
     """One result's metrics against the inputs (:func:`pipeline.metrics.clip.compare_metrics`; the steps on
     each clip's own gated knee crossings), with the blend job's motion quality and sliding (measured where a

@@ -9,14 +9,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
+from pipeline.body.kinematics import ClipKinematics
+from pipeline.body.motion import Motion
 from pipeline.config import Config
 from pipeline.contacts.detect import ContactOptions
 from pipeline.landmarks.correspondence import CorrespondenceOptions
-from pipeline.landmarks.events import EventOptions
+from pipeline.landmarks.events import ClipEvents, EventOptions, detect_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.unroll.curve import UnrollOptions
 
-__all__ = ["StageOptions", "stage_options", "unroll_options"]
+__all__ = ["StageOptions", "clip_events", "stage_options", "unroll_options"]
 
 
 @dataclass(frozen=True)
@@ -74,3 +76,9 @@ def stage_options(cfg: Config, **landmark_overrides) -> StageOptions:
         correspondence=_from_section(CorrespondenceOptions, cfg.correspondence),
         contacts=_from_section(ContactOptions, cfg.contacts),
     )
+
+
+def clip_events(motion: Motion, options: StageOptions, kinematics: ClipKinematics | None = None) -> ClipEvents:
+    """A clip's events (:func:`pipeline.landmarks.events.detect_events`) with the job's options: the knee
+    crossings', the events' and the foot contacts' (``contacts``, which gate the crossings and find the swings)."""
+    return detect_events(motion, options.landmarks, options.events, kinematics, contact_options=options.contacts)

@@ -24,12 +24,12 @@ from pipeline.body.semantics import LandmarkError
 from pipeline.config import Config, MatchConfig
 from pipeline.errors import InputError
 from pipeline.io.load import LoadedClip, loaded
-from pipeline.jobs.options import StageOptions, stage_options
+from pipeline.jobs.options import StageOptions, clip_events, stage_options
 from pipeline.jobs.results import PairLandmarks, PreparedPair, SpanCut
 from pipeline.jobs.validate import check_clip, check_same_skeleton
 from pipeline.landmarks import LandmarkResult, LandmarkWarning
 from pipeline.landmarks.correspondence import CorrespondenceOptions, match_events
-from pipeline.landmarks.events import ClipEvents, detect_events
+from pipeline.landmarks.events import ClipEvents
 from pipeline.landmarks.knee_crossings import LandmarkOptions, detect_knee_crossings
 from pipeline.landmarks.manual import landmarks_for, load_manual_landmarks
 from pipeline.landmarks.selection import select_landmarks
@@ -65,8 +65,8 @@ def detect_pair(a: Motion, b: Motion, cfg: Config,
         manual = load_manual_landmarks(lm.manual_file)
     options = options or stage_options(cfg)
     kin_a, kin_b = kinematics if kinematics is not None else (None, None)
-    return (landmarks_for(a, options.landmarks, manual, kin_a, options.events),
-            landmarks_for(b, options.landmarks, manual, kin_b, options.events))
+    return (landmarks_for(a, options.landmarks, manual, kin_a, options.events, contact_options=options.contacts),
+            landmarks_for(b, options.landmarks, manual, kin_b, options.events, contact_options=options.contacts))
 
 
 def pair_landmarks(
@@ -91,8 +91,7 @@ def pair_landmarks(
         select = "common-prefix"  # hand-given landmarks are paired by the user: all of them, in order
     elif select == "matched":
         if events is None:
-            events = (detect_events(a, options.landmarks, options.events),
-                      detect_events(b, options.landmarks, options.events))
+            events = clip_events(a, options), clip_events(b, options)
         return matched_landmarks(ca, cb, cfg, events, options.correspondence)
     found = []
     pair = detected or detect_pair(a, b, cfg, options=options)
@@ -133,8 +132,8 @@ def matched_landmarks(ca: JointCurve, cb: JointCurve, cfg: Config, events: tuple
     (every pair, every unmatched event and why). No event in a clip: landmark-free matching, with a warning.
     ``options``: the job's correspondence costs (default: ``cfg``'s ``correspondence`` section)."""
     ev = []
-    for clip_events, curve in zip(events, (ca, cb), strict=True):
-        inside = [e.shifted(curve.first_frame, curve.frame_time_s) for e in clip_events.events]
+    for found, curve in zip(events, (ca, cb), strict=True):
+        inside = [e.shifted(curve.first_frame, curve.frame_time_s) for e in found.events]
         ev.append([e for e in inside if 0 <= e.frame <= curve.n_frames - 1])
     record: dict = {"source": "knees", "select": "matched",
                     "events": [events[0].counts(), events[1].counts()],
@@ -242,8 +241,8 @@ def _pair_events(a: Motion, b: Motion, lm, options: StageOptions,
         return None
     kin_a, kin_b = kinematics if kinematics is not None else (None, None)
     ev_a, ev_b = events if events is not None else (None, None)
-    return (ev_a if ev_a is not None else detect_events(a, options.landmarks, options.events, kinematics=kin_a),
-            ev_b if ev_b is not None else detect_events(b, options.landmarks, options.events, kinematics=kin_b))
+    return (ev_a if ev_a is not None else clip_events(a, options, kin_a),
+            ev_b if ev_b is not None else clip_events(b, options, kin_b))
 
 
 def _no_steps(a: Motion, b: Motion, ca: JointCurve, cb: JointCurve, source: str, steps: tuple[int, int],

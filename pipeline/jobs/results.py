@@ -27,7 +27,8 @@ from pipeline.landmarks.events import ClipEvents
 from pipeline.match.pair import MatchResult
 from pipeline.unroll.curve import JointCurve
 
-__all__ = ["JobOutput", "MatchedSpan", "PairLandmarks", "PreparedPair", "SpanCut", "trimmed"]
+__all__ = ["BeatLanding", "EventCounts", "JobOutput", "JobSummary", "MatchedSpan", "MotionQuality", "PairLandmarks",
+           "PreparedPair", "SpanCut", "WarpSpeed", "number", "trimmed"]
 
 
 def trimmed(motion: Motion, curve: JointCurve) -> Motion:
@@ -157,6 +158,128 @@ class SpanCut:
     record: dict | None
 
 
+def number(v) -> float | None:
+    """A figure of a stage's record as a float; None where the stage did not compute it (or skipped it)."""
+    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
+
+
+@dataclass(frozen=True)
+class WarpSpeed:
+    """The warp's speed, B's seconds per A's second (:func:`pipeline.match.pair.speed_report`; the sidecar's
+    ``speed``): its range and the longest stretches above ``max_speed_ratio`` and below its inverse."""
+
+    min: float
+    max: float
+    longest_fast_s: float
+    longest_slow_s: float
+
+    @classmethod
+    def of(cls, report: dict) -> WarpSpeed:
+        return cls(float(report["min"]), float(report["max"]), float(report["longest_fast_s"]),
+                   float(report["longest_slow_s"]))
+
+
+@dataclass(frozen=True)
+class MotionQuality:
+    """The output's smoothness against its input(s) (:mod:`pipeline.metrics.smoothness`; the sidecar's
+    ``motion_quality``). A blend has no speed ratio: ``mean_speed_ratio`` and ``speed_rate_max_per_s`` are None."""
+
+    jerk_ratio: float | None
+    accel_ratio: float | None
+    mean_speed_ratio: float | None = None
+    speed_rate_max_per_s: float | None = None
+
+    @classmethod
+    def of(cls, record: dict) -> MotionQuality:
+        return cls(*(number(record.get(k)) for k in ("jerk_ratio", "accel_ratio", "mean_speed_ratio",
+                                                     "speed_rate_max_per_s")))
+
+
+@dataclass(frozen=True)
+class EventCounts:
+    """The events of ``landmarks.select: matched`` (the sidecar's ``landmarks``): found in A and B, paired,
+    and left without a partner in each."""
+
+    found: tuple[int, int]
+    matched: int
+    unmatched: tuple[int, int]
+
+    @classmethod
+    def of(cls, landmarks: dict | None) -> EventCounts | None:
+        """The counts of a landmark record, None for the other selections."""
+        if not landmarks or landmarks.get("select") != "matched":
+            return None
+        f, u = landmarks["found"], landmarks.get("unmatched", [0, 0])
+        return cls((f[0], f[1]), landmarks.get("matched", 0), (u[0], u[1]))
+
+
+@dataclass(frozen=True)
+class BeatLanding:
+    """Where ``retime --beats/--bpm`` put B's steps: the beats' count, each step's distance from its beat (output
+    frames) and the output's first time (seconds on the beats' timeline)."""
+
+    n_beats: int
+    landed_frames_off: tuple[float, ...]
+    output_start_s: float
+
+    @property
+    def worst_frames_off(self) -> float:
+        return max(abs(x) for x in self.landed_frames_off)
+
+
+@dataclass(frozen=True)
+class JobSummary:
+    """What a retime or blend job found, typed: the figures the CLI prints and the batch table lists
+    (issue #27), from the same stage results its sidecar holds.
+
+    Attributes
+    ----------
+    frames_in, frames_out : int
+        B's frames (a retime; A's for a blend) and the output's.
+    residual_ms : tuple of float
+        Each matched landmark's residual (ms); empty without landmarks or a warp.
+    energy : dict
+        The match's energies by term (empty without a warp).
+    events : EventCounts or None
+        ``select: matched``'s counts.
+    speed : WarpSpeed or None
+        A retime's warp speed.
+    quality : MotionQuality or None
+        The output's smoothness.
+    sliding_ratio : float or None
+        Planted-foot sliding against the (worse) input, None where it was skipped.
+    across_landmarks : tuple of str
+        A retime across rigs: the body landmarks both rigs have (empty on one rig).
+    ends : str
+        ``match.ends`` of the job.
+    blend_span : MatchedSpan or None
+        A blend's matched span (``match.ends: free`` with landmarks); a retime's is :attr:`JobOutput.span`.
+    method, tau : str, float or None
+        A blend's method and weight.
+    beats : BeatLanding or None
+        A retime onto beats: where the steps landed.
+    """
+
+    frames_in: int
+    frames_out: int
+    residual_ms: tuple[float, ...] = ()
+    energy: dict = field(default_factory=dict)
+    events: EventCounts | None = None
+    speed: WarpSpeed | None = None
+    quality: MotionQuality | None = None
+    sliding_ratio: float | None = None
+    across_landmarks: tuple[str, ...] = ()
+    ends: str = "fixed"
+    blend_span: MatchedSpan | None = None
+    method: str | None = None
+    tau: float | None = None
+    beats: BeatLanding | None = None
+
+    @property
+    def worst_residual_ms(self) -> float | None:
+        return max(abs(x) for x in self.residual_ms) if self.residual_ms else None
+
+
 @dataclass(frozen=True, eq=False)
 class JobOutput:
     """What one retime or blend job produced.
@@ -189,6 +312,8 @@ class JobOutput:
     written : Motion or None
         The output as its BVH file holds it (the text parsed back, as the quality measures judge it): what
         ``compare``'s page shows, without reading the file again.
+    summary : JobSummary or None
+        The figures the CLI prints and the batch table lists (None for a job that has none, e.g. ``--beats``).
     """
 
     files: dict[str, bytes]
@@ -204,3 +329,4 @@ class JobOutput:
     landmarks: PairLandmarks | None = None
     span: MatchedSpan | None = None
     written: Motion | None = None
+    summary: JobSummary | None = None

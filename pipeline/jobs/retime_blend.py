@@ -32,7 +32,19 @@ from pipeline.io.outputs import check_job_outputs, output_checks, sidecar_bytes,
 from pipeline.io.safe_paths import check_outputs
 from pipeline.jobs.options import StageOptions, stage_options
 from pipeline.jobs.pair import Progress, check_pair, landmark_stage, pair_units, prepare_pair, sources, span_cut
-from pipeline.jobs.results import JobOutput, MatchedSpan, PairLandmarks, PreparedPair, SpanCut, trimmed
+from pipeline.jobs.results import (
+    EventCounts,
+    JobOutput,
+    JobSummary,
+    MatchedSpan,
+    MotionQuality,
+    PairLandmarks,
+    PreparedPair,
+    SpanCut,
+    WarpSpeed,
+    number,
+    trimmed,
+)
 from pipeline.jobs.validate import check_clip, skeleton_difference
 from pipeline.landmarks.events import ClipEvents
 from pipeline.landmarks.steps import uniform_match
@@ -79,31 +91,25 @@ def retime_job(
     """
     cfg = cfg or Config()
     say = progress or (lambda _msg: None)
-    times: dict[str, float] = {}
-    clock = Stopwatch()
+    clock, stage = Stopwatch(), Stopwatch()
     a, b = loaded(reference, cfg), loaded(clip, cfg)
-    times["parse"] = clock.seconds
+    times = {"parse": stage.split()}
     cfg, cross, mpu = _retime_checks(a, b, cfg)
     options = stage_options(cfg)
     say("unroll")
-    t = Stopwatch()
     ca, cb, cross_record = _retime_curves(a, b, options, cross)
-    times["unroll"] = t.seconds
+    times["unroll"] = stage.split()
     say("landmarks")
-    t = Stopwatch()
     lms = landmark_stage(a.motion, b.motion, ca, cb, cfg, (a.kinematics, b.kinematics), events, options)
-    times["landmarks"] = t.seconds
+    times["landmarks"] = stage.split()
     say("match")
-    t = Stopwatch()
     m, (a0, a1, b0, b1), free_record, b_moving = _retime_match(lms, cfg, cross)
     ca, cb = lms.curve_a, lms.curve_b
     span = MatchedSpan((a0 + ca.first_frame, a1 + ca.first_frame), (b0 + cb.first_frame, b1 + cb.first_frame),
                        ca.frame_time_s, cb.frame_time_s)
-    times["match"] = t.seconds
+    times["match"] = stage.split()
     say("retime")
-    t = Stopwatch()
-    speed = speed_report(m, cfg.match.max_speed_ratio,
-                         b_moving=b_moving, a_offset=a0 + ca.first_frame)
+    speed = speed_report(m, cfg.match.max_speed_ratio, b_moving=b_moving, a_offset=a0 + ca.first_frame)
     frames = _retime_frames(ca, a0, a1, start_s, end_s)
     warp = m.warp_frames((frames - a0).astype(np.float64)) + b0
     b_t = trimmed(b.motion, cb)
@@ -111,7 +117,7 @@ def retime_job(
     contact_record = None
     if contacts == "preserve":
         out, contact_record = preserve_retime(out, b_t, warp, options.up_axis, options.contacts)
-    times["retime"] = t.seconds
+    times["retime"] = stage.split()
     record = _retime_record(a.motion, b.motion, lms, m, span, (a0, b0), out, cfg, start_s, end_s, speed)
     for key, value in (("free_ends", free_record), ("across_skeletons", cross_record),
                        ("contacts", contact_record)):
@@ -120,7 +126,6 @@ def retime_job(
     # Sliding where a viewer expects a planted foot, against B (issue 25; pipeline.metrics.sliding).
     record["sliding"] = sliding_record(out, [b_t], [warp], [1.0], mpu, options.up_axis)
     say("export")
-    t = Stopwatch()
     bvh_text = format_bvh(out, cfg.export.precision)
     table = warp_table(warp + cb.first_frame, ca.frame_time_s, cb.frame_time_s, a_frames=frames + ca.first_frame)
     # Judged on the file as written (parsed back), from its joints' positions: not from the warp (issue #23).
@@ -131,12 +136,30 @@ def retime_job(
         label=f"the retime of {b.source or 'B'}")
     files = {"bvh": bvh_text.encode(), "sidecar": sidecar_bytes(sidecar_meta("retime", cfg, record))}
     result = JobOutput(files, record, out, m, times, mpu, options.up_axis, table, sources(a.motion, b.motion),
-                       clips=(a.motion, b.motion), landmarks=lms, span=span, written=written)
+                       clips=(a.motion, b.motion), landmarks=lms, span=span, written=written,
+                       summary=_job_summary(record, m, cfg.match.ends))
     if cfg.export.usd if usd is None else usd:
         files["usd"] = job_usd(result, usd_format)
-    times["export"] = t.seconds
+    times["export"] = stage.split()
     times["total"] = clock.seconds
     return result
+
+
+def _job_summary(record: dict, m: MatchResult | None, ends: str, blend_span: MatchedSpan | None = None,
+                 method: str | None = None, tau: float | None = None) -> JobSummary:
+    """A retime's or blend's :class:`JobSummary` from its stages' results: the warp ``m``, and the record's
+    sections as the metric stages returned them (landmarks, speed, motion quality, sliding, across rigs)."""
+    across = record.get("across_skeletons") or {}
+    speed = record.get("speed")
+    return JobSummary(
+        frames_in=record["frames_in"], frames_out=record["frames_out"],
+        residual_ms=tuple(float(x) for x in m.residual_ms) if m is not None else (),
+        energy={k: float(v) for k, v in m.energy.items()} if m is not None else {},
+        events=EventCounts.of(record.get("landmarks")), speed=WarpSpeed.of(speed) if speed is not None else None,
+        quality=MotionQuality.of(record["motion_quality"]) if "motion_quality" in record else None,
+        sliding_ratio=number((record.get("sliding") or {}).get("ratio")),
+        across_landmarks=tuple(across.get("landmarks_used", ())), ends=ends, blend_span=blend_span,
+        method=method, tau=tau)
 
 
 def _retime_checks(a: LoadedClip, b: LoadedClip, cfg: Config) -> tuple[Config, bool, float]:
@@ -286,8 +309,15 @@ def blend_job(
     written = parse_bvh(bvh_text, "the output")  # the file as written: what the measures and compare's page see
     record["motion_quality"] = blend_quality(written, a_t, b_t, meters_per_unit=mpu)
     files = {"bvh": bvh_text.encode(), "sidecar": sidecar_bytes(sidecar_meta("blend", cfg, record))}
+    cut_span = (cut.record or {}).get("span")
+    blend_span = None if cut_span is None else MatchedSpan(
+        (cut_span["a_frames"][0], cut_span["a_frames"][1]), (cut_span["b_frames"][0], cut_span["b_frames"][1]),
+        pair.ca.frame_time_s, pair.cb.frame_time_s)
+    summary = _job_summary({**record, "frames_in": a_t.n_frames, "frames_out": res.motion.n_frames}, res.match,
+                           cfg.match.ends, blend_span, res.method, res.tau)
     result = JobOutput(files, record, res.motion, res.match, {}, mpu, pair.clip_a.up_axis,
-                       inputs=sources(a_t, b_t), clips=(pair.a, pair.b), landmarks=pair.landmarks, written=written)
+                       inputs=sources(a_t, b_t), clips=(pair.a, pair.b), landmarks=pair.landmarks, written=written,
+                       summary=summary)
     if cfg.export.usd if usd is None else usd:
         files["usd"] = job_usd(result, usd_format)
     result.timings_s["total"] = clock.seconds

@@ -47,7 +47,7 @@ from pipeline.body.semantics import (
     locomotion_joint,
     travel_directions,
 )
-from pipeline.contacts.detect import detect_contacts
+from pipeline.contacts.detect import ContactOptions, detect_contacts
 from pipeline.landmarks import LandmarkResult, RejectedEvent
 from pipeline.landmarks.clearance import ClearanceOptions, clearance_events
 from pipeline.landmarks.knee_crossings import LandmarkOptions, classify_crossings, detect_knee_crossings
@@ -305,8 +305,13 @@ def _gate_events(speed: np.ndarray, threshold: float, dt: float, eopts: EventOpt
 
 
 def detect_events(motion: Motion, options: LandmarkOptions | None = None, event_options: EventOptions | None = None,
-                  kinematics: ClipKinematics | None = None) -> ClipEvents:
+                  kinematics: ClipKinematics | None = None, *,
+                  contact_options: ContactOptions | None = None) -> ClipEvents:
     """Every event of a clip (see the module docstring), sorted by frame.
+
+    ``contact_options``: the foot contacts' thresholds (the job's ``contacts`` section, issue #27), which gate the knee
+    crossings (a crossing needs a planted foot) and set the clearances' swing frames; default
+    :class:`~pipeline.contacts.detect.ContactOptions`.
 
     Raises what :func:`~pipeline.landmarks.knee_crossings.detect_knee_crossings` raises (no knees, too short).
     """
@@ -320,7 +325,7 @@ def detect_events(motion: Motion, options: LandmarkOptions | None = None, event_
     pos = kinematics.pose_from(first).positions
     legs = _leg_joints(m)
     n = pos.shape[0]
-    contacts = detect_contacts(m, lopts.up_axis, positions=pos, joints=_leg_names(m, legs))
+    contacts = detect_contacts(m, lopts.up_axis, contact_options, positions=pos, joints=_leg_names(m, legs))
     planted = np.column_stack([contacts.planted["left"], contacts.planted["right"]])
     foot_h = np.column_stack([contacts.heights[s].min(axis=1) for s in ("left", "right")]) / leg  # clearance
     f = knees.f[first:]
@@ -371,8 +376,9 @@ def detect_events(motion: Motion, options: LandmarkOptions | None = None, event_
 
 def gated_knee_crossings(motion: Motion, options: LandmarkOptions | None = None,
                          kinematics: ClipKinematics | None = None,
-                         event_options: EventOptions | None = None) -> LandmarkResult:
+                         event_options: EventOptions | None = None, *,
+                         contact_options: ContactOptions | None = None) -> LandmarkResult:
     """The clip's gated left-leading knee crossings (:func:`detect_events`' ``knees``): the one list of knee
     landmarks that the CLI, every selection (``first:K``, ``all``, ``common-prefix``) and ``compare`` use."""
-    return detect_events(motion, options, event_options, kinematics).knees
+    return detect_events(motion, options, event_options, kinematics, contact_options=contact_options).knees
 

@@ -147,19 +147,21 @@ def manual_result(manual: ManualLandmarks, motion: Motion, name: str | None = No
 
 def landmarks_for(motion: Motion, options: LandmarkOptions | None = None,
                   manual: ManualLandmarks | str | Path | None = None,
-                  kinematics: ClipKinematics | None = None, event_options=None) -> LandmarkResult:
+                  kinematics: ClipKinematics | None = None, event_options=None, *,
+                  contact_options=None) -> LandmarkResult:
     """Knee crossings (the gated ones, :func:`pipeline.landmarks.events.gated_knee_crossings`: the one list the CLI,
     every selection and ``compare`` use; issue #24), or the manual landmarks of ``manual`` (a loaded file or its
     path) when given.
 
     ``kinematics``: the motion's :func:`~pipeline.body.kinematics.clip_kinematics` for the detector, if the caller has
     them (manual landmarks need none); ``event_options``: the gate's
-    :class:`~pipeline.landmarks.events.EventOptions` (the ``events`` section; default: its defaults).
+    :class:`~pipeline.landmarks.events.EventOptions` (the ``events`` section; default: its defaults);
+    ``contact_options``: the foot contacts' :class:`~pipeline.contacts.detect.ContactOptions` (``contacts``).
     """
     if manual is None:
         from pipeline.landmarks.events import gated_knee_crossings
 
-        return gated_knee_crossings(motion, options, kinematics, event_options)
+        return gated_knee_crossings(motion, options, kinematics, event_options, contact_options=contact_options)
     if not isinstance(manual, ManualLandmarks):
         manual = load_manual_landmarks(manual)
     return manual_result(manual, motion)

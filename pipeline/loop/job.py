@@ -24,14 +24,13 @@ from pipeline.contacts.detect import detect_contacts
 from pipeline.io.bvh import format_bvh
 from pipeline.io.load import load_clip
 from pipeline.io.outputs import sidecar_bytes, sidecar_meta
-from pipeline.jobs.options import stage_options, unroll_options
+from pipeline.jobs.options import clip_events, stage_options
 from pipeline.jobs.validate import check_clip
-from pipeline.landmarks.events import detect_events
 from pipeline.loop.assemble import cycle_curve, repeat_motion, to_motion
 from pipeline.loop.closing import ClosedSpan, close_span
 from pipeline.loop.cycle import CycleSpan, choose_cycles
 from pipeline.loop.feet import pin_feet
-from pipeline.loop.outputs import LoopOutput
+from pipeline.loop.outputs import LoopOutput, LoopSummary
 from pipeline.loop.root_motion import CycleRoot, cycle_root
 from pipeline.loop.seam import pose_change, relative_positions, seam_foot_speeds
 from pipeline.metrics.clip import contact_quality
@@ -135,14 +134,14 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
     n_cycles = cfg.loop.cycles if cycles is None else int(cycles)
     mode = cfg.loop.root if root is None else root
     m = clip if isinstance(clip, Motion) else load_clip(clip, cfg)
-    check_clip(m, cfg.landmarks.up_axis)
-    mpu = cfg.export.meters_per_unit or guess_unit(m, cfg.landmarks.up_axis)[1]
+    options = stage_options(cfg)
+    check_clip(m, options.up_axis)
+    mpu = cfg.export.meters_per_unit or guess_unit(m, options.up_axis)[1]
     say("unroll")
     kin = clip_kinematics(m)
-    curve = unroll(m, unroll_options(cfg), kinematics=kin)
+    curve = unroll(m, options.unroll, kinematics=kin)
     say("events")
-    options = stage_options(cfg)
-    events = detect_events(m, options.landmarks, options.events, kinematics=kin)
+    events = clip_events(m, options, kin)
     say("cycle")
     span = choose_cycles(curve.matching_values, curve.frame_time_s, events, curve.first_frame, n_cycles,
                          margin_s=cfg.loop.margin_s)
@@ -231,7 +230,7 @@ def _record(m: Motion, inp: Motion, kin: ClipKinematics, out: Motion, repeated: 
                  "travel_local": [float(x) for x in r.travel_local], "height_gap": r.height_gap,
                  "locomotion_joint": curve.skeleton.joints[curve.locomotion_joint].name
                  if curve.locomotion_joint >= 0 else None},
-        "feet": _feet(inp, kin, f0, repeated, span, mpu, cfg.landmarks.up_axis),
+        "feet": _feet(inp, kin, f0, repeated, span, mpu, curve.up_axis),
         "meters_per_unit": mpu,
     }
 
@@ -247,12 +246,13 @@ def loop_job(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: in
     meta = sidecar_meta("loop", cfg, res.record, sections=("loop",))
     files = {"bvh": format_bvh(res.motion, cfg.export.precision).encode(), "sidecar": sidecar_bytes(meta)}
     mpu = res.record["meters_per_unit"]
-    out = LoopOutput(files, res.record, res.motion, mpu, cfg.landmarks.up_axis,
-                     inputs=(str(res.curve.source),) if res.curve.source else (), repeated=res.repeated)
+    out = LoopOutput(files, res.record, res.motion, mpu, res.curve.up_axis,
+                     inputs=(str(res.curve.source),) if res.curve.source else (), repeated=res.repeated,
+                     summary=LoopSummary.of(res.record))
     if cfg.export.usd if usd is None else usd:
         from pipeline.io.usd import usd_bytes
 
         files["usd"] = usd_bytes(res.motion, fmt=usd_format, meters_per_unit=mpu, metadata=res.record,
-                                 up_axis=cfg.landmarks.up_axis)
+                                 up_axis=out.up_axis)
     out.timings_s["total"] = clock.seconds
     return out

@@ -20,7 +20,28 @@ from pipeline.io.outputs import output_checks, sidecar_path, usd_entry
 from pipeline.io.safe_paths import check_outputs
 from pipeline.io.usd import usd_bytes
 
-__all__ = ["LoopOutput", "check_loop_outputs", "write_loop_outputs"]
+__all__ = ["LoopOutput", "LoopSummary", "check_loop_outputs", "write_loop_outputs"]
+
+
+@dataclass(frozen=True)
+class LoopSummary:
+    """What ``loop`` prints (issue #27), typed: the cycle's span (the clip's own frames, inclusive, and seconds),
+    its gait cycles and frames, and the seam's pose change before and after the closing, as multiples of the
+    input's median frame step (None for a clip that does not move)."""
+
+    frames: tuple[int, int]
+    seconds: tuple[float, float]
+    cycles: int
+    frames_out: int
+    seam_raw_ratio: float | None
+    seam_closed_ratio: float | None
+
+    @classmethod
+    def of(cls, record: dict) -> LoopSummary:
+        """From the loop's record (:func:`pipeline.loop.job.loop_clip`): its ``span`` and ``seam``."""
+        sp, seam = record["span"], record["seam"]
+        return cls((sp["frames"][0], sp["frames"][1]), (sp["s"][0], sp["s"][1]), sp["cycles"], record["frames_out"],
+                   seam["raw_ratio"], seam["closed_ratio"])
 
 
 @dataclass
@@ -37,6 +58,7 @@ class LoopOutput:
     timings_s: dict = field(default_factory=dict)
     #: The cycle played three times with its travel (what ``loop --view`` shows; the feet are measured on it).
     repeated: Motion | None = None
+    summary: LoopSummary | None = None
 
 
 def check_loop_outputs(bvh_path: str | Path, inputs, usd_path: str | Path | None = None) -> None:

@@ -34,8 +34,8 @@ from pipeline.body.kinematics import ClipKinematics, clip_kinematics
 from pipeline.body.motion import Motion
 from pipeline.config import Config
 from pipeline.elastic.srv import srv
-from pipeline.jobs.options import stage_options
-from pipeline.landmarks.events import ClipEvents, detect_events
+from pipeline.jobs.options import clip_events, stage_options
+from pipeline.landmarks.events import ClipEvents
 from pipeline.mean.average import clip_frames, warped_rows
 from pipeline.mean.estimate import averaging_weights
 from pipeline.unroll.curve import JointCurve
@@ -73,7 +73,7 @@ def landmark_data(motion: Motion, cfg: Config, kinematics: ClipKinematics | None
             events = None
             if matched:
                 opts = stage_options(cfg)
-                events = detect_events(motion, opts.landmarks, opts.events, kinematics=kin)
+                events = clip_events(motion, opts, kin)
     except (ValueError, ArithmeticError) as exc:
         return LandmarkData(error=_message(exc))
     return LandmarkData(events, kin if keep_kinematics else None)

@@ -40,9 +40,8 @@ from pipeline.body.semantics import LandmarkError
 from pipeline.config import Config
 from pipeline.errors import MocapError
 from pipeline.io.load import load_clip
-from pipeline.jobs.options import stage_options, unroll_options
+from pipeline.jobs.options import clip_events, stage_options, unroll_options
 from pipeline.jobs.validate import check_clip, skeleton_difference
-from pipeline.landmarks.events import gated_knee_crossings
 from pipeline.unroll.curve import JointCurve, assemble_curve, moving_joints, prepare_clip, preset_joints
 from pipeline.unroll.pair_lift import lift
 
@@ -195,13 +194,13 @@ def crop_to_common_steps(clip_set: ClipSet, cfg: Config, margin_s: float = CROP_
     """Every clip cut to the same number of gait cycles (module docstring); each entry's ``crop`` records the
     kept frames ``(first, last)`` of its file. Raises :class:`MeanError` if some clip has fewer than 2 knee
     crossings (no whole cycle)."""
-    options = stage_options(cfg).landmarks
+    options = stage_options(cfg)
     events = []
     for c in clip_set.clips:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                events.append(np.asarray(gated_knee_crossings(c.parsed, options).events_frame))
+                events.append(np.asarray(clip_events(c.parsed, options).knees.events_frame))
         except LandmarkError as exc:
             raise MeanError(f"{c.name}: cannot cut to the common steps: {exc}") from None
     k = min(e.size for e in events)

@@ -19,20 +19,22 @@ from pipeline.config import Config
 
 __all__ = ["COMMAND_SECTIONS", "UnusedConfigWarning", "unused_keys", "warn_unused_keys"]
 
-_PAIR = ("parse", "unroll", "landmarks", "events", "correspondence", "match", "export")
+#: The sections of event detection (pipeline.jobs.options.clip_events): the foot contacts gate the knee crossings.
+_EVENTS = ("landmarks", "events", "contacts")
+_PAIR = ("parse", "unroll", *_EVENTS, "correspondence", "match", "export")
 
 #: The config sections each command reads.
 COMMAND_SECTIONS: dict[str, tuple[str, ...]] = {
     "inspect": ("parse", "unroll", "landmarks", "export"),
-    "landmarks": ("parse", "unroll", "landmarks", "events"),
+    "landmarks": ("parse", "unroll", *_EVENTS),
     "contacts": ("parse", "landmarks", "contacts"),
-    "view": ("parse", "unroll", "landmarks", "export"),
+    "view": ("parse", "unroll", *_EVENTS, "export"),
     "synth": ("export",),
-    "retime": (*_PAIR, "contacts"),
+    "retime": _PAIR,
     "batch": _PAIR,
-    "blend": (*_PAIR, "blend", "contacts"),
-    "compare": (*_PAIR, "blend", "contacts"),
-    "loop": ("parse", "unroll", "landmarks", "events", "loop", "export"),
+    "blend": (*_PAIR, "blend"),
+    "compare": (*_PAIR, "blend"),
+    "loop": ("parse", "unroll", *_EVENTS, "loop", "export"),
     "mean": (*_PAIR, "mean"),
 }
 

@@ -102,3 +102,27 @@ def test_a_sidecar_records_the_sections_only_where_they_differ_from_the_defaults
     cfg = Config.model_validate({"events": {"turn_min_s": 0.5}})
     dump = config_dump(cfg)
     assert dump["events"]["turn_min_s"] == 0.5 and "contacts" not in dump
+
+
+def test_the_contacts_section_reaches_the_events_contacts(tmp_path) -> None:
+    """The knee crossings' gate and the clearances read the foot contacts: the job's ``contacts`` section, from
+    the YAML file, sets them (issue #27); the defaults give the events detected with no options at all."""
+    from pipeline.config_use import unused_keys
+    from pipeline.contacts.detect import detect_contacts
+    from pipeline.io.bvh import read_bvh
+    from pipeline.jobs.options import clip_events
+    from pipeline.landmarks.events import detect_events
+
+    motion = read_bvh(SAMPLES / "walk_6steps.bvh")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        default = clip_events(motion, stage_options(load_config(None)))
+        assert default.to_dict() == detect_events(motion).to_dict()
+        cfg = load_config(_write(tmp_path, "contacts:\n  min_duration_s: 0.4\n"))
+        longer = clip_events(motion, stage_options(cfg))
+        want = detect_contacts(motion, cfg.landmarks.up_axis, ContactOptions(min_duration_s=0.4))
+    assert (longer.planted[:, 0] == want.planted["left"]).all() and (longer.planted[:, 1] == want.planted["right"]).all()
+    # contacts shorter than 0.4 s are dropped: fewer planted frames than with the default 0.05 s
+    assert longer.planted.sum() < default.planted.sum()
+    # every command that detects events reads the section: none calls it unused
+    assert all(unused_keys(cfg, c) == [] for c in ("landmarks", "view", "loop", "batch", "mean", "retime"))

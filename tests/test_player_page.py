@@ -227,10 +227,10 @@ def test_a_blend_sidecar_labels_its_clip_with_or_without_tau(tmp_path):
 def test_a_retime_page_names_the_warp_it_drew(tmp_path):
     from pipeline.config import load_config
     from pipeline.jobs.retime_blend import retime_job
-    from pipeline.viz.player.scenes import retime_scene
+    from pipeline.viz.player.scenes import retime_scene, scene_options
 
     a, b = read_bvh(SAMPLES / "walk_4steps.bvh"), read_bvh(SAMPLES / "walk_fast.bvh")
     for source, method in (("knees", "elastic-landmarks"), ("none", "elastic-reparam")):
         cfg = load_config(None, {"landmarks": {"source": source}})
-        scene = retime_scene(a, b, retime_job(a, b, cfg), cfg)
+        scene = retime_scene(a, b, retime_job(a, b, cfg), scene_options(cfg))
         assert scene["warps"][0]["method"] == method

@@ -121,8 +121,9 @@ def test_the_contacts_section_reaches_the_events_contacts(tmp_path) -> None:
         cfg = load_config(_write(tmp_path, "contacts:\n  min_duration_s: 0.4\n"))
         longer = clip_events(motion, stage_options(cfg))
         want = detect_contacts(motion, cfg.landmarks.up_axis, ContactOptions(min_duration_s=0.4))
-    assert (longer.planted[:, 0] == want.planted["left"]).all() and (longer.planted[:, 1] == want.planted["right"]).all()
+    for i, side in enumerate(("left", "right")):
+        assert (longer.planted[:, i] == want.planted[side]).all()
     # contacts shorter than 0.4 s are dropped: fewer planted frames than with the default 0.05 s
     assert longer.planted.sum() < default.planted.sum()
     # every command that detects events reads the section: none calls it unused
-    assert all(unused_keys(cfg, c) == [] for c in ("landmarks", "view", "loop", "batch", "mean", "retime"))
+    assert all(unused_keys(cfg, c) == [] for c in ("landmarks", "loop", "batch", "mean", "retime"))

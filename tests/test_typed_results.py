@@ -62,10 +62,10 @@ def test_a_retime_carries_its_span_clips_and_landmarks(retimed) -> None:
 
 
 def test_the_retime_page_needs_no_input_file(retimed) -> None:
-    from pipeline.viz.player.scenes import pair_page_bytes
+    from pipeline.viz.player.scenes import pair_page_bytes, scene_options
 
     # The fixture deleted the clips: the page is made from the job's own clips and events.
-    page = pair_page_bytes("retime", retimed, Config())
+    page = pair_page_bytes("retime", retimed, scene_options(Config()))
     assert b"B retimed onto A" in page and b"b.bvh" in page
 
 
@@ -115,14 +115,14 @@ def test_a_blend_uses_the_span_cut_it_is_given(pair) -> None:
 
 
 def test_compare_s_page_shows_the_results_it_is_given(pair, tmp_path) -> None:
-    from pipeline.viz.player.scenes import compare_scene
+    from pipeline.viz.player.scenes import compare_scene, scene_options
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = blend_job(pair.a, pair.b, Config(), pair=pair, method="elastic")
     written = dataclasses.replace(res.written, source=str(tmp_path / "elastic_tau0.5.bvh"))
     # No file is in tmp_path: the scene must take the result handed to it.
-    scene = compare_scene(tmp_path, pair.a_trimmed, pair.b_trimmed, Config(), stems=[("elastic", 0.5,
+    scene = compare_scene(tmp_path, pair.a_trimmed, pair.b_trimmed, scene_options(), stems=[("elastic", 0.5,
                           "elastic_tau0.5")], matches={}, rows={}, input_rows={}, lm_record=pair.record,
                           columns=(), results={"elastic_tau0.5": (written, res.record)})
     shown = scene["clips"][-1]

@@ -126,3 +126,12 @@ def usd_format_of(usd_out: Path | None) -> str:
     from pipeline.io.usd import USD_FORMATS
 
     return "usda" if usd_out is None else USD_FORMATS[usd_out.suffix.lower()]
+
+
+def page_options(cfg):
+    """A ``--view`` page's (and ``view``'s) :class:`~pipeline.viz.player.scenes.SceneOptions`, built once here at
+    the command's edge from the config and its stages' landmark options (issue #27)."""
+    from pipeline.jobs.options import stage_options
+    from pipeline.viz.player.scenes import scene_options
+
+    return scene_options(cfg, stage_options(cfg).landmarks)

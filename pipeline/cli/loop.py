@@ -12,6 +12,7 @@ from pipeline.cli.common import (
     checked_usd_path,
     config_option,
     load_settings,
+    page_options,
     progress_printer,
     usd_format_of,
     user_errors,
@@ -70,7 +71,8 @@ def loop(clip: Path, output: Path, cycles: int | None, root: str | None, usd_out
     if view_page is not None:
         from pipeline.viz.player.scenes import loop_page_bytes
 
-        extra.append((view_page, loop_page_bytes(clip, res, cfg)))
+        assert res.clip is not None  # the job's input, as it read it
+        extra.append((view_page, loop_page_bytes(res.clip, res, page_options(cfg))))
     for p in write_loop_outputs(res, output, usd_path=usd_path, inputs=inputs, extra=extra):
         if not quiet:  # -q: nothing printed (issue 26); errors still are
             click.echo(str(p))

@@ -22,6 +22,7 @@ from pipeline.cli.common import (
     checked_usd_path,
     config_option,
     load_settings,
+    page_options,
     progress_printer,
     usd_format_of,
     user_errors,
@@ -278,7 +279,7 @@ def retime(reference: Path | None, beats_file: Path | None, bpm: float | None, o
     if view_page is not None:
         from pipeline.viz.player.scenes import pair_page_bytes
 
-        extra.append((view_page, pair_page_bytes("retime", res, cfg)))
+        extra.append((view_page, pair_page_bytes("retime", res, page_options(cfg))))
     for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs, extra=extra):
         click.echo(str(p))
     from pipeline.cli.summaries import retime_summary
@@ -331,7 +332,7 @@ def blend(clip_a: Path, clip_b: Path, tau: float | None, method: str | None, out
     if view_page is not None:
         from pipeline.viz.player.scenes import pair_page_bytes
 
-        extra.append((view_page, pair_page_bytes("blend", res, cfg)))
+        extra.append((view_page, pair_page_bytes("blend", res, page_options(cfg))))
     for p in write_outputs(res, output, usd_path=usd_path, inputs=inputs, extra=extra):
         click.echo(str(p))
     if not quiet:  # -q: the files only (a blend has no verdict to keep)

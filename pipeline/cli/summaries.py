@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from pipeline.cli.common import usd_format_of
+from pipeline.cli.common import page_options, usd_format_of
 
 if TYPE_CHECKING:
     from pipeline.jobs.results import JobOutput
@@ -31,9 +31,10 @@ def retime_to_times(clip: Path, cfg, beats_file: Path | None, bpm: float | None,
 
         extra.append((plot, beats_result_png(res)))
     if view_page is not None:
+        from pipeline.io.load import load_clip
         from pipeline.viz.player.scenes import beats_page_bytes
 
-        extra.append((view_page, beats_page_bytes(clip, res, cfg)))
+        extra.append((view_page, beats_page_bytes(load_clip(clip, cfg), res, page_options(cfg))))
     for p in write_outputs(res, output, usd_path=usd_path, warp_path=warp_out, inputs=inputs, extra=extra):
         click.echo(str(p))
     s = res.summary

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from pipeline.cli.common import CONTEXT, config_option, load_settings, user_errors
+from pipeline.cli.common import CONTEXT, config_option, load_settings, page_options, user_errors
 from pipeline.errors import InputError
 
 
@@ -38,5 +38,5 @@ def view(clips: tuple[Path, ...], output: Path, config_path: Path | None) -> Non
             raise InputError(f"{clip}: no such clip")
     cfg = load_settings(config_path, command="view")
     motions = [load_clip(c, cfg) for c in clips]
-    click.echo(str(write_page(output, view_scene(clips, cfg, motions), [*clips, config_path])))
+    click.echo(str(write_page(output, view_scene(clips, page_options(cfg), motions), [*clips, config_path])))
 

@@ -264,10 +264,11 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
         say("figures")
         written += _figures(out_dir, a_t, b_t, mid, matches, rows, cfg, input_rows, middle_tau(taus))
         done("figures")
-    from pipeline.viz.player.scenes import write_compare_page
+    from pipeline.viz.player.scenes import scene_options, write_compare_page
 
     written.append(write_compare_page(
-        out_dir, a_t, b_t, cfg, inputs=[*clip_paths, *inputs], matches=matches, rows=rows, input_rows=input_rows,
+        out_dir, a_t, b_t, scene_options(cfg, options.landmarks), inputs=[*clip_paths, *inputs], matches=matches,
+        rows=rows, input_rows=input_rows,
         stems=[(m, t, f"{m}_tau{tau_label(t)}") for m in methods for t in taus], results=results, lm_record=lm_record,
         columns=TABLE_METRICS, meters_per_unit=mpu))
     return written

@@ -60,6 +60,7 @@ class LoopResult:
     root: CycleRoot
     record: dict
     curve: JointCurve
+    clip: Motion | None = None  # the clip as the job read it
 
 
 def _close_outside(curve: JointCurve, s: int, e: int) -> np.ndarray:
@@ -174,7 +175,7 @@ def loop_clip(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: i
     shown = np.arange(repeated.n_frames, dtype=np.float64) % L
     record["sliding"] = sliding_record(repeated, [inp.with_values(inp.values[s:s + L])], [shown], [1.0], mpu,
                                        curve.up_axis)
-    return LoopResult(out, repeated, span, closing, r, record, curve)
+    return LoopResult(out, repeated, span, closing, r, record, curve, m)
 
 
 def _feet(inp: Motion, kin: ClipKinematics, first: int, repeated: Motion, span: CycleSpan, mpu: float, up: str
@@ -248,7 +249,7 @@ def loop_job(clip: str | Path | Motion, cfg: Config | None = None, *, cycles: in
     mpu = res.record["meters_per_unit"]
     out = LoopOutput(files, res.record, res.motion, mpu, res.curve.up_axis,
                      inputs=(str(res.curve.source),) if res.curve.source else (), repeated=res.repeated,
-                     summary=LoopSummary.of(res.record))
+                     summary=LoopSummary.of(res.record), clip=res.clip)
     if cfg.export.usd if usd is None else usd:
         from pipeline.io.usd import usd_bytes
 

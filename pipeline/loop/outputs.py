@@ -59,6 +59,8 @@ class LoopOutput:
     #: The cycle played three times with its travel (what ``loop --view`` shows; the feet are measured on it).
     repeated: Motion | None = None
     summary: LoopSummary | None = None
+    #: The clip as the job read it (the page shows it: not read again).
+    clip: Motion | None = None
 
 
 def check_loop_outputs(bvh_path: str | Path, inputs, usd_path: str | Path | None = None) -> None:

@@ -30,20 +30,20 @@ def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
         sk = motion.skeleton
         kinematics = clip_kinematics(motion)  # for the travel below and for unroll
         pose = kinematics.pose
-        up = "XYZ".index(cfg.landmarks.up_axis)
-        horiz = [i for i in range(3) if i != up]
-        loco = locomotion_joint(motion, cfg.unroll.locomotion_joint, up_axis=cfg.landmarks.up_axis)
+        options = unroll_options(cfg)  # the clip's up axis and locomotion joint, as unroll reads them
+        horiz = [i for i in range(3) if i != "XYZ".index(options.up_axis)]
+        loco = locomotion_joint(motion, options.locomotion_joint, up_axis=options.up_axis)
         travel = 0.0
         if loco >= 0 and motion.n_frames:
             track = pose.positions[:, loco][:, horiz]
             travel = float(np.linalg.norm(track[-1] - track[0]))
         try:
-            unit, mpu = guess_unit(motion, cfg.landmarks.up_axis)
+            unit, mpu = guess_unit(motion, options.up_axis)
         except ValueError:  # no vertical extent (a single joint): nothing to guess from
             unit, mpu = "unknown", 1.0
         shares: dict[str, float] = {}
         if motion.n_frames >= 3:
-            curve = unroll(motion, unroll_options(cfg), kinematics=kinematics)
+            curve = unroll(motion, options, kinematics=kinematics)
             shares = joint_energy_shares(curve)
         locked = near_gimbal_lock(motion)
     orders = Counter(j.rotation_order or "-" for j in sk.joints)
@@ -61,7 +61,7 @@ def clip_info(path: str | Path, cfg: Config | None = None) -> dict[str, Any]:
         "joint_orders": {j.original_name: j.rotation_order for j in sk.joints},
         "unit_guess": unit,
         "meters_per_unit": mpu,
-        "skeleton_height": round(skeleton_height(motion, cfg.landmarks.up_axis), 6),
+        "skeleton_height": round(skeleton_height(motion, options.up_axis), 6),
         "locomotion_joint": sk.joints[loco].name if loco >= 0 else None,
         "travel": round(travel, 6),
         "travel_m": round(travel * mpu, 6),

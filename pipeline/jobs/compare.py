@@ -262,7 +262,7 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
     written = write_files_atomic(plan)
     if figures:
         say("figures")
-        written += _figures(out_dir, a_t, b_t, mid, matches, rows, cfg, input_rows, middle_tau(taus))
+        written += _figures(out_dir, a_t, b_t, mid, matches, rows, options.up_axis, input_rows, middle_tau(taus))
         done("figures")
     from pipeline.viz.player.scenes import scene_options, write_compare_page
 
@@ -307,10 +307,9 @@ def _json(x):
 
 
 def _figures(out_dir: Path, a: Motion, b: Motion, mid: dict[str, Motion], matches: dict, rows: dict,
-             cfg: Config, input_rows: dict, tau_mid: float) -> list[Path]:
+             up: str, input_rows: dict, tau_mid: float) -> list[Path]:
     from pipeline import viz
 
-    up = cfg.landmarks.up_axis
     paths = []
     # The warp of the landmark method, else of the landmark-free elastic warp (linear and elastic have none).
     shown = next((k for k in ("elastic-landmarks", "elastic-reparam") if k in matches), None)

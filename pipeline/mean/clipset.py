@@ -145,6 +145,7 @@ def load_clip_set(folder: str | Path, cfg: Config, reference: str | Path | None 
     names = [n for n, _ in found]
     ref_name = _reference_name(folder, reference, names) if reference is not None else None
     entries: list[ClipEntry] = []
+    up_axis = stage_options(cfg).up_axis
     for name, path in found:
         entry = ClipEntry(name, path)
         try:
@@ -152,7 +153,7 @@ def load_clip_set(folder: str | Path, cfg: Config, reference: str | Path | None 
                 warnings.simplefilter("ignore")
                 entry.motion = load_clip(path, cfg)
             entry.motion.source = name
-            check_clip(entry.motion, cfg.landmarks.up_axis, name)
+            check_clip(entry.motion, up_axis, name)
         except (ValueError, OSError) as exc:
             entry.reason = f"unreadable: {str(exc).splitlines()[0]}" if entry.motion is None else str(exc)
         entries.append(entry)

@@ -30,6 +30,7 @@ from pipeline.body.kinematics import clip_kinematics
 from pipeline.body.motion import Motion
 from pipeline.body.semantics import LandmarkError, leg_length
 from pipeline.config import Config
+from pipeline.jobs.options import stage_options
 from pipeline.jobs.results import trimmed
 from pipeline.mean.align_unit import LandmarkData, align_to_estimate, landmark_data
 from pipeline.mean.average import clip_frames
@@ -61,6 +62,8 @@ class MeanResult:
     motion: Motion
     settings: dict = field(default_factory=dict)
     contacts: dict | None = None
+    #: The clips' up axis (``landmarks.up_axis``, read once by the job).
+    up_axis: str = "Y"
 
     @property
     def inputs(self) -> tuple[Path, ...]:
@@ -132,6 +135,7 @@ def mean_clips(
     workers = mc.workers if workers is None else workers
     common_steps = mc.common_steps if common_steps is None else bool(common_steps)
     contacts = mc.contacts if contacts is None else contacts
+    up_axis = stage_options(cfg).up_axis
     report = progress or (lambda _i, _n, _row: None)
     clip_set = load_clip_set(folder, cfg, reference, exclude, common_steps)
     # Each clip's kinematics and events once (the unroll and every round's alignments use them), not per round.
@@ -139,50 +143,59 @@ def mean_clips(
     curves = family_curves(clip_set, cfg, kinematics)
     clip_data = [landmark_data(m, cfg, k) for m, k in zip(clip_set.motions, kinematics, strict=True)]
     del kinematics
-    config_json = cfg.model_dump(mode="json")
     with open_executor(executor, workers=workers, scheduler=scheduler, dask_local=dask_local) as (pool, _n):
-        def run_round(family: Family, data: list[LandmarkData], est: Estimate, label: str) -> list[dict]:
-            n = len(family.names)
-            est_data = landmark_data(est.motion, cfg)  # the round's estimate: once, not once per clip
-            results = pool.map(align_to_estimate, [est.motion] * n, [est.curve] * n, [est_data] * n,
-                               family.motions, family.curves, data, [config_json] * n)
-            out = []
-            for i, (name, res) in enumerate(zip(family.names, results, strict=True), start=1):
-                report(i, n, {"stage": "align", "round": label, "clip": name, "energy": res.get("energy", {}).get(
-                    "total"), "error": res.get("error")})
-                out.append(res)
-            return out
-
-        family = _family(clip_set, curves)
-        est = initial_estimate(family)
-        first = run_round(family, clip_data, est, "start")
-        failed = [i for i, r in enumerate(first) if "error" in r]
-        if failed:
-            clip_set, curves, clip_data, first = _without_failed(clip_set, family, curves, clip_data, first, failed)
-            family = _family(clip_set, curves)
-            est = initial_estimate(family)
-
-        def align_all(e: Estimate, label: str) -> list[dict]:
-            res = run_round(family, clip_data, e, label)
-            bad = next((i for i, r in enumerate(res) if "error" in r), None)
-            if bad is not None:
-                raise MeanError(f"{family.names[bad]} cannot be aligned to the mean ({label}): {res[bad]['error']}")
-            report(0, 0, {"stage": "step", "round": label, "energy": energy(res)})
-            return res
-
-        report(0, 0, {"stage": "step", "round": "start", "energy": energy(first)})
-        result = karcher_mean(family, align_all, max_iter=max_iter, tol=tol, first=(est, first))
+        clip_set, curves, family, result = _iterate(pool, clip_set, curves, clip_data, cfg, report, max_iter, tol)
     motion, contact_record = result.estimate.motion, None
     if contacts == "preserve":
-        motion, contact_record = _pinned(result, family, cfg.landmarks.up_axis)
+        motion, contact_record = _pinned(result, family, up_axis)
     return MeanResult(
         Path(folder), result.estimate, result, family.names, [c.path for c in clip_set.clips], clip_set.left_out,
         family.names[family.reference], clip_set.reference_reason, cfg, family.durations_s,
         np.array([c.frame_time_s for c in curves]), np.array([c.n_frames for c in curves]), motion,
         {"max_iter": max_iter, "tol": tol, "executor": executor, "common_steps": common_steps,
          "crops": {c.name: list(c.crop) for c in clip_set.clips if c.crop is not None}, "contacts": contacts},
-        contact_record,
+        contact_record, up_axis,
     )
+
+
+def _iterate(pool, clip_set: ClipSet, curves: list, clip_data: list[LandmarkData], cfg: Config, report: Progress,
+             max_iter: int, tol: float) -> tuple[ClipSet, list, Family, KarcherResult]:
+    """The Karcher iteration on ``pool`` (:func:`pipeline.mean.karcher.karcher_mean`): a first round against the
+    starting clip leaves out the clips that cannot be aligned to it (:func:`_without_failed`); a clip failing
+    later is an error. Returns the clip set and curves used, their family and the result."""
+    config_json = cfg.model_dump(mode="json")
+
+    def run_round(family: Family, data: list[LandmarkData], est: Estimate, label: str) -> list[dict]:
+        n = len(family.names)
+        est_data = landmark_data(est.motion, cfg)  # the round's estimate: once, not once per clip
+        results = pool.map(align_to_estimate, [est.motion] * n, [est.curve] * n, [est_data] * n,
+                           family.motions, family.curves, data, [config_json] * n)
+        out = []
+        for i, (name, res) in enumerate(zip(family.names, results, strict=True), start=1):
+            report(i, n, {"stage": "align", "round": label, "clip": name, "energy": res.get("energy", {}).get(
+                "total"), "error": res.get("error")})
+            out.append(res)
+        return out
+
+    family = _family(clip_set, curves)
+    est = initial_estimate(family)
+    first = run_round(family, clip_data, est, "start")
+    failed = [i for i, r in enumerate(first) if "error" in r]
+    if failed:
+        clip_set, curves, clip_data, first = _without_failed(clip_set, family, curves, clip_data, first, failed)
+        family = _family(clip_set, curves)
+        est = initial_estimate(family)
+
+    def align_all(e: Estimate, label: str) -> list[dict]:
+        res = run_round(family, clip_data, e, label)
+        bad = next((i for i, r in enumerate(res) if "error" in r), None)
+        if bad is not None:
+            raise MeanError(f"{family.names[bad]} cannot be aligned to the mean ({label}): {res[bad]['error']}")
+        report(0, 0, {"stage": "step", "round": label, "energy": energy(res)})
+        return res
+
+    report(0, 0, {"stage": "step", "round": "start", "energy": energy(first)})
+    return clip_set, curves, family, karcher_mean(family, align_all, max_iter=max_iter, tol=tol, first=(est, first))
 
 
 def _without_failed(clip_set: ClipSet, family: Family, curves: list, clip_data: list, first: list[dict],

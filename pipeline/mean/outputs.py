@@ -144,13 +144,13 @@ def mean_record(result: MeanResult, meters_per_unit: float | None = None) -> dic
         "clips_left_out": [{"clip": e.name, "reason": e.reason} for e in result.left_out],
         "root_motion": "mean of the warped clips' steps in the walker's own frame, from the starting clip's start",
         # The mean's planted feet (sliding m/s, height and penetration cm), as a blend's sidecar reports them.
-        "contact_quality": contact_quality(result.motion, meters_per_unit=mpu, up_axis=result.config.landmarks.up_axis),
+        "contact_quality": contact_quality(result.motion, meters_per_unit=mpu, up_axis=result.up_axis),
     }, sections=("mean",))
 
 
 def _meters_per_unit(result: MeanResult) -> float:
     cfg = result.config
-    return cfg.export.meters_per_unit or guess_unit(result.motion, cfg.landmarks.up_axis)[1]
+    return cfg.export.meters_per_unit or guess_unit(result.motion, result.up_axis)[1]
 
 
 def mean_files(result: MeanResult, bvh_path: str | Path, usd_path: str | Path | None = None
@@ -174,7 +174,7 @@ def mean_files(result: MeanResult, bvh_path: str | Path, usd_path: str | Path | 
     ]
     if usd_path is not None:
         plan.append(usd_entry(usd_path, None, lambda fmt: usd_bytes(
-            result.motion, fmt=fmt, meters_per_unit=mpu, metadata=record, up_axis=cfg.landmarks.up_axis)))
+            result.motion, fmt=fmt, meters_per_unit=mpu, metadata=record, up_axis=result.up_axis)))
     return plan
 
 

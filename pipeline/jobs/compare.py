@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import warnings
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -217,61 +217,83 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
     done("pair prepared")
     # Every blend of the pair shares one cut to the matched span (match.ends: free), computed here once.
     span = span_cut(pair, cfg.match) if cfg.match.ends == "free" and pair.la.size else None
-    lm_record, a_t, b_t = pair.record, pair.a_trimmed, pair.b_trimmed
-    # the metrics' steps: on the clips the methods saw
-    lm_opts = replace(options, landmarks=replace(options.landmarks, tpose="keep"))
-    ev_a, ev_b = _events(a_t, lm_opts), _events(b_t, lm_opts)
-    matches: dict = {}
-    plan: list[tuple[Path, bytes]] = []
-    all_metrics: dict = {"landmarks": lm_record, "methods": {}, "checks": {}}
-    rows: dict[str, dict[float, dict]] = {}
-    mid: dict[str, Motion] = {}
-    results: dict[str, tuple[Motion, dict]] = {}  # stem -> the result as written, and its record: for the page
-    input_rows: dict[str, dict] = {}
-    mpu = cfg.export.meters_per_unit
-    for method in methods:
-        rows[method] = {}
-        all_metrics["methods"][method] = {}
-        for tau in _blend_taus(taus):
-            say(f"{method} tau={tau_label(tau)}")
-            check, chosen = tau in (0.0, 1.0), tau in taus
-            res = blend_job(a, b, cfg, tau=tau, method=method, usd=chosen, pair=pair, matches=matches, span=span)
-            done(f"{method} tau={tau_label(tau)}")
-            if check:
-                all_metrics["checks"].setdefault(method, {})[tau_label(tau)] = _end_check(res.motion, a_t, b_t, tau)
-            if not chosen:
-                continue
-            stem = f"{method}_tau{tau_label(tau)}"
-            plan += output_plan(res, out_dir / f"{stem}.bvh", usd_path=out_dir / f"{stem}.usda")
-            # The page shows each result as its file holds it, named by its path (as reading it back would).
-            assert res.written is not None  # a job's output is always written
-            results[stem] = replace(res.written, source=str(out_dir / f"{stem}.bvh")), res.record
-            metrics = _result_metrics(res, a_t, b_t, tau, mpu, lm_opts, (ev_a, ev_b), options.up_axis)
-            all_metrics["methods"][method][tau_label(tau)] = metrics
-            rows[method][tau] = flat_metrics(metrics)
-            if not input_rows:
-                input_rows = {row: flat_metrics(metrics, who) for row, who in INPUT_ROWS.items()}
-                all_metrics["inputs"] = {row: {"clip": metrics[who], "contacts": metrics["contacts"][who]}
-                                         for row, who in INPUT_ROWS.items()}
-            if tau == middle_tau(taus):
-                mid[method] = res.motion
-    table = format_table(rows, input_rows)
-    plan.append((out_dir / "table.txt", (table + "\n").encode()))
-    plan.append((out_dir / "metrics.json",
-                 (json.dumps(all_metrics, indent=1, sort_keys=True, default=_json) + "\n").encode()))
+    got = _blend_all(a, b, cfg, pair, span, options, methods, taus, out_dir, say, done)
+    a_t, b_t, mpu = pair.a_trimmed, pair.b_trimmed, cfg.export.meters_per_unit
+    table = format_table(got.rows, got.input_rows)
+    plan = [*got.plan, (out_dir / "table.txt", (table + "\n").encode()),
+            (out_dir / "metrics.json",
+             (json.dumps(got.metrics, indent=1, sort_keys=True, default=_json) + "\n").encode())]
     written = write_files_atomic(plan)
     if figures:
         say("figures")
-        written += _figures(out_dir, a_t, b_t, mid, matches, rows, options.up_axis, input_rows, middle_tau(taus))
+        written += _figures(out_dir, a_t, b_t, got.mid, got.matches, got.rows, options.up_axis, got.input_rows,
+                            middle_tau(taus))
         done("figures")
     from pipeline.viz.player.scenes import scene_options, write_compare_page
 
     written.append(write_compare_page(
-        out_dir, a_t, b_t, scene_options(cfg, options.landmarks), inputs=[*clip_paths, *inputs], matches=matches,
-        rows=rows, input_rows=input_rows,
-        stems=[(m, t, f"{m}_tau{tau_label(t)}") for m in methods for t in taus], results=results, lm_record=lm_record,
-        columns=TABLE_METRICS, meters_per_unit=mpu))
+        out_dir, a_t, b_t, scene_options(cfg, options.landmarks), inputs=[*clip_paths, *inputs],
+        matches=got.matches, rows=got.rows, input_rows=got.input_rows,
+        stems=[(m, t, f"{m}_tau{tau_label(t)}") for m in methods for t in taus], results=got.results,
+        lm_record=pair.record, columns=TABLE_METRICS, meters_per_unit=mpu))
     return written
+
+
+@dataclass
+class _Blends:
+    """What ``compare`` gathers over its blends: the warps by method, the files to write (``plan``), the metrics
+    (``metrics.json``), the table's rows (``rows``: method -> tau -> figures; ``input_rows``: A and B), the
+    results at the middle tau (the figures) and each result as written with its record (the page)."""
+
+    metrics: dict
+    matches: dict = field(default_factory=dict)
+    plan: list[tuple[Path, bytes]] = field(default_factory=list)
+    rows: dict[str, dict[float, dict]] = field(default_factory=dict)
+    input_rows: dict[str, dict] = field(default_factory=dict)
+    mid: dict[str, Motion] = field(default_factory=dict)
+    results: dict[str, tuple[Motion, dict]] = field(default_factory=dict)
+
+    def add(self, method: str, tau: float, metrics: dict) -> None:
+        """One chosen result's metrics: in ``metrics.json`` and the table (the inputs' rows from the first)."""
+        self.metrics["methods"][method][tau_label(tau)] = metrics
+        self.rows[method][tau] = flat_metrics(metrics)
+        if not self.input_rows:
+            self.input_rows = {row: flat_metrics(metrics, who) for row, who in INPUT_ROWS.items()}
+            self.metrics["inputs"] = {row: {"clip": metrics[who], "contacts": metrics["contacts"][who]}
+                                      for row, who in INPUT_ROWS.items()}
+
+
+def _blend_all(a, b, cfg: Config, pair, span, options: StageOptions, methods: tuple[str, ...],
+               taus: tuple[float, ...], out_dir: Path, say: Progress, done: Progress) -> _Blends:
+    """Every method at every tau (and at the checks' 0 and 1) on the prepared ``pair``, with each chosen
+    result's files and metrics (:class:`_Blends`)."""
+    a_t, b_t, mpu = pair.a_trimmed, pair.b_trimmed, cfg.export.meters_per_unit
+    # the metrics' steps: on the clips the methods saw
+    lm_opts = replace(options, landmarks=replace(options.landmarks, tpose="keep"))
+    ev_a, ev_b = _events(a_t, lm_opts), _events(b_t, lm_opts)
+    got = _Blends({"landmarks": pair.record, "methods": {}, "checks": {}})
+    for method in methods:
+        got.rows[method] = {}
+        got.metrics["methods"][method] = {}
+        for tau in _blend_taus(taus):
+            say(f"{method} tau={tau_label(tau)}")
+            check, chosen = tau in (0.0, 1.0), tau in taus
+            res = blend_job(a, b, cfg, tau=tau, method=method, usd=chosen, pair=pair, matches=got.matches,
+                            span=span)
+            done(f"{method} tau={tau_label(tau)}")
+            if check:
+                got.metrics["checks"].setdefault(method, {})[tau_label(tau)] = _end_check(res.motion, a_t, b_t, tau)
+            if not chosen:
+                continue
+            stem = f"{method}_tau{tau_label(tau)}"
+            got.plan += output_plan(res, out_dir / f"{stem}.bvh", usd_path=out_dir / f"{stem}.usda")
+            # The page shows each result as its file holds it, named by its path (as reading it back would).
+            assert res.written is not None  # a job's output is always written
+            got.results[stem] = replace(res.written, source=str(out_dir / f"{stem}.bvh")), res.record
+            got.add(method, tau, _result_metrics(res, a_t, b_t, tau, mpu, lm_opts, (ev_a, ev_b), options.up_axis))
+            if tau == middle_tau(taus):
+                got.mid[method] = res.motion
+    return got
 
 
 def _end_check(out: Motion, a: Motion, b: Motion, tau: float) -> dict:

@@ -119,21 +119,12 @@ def retime_job(
         out, contact_record = preserve_retime(out, b_t, warp, options.up_axis, options.contacts)
     times["retime"] = stage.split()
     record = _retime_record(a.motion, b.motion, lms, m, span, (a0, b0), out, cfg, start_s, end_s, speed)
-    for key, value in (("free_ends", free_record), ("across_skeletons", cross_record),
-                       ("contacts", contact_record)):
-        if value is not None:
-            record[key] = value
+    record.update({k: v for k, v in (("free_ends", free_record), ("across_skeletons", cross_record),
+                                     ("contacts", contact_record)) if v is not None})
     # Sliding where a viewer expects a planted foot, against B (issue 25; pipeline.metrics.sliding).
     record["sliding"] = sliding_record(out, [b_t], [warp], [1.0], mpu, options.up_axis)
     say("export")
-    bvh_text = format_bvh(out, cfg.export.precision)
-    table = warp_table(warp + cb.first_frame, ca.frame_time_s, cb.frame_time_s, a_frames=frames + ca.first_frame)
-    # Judged on the file as written (parsed back), from its joints' positions: not from the warp (issue #23).
-    written = parse_bvh(bvh_text, "the output")
-    record["motion_quality"] = retime_quality(
-        written, b_t, (int(np.floor(warp.min())), int(np.ceil(warp.max()))),
-        meters_per_unit=mpu, a_time_s=np.asarray(table["a_time_s"]), b_time_s=np.asarray(table["b_time_s"]),
-        label=f"the retime of {b.source or 'B'}")
+    bvh_text, table, written = _retime_written(out, b_t, warp, frames, lms, cfg, mpu, record)
     files = {"bvh": bvh_text.encode(), "sidecar": sidecar_bytes(sidecar_meta("retime", cfg, record))}
     result = JobOutput(files, record, out, m, times, mpu, options.up_axis, table, sources(a.motion, b.motion),
                        clips=(a.motion, b.motion), landmarks=lms, span=span, written=written,
@@ -143,6 +134,22 @@ def retime_job(
     times["export"] = stage.split()
     times["total"] = clock.seconds
     return result
+
+
+def _retime_written(out: Motion, b_t: Motion, warp: np.ndarray, frames: np.ndarray, lms: PairLandmarks, cfg: Config,
+                    mpu: float, record: dict) -> tuple[str, dict, Motion]:
+    """A retime's export: its BVH text, its warp table (A's frames and times -> B's) and the output as the file
+    holds it (parsed back), on which its motion quality is judged and added to ``record`` (from its joints'
+    positions, not from the warp: issue #23)."""
+    ca, cb = lms.curve_a, lms.curve_b
+    bvh_text = format_bvh(out, cfg.export.precision)
+    table = warp_table(warp + cb.first_frame, ca.frame_time_s, cb.frame_time_s, a_frames=frames + ca.first_frame)
+    written = parse_bvh(bvh_text, "the output")
+    record["motion_quality"] = retime_quality(
+        written, b_t, (int(np.floor(warp.min())), int(np.ceil(warp.max()))),
+        meters_per_unit=mpu, a_time_s=np.asarray(table["a_time_s"]), b_time_s=np.asarray(table["b_time_s"]),
+        label=f"the retime of {b_t.source or 'B'}")
+    return bvh_text, table, written
 
 
 def _job_summary(record: dict, m: MatchResult | None, ends: str, blend_span: MatchedSpan | None = None,

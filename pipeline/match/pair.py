@@ -209,15 +209,9 @@ def match_curves(
     """
     a, b, la, lb = _checked(values_a, values_b, landmarks_a_frames, landmarks_b_frames)
     n_a, n_b = a.shape[0], b.shape[0]
-    theta_a = la / (n_a - 1)
-    theta_b = lb / (n_b - 1)
-
+    theta_a, theta_b = la / (n_a - 1), lb / (n_b - 1)
     clock = Stopwatch()
-    na_w, nb_w = working_grid_size(n_a, n_b, cfg)
-    method = cfg.resample
-    ca = resample(a, na_w, method=method) if na_w != n_a else a
-    cb = resample(b, nb_w, method=method) if nb_w != n_b else b
-    q_a, q_b = srv(ca), srv(cb)
+    na_w, q_a, q_b = _working_srvs(a, b, cfg)
     resample_s = clock.split()
 
     weight = DEFAULT_LANDMARK_WEIGHT if cfg.landmark_weight is None else cfg.landmark_weight
@@ -230,13 +224,11 @@ def match_curves(
     align_s = clock.split()
 
     grid = np.linspace(0.0, 1.0, na_w)
-    phi = np.asarray(al.phi, dtype=np.float64)
-    energy = _energies(al)
-    smooth = None
+    phi, energy, smooth = np.asarray(al.phi, dtype=np.float64), _energies(al), None
     if cfg.smoothing == "rate":
+        moving = moving_frames(b, frame_time_b_s) if b_moving is None else b_moving
         smooth = _smooth(grid, phi, th_a, th_b, (n_a - 1) * frame_time_a_s, (n_b - 1) * frame_time_b_s, cfg,
-                         moving_frames(b, frame_time_b_s) if b_moving is None else b_moving, forced_speed_slack,
-                         time_offset_a_s)
+                         moving, forced_speed_slack, time_offset_a_s)
     if smooth is not None:
         phi = smooth.phi
         # The reported energy is the warp's own (3.1), recomputed; the optimum's stays beside it.
@@ -251,24 +243,22 @@ def match_curves(
     if use_landmarks:  # without them (elastic-reparam) the residuals only say where the landmarks went
         _warn_unmatched(la, residual_frames, options)
     return MatchResult(
-        grid=grid,
-        phi=phi,
-        theta_a=theta_a,
-        theta_b=theta_b,
-        residual_frames=residual_frames,
-        residual_ms=residual_frames * frame_time_b_s * 1000.0,
-        energy=energy,
-        joint_shares=dict(joint_shares or {}),
-        winner=al.winner,
-        n_frames_a=n_a,
-        n_frames_b=n_b,
-        frame_time_a_s=frame_time_a_s,
-        frame_time_b_s=frame_time_b_s,
+        grid=grid, phi=phi, theta_a=theta_a, theta_b=theta_b, residual_frames=residual_frames,
+        residual_ms=residual_frames * frame_time_b_s * 1000.0, energy=energy, joint_shares=dict(joint_shares or {}),
+        winner=al.winner, n_frames_a=n_a, n_frames_b=n_b, frame_time_a_s=frame_time_a_s,
+        frame_time_b_s=frame_time_b_s, alignment=al, smoothing=smooth,
         timings_s={"resample_srv": resample_s, "align": align_s, "dp": al.dp_seconds, "refine": al.refine_seconds,
                    "smooth": smooth_s},
-        alignment=al,
-        smoothing=smooth,
     )
+
+
+def _working_srvs(a: np.ndarray, b: np.ndarray, cfg: MatchConfig) -> tuple[int, np.ndarray, np.ndarray]:
+    """The curves resampled to the working grid (:func:`working_grid_size`, ``match.resample``): A's node count
+    and both SRVs."""
+    na_w, nb_w = working_grid_size(a.shape[0], b.shape[0], cfg)
+    ca = resample(a, na_w, method=cfg.resample) if na_w != a.shape[0] else a
+    cb = resample(b, nb_w, method=cfg.resample) if nb_w != b.shape[0] else b
+    return na_w, srv(ca), srv(cb)
 
 
 #: A landmark whose match lands farther than this from its partner (frames of B) is reported.

@@ -100,7 +100,8 @@ events:                       # the events beyond the knee crossings (landmarks.
   facing_smooth_s: 0.15       # smoothing of the heading for turns (seconds; a turn on the spot keeps its rate)
 
 contacts:                     # foot contacts (pipeline.contacts.detect; lengths in leg lengths, speeds in leg
-                              # lengths per second): contacts preserved by retime/blend, the viewer's strips
+                              # lengths per second): contacts preserved by retime/blend, the viewer's strips,
+                              # and the events' (a knee crossing needs the foot in swing; the clearances' swings)
   height_on_leg: 0.05         # a foot joint is planted below this height above its floor ...
   height_off_leg: 0.12        # ... and lifts above this one (hysteresis)
   speed_on_leg_s: 0.1         # clips without a swing: planted below this horizontal speed ...

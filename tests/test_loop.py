@@ -158,6 +158,10 @@ def test_cli_writes_the_cycle_and_its_sidecar(tmp_path):
     assert read_bvh(out).n_frames == meta["frames_out"] == meta["span"]["end_frame"] - meta["span"]["frames"][0]
     assert (tmp_path / "c.usda").read_text().startswith("#usda")
     assert "seam" in r.output and "unroll" in r.output
+    # the printed line is the job's LoopSummary, which says what the sidecar says
+    sp = meta["span"]
+    assert (f"cycle: frames {sp['frames'][0]}-{sp['frames'][1]} ({sp['s'][0]:.3f}-{sp['s'][1]:.3f} s, "
+            f"{meta['frames_out']} frames, {sp['cycles']} cycle(s)); seam {meta['seam']['raw_ratio']:.2f}x") in r.output
     quiet = CliRunner().invoke(main, ["loop", str(clip), "-o", str(tmp_path / "q.bvh"), "-q"])
     assert quiet.exit_code == 0 and "[elastic-mocap]" not in quiet.output
     bad = tmp_path / "short.bvh"

@@ -4,7 +4,9 @@
 * the ``--view`` page of a retime is made from those: it needs no input file any more;
 * the player strips use the events they are given, not a second detection;
 * a blend uses the span cut it is handed (``SpanCut``: ``compare`` cuts a pair once for all its blends);
-* ``compare``'s page shows the results it is handed, without reading their files back.
+* ``compare``'s page shows the results it is handed, without reading their files back;
+* what the CLI prints and the batch table lists is the job's ``JobSummary`` (a loop's ``LoopSummary``), typed, and
+  agrees with the sidecar the job wrote.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import pytest
 from pipeline.config import Config
 from pipeline.io.load import LoadedClip, loaded
 from pipeline.jobs.pair import prepare_pair, span_cut
-from pipeline.jobs.results import MatchedSpan, PairLandmarks, PreparedPair
+from pipeline.jobs.results import JobSummary, MatchedSpan, PairLandmarks, PreparedPair
 from pipeline.jobs.retime_blend import blend_job, retime_job
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_bvh"
@@ -165,3 +167,39 @@ def test_first_k_landmarks_gate_with_the_yaml_event_options() -> None:
     assert kept[0].n_events >= 3
     assert gated[0].n_events < kept[0].n_events
     assert gated[0].options["knee_hysteresis_leg"] > kept[0].options["knee_hysteresis_leg"]
+
+
+def test_a_retime_summary_is_its_sidecar_typed(retimed) -> None:
+    """The CLI and batch read the summary's attributes; the sidecar (read back from the bytes written) must say
+    the same, or the printed verdict would not be the file's."""
+    import json
+
+    s, side = retimed.summary, json.loads(retimed.files["sidecar"])
+    assert isinstance(s, JobSummary) and dataclasses.is_dataclass(s)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.frames_out = 0
+    assert (s.frames_in, s.frames_out) == (side["frames_in"], side["frames_out"])
+    assert list(s.residual_ms) == side["match"]["residual_ms"] and s.energy == side["match"]["energy"]
+    assert s.worst_residual_ms == max(abs(x) for x in side["match"]["residual_ms"])
+    assert (s.speed.min, s.speed.max) == (side["speed"]["min"], side["speed"]["max"])
+    q = side["motion_quality"]
+    assert (s.quality.jerk_ratio, s.quality.accel_ratio, s.quality.speed_rate_max_per_s) == (
+        q["jerk_ratio"], q["accel_ratio"], q["speed_rate_max_per_s"])
+    assert s.sliding_ratio == side["sliding"]["ratio"]
+    lm = side["landmarks"]
+    assert lm["select"] == "matched" and s.events is not None
+    assert (list(s.events.found), s.events.matched, list(s.events.unmatched)) == (
+        lm["found"], lm["matched"], lm["unmatched"])
+    assert s.across_landmarks == ()  # one rig
+
+
+def test_a_blend_summary_carries_its_span_and_method() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = blend_job(SAMPLES / "walk_6steps.bvh", SAMPLES / "walk_limp_late.bvh", Config(), tau=0.3, usd=False)
+    s, rec = res.summary, res.record
+    assert (s.method, s.tau) == (rec["method"], rec["tau"]) == ("elastic-landmarks", 0.3)
+    assert s.quality.mean_speed_ratio is None  # a blend has no speed ratio
+    span = rec["matched_span"]["span"]
+    assert s.blend_span is not None
+    assert (list(s.blend_span.a_frames), list(s.blend_span.b_frames)) == (span["a_frames"], span["b_frames"])

@@ -284,7 +284,7 @@ def retime(reference: Path | None, beats_file: Path | None, bpm: float | None, o
         click.echo(str(p))
     from pipeline.cli.summaries import retime_summary
 
-    retime_summary(res, cfg.match.ends)
+    retime_summary(res)
 
 
 @main.command(context_settings=CONTEXT)

@@ -47,7 +47,7 @@ def retime_to_times(clip: Path, cfg, beats_file: Path | None, bpm: float | None,
                f"{s.quality.speed_rate_max_per_s:.2f}/s", err=True)
 
 
-def retime_summary(res: JobOutput, ends: str) -> None:
+def retime_summary(res: JobOutput) -> None:
     """What a retime onto a reference did (issue #26): its landmarks, rigs, matched span, speed and smoothness."""
     s, sp = res.summary, res.span
     assert s is not None and sp is not None and s.speed is not None and s.quality is not None
@@ -59,7 +59,7 @@ def retime_summary(res: JobOutput, ends: str) -> None:
     if s.across_landmarks:
         click.echo(f"across skeletons: matched on {len(s.across_landmarks)} body landmarks both rigs have "
                    f"({', '.join(s.across_landmarks)}); B keeps its rig", err=True)
-    click.echo(f"matched span ({ends} ends): reference {sp.a_s[0]:.3f}-{sp.a_s[1]:.3f} s "
+    click.echo(f"matched span ({s.ends} ends): reference {sp.a_s[0]:.3f}-{sp.a_s[1]:.3f} s "
                f"(frames {sp.a_frames[0]}-{sp.a_frames[1]}), clip {sp.b_s[0]:.3f}-{sp.b_s[1]:.3f} s "
                f"(frames {sp.b_frames[0]}-{sp.b_frames[1]})", err=True)
     click.echo(f"warp speed {s.speed.min:.2f}-{s.speed.max:.2f}x", err=True)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import warnings
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -29,11 +29,9 @@ from pipeline.io.atomic import write_files_atomic
 from pipeline.io.load import loaded
 from pipeline.io.outputs import output_checks
 from pipeline.io.safe_paths import check_outputs
-from pipeline.jobs.options import stage_options
+from pipeline.jobs.options import StageOptions, clip_events, stage_options
 from pipeline.jobs.pair import Progress, check_pair, prepare_pair, span_cut
 from pipeline.jobs.retime_blend import blend_job, output_plan
-from pipeline.landmarks.events import gated_knee_crossings
-from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.metrics.clip import compare_metrics
 
 TAUS = (0.25, 0.5, 0.75)
@@ -53,11 +51,12 @@ def tau_label(tau: float) -> str:
     return f"{tau:g}"
 
 
-def _events(motion: Motion, options: LandmarkOptions) -> list[float] | None:
+def _events(motion: Motion, options: StageOptions) -> list[float] | None:
+    """The gated knee crossings of ``motion`` with the job's options (``None`` where it has none)."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return [float(x) for x in gated_knee_crossings(motion, options).events_frame]
+            return [float(x) for x in clip_events(motion, options).knees.events_frame]
     except LandmarkError:
         return None
 
@@ -218,59 +217,83 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
     done("pair prepared")
     # Every blend of the pair shares one cut to the matched span (match.ends: free), computed here once.
     span = span_cut(pair, cfg.match) if cfg.match.ends == "free" and pair.la.size else None
-    lm_record, a_t, b_t = pair.record, pair.a_trimmed, pair.b_trimmed
-    lm_opts = replace(options.landmarks, tpose="keep")  # the metrics' steps: on the clips the methods saw
-    ev_a, ev_b = _events(a_t, lm_opts), _events(b_t, lm_opts)
-    matches: dict = {}
-    plan: list[tuple[Path, bytes]] = []
-    all_metrics: dict = {"landmarks": lm_record, "methods": {}, "checks": {}}
-    rows: dict[str, dict[float, dict]] = {}
-    mid: dict[str, Motion] = {}
-    results: dict[str, tuple[Motion, dict]] = {}  # stem -> the result as written, and its record: for the page
-    input_rows: dict[str, dict] = {}
-    mpu = cfg.export.meters_per_unit
-    for method in methods:
-        rows[method] = {}
-        all_metrics["methods"][method] = {}
-        for tau in _blend_taus(taus):
-            say(f"{method} tau={tau_label(tau)}")
-            check, chosen = tau in (0.0, 1.0), tau in taus
-            res = blend_job(a, b, cfg, tau=tau, method=method, usd=chosen, pair=pair, matches=matches, span=span)
-            done(f"{method} tau={tau_label(tau)}")
-            if check:
-                all_metrics["checks"].setdefault(method, {})[tau_label(tau)] = _end_check(res.motion, a_t, b_t, tau)
-            if not chosen:
-                continue
-            stem = f"{method}_tau{tau_label(tau)}"
-            plan += output_plan(res, out_dir / f"{stem}.bvh", usd_path=out_dir / f"{stem}.usda")
-            # The page shows each result as its file holds it, named by its path (as reading it back would).
-            assert res.written is not None  # a job's output is always written
-            results[stem] = replace(res.written, source=str(out_dir / f"{stem}.bvh")), res.record
-            metrics = _result_metrics(res, a_t, b_t, tau, mpu, lm_opts, (ev_a, ev_b), options.up_axis)
-            all_metrics["methods"][method][tau_label(tau)] = metrics
-            rows[method][tau] = flat_metrics(metrics)
-            if not input_rows:
-                input_rows = {row: flat_metrics(metrics, who) for row, who in INPUT_ROWS.items()}
-                all_metrics["inputs"] = {row: {"clip": metrics[who], "contacts": metrics["contacts"][who]}
-                                         for row, who in INPUT_ROWS.items()}
-            if tau == middle_tau(taus):
-                mid[method] = res.motion
-    table = format_table(rows, input_rows)
-    plan.append((out_dir / "table.txt", (table + "\n").encode()))
-    plan.append((out_dir / "metrics.json",
-                 (json.dumps(all_metrics, indent=1, sort_keys=True, default=_json) + "\n").encode()))
+    got = _blend_all(a, b, cfg, pair, span, options, methods, taus, out_dir, say, done)
+    a_t, b_t, mpu = pair.a_trimmed, pair.b_trimmed, cfg.export.meters_per_unit
+    table = format_table(got.rows, got.input_rows)
+    plan = [*got.plan, (out_dir / "table.txt", (table + "\n").encode()),
+            (out_dir / "metrics.json",
+             (json.dumps(got.metrics, indent=1, sort_keys=True, default=_json) + "\n").encode())]
     written = write_files_atomic(plan)
     if figures:
         say("figures")
-        written += _figures(out_dir, a_t, b_t, mid, matches, rows, cfg, input_rows, middle_tau(taus))
+        written += _figures(out_dir, a_t, b_t, got.mid, got.matches, got.rows, options.up_axis, got.input_rows,
+                            middle_tau(taus))
         done("figures")
-    from pipeline.viz.player.scenes import write_compare_page
+    from pipeline.viz.player.scenes import scene_options, write_compare_page
 
     written.append(write_compare_page(
-        out_dir, a_t, b_t, cfg, inputs=[*clip_paths, *inputs], matches=matches, rows=rows, input_rows=input_rows,
-        stems=[(m, t, f"{m}_tau{tau_label(t)}") for m in methods for t in taus], results=results, lm_record=lm_record,
-        columns=TABLE_METRICS, meters_per_unit=mpu))
+        out_dir, a_t, b_t, scene_options(cfg, options.landmarks), inputs=[*clip_paths, *inputs],
+        matches=got.matches, rows=got.rows, input_rows=got.input_rows,
+        stems=[(m, t, f"{m}_tau{tau_label(t)}") for m in methods for t in taus], results=got.results,
+        lm_record=pair.record, columns=TABLE_METRICS, meters_per_unit=mpu))
     return written
+
+
+@dataclass
+class _Blends:
+    """What ``compare`` gathers over its blends: the warps by method, the files to write (``plan``), the metrics
+    (``metrics.json``), the table's rows (``rows``: method -> tau -> figures; ``input_rows``: A and B), the
+    results at the middle tau (the figures) and each result as written with its record (the page)."""
+
+    metrics: dict
+    matches: dict = field(default_factory=dict)
+    plan: list[tuple[Path, bytes]] = field(default_factory=list)
+    rows: dict[str, dict[float, dict]] = field(default_factory=dict)
+    input_rows: dict[str, dict] = field(default_factory=dict)
+    mid: dict[str, Motion] = field(default_factory=dict)
+    results: dict[str, tuple[Motion, dict]] = field(default_factory=dict)
+
+    def add(self, method: str, tau: float, metrics: dict) -> None:
+        """One chosen result's metrics: in ``metrics.json`` and the table (the inputs' rows from the first)."""
+        self.metrics["methods"][method][tau_label(tau)] = metrics
+        self.rows[method][tau] = flat_metrics(metrics)
+        if not self.input_rows:
+            self.input_rows = {row: flat_metrics(metrics, who) for row, who in INPUT_ROWS.items()}
+            self.metrics["inputs"] = {row: {"clip": metrics[who], "contacts": metrics["contacts"][who]}
+                                      for row, who in INPUT_ROWS.items()}
+
+
+def _blend_all(a, b, cfg: Config, pair, span, options: StageOptions, methods: tuple[str, ...],
+               taus: tuple[float, ...], out_dir: Path, say: Progress, done: Progress) -> _Blends:
+    """Every method at every tau (and at the checks' 0 and 1) on the prepared ``pair``, with each chosen
+    result's files and metrics (:class:`_Blends`)."""
+    a_t, b_t, mpu = pair.a_trimmed, pair.b_trimmed, cfg.export.meters_per_unit
+    # the metrics' steps: on the clips the methods saw
+    lm_opts = replace(options, landmarks=replace(options.landmarks, tpose="keep"))
+    ev_a, ev_b = _events(a_t, lm_opts), _events(b_t, lm_opts)
+    got = _Blends({"landmarks": pair.record, "methods": {}, "checks": {}})
+    for method in methods:
+        got.rows[method] = {}
+        got.metrics["methods"][method] = {}
+        for tau in _blend_taus(taus):
+            say(f"{method} tau={tau_label(tau)}")
+            check, chosen = tau in (0.0, 1.0), tau in taus
+            res = blend_job(a, b, cfg, tau=tau, method=method, usd=chosen, pair=pair, matches=got.matches,
+                            span=span)
+            done(f"{method} tau={tau_label(tau)}")
+            if check:
+                got.metrics["checks"].setdefault(method, {})[tau_label(tau)] = _end_check(res.motion, a_t, b_t, tau)
+            if not chosen:
+                continue
+            stem = f"{method}_tau{tau_label(tau)}"
+            got.plan += output_plan(res, out_dir / f"{stem}.bvh", usd_path=out_dir / f"{stem}.usda")
+            # The page shows each result as its file holds it, named by its path (as reading it back would).
+            assert res.written is not None  # a job's output is always written
+            got.results[stem] = replace(res.written, source=str(out_dir / f"{stem}.bvh")), res.record
+            got.add(method, tau, _result_metrics(res, a_t, b_t, tau, mpu, lm_opts, (ev_a, ev_b), options.up_axis))
+            if tau == middle_tau(taus):
+                got.mid[method] = res.motion
+    return got
 
 
 def _end_check(out: Motion, a: Motion, b: Motion, tau: float) -> dict:
@@ -279,7 +302,7 @@ def _end_check(out: Motion, a: Motion, b: Motion, tau: float) -> dict:
     return {"frames": out.n_frames, "max_joint_deviation_of_height": _check(out, ref)}
 
 
-def _result_metrics(res, a: Motion, b: Motion, tau: float, mpu: float | None, lm_opts: LandmarkOptions,
+def _result_metrics(res, a: Motion, b: Motion, tau: float, mpu: float | None, lm_opts: StageOptions,
                     events: tuple, up_axis: str) -> dict:
     """One result's metrics against the inputs (:func:`pipeline.metrics.clip.compare_metrics`; the steps on
     each clip's own gated knee crossings), with the blend job's motion quality and sliding (measured where a
@@ -306,10 +329,9 @@ def _json(x):
 
 
 def _figures(out_dir: Path, a: Motion, b: Motion, mid: dict[str, Motion], matches: dict, rows: dict,
-             cfg: Config, input_rows: dict, tau_mid: float) -> list[Path]:
+             up: str, input_rows: dict, tau_mid: float) -> list[Path]:
     from pipeline import viz
 
-    up = cfg.landmarks.up_axis
     paths = []
     # The warp of the landmark method, else of the landmark-free elastic warp (linear and elastic have none).
     shown = next((k for k in ("elastic-landmarks", "elastic-reparam") if k in matches), None)

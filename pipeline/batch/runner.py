@@ -358,7 +358,9 @@ def _check_reference(path: Path, in_dir: Path, cfg: Any) -> dict[str, Any]:
         motion = parse_bvh(data.decode("utf-8"), source=name)
         n = None
         if cfg.landmarks.source == "knees":
-            n = landmarks_for(motion, stage_options(cfg).landmarks).n_events
+            options = stage_options(cfg)  # the job's events and contacts gate the crossings, as in the worker
+            n = landmarks_for(motion, options.landmarks, event_options=options.events,
+                              contact_options=options.contacts).n_events
     except (OSError, ValueError) as exc:
         raise BatchError(f"reference {path}: {exc}") from None
     return {"name": name, "data": data, "sha": sha256(data), "landmarks": n}

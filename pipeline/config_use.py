@@ -28,7 +28,7 @@ COMMAND_SECTIONS: dict[str, tuple[str, ...]] = {
     "inspect": ("parse", "unroll", "landmarks", "export"),
     "landmarks": ("parse", "unroll", *_EVENTS),
     "contacts": ("parse", "landmarks", "contacts"),
-    "view": ("parse", "unroll", "landmarks", "export"),  # the strips: knee-crossing options only (clip_data)
+    "view": ("parse", "unroll", "landmarks", "events", "contacts", "export"),  # the strips' events, the drawn feet
     "synth": ("export",),
     "retime": _PAIR,
     "batch": _PAIR,

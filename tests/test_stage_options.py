@@ -126,3 +126,28 @@ def test_the_contacts_section_reaches_the_events_contacts(tmp_path) -> None:
     assert longer.planted.sum() < default.planted.sum()
     # every command that detects events reads the section: none calls it unused
     assert all(unused_keys(cfg, c) == [] for c in ("landmarks", "loop", "batch", "mean", "retime"))
+
+
+def test_the_view_pages_draw_the_configs_contacts(tmp_path) -> None:
+    """A page's planted feet (and its strips' events) come from the config's ``contacts`` and ``events`` sections,
+    built once at the command's edge (cli.common.page_options): not from the defaults (issue #27)."""
+    from pipeline.cli.common import page_options
+    from pipeline.config_use import unused_keys
+    from pipeline.contacts.detect import detect_contacts
+    from pipeline.io.bvh import read_bvh
+    from pipeline.viz.player.clip_data import clip_data
+
+    motion = read_bvh(SAMPLES / "walk_6steps.bvh")
+    cfg = load_config(_write(tmp_path, "contacts:\n  min_duration_s: 0.4\nevents:\n  knee_hysteresis: 0.3\n"))
+    options = page_options(cfg)
+    assert options.contacts == ContactOptions(min_duration_s=0.4)
+    assert options.events == EventOptions(knee_hysteresis=0.3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        drawn = clip_data(motion, name="A", label="A", contact_options=options.contacts)["contacts"]
+        plain = clip_data(motion, name="A", label="A")["contacts"]
+        want = detect_contacts(motion, "Y", ContactOptions(min_duration_s=0.4))
+    dt = motion.frame_time_s
+    assert drawn == {side: [[a * dt, b * dt] for a, b in want.intervals(side)] for side in ("left", "right")}
+    assert drawn != plain  # the default 0.05 s keeps shorter contacts
+    assert unused_keys(cfg, "view") == []

@@ -134,4 +134,5 @@ def page_options(cfg):
     from pipeline.jobs.options import stage_options
     from pipeline.viz.player.scenes import scene_options
 
-    return scene_options(cfg, stage_options(cfg).landmarks)
+    options = stage_options(cfg)
+    return scene_options(cfg, options.landmarks, options.events, options.contacts)

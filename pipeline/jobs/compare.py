@@ -232,7 +232,8 @@ def compare_job(clip_a, clip_b, out_dir: str | Path, cfg: Config | None = None, 
     from pipeline.viz.player.scenes import scene_options, write_compare_page
 
     written.append(write_compare_page(
-        out_dir, a_t, b_t, scene_options(cfg, options.landmarks), inputs=[*clip_paths, *inputs],
+        out_dir, a_t, b_t, scene_options(cfg, options.landmarks, options.events, options.contacts),
+        inputs=[*clip_paths, *inputs],
         matches=got.matches, rows=got.rows, input_rows=got.input_rows,
         stems=[(m, t, f"{m}_tau{tau_label(t)}") for m in methods for t in taus], results=got.results,
         lm_record=pair.record, columns=TABLE_METRICS, meters_per_unit=mpu))

@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 import warnings
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -26,6 +26,10 @@ from pipeline.body.semantics import LandmarkError, locomotion_joint
 from pipeline.errors import InputError
 from pipeline.viz.joints import limb_side
 from pipeline.viz.player.encoding import encode_f32
+
+if TYPE_CHECKING:
+    from pipeline.contacts.detect import ContactOptions
+    from pipeline.landmarks.events import EventOptions
 
 __all__ = ["DrawnPoints", "clip_data", "contact_intervals", "drawn_points", "landmark_marks", "y_up_metres"]
 
@@ -129,15 +133,16 @@ def point_positions(motion: Motion, points: DrawnPoints, up_axis: str, meters_pe
     return y_up_metres(stacked, up_axis, meters_per_unit)
 
 
-def contact_intervals(motion: Motion, up_axis: str) -> dict[str, list[list[float]]] | None:
-    """Each foot's planted intervals in seconds of the clip (:func:`pipeline.contacts.detect.detect_contacts`),
-    None where the clip has no feet to find."""
+def contact_intervals(motion: Motion, up_axis: str, options: ContactOptions | None = None
+                      ) -> dict[str, list[list[float]]] | None:
+    """Each foot's planted intervals in seconds of the clip (:func:`pipeline.contacts.detect.detect_contacts`
+    with ``options``, the ``contacts`` section), None where the clip has no feet to find."""
     from pipeline.contacts.detect import detect_contacts
 
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            res = detect_contacts(motion, up_axis)
+            res = detect_contacts(motion, up_axis, options)
     except (LandmarkError, ValueError, KeyError):
         return None
     dt = motion.frame_time_s
@@ -145,7 +150,8 @@ def contact_intervals(motion: Motion, up_axis: str) -> dict[str, list[list[float
 
 
 def landmark_marks(motion: Motion, options, landmark_frames=(), first_frame: int | None = None,
-                   mode: str = "events", events=None) -> list[dict]:
+                   mode: str = "events", events=None, event_options: EventOptions | None = None,
+                   contact_options: ContactOptions | None = None) -> list[dict]:
     """The strip's markers of one clip: every detected event and every rejected knee crossing.
 
     ``mode``: ``events`` (:func:`pipeline.landmarks.events.detect_events`, what ``select: matched`` pairs) or
@@ -155,7 +161,8 @@ def landmark_marks(motion: Motion, options, landmark_frames=(), first_frame: int
     order), another detected event ``event``, a rejected crossing ``rejected`` (with its reason). Each marker:
     ``t`` (seconds of the clip), ``kind``, ``side``, ``state``, ``n`` (landmark number or null), ``why``.
     ``events``: the clip's :class:`~pipeline.landmarks.events.ClipEvents` where the job has them (``mode``
-    ``events``), used instead of a second detection.
+    ``events``), used instead of a second detection. ``event_options``, ``contact_options``: the ``events`` and
+    ``contacts`` sections, for a detection here.
     """
     from pipeline.landmarks.events import detect_events, gated_knee_crossings
 
@@ -164,11 +171,13 @@ def landmark_marks(motion: Motion, options, landmark_frames=(), first_frame: int
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             if mode == "knees":
-                res = gated_knee_crossings(motion, options)
+                res = gated_knee_crossings(motion, options, event_options=event_options,
+                                           contact_options=contact_options)
                 found: list[tuple[float, str, str | None]] = [(float(f), "knee", "left") for f in res.events_frame]
                 rejected = [("left", r) for r in res.rejected]
             else:
-                ev = events if events is not None else detect_events(motion, options)
+                ev = events if events is not None else detect_events(motion, options, event_options,
+                                                                     contact_options=contact_options)
                 found = [(e.frame, e.kind, e.side) for e in ev.events]
                 rejected = ev.rejected
     except (LandmarkError, ValueError):
@@ -195,12 +204,12 @@ def landmark_marks(motion: Motion, options, landmark_frames=(), first_frame: int
 def clip_data(motion: Motion, *, name: str, label: str, up_axis: str = "Y", meters_per_unit: float | None = None,
               role: str = "input", t0_s: float = 0.0, marks: list[dict] | None = None,
               targets_s: list[float] | None = None, contacts: bool = True, method: str | None = None,
-              tau: float | None = None) -> dict:
+              tau: float | None = None, contact_options: ContactOptions | None = None) -> dict:
     """The JSON-ready description of one clip for the page (positions encoded, see the module docstring).
 
     ``meters_per_unit`` defaults to :func:`pipeline.body.units.guess_unit`. ``t0_s``: where the clip's frame 0 sits
     on the page's shared timeline. ``targets_s``: landmark times the clip should meet (a result's), seconds of
-    the clip.
+    the clip. ``contact_options``: the drawn planted feet's detection (the ``contacts`` section).
     """
     from pipeline.body.units import guess_unit
 
@@ -221,6 +230,6 @@ def clip_data(motion: Motion, *, name: str, label: str, up_axis: str = "Y", mete
         "sides": points.sides, "ground_y": ground, "meters_per_unit": float(meters_per_unit),
         "positions": encode_f32(np.moveaxis(pos, 0, -1)),  # (P, 3, F)
         "marks": marks or [], "targets_s": [float(x) for x in (targets_s or [])],
-        "contacts": contact_intervals(motion, up_axis) if contacts else None,
+        "contacts": contact_intervals(motion, up_axis, contact_options) if contacts else None,
         "method": method, "tau": tau,
     }

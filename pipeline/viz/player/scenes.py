@@ -19,14 +19,16 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from pipeline.body.motion import Motion
 from pipeline.config import Config
+from pipeline.contacts.detect import ContactOptions
 from pipeline.io.bvh import read_bvh
+from pipeline.landmarks.events import EventOptions
 from pipeline.landmarks.knee_crossings import LandmarkOptions
 from pipeline.viz.player.clip_data import clip_data, landmark_marks
 from pipeline.viz.retime_warp import retime_method
@@ -48,11 +50,15 @@ class SceneOptions:
         (hand-given landmarks) or None (``landmarks.source: none``).
     meters_per_unit : float or None
         ``export.meters_per_unit`` (None: each clip's own unit guess), for ``view``.
+    events, contacts : EventOptions, ContactOptions
+        The job's ``events`` and ``contacts`` sections: the strips' events and the drawn planted feet.
     """
 
     landmarks: LandmarkOptions
     mode: str | None = "events"
     meters_per_unit: float | None = None
+    events: EventOptions = field(default_factory=EventOptions)
+    contacts: ContactOptions = field(default_factory=ContactOptions)
 
     @property
     def up_axis(self) -> str:
@@ -63,14 +69,17 @@ class SceneOptions:
         return self.mode is not None
 
 
-def scene_options(cfg: Config | None = None, landmarks: LandmarkOptions | None = None) -> SceneOptions:
-    """A page's settings from ``cfg`` (default :class:`~pipeline.config.Config`), with the job's landmark options
-    (:attr:`pipeline.jobs.options.StageOptions.landmarks`; built from ``cfg`` where not given)."""
+def scene_options(cfg: Config | None = None, landmarks: LandmarkOptions | None = None,
+                  events: EventOptions | None = None, contacts: ContactOptions | None = None) -> SceneOptions:
+    """A page's settings from ``cfg`` (default :class:`~pipeline.config.Config`), with the job's landmark, event
+    and contact options (:class:`pipeline.jobs.options.StageOptions`; the landmarks' built from ``cfg`` where not
+    given, the others' defaults)."""
     cfg = cfg or Config()
     lm = cfg.landmarks
     mode = None if lm.source == "none" else "manual" if lm.source == "manual" else (
         "events" if lm.select == "matched" else "knees")
-    return SceneOptions(landmarks or LandmarkOptions.from_config(lm, cfg.unroll), mode, cfg.export.meters_per_unit)
+    return SceneOptions(landmarks or LandmarkOptions.from_config(lm, cfg.unroll), mode, cfg.export.meters_per_unit,
+                        events or EventOptions(), contacts or ContactOptions())
 
 
 def _marks(motion: Motion, options: SceneOptions, mode: str | None, landmark_frames=(),
@@ -83,7 +92,8 @@ def _marks(motion: Motion, options: SceneOptions, mode: str | None, landmark_fra
         return [{"t": (f + ff) * dt, "kind": "manual", "side": None, "state": "landmark", "n": i + 1,
                  "why": "manual landmark"} for i, f in enumerate(landmark_frames)]
     return landmark_marks(motion, options.landmarks, landmark_frames, first_frame, mode=mode,
-                          events=events if mode == "events" else None)
+                          events=events if mode == "events" else None, event_options=options.events,
+                          contact_options=options.contacts)
 
 
 def _result_marks(motion: Motion, options: SceneOptions) -> list[dict]:
@@ -120,7 +130,7 @@ def view_scene(paths: Sequence[str | Path], options: SceneOptions | None = None,
             label += f" ({meta.get('method')}" + (f", tau {tau:g})" if isinstance(tau, int | float) else ")")
         elif meta.get("kind") == "retime":
             label += " (retimed)"
-        clips.append(clip_data(m, name=_letter(i), label=label, up_axis=up,
+        clips.append(clip_data(m, name=_letter(i), label=label, up_axis=up, contact_options=options.contacts,
                                meters_per_unit=options.meters_per_unit, marks=_result_marks(m, options),
                                method=meta.get("method"), tau=meta.get("tau")))
     return {"title": "elastic-mocap: " + ", ".join(Path(p).name for p in paths), "kind": "view", "clips": clips,
@@ -139,6 +149,7 @@ def _pair_inputs(a: Motion, b: Motion, options: SceneOptions, record: dict, mpu:
     for i, (name, m, key, who) in enumerate((("A", a, "a_frames", "a"), ("B", b, "b_frames", "b"))):
         marks = _marks(m, options, mode, lm.get(key) or (), ff.get(who), events[i] if events is not None else None)
         out.append(clip_data(m, name=name, label=f"{name}: {Path(str(m.source)).name}", up_axis=up,
+                             contact_options=options.contacts,
                              meters_per_unit=None if other_rig and who == "a" else mpu, marks=marks))
     return out
 
@@ -172,6 +183,7 @@ def retime_scene(a: Motion, b: Motion, result, options: SceneOptions | None = No
     targets = [(f + ffa) * a.frame_time_s - t0 for f in lm.get("a_frames") or ()]
     out = result.motion
     clips.append(clip_data(out, name="B on A", label="B retimed onto A", up_axis=options.up_axis,
+                           contact_options=options.contacts,
                            meters_per_unit=result.meters_per_unit, role="result", t0_s=t0,
                            marks=_result_marks(out, options), targets_s=[t for t in targets if t >= -1e-9],
                            method="retime"))
@@ -195,8 +207,10 @@ def loop_scene(clip: Motion, result, options: SceneOptions | None = None) -> dic
     t0 = float(rec["span"]["s"][0])
     cycles = result.repeated if result.repeated is not None else result.motion
     clips = [clip_data(clip, name="input", label=f"input: {Path(str(clip.source)).name}", up_axis=up,
+                       contact_options=options.contacts,
                        meters_per_unit=result.meters_per_unit, marks=_marks(clip, options, options.mode)),
              clip_data(cycles, name="cycle x3", label="the cycle, played three times", up_axis=up,
+                       contact_options=options.contacts,
                        meters_per_unit=result.meters_per_unit, role="result", t0_s=t0, method="loop")]
     return {"title": f"loop: {Path(str(clip.source)).name}", "kind": "view", "clips": clips, "warps": [],
             "metrics": None, "current": None}
@@ -219,8 +233,10 @@ def beats_scene(b: Motion, result, options: SceneOptions | None = None) -> dict:
     t0 = float(table["a_time_s"][0])
     steps = [f * b.frame_time_s for f in rec["steps_b_frames"]]
     clips = [clip_data(b, name="B", label=f"B: {Path(str(b.source)).name}", up_axis=up,
+                       contact_options=options.contacts,
                        meters_per_unit=result.meters_per_unit, marks=_marks(b, options, options.mode)),
              clip_data(result.motion, name="B on the beats", label=f"B on {rec['timing']}", up_axis=up,
+                       contact_options=options.contacts,
                        meters_per_unit=result.meters_per_unit, role="result", t0_s=t0,
                        marks=_result_marks(result.motion, options), targets_s=[t - t0 for t in rec["beats_s"]],
                        method="retime")]
@@ -250,6 +266,7 @@ def blend_scene(a: Motion, b: Motion, result, options: SceneOptions | None = Non
     method, tau = rec.get("method"), rec.get("tau")
     targets = [f * out.frame_time_s for f in rec.get("landmarks_out_frames") or ()]
     clips.append(clip_data(out, name="blend", label=f"{method}, tau {tau:g}", up_axis=options.up_axis,
+                           contact_options=options.contacts,
                            meters_per_unit=result.meters_per_unit, role="result", marks=_result_marks(out, options),
                            targets_s=targets, method=method, tau=tau))
     warps = []
@@ -285,6 +302,7 @@ def compare_scene(out_dir: str | Path, a: Motion, b: Motion, options: SceneOptio
         m, meta = (results or {}).get(stem) or (read_bvh(path), _sidecar(path) or {})
         targets = [f * m.frame_time_s for f in meta.get("landmarks_out_frames") or ()]
         clip = clip_data(m, name=f"{method} {tau:g}", label=f"{method}, tau {tau:g}", up_axis=options.up_axis,
+                         contact_options=options.contacts,
                          meters_per_unit=meters_per_unit, role="result", marks=_result_marks(m, options),
                          targets_s=targets, method=method, tau=tau)
         if method in warp_of:

@@ -255,6 +255,22 @@ def _storage(lo: np.ndarray, hi: np.ndarray, M: int, extra: int) -> tuple[np.nda
     return s_lo, s_hi, int(np.max(s_hi - s_lo + 1))
 
 
+def _h_layout(lo: np.ndarray, hi: np.ndarray, M: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where the DP table's rows live in Hbuf: (hstart, hbase), row i (i = -M .. N0) stored at
+    Hbuf[hstart[i + M] : hstart[i + M + 1]], its cell j at Hbuf[hbase[i + M] + j].
+
+    Each row stores only the columns [S_lo, S_hi] that it and its reader rows use (:func:`_storage`), one row after
+    the other. Why not whole rows (issue 27): on the full grid the cone of slopes [1/M, M] is about 3/4 of the
+    rectangle (M = 7), and every megabyte a process touches for the first time costs page faults (about 0.6 ms
+    on the 2-core machine of docs/design.md section 7). The padded lanes of a row's last vector read on into
+    the next row's cells (or the +inf run after the last row); their values are discarded.
+    """
+    s_lo, s_hi, _ = _storage(lo, hi, M, extra=1)
+    hstart = np.zeros(s_lo.shape[0] + 1, dtype=np.int64)
+    np.cumsum(s_hi - s_lo + 1, out=hstart[1:])
+    return hstart, hstart[:-1] - s_lo
+
+
 def _row_move_split(N0: int, M: int, barrier: np.ndarray, lt_P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per row i: amax[i], the largest a of a move into row i that the kernel may take, and lm_row[i].
 
@@ -272,6 +288,9 @@ def _row_move_split(N0: int, M: int, barrier: np.ndarray, lt_P: np.ndarray) -> t
 #: Full-grid G and H buffers up to this size are kept per thread and reused by the next call: touching fresh
 #: memory costs page faults (about 2.5 ms for the two 8 MB buffers at n = 1000, a tenth of the DP).
 _SCRATCH_MAX_BYTES = 32 * 2**20
+
+#: Rows of G per BLAS product in the full-grid sweep (:func:`_sweep_full_grid`).
+GRAM_ROWS = 64
 
 _SCRATCH = threading.local()
 
@@ -324,18 +343,65 @@ class FreeCells:
     end_col: np.ndarray
 
 
+def _gram_blocks(N0: int) -> list[tuple[int, int]]:
+    """The full-grid sweep's row blocks [i_from, i_to) over rows 1 .. N0, :data:`GRAM_ROWS` rows each.
+
+    A last block of a single row is merged into the one before: numpy computes a one-row product by BLAS's
+    matrix-vector kernel, whose sums can differ in the last bits from the matrix-matrix kernel that computes
+    every other block (and computed the whole Gram matrix at once before issue 27).
+    """
+    starts = list(range(1, N0 + 1, GRAM_ROWS))
+    if len(starts) > 1 and N0 + 1 - starts[-1] == 1:
+        starts.pop()
+    return list(zip(starts, [*starts[1:], N0 + 1], strict=True))
+
+
+def _sweep_full_grid(pr: _Problem, args: tuple[Any, ...], tail: tuple[Any, ...]) -> None:
+    """The full-grid sweep in row blocks, each block's G rows computed just before it into a window of rows.
+
+    Row i reads the G rows i - M .. i - 1 only, so a block of rows [i0, i1) needs the rows i0 - 1 - M .. i1 - 2:
+    the M rows kept from the block before (zeros above row 0) and the new rows i0 - 1 .. i1 - 2 from one BLAS
+    product. ``gbase`` (the kernel's row offsets into G, ``args[11]``) points each block's rows into the window.
+    Why a window and not the whole Gram matrix (issue 27): at n = 1000 the whole matrix is 8 MB of memory that
+    the first call of a process touches for the first time (page faults: about 5 ms of a 20 ms DP); the window
+    is (M + GRAM_ROWS + 1) rows, and its rows are still in the cache when the sweep reads them. Same values: a
+    row block of a BLAS product is the same sums as those rows of the whole product (numpy's matmul; one-row
+    blocks excluded, :func:`_gram_blocks`).
+    """
+    N0, N1, M = pr.N0, pr.N1, pr.M
+    WG = N1 + M + 1 + ROW_PAD  # every row stores columns -M .. N1 + ROW_PAD (the padded lanes' reads stay in it)
+    blocks = _gram_blocks(N0)
+    rows = M + max(i1 - i0 for i0, i1 in blocks)
+    Gw = _scratch("G", rows * WG).reshape(rows, WG)
+    Gw[:M] = 0.0  # the rows above row 0
+    Gw[:, :M] = 0.0
+    Gw[:, M + N1 :] = 0.0
+    gbase = args[11]
+    kernel = sweep(M)
+    n_prev = 0
+    for i0, i1 in blocks:
+        if n_prev:
+            Gw[:M] = Gw[n_prev : n_prev + M]  # the previous block's last M rows: G rows i0 - 1 - M .. i0 - 2
+        n_new = i1 - i0
+        np.matmul(pr.q0[i0 - 1 : i1 - 1], pr.q1.T, out=Gw[M : M + n_new, M : M + N1])  # BLAS writes in place
+        r = np.arange(i0 - 1 - M, i1 - 1, dtype=np.int64)  # window row w holds G row i0 - 1 - M + w
+        gbase[r + M] = (r - (i0 - 1 - M)) * WG + M
+        kernel(*args[:10], Gw.reshape(-1), *args[11:], *tail, i0, i1)
+        n_prev = n_new
+
+
 def _run(
     pr: _Problem, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, band: bool, free: FreeCells | None = None
 ) -> tuple[np.ndarray, int, float]:
-    """One DP over the rows' j ranges [lo, hi]; returns (path, cells, value of the path's end). G is dense (BLAS)
-    unless ``band``. ``free`` (full grid only): the start cells and their values, the end cells and their added
-    values; the path ends at the end cell of least value (fixed ends: from (0, 0) at 0 to (N0, N1))."""
+    """One DP over the rows' j ranges [lo, hi]; returns (path, cells, value of the path's end). G comes from BLAS
+    in row blocks (:func:`_sweep_full_grid`) unless ``band``. ``free`` (full grid only): the start cells and their
+    values, the end cells and their added values; the path ends at the end cell of least value (fixed ends: from
+    (0, 0) at 0 to (N0, N1))."""
     N0, N1, M = pr.N0, pr.N1, pr.M
     ma, mb, pstart, pdu, pdv, pw, _ = piece_tables(M)
     coefs = -2.0 * np.sqrt((ma * mb).astype(np.float64) / (float(N0) * float(N1)))
     cells = int(np.sum(hi - lo + 1))
     if band:
-        s_lo, s_hi, W = _storage(lo, hi, M, extra=1)
         g_lo, g_hi, WG = _storage(lo, hi, M, extra=0)
         gbase = np.arange(N0 + M, dtype=np.int64) * WG - g_lo
         Gbuf = np.zeros((N0 + M) * WG + ROW_PAD + WG, dtype=np.float64)  # slack for the padded trip counts
@@ -344,29 +410,18 @@ def _run(
         c_hi = np.minimum(g_hi[M:], N1 - 1)
         dp_kernels._band_gram(pr.q0, pr.q1, c_lo, c_hi, gb, Gbuf)
     else:
-        # full grid: every row stores columns -M .. N1 + ROW_PAD (the padded lanes' reads stay in the row);
-        # G from one BLAS call into the padded buffer
-        s_lo = np.full(N0 + M + 1, -M, dtype=np.int64)
-        W = N1 + M + 1 + ROW_PAD
-        WG = N1 + M + 1 + ROW_PAD
-        Gp = _scratch("G", (N0 + M) * WG).reshape(N0 + M, WG)
-        Gp[:M] = 0.0
-        Gp[:, :M] = 0.0
-        Gp[:, M + N1 :] = 0.0
-        np.matmul(pr.q0, pr.q1.T, out=Gp[M:, M : M + N1])  # BLAS writes straight into the padded buffer
-        Gbuf = Gp.reshape(-1)
-        gbase = np.arange(N0 + M, dtype=np.int64) * WG + M
-    hbase = np.arange(N0 + M + 1, dtype=np.int64) * W - s_lo
-    # after the rows: a run of +inf, the sources of the moves that the fast kernel must not take (see sweep)
-    n_inf = W + 2 * ROW_PAD + 2 * M + 2
+        gbase = np.zeros(N0 + M, dtype=np.int64)  # G is a window of rows (_sweep_full_grid)
+        Gbuf = np.zeros(0, dtype=np.float64)
+    hstart, hbase = _h_layout(lo, hi, M)
+    # after the rows: a run of +inf, the sources of the moves that the fast kernel must not take (see sweep), also
+    # read by the padded lanes of the last rows
+    oinf = int(hstart[-1])
+    n_inf = int(np.max(hi - lo)) + 1 + 2 * ROW_PAD + 2 * M + 2
     if band:
-        # trip counts are padded to ROW_PAD lanes, whose reads must see defined values
-        oinf = (N0 + M + 1) * W + ROW_PAD + W
         Hbuf = np.full(oinf + n_inf, np.inf)
     else:
-        oinf = (N0 + M + 1) * W
         Hbuf = _scratch("H", oinf + n_inf)
-        Hbuf[: (M + 1) * W] = np.inf  # padding rows and row 0; the sweep fills each later row's margins
+        Hbuf[: hstart[M + 1]] = np.inf  # padding rows and row 0; the sweep fills each later row's margins
         Hbuf[oinf:] = np.inf
     Hbuf[hbase[M]] = 0.0  # start node (0, 0)
     hcol = np.zeros(0, dtype=np.float64)
@@ -379,26 +434,42 @@ def _run(
     lt_P = lm[0]
     amax, lm_row = _row_move_split(N0, M, barrier, lt_P)
     lam = float(pr.lam if not pr.exact else 0.0)
+    sym = bool(pr.symmetric)
     args: tuple[Any, ...] = (N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi,
-                             barrier, *lm, lam, bool(pr.symmetric))  # fmt: skip
-    sweep(M)(*args, amax, lm_row, W, oinf, hcol)
-    i_end, j_end = N0, N1
-    if free is not None:
-        jr = np.arange(N1 - free.end_row.shape[0] + 1, N1 + 1)
-        ic = np.arange(N0 - free.end_col.shape[0] + 1, N0 + 1)
-        v_row = Hbuf[hbase[N0 + M] + jr] + free.end_row
-        v_col = Hbuf[hbase[ic + M] + N1] + free.end_col
-        # least value; ties: the first of the end row, then of the end column (deterministic)
-        if v_row.size and (not v_col.size or v_row.min() <= v_col.min()):
-            i_end, j_end = N0, int(jr[int(np.argmin(v_row))])
-        else:
-            i_end, j_end = int(ic[int(np.argmin(v_col))]), N1
-        end_value = float(min(v_row.min() if v_row.size else np.inf, v_col.min() if v_col.size else np.inf))
+                             barrier, *lm, lam, sym)  # fmt: skip
+    tail = (amax, lm_row, hstart, oinf, hcol)
+    if band:
+        sweep(M)(*args, *tail, 1, N0 + 1)
     else:
-        end_value = float(Hbuf[hbase[N0 + M] + N1])
-    traceback: Callable[..., np.ndarray] = dp_kernels._traceback  # takes the shared argument tuple
-    path = traceback(*args, move_order(M), i_end, j_end)
+        _sweep_full_grid(pr, args, tail)
+    i_end, j_end, end_value = _path_end(N0, N1, M, Hbuf, hbase, lo, hi, free)
+    traceback: Callable[..., np.ndarray] = dp_kernels._traceback
+    path = traceback(N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, pr.q0, pr.q1, Hbuf, hbase, lo, hi, barrier,
+                     *lm, lam, sym, move_order(M), i_end, j_end)  # fmt: skip
     return path, cells, end_value
+
+
+def _path_end(
+    N0: int, N1: int, M: int, Hbuf: np.ndarray, hbase: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+    free: FreeCells | None,
+) -> tuple[int, int, float]:
+    """(i, j, value) of the path's end: (N0, N1) with fixed ends, else the end cell of least value (H plus its
+    added value, +inf outside the rows' ranges [lo, hi], which are not stored; ties: the first of the end row, then
+    of the end column, so the choice is deterministic)."""
+    if free is None:
+        return N0, N1, float(Hbuf[hbase[N0 + M] + N1])
+    jr = np.arange(N1 - free.end_row.shape[0] + 1, N1 + 1)
+    ic = np.arange(N0 - free.end_col.shape[0] + 1, N0 + 1)
+    h_row = np.where((jr >= lo[N0]) & (jr <= hi[N0]), Hbuf[hbase[N0 + M] + np.clip(jr, lo[N0], hi[N0])], np.inf)
+    h_col = np.where((lo[ic] <= N1) & (N1 <= hi[ic]), Hbuf[hbase[ic + M] + np.clip(N1, lo[ic], hi[ic])], np.inf)
+    v_row = h_row + free.end_row
+    v_col = h_col + free.end_col
+    if v_row.size and (not v_col.size or v_row.min() <= v_col.min()):
+        i_end, j_end = N0, int(jr[int(np.argmin(v_row))])
+    else:
+        i_end, j_end = int(ic[int(np.argmin(v_col))]), N1
+    end_value = float(min(v_row.min() if v_row.size else np.inf, v_col.min() if v_col.size else np.inf))
+    return i_end, j_end, end_value
 
 
 # --------------------------------------------------------------------------------------------------------------

@@ -160,14 +160,29 @@ def _landmark_row(
 
 
 @kernel
+def _gram_cell(q0: np.ndarray, q1: np.ndarray, u: int, v: int) -> float:
+    """G[u, v] = <q0[u], q1[v]>, summed in index order (the traceback's G cells; the sweep's come from BLAS)."""
+    s = 0.0
+    for c in range(q0.shape[1]):
+        s += q0[u, c] * q1[v, c]
+    return s
+
+
+@kernel
 def _move_value(
     i: int, j: int, m: int, N0: int, N1: int, M: int, ma: np.ndarray, mb: np.ndarray, pstart: np.ndarray,
-    pdu: np.ndarray, pdv: np.ndarray, pw: np.ndarray, coefs: np.ndarray, Gbuf: np.ndarray, gbase: np.ndarray,
+    pdu: np.ndarray, pdv: np.ndarray, pw: np.ndarray, coefs: np.ndarray, q0: np.ndarray, q1: np.ndarray,
     Hbuf: np.ndarray, hbase: np.ndarray, lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, lt_P: np.ndarray,
     lt_x: np.ndarray, lt_y: np.ndarray, ls_seg: np.ndarray, ls_x: np.ndarray, ls_y: np.ndarray, lam: float,
     symmetric: bool,
 ) -> float:  # fmt: skip
-    """H(source) + edge cost (every term) of move m into node (i, j); +inf if the move is not allowed."""
+    """H(source) + edge cost (every term) of move m into node (i, j); +inf if the move is not allowed.
+
+    The edge's G cells are dot products of q0 and q1 (:func:`_gram_cell`), not read from a Gram table: the
+    full-grid sweep keeps only a window of G's rows (:func:`pipeline.elastic.dp._run`). They can differ from the
+    sweep's BLAS values in the last bits, like the scalar summation order here: the traceback's tolerance
+    allows for both.
+    """
     a = ma[m]
     b = mb[m]
     k = i - a
@@ -176,7 +191,7 @@ def _move_value(
         return np.inf
     s = 0.0
     for p in range(pstart[m], pstart[m + 1]):
-        s += pw[p] * Gbuf[gbase[k + pdu[p] + M] + l + pdv[p]]
+        s += pw[p] * _gram_cell(q0, q1, k + pdu[p], l + pdv[p])
     v = Hbuf[hbase[k + M] + l] + coefs[m] * s
     for q in range(lt_P[k], lt_P[i]):
         e = (l + b * (lt_x[q] - k) / a) / N1 - lt_y[q]
@@ -213,7 +228,7 @@ def _fix_cells(
 @kernel
 def _traceback(
     N0: int, N1: int, M: int, ma: np.ndarray, mb: np.ndarray, pstart: np.ndarray, pdu: np.ndarray, pdv: np.ndarray,
-    pw: np.ndarray, coefs: np.ndarray, Gbuf: np.ndarray, gbase: np.ndarray, Hbuf: np.ndarray, hbase: np.ndarray,
+    pw: np.ndarray, coefs: np.ndarray, q0: np.ndarray, q1: np.ndarray, Hbuf: np.ndarray, hbase: np.ndarray,
     lo: np.ndarray, hi: np.ndarray, barrier: np.ndarray, lt_P: np.ndarray, lt_x: np.ndarray, lt_y: np.ndarray,
     ls_seg: np.ndarray, ls_x: np.ndarray, ls_y: np.ndarray, lam: float, symmetric: bool, order: np.ndarray,
     i_end: int, j_end: int,
@@ -246,7 +261,7 @@ def _traceback(
         for t in range(K):
             mm = order[prev, t] if prev >= 0 else t
             v = _move_value(
-                i, j, mm, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, Gbuf, gbase, Hbuf, hbase, lo, hi,
+                i, j, mm, N0, N1, M, ma, mb, pstart, pdu, pdv, pw, coefs, q0, q1, Hbuf, hbase, lo, hi,
                 barrier, lt_P, lt_x, lt_y, ls_seg, ls_x, ls_y, lam, symmetric,
             )  # fmt: skip
             if v <= target + tol:

@@ -145,8 +145,10 @@ def _pass_source(M: int, n_pass: int, store: bool) -> list[str]:
 
 
 def sweep_source(M: int) -> str:
-    """Source of the module for stencil M: its passes and ``sweep``, which fills the DP table H row by row (and
-    writes the free-end DP's column-0 start cells ``hcol``, :mod:`pipeline.elastic.dp_free`; empty with fixed ends).
+    """Source of the module for stencil M: its passes and ``sweep``, which fills the rows ``i_from`` .. ``i_to`` - 1
+    of the DP table H row by row (and writes the free-end DP's column-0 start cells ``hcol``,
+    :mod:`pipeline.elastic.dp_free`; empty with fixed ends). The caller sweeps rows 1 .. N0 in blocks, the G rows
+    that each block reads in the window ``gbase`` points to (:func:`pipeline.elastic.dp._run`).
 
     On rows whose edges can contain a theta0 the passes store every move's value and
     :func:`pipeline.elastic.dp_kernels._landmark_row` adds the landmark terms before the minimum; in E_sym the
@@ -177,18 +179,17 @@ def sweep_source(M: int) -> str:
     L += [
         "",
         "@numba.njit(cache=True, nogil=True)",
-        f"def sweep({args}, amax, lm_row, W, oinf, hcol):",
+        f"def sweep({args}, amax, lm_row, hstart, oinf, hcol, i_from, i_to):",
         "    nn = float(N0) * float(N1)",
         "    tv = np.empty(N1 + 2, dtype=np.float64)",
         f"    rowbuf = np.empty(N1 + {2 + ROW_PAD}, dtype=np.float64)",
         "    best = np.empty(N1 + 2, dtype=np.float64)",
         f"    TV = np.empty(ma.shape[0] * {LM_CHUNK}, dtype=np.float64)  # per-move values (landmark rows)",
-        "    for i in range(1, N0 + 1):",
-        "        # stored cells of row i outside [lo, hi] are unreachable: +inf",
-        f"        o = (i + {M}) * W",
-        "        for c in range(o, hbase[i + M] + lo[i]):",
+        "    for i in range(i_from, i_to):",
+        "        # stored cells of row i (Hbuf[hstart[i + M]:hstart[i + M + 1]]) outside [lo, hi] are unreachable: +inf",
+        f"        for c in range(hstart[i + {M}], hbase[i + {M}] + lo[i]):",
         "            Hbuf[c] = np.inf",
-        "        for c in range(hbase[i + M] + hi[i] + 1, o + W):",
+        f"        for c in range(hbase[i + {M}] + hi[i] + 1, hstart[i + {M + 1}]):",
         "            Hbuf[c] = np.inf",
         "        L = hi[i] - lo[i] + 1",
         f"        # the trip count is rounded up to whole vectors ({ROW_PAD} lanes); the extra lanes read the rows'",

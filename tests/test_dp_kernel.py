@@ -1,8 +1,9 @@
 """The fast DP kernel's code paths that the small-grid tests do not reach (pipeline.elastic.dp).
 
 Rows longer than the landmark-row chunk (several chunks per row), the per-thread scratch buffers reused across
-calls of different sizes, and the stencil M = 10 with its three generated passes, each against the independent
-pure-Python DP of test_elastic_dp (no code from dp.py).
+calls of different sizes, the stencil M = 10 with its three generated passes, and grids of several blocks of G
+rows (the full-grid sweep computes G block by block), each against the independent pure-Python DP of
+test_elastic_dp (no code from dp.py).
 """
 
 from __future__ import annotations
@@ -11,8 +12,9 @@ import numpy as np
 import pytest
 from test_elastic_dp import ref_dp
 
+import pipeline.elastic.dp as dp
 import pipeline.elastic.dp_sweep as dps
-from pipeline.elastic.dp import dp_warp
+from pipeline.elastic.dp import GRAM_ROWS, dp_warp
 
 
 @pytest.mark.parametrize("symmetric", [False, True])
@@ -28,6 +30,27 @@ def test_long_landmark_rows_equal_independent_dp(symmetric, N0, N1, M):
     th0 = [0.0, 0.2, 0.5 + 0.5 / N0, 0.77]  # at 0, on nodes and between nodes
     th1 = [0.05, 0.3, 0.5, 0.8]
     lam = 3.0
+    ref = ref_dp(q0, q1, M, th0, th1, lam, symmetric)
+    res = dp_warp(q0, q1, th0, th1, lam=lam, M=M, symmetric=symmetric, band=None)
+    assert res.energy == pytest.approx(ref, rel=1e-10)
+
+
+@pytest.mark.parametrize("symmetric", [False, True])
+@pytest.mark.parametrize(
+    ("rows", "N0", "N1", "M"), [(GRAM_ROWS, 2 * GRAM_ROWS + 1, 60, 3), (2, 41, 30, 3), (5, 36, 40, 4)]
+)
+def test_several_gram_blocks_equal_independent_dp(monkeypatch, symmetric, rows, N0, N1, M):
+    """The full-grid sweep computes G in blocks of ``rows`` rows, each block reading the M rows before it from the
+    block before (2 GRAM_ROWS + 1 rows: three blocks, the last of one row merged into the one before; blocks of
+    2 and 5 rows: a block edge every few rows, so that the optimal path crosses many), with landmarks and E_sym's
+    recomputed cells."""
+    monkeypatch.setattr(dp, "GRAM_ROWS", rows)
+    rng = np.random.default_rng(N0 + rows + symmetric)
+    q0 = rng.normal(size=(N0, 2))
+    q1 = rng.normal(size=(N1, 2))
+    th0 = [0.3, (rows + 0.5) / N0, 0.99]  # the second one on the edges into the second block
+    th1 = [0.35, 0.5, 0.97]
+    lam = 2.0
     ref = ref_dp(q0, q1, M, th0, th1, lam, symmetric)
     res = dp_warp(q0, q1, th0, th1, lam=lam, M=M, symmetric=symmetric, band=None)
     assert res.energy == pytest.approx(ref, rel=1e-10)

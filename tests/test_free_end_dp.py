@@ -208,3 +208,19 @@ def test_the_length_is_the_scale_that_lambda_is_normalised_by():
     big = dp_warp_free(3.0 * q0, 3.0 * q1, M=3, start=(4, 5), end=(3, 2))
     small = dp_warp_free(q0, q1, M=3, start=(4, 5), end=(3, 2))
     assert np.array_equal(big.path, small.path) and big.ratio == pytest.approx(small.ratio, rel=1e-10)
+
+
+def test_end_cells_off_the_cone_are_never_chosen():
+    """End cells that no path reaches (here (9, 2) .. (9, 4): row 9 is reached from j = 5 on) lie outside the
+    DP table's stored columns, which cover only the cone (pipeline.elastic.dp._h_layout): they must count as
+    +inf, not as whatever the memory next to the row holds. Against the enumeration of every path."""
+    rng = np.random.default_rng(0)  # data on which reading the row's neighbour ends the path off any cell
+    N0, N1, M, start, end = 9, 10, 2, (0, 0), (5, 8)
+    lo, _ = free_cone(N0, N1, M, start, end)
+    assert lo[N0] > N1 - end[1] + M  # some end cells lie more than M columns left of the cone's row
+    q0 = rng.normal(size=(N0, 2))
+    q1 = rng.normal(size=(N1, 2))
+    ratio, path = _brute_force(q0, q1, [], [], 0.0, M, start, end)
+    res = dp_warp_free(q0, q1, M=M, start=start, end=end)
+    assert res.ratio == pytest.approx(ratio, rel=1e-10, abs=1e-12)
+    assert [tuple(p) for p in res.path.tolist()] == path

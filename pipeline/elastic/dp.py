@@ -29,10 +29,12 @@ pieces are summed before scaling. On every row the sweep evaluates the moves a <
 the others read +inf sources, so moves that would jump over an exact landmark node are excluded). On the rows whose
 edges can contain a theta0 (a landmark in one of the M segments before the row) the passes store every move's value
 and :func:`dp_kernels._landmark_row` adds the landmark terms before the minimum; in E_sym the columns next to a
-theta1 are recomputed by :func:`dp_kernels._row_generic` (per-move loops with every term). Full-grid G and H buffers
-are reused per thread (:func:`_scratch`). The traceback re-evaluates the moves at each path node (no predecessor
-table). Plain float64 (no fast-math), one thread: bitwise reproducible on a given CPU. The stencil and its piece
-table are :mod:`pipeline.elastic.stencil`'s; the kernels are plain numba functions
+theta1 are recomputed by :func:`dp_kernels._row_generic` (per-move loops with every term). On the full grid G is
+computed in blocks of GRAM_ROWS rows just before the sweep reaches them, into a window of M + GRAM_ROWS + 1 rows
+(:func:`_sweep_full_grid`), and H stores each row's cone columns only (:func:`_h_layout`); both buffers are reused
+per thread (:func:`_scratch`). The traceback re-evaluates the moves at each path node, their G cells from q0 and q1
+(no predecessor table, no Gram matrix). Plain float64 (no fast-math), one thread: bitwise reproducible on a given
+CPU. The stencil and its piece table are :mod:`pipeline.elastic.stencil`'s; the kernels are plain numba functions
 (:mod:`pipeline.elastic.dp_kernels`, :mod:`pipeline.elastic.dp_sweep`) kept in numba's on-disk cache.
 
 Exact landmarks (lambda = infinity). Landmark i is snapped to the grid node
@@ -286,7 +288,8 @@ def _row_move_split(N0: int, M: int, barrier: np.ndarray, lt_P: np.ndarray) -> t
 
 
 #: Full-grid G and H buffers up to this size are kept per thread and reused by the next call: touching fresh
-#: memory costs page faults (about 2.5 ms for the two 8 MB buffers at n = 1000, a tenth of the DP).
+#: memory costs page faults (about 0.6 ms per MB on the 2-core machine of docs/design.md section 7; at n = 1000,
+#: M = 7 the H table on the cone is 6 MB, the G window 0.6 MB).
 _SCRATCH_MAX_BYTES = 32 * 2**20
 
 #: Rows of G per BLAS product in the full-grid sweep (:func:`_sweep_full_grid`).
@@ -301,8 +304,8 @@ def _small_pages(n: int) -> np.ndarray:
     Not ``np.empty``: numpy advises the kernel to back an array of 4 MB or more with transparent huge pages
     (``madvise(MADV_HUGEPAGE)``), and where THP is in ``madvise`` mode the first touch of such memory may stall
     on the compaction that finds free 2 MB pages. That stall made the first full-size DP of a process (n = 1000:
-    two 8 MB buffers) take 45-55 ms of CPU against 13 ms for the next calls, now about 20 ms (issue 27; the rest
-    is the first touch of the pages, once per thread). Same memory, same values: the results are unchanged.
+    then two 8 MB buffers) take 45-55 ms of CPU against 13 ms for the next calls (issue 27). Same memory, same
+    values: the results are unchanged.
     """
     try:
         mem = mmap.mmap(-1, max(n, 1) * 8, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)

@@ -186,7 +186,7 @@ def sweep_source(M: int) -> str:
         "    best = np.empty(N1 + 2, dtype=np.float64)",
         f"    TV = np.empty(ma.shape[0] * {LM_CHUNK}, dtype=np.float64)  # per-move values (landmark rows)",
         "    for i in range(i_from, i_to):",
-        "        # stored cells of row i (Hbuf[hstart[i + M]:hstart[i + M + 1]]) outside [lo, hi] are unreachable: +inf",
+        "        # row i's stored cells, Hbuf[hstart[i + M] : hstart[i + M + 1]], outside [lo, hi]: unreachable, +inf",
         f"        for c in range(hstart[i + {M}], hbase[i + {M}] + lo[i]):",
         "            Hbuf[c] = np.inf",
         f"        for c in range(hbase[i + {M}] + hi[i] + 1, hstart[i + {M + 1}]):",

@@ -199,21 +199,9 @@ def _attribute(prim, name: str, type_name, value: Any = None, *, uniform: bool =
     return attr
 
 
-def _build_layer(motion: Motion, meters_per_unit: float | None, metadata: Mapping[str, Any] | None,
-                 up_axis: str = "Y"):
-    """The UsdSkel stage of ``motion`` as an anonymous in-memory layer (nothing is written to disk).
-
-    Authored with usd-core's layer API (``Sdf``) rather than through a ``Usd.Stage`` and the ``UsdSkel`` schema
-    classes: the specs are the ones ``UsdSkel.Skeleton.Define``, ``Create*Attr``, ``BindingAPI.Apply`` and
-    ``UsdGeom.SetStageUpAxis`` author (same text, byte for byte), but the process never loads the Usd, Pcp,
-    UsdGeom and UsdSkel libraries nor builds the schema registry, 40-70 ms of a retime process. The attribute
-    types and variabilities below are UsdSkel's schema (``uniform token[] joints``, ``quatf[] rotations``, ...);
-    the tests read the result back through ``UsdSkel`` and run every usd-core validator on it.
-    """
-    from pxr import Gf, Sdf, Vt
-
-    from pipeline import __version__
-    from pipeline.body.kinematics import local_quats_wxyz, local_translations
+def _layer_unit(motion: Motion, meters_per_unit: float | None, up_axis: str) -> tuple[str, float]:
+    """(unit name, metres per unit) of the stage: the given length, else :func:`pipeline.body.units.guess_unit`;
+    InputError for a non-positive length or an up axis USD does not have."""
     from pipeline.body.units import KNOWN_UNITS, guess_unit
 
     if meters_per_unit is None:
@@ -225,14 +213,19 @@ def _build_layer(motion: Motion, meters_per_unit: float | None, metadata: Mappin
         raise InputError(f"meters_per_unit must be positive and finite, got {meters_per_unit}")
     if up_axis not in ("Y", "Z"):
         raise InputError(f"USD stages are Y-up or Z-up; got up axis {up_axis!r}")
+    return unit_name, meters_per_unit
 
-    skel = motion.skeleton
-    n_frames, n_joints = motion.n_frames, len(skel)
+
+def _new_layer(motion: Motion, unit_name: str, meters_per_unit: float, metadata: Mapping[str, Any] | None,
+               up_axis: str):
+    """An anonymous layer with the stage metadata (up axis, unit, time codes, ``customLayerData``) and the
+    SkelRoot prim ``ROOT_PRIM`` as its default prim; returns (layer, root prim spec)."""
+    from pxr import Sdf
+
+    from pipeline import __version__
+
+    n_frames = motion.n_frames
     fps = stage_fps(motion.frame_time_s)
-    paths = joint_paths(motion)
-    offsets = np.array([j.offset for j in skel.joints], dtype=np.float64).reshape(n_joints, 3)
-    types = Sdf.ValueTypeNames
-
     layer = Sdf.Layer.CreateAnonymous(".usda")
     layer.pseudoRoot.SetInfo("upAxis", up_axis)  # layer metadata that UsdGeom's plugInfo registers
     layer.pseudoRoot.SetInfo("metersPerUnit", meters_per_unit)
@@ -257,60 +250,113 @@ def _build_layer(motion: Motion, meters_per_unit: float | None, metadata: Mappin
 
     root = Sdf.PrimSpec(layer.pseudoRoot, ROOT_PRIM, Sdf.SpecifierDef, "SkelRoot")
     layer.defaultPrim = ROOT_PRIM
+    return layer, root
 
-    if n_frames:
+
+def _rest_and_bind(motion: Motion, group: list[int], offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rest, bind) 4x4 matrices of the joints of ``group``: the file's rest pose (identity rotations, OFFSET
+    translations) in local and in skeleton (world) space. Gf matrices are row-vector: the translation is the last
+    row; world = the sum of the offsets along the chain."""
+    joints = motion.skeleton.joints
+    local_index = {g: k for k, g in enumerate(group)}
+    world = np.zeros((len(group), 3))
+    rest = np.tile(np.eye(4), (len(group), 1, 1))
+    bind = np.tile(np.eye(4), (len(group), 1, 1))
+    for k, g in enumerate(group):
+        parent = joints[g].parent
+        world[k] = offsets[g] + (world[local_index[parent]] if parent >= 0 else 0.0)
+        rest[k, 3, :3] = offsets[g]
+        bind[k, 3, :3] = world[k]
+    return rest, bind
+
+
+def _skeleton_prim(root, name: str, motion: Motion, group: list[int], joint_tokens, offsets: np.ndarray):
+    """The Skeleton prim of one root's joints: joint paths and names, the original spellings, rest and bind."""
+    from pxr import Sdf, Vt
+
+    joints = motion.skeleton.joints
+    types = Sdf.ValueTypeNames
+    prim = Sdf.PrimSpec(root, name, Sdf.SpecifierDef, "Skeleton")
+    _attribute(prim, "joints", types.TokenArray, joint_tokens, uniform=True)
+    _attribute(prim, "jointNames", types.TokenArray, Vt.TokenArray([joints[i].name for i in group]), uniform=True)
+    prim.customData = {"elasticMocap": {"originalJointNames": Vt.StringArray([joints[i].original_name for i in group])}}
+    rest, bind = _rest_and_bind(motion, group, offsets)
+    _attribute(prim, "restTransforms", types.Matrix4dArray, Vt.Matrix4dArray.FromNumpy(rest), uniform=True)
+    _attribute(prim, "bindTransforms", types.Matrix4dArray, Vt.Matrix4dArray.FromNumpy(bind), uniform=True)
+    return prim
+
+
+def _animation_prim(layer, root, name: str, group: list[int], joint_tokens, poses: tuple[np.ndarray, np.ndarray] | None,
+                    offsets: np.ndarray):
+    """The SkelAnimation prim of one root's joints: per-frame local translations and rotations from ``poses``
+    ((F, J, 3) translations, (F, J, 4) x, y, z, w quaternions), or the rest pose as default values without
+    frames; constant unit scales."""
+    from pxr import Gf, Sdf, Vt
+
+    types = Sdf.ValueTypeNames
+    anim = Sdf.PrimSpec(root, name, Sdf.SpecifierDef, "SkelAnimation")
+    _attribute(anim, "joints", types.TokenArray, joint_tokens, uniform=True)
+    _attribute(anim, "scales", types.Half3Array, Vt.Vec3hArray(len(group), Gf.Vec3h(1.0, 1.0, 1.0)))
+    if poses is not None:
+        trans, quats = poses
+        t_path = _attribute(anim, "translations", types.Float3Array).path
+        r_path = _attribute(anim, "rotations", types.QuatfArray).path
+        t_g = np.ascontiguousarray(trans[:, group], dtype=np.float32)
+        q_g = np.ascontiguousarray(quats[:, group], dtype=np.float32)  # Gf.Quatf memory order: x, y, z, w
+        with Sdf.ChangeBlock():  # one change notification for all samples instead of one per sample
+            for k in range(t_g.shape[0]):
+                layer.SetTimeSample(t_path, float(k), Vt.Vec3fArray.FromNumpy(t_g[k]))
+                layer.SetTimeSample(r_path, float(k), Vt.QuatfArray.FromNumpy(q_g[k]))
+    else:
+        # No frames: the animation holds the rest pose as its default value.
+        _attribute(anim, "translations", types.Float3Array,
+                   Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(offsets[group], dtype=np.float32)))  # fmt: skip
+        _attribute(anim, "rotations", types.QuatfArray, Vt.QuatfArray(len(group), Gf.Quatf(1.0, 0.0, 0.0, 0.0)))
+    return anim
+
+
+def _bind_animation(skel_prim, anim) -> None:
+    """What ``UsdSkel.BindingAPI.Apply`` + ``CreateAnimationSourceRel().SetTargets([anim])`` author."""
+    from pxr import Sdf
+
+    skel_prim.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=["SkelBindingAPI"]))
+    source = Sdf.RelationshipSpec(skel_prim, "skel:animationSource", False)
+    source.targetPathList.explicitItems = [anim.path]
+
+
+def _build_layer(motion: Motion, meters_per_unit: float | None, metadata: Mapping[str, Any] | None,
+                 up_axis: str = "Y"):
+    """The UsdSkel stage of ``motion`` as an anonymous in-memory layer (nothing is written to disk).
+
+    Authored with usd-core's layer API (``Sdf``) rather than through a ``Usd.Stage`` and the ``UsdSkel`` schema
+    classes: the specs are the ones ``UsdSkel.Skeleton.Define``, ``Create*Attr``, ``BindingAPI.Apply`` and
+    ``UsdGeom.SetStageUpAxis`` author (same text, byte for byte), but the process never loads the Usd, Pcp,
+    UsdGeom and UsdSkel libraries nor builds the schema registry, 40-70 ms of a retime process. The attribute
+    types and variabilities are UsdSkel's schema (``uniform token[] joints``, ``quatf[] rotations``, ...);
+    the tests read the result back through ``UsdSkel`` and run every usd-core validator on it. One Skeleton and
+    SkelAnimation pair per root (the module docstring).
+    """
+    from pxr import Vt
+
+    from pipeline.body.kinematics import local_quats_wxyz, local_translations
+
+    unit_name, meters_per_unit = _layer_unit(motion, meters_per_unit, up_axis)
+    skel = motion.skeleton
+    paths = joint_paths(motion)
+    offsets = np.array([j.offset for j in skel.joints], dtype=np.float64).reshape(len(skel), 3)
+    layer, root = _new_layer(motion, unit_name, meters_per_unit, metadata, up_axis)
+    poses = None
+    if motion.n_frames:
         trans = local_translations(motion)  # (F, J, 3)
         quats = _continuous_quats_xyzw(np.roll(local_quats_wxyz(motion), -1, axis=-1))  # (F, J, 4) x, y, z, w
-
+        poses = (trans, quats)
     groups = _root_groups(motion)
-    several = len(groups) > 1
     for group in groups:
-        suffix = f"_{paths[group[0]]}" if several else ""
-        skel_prim = Sdf.PrimSpec(root, f"Skeleton{suffix}", Sdf.SpecifierDef, "Skeleton")
-        anim = Sdf.PrimSpec(root, f"Animation{suffix}", Sdf.SpecifierDef, "SkelAnimation")
+        suffix = f"_{paths[group[0]]}" if len(groups) > 1 else ""
         joint_tokens = Vt.TokenArray([paths[i] for i in group])
-        _attribute(skel_prim, "joints", types.TokenArray, joint_tokens, uniform=True)
-        _attribute(skel_prim, "jointNames", types.TokenArray, Vt.TokenArray([skel.joints[i].name for i in group]),
-                   uniform=True)  # fmt: skip
-        skel_prim.customData = {
-            "elasticMocap": {"originalJointNames": Vt.StringArray([skel.joints[i].original_name for i in group])}
-        }
-
-        # Rest pose of the file: identity rotations, OFFSET translations (Gf matrices are row-vector:
-        # the translation is the last row). World = sum of the offsets along the chain.
-        local_index = {g: k for k, g in enumerate(group)}
-        world = np.zeros((len(group), 3))
-        rest = np.tile(np.eye(4), (len(group), 1, 1))
-        bind = np.tile(np.eye(4), (len(group), 1, 1))
-        for k, g in enumerate(group):
-            parent = skel.joints[g].parent
-            world[k] = offsets[g] + (world[local_index[parent]] if parent >= 0 else 0.0)
-            rest[k, 3, :3] = offsets[g]
-            bind[k, 3, :3] = world[k]
-        _attribute(skel_prim, "restTransforms", types.Matrix4dArray, Vt.Matrix4dArray.FromNumpy(rest), uniform=True)
-        _attribute(skel_prim, "bindTransforms", types.Matrix4dArray, Vt.Matrix4dArray.FromNumpy(bind), uniform=True)
-
-        _attribute(anim, "joints", types.TokenArray, joint_tokens, uniform=True)
-        _attribute(anim, "scales", types.Half3Array, Vt.Vec3hArray(len(group), Gf.Vec3h(1.0, 1.0, 1.0)))
-        if n_frames:
-            t_path = _attribute(anim, "translations", types.Float3Array).path
-            r_path = _attribute(anim, "rotations", types.QuatfArray).path
-            t_g = np.ascontiguousarray(trans[:, group], dtype=np.float32)
-            q_g = np.ascontiguousarray(quats[:, group], dtype=np.float32)  # Gf.Quatf memory order: x, y, z, w
-            with Sdf.ChangeBlock():  # one change notification for all samples instead of one per sample
-                for k in range(n_frames):
-                    layer.SetTimeSample(t_path, float(k), Vt.Vec3fArray.FromNumpy(t_g[k]))
-                    layer.SetTimeSample(r_path, float(k), Vt.QuatfArray.FromNumpy(q_g[k]))
-        else:
-            # No frames: the animation holds the rest pose as its default value.
-            _attribute(anim, "translations", types.Float3Array,
-                       Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(offsets[group], dtype=np.float32)))  # fmt: skip
-            _attribute(anim, "rotations", types.QuatfArray, Vt.QuatfArray(len(group), Gf.Quatf(1.0, 0.0, 0.0, 0.0)))
-
-        # UsdSkel.BindingAPI.Apply + CreateAnimationSourceRel().SetTargets([anim])
-        skel_prim.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=["SkelBindingAPI"]))
-        source = Sdf.RelationshipSpec(skel_prim, "skel:animationSource", False)
-        source.targetPathList.explicitItems = [anim.path]
+        skel_prim = _skeleton_prim(root, f"Skeleton{suffix}", motion, group, joint_tokens, offsets)
+        anim = _animation_prim(layer, root, f"Animation{suffix}", group, joint_tokens, poses, offsets)
+        _bind_animation(skel_prim, anim)
     return layer
 
 

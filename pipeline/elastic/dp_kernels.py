@@ -24,9 +24,10 @@ from .jit import kernel
 # Hbuf[hbase[i + M] + j] for the stored columns of that row; G row r (r = -M .. N0 - 1, padding rows = 0) at
 # Gbuf[gbase[r + M] + c] (on the full grid gbase points into a window of the rows the current block of rows
 # reads, see pipeline.elastic.dp._sweep_full_grid). Every row stores the columns that the M rows below it read
-# (and at least M columns of padding to the left), so the fast kernel needs no bounds logic: unreachable / unstored cells are +inf in
-# H and 0 in G. The DP computes row i only on [lo[i], hi[i]] (the cone, the band, or the cone between exact
-# landmark nodes). The move index is not stored: the traceback re-evaluates the moves at each path node.
+# (and at least M columns of padding to the left), so the fast kernel needs no bounds logic: unreachable /
+# unstored cells are +inf in H and 0 in G. The DP computes row i only on [lo[i], hi[i]] (the cone, the band, or
+# the cone between exact landmark nodes). The move index is not stored: the traceback re-evaluates the moves at
+# each path node.
 # --------------------------------------------------------------------------------------------------------------
 
 

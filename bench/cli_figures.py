@@ -7,7 +7,8 @@
    full-size call and the best of 7 later ones, wall and thread CPU. Target: >= 1000x for both (CPU against CPU,
    the ratio a busy machine moves least).
 3. A Dask worker's time per clip against a process pool worker's, one worker each, the same clips (the
-   ``seconds`` of each clip's row, measured inside the worker; also its thread's CPU seconds). Target: <= 1.15x.
+   ``seconds`` of each clip's row, measured inside the worker; also its thread's CPU seconds), the median over
+   three alternating rounds. Target: <= 1.15x.
 
     python bench/cli_figures.py [--quick]    (--quick: 400-frame clips, n = 200, 3 batch clips; no targets)
 
@@ -111,8 +112,13 @@ def dp_figure(n: int, reps: int) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def batch_figure(tmp: Path, n_clips: int, quick: bool) -> dict[str, tuple[float, float]]:
-    """Mean (wall, CPU) seconds of one clip inside a worker, per executor, one warm worker each."""
+def batch_figure(tmp: Path, n_clips: int, quick: bool, rounds: int = 3) -> dict[str, tuple[float, float]]:
+    """Median (wall, CPU) seconds of one clip inside a worker, per executor, one warm worker each.
+
+    Both executors stay open and take turns, ``rounds`` times (the order swapped each round), so that a change of
+    the machine's load falls on both alike: one batch each gave ratios from 0.9x to 1.4x on a shared VM."""
+    from contextlib import ExitStack
+
     from pipeline.batch import run_batch
     from pipeline.batch.executors import open_executor
     from pipeline.config import Config
@@ -123,14 +129,20 @@ def batch_figure(tmp: Path, n_clips: int, quick: bool) -> dict[str, tuple[float,
     for p in sorted((tmp / "clips").rglob("*.bvh"))[:2]:
         (warm / p.name).parent.mkdir(parents=True, exist_ok=True)
         (warm / p.name).write_bytes(p.read_bytes())
-    out: dict[str, tuple[float, float]] = {}
-    for kind in ("pool", "dask"):
-        with open_executor(kind, workers=1, dask_local=1 if kind == "dask" else None) as (ex, n):
+    kinds = ("pool", "dask")
+    rows: dict[str, list[dict]] = {kind: [] for kind in kinds}
+    with ExitStack() as stack:
+        opened = {kind: stack.enter_context(open_executor(kind, workers=1, dask_local=1 if kind == "dask" else None))
+                  for kind in kinds}
+        for kind, (ex, n) in opened.items():
             run_batch(ref, warm, tmp / f"warm_{kind}", Config(), force=True, executor=ex, workers=n)
-            res = run_batch(ref, tmp / "clips", tmp / f"out_{kind}", Config(), force=True, executor=ex, workers=n)
-        rows = [r for r in res.rows if r.get("seconds")]
-        out[kind] = (statistics.mean(r["seconds"] for r in rows), statistics.mean(r["cpu_seconds"] for r in rows))
-    return out
+        for r in range(rounds):
+            for kind in (kinds if r % 2 == 0 else kinds[::-1]):
+                ex, n = opened[kind]
+                res = run_batch(ref, tmp / "clips", tmp / f"out_{kind}", Config(), force=True, executor=ex, workers=n)
+                rows[kind] += [row for row in res.rows if row.get("seconds")]
+    return {kind: (statistics.median(r["seconds"] for r in rs), statistics.median(r["cpu_seconds"] for r in rs))
+            for kind, rs in rows.items()}
 
 
 def _verdict(ok: bool, quick: bool) -> str:
@@ -168,7 +180,7 @@ def main() -> int:
                   f"{TARGET_DP_RATIO:.0f}x both, CPU) {_verdict(ok, quick)}  [load {_load()}]")
 
         (tmp / "batch").mkdir()
-        per = batch_figure(tmp / "batch", 3 if quick else 8, quick)
+        per = batch_figure(tmp / "batch", 3 if quick else 8, quick, rounds=1 if quick else 3)
         ratio = per["dask"][0] / per["pool"][0]
         print(f"3. time per clip in a worker: Dask {per['dask'][0]:.2f} s ({per['dask'][1]:.2f} s CPU), pool "
               f"{per['pool'][0]:.2f} s ({per['pool'][1]:.2f} s CPU): {ratio:.2f}x wall, "

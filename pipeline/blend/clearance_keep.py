@@ -48,7 +48,7 @@ from pipeline.body.kinematics import euler_to_matrix
 from pipeline.body.leg_ik import knee_direction, two_bone_ik
 from pipeline.body.motion import ROTATION_CHANNELS, Motion
 from pipeline.body.semantics import SIDES, find_leg_joints, horizontal_axes, locomotion_joint
-from pipeline.contacts.detect import FootContacts, detect_contacts, mask_intervals
+from pipeline.contacts.detect import ContactOptions, FootContacts, detect_contacts, mask_intervals
 from pipeline.contacts.leg_pose import leg_joint_set, leg_pose
 from pipeline.contacts.preserve import write_rotation
 from pipeline.landmarks.clearance import clearance_events
@@ -70,10 +70,11 @@ def _smooth(u: np.ndarray) -> np.ndarray:
     return u * u * (3.0 - 2.0 * u)
 
 
-def _clearances(motion: Motion, up_axis: str) -> tuple[FootContacts, list[tuple[float, str | None, dict]]]:
-    """An input's contacts and clearance events (frames of the input)."""
+def _clearances(motion: Motion, up_axis: str, options: ContactOptions | None = None
+                ) -> tuple[FootContacts, list[tuple[float, str | None, dict]]]:
+    """An input's contacts (with the job's ``contacts`` options) and clearance events (frames of the input)."""
     positions = leg_pose(motion, leg_joint_set(motion, find_leg_joints(motion))).positions
-    contacts = detect_contacts(motion, up_axis, positions=positions)
+    contacts = detect_contacts(motion, up_axis, options, positions=positions)
     h0, h1 = horizontal_axes(up_axis)
     found, _ = clearance_events(contacts, positions, (h0, h1))
     return contacts, found
@@ -149,13 +150,14 @@ class SharedClearances:
 
 
 def shared_clearances(a: Motion, b: Motion, tau: float, frames_a: np.ndarray, frames_b: np.ndarray,
-                      n_out: int, frame_time_s: float, up_axis: str = "Y") -> SharedClearances | None:
+                      n_out: int, frame_time_s: float, up_axis: str = "Y", options: ContactOptions | None = None
+                      ) -> SharedClearances | None:
     """The pairs of clearances of A and B (module docstring); ``frames_a``, ``frames_b``: the inputs'
-    (fractional) frames shown at each of the ``n_out`` output frames (increasing). None where the legs are not
-    found."""
+    (fractional) frames shown at each of the ``n_out`` output frames (increasing); ``options``: the inputs'
+    contact detection (the ``contacts`` section). None where the legs are not found."""
     try:
-        ca, ev_a = _clearances(a, up_axis)
-        cb, ev_b = _clearances(b, up_axis)
+        ca, ev_a = _clearances(a, up_axis, options)
+        cb, ev_b = _clearances(b, up_axis, options)
     except ValueError:  # no legs found by name: nothing to keep
         return None
     idx = np.arange(n_out, dtype=np.float64)

@@ -166,9 +166,12 @@ def blend_pair(
         # The obstacles the inputs clear together, cleared as high in the output (issue #24): the dominant input's
         # legs held where the clips lead with different legs, then the contacts, then the feet lifted where short.
         a_at = shown * (ca.n_frames - 1)
-        shared = shared_clearances(motion_a, motion_b, tau, a_at, b_at, out.n_frames, out.frame_time_s, ca.up_axis)
+        shared = shared_clearances(motion_a, motion_b, tau, a_at, b_at, out.n_frames, out.frame_time_s, ca.up_axis,
+                                   contact_options)
         out, held = hold_dominant_legs(out, shared, *((motion_b, b_at) if tau > 0.5 else (motion_a, a_at)))
-        out, contacts = preserve_blend(out, motion_a, motion_b, tau, a_at, b_at, ca.up_axis, contact_options)
+        # the inputs' contacts, detected once for the clearances and the contacts' schedule
+        out, contacts = preserve_blend(out, motion_a, motion_b, tau, a_at, b_at, ca.up_axis, contact_options,
+                                       shared.contacts if shared is not None else None)
         out, contacts["clearances"] = keep_clearances(out, shared, ca.up_axis)
         contacts["clearances"]["held"] = held
     lm_out = _landmarks_out(la, ca.n_frames, shown)
